@@ -1,0 +1,14 @@
+"""terrain_skeleton.core: the standalone engine (numpy and scipy only on the compute path).
+
+Contour lines -> per-layer medial axis (Delaunay + one-step crust/skeleton) -> potential
+residual -> pruning to a map scale -> branches, arcs between layers, spheres.
+File input/output (fiona, pyproj) lives in :mod:`.io`, the command line in :mod:`.cli`.
+"""
+from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, Arcs, Branches, Cancelled,
+                    ContourLayer, InputError, LayerResult, Params, Result, Spheres)
+from .pipeline import build_layers, run
+from .skeleton import process_layer
+
+__all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult",
+           "Params", "Result", "Spheres", "build_layers", "run", "process_layer",
+           "INTERNAL", "EXTERNAL", "BACKGROUND", "CLASS_NAMES"]

@@ -1,0 +1,233 @@
+"""Samples of one layer and their densification until every contour segment is Gabriel (SPEC §2).
+
+A segment is Gabriel when no other sample lies inside or on its diametral circle. Then every
+contour segment is a Delaunay edge and no Voronoi edge crosses a contour, which makes the
+vector-labelled skeleton topologically correct however sparse the input.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .geometry import cluster, cross2, edge_keys, point_segment_distance
+from .model import ContourLayer
+
+#: a sample on (not just inside) the diametral circle counts as encroaching
+_ON_CIRCLE = 1.0 + 1e-9
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Samples of one layer with their contour structure.
+
+    Attributes
+    ----------
+    xy : (n, 2) float array, distinct samples (no two closer than the merge tolerance)
+    part : (n,) int array, the part each sample belongs to (a sample shared by touching
+        parts keeps the first of them)
+    W : (n,) float array, boundary potential: arc length from the part's first vertex
+    seg : (s, 2) int array, contour segments in their part's walking order
+    seg_part : (s,) int array
+    prev, next : (n,) int arrays, neighbours along the sample's own closed part, -1 if none
+    closed, perimeter, ccw : (m,) per part
+    stats : counts of what the densification did
+    """
+
+    xy: np.ndarray
+    part: np.ndarray
+    W: np.ndarray
+    seg: np.ndarray
+    seg_part: np.ndarray
+    prev: np.ndarray
+    next: np.ndarray
+    closed: np.ndarray
+    perimeter: np.ndarray
+    ccw: np.ndarray
+    stats: dict
+
+
+def _part_ids(offsets: np.ndarray) -> np.ndarray:
+    return np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+
+
+def contour_samples(layer: ContourLayer, tol: float):
+    """Raw samples and segments of a layer: duplicates within ``tol`` merged, zero-length
+    segments dropped, arc-length potential per vertex.
+
+    Returns
+    -------
+    xy, part, W : per sample
+    sa, sb, sp, wa, wb : per segment, its end samples, its part and the potential at both ends
+        (a closing segment of a ring has ``wb`` = perimeter)
+    closed, perimeter, ccw : per part
+    """
+    xy = np.asarray(layer.xy, dtype=float)
+    offsets = np.asarray(layer.offsets, dtype=np.int64)
+    closed = np.asarray(layer.closed, dtype=bool).copy()
+    m = len(closed)
+    pid = _part_ids(offsets)
+    # drop consecutive repeated vertices within a part (and a ring's repeated closing vertex)
+    first = np.zeros(len(xy), dtype=bool)
+    first[offsets[:-1][np.diff(offsets) > 0]] = True
+    step = np.zeros(len(xy))
+    if len(xy) > 1:
+        step[1:] = np.hypot(*(xy[1:] - xy[:-1]).T)
+    keep = first | (step > tol)
+    xy, pid = xy[keep], pid[keep]
+    counts = np.bincount(pid, minlength=m)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    last = offsets[1:] - 1
+    has = counts > 1
+    back = np.zeros(m, dtype=bool)
+    back[has] = np.hypot(*(xy[last[has]] - xy[offsets[:-1][has]]).T) <= tol
+    drop_last = np.zeros(len(xy), dtype=bool)
+    drop_last[last[back]] = True
+    xy, pid = xy[~drop_last], pid[~drop_last]
+    counts = np.bincount(pid, minlength=m)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    closed &= counts >= 3
+    # segments within parts and closing segments of rings
+    n = len(xy)
+    idx = np.arange(n)
+    same = np.zeros(n, dtype=bool)
+    if n > 1:
+        same[:-1] = pid[:-1] == pid[1:]
+    sa = idx[same]
+    sb = sa + 1
+    ring = np.flatnonzero(closed)
+    sa = np.concatenate([sa, offsets[1:][ring] - 1])
+    sb = np.concatenate([sb, offsets[:-1][ring]])
+    sp = pid[sa]
+    seglen = np.hypot(*(xy[sb] - xy[sa]).T)
+    # potential: cumulative length along the open chain of each part
+    chain = np.zeros(n)
+    inner = len(idx[same])
+    chain[sb[:inner]] = seglen[:inner]
+    W = np.cumsum(chain)
+    W -= W[offsets[:-1][pid]] if n else 0.0
+    perimeter = np.bincount(sp, weights=seglen, minlength=m)
+    wa = W[sa]
+    wb = np.where(np.arange(len(sa)) >= inner, perimeter[sp], W[sb])
+    # orientation of rings (shoelace relative to each ring's first vertex)
+    rel = xy - xy[offsets[:-1][pid]] if n else xy
+    area2 = np.bincount(sp, weights=cross2(rel[sa], rel[sb]), minlength=m)
+    ccw = area2 > 0
+    # merge samples closer than tol (touching lines, duplicate features)
+    rep = cluster(xy, tol)
+    uniq, new_index = np.unique(rep, return_inverse=True)
+    sa, sb = new_index[sa], new_index[sb]
+    xy, part, W = xy[uniq], pid[uniq], W[uniq]
+    good = sa != sb
+    _, firstseg = np.unique(edge_keys(sa, sb, len(xy)), return_index=True)
+    good &= np.isin(np.arange(len(sa)), firstseg)
+    merged = n - len(uniq)
+    return (xy, part, W, sa[good], sb[good], sp[good], wa[good], wb[good],
+            closed, perimeter, ccw, merged)
+
+
+def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64) -> Samples:
+    """Gabriel densification of a layer's contours (SPEC §2).
+
+    Parameters
+    ----------
+    layer : ContourLayer
+    tol : float
+        Samples closer than this are one sample; a foreign sample closer than this to a segment
+        is inserted into it (the lines touch there).
+    min_length : float
+        Segments are never split below this length.
+    max_rounds : int
+        Cap on splitting rounds; segments still encroached then are counted in
+        ``stats["non_gabriel"]``.
+
+    Notes
+    -----
+    Each round tests the segments made in the previous round against all samples (k = 3
+    nearest neighbours of the midpoint: an encroaching sample is nearer than both end points)
+    and the older segments against the samples added in the previous round only, so a round
+    costs O(s log n) and later rounds touch only what changed.
+    """
+    (xy, part, W, sa, sb, sp, wa, wb, closed, perimeter, ccw, merged) = contour_samples(layer, tol)
+    n_input = len(xy)
+    inserted = 0
+    fresh = np.ones(len(sa), dtype=bool)
+    new_pts = np.zeros(0, dtype=np.int64)
+    rounds = 0
+    enc = np.zeros(len(sa), dtype=bool)
+    while len(sa) and rounds < max_rounds:
+        rounds += 1
+        n = len(xy)
+        a, b = xy[sa], xy[sb]
+        mid = 0.5 * (a + b)
+        half = 0.5 * np.hypot(*(b - a).T)
+        enc = np.zeros(len(sa), dtype=bool)
+        enc_q = np.full(len(sa), -1, dtype=np.int64)
+        f = np.flatnonzero(fresh)
+        if len(f) and n >= 3:
+            d, nb = cKDTree(xy).query(mid[f], k=3)
+            ok = (nb != sa[f, None]) & (nb != sb[f, None]) & (nb < n)
+            j = np.argmax(ok, axis=1)
+            r = np.arange(len(f))
+            hit = ok[r, j] & (d[r, j] <= half[f] * _ON_CIRCLE)
+            enc[f[hit]] = True
+            enc_q[f[hit]] = nb[r, j][hit]
+        o = np.flatnonzero(~fresh)
+        if len(o) and len(new_pts):
+            d1, i1 = cKDTree(xy[new_pts]).query(mid[o], k=1)
+            hit = d1 <= half[o] * _ON_CIRCLE
+            enc[o[hit]] = True
+            enc_q[o[hit]] = new_pts[i1[hit]]
+        e = np.flatnonzero(enc)
+        if len(e) == 0:
+            break
+        q = enc_q[e]
+        dist, t = point_segment_distance(xy[q], xy[sa[e]], xy[sb[e]])
+        touch = (dist <= tol) & (t > 0) & (t < 1)
+        splittable = (half[e] >= min_length) & ~touch
+        # touching: the foreign sample becomes a vertex of this segment too
+        et, qt = e[touch], q[touch]
+        wt = wa[et] + t[touch] * (wb[et] - wa[et])
+        inserted += len(et)
+        # encroached: split at the midpoint
+        es = e[splittable]
+        m_xy = mid[es]
+        m_idx = n + np.arange(len(es))
+        wm = 0.5 * (wa[es] + wb[es])
+        xy = np.concatenate([xy, m_xy])
+        part = np.concatenate([part, sp[es]])
+        W = np.concatenate([W, wm])
+        split = np.concatenate([et, es])
+        via = np.concatenate([qt, m_idx])
+        wv = np.concatenate([wt, wm])
+        keep = np.ones(len(sa), dtype=bool)
+        keep[split] = False
+        # segments still encroached but too short to split stay under test against all samples
+        stuck = enc & keep
+        fresh = np.concatenate([stuck[keep], np.ones(2 * len(split), dtype=bool)])
+        sa, sb, sp, wa, wb = (
+            np.concatenate([sa[keep], sa[split], via]),
+            np.concatenate([sb[keep], via, sb[split]]),
+            np.concatenate([sp[keep], sp[split], sp[split]]),
+            np.concatenate([wa[keep], wa[split], wv]),
+            np.concatenate([wb[keep], wv, wb[split]]),
+        )
+        new_pts = m_idx
+        if len(split) == 0:
+            break
+    non_gabriel = int(enc.sum()) if rounds else 0
+    n = len(xy)
+    # neighbours along the sample's own part (for the inside/outside test of SPEC §7)
+    prev = np.full(n, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
+    ring = closed[sp]
+    own_a = ring & (part[sa] == sp)
+    own_b = ring & (part[sb] == sp)
+    nxt[sa[own_a]] = sb[own_a]
+    prev[sb[own_b]] = sa[own_b]
+    stats = dict(input_samples=n_input + merged, merged_samples=merged, samples=n,
+                 added_samples=n - n_input, touch_insertions=inserted, rounds=rounds,
+                 non_gabriel=non_gabriel)
+    return Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
+                   closed, perimeter, ccw, stats)

@@ -1,0 +1,228 @@
+"""Vectorized geometric kernels: triangulation, circumcentres, edges, chains, clipping.
+
+Every function works on whole arrays; none loops in Python over vertices, edges or triangles.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, depth_first_order
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+
+def triangulate(points: np.ndarray):
+    """Delaunay triangulation of distinct 2D points.
+
+    Parameters
+    ----------
+    points : (n, 2) float array, n >= 3, no duplicates, not all collinear
+
+    Returns
+    -------
+    simplices : (m, 3) int array
+    neighbors : (m, 3) int array, ``neighbors[t, k]`` is the triangle opposite vertex k (-1: hull)
+
+    Raises
+    ------
+    ValueError
+        When the points span no triangle (fewer than three, or all collinear).
+    """
+    points = np.asarray(points, dtype=float)
+    if len(points) < 3:
+        raise ValueError("fewer than three distinct samples")
+    try:
+        tri = Delaunay(points)
+    except QhullError as exc:
+        raise ValueError("the samples are collinear or degenerate") from exc
+    return tri.simplices.astype(np.int64), tri.neighbors.astype(np.int64)
+
+
+def circumcentres(points: np.ndarray, simplices: np.ndarray):
+    """Circumcentres and circumradii of triangles.
+
+    Computed relative to the first vertex of each triangle for precision. A flat triangle
+    (zero area; qhull can emit them on exactly collinear input) gets its centroid and radius 0.
+
+    Returns
+    -------
+    centres : (m, 2) float array
+    radii : (m,) float array
+    """
+    a = points[simplices[:, 0]]
+    b = points[simplices[:, 1]] - a
+    c = points[simplices[:, 2]] - a
+    d = 2.0 * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0])
+    b2 = (b * b).sum(axis=1)
+    c2 = (c * c).sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = (c[:, 1] * b2 - b[:, 1] * c2) / d
+        uy = (b[:, 0] * c2 - c[:, 0] * b2) / d
+    flat = ~(np.isfinite(ux) & np.isfinite(uy))
+    if flat.any():
+        centroid = (b + c) / 3.0
+        ux[flat] = centroid[flat, 0]
+        uy[flat] = centroid[flat, 1]
+    radii = np.hypot(ux, uy)
+    radii[flat] = 0.0
+    return a + np.column_stack([ux, uy]), radii
+
+
+def delaunay_edges(simplices: np.ndarray, neighbors: np.ndarray):
+    """Each Delaunay edge once, with the triangles on both sides.
+
+    Returns
+    -------
+    p, q : (e,) int arrays, the edge's samples
+    left : (e,) int array, a triangle containing the edge
+    right : (e,) int array, the triangle across the edge, -1 for a convex-hull edge
+    apex : (e,) int array, the vertex of ``left`` opposite the edge
+    """
+    m = len(simplices)
+    t = np.repeat(np.arange(m), 3)
+    k = np.tile(np.arange(3), m)
+    opp = neighbors.ravel()
+    keep = (opp == -1) | (t < opp)
+    t, k, opp = t[keep], k[keep], opp[keep]
+    p = simplices[t, (k + 1) % 3]
+    q = simplices[t, (k + 2) % 3]
+    return p, q, t, opp, simplices[t, k]
+
+
+def edge_keys(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    """Order-independent int64 key of the undirected edge (a, b) over n vertices."""
+    lo = np.minimum(a, b).astype(np.int64)
+    hi = np.maximum(a, b).astype(np.int64)
+    return lo * np.int64(n) + hi
+
+
+def cluster(points: np.ndarray, tol: float) -> np.ndarray:
+    """Label of each point's cluster of points closer than ``tol`` (transitively).
+
+    Returns
+    -------
+    rep : (n,) int array, the smallest index in each point's cluster
+    """
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    pairs = cKDTree(points).query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.arange(n, dtype=np.int64)
+    return union_labels(pairs[:, 0], pairs[:, 1], n)
+
+
+def union_labels(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    """Smallest vertex index of each vertex's connected component in the graph (a, b)."""
+    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    first = np.full(labels.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, labels, np.arange(n))
+    return first[labels]
+
+
+def order_chains(u: np.ndarray, v: np.ndarray, n: int):
+    """Walk a graph whose vertices all have degree <= 2 as ordered chains.
+
+    Parameters
+    ----------
+    u, v : (e,) int arrays, edges over vertices ``0..n-1``; no vertex may have degree > 2
+    n : int
+
+    Returns
+    -------
+    order : (k,) int array, the vertices of all chains with an edge, chain after chain, each in
+        walking order (a closed chain does not repeat its first vertex)
+    offsets : (c + 1,) int array, chain j is ``order[offsets[j]:offsets[j+1]]``
+    closed : (c,) bool array, the chain is a cycle
+
+    Notes
+    -----
+    One depth-first search from a virtual root joined to one end of every path (and to one
+    vertex of every cycle, with one of its edges cut) visits the chains one after the other in
+    walking order: O(n + e), no Python loop over chains or vertices.
+    """
+    u = np.asarray(u, dtype=np.int64)
+    v = np.asarray(v, dtype=np.int64)
+    if len(u) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=bool)
+    deg = np.bincount(u, minlength=n) + np.bincount(v, minlength=n)
+    if deg.max() > 2:
+        raise ValueError("order_chains needs vertices of degree <= 2")
+    graph = coo_matrix((np.ones(len(u), dtype=np.int8), (u, v)), shape=(n, n))
+    ncomp, labels = connected_components(graph, directed=False)
+    used = deg > 0
+    # start of each component: its smallest degree-1 vertex, else (a cycle) its smallest vertex
+    big = np.int64(n)
+    end_start = np.full(ncomp, big)
+    ends = np.flatnonzero(deg == 1)
+    np.minimum.at(end_start, labels[ends], ends)
+    any_start = np.full(ncomp, big)
+    idx = np.flatnonzero(used)
+    np.minimum.at(any_start, labels[idx], idx)
+    has_edges = any_start < big
+    is_cycle = has_edges & (end_start == big)
+    start = np.where(is_cycle, any_start, end_start)
+    # cut each cycle at its start: drop the first edge incident to the start vertex
+    cut = np.zeros(len(u), dtype=bool)
+    if is_cycle.any():
+        cyc_start = start[is_cycle]
+        mark = np.zeros(n, dtype=bool)
+        mark[cyc_start] = True
+        inc = np.flatnonzero(mark[u] | mark[v])
+        at = np.where(mark[u[inc]], u[inc], v[inc])
+        _, first = np.unique(at, return_index=True)
+        cut[inc[first]] = True
+    keep = ~cut
+    starts = start[has_edges]
+    root = n
+    rows = np.concatenate([u[keep], np.full(len(starts), root)])
+    cols = np.concatenate([v[keep], starts])
+    tree = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    order = depth_first_order(tree, root, directed=False, return_predecessors=False)[1:]
+    lab = labels[order]
+    brk = np.flatnonzero(np.diff(lab)) + 1
+    offsets = np.concatenate([[0], brk, [len(order)]]).astype(np.int64)
+    closed = is_cycle[lab[offsets[:-1]]]
+    return order.astype(np.int64), offsets, closed
+
+
+def clip_segments(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Clip segments a-b to the box [lo, hi] (Liang–Barsky, vectorized).
+
+    Returns
+    -------
+    keep : (e,) bool, some part of the segment lies in the box
+    a2, b2 : (e, 2) the clipped end points (meaningful where keep)
+    """
+    d = b - a
+    t0 = np.zeros(len(a))
+    t1 = np.ones(len(a))
+    keep = np.ones(len(a), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for axis in (0, 1):
+            for pk, qk in ((-d[:, axis], a[:, axis] - lo[axis]), (d[:, axis], hi[axis] - a[:, axis])):
+                par = pk == 0
+                keep &= ~(par & (qk < 0))
+                r = qk / pk
+                neg = (pk < 0) & ~par
+                pos = (pk > 0) & ~par
+                t0 = np.where(neg, np.maximum(t0, r), t0)
+                t1 = np.where(pos, np.minimum(t1, r), t1)
+    keep &= t0 <= t1
+    return keep, a + t0[:, None] * d, a + t1[:, None] * d
+
+
+def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z component of the cross product of 2D vectors (row-wise)."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """Distance of points p to segments a-b (row-wise) and the projection parameter t in [0, 1]."""
+    d = b - a
+    dd = (d * d).sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dd > 0, ((p - a) * d).sum(axis=1) / dd, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    proj = a + t[:, None] * d
+    return np.hypot(*(p - proj).T), t

@@ -1,0 +1,193 @@
+"""The whole run: contour parts -> layers -> per-layer skeletons -> arcs and spheres.
+
+SPEC §1, §10, §11. The per-layer stage (:func:`~.skeleton.process_layer`) sees one layer only;
+arcs and spheres need a layer and its neighbour. So the run is a map over layers (serial, in
+threads or in processes) followed by a cheap pass over consecutive pairs.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .model import Arcs, Cancelled, ContourLayer, InputError, LayerResult, Params, Result, Spheres
+from .skeleton import process_layer
+
+#: relative size of the merge / touch tolerance (times the diagonal of the data extent)
+REL_TOL = 1e-9
+#: relative size of the shortest segment the densification may make
+REL_MIN_LENGTH = 1e-7
+
+
+def build_layers(xy, offsets, closed, elevation, contour_id, part_index):
+    """Group contour parts by elevation into layers in local coordinates (SPEC §1).
+
+    Parameters
+    ----------
+    xy : (n, 2) float array, world coordinates of all parts, part after part; a closed part
+        may or may not repeat its first vertex
+    offsets : (m + 1,) int array
+    closed : (m,) bool array
+    elevation : (m,) float array
+    contour_id, part_index : (m,) int arrays
+
+    Returns
+    -------
+    layers : list of ContourLayer, ascending elevation
+    origin : (2,) float array, subtract from world coordinates to get local ones
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    closed = np.asarray(closed, dtype=bool)
+    elevation = np.asarray(elevation, dtype=float)
+    contour_id = np.asarray(contour_id, dtype=np.int64)
+    part_index = np.asarray(part_index, dtype=np.int64)
+    m = len(closed)
+    if len(offsets) != m + 1 or len(elevation) != m or len(contour_id) != m or len(part_index) != m:
+        raise ValueError("offsets, closed, elevation, contour_id and part_index do not match")
+    if m == 0 or len(xy) == 0:
+        raise InputError("no contour vertices in the input")
+    if not np.isfinite(xy).all():
+        raise InputError("non-finite coordinates in the input")
+    if not np.isfinite(elevation).all():
+        raise InputError("non-finite elevations in the input")
+    origin = xy.min(axis=0)
+    local = xy - origin
+    levels, layer_of = np.unique(elevation, return_inverse=True)
+    counts = np.diff(offsets)
+    layers = []
+    order = np.argsort(layer_of, kind="stable")
+    bounds = np.searchsorted(layer_of[order], np.arange(len(levels) + 1))
+    for li, z in enumerate(levels):                 # one iteration per elevation layer
+        parts = order[bounds[li]:bounds[li + 1]]
+        take = _ranges(offsets[parts], counts[parts])
+        lay_off = np.concatenate([[0], np.cumsum(counts[parts])])
+        layers.append(ContourLayer(float(z), li, local[take], lay_off, closed[parts],
+                                   contour_id[parts], part_index[parts]))
+    return layers, origin
+
+
+def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Concatenation of ``arange(s, s + c)`` for each pair, vectorized."""
+    total = counts.sum()
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    rel = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    return np.repeat(starts, counts) + rel
+
+
+def extent_of(layers: Sequence[ContourLayer]):
+    """Lower and upper corner of all layers' vertices and the working tolerances."""
+    lo = np.min([lay.xy.min(axis=0) for lay in layers if len(lay.xy)], axis=0)
+    hi = np.max([lay.xy.max(axis=0) for lay in layers if len(lay.xy)], axis=0)
+    diag = float(np.hypot(*(hi - lo)))
+    if not diag > 0:
+        raise InputError("the contours have no extent (all vertices coincide)")
+    return (lo, hi), diag * REL_TOL, diag * REL_MIN_LENGTH
+
+
+def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
+    """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` (SPEC §10)."""
+    if len(upper.kept_vertices) == 0 or len(lower.kept_vertices) == 0:
+        z = np.zeros((0, 2))
+        return Arcs(z, z, np.zeros(0), np.zeros(0))
+    _, nearest = cKDTree(lower.kept_vertices).query(upper.kept_vertices)
+    k = len(nearest)
+    return Arcs(upper.kept_vertices, lower.kept_vertices[nearest],
+                np.full(k, upper.elevation), np.full(k, lower.elevation))
+
+
+def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
+    """Spheres through a kept-skeleton triangle of ``layer`` and the nearest sample above (SPEC §11).
+
+    The triangle's vertices a, b, c lie on the circle of radius r0 around the circumcentre at
+    height z; the sphere's centre is above the circumcentre at ``z + t`` with
+    ``t = (s + h² - r0²) / (2h)``, s the squared 2D distance of the upper sample d from the
+    circumcentre and h the height step, and its radius is ``sqrt(r0² + t²)``.
+    """
+    c = layer.sphere_centres
+    if len(c) == 0 or len(upper.samples) == 0:
+        return Spheres(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
+    dist, _ = cKDTree(upper.samples).query(c)
+    h = upper.elevation - layer.elevation
+    r0 = layer.sphere_radii
+    t = (dist ** 2 + h * h - r0 ** 2) / (2.0 * h)
+    centre = np.column_stack([c, layer.elevation + t])
+    return Spheres(centre, np.sqrt(r0 ** 2 + t ** 2), np.full(len(c), layer.index, dtype=np.int64))
+
+
+def _concat_arcs(arcs: Iterable[Arcs]) -> Arcs:
+    arcs = list(arcs)
+    if not arcs:
+        z = np.zeros((0, 2))
+        return Arcs(z, z, np.zeros(0), np.zeros(0))
+    return Arcs(*(np.concatenate([getattr(a, f) for a in arcs]) for f in ("upper", "lower", "z_upper", "z_lower")))
+
+
+def _concat_spheres(spheres: Iterable[Spheres]) -> Spheres:
+    spheres = list(spheres)
+    if not spheres:
+        return Spheres(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
+    return Spheres(*(np.concatenate([getattr(s, f) for s in spheres]) for f in ("centre", "radius", "layer")))
+
+
+def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), workers: int = 1,
+        executor: str = "process", progress: Callable[[int, int, LayerResult], None] | None = None,
+        cancelled: Callable[[], bool] | None = None) -> Result:
+    """Compute the 3D terrain skeleton of contour layers.
+
+    Parameters
+    ----------
+    layers : list of ContourLayer, ascending elevation, local coordinates
+    params : Params
+    origin : (2,) local origin of the coordinates (kept in the result)
+    workers : int, layers processed at once
+    executor : {"process", "thread"}, how ``workers > 1`` runs
+    progress : called as ``progress(done, total, layer_result)`` after each layer
+    cancelled : polled between layers; when it returns True, :class:`Cancelled` is raised
+
+    Returns
+    -------
+    Result
+    """
+    layers = list(layers)
+    if not layers:
+        raise InputError("no contour layers in the input")
+    extent, tol, min_length = extent_of(layers)
+    total = len(layers)
+    results: list = [None] * total
+
+    def check():
+        if cancelled is not None and cancelled():
+            raise Cancelled("cancelled")
+
+    if workers <= 1 or total == 1:
+        for i, lay in enumerate(layers):
+            check()
+            results[i] = process_layer(lay, params, extent, tol, min_length)
+            if progress:
+                progress(i + 1, total, results[i])
+    else:
+        pool_type = cf.ProcessPoolExecutor if executor == "process" else cf.ThreadPoolExecutor
+        with pool_type(max_workers=workers) as pool:
+            futures = {pool.submit(process_layer, lay, params, extent, tol, min_length): i
+                       for i, lay in enumerate(layers)}
+            try:
+                done = 0
+                for fut in cf.as_completed(futures):
+                    check()
+                    i = futures[fut]
+                    results[i] = fut.result()
+                    done += 1
+                    if progress:
+                        progress(done, total, results[i])
+            except BaseException:
+                for fut in futures:
+                    fut.cancel()
+                raise
+    check()
+    arcs = _concat_arcs(layer_arcs(results[i], results[i - 1]) for i in range(1, total))
+    spheres = _concat_spheres(layer_spheres(results[i], results[i + 1]) for i in range(total - 1))
+    return Result(results, arcs, spheres, np.asarray(origin, dtype=float), params)

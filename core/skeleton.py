@@ -1,0 +1,430 @@
+"""One layer: triangulation, crust/skeleton labels, residuals, classes, pruning, branches.
+
+SPEC §3–§9. :func:`process_layer` is the per-layer stage: one :class:`ContourLayer` in, one
+:class:`LayerResult` out, independent of every other layer, so layers can run in parallel.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .densify import Samples, densify
+from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
+                       order_chains, triangulate, union_labels)
+from .model import (BACKGROUND, EXTERNAL, INTERNAL, Branches, ContourLayer, LayerResult, Params)
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """Delaunay triangulation of a layer's samples with its Voronoi vertices and edges."""
+
+    simplices: np.ndarray   # (t, 3)
+    centres: np.ndarray     # (t, 2) circumcentres = Voronoi vertices
+    radii: np.ndarray       # (t,)
+    p: np.ndarray           # (e,) Delaunay edges
+    q: np.ndarray
+    left: np.ndarray        # (e,) triangle on one side
+    right: np.ndarray       # (e,) triangle on the other, -1 on the convex hull
+    apex: np.ndarray        # (e,) vertex of `left` opposite the edge
+
+
+def triangulation(xy: np.ndarray) -> Triangulation:
+    simplices, neighbors = triangulate(xy)
+    centres, radii = circumcentres(xy, simplices)
+    p, q, left, right, apex = delaunay_edges(simplices, neighbors)
+    return Triangulation(simplices, centres, radii, p, q, left, right, apex)
+
+
+# --------------------------------------------------------------------------------------------
+# crust labels (SPEC §4, §5)
+
+def one_step_crust(xy: np.ndarray, tri: Triangulation) -> np.ndarray:
+    """Gold & Snoeyink's one-step test for every Delaunay edge.
+
+    Edge pq with dual Voronoi edge vw is crust iff ``(v - p) · (w - p) <= 0``; a hull edge
+    (w at infinity along the outward normal) is crust iff v lies on the triangle's side of pq.
+
+    Returns
+    -------
+    crust : (e,) bool array
+    """
+    p = xy[tri.p]
+    v = tri.centres[tri.left]
+    interior = tri.right >= 0
+    w = tri.centres[np.where(interior, tri.right, tri.left)]
+    dot = ((v - p) * (w - p)).sum(axis=1)
+    pq = xy[tri.q] - p
+    side_v = cross2(pq, v - p)
+    side_t = cross2(pq, xy[tri.apex] - p)
+    hull_crust = side_v * side_t >= 0
+    return np.where(interior, dot <= 0, hull_crust)
+
+
+def remove_length_outliers(xy, p, q, crust, n_sigma):
+    """Relabel as skeleton the crust edges longer than mean + n·σ of the layer's crust (SPEC §5.1)."""
+    crust = crust.copy()
+    idx = np.flatnonzero(crust)
+    if len(idx) < 2:
+        return crust, 0
+    length = np.hypot(*(xy[q[idx]] - xy[p[idx]]).T)
+    limit = length.mean() + n_sigma * length.std()
+    out = idx[length > limit]
+    crust[out] = False
+    return crust, len(out)
+
+
+def thin_crust(xy, p, q, crust):
+    """Cut crust edges until no sample has more than two (SPEC §5.2).
+
+    At a sample with k > 2 crust edges the two edges that form the straightest continuation
+    (the largest angle between them) stay; the others, the ones that make the largest angle
+    with the remaining pair, are disconnected. Vectorized over all such samples at once.
+    """
+    crust = crust.copy()
+    removed = 0
+    n = len(xy)
+    while True:
+        idx = np.flatnonzero(crust)
+        ends = np.concatenate([p[idx], q[idx]])
+        other = np.concatenate([q[idx], p[idx]])
+        edge = np.concatenate([idx, idx])
+        deg = np.bincount(ends, minlength=n)
+        hot = deg[ends] > 2
+        if not hot.any():
+            return crust, removed
+        ends, other, edge = ends[hot], other[hot], edge[hot]
+        order = np.lexsort((edge, ends))
+        ends, other, edge = ends[order], other[order], edge[order]
+        verts, start, count = np.unique(ends, return_index=True, return_counts=True)
+        kmax = count.max()
+        slot = np.arange(len(ends)) - np.repeat(start, count)
+        ang = np.full((len(verts), kmax), np.nan)
+        eid = np.full((len(verts), kmax), -1, dtype=np.int64)
+        row = np.repeat(np.arange(len(verts)), count)
+        d = xy[other] - xy[ends]
+        ang[row, slot] = np.arctan2(d[:, 1], d[:, 0])
+        eid[row, slot] = edge
+        best = np.full(len(verts), -1.0)
+        bi = np.zeros(len(verts), dtype=np.int64)
+        bj = np.zeros(len(verts), dtype=np.int64)
+        for i in range(kmax):              # loops over slot pairs (k <= a handful), not vertices
+            for j in range(i + 1, kmax):
+                diff = np.abs(ang[:, i] - ang[:, j])
+                diff = np.where(diff > np.pi, 2 * np.pi - diff, diff)
+                better = np.nan_to_num(diff, nan=-1.0) > best
+                best = np.where(better, diff, best)
+                bi = np.where(better, i, bi)
+                bj = np.where(better, j, bj)
+        slots = np.arange(kmax)[None, :]
+        drop = (slots != bi[:, None]) & (slots != bj[:, None]) & (eid >= 0)
+        gone = np.unique(eid[drop])
+        crust[gone] = False
+        removed += len(gone)
+
+
+def chain_parts(xy, p, q, crust):
+    """Chain crust edges (degree <= 2) into contour parts, like lines-mode parts (SPEC §4 points).
+
+    Returns
+    -------
+    Samples with the chains as parts (isolated samples are parts of their own), and the chains
+    as (order, offsets, closed) for the crust output.
+    """
+    n = len(xy)
+    idx = np.flatnonzero(crust)
+    order, offsets, closed = order_chains(p[idx], q[idx], n)
+    nchain = len(closed)
+    part = np.full(n, -1, dtype=np.int64)
+    chain_of = np.repeat(np.arange(nchain), np.diff(offsets))
+    part[order] = chain_of
+    lonely = np.flatnonzero(part < 0)
+    part[lonely] = nchain + np.arange(len(lonely))
+    m = nchain + len(lonely)
+    W = np.zeros(n)
+    step = np.zeros(len(order))
+    if len(order) > 1:
+        step[1:] = np.hypot(*(xy[order[1:]] - xy[order[:-1]]).T)
+    step[offsets[:-1]] = 0.0
+    cum = np.cumsum(step)
+    cum -= np.repeat(cum[offsets[:-1]], np.diff(offsets))
+    W[order] = cum
+    # segments in walking order, closing segments of cycles included
+    same = np.ones(len(order), dtype=bool)
+    same[offsets[1:] - 1] = False
+    sa = order[same]
+    sb = order[np.flatnonzero(same) + 1]
+    ring = np.flatnonzero(closed)
+    ca, cb = order[offsets[1:][ring] - 1], order[offsets[:-1][ring]]
+    seglen_close = np.hypot(*(xy[cb] - xy[ca]).T)
+    perimeter = np.zeros(m)
+    last = offsets[1:] - 1
+    perimeter[:nchain] = cum[last] if nchain else 0.0
+    perimeter[ring] += seglen_close
+    sa = np.concatenate([sa, ca])
+    sb = np.concatenate([sb, cb])
+    sp = part[sa]
+    closed_all = np.zeros(m, dtype=bool)
+    closed_all[:nchain] = closed
+    prev = np.full(n, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
+    ringseg = closed_all[sp]
+    nxt[sa[ringseg]] = sb[ringseg]
+    prev[sb[ringseg]] = sa[ringseg]
+    first = xy[order[offsets[:-1]]] if nchain else np.zeros((0, 2))
+    rel_a = xy[sa] - first[sp] if len(sa) else np.zeros((0, 2))
+    rel_b = xy[sb] - first[sp] if len(sa) else np.zeros((0, 2))
+    area2 = np.bincount(sp, weights=cross2(rel_a, rel_b), minlength=m)
+    samples = Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
+                      closed_all, perimeter, area2 > 0, {})
+    return samples, (order, offsets, closed)
+
+
+# --------------------------------------------------------------------------------------------
+# skeleton: residual, classes, pruning (SPEC §6–§8)
+
+def potential_residual(s: Samples, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Ogniewicz–Kübler potential residual of the skeleton edges dual to Delaunay edges p-q.
+
+    ``min(|ΔW|, w - |ΔW|)`` on a closed part of perimeter w, ``|ΔW|`` on an open part and
+    ``+inf`` between different parts (SPEC §6).
+    """
+    same = s.part[p] == s.part[q]
+    dw = np.abs(s.W[p] - s.W[q])
+    per = s.perimeter[s.part[p]]
+    ring = s.closed[s.part[p]]
+    r = np.where(ring, np.minimum(dw, per - dw), dw)
+    return np.where(same, r, np.inf)
+
+
+def _inside_at(s: Samples, a: np.ndarray, b: np.ndarray):
+    """Is the direction a->b inside a's ring at a? Returns (inside, valid)."""
+    valid = (s.prev[a] >= 0) & (s.next[a] >= 0)
+    nx = np.where(valid, s.next[a], a)
+    pv = np.where(valid, s.prev[a], a)
+    u = s.xy[nx] - s.xy[a]
+    v = s.xy[pv] - s.xy[a]
+    ccw = s.ccw[s.part[a]]
+    u, v = np.where(ccw[:, None], u, v), np.where(ccw[:, None], v, u)
+    d = s.xy[b] - s.xy[a]
+    cu, cv = cross2(u, d), cross2(d, v)
+    convex = cross2(u, v) >= 0
+    inside = np.where(convex, (cu > 0) & (cv > 0), (cu > 0) | (cv > 0))
+    return inside, valid
+
+
+def classify(s: Samples, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Class of the skeleton edges dual to Delaunay edges p-q (SPEC §7).
+
+    Background between different parts; on one closed part, internal when the chord p-q runs
+    inside the ring, which the wedge of the ring at p (or at q) decides exactly because no
+    Delaunay edge crosses a contour segment; external otherwise and on open parts.
+    """
+    cls = np.full(len(p), BACKGROUND, dtype=np.int8)
+    same = s.part[p] == s.part[q]
+    cls[same] = EXTERNAL
+    ring = same & s.closed[s.part[p]]
+    idx = np.flatnonzero(ring)
+    inside_p, valid_p = _inside_at(s, p[idx], q[idx])
+    inside_q, valid_q = _inside_at(s, q[idx], p[idx])
+    inside = np.where(valid_p, inside_p, valid_q & inside_q)
+    cls[idx[inside]] = INTERNAL
+    return cls
+
+
+# --------------------------------------------------------------------------------------------
+# branches (SPEC §9)
+
+def close_rings(coords: np.ndarray, offsets: np.ndarray, closed: np.ndarray):
+    """Repeat the first vertex at the end of every closed chain; returns (coords, offsets)."""
+    offsets = np.asarray(offsets, dtype=np.int64)
+    closed = np.asarray(closed, dtype=bool)
+    out = np.insert(coords, offsets[1:][closed], coords[offsets[:-1][closed]], axis=0)
+    return out, offsets + np.concatenate([[0], np.cumsum(closed)]).astype(np.int64)
+
+def build_branches(u, v, coords, residual, cls, part, part_contour_id) -> Branches:
+    """Merge skeleton edges into maximal chains between nodes of degree other than 2.
+
+    A chain also ends where the class or the contour changes, so each branch has one class and
+    one contour. Cycles (a background ring between nested contours) are closed branches.
+    """
+    E = len(u)
+    if E == 0:
+        return Branches.empty()
+    n = len(coords)
+    inc_v = np.concatenate([u, v])
+    inc_e = np.concatenate([np.arange(E), np.arange(E)])
+    deg = np.bincount(inc_v, minlength=n)
+    key = cls.astype(np.int64) * (np.int64(len(part_contour_id)) + 2) + (part + 1)
+    order = np.argsort(inc_v, kind="stable")
+    se = inc_e[order]
+    pos = np.concatenate([[0], np.cumsum(deg)])[:-1]
+    through = deg == 2
+    tv = np.flatnonzero(through)
+    through[tv] = key[se[pos[tv]]] == key[se[pos[tv] + 1]]
+    eu = np.where(through[u], u, n + np.arange(E))
+    ev = np.where(through[v], v, n + E + np.arange(E))
+    orig = np.concatenate([np.arange(n), u, v])
+    N = n + 2 * E
+    vorder, offs, closed = order_chains(eu, ev, N)
+    nb = len(closed)
+    chain_of = np.full(N, -1, dtype=np.int64)
+    chain_of[vorder] = np.repeat(np.arange(nb), np.diff(offs))
+    ec = chain_of[eu]
+    elen = np.hypot(*(coords[u] - coords[v]).T)
+    rmin = np.full(nb, np.inf)
+    rmax = np.full(nb, -np.inf)
+    np.minimum.at(rmin, ec, residual)
+    np.maximum.at(rmax, ec, residual)
+    length = np.bincount(ec, weights=elen, minlength=nb)
+    first_edge = np.full(nb, E, dtype=np.int64)
+    np.minimum.at(first_edge, ec, np.arange(E))
+    bcls = cls[first_edge]
+    bpart = part[first_edge]
+    cid = np.where((bcls != BACKGROUND) & (bpart >= 0),
+                   part_contour_id[np.maximum(bpart, 0)], -1).astype(np.int64)
+    pts, new_offs = close_rings(coords[orig[vorder]], offs, closed)
+    return Branches(pts, new_offs, bcls, rmin, rmax, length, cid)
+
+
+# --------------------------------------------------------------------------------------------
+# the per-layer stage
+
+def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, tol):
+    """Skeleton edges: Voronoi edges dual to non-crust interior Delaunay edges, zero-length ones
+    collapsed, hull rays dropped, edges clipped to the data extent.
+
+    Returns
+    -------
+    coords : (k, 2) Voronoi vertices (triangle circumcentres, then clip points)
+    n_tri_vertices : int, vertices below this index are circumcentres (``vertex_triangle``)
+    vertex_triangle : (n_tri_vertices,) a triangle whose circumcentre the vertex is
+    u, v : (s,) skeleton edges
+    p, q : (s,) their dual Delaunay edges
+    collapsed : (vertex, p, q) of the zero-length skeleton edges: the vertex they collapsed into
+        and their dual Delaunay edges (the medial axis of a circle is such a single vertex)
+    """
+    sk = ~crust & (tri.right >= 0)
+    left, right = tri.left[sk], tri.right[sk]
+    p, q = tri.p[sk], tri.q[sk]
+    c = tri.centres
+    nt = len(c)
+    zero = np.hypot(*(c[left] - c[right]).T) <= tol
+    if zero.any():
+        rep = union_labels(left[zero], right[zero], nt)
+    else:
+        rep = np.arange(nt)
+    used, vid = np.unique(rep, return_inverse=True)
+    collapsed = (vid[left[zero]], p[zero], q[zero])
+    u, v = vid[left[~zero]], vid[right[~zero]]
+    p, q = p[~zero], q[~zero]
+    _, first = np.unique(edge_keys(u, v, len(used)), return_index=True)
+    first.sort()
+    u, v, p, q = u[first], v[first], p[first], q[first]
+    coords = c[used]
+    lo, hi = extent
+    outside = np.any((coords < lo) | (coords > hi), axis=1)
+    cut = outside[u] | outside[v]
+    if cut.any():
+        ci = np.flatnonzero(cut)
+        keep, a2, b2 = clip_segments(coords[u[ci]], coords[v[ci]], lo, hi)
+        extra = []
+        nv = len(coords)
+        uu, vv = u.copy(), v.copy()
+        mu = outside[u[ci]] & keep
+        mv = outside[v[ci]] & keep
+        uu[ci[mu]] = nv + np.arange(mu.sum())
+        extra.append(a2[mu])
+        nv += mu.sum()
+        vv[ci[mv]] = nv + np.arange(mv.sum())
+        extra.append(b2[mv])
+        coords = np.concatenate([coords] + extra)
+        alive = np.ones(len(u), dtype=bool)
+        alive[ci[~keep]] = False
+        u, v, p, q = uu[alive], vv[alive], p[alive], q[alive]
+        degenerate = np.hypot(*(coords[u] - coords[v]).T) <= tol
+        u, v, p, q = u[~degenerate], v[~degenerate], p[~degenerate], q[~degenerate]
+    return coords, len(used), used, u, v, p, q, collapsed
+
+
+def _empty_result(layer: ContourLayer, stats) -> LayerResult:
+    z2 = np.zeros((0, 2))
+    return LayerResult(layer.elevation, layer.index, Branches.empty(), Branches.empty(),
+                       z2, np.zeros(1, dtype=np.int64), np.zeros(0, dtype=bool),
+                       np.zeros(0, dtype=np.int64), z2, z2, z2, np.zeros(0), stats)
+
+
+def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
+                  min_length: float | None = None) -> LayerResult:
+    """Skeleton of one layer (SPEC §2–§9).
+
+    Parameters
+    ----------
+    layer : ContourLayer, local coordinates
+    params : Params
+    extent : ((2,), (2,)) lower and upper corner of the data, local coordinates; skeleton
+        edges are clipped to it
+    tol : float, merge / touch / zero-length tolerance in ground units
+    min_length : float, shortest segment the densification may make (default 10·tol)
+    """
+    if min_length is None:
+        min_length = 10.0 * tol
+    stats = dict(elevation=layer.elevation, parts=layer.n_parts)
+    if params.mode == "lines":
+        s = densify(layer, tol, min_length)
+        stats.update(s.stats)
+        if len(s.xy) < 3:
+            stats["skipped"] = "fewer than three distinct samples"
+            return _empty_result(layer, stats)
+        try:
+            tri = triangulation(s.xy)
+        except ValueError as exc:
+            stats["skipped"] = str(exc)
+            return _empty_result(layer, stats)
+        n = len(s.xy)
+        dkeys = edge_keys(tri.p, tri.q, n)
+        skeys = edge_keys(s.seg[:, 0], s.seg[:, 1], n)
+        crust = np.isin(dkeys, skeys)
+        stats["missing_segments"] = int(len(np.unique(skeys)) - crust.sum())
+        crust_closed = np.asarray(layer.closed, dtype=bool)
+        crust_coords, crust_offsets = close_rings(np.asarray(layer.xy, dtype=float),
+                                                  np.asarray(layer.offsets), crust_closed)
+        crust_cid = np.asarray(layer.contour_id, dtype=np.int64)
+        part_cid = crust_cid
+    else:
+        xy = np.asarray(layer.xy, dtype=float)
+        rep = cluster(xy, tol)
+        xy = xy[np.unique(rep)]
+        stats.update(input_samples=len(layer.xy), samples=len(xy), merged_samples=len(layer.xy) - len(xy))
+        if len(xy) < 3:
+            stats["skipped"] = "fewer than three distinct samples"
+            return _empty_result(layer, stats)
+        try:
+            tri = triangulation(xy)
+        except ValueError as exc:
+            stats["skipped"] = str(exc)
+            return _empty_result(layer, stats)
+        crust = one_step_crust(xy, tri)
+        crust, n_out = remove_length_outliers(xy, tri.p, tri.q, crust, params.outlier_sigma)
+        crust, n_thin = thin_crust(xy, tri.p, tri.q, crust)
+        stats.update(outliers=n_out, thinned=n_thin, crust_edges=int(crust.sum()))
+        s, (order, offs, closed) = chain_parts(xy, tri.p, tri.q, crust)
+        crust_coords, crust_offsets = close_rings(xy[order], offs, closed)
+        crust_closed = closed
+        crust_cid = np.full(len(closed), -1, dtype=np.int64)
+        part_cid = np.full(len(s.closed), -1, dtype=np.int64)
+    coords, n_tv, vtri, u, v, p, q, (zv, zp, zq) = skeleton_graph(s, tri, crust, extent, tol)
+    residual = potential_residual(s, p, q)
+    zkept = zv[potential_residual(s, zp, zq) >= params.residual_threshold]
+    cls = classify(s, p, q)
+    part = np.where(s.part[p] == s.part[q], s.part[p], -1)
+    kept = residual >= params.residual_threshold
+    kb = build_branches(u[kept], v[kept], coords, residual[kept], cls[kept], part[kept], part_cid)
+    pb = build_branches(u[~kept], v[~kept], coords, residual[~kept], cls[~kept], part[~kept], part_cid)
+    kv = np.unique(np.concatenate([u[kept], v[kept], zkept]))
+    tv = kv[kv < n_tv]
+    stats.update(triangles=len(tri.simplices), skeleton_edges=len(u), kept_edges=int(kept.sum()),
+                 kept_branches=len(kb), pruned_branches=len(pb))
+    return LayerResult(layer.elevation, layer.index, kb, pb, np.asarray(crust_coords, dtype=float),
+                       np.asarray(crust_offsets, dtype=np.int64), crust_closed, crust_cid,
+                       s.xy, coords[kv], coords[tv], tri.radii[vtri[tv]], stats)
