@@ -80,6 +80,29 @@ class Params:
 
 
 @dataclass(frozen=True)
+class Contours:
+    """Contour parts as read from a source, in world coordinates of a projected CRS.
+
+    ``xy[offsets[k]:offsets[k+1]]`` is part k (a closed part need not repeat its first vertex).
+    In points mode every part is a single sample.
+    """
+
+    xy: np.ndarray                # (n, 2)
+    offsets: np.ndarray           # (m + 1,)
+    closed: np.ndarray            # (m,) bool
+    elevation: np.ndarray         # (m,)
+    contour_id: np.ndarray        # (m,) source feature id
+    part_index: np.ndarray        # (m,) index of the part in its feature
+    crs_wkt: str | None = None
+    source: str = ""
+    reprojected_to: str | None = None
+
+    @property
+    def n_parts(self) -> int:
+        return len(self.closed)
+
+
+@dataclass(frozen=True)
 class ContourLayer:
     """All contour parts of one elevation, in local coordinates.
 

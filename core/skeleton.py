@@ -15,6 +15,10 @@ from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_e
 from .model import (BACKGROUND, EXTERNAL, INTERNAL, Branches, ContourLayer, LayerResult, Params)
 
 
+#: Voronoi edges shorter than this fraction of their circumradius are collapsed (SPEC §3)
+REL_COLLAPSE = 1e-5
+
+
 @dataclass(frozen=True)
 class Triangulation:
     """Delaunay triangulation of a layer's samples with its Voronoi vertices and edges."""
@@ -309,7 +313,9 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
     p, q = tri.p[sk], tri.q[sk]
     c = tri.centres
     nt = len(c)
-    zero = np.hypot(*(c[left] - c[right]).T) <= tol
+    # zero length: coincident circumcentres of co-circular samples, up to the rounding of the
+    # samples, which moves a circumcentre by about eps·R²/edge² (REL_COLLAPSE·R covers it)
+    zero = np.hypot(*(c[left] - c[right]).T) <= tol + REL_COLLAPSE * np.minimum(tri.radii[left], tri.radii[right])
     if zero.any():
         rep = union_labels(left[zero], right[zero], nt)
     else:

@@ -1,0 +1,22 @@
+# The two commands of the README: `make demo` and `make test`. Both set up what they need.
+SHARED ?= ../shared/data
+VENV := .venv/bin
+
+.PHONY: setup demo test zip demo-data bench
+
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	@mkdir -p demo_output
+	$(VENV)/terrain-skeleton data/baranja_contours_10m.gpkg --elevation-field elev -o demo_output/baranja_skeleton.gpkg
+	$(VENV)/python -m terrain_skeleton.core.picture demo_output/baranja_skeleton.gpkg -o demo_output/baranja_skeleton.png
+	@echo "demo: result in demo_output/baranja_skeleton.gpkg, picture in demo_output/baranja_skeleton.png"
+
+test: setup
+	QT_QPA_PLATFORM=offscreen $(VENV)/python -m pytest -q
+
+demo-data:
+	gdalwarp -q -overwrite -t_srs EPSG:32634 -tr 10 10 -r bilinear $(SHARED)/dem/baranja_dem.tif /tmp/baranja_utm34.tif
+	rm -f data/baranja_contours_10m.gpkg
+	gdal_contour -q -a elev -i 10 -off 0.5 -f GPKG -nln contours /tmp/baranja_utm34.tif data/baranja_contours_10m.gpkg

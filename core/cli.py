@@ -1,0 +1,177 @@
+"""The command line: ``terrain-skeleton INPUT -o OUTPUT.gpkg`` (SPEC §13)."""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import time
+
+
+from .model import Cancelled, InputError, Params
+
+PROG = "terrain-skeleton"
+
+EPILOG = """\
+The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs, crust and
+spheres. An existing OUTPUT is replaced, but only once the new file is complete: a failed or
+interrupted run leaves it as it was. Exit status: 0 done, 2 bad input (one line on stderr),
+130 interrupted.
+
+Pruning: a skeleton edge whose potential residual is below SVO*pi/2 is pruned, with
+SVO = D * (St - Ss) the smallest visible object in ground units (D = --svo-mm, St and Ss the
+target and source scale denominators; 1:10 000 -> 1:50 000 with 0.6 mm gives 24 m).
+--threshold replaces SVO*pi/2 by a residual threshold in ground units.
+"""
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, not {text!r}")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a non-negative number, not {text!r}")
+    return value
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be 0 (all cores) or more")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG, description="3D terrain skeleton from contour lines (or elevation points).",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("input", metavar="INPUT",
+                   help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...) or an x y z text file (.xyz)")
+    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.gpkg", help="GeoPackage to write (replaced if present)")
+    p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
+    p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
+    p.add_argument("--mode", choices=("lines", "points"),
+                   help="lines: contour lines are the crust (default); points: reconstruct the crust from samples "
+                        "(default for .xyz; on a line file its vertices are the samples)")
+    p.add_argument("--outlier-sigma", type=_positive, default=6.0, metavar="N",
+                   help="points mode: crust edges longer than mean + N*sigma are dropped (default 6)")
+    p.add_argument("--source-scale", type=_positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
+    p.add_argument("--target-scale", type=_positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
+    p.add_argument("--svo-mm", type=_positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
+    p.add_argument("--threshold", type=_non_negative, metavar="METRES", help="residual threshold in ground units (replaces SVO*pi/2)")
+    p.add_argument("--workers", type=_workers, default=1, metavar="N", help="layers processed in parallel (0: all cores; default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
+    return p
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    quiet = args.quiet
+
+    def log(msg: str) -> None:
+        if not quiet:
+            print(f"{PROG}: {msg}", file=sys.stderr)
+
+    def fail(msg: str, code: int = 2) -> int:
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return code
+
+    try:
+        return _run(args, log)
+    except InputError as exc:
+        return fail(str(exc).splitlines()[0] if str(exc) else "bad input")
+    except (KeyboardInterrupt, Cancelled):
+        return fail("interrupted; no output written", 130)
+    except MemoryError:
+        return fail("out of memory", 1)
+
+
+def _run(args, log) -> int:
+    from . import io
+    from .pipeline import build_layers, run
+
+    inp = args.input
+    is_xyz = inp.lower().endswith((".xyz", ".txt"))
+    mode = args.mode or ("points" if is_xyz else "lines")
+    if is_xyz and mode == "lines":
+        raise InputError(f"{inp}: an x y z text file holds points, not lines; use --mode points")
+    out = args.output
+    if not out.lower().endswith(".gpkg"):
+        raise InputError(f"{out}: the output must be a GeoPackage (.gpkg)")
+    if os.path.abspath(out) == os.path.abspath(inp):
+        raise InputError(f"{out}: the output would overwrite the input")
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder):
+        raise InputError(f"{out}: the folder {folder} does not exist")
+    params = Params(mode=mode, outlier_sigma=args.outlier_sigma, source_scale=args.source_scale,
+                    target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold)
+    t0 = time.perf_counter()
+    contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
+                                mode=mode, log=log)
+    layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
+                                  contours.elevation, contours.contour_id, contours.part_index)
+    log(f"read {contours.n_parts} {'samples' if mode == 'points' else 'contour parts'} "
+        f"({len(contours.xy)} vertices) on {len(layers)} levels from {inp}")
+    if args.threshold is None:
+        log(f"SVO = {params.svo:g} ground units (1:{params.source_scale:g} -> 1:{params.target_scale:g}, "
+            f"{params.svo_mm:g} mm); residual threshold SVO*pi/2 = {params.residual_threshold:g}")
+    else:
+        log(f"residual threshold {params.residual_threshold:g} ground units (given)")
+    workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+            bar = tqdm(total=len(layers), unit="layer", desc=PROG, file=sys.stderr)
+        except ImportError:
+            bar = None
+
+    def progress(done, total, res):
+        if bar is not None:
+            bar.update(1)
+        elif not args.quiet and (done == total or done % max(1, total // 10) == 0):
+            log(f"layers {done}/{total}")
+
+    try:
+        result = run(layers, params, origin=origin, workers=workers, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    stats = [lay.stats for lay in result.layers]
+    added = sum(s.get("added_samples", 0) for s in stats)
+    non_gabriel = sum(s.get("non_gabriel", 0) for s in stats)
+    missing = sum(s.get("missing_segments", 0) for s in stats)
+    skipped = [s for s in stats if "skipped" in s]
+    for s in skipped:
+        log(f"warning: level {s['elevation']:g} has no skeleton: {s['skipped']}")
+    if mode == "lines":
+        log(f"densification added {added} samples; {non_gabriel} segments stayed non-Gabriel, "
+            f"{missing} contour segments are not Delaunay edges")
+    kept = sum(len(lay.kept) for lay in result.layers)
+    pruned = sum(len(lay.pruned) for lay in result.layers)
+    log(f"{kept} kept and {pruned} pruned branches, {len(result.arcs.upper)} arcs, "
+        f"{len(result.spheres.radius)} spheres")
+    if contours.reprojected_to:
+        log(f"output CRS: {contours.reprojected_to}")
+    io.write_geopackage(result, out, contours.crs_wkt)
+    log(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,497 @@
+"""File input and output outside QGIS: fiona, pyproj and plain text.
+
+Reading turns a vector file (or an ``x y z`` text file) into :class:`~.model.Contours`, with
+every input rule of the README applied: what is skipped is counted and said, what cannot be
+used is refused with one line naming the file, field or feature. Writing puts the result into
+a GeoPackage through a temporary file that replaces the target only when complete.
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections import Counter
+from typing import Callable
+
+import numpy as np
+
+from .model import CLASS_NAMES, Contours, InputError, Result
+
+#: two Z values of one feature closer than this (relative to the layer spacing scale) are one
+Z_TOL = 1e-6
+
+LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
+POINT_TYPES = {"Point", "MultiPoint"}
+
+
+def utm_epsg(lon: float, lat: float) -> int:
+    """EPSG code of the WGS 84 UTM zone containing (lon, lat)."""
+    zone = int(math.floor((lon + 180.0) / 6.0)) % 60 + 1
+    return (32600 if lat >= 0 else 32700) + zone
+
+
+def _fiona():
+    try:
+        import fiona
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise InputError("reading vector files needs the Python package fiona (pip install fiona)") from exc
+    return fiona
+
+
+def list_layers(path: str):
+    fiona = _fiona()
+    try:
+        return list(fiona.listlayers(path))
+    except Exception as exc:
+        raise InputError(f"{path}: cannot read as a vector file ({_short(exc)})") from None
+
+
+def _short(exc: Exception) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _parts_of(geom: dict):
+    """Coordinate sequences of a GeoJSON-like geometry, each with its 'ring' flag."""
+    gtype = geom.get("type")
+    coords = geom.get("coordinates")
+    if gtype == "Point":
+        return [([coords], False)]
+    if gtype == "MultiPoint":
+        return [(coords, False)] if len(coords) else []
+    if gtype in ("LineString", "LinearRing"):
+        return [(coords, gtype == "LinearRing")]
+    if gtype == "MultiLineString":
+        return [(c, False) for c in coords]
+    if gtype == "Polygon":
+        return [(c, True) for c in coords]
+    if gtype == "MultiPolygon":
+        return [(r, True) for poly in coords for r in poly]
+    if gtype == "GeometryCollection":
+        return [p for g in geom.get("geometries", []) for p in _parts_of(g)]
+    return []
+
+
+def _geom_dict(g):
+    """A fiona geometry as a plain dict (type, coordinates or geometries); None if empty."""
+    if g is None:
+        return None
+    gtype = g.type if hasattr(g, "type") else g.get("type")
+    if gtype == "GeometryCollection":
+        subs = [_geom_dict(x) for x in (g.geometries if hasattr(g, "geometries") else g.get("geometries", []))]
+        return {"type": gtype, "geometries": [x for x in subs if x is not None]}
+    coords = g.coordinates if hasattr(g, "coordinates") else g.get("coordinates")
+    if gtype is None or coords is None:
+        return None
+    return {"type": gtype, "coordinates": coords}
+
+
+def _resolve_field(path, fields: dict, name: str) -> str:
+    if name in fields:
+        return name
+    folded = [f for f in fields if f.lower() == name.lower()]
+    if len(folded) == 1:
+        return folded[0]
+    numeric = [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
+    raise InputError(f"{path}: no field {name!r}; numeric fields are: {', '.join(numeric) or 'none'}")
+
+
+def _as_elevation(path, field, fid, value):
+    if value is None:
+        return None
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    try:
+        return float(str(value).strip())
+    except ValueError:
+        raise InputError(f"{path}: field {field!r} of feature {fid} is {value!r}, not a number") from None
+
+
+def read_contours(path: str, layer: str | None = None, elevation_field: str | None = None,
+                  mode: str = "lines", log: Callable[[str], None] = print):
+    """Read contour lines (lines mode) or elevation points (points mode) from a file.
+
+    Parameters
+    ----------
+    path : str
+        Any vector file fiona reads, or a whitespace-separated ``x y z`` text file (``.xyz``,
+        ``.txt``), which is points mode.
+    layer : str, optional
+        Layer of a multi-layer file.
+    elevation_field : str, optional
+        Numeric attribute with the elevation; when absent the geometry's Z is used.
+    mode : {"lines", "points"}
+    log : callable taking one line of text for warnings and notes
+
+    Returns
+    -------
+    Contours, in a projected CRS (geographic input is reprojected to its UTM zone)
+
+    Raises
+    ------
+    InputError
+        With a one-line message naming the problem.
+    """
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such file")
+    if os.path.isdir(path) and not path.lower().endswith((".gdb",)):
+        # a folder of shapefiles is a valid fiona source; anything else is not
+        if not any(f.lower().endswith(".shp") for f in os.listdir(path)):
+            raise InputError(f"{path}: is a folder, not a vector file")
+    if not os.access(path, os.R_OK):
+        raise InputError(f"{path}: cannot be read (permission denied)")
+    if path.lower().endswith((".xyz", ".txt", ".csv")) and not path.lower().endswith(".csv"):
+        return read_xyz(path, log=log)
+    return _read_vector(path, layer, elevation_field, mode, log)
+
+
+def _read_vector(path, layer, elevation_field, mode, log):
+    fiona = _fiona()
+    layers = list_layers(path)
+    if not layers:
+        raise InputError(f"{path}: contains no vector layer")
+    if layer is None:
+        if len(layers) > 1:
+            raise InputError(f"{path}: has {len(layers)} layers ({', '.join(layers)}); choose one with --layer")
+        layer = layers[0]
+    elif layer not in layers:
+        raise InputError(f"{path}: no layer {layer!r}; layers are: {', '.join(layers)}")
+    try:
+        src = fiona.open(path, layer=layer)
+    except Exception as exc:
+        raise InputError(f"{path}: cannot open layer {layer!r} ({_short(exc)})") from None
+    skipped = Counter()
+    with src:
+        fields = dict(src.schema.get("properties", {}))
+        field = _resolve_field(path, fields, elevation_field) if elevation_field else None
+        crs_wkt = src.crs_wkt if src.crs_wkt else None
+        coords_out, offsets, closed, elev, cid, pidx = [], [0], [], [], [], []
+        n_total = 0
+        try:
+            for feat in src:
+                n_total += 1
+                fid = feat.id
+                try:
+                    fid = int(fid)
+                except (TypeError, ValueError):
+                    pass
+                geom = _geom_dict(feat.geometry)
+                if geom is None:
+                    skipped["features with no geometry"] += 1
+                    continue
+                gtype = geom["type"]
+                if gtype in POINT_TYPES and mode == "lines":
+                    skipped[f"{gtype} features in a line layer"] += 1
+                    continue
+                if gtype not in LINE_TYPES and gtype not in POINT_TYPES and gtype != "GeometryCollection":
+                    skipped[f"{gtype} features"] += 1
+                    continue
+                z_attr = None
+                if field is not None:
+                    z_attr = _as_elevation(path, field, fid, feat.properties[field])
+                    if z_attr is None:
+                        skipped[f"features with a NULL {field!r}"] += 1
+                        continue
+                    if not math.isfinite(z_attr):
+                        skipped[f"features with a non-finite {field!r}"] += 1
+                        continue
+                parts = _parts_of(geom)
+                if not parts:
+                    skipped["empty geometries"] += 1
+                    continue
+                for k, (seq, ring) in enumerate(parts):
+                    arr = np.asarray(seq, dtype=float)
+                    if arr.ndim == 1 and arr.size >= 2:
+                        arr = arr.reshape(1, -1)          # a point
+                    if arr.ndim != 2 or len(arr) == 0:
+                        skipped["empty parts"] += 1
+                        continue
+                    if not np.isfinite(arr[:, :2]).all():
+                        raise InputError(f"{path}: feature {fid} has non-finite coordinates")
+                    if z_attr is None:
+                        if arr.shape[1] < 3:
+                            raise InputError(
+                                f"{path}: feature {fid} has no Z and no --elevation-field was given"
+                                + _field_hint(fields))
+                        zs = arr[:, 2]
+                        if not np.isfinite(zs).all():
+                            raise InputError(f"{path}: feature {fid} has non-finite Z")
+                        if mode == "lines" and zs.max() - zs.min() > Z_TOL * max(1.0, abs(zs).max()):
+                            raise InputError(
+                                f"{path}: feature {fid} is not a contour: its Z varies from "
+                                f"{zs.min():g} to {zs.max():g}")
+                        z = zs
+                    else:
+                        z = np.full(len(arr), z_attr)
+                    xy = arr[:, :2]
+                    is_point = len(xy) == 1
+                    if mode == "points":
+                        if ring and len(xy) > 1 and np.all(xy[0] == xy[-1]):
+                            xy, z = xy[:-1], z[:-1]
+                        coords_out.append(xy)
+                        offsets.extend((offsets[-1] + np.arange(1, len(xy) + 1)).tolist())
+                        closed.extend([False] * len(xy))
+                        elev.extend(z.tolist())
+                        cid.extend([fid] * len(xy))
+                        pidx.extend([k] * len(xy))
+                        continue
+                    if is_point or np.all(xy == xy[0]):
+                        skipped["single-vertex or zero-length lines"] += 1
+                        continue
+                    is_closed = ring or bool(np.all(xy[0] == xy[-1]))
+                    if is_closed and np.all(xy[0] == xy[-1]):
+                        xy = xy[:-1]
+                    if is_closed and len(xy) < 3:
+                        skipped["rings with fewer than three vertices"] += 1
+                        continue
+                    coords_out.append(xy)
+                    offsets.append(offsets[-1] + len(xy))
+                    closed.append(is_closed)
+                    elev.append(float(z[0]))
+                    cid.append(fid)
+                    pidx.append(k)
+        except InputError:
+            raise
+        except Exception as exc:
+            raise InputError(f"{path}: cannot read feature {n_total} ({_short(exc)})") from None
+    for what, count in skipped.items():
+        log(f"warning: skipped {count} {what}")
+    if not coords_out:
+        raise InputError(f"{path}: layer {layer!r} has no usable {'points' if mode == 'points' else 'contour lines'}"
+                         f" ({n_total} features read)")
+    xy = np.concatenate(coords_out)
+    contours = Contours(xy, np.asarray(offsets, dtype=np.int64), np.asarray(closed, dtype=bool),
+                        np.asarray(elev, dtype=float), np.asarray(cid, dtype=np.int64),
+                        np.asarray(pidx, dtype=np.int64), crs_wkt, f"{path}:{layer}")
+    return to_projected(contours, log)
+
+
+def _field_hint(fields: dict) -> str:
+    numeric = [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
+    return f" (numeric fields: {', '.join(numeric)})" if numeric else ""
+
+
+def read_xyz(path: str, log: Callable[[str], None] = print):
+    """Points of a whitespace-separated ``x y z`` text file; blank lines and ``#`` comments pass.
+
+    A malformed line is refused with its line number.
+    """
+    rows = []
+    with open(path, "rb") as fh:
+        data = fh.read()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: is not a text file of x y z lines") from None
+    lines = text.splitlines()
+    for no, line in enumerate(lines, start=1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        fields = line.replace(",", " ").split()
+        if len(fields) < 3:
+            raise InputError(f"{path}: line {no}: expected 'x y z', got {line[:60]!r}")
+        rows.append(fields[:3])
+    if not rows:
+        raise InputError(f"{path}: contains no points")
+    try:
+        arr = np.asarray(rows, dtype=float)
+    except ValueError:
+        for no, line in enumerate(lines, start=1):
+            f = line.split("#", 1)[0].replace(",", " ").split()[:3]
+            try:
+                [float(v) for v in f]
+            except ValueError:
+                raise InputError(f"{path}: line {no}: not numbers: {line.strip()[:60]!r}") from None
+        raise
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        raise InputError(f"{path}: line {_line_of(lines, int(np.flatnonzero(bad)[0]))}: non-finite value")
+    n = len(arr)
+    prj = os.path.splitext(path)[0] + ".prj"
+    crs_wkt = open(prj).read() if os.path.exists(prj) else None
+    contours = Contours(arr[:, :2].copy(), np.arange(n + 1, dtype=np.int64), np.zeros(n, dtype=bool),
+                        arr[:, 2].copy(), np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                        crs_wkt, path)
+    return to_projected(contours, log)
+
+
+def _line_of(lines, k):
+    seen = -1
+    for no, line in enumerate(lines, start=1):
+        if line.split("#", 1)[0].strip():
+            seen += 1
+            if seen == k:
+                return no
+    return k + 1
+
+
+def to_projected(c: Contours, log: Callable[[str], None] = print) -> Contours:
+    """Reproject geographic contours to the UTM zone of their centre (SPEC §1)."""
+    if c.crs_wkt is None:
+        lo, hi = c.xy.min(axis=0), c.xy.max(axis=0)
+        if lo[0] >= -180 and hi[0] <= 180 and lo[1] >= -90 and hi[1] <= 90 and (hi - lo).max() < 10:
+            log("warning: the input has no CRS and its coordinates look like degrees; "
+                "they are taken as metres")
+        else:
+            log("note: the input has no CRS; coordinates are taken as metres")
+        return c
+    from pyproj import CRS, Transformer
+    try:
+        crs = CRS.from_wkt(c.crs_wkt) if not c.crs_wkt.startswith("EPSG:") else CRS.from_user_input(c.crs_wkt)
+    except Exception:
+        log("warning: the input's CRS could not be parsed; coordinates are taken as metres")
+        return c
+    if not crs.is_geographic:
+        unit = crs.axis_info[0].unit_name if crs.axis_info else "metre"
+        if unit not in ("metre", "meter", "m"):
+            log(f"note: the CRS's unit is {unit}; scale thresholds are in that unit")
+        return c
+    geo = crs.geodetic_crs or crs
+    to_lonlat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    lon, lat = to_lonlat.transform(*(0.5 * (c.xy.min(axis=0) + c.xy.max(axis=0))))
+    epsg = utm_epsg(lon, lat)
+    dst = CRS.from_epsg(epsg)
+    tr = Transformer.from_crs(crs, dst, always_xy=True)
+    x, y = tr.transform(c.xy[:, 0], c.xy[:, 1])
+    xy = np.column_stack([x, y])
+    if not np.isfinite(xy).all():
+        raise InputError(f"{c.source}: coordinates outside the valid range of {geo.name}")
+    width = float(np.ptp(c.xy[:, 0]))
+    log(f"note: geographic input ({crs.name}) reprojected to {dst.name} (EPSG:{epsg})"
+        + (f"; it spans {width:.1f} degrees of longitude, expect distortion" if width > 6 else ""))
+    return Contours(xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index,
+                    dst.to_wkt(), c.source, reprojected_to=f"EPSG:{epsg}")
+
+
+# --------------------------------------------------------------------------------------------
+# output
+
+SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer")
+ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d")
+CRUST_FIELDS = ("elevation", "closed", "contour_id")
+SPHERE_FIELDS = ("radius", "layer")
+LAYER_NAMES = ("skeleton", "pruned", "arcs", "crust", "spheres")
+
+
+def _lines3d(coords2d, offsets, z):
+    """(v, 3) vertices and (v,) line ids of polylines ``coords2d[offsets[k]:offsets[k+1]]`` at height z[k]."""
+    counts = np.diff(offsets)
+    ids = np.repeat(np.arange(len(counts)), counts)
+    return np.column_stack([coords2d, np.asarray(z, dtype=float)[ids]]), ids
+
+
+def output_tables(result: Result):
+    """The five output layers of SPEC §13 as columns: {name: (geometry type, coords, ids, fields)}.
+
+    ``coords`` are 3D world coordinates and ``ids`` the feature of each vertex (points: one
+    vertex each); ``fields`` maps a field name to ``(values, null_mask or None)``. Used by the
+    GeoPackage writer here and by the QGIS sinks, so both doors write the same features.
+    """
+    origin = np.append(result.origin, 0.0)
+    tables = {}
+    for name, which in (("skeleton", "kept"), ("pruned", "pruned")):
+        parts = [(lay, getattr(lay, which)) for lay in result.layers]
+        coords, ids, cols = [], [], {f: [] for f in SKELETON_FIELDS}
+        base = 0
+        for lay, br in parts:
+            c, i = _lines3d(br.coords, br.offsets, np.full(len(br), lay.elevation))
+            coords.append(c + origin)
+            ids.append(i + base)
+            base += len(br)
+            cols["elevation"].append(np.full(len(br), lay.elevation))
+            cols["class"].append(np.asarray(CLASS_NAMES, dtype=object)[br.cls.astype(np.int64)])
+            cols["residual_min"].append(br.residual_min)
+            cols["residual_max"].append(br.residual_max)
+            cols["length"].append(br.length)
+            cols["contour_id"].append(br.contour_id)
+            cols["layer"].append(np.full(len(br), lay.index, dtype=np.int64))
+        fields = {f: np.concatenate(v) if v else np.zeros(0) for f, v in cols.items()}
+        out = {}
+        for f, v in fields.items():
+            if f in ("residual_min", "residual_max"):
+                out[f] = (np.where(np.isfinite(v), v, 0.0), ~np.isfinite(v))
+            elif f == "contour_id":
+                out[f] = (np.maximum(v, 0).astype(np.int64), v < 0)
+            elif f == "class":
+                out[f] = (v.astype(object), None)
+            else:
+                out[f] = (v, None)
+        tables[name] = ("LineString Z", np.concatenate(coords) if coords else np.zeros((0, 3)),
+                        np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64), out)
+    a = result.arcs
+    k = len(a.upper)
+    up = np.column_stack([a.upper + result.origin, a.z_upper]) if k else np.zeros((0, 3))
+    lo = np.column_stack([a.lower + result.origin, a.z_lower]) if k else np.zeros((0, 3))
+    coords = np.stack([up, lo], axis=1).reshape(-1, 3)
+    tables["arcs"] = ("LineString Z", coords, np.repeat(np.arange(k), 2),
+                      {"z_upper": (a.z_upper, None), "z_lower": (a.z_lower, None),
+                       "length_2d": (a.length_2d, None), "length_3d": (a.length_3d, None)})
+    coords, ids, el, cl, cid = [], [], [], [], []
+    base = 0
+    for lay in result.layers:
+        m = len(lay.crust_closed)
+        c, i = _lines3d(lay.crust_coords, lay.crust_offsets, np.full(m, lay.elevation))
+        coords.append(c + origin)
+        ids.append(i + base)
+        base += m
+        el.append(np.full(m, lay.elevation))
+        cl.append(lay.crust_closed)
+        cid.append(lay.crust_contour_id)
+    cid = np.concatenate(cid)
+    tables["crust"] = ("LineString Z", np.concatenate(coords), np.concatenate(ids),
+                       {"elevation": (np.concatenate(el), None), "closed": (np.concatenate(cl), None),
+                        "contour_id": (np.maximum(cid, 0), cid < 0)})
+    s = result.spheres
+    tables["spheres"] = ("Point Z", s.centre + origin if len(s.centre) else np.zeros((0, 3)),
+                         np.arange(len(s.radius)),
+                         {"radius": (s.radius, None), "layer": (s.layer, None)})
+    return tables
+
+
+def _pyogrio():
+    try:
+        import pyogrio.raw
+        import shapely
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise InputError("writing GeoPackages needs the Python packages pyogrio and shapely") from exc
+    return pyogrio.raw, shapely
+
+
+def write_geopackage(result: Result, path: str, crs_wkt: str | None,
+                     progress: Callable[[str], None] | None = None) -> None:
+    """Write the five output layers of SPEC §13 to a GeoPackage, atomically.
+
+    Everything goes to a temporary file beside ``path`` first; only a complete file replaces
+    ``path`` (an existing file there is overwritten). On any failure or interruption the
+    temporary file is removed and an earlier ``path`` is left as it was.
+    """
+    raw, shapely = _pyogrio()
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(f"{path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{path}: the folder {folder} is not writable")
+    fd, tmp = tempfile.mkstemp(prefix=".terrain-skeleton-", suffix=".gpkg", dir=folder)
+    os.close(fd)
+    os.unlink(tmp)
+    try:
+        for name, (gtype, coords, ids, fields) in output_tables(result).items():
+            if progress:
+                progress(name)
+            if gtype == "Point Z":
+                geoms = shapely.points(coords) if len(coords) else np.zeros(0, dtype=object)
+            else:
+                geoms = shapely.linestrings(coords, indices=ids) if len(coords) else np.zeros(0, dtype=object)
+            wkb = shapely.to_wkb(geoms, output_dimension=3) if len(geoms) else np.zeros(0, dtype=object)
+            names = list(fields)
+            raw.write(tmp, wkb, [fields[f][0] for f in names], names,
+                      field_mask=[fields[f][1] for f in names], layer=name, driver="GPKG",
+                      geometry_type=gtype, crs=crs_wkt, promote_to_multi=False,
+                      dataset_options={"VERSION": "1.2"})
+        os.replace(tmp, path)
+    except BaseException:
+        for leftover in (tmp, tmp + "-journal", tmp + "-wal", tmp + "-shm"):
+            if os.path.exists(leftover):
+                os.unlink(leftover)
+        raise

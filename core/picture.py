@@ -1,0 +1,95 @@
+"""A picture of a result GeoPackage: one layer in plan, and the 3D skeleton with its arcs.
+
+``python -m terrain_skeleton.core.picture RESULT.gpkg -o RESULT.png [--level Z]``
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+CLASS_COLOURS = {"internal": "#d62728", "external": "#1f77b4", "background": "#2ca02c"}
+
+
+def _lines(path, layer):
+    import fiona
+    with fiona.open(path, layer=layer) as src:
+        for feat in src:
+            yield np.asarray(feat.geometry.coordinates, dtype=float), dict(feat.properties)
+
+
+def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 20000) -> float:
+    """Draw ``gpkg`` into ``png``; returns the level shown in plan."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    skeleton = list(_lines(gpkg, "skeleton"))
+    pruned = list(_lines(gpkg, "pruned"))
+    crust = list(_lines(gpkg, "crust"))
+    arcs = list(_lines(gpkg, "arcs"))
+    levels = sorted({p["elevation"] for _, p in crust})
+    if not levels:
+        raise SystemExit(f"{gpkg}: no contours in the crust layer")
+    if level is None:
+        # the level with the most kept skeleton length, a telling one to show
+        length = {}
+        for g, p in skeleton:
+            length[p["elevation"]] = length.get(p["elevation"], 0.0) + p["length"]
+        level = max(length, key=length.get) if length else levels[len(levels) // 2]
+    fig = plt.figure(figsize=(16, 8), dpi=110)
+    ax = fig.add_subplot(1, 2, 1)
+    at = [g[:, :2] for g, p in crust if p["elevation"] == level]
+    ax.add_collection(LineCollection(at, colors="black", linewidths=1.2, label="contours"))
+    ax.add_collection(LineCollection([g[:, :2] for g, p in pruned if p["elevation"] == level],
+                                     colors="#bbbbbb", linewidths=0.5, label="pruned"))
+    for cls, colour in CLASS_COLOURS.items():
+        sel = [g[:, :2] for g, p in skeleton if p["elevation"] == level and p["class"] == cls]
+        ax.add_collection(LineCollection(sel, colors=colour, linewidths=1.0, label=f"kept {cls}"))
+    if at:
+        allxy = np.concatenate(at)
+        ax.set_xlim(allxy[:, 0].min(), allxy[:, 0].max())
+        ax.set_ylim(allxy[:, 1].min(), allxy[:, 1].max())
+    ax.set_aspect("equal")
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(f"level {level:g}: contours, kept skeleton by class, pruned branches")
+    ax3 = fig.add_subplot(1, 2, 2, projection="3d")
+    segs = [g for g, _ in skeleton]
+    zs = np.array([p["elevation"] for _, p in skeleton])
+    if segs:
+        cmap = plt.get_cmap("terrain")
+        lo, hi = (zs.min(), zs.max()) if len(zs) else (0, 1)
+        norm = (zs - lo) / (hi - lo if hi > lo else 1.0)
+        ax3.add_collection3d(Line3DCollection(segs, colors=cmap(0.1 + 0.8 * norm), linewidths=0.6))
+    if arcs:
+        step = max(1, len(arcs) // max_arcs)
+        ax3.add_collection3d(Line3DCollection([g for g, _ in arcs[::step]], colors="#555555",
+                                              linewidths=0.2, alpha=0.5))
+    pts = np.concatenate([g for g, _ in crust])
+    ax3.set_xlim(pts[:, 0].min(), pts[:, 0].max())
+    ax3.set_ylim(pts[:, 1].min(), pts[:, 1].max())
+    ax3.set_zlim(pts[:, 2].min(), pts[:, 2].max())
+    ax3.set_title(f"3D skeleton: {len(skeleton)} kept branches, {len(arcs)} arcs between levels")
+    ax3.view_init(elev=35, azim=-60)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    return level
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="terrain-skeleton-picture", description=__doc__.splitlines()[0])
+    p.add_argument("gpkg")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--level", type=float)
+    a = p.parse_args(argv)
+    level = render(a.gpkg, a.output, a.level)
+    print(f"wrote {a.output} (plan view of level {level:g})", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Set up everything the demo and the tests need on a fresh Debian 12 machine (idempotent):
+# QGIS 3.22 and GDAL from Debian, and a virtual environment .venv on QGIS's Python that adds the
+# PyPI packages while keeping Debian's numpy and scipy (the ones QGIS uses).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+apt_packages=(qgis python3-qgis python3-numpy python3-scipy python3-matplotlib python3-venv gdal-bin)
+missing=()
+for p in "${apt_packages[@]}"; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  echo "setup: installing ${missing[*]} from Debian" >&2
+  $SUDO apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q "${missing[@]}"
+fi
+
+PY=/usr/bin/python3
+if [ ! -x .venv/bin/python ]; then
+  "$PY" -m venv --system-site-packages .venv
+fi
+# keep Debian's numpy/scipy: a PyPI numpy 2 would break QGIS's compiled modules
+"$PY" - > .venv/constraints.txt <<'PYEOF'
+import numpy, scipy
+print(f"numpy=={numpy.__version__}")
+print(f"scipy=={scipy.__version__}")
+PYEOF
+stamp=.venv/.installed
+want=$(cat pyproject.toml .venv/constraints.txt | sha256sum | cut -d' ' -f1)
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  .venv/bin/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[test]"
+  echo "$want" > "$stamp"
+fi
