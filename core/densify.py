@@ -32,6 +32,8 @@ class Samples:
     seg_part : (s,) int array
     prev, next : (n,) int arrays, neighbours along the sample's own closed part, -1 if none
     closed, perimeter, ccw : (m,) per part
+    parts_xy, parts_offsets : the parts as cleaned before merging and densifying (no repeated
+        vertices, a closed part without its closing vertex), for the crust output
     stats : counts of what the densification did
     """
 
@@ -45,6 +47,8 @@ class Samples:
     closed: np.ndarray
     perimeter: np.ndarray
     ccw: np.ndarray
+    parts_xy: np.ndarray
+    parts_offsets: np.ndarray
     stats: dict
 
 
@@ -87,7 +91,9 @@ def contour_samples(layer: ContourLayer, tol: float):
     xy, pid = xy[~drop_last], pid[~drop_last]
     counts = np.bincount(pid, minlength=m)
     offsets = np.concatenate([[0], np.cumsum(counts)])
-    closed &= counts >= 3
+    # a part whose ends coincide (within tol) is closed (SPEC §1), whatever it was flagged
+    closed = (closed | back) & (counts >= 3)
+    parts_xy, parts_offsets = xy.copy(), offsets.copy()
     # segments within parts and closing segments of rings
     n = len(xy)
     idx = np.arange(n)
@@ -124,7 +130,7 @@ def contour_samples(layer: ContourLayer, tol: float):
     good &= np.isin(np.arange(len(sa)), firstseg)
     merged = n - len(uniq)
     return (xy, part, W, sa[good], sb[good], sp[good], wa[good], wb[good],
-            closed, perimeter, ccw, merged)
+            closed, perimeter, ccw, merged, parts_xy, parts_offsets)
 
 
 def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64) -> Samples:
@@ -149,7 +155,8 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     and the older segments against the samples added in the previous round only, so a round
     costs O(s log n) and later rounds touch only what changed.
     """
-    (xy, part, W, sa, sb, sp, wa, wb, closed, perimeter, ccw, merged) = contour_samples(layer, tol)
+    (xy, part, W, sa, sb, sp, wa, wb, closed, perimeter, ccw, merged,
+     parts_xy, parts_offsets) = contour_samples(layer, tol)
     n_input = len(xy)
     inserted = 0
     fresh = np.ones(len(sa), dtype=bool)
@@ -185,16 +192,30 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
         q = enc_q[e]
         dist, t = point_segment_distance(xy[q], xy[sa[e]], xy[sb[e]])
         touch = (dist <= tol) & (t > 0) & (t < 1)
+        # where the encroaching sample is a contour neighbour of an end point (a sharp corner),
+        # split at its distance from that corner, so that both arms get equal pieces which do
+        # not encroach each other (Ruppert's concentric shells); elsewhere at the midpoint
+        length = 2.0 * half[e]
+        keys = edge_keys(sa, sb, n)
+        corner_a = np.isin(edge_keys(sa[e], q, n), keys)
+        corner_b = np.isin(edge_keys(sb[e], q, n), keys) & ~corner_a
+        ts = np.full(len(e), 0.5)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ts[corner_a] = np.hypot(*(xy[q[corner_a]] - xy[sa[e[corner_a]]]).T) / length[corner_a]
+            ts[corner_b] = 1.0 - np.hypot(*(xy[q[corner_b]] - xy[sb[e[corner_b]]]).T) / length[corner_b]
+        short = (np.minimum(ts, 1.0 - ts) * length < min_length) | ~np.isfinite(ts)
+        ts[short] = 0.5
         splittable = (half[e] >= min_length) & ~touch
         # touching: the foreign sample becomes a vertex of this segment too
         et, qt = e[touch], q[touch]
         wt = wa[et] + t[touch] * (wb[et] - wa[et])
         inserted += len(et)
-        # encroached: split at the midpoint
+        # encroached: split
         es = e[splittable]
-        m_xy = mid[es]
+        tsp = ts[splittable]
+        m_xy = xy[sa[es]] + tsp[:, None] * (xy[sb[es]] - xy[sa[es]])
         m_idx = n + np.arange(len(es))
-        wm = 0.5 * (wa[es] + wb[es])
+        wm = wa[es] + tsp * (wb[es] - wa[es])
         xy = np.concatenate([xy, m_xy])
         part = np.concatenate([part, sp[es]])
         W = np.concatenate([W, wm])
@@ -230,4 +251,4 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
                  added_samples=n - n_input, touch_insertions=inserted, rounds=rounds,
                  non_gabriel=non_gabriel)
     return Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
-                   closed, perimeter, ccw, stats)
+                   closed, perimeter, ccw, parts_xy, parts_offsets, stats)

@@ -178,6 +178,9 @@ class LayerResult:
     #: triangles whose circumcentre is a kept-skeleton vertex: centre (t, 2) and circumradius (t,)
     sphere_centres: np.ndarray
     sphere_radii: np.ndarray
+    #: (p, 2) skeleton vertices that are kept but on no kept edge: a medial axis collapsed to a
+    #: point (co-circular samples, e.g. a circle). Not in the skeleton layer, arcs or spheres.
+    point_vertices: np.ndarray
     stats: dict = field(default_factory=dict)
 
 

@@ -180,7 +180,7 @@ def chain_parts(xy, p, q, crust):
     rel_b = xy[sb] - first[sp] if len(sa) else np.zeros((0, 2))
     area2 = np.bincount(sp, weights=cross2(rel_a, rel_b), minlength=m)
     samples = Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
-                      closed_all, perimeter, area2 > 0, {})
+                      closed_all, perimeter, area2 > 0, xy[order], offsets, {})
     return samples, (order, offsets, closed)
 
 
@@ -357,7 +357,7 @@ def _empty_result(layer: ContourLayer, stats) -> LayerResult:
     z2 = np.zeros((0, 2))
     return LayerResult(layer.elevation, layer.index, Branches.empty(), Branches.empty(),
                        z2, np.zeros(1, dtype=np.int64), np.zeros(0, dtype=bool),
-                       np.zeros(0, dtype=np.int64), z2, z2, z2, np.zeros(0), stats)
+                       np.zeros(0, dtype=np.int64), z2, z2, z2, np.zeros(0), z2, stats)
 
 
 def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
@@ -392,9 +392,8 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
         skeys = edge_keys(s.seg[:, 0], s.seg[:, 1], n)
         crust = np.isin(dkeys, skeys)
         stats["missing_segments"] = int(len(np.unique(skeys)) - crust.sum())
-        crust_closed = np.asarray(layer.closed, dtype=bool)
-        crust_coords, crust_offsets = close_rings(np.asarray(layer.xy, dtype=float),
-                                                  np.asarray(layer.offsets), crust_closed)
+        crust_closed = s.closed
+        crust_coords, crust_offsets = close_rings(s.parts_xy, s.parts_offsets, crust_closed)
         crust_cid = np.asarray(layer.contour_id, dtype=np.int64)
         part_cid = crust_cid
     else:
@@ -427,10 +426,12 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
     kept = residual >= params.residual_threshold
     kb = build_branches(u[kept], v[kept], coords, residual[kept], cls[kept], part[kept], part_cid)
     pb = build_branches(u[~kept], v[~kept], coords, residual[~kept], cls[~kept], part[~kept], part_cid)
-    kv = np.unique(np.concatenate([u[kept], v[kept], zkept]))
+    kv = np.unique(np.concatenate([u[kept], v[kept]]))
+    # a kept vertex with no kept edge: the whole medial axis collapsed to a point (a circle)
+    point_v = np.setdiff1d(zkept, kv)
     tv = kv[kv < n_tv]
     stats.update(triangles=len(tri.simplices), skeleton_edges=len(u), kept_edges=int(kept.sum()),
                  kept_branches=len(kb), pruned_branches=len(pb))
     return LayerResult(layer.elevation, layer.index, kb, pb, np.asarray(crust_coords, dtype=float),
                        np.asarray(crust_offsets, dtype=np.int64), crust_closed, crust_cid,
-                       s.xy, coords[kv], coords[tv], tri.radii[vtri[tv]], stats)
+                       s.xy, coords[kv], coords[tv], tri.radii[vtri[tv]], coords[point_v], stats)

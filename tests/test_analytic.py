@@ -11,20 +11,21 @@ from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL
 def test_circle_medial_axis_is_its_centre(n, r, centre):
     res = skeleton([(circle(n, r, centre, np.random.default_rng(n)), True, 100.0)], threshold=0.0)
     lay = res.layers[0]
-    verts = lay.kept_vertices + res.origin
-    # all circumcentres of co-circular samples are the centre: one kept skeleton vertex
-    assert len(verts) == 1
+    verts = lay.point_vertices + res.origin
+    # all circumcentres of co-circular samples are the centre: the skeleton is one vertex
+    assert len(verts) == 1 and len(lay.kept) == 0 and len(lay.pruned) == 0
     assert np.hypot(*(verts[0] - centre)) < 1e-7 * r
-    # and it carries a sphere-ready triangle whose circumradius is the circle's radius
-    assert np.allclose(lay.sphere_radii, r, rtol=1e-9)
 
 
 def test_small_circle_far_from_origin():
     # a 2.5 m ring at UTM-sized coordinates: the samples are rounded to 1e-9 m, which makes them
     # co-circular only up to that; the skeleton still collapses to within 1e-4 r of the centre
     centre, r = (4.0e5, 6.1e6), 2.5
-    res = skeleton([(circle(333, r, centre, np.random.default_rng(5)), True, 1.0)], threshold=0.0)
-    verts = res.layers[0].kept_vertices + res.origin
+    t = (np.arange(333) + np.random.default_rng(5).uniform(-0.3, 0.3, 333)) * 2 * np.pi / 333
+    xy = np.column_stack([centre[0] + r * np.cos(t), centre[1] + r * np.sin(t)])
+    res = skeleton([(xy, True, 1.0)], threshold=0.0)
+    lay = res.layers[0]
+    verts = np.concatenate([lay.kept_vertices, lay.point_vertices]) + res.origin
     assert 1 <= len(verts) <= 20
     assert np.hypot(*(verts - centre).T).max() < 1e-4 * r
 

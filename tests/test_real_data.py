@@ -1,0 +1,158 @@
+"""The engine on the shared real contour sets: topology, heights, arcs, points-mode crust."""
+import os
+
+import fiona
+import numpy as np
+import pytest
+import shapely
+from scipy.spatial import cKDTree
+
+from conftest import shared_file
+from terrain_skeleton.core import Params, build_layers, io, run
+from terrain_skeleton.core.cli import main
+
+SETS = {
+    "jacksboro": (("contours", "jacksboro_utm17_20m.gpkg"), ["--elevation-field", "ELEV"]),
+    "olinda3d": (("contours", "olinda_5m_3d.gpkg"), []),
+    "baranja": (("contours", "baranja_utm34_5m.shp"), ["--elevation-field", "elev"]),
+    "westphila": (("realworld", "westphila", "contours.shp"), ["--elevation-field", "elevation"]),
+    "nepal": (("realworld", "nepal", "contour.shp"), ["--elevation-field", "ELEV"]),
+}
+
+
+def read_layer(path, name):
+    """(shapely geometries, {field: numpy array}) of one layer, read with pyogrio."""
+    import pyogrio.raw
+    meta, _, wkb, values = pyogrio.raw.read(path, layer=name)
+    fields = {f: np.asarray(v) for f, v in zip(meta["fields"], values)}
+    return shapely.from_wkb(wkb), fields
+
+
+def coords_of(geoms):
+    """(v, 3) vertices of geometries and the geometry index of each."""
+    xyz, idx = shapely.get_coordinates(geoms, include_z=True, return_index=True)
+    return xyz, idx
+
+
+@pytest.fixture(scope="module", params=sorted(SETS))
+def output(request, tmp_path_factory):
+    parts, args = SETS[request.param]
+    src = shared_file(*parts)
+    out = str(tmp_path_factory.mktemp(request.param) / "out.gpkg")
+    assert main([src, "-o", out, "--quiet"] + args) == 0
+    return request.param, out
+
+
+def test_output_layers_and_fields(output):
+    _, out = output
+    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "pruned", "skeleton", "spheres"]
+    expect = {
+        "skeleton": ({"elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer"}, "3D LineString"),
+        "pruned": ({"elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer"}, "3D LineString"),
+        "arcs": ({"z_upper", "z_lower", "length_2d", "length_3d"}, "3D LineString"),
+        "crust": ({"elevation", "closed", "contour_id"}, "3D LineString"),
+        "spheres": ({"radius", "layer"}, "3D Point"),
+    }
+    for name, (fields, gtype) in expect.items():
+        with fiona.open(out, layer=name) as src:
+            assert set(src.schema["properties"]) == fields
+            assert src.schema["geometry"] == gtype
+            assert src.crs is not None and src.crs.to_epsg() is not None
+    with fiona.open(out, layer="skeleton") as src:
+        assert len(src) > 0
+
+
+def test_no_skeleton_edge_crosses_a_contour(output):
+    _, out = output
+    crust, cf = read_layer(out, "crust")
+    crossings = checked = 0
+    for name in ("skeleton", "pruned"):
+        geoms, f = read_layer(out, name)
+        for z in np.unique(f["elevation"]):
+            tree = shapely.STRtree(crust[cf["elevation"] == z])
+            skel = geoms[f["elevation"] == z]
+            crossings += tree.query(skel, predicate="intersects").shape[1]
+            checked += len(skel)
+    assert checked > 0
+    assert crossings == 0
+
+
+def test_every_branch_at_its_level(output):
+    _, out = output
+    _, cf = read_layer(out, "crust")
+    levels = np.unique(cf["elevation"])
+    for name in ("skeleton", "pruned", "crust"):
+        geoms, f = read_layer(out, name)
+        assert np.isin(f["elevation"], levels).all()
+        xyz, idx = coords_of(geoms)
+        assert np.array_equal(xyz[:, 2], f["elevation"][idx])
+
+
+def test_arcs_join_consecutive_levels_at_kept_vertices(output):
+    _, out = output
+    _, cf = read_layer(out, "crust")
+    levels = np.unique(cf["elevation"])
+    below = dict(zip(levels[1:], levels[:-1]))
+    skel, sf = read_layer(out, "skeleton")
+    sxyz, sidx = coords_of(skel)
+    trees = {z: cKDTree(sxyz[sf["elevation"][sidx] == z, :2]) for z in np.unique(sf["elevation"])}
+    arcs, af = read_layer(out, "arcs")
+    assert len(arcs) > 0
+    axyz, _ = coords_of(arcs)
+    up, lo = axyz[0::2], axyz[1::2]
+    zu, zl = af["z_upper"], af["z_lower"]
+    assert np.array_equal(up[:, 2], zu) and np.array_equal(lo[:, 2], zl)
+    assert all(below[a] == b for a, b in zip(zu, zl))
+    for z in np.unique(zu):
+        sel = zu == z
+        d_up, _ = trees[z].query(up[sel, :2])
+        d_lo, _ = trees[below[z]].query(lo[sel, :2])
+        assert d_up.max() < 1e-6 and d_lo.max() < 1e-6
+        # one arc per kept vertex of the upper level ...
+        level_verts = sxyz[sf["elevation"][sidx] == z, :2]
+        assert sel.sum() == len(np.unique(np.round(level_verts, 6), axis=0))
+        # ... to the nearest kept vertex below
+        d_best, _ = trees[below[z]].query(up[sel, :2])
+        assert np.allclose(np.hypot(*(up[sel, :2] - lo[sel, :2]).T), d_best)
+    assert np.allclose(af["length_3d"], np.hypot(af["length_2d"], zu - zl))
+    assert np.allclose(af["length_2d"], np.hypot(*(up[:, :2] - lo[:, :2]).T))
+
+
+def _segment_keys(xy_list, closed_list, decimals=3):
+    keys = set()
+    for xy, closed in zip(xy_list, closed_list):
+        r = np.round(xy, decimals)
+        pairs = np.concatenate([r[:-1], r[1:]], axis=1)
+        if closed and not np.array_equal(r[0], r[-1]):
+            pairs = np.vstack([pairs, np.concatenate([r[-1], r[0]])])
+        for a0, a1, b0, b1 in pairs.tolist():
+            if (a0, a1) != (b0, b1):
+                keys.add(min((a0, a1), (b0, b1)) + max((a0, a1), (b0, b1)))
+    return keys
+
+
+@pytest.mark.parametrize("points,lines,kw,floor", [
+    (("contours", "olinda_5m_points.xyz"), ("contours", "olinda_5m_3d.gpkg"), {}, (0.88, 0.94)),
+    (("contours", "jacksboro_utm17_20m.gpkg"), ("contours", "jacksboro_utm17_20m.gpkg"),
+     {"elevation_field": "ELEV"}, (0.98, 0.99)),
+])
+def test_points_mode_recovers_the_contours(points, lines, kw, floor, capsys):
+    truth_c = io.read_contours(shared_file(*lines), log=lambda m: None, **kw)
+    truth = _segment_keys([truth_c.xy[a:b] for a, b in zip(truth_c.offsets[:-1], truth_c.offsets[1:])],
+                          truth_c.closed)
+    c = io.read_contours(shared_file(*points), mode="points", log=lambda m: None, **kw)
+    layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
+    res = run(layers, Params(mode="points"), origin=origin)
+    xy_list, closed_list = [], []
+    for lay in res.layers:
+        cc = lay.crust_coords + origin
+        for k in range(len(lay.crust_closed)):
+            xy_list.append(cc[lay.crust_offsets[k]:lay.crust_offsets[k + 1]])
+            closed_list.append(False)          # closed chains already repeat their first vertex
+    got = _segment_keys(xy_list, closed_list)
+    tp = len(truth & got)
+    recall, precision = tp / len(truth), tp / len(got)
+    with capsys.disabled():
+        print(f"\npoints mode {points[-1]}: {len(truth)} contour segments, {len(got)} crust edges, "
+              f"recall {recall:.4f}, precision {precision:.4f}")
+    assert recall >= floor[0] and precision >= floor[1]
