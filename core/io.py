@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import warnings
 from collections import Counter
 from typing import Callable
 
@@ -485,10 +486,12 @@ def write_geopackage(result: Result, path: str, crs_wkt: str | None,
                 geoms = shapely.linestrings(coords, indices=ids) if len(coords) else np.zeros(0, dtype=object)
             wkb = shapely.to_wkb(geoms, output_dimension=3) if len(geoms) else np.zeros(0, dtype=object)
             names = list(fields)
-            raw.write(tmp, wkb, [fields[f][0] for f in names], names,
-                      field_mask=[fields[f][1] for f in names], layer=name, driver="GPKG",
-                      geometry_type=gtype, crs=crs_wkt, promote_to_multi=False,
-                      dataset_options={"VERSION": "1.2"})
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*crs.*was not provided")
+                raw.write(tmp, wkb, [fields[f][0] for f in names], names,
+                          field_mask=[fields[f][1] for f in names], layer=name, driver="GPKG",
+                          geometry_type=gtype, crs=crs_wkt, promote_to_multi=False,
+                          dataset_options={"VERSION": "1.2"})
         os.replace(tmp, path)
     except BaseException:
         for leftover in (tmp, tmp + "-journal", tmp + "-wal", tmp + "-shm"):

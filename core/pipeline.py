@@ -133,6 +133,12 @@ def _concat_spheres(spheres: Iterable[Spheres]) -> Spheres:
     return Spheres(*(np.concatenate([getattr(s, f) for s in spheres]) for f in ("centre", "radius", "layer")))
 
 
+def _ignore_sigint():
+    """Worker processes leave Ctrl-C to the parent, which stops them."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), workers: int = 1,
         executor: str = "process", progress: Callable[[int, int, LayerResult], None] | None = None,
         cancelled: Callable[[], bool] | None = None) -> Result:
@@ -170,23 +176,28 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
             if progress:
                 progress(i + 1, total, results[i])
     else:
-        pool_type = cf.ProcessPoolExecutor if executor == "process" else cf.ThreadPoolExecutor
-        with pool_type(max_workers=workers) as pool:
-            futures = {pool.submit(process_layer, lay, params, extent, tol, min_length): i
-                       for i, lay in enumerate(layers)}
-            try:
-                done = 0
-                for fut in cf.as_completed(futures):
-                    check()
-                    i = futures[fut]
-                    results[i] = fut.result()
-                    done += 1
-                    if progress:
-                        progress(done, total, results[i])
-            except BaseException:
-                for fut in futures:
-                    fut.cancel()
-                raise
+        if executor == "process":
+            pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+        else:
+            pool = cf.ThreadPoolExecutor(max_workers=workers)
+        futures = {pool.submit(process_layer, lay, params, extent, tol, min_length): i
+                   for i, lay in enumerate(layers)}
+        try:
+            done = 0
+            for fut in cf.as_completed(futures):
+                check()
+                i = futures[fut]
+                results[i] = fut.result()
+                done += 1
+                if progress:
+                    progress(done, total, results[i])
+        except BaseException:
+            # stop now: drop queued layers and end the worker processes
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
+            raise
+        pool.shutdown(wait=True)
     check()
     arcs = _concat_arcs(layer_arcs(results[i], results[i - 1]) for i in range(1, total))
     spheres = _concat_spheres(layer_spheres(results[i], results[i + 1]) for i in range(total - 1))

@@ -1,0 +1,91 @@
+"""Kernels: chain walking, clipping, circumcentres, densification."""
+import numpy as np
+import pytest
+
+from terrain_skeleton.core import ContourLayer
+from terrain_skeleton.core.densify import densify
+from terrain_skeleton.core.geometry import circumcentres, clip_segments, order_chains
+
+
+def test_order_chains_walks_paths_and_cycles():
+    rng = np.random.default_rng(0)
+    # a path 0-1-2-3-4, a cycle 5..9, a path 10-11, an isolated vertex 12, all shuffled
+    edges = [(0, 1), (1, 2), (2, 3), (3, 4), (5, 6), (6, 7), (7, 8), (8, 9), (9, 5), (10, 11)]
+    perm = rng.permutation(13)
+    e = np.array([(perm[a], perm[b]) for a, b in edges])
+    e = e[rng.permutation(len(e))]
+    flip = rng.random(len(e)) < 0.5
+    e[flip] = e[flip][:, ::-1]
+    order, offsets, closed = order_chains(e[:, 0], e[:, 1], 13)
+    chains = [order[offsets[k]:offsets[k + 1]].tolist() for k in range(len(closed))]
+    assert len(chains) == 3 and closed.sum() == 1
+    edge_set = {frozenset(x) for x in e.tolist()}
+    for chain, cyc in zip(chains, closed):
+        steps = list(zip(chain, chain[1:])) + ([(chain[-1], chain[0])] if cyc else [])
+        assert all(frozenset(s) in edge_set for s in steps)
+    assert sorted(len(c) for c in chains) == [2, 5, 5]
+    assert perm[12] not in order
+
+
+def test_order_chains_long_path_is_one_chain():
+    n = 100_000
+    p = np.random.default_rng(1).permutation(n)
+    order, offsets, closed = order_chains(p[:-1], p[1:], n)
+    assert len(closed) == 1 and not closed[0]
+    assert order.tolist() in (p.tolist(), p[::-1].tolist())
+
+
+def test_order_chains_rejects_branching():
+    with pytest.raises(ValueError):
+        order_chains(np.array([0, 0, 0]), np.array([1, 2, 3]), 4)
+
+
+def test_clip_segments():
+    a = np.array([[-1.0, 0.5], [0.2, 0.2], [2.0, 2.0], [-1.0, -1.0]])
+    b = np.array([[2.0, 0.5], [0.8, 0.8], [3.0, 3.0], [2.0, 2.0]])
+    keep, a2, b2 = clip_segments(a, b, np.array([0.0, 0.0]), np.array([1.0, 1.0]))
+    assert keep.tolist() == [True, True, False, True]
+    assert np.allclose(a2[0], [0, 0.5]) and np.allclose(b2[0], [1, 0.5])
+    assert np.allclose(a2[1], [0.2, 0.2]) and np.allclose(b2[1], [0.8, 0.8])
+    assert np.allclose(a2[3], [0, 0]) and np.allclose(b2[3], [1, 1])
+
+
+def test_circumcentres_equidistant():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-1e3, 1e3, (300, 2))
+    tri = rng.integers(0, 300, (200, 3))
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+    c, r = circumcentres(pts, tri)
+    for k in range(3):
+        assert np.allclose(np.hypot(*(pts[tri[:, k]] - c).T), r, rtol=1e-6)
+
+
+def _layer(xy, closed=True):
+    return ContourLayer(0.0, 0, np.asarray(xy, float), np.array([0, len(xy)]), np.array([closed]),
+                        np.array([0]), np.array([0]))
+
+
+def test_densify_makes_every_segment_gabriel():
+    # a sparse zigzag: its long segments are encroached by the opposite vertices
+    xy = np.array([[0, 0], [10, 0], [1, 1], [10, 2], [0, 2.2], [-3, 1]], float)
+    s = densify(_layer(xy), 1e-9, 1e-6)
+    a, b = s.xy[s.seg[:, 0]], s.xy[s.seg[:, 1]]
+    mid, half = (a + b) / 2, np.hypot(*(b - a).T) / 2
+    d = np.hypot(*(s.xy[None, :, :] - mid[:, None, :]).transpose(2, 0, 1))
+    d[np.arange(len(a)), s.seg[:, 0]] = np.inf
+    d[np.arange(len(a)), s.seg[:, 1]] = np.inf
+    assert (d.min(axis=1) > half).all()
+    assert s.stats["non_gabriel"] == 0 and s.stats["added_samples"] > 0
+    # the densified ring is the same curve: every new sample lies on an input segment
+    assert len(s.seg) == len(s.xy)
+
+
+def test_densify_touching_lines_terminates():
+    # a vertex of one line lying on a segment of another (a saddle): inserted, not split forever
+    a = np.array([[0, 0], [10, 0]], float)
+    b = np.array([[5, 0], [5, 5], [8, 9]], float)
+    lay = ContourLayer(0.0, 0, np.vstack([a, b]), np.array([0, 2, 5]), np.array([False, False]),
+                       np.array([0, 1]), np.array([0, 0]))
+    s = densify(lay, 1e-9, 1e-6)
+    assert s.stats["touch_insertions"] >= 1 and s.stats["rounds"] < 20
+    assert len(s.xy) < 20

@@ -1,0 +1,50 @@
+"""`pip install .` gives terrain_skeleton with terrain_skeleton.core and the console script."""
+import os
+import subprocess
+import sys
+import zipfile
+
+from conftest import ROOT
+
+
+def test_wheel_contents(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                        "-q", "-w", str(tmp_path), ROOT], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    wheel = next(f for f in os.listdir(tmp_path) if f.endswith(".whl"))
+    names = zipfile.ZipFile(tmp_path / wheel).namelist()
+    for must in ("terrain_skeleton/__init__.py", "terrain_skeleton/core/__init__.py",
+                 "terrain_skeleton/core/cli.py", "terrain_skeleton/core/__main__.py",
+                 "terrain_skeleton/core/skeleton.py", "terrain_skeleton/metadata.txt"):
+        assert must in names
+    assert not any("/tests/" in n or n.startswith("tests/") for n in names)
+    entry = next(n for n in names if n.endswith("entry_points.txt"))
+    text = zipfile.ZipFile(tmp_path / wheel).read(entry).decode()
+    assert "terrain-skeleton = terrain_skeleton.core.cli:main" in text
+
+
+def test_core_imports_no_qgis():
+    code = ("import sys, terrain_skeleton.core, terrain_skeleton.core.cli, terrain_skeleton.core.io; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('qgis', 'PyQt5', 'processing')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_compute_path_needs_only_numpy_and_scipy():
+    # the engine imported with shapely, fiona, pyproj and pyogrio made unimportable
+    code = ("import sys\n"
+            "class Block:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name.split('.')[0] in ('shapely', 'fiona', 'pyproj', 'pyogrio', 'matplotlib'):\n"
+            "            raise ImportError('blocked ' + name)\n"
+            "sys.meta_path.insert(0, Block())\n"
+            "import numpy as np\n"
+            "from terrain_skeleton.core import Params, build_layers, run\n"
+            "t = np.linspace(0, 6.28, 50, endpoint=False)\n"
+            "xy = np.column_stack([np.cos(t) * 100 * (1 + 0.2 * np.sin(3 * t)), np.sin(t) * 100])\n"
+            "layers, o = build_layers(np.vstack([xy, xy * 0.5]), [0, 50, 100], [True, True], [0.0, 10.0], [1, 2], [0, 0])\n"
+            "r = run(layers, Params(threshold=1.0), origin=o)\n"
+            "assert len(r.layers[0].kept) > 0 and len(r.arcs.upper) > 0\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
