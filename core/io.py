@@ -11,15 +11,12 @@ import math
 import os
 import tempfile
 import warnings
-from collections import Counter
 from typing import Callable
 
 import numpy as np
 
+from .contours import PartCollector, as_elevation
 from .model import CLASS_NAMES, Contours, InputError, Result
-
-#: two Z values of one feature closer than this (relative to the layer spacing scale) are one
-Z_TOL = 1e-6
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
 POINT_TYPES = {"Point", "MultiPoint"}
@@ -97,17 +94,6 @@ def _resolve_field(path, fields: dict, name: str) -> str:
     raise InputError(f"{path}: no field {name!r}; numeric fields are: {', '.join(numeric) or 'none'}")
 
 
-def _as_elevation(path, field, fid, value):
-    if value is None:
-        return None
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    try:
-        return float(str(value).strip())
-    except ValueError:
-        raise InputError(f"{path}: field {field!r} of feature {fid} is {value!r}, not a number") from None
-
-
 def read_contours(path: str, layer: str | None = None, elevation_field: str | None = None,
                   mode: str = "lines", log: Callable[[str], None] = print):
     """Read contour lines (lines mode) or elevation points (points mode) from a file.
@@ -161,16 +147,13 @@ def _read_vector(path, layer, elevation_field, mode, log):
         src = fiona.open(path, layer=layer)
     except Exception as exc:
         raise InputError(f"{path}: cannot open layer {layer!r} ({_short(exc)})") from None
-    skipped = Counter()
     with src:
         fields = dict(src.schema.get("properties", {}))
         field = _resolve_field(path, fields, elevation_field) if elevation_field else None
         crs_wkt = src.crs_wkt if src.crs_wkt else None
-        coords_out, offsets, closed, elev, cid, pidx = [], [0], [], [], [], []
-        n_total = 0
+        collect = PartCollector(f"{path}", mode, field, _field_hint(fields))
         try:
             for feat in src:
-                n_total += 1
                 fid = feat.id
                 try:
                     fid = int(fid)
@@ -178,98 +161,29 @@ def _read_vector(path, layer, elevation_field, mode, log):
                     pass
                 geom = _geom_dict(feat.geometry)
                 if geom is None:
-                    skipped["features with no geometry"] += 1
+                    collect.skip("features with no geometry")
                     continue
                 gtype = geom["type"]
                 if gtype in POINT_TYPES and mode == "lines":
-                    skipped[f"{gtype} features in a line layer"] += 1
+                    collect.skip(f"{gtype} features in a line layer")
                     continue
                 if gtype not in LINE_TYPES and gtype not in POINT_TYPES and gtype != "GeometryCollection":
-                    skipped[f"{gtype} features"] += 1
+                    collect.skip(f"{gtype} features")
                     continue
-                z_attr = None
-                if field is not None:
-                    z_attr = _as_elevation(path, field, fid, feat.properties[field])
-                    if z_attr is None:
-                        skipped[f"features with a NULL {field!r}"] += 1
-                        continue
-                    if not math.isfinite(z_attr):
-                        skipped[f"features with a non-finite {field!r}"] += 1
-                        continue
-                parts = _parts_of(geom)
-                if not parts:
-                    skipped["empty geometries"] += 1
-                    continue
-                for k, (seq, ring) in enumerate(parts):
-                    arr = np.asarray(seq, dtype=float)
-                    if arr.ndim == 1 and arr.size >= 2:
-                        arr = arr.reshape(1, -1)          # a point
-                    if arr.ndim != 2 or len(arr) == 0:
-                        skipped["empty parts"] += 1
-                        continue
-                    if not np.isfinite(arr[:, :2]).all():
-                        raise InputError(f"{path}: feature {fid} has non-finite coordinates")
-                    if z_attr is None:
-                        if arr.shape[1] < 3:
-                            raise InputError(
-                                f"{path}: feature {fid} has no Z and no --elevation-field was given"
-                                + _field_hint(fields))
-                        zs = arr[:, 2]
-                        if not np.isfinite(zs).all():
-                            raise InputError(f"{path}: feature {fid} has non-finite Z")
-                        if mode == "lines" and zs.max() - zs.min() > Z_TOL * max(1.0, abs(zs).max()):
-                            raise InputError(
-                                f"{path}: feature {fid} is not a contour: its Z varies from "
-                                f"{zs.min():g} to {zs.max():g}")
-                        z = zs
-                    else:
-                        z = np.full(len(arr), z_attr)
-                    xy = arr[:, :2]
-                    is_point = len(xy) == 1
-                    if mode == "points":
-                        if ring and len(xy) > 1 and np.all(xy[0] == xy[-1]):
-                            xy, z = xy[:-1], z[:-1]
-                        coords_out.append(xy)
-                        offsets.extend((offsets[-1] + np.arange(1, len(xy) + 1)).tolist())
-                        closed.extend([False] * len(xy))
-                        elev.extend(z.tolist())
-                        cid.extend([fid] * len(xy))
-                        pidx.extend([k] * len(xy))
-                        continue
-                    if is_point or np.all(xy == xy[0]):
-                        skipped["single-vertex or zero-length lines"] += 1
-                        continue
-                    is_closed = ring or bool(np.all(xy[0] == xy[-1]))
-                    if is_closed and np.all(xy[0] == xy[-1]):
-                        xy = xy[:-1]
-                    if is_closed and len(xy) < 3:
-                        skipped["rings with fewer than three vertices"] += 1
-                        continue
-                    coords_out.append(xy)
-                    offsets.append(offsets[-1] + len(xy))
-                    closed.append(is_closed)
-                    elev.append(float(z[0]))
-                    cid.append(fid)
-                    pidx.append(k)
+                z_attr = as_elevation(path, field, fid, feat.properties[field]) if field else None
+                collect.add(fid, _parts_of(geom), z_attr)
         except InputError:
             raise
         except Exception as exc:
-            raise InputError(f"{path}: cannot read feature {n_total} ({_short(exc)})") from None
-    for what, count in skipped.items():
-        log(f"warning: skipped {count} {what}")
-    if not coords_out:
-        raise InputError(f"{path}: layer {layer!r} has no usable {'points' if mode == 'points' else 'contour lines'}"
-                         f" ({n_total} features read)")
-    xy = np.concatenate(coords_out)
-    contours = Contours(xy, np.asarray(offsets, dtype=np.int64), np.asarray(closed, dtype=bool),
-                        np.asarray(elev, dtype=float), np.asarray(cid, dtype=np.int64),
-                        np.asarray(pidx, dtype=np.int64), crs_wkt, f"{path}:{layer}")
-    return to_projected(contours, log)
+            raise InputError(f"{path}: cannot read feature {collect.features + 1} ({_short(exc)})") from None
+    for line in collect.warnings():
+        log(line)
+    return to_projected(collect.finish(crs_wkt), log)
 
 
 def _field_hint(fields: dict) -> str:
     numeric = [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
-    return f" (numeric fields: {', '.join(numeric)})" if numeric else ""
+    return f"; give --elevation-field ({', '.join(numeric)})" if numeric else "; give --elevation-field"
 
 
 def read_xyz(path: str, log: Callable[[str], None] = print):
