@@ -202,3 +202,32 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
     arcs = _concat_arcs(layer_arcs(results[i], results[i - 1]) for i in range(1, total))
     spheres = _concat_spheres(layer_spheres(results[i], results[i + 1]) for i in range(total - 1))
     return Result(results, arcs, spheres, np.asarray(origin, dtype=float), params)
+
+
+def run_crust(layers: Sequence[ContourLayer], params: Params, progress=None, cancelled=None):
+    """Points mode without the skeleton: the reconstructed contour lines of every level.
+
+    Returns
+    -------
+    list of (elevation, coords (v, 2) local, offsets (c + 1,), closed (c,)), closed chains
+    repeating their first vertex; a level with too few or collinear samples yields no chain.
+    """
+    from .skeleton import close_rings, points_crust
+
+    layers = list(layers)
+    if not layers:
+        raise InputError("no elevation points in the input")
+    _, tol, _ = extent_of(layers)
+    out = []
+    for i, lay in enumerate(layers):
+        if cancelled is not None and cancelled():
+            raise Cancelled("cancelled")
+        try:
+            xy, _, _, _, (order, offs, closed), _ = points_crust(lay, params, tol)
+            coords, offsets = close_rings(xy[order], offs, closed)
+        except ValueError:
+            coords, offsets, closed = np.zeros((0, 2)), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=bool)
+        out.append((lay.elevation, coords, offsets, closed))
+        if progress:
+            progress(i + 1, len(layers), lay.elevation)
+    return out

@@ -353,6 +353,32 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
     return coords, len(used), used, u, v, p, q, collapsed
 
 
+def points_crust(layer: ContourLayer, params: Params, tol: float):
+    """Points mode (SPEC §4, §5): the one-step crust of a level's samples, cleaned, chained.
+
+    Returns
+    -------
+    xy, tri, crust (per Delaunay edge), Samples (the chains as parts), (order, offsets, closed)
+    of the chains, and counts.
+
+    Raises
+    ------
+    ValueError when the level has fewer than three distinct samples or all are collinear.
+    """
+    xy = np.asarray(layer.xy, dtype=float)
+    xy = xy[np.unique(cluster(xy, tol))]
+    stats = dict(input_samples=len(layer.xy), samples=len(xy), merged_samples=len(layer.xy) - len(xy))
+    if len(xy) < 3:
+        raise ValueError("fewer than three distinct samples")
+    tri = triangulation(xy)
+    crust = one_step_crust(xy, tri)
+    crust, n_out = remove_length_outliers(xy, tri.p, tri.q, crust, params.outlier_sigma)
+    crust, n_thin = thin_crust(xy, tri.p, tri.q, crust)
+    stats.update(outliers=n_out, thinned=n_thin, crust_edges=int(crust.sum()))
+    s, chains = chain_parts(xy, tri.p, tri.q, crust)
+    return xy, tri, crust, s, chains, stats
+
+
 def _empty_result(layer: ContourLayer, stats) -> LayerResult:
     z2 = np.zeros((0, 2))
     return LayerResult(layer.elevation, layer.index, Branches.empty(), Branches.empty(),
@@ -397,23 +423,12 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
         crust_cid = np.asarray(layer.contour_id, dtype=np.int64)
         part_cid = crust_cid
     else:
-        xy = np.asarray(layer.xy, dtype=float)
-        rep = cluster(xy, tol)
-        xy = xy[np.unique(rep)]
-        stats.update(input_samples=len(layer.xy), samples=len(xy), merged_samples=len(layer.xy) - len(xy))
-        if len(xy) < 3:
-            stats["skipped"] = "fewer than three distinct samples"
-            return _empty_result(layer, stats)
         try:
-            tri = triangulation(xy)
+            xy, tri, crust, s, (order, offs, closed), pstats = points_crust(layer, params, tol)
         except ValueError as exc:
             stats["skipped"] = str(exc)
             return _empty_result(layer, stats)
-        crust = one_step_crust(xy, tri)
-        crust, n_out = remove_length_outliers(xy, tri.p, tri.q, crust, params.outlier_sigma)
-        crust, n_thin = thin_crust(xy, tri.p, tri.q, crust)
-        stats.update(outliers=n_out, thinned=n_thin, crust_edges=int(crust.sum()))
-        s, (order, offs, closed) = chain_parts(xy, tri.p, tri.q, crust)
+        stats.update(pstats)
         crust_coords, crust_offsets = close_rings(xy[order], offs, closed)
         crust_closed = closed
         crust_cid = np.full(len(closed), -1, dtype=np.int64)

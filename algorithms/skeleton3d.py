@@ -1,0 +1,208 @@
+"""terrainskeleton:skeleton3d — 3D terrain skeleton from contours."""
+from __future__ import annotations
+
+import os
+
+from qgis.core import (QgsProcessing, QgsProcessingAlgorithm, QgsProcessingException,
+                       QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
+                       QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
+                       QgsProcessingParameterField, QgsProcessingParameterNumber, QgsWkbTypes)
+from qgis.PyQt.QtCore import QCoreApplication
+from qgis.PyQt.QtGui import QIcon
+
+from .common import fields_of, read_source, write_table
+
+ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
+
+HELP = """<p>Computes the 3D terrain skeleton of contour lines: for every elevation level the
+medial axis of its contours (Delaunay triangulation and Gold &amp; Snoeyink's one-step
+crust/skeleton test), pruned to the target map scale, and joined level to level by 3D arcs.</p>
+<p><b>Scale rule.</b> A skeleton branch describes a bend or lobe of a contour. It is kept only
+when that feature would still be visible on the target map: its potential residual (the length
+of contour it spans) must be at least SVO·π/2, where the smallest visible object
+SVO = D · (target scale − source scale), D being the smallest diameter you can draw on the
+target map. Going from 1:10 000 to 1:50 000 with D = 0.6 mm gives SVO = 24 m: contour bends
+shorter than about 38 m are dropped. A larger target scale denominator keeps less.</p>
+<p>Contours are densified first so that no skeleton edge can cross a contour.
+Geographic layers are reprojected to the UTM zone of their centre.</p>
+<p>Outputs: <i>Skeleton</i> (kept branches, class internal/external/background),
+<i>Pruned</i> (branches below the threshold), <i>Arcs</i> (3D segments between levels), and
+optionally <i>Crust</i> (the contours as labelled) and <i>Spheres</i> (terrain collision proxy).</p>"""
+
+
+class Skeleton3D(QgsProcessingAlgorithm):
+    INPUT = "INPUT"
+    ELEVATION_FIELD = "ELEVATION_FIELD"
+    MODE = "MODE"
+    OUTLIER_SIGMA = "OUTLIER_SIGMA"
+    SOURCE_SCALE = "SOURCE_SCALE"
+    TARGET_SCALE = "TARGET_SCALE"
+    SVO_DIAMETER = "SVO_DIAMETER"
+    THRESHOLD = "THRESHOLD"
+    SKELETON = "SKELETON"
+    PRUNED = "PRUNED"
+    ARCS = "ARCS"
+    CRUST = "CRUST"
+    SPHERES = "SPHERES"
+
+    MODES = ("lines", "points")
+
+    def tr(self, text):
+        return QCoreApplication.translate("Skeleton3D", text)
+
+    def createInstance(self):  # noqa: N802
+        return type(self)()
+
+    def name(self):
+        return "skeleton3d"
+
+    def displayName(self):  # noqa: N802
+        return self.tr("3D terrain skeleton from contours")
+
+    def group(self):
+        return self.tr("Terrain skeleton")
+
+    def groupId(self):  # noqa: N802
+        return "terrainskeleton"
+
+    def icon(self):
+        return QIcon(ICON)
+
+    def shortHelpString(self):  # noqa: N802
+        return self.tr(HELP)
+
+    def canExecute(self):  # noqa: N802
+        try:
+            import numpy  # noqa: F401
+            import scipy.spatial  # noqa: F401
+        except ImportError as exc:
+            return False, self.tr("Terrain skeleton needs the Python packages numpy and scipy: ") + str(exc)
+        return True, ""
+
+    def initAlgorithm(self, config=None):  # noqa: N802
+        def add(param, help_text, advanced=False):
+            param.setHelp(self.tr(help_text))
+            if advanced:
+                param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+            self.addParameter(param)
+
+        add(QgsProcessingParameterFeatureSource(
+            self.INPUT, self.tr("Contour lines"),
+            [QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon, QgsProcessing.TypeVectorPoint]),
+            "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D; "
+            "in points mode, elevation points.")
+        add(QgsProcessingParameterField(
+            self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
+            QgsProcessingParameterField.Numeric, optional=True),
+            "Numeric field holding each contour's elevation. Leave empty to use the geometry's Z.")
+        add(QgsProcessingParameterEnum(
+            self.MODE, self.tr("Input is"), [self.tr("Contour lines"), self.tr("Elevation points (reconstruct the contours)")],
+            defaultValue=0),
+            "Contour lines: the lines are the contours. Elevation points: the contours are "
+            "reconstructed from the points of each level with the one-step crust.", advanced=True)
+        add(QgsProcessingParameterNumber(
+            self.OUTLIER_SIGMA, self.tr("Points mode: crust outlier factor n (mean + n·σ)"),
+            QgsProcessingParameterNumber.Double, 6.0, minValue=0.01),
+            "Reconstructed contour edges longer than the mean plus n standard deviations of their "
+            "level are dropped.", advanced=True)
+        add(QgsProcessingParameterNumber(
+            self.SOURCE_SCALE, self.tr("Source map scale 1:"), QgsProcessingParameterNumber.Double,
+            10000.0, minValue=1.0),
+            "Scale denominator of the map the contours come from (10000 for 1:10 000).")
+        add(QgsProcessingParameterNumber(
+            self.TARGET_SCALE, self.tr("Target map scale 1:"), QgsProcessingParameterNumber.Double,
+            50000.0, minValue=1.0),
+            "Scale denominator of the map to generalize to; at least the source scale. "
+            "Features smaller than the smallest visible object at this scale are pruned.")
+        add(QgsProcessingParameterNumber(
+            self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
+            QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
+            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True)
+        add(QgsProcessingParameterNumber(
+            self.THRESHOLD, self.tr("Residual threshold in ground units (replaces the scale rule)"),
+            QgsProcessingParameterNumber.Double, None, optional=True, minValue=0.0),
+            "When given, branches with a potential residual below this many ground units are pruned, "
+            "whatever the scales.", advanced=True)
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.SKELETON, self.tr("Skeleton"), QgsProcessing.TypeVectorLine))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.PRUNED, self.tr("Pruned branches"), QgsProcessing.TypeVectorLine))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.ARCS, self.tr("Arcs between levels"), QgsProcessing.TypeVectorLine))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.CRUST, self.tr("Crust (contours as labelled)"), QgsProcessing.TypeVectorLine,
+            optional=True, createByDefault=False))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.SPHERES, self.tr("Spheres"), QgsProcessing.TypeVectorPoint,
+            optional=True, createByDefault=False))
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+        from ..core.io import SKELETON_FIELDS, ARC_FIELDS, CRUST_FIELDS, SPHERE_FIELDS, output_tables
+        from ..core.model import Cancelled, InputError, Params
+        from ..core.pipeline import build_layers, run
+
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        if source is None:
+            raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
+        field = self.parameterAsString(parameters, self.ELEVATION_FIELD, context) or None
+        mode = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)]
+        threshold_text = self.parameterAsString(parameters, self.THRESHOLD, context)
+        threshold = self.parameterAsDouble(parameters, self.THRESHOLD, context) \
+            if threshold_text not in ("", None) else None
+        try:
+            params = Params(mode=mode,
+                            outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context),
+                            source_scale=self.parameterAsDouble(parameters, self.SOURCE_SCALE, context),
+                            target_scale=self.parameterAsDouble(parameters, self.TARGET_SCALE, context),
+                            svo_mm=self.parameterAsDouble(parameters, self.SVO_DIAMETER, context),
+                            threshold=threshold)
+        except InputError as exc:
+            raise QgsProcessingException(str(exc)) from None
+        try:
+            contours, crs = read_source(self, source, field, mode, context, feedback)
+            layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
+                                          contours.contour_id, contours.part_index)
+            feedback.pushInfo(f"{contours.n_parts} {'samples' if mode == 'points' else 'contour parts'} "
+                              f"({len(contours.xy)} vertices) on {len(layers)} levels, "
+                              f"{layers[0].elevation:g} to {layers[-1].elevation:g}")
+            if threshold is None:
+                feedback.pushInfo(f"Smallest visible object {params.svo:g} ground units "
+                                  f"(1:{params.source_scale:g} -> 1:{params.target_scale:g}, {params.svo_mm:g} mm); "
+                                  f"branches with a residual below {params.residual_threshold:g} are pruned")
+            else:
+                feedback.pushInfo(f"Branches with a residual below {threshold:g} ground units are pruned")
+
+            def progress(done, total, res):
+                feedback.setProgress(10.0 + 70.0 * done / total)
+                st = res.stats
+                if "skipped" in st:
+                    feedback.pushWarning(f"Level {res.elevation:g}: no skeleton ({st['skipped']})")
+                elif st.get("non_gabriel"):
+                    feedback.pushWarning(f"Level {res.elevation:g}: {st['non_gabriel']} contour segments "
+                                         f"could not be made Gabriel")
+
+            result = run(layers, params, origin=origin, workers=1, progress=progress,
+                         cancelled=feedback.isCanceled)
+            tables = output_tables(result)
+            outputs = {}
+            plan = ((self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
+                    (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
+                    (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, True),
+                    (self.CRUST, "crust", CRUST_FIELDS, QgsWkbTypes.LineStringZ, False),
+                    (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False))
+            step = 20.0 / len(plan)
+            for k, (key, table, names, wkb_type, required) in enumerate(plan):
+                sink, dest = self.parameterAsSink(parameters, key, context, fields_of(names), wkb_type, crs)
+                if sink is None:
+                    if required:
+                        raise QgsProcessingException(self.invalidSinkError(parameters, key))
+                    continue
+                n = write_table(tables[table], sink, feedback, 80.0 + k * step, 80.0 + (k + 1) * step)
+                feedback.pushInfo(f"{table}: {n} features")
+                outputs[key] = dest
+        except Cancelled:
+            feedback.pushInfo("Cancelled")
+            return {}
+        except InputError as exc:
+            raise QgsProcessingException(str(exc)) from None
+        return outputs

@@ -1,0 +1,30 @@
+"""Processing provider ``terrainskeleton``."""
+import os
+
+from qgis.core import QgsProcessingProvider
+from qgis.PyQt.QtGui import QIcon
+
+ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
+
+
+class TerrainSkeletonProvider(QgsProcessingProvider):
+    def id(self):
+        return "terrainskeleton"
+
+    def name(self):
+        return self.tr("Terrain skeleton")
+
+    def longName(self):  # noqa: N802
+        return self.tr("Terrain skeleton from contours")
+
+    def icon(self):
+        return QIcon(ICON)
+
+    def svgIconPath(self):  # noqa: N802
+        return ICON
+
+    def loadAlgorithms(self):  # noqa: N802
+        from ..algorithms.crust_from_points import CrustFromPoints
+        from ..algorithms.skeleton3d import Skeleton3D
+        for alg in (Skeleton3D(), CrustFromPoints()):
+            self.addAlgorithm(alg)
