@@ -20,3 +20,6 @@ demo-data:
 	gdalwarp -q -overwrite -t_srs EPSG:32634 -tr 10 10 -r bilinear $(SHARED)/dem/baranja_dem.tif /tmp/baranja_utm34.tif
 	rm -f data/baranja_contours_10m.gpkg
 	gdal_contour -q -a elev -i 10 -off 0.5 -f GPKG -nln contours /tmp/baranja_utm34.tif data/baranja_contours_10m.gpkg
+
+zip:
+	/usr/bin/python3 scripts/build_zip.py

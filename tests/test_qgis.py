@@ -333,3 +333,25 @@ def test_qgis_process_bad_input_message(qgis_process_env, tmp_path):
     assert p.returncode != 0
     text = p.stdout + p.stderr
     assert "no Z values" in text and "Traceback" not in text
+
+
+def test_plugin_zip_installs_and_runs(tmp_path):
+    """The zip of `make zip`, unpacked as a user's QGIS would, loads and runs headless."""
+    import zipfile
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    from build_zip import build
+    path = build(str(tmp_path / "dist"))
+    names = zipfile.ZipFile(path).namelist()
+    assert "terrain_skeleton/metadata.txt" in names and "terrain_skeleton/core/skeleton.py" in names
+    assert not any("/tests/" in n or "__pycache__" in n or n.endswith(".gpkg") for n in names)
+    plugins = tmp_path / "plugins"
+    zipfile.ZipFile(path).extractall(plugins)
+    env = dict(os.environ, HOME=str(tmp_path), QT_QPA_PLATFORM="offscreen", QGIS_PLUGINPATH=str(plugins))
+    assert subprocess.run([QGIS_PROCESS, "plugins", "enable", "terrain_skeleton"], env=env,
+                          capture_output=True, timeout=120).returncode == 0
+    out = tmp_path / "s.gpkg"
+    p = subprocess.run([QGIS_PROCESS, "run", "terrainskeleton:skeleton3d", "--", f"INPUT={DEMO}",
+                        "ELEVATION_FIELD=elev", f"SKELETON={out}", f"PRUNED={tmp_path / 'p.gpkg'}",
+                        f"ARCS={tmp_path / 'a.gpkg'}"], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert QgsVectorLayer(str(out), "s", "ogr").featureCount() > 0
