@@ -11,6 +11,7 @@ from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
 from .common import fields_of, read_source, write_table
+from .styles import style_output
 
 ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
 
@@ -199,6 +200,11 @@ class Skeleton3D(QgsProcessingAlgorithm):
                     continue
                 n = write_table(tables[table], sink, feedback, 80.0 + k * step, 80.0 + (k + 1) * step)
                 feedback.pushInfo(f"{table}: {n} features")
+                scale = f"1:{params.target_scale:g}" if threshold is None else f"residual >= {threshold:g}"
+                style_output(context, dest, table, {
+                    "skeleton": f"Skeleton ({scale})", "pruned": f"Pruned branches ({scale})",
+                    "arcs": "Arcs between levels", "crust": "Contours as labelled (crust)",
+                    "spheres": "Spheres"}[table])
                 outputs[key] = dest
         except Cancelled:
             feedback.pushInfo("Cancelled")

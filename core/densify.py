@@ -133,7 +133,8 @@ def contour_samples(layer: ContourLayer, tol: float):
             closed, perimeter, ccw, merged, parts_xy, parts_offsets)
 
 
-def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64) -> Samples:
+def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64,
+            check=None) -> Samples:
     """Gabriel densification of a layer's contours (SPEC §2).
 
     Parameters
@@ -164,6 +165,8 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     rounds = 0
     enc = np.zeros(len(sa), dtype=bool)
     while len(sa) and rounds < max_rounds:
+        if check is not None:
+            check()
         rounds += 1
         n = len(xy)
         a, b = xy[sa], xy[sb]

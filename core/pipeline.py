@@ -172,7 +172,7 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
     if workers <= 1 or total == 1:
         for i, lay in enumerate(layers):
             check()
-            results[i] = process_layer(lay, params, extent, tol, min_length)
+            results[i] = process_layer(lay, params, extent, tol, min_length, check=check)
             if progress:
                 progress(i + 1, total, results[i])
     else:

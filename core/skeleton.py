@@ -387,7 +387,7 @@ def _empty_result(layer: ContourLayer, stats) -> LayerResult:
 
 
 def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
-                  min_length: float | None = None) -> LayerResult:
+                  min_length: float | None = None, check=None) -> LayerResult:
     """Skeleton of one layer (SPEC §2–§9).
 
     Parameters
@@ -398,12 +398,16 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
         edges are clipped to it
     tol : float, merge / touch / zero-length tolerance in ground units
     min_length : float, shortest segment the densification may make (default 10·tol)
+    check : callable or None, called between stages (and densification rounds); it raises
+        to stop the work (cancellation)
     """
     if min_length is None:
         min_length = 10.0 * tol
+    check = check or (lambda: None)
     stats = dict(elevation=layer.elevation, parts=layer.n_parts)
     if params.mode == "lines":
-        s = densify(layer, tol, min_length)
+        s = densify(layer, tol, min_length, check=check)
+        check()
         stats.update(s.stats)
         if len(s.xy) < 3:
             stats["skipped"] = "fewer than three distinct samples"
@@ -433,13 +437,16 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
         crust_closed = closed
         crust_cid = np.full(len(closed), -1, dtype=np.int64)
         part_cid = np.full(len(s.closed), -1, dtype=np.int64)
+    check()
     coords, n_tv, vtri, u, v, p, q, (zv, zp, zq) = skeleton_graph(s, tri, crust, extent, tol)
     residual = potential_residual(s, p, q)
     zkept = zv[potential_residual(s, zp, zq) >= params.residual_threshold]
     cls = classify(s, p, q)
     part = np.where(s.part[p] == s.part[q], s.part[p], -1)
     kept = residual >= params.residual_threshold
+    check()
     kb = build_branches(u[kept], v[kept], coords, residual[kept], cls[kept], part[kept], part_cid)
+    check()
     pb = build_branches(u[~kept], v[~kept], coords, residual[~kept], cls[~kept], part[~kept], part_cid)
     kv = np.unique(np.concatenate([u[kept], v[kept]]))
     # a kept vertex with no kept edge: the whole medial axis collapsed to a point (a circle)

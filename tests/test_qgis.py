@@ -154,6 +154,29 @@ def table(path, layer=None):
     return m, pyogrio.read_info(path, layer=layer)["crs"]
 
 
+def test_loaded_outputs_get_names_and_styles(qgis_app):
+    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+    context = QgsProcessingContext()
+    context.setProject(QgsProject.instance())
+    params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "SKELETON": "TEMPORARY_OUTPUT",
+              "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}
+    # ask QGIS to load the outputs, as the toolbox does
+    for key in ("SKELETON", "PRUNED", "ARCS"):
+        params[key] = qgis_core.QgsProcessingOutputLayerDefinition("TEMPORARY_OUTPUT", QgsProject.instance())
+    result, ok = alg.run(params, context, Recording())
+    assert ok
+    details = context.layersToLoadOnCompletion()
+    names = sorted(d.name for d in details.values())
+    assert names == ["Arcs between levels", "Pruned branches (1:50000)", "Skeleton (1:50000)"]
+    for dest, d in details.items():
+        lyr = context.getMapLayer(dest)
+        d.postProcessor().postProcessLayer(lyr, context, Recording())
+        if d.name.startswith("Skeleton"):
+            renderer = lyr.renderer()
+            assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "class"
+            assert {c.value() for c in renderer.categories()} == {"internal", "external", "background"}
+
+
 def test_crust_from_points_matches_points_mode(qgis_app, tmp_path):
     src = shared_file("contours", "olinda_5m_3d.gpkg")
     out = str(tmp_path / "crust.gpkg")
@@ -285,6 +308,17 @@ def test_cancel_stops_within_a_second(qgis_app):
 QGIS_PROCESS = shutil.which("qgis_process.bin") or "/usr/bin/qgis_process.bin"
 
 
+def headless_env(home, plugins):
+    """A clean environment for qgis_process: its own profile (start_app's QGIS_* variables
+    dropped), offscreen, the plugin found through QGIS_PLUGINPATH."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("QGIS_")}
+    os.makedirs(home, exist_ok=True)
+    run = os.path.join(home, "run")
+    os.makedirs(run, mode=0o700, exist_ok=True)
+    env.update(HOME=str(home), QT_QPA_PLATFORM="offscreen", QGIS_PLUGINPATH=str(plugins), XDG_RUNTIME_DIR=run)
+    return env
+
+
 @pytest.fixture(scope="module")
 def qgis_process_env(tmp_path_factory):
     if not os.path.exists(QGIS_PROCESS):
@@ -293,10 +327,7 @@ def qgis_process_env(tmp_path_factory):
     plugins = base / "plugins"
     plugins.mkdir()
     os.symlink(ROOT, plugins / "terrain_skeleton")
-    env = dict(os.environ, HOME=str(base / "home"), QT_QPA_PLATFORM="offscreen",
-               QGIS_PLUGINPATH=str(plugins), XDG_RUNTIME_DIR=str(base / "run"))
-    (base / "home").mkdir()
-    (base / "run").mkdir(mode=0o700)
+    env = headless_env(base / "home", plugins)
     p = subprocess.run([QGIS_PROCESS, "plugins", "enable", "terrain_skeleton"], env=env,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stdout + p.stderr
@@ -346,7 +377,7 @@ def test_plugin_zip_installs_and_runs(tmp_path):
     assert not any("/tests/" in n or "__pycache__" in n or n.endswith(".gpkg") for n in names)
     plugins = tmp_path / "plugins"
     zipfile.ZipFile(path).extractall(plugins)
-    env = dict(os.environ, HOME=str(tmp_path), QT_QPA_PLATFORM="offscreen", QGIS_PLUGINPATH=str(plugins))
+    env = headless_env(tmp_path / "home", plugins)
     assert subprocess.run([QGIS_PROCESS, "plugins", "enable", "terrain_skeleton"], env=env,
                           capture_output=True, timeout=120).returncode == 0
     out = tmp_path / "s.gpkg"

@@ -1,0 +1,47 @@
+"""Styles and names for the outputs when QGIS loads them: classes in colour, pruned faint."""
+from qgis.core import (QgsCategorizedSymbolRenderer, QgsLineSymbol, QgsMarkerSymbol,
+                       QgsProcessingLayerPostProcessorInterface, QgsRendererCategory,
+                       QgsSingleSymbolRenderer)
+
+CLASS_COLOURS = (("internal", "#d62728"), ("external", "#1f77b4"), ("background", "#2ca02c"))
+
+
+class OutputStyler(QgsProcessingLayerPostProcessorInterface):
+    """Gives a loaded output layer a style that reads well over contours."""
+
+    def __init__(self, kind):
+        super().__init__()
+        self.kind = kind
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802
+        if self.kind == "skeleton":
+            cats = [QgsRendererCategory(value, QgsLineSymbol.createSimple({"color": colour, "width": "0.5"}), value)
+                    for value, colour in CLASS_COLOURS]
+            layer.setRenderer(QgsCategorizedSymbolRenderer("class", cats))
+        elif self.kind == "pruned":
+            layer.setRenderer(QgsSingleSymbolRenderer(
+                QgsLineSymbol.createSimple({"color": "#b4b4b4", "width": "0.2"})))
+        elif self.kind == "arcs":
+            layer.setRenderer(QgsSingleSymbolRenderer(
+                QgsLineSymbol.createSimple({"color": "#80555555", "width": "0.1"})))
+        elif self.kind == "crust":
+            layer.setRenderer(QgsSingleSymbolRenderer(
+                QgsLineSymbol.createSimple({"color": "#6b4f2a", "width": "0.4"})))
+        elif self.kind == "spheres":
+            layer.setRenderer(QgsSingleSymbolRenderer(
+                QgsMarkerSymbol.createSimple({"color": "#9467bd", "size": "1.2"})))
+        layer.triggerRepaint()
+
+
+#: one stateless styler per kind, alive as long as the plugin: QGIS does not take ownership of
+#: a post-processor, and the algorithm instance that ran is deleted before layers are loaded
+STYLERS = {kind: OutputStyler(kind) for kind in ("skeleton", "pruned", "arcs", "crust", "spheres")}
+
+
+def style_output(context, dest, kind, name):
+    """Name and style ``dest`` if QGIS is going to load it."""
+    if not context.willLoadLayerOnCompletion(dest):
+        return
+    details = context.layerToLoadOnCompletionDetails(dest)
+    details.name = name
+    details.setPostProcessor(STYLERS[kind])
