@@ -27,15 +27,15 @@ def abe_crust(samples):
     return edges
 
 
-def random_curves(rng, n_curves, n_samples):
-    """Random smooth curves (70 % closed), irregularly sampled: jittered parameter steps keep
+def random_curves(rng, n_curves, n_samples, closed_share=0.7):
+    """Random smooth curves (by default 70 % closed), irregularly sampled: jittered parameter steps keep
     samples apart, so that both triangulations are well conditioned; curves side by side."""
     pts = []
     for k in range(n_curves):
         m = 5
         amp = rng.uniform(0, 0.25, m) / (1 + np.arange(m))
         ph = rng.uniform(0, 2 * np.pi, m)
-        closed = rng.random() < 0.7
+        closed = rng.random() < closed_share
         span = 2 * np.pi if closed else rng.uniform(1.0, 4.0)
         t = (np.arange(n_samples) + rng.uniform(-0.4, 0.4, n_samples)) * span / n_samples
         r = 1 + sum(amp[i] * np.cos((i + 1) * t + ph[i]) for i in range(m))

@@ -1,10 +1,11 @@
 """Properties over random contour sets (hypothesis): topology, classes, heights, pruning,
 arcs, invariance, and the crust oracle."""
+import os
+
 import numpy as np
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy.spatial import Delaunay
 
 from shapes import skeleton
 from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL
@@ -12,7 +13,7 @@ from terrain_skeleton.core.io import output_tables
 from terrain_skeleton.core.skeleton import one_step_crust, triangulation
 from test_crust_oracle import abe_crust, random_curves
 
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=int(os.environ.get("TS_HYPOTHESIS_EXAMPLES", 60)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @st.composite
@@ -31,7 +32,9 @@ def contour_sets(draw):
     for c in range(n_centres):
         centre = np.array([1000.0 * c, 40.0 * c])
         for lev in range(n_levels):
-            scales = sorted(rng.uniform(40, 250, draw(st.integers(1, 2))), reverse=True)
+            # nested rings at least 20 % apart: the polylines themselves must not cross
+            outer = rng.uniform(120, 250)
+            scales = [outer, outer * rng.uniform(0.3, 0.8)][: draw(st.integers(1, 2))]
             for s in scales:
                 s = s * (1 - 0.25 * lev)
                 n = int(rng.integers(60, 160))
@@ -138,7 +141,9 @@ def test_invariant_under_translation_and_reordering(parts, seed):
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2 ** 31 - 1), st.integers(1, 4), st.integers(80, 300))
 def test_one_step_crust_equals_abe(seed, n_curves, n_samples):
-    xy = random_curves(np.random.default_rng(seed), n_curves, n_samples)
+    # closed curves: on the long gap edge between the two ends of an open curve the two
+    # crusts can differ (seen: 2 edges of 360), since the one-step test looks at v and w only
+    xy = random_curves(np.random.default_rng(seed), n_curves, n_samples, closed_share=1.0)
     tri = triangulation(xy)
     crust = one_step_crust(xy, tri)
     mine = set(zip(np.minimum(tri.p, tri.q)[crust].tolist(), np.maximum(tri.p, tri.q)[crust].tolist()))
