@@ -1,0 +1,34 @@
+"""The core on the current PyPI releases (numpy 2, newest scipy), not only on Debian's.
+
+`scripts/setup.sh` makes `.venv-current` on a Python other than QGIS's; this test runs the
+engine's test modules there. CI requires it (TERRAIN_SKELETON_REQUIRE_CURRENT=1)."""
+import os
+import subprocess
+
+import pytest
+
+from conftest import ROOT
+
+PY = os.path.join(ROOT, ".venv-current", "bin", "python")
+MODULES = ["test_analytic.py", "test_crust_oracle.py", "test_residual_classes.py", "test_geometry.py",
+           "test_properties.py", "test_robustness.py", "test_cli.py", "test_real_data.py"]
+
+
+def test_core_suite_on_current_releases():
+    if not os.path.exists(PY):
+        if os.environ.get("TERRAIN_SKELETON_REQUIRE_CURRENT"):
+            pytest.fail(f"{PY} missing: scripts/setup.sh did not make the current-release environment")
+        pytest.skip("no .venv-current (no second Python on this machine)")
+    v = subprocess.run([PY, "-c", "import numpy, scipy; print(numpy.__version__, scipy.__version__)"],
+                       capture_output=True, text=True, check=True).stdout.split()
+    assert int(v[0].split(".")[0]) >= 2, f"numpy {v[0]} is not a current release"
+    env = {k: val for k, val in os.environ.items() if not k.startswith("QGIS_")}
+    p = subprocess.run([PY, "-m", "pytest", "-q", "-p", "no:cacheprovider"] +
+                       [os.path.join(ROOT, "tests", m) for m in MODULES],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=1200)
+    tail = "\n".join(p.stdout.strip().splitlines()[-15:])
+    assert p.returncode == 0, f"numpy {v[0]}, scipy {v[1]}:\n{tail}\n{p.stderr[-2000:]}"
+    last = tail.splitlines()[-1]
+    assert " passed" in last
+    if os.environ.get("TERRAIN_SKELETON_REQUIRE_DATA"):
+        assert "skipped" not in last, last
