@@ -23,3 +23,6 @@ demo-data:
 
 zip:
 	/usr/bin/python3 scripts/build_zip.py
+
+bench: setup
+	$(VENV)/python scripts/benchmark.py
