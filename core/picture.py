@@ -35,11 +35,14 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     if not levels:
         raise SystemExit(f"{gpkg}: no contours in the crust layer")
     if level is None:
-        # the level with the most kept skeleton length, a telling one to show
-        length = {}
+        # a telling level: the most kept internal skeleton (inside closed contours), then the
+        # most kept skeleton of any class
+        score = {}
         for g, p in skeleton:
-            length[p["elevation"]] = length.get(p["elevation"], 0.0) + p["length"]
-        level = max(length, key=length.get) if length else levels[len(levels) // 2]
+            s_int, s_all = score.get(p["elevation"], (0.0, 0.0))
+            score[p["elevation"]] = (s_int + (p["length"] if p["class"] == "internal" else 0.0),
+                                     s_all + p["length"])
+        level = max(score, key=score.get) if score else levels[len(levels) // 2]
     fig = plt.figure(figsize=(16, 8), dpi=110)
     ax = fig.add_subplot(1, 2, 1)
     at = [g[:, :2] for g, p in crust if p["elevation"] == level]
@@ -51,29 +54,31 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
         ax.add_collection(LineCollection(sel, colors=colour, linewidths=1.0, label=f"kept {cls}"))
     if at:
         allxy = np.concatenate(at)
-        ax.set_xlim(allxy[:, 0].min(), allxy[:, 0].max())
-        ax.set_ylim(allxy[:, 1].min(), allxy[:, 1].max())
+        lo, hi = allxy.min(axis=0), allxy.max(axis=0)
+        pad = 0.08 * (hi - lo).max()
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
+    ax.ticklabel_format(useOffset=False, style="plain")
+    ax.tick_params(axis="x", labelrotation=30)
     ax.legend(loc="lower left", fontsize=8)
     ax.set_title(f"level {level:g}: contours, kept skeleton by class, pruned branches")
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-    segs = [g for g, _ in skeleton]
-    zs = np.array([p["elevation"] for _, p in skeleton])
-    if segs:
-        cmap = plt.get_cmap("terrain")
-        lo, hi = (zs.min(), zs.max()) if len(zs) else (0, 1)
-        norm = (zs - lo) / (hi - lo if hi > lo else 1.0)
-        ax3.add_collection3d(Line3DCollection(segs, colors=cmap(0.1 + 0.8 * norm), linewidths=0.6))
+    for cls, colour in CLASS_COLOURS.items():
+        segs = [g for g, p in skeleton if p["class"] == cls]
+        if segs:
+            ax3.add_collection3d(Line3DCollection(segs, colors=colour, linewidths=0.5,
+                                                  alpha=0.9 if cls == "internal" else 0.5))
     if arcs:
         step = max(1, len(arcs) // max_arcs)
         ax3.add_collection3d(Line3DCollection([g for g, _ in arcs[::step]], colors="#555555",
-                                              linewidths=0.2, alpha=0.5))
+                                              linewidths=0.15, alpha=0.25))
     pts = np.concatenate([g for g, _ in crust])
     ax3.set_xlim(pts[:, 0].min(), pts[:, 0].max())
     ax3.set_ylim(pts[:, 1].min(), pts[:, 1].max())
     ax3.set_zlim(pts[:, 2].min(), pts[:, 2].max())
     ax3.set_title(f"3D skeleton: {len(skeleton)} kept branches, {len(arcs)} arcs between levels")
-    ax3.view_init(elev=35, azim=-60)
+    ax3.view_init(elev=28, azim=-55)
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)

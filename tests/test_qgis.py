@@ -386,3 +386,19 @@ def test_plugin_zip_installs_and_runs(tmp_path):
                         f"ARCS={tmp_path / 'a.gpkg'}"], env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert QgsVectorLayer(str(out), "s", "ogr").featureCount() > 0
+
+
+def test_threshold_and_points_mode_parameters(qgis_app):
+    common = {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "SKELETON": "TEMPORARY_OUTPUT",
+              "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}
+    result, context = run_alg("terrainskeleton:skeleton3d", dict(common, THRESHOLD=0.0))
+    assert context.takeResultLayer(result["PRUNED"]).featureCount() == 0
+    result, context = run_alg("terrainskeleton:skeleton3d", dict(common, THRESHOLD=1e9))
+    kept = context.takeResultLayer(result["SKELETON"])
+    assert {f["class"] for f in kept.getFeatures()} == {"background"}     # only infinite residuals
+    # points mode: the contour vertices as bare samples, the crust rebuilt
+    result, context = run_alg("terrainskeleton:skeleton3d", dict(common, MODE=1, CRUST="TEMPORARY_OUTPUT"))
+    crust = context.takeResultLayer(result["CRUST"])
+    assert crust.featureCount() > 50
+    assert all(f["contour_id"] is None or (hasattr(f["contour_id"], "isNull") and f["contour_id"].isNull())
+               for f in crust.getFeatures())
