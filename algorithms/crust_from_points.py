@@ -1,21 +1,16 @@
 """terrainskeleton:crustfrompoints — contour lines from elevation points (one-step crust)."""
 from __future__ import annotations
 
-import os
-
 import numpy as np
-from qgis.core import (QgsProcessing, QgsProcessingAlgorithm, QgsProcessingException,
+from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterDefinition, QgsProcessingParameterFeatureSink,
                        QgsProcessingParameterFeatureSource, QgsProcessingParameterField,
                        QgsProcessingParameterNumber, QgsWkbTypes)
-from qgis.PyQt.QtCore import QCoreApplication
-from qgis.PyQt.QtGui import QIcon
 
+from .base import TerrainSkeletonAlgorithm
 from .common import fields_of, read_source, write_table
 
-ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
-
-HELP = """<p>Reconstructs contour lines from elevation points that carry no line information
+HELP_TEXT = """<p>Reconstructs contour lines from elevation points that carry no line information
 (for example the vertices of digitized contours exported as x y z): the points of each
 elevation are triangulated and every Delaunay edge passing Gold &amp; Snoeyink's one-step crust
 test becomes part of a contour. Edges much longer than the others of their level
@@ -23,42 +18,18 @@ test becomes part of a contour. Edges much longer than the others of their level
 is kept.</p><p>Output: one line per reconstructed contour, closed rings marked.</p>"""
 
 
-class CrustFromPoints(QgsProcessingAlgorithm):
+class CrustFromPoints(TerrainSkeletonAlgorithm):
+    HELP = HELP_TEXT
     INPUT = "INPUT"
     ELEVATION_FIELD = "ELEVATION_FIELD"
     OUTLIER_SIGMA = "OUTLIER_SIGMA"
     OUTPUT = "OUTPUT"
-
-    def tr(self, text):
-        return QCoreApplication.translate("CrustFromPoints", text)
-
-    def createInstance(self):  # noqa: N802
-        return type(self)()
 
     def name(self):
         return "crustfrompoints"
 
     def displayName(self):  # noqa: N802
         return self.tr("Contour lines from elevation points (one-step crust)")
-
-    def group(self):
-        return self.tr("Terrain skeleton")
-
-    def groupId(self):  # noqa: N802
-        return "terrainskeleton"
-
-    def icon(self):
-        return QIcon(ICON)
-
-    def shortHelpString(self):  # noqa: N802
-        return self.tr(HELP)
-
-    def canExecute(self):  # noqa: N802
-        try:
-            import scipy.spatial  # noqa: F401
-        except ImportError as exc:
-            return False, self.tr("Terrain skeleton needs the Python packages numpy and scipy: ") + str(exc)
-        return True, ""
 
     def initAlgorithm(self, config=None):  # noqa: N802
         p = QgsProcessingParameterFeatureSource(self.INPUT, self.tr("Elevation points"),

@@ -1,21 +1,16 @@
 """terrainskeleton:skeleton3d — 3D terrain skeleton from contours."""
 from __future__ import annotations
 
-import os
-
-from qgis.core import (QgsProcessing, QgsProcessingAlgorithm, QgsProcessingException,
+from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
                        QgsProcessingParameterField, QgsProcessingParameterNumber, QgsWkbTypes)
-from qgis.PyQt.QtCore import QCoreApplication
-from qgis.PyQt.QtGui import QIcon
 
+from .base import TerrainSkeletonAlgorithm
 from .common import fields_of, read_source, write_table
 from .styles import style_output
 
-ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
-
-HELP = """<p>Computes the 3D terrain skeleton of contour lines: for every elevation level the
+HELP_TEXT = """<p>Computes the 3D terrain skeleton of contour lines: for every elevation level the
 medial axis of its contours (Delaunay triangulation and Gold &amp; Snoeyink's one-step
 crust/skeleton test), pruned to the target map scale, and joined level to level by 3D arcs.</p>
 <p><b>Scale rule.</b> A skeleton branch describes a bend or lobe of a contour. It is kept only
@@ -31,7 +26,8 @@ Geographic layers are reprojected to the UTM zone of their centre.</p>
 optionally <i>Crust</i> (the contours as labelled) and <i>Spheres</i> (terrain collision proxy).</p>"""
 
 
-class Skeleton3D(QgsProcessingAlgorithm):
+class Skeleton3D(TerrainSkeletonAlgorithm):
+    HELP = HELP_TEXT
     INPUT = "INPUT"
     ELEVATION_FIELD = "ELEVATION_FIELD"
     MODE = "MODE"
@@ -48,37 +44,11 @@ class Skeleton3D(QgsProcessingAlgorithm):
 
     MODES = ("lines", "points")
 
-    def tr(self, text):
-        return QCoreApplication.translate("Skeleton3D", text)
-
-    def createInstance(self):  # noqa: N802
-        return type(self)()
-
     def name(self):
         return "skeleton3d"
 
     def displayName(self):  # noqa: N802
         return self.tr("3D terrain skeleton from contours")
-
-    def group(self):
-        return self.tr("Terrain skeleton")
-
-    def groupId(self):  # noqa: N802
-        return "terrainskeleton"
-
-    def icon(self):
-        return QIcon(ICON)
-
-    def shortHelpString(self):  # noqa: N802
-        return self.tr(HELP)
-
-    def canExecute(self):  # noqa: N802
-        try:
-            import numpy  # noqa: F401
-            import scipy.spatial  # noqa: F401
-        except ImportError as exc:
-            return False, self.tr("Terrain skeleton needs the Python packages numpy and scipy: ") + str(exc)
-        return True, ""
 
     def initAlgorithm(self, config=None):  # noqa: N802
         def add(param, help_text, advanced=False):

@@ -26,24 +26,21 @@ target and source scale denominators; 1:10 000 -> 1:50 000 with 0.6 mm gives 24 
 """
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {text!r}")
-    return value
+def _number(strict: bool):
+    """argparse type: a finite number > 0 (strict) or >= 0."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
+            kind = "positive" if strict else "non-negative"
+            raise argparse.ArgumentTypeError(f"must be a {kind} number, not {text!r}")
+        return value
+    return parse
 
 
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a non-negative number, not {text!r}")
-    return value
+_positive, _non_negative = _number(True), _number(False)
 
 
 def _workers(text: str) -> int:
