@@ -6,10 +6,12 @@ so both doors give identical results on the same input.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsFeature,
                        QgsFeatureRequest, QgsFeatureSink, QgsField, QgsFields, QgsGeometry,
-                       QgsPointXY, QgsProcessingException, QgsWkbTypes)
+                       QgsPointXY, QgsProcessingException, QgsUnitTypes, QgsWkbTypes)
 from qgis.PyQt.QtCore import QVariant
 
 from ..core.contours import PartCollector, as_elevation
@@ -107,6 +109,12 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
         contours = collect.finish(crs.toWkt() if crs.isValid() else None)
     except InputError as exc:
         raise QgsProcessingException(str(exc)) from None
+    if crs.isValid():
+        factor = QgsUnitTypes.fromUnitToUnitFactor(crs.mapUnits(), QgsUnitTypes.DistanceMeters)
+        if factor > 0 and abs(factor - 1.0) > 1e-12:
+            feedback.pushInfo(f"Map units are {QgsUnitTypes.toString(crs.mapUnits())} ({factor:g} m): "
+                              "the smallest visible object is converted to them")
+            contours = dataclasses.replace(contours, metres_per_unit=factor)
     return contours, crs
 
 

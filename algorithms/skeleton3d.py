@@ -1,6 +1,8 @@
 """terrainskeleton:skeleton3d — 3D terrain skeleton from contours."""
 from __future__ import annotations
 
+import dataclasses
+
 from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
@@ -131,15 +133,16 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             raise QgsProcessingException(str(exc)) from None
         try:
             contours, crs = read_source(self, source, field, mode, context, feedback)
+            params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)
             feedback.pushInfo(f"{contours.n_parts} {'samples' if mode == 'points' else 'contour parts'} "
                               f"({len(contours.xy)} vertices) on {len(layers)} levels, "
                               f"{layers[0].elevation:g} to {layers[-1].elevation:g}")
             if threshold is None:
-                feedback.pushInfo(f"Smallest visible object {params.svo:g} ground units "
+                feedback.pushInfo(f"Smallest visible object {params.svo:g} m "
                                   f"(1:{params.source_scale:g} -> 1:{params.target_scale:g}, {params.svo_mm:g} mm); "
-                                  f"branches with a residual below {params.residual_threshold:g} are pruned")
+                                  f"branches with a residual below {params.residual_threshold:g} ground units are pruned")
             else:
                 feedback.pushInfo(f"Branches with a residual below {threshold:g} ground units are pruned")
 

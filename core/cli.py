@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import signal
@@ -77,7 +78,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--source-scale", type=_positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
     p.add_argument("--target-scale", type=_positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
     p.add_argument("--svo-mm", type=_positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
-    p.add_argument("--threshold", type=_non_negative, metavar="METRES", help="residual threshold in ground units (replaces SVO*pi/2)")
+    p.add_argument("--threshold", type=_non_negative, metavar="METRES",
+                   help="residual threshold in ground units, the CRS's unit (replaces SVO*pi/2)")
     p.add_argument("--workers", type=_workers, default=1, metavar="N", help="layers processed in parallel (0: all cores; default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
     return p
@@ -130,13 +132,14 @@ def _run(args, log) -> int:
     t0 = time.perf_counter()
     contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
                                 mode=mode, log=log)
+    params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
     layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
                                   contours.elevation, contours.contour_id, contours.part_index)
     log(f"read {contours.n_parts} {'samples' if mode == 'points' else 'contour parts'} "
         f"({len(contours.xy)} vertices) on {len(layers)} levels from {inp}")
     if args.threshold is None:
-        log(f"SVO = {params.svo:g} ground units (1:{params.source_scale:g} -> 1:{params.target_scale:g}, "
-            f"{params.svo_mm:g} mm); residual threshold SVO*pi/2 = {params.residual_threshold:g}")
+        log(f"SVO = {params.svo:g} m (1:{params.source_scale:g} -> 1:{params.target_scale:g}, "
+            f"{params.svo_mm:g} mm); residual threshold SVO*pi/2 = {params.residual_threshold:g} ground units")
     else:
         log(f"residual threshold {params.residual_threshold:g} ground units (given)")
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)

@@ -7,6 +7,7 @@ a GeoPackage through a temporary file that replaces the target only when complet
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tempfile
@@ -258,10 +259,12 @@ def to_projected(c: Contours, log: Callable[[str], None] = print) -> Contours:
         log("warning: the input's CRS could not be parsed; coordinates are taken as metres")
         return c
     if not crs.is_geographic:
-        unit = crs.axis_info[0].unit_name if crs.axis_info else "metre"
-        if unit not in ("metre", "meter", "m"):
-            log(f"note: the CRS's unit is {unit}; scale thresholds are in that unit")
-        return c
+        axis = crs.axis_info[0] if crs.axis_info else None
+        factor = float(axis.unit_conversion_factor) if axis and axis.unit_conversion_factor else 1.0
+        if abs(factor - 1.0) > 1e-12:
+            log(f"note: the CRS's unit is {axis.unit_name} ({factor:g} m); the smallest visible "
+                f"object is converted to it, --threshold is in it")
+        return dataclasses.replace(c, metres_per_unit=factor)
     geo = crs.geodetic_crs or crs
     to_lonlat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
     lon, lat = to_lonlat.transform(*(0.5 * (c.xy.min(axis=0) + c.xy.max(axis=0))))

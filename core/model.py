@@ -42,7 +42,11 @@ class Params:
     svo_mm : float
         Smallest drawable diameter D on the target map, in millimetres.
     threshold : float or None
-        Residual threshold in ground units; when given it replaces ``svo * pi / 2``.
+        Residual threshold in ground units (the CRS's unit); when given it replaces
+        ``svo * pi / 2``.
+    metres_per_unit : float
+        Length of the CRS's unit in metres (0.3048 for feet), so that the SVO, a length on the
+        ground, is compared with residuals in the coordinates' unit.
     """
 
     mode: str = "lines"
@@ -51,6 +55,7 @@ class Params:
     target_scale: float = 50_000.0
     svo_mm: float = 0.6
     threshold: float | None = None
+    metres_per_unit: float = 1.0
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -63,20 +68,23 @@ class Params:
             raise InputError(
                 f"target scale 1:{self.target_scale:g} is larger than source scale "
                 f"1:{self.source_scale:g}; generalization goes to a smaller scale (larger denominator)")
+        if not (math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
+            raise InputError(f"the CRS unit's length in metres must be positive, not {self.metres_per_unit!r}")
         if self.threshold is not None and not (math.isfinite(self.threshold) and self.threshold >= 0):
             raise InputError(f"threshold must be a non-negative number of ground units, not {self.threshold!r}")
 
     @property
     def svo(self) -> float:
-        """Smallest visible object in ground units: ``D · (St - Ss)`` (SPEC §8, Li & Openshaw)."""
+        """Smallest visible object in metres on the ground: ``D · (St - Ss)`` (SPEC §8, Li & Openshaw)."""
         return self.svo_mm / 1000.0 * (self.target_scale - self.source_scale)
 
     @property
     def residual_threshold(self) -> float:
-        """Skeleton edges with a potential residual below this are pruned (SPEC §8)."""
+        """Skeleton edges with a potential residual below this (in the coordinates' unit) are
+        pruned (SPEC §8)."""
         if self.threshold is not None:
             return float(self.threshold)
-        return self.svo * math.pi / 2.0
+        return self.svo / self.metres_per_unit * math.pi / 2.0
 
 
 @dataclass(frozen=True)
@@ -96,6 +104,7 @@ class Contours:
     crs_wkt: str | None = None
     source: str = ""
     reprojected_to: str | None = None
+    metres_per_unit: float = 1.0
 
     @property
     def n_parts(self) -> int:

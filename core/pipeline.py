@@ -55,7 +55,7 @@ def build_layers(xy, offsets, closed, elevation, contour_id, part_index):
         raise InputError("non-finite elevations in the input")
     origin = xy.min(axis=0)
     local = xy - origin
-    levels, layer_of = np.unique(elevation, return_inverse=True)
+    levels, layer_of = group_levels(elevation)
     counts = np.diff(offsets)
     layers = []
     order = np.argsort(layer_of, kind="stable")
@@ -67,6 +67,23 @@ def build_layers(xy, offsets, closed, elevation, contour_id, part_index):
         layers.append(ContourLayer(float(z), li, local[take], lay_off, closed[parts],
                                    contour_id[parts], part_index[parts]))
     return layers, origin
+
+
+#: elevations closer than this (relative, at least this absolute) are one level: float32 Z or
+#: rounding in a file must not split one contour level into several
+LEVEL_TOL = 1e-7
+
+
+def group_levels(elevation: np.ndarray):
+    """Distinct levels (ascending) and the level of each value; values within LEVEL_TOL of
+    the previous distinct value are one level, which takes the smallest of them."""
+    values, inverse = np.unique(elevation, return_inverse=True)
+    if len(values) < 2:
+        return values, inverse
+    gap = np.diff(values) > LEVEL_TOL * np.maximum(1.0, np.abs(values[1:]))
+    group = np.concatenate([[0], np.cumsum(gap)])
+    levels = values[np.concatenate([[True], gap])]
+    return levels, group[inverse]
 
 
 def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:

@@ -402,3 +402,25 @@ def test_threshold_and_points_mode_parameters(qgis_app):
     assert crust.featureCount() > 50
     assert all(f["contour_id"] is None or (hasattr(f["contour_id"], "isNull") and f["contour_id"].isNull())
                for f in crust.getFeatures())
+
+
+def test_feet_layer_prunes_like_metres(qgis_app):
+    ft = 1200.0 / 3937.0
+    t = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+
+    def wkt(r, scale, phase=0.0):
+        pts = [(scale * r * np.cos(a + phase) * (1 + 0.2 * np.sin(3 * (a + phase))), scale * r * np.sin(a + phase))
+               for a in t]
+        pts.append(pts[0])
+        return "LINESTRING(" + ", ".join(f"{x} {y}" for x, y in pts) + ")"
+
+    counts = []
+    for crs, scale in (("EPSG:32618", 1.0), ("EPSG:2263", 1.0 / ft)):
+        lyr = memory_layer(f"LineString?crs={crs}&field=h:double",
+                           [(wkt(100, scale), [0.0]), (wkt(60, scale, 0.02), [10.0])])
+        result, context = run_alg("terrainskeleton:skeleton3d", {
+            "INPUT": lyr, "ELEVATION_FIELD": "h", "TARGET_SCALE": 20000, "SKELETON": "TEMPORARY_OUTPUT",
+            "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"})
+        counts.append((context.takeResultLayer(result["SKELETON"]).featureCount(),
+                       context.takeResultLayer(result["PRUNED"]).featureCount()))
+    assert counts[0] == counts[1] and counts[0][1] > 0

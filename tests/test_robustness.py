@@ -340,3 +340,29 @@ def test_small_and_collinear_levels_warn(tmp_path, capsys):
 
 def test_input_error_is_a_value_error():
     assert issubclass(InputError, ValueError)
+
+
+def test_feet_crs_converts_the_smallest_visible_object(tmp_path, capsys):
+    """The same contours in metres (UTM) and in US survey feet give the same pruning."""
+    ft = 1200.0 / 3937.0                                     # metres per US survey foot
+    rings = [ring(100, 90), ring(60, 70, phase=0.02), ring(25, 50, cx=150)]
+    def feats(scale):
+        return [(line([[x * scale, y * scale] for x, y in r]), {"h": 10.0 * k}) for k, r in enumerate(rings)]
+    m_out, f_out = tmp_path / "m.gpkg", tmp_path / "f.gpkg"
+    assert cli([geojson(tmp_path / "m.geojson", feats(1.0), crs="EPSG:32618"), "-o", str(m_out),
+                "--elevation-field", "h", "--target-scale", "20000", "--quiet"], capsys)[0] == 0
+    code, err = cli([geojson(tmp_path / "f.geojson", feats(1.0 / ft), crs="EPSG:2263"), "-o", str(f_out),
+                     "--elevation-field", "h", "--target-scale", "20000"], capsys)
+    assert code == 0 and "US survey foot" in err
+    for layer in ("skeleton", "pruned"):
+        with fiona.open(m_out, layer=layer) as a, fiona.open(f_out, layer=layer) as b:
+            assert len(a) == len(b) > 0, layer
+            assert np.allclose(sorted(f.properties["length"] for f in a),
+                               sorted(f.properties["length"] * ft for f in b), rtol=1e-6)
+
+
+def test_levels_equal_up_to_float_rounding_are_one_level():
+    from terrain_skeleton.core.pipeline import group_levels
+    z = np.array([400.5, np.float32(400.5) + 1e-6, 400.50000001, 420.5, 10.0])
+    levels, of = group_levels(z)
+    assert levels.tolist() == [10.0, 400.5, 420.5] and of.tolist() == [1, 1, 1, 2, 0]
