@@ -169,6 +169,9 @@ def _run(args, log) -> int:
     skipped = [s for s in stats if "skipped" in s]
     for s in skipped:
         log(f"warning: level {s['elevation']:g} has no skeleton: {s['skipped']}")
+    joined = sum(s.get("joined_pieces", 0) for s in stats)
+    if joined:
+        log(f"joined {joined} line pieces to the contours they continue")
     if mode == "lines":
         log(f"densification added {added} samples; {non_gabriel} segments stayed non-Gabriel, "
             f"{missing} contour segments are not Delaunay edges")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import cluster, cross2, edge_keys, point_segment_distance
+from .geometry import cluster, cross2, edge_keys, order_chains, point_segment_distance
 from .model import ContourLayer
 
 #: a sample on (not just inside) the diametral circle counts as encroaching
@@ -131,6 +131,83 @@ def contour_samples(layer: ContourLayer, tol: float):
     merged = n - len(uniq)
     return (xy, part, W, sa[good], sb[good], sp[good], wa[good], wb[good],
             closed, perimeter, ccw, merged, parts_xy, parts_offsets)
+
+
+def join_pieces(layer: ContourLayer, tol: float):
+    """Join open parts of a level that continue one another end to end (a contour split into
+    several features, by map tiles for example) into one part; a chain of pieces that comes
+    back to its start becomes a ring.
+
+    Two ends are joined where exactly two ends meet (within ``tol``); where three or more meet
+    (lines of one level touching at a saddle) nothing is joined. The joined part keeps the
+    contour id of its first piece.
+
+    Returns
+    -------
+    layer : ContourLayer (the same object when nothing was joined)
+    joined : int, how many pieces were absorbed into others
+    """
+    offsets = np.asarray(layer.offsets, dtype=np.int64)
+    closed = np.asarray(layer.closed, dtype=bool)
+    counts = np.diff(offsets)
+    open_parts = np.flatnonzero(~closed & (counts >= 2))
+    if len(open_parts) < 2:
+        return layer, 0
+    xy = np.asarray(layer.xy, dtype=float)
+    ends = np.concatenate([xy[offsets[open_parts]], xy[offsets[open_parts + 1] - 1]])
+    _, node = np.unique(cluster(ends, tol), return_inverse=True)
+    k = len(open_parts)
+    node_a, node_b = node[:k], node[k:]
+    degree = np.bincount(node, minlength=node.max() + 1)
+    # a node where exactly two ends of two different pieces meet joins them
+    at = np.flatnonzero(degree[node] == 2)
+    order = np.argsort(node[at], kind="stable")
+    pairs = at[order].reshape(-1, 2) % k
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    if len(pairs) == 0:
+        return layer, 0
+    chains, chain_offsets, chain_closed = order_chains(pairs[:, 0], pairs[:, 1], k)
+    new_xy, new_count, new_closed, new_cid, new_pidx = [], [], [], [], []
+    in_chain = np.zeros(layer.n_parts, dtype=bool)
+    for c in range(len(chain_closed)):          # one iteration per joined contour, not per vertex
+        members = chains[chain_offsets[c]:chain_offsets[c + 1]]
+        pieces = []
+        nxt = node_b[members[0]]
+        if len(members) > 1 and nxt not in (node_a[members[1]], node_b[members[1]]):
+            nxt = node_a[members[0]]
+        for i, m in enumerate(members):
+            p = open_parts[m]
+            seg = xy[offsets[p]:offsets[p + 1]]
+            if i == 0:
+                forward = node_b[m] == nxt
+            else:
+                forward = node_a[m] == nxt
+                seg = seg[1:] if forward else seg[:-1]
+                nxt = node_b[m] if forward else node_a[m]
+            pieces.append(seg if forward else seg[::-1])
+        joined = np.concatenate(pieces)
+        ring = bool(chain_closed[c])
+        if ring:
+            joined = joined[:-1]
+        first = open_parts[members[0]]
+        in_chain[open_parts[members]] = True
+        new_xy.append(joined)
+        new_count.append(len(joined))
+        new_closed.append(ring)
+        new_cid.append(layer.contour_id[first])
+        new_pidx.append(layer.part_index[first])
+    keep = np.flatnonzero(~in_chain)
+    starts = offsets[keep]
+    kept_xy = [xy[s:s + n] for s, n in zip(starts, counts[keep])]
+    all_xy = kept_xy + new_xy
+    all_counts = np.concatenate([counts[keep], new_count]).astype(np.int64)
+    out = ContourLayer(layer.elevation, layer.index,
+                       np.concatenate(all_xy) if all_xy else np.zeros((0, 2)),
+                       np.concatenate([[0], np.cumsum(all_counts)]).astype(np.int64),
+                       np.concatenate([closed[keep], np.asarray(new_closed, dtype=bool)]),
+                       np.concatenate([np.asarray(layer.contour_id)[keep], new_cid]).astype(np.int64),
+                       np.concatenate([np.asarray(layer.part_index)[keep], new_pidx]).astype(np.int64))
+    return out, int(in_chain.sum() - len(new_xy))
 
 
 def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64,

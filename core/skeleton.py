@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .densify import Samples, densify
+from .densify import Samples, densify, join_pieces
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        order_chains, triangulate, union_labels)
 from .model import (BACKGROUND, EXTERNAL, INTERNAL, Branches, ContourLayer, LayerResult, Params)
@@ -406,6 +406,8 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
     check = check or (lambda: None)
     stats = dict(elevation=layer.elevation, parts=layer.n_parts)
     if params.mode == "lines":
+        layer, joined = join_pieces(layer, tol)
+        stats["joined_pieces"] = joined
         s = densify(layer, tol, min_length, check=check)
         check()
         stats.update(s.stats)

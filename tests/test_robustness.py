@@ -366,3 +366,30 @@ def test_levels_equal_up_to_float_rounding_are_one_level():
     z = np.array([400.5, np.float32(400.5) + 1e-6, 400.50000001, 420.5, 10.0])
     levels, of = group_levels(z)
     assert levels.tolist() == [10.0, 400.5, 420.5] and of.tolist() == [1, 1, 1, 2, 0]
+
+
+@pytest.mark.parametrize("closed_whole", [True, False])
+def test_contour_split_into_pieces_is_joined(closed_whole):
+    """A contour cut into several features (map tiles), pieces in any order and direction,
+    gives the skeleton of the whole line."""
+    rng = np.random.default_rng(2)
+    t = np.linspace(0, 2 * np.pi, 150, endpoint=not closed_whole)
+    if not closed_whole:
+        t = t[:120]
+    xy = np.column_stack([200 * np.cos(t) * (1 + 0.25 * np.sin(3 * t)), 120 * np.sin(t)])
+    other = np.column_stack([40 * np.cos(t[:100]) + 20, 30 * np.sin(t[:100])])
+    whole = skeleton([(xy, closed_whole, 0.0, 1), (other, False, 0.0, 2)])
+    if closed_whole:
+        xy = np.vstack([xy, xy[:1]])             # the pieces cover the closing segment too
+    cuts = [0, 37, 80, 111, len(xy) - 1]
+    pieces = [xy[a:b + 1] for a, b in zip(cuts[:-1], cuts[1:])]
+    pieces = [p[::-1] if rng.random() < 0.5 else p for p in pieces]
+    order = [2, 0, 3, 1]
+    split = skeleton([(pieces[i], False, 0.0, 10 + i) for i in order] + [(other, False, 0.0, 2)])
+    lw, ls = whole.layers[0], split.layers[0]
+    assert ls.stats["joined_pieces"] == 3
+    assert np.array_equal(np.sort(ls.crust_closed), np.sort(lw.crust_closed))
+    for a, b in ((lw.kept, ls.kept), (lw.pruned, ls.pruned)):
+        assert len(a) == len(b)
+        assert np.allclose(np.sort(a.length), np.sort(b.length))
+        assert np.array_equal(np.sort(a.cls), np.sort(b.cls))
