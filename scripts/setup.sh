@@ -35,18 +35,14 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "$want" > "$stamp"
 fi
 
-# A second environment with the current PyPI releases (numpy 2, newest scipy), on a Python that
-# is not QGIS's, to prove the core on them too (tests/test_current_releases.py). Skipped where
-# there is no such Python.
-other=$(command -v python3 || true)
-if [ -n "$other" ] && [ "$(readlink -f "$other")" != "$(readlink -f "$PY")" ]; then
-  if [ ! -x .venv-current/bin/python ]; then
-    "$other" -m venv .venv-current
-  fi
-  stamp=.venv-current/.installed
-  want=$(sha256sum pyproject.toml | cut -d' ' -f1)
-  if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-    .venv-current/bin/python -m pip install -q --disable-pip-version-check --no-warn-script-location --upgrade -e ".[test]"
-    echo "$want" > "$stamp"
-  fi
+# A second environment, isolated from Debian's packages, with the current PyPI releases
+# (numpy 2, newest scipy), to prove the core on them too (tests/test_current_releases.py).
+if [ ! -x .venv-current/bin/python ]; then
+  "$PY" -m venv .venv-current
+fi
+stamp=.venv-current/.installed
+want=$(sha256sum pyproject.toml | cut -d' ' -f1)
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  .venv-current/bin/python -m pip install -q --disable-pip-version-check --no-warn-script-location --upgrade -e ".[test]"
+  echo "$want" > "$stamp"
 fi

@@ -1,7 +1,7 @@
 """The core on the current PyPI releases (numpy 2, newest scipy), not only on Debian's.
 
-`scripts/setup.sh` makes `.venv-current` on a Python other than QGIS's; this test runs the
-engine's test modules there. CI requires it (TERRAIN_SKELETON_REQUIRE_CURRENT=1)."""
+`scripts/setup.sh` makes `.venv-current`, a virtual environment without Debian's packages;
+this test runs the engine's test modules there. CI requires it (TERRAIN_SKELETON_REQUIRE_CURRENT=1)."""
 import os
 import subprocess
 
@@ -18,7 +18,7 @@ def test_core_suite_on_current_releases():
     if not os.path.exists(PY):
         if os.environ.get("TERRAIN_SKELETON_REQUIRE_CURRENT"):
             pytest.fail(f"{PY} missing: scripts/setup.sh did not make the current-release environment")
-        pytest.skip("no .venv-current (no second Python on this machine)")
+        pytest.skip("no .venv-current (make setup creates it)")
     v = subprocess.run([PY, "-c", "import numpy, scipy; print(numpy.__version__, scipy.__version__)"],
                        capture_output=True, text=True, check=True).stdout.split()
     assert int(v[0].split(".")[0]) >= 2, f"numpy {v[0]} is not a current release"

@@ -130,7 +130,11 @@ def test_invariant_under_translation_and_reordering(parts, seed):
             for which, br in (("k", lay.kept), ("p", lay.pruned)):
                 for k in range(len(br)):
                     pts = np.round(br.coords[br.offsets[k]:br.offsets[k + 1]] + res.origin, 5)
-                    ends = sorted([tuple(pts[0]), tuple(pts[-1])])
+                    if np.array_equal(pts[0], pts[-1]):     # a cycle starts anywhere: its
+                        low = tuple(min(map(tuple, pts)))      # lowest vertex stands for it
+                        ends = [low, low]
+                    else:
+                        ends = sorted([tuple(pts[0]), tuple(pts[-1])])
                     out.append((lay.elevation, which, int(br.cls[k]), int(br.contour_id[k]),
                                 round(float(br.length[k]), 5), tuple(ends)))
         return sorted(out)
