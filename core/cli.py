@@ -5,7 +5,6 @@ import argparse
 import dataclasses
 import math
 import os
-import signal
 import sys
 import time
 
@@ -115,9 +114,9 @@ def _run(args, log) -> int:
     from .pipeline import build_layers, run
 
     inp = args.input
-    is_xyz = inp.lower().endswith((".xyz", ".txt"))
-    mode = args.mode or ("points" if is_xyz else "lines")
-    if is_xyz and mode == "lines":
+    xyz = io.is_xyz(inp)
+    mode = args.mode or ("points" if xyz else "lines")
+    if xyz and mode == "lines":
         raise InputError(f"{inp}: an x y z text file holds points, not lines; use --mode points")
     out = args.output
     if not out.lower().endswith(".gpkg"):

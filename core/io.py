@@ -23,6 +23,11 @@ LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "Linea
 POINT_TYPES = {"Point", "MultiPoint"}
 
 
+def is_xyz(path: str) -> bool:
+    """Is ``path`` an ``x y z`` text file (points mode) by its name?"""
+    return path.lower().endswith((".xyz", ".txt"))
+
+
 def utm_epsg(lon: float, lat: float) -> int:
     """EPSG code of the WGS 84 UTM zone containing (lon, lat)."""
     zone = int(math.floor((lon + 180.0) / 6.0)) % 60 + 1
@@ -128,7 +133,7 @@ def read_contours(path: str, layer: str | None = None, elevation_field: str | No
             raise InputError(f"{path}: is a folder, not a vector file")
     if not os.access(path, os.R_OK):
         raise InputError(f"{path}: cannot be read (permission denied)")
-    if path.lower().endswith((".xyz", ".txt", ".csv")) and not path.lower().endswith(".csv"):
+    if is_xyz(path):
         return read_xyz(path, log=log)
     return _read_vector(path, layer, elevation_field, mode, log)
 

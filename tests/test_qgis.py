@@ -15,7 +15,7 @@ from conftest import ROOT, shared_file
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
-from qgis.core import (QgsApplication, QgsFeature, QgsGeometry, QgsPointXY,  # noqa: E402
+from qgis.core import (QgsApplication, QgsFeature, QgsGeometry,  # noqa: E402
                        QgsProcessingContext, QgsProcessingException, QgsProcessingFeatureSourceDefinition,
                        QgsProcessingFeedback, QgsProcessingModelAlgorithm, QgsProject, QgsVectorLayer)
 

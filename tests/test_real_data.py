@@ -1,5 +1,4 @@
 """The engine on the shared real contour sets: topology, heights, arcs, points-mode crust."""
-import os
 
 import fiona
 import numpy as np
