@@ -424,3 +424,25 @@ def test_feet_layer_prunes_like_metres(qgis_app):
         counts.append((context.takeResultLayer(result["SKELETON"]).featureCount(),
                        context.takeResultLayer(result["PRUNED"]).featureCount()))
     assert counts[0] == counts[1] and counts[0][1] > 0
+
+
+def test_crust_from_point_z_layer_matches_xyz(qgis_app, tmp_path):
+    """Points with Z in a QGIS memory layer give the crust the command line gets from the same
+    points as an .xyz file."""
+    xyz = shared_file("contours", "olinda_5m_points.xyz")
+    pts = np.loadtxt(xyz)
+    lyr = QgsVectorLayer("PointZ?crs=EPSG:31985", "pts", "memory")
+    feats = []
+    for x, y, z in pts:
+        f = QgsFeature()
+        f.setGeometry(QgsGeometry(qgis_core.QgsPoint(x, y, z)))
+        feats.append(f)
+    lyr.dataProvider().addFeatures(feats)
+    result, context = run_alg("terrainskeleton:crustfrompoints", {"INPUT": lyr, "OUTPUT": "TEMPORARY_OUTPUT"})
+    crust = context.takeResultLayer(result["OUTPUT"])
+    cli_out = tmp_path / "cli.gpkg"
+    assert cli_main([xyz, "-o", str(cli_out), "--quiet"]) == 0
+    c_lyr, c_rows = features(str(cli_out), "crust")
+    q_counts = sorted(f.geometry().constGet().nCoordinates() for f in crust.getFeatures())
+    assert crust.featureCount() == c_lyr.featureCount() > 500
+    assert q_counts == sorted(r[1] for r in c_rows)
