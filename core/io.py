@@ -270,6 +270,13 @@ def to_projected(c: Contours, log: Callable[[str], None] = print) -> Contours:
             log(f"note: the CRS's unit is {axis.unit_name} ({factor:g} m); the smallest visible "
                 f"object is converted to it, --threshold is in it")
         return dataclasses.replace(c, metres_per_unit=factor)
+    lo, hi = c.xy.min(axis=0), c.xy.max(axis=0)
+    if lo[0] < -360 or hi[0] > 360 or lo[1] < -90 or hi[1] > 90:
+        # a GeoJSON without a "crs" member is WGS 84 by definition, yet often holds metres
+        log(f"warning: the CRS ({crs.name}) is geographic but the coordinates are not degrees "
+            f"(x {lo[0]:.6g} to {hi[0]:.6g}, y {lo[1]:.6g} to {hi[1]:.6g}); they are taken as metres "
+            "and the output has no CRS")
+        return dataclasses.replace(c, crs_wkt=None)
     geo = crs.geodetic_crs or crs
     to_lonlat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
     lon, lat = to_lonlat.transform(*(0.5 * (c.xy.min(axis=0) + c.xy.max(axis=0))))

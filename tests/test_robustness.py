@@ -393,3 +393,16 @@ def test_contour_split_into_pieces_is_joined(closed_whole):
         assert len(a) == len(b)
         assert np.allclose(np.sort(a.length), np.sort(b.length))
         assert np.array_equal(np.sort(a.cls), np.sort(b.cls))
+
+
+def test_projected_coordinates_in_a_crs_less_geojson(tmp_path, capsys):
+    """GeoJSON without a "crs" member reads as WGS 84; metres in it are taken as metres."""
+    feats = [(line([[x + 500000.0, y + 4.2e6] for x, y in ring(100)]), {"h": 1}),
+             (line([[x + 500000.0, y + 4.2e6] for x, y in ring(50)]), {"h": 2})]
+    out = tmp_path / "o.gpkg"
+    code, err = cli([geojson(tmp_path / "m.geojson", feats, crs=None), "-o", str(out), "--elevation-field", "h"], capsys)
+    assert code == 0 and "not degrees" in err
+    with fiona.open(out, layer="skeleton") as src:
+        assert len(src) > 0
+        x = next(iter(src)).geometry.coordinates[0][0]
+        assert 499000 < x < 501000
