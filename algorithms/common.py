@@ -118,7 +118,7 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
     return contours, crs
 
 
-def write_table(table, sink, feedback, progress_from, progress_to) -> int:
+def write_table(table, sink, feedback, progress_from, progress_to, batch=5000) -> int:
     """Write one output table of :func:`terrain_skeleton.core.io.output_tables` to a sink."""
     gtype, coords, ids, fields = table
     names = list(fields)
@@ -135,21 +135,25 @@ def write_table(table, sink, feedback, progress_from, progress_to) -> int:
         starts = np.arange(n + 1)
     else:
         starts = np.searchsorted(ids, np.arange(n + 1))
-    # one feature and one geometry reused: the sink copies what it is given, and this halves
-    # the Python cost per feature against building a list of new features
-    feat = QgsFeature()
-    geom = QgsGeometry()
+    out = []
     for k in range(n):
-        if k % 2000 == 0:
+        if k % 1000 == 0:
             if feedback.isCanceled():
                 raise Cancelled("cancelled")
             feedback.setProgress(progress_from + (progress_to - progress_from) * k / max(n, 1))
+        geom = QgsGeometry()
         if gtype == "Point Z":
             geom.fromWkb(wkb.point_z(coords[k]))
         else:
             geom.fromWkb(wkb.linestring_z(coords[starts[k]:starts[k + 1]]))
+        feat = QgsFeature()
         feat.setGeometry(geom)
         feat.setAttributes(list(rows[k]))
-        if not sink.addFeature(feat, QgsFeatureSink.FastInsert):
-            raise QgsProcessingException(f"could not write features: {sink.lastError()}")
+        out.append(feat)
+        if len(out) >= batch:
+            if not sink.addFeatures(out, QgsFeatureSink.FastInsert):
+                raise QgsProcessingException(f"could not write features: {sink.lastError()}")
+            out = []
+    if out and not sink.addFeatures(out, QgsFeatureSink.FastInsert):
+        raise QgsProcessingException(f"could not write features: {sink.lastError()}")
     return n
