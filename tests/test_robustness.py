@@ -406,3 +406,13 @@ def test_projected_coordinates_in_a_crs_less_geojson(tmp_path, capsys):
         assert len(src) > 0
         x = next(iter(src)).geometry.coordinates[0][0]
         assert 499000 < x < 501000
+
+
+def test_unreadable_file(tmp_path, capsys, monkeypatch):
+    # as root every file is readable, so the permission check is made to answer no
+    src = tmp_path / "locked.gpkg"
+    shutil.copy(DEMO, src)
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(src) else real(p, mode))
+    code, err = cli([str(src), "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "elev"], capsys)
+    assert code == 2 and "permission denied" in one_error(err)
