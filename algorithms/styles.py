@@ -4,6 +4,12 @@ from qgis.core import (QgsCategorizedSymbolRenderer, QgsLineSymbol, QgsMarkerSym
                        QgsSingleSymbolRenderer)
 
 CLASS_COLOURS = (("internal", "#d62728"), ("external", "#1f77b4"), ("background", "#2ca02c"))
+SIMPLE_STYLES = {
+    "pruned": (QgsLineSymbol, {"color": "#b4b4b4", "width": "0.2"}),
+    "arcs": (QgsLineSymbol, {"color": "#80555555", "width": "0.1"}),
+    "crust": (QgsLineSymbol, {"color": "#6b4f2a", "width": "0.4"}),
+    "spheres": (QgsMarkerSymbol, {"color": "#9467bd", "size": "1.2"}),
+}
 
 
 class OutputStyler(QgsProcessingLayerPostProcessorInterface):
@@ -18,18 +24,9 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
             cats = [QgsRendererCategory(value, QgsLineSymbol.createSimple({"color": colour, "width": "0.5"}), value)
                     for value, colour in CLASS_COLOURS]
             layer.setRenderer(QgsCategorizedSymbolRenderer("class", cats))
-        elif self.kind == "pruned":
-            layer.setRenderer(QgsSingleSymbolRenderer(
-                QgsLineSymbol.createSimple({"color": "#b4b4b4", "width": "0.2"})))
-        elif self.kind == "arcs":
-            layer.setRenderer(QgsSingleSymbolRenderer(
-                QgsLineSymbol.createSimple({"color": "#80555555", "width": "0.1"})))
-        elif self.kind == "crust":
-            layer.setRenderer(QgsSingleSymbolRenderer(
-                QgsLineSymbol.createSimple({"color": "#6b4f2a", "width": "0.4"})))
-        elif self.kind == "spheres":
-            layer.setRenderer(QgsSingleSymbolRenderer(
-                QgsMarkerSymbol.createSimple({"color": "#9467bd", "size": "1.2"})))
+        else:
+            symbol_type, spec = SIMPLE_STYLES[self.kind]
+            layer.setRenderer(QgsSingleSymbolRenderer(symbol_type.createSimple(spec)))
         layer.triggerRepaint()
 
 

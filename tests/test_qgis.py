@@ -175,6 +175,10 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
             renderer = lyr.renderer()
             assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "class"
             assert {c.value() for c in renderer.categories()} == {"internal", "external", "background"}
+        else:
+            assert lyr.renderer().type() == "singleSymbol"
+            if d.name.startswith("Pruned"):
+                assert lyr.renderer().symbol().color().name() == "#b4b4b4"
 
 
 def test_crust_from_points_matches_points_mode(qgis_app, tmp_path):
