@@ -16,8 +16,8 @@ PROG = "terrain-skeleton"
 EPILOG = """\
 The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs, crust and
 spheres. An existing OUTPUT is replaced, but only once the new file is complete: a failed or
-interrupted run leaves it as it was. Exit status: 0 done, 2 bad input (one line on stderr),
-130 interrupted.
+interrupted run leaves it as it was. Exit status: 0 done, 2 bad input or unwritable output
+(one line on stderr), 1 internal error (one line), 130 interrupted.
 
 Pruning: a skeleton edge whose potential residual is below SVO*pi/2 is pruned, with
 SVO = D * (St - Ss) the smallest visible object in ground units (D = --svo-mm, St and Ss the
@@ -106,7 +106,16 @@ def main(argv=None) -> int:
     except (KeyboardInterrupt, Cancelled):
         return fail("interrupted; no output written", 130)
     except MemoryError:
-        return fail("out of memory", 1)
+        return fail("out of memory; no output written", 1)
+    except OSError as exc:
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        return fail(f"{where}{exc.strerror or exc}; no output written", 2)
+    except Exception as exc:  # a bug: still one line, unless asked for the traceback
+        if os.environ.get("TERRAIN_SKELETON_DEBUG"):
+            raise
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return fail(f"internal error ({type(exc).__name__}: {first}); no output written. "
+                    "Set TERRAIN_SKELETON_DEBUG=1 for the traceback and please report it", 1)
 
 
 def _run(args, log) -> int:

@@ -416,3 +416,22 @@ def test_unreadable_file(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(src) else real(p, mode))
     code, err = cli([str(src), "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "elev"], capsys)
     assert code == 2 and "permission denied" in one_error(err)
+
+
+def test_output_path_is_a_folder(tmp_path, capsys):
+    target = tmp_path / "taken.gpkg"
+    target.mkdir()
+    code, err = cli([DEMO, "-o", str(target), "--elevation-field", "elev", "--quiet"], capsys)
+    assert code == 2 and "no output written" in one_error(err)
+    assert target.is_dir() and sorted(os.listdir(tmp_path)) == ["taken.gpkg"]
+
+
+def test_unexpected_failure_is_one_line(tmp_path, capsys, monkeypatch):
+    import terrain_skeleton.core.pipeline as pipeline
+
+    def broken(*a, **k):
+        raise RuntimeError("boom\nsecond line")
+    monkeypatch.setattr(pipeline, "run", broken)
+    code, err = cli([DEMO, "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "elev"], capsys)
+    assert code == 1 and "internal error (RuntimeError: boom)" in one_error(err)
+    assert not (tmp_path / "o.gpkg").exists()
