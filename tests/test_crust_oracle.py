@@ -1,6 +1,6 @@
 """The one-step crust (SPEC §4) against the Amenta–Bern–Eppstein crust, computed here
-independently: Delaunay edges between two samples in the triangulation of samples ∪ Voronoi
-vertices."""
+independently and from its definition: Delaunay edge pq is crust iff some circle through p
+and q holds no sample and no Voronoi vertex strictly inside."""
 import numpy as np
 import pytest
 from scipy.spatial import Delaunay
@@ -8,22 +8,57 @@ from scipy.spatial import Delaunay
 from terrain_skeleton.core.skeleton import one_step_crust, triangulation
 
 
-def abe_crust(samples):
+def abe_crust(samples, chunk=256):
+    """ABE crust by its definition, as a feasibility test per Delaunay edge.
+
+    The circles through p and q that hold no sample are those centred on pq's Voronoi edge,
+    c(t) = v + t·d for t in [0, 1] (d = w - v), or t >= 0 along the outward ray of a hull edge.
+    A Voronoi vertex u is not strictly inside circle(c) iff |c - u|² >= |c - p|², which is
+    linear in t: A + B·t >= 0 with A = |u|² - |p|² - 2 v·(u - p), B = -2 d·(u - p). The edge is
+    crust iff these half-lines, for every u, leave some t. (Computed in coordinates relative to
+    p; the triangulation of samples ∪ Voronoi vertices is not needed.)
+    """
     tri = Delaunay(samples)
-    s = tri.simplices
-    A, B, C = samples[s[:, 0]], samples[s[:, 1]], samples[s[:, 2]]
-    # circumcentres by Cramer's rule on the perpendicular-bisector equations
-    M = np.stack([B - A, C - A], axis=1) * 2.0
-    rhs = np.stack([(B * B).sum(1) - (A * A).sum(1), (C * C).sum(1) - (A * A).sum(1)], axis=1)
+    s, nb = tri.simplices, tri.neighbors
+    A_, B_, C_ = samples[s[:, 0]], samples[s[:, 1]], samples[s[:, 2]]
+    M = np.stack([B_ - A_, C_ - A_], axis=1) * 2.0
+    rhs = np.stack([(B_ * B_).sum(1) - (A_ * A_).sum(1), (C_ * C_).sum(1) - (A_ * A_).sum(1)], axis=1)
     centres = np.linalg.solve(M, rhs[..., None])[..., 0]
-    both = np.vstack([samples, centres])
-    t2 = Delaunay(both).simplices
-    n = len(samples)
+    t = np.repeat(np.arange(len(s)), 3)
+    k = np.tile(np.arange(3), len(s))
+    other = nb.ravel()
+    keep = (other == -1) | (t < other)
+    t, k, other = t[keep], k[keep], other[keep]
+    p, q, apex = s[t, (k + 1) % 3], s[t, (k + 2) % 3], s[t, k]
+    v = centres[t]
+    hull = other < 0
+    d = np.where(hull[:, None], 0.0, centres[np.maximum(other, 0)] - v)
+    pq = samples[q] - samples[p]
+    normal = np.column_stack([-pq[:, 1], pq[:, 0]])
+    away = ((samples[apex] - samples[p]) * normal).sum(1) > 0
+    normal[away] *= -1
+    d[hull] = normal[hull]
+    tmax = np.where(hull, np.inf, 1.0)
     edges = set()
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        u, v = t2[:, a], t2[:, b]
-        ok = (u < n) & (v < n)
-        edges.update(zip(np.minimum(u[ok], v[ok]).tolist(), np.maximum(u[ok], v[ok]).tolist()))
+    for i in range(0, len(p), chunk):
+        sl = slice(i, i + chunk)
+        P = samples[p[sl]][:, None, :]
+        U = centres[None, :, :] - P                    # Voronoi vertices relative to p
+        V = (v[sl] - samples[p[sl]])[:, None, :]
+        A = (U * U).sum(-1) - 2.0 * (V * U).sum(-1)
+        B = -2.0 * (d[sl][:, None, :] * U).sum(-1)
+        scale = (U * U).sum(-1).max(axis=1) + 1.0
+        eps = 1e-9 * scale[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = -A / B
+        lo = np.max(np.where(B > 0, r, -np.inf), axis=1, initial=-np.inf)
+        hi = np.min(np.where(B < 0, r, np.inf), axis=1, initial=np.inf)
+        flat_ok = np.all(np.where(B == 0, A >= -eps, True), axis=1)
+        lo = np.maximum(lo, 0.0)
+        hi = np.minimum(hi, tmax[sl])
+        ok = flat_ok & (lo <= hi + 1e-9)
+        for a, b in zip(p[sl][ok].tolist(), q[sl][ok].tolist()):
+            edges.add((min(a, b), max(a, b)))
     return edges
 
 

@@ -145,8 +145,9 @@ def test_invariant_under_translation_and_reordering(parts, seed):
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2 ** 31 - 1), st.integers(1, 4), st.integers(80, 300))
 def test_one_step_crust_equals_abe(seed, n_curves, n_samples):
-    # closed curves: on the long gap edge between the two ends of an open curve the two
-    # crusts can differ (seen: 2 edges of 360), since the one-step test looks at v and w only
+    # closed curves: on the gap edge joining the two ends of an open curve the two crusts can
+    # differ (seen in 9 of 300 random sets, always that edge): the one-step test looks at v
+    # and w only, while another Voronoi vertex can fill every circle through the two ends
     xy = random_curves(np.random.default_rng(seed), n_curves, n_samples, closed_share=1.0)
     tri = triangulation(xy)
     crust = one_step_crust(xy, tri)
