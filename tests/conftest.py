@@ -23,3 +23,13 @@ def shared_file(*parts):
 @pytest.fixture
 def shared():
     return shared_file
+
+
+# CI runs the property tests on fixed examples (reproducible); elsewhere hypothesis explores
+try:
+    from hypothesis import settings as _settings
+    _settings.register_profile("ci", derandomize=True, print_blob=True)
+    if os.environ.get("CI"):
+        _settings.load_profile("ci")
+except ImportError:  # pragma: no cover
+    pass
