@@ -450,3 +450,26 @@ def test_crust_from_point_z_layer_matches_xyz(qgis_app, tmp_path):
     q_counts = sorted(f.geometry().constGet().nCoordinates() for f in crust.getFeatures())
     assert crust.featureCount() == c_lyr.featureCount() > 500
     assert q_counts == sorted(r[1] for r in c_rows)
+
+
+def test_plugin_lifecycle_without_iface(qgis_app):
+    """classFactory with no iface (qgis_process) registers the provider and unload removes it."""
+    import terrain_skeleton
+    reg = QgsApplication.processingRegistry()
+    _, provider = qgis_app
+    reg.removeProvider(provider)
+    assert reg.providerById("terrainskeleton") is None
+    plugin = terrain_skeleton.classFactory(None)
+    plugin.initGui()
+    assert reg.providerById("terrainskeleton") is not None
+    assert reg.algorithmById("terrainskeleton:skeleton3d") is not None
+    plugin.unload()
+    assert reg.providerById("terrainskeleton") is None
+    # removeProvider deleted the fixture's provider: register a new one for later tests
+    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
+    fresh = TerrainSkeletonProvider()
+    reg.addProvider(fresh)
+    _KEEP.append(fresh)
+
+
+_KEEP = []
