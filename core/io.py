@@ -90,14 +90,17 @@ def _geom_dict(g):
     return {"type": gtype, "coordinates": coords}
 
 
+def _numeric_fields(fields: dict):
+    return [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
+
+
 def _resolve_field(path, fields: dict, name: str) -> str:
     if name in fields:
         return name
     folded = [f for f in fields if f.lower() == name.lower()]
     if len(folded) == 1:
         return folded[0]
-    numeric = [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
-    raise InputError(f"{path}: no field {name!r}; numeric fields are: {', '.join(numeric) or 'none'}")
+    raise InputError(f"{path}: no field {name!r}; numeric fields are: {', '.join(_numeric_fields(fields)) or 'none'}")
 
 
 def read_contours(path: str, layer: str | None = None, elevation_field: str | None = None,
@@ -188,7 +191,7 @@ def _read_vector(path, layer, elevation_field, mode, log):
 
 
 def _field_hint(fields: dict) -> str:
-    numeric = [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
+    numeric = _numeric_fields(fields)
     return f"; give --elevation-field ({', '.join(numeric)})" if numeric else "; give --elevation-field"
 
 
