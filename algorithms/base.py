@@ -29,7 +29,8 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
         return QIcon(ICON)
 
     def shortHelpString(self):  # noqa: N802
-        return self.tr(self.HELP)
+        # QGIS shows a newline as a line break: the help is written wrapped, shown flowing
+        return self.tr(" ".join(self.HELP.split()))
 
     def canExecute(self):  # noqa: N802
         try:

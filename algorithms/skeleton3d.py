@@ -53,8 +53,10 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         return self.tr("3D terrain skeleton from contours")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        def add(param, help_text, advanced=False):
+        def add(param, help_text, advanced=False, decimals=None):
             param.setHelp(self.tr(help_text))
+            if decimals is not None:
+                param.setMetadata({"widget_wrapper": {"decimals": decimals}})
             if advanced:
                 param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
             self.addParameter(param)
@@ -81,16 +83,17 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         add(QgsProcessingParameterNumber(
             self.SOURCE_SCALE, self.tr("Source map scale 1:"), QgsProcessingParameterNumber.Double,
             10000.0, minValue=1.0),
-            "Scale denominator of the map the contours come from (10000 for 1:10 000).")
+            "Scale denominator of the map the contours come from (10000 for 1:10 000).", decimals=0)
         add(QgsProcessingParameterNumber(
             self.TARGET_SCALE, self.tr("Target map scale 1:"), QgsProcessingParameterNumber.Double,
             50000.0, minValue=1.0),
             "Scale denominator of the map to generalize to; at least the source scale. "
-            "Features smaller than the smallest visible object at this scale are pruned.")
+            "Features smaller than the smallest visible object at this scale are pruned.", decimals=0)
         add(QgsProcessingParameterNumber(
             self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
             QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
-            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True)
+            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
+            decimals=2)
         add(QgsProcessingParameterNumber(
             self.THRESHOLD, self.tr("Residual threshold in ground units (replaces the scale rule)"),
             QgsProcessingParameterNumber.Double, None, optional=True, minValue=0.0),

@@ -3,7 +3,9 @@ from qgis.core import (QgsCategorizedSymbolRenderer, QgsLineSymbol, QgsMarkerSym
                        QgsProcessingLayerPostProcessorInterface, QgsRendererCategory,
                        QgsSingleSymbolRenderer)
 
-CLASS_COLOURS = (("internal", "#d62728"), ("external", "#1f77b4"), ("background", "#2ca02c"))
+#: class, colour, width (mm): every level's skeleton is drawn at once, so the ridges and valleys
+#: inside closed contours stand out and the rest stays thin
+CLASS_STYLES = (("internal", "#d62728", "0.5"), ("external", "#1f77b4", "0.15"), ("background", "#2ca02c", "0.15"))
 SIMPLE_STYLES = {
     "pruned": (QgsLineSymbol, {"color": "#b4b4b4", "width": "0.2"}),
     "arcs": (QgsLineSymbol, {"color": "#80555555", "width": "0.1"}),
@@ -21,8 +23,8 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802
         if self.kind == "skeleton":
-            cats = [QgsRendererCategory(value, QgsLineSymbol.createSimple({"color": colour, "width": "0.5"}), value)
-                    for value, colour in CLASS_COLOURS]
+            cats = [QgsRendererCategory(value, QgsLineSymbol.createSimple({"color": colour, "width": width}), value)
+                    for value, colour, width in CLASS_STYLES]
             layer.setRenderer(QgsCategorizedSymbolRenderer("class", cats))
         else:
             symbol_type, spec = SIMPLE_STYLES[self.kind]
