@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-apt_packages=(qgis python3-qgis python3-numpy python3-scipy python3-matplotlib python3-venv gdal-bin)
+apt_packages=(qgis python3-qgis python3-numpy python3-scipy python3-matplotlib python3-venv gdal-bin xvfb)
 missing=()
 for p in "${apt_packages[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")

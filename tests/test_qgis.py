@@ -473,3 +473,85 @@ def test_plugin_lifecycle_without_iface(qgis_app):
 
 
 _KEEP = []
+
+
+DESKTOP_SCRIPT = r'''
+import json
+from qgis.core import QgsApplication, QgsProject, QgsVectorLayer
+from qgis.PyQt.QtCore import QTimer
+from qgis.utils import iface, plugins
+
+def run():
+    out = {"plugins": sorted(plugins), "iface": iface is not None}
+    try:
+        import processing
+        reg = QgsApplication.processingRegistry()
+        prov = reg.providerById("terrainskeleton")
+        out["toolbox"] = prov.name() if prov else None
+        out["algorithms"] = sorted(a.id() for a in prov.algorithms()) if prov else []
+        lyr = QgsVectorLayer(DEMO + "|layername=contours", "contours", "ogr")
+        QgsProject.instance().addMapLayer(lyr)
+        processing.runAndLoadResults("terrainskeleton:skeleton3d", {"INPUT": lyr, "ELEVATION_FIELD": "elev",
+            "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"})
+        out["layers"] = sorted((l.name(), l.renderer().type(), l.featureCount())
+                               for l in QgsProject.instance().mapLayers().values())
+    except Exception as exc:
+        out["error"] = repr(exc)
+    with open(RESULT + ".part", "w") as fh:
+        json.dump(out, fh)
+    import os
+    os.replace(RESULT + ".part", RESULT)
+
+QTimer.singleShot(3000, run)
+'''
+
+
+def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
+    """The zip installed in desktop QGIS (real iface, under Xvfb): the toolbox has the provider,
+    and a run loads the three layers, named and styled."""
+    import zipfile
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None or shutil.which("qgis") is None:
+        if os.environ.get("TERRAIN_SKELETON_REQUIRE_DATA"):
+            pytest.fail("Xvfb or the qgis desktop program is missing (scripts/setup.sh installs them)")
+        pytest.skip("no Xvfb or desktop qgis")
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    from build_zip import build
+    plugins = tmp_path / "plugins"
+    zipfile.ZipFile(build(str(tmp_path / "dist"))).extractall(plugins)
+    env = headless_env(tmp_path / "home", plugins)
+    assert subprocess.run([QGIS_PROCESS, "plugins", "enable", "terrain_skeleton"], env=env,
+                          capture_output=True, timeout=120).returncode == 0
+    display = f":{200 + os.getpid() % 500}"
+    server = subprocess.Popen([xvfb, display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        result = tmp_path / "result.json"
+        script = tmp_path / "startup.py"
+        script.write_text(f"DEMO = {DEMO!r}\nRESULT = {str(result)!r}\n" + DESKTOP_SCRIPT)
+        env = dict(env, DISPLAY=display)
+        env.pop("QT_QPA_PLATFORM", None)
+        log = open(tmp_path / "qgis.log", "w")
+        app = subprocess.Popen(["qgis", "--nologo", "--code", str(script)], env=env,
+                               stdout=log, stderr=subprocess.STDOUT)
+        deadline = time.time() + 180
+        while time.time() < deadline and app.poll() is None and not result.exists():
+            time.sleep(0.5)
+        time.sleep(0.5)
+        if app.poll() is None:               # the result is in; QGIS need not close cleanly
+            app.kill()
+        app.wait(timeout=30)
+        log.close()
+        assert result.exists(), (tmp_path / "qgis.log").read_text()[-3000:]
+        out = json.loads(result.read_text())
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+    assert "error" not in out, out
+    assert out["iface"] and "terrain_skeleton" in out["plugins"]
+    assert out["toolbox"] == "Terrain skeleton"
+    assert out["algorithms"] == ["terrainskeleton:crustfrompoints", "terrainskeleton:skeleton3d"]
+    names = {name: (renderer, count) for name, renderer, count in out["layers"]}
+    assert names["Skeleton (1:50000)"][0] == "categorizedSymbol" and names["Skeleton (1:50000)"][1] > 100
+    assert names["Pruned branches (1:50000)"][1] > 100 and names["Arcs between levels"][1] > 1000
