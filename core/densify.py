@@ -52,6 +52,29 @@ class Samples:
     stats: dict
 
 
+def ring_orientation(xy, sa, sb, sp, first, m) -> np.ndarray:
+    """Is each part counter-clockwise? Shoelace over its segments sa->sb, relative to its
+    first vertex ``first[part]`` (precision far from the origin); (m,) bool."""
+    if len(sa) == 0:
+        return np.zeros(m, dtype=bool)
+    rel_a, rel_b = xy[sa] - first[sp], xy[sb] - first[sp]
+    return np.bincount(sp, weights=cross2(rel_a, rel_b), minlength=m) > 0
+
+
+def ring_links(n, sa, sb, sp, part, closed):
+    """Previous and next sample along each sample's own closed part (-1: none), from the
+    part's segments sa->sb in walking order; a sample shared with another part keeps the
+    links of its own part only."""
+    prev = np.full(n, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
+    ring = closed[sp]
+    own_a = ring & (part[sa] == sp)
+    own_b = ring & (part[sb] == sp)
+    nxt[sa[own_a]] = sb[own_a]
+    prev[sb[own_b]] = sa[own_b]
+    return prev, nxt
+
+
 def _part_ids(offsets: np.ndarray) -> np.ndarray:
     return np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
 
@@ -116,10 +139,8 @@ def contour_samples(layer: ContourLayer, tol: float):
     perimeter = np.bincount(sp, weights=seglen, minlength=m)
     wa = W[sa]
     wb = np.where(np.arange(len(sa)) >= inner, perimeter[sp], W[sb])
-    # orientation of rings (shoelace relative to each ring's first vertex)
-    rel = xy - xy[offsets[:-1][pid]] if n else xy
-    area2 = np.bincount(sp, weights=cross2(rel[sa], rel[sb]), minlength=m)
-    ccw = area2 > 0
+    first = xy[np.minimum(offsets[:-1], n - 1)] if n else np.zeros((m, 2))
+    ccw = ring_orientation(xy, sa, sb, sp, first, m)
     # merge samples closer than tol (touching lines, duplicate features)
     rep = cluster(xy, tol)
     uniq, new_index = np.unique(rep, return_inverse=True)
@@ -320,13 +341,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     non_gabriel = int(enc.sum()) if rounds else 0
     n = len(xy)
     # neighbours along the sample's own part (for the inside/outside test of SPEC §7)
-    prev = np.full(n, -1, dtype=np.int64)
-    nxt = np.full(n, -1, dtype=np.int64)
-    ring = closed[sp]
-    own_a = ring & (part[sa] == sp)
-    own_b = ring & (part[sb] == sp)
-    nxt[sa[own_a]] = sb[own_a]
-    prev[sb[own_b]] = sa[own_b]
+    prev, nxt = ring_links(n, sa, sb, sp, part, closed)
     stats = dict(input_samples=n_input + merged, merged_samples=merged, samples=n,
                  added_samples=n - n_input, touch_insertions=inserted, rounds=rounds,
                  non_gabriel=non_gabriel)

@@ -7,13 +7,17 @@ threads or in processes) followed by a cheap pass over consecutive pairs.
 from __future__ import annotations
 
 import concurrent.futures as cf
-from typing import Callable, Iterable, Sequence
+import dataclasses
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .model import Arcs, Cancelled, ContourLayer, InputError, LayerResult, Params, Result, Spheres
 from .skeleton import process_layer
+
+_NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+_NO_SPHERES = Spheres(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
 
 #: relative size of the merge / touch tolerance (times the diagonal of the data extent)
 REL_TOL = 1e-9
@@ -108,8 +112,7 @@ def extent_of(layers: Sequence[ContourLayer]):
 def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
     """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` (SPEC §10)."""
     if len(upper.kept_vertices) == 0 or len(lower.kept_vertices) == 0:
-        z = np.zeros((0, 2))
-        return Arcs(z, z, np.zeros(0), np.zeros(0))
+        return _NO_ARCS
     _, nearest = cKDTree(lower.kept_vertices).query(upper.kept_vertices)
     k = len(nearest)
     return Arcs(upper.kept_vertices, lower.kept_vertices[nearest],
@@ -126,7 +129,7 @@ def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
     """
     c = layer.sphere_centres
     if len(c) == 0 or len(upper.samples) == 0:
-        return Spheres(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
+        return _NO_SPHERES
     dist, _ = cKDTree(upper.samples).query(c)
     h = upper.elevation - layer.elevation
     r0 = layer.sphere_radii
@@ -135,19 +138,12 @@ def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
     return Spheres(centre, np.sqrt(r0 ** 2 + t ** 2), np.full(len(c), layer.index, dtype=np.int64))
 
 
-def _concat_arcs(arcs: Iterable[Arcs]) -> Arcs:
-    arcs = list(arcs)
-    if not arcs:
-        z = np.zeros((0, 2))
-        return Arcs(z, z, np.zeros(0), np.zeros(0))
-    return Arcs(*(np.concatenate([getattr(a, f) for a in arcs]) for f in ("upper", "lower", "z_upper", "z_lower")))
-
-
-def _concat_spheres(spheres: Iterable[Spheres]) -> Spheres:
-    spheres = list(spheres)
-    if not spheres:
-        return Spheres(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
-    return Spheres(*(np.concatenate([getattr(s, f) for s in spheres]) for f in ("centre", "radius", "layer")))
+def _concat(items, cls, empty):
+    """One Arcs or Spheres from per-level pieces (``empty`` when there are none)."""
+    items = list(items)
+    if not items:
+        return empty
+    return cls(*(np.concatenate([getattr(x, f.name) for x in items]) for f in dataclasses.fields(cls)))
 
 
 def _ignore_sigint():
@@ -216,8 +212,8 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
             raise
         pool.shutdown(wait=True)
     check()
-    arcs = _concat_arcs(layer_arcs(results[i], results[i - 1]) for i in range(1, total))
-    spheres = _concat_spheres(layer_spheres(results[i], results[i + 1]) for i in range(total - 1))
+    arcs = _concat((layer_arcs(results[i], results[i - 1]) for i in range(1, total)), Arcs, _NO_ARCS)
+    spheres = _concat((layer_spheres(results[i], results[i + 1]) for i in range(total - 1)), Spheres, _NO_SPHERES)
     return Result(results, arcs, spheres, np.asarray(origin, dtype=float), params)
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .densify import Samples, densify, join_pieces
+from .densify import Samples, densify, join_pieces, ring_links, ring_orientation
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        order_chains, triangulate, union_labels)
 from .model import (BACKGROUND, EXTERNAL, INTERNAL, Branches, ContourLayer, LayerResult, Params)
@@ -170,17 +170,11 @@ def chain_parts(xy, p, q, crust):
     sp = part[sa]
     closed_all = np.zeros(m, dtype=bool)
     closed_all[:nchain] = closed
-    prev = np.full(n, -1, dtype=np.int64)
-    nxt = np.full(n, -1, dtype=np.int64)
-    ringseg = closed_all[sp]
-    nxt[sa[ringseg]] = sb[ringseg]
-    prev[sb[ringseg]] = sa[ringseg]
+    prev, nxt = ring_links(n, sa, sb, sp, part, closed_all)
     first = xy[order[offsets[:-1]]] if nchain else np.zeros((0, 2))
-    rel_a = xy[sa] - first[sp] if len(sa) else np.zeros((0, 2))
-    rel_b = xy[sb] - first[sp] if len(sa) else np.zeros((0, 2))
-    area2 = np.bincount(sp, weights=cross2(rel_a, rel_b), minlength=m)
+    ccw = ring_orientation(xy, sa, sb, sp, first, m)
     samples = Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
-                      closed_all, perimeter, area2 > 0, xy[order], offsets, {})
+                      closed_all, perimeter, ccw, xy[order], offsets, {})
     return samples, (order, offsets, closed)
 
 

@@ -15,6 +15,8 @@ _POINT, _LINE, _POLYGON, _MPOINT, _MLINE, _MPOLYGON, _COLLECTION = 1, 2, 3, 4, 5
 def _header(buf: bytes, pos: int):
     order = "<" if buf[pos] == 1 else ">"
     (code,) = struct.unpack_from(order + "I", buf, pos + 1)
+    if code & 0x20000000:                      # EWKB SRID flag
+        raise ValueError("EWKB with SRID is not supported")
     has_z = bool(code & 0x80000000)
     has_m = bool(code & 0x40000000)
     code &= 0x0FFFFFFF
@@ -23,8 +25,6 @@ def _header(buf: bytes, pos: int):
         has_z |= flag in (1, 3)
         has_m |= flag in (2, 3)
         code %= 1000
-    if code & 0x20000000:                      # EWKB SRID flag
-        raise ValueError("EWKB with SRID is not supported")
     return order, code, 2 + has_z + has_m, has_z, pos + 5
 
 

@@ -82,14 +82,6 @@ def features(path, layer=None):
     return lyr, rows
 
 
-def canonical(rows):
-    def key(r):
-        a = r[0]
-        return tuple("" if a.get(k) is None else (round(a[k], 6) if isinstance(a[k], float) else a[k])
-                     for k in sorted(a)) + (r[1], round(r[2].x(), 4), round(r[2].y(), 4))
-    return sorted(key(r) for r in rows)
-
-
 def test_provider_and_algorithms(qgis_app):
     reg = QgsApplication.processingRegistry()
     prov = reg.providerById("terrainskeleton")
