@@ -103,8 +103,6 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
             raise QgsProcessingException(str(exc)) from None
         if i % 1000 == 0:
             feedback.setProgress(progress_to * i / total)
-    for line in collect.warnings():
-        feedback.pushWarning(line)
     try:
         contours = collect.finish(crs.toWkt() if crs.isValid() else None)
     except InputError as exc:
@@ -116,6 +114,16 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
                               "the smallest visible object is converted to them")
             contours = dataclasses.replace(contours, metres_per_unit=factor)
     return contours, crs
+
+
+def push_lines(feedback, lines) -> None:
+    """Report lines to the Processing log: warnings as warnings, the rest as information."""
+    from ..core.report import WARNING
+    for line in lines:
+        if line.startswith(WARNING):
+            feedback.pushWarning(line[len(WARNING):].capitalize())
+        else:
+            feedback.pushInfo(line[:1].upper() + line[1:])
 
 
 def write_table(table, sink, feedback, progress_from, progress_to, batch=5000) -> int:

@@ -1,6 +1,8 @@
 """terrainskeleton:crustfrompoints — contour lines from elevation points (one-step crust)."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterDefinition, QgsProcessingParameterFeatureSink,
@@ -8,7 +10,7 @@ from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterNumber, QgsWkbTypes)
 
 from .base import TerrainSkeletonAlgorithm
-from .common import fields_of, read_source, write_table
+from .common import fields_of, push_lines, read_source, write_table
 
 HELP_TEXT = """<p>Reconstructs contour lines from elevation points that carry no line information
 (for example the vertices of digitized contours exported as x y z): the points of each
@@ -61,7 +63,8 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             contours, crs = read_source(self, source, field, "points", context, feedback)
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)
-            feedback.pushInfo(f"{len(contours.xy)} points on {len(layers)} levels")
+            if contours.report is not None:
+                push_lines(feedback, dataclasses.replace(contours.report, levels=len(layers)).lines())
             chains = run_crust(layers, params, progress=lambda d, t, z: feedback.setProgress(10 + 80 * d / t),
                                cancelled=feedback.isCanceled)
         except Cancelled:

@@ -9,7 +9,7 @@ from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterField, QgsProcessingParameterNumber, QgsWkbTypes)
 
 from .base import TerrainSkeletonAlgorithm
-from .common import fields_of, read_source, write_table
+from .common import fields_of, push_lines, read_source, write_table
 from .styles import style_output
 
 HELP_TEXT = """<p>Computes the 3D terrain skeleton of contour lines: for every elevation level the
@@ -116,6 +116,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         from ..core.io import SKELETON_FIELDS, ARC_FIELDS, CRUST_FIELDS, SPHERE_FIELDS, output_tables
         from ..core.model import Cancelled, InputError, Params
         from ..core.pipeline import build_layers, run
+        from ..core.report import ReadReport, run_report, threshold_line
 
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
@@ -139,27 +140,17 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)
-            feedback.pushInfo(f"{contours.n_parts} {'samples' if mode == 'points' else 'contour parts'} "
-                              f"({len(contours.xy)} vertices) on {len(layers)} levels, "
-                              f"{layers[0].elevation:g} to {layers[-1].elevation:g}")
-            if threshold is None:
-                feedback.pushInfo(f"Smallest visible object {params.svo:g} m "
-                                  f"(1:{params.source_scale:g} -> 1:{params.target_scale:g}, {params.svo_mm:g} mm); "
-                                  f"branches with a residual below {params.residual_threshold:g} ground units are pruned")
-            else:
-                feedback.pushInfo(f"Branches with a residual below {threshold:g} ground units are pruned")
+            read = dataclasses.replace(contours.report or ReadReport(source=source.sourceName(), mode=mode),
+                                       levels=len(layers))
+            push_lines(feedback, read.lines() + [threshold_line(params)])
 
             def progress(done, total, res):
                 feedback.setProgress(10.0 + 70.0 * done / total)
-                st = res.stats
-                if "skipped" in st:
-                    feedback.pushWarning(f"Level {res.elevation:g}: no skeleton ({st['skipped']})")
-                elif st.get("non_gabriel"):
-                    feedback.pushWarning(f"Level {res.elevation:g}: {st['non_gabriel']} contour segments "
-                                         f"could not be made Gabriel")
 
             result = run(layers, params, origin=origin, workers=1, progress=progress,
                          cancelled=feedback.isCanceled)
+            push_lines(feedback, run_report(read, result, output_crs=contours.reprojected_to)
+                       .lines(include_read=False))
             tables = output_tables(result)
             outputs = {}
             plan = ((self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),

@@ -121,6 +121,7 @@ def main(argv=None) -> int:
 def _run(args, log) -> int:
     from . import io
     from .pipeline import build_layers, run
+    from .report import ReadReport, run_report, threshold_line
 
     inp = args.input
     xyz = io.is_xyz(inp)
@@ -143,13 +144,9 @@ def _run(args, log) -> int:
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
     layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
                                   contours.elevation, contours.contour_id, contours.part_index)
-    log(f"read {contours.n_parts} {'samples' if mode == 'points' else 'contour parts'} "
-        f"({len(contours.xy)} vertices) on {len(layers)} levels from {inp}")
-    if args.threshold is None:
-        log(f"SVO = {params.svo:g} m (1:{params.source_scale:g} -> 1:{params.target_scale:g}, "
-            f"{params.svo_mm:g} mm); residual threshold SVO*pi/2 = {params.residual_threshold:g} ground units")
-    else:
-        log(f"residual threshold {params.residual_threshold:g} ground units (given)")
+    read = dataclasses.replace(contours.report or ReadReport(source=inp, mode=mode), levels=len(layers))
+    for line in read.lines() + [threshold_line(params)]:
+        log(line)
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
     bar = None
     if not args.quiet and sys.stderr.isatty():
@@ -170,25 +167,9 @@ def _run(args, log) -> int:
     finally:
         if bar is not None:
             bar.close()
-    stats = [lay.stats for lay in result.layers]
-    added = sum(s.get("added_samples", 0) for s in stats)
-    non_gabriel = sum(s.get("non_gabriel", 0) for s in stats)
-    missing = sum(s.get("missing_segments", 0) for s in stats)
-    skipped = [s for s in stats if "skipped" in s]
-    for s in skipped:
-        log(f"warning: level {s['elevation']:g} has no skeleton: {s['skipped']}")
-    joined = sum(s.get("joined_pieces", 0) for s in stats)
-    if joined:
-        log(f"joined {joined} line pieces to the contours they continue")
-    if mode == "lines":
-        log(f"densification added {added} samples; {non_gabriel} segments stayed non-Gabriel, "
-            f"{missing} contour segments are not Delaunay edges")
-    kept = sum(len(lay.kept) for lay in result.layers)
-    pruned = sum(len(lay.pruned) for lay in result.layers)
-    log(f"{kept} kept and {pruned} pruned branches, {len(result.arcs.upper)} arcs, "
-        f"{len(result.spheres.radius)} spheres")
-    if contours.reprojected_to:
-        log(f"output CRS: {contours.reprojected_to}")
+    report = run_report(read, result, output_crs=contours.reprojected_to)
+    for line in report.lines(include_read=False):
+        log(line)
     io.write_geopackage(result, out, contours.crs_wkt)
     log(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -13,6 +13,7 @@ from collections import Counter
 import numpy as np
 
 from .model import Contours, InputError
+from .report import ReadReport
 
 #: Z values of one contour feature may differ by this fraction of their magnitude (min 1 unit)
 Z_TOL = 1e-6
@@ -143,4 +144,10 @@ class PartCollector:
         counts = np.concatenate(self._count)
         return Contours(np.concatenate(self._xy), np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
                         np.concatenate(self._closed), np.concatenate(self._z).astype(float),
-                        np.concatenate(self._cid), np.concatenate(self._pidx), crs_wkt, self.source)
+                        np.concatenate(self._cid), np.concatenate(self._pidx), crs_wkt, self.source,
+                        report=self.report(len(counts), int(counts.sum())))
+
+    def report(self, parts: int = 0, vertices: int = 0) -> ReadReport:
+        """What was collected so far as a :class:`ReadReport` (levels and CRS filled in later)."""
+        return ReadReport(source=self.source, features=self.features, parts=parts, vertices=vertices,
+                          skipped=tuple(self.skipped.items()), field=self.field, mode=self.mode)

@@ -18,6 +18,7 @@ import numpy as np
 
 from .contours import PartCollector, as_elevation
 from .model import CLASS_NAMES, Contours, InputError, Result
+from .report import ReadReport
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
 POINT_TYPES = {"Point", "MultiPoint"}
@@ -185,8 +186,6 @@ def _read_vector(path, layer, elevation_field, mode, log):
             raise
         except Exception as exc:
             raise InputError(f"{path}: cannot read feature {collect.features + 1} ({_short(exc)})") from None
-    for line in collect.warnings():
-        log(line)
     return to_projected(collect.finish(crs_wkt), log)
 
 
@@ -236,7 +235,8 @@ def read_xyz(path: str, log: Callable[[str], None] = print):
     crs_wkt = open(prj).read() if os.path.exists(prj) else None
     contours = Contours(arr[:, :2].copy(), np.arange(n + 1, dtype=np.int64), np.zeros(n, dtype=bool),
                         arr[:, 2].copy(), np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64),
-                        crs_wkt, path)
+                        crs_wkt, path, report=ReadReport(source=path, features=n, parts=n, vertices=n,
+                                                         mode="points"))
     return to_projected(contours, log)
 
 

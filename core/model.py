@@ -7,9 +7,11 @@ Python objects per vertex.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+
+from .report import LevelReport, ReadReport
 
 #: Class codes of skeleton edges (SPEC §7).
 INTERNAL, EXTERNAL, BACKGROUND = 0, 1, 2
@@ -105,6 +107,8 @@ class Contours:
     source: str = ""
     reprojected_to: str | None = None
     metres_per_unit: float = 1.0
+    #: what reading found (features, skipped parts and why, CRS decision)
+    report: ReadReport | None = None
 
     @property
     def n_parts(self) -> int:
@@ -190,7 +194,8 @@ class LayerResult:
     #: (p, 2) skeleton vertices that are kept but on no kept edge: a medial axis collapsed to a
     #: point (co-circular samples, e.g. a circle). Not in the skeleton layer, arcs or spheres.
     point_vertices: np.ndarray
-    stats: dict = field(default_factory=dict)
+    #: counts of what the per-level stage did
+    report: LevelReport
 
 
 @dataclass(frozen=True)

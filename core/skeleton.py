@@ -13,6 +13,7 @@ from .densify import Samples, densify, join_pieces, ring_links, ring_orientation
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        order_chains, triangulate, union_labels)
 from .model import (BACKGROUND, EXTERNAL, INTERNAL, Branches, ContourLayer, LayerResult, Params)
+from .report import LevelReport
 
 
 #: Voronoi edges shorter than this fraction of their circumradius are collapsed (SPEC §3)
@@ -377,7 +378,8 @@ def _empty_result(layer: ContourLayer, stats) -> LayerResult:
     z2 = np.zeros((0, 2))
     return LayerResult(layer.elevation, layer.index, Branches.empty(), Branches.empty(),
                        z2, np.zeros(1, dtype=np.int64), np.zeros(0, dtype=bool),
-                       np.zeros(0, dtype=np.int64), z2, z2, z2, np.zeros(0), z2, stats)
+                       np.zeros(0, dtype=np.int64), z2, z2, z2, np.zeros(0), z2,
+                       LevelReport.of(layer.elevation, layer.index, **stats))
 
 
 def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
@@ -452,4 +454,5 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
                  kept_branches=len(kb), pruned_branches=len(pb))
     return LayerResult(layer.elevation, layer.index, kb, pb, np.asarray(crust_coords, dtype=float),
                        np.asarray(crust_offsets, dtype=np.int64), crust_closed, crust_cid,
-                       s.xy, coords[kv], coords[tv], tri.radii[vtri[tv]], coords[point_v], stats)
+                       s.xy, coords[kv], coords[tv], tri.radii[vtri[tv]], coords[point_v],
+                       LevelReport.of(layer.elevation, layer.index, **stats))

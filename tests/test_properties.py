@@ -107,7 +107,7 @@ def test_pruning_monotone_and_length_preserving(parts, t1, factor):
         total_a = la.kept.length.sum() + la.pruned.length.sum()
         total_b = lb.kept.length.sum() + lb.pruned.length.sum()
         assert np.isclose(total_a, total_b)
-        assert lb.stats["kept_edges"] <= la.stats["kept_edges"]
+        assert lb.report.kept_edges <= la.report.kept_edges
 
 
 @SETTINGS

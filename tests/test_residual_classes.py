@@ -123,7 +123,7 @@ def test_higher_target_scale_never_keeps_more():
     for st in (10_000, 20_000, 50_000, 100_000, 200_000, 1_000_000):
         lay = skeleton([(xy, True, 0.0)], target_scale=st).layers[0]
         kept_len.append(lay.kept.length.sum())
-        kept_edges.append(lay.stats["kept_edges"])
+        kept_edges.append(lay.report.kept_edges)
         total.append(lay.kept.length.sum() + lay.pruned.length.sum())
     assert all(a >= b for a, b in zip(kept_len, kept_len[1:]))
     assert all(a >= b for a, b in zip(kept_edges, kept_edges[1:]))

@@ -255,9 +255,9 @@ def test_awkward_lines_of_one_level(case):
         parts = [(np.column_stack([r * np.cos(t), r * np.sin(t)]), True, 0.0)]
     res = skeleton(parts, threshold=0.0)
     lay = res.layers[0]
-    assert lay.stats["rounds"] < 64
+    assert lay.report.rounds < 64
     if case == "touching":
-        assert lay.stats["touch_insertions"] >= 1
+        assert lay.report.touch_insertions >= 1
     assert len(lay.kept) + len(lay.pruned) > 0
     closed_parts = [np.vstack([p[0], p[0][:1]]) if p[1] else p[0] for p in parts]
     if case != "figure8" and case != "crossing":
@@ -387,7 +387,7 @@ def test_contour_split_into_pieces_is_joined(closed_whole):
     order = [2, 0, 3, 1]
     split = skeleton([(pieces[i], False, 0.0, 10 + i) for i in order] + [(other, False, 0.0, 2)])
     lw, ls = whole.layers[0], split.layers[0]
-    assert ls.stats["joined_pieces"] == 3
+    assert ls.report.joined_pieces == 3
     assert np.array_equal(np.sort(ls.crust_closed), np.sort(lw.crust_closed))
     for a, b in ((lw.kept, ls.kept), (lw.pruned, ls.pruned)):
         assert len(a) == len(b)
