@@ -19,6 +19,36 @@ from .report import ReadReport
 Z_TOL = 1e-6
 
 
+#: names of an elevation field, in order of preference (compared case-insensitively);
+#: ``gdal_contour`` writes ``ELEV``
+ELEVATION_NAMES = ("elev", "elevation", "height", "hoehe", "höhe", "z", "contour", "level")
+
+
+def guess_elevation_field(field_names_numeric: list[str]) -> str | None:
+    """The numeric field to take the elevation from when none is given and there is no Z.
+
+    Parameters
+    ----------
+    field_names_numeric : names of the numeric fields of the layer
+
+    Returns
+    -------
+    The first field (in the order of :data:`ELEVATION_NAMES`) whose name is one of those
+    names, case-insensitively; None when there is none or the match is ambiguous (two fields
+    differing only in case). ``fid`` is never chosen.
+    """
+    by_name = {}
+    for name in field_names_numeric:
+        by_name.setdefault(str(name).casefold(), []).append(name)
+    for wanted in ELEVATION_NAMES:
+        found = by_name.get(wanted, [])
+        if len(found) == 1:
+            return found[0]
+        if len(found) > 1:
+            return None
+    return None
+
+
 def as_elevation(source: str, field: str, fid, value):
     """An attribute value as a float elevation; None for NULL; InputError if not a number."""
     if value is None:
@@ -44,10 +74,13 @@ class PartCollector:
     mode : {"lines", "points"}
     field : str or None, the elevation field (None: the geometry's Z)
     field_hint : str, appended to the "no Z" message (for example the numeric fields)
+    field_chosen : bool, the door chose ``field`` by its name (:func:`guess_elevation_field`)
     """
 
-    def __init__(self, source: str, mode: str = "lines", field: str | None = None, field_hint: str = ""):
+    def __init__(self, source: str, mode: str = "lines", field: str | None = None, field_hint: str = "",
+                 field_chosen: bool = False):
         self.source = source
+        self.field_chosen = field_chosen
         self.mode = mode
         self.field = field
         self.field_hint = field_hint
@@ -150,4 +183,5 @@ class PartCollector:
     def report(self, parts: int = 0, vertices: int = 0) -> ReadReport:
         """What was collected so far as a :class:`ReadReport` (levels and CRS filled in later)."""
         return ReadReport(source=self.source, features=self.features, parts=parts, vertices=vertices,
-                          skipped=tuple(self.skipped.items()), field=self.field, mode=self.mode)
+                          skipped=tuple(self.skipped.items()), field=self.field,
+                          field_chosen=self.field_chosen, mode=self.mode)

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from .contours import PartCollector, as_elevation
+from .contours import PartCollector, as_elevation, guess_elevation_field
 from .model import CLASS_NAMES, Contours, InputError, Result
 from .report import ReadReport
 
@@ -160,8 +160,12 @@ def _read_vector(path, layer, elevation_field, mode, log):
     with src:
         fields = dict(src.schema.get("properties", {}))
         field = _resolve_field(path, fields, elevation_field) if elevation_field else None
+        chosen = False
+        if field is None and not str(src.schema.get("geometry", "")).startswith("3D"):
+            field = guess_elevation_field(_numeric_fields(fields))
+            chosen = field is not None
         crs_wkt = src.crs_wkt if src.crs_wkt else None
-        collect = PartCollector(f"{path}", mode, field, _field_hint(fields))
+        collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
         try:
             for feat in src:
                 fid = feat.id
