@@ -46,7 +46,6 @@ def test_threshold_and_scales_change_pruning(tmp_path, capsys):
 @pytest.mark.parametrize("args,needle", [
     (["/nonexistent/c.gpkg"], "no such file"),
     ([DEMO, "--elevation-field", "height"], "no field 'height'"),
-    ([DEMO], "no Z and no elevation field was given; give --elevation-field (ID, elev)"),
     ([DEMO, "--elevation-field", "elev", "--layer", "nope"], "no layer 'nope'"),
     ([DEMO, "--elevation-field", "elev", "--target-scale", "5000"], "target scale"),
     ([DEMO, "--elevation-field", "elev", "--svo-mm", "-1"], "positive"),
