@@ -5,10 +5,10 @@ residual -> pruning to a map scale -> branches, arcs between layers, spheres.
 File input/output (fiona, pyproj) lives in :mod:`.io`, the command line in :mod:`.cli`.
 """
 from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, Arcs, Branches, Cancelled,
-                    ContourLayer, InputError, LayerResult, Params, Result, Spheres)
+                    ContourLayer, InputError, LayerResult, OutputError, Params, Result, Spheres)
 from .pipeline import build_layers, run
 from .skeleton import process_layer
 
-__all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult",
+__all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult", "OutputError",
            "Params", "Result", "Spheres", "build_layers", "run", "process_layer",
            "INTERNAL", "EXTERNAL", "BACKGROUND", "CLASS_NAMES"]

@@ -9,7 +9,8 @@ import sys
 import time
 
 
-from .model import Cancelled, InputError, Params
+from .model import Cancelled, InputError, OutputError, Params
+from .runsafety import Interrupted, check_output, signals_as_interrupt
 
 PROG = "terrain-skeleton"
 
@@ -17,7 +18,8 @@ EPILOG = """\
 The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs, crust and
 spheres. An existing OUTPUT is replaced, but only once the new file is complete: a failed or
 interrupted run leaves it as it was. Exit status: 0 done, 2 bad input or unwritable output
-(one line on stderr), 1 internal error (one line), 130 interrupted.
+(one line on stderr), 1 internal error (one line), 130 interrupted (Ctrl-C), 143 SIGTERM,
+129 SIGHUP.
 
 Pruning: a skeleton edge whose potential residual is below SVO*pi/2 is pruned, with
 SVO = D * (St - Ss) the smallest visible object in ground units (D = --svo-mm, St and Ss the
@@ -100,9 +102,14 @@ def main(argv=None) -> int:
         return code
 
     try:
-        return _run(args, log)
+        with signals_as_interrupt():
+            return _run(args, log)
+    except OutputError as exc:
+        return fail(f"{str(exc).splitlines()[0]}; no output written")
     except InputError as exc:
         return fail(str(exc).splitlines()[0] if str(exc) else "bad input")
+    except Interrupted as exc:
+        return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
     except (KeyboardInterrupt, Cancelled):
         return fail("interrupted; no output written", 130)
     except MemoryError:
@@ -131,11 +138,7 @@ def _run(args, log) -> int:
     out = args.output
     if not out.lower().endswith(".gpkg"):
         raise InputError(f"{out}: the output must be a GeoPackage (.gpkg)")
-    if os.path.abspath(out) == os.path.abspath(inp):
-        raise InputError(f"{out}: the output would overwrite the input")
-    folder = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(folder):
-        raise InputError(f"{out}: the folder {folder} does not exist")
+    check_output(out, [inp])
     params = Params(mode=mode, outlier_sigma=args.outlier_sigma, source_scale=args.source_scale,
                     target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold)
     t0 = time.perf_counter()

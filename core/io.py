@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from .contours import PartCollector, as_elevation, guess_elevation_field
-from .model import CLASS_NAMES, Contours, InputError, Result
+from .model import CLASS_NAMES, Contours, InputError, OutputError, Result
 from .report import ReadReport
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
@@ -406,14 +406,16 @@ def write_geopackage(result: Result, path: str, crs_wkt: str | None,
     raw, shapely = _pyogrio()
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise InputError(f"{path}: the folder {folder} does not exist")
+        raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
-        raise InputError(f"{path}: the folder {folder} is not writable")
-    fd, tmp = tempfile.mkstemp(prefix=".terrain-skeleton-", suffix=".gpkg", dir=folder)
-    os.close(fd)
-    os.unlink(tmp)
+        raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
+    tables = output_tables(result)
+    tmp = None
     try:
-        for name, (gtype, coords, ids, fields) in output_tables(result).items():
+        fd, tmp = tempfile.mkstemp(prefix=".terrain-skeleton-", suffix=".gpkg", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+        for name, (gtype, coords, ids, fields) in tables.items():
             if progress:
                 progress(name)
             if gtype == "Point Z":
@@ -429,8 +431,42 @@ def write_geopackage(result: Result, path: str, crs_wkt: str | None,
                           geometry_type=gtype, crs=crs_wkt, promote_to_multi=False,
                           dataset_options={"VERSION": "1.2"})
         os.replace(tmp, path)
-    except BaseException:
-        for leftover in (tmp, tmp + "-journal", tmp + "-wal", tmp + "-shm"):
-            if os.path.exists(leftover):
-                os.unlink(leftover)
+    except BaseException as exc:
+        if tmp is not None:
+            for leftover in (tmp, tmp + "-journal", tmp + "-wal", tmp + "-shm"):
+                try:
+                    os.unlink(leftover)
+                except FileNotFoundError:
+                    pass
+        if isinstance(exc, Exception) and not isinstance(exc, (InputError, MemoryError)):
+            # disk full, file-size limit, read-only or vanished folder, OUTPUT a folder: the
+            # file system said no (OSError, or GDAL's error through pyogrio)
+            raise OutputError(f"cannot write {path}: {_write_reason(exc, folder)}") from exc
         raise
+
+
+def _write_reason(exc: BaseException, folder: str) -> str:
+    """One line for why a write failed, naming a full disk or a file-size limit when it is one
+    (GDAL often reports only "Failed to commit transaction")."""
+    import errno
+    if isinstance(exc, OSError) and exc.strerror:
+        if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+            return exc.strerror
+        reason = exc.strerror
+    else:
+        reason = _short(exc)
+    hints = []
+    try:
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if soft != resource.RLIM_INFINITY:
+            hints.append(f"file-size limit {soft} bytes")
+    except (ImportError, ValueError, OSError):  # pragma: no cover - not POSIX
+        pass
+    try:
+        st = os.statvfs(folder)
+        if st.f_bavail * st.f_frsize < 16 * 2 ** 20:
+            hints.append(f"{st.f_bavail * st.f_frsize // 1024} KiB free on the disk")
+    except (AttributeError, OSError):  # pragma: no cover
+        pass
+    return reason + (f" ({', '.join(hints)})" if hints else "")

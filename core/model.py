@@ -7,6 +7,7 @@ Python objects per vertex.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,8 +25,18 @@ class InputError(ValueError):
     """Bad input: the message is one line naming the file, field or feature at fault."""
 
 
+class OutputError(InputError):
+    """OUTPUT cannot be written (folder missing or read-only, disk full, file-size limit):
+    a user's problem like bad input, one line naming the file."""
+
+
 class Cancelled(RuntimeError):
     """The caller asked the run to stop (Ctrl-C, QGIS cancel button)."""
+
+
+def _is_real(value) -> bool:
+    """A real number (Python or numpy int/float), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 @dataclass(frozen=True)
@@ -64,16 +75,20 @@ class Params:
             raise InputError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         for name in ("outlier_sigma", "source_scale", "target_scale", "svo_mm"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (_is_real(value) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name.replace('_', '-')} must be a positive number, not {value!r}")
+            object.__setattr__(self, name, float(value))
         if self.target_scale < self.source_scale:
             raise InputError(
                 f"target scale 1:{self.target_scale:g} is larger than source scale "
                 f"1:{self.source_scale:g}; generalization goes to a smaller scale (larger denominator)")
-        if not (math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
+        if not (_is_real(self.metres_per_unit) and math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
             raise InputError(f"the CRS unit's length in metres must be positive, not {self.metres_per_unit!r}")
-        if self.threshold is not None and not (math.isfinite(self.threshold) and self.threshold >= 0):
-            raise InputError(f"threshold must be a non-negative number of ground units, not {self.threshold!r}")
+        object.__setattr__(self, "metres_per_unit", float(self.metres_per_unit))
+        if self.threshold is not None:
+            if not (_is_real(self.threshold) and math.isfinite(self.threshold) and self.threshold >= 0):
+                raise InputError(f"threshold must be a non-negative number of ground units, not {self.threshold!r}")
+            object.__setattr__(self, "threshold", float(self.threshold))
 
     @property
     def svo(self) -> float:

@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import os
 from typing import Callable, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .model import Arcs, Cancelled, ContourLayer, InputError, LayerResult, Params, Result, Spheres
+from .runsafety import worker_init
 from .skeleton import process_layer
 
 _NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
@@ -146,12 +148,6 @@ def _concat(items, cls, empty):
     return cls(*(np.concatenate([getattr(x, f.name) for x in items]) for f in dataclasses.fields(cls)))
 
 
-def _ignore_sigint():
-    """Worker processes leave Ctrl-C to the parent, which stops them."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), workers: int = 1,
         executor: str = "process", progress: Callable[[int, int, LayerResult], None] | None = None,
         cancelled: Callable[[], bool] | None = None) -> Result:
@@ -190,7 +186,9 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
                 progress(i + 1, total, results[i])
     else:
         if executor == "process":
-            pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+            # workers leave Ctrl-C, SIGTERM and SIGHUP to this process and die with it
+            pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=worker_init,
+                                          initargs=(os.getpid(),))
         else:
             pool = cf.ThreadPoolExecutor(max_workers=workers)
         futures = {pool.submit(process_layer, lay, params, extent, tol, min_length): i
@@ -208,7 +206,7 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
             # stop now: drop queued layers and end the worker processes
             pool.shutdown(wait=False, cancel_futures=True)
             for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                proc.terminate()
+                proc.kill()
             raise
         pool.shutdown(wait=True)
     check()

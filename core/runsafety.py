@@ -1,0 +1,183 @@
+"""What keeps a run from harming files or leaving processes behind (no QGIS, no numpy).
+
+- :func:`check_output`: OUTPUT may not be the input or one of its sidecar files, whatever
+  links lead there (symbolic links are resolved, hard links are found by device and inode), and
+  must be a writable file path.
+- :func:`signals_as_interrupt`: SIGTERM and SIGHUP (``kill``, ``timeout``, a closed terminal, a
+  batch scheduler) stop a run like Ctrl-C: an :class:`Interrupted` exception unwinds through the
+  atomic writer, which removes its temporary file, and through the worker pool, which kills its
+  processes.
+- :func:`worker_init`: worker processes leave signals to the parent and die with it, even when
+  the parent is killed outright (SIGKILL): Linux's parent-death signal, and a watchdog thread on
+  the parent's pid elsewhere.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+
+from .model import OutputError
+
+#: files that belong to a vector file of the same stem (Shapefile, GeoPackage, .xyz + .prj, QGIS)
+SIDECARS = (".shp", ".shx", ".dbf", ".prj", ".cpg", ".qix", ".sbn", ".sbx", ".fix", ".atx",
+            ".ain", ".aih", ".ixs", ".mxs", ".shp.xml", ".qmd", ".qml", ".aux.xml", ".xyz", ".txt")
+#: files SQLite keeps beside a database (GeoPackage) while it is open
+SQLITE_COMPANIONS = ("-wal", "-shm", "-journal")
+
+
+def input_files(path: str) -> list[str]:
+    """Every existing file that reading ``path`` may use: the file, its SQLite companions and
+    the files of the same stem with a sidecar extension (case-insensitive); for a folder (of
+    shapefiles) the files in it."""
+    if os.path.isdir(path):
+        try:
+            names = os.listdir(path)
+        except OSError:
+            return []
+        return [os.path.join(path, n) for n in names if os.path.isfile(os.path.join(path, n))]
+    files = [path] + [path + c for c in SQLITE_COMPANIONS]
+    folder = os.path.dirname(os.path.abspath(path))
+    base = os.path.basename(path)
+    stem = base[:-len(_ext(base))] if _ext(base) else base
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        names = []
+    for name in names:
+        low = name.lower()
+        if low.startswith(stem.lower()) and low[len(stem):] in SIDECARS:
+            files.append(os.path.join(folder, name))
+    return [f for f in files if os.path.exists(f)]
+
+
+def _ext(name: str) -> str:
+    low = name.lower()
+    for ext in (".shp.xml", ".aux.xml"):
+        if low.endswith(ext):
+            return name[-len(ext):]
+    return os.path.splitext(name)[1]
+
+
+def same_file(a: str, b: str) -> bool:
+    """Do two paths name one file (links resolved, hard links by device and inode)?"""
+    try:
+        if os.path.exists(a) and os.path.exists(b):
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def check_output(output: str, inputs=()) -> None:
+    """Refuse an OUTPUT that would replace an input file or cannot be written.
+
+    Parameters
+    ----------
+    output : the GeoPackage to write
+    inputs : paths read by the run (a vector file, a folder of shapefiles, an .xyz file)
+
+    Raises
+    ------
+    OutputError with one line naming OUTPUT.
+    """
+    for inp in inputs:
+        for f in input_files(inp):
+            if same_file(output, f):
+                what = "the input" if same_file(f, inp) else f"the input's file {f}"
+                raise OutputError(f"{output}: the output would overwrite {what}")
+    folder = os.path.dirname(os.path.abspath(output))
+    if not os.path.isdir(folder):
+        raise OutputError(f"cannot write {output}: the folder {folder} does not exist")
+    if os.path.isdir(output):
+        raise OutputError(f"cannot write {output}: it is a folder")
+    if os.path.exists(output) and not os.path.isfile(output):     # a device, a pipe (links followed)
+        raise OutputError(f"cannot write {output}: it is not a regular file")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write {output}: the folder {folder} is not writable")
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGINT, SIGTERM, SIGHUP); ``signum`` says which."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    @property
+    def name(self) -> str:
+        try:
+            return signal.Signals(self.signum).name
+        except ValueError:  # pragma: no cover
+            return f"signal {self.signum}"
+
+
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+@contextlib.contextmanager
+def signals_as_interrupt(signals=STOP_SIGNALS):
+    """Within the block, the first of ``signals`` raises :class:`Interrupted` in the main thread;
+    later ones are ignored so that the clean-up it triggers runs to its end. Earlier handlers are
+    restored on exit. Outside the main thread this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired = []
+
+    def handler(signum, frame):
+        if fired:
+            return
+        fired.append(signum)
+        raise Interrupted(signum)
+
+    previous = {}
+    try:
+        for s in signals:
+            previous[s] = signal.signal(s, handler)
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+def _parent_death_signal(sig: int) -> bool:
+    """Linux: have the kernel send ``sig`` to this process when its parent ends."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        return libc.prctl(PR_SET_PDEATHSIG, sig, 0, 0, 0) == 0
+    except (OSError, AttributeError):  # pragma: no cover
+        return False
+
+
+def _watch_parent(parent: int, period: float = 0.5) -> None:
+    def watch():
+        import time
+        while True:
+            time.sleep(period)
+            if os.getppid() != parent:
+                os._exit(1)
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+def worker_init(parent: int | None = None) -> None:
+    """Initializer of worker processes: stop signals are the parent's business (it kills the
+    workers when it stops), and a worker ends as soon as its parent is gone."""
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    parent = parent if parent is not None else os.getppid()
+    _parent_death_signal(signal.SIGKILL)
+    if os.getppid() != parent:      # the parent died before the kernel was told
+        os._exit(1)
+    _watch_parent(parent)
