@@ -80,52 +80,98 @@ def remove_length_outliers(xy, p, q, crust, n_sigma):
 
 
 def thin_crust(xy, p, q, crust):
-    """Cut crust edges until no sample has more than two (SPEC §5.2).
+    """Cut crust edges until no sample has more than two (SPEC §5.2), exactly as one at a time.
 
-    At a sample with k > 2 crust edges the two edges that form the straightest continuation
-    (the largest angle between them) stay; the others, the ones that make the largest angle
-    with the remaining pair, are disconnected. Vectorized over all such samples at once.
+    The one-at-a-time process: while some sample has more than two crust edges, take the
+    lowest-index such sample v; of its crust edges keep the pair with the largest angle between
+    them (the straightest continuation; on a tie the first pair in the order of edge index) and
+    disconnect one of the others; recount. v stays the lowest over-full sample until it has two
+    edges, and its best pair stays the same, so the process is: for every sample in ascending
+    index, if it has more than two crust edges *now*, cut all but its straightest pair.
+
+    Vectorized rounds give the same result. Let H be the over-full samples of a round. A sample
+    v of H with no crust edge to a lower-index sample of H is *ready*: only the processing of a
+    lower over-full neighbour can change v's edges before v's turn, and such a neighbour is in H
+    now, because degrees only fall and edges are only removed. So v's current edges are those it
+    has at its turn, and its cuts are final. Ready samples are never adjacent to each other (the
+    higher of two adjacent samples of H is not ready), so their cuts touch no other ready sample
+    and can be made at once; the lowest sample of H is always ready, so every round progresses.
+
+    Parameters
+    ----------
+    xy : (n, 2) float array, samples
+    p, q : (e,) int arrays, Delaunay edges
+    crust : (e,) bool array, crust labels
+
+    Returns
+    -------
+    crust : (e,) bool array, the thinned labels
+    removed : int, crust edges cut
+
+    Notes
+    -----
+    O(e) per round; the rounds follow the chains of adjacent over-full samples, a handful on
+    real data.
     """
     crust = crust.copy()
     removed = 0
     n = len(xy)
     while True:
         idx = np.flatnonzero(crust)
-        ends = np.concatenate([p[idx], q[idx]])
-        other = np.concatenate([q[idx], p[idx]])
-        edge = np.concatenate([idx, idx])
-        deg = np.bincount(ends, minlength=n)
-        hot = deg[ends] > 2
+        a, b = p[idx], q[idx]
+        deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+        hot = deg > 2
         if not hot.any():
             return crust, removed
-        ends, other, edge = ends[hot], other[hot], edge[hot]
-        order = np.lexsort((edge, ends))
-        ends, other, edge = ends[order], other[order], edge[order]
-        verts, start, count = np.unique(ends, return_index=True, return_counts=True)
-        kmax = count.max()
-        slot = np.arange(len(ends)) - np.repeat(start, count)
-        ang = np.full((len(verts), kmax), np.nan)
-        eid = np.full((len(verts), kmax), -1, dtype=np.int64)
-        row = np.repeat(np.arange(len(verts)), count)
-        d = xy[other] - xy[ends]
-        ang[row, slot] = np.arctan2(d[:, 1], d[:, 0])
-        eid[row, slot] = edge
-        best = np.full(len(verts), -1.0)
-        bi = np.zeros(len(verts), dtype=np.int64)
-        bj = np.zeros(len(verts), dtype=np.int64)
-        for i in range(kmax):              # loops over slot pairs (k <= a handful), not vertices
-            for j in range(i + 1, kmax):
-                diff = np.abs(ang[:, i] - ang[:, j])
-                diff = np.where(diff > np.pi, 2 * np.pi - diff, diff)
-                better = np.nan_to_num(diff, nan=-1.0) > best
-                best = np.where(better, diff, best)
-                bi = np.where(better, i, bi)
-                bj = np.where(better, j, bj)
-        slots = np.arange(kmax)[None, :]
-        drop = (slots != bi[:, None]) & (slots != bj[:, None]) & (eid >= 0)
-        gone = np.unique(eid[drop])
+        both = hot[a] & hot[b]
+        ready = hot.copy()
+        ready[np.maximum(a[both], b[both])] = False
+        ends = np.concatenate([a, b])
+        other = np.concatenate([b, a])
+        edge = np.concatenate([idx, idx])
+        sel = ready[ends]
+        ends, other, edge = ends[sel], other[sel], edge[sel]
+        gone = _cut_all_but_straightest(xy, ends, other, edge)
         crust[gone] = False
         removed += len(gone)
+
+
+def _cut_all_but_straightest(xy, ends, other, edge):
+    """Edges to cut at each sample of ``ends``: all but the pair with the largest angle.
+
+    ``ends[k]``-``other[k]`` is crust edge ``edge[k]`` seen from sample ``ends[k]``; every sample
+    here has at least three. Ties go to the first pair (i, j), i < j, in the order of edge index.
+    """
+    order = np.lexsort((edge, ends))
+    ends, other, edge = ends[order], other[order], edge[order]
+    verts, start, count = np.unique(ends, return_index=True, return_counts=True)
+    kmax = count.max()
+    slot = np.arange(len(ends)) - np.repeat(start, count)
+    ang = np.full((len(verts), kmax), np.nan)
+    eid = np.full((len(verts), kmax), -1, dtype=np.int64)
+    row = np.repeat(np.arange(len(verts)), count)
+    d = xy[other] - xy[ends]
+    ang[row, slot] = np.arctan2(d[:, 1], d[:, 0])
+    eid[row, slot] = edge
+    best = np.full(len(verts), -1.0)
+    bi = np.zeros(len(verts), dtype=np.int64)
+    bj = np.zeros(len(verts), dtype=np.int64)
+    for i in range(kmax):              # loops over slot pairs (k <= a handful), not samples
+        for j in range(i + 1, kmax):
+            diff = _angle_between(ang[:, i], ang[:, j])
+            better = np.nan_to_num(diff, nan=-1.0) > best
+            best = np.where(better, diff, best)
+            bi = np.where(better, i, bi)
+            bj = np.where(better, j, bj)
+    slots = np.arange(kmax)[None, :]
+    drop = (slots != bi[:, None]) & (slots != bj[:, None]) & (eid >= 0)
+    return np.unique(eid[drop])
+
+
+def _angle_between(a, b):
+    """Angle in [0, pi] between directions of angles a and b (radians, from arctan2)."""
+    diff = np.abs(a - b)
+    return np.where(diff > np.pi, 2 * np.pi - diff, diff)
 
 
 def chain_parts(xy, p, q, crust):
