@@ -1,0 +1,554 @@
+"""Contours to a DEM through the skeleton (SPEC §16).
+
+A linear TIN of contour vertices (what QGIS's TIN interpolation and ``gdal_grid linear`` make)
+has *flat triangles*, all three corners on one level, along ridge crests, hilltops and valley
+bottoms. The kept skeleton of a level runs through exactly those places. Every kept skeleton
+vertex *v* of level *z* that lies in a flat triangle of level *z* gets a height
+
+    h(v) = z + s · Δ · min(c, r / d)
+
+with *r* its clearance (distance to the nearest sample *p* of its level), *d* the distance from
+*p* onward, away from *v*, to the next contour of another level, Δ the interval to that level,
+and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour continued inward and
+capped below the next level. The DEM is the linear interpolation of the TIN of the contour
+vertices plus these points.
+
+Everything here is numpy/scipy (the QGIS door imports it too); writing the GeoTIFF lives in
+:mod:`.raster`. Levels are processed one at a time (memory follows the largest level plus the
+all-levels TIN) and the grid is evaluated in strips of rows.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Iterator, Sequence
+
+import numpy as np
+from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
+
+from .geometry import cluster
+from .model import Cancelled, ContourLayer, InputError, LayerResult, Params
+
+#: default cap c of r/d: a skeleton point rises at most c·Δ above its level (SPEC §16)
+CAP = 0.6
+#: the GeoTIFF's nodata value (outside the data domain and the TIN)
+NODATA = -9999.0
+#: ray samples: from RAY_START·r to RAY_END·r from p, geometric with ratio RAY_RATIO
+RAY_START, RAY_END, RAY_RATIO = 0.02, 50.0, 1.3
+#: bisection steps that refine the crossing found between two ray samples
+RAY_REFINE = 10
+#: most grid cells (or ray samples) evaluated at once
+CHUNK = 1 << 20
+
+#: where the side s (ridge +1 / valley -1) of a skeleton point comes from
+SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the contour at p
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A north-up raster grid in world coordinates of the contours' CRS.
+
+    ``left``/``top`` are the outer edges of the upper-left cell; cell (row, col) has its centre
+    at ``(left + (col + 0.5)·res_x, top - (row + 0.5)·res_y)``.
+    """
+
+    left: float
+    top: float
+    res_x: float
+    res_y: float
+    width: int
+    height: int
+
+    def __post_init__(self):
+        for name in ("res_x", "res_y"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"the grid's cell size must be a positive number, not {v!r}")
+        if self.width < 1 or self.height < 1:
+            raise InputError(f"the grid has no cells ({self.width} x {self.height})")
+
+    @property
+    def bounds(self):
+        """(xmin, ymin, xmax, ymax) of the grid's outer edges."""
+        return (self.left, self.top - self.height * self.res_y,
+                self.left + self.width * self.res_x, self.top)
+
+    def centres(self, row0: int, row1: int) -> np.ndarray:
+        """(k, 2) world coordinates of the cell centres of rows ``row0:row1``, row-major."""
+        x = self.left + (np.arange(self.width) + 0.5) * self.res_x
+        y = self.top - (np.arange(row0, row1) + 0.5) * self.res_y
+        xx, yy = np.meshgrid(x, y)
+        return np.column_stack([xx.ravel(), yy.ravel()])
+
+    @staticmethod
+    def covering(xmin: float, ymin: float, xmax: float, ymax: float, resolution: float) -> "Grid":
+        """The grid of square ``resolution`` cells aligned on multiples of it that covers a box."""
+        if not (math.isfinite(resolution) and resolution > 0):
+            raise InputError(f"--resolution must be a positive number, not {resolution!r}")
+        if not (xmax > xmin and ymax > ymin):
+            raise InputError(f"the extent {xmin:g} {ymin:g} {xmax:g} {ymax:g} is empty "
+                             "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
+        left = math.floor(xmin / resolution) * resolution
+        top = math.ceil(ymax / resolution) * resolution
+        width = max(1, math.ceil((xmax - left) / resolution - 1e-9))
+        height = max(1, math.ceil((top - ymin) / resolution - 1e-9))
+        if width * height > 4_000_000_000:
+            raise InputError(f"a {resolution:g} cell size gives {width} x {height} cells; choose a larger --resolution")
+        return Grid(left, top, resolution, resolution, width, height)
+
+
+def default_resolution(xmin, ymin, xmax, ymax, cells: int = 1000) -> float:
+    """A round cell size (1, 2 or 5 times a power of ten) giving about ``cells`` along the longer side."""
+    raw = max(xmax - xmin, ymax - ymin) / cells
+    if not raw > 0:
+        raise InputError("the contours have no extent; give --resolution and --extent")
+    power = 10.0 ** math.floor(math.log10(raw))
+    return next(m * power for m in (1, 2, 5, 10) if m * power >= raw * 0.999)
+
+
+@dataclass(frozen=True)
+class Tin:
+    """A linear TIN: Delaunay triangulation of points with heights (local coordinates)."""
+
+    delaunay: Delaunay
+    z: np.ndarray                 # (n,) height of each vertex
+    flat: np.ndarray              # (t,) bool: all three vertices at one height
+    level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
+    hull: np.ndarray              # (h, 2) convex-hull vertices, counter-clockwise
+
+    @property
+    def xy(self) -> np.ndarray:
+        return self.delaunay.points
+
+    def locate(self, xy: np.ndarray, start: np.ndarray | None = None):
+        """Triangle of each point (-1 outside) and the TIN's height there (NaN outside).
+
+        Points outside the convex hull are found by a wedge search; the others by a visibility
+        walk, all points stepping at once, from ``start`` (a triangle near each point, -1 for
+        none) or else from a triangle of the point's nearest TIN vertex.
+        """
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        simplex = np.full(len(xy), -1, dtype=np.int64)
+        height = np.full(len(xy), np.nan)
+        for a in range(0, len(xy), CHUNK):
+            pts = xy[a:a + CHUNK]
+            idx = np.flatnonzero(in_convex_polygon(pts, self.hull))
+            if len(idx) == 0:
+                continue
+            s, h = self._walk(pts[idx], None if start is None else start[a + idx])
+            simplex[a + idx] = s
+            height[a + idx] = h
+        return simplex, height
+
+    def _walk(self, pts: np.ndarray, start: np.ndarray | None):
+        d = self.delaunay
+        P = d.points
+        tri = d.simplices
+        nb = d.neighbors
+        if start is None:
+            cur = self._star[self._tree.query(pts)[1]]
+        else:
+            cur = np.asarray(start, dtype=np.int64).copy()
+            none = np.flatnonzero(cur < 0)
+            if len(none):
+                cur[none] = self._star[self._tree.query(pts[none])[1]]
+        n = len(pts)
+        lam = np.zeros((n, 3))
+        active = np.arange(n)
+        eps = 1e-12
+        for _ in range(10_000):            # steps of the walk, each over all unfinished points
+            t = tri[cur[active]]
+            pa, pb, pc = P[t[:, 0]], P[t[:, 1]], P[t[:, 2]]
+            ab, ac, ap = pb - pa, pc - pa, pts[active] - pa
+            den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+            u = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
+            v = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
+            lam[active] = np.column_stack([1.0 - u - v, u, v])
+            worst = np.argmin(lam[active], axis=1)
+            wv = lam[active, worst]
+            go = wv < -eps
+            nxt = nb[cur[active[go]], worst[go]]
+            stuck = nxt < 0                          # at the hull: on its edge up to rounding
+            moving = active[go][~stuck]
+            cur[moving] = nxt[~stuck]
+            active = moving
+            if len(active) == 0:
+                break
+        t = tri[cur]
+        height = (lam * self.z[t]).sum(axis=1)
+        return cur, height
+
+    @property
+    def _tree(self) -> cKDTree:
+        tree = self.__dict__.get("_tree_cache")
+        if tree is None:
+            tree = cKDTree(self.delaunay.points)
+            object.__setattr__(self, "_tree_cache", tree)
+        return tree
+
+    @property
+    def _star(self) -> np.ndarray:
+        """A triangle of each vertex."""
+        star = self.__dict__.get("_star_cache")
+        if star is None:
+            s = self.delaunay.simplices
+            star = np.zeros(len(self.delaunay.points), dtype=np.int64)
+            star[s.ravel()] = np.repeat(np.arange(len(s)), 3)
+            object.__setattr__(self, "_star_cache", star)
+        return star
+
+
+def in_convex_polygon(xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    """Inside (or on) a convex polygon given counter-clockwise, by a binary search of the wedge
+    around an interior point: O(k log h). (k,) bool."""
+    inside = np.zeros(len(xy), dtype=bool)
+    if len(xy) == 0 or len(hull) < 3:
+        return inside
+    c = hull.mean(axis=0)
+    ang = np.arctan2(hull[:, 1] - c[1], hull[:, 0] - c[0])
+    start = int(np.argmin(ang))
+    hull = np.roll(hull, -start, axis=0)
+    ang = np.roll(ang, -start)
+    theta = np.arctan2(xy[:, 1] - c[1], xy[:, 0] - c[0])
+    j = (np.searchsorted(ang, theta, side="right") - 1) % len(hull)
+    a, b = hull[j], hull[(j + 1) % len(hull)]
+    ab, ap = b - a, xy - a
+    cross = ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]
+    scale = np.hypot(*ab.T) * (np.abs(ap).max(axis=1) + np.abs(ab).max(axis=1))
+    return cross >= -1e-12 * scale
+
+
+def _morton(xy: np.ndarray) -> np.ndarray:
+    """Z-order key of points (16 bits per axis over their bounding box)."""
+    lo = xy.min(axis=0)
+    span = max(float((xy.max(axis=0) - lo).max()), 1e-300)
+    q = ((xy - lo) / span * 65535.0).astype(np.uint64)
+
+    def spread(v):
+        v = (v | (v << np.uint64(8))) & np.uint64(0x00FF00FF)
+        v = (v | (v << np.uint64(4))) & np.uint64(0x0F0F0F0F)
+        v = (v | (v << np.uint64(2))) & np.uint64(0x33333333)
+        return (v | (v << np.uint64(1))) & np.uint64(0x55555555)
+
+    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1))
+
+
+def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None) -> Tin:
+    """Linear TIN of points with heights; ``level`` (n,) marks vertices of one level (-1: none).
+
+    Raises
+    ------
+    InputError when the points span no triangle (fewer than three or all collinear).
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    z = np.asarray(z, dtype=float)
+    if level is None:
+        level = np.full(len(xy), -1, dtype=np.int64)
+    if len(xy) < 3:
+        raise InputError("the contours have fewer than three distinct vertices: no surface")
+    try:
+        d = Delaunay(xy)
+        hull = ConvexHull(xy).vertices
+    except QhullError:
+        raise InputError("the contour vertices are all collinear: no surface") from None
+    s = d.simplices
+    lv = level[s]
+    flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
+    on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
+    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), xy[hull])
+
+
+def contour_vertices(layers: Sequence[ContourLayer], tol: float):
+    """Every contour vertex of every level, once: (n, 2) local xy, (n,) height, (n,) level index.
+
+    Vertices closer than ``tol`` are one (a vertex shared by touching contours keeps the lower
+    level's height).
+    """
+    xy = np.concatenate([lay.xy for lay in layers])
+    lev = np.concatenate([np.full(len(lay.xy), i, dtype=np.int64) for i, lay in enumerate(layers)])
+    z = np.array([lay.elevation for lay in layers], dtype=float)[lev]
+    keep = np.unique(cluster(xy, tol))
+    return xy[keep], z[keep], lev[keep]
+
+
+@dataclass(frozen=True)
+class SkeletonPoints:
+    """Heighted skeleton points of SPEC §16 (local coordinates)."""
+
+    xy: np.ndarray                # (k, 2)
+    z: np.ndarray                 # (k,) h(v)
+    level: np.ndarray             # (k,) level index of v
+    side: np.ndarray              # (k,) int8: +1 ridge, -1 valley
+    clearance: np.ndarray         # (k,) r
+    reach: np.ndarray             # (k,) d
+    interval: np.ndarray          # (k,) Δ
+
+    def __len__(self) -> int:
+        return len(self.z)
+
+    @staticmethod
+    def concat(items: Sequence["SkeletonPoints"]) -> "SkeletonPoints":
+        items = [x for x in items if len(x)]
+        if not items:
+            return SkeletonPoints(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64),
+                                  np.zeros(0, dtype=np.int8), np.zeros(0), np.zeros(0), np.zeros(0))
+        return SkeletonPoints(*(np.concatenate([getattr(x, f) for x in items])
+                                for f in ("xy", "z", "level", "side", "clearance", "reach", "interval")))
+
+
+def skeleton_vertices(result: LayerResult) -> np.ndarray:
+    """Distinct kept skeleton vertices of a level: the kept branches' vertices and the kept
+    points that a medial axis collapsed to (a round ring's centre). (k, 2) local."""
+    pts = np.concatenate([result.kept.coords.reshape(-1, 2), result.point_vertices.reshape(-1, 2)])
+    if len(pts) == 0:
+        return pts
+    return np.unique(pts, axis=0)
+
+
+def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.ndarray,
+                  z: float, z_below: float, z_above: float):
+    """Distance along rays to where the TIN's height first reaches the next level.
+
+    Parameters
+    ----------
+    tin : the TIN of contour vertices (its height between levels is linear in each triangle)
+    start : (k, 2) ray origins (points on the contour of level z)
+    direction : (k, 2) unit directions
+    scale : (k,) lengths; the ray is sampled from RAY_START·scale to RAY_END·scale
+    z, z_below, z_above : the level and its neighbours (±inf where there is none)
+
+    Returns
+    -------
+    reach : (k,) distance to the crossing (inf: no crossing within RAY_END·scale, or the ray
+        left the TIN first)
+    up : (k,) bool, the crossing is with the level above
+    """
+    k = len(start)
+    reach = np.full(k, np.inf)
+    up = np.zeros(k, dtype=bool)
+    if k == 0:
+        return reach, up
+    n_steps = int(math.ceil(math.log(RAY_END / RAY_START) / math.log(RAY_RATIO))) + 1
+    frac = RAY_START * RAY_RATIO ** np.arange(n_steps)
+    tol_up = 1e-9 * max(1.0, abs(z_above)) if math.isfinite(z_above) else 0.0
+    tol_dn = 1e-9 * max(1.0, abs(z_below)) if math.isfinite(z_below) else 0.0
+
+    # march outward; each step's walk starts in the triangle of the step before
+    cur = tin.locate(start)[0]
+    alive = np.flatnonzero(cur >= 0)
+    rows_hit, t_hit, dir_up, exits = [], [], [], []
+    for f in frac:
+        if len(alive) == 0:
+            break
+        t = scale[alive] * f
+        s, h = tin.locate(start[alive] + t[:, None] * direction[alive], cur[alive])
+        inside = s >= 0
+        hi = inside & (h >= z_above - tol_up)
+        lo = inside & (h <= z_below + tol_dn)
+        done = hi | lo | ~inside
+        rows_hit.append(alive[done])
+        t_hit.append(t[done])
+        dir_up.append(hi[done])
+        exits.append(~inside[done])
+        cur[alive[inside]] = s[inside]
+        alive = alive[~done]
+    rows = np.concatenate(rows_hit) if rows_hit else np.zeros(0, dtype=np.int64)
+    b = np.concatenate(t_hit) if t_hit else np.zeros(0)
+    going_up = np.concatenate(dir_up) if dir_up else np.zeros(0, dtype=bool)
+    exit_ = np.concatenate(exits) if exits else np.zeros(0, dtype=bool)
+    a = np.where(b > scale[rows] * frac[0] * (1 + 1e-9), b / RAY_RATIO, 0.0)
+    s0, d0, tri0 = start[rows], direction[rows], cur[rows]
+    # bisection between the last sample before the event and the first after it
+    for _ in range(RAY_REFINE):
+        m = 0.5 * (a + b)
+        s, h = tin.locate(s0 + m[:, None] * d0, tri0)
+        inside = s >= 0
+        reached = ~inside | np.where(going_up, h >= z_above - tol_up, h <= z_below + tol_dn)
+        reached |= exit_ & inside & ((h >= z_above - tol_up) | (h <= z_below + tol_dn))
+        b = np.where(reached, m, b)
+        a = np.where(reached, a, m)
+        tri0 = np.where(inside & ~reached, s, tri0)
+    # a ray that leaves the TIN crosses the next level if it got (almost) there: the last
+    # contour of a slope is the hull
+    if exit_.any():
+        _, h = tin.locate(s0 + a[:, None] * d0, tri0)
+        h = np.where(np.isfinite(h), h, z)
+        frac_up = (h - z) / (z_above - z) if math.isfinite(z_above) else np.zeros(len(h))
+        frac_dn = (z - h) / (z - z_below) if math.isfinite(z_below) else np.zeros(len(h))
+        near = 1.0 - 2.0 ** -(RAY_REFINE - 3)
+        going_up = np.where(exit_, frac_up >= near, going_up)
+        keep = ~exit_ | (frac_up >= near) | (frac_dn >= near)
+        rows, b, going_up = rows[keep], b[keep], going_up[keep]
+    reach[rows] = b
+    up[rows] = going_up
+    return reach, up
+
+
+def slope_side(up: np.ndarray) -> np.ndarray:
+    """The side s of a skeleton point from the slope at its contour: the terrain going down
+    outward (the crossing is with the level below) makes the inside a ridge (+1); going up,
+    a valley (-1)."""
+    return np.where(up, -1, 1).astype(np.int8)
+
+
+def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float = CAP):
+    """The heighted skeleton points of one level (SPEC §16) and how many kept skeleton
+    vertices lay in flat triangles of the level (some of them find no next contour).
+
+    Parameters
+    ----------
+    result : the level's skeleton (kept branches and collapsed points; ``samples`` for *p*)
+    tin : the all-levels TIN of contour vertices, made with level indices
+    levels : (L,) ascending elevations of all levels
+    cap : c, the largest r/d used
+    """
+    i = result.index
+    z = float(levels[i])
+    v = skeleton_vertices(result)
+    empty = SkeletonPoints.concat([])
+    if len(v) == 0 or len(result.samples) == 0:
+        return empty, 0
+    simplex, _ = tin.locate(v)
+    inside = simplex >= 0
+    in_flat = np.zeros(len(v), dtype=bool)
+    in_flat[inside] = tin.level[simplex[inside]] == i
+    v = v[in_flat]
+    if len(v) == 0:
+        return empty, 0
+    r, nearest = cKDTree(result.samples).query(v)
+    ok = r > 0
+    v, r, nearest = v[ok], r[ok], nearest[ok]
+    p = result.samples[nearest]
+    u = (p - v) / r[:, None]
+    z_below = float(levels[i - 1]) if i > 0 else -math.inf
+    z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
+    d, up = ray_crossings(tin, p, u, r, z, z_below, z_above)
+    hit = np.isfinite(d) & (d > 0)
+    v, r, d, up = v[hit], r[hit], d[hit], up[hit]
+    interval = np.where(up, z_above - z, z - z_below)
+    side = slope_side(up)
+    h = z + side * interval * np.minimum(cap, r / d)
+    return SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval), int(in_flat.sum())
+
+
+@dataclass(frozen=True)
+class DemReport:
+    """What the DEM run did, for the CLI's stderr and QGIS's feedback alike."""
+
+    levels: int
+    contour_vertices: int
+    skeleton_vertices: int          # kept skeleton vertices of all levels
+    flat_candidates: int            # of those, in a flat triangle of their own level
+    points: int                     # heighted points added to the TIN
+    flat_triangles_before: int
+    flat_triangles_after: int
+    skipped_levels: tuple = ()      # (elevation, reason) of levels without a skeleton
+    side: str = SIDE_SLOPE
+    cap: float = CAP
+
+    def lines(self) -> list:
+        out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
+               f"{self.flat_triangles_before} flat triangles in their TIN",
+               f"{self.points} skeleton points heighted (of {self.flat_candidates} kept skeleton vertices "
+               f"in flat triangles, {self.skeleton_vertices} in all; side from the {self.side}, cap {self.cap:g}); "
+               f"{self.flat_triangles_after} flat triangles remain"]
+        for z, why in self.skipped_levels:
+            out.append(f"warning: level {z:g} has no skeleton: {why}")
+        return out
+
+
+@dataclass(frozen=True)
+class Surface:
+    """The DEM's TIN: contour vertices plus heighted skeleton points (local coordinates)."""
+
+    tin: Tin
+    origin: np.ndarray            # (2,) world = local + origin
+    points: SkeletonPoints
+    report: DemReport
+
+    def heights(self, xy_world: np.ndarray) -> np.ndarray:
+        """The surface's height at world points (NaN outside the TIN)."""
+        return self.tin.locate(np.asarray(xy_world, dtype=float).reshape(-1, 2) - self.origin)[1]
+
+
+def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), cap: float = CAP,
+                  skeleton: bool = True,
+                  progress: Callable[[float, str], None] | None = None,
+                  cancelled: Callable[[], bool] | None = None) -> Surface:
+    """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
+
+    ``skeleton=False`` gives the plain TIN of the contour vertices (what QGIS's TIN
+    interpolation makes), for comparison. ``progress(fraction, message)`` is called per level;
+    ``cancelled()`` is polled between levels and raises :class:`Cancelled` when it returns True.
+
+    Notes
+    -----
+    Memory: the all-levels TIN plus one level's skeleton at a time.
+    """
+    from .pipeline import extent_of
+    from .skeleton import process_layer
+
+    if not (isinstance(cap, (int, float)) and math.isfinite(cap) and cap >= 0):
+        raise InputError(f"--cap must be a non-negative number, not {cap!r}")
+    layers = list(layers)
+    if not layers:
+        raise InputError("no contour levels in the input")
+    extent, tol, min_length = extent_of(layers)
+    levels = np.array([lay.elevation for lay in layers], dtype=float)
+    xy, z, lev = contour_vertices(layers, tol)
+    base = make_tin(xy, z, lev)
+    n_flat = int(base.flat.sum())
+
+    def check():
+        if cancelled is not None and cancelled():
+            raise Cancelled("cancelled")
+
+    pieces, n_vertices, n_candidates, skipped = [], 0, 0, []
+    if skeleton and cap > 0:
+        for i, lay in enumerate(layers):
+            check()
+            res = process_layer(lay, params, extent, tol, min_length, check=check)
+            if "skipped" in res.stats:
+                skipped.append((lay.elevation, res.stats["skipped"]))
+            n_vertices += len(skeleton_vertices(res))
+            pts, n_flat_level = level_points(res, base, levels, cap)
+            n_candidates += n_flat_level
+            pieces.append(pts)
+            if progress:
+                progress((i + 1) / len(layers), f"level {lay.elevation:g}")
+    points = SkeletonPoints.concat(pieces)
+    if len(points):
+        tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
+                       np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]))
+    else:
+        tin = base
+    report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
+                       int(tin.flat.sum()), tuple(skipped), SIDE_SLOPE, float(cap))
+    return Surface(tin, np.asarray(origin, dtype=float), points, report)
+
+
+def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
+              cancelled: Callable[[], bool] | None = None) -> Iterator[tuple]:
+    """The surface on a grid, strip by strip: yields ``(row0, block)`` with ``block`` a
+    (rows, width) float32 array, NODATA outside the TIN (the convex hull of the contours)."""
+    if rows is None:
+        rows = max(1, CHUNK // grid.width)
+    for row0 in range(0, grid.height, rows):
+        if cancelled is not None and cancelled():
+            raise Cancelled("cancelled")
+        row1 = min(grid.height, row0 + rows)
+        h = surface.heights(grid.centres(row0, row1))
+        block = np.where(np.isfinite(h), h, NODATA).astype(np.float32).reshape(row1 - row0, grid.width)
+        yield row0, block
+
+
+def flat_cells(tin: Tin, grid: Grid, origin) -> tuple:
+    """(cells inside the TIN, of those in a flat triangle) on a grid."""
+    inside = flat = 0
+    rows = max(1, CHUNK // grid.width)
+    for row0 in range(0, grid.height, rows):
+        s, _ = tin.locate(grid.centres(row0, min(grid.height, row0 + rows)) - np.asarray(origin))
+        ok = s >= 0
+        inside += int(ok.sum())
+        flat += int(tin.flat[s[ok]].sum())
+    return inside, flat

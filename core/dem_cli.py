@@ -1,0 +1,175 @@
+"""The command line ``terrain-dem INPUT -o DEM.tif`` (SPEC §13, §16)."""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+from .model import Cancelled, InputError, Params
+
+PROG = "terrain-dem"
+
+EPILOG = """\
+The DEM is the linear interpolation of a TIN of the contour vertices plus skeleton points: every
+kept skeleton vertex of a level that lies in a flat triangle (three corners on that level: ridge
+crests, hilltops, valley bottoms) gets the height z + s*D*min(cap, r/d), the slope outside the
+contour continued inward (r its distance to the contour, d the distance from there to the next
+level, D the interval, s +1 on a ridge, -1 in a valley).
+
+The grid: --like RASTER copies an existing raster's grid; else cells of --resolution (default:
+a round size giving about 1000 cells along the longer side) over --extent (default: the
+contours' bounding box), in the contours' CRS (or the UTM zone geographic input goes to).
+Cells outside the contours' convex hull are nodata (-9999). The GeoTIFF is Float32, deflate-
+compressed, and replaces an existing DEM.tif only once complete. Exit status: 0 done, 2 bad
+input or unwritable output (one line on stderr), 1 internal error, 130 interrupted.
+"""
+
+
+def _number(strict: bool):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
+            raise argparse.ArgumentTypeError(f"must be a {'positive' if strict else 'non-negative'} number, not {text!r}")
+        return value
+    return parse
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the one-line error of SPEC §13 (no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"{PROG}: error: {message}\n")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="DEM from contour lines through the terrain skeleton (skeleton-enhanced TIN).",
+                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("input", metavar="INPUT", help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...)")
+    p.add_argument("-o", "--output", required=True, metavar="DEM.tif", help="GeoTIFF to write (replaced if present)")
+    p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
+    p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
+    grid = p.add_mutually_exclusive_group()
+    grid.add_argument("--resolution", type=_number(True), metavar="R", help="cell size in the CRS's unit")
+    grid.add_argument("--like", metavar="RASTER", help="copy the grid (extent, cells) of this raster")
+    p.add_argument("--extent", nargs=4, type=_finite, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
+                   help="area of the grid in the output CRS (default: the contours' bounding box)")
+    p.add_argument("--cap", type=_number(False), default=0.6, metavar="C",
+                   help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
+    p.add_argument("--quiet", action="store_true", help="no notes")
+    return p
+
+
+def main(argv=None) -> int:
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+    def log(msg: str) -> None:
+        if not args.quiet:
+            print(f"{PROG}: {msg}", file=sys.stderr)
+
+    def fail(msg: str, code: int = 2) -> int:
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return code
+
+    try:
+        return _run(args, log)
+    except InputError as exc:
+        return fail(str(exc).splitlines()[0] if str(exc) else "bad input")
+    except (KeyboardInterrupt, Cancelled):
+        return fail("interrupted; no output written", 130)
+    except MemoryError:
+        return fail("out of memory; no output written", 1)
+    except OSError as exc:
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        return fail(f"{where}{exc.strerror or exc}; no output written", 2)
+    except Exception as exc:  # a bug: still one line, unless asked for the traceback
+        if os.environ.get("TERRAIN_SKELETON_DEBUG"):
+            raise
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return fail(f"internal error ({type(exc).__name__}: {first}); no output written. "
+                    "Set TERRAIN_SKELETON_DEBUG=1 for the traceback and please report it", 1)
+
+
+def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: None):
+    """The output grid and CRS for contours (world coordinates): ``--like``, or ``--resolution``
+    over ``--extent`` (defaults: a round cell size, the contours' bounding box)."""
+    from . import raster
+    from .dem import Grid, default_resolution
+
+    crs = contours.crs_wkt
+    if like is not None:
+        if extent is not None:
+            raise InputError("--extent and --like cannot be combined: --like gives the whole grid")
+        grid, like_crs = raster.read_grid(like)
+        if crs is None:
+            if like_crs is not None:
+                log(f"note: the contours have no CRS; the DEM takes the CRS of {like}")
+            crs = like_crs
+        elif like_crs is not None and not raster.same_crs(crs, like_crs):
+            raise InputError(f"{like}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
+                             "or give --resolution and --extent")
+        return grid, crs
+    lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
+    box = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
+    if not (box[2] > box[0] and box[3] > box[1]):
+        raise InputError(f"the extent {' '.join(f'{v:g}' for v in box)} is empty "
+                         "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
+    if resolution is None:
+        resolution = default_resolution(*box)
+        log(f"cell size {resolution:g} (give --resolution to choose)")
+    return Grid.covering(*box, resolution), crs
+
+
+def _run(args, log) -> int:
+    from . import io, raster
+    from .dem import build_surface, rasterize
+    from .pipeline import build_layers
+
+    inp, out = args.input, args.output
+    if not out.lower().endswith((".tif", ".tiff")):
+        raise InputError(f"{out}: the output must be a GeoTIFF (.tif)")
+    if os.path.abspath(out) == os.path.abspath(inp) or (args.like and os.path.abspath(out) == os.path.abspath(args.like)):
+        raise InputError(f"{out}: the output would overwrite an input")
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder):
+        raise InputError(f"{out}: the folder {folder} does not exist")
+    if io.is_xyz(inp):
+        raise InputError(f"{inp}: terrain-dem needs contour lines, not an x y z points file")
+    t0 = time.perf_counter()
+    contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field, mode="lines", log=log)
+    grid, crs = plan_grid(contours, args.resolution, args.like, args.extent, log)
+    layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
+                                  contours.elevation, contours.contour_id, contours.part_index)
+    log(f"read {contours.n_parts} contour parts ({len(contours.xy)} vertices) on {len(layers)} levels from {inp}")
+    params = Params(metres_per_unit=contours.metres_per_unit)
+    surface = build_surface(layers, params, origin, cap=args.cap)
+    for line in surface.report.lines():
+        log(line)
+    if contours.reprojected_to:
+        log(f"output CRS: {contours.reprojected_to}")
+    rows = max(256, (1 << 20) // grid.width // 256 * 256)
+    raster.write_geotiff(out, grid, rasterize(surface, grid, rows), crs)
+    log(f"wrote {out} ({grid.width} x {grid.height} cells of {grid.res_x:g} x {grid.res_y:g}) "
+        f"in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,295 @@
+"""Contours to a DEM (SPEC §16): analytic cones and ridges, edge cases, the terrain-dem command."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from shapes import ring_parts
+from terrain_skeleton.core import Params, build_layers
+from terrain_skeleton.core import dem
+from terrain_skeleton.core.dem_cli import main
+
+rasterio = pytest.importorskip("rasterio")
+
+#: the analytic hills and pits: height changes by DELTA every SPACING, the innermost contour
+#: lies INNER from the crest (a point for a cone, a segment for a ridge)
+DELTA, SPACING, INNER, RINGS = 10.0, 100.0, 50.0, 4
+
+
+def crest_distance(xy, half_length):
+    """Distance of points to the crest segment [(-L, 0), (L, 0)] (a point when L = 0)."""
+    xy = np.atleast_2d(xy)
+    return np.hypot(np.maximum(np.abs(xy[:, 0]) - half_length, 0.0), xy[:, 1])
+
+
+def true_height(xy, half_length, sign, base=500.0):
+    """A hill (sign +1) or pit (-1) whose slope is DELTA/SPACING, crest at base + sign·DELTA·INNER/SPACING."""
+    return base + sign * DELTA * (INNER - crest_distance(xy, half_length)) / SPACING
+
+
+def stadium(radius, half_length, step):
+    """The level set at distance ``radius`` from the crest segment, sampled about every ``step``
+    (counter-clockwise, not repeating its first vertex)."""
+    n_arc = max(8, int(np.ceil(np.pi * radius / step)))
+    t = np.linspace(-np.pi / 2, np.pi / 2, n_arc + 1)
+    right = np.column_stack([half_length + radius * np.cos(t), radius * np.sin(t)])
+    left = -right
+    if half_length > 0:
+        n_side = max(1, int(np.ceil(2 * half_length / step)))
+        xs = np.linspace(half_length, -half_length, n_side + 1)[1:-1]
+        top = np.column_stack([xs, np.full(len(xs), radius)])
+        return np.concatenate([right, top, left, -top])
+    return np.concatenate([right[:-1], left[:-1]])
+
+
+def analytic_contours(half_length, sign, step=5.0, base=500.0):
+    parts = []
+    for j in range(RINGS):
+        rho = INNER + j * SPACING
+        parts.append((stadium(rho, half_length, step), True, base - sign * DELTA * j, j))
+    return parts
+
+
+def surface_of(parts, cap=dem.CAP, skeleton=True):
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    return dem.build_surface(layers, Params(), origin, cap=cap, skeleton=skeleton)
+
+
+@pytest.mark.parametrize("half_length", [0.0, 300.0], ids=["cone", "ridge"])
+@pytest.mark.parametrize("sign", [1, -1], ids=["hill", "pit"])
+def test_flat_triangles_get_the_analytic_height(half_length, sign):
+    parts = analytic_contours(half_length, sign)
+    ours, plain = surface_of(parts), surface_of(parts, skeleton=False)
+    # cells of a fine grid that fall in flat triangles of the plain TIN
+    g = np.mgrid[-half_length - 400:half_length + 400:4.0, -400:400:4.0].reshape(2, -1).T
+    s, _ = plain.tin.locate(g - plain.origin)
+    in_flat = np.zeros(len(g), dtype=bool)
+    in_flat[s >= 0] = plain.tin.flat[s[s >= 0]]
+    assert in_flat.sum() > 300
+    pts = g[in_flat]
+    truth = true_height(pts, half_length, sign)
+    err_plain = np.abs(plain.heights(pts) - truth)
+    err_ours = np.abs(ours.heights(pts) - truth)
+    # the plain TIN is flat up to the crest: half an interval wrong there
+    assert err_plain.max() > 0.45 * DELTA
+    # ours: the crest at its true height; what remains is the sampling of the rings (5 m chords
+    # on a 50 m radius) and skeleton vertices a little off the crest
+    assert err_ours.max() < 0.08 * DELTA, err_ours.max()
+    assert np.sqrt((err_ours ** 2).mean()) < 0.1 * np.sqrt((err_plain ** 2).mean())
+    # the crest itself: the slope continued inward, ridge up and valley down
+    crest = np.column_stack([np.linspace(-half_length, half_length, 7), np.zeros(7)])
+    np.testing.assert_allclose(ours.heights(crest), true_height(crest, half_length, sign), atol=0.05 * DELTA)
+    assert ours.report.points > 0 and ours.report.flat_triangles_after < ours.report.flat_triangles_before
+    assert set(np.unique(ours.points.side)) == {sign}
+
+
+@pytest.mark.parametrize("half_length", [0.0, 300.0])
+def test_exact_at_contour_vertices(half_length):
+    parts = analytic_contours(half_length, 1)
+    ours = surface_of(parts)
+    for xy, _, z, _ in parts:
+        np.testing.assert_allclose(ours.heights(xy), z, rtol=0, atol=1e-9)
+
+
+def test_cap_limits_the_rise():
+    """A wide top ring (r/d = 2.5 > c): the crest rises c·Δ only, never to the next level."""
+    parts = [(stadium(250.0, 0.0, 5.0), True, 100.0, 0), (stadium(350.0, 0.0, 5.0), True, 90.0, 1)]
+    for cap in (0.6, 0.3):
+        ours = surface_of(parts, cap=cap)
+        assert ours.heights(np.zeros((1, 2)))[0] == pytest.approx(100.0 + cap * 10.0, abs=1e-6)
+    assert surface_of(parts, cap=0.0).report.points == 0
+
+
+def test_single_level_is_flat_inside_its_hull():
+    parts = [(stadium(100.0, 200.0, 10.0), True, 42.0, 0), (stadium(30.0, 0.0, 5.0) + [0.0, 0.0], True, 42.0, 1)]
+    ours = surface_of(parts)
+    assert ours.report.points == 0
+    h = ours.heights(np.array([[0.0, 0.0], [150.0, 50.0], [-250.0, 0.0]]))
+    np.testing.assert_array_equal(h, 42.0)
+    assert np.isnan(ours.heights(np.array([[0.0, 500.0]]))).all()
+
+
+def test_contours_only_at_the_border_give_the_plane():
+    """Two open lines along opposite edges: a ramp, no flat triangle, the plane exactly."""
+    y = np.linspace(0, 1000, 41)
+    parts = [(np.column_stack([np.zeros_like(y), y]), False, 10.0, 0),
+             (np.column_stack([np.full_like(y, 800.0), y]), False, 30.0, 1)]
+    ours = surface_of(parts)
+    assert ours.report.flat_triangles_before == 0
+    g = np.random.default_rng(1).uniform([0, 0], [800, 1000], (500, 2))
+    np.testing.assert_allclose(ours.heights(g), 10.0 + 20.0 * g[:, 0] / 800.0, atol=1e-9)
+
+
+def test_grid_strips_and_nodata_outside_the_hull():
+    parts = analytic_contours(0.0, 1)
+    ours = surface_of(parts)
+    grid = dem.Grid.covering(-500, -500, 500, 500, 10.0)
+    whole = np.concatenate([b for _, b in dem.rasterize(ours, grid)])
+    strips = np.concatenate([b for _, b in dem.rasterize(ours, grid, rows=7)])
+    np.testing.assert_array_equal(whole, strips)
+    assert whole.dtype == np.float32 and whole.shape == (grid.height, grid.width)
+    centres = grid.centres(0, grid.height)
+    outside = crest_distance(centres, 0.0) > INNER + (RINGS - 1) * SPACING + 1e-6
+    assert (whole.ravel()[outside] == dem.NODATA).all()
+    inside = crest_distance(centres, 0.0) < INNER + (RINGS - 1) * SPACING - 5.0
+    assert (whole.ravel()[inside] != dem.NODATA).all()
+
+
+def test_in_convex_polygon_against_brute_force():
+    rng = np.random.default_rng(3)
+    from scipy.spatial import ConvexHull
+    pts = rng.normal(size=(200, 2)) * [3.0, 1.0]
+    hull = pts[ConvexHull(pts).vertices]
+    q = rng.uniform(-8, 8, (5000, 2))
+    a, b = hull, np.roll(hull, -1, axis=0)
+    cross = (b[None, :, 0] - a[None, :, 0]) * (q[:, None, 1] - a[None, :, 1]) - \
+            (b[None, :, 1] - a[None, :, 1]) * (q[:, None, 0] - a[None, :, 0])
+    np.testing.assert_array_equal(dem.in_convex_polygon(q, hull), (cross >= 0).all(axis=1))
+
+
+def test_locate_matches_scipy():
+    rng = np.random.default_rng(4)
+    xy = rng.uniform(0, 100, (2000, 2))
+    tin = dem.make_tin(xy, rng.uniform(0, 10, 2000))
+    q = rng.uniform(-10, 110, (20000, 2))
+    s, h = tin.locate(q)
+    ref = tin.delaunay.find_simplex(q)
+    np.testing.assert_array_equal(s >= 0, ref >= 0)
+    from scipy.interpolate import LinearNDInterpolator
+    np.testing.assert_allclose(h, LinearNDInterpolator(tin.delaunay, tin.z)(q), atol=1e-9, equal_nan=True)
+
+
+# --------------------------------------------------------------------------------------------
+# the command line
+
+def write_contours(path, parts, crs="EPSG:32633", field="elev"):
+    feats = [{"type": "Feature", "properties": {field: z},
+              "geometry": {"type": "LineString", "coordinates": (np.vstack([xy, xy[:1]]) if closed else xy).tolist()}}
+             for xy, closed, z, _ in parts]
+    doc = {"type": "FeatureCollection", "features": feats}
+    if crs:
+        doc["crs"] = {"type": "name", "properties": {"name": crs}}
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+def cli(args, capsys):
+    code = main(args)
+    return code, capsys.readouterr().err
+
+
+def cell_centres(t, rows, cols):
+    return np.column_stack([t.c + (cols + 0.5) * t.a, t.f + (rows + 0.5) * t.e])
+
+
+def shifted(parts, dx=500_000.0, dy=5_000_000.0):
+    return [(xy + [dx, dy], c, z, k) for xy, c, z, k in parts]
+
+
+def test_cli_writes_a_float32_geotiff_in_the_contours_crs(tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", shifted(analytic_contours(300.0, 1)))
+    out = tmp_path / "dem.tif"
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "-o", str(out)], capsys)
+    assert code == 0, err
+    assert "skeleton points heighted" in err
+    with rasterio.open(out) as r:
+        assert r.dtypes[0] == "float32" and r.nodata == dem.NODATA
+        assert r.crs.to_epsg() == 32633
+        assert r.profile["compress"].lower() == "deflate"
+        assert r.res == (10.0, 10.0)
+        a = r.read(1)
+        rows, cols = np.nonzero(a != dem.NODATA)
+        xy = cell_centres(r.transform, rows, cols) - [500_000.0, 5_000_000.0]
+    np.testing.assert_allclose(a[rows, cols], true_height(xy, 300.0, 1), atol=0.1 * DELTA)
+    assert (a == dem.NODATA).any()
+    assert sorted(os.listdir(tmp_path)) == ["dem.tif", "hill.geojson"]
+    assert oct(os.stat(out).st_mode & 0o077) != "0o0"
+
+
+def test_cli_like_copies_the_grid(tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", shifted(analytic_contours(0.0, -1)))
+    like = tmp_path / "like.tif"
+    transform = rasterio.transform.from_origin(499_600.0, 5_000_410.0, 7.5, 12.5)
+    with rasterio.open(like, "w", driver="GTiff", width=90, height=60, count=1, dtype="uint8",
+                       crs="EPSG:32633", transform=transform) as dst:
+        dst.write(np.zeros((1, 60, 90), dtype=np.uint8))
+    out = tmp_path / "dem.tif"
+    code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(out)], capsys)
+    assert code == 0, err
+    with rasterio.open(out) as r:
+        assert r.transform == transform and (r.width, r.height) == (90, 60) and r.crs.to_epsg() == 32633
+        a = r.read(1)
+    rows, cols = np.nonzero(a != dem.NODATA)
+    xy = cell_centres(transform, rows, cols) - [500_000.0, 5_000_000.0]
+    np.testing.assert_allclose(a[rows, cols], true_height(xy, 0.0, -1), atol=0.1 * DELTA)
+
+
+def test_cli_extent_and_no_crs(tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", analytic_contours(0.0, 1), crs=None)
+    out = tmp_path / "dem.tif"
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "5", "--extent", "0", "0", "100", "50",
+                     "-o", str(out)], capsys)
+    assert code == 0, err
+    with rasterio.open(out) as r:
+        assert r.bounds == (0.0, 0.0, 100.0, 50.0) and r.shape == (10, 20)
+        assert r.crs is None
+        a = r.read(1)
+    xs, ys = np.meshgrid(np.arange(20) * 5 + 2.5, 50 - (np.arange(10) * 5 + 2.5))
+    np.testing.assert_allclose(a, true_height(np.column_stack([xs.ravel(), ys.ravel()]), 0.0, 1).reshape(10, 20),
+                               atol=0.1 * DELTA)
+
+
+def test_cli_geographic_input_goes_to_utm(tmp_path, capsys):
+    parts = [(xy / 111_000.0 + [15.0, 45.0], c, z, k) for xy, c, z, k in analytic_contours(0.0, 1)]
+    src = write_contours(tmp_path / "geo.geojson", parts, crs="EPSG:4326")
+    out = tmp_path / "dem.tif"
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "20", "-o", str(out)], capsys)
+    assert code == 0, err
+    assert "EPSG:32633" in err
+    with rasterio.open(out) as r:
+        assert r.crs.to_epsg() == 32633
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--elevation-field", "height"], "no field 'height'"),
+    (["--elevation-field", "elev", "--resolution", "-3"], "positive"),
+    (["--elevation-field", "elev", "--resolution", "5", "--like", "x.tif"], "not allowed with"),
+    (["--elevation-field", "elev", "--like", "/nonexistent/x.tif"], "no such file"),
+    (["--elevation-field", "elev", "--like", "{src}"], "cannot read as a raster"),
+    (["--elevation-field", "elev", "--extent", "10", "0", "0", "10"], "is empty"),
+    (["--elevation-field", "elev", "--cap", "nan"], "--cap"),
+    (["--elevation-field", "elev", "--resolution", "0.0001"], "choose a larger --resolution"),
+])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(extra, needle, tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", analytic_contours(0.0, 1))
+    out = tmp_path / "dem.tif"
+    out.write_bytes(b"earlier")
+    code, err = cli([src, "-o", str(out)] + [a.replace("{src}", src) for a in extra], capsys)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("terrain-dem: error:") and needle in lines[0], err
+    assert out.read_bytes() == b"earlier"
+    assert sorted(os.listdir(tmp_path)) == ["dem.tif", "hill.geojson"]
+
+
+def test_bad_output_and_missing_input(tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", analytic_contours(0.0, 1))
+    for args, needle in (([src, "-o", str(tmp_path / "dem.png")], "must be a GeoTIFF"),
+                         ([str(tmp_path / "none.gpkg"), "-o", str(tmp_path / "d.tif")], "no such file"),
+                         ([src, "-o", str(tmp_path / "no" / "d.tif")], "does not exist")):
+        code, err = cli(args + ["--elevation-field", "elev"], capsys)
+        assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+    assert sorted(os.listdir(tmp_path)) == ["hill.geojson"]
+
+
+def test_like_with_another_crs_is_refused(tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", shifted(analytic_contours(0.0, 1)))
+    like = tmp_path / "like.tif"
+    with rasterio.open(like, "w", driver="GTiff", width=4, height=4, count=1, dtype="uint8", crs="EPSG:32634",
+                       transform=rasterio.transform.from_origin(0, 0, 1, 1)) as dst:
+        dst.write(np.zeros((1, 4, 4), dtype=np.uint8))
+    code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(tmp_path / "d.tif")], capsys)
+    assert code == 2 and "CRS differs" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "d.tif").exists()
