@@ -508,8 +508,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
         for i, lay in enumerate(layers):
             check()
             res = process_layer(lay, params, extent, tol, min_length, check=check)
-            if "skipped" in res.stats:
-                skipped.append((lay.elevation, res.stats["skipped"]))
+            if res.report.skipped:
+                skipped.append((lay.elevation, res.report.skipped))
             n_vertices += len(skeleton_vertices(res))
             pts, n_flat_level = level_points(res, base, levels, cap)
             n_candidates += n_flat_level

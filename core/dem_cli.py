@@ -7,7 +7,8 @@ import os
 import sys
 import time
 
-from .model import Cancelled, InputError, Params
+from .model import Cancelled, InputError, OutputError, Params
+from .runsafety import Interrupted, check_output, signals_as_interrupt
 
 PROG = "terrain-dem"
 
@@ -89,9 +90,14 @@ def main(argv=None) -> int:
         return code
 
     try:
-        return _run(args, log)
+        with signals_as_interrupt():
+            return _run(args, log)
+    except OutputError as exc:
+        return fail(f"{str(exc).splitlines()[0]}; no output written")
     except InputError as exc:
         return fail(str(exc).splitlines()[0] if str(exc) else "bad input")
+    except Interrupted as exc:
+        return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
     except (KeyboardInterrupt, Cancelled):
         return fail("interrupted; no output written", 130)
     except MemoryError:
@@ -138,18 +144,17 @@ def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: N
 
 
 def _run(args, log) -> int:
+    import dataclasses
+
     from . import io, raster
     from .dem import build_surface, rasterize
     from .pipeline import build_layers
+    from .report import ReadReport
 
     inp, out = args.input, args.output
     if not out.lower().endswith((".tif", ".tiff")):
         raise InputError(f"{out}: the output must be a GeoTIFF (.tif)")
-    if os.path.abspath(out) == os.path.abspath(inp) or (args.like and os.path.abspath(out) == os.path.abspath(args.like)):
-        raise InputError(f"{out}: the output would overwrite an input")
-    folder = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(folder):
-        raise InputError(f"{out}: the folder {folder} does not exist")
+    check_output(out, [inp] + ([args.like] if args.like else []))
     if io.is_xyz(inp):
         raise InputError(f"{inp}: terrain-dem needs contour lines, not an x y z points file")
     t0 = time.perf_counter()
@@ -157,7 +162,9 @@ def _run(args, log) -> int:
     grid, crs = plan_grid(contours, args.resolution, args.like, args.extent, log)
     layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
                                   contours.elevation, contours.contour_id, contours.part_index)
-    log(f"read {contours.n_parts} contour parts ({len(contours.xy)} vertices) on {len(layers)} levels from {inp}")
+    read = dataclasses.replace(contours.report or ReadReport(source=inp), levels=len(layers))
+    for line in read.lines():
+        log(line)
     params = Params(metres_per_unit=contours.metres_per_unit)
     surface = build_surface(layers, params, origin, cap=args.cap)
     for line in surface.report.lines():

@@ -16,12 +16,13 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .dem import NODATA, Grid
-from .model import InputError
+from .model import InputError, OutputError
 
 
 def _rasterio():
     try:
         import rasterio
+        import rasterio.errors
         from rasterio.transform import Affine
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise InputError("writing GeoTIFFs needs the Python package rasterio (pip install rasterio)") from exc
@@ -77,9 +78,9 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
     rasterio, Affine = _rasterio()
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise InputError(f"{path}: the folder {folder} does not exist")
+        raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
-        raise InputError(f"{path}: the folder {folder} is not writable")
+        raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
     fd, tmp = tempfile.mkstemp(prefix=".terrain-dem-", suffix=".tif", dir=folder)
     os.close(fd)
     umask = os.umask(0)
@@ -100,8 +101,11 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
                     if progress:
                         progress(row0 + block.shape[0])
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         for leftover in (tmp, tmp + ".aux.xml"):
             if os.path.exists(leftover):
                 os.unlink(leftover)
+        if isinstance(exc, (OSError, rasterio.errors.RasterioIOError)):
+            from .io import _write_reason
+            raise OutputError(f"cannot write {path}: {_write_reason(exc, folder)}") from exc
         raise
