@@ -7,11 +7,18 @@ from qgis.PyQt.QtGui import QIcon
 
 ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
 
+#: groups inside the provider (id, display name): an algorithm sets ``GROUP`` to one of the ids
+GROUP_SKELETON = "skeleton"
+GROUP_GENERALIZATION = "generalization"
+GROUP_DEM = "dem"
+GROUPS = {GROUP_SKELETON: "Skeleton", GROUP_GENERALIZATION: "Generalization", GROUP_DEM: "DEM"}
+
 
 class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
     """Base of the provider's algorithms; subclasses give name, displayName, help and the work."""
 
     HELP = ""
+    GROUP = GROUP_SKELETON
 
     def tr(self, text):
         return QCoreApplication.translate(type(self).__name__, text)
@@ -20,10 +27,10 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
         return type(self)()
 
     def group(self):
-        return self.tr("Terrain skeleton")
+        return QCoreApplication.translate("TerrainSkeletonAlgorithm", GROUPS[self.GROUP])
 
     def groupId(self):  # noqa: N802
-        return "terrainskeleton"
+        return self.GROUP
 
     def icon(self):
         return QIcon(ICON)

@@ -1,4 +1,5 @@
 """Styles and names for the outputs when QGIS loads them: classes in colour, pruned faint."""
+from qgis.PyQt import sip
 from qgis.core import (QgsCategorizedSymbolRenderer, QgsLineSymbol, QgsMarkerSymbol,
                        QgsProcessingLayerPostProcessorInterface, QgsRendererCategory,
                        QgsSingleSymbolRenderer)
@@ -32,10 +33,6 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
         layer.triggerRepaint()
 
 
-#: one stateless styler per kind, alive as long as the plugin: QGIS does not take ownership of
-#: a post-processor, and the algorithm instance that ran is deleted before layers are loaded
-STYLERS = {kind: OutputStyler(kind) for kind in ("skeleton", "pruned", "arcs", "crust", "spheres")}
-
 
 def style_output(context, dest, kind, name):
     """Name and style ``dest`` if QGIS is going to load it."""
@@ -43,4 +40,9 @@ def style_output(context, dest, kind, name):
         return
     details = context.layerToLoadOnCompletionDetails(dest)
     details.name = name
-    details.setPostProcessor(STYLERS[kind])
+    styler = OutputStyler(kind)
+    details.setPostProcessor(styler)
+    # the context owns the C++ side and deletes it when the run's context ends; the Python side
+    # would be collected as soon as this function returns (``details`` is a temporary wrapper)
+    # and QGIS would then call a dead post-processor: tie it to the C++ object's life instead
+    sip.transferto(styler, styler)

@@ -1,0 +1,150 @@
+"""Several runs in one QGIS session, as a user makes them: the algorithm dialog run again with
+another target scale, processing.runAndLoadResults again and again, and a batch of three rows
+with "load layers on completion". Every run's outputs must be loaded, named and styled."""
+import os
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+
+qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
+pytestmark = pytest.mark.qgis
+
+from qgis.core import QgsApplication, QgsProcessingFeedback, QgsProject  # noqa: E402
+
+DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+ALG = "terrainskeleton:skeleton3d"
+
+
+@pytest.fixture(scope="module")
+def session():
+    from qgis.testing import start_app
+    app = start_app()
+    sys.path.insert(0, "/usr/share/qgis/python/plugins")
+    from processing.core.Processing import Processing
+    Processing.initialize()
+    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
+    registry = QgsApplication.processingRegistry()
+    provider = registry.providerById("terrainskeleton")
+    if provider is None:
+        provider = TerrainSkeletonProvider()
+        registry.addProvider(provider)
+    QgsProject.instance().clear()
+    yield app, provider
+    QgsProject.instance().clear()
+
+
+class Recording(QgsProcessingFeedback):
+    def __init__(self):
+        super().__init__()
+        self.errors = []
+
+    def reportError(self, error, fatalError=False):  # noqa: N802,N803
+        self.errors.append(error)
+        super().reportError(error, fatalError)
+
+
+def settle(seconds=30):
+    """Let QGIS finish its own tasks (the batch dialog's progress task ends when collected)."""
+    import gc
+    from qgis.PyQt.QtWidgets import QApplication
+    deadline = time.time() + seconds
+    while QgsApplication.taskManager().countActiveTasks() and time.time() < deadline:
+        gc.collect()
+        QApplication.processEvents()
+        time.sleep(0.02)
+
+
+def dialog_log(dialog):
+    from qgis.PyQt.QtWidgets import QTextEdit
+    return dialog.findChild(QTextEdit, "txtLog").toPlainText()
+
+
+def loaded(scale):
+    """{name: renderer type} of the project's layers made by a run at 1:scale."""
+    names = {f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})"}
+    return {lyr.name(): lyr.renderer().type() for lyr in QgsProject.instance().mapLayers().values()
+            if lyr.name() in names}
+
+
+def assert_styled(scale):
+    got = loaded(scale)
+    assert got == {f"Skeleton (1:{scale})": "categorizedSymbol", f"Pruned branches (1:{scale})": "singleSymbol"}, got
+
+
+def test_run_and_load_results_three_times(session):
+    import processing
+    QgsProject.instance().clear()
+    for scale in (20000, 50000, 100000):
+        fb = Recording()
+        processing.runAndLoadResults(ALG, {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "TARGET_SCALE": scale,
+                                           "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT",
+                                           "ARCS": "TEMPORARY_OUTPUT"}, feedback=fb)
+        assert fb.errors == []
+        assert_styled(scale)
+    assert len(QgsProject.instance().mapLayers()) == 9
+
+
+def test_dialog_run_twice(session):
+    """The algorithm dialog kept open and run again with another target scale (the dialog runs
+    the algorithm in a background task, as in the desktop)."""
+    from processing.core.ProcessingConfig import ProcessingConfig
+    from processing.gui.AlgorithmDialog import AlgorithmDialog
+    from qgis.PyQt.QtWidgets import QApplication
+    QgsProject.instance().clear()
+    keep = ProcessingConfig.getSetting(ProcessingConfig.KEEP_DIALOG_OPEN)
+    ProcessingConfig.setSettingValue(ProcessingConfig.KEEP_DIALOG_OPEN, True)
+    dialog = AlgorithmDialog(QgsApplication.processingRegistry().createAlgorithmById(ALG))
+    try:
+        dialog.show()
+        finished = []
+        dialog.algorithmFinished.connect(lambda ok, results: finished.append(ok))
+        for scale in (25000, 75000):
+            dialog.setParameters({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "TARGET_SCALE": scale,
+                                  "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT",
+                                  "ARCS": "TEMPORARY_OUTPUT"})
+            n = len(finished)
+            dialog.runAlgorithm()
+            deadline = time.time() + 120
+            while len(finished) == n and time.time() < deadline:
+                QApplication.processEvents()
+                time.sleep(0.02)
+            assert finished[n:] == [True]
+            log = dialog_log(dialog)
+            assert "not correctly generated" not in log and "has been deleted" not in log, log[-2000:]
+            assert_styled(scale)
+    finally:
+        dialog.close()
+        dialog.deleteLater()
+        ProcessingConfig.setSettingValue(ProcessingConfig.KEEP_DIALOG_OPEN, keep)
+
+
+def test_batch_of_three_rows_loading_layers(session, tmp_path):
+    from processing.gui.BatchAlgorithmDialog import BatchAlgorithmDialog
+    from processing.tools import dataobjects
+    QgsProject.instance().clear()
+    dialog = BatchAlgorithmDialog(QgsApplication.processingRegistry().createAlgorithmById(ALG))
+    try:
+        dialog.show()
+        panel = dialog.mainWidget()
+        context = dataobjects.createContext()
+        scales = (30000, 60000, 120000)
+        panel.addRow(len(scales) - panel.batchRowCount())
+        col = panel.parameter_to_column
+        for row, scale in enumerate(scales):
+            for key, value in (("INPUT", DEMO), ("ELEVATION_FIELD", "elev"), ("TARGET_SCALE", scale)):
+                panel.wrappers[row][col[key]].setParameterValue(value, context)
+            for key in ("SKELETON", "PRUNED", "ARCS"):
+                panel.tblParameters.cellWidget(row + 1, col[key]).setValue(str(tmp_path / f"{key}_{row}.gpkg"))
+        panel.checkLoadLayersOnCompletion.setChecked(True)
+        dialog.runAlgorithm()
+        settle()
+        log = dialog_log(dialog)
+        assert "failed" not in log and "not correctly generated" not in log, log[-2000:]
+        for scale in scales:
+            assert_styled(scale)
+    finally:
+        dialog.close()
+        dialog.deleteLater()
