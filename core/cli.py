@@ -15,8 +15,9 @@ from .runsafety import Interrupted, check_output, signals_as_interrupt
 PROG = "terrain-skeleton"
 
 EPILOG = """\
-The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs, crust and
-spheres. An existing OUTPUT is replaced, but only once the new file is complete: a failed or
+The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs and crust, and
+spheres with --spheres. Levels are written as they are computed: memory follows the largest
+level, not the whole data set. An existing OUTPUT is replaced, but only once the new file is complete: a failed or
 interrupted run leaves it as it was. Exit status: 0 done, 2 bad input or unwritable output
 (one line on stderr), 1 internal error (one line), 130 interrupted (Ctrl-C), 143 SIGTERM,
 129 SIGHUP.
@@ -82,8 +83,61 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--threshold", type=_non_negative, metavar="METRES",
                    help="residual threshold in ground units, the CRS's unit (replaces SVO*pi/2)")
     p.add_argument("--workers", type=_workers, default=1, metavar="N", help="layers processed in parallel (0: all cores; default 1)")
+    p.add_argument("--spheres", action="store_true",
+                   help="also compute the spheres layer (SPEC §11; millions of points on large sets)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the levels on a Dask distributed cluster (tcp://host:8786); see the README")
+    p.add_argument("--spatial-index", action="store_true",
+                   help="give every output layer a GeoPackage spatial index (slower to write)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
     return p
+
+
+class Progress:
+    """Levels done on the command line: a tqdm bar on a terminal (levels, vertices per second,
+    time left), an occasional plain line otherwise (about every 10 % or 30 s), nothing when quiet."""
+
+    def __init__(self, levels: int, vertices: int, quiet: bool, log, stream=None, every: float = 30.0):
+        self.levels, self.vertices, self.log, self.every = levels, vertices, log, every
+        self.stream = stream or sys.stderr
+        self.quiet = quiet
+        self.bar = None
+        self.seen = 0
+        self.t0 = self.last = time.perf_counter()
+        self.last_done = 0
+        if not quiet and getattr(self.stream, "isatty", lambda: False)():
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                tqdm = None
+            if tqdm is not None:
+                self.bar = tqdm(total=vertices, unit=" vertices", unit_scale=True, desc=PROG,
+                                file=self.stream, dynamic_ncols=True,
+                                postfix=f"level 0/{levels}")
+
+    def update(self, done: int, total: int, result) -> None:
+        rep = getattr(result, "report", None)
+        n = int(getattr(rep, "input_samples", 0) or 0)
+        self.seen += n
+        if self.quiet:
+            return
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"level {done}/{total}", refresh=False)
+            self.bar.update(n)
+            return
+        now = time.perf_counter()
+        tenth = 10 * done // total > 10 * self.last_done // total
+        if done == total or tenth or now - self.last >= self.every:
+            rate = self.seen / max(now - self.t0, 1e-9)
+            left = (self.vertices - self.seen) / rate if rate > 0 and done < total else 0.0
+            self.log(f"levels {done}/{total}, {self.seen:,} vertices, {rate:,.0f} vertices/s"
+                     + (f", about {left:.0f} s left" if done < total else ""))
+            self.last, self.last_done = now, done
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def main(argv=None) -> int:
@@ -127,8 +181,9 @@ def main(argv=None) -> int:
 
 def _run(args, log) -> int:
     from . import io
-    from .pipeline import build_layers, run
-    from .report import ReadReport, run_report, threshold_line
+    from .engine import ContoursSource, run_skeleton
+    from .output import LAYER_NAMES, GeoPackageWriter
+    from .report import threshold_line
 
     inp = args.input
     xyz = io.is_xyz(inp)
@@ -145,35 +200,22 @@ def _run(args, log) -> int:
     contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
                                 mode=mode, log=log)
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
-    layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
-                                  contours.elevation, contours.contour_id, contours.part_index)
-    read = dataclasses.replace(contours.report or ReadReport(source=inp, mode=mode), levels=len(layers))
-    for line in read.lines() + [threshold_line(params)]:
+    source = ContoursSource(contours, mode=mode)
+    for line in source.report.lines() + [threshold_line(params)]:
         log(line)
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
-    bar = None
-    if not args.quiet and sys.stderr.isatty():
-        try:
-            from tqdm import tqdm
-            bar = tqdm(total=len(layers), unit="layer", desc=PROG, file=sys.stderr)
-        except ImportError:
-            bar = None
-
-    def progress(done, total, res):
-        if bar is not None:
-            bar.update(1)
-        elif not args.quiet and (done == total or done % max(1, total // 10) == 0):
-            log(f"layers {done}/{total}")
-
+    total_vertices = int(len(contours.xy))
+    show = Progress(len(source), total_vertices, quiet=args.quiet, log=log)
+    layers = LAYER_NAMES if args.spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
     try:
-        result = run(layers, params, origin=origin, workers=workers, progress=progress)
+        with GeoPackageWriter(out, contours.crs_wkt, layers, spatial_index=args.spatial_index) as writer:
+            report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,
+                                  spheres=args.spheres, progress=show.update)
+            show.close()
+            for line in report.lines(include_read=False):
+                log(line)
     finally:
-        if bar is not None:
-            bar.close()
-    report = run_report(read, result, output_crs=contours.reprojected_to)
-    for line in report.lines(include_read=False):
-        log(line)
-    io.write_geopackage(result, out, contours.crs_wkt)
+        show.close()
     log(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
     return 0
 

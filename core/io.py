@@ -10,14 +10,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tempfile
-import warnings
 from typing import Callable
 
 import numpy as np
 
 from .contours import PartCollector, as_elevation, guess_elevation_field
-from .model import CLASS_NAMES, Contours, InputError, OutputError, Result
+from .model import Contours, InputError, Result
 from .report import ReadReport
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
@@ -302,171 +300,42 @@ def to_projected(c: Contours, log: Callable[[str], None] = print) -> Contours:
 
 
 # --------------------------------------------------------------------------------------------
-# output
+# output: the tables and the GeoPackage writer live in :mod:`.output`
 
-SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer")
-ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d")
-CRUST_FIELDS = ("elevation", "closed", "contour_id")
-SPHERE_FIELDS = ("radius", "layer")
-LAYER_NAMES = ("skeleton", "pruned", "arcs", "crust", "spheres")
+from .output import (ARC_FIELDS, CRUST_FIELDS, LAYER_NAMES, SKELETON_FIELDS,  # noqa: E402,F401
+                     SPHERE_FIELDS, GeoPackageWriter, Table, arc_table, branch_table,
+                     concat_tables, crust_table, sphere_table, write_tables)
 
 
-def _lines3d(coords2d, offsets, z):
-    """(v, 3) vertices and (v,) line ids of polylines ``coords2d[offsets[k]:offsets[k+1]]`` at height z[k]."""
-    counts = np.diff(offsets)
-    ids = np.repeat(np.arange(len(counts)), counts)
-    return np.column_stack([coords2d, np.asarray(z, dtype=float)[ids]]), ids
+def result_tables(result: Result, spheres: bool = True) -> list:
+    """The output layers of a whole :class:`Result` as :class:`~.output.Table` s, one per layer."""
+    origin = np.asarray(result.origin, dtype=float)
+    out = [concat_tables([branch_table(name, lay, origin) for lay in result.layers])
+           for name in ("skeleton", "pruned")]
+    out.append(arc_table(result.arcs, origin))
+    out.append(concat_tables([crust_table(lay, origin) for lay in result.layers]))
+    if spheres:
+        out.append(sphere_table(result.spheres, origin))
+    return out
 
 
 def output_tables(result: Result):
     """The five output layers of SPEC §13 as columns: {name: (geometry type, coords, ids, fields)}.
 
     ``coords`` are 3D world coordinates and ``ids`` the feature of each vertex (points: one
-    vertex each); ``fields`` maps a field name to ``(values, null_mask or None)``. Used by the
-    GeoPackage writer here and by the QGIS sinks, so both doors write the same features.
+    vertex each); ``fields`` maps a field name to ``(values, null_mask or None)``.
     """
-    origin = np.append(result.origin, 0.0)
-    tables = {}
-    for name, which in (("skeleton", "kept"), ("pruned", "pruned")):
-        parts = [(lay, getattr(lay, which)) for lay in result.layers]
-        coords, ids, cols = [], [], {f: [] for f in SKELETON_FIELDS}
-        base = 0
-        for lay, br in parts:
-            c, i = _lines3d(br.coords, br.offsets, np.full(len(br), lay.elevation))
-            coords.append(c + origin)
-            ids.append(i + base)
-            base += len(br)
-            cols["elevation"].append(np.full(len(br), lay.elevation))
-            cols["class"].append(np.asarray(CLASS_NAMES, dtype=object)[br.cls.astype(np.int64)])
-            cols["residual_min"].append(br.residual_min)
-            cols["residual_max"].append(br.residual_max)
-            cols["length"].append(br.length)
-            cols["contour_id"].append(br.contour_id)
-            cols["layer"].append(np.full(len(br), lay.index, dtype=np.int64))
-        fields = {f: np.concatenate(v) if v else np.zeros(0) for f, v in cols.items()}
-        out = {}
-        for f, v in fields.items():
-            if f in ("residual_min", "residual_max"):
-                out[f] = (np.where(np.isfinite(v), v, 0.0), ~np.isfinite(v))
-            elif f == "contour_id":
-                out[f] = (np.maximum(v, 0).astype(np.int64), v < 0)
-            elif f == "class":
-                out[f] = (v.astype(object), None)
-            else:
-                out[f] = (v, None)
-        tables[name] = ("LineString Z", np.concatenate(coords) if coords else np.zeros((0, 3)),
-                        np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64), out)
-    a = result.arcs
-    k = len(a.upper)
-    up = np.column_stack([a.upper + result.origin, a.z_upper]) if k else np.zeros((0, 3))
-    lo = np.column_stack([a.lower + result.origin, a.z_lower]) if k else np.zeros((0, 3))
-    coords = np.stack([up, lo], axis=1).reshape(-1, 3)
-    tables["arcs"] = ("LineString Z", coords, np.repeat(np.arange(k), 2),
-                      {"z_upper": (a.z_upper, None), "z_lower": (a.z_lower, None),
-                       "length_2d": (a.length_2d, None), "length_3d": (a.length_3d, None)})
-    coords, ids, el, cl, cid = [], [], [], [], []
-    base = 0
-    for lay in result.layers:
-        m = len(lay.crust_closed)
-        c, i = _lines3d(lay.crust_coords, lay.crust_offsets, np.full(m, lay.elevation))
-        coords.append(c + origin)
-        ids.append(i + base)
-        base += m
-        el.append(np.full(m, lay.elevation))
-        cl.append(lay.crust_closed)
-        cid.append(lay.crust_contour_id)
-    cid = np.concatenate(cid)
-    tables["crust"] = ("LineString Z", np.concatenate(coords), np.concatenate(ids),
-                       {"elevation": (np.concatenate(el), None), "closed": (np.concatenate(cl), None),
-                        "contour_id": (np.maximum(cid, 0), cid < 0)})
-    s = result.spheres
-    tables["spheres"] = ("Point Z", s.centre + origin if len(s.centre) else np.zeros((0, 3)),
-                         np.arange(len(s.radius)),
-                         {"radius": (s.radius, None), "layer": (s.layer, None)})
-    return tables
+    return {t.name: (t.geometry_type, t.coords, t.ids, {c.name: (c.values, c.null) for c in t.columns})
+            for t in result_tables(result)}
 
 
-def _pyogrio():
-    try:
-        import pyogrio.raw
-        import shapely
-    except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise InputError("writing GeoPackages needs the Python packages pyogrio and shapely") from exc
-    return pyogrio.raw, shapely
-
-
-def write_geopackage(result: Result, path: str, crs_wkt: str | None,
-                     progress: Callable[[str], None] | None = None) -> None:
-    """Write the five output layers of SPEC §13 to a GeoPackage, atomically.
+def write_geopackage(result: Result, path: str, crs_wkt: str | None, spheres: bool = True,
+                     **options) -> None:
+    """Write the output layers of SPEC §13 of a whole :class:`Result` to a GeoPackage, atomically.
 
     Everything goes to a temporary file beside ``path`` first; only a complete file replaces
     ``path`` (an existing file there is overwritten). On any failure or interruption the
     temporary file is removed and an earlier ``path`` is left as it was.
     """
-    raw, shapely = _pyogrio()
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
-    tables = output_tables(result)
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".terrain-skeleton-", suffix=".gpkg", dir=folder)
-        os.close(fd)
-        os.unlink(tmp)
-        for name, (gtype, coords, ids, fields) in tables.items():
-            if progress:
-                progress(name)
-            if gtype == "Point Z":
-                geoms = shapely.points(coords) if len(coords) else np.zeros(0, dtype=object)
-            else:
-                geoms = shapely.linestrings(coords, indices=ids) if len(coords) else np.zeros(0, dtype=object)
-            wkb = shapely.to_wkb(geoms, output_dimension=3) if len(geoms) else np.zeros(0, dtype=object)
-            names = list(fields)
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message=".*crs.*was not provided")
-                raw.write(tmp, wkb, [fields[f][0] for f in names], names,
-                          field_mask=[fields[f][1] for f in names], layer=name, driver="GPKG",
-                          geometry_type=gtype, crs=crs_wkt, promote_to_multi=False,
-                          dataset_options={"VERSION": "1.2"})
-        os.replace(tmp, path)
-    except BaseException as exc:
-        if tmp is not None:
-            for leftover in (tmp, tmp + "-journal", tmp + "-wal", tmp + "-shm"):
-                try:
-                    os.unlink(leftover)
-                except FileNotFoundError:
-                    pass
-        if isinstance(exc, Exception) and not isinstance(exc, (InputError, MemoryError)):
-            # disk full, file-size limit, read-only or vanished folder, OUTPUT a folder: the
-            # file system said no (OSError, or GDAL's error through pyogrio)
-            raise OutputError(f"cannot write {path}: {_write_reason(exc, folder)}") from exc
-        raise
-
-
-def _write_reason(exc: BaseException, folder: str) -> str:
-    """One line for why a write failed, naming a full disk or a file-size limit when it is one
-    (GDAL often reports only "Failed to commit transaction")."""
-    import errno
-    if isinstance(exc, OSError) and exc.strerror:
-        if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
-            return exc.strerror
-        reason = exc.strerror
-    else:
-        reason = _short(exc)
-    hints = []
-    try:
-        import resource
-        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
-        if soft != resource.RLIM_INFINITY:
-            hints.append(f"file-size limit {soft} bytes")
-    except (ImportError, ValueError, OSError):  # pragma: no cover - not POSIX
-        pass
-    try:
-        st = os.statvfs(folder)
-        if st.f_bavail * st.f_frsize < 16 * 2 ** 20:
-            hints.append(f"{st.f_bavail * st.f_frsize // 1024} KiB free on the disk")
-    except (AttributeError, OSError):  # pragma: no cover
-        pass
-    return reason + (f" ({', '.join(hints)})" if hints else "")
+    layers = LAYER_NAMES if spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
+    write_tables(result_tables(result, spheres), path, crs_wkt, layers, **options)

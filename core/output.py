@@ -17,7 +17,7 @@ from typing import Callable
 
 import numpy as np
 
-from .model import CLASS_NAMES, Arcs, InputError, LayerResult, Spheres
+from .model import CLASS_NAMES, Arcs, InputError, LayerResult, OutputError, Spheres
 
 SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer")
 ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d")
@@ -243,10 +243,11 @@ class GeoPackageWriter:
         self._pyogrio = _pyogrio()
         folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder):
-            raise InputError(f"{path}: the folder {folder} does not exist")
+            raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
         if not os.access(folder, os.W_OK):
-            raise InputError(f"{path}: the folder {folder} is not writable")
+            raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
         self.path = path
+        self._folder = folder
         self.crs_wkt = crs_wkt
         self.layers = tuple(layers)
         self.batch = int(batch)
@@ -254,9 +255,13 @@ class GeoPackageWriter:
         self._arrow = _pyarrow() if use_arrow in (None, True) else None
         if use_arrow and self._arrow is None:
             raise InputError("use_arrow needs the Python package pyarrow")
-        fd, self._tmp = tempfile.mkstemp(prefix=".terrain-skeleton-", suffix=".gpkg", dir=folder)
-        os.close(fd)
-        os.unlink(self._tmp)
+        self._tmp = None
+        try:
+            fd, self._tmp = tempfile.mkstemp(prefix=".terrain-skeleton-", suffix=".gpkg", dir=folder)
+            os.close(fd)
+            os.unlink(self._tmp)
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {write_reason(exc, folder)}") from exc
         self._pending = {name: [] for name in self.layers}
         self._pending_n = dict.fromkeys(self.layers, 0)
         self._created = set()
@@ -282,7 +287,19 @@ class GeoPackageWriter:
         self._pending_n[table.name] += len(table)
         self.features[table.name] += len(table)
         if self._pending_n[table.name] >= self.batch:
-            self._flush(table.name)
+            self._guarded(self._flush, table.name)
+
+    def _guarded(self, fn, *args):
+        """Run a write step; a failure of the file system (full disk, file-size limit, vanished
+        folder; OSError or GDAL's error through pyogrio) removes the temporary file and becomes
+        one :class:`OutputError` line."""
+        try:
+            return fn(*args)
+        except BaseException as exc:
+            self.abort()
+            if isinstance(exc, Exception) and not isinstance(exc, (InputError, MemoryError)):
+                raise OutputError(f"cannot write {self.path}: {write_reason(exc, self._folder)}") from exc
+            raise
 
     def _flush(self, name: str) -> None:
         tables = self._pending[name]
@@ -335,18 +352,49 @@ class GeoPackageWriter:
 
     def close(self) -> None:
         """Write what is buffered, create the empty layers, and move the file into place."""
-        try:
+        def finish():
             for name in self.layers:
                 self._flush(name)
             os.replace(self._tmp, self.path)
-        except BaseException:
-            self.abort()
-            raise
+        self._guarded(finish)
 
     def abort(self) -> None:
+        """Remove the temporary file (an earlier ``path`` stays as it was)."""
+        if self._tmp is None:
+            return
         for leftover in (self._tmp, self._tmp + "-journal", self._tmp + "-wal", self._tmp + "-shm"):
-            if os.path.exists(leftover):
+            try:
                 os.unlink(leftover)
+            except FileNotFoundError:
+                pass
+
+
+def write_reason(exc: BaseException, folder: str) -> str:
+    """One line for why a write failed, naming a full disk or a file-size limit when it is one
+    (GDAL often reports only "Failed to commit transaction")."""
+    import errno
+    if isinstance(exc, OSError) and exc.strerror:
+        if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+            return exc.strerror
+        reason = exc.strerror
+    else:
+        text = str(exc).strip().splitlines()
+        reason = text[0] if text else type(exc).__name__
+    hints = []
+    try:
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if soft != resource.RLIM_INFINITY:
+            hints.append(f"file-size limit {soft} bytes")
+    except (ImportError, ValueError, OSError):  # pragma: no cover - not POSIX
+        pass
+    try:
+        st = os.statvfs(folder)
+        if st.f_bavail * st.f_frsize < 16 * 2 ** 20:
+            hints.append(f"{st.f_bavail * st.f_frsize // 1024} KiB free on the disk")
+    except (AttributeError, OSError):  # pragma: no cover
+        pass
+    return reason + (f" ({', '.join(hints)})" if hints else "")
 
 
 def write_tables(tables, path: str, crs_wkt: str | None, layers=LAYER_NAMES, **options) -> None:

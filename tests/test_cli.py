@@ -25,7 +25,7 @@ def test_demo_run_writes_all_layers(tmp_path, capsys):
     out = tmp_path / "demo.gpkg"
     code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev"], capsys)
     assert code == 0, err
-    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "pruned", "skeleton", "spheres"]
+    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "pruned", "skeleton"]   # spheres: --spheres
     assert "SVO = 24" in err
     with fiona.open(out, layer="skeleton") as src:
         assert src.crs.to_epsg() == 32634 and len(src) > 100

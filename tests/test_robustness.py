@@ -174,7 +174,7 @@ def test_elevation_from_z(tmp_path, capsys):
 def test_one_level_only_gives_a_skeleton_and_no_arcs(tmp_path, capsys):
     src = geojson(tmp_path / "one.geojson", [(line(ring(100)), {"h": 5}), (line(ring(50)), {"h": 5})])
     out = tmp_path / "o.gpkg"
-    assert cli([src, "-o", str(out), "--elevation-field", "h", "--quiet"], capsys)[0] == 0
+    assert cli([src, "-o", str(out), "--elevation-field", "h", "--quiet", "--spheres"], capsys)[0] == 0
     assert kept_count(out) > 0
     with fiona.open(out, layer="arcs") as a, fiona.open(out, layer="spheres") as s:
         assert len(a) == 0 and len(s) == 0
@@ -427,11 +427,11 @@ def test_output_path_is_a_folder(tmp_path, capsys):
 
 
 def test_unexpected_failure_is_one_line(tmp_path, capsys, monkeypatch):
-    import terrain_skeleton.core.pipeline as pipeline
+    import terrain_skeleton.core.engine as engine
 
     def broken(*a, **k):
         raise RuntimeError("boom\nsecond line")
-    monkeypatch.setattr(pipeline, "run", broken)
+    monkeypatch.setattr(engine, "run_skeleton", broken)
     code, err = cli([DEMO, "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "elev"], capsys)
     assert code == 1 and "internal error (RuntimeError: boom)" in one_error(err)
     assert not (tmp_path / "o.gpkg").exists()
