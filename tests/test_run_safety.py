@@ -128,16 +128,17 @@ def test_output_is_a_folder_or_a_device(tmp_path, capsys):
 
 
 def test_vanishing_output_folder_is_an_output_error(tmp_path, capsys, monkeypatch):
-    import terrain_skeleton.core.io as io
+    import terrain_skeleton.core.engine as engine
     folder = tmp_path / "gone"
     folder.mkdir()
-    real = io.output_tables
+    real = engine.crust_table
 
-    def tables_then_rmdir(result):
-        t = real(result)
-        shutil.rmtree(folder)
+    def tables_then_rmdir(*args):
+        t = real(*args)
+        if folder.exists():          # the folder vanishes while the levels are written
+            shutil.rmtree(folder)
         return t
-    monkeypatch.setattr(io, "output_tables", tables_then_rmdir)
+    monkeypatch.setattr(engine, "crust_table", tables_then_rmdir)
     code, err = cli([DEMO, "-o", str(folder / "o.gpkg"), "--elevation-field", "elev", "--quiet"], capsys)
     assert code == 2 and one_error(err).startswith(f"terrain-skeleton: error: cannot write {folder / 'o.gpkg'}: ")
 
