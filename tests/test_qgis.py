@@ -105,7 +105,7 @@ def test_provider_and_algorithms(qgis_app):
 def test_qgis_equals_command_line(qgis_app, tmp_path, name, parts, field):
     src = DEMO if parts is None else shared_file(*parts)
     cli_out = tmp_path / "cli.gpkg"
-    args = [src, "-o", str(cli_out), "--quiet"] + (["--elevation-field", field] if field else [])
+    args = [src, "-o", str(cli_out), "--quiet", "--spheres"] + (["--elevation-field", field] if field else [])
     assert cli_main(args) == 0
     outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES")}
     params = {"INPUT": src, "ELEVATION_FIELD": field or "", **outs}

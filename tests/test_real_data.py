@@ -38,7 +38,7 @@ def output(request, tmp_path_factory):
     parts, args = SETS[request.param]
     src = shared_file(*parts)
     out = str(tmp_path_factory.mktemp(request.param) / "out.gpkg")
-    assert main([src, "-o", out, "--quiet"] + args) == 0
+    assert main([src, "-o", out, "--quiet", "--spheres"] + args) == 0
     return request.param, out
 
 
