@@ -1,7 +1,7 @@
 """What every terrainskeleton algorithm shares: group, icon, translation, the dependency check."""
 import os
 
-from qgis.core import QgsProcessingAlgorithm
+from qgis.core import QgsProcessingAlgorithm, QgsWkbTypes
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
@@ -12,6 +12,43 @@ GROUP_SKELETON = "skeleton"
 GROUP_GENERALIZATION = "generalization"
 GROUP_DEM = "dem"
 GROUPS = {GROUP_SKELETON: "Skeleton", GROUP_GENERALIZATION: "Generalization", GROUP_DEM: "DEM"}
+
+
+def help_url(page):
+    """file:// URL of a help page shipped with the plugin (help/PAGE.html)."""
+    from qgis.PyQt.QtCore import QUrl
+    return QUrl.fromLocalFile(os.path.join(HELP_DIR, f"{page}.html")).toString()
+
+
+HELP_DIR = os.path.join(os.path.dirname(os.path.dirname(__file__)), "help")
+
+
+def elevation_field(source, given):
+    """The elevation field of a Processing source: ``(field, chosen, problem)``.
+
+    ``given`` is the field the user chose ('' or None: none). With none and no Z in the
+    geometry, a numeric field named like an elevation is chosen (``chosen`` True). ``problem``
+    is a one-line message when the input cannot give elevations, else None.
+    """
+    from ..core.contours import guess_elevation_field
+    name = source.sourceName() or "input"
+    fields = source.fields()
+    numeric = [f.name() for f in fields if f.isNumeric() and f.name().casefold() != "fid"]
+    listed = f" (numeric fields: {', '.join(numeric)})" if numeric else " (it has no numeric field)"
+    if given:
+        idx = fields.lookupField(given)
+        if idx < 0:
+            return None, False, f"{name}: no field {given!r}{listed}"
+        if not fields.at(idx).isNumeric():
+            return None, False, (f"{name}: the elevation field {given!r} is {fields.at(idx).typeName()}, "
+                                 f"not numeric{listed}")
+        return fields.at(idx).name(), False, None
+    if QgsWkbTypes.hasZ(source.wkbType()):
+        return None, False, None
+    guess = guess_elevation_field(numeric)
+    if guess is None:
+        return None, False, f"{name}: the layer has no Z values and no elevation field was chosen{listed}"
+    return guess, True, None
 
 
 class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
@@ -35,9 +72,16 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
     def icon(self):
         return QIcon(ICON)
 
+    HELP_PAGE = None
+
     def shortHelpString(self):  # noqa: N802
-        # QGIS shows a newline as a line break: the help is written wrapped, shown flowing
-        return self.tr(" ".join(self.HELP.split()))
+        # plain text, for the dialog and for `qgis_process help` alike: QGIS makes each line a
+        # paragraph, so the help's paragraphs (blank-line separated) flow into one line each
+        paragraphs = [" ".join(p.split()) for p in self.HELP.split("\n\n")]
+        return self.tr("\n".join(p for p in paragraphs if p))
+
+    def helpUrl(self):  # noqa: N802
+        return help_url(self.HELP_PAGE) if self.HELP_PAGE else ""
 
     def canExecute(self):  # noqa: N802
         try:

@@ -35,7 +35,7 @@ def fields_of(names) -> QgsFields:
     return fields
 
 
-def read_source(alg, source, field_name, mode, context, feedback, progress_to=10.0):
+def read_source(alg, source, field_name, mode, context, feedback, progress_to=10.0, field_chosen=False):
     """Features of a Processing source as :class:`Contours` in a projected CRS.
 
     Honours "selected features only" and feature filters (the source does), reprojects a
@@ -79,7 +79,7 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
         crs = target
     elif not crs.isValid():
         feedback.pushWarning("The layer has no CRS: its coordinates are taken as metres")
-    collect = PartCollector(name, mode, field_name or None)
+    collect = PartCollector(name, mode, field_name or None, field_chosen=field_chosen)
     total = max(source.featureCount(), 1)
     want_points = mode == "points"
     for i, feat in enumerate(source.getFeatures(request)):

@@ -9,19 +9,21 @@ from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterFeatureSource, QgsProcessingParameterField,
                        QgsProcessingParameterNumber, QgsWkbTypes)
 
-from .base import TerrainSkeletonAlgorithm
+from .base import TerrainSkeletonAlgorithm, elevation_field
 from .common import fields_of, push_lines, read_source, write_table
 
-HELP_TEXT = """<p>Reconstructs contour lines from elevation points that carry no line information
-(for example the vertices of digitized contours exported as x y z): the points of each
-elevation are triangulated and every Delaunay edge passing Gold &amp; Snoeyink's one-step crust
-test becomes part of a contour. Edges much longer than the others of their level
-(mean + n·σ) are dropped, and where more than two edges meet at a point the straightest pair
-is kept.</p><p>Output: one line per reconstructed contour, closed rings marked.</p>"""
+HELP_TEXT = """Reconstructs contour lines from elevation points that carry no line information (for
+example the vertices of digitized contours exported as x y z): the points of each elevation are
+triangulated and every Delaunay edge passing Gold and Snoeyink's one-step crust test becomes part
+of a contour. Edges much longer than the others of their level (mean + n·σ) are dropped, and
+where more than two edges meet at a point the straightest pair is kept.
+
+Output: one line per reconstructed contour, closed rings marked."""
 
 
 class CrustFromPoints(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
+    HELP_PAGE = "crustfrompoints"
     INPUT = "INPUT"
     ELEVATION_FIELD = "ELEVATION_FIELD"
     OUTLIER_SIGMA = "OUTLIER_SIGMA"
@@ -33,6 +35,13 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
     def displayName(self):  # noqa: N802
         return self.tr("Contour lines from elevation points (one-step crust)")
 
+    def shortDescription(self):  # noqa: N802
+        return self.tr("Contour lines rebuilt from elevation points with the one-step crust.")
+
+    def tags(self):
+        return [self.tr(t) for t in ("contour", "crust", "points", "delaunay", "voronoi", "terrain",
+                                      "reconstruction", "lines")]
+
     def initAlgorithm(self, config=None):  # noqa: N802
         p = QgsProcessingParameterFeatureSource(self.INPUT, self.tr("Elevation points"),
                                                 [QgsProcessing.TypeVectorPoint, QgsProcessing.TypeVectorLine])
@@ -40,15 +49,29 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         self.addParameter(p)
         p = QgsProcessingParameterField(self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
                                         QgsProcessingParameterField.Numeric, optional=True)
-        p.setHelp(self.tr("Numeric field with the elevation; leave empty to use Z."))
+        p.setHelp(self.tr("Numeric field with the elevation; leave empty to use Z or, without Z, "
+                          "a field named like an elevation."))
         self.addParameter(p)
         p = QgsProcessingParameterNumber(self.OUTLIER_SIGMA, self.tr("Outlier factor n (mean + n·σ)"),
                                          QgsProcessingParameterNumber.Double, 6.0, minValue=0.01)
+        p.setMetadata({"widget_wrapper": {"decimals": 2}})
         p.setHelp(self.tr("Edges longer than the mean plus n standard deviations of their level are dropped."))
         p.setFlags(p.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
         self.addParameter(p)
-        self.addParameter(QgsProcessingParameterFeatureSink(self.OUTPUT, self.tr("Contour lines"),
-                                                            QgsProcessing.TypeVectorLine))
+        p = QgsProcessingParameterFeatureSink(self.OUTPUT, self.tr("Contour lines"), QgsProcessing.TypeVectorLine)
+        p.setHelp(self.tr("One 3D line per reconstructed contour: elevation, closed."))
+        self.addParameter(p)
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802
+        ok, message = super().checkParameterValues(parameters, context)
+        if not ok:
+            return ok, message
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        if source is not None:
+            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+            if problem:
+                return False, problem
+        return True, ""
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.model import Cancelled, InputError, Params
@@ -57,10 +80,13 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field = self.parameterAsString(parameters, self.ELEVATION_FIELD, context) or None
+        field, field_chosen, problem = elevation_field(
+            source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+        if problem:
+            raise QgsProcessingException(problem)
         try:
             params = Params(mode="points", outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context))
-            contours, crs = read_source(self, source, field, "points", context, feedback)
+            contours, crs = read_source(self, source, field, "points", context, feedback, field_chosen=field_chosen)
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)
             if contours.report is not None:

@@ -6,30 +6,37 @@ import dataclasses
 from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
-                       QgsProcessingParameterField, QgsProcessingParameterNumber, QgsWkbTypes)
+                       QgsProcessingParameterDistance, QgsProcessingParameterField,
+                       QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
 
-from .base import TerrainSkeletonAlgorithm
+from .base import TerrainSkeletonAlgorithm, elevation_field
 from .common import fields_of, push_lines, read_source, write_table
 from .styles import style_output
 
-HELP_TEXT = """<p>Computes the 3D terrain skeleton of contour lines: for every elevation level the
-medial axis of its contours (Delaunay triangulation and Gold &amp; Snoeyink's one-step
-crust/skeleton test), pruned to the target map scale, and joined level to level by 3D arcs.</p>
-<p><b>Scale rule.</b> A skeleton branch describes a bend or lobe of a contour. It is kept only
-when that feature would still be visible on the target map: its potential residual (the length
-of contour it spans) must be at least SVO·π/2, where the smallest visible object
-SVO = D · (target scale − source scale), D being the smallest diameter you can draw on the
-target map. Going from 1:10 000 to 1:50 000 with D = 0.6 mm gives SVO = 24 m: contour bends
-shorter than about 38 m are dropped. A larger target scale denominator keeps less.</p>
-<p>Contours are densified first so that no skeleton edge can cross a contour.
-Geographic layers are reprojected to the UTM zone of their centre.</p>
-<p>Outputs: <i>Skeleton</i> (kept branches, class internal/external/background),
-<i>Pruned</i> (branches below the threshold), <i>Arcs</i> (3D segments between levels), and
-optionally <i>Crust</i> (the contours as labelled) and <i>Spheres</i> (terrain collision proxy).</p>"""
+HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
+axis of its contours (Delaunay triangulation and Gold and Snoeyink's one-step crust/skeleton
+test), pruned to the target map scale, and joined level to level by 3D arcs.
+
+Scale rule. A skeleton branch describes a bend or lobe of a contour. It is kept only when that
+feature would still be visible on the target map: its potential residual (the length of contour
+it spans) must be at least SVO × π/2, where the smallest visible object
+SVO = D × (target scale − source scale), D being the smallest diameter you can draw on the target
+map. Going from 1:10 000 to 1:50 000 with D = 0.6 mm gives SVO = 24 m: contour bends shorter
+than about 38 m are dropped. A larger target scale denominator keeps less.
+
+Contours are densified first so that no skeleton edge can cross a contour. Geographic layers are
+reprojected to the UTM zone of their centre. With no elevation field and no Z, a numeric field
+named like an elevation (elev, elevation, height, z, contour, level, ...) is used; a point layer
+is read in points mode.
+
+Outputs: Skeleton (kept branches, class internal/external/background), Pruned branches (below
+the threshold; loaded hidden), Arcs between levels (3D segments; loaded hidden), and optionally
+Crust (the contours as labelled) and Spheres (terrain collision proxy)."""
 
 
 class Skeleton3D(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
+    HELP_PAGE = "skeleton3d"
     INPUT = "INPUT"
     ELEVATION_FIELD = "ELEVATION_FIELD"
     MODE = "MODE"
@@ -52,6 +59,14 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
     def displayName(self):  # noqa: N802
         return self.tr("3D terrain skeleton from contours")
 
+    def shortDescription(self):  # noqa: N802
+        return self.tr("Ridges and valleys of contour lines as a 3D skeleton, pruned to a map scale.")
+
+    def tags(self):
+        return [self.tr(t) for t in ("medial axis", "skeleton", "ridge", "valley", "thalweg", "voronoi",
+                                      "delaunay", "contour", "terrain", "generalize", "generalization",
+                                      "3d", "crust")]
+
     def initAlgorithm(self, config=None):  # noqa: N802
         def add(param, help_text, advanced=False, decimals=None):
             param.setHelp(self.tr(help_text))
@@ -69,48 +84,77 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         add(QgsProcessingParameterField(
             self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
             QgsProcessingParameterField.Numeric, optional=True),
-            "Numeric field holding each contour's elevation. Leave empty to use the geometry's Z.")
+            "Numeric field holding each contour's elevation. Leave empty to use the geometry's Z, or, "
+            "without Z, a field named like an elevation (elev, elevation, height, z, contour, level).")
         add(QgsProcessingParameterEnum(
             self.MODE, self.tr("Input is"), [self.tr("Contour lines"), self.tr("Elevation points (reconstruct the contours)")],
             defaultValue=0),
             "Contour lines: the lines are the contours. Elevation points: the contours are "
-            "reconstructed from the points of each level with the one-step crust.", advanced=True)
+            "reconstructed from the points of each level with the one-step crust. A point layer "
+            "is always read as elevation points.")
         add(QgsProcessingParameterNumber(
             self.OUTLIER_SIGMA, self.tr("Points mode: crust outlier factor n (mean + n·σ)"),
             QgsProcessingParameterNumber.Double, 6.0, minValue=0.01),
             "Reconstructed contour edges longer than the mean plus n standard deviations of their "
-            "level are dropped.", advanced=True)
-        add(QgsProcessingParameterNumber(
-            self.SOURCE_SCALE, self.tr("Source map scale 1:"), QgsProcessingParameterNumber.Double,
-            10000.0, minValue=1.0),
-            "Scale denominator of the map the contours come from (10000 for 1:10 000).", decimals=0)
-        add(QgsProcessingParameterNumber(
-            self.TARGET_SCALE, self.tr("Target map scale 1:"), QgsProcessingParameterNumber.Double,
-            50000.0, minValue=1.0),
-            "Scale denominator of the map to generalize to; at least the source scale. "
-            "Features smaller than the smallest visible object at this scale are pruned.", decimals=0)
+            "level are dropped.", advanced=True, decimals=2)
+        add(QgsProcessingParameterScale(self.SOURCE_SCALE, self.tr("Source map scale"), 10000.0),
+            "Scale of the map the contours come from (10000 for 1:10 000).")
+        add(QgsProcessingParameterScale(self.TARGET_SCALE, self.tr("Target map scale"), 50000.0),
+            "Scale of the map to generalize to; at least the source scale. Features smaller than "
+            "the smallest visible object at this scale are pruned.")
         add(QgsProcessingParameterNumber(
             self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
             QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
             "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
             decimals=2)
-        add(QgsProcessingParameterNumber(
-            self.THRESHOLD, self.tr("Residual threshold in ground units (replaces the scale rule)"),
-            QgsProcessingParameterNumber.Double, None, optional=True, minValue=0.0),
-            "When given, branches with a potential residual below this many ground units are pruned, "
-            "whatever the scales.", advanced=True)
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.SKELETON, self.tr("Skeleton"), QgsProcessing.TypeVectorLine))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.PRUNED, self.tr("Pruned branches"), QgsProcessing.TypeVectorLine))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.ARCS, self.tr("Arcs between levels"), QgsProcessing.TypeVectorLine))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.CRUST, self.tr("Crust (contours as labelled)"), QgsProcessing.TypeVectorLine,
-            optional=True, createByDefault=False))
-        self.addParameter(QgsProcessingParameterFeatureSink(
-            self.SPHERES, self.tr("Spheres"), QgsProcessing.TypeVectorPoint,
-            optional=True, createByDefault=False))
+        add(QgsProcessingParameterDistance(
+            self.THRESHOLD, self.tr("Residual threshold (replaces the scale rule)"), None, self.INPUT,
+            optional=True, minValue=0.0),
+            "When given, branches with a potential residual below this distance (in the layer's "
+            "units) are pruned, whatever the scales.", advanced=True, decimals=2)
+        outputs = (
+            (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, False, True,
+             "Kept skeleton branches, 3D lines at their level's elevation: elevation, class "
+             "(internal, external, background), residual_min, residual_max (NULL: infinite), "
+             "length, contour_id, layer."),
+            (self.PRUNED, "Pruned branches", QgsProcessing.TypeVectorLine, True, True,
+             "Branches whose residual is below the threshold, with the skeleton's fields "
+             "(loaded hidden)."),
+            (self.ARCS, "Arcs between levels", QgsProcessing.TypeVectorLine, True, True,
+             "3D segments joining the skeletons of consecutive levels: z_upper, z_lower, "
+             "length_2d, length_3d (loaded hidden)."),
+            (self.CRUST, "Crust (contours as labelled)", QgsProcessing.TypeVectorLine, True, False,
+             "The contour parts as the triangulation labelled them: elevation, closed, contour_id."),
+            (self.SPHERES, "Spheres", QgsProcessing.TypeVectorPoint, True, False,
+             "Centres of the spheres through each kept skeleton triangle and the level above "
+             "(radius, layer): a terrain collision proxy."),
+        )
+        for key, label, kind, optional, by_default, help_text in outputs:
+            add(QgsProcessingParameterFeatureSink(key, self.tr(label), kind, optional=optional,
+                                                  createByDefault=by_default), help_text)
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802
+        ok, message = super().checkParameterValues(parameters, context)
+        if not ok:
+            return ok, message
+        raw = parameters.get(self.THRESHOLD)
+        if isinstance(raw, str) and raw.strip():
+            try:
+                float(raw)
+            except ValueError:
+                return False, self.tr("Residual threshold: {!r} is not a number").format(raw)
+        if self.parameterAsDouble(parameters, self.TARGET_SCALE, context) < \
+                self.parameterAsDouble(parameters, self.SOURCE_SCALE, context):
+            return False, self.tr("The target map scale must be at least the source scale "
+                                  "(1:{:.0f} is larger than 1:{:.0f})").format(
+                self.parameterAsDouble(parameters, self.TARGET_SCALE, context),
+                self.parameterAsDouble(parameters, self.SOURCE_SCALE, context))
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        if source is not None:
+            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+            if problem:
+                return False, problem
+        return True, ""
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.io import SKELETON_FIELDS, ARC_FIELDS, CRUST_FIELDS, SPHERE_FIELDS, output_tables
@@ -121,8 +165,15 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field = self.parameterAsString(parameters, self.ELEVATION_FIELD, context) or None
+        field, field_chosen, problem = elevation_field(
+            source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+        if problem:
+            raise QgsProcessingException(problem)
         mode = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)]
+        if mode == "lines" and QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry:
+            mode = "points"
+            feedback.pushInfo(self.tr("{} is a point layer: read in points mode (the contours are "
+                                      "reconstructed from the points)").format(source.sourceName() or "The input"))
         threshold_text = self.parameterAsString(parameters, self.THRESHOLD, context)
         threshold = self.parameterAsDouble(parameters, self.THRESHOLD, context) \
             if threshold_text not in ("", None) else None
@@ -136,7 +187,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         try:
-            contours, crs = read_source(self, source, field, mode, context, feedback)
+            contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen)
             params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)
@@ -154,8 +205,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             tables = output_tables(result)
             outputs = {}
             plan = ((self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
-                    (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
-                    (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, True),
+                    (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, False),
+                    (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.CRUST, "crust", CRUST_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False))
             step = 20.0 / len(plan)
@@ -173,6 +224,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                     "arcs": "Arcs between levels", "crust": "Contours as labelled (crust)",
                     "spheres": "Spheres"}[table])
                 outputs[key] = dest
+            feedback.setProgress(100.0)
         except Cancelled:
             feedback.pushInfo("Cancelled")
             return {}

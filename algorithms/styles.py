@@ -1,37 +1,160 @@
-"""Styles and names for the outputs when QGIS loads them: classes in colour, pruned faint."""
-from qgis.PyQt import sip
-from qgis.core import (QgsCategorizedSymbolRenderer, QgsLineSymbol, QgsMarkerSymbol,
-                       QgsProcessingLayerPostProcessorInterface, QgsRendererCategory,
-                       QgsSingleSymbolRenderer)
+"""Styles and names for the outputs when QGIS loads them.
 
-#: class, colour, width (mm): every level's skeleton is drawn at once, so the ridges and valleys
-#: inside closed contours stand out and the rest stays thin
-CLASS_STYLES = (("internal", "#d62728", "0.5"), ("external", "#1f77b4", "0.15"), ("background", "#2ca02c", "0.15"))
+The skeleton is coloured by level (graduated on ``elevation``) or, when the output carries the
+``landform`` field, ridges and valleys in two colours; its class is the line style (internal
+solid and wide, external dashed, background dotted). Pruned branches and arcs are loaded but
+hidden in the layer tree. Every output gets a 3D renderer at its absolute Z, and its decimal
+fields are shown rounded.
+"""
+import numpy as np
+from qgis.core import (QgsCategorizedSymbolRenderer, QgsEditorWidgetSetup, QgsFeatureRequest, QgsGradientColorRamp,
+                       QgsGradientStop, QgsGraduatedSymbolRenderer, QgsLineSymbol, QgsMarkerSymbol,
+                       QgsProcessingLayerPostProcessorInterface, QgsProperty,
+                       QgsRendererCategory, QgsRendererRange, QgsSingleSymbolRenderer,
+                       QgsSymbolLayer, QgsUnitTypes)
+from qgis.PyQt import sip
+from qgis.PyQt.QtCore import QVariant
+from qgis.PyQt.QtGui import QColor
+
+#: class -> (stroke width mm, dash pattern mm "dash;gap"): the line style of a skeleton branch,
+#: internal solid and wide, external dashed, background dotted (a pattern in mm stays visible at
+#: any zoom, unlike Qt's pen styles, which scale with the thin width)
+CLASS_LINES = {"internal": ("0.7", "1;0"), "external": ("0.25", "2.5;1.2"), "background": ("0.2", "0.4;1.0")}
+#: drawn last = on top
+CLASS_ORDER = {"internal": 2, "external": 1, "background": 0}
+#: landform -> colour (SPEC's LANDFORM_NAMES)
+LANDFORM_COLOURS = (("ridge", "#b2182b"), ("valley", "#2166ac"), ("unknown", "#8c8c8c"))
+#: low to high levels
+LEVEL_RAMP = ("#1b7837", "#a6dba0", "#dfc27d", "#8c510a")
+LEVEL_CLASSES = 8
 SIMPLE_STYLES = {
     "pruned": (QgsLineSymbol, {"color": "#b4b4b4", "width": "0.2"}),
     "arcs": (QgsLineSymbol, {"color": "#80555555", "width": "0.1"}),
     "crust": (QgsLineSymbol, {"color": "#6b4f2a", "width": "0.4"}),
     "spheres": (QgsMarkerSymbol, {"color": "#9467bd", "size": "1.2"}),
 }
+#: loaded unticked in the layer tree: there, but not drawn over the skeleton
+HIDDEN = ("pruned", "arcs")
+#: 3D colour of each output
+COLOURS_3D = {"skeleton": "#b2182b", "pruned": "#b4b4b4", "arcs": "#777777", "crust": "#6b4f2a",
+              "spheres": "#9467bd"}
+#: decimals of the decimal fields in the attribute table (as in the algorithm's parameters); the
+#: legend shows levels with as few decimals as they need, up to these
+DECIMALS = 2
+
+
+def _class_expression(index):
+    cases = " ".join(f"WHEN \"class\" = '{name}' THEN '{spec[index]}'" for name, spec in CLASS_LINES.items())
+    return f"CASE {cases} ELSE '{CLASS_LINES['background'][index]}' END"
+
+
+def skeleton_symbol(colour):
+    """A line symbol whose width and dash pattern follow the branch's class."""
+    symbol = QgsLineSymbol.createSimple({"color": colour, "width": CLASS_LINES["internal"][0],
+                                         "capstyle": "flat", "joinstyle": "round"})
+    line = symbol.symbolLayer(0)
+    line.setUseCustomDashPattern(True)
+    line.setCustomDashPatternUnit(QgsUnitTypes.RenderMillimeters)
+    line.setCustomDashVector([1.0, 0.0])
+    line.setDataDefinedProperty(QgsSymbolLayer.PropertyStrokeWidth, QgsProperty.fromExpression(_class_expression(0)))
+    line.setDataDefinedProperty(QgsSymbolLayer.PropertyCustomDash, QgsProperty.fromExpression(_class_expression(1)))
+    return symbol
+
+
+def _draw_order(renderer):
+    """Internal branches on top of external ones, background at the bottom."""
+    cases = " ".join(f"WHEN \"class\" = '{name}' THEN {rank}" for name, rank in CLASS_ORDER.items())
+    renderer.setOrderBy(QgsFeatureRequest.OrderBy([QgsFeatureRequest.OrderByClause(f"CASE {cases} ELSE 0 END", True)]))
+    renderer.setOrderByEnabled(True)
+    return renderer
+
+
+def skeleton_renderer(layer):
+    """Landform colours when the layer has ``landform``, else graduated by level."""
+    if layer.fields().indexOf("landform") >= 0:
+        cats = [QgsRendererCategory(name, skeleton_symbol(colour), name) for name, colour in LANDFORM_COLOURS]
+        return _draw_order(QgsCategorizedSymbolRenderer("landform", cats))
+    ramp = QgsGradientColorRamp(QColor(LEVEL_RAMP[0]), QColor(LEVEL_RAMP[-1]), False,
+                                [QgsGradientStop(k / (len(LEVEL_RAMP) - 1), QColor(c))
+                                 for k, c in enumerate(LEVEL_RAMP[1:-1], start=1)])
+    idx = layer.fields().indexOf("elevation")
+    levels = sorted(float(v) for v in layer.uniqueValues(idx) if v is not None) if idx >= 0 else []
+    ranges = []
+    places = next((d for d in range(DECIMALS) if all(abs(round(v, d) - v) < 1e-9 for v in levels)), DECIMALS)
+    # consecutive levels in at most LEVEL_CLASSES classes, bounded by levels (no 109.25)
+    groups = [g for g in np.array_split(np.asarray(levels), min(len(levels), LEVEL_CLASSES)) if len(g)] \
+        if levels else []
+    for j, group in enumerate(groups):
+        lower, upper = float(group[0]), float(group[-1])
+        symbol = skeleton_symbol(ramp.color(j / (len(groups) - 1) if len(groups) > 1 else 0.0).name())
+        label = f"{lower:.{places}f}" if lower == upper else \
+            f"{lower:.{places}f} – {upper:.{places}f}"
+        ranges.append(QgsRendererRange(lower, upper, symbol, label))
+    renderer = QgsGraduatedSymbolRenderer("elevation", ranges)
+    renderer.setSourceSymbol(skeleton_symbol(LEVEL_RAMP[0]))
+    renderer.setSourceColorRamp(ramp)
+    return _draw_order(renderer)
+
+
+def renderer_3d(kind, layer):
+    """A 3D renderer at the features' own Z; None when QGIS was built without 3D."""
+    try:
+        from qgis._3d import (Qgs3DTypes, QgsLine3DSymbol, QgsPhongMaterialSettings, QgsPoint3DSymbol,
+                              QgsVectorLayer3DRenderer)
+    except ImportError:
+        return None
+    material = QgsPhongMaterialSettings()
+    colour = QColor(COLOURS_3D[kind])
+    material.setAmbient(colour)
+    material.setDiffuse(colour)
+    if kind == "spheres":
+        symbol = QgsPoint3DSymbol()
+        symbol.setShape(QgsPoint3DSymbol.Sphere)
+        radii = [r for r in layer.uniqueValues(layer.fields().indexOf("radius")) if r is not None]
+        radius = sorted(radii)[len(radii) // 2] / 10.0 if radii else 1.0
+        symbol.setShapeProperties({"radius": max(float(radius), 0.5)})
+    else:
+        symbol = QgsLine3DSymbol()
+        symbol.setRenderAsSimpleLines(True)
+        symbol.setWidth(3.0 if kind == "skeleton" else 1.0)
+    symbol.setAltitudeClamping(Qgs3DTypes.AltClampAbsolute)
+    symbol.setMaterial(material)
+    return QgsVectorLayer3DRenderer(symbol)
+
+
+def round_decimal_fields(layer, decimals=DECIMALS):
+    """Show the decimal fields with ``decimals`` decimals (display only; values are kept)."""
+    for idx, field in enumerate(layer.fields()):
+        if field.type() == QVariant.Double:
+            layer.setEditorWidgetSetup(idx, QgsEditorWidgetSetup("Range", {
+                "Precision": decimals, "Style": "SpinBox", "AllowNull": True,
+                "Min": -1.0e300, "Max": 1.0e300, "Step": 1.0}))
 
 
 class OutputStyler(QgsProcessingLayerPostProcessorInterface):
-    """Gives a loaded output layer a style that reads well over contours."""
+    """Gives one loaded output layer of one run its style (a new styler per output per run)."""
 
-    def __init__(self, kind):
+    def __init__(self, kind, project=None):
         super().__init__()
         self.kind = kind
+        self.project = project
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802
         if self.kind == "skeleton":
-            cats = [QgsRendererCategory(value, QgsLineSymbol.createSimple({"color": colour, "width": width}), value)
-                    for value, colour, width in CLASS_STYLES]
-            layer.setRenderer(QgsCategorizedSymbolRenderer("class", cats))
+            layer.setRenderer(skeleton_renderer(layer))
         else:
             symbol_type, spec = SIMPLE_STYLES[self.kind]
             layer.setRenderer(QgsSingleSymbolRenderer(symbol_type.createSimple(spec)))
+        r3d = renderer_3d(self.kind, layer)
+        if r3d is not None:
+            layer.setRenderer3D(r3d)
+        round_decimal_fields(layer)
+        if self.kind in HIDDEN:
+            project = self.project or layer.project() or context.project()
+            node = project.layerTreeRoot().findLayer(layer.id()) if project is not None else None
+            if node is not None:
+                node.setItemVisibilityChecked(False)
         layer.triggerRepaint()
-
 
 
 def style_output(context, dest, kind, name):
@@ -40,9 +163,10 @@ def style_output(context, dest, kind, name):
         return
     details = context.layerToLoadOnCompletionDetails(dest)
     details.name = name
-    styler = OutputStyler(kind)
+    styler = OutputStyler(kind, details.project)
     details.setPostProcessor(styler)
-    # the context owns the C++ side and deletes it when the run's context ends; the Python side
+    # the context owns the C++ side and deletes it when the run's context ends. The Python side
     # would be collected as soon as this function returns (``details`` is a temporary wrapper)
-    # and QGIS would then call a dead post-processor: tie it to the C++ object's life instead
+    # and QGIS would then call a dead post-processor: tie its life to the C++ object's instead
+    # (sip drops this self-reference when the context deletes the post-processor)
     sip.transferto(styler, styler)

@@ -17,6 +17,10 @@ class TerrainSkeletonProvider(QgsProcessingProvider):
     def longName(self):  # noqa: N802
         return self.tr("Terrain skeleton from contours")
 
+    def versionInfo(self):  # noqa: N802
+        from .. import __version__
+        return __version__
+
     def icon(self):
         return QIcon(ICON)
 

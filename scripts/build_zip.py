@@ -1,7 +1,7 @@
 """Build the installable QGIS plugin zip: dist/terrain_skeleton-VERSION.zip.
 
 The zip holds one folder, terrain_skeleton/, with the plugin and its engine: metadata.txt,
-__init__.py, plugin.py, LICENSE, provider/, algorithms/, core/ and icons/. Tests, scripts,
+__init__.py, plugin.py, LICENSE, provider/, algorithms/, core/, icons/ and help/. Tests, scripts,
 demo data, benchmarks and caches stay out.
 """
 import configparser
@@ -11,8 +11,8 @@ import zipfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FILES = ["metadata.txt", "__init__.py", "plugin.py", "LICENSE"]
-FOLDERS = ["provider", "algorithms", "core", "icons"]
-SUFFIXES = (".py", ".svg", ".png", ".txt")
+FOLDERS = ["provider", "algorithms", "core", "icons", "help"]
+SUFFIXES = (".py", ".svg", ".png", ".txt", ".html")
 
 
 def build(out_dir=None) -> str:

@@ -9,6 +9,7 @@ import sys
 from qgis.testing import start_app
 
 app = start_app()
+from qgis.PyQt.QtCore import QPointF  # noqa: E402
 from qgis.core import (QgsApplication, QgsProcessing, QgsProcessingModelAlgorithm,  # noqa: E402
                        QgsProcessingModelChildAlgorithm, QgsProcessingModelChildParameterSource,
                        QgsProcessingModelOutput, QgsProcessingModelParameter,
@@ -23,15 +24,24 @@ from terrain_skeleton.provider.provider import TerrainSkeletonProvider  # noqa: 
 QgsApplication.processingRegistry().addProvider(TerrainSkeletonProvider())
 
 m = QgsProcessingModelAlgorithm("skeleton_background", "terrain skeleton tests")
+
+
+def at(component, x, y):
+    """Place a box of the model designer (inputs on the left, then the algorithms, outputs right)."""
+    component.setPosition(QPointF(x, y))
+    return component
+
+
 m.addModelParameter(QgsProcessingParameterVectorLayer("contours", "Contours", [QgsProcessing.TypeVectorLine]),
-                    QgsProcessingModelParameter("contours"))
+                    at(QgsProcessingModelParameter("contours"), 120, 80))
 m.addModelParameter(QgsProcessingParameterField("elevation", "Elevation field", None, "contours",
                                                 QgsProcessingParameterField.Numeric, optional=True),
-                    QgsProcessingModelParameter("elevation"))
+                    at(QgsProcessingModelParameter("elevation"), 120, 200))
 static = QgsProcessingModelChildParameterSource.fromStaticValue
 skel = QgsProcessingModelChildAlgorithm("terrainskeleton:skeleton3d")
 skel.setChildId("skeleton")
 skel.setDescription("3D terrain skeleton")
+at(skel, 400, 140)
 skel.addParameterSources("INPUT", [QgsProcessingModelChildParameterSource.fromModelParameter("contours")])
 skel.addParameterSources("ELEVATION_FIELD", [QgsProcessingModelChildParameterSource.fromModelParameter("elevation")])
 for key, value in (("MODE", 0), ("OUTLIER_SIGMA", 6.0), ("SOURCE_SCALE", 10000.0),
@@ -41,11 +51,12 @@ m.addChildAlgorithm(skel)
 ext = QgsProcessingModelChildAlgorithm("native:extractbyattribute")
 ext.setChildId("extract")
 ext.setDescription("Background branches")
+at(ext, 680, 140)
 ext.addParameterSources("INPUT", [QgsProcessingModelChildParameterSource.fromChildOutput("skeleton", "SKELETON")])
 ext.addParameterSources("FIELD", [static("class")])
 ext.addParameterSources("OPERATOR", [static(0)])
 ext.addParameterSources("VALUE", [static("background")])
-out = QgsProcessingModelOutput("background", "Background skeleton")
+out = at(QgsProcessingModelOutput("background", "Background skeleton"), 900, 220)
 out.setChildId("extract")
 out.setChildOutputName("OUTPUT")
 ext.setModelOutputs({"background": out})

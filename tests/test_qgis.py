@@ -54,6 +54,20 @@ class Recording(QgsProcessingFeedback):
         super().reportError(error, fatalError)
 
 
+class Logging(Recording):
+    """Feedback that also keeps the log lines and the progress it was given."""
+
+    def __init__(self):
+        super().__init__()
+        self.info = []
+        self.progress = []
+        self.progressChanged.connect(self.progress.append)
+
+    def pushInfo(self, info):  # noqa: N802
+        self.info.append(info)
+        super().pushInfo(info)
+
+
 def run_alg(alg_id, params, feedback=None):
     alg = QgsApplication.processingRegistry().createAlgorithmById(alg_id)
     assert alg is not None, alg_id
@@ -94,6 +108,134 @@ def test_provider_and_algorithms(qgis_app):
     assert {o.name() for o in alg.outputDefinitions()} >= {"SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"}
     assert "smallest visible object" in alg.shortHelpString().lower()
     assert alg.canExecute()[0]
+    # findable and native-looking: tags, short description, groups that are not the provider's name
+    assert {"medial axis", "skeleton", "ridge", "valley", "voronoi", "contour", "terrain", "generalize"} <= set(alg.tags())
+    assert alg.shortDescription()
+    assert prov.versionInfo() == terrain_skeleton_version()
+    for a in prov.algorithms():
+        assert a.group() and a.group() != prov.name() and a.groupId() in ("skeleton", "generalization", "dem")
+    assert alg.group() == "Skeleton"
+    # the dialog's Help button opens a page shipped with the plugin
+    from qgis.PyQt.QtCore import QUrl
+    for a in prov.algorithms():
+        url = QUrl(a.helpUrl())
+        assert url.isLocalFile() and os.path.isfile(url.toLocalFile()), a.helpUrl()
+        with open(url.toLocalFile(), encoding="utf-8") as page:
+            assert "<h1>" in page.read()
+
+
+def terrain_skeleton_version():
+    import configparser
+    meta = configparser.ConfigParser()
+    meta.read(os.path.join(ROOT, "metadata.txt"), encoding="utf-8")
+    return meta["general"]["version"]
+
+
+def test_metadata_category_is_standard():
+    import configparser
+    meta = configparser.ConfigParser()
+    meta.read(os.path.join(ROOT, "metadata.txt"), encoding="utf-8")
+    # the categories of the QGIS plugin repository
+    assert meta["general"]["category"] in ("Raster", "Vector", "Database", "Web", "Mesh")
+
+
+def test_parameter_types_as_native_algorithms(qgis_app):
+    from qgis.core import QgsProcessingParameterDefinition
+    alg = QgsApplication.processingRegistry().algorithmById("terrainskeleton:skeleton3d")
+    d = alg.parameterDefinition
+    assert d("SOURCE_SCALE").type() == "scale" and d("TARGET_SCALE").type() == "scale"
+    assert d("THRESHOLD").type() == "distance" and d("THRESHOLD").parentParameterName() == "INPUT"
+    assert d("THRESHOLD").flags() & QgsProcessingParameterDefinition.FlagOptional
+    assert not d("MODE").flags() & QgsProcessingParameterDefinition.FlagAdvanced
+    assert not d("SKELETON").flags() & QgsProcessingParameterDefinition.FlagOptional
+    for key in ("PRUNED", "ARCS", "CRUST", "SPHERES"):
+        assert d(key).flags() & QgsProcessingParameterDefinition.FlagOptional, key
+    assert d("PRUNED").createByDefault() and d("ARCS").createByDefault()
+    assert not d("CRUST").createByDefault() and not d("SPHERES").createByDefault()
+    for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "ELEVATION_FIELD", "THRESHOLD"):
+        assert d(key).help(), key
+    # the same number of decimals wherever a decimal parameter is edited
+    decimals = {d(k).metadata()["widget_wrapper"]["decimals"] for k in ("OUTLIER_SIGMA", "SVO_DIAMETER", "THRESHOLD")}
+    assert decimals == {2}
+
+
+def test_check_parameter_values_before_any_output(qgis_app, tmp_path):
+    """A missing field, a text field and a non-numeric threshold stop the run in
+    checkParameterValues, before any output exists."""
+    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+    context = QgsProcessingContext()
+    outs = {k: str(tmp_path / f"{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS")}
+    for extra, needle in (({"ELEVATION_FIELD": "height"}, "no field 'height' (numeric fields: ID, elev)"),
+                          ({"ELEVATION_FIELD": "elev", "THRESHOLD": "ten"}, "'ten' is not a number"),
+                          ({"ELEVATION_FIELD": "elev", "TARGET_SCALE": 5000}, "at least the source scale")):
+        ok, msg = alg.checkParameterValues({"INPUT": DEMO, **extra, **outs}, context)
+        assert not ok and needle in msg, (extra, msg)
+    lyr = memory_layer("LineString?crs=EPSG:32634&field=name:string&field=fid:integer",
+                       [("LINESTRING(0 0, 10 0, 10 10)", ["a", 1])])
+    ok, msg = alg.checkParameterValues({"INPUT": lyr, **outs}, context)
+    assert not ok and "no Z values" in msg and "fid" not in msg
+    assert not any(os.path.exists(p) for p in outs.values())
+    ok, msg = alg.checkParameterValues({"INPUT": DEMO, "THRESHOLD": "12.5", **outs}, context)
+    assert ok, msg
+
+
+def test_elevation_field_chosen_by_name_and_said(qgis_app):
+    """With no field and no Z the demo's numeric field named elev is used, the log says so, and
+    the result equals the run with the field given."""
+    counts = []
+    for field in ("", "elev"):
+        fb = Logging()
+        result, context = run_alg("terrainskeleton:skeleton3d", {
+            "INPUT": DEMO, "ELEVATION_FIELD": field, "SKELETON": "TEMPORARY_OUTPUT",
+            "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}, fb)
+        counts.append(context.takeResultLayer(result["SKELETON"]).featureCount())
+        chosen = [line for line in fb.info if "'elev'" in line and "chosen" in line]
+        assert bool(chosen) == (field == ""), fb.info
+    assert counts[0] == counts[1] > 100
+
+
+def test_point_layer_in_default_mode_runs_in_points_mode(qgis_app, tmp_path):
+    """A point layer with MODE left at lines is read in points mode, said in the log, and gives
+    the command line's points-mode skeleton."""
+    xyz = shared_file("contours", "olinda_5m_points.xyz")
+    pts = np.loadtxt(xyz)
+    lyr = QgsVectorLayer("PointZ?crs=EPSG:31985", "pts", "memory")
+    feats = []
+    for x, y, z in pts:
+        f = QgsFeature()
+        f.setGeometry(QgsGeometry(qgis_core.QgsPoint(x, y, z)))
+        feats.append(f)
+    lyr.dataProvider().addFeatures(feats)
+    fb = Logging()
+    result, context = run_alg("terrainskeleton:skeleton3d", {"INPUT": lyr, "SKELETON": "TEMPORARY_OUTPUT",
+                                                             "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}, fb)
+    assert any("points mode" in line for line in fb.info), fb.info
+    kept = context.takeResultLayer(result["SKELETON"])
+    cli_out = tmp_path / "cli.gpkg"
+    assert cli_main([xyz, "-o", str(cli_out), "--quiet"]) == 0
+    c_lyr, _ = features(str(cli_out), "skeleton")
+    assert kept.featureCount() == c_lyr.featureCount() > 100
+
+
+def test_optional_outputs_skipped_progress_reaches_100(qgis_app):
+    fb = Logging()
+    result, context = run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev",
+                                                             "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": None,
+                                                             "ARCS": None}, fb)
+    assert set(result) == {"SKELETON"}
+    assert context.takeResultLayer(result["SKELETON"]).featureCount() > 100
+    assert fb.progress[-1] == 100.0 and fb.progress == sorted(fb.progress)
+
+
+def test_model_boxes_are_laid_out(qgis_app):
+    model = QgsProcessingModelAlgorithm()
+    assert model.fromFile(MODEL)
+    boxes = [c.position() for c in model.childAlgorithms().values()]
+    boxes += [p.position() for p in model.parameterComponents().values()]
+    for child in model.childAlgorithms().values():
+        boxes += [o.position() for o in child.modelOutputs().values()]
+    spots = {(round(b.x()), round(b.y())) for b in boxes}
+    assert len(spots) == len(boxes) >= 5 and (0, 0) not in spots
 
 
 @pytest.mark.parametrize("name,parts,field", [
@@ -163,14 +305,48 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
     for dest, d in details.items():
         lyr = context.getMapLayer(dest)
         d.postProcessor().postProcessLayer(lyr, context, Recording())
+        assert lyr.renderer3D() is not None and lyr.renderer3D().type() == "vector"
+        from qgis._3d import Qgs3DTypes
+        assert lyr.renderer3D().symbol().altitudeClamping() == Qgs3DTypes.AltClampAbsolute   # the features' own Z
+        length = lyr.fields().indexOf("length") if d.name.startswith(("Skeleton", "Pruned")) \
+            else lyr.fields().indexOf("length_3d")
+        setup = lyr.editorWidgetSetup(length)
+        assert setup.type() == "Range" and setup.config()["Precision"] == 2
         if d.name.startswith("Skeleton"):
             renderer = lyr.renderer()
-            assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "class"
-            assert {c.value() for c in renderer.categories()} == {"internal", "external", "background"}
+            assert renderer.type() == "graduatedSymbol" and renderer.classAttribute() == "elevation"
+            levels = sorted({f["elevation"] for f in lyr.getFeatures()})
+            ranges = renderer.ranges()
+            assert 1 < len(ranges) <= 8
+            # every level in exactly one class, classes in rising order, distinct colours
+            for z in levels:
+                assert sum(r.lowerValue() <= z <= r.upperValue() for r in ranges) == 1, z
+            assert ranges[0].lowerValue() == levels[0] and ranges[-1].upperValue() == levels[-1]
+            assert len({r.symbol().color().name() for r in ranges}) == len(ranges)
+            # the class is the line style: wide solid internal, thinner dashed external
+            props = ranges[0].symbol().symbolLayer(0).dataDefinedProperties()
+            width = props.property(qgis_core.QgsSymbolLayer.PropertyStrokeWidth)
+            widths = {}
+            for f in lyr.getFeatures():
+                expr = qgis_core.QgsExpressionContextUtils.createFeatureBasedContext(f, lyr.fields())
+                widths.setdefault(f["class"], width.valueAsDouble(expr)[0])
+            assert widths["internal"] > widths["external"] > 0
         else:
             assert lyr.renderer().type() == "singleSymbol"
             if d.name.startswith("Pruned"):
                 assert lyr.renderer().symbol().color().name() == "#b4b4b4"
+
+
+def test_skeleton_with_landform_field_is_coloured_by_landform(qgis_app):
+    """A skeleton that carries ``landform`` shows ridges and valleys in two colours."""
+    from terrain_skeleton.algorithms.styles import skeleton_renderer
+    lyr = memory_layer("LineStringZ?crs=EPSG:32634&field=elevation:double&field=class:string&field=landform:string",
+                       [("LINESTRINGZ(0 0 10, 5 5 10)", [10.0, "internal", "ridge"]),
+                        ("LINESTRINGZ(9 0 20, 5 1 20)", [20.0, "external", "valley"])])
+    renderer = skeleton_renderer(lyr)
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "landform"
+    colours = {c.value(): c.symbol().color().name() for c in renderer.categories()}
+    assert {"ridge", "valley"} <= set(colours) and colours["ridge"] != colours["valley"]
 
 
 def test_crust_from_points_matches_points_mode(qgis_app, tmp_path):
@@ -338,6 +514,11 @@ def test_qgis_process_list_and_help(qgis_process_env):
     assert p.returncode == 0
     for key in ("INPUT", "ELEVATION_FIELD", "TARGET_SCALE", "SVO_DIAMETER", "THRESHOLD", "SKELETON", "SPHERES"):
         assert key in p.stdout
+    # the help reads as text in a terminal: no markup, no entities, paragraphs kept apart
+    assert "smallest visible object" in p.stdout.lower()
+    for markup in ("<p>", "</p>", "<b>", "<i>", "&amp;", "&lt;", "&gt;", "&nbsp;"):
+        assert markup not in p.stdout, markup
+    assert "Scale rule." in p.stdout and "Gold and Snoeyink" in p.stdout
 
 
 def test_qgis_process_run_json(qgis_process_env, tmp_path):
@@ -353,13 +534,32 @@ def test_qgis_process_run_json(qgis_process_env, tmp_path):
         assert lyr.isValid() and lyr.featureCount() > 0
 
 
+def demo_without_elevation_name(tmp_path):
+    """The demo contours with their elevation field renamed to a name no rule guesses."""
+    path = str(tmp_path / "renamed.gpkg")
+    subprocess.run(["ogr2ogr", "-f", "GPKG", path, DEMO, "-nln", "contours", "-sql",
+                    "SELECT elev AS hgt, geom FROM contours"], check=True, capture_output=True)
+    return path
+
+
 def test_qgis_process_bad_input_message(qgis_process_env, tmp_path):
-    cmd = [QGIS_PROCESS, "run", "terrainskeleton:skeleton3d", "--", f"INPUT={DEMO}",
-           f"SKELETON={tmp_path / 's.gpkg'}", f"PRUNED={tmp_path / 'p.gpkg'}", f"ARCS={tmp_path / 'a.gpkg'}"]
+    """Stopped by checkParameterValues: one line, no traceback, and no output file created."""
+    src = demo_without_elevation_name(tmp_path)
+    outs = [tmp_path / f"{k}.gpkg" for k in ("s", "p", "a")]
+    cmd = [QGIS_PROCESS, "run", "terrainskeleton:skeleton3d", "--", f"INPUT={src}",
+           f"SKELETON={outs[0]}", f"PRUNED={outs[1]}", f"ARCS={outs[2]}"]
     p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=300)
     assert p.returncode != 0
     text = p.stdout + p.stderr
-    assert "no Z values" in text and "Traceback" not in text
+    assert "no Z values" in text and "numeric fields: hgt" in text and "Traceback" not in text
+    assert not any(o.exists() for o in outs)
+    # a threshold that is not a number is refused too, not silently dropped
+    cmd = [QGIS_PROCESS, "run", "terrainskeleton:skeleton3d", "--", f"INPUT={DEMO}", "THRESHOLD=abc",
+           f"SKELETON={outs[0]}", f"PRUNED={outs[1]}", f"ARCS={outs[2]}"]
+    p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=300)
+    assert p.returncode != 0
+    assert "'abc' is not a number" in p.stdout + p.stderr
+    assert not any(o.exists() for o in outs)
 
 
 def test_plugin_zip_installs_and_runs(tmp_path):
@@ -468,13 +668,28 @@ _KEEP = []
 
 
 DESKTOP_SCRIPT = r'''
-import json
-from qgis.core import QgsApplication, QgsProject, QgsVectorLayer
+import json, os, time
+from qgis.core import Qgis, QgsApplication, QgsProcessingFeedback, QgsProject, QgsVectorLayer
 from qgis.PyQt.QtCore import QTimer
+from qgis.PyQt.QtWidgets import QApplication
 from qgis.utils import iface, plugins
 
+critical = []
+QgsApplication.messageLog().messageReceived.connect(
+    lambda msg, tag, level: critical.append(f"{tag}: {msg}") if level >= Qgis.Critical else None)
+
+
+class Errors(QgsProcessingFeedback):
+    def __init__(self):
+        super().__init__()
+        self.errors = []
+
+    def reportError(self, error, fatalError=False):
+        self.errors.append(error)
+
+
 def run():
-    out = {"plugins": sorted(plugins), "iface": iface is not None}
+    out = {"plugins": sorted(plugins), "iface": iface is not None, "runs": []}
     try:
         import processing
         reg = QgsApplication.processingRegistry()
@@ -483,15 +698,40 @@ def run():
         out["algorithms"] = sorted(a.id() for a in prov.algorithms()) if prov else []
         lyr = QgsVectorLayer(DEMO + "|layername=contours", "contours", "ogr")
         QgsProject.instance().addMapLayer(lyr)
-        processing.runAndLoadResults("terrainskeleton:skeleton3d", {"INPUT": lyr, "ELEVATION_FIELD": "elev",
-            "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"})
-        out["layers"] = sorted((l.name(), l.renderer().type(), l.featureCount())
+        # ten runs in a row with their outputs loaded, as a user trying target scales
+        for k in range(10):
+            fb = Errors()
+            res = processing.runAndLoadResults("terrainskeleton:skeleton3d", {
+                "INPUT": lyr, "TARGET_SCALE": 20000 + 10000 * k,
+                "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"},
+                feedback=fb)
+            QApplication.processEvents()
+            out["runs"].append({"errors": fb.errors, "outputs": sorted(res)})
+        root = QgsProject.instance().layerTreeRoot()
+        out["layers"] = sorted((l.name(), l.renderer().type(), l.featureCount(),
+                                root.findLayer(l.id()).itemVisibilityChecked(), l.renderer3D() is not None)
                                for l in QgsProject.instance().mapLayers().values())
+        # what the user sees: the main window with the last skeleton over the contours
+        for l in QgsProject.instance().mapLayers().values():
+            if l.name().startswith("Skeleton") and l.name() != "Skeleton (1:110000)":
+                root.findLayer(l.id()).setItemVisibilityChecked(False)
+        canvas = iface.mapCanvas()
+        canvas.setExtent(lyr.extent())
+        canvas.refresh()
+        deadline = time.time() + 20
+        while time.time() < deadline:
+            QApplication.processEvents()
+            time.sleep(0.05)
+            if not canvas.isDrawing():
+                break
+        if SHOT:
+            iface.mainWindow().grab().save(SHOT)
     except Exception as exc:
-        out["error"] = repr(exc)
+        import traceback
+        out["error"] = traceback.format_exc()
+    out["critical"] = critical
     with open(RESULT + ".part", "w") as fh:
         json.dump(out, fh)
-    import os
     os.replace(RESULT + ".part", RESULT)
 
 QTimer.singleShot(3000, run)
@@ -521,13 +761,14 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
         time.sleep(1.0)
         result = tmp_path / "result.json"
         script = tmp_path / "startup.py"
-        script.write_text(f"DEMO = {DEMO!r}\nRESULT = {str(result)!r}\n" + DESKTOP_SCRIPT)
+        shot = os.environ.get("TERRAIN_SKELETON_DESKTOP_SHOT", "")     # a PNG of the window, to look at
+        script.write_text(f"DEMO = {DEMO!r}\nRESULT = {str(result)!r}\nSHOT = {shot!r}\n" + DESKTOP_SCRIPT)
         env = dict(env, DISPLAY=display)
         env.pop("QT_QPA_PLATFORM", None)
         log = open(tmp_path / "qgis.log", "w")
         app = subprocess.Popen(["qgis", "--nologo", "--code", str(script)], env=env,
                                stdout=log, stderr=subprocess.STDOUT)
-        deadline = time.time() + 180
+        deadline = time.time() + 400
         while time.time() < deadline and app.poll() is None and not result.exists():
             time.sleep(0.5)
         time.sleep(0.5)
@@ -544,6 +785,18 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     assert out["iface"] and "terrain_skeleton" in out["plugins"]
     assert out["toolbox"] == "Terrain skeleton"
     assert out["algorithms"] == ["terrainskeleton:crustfrompoints", "terrainskeleton:skeleton3d"]
-    names = {name: (renderer, count) for name, renderer, count in out["layers"]}
-    assert names["Skeleton (1:50000)"][0] == "categorizedSymbol" and names["Skeleton (1:50000)"][1] > 100
-    assert names["Pruned branches (1:50000)"][1] > 100 and names["Arcs between levels"][1] > 1000
+    assert len(out["runs"]) == 10
+    assert all(r["errors"] == [] and r["outputs"] == ["ARCS", "PRUNED", "SKELETON"] for r in out["runs"]), out["runs"]
+    assert not [m for m in out["critical"] if "terrain" in m.lower() or "deleted" in m or "Traceback" in m], out["critical"]
+    layers = out["layers"]
+    assert len(layers) == 1 + 3 * 10
+    for k in range(10):
+        scale = 20000 + 10000 * k
+        rows = {name: (renderer, count, shown, has_3d) for name, renderer, count, shown, has_3d in layers
+                if name in (f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})")}
+        assert rows[f"Skeleton (1:{scale})"][0] == "graduatedSymbol" and rows[f"Skeleton (1:{scale})"][1] > 100
+        assert rows[f"Skeleton (1:{scale})"][2:] == (True, True)
+        assert rows[f"Pruned branches (1:{scale})"][0] == "singleSymbol"
+        assert rows[f"Pruned branches (1:{scale})"][2:] == (False, True)
+    arcs = [row for row in layers if row[0] == "Arcs between levels"]
+    assert len(arcs) == 10 and all(r[2] > 1000 and not r[3] for r in arcs)

@@ -63,15 +63,18 @@ def dialog_log(dialog):
 
 
 def loaded(scale):
-    """{name: renderer type} of the project's layers made by a run at 1:scale."""
+    """{name: (renderer type, shown in the layer tree)} of the project's layers of a run at 1:scale."""
+    root = QgsProject.instance().layerTreeRoot()
     names = {f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})"}
-    return {lyr.name(): lyr.renderer().type() for lyr in QgsProject.instance().mapLayers().values()
-            if lyr.name() in names}
+    return {lyr.name(): (lyr.renderer().type(), root.findLayer(lyr.id()).itemVisibilityChecked())
+            for lyr in QgsProject.instance().mapLayers().values() if lyr.name() in names}
 
 
 def assert_styled(scale):
+    """The run's skeleton is loaded graduated and shown, its pruned branches styled and hidden."""
     got = loaded(scale)
-    assert got == {f"Skeleton (1:{scale})": "categorizedSymbol", f"Pruned branches (1:{scale})": "singleSymbol"}, got
+    assert got == {f"Skeleton (1:{scale})": ("graduatedSymbol", True),
+                   f"Pruned branches (1:{scale})": ("singleSymbol", False)}, got
 
 
 def test_run_and_load_results_three_times(session):
@@ -85,6 +88,9 @@ def test_run_and_load_results_three_times(session):
         assert fb.errors == []
         assert_styled(scale)
     assert len(QgsProject.instance().mapLayers()) == 9
+    root = QgsProject.instance().layerTreeRoot()
+    arcs = [lyr for lyr in QgsProject.instance().mapLayers().values() if lyr.name() == "Arcs between levels"]
+    assert len(arcs) == 3 and not any(root.findLayer(lyr.id()).itemVisibilityChecked() for lyr in arcs)
 
 
 def test_dialog_run_twice(session):
