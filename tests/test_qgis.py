@@ -570,6 +570,7 @@ def test_plugin_zip_installs_and_runs(tmp_path):
     path = build(str(tmp_path / "dist"))
     names = zipfile.ZipFile(path).namelist()
     assert "terrain_skeleton/metadata.txt" in names and "terrain_skeleton/core/skeleton.py" in names
+    assert {"terrain_skeleton/help/skeleton3d.html", "terrain_skeleton/help/crustfrompoints.html"} <= set(names)
     assert not any("/tests/" in n or "__pycache__" in n or n.endswith(".gpkg") for n in names)
     plugins = tmp_path / "plugins"
     zipfile.ZipFile(path).extractall(plugins)
