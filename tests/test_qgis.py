@@ -708,13 +708,35 @@ def run():
                 feedback=fb)
             QApplication.processEvents()
             out["runs"].append({"errors": fb.errors, "outputs": sorted(res)})
+        # and the algorithm dialog, kept open and run twice more with other target scales
+        from processing.core.ProcessingConfig import ProcessingConfig
+        ProcessingConfig.setSettingValue(ProcessingConfig.KEEP_DIALOG_OPEN, True)
+        dialog = processing.createAlgorithmDialog("terrainskeleton:skeleton3d", {})
+        dialog.show()
+        finished = []
+        dialog.algorithmFinished.connect(lambda ok, results: finished.append(ok))
+        for scale in (150000, 250000):
+            dialog.setParameters({"INPUT": lyr, "TARGET_SCALE": scale, "SKELETON": "TEMPORARY_OUTPUT",
+                                  "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"})
+            n = len(finished)
+            dialog.runAlgorithm()
+            deadline = time.time() + 120
+            while len(finished) == n and time.time() < deadline:
+                QApplication.processEvents()
+                time.sleep(0.05)
+        out["dialog"] = finished
+        from qgis.PyQt.QtWidgets import QTextEdit
+        out["dialog_log"] = dialog.findChild(QTextEdit, "txtLog").toPlainText()[-3000:]
+        if SHOT:
+            dialog.grab().save(SHOT.replace(".png", "_dialog.png"))
+        dialog.close()
         root = QgsProject.instance().layerTreeRoot()
         out["layers"] = sorted((l.name(), l.renderer().type(), l.featureCount(),
                                 root.findLayer(l.id()).itemVisibilityChecked(), l.renderer3D() is not None)
                                for l in QgsProject.instance().mapLayers().values())
         # what the user sees: the main window with the last skeleton over the contours
         for l in QgsProject.instance().mapLayers().values():
-            if l.name().startswith("Skeleton") and l.name() != "Skeleton (1:110000)":
+            if l.name().startswith("Skeleton") and l.name() != "Skeleton (1:50000)":
                 root.findLayer(l.id()).setItemVisibilityChecked(False)
         canvas = iface.mapCanvas()
         canvas.setExtent(lyr.extent())
@@ -789,10 +811,11 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     assert len(out["runs"]) == 10
     assert all(r["errors"] == [] and r["outputs"] == ["ARCS", "PRUNED", "SKELETON"] for r in out["runs"]), out["runs"]
     assert not [m for m in out["critical"] if "terrain" in m.lower() or "deleted" in m or "Traceback" in m], out["critical"]
+    assert out["dialog"] == [True, True], out["dialog_log"]
+    assert "not correctly generated" not in out["dialog_log"] and "deleted" not in out["dialog_log"]
     layers = out["layers"]
-    assert len(layers) == 1 + 3 * 10
-    for k in range(10):
-        scale = 20000 + 10000 * k
+    assert len(layers) == 1 + 3 * 12
+    for scale in [20000 + 10000 * k for k in range(10)] + [150000, 250000]:
         rows = {name: (renderer, count, shown, has_3d) for name, renderer, count, shown, has_3d in layers
                 if name in (f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})")}
         assert rows[f"Skeleton (1:{scale})"][0] == "graduatedSymbol" and rows[f"Skeleton (1:{scale})"][1] > 100
@@ -800,4 +823,4 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
         assert rows[f"Pruned branches (1:{scale})"][0] == "singleSymbol"
         assert rows[f"Pruned branches (1:{scale})"][2:] == (False, True)
     arcs = [row for row in layers if row[0] == "Arcs between levels"]
-    assert len(arcs) == 10 and all(r[2] > 1000 and not r[3] for r in arcs)
+    assert len(arcs) == 12 and all(r[2] > 1000 and not r[3] for r in arcs)
