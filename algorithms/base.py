@@ -39,9 +39,8 @@ def elevation_field(source, given):
         idx = fields.lookupField(given)
         if idx < 0:
             return None, False, f"{name}: no field {given!r}{listed}"
-        if not fields.at(idx).isNumeric():
-            return None, False, (f"{name}: the elevation field {given!r} is {fields.at(idx).typeName()}, "
-                                 f"not numeric{listed}")
+        # a text field holding numbers is read as the command line reads it: value by value
+        # (core.contours.as_elevation), a value that is not a number refused naming the feature
         return fields.at(idx).name(), False, None
     if QgsWkbTypes.hasZ(source.wkbType()):
         return None, False, None

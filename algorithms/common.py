@@ -6,16 +6,13 @@ so both doors give identical results on the same input.
 """
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsFeature,
                        QgsFeatureRequest, QgsFeatureSink, QgsField, QgsFields, QgsGeometry,
-                       QgsPointXY, QgsProcessingException, QgsUnitTypes, QgsWkbTypes)
+                       QgsProcessingException, QgsUnitTypes, QgsWkbTypes)
 from qgis.PyQt.QtCore import QVariant
 
-from ..core.contours import PartCollector, as_elevation
-from ..core.io import utm_epsg
+from ..core.contours import PartCollector, as_elevation, guess_elevation_field
 from ..core.model import Cancelled, InputError
 from ..core import wkb
 
@@ -35,29 +32,62 @@ def fields_of(names) -> QgsFields:
     return fields
 
 
-def read_source(alg, source, field_name, mode, context, feedback, progress_to=10.0, field_chosen=False):
-    """Features of a Processing source as :class:`Contours` in a projected CRS.
+def crs_info(crs) -> "CrsInfo | None":
+    """A layer's QgsCoordinateReferenceSystem as the core's :class:`CrsInfo` (None: no CRS or a
+    GeoPackage "undefined" SRS, which QGIS reports as a valid CRS in degrees)."""
+    from ..core.crs import CrsInfo, is_undefined, wkt_linear_unit
+    if not crs.isValid() or is_undefined(crs.toWkt()):
+        return None
+    units = crs.mapUnits()
+    geographic = crs.isGeographic() or units == QgsUnitTypes.DistanceDegrees
+    factor = QgsUnitTypes.fromUnitToUnitFactor(units, QgsUnitTypes.DistanceMeters)
+    if units == QgsUnitTypes.DistanceUnknownUnit:
+        factor = float("nan")
+    unit = QgsUnitTypes.toString(units)
+    from_wkt = None if geographic else wkt_linear_unit(crs.toWkt())
+    if from_wkt is not None and from_wkt[1] > 0:
+        unit, factor = from_wkt
+    return CrsInfo(crs.toWkt(), crs.description() or crs.authid(), geographic, factor, unit)
 
-    Honours "selected features only" and feature filters (the source does), reprojects a
-    geographic layer to the UTM zone of its centre with QGIS's transforms, and turns each
-    geometry into arrays through its WKB (no Python object per vertex).
+
+def _transform(crs, context):
+    """The CRS plan's reprojection done by QGIS: all coordinates as one geometry's WKB."""
+    def transform(xy, epsg):
+        ct = QgsCoordinateTransform(crs, QgsCoordinateReferenceSystem(f"EPSG:{epsg}"), context.transformContext())
+        geom = QgsGeometry()
+        geom.fromWkb(wkb.linestring_z(np.column_stack([xy, np.zeros(len(xy))])))
+        geom.transform(ct)
+        return wkb.parse(bytes(geom.asWkb()))[0][0][:, :2]
+    return transform
+
+
+def read_source(alg, source, field_name, mode, context, feedback, progress_to=10.0, field_chosen=False):
+    """Features of a Processing source as :class:`Contours`, through the core's input rules
+    (:class:`PartCollector`) and CRS plan (:func:`~terrain_skeleton.core.crs.plan_crs`), as the
+    command line reads a file.
+
+    Honours "selected features only" and feature filters (the source does). A geographic
+    layer is reprojected, when the plan says so, by QGIS's own transform. Each geometry becomes
+    arrays through its WKB (no Python object per vertex). ``field_chosen`` says that the
+    algorithm chose ``field_name`` by its name (the report says so).
 
     Returns
     -------
-    contours : Contours
-    crs : QgsCoordinateReferenceSystem of the coordinates
+    contours : Contours, with its :class:`ReadReport` (the door prints its lines)
+    crs : QgsCoordinateReferenceSystem of the coordinates (invalid when the output has none)
     """
     name = source.sourceName() or "input"
     fields = source.fields()
     request = QgsFeatureRequest()
     idx = -1
+    chosen = field_chosen
+    if not field_name and not QgsWkbTypes.hasZ(source.wkbType()):
+        field_name = guess_elevation_field([f.name() for f in fields if f.isNumeric()])
+        chosen = field_name is not None
     if field_name:
         idx = fields.lookupField(field_name)
         if idx < 0:
             raise QgsProcessingException(f"{name}: no field {field_name!r}")
-        if not fields.at(idx).isNumeric():
-            raise QgsProcessingException(
-                f"{name}: the elevation field {field_name!r} is {fields.at(idx).typeName()}, not numeric")
         request.setSubsetOfAttributes([idx])
     else:
         request.setNoAttributes()
@@ -66,20 +96,8 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
             raise QgsProcessingException(
                 f"{name}: the layer has no Z values and no elevation field was chosen"
                 + (f" (numeric fields: {', '.join(numeric)})" if numeric else ""))
-    crs = source.sourceCrs()
-    if crs.isValid() and crs.isGeographic():
-        extent = source.sourceExtent()
-        to_wgs84 = QgsCoordinateTransform(crs, QgsCoordinateReferenceSystem("EPSG:4326"),
-                                          context.transformContext())
-        centre = to_wgs84.transform(QgsPointXY(extent.center()))
-        epsg = utm_epsg(centre.x(), centre.y())
-        target = QgsCoordinateReferenceSystem(f"EPSG:{epsg}")
-        request.setDestinationCrs(target, context.transformContext())
-        feedback.pushInfo(f"Geographic layer ({crs.authid()}) reprojected to {target.description()} (EPSG:{epsg})")
-        crs = target
-    elif not crs.isValid():
-        feedback.pushWarning("The layer has no CRS: its coordinates are taken as metres")
-    collect = PartCollector(name, mode, field_name or None, field_chosen=field_chosen)
+    src_crs = source.sourceCrs()
+    collect = PartCollector(name, mode, field_name or None, field_chosen=chosen)
     total = max(source.featureCount(), 1)
     want_points = mode == "points"
     for i, feat in enumerate(source.getFeatures(request)):
@@ -87,13 +105,13 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
             raise Cancelled("cancelled")
         geom = feat.geometry()
         if geom.isNull() or geom.isEmpty():
-            collect.skip("features with no geometry")
+            collect.skip_feature("features with no geometry")
             continue
         if QgsWkbTypes.isCurvedType(geom.wkbType()):
             geom = QgsGeometry(geom.constGet().segmentize())
         gtype = QgsWkbTypes.geometryType(geom.wkbType())
         if gtype == QgsWkbTypes.PointGeometry and not want_points:
-            collect.skip("point features in a line layer")
+            collect.skip_feature("point features in a line layer")
             continue
         try:
             parts = wkb.parse(bytes(geom.asWkb()))
@@ -103,16 +121,19 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
             raise QgsProcessingException(str(exc)) from None
         if i % 1000 == 0:
             feedback.setProgress(progress_to * i / total)
+    info = crs_info(src_crs)
     try:
-        contours = collect.finish(crs.toWkt() if crs.isValid() else None)
+        contours = collect.finish(info, _transform(src_crs, context) if info else None,
+                                  crs_hint="set the layer's CRS",
+                                  target_wkt=lambda epsg: QgsCoordinateReferenceSystem(f"EPSG:{epsg}").toWkt())
     except InputError as exc:
         raise QgsProcessingException(str(exc)) from None
-    if crs.isValid():
-        factor = QgsUnitTypes.fromUnitToUnitFactor(crs.mapUnits(), QgsUnitTypes.DistanceMeters)
-        if factor > 0 and abs(factor - 1.0) > 1e-12:
-            feedback.pushInfo(f"Map units are {QgsUnitTypes.toString(crs.mapUnits())} ({factor:g} m): "
-                              "the smallest visible object is converted to them")
-            contours = dataclasses.replace(contours, metres_per_unit=factor)
+    if contours.reprojected_to:
+        crs = QgsCoordinateReferenceSystem(contours.reprojected_to)
+    elif contours.crs_wkt is not None:
+        crs = src_crs
+    else:
+        crs = QgsCoordinateReferenceSystem()
     return contours, crs
 
 

@@ -158,6 +158,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.io import SKELETON_FIELDS, ARC_FIELDS, CRUST_FIELDS, SPHERE_FIELDS, output_tables
+        from ..core.contours import as_number
         from ..core.model import Cancelled, InputError, Params
         from ..core.pipeline import build_layers, run
         from ..core.report import ReadReport, run_report, threshold_line
@@ -174,10 +175,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             mode = "points"
             feedback.pushInfo(self.tr("{} is a point layer: read in points mode (the contours are "
                                       "reconstructed from the points)").format(source.sourceName() or "The input"))
-        threshold_text = self.parameterAsString(parameters, self.THRESHOLD, context)
-        threshold = self.parameterAsDouble(parameters, self.THRESHOLD, context) \
-            if threshold_text not in ("", None) else None
         try:
+            threshold = as_number(self.parameterAsString(parameters, self.THRESHOLD, context),
+                                  "the residual threshold", strict=False)
             params = Params(mode=mode,
                             outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context),
                             source_scale=self.parameterAsDouble(parameters, self.SOURCE_SCALE, context),

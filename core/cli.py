@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import sys
 import time
 
 
+from .contours import as_number
 from .model import Cancelled, InputError, OutputError, Params
 from .runsafety import Interrupted, check_output, signals_as_interrupt
 
@@ -33,12 +33,11 @@ def _number(strict: bool):
     """argparse type: a finite number > 0 (strict) or >= 0."""
     def parse(text: str) -> float:
         try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
-            kind = "positive" if strict else "non-negative"
-            raise argparse.ArgumentTypeError(f"must be a {kind} number, not {text!r}")
+            value = as_number(text, "the value", strict)
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(str(exc).replace("the value ", "")) from None
+        if value is None:
+            raise argparse.ArgumentTypeError("a number is needed")
         return value
     return parse
 
@@ -71,6 +70,9 @@ def parser() -> argparse.ArgumentParser:
                    help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...) or an x y z text file (.xyz)")
     p.add_argument("-o", "--output", required=True, metavar="OUTPUT.gpkg", help="GeoPackage to write (replaced if present)")
     p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
+    p.add_argument("--crs", metavar="CRS",
+                   help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one "
+                        "(replaces the file's own)")
     p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
     p.add_argument("--mode", choices=("lines", "points"),
                    help="lines: contour lines are the crust (default); points: reconstruct the crust from samples "
@@ -140,6 +142,14 @@ class Progress:
             self.bar = None
 
 
+def _say(line: str) -> None:
+    """One line on stderr; a file name with bytes that are not UTF-8 is shown with U+FFFD."""
+    try:
+        print(line, file=sys.stderr)
+    except UnicodeEncodeError:
+        print(line.encode("utf-8", "surrogateescape").decode("utf-8", "replace"), file=sys.stderr)
+
+
 def main(argv=None) -> int:
     try:
         args = parser().parse_args(argv)
@@ -149,10 +159,10 @@ def main(argv=None) -> int:
 
     def log(msg: str) -> None:
         if not quiet:
-            print(f"{PROG}: {msg}", file=sys.stderr)
+            _say(f"{PROG}: {msg}")
 
     def fail(msg: str, code: int = 2) -> int:
-        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        _say(f"{PROG}: error: {msg}")
         return code
 
     try:
@@ -198,7 +208,7 @@ def _run(args, log) -> int:
                     target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold)
     t0 = time.perf_counter()
     contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
-                                mode=mode, log=log)
+                                mode=mode, crs=args.crs)
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
     source = ContoursSource(contours, mode=mode)
     for line in source.report.lines() + [threshold_line(params)]:

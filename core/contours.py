@@ -7,11 +7,13 @@ same contours from the same data.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 
 import numpy as np
 
+from .crs import CrsInfo, plan_crs
 from .model import Contours, InputError
 from .report import ReadReport
 
@@ -47,6 +49,29 @@ def guess_elevation_field(field_names_numeric: list[str]) -> str | None:
         if len(found) > 1:
             return None
     return None
+
+
+def as_number(value, what: str, strict: bool = True) -> float | None:
+    """A parameter given as a number or text (``"37.5"``) as a float; None when empty.
+
+    Both doors parse their numeric parameters with this (the CLI's options, QGIS's
+    ``THRESHOLD``), so ``abc``, ``nan`` or a negative value are refused the same way.
+
+    Raises
+    ------
+    InputError : not a number, not finite, or not > 0 (``strict``) / >= 0
+    """
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return None
+    if isinstance(value, bool):
+        raise InputError(f"{what} must be a number, not {value!r}")
+    try:
+        number = float(value.strip() if isinstance(value, str) else value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a number, not {value!r}") from None
+    if not (math.isfinite(number) and (number > 0 if strict else number >= 0)):
+        raise InputError(f"{what} must be a {'positive' if strict else 'non-negative'} number, not {value!r}")
+    return number
 
 
 def as_elevation(source: str, field: str, fid, value):
@@ -86,10 +111,17 @@ class PartCollector:
         self.field_hint = field_hint
         self.skipped = Counter()
         self.features = 0
+        #: further lines for the report (reader warnings), added by the door
+        self.notes = []
         self._xy, self._count, self._closed, self._z, self._cid, self._pidx = [], [], [], [], [], []
 
     def skip(self, what: str, count: int = 1) -> None:
         self.skipped[what] += count
+
+    def skip_feature(self, what: str) -> None:
+        """A feature read and left out whole (no geometry, a point in a line layer, ...)."""
+        self.features += 1
+        self.skip(what)
 
     def add(self, fid, parts, z_attr=None) -> None:
         """Add one feature.
@@ -113,6 +145,7 @@ class PartCollector:
         if not parts:
             self.skip("empty geometries")
             return
+        feature_z = None                      # lines mode, Z: the Z of the feature's first part
         for k, (arr, ring) in enumerate(parts):
             arr = np.asarray(arr, dtype=float)
             if arr.ndim == 1 and arr.size >= 2:
@@ -129,9 +162,16 @@ class PartCollector:
                 z = arr[:, 2]
                 if not np.isfinite(z).all():
                     raise InputError(f"{src}: feature {fid} has non-finite Z")
-                if self.mode == "lines" and z.max() - z.min() > Z_TOL * max(1.0, float(np.abs(z).max())):
-                    raise InputError(f"{src}: feature {fid} is not a contour: its Z varies from "
-                                     f"{z.min():g} to {z.max():g}")
+                if self.mode == "lines":
+                    zmin, zmax = float(z.min()), float(z.max())
+                    if feature_z is not None:
+                        zmin, zmax = min(zmin, feature_z), max(zmax, feature_z)
+                    if zmax - zmin > Z_TOL * max(1.0, abs(zmin), abs(zmax)):
+                        what = "its Z varies" if feature_z is None else "its parts lie at different Z,"
+                        raise InputError(f"{src}: feature {fid} is not a contour: {what} from "
+                                         f"{zmin:g} to {zmax:g} (one Z per feature)")
+                    if feature_z is None:
+                        feature_z = float(z[0])
             else:
                 z = np.full(len(arr), z_attr)
             xy = arr[:, :2]
@@ -165,20 +205,102 @@ class PartCollector:
             self._cid.append(np.array([fid if isinstance(fid, (int, np.integer)) else -1], dtype=np.int64))
             self._pidx.append(np.array([k], dtype=np.int64))
 
-    def warnings(self):
-        return [f"warning: skipped {count} {what}" for what, count in self.skipped.items()]
+    def coordinates(self) -> np.ndarray:
+        """(n, 2) coordinates of everything collected, as read (for the CRS plan)."""
+        return np.concatenate(self._xy) if self._xy else np.zeros((0, 2))
 
-    def finish(self, crs_wkt: str | None = None) -> Contours:
+    def finish(self, crs: CrsInfo | None = None, transform=None, crs_hint: str = "give it with --crs",
+               target_wkt=None) -> Contours:
+        """The collected parts as :class:`Contours`, after the CRS plan and the rules that need
+        the data's extent.
+
+        Parameters
+        ----------
+        crs : the input's CRS, None when it has none (see :func:`.crs.plan_crs`)
+        transform : callable ``(xy (n, 2), epsg) -> (n, 2)``, the door's reprojection; needed
+            when the plan reprojects
+        crs_hint : how a user of this door gives a CRS (in the refusal of CRS-less degrees)
+        target_wkt : callable ``epsg -> WKT`` of the UTM zone, for the output (default "EPSG:n")
+
+        Notes
+        -----
+        A part whose vertices all lie within the merge tolerance (``REL_TOL`` times the diagonal
+        of the data, the engine's tolerance) of their neighbours would reach the outputs as a
+        single vertex: it is skipped and counted. The decision uses twice the tolerance of the
+        extent before skipping, so that rounding in the shift to local coordinates cannot keep
+        a part here that the engine then collapses.
+        """
         if not self._xy:
-            what = "points" if self.mode == "points" else "contour lines"
-            raise InputError(f"{self.source}: no usable {what} ({self.features} features read"
-                             + (f"; skipped: {', '.join(f'{c} {w}' for w, c in self.skipped.items())}" if self.skipped else "")
-                             + ")")
+            self._refuse_empty()
+        xy = self.coordinates()
+        plan = plan_crs(crs, xy, self.source, crs_hint)
+        output_wkt = crs.wkt if plan.output == "source" else None
+        if plan.reproject:
+            if transform is None:
+                raise ValueError("the plan reprojects but no transform was given")
+            xy = np.asarray(transform(xy, plan.target_epsg), dtype=float).reshape(-1, 2)
+            if not np.isfinite(xy).all():
+                raise InputError(f"{self.source}: coordinates outside the valid range of {crs.name}")
+            output_wkt = target_wkt(plan.target_epsg) if target_wkt else f"EPSG:{plan.target_epsg}"
         counts = np.concatenate(self._count)
-        return Contours(np.concatenate(self._xy), np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
-                        np.concatenate(self._closed), np.concatenate(self._z).astype(float),
-                        np.concatenate(self._cid), np.concatenate(self._pidx), crs_wkt, self.source,
-                        report=self.report(len(counts), int(counts.sum())))
+        closed = np.concatenate(self._closed)
+        z = np.concatenate(self._z).astype(float)
+        cid, pidx = np.concatenate(self._cid), np.concatenate(self._pidx)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        if self.mode == "lines":
+            keep = self._long_enough(xy, offsets, closed)
+            if not keep.all():
+                n_open = int((~keep & ~closed).sum())
+                n_ring = int((~keep & closed).sum())
+                if n_open:
+                    self.skip("lines shorter than the merge tolerance", n_open)
+                if n_ring:
+                    self.skip("rings shorter than the merge tolerance", n_ring)
+                if not keep.any():
+                    self._xy = []
+                    self._refuse_empty()
+                take = np.repeat(keep, counts)
+                xy, counts = xy[take], counts[keep]
+                closed, z, cid, pidx = closed[keep], z[keep], cid[keep], pidx[keep]
+                offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        notes = (f"warning: {plan.warning}",) if plan.warning else ()
+        report = dataclasses.replace(self.report(len(counts), int(counts.sum())), crs=plan.message,
+                                     notes=notes + tuple(self.notes))
+        return Contours(xy, offsets, closed, z, cid, pidx, output_wkt, self.source,
+                        reprojected_to=f"EPSG:{plan.target_epsg}" if plan.reproject else None,
+                        metres_per_unit=plan.metres_per_unit, report=report)
+
+    @staticmethod
+    def _long_enough(xy, offsets, closed) -> np.ndarray:
+        """(m,) bool: does each part keep 2 vertices (a ring 3) once the vertices within twice
+        the merge tolerance of the previous one are dropped, as the engine's cleaning does?"""
+        from .pipeline import REL_TOL
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        tol = 2.0 * REL_TOL * float(np.hypot(*(hi - lo)))
+        m = len(closed)
+        counts = np.diff(offsets)
+        pid = np.repeat(np.arange(m), counts)
+        step = np.full(len(xy), np.inf)
+        step[1:] = np.hypot(*(xy[1:] - xy[:-1]).T)
+        step[offsets[:-1][counts > 0]] = np.inf        # a part's first vertex is always kept
+        kept_xy = step > tol
+        n_kept = np.bincount(pid[kept_xy], minlength=m)
+        # the last kept vertex of a part is dropped when it is within tol of the first
+        idx = np.flatnonzero(kept_xy)
+        last_kept = np.full(m, -1)
+        np.maximum.at(last_kept, pid[idx], idx)
+        first = offsets[:-1]
+        has = n_kept > 1
+        back = np.zeros(m, dtype=bool)
+        back[has] = np.hypot(*(xy[last_kept[has]] - xy[first[has]]).T) <= tol
+        n_kept = n_kept - back
+        return np.where(closed, n_kept >= 3, n_kept >= 2)
+
+    def _refuse_empty(self):
+        what = "points" if self.mode == "points" else "contour lines"
+        raise InputError(f"{self.source}: no usable {what} ({self.features} features read"
+                         + (f"; skipped: {', '.join(f'{c} {w}' for w, c in self.skipped.items())}" if self.skipped else "")
+                         + ")")
 
     def report(self, parts: int = 0, vertices: int = 0) -> ReadReport:
         """What was collected so far as a :class:`ReadReport` (levels and CRS filled in later)."""

@@ -7,16 +7,18 @@ a GeoPackage through a temporary file that replaces the target only when complet
 """
 from __future__ import annotations
 
-import dataclasses
-import math
+import contextlib
+import logging
 import os
+import re
+import tempfile
 from typing import Callable
 
 import numpy as np
 
 from .contours import PartCollector, as_elevation, guess_elevation_field
+from .crs import CrsInfo, is_undefined, utm_epsg  # noqa: F401 (utm_epsg: for callers)
 from .model import Contours, InputError, Result
-from .report import ReadReport
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
 POINT_TYPES = {"Point", "MultiPoint"}
@@ -25,12 +27,6 @@ POINT_TYPES = {"Point", "MultiPoint"}
 def is_xyz(path: str) -> bool:
     """Is ``path`` an ``x y z`` text file (points mode) by its name?"""
     return path.lower().endswith((".xyz", ".txt"))
-
-
-def utm_epsg(lon: float, lat: float) -> int:
-    """EPSG code of the WGS 84 UTM zone containing (lon, lat)."""
-    zone = int(math.floor((lon + 180.0) / 6.0)) % 60 + 1
-    return (32600 if lat >= 0 else 32700) + zone
 
 
 def _fiona():
@@ -103,7 +99,7 @@ def _resolve_field(path, fields: dict, name: str) -> str:
 
 
 def read_contours(path: str, layer: str | None = None, elevation_field: str | None = None,
-                  mode: str = "lines", log: Callable[[str], None] = print):
+                  mode: str = "lines", log: Callable[[str], None] | None = None, crs: str | None = None):
     """Read contour lines (lines mode) or elevation points (points mode) from a file.
 
     Parameters
@@ -116,7 +112,10 @@ def read_contours(path: str, layer: str | None = None, elevation_field: str | No
     elevation_field : str, optional
         Numeric attribute with the elevation; when absent the geometry's Z is used.
     mode : {"lines", "points"}
-    log : callable taking one line of text for warnings and notes
+    log : unused (kept for callers); warnings and notes are in the returned ``report``
+    crs : str, optional
+        The CRS the coordinates are in (anything pyproj reads: ``EPSG:32633``, WKT, PROJ);
+        replaces the file's own CRS, if any. Needed for a CRS-less input in degrees.
 
     Returns
     -------
@@ -136,13 +135,122 @@ def read_contours(path: str, layer: str | None = None, elevation_field: str | No
     if not os.access(path, os.R_OK):
         raise InputError(f"{path}: cannot be read (permission denied)")
     if is_xyz(path):
-        return read_xyz(path, log=log)
-    return _read_vector(path, layer, elevation_field, mode, log)
+        return read_xyz(path, crs=crs)
+    return _read_vector(path, layer, elevation_field, mode, crs)
 
 
-def _read_vector(path, layer, elevation_field, mode, log):
+def crs_info(text: str | None, source: str, given: bool = False) -> CrsInfo | None:
+    """A CRS (WKT, ``EPSG:n``, PROJ string) as the :class:`~.crs.CrsInfo` of the CRS plan,
+    read with pyproj; None when there is none or it is a GeoPackage "undefined" SRS.
+
+    A CRS given by the user (``given``) that pyproj cannot read is refused; a file's
+    unreadable CRS is taken as none (the plan then refuses coordinates that look like degrees).
+    """
+    if is_undefined(text):
+        return None
+    from pyproj import CRS
+    try:
+        crs = CRS.from_user_input(text)
+    except Exception as exc:
+        if given:
+            raise InputError(f"--crs {text!r}: not a CRS pyproj knows ({_short(exc)})") from None
+        return None
+    if crs.is_geographic:
+        return CrsInfo(crs.to_wkt(), crs.name, True, float("nan"), "degree")
+    axis = next((a for a in crs.axis_info if a.unit_conversion_factor), None)
+    factor = float(axis.unit_conversion_factor) if axis else 1.0
+    return CrsInfo(crs.to_wkt(), crs.name, False, factor, axis.unit_name if axis else "metre")
+
+
+def _reproject(info: CrsInfo):
+    """The pyproj transform of the CRS plan: (xy, epsg) -> xy in EPSG:epsg."""
+    def transform(xy, epsg):
+        from pyproj import CRS, Transformer
+        tr = Transformer.from_crs(CRS.from_wkt(info.wkt), CRS.from_epsg(epsg), always_xy=True)
+        x, y = tr.transform(xy[:, 0], xy[:, 1])
+        return np.column_stack([x, y])
+    return transform
+
+
+def _epsg_wkt(epsg: int) -> str:
+    from pyproj import CRS
+    return CRS.from_epsg(epsg).to_wkt()
+
+
+def _finish(collect: PartCollector, file_wkt: str | None, crs: str | None) -> Contours:
+    """Apply the CRS plan (the file's CRS, or ``crs`` given by the user) and finish."""
+    info = crs_info(crs, collect.source, given=True) if crs else crs_info(file_wkt, collect.source)
+    if crs and not is_undefined(file_wkt):
+        collect.notes.append(f"note: --crs {crs} replaces the input's own CRS")
+    elif not crs and not is_undefined(file_wkt) and info is None:
+        collect.notes.append("warning: the input's CRS could not be read; it is taken as having none")
+    return collect.finish(info, _reproject(info) if info else None, target_wkt=_epsg_wkt)
+
+
+class _ReaderErrors(logging.Handler):
+    """Collects the errors GDAL reports through fiona's logger while a file is read: GDAL goes
+    on after a read error (a truncated ``.dbf`` ends the layer early), the reader must not."""
+
+    def __init__(self):
+        super().__init__(logging.ERROR)
+        self.messages = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+    def __enter__(self):
+        logging.getLogger("fiona").addHandler(self)
+        return self
+
+    def __exit__(self, *exc):
+        logging.getLogger("fiona").removeHandler(self)
+
+
+@contextlib.contextmanager
+def gdal_path(path: str):
+    """A name of ``path`` that GDAL can open.
+
+    fiona and pyogrio pass file names to GDAL as UTF-8; a name holding other bytes (decoded
+    by Python with ``surrogateescape``) cannot be encoded. Such a file and its sidecar files
+    (same stem: ``.shp``, ``.dbf``, ``.shx``, ``.prj``, ``.cpg``, ...) are reached through
+    symbolic links with an ASCII name in a temporary folder.
+    """
+    try:
+        path.encode("utf-8")
+    except UnicodeEncodeError:
+        pass
+    else:
+        yield path
+        return
+    raw = os.fsencode(path)
+    folder, name = os.path.split(raw)
+    stem, ext = os.path.splitext(name)
+    with tempfile.TemporaryDirectory(prefix="terrain-skeleton-") as tmp:
+        if os.path.isdir(raw):
+            link = os.path.join(tmp, "input" + ext.decode("ascii", "replace"))
+            os.symlink(os.path.abspath(raw), link)
+            yield link
+            return
+        for entry in os.listdir(folder or b"."):
+            s, e = os.path.splitext(entry)
+            if s == stem:
+                os.symlink(os.path.abspath(os.path.join(folder, entry)),
+                           os.path.join(tmp, "input" + e.decode("ascii", "replace")))
+        yield os.path.join(tmp, "input" + ext.decode("ascii", "replace"))
+
+
+def _read_vector(path, layer, elevation_field, mode, crs):
+    with gdal_path(path) as name:
+        return _read_vector_named(path, name, layer, elevation_field, mode, crs)
+
+
+def _read_vector_named(path, name, layer, elevation_field, mode, crs):
+    """Read ``path`` (named so in messages) through the GDAL name ``name``."""
     fiona = _fiona()
-    layers = list_layers(path)
+    try:
+        layers = list(fiona.listlayers(name))
+    except Exception as exc:
+        raise InputError(f"{path}: cannot read as a vector file ({_short(exc)})") from None
     if not layers:
         raise InputError(f"{path}: contains no vector layer")
     if layer is None:
@@ -152,7 +260,7 @@ def _read_vector(path, layer, elevation_field, mode, log):
     elif layer not in layers:
         raise InputError(f"{path}: no layer {layer!r}; layers are: {', '.join(layers)}")
     try:
-        src = fiona.open(path, layer=layer)
+        src = fiona.open(name, layer=layer)
     except Exception as exc:
         raise InputError(f"{path}: cannot open layer {layer!r} ({_short(exc)})") from None
     with src:
@@ -165,30 +273,41 @@ def _read_vector(path, layer, elevation_field, mode, log):
         crs_wkt = src.crs_wkt if src.crs_wkt else None
         collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
         try:
-            for feat in src:
-                fid = feat.id
-                try:
-                    fid = int(fid)
-                except (TypeError, ValueError):
-                    pass
-                geom = _geom_dict(feat.geometry)
-                if geom is None:
-                    collect.skip("features with no geometry")
-                    continue
-                gtype = geom["type"]
-                if gtype in POINT_TYPES and mode == "lines":
-                    collect.skip(f"{gtype} features in a line layer")
-                    continue
-                if gtype not in LINE_TYPES and gtype not in POINT_TYPES and gtype != "GeometryCollection":
-                    collect.skip(f"{gtype} features")
-                    continue
-                z_attr = as_elevation(path, field, fid, feat.properties[field]) if field else None
-                collect.add(fid, _parts_of(geom), z_attr)
+            expected = len(src)
+        except Exception:
+            expected = -1
+        errors = _ReaderErrors()
+        try:
+            with errors:
+                for feat in src:
+                    fid = feat.id
+                    try:
+                        fid = int(fid)
+                    except (TypeError, ValueError):
+                        pass
+                    geom = _geom_dict(feat.geometry)
+                    if geom is None:
+                        collect.skip_feature("features with no geometry")
+                        continue
+                    gtype = geom["type"]
+                    if gtype in POINT_TYPES and mode == "lines":
+                        collect.skip_feature("point features in a line layer")
+                        continue
+                    if gtype not in LINE_TYPES and gtype not in POINT_TYPES and gtype != "GeometryCollection":
+                        collect.skip_feature(f"{gtype} features")
+                        continue
+                    z_attr = as_elevation(path, field, fid, feat.properties[field]) if field else None
+                    collect.add(fid, _parts_of(geom), z_attr)
         except InputError:
             raise
         except Exception as exc:
             raise InputError(f"{path}: cannot read feature {collect.features + 1} ({_short(exc)})") from None
-    return to_projected(collect.finish(crs_wkt), log)
+    # (the header's count alone proves nothing: it includes a shapefile's deleted records)
+    if errors.messages:
+        what = f"{collect.features} of {expected} features read" if expected >= 0 else \
+            f"{collect.features} features read"
+        raise InputError(f"{path}: read errors ({what}): {errors.messages[0]}")
+    return _finish(collect, crs_wkt, crs)
 
 
 def _field_hint(fields: dict) -> str:
@@ -196,107 +315,72 @@ def _field_hint(fields: dict) -> str:
     return f"; give --elevation-field ({', '.join(numeric)})" if numeric else "; give --elevation-field"
 
 
-def read_xyz(path: str, log: Callable[[str], None] = print):
-    """Points of a whitespace-separated ``x y z`` text file; blank lines and ``#`` comments pass.
+_SEPARATORS = re.compile(r"\s*[,;]\s*|\s+")
 
-    A malformed line is refused with its line number.
+
+def _xyz_fields(line: str, no: int, path: str) -> list:
+    """The x, y, z texts of one line of an ``x y z`` file.
+
+    Values are separated by white space, or by commas or semicolons (``x,y,z``). A line with
+    commas that does not split into exactly three values is ambiguous (``502000,00 5000000,00
+    100,0`` has decimal commas): it is refused, not guessed.
     """
-    rows = []
+    if "," in line or ";" in line:
+        fields = _SEPARATORS.split(line)
+        if len(fields) != 3:
+            raise InputError(
+                f"{path}: line {no}: {len(fields)} values separated by commas or semicolons in "
+                f"{line[:60]!r}; decimal commas are ambiguous: write 'x y z' with decimal points")
+        return fields
+    fields = line.split()
+    if len(fields) < 3:
+        raise InputError(f"{path}: line {no}: expected 'x y z', got {line[:60]!r}")
+    return fields[:3]
+
+
+def read_xyz(path: str, log: Callable[[str], None] | None = None, crs: str | None = None):
+    """Points of an ``x y z`` text file; blank lines and ``#`` comments pass.
+
+    Values are separated by white space, commas or semicolons (see :func:`_xyz_fields`); a
+    malformed or ambiguous line is refused with its line number. A ``.prj`` beside the file
+    gives its CRS.
+    """
     with open(path, "rb") as fh:
         data = fh.read()
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(f"{path}: is not a text file of x y z lines") from None
-    lines = text.splitlines()
-    for no, line in enumerate(lines, start=1):
+    rows, numbers = [], []
+    for no, line in enumerate(text.splitlines(), start=1):
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
-        fields = line.replace(",", " ").split()
-        if len(fields) < 3:
-            raise InputError(f"{path}: line {no}: expected 'x y z', got {line[:60]!r}")
-        rows.append(fields[:3])
+        rows.append(_xyz_fields(line, no, path))
+        numbers.append(no)
     if not rows:
         raise InputError(f"{path}: contains no points")
     try:
         arr = np.asarray(rows, dtype=float)
     except ValueError:
-        for no, line in enumerate(lines, start=1):
-            f = line.split("#", 1)[0].replace(",", " ").split()[:3]
+        for no, f in zip(numbers, rows):
             try:
                 [float(v) for v in f]
             except ValueError:
-                raise InputError(f"{path}: line {no}: not numbers: {line.strip()[:60]!r}") from None
+                raise InputError(f"{path}: line {no}: not numbers: {' '.join(f)[:60]!r}") from None
         raise
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any():
-        raise InputError(f"{path}: line {_line_of(lines, int(np.flatnonzero(bad)[0]))}: non-finite value")
-    n = len(arr)
+        raise InputError(f"{path}: line {numbers[int(np.flatnonzero(bad)[0])]}: non-finite value")
     prj = os.path.splitext(path)[0] + ".prj"
-    crs_wkt = open(prj).read() if os.path.exists(prj) else None
-    contours = Contours(arr[:, :2].copy(), np.arange(n + 1, dtype=np.int64), np.zeros(n, dtype=bool),
-                        arr[:, 2].copy(), np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64),
-                        crs_wkt, path, report=ReadReport(source=path, features=n, parts=n, vertices=n,
-                                                         mode="points"))
-    return to_projected(contours, log)
-
-
-def _line_of(lines, k):
-    seen = -1
-    for no, line in enumerate(lines, start=1):
-        if line.split("#", 1)[0].strip():
-            seen += 1
-            if seen == k:
-                return no
-    return k + 1
-
-
-def to_projected(c: Contours, log: Callable[[str], None] = print) -> Contours:
-    """Reproject geographic contours to the UTM zone of their centre (SPEC §1)."""
-    if c.crs_wkt is None:
-        lo, hi = c.xy.min(axis=0), c.xy.max(axis=0)
-        if lo[0] >= -180 and hi[0] <= 180 and lo[1] >= -90 and hi[1] <= 90 and (hi - lo).max() < 10:
-            log("warning: the input has no CRS and its coordinates look like degrees; "
-                "they are taken as metres")
-        else:
-            log("note: the input has no CRS; coordinates are taken as metres")
-        return c
-    from pyproj import CRS, Transformer
-    try:
-        crs = CRS.from_wkt(c.crs_wkt) if not c.crs_wkt.startswith("EPSG:") else CRS.from_user_input(c.crs_wkt)
-    except Exception:
-        log("warning: the input's CRS could not be parsed; coordinates are taken as metres")
-        return c
-    if not crs.is_geographic:
-        axis = crs.axis_info[0] if crs.axis_info else None
-        factor = float(axis.unit_conversion_factor) if axis and axis.unit_conversion_factor else 1.0
-        if abs(factor - 1.0) > 1e-12:
-            log(f"note: the CRS's unit is {axis.unit_name} ({factor:g} m); the smallest visible "
-                f"object is converted to it, --threshold is in it")
-        return dataclasses.replace(c, metres_per_unit=factor)
-    lo, hi = c.xy.min(axis=0), c.xy.max(axis=0)
-    if lo[0] < -360 or hi[0] > 360 or lo[1] < -90 or hi[1] > 90:
-        # a GeoJSON without a "crs" member is WGS 84 by definition, yet often holds metres
-        log(f"warning: the CRS ({crs.name}) is geographic but the coordinates are not degrees "
-            f"(x {lo[0]:.6g} to {hi[0]:.6g}, y {lo[1]:.6g} to {hi[1]:.6g}); they are taken as metres "
-            "and the output has no CRS")
-        return dataclasses.replace(c, crs_wkt=None)
-    geo = crs.geodetic_crs or crs
-    to_lonlat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
-    lon, lat = to_lonlat.transform(*(0.5 * (c.xy.min(axis=0) + c.xy.max(axis=0))))
-    epsg = utm_epsg(lon, lat)
-    dst = CRS.from_epsg(epsg)
-    tr = Transformer.from_crs(crs, dst, always_xy=True)
-    x, y = tr.transform(c.xy[:, 0], c.xy[:, 1])
-    xy = np.column_stack([x, y])
-    if not np.isfinite(xy).all():
-        raise InputError(f"{c.source}: coordinates outside the valid range of {geo.name}")
-    width = float(np.ptp(c.xy[:, 0]))
-    log(f"note: geographic input ({crs.name}) reprojected to {dst.name} (EPSG:{epsg})"
-        + (f"; it spans {width:.1f} degrees of longitude, expect distortion" if width > 6 else ""))
-    return Contours(xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index,
-                    dst.to_wkt(), c.source, reprojected_to=f"EPSG:{epsg}")
+    crs_wkt = None
+    if os.path.exists(prj):
+        with open(prj, encoding="utf-8", errors="replace") as fh:
+            crs_wkt = fh.read()
+    collect = PartCollector(path, "points", None)
+    collect.add(None, [(arr, False)])
+    collect.features = len(arr)
+    return _finish(collect, crs_wkt, crs)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,4 +1,5 @@
 """Input rules shared by both doors (core/contours.py): what is taken, skipped or refused."""
+import numpy as np
 import pytest
 
 from terrain_skeleton.core.contours import guess_elevation_field
@@ -54,3 +55,209 @@ def test_cli_chooses_the_elevation_field_by_its_name(tmp_path, capsys):
     code = main([src, "-o", str(tmp_path / "p.gpkg")])
     err = capsys.readouterr().err
     assert code == 2 and "height_m" in err and len(err.strip().splitlines()) == 1
+
+
+# --------------------------------------------------------------------------------------------
+# the CRS plan (core/crs.py), with truths worked out by hand
+
+from terrain_skeleton.core.crs import (CrsInfo, is_undefined, longitude_span, plan_crs,  # noqa: E402
+                                       utm_epsg, wkt_linear_unit)
+from terrain_skeleton.core.model import InputError  # noqa: E402
+
+WGS84 = CrsInfo("GEOGCS[\"WGS 84\"]", "WGS 84", geographic=True, metres_per_unit=float("nan"), unit="degree")
+
+
+@pytest.mark.parametrize("lon, centre, width", [
+    ([10.0, 12.0], 11.0, 2.0),
+    ([179.0, -179.0], 180.0, 2.0),                      # across the antimeridian: 2 degrees wide
+    ([179.5, 179.9, -179.9, -179.2], -179.85, 1.3),
+    ([-10.0, 10.0], 0.0, 20.0),
+])
+def test_longitude_span_wraps(lon, centre, width):
+    c, w = longitude_span(lon)
+    assert w == pytest.approx(width)
+    assert (c - centre + 180.0) % 360.0 - 180.0 == pytest.approx(0.0, abs=1e-9)
+
+
+def test_antimeridian_goes_to_zone_60_or_1_not_30():
+    lon = np.array([179.6, 179.9, -179.95, -179.7])
+    xy = np.column_stack([lon, np.full(4, -17.0)])     # Fiji, southern hemisphere
+    plan = plan_crs(WGS84, xy, "fiji")
+    assert plan.reproject and plan.target_epsg in (32760, 32701)
+    assert plan.warning is None                         # 0.75 degrees wide, no "spans 360"
+    assert utm_epsg(180.0, 10.0) == 32601 and utm_epsg(179.99, 10.0) == 32660
+    assert utm_epsg(-180.0, -1.0) == 32701 and utm_epsg(540.0, 1.0) == 32601
+
+
+def test_crs_less_degrees_are_refused_with_a_hint():
+    xy = np.array([[16.60, 45.75], [16.70, 45.80]])
+    with pytest.raises(InputError, match="look like degrees.*--crs"):
+        plan_crs(None, xy, "baranja.xyz")
+    plan = plan_crs(None, xy * 1e4, "local.xyz")         # beyond degrees: metres, no CRS
+    assert plan.output == "none" and plan.metres_per_unit == 1.0
+
+
+def test_geographic_crs_holding_metres_keeps_the_coordinates():
+    plan = plan_crs(WGS84, np.array([[640000.0, 5070000.0], [641000.0, 5071000.0]]), "m.geojson")
+    assert plan.output == "none" and "not degrees" in plan.warning
+
+
+def test_feet_crs_converts_the_svo():
+    feet = CrsInfo("PROJCS[...]", "NAD83 / Florida East (ftUS)", False, 1200 / 3937, "US survey foot")
+    plan = plan_crs(feet, np.array([[0.0, 0.0], [1.0, 1.0]]), "f")
+    assert plan.output == "source" and plan.metres_per_unit == pytest.approx(0.3048006096)
+    assert "US survey foot" in plan.message
+
+
+def test_undefined_geopackage_srs_is_no_crs():
+    assert is_undefined(None) and is_undefined("")
+    assert is_undefined('GEOGCS["Undefined geographic SRS",DATUM["unknown",SPHEROID["unknown",6378137,0]]]')
+    assert is_undefined('LOCAL_CS["Undefined SRS",LOCAL_DATUM["unknown",32767]]')
+    assert not is_undefined('GEOGCS["WGS 84",DATUM["WGS_1984"]]')
+
+
+def test_wkt_linear_unit():
+    wkt = ('PROJCS["NAD83 / Florida East (ftUS)",GEOGCS["NAD83",UNIT["degree",0.0174532925199433]],'
+           'UNIT["US survey foot",0.304800609601219],AXIS["Easting",EAST]]')
+    assert wkt_linear_unit(wkt) == ("US survey foot", 0.304800609601219)
+    assert wkt_linear_unit('GEOGCS["WGS 84",UNIT["degree",0.0174532925199433]]') is None
+
+
+# --------------------------------------------------------------------------------------------
+# the CRS plan through the command line
+
+def _xyz(path, rows, sep=" "):
+    path.write_text("\n".join(sep.join(r) for r in rows) + "\n")
+    return str(path)
+
+
+def _cone_points(cx, cy, scale):
+    """Points on three circles of a cone (x y z), radius in units of ``scale``."""
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    rows = []
+    for r, z in ((3.0, 100.0), (2.0, 110.0), (1.0, 120.0)):
+        for a in t:
+            rows.append((f"{cx + scale * r * np.cos(a):.10f}", f"{cy + scale * r * np.sin(a):.10f}", f"{z:g}"))
+    return rows
+
+
+def test_cli_refuses_crs_less_degrees_and_takes_crs(tmp_path, capsys):
+    from terrain_skeleton.core.cli import main
+    src = _xyz(tmp_path / "deg.xyz", _cone_points(16.65, 45.77, 0.003))
+    assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 2
+    err = capsys.readouterr().err
+    assert "look like degrees" in err and "--crs" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o.gpkg").exists()
+    assert main([src, "-o", str(tmp_path / "o.gpkg"), "--crs", "EPSG:4326"]) == 0
+    err = capsys.readouterr().err
+    assert "reprojected to WGS 84 / UTM zone 33N (EPSG:32633)" in err      # 15 to 21 degrees east
+    import pyogrio
+    from pyproj import CRS
+    assert CRS.from_user_input(pyogrio.read_info(str(tmp_path / "o.gpkg"), layer="crust")["crs"]).to_epsg() == 32633
+    assert main([src, "-o", str(tmp_path / "p.gpkg"), "--crs", "nonsense"]) == 2
+    assert "--crs 'nonsense'" in capsys.readouterr().err
+
+
+def test_cli_antimeridian_points_go_to_zone_60_or_1(tmp_path, capsys):
+    from terrain_skeleton.core.cli import main
+    rows = [((float(x) + 180.0) % 360.0 - 180.0, y, z) for x, y, z in
+            (r for r in _cone_points(180.0, -17.0, 0.003))]
+    src = _xyz(tmp_path / "fiji.xyz", [(f"{x:.10f}", y, z) for x, y, z in rows])
+    assert main([src, "-o", str(tmp_path / "o.gpkg"), "--crs", "EPSG:4326"]) == 0
+    err = capsys.readouterr().err
+    assert ("EPSG:32760" in err or "EPSG:32701" in err) and "spans" not in err, err
+
+
+# --------------------------------------------------------------------------------------------
+# x y z text files
+
+def test_xyz_decimal_commas_are_refused_with_the_line_number(tmp_path, capsys):
+    from terrain_skeleton.core.cli import main
+    rows = [r for r in _cone_points(502000.0, 5000000.0, 30.0)]
+    text = ["# x y z"] + [" ".join(r) for r in rows]
+    text[5] = "502000,00 5000000,00 100,0"
+    src = tmp_path / "pts.xyz"
+    src.write_text("\n".join(text) + "\n")
+    assert main([str(src), "-o", str(tmp_path / "o.gpkg")]) == 2
+    err = capsys.readouterr().err
+    assert "line 6" in err and "decimal commas" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o.gpkg").exists()
+
+
+@pytest.mark.parametrize("sep", [",", ", ", ";", "\t", "  "])
+def test_xyz_separators_read_the_same_points(tmp_path, sep):
+    from terrain_skeleton.core.io import read_xyz
+    rows = _cone_points(502000.0, 5000000.0, 30.0)
+    c = read_xyz(_xyz(tmp_path / "p.xyz", rows, sep))
+    expected = np.array(rows, dtype=float)
+    assert np.array_equal(c.xy, expected[:, :2]) and np.array_equal(c.elevation, expected[:, 2])
+
+
+# --------------------------------------------------------------------------------------------
+# files: read errors, names, degenerate lines, one Z per feature
+
+def _rings_rows(n=8, cx=500000.0, cy=5000000.0, size=400.0):
+    """n nested ellipses, 10 m apart in elevation, the outer one ``size`` m wide."""
+    return [({"type": "LineString", "coordinates": _ring(cx, cy, size * (1 - 0.1 * k))}, {"elev": 100.0 + 10 * k})
+            for k in range(n)]
+
+
+def test_truncated_dbf_is_an_error_not_a_silent_loss(tmp_path, capsys):
+    import os
+    from terrain_skeleton.core.cli import main
+    src = _write(tmp_path / "c.shp", _rings_rows(8), {"elev": "float"}, driver="ESRI Shapefile")
+    dbf = tmp_path / "c.dbf"
+    os.truncate(dbf, os.path.getsize(dbf) - 2 * 12 - 3)     # the last two records and a bit
+    assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 2
+    err = capsys.readouterr().err
+    assert "read errors" in err and "of 8 features read" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o.gpkg").exists()
+
+
+def test_input_name_with_non_utf8_bytes(tmp_path, capsys):
+    import os
+    from terrain_skeleton.core.cli import main
+    folder = os.fsencode(str(tmp_path))
+    src = _write(tmp_path / "plain.shp", _rings_rows(4), {"elev": "float"}, driver="ESRI Shapefile")
+    for ext in (b".shp", b".shx", b".dbf", b".prj", b".cpg"):
+        if os.path.exists(folder + b"/plain" + ext):
+            os.rename(folder + b"/plain" + ext, folder + b"/h\xf6he" + ext)   # latin-1 name
+    name = os.fsdecode(folder + b"/h\xf6he.shp")
+    out = str(tmp_path / "o.gpkg")
+    assert main([name, "-o", out]) == 0, capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "read 4 contour parts" in err
+    import pyogrio
+    assert pyogrio.read_info(out, layer="crust")["features"] == 4
+
+
+def test_lines_shorter_than_the_merge_tolerance_are_skipped_and_counted(tmp_path, capsys):
+    from terrain_skeleton.core.cli import main
+    rows = _rings_rows(3, size=4000.0)          # a data diagonal of 9 km: tolerance 9e-6 m
+    x0, y0 = 500000.0, 5000000.0
+    # a 2-vertex line 1e-8 m long and a closed ring 1.7e-5 m long (gdal_contour makes those)
+    tiny = [(x0 + 10 + 1e-8 * k, y0) for k in range(2)]
+    t = np.linspace(0, 2 * np.pi, 6)
+    ring = [(x0 + 50 + 2.7e-6 * np.cos(a), y0 + 2.7e-6 * np.sin(a)) for a in t]
+    rows += [({"type": "LineString", "coordinates": tiny}, {"elev": 110.0}),
+             ({"type": "LineString", "coordinates": ring}, {"elev": 110.0})]
+    src = _write(tmp_path / "c.gpkg", rows, {"elev": "float"})
+    out = str(tmp_path / "o.gpkg")
+    assert main([src, "-o", out, "--elevation-field", "elev"]) == 0, capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "skipped 1 lines shorter than the merge tolerance" in err
+    assert "skipped 1 rings shorter than the merge tolerance" in err
+    import pyogrio
+    import shapely
+    _, _, wkb, _ = pyogrio.raw.read(out, layer="crust")
+    assert len(wkb) == 3 and (shapely.get_num_points(shapely.from_wkb(wkb)) >= 3).all()
+
+
+def test_one_z_per_feature(tmp_path, capsys):
+    from terrain_skeleton.core.cli import main
+    a, b = _ring(500000, 5000000, 300), _ring(500000, 5000000, 200)
+    src = _write(tmp_path / "m.gpkg", [({"type": "MultiLineString", "coordinates": [
+        [(x, y, 10.0) for x, y in a], [(x, y, 20.0) for x, y in b]]}, {})], {}, geometry="3D MultiLineString")
+    assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 2
+    err = capsys.readouterr().err
+    assert "parts lie at different Z" in err and "one Z per feature" in err

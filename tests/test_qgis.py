@@ -422,7 +422,7 @@ def memory_layer(definition, feats):
      [("LINESTRING(0 0, 10 0, 10 10)", ["a"])], "", "no Z values"),
     ("LineString?crs=EPSG:32634&field=elev:double", [], "elev", "no usable contour lines"),
     ("LineString?crs=EPSG:32634&field=name:string",
-     [("LINESTRING(0 0, 10 0, 10 10)", ["a"])], "name", "not numeric"),
+     [("LINESTRING(0 0, 10 0, 10 10)", ["a"])], "name", "is 'a', not a number"),
     ("LineStringZ?crs=EPSG:32634",
      [("LINESTRINGZ(0 0 1, 10 0 2, 10 10 1)", [])], "", "Z varies"),
 ])

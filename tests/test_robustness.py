@@ -205,7 +205,7 @@ def test_empty_single_vertex_zero_length_and_points_are_skipped(tmp_path, capsys
     code, err = cli([src, "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "h"], capsys)
     assert code == 0, err
     assert "skipped 1 features with no geometry" in err
-    assert "skipped 1 Point features in a line layer" in err
+    assert "skipped 1 point features in a line layer" in err
     assert "skipped 2 zero-length lines" in err or (
         "skipped 1 points in a line layer" in err and "skipped 1 zero-length lines" in err)
 
