@@ -116,7 +116,7 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
     src = awkward(kind, tmp_path)
     cli_out = tmp_path / "cli.gpkg"
     capsys.readouterr()
-    code = cli_main([src, "-o", str(cli_out), "--elevation-field", "elev"])
+    code = cli_main([src, "-o", str(cli_out), "--elevation-field", "elev", "--spheres"])
     err = capsys.readouterr().err
     assert code == 0, err
     outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES")}
