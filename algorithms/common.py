@@ -21,7 +21,7 @@ FIELD_TYPES = {
     "residual_max": QVariant.Double, "length": QVariant.Double, "contour_id": QVariant.LongLong,
     "layer": QVariant.Int, "z_upper": QVariant.Double, "z_lower": QVariant.Double,
     "length_2d": QVariant.Double, "length_3d": QVariant.Double, "closed": QVariant.Bool,
-    "radius": QVariant.Double,
+    "radius": QVariant.Double, "landform": QVariant.String, "bounded": QVariant.Int,
 }
 
 

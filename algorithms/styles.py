@@ -11,7 +11,7 @@ from qgis.core import (QgsCategorizedSymbolRenderer, QgsEditorWidgetSetup, QgsFe
                        QgsGradientStop, QgsGraduatedSymbolRenderer, QgsLineSymbol, QgsMarkerSymbol,
                        QgsProcessingLayerPostProcessorInterface, QgsProperty,
                        QgsRendererCategory, QgsRendererRange, QgsSingleSymbolRenderer,
-                       QgsSymbolLayer, QgsUnitTypes)
+                       QgsSymbolLayer, QgsUnitTypes, QgsWkbTypes)
 from qgis.PyQt import sip
 from qgis.PyQt.QtCore import QVariant
 from qgis.PyQt.QtGui import QColor
@@ -104,14 +104,18 @@ def renderer_3d(kind, layer):
     except ImportError:
         return None
     material = QgsPhongMaterialSettings()
-    colour = QColor(COLOURS_3D[kind])
+    colour = QColor(COLOURS_3D.get(kind, "#555555"))
     material.setAmbient(colour)
     material.setDiffuse(colour)
-    if kind == "spheres":
+    if layer.geometryType() == QgsWkbTypes.PolygonGeometry:
+        return None
+    if layer.geometryType() == QgsWkbTypes.PointGeometry:
         symbol = QgsPoint3DSymbol()
         symbol.setShape(QgsPoint3DSymbol.Sphere)
-        radii = [r for r in layer.uniqueValues(layer.fields().indexOf("radius")) if r is not None]
-        radius = sorted(radii)[len(radii) // 2] / 10.0 if radii else 1.0
+        idx = layer.fields().indexOf("radius")
+        radii = sorted(float(r) for r in layer.uniqueValues(idx) if r is not None) if idx >= 0 else []
+        # a tenth of the median distinct radius: the centres stand out without hiding the skeleton
+        radius = radii[len(radii) // 2] / 10.0 if radii else 1.0
         symbol.setShapeProperties({"radius": max(float(radius), 0.5)})
     else:
         symbol = QgsLine3DSymbol()
@@ -142,9 +146,10 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802
         if self.kind == "skeleton":
             layer.setRenderer(skeleton_renderer(layer))
-        else:
+        elif self.kind in SIMPLE_STYLES:
             symbol_type, spec = SIMPLE_STYLES[self.kind]
             layer.setRenderer(QgsSingleSymbolRenderer(symbol_type.createSimple(spec)))
+        # an output kind without a style of its own keeps QGIS's default symbol
         r3d = renderer_3d(self.kind, layer)
         if r3d is not None:
             layer.setRenderer3D(r3d)

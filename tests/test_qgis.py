@@ -19,6 +19,8 @@ from qgis.core import (QgsApplication, QgsFeature, QgsGeometry,  # noqa: E402
                        QgsProcessingContext, QgsProcessingException, QgsProcessingFeatureSourceDefinition,
                        QgsProcessingFeedback, QgsProcessingModelAlgorithm, QgsProject, QgsVectorLayer)
 
+from qgis.PyQt.QtCore import QVariant  # noqa: E402
+
 from terrain_skeleton.core.cli import main as cli_main  # noqa: E402
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
@@ -292,26 +294,34 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
     alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
     context = QgsProcessingContext()
     context.setProject(QgsProject.instance())
-    params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "SKELETON": "TEMPORARY_OUTPUT",
-              "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}
+    params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev"}
     # ask QGIS to load the outputs, as the toolbox does
-    for key in ("SKELETON", "PRUNED", "ARCS"):
+    for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"):
         params[key] = qgis_core.QgsProcessingOutputLayerDefinition("TEMPORARY_OUTPUT", QgsProject.instance())
     result, ok = alg.run(params, context, Recording())
     assert ok
     details = context.layersToLoadOnCompletion()
     names = sorted(d.name for d in details.values())
-    assert names == ["Arcs between levels", "Pruned branches (1:50000)", "Skeleton (1:50000)"]
+    assert names == ["Arcs between levels", "Contours as labelled (crust)", "Pruned branches (1:50000)",
+                     "Skeleton (1:50000)", "Spheres"]
     for dest, d in details.items():
         lyr = context.getMapLayer(dest)
         d.postProcessor().postProcessLayer(lyr, context, Recording())
         assert lyr.renderer3D() is not None and lyr.renderer3D().type() == "vector"
         from qgis._3d import Qgs3DTypes
         assert lyr.renderer3D().symbol().altitudeClamping() == Qgs3DTypes.AltClampAbsolute   # the features' own Z
-        length = lyr.fields().indexOf("length") if d.name.startswith(("Skeleton", "Pruned")) \
-            else lyr.fields().indexOf("length_3d")
-        setup = lyr.editorWidgetSetup(length)
-        assert setup.type() == "Range" and setup.config()["Precision"] == 2
+        decimal = [i for i, f in enumerate(lyr.fields()) if f.type() == QVariant.Double]
+        assert decimal
+        for i in decimal:
+            setup = lyr.editorWidgetSetup(i)
+            assert setup.type() == "Range" and setup.config()["Precision"] == 2
+        # the attribute table shows them rounded
+        feat = next(lyr.getFeatures())
+        field = lyr.fields().at(decimal[0])
+        formatter = QgsApplication.fieldFormatterRegistry().fieldFormatter(setup.type())
+        shown = formatter.representValue(lyr, decimal[0], lyr.editorWidgetSetup(decimal[0]).config(), None,
+                                         feat[field.name()])
+        assert len(shown.replace(",", "").split(".")[-1]) == 2, shown
         if d.name.startswith("Skeleton"):
             renderer = lyr.renderer()
             assert renderer.type() == "graduatedSymbol" and renderer.classAttribute() == "elevation"
@@ -326,11 +336,14 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
             # the class is the line style: wide solid internal, thinner dashed external
             props = ranges[0].symbol().symbolLayer(0).dataDefinedProperties()
             width = props.property(qgis_core.QgsSymbolLayer.PropertyStrokeWidth)
-            widths = {}
+            dash = props.property(qgis_core.QgsSymbolLayer.PropertyCustomDash)
+            widths, dashes = {}, {}
             for f in lyr.getFeatures():
                 expr = qgis_core.QgsExpressionContextUtils.createFeatureBasedContext(f, lyr.fields())
                 widths.setdefault(f["class"], width.valueAsDouble(expr)[0])
+                dashes.setdefault(f["class"], dash.valueAsString(expr)[0])
             assert widths["internal"] > widths["external"] > 0
+            assert len(set(dashes.values())) == 3 and dashes["internal"].endswith(";0"), dashes   # solid
         else:
             assert lyr.renderer().type() == "singleSymbol"
             if d.name.startswith("Pruned"):
