@@ -6,6 +6,8 @@ so both doors give identical results on the same input.
 """
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsFeature,
                        QgsFeatureRequest, QgsFeatureSink, QgsField, QgsFields, QgsGeometry,
@@ -61,6 +63,56 @@ def _transform(crs, context):
     return transform
 
 
+@contextlib.contextmanager
+def _gdal_errors():
+    """The errors GDAL reports while the block reads (a list of messages). QGIS leaves them to
+    GDAL's default handler (stderr) and reads on; the command line refuses such a file, so the
+    QGIS door must see them too. Without GDAL's Python bindings nothing is collected."""
+    messages = []
+    try:
+        from osgeo import gdal
+    except ImportError:  # pragma: no cover - QGIS ships them
+        yield messages
+        return
+
+    def handler(err_class, err_no, text):
+        if err_class >= gdal.CE_Failure:
+            messages.append(str(text))
+
+    gdal.PushErrorHandler(handler)
+    try:
+        yield messages
+    finally:
+        gdal.PopErrorHandler()
+
+
+def _read_features(source, request, collect, name, field_name, idx, mode, feedback, progress_to):
+    """Every feature of the request into the collector (the input rules of the core)."""
+    total = max(source.featureCount(), 1)
+    want_points = mode == "points"
+    for i, feat in enumerate(source.getFeatures(request)):
+        if feedback.isCanceled():
+            raise Cancelled("cancelled")
+        geom = feat.geometry()
+        if geom.isNull() or geom.isEmpty():
+            collect.skip_feature("features with no geometry")
+            continue
+        if QgsWkbTypes.isCurvedType(geom.wkbType()):
+            geom = QgsGeometry(geom.constGet().segmentize())
+        gtype = QgsWkbTypes.geometryType(geom.wkbType())
+        if gtype == QgsWkbTypes.PointGeometry and not want_points:
+            collect.skip_feature("point features in a line layer")
+            continue
+        try:
+            parts = wkb.parse(bytes(geom.asWkb()))
+            z = as_elevation(name, field_name, feat.id(), feat.attribute(idx)) if idx >= 0 else None
+            collect.add(feat.id(), parts, z)
+        except InputError as exc:
+            raise QgsProcessingException(str(exc)) from None
+        if i % 1000 == 0:
+            feedback.setProgress(progress_to * i / total)
+
+
 def read_source(alg, source, field_name, mode, context, feedback, progress_to=10.0, field_chosen=False):
     """Features of a Processing source as :class:`Contours`, through the core's input rules
     (:class:`PartCollector`) and CRS plan (:func:`~terrain_skeleton.core.crs.plan_crs`), as the
@@ -98,29 +150,12 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
                 + (f" (numeric fields: {', '.join(numeric)})" if numeric else ""))
     src_crs = source.sourceCrs()
     collect = PartCollector(name, mode, field_name or None, field_chosen=chosen)
-    total = max(source.featureCount(), 1)
-    want_points = mode == "points"
-    for i, feat in enumerate(source.getFeatures(request)):
-        if feedback.isCanceled():
-            raise Cancelled("cancelled")
-        geom = feat.geometry()
-        if geom.isNull() or geom.isEmpty():
-            collect.skip_feature("features with no geometry")
-            continue
-        if QgsWkbTypes.isCurvedType(geom.wkbType()):
-            geom = QgsGeometry(geom.constGet().segmentize())
-        gtype = QgsWkbTypes.geometryType(geom.wkbType())
-        if gtype == QgsWkbTypes.PointGeometry and not want_points:
-            collect.skip_feature("point features in a line layer")
-            continue
-        try:
-            parts = wkb.parse(bytes(geom.asWkb()))
-            z = as_elevation(name, field_name, feat.id(), feat.attribute(idx)) if idx >= 0 else None
-            collect.add(feat.id(), parts, z)
-        except InputError as exc:
-            raise QgsProcessingException(str(exc)) from None
-        if i % 1000 == 0:
-            feedback.setProgress(progress_to * i / total)
+    with _gdal_errors() as errors:
+        _read_features(source, request, collect, name, field_name, idx, mode, feedback, progress_to)
+    try:
+        collect.refuse_read_errors(errors, source.featureCount())
+    except InputError as exc:
+        raise QgsProcessingException(str(exc)) from None
     info = crs_info(src_crs)
     try:
         contours = collect.finish(info, _transform(src_crs, context) if info else None,

@@ -205,6 +205,15 @@ class PartCollector:
             self._cid.append(np.array([fid if isinstance(fid, (int, np.integer)) else -1], dtype=np.int64))
             self._pidx.append(np.array([k], dtype=np.int64))
 
+    def refuse_read_errors(self, messages, expected: int = -1) -> None:
+        """Raise when the reader reported errors: GDAL goes on after one (a truncated ``.dbf``
+        ends the layer early), so the features read are not the file's. Both doors say it in
+        the same words: the features read, of how many, and the reader's first message."""
+        if not messages:
+            return
+        what = f"{self.features} of {expected} features read" if expected >= 0 else f"{self.features} features read"
+        raise InputError(f"{self.source}: read errors ({what}): {messages[0]}")
+
     def coordinates(self) -> np.ndarray:
         """(n, 2) coordinates of everything collected, as read (for the CRS plan)."""
         return np.concatenate(self._xy) if self._xy else np.zeros((0, 2))

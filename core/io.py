@@ -303,10 +303,7 @@ def _read_vector_named(path, name, layer, elevation_field, mode, crs):
         except Exception as exc:
             raise InputError(f"{path}: cannot read feature {collect.features + 1} ({_short(exc)})") from None
     # (the header's count alone proves nothing: it includes a shapefile's deleted records)
-    if errors.messages:
-        what = f"{collect.features} of {expected} features read" if expected >= 0 else \
-            f"{collect.features} features read"
-        raise InputError(f"{path}: read errors ({what}): {errors.messages[0]}")
+    collect.refuse_read_errors(errors.messages, expected)
     return _finish(collect, crs_wkt, crs)
 
 

@@ -154,6 +154,7 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
     ("degrees without crs", "look like degrees"),
     ("two z in one feature", "one Z per feature"),
     ("text not a number", "not a number"),
+    ("truncated dbf", "read errors"),
 ])
 def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
     lines = demo_lines(2)
@@ -169,6 +170,16 @@ def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
             dst.write({"geometry": {"type": "MultiLineString", "coordinates": [
                 [(x, y, za) for x, y in a], [(x, y, zb) for x, y in b]]}, "properties": {}})
         field = None
+    elif kind == "truncated dbf":
+        import fiona
+        src = str(tmp_path / "cut.shp")
+        with fiona.open(src, "w", driver="ESRI Shapefile", crs="EPSG:32634",
+                        schema={"geometry": "LineString", "properties": {"elev": "float"}}) as dst:
+            for xy, z in lines:
+                dst.write({"geometry": {"type": "LineString", "coordinates": [tuple(p) for p in xy]},
+                           "properties": {"elev": z}})
+        dbf = tmp_path / "cut.dbf"
+        os.truncate(dbf, os.path.getsize(dbf) - 30)       # the last record and part of the one before
     else:
         lines[1] = (lines[1][0], "about 100")
         src = write_gpkg(tmp_path / "text.gpkg", lines, "EPSG:32634", field_type="str")

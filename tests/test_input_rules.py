@@ -163,7 +163,9 @@ def test_cli_antimeridian_points_go_to_zone_60_or_1(tmp_path, capsys):
     rows = [((float(x) + 180.0) % 360.0 - 180.0, y, z) for x, y, z in
             (r for r in _cone_points(180.0, -17.0, 0.003))]
     src = _xyz(tmp_path / "fiji.xyz", [(f"{x:.10f}", y, z) for x, y, z in rows])
-    assert main([src, "-o", str(tmp_path / "o.gpkg"), "--crs", "EPSG:4326"]) == 0
+    from pyproj import CRS
+    (tmp_path / "fiji.prj").write_text(CRS.from_epsg(4326).to_wkt("WKT1_ESRI"))
+    assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 0
     err = capsys.readouterr().err
     assert ("EPSG:32760" in err or "EPSG:32701" in err) and "spans" not in err, err
 
