@@ -233,12 +233,13 @@ class GeoPackageWriter:
     path : str, the .gpkg to write
     crs_wkt : str or None
     layers : names of the layers to create (each is created even when it stays empty)
-    batch : features per append
+    batch : vertices (or features, when more) per append; one append costs a few tens of
+        milliseconds beyond its data, a batch of 250 000 vertices holds about 30 MB
     spatial_index : build the GeoPackage R-tree of each layer (costs about as much as the
         write itself on millions of features; off by default)
     """
 
-    def __init__(self, path: str, crs_wkt: str | None, layers=LAYER_NAMES, batch: int = 200_000,
+    def __init__(self, path: str, crs_wkt: str | None, layers=LAYER_NAMES, batch: int = 250_000,
                  spatial_index: bool = False, use_arrow: bool | None = None):
         self._pyogrio = _pyogrio()
         folder = os.path.dirname(os.path.abspath(path))
@@ -284,7 +285,8 @@ class GeoPackageWriter:
         if len(table) == 0:
             return
         self._pending[table.name].append(table)
-        self._pending_n[table.name] += len(table)
+        # a batch is counted in vertices and features, whichever fills first
+        self._pending_n[table.name] += max(len(table), len(table.coords))
         self.features[table.name] += len(table)
         if self._pending_n[table.name] >= self.batch:
             self._guarded(self._flush, table.name)

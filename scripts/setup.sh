@@ -27,6 +27,8 @@ fi
 import numpy, scipy
 print(f"numpy=={numpy.__version__}")
 print(f"scipy=={scipy.__version__}")
+if int(numpy.__version__.split(".")[0]) < 2:
+    print("pyarrow<24")   # pyarrow 24 and later need numpy 2
 PYEOF
 stamp=.venv/.installed
 want=$(cat pyproject.toml .venv/constraints.txt | sha256sum | cut -d' ' -f1)
