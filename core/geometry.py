@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components, depth_first_order
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 
@@ -115,9 +115,31 @@ def union_labels(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
     """Smallest vertex index of each vertex's connected component in the graph (a, b)."""
     graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
     _, labels = connected_components(graph, directed=False)
-    first = np.full(labels.max() + 1, n, dtype=np.int64)
-    np.minimum.at(first, labels, np.arange(n))
-    return first[labels]
+    return first_index(labels, labels.max() + 1, np.arange(n), n)[labels]
+
+
+def first_index(labels: np.ndarray, size: int, index: np.ndarray, fill) -> np.ndarray:
+    """Smallest of ascending ``index`` per label (``fill`` for labels that do not occur).
+
+    Fancy assignment keeps the last of repeated targets, so assigning in reverse keeps the
+    smallest; O(n), unlike ``np.minimum.at`` (slow before numpy 1.25).
+    """
+    out = np.full(size, fill, dtype=np.int64)
+    out[labels[::-1]] = index[::-1]
+    return out
+
+
+def group_reduce(ufunc, labels: np.ndarray, values: np.ndarray, size: int, fill) -> np.ndarray:
+    """``ufunc.reduce`` of ``values`` per label (``fill`` for labels that do not occur): one
+    stable sort and ``ufunc.reduceat`` instead of ``ufunc.at``."""
+    out = np.full(size, fill, dtype=np.result_type(values, np.asarray(fill)))
+    if len(labels) == 0:
+        return out
+    order = np.argsort(labels, kind="stable")
+    lab = labels[order]
+    starts = np.flatnonzero(np.concatenate([[True], lab[1:] != lab[:-1]]))
+    out[lab[starts]] = ufunc.reduceat(values[order], starts)
+    return out
 
 
 def order_chains(u: np.ndarray, v: np.ndarray, n: int):
@@ -130,16 +152,17 @@ def order_chains(u: np.ndarray, v: np.ndarray, n: int):
 
     Returns
     -------
-    order : (k,) int array, the vertices of all chains with an edge, chain after chain, each in
-        walking order (a closed chain does not repeat its first vertex)
+    order : (k,) int array, the vertices of all chains with an edge, chain after chain (by
+        their first vertex, ascending), each in walking order from its smallest end vertex (a
+        cycle from its smallest vertex; a closed chain does not repeat its first vertex)
     offsets : (c + 1,) int array, chain j is ``order[offsets[j]:offsets[j+1]]``
     closed : (c,) bool array, the chain is a cycle
 
     Notes
     -----
-    One depth-first search from a virtual root joined to one end of every path (and to one
-    vertex of every cycle, with one of its edges cut) visits the chains one after the other in
-    walking order: O(n + e), no Python loop over chains or vertices.
+    Each cycle is cut at its start (its smallest vertex), then every path is walked from its
+    start by list ranking (:func:`_walk_paths`): O(e log L) for chains of at most L
+    vertices, no graph search and no Python loop over chains or vertices.
     """
     u = np.asarray(u, dtype=np.int64)
     v = np.asarray(v, dtype=np.int64)
@@ -153,12 +176,10 @@ def order_chains(u: np.ndarray, v: np.ndarray, n: int):
     used = deg > 0
     # start of each component: its smallest degree-1 vertex, else (a cycle) its smallest vertex
     big = np.int64(n)
-    end_start = np.full(ncomp, big)
     ends = np.flatnonzero(deg == 1)
-    np.minimum.at(end_start, labels[ends], ends)
-    any_start = np.full(ncomp, big)
+    end_start = first_index(labels[ends], ncomp, ends, big)
     idx = np.flatnonzero(used)
-    np.minimum.at(any_start, labels[idx], idx)
+    any_start = first_index(labels[idx], ncomp, idx, big)
     has_edges = any_start < big
     is_cycle = has_edges & (end_start == big)
     start = np.where(is_cycle, any_start, end_start)
@@ -173,17 +194,57 @@ def order_chains(u: np.ndarray, v: np.ndarray, n: int):
         _, first = np.unique(at, return_index=True)
         cut[inc[first]] = True
     keep = ~cut
-    starts = start[has_edges]
-    root = n
-    rows = np.concatenate([u[keep], np.full(len(starts), root)])
-    cols = np.concatenate([v[keep], starts])
-    tree = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
-    order = depth_first_order(tree, root, directed=False, return_predecessors=False)[1:]
+    order = _walk_paths(u[keep], v[keep], n, np.sort(start[has_edges]))
     lab = labels[order]
     brk = np.flatnonzero(np.diff(lab)) + 1
     offsets = np.concatenate([[0], brk, [len(order)]]).astype(np.int64)
     closed = is_cycle[lab[offsets[:-1]]]
     return order.astype(np.int64), offsets, closed
+
+
+def _walk_paths(u: np.ndarray, v: np.ndarray, n: int, starts: np.ndarray) -> np.ndarray:
+    """Vertices of a union of vertex-disjoint paths, path after path in the order of
+    ``starts``, each walked from its start (an end of the path).
+
+    List ranking by pointer doubling over half-edges: the successor of a→b is b→c, c the other
+    neighbour of b; ``log2(longest path)`` rounds of whole-array jumps give every half-edge its
+    distance to the end of its walk. O(e log L), no graph search.
+    """
+    e = len(u)
+    tail = np.concatenate([u, v])
+    head = np.concatenate([v, u])
+    twin = np.concatenate([np.arange(e, 2 * e), np.arange(e)])
+    # outgoing half-edges grouped by their tail vertex
+    out = np.argsort(tail, kind="stable")
+    deg = np.bincount(tail, minlength=n)
+    first = np.concatenate([[0], np.cumsum(deg)])[:-1]
+    b = head
+    o1 = out[first[b]]
+    o2 = out[np.minimum(first[b] + 1, 2 * e - 1)]
+    succ = np.where(deg[b] == 2, np.where(o1 == twin, o2, o1), -1)
+    h = np.arange(2 * e)
+    nxt = np.where(succ >= 0, succ, h)
+    dist = (succ >= 0).astype(np.int64)
+    while True:
+        far = nxt[nxt]
+        if np.array_equal(far, nxt):
+            break
+        dist = dist + dist[nxt]
+        nxt = far
+    # the walk of each path: the half-edge leaving its start and those ending where it ends
+    h0 = out[first[starts]]
+    path_end = np.full(2 * e, -1, dtype=np.int64)
+    path_end[nxt[h0]] = np.arange(len(starts))
+    path_of = path_end[nxt]
+    fwd = np.flatnonzero(path_of >= 0)
+    pos = dist[h0][path_of[fwd]] - dist[fwd] + 1
+    k = len(starts)
+    lengths = np.bincount(path_of[fwd], minlength=k) + 1
+    base = np.concatenate([[0], np.cumsum(lengths)])[:-1]
+    order = np.empty(int(lengths.sum()), dtype=np.int64)
+    order[base] = starts
+    order[base[path_of[fwd]] + pos] = head[fwd]
+    return order
 
 
 def clip_segments(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray):

@@ -11,7 +11,7 @@ import numpy as np
 
 from .densify import Samples, densify, join_pieces, ring_links, ring_orientation
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
-                       order_chains, triangulate, union_labels)
+                       first_index, group_reduce, order_chains, triangulate, union_labels)
 from .model import (BACKGROUND, EXTERNAL, INTERNAL, Branches, ContourLayer, LayerResult, Params)
 from .report import LevelReport
 
@@ -317,13 +317,10 @@ def build_branches(u, v, coords, residual, cls, part, part_contour_id) -> Branch
     chain_of[vorder] = np.repeat(np.arange(nb), np.diff(offs))
     ec = chain_of[eu]
     elen = np.hypot(*(coords[u] - coords[v]).T)
-    rmin = np.full(nb, np.inf)
-    rmax = np.full(nb, -np.inf)
-    np.minimum.at(rmin, ec, residual)
-    np.maximum.at(rmax, ec, residual)
+    rmin = group_reduce(np.minimum, ec, residual, nb, np.inf)
+    rmax = group_reduce(np.maximum, ec, residual, nb, -np.inf)
     length = np.bincount(ec, weights=elen, minlength=nb)
-    first_edge = np.full(nb, E, dtype=np.int64)
-    np.minimum.at(first_edge, ec, np.arange(E))
+    first_edge = first_index(ec, nb, np.arange(E), E)
     bcls = cls[first_edge]
     bpart = part[first_edge]
     cid = np.where((bcls != BACKGROUND) & (bpart >= 0),

@@ -1,23 +1,39 @@
-"""Benchmark: the engine on real contour sets of growing size, timed as ratios to a baseline.
+"""Benchmark: the engine on real contour sets of growing size, as ratios to a floor, with peers.
 
-    .venv/bin/python scripts/benchmark.py [--shared ../shared/data] [--big]
+    .venv/bin/python scripts/benchmark.py [--shared ../shared/data] [--big] [--qgis] [--peers]
 
-The baseline, run in the same process, is a bare ``scipy.spatial.Delaunay`` of every level's
-raw vertices: the irreducible cost of any Delaunay-based skeleton. Absolute times on shared
-machines drift; the ratios are what to compare between versions. ``--big`` adds the 2 m
-contours of Big Tujunga (about 6 million vertices).
+Every figure of a row comes from the same run, so the ratios compare like with like on a
+shared, loaded machine (absolute seconds drift; ratios much less).
+
+- **floor**: reading the file with ``pyogrio.raw.read`` plus a bare ``scipy.spatial.Delaunay``
+  of every level's raw vertices, the irreducible cost of any Delaunay-based skeleton.
+- **whole**: the command line with its default outputs (skeleton, pruned, arcs, crust), in a
+  child process, with 1 worker and with all cores; peak RSS of that child (``wait4``).
+- **compute**: ``run_skeleton`` into a writer that drops the tables (no file).
+- **QGIS** (``--qgis``): ``qgis_process.bin run terrainskeleton:skeleton3d`` to the same
+  GeoPackages, against the command line.
+- **peers** (``--peers``): ``pygeoops.centerline`` and ``centerline.Centerline`` (PyPI, the
+  ``bench`` extra) on the closed contours as polygons, against our whole skeleton of the same
+  levels; GRASS ``v.voronoi -s`` when ``grass`` is on the PATH.
+
+Writes ``bench/results/benchmark.md`` (the table) and ``bench/results/benchmark.png`` (time and
+peak memory against vertices). ``--big`` adds the 5 m and 2 m contours of Big Tujunga (about 2.5
+and 6 million vertices; several minutes each).
 """
+from __future__ import annotations
+
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
 
 import numpy as np
-from scipy.spatial import Delaunay
 
-from terrain_skeleton.core import Params, build_layers, io, run
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
 
 
 def contours_from_dem(dem, interval, out):
@@ -33,39 +49,266 @@ def timed(fn):
     return out, time.perf_counter() - t
 
 
+def child(cmd, env=None):
+    """Run a command; (seconds, peak RSS in MB of the child, return code)."""
+    t = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    _, status, usage = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    err = p.stderr.read().decode(errors="replace")
+    p.stderr.close()
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}): {err[-500:]}")
+    return time.perf_counter() - t, usage.ru_maxrss / 1024.0
+
+
+def floor_of(path, field):
+    """pyogrio read + Delaunay of every level's raw vertices, and the vertex count."""
+    import pyogrio.raw
+    import shapely
+    from scipy.spatial import Delaunay
+
+    def work():
+        meta, _, wkb, values = pyogrio.raw.read(path, columns=[field] if field else None)
+        geoms = shapely.from_wkb(wkb)
+        xy, idx = shapely.get_coordinates(geoms, return_index=True)
+        z = np.asarray(values[0], dtype=float)[idx] if field else shapely.get_coordinates(geoms, include_z=True)[:, 2]
+        order = np.argsort(z, kind="stable")
+        zs = z[order]
+        cuts = np.flatnonzero(np.diff(zs)) + 1
+        for part in np.split(order, cuts):
+            pts = np.unique(xy[part], axis=0)
+            if len(pts) >= 3:
+                try:
+                    Delaunay(pts)
+                except Exception:
+                    pass
+        return len(xy)
+    n, t = timed(work)
+    return t, n
+
+
+def compute_only(path, field, workers):
+    from terrain_skeleton.core import Params, io
+    from terrain_skeleton.core.engine import ContoursSource, run_skeleton
+
+    class Drop:
+        def write(self, table):
+            pass
+    c = io.read_contours(path, elevation_field=field, log=lambda m: None)
+    src = ContoursSource(c)
+    _, t = timed(lambda: run_skeleton(src, Params(metres_per_unit=c.metres_per_unit), Drop(), workers=workers))
+    return t, len(src)
+
+
+def cli_cmd(path, field, out, workers):
+    exe = os.path.join(os.path.dirname(sys.executable), "terrain-skeleton")
+    return [exe, path, "-o", out, "--quiet", "--workers", str(workers)] + (["--elevation-field", field] if field else [])
+
+
+def qgis_run(path, field, folder):
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", QGIS_PLUGINPATH=os.path.dirname(ROOT))
+    exe = shutil.which("qgis_process.bin") or shutil.which("qgis_process")
+    subprocess.run([exe, "plugins", "enable", os.path.basename(ROOT)], env=env, capture_output=True)
+    outs = [f"{k}={os.path.join(folder, k.lower() + '.gpkg')}" for k in ("SKELETON", "PRUNED", "ARCS", "CRUST")]
+    cmd = [exe, "run", "terrainskeleton:skeleton3d", "--", f"INPUT={path}"] + \
+        ([f"ELEVATION_FIELD={field}"] if field else []) + outs
+    return child(cmd, env=env)
+
+
+def closed_polygons(path, field, max_levels=None):
+    """Closed contours of a file as shapely polygons, per level (for the peers)."""
+    import pyogrio.raw
+    import shapely
+    meta, _, wkb, values = pyogrio.raw.read(path, columns=[field] if field else None)
+    geoms = shapely.from_wkb(wkb)
+    z = np.asarray(values[0], dtype=float)
+    rings = shapely.is_closed(geoms) & (shapely.get_num_coordinates(geoms) >= 4)
+    by_level = {}
+    for g, zz in zip(geoms[rings], z[rings]):
+        by_level.setdefault(float(zz), []).append(shapely.Polygon(shapely.get_coordinates(g)))
+    levels = sorted(by_level)
+    if max_levels:
+        levels = levels[:: max(1, len(levels) // max_levels)][:max_levels]
+    return {k: by_level[k] for k in levels}
+
+
+def peers(path, field, tmp):
+    """Seconds of each peer on the closed contours, and ours on the same polygons."""
+    import shapely
+    from terrain_skeleton.core import Params
+    from terrain_skeleton.core.engine import run_skeleton
+    from terrain_skeleton.core.model import Contours
+    polys = closed_polygons(path, field)
+    rings = [(z, p) for z, ps in polys.items() for p in ps]
+    out = {"closed contours": len(rings),
+           "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in rings))}
+    # ours: the same rings as one input, every output but the file
+    xy = np.concatenate([shapely.get_coordinates(p.exterior)[:-1] for _, p in rings])
+    counts = np.array([len(shapely.get_coordinates(p.exterior)) - 1 for _, p in rings])
+    m = len(rings)
+    c = Contours(xy, np.concatenate([[0], np.cumsum(counts)]), np.ones(m, dtype=bool),
+                 np.array([z for z, _ in rings]), np.arange(m), np.zeros(m, dtype=np.int64))
+
+    class Drop:
+        def write(self, table):
+            pass
+    _, out["ours"] = timed(lambda: run_skeleton(c, Params(), Drop()))
+    try:
+        import pygeoops
+        _, out["pygeoops"] = timed(lambda: pygeoops.centerline(np.array([p for _, p in rings], dtype=object)))
+    except ImportError:
+        out["pygeoops"] = None
+    try:
+        from centerline.geometry import Centerline
+
+        def cl():
+            for _, p in rings:
+                try:
+                    Centerline(p)
+                except Exception:
+                    pass
+        _, out["centerline"] = timed(cl)
+    except ImportError:
+        out["centerline"] = None
+    out["grass"] = grass_voronoi(polys, tmp) if shutil.which("grass") else None
+    return out
+
+
+def grass_voronoi(polys, tmp):
+    """GRASS v.voronoi -s (skeleton of areas) level by level, in a throw-away location."""
+    import pyogrio
+    import shapely
+    loc = os.path.join(tmp, "grassloc")
+    shutil.rmtree(loc, ignore_errors=True)
+    subprocess.run(["grass", "-c", "XY", "-e", loc], check=True, capture_output=True)
+    mapset = os.path.join(loc, "PERMANENT")
+    total = 0.0
+    for k, (z, ps) in enumerate(polys.items()):
+        f = os.path.join(tmp, f"lev{k}.gpkg")
+        import pyogrio.raw
+        wkb = shapely.to_wkb(np.array(ps, dtype=object))
+        pyogrio.raw.write(f, wkb, [], [], driver="GPKG", geometry_type="Polygon", crs=None)
+        subprocess.run(["grass", mapset, "--exec", "v.in.ogr", f"input={f}", f"output=l{k}", "--overwrite", "-o"],
+                       check=True, capture_output=True)
+        t = time.perf_counter()
+        subprocess.run(["grass", mapset, "--exec", "v.voronoi", "-s", f"input=l{k}", f"output=s{k}", "--overwrite"],
+                       check=True, capture_output=True)
+        total += time.perf_counter() - t
+    return total
+
+
+def plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = [r for r in rows if r["set"].startswith("tujunga")] or rows
+    v = np.array([r["vertices"] for r in rows]) / 1e6
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for key, label in (("floor", "floor (read + Delaunay)"), ("compute", "compute, 1 worker"),
+                       ("whole1", "whole run, 1 worker"), ("wholeN", "whole run, all cores")):
+        a.plot(v, [r[key] for r in rows], "o-", label=label)
+    a.set_xlabel("million vertices")
+    a.set_ylabel("seconds")
+    a.set_title("time (Big Tujunga contours)")
+    a.legend()
+    b.plot(v, [r["rss1"] for r in rows], "o-", label="whole run, 1 worker")
+    b.plot(v, [r["rssN"] for r in rows], "o-", label="whole run, all cores (parent)")
+    b.axhline(350, color="grey", ls=":", label="goal on 10 m: 350 MB")
+    b.set_xlabel("million vertices")
+    b.set_ylabel("peak RSS, MB")
+    b.set_title("memory")
+    b.set_ylim(bottom=0)
+    b.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--shared", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data"))
-    ap.add_argument("--big", action="store_true")
+    ap.add_argument("--shared", default=os.path.join(ROOT, "..", "shared", "data"))
+    ap.add_argument("--big", action="store_true", help="add Big Tujunga at 5 m and 2 m")
+    ap.add_argument("--qgis", action="store_true", help="time the QGIS door too")
+    ap.add_argument("--peers", action="store_true", help="time pygeoops, centerline and GRASS on Jacksboro")
+    ap.add_argument("--only", nargs="*", help="names of the sets to run")
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain_skeleton_bench"))
+    ap.add_argument("--results", default=os.path.join(ROOT, "bench", "results"))
     a = ap.parse_args(argv)
     os.makedirs(a.cache, exist_ok=True)
+    os.makedirs(a.results, exist_ok=True)
+    cores = os.cpu_count() or 1
     dem = os.path.join(a.shared, "dem", "bigtujunga_srtm30m_utm11.tif")
-    sets = [("jacksboro 20 m", os.path.join(a.shared, "contours", "jacksboro_utm17_20m.gpkg")),
-            ("tujunga 10 m", contours_from_dem(dem, 10, os.path.join(a.cache, "tujunga_10m.gpkg")))]
-    if a.big:
-        sets.append(("tujunga 2 m", contours_from_dem(dem, 2, os.path.join(a.cache, "tujunga_2m.gpkg"))))
+    sets = [("westphila", os.path.join(a.shared, "realworld", "westphila", "contours.shp"), "elevation"),
+            ("nepal", os.path.join(a.shared, "realworld", "nepal", "contour.shp"), "ELEV"),
+            ("jacksboro 20 m", os.path.join(a.shared, "contours", "jacksboro_utm17_20m.gpkg"), "ELEV")]
+    for step in (50, 20, 10) + ((5, 2) if a.big else ()):
+        sets.append((f"tujunga {step} m", contours_from_dem(dem, step, os.path.join(a.cache, f"tujunga_{step}m.gpkg")), "ELEV"))
+    if a.only:
+        sets = [s for s in sets if s[0] in a.only]
     rows = []
-    for name, path in sets:
-        c, t_read = timed(lambda: io.read_contours(path, elevation_field="ELEV", log=lambda m: None))
-        layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
-        _, t_base = timed(lambda: [Delaunay(lay.xy) for lay in layers if len(lay.xy) >= 3])
-        res1, t1 = timed(lambda: run(layers, Params(), origin=origin, workers=1))
-        res2, t2 = timed(lambda: run(layers, Params(), origin=origin, workers=2))
+    for name, path, field in sets:
         out = os.path.join(a.cache, "out.gpkg")
-        _, t_write = timed(lambda: io.write_geopackage(res1, out, c.crs_wkt))
-        same = all(len(x.kept) == len(y.kept) and np.array_equal(x.kept.coords, y.kept.coords)
-                   for x, y in zip(res1.layers, res2.layers))
-        rows.append((name, len(c.xy), len(layers), t_base, t_read / t_base, t1 / t_base, t2 / t_base,
-                     t_write / t_base, sum(len(x.kept) for x in res1.layers), len(res1.arcs.upper), same))
-    head = ("set", "vertices", "levels", "baseline s", "read", "engine 1 worker", "engine 2 workers",
-            "write gpkg", "kept branches", "arcs", "1 = 2 workers")
-    print("times as multiples of the baseline (bare scipy Delaunay of every level)")
-    print(" | ".join(head))
-    for r in rows:
-        print(" | ".join([r[0], f"{r[1]:,}", str(r[2]), f"{r[3]:.2f}", f"{r[4]:.2f}x", f"{r[5]:.2f}x",
-                          f"{r[6]:.2f}x", f"{r[7]:.2f}x", f"{r[8]:,}", f"{r[9]:,}", str(r[10])]))
+        t_floor, n = floor_of(path, field)
+        t_compute, levels = compute_only(path, field, 1)
+        t1, rss1 = child(cli_cmd(path, field, out, 1))
+        tn, rssn = child(cli_cmd(path, field, out, cores))
+        row = dict(set=name, vertices=n, levels=levels, floor=t_floor, compute=t_compute,
+                   whole1=t1, wholeN=tn, rss1=rss1, rssN=rssn)
+        if a.qgis:
+            with tempfile.TemporaryDirectory(dir=a.cache) as d:
+                tq, _ = qgis_run(path, field, d)
+                tc, _ = child(cli_cmd(path, field, os.path.join(d, "cli.gpkg"), 1))
+            row["qgis"] = tq / tc
+        rows.append(row)
+        print(_line(row, cores), flush=True)
+    peer = None
+    if a.peers:
+        jb = [s for s in sets if s[0].startswith("jacksboro")]
+        if jb:
+            with tempfile.TemporaryDirectory(dir=a.cache) as d:
+                peer = peers(jb[0][1], jb[0][2], d)
+            print(peer)
+    table = _markdown(rows, cores, peer)
+    with open(os.path.join(a.results, "benchmark.md"), "w") as fh:
+        fh.write(table)
+    plot(rows, os.path.join(a.results, "benchmark.png"))
+    print(table)
     return 0
+
+
+def _line(r, cores):
+    return (f"{r['set']}: {r['vertices']:,} vertices, floor {r['floor']:.2f} s, compute {r['compute'] / r['floor']:.2f}x, "
+            f"whole 1 worker {r['whole1'] / r['floor']:.2f}x, {cores} workers {r['wholeN'] / r['floor']:.2f}x, "
+            f"RSS {r['rss1']:.0f}/{r['rssN']:.0f} MB")
+
+
+def _markdown(rows, cores, peer):
+    head = ["set", "vertices", "levels", "floor s", "compute", "whole, 1 worker", f"whole, {cores} workers",
+            "peak RSS 1 worker", f"peak RSS {cores} workers"]
+    qgis = any("qgis" in r for r in rows)
+    if qgis:
+        head.append("QGIS / CLI")
+    out = ["Times as multiples of the floor (pyogrio read + scipy Delaunay of every level), "
+           "measured in the same run; whole = the command line with its default outputs.", "",
+           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["set"], f"{r['vertices']:,}", str(r["levels"]), f"{r['floor']:.2f}",
+                 f"{r['compute'] / r['floor']:.2f}×", f"{r['whole1'] / r['floor']:.2f}×",
+                 f"{r['wholeN'] / r['floor']:.2f}×", f"{r['rss1']:.0f} MB", f"{r['rssN']:.0f} MB"]
+        if qgis:
+            cells.append(f"{r['qgis']:.2f}×" if "qgis" in r else "")
+        out.append("| " + " | ".join(cells) + " |")
+    if peer:
+        out += ["", f"Peers on Jacksboro's {peer['closed contours']:,} closed contours "
+                f"({peer['vertices']:,} vertices), seconds and our speed-up:", "",
+                "| tool | seconds | ours faster by |", "|---|---|---|",
+                f"| terrain_skeleton (whole skeleton, arcs) | {peer['ours']:.2f} | 1× |"]
+        for key, label in (("pygeoops", "pygeoops.centerline"), ("centerline", "centerline.Centerline"),
+                           ("grass", "GRASS v.voronoi -s (level by level)")):
+            t = peer.get(key)
+            out.append(f"| {label} | {t:.2f} | {t / peer['ours']:.1f}× |" if t is not None
+                       else f"| {label} | not installed | |")
+    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":

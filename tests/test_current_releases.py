@@ -11,7 +11,7 @@ from conftest import ROOT
 
 PY = os.path.join(ROOT, ".venv-current", "bin", "python")
 MODULES = ["test_analytic.py", "test_crust_oracle.py", "test_residual_classes.py", "test_geometry.py",
-           "test_properties.py", "test_robustness.py", "test_cli.py", "test_real_data.py", "test_dem.py", "test_engine.py"]
+           "test_properties.py", "test_robustness.py", "test_cli.py", "test_real_data.py", "test_dem.py", "test_engine.py", "test_chains.py"]
 
 
 def test_core_suite_on_current_releases():
