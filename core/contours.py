@@ -17,6 +17,10 @@ from .crs import CrsInfo, plan_crs
 from .model import Contours, InputError
 from .report import ReadReport
 
+#: coordinates farther than this from the origin (in the working CRS's unit) are no map's: the
+#: triangulation would square them past the float range
+MAX_COORDINATE = 1e12
+
 #: Z values of one contour feature may differ by this fraction of their magnitude (min 1 unit)
 Z_TOL = 1e-6
 
@@ -251,6 +255,10 @@ class PartCollector:
             if not np.isfinite(xy).all():
                 raise InputError(f"{self.source}: coordinates outside the valid range of {crs.name}")
             output_wkt = target_wkt(plan.target_epsg) if target_wkt else f"EPSG:{plan.target_epsg}"
+        big = float(np.abs(xy).max()) if len(xy) else 0.0
+        if big > MAX_COORDINATE:
+            raise InputError(f"{self.source}: coordinates up to {big:.3g} are beyond any map "
+                             f"(more than {MAX_COORDINATE:g} units from the origin)")
         counts = np.concatenate(self._count)
         closed = np.concatenate(self._closed)
         z = np.concatenate(self._z).astype(float)

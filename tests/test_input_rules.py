@@ -263,3 +263,13 @@ def test_one_z_per_feature(tmp_path, capsys):
     assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 2
     err = capsys.readouterr().err
     assert "parts lie at different Z" in err and "one Z per feature" in err
+
+
+def test_coordinates_beyond_any_map_are_refused(tmp_path, capsys):
+    from terrain_skeleton.core.cli import main
+    rows = [({"type": "LineString", "coordinates": [(x * 1e300, y * 1e300) for x, y in _ring(1, 1, r)]},
+             {"elev": z}) for r, z in ((0.5, 1.0), (0.3, 2.0))]
+    src = _write(tmp_path / "huge.gpkg", rows, {"elev": "float"})
+    assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 2
+    err = capsys.readouterr().err
+    assert "beyond any map" in err and len(err.strip().splitlines()) == 1 and "internal" not in err
