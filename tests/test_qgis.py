@@ -837,3 +837,22 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
         assert rows[f"Pruned branches (1:{scale})"][2:] == (False, True)
     arcs = [row for row in layers if row[0] == "Arcs between levels"]
     assert len(arcs) == 12 and all(r[2] > 1000 and not r[3] for r in arcs)
+
+
+def test_crust_from_points_chooses_field_and_checks_it(qgis_app):
+    """2D points on three circles with an ``Elevation`` field: the field is chosen by its name
+    and each circle becomes one closed contour; a missing field is refused before the run."""
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    feats = [(f"POINT({r * np.cos(a)} {r * np.sin(a)})", [z, 7])
+             for z, r in ((100.0, 300.0), (110.0, 200.0), (120.0, 100.0)) for a in t]
+    lyr = memory_layer("Point?crs=EPSG:32634&field=Elevation:double&field=fid:integer", feats)
+    fb = Logging()
+    result, context = run_alg("terrainskeleton:crustfrompoints", {"INPUT": lyr, "OUTPUT": "TEMPORARY_OUTPUT"}, fb)
+    assert any("'Elevation'" in line and "chosen" in line for line in fb.info), fb.info
+    out = context.takeResultLayer(result["OUTPUT"])
+    rings = sorted((f["elevation"], bool(f["closed"]), f.geometry().constGet().nCoordinates()) for f in out.getFeatures())
+    assert rings == [(100.0, True, 41), (110.0, True, 41), (120.0, True, 41)]
+    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:crustfrompoints")
+    ok, msg = alg.checkParameterValues({"INPUT": lyr, "ELEVATION_FIELD": "height", "OUTPUT": "TEMPORARY_OUTPUT"},
+                                       QgsProcessingContext())
+    assert not ok and "no field 'height'" in msg
