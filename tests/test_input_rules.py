@@ -273,3 +273,27 @@ def test_coordinates_beyond_any_map_are_refused(tmp_path, capsys):
     assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 2
     err = capsys.readouterr().err
     assert "beyond any map" in err and len(err.strip().splitlines()) == 1 and "internal" not in err
+
+
+def test_level_source_from_a_file_gives_the_levels_in_local_coordinates():
+    import os
+    import pyogrio.raw
+    import shapely
+    from conftest import ROOT
+    from terrain_skeleton.core.source import LevelSource
+    demo = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+    src = LevelSource.from_file(demo, elevation_field="elev")
+    _, _, wkb, (elev,) = pyogrio.raw.read(demo, columns=["elev"])
+    levels = np.unique(elev)
+    assert np.array_equal(src.elevations, levels) and len(src) == len(levels)
+    assert src.report.levels == len(levels) and src.report.field == "elev"
+    # world = local + origin: every vertex of the file is a vertex of its level
+    world = shapely.get_coordinates(shapely.from_wkb(wkb))
+    # (a ring's repeated closing vertex is not kept)
+    got = np.concatenate([src.level(i).xy for i in range(len(src))]) + src.origin
+    got, world_u = np.unique(np.round(got, 6), axis=0), np.unique(np.round(world, 6), axis=0)
+    assert got.shape == world_u.shape and np.allclose(got, world_u, atol=1e-6)
+    lo, hi = src.extent
+    assert np.allclose(lo + src.origin, world.min(axis=0)) and np.allclose(hi + src.origin, world.max(axis=0))
+    for i in (0, len(src) - 1):
+        assert src.level(i).elevation == levels[i]

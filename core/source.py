@@ -1,0 +1,34 @@
+"""The level source the engine consumes (SPEC §13), for a file or contours in memory.
+
+A :class:`LevelSource` is what is left of an input after the input rules
+(:mod:`.contours`) and the CRS plan (:mod:`.crs`): ascending ``elevations``, the ``origin``
+(world = local + origin), the local ``extent`` and convex ``hull`` of all samples, ``crs_wkt``,
+``metres_per_unit``, the :class:`~.report.ReadReport` and ``level(i)``, the
+:class:`~.model.ContourLayer` of level *i* in local coordinates. Both doors build one: the
+command line from a file (:meth:`LevelSource.from_file`), QGIS from the contours it read
+through the same rules (:meth:`LevelSource.from_contours`).
+
+The file source reads the whole file once (the CRS plan needs every longitude, and the
+rules that depend on the extent need all of it) and keeps the parts in memory, grouped by
+level; reading level by level is not done.
+"""
+from __future__ import annotations
+
+from .engine import ContoursSource
+
+
+class LevelSource(ContoursSource):
+    """A :class:`~.engine.ContoursSource` with the constructors of the shared interface."""
+
+    @classmethod
+    def from_contours(cls, contours, mode: str | None = None) -> "LevelSource":
+        """A source over :class:`~.model.Contours` already read (through the input rules)."""
+        return cls(contours, mode=mode)
+
+    @classmethod
+    def from_file(cls, path: str, *, layer: str | None = None, elevation_field: str | None = None,
+                  mode: str = "lines", crs: str | None = None) -> "LevelSource":
+        """Read a vector or ``x y z`` file (see :func:`~.io.read_contours`)."""
+        from .io import read_contours
+        return cls(read_contours(path, layer=layer, elevation_field=elevation_field, mode=mode, crs=crs),
+                   mode=mode)
