@@ -61,10 +61,18 @@ def build_layers(xy, offsets, closed, elevation, contour_id, part_index):
         raise InputError("non-finite elevations in the input")
     origin = xy.min(axis=0)
     local = xy - origin
+    low, high = elevation.min(), elevation.max()
+    with np.errstate(over="ignore"):
+        span = high - low
+    if not np.isfinite(span):
+        raise InputError(f"elevations from {low:g} to {high:g}: their differences overflow "
+                         "floating point")
     levels, layer_of = group_levels(elevation)
     counts = np.diff(offsets)
     layers = []
-    order = np.argsort(layer_of, kind="stable")
+    # parts of a level in the order of their ids, not of the input: a sample shared by two
+    # parts (touching rings) belongs to the first, so the result must not depend on file order
+    order = np.lexsort((part_index, contour_id, layer_of))
     bounds = np.searchsorted(layer_of[order], np.arange(len(levels) + 1))
     for li, z in enumerate(levels):                 # one iteration per elevation layer
         parts = order[bounds[li]:bounds[li + 1]]
@@ -127,7 +135,14 @@ def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
     The triangle's vertices a, b, c lie on the circle of radius r0 around the circumcentre at
     height z; the sphere's centre is above the circumcentre at ``z + t`` with
     ``t = (s + h² - r0²) / (2h)``, s the squared 2D distance of the upper sample d from the
-    circumcentre and h the height step, and its radius is ``sqrt(r0² + t²)``.
+    circumcentre and h the height step, and its radius is ``sqrt(r0² + t²)``. Computed as
+    ``t = h/2 + (√s - r0)(√s + r0) / (2h)`` and ``hypot(r0, t)``, which square neither h nor a
+    coordinate: elevations near 1e200 (h² overflows) give finite spheres; what overflows even
+    so is refused.
+
+    Raises
+    ------
+    InputError when a centre or radius is not a finite number.
     """
     c = layer.sphere_centres
     if len(c) == 0 or len(upper.samples) == 0:
@@ -135,9 +150,15 @@ def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
     dist, _ = cKDTree(upper.samples).query(c)
     h = upper.elevation - layer.elevation
     r0 = layer.sphere_radii
-    t = (dist ** 2 + h * h - r0 ** 2) / (2.0 * h)
-    centre = np.column_stack([c, layer.elevation + t])
-    return Spheres(centre, np.sqrt(r0 ** 2 + t ** 2), np.full(len(c), layer.index, dtype=np.int64))
+    with np.errstate(over="ignore", invalid="ignore"):
+        t = 0.5 * h + (dist - r0) * (dist + r0) / (2.0 * h)
+        z = layer.elevation + t
+        radius = np.hypot(r0, t)
+    if not (np.isfinite(z).all() and np.isfinite(radius).all()):
+        raise InputError(f"levels {layer.elevation:g} and {upper.elevation:g}: the spheres between "
+                         "them overflow floating point (elevations or coordinates too large)")
+    centre = np.column_stack([c, z])
+    return Spheres(centre, radius, np.full(len(c), layer.index, dtype=np.int64))
 
 
 def _concat(items, cls, empty):

@@ -46,9 +46,44 @@ def contour_sets(draw):
                 if not closed:
                     cut = int(rng.integers(n // 4, n - 5))
                     xy = np.roll(xy, -cut, axis=0)[: n - int(rng.integers(3, n // 4))]
+                if draw(st.booleans()):
+                    xy = xy[::-1]                   # clockwise
                 parts.append((xy, closed, 10.0 * lev, cid))
                 cid += 1
+                if closed and s == scales[0] and draw(st.booleans()):
+                    small = touching_ring(xy, rng)
+                    if small is not None:
+                        parts.append((small, True, 10.0 * lev, cid))
+                        cid += 1
     return parts
+
+
+def touching_ring(ring, rng):
+    """A small ring outside ``ring`` sharing one of its vertices (a saddle of one level), or None
+    where it would cross ``ring`` elsewhere. Same 1/256 grid."""
+    poly = shapely.Polygon(ring)
+    n = len(ring)
+    for k in rng.permutation(n)[:8]:
+        v = ring[k]
+        tangent = ring[(k + 1) % n] - ring[k - 1]
+        normal = np.array([tangent[1], -tangent[0]]) / np.hypot(*tangent)
+        if poly.contains(shapely.Point(v + 0.5 * normal)):
+            normal = -normal
+        rho = rng.uniform(6.0, 20.0)
+        m = int(rng.integers(12, 30))
+        t = np.pi + np.arange(m) * 2 * np.pi / m            # starts at v
+        centre = v + rho * normal
+        axis = np.arctan2(normal[1], normal[0])
+        small = centre + rho * np.column_stack([np.cos(t + axis), np.sin(t + axis)])
+        small = np.round(small * 256) / 256
+        small[0] = v
+        if len(np.unique(small, axis=0)) < m:
+            continue
+        touch = shapely.LinearRing(ring).intersection(shapely.LinearRing(small))
+        if touch.geom_type == "Point" and touch.distance(shapely.Point(v)) < 1e-12 \
+                and not poly.intersects(shapely.Polygon(small).buffer(-1e-3)):
+            return small if rng.random() < 0.5 else small[::-1]
+    return None
 
 
 def branch_lines(br, origin):
