@@ -7,6 +7,7 @@ so both doors give identical results on the same input.
 from __future__ import annotations
 
 import contextlib
+import os
 
 import numpy as np
 from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsFeature,
@@ -221,3 +222,93 @@ def write_table(table, sink, feedback, progress_from, progress_to, batch=5000) -
     if out and not sink.addFeatures(out, QgsFeatureSink.FastInsert):
         raise QgsProcessingException(f"could not write features: {sink.lastError()}")
     return n
+
+
+class RunOutputs:
+    """The sinks of one run, so that a run failing for a reason other than cancel removes the
+    outputs it already wrote: no half output (the command line writes atomically instead).
+
+    Use :meth:`sink` in place of ``alg.parameterAsSink`` and call :meth:`discard` when the run
+    fails. Files the sinks created are deleted (a shapefile with its sidecars, a GeoPackage with
+    its SQLite companions; files that were there before the run and are no output stay);
+    temporary layers leave the context and nothing is loaded on completion.
+    """
+
+    #: files a vector file may bring along
+    COMPANIONS = (".shx", ".dbf", ".prj", ".cpg", ".qpj", ".qix", "-wal", "-shm", "-journal")
+
+    def __init__(self, alg, parameters, context):
+        self.alg, self.parameters, self.context = alg, parameters, context
+        self._made = []          # (sink, dest, files that did not exist before the sink)
+
+    def sink(self, key, fields, wkb_type, crs):
+        path = self._path(self.alg.parameterAsOutputLayer(self.parameters, key, self.context))
+        before = set(self._candidates(path)) if path else set()
+        before = {f for f in before if os.path.exists(f)}
+        raw = str(self.alg.parameterAsOutputLayer(self.parameters, key, self.context) or "")
+        # a layer added to a file that held other layers: only that layer is ours
+        layer_only = raw.startswith("ogr:") and "table=" in raw and path in before
+        sink, dest = self.alg.parameterAsSink(self.parameters, key, self.context, fields, wkb_type, crs)
+        if sink is not None:
+            table = raw.split("table=")[1].split()[0].strip("'\"") if layer_only else None
+            self._made.append([sink, dest, path, before, table])
+        return sink, dest
+
+    @staticmethod
+    def _path(dest):
+        """The file of a destination string (``ogr:`` URIs and ``|layername=`` removed), or None."""
+        if not dest:
+            return None
+        dest = str(dest)
+        if dest.startswith("ogr:"):
+            dest = dest[4:]
+            if dest.startswith("dbname="):
+                dest = dest[len("dbname="):].split(" table=")[0].strip("'\"")
+        dest = dest.split("|")[0]
+        if dest.startswith(("memory:", "postgres:", "spatialite:")) or "TEMPORARY_OUTPUT" in dest:
+            return None
+        return os.path.abspath(dest)
+
+    @classmethod
+    def _candidates(cls, path):
+        stem = os.path.splitext(path)[0]
+        return [path] + [stem + ext for ext in cls.COMPANIONS if ext.startswith(".")] + \
+            [path + ext for ext in cls.COMPANIONS if ext.startswith("-")]
+
+    def discard(self, feedback=None, exc=None):
+        """Remove every output made so far; the run is failing with ``exc``."""
+        import gc
+        import traceback
+        made, self._made = self._made, []
+        if exc is not None and exc.__traceback__ is not None:
+            traceback.clear_frames(exc.__traceback__)   # frames of the failure hold sinks too
+        dests = {entry[1] for entry in made}
+        for entry in made:
+            entry[0] = None                              # close the sink
+        gc.collect()
+        loads = self.context.layersToLoadOnCompletion()
+        if any(d in loads for d in dests):
+            self.context.setLayersToLoadOnCompletion({k: v for k, v in loads.items() if k not in dests})
+        store = self.context.temporaryLayerStore()
+        for _, dest, path, before, table in made:
+            if dest and store.mapLayer(dest) is not None:
+                store.removeMapLayer(dest)
+            if path is None:
+                continue
+            try:
+                if table is not None:
+                    from osgeo import ogr
+                    ds = ogr.Open(path, 1)
+                    if ds is not None:
+                        for i in range(ds.GetLayerCount()):
+                            if ds.GetLayer(i).GetName() == table:
+                                ds.DeleteLayer(i)
+                                break
+                        ds = None
+                    continue
+                for f in self._candidates(path):
+                    if os.path.exists(f) and (f == path or f not in before):
+                        os.remove(f)
+            except OSError as err:
+                if feedback is not None:
+                    feedback.pushWarning(f"could not remove the incomplete output {path}: {err.strerror}")

@@ -10,7 +10,7 @@ from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
 
 from .base import TerrainSkeletonAlgorithm, elevation_field
-from .common import fields_of, push_lines, read_source, write_table
+from .common import RunOutputs, fields_of, push_lines, read_source, write_table
 from .styles import style_output
 
 HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
@@ -186,6 +186,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                             threshold=threshold)
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
+        made = RunOutputs(self, parameters, context)
+        sink = None
         try:
             contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen)
             params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
@@ -211,7 +213,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                     (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False))
             step = 20.0 / len(plan)
             for k, (key, table, names, wkb_type, required) in enumerate(plan):
-                sink, dest = self.parameterAsSink(parameters, key, context, fields_of(names), wkb_type, crs)
+                sink, dest = made.sink(key, fields_of(names), wkb_type, crs)
                 if sink is None:
                     if required:
                         raise QgsProcessingException(self.invalidSinkError(parameters, key))
@@ -228,6 +230,10 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         except Cancelled:
             feedback.pushInfo("Cancelled")
             return {}
-        except InputError as exc:
-            raise QgsProcessingException(str(exc)) from None
+        except Exception as exc:                     # no half output: remove what was written
+            sink = None
+            made.discard(feedback, exc)
+            if isinstance(exc, InputError):
+                raise QgsProcessingException(str(exc)) from None
+            raise
         return outputs

@@ -1,0 +1,99 @@
+"""QGIS: a run that fails for a reason other than cancel leaves no half output."""
+import os
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
+pytestmark = pytest.mark.qgis
+
+from qgis.core import (QgsApplication, QgsProcessingContext, QgsProcessingException,  # noqa: E402
+                       QgsProcessingFeedback, QgsProject, QgsVectorLayer)
+
+DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+
+
+@pytest.fixture(scope="module")
+def qgis_app():
+    from qgis.testing import start_app
+    app = start_app()
+    sys.path.insert(0, "/usr/share/qgis/python/plugins")
+    from processing.core.Processing import Processing
+    Processing.initialize()
+    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
+    registry = QgsApplication.processingRegistry()
+    provider = registry.providerById("terrainskeleton")
+    if provider is None:
+        provider = TerrainSkeletonProvider()
+        registry.addProvider(provider)
+    yield app, provider
+
+
+def run(params):
+    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+    context = QgsProcessingContext()
+    context.setProject(QgsProject.instance())
+    feedback = QgsProcessingFeedback()
+    result, ok = alg.run(params, context, feedback)
+    return ok, result, context
+
+
+def failing_after(monkeypatch, n_tables):
+    """The n-th output table fails half-way, like a full disk would."""
+    import terrain_skeleton.algorithms.skeleton3d as alg_module
+    real = alg_module.write_table
+    calls = []
+
+    def write(table, sink, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == n_tables:
+            from qgis.core import QgsFeature, QgsFeatureSink
+            sink.addFeatures([QgsFeature()], QgsFeatureSink.FastInsert)
+            raise QgsProcessingException("could not write features: No space left on device")
+        return real(table, sink, *args, **kwargs)
+    monkeypatch.setattr(alg_module, "write_table", write)
+
+
+@pytest.mark.parametrize("n_tables", [1, 3, 5])
+def test_failed_run_removes_the_outputs_it_wrote(qgis_app, tmp_path, monkeypatch, n_tables):
+    keep = tmp_path / "notes.qml"          # a file of the user's beside the outputs stays
+    keep.write_text("mine")
+    failing_after(monkeypatch, n_tables)
+    params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev",
+              "SKELETON": str(tmp_path / "skeleton.gpkg"), "PRUNED": str(tmp_path / "pruned.shp"),
+              "ARCS": str(tmp_path / "arcs.geojson"), "CRUST": str(tmp_path / "crust.gpkg"),
+              "SPHERES": "TEMPORARY_OUTPUT"}
+    ok, _, context = run(params)
+    assert not ok
+    assert sorted(os.listdir(tmp_path)) == ["notes.qml"]
+    assert context.layersToLoadOnCompletion() == {}
+    # only the input stays in the run's store (QGIS loads a file input there)
+    assert all(DEMO in lyr.source() for lyr in context.temporaryLayerStore().mapLayers().values())
+
+
+def test_failed_run_keeps_other_layers_of_a_geopackage(qgis_app, tmp_path, monkeypatch):
+    shared = tmp_path / "results.gpkg"
+    import shutil
+    shutil.copy(DEMO, shared)
+    failing_after(monkeypatch, 2)
+    params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev",
+              "SKELETON": f"ogr:dbname='{shared}' table=\"skeleton\" (geom)",
+              "PRUNED": f"ogr:dbname='{shared}' table=\"pruned\" (geom)",
+              "ARCS": "TEMPORARY_OUTPUT"}
+    ok, _, _ = run(params)
+    assert not ok
+    from osgeo import ogr
+    ds = ogr.Open(str(shared))
+    names = [ds.GetLayer(i).GetName() for i in range(ds.GetLayerCount())]
+    assert "contours" in names and "skeleton" not in names and "pruned" not in names
+    assert QgsVectorLayer(f"{shared}|layername=contours", "c", "ogr").featureCount() > 0
+
+
+def test_successful_run_keeps_its_outputs(qgis_app, tmp_path):
+    params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "SKELETON": str(tmp_path / "s.gpkg"),
+              "PRUNED": str(tmp_path / "p.gpkg"), "ARCS": str(tmp_path / "a.gpkg")}
+    ok, result, _ = run(params)
+    assert ok and sorted(os.listdir(tmp_path)) == ["a.gpkg", "p.gpkg", "s.gpkg"]
+    assert QgsVectorLayer(result["SKELETON"], "s", "ogr").featureCount() > 0
