@@ -2,7 +2,7 @@
 SHARED ?= ../shared/data
 VENV := .venv/bin
 
-.PHONY: setup demo test zip demo-data bench
+.PHONY: setup demo test zip demo-data bench mutate mutmut
 
 setup:
 	@bash scripts/setup.sh
@@ -26,3 +26,13 @@ zip:
 
 bench: setup
 	$(VENV)/python scripts/benchmark.py
+
+# Mutation testing (not in make test / CI): the targeted mutants of scripts/mutate.py, a few
+# minutes; `make mutmut` runs mutmut over core/ (pip install '.[mutation]' first; hours).
+mutate: setup
+	$(VENV)/python scripts/mutate.py
+
+mutmut: setup
+	$(VENV)/pip install -q 'mutmut>=2.4,<3'
+	CI=true $(VENV)/mutmut run --paths-to-mutate core/ --runner "$(VENV)/python -m pytest -x -q -p no:cacheprovider tests/test_analytic.py tests/test_residual_classes.py tests/test_references.py tests/test_points_thinning.py tests/test_properties.py"
+	$(VENV)/mutmut results

@@ -1,4 +1,5 @@
-"""Points-mode thinning (SPEC §5.2) equals the one-at-a-time process, written here plainly."""
+"""Points-mode cleaning: length outliers (SPEC §5.1) and thinning (§5.2), which equals the
+one-at-a-time process, written here plainly."""
 import heapq
 import math
 
@@ -10,8 +11,9 @@ from conftest import shared_file
 from terrain_skeleton.core.geometry import cluster
 from terrain_skeleton.core.io import read_xyz
 from terrain_skeleton.core.pipeline import build_layers, extent_of
-from terrain_skeleton.core.skeleton import (one_step_crust, remove_length_outliers, thin_crust,
-                                            triangulation)
+from terrain_skeleton.core import ContourLayer, Params
+from terrain_skeleton.core.skeleton import (one_step_crust, points_crust, remove_length_outliers,
+                                            thin_crust, triangulation)
 
 
 def thin_one_at_a_time(xy, p, q, crust):
@@ -60,6 +62,27 @@ def crust_of(xy, sigma=6.0):
 
 def degrees(n, p, q, crust):
     return np.bincount(p[crust], minlength=n) + np.bincount(q[crust], minlength=n)
+
+
+@pytest.mark.parametrize("gap", [40, 90, 120])
+def test_gap_of_an_open_curve_is_a_length_outlier(gap):
+    # samples every 2 degrees on a circle with a gap: the one-step crust closes the gap with a
+    # chord 35-85 times longer than the other edges; mean + 6 sigma drops it: one open chain
+    t = np.radians(np.arange(0, 360 - gap + 0.01, 2.0))
+    xy = 100 * np.column_stack([np.cos(t), np.sin(t)])
+    n = len(xy)
+    layer = ContourLayer(0.0, 0, xy, np.arange(n + 1), np.zeros(n, dtype=bool),
+                         np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64))
+    tri = triangulation(xy)
+    crust = one_step_crust(xy, tri)
+    assert crust.sum() == n                      # the ring closed by the chord
+    chains = points_crust(layer, Params(mode="points"), 1e-9)[4]
+    order, offsets, closed = chains
+    assert closed.tolist() == [False] and len(order) == n
+    ends = {int(order[0]), int(order[-1])}
+    assert ends == {0, n - 1}                    # the chain runs from one end of the arc to the other
+    # with a limit no edge reaches, the chord stays and the chain is a ring
+    assert points_crust(layer, Params(mode="points", outlier_sigma=1e6), 1e-9)[4][2].tolist() == [True]
 
 
 def test_star_keeps_the_straightest_pair():
