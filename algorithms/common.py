@@ -242,14 +242,21 @@ class RunOutputs:
         self._made = []          # (sink, dest, files that did not exist before the sink)
 
     def sink(self, key, fields, wkb_type, crs):
-        path = self._path(self.alg.parameterAsOutputLayer(self.parameters, key, self.context))
-        before = set(self._candidates(path)) if path else set()
-        before = {f for f in before if os.path.exists(f)}
-        raw = str(self.alg.parameterAsOutputLayer(self.parameters, key, self.context) or "")
+        # the destination as given (parameterAsOutputLayer would register a second layer to
+        # load), to know which files exist before the sink makes its own
+        raw = self.parameters.get(key)
+        if hasattr(raw, "sink"):                       # QgsProcessingOutputLayerDefinition
+            raw = raw.sink.staticValue()
+        raw = str(raw or "")
+        given = self._path(raw)
+        before = {f for f in self._candidates(given) if os.path.exists(f)} if given else set()
         # a layer added to a file that held other layers: only that layer is ours
-        layer_only = raw.startswith("ogr:") and "table=" in raw and path in before
+        layer_only = raw.startswith("ogr:") and "table=" in raw and given in before
         sink, dest = self.alg.parameterAsSink(self.parameters, key, self.context, fields, wkb_type, crs)
         if sink is not None:
+            path = self._path(dest)
+            if path is None or not os.path.exists(path):
+                path = given
             table = raw.split("table=")[1].split()[0].strip("'\"") if layer_only else None
             self._made.append([sink, dest, path, before, table])
         return sink, dest

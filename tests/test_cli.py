@@ -3,7 +3,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import fiona
 import pytest
@@ -101,7 +100,9 @@ def test_ctrl_c_exits_130_without_output(tmp_path):
     out.write_bytes(b"earlier")
     p = subprocess.Popen([os.path.join(BIN, "terrain-skeleton"), src, "-o", str(out), "--elevation-field", "ELEV"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
+    for line in p.stderr:          # the run has started (not still importing under load)
+        if " levels from " in line or "SVO" in line:
+            break
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err

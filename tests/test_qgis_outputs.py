@@ -1,6 +1,5 @@
 """QGIS: a run that fails for a reason other than cancel leaves no half output."""
 import os
-import sys
 
 import pytest
 
@@ -9,8 +8,8 @@ from conftest import ROOT
 pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
-from qgis.core import (QgsApplication, QgsProcessingContext, QgsProcessingException,  # noqa: E402
-                       QgsProcessingFeedback, QgsProject, QgsVectorLayer)
+from qgis.core import (QgsProcessingContext, QgsProcessingException, QgsProcessingFeedback,  # noqa: E402
+                       QgsProject, QgsVectorLayer)
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 
@@ -18,21 +17,13 @@ DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 @pytest.fixture(scope="module")
 def qgis_app():
     from qgis.testing import start_app
-    app = start_app()
-    sys.path.insert(0, "/usr/share/qgis/python/plugins")
-    from processing.core.Processing import Processing
-    Processing.initialize()
-    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
-    registry = QgsApplication.processingRegistry()
-    provider = registry.providerById("terrainskeleton")
-    if provider is None:
-        provider = TerrainSkeletonProvider()
-        registry.addProvider(provider)
-    yield app, provider
+    yield start_app()
 
 
 def run(params):
-    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+    # the algorithm itself, not through the registry: another module's provider may be gone
+    from terrain_skeleton.algorithms.skeleton3d import Skeleton3D
+    alg = Skeleton3D().create()
     context = QgsProcessingContext()
     context.setProject(QgsProject.instance())
     feedback = QgsProcessingFeedback()
