@@ -23,6 +23,9 @@ _NO_SPHERES = Spheres(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
 
 #: relative size of the merge / touch tolerance (times the diagonal of the data extent)
 REL_TOL = 1e-9
+#: the data's extent must be at least this fraction of its largest coordinate, so that the
+#: merge tolerance (REL_TOL of the extent) spans several units of the coordinates' last place
+REL_RESOLUTION = 1e-6
 #: relative size of the shortest segment the densification may make
 REL_MIN_LENGTH = 1e-7
 
@@ -61,6 +64,15 @@ def build_layers(xy, offsets, closed, elevation, contour_id, part_index):
         raise InputError("non-finite elevations in the input")
     origin = xy.min(axis=0)
     local = xy - origin
+    with np.errstate(over="ignore"):
+        diag = float(np.hypot(*np.ptp(xy, axis=0)))
+    magnitude = float(np.abs(xy).max())
+    if not np.isfinite(diag):
+        raise InputError(f"coordinates from {xy.min():g} to {xy.max():g}: their differences "
+                         "overflow floating point")
+    if 0 < diag < REL_RESOLUTION * magnitude:
+        raise InputError(f"the contours span {diag:.3g} units at coordinates of {magnitude:.3g}: "
+                         "finer than the coordinates resolve; shift them nearer to 0")
     low, high = elevation.min(), elevation.max()
     with np.errstate(over="ignore"):
         span = high - low

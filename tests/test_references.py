@@ -155,3 +155,16 @@ def test_arcs_join_the_nearest_kept_vertex_below():
         assert np.hypot(*(lo - up)) == pytest.approx(d.min(), abs=1e-9)
         checked += 1
     assert checked >= len(a.upper) // 2
+
+
+def test_contours_finer_than_their_coordinates_resolve_are_refused():
+    # rings 2e-3 across at 1e12, where coordinates keep steps of 1.2e-4: the skeleton would
+    # collapse into zero-length output lines
+    from shapes import ring_parts
+    from terrain_skeleton.core import build_layers
+    parts = [(1e12 + 1e-3 * xy / 300.0, True, z, k) for xy, _, z, k in levels_of_ellipses([0.0, 10.0])]
+    with pytest.raises(InputError, match="finer than the coordinates resolve"):
+        build_layers(*ring_parts(parts))
+    # rings 2 units across at 1e6 are fine: an extent above 1e-6 of the coordinates' size
+    build_layers(*ring_parts([(1e6 + 1.5 * xy / 300.0, True, z, k)
+                              for xy, _, z, k in levels_of_ellipses([0.0, 10.0])]))
