@@ -19,6 +19,7 @@ import numpy as np
 from .contours import PartCollector, as_elevation, guess_elevation_field
 from .crs import CrsInfo, is_undefined, utm_epsg  # noqa: F401 (utm_epsg: for callers)
 from .model import Contours, InputError, Result
+from . import wkb
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
 POINT_TYPES = {"Point", "MultiPoint"}
@@ -271,6 +272,17 @@ def _read_vector_named(path, name, layer, elevation_field, mode, crs):
             field = guess_elevation_field(_numeric_fields(fields))
             chosen = field is not None
         crs_wkt = src.crs_wkt if src.crs_wkt else None
+    if any(str(t).startswith("json") for t in fields.values()):
+        # a GeoJSON property holding numbers in some features and text in others is typed JSON,
+        # and fiona stops on its text values: pyogrio reads only the elevation field, as text
+        collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
+        _read_with_pyogrio(path, name, layer, field, mode, collect)
+        return _finish(collect, crs_wkt, crs)
+    try:
+        src = fiona.open(name, layer=layer)
+    except Exception as exc:
+        raise InputError(f"{path}: cannot open layer {layer!r} ({_short(exc)})") from None
+    with src:
         collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
         try:
             expected = len(src)
@@ -305,6 +317,34 @@ def _read_vector_named(path, name, layer, elevation_field, mode, crs):
     # (the header's count alone proves nothing: it includes a shapefile's deleted records)
     collect.refuse_read_errors(errors.messages, expected)
     return _finish(collect, crs_wkt, crs)
+
+
+_WKB_NAMES = {1: "Point", 2: "LineString", 3: "Polygon", 4: "MultiPoint", 5: "MultiLineString",
+              6: "MultiPolygon", 7: "GeometryCollection"}
+
+
+def _read_with_pyogrio(path, name, layer, field, mode, collect: PartCollector) -> None:
+    """Every feature of ``layer`` into ``collect``, read by pyogrio as WKB (only ``field``)."""
+    try:
+        import pyogrio.raw
+        _, fids, geoms, values = pyogrio.raw.read(name, layer=layer, columns=[field] if field else [],
+                                                  return_fids=True)
+    except Exception as exc:
+        raise InputError(f"{path}: cannot read layer {layer!r} ({_short(exc)})") from None
+    zs = values[0].tolist() if field else [None] * len(geoms)
+    for fid, g, z in zip(fids.tolist(), geoms, zs):
+        if g is None:
+            collect.skip_feature("features with no geometry")
+            continue
+        kind = _WKB_NAMES.get(wkb.geometry_code(g))
+        if kind in POINT_TYPES and mode == "lines":
+            collect.skip_feature("point features in a line layer")
+            continue
+        if kind is None:
+            collect.skip_feature("curved or other features")
+            continue
+        z_attr = as_elevation(path, field, fid, z) if field else None
+        collect.add(fid, wkb.parse(g), z_attr)
 
 
 def _field_hint(fields: dict) -> str:

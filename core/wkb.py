@@ -28,6 +28,11 @@ def _header(buf: bytes, pos: int):
     return order, code, 2 + has_z + has_m, has_z, pos + 5
 
 
+def geometry_code(buf: bytes) -> int:
+    """The OGC type code of a WKB geometry (1 Point ... 7 GeometryCollection; Z and M dropped)."""
+    return _header(bytes(buf[:9]), 0)[1]
+
+
 def parse(buf: bytes):
     """Parts of a WKB geometry.
 

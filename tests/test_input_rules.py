@@ -297,3 +297,23 @@ def test_level_source_from_a_file_gives_the_levels_in_local_coordinates():
     assert np.allclose(lo + src.origin, world.min(axis=0)) and np.allclose(hi + src.origin, world.max(axis=0))
     for i in (0, len(src) - 1):
         assert src.level(i).elevation == levels[i]
+
+
+def test_geojson_property_of_mixed_types_does_not_stop_the_read(tmp_path, capsys):
+    """A property holding numbers in some features and text in others (GDAL types it JSON)
+    is not the elevation: the file reads as the same file without it."""
+    import json
+    from terrain_skeleton.core.io import read_contours
+
+    def doc(names):
+        feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": _ring(5e5, 5e6, r)},
+                  "properties": {"elev": z, **({"name": n} if names else {})}}
+                 for (r, z), n in zip(((300, 10), (200, 20), (100, 30)), (1, "abc", "x y"))]
+        return json.dumps({"type": "FeatureCollection", "features": feats,
+                           "crs": {"type": "name", "properties": {"name": "EPSG:32633"}}})
+    (tmp_path / "mixed.geojson").write_text(doc(True))
+    (tmp_path / "clean.geojson").write_text(doc(False))
+    a = read_contours(str(tmp_path / "mixed.geojson"), elevation_field="elev")
+    b = read_contours(str(tmp_path / "clean.geojson"), elevation_field="elev")
+    assert np.array_equal(a.xy, b.xy) and np.array_equal(a.elevation, b.elevation)
+    assert np.array_equal(a.contour_id, b.contour_id) and np.array_equal(a.closed, b.closed)
