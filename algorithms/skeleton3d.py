@@ -137,12 +137,16 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         ok, message = super().checkParameterValues(parameters, context)
         if not ok:
             return ok, message
+        from ..core.contours import as_number
+        from ..core.model import InputError
         raw = parameters.get(self.THRESHOLD)
-        if isinstance(raw, str) and raw.strip():
+        if isinstance(raw, str):
+            # QGIS takes text that is not a number in an optional number as no value at all:
+            # parse it as processAlgorithm (and the command line) will, and refuse it now
             try:
-                float(raw)
-            except ValueError:
-                return False, self.tr("Residual threshold: {!r} is not a number").format(raw)
+                as_number(raw, "the residual threshold", strict=False)
+            except InputError as exc:
+                return False, str(exc)
         if self.parameterAsDouble(parameters, self.TARGET_SCALE, context) < \
                 self.parameterAsDouble(parameters, self.SOURCE_SCALE, context):
             return False, self.tr("The target map scale must be at least the source scale "

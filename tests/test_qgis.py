@@ -168,7 +168,7 @@ def test_check_parameter_values_before_any_output(qgis_app, tmp_path):
     context = QgsProcessingContext()
     outs = {k: str(tmp_path / f"{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS")}
     for extra, needle in (({"ELEVATION_FIELD": "height"}, "no field 'height' (numeric fields: ID, elev)"),
-                          ({"ELEVATION_FIELD": "elev", "THRESHOLD": "ten"}, "'ten' is not a number"),
+                          ({"ELEVATION_FIELD": "elev", "THRESHOLD": "ten"}, "must be a number, not 'ten'"),
                           ({"ELEVATION_FIELD": "elev", "TARGET_SCALE": 5000}, "at least the source scale")):
         ok, msg = alg.checkParameterValues({"INPUT": DEMO, **extra, **outs}, context)
         assert not ok and needle in msg, (extra, msg)
@@ -571,7 +571,7 @@ def test_qgis_process_bad_input_message(qgis_process_env, tmp_path):
            f"SKELETON={outs[0]}", f"PRUNED={outs[1]}", f"ARCS={outs[2]}"]
     p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=300)
     assert p.returncode != 0
-    assert "'abc' is not a number" in p.stdout + p.stderr
+    assert "must be a number, not 'abc'" in p.stdout + p.stderr
     assert not any(o.exists() for o in outs)
 
 
