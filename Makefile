@@ -25,7 +25,8 @@ zip:
 	/usr/bin/python3 scripts/build_zip.py
 
 bench: setup
-	$(VENV)/python scripts/benchmark.py
+	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
+	$(VENV)/python scripts/benchmark.py --peers $(BENCH_ARGS)
 
 # Mutation testing (not in make test / CI): the targeted mutants of scripts/mutate.py, a few
 # minutes; `make mutmut` runs mutmut over core/ (pip install '.[mutation]' first; hours).

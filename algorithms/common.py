@@ -319,3 +319,62 @@ class RunOutputs:
             except OSError as err:
                 if feedback is not None:
                     feedback.pushWarning(f"could not remove the incomplete output {path}: {err.strerror}")
+
+
+class SinkWriter:
+    """The engine's writer for QGIS: each level's tables go to their sinks as they come.
+
+    ``sinks`` maps an output layer name (``skeleton``, ``arcs``, ...) to a QgsFeatureSink;
+    tables of layers without a sink are dropped. ``features`` counts what each sink got.
+    """
+
+    def __init__(self, sinks, feedback):
+        self.sinks = dict(sinks)
+        self.feedback = feedback
+        self.features = dict.fromkeys(self.sinks, 0)
+
+    def write(self, table) -> None:
+        sink = self.sinks.get(table.name)
+        if sink is not None and len(table):
+            self.features[table.name] += write_tables_bulk(table, sink, self.feedback)
+
+
+def write_tables_bulk(table, sink, feedback, progress_from=None, progress_to=None, batch=20000) -> int:
+    """Write one :class:`terrain_skeleton.core.output.Table` to a sink.
+
+    The geometries are encoded to WKB for the whole table at once with numpy and the attribute
+    rows are built column-wise; what remains per feature is the QgsFeature itself (the sink's
+    own per-feature cost, in C++, is the larger part).
+    """
+    n = len(table)
+    if n == 0:
+        return 0
+    data, starts = table.wkb()
+    raw = data.tobytes()
+    columns = []
+    for col in table.columns:
+        values = col.values.tolist()
+        if col.null is not None and col.null.any():
+            values = [None if m else v for v, m in zip(values, col.null.tolist())]
+        columns.append(values)
+    rows = list(zip(*columns)) if columns else [()] * n
+    a, b = starts[:-1].tolist(), starts[1:].tolist()
+    done = 0
+    while done < n:
+        if feedback.isCanceled():
+            raise Cancelled("cancelled")
+        stop = min(n, done + batch)
+        out = []
+        for k in range(done, stop):
+            geom = QgsGeometry()
+            geom.fromWkb(raw[a[k]:b[k]])
+            feat = QgsFeature()
+            feat.setGeometry(geom)
+            feat.setAttributes(list(rows[k]))
+            out.append(feat)
+        if not sink.addFeatures(out, QgsFeatureSink.FastInsert):
+            raise QgsProcessingException(f"could not write features: {sink.lastError()}")
+        done = stop
+        if progress_from is not None:
+            feedback.setProgress(progress_from + (progress_to - progress_from) * done / n)
+    return n

@@ -10,7 +10,7 @@ from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
 
 from .base import TerrainSkeletonAlgorithm, elevation_field
-from .common import RunOutputs, fields_of, push_lines, read_source, write_table
+from .common import RunOutputs, SinkWriter, fields_of, push_lines, read_source
 from .styles import style_output
 
 HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
@@ -161,11 +161,11 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         return True, ""
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.io import SKELETON_FIELDS, ARC_FIELDS, CRUST_FIELDS, SPHERE_FIELDS, output_tables
         from ..core.contours import as_number
+        from ..core.engine import ContoursSource, run_skeleton
         from ..core.model import Cancelled, InputError, Params
-        from ..core.pipeline import build_layers, run
-        from ..core.report import ReadReport, run_report, threshold_line
+        from ..core.output import ARC_FIELDS, CRUST_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
+        from ..core.report import threshold_line
 
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
@@ -191,51 +191,53 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         made = RunOutputs(self, parameters, context)
-        sink = None
+        sink = writer = None
+        sinks, dests = {}, {}
         try:
             contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen)
             params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
-            layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
-                                          contours.contour_id, contours.part_index)
-            read = dataclasses.replace(contours.report or ReadReport(source=source.sourceName(), mode=mode),
-                                       levels=len(layers))
+            source_levels = ContoursSource(contours, mode=mode)
+            read = source_levels.report
             push_lines(feedback, read.lines() + [threshold_line(params)])
-
-            def progress(done, total, res):
-                feedback.setProgress(10.0 + 70.0 * done / total)
-
-            result = run(layers, params, origin=origin, workers=1, progress=progress,
-                         cancelled=feedback.isCanceled)
-            push_lines(feedback, run_report(read, result, output_crs=contours.reprojected_to)
-                       .lines(include_read=False))
-            tables = output_tables(result)
-            outputs = {}
             plan = ((self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
                     (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.CRUST, "crust", CRUST_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False))
-            step = 20.0 / len(plan)
-            for k, (key, table, names, wkb_type, required) in enumerate(plan):
+            for key, table, names, wkb_type, required in plan:
                 sink, dest = made.sink(key, fields_of(names), wkb_type, crs)
                 if sink is None:
                     if required:
                         raise QgsProcessingException(self.invalidSinkError(parameters, key))
                     continue
-                n = write_table(tables[table], sink, feedback, 80.0 + k * step, 80.0 + (k + 1) * step)
-                feedback.pushInfo(f"{table}: {n} features")
+                sinks[table], dests[key] = sink, dest
+            writer = SinkWriter(sinks, feedback)
+
+            def progress(done, total, res):
+                feedback.setProgress(5.0 + 95.0 * done / total)
+
+            # levels stream into the sinks as they are computed; spheres only when asked for
+            report = run_skeleton(source_levels, params, writer, spheres="spheres" in sinks,
+                                  progress=progress, cancelled=feedback.isCanceled)
+            push_lines(feedback, report.lines(include_read=False))
+            outputs = {}
+            for key, table, _, _, _ in plan:
+                if key not in dests:
+                    continue
+                feedback.pushInfo(f"{table}: {writer.features[table]} features")
                 scale = f"1:{params.target_scale:g}" if threshold is None else f"residual >= {threshold:g}"
-                style_output(context, dest, table, {
+                style_output(context, dests[key], table, {
                     "skeleton": f"Skeleton ({scale})", "pruned": f"Pruned branches ({scale})",
                     "arcs": "Arcs between levels", "crust": "Contours as labelled (crust)",
                     "spheres": "Spheres"}[table])
-                outputs[key] = dest
+                outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:
             feedback.pushInfo("Cancelled")
             return {}
         except Exception as exc:                     # no half output: remove what was written
-            sink = None
+            sink = writer = None
+            sinks.clear()
             made.discard(feedback, exc)
             if isinstance(exc, InputError):
                 raise QgsProcessingException(str(exc)) from None

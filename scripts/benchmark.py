@@ -32,6 +32,8 @@ import time
 
 import numpy as np
 
+#: levels of Jacksboro the peers get (evenly spread; the slowest peer takes minutes on all 54)
+PEER_LEVELS = 8
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
@@ -139,7 +141,7 @@ def peers(path, field, tmp):
     from terrain_skeleton.core import Params
     from terrain_skeleton.core.engine import run_skeleton
     from terrain_skeleton.core.model import Contours
-    polys = closed_polygons(path, field)
+    polys = closed_polygons(path, field, max_levels=PEER_LEVELS)
     rings = [(z, p) for z, ps in polys.items() for p in ps]
     out = {"closed contours": len(rings),
            "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in rings))}
@@ -299,7 +301,7 @@ def _markdown(rows, cores, peer):
             cells.append(f"{r['qgis']:.2f}×" if "qgis" in r else "")
         out.append("| " + " | ".join(cells) + " |")
     if peer:
-        out += ["", f"Peers on Jacksboro's {peer['closed contours']:,} closed contours "
+        out += ["", f"Peers on {peer['closed contours']:,} closed contours of {PEER_LEVELS} Jacksboro levels "
                 f"({peer['vertices']:,} vertices), seconds and our speed-up:", "",
                 "| tool | seconds | ours faster by |", "|---|---|---|",
                 f"| terrain_skeleton (whole skeleton, arcs) | {peer['ours']:.2f} | 1× |"]
