@@ -169,7 +169,12 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
     elif contours.crs_wkt is not None:
         crs = src_crs
     else:
-        crs = QgsCoordinateReferenceSystem()
+        # no CRS: written as GeoPackage's undefined cartesian SRS, read back as metres (an
+        # invalid CRS would be written as the undefined geographic one, read back as degrees)
+        from ..core.crs import UNDEFINED_CARTESIAN_WKT
+        crs = QgsCoordinateReferenceSystem.fromWkt(UNDEFINED_CARTESIAN_WKT)
+        if not crs.isValid():  # pragma: no cover
+            crs = QgsCoordinateReferenceSystem()
     return contours, crs
 
 

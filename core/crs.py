@@ -18,6 +18,11 @@ from .model import InputError
 #: names GeoPackage (and GDAL) give to "no CRS": such a layer is taken as having none
 UNDEFINED_NAMES = ("undefined geographic srs", "undefined cartesian srs", "undefined srs")
 
+#: GeoPackage's "no CRS" for cartesian coordinates (srs_id -1), for a writer that needs a CRS
+#: object; with no CRS at all QGIS writes srs_id 0, the undefined *geographic* SRS (degrees)
+UNDEFINED_CARTESIAN_WKT = ('LOCAL_CS["Undefined Cartesian SRS",LOCAL_DATUM["unknown",32767],'
+                           'UNIT["metre",1,AUTHORITY["EPSG","9001"]],AXIS["Easting",EAST],AXIS["Northing",NORTH]]')
+
 #: a CRS-less input whose coordinates all lie in the lon/lat ranges and span less than this
 #: many units looks like degrees
 DEGREE_SPAN = 10.0

@@ -127,7 +127,9 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
                        ("CRUST", "crust"), ("SPHERES", "spheres")):
         q, q_crs = table(outs[key])
         c, c_crs = table(str(cli_out), layer)
-        # QGIS writes "no CRS" as GeoPackage's undefined geographic SRS, pyogrio as none
+        # "no CRS" is GeoPackage's undefined cartesian SRS from QGIS, none from pyogrio; never
+        # the undefined geographic SRS, which QGIS would read back as degrees
+        assert "geographic srs" not in str(q_crs).lower() and "geographic srs" not in str(c_crs).lower()
         q_crs, c_crs = (None if is_undefined(x) else x for x in (q_crs, c_crs))
         assert q.shape == c.shape and len(q) > 0, key
         assert np.allclose(q, c, rtol=1e-12, atol=1e-6, equal_nan=True), key
