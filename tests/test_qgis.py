@@ -41,6 +41,7 @@ def qgis_app():
     if provider is None:
         provider = TerrainSkeletonProvider()     # keep a reference: QGIS does not own the Python side
         registry.addProvider(provider)
+        _KEEP.append(provider)                   # ... beyond this module too
     yield app, provider
 
 

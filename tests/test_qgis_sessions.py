@@ -18,6 +18,9 @@ DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 ALG = "terrainskeleton:skeleton3d"
 
 
+_KEEP = []
+
+
 @pytest.fixture(scope="module")
 def session():
     from qgis.testing import start_app
@@ -31,6 +34,7 @@ def session():
     if provider is None:
         provider = TerrainSkeletonProvider()
         registry.addProvider(provider)
+        _KEEP.append(provider)     # the Python side must outlive this module: later modules use it
     QgsProject.instance().clear()
     yield app, provider
     QgsProject.instance().clear()
