@@ -10,7 +10,7 @@ from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterNumber, QgsWkbTypes)
 
 from .base import TerrainSkeletonAlgorithm, elevation_field
-from .common import fields_of, push_lines, read_source, write_table
+from .common import RunOutputs, fields_of, push_lines, read_source, write_table
 
 HELP_TEXT = """Reconstructs contour lines from elevation points that carry no line information (for
 example the vertices of digitized contours exported as x y z): the points of each elevation are
@@ -108,13 +108,17 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             closed.append(cl)
         table = ("LineString Z", np.concatenate(coords), np.concatenate(ids),
                  {"elevation": (np.concatenate(elev), None), "closed": (np.concatenate(closed), None)})
-        sink, dest = self.parameterAsSink(parameters, self.OUTPUT, context, fields_of(["elevation", "closed"]),
-                                          QgsWkbTypes.LineStringZ, crs)
+        made = RunOutputs(self, parameters, context)
+        sink, dest = made.sink(self.OUTPUT, fields_of(["elevation", "closed"]), QgsWkbTypes.LineStringZ, crs)
         if sink is None:
             raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT))
         try:
             n = write_table(table, sink, feedback, 90.0, 100.0)
         except Cancelled:
             return {}
+        except Exception as exc:                     # no half output: remove what was written
+            sink = None
+            made.discard(feedback, exc)
+            raise
         feedback.pushInfo(f"{n} contour lines")
         return {self.OUTPUT: dest}

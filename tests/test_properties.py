@@ -104,6 +104,17 @@ def test_topology_classes_heights_arcs(parts):
                     for xy, closed, _ in by_level[lay.elevation]]
         tree = shapely.STRtree(contours)
         rings = {cid: shapely.Polygon(xy) for xy, closed, cid in by_level[lay.elevation] if closed}
+        # every skeleton vertex within the data's extent (SPEC §3: edges clipped to it)
+        allxy = np.vstack([xy for xy, _, _, _ in parts])
+        lo, hi = allxy.min(axis=0), allxy.max(axis=0)
+        span = float(np.hypot(*(hi - lo)))
+        for br in (lay.kept, lay.pruned):
+            world = br.coords + res.origin
+            assert ((world >= lo - 1e-9 * span) & (world <= hi + 1e-9 * span)).all()
+            # one class and one contour per branch: residuals are finite on one part, infinite
+            # between parts (background), never mixed (SPEC §6, §7, §9)
+            bg = br.cls == BACKGROUND
+            assert np.isinf(br.residual_min[bg]).all() and np.isfinite(br.residual_max[~bg]).all()
         for br in (lay.kept, lay.pruned):
             lines = branch_lines(br, res.origin)
             # no skeleton edge crosses a contour of its level

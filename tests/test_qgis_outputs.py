@@ -20,10 +20,10 @@ def qgis_app():
     yield start_app()
 
 
-def run(params):
+def run(params, alg_class=None):
     # the algorithm itself, not through the registry: another module's provider may be gone
     from terrain_skeleton.algorithms.skeleton3d import Skeleton3D
-    alg = Skeleton3D().create()
+    alg = (alg_class or Skeleton3D)().create()
     context = QgsProcessingContext()
     context.setProject(QgsProject.instance())
     feedback = QgsProcessingFeedback()
@@ -31,9 +31,10 @@ def run(params):
     return ok, result, context
 
 
-def failing_after(monkeypatch, n_tables):
+def failing_after(monkeypatch, n_tables, module="skeleton3d"):
     """The n-th output table fails half-way, like a full disk would."""
-    import terrain_skeleton.algorithms.skeleton3d as alg_module
+    import importlib
+    alg_module = importlib.import_module(f"terrain_skeleton.algorithms.{module}")
     real = alg_module.write_table
     calls = []
 
@@ -88,3 +89,13 @@ def test_successful_run_keeps_its_outputs(qgis_app, tmp_path):
     ok, result, _ = run(params)
     assert ok and sorted(os.listdir(tmp_path)) == ["a.gpkg", "p.gpkg", "s.gpkg"]
     assert QgsVectorLayer(result["SKELETON"], "s", "ogr").featureCount() > 0
+
+
+def test_failed_crust_from_points_removes_its_output(qgis_app, tmp_path, monkeypatch):
+    from conftest import shared_file
+    from terrain_skeleton.algorithms.crust_from_points import CrustFromPoints
+    src = shared_file("contours", "olinda_5m_3d.gpkg")
+    for out in ("crust.gpkg", "crust.shp"):
+        failing_after(monkeypatch, 1, "crust_from_points")
+        ok, _, _ = run({"INPUT": src, "OUTPUT": str(tmp_path / out)}, CrustFromPoints)
+        assert not ok and os.listdir(tmp_path) == []

@@ -168,3 +168,14 @@ def test_contours_finer_than_their_coordinates_resolve_are_refused():
     # rings 2 units across at 1e6 are fine: an extent above 1e-6 of the coordinates' size
     build_layers(*ring_parts([(1e6 + 1.5 * xy / 300.0, True, z, k)
                               for xy, _, z, k in levels_of_ellipses([0.0, 10.0])]))
+
+
+def test_close_levels_stay_apart_rounding_does_not():
+    # 1 cm apart at 1000 m (1e-5 relative) are two levels; 400.51 and its float32 rounding
+    # (2.4e-8 relative) are one
+    from terrain_skeleton.core.pipeline import group_levels
+    f32 = float(np.float32(400.51))
+    levels, of = group_levels(np.array([1000.0, 1000.01, 1000.0, 400.51, f32]))
+    assert levels.tolist() == [min(400.51, f32), 1000.0, 1000.01] and of.tolist() == [1, 2, 1, 0, 0]
+    levels, _ = group_levels(np.array([0.0, 0.001, -0.001]))
+    assert len(levels) == 3
