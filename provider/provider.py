@@ -28,7 +28,8 @@ class TerrainSkeletonProvider(QgsProcessingProvider):
         return ICON
 
     def loadAlgorithms(self):  # noqa: N802
+        from ..algorithms.contourdem import ContourDem
         from ..algorithms.crust_from_points import CrustFromPoints
         from ..algorithms.skeleton3d import Skeleton3D
-        for alg in (Skeleton3D(), CrustFromPoints()):
+        for alg in (Skeleton3D(), CrustFromPoints(), ContourDem()):
             self.addAlgorithm(alg)

@@ -1,0 +1,194 @@
+"""terrainskeleton:contourdem — Contours to DEM (skeleton-enhanced TIN), SPEC §16."""
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+
+from qgis.core import (Qgis, QgsHillshadeRenderer, QgsProcessing, QgsProcessingException,
+                       QgsProcessingLayerPostProcessorInterface, QgsProcessingParameterDefinition,
+                       QgsProcessingParameterExtent, QgsProcessingParameterFeatureSource,
+                       QgsProcessingParameterField, QgsProcessingParameterNumber,
+                       QgsProcessingParameterRasterDestination, QgsProcessingParameterRasterLayer,
+                       QgsRasterBlock, QgsRasterFileWriter, QgsRectangle)
+from qgis.PyQt.QtCore import QByteArray
+
+from .base import TerrainSkeletonAlgorithm
+from .common import push_lines, read_source
+
+HELP_TEXT = """<p>Interpolates a DEM from contour lines like a TIN of the contour vertices
+(QGIS's TIN interpolation), without its flat terraces: where a triangle has all three corners
+on one level (ridge crests, hilltops, valley bottoms), the kept skeleton of that level gives
+points with a height, the slope outside the contour continued inward and capped below the next
+level. Cells outside the contours' convex hull are nodata.</p>
+<p><b>Grid.</b> Copy the grid of an existing raster, or give a cell size and an extent (default:
+the contours' bounding box, about 1000 cells along its longer side).</p>
+<p>The same as the command line <code>terrain-dem INPUT -o DEM.tif</code>: a Float32,
+compressed GeoTIFF in the contours' CRS (geographic layers go to the UTM zone of their centre).</p>"""
+
+
+class DemStyler(QgsProcessingLayerPostProcessorInterface):
+    """A loaded DEM is drawn as a hillshade (sun from the north-west, 45° high)."""
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802
+        renderer = QgsHillshadeRenderer(layer.dataProvider(), 1, 315.0, 45.0)
+        renderer.setMultiDirectional(True)
+        layer.setRenderer(renderer)
+        layer.triggerRepaint()
+
+
+#: stateless, alive as long as the plugin (QGIS does not take ownership of a post-processor)
+STYLER = DemStyler()
+
+
+class ContourDem(TerrainSkeletonAlgorithm):
+    HELP = HELP_TEXT
+    INPUT = "INPUT"
+    ELEVATION_FIELD = "ELEVATION_FIELD"
+    RESOLUTION = "RESOLUTION"
+    LIKE = "LIKE"
+    EXTENT = "EXTENT"
+    CAP = "CAP"
+    OUTPUT = "OUTPUT"
+
+    def name(self):
+        return "contourdem"
+
+    def displayName(self):  # noqa: N802
+        return self.tr("Contours to DEM (skeleton-enhanced TIN)")
+
+    def initAlgorithm(self, config=None):  # noqa: N802
+        def add(param, help_text, advanced=False):
+            param.setHelp(self.tr(help_text))
+            if advanced:
+                param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+            self.addParameter(param)
+
+        add(QgsProcessingParameterFeatureSource(
+            self.INPUT, self.tr("Contour lines"), [QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon]),
+            "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D.")
+        add(QgsProcessingParameterField(
+            self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
+            QgsProcessingParameterField.Numeric, optional=True),
+            "Numeric field holding each contour's elevation. Leave empty to use the geometry's Z.")
+        add(QgsProcessingParameterNumber(
+            self.RESOLUTION, self.tr("Cell size (ground units)"), QgsProcessingParameterNumber.Double,
+            None, optional=True, minValue=0.0),
+            "Size of the square cells in the contours' CRS unit. Empty: a round size giving about "
+            "1000 cells along the longer side. Not used with a grid raster.")
+        add(QgsProcessingParameterRasterLayer(
+            self.LIKE, self.tr("Copy the grid of this raster"), optional=True),
+            "The DEM gets this raster's extent and cells; it must be in the contours' CRS.")
+        add(QgsProcessingParameterExtent(self.EXTENT, self.tr("Extent"), optional=True),
+            "Area of the DEM. Empty: the contours' bounding box. Not used with a grid raster.")
+        add(QgsProcessingParameterNumber(
+            self.CAP, self.tr("Cap c of r/d (a skeleton point rises at most c intervals)"),
+            QgsProcessingParameterNumber.Double, 0.6, minValue=0.0),
+            "0 gives the plain TIN of the contour vertices.", advanced=True)
+        self.addParameter(QgsProcessingParameterRasterDestination(
+            self.OUTPUT, self.tr("DEM")))
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+        from ..core.dem import NODATA, Grid, build_surface, default_resolution, rasterize
+        from ..core.model import Cancelled, InputError, Params
+        from ..core.pipeline import build_layers
+        from ..core.report import ReadReport
+
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        if source is None:
+            raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
+        field = self.parameterAsString(parameters, self.ELEVATION_FIELD, context) or None
+        out = self.parameterAsOutputLayer(parameters, self.OUTPUT, context)
+        if not out.lower().endswith((".tif", ".tiff")):
+            raise QgsProcessingException(f"{out}: the DEM is written as a GeoTIFF (.tif)")
+        cap = self.parameterAsDouble(parameters, self.CAP, context)
+        try:
+            contours, crs = read_source(self, source, field, "lines", context, feedback)
+            like = self.parameterAsRasterLayer(parameters, self.LIKE, context)
+            if like is not None:
+                if crs.isValid() and like.crs().isValid() and like.crs() != crs:
+                    raise InputError(f"{like.name()}: its CRS ({like.crs().authid()}) differs from the contours' "
+                                     f"({crs.authid()}); warp it or give a cell size and an extent")
+                e = like.extent()
+                grid = Grid(e.xMinimum(), e.yMaximum(), e.width() / like.width(), e.height() / like.height(),
+                            like.width(), like.height())
+            else:
+                lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
+                box = (lo[0], lo[1], hi[0], hi[1])
+                if self.parameterAsString(parameters, self.EXTENT, context):
+                    r = self.parameterAsExtent(parameters, self.EXTENT, context, crs)
+                    box = (r.xMinimum(), r.yMinimum(), r.xMaximum(), r.yMaximum())
+                text = self.parameterAsString(parameters, self.RESOLUTION, context)
+                res = self.parameterAsDouble(parameters, self.RESOLUTION, context) if text not in ("", None) else None
+                if res is not None and not res > 0:
+                    raise InputError("the cell size must be a positive number")
+                if res is None:
+                    res = default_resolution(*box)
+                    feedback.pushInfo(f"cell size {res:g}")
+                grid = Grid.covering(*box, res)
+            layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
+                                          contours.contour_id, contours.part_index)
+            read = dataclasses.replace(contours.report or ReadReport(source=source.sourceName()), levels=len(layers))
+            push_lines(feedback, read.lines())
+
+            def progress(fraction, message):
+                feedback.setProgress(10.0 + 70.0 * fraction)
+
+            surface = build_surface(layers, Params(metres_per_unit=contours.metres_per_unit), origin, cap=cap,
+                                    progress=progress, cancelled=feedback.isCanceled)
+            push_lines(feedback, surface.report.lines())
+            rows = max(256, (1 << 20) // grid.width // 256 * 256)
+            write_dem(out, grid, rasterize(surface, grid, rows, cancelled=feedback.isCanceled), crs, NODATA,
+                      lambda done: feedback.setProgress(80.0 + 20.0 * done / grid.height))
+            feedback.pushInfo(f"{out}: {grid.width} x {grid.height} cells of {grid.res_x:g} x {grid.res_y:g}")
+        except Cancelled:
+            feedback.pushInfo("Cancelled")
+            return {}
+        except InputError as exc:
+            raise QgsProcessingException(str(exc)) from None
+        if context.willLoadLayerOnCompletion(out):
+            details = context.layerToLoadOnCompletionDetails(out)
+            details.name = self.tr("DEM (skeleton-enhanced TIN)")
+            details.setPostProcessor(STYLER)
+        return {self.OUTPUT: out}
+
+
+def write_dem(path, grid, blocks, crs, nodata, progress=None):
+    """Write strips ``(row0, float32 block)`` as a compressed Float32 GeoTIFF with QGIS's GDAL,
+    through a temporary file beside ``path`` that replaces it only when complete."""
+    folder = os.path.dirname(os.path.abspath(path)) or "."
+    fd, tmp = tempfile.mkstemp(prefix=".terrain-dem-", suffix=".tif", dir=folder)
+    os.close(fd)
+    os.unlink(tmp)
+    provider = None
+    try:
+        writer = QgsRasterFileWriter(tmp)
+        writer.setOutputFormat("GTiff")
+        options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=IF_SAFER"]
+        if grid.width >= 256 and grid.height >= 256:
+            options += ["TILED=YES", "BLOCKXSIZE=256", "BLOCKYSIZE=256"]
+        writer.setCreateOptions(options)
+        xmin, ymin, xmax, ymax = grid.bounds
+        provider = writer.createOneBandRaster(Qgis.Float32, grid.width, grid.height,
+                                              QgsRectangle(xmin, ymin, xmax, ymax), crs)
+        if provider is None or not provider.isValid():
+            raise QgsProcessingException(f"cannot write {path}: GDAL could not create the file")
+        provider.setNoDataValue(1, nodata)
+        provider.setEditable(True)
+        for row0, block in blocks:
+            qb = QgsRasterBlock(Qgis.Float32, grid.width, block.shape[0])
+            qb.setData(QByteArray(block.astype("<f4").tobytes()))
+            if not provider.writeBlock(qb, 1, 0, row0):
+                raise QgsProcessingException(f"cannot write {path}: writing rows from {row0} failed")
+            if progress:
+                progress(row0 + block.shape[0])
+        provider.setEditable(False)
+        del provider
+        provider = None
+        os.replace(tmp, path)
+    except BaseException:
+        provider = None
+        for leftover in (tmp, tmp + ".aux.xml"):
+            if os.path.exists(leftover):
+                os.unlink(leftover)
+        raise

@@ -1,0 +1,134 @@
+"""terrainskeleton:contourdem in real QGIS: the same DEM as terrain-dem, the grid of --like,
+bad input refused with nothing written, the hillshade style on load."""
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+
+qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
+rasterio = pytest.importorskip("rasterio")
+pytestmark = pytest.mark.qgis
+
+from qgis.core import (QgsApplication, QgsProcessingContext, QgsProcessingException,  # noqa: E402
+                       QgsProcessingFeedback, QgsProject, QgsRasterLayer)
+
+from terrain_skeleton.core.dem_cli import main as dem_main  # noqa: E402
+
+DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+ALG = "terrainskeleton:contourdem"
+
+
+@pytest.fixture(scope="module")
+def qgis_app():
+    from qgis.testing import start_app
+    app = start_app()
+    sys.path.insert(0, "/usr/share/qgis/python/plugins")
+    from processing.core.Processing import Processing
+    Processing.initialize()
+    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
+    registry = QgsApplication.processingRegistry()
+    provider = registry.providerById("terrainskeleton")
+    if provider is None:
+        provider = TerrainSkeletonProvider()     # keep a reference: QGIS does not own the Python side
+        registry.addProvider(provider)
+    yield app, provider
+
+
+class Recording(QgsProcessingFeedback):
+    """Feedback that keeps the error messages the algorithm reports."""
+
+    def __init__(self):
+        super().__init__()
+        self.errors = []
+
+    def reportError(self, error, fatalError=False):  # noqa: N802,N803
+        self.errors.append(error)
+        super().reportError(error, fatalError)
+
+
+def run_alg(params, context=None):
+    alg = QgsApplication.processingRegistry().createAlgorithmById(ALG)
+    assert alg is not None
+    context = context or QgsProcessingContext()
+    context.setProject(QgsProject.instance())
+    feedback = Recording()
+    ok, msg = alg.checkParameterValues(params, context)
+    if not ok:
+        raise QgsProcessingException(msg)
+    result, ok = alg.run(params, context, feedback)
+    if not ok:
+        raise QgsProcessingException("; ".join(feedback.errors) or "algorithm failed")
+    return result, context
+
+
+def read(path):
+    with rasterio.open(path) as r:
+        return r.read(1), r.transform, r.crs.to_epsg(), r.nodata, r.dtypes[0], r.profile.get("compress")
+
+
+def cli_dem(tmp_path, name, *extra):
+    out = tmp_path / name
+    assert dem_main([DEMO, "--elevation-field", "elev", "-o", str(out), "--quiet", *extra]) == 0
+    return read(out)
+
+
+def test_same_dem_as_the_command_line(qgis_app, tmp_path):
+    out = str(tmp_path / "qgis.tif")
+    result, _ = run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 20.0, "OUTPUT": out})
+    assert result["OUTPUT"] == out
+    q = read(out)
+    c = cli_dem(tmp_path, "cli.tif", "--resolution", "20")
+    np.testing.assert_array_equal(q[0], c[0])
+    assert q[1] == c[1] and q[2] == c[2] == 32634 and q[3] == c[3] == -9999.0
+    assert q[4] == "float32" and (q[5] or "").lower() == "deflate"
+    assert (q[0] != -9999.0).mean() > 0.5 and (q[0] == -9999.0).any()
+    assert sorted(os.listdir(tmp_path)) == ["cli.tif", "qgis.tif"]
+
+
+def test_grid_of_a_raster_and_an_extent(qgis_app, tmp_path):
+    like = tmp_path / "like.tif"
+    assert dem_main([DEMO, "--elevation-field", "elev", "-o", str(like), "--quiet", "--resolution", "37",
+                     "--cap", "0"]) == 0
+    out = str(tmp_path / "qgis.tif")
+    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(like), "OUTPUT": out})
+    q = read(out)
+    c = cli_dem(tmp_path, "cli.tif", "--like", str(like))
+    np.testing.assert_array_equal(q[0], c[0])
+    assert q[1] == c[1] == read(like)[1]
+    with rasterio.open(like) as r:
+        x0, y0 = r.bounds.left + 100, r.bounds.bottom + 100
+    out2 = str(tmp_path / "qgis_extent.tif")
+    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 25.0,
+             "EXTENT": f"{x0},{x0 + 1000},{y0},{y0 + 500} [EPSG:32634]", "OUTPUT": out2})
+    e = cli_dem(tmp_path, "cli_extent.tif", "--resolution", "25", "--extent", str(x0), str(y0), str(x0 + 1000), str(y0 + 500))
+    np.testing.assert_array_equal(read(out2)[0], e[0])
+    assert read(out2)[1] == e[1]
+
+
+def test_bad_input_writes_nothing(qgis_app, tmp_path):
+    out = str(tmp_path / "dem.tif")
+    with pytest.raises(QgsProcessingException, match="no field"):
+        run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "nope", "OUTPUT": out})
+    wrong = tmp_path / "wrong_crs.tif"
+    with rasterio.open(wrong, "w", driver="GTiff", width=4, height=4, count=1, dtype="uint8", crs="EPSG:4326",
+                       transform=rasterio.transform.from_origin(18, 46, 0.1, 0.1)) as dst:
+        dst.write(np.zeros((1, 4, 4), dtype=np.uint8))
+    with pytest.raises(QgsProcessingException, match="CRS"):
+        run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(wrong), "OUTPUT": out})
+    assert sorted(os.listdir(tmp_path)) == ["wrong_crs.tif"]
+
+
+def test_loaded_dem_is_a_hillshade(qgis_app, tmp_path):
+    out = str(tmp_path / "dem.tif")
+    context = QgsProcessingContext()
+    context.addLayerToLoadOnCompletion(out, QgsProcessingContext.LayerDetails("DEM", QgsProject.instance(), "OUTPUT"))
+    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 50.0, "OUTPUT": out}, context)
+    details = context.layerToLoadOnCompletionDetails(out)
+    assert "skeleton" in details.name.lower()
+    layer = QgsRasterLayer(out, "dem")
+    assert layer.isValid()
+    details.postProcessor().postProcessLayer(layer, context, QgsProcessingFeedback())
+    assert layer.renderer().type() == "hillshade"
