@@ -11,9 +11,10 @@ from qgis.core import (Qgis, QgsHillshadeRenderer, QgsProcessing, QgsProcessingE
                        QgsProcessingParameterField, QgsProcessingParameterNumber,
                        QgsProcessingParameterRasterDestination, QgsProcessingParameterRasterLayer,
                        QgsRasterBlock, QgsRasterFileWriter, QgsRectangle)
+from qgis.PyQt import sip
 from qgis.PyQt.QtCore import QByteArray
 
-from .base import TerrainSkeletonAlgorithm
+from .base import GROUP_DEM, TerrainSkeletonAlgorithm
 from .common import push_lines, read_source
 
 HELP_TEXT = """<p>Interpolates a DEM from contour lines like a TIN of the contour vertices
@@ -37,12 +38,10 @@ class DemStyler(QgsProcessingLayerPostProcessorInterface):
         layer.triggerRepaint()
 
 
-#: stateless, alive as long as the plugin (QGIS does not take ownership of a post-processor)
-STYLER = DemStyler()
-
 
 class ContourDem(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
+    GROUP = GROUP_DEM
     INPUT = "INPUT"
     ELEVATION_FIELD = "ELEVATION_FIELD"
     RESOLUTION = "RESOLUTION"
@@ -149,7 +148,9 @@ class ContourDem(TerrainSkeletonAlgorithm):
         if context.willLoadLayerOnCompletion(out):
             details = context.layerToLoadOnCompletionDetails(out)
             details.name = self.tr("DEM (skeleton-enhanced TIN)")
-            details.setPostProcessor(STYLER)
+            styler = DemStyler()
+            details.setPostProcessor(styler)
+            sip.transferto(styler, styler)     # lives as long as the C++ side the context owns
         return {self.OUTPUT: out}
 
 

@@ -103,7 +103,8 @@ def test_provider_and_algorithms(qgis_app):
     reg = QgsApplication.processingRegistry()
     prov = reg.providerById("terrainskeleton")
     assert prov.name() == "Terrain skeleton" and prov.svgIconPath().endswith(".svg")
-    assert sorted(a.id() for a in prov.algorithms()) == ["terrainskeleton:crustfrompoints", "terrainskeleton:skeleton3d"]
+    assert sorted(a.id() for a in prov.algorithms()) == ["terrainskeleton:contourdem", "terrainskeleton:crustfrompoints",
+                                                        "terrainskeleton:skeleton3d"]
     alg = reg.algorithmById("terrainskeleton:skeleton3d")
     names = [p.name() for p in alg.parameterDefinitions()]
     assert names == ["INPUT", "ELEVATION_FIELD", "MODE", "OUTLIER_SIGMA", "SOURCE_SCALE", "TARGET_SCALE",
@@ -821,7 +822,7 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     assert "error" not in out, out
     assert out["iface"] and "terrain_skeleton" in out["plugins"]
     assert out["toolbox"] == "Terrain skeleton"
-    assert out["algorithms"] == ["terrainskeleton:crustfrompoints", "terrainskeleton:skeleton3d"]
+    assert out["algorithms"] == ["terrainskeleton:contourdem", "terrainskeleton:crustfrompoints", "terrainskeleton:skeleton3d"]
     assert len(out["runs"]) == 10
     assert all(r["errors"] == [] and r["outputs"] == ["ARCS", "PRUNED", "SKELETON"] for r in out["runs"]), out["runs"]
     assert not [m for m in out["critical"] if "terrain" in m.lower() or "deleted" in m or "Traceback" in m], out["critical"]
