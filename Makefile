@@ -27,6 +27,7 @@ zip:
 bench: setup
 	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
 	$(VENV)/python scripts/benchmark.py --peers $(BENCH_ARGS)
+	$(VENV)/python scripts/bench_dem.py
 
 # Mutation testing (not in make test / CI): the targeted mutants of scripts/mutate.py, a few
 # minutes; `make mutmut` runs mutmut over core/ (pip install '.[mutation]' first; hours).

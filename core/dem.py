@@ -29,6 +29,11 @@ from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 from .geometry import cluster
 from .model import Cancelled, ContourLayer, InputError, LayerResult, Params
 
+try:                                     # landform codes of SPEC §15 (the terrain graph)
+    from .model import RIDGE, VALLEY
+except ImportError:                      # pragma: no cover - before the terrain graph
+    RIDGE, VALLEY = 1, 2
+
 #: default cap c of r/d: a skeleton point rises at most c·Δ above its level (SPEC §16)
 CAP = 0.6
 #: the GeoTIFF's nodata value (outside the data domain and the TIN)
@@ -41,7 +46,11 @@ RAY_REFINE = 10
 CHUNK = 1 << 20
 
 #: where the side s (ridge +1 / valley -1) of a skeleton point comes from
-SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the contour at p
+SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the contour at p (default:
+                                # measured better than the landform on jacksboro, see the benchmark)
+SIDE_LANDFORM = "landform"      # the landform of its branch (SPEC §15); where unknown, the slope
+SIDE_CHECKED = "checked"        # the slope, kept only where the landform does not contradict it
+SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED)
 
 
 @dataclass(frozen=True)
@@ -296,13 +305,32 @@ class SkeletonPoints:
                                 for f in ("xy", "z", "level", "side", "clearance", "reach", "interval")))
 
 
-def skeleton_vertices(result: LayerResult) -> np.ndarray:
-    """Distinct kept skeleton vertices of a level: the kept branches' vertices and the kept
-    points that a medial axis collapsed to (a round ring's centre). (k, 2) local."""
-    pts = np.concatenate([result.kept.coords.reshape(-1, 2), result.point_vertices.reshape(-1, 2)])
+def skeleton_vertices(result: LayerResult):
+    """Distinct kept skeleton vertices of a level and their landform.
+
+    The vertices are the kept branches' vertices and the kept points a medial axis collapsed to
+    (a round ring's centre). The landform of a vertex is that of its branches (SPEC §15):
+    +1 ridge, -1 valley, 0 unknown (no landform, a collapsed point, or branches that disagree).
+
+    Returns
+    -------
+    (k, 2) local coordinates, (k,) int8
+    """
+    kept = result.kept
+    pts = np.concatenate([kept.coords.reshape(-1, 2), result.point_vertices.reshape(-1, 2)])
     if len(pts) == 0:
-        return pts
-    return np.unique(pts, axis=0)
+        return pts, np.zeros(0, dtype=np.int8)
+    lf = getattr(kept, "landform", None)
+    per = np.zeros(len(pts), dtype=np.int64)
+    if lf is not None and len(kept.offsets) > 1:
+        branch_lf = np.repeat(np.asarray(lf, dtype=np.int64), np.diff(kept.offsets))
+        per[:len(branch_lf)] = np.where(branch_lf == RIDGE, 1, np.where(branch_lf == VALLEY, -1, 0))
+    v, inverse = np.unique(pts, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    ridge = np.bincount(inverse, weights=per > 0, minlength=len(v))
+    valley = np.bincount(inverse, weights=per < 0, minlength=len(v))
+    side = np.where((ridge > 0) & (valley == 0), 1, np.where((valley > 0) & (ridge == 0), -1, 0))
+    return v, side.astype(np.int8)
 
 
 def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.ndarray,
@@ -391,7 +419,8 @@ def slope_side(up: np.ndarray) -> np.ndarray:
     return np.where(up, -1, 1).astype(np.int8)
 
 
-def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float = CAP):
+def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float = CAP,
+                 side_from: str = SIDE_SLOPE):
     """The heighted skeleton points of one level (SPEC §16) and how many kept skeleton
     vertices lay in flat triangles of the level (some of them find no next contour).
 
@@ -401,10 +430,11 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     tin : the all-levels TIN of contour vertices, made with level indices
     levels : (L,) ascending elevations of all levels
     cap : c, the largest r/d used
+    side_from : one of :data:`SIDES`
     """
     i = result.index
     z = float(levels[i])
-    v = skeleton_vertices(result)
+    v, landform = skeleton_vertices(result)
     empty = SkeletonPoints.concat([])
     if len(v) == 0 or len(result.samples) == 0:
         return empty, 0
@@ -412,21 +442,26 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     inside = simplex >= 0
     in_flat = np.zeros(len(v), dtype=bool)
     in_flat[inside] = tin.level[simplex[inside]] == i
-    v = v[in_flat]
+    v, landform = v[in_flat], landform[in_flat]
     if len(v) == 0:
         return empty, 0
     r, nearest = cKDTree(result.samples).query(v)
     ok = r > 0
-    v, r, nearest = v[ok], r[ok], nearest[ok]
+    v, r, nearest, landform = v[ok], r[ok], nearest[ok], landform[ok]
     p = result.samples[nearest]
     u = (p - v) / r[:, None]
     z_below = float(levels[i - 1]) if i > 0 else -math.inf
     z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
     d, up = ray_crossings(tin, p, u, r, z, z_below, z_above)
     hit = np.isfinite(d) & (d > 0)
-    v, r, d, up = v[hit], r[hit], d[hit], up[hit]
+    v, r, d, up, landform = v[hit], r[hit], d[hit], up[hit], landform[hit]
     interval = np.where(up, z_above - z, z - z_below)
     side = slope_side(up)
+    if side_from == SIDE_LANDFORM:
+        side = np.where(landform != 0, landform, side).astype(np.int8)
+    elif side_from == SIDE_CHECKED:
+        agree = (landform == 0) | (landform == side)
+        v, r, d, side, interval = v[agree], r[agree], d[agree], side[agree], interval[agree]
     h = z + side * interval * np.minimum(cap, r / d)
     return SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval), int(in_flat.sum())
 
@@ -472,11 +507,12 @@ class Surface:
 
 
 def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), cap: float = CAP,
-                  skeleton: bool = True,
+                  skeleton: bool = True, side: str = SIDE_SLOPE,
                   progress: Callable[[float, str], None] | None = None,
                   cancelled: Callable[[], bool] | None = None) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
+    ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
     ``skeleton=False`` gives the plain TIN of the contour vertices (what QGIS's TIN
     interpolation makes), for comparison. ``progress(fraction, message)`` is called per level;
     ``cancelled()`` is polled between levels and raises :class:`Cancelled` when it returns True.
@@ -485,15 +521,17 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     -----
     Memory: the all-levels TIN plus one level's skeleton at a time.
     """
-    from .pipeline import extent_of
-    from .skeleton import process_layer
+    from .engine import ContoursSource, LevelTask, compute_level, plan_of
 
     if not (isinstance(cap, (int, float)) and math.isfinite(cap) and cap >= 0):
         raise InputError(f"--cap must be a non-negative number, not {cap!r}")
     layers = list(layers)
     if not layers:
         raise InputError("no contour levels in the input")
-    extent, tol, min_length = extent_of(layers)
+    if side not in SIDES:
+        raise InputError(f"side must be one of {', '.join(SIDES)}, not {side!r}")
+    plan = plan_of(ContoursSource.from_layers(layers, origin))
+    tol = plan.tol
     levels = np.array([lay.elevation for lay in layers], dtype=float)
     xy, z, lev = contour_vertices(layers, tol)
     base = make_tin(xy, z, lev)
@@ -507,11 +545,12 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     if skeleton and cap > 0:
         for i, lay in enumerate(layers):
             check()
-            res = process_layer(lay, params, extent, tol, min_length, check=check)
+            res = compute_level(LevelTask(lay, layers[i - 1] if i > 0 else None,
+                                          layers[i + 1] if i + 1 < len(layers) else None, params, plan))
             if res.report.skipped:
                 skipped.append((lay.elevation, res.report.skipped))
-            n_vertices += len(skeleton_vertices(res))
-            pts, n_flat_level = level_points(res, base, levels, cap)
+            n_vertices += len(skeleton_vertices(res)[0])
+            pts, n_flat_level = level_points(res, base, levels, cap, side)
             n_candidates += n_flat_level
             pieces.append(pts)
             if progress:
@@ -523,7 +562,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     else:
         tin = base
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
-                       int(tin.flat.sum()), tuple(skipped), SIDE_SLOPE, float(cap))
+                       int(tin.flat.sum()), tuple(skipped), side, float(cap))
     return Surface(tin, np.asarray(origin, dtype=float), points, report)
 
 

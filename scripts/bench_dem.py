@@ -4,7 +4,10 @@ For every shared DEM: warp it to UTM where it is geographic (that grid is the tr
 contour it with gdal_contour (``-off 0.5``, as ../shared/data/README.md says), then
 interpolate the contours back onto the truth's grid with
 
-- ours: TIN of contour vertices plus heighted skeleton points (core.dem);
+- ours: TIN of contour vertices plus heighted skeleton points (core.dem), the side of each point
+  from the slope at its contour (default) and, once the branches carry the landform of SPEC §15,
+  from the landform ("landform") and the slope where the landform does not contradict it
+  ("checked");
 - the plain TIN of the contour vertices (scipy LinearNDInterpolator = QGIS's TIN interpolation);
 - GRASS r.surf.contour (on the contours rasterized to the same grid), where GRASS is installed;
 - gdal_grid linear and gdal_grid invdist (invdistnn: power 2, the 12 nearest within a radius);
@@ -85,10 +88,10 @@ def read_raster(path, shape):
     return a, ok
 
 
-def method_ours(layers, origin, grid, params, cap, skeleton=True):
+def method_ours(layers, origin, grid, params, cap, skeleton=True, side="slope"):
     from terrain_skeleton.core import dem
     t0 = time.perf_counter()
-    surf = dem.build_surface(layers, params, origin, cap=cap, skeleton=skeleton)
+    surf = dem.build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side)
     out = np.concatenate([b for _, b in dem.rasterize(surf, grid)]).astype(float)
     dt = time.perf_counter() - t0
     return out, out != dem.NODATA, dt, surf
@@ -161,7 +164,11 @@ def bench_set(name, cache, use_grass, cap):
     params = Params(metres_per_unit=c.metres_per_unit)
     results = {}
     ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
-    results["ours (skeleton TIN)"] = (ours, ok, dt)
+    results["ours (side from the slope)"] = (ours, ok, dt)
+    if has_landform():
+        for side in ("landform", "checked"):
+            a, ok_s, dt_s, _ = method_ours(layers, origin, grid, params, cap, side=side)
+            results[f"ours (side: {side})"] = (a, ok_s, dt_s)
     plain, ok, dt, plain_surf = method_ours(layers, origin, grid, params, cap, skeleton=False)
     results["plain TIN (core, same code)"] = (plain, ok, dt)
     results["plain TIN (scipy = QGIS TIN)"] = method_scipy_tin(c, grid)
@@ -198,6 +205,13 @@ def bench_set(name, cache, use_grass, cap):
                 points=surf.report.points)
 
 
+def has_landform() -> bool:
+    """Do the skeleton's branches carry the landform of SPEC §15 (the terrain graph)?"""
+    import dataclasses
+    from terrain_skeleton.core.model import Branches
+    return any(f.name == "landform" for f in dataclasses.fields(Branches))
+
+
 def _mean_slope(a, valid, res):
     gy, gx = np.gradient(np.where(valid, a, np.nan), res)
     s = np.hypot(gx, gy)
@@ -223,11 +237,11 @@ def main(argv=None):
               f"{res['interval']:g} m, {res['cells']} cells compared; cells in flat triangles "
               f"{100 * res['flat_before']:.1f} % (plain TIN) -> {100 * res['flat_after']:.1f} % "
               f"(ours, {res['points']} skeleton points)")
-        print(f"  {'method':30s} {'RMSE':>7s} {'MAE':>7s} {'p99':>7s} {'max':>7s} {'time s':>7s}"
+        print(f"  {'method':32s} {'RMSE':>7s} {'MAE':>7s} {'p99':>7s} {'max':>7s} {'time s':>7s}"
               f" | {'RMSE/TIN':>8s} {'p99/TIN':>8s} {'max/TIN':>8s} {'time/TIN':>8s}")
         for label, s, dt in res["rows"]:
             b, bt = base
-            print(f"  {label:30s} {s['rmse']:7.3f} {s['mae']:7.3f} {s['p99']:7.2f} {s['max']:7.2f} {dt:7.2f}"
+            print(f"  {label:32s} {s['rmse']:7.3f} {s['mae']:7.3f} {s['p99']:7.2f} {s['max']:7.2f} {dt:7.2f}"
                   f" | {s['rmse'] / b['rmse']:8.3f} {s['p99'] / b['p99']:8.3f} {s['max'] / b['max']:8.3f} {dt / bt:8.2f}")
         summary.append(res)
         sys.stdout.flush()

@@ -293,3 +293,29 @@ def test_like_with_another_crs_is_refused(tmp_path, capsys):
     code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(tmp_path / "d.tif")], capsys)
     assert code == 2 and "CRS differs" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "d.tif").exists()
+
+
+def test_side_from_the_landform_when_the_branches_have_one():
+    """A ridge's branches that say "valley" turn its crest down; "checked" leaves it flat."""
+    import dataclasses
+    from terrain_skeleton.core import dem as D
+    parts = analytic_contours(300.0, 1)
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    from terrain_skeleton.core.engine import ContoursSource, LevelTask, compute_level, plan_of
+    plan = plan_of(ContoursSource.from_layers(layers, origin))
+    top = len(layers) - 1
+    res = compute_level(LevelTask(layers[top], layers[top - 1], None, Params(), plan))
+    base = D.make_tin(*D.contour_vertices(layers, plan.tol)[:3])
+    levels = np.array([lay.elevation for lay in layers])
+    import types
+    kept = types.SimpleNamespace(coords=res.kept.coords, offsets=res.kept.offsets,
+                                 landform=np.full(len(res.kept.offsets) - 1, D.VALLEY, dtype=np.int8))
+    wrong = dataclasses.replace(res, kept=kept)
+    slope, _ = D.level_points(res, base, levels, side_from=D.SIDE_SLOPE)
+    forced, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_LANDFORM)
+    checked, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_CHECKED)
+    assert len(slope) > 10 and (slope.side == 1).all() and (slope.z > levels[top]).all()
+    on_branches = forced.side == -1
+    assert on_branches.sum() > 10 and (forced.z[on_branches] < levels[top]).all()
+    assert len(checked) == len(slope) - on_branches.sum()
