@@ -12,6 +12,10 @@ demo: setup
 	$(VENV)/terrain-skeleton data/baranja_contours_10m.gpkg --elevation-field elev -o demo_output/baranja_skeleton.gpkg
 	$(VENV)/python -m terrain_skeleton.core.picture demo_output/baranja_skeleton.gpkg -o demo_output/baranja_skeleton.png
 	@echo "demo: result in demo_output/baranja_skeleton.gpkg, picture in demo_output/baranja_skeleton.png"
+	$(VENV)/terrain-dem data/baranja_contours_10m.gpkg --elevation-field elev --resolution 10 -o demo_output/baranja_dem.tif
+	$(VENV)/terrain-dem data/baranja_contours_10m.gpkg --elevation-field elev --resolution 10 --cap 0 --quiet -o demo_output/baranja_tin.tif
+	$(VENV)/python -m terrain_skeleton.core.dem_picture demo_output/baranja_dem.tif demo_output/baranja_tin.tif --contours data/baranja_contours_10m.gpkg -o demo_output/baranja_dem.png
+	@echo "demo: DEM in demo_output/baranja_dem.tif (plain TIN: baranja_tin.tif), picture in demo_output/baranja_dem.png"
 
 test: setup
 	QT_QPA_PLATFORM=offscreen $(VENV)/python -m pytest -q

@@ -17,15 +17,17 @@ from qgis.PyQt.QtCore import QByteArray
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
 from .common import push_lines, read_source
 
-HELP_TEXT = """<p>Interpolates a DEM from contour lines like a TIN of the contour vertices
-(QGIS's TIN interpolation), without its flat terraces: where a triangle has all three corners
-on one level (ridge crests, hilltops, valley bottoms), the kept skeleton of that level gives
-points with a height, the slope outside the contour continued inward and capped below the next
-level. Cells outside the contours' convex hull are nodata.</p>
-<p><b>Grid.</b> Copy the grid of an existing raster, or give a cell size and an extent (default:
-the contours' bounding box, about 1000 cells along its longer side).</p>
-<p>The same as the command line <code>terrain-dem INPUT -o DEM.tif</code>: a Float32,
-compressed GeoTIFF in the contours' CRS (geographic layers go to the UTM zone of their centre).</p>"""
+HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
+TIN interpolation), without its flat terraces: where a triangle has all three corners on one
+level (ridge crests, hilltops, valley bottoms), the kept skeleton of that level gives points with
+a height, the slope outside the contour continued inward and capped below the next level. Cells
+outside the contours' convex hull are nodata.
+
+Grid: copy the grid of an existing raster, or give a cell size and an extent (default: the
+contours' bounding box, about 1000 cells along its longer side).
+
+Output: a Float32, compressed GeoTIFF in the contours' CRS (geographic layers go to the UTM zone
+of their centre), the same as the command line terrain-dem INPUT -o DEM.tif."""
 
 
 class DemStyler(QgsProcessingLayerPostProcessorInterface):
@@ -41,6 +43,7 @@ class DemStyler(QgsProcessingLayerPostProcessorInterface):
 
 class ContourDem(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
+    HELP_PAGE = "contourdem"
     GROUP = GROUP_DEM
     INPUT = "INPUT"
     ELEVATION_FIELD = "ELEVATION_FIELD"
