@@ -106,6 +106,6 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
             if os.path.exists(leftover):
                 os.unlink(leftover)
         if isinstance(exc, (OSError, rasterio.errors.RasterioIOError)):
-            from .io import _write_reason
-            raise OutputError(f"cannot write {path}: {_write_reason(exc, folder)}") from exc
+            from .output import write_reason
+            raise OutputError(f"cannot write {path}: {write_reason(exc, folder)}") from exc
         raise

@@ -319,3 +319,31 @@ def test_side_from_the_landform_when_the_branches_have_one():
     on_branches = forced.side == -1
     assert on_branches.sum() > 10 and (forced.z[on_branches] < levels[top]).all()
     assert len(checked) == len(slope) - on_branches.sum()
+
+
+def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monkeypatch):
+    src = write_contours(tmp_path / "hill.geojson", analytic_contours(0.0, 1))
+    out = tmp_path / "dem.tif"
+    out.write_bytes(b"earlier")
+
+    def broken(surface, grid, rows=None, cancelled=None):
+        yield 0, np.zeros((1, grid.width), dtype=np.float32)
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(dem, "rasterize", broken)
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "5", "--quiet", "-o", str(out)], capsys)
+    assert code == 2 and "No space left on device" in err and len(err.strip().splitlines()) == 1, err
+    assert out.read_bytes() == b"earlier"
+    assert sorted(os.listdir(tmp_path)) == ["dem.tif", "hill.geojson"]
+
+
+def test_cancel_stops_between_levels_and_strips():
+    parts = analytic_contours(0.0, 1)
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    from terrain_skeleton.core.model import Cancelled
+    with pytest.raises(Cancelled):
+        dem.build_surface(layers, Params(), origin, cancelled=lambda: True)
+    surf = dem.build_surface(layers, Params(), origin)
+    with pytest.raises(Cancelled):
+        list(dem.rasterize(surf, dem.Grid.covering(-400, -400, 400, 400, 10.0), cancelled=lambda: True))

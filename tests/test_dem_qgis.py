@@ -132,3 +132,23 @@ def test_loaded_dem_is_a_hillshade(qgis_app, tmp_path):
     assert layer.isValid()
     details.postProcessor().postProcessLayer(layer, context, QgsProcessingFeedback())
     assert layer.renderer().type() == "hillshade"
+
+
+def test_qgis_process_headless_run(qgis_app, tmp_path):
+    """`qgis_process run terrainskeleton:contourdem` writes the command line's DEM."""
+    import subprocess
+    from test_qgis import QGIS_PROCESS, headless_env
+    if not os.path.exists(QGIS_PROCESS):
+        pytest.skip("qgis_process.bin not installed")
+    plugins = tmp_path / "plugins"
+    plugins.mkdir()
+    os.symlink(ROOT, plugins / "terrain_skeleton")
+    env = headless_env(tmp_path / "home", plugins)
+    p = subprocess.run([QGIS_PROCESS, "plugins", "enable", "terrain_skeleton"], env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr
+    out = tmp_path / "headless.tif"
+    p = subprocess.run([QGIS_PROCESS, "run", ALG, "--", f"INPUT={DEMO}", "ELEVATION_FIELD=elev",
+                        "RESOLUTION=40", f"OUTPUT={out}"], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    np.testing.assert_array_equal(read(out)[0], cli_dem(tmp_path, "cli.tif", "--resolution", "40")[0])
