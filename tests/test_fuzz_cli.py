@@ -25,10 +25,10 @@ REQUIRED = {"skeleton": "LineString Z", "pruned": "LineString Z", "arcs": "LineS
             "crust": "LineString Z"}
 OPTIONAL = {"spheres": "Point Z", "nodes": "Point Z"}
 
-KINDS = ("ring", "ring", "ring", "open", "tiny_line", "tiny_ring", "single", "zero_length",
-         "two_vertex_ring", "duplicate", "crossing", "touching", "polygon_hole", "multiline",
-         "point", "empty", "spike", "repeated", "collinear", "multipolygon", "multipoint",
-         "collection", "nan_vertex", "varying_z", "far_away")
+KINDS = ("ring",) * 8 + ("open",) * 3 + (
+    "tiny_line", "tiny_ring", "single", "zero_length", "two_vertex_ring", "duplicate", "crossing",
+    "touching", "polygon_hole", "multiline", "point", "empty", "spike", "repeated", "collinear",
+    "multipolygon", "multipoint", "collection", "nan_vertex", "varying_z", "far_away")
 
 
 def _ring(rng, centre, r, n):
@@ -130,7 +130,8 @@ def _plain(coords):
 def inputs(draw):
     fmt = draw(st.sampled_from(["gpkg", "shp", "geojson", "xyz"]))
     scale = draw(st.sampled_from([1e-6, 1e-2, 1.0, 1.0, 1e3, 1e6]))
-    offset = np.array(draw(st.sampled_from([(0.0, 0.0), (5e5, 5e6), (1e7, -1e7), (1e12, 1e12)])))
+    offset = np.array(draw(st.sampled_from([(0.0, 0.0), (5e5, 5e6), (5e5, 5e6), (1e7, -1e7), (3e11, 3e11),
+                                            (2e12, 0.0)])))
     zbase = draw(st.sampled_from([0.0, 100.5, -50.0, 1e6, 1e200, -1e200]))
     zstep = draw(st.sampled_from([10.0, 1e-9, 1e190]))
     use_z = fmt == "xyz" or draw(st.booleans())
