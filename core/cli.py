@@ -59,7 +59,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse with the one-line error of SPEC §13 (no usage block)."""
 
     def error(self, message):
-        self.exit(2, f"{PROG}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -151,23 +151,29 @@ def _say(line: str) -> None:
 
 
 def main(argv=None) -> int:
+    return run_door(PROG, parser(), _run, argv)
+
+
+def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> int:
+    """Parse ``argv`` and call ``run(args, log)`` with the exit statuses and one-line errors of
+    SPEC §13 (shared by every console script of the project)."""
     try:
-        args = parser().parse_args(argv)
+        args = argparser.parse_args(argv)
     except SystemExit as exc:          # --help (0) or a usage error (2, already said)
         return int(exc.code or 0)
     quiet = args.quiet
 
     def log(msg: str) -> None:
         if not quiet:
-            _say(f"{PROG}: {msg}")
+            _say(f"{prog}: {msg}")
 
     def fail(msg: str, code: int = 2) -> int:
-        _say(f"{PROG}: error: {msg}")
+        _say(f"{prog}: error: {msg}")
         return code
 
     try:
         with signals_as_interrupt():
-            return _run(args, log)
+            return run(args, log)
     except OutputError as exc:
         return fail(f"{str(exc).splitlines()[0]}; no output written")
     except InputError as exc:

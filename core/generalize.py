@@ -52,6 +52,8 @@ METHODS = ("vector", "raster")
 
 #: refinement halves the radius (or cell) at most this many times, then uses the original
 MAX_DEPTH = 6
+#: the plain walk handles a long part in pieces of this many vertices, joined at kept vertices
+CHUNK = 256
 #: nearest segment pieces looked at per test point
 K_NEAREST = 16
 #: break points and points on the curve closer than this (relative) in arc length are one
@@ -115,6 +117,15 @@ class GeneralizeParams:
         if self.svo is not None:
             return float(self.svo)
         return self.svo_metres / self.metres_per_unit
+
+
+def svo_line(params: GeneralizeParams) -> str:
+    """The SVO of ``params`` in words, for the report."""
+    what = "circle radius" if params.method == "vector" else "grid cell"
+    if params.svo is not None:
+        return f"SVO {params.radius:g} ground units (given): Li-Openshaw {params.method} mode, {what} {params.radius:g}"
+    return (f"SVO = {params.svo_metres:g} m (1:{params.source_scale:g} -> 1:{params.target_scale:g}, "
+            f"{params.svo_mm:g} mm): Li-Openshaw {params.method} mode, {what} {params.radius:g} ground units")
 
 
 @dataclass(frozen=True)
@@ -230,8 +241,14 @@ def _curves(layer: ContourLayer, tol: float) -> _Curves:
     # drop repeated consecutive vertices and a ring's repeated closing vertex
     keep = np.ones(len(xy), dtype=bool)
     if len(xy) > 1:
-        same = (pid[1:] == pid[:-1]) & (np.hypot(*(xy[1:] - xy[:-1]).T) <= tol)
-        keep[1:] &= ~same
+        same = np.flatnonzero((pid[1:] == pid[:-1]) & (np.hypot(*(xy[1:] - xy[:-1]).T) <= tol)) + 1
+        # the later of two repeated vertices goes, but an open part keeps its very end point
+        last = np.zeros(len(xy), dtype=bool)
+        last[offsets[1:][counts > 0] - 1] = True
+        at_end = last[same] & ~closed[pid[same]]
+        keep[same[~at_end]] = False
+        keep[same[at_end] - 1] = False
+        keep[offsets[:-1][counts > 0]] = True
     xy, pid = xy[keep], pid[keep]
     counts = np.bincount(pid, minlength=m)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
@@ -288,8 +305,9 @@ def _point_at(c: _Curves, part: np.ndarray, w: np.ndarray) -> np.ndarray:
     seg = c.ext_w[j] - c.ext_w[i]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(seg > 0, (w - c.ext_w[i]) / seg, 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    return c.ext_xy[i] + t[:, None] * (c.ext_xy[j] - c.ext_xy[i])
+    t = np.clip(t, 0.0, 1.0)[:, None]
+    # exact at the vertices: (1 - t) a + t b
+    return (1.0 - t) * c.ext_xy[i] + t * c.ext_xy[j]
 
 
 def _slices(c: _Curves, part: np.ndarray, a: np.ndarray, b: np.ndarray):
@@ -324,6 +342,17 @@ def _vertices_between(c: _Curves, part, a, b) -> np.ndarray:
     ia = np.searchsorted(c.key, a + c.shift[part], side="right")
     ib = np.searchsorted(c.key, b + c.shift[part], side="left")
     return np.maximum(ib - ia, 0)
+
+
+def _has_vertex(c: _Curves, part, a, b) -> np.ndarray:
+    """Does the stretch a..b hold a vertex of the original (a ring's first vertex counts at
+    either end of the stretch: no end point stands for it)?"""
+    ring = c.closed[part]
+    per = c.length[part]
+    eps = _W_EPS * (1.0 + per)
+    a = np.where(ring & (np.abs(np.mod(a + eps, per) - eps) <= eps), a - 2 * eps, a)
+    b = np.where(ring & (np.abs(np.mod(b + eps, per) - eps) <= eps), b + 2 * eps, b)
+    return _vertices_between(c, part, a, b) > 0
 
 
 # --------------------------------------------------------------------------------------------
@@ -385,7 +414,7 @@ def _walk_vector(xy, w, offsets, radius):
         qc = (e * e).sum(axis=1) - r2[f]
         with np.errstate(invalid="ignore", divide="ignore"):
             t = (-qb + np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))) / (2.0 * qa)
-        t = np.clip(np.nan_to_num(t, nan=1.0), 0.0, 1.0)
+        t = np.where(qa > 0, np.minimum(np.maximum(t, 0.0), 1.0), 1.0)
         cxy = p + t[:, None] * d
         cw = pw + t * (w[j] - pw)
         out_curve.append(f)
@@ -537,18 +566,24 @@ def _walk(method, xy, w, off, radius, origin):
     return _walk_raster(xy, w, off, radius, origin)
 
 
-def _stretch_points(method, part, xy, w, off, radius, depth, origin):
+def _stretch_points(method, c: _Curves, part, xy, w, off, radius, depth, origin, keep_ends=True):
     """Generalized points of open curves ``xy[off[k]:off[k+1]]`` of ``part[k]`` (SPEC §12):
     the start, one representative per stretch, the end; ``radius`` and ``depth`` per curve.
 
-    In vector mode the last stretch (shorter than the radius) is stood for by the end point.
+    In vector mode the last stretch (shorter than the radius) is stood for by the end point;
+    without ``keep_ends`` (a stretch refined between its neighbours) it has its own point.
+    A stretch with no vertex of the original inside lies on one straight segment: it is no
+    bend and gives no point (so a line sparser than the SVO never gains vertices).
     """
     bxy, bw, boff, _ = _walk(method, xy, w, off, radius, origin)
     nb = np.diff(boff)
     cid = np.repeat(np.arange(len(nb)), nb)
     local = np.arange(len(cid)) - boff[:-1][cid]
-    which = np.flatnonzero(local < nb[cid] - (2 if method == "vector" else 1))
+    which = np.flatnonzero(local < nb[cid] - (2 if method == "vector" and keep_ends else 1))
+    which = which[_has_vertex(c, part[cid[which]], bw[which], bw[which + 1])]
     reps = _representatives(part[cid[which]], bxy, bw, boff, which, depth[cid[which]])
+    if not keep_ends:
+        return reps
     firsts, lasts = boff[:-1], boff[1:] - 1
     return _Points.concat([reps, _on_curve(part, bxy[firsts], bw[firsts], depth.copy()),
                            _on_curve(part, bxy[lasts], bw[lasts], depth.copy())])
@@ -584,7 +619,7 @@ def _ring_points(method, c: _Curves, rings, radius, origin):
         pts.span_lo[sel] = a0 + quarter
         pts.span_hi[sel] = end_w - quarter
         pts.anchor[sel] = 0.5 * (a0 + end_w)
-    return pts
+    return pts.take(np.flatnonzero(_has_vertex(c, pts.part, pts.stretch_a, pts.stretch_b)))
 
 
 def _order(pts: _Points, c: _Curves) -> _Points:
@@ -673,6 +708,36 @@ def _dist(x, a, b):
     return np.sqrt(((x - a - t[..., None] * d) ** 2).sum(axis=-1))
 
 
+@dataclass
+class _Margin:
+    value: np.ndarray      # lower bound of d_other - d_own
+    d_in: np.ndarray       # distance to the own stretch (upper bound), inf if not found
+    loose: np.ndarray      # the bound for pieces beyond the k nearest decided the value
+
+
+def _margin(pieces: _Pieces, c: _Curves, x, sp, lo, hi, k) -> _Margin:
+    """Margin of points x of parts sp with spans lo..hi, from the k nearest pieces."""
+    k = min(k, len(pieces.a))
+    dmid, nb = pieces.tree.query(x, k=k)
+    if k == 1:
+        dmid, nb = dmid[:, None], nb[:, None]
+    d = _dist(x[:, None, :], pieces.a[nb], pieces.b[nb])
+    same = pieces.part[nb] == sp[:, None]
+    ring = c.closed[sp]
+    P = np.where(ring, c.length[sp], 0.0)[:, None]
+    slo, shi = lo[:, None], hi[:, None]
+    w0, w1 = pieces.w0[nb], pieces.w1[nb]
+    inspan = (w1 >= slo) & (w0 <= shi)
+    inspan |= ring[:, None] & (w1 + P >= slo) & (w0 + P <= shi)
+    inspan |= ring[:, None] & (w1 - P >= slo) & (w0 - P <= shi)       # the seam at W = 0
+    inspan &= same
+    d_in = np.where(inspan, d, np.inf).min(axis=1)
+    beyond = dmid[:, -1] - pieces.half if k < len(pieces.a) else np.full(len(x), np.inf)
+    near_out = np.where(inspan, np.inf, d).min(axis=1)
+    d_out = np.minimum(near_out, beyond)
+    return _Margin(d_out - d_in, d_in, beyond < near_out)
+
+
 def _leaves_region(pieces: _Pieces, c: _Curves, p0, p1, part, lo, hi, min_test):
     """Which segments p0-p1 of ``part`` are not proved to stay in the region of their span
     (arc lengths lo..hi of their part, modulo a ring's perimeter)?"""
@@ -681,34 +746,29 @@ def _leaves_region(pieces: _Pieces, c: _Curves, p0, p1, part, lo, hi, min_test):
     if m == 0 or pieces.tree is None:
         return bad
     length = np.hypot(*(p1 - p0).T)
-    per = c.length
     # intervals under test: segment, centre parameter, half-width parameter
     seg = np.arange(m)
     tc = np.full(m, 0.5)
     hw = np.full(m, 0.5)
-    k = min(K_NEAREST, len(pieces.a))
     for _ in range(64):
         if len(seg) == 0:
             break
         x = p0[seg] + tc[:, None] * (p1[seg] - p0[seg])
-        dmid, nb = pieces.tree.query(x, k=k)
-        if k == 1:
-            dmid, nb = dmid[:, None], nb[:, None]
-        d = _dist(x[:, None, :], pieces.a[nb], pieces.b[nb])
-        sp = part[seg]
-        same = pieces.part[nb] == sp[:, None]
-        ring = c.closed[sp]
-        P = np.where(ring, per[sp], 0.0)[:, None]
-        slo, shi = lo[seg][:, None], hi[seg][:, None]
-        w0, w1 = pieces.w0[nb], pieces.w1[nb]
-        inspan = (w1 >= slo) & (w0 <= shi)
-        inspan |= ring[:, None] & (w1 + P >= slo) & (w0 + P <= shi)
-        inspan |= ring[:, None] & (w1 - P >= slo) & (w0 - P <= shi)       # the seam at W = 0
-        inspan &= same
-        d_in = np.where(inspan, d, np.inf).min(axis=1)
-        beyond = dmid[:, -1] - pieces.half if k < len(pieces.a) else np.full(len(seg), np.inf)
-        d_out = np.minimum(np.where(inspan, np.inf, d).min(axis=1), beyond)
-        margin = d_out - d_in
+        w_len = hw * length[seg]
+        margin = _margin(pieces, c, x, part[seg], lo[seg], hi[seg], K_NEAREST)
+        # where the bound for the pieces beyond the k nearest decides, look at more of them
+        k = K_NEAREST
+        while k < len(pieces.a):
+            loose = np.flatnonzero(margin.loose & (margin.value <= 2.0 * w_len))
+            if len(loose) == 0:
+                break
+            k *= 4
+            again = _margin(pieces, c, x[loose], part[seg][loose], lo[seg][loose], hi[seg][loose], k)
+            margin.value[loose] = again.value
+            margin.loose[loose] = again.loose
+            margin.d_in[loose] = again.d_in
+        d_in = margin.d_in
+        margin = margin.value
         w_len = hw * length[seg]
         proved = margin > 2.0 * w_len
         failed = ~proved & ((margin <= 0) | (w_len < min_test) | ~np.isfinite(d_in))
@@ -750,6 +810,11 @@ def _spans(pts: _Points, c: _Curves, i, j):
     lo <= hi < lo + P (the span runs forward from lo)."""
     lo = pts.span_lo[i].copy()
     hi = pts.span_hi[j].copy()
+    # a point on the curve ends the span of both its segments there, where the curve goes on
+    # right beside it: reach past it by the segment's length
+    length = np.hypot(*(pts.xy[j] - pts.xy[i]).T)
+    lo = np.where(pts.refinable[i], lo, lo - length)
+    hi = np.where(pts.refinable[j], hi, hi + length)
     ring = c.closed[pts.part[i]]
     per = np.where(ring, c.length[pts.part[i]], 0.0)
     r = ring & (per > 0)
@@ -807,13 +872,27 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
     method = params.method
     origin = np.asarray(origin, dtype=float)
     c = _curve_cache(cache, layer, tol)
-    rings = np.flatnonzero(c.closed)
-    opens = np.flatnonzero(~c.closed)
+    # long parts are walked in pieces of at most CHUNK vertices (kept at the joints), so that
+    # the lockstep walk takes O(CHUNK) rounds however long the longest contour is
+    n_lap = np.where(c.closed, c.n_vertices + 1, c.n_vertices)
+    pieces_of = np.maximum(np.ceil((n_lap - 1) / CHUNK), 1).astype(np.int64)
+    big_ring = c.closed & (c.n_vertices > CHUNK)
+    pieces_of[big_ring] = np.maximum(pieces_of[big_ring], 3)
+    rings = np.flatnonzero(c.closed & ~big_ring)
+    walked = np.flatnonzero(~c.closed | big_ring)
     pieces = []
-    if len(opens):
-        xy, w, off = _slices(c, opens, np.zeros(len(opens)), c.length[opens])
-        pieces.append(_stretch_points(method, opens, xy, w, off, np.full(len(opens), r),
-                                      np.zeros(len(opens), dtype=np.int64), origin))
+    if len(walked):
+        k = pieces_of[walked]
+        cp = np.repeat(walked, k)
+        j = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        segs = (n_lap[cp] - 1).astype(float)
+        v0 = np.floor(j * segs / k.repeat(k)).astype(np.int64)
+        v1 = np.floor((j + 1) * segs / k.repeat(k)).astype(np.int64)
+        a = c.ext_w[c.ext_off[cp] + v0]
+        b = c.ext_w[c.ext_off[cp] + v1]
+        xy, w, off = _slices(c, cp, a, b)
+        pieces.append(_stretch_points(method, c, cp, xy, w, off, np.full(len(cp), r),
+                                      np.zeros(len(cp), dtype=np.int64), origin))
     minimal = vanished = 0
     gone = np.zeros(c.n_parts, dtype=bool)
     if len(rings):
@@ -838,7 +917,8 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
         own = _level_pieces_cached(cache, layer, tol, r)
         others = [_level_pieces_cached(cache, lay, tol, r) for lay in (below, above) if lay is not None]
         win = _pieces(own, others, r / 4.0)
-        for _ in range(MAX_DEPTH + 3):
+        rounds = MAX_DEPTH + 3
+        for rnd in range(rounds):
             check()
             i, j = _segments(pts, c)
             test = (pts.new[i] | pts.new[j]) & ~_exact(pts, c, i, j)
@@ -847,6 +927,16 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
             bad = _leaves_region(win, c, pts.xy[i[t]], pts.xy[j[t]], pts.part[i[t]], lo, hi,
                                  MIN_TEST * r)
             if not bad.any():
+                break
+            if rnd == rounds - 1:
+                # not settled within the rounds (never seen): those parts become their originals
+                left = np.unique(pts.part[i[t][bad]])
+                steps += len(left)
+                n_lap = np.where(c.closed[left], c.n_vertices[left] + 1, c.n_vertices[left])
+                end = c.ext_w[c.ext_off[left] + n_lap - 1]
+                whole = _originals(c, left, np.full(len(left), -0.5), end + 0.5)
+                whole = whole.take(np.flatnonzero(~(c.closed[whole.part] & (whole.anchor >= c.length[whole.part]))))
+                pts = _order(_Points.concat([pts.take(np.flatnonzero(~np.isin(pts.part, left))), whole]), c)
                 break
             bi, bj = i[t][bad], j[t][bad]
             ends = np.unique(np.concatenate([bi, bj]))
@@ -870,7 +960,8 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
             if len(finer):
                 d = pts.depth[finer] + 1
                 xy, w, off = _slices(c, pts.part[finer], pts.stretch_a[finer], pts.stretch_b[finer])
-                new.append(_stretch_points(method, pts.part[finer], xy, w, off, r / 2.0 ** d, d, origin))
+                new.append(_stretch_points(method, c, pts.part[finer], xy, w, off, r / 2.0 ** d, d, origin,
+                                           keep_ends=False))
             keep = np.ones(len(pts.part), dtype=bool)
             keep[refine] = False
             old = pts.take(np.flatnonzero(keep))
@@ -881,9 +972,14 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
 
 
 def _originals(c: _Curves, part, a, b) -> _Points:
+    """The original vertices strictly between arc lengths a and b of each part."""
     xy, w, off = _slices(c, part, a, b)
     sid = np.repeat(np.arange(len(part)), np.diff(off))
-    return _on_curve(part[sid], xy, w, np.full(len(w), MAX_DEPTH + 1, dtype=np.int64))
+    inner = np.ones(len(w), dtype=bool)
+    inner[off[:-1]] = False
+    inner[off[1:] - 1] = False
+    return _on_curve(part[sid][inner], xy[inner], w[inner],
+                     np.full(int(inner.sum()), MAX_DEPTH + 1, dtype=np.int64))
 
 
 def _curve_cache(cache, layer, tol):

@@ -91,3 +91,14 @@ def linestring_z(coords: np.ndarray) -> bytes:
 
 def point_z(xyz) -> bytes:
     return struct.pack("<BIddd", 1, 1001, float(xyz[0]), float(xyz[1]), float(xyz[2]))
+
+
+def linestring(coords: np.ndarray, z: bool = False) -> bytes:
+    """ISO WKB of a LineString (z: LineString Z) from (n, 2) or (n, 3) coordinates."""
+    coords = np.ascontiguousarray(coords, dtype="<f8")
+    return struct.pack("<BII", 1, 1002 if z else 2, len(coords)) + coords.tobytes()
+
+
+def multilinestring(lines, z: bool = False) -> bytes:
+    """ISO WKB of a MultiLineString (z: Z) from a list of coordinate arrays."""
+    return struct.pack("<BII", 1, 1005 if z else 5, len(lines)) + b"".join(linestring(c, z) for c in lines)
