@@ -8,31 +8,36 @@ from qgis.core import (QgsFeature, QgsFeatureRequest, QgsFeatureSink, QgsGeometr
                        QgsProcessingException, QgsProcessingParameterBoolean,
                        QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
-                       QgsProcessingParameterField, QgsProcessingParameterNumber, QgsWkbTypes)
+                       QgsProcessingParameterDistance, QgsProcessingParameterField,
+                       QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
 
-from .base import TerrainSkeletonAlgorithm
+from .base import GROUP_GENERALIZATION, TerrainSkeletonAlgorithm, elevation_field
 from .common import push_lines, read_source
 
-HELP_TEXT = """<p>Generalizes contour lines for a smaller map scale with Li &amp; Openshaw's natural
-principle, so that no two contours of one level, or of adjacent levels, cross.</p>
-<p><b>Method.</b> <i>Vector</i>: a circle whose radius is the smallest visible object (SVO)
-walks along each contour; each chord between where the contour enters and leaves it is
-replaced by its midpoint. <i>Raster</i>: a grid of SVO-sized cells; one point per passage of
-the contour through a cell. SVO = D · (target scale − source scale), D the smallest diameter
-you can draw on the target map (1:10 000 → 1:50 000 with 0.6 mm: 24 m), or given directly in
-ground units. End points are kept and rings stay closed; a ring too small for three points is
-kept as a minimal ring of three of its own points unless you allow it to vanish.</p>
-<p><b>Topology safety.</b> Every contour may move only inside the region of points nearer to
-it than to any other contour of its level and of the levels just above and below. These
-regions do not overlap, so the generalized contours cannot cross (when the input had no
-crossings). Stretches that would leave their region are generalized again more finely, down
-to the original vertices; the log says how many. Turn it off for plain Li–Openshaw.</p>
-<p>Output: the generalized contours with the input's fields, one feature per input feature
-and level.</p>"""
+HELP_TEXT = """Generalizes contour lines for a smaller map scale with Li and Openshaw's natural
+principle, so that no two contours of one level, or of adjacent levels, cross.
+
+Method. Vector: a circle whose radius is the smallest visible object (SVO) walks along each
+contour; each chord between where the contour enters and leaves it is replaced by its midpoint.
+Raster: a grid of SVO-sized cells, one point per passage of the contour through a cell.
+SVO = D × (target scale − source scale), D the smallest diameter you can draw on the target map
+(1:10 000 to 1:50 000 with 0.6 mm: 24 m), or given directly as a distance. End points are kept
+and rings stay closed; a ring too small for three points is kept as a minimal ring of three of
+its own points unless you let it vanish.
+
+Topology safety. Every contour may move only inside the region of points nearer to it than to
+any other contour of its level and of the levels just above and below. These regions do not
+overlap, so the generalized contours cannot cross (when the input had no crossings). Stretches
+that would leave their region are generalized again more finely, down to the original vertices;
+the log says how many. Turn it off for plain Li–Openshaw.
+
+Output: the generalized contours with the input's fields, one feature per input feature and
+level."""
 
 
 class LiOpenshaw(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
+    GROUP = GROUP_GENERALIZATION
     INPUT = "INPUT"
     ELEVATION_FIELD = "ELEVATION_FIELD"
     METHOD = "METHOD"
@@ -51,10 +56,6 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
 
     def displayName(self):  # noqa: N802
         return self.tr("Generalize contours (Li–Openshaw)")
-
-    def group(self):
-        group = getattr(super(), "generalization_group", None)
-        return group() if callable(group) else super().group()
 
     def initAlgorithm(self, config=None):  # noqa: N802
         def add(param, help_text, advanced=False, decimals=None):
@@ -77,23 +78,20 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
                                              self.tr("Raster (grid of SVO cells)")], defaultValue=0),
             "Vector: the midpoint of each chord of a circle of radius SVO walking the line. "
             "Raster: one point per passage through a cell of an SVO grid.")
-        add(QgsProcessingParameterNumber(
-            self.SOURCE_SCALE, self.tr("Source map scale 1:"), QgsProcessingParameterNumber.Double,
-            10000.0, minValue=1.0),
-            "Scale denominator of the map the contours come from (10000 for 1:10 000).", decimals=0)
-        add(QgsProcessingParameterNumber(
-            self.TARGET_SCALE, self.tr("Target map scale 1:"), QgsProcessingParameterNumber.Double,
-            50000.0, minValue=1.0),
-            "Scale denominator of the map to generalize to; larger than the source scale.", decimals=0)
+        add(QgsProcessingParameterScale(self.SOURCE_SCALE, self.tr("Source map scale"), 10000.0),
+            "Scale of the map the contours come from (10000 for 1:10 000).")
+        add(QgsProcessingParameterScale(self.TARGET_SCALE, self.tr("Target map scale"), 50000.0),
+            "Scale of the map to generalize to; smaller than the source scale (a larger denominator).")
         add(QgsProcessingParameterNumber(
             self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
             QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
             "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
             decimals=2)
-        add(QgsProcessingParameterNumber(
-            self.SVO, self.tr("Smallest visible object in ground units (replaces the scales)"),
-            QgsProcessingParameterNumber.Double, None, optional=True, minValue=0.0),
-            "When given, the circle radius or cell size in ground units, whatever the scales.", advanced=True)
+        add(QgsProcessingParameterDistance(
+            self.SVO, self.tr("Smallest visible object (replaces the scales)"), None, self.INPUT,
+            optional=True, minValue=0.0),
+            "When given, the circle radius or cell size in the layer's units, whatever the scales.",
+            advanced=True, decimals=2)
         add(QgsProcessingParameterBoolean(
             self.TOPOLOGY, self.tr("Keep contours from crossing (topology safety)"), defaultValue=True),
             "Each contour stays in the region nearer to it than to any other contour of its level and "
@@ -113,9 +111,11 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field = self.parameterAsString(parameters, self.ELEVATION_FIELD, context) or None
+        field, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+        if problem:
+            raise QgsProcessingException(problem)
         svo_text = self.parameterAsString(parameters, self.SVO, context)
-        svo = self.parameterAsDouble(parameters, self.SVO, context) if svo_text not in ("", None) else None
+        svo = self.parameterAsDouble(parameters, self.SVO, context) if svo_text not in ("", None, "None") else None
         try:
             params = GeneralizeParams(
                 method=self.METHODS[self.parameterAsEnum(parameters, self.METHOD, context)],

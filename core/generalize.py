@@ -39,6 +39,7 @@ bound), ``d_other`` the exact distance to the nearest other segment among the *k
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence
@@ -54,6 +55,8 @@ METHODS = ("vector", "raster")
 MAX_DEPTH = 6
 #: the plain walk handles a long part in pieces of this many vertices, joined at kept vertices
 CHUNK = 256
+#: contour segments are cut into pieces of at most this many SVO for the nearest-piece search
+PIECE = 1.0
 #: nearest segment pieces looked at per test point
 K_NEAREST = 16
 #: break points and points on the curve closer than this (relative) in arc length are one
@@ -162,6 +165,8 @@ class GeneralizedLevel:
     part_index: np.ndarray
     source_part: np.ndarray
     report: LevelGeneralization
+    #: (k, 2) where the plain generalization left its region: the stretches refined first
+    refined_xy: np.ndarray = None
 
 
 @dataclass(frozen=True)
@@ -345,13 +350,12 @@ def _vertices_between(c: _Curves, part, a, b) -> np.ndarray:
 
 
 def _has_vertex(c: _Curves, part, a, b) -> np.ndarray:
-    """Does the stretch a..b hold a vertex of the original (a ring's first vertex counts at
-    either end of the stretch: no end point stands for it)?"""
+    """Does the stretch a..b hold a vertex of the original (a ring's first vertex counts for
+    the stretch that starts there: no end point stands for it)?"""
     ring = c.closed[part]
     per = c.length[part]
     eps = _W_EPS * (1.0 + per)
     a = np.where(ring & (np.abs(np.mod(a + eps, per) - eps) <= eps), a - 2 * eps, a)
-    b = np.where(ring & (np.abs(np.mod(b + eps, per) - eps) <= eps), b + 2 * eps, b)
     return _vertices_between(c, part, a, b) > 0
 
 
@@ -415,6 +419,14 @@ def _walk_vector(xy, w, offsets, radius):
         with np.errstate(invalid="ignore", divide="ignore"):
             t = (-qb + np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))) / (2.0 * qa)
         t = np.where(qa > 0, np.minimum(np.maximum(t, 0.0), 1.0), 1.0)
+        # where C lies on A's own segment, the next ones do too, r apart: jump to the last of
+        # them at once (the stretches in between hold no vertex and give no point)
+        # (not from a curve's start: a ring's first vertex belongs to the stretch from there)
+        jump = from_a & (aw[f] > w[offsets[:-1]][f])
+        if jump.any():
+            seg_len = np.sqrt(qa[jump])
+            steps = np.floor(seg_len / np.sqrt(r2[f][jump]) * (1.0 + 1e-12))
+            t[jump] = np.minimum(steps * np.sqrt(r2[f][jump]) / seg_len, 1.0)
         cxy = p + t[:, None] * d
         cw = pw + t * (w[j] - pw)
         out_curve.append(f)
@@ -913,10 +925,11 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
     pts = _order(_Points.concat(pieces), c) if pieces else None
     refined_roots = 0
     steps = 0
+    refined_at = []
     if params.topology and pts is not None and len(pts.part):
         own = _level_pieces_cached(cache, layer, tol, r)
         others = [_level_pieces_cached(cache, lay, tol, r) for lay in (below, above) if lay is not None]
-        win = _pieces(own, others, r / 4.0)
+        win = _pieces(own, others, r * PIECE)
         rounds = MAX_DEPTH + 3
         for rnd in range(rounds):
             check()
@@ -942,8 +955,10 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
             ends = np.unique(np.concatenate([bi, bj]))
             refine = ends[pts.refinable[ends]]
             gaps = ~pts.refinable[bi] & ~pts.refinable[bj]
-            refined_roots += int((pts.depth[refine] == 0).sum()) + int(
-                ((pts.depth[bi] == 0) & (pts.depth[bj] == 0) & gaps).sum())
+            top = refine[pts.depth[refine] == 0]
+            top_gaps = (pts.depth[bi] == 0) & (pts.depth[bj] == 0) & gaps
+            refined_roots += len(top) + int(top_gaps.sum())
+            refined_at += [pts.xy[top], 0.5 * (pts.xy[bi[top_gaps]] + pts.xy[bj[top_gaps]])]
             steps += len(refine) + int(gaps.sum())
             new = []
             # a failing segment between two points on the curve: the original between them
@@ -968,7 +983,8 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
             old = _Points(old.part, old.xy, old.anchor, old.stretch_a, old.stretch_b, old.span_lo,
                           old.span_hi, old.refinable, old.depth, np.zeros(len(old.part), dtype=bool))
             pts = _order(_Points.concat([old] + new), c)
-    return _level_result(layer, c, pts, gone, refined_roots, steps, minimal, vanished)
+    res = _level_result(layer, c, pts, gone, refined_roots, steps, minimal, vanished)
+    return dataclasses.replace(res, refined_xy=np.concatenate(refined_at) if refined_at else np.zeros((0, 2)))
 
 
 def _originals(c: _Curves, part, a, b) -> _Points:
@@ -992,7 +1008,7 @@ def _curve_cache(cache, layer, tol):
 def _level_pieces_cached(cache, layer, tol, r):
     key = ("pieces", id(layer))
     if key not in cache:
-        cache[key] = (layer, _level_pieces(_curve_cache(cache, layer, tol), r / 4.0))
+        cache[key] = (layer, _level_pieces(_curve_cache(cache, layer, tol), r * PIECE))
     return cache[key][1]
 
 
@@ -1024,21 +1040,23 @@ def generalize_levels(layers: Sequence[ContourLayer], params: GeneralizeParams, 
     """Generalize level after level, each with its two neighbours (SPEC §17).
 
     A generator: level *i* is yielded as soon as it is done, and only levels *i − 1* .. *i + 1*
-    are held, so memory follows three levels. ``layers`` needs ``len`` and indexing (a list of
-    :class:`ContourLayer` or a source that reads them on demand).
+    are held, so memory follows three levels. ``layers`` is a list of :class:`ContourLayer` or
+    a level source (``len`` and ``level(i)``, e.g. :class:`~.engine.ContoursSource`), which may
+    read the levels on demand.
     """
     def check():
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
 
     n = len(layers)
+    get = layers.level if hasattr(layers, "level") else layers.__getitem__
     window = {}
     cache: dict = {}
     for i in range(n):
         check()
         for k in (i - 1, i, i + 1):
             if 0 <= k < n and k not in window:
-                window[k] = layers[k]
+                window[k] = get(k)
         for k in list(window):
             if k < i - 1:
                 lay = window.pop(k)

@@ -69,10 +69,19 @@ def main(argv=None) -> int:
     return run_door(PROG, parser(), _run, argv)
 
 
+def tolerance(source) -> float:
+    """The merge tolerance of the skeleton's levels (a 1e-9 fraction of the data's extent)."""
+    from .pipeline import REL_TOL
+    lo, hi = source.extent
+    diag = float(np.hypot(*(np.asarray(hi) - np.asarray(lo))))
+    if not diag > 0:
+        raise InputError("the contours have no extent (all vertices coincide)")
+    return diag * REL_TOL
+
+
 def _run(args, log) -> int:
     from . import io
-    from .pipeline import build_layers, extent_of
-    from .report import ReadReport
+    from .engine import ContoursSource
     from .runsafety import check_output
 
     inp, out = args.input, args.output
@@ -88,12 +97,13 @@ def _run(args, log) -> int:
     contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
                                 mode="lines", log=log)
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
-    layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
-                                  contours.elevation, contours.contour_id, contours.part_index)
-    read = dataclasses.replace(contours.report or ReadReport(source=inp), levels=len(layers))
+    source = ContoursSource(contours, mode="lines")
+    read = source.report
     for line in read.lines() + [svo_line(params)]:
         log(line)
-    _, tol, _ = extent_of(layers)
+    tol = tolerance(source)
+    origin = source.origin
+    layers = source
     z_field = read.field
     table = read_attributes(inp, args.layer)
     multi = bool(len(contours.contour_id)) and len(np.unique(contours.contour_id)) < len(contours.contour_id)
@@ -202,8 +212,8 @@ class ContoursWriter:
                 pass
 
     def _output_error(self, exc):
-        from .io import _write_reason
-        return OutputError(f"cannot write {self.path}: {_write_reason(exc, self._folder)}")
+        from .output import write_reason
+        return OutputError(f"cannot write {self.path}: {write_reason(exc, self._folder)}")
 
     @property
     def geometry_type(self) -> str:

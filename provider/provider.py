@@ -30,6 +30,7 @@ class TerrainSkeletonProvider(QgsProcessingProvider):
     def loadAlgorithms(self):  # noqa: N802
         from ..algorithms.contourdem import ContourDem
         from ..algorithms.crust_from_points import CrustFromPoints
+        from ..algorithms.liopenshaw import LiOpenshaw
         from ..algorithms.skeleton3d import Skeleton3D
-        for alg in (Skeleton3D(), CrustFromPoints(), ContourDem()):
+        for alg in (Skeleton3D(), CrustFromPoints(), LiOpenshaw(), ContourDem()):
             self.addAlgorithm(alg)

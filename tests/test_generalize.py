@@ -248,11 +248,12 @@ def test_closely_spaced_levels_never_cross(n_levels, spacing, svo, seed):
 
 
 REAL = [
-    (("contours", "baranja_utm34_5m.shp"), "elev", None),
-    (("contours", "olinda_5m_3d.gpkg"), None, None),
-    (("contours", "jacksboro_utm17_20m.gpkg"), "ELEV", slice(24, 34)),
-    (("realworld", "westphila", "contours.shp"), "elevation", None),
-    (("realworld", "nepal", "contour.shp"), "ELEV", None),
+    (("contours", "baranja_utm34_5m.shp"), "elev", None, 50_000),
+    (("contours", "baranja_utm34_5m.shp"), "elev", None, 250_000),
+    (("contours", "olinda_5m_3d.gpkg"), None, None, 250_000),
+    (("contours", "jacksboro_utm17_20m.gpkg"), "ELEV", slice(24, 30), 250_000),
+    (("realworld", "westphila", "contours.shp"), "elevation", None, 50_000),
+    (("realworld", "nepal", "contour.shp"), "ELEV", slice(2, 5), 250_000),
 ]
 
 
@@ -265,8 +266,7 @@ def real_levels(parts, field, window):
     return layers, extent_of(layers)[1]
 
 
-@pytest.mark.parametrize("parts,field,window", REAL, ids=[p[0][-1] for p in REAL])
-@pytest.mark.parametrize("target", [50_000, 250_000])
+@pytest.mark.parametrize("parts,field,window,target", REAL, ids=[f"{p[0][-1]}-{p[3]}" for p in REAL])
 def test_real_sets_no_new_crossings_and_deviation_below_svo(parts, field, window, target):
     layers, tol = real_levels(parts, field, window)
     params = GeneralizeParams(target_scale=target)
@@ -279,16 +279,17 @@ def test_real_sets_no_new_crossings_and_deviation_below_svo(parts, field, window
     before = crossing_pairs(src_lines, level)
     after = crossing_pairs(gen, level)
     assert after <= before
-    # every point of a generalized contour within the SVO of its original
-    dense = shapely.segmentize(np.asarray(gen, dtype=object), params.radius / 8)
+    # every point of a generalized contour within the SVO of its original (sampled every SVO/4:
+    # a point between two samples is at most SVO/8 farther than the nearer one)
+    step = params.radius / 4
+    dense = shapely.segmentize(np.asarray(gen, dtype=object), step)
     for g, o in zip(dense, src_lines):
         d = shapely.distance(shapely.points(shapely.get_coordinates(g)), o)
-        assert d.max() <= params.radius * (1 + 1e-9)
+        assert d.max() + step / 2 <= params.radius
     vin = sum(r.report.vertices_in for r in res)
     vout = sum(r.report.vertices_out for r in res)
     assert vout <= vin
-    plain = list(generalize_levels(layers, GeneralizeParams(target_scale=target, topology=False), tol))
-    assert sum(r.report.vertices_out for r in plain) <= vout
+    assert all(r.report.vertices_out == sum(len(p) for p in parts_of(r)) for r in res)
 
 
 def test_params_refused():

@@ -104,7 +104,7 @@ def test_provider_and_algorithms(qgis_app):
     prov = reg.providerById("terrainskeleton")
     assert prov.name() == "Terrain skeleton" and prov.svgIconPath().endswith(".svg")
     assert sorted(a.id() for a in prov.algorithms()) == ["terrainskeleton:contourdem", "terrainskeleton:crustfrompoints",
-                                                        "terrainskeleton:skeleton3d"]
+                                                        "terrainskeleton:liopenshaw", "terrainskeleton:skeleton3d"]
     alg = reg.algorithmById("terrainskeleton:skeleton3d")
     names = [p.name() for p in alg.parameterDefinitions()]
     assert names == ["INPUT", "ELEVATION_FIELD", "MODE", "OUTLIER_SIGMA", "SOURCE_SCALE", "TARGET_SCALE",
