@@ -111,7 +111,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+        field, chosen, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
         if problem:
             raise QgsProcessingException(problem)
         svo_text = self.parameterAsString(parameters, self.SVO, context)
@@ -128,7 +128,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         try:
-            contours, crs = read_source(self, source, field, "lines", context, feedback)
+            contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen)
             params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)

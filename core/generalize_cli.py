@@ -51,6 +51,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, metavar="OUTPUT.gpkg", help="GeoPackage to write (replaced if present)")
     p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
     p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
+    p.add_argument("--crs", metavar="CRS",
+                   help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one (replaces the file's own)")
     p.add_argument("--method", choices=METHODS, default="vector",
                    help="vector: circle of radius SVO (default); raster: one point per SVO grid cell")
     p.add_argument("--source-scale", type=_positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
@@ -95,7 +97,7 @@ def _run(args, log) -> int:
                               topology=not args.no_topology, drop_small_rings=args.drop_small_rings)
     t0 = time.perf_counter()
     contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
-                                mode="lines", log=log)
+                                mode="lines", log=log, crs=args.crs)
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
     source = ContoursSource(contours, mode="lines")
     read = source.report
