@@ -51,8 +51,17 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
 
     METHODS = ("vector", "raster")
 
+    HELP_PAGE = "liopenshaw"
+
     def name(self):
         return "liopenshaw"
+
+    def shortDescription(self):  # noqa: N802
+        return self.tr("Contours simplified for a smaller map scale, never crossing each other.")
+
+    def tags(self):
+        return [self.tr(t) for t in ("generalize", "generalization", "simplify", "smooth", "li-openshaw",
+                                      "contour", "topology", "voronoi", "scale", "cartography")]
 
     def displayName(self):  # noqa: N802
         return self.tr("Generalize contours (Li–Openshaw)")

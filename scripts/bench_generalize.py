@@ -12,8 +12,8 @@ the contours and the table gives
 Methods: ours (`terrain-generalize`, vector and raster, with and without topology safety);
 QGIS `native:simplifygeometries` (Douglas–Peucker) and GRASS `v.generalize` douglas, each at
 the tolerance that gives the same reduction as ours (found by bisection on GEOS's Douglas–
-Peucker, then run once); GRASS `v.generalize` sliding_averaging (its defaults; it moves
-vertices but keeps their number).
+Peucker, then run once); GRASS `v.generalize` sliding_averaging (threshold SVO, look_ahead 7 and
+slide 0.5 by default; it moves vertices but keeps their number).
 
     python scripts/bench_generalize.py [--target 100000 ...] [--sets baranja olinda ...]
 """
@@ -61,6 +61,9 @@ def prepare(name, folder):
         tr = Transformer.from_crs(crs, "EPSG:32618", always_xy=True)
         g2 = shapely.transform(g2, lambda xy: np.column_stack(tr.transform(xy[:, 0], xy[:, 1])))
         crs = "EPSG:32618"
+    from pyproj import CRS
+    epsg = CRS.from_user_input(crs).to_epsg()
+    crs = f"EPSG:{epsg}" if epsg else crs
     out = os.path.join(folder, f"{name}.gpkg")
     pyogrio.raw.write(out, shapely.to_wkb(g2), [np.arange(len(g2)), z], ["bench_id", "z"], layer="contours",
                       driver="GPKG", geometry_type="MultiLineString", crs=crs, promote_to_multi=True)
@@ -143,8 +146,9 @@ def run_grass(src, out, method, threshold=None):
     script = (f"v.in.ogr input={src} output=c -o --quiet && "
               f"v.generalize input=c output=g {' '.join(args)} --quiet && "
               f"v.out.ogr input=g output={out} format=GPKG output_layer=contours --quiet")
+    crs = pyogrio.read_info(src)["crs"]
     with tempfile.TemporaryDirectory(prefix="bench-grass-") as tmp:
-        return timed(["grass", "--tmp-location", src, "--exec", "bash", "-c", script],
+        return timed(["grass", "--tmp-location", crs if crs and crs.startswith("EPSG:") else "XY", "--exec", "bash", "-c", script],
                      env=dict(os.environ, HOME=tmp))[0]
 
 
@@ -181,11 +185,11 @@ def main(argv=None):
                     red, dev, cross = measure(orig, out, svo)
                     rows.append((name, target, f"QGIS Douglas-Peucker (tol {tol:.3g})", red, dev, cross, t, ""))
                 if not args.no_grass and shutil.which("grass"):
-                    for method, thr in (("douglas", tol), ("sliding_averaging", None)):
+                    for method, thr in (("douglas", tol), ("sliding_averaging", svo)):
                         out = os.path.join(folder, f"{name}-{target:g}-grass-{method}.gpkg")
                         t = run_grass(src, out, method, thr)
                         red, dev, cross = measure(orig, out, svo)
-                        label = f"GRASS {method}" + (f" (thr {thr:.3g})" if thr is not None else " (defaults)")
+                        label = f"GRASS {method} (thr {thr:.3g})"
                         rows.append((name, target, label, red, dev, cross, t, ""))
     print(f"{'set':10} {'1:target':>9} {'method':38} {'reduction':>9} {'max dev':>8} {'crossings':>9} "
           f"{'time s':>7} {'refined':>7}")

@@ -822,7 +822,8 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     assert "error" not in out, out
     assert out["iface"] and "terrain_skeleton" in out["plugins"]
     assert out["toolbox"] == "Terrain skeleton"
-    assert out["algorithms"] == ["terrainskeleton:contourdem", "terrainskeleton:crustfrompoints", "terrainskeleton:skeleton3d"]
+    assert out["algorithms"] == ["terrainskeleton:contourdem", "terrainskeleton:crustfrompoints",
+                                 "terrainskeleton:liopenshaw", "terrainskeleton:skeleton3d"]
     assert len(out["runs"]) == 10
     assert all(r["errors"] == [] and r["outputs"] == ["ARCS", "PRUNED", "SKELETON"] for r in out["runs"]), out["runs"]
     assert not [m for m in out["critical"] if "terrain" in m.lower() or "deleted" in m or "Traceback" in m], out["critical"]
