@@ -5,8 +5,8 @@
 
 Each panel: the original contours (grey), the generalized ones (black), the places where
 topology safety changed the result (red circles: stretches that left their region and were
-refined) and where plain Li–Openshaw makes contours cross (orange crosses); a zoom on the
-place with the most refinements beside the whole map.
+refined) and where plain Li–Openshaw makes contours cross (orange crosses); a zoom on a place
+where plain Li–Openshaw crosses (else the most refinements) beside the whole map.
 """
 from __future__ import annotations
 
@@ -76,14 +76,18 @@ def render(path: str, png: str, field: str | None = None, targets=(50_000, 100_0
         vout = sum(r.report.vertices_out for r in safe)
         facts[target] = dict(svo=svo, vertices_in=vin, vertices_out=vout, refined=len(refined),
                              plain_crossings=len(cross), crossings=len(left))
-        # the zoom: the densest cluster of refinements
-        if len(refined):
+        # the zoom: where plain Li–Openshaw crosses, else the densest cluster of refinements
+        allxy = np.concatenate(orig)
+        span = float(np.hypot(*(allxy.max(axis=0) - allxy.min(axis=0))))
+        half = min(12 * svo, 0.1 * span)
+        if len(cross):
+            centre = cross[0]
+        elif len(refined):
             from scipy.spatial import cKDTree
-            counts = np.array([len(n) for n in cKDTree(refined).query_ball_point(refined, 6 * svo)])
+            counts = np.array([len(n) for n in cKDTree(refined).query_ball_point(refined, half / 2)])
             centre = refined[int(np.argmax(counts))]
         else:
-            centre = np.mean(np.concatenate(orig), axis=0)
-        half = 12 * svo
+            centre = allxy.mean(axis=0)
         for col, ax in enumerate(axes[row]):
             ax.add_collection(LineCollection(orig, colors="#b0b0b0", linewidths=1.6 if col else 0.8))
             ax.add_collection(LineCollection(gen, colors="black", linewidths=1.0 if col else 0.5))
