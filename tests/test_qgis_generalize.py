@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import ROOT, shared_file
+from conftest import ROOT
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
