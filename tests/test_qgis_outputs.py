@@ -35,7 +35,12 @@ def failing_after(monkeypatch, n_tables, module="skeleton3d"):
     """The n-th output table fails half-way, like a full disk would."""
     import importlib
     alg_module = importlib.import_module(f"terrain_skeleton.algorithms.{module}")
-    real = alg_module.write_table
+    # skeleton3d streams its tables through common.SinkWriter (write_tables_bulk, one call per
+    # level and table); the other algorithms write whole tables with write_table
+    name = "write_table" if hasattr(alg_module, "write_table") else "write_tables_bulk"
+    if name == "write_tables_bulk":
+        alg_module = importlib.import_module("terrain_skeleton.algorithms.common")
+    real = getattr(alg_module, name)
     calls = []
 
     def write(table, sink, *args, **kwargs):
@@ -45,7 +50,7 @@ def failing_after(monkeypatch, n_tables, module="skeleton3d"):
             sink.addFeatures([QgsFeature()], QgsFeatureSink.FastInsert)
             raise QgsProcessingException("could not write features: No space left on device")
         return real(table, sink, *args, **kwargs)
-    monkeypatch.setattr(alg_module, "write_table", write)
+    monkeypatch.setattr(alg_module, name, write)
 
 
 @pytest.mark.parametrize("n_tables", [1, 3, 5])
