@@ -10,7 +10,7 @@ import time
 
 from .contours import as_number
 from .model import Cancelled, InputError, OutputError, Params
-from .runsafety import Interrupted, check_output, signals_as_interrupt
+from .runsafety import Interrupted, check_output, signals_as_interrupt, stop_signal
 
 PROG = "terrain-skeleton"
 
@@ -181,6 +181,10 @@ def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> i
     except Interrupted as exc:
         return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
     except (KeyboardInterrupt, Cancelled):
+        signum = stop_signal()
+        if signum is not None:          # a swallowed Interrupted, noticed by the run's polling
+            exc = Interrupted(signum)
+            return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
         return fail("interrupted; no output written", 130)
     except MemoryError:
         return fail("out of memory; no output written", 1)
@@ -226,7 +230,10 @@ def _run(args, log) -> int:
     try:
         with GeoPackageWriter(out, contours.crs_wkt, layers, spatial_index=args.spatial_index) as writer:
             report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,
-                                  spheres=args.spheres, progress=show.update)
+                                  spheres=args.spheres, progress=show.update,
+                                  cancelled=lambda: stop_signal() is not None)
+            if stop_signal() is not None:   # stopped after the last poll: no output
+                raise Interrupted(stop_signal())
             show.close()
             for line in report.lines(include_read=False):
                 log(line)

@@ -7,8 +7,9 @@ import os
 import sys
 import time
 
-from .model import Cancelled, InputError, OutputError, Params
-from .runsafety import Interrupted, check_output, signals_as_interrupt
+from .cli import _non_negative, _Parser, _positive, run_door
+from .model import InputError, Params
+from .runsafety import check_output, stop_signal
 
 PROG = "terrain-dem"
 
@@ -28,18 +29,6 @@ input or unwritable output (one line on stderr), 1 internal error, 130 interrupt
 """
 
 
-def _number(strict: bool):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
-            raise argparse.ArgumentTypeError(f"must be a {'positive' if strict else 'non-negative'} number, not {text!r}")
-        return value
-    return parse
-
-
 def _finite(text: str) -> float:
     try:
         value = float(text)
@@ -50,67 +39,29 @@ def _finite(text: str) -> float:
     return value
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with the one-line error of SPEC §13 (no usage block)."""
-
-    def error(self, message):
-        self.exit(2, f"{PROG}: error: {message}\n")
-
-
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="DEM from contour lines through the terrain skeleton (skeleton-enhanced TIN).",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT", help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...)")
     p.add_argument("-o", "--output", required=True, metavar="DEM.tif", help="GeoTIFF to write (replaced if present)")
     p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
+    p.add_argument("--crs", metavar="CRS",
+                   help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one "
+                        "(replaces the file's own)")
     p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
     grid = p.add_mutually_exclusive_group()
-    grid.add_argument("--resolution", type=_number(True), metavar="R", help="cell size in the CRS's unit")
+    grid.add_argument("--resolution", type=_positive, metavar="R", help="cell size in the CRS's unit")
     grid.add_argument("--like", metavar="RASTER", help="copy the grid (extent, cells) of this raster")
     p.add_argument("--extent", nargs=4, type=_finite, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="area of the grid in the output CRS (default: the contours' bounding box)")
-    p.add_argument("--cap", type=_number(False), default=0.6, metavar="C",
+    p.add_argument("--cap", type=_non_negative, default=0.6, metavar="C",
                    help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
     p.add_argument("--quiet", action="store_true", help="no notes")
     return p
 
 
 def main(argv=None) -> int:
-    try:
-        args = parser().parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-
-    def log(msg: str) -> None:
-        if not args.quiet:
-            print(f"{PROG}: {msg}", file=sys.stderr)
-
-    def fail(msg: str, code: int = 2) -> int:
-        print(f"{PROG}: error: {msg}", file=sys.stderr)
-        return code
-
-    try:
-        with signals_as_interrupt():
-            return _run(args, log)
-    except OutputError as exc:
-        return fail(f"{str(exc).splitlines()[0]}; no output written")
-    except InputError as exc:
-        return fail(str(exc).splitlines()[0] if str(exc) else "bad input")
-    except Interrupted as exc:
-        return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
-    except (KeyboardInterrupt, Cancelled):
-        return fail("interrupted; no output written", 130)
-    except MemoryError:
-        return fail("out of memory; no output written", 1)
-    except OSError as exc:
-        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        return fail(f"{where}{exc.strerror or exc}; no output written", 2)
-    except Exception as exc:  # a bug: still one line, unless asked for the traceback
-        if os.environ.get("TERRAIN_SKELETON_DEBUG"):
-            raise
-        first = str(exc).splitlines()[0] if str(exc) else ""
-        return fail(f"internal error ({type(exc).__name__}: {first}); no output written. "
-                    "Set TERRAIN_SKELETON_DEBUG=1 for the traceback and please report it", 1)
+    return run_door(PROG, parser(), _run, argv)
 
 
 def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: None):
@@ -158,7 +109,8 @@ def _run(args, log) -> int:
     if io.is_xyz(inp):
         raise InputError(f"{inp}: terrain-dem needs contour lines, not an x y z points file")
     t0 = time.perf_counter()
-    contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field, mode="lines", log=log)
+    contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field, mode="lines",
+                                crs=args.crs, log=log)
     grid, crs = plan_grid(contours, args.resolution, args.like, args.extent, log)
     layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
                                   contours.elevation, contours.contour_id, contours.part_index)
@@ -166,13 +118,14 @@ def _run(args, log) -> int:
     for line in read.lines():
         log(line)
     params = Params(metres_per_unit=contours.metres_per_unit)
-    surface = build_surface(layers, params, origin, cap=args.cap)
+    stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
+    surface = build_surface(layers, params, origin, cap=args.cap, cancelled=stopped)
     for line in surface.report.lines():
         log(line)
     if contours.reprojected_to:
         log(f"output CRS: {contours.reprojected_to}")
     rows = max(256, (1 << 20) // grid.width // 256 * 256)
-    raster.write_geotiff(out, grid, rasterize(surface, grid, rows), crs)
+    raster.write_geotiff(out, grid, rasterize(surface, grid, rows, cancelled=stopped), crs)
     log(f"wrote {out} ({grid.width} x {grid.height} cells of {grid.res_x:g} x {grid.res_y:g}) "
         f"in {time.perf_counter() - t0:.1f} s")
     return 0

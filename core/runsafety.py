@@ -118,33 +118,57 @@ class Interrupted(KeyboardInterrupt):
             return f"signal {self.signum}"
 
 
-STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+#: the stop signal received inside :func:`signals_as_interrupt` (signals are process-wide)
+_FIRED: list = []
+
+
+def stop_signal() -> int | None:
+    """The stop signal received during the current run, or None.
+
+    The handler raises :class:`Interrupted` at once, but an exception raised while a compiled
+    module is importing or finalizing can be swallowed ("Exception ignored in ...") and the run
+    would go on; long work therefore also polls this (``cancelled=lambda: stop_signal() is not
+    None``), so a signal always stops the run."""
+    return _FIRED[0] if _FIRED else None
 
 
 @contextlib.contextmanager
 def signals_as_interrupt(signals=STOP_SIGNALS):
-    """Within the block, the first of ``signals`` raises :class:`Interrupted` in the main thread;
-    later ones are ignored so that the clean-up it triggers runs to its end. Earlier handlers are
-    restored on exit. Outside the main thread this does nothing."""
+    """Within the block, the first of ``signals`` (Ctrl-C, SIGTERM, SIGHUP) raises
+    :class:`Interrupted` in the main thread and is remembered (:func:`stop_signal`); later ones
+    are ignored so that the clean-up it triggers runs to its end. An :class:`Interrupted` that
+    Python could only report as unraisable is not printed (no traceback on a clean stop).
+    Earlier handlers are restored on exit. Outside the main thread this does nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    fired = []
+    _FIRED.clear()
 
     def handler(signum, frame):
-        if fired:
+        if _FIRED:
             return
-        fired.append(signum)
+        _FIRED.append(signum)
         raise Interrupted(signum)
+
+    hook = sys.unraisablehook
+
+    def quiet_hook(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            return
+        hook(unraisable)
 
     previous = {}
     try:
+        sys.unraisablehook = quiet_hook
         for s in signals:
             previous[s] = signal.signal(s, handler)
         yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)
+        sys.unraisablehook = hook
 
 
 def _parent_death_signal(sig: int) -> bool:

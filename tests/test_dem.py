@@ -347,3 +347,13 @@ def test_cancel_stops_between_levels_and_strips():
     surf = dem.build_surface(layers, Params(), origin)
     with pytest.raises(Cancelled):
         list(dem.rasterize(surf, dem.Grid.covering(-400, -400, 400, 400, 10.0), cancelled=lambda: True))
+
+
+def test_cli_crs_names_the_crs_of_a_file_without_one(tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", analytic_contours(0.0, 1), crs=None)
+    out = tmp_path / "dem.tif"
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "5", "--crs", "EPSG:32633",
+                     "-o", str(out)], capsys)
+    assert code == 0, err
+    with rasterio.open(out) as r:
+        assert r.crs is not None and r.crs.to_epsg() == 32633

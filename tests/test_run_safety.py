@@ -276,3 +276,46 @@ def test_workers_die_with_a_killed_parent(big_input, tmp_path):
         p.kill()
         kill_all(workers)
     assert not orphans, "orphaned workers"
+
+
+# --- a stop signal whose exception is swallowed still stops the run --------------------------
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_swallowed_interrupt_still_stops_the_run(sig, capsys):
+    """A signal's exception raised inside a compiled module's finalizer is only reported as
+    "Exception ignored" and the code goes on; the stop must still happen, through the run's
+    polling, with the signal's exit status and no traceback printed."""
+    from terrain_skeleton.core.cli import parser, run_door
+    from terrain_skeleton.core.model import Cancelled
+    from terrain_skeleton.core.runsafety import stop_signal
+
+    def run(args, log):
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(0.5)              # the handler runs here and raises ...
+        except KeyboardInterrupt:
+            pass                         # ... and the exception is swallowed
+        if stop_signal() is not None:    # what the engine's cancelled() poll sees
+            raise Cancelled("cancelled")
+        return 0
+
+    code = run_door("terrain-skeleton", parser(), run, ["in.gpkg", "-o", "out.gpkg"])
+    err = capsys.readouterr().err
+    assert code == 128 + sig, err
+    assert one_error(err).endswith("no output written") and signal.Signals(sig).name in err
+    assert signal.getsignal(signal.SIGTERM) is not None
+
+
+def test_unraisable_interrupt_is_not_printed(capfd):
+    """An Interrupted reported as unraisable (a finalizer) prints no traceback inside a run."""
+    from terrain_skeleton.core.runsafety import Interrupted, signals_as_interrupt
+
+    class Finalizer:
+        def __del__(self):
+            raise Interrupted(signal.SIGINT)
+
+    with signals_as_interrupt():
+        f = Finalizer()
+        del f
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "Exception ignored" not in err
