@@ -945,11 +945,8 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
                 # not settled within the rounds (never seen): those parts become their originals
                 left = np.unique(pts.part[i[t][bad]])
                 steps += len(left)
-                n_lap = np.where(c.closed[left], c.n_vertices[left] + 1, c.n_vertices[left])
-                end = c.ext_w[c.ext_off[left] + n_lap - 1]
-                whole = _originals(c, left, np.full(len(left), -0.5), end + 0.5)
-                whole = whole.take(np.flatnonzero(~(c.closed[whole.part] & (whole.anchor >= c.length[whole.part]))))
-                pts = _order(_Points.concat([pts.take(np.flatnonzero(~np.isin(pts.part, left))), whole]), c)
+                pts = _order(_Points.concat([pts.take(np.flatnonzero(~np.isin(pts.part, left))),
+                                             _whole(c, left)]), c)
                 break
             bi, bj = i[t][bad], j[t][bad]
             ends = np.unique(np.concatenate([bi, bj]))
@@ -983,8 +980,24 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
             old = _Points(old.part, old.xy, old.anchor, old.stretch_a, old.stretch_b, old.span_lo,
                           old.span_hi, old.refinable, old.depth, np.zeros(len(old.part), dtype=bool))
             pts = _order(_Points.concat([old] + new), c)
+    if pts is not None and len(pts.part):
+        # a part left with too few points (a ring whose stretches all refined away): its original
+        count = np.bincount(pts.part, minlength=c.n_parts)
+        short = np.flatnonzero(~gone & ((c.closed & (count < 3)) | (~c.closed & (count < 2))))
+        if len(short):
+            steps += len(short)
+            pts = _order(_Points.concat([pts.take(np.flatnonzero(~np.isin(pts.part, short))),
+                                         _whole(c, short)]), c)
     res = _level_result(layer, c, pts, gone, refined_roots, steps, minimal, vanished)
     return dataclasses.replace(res, refined_xy=np.concatenate(refined_at) if refined_at else np.zeros((0, 2)))
+
+
+def _whole(c: _Curves, parts) -> _Points:
+    """Every original vertex of ``parts`` (a ring once round)."""
+    n_lap = np.where(c.closed[parts], c.n_vertices[parts] + 1, c.n_vertices[parts])
+    end = c.ext_w[c.ext_off[parts] + n_lap - 1]
+    whole = _originals(c, parts, np.full(len(parts), -0.5), end + 0.5)
+    return whole.take(np.flatnonzero(~(c.closed[whole.part] & (whole.anchor >= c.length[whole.part]))))
 
 
 def _originals(c: _Curves, part, a, b) -> _Points:

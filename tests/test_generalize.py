@@ -290,6 +290,22 @@ def test_real_sets_no_new_crossings_and_deviation_below_svo(parts, field, window
     vout = sum(r.report.vertices_out for r in res)
     assert vout <= vin
     assert all(r.report.vertices_out == sum(len(p) for p in parts_of(r)) for r in res)
+    assert all(len(p) >= (3 if closed else 2) for r in res for p, closed in zip(parts_of(r), r.closed))
+
+
+def test_real_raster_rings_keep_three_points_and_do_not_cross():
+    # levels where refinement used to take all the points of small rings away
+    layers, tol = real_levels(("contours", "jacksboro_utm17_20m.gpkg"), "ELEV", slice(34, 37))
+    res = list(generalize_levels(layers, GeneralizeParams(method="raster", target_scale=100_000), tol))
+    for r in res:
+        for p, closed in zip(parts_of(r), r.closed):
+            assert len(p) >= (3 if closed else 2)
+            if closed:
+                assert shapely.polygons(p).is_valid
+    orig = [layer_lines(lay) for lay in layers]
+    level = [r.index for r in res for _ in r.closed]
+    before = crossing_pairs([orig[r.index][k] for r in res for k in r.source_part], level)
+    assert crossing_pairs([ln for r in res for ln in lines_of(r)], level) <= before
 
 
 def test_params_refused():
