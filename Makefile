@@ -44,5 +44,7 @@ mutate: setup
 
 mutmut: setup
 	$(VENV)/pip install -q 'mutmut>=2.4,<3'
-	CI=true $(VENV)/mutmut run --paths-to-mutate core/ --runner "$(VENV)/python -m pytest -x -q -p no:cacheprovider tests/test_analytic.py tests/test_residual_classes.py tests/test_references.py tests/test_points_thinning.py tests/test_properties.py"
+	@# mutmut 2 counts only exit status 1 as a kill; a mutant that breaks the import makes pytest
+	@# exit 2, hence the sh -c wrapper
+	CI=true $(VENV)/mutmut run --paths-to-mutate core/ --runner "sh -c '$(VENV)/python -m pytest -x -q -p no:cacheprovider tests/test_analytic.py tests/test_residual_classes.py tests/test_references.py tests/test_points_thinning.py tests/test_properties.py tests/test_cli.py || exit 1'"
 	$(VENV)/mutmut results
