@@ -32,21 +32,21 @@ def run(params, alg_class=None):
 
 
 def failing_after(monkeypatch, n_tables, module="skeleton3d"):
-    """The n-th output table fails half-way, like a full disk would."""
+    """The n-th table written to a sink fails half-way, like a full disk would (the skeleton
+    streams its tables level by level through ``common.write_tables_bulk``; crust from points
+    writes its one table with ``write_table``)."""
     import importlib
-    alg_module = importlib.import_module(f"terrain_skeleton.algorithms.{module}")
-    # skeleton3d streams its tables through common.SinkWriter (write_tables_bulk, one call per
-    # level and table); the other algorithms write whole tables with write_table
-    name = "write_table" if hasattr(alg_module, "write_table") else "write_tables_bulk"
-    if name == "write_tables_bulk":
-        alg_module = importlib.import_module("terrain_skeleton.algorithms.common")
+    from qgis.core import QgsFeature, QgsFeatureSink
+    if module == "skeleton3d":
+        alg_module, name = importlib.import_module("terrain_skeleton.algorithms.common"), "write_tables_bulk"
+    else:
+        alg_module, name = importlib.import_module(f"terrain_skeleton.algorithms.{module}"), "write_table"
     real = getattr(alg_module, name)
     calls = []
 
     def write(table, sink, *args, **kwargs):
         calls.append(1)
         if len(calls) == n_tables:
-            from qgis.core import QgsFeature, QgsFeatureSink
             sink.addFeatures([QgsFeature()], QgsFeatureSink.FastInsert)
             raise QgsProcessingException("could not write features: No space left on device")
         return real(table, sink, *args, **kwargs)
