@@ -152,6 +152,16 @@ def run_grass(src, out, method, threshold=None):
                      env=dict(os.environ, HOME=tmp))[0]
 
 
+class _Rows(list):
+    """Rows of the table, each printed as soon as it is measured."""
+
+    def append(self, row):
+        super().append(row)
+        name, target, label, red, dev, cross, t, refined = row
+        print(f"{name:10} {target:9.0f} {label:38} {100 * red:8.1f}% {dev:8.1f} {cross:9d} {t:7.1f} {refined:>7}",
+              flush=True)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--target", type=float, nargs="+", default=[100_000.0])
@@ -159,7 +169,9 @@ def main(argv=None):
     p.add_argument("--no-grass", action="store_true")
     p.add_argument("--no-qgis", action="store_true")
     args = p.parse_args(argv)
-    rows = []
+    rows = _Rows()
+    print(f"{'set':10} {'1:target':>9} {'method':38} {'reduction':>9} {'max dev':>8} {'crossings':>9} "
+          f"{'time s':>7} {'refined':>7}", flush=True)
     with tempfile.TemporaryDirectory(prefix="bench-generalize-") as folder:
         for name in args.sets:
             src = prepare(name, folder)
@@ -191,10 +203,6 @@ def main(argv=None):
                         red, dev, cross = measure(orig, out, svo)
                         label = f"GRASS {method} (thr {thr:.3g})"
                         rows.append((name, target, label, red, dev, cross, t, ""))
-    print(f"{'set':10} {'1:target':>9} {'method':38} {'reduction':>9} {'max dev':>8} {'crossings':>9} "
-          f"{'time s':>7} {'refined':>7}")
-    for name, target, label, red, dev, cross, t, refined in rows:
-        print(f"{name:10} {target:9.0f} {label:38} {100 * red:8.1f}% {dev:8.1f} {cross:9d} {t:7.1f} {refined:>7}")
     print("reduction: 1 - vertices out / in; max dev: largest distance of a generalized contour from its "
           "original (ground units, SVO = 0.6 mm x (target - 10000)); crossings: pairs of contours of one or "
           "adjacent levels that intersect after but not before; time: whole run incl. process start and I/O.")
