@@ -263,6 +263,7 @@ def main(argv=None):
             row["qgis"] = tq / tc
         rows.append(row)
         print(_line(row, cores), flush=True)
+        _save(rows, cores, None, a.results)      # what is measured so far survives an interrupted run
     peer = None
     if a.peers:
         jb = [s for s in sets if s[0].startswith("jacksboro")]
@@ -270,18 +271,22 @@ def main(argv=None):
             with tempfile.TemporaryDirectory(dir=a.cache) as d:
                 peer = peers(jb[0][1], jb[0][2], d)
             print(peer)
-    table = _markdown(rows, cores, peer)
-    with open(os.path.join(a.results, "benchmark.md"), "w") as fh:
-        fh.write(table)
-    plot(rows, os.path.join(a.results, "benchmark.png"))
-    print(table)
+    print(_save(rows, cores, peer, a.results))
     return 0
+
+
+def _save(rows, cores, peer, folder):
+    table = _markdown(rows, cores, peer)
+    with open(os.path.join(folder, "benchmark.md"), "w") as fh:
+        fh.write(table)
+    plot(rows, os.path.join(folder, "benchmark.png"))
+    return table
 
 
 def _line(r, cores):
     return (f"{r['set']}: {r['vertices']:,} vertices, floor {r['floor']:.2f} s, compute {r['compute'] / r['floor']:.2f}x, "
             f"whole 1 worker {r['whole1'] / r['floor']:.2f}x, {cores} workers {r['wholeN'] / r['floor']:.2f}x, "
-            f"RSS {r['rss1']:.0f}/{r['rssN']:.0f} MB")
+            f"RSS {r['rss1']:.0f}/{r['rssN']:.0f} MB" + (f", QGIS/CLI {r['qgis']:.2f}x" if "qgis" in r else ""))
 
 
 def _markdown(rows, cores, peer):
