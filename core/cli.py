@@ -221,14 +221,17 @@ def _run(args, log) -> int:
                                 mode=mode, crs=args.crs)
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
     source = ContoursSource(contours, mode=mode)
+    layers = LAYER_NAMES if args.spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
+    # made (and its libraries imported) before the run is announced, so that a stop signal
+    # from then on meets the run, not an import
+    writer = GeoPackageWriter(out, contours.crs_wkt, layers, spatial_index=args.spatial_index)
     for line in source.report.lines() + [threshold_line(params)]:
         log(line)
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
     total_vertices = int(len(contours.xy))
     show = Progress(len(source), total_vertices, quiet=args.quiet, log=log)
-    layers = LAYER_NAMES if args.spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
     try:
-        with GeoPackageWriter(out, contours.crs_wkt, layers, spatial_index=args.spatial_index) as writer:
+        with writer:
             report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,
                                   spheres=args.spheres, progress=show.update,
                                   cancelled=lambda: stop_signal() is not None)
