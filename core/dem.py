@@ -170,9 +170,10 @@ class Tin:
             pa, pb, pc = P[t[:, 0]], P[t[:, 1]], P[t[:, 2]]
             ab, ac, ap = pb - pa, pc - pa, pts[active] - pa
             den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
-            u = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
-            v = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
-            lam[active] = np.column_stack([1.0 - u - v, u, v])
+            with np.errstate(divide="ignore", invalid="ignore"):   # a zero-area sliver
+                u = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
+                v = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
+                lam[active] = np.nan_to_num(np.column_stack([1.0 - u - v, u, v]), nan=1.0 / 3.0)
             worst = np.argmin(lam[active], axis=1)
             wv = lam[active, worst]
             go = wv < -eps
@@ -183,6 +184,11 @@ class Tin:
             active = moving
             if len(active) == 0:
                 break
+        # a walk stuck at the hull in a sliver triangle has huge barycentrics (a 1e12 m
+        # extrapolation): clamp to the triangle, so the height stays between its corners
+        lam = np.clip(lam, 0.0, 1.0)
+        lam /= np.where(lam.sum(axis=1) > 0, lam.sum(axis=1), 1.0)[:, None]
+        lam[lam.sum(axis=1) == 0] = 1.0 / 3.0
         t = tri[cur]
         height = (lam * self.z[t]).sum(axis=1)
         return cur, height

@@ -357,3 +357,24 @@ def test_cli_crs_names_the_crs_of_a_file_without_one(tmp_path, capsys):
     assert code == 0, err
     with rasterio.open(out) as r:
         assert r.crs is not None and r.crs.to_epsg() == 32633
+
+
+def test_locate_stays_between_corners_in_hull_slivers():
+    """Vertices a hair inside a straight hull edge (reprojected contours along a DEM's border)
+    make sliver triangles there; a walk stuck in one extrapolated to 1e12 m (terrain-dem on
+    gdal_contour output warped to EPSG:4326). Heights stay within the triangle's corners."""
+    from terrain_skeleton.core.dem import make_tin
+    rng = np.random.default_rng(0)
+    x = np.linspace(0, 1000, 200)
+    bottom = np.column_stack([x, rng.uniform(0, 1e-9, len(x))])
+    top = np.column_stack([x, np.full(len(x), 500.0)])
+    inner = rng.uniform([0, 10], [1000, 490], (300, 2))
+    xy = np.vstack([bottom, top, inner])
+    z = np.concatenate([np.full(len(x), 10.0), np.full(len(x), 20.0), rng.uniform(10, 20, 300)])
+    tin = make_tin(xy, z)
+    q = np.column_stack([rng.uniform(0, 1000, 20000), rng.uniform(0, 1e-9, 20000)])
+    with np.errstate(all="raise"):
+        _, h = tin.locate(q)
+    h = h[np.isfinite(h)]
+    assert len(h) > 19000
+    assert h.min() >= 10.0 - 1e-9 and h.max() <= 20.0 + 1e-9
