@@ -4,13 +4,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import signal
 import sys
 import time
 
 
 from .contours import as_number
 from .model import Cancelled, InputError, OutputError, Params
-from .runsafety import Interrupted, check_output, signals_as_interrupt
+from .runsafety import STOP_SIGNALS, Interrupted, check_output, signals_as_interrupt, stop_signal
 
 PROG = "terrain-skeleton"
 
@@ -173,7 +174,8 @@ def main(argv=None) -> int:
         return code
 
     try:
-        with signals_as_interrupt():
+        # Ctrl-C too, so that a run polls it (stop_signal) even when the KeyboardInterrupt is lost
+        with signals_as_interrupt(STOP_SIGNALS + (signal.SIGINT,)):
             return _run(args, log)
     except OutputError as exc:
         return fail(f"{str(exc).splitlines()[0]}; no output written")
@@ -182,6 +184,10 @@ def main(argv=None) -> int:
     except Interrupted as exc:
         return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
     except (KeyboardInterrupt, Cancelled):
+        sig = stop_signal()
+        if sig is not None:
+            exc = Interrupted(sig)
+            return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
         return fail("interrupted; no output written", 130)
     except MemoryError:
         return fail("out of memory; no output written", 1)
@@ -229,8 +235,8 @@ def _run(args, log) -> int:
     try:
         with GeoPackageWriter(out, contours.crs_wkt, layers, spatial_index=args.spatial_index) as writer:
             report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,
-                                  spheres=args.spheres, progress=show.update,
-                                  domain=domain)
+                                  spheres=args.spheres, progress=show.update, domain=domain,
+                                  cancelled=lambda: stop_signal() is not None)
             show.close()
             for line in report.lines(include_read=False):
                 log(line)

@@ -120,6 +120,16 @@ class Interrupted(KeyboardInterrupt):
 
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
 
+#: the stop signal received within :func:`signals_as_interrupt`, for :func:`stop_signal`
+_FIRED: list = []
+
+
+def stop_signal():
+    """The stop signal received in the current :func:`signals_as_interrupt` block, or None. A
+    run polls it between stages: the :class:`Interrupted` the handler raises is lost when it
+    lands where Python ignores exceptions (a weakref callback of an import, a ``__del__``)."""
+    return _FIRED[-1] if _FIRED else None
+
 
 @contextlib.contextmanager
 def signals_as_interrupt(signals=STOP_SIGNALS):
@@ -129,12 +139,17 @@ def signals_as_interrupt(signals=STOP_SIGNALS):
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    fired = []
+    fired = _FIRED
+    fired.clear()
 
     def handler(signum, frame):
         if fired:
             return
         fired.append(signum)
+        if frame is not None and frame.f_code.co_filename.startswith("<frozen importlib"):
+            # raised there, it would be lost in an import's weakref callback (and printed);
+            # the run sees it through stop_signal() at its next check
+            return
         raise Interrupted(signum)
 
     previous = {}
