@@ -47,7 +47,7 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .model import Cancelled, ContourLayer, InputError
+from .model import Cancelled, ContourLayer, InputError, _is_real
 
 METHODS = ("vector", "raster")
 
@@ -100,7 +100,7 @@ class GeneralizeParams:
             raise InputError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         for name in ("source_scale", "target_scale", "svo_mm", "metres_per_unit"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.number)) and math.isfinite(value) and value > 0):
+            if not (_is_real(value) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name.replace('_', '-')} must be a positive number, not {value!r}")
         if self.svo is None and self.target_scale <= self.source_scale:
             raise InputError(

@@ -317,3 +317,11 @@ def test_params_refused():
         GeneralizeParams(svo=-1.0)
     assert GeneralizeParams(svo=7.0).radius == 7.0
     assert GeneralizeParams(metres_per_unit=0.3048).radius == pytest.approx(24 / 0.3048)
+
+
+def test_parameters_take_numpy_numbers_but_not_bools():
+    """Like the skeleton's Params: numpy numbers are numbers, True is not a scale."""
+    from terrain_skeleton.core.generalize import GeneralizeParams
+    assert GeneralizeParams(target_scale=np.int64(100_000)).target_scale == 100_000
+    with pytest.raises(InputError):
+        GeneralizeParams(svo_mm=True)
