@@ -349,14 +349,25 @@ def _vertices_between(c: _Curves, part, a, b) -> np.ndarray:
     return np.maximum(ib - ia, 0)
 
 
-def _has_vertex(c: _Curves, part, a, b) -> np.ndarray:
-    """Does the stretch a..b hold a vertex of the original (a ring's first vertex counts for
-    the stretch that starts there: no end point stands for it)?"""
-    ring = c.closed[part]
-    per = c.length[part]
-    eps = _W_EPS * (1.0 + per)
-    a = np.where(ring & (np.abs(np.mod(a + eps, per) - eps) <= eps), a - 2 * eps, a)
-    return _vertices_between(c, part, a, b) > 0
+def _eps(c: _Curves, part) -> np.ndarray:
+    """Arc lengths of one part closer than this are one point."""
+    return _W_EPS * (1.0 + c.length[part])
+
+
+def _has_vertex(c: _Curves, part, a, b, open_start=None) -> np.ndarray:
+    """Does the stretch a..b hold a vertex of the original?
+
+    Stretches are half-open, [a, b): a vertex at a break point (on a grid line, or where a
+    circle meets the curve) belongs to the stretch that starts there, so that consecutive
+    stretches share out every vertex and a corner at a break point is never cut. Where
+    ``open_start`` is True the stretch's start point is itself a generalized point (a part's or a
+    chunk's end point), which stands for a vertex there: (a, b).
+    """
+    eps = _eps(c, part)
+    lo = a - eps
+    if open_start is not None:
+        lo = np.where(open_start, a + eps, lo)
+    return _vertices_between(c, part, lo, b - eps) > 0
 
 
 # --------------------------------------------------------------------------------------------
@@ -592,7 +603,8 @@ def _stretch_points(method, c: _Curves, part, xy, w, off, radius, depth, origin,
     cid = np.repeat(np.arange(len(nb)), nb)
     local = np.arange(len(cid)) - boff[:-1][cid]
     which = np.flatnonzero(local < nb[cid] - (2 if method == "vector" and keep_ends else 1))
-    which = which[_has_vertex(c, part[cid[which]], bw[which], bw[which + 1])]
+    which = which[_has_vertex(c, part[cid[which]], bw[which], bw[which + 1],
+                              open_start=keep_ends & (local[which] == 0))]
     reps = _representatives(part[cid[which]], bxy, bw, boff, which, depth[cid[which]])
     if not keep_ends:
         return reps
@@ -967,7 +979,7 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
                 new.append(_originals(c, pts.part[gi], a, b))
             deep = refine[pts.depth[refine] + 1 > MAX_DEPTH]
             if len(deep):
-                new.append(_originals(c, pts.part[deep], pts.stretch_a[deep], pts.stretch_b[deep]))
+                new.append(_originals(c, pts.part[deep], pts.stretch_a[deep], pts.stretch_b[deep], stretch=True))
             finer = refine[pts.depth[refine] + 1 <= MAX_DEPTH]
             if len(finer):
                 d = pts.depth[finer] + 1
@@ -976,9 +988,14 @@ def generalize_layer(layer: ContourLayer, params: GeneralizeParams, tol: float,
                                            keep_ends=False))
             keep = np.ones(len(pts.part), dtype=bool)
             keep[refine] = False
+            # the neighbours of a refined point are new too: whatever the refinement gives
+            # (even nothing), every segment it leaves between old points is tested again
+            touched = np.zeros(len(pts.part), dtype=bool)
+            touched[i[~keep[j]]] = True
+            touched[j[~keep[i]]] = True
             old = pts.take(np.flatnonzero(keep))
             old = _Points(old.part, old.xy, old.anchor, old.stretch_a, old.stretch_b, old.span_lo,
-                          old.span_hi, old.refinable, old.depth, np.zeros(len(old.part), dtype=bool))
+                          old.span_hi, old.refinable, old.depth, touched[keep])
             pts = _order(_Points.concat([old] + new), c)
     if pts is not None and len(pts.part):
         # a part left with too few points (a ring whose stretches all refined away): its original
@@ -1000,8 +1017,13 @@ def _whole(c: _Curves, parts) -> _Points:
     return whole.take(np.flatnonzero(~(c.closed[whole.part] & (whole.anchor >= c.length[whole.part]))))
 
 
-def _originals(c: _Curves, part, a, b) -> _Points:
-    """The original vertices strictly between arc lengths a and b of each part."""
+def _originals(c: _Curves, part, a, b, stretch=False) -> _Points:
+    """The original vertices strictly between arc lengths a and b of each part; with
+    ``stretch``, those of the half-open stretch [a, b) (a vertex at a belongs to it, one at b
+    to the next stretch: see :func:`_has_vertex`)."""
+    if stretch:
+        eps = _eps(c, part)
+        a, b = a - eps, b - eps
     xy, w, off = _slices(c, part, a, b)
     sid = np.repeat(np.arange(len(part)), np.diff(off))
     inner = np.ones(len(w), dtype=bool)

@@ -108,6 +108,56 @@ def test_sparse_line_gains_no_vertices():
 
 
 # ---------------------------------------------------------------------------------------------
+# a vertex exactly on a break point (a grid line, or where a circle meets the curve)
+
+
+def _max_deviation(res, pts):
+    """Largest distance of the generalized line (densified by shapely) from the original."""
+    gen = shapely.segmentize(shapely.linestrings(res.xy), 0.01)
+    return float(shapely.distance(shapely.points(shapely.get_coordinates(gen)), shapely.linestrings(pts)).max())
+
+
+@pytest.mark.parametrize("topology", [True, False])
+def test_raster_corner_on_a_grid_line_is_kept(topology):
+    # cells of 1: the corner (3, 2.5) lies on the grid line x = 3, where the curve passes from
+    # cell (2, 2) to cell (3, 2); every stretch is straight. The corner belongs to the stretch
+    # that starts there, (3, 2.5) .. (3.625, 2) where the right leg meets y = 2: its midpoint
+    # (3.3125, 2.25). Without it the line would be the chord y = 0.5, 2 away from the corner.
+    pts = [(0.5, 0.5), (3.0, 2.5), (5.5, 0.5)]
+    res = generalize_layer(layer([pts], [False]), GeneralizeParams(method="raster", svo=1.0, topology=topology), 1e-9)
+    np.testing.assert_allclose(res.xy, [[0.5, 0.5], [3.3125, 2.25], [5.5, 0.5]], atol=1e-12)
+    assert _max_deviation(res, pts) <= 1.0
+
+
+@pytest.mark.parametrize("topology", [True, False])
+def test_vector_corner_on_a_circle_is_kept(topology):
+    # r = 1 from (0,0): C = (1,0), then the circles along the straight segment reach the corner
+    # (3,0) exactly; from there C = (3,1), then the end (3,3) exactly. The corner belongs to the
+    # stretch (3,0) .. (3,1): midpoint (3, 0.5); the last stretch is stood for by the end point.
+    pts = [(0, 0), (3, 0), (3, 3)]
+    res = generalize_layer(layer([pts], [False]), GeneralizeParams(svo=1.0, topology=topology), 1e-9)
+    np.testing.assert_allclose(res.xy, [[0, 0], [3, 0.5], [3, 3]], atol=1e-12)
+    assert _max_deviation(res, pts) <= 1.0
+
+
+def test_refined_stretch_keeps_a_corner_on_a_finer_grid_line():
+    # cells of 2: the corner (5, 5.5) lies inside cell (2, 2) and gives its stretch a point;
+    # the level above (a smaller V under the corner, its ends below y = 0.5) makes the segments
+    # from that point leave their region, so the stretch is refined with cells of 1, where the
+    # corner lies on the grid line x = 5. It stays: the sub-stretch from the corner to where the
+    # right leg meets y = 5, (5.45, 5), gives (5.225, 5.25). (Dropping it joined the end points
+    # by the chord y = 0.5, which crosses the level above.)
+    upper = [(0.5, 0.5), (5.0, 5.5), (9.5, 0.5)]
+    inner = [(4.0, 0.2), (5.0, 4.5), (6.0, 0.2)]
+    layers = [layer([upper], [False], z=0.0, index=0), layer([inner], [False], z=1.0, index=1)]
+    res = list(generalize_levels(layers, GeneralizeParams(method="raster", svo=2.0), 1e-9))
+    np.testing.assert_allclose(res[0].xy, [[0.5, 0.5], [5.225, 5.25], [9.5, 0.5]], atol=1e-12)
+    assert res[0].report.refined_stretches == 1
+    assert crossing_pairs([line for r in res for line in lines_of(r)], [0, 1]) == set()
+    assert _max_deviation(res[0], upper) <= 2.0
+
+
+# ---------------------------------------------------------------------------------------------
 # rings
 
 
