@@ -64,7 +64,7 @@ def test_equal_to_the_command_line(qgis_app, tmp_path, capsys, extra_qgis, extra
     assert set(q) == set(c) and len(q) == lyr_c.featureCount() > 10
     for key in c:
         assert q[key].shape == c[key].shape
-        np.testing.assert_allclose(q[key], c[key], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(q[key], c[key], rtol=0, atol=1e-9)
     log = " ".join(feedback.info)
     assert ("Topology safety:" in log) != bool(extra_cli)
 
