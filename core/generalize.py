@@ -766,7 +766,7 @@ def _near(pieces: _Pieces, x, k):
     if k == 1:
         dmid, nb = dmid[:, None], nb[:, None]
     reach = dmid[:, -1] if k < len(pieces.a) else np.full(len(x), np.inf)
-    return np.ascontiguousarray(nb.T), reach
+    return np.ascontiguousarray(nb.T, dtype=np.int32 if len(pieces.a) < 2 ** 31 else np.int64), reach
 
 
 def _bound(pieces: _Pieces, c: _Curves, x0, x1, sp, lo, hi, nb, reach, own_cap=None) -> _Bound:
@@ -904,7 +904,7 @@ def _leaves_region(pieces: _Pieces, c: _Curves, p0, p1, part, lo, hi, min_test, 
             f = np.flatnonzero(fresh)
             nb_f, reach_f = _near(pieces, 0.5 * (x0[f] + x1[f]), K_NEAREST)
             if len(nb) != len(nb_f):
-                nb = np.zeros((len(nb_f), len(seg)), dtype=np.int64)
+                nb = np.zeros((len(nb_f), len(seg)), dtype=nb_f.dtype)
             nb[:, f] = nb_f
             reach[f] = reach_f
         bound = _bound(pieces, c, x0, x1, sp, slo, shi, nb, reach, cap)
@@ -927,17 +927,14 @@ def _leaves_region(pieces: _Pieces, c: _Curves, p0, p1, part, lo, hi, min_test, 
         w_len = (t1 - t0) * length[seg]
         failed = ~proved & (bound.outside | (w_len < min_test) | ~np.isfinite(bound.own))
         bad[seg[failed]] = True
+        # halve the undecided pieces of segments not found leaving (bad is up to date here)
         split = np.flatnonzero(~proved & ~failed & ~bad[seg])
         shift = 0.25 * w_len[split]
-        seg, t0, t1 = seg[split], t0[split], t1[split]
-        tm = 0.5 * (t0 + t1)
-        seg = np.repeat(seg, 2)
-        t0, t1 = np.column_stack([t0, tm]).ravel(), np.column_stack([tm, t1]).ravel()
-        nb = np.repeat(nb[:, split], 2, axis=1)
+        tm = 0.5 * (t0[split] + t1[split])
+        t0, t1 = np.column_stack([t0[split], tm]).ravel(), np.column_stack([tm, t1[split]]).ravel()
         reach = np.repeat(reach[split] - shift, 2)
-        fresh = np.repeat(fresh[split], 2)
-        keep = ~bad[seg]
-        seg, t0, t1, nb, reach, fresh = seg[keep], t0[keep], t1[keep], nb[:, keep], reach[keep], fresh[keep]
+        split = np.repeat(split, 2)
+        seg, nb, fresh = seg[split], nb[:, split], fresh[split]
     bad[seg] = True                     # not decided within the rounds: refine
     return bad
 
