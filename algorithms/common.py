@@ -25,6 +25,10 @@ FIELD_TYPES = {
     "layer": QVariant.Int, "z_upper": QVariant.Double, "z_lower": QVariant.Double,
     "length_2d": QVariant.Double, "length_3d": QVariant.Double, "closed": QVariant.Bool,
     "radius": QVariant.Double, "landform": QVariant.String, "bounded": QVariant.Int,
+    "branch_id": QVariant.LongLong, "from_node": QVariant.LongLong, "to_node": QVariant.LongLong,
+    "upper_branch": QVariant.LongLong, "lower_branch": QVariant.LongLong,
+    "upper_node": QVariant.LongLong, "lower_node": QVariant.LongLong, "node_id": QVariant.LongLong,
+    "kind": QVariant.String, "degree": QVariant.Int,
 }
 
 
@@ -383,3 +387,24 @@ def write_tables_bulk(table, sink, feedback, progress_from=None, progress_to=Non
         if progress_from is not None:
             feedback.setProgress(progress_from + (progress_to - progress_from) * done / n)
     return n
+
+
+def read_domain(source, crs, context):
+    """The polygons of a Processing source as a :class:`~..core.graph.Domain` in ``crs`` (the
+    contours' CRS), or raise when it holds none."""
+    from ..core.graph import Domain
+    request = QgsFeatureRequest().setNoAttributes()
+    if crs.isValid() and source.sourceCrs().isValid() and source.sourceCrs() != crs:
+        request.setDestinationCrs(crs, context.transformContext())
+    rings = []
+    for feat in source.getFeatures(request):
+        geom = feat.geometry()
+        if geom.isNull() or geom.isEmpty():
+            continue
+        if QgsWkbTypes.isCurvedType(geom.wkbType()):
+            geom = QgsGeometry(geom.constGet().segmentize())
+        rings.extend(np.asarray(c, dtype=float)[:, :2] for c, ring in wkb.parse(bytes(geom.asWkb())) if ring)
+    domain = Domain.from_rings(rings)
+    if domain is None:
+        raise QgsProcessingException(f"{source.sourceName() or 'domain'}: the domain layer holds no polygon")
+    return domain

@@ -4,13 +4,13 @@ from __future__ import annotations
 import dataclasses
 
 from qgis.core import (QgsProcessing, QgsProcessingException,
-                       QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
+                       QgsProcessingParameterBoolean, QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
                        QgsProcessingParameterDistance, QgsProcessingParameterField,
                        QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
 
 from .base import TerrainSkeletonAlgorithm, elevation_field
-from .common import RunOutputs, SinkWriter, fields_of, push_lines, read_source
+from .common import RunOutputs, SinkWriter, fields_of, push_lines, read_domain, read_source
 from .styles import style_output
 
 HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
@@ -50,6 +50,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
     ARCS = "ARCS"
     CRUST = "CRUST"
     SPHERES = "SPHERES"
+    NODES = "NODES"
+    DOMAIN = "DOMAIN"
+    MEDIAL_SAMPLING = "MEDIAL_SAMPLING"
 
     MODES = ("lines", "points")
 
@@ -112,6 +115,15 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             optional=True, minValue=0.0),
             "When given, branches with a potential residual below this distance (in the layer's "
             "units) are pruned, whatever the scales.", advanced=True, decimals=2)
+        add(QgsProcessingParameterFeatureSource(
+            self.DOMAIN, self.tr("Data domain (polygons; default: convex hull of the contours)"),
+            [QgsProcessing.TypeVectorPolygon], optional=True),
+            "Skeleton edges whose empty disc reaches beyond this area depend on what lies beyond the "
+            "data; they are never kept (written to the pruned output with bounded = 0).", advanced=True)
+        add(QgsProcessingParameterBoolean(
+            self.MEDIAL_SAMPLING, self.tr("Refine sparse contours for the medial axis"), True),
+            "Split contour segments that are long against the empty circles beside them, so that "
+            "the skeleton of sparsely digitized contours follows the true medial axis.", advanced=True)
         outputs = (
             (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, False, True,
              "Kept skeleton branches, 3D lines at their level's elevation: elevation, class "
@@ -128,6 +140,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             (self.SPHERES, "Spheres", QgsProcessing.TypeVectorPoint, True, False,
              "Centres of the spheres through each kept skeleton triangle and the level above "
              "(radius, layer): a terrain collision proxy."),
+            (self.NODES, "Nodes (summits, pits, junctions, ends)", QgsProcessing.TypeVectorPoint, True, True,
+             "Nodes of the kept skeleton: node_id, kind (summit, pit, junction, end), elevation, "
+             "layer, degree; branches refer to them by from_node and to_node."),
         )
         for key, label, kind, optional, by_default, help_text in outputs:
             add(QgsProcessingParameterFeatureSink(key, self.tr(label), kind, optional=optional,
@@ -164,7 +179,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         from ..core.contours import as_number
         from ..core.engine import ContoursSource, run_skeleton
         from ..core.model import Cancelled, InputError, Params
-        from ..core.output import ARC_FIELDS, CRUST_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
+        from ..core.output import ARC_FIELDS, CRUST_FIELDS, NODE_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
         from ..core.report import threshold_line
 
         source = self.parameterAsSource(parameters, self.INPUT, context)
@@ -187,7 +202,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                             source_scale=self.parameterAsDouble(parameters, self.SOURCE_SCALE, context),
                             target_scale=self.parameterAsDouble(parameters, self.TARGET_SCALE, context),
                             svo_mm=self.parameterAsDouble(parameters, self.SVO_DIAMETER, context),
-                            threshold=threshold)
+                            threshold=threshold,
+                            medial_sampling=self.parameterAsBool(parameters, self.MEDIAL_SAMPLING, context))
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         made = RunOutputs(self, parameters, context)
@@ -203,7 +219,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                     (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.CRUST, "crust", CRUST_FIELDS, QgsWkbTypes.LineStringZ, False),
-                    (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False))
+                    (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False),
+                    (self.NODES, "nodes", NODE_FIELDS, QgsWkbTypes.PointZ, False))
             for key, table, names, wkb_type, required in plan:
                 sink, dest = made.sink(key, fields_of(names), wkb_type, crs)
                 if sink is None:
@@ -217,8 +234,10 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 feedback.setProgress(5.0 + 95.0 * done / total)
 
             # levels stream into the sinks as they are computed; spheres only when asked for
+            domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
+            domain = read_domain(domain_source, crs, context) if domain_source is not None else None
             report = run_skeleton(source_levels, params, writer, spheres="spheres" in sinks,
-                                  progress=progress, cancelled=feedback.isCanceled)
+                                  progress=progress, cancelled=feedback.isCanceled, domain=domain)
             push_lines(feedback, report.lines(include_read=False))
             outputs = {}
             for key, table, _, _, _ in plan:
@@ -229,7 +248,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 style_output(context, dests[key], table, {
                     "skeleton": f"Skeleton ({scale})", "pruned": f"Pruned branches ({scale})",
                     "arcs": "Arcs between levels", "crust": "Contours as labelled (crust)",
-                    "spheres": "Spheres"}[table])
+                    "spheres": "Spheres", "nodes": "Nodes"}[table])
                 outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:

@@ -32,6 +32,7 @@ SIMPLE_STYLES = {
     "arcs": (QgsLineSymbol, {"color": "#80555555", "width": "0.1"}),
     "crust": (QgsLineSymbol, {"color": "#6b4f2a", "width": "0.4"}),
     "spheres": (QgsMarkerSymbol, {"color": "#9467bd", "size": "1.2"}),
+    "nodes": (QgsMarkerSymbol, {"color": "#000000", "size": "0.8"}),
 }
 #: loaded unticked in the layer tree: there, but not drawn over the skeleton
 HIDDEN = ("pruned", "arcs")

@@ -4,11 +4,14 @@ Contour lines -> per-layer medial axis (Delaunay + one-step crust/skeleton) -> p
 residual -> pruning to a map scale -> branches, arcs between layers, spheres.
 File input/output (fiona, pyproj) lives in :mod:`.io`, the command line in :mod:`.cli`.
 """
-from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, Arcs, Branches, Cancelled,
-                    ContourLayer, InputError, LayerResult, OutputError, Params, Result, Spheres)
+from .graph import Domain, LayerContext
+from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, LANDFORM_NAMES, NODE_KINDS, RIDGE,
+                    UNKNOWN, VALLEY, Arcs, Branches, Cancelled, ContourLayer, InputError, LayerResult,
+                    Nodes, OutputError, Params, Result, Spheres)
 from .pipeline import build_layers, run
 from .skeleton import process_layer
 
 __all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult", "OutputError",
            "Params", "Result", "Spheres", "build_layers", "run", "process_layer",
-           "INTERNAL", "EXTERNAL", "BACKGROUND", "CLASS_NAMES"]
+           "INTERNAL", "EXTERNAL", "BACKGROUND", "CLASS_NAMES", "UNKNOWN", "RIDGE", "VALLEY",
+           "LANDFORM_NAMES", "NODE_KINDS", "Nodes", "Domain", "LayerContext"]

@@ -15,8 +15,8 @@ from .runsafety import Interrupted, check_output, signals_as_interrupt, stop_sig
 PROG = "terrain-skeleton"
 
 EPILOG = """\
-The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs and crust, and
-spheres with --spheres. Levels are written as they are computed: memory follows the largest
+The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs, crust and nodes,
+and spheres with --spheres. Levels are written as they are computed: memory follows the largest
 level, not the whole data set. An existing OUTPUT is replaced, but only once the new file is complete: a failed or
 interrupted run leaves it as it was. Exit status: 0 done, 2 bad input or unwritable output
 (one line on stderr), 1 internal error (one line), 130 interrupted (Ctrl-C), 143 SIGTERM,
@@ -84,6 +84,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--svo-mm", type=_positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
     p.add_argument("--threshold", type=_non_negative, metavar="METRES",
                    help="residual threshold in ground units, the CRS's unit (replaces SVO*pi/2)")
+    p.add_argument("--domain", metavar="FILE",
+                   help="polygon file: the data domain (default: the convex hull of all contours); skeleton "
+                        "edges whose empty disc leaves it are never kept")
+    p.add_argument("--no-medial-sampling", action="store_true",
+                   help="do not refine sparse contour segments for the medial axis (SPEC 14)")
+    p.add_argument("--sphere-factor", type=_positive, default=3.0, metavar="F",
+                   help="drop spheres whose radius exceeds F times their triangle's circumradius (default 3)")
     p.add_argument("--workers", type=_workers, default=1, metavar="N", help="layers processed in parallel (0: all cores; default 1)")
     p.add_argument("--spheres", action="store_true",
                    help="also compute the spheres layer (SPEC §11; millions of points on large sets)")
@@ -215,12 +222,14 @@ def _run(args, log) -> int:
         raise InputError(f"{out}: the output must be a GeoPackage (.gpkg)")
     check_output(out, [inp])
     params = Params(mode=mode, outlier_sigma=args.outlier_sigma, source_scale=args.source_scale,
-                    target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold)
+                    target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold,
+                    medial_sampling=not args.no_medial_sampling, sphere_factor=args.sphere_factor)
     t0 = time.perf_counter()
     contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
                                 mode=mode, crs=args.crs)
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
     source = ContoursSource(contours, mode=mode)
+    domain = io.read_domain(args.domain, contours.crs_wkt, log=log) if args.domain else None
     layers = LAYER_NAMES if args.spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
     # made (and its libraries imported) before the run is announced, so that a stop signal
     # from then on meets the run, not an import
@@ -234,7 +243,7 @@ def _run(args, log) -> int:
         with writer:
             report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,
                                   spheres=args.spheres, progress=show.update,
-                                  cancelled=lambda: stop_signal() is not None)
+                                  cancelled=lambda: stop_signal() is not None, domain=domain)
             if stop_signal() is not None:   # stopped after the last poll: no output
                 raise Interrupted(stop_signal())
             show.close()

@@ -347,3 +347,63 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
                  non_gabriel=non_gabriel)
     return Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
                    closed, perimeter, ccw, parts_xy, parts_offsets, stats)
+
+
+#: §14: split a contour segment longer than this times the smaller circumradius beside it
+MEDIAL_RHO = 0.4
+MEDIAL_ROUNDS = 8
+
+
+def medial_splits(s: Samples, tri, min_length: float, rho: float = MEDIAL_RHO):
+    """Contour segments too long for the medial axis (SPEC §14): ``|pq| > ρ·r(pq)`` and
+    ``|pq| > L_min``, r(pq) the smaller circumradius of the Delaunay triangles beside pq.
+
+    Returns
+    -------
+    part : (k,) int, the part of each segment to split
+    w : (k,) float, the boundary potential of its midpoint along that part
+    xy : (k, 2) float, its midpoint
+    """
+    n = len(s.xy)
+    sa, sb, sp = s.seg[:, 0], s.seg[:, 1], s.seg_part
+    # a segment's Delaunay edge, and the smaller (non-degenerate) circumradius beside it
+    dkeys = edge_keys(tri.p, tri.q, n)
+    order = np.argsort(dkeys)
+    skeys = edge_keys(sa, sb, n)
+    at = np.minimum(np.searchsorted(dkeys[order], skeys), len(order) - 1)
+    e = order[at]
+    found = dkeys[e] == skeys
+    radii = np.where(tri.radii > 0, tri.radii, np.inf)
+    r = np.minimum(radii[tri.left[e]], np.where(tri.right[e] >= 0, radii[np.maximum(tri.right[e], 0)], np.inf))
+    length = np.hypot(*(s.xy[sb] - s.xy[sa]).T)
+    # only segments whose samples are the part's own (a sample shared by touching parts
+    # carries the other part's potential)
+    own = (s.part[sa] == sp) & (s.part[sb] == sp)
+    split = found & own & (length > rho * r) & (length > min_length)
+    wa, wb = s.W[sa[split]], s.W[sb[split]]
+    wb = np.where(wb > wa, wb, s.perimeter[sp[split]])        # the closing segment of a ring
+    return sp[split], 0.5 * (wa + wb), 0.5 * (s.xy[sa[split]] + s.xy[sb[split]])
+
+
+def insert_samples(layer: ContourLayer, part: np.ndarray, w: np.ndarray, xy: np.ndarray) -> ContourLayer:
+    """The layer with points inserted into its parts at boundary potentials ``w`` (they lie on
+    the parts' segments, so the geometry is unchanged)."""
+    lxy = np.asarray(layer.xy, dtype=float)
+    offsets = np.asarray(layer.offsets, dtype=np.int64)
+    pid = _part_ids(offsets)
+    step = np.zeros(len(lxy))
+    if len(lxy) > 1:
+        step[1:] = np.hypot(*(lxy[1:] - lxy[:-1]).T)
+    step[offsets[:-1][np.diff(offsets) > 0]] = 0.0
+    W = np.cumsum(step)
+    W -= W[offsets[:-1]][pid] if len(lxy) else 0.0
+    all_part = np.concatenate([pid, part])
+    all_w = np.concatenate([W, w])
+    # original vertices first among equal potentials (a repeated vertex keeps its place)
+    rank = np.concatenate([np.zeros(len(W), dtype=np.int8), np.ones(len(w), dtype=np.int8)])
+    order = np.lexsort((rank, all_w, all_part))
+    new_xy = np.concatenate([lxy, xy])[order]
+    counts = np.bincount(all_part, minlength=layer.n_parts)
+    return ContourLayer(layer.elevation, layer.index, new_xy,
+                        np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+                        layer.closed, layer.contour_id, layer.part_index)

@@ -23,9 +23,11 @@ from typing import Callable
 
 import numpy as np
 
+from .graph import Domain, LayerContext
 from .model import Cancelled, ContourLayer, InputError, LayerResult, Params
-from .output import arc_table, branch_table, crust_table, sphere_table
-from .pipeline import REL_MIN_LENGTH, REL_TOL, build_layers, layer_arcs, layer_spheres
+from .output import arc_table, branch_table, crust_table, node_table, sphere_table
+from .pipeline import (REL_MIN_LENGTH, REL_TOL, build_layers, layer_arcs_counted,
+                       layer_spheres_counted)
 from .runsafety import worker_init
 from .report import LevelReport, ReadReport, RunReport, threshold_line
 from .skeleton import process_layer
@@ -114,6 +116,8 @@ class Plan:
     tol: float
     min_length: float
     hull: np.ndarray
+    #: the data domain of SPEC §15 in local coordinates (None: no domain test)
+    domain: Domain | None = None
 
 
 @dataclass(frozen=True)
@@ -127,18 +131,29 @@ class LevelTask:
     plan: Plan
 
 
-def compute_level(task: LevelTask) -> LayerResult:
-    """The per-level stage on one task (runs in this process, a worker process or on Dask)."""
+def context_of(task: LevelTask) -> LayerContext:
     p = task.plan
-    return process_layer(task.layer, task.params, p.extent, p.tol, p.min_length)
+    return LayerContext(p.extent, p.tol, p.min_length, p.domain, task.below, task.above)
 
 
-def plan_of(source) -> Plan:
+def compute_level(task: LevelTask, check=None) -> LayerResult:
+    """The per-level stage on one task (runs in this process, a worker process or on Dask)."""
+    return process_layer(task.layer, task.params, context_of(task), check=check)
+
+
+def plan_of(source, domain: Domain | None = None) -> Plan:
+    """The shared plan; ``domain`` (world coordinates) replaces the convex hull of the samples
+    as the data domain."""
     lo, hi = (np.asarray(c, dtype=float) for c in source.extent)
     diag = float(np.hypot(*(hi - lo)))
     if not diag > 0:
         raise InputError("the contours have no extent (all vertices coincide)")
-    return Plan((lo, hi), diag * REL_TOL, diag * REL_MIN_LENGTH, np.asarray(source.hull, dtype=float))
+    hull = np.asarray(source.hull, dtype=float)
+    if domain is not None:
+        local = domain.shifted(np.asarray(source.origin, dtype=float))
+    else:
+        local = Domain.from_rings([hull]) if len(hull) >= 3 else None
+    return Plan((lo, hi), diag * REL_TOL, diag * REL_MIN_LENGTH, hull, local)
 
 
 # --------------------------------------------------------------------------------------------
@@ -149,8 +164,7 @@ class _Serial:
         self.check = check
 
     def submit(self, task):
-        return _Done(process_layer(task.layer, task.params, task.plan.extent, task.plan.tol,
-                                   task.plan.min_length, check=self.check))
+        return _Done(compute_level(task, check=self.check))
 
     def close(self, abort=False):
         pass
@@ -215,7 +229,7 @@ class _Dask:
 
 def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=None,
                  spheres: bool = False, progress: Callable[[int, int, LayerResult], None] | None = None,
-                 cancelled: Callable[[], bool] | None = None) -> RunReport:
+                 cancelled: Callable[[], bool] | None = None, domain: Domain | None = None) -> RunReport:
     """Compute the 3D terrain skeleton level by level and hand every table to ``writer``.
 
     Parameters
@@ -231,6 +245,8 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
     spheres : also compute and write the spheres (SPEC §11)
     progress : called as ``progress(done, total, level_result)`` after each level, in order
     cancelled : polled between levels; when it returns True, :class:`Cancelled` is raised
+    domain : Domain in world coordinates, the data domain (SPEC §15); default the convex hull
+        of all samples of all levels
 
     Returns
     -------
@@ -240,7 +256,7 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
     total = len(src.elevations)
     if total == 0:
         raise InputError("no contour layers in the input")
-    plan = plan_of(src)
+    plan = plan_of(src, domain)
     origin = np.asarray(src.origin, dtype=float)
 
     def check():
@@ -257,7 +273,9 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
         ex = _Serial(check)
         depth = 1
     levels = []
-    n_arcs = n_spheres = 0
+    n_arcs = n_spheres = dropped = degenerate = 0
+    branch_base = node_base = 0          # ids are unique over the run (SPEC §15)
+    prev_bases = (0, 0)
     pending = collections.deque()        # futures of levels in flight, in level order
     window = {}                          # raw layers read and still needed
     prev = None
@@ -286,17 +304,24 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
             check()
             res = pending.popleft().result()
             feed()
+            bases = (branch_base, node_base)
             for name in ("skeleton", "pruned"):
-                writer.write(branch_table(name, res, origin))
+                writer.write(branch_table(name, res, origin, *bases))
             writer.write(crust_table(res, origin))
             if prev is not None:
-                arcs = layer_arcs(res, prev)
+                arcs, lost = layer_arcs_counted(res, prev)
                 n_arcs += len(arcs.upper)
-                writer.write(arc_table(arcs, origin))
+                dropped += lost
+                writer.write(arc_table(arcs, origin, bases, prev_bases))
                 if spheres:
-                    sph = layer_spheres(prev, res)
+                    sph, flat = layer_spheres_counted(prev, res, params.sphere_factor)
                     n_spheres += len(sph.radius)
+                    degenerate += flat
                     writer.write(sphere_table(sph, origin))
+            writer.write(node_table(res, origin, node_base))
+            prev_bases = bases
+            branch_base += len(res.kept) + len(res.pruned)
+            node_base += len(res.nodes)
             levels.append(_report_of(res))
             prev = _for_neighbours(res)
             done += 1
@@ -307,6 +332,7 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
     finally:
         ex.close(abort=not ok)
     return RunReport(src.report, tuple(levels), arcs=n_arcs, spheres=n_spheres,
+                     dropped_arcs=dropped, degenerate_spheres=degenerate,
                      pruning=threshold_line(params), output_crs=getattr(src, "reprojected_to", None))
 
 
@@ -318,7 +344,7 @@ def _report_of(res: LayerResult) -> LevelReport:
 
 
 def _for_neighbours(res: LayerResult) -> LayerResult:
-    """What arcs and spheres of the next level need of this one; the rest is released."""
-    return dataclasses.replace(res, kept=res.kept.__class__.empty(), pruned=res.pruned.__class__.empty(),
-                               crust_coords=np.zeros((0, 2)), crust_offsets=np.zeros(1, dtype=np.int64),
-                               crust_closed=np.zeros(0, dtype=bool), crust_contour_id=np.zeros(0, dtype=np.int64))
+    """What arcs and spheres of the next level need of this one (kept vertices with their
+    branch and node ids, samples, sphere triangles, the contours that arcs may not cross); the
+    branches are released."""
+    return dataclasses.replace(res, kept=res.kept.__class__.empty(), pruned=res.pruned.__class__.empty())

@@ -10,7 +10,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 
-def triangulate(points: np.ndarray):
+def triangulate(points: np.ndarray, keep: bool = False):
     """Delaunay triangulation of distinct 2D points.
 
     Parameters
@@ -21,6 +21,7 @@ def triangulate(points: np.ndarray):
     -------
     simplices : (m, 3) int array
     neighbors : (m, 3) int array, ``neighbors[t, k]`` is the triangle opposite vertex k (-1: hull)
+    delaunay : scipy.spatial.Delaunay, only when ``keep`` (for point location)
 
     Raises
     ------
@@ -34,6 +35,8 @@ def triangulate(points: np.ndarray):
         tri = Delaunay(points)
     except QhullError as exc:
         raise ValueError("the samples are collinear or degenerate") from exc
+    if keep:
+        return tri.simplices.astype(np.int64), tri.neighbors.astype(np.int64), tri
     return tri.simplices.astype(np.int64), tri.neighbors.astype(np.int64)
 
 

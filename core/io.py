@@ -420,23 +420,72 @@ def read_xyz(path: str, log: Callable[[str], None] | None = None, crs: str | Non
     return _finish(collect, crs_wkt, crs)
 
 
+def read_domain(path: str, crs_wkt: str | None, log: Callable[[str], None] = print):
+    """The polygons of a vector file as the data domain (SPEC §15), in the contours' CRS.
+
+    Every Polygon / MultiPolygon feature counts (their union by the even-odd rule of
+    :class:`~.graph.Domain`); a file in another CRS than ``crs_wkt`` is reprojected.
+
+    Raises
+    ------
+    InputError when the file cannot be read or holds no polygon.
+    """
+    from .graph import Domain
+    fiona = _fiona()
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such file (--domain)")
+    layers = list_layers(path)
+    rings = []
+    try:
+        with fiona.open(path, layer=layers[0] if layers else None) as src:
+            src_wkt = src.crs_wkt or None
+            for feat in src:
+                geom = _geom_dict(feat.geometry)
+                if geom is None or geom["type"] not in ("Polygon", "MultiPolygon"):
+                    continue
+                rings.extend(np.asarray(c, dtype=float)[:, :2] for c, _ in _parts_of(geom))
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"{path}: cannot read the domain ({_short(exc)})") from None
+    if not rings:
+        raise InputError(f"{path}: the domain file holds no polygon")
+    if src_wkt and crs_wkt:
+        from pyproj import CRS, Transformer
+        a, b = CRS.from_user_input(src_wkt), CRS.from_user_input(crs_wkt)
+        if a != b:
+            tr = Transformer.from_crs(a, b, always_xy=True)
+            rings = [np.column_stack(tr.transform(r[:, 0], r[:, 1])) for r in rings]
+            log(f"note: domain {path} reprojected to the contours' CRS")
+    domain = Domain.from_rings(rings)
+    if domain is None:
+        raise InputError(f"{path}: the domain's polygons have no area")
+    return domain
+
+
 # --------------------------------------------------------------------------------------------
 # output: the tables and the GeoPackage writer live in :mod:`.output`
 
-from .output import (ARC_FIELDS, CRUST_FIELDS, LAYER_NAMES, SKELETON_FIELDS,  # noqa: E402,F401
-                     SPHERE_FIELDS, GeoPackageWriter, Table, arc_table, branch_table,
-                     concat_tables, crust_table, sphere_table, write_tables)
+from .output import (ARC_FIELDS, CRUST_FIELDS, LAYER_NAMES, NODE_FIELDS,  # noqa: E402,F401
+                     SKELETON_FIELDS, SPHERE_FIELDS, GeoPackageWriter, Table, arc_table,
+                     branch_table, concat_tables, crust_table, id_bases, node_table, sphere_table,
+                     write_tables)
 
 
 def result_tables(result: Result, spheres: bool = True) -> list:
     """The output layers of a whole :class:`Result` as :class:`~.output.Table` s, one per layer."""
     origin = np.asarray(result.origin, dtype=float)
-    out = [concat_tables([branch_table(name, lay, origin) for lay in result.layers])
+    bb = id_bases(len(lay.kept) + len(lay.pruned) for lay in result.layers)
+    nb = id_bases(len(lay.nodes) for lay in result.layers)
+    out = [concat_tables([branch_table(name, lay, origin, bb[i], nb[i]) for i, lay in enumerate(result.layers)])
            for name in ("skeleton", "pruned")]
-    out.append(arc_table(result.arcs, origin))
+    up = np.asarray(result.arcs.upper_layer, dtype=np.int64)
+    lo = np.maximum(up - 1, 0)
+    out.append(arc_table(result.arcs, origin, (bb[up], nb[up]), (bb[lo], nb[lo])))
     out.append(concat_tables([crust_table(lay, origin) for lay in result.layers]))
     if spheres:
         out.append(sphere_table(result.spheres, origin))
+    out.append(concat_tables([node_table(lay, origin, nb[i]) for i, lay in enumerate(result.layers)]))
     return out
 
 

@@ -18,6 +18,14 @@ from .report import LevelReport, ReadReport
 INTERNAL, EXTERNAL, BACKGROUND = 0, 1, 2
 CLASS_NAMES = ("internal", "external", "background")
 
+#: Landform of a skeleton edge: the side of its level its face lies on (SPEC §15).
+UNKNOWN, RIDGE, VALLEY = 0, 1, 2
+LANDFORM_NAMES = ("unknown", "ridge", "valley")
+
+#: Kinds of nodes of the terrain graph (SPEC §15).
+SUMMIT, PIT, JUNCTION, END = 0, 1, 2, 3
+NODE_KINDS = ("summit", "pit", "junction", "end")
+
 MODES = ("lines", "points")
 
 
@@ -60,6 +68,12 @@ class Params:
     metres_per_unit : float
         Length of the CRS's unit in metres (0.3048 for feet), so that the SVO, a length on the
         ground, is compared with residuals in the coordinates' unit.
+    medial_sampling : bool
+        Lines mode: refine sparse contour segments until the skeleton approximates the medial
+        axis (SPEC §14).
+    sphere_factor : float
+        A sphere whose radius exceeds this times its triangle's circumradius is degenerate
+        (a flat area) and is dropped (SPEC §15).
     """
 
     mode: str = "lines"
@@ -69,11 +83,13 @@ class Params:
     svo_mm: float = 0.6
     threshold: float | None = None
     metres_per_unit: float = 1.0
+    medial_sampling: bool = True
+    sphere_factor: float = 3.0
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise InputError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
-        for name in ("outlier_sigma", "source_scale", "target_scale", "svo_mm"):
+        for name in ("outlier_sigma", "source_scale", "target_scale", "svo_mm", "sphere_factor"):
             value = getattr(self, name)
             if not (_is_real(value) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name.replace('_', '-')} must be a positive number, not {value!r}")
@@ -94,6 +110,14 @@ class Params:
     def svo(self) -> float:
         """Smallest visible object in metres on the ground: ``D · (St - Ss)`` (SPEC §8, Li & Openshaw)."""
         return self.svo_mm / 1000.0 * (self.target_scale - self.source_scale)
+
+    @property
+    def medial_min_length(self) -> float:
+        """Shortest segment the medial sampling (SPEC §14) splits, in the coordinates' unit:
+        SVO / 4, or T / (2π) with a threshold T given."""
+        if self.threshold is not None:
+            return float(self.threshold) / (2.0 * math.pi)
+        return self.svo / self.metres_per_unit / 4.0
 
     @property
     def residual_threshold(self) -> float:
@@ -178,6 +202,22 @@ class Branches:
     residual_max: np.ndarray      # (b,)
     length: np.ndarray            # (b,)
     contour_id: np.ndarray        # (b,) int64, -1 for background
+    #: (b,) int8 RIDGE / VALLEY / UNKNOWN: the side of the level its face lies on (SPEC §15)
+    landform: np.ndarray = None
+    #: (b,) bool, False where the branch's empty discs reach beyond the data domain (SPEC §15)
+    bounded: np.ndarray = None
+    #: (b,) int64 node ids (local to the level, see ``LayerResult.nodes``) of the first and
+    #: last vertex; -1 where that vertex is not a node (pruned branches ending off the graph)
+    from_node: np.ndarray = None
+    to_node: np.ndarray = None
+
+    def __post_init__(self):
+        b = len(self.cls)
+        for name, value in (("landform", np.zeros(b, dtype=np.int8)), ("bounded", np.ones(b, dtype=bool)),
+                            ("from_node", np.full(b, -1, dtype=np.int64)),
+                            ("to_node", np.full(b, -1, dtype=np.int64))):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
 
     def __len__(self) -> int:
         return len(self.cls)
@@ -186,6 +226,23 @@ class Branches:
     def empty() -> "Branches":
         return Branches(np.zeros((0, 2)), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int8),
                         np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64))
+
+
+@dataclass(frozen=True)
+class Nodes:
+    """Nodes of a level's kept skeleton (SPEC §15): branch ends, junctions, collapsed points,
+    summits and pits. Ids are positions in these arrays (local to the level)."""
+
+    xy: np.ndarray                # (k, 2)
+    kind: np.ndarray              # (k,) int8, SUMMIT / PIT / JUNCTION / END
+    degree: np.ndarray            # (k,) int64, kept skeleton edges at the node
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    @staticmethod
+    def empty() -> "Nodes":
+        return Nodes(np.zeros((0, 2)), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int64))
 
 
 @dataclass(frozen=True)
@@ -207,10 +264,23 @@ class LayerResult:
     sphere_centres: np.ndarray
     sphere_radii: np.ndarray
     #: (p, 2) skeleton vertices that are kept but on no kept edge: a medial axis collapsed to a
-    #: point (co-circular samples, e.g. a circle). Not in the skeleton layer, arcs or spheres.
+    #: point (co-circular samples, e.g. a circle), or a summit / pit vertex whose ring's skeleton
+    #: was all pruned. They are nodes and take part in arcs and spheres (SPEC §15).
     point_vertices: np.ndarray
     #: counts of what the per-level stage did
     report: LevelReport
+    nodes: Nodes = None
+    #: (k,) local branch id and node id of each kept vertex (-1: none), for the arcs' fields
+    kept_vertex_branch: np.ndarray = None
+    kept_vertex_node: np.ndarray = None
+
+    def __post_init__(self):
+        if self.nodes is None:
+            object.__setattr__(self, "nodes", Nodes.empty())
+        k = len(self.kept_vertices)
+        for name in ("kept_vertex_branch", "kept_vertex_node"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(k, -1, dtype=np.int64))
 
 
 @dataclass(frozen=True)
@@ -221,6 +291,19 @@ class Arcs:
     lower: np.ndarray             # (a, 2)
     z_upper: np.ndarray           # (a,)
     z_lower: np.ndarray           # (a,)
+    #: (a,) index of the upper layer (the lower one is the layer below it)
+    upper_layer: np.ndarray = None
+    #: (a,) local branch / node ids of the two ends in their layers (-1: none)
+    upper_branch: np.ndarray = None
+    lower_branch: np.ndarray = None
+    upper_node: np.ndarray = None
+    lower_node: np.ndarray = None
+
+    def __post_init__(self):
+        a = len(self.upper)
+        for name in ("upper_layer", "upper_branch", "lower_branch", "upper_node", "lower_node"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(a, -1, dtype=np.int64))
 
     @property
     def length_2d(self) -> np.ndarray:
@@ -247,3 +330,7 @@ class Result:
     spheres: Spheres
     origin: np.ndarray            # (2,) local origin; add it to every 2D coordinate
     params: Params
+    #: kept vertices left without an arc (every candidate crossed a contour, SPEC §15)
+    dropped_arcs: int = 0
+    #: spheres dropped as degenerate (radius above ``params.sphere_factor`` × circumradius)
+    degenerate_spheres: int = 0

@@ -17,17 +17,22 @@ from typing import Callable
 
 import numpy as np
 
-from .model import CLASS_NAMES, Arcs, InputError, LayerResult, OutputError, Spheres
+from .model import CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, InputError, LayerResult, OutputError, Spheres
 
-SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer")
-ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d")
+SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
+                   "branch_id", "from_node", "to_node", "landform", "bounded")
+ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d", "upper_branch", "lower_branch",
+              "upper_node", "lower_node")
 CRUST_FIELDS = ("elevation", "closed", "contour_id")
 SPHERE_FIELDS = ("radius", "layer")
-LAYER_NAMES = ("skeleton", "pruned", "arcs", "crust", "spheres")
+NODE_FIELDS = ("node_id", "kind", "elevation", "layer", "degree")
+LAYER_NAMES = ("skeleton", "pruned", "arcs", "crust", "spheres", "nodes")
 LAYER_FIELDS = {"skeleton": SKELETON_FIELDS, "pruned": SKELETON_FIELDS, "arcs": ARC_FIELDS,
-                "crust": CRUST_FIELDS, "spheres": SPHERE_FIELDS}
+                "crust": CRUST_FIELDS, "spheres": SPHERE_FIELDS, "nodes": NODE_FIELDS}
 LAYER_GEOMETRY = {"skeleton": "LineString Z", "pruned": "LineString Z", "arcs": "LineString Z",
-                  "crust": "LineString Z", "spheres": "Point Z"}
+                  "crust": "LineString Z", "spheres": "Point Z", "nodes": "Point Z"}
+_INT_FIELDS = ("contour_id", "layer", "branch_id", "from_node", "to_node", "bounded", "upper_branch",
+               "lower_branch", "upper_node", "lower_node", "node_id", "degree")
 
 
 @dataclass(frozen=True)
@@ -76,7 +81,8 @@ class Table:
 
 
 def empty_table(name: str) -> Table:
-    dtypes = {"class": object, "closed": bool, "contour_id": np.int64, "layer": np.int64}
+    dtypes = {"class": object, "closed": bool, "landform": object, "kind": object,
+              **dict.fromkeys(_INT_FIELDS, np.int64)}
     cols = tuple(Column(f, np.zeros(0, dtype=dtypes.get(f, float))) for f in LAYER_FIELDS[name])
     return Table(name, np.zeros((0, 3)), np.zeros(1, dtype=np.int64), cols)
 
@@ -106,10 +112,27 @@ def _lines3d(coords2d, offsets, z, origin):
     return np.column_stack([coords2d + origin, np.full(len(coords2d), float(z))])
 
 
-def branch_table(name: str, level: LayerResult, origin) -> Table:
-    """The ``skeleton`` (kept) or ``pruned`` branches of one level."""
+def id_bases(counts):
+    """First id of each level from the per-level counts (ids are unique over the whole run)."""
+    counts = np.asarray(list(counts), dtype=np.int64)
+    return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+
+
+def _ids(local, base):
+    """Column of global ids from local ids (-1: NULL) plus a base (scalar or per row)."""
+    local = np.asarray(local, dtype=np.int64)
+    return np.where(local >= 0, local + base, 0).astype(np.int64), local < 0
+
+
+def branch_table(name: str, level: LayerResult, origin, branch_base: int = 0, node_base: int = 0) -> Table:
+    """The ``skeleton`` (kept) or ``pruned`` branches of one level.
+
+    Branch ids: a level's kept branches from ``branch_base`` on, then its pruned ones; node ids
+    (``from_node``, ``to_node``) from ``node_base`` on (SPEC §15).
+    """
     br = level.kept if name == "skeleton" else level.pruned
     b = len(br)
+    first = branch_base + (len(level.kept) if name == "pruned" else 0)
     cid = np.asarray(br.contour_id, dtype=np.int64)
     cols = (Column("elevation", np.full(b, level.elevation)),
             Column("class", np.asarray(CLASS_NAMES, dtype=object)[br.cls.astype(np.int64)]),
@@ -119,7 +142,12 @@ def branch_table(name: str, level: LayerResult, origin) -> Table:
                    ~np.isfinite(br.residual_max)),
             Column("length", np.asarray(br.length, dtype=float)),
             Column("contour_id", np.maximum(cid, 0), cid < 0),
-            Column("layer", np.full(b, level.index, dtype=np.int64)))
+            Column("layer", np.full(b, level.index, dtype=np.int64)),
+            Column("branch_id", first + np.arange(b, dtype=np.int64)),
+            Column("from_node", *_ids(br.from_node, node_base)),
+            Column("to_node", *_ids(br.to_node, node_base)),
+            Column("landform", np.asarray(LANDFORM_NAMES, dtype=object)[br.landform.astype(np.int64)]),
+            Column("bounded", br.bounded.astype(np.int64)))
     return Table(name, _lines3d(br.coords, br.offsets, level.elevation, origin),
                  np.asarray(br.offsets, dtype=np.int64), cols)
 
@@ -134,7 +162,24 @@ def crust_table(level: LayerResult, origin) -> Table:
                  np.asarray(level.crust_offsets, dtype=np.int64), cols)
 
 
-def arc_table(arcs: Arcs, origin) -> Table:
+def node_table(level: LayerResult, origin, node_base: int = 0) -> Table:
+    """The nodes of one level (SPEC §15), ids from ``node_base`` on."""
+    nd = level.nodes
+    k = len(nd)
+    if k == 0:
+        return empty_table("nodes")
+    xyz = np.column_stack([np.asarray(nd.xy, dtype=float) + origin, np.full(k, level.elevation)])
+    cols = (Column("node_id", node_base + np.arange(k, dtype=np.int64)),
+            Column("kind", np.asarray(NODE_KINDS, dtype=object)[nd.kind.astype(np.int64)]),
+            Column("elevation", np.full(k, level.elevation)),
+            Column("layer", np.full(k, level.index, dtype=np.int64)),
+            Column("degree", np.asarray(nd.degree, dtype=np.int64)))
+    return Table("nodes", xyz, np.arange(k + 1, dtype=np.int64), cols)
+
+
+def arc_table(arcs: Arcs, origin, upper_bases=(0, 0), lower_bases=(0, 0)) -> Table:
+    """Arcs; ``upper_bases`` and ``lower_bases`` are the (branch, node) id bases of the upper
+    and lower level (scalars, or arrays per arc)."""
     k = len(arcs.upper)
     if k == 0:
         return empty_table("arcs")
@@ -142,7 +187,11 @@ def arc_table(arcs: Arcs, origin) -> Table:
     lo = np.column_stack([arcs.lower + origin, arcs.z_lower])
     cols = (Column("z_upper", np.asarray(arcs.z_upper, dtype=float)),
             Column("z_lower", np.asarray(arcs.z_lower, dtype=float)),
-            Column("length_2d", arcs.length_2d), Column("length_3d", arcs.length_3d))
+            Column("length_2d", arcs.length_2d), Column("length_3d", arcs.length_3d),
+            Column("upper_branch", *_ids(arcs.upper_branch, upper_bases[0])),
+            Column("lower_branch", *_ids(arcs.lower_branch, lower_bases[0])),
+            Column("upper_node", *_ids(arcs.upper_node, upper_bases[1])),
+            Column("lower_node", *_ids(arcs.lower_node, lower_bases[1])))
     return Table("arcs", np.stack([up, lo], axis=1).reshape(-1, 3),
                  np.arange(0, 2 * k + 1, 2, dtype=np.int64), cols)
 

@@ -10,6 +10,8 @@ import sys
 import numpy as np
 
 CLASS_COLOURS = {"internal": "#d62728", "external": "#1f77b4", "background": "#2ca02c"}
+#: kept skeleton by landform (SPEC §15): ridges and valleys in two colours
+LANDFORM_COLOURS = {"ridge": "#c0392b", "valley": "#1f5fbf", "unknown": "#9a9a9a"}
 
 
 def _lines(path, layer):
@@ -27,7 +29,12 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     from matplotlib.collections import LineCollection
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
+    import fiona
     skeleton = list(_lines(gpkg, "skeleton"))
+    nodes = []
+    if "nodes" in fiona.listlayers(gpkg):
+        with fiona.open(gpkg, layer="nodes") as src:
+            nodes = [(np.asarray(f.geometry.coordinates, dtype=float), dict(f.properties)) for f in src]
     pruned = list(_lines(gpkg, "pruned"))
     crust = list(_lines(gpkg, "crust"))
     arcs = list(_lines(gpkg, "arcs"))
@@ -49,9 +56,14 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     ax.add_collection(LineCollection(at, colors="black", linewidths=1.2, label="contours"))
     ax.add_collection(LineCollection([g[:, :2] for g, p in pruned if p["elevation"] == level],
                                      colors="#bbbbbb", linewidths=0.5, label="pruned"))
-    for cls, colour in CLASS_COLOURS.items():
-        sel = [g[:, :2] for g, p in skeleton if p["elevation"] == level and p["class"] == cls]
-        ax.add_collection(LineCollection(sel, colors=colour, linewidths=1.0, label=f"kept {cls}"))
+    for lf, colour in LANDFORM_COLOURS.items():
+        sel = [g[:, :2] for g, p in skeleton if p["elevation"] == level and p.get("landform", "unknown") == lf]
+        ax.add_collection(LineCollection(sel, colors=colour, linewidths=1.2, label=f"kept {lf}"))
+    for kind, marker, colour in (("summit", "^", "#c0392b"), ("pit", "v", "#1f5fbf")):
+        pts = np.array([g[:2] for g, p in nodes if p["kind"] == kind]).reshape(-1, 2)
+        if len(pts):
+            ax.scatter(pts[:, 0], pts[:, 1], marker=marker, s=28, c=colour, edgecolors="black",
+                       linewidths=0.5, zorder=5, label=f"{kind}s (all levels)")
     if at:
         allxy = np.concatenate(at)
         lo, hi = allxy.min(axis=0), allxy.max(axis=0)
@@ -62,13 +74,18 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     ax.ticklabel_format(useOffset=False, style="plain")
     ax.tick_params(axis="x", labelrotation=30)
     ax.legend(loc="lower left", fontsize=8)
-    ax.set_title(f"level {level:g}: contours, kept skeleton by class, pruned branches")
+    ax.set_title(f"level {level:g}: contours, ridges and valleys (kept skeleton), pruned branches")
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-    for cls, colour in CLASS_COLOURS.items():
-        segs = [g for g, p in skeleton if p["class"] == cls]
+    for lf, colour in LANDFORM_COLOURS.items():
+        segs = [g for g, p in skeleton if p.get("landform", "unknown") == lf]
         if segs:
-            ax3.add_collection3d(Line3DCollection(segs, colors=colour, linewidths=0.5,
-                                                  alpha=0.9 if cls == "internal" else 0.5))
+            ax3.add_collection3d(Line3DCollection(segs, colors=colour, linewidths=0.6,
+                                                  alpha=0.9 if lf != "unknown" else 0.4))
+    for kind, marker, colour in (("summit", "^", "#c0392b"), ("pit", "v", "#1f5fbf")):
+        pts = np.array([g for g, p in nodes if p["kind"] == kind]).reshape(-1, 3)
+        if len(pts):
+            ax3.scatter(pts[:, 0], pts[:, 1], pts[:, 2], marker=marker, s=24, c=colour,
+                        edgecolors="black", linewidths=0.4, depthshade=False)
     if arcs:
         step = max(1, len(arcs) // max_arcs)
         ax3.add_collection3d(Line3DCollection([g for g, _ in arcs[::step]], colors="#555555",
@@ -77,7 +94,10 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     ax3.set_xlim(pts[:, 0].min(), pts[:, 0].max())
     ax3.set_ylim(pts[:, 1].min(), pts[:, 1].max())
     ax3.set_zlim(pts[:, 2].min(), pts[:, 2].max())
-    ax3.set_title(f"3D skeleton: {len(skeleton)} kept branches, {len(arcs)} arcs between levels")
+    n_s = sum(p["kind"] == "summit" for _, p in nodes)
+    n_p = sum(p["kind"] == "pit" for _, p in nodes)
+    ax3.set_title(f"3D skeleton: {len(skeleton)} kept branches (ridges red, valleys blue), "
+                  f"{n_s} summits, {n_p} pits, {len(arcs)} arcs")
     ax3.view_init(elev=28, azim=-55)
     fig.tight_layout()
     fig.savefig(png)

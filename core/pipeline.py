@@ -14,6 +14,8 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .graph import Domain, LayerContext
+from .geometry import cross2
 from .model import Arcs, Cancelled, ContourLayer, InputError, LayerResult, Params, Result, Spheres
 from .runsafety import worker_init
 from .skeleton import process_layer
@@ -131,17 +133,147 @@ def extent_of(layers: Sequence[ContourLayer]):
     return (lo, hi), diag * REL_TOL, diag * REL_MIN_LENGTH
 
 
+def hull_of(layers: Sequence[ContourLayer]) -> np.ndarray:
+    """(h, 2) vertices of the convex hull of all samples of all layers (the default domain)."""
+    from scipy.spatial import ConvexHull, QhullError
+    pts = []
+    for lay in layers:
+        if len(lay.xy) >= 3:
+            try:
+                pts.append(lay.xy[ConvexHull(lay.xy).vertices])
+                continue
+            except QhullError:
+                pass
+        pts.append(np.asarray(lay.xy, dtype=float))
+    pts = np.concatenate(pts)
+    try:
+        return pts[ConvexHull(pts).vertices]
+    except QhullError:
+        return np.zeros((0, 2))
+
+
+def domain_polygon(hull: np.ndarray, domain=None, origin=(0.0, 0.0)):
+    """The data domain in local coordinates: the user's :class:`~.graph.Domain` (world
+    coordinates, shifted by ``origin``) or else the polygon of the hull vertices; None when
+    neither spans an area."""
+    if domain is not None:
+        return domain.shifted(origin)
+    if len(hull) < 3:
+        return None
+    return Domain.from_rings([hull])
+
+
+def layer_contexts(layers: Sequence[ContourLayer], domain=None, origin=(0.0, 0.0)):
+    """One LayerContext per layer: extent, tolerances, the domain and the neighbour layers."""
+    extent, tol, min_length = extent_of(layers)
+    poly = domain_polygon(hull_of(layers) if domain is None else np.zeros((0, 2)), domain, origin)
+    n = len(layers)
+    return [LayerContext(extent, tol, min_length, poly, layers[i - 1] if i > 0 else None,
+                         layers[i + 1] if i + 1 < n else None) for i in range(n)]
+
+
+#: arcs try this many nearest kept vertices of the layer below (SPEC §15)
+ARC_CANDIDATES = 8
+
+
+def contour_segments(lay: LayerResult):
+    """(s, 2) start and end points of the contour segments of a layer result's crust."""
+    c, off = lay.crust_coords, lay.crust_offsets
+    if len(c) < 2:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    inner = np.ones(len(c) - 1, dtype=bool)
+    inner[off[1:-1] - 1] = False                    # no segment from one part to the next
+    idx = np.flatnonzero(inner)
+    return c[idx], c[idx + 1]
+
+
+def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
+    """Does each segment a-b (k, 2) properly cross one of the segments sa-sb (s, 2)?
+
+    Notes
+    -----
+    Long segments are cut into pieces no longer than the median query or contour segment and indexed
+    by their midpoints in a k-d tree; a query segment meets only pieces whose midpoint lies
+    within half its length plus half a piece of its own midpoint. Then the exact orientation
+    test on those pairs: O((k + s) log s) plus the pairs found.
+    """
+    k = len(a)
+    if k == 0 or len(sa) == 0:
+        return np.zeros(k, dtype=bool)
+    qlen = np.hypot(*(b - a).T)
+    slen = np.hypot(*(sb - sa).T)
+    # pieces about as long as the typical query segment, never shorter than a typical contour
+    # segment (zero-length queries cross nothing)
+    h = max(float(np.median(qlen)), float(np.median(slen)), 1e-12)
+    pieces = np.maximum(1, np.ceil(slen / h).astype(np.int64))
+    seg = np.repeat(np.arange(len(sa)), pieces)
+    rel = np.arange(len(seg)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    t0 = (rel / pieces[seg])[:, None]
+    t1 = ((rel + 1) / pieces[seg])[:, None]
+    d = sb - sa
+    mid = sa[seg] + 0.5 * (t0 + t1) * d[seg]
+    half_piece = 0.5 * slen[seg] / pieces[seg]
+    tree = cKDTree(mid)
+    reach = 0.5 * qlen + half_piece.max() + 1e-9
+    hits = tree.query_ball_point(0.5 * (a + b), reach)
+    counts = np.fromiter((len(x) for x in hits), dtype=np.int64, count=k)
+    if counts.sum() == 0:
+        return np.zeros(k, dtype=bool)
+    qi = np.repeat(np.arange(k), counts)
+    sj = np.unique(np.column_stack([qi, seg[np.fromiter((j for x in hits for j in x), dtype=np.int64,
+                                                         count=int(counts.sum()))]]), axis=0)
+    qi, sj = sj[:, 0], sj[:, 1]
+    p1, p2, p3, p4 = a[qi], b[qi], sa[sj], sb[sj]
+    o1 = cross2(p2 - p1, p3 - p1)
+    o2 = cross2(p2 - p1, p4 - p1)
+    o3 = cross2(p4 - p3, p1 - p3)
+    o4 = cross2(p4 - p3, p2 - p3)
+    hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+    out = np.zeros(k, dtype=bool)
+    out[qi[hit]] = True
+    return out
+
+
 def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
-    """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` (SPEC §10)."""
+    """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` whose arc
+    crosses no contour segment of either level (SPEC §10, §15), among the
+    :data:`ARC_CANDIDATES` nearest; a vertex with none gets no arc (counted by
+    :func:`layer_arcs_counted`)."""
+    arcs, _ = layer_arcs_counted(upper, lower)
+    return arcs
+
+
+def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
+    """:func:`layer_arcs` and the number of kept vertices of ``upper`` left without an arc."""
     if len(upper.kept_vertices) == 0 or len(lower.kept_vertices) == 0:
-        return _NO_ARCS
-    _, nearest = cKDTree(lower.kept_vertices).query(upper.kept_vertices)
+        return _NO_ARCS, 0
+    kc = min(ARC_CANDIDATES, len(lower.kept_vertices))
+    _, cand = cKDTree(lower.kept_vertices).query(upper.kept_vertices, k=kc)
+    cand = cand.reshape(len(upper.kept_vertices), kc)
+    ua, ub = contour_segments(upper)
+    la, lb = contour_segments(lower)
+    sa, sb = np.concatenate([ua, la]), np.concatenate([ub, lb])
+    choice = np.full(len(cand), -1, dtype=np.int64)
+    todo = np.arange(len(cand))
+    for j in range(kc):                    # candidate rank (at most 8), each round vectorized
+        if len(todo) == 0:
+            break
+        c = cand[todo, j]
+        bad = crosses_segments(upper.kept_vertices[todo], lower.kept_vertices[c], sa, sb)
+        choice[todo[~bad]] = c[~bad]
+        todo = todo[bad]
+    ok = np.flatnonzero(choice >= 0)
+    nearest = choice[ok]
     k = len(nearest)
-    return Arcs(upper.kept_vertices, lower.kept_vertices[nearest],
-                np.full(k, upper.elevation), np.full(k, lower.elevation))
+    arcs = Arcs(upper.kept_vertices[ok], lower.kept_vertices[nearest],
+                np.full(k, upper.elevation), np.full(k, lower.elevation),
+                np.full(k, upper.index, dtype=np.int64),
+                upper.kept_vertex_branch[ok], lower.kept_vertex_branch[nearest],
+                upper.kept_vertex_node[ok], lower.kept_vertex_node[nearest])
+    return arcs, int(len(cand) - k)
 
 
-def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
+def layer_spheres(layer: LayerResult, upper: LayerResult, factor: float | None = None) -> Spheres:
     """Spheres through a kept-skeleton triangle of ``layer`` and the nearest sample above (SPEC §11).
 
     The triangle's vertices a, b, c lie on the circle of radius r0 around the circumcentre at
@@ -155,10 +287,18 @@ def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
     Raises
     ------
     InputError when a centre or radius is not a finite number.
+
+    With ``factor`` a sphere whose radius exceeds ``factor · r0`` is degenerate (a flat area,
+    SPEC §15) and left out (:func:`layer_spheres_counted` counts them).
     """
+    return layer_spheres_counted(layer, upper, factor)[0]
+
+
+def layer_spheres_counted(layer: LayerResult, upper: LayerResult, factor: float | None = None):
+    """:func:`layer_spheres` and the number of degenerate spheres left out."""
     c = layer.sphere_centres
     if len(c) == 0 or len(upper.samples) == 0:
-        return _NO_SPHERES
+        return _NO_SPHERES, 0
     dist, _ = cKDTree(upper.samples).query(c)
     h = upper.elevation - layer.elevation
     r0 = layer.sphere_radii
@@ -170,7 +310,9 @@ def layer_spheres(layer: LayerResult, upper: LayerResult) -> Spheres:
         raise InputError(f"levels {layer.elevation:g} and {upper.elevation:g}: the spheres between "
                          "them overflow floating point (elevations or coordinates too large)")
     centre = np.column_stack([c, z])
-    return Spheres(centre, radius, np.full(len(c), layer.index, dtype=np.int64))
+    ok = np.ones(len(c), dtype=bool) if factor is None else radius <= factor * r0
+    return (Spheres(centre[ok], radius[ok], np.full(int(ok.sum()), layer.index, dtype=np.int64)),
+            int((~ok).sum()))
 
 
 def _concat(items, cls, empty):
@@ -183,7 +325,7 @@ def _concat(items, cls, empty):
 
 def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), workers: int = 1,
         executor: str = "process", progress: Callable[[int, int, LayerResult], None] | None = None,
-        cancelled: Callable[[], bool] | None = None) -> Result:
+        cancelled: Callable[[], bool] | None = None, domain=None) -> Result:
     """Compute the 3D terrain skeleton of contour layers.
 
     Parameters
@@ -195,6 +337,8 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
     executor : {"process", "thread"}, how ``workers > 1`` runs
     progress : called as ``progress(done, total, layer_result)`` after each layer
     cancelled : polled between layers; when it returns True, :class:`Cancelled` is raised
+    domain : Domain in world coordinates, the data domain (SPEC §15); default
+        the convex hull of all samples of all layers
 
     Returns
     -------
@@ -203,7 +347,7 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
     layers = list(layers)
     if not layers:
         raise InputError("no contour layers in the input")
-    extent, tol, min_length = extent_of(layers)
+    contexts = layer_contexts(layers, domain, origin)
     total = len(layers)
     results: list = [None] * total
 
@@ -214,7 +358,7 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
     if workers <= 1 or total == 1:
         for i, lay in enumerate(layers):
             check()
-            results[i] = process_layer(lay, params, extent, tol, min_length, check=check)
+            results[i] = process_layer(lay, params, contexts[i], check=check)
             if progress:
                 progress(i + 1, total, results[i])
     else:
@@ -224,7 +368,7 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
                                           initargs=(os.getpid(),))
         else:
             pool = cf.ThreadPoolExecutor(max_workers=workers)
-        futures = {pool.submit(process_layer, lay, params, extent, tol, min_length): i
+        futures = {pool.submit(process_layer, lay, params, contexts[i]): i
                    for i, lay in enumerate(layers)}
         try:
             done = 0
@@ -243,9 +387,13 @@ def run(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), worke
             raise
         pool.shutdown(wait=True)
     check()
-    arcs = _concat((layer_arcs(results[i], results[i - 1]) for i in range(1, total)), Arcs, _NO_ARCS)
-    spheres = _concat((layer_spheres(results[i], results[i + 1]) for i in range(total - 1)), Spheres, _NO_SPHERES)
-    return Result(results, arcs, spheres, np.asarray(origin, dtype=float), params)
+    arc_parts = [layer_arcs_counted(results[i], results[i - 1]) for i in range(1, total)]
+    arcs = _concat((a for a, _ in arc_parts), Arcs, _NO_ARCS)
+    dropped = sum(n for _, n in arc_parts)
+    parts = [layer_spheres_counted(results[i], results[i + 1], params.sphere_factor) for i in range(total - 1)]
+    spheres = _concat((s for s, _ in parts), Spheres, _NO_SPHERES)
+    degenerate = sum(n for _, n in parts)
+    return Result(results, arcs, spheres, np.asarray(origin, dtype=float), params, dropped, degenerate)
 
 
 def run_crust(layers: Sequence[ContourLayer], params: Params, progress=None, cancelled=None):

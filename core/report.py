@@ -96,6 +96,15 @@ class LevelReport:
     kept_branches: int = 0
     pruned_branches: int = 0
     skipped: str | None = None
+    #: terrain graph (SPEC §15): skeleton edges whose empty disc leaves the data domain (never
+    #: kept), summit and pit nodes, faces whose side no level decided
+    unbounded_edges: int = 0
+    #: samples added by the medial sampling (SPEC §14) and its rounds
+    medial_samples: int = 0
+    medial_rounds: int = 0
+    summits: int = 0
+    pits: int = 0
+    unknown_side_faces: int = 0
 
     @classmethod
     def of(cls, elevation: float, index: int, /, **counts) -> "LevelReport":
@@ -117,6 +126,10 @@ class RunReport:
     levels: tuple = ()
     arcs: int = 0
     spheres: int = 0
+    #: kept vertices without an arc (every candidate crossed a contour) and degenerate
+    #: spheres left out (SPEC §15)
+    dropped_arcs: int = 0
+    degenerate_spheres: int = 0
     #: the pruning rule in words (SVO and threshold), from :func:`threshold_line`
     pruning: str = ""
     #: output CRS when it is not the input's (geographic input reprojected)
@@ -144,6 +157,8 @@ class RunReport:
         if merged:
             out.append(f"merged {merged} samples closer than the merge tolerance")
         if r.mode == "lines":
+            out.append(f"medial sampling added {self.total('medial_samples')} samples "
+                       f"(at most {max([lev.medial_rounds for lev in self.levels] or [0])} rounds)")
             out.append(f"densification added {self.total('added_samples')} samples; "
                        f"{self.total('non_gabriel')} segments stayed non-Gabriel, "
                        f"{self.total('missing_segments')} contour segments are not Delaunay edges")
@@ -152,6 +167,10 @@ class RunReport:
                        f"{self.total('thinned')} edges thinned")
         out.append(f"{self.total('kept_branches')} kept and {self.total('pruned_branches')} pruned branches, "
                    f"{self.arcs} arcs, {self.spheres} spheres")
+        out.append(f"terrain graph: {self.total('summits')} summits, {self.total('pits')} pits; "
+                   f"{self.total('unbounded_edges')} skeleton edges reach beyond the data domain (pruned); "
+                   f"{self.dropped_arcs} kept vertices without an arc (all candidates crossed a contour), "
+                   f"{self.degenerate_spheres} degenerate spheres left out")
         if self.output_crs:
             out.append(f"output CRS: {self.output_crs}")
         return out
@@ -162,6 +181,8 @@ def run_report(read: ReadReport, result, levels: int | None = None, output_crs: 
     reports = tuple(lay.report for lay in result.layers)
     read = replace(read, levels=len(reports) if levels is None else levels)
     return RunReport(read, reports, arcs=len(result.arcs.upper), spheres=len(result.spheres.radius),
+                     dropped_arcs=getattr(result, "dropped_arcs", 0),
+                     degenerate_spheres=getattr(result, "degenerate_spheres", 0),
                      pruning=threshold_line(result.params), output_crs=output_crs)
 
 

@@ -5,14 +5,16 @@ SPEC §3–§9. :func:`process_layer` is the per-layer stage: one :class:`Contou
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .densify import Samples, densify, join_pieces, ring_links, ring_orientation
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        first_index, group_reduce, order_chains, triangulate, union_labels)
-from .model import (BACKGROUND, EXTERNAL, INTERNAL, Branches, ContourLayer, LayerResult, Params)
+from .graph import LayerContext, disc_inside, faces, innermost_rings, node_table
+from .model import (BACKGROUND, END, EXTERNAL, INTERNAL, PIT, SUMMIT, Branches, ContourLayer,
+                    LayerResult, Nodes, Params)
 from .report import LevelReport
 
 
@@ -32,13 +34,33 @@ class Triangulation:
     left: np.ndarray        # (e,) triangle on one side
     right: np.ndarray       # (e,) triangle on the other, -1 on the convex hull
     apex: np.ndarray        # (e,) vertex of `left` opposite the edge
+    delaunay: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def points(self) -> np.ndarray:
+        return self.delaunay.points
+
+    def locate(self, points: np.ndarray, rel_eps: float = 1e-9) -> np.ndarray:
+        """The triangle strictly containing each point (k, 2): -1 outside the convex hull, -2
+        on (within ``rel_eps`` in barycentric terms of) a triangle's edge or in a flat one."""
+        if len(points) == 0:
+            return np.zeros(0, dtype=np.int64)
+        t = np.asarray(self.delaunay.find_simplex(points), dtype=np.int64)
+        inside = np.flatnonzero(t >= 0)
+        T = self.delaunay.transform[t[inside]]
+        with np.errstate(invalid="ignore"):
+            b = np.einsum("kij,kj->ki", T[:, :2], points[inside] - T[:, 2])
+            bary = np.column_stack([b, 1.0 - b.sum(axis=1)])
+            clear = np.isfinite(bary).all(axis=1) & (bary.min(axis=1) > rel_eps)
+        t[inside[~clear]] = -2
+        return t
 
 
 def triangulation(xy: np.ndarray) -> Triangulation:
-    simplices, neighbors = triangulate(xy)
+    simplices, neighbors, dl = triangulate(xy, keep=True)
     centres, radii = circumcentres(xy, simplices)
     p, q, left, right, apex = delaunay_edges(simplices, neighbors)
-    return Triangulation(simplices, centres, radii, p, q, left, right, apex)
+    return Triangulation(simplices, centres, radii, p, q, left, right, apex, dl)
 
 
 # --------------------------------------------------------------------------------------------
@@ -287,24 +309,37 @@ def close_rings(coords: np.ndarray, offsets: np.ndarray, closed: np.ndarray):
     out = np.insert(coords, offsets[1:][closed], coords[offsets[:-1][closed]], axis=0)
     return out, offsets + np.concatenate([[0], np.cumsum(closed)]).astype(np.int64)
 
-def build_branches(u, v, coords, residual, cls, part, part_contour_id) -> Branches:
+def build_branches(u, v, coords, residual, cls, part, part_contour_id, landform=None,
+                   bounded=None, breaks=None, return_ends=False):
     """Merge skeleton edges into maximal chains between nodes of degree other than 2.
 
-    A chain also ends where the class or the contour changes, so each branch has one class and
-    one contour. Cycles (a background ring between nested contours) are closed branches.
+    A chain also ends where the class, the contour, the landform or the boundedness changes,
+    so each branch has one of each, and at the vertices ``breaks`` (summit and pit nodes).
+    Cycles (a background ring between nested contours) are closed branches.
+
+    With ``return_ends`` also returns the first and last vertex of each branch (b,) and the
+    branch of each vertex (n,) (-1: on no edge).
     """
     E = len(u)
-    if E == 0:
-        return Branches.empty()
     n = len(coords)
+    if E == 0:
+        empty = Branches.empty()
+        if return_ends:
+            return empty, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+        return empty
+    landform = np.zeros(E, dtype=np.int8) if landform is None else np.asarray(landform, dtype=np.int8)
+    bounded = np.ones(E, dtype=bool) if bounded is None else np.asarray(bounded, dtype=bool)
     inc_v = np.concatenate([u, v])
     inc_e = np.concatenate([np.arange(E), np.arange(E)])
     deg = np.bincount(inc_v, minlength=n)
     key = cls.astype(np.int64) * (np.int64(len(part_contour_id)) + 2) + (part + 1)
+    key = key * 8 + landform.astype(np.int64) * 2 + bounded
     order = np.argsort(inc_v, kind="stable")
     se = inc_e[order]
     pos = np.concatenate([[0], np.cumsum(deg)])[:-1]
     through = deg == 2
+    if breaks is not None and len(breaks):
+        through[np.asarray(breaks, dtype=np.int64)] = False
     tv = np.flatnonzero(through)
     through[tv] = key[se[pos[tv]]] == key[se[pos[tv] + 1]]
     eu = np.where(through[u], u, n + np.arange(E))
@@ -326,7 +361,15 @@ def build_branches(u, v, coords, residual, cls, part, part_contour_id) -> Branch
     cid = np.where((bcls != BACKGROUND) & (bpart >= 0),
                    part_contour_id[np.maximum(bpart, 0)], -1).astype(np.int64)
     pts, new_offs = close_rings(coords[orig[vorder]], offs, closed)
-    return Branches(pts, new_offs, bcls, rmin, rmax, length, cid)
+    br = Branches(pts, new_offs, bcls, rmin, rmax, length, cid, landform[first_edge], bounded[first_edge])
+    if not return_ends:
+        return br
+    starts = orig[vorder[offs[:-1]]]
+    ends = np.where(closed, starts, orig[vorder[offs[1:] - 1]])
+    vertex_branch = np.full(n, -1, dtype=np.int64)
+    vertex_branch[u] = ec
+    vertex_branch[v] = ec
+    return br, starts, ends, vertex_branch
 
 
 # --------------------------------------------------------------------------------------------
@@ -345,6 +388,8 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
     p, q : (s,) their dual Delaunay edges
     collapsed : (vertex, p, q) of the zero-length skeleton edges: the vertex they collapsed into
         and their dual Delaunay edges (the medial axis of a circle is such a single vertex)
+    edge_triangle : (s,) a triangle at each skeleton edge (its face is the edge's face)
+    triangle_vertex : (t,) the skeleton vertex of each triangle's circumcentre
     """
     sk = ~crust & (tri.right >= 0)
     left, right = tri.left[sk], tri.right[sk]
@@ -361,10 +406,10 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
     used, vid = np.unique(rep, return_inverse=True)
     collapsed = (vid[left[zero]], p[zero], q[zero])
     u, v = vid[left[~zero]], vid[right[~zero]]
-    p, q = p[~zero], q[~zero]
+    p, q, et = p[~zero], q[~zero], left[~zero]
     _, first = np.unique(edge_keys(u, v, len(used)), return_index=True)
     first.sort()
-    u, v, p, q = u[first], v[first], p[first], q[first]
+    u, v, p, q, et = u[first], v[first], p[first], q[first], et[first]
     coords = c[used]
     lo, hi = extent
     outside = np.any((coords < lo) | (coords > hi), axis=1)
@@ -385,10 +430,10 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
         coords = np.concatenate([coords] + extra)
         alive = np.ones(len(u), dtype=bool)
         alive[ci[~keep]] = False
-        u, v, p, q = uu[alive], vv[alive], p[alive], q[alive]
+        u, v, p, q, et = uu[alive], vv[alive], p[alive], q[alive], et[alive]
         degenerate = np.hypot(*(coords[u] - coords[v]).T) <= tol
-        u, v, p, q = u[~degenerate], v[~degenerate], p[~degenerate], q[~degenerate]
-    return coords, len(used), used, u, v, p, q, collapsed
+        u, v, p, q, et = u[~degenerate], v[~degenerate], p[~degenerate], q[~degenerate], et[~degenerate]
+    return coords, len(used), used, u, v, p, q, collapsed, et, vid
 
 
 def points_crust(layer: ContourLayer, params: Params, tol: float):
@@ -425,21 +470,20 @@ def _empty_result(layer: ContourLayer, stats) -> LayerResult:
                        LevelReport.of(layer.elevation, layer.index, **stats))
 
 
-def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
-                  min_length: float | None = None, check=None) -> LayerResult:
-    """Skeleton of one layer (SPEC §2–§9).
+def process_layer(layer: ContourLayer, params: Params, context: LayerContext, check=None) -> LayerResult:
+    """Skeleton of one layer and its terrain graph (SPEC §2–§9, §15).
 
     Parameters
     ----------
     layer : ContourLayer, local coordinates
     params : Params
-    extent : ((2,), (2,)) lower and upper corner of the data, local coordinates; skeleton
-        edges are clipped to it
-    tol : float, merge / touch / zero-length tolerance in ground units
-    min_length : float, shortest segment the densification may make (default 10·tol)
+    context : LayerContext: the data extent (skeleton edges are clipped to it), tolerances,
+        the data domain and the raw neighbour levels below and above (None at the ends), whose
+        samples decide which side of this level each face lies on
     check : callable or None, called between stages (and densification rounds); it raises
         to stop the work (cancellation)
     """
+    extent, tol, min_length = context.extent, context.tol, context.min_length
     if min_length is None:
         min_length = 10.0 * tol
     check = check or (lambda: None)
@@ -458,13 +502,18 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
         except ValueError as exc:
             stats["skipped"] = str(exc)
             return _empty_result(layer, stats)
+        crust_s = s
+        if params.medial_sampling:
+            s, tri, medial, rounds = _medial_sampling(layer, s, tri, params, tol, min_length, check)
+            stats.update(s.stats)        # the Gabriel densification of the refined contours
+            stats.update(medial_samples=medial, medial_rounds=rounds)
         n = len(s.xy)
         dkeys = edge_keys(tri.p, tri.q, n)
         skeys = edge_keys(s.seg[:, 0], s.seg[:, 1], n)
         crust = np.isin(dkeys, skeys)
         stats["missing_segments"] = int(len(np.unique(skeys)) - crust.sum())
         crust_closed = s.closed
-        crust_coords, crust_offsets = close_rings(s.parts_xy, s.parts_offsets, crust_closed)
+        crust_coords, crust_offsets = close_rings(crust_s.parts_xy, crust_s.parts_offsets, crust_closed)
         crust_cid = np.asarray(layer.contour_id, dtype=np.int64)
         part_cid = crust_cid
     else:
@@ -479,23 +528,102 @@ def process_layer(layer: ContourLayer, params: Params, extent, tol: float,
         crust_cid = np.full(len(closed), -1, dtype=np.int64)
         part_cid = np.full(len(s.closed), -1, dtype=np.int64)
     check()
-    coords, n_tv, vtri, u, v, p, q, (zv, zp, zq) = skeleton_graph(s, tri, crust, extent, tol)
+    coords, n_tv, vtri, u, v, p, q, (zv, zp, zq), etri, tri_vertex = skeleton_graph(s, tri, crust, extent, tol)
+    # faces and their side (SPEC §15): the landform of each skeleton edge and collapsed point
+    edge_part = np.where(s.part[tri.p] == s.part[tri.q], s.part[tri.p], -1)
+    fc = faces(tri, crust, edge_part, len(s.closed), tri.locate, context.below, context.above, tol)
+    tri_landform = fc.landform
+    landform = tri_landform[etri]
+    # data domain: a vertex's empty disc must lie inside it; clip points lie outside the extent
+    vertex_bounded = np.full(len(coords), context.domain is None)
+    vertex_bounded[:n_tv] = disc_inside(coords[:n_tv], tri.radii[vtri], context.domain,
+                                        allowance=0.5 * params.medial_min_length)
+    bounded = vertex_bounded[u] & vertex_bounded[v]
     residual = potential_residual(s, p, q)
-    zkept = zv[potential_residual(s, zp, zq) >= params.residual_threshold]
+    zkept = zv[(potential_residual(s, zp, zq) >= params.residual_threshold) & vertex_bounded[zv]]
     cls = classify(s, p, q)
     part = np.where(s.part[p] == s.part[q], s.part[p], -1)
-    kept = residual >= params.residual_threshold
+    kept = (residual >= params.residual_threshold) & bounded
+    # hill tops and pit bottoms: one node per innermost ring, at its largest empty circle
+    rings, ring_face, ring_tri = innermost_rings(s, tri, crust, fc)
+    side = fc.side[ring_face]
+    decided = side != 0
+    top_v = tri_vertex[ring_tri[decided]]
+    top_kind = np.where(side[decided] > 0, SUMMIT, PIT).astype(np.int8)
+    top_v, first = np.unique(top_v, return_index=True)
+    top_kind = top_kind[first]
     check()
-    kb = build_branches(u[kept], v[kept], coords, residual[kept], cls[kept], part[kept], part_cid)
+    kb, k_start, k_end, k_vbranch = build_branches(
+        u[kept], v[kept], coords, residual[kept], cls[kept], part[kept], part_cid,
+        landform[kept], bounded[kept], breaks=top_v, return_ends=True)
     check()
-    pb = build_branches(u[~kept], v[~kept], coords, residual[~kept], cls[~kept], part[~kept], part_cid)
+    pb, p_start, p_end, _ = build_branches(
+        u[~kept], v[~kept], coords, residual[~kept], cls[~kept], part[~kept], part_cid,
+        landform[~kept], bounded[~kept], return_ends=True)
     kv = np.unique(np.concatenate([u[kept], v[kept]]))
-    # a kept vertex with no kept edge: the whole medial axis collapsed to a point (a circle)
-    point_v = np.setdiff1d(zkept, kv)
-    tv = kv[kv < n_tv]
+    # a kept vertex with no kept edge: the whole medial axis collapsed to a point (a circle),
+    # or the top of a ring whose skeleton is all pruned
+    point_v = np.setdiff1d(np.union1d(zkept, top_v), kv)
+    extra_v = np.concatenate([point_v, top_v])
+    extra_kind = np.concatenate([np.full(len(point_v), END, dtype=np.int8), top_kind])
+    node_v, node_kind, node_deg, k_from, k_to = node_table(
+        len(coords), u[kept], v[kept], extra_v, extra_kind, k_start, k_end)
+    nodes = Nodes(coords[node_v], node_kind, node_deg)
+    kb = _with_nodes(kb, k_from, k_to)
+    pb = _with_nodes(pb, _node_of(node_v, p_start), _node_of(node_v, p_end))
+    all_kv = np.concatenate([kv, point_v])
+    tv = all_kv[all_kv < n_tv]
     stats.update(triangles=len(tri.simplices), skeleton_edges=len(u), kept_edges=int(kept.sum()),
-                 kept_branches=len(kb), pruned_branches=len(pb))
+                 kept_branches=len(kb), pruned_branches=len(pb),
+                 unbounded_edges=int((~bounded).sum()),
+                 summits=int((node_kind == SUMMIT).sum()), pits=int((node_kind == PIT).sum()),
+                 unknown_side_faces=int((fc.side == 0).sum()))
     return LayerResult(layer.elevation, layer.index, kb, pb, np.asarray(crust_coords, dtype=float),
                        np.asarray(crust_offsets, dtype=np.int64), crust_closed, crust_cid,
-                       s.xy, coords[kv], coords[tv], tri.radii[vtri[tv]], coords[point_v],
-                       LevelReport.of(layer.elevation, layer.index, **stats))
+                       s.xy, coords[all_kv], coords[tv], tri.radii[vtri[tv]], coords[point_v],
+                       LevelReport.of(layer.elevation, layer.index, **stats),
+                       nodes=nodes, kept_vertex_branch=k_vbranch[all_kv],
+                       kept_vertex_node=_node_of(node_v, all_kv))
+
+
+def _medial_sampling(layer, s, tri, params, tol, min_length, check):
+    """SPEC §14: split contour segments at their midpoints while ``|pq| > ρ·r(pq)`` and
+    ``|pq| > L_min``, then make them Gabriel again and re-triangulate, at most 8 rounds.
+
+    Returns the final samples and triangulation, the samples the rounds added (the medial
+    samples, before Gabriel densification of the new segments) and the rounds run.
+    """
+    from .densify import MEDIAL_ROUNDS, insert_samples, medial_splits
+
+    added = rounds = 0
+    l_min = max(params.medial_min_length, min_length)
+    for _ in range(MEDIAL_ROUNDS):
+        part, w, mid = medial_splits(s, tri, l_min)
+        if len(part) == 0:
+            break
+        check()
+        rounds += 1
+        added += len(part)
+        layer = insert_samples(layer, part, w, mid)
+        s_new = densify(layer, tol, min_length, check=check)
+        try:
+            tri_new = triangulation(s_new.xy)
+        except ValueError:
+            break
+        s, tri = s_new, tri_new
+    return s, tri, added, rounds
+
+
+def _node_of(node_vertex: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Local node id of each vertex, -1 where it is not a node (node_vertex ascending)."""
+    vertices = np.asarray(vertices, dtype=np.int64)
+    if len(node_vertex) == 0:
+        return np.full(len(vertices), -1, dtype=np.int64)
+    at = np.minimum(np.searchsorted(node_vertex, vertices), len(node_vertex) - 1)
+    return np.where(node_vertex[at] == vertices, at, -1).astype(np.int64)
+
+
+def _with_nodes(br: Branches, from_node, to_node) -> Branches:
+    import dataclasses
+    return dataclasses.replace(br, from_node=np.asarray(from_node, dtype=np.int64),
+                               to_node=np.asarray(to_node, dtype=np.int64))

@@ -16,10 +16,10 @@ def ring_parts(parts):
     return xy, offsets, closed, z, cid, np.zeros(len(parts), dtype=np.int64)
 
 
-def skeleton(parts, **params):
+def skeleton(parts, domain=None, **params):
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    return run(layers, Params(**params), origin=origin)
+    return run(layers, Params(**params), origin=origin, domain=domain)
 
 
 def circle(n, r=100.0, centre=(0.0, 0.0), rng=None, noise=0.0):

@@ -9,7 +9,9 @@ from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL
 
 @pytest.mark.parametrize("n,r,centre", [(64, 100.0, (0.0, 0.0)), (1000, 1000.0, (-50.0, 20.0))])
 def test_circle_medial_axis_is_its_centre(n, r, centre):
-    res = skeleton([(circle(n, r, centre, np.random.default_rng(n)), True, 100.0)], threshold=0.0)
+    # co-circular samples as given (§14's midpoints would lie inside the circle)
+    res = skeleton([(circle(n, r, centre, np.random.default_rng(n)), True, 100.0)], threshold=0.0,
+                   medial_sampling=False)
     lay = res.layers[0]
     verts = lay.point_vertices + res.origin
     # all circumcentres of co-circular samples are the centre: the skeleton is one vertex

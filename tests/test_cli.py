@@ -24,7 +24,8 @@ def test_demo_run_writes_all_layers(tmp_path, capsys):
     out = tmp_path / "demo.gpkg"
     code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev"], capsys)
     assert code == 0, err
-    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "pruned", "skeleton"]   # spheres: --spheres
+    # spheres are optional (--spheres)
+    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "nodes", "pruned", "skeleton"]
     assert "SVO = 24" in err
     with fiona.open(out, layer="skeleton") as src:
         assert src.crs.to_epsg() == 32634 and len(src) > 100
@@ -38,7 +39,9 @@ def test_threshold_and_scales_change_pruning(tmp_path, capsys):
         out = tmp_path / f"o{len(counts)}.gpkg"
         assert run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet"] + extra, capsys)[0] == 0
         with fiona.open(out, layer="pruned") as src:
-            counts.append(len(src))
+            # unbounded branches (empty disc beyond the data domain, SPEC §15) are pruned whatever
+            # the scale; the scale prunes the bounded ones
+            counts.append(sum(f.properties["bounded"] == 1 for f in src))
     assert counts[0] < counts[1] and counts[2] == 0
 
 

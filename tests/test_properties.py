@@ -132,7 +132,9 @@ def test_topology_classes_heights_arcs(parts):
                 else:
                     assert cls == EXTERNAL           # an open part has no inside
         # pruning is idempotent: what is kept passes the threshold again, what is pruned never
-        assert (lay.kept.residual_min >= 5.0).all() and (lay.pruned.residual_max < 5.0).all()
+        # (unbounded branches, SPEC §15, are pruned whatever their residual)
+        assert (lay.kept.residual_min >= 5.0).all() and lay.kept.bounded.all()
+        assert (lay.pruned.residual_max[lay.pruned.bounded] < 5.0).all()
     # every branch carries its level's Z
     tables = output_tables(res)
     for name in ("skeleton", "pruned", "crust"):
@@ -146,8 +148,9 @@ def test_topology_classes_heights_arcs(parts):
 @SETTINGS
 @given(contour_sets(), st.floats(0.5, 40.0), st.floats(1.1, 4.0))
 def test_pruning_monotone_and_length_preserving(parts, t1, factor):
-    a = skeleton(parts, threshold=t1)
-    b = skeleton(parts, threshold=t1 * factor)
+    # without §14's medial sampling, whose shortest split follows the threshold too
+    a = skeleton(parts, threshold=t1, medial_sampling=False)
+    b = skeleton(parts, threshold=t1 * factor, medial_sampling=False)
     for la, lb in zip(a.layers, b.layers):
         assert lb.kept.length.sum() <= la.kept.length.sum() + 1e-9
         total_a = la.kept.length.sum() + la.pruned.length.sum()

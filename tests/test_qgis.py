@@ -108,7 +108,8 @@ def test_provider_and_algorithms(qgis_app):
     alg = reg.algorithmById("terrainskeleton:skeleton3d")
     names = [p.name() for p in alg.parameterDefinitions()]
     assert names == ["INPUT", "ELEVATION_FIELD", "MODE", "OUTLIER_SIGMA", "SOURCE_SCALE", "TARGET_SCALE",
-                     "SVO_DIAMETER", "THRESHOLD", "SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"]
+                     "SVO_DIAMETER", "THRESHOLD", "DOMAIN", "MEDIAL_SAMPLING", "SKELETON", "PRUNED", "ARCS",
+                     "CRUST", "SPHERES", "NODES"]
     assert {o.name() for o in alg.outputDefinitions()} >= {"SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"}
     assert "smallest visible object" in alg.shortHelpString().lower()
     assert alg.canExecute()[0]
@@ -253,13 +254,13 @@ def test_qgis_equals_command_line(qgis_app, tmp_path, name, parts, field):
     cli_out = tmp_path / "cli.gpkg"
     args = [src, "-o", str(cli_out), "--quiet", "--spheres"] + (["--elevation-field", field] if field else [])
     assert cli_main(args) == 0
-    outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES")}
+    outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES")}
     params = {"INPUT": src, "ELEVATION_FIELD": field or "", **outs}
     t0 = time.perf_counter()
     result, _ = run_alg("terrainskeleton:skeleton3d", params)
     assert set(result) == set(outs)
     for key, layer in (("SKELETON", "skeleton"), ("PRUNED", "pruned"), ("ARCS", "arcs"),
-                       ("CRUST", "crust"), ("SPHERES", "spheres")):
+                       ("CRUST", "crust"), ("SPHERES", "spheres"), ("NODES", "nodes")):
         q, q_crs = table(outs[key])
         c, c_crs = table(str(cli_out), layer)
         assert q_crs == c_crs, key
@@ -280,7 +281,9 @@ def table(path, layer=None):
         if name == "fid":
             continue
         if v.dtype == object:
-            v = np.array([["internal", "external", "background"].index(x) for x in v], dtype=float)
+            words = ["internal", "external", "background", "unknown", "ridge", "valley",
+                     "summit", "pit", "junction", "end"]
+            v = np.array([words.index(x) for x in v], dtype=float)
         cols.append(np.ma.filled(np.ma.asarray(v, dtype=float), np.nan))
     geoms = shapely.from_wkb(wkb)
     xyz, idx = shapely.get_coordinates(geoms, include_z=True, return_index=True)

@@ -44,13 +44,17 @@ def output(request, tmp_path_factory):
 
 def test_output_layers_and_fields(output):
     _, out = output
-    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "pruned", "skeleton", "spheres"]
+    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "nodes", "pruned", "skeleton", "spheres"]
+    branch = {"elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
+              "branch_id", "from_node", "to_node", "landform", "bounded"}
     expect = {
-        "skeleton": ({"elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer"}, "3D LineString"),
-        "pruned": ({"elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer"}, "3D LineString"),
-        "arcs": ({"z_upper", "z_lower", "length_2d", "length_3d"}, "3D LineString"),
+        "skeleton": (branch, "3D LineString"),
+        "pruned": (branch, "3D LineString"),
+        "arcs": ({"z_upper", "z_lower", "length_2d", "length_3d", "upper_branch", "lower_branch",
+                  "upper_node", "lower_node"}, "3D LineString"),
         "crust": ({"elevation", "closed", "contour_id"}, "3D LineString"),
         "spheres": ({"radius", "layer"}, "3D Point"),
+        "nodes": ({"node_id", "kind", "elevation", "layer", "degree"}, "3D Point"),
     }
     for name, (fields, gtype) in expect.items():
         with fiona.open(out, layer=name) as src:
@@ -94,6 +98,12 @@ def test_arcs_join_consecutive_levels_at_kept_vertices(output):
     below = dict(zip(levels[1:], levels[:-1]))
     skel, sf = read_layer(out, "skeleton")
     sxyz, sidx = coords_of(skel)
+    # collapsed points and summits / pits off the kept branches are nodes that take part in arcs
+    nodes, nf = read_layer(out, "nodes")
+    nxyz, _ = coords_of(nodes)
+    sxyz = np.concatenate([sxyz, nxyz])
+    sf = {"elevation": np.concatenate([sf["elevation"], nf["elevation"]])}
+    sidx = np.concatenate([sidx, len(skel) + np.arange(len(nodes))])
     trees = {z: cKDTree(sxyz[sf["elevation"][sidx] == z, :2]) for z in np.unique(sf["elevation"])}
     arcs, af = read_layer(out, "arcs")
     assert len(arcs) > 0
@@ -107,12 +117,12 @@ def test_arcs_join_consecutive_levels_at_kept_vertices(output):
         d_up, _ = trees[z].query(up[sel, :2])
         d_lo, _ = trees[below[z]].query(lo[sel, :2])
         assert d_up.max() < 1e-6 and d_lo.max() < 1e-6
-        # one arc per kept vertex of the upper level ...
+        # at most one arc per kept vertex of the upper level ...
         level_verts = sxyz[sf["elevation"][sidx] == z, :2]
-        assert sel.sum() == len(np.unique(np.round(level_verts, 6), axis=0))
-        # ... to the nearest kept vertex below
+        assert sel.sum() <= len(np.unique(np.round(level_verts, 6), axis=0))
+        # ... never shorter than to the nearest kept vertex below (SPEC §15 may pick a farther one)
         d_best, _ = trees[below[z]].query(up[sel, :2])
-        assert np.allclose(np.hypot(*(up[sel, :2] - lo[sel, :2]).T), d_best)
+        assert (np.hypot(*(up[sel, :2] - lo[sel, :2]).T) >= d_best - 1e-6).all()
     assert np.allclose(af["length_3d"], np.hypot(af["length_2d"], zu - zl))
     assert np.allclose(af["length_2d"], np.hypot(*(up[:, :2] - lo[:, :2]).T))
 
@@ -155,3 +165,40 @@ def test_points_mode_recovers_the_contours(points, lines, kw, floor, capsys):
         print(f"\npoints mode {points[-1]}: {len(truth)} contour segments, {len(got)} crust edges, "
               f"recall {recall:.4f}, precision {precision:.4f}")
     assert recall >= floor[0] and precision >= floor[1]
+
+
+def test_arcs_cross_no_contour_of_their_levels(output):
+    """SPEC §15, checked with shapely: an arc meets no contour of its upper or lower level
+    except at its own end points (which lie on the skeleton, off the contours)."""
+    _, out = output
+    crust, cf = read_layer(out, "crust")
+    arcs, af = read_layer(out, "arcs")
+    flat = shapely.force_2d(arcs)
+    crossings = 0
+    for z in np.unique(af["z_upper"]):
+        sel = np.flatnonzero(af["z_upper"] == z)
+        zl = af["z_lower"][sel[0]]
+        tree = shapely.STRtree(shapely.force_2d(crust[np.isin(cf["elevation"], [z, zl])]))
+        pairs = tree.query(flat[sel], predicate="crosses")
+        crossings += pairs.shape[1]
+    assert len(arcs) > 0 and crossings == 0
+
+
+def test_no_kept_unbounded_edge_and_spheres_capped(output):
+    """SPEC §15: kept branches are bounded; every kept vertex lies inside the convex hull of
+    all contour vertices (a necessary condition of its empty disc lying inside), and spheres
+    stay local: no radius beyond the size of the data."""
+    _, out = output
+    crust, _ = read_layer(out, "crust")
+    hull = shapely.convex_hull(shapely.force_2d(shapely.multilinestrings(list(crust))))
+    skel, sf = read_layer(out, "skeleton")
+    assert (sf["bounded"] == 1).all()
+    xyz, _ = coords_of(skel)
+    inside = shapely.contains_xy(hull.buffer(1e-6 * np.sqrt(hull.area)), xyz[:, 0], xyz[:, 1])
+    assert inside.all()
+    _, pf = read_layer(out, "pruned")
+    assert set(np.unique(pf["bounded"])) <= {0, 1}
+    spheres, spf = read_layer(out, "spheres")
+    lo, hi = np.array(hull.bounds[:2]), np.array(hull.bounds[2:])
+    # an empty disc inside the hull is at most half its smaller width; a sphere at most 3 times that
+    assert len(spheres) == 0 or spf["radius"].max() <= 3.0 * 0.5 * (hi - lo).min()

@@ -31,7 +31,7 @@ def cross_chords(xy, closed):
     tri = triangulation(s.xy)
     n = len(s.xy)
     crust = np.isin(edge_keys(tri.p, tri.q, n), edge_keys(s.seg[:, 0], s.seg[:, 1], n))
-    _, _, _, u, v, p, q, _ = skeleton_graph(s, tri, crust, (s.xy.min(0) - 100, s.xy.max(0) + 100), 1e-9)
+    _, _, _, u, v, p, q, *_ = skeleton_graph(s, tri, crust, (s.xy.min(0) - 100, s.xy.max(0) + 100), 1e-9)
     y = s.xy[:, 1]
     across = (y[p] != y[q]) & (s.xy[p, 0] > 0) & (s.xy[p, 0] < 10) & (s.xy[q, 0] > 0) & (s.xy[q, 0] < 10)
     return s, p[across], q[across]
@@ -121,7 +121,8 @@ def test_higher_target_scale_never_keeps_more():
     xy = np.column_stack([r * np.cos(t), r * np.sin(t)])
     kept_len, kept_edges, total = [], [], []
     for st in (10_000, 20_000, 50_000, 100_000, 200_000, 1_000_000):
-        lay = skeleton([(xy, True, 0.0)], target_scale=st).layers[0]
+        # without §14's medial sampling, whose shortest split follows the scale too
+        lay = skeleton([(xy, True, 0.0)], target_scale=st, medial_sampling=False).layers[0]
         kept_len.append(lay.kept.length.sum())
         kept_edges.append(lay.report.kept_edges)
         total.append(lay.kept.length.sum() + lay.pruned.length.sum())

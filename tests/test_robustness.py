@@ -176,8 +176,9 @@ def test_one_level_only_gives_a_skeleton_and_no_arcs(tmp_path, capsys):
     out = tmp_path / "o.gpkg"
     assert cli([src, "-o", str(out), "--elevation-field", "h", "--quiet", "--spheres"], capsys)[0] == 0
     assert kept_count(out) > 0
-    with fiona.open(out, layer="arcs") as a, fiona.open(out, layer="spheres") as s:
-        assert len(a) == 0 and len(s) == 0
+    with fiona.open(out, layer="arcs") as a:
+        assert len(a) == 0
+    assert "spheres" not in fiona.listlayers(out)         # optional: --spheres
 
 
 # --- geometry -------------------------------------------------------------------------------
@@ -290,9 +291,9 @@ def test_shift_by_ten_million_gives_the_same_result():
     for z, r in ((0.0, 300.0), (10.0, 200.0), (20.0, 90.0)):
         xy = circle(150, r, (0, 0), rng, noise=0.03)
         parts.append((np.round(xy * 64) / 64, True, z))   # on a 1/64 grid: exact under the shift
-    a = skeleton(parts)
+    a = skeleton(parts, spheres=True)
     shifted = [(p[0] + [1e7, 1e7], p[1], p[2]) for p in parts]
-    b = skeleton(shifted)
+    b = skeleton(shifted, spheres=True)
     assert np.array_equal(b.origin - a.origin, [1e7, 1e7])
     for la, lb in zip(a.layers, b.layers):
         for x, y in ((la.kept, lb.kept), (la.pruned, lb.pruned)):

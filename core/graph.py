@@ -1,0 +1,337 @@
+"""The terrain graph of one level: faces and their side, the data domain, nodes (SPEC §15).
+
+Everything here works on the triangulation of one level and whole arrays: faces are connected
+components of triangles, votes are point locations of the neighbour levels' samples, the side
+of a face without votes spreads over the face graph one ring of faces per round.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .model import (END, INTERNAL, JUNCTION, PIT, RIDGE, SUMMIT, UNKNOWN, VALLEY, ContourLayer)
+
+#: an empty disc may stick out of the domain by this fraction of its radius and still count
+#: as inside: a disc through three samples of a ring on the domain's border bulges beyond the
+#: chords between them (by r·(1 − cos(π/n)), under 2 % once §14 has sampled the ring)
+DOMAIN_SLACK = 0.05
+
+
+@dataclass(frozen=True)
+class LayerContext:
+    """What the per-level stage needs beyond its own layer (SPEC §15).
+
+    Parameters
+    ----------
+    extent : ((2,), (2,)) lower and upper corner of all samples, local coordinates; skeleton
+        edges are clipped to it
+    tol : float, merge / touch / zero-length tolerance in ground units
+    min_length : float, shortest segment the densification may make
+    domain : Domain in local coordinates or None: the data domain (the convex hull of all
+        samples of all levels, or the user's polygon); None: no domain test
+    below, above : ContourLayer or None, the raw neighbour levels (their samples vote for the
+        side of this level's faces)
+    """
+
+    extent: tuple
+    tol: float
+    min_length: float
+    domain: object = None
+    below: ContourLayer | None = None
+    above: ContourLayer | None = None
+
+
+@dataclass(frozen=True)
+class Faces:
+    """Faces of a level's triangulation and their side.
+
+    Attributes
+    ----------
+    of_triangle : (t + m,) int, the face of each triangle, then of the plane outside the
+        convex hull behind the contour segments of each of the m parts
+    side : (f,) int8, +1 above the level, -1 below, 0 unknown
+    votes : (f,) int, samples of the neighbour levels located in the face (above minus below
+        counts as the sign; this is the number of samples)
+    landform : (t,) int8, RIDGE / VALLEY / UNKNOWN of each triangle (its face's side)
+    """
+
+    of_triangle: np.ndarray
+    side: np.ndarray
+    votes: np.ndarray
+    n_triangles: int
+
+    @property
+    def landform(self) -> np.ndarray:
+        lf = np.where(self.side > 0, RIDGE, np.where(self.side < 0, VALLEY, UNKNOWN))
+        return lf.astype(np.int8)[self.of_triangle[:self.n_triangles]]
+
+
+def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
+          below: ContourLayer | None, above: ContourLayer | None, tol: float = 0.0,
+          max_rounds: int | None = None) -> Faces:
+    """Faces of a level and the side of each (SPEC §15, "Side of a level").
+
+    Parameters
+    ----------
+    tri : the level's Triangulation (simplices, left/right triangles per Delaunay edge)
+    crust : (e,) bool, Delaunay edges that are contour segments
+    edge_part : (e,) int, the part of each contour segment
+    n_parts : int, number of parts of the level
+    locate : callable mapping (k, 2) points to the triangle strictly containing each (-1
+        outside the hull, -2 on an edge or in a flat triangle: such a sample does not vote)
+    below, above : the neighbour levels or None
+    tol : a sample outside the hull but closer than this to it does not vote
+
+    Notes
+    -----
+    Triangles joined by a non-crust edge are one face (connected components, O(t)). Beyond the
+    convex hull, the plane behind a hull edge belongs to that edge's triangle, except behind a
+    contour segment on the hull: that is one more face per part (the outside of a ring that
+    is the hull, for example). A sample outside the hull votes for that face when the nearest
+    hull edge is a contour segment (beyond a plain hull edge the plane is no face). Samples of
+    the level above located in a face vote "above", of the level below "below"; the majority
+    decides. A face without votes takes the side opposite to its neighbours across contour
+    segments (majority of decided neighbours), one ring of faces per round, until nothing
+    changes; faces still undecided (a tie, or no level around) are unknown.
+    """
+    from scipy.spatial import cKDTree
+
+    nt = len(tri.simplices)
+    flat = flat_triangles(tri.points, tri.simplices)
+    # a flat triangle (collinear samples on the hull, which qhull emits) has no area and joins
+    # nothing: an edge beside one is a hull edge of the triangle on its other side
+    left = np.where(flat[tri.left], tri.right, tri.left)
+    right = np.where(flat[tri.left], -1, tri.right)
+    right = np.where((right >= 0) & flat[np.maximum(right, 0)], -1, right)
+    alive = left >= 0
+    hull = alive & (right < 0)
+    left = np.maximum(left, 0)
+    # behind a hull edge: its own triangle, or (a contour segment) the outside of its part
+    right = np.where(hull, np.where(crust, nt + np.maximum(edge_part, 0), left), right)
+    join = alive & ~crust & ~hull
+    graph = coo_matrix((np.ones(int(join.sum()), dtype=np.int8), (left[join], right[join])),
+                       shape=(nt + n_parts, nt + n_parts))
+    nf, face = connected_components(graph, directed=False)
+    score = np.zeros(nf, dtype=np.int64)
+    count = np.zeros(nf, dtype=np.int64)
+    he = np.flatnonzero(hull)
+    for lay, sign in ((below, -1), (above, 1)):
+        if lay is None or len(lay.xy) == 0:
+            continue
+        pts = np.asarray(lay.xy, dtype=float)
+        t = locate(pts)
+        out = np.flatnonzero(t < 0)
+        if len(out) and len(he):
+            xy = tri.points
+            dist, nearest = nearest_segment(pts[out], xy[tri.p[he]], xy[tri.q[he]])
+            # only the outside of a contour on the hull is a face out there; a sample on the
+            # hull's border (contour ends on the data frame) tells nothing
+            t[out] = np.where((dist > tol) & crust[he[nearest]], right[he[nearest]], -1)
+        t = t[t >= 0]
+        np.add.at(score, face[t], sign)
+        np.add.at(count, face[t], 1)
+    side = np.sign(score).astype(np.int8)
+    # propagate over contour segments: terrain crosses the level there
+    across = alive & crust
+    fa, fb = face[left[across]], face[right[across]]
+    diff = fa != fb
+    fa, fb = np.concatenate([fa[diff], fb[diff]]), np.concatenate([fb[diff], fa[diff]])
+    open_ = count == 0
+    rounds = 0
+    limit = nf if max_rounds is None else max_rounds
+    while rounds < limit:
+        rounds += 1
+        want = open_[fa] & (side[fa] == 0) & (side[fb] != 0)
+        if not want.any():
+            break
+        pull = np.zeros(nf, dtype=np.int64)
+        np.add.at(pull, fa[want], -side[fb[want]].astype(np.int64))
+        new = (side == 0) & open_ & (pull != 0)
+        if not new.any():
+            break
+        side[new] = np.sign(pull[new])
+    return Faces(face, side, count, nt)
+
+
+def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) -> np.ndarray:
+    """(t,) bool: triangles whose area is below ``rel`` times their longest edge squared."""
+    a, b, c = xy[simplices[:, 0]], xy[simplices[:, 1]], xy[simplices[:, 2]]
+    area2 = np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    longest = np.maximum.reduce([((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1), ((a - c) ** 2).sum(1)])
+    return area2 <= rel * longest
+
+
+def nearest_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """Distance of each point to the nearest segment a-b and that segment's index; brute force
+    in chunks, O(k·h) for h segments (a convex hull's few hundred edges)."""
+    d = b - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-300)
+    dist = np.empty(len(pts))
+    idx = np.empty(len(pts), dtype=np.int64)
+    step = max(1, 2_000_000 // max(len(a), 1))
+    for i in range(0, len(pts), step):            # chunks of points, each against all segments
+        rel = pts[i:i + step, None, :] - a
+        t = np.clip((rel * d).sum(axis=-1) / dd, 0.0, 1.0)
+        r = np.hypot(*(rel - t[..., None] * d).transpose(2, 0, 1))
+        idx[i:i + step] = r.argmin(axis=1)
+        dist[i:i + step] = r[np.arange(len(r)), idx[i:i + step]]
+    return dist, idx
+
+
+def innermost_rings(s, tri, crust: np.ndarray, fc: Faces):
+    """Closed parts with no contour of another level inside them: hill tops and pit bottoms.
+
+    A ring's inside is the face of the triangles on its internal chords (the Delaunay edges of
+    the ring's own samples that run inside it). It is innermost when that face has no votes of
+    another level and no contour segment of another part on its border.
+
+    Returns
+    -------
+    part : (r,) int, the ring
+    face : (r,) int, its inside face
+    triangle : (r,) int, the triangle on its internal chords with the largest circumradius:
+        the centre of the largest empty circle in the ring, where its summit or pit node goes
+    """
+    from .skeleton import classify
+
+    sk = ~crust & (tri.right >= 0)
+    p, q, left = tri.p[sk], tri.q[sk], tri.left[sk]
+    cls = classify(s, p, q)
+    inner = cls == INTERNAL
+    m = len(s.closed)
+    ring_face = np.full(m, -1, dtype=np.int64)
+    ring_face[s.part[p[inner]]] = fc.of_triangle[left[inner]]
+    # parts on the border of each face, from the contour segments (Delaunay edges that are crust)
+    edge_part = np.where(s.part[tri.p] == s.part[tri.q], s.part[tri.p], -1)
+    c = np.flatnonzero(crust & (edge_part >= 0))
+    nt = len(tri.simplices)
+    sides = [fc.of_triangle[tri.left[c]],
+             fc.of_triangle[np.where(tri.right[c] >= 0, tri.right[c], nt + edge_part[c])]]
+    parts = [edge_part[c], edge_part[c]]
+    f_all, p_all = np.concatenate(sides), np.concatenate(parts)
+    nf = len(fc.side)
+    pairs = np.unique(f_all * np.int64(m + 1) + p_all)
+    n_border = np.bincount(pairs // (m + 1), minlength=nf)
+    ring = np.flatnonzero(ring_face >= 0)
+    rf = ring_face[ring]
+    ok = (fc.votes[rf] == 0) & (n_border[rf] == 1)
+    # the widest triangle on each ring's internal chords
+    tri_in = np.concatenate([left[inner], tri.right[sk][inner]])
+    part_in = np.tile(s.part[p[inner]], 2)
+    order = np.lexsort((tri.radii[tri_in], part_in))
+    last = np.flatnonzero(np.append(part_in[order][1:] != part_in[order][:-1], True)) if len(order) else order
+    best = np.full(m, -1, dtype=np.int64)
+    best[part_in[order][last]] = tri_in[order][last]
+    ring, rf = ring[ok], rf[ok]
+    return ring, rf, best[ring]
+
+
+@dataclass(frozen=True)
+class Domain:
+    """A polygonal data domain as its boundary segments (all rings of all polygons; inside is
+    by the even-odd rule, so holes and several polygons work), local coordinates.
+
+    a, b : (h, 2) float, segment ends
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+
+    @staticmethod
+    def from_rings(rings) -> "Domain | None":
+        """From a list of (k, 2) closed rings (the last vertex may repeat the first)."""
+        a, b = [], []
+        for ring in rings:
+            ring = np.asarray(ring, dtype=float).reshape(-1, 2)
+            if len(ring) >= 2 and np.array_equal(ring[0], ring[-1]):
+                ring = ring[:-1]
+            if len(ring) < 3:
+                continue
+            a.append(ring)
+            b.append(np.roll(ring, -1, axis=0))
+        if not a:
+            return None
+        return Domain(np.concatenate(a), np.concatenate(b))
+
+    def shifted(self, offset) -> "Domain":
+        offset = np.asarray(offset, dtype=float)
+        return Domain(self.a - offset, self.b - offset)
+
+
+def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
+                slack: float = DOMAIN_SLACK, allowance: float = 0.0) -> np.ndarray:
+    """Is each disc (centre, radius) inside the domain (SPEC §15, "Data domain")?
+
+    Parameters
+    ----------
+    centres : (k, 2) float, radii : (k,) float
+    domain : Domain or None (None: every disc is inside)
+    slack : a disc may cross the border by this fraction of its radius ...
+    allowance : ... plus this length (the sampling scale: a disc through samples spaced c
+        apart on the border bulges beyond it by about c²/(8r))
+
+    Returns
+    -------
+    (k,) bool
+
+    Notes
+    -----
+    Crossing number and distance to every boundary segment, in chunks: O(k·h) time for h
+    boundary segments (a convex hull has a few hundred), O(chunk·h) memory.
+    """
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    k = len(centres)
+    if domain is None or k == 0:
+        return np.ones(k, dtype=bool)
+    a, b = domain.a, domain.b
+    d = b - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-300)
+    out = np.zeros(k, dtype=bool)
+    step = max(1, 2_000_000 // max(len(a), 1))
+    for i in range(0, k, step):               # chunks of points, each against all segments
+        c = centres[i:i + step, None, :]
+        rel = c - a
+        t = np.clip((rel * d).sum(axis=-1) / dd, 0.0, 1.0)
+        dist = np.hypot(*(rel - t[..., None] * d).transpose(2, 0, 1)).min(axis=1)
+        y = c[..., 1]
+        up = (a[:, 1] <= y) != (b[:, 1] <= y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = a[:, 0] + (y - a[:, 1]) * d[:, 0] / d[:, 1]
+        crossings = (up & (x_at > c[..., 0])).sum(axis=1)
+        out[i:i + step] = (crossings % 2 == 1) & (dist >= (1.0 - slack) * radii[i:i + step] - allowance)
+    return out
+
+
+def node_table(n_vertices: int, ku, kv, extra_vertices: np.ndarray, extra_kind: np.ndarray,
+               starts: np.ndarray, ends: np.ndarray):
+    """Nodes of a level's kept skeleton (SPEC §15, "Nodes").
+
+    Parameters
+    ----------
+    n_vertices : number of skeleton vertices of the level
+    ku, kv : (s,) kept skeleton edges (vertex ids)
+    extra_vertices : (x,) vertex ids that are nodes of their own (collapsed points, summit and
+        pit vertices), with ``extra_kind`` (x,) int8 (SUMMIT, PIT or END)
+    starts, ends : (b,) vertex id of each kept branch's first and last vertex
+
+    Returns
+    -------
+    vertex : (k,) int, the vertex of each node (ascending)
+    kind : (k,) int8
+    degree : (k,) int, number of kept skeleton edges at the node
+    from_node, to_node : (b,) int, local node ids of each kept branch's ends
+    """
+    deg = np.bincount(np.concatenate([ku, kv]).astype(np.int64), minlength=n_vertices)
+    vertex = np.unique(np.concatenate([starts, ends, extra_vertices]).astype(np.int64))
+    degree = deg[vertex]
+    kind = np.where(degree == 1, END, JUNCTION).astype(np.int8)
+    kind[degree == 0] = END
+    if len(extra_vertices):
+        at = np.searchsorted(vertex, extra_vertices)
+        special = extra_kind != END
+        kind[at[special]] = extra_kind[special]
+    return (vertex, kind, degree, np.searchsorted(vertex, starts).astype(np.int64),
+            np.searchsorted(vertex, ends).astype(np.int64))

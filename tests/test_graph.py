@@ -1,0 +1,227 @@
+"""The terrain graph (SPEC §15): faces and landform, summit and pit nodes, against shapes and
+an analytic terrain whose ridges and valleys are known."""
+import os
+
+import numpy as np
+import pytest
+
+from shapes import circle, dist_to_segments, points_on_segments, polyline_distance, skeleton
+from terrain_skeleton.core import EXTERNAL, INTERNAL, RIDGE, UNKNOWN, VALLEY, Domain
+from terrain_skeleton.core.model import END, NODE_KINDS, PIT, SUMMIT
+
+
+def ngon(n, r, centre=(0.0, 0.0)):
+    t = np.arange(n) * 2 * np.pi / n
+    return np.column_stack([centre[0] + r * np.cos(t), centre[1] + r * np.sin(t)])
+
+
+def test_concentric_regular_rings_give_a_summit_and_an_arc_between_centres():
+    # the issue's case: two concentric 64-gons collapse to their centre; both centres are nodes
+    # (the top one a summit) and an arc joins them
+    centre = (500.0, 700.0)
+    res = skeleton([(ngon(64, 100.0, centre), True, 0.0), (ngon(64, 50.0, centre), True, 10.0)])
+    low, top = res.layers
+    assert [NODE_KINDS[k] for k in top.nodes.kind] == ["summit"]
+    assert [NODE_KINDS[k] for k in low.nodes.kind] == ["end"]
+    for lay in res.layers:
+        assert np.hypot(*(lay.nodes.xy[0] + res.origin - centre)) < 1e-6
+    assert len(res.arcs.upper) == 1
+    assert res.arcs.upper_node[0] == 0 and res.arcs.lower_node[0] == 0
+    assert np.hypot(*(res.arcs.upper[0] - res.arcs.lower[0])) < 1e-6
+
+
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_hill_and_pit_rings(direction):
+    # nested noisy circles, ascending (a hill) or descending (a pit) towards the centre
+    rng = np.random.default_rng(4)
+    centre = np.array([1000.0, -300.0])
+    parts = [(circle(200, r, centre, rng, noise=0.003), True, direction * 10.0 * k)
+             for k, r in enumerate((400.0, 300.0, 200.0, 100.0))]
+    res = skeleton(parts)
+    want = RIDGE if direction > 0 else VALLEY
+    kind = SUMMIT if direction > 0 else PIT
+    tops = []
+    other = VALLEY if direction > 0 else RIDGE
+    for lay in res.layers:
+        k = lay.kept
+        assert (k.cls == INTERNAL).sum() > 0
+        # inside each ring the terrain rises (hill) or falls (pit): every internal branch says
+        # so; outside the outermost ring it goes the other way
+        assert (k.landform[k.cls == INTERNAL] == want).all(), lay.elevation
+        outside = k.landform[k.cls == EXTERNAL]
+        assert (outside == (other if lay.index == (0 if direction > 0 else 3) else want)).all()
+        special = lay.nodes.kind[(lay.nodes.kind == SUMMIT) | (lay.nodes.kind == PIT)]
+        tops.extend((lay.elevation, k) for k in special)
+    top_level = res.layers[-1] if direction > 0 else res.layers[0]
+    inner = top_level.nodes.xy[top_level.nodes.kind == kind] + res.origin
+    assert tops == [(top_level.elevation, kind)]
+    assert np.hypot(*(inner[0] - centre)) < 0.1 * 100.0
+    # arcs from the innermost ring's node reach the level next to it
+    node_id = int(np.flatnonzero(top_level.nodes.kind == kind)[0])
+    if direction > 0:
+        assert (res.arcs.upper_node[res.arcs.upper_layer == top_level.index] == node_id).sum() == 1
+    else:
+        # the pit node is a kept vertex of its level: the arcs from above may end there
+        assert (top_level.kept_vertex_node == node_id).sum() == 1
+
+
+def test_hill_in_pit():
+    # 10 (outer) down to 5, down to 0, then up again to a small hill at 5 in the middle
+    c = np.array([0.0, 0.0])
+    rng = np.random.default_rng(11)
+    parts = [(circle(240, 400.0, c, rng, 0.002), True, 10.0, 0),
+             (circle(200, 300.0, c, rng, 0.002), True, 5.0, 1),
+             (circle(160, 200.0, c, rng, 0.002), True, 0.0, 2),
+             (circle(120, 100.0, c, rng, 0.002), True, 5.0, 3)]
+    res = skeleton(parts, threshold=0.0)
+    by_z = {lay.elevation: lay for lay in res.layers}
+    # level 5: inside the outer 5-ring but outside the inner one the terrain is below 5
+    # (a valley between the two rings), inside the inner ring above 5 (a hill with a summit)
+    lay = by_z[5.0]
+    ids = np.repeat(np.arange(len(lay.kept)), np.diff(lay.kept.offsets))
+    r = np.hypot(*(lay.kept.coords + res.origin - c).T)
+    lf = lay.kept.landform[ids]
+    assert (lf[r < 95.0] == RIDGE).all() and (lf[(r > 105.0) & (r < 295.0)] == VALLEY).all()
+    summits = lay.nodes.xy[lay.nodes.kind == SUMMIT] + res.origin
+    assert len(summits) == 1 and np.hypot(*(summits[0] - c)) < 15.0
+    # level 0: the ring's inside holds the hill (above 0); no pit, since a contour is inside
+    k0 = by_z[0.0].kept
+    assert (k0.landform[k0.cls == INTERNAL] == RIDGE).all()
+    assert not np.isin(by_z[0.0].nodes.kind, [SUMMIT, PIT]).any()
+    # level 10: the inside goes down (valley)
+    k10 = by_z[10.0].kept
+    assert (k10.landform[k10.cls == INTERNAL] == VALLEY).all()
+
+
+def test_single_level_has_unknown_side():
+    res = skeleton([(circle(100, 100.0), True, 0.0)], threshold=0.0)
+    lay = res.layers[0]
+    assert (lay.kept.landform == UNKNOWN).all()
+    assert not np.isin(lay.nodes.kind, [SUMMIT, PIT]).any()
+
+
+def test_analytic_ridges_and_valleys():
+    """z = A cos(2πy/λ) + s·x: ridges on y = kλ, valleys on y = (k + ½)λ. Contoured with
+    contourpy (linear interpolation on a grid, as any contouring tool does); the landform of
+    kept vertices must agree with the sign of f − z and ridges must lie on the crest lines."""
+    contourpy = pytest.importorskip("contourpy")
+    lam, amp, slope = 400.0, 50.0, 0.05
+
+    def f(x, y):
+        return amp * np.cos(2 * np.pi * y / lam) + slope * x
+
+    x, y = np.linspace(0, 2000, 201), np.linspace(-600, 600, 121)
+    X, Y = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(x, y, f(X, Y))
+    parts = []
+    for z in np.arange(-45.0, 145.0, 10.0):
+        for line in gen.lines(z):
+            closed = np.allclose(line[0], line[-1])
+            parts.append((line[:-1] if closed else line, closed, z))
+    frame = Domain.from_rings([[(0, -600), (2000, -600), (2000, 600), (0, 600)]])
+    res = skeleton(parts, domain=frame)
+    total = agree = 0
+    ridge_d, valley_d = [], []
+    for lay in res.layers:
+        k = lay.kept
+        ids = np.repeat(np.arange(len(k)), np.diff(k.offsets))
+        xy = k.coords + res.origin
+        lf = k.landform[ids]
+        side = f(xy[:, 0], xy[:, 1]) - lay.elevation
+        total += len(lf)
+        agree += int(((lf == RIDGE) & (side > 0)).sum() + ((lf == VALLEY) & (side < 0)).sum())
+        ridge_d.append(np.abs((xy[lf == RIDGE, 1] + lam / 2) % lam - lam / 2))
+        valley_d.append(np.abs(xy[lf == VALLEY, 1] % lam - lam / 2))
+    assert total > 500
+    assert agree / total >= 0.99
+    ridge_d, valley_d = np.concatenate(ridge_d), np.concatenate(valley_d)
+    assert len(ridge_d) > 50 and len(valley_d) > 50
+    # kept ridge vertices on the crest lines (within 1 % of the wavelength); valleys likewise
+    # for all but the external skeleton along the data frame
+    assert np.percentile(ridge_d, 99) < 0.01 * lam
+
+
+# --- sparse shapes: the medial axis from few vertices (SPEC §14) ------------------------------
+
+def test_four_corner_rectangle_gives_centre_line_and_corner_bisectors():
+    w, h = 1000.0, 200.0
+    origin = np.array([5000.0, 3000.0])
+    rect = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float) + origin
+    plain = skeleton([(rect, True, 0.0)], medial_sampling=False)
+    assert len(plain.layers[0].kept) == 0          # 4 co-circular corners: one Voronoi vertex
+    res = skeleton([(rect, True, 0.0)])
+    lay = res.layers[0]
+    assert lay.report.medial_samples > 0
+    xy = lay.kept.coords + res.origin - origin
+    truth = [((h / 2, h / 2), (w - h / 2, h / 2)), ((0, 0), (h / 2, h / 2)), ((0, h), (h / 2, h / 2)),
+             ((w, 0), (w - h / 2, h / 2)), ((w, h), (w - h / 2, h / 2))]
+    assert dist_to_segments(xy, truth).max() < 0.01 * h
+    # and it covers the centre line
+    probe = points_on_segments([truth[0]], 5.0)
+    assert polyline_distance(probe, xy, lay.kept.offsets).max() < 0.01 * h
+
+
+def test_sixteen_vertex_ellipse_gives_the_focal_segment():
+    a, b = 2000.0, 1000.0
+    t = np.arange(16) * 2 * np.pi / 16 + 0.05
+    xy = np.column_stack([a * np.cos(t), b * np.sin(t)])
+    step = np.hypot(*(np.roll(xy, -1, axis=0) - xy).T).mean()
+    # features smaller than the sampling step are no features: prune below one step
+    res = skeleton([(xy, True, 0.0)], threshold=step)
+    kept = res.layers[0].kept
+    c = (a * a - b * b) / a
+    local = kept.coords + res.origin
+    assert len(kept) > 0 and dist_to_segments(local, [((-c, 0.0), (c, 0.0))]).max() < 0.02 * b
+    probe = points_on_segments([((-0.8 * c, 0.0), (0.8 * c, 0.0))], 5.0)
+    assert polyline_distance(probe, local, kept.offsets).max() < 0.02 * b
+
+
+def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
+    """A user's script: nodes, branches (from_node, to_node) and arcs (upper/lower node or
+    branch) read from the GeoPackage alone make one graph; from the highest summit a path
+    leads down level by level to the lowest level."""
+    nx = pytest.importorskip("networkx")
+    import pyogrio.raw
+    from conftest import ROOT
+    from terrain_skeleton.core.cli import main
+
+    out = str(tmp_path / "g.gpkg")
+    assert main([os.path.join(ROOT, "data", "baranja_contours_10m.gpkg"), "--elevation-field", "elev",
+                 "-o", out, "--quiet"]) == 0
+    meta, _, _, nv = pyogrio.raw.read(out, layer="nodes", read_geometry=False)
+    nodes = dict(zip(meta["fields"], nv))
+    meta, _, _, bv = pyogrio.raw.read(out, layer="skeleton", read_geometry=False)
+    branches = dict(zip(meta["fields"], bv))
+    meta, _, _, av = pyogrio.raw.read(out, layer="arcs", read_geometry=False)
+    # NULL (no node at that end) as NaN
+    arcs = {f: np.ma.filled(np.ma.asarray(v, dtype=float), np.nan) for f, v in zip(meta["fields"], av)}
+    g = nx.Graph()
+    for nid, kind, z in zip(nodes["node_id"], nodes["kind"], nodes["elevation"]):
+        g.add_node(("n", int(nid)), kind=kind, z=float(z))
+    for bid, a, b, z in zip(branches["branch_id"], branches["from_node"], branches["to_node"], branches["elevation"]):
+        # a branch is a graph vertex joined to its two end nodes (arcs may land mid-branch)
+        g.add_node(("b", int(bid)), z=float(z))
+        assert ("n", int(a)) in g and ("n", int(b)) in g
+        g.add_edge(("b", int(bid)), ("n", int(a)))
+        g.add_edge(("b", int(bid)), ("n", int(b)))
+
+    def end(node, branch):
+        """An arc's end: its node, else the branch it lies on (NULL node)."""
+        return ("n", int(node)) if np.isfinite(node) else ("b", int(branch))
+
+    for un, ub, ln, lb in zip(arcs["upper_node"], arcs["upper_branch"], arcs["lower_node"], arcs["lower_branch"]):
+        g.add_edge(end(un, ub), end(ln, lb))
+    # one graph: the largest connected part holds nearly everything and spans every level
+    main_part = max(nx.connected_components(g), key=len)
+    assert len(main_part) >= 0.9 * len(g)
+    levels = {d["z"] for _, d in g.nodes(data=True)}
+    assert {g.nodes[n]["z"] for n in main_part} == levels
+    summits = [n for n in main_part if g.nodes[n].get("kind") == "summit"]
+    assert summits
+    top = max(summits, key=lambda n: g.nodes[n]["z"])
+    bottom = min(main_part, key=lambda n: g.nodes[n]["z"])
+    path = nx.shortest_path(g, top, bottom)
+    zs = [g.nodes[n]["z"] for n in path]
+    assert zs[0] > zs[-1] == min(levels) and len(set(zs)) >= 3
