@@ -78,13 +78,14 @@ def test_stream_equals_whole_run(demo, serial):
 def test_tables_come_in_level_order(serial):
     w, _ = serial
     for name in ("skeleton", "crust"):
-        layer_of = np.concatenate([t.columns[-1].values if name == "skeleton" else
-                                   np.full(len(t), k) for k, t in enumerate(w.layer(name))])
+        layer_of = np.concatenate([next(c for c in t.columns if c.name == "layer").values if name == "skeleton"
+                                   else np.full(len(t), k) for k, t in enumerate(w.layer(name))])
         assert (np.diff(layer_of) >= 0).all()
-    # arcs of level i (to i - 1) come after level i's skeleton and before level i + 1's
+    # arcs of level i (to i - 1) come after level i's skeleton and before level i + 1's; each
+    # level's nodes close it
     names = [t.name for t in w.tables]
-    assert names[:3] == ["skeleton", "pruned", "crust"] and names[3:6] == ["skeleton", "pruned", "crust"]
-    assert names[6:8] == ["arcs", "spheres"]
+    assert names[:4] == ["skeleton", "pruned", "crust", "nodes"]
+    assert names[4:10] == ["skeleton", "pruned", "crust", "arcs", "spheres", "nodes"]
 
 
 def test_workers_give_identical_output(demo, serial):
@@ -255,7 +256,7 @@ def test_cli_spheres_are_optional(tmp_path):
     from terrain_skeleton.core.cli import main
     a = str(tmp_path / "a.gpkg")
     assert main([DEMO, "-o", a, "--quiet"]) == 0
-    assert sorted(n for n, _ in pyogrio.list_layers(a)) == ["arcs", "crust", "pruned", "skeleton"]
+    assert sorted(n for n, _ in pyogrio.list_layers(a)) == ["arcs", "crust", "nodes", "pruned", "skeleton"]
 
 
 class _Tty(stdio.StringIO):

@@ -176,9 +176,8 @@ def test_one_level_only_gives_a_skeleton_and_no_arcs(tmp_path, capsys):
     out = tmp_path / "o.gpkg"
     assert cli([src, "-o", str(out), "--elevation-field", "h", "--quiet", "--spheres"], capsys)[0] == 0
     assert kept_count(out) > 0
-    with fiona.open(out, layer="arcs") as a:
-        assert len(a) == 0
-    assert "spheres" not in fiona.listlayers(out)         # optional: --spheres
+    with fiona.open(out, layer="arcs") as a, fiona.open(out, layer="spheres") as s:
+        assert len(a) == 0 and len(s) == 0
 
 
 # --- geometry -------------------------------------------------------------------------------
