@@ -97,8 +97,6 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
     segments (majority of decided neighbours), one ring of faces per round, until nothing
     changes; faces still undecided (a tie, or no level around) are unknown.
     """
-    from scipy.spatial import cKDTree
-
     nt = len(tri.simplices)
     flat = flat_triangles(tri.points, tri.simplices)
     # a flat triangle (collinear samples on the hull, which qhull emits) has no area and joins
@@ -181,12 +179,13 @@ def nearest_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray):
     return dist, idx
 
 
-def innermost_rings(s, tri, crust: np.ndarray, fc: Faces):
+def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, classify):
     """Closed parts with no contour of another level inside them: hill tops and pit bottoms.
 
     A ring's inside is the face of the triangles on its internal chords (the Delaunay edges of
     the ring's own samples that run inside it). It is innermost when that face has no votes of
-    another level and no contour segment of another part on its border.
+    another level and no contour segment of another part on its border. ``classify`` is the
+    class rule of SPEC §7 (:func:`~.skeleton.classify`).
 
     Returns
     -------
@@ -195,8 +194,6 @@ def innermost_rings(s, tri, crust: np.ndarray, fc: Faces):
     triangle : (r,) int, the triangle on its internal chords with the largest circumradius:
         the centre of the largest empty circle in the ring, where its summit or pit node goes
     """
-    from .skeleton import classify
-
     sk = ~crust & (tri.right >= 0)
     p, q, left = tri.p[sk], tri.q[sk], tri.left[sk]
     cls = classify(s, p, q)

@@ -5,11 +5,13 @@ SPEC §3–§9. :func:`process_layer` is the per-layer stage: one :class:`Contou
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .densify import Samples, densify, join_pieces, ring_links, ring_orientation
+from .densify import (MEDIAL_ROUNDS, Samples, densify, insert_samples, join_pieces, medial_splits,
+                      ring_links, ring_orientation)
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        first_index, group_reduce, order_chains, triangulate, union_labels)
 from .graph import LayerContext, disc_inside, faces, innermost_rings, node_table
@@ -45,7 +47,23 @@ class Triangulation:
         on (within ``rel_eps`` in barycentric terms of) a triangle's edge or in a flat one."""
         if len(points) == 0:
             return np.zeros(0, dtype=np.int64)
-        t = np.asarray(self.delaunay.find_simplex(points), dtype=np.int64)
+        points = np.asarray(points, dtype=float)
+        # points outside the convex hull first, by its edges' half-planes: qhull's point
+        # location walks or searches every simplex for those (seconds on thin triangulations)
+        xy = self.delaunay.points
+        hull = self.delaunay.convex_hull
+        a, b = xy[hull[:, 0]], xy[hull[:, 1]]
+        inward = np.sign(cross2(b - a, xy.mean(axis=0) - a))
+        scale = np.hypot(*(b - a).T)
+        near = np.ones(len(points), dtype=bool)
+        step = max(1, 2_000_000 // max(len(a), 1))
+        for i in range(0, len(points), step):          # chunks of points against all hull edges
+            side = cross2(b - a, points[i:i + step, None, :] - a) * inward
+            near[i:i + step] = (side >= -rel_eps * scale * scale).all(axis=1)
+        t = np.full(len(points), -1, dtype=np.int64)
+        cand = np.flatnonzero(near)
+        if len(cand):
+            t[cand] = self.delaunay.find_simplex(points[cand])
         inside = np.flatnonzero(t >= 0)
         T = self.delaunay.transform[t[inside]]
         with np.errstate(invalid="ignore"):
@@ -545,7 +563,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     part = np.where(s.part[p] == s.part[q], s.part[p], -1)
     kept = (residual >= params.residual_threshold) & bounded
     # hill tops and pit bottoms: one node per innermost ring, at its largest empty circle
-    rings, ring_face, ring_tri = innermost_rings(s, tri, crust, fc)
+    rings, ring_face, ring_tri = innermost_rings(s, tri, crust, fc, classify)
     side = fc.side[ring_face]
     decided = side != 0
     top_v = tri_vertex[ring_tri[decided]]
@@ -593,8 +611,6 @@ def _medial_sampling(layer, s, tri, params, tol, min_length, check):
     Returns the final samples and triangulation, the samples the rounds added (the medial
     samples, before Gabriel densification of the new segments) and the rounds run.
     """
-    from .densify import MEDIAL_ROUNDS, insert_samples, medial_splits
-
     added = rounds = 0
     l_min = max(params.medial_min_length, min_length)
     for _ in range(MEDIAL_ROUNDS):
@@ -624,6 +640,5 @@ def _node_of(node_vertex: np.ndarray, vertices: np.ndarray) -> np.ndarray:
 
 
 def _with_nodes(br: Branches, from_node, to_node) -> Branches:
-    import dataclasses
     return dataclasses.replace(br, from_node=np.asarray(from_node, dtype=np.int64),
                                to_node=np.asarray(to_node, dtype=np.int64))

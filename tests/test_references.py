@@ -51,7 +51,8 @@ def test_spheres_equal_the_four_point_sphere():
 
 def test_spheres_at_elevations_near_1e200_are_finite():
     z = [1e200, 1.5e200, 2.2e200]
-    res = skeleton(levels_of_ellipses(z))
+    # steps of 5e199 make every sphere "degenerate" (SPEC §15); keep them to check the numbers
+    res = skeleton(levels_of_ellipses(z), sphere_factor=1e300)
     sp = res.spheres
     assert len(sp.radius) > 20
     assert np.isfinite(sp.centre).all() and np.isfinite(sp.radius).all()
