@@ -232,7 +232,7 @@ def join_pieces(layer: ContourLayer, tol: float):
 
 
 def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64,
-            check=None) -> Samples:
+            check=None, max_samples: int | None = None) -> Samples:
     """Gabriel densification of a layer's contours (SPEC §2).
 
     Parameters
@@ -246,6 +246,10 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     max_rounds : int
         Cap on splitting rounds; segments still encroached then are counted in
         ``stats["non_gabriel"]``.
+    max_samples : int, optional
+        Stop splitting once there are more samples than this (``stats["over_budget"]`` is then
+        True): a caller that only refines (SPEC §14) uses it to give up a round that would
+        ping-pong at lines that cross or touch.
 
     Notes
     -----
@@ -262,9 +266,13 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     new_pts = np.zeros(0, dtype=np.int64)
     rounds = 0
     enc = np.zeros(len(sa), dtype=bool)
+    over_budget = False
     while len(sa) and rounds < max_rounds:
         if check is not None:
             check()
+        if max_samples is not None and len(xy) > max_samples:
+            over_budget = True
+            break
         rounds += 1
         n = len(xy)
         a, b = xy[sa], xy[sb]
@@ -344,7 +352,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     prev, nxt = ring_links(n, sa, sb, sp, part, closed)
     stats = dict(input_samples=n_input + merged, merged_samples=merged, samples=n,
                  added_samples=n - n_input, touch_insertions=inserted, rounds=rounds,
-                 non_gabriel=non_gabriel)
+                 non_gabriel=non_gabriel, over_budget=over_budget)
     return Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
                    closed, perimeter, ccw, parts_xy, parts_offsets, stats)
 

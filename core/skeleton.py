@@ -604,6 +604,11 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                        kept_vertex_node=_node_of(node_v, all_kv))
 
 
+#: a medial round is given up when its Gabriel densification needs more than this many samples
+#: per midpoint (lines that cross or touch)
+MEDIAL_DENSIFY_BUDGET = 4
+
+
 def _medial_sampling(layer, s, tri, params, tol, min_length, check):
     """SPEC §14: split contour segments at their midpoints while ``|pq| > ρ·r(pq)`` and
     ``|pq| > L_min``, then make them Gabriel again and re-triangulate, at most 8 rounds.
@@ -618,15 +623,21 @@ def _medial_sampling(layer, s, tri, params, tol, min_length, check):
         if len(part) == 0:
             break
         check()
-        rounds += 1
-        added += len(part)
-        layer = insert_samples(layer, part, w, mid)
-        s_new = densify(layer, tol, min_length, check=check)
+        # the midpoints keep Gabriel segments Gabriel except next to other lines; where making
+        # them Gabriel again needs more than a few samples per midpoint, the lines cross or
+        # touch there (r -> 0, SPEC §14 would refine without end): keep the previous round
+        budget = len(s.xy) + len(part) + MEDIAL_DENSIFY_BUDGET * len(part) + 64
+        layer_new = insert_samples(layer, part, w, mid)
+        s_new = densify(layer_new, tol, min_length, check=check, max_samples=budget)
+        if s_new.stats.get("over_budget") or s_new.stats.get("non_gabriel", 0) > s.stats.get("non_gabriel", 0):
+            break
         try:
             tri_new = triangulation(s_new.xy)
         except ValueError:
             break
-        s, tri = s_new, tri_new
+        rounds += 1
+        added += len(part)
+        layer, s, tri = layer_new, s_new, tri_new
     return s, tri, added, rounds
 
 
