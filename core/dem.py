@@ -26,7 +26,7 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
-from .geometry import cluster
+from .geometry import cluster, in_convex_polygon, walk_triangles
 from .model import Cancelled, ContourLayer, InputError, LayerResult, Params
 
 try:                                     # landform codes of SPEC §15 (the terrain graph)
@@ -161,29 +161,7 @@ class Tin:
             none = np.flatnonzero(cur < 0)
             if len(none):
                 cur[none] = self._star[self._tree.query(pts[none])[1]]
-        n = len(pts)
-        lam = np.zeros((n, 3))
-        active = np.arange(n)
-        eps = 1e-12
-        for _ in range(10_000):            # steps of the walk, each over all unfinished points
-            t = tri[cur[active]]
-            pa, pb, pc = P[t[:, 0]], P[t[:, 1]], P[t[:, 2]]
-            ab, ac, ap = pb - pa, pc - pa, pts[active] - pa
-            den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
-            with np.errstate(divide="ignore", invalid="ignore"):   # a zero-area sliver
-                u = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
-                v = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
-                lam[active] = np.nan_to_num(np.column_stack([1.0 - u - v, u, v]), nan=1.0 / 3.0)
-            worst = np.argmin(lam[active], axis=1)
-            wv = lam[active, worst]
-            go = wv < -eps
-            nxt = nb[cur[active[go]], worst[go]]
-            stuck = nxt < 0                          # at the hull: on its edge up to rounding
-            moving = active[go][~stuck]
-            cur[moving] = nxt[~stuck]
-            active = moving
-            if len(active) == 0:
-                break
+        cur, lam = walk_triangles(P, tri, nb, pts, cur)
         # a walk stuck at the hull in a sliver triangle has huge barycentrics (a 1e12 m
         # extrapolation): clamp to the triangle, so the height stays between its corners
         lam = np.clip(lam, 0.0, 1.0)
@@ -211,26 +189,6 @@ class Tin:
             star[s.ravel()] = np.repeat(np.arange(len(s)), 3)
             object.__setattr__(self, "_star_cache", star)
         return star
-
-
-def in_convex_polygon(xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
-    """Inside (or on) a convex polygon given counter-clockwise, by a binary search of the wedge
-    around an interior point: O(k log h). (k,) bool."""
-    inside = np.zeros(len(xy), dtype=bool)
-    if len(xy) == 0 or len(hull) < 3:
-        return inside
-    c = hull.mean(axis=0)
-    ang = np.arctan2(hull[:, 1] - c[1], hull[:, 0] - c[0])
-    start = int(np.argmin(ang))
-    hull = np.roll(hull, -start, axis=0)
-    ang = np.roll(ang, -start)
-    theta = np.arctan2(xy[:, 1] - c[1], xy[:, 0] - c[0])
-    j = (np.searchsorted(ang, theta, side="right") - 1) % len(hull)
-    a, b = hull[j], hull[(j + 1) % len(hull)]
-    ab, ap = b - a, xy - a
-    cross = ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]
-    scale = np.hypot(*ab.T) * (np.abs(ap).max(axis=1) + np.abs(ab).max(axis=1))
-    return cross >= -1e-12 * scale
 
 
 def _morton(xy: np.ndarray) -> np.ndarray:

@@ -362,15 +362,20 @@ MEDIAL_RHO = 0.4
 MEDIAL_ROUNDS = 8
 
 
-def medial_splits(s: Samples, tri, min_length: float, rho: float = MEDIAL_RHO):
+def medial_splits(s: Samples, tri, min_length: float, rho: float = MEDIAL_RHO, depth: int = 1):
     """Contour segments too long for the medial axis (SPEC §14): ``|pq| > ρ·r(pq)`` and
     ``|pq| > L_min``, r(pq) the smaller circumradius of the Delaunay triangles beside pq.
 
+    With ``depth`` > 1 a segment is cut at once into the 2**m equal pieces that m repeated
+    midpoint splits would give with r(pq) unchanged (m ≤ depth the smallest with
+    ``|pq| / 2**m ≤ max(ρ·r, L_min)``), so that a few rounds do the work of eight.
+
     Returns
     -------
-    part : (k,) int, the part of each segment to split
-    w : (k,) float, the boundary potential of its midpoint along that part
-    xy : (k, 2) float, its midpoint
+    part : (k,) int, the part of each new point
+    w : (k,) float, its boundary potential along that part
+    xy : (k, 2) float, the point (on the segment)
+    m : int, the largest number of halvings of a segment (0 when none is split)
     """
     n = len(s.xy)
     sa, sb, sp = s.seg[:, 0], s.seg[:, 1], s.seg_part
@@ -387,10 +392,22 @@ def medial_splits(s: Samples, tri, min_length: float, rho: float = MEDIAL_RHO):
     # only segments whose samples are the part's own (a sample shared by touching parts
     # carries the other part's potential)
     own = (s.part[sa] == sp) & (s.part[sb] == sp)
-    split = found & own & (length > rho * r) & (length > min_length)
-    wa, wb = s.W[sa[split]], s.W[sb[split]]
-    wb = np.where(wb > wa, wb, s.perimeter[sp[split]])        # the closing segment of a ring
-    return sp[split], 0.5 * (wa + wb), 0.5 * (s.xy[sa[split]] + s.xy[sb[split]])
+    split = np.flatnonzero(found & own & (length > rho * r) & (length > min_length))
+    if len(split) == 0:
+        return (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 2)), 0)
+    with np.errstate(divide="ignore"):
+        m = np.ceil(np.log2(length[split] / np.maximum(rho * r[split], min_length)))
+    m = np.clip(np.nan_to_num(m, nan=1.0, posinf=depth), 1, max(depth, 1)).astype(np.int64)
+    pieces = np.left_shift(1, m)
+    seg = np.repeat(split, pieces - 1)
+    k = np.repeat(pieces, pieces - 1)
+    first = np.cumsum(pieces - 1) - (pieces - 1)
+    j = np.arange(len(seg)) - np.repeat(first, pieces - 1) + 1
+    t = j / k
+    wa, wb = s.W[sa[seg]], s.W[sb[seg]]
+    wb = np.where(wb > wa, wb, s.perimeter[sp[seg]])          # the closing segment of a ring
+    xy = s.xy[sa[seg]] + t[:, None] * (s.xy[sb[seg]] - s.xy[sa[seg]])
+    return sp[seg], wa + t * (wb - wa), xy, int(m.max())
 
 
 def insert_samples(layer: ContourLayer, part: np.ndarray, w: np.ndarray, xy: np.ndarray) -> ContourLayer:

@@ -10,6 +10,60 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 
+def in_convex_polygon(xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    """Inside (or on) a convex polygon given counter-clockwise, by a binary search of the wedge
+    around an interior point: O(k log h). (k,) bool."""
+    inside = np.zeros(len(xy), dtype=bool)
+    if len(xy) == 0 or len(hull) < 3:
+        return inside
+    c = hull.mean(axis=0)
+    ang = np.arctan2(hull[:, 1] - c[1], hull[:, 0] - c[0])
+    start = int(np.argmin(ang))
+    hull = np.roll(hull, -start, axis=0)
+    ang = np.roll(ang, -start)
+    theta = np.arctan2(xy[:, 1] - c[1], xy[:, 0] - c[0])
+    j = (np.searchsorted(ang, theta, side="right") - 1) % len(hull)
+    a, b = hull[j], hull[(j + 1) % len(hull)]
+    ab, ap = b - a, xy - a
+    cross = ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]
+    scale = np.hypot(*ab.T) * (np.abs(ap).max(axis=1) + np.abs(ab).max(axis=1))
+    return cross >= -1e-12 * scale
+
+
+def walk_triangles(P: np.ndarray, simplices: np.ndarray, neighbors: np.ndarray, pts: np.ndarray,
+                   start: np.ndarray):
+    """Visibility walk of points to their triangles, all points stepping at once: from triangle
+    ``start`` (k,) across the edge opposite the most negative barycentric coordinate until none
+    is negative or the hull stops the step (``neighbors`` as qhull gives them: neighbour j opposite
+    vertex j). Returns the triangles (k,) and the barycentric coordinates (k, 3) there (a
+    zero-area sliver gives 1/3 each; a point stopped at the hull has a negative one)."""
+    cur = np.asarray(start, dtype=np.int64).copy()
+    n = len(pts)
+    lam = np.zeros((n, 3))
+    active = np.arange(n)
+    eps = 1e-12
+    for _ in range(10_000):            # steps of the walk, each over all unfinished points
+        t = simplices[cur[active]]
+        pa, pb, pc = P[t[:, 0]], P[t[:, 1]], P[t[:, 2]]
+        ab, ac, ap = pb - pa, pc - pa, pts[active] - pa
+        den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):   # a zero-area sliver
+            u = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
+            v = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
+            lam[active] = np.nan_to_num(np.column_stack([1.0 - u - v, u, v]), nan=1.0 / 3.0)
+        worst = np.argmin(lam[active], axis=1)
+        wv = lam[active, worst]
+        go = wv < -eps
+        nxt = neighbors[cur[active[go]], worst[go]]
+        stuck = nxt < 0                          # at the hull: on its edge up to rounding
+        moving = active[go][~stuck]
+        cur[moving] = nxt[~stuck]
+        active = moving
+        if len(active) == 0:
+            break
+    return cur, lam
+
+
 def triangulate(points: np.ndarray, keep: bool = False):
     """Delaunay triangulation of distinct 2D points.
 

@@ -187,49 +187,75 @@ def contour_segments(lay: LayerResult):
     return c[idx], c[idx + 1]
 
 
+def _cut(a: np.ndarray, b: np.ndarray, length: np.ndarray, h: float):
+    """Segments a-b cut into pieces no longer than ``h``: (owner, piece start, piece end)."""
+    pieces = np.maximum(1, np.ceil(length / h).astype(np.int64))
+    owner = np.repeat(np.arange(len(a)), pieces)
+    rel = np.arange(len(owner)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    t0 = (rel / pieces[owner])[:, None]
+    t1 = ((rel + 1) / pieces[owner])[:, None]
+    d = b - a
+    return owner, a[owner] + t0 * d[owner], a[owner] + t1 * d[owner]
+
+
 def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
     """Does each segment a-b (k, 2) properly cross one of the segments sa-sb (s, 2)?
 
     Notes
     -----
-    Long segments are cut into pieces no longer than the median query or contour segment and indexed
-    by their midpoints in a k-d tree; a query segment meets only pieces whose midpoint lies
-    within half its length plus half a piece of its own midpoint. Then the exact orientation
-    test on those pairs: O((k + s) log s) plus the pairs found.
+    Both sets are cut into pieces no longer than h (the larger of the median query and contour
+    segment lengths) and the contour pieces binned by their midpoints on a grid of cell h; a
+    query piece can meet only pieces binned in the (at most 3 × 3) cells its bounding box,
+    widened by half a piece, touches. Then the exact orientation test on the segments of those
+    pairs. Whole-array numpy: O((k + s) log s) plus the pairs found.
     """
     k = len(a)
+    out = np.zeros(k, dtype=bool)
     if k == 0 or len(sa) == 0:
-        return np.zeros(k, dtype=bool)
+        return out
     qlen = np.hypot(*(b - a).T)
     slen = np.hypot(*(sb - sa).T)
-    # pieces about as long as the typical query segment, never shorter than a typical contour
-    # segment (zero-length queries cross nothing)
-    h = max(float(np.median(qlen)), float(np.median(slen)), 1e-12)
-    pieces = np.maximum(1, np.ceil(slen / h).astype(np.int64))
-    seg = np.repeat(np.arange(len(sa)), pieces)
-    rel = np.arange(len(seg)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-    t0 = (rel / pieces[seg])[:, None]
-    t1 = ((rel + 1) / pieces[seg])[:, None]
-    d = sb - sa
-    mid = sa[seg] + 0.5 * (t0 + t1) * d[seg]
-    half_piece = 0.5 * slen[seg] / pieces[seg]
-    tree = cKDTree(mid)
-    reach = 0.5 * qlen + half_piece.max() + 1e-9
-    hits = tree.query_ball_point(0.5 * (a + b), reach)
-    counts = np.fromiter((len(x) for x in hits), dtype=np.int64, count=k)
-    if counts.sum() == 0:
-        return np.zeros(k, dtype=bool)
-    qi = np.repeat(np.arange(k), counts)
-    sj = np.unique(np.column_stack([qi, seg[np.fromiter((j for x in hits for j in x), dtype=np.int64,
-                                                         count=int(counts.sum()))]]), axis=0)
-    qi, sj = sj[:, 0], sj[:, 1]
+    allxy = np.concatenate([a, b, sa, sb])
+    extent = float(np.ptp(allxy, axis=0).max())
+    # cells at most 10^6 to a side, so cell keys stay far inside int64
+    h = max(float(np.median(qlen)), float(np.median(slen)), 1e-6 * extent, 1e-300)
+    live = qlen > 0                                  # zero-length queries cross nothing
+    if not live.any():
+        return out
+    q_owner, qa, qb = _cut(a[live], b[live], qlen[live], h)
+    q_owner = np.flatnonzero(live)[q_owner]
+    s_owner, pa, pb = _cut(sa, sb, slen, h)
+    origin = np.minimum(np.minimum(qa, qb).min(axis=0), np.minimum(pa, pb).min(axis=0))
+    mid_cell = np.floor((0.5 * (pa + pb) - origin) / h).astype(np.int64)
+    lo = np.floor((np.minimum(qa, qb) - 0.5 * h - origin) / h).astype(np.int64)
+    hi = np.floor((np.maximum(qa, qb) + 0.5 * h - origin) / h).astype(np.int64)
+    ny = int(max(mid_cell[:, 1].max(), hi[:, 1].max())) + 3
+    key = mid_cell[:, 0] * ny + mid_cell[:, 1]
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    pairs_q, pairs_s = [], []
+    for dx in range(3):                              # the 3 × 3 cells around each query piece
+        for dy in range(3):
+            cx, cy = lo[:, 0] + dx, lo[:, 1] + dy
+            ok = np.flatnonzero((cx <= hi[:, 0]) & (cy <= hi[:, 1]))
+            ck = cx[ok] * ny + cy[ok]
+            start = np.searchsorted(skey, ck, side="left")
+            count = np.searchsorted(skey, ck, side="right") - start
+            if count.sum() == 0:
+                continue
+            qi = np.repeat(ok, count)
+            first = np.repeat(start - (np.cumsum(count) - count), count)
+            pairs_q.append(q_owner[qi])
+            pairs_s.append(s_owner[order[first + np.arange(len(qi))]])
+    if not pairs_q:
+        return out
+    qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
     p1, p2, p3, p4 = a[qi], b[qi], sa[sj], sb[sj]
     o1 = cross2(p2 - p1, p3 - p1)
     o2 = cross2(p2 - p1, p4 - p1)
     o3 = cross2(p4 - p3, p1 - p3)
     o4 = cross2(p4 - p3, p2 - p3)
     hit = (o1 * o2 < 0) & (o3 * o4 < 0)
-    out = np.zeros(k, dtype=bool)
     out[qi[hit]] = True
     return out
 

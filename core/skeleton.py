@@ -9,11 +9,13 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .densify import (MEDIAL_ROUNDS, Samples, densify, insert_samples, join_pieces, medial_splits,
                       ring_links, ring_orientation)
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
-                       first_index, group_reduce, order_chains, triangulate, union_labels)
+                       first_index, group_reduce, in_convex_polygon, order_chains, triangulate,
+                       union_labels, walk_triangles)
 from .graph import LayerContext, disc_inside, faces, innermost_rings, node_table
 from .model import (BACKGROUND, END, EXTERNAL, INTERNAL, PIT, SUMMIT, Branches, ContourLayer,
                     LayerResult, Nodes, Params)
@@ -48,29 +50,28 @@ class Triangulation:
         if len(points) == 0:
             return np.zeros(0, dtype=np.int64)
         points = np.asarray(points, dtype=float)
-        # points outside the convex hull first, by its edges' half-planes: qhull's point
-        # location walks or searches every simplex for those (seconds on thin triangulations)
-        xy = self.delaunay.points
-        hull = self.delaunay.convex_hull
-        a, b = xy[hull[:, 0]], xy[hull[:, 1]]
-        inward = np.sign(cross2(b - a, xy.mean(axis=0) - a))
-        scale = np.hypot(*(b - a).T)
-        near = np.ones(len(points), dtype=bool)
-        step = max(1, 2_000_000 // max(len(a), 1))
-        for i in range(0, len(points), step):          # chunks of points against all hull edges
-            side = cross2(b - a, points[i:i + step, None, :] - a) * inward
-            near[i:i + step] = (side >= -rel_eps * scale * scale).all(axis=1)
+        # points outside the convex hull first: qhull's point location walks or searches every
+        # simplex for those (seconds on thin triangulations)
+        d = self.delaunay
+        xy = d.points
+        ends = np.unique(d.convex_hull)
+        ring = ends[np.argsort(np.arctan2(*(xy[ends] - xy[ends].mean(axis=0)).T[::-1]), kind="stable")]
         t = np.full(len(points), -1, dtype=np.int64)
-        cand = np.flatnonzero(near)
-        if len(cand):
-            t[cand] = self.delaunay.find_simplex(points[cand])
-        inside = np.flatnonzero(t >= 0)
-        T = self.delaunay.transform[t[inside]]
-        with np.errstate(invalid="ignore"):
-            b = np.einsum("kij,kj->ki", T[:, :2], points[inside] - T[:, 2])
-            bary = np.column_stack([b, 1.0 - b.sum(axis=1)])
-            clear = np.isfinite(bary).all(axis=1) & (bary.min(axis=1) > rel_eps)
-        t[inside[~clear]] = -2
+        cand = np.flatnonzero(in_convex_polygon(points, xy[ring]))
+        if len(cand) == 0:
+            return t
+        # a walk from a triangle of each point's nearest sample (qhull's find_simplex needs its
+        # barycentric transforms, about a second per level of refined samples)
+        star = np.zeros(len(xy), dtype=np.int64)
+        star[d.simplices.ravel()] = np.repeat(np.arange(len(d.simplices)), 3)
+        cur, lam = walk_triangles(xy, d.simplices, d.neighbors, points[cand],
+                                  star[cKDTree(xy).query(points[cand])[1]])
+        # on an edge (within rel_eps), stopped outside at the hull, or in a flat triangle
+        pa, pb, pc = (xy[d.simplices[cur, i]] for i in range(3))
+        area2 = np.abs(cross2(pb - pa, pc - pa))
+        size2 = np.maximum((pb - pa) ** 2, (pc - pa) ** 2).sum(axis=1)
+        clear = (lam.min(axis=1) > rel_eps) & (area2 > rel_eps * size2)
+        t[cand] = np.where(clear, cur, -2)
         return t
 
 
@@ -618,8 +619,9 @@ def _medial_sampling(layer, s, tri, params, tol, min_length, check):
     """
     added = rounds = 0
     l_min = max(params.medial_min_length, min_length)
-    for _ in range(MEDIAL_ROUNDS):
-        part, w, mid = medial_splits(s, tri, l_min)
+    depth = 0                            # halvings used so far (SPEC §14: at most 8)
+    while depth < MEDIAL_ROUNDS:
+        part, w, mid, m = medial_splits(s, tri, l_min, depth=MEDIAL_ROUNDS - depth)
         if len(part) == 0:
             break
         check()
@@ -636,6 +638,7 @@ def _medial_sampling(layer, s, tri, params, tol, min_length, check):
         except ValueError:
             break
         rounds += 1
+        depth += m
         added += len(part)
         layer, s, tri = layer_new, s_new, tri_new
     return s, tri, added, rounds
