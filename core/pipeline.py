@@ -198,66 +198,78 @@ def _cut(a: np.ndarray, b: np.ndarray, length: np.ndarray, h: float):
     return owner, a[owner] + t0 * d[owner], a[owner] + t1 * d[owner]
 
 
+class SegmentGrid:
+    """Segments sa-sb (s, 2) cut into pieces no longer than ``h`` and binned by their midpoints
+    on a grid of cell ``h``, for :meth:`crosses` queries."""
+
+    def __init__(self, sa: np.ndarray, sb: np.ndarray, h: float, bounds=None):
+        self.sa, self.sb = np.asarray(sa, dtype=float), np.asarray(sb, dtype=float)
+        slen = np.hypot(*(self.sb - self.sa).T)
+        lo, hi = (np.minimum(self.sa, self.sb).min(axis=0), np.maximum(self.sa, self.sb).max(axis=0)) \
+            if bounds is None else bounds
+        # cells at most 10^6 to a side, so cell keys stay far inside int64
+        self.h = h = max(float(h), 1e-6 * float(np.max(hi - lo)), 1e-300)
+        self.origin = np.asarray(lo, dtype=float)
+        owner, pa, pb = _cut(self.sa, self.sb, slen, h)
+        cell = np.floor((0.5 * (pa + pb) - self.origin) / h).astype(np.int64)
+        self.ny = int(np.floor((np.asarray(hi) - self.origin)[1] / h)) + 4
+        key = cell[:, 0] * self.ny + cell[:, 1]
+        order = np.argsort(key, kind="stable")
+        self.key, self.owner = key[order], owner[order]
+
+    def crosses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Does each segment a-b (k, 2) properly cross one of the segments? Query segments are
+        cut like the indexed ones; a query piece can meet only pieces binned in the (at most
+        3 × 3) cells its bounding box, widened by half a piece, touches; then the exact
+        orientation test on the segments of those pairs."""
+        k = len(a)
+        out = np.zeros(k, dtype=bool)
+        if k == 0 or len(self.sa) == 0:
+            return out
+        qlen = np.hypot(*(b - a).T)
+        live = np.flatnonzero(qlen > 0)              # zero-length queries cross nothing
+        if len(live) == 0:
+            return out
+        h = self.h
+        q_owner, qa, qb = _cut(a[live], b[live], qlen[live], h)
+        q_owner = live[q_owner]
+        lo = np.floor((np.minimum(qa, qb) - 0.5 * h - self.origin) / h).astype(np.int64)
+        hi = np.floor((np.maximum(qa, qb) + 0.5 * h - self.origin) / h).astype(np.int64)
+        pairs_q, pairs_s = [], []
+        for dx in range(3):                          # the 3 × 3 cells around each query piece
+            for dy in range(3):
+                cx, cy = lo[:, 0] + dx, lo[:, 1] + dy
+                ok = np.flatnonzero((cx <= hi[:, 0]) & (cy <= hi[:, 1]) & (cy >= 0) & (cy < self.ny))
+                ck = cx[ok] * self.ny + cy[ok]
+                start = np.searchsorted(self.key, ck, side="left")
+                count = np.searchsorted(self.key, ck, side="right") - start
+                if count.sum() == 0:
+                    continue
+                qi = np.repeat(ok, count)
+                first = np.repeat(start - (np.cumsum(count) - count), count)
+                pairs_q.append(q_owner[qi])
+                pairs_s.append(self.owner[first + np.arange(len(qi))])
+        if not pairs_q:
+            return out
+        qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
+        p1, p2, p3, p4 = a[qi], b[qi], self.sa[sj], self.sb[sj]
+        o1 = cross2(p2 - p1, p3 - p1)
+        o2 = cross2(p2 - p1, p4 - p1)
+        o3 = cross2(p4 - p3, p1 - p3)
+        o4 = cross2(p4 - p3, p2 - p3)
+        hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+        out[qi[hit]] = True
+        return out
+
+
 def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
     """Does each segment a-b (k, 2) properly cross one of the segments sa-sb (s, 2)?
-
-    Notes
-    -----
-    Both sets are cut into pieces no longer than h (the larger of the median query and contour
-    segment lengths) and the contour pieces binned by their midpoints on a grid of cell h; a
-    query piece can meet only pieces binned in the (at most 3 × 3) cells its bounding box,
-    widened by half a piece, touches. Then the exact orientation test on the segments of those
-    pairs. Whole-array numpy: O((k + s) log s) plus the pairs found.
-    """
-    k = len(a)
-    out = np.zeros(k, dtype=bool)
-    if k == 0 or len(sa) == 0:
-        return out
-    qlen = np.hypot(*(b - a).T)
-    slen = np.hypot(*(sb - sa).T)
+    (:class:`SegmentGrid` with pieces as long as the median query or contour segment.)"""
+    if len(a) == 0 or len(sa) == 0:
+        return np.zeros(len(a), dtype=bool)
     allxy = np.concatenate([a, b, sa, sb])
-    extent = float(np.ptp(allxy, axis=0).max())
-    # cells at most 10^6 to a side, so cell keys stay far inside int64
-    h = max(float(np.median(qlen)), float(np.median(slen)), 1e-6 * extent, 1e-300)
-    live = qlen > 0                                  # zero-length queries cross nothing
-    if not live.any():
-        return out
-    q_owner, qa, qb = _cut(a[live], b[live], qlen[live], h)
-    q_owner = np.flatnonzero(live)[q_owner]
-    s_owner, pa, pb = _cut(sa, sb, slen, h)
-    origin = np.minimum(np.minimum(qa, qb).min(axis=0), np.minimum(pa, pb).min(axis=0))
-    mid_cell = np.floor((0.5 * (pa + pb) - origin) / h).astype(np.int64)
-    lo = np.floor((np.minimum(qa, qb) - 0.5 * h - origin) / h).astype(np.int64)
-    hi = np.floor((np.maximum(qa, qb) + 0.5 * h - origin) / h).astype(np.int64)
-    ny = int(max(mid_cell[:, 1].max(), hi[:, 1].max())) + 3
-    key = mid_cell[:, 0] * ny + mid_cell[:, 1]
-    order = np.argsort(key, kind="stable")
-    skey = key[order]
-    pairs_q, pairs_s = [], []
-    for dx in range(3):                              # the 3 × 3 cells around each query piece
-        for dy in range(3):
-            cx, cy = lo[:, 0] + dx, lo[:, 1] + dy
-            ok = np.flatnonzero((cx <= hi[:, 0]) & (cy <= hi[:, 1]))
-            ck = cx[ok] * ny + cy[ok]
-            start = np.searchsorted(skey, ck, side="left")
-            count = np.searchsorted(skey, ck, side="right") - start
-            if count.sum() == 0:
-                continue
-            qi = np.repeat(ok, count)
-            first = np.repeat(start - (np.cumsum(count) - count), count)
-            pairs_q.append(q_owner[qi])
-            pairs_s.append(s_owner[order[first + np.arange(len(qi))]])
-    if not pairs_q:
-        return out
-    qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
-    p1, p2, p3, p4 = a[qi], b[qi], sa[sj], sb[sj]
-    o1 = cross2(p2 - p1, p3 - p1)
-    o2 = cross2(p2 - p1, p4 - p1)
-    o3 = cross2(p4 - p3, p1 - p3)
-    o4 = cross2(p4 - p3, p2 - p3)
-    hit = (o1 * o2 < 0) & (o3 * o4 < 0)
-    out[qi[hit]] = True
-    return out
+    h = max(float(np.median(np.hypot(*(b - a).T))), float(np.median(np.hypot(*(sb - sa).T))))
+    return SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0))).crosses(a, b)
 
 
 def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
@@ -281,11 +293,16 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     sa, sb = np.concatenate([ua, la]), np.concatenate([ub, lb])
     choice = np.full(len(cand), -1, dtype=np.int64)
     todo = np.arange(len(cand))
+    uv, lv = upper.kept_vertices, lower.kept_vertices
+    allxy = np.concatenate([uv, lv, sa, sb])
+    h = max(float(np.median(np.hypot(*(lv[cand[:, 0]] - uv).T))),
+            float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0)
+    grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
     for j in range(kc):                    # candidate rank (at most 8), each round vectorized
         if len(todo) == 0:
             break
         c = cand[todo, j]
-        bad = crosses_segments(upper.kept_vertices[todo], lower.kept_vertices[c], sa, sb)
+        bad = grid.crosses(uv[todo], lv[c])
         choice[todo[~bad]] = c[~bad]
         todo = todo[bad]
     ok = np.flatnonzero(choice >= 0)

@@ -225,3 +225,38 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
     path = nx.shortest_path(g, top, bottom)
     zs = [g.nodes[n]["z"] for n in path]
     assert zs[0] > zs[-1] == min(levels) and len(set(zs)) >= 3
+
+
+# --- the kernels of the graph stage against brute force ---------------------------------------
+
+def test_crosses_segments_against_all_pairs():
+    from terrain_skeleton.core.geometry import cross2
+    from terrain_skeleton.core.pipeline import crosses_segments
+    rng = np.random.default_rng(2)
+    for trial in range(120):
+        k, s = rng.integers(1, 150), rng.integers(1, 200)
+        sc = rng.uniform(0.1, 1e4)
+        a = rng.uniform(size=(k, 2)) * sc + 1e5
+        b = a + rng.normal(size=(k, 2)) * sc * rng.uniform(0.01, 1)
+        sa = rng.uniform(size=(s, 2)) * sc + 1e5
+        sb = sa + rng.normal(size=(s, 2)) * sc * rng.uniform(0.01, 0.5)
+        if trial % 5 == 0:
+            b[:3] = a[:3]                              # zero-length queries cross nothing
+        p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
+        want = ((cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0)
+                & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)).any(axis=1)
+        np.testing.assert_array_equal(crosses_segments(a, b, sa, sb), want)
+
+
+def test_point_location_walk_agrees_with_qhull():
+    from terrain_skeleton.core.skeleton import triangulation
+    rng = np.random.default_rng(0)
+    for trial in range(20):
+        # random samples plus a straight run of equally spaced ones (cocircular, flat slivers)
+        xy = np.concatenate([rng.uniform(size=(300, 2)), np.column_stack([np.linspace(0, 1, 40), np.zeros(40)])])
+        tri = triangulation(xy * 1000 + 5e5)
+        q = rng.uniform(-0.1, 1.1, size=(2000, 2)) * 1000 + 5e5
+        got = tri.locate(q)
+        want = tri.delaunay.find_simplex(q)
+        assert ((got == want) | (got == -2)).all()
+        assert (got == -2).mean() < 0.01 and ((want == -1) == (got == -1)).mean() > 0.999
