@@ -524,8 +524,14 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         crust_s = s
         if params.medial_sampling:
             s, tri, medial, rounds = _medial_sampling(layer, s, tri, params, tol, min_length, check)
+            first = crust_s.stats
             stats.update(s.stats)        # the Gabriel densification of the refined contours
-            stats.update(medial_samples=medial, medial_rounds=rounds)
+            # counted against the input, not the refined contours: samples = input (distinct)
+            # + Gabriel's + the medial ones
+            distinct = first["input_samples"] - first["merged_samples"]
+            stats.update(medial_samples=medial, medial_rounds=rounds, input_samples=first["input_samples"],
+                         merged_samples=first["merged_samples"],
+                         added_samples=max(0, len(s.xy) - distinct - medial))
         n = len(s.xy)
         dkeys = edge_keys(tri.p, tri.q, n)
         skeys = edge_keys(s.seg[:, 0], s.seg[:, 1], n)
