@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import fiona
+import numpy as np
 import pytest
 
 from conftest import ROOT, shared_file
@@ -112,3 +113,83 @@ def test_ctrl_c_exits_130_without_output(tmp_path):
     assert "Traceback" not in err and "interrupted" in err
     assert out.read_bytes() == b"earlier"
     assert sorted(os.listdir(tmp_path)) == ["big.gpkg"]
+
+
+def _write_polygons(path, rings, crs="EPSG:32634", geometry="Polygon"):
+    import pyogrio.raw
+    import shapely
+    geoms = [shapely.Polygon(r) for r in rings] if geometry == "Polygon" else [shapely.LineString(r) for r in rings]
+    pyogrio.raw.write(str(path), np.array(shapely.to_wkb(geoms), dtype=object), [], [], driver="GPKG",
+                      geometry_type=geometry, crs=crs)
+
+
+def _demo_extent():
+    with fiona.open(DEMO) as src:
+        return src.bounds
+
+
+def test_domain_polygon_bounds_the_kept_skeleton(tmp_path, capsys):
+    """--domain (SPEC §15): with the western half of the demo as the domain, every kept vertex
+    lies inside it, at least as far from its border as from the nearest contour of its level
+    (its empty disc, whose radius is at least that, lies inside, up to the slack of
+    graph.DOMAIN_SLACK); more edges are unbounded
+    than with the default domain (the convex hull)."""
+    import pyogrio.raw
+    import shapely
+    x0, y0, x1, y1 = _demo_extent()
+    xm = 0.5 * (x0 + x1)
+    ring = [(x0 - 10, y0 - 10), (xm, y0 - 10), (xm, y1 + 10), (x0 - 10, y1 + 10)]
+    dom = tmp_path / "west.gpkg"
+    _write_polygons(dom, [ring])
+    outs = {}
+    for name, extra in (("hull", []), ("west", ["--domain", str(dom)])):
+        out = tmp_path / f"{name}.gpkg"
+        code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet"] + extra, capsys)
+        assert code == 0, err
+        outs[name] = out
+    poly = shapely.Polygon(ring)
+    meta, _, wkb, values = pyogrio.raw.read(str(outs["west"]), layer="skeleton", columns=["bounded", "elevation"])
+    bounded, elev = (values[list(meta["fields"]).index(f)] for f in ("bounded", "elevation"))
+    kept = shapely.from_wkb(wkb)
+    xyz, idx = shapely.get_coordinates(kept, include_z=True, return_index=True)
+    assert len(xyz) > 100 and (bounded == 1).all()
+    assert shapely.contains_xy(poly, xyz[:, 0], xyz[:, 1]).all()
+    _, _, cwkb, (celev,) = pyogrio.raw.read(str(outs["west"]), layer="crust", columns=["elevation"])
+    crust = shapely.from_wkb(cwkb)
+    border = poly.exterior
+    for z in np.unique(elev):
+        pts = shapely.points(xyz[elev[idx] == z, :2])
+        lines = shapely.union_all(crust[celev == z])
+        clearance = shapely.distance(pts, lines)
+        # SPEC §15 up to the stated slack: a disc through samples on the border bulges beyond
+        # it by under 5 % of its radius plus half the medial sampling length (SVO / 8 = 3 m)
+        assert (shapely.distance(pts, border) >= 0.95 * clearance - 3.0 - 1e-6).all()
+    unbounded = {}
+    for name, out in outs.items():
+        _, _, _, (b,) = pyogrio.raw.read(str(out), layer="pruned", columns=["bounded"], read_geometry=False)
+        unbounded[name] = int((b == 0).sum())
+    assert unbounded["west"] > unbounded["hull"] > 0
+
+
+@pytest.mark.parametrize("kind", ["missing", "lines", "other crs"])
+def test_domain_file_errors_and_reprojection(tmp_path, capsys, kind):
+    x0, y0, x1, y1 = _demo_extent()
+    ring = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    dom = tmp_path / "dom.gpkg"
+    if kind == "lines":
+        _write_polygons(dom, [ring], geometry="LineString")
+    elif kind == "other crs":
+        from pyproj import Transformer
+        tr = Transformer.from_crs("EPSG:32634", "EPSG:4326", always_xy=True)
+        _write_polygons(dom, [list(zip(*tr.transform(*np.array(ring).T)))], crs="EPSG:4326")
+    out = tmp_path / "o.gpkg"
+    code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--domain", str(dom)], capsys)
+    if kind == "other crs":
+        assert code == 0, err
+        assert "domain" in err and "reprojected" in err
+    else:
+        lines = [line for line in err.strip().splitlines() if line and "read " not in line
+                 and "elevation field" not in line and "CRS" not in line]
+        assert code == 2 and len(lines) == 1 and "dom.gpkg" in lines[0] and "Traceback" not in err
+        assert ("no such file" if kind == "missing" else "no polygon") in lines[0]
+        assert not out.exists()

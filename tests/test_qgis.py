@@ -862,3 +862,37 @@ def test_crust_from_points_chooses_field_and_checks_it(qgis_app):
     ok, msg = alg.checkParameterValues({"INPUT": lyr, "ELEVATION_FIELD": "height", "OUTPUT": "TEMPORARY_OUTPUT"},
                                        QgsProcessingContext())
     assert not ok and "no field 'height'" in msg
+
+
+def test_domain_layer_equals_command_line_domain(qgis_app, tmp_path):
+    """DOMAIN (SPEC §15): a polygon layer in another CRS (EPSG:4326) bounds the kept skeleton
+    like --domain does on the command line: same kept branches, all inside the polygon."""
+    import pyogrio.raw
+    import shapely
+    from pyproj import Transformer
+    lyr = QgsVectorLayer(DEMO, "demo", "ogr")
+    ext = lyr.extent()
+    xm = 0.5 * (ext.xMinimum() + ext.xMaximum())
+    ring = [(ext.xMinimum() - 10, ext.yMinimum() - 10), (xm, ext.yMinimum() - 10),
+            (xm, ext.yMaximum() + 10), (ext.xMinimum() - 10, ext.yMaximum() + 10)]
+    # densified, so that the polygon stays (nearly) the same shape in degrees
+    dense = np.concatenate([np.linspace(ring[i], ring[(i + 1) % 4], 50, endpoint=False) for i in range(4)])
+    lon, lat = Transformer.from_crs("EPSG:32634", "EPSG:4326", always_xy=True).transform(*dense.T)
+    wkt = "POLYGON((" + ", ".join(f"{x!r} {y!r}" for x, y in zip(lon, lat)) + f", {lon[0]!r} {lat[0]!r}))"
+    dom = memory_layer("Polygon?crs=EPSG:4326", [(wkt, [])])
+    dom_file = tmp_path / "dom.gpkg"
+    pyogrio.raw.write(str(dom_file), np.array([shapely.to_wkb(shapely.from_wkt(wkt))], dtype=object), [], [],
+                      driver="GPKG", geometry_type="Polygon", crs="EPSG:4326")
+    cli_out = tmp_path / "cli.gpkg"
+    assert cli_main([DEMO, "-o", str(cli_out), "--quiet", "--elevation-field", "elev", "--domain", str(dom_file)]) == 0
+    out = str(tmp_path / "q.gpkg")
+    run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "DOMAIN": dom,
+                                           "SKELETON": out, "PRUNED": "TEMPORARY_OUTPUT",
+                                           "ARCS": "TEMPORARY_OUTPUT"})
+    q, _ = table(out)
+    c, _ = table(str(cli_out), "skeleton")
+    assert q.shape == c.shape and len(q) > 50
+    assert np.allclose(q, c, rtol=1e-12, atol=1e-6, equal_nan=True)
+    _, _, wkb, _ = pyogrio.raw.read(out)
+    xyz = shapely.get_coordinates(shapely.from_wkb(wkb))
+    assert shapely.contains_xy(shapely.Polygon(ring).buffer(1.0), xyz[:, 0], xyz[:, 1]).all()
