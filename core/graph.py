@@ -71,7 +71,7 @@ class Faces:
 
 def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
           below: ContourLayer | None, above: ContourLayer | None, tol: float = 0.0,
-          max_rounds: int | None = None) -> Faces:
+          max_rounds: int | None = None, bounded: np.ndarray | None = None) -> Faces:
     """Faces of a level and the side of each (SPEC §15, "Side of a level").
 
     Parameters
@@ -84,6 +84,10 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         outside the hull, -2 on an edge or in a flat triangle: such a sample does not vote)
     below, above : the neighbour levels or None
     tol : a sample outside the hull but closer than this to it does not vote
+    bounded : (t,) bool, triangles whose empty disc lies inside the data domain (None: all).
+        Only bounded triangles join: the unbounded ones fill the space between the data's
+        border and the level's convex hull, where open contours end, and joining through them
+        would make one face of the terrain above and below the level around those ends.
 
     Notes
     -----
@@ -110,6 +114,9 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
     # behind a hull edge: its own triangle, or (a contour segment) the outside of its part
     right = np.where(hull, np.where(crust, nt + np.maximum(edge_part, 0), left), right)
     join = alive & ~crust & ~hull
+    if bounded is not None:
+        ok = np.append(np.asarray(bounded, dtype=bool), np.ones(n_parts, dtype=bool))
+        join &= ok[left] & ok[right]
     graph = coo_matrix((np.ones(int(join.sum()), dtype=np.int8), (left[join], right[join])),
                        shape=(nt + n_parts, nt + n_parts))
     nf, face = connected_components(graph, directed=False)

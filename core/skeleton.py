@@ -556,13 +556,16 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     coords, n_tv, vtri, u, v, p, q, (zv, zp, zq), etri, tri_vertex = skeleton_graph(s, tri, crust, extent, tol)
     # faces and their side (SPEC §15): the landform of each skeleton edge and collapsed point
     edge_part = np.where(s.part[tri.p] == s.part[tri.q], s.part[tri.p], -1)
-    fc = faces(tri, crust, edge_part, len(s.closed), tri.locate, context.below, context.above, tol)
+    tri_bounded = None if context.domain is None else \
+        disc_inside(tri.centres, tri.radii, context.domain, allowance=0.5 * params.medial_min_length)
+    fc = faces(tri, crust, edge_part, len(s.closed), tri.locate, context.below, context.above, tol,
+               bounded=tri_bounded)
     tri_landform = fc.landform
     landform = tri_landform[etri]
     # data domain: a vertex's empty disc must lie inside it; clip points lie outside the extent
     vertex_bounded = np.full(len(coords), context.domain is None)
-    vertex_bounded[:n_tv] = disc_inside(coords[:n_tv], tri.radii[vtri], context.domain,
-                                        allowance=0.5 * params.medial_min_length)
+    if tri_bounded is not None:
+        vertex_bounded[:n_tv] = tri_bounded[vtri]
     bounded = vertex_bounded[u] & vertex_bounded[v]
     residual = potential_residual(s, p, q)
     zkept = zv[(potential_residual(s, zp, zq) >= params.residual_threshold) & vertex_bounded[zv]]

@@ -2,7 +2,7 @@
 the engine, sample the DEM at every kept vertex and count where the terrain lies on the side
 ``landform`` says, over vertices where |DEM − level| ≥ Δ/4.
 
-``python scripts/landform_accuracy.py [DEM.tif INTERVAL [RESOLUTION]] ...`` (default: the shared
+``python scripts/landform_accuracy.py [DEM.tif INTERVAL RESOLUTION|-] ...`` (default: the shared
 DEMs) prints one table row per DEM. Needs GDAL's command-line tools and Python bindings.
 """
 from __future__ import annotations
@@ -130,7 +130,8 @@ def accuracy(dem: str, interval: float, resolution: float | None = None):
 
 
 def main(argv) -> int:
-    runs = [(argv[i], float(argv[i + 1]), None) for i in range(0, len(argv) - 1, 2)] if argv else \
+    runs = [(argv[i], float(argv[i + 1]), float(argv[i + 2]) if argv[i + 2] != "-" else None)
+            for i in range(0, len(argv) - 2, 3)] if argv else \
         [(os.path.join(SHARED, name), dz, res) for name, dz, res in DEFAULTS]
     print("agree: fraction of kept vertices (|DEM - level| >= Δ/4) on the side their landform says;")
     print("ridge/valley -> R/V: mean distance (m) of ridge (valley) vertices to D8 ridge (valley) lines")
