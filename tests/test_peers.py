@@ -4,11 +4,17 @@ import numpy as np
 import pytest
 
 from shapes import skeleton
+from terrain_skeleton.core.model import INTERNAL
 
 SPARSE = {
     "rectangle, 4 vertices": [(0, 0), (1000, 0), (1000, 200), (0, 200)],
     "L, 6 vertices": [(0, 0), (600, 0), (600, 150), (150, 150), (150, 500), (0, 500)],
     "T, 8 vertices": [(0, 0), (700, 0), (700, 150), (425, 150), (425, 600), (275, 600), (275, 150), (0, 150)],
+    "C, 10 vertices": [(0, 0), (500, 0), (500, 100), (150, 100), (150, 400), (600, 400), (600, 500), (50, 500),
+                       (50, 100), (0, 100)],
+    "bent strip, 8 vertices": [(0, 0), (400, 0), (700, 300), (700, 450), (600, 450), (600, 340), (360, 100), (0, 100)],
+    "cross, 12 vertices": [(200, 0), (300, 0), (300, 200), (500, 200), (500, 300), (300, 300), (300, 500), (200, 500),
+                           (200, 300), (0, 300), (0, 200), (200, 200)],
 }
 
 
@@ -28,6 +34,11 @@ def test_kept_skeleton_follows_pygeoops_centerline(name):
     res = skeleton([(xy, True, 0.0)], threshold=1.5 * width)
     k = res.layers[0].kept
     assert len(k) > 0 and res.layers[0].report.medial_samples > 0
-    ours = shapely.MultiLineString([k.coords[a:b] + res.origin for a, b in zip(k.offsets[:-1], k.offsets[1:])])
-    peer = pygeoops.centerline(poly)
+    # the centre line is the internal skeleton (a ring's external skeleton lies outside it)
+    ours = shapely.MultiLineString([k.coords[a:b] + res.origin for a, b, c in zip(k.offsets[:-1], k.offsets[1:], k.cls)
+                                    if c == INTERNAL])
+    assert shapely.contains(poly.buffer(1e-6 * width), ours)
+    # the peer pruned alike: branches shorter than 0.6 widths go (a corner bisector is about
+    # 0.7 widths long; its default, longer, also cuts the axis of a stub like the C's end)
+    peer = pygeoops.centerline(poly, min_branch_length=0.6 * width)
     assert shapely.hausdorff_distance(ours, peer, densify=0.05) / width <= 0.25
