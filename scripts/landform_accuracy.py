@@ -81,7 +81,8 @@ def d8_lines(dem: str, min_cells: int = 20, negate: bool = False):
             if dr == dc == 0:
                 continue
             nb = pad[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
-            drop = (z - nb) / np.hypot(dr, dc)
+            with np.errstate(invalid="ignore"):      # inf - inf beyond the data: no drop
+                drop = (z - nb) / np.hypot(dr, dc)
             better = (drop > 0) & np.isfinite(nb) & ((best == np.inf) | (drop > best))
             best = np.where(better, drop, best)
             ni = np.clip(np.arange(rows)[:, None] + dr, 0, rows - 1) * cols + \

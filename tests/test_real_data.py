@@ -1,5 +1,7 @@
 """The engine on the shared real contour sets: topology, heights, arcs, points-mode crust."""
 
+import os
+
 import fiona
 import numpy as np
 import pytest
@@ -202,3 +204,24 @@ def test_no_kept_unbounded_edge_and_spheres_capped(output):
     lo, hi = np.array(hull.bounds[:2]), np.array(hull.bounds[2:])
     # an empty disc inside the hull is at most half its smaller width; a sphere at most 3 times that
     assert len(spheres) == 0 or spf["radius"].max() <= 3.0 * 0.5 * (hi - lo).min()
+
+
+@pytest.mark.parametrize("dem,interval,resolution", [("olinda_dem_utm25s.tif", 5.0, None),
+                                                     ("baranja_dem.tif", 5.0, 10.0)])
+def test_landform_agrees_with_the_dem(dem, interval, resolution):
+    """SPEC §15 on real DEMs: contour the DEM with gdal_contour, run the engine, sample the DEM
+    at every kept vertex. Where the DEM is at least Δ/4 off the level, it lies on the side the
+    branch's landform says (goal ≥ 0.97), and ridge vertices lie nearer to the DEM's D8 ridge
+    lines than to its valley lines (valleys alike)."""
+    import importlib.util
+    from conftest import ROOT
+    path = shared_file("dem", dem)
+    spec = importlib.util.spec_from_file_location("landform_accuracy", os.path.join(ROOT, "scripts", "landform_accuracy.py"))
+    la = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(la)
+    n, good, unknown, levels, dist = la.accuracy(path, interval, resolution)
+    print(f"\n{dem}: {levels} levels, {n} kept vertices off their level by >= Δ/4, agree {good / n:.4f}, "
+          f"unknown {unknown / n:.4f}, ridge->R/V {dist['ridge']}, valley->R/V {dist['valley']}")
+    assert levels >= 10 and n > 10_000
+    assert good / n >= 0.97
+    assert dist["ridge"][0] < dist["ridge"][1] and dist["valley"][1] < dist["valley"][0]
