@@ -32,8 +32,10 @@ SIMPLE_STYLES = {
     "arcs": (QgsLineSymbol, {"color": "#80555555", "width": "0.1"}),
     "crust": (QgsLineSymbol, {"color": "#6b4f2a", "width": "0.4"}),
     "spheres": (QgsMarkerSymbol, {"color": "#9467bd", "size": "1.2"}),
-    "nodes": (QgsMarkerSymbol, {"color": "#000000", "size": "0.8"}),
 }
+#: node kind -> (marker, colour, size mm): summits and pits stand out, junctions and ends small
+NODE_MARKERS = (("summit", "triangle", "#b2182b", "2.6"), ("pit", "triangle", "#2166ac", "2.6"),
+                ("junction", "circle", "#000000", "0.9"), ("end", "circle", "#8c8c8c", "0.6"))
 #: loaded unticked in the layer tree: there, but not drawn over the skeleton
 HIDDEN = ("pruned", "arcs")
 #: 3D colour of each output
@@ -97,6 +99,17 @@ def skeleton_renderer(layer):
     return _draw_order(renderer)
 
 
+def nodes_renderer():
+    """Nodes by kind: summits red triangles, pits blue triangles pointing down."""
+    cats = []
+    for kind, shape, colour, size in NODE_MARKERS:
+        symbol = QgsMarkerSymbol.createSimple({"name": shape, "color": colour, "size": size,
+                                               "outline_color": "#202020", "outline_width": "0.1",
+                                               "angle": "180" if kind == "pit" else "0"})
+        cats.append(QgsRendererCategory(kind, symbol, kind))
+    return QgsCategorizedSymbolRenderer("kind", cats)
+
+
 def renderer_3d(kind, layer):
     """A 3D renderer at the features' own Z; None when QGIS was built without 3D."""
     try:
@@ -147,6 +160,8 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802
         if self.kind == "skeleton":
             layer.setRenderer(skeleton_renderer(layer))
+        elif self.kind == "nodes":
+            layer.setRenderer(nodes_renderer())
         elif self.kind in SIMPLE_STYLES:
             symbol_type, spec = SIMPLE_STYLES[self.kind]
             layer.setRenderer(QgsSingleSymbolRenderer(symbol_type.createSimple(spec)))

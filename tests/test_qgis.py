@@ -301,13 +301,13 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
     context.setProject(QgsProject.instance())
     params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev"}
     # ask QGIS to load the outputs, as the toolbox does
-    for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"):
+    for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES"):
         params[key] = qgis_core.QgsProcessingOutputLayerDefinition("TEMPORARY_OUTPUT", QgsProject.instance())
     result, ok = alg.run(params, context, Recording())
     assert ok
     details = context.layersToLoadOnCompletion()
     names = sorted(d.name for d in details.values())
-    assert names == ["Arcs between levels", "Contours as labelled (crust)", "Pruned branches (1:50000)",
+    assert names == ["Arcs between levels", "Contours as labelled (crust)", "Nodes", "Pruned branches (1:50000)",
                      "Skeleton (1:50000)", "Spheres"]
     for dest, d in details.items():
         lyr = context.getMapLayer(dest)
@@ -328,16 +328,13 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
                                          feat[field.name()])
         assert len(shown.replace(",", "").split(".")[-1]) == 2, shown
         if d.name.startswith("Skeleton"):
+            # ridges and valleys in two colours (SPEC §15's landform)
             renderer = lyr.renderer()
-            assert renderer.type() == "graduatedSymbol" and renderer.classAttribute() == "elevation"
-            levels = sorted({f["elevation"] for f in lyr.getFeatures()})
-            ranges = renderer.ranges()
-            assert 1 < len(ranges) <= 8
-            # every level in exactly one class, classes in rising order, distinct colours
-            for z in levels:
-                assert sum(r.lowerValue() <= z <= r.upperValue() for r in ranges) == 1, z
-            assert ranges[0].lowerValue() == levels[0] and ranges[-1].upperValue() == levels[-1]
-            assert len({r.symbol().color().name() for r in ranges}) == len(ranges)
+            assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "landform"
+            ranges = renderer.categories()      # (the symbols live as long as these copies)
+            colours = {c.value(): c.symbol().color().name() for c in ranges}
+            assert {"ridge", "valley"} <= set(colours) and colours["ridge"] != colours["valley"]
+            assert {f["landform"] for f in lyr.getFeatures()} <= set(colours)
             # the class is the line style: wide solid internal, thinner dashed external
             props = ranges[0].symbol().symbolLayer(0).dataDefinedProperties()
             width = props.property(qgis_core.QgsSymbolLayer.PropertyStrokeWidth)
@@ -349,10 +346,36 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
                 dashes.setdefault(f["class"], dash.valueAsString(expr)[0])
             assert widths["internal"] > widths["external"] > 0
             assert len(set(dashes.values())) == 3 and dashes["internal"].endswith(";0"), dashes   # solid
+        elif d.name == "Nodes":
+            renderer = lyr.renderer()
+            assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "kind"
+            cats = renderer.categories()        # (the symbols live as long as these copies)
+            shown = {c.value(): c for c in cats}
+            assert {"summit", "pit", "junction", "end"} <= set(shown)
+            assert {f["kind"] for f in lyr.getFeatures()} <= set(shown)
+            assert shown["summit"].symbol().color().name() != shown["pit"].symbol().color().name()
+            assert shown["summit"].symbol().size() > shown["junction"].symbol().size()
         else:
             assert lyr.renderer().type() == "singleSymbol"
             if d.name.startswith("Pruned"):
                 assert lyr.renderer().symbol().color().name() == "#b4b4b4"
+
+
+def test_skeleton_without_landform_is_graduated_by_level(qgis_app):
+    """An output without ``landform`` (an older file restyled) is coloured by level: every level
+    in exactly one of at most 8 classes, bounded by levels, distinct colours."""
+    from terrain_skeleton.algorithms.styles import skeleton_renderer
+    levels = [100.5 + 10 * k for k in range(12)]
+    lyr = memory_layer("LineStringZ?crs=EPSG:32634&field=elevation:double&field=class:string",
+                       [(f"LINESTRINGZ(0 {k} {z}, 5 {k} {z})", [z, "internal"]) for k, z in enumerate(levels)])
+    renderer = skeleton_renderer(lyr)
+    assert renderer.type() == "graduatedSymbol" and renderer.classAttribute() == "elevation"
+    ranges = renderer.ranges()
+    assert 1 < len(ranges) <= 8
+    for z in levels:
+        assert sum(r.lowerValue() <= z <= r.upperValue() for r in ranges) == 1, z
+    assert ranges[0].lowerValue() == levels[0] and ranges[-1].upperValue() == levels[-1]
+    assert len({r.symbol().color().name() for r in ranges}) == len(ranges)
 
 
 def test_skeleton_with_landform_field_is_coloured_by_landform(qgis_app):
