@@ -265,6 +265,13 @@ class Domain:
         return Domain(self.a - offset, self.b - offset)
 
 
+def sampling_bulge(radii: np.ndarray, spacing: float) -> np.ndarray:
+    """How far a disc of each radius through two samples ``spacing`` apart reaches beyond
+    their chord: r − √(r² − c²/4) (the disc's own radius when c > 2r)."""
+    r = np.asarray(radii, dtype=float)
+    return r - np.sqrt(np.maximum(r * r - 0.25 * spacing * spacing, 0.0))
+
+
 def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
                 slack: float = DOMAIN_SLACK, allowance: float = 0.0) -> np.ndarray:
     """Is each disc (centre, radius) inside the domain (SPEC §15, "Data domain")?
@@ -274,8 +281,9 @@ def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
     centres : (k, 2) float, radii : (k,) float
     domain : Domain or None (None: every disc is inside)
     slack : a disc may cross the border by this fraction of its radius ...
-    allowance : ... plus this length (the sampling scale: a disc through samples spaced c
-        apart on the border bulges beyond it by about c²/(8r))
+    allowance : ... plus this length, a scalar or one per disc (the sampling scale: a disc
+        through samples spaced c apart on the border bulges beyond their chord by
+        r − √(r² − c²/4), about c²/(8r))
 
     Returns
     -------
@@ -290,6 +298,7 @@ def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
     k = len(centres)
     if domain is None or k == 0:
         return np.ones(k, dtype=bool)
+    allowance = np.broadcast_to(np.asarray(allowance, dtype=float), (k,))
     a, b = domain.a, domain.b
     d = b - a
     dd = np.maximum((d * d).sum(axis=1), 1e-300)
@@ -305,7 +314,7 @@ def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
         with np.errstate(divide="ignore", invalid="ignore"):
             x_at = a[:, 0] + (y - a[:, 1]) * d[:, 0] / d[:, 1]
         crossings = (up & (x_at > c[..., 0])).sum(axis=1)
-        out[i:i + step] = (crossings % 2 == 1) & (dist >= (1.0 - slack) * radii[i:i + step] - allowance)
+        out[i:i + step] = (crossings % 2 == 1) & (dist >= (1.0 - slack) * radii[i:i + step] - allowance[i:i + step])
     return out
 
 

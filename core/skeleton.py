@@ -16,7 +16,7 @@ from .densify import (MEDIAL_ROUNDS, Samples, densify, insert_samples, join_piec
 from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        first_index, group_reduce, in_convex_polygon, order_chains, triangulate,
                        union_labels, walk_triangles)
-from .graph import LayerContext, disc_inside, faces, innermost_rings, node_table
+from .graph import LayerContext, disc_inside, faces, innermost_rings, node_table, sampling_bulge
 from .model import (BACKGROUND, END, EXTERNAL, INTERNAL, PIT, SUMMIT, Branches, ContourLayer,
                     LayerResult, Nodes, Params)
 from .report import LevelReport
@@ -556,8 +556,15 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     coords, n_tv, vtri, u, v, p, q, (zv, zp, zq), etri, tri_vertex = skeleton_graph(s, tri, crust, extent, tol)
     # faces and their side (SPEC §15): the landform of each skeleton edge and collapsed point
     edge_part = np.where(s.part[tri.p] == s.part[tri.q], s.part[tri.p], -1)
-    tri_bounded = None if context.domain is None else \
-        disc_inside(tri.centres, tri.radii, context.domain, allowance=0.5 * params.medial_min_length)
+    tri_bounded = None
+    if context.domain is not None:
+        # a disc through the level's samples on the domain's border bulges beyond their chord
+        # by up to the bulge of its longest segment (not a length set by the threshold: the
+        # kept skeleton must shrink as the threshold grows)
+        seg = s.xy[s.seg[:, 1]] - s.xy[s.seg[:, 0]]
+        spacing = float(np.hypot(*seg.T).max()) if len(seg) else 0.0
+        tri_bounded = disc_inside(tri.centres, tri.radii, context.domain,
+                                  allowance=sampling_bulge(tri.radii, spacing))
     fc = faces(tri, crust, edge_part, len(s.closed), tri.locate, context.below, context.above, tol,
                bounded=tri_bounded)
     tri_landform = fc.landform
