@@ -630,7 +630,9 @@ def test_threshold_and_points_mode_parameters(qgis_app):
     common = {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "SKELETON": "TEMPORARY_OUTPUT",
               "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}
     result, context = run_alg("terrainskeleton:skeleton3d", dict(common, THRESHOLD=0.0))
-    assert context.takeResultLayer(result["PRUNED"]).featureCount() == 0
+    # nothing pruned by its residual: only what reaches beyond the data domain (SPEC §15)
+    pruned = context.takeResultLayer(result["PRUNED"])
+    assert pruned.featureCount() > 0 and {f["bounded"] for f in pruned.getFeatures()} == {0}
     result, context = run_alg("terrainskeleton:skeleton3d", dict(common, THRESHOLD=1e9))
     kept = context.takeResultLayer(result["SKELETON"])
     assert {f["class"] for f in kept.getFeatures()} == {"background"}     # only infinite residuals
@@ -856,11 +858,15 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     assert out["dialog"] == [True, True], out["dialog_log"]
     assert "not correctly generated" not in out["dialog_log"] and "deleted" not in out["dialog_log"]
     layers = out["layers"]
-    assert len(layers) == 1 + 3 * 12
+    # the contours, skeleton, pruned and arcs of 10 scripted and 2 dialog runs, and the nodes
+    # the dialog adds by default (summits, pits, junctions, ends)
+    nodes = [row for row in layers if row[0] == "Nodes"]
+    assert len(nodes) == 2 and all(r[1] == "categorizedSymbol" and r[2] > 100 and r[3] for r in nodes), nodes
+    assert len(layers) == 1 + 3 * 12 + 2
     for scale in [20000 + 10000 * k for k in range(10)] + [150000, 250000]:
         rows = {name: (renderer, count, shown, has_3d) for name, renderer, count, shown, has_3d in layers
                 if name in (f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})")}
-        assert rows[f"Skeleton (1:{scale})"][0] == "graduatedSymbol" and rows[f"Skeleton (1:{scale})"][1] > 100
+        assert rows[f"Skeleton (1:{scale})"][0] == "categorizedSymbol" and rows[f"Skeleton (1:{scale})"][1] > 100
         assert rows[f"Skeleton (1:{scale})"][2:] == (True, True)
         assert rows[f"Pruned branches (1:{scale})"][0] == "singleSymbol"
         assert rows[f"Pruned branches (1:{scale})"][2:] == (False, True)

@@ -77,7 +77,7 @@ def loaded(scale):
 def assert_styled(scale):
     """The run's skeleton is loaded graduated and shown, its pruned branches styled and hidden."""
     got = loaded(scale)
-    assert got == {f"Skeleton (1:{scale})": ("graduatedSymbol", True),
+    assert got == {f"Skeleton (1:{scale})": ("categorizedSymbol", True),
                    f"Pruned branches (1:{scale})": ("singleSymbol", False)}, got
 
 
