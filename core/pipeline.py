@@ -198,6 +198,10 @@ def _cut(a: np.ndarray, b: np.ndarray, length: np.ndarray, h: float):
     return owner, a[owner] + t0 * d[owner], a[owner] + t1 * d[owner]
 
 
+#: a point this close to a segment, in units of its length, lies on it (SegmentGrid.crosses)
+ON_LINE = 1e-9
+
+
 class SegmentGrid:
     """Segments sa-sb (s, 2) cut into pieces no longer than ``h`` and binned by their midpoints
     on a grid of cell ``h``, for :meth:`crosses` queries."""
@@ -218,7 +222,8 @@ class SegmentGrid:
         self.key, self.owner = key[order], owner[order]
 
     def crosses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Does each segment a-b (k, 2) properly cross one of the segments? Query segments are
+        """Does each segment a-b (k, 2) cross one of the segments, properly or through an end
+        point of one (within :data:`ON_LINE` of its length)? Query segments are
         cut like the indexed ones; a query piece can meet only pieces binned in the (at most
         3 × 3) cells its bounding box, widened by half a piece, touches; then the exact
         orientation test on the segments of those pairs."""
@@ -253,18 +258,26 @@ class SegmentGrid:
             return out
         qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
         p1, p2, p3, p4 = a[qi], b[qi], self.sa[sj], self.sb[sj]
-        o1 = cross2(p2 - p1, p3 - p1)
-        o2 = cross2(p2 - p1, p4 - p1)
+        d = p2 - p1
+        o1 = cross2(d, p3 - p1)
+        o2 = cross2(d, p4 - p1)
         o3 = cross2(p4 - p3, p1 - p3)
         o4 = cross2(p4 - p3, p2 - p3)
         hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+        # a query through a contour vertex (on grid-derived contours, arcs along a grid line
+        # pass exactly through vertices) crosses the contour there too
+        dd = (d * d).sum(axis=1)
+        for o, v in ((o1, p3), (o2, p4)):
+            t = ((v - p1) * d).sum(axis=1)
+            hit |= (np.abs(o) <= ON_LINE * dd) & (t > 0) & (t < dd)
         out[qi[hit]] = True
         return out
 
 
 def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
-    """Does each segment a-b (k, 2) properly cross one of the segments sa-sb (s, 2)?
-    (:class:`SegmentGrid` with pieces as long as the median query or contour segment.)"""
+    """Does each segment a-b (k, 2) cross one of the segments sa-sb (s, 2): properly, or
+    through one of their end points (:class:`SegmentGrid` with pieces as long as the median
+    query or contour segment)?"""
     if len(a) == 0 or len(sa) == 0:
         return np.zeros(len(a), dtype=bool)
     allxy = np.concatenate([a, b, sa, sb])

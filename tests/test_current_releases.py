@@ -11,7 +11,10 @@ from conftest import ROOT
 
 PY = os.path.join(ROOT, ".venv-current", "bin", "python")
 MODULES = ["test_analytic.py", "test_crust_oracle.py", "test_residual_classes.py", "test_geometry.py",
-           "test_properties.py", "test_robustness.py", "test_cli.py", "test_real_data.py", "test_dem.py", "test_engine.py", "test_chains.py"]
+           "test_properties.py", "test_robustness.py", "test_cli.py", "test_real_data.py", "test_dem.py", "test_engine.py", "test_chains.py",
+           "test_graph.py", "test_generalize.py"]
+#: the largest real set (Nepal, minutes) runs on Debian's releases only
+DESELECT = "not nepal"
 
 
 def test_core_suite_on_current_releases():
@@ -23,7 +26,7 @@ def test_core_suite_on_current_releases():
                        capture_output=True, text=True, check=True).stdout.split()
     assert int(v[0].split(".")[0]) >= 2, f"numpy {v[0]} is not a current release"
     env = {k: val for k, val in os.environ.items() if not k.startswith("QGIS_")}
-    p = subprocess.run([PY, "-m", "pytest", "-q", "-p", "no:cacheprovider"] +
+    p = subprocess.run([PY, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-k", DESELECT] +
                        [os.path.join(ROOT, "tests", m) for m in MODULES],
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=1200)
     tail = "\n".join(p.stdout.strip().splitlines()[-15:])

@@ -242,9 +242,23 @@ def test_crosses_segments_against_all_pairs():
         sb = sa + rng.normal(size=(s, 2)) * sc * rng.uniform(0.01, 0.5)
         if trial % 5 == 0:
             b[:3] = a[:3]                              # zero-length queries cross nothing
+        m = min(5, k)
+        if trial % 4 == 1:
+            # queries through contour vertices (arcs along a grid line of grid-derived contours)
+            a[:m, 0] = b[:m, 0] = sa[np.arange(m) % s, 0]
+            a[:m, 1], b[:m, 1] = sa[np.arange(m) % s, 1] - 1.0, sa[np.arange(m) % s, 1] + 2.0
         p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
-        want = ((cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0)
-                & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)).any(axis=1)
+        proper = (cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0) \
+            & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)
+        through = np.zeros_like(proper)
+        for v in (p3, p4):                             # a contour vertex inside the query segment
+            t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
+            foot = p1 + t[..., None] * (p2 - p1)
+            through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-9 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
+                & (t > 0) & (t < 1)
+        want = (proper | through).any(axis=1)
+        if trial % 4 == 1:
+            assert want[:m].all()
         np.testing.assert_array_equal(crosses_segments(a, b, sa, sb), want)
 
 

@@ -73,6 +73,10 @@ def test_no_skeleton_edge_crosses_a_contour(output):
     crossings = checked = 0
     for name in ("skeleton", "pruned"):
         geoms, f = read_layer(out, name)
+        # unbounded edges (SPEC §15, pruned with bounded = 0) depend on what lies beyond the
+        # data: beside hull slivers their far circumcentres make straight edges across the map
+        keep = f["bounded"] == 1
+        geoms, f = geoms[keep], {k: v[keep] for k, v in f.items()}
         for z in np.unique(f["elevation"]):
             tree = shapely.STRtree(crust[cf["elevation"] == z])
             skel = geoms[f["elevation"] == z]
