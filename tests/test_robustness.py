@@ -290,13 +290,14 @@ def test_shift_by_ten_million_gives_the_same_result():
     for z, r in ((0.0, 300.0), (10.0, 200.0), (20.0, 90.0)):
         xy = circle(150, r, (0, 0), rng, noise=0.03)
         parts.append((np.round(xy * 64) / 64, True, z))   # on a 1/64 grid: exact under the shift
-    a = skeleton(parts, spheres=True)
+    a = skeleton(parts)
     shifted = [(p[0] + [1e7, 1e7], p[1], p[2]) for p in parts]
-    b = skeleton(shifted, spheres=True)
+    b = skeleton(shifted)
     assert np.array_equal(b.origin - a.origin, [1e7, 1e7])
     for la, lb in zip(a.layers, b.layers):
         for x, y in ((la.kept, lb.kept), (la.pruned, lb.pruned)):
             assert np.array_equal(x.coords, y.coords) and np.array_equal(x.residual_min, y.residual_min)
+    assert len(a.spheres.radius) > 0
     assert np.array_equal(a.arcs.upper, b.arcs.upper) and np.array_equal(a.spheres.radius, b.spheres.radius)
 
 
