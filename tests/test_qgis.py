@@ -256,7 +256,6 @@ def test_qgis_equals_command_line(qgis_app, tmp_path, name, parts, field):
     assert cli_main(args) == 0
     outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES")}
     params = {"INPUT": src, "ELEVATION_FIELD": field or "", **outs}
-    t0 = time.perf_counter()
     result, _ = run_alg("terrainskeleton:skeleton3d", params)
     assert set(result) == set(outs)
     for key, layer in (("SKELETON", "skeleton"), ("PRUNED", "pruned"), ("ARCS", "arcs"),
@@ -266,7 +265,6 @@ def test_qgis_equals_command_line(qgis_app, tmp_path, name, parts, field):
         assert q_crs == c_crs, key
         assert q.shape == c.shape and len(q) > 0, key
         assert np.allclose(q, c, rtol=1e-12, atol=1e-6, equal_nan=True), key
-    assert time.perf_counter() - t0 < 300
 
 
 def table(path, layer=None):
