@@ -50,7 +50,11 @@ SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the 
                                 # measured better than the landform on jacksboro, see the benchmark)
 SIDE_LANDFORM = "landform"      # the landform of its branch (SPEC §15); where unknown, the slope
 SIDE_CHECKED = "checked"        # the slope, kept only where the landform does not contradict it
-SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED)
+SIDE_SIGHT = "sight"            # the neighbour levels' vertices in sight (no contour of the level
+                                # between); where none, the landform, then the slope
+#: nearest vertices of the neighbour levels that vote for the side (SIDE_SIGHT)
+SIGHT_K = 8
+SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,7 @@ class Tin:
     flat: np.ndarray              # (t,) bool: all three vertices at one height
     level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
     hull: np.ndarray              # (h, 2) convex-hull vertices, counter-clockwise
+    segments: np.ndarray = None   # (m, 2) vertex pairs that are contour segments (None: unknown)
 
     @property
     def xy(self) -> np.ndarray:
@@ -206,8 +211,10 @@ def _morton(xy: np.ndarray) -> np.ndarray:
     return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1))
 
 
-def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None) -> Tin:
-    """Linear TIN of points with heights; ``level`` (n,) marks vertices of one level (-1: none).
+def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
+             segments: np.ndarray | None = None) -> Tin:
+    """Linear TIN of points with heights; ``level`` (n,) marks vertices of one level (-1: none),
+    ``segments`` (m, 2) the vertex pairs that are contour segments.
 
     Raises
     ------
@@ -228,11 +235,12 @@ def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None) -> 
     lv = level[s]
     flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
     on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
-    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), xy[hull])
+    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), xy[hull], segments)
 
 
 def contour_vertices(layers: Sequence[ContourLayer], tol: float):
-    """Every contour vertex of every level, once: (n, 2) local xy, (n,) height, (n,) level index.
+    """Every contour vertex of every level, once: (n, 2) local xy, (n,) height, (n,) level index,
+    and the contour segments between them, (m, 2) vertex indices.
 
     Vertices closer than ``tol`` are one (a vertex shared by touching contours keeps the lower
     level's height).
@@ -240,8 +248,115 @@ def contour_vertices(layers: Sequence[ContourLayer], tol: float):
     xy = np.concatenate([lay.xy for lay in layers])
     lev = np.concatenate([np.full(len(lay.xy), i, dtype=np.int64) for i, lay in enumerate(layers)])
     z = np.array([lay.elevation for lay in layers], dtype=float)[lev]
-    keep = np.unique(cluster(xy, tol))
-    return xy[keep], z[keep], lev[keep]
+    rep = cluster(xy, tol)
+    keep = np.unique(rep)
+    new = np.searchsorted(keep, rep)
+    # segments: consecutive vertices of each part, and the closing one of a closed part
+    starts = np.concatenate([[0], np.cumsum([len(lay.xy) for lay in layers])[:-1]])
+    offs = np.concatenate([lay.offsets[:-1] + s0 for lay, s0 in zip(layers, starts)]).astype(np.int64)
+    ends = np.concatenate([lay.offsets[1:] + s0 for lay, s0 in zip(layers, starts)]).astype(np.int64)
+    closed = np.concatenate([np.asarray(lay.closed, dtype=bool) for lay in layers])
+    a = np.arange(len(xy))
+    last = np.zeros(len(xy), dtype=bool)
+    last[ends[ends > offs] - 1] = True
+    b = a + 1
+    first_of = np.repeat(offs, ends - offs)
+    closed_of = np.repeat(closed, ends - offs)
+    b = np.where(last, np.where(closed_of, first_of, -1), b)
+    ok = b >= 0
+    seg = np.column_stack([new[a[ok]], new[b[ok]]])
+    seg = seg[seg[:, 0] != seg[:, 1]]
+    return xy[keep], z[keep], lev[keep], seg
+
+
+def open_end_walls(xy: np.ndarray, seg: np.ndarray, hull: np.ndarray):
+    """Contour segments ``seg`` (m, 2) of one level, each open line prolonged from both ends
+    along its end segment to the convex ``hull`` (h, 2, counter-clockwise): (s, 2) starts and
+    ends of walls the terrain crosses the level along.
+
+    A line ends where the data end (the edge of the surveyed or gridded area), which is
+    rarely exactly on the hull of all vertices; beyond its end nothing is known, and a line of
+    sight that passes there has not shown that the terrain stays on one side.
+    """
+    sa, sb = xy[seg[:, 0]], xy[seg[:, 1]]
+    if len(seg) == 0 or len(hull) < 3:
+        return sa, sb
+    deg = np.bincount(seg.ravel(), minlength=len(xy))
+    end_a = deg[seg[:, 0]] == 1
+    end_b = deg[seg[:, 1]] == 1
+    tip = np.concatenate([seg[end_a, 0], seg[end_b, 1]])
+    back = np.concatenate([seg[end_a, 1], seg[end_b, 0]])
+    if len(tip) == 0:
+        return sa, sb
+    p = xy[tip]
+    u = p - xy[back]
+    u /= np.maximum(np.hypot(*u.T), 1e-300)[:, None]
+    a, b = hull, np.roll(hull, -1, axis=0)
+    normal = np.column_stack([(b - a)[:, 1], -(b - a)[:, 0]])         # outward (counter-clockwise hull)
+    nu = u @ normal.T                                                   # (t, h)
+    gap = ((a[None, :, :] - p[:, None, :]) * normal[None, :, :]).sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(nu > 0, gap / nu, np.inf)
+    reach = np.clip(np.min(t, axis=1), 0.0, None)
+    span = float(np.max(hull.max(axis=0) - hull.min(axis=0)))
+    reach = np.where(np.isfinite(reach), reach, 0.0) * 1.01 + 1e-6 * span
+    return np.concatenate([sa, p]), np.concatenate([sb, p + reach[:, None] * u])
+
+
+def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
+    """How many of the segments sa-sb (s, 2) each segment a-b (k, 2) properly crosses.
+
+    Queries are cut into pieces no longer than the longest indexed segment L; a piece can
+    cross only segments whose midpoint is within L of its own (k-d tree pairs), which get the
+    exact orientation test; a segment crossed by several pieces of one query counts once.
+    """
+    k = len(a)
+    if k == 0 or len(sa) == 0:
+        return np.zeros(k, dtype=np.int64)
+    slen = np.hypot(*(sb - sa).T)
+    h = max(float(slen.max()), 1e-12)
+    qlen = np.hypot(*(b - a).T)
+    pieces = np.maximum(1, np.ceil(qlen / h).astype(np.int64))
+    owner = np.repeat(np.arange(k), pieces)
+    rel = np.arange(len(owner)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    mid = a[owner] + ((rel + 0.5) / pieces[owner])[:, None] * (b - a)[owner]
+    dm = cKDTree(mid).sparse_distance_matrix(cKDTree(0.5 * (sa + sb)), h, output_type="ndarray")
+    qi, sj = owner[dm["i"]], dm["j"]
+    p1, p2, p3, p4 = a[qi], b[qi], sa[sj], sb[sj]
+    d12, d34 = p2 - p1, p4 - p3
+
+    def cross(u, v):
+        return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+    hit = ((cross(d12, p3 - p1) * cross(d12, p4 - p1) < 0)
+           & (cross(d34, p1 - p3) * cross(d34, p2 - p3) < 0))
+    key = np.unique(qi[hit] * len(sa) + sj[hit])
+    return np.bincount(key // len(sa), minlength=k)
+
+
+def sight_sides(v: np.ndarray, tin: Tin, z: float, z_below: float, z_above: float, k: int = SIGHT_K) -> np.ndarray:
+    """The side of level ``z`` at points ``v`` (+1 above, -1 below, 0 unknown) from the ``k``
+    nearest contour vertices of the neighbour levels (the faces of SPEC §15, made local).
+
+    The terrain crosses ``z`` only at its contours. A vertex *w* joined to *v* by a straight
+    line that crosses the contours of ``z`` an even number of times lies on the side of *v*,
+    an odd number on the other side: each of the ``k`` nearest votes the sign of its height
+    minus ``z``, flipped by the parity of its crossings, and the majority decides (a tie is
+    unknown). Open lines are prolonged to the hull (:func:`open_end_walls`).
+    """
+    side = np.zeros(len(v), dtype=np.int8)
+    xy, hz = tin.xy, tin.z
+    near = np.flatnonzero((hz == z_below) | (hz == z_above))
+    if len(v) == 0 or len(near) == 0 or tin.segments is None:
+        return side
+    k = min(k, len(near))
+    _, j = cKDTree(xy[near]).query(v, k=k)
+    w = near[np.asarray(j).reshape(len(v), k)]
+    seg = tin.segments[(hz[tin.segments[:, 0]] == z) & (hz[tin.segments[:, 1]] == z)]
+    sa, sb = open_end_walls(xy, seg, tin.hull)
+    count = crossing_counts(np.repeat(v, k, axis=0), xy[w.ravel()], sa, sb).reshape(len(v), k)
+    vote = np.sign(hz[w] - z) * np.where(count % 2 == 1, -1, 1)
+    return np.sign(vote.sum(axis=1)).astype(np.int8)
 
 
 @dataclass(frozen=True)
@@ -255,6 +370,14 @@ class SkeletonPoints:
     clearance: np.ndarray         # (k,) r
     reach: np.ndarray             # (k,) d
     interval: np.ndarray          # (k,) Δ
+    landform: np.ndarray = None   # (k,) int8: the branch's landform as a side (+1, -1, 0 unknown)
+    slope: np.ndarray = None      # (k,) int8: the side from the slope at the contour
+    flat: np.ndarray = None       # (k,) int8: the side from the vertices in sight (0 unknown)
+
+    def __post_init__(self):
+        for name in ("landform", "slope", "flat"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(len(self.z), dtype=np.int8))
 
     def __len__(self) -> int:
         return len(self.z)
@@ -265,8 +388,10 @@ class SkeletonPoints:
         if not items:
             return SkeletonPoints(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64),
                                   np.zeros(0, dtype=np.int8), np.zeros(0), np.zeros(0), np.zeros(0))
-        return SkeletonPoints(*(np.concatenate([getattr(x, f) for x in items])
-                                for f in ("xy", "z", "level", "side", "clearance", "reach", "interval")))
+        return SkeletonPoints(*(np.concatenate([getattr(x, f) for x in items]) for f in _POINT_FIELDS))
+
+
+_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "flat")
 
 
 def skeleton_vertices(result: LayerResult):
@@ -402,32 +527,42 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     empty = SkeletonPoints.concat([])
     if len(v) == 0 or len(result.samples) == 0:
         return empty, 0
+    z_below = float(levels[i - 1]) if i > 0 else -math.inf
+    z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
     simplex, _ = tin.locate(v)
     inside = simplex >= 0
     in_flat = np.zeros(len(v), dtype=bool)
     in_flat[inside] = tin.level[simplex[inside]] == i
     v, landform = v[in_flat], landform[in_flat]
+    flat = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)
     if len(v) == 0:
         return empty, 0
     r, nearest = cKDTree(result.samples).query(v)
     ok = r > 0
-    v, r, nearest, landform = v[ok], r[ok], nearest[ok], landform[ok]
+    v, r, nearest, landform, flat = v[ok], r[ok], nearest[ok], landform[ok], flat[ok]
     p = result.samples[nearest]
     u = (p - v) / r[:, None]
-    z_below = float(levels[i - 1]) if i > 0 else -math.inf
-    z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
     d, up = ray_crossings(tin, p, u, r, z, z_below, z_above)
     hit = np.isfinite(d) & (d > 0)
-    v, r, d, up, landform = v[hit], r[hit], d[hit], up[hit], landform[hit]
-    interval = np.where(up, z_above - z, z - z_below)
-    side = slope_side(up)
+    v, r, d, up, landform, flat = v[hit], r[hit], d[hit], up[hit], landform[hit], flat[hit]
+    slope = slope_side(up)
+    side = slope
     if side_from == SIDE_LANDFORM:
-        side = np.where(landform != 0, landform, side).astype(np.int8)
+        side = np.where(landform != 0, landform, slope).astype(np.int8)
+    elif side_from == SIDE_SIGHT:
+        side = np.where(flat != 0, flat, np.where(landform != 0, landform, slope)).astype(np.int8)
     elif side_from == SIDE_CHECKED:
-        agree = (landform == 0) | (landform == side)
-        v, r, d, side, interval = v[agree], r[agree], d[agree], side[agree], interval[agree]
+        agree = (landform == 0) | (landform == slope)
+        v, r, d, side, landform, flat = v[agree], r[agree], d[agree], slope[agree], landform[agree], flat[agree]
+        slope = side
+    # the interval on the point's side (the other one where no level lies beyond)
+    above, below = z_above - z, z - z_below
+    interval = np.where(side > 0, above if math.isfinite(above) else below,
+                        below if math.isfinite(below) else above)
     h = z + side * interval * np.minimum(cap, r / d)
-    return SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval), int(in_flat.sum())
+    return (SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval,
+                           landform.astype(np.int8), slope.astype(np.int8), flat.astype(np.int8)),
+            int(in_flat.sum()))
 
 
 @dataclass(frozen=True)
@@ -497,8 +632,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     plan = plan_of(ContoursSource.from_layers(layers, origin))
     tol = plan.tol
     levels = np.array([lay.elevation for lay in layers], dtype=float)
-    xy, z, lev = contour_vertices(layers, tol)
-    base = make_tin(xy, z, lev)
+    xy, z, lev, segments = contour_vertices(layers, tol)
+    base = make_tin(xy, z, lev, segments)
     n_flat = int(base.flat.sum())
 
     def check():

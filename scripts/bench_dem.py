@@ -165,10 +165,13 @@ def bench_set(name, cache, use_grass, cap):
     results = {}
     ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
     results["ours (side from the slope)"] = (ours, ok, dt)
+    sides = None
     if has_landform():
-        for side in ("landform", "checked"):
-            a, ok_s, dt_s, _ = method_ours(layers, origin, grid, params, cap, side=side)
+        for side in ("landform", "sight"):
+            a, ok_s, dt_s, surf_s = method_ours(layers, origin, grid, params, cap, side=side)
             results[f"ours (side: {side})"] = (a, ok_s, dt_s)
+            if side == "sight":
+                sides = side_accuracy(surf_s, [lay.elevation for lay in layers], origin, truth, tvalid, T)
     plain, ok, dt, plain_surf = method_ours(layers, origin, grid, params, cap, skeleton=False)
     results["plain TIN (core, same code)"] = (plain, ok, dt)
     results["plain TIN (scipy = QGIS TIN)"] = method_scipy_tin(c, grid)
@@ -202,7 +205,38 @@ def bench_set(name, cache, use_grass, cap):
     inside_a, flat_a = dem.flat_cells(surf.tin, grid, origin)
     return dict(name=name, rows=rows, cells=int(common.sum()), vertices=len(c.xy), levels=len(layers),
                 interval=interval, flat_before=flat_b / max(1, inside_b), flat_after=flat_a / max(1, inside_a),
-                points=surf.report.points)
+                points=surf.report.points, sides=sides)
+
+
+def sample_truth(truth, valid, T, xy):
+    """The truth raster's bilinear height at world points (NaN where a corner is nodata)."""
+    from scipy.ndimage import map_coordinates
+    col = (xy[:, 0] - T.c) / T.a - 0.5
+    row = (xy[:, 1] - T.f) / T.e - 0.5
+    a = np.where(valid, truth, np.nan)
+    return map_coordinates(a, [row, col], order=1, mode="constant", cval=np.nan)
+
+
+def side_accuracy(surf, levels, origin, truth, valid, T):
+    """How often each side source has the sign of (truth - level) at the heighted skeleton
+    points, counting only points where the truth is at least a quarter interval off the level."""
+    pts = surf.points
+    lev_z = np.asarray(levels, dtype=float)[pts.level]
+    t = sample_truth(truth, valid, T, pts.xy + origin)
+    off = t - lev_z
+    clear = np.isfinite(off) & (np.abs(off) >= pts.interval / 4)
+    true = np.sign(off[clear]).astype(np.int8)
+    lf, sl, fl = pts.landform[clear], pts.slope[clear], pts.flat[clear]
+    known = lf != 0
+    return dict(points=len(pts), clear=int(clear.sum()), known=float(known.mean()) if len(lf) else 0.0,
+                landform_right=float((lf[known] == true[known]).mean()) if known.any() else float("nan"),
+                slope_right=float((sl == true).mean()) if len(sl) else float("nan"),
+                slope_right_known=float((sl[known] == true[known]).mean()) if known.any() else float("nan"),
+                slope_right_unknown=float((sl[~known] == true[~known]).mean()) if (~known).any() else float("nan"),
+                chosen_right=float((np.where(known, lf, sl) == true).mean()) if len(sl) else float("nan"),
+                flat_known=float((fl != 0).mean()) if len(fl) else 0.0,
+                flat_right=float((fl[fl != 0] == true[fl != 0]).mean()) if (fl != 0).any() else float("nan"),
+                flat_chosen_right=float((pts.side[clear] == true).mean()) if len(sl) else float("nan"))
 
 
 def has_landform() -> bool:
@@ -243,6 +277,15 @@ def main(argv=None):
             b, bt = base
             print(f"  {label:32s} {s['rmse']:7.3f} {s['mae']:7.3f} {s['p99']:7.2f} {s['max']:7.2f} {dt:7.2f}"
                   f" | {s['rmse'] / b['rmse']:8.3f} {s['p99'] / b['p99']:8.3f} {s['max'] / b['max']:8.3f} {dt / bt:8.2f}")
+        sd = res.get("sides")
+        if sd:
+            print(f"  side sign against the truth at {sd['clear']} of {sd['points']} skeleton points (|truth - level| >= interval/4): "
+                  f"landform known at {100 * sd['known']:.1f} %, right at {100 * sd['landform_right']:.1f} % of those "
+                  f"(slope {100 * sd['slope_right_known']:.1f} % there); slope right at {100 * sd['slope_right']:.1f} % "
+                  f"of all ({100 * sd['slope_right_unknown']:.1f} % where the landform is unknown); "
+                  f"landform-then-slope right at {100 * sd['chosen_right']:.1f} %; sight (vertices of the neighbour levels seen across no contour) known at "
+                  f"{100 * sd['flat_known']:.1f} %, right at {100 * sd['flat_right']:.1f} % of those; "
+                  f"sight, then landform, then slope right at {100 * sd['flat_chosen_right']:.1f} %")
         summary.append(res)
         sys.stdout.flush()
     return 0

@@ -378,3 +378,78 @@ def test_locate_stays_between_corners_in_hull_slivers():
     h = h[np.isfinite(h)]
     assert len(h) > 19000
     assert h.min() >= 10.0 - 1e-9 and h.max() <= 20.0 + 1e-9
+
+
+def _l_shaped_ridges():
+    """z = A cos(2πy/λ) + s·x contoured by contourpy on an L-shaped area (the quadrant
+    x > 600, y > 0 has no data): many lines end inside the convex hull of all vertices."""
+    contourpy = pytest.importorskip("contourpy")
+    lam, amp, slope = 400.0, 50.0, 0.05
+
+    def f(x, y):
+        return amp * np.cos(2 * np.pi * y / lam) + slope * x
+
+    x, y = np.linspace(0, 1200, 121), np.linspace(-400, 400, 81)
+    X, Y = np.meshgrid(x, y)
+    Z = np.ma.masked_array(f(X, Y), mask=(X > 600) & (Y > 0))
+    gen = contourpy.contour_generator(x, y, Z)
+    parts = []
+    for z in np.arange(-45.0, 105.0, 10.0):
+        for line in gen.lines(z):
+            closed = np.allclose(line[0], line[-1])
+            parts.append((line[:-1] if closed else line, closed, z))
+    return parts, f
+
+
+def test_sight_side_agrees_with_the_analytic_terrain():
+    """The side from the vertices in sight matches the sign of f − z at the heighted points,
+    also where lines end inside the hull (an L-shaped data area)."""
+    parts, f = _l_shaped_ridges()
+    xy, offsets, closed, z, cid, pidx = ring_parts([(p, c, e, i) for i, (p, c, e) in enumerate(parts)])
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    surf = dem.build_surface(layers, Params(), origin, side=dem.SIDE_SIGHT)
+    pts = surf.points
+    w = pts.xy + origin
+    levels = np.array([lay.elevation for lay in layers])
+    off = f(w[:, 0], w[:, 1]) - levels[pts.level]
+    clear = np.abs(off) >= 2.5
+    assert clear.sum() > 100
+    assert (pts.side[clear] == np.sign(off[clear])).mean() >= 0.99
+    # and the DEM beats the plain TIN against f on the cells of the data area
+    plain = dem.build_surface(layers, Params(), origin, skeleton=False)
+    g = np.random.default_rng(3).uniform([0, -400], [1200, 400], (20000, 2))
+    g = g[~((g[:, 0] > 600) & (g[:, 1] > 0))]
+    a, b = surf.heights(g), plain.heights(g)
+    ok = np.isfinite(a) & np.isfinite(b)
+    truth = f(g[ok, 0], g[ok, 1])
+    err_a, err_b = np.abs(a[ok] - truth), np.abs(b[ok] - truth)
+    assert np.sqrt((err_a ** 2).mean()) < 0.8 * np.sqrt((err_b ** 2).mean())
+
+
+def test_crossing_counts_against_brute_force():
+    rng = np.random.default_rng(5)
+    sa = rng.uniform(0, 100, (300, 2))
+    sb = sa + rng.uniform(-8, 8, (300, 2))
+    a = rng.uniform(0, 100, (400, 2))
+    b = a + rng.uniform(-30, 30, (400, 2))
+
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
+    hit = ((cross(p2 - p1, p3 - p1) * cross(p2 - p1, p4 - p1) < 0)
+           & (cross(p4 - p3, p1 - p3) * cross(p4 - p3, p2 - p3) < 0))
+    expected = hit.sum(axis=1)
+    assert expected.max() >= 2
+    assert np.array_equal(dem.crossing_counts(a, b, sa, sb), expected)
+
+
+def test_open_lines_are_prolonged_to_the_hull():
+    """A line from (0, 0) to (4, 0) inside the square [-10, 10]²: walls to (±10, 0)."""
+    xy = np.array([[0, 0], [2, 0], [4, 0], [-10, -10], [10, -10], [10, 10], [-10, 10]], dtype=float)
+    seg = np.array([[0, 1], [1, 2]])
+    hull = xy[3:]
+    sa, sb = dem.open_end_walls(xy, seg, hull)
+    walls = np.column_stack([sa[2:], sb[2:]])
+    ends = sorted(map(tuple, np.round(walls[:, 2:], 1)))
+    assert ends[0][0] <= -10 and ends[1][0] >= 10 and all(abs(e[1]) < 1e-9 for e in ends)
