@@ -15,7 +15,7 @@ from qgis.PyQt import sip
 from qgis.PyQt.QtCore import QByteArray
 
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
-from .common import push_lines, read_source
+from .common import push_lines, read_domain, read_source
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
 TIN interpolation), without its flat terraces: where a triangle has all three corners on one
@@ -51,6 +51,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
     LIKE = "LIKE"
     EXTENT = "EXTENT"
     CAP = "CAP"
+    DOMAIN = "DOMAIN"
     OUTPUT = "OUTPUT"
 
     def name(self):
@@ -87,6 +88,11 @@ class ContourDem(TerrainSkeletonAlgorithm):
             self.CAP, self.tr("Cap c of r/d (a skeleton point rises at most c intervals)"),
             QgsProcessingParameterNumber.Double, 0.6, minValue=0.0),
             "0 gives the plain TIN of the contour vertices.", advanced=True)
+        add(QgsProcessingParameterFeatureSource(
+            self.DOMAIN, self.tr("Data domain (polygons; default: convex hull of the contours)"),
+            [QgsProcessing.TypeVectorPolygon], optional=True),
+            "Cells outside these polygons are nodata, and skeleton branches whose empty discs reach "
+            "beyond them give no heights.", advanced=True)
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT, self.tr("DEM")))
 
@@ -136,8 +142,10 @@ class ContourDem(TerrainSkeletonAlgorithm):
             def progress(fraction, message):
                 feedback.setProgress(10.0 + 70.0 * fraction)
 
+            domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
+            domain = read_domain(domain_source, crs, context) if domain_source is not None else None
             surface = build_surface(layers, Params(metres_per_unit=contours.metres_per_unit), origin, cap=cap,
-                                    progress=progress, cancelled=feedback.isCanceled)
+                                    progress=progress, cancelled=feedback.isCanceled, domain=domain)
             push_lines(feedback, surface.report.lines())
             rows = max(256, (1 << 20) // grid.width // 256 * 256)
             write_dem(out, grid, rasterize(surface, grid, rows, cancelled=feedback.isCanceled), crs, NODATA,

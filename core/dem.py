@@ -46,12 +46,13 @@ RAY_REFINE = 10
 CHUNK = 1 << 20
 
 #: where the side s (ridge +1 / valley -1) of a skeleton point comes from
-SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the contour at p (default:
-                                # measured better than the landform on jacksboro, see the benchmark)
+SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the contour at p
 SIDE_LANDFORM = "landform"      # the landform of its branch (SPEC §15); where unknown, the slope
 SIDE_CHECKED = "checked"        # the slope, kept only where the landform does not contradict it
-SIDE_SIGHT = "sight"            # the neighbour levels' vertices in sight (no contour of the level
-                                # between); where none, the landform, then the slope
+SIDE_SIGHT = "sight"            # default: the nearest vertices of the neighbour levels, each across
+                                # an even or odd number of the level's contours (:func:`sight_sides`);
+                                # where they tie, the landform, then the slope. Measured best on every
+                                # shared set (scripts/bench_dem.py)
 #: nearest vertices of the neighbour levels that vote for the side (SIDE_SIGHT)
 SIGHT_K = 8
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
@@ -372,10 +373,10 @@ class SkeletonPoints:
     interval: np.ndarray          # (k,) Δ
     landform: np.ndarray = None   # (k,) int8: the branch's landform as a side (+1, -1, 0 unknown)
     slope: np.ndarray = None      # (k,) int8: the side from the slope at the contour
-    flat: np.ndarray = None       # (k,) int8: the side from the vertices in sight (0 unknown)
+    sight: np.ndarray = None      # (k,) int8: the side from the vertices in sight (0 unknown)
 
     def __post_init__(self):
-        for name in ("landform", "slope", "flat"):
+        for name in ("landform", "slope", "sight"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.z), dtype=np.int8))
 
@@ -391,7 +392,7 @@ class SkeletonPoints:
         return SkeletonPoints(*(np.concatenate([getattr(x, f) for x in items]) for f in _POINT_FIELDS))
 
 
-_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "flat")
+_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight")
 
 
 def skeleton_vertices(result: LayerResult):
@@ -509,7 +510,7 @@ def slope_side(up: np.ndarray) -> np.ndarray:
 
 
 def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float = CAP,
-                 side_from: str = SIDE_SLOPE):
+                 side_from: str = SIDE_SIGHT):
     """The heighted skeleton points of one level (SPEC §16) and how many kept skeleton
     vertices lay in flat triangles of the level (some of them find no next contour).
 
@@ -534,26 +535,26 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     in_flat = np.zeros(len(v), dtype=bool)
     in_flat[inside] = tin.level[simplex[inside]] == i
     v, landform = v[in_flat], landform[in_flat]
-    flat = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)
     if len(v) == 0:
         return empty, 0
     r, nearest = cKDTree(result.samples).query(v)
     ok = r > 0
-    v, r, nearest, landform, flat = v[ok], r[ok], nearest[ok], landform[ok], flat[ok]
+    v, r, nearest, landform = v[ok], r[ok], nearest[ok], landform[ok]
     p = result.samples[nearest]
     u = (p - v) / r[:, None]
     d, up = ray_crossings(tin, p, u, r, z, z_below, z_above)
     hit = np.isfinite(d) & (d > 0)
-    v, r, d, up, landform, flat = v[hit], r[hit], d[hit], up[hit], landform[hit], flat[hit]
+    v, r, d, up, landform = v[hit], r[hit], d[hit], up[hit], landform[hit]
+    sight = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)
     slope = slope_side(up)
     side = slope
     if side_from == SIDE_LANDFORM:
         side = np.where(landform != 0, landform, slope).astype(np.int8)
     elif side_from == SIDE_SIGHT:
-        side = np.where(flat != 0, flat, np.where(landform != 0, landform, slope)).astype(np.int8)
+        side = np.where(sight != 0, sight, np.where(landform != 0, landform, slope)).astype(np.int8)
     elif side_from == SIDE_CHECKED:
         agree = (landform == 0) | (landform == slope)
-        v, r, d, side, landform, flat = v[agree], r[agree], d[agree], slope[agree], landform[agree], flat[agree]
+        v, r, d, side, landform, sight = v[agree], r[agree], d[agree], slope[agree], landform[agree], sight[agree]
         slope = side
     # the interval on the point's side (the other one where no level lies beyond)
     above, below = z_above - z, z - z_below
@@ -561,7 +562,7 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
                         below if math.isfinite(below) else above)
     h = z + side * interval * np.minimum(cap, r / d)
     return (SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval,
-                           landform.astype(np.int8), slope.astype(np.int8), flat.astype(np.int8)),
+                           landform.astype(np.int8), slope.astype(np.int8), sight.astype(np.int8)),
             int(in_flat.sum()))
 
 
@@ -577,7 +578,7 @@ class DemReport:
     flat_triangles_before: int
     flat_triangles_after: int
     skipped_levels: tuple = ()      # (elevation, reason) of levels without a skeleton
-    side: str = SIDE_SLOPE
+    side: str = SIDE_SIGHT
     cap: float = CAP
 
     def lines(self) -> list:
@@ -599,22 +600,61 @@ class Surface:
     origin: np.ndarray            # (2,) world = local + origin
     points: SkeletonPoints
     report: DemReport
+    #: the data domain given by the user (local coordinates; None: the TIN's convex hull)
+    domain: object = None
 
     def heights(self, xy_world: np.ndarray) -> np.ndarray:
-        """The surface's height at world points (NaN outside the TIN)."""
-        return self.tin.locate(np.asarray(xy_world, dtype=float).reshape(-1, 2) - self.origin)[1]
+        """The surface's height at world points (NaN outside the TIN and the domain)."""
+        xy = np.asarray(xy_world, dtype=float).reshape(-1, 2) - self.origin
+        h = self.tin.locate(xy)[1]
+        if self.domain is not None:
+            h[~in_domain(xy, self.domain)] = np.nan
+        return h
+
+
+def in_domain(xy: np.ndarray, domain) -> np.ndarray:
+    """(k,) bool: points inside a :class:`~.graph.Domain` (even-odd rule over all its rings)."""
+    a, b = domain.a, domain.b
+    out = np.zeros(len(xy), dtype=bool)
+    step = max(1, 2_000_000 // max(len(a), 1))
+    d = b - a
+    for i in range(0, len(xy), step):
+        x, y = xy[i:i + step, 0:1], xy[i:i + step, 1:2]
+        up = (a[:, 1] <= y) != (b[:, 1] <= y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = a[:, 0] + (y - a[:, 1]) * d[:, 0] / d[:, 1]
+        out[i:i + step] = (up & (x_at > x)).sum(axis=1) % 2 == 1
+    return out
+
+
+def domain_rows(domain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(len(y), len(x)) bool: the cells of a grid (centre columns ``x``, rows ``y``, local
+    coordinates) inside the domain, one scan line per row: O(rows · (edges + columns))."""
+    a, b = domain.a, domain.b
+    d = b - a
+    up = (a[:, 1] <= y[:, None]) != (b[:, 1] <= y[:, None])             # (rows, edges)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = a[:, 0] + (y[:, None] - a[:, 1]) * d[:, 0] / d[:, 1]
+    out = np.zeros((len(y), len(x)), dtype=bool)
+    for r in range(len(y)):                                             # one scan line per row
+        xs = np.sort(x_at[r, up[r]])
+        out[r] = (len(xs) - np.searchsorted(xs, x, side="right")) % 2 == 1
+    return out
 
 
 def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), cap: float = CAP,
-                  skeleton: bool = True, side: str = SIDE_SLOPE,
+                  skeleton: bool = True, side: str = SIDE_SIGHT,
                   progress: Callable[[float, str], None] | None = None,
-                  cancelled: Callable[[], bool] | None = None) -> Surface:
+                  cancelled: Callable[[], bool] | None = None, domain=None) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
     ``skeleton=False`` gives the plain TIN of the contour vertices (what QGIS's TIN
     interpolation makes), for comparison. ``progress(fraction, message)`` is called per level;
     ``cancelled()`` is polled between levels and raises :class:`Cancelled` when it returns True.
+    ``domain`` (a :class:`~.graph.Domain` in world coordinates, e.g. from :func:`.io.read_domain`)
+    is the data domain of SPEC §15: skeleton branches must stay inside it, and cells outside it
+    are nodata; by default it is the convex hull of the contours (the TIN's).
 
     Notes
     -----
@@ -629,7 +669,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
         raise InputError("no contour levels in the input")
     if side not in SIDES:
         raise InputError(f"side must be one of {', '.join(SIDES)}, not {side!r}")
-    plan = plan_of(ContoursSource.from_layers(layers, origin))
+    plan = plan_of(ContoursSource.from_layers(layers, origin), domain)
     tol = plan.tol
     levels = np.array([lay.elevation for lay in layers], dtype=float)
     xy, z, lev, segments = contour_vertices(layers, tol)
@@ -662,21 +702,26 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
         tin = base
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
                        int(tin.flat.sum()), tuple(skipped), side, float(cap))
-    return Surface(tin, np.asarray(origin, dtype=float), points, report)
+    return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None)
 
 
 def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
               cancelled: Callable[[], bool] | None = None) -> Iterator[tuple]:
     """The surface on a grid, strip by strip: yields ``(row0, block)`` with ``block`` a
-    (rows, width) float32 array, NODATA outside the TIN (the convex hull of the contours)."""
+    (rows, width) float32 array, NODATA outside the TIN (the convex hull of the contours) and
+    outside the surface's domain."""
     if rows is None:
         rows = max(1, CHUNK // grid.width)
     for row0 in range(0, grid.height, rows):
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
         row1 = min(grid.height, row0 + rows)
-        h = surface.heights(grid.centres(row0, row1))
-        block = np.where(np.isfinite(h), h, NODATA).astype(np.float32).reshape(row1 - row0, grid.width)
+        h = surface.tin.locate(grid.centres(row0, row1) - surface.origin)[1].reshape(row1 - row0, grid.width)
+        if surface.domain is not None:
+            x = grid.left + (np.arange(grid.width) + 0.5) * grid.res_x - surface.origin[0]
+            y = grid.top - (np.arange(row0, row1) + 0.5) * grid.res_y - surface.origin[1]
+            h[~domain_rows(surface.domain, x, y)] = np.nan
+        block = np.where(np.isfinite(h), h, NODATA).astype(np.float32)
         yield row0, block
 
 

@@ -23,7 +23,7 @@ level, D the interval, s +1 on a ridge, -1 in a valley).
 The grid: --like RASTER copies an existing raster's grid; else cells of --resolution (default:
 a round size giving about 1000 cells along the longer side) over --extent (default: the
 contours' bounding box), in the contours' CRS (or the UTM zone geographic input goes to).
-Cells outside the contours' convex hull are nodata (-9999). The GeoTIFF is Float32, deflate-
+Cells outside the contours' convex hull (or the --domain polygons) are nodata (-9999). The GeoTIFF is Float32, deflate-
 compressed, and replaces an existing DEM.tif only once complete. Exit status: 0 done, 2 bad
 input or unwritable output (one line on stderr), 1 internal error, 130 interrupted.
 """
@@ -54,6 +54,9 @@ def parser() -> argparse.ArgumentParser:
     grid.add_argument("--like", metavar="RASTER", help="copy the grid (extent, cells) of this raster")
     p.add_argument("--extent", nargs=4, type=_finite, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="area of the grid in the output CRS (default: the contours' bounding box)")
+    p.add_argument("--domain", metavar="FILE",
+                   help="polygon file: the data domain (default: the convex hull of the contours); cells "
+                        "outside it are nodata and skeleton branches stay inside it")
     p.add_argument("--cap", type=_non_negative, default=0.6, metavar="C",
                    help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
     p.add_argument("--quiet", action="store_true", help="no notes")
@@ -105,12 +108,13 @@ def _run(args, log) -> int:
     inp, out = args.input, args.output
     if not out.lower().endswith((".tif", ".tiff")):
         raise InputError(f"{out}: the output must be a GeoTIFF (.tif)")
-    check_output(out, [inp] + ([args.like] if args.like else []))
+    check_output(out, [inp] + ([args.like] if args.like else []) + ([args.domain] if args.domain else []))
     if io.is_xyz(inp):
         raise InputError(f"{inp}: terrain-dem needs contour lines, not an x y z points file")
     t0 = time.perf_counter()
     contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field, mode="lines",
                                 crs=args.crs, log=log)
+    domain = io.read_domain(args.domain, contours.crs_wkt, log=log) if args.domain else None
     grid, crs = plan_grid(contours, args.resolution, args.like, args.extent, log)
     layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
                                   contours.elevation, contours.contour_id, contours.part_index)
@@ -119,7 +123,7 @@ def _run(args, log) -> int:
         log(line)
     params = Params(metres_per_unit=contours.metres_per_unit)
     stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
-    surface = build_surface(layers, params, origin, cap=args.cap, cancelled=stopped)
+    surface = build_surface(layers, params, origin, cap=args.cap, cancelled=stopped, domain=domain)
     for line in surface.report.lines():
         log(line)
     if contours.reprojected_to:

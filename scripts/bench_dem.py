@@ -226,7 +226,7 @@ def side_accuracy(surf, levels, origin, truth, valid, T):
     off = t - lev_z
     clear = np.isfinite(off) & (np.abs(off) >= pts.interval / 4)
     true = np.sign(off[clear]).astype(np.int8)
-    lf, sl, fl = pts.landform[clear], pts.slope[clear], pts.flat[clear]
+    lf, sl, fl = pts.landform[clear], pts.slope[clear], pts.sight[clear]
     known = lf != 0
     return dict(points=len(pts), clear=int(clear.sum()), known=float(known.mean()) if len(lf) else 0.0,
                 landform_right=float((lf[known] == true[known]).mean()) if known.any() else float("nan"),

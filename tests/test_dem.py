@@ -453,3 +453,50 @@ def test_open_lines_are_prolonged_to_the_hull():
     walls = np.column_stack([sa[2:], sb[2:]])
     ends = sorted(map(tuple, np.round(walls[:, 2:], 1)))
     assert ends[0][0] <= -10 and ends[1][0] >= 10 and all(abs(e[1]) < 1e-9 for e in ends)
+
+
+def test_domain_rows_and_points_agree_with_a_hand_checked_polygon():
+    """A 100 m square with a 40 m square hole (even-odd): cells in the ring are in, the hole and
+    the outside are out, by the scan-line test and the point test alike."""
+    from terrain_skeleton.core.graph import Domain
+    outer = [(0, 0), (100, 0), (100, 100), (0, 100)]
+    hole = [(30, 30), (70, 30), (70, 70), (30, 70)]
+    d = Domain.from_rings([outer, hole])
+    x = np.arange(-5.0, 110.0, 10.0)
+    y = np.arange(105.0, -10.0, -10.0)
+    rows = dem.domain_rows(d, x, y)
+    X, Y = np.meshgrid(x, y)
+    truth = ((X > 0) & (X < 100) & (Y > 0) & (Y < 100)) & ~((X > 30) & (X < 70) & (Y > 30) & (Y < 70))
+    assert truth.sum() > 50 and (~truth).sum() > 50
+    assert np.array_equal(rows, truth)
+    assert np.array_equal(dem.in_domain(np.column_stack([X.ravel(), Y.ravel()]), d), truth.ravel())
+
+
+def test_cli_domain_makes_cells_outside_nodata(tmp_path, capsys):
+    """--domain: the west half of a ridge; cells east of it are nodata, cells west away from
+    the border keep the analytic height."""
+    src = write_contours(tmp_path / "hill.geojson", shifted(analytic_contours(300.0, 1)))
+    x0, y0 = 500_000.0, 5_000_000.0
+    dom = tmp_path / "west.geojson"
+    ring = [[x0 - 1000, y0 - 1000], [x0, y0 - 1000], [x0, y0 + 1000], [x0 - 1000, y0 + 1000], [x0 - 1000, y0 - 1000]]
+    dom.write_text(json.dumps({"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "EPSG:32633"}},
+                               "features": [{"type": "Feature", "properties": {},
+                                             "geometry": {"type": "Polygon", "coordinates": [ring]}}]}))
+    out = tmp_path / "dem.tif"
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "--domain", str(dom), "-o", str(out)], capsys)
+    assert code == 0, err
+    with rasterio.open(out) as r:
+        a = r.read(1)
+        rows, cols = np.indices(a.shape)
+        xy = cell_centres(r.transform, rows.ravel(), cols.ravel()) - [x0, y0]
+    a = a.ravel()
+    east = xy[:, 0] > 0
+    assert (a[east] == dem.NODATA).all()
+    assert (a[~east] != dem.NODATA).sum() > 1000
+    # away from the border (where the crest's empty discs, radius INNER, stay inside)
+    west = (xy[:, 0] < -2 * INNER) & (a != dem.NODATA)
+    np.testing.assert_allclose(a[west], true_height(xy[west], 300.0, 1), atol=0.1 * DELTA)
+    code, err = cli([src, "--elevation-field", "elev", "--domain", str(tmp_path / "none.geojson"),
+                     "-o", str(tmp_path / "d2.tif")], capsys)
+    assert code == 2 and "none.geojson" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "d2.tif").exists()
