@@ -335,6 +335,35 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
     return np.bincount(key // len(sa), minlength=k)
 
 
+def inside_rings(v: np.ndarray, tin: Tin, z: float) -> np.ndarray:
+    """(k,) bool: points inside an odd number of the closed contours of level ``z`` (rings:
+    connected sets of its contour segments in which every vertex has two segments); all True
+    for a TIN made without its contour segments (nothing to tell)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if tin.segments is None:
+        return np.ones(len(v), dtype=bool)
+    out = np.zeros(len(v), dtype=bool)
+    hz = tin.z
+    if len(v) == 0:
+        return out
+    seg = tin.segments[(hz[tin.segments[:, 0]] == z) & (hz[tin.segments[:, 1]] == z)]
+    if len(seg) == 0:
+        return out
+    n = len(hz)
+    deg = np.bincount(seg.ravel(), minlength=n)
+    _, comp = connected_components(coo_matrix((np.ones(len(seg)), (seg[:, 0], seg[:, 1])), shape=(n, n)),
+                                   directed=False)
+    open_comp = np.zeros(comp.max() + 1, dtype=bool)
+    open_comp[comp[deg == 1]] = True
+    ring = seg[~open_comp[comp[seg[:, 0]]]]
+    if len(ring) == 0:
+        return out
+    from .graph import Domain
+    return in_domain(v, Domain(tin.xy[ring[:, 0]], tin.xy[ring[:, 1]]))
+
+
 def sight_sides(v: np.ndarray, tin: Tin, z: float, z_below: float, z_above: float, k: int = SIGHT_K) -> np.ndarray:
     """The side of level ``z`` at points ``v`` (+1 above, -1 below, 0 unknown) from the ``k``
     nearest contour vertices of the neighbour levels (the faces of SPEC §15, made local).
@@ -556,6 +585,14 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
         agree = (landform == 0) | (landform == slope)
         v, r, d, side, landform, sight = v[agree], r[agree], d[agree], slope[agree], landform[agree], sight[agree]
         slope = side
+    # beyond the highest or lowest level the data say how far the terrain goes only inside a
+    # ring of the level (a hilltop, a pit bottom: the terrain turns there); elsewhere (between
+    # a line and the data edge) it may go on rising or falling beyond the data: no point
+    beyond = ((side > 0) & (not math.isfinite(z_above))) | ((side < 0) & (not math.isfinite(z_below)))
+    if beyond.any():
+        keep = ~beyond
+        keep[beyond] = inside_rings(v[beyond], tin, z)
+        v, r, d, side, landform, slope, sight = (x[keep] for x in (v, r, d, side, landform, slope, sight))
     # the interval on the point's side (the other one where no level lies beyond)
     above, below = z_above - z, z - z_below
     interval = np.where(side > 0, above if math.isfinite(above) else below,

@@ -42,7 +42,10 @@ def render(ours: str, plain: str, png: str, contours: str | None = None, field: 
         raise SystemExit(f"{ours} and {plain} are not on the same grid")
     diff = a - b
     lim = float(np.nanpercentile(np.abs(diff), 99.5)) if np.isfinite(diff).any() else 1.0
-    fig, axes = plt.subplots(1, 3, figsize=(18, 6.4), constrained_layout=True)
+    # three panels of one size (the colour bar in a slot of its own), the figure title above
+    fig, slots = plt.subplots(1, 4, figsize=(18, 6.8), layout="constrained",
+                              gridspec_kw=dict(width_ratios=[1, 1, 1, 0.04]))
+    axes, cax = slots[:3], slots[3]
     for ax, z, title in ((axes[0], a, "skeleton-enhanced TIN (terrain-dem)"),
                          (axes[1], b, "plain TIN of the contour vertices (= QGIS TIN)")):
         ax.imshow(hillshade(z, rx, ry), extent=extent, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
@@ -50,7 +53,7 @@ def render(ours: str, plain: str, png: str, contours: str | None = None, field: 
     im = axes[2].imshow(diff, extent=extent, cmap="RdBu_r", vmin=-max(lim, 1e-6), vmax=max(lim, 1e-6),
                         interpolation="nearest")
     axes[2].set_title("difference enhanced − plain (m)")
-    bar = fig.colorbar(im, ax=axes[2], shrink=0.8)
+    bar = fig.colorbar(im, cax=cax)
     bar.set_label("red: ridges and tops raised, blue: valleys lowered")
     if contours:
         import fiona

@@ -306,7 +306,7 @@ def test_side_from_the_landform_when_the_branches_have_one():
     plan = plan_of(ContoursSource.from_layers(layers, origin))
     top = len(layers) - 1
     res = compute_level(LevelTask(layers[top], layers[top - 1], None, Params(), plan))
-    base = D.make_tin(*D.contour_vertices(layers, plan.tol)[:3])
+    base = D.make_tin(*D.contour_vertices(layers, plan.tol))
     levels = np.array([lay.elevation for lay in layers])
     import types
     kept = types.SimpleNamespace(coords=res.kept.coords, offsets=res.kept.offsets,
@@ -500,3 +500,25 @@ def test_cli_domain_makes_cells_outside_nodata(tmp_path, capsys):
                      "-o", str(tmp_path / "d2.tif")], capsys)
     assert code == 2 and "none.geojson" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "d2.tif").exists()
+
+
+def test_no_heights_beyond_the_lowest_level_outside_its_rings():
+    """z = 0.2|x| + 0.1y: every contour is a V opening south, its inside a valley that runs out
+    of the data. Valley points of the upper levels go down toward the level below; those of
+    the lowest level would go below every contour, between its line and the data edge, where
+    the data say nothing: they get no height (the DEM stays at that level there)."""
+    contourpy = pytest.importorskip("contourpy")
+    x, y = np.linspace(-500, 500, 101), np.linspace(0, 1000, 101)
+    X, Y = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(x, y, 0.2 * np.abs(X) + 0.1 * Y)
+    parts = [(line, False, z, k) for k, (z, line) in enumerate(
+        (z, line) for z in np.arange(40.5, 120.0, 10.0) for line in gen.lines(z))]
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    surf = dem.build_surface(layers, Params(threshold=0.0), origin)
+    pts = surf.points
+    assert ((pts.level > 0) & (pts.side < 0)).sum() > 20
+    assert not ((pts.level == 0) & (pts.side < 0)).any()
+    g = np.random.default_rng(2).uniform([-500, 0], [500, 1000], (5000, 2))
+    h = surf.heights(g)
+    assert np.nanmin(h) >= 40.5 - 1e-9
