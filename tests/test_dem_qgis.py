@@ -152,3 +152,35 @@ def test_qgis_process_headless_run(qgis_app, tmp_path):
                         "RESOLUTION=40", f"OUTPUT={out}"], env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     np.testing.assert_array_equal(read(out)[0], cli_dem(tmp_path, "cli.tif", "--resolution", "40")[0])
+
+
+def test_domain_layer_equals_the_command_line_domain(qgis_app, tmp_path):
+    """A DOMAIN polygon in EPSG:4326 (reprojected to the contours' UTM 34N by both doors): the
+    same DEM as terrain-dem --domain, nodata outside the polygon."""
+    import json
+    from pyproj import Transformer
+    with rasterio.open(cli_dem_path(tmp_path)) as r:
+        b = r.bounds
+    cx, cy = (b.left + b.right) / 2, (b.bottom + b.top) / 2
+    ring_utm = [(b.left, b.bottom), (cx, b.bottom), (cx, cy), (b.left, cy)]
+    to_ll = Transformer.from_crs("EPSG:32634", "EPSG:4326", always_xy=True)
+    ring = [list(to_ll.transform(x, y)) for x, y in ring_utm]
+    dom = tmp_path / "domain.geojson"
+    dom.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [ring + ring[:1]]}}]}))
+    out = str(tmp_path / "qgis.tif")
+    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 20.0, "DOMAIN": str(dom), "OUTPUT": out})
+    q = read(out)
+    c = cli_dem(tmp_path, "cli.tif", "--resolution", "20", "--domain", str(dom))
+    np.testing.assert_array_equal(q[0], c[0])
+    t = q[1]
+    rows, cols = np.indices(q[0].shape)
+    x, y = t.c + (cols + 0.5) * t.a, t.f + (rows + 0.5) * t.e
+    outside = (x > cx + 50) | (y > cy + 50)
+    assert (q[0][outside] == -9999.0).all() and (q[0][~outside] != -9999.0).sum() > 1000
+
+
+def cli_dem_path(tmp_path):
+    out = tmp_path / "whole.tif"
+    assert dem_main([DEMO, "--elevation-field", "elev", "-o", str(out), "--quiet", "--resolution", "100"]) == 0
+    return str(out)
