@@ -8,7 +8,7 @@ import sys
 import time
 
 from .cli import _non_negative, _Parser, _positive, run_door
-from .model import InputError, Params
+from .model import InputError
 from .runsafety import check_output, stop_signal
 
 PROG = "terrain-dem"
@@ -101,7 +101,7 @@ def _run(args, log) -> int:
     import dataclasses
 
     from . import io, raster
-    from .dem import build_surface, rasterize
+    from .dem import build_surface, dem_params, rasterize
     from .pipeline import build_layers
     from .report import ReadReport
 
@@ -121,7 +121,7 @@ def _run(args, log) -> int:
     read = dataclasses.replace(contours.report or ReadReport(source=inp), levels=len(layers))
     for line in read.lines():
         log(line)
-    params = Params(metres_per_unit=contours.metres_per_unit)
+    params = dem_params(contours.metres_per_unit)
     stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
     surface = build_surface(layers, params, origin, cap=args.cap, cancelled=stopped, domain=domain)
     for line in surface.report.lines():

@@ -151,7 +151,7 @@ def stats(err):
 
 
 def bench_set(name, cache, use_grass, cap):
-    from terrain_skeleton.core import Params, build_layers, dem, io
+    from terrain_skeleton.core import build_layers, dem, io
     prep = prepare(name, cache)
     if prep is None:
         print(f"{name}: shared DEM missing, skipped")
@@ -161,7 +161,7 @@ def bench_set(name, cache, use_grass, cap):
     grid = dem.Grid(T.c, T.f, T.a, -T.e, truth.shape[1], truth.shape[0])
     c = io.read_contours(contours_path, elevation_field="ELEV", log=lambda m: None)
     layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
-    params = Params(metres_per_unit=c.metres_per_unit)
+    params = dem.dem_params(c.metres_per_unit)
     results = {}
     ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
     results["ours (side from the slope)"] = (ours, ok, dt)
