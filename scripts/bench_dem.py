@@ -5,9 +5,8 @@ contour it with gdal_contour (``-off 0.5``, as ../shared/data/README.md says), t
 interpolate the contours back onto the truth's grid with
 
 - ours: TIN of contour vertices plus heighted skeleton points (core.dem), the side of each point
-  from the slope at its contour (default) and, once the branches carry the landform of SPEC §15,
-  from the landform ("landform") and the slope where the landform does not contradict it
-  ("checked");
+  from the vertices of the neighbour levels in sight (default, "sight"), and for comparison from
+  the slope at its contour ("slope") and the landform of its branch (SPEC §15, "landform");
 - the plain TIN of the contour vertices (scipy LinearNDInterpolator = QGIS's TIN interpolation);
 - GRASS r.surf.contour (on the contours rasterized to the same grid), where GRASS is installed;
 - gdal_grid linear and gdal_grid invdist (invdistnn: power 2, the 12 nearest within a radius);
@@ -88,10 +87,10 @@ def read_raster(path, shape):
     return a, ok
 
 
-def method_ours(layers, origin, grid, params, cap, skeleton=True, side="slope"):
+def method_ours(layers, origin, grid, params, cap, skeleton=True, side=None):
     from terrain_skeleton.core import dem
     t0 = time.perf_counter()
-    surf = dem.build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side)
+    surf = dem.build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side or dem.SIDE_SIGHT)
     out = np.concatenate([b for _, b in dem.rasterize(surf, grid)]).astype(float)
     dt = time.perf_counter() - t0
     return out, out != dem.NODATA, dt, surf
@@ -164,14 +163,12 @@ def bench_set(name, cache, use_grass, cap):
     params = dem.dem_params(c.metres_per_unit)
     results = {}
     ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
-    results["ours (side from the slope)"] = (ours, ok, dt)
-    sides = None
-    if has_landform():
-        for side in ("landform", "sight"):
-            a, ok_s, dt_s, surf_s = method_ours(layers, origin, grid, params, cap, side=side)
-            results[f"ours (side: {side})"] = (a, ok_s, dt_s)
-            if side == "sight":
-                sides = side_accuracy(surf_s, [lay.elevation for lay in layers], origin, truth, tvalid, T)
+    results[f"ours (default, side: {surf.report.side})"] = (ours, ok, dt)
+    sides = side_accuracy(surf, [lay.elevation for lay in layers], origin, truth, tvalid, T)
+    others = ("slope", "landform") if has_landform() else ("slope",)
+    for side in (s for s in others if s != surf.report.side):
+        a, ok_s, dt_s, _ = method_ours(layers, origin, grid, params, cap, side=side)
+        results[f"ours (side: {side})"] = (a, ok_s, dt_s)
     plain, ok, dt, plain_surf = method_ours(layers, origin, grid, params, cap, skeleton=False)
     results["plain TIN (core, same code)"] = (plain, ok, dt)
     results["plain TIN (scipy = QGIS TIN)"] = method_scipy_tin(c, grid)
@@ -226,17 +223,14 @@ def side_accuracy(surf, levels, origin, truth, valid, T):
     off = t - lev_z
     clear = np.isfinite(off) & (np.abs(off) >= pts.interval / 4)
     true = np.sign(off[clear]).astype(np.int8)
-    lf, sl, fl = pts.landform[clear], pts.slope[clear], pts.sight[clear]
-    known = lf != 0
-    return dict(points=len(pts), clear=int(clear.sum()), known=float(known.mean()) if len(lf) else 0.0,
-                landform_right=float((lf[known] == true[known]).mean()) if known.any() else float("nan"),
-                slope_right=float((sl == true).mean()) if len(sl) else float("nan"),
-                slope_right_known=float((sl[known] == true[known]).mean()) if known.any() else float("nan"),
-                slope_right_unknown=float((sl[~known] == true[~known]).mean()) if (~known).any() else float("nan"),
-                chosen_right=float((np.where(known, lf, sl) == true).mean()) if len(sl) else float("nan"),
-                flat_known=float((fl != 0).mean()) if len(fl) else 0.0,
-                flat_right=float((fl[fl != 0] == true[fl != 0]).mean()) if (fl != 0).any() else float("nan"),
-                flat_chosen_right=float((pts.side[clear] == true).mean()) if len(sl) else float("nan"))
+
+    def rate(side):
+        known = side != 0
+        return (float(known.mean()) if len(side) else 0.0,
+                float((side[known] == true[known]).mean()) if known.any() else float("nan"))
+
+    return dict(points=len(pts), clear=int(clear.sum()), used=rate(pts.side[clear]),
+                sight=rate(pts.sight[clear]), landform=rate(pts.landform[clear]), slope=rate(pts.slope[clear]))
 
 
 def has_landform() -> bool:
@@ -279,13 +273,10 @@ def main(argv=None):
                   f" | {s['rmse'] / b['rmse']:8.3f} {s['p99'] / b['p99']:8.3f} {s['max'] / b['max']:8.3f} {dt / bt:8.2f}")
         sd = res.get("sides")
         if sd:
-            print(f"  side sign against the truth at {sd['clear']} of {sd['points']} skeleton points (|truth - level| >= interval/4): "
-                  f"landform known at {100 * sd['known']:.1f} %, right at {100 * sd['landform_right']:.1f} % of those "
-                  f"(slope {100 * sd['slope_right_known']:.1f} % there); slope right at {100 * sd['slope_right']:.1f} % "
-                  f"of all ({100 * sd['slope_right_unknown']:.1f} % where the landform is unknown); "
-                  f"landform-then-slope right at {100 * sd['chosen_right']:.1f} %; sight (vertices of the neighbour levels seen across no contour) known at "
-                  f"{100 * sd['flat_known']:.1f} %, right at {100 * sd['flat_right']:.1f} % of those; "
-                  f"sight, then landform, then slope right at {100 * sd['flat_chosen_right']:.1f} %")
+            rates = "; ".join(f"{k} known at {100 * sd[k][0]:.1f} %, right at {100 * sd[k][1]:.1f} % of those"
+                              for k in ("used", "sight", "landform", "slope"))
+            print(f"  side s against the sign of truth - level at {sd['clear']} of the default's {sd['points']} "
+                  f"skeleton points (|truth - level| >= interval/4): {rates}")
         summary.append(res)
         sys.stdout.flush()
     return 0
