@@ -21,7 +21,7 @@ HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour v
 TIN interpolation), without its flat terraces: where a triangle has all three corners on one
 level (ridge crests, hilltops, valley bottoms), the kept skeleton of that level gives points with
 a height, the slope outside the contour continued inward and capped below the next level. Cells
-outside the contours' convex hull are nodata.
+outside the data domain (the contours' convex hull, or the polygons given) are nodata.
 
 Grid: copy the grid of an existing raster, or give a cell size and an extent (default: the
 contours' bounding box, about 1000 cells along its longer side).
