@@ -51,8 +51,9 @@ SIDE_LANDFORM = "landform"      # the landform of its branch (SPEC §15); where 
 SIDE_CHECKED = "checked"        # the slope, kept only where the landform does not contradict it
 SIDE_SIGHT = "sight"            # default: the nearest vertices of the neighbour levels, each across
                                 # an even or odd number of the level's contours (:func:`sight_sides`);
-                                # where they tie, the landform, then the slope. Measured best on every
-                                # shared set (scripts/bench_dem.py)
+                                # where they tie, the landform, then the slope; no point where the
+                                # sight and the landform disagree. Measured best on every shared set
+                                # (scripts/bench_dem.py)
 #: nearest vertices of the neighbour levels that vote for the side (SIDE_SIGHT)
 SIGHT_K = 8
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
@@ -312,7 +313,7 @@ def open_end_walls(xy: np.ndarray, seg: np.ndarray, hull: np.ndarray):
 
 
 def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
-    """How many of the segments sa-sb (s, 2) each segment a-b (k, 2) properly crosses.
+    """How many of the segments sa-sb (s, 2) each segment a-b (k, 2) crosses.
 
     Queries are cut into pieces no longer than the longest indexed segment L; a piece can
     cross only segments whose midpoint is within L of its own (k-d tree pairs), which get the
@@ -336,7 +337,9 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
     def cross(u, v):
         return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
 
-    hit = ((cross(d12, p3 - p1) * cross(d12, p4 - p1) < 0)
+    # half-open at the segment ends (an end on the query line counts as on its right side), so
+    # a query through a contour vertex crosses the contour once there, or not at all (a touch)
+    hit = (((cross(d12, p3 - p1) > 0) != (cross(d12, p4 - p1) > 0))
            & (cross(d34, p1 - p3) * cross(d34, p2 - p3) < 0))
     key = np.unique(qi[hit] * len(sa) + sj[hit])
     return np.bincount(key // len(sa), minlength=k)
@@ -588,6 +591,10 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
         side = np.where(landform != 0, landform, slope).astype(np.int8)
     elif side_from == SIDE_SIGHT:
         side = np.where(sight != 0, sight, np.where(landform != 0, landform, slope)).astype(np.int8)
+        # two independent sides that disagree: no height (a wrong side costs up to 1.6 Δ where
+        # the flat TIN is off by less than Δ, so the worst cell does not get worse)
+        agree = (sight == 0) | (landform == 0) | (sight == landform)
+        v, r, d, side, landform, slope, sight = (x[agree] for x in (v, r, d, side, landform, slope, sight))
     elif side_from == SIDE_CHECKED:
         agree = (landform == 0) | (landform == slope)
         v, r, d, side, landform, sight = v[agree], r[agree], d[agree], slope[agree], landform[agree], sight[agree]

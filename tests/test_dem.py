@@ -296,7 +296,8 @@ def test_like_with_another_crs_is_refused(tmp_path, capsys):
 
 
 def test_side_from_the_landform_when_the_branches_have_one():
-    """A ridge's branches that say "valley" turn its crest down; "checked" leaves it flat."""
+    """A ridge's branches that say "valley" turn its crest down; "checked" leaves it flat, and
+    so does the default (the sight sees a ridge: the two disagree)."""
     import dataclasses
     from terrain_skeleton.core import dem as D
     parts = analytic_contours(300.0, 1)
@@ -315,10 +316,15 @@ def test_side_from_the_landform_when_the_branches_have_one():
     slope, _ = D.level_points(res, base, levels, side_from=D.SIDE_SLOPE)
     forced, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_LANDFORM)
     checked, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_CHECKED)
+    sight, _ = D.level_points(res, base, levels, side_from=D.SIDE_SIGHT)
+    doubted, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_SIGHT)
     assert len(slope) > 10 and (slope.side == 1).all() and (slope.z > levels[top]).all()
     on_branches = forced.side == -1
     assert on_branches.sum() > 10 and (forced.z[on_branches] < levels[top]).all()
     assert len(checked) == len(slope) - on_branches.sum()
+    # the sight sees the ridge; where the (wrong) landform contradicts it, no height
+    assert len(sight) == len(slope) and (sight.side == 1).all() and (sight.sight == 1).all()
+    assert len(doubted) == len(checked)
 
 
 def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monkeypatch):
@@ -442,6 +448,12 @@ def test_crossing_counts_against_brute_force():
     expected = hit.sum(axis=1)
     assert expected.max() >= 2
     assert np.array_equal(dem.crossing_counts(a, b, sa, sb), expected)
+    # through a vertex of a polyline: once where it crosses, not where it touches
+    zig = np.array([[0, -1], [0, 0], [1, 1], [2, 0], [3, 1]], dtype=float)
+    q_a, q_b = np.array([[-1, 0], [-1, 1]], dtype=float), np.array([[1, 0], [2.5, 1]], dtype=float)
+    counts = dem.crossing_counts(q_a, q_b, zig[:-1], zig[1:])
+    assert counts[0] == 1                      # y = 0 crosses at the vertex (0, 0)
+    assert counts[1] % 2 == 0                  # y = 1 touches the apex (1, 1): no side change
 
 
 def test_open_lines_are_prolonged_to_the_hull():
