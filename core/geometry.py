@@ -344,3 +344,106 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray):
     t = np.clip(t, 0.0, 1.0)
     proj = a + t[:, None] * d
     return np.hypot(*(p - proj).T), t
+
+
+def _cut(a: np.ndarray, b: np.ndarray, length: np.ndarray, h: float):
+    """Segments a-b cut into pieces no longer than ``h``: (owner, piece start, piece end)."""
+    pieces = np.maximum(1, np.ceil(length / h).astype(np.int64))
+    owner = np.repeat(np.arange(len(a)), pieces)
+    rel = np.arange(len(owner)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    t0 = (rel / pieces[owner])[:, None]
+    t1 = ((rel + 1) / pieces[owner])[:, None]
+    d = b - a
+    return owner, a[owner] + t0 * d[owner], a[owner] + t1 * d[owner]
+
+
+#: a point this close to a segment, in units of its length, lies on it (SegmentGrid.crosses)
+ON_LINE = 1e-7
+
+
+class SegmentGrid:
+    """Segments sa-sb (s, 2) cut into pieces no longer than ``h`` and binned by their midpoints
+    on a grid of cell ``h``, for :meth:`crosses` queries."""
+
+    def __init__(self, sa: np.ndarray, sb: np.ndarray, h: float, bounds=None):
+        self.sa, self.sb = np.asarray(sa, dtype=float), np.asarray(sb, dtype=float)
+        slen = np.hypot(*(self.sb - self.sa).T)
+        lo, hi = (np.minimum(self.sa, self.sb).min(axis=0), np.maximum(self.sa, self.sb).max(axis=0)) \
+            if bounds is None else bounds
+        # cells at most 10^6 to a side, so cell keys stay far inside int64
+        self.h = h = max(float(h), 1e-6 * float(np.max(hi - lo)), 1e-300)
+        self.origin = np.asarray(lo, dtype=float)
+        owner, pa, pb = _cut(self.sa, self.sb, slen, h)
+        cell = np.floor((0.5 * (pa + pb) - self.origin) / h).astype(np.int64)
+        self.ny = int(np.floor((np.asarray(hi) - self.origin)[1] / h)) + 4
+        key = cell[:, 0] * self.ny + cell[:, 1]
+        order = np.argsort(key, kind="stable")
+        self.key, self.owner = key[order], owner[order]
+
+    def crosses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Does each segment a-b (k, 2) cross one of the segments, properly or through an end
+        point of one (within :data:`ON_LINE` of its length)? Query segments are
+        cut like the indexed ones; a query piece can meet only pieces binned in the (at most
+        3 × 3) cells its bounding box, widened by half a piece, touches; then the exact
+        orientation test on the segments of those pairs."""
+        k = len(a)
+        out = np.zeros(k, dtype=bool)
+        if k == 0 or len(self.sa) == 0:
+            return out
+        qlen = np.hypot(*(b - a).T)
+        live = np.flatnonzero(qlen > 0)              # zero-length queries cross nothing
+        if len(live) == 0:
+            return out
+        h = self.h
+        q_owner, qa, qb = _cut(a[live], b[live], qlen[live], h)
+        q_owner = live[q_owner]
+        lo = np.floor((np.minimum(qa, qb) - 0.5 * h - self.origin) / h).astype(np.int64)
+        hi = np.floor((np.maximum(qa, qb) + 0.5 * h - self.origin) / h).astype(np.int64)
+        pairs_q, pairs_s = [], []
+        for dx in range(3):                          # the 3 × 3 cells around each query piece
+            for dy in range(3):
+                cx, cy = lo[:, 0] + dx, lo[:, 1] + dy
+                ok = np.flatnonzero((cx <= hi[:, 0]) & (cy <= hi[:, 1]) & (cy >= 0) & (cy < self.ny))
+                ck = cx[ok] * self.ny + cy[ok]
+                start = np.searchsorted(self.key, ck, side="left")
+                count = np.searchsorted(self.key, ck, side="right") - start
+                if count.sum() == 0:
+                    continue
+                qi = np.repeat(ok, count)
+                first = np.repeat(start - (np.cumsum(count) - count), count)
+                pairs_q.append(q_owner[qi])
+                pairs_s.append(self.owner[first + np.arange(len(qi))])
+        if not pairs_q:
+            return out
+        qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
+        p1, p2, p3, p4 = a[qi], b[qi], self.sa[sj], self.sb[sj]
+        d = p2 - p1
+        o1 = cross2(d, p3 - p1)
+        o2 = cross2(d, p4 - p1)
+        o3 = cross2(p4 - p3, p1 - p3)
+        o4 = cross2(p4 - p3, p2 - p3)
+        hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+        # a query through a contour vertex (on grid-derived contours, arcs along a grid line
+        # pass exactly through vertices) crosses the contour there too
+        dd = (d * d).sum(axis=1)
+        on = []
+        for o, v in ((o1, p3), (o2, p4)):
+            t = ((v - p1) * d).sum(axis=1)
+            on.append((np.abs(o) <= ON_LINE * dd, t))
+            hit |= on[-1][0] & (t > 0) & (t < dd)
+        # a query lying along a segment (collinear, overlapping) runs on the contour
+        (c3, t3), (c4, t4) = on
+        hit |= c3 & c4 & (np.maximum(t3, t4) > 0) & (np.minimum(t3, t4) < dd)
+        out[qi[hit]] = True
+        return out
+
+
+def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
+    """Does each segment a-b (k, 2) cross one of the segments sa-sb (s, 2): properly, or
+    through one of their end points (:class:`SegmentGrid` with pieces as long as the median
+    query or contour segment)?"""
+    if len(a) == 0 or len(sa) == 0:
+        return np.zeros(len(a), dtype=bool)
+    allxy = np.concatenate([a, b, sa, sb])
+    h = max(float(np.median(np.hypot(*(b - a).T))), float(np.median(np.hypot(*(sb - sa).T))))
+    return SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0))).crosses(a, b)

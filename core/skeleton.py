@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 
 from .densify import (MEDIAL_ROUNDS, Samples, densify, insert_samples, join_pieces, medial_splits,
                       ring_links, ring_orientation)
-from .geometry import (circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
+from .geometry import (SegmentGrid, circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        first_index, group_reduce, in_convex_polygon, order_chains, triangulate,
                        union_labels, walk_triangles)
 from .graph import LayerContext, disc_inside, faces, innermost_rings, node_table, sampling_bulge
@@ -574,6 +574,18 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     if tri_bounded is not None:
         vertex_bounded[:n_tv] = tri_bounded[vtri]
     bounded = vertex_bounded[u] & vertex_bounded[v]
+    # an edge across a contour segment of its level lies in no face (a sliver's circumcentre
+    # beyond it, at the data's border): it depends on what the data does not show
+    if bounded.any() and len(s.seg):
+        b_idx = np.flatnonzero(bounded)
+        sa, sb = s.xy[s.seg[:, 0]], s.xy[s.seg[:, 1]]
+        qa, qb = coords[u[b_idx]], coords[v[b_idx]]
+        # (bounded edges lie inside the domain: their extent is the data's, not the far
+        # circumcentres' of the unbounded ones)
+        every = np.concatenate([qa, qb, s.xy])
+        grid = SegmentGrid(sa, sb, float(np.median(np.hypot(*(sb - sa).T))),
+                           bounds=(every.min(axis=0), every.max(axis=0)))
+        bounded[b_idx[grid.crosses(qa, qb)]] = False
     residual = potential_residual(s, p, q)
     zkept = zv[(potential_residual(s, zp, zq) >= params.residual_threshold) & vertex_bounded[zv]]
     cls = classify(s, p, q)

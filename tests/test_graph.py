@@ -254,7 +254,7 @@ def test_crosses_segments_against_all_pairs():
         for v in (p3, p4):                             # a contour vertex inside the query segment
             t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
             foot = p1 + t[..., None] * (p2 - p1)
-            through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-9 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
+            through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-7 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
                 & (t > 0) & (t < 1)
         want = (proper | through).any(axis=1)
         if trial % 4 == 1:
