@@ -222,13 +222,18 @@ def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, classify):
     ring = np.flatnonzero(ring_face >= 0)
     rf = ring_face[ring]
     ok = (fc.votes[rf] == 0) & (n_border[rf] == 1)
-    # the widest triangle on each ring's internal chords
+    # the widest triangle on each ring's internal chords whose circumcentre lies in the ring's
+    # inside face (a sliver of nearly collinear samples has its centre far outside)
     tri_in = np.concatenate([left[inner], tri.right[sk][inner]])
     part_in = np.tile(s.part[p[inner]], 2)
+    at = tri.locate(tri.centres[tri_in]) if len(tri_in) else np.zeros(0, dtype=np.int64)
+    home = np.where(at >= 0, fc.of_triangle[np.maximum(at, 0)], -1) == ring_face[part_in]
+    tri_in, part_in = tri_in[home], part_in[home]
     order = np.lexsort((tri.radii[tri_in], part_in))
     last = np.flatnonzero(np.append(part_in[order][1:] != part_in[order][:-1], True)) if len(order) else order
     best = np.full(m, -1, dtype=np.int64)
     best[part_in[order][last]] = tri_in[order][last]
+    ok &= best[ring] >= 0
     ring, rf = ring[ok], rf[ok]
     return ring, rf, best[ring]
 
