@@ -227,7 +227,8 @@ def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, classify):
     tri_in = np.concatenate([left[inner], tri.right[sk][inner]])
     part_in = np.tile(s.part[p[inner]], 2)
     at = tri.locate(tri.centres[tri_in]) if len(tri_in) else np.zeros(0, dtype=np.int64)
-    home = np.where(at >= 0, fc.of_triangle[np.maximum(at, 0)], -1) == ring_face[part_in]
+    # (-2: on an edge, as the common centre of cocircular samples is: taken as inside)
+    home = (at == -2) | (np.where(at >= 0, fc.of_triangle[np.maximum(at, 0)], -1) == ring_face[part_in])
     tri_in, part_in = tri_in[home], part_in[home]
     order = np.lexsort((tri.radii[tri_in], part_in))
     last = np.flatnonzero(np.append(part_in[order][1:] != part_in[order][:-1], True)) if len(order) else order

@@ -274,3 +274,16 @@ def test_point_location_walk_agrees_with_qhull():
         want = tri.delaunay.find_simplex(q)
         assert ((got == want) | (got == -2)).all()
         assert (got == -2).mean() < 0.01 and ((want == -1) == (got == -1)).mean() > 0.999
+
+
+def test_summit_of_a_sparse_ring_lies_inside_it():
+    """An 8-vertex ring inside a 5-vertex one: medial sampling makes runs of nearly collinear
+    samples, whose slivers have far circumcentres; the summit still lies inside the ring."""
+    outer = np.array([[0, 0], [3000, 0], [3400, 1200], [1500, 1900], [0, 1400]], dtype=float) + 5e5
+    inner = ngon(8, 150.0, (5e5 + 1500, 5e5 + 900))
+    res = skeleton([(outer, True, 200.0), (inner, True, 210.0)], threshold=100.0)
+    top = res.layers[1]
+    kinds = [NODE_KINDS[k] for k in top.nodes.kind]
+    assert kinds.count("summit") == 1
+    xy = top.nodes.xy[kinds.index("summit")] + res.origin
+    assert np.hypot(*(xy - (5e5 + 1500, 5e5 + 900))) < 150.0 * np.cos(np.pi / 8)
