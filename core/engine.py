@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from .graph import Domain, LayerContext
+from .graph import disc_inside, Domain, LayerContext
 from .model import Cancelled, ContourLayer, InputError, LayerResult, Params
 from .output import arc_table, branch_table, crust_table, node_table, sphere_table
 from .pipeline import (REL_MIN_LENGTH, REL_TOL, build_layers, layer_arcs_counted,
@@ -151,6 +151,13 @@ def plan_of(source, domain: Domain | None = None) -> Plan:
     hull = np.asarray(source.hull, dtype=float)
     if domain is not None:
         local = domain.shifted(np.asarray(source.origin, dtype=float))
+        # a domain that holds none of the data (another CRS, another place) would prune
+        # everything: refuse it (the hull's vertices and a 128 x 128 grid over the data's
+        # bounding box stand for the data)
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 128), np.linspace(lo[1], hi[1], 128))
+        probe = np.vstack([hull.reshape(-1, 2), np.column_stack([gx.ravel(), gy.ravel()])])
+        if not disc_inside(probe, np.zeros(len(probe)), local).any():
+            raise InputError("the domain holds none of the contours (another place, or another CRS?)")
     else:
         local = Domain.from_rings([hull]) if len(hull) >= 3 else None
     return Plan((lo, hi), diag * REL_TOL, diag * REL_MIN_LENGTH, hull, local)

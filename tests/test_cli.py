@@ -193,3 +193,14 @@ def test_domain_file_errors_and_reprojection(tmp_path, capsys, kind):
         assert code == 2 and len(lines) == 1 and "dom.gpkg" in lines[0] and "Traceback" not in err
         assert ("no such file" if kind == "missing" else "no polygon") in lines[0]
         assert not out.exists()
+
+
+def test_domain_beside_the_data_is_refused(tmp_path, capsys):
+    """A domain that holds none of the contours (100 km away) would prune everything: one line."""
+    x0, y0, x1, y1 = _demo_extent()
+    dom = tmp_path / "far.gpkg"
+    _write_polygons(dom, [[(x0 + 1e5, y0), (x1 + 1e5, y0), (x1 + 1e5, y1), (x0 + 1e5, y1)]])
+    out = tmp_path / "o.gpkg"
+    code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet", "--domain", str(dom)], capsys)
+    assert code == 2 and "domain holds none of the contours" in err and "Traceback" not in err
+    assert not out.exists()
