@@ -597,6 +597,9 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     decided = side != 0
     top_v = tri_vertex[ring_tri[decided]]
     top_kind = np.where(side[decided] > 0, SUMMIT, PIT).astype(np.int8)
+    # a summit or pit whose empty disc reaches beyond the data domain is none (SPEC §15)
+    inside = vertex_bounded[top_v]
+    top_v, top_kind = top_v[inside], top_kind[inside]
     top_v, first = np.unique(top_v, return_index=True)
     top_kind = top_kind[first]
     check()

@@ -287,3 +287,15 @@ def test_summit_of_a_sparse_ring_lies_inside_it():
     assert kinds.count("summit") == 1
     xy = top.nodes.xy[kinds.index("summit")] + res.origin
     assert np.hypot(*(xy - (5e5 + 1500, 5e5 + 900))) < 150.0 * np.cos(np.pi / 8)
+
+
+def test_no_summit_or_pit_beyond_the_domain():
+    """A hill inside the domain and a pit outside it: only the summit is a node."""
+    hill = [(ngon(48, r, (1000.0, 1000.0)), True, z) for r, z in ((300, 100.0), (200, 110.0), (100, 120.0))]
+    pit = [(ngon(48, r, (4000.0, 1000.0)), True, z) for r, z in ((300, 100.0), (200, 90.0), (100, 80.0))]
+    inside = Domain.from_rings([[(0, 0), (2000, 0), (2000, 2000), (0, 2000)]])
+    full = skeleton(hill + pit)
+    part = skeleton(hill + pit, domain=inside)
+    kinds = lambda res: sorted(NODE_KINDS[k] for lay in res.layers for k in lay.nodes.kind if NODE_KINDS[k] in ("summit", "pit"))
+    assert kinds(full) == ["pit", "summit"]
+    assert kinds(part) == ["summit"]
