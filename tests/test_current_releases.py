@@ -13,8 +13,8 @@ PY = os.path.join(ROOT, ".venv-current", "bin", "python")
 MODULES = ["test_analytic.py", "test_crust_oracle.py", "test_residual_classes.py", "test_geometry.py",
            "test_properties.py", "test_robustness.py", "test_cli.py", "test_real_data.py", "test_dem.py", "test_engine.py", "test_chains.py",
            "test_graph.py", "test_generalize.py"]
-#: the largest real set (Nepal, minutes) runs on Debian's releases only
-DESELECT = "not nepal"
+#: the two largest real sets (Nepal, Jacksboro: minutes each) run on Debian's releases only
+DESELECT = "not nepal and not jacksboro"
 
 
 def test_core_suite_on_current_releases():
