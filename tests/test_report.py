@@ -27,8 +27,9 @@ def test_level_reports_are_typed_and_sum_up():
     assert all(isinstance(r, LevelReport) for r in reports)
     assert [r.elevation for r in reports] == [10.0, 20.0] and [r.index for r in reports] == [0, 1]
     assert [r.parts for r in reports] == [1, 1]
-    # the densification only adds: the samples are the 20 vertices plus what it added
-    assert all(r.samples == 20 + r.added_samples for r in reports)
+    # the densification and the medial sampling only add: the samples are the 20 vertices plus
+    # what each added
+    assert all(r.samples == 20 + r.added_samples + r.medial_samples for r in reports)
     assert all(r.kept_branches == len(lay.kept) for r, lay in zip(reports, result.layers))
     rep = run_report(ReadReport(source="squares", features=2, parts=2, vertices=40), result)
     assert rep.read.levels == 2
