@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import cluster, cross2, edge_keys, order_chains, point_segment_distance
+from .geometry import cluster, cross2, edge_keys, order_chains, point_segment_distance, union_labels
 from .model import ContourLayer
 
 #: a sample on (not just inside) the diametral circle counts as encroaching
@@ -239,10 +239,10 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     ----------
     layer : ContourLayer
     tol : float
-        Samples closer than this are one sample; a foreign sample closer than this to a segment
-        is inserted into it (the lines touch there).
+        Samples closer than this are one sample.
     min_length : float
-        Segments are never split below this length.
+        Segments are never split below this length; a foreign sample closer than this (or
+        ``tol``, the larger) to a segment is inserted into it (the lines touch there).
     max_rounds : int
         Cap on splitting rounds; segments still encroached then are counted in
         ``stats["non_gabriel"]``.
@@ -261,7 +261,8 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     (xy, part, W, sa, sb, sp, wa, wb, closed, perimeter, ccw, merged,
      parts_xy, parts_offsets) = contour_samples(layer, tol)
     n_input = len(xy)
-    inserted = 0
+    touch_tol = max(tol, min_length)
+    inserted = twins_merged = 0
     fresh = np.ones(len(sa), dtype=bool)
     new_pts = np.zeros(0, dtype=np.int64)
     rounds = 0
@@ -300,7 +301,18 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
             break
         q = enc_q[e]
         dist, t = point_segment_distance(xy[q], xy[sa[e]], xy[sb[e]])
-        touch = (dist <= tol) & (t > 0) & (t < 1)
+        # a foreign sample nearer to the segment than min_length can never be cleared by
+        # splitting (no piece gets shorter than that): the lines touch there, and it becomes a
+        # vertex of this segment too. Nearly coincident lines (two features sharing a stretch
+        # with coordinates 0.1 mm apart) would otherwise ping-pong down to min_length all along.
+        # A sample that near to an end point is a twin of it (merging is only within tol): it
+        # is merged with that end point at the end of the round. Inserting it would let two
+        # segments swap it for ever, and splitting never clears it.
+        to_a = np.hypot(*(xy[q] - xy[sa[e]]).T)
+        to_b = np.hypot(*(xy[q] - xy[sb[e]]).T)
+        twin = np.minimum(to_a, to_b) <= touch_tol
+        twin_pairs = (q[twin], np.where(to_a <= to_b, sa[e], sb[e])[twin])
+        touch = (dist <= touch_tol) & (t > 0) & (t < 1) & ~twin
         # where the encroaching sample is a contour neighbour of an end point (a sharp corner),
         # split at its distance from that corner, so that both arms get equal pieces which do
         # not encroach each other (Ruppert's concentric shells); elsewhere at the midpoint
@@ -314,7 +326,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
             ts[corner_b] = 1.0 - np.hypot(*(xy[q[corner_b]] - xy[sb[e[corner_b]]]).T) / length[corner_b]
         short = (np.minimum(ts, 1.0 - ts) * length < min_length) | ~np.isfinite(ts)
         ts[short] = 0.5
-        splittable = (half[e] >= min_length) & ~touch
+        splittable = (half[e] >= min_length) & ~touch & ~twin
         # touching: the foreign sample becomes a vertex of this segment too
         et, qt = e[touch], q[touch]
         wt = wa[et] + t[touch] * (wb[et] - wa[et])
@@ -344,14 +356,34 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
             np.concatenate([wb[keep], wv, wb[split]]),
         )
         new_pts = m_idx
-        if len(split) == 0:
+        if len(twin_pairs[0]):
+            rep = union_labels(*twin_pairs, len(xy))
+            uniq, new_index = np.unique(rep, return_inverse=True)
+            twins_merged += len(xy) - len(uniq)
+            # the segments at merged samples are tested again against all samples
+            moved = np.bincount(rep, minlength=len(xy))[rep] > 1
+            fresh = fresh | moved[sa] | moved[sb]
+            xy, part, W = xy[uniq], part[uniq], W[uniq]
+            sa, sb = new_index[sa], new_index[sb]
+            new_pts = np.unique(new_index[new_pts])
+        if len(et) or len(twin_pairs[0]):
+            # a touching or merged sample can make a segment the same pair of samples as a
+            # segment of another part (two lines sharing a stretch): keep one, or both would be
+            # split at the same midpoint into coincident samples, which encroach each other for
+            # ever; a segment whose ends were merged is gone
+            _, once = np.unique(edge_keys(sa, sb, len(xy)), return_index=True)
+            once = once[sa[once] != sb[once]]
+            if len(once) < len(sa):
+                once.sort()
+                sa, sb, sp, wa, wb, fresh = sa[once], sb[once], sp[once], wa[once], wb[once], fresh[once]
+        if len(split) == 0 and len(twin_pairs[0]) == 0:
             break
     non_gabriel = int(enc.sum()) if rounds else 0
     n = len(xy)
     # neighbours along the sample's own part (for the inside/outside test of SPEC §7)
     prev, nxt = ring_links(n, sa, sb, sp, part, closed)
-    stats = dict(input_samples=n_input + merged, merged_samples=merged, samples=n,
-                 added_samples=n - n_input, touch_insertions=inserted, rounds=rounds,
+    stats = dict(input_samples=n_input + merged, merged_samples=merged + twins_merged, samples=n,
+                 added_samples=n - n_input + twins_merged, touch_insertions=inserted, rounds=rounds,
                  non_gabriel=non_gabriel, over_budget=over_budget)
     return Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
                    closed, perimeter, ccw, parts_xy, parts_offsets, stats)

@@ -80,6 +80,46 @@ def test_densify_makes_every_segment_gabriel():
     assert len(s.seg) == len(s.xy)
 
 
+def _parts(*parts):
+    xy = np.vstack([np.asarray(p, float) for p, _ in parts])
+    offsets = np.concatenate([[0], np.cumsum([len(p) for p, _ in parts])])
+    k = len(parts)
+    return ContourLayer(0.0, 0, xy, offsets, np.array([c for _, c in parts]), np.arange(k), np.zeros(k, int))
+
+
+#: the CLI's tolerances on a 1 km extent: merge 1e-9, never split below 1e-7 of the diagonal
+_TOL, _MIN = 1.4e-6, 1.4e-4
+
+
+@pytest.mark.parametrize("case", ["shared stretch", "backtrack", "twin ends"])
+def test_densify_nearly_coincident_lines_stay_small(case):
+    # Lines 2e-5 apart over a long stretch: further apart than the merge tolerance, nearer than
+    # any piece can be split. Seen in gdal_contour output of a coastal plain (two rings sharing
+    # a 127 m cell diagonal; an open line going back along itself), where midpoint splitting
+    # made 575 samples into 237,101 and the first triangulation never finished.
+    e = 2e-5
+    if case == "shared stretch":          # two rings sharing a side, coordinates e apart, reversed
+        a = ([[0, 0], [400, 400], [0, 800], [-300, 400]], True)
+        b = ([[400 + e, 400 - e], [e, -e], [400, -300], [700, 400]], True)
+        lay = _parts(a, b)
+    elif case == "backtrack":             # one open line going out and back along itself
+        lay = _parts(([[0, 500], [0, 400], [300, 100], [500, 150], [300 + e, 100 + 2 * e],
+                       [e, 400 - e], [-200, 300]], False))
+    else:                                 # two lines from one vertex, their far ends e apart
+        lay = _parts(([[0, 0], [0, 600], [300, 900]], False), ([[e, 0], [0, 600], [-300, 900]], False))
+    n = len(lay.xy)
+    s = densify(lay, _TOL, _MIN)
+    assert s.stats["rounds"] < 40
+    assert s.stats["samples"] <= n + 80
+    if case == "shared stretch":
+        # the shared side is one segment of one part (the other part's twin of it is dropped)
+        a, b = s.xy[s.seg[:, 0]], s.xy[s.seg[:, 1]]
+        at = lambda p, c: np.hypot(*(p - c).T) < 1e-3
+        o, c = np.array([0.0, 0.0]), np.array([400.0, 400.0])
+        shared = (at(a, o) & at(b, c)) | (at(a, c) & at(b, o))
+        assert shared.sum() == 1 and s.stats["merged_samples"] == 2
+
+
 def test_densify_touching_lines_terminates():
     # a vertex of one line lying on a segment of another (a saddle): inserted, not split forever
     a = np.array([[0, 0], [10, 0]], float)
