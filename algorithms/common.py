@@ -389,6 +389,21 @@ def write_tables_bulk(table, sink, feedback, progress_from=None, progress_to=Non
     return n
 
 
+def domain_problem(alg, parameters, context, key="DOMAIN"):
+    """Why the algorithm's domain layer cannot be used, or "" (checked with the parameters, so
+    that ``qgis_process`` and the dialog report it once, before anything runs)."""
+    domain_source = alg.parameterAsSource(parameters, key, context)
+    if domain_source is None:
+        return ""
+    contours = alg.parameterAsSource(parameters, "INPUT", context)
+    crs = contours.sourceCrs() if contours is not None else domain_source.sourceCrs()
+    try:
+        read_domain(domain_source, crs, context)
+    except QgsProcessingException as exc:
+        return str(exc)
+    return ""
+
+
 def read_domain(source, crs, context):
     """The polygons of a Processing source as a :class:`~..core.graph.Domain` in ``crs`` (the
     contours' CRS), or raise when it holds none."""

@@ -15,7 +15,7 @@ from qgis.PyQt import sip
 from qgis.PyQt.QtCore import QByteArray
 
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
-from .common import push_lines, read_domain, read_source
+from .common import domain_problem, push_lines, read_domain, read_source
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
 TIN interpolation), without its flat terraces: where a triangle has all three corners on one
@@ -95,6 +95,13 @@ class ContourDem(TerrainSkeletonAlgorithm):
             "beyond them give no heights.", advanced=True)
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT, self.tr("DEM")))
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802
+        ok, message = super().checkParameterValues(parameters, context)
+        if ok:
+            message = domain_problem(self, parameters, context)
+            ok = not message
+        return ok, message
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.dem import NODATA, Grid, build_surface, dem_params, default_resolution, rasterize

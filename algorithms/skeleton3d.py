@@ -10,7 +10,8 @@ from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
 
 from .base import TerrainSkeletonAlgorithm, elevation_field
-from .common import RunOutputs, SinkWriter, fields_of, push_lines, read_domain, read_source
+from .common import (RunOutputs, SinkWriter, domain_problem, fields_of, push_lines, read_domain,
+                     read_source)
 from .styles import style_output
 
 HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
@@ -173,6 +174,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
             if problem:
                 return False, problem
+        problem = domain_problem(self, parameters, context)
+        if problem:
+            return False, problem
         return True, ""
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802

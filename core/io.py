@@ -47,8 +47,13 @@ def list_layers(path: str):
 
 
 def _short(exc: Exception) -> str:
+    """The first line of a reading error, without GDAL's open flags and the repeated path."""
     text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
+    if not text:
+        return type(exc).__name__
+    line = re.sub(r" \(flags=\d+\)", "", text[0])
+    # "Failed to open dataset: /path/file.gpkg": the path is already at the start of the message
+    return re.sub(r":\s*/\S*$|:\s*[A-Za-z]:\\\S*$", "", line) or line
 
 
 def _parts_of(geom: dict):

@@ -171,13 +171,15 @@ def test_domain_polygon_bounds_the_kept_skeleton(tmp_path, capsys):
     assert unbounded["west"] > unbounded["hull"] > 0
 
 
-@pytest.mark.parametrize("kind", ["missing", "lines", "other crs"])
+@pytest.mark.parametrize("kind", ["missing", "lines", "other crs", "not a vector file"])
 def test_domain_file_errors_and_reprojection(tmp_path, capsys, kind):
     x0, y0, x1, y1 = _demo_extent()
     ring = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
     dom = tmp_path / "dom.gpkg"
     if kind == "lines":
         _write_polygons(dom, [ring], geometry="LineString")
+    elif kind == "not a vector file":
+        dom.write_bytes(b"not a geopackage\n" * 64)
     elif kind == "other crs":
         from pyproj import Transformer
         tr = Transformer.from_crs("EPSG:32634", "EPSG:4326", always_xy=True)
@@ -188,10 +190,11 @@ def test_domain_file_errors_and_reprojection(tmp_path, capsys, kind):
         assert code == 0, err
         assert "domain" in err and "reprojected" in err
     else:
-        lines = [line for line in err.strip().splitlines() if line and "read " not in line
+        lines = [line for line in err.strip().splitlines() if line and ": read " not in line
                  and "elevation field" not in line and "CRS" not in line]
         assert code == 2 and len(lines) == 1 and "dom.gpkg" in lines[0] and "Traceback" not in err
-        assert ("no such file" if kind == "missing" else "no polygon") in lines[0]
+        expected = {"missing": "no such file", "lines": "no polygon", "not a vector file": "cannot read"}
+        assert expected[kind] in lines[0] and lines[0].count("dom.gpkg") == 1 and "flags=" not in lines[0]
         assert not out.exists()
 
 

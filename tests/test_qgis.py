@@ -923,3 +923,21 @@ def test_domain_layer_equals_command_line_domain(qgis_app, tmp_path):
     _, _, wkb, _ = pyogrio.raw.read(out)
     xyz = shapely.get_coordinates(shapely.from_wkb(wkb))
     assert shapely.contains_xy(shapely.Polygon(ring).buffer(1.0), xyz[:, 0], xyz[:, 1]).all()
+
+
+def test_qgis_process_domain_without_polygons_is_refused_once(qgis_process_env, tmp_path):
+    """A DOMAIN layer of lines: refused while the parameters are checked, named once, nothing
+    written (for the skeleton and the DEM alike)."""
+    lines = str(tmp_path / "lines.gpkg")
+    subprocess.run(["ogr2ogr", "-f", "GPKG", lines, DEMO, "-sql", "SELECT * FROM contours LIMIT 3"],
+                   check=True, capture_output=True)
+    for alg, outs in (("skeleton3d", {k: tmp_path / f"{k}.gpkg" for k in ("SKELETON", "PRUNED", "ARCS")}),
+                      ("contourdem", {"OUTPUT": tmp_path / "dem.tif"})):
+        cmd = [QGIS_PROCESS, "run", f"terrainskeleton:{alg}", "--", f"INPUT={DEMO}", "ELEVATION_FIELD=elev",
+               f"DOMAIN={lines}"] + [f"{k}={v}" for k, v in outs.items()]
+        p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=300)
+        text = p.stdout + p.stderr
+        assert p.returncode != 0, alg
+        assert text.count("the domain layer holds no polygon") == 1, text[-1500:]
+        assert "Traceback" not in text
+        assert not any(o.exists() for o in outs.values())

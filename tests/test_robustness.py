@@ -63,7 +63,10 @@ def test_not_a_vector_file(tmp_path, capsys):
     bad = tmp_path / "garbage.gpkg"
     bad.write_bytes(b"this is not a geopackage\n" * 100)
     code, err = cli([str(bad), "-o", str(tmp_path / "o.gpkg")], capsys)
-    assert code == 2 and "garbage.gpkg" in one_error(err)
+    line = one_error(err)
+    assert code == 2 and "garbage.gpkg" in line
+    # the file is named once, without GDAL's open flags
+    assert line.count("garbage.gpkg") == 1 and "flags=" not in line
 
 
 def test_truncated_file(tmp_path, capsys):
