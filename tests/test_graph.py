@@ -299,3 +299,29 @@ def test_no_summit_or_pit_beyond_the_domain():
     kinds = lambda res: sorted(NODE_KINDS[k] for lay in res.layers for k in lay.nodes.kind if NODE_KINDS[k] in ("summit", "pit"))
     assert kinds(full) == ["pit", "summit"]
     assert kinds(part) == ["summit"]
+
+
+@pytest.mark.parametrize("slope", [0.2, 0.3, 0.6])
+@pytest.mark.parametrize("factor", [3.0, 12.0])
+def test_degenerate_spheres_on_a_cone_follow_the_analytic_rule(slope, factor):
+    """A cone z = 1000 - k r contoured at r = 100 .. 500 (regular 96-gons): each ring's skeleton
+    collapses to the centre, whose sphere passes through the ring (radius R at z) and the ring
+    above (distance R - d, d = 100, at z + k d). Its centre lies t = k d / 2 + d / (2k) - R / k
+    above z and its radius is hypot(R, t): on gentle slopes it is many R, a flat area by SPEC §15
+    (radius > factor R). Worked out by hand, not by the code."""
+    t = np.linspace(0, 2 * np.pi, 96, endpoint=False)
+    radii = (100.0, 200.0, 300.0, 400.0, 500.0)
+    parts = [(np.column_stack([r * np.cos(t), r * np.sin(t)]), True, 1000.0 - slope * r) for r in radii]
+    res = skeleton(parts, sphere_factor=factor, threshold=0.0)
+    d = 100.0
+    R = np.array(radii[1:])                      # the top ring has no level above
+    off = slope * d / 2 + d / (2 * slope) - R / slope
+    expect_r = np.hypot(R, off)
+    keep = expect_r <= factor * R
+    got = res.spheres
+    assert len(got.radius) == keep.sum() and res.degenerate_spheres == (~keep).sum()
+    order = np.argsort(got.radius)
+    assert np.allclose(got.radius[order], np.sort(expect_r[keep]), rtol=1e-6)
+    z = 1000.0 - slope * R
+    assert np.allclose(np.sort(got.centre[:, 2]), np.sort((z + off)[keep]), rtol=1e-9, atol=1e-6)
+    assert np.allclose(got.centre[:, :2] + res.origin, 0.0, atol=1e-6)
