@@ -35,6 +35,9 @@ class Samples:
     parts_xy, parts_offsets : the parts as cleaned before merging and densifying (no repeated
         vertices, a closed part without its closing vertex), for the crust output
     stats : counts of what the densification did
+    seg_w : (s, 2) float array or None, the boundary potential at both ends of each segment
+        along its own part (a sample merged with a twin, or shared by touching parts, has one
+        potential in ``W``, which is another part's or another pass's along the same part)
     """
 
     xy: np.ndarray
@@ -50,6 +53,7 @@ class Samples:
     parts_xy: np.ndarray
     parts_offsets: np.ndarray
     stats: dict
+    seg_w: np.ndarray | None = None
 
 
 def ring_orientation(xy, sa, sb, sp, first, m) -> np.ndarray:
@@ -386,7 +390,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
                  added_samples=n - n_input + twins_merged, touch_insertions=inserted, rounds=rounds,
                  non_gabriel=non_gabriel, over_budget=over_budget)
     return Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
-                   closed, perimeter, ccw, parts_xy, parts_offsets, stats)
+                   closed, perimeter, ccw, parts_xy, parts_offsets, stats, np.column_stack([wa, wb]))
 
 
 #: §14: split a contour segment longer than this times the smaller circumradius beside it
@@ -421,9 +425,9 @@ def medial_splits(s: Samples, tri, min_length: float, rho: float = MEDIAL_RHO, d
     radii = np.where(tri.radii > 0, tri.radii, np.inf)
     r = np.minimum(radii[tri.left[e]], np.where(tri.right[e] >= 0, radii[np.maximum(tri.right[e], 0)], np.inf))
     length = np.hypot(*(s.xy[sb] - s.xy[sa]).T)
-    # only segments whose samples are the part's own (a sample shared by touching parts
-    # carries the other part's potential)
-    own = (s.part[sa] == sp) & (s.part[sb] == sp)
+    # without per-segment potentials only segments whose samples are the part's own (a sample
+    # shared by touching parts carries the other part's potential)
+    own = True if s.seg_w is not None else (s.part[sa] == sp) & (s.part[sb] == sp)
     split = np.flatnonzero(found & own & (length > rho * r) & (length > min_length))
     if len(split) == 0:
         return (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 2)), 0)
@@ -436,7 +440,10 @@ def medial_splits(s: Samples, tri, min_length: float, rho: float = MEDIAL_RHO, d
     first = np.cumsum(pieces - 1) - (pieces - 1)
     j = np.arange(len(seg)) - np.repeat(first, pieces - 1) + 1
     t = j / k
-    wa, wb = s.W[sa[seg]], s.W[sb[seg]]
+    if s.seg_w is not None:                # the segment's own potentials along its part
+        wa, wb = s.seg_w[seg, 0], s.seg_w[seg, 1]
+    else:
+        wa, wb = s.W[sa[seg]], s.W[sb[seg]]
     wb = np.where(wb > wa, wb, s.perimeter[sp[seg]])          # the closing segment of a ring
     xy = s.xy[sa[seg]] + t[:, None] * (s.xy[sb[seg]] - s.xy[sa[seg]])
     return sp[seg], wa + t * (wb - wa), xy, int(m.max())

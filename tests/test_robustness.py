@@ -272,6 +272,22 @@ def test_awkward_lines_of_one_level(case):
         assert _no_crossings(res, [np.asarray(g.coords) for g in getattr(contours, "geoms", [contours])]) == 0
 
 
+@pytest.mark.parametrize("gap", [0.0, 2e-5])
+def test_a_ring_pinched_at_one_point_keeps_its_geometry(gap):
+    """An hourglass ring that touches itself at the origin, once exactly and once with its two
+    passes 2e-5 apart (closer than any piece can be split, further than the merge tolerance),
+    sparsely digitized so that medial sampling (SPEC §14) refines every side. The refined
+    contour is the same curve: no skeleton edge crosses it. The pinched sample belongs twice to
+    the ring; new samples once took the potential of its other pass and made the ring jump."""
+    ring = np.array([[0, 0], [100, 100], [200, 0], [100, -100], [0, -gap],
+                     [-100, -100], [-200, 0], [-100, 100]], float)
+    res = skeleton([(ring, True, 0.0)], threshold=0.0)
+    lay = res.layers[0]
+    assert lay.report.medial_samples > 0
+    assert len(lay.kept) > 0
+    assert _no_crossings(res, [np.vstack([ring, ring[:1]])]) == 0
+
+
 def test_polygons_with_holes_and_multilines(tmp_path, capsys):
     outer = ring(100)
     hole = ring(40)[::-1]
