@@ -3,7 +3,7 @@
 Runs skeleton3d on the shipped demo twice with its outputs loaded (as processing.runAndLoadResults
 does in the desktop), then writes to OUT_DIR (default demo_output/):
 
-- qgis_map.png: the project's shown layers (the last skeleton over the contours) rendered with
+- qgis_map.png: the shown layers of the last run (skeleton, nodes, ...) over the contours, rendered with
   QgsMapRendererParallelJob, the whole demo and a zoom on its centre side by side;
 - qgis_dialog.png: the algorithm dialog as it opens.
 
@@ -53,13 +53,16 @@ def main(out_dir):
     contours = QgsVectorLayer(DEMO + "|layername=contours", "contours", "ogr")
     contours.setRenderer(QgsSingleSymbolRenderer(QgsLineSymbol.createSimple({"color": "#9a9a9a", "width": "0.15"})))
     project.addMapLayer(contours)
+    before = set()
     for scale in (100000, 50000):
+        before = set(project.mapLayers())
         processing.runAndLoadResults("terrainskeleton:skeleton3d", {
             "INPUT": contours, "TARGET_SCALE": scale, "SKELETON": "TEMPORARY_OUTPUT",
-            "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"})
+            "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT", "NODES": "TEMPORARY_OUTPUT"})
+    # the layers of the last run over the contours, in the layer tree's order (as QGIS draws them)
     root = project.layerTreeRoot()
     shown = [node.layer() for node in root.findLayers()
-             if node.isVisible() and node.layer().name() != "Skeleton (1:100000)"]
+             if node.isVisible() and (node.layer() is contours or node.layer().id() not in before)]
     extent = contours.extent()
     whole = render(shown, extent, contours.crs(), QSize(800, 900))
     c, half = extent.center(), extent.width() / 8
