@@ -422,6 +422,10 @@ class SkeletonPoints:
     def __len__(self) -> int:
         return len(self.z)
 
+    def take(self, which: np.ndarray) -> "SkeletonPoints":
+        """The points selected by a boolean mask or index array."""
+        return SkeletonPoints(*(getattr(self, f)[which] for f in _POINT_FIELDS))
+
     @staticmethod
     def concat(items: Sequence["SkeletonPoints"]) -> "SkeletonPoints":
         items = [x for x in items if len(x)]
@@ -435,25 +439,41 @@ _POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "
 
 
 def skeleton_vertices(result: LayerResult):
-    """Distinct kept skeleton vertices of a level and their landform.
+    """Distinct skeleton vertices of a level that give heights, and their landform.
 
-    The vertices are the kept branches' vertices and the kept points a medial axis collapsed to
-    (a round ring's centre). The landform of a vertex is that of its branches (SPEC §15):
-    +1 ridge, -1 valley, 0 unknown (no landform, a collapsed point, or branches that disagree).
+    The vertices are those of the kept branches, of the unbounded pruned ones and the kept
+    points a medial axis collapsed to (a round ring's centre). An unbounded branch (SPEC §15:
+    its empty discs reach beyond the data domain) is not drawn, since what it joins lies beyond
+    the data; but where it runs inside the data the terrain there still lies between the
+    levels, as on any crest (a ridge that runs out of the data, the rise between a line and the
+    data edge): its vertices in flat triangles of the TIN get heights like the kept ones
+    (measured: RMSE ratio 0.731 -> 0.690 on Baranja, 0.607 -> 0.604 on Jacksboro, 0.696 ->
+    0.694 on Olinda). The landform of a vertex is that of its branches (SPEC §15): +1 ridge,
+    -1 valley, 0 unknown (no landform, a collapsed point, or branches that disagree).
 
     Returns
     -------
     (k, 2) local coordinates, (k,) int8
     """
-    kept = result.kept
-    pts = np.concatenate([kept.coords.reshape(-1, 2), result.point_vertices.reshape(-1, 2)])
+    kept, pruned = result.kept, result.pruned
+    parts = [(kept, np.ones(len(kept.offsets) - 1, dtype=bool))]
+    if pruned is not None and len(pruned.offsets) > 1:
+        parts.append((pruned, ~np.asarray(pruned.bounded, dtype=bool)))
+    coords, per = [], []
+    for br, take in parts:
+        if not take.any():
+            continue
+        n = np.diff(br.offsets)
+        on = np.repeat(take, n)
+        coords.append(br.coords.reshape(-1, 2)[on])
+        lf = np.repeat(np.asarray(br.landform, dtype=np.int64), n)[on]
+        per.append(np.where(lf == RIDGE, 1, np.where(lf == VALLEY, -1, 0)))
+    coords.append(result.point_vertices.reshape(-1, 2))
+    per.append(np.zeros(len(coords[-1]), dtype=np.int64))
+    pts = np.concatenate(coords)
     if len(pts) == 0:
         return pts, np.zeros(0, dtype=np.int8)
-    lf = getattr(kept, "landform", None)
-    per = np.zeros(len(pts), dtype=np.int64)
-    if lf is not None and len(kept.offsets) > 1:
-        branch_lf = np.repeat(np.asarray(lf, dtype=np.int64), np.diff(kept.offsets))
-        per[:len(branch_lf)] = np.where(branch_lf == RIDGE, 1, np.where(branch_lf == VALLEY, -1, 0))
+    per = np.concatenate(per)
     v, inverse = np.unique(pts, axis=0, return_inverse=True)
     inverse = inverse.ravel()
     ridge = np.bincount(inverse, weights=per > 0, minlength=len(v))
@@ -623,7 +643,7 @@ class DemReport:
 
     levels: int
     contour_vertices: int
-    skeleton_vertices: int          # kept skeleton vertices of all levels
+    skeleton_vertices: int          # skeleton vertices of all levels (kept and unbounded branches)
     flat_candidates: int            # of those, in a flat triangle of their own level
     points: int                     # heighted points added to the TIN
     flat_triangles_before: int
@@ -635,7 +655,7 @@ class DemReport:
     def lines(self) -> list:
         out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
                f"{self.flat_triangles_before} flat triangles in their TIN",
-               f"{self.points} skeleton points heighted (of {self.flat_candidates} kept skeleton vertices "
+               f"{self.points} skeleton points heighted (of {self.flat_candidates} skeleton vertices "
                f"in flat triangles, {self.skeleton_vertices} in all; side from the {self.side}, cap {self.cap:g}); "
                f"{self.flat_triangles_after} flat triangles remain"]
         for z, why in self.skipped_levels:
@@ -741,6 +761,9 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
                 skipped.append((lay.elevation, res.report.skipped))
             n_vertices += len(skeleton_vertices(res)[0])
             pts, n_flat_level = level_points(res, base, levels, cap, side)
+            if domain is not None and len(pts):
+                # unbounded branches may run outside a given domain: nothing is known there
+                pts = pts.take(in_domain(pts.xy, plan.domain))
             n_candidates += n_flat_level
             pieces.append(pts)
             if progress:

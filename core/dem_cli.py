@@ -15,7 +15,7 @@ PROG = "terrain-dem"
 
 EPILOG = """\
 The DEM is the linear interpolation of a TIN of the contour vertices plus skeleton points: every
-kept skeleton vertex of a level that lies in a flat triangle (three corners on that level: ridge
+skeleton vertex of a level (kept or unbounded branches) that lies in a flat triangle (three corners on that level: ridge
 crests, hilltops, valley bottoms) gets the height z + s*D*min(cap, r/d), the slope outside the
 contour continued inward (r its distance to the contour, d the distance from there to the next
 level, D the interval, s +1 on a ridge, -1 in a valley).

@@ -534,3 +534,27 @@ def test_no_heights_beyond_the_lowest_level_outside_its_rings():
     g = np.random.default_rng(2).uniform([-500, 0], [500, 1000], (5000, 2))
     h = surf.heights(g)
     assert np.nanmin(h) >= 40.5 - 1e-9
+
+
+def test_a_crest_that_runs_out_of_the_data_keeps_its_height():
+    """z = 5 − 0.1|y| + 0.05·max(0, x − 1000): west of x = 1000 a level crest at 5 between the
+    two lines of level 0.5 (|y| = 45), running out of the data at x = 0. Near that edge the
+    skeleton's empty discs reach beyond the data (unbounded branches, SPEC §15), yet the crest
+    stays between the levels: its height there is the analytic 5, not the flat TIN's 0.5."""
+    contourpy = pytest.importorskip("contourpy")
+    x, y = np.linspace(0, 2000, 201), np.linspace(-600, 600, 121)
+    X, Y = np.meshgrid(x, y)
+
+    def f(x, y):
+        return 5 - 0.1 * np.abs(y) + 0.05 * np.maximum(0, x - 1000)
+
+    gen = contourpy.contour_generator(x, y, f(X, Y))
+    parts = [(line, False, z, k) for k, (z, line) in enumerate(
+        (z, line) for z in np.arange(-49.5, 55.0, 10.0) for line in gen.lines(z))]
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    surf = dem.build_surface(layers, Params(threshold=0.0), origin)
+    crest = np.column_stack([[30.0, 40.0, 60.0, 500.0], np.zeros(4)])
+    np.testing.assert_allclose(surf.heights(crest), 5.0, atol=0.3)
+    plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
+    assert np.all(plain.heights(crest) == 0.5)
