@@ -359,37 +359,76 @@ def _cut(a: np.ndarray, b: np.ndarray, length: np.ndarray, h: float):
 
 #: a point this close to a segment, in units of its length, lies on it (SegmentGrid.crosses)
 ON_LINE = 1e-7
+#: a SegmentGrid with at most this many cells keeps a dense table of them
+DENSE_CELLS = 4_000_000
+#: SegmentGrid.crosses tests about this many candidate pairs of pieces at a time
+PAIRS_PER_CHUNK = 1 << 19
 
 
 class SegmentGrid:
     """Segments sa-sb (s, 2) cut into pieces no longer than ``h`` and binned by their midpoints
-    on a grid of cell ``h``, for :meth:`crosses` queries."""
+    on a grid of cell ``h``, for :meth:`crosses` queries.
+
+    The cells are a dense table (start of each cell's pieces) when the grid has at most
+    :data:`DENSE_CELLS` cells or four per piece, else the occupied cells' sorted keys."""
 
     def __init__(self, sa: np.ndarray, sb: np.ndarray, h: float, bounds=None):
         self.sa, self.sb = np.asarray(sa, dtype=float), np.asarray(sb, dtype=float)
         slen = np.hypot(*(self.sb - self.sa).T)
         lo, hi = (np.minimum(self.sa, self.sb).min(axis=0), np.maximum(self.sa, self.sb).max(axis=0)) \
-            if bounds is None else bounds
+            if len(self.sa) else (np.zeros(2), np.zeros(2))
+        if bounds is not None:                       # (the segments stay inside the grid)
+            lo, hi = np.minimum(lo, bounds[0]), np.maximum(hi, bounds[1])
         # cells at most 10^6 to a side, so cell keys stay far inside int64
         self.h = h = max(float(h), 1e-6 * float(np.max(hi - lo)), 1e-300)
         self.origin = np.asarray(lo, dtype=float)
         owner, pa, pb = _cut(self.sa, self.sb, slen, h)
         cell = np.floor((0.5 * (pa + pb) - self.origin) / h).astype(np.int64)
-        self.ny = int(np.floor((np.asarray(hi) - self.origin)[1] / h)) + 4
+        span = np.floor((np.asarray(hi, dtype=float) - self.origin) / h).astype(np.int64) + 4
+        self.nx, self.ny = int(span[0]), int(span[1])
         key = cell[:, 0] * self.ny + cell[:, 1]
         order = np.argsort(key, kind="stable")
-        self.key, self.owner = key[order], owner[order]
+        key, self.owner = key[order], owner[order]
+        # each piece's bounding box, to drop the pairs of pieces that cannot meet
+        plo, phi = np.minimum(pa, pb)[order], np.maximum(pa, pb)[order]
+        self.lox, self.loy, self.hix, self.hiy = (np.ascontiguousarray(c) for c in
+                                                  (plo[:, 0], plo[:, 1], phi[:, 0], phi[:, 1]))
+        ncell = self.nx * self.ny
+        self.dense = ncell <= max(DENSE_CELLS, 4 * len(key))
+        if self.dense:
+            self.start = np.concatenate([[0], np.cumsum(np.bincount(key, minlength=ncell))]).astype(np.int64)
+        else:
+            self.ukey, ustart, ucount = np.unique(key, return_index=True, return_counts=True)
+            self.ustart, self.ucount = ustart.astype(np.int64), ucount.astype(np.int64)
+
+    def _cells(self, cx: np.ndarray, cy: np.ndarray):
+        """First piece and number of pieces of each cell (cx, cy), inside the grid."""
+        ck = cx * self.ny + cy
+        if self.dense:
+            start = self.start[ck]
+            return start, self.start[ck + 1] - start
+        if len(self.ukey) == 0:
+            return np.zeros(len(ck), dtype=np.int64), np.zeros(len(ck), dtype=np.int64)
+        at = np.minimum(np.searchsorted(self.ukey, ck), len(self.ukey) - 1)
+        return self.ustart[at], np.where(self.ukey[at] == ck, self.ucount[at], 0)
 
     def crosses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Does each segment a-b (k, 2) cross one of the segments, properly or through an end
         point of one (within :data:`ON_LINE` of its length)? Query segments are
         cut like the indexed ones; a query piece can meet only pieces binned in the (at most
-        3 × 3) cells its bounding box, widened by half a piece, touches; then the exact
-        orientation test on the segments of those pairs."""
+        3 × 3) cells its bounding box, widened by half a piece, touches, and whose bounding box
+        overlaps its own; then the exact orientation test on the segments of those pairs.
+
+        Notes
+        -----
+        The query pieces go in chunks of about :data:`PAIRS_PER_CHUNK` candidate pairs, so
+        memory is bounded whatever the lengths of the queries (kilometre-long arcs across
+        dense contours meet thousands of pieces each)."""
         k = len(a)
         out = np.zeros(k, dtype=bool)
         if k == 0 or len(self.sa) == 0:
             return out
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
         qlen = np.hypot(*(b - a).T)
         live = np.flatnonzero(qlen > 0)              # zero-length queries cross nothing
         if len(live) == 0:
@@ -397,24 +436,52 @@ class SegmentGrid:
         h = self.h
         q_owner, qa, qb = _cut(a[live], b[live], qlen[live], h)
         q_owner = live[q_owner]
-        lo = np.floor((np.minimum(qa, qb) - 0.5 * h - self.origin) / h).astype(np.int64)
-        hi = np.floor((np.maximum(qa, qb) + 0.5 * h - self.origin) / h).astype(np.int64)
-        pairs_q, pairs_s = [], []
-        for dx in range(3):                          # the 3 × 3 cells around each query piece
+        qlo, qhi = np.minimum(qa, qb), np.maximum(qa, qb)
+        del qa, qb
+        # pieces whose boxes, widened by more than the on-line tolerance and the rounding of
+        # the cuts, do not overlap cannot meet
+        margin = (ON_LINE * qlen[q_owner] + 1e-9 * h)[:, None]
+        cell_lo = np.floor((qlo - 0.5 * h - self.origin) / h).astype(np.int64)
+        cell_hi = np.floor((qhi + 0.5 * h - self.origin) / h).astype(np.int64)
+        qlo -= margin
+        qhi += margin
+        # candidate pairs per query piece, to cut the pieces into chunks
+        per_piece = np.zeros(len(q_owner), dtype=np.int64)
+        for ok, _, count in self._around(cell_lo, cell_hi):
+            per_piece[ok] += count
+        bounds = np.searchsorted(np.cumsum(per_piece), np.arange(1, int(per_piece.sum()) // PAIRS_PER_CHUNK + 1)
+                                 * PAIRS_PER_CHUNK)
+        for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(q_owner)]])):
+            if hi > lo:
+                self._hits(a, b, q_owner[lo:hi], qlo[lo:hi], qhi[lo:hi], cell_lo[lo:hi], cell_hi[lo:hi], out)
+        return out
+
+    def _around(self, cell_lo, cell_hi):
+        """For each of the 3 × 3 cell offsets: the pieces whose widened box touches that cell
+        and the first index and count of the cell's pieces."""
+        for dx in range(3):
             for dy in range(3):
-                cx, cy = lo[:, 0] + dx, lo[:, 1] + dy
-                ok = np.flatnonzero((cx <= hi[:, 0]) & (cy <= hi[:, 1]) & (cy >= 0) & (cy < self.ny))
-                ck = cx[ok] * self.ny + cy[ok]
-                start = np.searchsorted(self.key, ck, side="left")
-                count = np.searchsorted(self.key, ck, side="right") - start
-                if count.sum() == 0:
-                    continue
-                qi = np.repeat(ok, count)
-                first = np.repeat(start - (np.cumsum(count) - count), count)
-                pairs_q.append(q_owner[qi])
-                pairs_s.append(self.owner[first + np.arange(len(qi))])
+                cx, cy = cell_lo[:, 0] + dx, cell_lo[:, 1] + dy
+                ok = np.flatnonzero((cx <= cell_hi[:, 0]) & (cy <= cell_hi[:, 1]) & (cx >= 0) & (cx < self.nx)
+                                    & (cy >= 0) & (cy < self.ny))
+                start, count = self._cells(cx[ok], cy[ok])
+                yield ok, start, count
+
+    def _hits(self, a, b, q_owner, qlo, qhi, cell_lo, cell_hi, out):
+        """Set ``out`` for the queries that one of these query pieces makes cross."""
+        pairs_q, pairs_s = [], []
+        for ok, start, count in self._around(cell_lo, cell_hi):
+            total = int(count.sum())
+            if total == 0:
+                continue
+            qi = np.repeat(ok, count)
+            pj = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)
+            near = ((self.lox[pj] <= qhi[qi, 0]) & (self.hix[pj] >= qlo[qi, 0])
+                    & (self.loy[pj] <= qhi[qi, 1]) & (self.hiy[pj] >= qlo[qi, 1]))
+            pairs_q.append(q_owner[qi[near]])
+            pairs_s.append(self.owner[pj[near]])
         if not pairs_q:
-            return out
+            return
         qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
         p1, p2, p3, p4 = a[qi], b[qi], self.sa[sj], self.sb[sj]
         d = p2 - p1
@@ -435,7 +502,6 @@ class SegmentGrid:
         (c3, t3), (c4, t4) = on
         hit |= c3 & c4 & (np.maximum(t3, t4) > 0) & (np.minimum(t3, t4) < dd)
         out[qi[hit]] = True
-        return out
 
 
 def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
