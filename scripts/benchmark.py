@@ -51,17 +51,45 @@ def timed(fn):
     return out, time.perf_counter() - t
 
 
-def child(cmd, env=None):
-    """Run a command; (seconds, peak RSS in MB of the child, return code)."""
+#: a small process that starts the measured commands and reports their rusage. Linux keeps a
+#: process's peak RSS across exec (``execve`` records the peak of the image it replaces), so a
+#: command started straight from this script would report at least this script's own peak
+#: (the in-process compute run of the largest set so far); started from a process that never
+#: grows, it reports its own.
+_LAUNCHER = r"""
+import json, os, subprocess, sys, time
+for line in sys.stdin:
+    job = json.loads(line)
     t = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    p = subprocess.Popen(job["cmd"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=job["env"])
+    err = p.stderr.read()
     _, status, usage = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
-    err = p.stderr.read().decode(errors="replace")
-    p.stderr.close()
-    if p.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}): {err[-500:]}")
-    return time.perf_counter() - t, usage.ru_maxrss / 1024.0
+    sys.stdout.write(json.dumps([time.perf_counter() - t, usage.ru_maxrss, os.waitstatus_to_exitcode(status),
+                                 err[-500:].decode(errors="replace")]) + "\n")
+    sys.stdout.flush()
+"""
+_launcher = None
+
+
+def launcher():
+    """The launcher process, started on first use (call early, while this process is small)."""
+    global _launcher
+    if _launcher is None:
+        _launcher = subprocess.Popen([sys.executable, "-S", "-c", _LAUNCHER], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+    return _launcher
+
+
+def child(cmd, env=None):
+    """Run a command from the launcher; (seconds, peak RSS in MB of that command alone)."""
+    import json
+    lp = launcher()
+    lp.stdin.write(json.dumps({"cmd": cmd, "env": dict(os.environ if env is None else env)}) + "\n")
+    lp.stdin.flush()
+    seconds, maxrss_kb, code, err = json.loads(lp.stdout.readline())
+    if code != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({code}): {err}")
+    return seconds, maxrss_kb / 1024.0
 
 
 def floor_of(path, field):
@@ -236,6 +264,7 @@ def main(argv=None):
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain_skeleton_bench"))
     ap.add_argument("--results", default=os.path.join(ROOT, "bench", "results"))
     a = ap.parse_args(argv)
+    launcher()                           # while this process is small (see _LAUNCHER)
     os.makedirs(a.cache, exist_ok=True)
     os.makedirs(a.results, exist_ok=True)
     cores = os.cpu_count() or 1
