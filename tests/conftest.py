@@ -25,6 +25,29 @@ def shared():
     return shared_file
 
 
+#: the provider's Python object must outlive the module that registered it: later modules use it
+_QGIS_KEEP = []
+
+
+def start_qgis():
+    """QGIS for a test module: the application, Processing initialised, and this plugin's
+    provider registered once per session; returns (app, provider)."""
+    from qgis.core import QgsApplication
+    from qgis.testing import start_app
+    app = start_app()
+    sys.path.insert(0, "/usr/share/qgis/python/plugins")
+    from processing.core.Processing import Processing
+    Processing.initialize()
+    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
+    registry = QgsApplication.processingRegistry()
+    provider = registry.providerById("terrainskeleton")
+    if provider is None:
+        provider = TerrainSkeletonProvider()     # QGIS does not own the Python side: keep it
+        registry.addProvider(provider)
+        _QGIS_KEEP.append(provider)
+    return app, provider
+
+
 # CI runs the property tests on fixed examples (reproducible); elsewhere hypothesis explores
 try:
     from hypothesis import settings as _settings

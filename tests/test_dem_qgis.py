@@ -1,12 +1,11 @@
 """terrainskeleton:contourdem in real QGIS: the same DEM as terrain-dem, the grid of --like,
 bad input refused with nothing written, the hillshade style on load."""
 import os
-import sys
 
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, start_qgis
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 rasterio = pytest.importorskip("rasterio")
@@ -23,18 +22,7 @@ ALG = "terrainskeleton:contourdem"
 
 @pytest.fixture(scope="module")
 def qgis_app():
-    from qgis.testing import start_app
-    app = start_app()
-    sys.path.insert(0, "/usr/share/qgis/python/plugins")
-    from processing.core.Processing import Processing
-    Processing.initialize()
-    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
-    registry = QgsApplication.processingRegistry()
-    provider = registry.providerById("terrainskeleton")
-    if provider is None:
-        provider = TerrainSkeletonProvider()     # keep a reference: QGIS does not own the Python side
-        registry.addProvider(provider)
-    yield app, provider
+    yield start_qgis()
 
 
 class Recording(QgsProcessingFeedback):

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, shared_file
+from conftest import ROOT, shared_file, start_qgis
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
@@ -30,19 +30,7 @@ FIELDS = ["elevation", "class", "residual_min", "residual_max", "length", "conto
 
 @pytest.fixture(scope="module")
 def qgis_app():
-    from qgis.testing import start_app
-    app = start_app()
-    sys.path.insert(0, "/usr/share/qgis/python/plugins")
-    from processing.core.Processing import Processing
-    Processing.initialize()
-    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
-    registry = QgsApplication.processingRegistry()
-    provider = registry.providerById("terrainskeleton")
-    if provider is None:
-        provider = TerrainSkeletonProvider()     # keep a reference: QGIS does not own the Python side
-        registry.addProvider(provider)
-        _KEEP.append(provider)                   # ... beyond this module too
-    yield app, provider
+    yield start_qgis()
 
 
 class Recording(QgsProcessingFeedback):

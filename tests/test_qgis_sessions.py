@@ -2,12 +2,11 @@
 another target scale, processing.runAndLoadResults again and again, and a batch of three rows
 with "load layers on completion". Every run's outputs must be loaded, named and styled."""
 import os
-import sys
 import time
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, start_qgis
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
@@ -18,23 +17,9 @@ DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 ALG = "terrainskeleton:skeleton3d"
 
 
-_KEEP = []
-
-
 @pytest.fixture(scope="module")
 def session():
-    from qgis.testing import start_app
-    app = start_app()
-    sys.path.insert(0, "/usr/share/qgis/python/plugins")
-    from processing.core.Processing import Processing
-    Processing.initialize()
-    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
-    registry = QgsApplication.processingRegistry()
-    provider = registry.providerById("terrainskeleton")
-    if provider is None:
-        provider = TerrainSkeletonProvider()
-        registry.addProvider(provider)
-        _KEEP.append(provider)     # the Python side must outlive this module: later modules use it
+    app, provider = start_qgis()
     QgsProject.instance().clear()
     yield app, provider
     QgsProject.instance().clear()
