@@ -187,7 +187,8 @@ def push_lines(feedback, lines) -> None:
     from ..core.report import WARNING
     for line in lines:
         if line.startswith(WARNING):
-            feedback.pushWarning(line[len(WARNING):].capitalize())
+            line = line[len(WARNING):]
+            feedback.pushWarning(line[:1].upper() + line[1:])     # not capitalize(): "CRS" stays
         else:
             feedback.pushInfo(line[:1].upper() + line[1:])
 

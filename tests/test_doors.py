@@ -150,6 +150,11 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
             assert fact.lower() in text, (fact, text)
     if expect_in_log:
         assert expect_in_log.lower() in err.lower() and expect_in_log.lower() in text
+    # warnings word for word (only the first letter raised: "CRS" and "WGS 84" keep their case)
+    for line in cli_lines:
+        if line.startswith("warning: "):
+            w = line[len("warning: "):]
+            assert w[:1].upper() + w[1:] in log.warnings, (w, log.warnings)
 
 
 @pytest.mark.parametrize("kind, needle", [
