@@ -405,13 +405,24 @@ def domain_problem(alg, parameters, context, key="DOMAIN"):
     return ""
 
 
-def read_domain(source, crs, context):
+def read_domain(source, crs, context, feedback=None):
     """The polygons of a Processing source as a :class:`~..core.graph.Domain` in ``crs`` (the
-    contours' CRS), or raise when it holds none."""
+    contours' CRS), or raise when it holds none. A geographic source whose coordinates are not
+    degrees is taken in ``crs`` (as the command line does)."""
+    from ..core.crs import degrees_fit
     from ..core.graph import Domain
     request = QgsFeatureRequest().setNoAttributes()
-    if crs.isValid() and source.sourceCrs().isValid() and source.sourceCrs() != crs:
-        request.setDestinationCrs(crs, context.transformContext())
+    src_crs = source.sourceCrs()
+    if crs.isValid() and src_crs.isValid() and src_crs != crs:
+        e = source.sourceExtent()
+        if src_crs.isGeographic() and not e.isEmpty() and \
+                not degrees_fit((e.xMinimum(), e.yMinimum()), (e.xMaximum(), e.yMaximum())):
+            if feedback is not None:
+                feedback.pushWarning(f"Domain {source.sourceName()}: its CRS ({src_crs.description()}) is "
+                                     "geographic but its coordinates are not degrees; they are taken in "
+                                     "the contours' CRS")
+        else:
+            request.setDestinationCrs(crs, context.transformContext())
     rings = []
     for feat in source.getFeatures(request):
         geom = feat.geometry()

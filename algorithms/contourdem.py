@@ -150,7 +150,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
                 feedback.setProgress(10.0 + 70.0 * fraction)
 
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
-            domain = read_domain(domain_source, crs, context) if domain_source is not None else None
+            domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
             surface = build_surface(layers, dem_params(contours.metres_per_unit), origin, cap=cap,
                                     progress=progress, cancelled=feedback.isCanceled, domain=domain)
             push_lines(feedback, surface.report.lines())

@@ -239,7 +239,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
 
             # levels stream into the sinks as they are computed; spheres only when asked for
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
-            domain = read_domain(domain_source, crs, context) if domain_source is not None else None
+            domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
             report = run_skeleton(source_levels, params, writer, spheres="spheres" in sinks,
                                   progress=progress, cancelled=feedback.isCanceled, domain=domain)
             push_lines(feedback, report.lines(include_read=False))

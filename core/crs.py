@@ -136,6 +136,11 @@ def longitude_span(lon) -> tuple[float, float]:
     return float(centre), width
 
 
+def degrees_fit(lo, hi) -> bool:
+    """Can coordinates from ``lo`` to ``hi`` (x, y) be longitude / latitude at all?"""
+    return bool(lo[0] >= -360 and hi[0] <= 360 and lo[1] >= -90 and hi[1] <= 90)
+
+
 def looks_like_degrees(xy: np.ndarray) -> bool:
     """Do these coordinates fit longitude/latitude, spanning less than :data:`DEGREE_SPAN`?"""
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
@@ -190,7 +195,7 @@ def plan_crs(info: CrsInfo | None, xy: np.ndarray, source: str,
     if len(xy) == 0:
         return CrsPlan("source", message=f"CRS {info.name}")
     lo, hi = xy.min(axis=0), xy.max(axis=0)
-    if lo[0] < -360 or hi[0] > 360 or lo[1] < -90 or hi[1] > 90:
+    if not degrees_fit(lo, hi):
         # a GeoJSON without a "crs" member is WGS 84 by definition, yet often holds metres
         return CrsPlan("none", message=f"CRS {info.name}: coordinates taken as metres, output without CRS",
                        warning=f"the CRS ({info.name}) is geographic but the coordinates are not degrees "

@@ -435,6 +435,7 @@ def read_domain(path: str, crs_wkt: str | None, log: Callable[[str], None] = pri
     ------
     InputError when the file cannot be read or holds no polygon.
     """
+    from .crs import degrees_fit
     from .graph import Domain
     fiona = _fiona()
     if not os.path.exists(path):
@@ -459,9 +460,21 @@ def read_domain(path: str, crs_wkt: str | None, log: Callable[[str], None] = pri
         from pyproj import CRS, Transformer
         a, b = CRS.from_user_input(src_wkt), CRS.from_user_input(crs_wkt)
         if a != b:
-            tr = Transformer.from_crs(a, b, always_xy=True)
-            rings = [np.column_stack(tr.transform(r[:, 0], r[:, 1])) for r in rings]
-            log(f"note: domain {path} reprojected to the contours' CRS")
+            every = np.vstack(rings)
+            lo, hi = every.min(axis=0), every.max(axis=0)
+            if a.is_geographic and not degrees_fit(lo, hi):
+                # as for the contours: a GeoJSON without "crs" is WGS 84 by definition, yet
+                # often holds the projected coordinates of the data
+                log(f"warning: domain {path}: its CRS ({a.name}) is geographic but its coordinates are "
+                    "not degrees; they are taken in the contours' CRS")
+            else:
+                tr = Transformer.from_crs(a, b, always_xy=True)
+                with np.errstate(invalid="ignore", over="ignore"):
+                    rings = [np.column_stack(tr.transform(r[:, 0], r[:, 1])) for r in rings]
+                if not all(np.isfinite(r).all() for r in rings):
+                    raise InputError(f"{path}: the domain cannot be reprojected from {a.name} to the "
+                                     "contours' CRS (coordinates outside its area of use)")
+                log(f"note: domain {path} reprojected to the contours' CRS")
     domain = Domain.from_rings(rings)
     if domain is None:
         raise InputError(f"{path}: the domain's polygons have no area")

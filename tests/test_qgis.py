@@ -51,12 +51,17 @@ class Logging(Recording):
     def __init__(self):
         super().__init__()
         self.info = []
+        self.warnings = []
         self.progress = []
         self.progressChanged.connect(self.progress.append)
 
     def pushInfo(self, info):  # noqa: N802
         self.info.append(info)
         super().pushInfo(info)
+
+    def pushWarning(self, warning):  # noqa: N802
+        self.warnings.append(warning)
+        super().pushWarning(warning)
 
 
 def run_alg(alg_id, params, feedback=None):
@@ -929,3 +934,40 @@ def test_qgis_process_domain_without_polygons_is_refused_once(qgis_process_env, 
         assert text.count("the domain layer holds no polygon") == 1, text[-1500:]
         assert "Traceback" not in text
         assert not any(o.exists() for o in outs.values())
+
+
+def test_geojson_domain_holding_metres_is_taken_in_the_contours_crs(qgis_app, tmp_path, capsys):
+    """A GeoJSON domain without "crs" is WGS 84 by definition; holding the data's metres it is
+    taken in the contours' CRS, with a warning, by both doors alike (it was reprojected as
+    degrees into infinities), and the kept skeleton is that of the same polygon in EPSG:32634."""
+    import json
+    lyr = QgsVectorLayer(DEMO, "demo", "ogr")
+    ext = lyr.extent()
+    xm = 0.5 * (ext.xMinimum() + ext.xMaximum())
+    ring = [[ext.xMinimum() - 10, ext.yMinimum() - 10], [xm, ext.yMinimum() - 10],
+            [xm, ext.yMaximum() + 10], [ext.xMinimum() - 10, ext.yMaximum() + 10]]
+    gj = tmp_path / "dom.geojson"
+    gj.write_text(json.dumps({"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {},
+                  "geometry": {"type": "Polygon", "coordinates": [ring + [ring[0]]]}}]}))
+    ref = tmp_path / "ref.gpkg"
+    subprocess.run(["ogr2ogr", "-f", "GPKG", "-a_srs", "EPSG:32634", str(ref), str(gj)], check=True,
+                   capture_output=True)
+    outs = {}
+    for name, dom in (("ref", ref), ("geojson", gj)):
+        outs[name] = tmp_path / f"{name}.gpkg"
+        capsys.readouterr()
+        assert cli_main([DEMO, "-o", str(outs[name]), "--elevation-field", "elev", "--domain", str(dom)]) == 0
+        err = capsys.readouterr().err
+        assert "RuntimeWarning" not in err
+        assert ("not degrees" in err) == (name == "geojson"), err
+    c, _ = table(str(outs["geojson"]), "skeleton")
+    r, _ = table(str(outs["ref"]), "skeleton")
+    assert c.shape == r.shape and len(c) > 50 and np.allclose(c, r, equal_nan=True)
+    out = str(tmp_path / "q.gpkg")
+    log = Logging()
+    run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "DOMAIN": str(gj),
+                                           "SKELETON": out, "PRUNED": "TEMPORARY_OUTPUT",
+                                           "ARCS": "TEMPORARY_OUTPUT"}, log)
+    q, _ = table(out)
+    assert q.shape == c.shape and np.allclose(q, c, rtol=1e-12, atol=1e-6, equal_nan=True)
+    assert any("not degrees" in w for w in log.warnings)
