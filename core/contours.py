@@ -94,6 +94,12 @@ def as_elevation(source: str, field: str, fid, value):
         raise InputError(f"{source}: field {field!r} of feature {fid} is {value!r}, not a number") from None
 
 
+#: polygons are refused as elevation bands when this share of their vertices lie on polygons of
+#: other elevations (contours of two levels share no point; a few shared vertices are touching
+#: faulty lines, a band's outline shares about all of them)
+BAND_SHARE = 0.25
+
+
 class PartCollector:
     """Collects contour parts (lines mode) or samples (points mode) feature by feature.
 
@@ -118,6 +124,8 @@ class PartCollector:
         #: further lines for the report (reader warnings), added by the door
         self.notes = []
         self._xy, self._count, self._closed, self._z, self._cid, self._pidx = [], [], [], [], [], []
+        #: per part: a polygon's ring (not a line)
+        self._ring = []
 
     def skip(self, what: str, count: int = 1) -> None:
         self.skipped[what] += count
@@ -208,6 +216,7 @@ class PartCollector:
             self._z.append(np.array([z[0]]))
             self._cid.append(np.array([fid if isinstance(fid, (int, np.integer)) else -1], dtype=np.int64))
             self._pidx.append(np.array([k], dtype=np.int64))
+            self._ring.append(bool(ring))
 
     def refuse_read_errors(self, messages, expected: int = -1) -> None:
         """Raise when the reader reported errors: GDAL goes on after one (a truncated ``.dbf``
@@ -280,12 +289,33 @@ class PartCollector:
                 xy, counts = xy[take], counts[keep]
                 closed, z, cid, pidx = closed[keep], z[keep], cid[keep], pidx[keep]
                 offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            self._refuse_bands(xy, counts, z, np.asarray(self._ring, dtype=bool)[keep] if self._ring else None)
         notes = (f"warning: {plan.warning}",) if plan.warning else ()
         report = dataclasses.replace(self.report(len(counts), int(counts.sum())), crs=plan.message,
                                      notes=notes + tuple(self.notes))
         return Contours(xy, offsets, closed, z, cid, pidx, output_wkt, self.source,
                         reprojected_to=f"EPSG:{plan.target_epsg}" if plan.reproject else None,
                         metres_per_unit=plan.metres_per_unit, report=report)
+
+    def _refuse_bands(self, xy, counts, z, ring) -> None:
+        """Refuse polygons that are elevation bands (``gdal_contour -p``): a band's outline runs
+        along its lower and its upper contour, so most of its vertices are also vertices of the
+        bands of other elevations. Contours of two levels never share a point."""
+        if ring is None or not ring.any():
+            return
+        take = np.repeat(ring, counts)
+        pts, pz = xy[take], np.repeat(z, counts)[take]
+        _, at = np.unique(pts, axis=0, return_inverse=True)
+        at = at.reshape(-1)
+        _, zi = np.unique(pz, return_inverse=True)
+        pairs = np.unique(at.astype(np.int64) * (int(zi.max()) + 1) + zi.reshape(-1))
+        levels = np.bincount(pairs // (int(zi.max()) + 1), minlength=int(at.max()) + 1)
+        shared = int((levels[at] > 1).sum())
+        if shared >= BAND_SHARE * len(pts):
+            raise InputError(f"{self.source}: {shared} of {len(pts)} polygon vertices are also vertices of "
+                             "polygons at another elevation: these are elevation bands (gdal_contour -p), "
+                             "whose outlines carry two levels, not contours; give contour lines "
+                             "(gdal_contour without -p)")
 
     @staticmethod
     def _long_enough(xy, offsets, closed) -> np.ndarray:

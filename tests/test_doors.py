@@ -162,6 +162,7 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
     ("two z in one feature", "one Z per feature"),
     ("text not a number", "not a number"),
     ("truncated dbf", "read errors"),
+    ("elevation bands", "elevation bands"),
 ])
 def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
     lines = demo_lines(2)
@@ -187,6 +188,18 @@ def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
                            "properties": {"elev": z}})
         dbf = tmp_path / "cut.dbf"
         os.truncate(dbf, os.path.getsize(dbf) - 30)       # the last record and part of the one before
+    elif kind == "elevation bands":
+        # gdal_contour -p: each band between two levels is a polygon whose outline runs along
+        # both contours (here nested squares 0-10, 10-20, 20-30 m with the inner one as hole)
+        import fiona
+        src = str(tmp_path / "bands.gpkg")
+        sq = [[(320000 - r, 5073000 - r), (320000 + r, 5073000 - r), (320000 + r, 5073000 + r),
+               (320000 - r, 5073000 + r), (320000 - r, 5073000 - r)] for r in (900.0, 600.0, 300.0)]
+        with fiona.open(src, "w", driver="GPKG", crs="EPSG:32634",
+                        schema={"geometry": "Polygon", "properties": {"elev": "float"}}) as dst:
+            for k, z in enumerate((0.0, 10.0, 20.0)):
+                rings = [sq[k]] + ([sq[k + 1][::-1]] if k + 1 < len(sq) else [])
+                dst.write({"geometry": {"type": "Polygon", "coordinates": rings}, "properties": {"elev": z}})
     else:
         lines[1] = (lines[1][0], "about 100")
         src = write_gpkg(tmp_path / "text.gpkg", lines, "EPSG:32634", field_type="str")

@@ -303,6 +303,17 @@ def test_polygons_with_holes_and_multilines(tmp_path, capsys):
         assert "background" in {f.properties["class"] for f in src}
 
 
+def test_contour_rings_as_polygons_of_several_levels_are_read(tmp_path, capsys):
+    """Closed contours given as polygons (one per ring, nested, at 10, 20, 30 m) share no vertex
+    between levels: read as contours (only bands, whose outlines share, are refused)."""
+    feats = [({"type": "Polygon", "coordinates": [ring(r)]}, {"h": h}) for r, h in ((300, 10), (200, 20), (100, 30))]
+    out = tmp_path / "o.gpkg"
+    code, err = cli([geojson(tmp_path / "p.geojson", feats), "-o", str(out), "--elevation-field", "h"], capsys)
+    assert code == 0, err
+    with fiona.open(out, layer="crust") as src:
+        assert sorted(f.properties["elevation"] for f in src) == [10, 20, 30]
+
+
 def test_shift_by_ten_million_gives_the_same_result():
     rng = np.random.default_rng(4)
     parts = []
