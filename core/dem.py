@@ -163,6 +163,20 @@ class Tin:
             height[a + idx] = h
         return simplex, height
 
+    def walk_from(self, xy: np.ndarray, start: np.ndarray):
+        """:meth:`locate` for points near known triangles ``start`` (k,) (all valid), without
+        the convex-hull test: a walk that the hull stops with a barycentric coordinate below
+        -1e-9 is outside (-1, NaN). For the many short steps of :func:`ray_crossings`."""
+        d = self.delaunay
+        cur, lam = walk_triangles(d.points, d.simplices, d.neighbors, np.asarray(xy, dtype=float), start)
+        outside = lam.min(axis=1) < -1e-9
+        lam = np.clip(lam, 0.0, 1.0)
+        total = lam.sum(axis=1)
+        lam /= np.where(total > 0, total, 1.0)[:, None]
+        lam[total == 0] = 1.0 / 3.0
+        height = (lam * self.z[d.simplices[cur]]).sum(axis=1)
+        return np.where(outside, -1, cur), np.where(outside, np.nan, height)
+
     def _walk(self, pts: np.ndarray, start: np.ndarray | None):
         d = self.delaunay
         P = d.points
@@ -518,7 +532,7 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
         if len(alive) == 0:
             break
         t = scale[alive] * f
-        s, h = tin.locate(start[alive] + t[:, None] * direction[alive], cur[alive])
+        s, h = tin.walk_from(start[alive] + t[:, None] * direction[alive], cur[alive])
         inside = s >= 0
         hi = inside & (h >= z_above - tol_up)
         lo = inside & (h <= z_below + tol_dn)
@@ -538,7 +552,7 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
     # bisection between the last sample before the event and the first after it
     for _ in range(RAY_REFINE):
         m = 0.5 * (a + b)
-        s, h = tin.locate(s0 + m[:, None] * d0, tri0)
+        s, h = tin.walk_from(s0 + m[:, None] * d0, tri0)
         inside = s >= 0
         reached = ~inside | np.where(going_up, h >= z_above - tol_up, h <= z_below + tol_dn)
         reached |= exit_ & inside & ((h >= z_above - tol_up) | (h <= z_below + tol_dn))
@@ -548,7 +562,7 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
     # a ray that leaves the TIN crosses the next level if it got (almost) there: the last
     # contour of a slope is the hull
     if exit_.any():
-        _, h = tin.locate(s0 + a[:, None] * d0, tri0)
+        _, h = tin.walk_from(s0 + a[:, None] * d0, tri0)
         h = np.where(np.isfinite(h), h, z)
         frac_up = (h - z) / (z_above - z) if math.isfinite(z_above) else np.zeros(len(h))
         frac_dn = (z - h) / (z - z_below) if math.isfinite(z_below) else np.zeros(len(h))

@@ -16,7 +16,7 @@ max of |error|, the time of each (ours and the plain TIN from the same vertex ar
 process; the tools as subprocesses, reading the contour file), and the share of cells in flat
 triangles before (plain TIN) and after (ours). Ratios are against the plain TIN of the same run.
 
-    python scripts/bench_dem.py [--sets jacksboro,olinda,...] [--no-grass] [--cache DIR]
+    python scripts/bench_dem.py [--sets jacksboro,olinda,...] [--no-grass] [--no-side-variants] [--cache DIR]
 """
 from __future__ import annotations
 
@@ -149,7 +149,7 @@ def stats(err):
                 p99=float(np.percentile(e, 99)), max=float(e.max()))
 
 
-def bench_set(name, cache, use_grass, cap):
+def bench_set(name, cache, use_grass, cap, side_variants=True):
     from terrain_skeleton.core import build_layers, dem, io
     prep = prepare(name, cache)
     if prep is None:
@@ -165,7 +165,7 @@ def bench_set(name, cache, use_grass, cap):
     ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
     results[f"ours (default, side: {surf.report.side})"] = (ours, ok, dt)
     sides = side_accuracy(surf, [lay.elevation for lay in layers], origin, truth, tvalid, T)
-    others = ("slope", "landform") if has_landform() else ("slope",)
+    others = (("slope", "landform") if has_landform() else ("slope",)) if side_variants else ()
     for side in (s for s in others if s != surf.report.side):
         a, ok_s, dt_s, _ = method_ours(layers, origin, grid, params, cap, side=side)
         results[f"ours (side: {side})"] = (a, ok_s, dt_s)
@@ -251,13 +251,15 @@ def main(argv=None):
     p.add_argument("--sets", default=",".join(SETS), help="comma-separated: " + ", ".join(SETS))
     p.add_argument("--no-grass", action="store_true", help="leave GRASS r.surf.contour out")
     p.add_argument("--cap", type=float, default=0.6)
+    p.add_argument("--no-side-variants", action="store_true",
+                   help="leave out ours with the side from the slope and from the landform (each costs a full run)")
     p.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain-dem-bench"),
                    help="folder for the warped DEMs and their contours (kept between runs)")
     args = p.parse_args(argv)
     os.makedirs(args.cache, exist_ok=True)
     summary = []
     for name in args.sets.split(","):
-        res = bench_set(name.strip(), args.cache, not args.no_grass, args.cap)
+        res = bench_set(name.strip(), args.cache, not args.no_grass, args.cap, not args.no_side_variants)
         if res is None:
             continue
         base = dict((label, (s, dt)) for label, s, dt in res["rows"])["plain TIN (scipy = QGIS TIN)"]

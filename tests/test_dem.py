@@ -161,6 +161,23 @@ def test_locate_matches_scipy():
     np.testing.assert_allclose(h, LinearNDInterpolator(tin.delaunay, tin.z)(q), atol=1e-9, equal_nan=True)
 
 
+
+def test_walk_from_a_nearby_triangle_matches_scipy():
+    """The ray's steps: a walk from a triangle near each point, no hull test; points beyond
+    the hull come out as outside (-1, NaN)."""
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(0, 100, (2000, 2))
+    tin = dem.make_tin(xy, rng.uniform(0, 10, 2000))
+    q = rng.uniform(-10, 110, (20000, 2))
+    start = tin.delaunay.find_simplex(np.clip(q + rng.normal(0, 3, q.shape), 10, 90))
+    assert (start >= 0).all()
+    s, h = tin.walk_from(q, start)
+    ref = tin.delaunay.find_simplex(q)
+    np.testing.assert_array_equal(s >= 0, ref >= 0)
+    from scipy.interpolate import LinearNDInterpolator
+    np.testing.assert_allclose(h, LinearNDInterpolator(tin.delaunay, tin.z)(q), atol=1e-9, equal_nan=True)
+
+
 # --------------------------------------------------------------------------------------------
 # the command line
 
