@@ -12,6 +12,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .geometry import cross2
 from .model import (END, INTERNAL, JUNCTION, PIT, RIDGE, SUMMIT, UNKNOWN, VALLEY, ContourLayer)
 
 #: an empty disc may stick out of the domain by this fraction of its radius and still count
@@ -50,8 +51,11 @@ class Faces:
 
     Attributes
     ----------
-    of_triangle : (t + m,) int, the face of each triangle, then of the plane outside the
-        convex hull behind the contour segments of each of the m parts
+    of_triangle : (t + 2m,) int, the face of each triangle, then of the plane outside the
+        convex hull behind the contour segments of each of the m parts, on their left and on
+        their right (along the part's walking order)
+    behind : (e,) int, per Delaunay edge on the hull that is a contour segment, the index in
+        ``of_triangle`` of the plane behind it (-1 for the other edges)
     side : (f,) int8, +1 above the level, -1 below, 0 unknown
     votes : (f,) int, samples of the neighbour levels located in the face (above minus below
         counts as the sign; this is the number of samples)
@@ -62,6 +66,7 @@ class Faces:
     side: np.ndarray
     votes: np.ndarray
     n_triangles: int
+    behind: np.ndarray | None = None
 
     @property
     def landform(self) -> np.ndarray:
@@ -71,7 +76,8 @@ class Faces:
 
 def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
           below: ContourLayer | None, above: ContourLayer | None, tol: float = 0.0,
-          max_rounds: int | None = None, bounded: np.ndarray | None = None) -> Faces:
+          max_rounds: int | None = None, bounded: np.ndarray | None = None,
+          edge_forward: np.ndarray | None = None) -> Faces:
     """Faces of a level and the side of each (SPEC §15, "Side of a level").
 
     Parameters
@@ -88,6 +94,11 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         Only bounded triangles join: the unbounded ones fill the space between the data's
         border and the level's convex hull, where open contours end, and joining through them
         would make one face of the terrain above and below the level around those ends.
+    edge_forward : (e,) bool, does Delaunay edge p -> q follow its contour segment's walking
+        order? It tells on which side of its part the plane behind a hull contour segment lies:
+        an open line on the hull (S-shaped, or bent round the data) has the hull on its left
+        in some places and on its right in others, and the plane behind it there is two
+        faces, not one (None: one face per part, as for rings).
 
     Notes
     -----
@@ -111,14 +122,23 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
     alive = left >= 0
     hull = alive & (right < 0)
     left = np.maximum(left, 0)
-    # behind a hull edge: its own triangle, or (a contour segment) the outside of its part
-    right = np.where(hull, np.where(crust, nt + np.maximum(edge_part, 0), left), right)
+    # behind a hull edge: its own triangle, or (a contour segment) the outside of its part on
+    # the side of it away from the triangle
+    out_right = np.zeros(len(left), dtype=np.int64)
+    if edge_forward is not None:
+        h = np.flatnonzero(hull & crust)
+        third = tri.simplices[left[h]].sum(axis=1) - tri.p[h] - tri.q[h]
+        pts = tri.points
+        tri_left = cross2(pts[tri.q[h]] - pts[tri.p[h]], pts[third] - pts[tri.p[h]]) > 0
+        out_right[h] = tri_left == np.asarray(edge_forward, dtype=bool)[h]
+    behind = np.where(hull & crust, nt + 2 * np.maximum(edge_part, 0) + out_right, -1)
+    right = np.where(hull, np.where(crust, behind, left), right)
     join = alive & ~crust & ~hull
     if bounded is not None:
-        ok = np.append(np.asarray(bounded, dtype=bool), np.ones(n_parts, dtype=bool))
+        ok = np.append(np.asarray(bounded, dtype=bool), np.ones(2 * n_parts, dtype=bool))
         join &= ok[left] & ok[right]
     graph = coo_matrix((np.ones(int(join.sum()), dtype=np.int8), (left[join], right[join])),
-                       shape=(nt + n_parts, nt + n_parts))
+                       shape=(nt + 2 * n_parts, nt + 2 * n_parts))
     nf, face = connected_components(graph, directed=False)
     score = np.zeros(nf, dtype=np.int64)
     count = np.zeros(nf, dtype=np.int64)
@@ -158,7 +178,7 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         if not new.any():
             break
         side[new] = np.sign(pull[new])
-    return Faces(face, side, count, nt)
+    return Faces(face, side, count, nt, behind)
 
 
 def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) -> np.ndarray:
@@ -212,8 +232,9 @@ def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, classify):
     edge_part = np.where(s.part[tri.p] == s.part[tri.q], s.part[tri.p], -1)
     c = np.flatnonzero(crust & (edge_part >= 0))
     nt = len(tri.simplices)
+    behind = fc.behind[c] if fc.behind is not None else nt + edge_part[c]
     sides = [fc.of_triangle[tri.left[c]],
-             fc.of_triangle[np.where(tri.right[c] >= 0, tri.right[c], nt + edge_part[c])]]
+             fc.of_triangle[np.where(tri.right[c] >= 0, tri.right[c], np.maximum(behind, 0))]]
     parts = [edge_part[c], edge_part[c]]
     f_all, p_all = np.concatenate(sides), np.concatenate(parts)
     nf = len(fc.side)

@@ -565,8 +565,13 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         spacing = float(np.hypot(*seg.T).max()) if len(seg) else 0.0
         tri_bounded = disc_inside(tri.centres, tri.radii, context.domain,
                                   allowance=sampling_bulge(tri.radii, spacing))
+    # the walking direction of each contour segment's Delaunay edge (which side of an open line
+    # the plane behind it lies on)
+    nsam = np.int64(len(s.xy))
+    forward = np.isin(tri.p.astype(np.int64) * nsam + tri.q, s.seg[:, 0].astype(np.int64) * nsam + s.seg[:, 1]) \
+        if len(s.seg) else None
     fc = faces(tri, crust, edge_part, len(s.closed), tri.locate, context.below, context.above, tol,
-               bounded=tri_bounded)
+               bounded=tri_bounded, edge_forward=forward)
     tri_landform = fc.landform
     landform = tri_landform[etri]
     # data domain: a vertex's empty disc must lie inside it; clip points lie outside the extent

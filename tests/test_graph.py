@@ -143,6 +143,36 @@ def test_analytic_ridges_and_valleys():
     assert np.percentile(ridge_d, 99) < 0.01 * lam
 
 
+def test_side_beyond_the_hull_of_a_line_bent_both_ways():
+    """z = y − A sin(2πx/λ): each level is one sinusoidal line across the data, on its own convex
+    hull at its crests (the hull below it, the plane behind it above the level) and at its
+    troughs (the plane behind it below). The plane behind an open line is two faces, one per
+    side; taken as one (as for a ring's outside) it got the votes of both and 3.5 % of the kept
+    vertices the wrong landform."""
+    contourpy = pytest.importorskip("contourpy")
+    amp, lam = 150.0, 800.0
+
+    def f(x, y):
+        return y - amp * np.sin(2 * np.pi * x / lam)
+
+    x, y = np.linspace(0, 2000, 201), np.linspace(-600, 600, 121)
+    X, Y = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(x, y, f(X, Y))
+    parts = [(line, False, z) for z in np.arange(-400.0, 401.0, 100.0) for line in gen.lines(z)]
+    res = skeleton(parts)
+    total = agree = 0
+    for lay in res.layers:
+        k = lay.kept
+        xy = k.coords + res.origin
+        lf = k.landform[np.repeat(np.arange(len(k)), np.diff(k.offsets))]
+        side = f(xy[:, 0], xy[:, 1]) - lay.elevation
+        m = np.abs(side) > 1e-6
+        total += int(m.sum())
+        agree += int((((lf == RIDGE) & (side > 0)) | ((lf == VALLEY) & (side < 0)))[m].sum())
+    assert total > 1000
+    assert agree / total >= 0.995
+
+
 # --- sparse shapes: the medial axis from few vertices (SPEC §14) ------------------------------
 
 def test_four_corner_rectangle_gives_centre_line_and_corner_bisectors():
