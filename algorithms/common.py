@@ -145,6 +145,13 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
         idx = fields.lookupField(field_name)
         if idx < 0:
             raise QgsProcessingException(f"{name}: no field {field_name!r}")
+        if fields.at(idx).typeName().upper() == "JSON":
+            # a GeoJSON property with numbers in some features and text in others: GDAL types
+            # it JSON and QGIS 3.22 gives NULL for every value (the command line reads them)
+            raise QgsProcessingException(
+                f"{name}: field {field_name!r} holds numbers in some features and text in others "
+                "(GDAL types it JSON), which QGIS reads as NULL; write it as one type, or run "
+                "terrain-skeleton on the file")
         request.setSubsetOfAttributes([idx])
     else:
         request.setNoAttributes()

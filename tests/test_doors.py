@@ -213,3 +213,24 @@ def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
                                                "ARCS": "TEMPORARY_OUTPUT"}, Log())
     assert needle in str(exc.value), str(exc.value)
     assert not (tmp_path / "o.gpkg").exists()
+
+
+def test_mixed_type_geojson_field(qgis_app, tmp_path, capsys):
+    """A GeoJSON elevation property with numbers in some features and text in others (GDAL
+    types it JSON): the command line parses each value; QGIS 3.22 gives NULL for all of them,
+    so the QGIS door refuses the field in one line instead of skipping every feature as NULL."""
+    lines = demo_lines(4)
+    doc = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"elev": (str(z) if k == 1 else z)},
+         "geometry": {"type": "LineString", "coordinates": [list(map(float, p)) for p in xy]}}
+        for k, (xy, z) in enumerate(lines)]}
+    src = tmp_path / "mixed.geojson"
+    src.write_text(json.dumps(doc))
+    out = tmp_path / "o.gpkg"
+    capsys.readouterr()
+    assert cli_main([str(src), "-o", str(out), "--elevation-field", "elev", "--quiet"]) == 0
+    with pytest.raises(qgis_core.QgsProcessingException) as exc:
+        run_alg("terrainskeleton:skeleton3d", {"INPUT": str(src), "ELEVATION_FIELD": "elev",
+                                               "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT",
+                                               "ARCS": "TEMPORARY_OUTPUT"}, Log())
+    assert "types it JSON" in str(exc.value) and "mixed" in str(exc.value)
