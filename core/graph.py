@@ -159,12 +159,20 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         np.add.at(score, face[t], sign)
         np.add.at(count, face[t], 1)
     side = np.sign(score).astype(np.int8)
-    # propagate over contour segments: terrain crosses the level there
+    # propagate over contour segments (terrain crosses the level there: the opposite side) and
+    # over the edges of unbounded triangles that did not join (no contour between: the same
+    # side; in a wide empty plain every triangle's disc reaches beyond the data and each is a
+    # face of its own, most without a vote)
     across = alive & crust
-    fa, fb = face[left[across]], face[right[across]]
+    beside = alive & ~crust & ~hull & ~join
+    fa = np.concatenate([face[left[across]], face[left[beside]]])
+    fb = np.concatenate([face[right[across]], face[right[beside]]])
+    sign_of = np.concatenate([np.full(int(across.sum()), -1), np.ones(int(beside.sum()))]).astype(np.int64)
     diff = fa != fb
-    fa, fb = np.concatenate([fa[diff], fb[diff]]), np.concatenate([fb[diff], fa[diff]])
-    open_ = count == 0
+    fa, fb, sign_of = (np.concatenate([fa[diff], fb[diff]]), np.concatenate([fb[diff], fa[diff]]),
+                       np.tile(sign_of[diff], 2))
+    # a face with no votes, or as many above as below, takes its side from its neighbours
+    open_ = side == 0
     rounds = 0
     limit = nf if max_rounds is None else max_rounds
     while rounds < limit:
@@ -173,7 +181,7 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         if not want.any():
             break
         pull = np.zeros(nf, dtype=np.int64)
-        np.add.at(pull, fa[want], -side[fb[want]].astype(np.int64))
+        np.add.at(pull, fa[want], sign_of[want] * side[fb[want]].astype(np.int64))
         new = (side == 0) & open_ & (pull != 0)
         if not new.any():
             break

@@ -173,6 +173,30 @@ def test_side_beyond_the_hull_of_a_line_bent_both_ways():
     assert agree / total >= 0.995
 
 
+def test_small_ring_in_a_wide_plain_gets_its_pit():
+    """Level 0: a 2 km square and a 10 m ring at its centre; above it (level 10) a small ring at
+    (600, 600), so the plain inside the square lies above 0 and the small ring is a dimple: a
+    pit at (0, 0). The domain is a 500 m box around the centre: every triangle of the plain has
+    an empty disc beyond it, so each is a face of its own and none near the ring holds a vote.
+    Unbounded triangles do not join faces, but the side passes through them (no contour
+    between); the ring was left unknown without its pit."""
+    def square(h, step):
+        s = np.arange(-h, h, step)
+        return np.vstack([np.column_stack([s, np.full_like(s, -h)]), np.column_stack([np.full_like(s, h), s]),
+                          np.column_stack([-s, np.full_like(s, h)]), np.column_stack([np.full_like(s, -h), -s])])
+
+    t = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    parts = [(square(1200, 100.0), True, -10.0), (square(1000, 100.0), True, 0.0),
+             (np.column_stack([5 * np.cos(t), 5 * np.sin(t)]), True, 0.0),
+             (np.column_stack([600 + 3 * np.cos(t), 600 + 3 * np.sin(t)]), True, 10.0)]
+    box = Domain.from_rings([[(-250, -250), (250, -250), (250, 250), (-250, 250)]])
+    res = skeleton(parts, domain=box)
+    lay = [x for x in res.layers if x.elevation == 0.0][0]
+    tops = np.isin(lay.nodes.kind, [PIT, SUMMIT])
+    assert lay.nodes.kind[tops].tolist() == [PIT]
+    assert np.hypot(*(lay.nodes.xy[tops][0] + res.origin)) < 0.5
+
+
 # --- sparse shapes: the medial axis from few vertices (SPEC §14) ------------------------------
 
 def test_four_corner_rectangle_gives_centre_line_and_corner_bisectors():
