@@ -445,15 +445,24 @@ class SegmentGrid:
         cell_hi = np.floor((qhi + 0.5 * h - self.origin) / h).astype(np.int64)
         qlo -= margin
         qhi += margin
+        # pieces in cell order: the cell look-ups then search ascending keys
+        order = np.argsort(cell_lo[:, 0] * self.ny + cell_lo[:, 1], kind="stable")
+        q_owner, qlo, qhi, cell_lo, cell_hi = q_owner[order], qlo[order], qhi[order], cell_lo[order], cell_hi[order]
         # candidate pairs per query piece, to cut the pieces into chunks
+        around = list(self._around(cell_lo, cell_hi))
         per_piece = np.zeros(len(q_owner), dtype=np.int64)
-        for ok, _, count in self._around(cell_lo, cell_hi):
+        for ok, _, count in around:
             per_piece[ok] += count
-        bounds = np.searchsorted(np.cumsum(per_piece), np.arange(1, int(per_piece.sum()) // PAIRS_PER_CHUNK + 1)
-                                 * PAIRS_PER_CHUNK)
+        total = int(per_piece.sum())
+        if total <= PAIRS_PER_CHUNK:
+            self._hits(a, b, q_owner, qlo, qhi, around, out)
+            return out
+        del around
+        bounds = np.searchsorted(np.cumsum(per_piece), np.arange(1, total // PAIRS_PER_CHUNK + 1) * PAIRS_PER_CHUNK)
         for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(q_owner)]])):
             if hi > lo:
-                self._hits(a, b, q_owner[lo:hi], qlo[lo:hi], qhi[lo:hi], cell_lo[lo:hi], cell_hi[lo:hi], out)
+                self._hits(a, b, q_owner[lo:hi], qlo[lo:hi], qhi[lo:hi],
+                           self._around(cell_lo[lo:hi], cell_hi[lo:hi]), out)
         return out
 
     def _around(self, cell_lo, cell_hi):
@@ -467,10 +476,11 @@ class SegmentGrid:
                 start, count = self._cells(cx[ok], cy[ok])
                 yield ok, start, count
 
-    def _hits(self, a, b, q_owner, qlo, qhi, cell_lo, cell_hi, out):
-        """Set ``out`` for the queries that one of these query pieces makes cross."""
+    def _hits(self, a, b, q_owner, qlo, qhi, around, out):
+        """Set ``out`` for the queries that one of these query pieces makes cross, given the
+        cells ``around`` them (:meth:`_around`)."""
         pairs_q, pairs_s = [], []
-        for ok, start, count in self._around(cell_lo, cell_hi):
+        for ok, start, count in around:
             total = int(count.sum())
             if total == 0:
                 continue

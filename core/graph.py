@@ -326,30 +326,68 @@ def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
 
     Notes
     -----
-    Crossing number and distance to every boundary segment, in chunks: O(k·h) time for h
-    boundary segments (a convex hull has a few hundred), O(chunk·h) memory.
+    Inside by the crossing number of a ray towards +x, against only the boundary segments that
+    span the point's horizontal slab (between two consecutive vertex ordinates: two for a
+    convex hull), O(k log h) on hull-like domains; then the distance to every boundary segment
+    for the discs inside, in chunks: O(k·h) time for h boundary segments (a convex hull has a
+    few dozen to a few hundred), O(chunk·h) memory.
     """
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
     k = len(centres)
     if domain is None or k == 0:
         return np.ones(k, dtype=bool)
     allowance = np.broadcast_to(np.asarray(allowance, dtype=float), (k,))
-    a, b = domain.a, domain.b
+    need = (1.0 - slack) * np.asarray(radii, dtype=float) - allowance
+    out = _crossings_odd(centres, domain.a, domain.b)
+    # a disc needing no clearance passes (a distance is never negative)
+    idx = np.flatnonzero(out & (need > 0))
+    if len(idx):
+        out[idx] = _border_distance(centres[idx], domain.a, domain.b) >= need[idx]
+    return out
+
+
+def _crossings_odd(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Odd number of boundary segments a-b crossed by the ray from each point towards +x
+    (a segment counts when ``(a_y <= y) != (b_y <= y)`` and it meets the ray beyond x)."""
+    k = len(xy)
+    lo = np.minimum(a[:, 1], b[:, 1])
+    hi = np.maximum(a[:, 1], b[:, 1])
+    ys = np.unique(np.concatenate([lo, hi]))
+    # slab j = [ys[j], ys[j+1]): the segments with lo <= ys[j] and hi >= ys[j+1] span it
+    first = np.searchsorted(ys, lo)
+    last = np.searchsorted(ys, hi)                 # spans slabs first .. last - 1
+    span = last - first
+    seg = np.repeat(np.arange(len(a)), span)
+    slab = np.repeat(first, span) + np.arange(len(seg)) - np.repeat(np.cumsum(span) - span, span)
+    order = np.argsort(slab, kind="stable")
+    seg = seg[order]
+    start = np.concatenate([[0], np.cumsum(np.bincount(slab, minlength=len(ys)))])
+    y = xy[:, 1]
+    j = np.searchsorted(ys, y, side="right") - 1    # the point's slab (-1: below every vertex)
+    inside = (j >= 0) & (j < len(ys) - 1)
+    jj = np.where(inside, j, 0)
+    count = np.where(inside, start[jj + 1] - start[jj], 0)
+    pt = np.repeat(np.arange(k), count)
+    sj = seg[np.repeat(start[jj] - (np.cumsum(count) - count), count) + np.arange(len(pt))]
+    d = b - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = a[sj, 0] + (y[pt] - a[sj, 1]) * d[sj, 0] / d[sj, 1]
+    crossings = np.bincount(pt[x_at > xy[pt, 0]], minlength=k)
+    return crossings % 2 == 1
+
+
+def _border_distance(centres: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of each point to the nearest segment a-b: brute force in chunks, O(k·h)."""
     d = b - a
     dd = np.maximum((d * d).sum(axis=1), 1e-300)
-    out = np.zeros(k, dtype=bool)
+    k = len(centres)
+    out = np.empty(k)
     step = max(1, 2_000_000 // max(len(a), 1))
     for i in range(0, k, step):               # chunks of points, each against all segments
         c = centres[i:i + step, None, :]
         rel = c - a
         t = np.clip((rel * d).sum(axis=-1) / dd, 0.0, 1.0)
-        dist = np.hypot(*(rel - t[..., None] * d).transpose(2, 0, 1)).min(axis=1)
-        y = c[..., 1]
-        up = (a[:, 1] <= y) != (b[:, 1] <= y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_at = a[:, 0] + (y - a[:, 1]) * d[:, 0] / d[:, 1]
-        crossings = (up & (x_at > c[..., 0])).sum(axis=1)
-        out[i:i + step] = (crossings % 2 == 1) & (dist >= (1.0 - slack) * radii[i:i + step] - allowance[i:i + step])
+        out[i:i + step] = np.hypot(*(rel - t[..., None] * d).transpose(2, 0, 1)).min(axis=1)
     return out
 
 

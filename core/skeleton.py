@@ -6,6 +6,7 @@ SPEC §3–§9. :func:`process_layer` is the per-layer stage: one :class:`Contou
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,18 +55,16 @@ class Triangulation:
         # simplex for those (seconds on thin triangulations)
         d = self.delaunay
         xy = d.points
-        ends = np.unique(d.convex_hull)
-        ring = ends[np.argsort(np.arctan2(*(xy[ends] - xy[ends].mean(axis=0)).T[::-1]), kind="stable")]
+        ring, centroids = self._search
         t = np.full(len(points), -1, dtype=np.int64)
         cand = np.flatnonzero(in_convex_polygon(points, xy[ring]))
         if len(cand) == 0:
             return t
-        # a walk from a triangle of each point's nearest sample (qhull's find_simplex needs its
-        # barycentric transforms, about a second per level of refined samples)
-        star = np.zeros(len(xy), dtype=np.int64)
-        star[d.simplices.ravel()] = np.repeat(np.arange(len(d.simplices)), 3)
+        # a walk from the triangle with the nearest centroid (qhull's find_simplex needs its
+        # barycentric transforms, about a second per level of refined samples; a walk from a
+        # triangle at the nearest sample turns around that sample's whole fan first)
         cur, lam = walk_triangles(xy, d.simplices, d.neighbors, points[cand],
-                                  star[cKDTree(xy).query(points[cand])[1]])
+                                  centroids.query(points[cand])[1])
         # on an edge (within rel_eps), stopped outside at the hull, or in a flat triangle
         pa, pb, pc = (xy[d.simplices[cur, i]] for i in range(3))
         area2 = np.abs(cross2(pb - pa, pc - pa))
@@ -73,6 +72,16 @@ class Triangulation:
         clear = (lam.min(axis=1) > rel_eps) & (area2 > rel_eps * size2)
         t[cand] = np.where(clear, cur, -2)
         return t
+
+    @functools.cached_property
+    def _search(self):
+        """The convex hull's vertices counter-clockwise and a k-d tree of the triangles'
+        centroids, made once for all :meth:`locate` calls."""
+        d = self.delaunay
+        xy = d.points
+        ends = np.unique(d.convex_hull)
+        ring = ends[np.argsort(np.arctan2(*(xy[ends] - xy[ends].mean(axis=0)).T[::-1]), kind="stable")]
+        return ring, cKDTree(xy[d.simplices].mean(axis=1))
 
 
 def triangulation(xy: np.ndarray) -> Triangulation:
