@@ -42,25 +42,26 @@ def walk_triangles(P: np.ndarray, simplices: np.ndarray, neighbors: np.ndarray, 
     lam = np.zeros((n, 3))
     active = np.arange(n)
     eps = 1e-12
-    for _ in range(10_000):            # steps of the walk, each over all unfinished points
-        t = simplices[cur[active]]
-        pa, pb, pc = P[t[:, 0]], P[t[:, 1]], P[t[:, 2]]
-        ab, ac, ap = pb - pa, pc - pa, pts[active] - pa
-        den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):   # a zero-area sliver
-            u = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
-            v = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
-            lam[active] = np.nan_to_num(np.column_stack([1.0 - u - v, u, v]), nan=1.0 / 3.0)
-        worst = np.argmin(lam[active], axis=1)
-        wv = lam[active, worst]
-        go = wv < -eps
-        nxt = neighbors[cur[active[go]], worst[go]]
-        stuck = nxt < 0                          # at the hull: on its edge up to rounding
-        moving = active[go][~stuck]
-        cur[moving] = nxt[~stuck]
-        active = moving
-        if len(active) == 0:
-            break
+    with np.errstate(divide="ignore", invalid="ignore"):      # a zero-area sliver
+        for _ in range(10_000):        # steps of the walk, each over all unfinished points
+            t = simplices[cur[active]]
+            pa = P[t[:, 0]]
+            ab, ac, ap = P[t[:, 1]] - pa, P[t[:, 2]] - pa, pts[active] - pa
+            den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+            la = np.empty((len(active), 3))
+            la[:, 1] = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
+            la[:, 2] = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
+            la[:, 0] = 1.0 - la[:, 1] - la[:, 2]
+            np.nan_to_num(la, copy=False, nan=1.0 / 3.0)
+            lam[active] = la
+            worst = la.argmin(axis=1)
+            go = np.flatnonzero(la[np.arange(len(active)), worst] < -eps)
+            nxt = neighbors[cur[active[go]], worst[go]]
+            inside = nxt >= 0                    # else at the hull: on its edge up to rounding
+            active = active[go[inside]]
+            cur[active] = nxt[inside]
+            if len(active) == 0:
+                break
     return cur, lam
 
 
@@ -363,6 +364,8 @@ ON_LINE = 1e-7
 DENSE_CELLS = 4_000_000
 #: SegmentGrid.crosses tests about this many candidate pairs of pieces at a time
 PAIRS_PER_CHUNK = 1 << 19
+#: ... and cuts about this many query pieces at a time
+PIECES_PER_CHUNK = 1 << 17
 
 
 class SegmentGrid:
@@ -421,9 +424,10 @@ class SegmentGrid:
 
         Notes
         -----
-        The query pieces go in chunks of about :data:`PAIRS_PER_CHUNK` candidate pairs, so
-        memory is bounded whatever the lengths of the queries (kilometre-long arcs across
-        dense contours meet thousands of pieces each)."""
+        The queries go in groups of about :data:`PIECES_PER_CHUNK` pieces and their pieces
+        in chunks of about :data:`PAIRS_PER_CHUNK` candidate pairs, so memory is bounded
+        whatever the lengths of the queries (kilometre-long arcs or Voronoi edges across dense
+        contours are hundreds of pieces and meet thousands of pieces each)."""
         k = len(a)
         out = np.zeros(k, dtype=bool)
         if k == 0 or len(self.sa) == 0:
@@ -433,6 +437,18 @@ class SegmentGrid:
         live = np.flatnonzero(qlen > 0)              # zero-length queries cross nothing
         if len(live) == 0:
             return out
+        # queries in groups of about PIECES_PER_CHUNK pieces (a long query has many)
+        pieces = np.maximum(1, np.ceil(qlen[live] / self.h).astype(np.int64))
+        cum = np.cumsum(pieces)
+        cuts = np.searchsorted(cum, np.arange(1, int(cum[-1]) // PIECES_PER_CHUNK + 1) * PIECES_PER_CHUNK,
+                               side="right")
+        for lo, hi in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(live)]])):
+            if hi > lo:
+                self._crosses(a, b, qlen, live[lo:hi], out)
+        return out
+
+    def _crosses(self, a, b, qlen, live, out):
+        """:meth:`crosses` of the queries ``live`` (of non-zero length) into ``out``."""
         h = self.h
         q_owner, qa, qb = _cut(a[live], b[live], qlen[live], h)
         q_owner = live[q_owner]
@@ -456,14 +472,13 @@ class SegmentGrid:
         total = int(per_piece.sum())
         if total <= PAIRS_PER_CHUNK:
             self._hits(a, b, q_owner, qlo, qhi, around, out)
-            return out
+            return
         del around
         bounds = np.searchsorted(np.cumsum(per_piece), np.arange(1, total // PAIRS_PER_CHUNK + 1) * PAIRS_PER_CHUNK)
         for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(q_owner)]])):
             if hi > lo:
                 self._hits(a, b, q_owner[lo:hi], qlo[lo:hi], qhi[lo:hi],
                            self._around(cell_lo[lo:hi], cell_hi[lo:hi]), out)
-        return out
 
     def _around(self, cell_lo, cell_hi):
         """For each of the 3 × 3 cell offsets: the pieces whose widened box touches that cell
