@@ -8,7 +8,8 @@ shared, loaded machine (absolute seconds drift; ratios much less).
 - **floor**: reading the file with ``pyogrio.raw.read`` plus a bare ``scipy.spatial.Delaunay``
   of every level's raw vertices, the irreducible cost of any Delaunay-based skeleton.
 - **whole**: the command line with its default outputs (skeleton, pruned, arcs, crust), in a
-  child process, with 1 worker and with all cores; peak RSS of that child (``wait4``).
+  child process, with 1 worker and with all cores; peak RSS of that child (``wait4``: with
+  workers, the largest of the parent and its worker processes, not their sum).
 - **compute**: ``run_skeleton`` into a writer that drops the tables (no file).
 - **QGIS** (``--qgis``): ``qgis_process.bin run terrainskeleton:skeleton3d`` to the same
   GeoPackages, against the command line.
@@ -243,7 +244,7 @@ def plot(rows, path):
     a.set_title("time (Big Tujunga contours)")
     a.legend()
     b.plot(v, [r["rss1"] for r in rows], "o-", label="whole run, 1 worker")
-    b.plot(v, [r["rssN"] for r in rows], "o-", label="whole run, all cores (parent)")
+    b.plot(v, [r["rssN"] for r in rows], "o-", label="whole run, all cores (largest process)")
     b.axhline(350, color="grey", ls=":", label="goal on 10 m: 350 MB")
     b.set_xlabel("million vertices")
     b.set_ylabel("peak RSS, MB")
@@ -320,7 +321,7 @@ def _line(r, cores):
 
 def _markdown(rows, cores, peer):
     head = ["set", "vertices", "levels", "floor s", "compute", "whole, 1 worker", f"whole, {cores} workers",
-            "peak RSS 1 worker", f"peak RSS {cores} workers"]
+            "peak RSS 1 worker", f"peak RSS {cores} workers (largest process)"]
     qgis = any("qgis" in r for r in rows)
     if qgis:
         head.append("QGIS / CLI")
