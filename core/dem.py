@@ -10,8 +10,10 @@ vertex *v* of level *z* that lies in a flat triangle of level *z* gets a height
 with *r* its clearance (distance to the nearest sample *p* of its level), *d* the distance from
 *p* onward, away from *v*, to the next contour of another level, Δ the interval to that level,
 and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour continued inward and
-capped below the next level. The DEM is the linear interpolation of the TIN of the contour
-vertices plus these points.
+capped below the next level. A skeleton vertex in a triangle with two corners on its level and
+the third on its side (a TIN edge across the crest) gets the same height where that lifts the
+TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The DEM is the linear
+interpolation of the TIN of the contour vertices plus these points.
 
 Everything here is numpy/scipy (the QGIS door imports it too); writing the GeoTIFF lives in
 :mod:`.raster`. Levels are processed one at a time (memory follows the largest level plus the
@@ -54,6 +56,10 @@ SIDE_SIGHT = "sight"            # default: the nearest vertices of the neighbour
                                 # where they tie, the landform, then the slope; no point where the
                                 # sight and the landform disagree. Measured best on every shared set
                                 # (scripts/bench_dem.py)
+#: a skeleton point in a triangle with two corners on its level (a TIN edge across the crest,
+#: the third corner on the next level) is added only where h(v) lies more than this many
+#: intervals beyond the TIN's height there, toward that corner
+BRIDGE_LIFT = 0.1
 #: nearest vertices of the neighbour levels that vote for the side (SIDE_SIGHT)
 SIGHT_K = 8
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
@@ -138,6 +144,7 @@ class Tin:
     level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
     hull: np.ndarray              # (h, 2) convex-hull vertices, counter-clockwise
     segments: np.ndarray = None   # (m, 2) vertex pairs that are contour segments (None: unknown)
+    vertex_level: np.ndarray = None  # (n,) level index of each vertex (-1: none; None: unknown)
 
     @property
     def xy(self) -> np.ndarray:
@@ -258,7 +265,7 @@ def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
     lv = level[s]
     flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
     on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
-    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), xy[hull], segments)
+    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), xy[hull], segments, level)
 
 
 def contour_vertices(layers: Sequence[ContourLayer], tol: float):
@@ -427,11 +434,18 @@ class SkeletonPoints:
     landform: np.ndarray = None   # (k,) int8: the branch's landform as a side (+1, -1, 0 unknown)
     slope: np.ndarray = None      # (k,) int8: the side from the slope at the contour
     sight: np.ndarray = None      # (k,) int8: the side from the vertices in sight (0 unknown)
+    bridge: np.ndarray = None     # (k,) bool: in a triangle with two corners on its level, not flat
 
     def __post_init__(self):
         for name in ("landform", "slope", "sight"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.z), dtype=np.int8))
+        if self.bridge is None:
+            object.__setattr__(self, "bridge", np.zeros(len(self.z), dtype=bool))
+
+    def take(self, which: np.ndarray) -> "SkeletonPoints":
+        """The points selected by a boolean mask or index array."""
+        return SkeletonPoints(*(getattr(self, f)[which] for f in _POINT_FIELDS))
 
     def __len__(self) -> int:
         return len(self.z)
@@ -449,7 +463,7 @@ class SkeletonPoints:
         return SkeletonPoints(*(np.concatenate([getattr(x, f) for x in items]) for f in _POINT_FIELDS))
 
 
-_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight")
+_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight", "bridge")
 
 
 def skeleton_vertices(result: LayerResult):
@@ -607,6 +621,10 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     inside = simplex >= 0
     in_flat = np.zeros(len(v), dtype=bool)
     in_flat[inside] = tin.level[simplex[inside]] == i
+    if tin.vertex_level is not None:
+        # or two corners on the level: a TIN edge across the crest or valley bottom
+        corners = tin.vertex_level[tin.delaunay.simplices[simplex[inside]]]
+        in_flat[inside] |= (corners == i).sum(axis=1) == 2
     v, landform = v[in_flat], landform[in_flat]
     if len(v) == 0:
         return empty, 0
@@ -646,9 +664,36 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     interval = np.where(side > 0, above if math.isfinite(above) else below,
                         below if math.isfinite(below) else above)
     h = z + side * interval * np.minimum(cap, r / d)
+    # in a triangle with two corners on the level the TIN already leans toward the third; the
+    # point is added where that corner lies on its side and h(v) lifts the surface by more than
+    # BRIDGE_LIFT·Δ beyond the TIN there (a smaller lift mostly re-triangulates the slope)
+    th = tin.locate(v)[1]
+    tol = 1e-9 * max(1.0, abs(z))
+    bridge = np.abs(th - z) > tol
+    keep = ~bridge | (((th - z) * side > tol) & ((h - th) * side > BRIDGE_LIFT * interval))
+    if not keep.all():
+        v, h, side, r, d, interval, landform, slope, sight, bridge = (
+            x[keep] for x in (v, h, side, r, d, interval, landform, slope, sight, bridge))
     return (SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval,
-                           landform.astype(np.int8), slope.astype(np.int8), sight.astype(np.int8)),
+                           landform.astype(np.int8), slope.astype(np.int8), sight.astype(np.int8), bridge),
             int(in_flat.sum()))
+
+
+def keep_bridges(points: "SkeletonPoints", tin: "Tin", levels: np.ndarray) -> np.ndarray:
+    """(k,) bool: the points to add to ``tin`` (the TIN of the contour vertices and the points
+    of flat triangles): every point of a flat triangle, and a point of a two-corner triangle
+    (``points.bridge``) where its height still lies more than BRIDGE_LIFT·Δ beyond that TIN's,
+    on its side (elsewhere the flat triangles' points already shaped the slope)."""
+    keep = ~points.bridge
+    idx = np.flatnonzero(points.bridge)
+    if len(idx) == 0:
+        return keep
+    th = tin.locate(points.xy[idx])[1]
+    z = levels[points.level[idx]]
+    side = points.side[idx]
+    tol = 1e-9 * np.maximum(1.0, np.abs(z))
+    keep[idx] = (((th - z) * side >= -tol) & ((points.z[idx] - th) * side > BRIDGE_LIFT * points.interval[idx]))
+    return keep
 
 
 @dataclass(frozen=True)
@@ -658,7 +703,7 @@ class DemReport:
     levels: int
     contour_vertices: int
     skeleton_vertices: int          # skeleton vertices of all levels (kept and unbounded branches)
-    flat_candidates: int            # of those, in a flat triangle of their own level
+    flat_candidates: int            # of those, in a flat (or two-corner) triangle of their own level
     points: int                     # heighted points added to the TIN
     flat_triangles_before: int
     flat_triangles_after: int
@@ -670,7 +715,7 @@ class DemReport:
         out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
                f"{self.flat_triangles_before} flat triangles in their TIN",
                f"{self.points} skeleton points heighted (of {self.flat_candidates} skeleton vertices "
-               f"in flat triangles, {self.skeleton_vertices} in all; side from the {self.side}, cap {self.cap:g}); "
+               f"in flat or two-corner triangles, {self.skeleton_vertices} in all; side from the {self.side}, cap {self.cap:g}); "
                f"{self.flat_triangles_after} flat triangles remain"]
         for z, why in self.skipped_levels:
             out.append(f"warning: level {z:g} has no skeleton: {why}")
@@ -783,6 +828,11 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
             if progress:
                 progress((i + 1) / len(layers), f"level {lay.elevation:g}")
     points = SkeletonPoints.concat(pieces)
+    if points.bridge.any():
+        # the points of two-corner triangles against the TIN with the flat triangles' points
+        flat = ~points.bridge
+        first = make_tin(np.concatenate([xy, points.xy[flat]]), np.concatenate([z, points.z[flat]]))
+        points = points.take(keep_bridges(points, first, levels))
     if len(points):
         tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
                        np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]))

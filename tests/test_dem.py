@@ -575,3 +575,31 @@ def test_a_crest_that_runs_out_of_the_data_keeps_its_height():
     np.testing.assert_allclose(surf.heights(crest), 5.0, atol=0.3)
     plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     assert np.all(plain.heights(crest) == 0.5)
+
+
+def test_two_corner_triangles_leave_a_planar_valley_exact():
+    """z = 0.2|x| + 0.1y: planar facets meeting in a straight valley. The TIN edges across the
+    valley (two corners on a level, the third on the level below) give candidate points, but
+    once the flat triangles have theirs the valley bottom is already exact: no candidate lifts
+    the surface by a tenth of an interval, none is added, and the bottom stays exact."""
+    contourpy = pytest.importorskip("contourpy")
+    x, y = np.linspace(-500, 500, 101), np.linspace(0, 1000, 101)
+    X, Y = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(x, y, 0.2 * np.abs(X) + 0.1 * Y)
+    parts = [(line, False, z, k) for k, (z, line) in enumerate(
+        (z, line) for z in np.arange(40.5, 120.0, 10.0) for line in gen.lines(z))]
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    surf = dem.build_surface(layers, Params(threshold=0.0), origin)
+    plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
+    bottom = np.column_stack([np.zeros(200), np.linspace(420, 980, 200)])
+    truth = 0.1 * bottom[:, 1]
+    assert np.abs(plain.heights(bottom) - truth).max() > 3.0         # the plain TIN's terraces
+    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.01)
+    # candidates there were (the TIN edges across the valley), and all were left out
+    base = dem.make_tin(*dem.contour_vertices(layers, 1e-9))
+    v = np.column_stack([np.zeros(50), np.linspace(420, 980, 50)]) - origin
+    s, _ = base.locate(v)
+    corners = base.vertex_level[base.delaunay.simplices[s]]
+    assert np.any([(corners == corners[:, [k]]).sum(axis=1) == 2 for k in range(3)])
+    assert not surf.points.bridge.any()
