@@ -23,18 +23,22 @@ def help_url(page):
 HELP_DIR = os.path.join(os.path.dirname(os.path.dirname(__file__)), "help")
 
 
-def elevation_field(source, given):
+def elevation_field(source, given, what="contour lines"):
     """The elevation field of a Processing source: ``(field, chosen, problem)``.
 
     ``given`` is the field the user chose ('' or None: none). With none and no Z in the
     geometry, a numeric field named like an elevation is chosen (``chosen`` True). ``problem``
-    is a one-line message when the input cannot give elevations, else None.
+    is a one-line message when the input cannot give elevations, else None; ``what`` names
+    the input's features in it ("contour lines", "points"), as the command line does.
     """
     from ..core.contours import guess_elevation_field
     name = source.sourceName() or "input"
     fields = source.fields()
     numeric = [f.name() for f in fields if f.isNumeric() and f.name().casefold() != "fid"]
     listed = f" (numeric fields: {', '.join(numeric)})" if numeric else " (it has no numeric field)"
+    if source.featureCount() == 0:
+        # as the command line says it (core.contours), before any question about fields
+        return None, False, f"{name}: no usable {what} (0 features read)"
     if given:
         idx = fields.lookupField(given)
         if idx < 0:

@@ -68,7 +68,7 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             return ok, message
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is not None:
-            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context), "points")
             if problem:
                 return False, problem
         return True, ""
@@ -81,7 +81,7 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
         field, field_chosen, problem = elevation_field(
-            source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+            source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context), "points")
         if problem:
             raise QgsProcessingException(problem)
         try:

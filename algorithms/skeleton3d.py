@@ -171,7 +171,10 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 self.parameterAsDouble(parameters, self.SOURCE_SCALE, context))
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is not None:
-            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
+            points = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)] == "points" or \
+                QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry
+            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context),
+                                            "points" if points else "contour lines")
             if problem:
                 return False, problem
         problem = domain_problem(self, parameters, context)

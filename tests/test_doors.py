@@ -163,6 +163,7 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
     ("text not a number", "not a number"),
     ("truncated dbf", "read errors"),
     ("elevation bands", "elevation bands"),
+    ("no features", "no usable contour lines (0 features read)"),
 ])
 def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
     lines = demo_lines(2)
@@ -188,6 +189,12 @@ def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
                            "properties": {"elev": z}})
         dbf = tmp_path / "cut.dbf"
         os.truncate(dbf, os.path.getsize(dbf) - 30)       # the last record and part of the one before
+    elif kind == "no features":
+        import fiona
+        src = str(tmp_path / "empty.gpkg")
+        with fiona.open(src, "w", driver="GPKG", crs="EPSG:32634",
+                        schema={"geometry": "LineString", "properties": {"elev": "float"}}):
+            pass
     elif kind == "elevation bands":
         # gdal_contour -p: each band between two levels is a polygon whose outline runs along
         # both contours (here nested squares 0-10, 10-20, 20-30 m with the inner one as hole)
