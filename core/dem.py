@@ -69,7 +69,12 @@ def dem_params(metres_per_unit: float = 1.0) -> Params:
     """The skeleton parameters of the DEM: residual threshold 0, so every bounded branch is
     kept (the map-scale pruning of SPEC §8 decides what a map can draw; a DEM wants every
     crest and valley bottom: measured 0.02–0.04 lower RMSE ratios on every shared set)."""
-    return Params(metres_per_unit=metres_per_unit, threshold=0.0)
+    # medial sampling (SPEC §14) still stops at SVO / 4 of the default scales: with threshold 0
+    # its T / (2π) is 0 and it refines down to the minimum length (Olinda: 126,591 skeleton
+    # points, 68,524 with this; RMSE ratio Baranja 0.674 -> 0.671, Olinda 0.666 -> 0.665, time
+    # against the TIN 15.6x -> 10.1x and 73.7x -> 48.8x, measured in one run each)
+    return Params(metres_per_unit=metres_per_unit, threshold=0.0,
+                  medial_length=Params(metres_per_unit=metres_per_unit).medial_min_length)
 
 
 @dataclass(frozen=True)

@@ -74,6 +74,10 @@ class Params:
     sphere_factor : float
         A sphere whose radius exceeds this times its triangle's circumradius is degenerate
         (a flat area) and is dropped (SPEC §15).
+    medial_length : float or None
+        Shortest segment the medial sampling splits, in the coordinates' unit; None: SPEC §14's
+        L_min (SVO / 4, or T / (2π) with a threshold T). A caller that prunes nothing
+        (threshold 0, the DEM) gives it so that the refinement still stops at a map's detail.
     """
 
     mode: str = "lines"
@@ -85,6 +89,7 @@ class Params:
     metres_per_unit: float = 1.0
     medial_sampling: bool = True
     sphere_factor: float = 3.0
+    medial_length: float | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -101,6 +106,10 @@ class Params:
         if not (_is_real(self.metres_per_unit) and math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
             raise InputError(f"the CRS unit's length in metres must be positive, not {self.metres_per_unit!r}")
         object.__setattr__(self, "metres_per_unit", float(self.metres_per_unit))
+        if self.medial_length is not None:
+            if not (_is_real(self.medial_length) and math.isfinite(self.medial_length) and self.medial_length >= 0):
+                raise InputError(f"the medial sampling length must be a non-negative number, not {self.medial_length!r}")
+            object.__setattr__(self, "medial_length", float(self.medial_length))
         if self.threshold is not None:
             if not (_is_real(self.threshold) and math.isfinite(self.threshold) and self.threshold >= 0):
                 raise InputError(f"threshold must be a non-negative number of ground units, not {self.threshold!r}")
@@ -114,7 +123,9 @@ class Params:
     @property
     def medial_min_length(self) -> float:
         """Shortest segment the medial sampling (SPEC §14) splits, in the coordinates' unit:
-        SVO / 4, or T / (2π) with a threshold T given."""
+        ``medial_length`` when given, else SVO / 4, or T / (2π) with a threshold T given."""
+        if self.medial_length is not None:
+            return self.medial_length
         if self.threshold is not None:
             return float(self.threshold) / (2.0 * math.pi)
         return self.svo / self.metres_per_unit / 4.0

@@ -603,3 +603,15 @@ def test_two_corner_triangles_leave_a_planar_valley_exact():
     corners = base.vertex_level[base.delaunay.simplices[s]]
     assert np.any([(corners == corners[:, [k]]).sum(axis=1) == 2 for k in range(3)])
     assert not surf.points.bridge.any()
+
+
+def test_dem_parameters_keep_every_branch_and_stop_medial_sampling_at_svo_over_four():
+    """The DEM prunes nothing (threshold 0) but its medial sampling still stops at SPEC §14's
+    SVO / 4 of the default scales (24 m SVO: 6 m; in feet 6 / 0.3048), not at T / (2π) = 0."""
+    p = dem.dem_params()
+    assert p.residual_threshold == 0.0
+    assert p.medial_min_length == pytest.approx(6.0)
+    assert dem.dem_params(0.3048).medial_min_length == pytest.approx(6.0 / 0.3048)
+    assert Params(threshold=0.0).medial_min_length == 0.0
+    with pytest.raises(Exception, match="medial sampling length"):
+        Params(medial_length=-1.0)
