@@ -42,3 +42,39 @@ def test_kept_skeleton_follows_pygeoops_centerline(name):
     # 0.7 widths long; its default, longer, also cuts the axis of a stub like the C's end)
     peer = pygeoops.centerline(poly, min_branch_length=0.6 * width)
     assert shapely.hausdorff_distance(ours, peer, densify=0.05) / width <= 0.25
+
+
+#: more sparse shapes, for the whole medial axis (where pruning rules differ most: a triangle's
+#: or a star's centre line is a matter of taste, its medial axis is not)
+MORE = {
+    "U, 8 vertices": [(0, 0), (600, 0), (600, 500), (450, 500), (450, 150), (150, 150), (150, 500), (0, 500)],
+    "Z, 10 vertices": [(0, 0), (500, 0), (500, 120), (200, 380), (500, 380), (500, 500), (0, 500), (0, 380),
+                       (300, 120), (0, 120)],
+    "triangle, 3 vertices": [(0, 0), (900, 0), (450, 300)],
+    "zigzag, 10 vertices": [(0, 0), (200, 150), (400, 0), (600, 150), (800, 0), (800, 120), (600, 270), (400, 120),
+                            (200, 270), (0, 120)],
+    "star, 8 vertices": [(0, 300), (250, 250), (300, 0), (350, 250), (600, 300), (350, 350), (300, 600), (250, 350)],
+    "wedge, 4 vertices": [(0, 0), (1000, 100), (1000, 200), (0, 130)],
+}
+
+
+@pytest.mark.parametrize("name", sorted(SPARSE) + sorted(MORE))
+def test_whole_medial_axis_matches_pygeoops(name):
+    """Nothing pruned on either side (threshold 0; the peer's min_branch_length 0 and dense
+    sampling): the internal skeleton of the sparse polygon is its medial axis, within 5 % of
+    the width (measured 0.6–3.1 %)."""
+    pygeoops = pytest.importorskip("pygeoops")
+    import shapely
+    xy = np.asarray(SPARSE.get(name) or MORE[name], dtype=float) + [4.0e5, 6.1e6]
+    poly = shapely.Polygon(xy)
+    if not hasattr(shapely, "maximum_inscribed_circle"):
+        pytest.skip("needs shapely 2.1 (maximum_inscribed_circle)")
+    centre = shapely.get_coordinates(shapely.maximum_inscribed_circle(poly))[0]
+    width = 2 * shapely.distance(shapely.Point(centre), poly.exterior)
+    res = skeleton([(xy, True, 0.0)], threshold=0.0)
+    k = res.layers[0].kept
+    ours = shapely.MultiLineString([k.coords[a:b] + res.origin for a, b, c in zip(k.offsets[:-1], k.offsets[1:], k.cls)
+                                    if c == INTERNAL])
+    peer = pygeoops.centerline(poly, min_branch_length=0, densify_distance=width / 50, simplifytolerance=0)
+    assert shapely.hausdorff_distance(ours, peer, densify=0.05) / width <= 0.05
+    assert abs(ours.length - peer.length) <= 0.05 * peer.length
