@@ -531,11 +531,9 @@ def test_cli_domain_makes_cells_outside_nodata(tmp_path, capsys):
     assert not (tmp_path / "d2.tif").exists()
 
 
-def test_no_heights_beyond_the_lowest_level_outside_its_rings():
-    """z = 0.2|x| + 0.1y: every contour is a V opening south, its inside a valley that runs out
-    of the data. Valley points of the upper levels go down toward the level below; those of
-    the lowest level would go below every contour, between its line and the data edge, where
-    the data say nothing: they get no height (the DEM stays at that level there)."""
+def _v_valley_layers():
+    """Levels 40.5 .. 110.5 of z = 0.2|x| + 0.1y (contourpy on a 10 m grid): V-shaped lines
+    opening south, planar facets meeting in a straight valley along x = 0."""
     contourpy = pytest.importorskip("contourpy")
     x, y = np.linspace(-500, 500, 101), np.linspace(0, 1000, 101)
     X, Y = np.meshgrid(x, y)
@@ -543,7 +541,15 @@ def test_no_heights_beyond_the_lowest_level_outside_its_rings():
     parts = [(line, False, z, k) for k, (z, line) in enumerate(
         (z, line) for z in np.arange(40.5, 120.0, 10.0) for line in gen.lines(z))]
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
-    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    return build_layers(xy, offsets, closed, z, cid, pidx)
+
+
+def test_no_heights_beyond_the_lowest_level_outside_its_rings():
+    """z = 0.2|x| + 0.1y: every contour is a V opening south, its inside a valley that runs out
+    of the data. Valley points of the upper levels go down toward the level below; those of
+    the lowest level would go below every contour, between its line and the data edge, where
+    the data say nothing: they get no height (the DEM stays at that level there)."""
+    layers, origin = _v_valley_layers()
     surf = dem.build_surface(layers, Params(threshold=0.0), origin)
     pts = surf.points
     assert ((pts.level > 0) & (pts.side < 0)).sum() > 20
@@ -582,14 +588,7 @@ def test_two_corner_triangles_leave_a_planar_valley_exact():
     valley (two corners on a level, the third on the level below) give candidate points, but
     once the flat triangles have theirs the valley bottom is already exact: no candidate lifts
     the surface by a tenth of an interval, none is added, and the bottom stays exact."""
-    contourpy = pytest.importorskip("contourpy")
-    x, y = np.linspace(-500, 500, 101), np.linspace(0, 1000, 101)
-    X, Y = np.meshgrid(x, y)
-    gen = contourpy.contour_generator(x, y, 0.2 * np.abs(X) + 0.1 * Y)
-    parts = [(line, False, z, k) for k, (z, line) in enumerate(
-        (z, line) for z in np.arange(40.5, 120.0, 10.0) for line in gen.lines(z))]
-    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
-    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    layers, origin = _v_valley_layers()
     surf = dem.build_surface(layers, Params(threshold=0.0), origin)
     plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     bottom = np.column_stack([np.zeros(200), np.linspace(420, 980, 200)])
