@@ -223,9 +223,12 @@ def grass_voronoi(polys, tmp):
         subprocess.run(["grass", mapset, "--exec", "v.in.ogr", f"input={f}", f"output=l{k}", "--overwrite", "-o"],
                        check=True, capture_output=True)
         t = time.perf_counter()
-        subprocess.run(["grass", mapset, "--exec", "v.voronoi", "-s", f"input=l{k}", f"output=s{k}", "--overwrite"],
-                       check=True, capture_output=True)
+        run = subprocess.run(["grass", mapset, "--exec", "v.voronoi", "-s", f"input=l{k}", f"output=s{k}", "--overwrite"],
+                             capture_output=True, text=True)
         total += time.perf_counter() - t
+        if run.returncode != 0:
+            lines = [x for x in run.stderr.splitlines() if "ERROR" in x] or run.stderr.splitlines()[-1:]
+            return "failed: " + (lines[0].strip() if lines else f"exit {run.returncode}")
     return total
 
 
@@ -343,7 +346,8 @@ def _markdown(rows, cores, peer):
         for key, label in (("pygeoops", "pygeoops.centerline"), ("centerline", "centerline.Centerline"),
                            ("grass", "GRASS v.voronoi -s (level by level)")):
             t = peer.get(key)
-            out.append(f"| {label} | {t:.2f} | {t / peer['ours']:.1f}× |" if t is not None
+            out.append(f"| {label} | {t} | |" if isinstance(t, str)
+                       else f"| {label} | {t:.2f} | {t / peer['ours']:.1f}× |" if t is not None
                        else f"| {label} | not installed | |")
     return "\n".join(out) + "\n"
 
