@@ -1,7 +1,7 @@
 """What every terrainskeleton algorithm shares: group, icon, translation, the dependency check."""
 import os
 
-from qgis.core import QgsProcessingAlgorithm, QgsWkbTypes
+from qgis.core import QgsProcessingAlgorithm, QgsProcessingParameterDefinition, QgsWkbTypes
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
@@ -62,6 +62,16 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
 
     def tr(self, text):
         return QCoreApplication.translate(type(self).__name__, text)
+
+    def add_parameter(self, param, help_text, advanced=False, decimals=None):
+        """Add ``param`` with its help text (translated); ``advanced`` puts it under Advanced
+        parameters, ``decimals`` sets the number widget's decimals."""
+        param.setHelp(self.tr(help_text))
+        if decimals is not None:
+            param.setMetadata({"widget_wrapper": {"decimals": decimals}})
+        if advanced:
+            param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+        self.addParameter(param)
 
     def createInstance(self):  # noqa: N802
         return type(self)()

@@ -6,7 +6,7 @@ import os
 import tempfile
 
 from qgis.core import (Qgis, QgsHillshadeRenderer, QgsProcessing, QgsProcessingException,
-                       QgsProcessingLayerPostProcessorInterface, QgsProcessingParameterDefinition,
+                       QgsProcessingLayerPostProcessorInterface,
                        QgsProcessingParameterExtent, QgsProcessingParameterFeatureSource,
                        QgsProcessingParameterField, QgsProcessingParameterNumber,
                        QgsProcessingParameterRasterDestination, QgsProcessingParameterRasterLayer,
@@ -61,11 +61,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
         return self.tr("Contours to DEM (skeleton-enhanced TIN)")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        def add(param, help_text, advanced=False):
-            param.setHelp(self.tr(help_text))
-            if advanced:
-                param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
-            self.addParameter(param)
+        add = self.add_parameter
 
         add(QgsProcessingParameterFeatureSource(
             self.INPUT, self.tr("Contour lines"), [QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon]),

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 from qgis.core import (QgsFeature, QgsFeatureRequest, QgsFeatureSink, QgsGeometry, QgsProcessing,
                        QgsProcessingException, QgsProcessingParameterBoolean,
-                       QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
+                       QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
                        QgsProcessingParameterDistance, QgsProcessingParameterField,
                        QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
@@ -67,13 +67,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         return self.tr("Generalize contours (Li–Openshaw)")
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        def add(param, help_text, advanced=False, decimals=None):
-            param.setHelp(self.tr(help_text))
-            if decimals is not None:
-                param.setMetadata({"widget_wrapper": {"decimals": decimals}})
-            if advanced:
-                param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
-            self.addParameter(param)
+        add = self.add_parameter
 
         add(QgsProcessingParameterFeatureSource(
             self.INPUT, self.tr("Contour lines"), [QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon]),

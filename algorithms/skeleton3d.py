@@ -4,7 +4,7 @@ from __future__ import annotations
 import dataclasses
 
 from qgis.core import (QgsProcessing, QgsProcessingException,
-                       QgsProcessingParameterBoolean, QgsProcessingParameterDefinition, QgsProcessingParameterEnum,
+                       QgsProcessingParameterBoolean, QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
                        QgsProcessingParameterDistance, QgsProcessingParameterField,
                        QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
@@ -72,13 +72,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                                       "3d", "crust")]
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        def add(param, help_text, advanced=False, decimals=None):
-            param.setHelp(self.tr(help_text))
-            if decimals is not None:
-                param.setMetadata({"widget_wrapper": {"decimals": decimals}})
-            if advanced:
-                param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
-            self.addParameter(param)
+        add = self.add_parameter
 
         add(QgsProcessingParameterFeatureSource(
             self.INPUT, self.tr("Contour lines"),
