@@ -102,34 +102,44 @@ def test_single_level_has_unknown_side():
     assert not np.isin(lay.nodes.kind, [SUMMIT, PIT]).any()
 
 
+def _contoured(f, x, y, levels):
+    """Contour lines of f on the grid x × y with contourpy (linear interpolation on a grid, as
+    any contouring tool does), as skeleton() parts."""
+    contourpy = pytest.importorskip("contourpy")
+    X, Y = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(x, y, f(X, Y))
+    parts = []
+    for z in levels:
+        for line in gen.lines(z):
+            closed = np.allclose(line[0], line[-1])
+            parts.append((line[:-1] if closed else line, closed, z))
+    return parts
+
+
+def _kept_landform(res, f):
+    """Per level: kept vertices (world xy), their landform and the analytic f − level there."""
+    for lay in res.layers:
+        k = lay.kept
+        xy = k.coords + res.origin
+        lf = k.landform[np.repeat(np.arange(len(k)), np.diff(k.offsets))]
+        yield xy, lf, f(xy[:, 0], xy[:, 1]) - lay.elevation
+
+
 def test_analytic_ridges_and_valleys():
     """z = A cos(2πy/λ) + s·x: ridges on y = kλ, valleys on y = (k + ½)λ. Contoured with
-    contourpy (linear interpolation on a grid, as any contouring tool does); the landform of
-    kept vertices must agree with the sign of f − z and ridges must lie on the crest lines."""
-    contourpy = pytest.importorskip("contourpy")
+    contourpy; the landform of kept vertices must agree with the sign of f − z and ridges must
+    lie on the crest lines."""
     lam, amp, slope = 400.0, 50.0, 0.05
 
     def f(x, y):
         return amp * np.cos(2 * np.pi * y / lam) + slope * x
 
-    x, y = np.linspace(0, 2000, 201), np.linspace(-600, 600, 121)
-    X, Y = np.meshgrid(x, y)
-    gen = contourpy.contour_generator(x, y, f(X, Y))
-    parts = []
-    for z in np.arange(-45.0, 145.0, 10.0):
-        for line in gen.lines(z):
-            closed = np.allclose(line[0], line[-1])
-            parts.append((line[:-1] if closed else line, closed, z))
+    parts = _contoured(f, np.linspace(0, 2000, 201), np.linspace(-600, 600, 121), np.arange(-45.0, 145.0, 10.0))
     frame = Domain.from_rings([[(0, -600), (2000, -600), (2000, 600), (0, 600)]])
     res = skeleton(parts, domain=frame)
     total = agree = 0
     ridge_d, valley_d = [], []
-    for lay in res.layers:
-        k = lay.kept
-        ids = np.repeat(np.arange(len(k)), np.diff(k.offsets))
-        xy = k.coords + res.origin
-        lf = k.landform[ids]
-        side = f(xy[:, 0], xy[:, 1]) - lay.elevation
+    for xy, lf, side in _kept_landform(res, f):
         total += len(lf)
         agree += int(((lf == RIDGE) & (side > 0)).sum() + ((lf == VALLEY) & (side < 0)).sum())
         ridge_d.append(np.abs((xy[lf == RIDGE, 1] + lam / 2) % lam - lam / 2))
@@ -149,23 +159,16 @@ def test_side_beyond_the_hull_of_a_line_bent_both_ways():
     troughs (the plane behind it below). The plane behind an open line is two faces, one per
     side; taken as one (as for a ring's outside) it got the votes of both and 3.5 % of the kept
     vertices the wrong landform."""
-    contourpy = pytest.importorskip("contourpy")
     amp, lam = 150.0, 800.0
 
     def f(x, y):
         return y - amp * np.sin(2 * np.pi * x / lam)
 
-    x, y = np.linspace(0, 2000, 201), np.linspace(-600, 600, 121)
-    X, Y = np.meshgrid(x, y)
-    gen = contourpy.contour_generator(x, y, f(X, Y))
-    parts = [(line, False, z) for z in np.arange(-400.0, 401.0, 100.0) for line in gen.lines(z)]
+    parts = _contoured(f, np.linspace(0, 2000, 201), np.linspace(-600, 600, 121), np.arange(-400.0, 401.0, 100.0))
+    assert not any(closed for _, closed, _ in parts)
     res = skeleton(parts)
     total = agree = 0
-    for lay in res.layers:
-        k = lay.kept
-        xy = k.coords + res.origin
-        lf = k.landform[np.repeat(np.arange(len(k)), np.diff(k.offsets))]
-        side = f(xy[:, 0], xy[:, 1]) - lay.elevation
+    for _, lf, side in _kept_landform(res, f):
         m = np.abs(side) > 1e-6
         total += int(m.sum())
         agree += int((((lf == RIDGE) & (side > 0)) | ((lf == VALLEY) & (side < 0)))[m].sum())
