@@ -258,7 +258,12 @@ class RunOutputs:
         self.alg, self.parameters, self.context = alg, parameters, context
         self._made = []          # (sink, dest, files that did not exist before the sink)
 
-    def sink(self, key, fields, wkb_type, crs):
+    #: file formats whose GDAL driver builds a spatial index unless told not to
+    INDEXED = (".gpkg", ".sqlite", ".fgb")
+
+    def sink(self, key, fields, wkb_type, crs, spatial_index=True):
+        """``alg.parameterAsSink`` for output ``key``; ``spatial_index=False`` asks a GeoPackage,
+        SQLite or FlatGeobuf file for no R-tree (the command line's default)."""
         # the destination as given (parameterAsOutputLayer would register a second layer to
         # load), to know which files exist before the sink makes its own
         raw = self.parameters.get(key)
@@ -269,7 +274,11 @@ class RunOutputs:
         before = {f for f in self._candidates(given) if os.path.exists(f)} if given else set()
         # a layer added to a file that held other layers: only that layer is ours
         layer_only = raw.startswith("ogr:") and "table=" in raw and given in before
-        sink, dest = self.alg.parameterAsSink(self.parameters, key, self.context, fields, wkb_type, crs)
+        options = []
+        if not spatial_index and given and given.lower().endswith(self.INDEXED):
+            options = ["SPATIAL_INDEX=NO"]
+        sink, dest = self.alg.parameterAsSink(self.parameters, key, self.context, fields, wkb_type, crs,
+                                              layerOptions=options)
         if sink is not None:
             path = self._path(dest)
             if path is None or not os.path.exists(path):

@@ -54,6 +54,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
     NODES = "NODES"
     DOMAIN = "DOMAIN"
     MEDIAL_SAMPLING = "MEDIAL_SAMPLING"
+    SPATIAL_INDEX = "SPATIAL_INDEX"
 
     MODES = ("lines", "points")
 
@@ -119,6 +120,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             self.MEDIAL_SAMPLING, self.tr("Refine sparse contours for the medial axis"), True),
             "Split contour segments that are long against the empty circles beside them, so that "
             "the skeleton of sparsely digitized contours follows the true medial axis.", advanced=True)
+        add(QgsProcessingParameterBoolean(
+            self.SPATIAL_INDEX, self.tr("Give file outputs a spatial index"), False),
+            "Build each GeoPackage, SQLite or FlatGeobuf output's spatial index (R-tree), as the "
+            "command line's --spatial-index does. It makes zoomed-in display faster and costs "
+            "about as much time as writing the features; temporary layers are not affected.",
+            advanced=True)
         outputs = (
             (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, False, True,
              "Kept skeleton branches, 3D lines at their level's elevation: elevation, class "
@@ -208,6 +215,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         made = RunOutputs(self, parameters, context)
+        spatial_index = self.parameterAsBool(parameters, self.SPATIAL_INDEX, context)
         sink = writer = None
         sinks, dests = {}, {}
         try:
@@ -223,7 +231,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                     (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False),
                     (self.NODES, "nodes", NODE_FIELDS, QgsWkbTypes.PointZ, False))
             for key, table, names, wkb_type, required in plan:
-                sink, dest = made.sink(key, fields_of(names), wkb_type, crs)
+                sink, dest = made.sink(key, fields_of(names), wkb_type, crs, spatial_index=spatial_index)
                 if sink is None:
                     if required:
                         raise QgsProcessingException(self.invalidSinkError(parameters, key))

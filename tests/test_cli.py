@@ -98,6 +98,26 @@ def test_console_script_and_module_entry_points(tmp_path):
         assert len(p.stderr.strip().splitlines()) == 1
 
 
+def test_console_scripts_import_pyogrio_without_pandas(tmp_path):
+    """A console script's process imports pyogrio without geopandas and pandas (about 110 MB)
+    and can still import them afterwards, and pyogrio's raw reader and arrow writer work."""
+    pytest.importorskip("pandas")
+    code = ("import sys; from terrain_skeleton.core.cli import lean_pyogrio; lean_pyogrio(); "
+            "import pyogrio, pyogrio.raw; "
+            "print('pyogrio' in sys.modules, 'pandas' in sys.modules, 'geopandas' in sys.modules); "
+            "import pandas; print(pandas.__name__)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["True", "False", "False", "pandas"]
+    # the console script, so started, still reads and writes (pyogrio's raw reader, arrow writer)
+    out = tmp_path / "s.gpkg"
+    p = subprocess.run([os.path.join(BIN, "terrain-skeleton"), DEMO, "--elevation-field", "elev",
+                        "-o", str(out), "--quiet"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    with fiona.open(out, layer="skeleton") as src:
+        assert len(src) > 100
+
+
 def test_ctrl_c_exits_130_without_output(tmp_path):
     src = shared_file("contours", "jacksboro_utm17_20m.gpkg")
     out = tmp_path / "big.gpkg"

@@ -101,7 +101,7 @@ def test_provider_and_algorithms(qgis_app):
     alg = reg.algorithmById("terrainskeleton:skeleton3d")
     names = [p.name() for p in alg.parameterDefinitions()]
     assert names == ["INPUT", "ELEVATION_FIELD", "MODE", "OUTLIER_SIGMA", "SOURCE_SCALE", "TARGET_SCALE",
-                     "SVO_DIAMETER", "THRESHOLD", "DOMAIN", "MEDIAL_SAMPLING", "SKELETON", "PRUNED", "ARCS",
+                     "SVO_DIAMETER", "THRESHOLD", "DOMAIN", "MEDIAL_SAMPLING", "SPATIAL_INDEX", "SKELETON", "PRUNED", "ARCS",
                      "CRUST", "SPHERES", "NODES"]
     assert {o.name() for o in alg.outputDefinitions()} >= {"SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"}
     assert "smallest visible object" in alg.shortHelpString().lower()
@@ -223,6 +223,27 @@ def test_optional_outputs_skipped_progress_reaches_100(qgis_app):
     assert set(result) == {"SKELETON"}
     assert context.takeResultLayer(result["SKELETON"]).featureCount() > 100
     assert fb.progress[-1] == 100.0 and fb.progress == sorted(fb.progress)
+
+
+def _rtree_tables(path):
+    import sqlite3
+    with sqlite3.connect(path) as db:
+        return {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE name LIKE 'rtree_%_node'")}
+
+
+def test_spatial_index_only_when_asked(qgis_app, tmp_path):
+    """File outputs get no R-tree by default, as on the command line (it costs about as much as
+    the features); SPATIAL_INDEX gives every GeoPackage one, with the same features."""
+    rows = {}
+    for index in (False, True):
+        outs = {k: str(tmp_path / f"{k}_{index}.gpkg") for k in ("SKELETON", "ARCS")}
+        run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "PRUNED": None,
+                                               "SPATIAL_INDEX": index, **outs})
+        for key, path in outs.items():
+            assert bool(_rtree_tables(path)) is index, (key, index)
+            rows[key, index] = features(path)[1]
+    for key in ("SKELETON", "ARCS"):
+        assert len(rows[key, False]) > 100 and rows[key, False] == rows[key, True]
 
 
 def test_model_boxes_are_laid_out(qgis_app):
