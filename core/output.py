@@ -268,6 +268,32 @@ def _pyarrow():
     return pyarrow
 
 
+def arrow_array(pa, values: np.ndarray, null: np.ndarray | None = None):
+    """One column as an arrow array, built from its numpy buffers.
+
+    ``pa.array`` would import pandas (about 55 MB and half a second) to see whether the values
+    are a pandas object. Text columns (the class, landform and kind names) become UTF-8 with
+    offsets, booleans a bitmap; ``null`` marks missing values.
+    """
+    n = len(values)
+    validity = None
+    if null is not None and np.any(null):
+        validity = pa.py_buffer(np.packbits(~np.asarray(null, dtype=bool), bitorder="little"))
+    if values.dtype == object:
+        text = np.char.encode(np.asarray(values, dtype=str), "utf-8") if n else np.zeros(0, dtype="S1")
+        width = max(text.dtype.itemsize, 1)
+        raw = np.ascontiguousarray(text).view(np.uint8).reshape(n, text.dtype.itemsize) if n else \
+            np.zeros((0, width), dtype=np.uint8)
+        lengths = np.char.str_len(text) if n else np.zeros(0, dtype=np.int64)
+        data = raw[np.arange(raw.shape[1]) < lengths[:, None]]
+        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32)
+        return pa.Array.from_buffers(pa.string(), n, [validity, pa.py_buffer(offsets), pa.py_buffer(data)])
+    if values.dtype == bool:
+        return pa.Array.from_buffers(pa.bool_(), n, [validity, pa.py_buffer(np.packbits(values, bitorder="little"))])
+    values = np.ascontiguousarray(values)
+    return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), n, [validity, pa.py_buffer(values)])
+
+
 class GeoPackageWriter:
     """Streams tables into a GeoPackage, atomically, in bulk appends.
 
@@ -387,11 +413,7 @@ class GeoPackageWriter:
         arrays, fields = [geom], [pa.field("geometry", pa.large_binary(),
                                            metadata={"ARROW:extension:name": "geoarrow.wkb"})]
         for c in table.columns:
-            values = c.values
-            if values.dtype == object:
-                arr = pa.array(values.tolist(), type=pa.string())
-            else:
-                arr = pa.array(values, mask=c.null) if c.null is not None else pa.array(values)
+            arr = arrow_array(pa, c.values, c.null)
             arrays.append(arr)
             fields.append(pa.field(c.name, arr.type))
         batch = pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))

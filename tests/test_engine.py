@@ -2,6 +2,8 @@
 WKB encoding; progress on the command line."""
 import io as stdio
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -222,6 +224,39 @@ def test_arrow_and_raw_writers_write_the_same_file(demo, serial, tmp_path):
     assert np.isnan(cid[bg]).all() and np.isfinite(cid[~bg].astype(float)).all()
     inf_res = concat_tables(w.layer("skeleton")).columns[3].null
     assert inf_res.any() and np.isnan(fields["residual_max"][inf_res].astype(float)).all()
+
+
+@pytest.mark.parametrize("values,null", [
+    (np.array(["internal", "background", "external", "ridge", ""], dtype=object), None),
+    (np.array(["ä", "valley", "x"], dtype=object), np.array([False, True, False])),
+    (np.array([], dtype=object), None),
+    (np.array([True, False, True, True, False, False, True, False, True]), None),
+    (np.arange(11, dtype=np.int64) - 5, np.arange(11) % 3 == 0),
+    (np.array([1.5, np.inf, -2.0]), np.array([False, False, True])),
+    (np.zeros(0), None),
+])
+def test_arrow_columns_from_buffers_equal_pyarrow(values, null):
+    """The writer's columns, built from numpy buffers, are what ``pyarrow.array`` makes."""
+    pa = pytest.importorskip("pyarrow")
+    from terrain_skeleton.core.output import arrow_array
+    got = arrow_array(pa, values, null)
+    want = pa.array(values.tolist() if values.dtype == object else values, mask=null,
+                    type=pa.string() if values.dtype == object else None)
+    got.validate(full=True)
+    assert got.type == want.type and got.to_pylist() == want.to_pylist()
+
+
+def test_console_write_imports_no_pandas(tmp_path):
+    """A console script's run (pyogrio imported lean, arrow writer) never imports pandas."""
+    pytest.importorskip("pandas")
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "o.gpkg"
+    code = ("import sys; from terrain_skeleton.core.cli import lean_pyogrio, main; lean_pyogrio(); "
+            f"code = main([{DEMO!r}, '--elevation-field', 'elev', '-o', {str(out)!r}, '--quiet']); "
+            "print(code, 'pandas' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0 and p.stdout.split() == ["0", "False"], p.stdout + p.stderr
+    assert out.exists()
 
 
 def test_writer_failure_leaves_no_file(tmp_path):
