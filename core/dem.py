@@ -10,7 +10,8 @@ vertex *v* of level *z* that lies in a flat triangle of level *z* gets a height
 with *r* its clearance (distance to the nearest sample *p* of its level), *d* the distance from
 *p* onward, away from *v*, to the next contour of another level, Δ the interval to that level,
 and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour continued inward and
-capped below the next level. A skeleton vertex in a triangle with two corners on its level and
+capped below the next level. Every sample on the point's empty circle gives an r/d (the crest's
+sides); the point takes the mean of the largest and the smallest. A skeleton vertex in a triangle with two corners on its level and
 the third on its side (a TIN edge across the crest) gets the same height where that lifts the
 TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The DEM is the linear
 interpolation of the TIN of the contour vertices plus these points.
@@ -62,6 +63,9 @@ SIDE_SIGHT = "sight"            # default: the nearest vertices of the neighbour
 BRIDGE_LIFT = 0.1
 #: nearest vertices of the neighbour levels that vote for the side (SIDE_SIGHT)
 SIGHT_K = 8
+#: samples within (1 + CIRCLE_TOL)·r of a skeleton point lie on its empty circle (of the
+#: CIRCLE_K nearest): each gives the point a ray to the next level
+CIRCLE_K, CIRCLE_TOL = 6, 1e-3
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
 
 
@@ -633,12 +637,31 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     v, landform = v[in_flat], landform[in_flat]
     if len(v) == 0:
         return empty, 0
-    r, nearest = cKDTree(result.samples).query(v)
+    # the samples on v's empty circle (a Voronoi vertex has three or more): the slope outside
+    # the contour is continued inward from each of them, and q = r/d is the mean of the
+    # largest and the smallest (both sides of a crest count once, however many samples each
+    # has on the circle; the nearest sample alone took one side at random: RMSE ratio
+    # Jacksboro 0.585 -> 0.567, Baranja 0.671 -> 0.654, Olinda 0.665 -> 0.651)
+    k = min(CIRCLE_K, len(result.samples))
+    dist, near = cKDTree(result.samples).query(v, k=k)
+    dist, near = dist.reshape(len(v), k), near.reshape(len(v), k)
+    r = dist[:, 0]
     ok = r > 0
-    v, r, nearest, landform = v[ok], r[ok], nearest[ok], landform[ok]
-    p = result.samples[nearest]
-    u = (p - v) / r[:, None]
-    d, up = ray_crossings(tin, p, u, r, z, z_below, z_above)
+    v, r, dist, near, landform = v[ok], r[ok], dist[ok], near[ok], landform[ok]
+    row, col = np.nonzero(dist <= r[:, None] * (1.0 + CIRCLE_TOL))
+    p = result.samples[near[row, col]]
+    di, up_i = ray_crossings(tin, p, (p - v[row]) / dist[row, col][:, None], r[row], z, z_below, z_above)
+    got = np.isfinite(di) & (di > 0)
+    row, q_i, up_i = row[got], dist[row, col][got] / di[got], up_i[got]
+    q_hi = np.zeros(len(v))
+    np.maximum.at(q_hi, row, q_i)
+    q_lo = np.full(len(v), np.inf)
+    np.minimum.at(q_lo, row, q_i)
+    hit = np.bincount(row, minlength=len(v)) > 0
+    d = np.full(len(v), np.inf)
+    d[hit] = r[hit] / (0.5 * (q_hi[hit] + q_lo[hit]))
+    # the slope side: the direction most of the rays found the next level in
+    up = np.bincount(row, weights=np.where(up_i, 1.0, -1.0), minlength=len(v)) > 0
     hit = np.isfinite(d) & (d > 0)
     v, r, d, up, landform = v[hit], r[hit], d[hit], up[hit], landform[hit]
     sight = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)

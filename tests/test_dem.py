@@ -614,3 +614,19 @@ def test_dem_parameters_keep_every_branch_and_stop_medial_sampling_at_svo_over_f
     assert Params(threshold=0.0).medial_min_length == 0.0
     with pytest.raises(Exception, match="medial sampling length"):
         Params(medial_length=-1.0)
+
+
+def test_an_asymmetric_ridge_takes_both_sides_slopes():
+    """A crest between a gentle side and a steep one: the top ring (z = 500, 50 m from a 600 m
+    crest segment) lies 250 m inside the 490 ring on one side and 100 m on the other, so the
+    slope continued inward gives r/d = 50/250 from one side and 50/100 from the other. Every
+    crest point takes the mean of both, 500 + 10·(0.2 + 0.5)/2 = 503.5 m, whichever of its
+    samples is nearest (one side alone would give 502 or 505)."""
+    top = stadium(50.0, 300.0, 5.0)
+    low = stadium(225.0, 300.0, 5.0) + [0.0, 75.0]
+    ours = surface_of([(top, True, 500.0, 0), (low, True, 490.0, 1)])
+    xy = ours.points.xy + ours.origin
+    crest = (np.abs(xy[:, 0]) < 200.0) & (np.abs(xy[:, 1]) < 1.0)
+    assert crest.sum() >= 20
+    assert set(np.unique(ours.points.side[crest])) == {1}
+    np.testing.assert_allclose(ours.points.z[crest], 503.5, atol=0.15)
