@@ -525,14 +525,24 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         if len(s.xy) < 3:
             stats["skipped"] = "fewer than three distinct samples"
             return _empty_result(layer, stats)
+        crust_s = s
+        if params.medial_sampling:
+            s, medial, rounds = _medial_sampling(layer, s, params, tol, min_length, check)
         try:
             tri = triangulation(s.xy)
         except ValueError as exc:
-            stats["skipped"] = str(exc)
-            return _empty_result(layer, stats)
-        crust_s = s
+            if s is crust_s:
+                stats["skipped"] = str(exc)
+                return _empty_result(layer, stats)
+            # the refined samples lie on the segments of the first ones, which did span
+            # triangles: never seen; the level without medial sampling then
+            s, medial, rounds = crust_s, 0, 0
+            try:
+                tri = triangulation(s.xy)
+            except ValueError as exc:
+                stats["skipped"] = str(exc)
+                return _empty_result(layer, stats)
         if params.medial_sampling:
-            s, tri, medial, rounds = _medial_sampling(layer, s, tri, params, tol, min_length, check)
             first = crust_s.stats
             stats.update(s.stats)        # the Gabriel densification of the refined contours
             # counted against the input, not the refined contours: samples = input (distinct)
@@ -655,18 +665,20 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
 MEDIAL_DENSIFY_BUDGET = 4
 
 
-def _medial_sampling(layer, s, tri, params, tol, min_length, check):
+def _medial_sampling(layer, s, params, tol, min_length, check):
     """SPEC §14: split contour segments at their midpoints while ``|pq| > ρ·r(pq)`` and
-    ``|pq| > L_min``, then make them Gabriel again and re-triangulate, at most 8 rounds.
+    ``|pq| > L_min``, then make them Gabriel again, at most 8 rounds. r(pq) is found around
+    each segment (:func:`densify.segment_radii`): the rounds triangulate nothing, the caller
+    triangulates the final samples once.
 
-    Returns the final samples and triangulation, the samples the rounds added (the medial
-    samples, before Gabriel densification of the new segments) and the rounds run.
+    Returns the final samples, the samples the rounds added (the medial samples, before
+    Gabriel densification of the new segments) and the rounds run.
     """
     added = rounds = 0
     l_min = max(params.medial_min_length, min_length)
     depth = 0                            # halvings used so far (SPEC §14: at most 8)
     while depth < MEDIAL_ROUNDS:
-        part, w, mid, m = medial_splits(s, tri, l_min, depth=MEDIAL_ROUNDS - depth)
+        part, w, mid, m = medial_splits(s, l_min, depth=MEDIAL_ROUNDS - depth)
         if len(part) == 0:
             break
         check()
@@ -678,15 +690,11 @@ def _medial_sampling(layer, s, tri, params, tol, min_length, check):
         s_new = densify(layer_new, tol, min_length, check=check, max_samples=budget)
         if s_new.stats.get("over_budget") or s_new.stats.get("non_gabriel", 0) > s.stats.get("non_gabriel", 0):
             break
-        try:
-            tri_new = triangulation(s_new.xy)
-        except ValueError:
-            break
         rounds += 1
         depth += m
         added += len(part)
-        layer, s, tri = layer_new, s_new, tri_new
-    return s, tri, added, rounds
+        layer, s = layer_new, s_new
+    return s, added, rounds
 
 
 def _node_of(node_vertex: np.ndarray, vertices: np.ndarray) -> np.ndarray:

@@ -129,3 +129,73 @@ def test_densify_touching_lines_terminates():
     s = densify(lay, 1e-9, 1e-6)
     assert s.stats["touch_insertions"] >= 1 and s.stats["rounds"] < 20
     assert len(s.xy) < 20
+
+
+def _delaunay_side_radii(xy, sa, sb):
+    """Reference: the smaller circumradius of the triangles beside each segment in scipy's
+    Delaunay triangulation (inf: not one of its edges), with the circumradius from the side
+    lengths (abc / 4·area), not from the code under test."""
+    from scipy.spatial import Delaunay
+    tri = Delaunay(xy)
+    out = np.full(len(sa), np.inf)
+    where = {}
+    for t, (i, j, k) in enumerate(tri.simplices):
+        a, b, c = xy[i], xy[j], xy[k]
+        la, lb, lc = np.linalg.norm(b - c), np.linalg.norm(a - c), np.linalg.norm(a - b)
+        area = abs((b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0]) / 2
+        r = la * lb * lc / (4 * area) if area > 0 else np.inf
+        for e in ((i, j), (j, k), (k, i)):
+            key = frozenset(e)
+            where[key] = min(where.get(key, np.inf), r)
+    for s, (p, q) in enumerate(zip(sa, sb)):
+        out[s] = where.get(frozenset((p, q)), np.inf)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_segment_radii_without_triangulating_agree_with_delaunay(seed):
+    """SPEC §14's r(pq) found around each segment equals the triangulation's, for Delaunay
+    edges and for segments that are not edges, wherever it is below the reach asked for."""
+    from scipy.spatial import Delaunay
+    from terrain_skeleton.core.densify import segment_radii
+    rng = np.random.default_rng(seed)
+    xy = rng.random((300, 2)) * 100.0
+    if seed % 2:                                  # far from the origin, on a grid with ties
+        xy = np.round(xy / 5.0) * 5.0 + 1e6
+        xy = np.unique(xy, axis=0)
+    tri = Delaunay(xy)
+    edges = np.unique(np.sort(np.concatenate([tri.simplices[:, [0, 1]], tri.simplices[:, [1, 2]],
+                                              tri.simplices[:, [2, 0]]]), axis=1), axis=0)
+    # every Delaunay edge (both directions) and random pairs of samples (mostly not edges)
+    pairs = rng.integers(0, len(xy), (400, 2))
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    seg = np.concatenate([edges, edges[:, ::-1], pairs])
+    ref = _delaunay_side_radii(xy, seg[:, 0], seg[:, 1])
+    length = np.hypot(*(xy[seg[:, 1]] - xy[seg[:, 0]]).T)
+    for factor in (2.5, 20.0):
+        reach = factor * length
+        got = segment_radii(xy, seg[:, 0], seg[:, 1], reach)
+        # Delaunay edges: the same radius below the reach, inf above it; other pairs: inf
+        # (co-circular samples on the grid: an edge there is one of several Delaunay choices)
+        expect = np.where(ref < reach, ref, np.inf)
+        finite = np.isfinite(expect)
+        assert np.array_equal(np.isfinite(got[:len(edges) * 2]), finite[:len(edges) * 2]) or seed % 2
+        both = finite & np.isfinite(got)
+        np.testing.assert_allclose(got[both], expect[both], rtol=1e-6)
+        if seed % 2 == 0:                         # general position: the same answer everywhere
+            assert np.array_equal(np.isfinite(got), finite)
+
+
+def test_segment_radii_of_a_square_and_a_hull_edge():
+    """Hand-checked: the unit square's side has one triangle beside it (radius √2 / 2) and
+    nothing on its outer side; its diagonal is not a Gabriel edge but co-circular with the
+    other corners, so a Delaunay edge or not: either way its circle (radius √2 / 2)."""
+    from terrain_skeleton.core.densify import segment_radii
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 3.0]])
+    r = segment_radii(xy, np.array([0, 1, 3]), np.array([1, 0, 2]), 100.0)
+    np.testing.assert_allclose(r[:2], np.sqrt(2) / 2)
+    # the top side: the square's circle below and the triangle with (0.5, 3) above
+    # (its circle: centre (0.5, y) with 0.25 + (y - 1)^2 = (3 - y)^2 -> y = 1.9375)
+    np.testing.assert_allclose(r[2], min(np.sqrt(2) / 2, 3 - 1.9375))
+    # nothing within reach: inf
+    assert np.isinf(segment_radii(xy, np.array([0]), np.array([1]), 0.6)).all()
