@@ -15,7 +15,8 @@ shared, loaded machine (absolute seconds drift; ratios much less).
   GeoPackages, against the command line.
 - **peers** (``--peers``): ``pygeoops.centerline`` and ``centerline.Centerline`` (PyPI, the
   ``bench`` extra) on the closed contours as polygons, against our whole skeleton of the same
-  levels; GRASS ``v.voronoi -s`` when ``grass`` is on the PATH.
+  levels; GRASS ``v.voronoi -s`` (default smoothness) level by level when ``grass`` is on the PATH,
+  within :data:`GRASS_BUDGET` seconds (then against ours on the levels it did).
 
 Writes ``bench/results/benchmark.md`` (the table) and ``bench/results/benchmark.png`` (time and
 peak memory against vertices). ``--big`` adds the 5 m and 2 m contours of Big Tujunga (about 2.5
@@ -30,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 
 import numpy as np
 
@@ -174,17 +176,20 @@ def peers(path, field, tmp):
     rings = [(z, p) for z, ps in polys.items() for p in ps]
     out = {"closed contours": len(rings),
            "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in rings))}
-    # ours: the same rings as one input, every output but the file
-    xy = np.concatenate([shapely.get_coordinates(p.exterior)[:-1] for _, p in rings])
-    counts = np.array([len(shapely.get_coordinates(p.exterior)) - 1 for _, p in rings])
-    m = len(rings)
-    c = Contours(xy, np.concatenate([[0], np.cumsum(counts)]), np.ones(m, dtype=bool),
-                 np.array([z for z, _ in rings]), np.arange(m), np.zeros(m, dtype=np.int64))
 
     class Drop:
         def write(self, table):
             pass
-    _, out["ours"] = timed(lambda: run_skeleton(c, Params(), Drop()))
+
+    def ours(rings):
+        """Seconds of our whole skeleton of these rings as one input (every output but the file)."""
+        xy = np.concatenate([shapely.get_coordinates(p.exterior)[:-1] for _, p in rings])
+        counts = np.array([len(shapely.get_coordinates(p.exterior)) - 1 for _, p in rings])
+        m = len(rings)
+        c = Contours(xy, np.concatenate([[0], np.cumsum(counts)]), np.ones(m, dtype=bool),
+                     np.array([z for z, _ in rings]), np.arange(m), np.zeros(m, dtype=np.int64))
+        return timed(lambda: run_skeleton(c, Params(), Drop()))[1]
+    out["ours"] = ours(rings)
     try:
         import pygeoops
         _, out["pygeoops"] = timed(lambda: pygeoops.centerline(np.array([p for _, p in rings], dtype=object)))
@@ -203,33 +208,82 @@ def peers(path, field, tmp):
     except ImportError:
         out["centerline"] = None
     out["grass"] = grass_voronoi(polys, tmp) if shutil.which("grass") else None
+    if isinstance(out["grass"], list):
+        # the levels GRASS did within its budget, and ours on those levels alone
+        done = list(polys)[:len(out["grass"])]
+        sub = [(z, p) for z, p in rings if z in done]
+        out["grass"] = {"seconds": float(sum(out["grass"])), "levels": len(done),
+                        "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in sub)),
+                        "ours": out["ours"] if len(done) == len(polys) else ours(sub)}
     return out
 
 
-def grass_voronoi(polys, tmp):
-    """GRASS v.voronoi -s (skeleton of areas) level by level, in a throw-away location."""
-    import pyogrio
+#: seconds of v.voronoi after which no further level is started (its default smoothness of
+#: 0.25 map units samples the boundaries every 25 cm: minutes per Jacksboro level)
+GRASS_BUDGET = 900.0
+
+#: runs inside a GRASS session: imports each level's polygons, sets the region to them (GRASS
+#: modules read only what lies in the current region: the throw-away XY location's default
+#: 1 × 1 region held no vertex) and times ``v.voronoi -s`` alone (not the session's start);
+#: prints one JSON line per level: seconds, or the reason it failed
+_GRASS_STEP = r"""
+import json, subprocess, sys, time
+files, budget = json.loads(sys.argv[1]), float(sys.argv[2])
+total = 0.0
+for k, f in enumerate(files):
+    if total > budget:
+        break
+    subprocess.run(["v.in.ogr", f"input={f}", f"output=l{k}", "-o", "--overwrite", "--quiet"], check=True)
+    subprocess.run(["g.region", f"vector=l{k}"], check=True)
+    t = time.perf_counter()
+    run = subprocess.run(["v.voronoi", "-s", f"input=l{k}", f"output=s{k}", "--overwrite", "--quiet"],
+                         capture_output=True, text=True)
+    seconds = time.perf_counter() - t
+    total += seconds
+    if run.returncode != 0:
+        lines = [x for x in run.stderr.splitlines() if "ERROR" in x] or run.stderr.splitlines()[-1:]
+        print(json.dumps("failed: " + (lines[0].strip() if lines else f"exit {run.returncode}")), flush=True)
+        break
+    info = subprocess.run(["v.info", "-t", f"s{k}"], capture_output=True, text=True, check=True).stdout
+    if "lines=0" in info.split():
+        print(json.dumps(f"failed: no skeleton line for level {k}"), flush=True)
+        break
+    print(json.dumps(seconds), flush=True)
+"""
+
+
+def grass_voronoi(polys, tmp, budget=GRASS_BUDGET):
+    """GRASS v.voronoi -s (skeleton of areas, default smoothness) level by level, in a
+    throw-away XY location, until ``budget`` seconds are spent. Returns the seconds of each
+    level's v.voronoi run (a process of its own, as GRASS runs its modules), or the reason it
+    failed."""
+    import json
+    import pyogrio.raw
     import shapely
     loc = os.path.join(tmp, "grassloc")
     shutil.rmtree(loc, ignore_errors=True)
     subprocess.run(["grass", "-c", "XY", "-e", loc], check=True, capture_output=True)
-    mapset = os.path.join(loc, "PERMANENT")
-    total = 0.0
-    for k, (z, ps) in enumerate(polys.items()):
+    files = []
+    for k, ps in enumerate(polys.values()):
         f = os.path.join(tmp, f"lev{k}.gpkg")
-        import pyogrio.raw
         wkb = shapely.to_wkb(np.array(ps, dtype=object))
-        pyogrio.raw.write(f, wkb, [], [], driver="GPKG", geometry_type="Polygon", crs=None)
-        subprocess.run(["grass", mapset, "--exec", "v.in.ogr", f"input={f}", f"output=l{k}", "--overwrite", "-o"],
-                       check=True, capture_output=True)
-        t = time.perf_counter()
-        run = subprocess.run(["grass", mapset, "--exec", "v.voronoi", "-s", f"input=l{k}", f"output=s{k}", "--overwrite"],
-                             capture_output=True, text=True)
-        total += time.perf_counter() - t
-        if run.returncode != 0:
-            lines = [x for x in run.stderr.splitlines() if "ERROR" in x] or run.stderr.splitlines()[-1:]
-            return "failed: " + (lines[0].strip() if lines else f"exit {run.returncode}")
-    return total
+        with warnings.catch_warnings():          # (no CRS: the location is XY)
+            warnings.simplefilter("ignore")
+            pyogrio.raw.write(f, wkb, [], [], driver="GPKG", geometry_type="Polygon", crs=None, layer="polygons")
+        files.append(f)
+    step = os.path.join(tmp, "grass_step.py")
+    with open(step, "w") as fh:
+        fh.write(_GRASS_STEP)
+    run = subprocess.run(["grass", os.path.join(loc, "PERMANENT"), "--exec", "python3", step, json.dumps(files),
+                          str(budget)], capture_output=True, text=True)
+    out = [json.loads(x) for x in run.stdout.splitlines() if x.strip()]
+    failed = [x for x in out if isinstance(x, str)]
+    if failed:
+        return failed[0]
+    if run.returncode != 0 or not out:
+        lines = [x for x in run.stderr.splitlines() if "ERROR" in x] or run.stderr.splitlines()[-1:]
+        return "failed: " + (lines[0].strip() if lines else f"exit {run.returncode}")
+    return out
 
 
 def plot(rows, path):
@@ -346,9 +400,15 @@ def _markdown(rows, cores, peer):
         for key, label in (("pygeoops", "pygeoops.centerline"), ("centerline", "centerline.Centerline"),
                            ("grass", "GRASS v.voronoi -s (level by level)")):
             t = peer.get(key)
-            out.append(f"| {label} | {t} | |" if isinstance(t, str)
-                       else f"| {label} | {t:.2f} | {t / peer['ours']:.1f}× |" if t is not None
-                       else f"| {label} | not installed | |")
+            if isinstance(t, dict):            # GRASS: the levels done within its budget
+                part = "" if t["levels"] == PEER_LEVELS else \
+                    (f": the first {t['levels']} of {PEER_LEVELS} levels ({t['vertices']:,} vertices) within its "
+                     f"{GRASS_BUDGET:.0f} s budget; ours on them {t['ours']:.2f} s")
+                out.append(f"| {label}{part} | {t['seconds']:.2f} | {t['seconds'] / t['ours']:.1f}× |")
+            else:
+                out.append(f"| {label} | {t} | |" if isinstance(t, str)
+                           else f"| {label} | {t:.2f} | {t / peer['ours']:.1f}× |" if t is not None
+                           else f"| {label} | not installed | |")
     return "\n".join(out) + "\n"
 
 
