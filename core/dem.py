@@ -11,7 +11,9 @@ with *r* its clearance (distance to the nearest sample *p* of its level), *d* th
 *p* onward, away from *v*, to the next contour of another level, Δ the interval to that level,
 and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour continued inward and
 capped below the next level. Every sample on the point's empty circle gives an r/d (the crest's
-sides); the point takes the mean of the largest and the smallest. A skeleton vertex in a triangle with two corners on its level and
+sides); the point takes the mean of the largest and the smallest, and every radius of that
+circle gets a point too, ``RADIUS_POINT`` of the way from the sample, at the height of the
+sample's own slope continued to it (capped alike). A skeleton vertex in a triangle with two corners on its level and
 the third on its side (a TIN edge across the crest) gets the same height where that lifts the
 TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The DEM is the linear
 interpolation of the TIN of the contour vertices plus these points.
@@ -66,6 +68,10 @@ SIGHT_K = 8
 #: samples within (1 + CIRCLE_TOL)·r of a skeleton point lie on its empty circle (of the
 #: CIRCLE_K nearest): each gives the point a ray to the next level
 CIRCLE_K, CIRCLE_TOL = 6, 1e-3
+#: each radius of a heighted point's empty circle (from a sample p on the circle to the point)
+#: also gets a point this fraction of the way from p, at the height of p's slope continued to
+#: it (SPEC §16's rule at that distance from the contour)
+RADIUS_POINT = 1.0 / 3.0
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
 
 
@@ -444,13 +450,15 @@ class SkeletonPoints:
     slope: np.ndarray = None      # (k,) int8: the side from the slope at the contour
     sight: np.ndarray = None      # (k,) int8: the side from the vertices in sight (0 unknown)
     bridge: np.ndarray = None     # (k,) bool: in a triangle with two corners on its level, not flat
+    radial: np.ndarray = None     # (k,) bool: on a radius of a skeleton point's empty circle, not on the skeleton
 
     def __post_init__(self):
         for name in ("landform", "slope", "sight"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.z), dtype=np.int8))
-        if self.bridge is None:
-            object.__setattr__(self, "bridge", np.zeros(len(self.z), dtype=bool))
+        for name in ("bridge", "radial"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(len(self.z), dtype=bool))
 
     def take(self, which: np.ndarray) -> "SkeletonPoints":
         """The points selected by a boolean mask or index array."""
@@ -458,10 +466,6 @@ class SkeletonPoints:
 
     def __len__(self) -> int:
         return len(self.z)
-
-    def take(self, which: np.ndarray) -> "SkeletonPoints":
-        """The points selected by a boolean mask or index array."""
-        return SkeletonPoints(*(getattr(self, f)[which] for f in _POINT_FIELDS))
 
     @staticmethod
     def concat(items: Sequence["SkeletonPoints"]) -> "SkeletonPoints":
@@ -472,7 +476,8 @@ class SkeletonPoints:
         return SkeletonPoints(*(np.concatenate([getattr(x, f) for x in items]) for f in _POINT_FIELDS))
 
 
-_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight", "bridge")
+_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight", "bridge",
+                 "radial")
 
 
 def skeleton_vertices(result: LayerResult):
@@ -652,7 +657,8 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     p = result.samples[near[row, col]]
     di, up_i = ray_crossings(tin, p, (p - v[row]) / dist[row, col][:, None], r[row], z, z_below, z_above)
     got = np.isfinite(di) & (di > 0)
-    row, q_i, up_i = row[got], dist[row, col][got] / di[got], up_i[got]
+    row, q_i, up_i, p_hit = row[got], dist[row, col][got] / di[got], up_i[got], p[got]
+    n_rows = len(v)
     q_hi = np.zeros(len(v))
     np.maximum.at(q_hi, row, q_i)
     q_lo = np.full(len(v), np.inf)
@@ -664,6 +670,7 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     up = np.bincount(row, weights=np.where(up_i, 1.0, -1.0), minlength=len(v)) > 0
     hit = np.isfinite(d) & (d > 0)
     v, r, d, up, landform = v[hit], r[hit], d[hit], up[hit], landform[hit]
+    orig = np.flatnonzero(hit)
     sight = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)
     slope = slope_side(up)
     side = slope
@@ -674,10 +681,10 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
         # two independent sides that disagree: no height (a wrong side costs up to 1.6 Δ where
         # the flat TIN is off by less than Δ, so the worst cell does not get worse)
         agree = (sight == 0) | (landform == 0) | (sight == landform)
-        v, r, d, side, landform, slope, sight = (x[agree] for x in (v, r, d, side, landform, slope, sight))
+        v, r, d, side, landform, slope, sight, orig = (x[agree] for x in (v, r, d, side, landform, slope, sight, orig))
     elif side_from == SIDE_CHECKED:
         agree = (landform == 0) | (landform == slope)
-        v, r, d, side, landform, sight = v[agree], r[agree], d[agree], slope[agree], landform[agree], sight[agree]
+        v, r, d, side, landform, sight, orig = v[agree], r[agree], d[agree], slope[agree], landform[agree], sight[agree], orig[agree]
         slope = side
     # beyond the highest or lowest level the data say how far the terrain goes only inside a
     # ring of the level (a hilltop, a pit bottom: the terrain turns there); elsewhere (between
@@ -686,7 +693,7 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     if beyond.any():
         keep = ~beyond
         keep[beyond] = inside_rings(v[beyond], tin, z)
-        v, r, d, side, landform, slope, sight = (x[keep] for x in (v, r, d, side, landform, slope, sight))
+        v, r, d, side, landform, slope, sight, orig = (x[keep] for x in (v, r, d, side, landform, slope, sight, orig))
     # the interval on the point's side (the other one where no level lies beyond)
     above, below = z_above - z, z - z_below
     interval = np.where(side > 0, above if math.isfinite(above) else below,
@@ -700,11 +707,35 @@ def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float =
     bridge = np.abs(th - z) > tol
     keep = ~bridge | (((th - z) * side > tol) & ((h - th) * side > BRIDGE_LIFT * interval))
     if not keep.all():
-        v, h, side, r, d, interval, landform, slope, sight, bridge = (
-            x[keep] for x in (v, h, side, r, d, interval, landform, slope, sight, bridge))
-    return (SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval,
-                           landform.astype(np.int8), slope.astype(np.int8), sight.astype(np.int8), bridge),
-            int(in_flat.sum()))
+        v, h, side, r, d, interval, landform, slope, sight, bridge, orig = (
+            x[keep] for x in (v, h, side, r, d, interval, landform, slope, sight, bridge, orig))
+    out = SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval,
+                         landform.astype(np.int8), slope.astype(np.int8), sight.astype(np.int8), bridge)
+    if len(v) == 0:
+        return out, int(in_flat.sum())
+    # the points on the radii: the TIN from v to the contour is linear, but the slope continued
+    # inward from each sample of the circle (its own r/d, capped) bends where the cap takes
+    # over, and gives each side of a crest its own slope
+    pos = np.full(n_rows, -1)
+    pos[orig] = np.arange(len(v))
+    j = pos[row]
+    on = j >= 0
+    j, p_on, q_on = j[on], p_hit[on], q_i[on]
+    m = p_on + RADIUS_POINT * (v[j] - p_on)
+    h_m = z + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q_on)
+    # only where the TIN of the contours is flat (or has two corners) on this level there too
+    s_m = tin.locate(m)[0]
+    good = s_m >= 0
+    two = np.zeros(good.sum(), dtype=bool)
+    if tin.vertex_level is not None:
+        two = (tin.vertex_level[tin.delaunay.simplices[s_m[good]]] == i).sum(axis=1) == 2
+    good[good] = (tin.level[s_m[good]] == i) | two
+    j = j[good]
+    radial = SkeletonPoints(m[good], h_m[good], np.full(len(j), i, dtype=np.int64), side[j],
+                            RADIUS_POINT * r[j], r[j] / q_on[good], interval[j], landform[j].astype(np.int8),
+                            slope[j].astype(np.int8), sight[j].astype(np.int8), bridge[j],
+                            np.ones(len(j), dtype=bool))
+    return SkeletonPoints.concat([out, radial]), int(in_flat.sum())
 
 
 def keep_bridges(points: "SkeletonPoints", tin: "Tin", levels: np.ndarray) -> np.ndarray:
@@ -732,18 +763,20 @@ class DemReport:
     contour_vertices: int
     skeleton_vertices: int          # skeleton vertices of all levels (kept and unbounded branches)
     flat_candidates: int            # of those, in a flat (or two-corner) triangle of their own level
-    points: int                     # heighted points added to the TIN
+    points: int                     # heighted points added to the TIN (skeleton vertices and on their radii)
     flat_triangles_before: int
     flat_triangles_after: int
     skipped_levels: tuple = ()      # (elevation, reason) of levels without a skeleton
     side: str = SIDE_SIGHT
     cap: float = CAP
+    radial_points: int = 0          # of ``points``, those on the radii of the skeleton vertices' empty circles
 
     def lines(self) -> list:
         out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
                f"{self.flat_triangles_before} flat triangles in their TIN",
-               f"{self.points} skeleton points heighted (of {self.flat_candidates} skeleton vertices "
-               f"in flat or two-corner triangles, {self.skeleton_vertices} in all; side from the {self.side}, cap {self.cap:g}); "
+               f"{self.points} skeleton points heighted ({self.points - self.radial_points} of the {self.flat_candidates} "
+               f"skeleton vertices in flat or two-corner triangles, {self.skeleton_vertices} in all, and "
+               f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g}); "
                f"{self.flat_triangles_after} flat triangles remain"]
         for z, why in self.skipped_levels:
             out.append(f"warning: level {z:g} has no skeleton: {why}")
@@ -867,7 +900,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     else:
         tin = base
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
-                       int(tin.flat.sum()), tuple(skipped), side, float(cap))
+                       int(tin.flat.sum()), tuple(skipped), side, float(cap), int(points.radial.sum()))
     return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None)
 
 

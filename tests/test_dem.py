@@ -587,14 +587,19 @@ def test_two_corner_triangles_leave_a_planar_valley_exact():
     """z = 0.2|x| + 0.1y: planar facets meeting in a straight valley. The TIN edges across the
     valley (two corners on a level, the third on the level below) give candidate points, but
     once the flat triangles have theirs the valley bottom is already exact: no candidate lifts
-    the surface by a tenth of an interval, none is added, and the bottom stays exact."""
+    the surface by a tenth of an interval, none is added, and the bottom stays exact up to
+    Δ/100 (the points on the radii lie on the facets, exactly; a TIN edge between two of them
+    on either side of the crease cuts it by a few centimetres)."""
     layers, origin = _v_valley_layers()
     surf = dem.build_surface(layers, Params(threshold=0.0), origin)
     plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     bottom = np.column_stack([np.zeros(200), np.linspace(420, 980, 200)])
     truth = 0.1 * bottom[:, 1]
     assert np.abs(plain.heights(bottom) - truth).max() > 3.0         # the plain TIN's terraces
-    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.01)
+    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.1)
+    xy = surf.points.xy + origin
+    np.testing.assert_allclose(surf.points.z, 0.2 * np.abs(xy[:, 0]) + 0.1 * xy[:, 1], atol=0.01)
+    assert surf.points.radial.sum() > 100
     # candidates there were (the TIN edges across the valley), and all were left out
     base = dem.make_tin(*dem.contour_vertices(layers, 1e-9))
     v = np.column_stack([np.zeros(50), np.linspace(420, 980, 50)]) - origin
@@ -630,3 +635,25 @@ def test_an_asymmetric_ridge_takes_both_sides_slopes():
     assert crest.sum() >= 20
     assert set(np.unique(ours.points.side[crest])) == {1}
     np.testing.assert_allclose(ours.points.z[crest], 503.5, atol=0.15)
+
+
+def test_a_wide_ridge_top_is_a_plateau_at_the_cap():
+    """A mesa ridge: z = min(106, 100 + 0.1·(250 − distance to a 600 m crest segment)), contoured
+    at 100 (250 m from the crest) and 90 (350 m). The slope outside (10 m per 100 m) continued
+    inward reaches the cap 0.6·Δ = 6 m at 190 m from the crest; SPEC §16's rule gives the crest
+    106, and the points on the radii of its empty circles (a third of the way from the contour,
+    167 m from the crest) give 106 too, so the whole top within 167 m of the crest is flat at
+    106 (with the crest points alone the TIN would slope from the contour to the crest: 2.9 m
+    low at 120 m)."""
+    parts = [(stadium(250.0, 300.0, 5.0), True, 100.0, 0), (stadium(350.0, 300.0, 5.0), True, 90.0, 1)]
+    ours = surface_of(parts)
+    y = np.linspace(-240.0, 240.0, 97)
+    for x0 in (-150.0, 0.0, 150.0):
+        xy = np.column_stack([np.full(len(y), x0), y])
+        truth = np.minimum(106.0, 100.0 + 0.1 * (250.0 - np.abs(y)))
+        err = np.abs(ours.heights(xy) - truth)
+        top = np.abs(y) <= 160.0
+        assert err[top].max() < 0.05 * DELTA, err[top].max()
+        # between the radial points and the contour the TIN is linear across the bend at 190 m
+        assert err.max() < 0.2 * DELTA, err.max()
+    assert ours.points.radial.any() and (~ours.points.radial).any()
