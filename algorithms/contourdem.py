@@ -101,6 +101,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.dem import NODATA, Grid, build_surface, dem_params, default_resolution, rasterize
+        from ..core.dem_cli import refuse_outside
         from ..core.model import Cancelled, InputError
         from ..core.pipeline import build_layers
         from ..core.report import ReadReport
@@ -123,12 +124,14 @@ class ContourDem(TerrainSkeletonAlgorithm):
                 e = like.extent()
                 grid = Grid(e.xMinimum(), e.yMaximum(), e.width() / like.width(), e.height() / like.height(),
                             like.width(), like.height())
+                refuse_outside(grid.bounds, contours, f"{like.name()}'s grid")
             else:
                 lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
                 box = (lo[0], lo[1], hi[0], hi[1])
                 if self.parameterAsString(parameters, self.EXTENT, context):
                     r = self.parameterAsExtent(parameters, self.EXTENT, context, crs)
                     box = (r.xMinimum(), r.yMinimum(), r.xMaximum(), r.yMaximum())
+                refuse_outside(box, contours, "the extent")
                 text = self.parameterAsString(parameters, self.RESOLUTION, context)
                 res = self.parameterAsDouble(parameters, self.RESOLUTION, context) if text not in ("", None) else None
                 if res is not None and not res > 0:

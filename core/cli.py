@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import os
 import sys
 import time
 
 
 from .contours import as_number
-from .model import Cancelled, InputError, OutputError, Params
+from .model import Cancelled, ClusterError, InputError, OutputError, Params
 from .runsafety import Interrupted, check_output, signals_as_interrupt, stop_signal
 
 PROG = "terrain-skeleton"
@@ -95,19 +96,31 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--spheres", action="store_true",
                    help="also compute the spheres layer (SPEC §11; millions of points on large sets)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the levels on a Dask distributed cluster (tcp://host:8786); see the README")
+                   help="run the levels on a Dask distributed cluster (tcp://host:8786; --workers is then "
+                        "not used); see the README")
     p.add_argument("--spatial-index", action="store_true",
                    help="give every output layer a GeoPackage spatial index (slower to write)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
     return p
 
 
+def _terminal_size(stream) -> tuple:
+    """(columns, lines) of the terminal ``stream`` is; 0 where it tells none."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+        return size.columns, size.lines
+    except (AttributeError, ValueError, OSError):
+        return 0, 0
+
+
 class Progress:
     """Levels done on the command line: a tqdm bar on a terminal (levels, vertices per second,
     time left), an occasional plain line otherwise (about every 10 % or 30 s), nothing when quiet."""
 
-    def __init__(self, levels: int, vertices: int, quiet: bool, log, stream=None, every: float = 30.0):
+    def __init__(self, levels: int, vertices: int, quiet: bool, log, stream=None, every: float = 30.0,
+                 sizes=None):
         self.levels, self.vertices, self.log, self.every = levels, vertices, log, every
+        self.sizes = list(sizes) if sizes is not None else None
         self.stream = stream or sys.stderr
         self.quiet = quiet
         self.bar = None
@@ -120,13 +133,19 @@ class Progress:
             except ImportError:
                 tqdm = None
             if tqdm is not None:
+                # a terminal that tells no size (0 x 0: a pseudo-terminal nobody sized, as under
+                # `script`) gets 100 x 24; tqdm drew nothing on 0 lines
+                cols, rows = _terminal_size(self.stream)
+                sized = cols > 0 and rows > 0
                 self.bar = tqdm(total=vertices, unit=" vertices", unit_scale=True, desc=PROG,
-                                file=self.stream, dynamic_ncols=True,
-                                postfix=f"level 0/{levels}")
+                                file=self.stream, dynamic_ncols=sized, ncols=None if sized else 100,
+                                nrows=None if sized else 24, postfix=f"level 0/{levels}")
 
     def update(self, done: int, total: int, result) -> None:
-        rep = getattr(result, "report", None)
-        n = int(getattr(rep, "input_samples", 0) or 0)
+        if self.sizes is not None and 0 < done <= len(self.sizes):
+            n = int(self.sizes[done - 1])
+        else:
+            n = int(getattr(getattr(result, "report", None), "input_samples", 0) or 0)
         self.seen += n
         if self.quiet:
             return
@@ -219,6 +238,8 @@ def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> i
             exc = Interrupted(signum)
             return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
         return fail("interrupted; no output written", 130)
+    except ClusterError as exc:
+        return fail(f"{str(exc).splitlines()[0]}; no output written", 1)
     except MemoryError:
         return fail("out of memory; no output written", 1)
     except OSError as exc:
@@ -230,6 +251,17 @@ def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> i
         first = str(exc).splitlines()[0] if str(exc) else ""
         return fail(f"internal error ({type(exc).__name__}: {first}); no output written. "
                     "Set TERRAIN_SKELETON_DEBUG=1 for the traceback and please report it", 1)
+
+
+def _quiet_distributed() -> None:
+    """distributed logs a lost scheduler as tracebacks on stderr; the run says it in one line."""
+    try:
+        import distributed  # noqa: F401  (its loggers exist once it is imported)
+    except ImportError:
+        return                          # said by the engine
+    for name in list(logging.root.manager.loggerDict):
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _run(args, log) -> int:
@@ -263,13 +295,20 @@ def _run(args, log) -> int:
     for line in source.report.lines() + [threshold_line(params)]:
         log(line)
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
-    total_vertices = int(len(contours.xy))
-    show = Progress(len(source), total_vertices, quiet=args.quiet, log=log)
+    if args.scheduler:
+        if args.workers != 1:
+            log(f"--workers {args.workers} is not used with --scheduler: the cluster's workers compute the levels")
+        if not os.environ.get("TERRAIN_SKELETON_DEBUG"):
+            _quiet_distributed()
+    # the bar counts each level's vertices as the engine gets them, so that it ends at its total
+    sizes = [len(source.level(i).xy) for i in range(len(source))]
+    del contours                        # the source holds the levels; one copy is enough
+    show = Progress(len(source), sum(sizes), quiet=args.quiet, log=log, sizes=sizes)
     try:
         with writer:
             report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,
                                   spheres=args.spheres, progress=show.update,
-                                  cancelled=lambda: stop_signal() is not None, domain=domain)
+                                  cancelled=lambda: stop_signal() is not None, domain=domain, log=log)
             if stop_signal() is not None:   # stopped after the last poll: no output
                 raise Interrupted(stop_signal())
             show.close()

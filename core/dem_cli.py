@@ -85,16 +85,28 @@ def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: N
         elif like_crs is not None and not raster.same_crs(crs, like_crs):
             raise InputError(f"{like}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
                              "or give --resolution and --extent")
+        refuse_outside(grid.bounds, contours, f"{like}'s grid")
         return grid, crs
     lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
     box = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
     if not (box[2] > box[0] and box[3] > box[1]):
         raise InputError(f"the extent {' '.join(f'{v:g}' for v in box)} is empty "
                          "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
+    refuse_outside(box, contours, "the extent")
     if resolution is None:
         resolution = default_resolution(*box)
         log(f"cell size {resolution:g} (give --resolution to choose)")
     return Grid.covering(*box, resolution), crs
+
+
+def refuse_outside(bounds, contours, what: str) -> None:
+    """Refuse a grid (its ``bounds``, xmin ymin xmax ymax) wholly beside the contours: every
+    cell would be nodata."""
+    lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
+    xmin, ymin, xmax, ymax = bounds
+    if xmax <= lo[0] or xmin >= hi[0] or ymax <= lo[1] or ymin >= hi[1]:
+        raise InputError(f"{what} ({xmin:g} {ymin:g} {xmax:g} {ymax:g}) lies outside the contours "
+                         f"({lo[0]:g} {lo[1]:g} {hi[0]:g} {hi[1]:g}): every cell would be nodata")
 
 
 def _run(args, log) -> int:

@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .graph import disc_inside, Domain, LayerContext
-from .model import Cancelled, ContourLayer, InputError, LayerResult, Params
+from .model import Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params
 from .output import arc_table, branch_table, crust_table, node_table, sphere_table
 from .pipeline import (REL_MIN_LENGTH, REL_TOL, build_layers, layer_arcs_counted,
                        layer_spheres_counted)
@@ -173,6 +173,10 @@ class _Serial:
     def submit(self, task):
         return _Done(compute_level(task, check=self.check))
 
+    @staticmethod
+    def result(future):
+        return future.result()
+
     def close(self, abort=False):
         pass
 
@@ -194,6 +198,10 @@ class _Processes:
     def submit(self, task):
         return self.pool.submit(compute_level, task)
 
+    @staticmethod
+    def result(future):
+        return future.result()
+
     def close(self, abort=False):
         if abort:
             self.pool.shutdown(wait=False, cancel_futures=True)
@@ -202,33 +210,71 @@ class _Processes:
         self.pool.shutdown(wait=True)
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+
+
 #: how long to wait for a Dask scheduler to answer
 CONNECT_TIMEOUT = "20s"
+#: how long to wait for the first worker to join a cluster that has none
+WORKER_TIMEOUT = 120.0
 
 
 class _Dask:
     """Levels as tasks on a Dask ``distributed`` cluster (``address`` or a Client)."""
 
-    def __init__(self, scheduler):
+    def __init__(self, scheduler, log=None):
         try:
             from distributed import Client
         except ImportError:
             raise InputError("--scheduler needs the Python package distributed (pip install distributed)") from None
+        self.address = scheduler if isinstance(scheduler, str) else getattr(scheduler, "scheduler", None)
+        self.address = getattr(self.address, "address", self.address)
         if isinstance(scheduler, str):
             try:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            except ValueError as exc:         # unknown scheme, malformed host:port
+                raise InputError(f"--scheduler {scheduler}: not a Dask scheduler address ({exc}); "
+                                 "give tcp://host:port") from None
             except (OSError, TimeoutError) as exc:
                 raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
             self.own = True
         else:
             self.client, self.own = scheduler, False
+        if not self.client.nthreads():
+            if log is not None:
+                log(f"the Dask scheduler at {self.address} has no worker yet; waiting up to "
+                    f"{WORKER_TIMEOUT:.0f} s for one")
+            try:
+                self.client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+            except TimeoutError:
+                self.close()
+                raise ClusterError(f"no worker joined the Dask cluster at {self.address} within "
+                                   f"{WORKER_TIMEOUT:.0f} s") from None
+            except OSError as exc:
+                self.close()
+                raise ClusterError(f"lost the Dask scheduler at {self.address} ({_first_line(exc)})") from None
 
     def submit(self, task):
         return self.client.submit(compute_level, task, pure=False)
 
+    def result(self, future):
+        """The level's result; a scheduler or connection lost on the way is a ClusterError."""
+        import asyncio
+        try:
+            return future.result()
+        except (cf.CancelledError, asyncio.CancelledError, OSError, TimeoutError) as exc:
+            # distributed's FutureCancelledError (scheduler connection lost) derives from
+            # concurrent.futures' CancelledError, CommClosedError from OSError
+            raise ClusterError(f"lost the Dask cluster at {self.address} ({_first_line(exc)})") from None
+
     def close(self, abort=False):
         if self.own:
-            self.client.close()
+            try:
+                self.client.close(timeout=5)
+            except Exception:                 # a lost scheduler: nothing left to close
+                pass
 
 
 # --------------------------------------------------------------------------------------------
@@ -236,7 +282,8 @@ class _Dask:
 
 def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=None,
                  spheres: bool = False, progress: Callable[[int, int, LayerResult], None] | None = None,
-                 cancelled: Callable[[], bool] | None = None, domain: Domain | None = None) -> RunReport:
+                 cancelled: Callable[[], bool] | None = None, domain: Domain | None = None,
+                 log: Callable[[str], None] | None = None) -> RunReport:
     """Compute the 3D terrain skeleton level by level and hand every table to ``writer``.
 
     Parameters
@@ -254,6 +301,7 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
     cancelled : polled between levels; when it returns True, :class:`Cancelled` is raised
     domain : Domain in world coordinates, the data domain (SPEC §15); default the convex hull
         of all samples of all levels
+    log : called with a line to tell the user (a Dask cluster without workers yet)
 
     Returns
     -------
@@ -271,7 +319,7 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
             raise Cancelled("cancelled")
 
     if scheduler is not None:
-        ex = _Dask(scheduler)
+        ex = _Dask(scheduler, log)
         depth = 2 * max(1, sum(ex.client.nthreads().values()))
     elif workers > 1 and total > 1:
         ex = _Processes(workers)
@@ -309,7 +357,7 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
         feed()
         while pending:
             check()
-            res = pending.popleft().result()
+            res = ex.result(pending.popleft())
             feed()
             bases = (branch_base, node_base)
             for name in ("skeleton", "pruned"):

@@ -11,7 +11,6 @@ import argparse
 import dataclasses
 import os
 import sys
-import tempfile
 import time
 import warnings
 
@@ -20,6 +19,7 @@ import numpy as np
 from .cli import _Parser, _positive, run_door
 from .generalize import METHODS, GeneralizeParams, GeneralizeReport, generalize_levels, svo_line
 from .model import InputError, OutputError
+from .runsafety import partial_file
 
 PROG = "terrain-generalize"
 LAYER = "contours"
@@ -186,9 +186,7 @@ class ContoursWriter:
     def __enter__(self):
         if not os.path.isdir(self._folder):
             raise OutputError(f"cannot write {self.path}: the folder {self._folder} does not exist")
-        fd, self._tmp = tempfile.mkstemp(prefix=".terrain-generalize-", suffix=".gpkg", dir=self._folder)
-        os.close(fd)
-        os.unlink(self._tmp)
+        self._tmp = partial_file(self._folder, "terrain-generalize", ".gpkg")
         return self
 
     def __exit__(self, kind, exc, tb):

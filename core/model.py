@@ -38,6 +38,10 @@ class OutputError(InputError):
     a user's problem like bad input, one line naming the file."""
 
 
+class ClusterError(RuntimeError):
+    """The Dask cluster was lost during a run (scheduler gone, connection closed): one line."""
+
+
 class Cancelled(RuntimeError):
     """The caller asked the run to stop (Ctrl-C, QGIS cancel button)."""
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass
 from typing import Callable
@@ -18,6 +17,7 @@ from typing import Callable
 import numpy as np
 
 from .model import CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, InputError, LayerResult, OutputError, Spheres
+from .runsafety import partial_file
 
 SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
                    "branch_id", "from_node", "to_node", "landform", "bounded")
@@ -307,14 +307,17 @@ class GeoPackageWriter:
     ----------
     path : str, the .gpkg to write
     crs_wkt : str or None
-    layers : names of the layers to create (each is created even when it stays empty)
+    layers : names of the layers to create (each is created even when it stays empty); by
+        default those of SPEC §13 but ``spheres``, which comes when spheres are written to it
+        (``run_skeleton(..., spheres=True)``), as on the command line
     batch : vertices (or features, when more) per append; one append costs a few tens of
-        milliseconds beyond its data, a batch of 250 000 vertices holds about 30 MB
+        milliseconds beyond its data, a batch of 50 000 vertices holds about 6 MB (every layer
+        has its own: 250 000 made a run of many levels peak 50 MB above one of its largest level)
     spatial_index : build the GeoPackage R-tree of each layer (costs about as much as the
         write itself on millions of features; off by default)
     """
 
-    def __init__(self, path: str, crs_wkt: str | None, layers=LAYER_NAMES, batch: int = 250_000,
+    def __init__(self, path: str, crs_wkt: str | None, layers=None, batch: int = 50_000,
                  spatial_index: bool = False, use_arrow: bool | None = None):
         self._pyogrio = _pyogrio()
         folder = os.path.dirname(os.path.abspath(path))
@@ -325,7 +328,8 @@ class GeoPackageWriter:
         self.path = path
         self._folder = folder
         self.crs_wkt = crs_wkt
-        self.layers = tuple(layers)
+        self._grow = layers is None          # spheres join the layers when they come
+        self.layers = tuple(n for n in LAYER_NAMES if n != "spheres") if layers is None else tuple(layers)
         self.batch = int(batch)
         self.spatial_index = bool(spatial_index)
         self._arrow = _pyarrow() if use_arrow in (None, True) else None
@@ -333,9 +337,7 @@ class GeoPackageWriter:
             raise InputError("use_arrow needs the Python package pyarrow")
         self._tmp = None
         try:
-            fd, self._tmp = tempfile.mkstemp(prefix=".terrain-skeleton-", suffix=".gpkg", dir=folder)
-            os.close(fd)
-            os.unlink(self._tmp)
+            self._tmp = partial_file(folder, "terrain-skeleton", ".gpkg")
         except OSError as exc:
             raise OutputError(f"cannot write {path}: {write_reason(exc, folder)}") from exc
         self._pending = {name: [] for name in self.layers}
@@ -356,7 +358,11 @@ class GeoPackageWriter:
     def write(self, table: Table) -> None:
         """Queue a table's features after those already written to its layer."""
         if table.name not in self._pending:
-            return
+            if not (self._grow and table.name in LAYER_NAMES):
+                return
+            self.layers += (table.name,)
+            self._pending[table.name], self._pending_n[table.name] = [], 0
+            self.features[table.name] = 0
         if len(table) == 0:
             return
         self._pending[table.name].append(table)

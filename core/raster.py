@@ -10,7 +10,6 @@ instead (see ``algorithms/contourdem.py``).
 from __future__ import annotations
 
 import os
-import tempfile
 from typing import Callable, Iterable
 
 import numpy as np
@@ -81,11 +80,8 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
         raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
         raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
-    fd, tmp = tempfile.mkstemp(prefix=".terrain-dem-", suffix=".tif", dir=folder)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+    from .runsafety import partial_file
+    tmp = partial_file(folder, "terrain-dem", ".tif")
     tiled = grid.width >= 256 and grid.height >= 256
     profile = dict(driver="GTiff", width=grid.width, height=grid.height, count=1, dtype="float32",
                    nodata=NODATA, crs=crs_wkt, compress="deflate", predictor=3, BIGTIFF="IF_SAFER",

@@ -277,6 +277,7 @@ def test_cli_geographic_input_goes_to_utm(tmp_path, capsys):
     (["--elevation-field", "elev", "--like", "{src}"], "cannot read as a raster"),
     (["--elevation-field", "elev", "--extent", "10", "0", "0", "10"], "is empty"),
     (["--elevation-field", "elev", "--cap", "nan"], "--cap"),
+    (["--elevation-field", "elev", "--extent", "5000", "5000", "6000", "6000"], "lies outside the contours"),
     (["--elevation-field", "elev", "--resolution", "0.0001"], "choose a larger --resolution"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(extra, needle, tmp_path, capsys):

@@ -106,6 +106,9 @@ def test_bad_input_writes_nothing(qgis_app, tmp_path):
         dst.write(np.zeros((1, 4, 4), dtype=np.uint8))
     with pytest.raises(QgsProcessingException, match="CRS"):
         run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(wrong), "OUTPUT": out})
+    with pytest.raises(QgsProcessingException, match="lies outside the contours"):
+        run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 25.0,
+                 "EXTENT": "0,1000,0,1000 [EPSG:32634]", "OUTPUT": out})
     assert sorted(os.listdir(tmp_path)) == ["wrong_crs.tif"]
 
 

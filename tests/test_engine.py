@@ -119,6 +119,74 @@ def test_unreachable_scheduler_is_one_line(demo, monkeypatch):
         run_skeleton(ContoursSource(demo), Params(), Collect(), scheduler="tcp://127.0.0.1:9")
 
 
+def test_malformed_scheduler_address_is_bad_input(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    from terrain_skeleton.core.cli import main
+    code = main([DEMO, "-o", str(tmp_path / "o.gpkg"), "--scheduler", "nonsense://"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) >= 1
+    assert err[-1].startswith("terrain-skeleton: error: --scheduler nonsense://: not a Dask scheduler address")
+    assert not (tmp_path / "o.gpkg").exists()
+
+
+def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
+    """A scheduler with no worker: the run says it waits, then stops with one line (it used to
+    wait for ever without a word)."""
+    distributed = pytest.importorskip("distributed")
+    from terrain_skeleton.core import engine
+    from terrain_skeleton.core.model import ClusterError
+    monkeypatch.setattr(engine, "WORKER_TIMEOUT", 2.0)
+    said = []
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
+                                  silence_logs=50) as cluster:
+        with pytest.raises(ClusterError, match="no worker joined the Dask cluster at .* within 2 s"):
+            run_skeleton(ContoursSource(demo), Params(), Collect(), scheduler=cluster.scheduler_address,
+                         log=said.append)
+    assert len(said) == 1 and "has no worker yet" in said[0]
+
+
+def test_cli_cluster_without_workers_exit_1_one_line(tmp_path, capsys, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from terrain_skeleton.core import engine
+    from terrain_skeleton.core.cli import main
+    monkeypatch.setattr(engine, "WORKER_TIMEOUT", 1.0)
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
+                                  silence_logs=50) as cluster:
+        address = cluster.scheduler_address
+        code = main([DEMO, "-o", str(tmp_path / "o.gpkg"), "--scheduler", address, "--workers", "2"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and not (tmp_path / "o.gpkg").exists()
+    assert any("--workers 2 is not used with --scheduler" in line for line in err)
+    assert err[-1].startswith(f"terrain-skeleton: error: no worker joined the Dask cluster at {address}")
+    assert err[-1].endswith("within 1 s; no output written")
+
+
+def test_lost_scheduler_is_one_line():
+    """A level whose future was cancelled because the scheduler went away (FutureCancelledError
+    is a CancelledError) or whose connection closed is a ClusterError, not an internal error."""
+    import asyncio
+    pytest.importorskip("distributed")
+    from terrain_skeleton.core.engine import _Dask
+    from terrain_skeleton.core.model import ClusterError
+
+    class Gone:
+        def __init__(self, exc):
+            self.exc = exc
+
+        def result(self):
+            raise self.exc
+    dask = _Dask.__new__(_Dask)
+    dask.address = "tcp://10.0.0.1:8786"
+    from distributed.client import FutureCancelledError
+    from distributed.comm.core import CommClosedError
+    for exc in (FutureCancelledError("compute_level-1", "scheduler-connection-lost"), CommClosedError("in tcp"),
+                asyncio.CancelledError("x"), ConnectionRefusedError(111, "refused")):
+        with pytest.raises(ClusterError, match=r"^lost the Dask cluster at tcp://10.0.0.1:8786 \("):
+            dask.result(Gone(exc))
+    with pytest.raises(ZeroDivisionError):          # a level's own failure stays what it is
+        dask.result(Gone(ZeroDivisionError("x")))
+
+
 def test_window_reads_each_level_once_in_order(demo):
     """The engine asks the source for each level once, ascending, and never holds more than the
     window ahead of what it has written."""
@@ -259,6 +327,20 @@ def test_console_write_imports_no_pandas(tmp_path):
     assert out.exists()
 
 
+def test_writer_default_layers_as_the_command_line(demo, tmp_path):
+    """The README's script: the default writer makes the command line's layers, and spheres
+    only when the run computes them."""
+    import pyogrio
+    for spheres in (False, True):
+        path = str(tmp_path / f"s_{spheres}.gpkg")
+        with GeoPackageWriter(path, demo.crs_wkt) as writer:
+            run_skeleton(ContoursSource(demo), Params(), writer, spheres=spheres)
+        names = sorted(n for n, _ in pyogrio.list_layers(path))
+        assert names == sorted(["arcs", "crust", "nodes", "pruned", "skeleton"] + (["spheres"] if spheres else []))
+        if spheres:
+            assert pyogrio.read_info(path, layer="spheres")["features"] > 0
+
+
 def test_writer_failure_leaves_no_file(tmp_path):
     path = tmp_path / "o.gpkg"
     with pytest.raises(RuntimeError):
@@ -323,6 +405,61 @@ def test_progress_lines_when_not_a_terminal():
         p.update(k, 100, _fake_result(100))
     assert 10 <= len(lines) <= 12                     # about every tenth, and the last
     assert lines[-1].startswith("levels 100/100, 10,000 vertices")
+
+
+def _run_on_a_pty(cmd, columns, rows):
+    """Run ``cmd`` with stderr on a pseudo-terminal of ``columns`` x ``rows``; what it drew."""
+    import fcntl
+    import struct
+    import termios
+    import threading
+    master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", rows, columns, 0, 0))
+    chunks = []
+
+    def drain():
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:
+                return
+            if not data:
+                return
+            chunks.append(data)
+    reader = threading.Thread(target=drain)
+    reader.start()
+    p = subprocess.run(cmd, stderr=slave, stdout=subprocess.DEVNULL, timeout=300)
+    os.close(slave)
+    reader.join(timeout=10)
+    os.close(master)
+    return p.returncode, b"".join(chunks).decode("utf-8", "replace")
+
+
+@pytest.mark.parametrize("columns,rows", [(120, 24), (0, 0)])
+def test_progress_bar_on_a_pty_ends_at_100_percent(tmp_path, columns, rows):
+    """The command line's bar on a real terminal reaches its total (it counted the vertices the
+    levels got against all vertices read, and ended at 95-97 %), also on a terminal that tells
+    no size (0 x 0, as under ``script``: tqdm drew nothing)."""
+    import fiona
+    # closed rings repeat their first vertex, and one line has a repeated vertex: the levels get
+    # fewer vertices than were read
+    src = str(tmp_path / "rings.gpkg")
+    schema = {"geometry": "LineString", "properties": {"elev": "float"}}
+    with fiona.open(src, "w", driver="GPKG", schema=schema, crs="EPSG:32633", layer="contours") as dst:
+        t = np.linspace(0, 2 * np.pi, 41)
+        for k, r in enumerate((400.0, 300.0, 200.0, 100.0)):
+            ring = np.column_stack([r * np.cos(t), r * np.sin(t)]) + 5e5
+            dst.write({"geometry": {"type": "LineString", "coordinates": [tuple(p) for p in ring]},
+                       "properties": {"elev": 10.0 * k}})
+        line = [(5e5 - 600, 5e5 - 500), (5e5, 5e5 - 520), (5e5, 5e5 - 520), (5e5 + 600, 5e5 - 500)]
+        dst.write({"geometry": {"type": "LineString", "coordinates": line}, "properties": {"elev": 0.0}})
+    levels = 4
+    code, drawn = _run_on_a_pty([os.path.join(os.path.dirname(sys.executable), "terrain-skeleton"), src,
+                                 "-o", str(tmp_path / "o.gpkg")], columns, rows)
+    assert code == 0
+    frames = [f for f in drawn.replace("\n", "\r").split("\r") if "vertices" in f and "level " in f]
+    assert frames, drawn[-500:]
+    assert "100%" in frames[-1] and f"level {levels}/{levels}" in frames[-1], frames[-1]
 
 
 def test_progress_quiet_says_nothing():

@@ -319,3 +319,44 @@ def test_unraisable_interrupt_is_not_printed(capfd):
         del f
     err = capfd.readouterr().err
     assert "Traceback" not in err and "Exception ignored" not in err
+
+
+def test_killed_runs_leftovers_are_removed_by_the_next_run(tmp_path, capsys):
+    """SIGKILL leaves a run's hidden temporary file behind (nothing can catch it); the next run
+    in that folder removes the files of processes of this host that no longer exist, and keeps
+    those of running processes and of other hosts."""
+    import socket
+    host = socket.gethostname().replace("-", "_")
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True)
+    dead = int(gone.stdout)
+    names = {"dead": f".terrain-skeleton-{host}-{dead}-abc123.gpkg",
+             "dead_journal": f".terrain-skeleton-{host}-{dead}-abc123.gpkg-journal",
+             "dead_dem": f".terrain-dem-{host}-{dead}-x1.tif",
+             "alive": f".terrain-skeleton-{host}-{os.getppid()}-def456.gpkg",
+             "other_host": f".terrain-skeleton-elsewhere-{dead}-ghi789.gpkg",
+             "user_file": "contours-1-2-3.gpkg"}
+    for name in names.values():
+        (tmp_path / name).write_bytes(b"x")
+    assert main([DEMO, "--elevation-field", "elev", "-o", str(tmp_path / "out.gpkg"), "--quiet"]) == 0
+    left = set(os.listdir(tmp_path))
+    assert not {names["dead"], names["dead_journal"], names["dead_dem"]} & left
+    assert {names["alive"], names["other_host"], names["user_file"], "out.gpkg"} <= left
+    assert len(left) == 4
+
+
+def test_sigkill_leftover_then_next_run(tmp_path):
+    """A real SIGKILL mid-run: the temporary file stays; the next run removes it."""
+    out = tmp_path / "out.gpkg"
+    exe = os.path.join(os.path.dirname(sys.executable), "terrain-skeleton")
+    big = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+    p = subprocess.Popen([exe, big, "--elevation-field", "elev", "-o", str(out), "--quiet", "--spheres"])
+    deadline = time.time() + 60
+    while time.time() < deadline and not [n for n in os.listdir(tmp_path) if n.startswith(".terrain-skeleton-")]:
+        time.sleep(0.05)
+    p.kill()
+    p.wait()
+    assert [n for n in os.listdir(tmp_path) if n.startswith(".terrain-skeleton-")], "no temporary file seen"
+    assert not out.exists()
+    assert main([big, "--elevation-field", "elev", "-o", str(out), "--quiet"]) == 0
+    assert os.listdir(tmp_path) == ["out.gpkg"]
