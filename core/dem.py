@@ -764,8 +764,8 @@ class DemReport:
     skeleton_vertices: int          # skeleton vertices of all levels (kept and unbounded branches)
     flat_candidates: int            # of those, in a flat (or two-corner) triangle of their own level
     points: int                     # heighted points added to the TIN (skeleton vertices and on their radii)
-    flat_triangles_before: int
-    flat_triangles_after: int
+    flat_triangles_before: int      # triangles of contour vertices of one level in the contours' TIN
+    flat_triangles_after: int       # ... left in the DEM's TIN (not the plateaus of capped points)
     skipped_levels: tuple = ()      # (elevation, reason) of levels without a skeleton
     side: str = SIDE_SIGHT
     cap: float = CAP
@@ -777,7 +777,7 @@ class DemReport:
                f"{self.points} skeleton points heighted ({self.points - self.radial_points} of the {self.flat_candidates} "
                f"skeleton vertices in flat or two-corner triangles, {self.skeleton_vertices} in all, and "
                f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g}); "
-               f"{self.flat_triangles_after} flat triangles remain"]
+               f"{self.flat_triangles_after} flat triangles of contour vertices remain"]
         for z, why in self.skipped_levels:
             out.append(f"warning: level {z:g} has no skeleton: {why}")
         return out
@@ -865,7 +865,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     levels = np.array([lay.elevation for lay in layers], dtype=float)
     xy, z, lev, segments = contour_vertices(layers, tol)
     base = make_tin(xy, z, lev, segments)
-    n_flat = int(base.flat.sum())
+    n_flat = int((base.level >= 0).sum())
 
     def check():
         if cancelled is not None and cancelled():
@@ -899,8 +899,10 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
                        np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]))
     else:
         tin = base
+    # flat triangles of contour vertices of one level (a plateau of heighted points at the cap
+    # is not a terrace left in the TIN)
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
-                       int(tin.flat.sum()), tuple(skipped), side, float(cap), int(points.radial.sum()))
+                       int((tin.level >= 0).sum()), tuple(skipped), side, float(cap), int(points.radial.sum()))
     return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None)
 
 

@@ -658,3 +658,7 @@ def test_a_wide_ridge_top_is_a_plateau_at_the_cap():
         # between the radial points and the contour the TIN is linear across the bend at 190 m
         assert err.max() < 0.2 * DELTA, err.max()
     assert ours.points.radial.any() and (~ours.points.radial).any()
+    # the plateau is made of capped points at one height: no terrace of the contours is left,
+    # and the report does not count the plateau as one
+    assert ours.report.flat_triangles_after < ours.report.flat_triangles_before
+    assert ours.tin.flat.sum() > ours.report.flat_triangles_after
