@@ -266,7 +266,8 @@ def _quiet_distributed() -> None:
 
 def _run(args, log) -> int:
     from . import io
-    from .engine import ContoursSource, run_skeleton
+    from .engine import run_skeleton
+    from .stream import open_source
     from .output import LAYER_NAMES, GeoPackageWriter
     from .report import threshold_line
 
@@ -283,15 +284,14 @@ def _run(args, log) -> int:
                     target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold,
                     medial_sampling=not args.no_medial_sampling, sphere_factor=args.sphere_factor)
     t0 = time.perf_counter()
-    contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
-                                mode=mode, crs=args.crs)
-    params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
-    source = ContoursSource(contours, mode=mode)
-    domain = io.read_domain(args.domain, contours.crs_wkt, log=log) if args.domain else None
+    # read by elevation ranges where the format allows (memory follows the largest level)
+    source = open_source(inp, layer=args.layer, elevation_field=args.elevation_field, mode=mode, crs=args.crs)
+    params = dataclasses.replace(params, metres_per_unit=source.metres_per_unit)
+    domain = io.read_domain(args.domain, source.crs_wkt, log=log) if args.domain else None
     layers = LAYER_NAMES if args.spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
     # made (and its libraries imported) before the run is announced, so that a stop signal
     # from then on meets the run, not an import
-    writer = GeoPackageWriter(out, contours.crs_wkt, layers, spatial_index=args.spatial_index)
+    writer = GeoPackageWriter(out, source.crs_wkt, layers, spatial_index=args.spatial_index)
     for line in source.report.lines() + [threshold_line(params)]:
         log(line)
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
@@ -301,8 +301,7 @@ def _run(args, log) -> int:
         if not os.environ.get("TERRAIN_SKELETON_DEBUG"):
             _quiet_distributed()
     # the bar counts each level's vertices as the engine gets them, so that it ends at its total
-    sizes = [len(source.level(i).xy) for i in range(len(source))]
-    del contours                        # the source holds the levels; one copy is enough
+    sizes = list(source.sizes)
     show = Progress(len(source), sum(sizes), quiet=args.quiet, log=log, sizes=sizes)
     try:
         with writer:

@@ -126,6 +126,8 @@ class PartCollector:
         self._xy, self._count, self._closed, self._z, self._cid, self._pidx = [], [], [], [], [], []
         #: per part: a polygon's ring (not a line)
         self._ring = []
+        #: vertices collected since the last :meth:`drain`
+        self.pending = 0
 
     def skip(self, what: str, count: int = 1) -> None:
         self.skipped[what] += count
@@ -211,6 +213,7 @@ class PartCollector:
                 self.skip("rings with fewer than three vertices")
                 continue
             self._xy.append(xy)
+            self.pending += len(xy)
             self._count.append(np.array([len(xy)], dtype=np.int64))
             self._closed.append(np.array([closed]))
             self._z.append(np.array([z[0]]))
@@ -226,6 +229,25 @@ class PartCollector:
             return
         what = f"{self.features} of {expected} features read" if expected >= 0 else f"{self.features} features read"
         raise InputError(f"{self.source}: read errors ({what}): {messages[0]}")
+
+    def drain(self):
+        """The parts (lines mode) collected since the last call, and forget them: a reader that
+        streams its input keeps what it needs of each batch of features and drops the rest.
+
+        Returns
+        -------
+        None when nothing was collected, else ``(xy, counts, closed, z, cid, pidx, ring)``:
+        the vertices part after part and one entry per part
+        """
+        if not self._xy:
+            return None
+        out = (np.concatenate(self._xy), np.concatenate(self._count), np.concatenate(self._closed),
+               np.concatenate(self._z).astype(float), np.concatenate(self._cid), np.concatenate(self._pidx),
+               np.asarray(self._ring, dtype=bool))
+        self._xy, self._count, self._closed, self._z, self._cid, self._pidx = [], [], [], [], [], []
+        self._ring = []
+        self.pending = 0
+        return out
 
     def coordinates(self) -> np.ndarray:
         """(n, 2) coordinates of everything collected, as read (for the CRS plan)."""
@@ -318,12 +340,19 @@ class PartCollector:
                              "(gdal_contour without -p)")
 
     @staticmethod
-    def _long_enough(xy, offsets, closed) -> np.ndarray:
-        """(m,) bool: does each part keep 2 vertices (a ring 3) once the vertices within twice
-        the merge tolerance of the previous one are dropped, as the engine's cleaning does?"""
+    def skip_tolerance(lo, hi) -> float:
+        """The distance under which :meth:`_long_enough` drops a vertex, for data from ``lo``
+        to ``hi``: twice the engine's merge tolerance."""
         from .pipeline import REL_TOL
-        lo, hi = xy.min(axis=0), xy.max(axis=0)
-        tol = 2.0 * REL_TOL * float(np.hypot(*(hi - lo)))
+        return 2.0 * REL_TOL * float(np.hypot(*(np.asarray(hi) - np.asarray(lo))))
+
+    @staticmethod
+    def _long_enough(xy, offsets, closed, tol: float | None = None) -> np.ndarray:
+        """(m,) bool: does each part keep 2 vertices (a ring 3) once the vertices within twice
+        the merge tolerance of the previous one are dropped, as the engine's cleaning does?
+        ``tol``: that distance (default from the extent of ``xy``)."""
+        if tol is None:
+            tol = PartCollector.skip_tolerance(xy.min(axis=0), xy.max(axis=0))
         m = len(closed)
         counts = np.diff(offsets)
         pid = np.repeat(np.arange(m), counts)

@@ -84,16 +84,26 @@ class ContoursSource:
     def __len__(self) -> int:
         return len(self._layers)
 
+    @property
+    def sizes(self) -> list:
+        """Vertices of each level."""
+        return [len(lay.xy) for lay in self._layers]
+
     def level(self, i: int) -> ContourLayer:
         return self._layers[i]
 
 
 def _hull(xy: np.ndarray) -> np.ndarray:
+    """The convex hull's vertices, counter-clockwise from the lowest (x, then y): the same
+    array whichever superset of the hull's vertices ``xy`` is (a streaming source has only
+    candidates)."""
     from scipy.spatial import ConvexHull, QhullError
     try:
-        return xy[ConvexHull(xy).vertices]
+        hull = xy[ConvexHull(xy).vertices]
     except (QhullError, ValueError):
         return np.unique(xy, axis=0)
+    first = int(np.lexsort((hull[:, 1], hull[:, 0]))[0])
+    return np.roll(hull, -first, axis=0)
 
 
 def source_of(source):

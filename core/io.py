@@ -8,6 +8,7 @@ a GeoPackage through a temporary file that replaces the target only when complet
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 import re
@@ -250,8 +251,23 @@ def _read_vector(path, layer, elevation_field, mode, crs):
         return _read_vector_named(path, name, layer, elevation_field, mode, crs)
 
 
-def _read_vector_named(path, name, layer, elevation_field, mode, crs):
-    """Read ``path`` (named so in messages) through the GDAL name ``name``."""
+@dataclasses.dataclass(frozen=True)
+class LayerInfo:
+    """What is known of a vector layer before its features are read."""
+
+    name: str               # the GDAL name it is opened by
+    layer: str
+    fields: dict
+    field: str | None       # the elevation field (None: the geometry's Z)
+    chosen: bool            # the field was chosen by its name
+    crs_wkt: str | None
+    geometry: str           # the schema's geometry type ("LineString", "3D MultiPolygon", ...)
+    driver: str
+
+
+def open_layer(path, name, layer, elevation_field) -> LayerInfo:
+    """Open ``path`` (named so in messages) through the GDAL name ``name``: the layer, its
+    fields, the elevation field, its CRS; refused in one line when any of it is wrong."""
     fiona = _fiona()
     try:
         layers = list(fiona.listlayers(name))
@@ -271,57 +287,99 @@ def _read_vector_named(path, name, layer, elevation_field, mode, crs):
         raise InputError(f"{path}: cannot open layer {layer!r} ({_short(exc)})") from None
     with src:
         fields = dict(src.schema.get("properties", {}))
+        geometry = str(src.schema.get("geometry", ""))
         field = _resolve_field(path, fields, elevation_field) if elevation_field else None
         chosen = False
-        if field is None and not str(src.schema.get("geometry", "")).startswith("3D"):
+        if field is None and not geometry.startswith("3D"):
             field = guess_elevation_field(_numeric_fields(fields))
             chosen = field is not None
         crs_wkt = src.crs_wkt if src.crs_wkt else None
+        driver = str(src.driver)
+    return LayerInfo(name, layer, fields, field, chosen, crs_wkt, geometry, driver)
+
+
+def open_fiona(path, info: LayerInfo):
+    """The layer of ``info`` opened with fiona (a one-line refusal if it cannot be)."""
+    try:
+        return _fiona().open(info.name, layer=info.layer)
+    except Exception as exc:
+        raise InputError(f"{path}: cannot open layer {info.layer!r} ({_short(exc)})") from None
+
+
+def field_hint(fields: dict) -> str:
+    return _field_hint(fields)
+
+
+def finish_contours(collect: PartCollector, file_wkt: str | None, crs: str | None) -> Contours:
+    """:func:`_finish`: the CRS plan and the rules that need the whole data."""
+    return _finish(collect, file_wkt, crs)
+
+
+def _read_vector_named(path, name, layer, elevation_field, mode, crs):
+    """Read ``path`` (named so in messages) through the GDAL name ``name``."""
+    info = open_layer(path, name, layer, elevation_field)
+    layer, fields, field, chosen, crs_wkt = info.layer, info.fields, info.field, info.chosen, info.crs_wkt
     if any(str(t).startswith("json") for t in fields.values()):
         # a GeoJSON property holding numbers in some features and text in others is typed JSON,
         # and fiona stops on its text values: pyogrio reads only the elevation field, as text
         collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
         _read_with_pyogrio(path, name, layer, field, mode, collect)
         return _finish(collect, crs_wkt, crs)
-    try:
-        src = fiona.open(name, layer=layer)
-    except Exception as exc:
-        raise InputError(f"{path}: cannot open layer {layer!r} ({_short(exc)})") from None
-    with src:
+    with open_fiona(path, info) as src:
         collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
-        try:
-            expected = len(src)
-        except Exception:
-            expected = -1
-        errors = _ReaderErrors()
-        try:
-            with errors:
-                for feat in src:
-                    fid = feat.id
-                    try:
-                        fid = int(fid)
-                    except (TypeError, ValueError):
-                        pass
-                    geom = _geom_dict(feat.geometry)
-                    if geom is None:
-                        collect.skip_feature("features with no geometry")
-                        continue
-                    gtype = geom["type"]
-                    if gtype in POINT_TYPES and mode == "lines":
-                        collect.skip_feature("point features in a line layer")
-                        continue
-                    if gtype not in LINE_TYPES and gtype not in POINT_TYPES and gtype != "GeometryCollection":
-                        collect.skip_feature(f"{gtype} features")
-                        continue
-                    z_attr = as_elevation(path, field, fid, feat.properties[field]) if field else None
-                    collect.add(fid, _parts_of(geom), z_attr)
-        except InputError:
-            raise
-        except Exception as exc:
-            raise InputError(f"{path}: cannot read feature {collect.features + 1} ({_short(exc)})") from None
+        collect_features(path, src, field, mode, collect)
+    return _finish(collect, crs_wkt, crs)
+
+
+class NotStreamable(Exception):
+    """Raised by :func:`collect_features`'s ``on_batch`` when a streaming reader meets what it
+    cannot re-read by feature id; the caller then reads the whole file."""
+
+
+def collect_features(path, src, field, mode, collect: PartCollector, batch: int = 0, on_batch=None) -> None:
+    """Every feature of the open fiona collection ``src`` into ``collect``, with the input
+    rules; read errors that GDAL reports are refused.
+
+    ``on_batch(collect)`` (optional) is called whenever ``batch`` vertices or more are pending
+    and once at the end, so that a streaming reader can keep what it needs of them and drain
+    the collector.
+    """
+    try:
+        expected = len(src)
+    except Exception:
+        expected = -1
+    errors = _ReaderErrors()
+    try:
+        with errors:
+            for feat in src:
+                fid = feat.id
+                try:
+                    fid = int(fid)
+                except (TypeError, ValueError):
+                    pass
+                geom = _geom_dict(feat.geometry)
+                if geom is None:
+                    collect.skip_feature("features with no geometry")
+                    continue
+                gtype = geom["type"]
+                if gtype in POINT_TYPES and mode == "lines":
+                    collect.skip_feature("point features in a line layer")
+                    continue
+                if gtype not in LINE_TYPES and gtype not in POINT_TYPES and gtype != "GeometryCollection":
+                    collect.skip_feature(f"{gtype} features")
+                    continue
+                z_attr = as_elevation(path, field, fid, feat.properties[field]) if field else None
+                collect.add(fid, _parts_of(geom), z_attr)
+                if on_batch is not None and collect.pending >= batch:
+                    on_batch(collect)
+    except (InputError, NotStreamable):
+        raise
+    except Exception as exc:
+        raise InputError(f"{path}: cannot read feature {collect.features + 1} ({_short(exc)})") from None
     # (the header's count alone proves nothing: it includes a shapefile's deleted records)
     collect.refuse_read_errors(errors.messages, expected)
-    return _finish(collect, crs_wkt, crs)
+    if on_batch is not None:
+        on_batch(collect)
 
 
 _WKB_NAMES = {1: "Point", 2: "LineString", 3: "Polygon", 4: "MultiPoint", 5: "MultiLineString",

@@ -8,9 +8,9 @@ A :class:`LevelSource` is what is left of an input after the input rules
 command line from a file (:meth:`LevelSource.from_file`), QGIS from the contours it read
 through the same rules (:meth:`LevelSource.from_contours`).
 
-The file source reads the whole file once (the CRS plan needs every longitude, and the
-rules that depend on the extent need all of it) and keeps the parts in memory, grouped by
-level; reading level by level is not done.
+The file source (:meth:`LevelSource.from_file`) reads by elevation ranges where the format
+allows it, so that memory follows the largest level (:mod:`.stream`); otherwise it reads the
+whole file and keeps the parts in memory, grouped by level. Both give the same levels.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ class LevelSource(ContoursSource):
     @classmethod
     def from_file(cls, path: str, *, layer: str | None = None, elevation_field: str | None = None,
                   mode: str = "lines", crs: str | None = None) -> "LevelSource":
-        """Read a vector or ``x y z`` file (see :func:`~.io.read_contours`)."""
-        from .io import read_contours
-        return cls(read_contours(path, layer=layer, elevation_field=elevation_field, mode=mode, crs=crs),
-                   mode=mode)
+        """A vector or ``x y z`` file (the rules of :func:`~.io.read_contours`), read by
+        elevation ranges where the format allows it (:func:`~.stream.open_source`)."""
+        from .stream import open_source
+        return open_source(path, layer=layer, elevation_field=elevation_field, mode=mode, crs=crs)

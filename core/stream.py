@@ -1,0 +1,392 @@
+"""A level source that reads a file by elevation ranges, so that memory follows the largest level.
+
+The command line's source (SPEC §13). Two passes over the file:
+
+1. **Rules pass.** Every feature goes through the input rules (:class:`~.contours.PartCollector`,
+   as for any door) in batches of :data:`BATCH_VERTICES` vertices. Of each batch only what the
+   run needs before its first level is kept, per part: elevation, feature id, part index, vertex
+   count, bounding box and the step lengths that decide whether the part outlasts the merge
+   tolerance; the candidates for the convex hull of all samples; the rings of polygons (for
+   the elevation-band refusal). The coordinates are dropped.
+2. **Level pass.** The levels, in ascending order, are read again in loads of consecutive levels
+   (:data:`LOAD_VERTICES` vertices, at least one level) by feature id through pyogrio, and built
+   into :class:`~.model.ContourLayer` s exactly as :func:`~.pipeline.build_layers` builds them.
+   The engine asks for each level with its neighbours; two loads are held at a time.
+
+The outcome is the in-memory source's (:class:`~.engine.ContoursSource` over
+:func:`~.io.read_contours`) to the bit: the same levels, origin, extent, hull, report and layers
+(tested). Inputs that cannot be re-read by feature id the same way are read whole
+(:func:`open_source` decides): ``x y z`` text, points mode, a CRS-less name GDAL cannot be given
+(non-UTF-8 bytes), formats without fast random reads (GeoJSON, CSV, ...), geographic input (its
+reprojection plan needs every longitude), JSON-typed fields, geometry collections and layers of
+unknown geometry type, and feature ids that are not small non-negative integers.
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+
+import numpy as np
+
+from .contours import PartCollector
+from .crs import plan_crs
+from .engine import ContoursSource, _hull
+from .model import ContourLayer, InputError
+from .pipeline import REL_RESOLUTION, _ranges, group_levels
+
+#: the rules pass keeps the coordinates of at most about this many vertices at a time
+BATCH_VERTICES = 200_000
+#: a load of the level pass holds consecutive levels of about this many vertices (at least one level)
+LOAD_VERTICES = 300_000
+#: drivers whose features pyogrio reads by id without reading the file from its start
+RANDOM_READ_DRIVERS = {"GPKG", "ESRI Shapefile", "FlatGeobuf", "SQLite", "OpenFileGDB", "MapInfo File"}
+#: geometry types read level by level (a collection's parts are not re-read the same way)
+STREAM_GEOMETRIES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon"}
+
+_PIDX_BITS = 20
+_MAX_FID = 1 << 42
+
+
+def open_source(path: str, *, layer: str | None = None, elevation_field: str | None = None,
+                mode: str = "lines", crs: str | None = None, stream: bool = True):
+    """The level source of a file: read by elevation ranges where it can be (see the module),
+    else read whole into a :class:`~.engine.ContoursSource`. Both give the same levels."""
+    from . import io
+    if stream and mode == "lines" and not io.is_xyz(path):
+        try:
+            source = StreamSource.open(path, layer=layer, elevation_field=elevation_field, crs=crs)
+        except io.NotStreamable:
+            source = None
+        if source is not None:
+            return source
+    return ContoursSource(io.read_contours(path, layer=layer, elevation_field=elevation_field, mode=mode,
+                                           crs=crs), mode=mode)
+
+
+class _Parts:
+    """What the rules pass keeps of each part (one list entry per batch)."""
+
+    def __init__(self):
+        self.counts, self.closed, self.z, self.cid, self.pidx = [], [], [], [], []
+        self.lo, self.hi, self.crit = [], [], []
+        self.hull_xy, self.hull_part = [], []
+        self.ring_xy, self.ring_counts, self.ring_part = [], [], []
+        self.n = 0
+
+    def add(self, drained) -> None:
+        xy, counts, closed, z, cid, pidx, ring = drained
+        m = len(counts)
+        if (cid < 0).any() or (cid >= _MAX_FID).any() or (pidx >= (1 << _PIDX_BITS)).any():
+            from .io import NotStreamable
+            raise NotStreamable("feature ids")
+        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        starts = off[:-1]
+        self.lo.append(np.minimum.reduceat(xy, starts, axis=0))
+        self.hi.append(np.maximum.reduceat(xy, starts, axis=0))
+        self.crit.append(_critical_steps(xy, counts, off, closed))
+        for name, value in (("counts", counts), ("closed", closed), ("z", z), ("cid", cid), ("pidx", pidx)):
+            getattr(self, name).append(value)
+        pid = np.repeat(np.arange(m), counts)
+        at = _hull_candidates(xy)
+        self.hull_xy.append(xy[at])
+        self.hull_part.append(pid[at] + self.n)
+        if ring.any():
+            take = np.repeat(ring, counts)
+            self.ring_xy.append(xy[take])
+            self.ring_counts.append(counts[ring])
+            self.ring_part.append(np.flatnonzero(ring) + self.n)
+        self.n += m
+
+    def arrays(self):
+        cat = lambda v, empty: np.concatenate(v) if v else empty  # noqa: E731
+        return dict(counts=cat(self.counts, np.zeros(0, np.int64)), closed=cat(self.closed, np.zeros(0, bool)),
+                    z=cat(self.z, np.zeros(0)), cid=cat(self.cid, np.zeros(0, np.int64)),
+                    pidx=cat(self.pidx, np.zeros(0, np.int64)), lo=cat(self.lo, np.zeros((0, 2))),
+                    hi=cat(self.hi, np.zeros((0, 2))), crit=cat(self.crit, np.zeros(0)))
+
+
+def _critical_steps(xy, counts, off, closed) -> np.ndarray:
+    """(m,) per part a length s such that the part certainly outlasts the merge tolerance
+    (:meth:`PartCollector._long_enough`) when s > tol: the K-th longest step (K = 2 for a line,
+    3 for a ring), or the (K-1)-th when the last step and the closing distance are also longer.
+    0 when the part has too few steps: its fate is then decided on its coordinates."""
+    m = len(counts)
+    n = len(xy)
+    pid = np.repeat(np.arange(m), counts)
+    step = np.full(n, -np.inf)
+    if n > 1:
+        step[1:] = np.hypot(*(xy[1:] - xy[:-1]).T)
+    step[off[:-1]] = -np.inf                       # no step into a part's first vertex
+    order = np.lexsort((-step, pid))               # per part, longest first
+    rank = np.arange(n) - np.repeat(off[:-1], counts)
+    k = np.where(closed, 3, 2)
+    srt = step[order]
+
+    def kth(r):
+        out = np.zeros(m)
+        sel = rank == r[pid]
+        val = srt[sel]
+        out[pid[sel]] = np.where(np.isfinite(val), val, 0.0)
+        return out
+
+    s_k, s_k1 = kth(k - 1), kth(k - 2)
+    last = off[1:] - 1
+    last_step = np.where(counts > 1, step[last], -np.inf)
+    close = np.hypot(*(xy[last] - xy[off[:-1]]).T)
+    return np.maximum(s_k, np.minimum(np.minimum(s_k1, last_step), close)).clip(min=0.0)
+
+
+def _hull_candidates(xy) -> np.ndarray:
+    """Indices of the points of ``xy`` on its convex hull (all of them when it is flat)."""
+    from scipy.spatial import ConvexHull, QhullError
+    if len(xy) >= 3:
+        try:
+            return ConvexHull(xy).vertices
+        except (QhullError, ValueError):
+            pass
+    _, first = np.unique(xy, axis=0, return_index=True)
+    return np.sort(first)
+
+
+@dataclasses.dataclass
+class _Load:
+    levels: range
+    fids: np.ndarray            # features to read (ascending)
+    keys: np.ndarray            # (cid << bits | pidx) of the kept parts, by level, then key
+    layer_of: np.ndarray        # level of each key (ascending)
+    counts: np.ndarray          # vertices of each key's part
+
+
+class StreamSource:
+    """A level source over a file read by elevation ranges (see the module). Has the
+    attributes of :class:`~.engine.ContoursSource` and ``sizes`` (vertices per level)."""
+
+    @classmethod
+    def open(cls, path, *, layer=None, elevation_field=None, crs=None) -> "StreamSource":
+        from . import io
+        try:
+            path.encode("utf-8")
+        except UnicodeEncodeError:
+            raise io.NotStreamable("file name") from None
+        import os
+        if not os.path.exists(path) or (os.path.isdir(path) and not path.lower().endswith(".gdb")):
+            raise io.NotStreamable("not a file")      # read_contours says why
+        if not os.access(path, os.R_OK):
+            raise io.NotStreamable("permission")
+        info = io.open_layer(path, path, layer, elevation_field)
+        geometry = info.geometry.replace("3D ", "")
+        if (info.driver not in RANDOM_READ_DRIVERS or geometry not in STREAM_GEOMETRIES
+                or any(str(t).startswith("json") for t in info.fields.values())):
+            raise io.NotStreamable(info.driver)
+        crs_info = io.crs_info(crs, path, given=True) if crs else io.crs_info(info.crs_wkt, path)
+        if crs_info is not None and crs_info.geographic:
+            raise io.NotStreamable("geographic")
+        self = cls.__new__(cls)
+        self._path, self._info, self._mode = path, info, "lines"
+        collect = PartCollector(path, "lines", info.field, io.field_hint(info.fields), field_chosen=info.chosen)
+        parts = _Parts()
+
+        def keep(c):
+            drained = c.drain()
+            if drained is not None:
+                parts.add(drained)
+
+        with io.open_fiona(path, info) as src:
+            io.collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep)
+        self._finish(collect, parts, crs_info, crs)
+        return self
+
+    # -- after the rules pass: the rules that need the whole data, the plan of the loads
+
+    def _finish(self, collect, parts, crs_info, crs):
+        from . import io
+        path = self._path
+        a = parts.arrays()
+        counts, closed = a["counts"], a["closed"]
+        if not len(counts):
+            collect._refuse_empty()
+        lo_all, hi_all = a["lo"].min(axis=0), a["hi"].max(axis=0)
+        # the CRS plan (projected or none: it needs only the extent)
+        corners = np.array([lo_all, hi_all])
+        plan = plan_crs(crs_info, corners, path, "give it with --crs")
+        if plan.reproject:                       # pragma: no cover - geographic is read whole
+            raise io.NotStreamable("reprojection")
+        if crs and not io.is_undefined(self._info.crs_wkt):
+            collect.notes.append(f"note: --crs {crs} replaces the input's own CRS")
+        elif not crs and not io.is_undefined(self._info.crs_wkt) and crs_info is None:
+            collect.notes.append("warning: the input's CRS could not be read; it is taken as having none")
+        big = float(np.abs(np.array([lo_all, hi_all])).max())
+        from .contours import MAX_COORDINATE
+        if big > MAX_COORDINATE:
+            raise InputError(f"{path}: coordinates up to {big:.3g} are beyond any map "
+                             f"(more than {MAX_COORDINATE:g} units from the origin)")
+        # parts shorter than the merge tolerance: decided on the kept lengths, and on the
+        # coordinates of the few whose lengths do not decide
+        tol = PartCollector.skip_tolerance(lo_all, hi_all)
+        keep = a["crit"] > tol
+        doubt = np.flatnonzero(~keep)
+        keys = _keys(a["cid"], a["pidx"])
+        if len(doubt):
+            got = self._read_parts(np.unique(a["cid"][doubt]))
+            at = np.searchsorted(got["keys"], keys[doubt])
+            at = np.minimum(at, len(got["keys"]) - 1)
+            if len(got["keys"]) == 0 or not (got["keys"][at] == keys[doubt]).all():
+                raise InputError(f"{path}: changed while it was read")
+            sub_counts = got["counts"][at]
+            if not (sub_counts == counts[doubt]).all():
+                raise InputError(f"{path}: changed while it was read")
+            starts = got["off"][at]
+            take = _ranges(starts, sub_counts)
+            sub_off = np.concatenate([[0], np.cumsum(sub_counts)]).astype(np.int64)
+            keep[doubt] = PartCollector._long_enough(got["xy"][take], sub_off, closed[doubt], tol)
+        if not keep.all():
+            n_open = int((~keep & ~closed).sum())
+            n_ring = int((~keep & closed).sum())
+            if n_open:
+                collect.skip("lines shorter than the merge tolerance", n_open)
+            if n_ring:
+                collect.skip("rings shorter than the merge tolerance", n_ring)
+            if not keep.any():
+                collect._xy = []
+                collect._refuse_empty()
+        # elevation bands: the rings of polygons, kept parts only
+        if parts.ring_part:
+            ring_part = np.concatenate(parts.ring_part)
+            ring_counts = np.concatenate(parts.ring_counts)
+            ring_xy = np.concatenate(parts.ring_xy)
+            rk = keep[ring_part]
+            take = np.repeat(rk, ring_counts)
+            all_rings = np.zeros(len(counts), dtype=bool)
+            all_rings[ring_part] = True
+            collect._refuse_bands(ring_xy[take], ring_counts[rk], a["z"][ring_part][rk], np.ones(int(rk.sum()), bool))
+            del ring_xy
+        kept = np.flatnonzero(keep)
+        lo, hi = a["lo"][kept].min(axis=0), a["hi"][kept].max(axis=0)
+        # build_layers' checks on the kept coordinates
+        with np.errstate(over="ignore"):
+            diag = float(np.hypot(*(hi - lo)))
+        magnitude = float(np.abs(np.array([lo, hi])).max())
+        if not np.isfinite(diag):
+            raise InputError(f"coordinates from {lo.min():g} to {hi.max():g}: their differences "
+                             "overflow floating point")
+        if 0 < diag < REL_RESOLUTION * magnitude:
+            raise InputError(f"the contours span {diag:.3g} units at coordinates of {magnitude:.3g}: "
+                             "finer than the coordinates resolve; shift them nearer to 0")
+        z = a["z"][kept]
+        with np.errstate(over="ignore"):
+            span = z.max() - z.min()
+        if not np.isfinite(span):
+            raise InputError(f"elevations from {z.min():g} to {z.max():g}: their differences overflow "
+                             "floating point")
+        notes = (f"warning: {plan.warning}",) if plan.warning else ()
+        levels, layer_of = group_levels(z)
+        report = dataclasses.replace(collect.report(len(kept), int(counts[kept].sum())), crs=plan.message,
+                                     notes=notes + tuple(collect.notes))
+        self.report = dataclasses.replace(report, levels=len(levels))
+        self.origin = lo
+        self.extent = (lo - lo, hi - lo)
+        self.elevations = np.array([float(v) for v in levels])
+        self.crs_wkt = crs_info.wkt if (crs_info is not None and plan.output == "source") else None
+        self.metres_per_unit = plan.metres_per_unit
+        self.reprojected_to = None
+        # the loads: consecutive levels, about LOAD_VERTICES vertices each
+        kcounts = counts[kept]
+        self.sizes = np.bincount(layer_of, weights=kcounts, minlength=len(levels)).astype(np.int64).tolist()
+        kkeys, kcid = keys[kept], a["cid"][kept]
+        self._loads, self._load_of = [], np.zeros(len(levels), dtype=np.int64)
+        start, total = 0, 0
+        for li, size in enumerate(self.sizes):          # one iteration per level
+            if li > start and total + size > LOAD_VERTICES:
+                self._add_load(range(start, li), layer_of, kkeys, kcid, kcounts)
+                start, total = li, 0
+            total += size
+        self._add_load(range(start, len(levels)), layer_of, kkeys, kcid, kcounts)
+        self._cache = collections.OrderedDict()
+        # the hull of all samples from the batches' hull vertices; when a part left out held
+        # some of them, points inside its batch's hull may be on the hull of what is kept: the
+        # kept parts are then read once more for it (rare: a tiny part on the data's outline)
+        hull_part = np.concatenate(parts.hull_part)
+        if keep[hull_part].all():
+            self.hull = _hull(np.concatenate(parts.hull_xy) - lo)
+        else:
+            cands = []
+            for load in self._loads:                 # one iteration per load
+                xy = np.concatenate([lay.xy for lay in self._layers_of(load).values()])
+                cands.append(xy[_hull_candidates(xy)])
+            self.hull = _hull(np.concatenate(cands))
+
+    def _add_load(self, levels, layer_of, keys, cid, counts):
+        sel = (layer_of >= levels.start) & (layer_of < levels.stop)
+        # parts of a level in the order of their ids, as build_layers: keys ascend by (id, part)
+        order = np.lexsort((keys[sel], layer_of[sel]))
+        self._load_of[levels.start:levels.stop] = len(self._loads)
+        self._loads.append(_Load(levels, np.unique(cid[sel]), keys[sel][order], layer_of[sel][order],
+                                 counts[sel][order]))
+
+    # -- the level pass
+
+    def _read_parts(self, fids: np.ndarray):
+        """The parts of features ``fids`` through the input rules, by key (ascending)."""
+        from . import io
+        from . import wkb
+        info = self._info
+        try:
+            import pyogrio.raw
+            _, got_fids, geoms, values = pyogrio.raw.read(
+                info.name, layer=info.layer, fids=np.asarray(fids, dtype=np.int64),
+                columns=[info.field] if info.field else [], return_fids=True)
+        except Exception as exc:
+            raise InputError(f"{self._path}: cannot read layer {info.layer!r} ({io._short(exc)})") from None
+        collect = PartCollector(self._path, "lines", info.field, io.field_hint(info.fields))
+        zs = values[0].tolist() if info.field else [None] * len(geoms)
+        for fid, g, zv in zip(got_fids.tolist(), geoms, zs):      # one iteration per feature
+            if g is None:
+                continue
+            z_attr = io.as_elevation(self._path, info.field, fid, zv) if info.field else None
+            collect.add(fid, wkb.parse(g), z_attr)
+        drained = collect.drain()
+        if drained is None:
+            return dict(keys=np.zeros(0, np.int64), counts=np.zeros(0, np.int64), off=np.zeros(1, np.int64),
+                        xy=np.zeros((0, 2)), closed=np.zeros(0, bool), cid=np.zeros(0, np.int64),
+                        pidx=np.zeros(0, np.int64))
+        xy, counts, closed, z, cid, pidx, ring = drained
+        keys = _keys(cid, pidx)
+        order = np.argsort(keys, kind="stable")
+        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        return dict(keys=keys[order], counts=counts[order], off=off[:-1][order], xy=xy, closed=closed[order],
+                    cid=cid[order], pidx=pidx[order])
+
+    def _layers_of(self, load: _Load) -> dict:
+        got = self._read_parts(load.fids)
+        at = np.searchsorted(got["keys"], load.keys)
+        at = np.minimum(at, max(len(got["keys"]) - 1, 0))
+        if len(got["keys"]) == 0 or not (got["keys"][at] == load.keys).all() or \
+                not (got["counts"][at] == load.counts).all():
+            raise InputError(f"{self._path}: changed while it was read")
+        out = {}
+        bounds = np.searchsorted(load.layer_of, np.arange(load.levels.start, load.levels.stop + 1))
+        for j, li in enumerate(load.levels):            # one iteration per level
+            sel = at[bounds[j]:bounds[j + 1]]
+            c = got["counts"][sel]
+            take = _ranges(got["off"][sel], c)
+            lay_off = np.concatenate([[0], np.cumsum(c)])
+            out[li] = ContourLayer(float(self.elevations[li]), li, got["xy"][take] - self.origin, lay_off,
+                                   got["closed"][sel], got["cid"][sel], got["pidx"][sel])
+        return out
+
+    def __len__(self) -> int:
+        return len(self.elevations)
+
+    def level(self, i: int) -> ContourLayer:
+        j = int(self._load_of[i])
+        if j not in self._cache:
+            self._cache[j] = self._layers_of(self._loads[j])
+            while len(self._cache) > 2:          # the engine's window spans at most two loads
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(j)
+        return self._cache[j][i]
+
+
+def _keys(cid, pidx) -> np.ndarray:
+    return (np.asarray(cid, dtype=np.int64) << _PIDX_BITS) | np.asarray(pidx, dtype=np.int64)
