@@ -17,9 +17,11 @@ The outcome is the in-memory source's (:class:`~.engine.ContoursSource` over
 :func:`~.io.read_contours`) to the bit: the same levels, origin, extent, hull, report and layers
 (tested). Inputs that cannot be re-read by feature id the same way are read whole
 (:func:`open_source` decides): ``x y z`` text, points mode, a CRS-less name GDAL cannot be given
-(non-UTF-8 bytes), formats without fast random reads (GeoJSON, CSV, ...), geographic input (its
-reprojection plan needs every longitude), JSON-typed fields, geometry collections and layers of
-unknown geometry type, and feature ids that are not small non-negative integers.
+(non-UTF-8 bytes), formats without fast random reads (GeoJSON, CSV, ...), JSON-typed fields,
+geometry collections and layers of unknown geometry type, and feature ids that are not small
+non-negative integers. A geographic input is read three times: the rules pass keeps only ids,
+counts and what the CRS plan needs of the longitudes; the parts are then read again by id,
+reprojected, for what the rules pass keeps of a projected input; then the level pass.
 """
 from __future__ import annotations
 
@@ -105,6 +107,66 @@ class _Parts:
                     hi=cat(self.hi, np.zeros((0, 2))), crit=cat(self.crit, np.zeros(0)))
 
 
+class _Degrees:
+    """What the rules pass keeps of a geographic input: each part's feature id and vertex count,
+    and of the coordinates only what the CRS plan (:func:`~.crs.plan_crs`) looks at: the extent
+    and, per 0.1 degree of longitude (modulo 360), the two longitudes nearest its edges."""
+
+    #: buckets of longitude; the largest gap between longitudes (which centres the UTM zone)
+    #: is found exactly when it is wider than one bucket, that is for any input narrower than
+    #: 359.9 degrees
+    BUCKETS = 3600
+
+    def __init__(self):
+        self.cid, self.counts = [], []
+        self.lo = np.full(2, np.inf)
+        self.hi = np.full(2, -np.inf)
+        self.at_lo = np.full(self.BUCKETS, np.inf)     # per bucket the smallest longitude mod 360
+        self.at_hi = np.full(self.BUCKETS, -np.inf)
+        self.raw_lo = np.zeros(self.BUCKETS)            # ... and that longitude as read
+        self.raw_hi = np.zeros(self.BUCKETS)
+        self.n = 0
+
+    def add(self, drained) -> None:
+        xy, counts, closed, z, cid, pidx, ring = drained
+        if (cid < 0).any() or (cid >= _MAX_FID).any() or (pidx >= (1 << _PIDX_BITS)).any():
+            from .io import NotStreamable
+            raise NotStreamable("feature ids")
+        self.cid.append(cid)
+        self.counts.append(counts)
+        self.lo = np.minimum(self.lo, xy.min(axis=0))
+        self.hi = np.maximum(self.hi, xy.max(axis=0))
+        lon = np.mod(xy[:, 0], 360.0)
+        b = np.clip((lon * (self.BUCKETS / 360.0)).astype(np.int64), 0, self.BUCKETS - 1)
+        for order, best, raw, better in ((np.lexsort((lon, b)), self.at_lo, self.raw_lo, np.less),
+                                         (np.lexsort((-lon, b)), self.at_hi, self.raw_hi, np.greater)):
+            first = order[np.concatenate([[True], b[order][1:] != b[order][:-1]])]
+            bb = b[first]
+            win = better(lon[first], best[bb])
+            best[bb[win]] = lon[first][win]
+            raw[bb[win]] = xy[first[win], 0]
+        self.n += len(counts)
+
+    def summary(self) -> np.ndarray:
+        """Points whose extent is the data's and whose longitudes have the data's largest gap."""
+        x = np.concatenate([[self.lo[0], self.hi[0]], self.raw_lo[np.isfinite(self.at_lo)],
+                            self.raw_hi[np.isfinite(self.at_hi)]])
+        y = np.full(len(x), self.lo[1])
+        y[1] = self.hi[1]
+        return np.column_stack([x, y])
+
+    def batches(self):
+        """The feature ids, ascending, in batches of about :data:`BATCH_VERTICES` vertices."""
+        cid = np.concatenate(self.cid)
+        counts = np.concatenate(self.counts)
+        fids, at = np.unique(cid, return_inverse=True)
+        per = np.bincount(at.reshape(-1), weights=counts, minlength=len(fids))
+        edge = np.searchsorted(np.cumsum(per), np.arange(1, int(per.sum() // BATCH_VERTICES) + 1) * BATCH_VERTICES)
+        for chunk in np.split(fids, np.unique(np.minimum(edge + 1, len(fids)))):
+            if len(chunk):
+                yield chunk
+
+
 def _critical_steps(xy, counts, off, closed) -> np.ndarray:
     """(m,) per part a length s such that the part certainly outlasts the merge tolerance
     (:meth:`PartCollector._long_enough`) when s > tol: the K-th longest step (K = 2 for a line,
@@ -179,12 +241,14 @@ class StreamSource:
                 or any(str(t).startswith("json") for t in info.fields.values())):
             raise io.NotStreamable(info.driver)
         crs_info = io.crs_info(crs, path, given=True) if crs else io.crs_info(info.crs_wkt, path)
-        if crs_info is not None and crs_info.geographic:
-            raise io.NotStreamable("geographic")
+        geographic = crs_info is not None and crs_info.geographic
         self = cls.__new__(cls)
         self._path, self._info, self._mode = path, info, "lines"
+        self._transform = None
         collect = PartCollector(path, "lines", info.field, io.field_hint(info.fields), field_chosen=info.chosen)
-        parts = _Parts()
+        # geographic input: the rules pass keeps only ids, counts and the longitudes the CRS
+        # plan needs; the parts are then read again, reprojected, for the rest
+        parts = _Degrees() if geographic else _Parts()
 
         def keep(c):
             drained = c.drain()
@@ -193,6 +257,17 @@ class StreamSource:
 
         with io.open_fiona(path, info) as src:
             io.collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep)
+        self._geo_plan = None
+        if geographic:
+            if not parts.n:
+                collect._refuse_empty()
+            plan = self._geo_plan = plan_crs(crs_info, parts.summary(), path, "give it with --crs")
+            if plan.reproject:
+                self._transform = (io._reproject(crs_info), plan.target_epsg, crs_info.name)
+            projected = _Parts()
+            for fids in parts.batches():             # one iteration per batch of features
+                projected.add(self._read_drained(fids))
+            parts = projected
         self._finish(collect, parts, crs_info, crs)
         return self
 
@@ -206,11 +281,12 @@ class StreamSource:
         if not len(counts):
             collect._refuse_empty()
         lo_all, hi_all = a["lo"].min(axis=0), a["hi"].max(axis=0)
-        # the CRS plan (projected or none: it needs only the extent)
-        corners = np.array([lo_all, hi_all])
-        plan = plan_crs(crs_info, corners, path, "give it with --crs")
-        if plan.reproject:                       # pragma: no cover - geographic is read whole
-            raise io.NotStreamable("reprojection")
+        # the CRS plan: for a projected input or none it needs only the extent; a geographic
+        # input's was made from its longitudes (the extent here is the reprojected one)
+        if self._geo_plan is not None:
+            plan = self._geo_plan
+        else:
+            plan = plan_crs(crs_info, np.array([lo_all, hi_all]), path, "give it with --crs")
         if crs and not io.is_undefined(self._info.crs_wkt):
             collect.notes.append(f"note: --crs {crs} replaces the input's own CRS")
         elif not crs and not io.is_undefined(self._info.crs_wkt) and crs_info is None:
@@ -287,8 +363,11 @@ class StreamSource:
         self.extent = (lo - lo, hi - lo)
         self.elevations = np.array([float(v) for v in levels])
         self.crs_wkt = crs_info.wkt if (crs_info is not None and plan.output == "source") else None
-        self.metres_per_unit = plan.metres_per_unit
         self.reprojected_to = None
+        if plan.reproject:
+            self.crs_wkt = io._epsg_wkt(plan.target_epsg)
+            self.reprojected_to = f"EPSG:{plan.target_epsg}"
+        self.metres_per_unit = plan.metres_per_unit
         # the loads: consecutive levels, about LOAD_VERTICES vertices each
         kcounts = counts[kept]
         self.sizes = np.bincount(layer_of, weights=kcounts, minlength=len(levels)).astype(np.int64).tolist()
@@ -327,6 +406,21 @@ class StreamSource:
 
     def _read_parts(self, fids: np.ndarray):
         """The parts of features ``fids`` through the input rules, by key (ascending)."""
+        drained = self._read_drained(fids)
+        if drained is None:
+            return dict(keys=np.zeros(0, np.int64), counts=np.zeros(0, np.int64), off=np.zeros(1, np.int64),
+                        xy=np.zeros((0, 2)), closed=np.zeros(0, bool), cid=np.zeros(0, np.int64),
+                        pidx=np.zeros(0, np.int64))
+        xy, counts, closed, z, cid, pidx, ring = drained
+        keys = _keys(cid, pidx)
+        order = np.argsort(keys, kind="stable")
+        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        return dict(keys=keys[order], counts=counts[order], off=off[:-1][order], xy=xy, closed=closed[order],
+                    cid=cid[order], pidx=pidx[order])
+
+    def _read_drained(self, fids: np.ndarray):
+        """The parts of features ``fids`` through the input rules, as
+        :meth:`PartCollector.drain` gives them, reprojected by the CRS plan; None if none."""
         from . import io
         from . import wkb
         info = self._info
@@ -345,16 +439,13 @@ class StreamSource:
             z_attr = io.as_elevation(self._path, info.field, fid, zv) if info.field else None
             collect.add(fid, wkb.parse(g), z_attr)
         drained = collect.drain()
-        if drained is None:
-            return dict(keys=np.zeros(0, np.int64), counts=np.zeros(0, np.int64), off=np.zeros(1, np.int64),
-                        xy=np.zeros((0, 2)), closed=np.zeros(0, bool), cid=np.zeros(0, np.int64),
-                        pidx=np.zeros(0, np.int64))
-        xy, counts, closed, z, cid, pidx, ring = drained
-        keys = _keys(cid, pidx)
-        order = np.argsort(keys, kind="stable")
-        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        return dict(keys=keys[order], counts=counts[order], off=off[:-1][order], xy=xy, closed=closed[order],
-                    cid=cid[order], pidx=pidx[order])
+        if drained is None or self._transform is None:
+            return drained
+        transform, epsg, name = self._transform
+        xy = np.asarray(transform(drained[0], epsg), dtype=float).reshape(-1, 2)
+        if not np.isfinite(xy).all():
+            raise InputError(f"{self._path}: coordinates outside the valid range of {name}")
+        return (xy,) + tuple(drained[1:])
 
     def _layers_of(self, load: _Load) -> dict:
         got = self._read_parts(load.fids)

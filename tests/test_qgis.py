@@ -265,6 +265,8 @@ def test_model_boxes_are_laid_out(qgis_app):
 ])
 def test_qgis_equals_command_line(qgis_app, tmp_path, name, parts, field):
     src = DEMO if parts is None else shared_file(*parts)
+    if name == "jacksboro":
+        src = _levels_between(src, str(tmp_path / "jacksboro_part.gpkg"), field, 700.0, 900.0)
     cli_out = tmp_path / "cli.gpkg"
     args = [src, "-o", str(cli_out), "--quiet", "--spheres"] + (["--elevation-field", field] if field else [])
     assert cli_main(args) == 0
@@ -279,6 +281,17 @@ def test_qgis_equals_command_line(qgis_app, tmp_path, name, parts, field):
         assert q_crs == c_crs, key
         assert q.shape == c.shape and len(q) > 0, key
         assert np.allclose(q, c, rtol=1e-12, atol=1e-6, equal_nan=True), key
+
+
+def _levels_between(src, dst, field, low, high):
+    """The features of ``src`` whose ``field`` lies in [low, high], as a GeoPackage (the same
+    real contours, 11 of Jacksboro's 54 levels and a sixth of its vertices: both doors
+    on them in a sixth of the time)."""
+    import fiona
+    with fiona.open(src) as inp:
+        with fiona.open(dst, "w", driver="GPKG", crs_wkt=inp.crs_wkt, schema=inp.schema) as out:
+            out.writerecords(f for f in inp if low <= f.properties[field] <= high)
+    return dst
 
 
 def table(path, layer=None):

@@ -180,14 +180,19 @@ def test_arcs_cross_no_contour_of_their_levels(output):
     crust, cf = read_layer(out, "crust")
     arcs, af = read_layer(out, "arcs")
     flat = shapely.force_2d(arcs)
-    crossings = 0
+    # the contours as their segments: a tree of short segments answers fast, and an arc that
+    # meets a contour anywhere (crossing it or touching it at a vertex) meets one of them
+    xy, part = shapely.get_coordinates(shapely.force_2d(crust), return_index=True)
+    same = part[1:] == part[:-1]
+    seg = shapely.linestrings(np.stack([xy[:-1][same], xy[1:][same]], axis=1))
+    seg_z = cf["elevation"][part[:-1][same]]
+    meets = 0
     for z in np.unique(af["z_upper"]):
         sel = np.flatnonzero(af["z_upper"] == z)
         zl = af["z_lower"][sel[0]]
-        tree = shapely.STRtree(shapely.force_2d(crust[np.isin(cf["elevation"], [z, zl])]))
-        pairs = tree.query(flat[sel], predicate="crosses")
-        crossings += pairs.shape[1]
-    assert len(arcs) > 0 and crossings == 0
+        tree = shapely.STRtree(seg[np.isin(seg_z, [z, zl])])
+        meets += tree.query(flat[sel], predicate="intersects").shape[1]
+    assert len(arcs) > 0 and meets == 0
 
 
 def test_no_kept_unbounded_edge_and_spheres_capped(output):

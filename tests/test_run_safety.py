@@ -249,10 +249,8 @@ def test_sigterm_while_writing_leaves_the_earlier_output(big_input, tmp_path):
     p = subprocess.Popen(CLI + [big_input, "-o", str(out), "--elevation-field", "elev"],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        for line in p.stderr:        # the summary line comes just before the writing starts
-            if "kept and" in line:
-                break
-        assert wait_for(lambda: any(n.startswith(".terrain-skeleton-") for n in os.listdir(tmp_path)), 30)
+        # levels are written as they come: the hidden file appears with the first batch written
+        assert wait_for(lambda: any(n.startswith(".terrain-skeleton-") for n in os.listdir(tmp_path)), 90)
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=60)
     finally:

@@ -150,10 +150,6 @@ def test_what_cannot_be_reread_by_id_is_read_whole(tmp_path):
     feats = [({"type": "LineString", "coordinates": _circle(100.0 + 15 * k)}, 5.0 * k) for k in range(5)]
     geojson = _write(str(tmp_path / "c.geojson"), feats, driver="GeoJSON", crs="EPSG:4326")
     assert isinstance(stream.open_source(geojson), ContoursSource)
-    geographic = _write(str(tmp_path / "g.gpkg"), [({"type": "LineString", "coordinates": [(x / 1e4 + 10, y / 1e4 + 45)
-                                                    for x, y in _circle(100.0 + 15 * k)]}, 5.0 * k) for k in range(5)],
-                        crs="EPSG:4326")
-    assert isinstance(stream.open_source(geographic), ContoursSource)
     assert isinstance(stream.open_source(DEMO, elevation_field="elev", stream=False), ContoursSource)
 
 
@@ -211,3 +207,52 @@ def test_memory_follows_the_largest_level(tmp_path, monkeypatch):
     level_bytes = 4000 * 16
     assert whole > 120 * level_bytes                 # the whole read holds every level
     assert streamed < 0.25 * whole, (streamed, whole)
+
+
+def _rings_at(lon, lat, n_levels=12, scale=1e-4):
+    return [({"type": "LineString", "coordinates": [(lon + x * scale, lat + y * scale)
+                                                    for x, y in _circle(100.0 + 15 * k)]}, 5.0 * k)
+            for k in range(n_levels)]
+
+
+@pytest.mark.parametrize("lon, lat", [(10.3, 45.2), (179.99, -16.5), (-179.999, 64.1), (300.01, 3.0)])
+def test_geographic_input_streams_reprojected(tmp_path, small_loads, lon, lat):
+    """Degrees are reprojected to the UTM zone of their centre, also across the antimeridian
+    and for longitudes given past 180; the same zone, coordinates and report as the whole read."""
+    path = _write(str(tmp_path / "g.gpkg"), _rings_at(lon, lat), crs="EPSG:4326")
+    a, b = _both(path)
+    assert isinstance(a, stream.StreamSource)
+    assert a.reprojected_to == b.reprojected_to and a.reprojected_to.startswith("EPSG:32")
+    _assert_same_source(a, b)
+
+
+def test_geographic_crs_holding_metres(tmp_path, small_loads):
+    feats = [({"type": "LineString", "coordinates": _circle(100.0 + 15 * k, cx=5e5, cy=4e6)}, 5.0 * k)
+             for k in range(8)]
+    a, b = _both(_write(str(tmp_path / "m.gpkg"), feats, crs="EPSG:4326"))
+    assert isinstance(a, stream.StreamSource) and a.crs_wkt is None
+    assert any("not degrees" in line for line in a.report.lines())
+    _assert_same_source(a, b)
+
+
+def test_degrees_summary_keeps_the_largest_gap():
+    """The CRS plan's centre and width of the longitudes from the summary equal those of all
+    longitudes, for sets narrower than 359.9 degrees, anywhere on the circle."""
+    from terrain_skeleton.core.crs import longitude_span
+    rng = np.random.default_rng(7)
+    for trial in range(200):
+        width = rng.choice([0.01, 0.5, 6.0, 40.0, 200.0, 359.0])
+        start = rng.uniform(-540, 540)
+        lon = start + rng.uniform(0, width, rng.integers(2, 3000))
+        if trial % 3 == 0:                           # clusters with gaps between them
+            lon = np.concatenate([lon, lon[:10] + rng.uniform(0, 300)])
+        xy = np.column_stack([lon, rng.uniform(-60, 60, len(lon))])
+        d = stream._Degrees()
+        for part in np.array_split(np.arange(len(xy)), 3):
+            if len(part):
+                d.add((xy[part], np.array([len(part)]), np.array([False]), np.zeros(1), np.array([trial]),
+                       np.zeros(1, np.int64), np.zeros(1, bool)))
+        summary = d.summary()
+        assert np.array_equal(summary.min(axis=0), xy.min(axis=0))
+        assert np.array_equal(summary.max(axis=0), xy.max(axis=0))
+        assert longitude_span(summary[:, 0]) == longitude_span(lon), (trial, width, start)
