@@ -197,9 +197,118 @@ def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) ->
     return area2 <= rel * longest
 
 
+#: up to this many segments, the distance to the nearest is found by brute force
+BRUTE_SEGMENTS = 64
+
+
+def _segment_distance(pts, a, b, seg):
+    """Distance of each point to its segment ``seg`` (the brute force's own arithmetic)."""
+    d = b[seg] - a[seg]
+    dd = np.maximum((d * d).sum(axis=-1), 1e-300)
+    rel = pts - a[seg]
+    t = np.clip((rel * d).sum(axis=-1) / dd, 0.0, 1.0)
+    return np.hypot(*np.moveaxis(rel - t[..., None] * d, -1, 0))
+
+
 def nearest_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray):
-    """Distance of each point to the nearest segment a-b and that segment's index; brute force
-    in chunks, O(k·h) for h segments (a convex hull's few hundred edges)."""
+    """Distance of each point to the nearest segment a-b and that segment's index (the lowest
+    of equally near ones).
+
+    Few segments: brute force in chunks. Many (the convex hull of rings has as many edges as
+    the rings have vertices): the segments are cut into pieces no longer than ℓ and a k-d tree
+    of the pieces' midpoints gives candidates. A piece whose midpoint is m away holds no point
+    nearer than m − ℓ/2, so once the k-th nearest midpoint is farther than the best exact
+    distance found plus ℓ/2, no other segment can be nearer; k doubles until that holds for
+    every point (the points still open when k reaches an eighth of the pieces, as the centre
+    of a round domain, get the brute force). The exact distances are the brute force's, to
+    the bit.
+    """
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    k, h = len(pts), len(a)
+    if h <= BRUTE_SEGMENTS or k == 0:
+        return _nearest_brute(pts, a, b)
+    tree, owner, half = _pieces(a, b)
+    mid = tree.data
+    dist = np.full(k, np.inf)
+    idx = np.zeros(k, dtype=np.int64)
+    todo = np.arange(k)
+    kk = 8
+    while len(todo):
+        if kk > len(mid) // 8:          # near as many candidates as segments: brute force
+            dist[todo], idx[todo] = _nearest_brute(pts[todo], a, b)
+            break
+        md, cand = tree.query(pts[todo], k=kk)
+        md, cand = md.reshape(len(todo), kk), cand.reshape(len(todo), kk)
+        seg = owner[cand]
+        r = _segment_distance(pts[todo, None, :], a, b, seg)
+        # the nearest, the lowest index among equally near ones
+        best = _lowest_argmin(r, seg)
+        dist[todo] = r[np.arange(len(todo)), best]
+        idx[todo] = seg[np.arange(len(todo)), best]
+        if kk == len(mid):
+            break
+        done = md[:, -1] - half * (1.0 + 1e-6) > dist[todo] * (1.0 + 1e-9)   # (rounding)
+        todo = todo[~done]
+        kk = min(2 * kk, len(mid))
+    return dist, idx
+
+
+def _pieces(a, b):
+    """The segments cut into pieces of at most ℓ (about the median segment length, no more
+    than twice as many pieces as segments): a k-d tree of the pieces' midpoints, each piece's
+    segment, and the largest half length of a piece."""
+    from scipy.spatial import cKDTree
+    h = len(a)
+    length = np.hypot(*(b - a).T)
+    ell = max(float(length.sum()) / (2 * h), float(np.median(length)), 1e-300)
+    n_piece = np.maximum(np.ceil(length / ell), 1).astype(np.int64)
+    owner = np.repeat(np.arange(h), n_piece)
+    at = (np.arange(len(owner)) - np.repeat(np.cumsum(n_piece) - n_piece, n_piece) + 0.5) / n_piece[owner]
+    mid = a[owner] + at[:, None] * (b[owner] - a[owner])
+    return cKDTree(mid), owner, 0.5 * float((length / n_piece).max())
+
+
+def clear_of_segments(pts: np.ndarray, need: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) bool: is every segment a-b at least ``need`` away from each point? The same answer
+    as ``nearest_segment(pts, a, b)[0] >= need``, found without the distance: a point whose
+    nearest piece midpoints (:func:`_pieces`) are all farther than need plus half a piece is
+    clear at once; else the candidates' exact distances decide, k doubling as needed."""
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    need = np.broadcast_to(np.asarray(need, dtype=float), (len(pts),))
+    if len(a) <= BRUTE_SEGMENTS or len(pts) == 0:
+        return _nearest_brute(pts, a, b)[0] >= need
+    tree, owner, half = _pieces(a, b)
+    n = len(tree.data)
+    ok = np.zeros(len(pts), dtype=bool)
+    todo = np.arange(len(pts))
+    kk = 4
+    while len(todo):
+        if kk > n // 8:                 # near as many candidates as segments: brute force
+            ok[todo] = _nearest_brute(pts[todo], a, b)[0] >= need[todo]
+            break
+        md, cand = tree.query(pts[todo], k=kk)
+        md, cand = md.reshape(len(todo), kk), cand.reshape(len(todo), kk)
+        r = _segment_distance(pts[todo, None, :], a, b, owner[cand])
+        bad = (r < need[todo, None]).any(axis=1)
+        # every piece not seen is at least md[:, -1] - half away (with a margin for rounding)
+        beyond = md[:, -1] - half * (1.0 + 1e-6) >= need[todo] * (1.0 + 1e-9)
+        seen_all = beyond | (kk == n)
+        ok[todo[~bad & seen_all]] = True
+        todo = todo[~bad & ~seen_all]
+        kk = min(2 * kk, n)
+    return ok
+
+
+def _lowest_argmin(r, seg):
+    """Per row the column of the smallest ``r``, the smallest ``seg`` among ties."""
+    low = r.min(axis=1, keepdims=True)
+    masked = np.where(r == low, seg, np.iinfo(np.int64).max)
+    return masked.argmin(axis=1)
+
+
+def _nearest_brute(pts, a, b):
     d = b - a
     dd = np.maximum((d * d).sum(axis=1), 1e-300)
     dist = np.empty(len(pts))
@@ -342,7 +451,7 @@ def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
     # a disc needing no clearance passes (a distance is never negative)
     idx = np.flatnonzero(out & (need > 0))
     if len(idx):
-        out[idx] = _border_distance(centres[idx], domain.a, domain.b) >= need[idx]
+        out[idx] = clear_of_segments(centres[idx], need[idx], domain.a, domain.b)
     return out
 
 
@@ -374,21 +483,6 @@ def _crossings_odd(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         x_at = a[sj, 0] + (y[pt] - a[sj, 1]) * d[sj, 0] / d[sj, 1]
     crossings = np.bincount(pt[x_at > xy[pt, 0]], minlength=k)
     return crossings % 2 == 1
-
-
-def _border_distance(centres: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of each point to the nearest segment a-b: brute force in chunks, O(k·h)."""
-    d = b - a
-    dd = np.maximum((d * d).sum(axis=1), 1e-300)
-    k = len(centres)
-    out = np.empty(k)
-    step = max(1, 2_000_000 // max(len(a), 1))
-    for i in range(0, k, step):               # chunks of points, each against all segments
-        c = centres[i:i + step, None, :]
-        rel = c - a
-        t = np.clip((rel * d).sum(axis=-1) / dd, 0.0, 1.0)
-        out[i:i + step] = np.hypot(*(rel - t[..., None] * d).transpose(2, 0, 1)).min(axis=1)
-    return out
 
 
 def node_table(n_vertices: int, ku, kv, extra_vertices: np.ndarray, extra_kind: np.ndarray,

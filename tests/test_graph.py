@@ -382,3 +382,35 @@ def test_degenerate_spheres_on_a_cone_follow_the_analytic_rule(slope, factor):
     z = 1000.0 - slope * R
     assert np.allclose(np.sort(got.centre[:, 2]), np.sort((z + off)[keep]), rtol=1e-9, atol=1e-6)
     assert np.allclose(got.centre[:, :2] + res.origin, 0.0, atol=1e-6)
+
+
+def _brute_nearest(pts, a, b):
+    """Distance to every segment, then the smallest (lowest index among ties): the definition."""
+    d = b - a
+    rel = pts[:, None, :] - a
+    t = np.clip((rel * d).sum(axis=-1) / np.maximum((d * d).sum(axis=1), 1e-300), 0.0, 1.0)
+    r = np.hypot(*(rel - t[..., None] * d).transpose(2, 0, 1))
+    return r.min(axis=1), r.argmin(axis=1)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_nearest_segment_and_clearance_equal_the_brute_force(seed):
+    """The k-d tree of segment pieces gives the brute force's distances and indices to the bit
+    (ties at shared vertices: the lowest index) and the same clearance answers, also for the
+    centre of a round domain, where every segment is about as near."""
+    from terrain_skeleton.core.graph import clear_of_segments, nearest_segment
+    rng = np.random.default_rng(seed)
+    h = int(rng.integers(65, 2500))
+    t = np.sort(rng.uniform(0, 2 * np.pi, h))
+    r0 = rng.uniform(1, 1e4)
+    ring = np.column_stack([r0 * np.cos(t), r0 * np.sin(t)]) + rng.normal(0, 0.01 * r0 * (seed % 3), (h, 2))
+    if seed % 2:
+        ring = np.round(ring / (r0 / 40)) * (r0 / 40)          # repeated vertices, many ties
+    a, b = ring, np.roll(ring, -1, axis=0)
+    pts = np.vstack([rng.uniform(-1.5 * r0, 1.5 * r0, (2000, 2)), ring[:40], 0.5 * (a[:20] + b[:20]),
+                     np.zeros((1, 2))])
+    d, i = _brute_nearest(pts, a, b)
+    got_d, got_i = nearest_segment(pts, a, b)
+    assert np.array_equal(got_d, d) and np.array_equal(got_i, i)
+    need = d * rng.choice([0.5, 1 - 1e-9, 1.0, 1 + 1e-9, 2.0], len(d))
+    assert np.array_equal(clear_of_segments(pts, need, a, b), d >= need)
