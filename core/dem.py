@@ -889,11 +889,15 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
             if progress:
                 progress((i + 1) / len(layers), f"level {lay.elevation:g}")
     points = SkeletonPoints.concat(pieces)
+    del pieces
+    if len(points):
+        base = None                      # (memory: only the TINs in use are held)
     if points.bridge.any():
         # the points of two-corner triangles against the TIN with the flat triangles' points
         flat = ~points.bridge
         first = make_tin(np.concatenate([xy, points.xy[flat]]), np.concatenate([z, points.z[flat]]))
         points = points.take(keep_bridges(points, first, levels))
+        del first
     if len(points):
         tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
                        np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]))
