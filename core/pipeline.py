@@ -210,8 +210,12 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     todo = np.arange(len(cand))
     uv, lv = upper.kept_vertices, lower.kept_vertices
     allxy = np.concatenate([uv, lv, sa, sb])
-    h = max(float(np.median(np.hypot(*(lv[cand[:, 0]] - uv).T))),
-            float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0)
+    # the grid's cell: the geometric mean of the typical arc and contour segment (the larger
+    # of the two made cells that held hundreds of segments where levels lie far apart: 2.3
+    # times slower on 8 levels of closed contours, the same on Jacksboro; same answers)
+    arc_h = float(np.median(np.hypot(*(lv[cand[:, 0]] - uv).T)))
+    seg_h = float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0
+    h = max(float(np.sqrt(arc_h * seg_h)), seg_h, arc_h if seg_h == 0 else 0.0)
     grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
     for j in range(kc):                    # candidate rank (at most 8), each round vectorized
         if len(todo) == 0:
