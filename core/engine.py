@@ -102,8 +102,23 @@ def _hull(xy: np.ndarray) -> np.ndarray:
         hull = xy[ConvexHull(xy).vertices]
     except (QhullError, ValueError):
         return np.unique(xy, axis=0)
+    # qhull keeps or drops vertices all but on a line through their neighbours depending on
+    # the other points: such vertices (turning by less than HULL_TURN) are dropped, so that
+    # the hull of all samples and that of a superset of its vertices agree
+    while len(hull) > 3:
+        a, c = np.roll(hull, 1, axis=0), np.roll(hull, -1, axis=0)
+        u, v = hull - a, c - hull
+        turn = (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]) / np.maximum(np.hypot(*u.T) * np.hypot(*v.T), 1e-300)
+        k = int(np.argmin(turn))
+        if turn[k] > HULL_TURN:
+            break
+        hull = np.delete(hull, k, axis=0)
     first = int(np.lexsort((hull[:, 1], hull[:, 0]))[0])
     return np.roll(hull, -first, axis=0)
+
+
+#: sine of the turn below which a convex-hull vertex counts as on the line of its neighbours
+HULL_TURN = 1e-7
 
 
 def source_of(source):

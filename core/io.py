@@ -336,13 +336,15 @@ class NotStreamable(Exception):
     cannot re-read by feature id; the caller then reads the whole file."""
 
 
-def collect_features(path, src, field, mode, collect: PartCollector, batch: int = 0, on_batch=None) -> None:
+def collect_features(path, src, field, mode, collect: PartCollector, batch: int = 0, on_batch=None,
+                     collections: bool = True) -> None:
     """Every feature of the open fiona collection ``src`` into ``collect``, with the input
     rules; read errors that GDAL reports are refused.
 
     ``on_batch(collect)`` (optional) is called whenever ``batch`` vertices or more are pending
     and once at the end, so that a streaming reader can keep what it needs of them and drain
-    the collector.
+    the collector. ``collections=False``: a geometry collection raises :class:`NotStreamable`
+    (its parts are not numbered alike by every reader).
     """
     try:
         expected = len(src)
@@ -362,6 +364,8 @@ def collect_features(path, src, field, mode, collect: PartCollector, batch: int 
                     collect.skip_feature("features with no geometry")
                     continue
                 gtype = geom["type"]
+                if gtype == "GeometryCollection" and not collections:
+                    raise NotStreamable("geometry collection")
                 if gtype in POINT_TYPES and mode == "lines":
                     collect.skip_feature("point features in a line layer")
                     continue

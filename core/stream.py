@@ -41,12 +41,14 @@ BATCH_VERTICES = 200_000
 #: a load of the level pass holds consecutive levels of about this many vertices (at least one level)
 LOAD_VERTICES = 300_000
 #: drivers whose features pyogrio reads by id without reading the file from its start
-RANDOM_READ_DRIVERS = {"GPKG", "ESRI Shapefile", "FlatGeobuf", "SQLite", "OpenFileGDB", "MapInfo File"}
+#: (FlatGeobuf is not one: without its spatial index a read by id starts from the beginning)
+RANDOM_READ_DRIVERS = {"GPKG", "ESRI Shapefile", "SQLite", "OpenFileGDB", "MapInfo File"}
 #: geometry types read level by level (a collection's parts are not re-read the same way)
 STREAM_GEOMETRIES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon"}
 
 _PIDX_BITS = 20
-_MAX_FID = 1 << 42
+#: pyogrio reads feature ids as 32-bit integers
+_MAX_FID = 1 << 31
 
 
 def open_source(path: str, *, layer: str | None = None, elevation_field: str | None = None,
@@ -118,7 +120,7 @@ class _Degrees:
     BUCKETS = 3600
 
     def __init__(self):
-        self.cid, self.counts = [], []
+        self.cid, self.pidx, self.counts = [], [], []
         self.lo = np.full(2, np.inf)
         self.hi = np.full(2, -np.inf)
         self.at_lo = np.full(self.BUCKETS, np.inf)     # per bucket the smallest longitude mod 360
@@ -133,6 +135,7 @@ class _Degrees:
             from .io import NotStreamable
             raise NotStreamable("feature ids")
         self.cid.append(cid)
+        self.pidx.append(pidx)
         self.counts.append(counts)
         self.lo = np.minimum(self.lo, xy.min(axis=0))
         self.hi = np.maximum(self.hi, xy.max(axis=0))
@@ -146,6 +149,9 @@ class _Degrees:
             best[bb[win]] = lon[first][win]
             raw[bb[win]] = xy[first[win], 0]
         self.n += len(counts)
+
+    def keys(self) -> np.ndarray:
+        return _keys(np.concatenate(self.cid), np.concatenate(self.pidx))
 
     def summary(self) -> np.ndarray:
         """Points whose extent is the data's and whose longitudes have the data's largest gap."""
@@ -217,6 +223,7 @@ class _Load:
     keys: np.ndarray            # (cid << bits | pidx) of the kept parts, by level, then key
     layer_of: np.ndarray        # level of each key (ascending)
     counts: np.ndarray          # vertices of each key's part
+    check: np.ndarray           # (k, 5) each part's box (x0, y0, x1, y1) and elevation
 
 
 class StreamSource:
@@ -255,8 +262,10 @@ class StreamSource:
             if drained is not None:
                 parts.add(drained)
 
+        self._stamp = _stamp(path)
         with io.open_fiona(path, info) as src:
-            io.collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep)
+            io.collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep,
+                                collections=False)
         self._geo_plan = None
         if geographic:
             if not parts.n:
@@ -266,10 +275,55 @@ class StreamSource:
                 self._transform = (io._reproject(crs_info), plan.target_epsg, crs_info.name)
             projected = _Parts()
             for fids in parts.batches():             # one iteration per batch of features
-                projected.add(self._read_drained(fids))
+                drained = self._read_drained(fids)
+                if drained is None:
+                    raise InputError(f"{path}: changed while it was read")
+                projected.add(drained)
+            # the second reader must see the parts the rules pass saw (feature ids of views
+            # differ between GDAL versions): else the file is read whole
+            if not np.array_equal(np.sort(_keys(np.concatenate(projected.cid), np.concatenate(projected.pidx))),
+                                  np.sort(parts.keys())):
+                raise io.NotStreamable("feature ids")
             parts = projected
+        else:
+            self._same_ids(parts)
         self._finish(collect, parts, crs_info, crs)
         return self
+
+    def _same_ids(self, parts) -> None:
+        """Does pyogrio (the level pass's reader) give each feature id the feature the rules
+        pass (fiona) saw? Compared by the features' bounding boxes, which pyogrio reads in
+        one fast pass; ids repeated, missing or on other features (a view's ids differ
+        between GDAL versions) make the file be read whole (:class:`NotStreamable`)."""
+        from . import io
+        a = parts.arrays()
+        keys = _keys(a["cid"], a["pidx"])
+        if len(np.unique(keys)) != len(keys):
+            raise io.NotStreamable("repeated feature ids")
+        fid, at = np.unique(a["cid"], return_inverse=True)
+        at = at.reshape(-1)
+        lo = np.full((len(fid), 2), np.inf)
+        hi = np.full((len(fid), 2), -np.inf)
+        np.minimum.at(lo, at, a["lo"])
+        np.maximum.at(hi, at, a["hi"])
+        import warnings
+        try:
+            import pyogrio
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                got_fid, bounds = pyogrio.read_bounds(self._info.name, layer=self._info.layer)
+        except Exception:
+            raise io.NotStreamable("bounds") from None
+        got_fid = np.asarray(got_fid, dtype=np.int64)
+        order = np.argsort(got_fid, kind="stable")
+        got_fid, bounds = got_fid[order], np.asarray(bounds, dtype=float)[:, order]
+        if len(np.unique(got_fid)) != len(got_fid):
+            raise io.NotStreamable("repeated feature ids")
+        pos = np.minimum(np.searchsorted(got_fid, fid), max(len(got_fid) - 1, 0))
+        if len(got_fid) == 0 or not (got_fid[pos] == fid).all() or \
+                not (np.array_equal(bounds[0, pos], lo[:, 0]) and np.array_equal(bounds[1, pos], lo[:, 1])
+                     and np.array_equal(bounds[2, pos], hi[:, 0]) and np.array_equal(bounds[3, pos], hi[:, 1])):
+            raise io.NotStreamable("feature ids")
 
     # -- after the rules pass: the rules that need the whole data, the plan of the loads
 
@@ -372,14 +426,16 @@ class StreamSource:
         kcounts = counts[kept]
         self.sizes = np.bincount(layer_of, weights=kcounts, minlength=len(levels)).astype(np.int64).tolist()
         kkeys, kcid = keys[kept], a["cid"][kept]
+        # what the level pass must find again: each part's box and elevation
+        check = np.column_stack([a["lo"][kept], a["hi"][kept], a["z"][kept]])
         self._loads, self._load_of = [], np.zeros(len(levels), dtype=np.int64)
         start, total = 0, 0
         for li, size in enumerate(self.sizes):          # one iteration per level
             if li > start and total + size > LOAD_VERTICES:
-                self._add_load(range(start, li), layer_of, kkeys, kcid, kcounts)
+                self._add_load(range(start, li), layer_of, kkeys, kcid, kcounts, check)
                 start, total = li, 0
             total += size
-        self._add_load(range(start, len(levels)), layer_of, kkeys, kcid, kcounts)
+        self._add_load(range(start, len(levels)), layer_of, kkeys, kcid, kcounts, check)
         self._cache = collections.OrderedDict()
         # the hull of all samples from the batches' hull vertices; when a part left out held
         # some of them, points inside its batch's hull may be on the hull of what is kept: the
@@ -394,13 +450,13 @@ class StreamSource:
                 cands.append(xy[_hull_candidates(xy)])
             self.hull = _hull(np.concatenate(cands))
 
-    def _add_load(self, levels, layer_of, keys, cid, counts):
+    def _add_load(self, levels, layer_of, keys, cid, counts, check):
         sel = (layer_of >= levels.start) & (layer_of < levels.stop)
         # parts of a level in the order of their ids, as build_layers: keys ascend by (id, part)
         order = np.lexsort((keys[sel], layer_of[sel]))
         self._load_of[levels.start:levels.stop] = len(self._loads)
         self._loads.append(_Load(levels, np.unique(cid[sel]), keys[sel][order], layer_of[sel][order],
-                                 counts[sel][order]))
+                                 counts[sel][order], check[sel][order]))
 
     # -- the level pass
 
@@ -410,13 +466,15 @@ class StreamSource:
         if drained is None:
             return dict(keys=np.zeros(0, np.int64), counts=np.zeros(0, np.int64), off=np.zeros(1, np.int64),
                         xy=np.zeros((0, 2)), closed=np.zeros(0, bool), cid=np.zeros(0, np.int64),
-                        pidx=np.zeros(0, np.int64))
+                        pidx=np.zeros(0, np.int64), z=np.zeros(0), lo=np.zeros((0, 2)), hi=np.zeros((0, 2)))
         xy, counts, closed, z, cid, pidx, ring = drained
         keys = _keys(cid, pidx)
         order = np.argsort(keys, kind="stable")
         off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        lo = np.minimum.reduceat(xy, off[:-1], axis=0)       # (every part has vertices)
+        hi = np.maximum.reduceat(xy, off[:-1], axis=0)
         return dict(keys=keys[order], counts=counts[order], off=off[:-1][order], xy=xy, closed=closed[order],
-                    cid=cid[order], pidx=pidx[order])
+                    cid=cid[order], pidx=pidx[order], z=z[order], lo=lo[order], hi=hi[order])
 
     def _read_drained(self, fids: np.ndarray):
         """The parts of features ``fids`` through the input rules, as
@@ -424,20 +482,26 @@ class StreamSource:
         from . import io
         from . import wkb
         info = self._info
+        import warnings
         try:
             import pyogrio.raw
-            _, got_fids, geoms, values = pyogrio.raw.read(
-                info.name, layer=info.layer, fids=np.asarray(fids, dtype=np.int64),
-                columns=[info.field] if info.field else [], return_fids=True)
+            with warnings.catch_warnings():              # (said once by the rules pass)
+                warnings.simplefilter("ignore")
+                meta, got_fids, geoms, values = pyogrio.raw.read(
+                    info.name, layer=info.layer, fids=np.asarray(fids, dtype=np.int64),
+                    columns=[info.field] if info.field else [], return_fids=True)
         except Exception as exc:
             raise InputError(f"{self._path}: cannot read layer {info.layer!r} ({io._short(exc)})") from None
+        if info.field and (len(values) != 1 or list(meta["fields"]) != [info.field]):
+            raise InputError(f"{self._path}: changed while it was read")
         collect = PartCollector(self._path, "lines", info.field, io.field_hint(info.fields))
         zs = values[0].tolist() if info.field else [None] * len(geoms)
         for fid, g, zv in zip(got_fids.tolist(), geoms, zs):      # one iteration per feature
             if g is None:
                 continue
             z_attr = io.as_elevation(self._path, info.field, fid, zv) if info.field else None
-            collect.add(fid, wkb.parse(g), z_attr)
+            # empty members are parts too, as fiona gives them: the part numbers must agree
+            collect.add(fid, wkb.parse(g, keep_empty=True), z_attr)
         drained = collect.drain()
         if drained is None or self._transform is None:
             return drained
@@ -448,12 +512,17 @@ class StreamSource:
         return (xy,) + tuple(drained[1:])
 
     def _layers_of(self, load: _Load) -> dict:
+        changed = InputError(f"{self._path}: changed while it was read")
+        if _stamp(self._path) != self._stamp:
+            raise changed
         got = self._read_parts(load.fids)
         at = np.searchsorted(got["keys"], load.keys)
         at = np.minimum(at, max(len(got["keys"]) - 1, 0))
         if len(got["keys"]) == 0 or not (got["keys"][at] == load.keys).all() or \
                 not (got["counts"][at] == load.counts).all():
-            raise InputError(f"{self._path}: changed while it was read")
+            raise changed
+        if not np.array_equal(np.column_stack([got["lo"][at], got["hi"][at], got["z"][at]]), load.check):
+            raise changed
         out = {}
         bounds = np.searchsorted(load.layer_of, np.arange(load.levels.start, load.levels.stop + 1))
         for j, li in enumerate(load.levels):            # one iteration per level
@@ -477,6 +546,35 @@ class StreamSource:
         else:
             self._cache.move_to_end(j)
         return self._cache[j][i]
+
+
+#: a shapefile's (and MapInfo's) sidecar files, whose change is the data's
+_SIDECARS = (".shp", ".shx", ".dbf", ".prj", ".cpg", ".dat", ".id", ".map", ".tab")
+
+
+def _stamp(path: str):
+    """Size and modification time of ``path`` and of its sidecar files (a shapefile's
+    ``.dbf``, a SQLite file's ``-wal`` and ``-journal``; not ``-shm``, which readers touch): a
+    file changed between the passes has another stamp."""
+    import os
+    folder, name = os.path.split(os.path.abspath(path))
+    stem = os.path.splitext(name)[0]
+    wanted = {name, name + "-wal", name + "-journal"} | {(stem + e).casefold() for e in _SIDECARS}
+    out = []
+    try:
+        if os.path.isdir(path):
+            entries = [(os.path.join(path, e), e) for e in sorted(os.listdir(path))]
+        else:
+            entries = [(os.path.join(folder, e), e) for e in sorted(os.listdir(folder))
+                       if e in wanted or e.casefold() in wanted]
+        for full, e in entries:
+            st = os.stat(full)
+            if e.endswith("-wal") and st.st_size == 0:     # (a reader may create it empty)
+                continue
+            out.append((e, st.st_size, st.st_mtime_ns))
+    except OSError:
+        return None
+    return tuple(out)
 
 
 def _keys(cid, pidx) -> np.ndarray:

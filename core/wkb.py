@@ -33,8 +33,11 @@ def geometry_code(buf: bytes) -> int:
     return _header(bytes(buf[:9]), 0)[1]
 
 
-def parse(buf: bytes):
+def parse(buf: bytes, keep_empty: bool = False):
     """Parts of a WKB geometry.
+
+    ``keep_empty``: empty lines and rings are parts too (of no coordinates), as fiona gives
+    them, so that part numbers are those of a fiona read.
 
     Returns
     -------
@@ -42,7 +45,7 @@ def parse(buf: bytes):
         ring is True for polygon rings
     """
     parts = []
-    _parse(bytes(buf), 0, parts)
+    _parse(bytes(buf), 0, parts, keep_empty)
     return parts
 
 
@@ -52,7 +55,7 @@ def _coords(buf, pos, order, n, dim, has_z):
     return arr[:, :keep].astype(float), pos + 8 * n * dim
 
 
-def _parse(buf, pos, parts):
+def _parse(buf, pos, parts, keep_empty=False):
     order, code, dim, has_z, pos = _header(buf, pos)
     if code == _POINT:
         c, pos = _coords(buf, pos, order, 1, dim, has_z)
@@ -62,7 +65,7 @@ def _parse(buf, pos, parts):
     if code == _LINE:
         (n,) = struct.unpack_from(order + "I", buf, pos)
         c, pos = _coords(buf, pos + 4, order, n, dim, has_z)
-        if n:
+        if n or keep_empty:
             parts.append((c, False))
         return pos
     if code == _POLYGON:
@@ -71,14 +74,14 @@ def _parse(buf, pos, parts):
         for _ in range(nr):
             (n,) = struct.unpack_from(order + "I", buf, pos)
             c, pos = _coords(buf, pos + 4, order, n, dim, has_z)
-            if n:
+            if n or keep_empty:
                 parts.append((c, True))
         return pos
     if code in (_MPOINT, _MLINE, _MPOLYGON, _COLLECTION):
         (ng,) = struct.unpack_from(order + "I", buf, pos)
         pos += 4
         for _ in range(ng):
-            pos = _parse(buf, pos, parts)
+            pos = _parse(buf, pos, parts, keep_empty)
         return pos
     raise ValueError(f"unsupported WKB geometry type {code}")
 

@@ -256,3 +256,135 @@ def test_degrees_summary_keeps_the_largest_gap():
         assert np.array_equal(summary.min(axis=0), xy.min(axis=0))
         assert np.array_equal(summary.max(axis=0), xy.max(axis=0))
         assert longitude_span(summary[:, 0]) == longitude_span(lon), (trial, width, start)
+
+
+# --- what a new user's trial found ------------------------------------------------------------
+
+def _write_wkt(path, items, geometry_type="LineString", crs="EPSG:32633", driver="GPKG", **options):
+    """Features from WKT (shapely) through pyogrio, so that empty members and collections
+    can be written; ``items`` are (wkt, elev)."""
+    import warnings
+    import pyogrio.raw
+    import shapely
+    geoms = np.array([shapely.to_wkb(shapely.from_wkt(w)) for w, *_ in items], dtype=object)
+    elev = np.array([float(z) for _, z, *_ in items])
+    with warnings.catch_warnings():          # (a collection in a line layer: GDAL warns)
+        warnings.simplefilter("ignore")
+        pyogrio.raw.write(path, geoms, [elev], ["elev"], driver=driver, geometry_type=geometry_type,
+                          crs=crs, layer="c", **options)
+    return path
+
+
+def _ring_wkt(r, n=40, cx=500000.0, cy=4500000.0):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    p = np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
+    return ", ".join(f"{x!r} {y!r}" for x, y in np.vstack([p, p[:1]]))
+
+
+def _rings_wkt(n=6):
+    return [(f"LINESTRING ({_ring_wkt(1000.0 - 120 * i)})", 100.0 + 10 * i) for i in range(n)]
+
+
+def test_empty_members_number_parts_as_the_rules_pass(tmp_path, small_loads):
+    items = _rings_wkt() + [(f"MULTILINESTRING (({_ring_wkt(50, cx=500300)}), EMPTY, ({_ring_wkt(40, cx=499700)}))", 140.0)]
+    items = [(w if w.startswith("MULTI") else "MULTI" + w.replace("LINESTRING (", "LINESTRING ((") + ")", z)
+             for w, z in items]
+    a, b = _both(_write_wkt(str(tmp_path / "e.gpkg"), items, "MultiLineString"))
+    assert isinstance(a, stream.StreamSource)
+    assert dict(b.report.skipped).get("empty parts") == 1
+    _assert_same_source(a, b)
+
+
+def test_a_geometry_collection_is_read_whole(tmp_path, small_loads):
+    items = _rings_wkt() + [(f"GEOMETRYCOLLECTION (LINESTRING ({_ring_wkt(30, cx=500200)}))", 140.0)]
+    a, b = _both(_write_wkt(str(tmp_path / "gc.gpkg"), items))
+    assert isinstance(a, ContoursSource)
+    _assert_same_source(a, b)
+
+
+def test_flatgeobuf_is_read_whole(tmp_path):
+    """Without its spatial index a FlatGeobuf is read from its start for every id."""
+    path = _write_wkt(str(tmp_path / "c.fgb"), _rings_wkt(), driver="FlatGeobuf")
+    assert isinstance(stream.open_source(path), ContoursSource)
+
+
+def _view(path, select):
+    """A GeoPackage view registered as a feature table, as GIS tools make them."""
+    import sqlite3
+    con = sqlite3.connect(path)
+    con.execute(f"CREATE VIEW v AS {select}")
+    con.execute("INSERT INTO gpkg_contents (table_name, identifier, data_type, srs_id) "
+                "SELECT 'v', 'v', 'features', srs_id FROM gpkg_contents WHERE table_name = 'c'")
+    con.execute("INSERT INTO gpkg_geometry_columns (table_name, column_name, geometry_type_name, srs_id, z, m) "
+                "SELECT 'v', column_name, geometry_type_name, srs_id, z, m FROM gpkg_geometry_columns "
+                "WHERE table_name = 'c'")
+    con.commit()
+    con.close()
+    return path
+
+
+@pytest.mark.parametrize("select", ["SELECT fid, geom, elev FROM c WHERE elev > 100",
+                                    "SELECT 100 - fid AS fid, geom, elev FROM c"])
+def test_views_give_the_whole_reads_levels(tmp_path, small_loads, select):
+    """Readers of two GDAL versions number a view's features differently: the source checks
+    that the ids it reads again are the features it saw, else it reads the file whole."""
+    import fiona
+    path = str(tmp_path / "views.gpkg")
+    feats = [({"type": "LineString", "coordinates": _circle(1000.0 - 120 * k)}, 100.0 + 10 * k) for k in range(6)]
+    schema = {"geometry": "LineString", "properties": {"elev": "float"}}
+    with fiona.open(path, "w", driver="GPKG", crs="EPSG:32633", schema=schema, layer="c") as dst:
+        for geom, z in feats:
+            dst.write({"geometry": geom, "properties": {"elev": z}})
+    _view(path, select)
+    a, b = _both(path, layer="v")
+    _assert_same_source(a, b)
+
+
+def test_large_feature_ids_are_read_whole(tmp_path, small_loads):
+    # (no R-tree: its triggers need SpatiaLite functions that Python's sqlite3 lacks)
+    path = _write_wkt(str(tmp_path / "big_ids.gpkg"), _rings_wkt(), layer_options={"SPATIAL_INDEX": "NO"})
+    import sqlite3
+    con = sqlite3.connect(path)
+    con.execute("UPDATE c SET fid = fid + 4294967296")
+    con.commit()
+    con.close()
+    a, b = _both(path)
+    assert isinstance(a, ContoursSource)
+    _assert_same_source(a, b)
+
+
+@pytest.mark.parametrize("edit", ["elevation", "move", "dbf"])
+def test_a_file_edited_during_the_run_is_refused(tmp_path, small_loads, edit):
+    """An elevation changed, a ring moved with the same vertex count, a .dbf removed after
+    the first pass: one line, never a mixed result."""
+    feats = [({"type": "LineString", "coordinates": _circle(1000.0 - 20 * k, n=300)}, 100.0 + 5 * k) for k in range(30)]
+    path = _write(str(tmp_path / "live.shp"), feats, driver="ESRI Shapefile")
+    src = stream.open_source(path)
+    assert isinstance(src, stream.StreamSource) and len(src._loads) > 2
+    src.level(0)
+    if edit == "dbf":
+        os.remove(str(tmp_path / "live.dbf"))
+    else:
+        import fiona
+        with fiona.open(path) as inp:
+            rows = [(f.geometry, f.properties["elev"]) for f in inp]
+        rows = [({"type": "LineString", "coordinates": [(x + (5.0 if edit == "move" else 0.0), y) for x, y in g.coordinates]},
+                 z + (1.0 if edit == "elevation" else 0.0)) for g, z in rows]
+        _write(path, rows, driver="ESRI Shapefile")
+    with pytest.raises(InputError, match="changed while it was read"):
+        for i in range(len(src)):
+            src.level(i)
+
+
+def test_nearly_collinear_hull_vertices_agree(tmp_path, small_loads):
+    """Open lines ending on an all but straight edge (a sag of 1e-6 m over 3 km): qhull keeps
+    or drops such vertices depending on the other points; both sources drop them alike."""
+    x0, y0 = 500000.0, 4500000.0
+    feats = []
+    for i in range(60):
+        x, sag = x0 + 50.0 * i, 1e-9 * ((i - 30) ** 2 - 900)
+        feats.append(({"type": "LineString", "coordinates": [(x, y0 + sag), (x + 10, y0 + 500), (x, y0 + 1000)]},
+                      100.0 + 10 * (i % 5)))
+    a, b = _both(_write(str(tmp_path / "sag.gpkg"), feats))
+    assert isinstance(a, stream.StreamSource)
+    _assert_same_source(a, b)
