@@ -17,9 +17,15 @@ The outcome is the in-memory source's (:class:`~.engine.ContoursSource` over
 :func:`~.io.read_contours`) to the bit: the same levels, origin, extent, hull, report and layers
 (tested). Inputs that cannot be re-read by feature id the same way are read whole
 (:func:`open_source` decides): ``x y z`` text, points mode, a CRS-less name GDAL cannot be given
-(non-UTF-8 bytes), formats without fast random reads (GeoJSON, CSV, ...), JSON-typed fields,
-geometry collections and layers of unknown geometry type, and feature ids that are not small
-non-negative integers. A geographic input is read three times: the rules pass keeps only ids,
+(non-UTF-8 bytes), formats without fast reads by id (GeoJSON, CSV, FlatGeobuf, ...), JSON-typed
+fields, geometry collections and layers of unknown geometry type, feature ids that are not
+non-negative 32-bit integers or are repeated, and layers whose ids pyogrio gives to other
+features than fiona (views: the two carry different GDAL versions), found by comparing every
+feature's bounding box as pyogrio reads it (one fast pass) with the rules pass's.
+
+A file edited during the run is refused (``changed while it was read``): before each load the
+size and time of the file and its sidecars are compared with those at the start, and every part
+read again must have the vertex count, bounding box and elevation the rules pass saw. A geographic input is read three times: the rules pass keeps only ids,
 counts and what the CRS plan needs of the longitudes; the parts are then read again by id,
 reprojected, for what the rules pass keeps of a projected input; then the level pass.
 """
