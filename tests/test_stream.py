@@ -278,7 +278,7 @@ def _write_wkt(path, items, geometry_type="LineString", crs="EPSG:32633", driver
 def _ring_wkt(r, n=40, cx=500000.0, cy=4500000.0):
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     p = np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
-    return ", ".join(f"{x!r} {y!r}" for x, y in np.vstack([p, p[:1]]))
+    return ", ".join(f"{float(x)!r} {float(y)!r}" for x, y in np.vstack([p, p[:1]]))
 
 
 def _rings_wkt(n=6):
