@@ -286,7 +286,11 @@ def open_layer(path, name, layer, elevation_field) -> LayerInfo:
     except Exception as exc:
         raise InputError(f"{path}: cannot open layer {layer!r} ({_short(exc)})") from None
     with src:
-        fields = dict(src.schema.get("properties", {}))
+        try:
+            fields = dict(src.schema.get("properties", {}))
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: its field names are not in the encoding it declares ({exc.encoding}); "
+                             "fix or remove its .cpg (a shapefile's code page file)") from None
         geometry = str(src.schema.get("geometry", ""))
         field = _resolve_field(path, fields, elevation_field) if elevation_field else None
         chosen = False

@@ -317,3 +317,23 @@ def test_geojson_property_of_mixed_types_does_not_stop_the_read(tmp_path, capsys
     b = read_contours(str(tmp_path / "clean.geojson"), elevation_field="elev")
     assert np.array_equal(a.xy, b.xy) and np.array_equal(a.elevation, b.elevation)
     assert np.array_equal(a.contour_id, b.contour_id) and np.array_equal(a.closed, b.closed)
+
+
+def test_shapefile_whose_cpg_lies_is_one_line(tmp_path, capsys):
+    """A .cpg saying UTF-8 over field names written in Latin-1 (a German 'Höhe'): one line
+    naming the file and the .cpg, exit 2, not an internal error."""
+    import fiona
+    from terrain_skeleton.core.cli import main
+    path = tmp_path / "hoehe.shp"
+    t = np.linspace(0, 2 * np.pi, 30, endpoint=False)
+    schema = {"geometry": "LineString", "properties": {"Höhe": "float"}}
+    with fiona.open(path, "w", driver="ESRI Shapefile", crs="EPSG:32633", schema=schema, encoding="latin1") as dst:
+        for k in range(3):
+            xy = np.column_stack([(100 + 10 * k) * np.cos(t), (100 + 10 * k) * np.sin(t)])
+            dst.write({"geometry": {"type": "LineString", "coordinates": np.vstack([xy, xy[:1]]).tolist()},
+                       "properties": {"Höhe": 10.0 * k}})
+    (tmp_path / "hoehe.cpg").write_text("UTF-8")
+    assert main([str(path), "-o", str(tmp_path / "o.gpkg")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hoehe.shp" in err[0] and ".cpg" in err[0], err
+    assert not (tmp_path / "o.gpkg").exists()
