@@ -135,7 +135,7 @@ def read_contours(path: str, layer: str | None = None, elevation_field: str | No
     """
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file")
-    if os.path.isdir(path) and not path.lower().endswith((".gdb",)):
+    if os.path.isdir(path) and not path.rstrip("/\\").lower().endswith(".gdb"):
         # a folder of shapefiles is a valid fiona source; anything else is not
         if not any(f.lower().endswith(".shp") for f in os.listdir(path)):
             raise InputError(f"{path}: is a folder, not a vector file")

@@ -244,7 +244,7 @@ class StreamSource:
         except UnicodeEncodeError:
             raise io.NotStreamable("file name") from None
         import os
-        if not os.path.exists(path) or (os.path.isdir(path) and not path.lower().endswith(".gdb")):
+        if not os.path.exists(path) or (os.path.isdir(path) and not path.rstrip("/\\").lower().endswith(".gdb")):
             raise io.NotStreamable("not a file")      # read_contours says why
         if not os.access(path, os.R_OK):
             raise io.NotStreamable("permission")

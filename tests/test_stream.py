@@ -388,3 +388,13 @@ def test_nearly_collinear_hull_vertices_agree(tmp_path, small_loads):
     a, b = _both(_write(str(tmp_path / "sag.gpkg"), feats))
     assert isinstance(a, stream.StreamSource)
     _assert_same_source(a, b)
+
+
+@pytest.mark.parametrize("slash", ["", "/"])
+def test_file_geodatabase_with_or_without_a_trailing_slash(tmp_path, small_loads, slash):
+    """A File Geodatabase is a folder: named with a trailing slash (as a shell completes it)
+    it is the same input."""
+    path = _write_wkt(str(tmp_path / "c.gdb"), _rings_wkt(), driver="OpenFileGDB")
+    a, b = _both(path + slash)
+    assert isinstance(a, stream.StreamSource)
+    _assert_same_source(a, b)
