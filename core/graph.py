@@ -199,6 +199,8 @@ def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) ->
 
 #: up to this many segments, the distance to the nearest is found by brute force
 BRUTE_SEGMENTS = 64
+#: point-segment pairs the brute force takes at once (a few arrays of 8 bytes each: ~16 MB)
+BRUTE_PAIRS = 250_000
 
 
 def _segment_distance(pts, a, b, seg):
@@ -313,7 +315,7 @@ def _nearest_brute(pts, a, b):
     dd = np.maximum((d * d).sum(axis=1), 1e-300)
     dist = np.empty(len(pts))
     idx = np.empty(len(pts), dtype=np.int64)
-    step = max(1, 2_000_000 // max(len(a), 1))
+    step = max(1, BRUTE_PAIRS // max(len(a), 1))
     for i in range(0, len(pts), step):            # chunks of points, each against all segments
         rel = pts[i:i + step, None, :] - a
         t = np.clip((rel * d).sum(axis=-1) / dd, 0.0, 1.0)
