@@ -21,11 +21,14 @@ The outcome is the in-memory source's (:class:`~.engine.ContoursSource` over
 fields, geometry collections and layers of unknown geometry type, feature ids that are not
 non-negative 32-bit integers or are repeated, and layers whose ids pyogrio gives to other
 features than fiona (views: the two carry different GDAL versions), found by comparing every
-feature's bounding box as pyogrio reads it (one fast pass) with the rules pass's.
+feature's bounding box as pyogrio reads it (one fast pass) with the rules pass's, and by the
+file's own catalogue for GeoPackage and SQLite views.
 
-A file edited during the run is refused (``changed while it was read``): before each load the
-size and time of the file and its sidecars are compared with those at the start, and every part
-read again must have the vertex count, bounding box and elevation the rules pass saw. A geographic input is read three times: the rules pass keeps only ids,
+A file edited during the run is refused (``changed while it was read``): every part read again
+must have the vertex count, bounding box, elevation and coordinate checksum (an integer sum
+over its coordinates' bits and their order) the rules pass saw. File times are not looked at:
+SQLite writes its journal back into a GeoPackage without changing the data, and other
+programs' lock files come and go. GeoPackage and SQLite views are read whole. A geographic input is read three times: the rules pass keeps only ids,
 counts and what the CRS plan needs of the longitudes; the parts are then read again by id,
 reprojected, for what the rules pass keeps of a projected input; then the level pass.
 """
@@ -33,6 +36,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import os
 
 import numpy as np
 
@@ -78,7 +82,7 @@ class _Parts:
 
     def __init__(self):
         self.counts, self.closed, self.z, self.cid, self.pidx = [], [], [], [], []
-        self.lo, self.hi, self.crit = [], [], []
+        self.lo, self.hi, self.crit, self.sums = [], [], [], []
         self.hull_xy, self.hull_part = [], []
         self.ring_xy, self.ring_counts, self.ring_part = [], [], []
         self.n = 0
@@ -94,6 +98,7 @@ class _Parts:
         self.lo.append(np.minimum.reduceat(xy, starts, axis=0))
         self.hi.append(np.maximum.reduceat(xy, starts, axis=0))
         self.crit.append(_critical_steps(xy, counts, off, closed))
+        self.sums.append(_checksums(xy, counts))
         for name, value in (("counts", counts), ("closed", closed), ("z", z), ("cid", cid), ("pidx", pidx)):
             getattr(self, name).append(value)
         pid = np.repeat(np.arange(m), counts)
@@ -112,7 +117,8 @@ class _Parts:
         return dict(counts=cat(self.counts, np.zeros(0, np.int64)), closed=cat(self.closed, np.zeros(0, bool)),
                     z=cat(self.z, np.zeros(0)), cid=cat(self.cid, np.zeros(0, np.int64)),
                     pidx=cat(self.pidx, np.zeros(0, np.int64)), lo=cat(self.lo, np.zeros((0, 2))),
-                    hi=cat(self.hi, np.zeros((0, 2))), crit=cat(self.crit, np.zeros(0)))
+                    hi=cat(self.hi, np.zeros((0, 2))), crit=cat(self.crit, np.zeros(0)),
+                    sums=cat(self.sums, np.zeros(0, np.uint64)))
 
 
 class _Degrees:
@@ -230,6 +236,7 @@ class _Load:
     layer_of: np.ndarray        # level of each key (ascending)
     counts: np.ndarray          # vertices of each key's part
     check: np.ndarray           # (k, 5) each part's box (x0, y0, x1, y1) and elevation
+    sums: np.ndarray            # (k,) each part's checksum (:func:`_checksums`)
 
 
 class StreamSource:
@@ -253,6 +260,8 @@ class StreamSource:
         if (info.driver not in RANDOM_READ_DRIVERS or geometry not in STREAM_GEOMETRIES
                 or any(str(t).startswith("json") for t in info.fields.values())):
             raise io.NotStreamable(info.driver)
+        if info.driver in ("GPKG", "SQLite") and _is_view(path, info.layer):
+            raise io.NotStreamable("a view")             # (its ids differ between GDAL versions)
         crs_info = io.crs_info(crs, path, given=True) if crs else io.crs_info(info.crs_wkt, path)
         geographic = crs_info is not None and crs_info.geographic
         self = cls.__new__(cls)
@@ -268,7 +277,6 @@ class StreamSource:
             if drained is not None:
                 parts.add(drained)
 
-        self._stamp = _stamp(path)
         with io.open_fiona(path, info) as src:
             io.collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep,
                                 collections=False)
@@ -434,14 +442,15 @@ class StreamSource:
         kkeys, kcid = keys[kept], a["cid"][kept]
         # what the level pass must find again: each part's box and elevation
         check = np.column_stack([a["lo"][kept], a["hi"][kept], a["z"][kept]])
+        self._sums = a["sums"][kept]
         self._loads, self._load_of = [], np.zeros(len(levels), dtype=np.int64)
         start, total = 0, 0
         for li, size in enumerate(self.sizes):          # one iteration per level
             if li > start and total + size > LOAD_VERTICES:
-                self._add_load(range(start, li), layer_of, kkeys, kcid, kcounts, check)
+                self._add_load(range(start, li), layer_of, kkeys, kcid, kcounts, check, self._sums)
                 start, total = li, 0
             total += size
-        self._add_load(range(start, len(levels)), layer_of, kkeys, kcid, kcounts, check)
+        self._add_load(range(start, len(levels)), layer_of, kkeys, kcid, kcounts, check, self._sums)
         self._cache = collections.OrderedDict()
         # the hull of all samples from the batches' hull vertices; when a part left out held
         # some of them, points inside its batch's hull may be on the hull of what is kept: the
@@ -456,13 +465,13 @@ class StreamSource:
                 cands.append(xy[_hull_candidates(xy)])
             self.hull = _hull(np.concatenate(cands))
 
-    def _add_load(self, levels, layer_of, keys, cid, counts, check):
+    def _add_load(self, levels, layer_of, keys, cid, counts, check, sums):
         sel = (layer_of >= levels.start) & (layer_of < levels.stop)
         # parts of a level in the order of their ids, as build_layers: keys ascend by (id, part)
         order = np.lexsort((keys[sel], layer_of[sel]))
         self._load_of[levels.start:levels.stop] = len(self._loads)
         self._loads.append(_Load(levels, np.unique(cid[sel]), keys[sel][order], layer_of[sel][order],
-                                 counts[sel][order], check[sel][order]))
+                                 counts[sel][order], check[sel][order], sums[sel][order]))
 
     # -- the level pass
 
@@ -472,15 +481,17 @@ class StreamSource:
         if drained is None:
             return dict(keys=np.zeros(0, np.int64), counts=np.zeros(0, np.int64), off=np.zeros(1, np.int64),
                         xy=np.zeros((0, 2)), closed=np.zeros(0, bool), cid=np.zeros(0, np.int64),
-                        pidx=np.zeros(0, np.int64), z=np.zeros(0), lo=np.zeros((0, 2)), hi=np.zeros((0, 2)))
+                        pidx=np.zeros(0, np.int64), z=np.zeros(0), lo=np.zeros((0, 2)), hi=np.zeros((0, 2)),
+                        sums=np.zeros(0, np.uint64))
         xy, counts, closed, z, cid, pidx, ring = drained
         keys = _keys(cid, pidx)
         order = np.argsort(keys, kind="stable")
         off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         lo = np.minimum.reduceat(xy, off[:-1], axis=0)       # (every part has vertices)
         hi = np.maximum.reduceat(xy, off[:-1], axis=0)
+        sums = _checksums(xy, counts)
         return dict(keys=keys[order], counts=counts[order], off=off[:-1][order], xy=xy, closed=closed[order],
-                    cid=cid[order], pidx=pidx[order], z=z[order], lo=lo[order], hi=hi[order])
+                    cid=cid[order], pidx=pidx[order], z=z[order], lo=lo[order], hi=hi[order], sums=sums[order])
 
     def _read_drained(self, fids: np.ndarray):
         """The parts of features ``fids`` through the input rules, as
@@ -519,15 +530,14 @@ class StreamSource:
 
     def _layers_of(self, load: _Load) -> dict:
         changed = InputError(f"{self._path}: changed while it was read")
-        if _stamp(self._path) != self._stamp:
-            raise changed
         got = self._read_parts(load.fids)
         at = np.searchsorted(got["keys"], load.keys)
         at = np.minimum(at, max(len(got["keys"]) - 1, 0))
         if len(got["keys"]) == 0 or not (got["keys"][at] == load.keys).all() or \
                 not (got["counts"][at] == load.counts).all():
             raise changed
-        if not np.array_equal(np.column_stack([got["lo"][at], got["hi"][at], got["z"][at]]), load.check):
+        if not np.array_equal(np.column_stack([got["lo"][at], got["hi"][at], got["z"][at]]), load.check) or \
+                not np.array_equal(got["sums"][at], load.sums):
             raise changed
         out = {}
         bounds = np.searchsorted(load.layer_of, np.arange(load.levels.start, load.levels.stop + 1))
@@ -554,33 +564,36 @@ class StreamSource:
         return self._cache[j][i]
 
 
-#: a shapefile's (and MapInfo's) sidecar files, whose change is the data's
-_SIDECARS = (".shp", ".shx", ".dbf", ".prj", ".cpg", ".dat", ".id", ".map", ".tab")
-
-
-def _stamp(path: str):
-    """Size and modification time of ``path`` and of its sidecar files (a shapefile's
-    ``.dbf``, a SQLite file's ``-wal`` and ``-journal``; not ``-shm``, which readers touch): a
-    file changed between the passes has another stamp."""
-    import os
-    folder, name = os.path.split(os.path.abspath(path))
-    stem = os.path.splitext(name)[0]
-    wanted = {name, name + "-wal", name + "-journal"} | {(stem + e).casefold() for e in _SIDECARS}
-    out = []
+def _is_view(path: str, layer: str) -> bool:
+    """Is ``layer`` of the SQLite file ``path`` (a GeoPackage) a view? Unknown: True."""
+    import sqlite3
+    import urllib.parse
     try:
-        if os.path.isdir(path):
-            entries = [(os.path.join(path, e), e) for e in sorted(os.listdir(path))]
-        else:
-            entries = [(os.path.join(folder, e), e) for e in sorted(os.listdir(folder))
-                       if e in wanted or e.casefold() in wanted]
-        for full, e in entries:
-            st = os.stat(full)
-            if e.endswith("-wal") and st.st_size == 0:     # (a reader may create it empty)
-                continue
-            out.append((e, st.st_size, st.st_mtime_ns))
-    except OSError:
-        return None
-    return tuple(out)
+        uri = "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro"
+        con = sqlite3.connect(uri, uri=True)
+        try:
+            row = con.execute("SELECT type FROM sqlite_master WHERE name = ? COLLATE NOCASE", (layer,)).fetchone()
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return True
+    return row is None or row[0] != "table"
+
+
+def _checksums(xy: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(m,) uint64 per part, of its coordinates' bits and their order: integer sums, so the
+    same part gives the same number in whatever array it is read (a vertex moved inside the
+    part's box, with the same count, changes it)."""
+    n = len(xy)
+    if n == 0:
+        return np.zeros(len(counts), dtype=np.uint64)
+    bits = np.ascontiguousarray(xy, dtype=float).view(np.uint64).reshape(n, 2)
+    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    j = (np.arange(n) - np.repeat(off[:-1], counts)).astype(np.uint64)
+    with np.errstate(over="ignore"):
+        h = (bits[:, 0] * np.uint64(0x9E3779B97F4A7C15) + (bits[:, 1] ^ (bits[:, 1] >> np.uint64(29)))
+             * np.uint64(0xBF58476D1CE4E5B9)) * (j * np.uint64(2) + np.uint64(1))
+    return np.add.reduceat(h, off[:-1])
 
 
 def _keys(cid, pidx) -> np.ndarray:

@@ -353,10 +353,10 @@ def test_large_feature_ids_are_read_whole(tmp_path, small_loads):
     _assert_same_source(a, b)
 
 
-@pytest.mark.parametrize("edit", ["elevation", "move", "dbf"])
+@pytest.mark.parametrize("edit", ["elevation", "move", "dbf", "inner"])
 def test_a_file_edited_during_the_run_is_refused(tmp_path, small_loads, edit):
-    """An elevation changed, a ring moved with the same vertex count, a .dbf removed after
-    the first pass: one line, never a mixed result."""
+    """An elevation changed, a ring moved with the same vertex count, a .dbf removed, one
+    vertex moved inside its ring's box after the first pass: one line, never a mixed result."""
     feats = [({"type": "LineString", "coordinates": _circle(1000.0 - 20 * k, n=300)}, 100.0 + 5 * k) for k in range(30)]
     path = _write(str(tmp_path / "live.shp"), feats, driver="ESRI Shapefile")
     src = stream.open_source(path)
@@ -370,6 +370,10 @@ def test_a_file_edited_during_the_run_is_refused(tmp_path, small_loads, edit):
             rows = [(f.geometry, f.properties["elev"]) for f in inp]
         rows = [({"type": "LineString", "coordinates": [(x + (5.0 if edit == "move" else 0.0), y) for x, y in g.coordinates]},
                  z + (1.0 if edit == "elevation" else 0.0)) for g, z in rows]
+        if edit == "inner":                    # the last ring's 10th vertex, 1 cm inward
+            c = list(rows[-1][0]["coordinates"])
+            c[10] = (c[10][0] * 0.99999, c[10][1] * 0.99999)
+            rows[-1] = ({"type": "LineString", "coordinates": c}, rows[-1][1])
         _write(path, rows, driver="ESRI Shapefile")
     with pytest.raises(InputError, match="changed while it was read"):
         for i in range(len(src)):
@@ -398,3 +402,31 @@ def test_file_geodatabase_with_or_without_a_trailing_slash(tmp_path, small_loads
     a, b = _both(path + slash)
     assert isinstance(a, stream.StreamSource)
     _assert_same_source(a, b)
+
+
+def test_a_file_touched_but_not_changed_is_read(tmp_path, small_loads):
+    """SQLite writes its journal back into a GeoPackage (another program closing it) and
+    changes the file's time, not its data: the run goes on."""
+    feats = [({"type": "LineString", "coordinates": _circle(1000.0 - 20 * k, n=300)}, 100.0 + 5 * k) for k in range(30)]
+    path = _write(str(tmp_path / "t.gpkg"), feats)
+    src = stream.open_source(path)
+    assert isinstance(src, stream.StreamSource) and len(src._loads) > 2
+    src.level(0)
+    os.utime(path, (1e9, 1e9))
+    (tmp_path / "t.gpkg-journal").write_bytes(b"")
+    b = stream.open_source(path, stream=False)
+    for i in range(len(src)):
+        assert np.array_equal(src.level(i).xy, b.level(i).xy)
+
+
+def test_a_geopackage_view_is_read_whole(tmp_path):
+    import fiona
+    path = str(tmp_path / "v.gpkg")
+    schema = {"geometry": "LineString", "properties": {"elev": "float"}}
+    with fiona.open(path, "w", driver="GPKG", crs="EPSG:32633", schema=schema, layer="c") as dst:
+        for k in range(4):
+            dst.write({"geometry": {"type": "LineString", "coordinates": _circle(1000.0 - 120 * k)},
+                       "properties": {"elev": 100.0 + 10 * k}})
+    _view(path, "SELECT 10 - fid AS fid, geom, elev FROM c")
+    assert isinstance(stream.open_source(path, layer="v"), ContoursSource)
+    assert isinstance(stream.open_source(path, layer="c"), stream.StreamSource)
