@@ -250,7 +250,6 @@ class StreamSource:
             path.encode("utf-8")
         except UnicodeEncodeError:
             raise io.NotStreamable("file name") from None
-        import os
         if not os.path.exists(path) or (os.path.isdir(path) and not path.rstrip("/\\").lower().endswith(".gdb")):
             raise io.NotStreamable("not a file")      # read_contours says why
         if not os.access(path, os.R_OK):
@@ -400,8 +399,6 @@ class StreamSource:
             ring_xy = np.concatenate(parts.ring_xy)
             rk = keep[ring_part]
             take = np.repeat(rk, ring_counts)
-            all_rings = np.zeros(len(counts), dtype=bool)
-            all_rings[ring_part] = True
             collect._refuse_bands(ring_xy[take], ring_counts[rk], a["z"][ring_part][rk], np.ones(int(rk.sum()), bool))
             del ring_xy
         kept = np.flatnonzero(keep)
