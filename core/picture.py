@@ -74,7 +74,7 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     ax.ticklabel_format(useOffset=False, style="plain")
     ax.tick_params(axis="x", labelrotation=30)
     ax.legend(loc="lower left", fontsize=8)
-    ax.set_title(f"level {level:g}: contours, ridges and valleys (kept skeleton), pruned branches")
+    ax.set_title(f"level {level:g}: contours, ridges and valleys (kept skeleton),\npruned branches")
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
     for lf, colour in LANDFORM_COLOURS.items():
         segs = [g for g, p in skeleton if p.get("landform", "unknown") == lf]
@@ -96,8 +96,8 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     ax3.set_zlim(pts[:, 2].min(), pts[:, 2].max())
     n_s = sum(p["kind"] == "summit" for _, p in nodes)
     n_p = sum(p["kind"] == "pit" for _, p in nodes)
-    ax3.set_title(f"3D skeleton: {len(skeleton)} kept branches (ridges red, valleys blue), "
-                  f"{n_s} summits, {n_p} pits, {len(arcs)} arcs")
+    ax3.set_title(f"3D skeleton: {len(skeleton):,} kept branches (ridges red, valleys blue),\n"
+                  f"{n_s:,} summits, {n_p:,} pits, {len(arcs):,} arcs")
     ax3.view_init(elev=28, azim=-55)
     fig.tight_layout()
     fig.savefig(png)
