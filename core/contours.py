@@ -298,15 +298,7 @@ class PartCollector:
         if self.mode == "lines":
             keep = self._long_enough(xy, offsets, closed)
             if not keep.all():
-                n_open = int((~keep & ~closed).sum())
-                n_ring = int((~keep & closed).sum())
-                if n_open:
-                    self.skip("lines shorter than the merge tolerance", n_open)
-                if n_ring:
-                    self.skip("rings shorter than the merge tolerance", n_ring)
-                if not keep.any():
-                    self._xy = []
-                    self._refuse_empty()
+                self.skip_short(keep, closed)
                 take = np.repeat(keep, counts)
                 xy, counts = xy[take], counts[keep]
                 closed, z, cid, pidx = closed[keep], z[keep], cid[keep], pidx[keep]
@@ -338,6 +330,19 @@ class PartCollector:
                              "polygons at another elevation: these are elevation bands (gdal_contour -p), "
                              "whose outlines carry two levels, not contours; give contour lines "
                              "(gdal_contour without -p)")
+
+    def skip_short(self, keep, closed) -> None:
+        """Count the parts left out by :meth:`_long_enough` (``keep`` False), lines and rings;
+        refuse the input when none is left."""
+        n_open = int((~keep & ~closed).sum())
+        n_ring = int((~keep & closed).sum())
+        if n_open:
+            self.skip("lines shorter than the merge tolerance", n_open)
+        if n_ring:
+            self.skip("rings shorter than the merge tolerance", n_ring)
+        if not keep.any():
+            self._xy = []
+            self._refuse_empty()
 
     @staticmethod
     def skip_tolerance(lo, hi) -> float:

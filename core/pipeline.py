@@ -66,21 +66,7 @@ def build_layers(xy, offsets, closed, elevation, contour_id, part_index):
         raise InputError("non-finite elevations in the input")
     origin = xy.min(axis=0)
     local = xy - origin
-    with np.errstate(over="ignore"):
-        diag = float(np.hypot(*np.ptp(xy, axis=0)))
-    magnitude = float(np.abs(xy).max())
-    if not np.isfinite(diag):
-        raise InputError(f"coordinates from {xy.min():g} to {xy.max():g}: their differences "
-                         "overflow floating point")
-    if 0 < diag < REL_RESOLUTION * magnitude:
-        raise InputError(f"the contours span {diag:.3g} units at coordinates of {magnitude:.3g}: "
-                         "finer than the coordinates resolve; shift them nearer to 0")
-    low, high = elevation.min(), elevation.max()
-    with np.errstate(over="ignore"):
-        span = high - low
-    if not np.isfinite(span):
-        raise InputError(f"elevations from {low:g} to {high:g}: their differences overflow "
-                         "floating point")
+    check_ranges(origin, xy.max(axis=0), elevation.min(), elevation.max())
     levels, layer_of = group_levels(elevation)
     counts = np.diff(offsets)
     layers = []
@@ -95,6 +81,26 @@ def build_layers(xy, offsets, closed, elevation, contour_id, part_index):
         layers.append(ContourLayer(float(z), li, local[take], lay_off, closed[parts],
                                    contour_id[parts], part_index[parts]))
     return layers, origin
+
+
+def check_ranges(lo, hi, low: float, high: float) -> None:
+    """Refuse coordinates from ``lo`` to ``hi`` (corners) and elevations from ``low`` to
+    ``high`` whose differences overflow, or an extent finer than the coordinates resolve."""
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    with np.errstate(over="ignore"):
+        diag = float(np.hypot(*(hi - lo)))
+    magnitude = float(max(np.abs(lo).max(), np.abs(hi).max()))
+    if not np.isfinite(diag):
+        raise InputError(f"coordinates from {lo.min():g} to {hi.max():g}: their differences "
+                         "overflow floating point")
+    if 0 < diag < REL_RESOLUTION * magnitude:
+        raise InputError(f"the contours span {diag:.3g} units at coordinates of {magnitude:.3g}: "
+                         "finer than the coordinates resolve; shift them nearer to 0")
+    with np.errstate(over="ignore"):
+        span = high - low
+    if not np.isfinite(span):
+        raise InputError(f"elevations from {low:g} to {high:g}: their differences overflow "
+                         "floating point")
 
 
 #: elevations closer than this (relative, at least this absolute) are one level: float32 Z or

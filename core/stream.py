@@ -44,7 +44,7 @@ from .contours import PartCollector
 from .crs import plan_crs
 from .engine import ContoursSource, _hull
 from .model import ContourLayer, InputError
-from .pipeline import REL_RESOLUTION, _ranges, group_levels
+from .pipeline import _ranges, check_ranges, group_levels
 
 #: the rules pass keeps the coordinates of at most about this many vertices at a time
 BATCH_VERTICES = 200_000
@@ -382,16 +382,7 @@ class StreamSource:
             take = _ranges(starts, sub_counts)
             sub_off = np.concatenate([[0], np.cumsum(sub_counts)]).astype(np.int64)
             keep[doubt] = PartCollector._long_enough(got["xy"][take], sub_off, closed[doubt], tol)
-        if not keep.all():
-            n_open = int((~keep & ~closed).sum())
-            n_ring = int((~keep & closed).sum())
-            if n_open:
-                collect.skip("lines shorter than the merge tolerance", n_open)
-            if n_ring:
-                collect.skip("rings shorter than the merge tolerance", n_ring)
-            if not keep.any():
-                collect._xy = []
-                collect._refuse_empty()
+        collect.skip_short(keep, closed)
         # elevation bands: the rings of polygons, kept parts only
         if parts.ring_part:
             ring_part = np.concatenate(parts.ring_part)
@@ -403,22 +394,8 @@ class StreamSource:
             del ring_xy
         kept = np.flatnonzero(keep)
         lo, hi = a["lo"][kept].min(axis=0), a["hi"][kept].max(axis=0)
-        # build_layers' checks on the kept coordinates
-        with np.errstate(over="ignore"):
-            diag = float(np.hypot(*(hi - lo)))
-        magnitude = float(np.abs(np.array([lo, hi])).max())
-        if not np.isfinite(diag):
-            raise InputError(f"coordinates from {lo.min():g} to {hi.max():g}: their differences "
-                             "overflow floating point")
-        if 0 < diag < REL_RESOLUTION * magnitude:
-            raise InputError(f"the contours span {diag:.3g} units at coordinates of {magnitude:.3g}: "
-                             "finer than the coordinates resolve; shift them nearer to 0")
         z = a["z"][kept]
-        with np.errstate(over="ignore"):
-            span = z.max() - z.min()
-        if not np.isfinite(span):
-            raise InputError(f"elevations from {z.min():g} to {z.max():g}: their differences overflow "
-                             "floating point")
+        check_ranges(lo, hi, z.min(), z.max())                 # build_layers' checks
         notes = (f"warning: {plan.warning}",) if plan.warning else ()
         levels, layer_of = group_levels(z)
         report = dataclasses.replace(collect.report(len(kept), int(counts[kept].sum())), crs=plan.message,
