@@ -314,11 +314,6 @@ def field_hint(fields: dict) -> str:
     return _field_hint(fields)
 
 
-def finish_contours(collect: PartCollector, file_wkt: str | None, crs: str | None) -> Contours:
-    """:func:`_finish`: the CRS plan and the rules that need the whole data."""
-    return _finish(collect, file_wkt, crs)
-
-
 def _read_vector_named(path, name, layer, elevation_field, mode, crs):
     """Read ``path`` (named so in messages) through the GDAL name ``name``."""
     info = open_layer(path, name, layer, elevation_field)
