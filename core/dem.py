@@ -31,8 +31,8 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
-from .geometry import cluster, in_convex_polygon, walk_triangles
-from .model import Cancelled, ContourLayer, InputError, LayerResult, Params
+from .geometry import circumcentres, cluster, in_convex_polygon, walk_triangles
+from .model import Cancelled, ContourLayer, InputError, Params
 
 try:                                     # landform codes of SPEC §15 (the terrain graph)
     from .model import RIDGE, VALLEY
@@ -257,9 +257,10 @@ def _morton(xy: np.ndarray) -> np.ndarray:
 
 
 def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
-             segments: np.ndarray | None = None) -> Tin:
+             segments: np.ndarray | None = None, hull: np.ndarray | None = None) -> Tin:
     """Linear TIN of points with heights; ``level`` (n,) marks vertices of one level (-1: none),
-    ``segments`` (m, 2) the vertex pairs that are contour segments.
+    ``segments`` (m, 2) the vertex pairs that are contour segments, ``hull`` (h, 2) the convex
+    hull counter-clockwise where it is known (points added inside a TIN keep its hull).
 
     Raises
     ------
@@ -273,14 +274,14 @@ def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
         raise InputError("the contours have fewer than three distinct vertices: no surface")
     try:
         d = Delaunay(xy)
-        hull = ConvexHull(xy).vertices
+        hull = xy[ConvexHull(xy).vertices] if hull is None else np.asarray(hull, dtype=float)
     except QhullError:
         raise InputError("the contour vertices are all collinear: no surface") from None
     s = d.simplices
     lv = level[s]
     flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
     on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
-    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), xy[hull], segments, level)
+    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), hull, segments, level)
 
 
 def contour_vertices(layers: Sequence[ContourLayer], tol: float):
@@ -480,50 +481,6 @@ _POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "
                  "radial")
 
 
-def skeleton_vertices(result: LayerResult):
-    """Distinct skeleton vertices of a level that give heights, and their landform.
-
-    The vertices are those of the kept branches, of the unbounded pruned ones and the kept
-    points a medial axis collapsed to (a round ring's centre). An unbounded branch (SPEC §15:
-    its empty discs reach beyond the data domain) is not drawn, since what it joins lies beyond
-    the data; but where it runs inside the data the terrain there still lies between the
-    levels, as on any crest (a ridge that runs out of the data, the rise between a line and the
-    data edge): its vertices in flat triangles of the TIN get heights like the kept ones
-    (measured: RMSE ratio 0.731 -> 0.690 on Baranja, 0.607 -> 0.604 on Jacksboro, 0.696 ->
-    0.694 on Olinda). The landform of a vertex is that of its branches (SPEC §15): +1 ridge,
-    -1 valley, 0 unknown (no landform, a collapsed point, or branches that disagree).
-
-    Returns
-    -------
-    (k, 2) local coordinates, (k,) int8
-    """
-    kept, pruned = result.kept, result.pruned
-    parts = [(kept, np.ones(len(kept.offsets) - 1, dtype=bool))]
-    if pruned is not None and len(pruned.offsets) > 1:
-        parts.append((pruned, ~np.asarray(pruned.bounded, dtype=bool)))
-    coords, per = [], []
-    for br, take in parts:
-        if not take.any():
-            continue
-        n = np.diff(br.offsets)
-        on = np.repeat(take, n)
-        coords.append(br.coords.reshape(-1, 2)[on])
-        lf = np.repeat(np.asarray(br.landform, dtype=np.int64), n)[on]
-        per.append(np.where(lf == RIDGE, 1, np.where(lf == VALLEY, -1, 0)))
-    coords.append(result.point_vertices.reshape(-1, 2))
-    per.append(np.zeros(len(coords[-1]), dtype=np.int64))
-    pts = np.concatenate(coords)
-    if len(pts) == 0:
-        return pts, np.zeros(0, dtype=np.int8)
-    per = np.concatenate(per)
-    v, inverse = np.unique(pts, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    ridge = np.bincount(inverse, weights=per > 0, minlength=len(v))
-    valley = np.bincount(inverse, weights=per < 0, minlength=len(v))
-    side = np.where((ridge > 0) & (valley == 0), 1, np.where((valley > 0) & (ridge == 0), -1, 0))
-    return v, side.astype(np.int8)
-
-
 def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.ndarray,
                   z: float, z_below: float, z_above: float):
     """Distance along rays to where the TIN's height first reaches the next level.
@@ -610,132 +567,204 @@ def slope_side(up: np.ndarray) -> np.ndarray:
     return np.where(up, -1, 1).astype(np.int8)
 
 
-def level_points(result: LayerResult, tin: Tin, levels: np.ndarray, cap: float = CAP,
-                 side_from: str = SIDE_SIGHT):
-    """The heighted skeleton points of one level (SPEC §16) and how many kept skeleton
-    vertices lay in flat triangles of the level (some of them find no next contour).
+def face_sides(tin: Tin) -> np.ndarray:
+    """(t,) int8: the side of each flat triangle's level there (+1 above, -1 below, 0 unknown):
+    SPEC §15's faces, on the TIN of the contour vertices.
+
+    The flat triangles of a level that meet across a TIN edge which is not one of its contour
+    segments form a face. A neighbouring triangle across such an edge with its third corner on
+    another level votes that level's side; one across a contour segment votes the opposite
+    side (the terrain crosses the level there); the majority decides.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    nt, n = len(s), len(tin.xy)
+    side = np.zeros(nt, dtype=np.int8)
+    flat = np.flatnonzero(tin.level >= 0)
+    if len(flat) == 0:
+        return side
+    t = np.repeat(flat, 3)
+    j = np.tile(np.arange(3), len(flat))
+    a, b = s[t, (j + 1) % 3], s[t, (j + 2) % 3]                       # the edge opposite corner j
+    on_contour = np.zeros(len(t), dtype=bool)
+    if tin.segments is not None and len(tin.segments):
+        seg = tin.segments.astype(np.int64)
+        keys = np.unique(np.minimum(seg[:, 0], seg[:, 1]) * n + np.maximum(seg[:, 0], seg[:, 1]))
+        on_contour = np.isin(np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b), keys)
+    other = nb[t, j]
+    o = np.maximum(other, 0)
+    same = (other >= 0) & ~on_contour & (tin.level[o] == tin.level[t])
+    _, face = connected_components(coo_matrix((np.ones(int(same.sum())), (t[same], other[same])), shape=(nt, nt)),
+                                   directed=False)
+    votes = (other >= 0) & (tin.level[o] < 0)
+    z_t = tin.z[s[t[votes], 0]]
+    third = tin.z[s[other[votes]]].sum(axis=1) - 2.0 * z_t             # its corners: two on the shared edge
+    vote = np.sign(third - z_t) * np.where(on_contour[votes], -1.0, 1.0)
+    total = np.bincount(face[t[votes]], weights=vote, minlength=nt)
+    side[flat] = np.sign(total[face[flat]]).astype(np.int8)
+    return side
+
+
+def medial_step(tin: Tin) -> float:
+    """The spacing to which :func:`level_vertices` samples the contours: the median length of
+    the contour segments (the vertices a contour tracer or a digitizer put down)."""
+    if tin.segments is None or len(tin.segments) == 0:
+        return math.inf
+    seg = tin.segments
+    length = np.hypot(*(tin.xy[seg[:, 1]] - tin.xy[seg[:, 0]]).T)
+    return float(np.median(length)) if len(length) else math.inf
+
+
+def level_vertices(tin: Tin, i: int, step: float):
+    """The Voronoi vertices of level ``i``'s contours alone: the circumcentres of the Delaunay
+    triangles of its vertices, with points added along its segments every ``step`` or less.
+
+    Returns
+    -------
+    centres (k, 2), radii (k,), corners (k, 3) indices into samples, samples (m, 2), and for
+    each sample a TIN vertex beside it (m,), where a walk to the centre can start
+    """
+    own = np.flatnonzero(tin.vertex_level == i)
+    empty = (np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3), dtype=np.int64), np.zeros((0, 2)),
+             np.zeros(0, dtype=np.int64))
+    if len(own) < 3:
+        return empty
+    seg = np.zeros((0, 2), dtype=np.int64)
+    if tin.segments is not None:
+        lv = tin.vertex_level
+        seg = tin.segments[(lv[tin.segments[:, 0]] == i) & (lv[tin.segments[:, 1]] == i)]
+    a, b = tin.xy[seg[:, 0]], tin.xy[seg[:, 1]]
+    pieces = np.ones(len(seg), dtype=np.int64)
+    if math.isfinite(step) and step > 0:
+        pieces = np.maximum(1, np.ceil(np.hypot(*(b - a).T) / step - 1e-9).astype(np.int64))
+    owner = np.repeat(np.arange(len(seg)), pieces - 1)
+    k = np.arange(len(owner)) - np.repeat(np.cumsum(pieces - 1) - (pieces - 1), pieces - 1) + 1
+    extra = a[owner] + (k / pieces[owner])[:, None] * (b - a)[owner]
+    samples = np.concatenate([tin.xy[own], extra])
+    host = np.concatenate([own, seg[owner, 0]])
+    try:
+        d = Delaunay(samples)
+    except QhullError:                      # the level's vertices are collinear: no Voronoi vertex
+        return empty
+    centres, radii = circumcentres(samples, d.simplices)
+    return centres, radii, d.simplices.astype(np.int64), samples, host
+
+
+def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: float = CAP,
+                 side_from: str = SIDE_SIGHT, step: float | None = None):
+    """The heighted skeleton points of one level (SPEC §16).
+
+    The skeleton vertices of level *z* = ``levels[i]`` are the Voronoi vertices of its contours
+    (:func:`level_vertices`); those in a flat triangle of the level, or in one with two corners
+    on it (a TIN edge across the crest), get h(v) = z + s·Δ·min(c, r/d), and the radii of their
+    empty circles a point each (see the module's notes).
 
     Parameters
     ----------
-    result : the level's skeleton (kept branches and collapsed points; ``samples`` for *p*)
-    tin : the all-levels TIN of contour vertices, made with level indices
-    levels : (L,) ascending elevations of all levels
+    tin : the all-levels TIN of the contour vertices, made with level indices and segments
+    i : the level's index in ``levels`` (ascending elevations of all levels)
+    faces : :func:`face_sides` of ``tin`` (the landform of a flat triangle's face)
     cap : c, the largest r/d used
     side_from : one of :data:`SIDES`
+    step : the sampling of :func:`level_vertices` (default :func:`medial_step`)
+
+    Returns
+    -------
+    (SkeletonPoints, candidates: Voronoi vertices in flat or two-corner triangles,
+    vertices: Voronoi vertices inside the TIN)
     """
-    i = result.index
-    z = float(levels[i])
-    v, landform = skeleton_vertices(result)
     empty = SkeletonPoints.concat([])
-    if len(v) == 0 or len(result.samples) == 0:
-        return empty, 0
+    z = float(levels[i])
+    centres, radii, corners, samples, host = level_vertices(tin, i, medial_step(tin) if step is None else step)
+    if len(centres) == 0:
+        return empty, 0, 0
     z_below = float(levels[i - 1]) if i > 0 else -math.inf
     z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
-    simplex, _ = tin.locate(v)
-    inside = simplex >= 0
-    in_flat = np.zeros(len(v), dtype=bool)
-    in_flat[inside] = tin.level[simplex[inside]] == i
-    if tin.vertex_level is not None:
-        # or two corners on the level: a TIN edge across the crest or valley bottom
-        corners = tin.vertex_level[tin.delaunay.simplices[simplex[inside]]]
-        in_flat[inside] |= (corners == i).sum(axis=1) == 2
-    v, landform = v[in_flat], landform[in_flat]
-    if len(v) == 0:
-        return empty, 0
-    # the samples on v's empty circle (a Voronoi vertex has three or more): the slope outside
-    # the contour is continued inward from each of them, and q = r/d is the mean of the
-    # largest and the smallest (both sides of a crest count once, however many samples each
-    # has on the circle; the nearest sample alone took one side at random: RMSE ratio
-    # Jacksboro 0.585 -> 0.567, Baranja 0.671 -> 0.654, Olinda 0.665 -> 0.651)
-    k = min(CIRCLE_K, len(result.samples))
-    dist, near = cKDTree(result.samples).query(v, k=k)
-    dist, near = dist.reshape(len(v), k), near.reshape(len(v), k)
-    r = dist[:, 0]
-    ok = r > 0
-    v, r, dist, near, landform = v[ok], r[ok], dist[ok], near[ok], landform[ok]
-    row, col = np.nonzero(dist <= r[:, None] * (1.0 + CIRCLE_TOL))
-    p = result.samples[near[row, col]]
-    di, up_i = ray_crossings(tin, p, (p - v[row]) / dist[row, col][:, None], r[row], z, z_below, z_above)
-    got = np.isfinite(di) & (di > 0)
-    row, q_i, up_i, p_hit = row[got], dist[row, col][got] / di[got], up_i[got], p[got]
-    n_rows = len(v)
-    q_hi = np.zeros(len(v))
-    np.maximum.at(q_hi, row, q_i)
-    q_lo = np.full(len(v), np.inf)
-    np.minimum.at(q_lo, row, q_i)
-    hit = np.bincount(row, minlength=len(v)) > 0
-    d = np.full(len(v), np.inf)
-    d[hit] = r[hit] / (0.5 * (q_hi[hit] + q_lo[hit]))
-    # the slope side: the direction most of the rays found the next level in
-    up = np.bincount(row, weights=np.where(up_i, 1.0, -1.0), minlength=len(v)) > 0
-    hit = np.isfinite(d) & (d > 0)
-    v, r, d, up, landform = v[hit], r[hit], d[hit], up[hit], landform[hit]
-    orig = np.flatnonzero(hit)
+    simplex, _ = tin.locate(centres, tin._star[host[corners[:, 0]]])
+    inside = (simplex >= 0) & (radii > 0)
+    n_vertices = int(inside.sum())
+    t = np.where(inside, simplex, 0)
+    tri = tin.delaunay.simplices[t]
+    flat = inside & (tin.level[t] == i)
+    two = inside & ~flat & ((tin.vertex_level[tri] == i).sum(axis=1) == 2)
+    take = np.flatnonzero(flat | two)
+    if len(take) == 0:
+        return empty, 0, n_vertices
+    v, r, corners, t, bridge = centres[take], radii[take], corners[take], t[take], two[take]
+    n_candidates = len(take)
+    # the landform: the face's side in a flat triangle, the third corner's in a two-corner one
+    third = tin.z[tin.delaunay.simplices[t]].sum(axis=1) - 2.0 * z
+    landform = np.where(bridge, np.sign(third - z), faces[t]).astype(np.int8)
     sight = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)
-    slope = slope_side(up)
-    side = slope
-    if side_from == SIDE_LANDFORM:
-        side = np.where(landform != 0, landform, slope).astype(np.int8)
-    elif side_from == SIDE_SIGHT:
-        side = np.where(sight != 0, sight, np.where(landform != 0, landform, slope)).astype(np.int8)
+    if side_from == SIDE_SIGHT:
         # two independent sides that disagree: no height (a wrong side costs up to 1.6 Δ where
         # the flat TIN is off by less than Δ, so the worst cell does not get worse)
         agree = (sight == 0) | (landform == 0) | (sight == landform)
-        v, r, d, side, landform, slope, sight, orig = (x[agree] for x in (v, r, d, side, landform, slope, sight, orig))
+        v, r, corners, t, bridge, landform, sight = (x[agree] for x in (v, r, corners, t, bridge, landform, sight))
+    # the slope outside the contour, continued inward from each corner of v's empty circle
+    # (the samples on it): q = r/d of each, the point takes the mean of the largest and the
+    # smallest (both sides of a crest count once)
+    p = samples[corners.ravel()]
+    rr = np.repeat(r, 3)
+    reach, up_i = ray_crossings(tin, p, (p - np.repeat(v, 3, axis=0)) / rr[:, None], rr, z, z_below, z_above)
+    got = (np.isfinite(reach) & (reach > 0)).reshape(-1, 3)
+    q = np.where(got.ravel(), rr / np.where(got.ravel(), reach, 1.0), 0.0).reshape(-1, 3)
+    hit = got.any(axis=1)
+    q_mid = np.where(hit, 0.5 * (np.where(got, q, 0.0).max(axis=1) + np.where(got, q, np.inf).min(axis=1)), 1.0)
+    d = np.where(hit, r / q_mid, np.inf)
+    up = (np.where(got, np.where(up_i.reshape(-1, 3), 1, -1), 0).sum(axis=1)) > 0
+    keep = hit
+    slope = slope_side(up)
+    if side_from == SIDE_SLOPE:
+        side = slope
+    elif side_from == SIDE_LANDFORM:
+        side = np.where(landform != 0, landform, slope).astype(np.int8)
     elif side_from == SIDE_CHECKED:
-        agree = (landform == 0) | (landform == slope)
-        v, r, d, side, landform, sight, orig = v[agree], r[agree], d[agree], slope[agree], landform[agree], sight[agree], orig[agree]
-        slope = side
+        keep = keep & ((landform == 0) | (landform == slope))
+        side = slope
+    else:
+        side = np.where(sight != 0, sight, np.where(landform != 0, landform, slope)).astype(np.int8)
     # beyond the highest or lowest level the data say how far the terrain goes only inside a
     # ring of the level (a hilltop, a pit bottom: the terrain turns there); elsewhere (between
     # a line and the data edge) it may go on rising or falling beyond the data: no point
-    beyond = ((side > 0) & (not math.isfinite(z_above))) | ((side < 0) & (not math.isfinite(z_below)))
+    beyond = keep & (((side > 0) & (not math.isfinite(z_above))) | ((side < 0) & (not math.isfinite(z_below))))
     if beyond.any():
-        keep = ~beyond
         keep[beyond] = inside_rings(v[beyond], tin, z)
-        v, r, d, side, landform, slope, sight, orig = (x[keep] for x in (v, r, d, side, landform, slope, sight, orig))
-    # the interval on the point's side (the other one where no level lies beyond)
     above, below = z_above - z, z - z_below
     interval = np.where(side > 0, above if math.isfinite(above) else below,
                         below if math.isfinite(below) else above)
-    h = z + side * interval * np.minimum(cap, r / d)
+    keep &= np.isfinite(interval)                         # a single level: no interval
+    h = z + side * np.where(keep, interval, 0.0) * np.minimum(cap, np.where(np.isfinite(d), r / np.where(np.isfinite(d), d, 1.0), 0.0))
     # in a triangle with two corners on the level the TIN already leans toward the third; the
     # point is added where that corner lies on its side and h(v) lifts the surface by more than
     # BRIDGE_LIFT·Δ beyond the TIN there (a smaller lift mostly re-triangulates the slope)
-    th = tin.locate(v)[1]
-    tol = 1e-9 * max(1.0, abs(z))
-    bridge = np.abs(th - z) > tol
-    keep = ~bridge | (((th - z) * side > tol) & ((h - th) * side > BRIDGE_LIFT * interval))
-    if not keep.all():
-        v, h, side, r, d, interval, landform, slope, sight, bridge, orig = (
-            x[keep] for x in (v, h, side, r, d, interval, landform, slope, sight, bridge, orig))
-    out = SkeletonPoints(v, h, np.full(len(v), i, dtype=np.int64), side, r, d, interval,
-                         landform.astype(np.int8), slope.astype(np.int8), sight.astype(np.int8), bridge)
-    if len(v) == 0:
-        return out, int(in_flat.sum())
+    if bridge.any():
+        b = np.flatnonzero(bridge & keep)
+        th = tin.locate(v[b], t[b])[1]
+        tol = 1e-9 * max(1.0, abs(z))
+        keep[b] = ((th - z) * side[b] > tol) & ((h[b] - th) * side[b] > BRIDGE_LIFT * interval[b])
+    cols = (v, h, side, r, d, interval, landform, slope, sight, bridge)
+    out = SkeletonPoints(*(x[keep] for x in cols[:2]), np.full(int(keep.sum()), i, dtype=np.int64),
+                         *(x[keep] for x in cols[2:]))
     # the points on the radii: the TIN from v to the contour is linear, but the slope continued
-    # inward from each sample of the circle (its own r/d, capped) bends where the cap takes
-    # over, and gives each side of a crest its own slope
-    pos = np.full(n_rows, -1)
-    pos[orig] = np.arange(len(v))
-    j = pos[row]
-    on = j >= 0
-    j, p_on, q_on = j[on], p_hit[on], q_i[on]
-    m = p_on + RADIUS_POINT * (v[j] - p_on)
-    h_m = z + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q_on)
-    # only where the TIN of the contours is flat (or has two corners) on this level there too
-    s_m = tin.locate(m)[0]
+    # inward from each corner (its own r/d, capped) bends where the cap takes over, and gives
+    # each side of a crest its own slope; only where the TIN is flat (or has two corners) on
+    # this level there too
+    ray = np.flatnonzero((keep[:, None] & got).ravel())
+    j = ray // 3
+    m = p[ray] + RADIUS_POINT * (v[j] - p[ray])
+    h_m = z + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q.ravel()[ray])
+    s_m = tin.locate(m, t[j])[0]
     good = s_m >= 0
-    two = np.zeros(good.sum(), dtype=bool)
-    if tin.vertex_level is not None:
-        two = (tin.vertex_level[tin.delaunay.simplices[s_m[good]]] == i).sum(axis=1) == 2
-    good[good] = (tin.level[s_m[good]] == i) | two
-    j = j[good]
-    radial = SkeletonPoints(m[good], h_m[good], np.full(len(j), i, dtype=np.int64), side[j],
-                            RADIUS_POINT * r[j], r[j] / q_on[good], interval[j], landform[j].astype(np.int8),
-                            slope[j].astype(np.int8), sight[j].astype(np.int8), bridge[j],
+    s_ok = s_m[good]
+    good[good] = (tin.level[s_ok] == i) | ((tin.vertex_level[tin.delaunay.simplices[s_ok]] == i).sum(axis=1) == 2)
+    j, ray = j[good], ray[good]
+    radial = SkeletonPoints(m[good], h_m[good], np.full(len(j), i, dtype=np.int64), side[j], RADIUS_POINT * r[j],
+                            r[j] / q.ravel()[ray], interval[j], landform[j], slope[j], sight[j], bridge[j],
                             np.ones(len(j), dtype=bool))
-    return SkeletonPoints.concat([out, radial]), int(in_flat.sum())
+    return SkeletonPoints.concat([out, radial]), n_candidates, n_vertices
 
 
 def keep_bridges(points: "SkeletonPoints", tin: "Tin", levels: np.ndarray) -> np.ndarray:
@@ -833,10 +862,10 @@ def domain_rows(domain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0.0), cap: float = CAP,
+def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, origin=(0.0, 0.0), cap: float = CAP,
                   skeleton: bool = True, side: str = SIDE_SIGHT,
                   progress: Callable[[float, str], None] | None = None,
-                  cancelled: Callable[[], bool] | None = None, domain=None) -> Surface:
+                  cancelled: Callable[[], bool] | None = None, domain=None, step: float | None = None) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
@@ -844,14 +873,17 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     interpolation makes), for comparison. ``progress(fraction, message)`` is called per level;
     ``cancelled()`` is polled between levels and raises :class:`Cancelled` when it returns True.
     ``domain`` (a :class:`~.graph.Domain` in world coordinates, e.g. from :func:`.io.read_domain`)
-    is the data domain of SPEC §15: skeleton branches must stay inside it, and cells outside it
-    are nodata; by default it is the convex hull of the contours (the TIN's).
+    is the data domain of SPEC §15: points outside it get no height, and cells outside it are
+    nodata; by default it is the convex hull of the contours (the TIN's). ``params`` is not
+    used (the points come from the levels' Voronoi vertices, not from the map-scale skeleton);
+    ``step`` is the sampling of :func:`level_vertices` (default :func:`medial_step`).
 
     Notes
     -----
-    Memory: the all-levels TIN plus one level's skeleton at a time.
+    Memory: the TIN of the contour vertices, one level's Voronoi vertices, and the points;
+    then the TIN of the contour vertices and the points (about 2.5 times the contour vertices).
     """
-    from .engine import ContoursSource, LevelTask, compute_level, plan_of
+    from .engine import ContoursSource, plan_of
 
     if not (isinstance(cap, (int, float)) and math.isfinite(cap) and cap >= 0):
         raise InputError(f"--cap must be a non-negative number, not {cap!r}")
@@ -861,9 +893,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
     if side not in SIDES:
         raise InputError(f"side must be one of {', '.join(SIDES)}, not {side!r}")
     plan = plan_of(ContoursSource.from_layers(layers, origin), domain)
-    tol = plan.tol
     levels = np.array([lay.elevation for lay in layers], dtype=float)
-    xy, z, lev, segments = contour_vertices(layers, tol)
+    xy, z, lev, segments = contour_vertices(layers, plan.tol)
     base = make_tin(xy, z, lev, segments)
     n_flat = int((base.level >= 0).sum())
 
@@ -873,36 +904,41 @@ def build_surface(layers: Sequence[ContourLayer], params: Params, origin=(0.0, 0
 
     pieces, n_vertices, n_candidates, skipped = [], 0, 0, []
     if skeleton and cap > 0:
+        faces = face_sides(base)
+        step = medial_step(base) if step is None else step
         for i, lay in enumerate(layers):
             check()
-            res = compute_level(LevelTask(lay, layers[i - 1] if i > 0 else None,
-                                          layers[i + 1] if i + 1 < len(layers) else None, params, plan))
-            if res.report.skipped:
-                skipped.append((lay.elevation, res.report.skipped))
-            n_vertices += len(skeleton_vertices(res)[0])
-            pts, n_flat_level = level_points(res, base, levels, cap, side)
+            pts, n_cand, n_vert = level_points(base, i, levels, faces, cap, side, step)
+            if n_vert == 0:
+                skipped.append((lay.elevation, "no Voronoi vertex of its contours inside the data"))
             if domain is not None and len(pts):
-                # unbounded branches may run outside a given domain: nothing is known there
                 pts = pts.take(in_domain(pts.xy, plan.domain))
-            n_candidates += n_flat_level
+            n_candidates += n_cand
+            n_vertices += n_vert
             pieces.append(pts)
             if progress:
                 progress((i + 1) / len(layers), f"level {lay.elevation:g}")
     points = SkeletonPoints.concat(pieces)
     del pieces
     if len(points):
-        base = None                      # (memory: only the TINs in use are held)
+        # co-circular samples (a round ring) give one Voronoi vertex many times, and corners
+        # shared by them the same points on the radii: one point per place (closer than the
+        # merge tolerance), none on a contour vertex (a zero-area triangle stops the walk)
+        rep = cluster(np.concatenate([xy, points.xy]), plan.tol)[len(xy):]
+        points = points.take(rep == len(xy) + np.arange(len(points)))
     if points.bridge.any():
         # the points of two-corner triangles against the TIN with the flat triangles' points
         flat = ~points.bridge
-        first = make_tin(np.concatenate([xy, points.xy[flat]]), np.concatenate([z, points.z[flat]]))
+        first = make_tin(np.concatenate([xy, points.xy[flat]]), np.concatenate([z, points.z[flat]]), hull=base.hull)
         points = points.take(keep_bridges(points, first, levels))
         del first
     if len(points):
+        # the points lie inside the TIN of the contour vertices: its hull is the hull
         tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
-                       np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]))
+                       np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]), hull=base.hull)
     else:
         tin = base
+    del base
     # flat triangles of contour vertices of one level (a plateau of heighted points at the cap
     # is not a terrace left in the TIN)
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,

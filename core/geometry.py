@@ -52,7 +52,9 @@ def walk_triangles(P: np.ndarray, simplices: np.ndarray, neighbors: np.ndarray, 
             la[:, 1] = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
             la[:, 2] = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
             la[:, 0] = 1.0 - la[:, 1] - la[:, 2]
-            np.nan_to_num(la, copy=False, nan=1.0 / 3.0)
+            bad = np.flatnonzero(den == 0)                     # a zero-area sliver
+            if len(bad):
+                la[bad] = np.nan_to_num(la[bad], nan=1.0 / 3.0)
             lam[active] = la
             worst = la.argmin(axis=1)
             go = np.flatnonzero(la[np.arange(len(active)), worst] < -eps)

@@ -313,36 +313,50 @@ def test_like_with_another_crs_is_refused(tmp_path, capsys):
     assert not (tmp_path / "d.tif").exists()
 
 
-def test_side_from_the_landform_when_the_branches_have_one():
-    """A ridge's branches that say "valley" turn its crest down; "checked" leaves it flat, and
-    so does the default (the sight sees a ridge: the two disagree)."""
-    import dataclasses
+def test_side_from_the_landform_when_the_faces_have_one():
+    """A ridge whose faces say "below" turns its crest down; "checked" leaves it flat, and so
+    does the default (the sight sees a ridge: the two disagree)."""
     from terrain_skeleton.core import dem as D
     parts = analytic_contours(300.0, 1)
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    from terrain_skeleton.core.engine import ContoursSource, LevelTask, compute_level, plan_of
-    plan = plan_of(ContoursSource.from_layers(layers, origin))
-    top = len(layers) - 1
-    res = compute_level(LevelTask(layers[top], layers[top - 1], None, Params(), plan))
-    base = D.make_tin(*D.contour_vertices(layers, plan.tol))
+    base = D.make_tin(*D.contour_vertices(layers, 1e-9))
     levels = np.array([lay.elevation for lay in layers])
-    import types
-    kept = types.SimpleNamespace(coords=res.kept.coords, offsets=res.kept.offsets,
-                                 landform=np.full(len(res.kept.offsets) - 1, D.VALLEY, dtype=np.int8))
-    wrong = dataclasses.replace(res, kept=kept)
-    slope, _ = D.level_points(res, base, levels, side_from=D.SIDE_SLOPE)
-    forced, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_LANDFORM)
-    checked, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_CHECKED)
-    sight, _ = D.level_points(res, base, levels, side_from=D.SIDE_SIGHT)
-    doubted, _ = D.level_points(wrong, base, levels, side_from=D.SIDE_SIGHT)
+    top = len(layers) - 1
+    faces = D.face_sides(base)
+    inner = base.level == top
+    assert inner.sum() > 10 and (faces[inner] == 1).all()          # the top ring's inside is above
+    wrong = np.where(inner, -1, faces).astype(np.int8)
+    slope, _, _ = D.level_points(base, top, levels, faces, side_from=D.SIDE_SLOPE)
+    forced, _, _ = D.level_points(base, top, levels, wrong, side_from=D.SIDE_LANDFORM)
+    checked, _, _ = D.level_points(base, top, levels, wrong, side_from=D.SIDE_CHECKED)
+    sight, _, _ = D.level_points(base, top, levels, faces, side_from=D.SIDE_SIGHT)
+    doubted, _, _ = D.level_points(base, top, levels, wrong, side_from=D.SIDE_SIGHT)
     assert len(slope) > 10 and (slope.side == 1).all() and (slope.z > levels[top]).all()
-    on_branches = forced.side == -1
-    assert on_branches.sum() > 10 and (forced.z[on_branches] < levels[top]).all()
-    assert len(checked) == len(slope) - on_branches.sum()
+    on_faces = forced.side == -1
+    assert on_faces.sum() > 10 and (forced.z[on_faces] < levels[top]).all()
+    assert len(checked) == len(slope) - on_faces.sum()
     # the sight sees the ridge; where the (wrong) landform contradicts it, no height
     assert len(sight) == len(slope) and (sight.side == 1).all() and (sight.sight == 1).all()
     assert len(doubted) == len(checked)
+
+
+def test_faces_take_the_side_of_their_neighbours_third_corners():
+    """Hand-checked: the two flat triangles of a square of four level-10 vertices, with a
+    level-20 vertex north and one south of it: both neighbours across the square's chords
+    reach level 20, so the square's face lies above its level."""
+    from terrain_skeleton.core import dem as D
+    xy = np.array([[0, 0], [10, 0], [10, 10], [0, 10], [5, 30], [5, -20]], dtype=float)
+    z = np.array([10, 10, 10, 10, 20, 20], dtype=float)
+    lev = np.array([0, 0, 0, 0, 1, 1])
+    tin = D.make_tin(xy, z, lev, np.zeros((0, 2), dtype=np.int64))
+    faces = D.face_sides(tin)
+    flat = tin.level >= 0
+    assert flat.sum() == 2 and (faces[flat] == 1).all() and (faces[~flat] == 0).all()
+    # the same with the square's south edge a contour segment of level 10: across it lies the
+    # other side, so the vote from the south corner flips and the two votes cancel
+    tin = D.make_tin(xy, z, lev, np.array([[0, 1]]))
+    assert (D.face_sides(tin)[tin.level >= 0] == 0).all()
 
 
 def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monkeypatch):
@@ -584,22 +598,24 @@ def test_a_crest_that_runs_out_of_the_data_keeps_its_height():
     assert np.all(plain.heights(crest) == 0.5)
 
 
-def test_two_corner_triangles_leave_a_planar_valley_exact():
+def test_two_corner_triangles_leave_a_planar_valley_near_exact():
     """z = 0.2|x| + 0.1y: planar facets meeting in a straight valley. The TIN edges across the
     valley (two corners on a level, the third on the level below) give candidate points, but
-    once the flat triangles have theirs the valley bottom is already exact: no candidate lifts
-    the surface by a tenth of an interval, none is added, and the bottom stays exact up to
-    Δ/100 (the points on the radii lie on the facets, exactly; a TIN edge between two of them
-    on either side of the crease cuts it by a few centimetres)."""
+    once the flat triangles have theirs no candidate lifts the surface by a tenth of an
+    interval, and none is added. The points lie on the facets to a millimetre (the rays'
+    bisection), except at each V's apex, where the empty circle of a Voronoi vertex holds the
+    apex and vertices of both arms, whose rays run along the valley and across the facets
+    (the mean of their slopes: 0.19 m on a 10 m interval); the bottom is within Δ/25."""
     layers, origin = _v_valley_layers()
     surf = dem.build_surface(layers, Params(threshold=0.0), origin)
     plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     bottom = np.column_stack([np.zeros(200), np.linspace(420, 980, 200)])
     truth = 0.1 * bottom[:, 1]
     assert np.abs(plain.heights(bottom) - truth).max() > 3.0         # the plain TIN's terraces
-    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.1)
+    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.4)
     xy = surf.points.xy + origin
-    np.testing.assert_allclose(surf.points.z, 0.2 * np.abs(xy[:, 0]) + 0.1 * xy[:, 1], atol=0.01)
+    off = np.abs(surf.points.z - (0.2 * np.abs(xy[:, 0]) + 0.1 * xy[:, 1]))
+    assert off.max() < 0.25 and np.median(off) < 1e-3
     assert surf.points.radial.sum() > 100
     # candidates there were (the TIN edges across the valley), and all were left out
     base = dem.make_tin(*dem.contour_vertices(layers, 1e-9))
@@ -608,18 +624,6 @@ def test_two_corner_triangles_leave_a_planar_valley_exact():
     corners = base.vertex_level[base.delaunay.simplices[s]]
     assert np.any([(corners == corners[:, [k]]).sum(axis=1) == 2 for k in range(3)])
     assert not surf.points.bridge.any()
-
-
-def test_dem_parameters_keep_every_branch_and_stop_medial_sampling_at_svo_over_four():
-    """The DEM prunes nothing (threshold 0) but its medial sampling still stops at SPEC §14's
-    SVO / 4 of the default scales (24 m SVO: 6 m; in feet 6 / 0.3048), not at T / (2π) = 0."""
-    p = dem.dem_params()
-    assert p.residual_threshold == 0.0
-    assert p.medial_min_length == pytest.approx(6.0)
-    assert dem.dem_params(0.3048).medial_min_length == pytest.approx(6.0 / 0.3048)
-    assert Params(threshold=0.0).medial_min_length == 0.0
-    with pytest.raises(Exception, match="medial sampling length"):
-        Params(medial_length=-1.0)
 
 
 def test_an_asymmetric_ridge_takes_both_sides_slopes():
