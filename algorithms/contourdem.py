@@ -100,7 +100,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
         return ok, message
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.dem import NODATA, Grid, build_surface, dem_params, default_resolution, rasterize
+        from ..core.dem import NODATA, Grid, build_surface, default_resolution, rasterize
         from ..core.dem_cli import refuse_outside
         from ..core.model import Cancelled, InputError
         from ..core.pipeline import build_layers
@@ -150,7 +150,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
 
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
             domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
-            surface = build_surface(layers, dem_params(contours.metres_per_unit), origin, cap=cap,
+            surface = build_surface(layers, None, origin, cap=cap,
                                     progress=progress, cancelled=feedback.isCanceled, domain=domain)
             push_lines(feedback, surface.report.lines())
             rows = max(256, (1 << 20) // grid.width // 256 * 256)

@@ -2,21 +2,31 @@
 
 A linear TIN of contour vertices (what QGIS's TIN interpolation and ``gdal_grid linear`` make)
 has *flat triangles*, all three corners on one level, along ridge crests, hilltops and valley
-bottoms. The kept skeleton of a level runs through exactly those places. Every kept skeleton
-vertex *v* of level *z* that lies in a flat triangle of level *z* gets a height
+bottoms. The skeleton of a level runs through exactly those places. Its vertices here are the
+Voronoi vertices of the level's contours alone: the circumcentres of a Delaunay triangulation of
+the level's vertices, with points added along its segments up to the median segment length
+(:func:`level_vertices`). Every such vertex *v* of level *z* that lies in a flat triangle of
+level *z* gets a height
 
     h(v) = z + s · Δ · min(c, r / d)
 
-with *r* its clearance (distance to the nearest sample *p* of its level), *d* the distance from
-*p* onward, away from *v*, to the next contour of another level, Δ the interval to that level,
-and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour continued inward and
-capped below the next level. Every sample on the point's empty circle gives an r/d (the crest's
-sides); the point takes the mean of the largest and the smallest, and every radius of that
-circle gets a point too, ``RADIUS_POINT`` of the way from the sample, at the height of the
-sample's own slope continued to it (capped alike). A skeleton vertex in a triangle with two corners on its level and
+with *r* its clearance (the radius of its empty circle), *d* the distance from a sample *p* on
+that circle onward, away from *v*, to the next contour of another level, Δ the interval to that
+level, and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour continued inward
+and capped below the next level. Every sample on the circle gives an r/d (the crest's sides);
+the point takes the mean of the largest and the smallest, and every radius of that circle gets
+a point too, ``RADIUS_POINT`` of the way from the sample, at the height of the sample's own
+slope continued to it (capped alike). A vertex in a triangle with two corners on its level and
 the third on its side (a TIN edge across the crest) gets the same height where that lifts the
-TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The DEM is the linear
-interpolation of the TIN of the contour vertices plus these points.
+TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The side s comes from
+the contour vertices of the neighbour levels in sight (:func:`sight_sides`) and from SPEC §15's
+faces, made on the TIN of the contour vertices (:func:`face_sides`); where they disagree the
+point gets no height. The DEM is the linear interpolation of the TIN of the contour vertices
+plus these points.
+
+The map-scale skeleton of SPEC §§2–9 is not run: a DEM wants every crest (no pruning), and the
+level's Voronoi vertices in flat triangles are that skeleton's vertices there, found at a
+quarter of the cost (Jacksboro: 24 s against 103 s, the RMSE ratio 0.513 against 0.511).
 
 Everything here is numpy/scipy (the QGIS door imports it too); writing the GeoTIFF lives in
 :mod:`.raster`. Levels are processed one at a time (memory follows the largest level plus the
@@ -73,18 +83,6 @@ CIRCLE_K, CIRCLE_TOL = 6, 1e-3
 #: it (SPEC §16's rule at that distance from the contour)
 RADIUS_POINT = 1.0 / 3.0
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
-
-
-def dem_params(metres_per_unit: float = 1.0) -> Params:
-    """The skeleton parameters of the DEM: residual threshold 0, so every bounded branch is
-    kept (the map-scale pruning of SPEC §8 decides what a map can draw; a DEM wants every
-    crest and valley bottom: measured 0.02–0.04 lower RMSE ratios on every shared set)."""
-    # medial sampling (SPEC §14) still stops at SVO / 4 of the default scales: with threshold 0
-    # its T / (2π) is 0 and it refines down to the minimum length (Olinda: 126,591 skeleton
-    # points, 68,524 with this; RMSE ratio Baranja 0.674 -> 0.671, Olinda 0.666 -> 0.665, time
-    # against the TIN 15.6x -> 10.1x and 73.7x -> 48.8x, measured in one run each)
-    return Params(metres_per_unit=metres_per_unit, threshold=0.0,
-                  medial_length=Params(metres_per_unit=metres_per_unit).medial_min_length)
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ def parser() -> argparse.ArgumentParser:
                         "outside it are nodata and skeleton branches stay inside it")
     p.add_argument("--cap", type=_non_negative, default=0.6, metavar="C",
                    help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
-    p.add_argument("--quiet", action="store_true", help="no notes")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
     return p
 
 
@@ -113,7 +113,7 @@ def _run(args, log) -> int:
     import dataclasses
 
     from . import io, raster
-    from .dem import build_surface, dem_params, rasterize
+    from .dem import build_surface, rasterize
     from .pipeline import build_layers
     from .report import ReadReport
 
@@ -133,9 +133,15 @@ def _run(args, log) -> int:
     read = dataclasses.replace(contours.report or ReadReport(source=inp), levels=len(layers))
     for line in read.lines():
         log(line)
-    params = dem_params(contours.metres_per_unit)
     stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
-    surface = build_surface(layers, params, origin, cap=args.cap, cancelled=stopped, domain=domain)
+    from .cli import Progress
+    sizes = [len(lay.xy) for lay in layers]
+    show = Progress(len(layers), sum(sizes), quiet=args.quiet, log=log, sizes=sizes)
+    try:
+        surface = build_surface(layers, None, origin, cap=args.cap, cancelled=stopped, domain=domain,
+                                progress=lambda f, _m: show.update(round(f * len(layers)), len(layers), None))
+    finally:
+        show.close()
     for line in surface.report.lines():
         log(line)
     if contours.reprojected_to:

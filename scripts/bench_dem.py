@@ -160,7 +160,7 @@ def bench_set(name, cache, use_grass, cap, side_variants=True):
     grid = dem.Grid(T.c, T.f, T.a, -T.e, truth.shape[1], truth.shape[0])
     c = io.read_contours(contours_path, elevation_field="ELEV", log=lambda m: None)
     layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
-    params = dem.dem_params(c.metres_per_unit)
+    params = None
     results = {}
     ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
     results[f"ours (default, side: {surf.report.side})"] = (ours, ok, dt)

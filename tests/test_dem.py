@@ -666,3 +666,13 @@ def test_a_wide_ridge_top_is_a_plateau_at_the_cap():
     # and the report does not count the plateau as one
     assert ours.report.flat_triangles_after < ours.report.flat_triangles_before
     assert ours.tin.flat.sum() > ours.report.flat_triangles_after
+
+
+def test_cli_reports_progress_by_levels_unless_quiet(tmp_path, capsys):
+    src = write_contours(tmp_path / "hill.geojson", shifted(analytic_contours(300.0, 1)))
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "-o", str(tmp_path / "a.tif")], capsys)
+    assert code == 0, err
+    assert "levels 4/4, 1,970 vertices" in err      # the last line: every level, its vertices
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "--quiet", "-o", str(tmp_path / "b.tif")],
+                    capsys)
+    assert code == 0 and err == ""
