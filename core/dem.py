@@ -483,6 +483,112 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
                   z: float, z_below: float, z_above: float):
     """Distance along rays to where the TIN's height first reaches the next level.
 
+    Each ray walks across the TIN's triangles, edge to edge (all rays a step at once); in each
+    triangle the height is linear along the ray, so where it reaches the level above or below
+    is solved exactly.
+
+    Parameters
+    ----------
+    tin : the TIN of contour vertices (its height between levels is linear in each triangle)
+    start : (k, 2) ray origins (points on the contour of level z)
+    direction : (k, 2) unit directions
+    scale : (k,) lengths; a ray ends at RAY_END·scale
+    z, z_below, z_above : the level and its neighbours (±inf where there is none)
+
+    Returns
+    -------
+    reach : (k,) distance to the crossing (inf: none within RAY_END·scale; a ray that leaves
+        the TIN crosses the next level where it got there up to 2^-7 of the interval: the last
+        contour of a slope is the hull)
+    up : (k,) bool, the crossing is with the level above
+    """
+    k = len(start)
+    reach = np.full(k, np.inf)
+    up = np.zeros(k, dtype=bool)
+    if k == 0:
+        return reach, up
+    P, S, NB, Z = tin.xy, tin.delaunay.simplices, tin.delaunay.neighbors, tin.z
+    tol_up = 1e-9 * max(1.0, abs(z_above)) if math.isfinite(z_above) else 0.0
+    tol_dn = 1e-9 * max(1.0, abs(z_below)) if math.isfinite(z_below) else 0.0
+    hi_t = z_above - tol_up if math.isfinite(z_above) else np.inf
+    lo_t = z_below + tol_dn if math.isfinite(z_below) else -np.inf
+    limit = RAY_END * scale
+    eps = 1e-7 * scale
+    cur = tin.locate(start + eps[:, None] * direction)[0]
+    alive = np.flatnonzero(cur >= 0)
+    s_in = np.zeros(k)
+    near = 1.0 - 2.0 ** -(RAY_REFINE - 3)
+    stuck = np.zeros(k, dtype=bool)
+    for _ in range(100_000):          # steps of the walk, each over all unfinished rays
+        if len(alive) == 0:
+            break
+        t = cur[alive]
+        tri = S[t]
+        a, b, c = P[tri[:, 0]], P[tri[:, 1]], P[tri[:, 2]]
+        o, u = start[alive], direction[alive]
+        # barycentric coordinates of o and their rates along u
+        ab, ac = b - a, c - a
+        den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ao = o - a
+            l1 = (ao[:, 0] * ac[:, 1] - ao[:, 1] * ac[:, 0]) / den
+            l2 = (ab[:, 0] * ao[:, 1] - ab[:, 1] * ao[:, 0]) / den
+            d1 = (u[:, 0] * ac[:, 1] - u[:, 1] * ac[:, 0]) / den
+            d2 = (ab[:, 0] * u[:, 1] - ab[:, 1] * u[:, 0]) / den
+        lam = np.column_stack([1.0 - l1 - l2, l1, l2])
+        dl = np.column_stack([-d1 - d2, d1, d2])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_edge = np.where(dl < 0, -lam / dl, np.inf)
+        s_edge = np.where(s_edge >= s_in[alive][:, None] - 1e-12 * limit[alive][:, None], s_edge, np.inf)
+        j = s_edge.argmin(axis=1)
+        s_out = s_edge[np.arange(len(alive)), j]
+        zc = Z[tri]
+        h0 = (lam * zc).sum(axis=1)
+        g = (dl * zc).sum(axis=1)
+        s_a = s_in[alive]
+        s_end = np.minimum(s_out, limit[alive])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_hi = np.where(g > 0, (hi_t - h0) / g, np.inf)
+            s_lo = np.where(g < 0, (lo_t - h0) / g, np.inf)
+        s_hi = np.maximum(s_hi, s_a)
+        s_lo = np.maximum(s_lo, s_a)
+        hit_hi = s_hi <= s_end
+        hit_lo = s_lo <= s_end
+        hit = hit_hi | hit_lo
+        s_hit = np.where(hit_hi, s_hi, s_lo)
+        rows = alive[hit]
+        reach[rows] = np.maximum(s_hit[hit], 0.0)
+        up[rows] = hit_hi[hit]
+        done = hit | (s_out >= limit[alive]) | ~np.isfinite(s_out)
+        stuck[alive[~hit & ~np.isfinite(s_out)]] = True
+        nxt = NB[t, j]
+        leave = ~done & (nxt < 0)
+        if leave.any():
+            # the ray leaves the TIN: the next level if it got (almost) there (the hull is the
+            # last contour of a slope)
+            he = h0[leave] + g[leave] * s_out[leave]
+            f_up = (he - z) / (z_above - z) if math.isfinite(z_above) else np.zeros(len(he))
+            f_dn = (z - he) / (z - z_below) if math.isfinite(z_below) else np.zeros(len(he))
+            got = (f_up >= near) | (f_dn >= near)
+            r_l = alive[leave]
+            reach[r_l[got]] = s_out[leave][got]
+            up[r_l[got]] = f_up[got] >= near
+        go = ~done & (nxt >= 0)
+        cur[alive[go]] = nxt[go]
+        s_in[alive[go]] = s_out[go]
+        alive = alive[go]
+    if stuck.any():                  # through a vertex into a sliver: march those
+        idx = np.flatnonzero(stuck)
+        reach[idx], up[idx] = _ray_march(tin, start[idx], direction[idx], scale[idx], z, z_below, z_above)
+    return reach, up
+
+
+def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.ndarray,
+                  z: float, z_below: float, z_above: float):
+    """:func:`ray_crossings` by marching: samples along each ray, geometric from RAY_START·scale
+    to RAY_END·scale, and a bisection between the last two (for the few rays the edge-to-edge
+    walk cannot follow: through a vertex into a sliver).
+
     Parameters
     ----------
     tin : the TIN of contour vertices (its height between levels is linear in each triangle)
@@ -650,6 +756,17 @@ def level_vertices(tin: Tin, i: int, step: float):
     return centres, radii, d.simplices.astype(np.int64), samples, host
 
 
+def two_corner(tin: Tin, t: np.ndarray, i: int) -> np.ndarray:
+    """(k,) bool: triangles ``t`` with two corners on level ``i`` and the third on the level
+    next to it (a TIN edge across a crest or valley bottom). A third corner further away is a
+    sliver along the data edge that spans levels with no contour between: its heights say
+    nothing of the crest (a point there stood 2 m from a contour three levels down)."""
+    lv = tin.vertex_level[tin.delaunay.simplices[t]]
+    on = (lv == i).sum(axis=1)
+    third = lv.sum(axis=1) - 2 * i
+    return (on == 2) & (np.abs(third - i) == 1)
+
+
 def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: float = CAP,
                  side_from: str = SIDE_SIGHT, step: float | None = None):
     """The heighted skeleton points of one level (SPEC §16).
@@ -686,7 +803,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     t = np.where(inside, simplex, 0)
     tri = tin.delaunay.simplices[t]
     flat = inside & (tin.level[t] == i)
-    two = inside & ~flat & ((tin.vertex_level[tri] == i).sum(axis=1) == 2)
+    two = inside & ~flat & two_corner(tin, t, i)
     take = np.flatnonzero(flat | two)
     if len(take) == 0:
         return empty, 0, n_vertices
@@ -757,7 +874,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     s_m = tin.locate(m, t[j])[0]
     good = s_m >= 0
     s_ok = s_m[good]
-    good[good] = (tin.level[s_ok] == i) | ((tin.vertex_level[tin.delaunay.simplices[s_ok]] == i).sum(axis=1) == 2)
+    good[good] = (tin.level[s_ok] == i) | two_corner(tin, s_ok, i)
     j, ray = j[good], ray[good]
     radial = SkeletonPoints(m[good], h_m[good], np.full(len(j), i, dtype=np.int64), side[j], RADIUS_POINT * r[j],
                             r[j] / q.ravel()[ray], interval[j], landform[j], slope[j], sight[j], bridge[j],
@@ -793,7 +910,7 @@ class DemReport:
     points: int                     # heighted points added to the TIN (skeleton vertices and on their radii)
     flat_triangles_before: int      # triangles of contour vertices of one level in the contours' TIN
     flat_triangles_after: int       # ... left in the DEM's TIN (not the plateaus of capped points)
-    skipped_levels: tuple = ()      # (elevation, reason) of levels without a skeleton
+    skipped_levels: tuple = ()      # (elevation, reason) of levels without a skeleton or not in the TIN
     side: str = SIDE_SIGHT
     cap: float = CAP
     radial_points: int = 0          # of ``points``, those on the radii of the skeleton vertices' empty circles
@@ -806,7 +923,7 @@ class DemReport:
                f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g}); "
                f"{self.flat_triangles_after} flat triangles of contour vertices remain"]
         for z, why in self.skipped_levels:
-            out.append(f"warning: level {z:g} has no skeleton: {why}")
+            out.append(f"warning: level {z:g}: {why}")
         return out
 
 
@@ -895,20 +1012,26 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     xy, z, lev, segments = contour_vertices(layers, plan.tol)
     base = make_tin(xy, z, lev, segments)
     n_flat = int((base.level >= 0).sum())
+    left = np.bincount(lev, minlength=len(layers))
 
     def check():
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
 
-    pieces, n_vertices, n_candidates, skipped = [], 0, 0, []
+    # a level all of whose vertices are another level's (touching contours: the lower level's
+    # height) is not in the TIN: say so
+    skipped = [(float(levels[i]), "every vertex of its contours is also a vertex of another level "
+                                  "(touching contours keep the lower level's height): it is not in the DEM")
+               for i in np.flatnonzero(left == 0)]
+    pieces, n_vertices, n_candidates = [], 0, 0
     if skeleton and cap > 0:
         faces = face_sides(base)
         step = medial_step(base) if step is None else step
         for i, lay in enumerate(layers):
             check()
             pts, n_cand, n_vert = level_points(base, i, levels, faces, cap, side, step)
-            if n_vert == 0:
-                skipped.append((lay.elevation, "no Voronoi vertex of its contours inside the data"))
+            if n_vert == 0 and left[i] > 0:
+                skipped.append((lay.elevation, "no skeleton: no Voronoi vertex of its contours inside the data"))
             if domain is not None and len(pts):
                 pts = pts.take(in_domain(pts.xy, plan.domain))
             n_candidates += n_cand
