@@ -83,6 +83,10 @@ def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: N
                 log(f"note: the contours have no CRS; the DEM takes the CRS of {like}")
             crs = like_crs
         elif like_crs is not None and not raster.same_crs(crs, like_crs):
+            moved = getattr(contours, "reprojected_to", None)
+            if moved:
+                raise InputError(f"{like}: its CRS differs from the DEM's: the contours are geographic and go to "
+                                 f"{moved}; warp {like} to {moved} or give --resolution and --extent in {moved}")
             raise InputError(f"{like}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
                              "or give --resolution and --extent")
         refuse_outside(grid.bounds, contours, f"{like}'s grid")
@@ -92,7 +96,9 @@ def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: N
     if not (box[2] > box[0] and box[3] > box[1]):
         raise InputError(f"the extent {' '.join(f'{v:g}' for v in box)} is empty "
                          "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
-    refuse_outside(box, contours, "the extent")
+    moved = getattr(contours, "reprojected_to", None)
+    refuse_outside(box, contours, f"the extent (in {moved}, where the geographic contours go)" if moved and extent
+                   else "the extent")
     if resolution is None:
         resolution = default_resolution(*box)
         log(f"cell size {resolution:g} (give --resolution to choose)")

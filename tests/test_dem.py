@@ -267,6 +267,33 @@ def test_cli_geographic_input_goes_to_utm(tmp_path, capsys):
     assert "EPSG:32633" in err
     with rasterio.open(out) as r:
         assert r.crs.to_epsg() == 32633
+    # a grid in the contours' own (geographic) CRS: the message names where the DEM goes
+    like = tmp_path / "like.tif"
+    with rasterio.open(like, "w", driver="GTiff", width=10, height=10, count=1, dtype="uint8", crs="EPSG:4326",
+                       transform=rasterio.transform.from_origin(14.99, 45.01, 0.002, 0.002)) as dst:
+        dst.write(np.zeros((1, 10, 10), dtype=np.uint8))
+    code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(tmp_path / "b.tif")], capsys)
+    assert code == 2 and err.count("\n") == 1 and "go to EPSG:32633" in err and "warp" in err
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "20", "--extent", "14.9", "44.9", "15.1", "45.1",
+                     "-o", str(tmp_path / "c.tif")], capsys)
+    assert code == 2 and "in EPSG:32633" in err and "lies outside the contours" in err
+    assert not (tmp_path / "b.tif").exists() and not (tmp_path / "c.tif").exists()
+
+
+def test_cli_cap_zero_is_the_plain_tin(tmp_path, capsys):
+    """--cap 0 adds no point: the DEM is the TIN of the contour vertices (flat inside the top
+    ring, the level's height)."""
+    src = write_contours(tmp_path / "hill.geojson", shifted(analytic_contours(300.0, 1)))
+    out = tmp_path / "dem.tif"
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "--cap", "0", "-o", str(out)], capsys)
+    assert code == 0, err
+    assert "0 skeleton points heighted" in err
+    with rasterio.open(out) as r:
+        a, t = r.read(1), r.transform
+    rows, cols = np.nonzero(a != dem.NODATA)
+    xy = cell_centres(t, rows, cols) - [500_000.0, 5_000_000.0]
+    top = crest_distance(xy, 300.0) < INNER - 10
+    assert top.sum() > 50 and np.all(a[rows, cols][top] == 500.0)
 
 
 @pytest.mark.parametrize("extra,needle", [
@@ -676,3 +703,19 @@ def test_cli_reports_progress_by_levels_unless_quiet(tmp_path, capsys):
     code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "--quiet", "-o", str(tmp_path / "b.tif")],
                     capsys)
     assert code == 0 and err == ""
+
+
+def test_a_level_whose_vertices_all_belong_to_other_levels_is_named():
+    """Four lines on a square's sides (10, 20, 30, 20) sharing their corners: the 30 line's two
+    vertices are also the 20 lines' and keep the lower height, so level 30 is not in the TIN;
+    the report says so instead of dropping it silently."""
+    sq = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]])
+    parts = [(sq[[0, 1]], False, 10.0, 0), (sq[[1, 2]], False, 20.0, 1), (sq[[2, 3]], False, 30.0, 2),
+             (sq[[3, 0]], False, 20.0, 3)]
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    surf = dem.build_surface(layers, None, origin)
+    lost = [z for z, why in surf.report.skipped_levels if "touching contours" in why]
+    assert lost == [30.0]
+    assert any(line.startswith("warning: level 30:") for line in surf.report.lines())
+    assert np.nanmax(surf.heights(np.array([[50.0, 50.0], [99.0, 99.0]]))) <= 20.0
