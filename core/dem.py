@@ -59,6 +59,9 @@ RAY_START, RAY_END, RAY_RATIO = 0.02, 50.0, 1.3
 RAY_REFINE = 10
 #: most grid cells (or ray samples) evaluated at once
 CHUNK = 1 << 20
+#: most contour vertices worked at once: a larger input is worked in bands of about this
+#: many (their TINs: about 1.5 KB a contour vertex, so about 600 MB a band)
+BAND_VERTICES = 400_000
 
 #: where the side s (ridge +1 / valley -1) of a skeleton point comes from
 SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the contour at p
@@ -358,6 +361,23 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
     if k == 0 or len(sa) == 0:
         return np.zeros(k, dtype=np.int64)
     slen = np.hypot(*(sb - sa).T)
+    # a few long segments (open lines prolonged to the hull) would make every query piece
+    # long and pair it with everything: those beyond twice the 99th percentile are cut into
+    # pieces of that length (a query crosses one piece where it crosses the segment; the
+    # ends are half-open)
+    h = max(2.0 * float(np.percentile(slen, 99)), 1e-12)
+    if slen.max() > h:
+        cut = np.maximum(1, np.ceil(slen / h).astype(np.int64))
+        seg_of = np.repeat(np.arange(len(sa)), cut)
+        rel = np.arange(len(seg_of)) - np.repeat(np.cumsum(cut) - cut, cut)
+        t0, t1 = rel / cut[seg_of], (rel + 1) / cut[seg_of]
+        d = (sb - sa)[seg_of]
+        sa, sb = sa[seg_of] + t0[:, None] * d, sa[seg_of] + t1[:, None] * d
+        # a piece's end is exactly the next piece's start (the same arithmetic)
+        sb[:-1] = np.where((seg_of[1:] == seg_of[:-1])[:, None], sa[1:], sb[:-1])
+        slen = np.hypot(*(sb - sa).T)
+    else:
+        seg_of = None
     h = max(float(slen.max()), 1e-12)
     qlen = np.hypot(*(b - a).T)
     pieces = np.maximum(1, np.ceil(qlen / h).astype(np.int64))
@@ -376,8 +396,11 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
     # a query through a contour vertex crosses the contour once there, or not at all (a touch)
     hit = (((cross(d12, p3 - p1) > 0) != (cross(d12, p4 - p1) > 0))
            & (cross(d34, p1 - p3) * cross(d34, p2 - p3) < 0))
-    key = np.unique(qi[hit] * len(sa) + sj[hit])
-    return np.bincount(key // len(sa), minlength=k)
+    if seg_of is not None:
+        sj = seg_of[sj]
+    n_seg = int(seg_of[-1]) + 1 if seg_of is not None else len(sa)
+    key = np.unique(qi[hit] * n_seg + sj[hit])
+    return np.bincount(key // n_seg, minlength=k)
 
 
 def inside_rings(v: np.ndarray, tin: Tin, z: float) -> np.ndarray:
@@ -768,7 +791,7 @@ def two_corner(tin: Tin, t: np.ndarray, i: int) -> np.ndarray:
 
 
 def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: float = CAP,
-                 side_from: str = SIDE_SIGHT, step: float | None = None):
+                 side_from: str = SIDE_SIGHT, step: float | None = None, counted=None):
     """The heighted skeleton points of one level (SPEC §16).
 
     The skeleton vertices of level *z* = ``levels[i]`` are the Voronoi vertices of its contours
@@ -784,6 +807,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     cap : c, the largest r/d used
     side_from : one of :data:`SIDES`
     step : the sampling of :func:`level_vertices` (default :func:`medial_step`)
+    counted : which centres (k, 2) -> (k,) bool the two counts count (default: all)
 
     Returns
     -------
@@ -799,7 +823,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
     simplex, _ = tin.locate(centres, tin._star[host[corners[:, 0]]])
     inside = (simplex >= 0) & (radii > 0)
-    n_vertices = int(inside.sum())
+    n_vertices = int(inside.sum()) if counted is None else int(counted(centres[inside]).sum())
     t = np.where(inside, simplex, 0)
     tri = tin.delaunay.simplices[t]
     flat = inside & (tin.level[t] == i)
@@ -808,7 +832,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     if len(take) == 0:
         return empty, 0, n_vertices
     v, r, corners, t, bridge = centres[take], radii[take], corners[take], t[take], two[take]
-    n_candidates = len(take)
+    n_candidates = len(take) if counted is None else int(counted(v).sum())
     # the landform: the face's side in a flat triangle, the third corner's in a two-corner one
     third = tin.z[tin.delaunay.simplices[t]].sum(axis=1) - 2.0 * z
     landform = np.where(bridge, np.sign(third - z), faces[t]).astype(np.int8)
@@ -914,34 +938,92 @@ class DemReport:
     side: str = SIDE_SIGHT
     cap: float = CAP
     radial_points: int = 0          # of ``points``, those on the radii of the skeleton vertices' empty circles
+    bands: int = 1                  # bands the input was worked in (:func:`split_bands`)
 
     def lines(self) -> list:
         out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
                f"{self.flat_triangles_before} flat triangles in their TIN",
                f"{self.points} skeleton points heighted ({self.points - self.radial_points} of the {self.flat_candidates} "
                f"skeleton vertices in flat or two-corner triangles, {self.skeleton_vertices} in all, and "
-               f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g}); "
-               f"{self.flat_triangles_after} flat triangles of contour vertices remain"]
+               f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g})"
+               + (f"; {self.flat_triangles_after} flat triangles of contour vertices remain"
+                  if self.flat_triangles_after >= 0 else f"; worked in {self.bands} bands")]
         for z, why in self.skipped_levels:
             out.append(f"warning: level {z:g}: {why}")
         return out
 
 
 @dataclass(frozen=True)
-class Surface:
-    """The DEM's TIN: contour vertices plus heighted skeleton points (local coordinates)."""
+class Bands:
+    """Horizontal bands of the data for a large input (memory: one band's TINs at a time).
 
-    tin: Tin
+    Band k holds what lies in ``lo[k] <= y < hi[k]`` (local coordinates, from the top down;
+    ±inf at the ends); its TINs are made of what lies within ``margin`` of it."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    margin: float
+    #: contour vertices in every band's TINs: the convex hull's (a band's TIN then has the
+    #: hull of all, and its triangles along the hull are those of the whole TIN)
+    always: np.ndarray = None
+
+    def __len__(self) -> int:
+        return len(self.lo)
+
+    def near(self, y: np.ndarray, k: int, vertices: bool = False) -> np.ndarray:
+        """Which of ``y`` lie within the margin of band ``k`` (with ``vertices``: ``y`` are the
+        contour vertices', and the hull's are in too)."""
+        out = (y >= self.lo[k] - self.margin) & (y < self.hi[k] + self.margin)
+        if vertices and self.always is not None:
+            out[self.always] = True
+        return out
+
+    def owner(self, y: np.ndarray) -> np.ndarray:
+        """The band of each y."""
+        return np.searchsorted(-self.lo, -np.asarray(y, dtype=float), side="left").clip(0, len(self.lo) - 1)
+
+
+@dataclass(frozen=True)
+class Surface:
+    """The DEM's TIN: contour vertices plus heighted skeleton points (local coordinates).
+
+    A large input is held in :class:`Bands`: ``tin`` is None, and each band's TIN is made from
+    the vertices and points within its margin when its heights are asked for."""
+
+    tin: Tin | None
     origin: np.ndarray            # (2,) world = local + origin
     points: SkeletonPoints
     report: DemReport
     #: the data domain given by the user (local coordinates; None: the TIN's convex hull)
     domain: object = None
+    bands: Bands | None = None
+    vertices: tuple = None        # (xy, z, level) of the contour vertices, for the bands' TINs
+    hull: np.ndarray = None
+
+    def band_tin(self, k: int) -> Tin:
+        """The TIN of band ``k`` (the whole TIN when there are no bands)."""
+        if self.bands is None:
+            return self.tin
+        xy, z, lev = self.vertices
+        near, at = self.bands.near(xy[:, 1], k, vertices=True), self.bands.near(self.points.xy[:, 1], k)
+        return make_tin(np.concatenate([xy[near], self.points.xy[at]]), np.concatenate([z[near], self.points.z[at]]),
+                        np.concatenate([lev[near], np.full(int(at.sum()), -1, dtype=np.int64)]), hull=self.hull)
+
+    def local_heights(self, xy: np.ndarray) -> np.ndarray:
+        """Heights at local points (NaN outside the TIN), band by band."""
+        if self.bands is None:
+            return self.tin.locate(xy)[1]
+        h = np.full(len(xy), np.nan)
+        band = self.bands.owner(xy[:, 1])
+        for k in np.unique(band):
+            idx = np.flatnonzero(band == k)
+            h[idx] = self.band_tin(int(k)).locate(xy[idx])[1]
+        return h
 
     def heights(self, xy_world: np.ndarray) -> np.ndarray:
         """The surface's height at world points (NaN outside the TIN and the domain)."""
         xy = np.asarray(xy_world, dtype=float).reshape(-1, 2) - self.origin
-        h = self.tin.locate(xy)[1]
+        h = self.local_heights(xy)
         if self.domain is not None:
             h[~in_domain(xy, self.domain)] = np.nan
         return h
@@ -980,7 +1062,8 @@ def domain_rows(domain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, origin=(0.0, 0.0), cap: float = CAP,
                   skeleton: bool = True, side: str = SIDE_SIGHT,
                   progress: Callable[[float, str], None] | None = None,
-                  cancelled: Callable[[], bool] | None = None, domain=None, step: float | None = None) -> Surface:
+                  cancelled: Callable[[], bool] | None = None, domain=None, step: float | None = None,
+                  band_vertices: int | None = BAND_VERTICES) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
@@ -991,12 +1074,15 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     is the data domain of SPEC §15: points outside it get no height, and cells outside it are
     nodata; by default it is the convex hull of the contours (the TIN's). ``params`` is not
     used (the points come from the levels' Voronoi vertices, not from the map-scale skeleton);
-    ``step`` is the sampling of :func:`level_vertices` (default :func:`medial_step`).
+    ``step`` is the sampling of :func:`level_vertices` (default :func:`medial_step`). More than
+    ``band_vertices`` contour vertices are worked in :class:`Bands` of about that many
+    (:func:`split_bands`): memory then follows a band, not the input.
 
     Notes
     -----
-    Memory: the TIN of the contour vertices, one level's Voronoi vertices, and the points;
-    then the TIN of the contour vertices and the points (about 2.5 times the contour vertices).
+    Memory: the contour vertices and the points (about 100 bytes a contour vertex), and the
+    TINs of one band: those of its contour vertices, then of them and the points (about 2.5
+    times the vertices; qhull takes about 600 bytes a point).
     """
     from .engine import ContoursSource, plan_of
 
@@ -1010,35 +1096,73 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     plan = plan_of(ContoursSource.from_layers(layers, origin), domain)
     levels = np.array([lay.elevation for lay in layers], dtype=float)
     xy, z, lev, segments = contour_vertices(layers, plan.tol)
-    base = make_tin(xy, z, lev, segments)
-    n_flat = int((base.level >= 0).sum())
+    if len(xy) < 3:
+        raise InputError("the contours have fewer than three distinct vertices: no surface")
     left = np.bincount(lev, minlength=len(layers))
+    try:
+        hull_idx = ConvexHull(xy).vertices
+    except QhullError:
+        raise InputError("the contour vertices are all collinear: no surface") from None
+    hull = xy[hull_idx]
+    bands = split_bands(xy, band_vertices, hull_idx)
+    if step is None and len(segments):
+        step = float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
 
     def check():
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
+
+    def band_of(k):
+        """The TIN of the contour vertices near band k (all of them without bands), and which
+        of its vertices are in the band itself."""
+        if bands is None:
+            return make_tin(xy, z, lev, segments, hull=hull), None
+        near = bands.near(xy[:, 1], k, vertices=True)
+        index = np.full(len(xy), -1, dtype=np.int64)
+        index[near] = np.arange(int(near.sum()))
+        seg = index[segments]
+        seg = seg[(seg >= 0).all(axis=1)]
+        return make_tin(xy[near], z[near], lev[near], seg, hull=hull), near
+
+    def mine(pts_y, k):
+        return np.ones(len(pts_y), dtype=bool) if bands is None else bands.owner(pts_y) == k
 
     # a level all of whose vertices are another level's (touching contours: the lower level's
     # height) is not in the TIN: say so
     skipped = [(float(levels[i]), "every vertex of its contours is also a vertex of another level "
                                   "(touching contours keep the lower level's height): it is not in the DEM")
                for i in np.flatnonzero(left == 0)]
-    pieces, n_vertices, n_candidates = [], 0, 0
-    if skeleton and cap > 0:
+    pieces, n_vertices, n_candidates, n_flat = [], 0, 0, 0
+    seen = np.zeros(len(layers), dtype=bool)
+    n_bands = 1 if bands is None else len(bands)
+    for k in range(n_bands):
+        check()
+        base, _ = band_of(k)
+        flat_t = np.flatnonzero(base.level >= 0)
+        n_flat += int(mine(base.xy[base.delaunay.simplices[flat_t]].mean(axis=1)[:, 1], k).sum())
+        if not (skeleton and cap > 0):
+            continue
         faces = face_sides(base)
-        step = medial_step(base) if step is None else step
-        for i, lay in enumerate(layers):
+        here = np.unique(base.vertex_level[base.vertex_level >= 0])
+        for j, i in enumerate(here):
             check()
-            pts, n_cand, n_vert = level_points(base, i, levels, faces, cap, side, step)
-            if n_vert == 0 and left[i] > 0:
-                skipped.append((lay.elevation, "no skeleton: no Voronoi vertex of its contours inside the data"))
+            pts, n_cand, n_vert = level_points(base, int(i), levels, faces, cap, side, step,
+                                               None if bands is None else (lambda c, k=k: mine(c[:, 1], k)))
+            seen[i] |= n_vert > 0
+            if len(pts):
+                pts = pts.take(mine(pts.xy[:, 1], k))
             if domain is not None and len(pts):
                 pts = pts.take(in_domain(pts.xy, plan.domain))
             n_candidates += n_cand
             n_vertices += n_vert
             pieces.append(pts)
             if progress:
-                progress((i + 1) / len(layers), f"level {lay.elevation:g}")
+                progress((k + (j + 1) / len(here)) / n_bands,
+                         f"level {levels[i]:g}" + (f", band {k + 1}/{n_bands}" if bands is not None else ""))
+        del base, faces
+    if skeleton and cap > 0:
+        skipped += [(float(levels[i]), "no skeleton: no Voronoi vertex of its contours inside the data")
+                    for i in np.flatnonzero(~seen & (left > 0))]
     points = SkeletonPoints.concat(pieces)
     del pieces
     if len(points):
@@ -1049,22 +1173,46 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
         points = points.take(rep == len(xy) + np.arange(len(points)))
     if points.bridge.any():
         # the points of two-corner triangles against the TIN with the flat triangles' points
-        flat = ~points.bridge
-        first = make_tin(np.concatenate([xy, points.xy[flat]]), np.concatenate([z, points.z[flat]]), hull=base.hull)
-        points = points.take(keep_bridges(points, first, levels))
-        del first
-    if len(points):
+        keep = np.ones(len(points), dtype=bool)
+        for k in range(n_bands):
+            check()
+            near = np.ones(len(xy), dtype=bool) if bands is None else bands.near(xy[:, 1], k, vertices=True)
+            flat = ~points.bridge & (True if bands is None else bands.near(points.xy[:, 1], k))
+            first = make_tin(np.concatenate([xy[near], points.xy[flat]]), np.concatenate([z[near], points.z[flat]]),
+                             hull=hull)
+            own = np.flatnonzero(points.bridge & mine(points.xy[:, 1], k))
+            keep[own] = keep_bridges(points.take(own), first, levels)
+            del first
+        points = points.take(keep)
+    report_after = -1
+    tin = None
+    if bands is None:
         # the points lie inside the TIN of the contour vertices: its hull is the hull
         tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
-                       np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]), hull=base.hull)
-    else:
-        tin = base
-    del base
-    # flat triangles of contour vertices of one level (a plateau of heighted points at the cap
-    # is not a terrace left in the TIN)
+                       np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]), hull=hull)
+        # flat triangles of contour vertices of one level (a plateau of heighted points at the
+        # cap is not a terrace left in the TIN)
+        report_after = int((tin.level >= 0).sum())
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
-                       int((tin.level >= 0).sum()), tuple(skipped), side, float(cap), int(points.radial.sum()))
-    return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None)
+                       report_after, tuple(skipped), side, float(cap), int(points.radial.sum()),
+                       1 if bands is None else len(bands))
+    return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None,
+                   bands, None if bands is None else (xy, z, lev), hull)
+
+
+def split_bands(xy: np.ndarray, most: int, always: np.ndarray | None = None) -> "Bands | None":
+    """Bands of about ``most`` contour vertices each, by height in y, with a margin of half
+    the median band's height; None when all fit in one."""
+    n = len(xy)
+    if most is None or n <= most:
+        return None
+    count = int(math.ceil(n / most))
+    edges = np.quantile(xy[:, 1], np.linspace(1.0, 0.0, count + 1)[1:-1])     # from the top down
+    lo = np.concatenate([edges, [-np.inf]])
+    hi = np.concatenate([[np.inf], edges])
+    inner = np.concatenate([[xy[:, 1].max()], edges, [xy[:, 1].min()]])
+    margin = 0.5 * float(np.median(-np.diff(inner)))
+    return Bands(lo, hi, margin, always)
 
 
 def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
@@ -1074,17 +1222,36 @@ def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
     outside the surface's domain."""
     if rows is None:
         rows = max(1, CHUNK // grid.width)
-    for row0 in range(0, grid.height, rows):
+    for row0, row1, tin in _strips(surface, grid, rows):
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
-        row1 = min(grid.height, row0 + rows)
-        h = surface.tin.locate(grid.centres(row0, row1) - surface.origin)[1].reshape(row1 - row0, grid.width)
+        h = tin.locate(grid.centres(row0, row1) - surface.origin)[1].reshape(row1 - row0, grid.width)
         if surface.domain is not None:
             x = grid.left + (np.arange(grid.width) + 0.5) * grid.res_x - surface.origin[0]
             y = grid.top - (np.arange(row0, row1) + 0.5) * grid.res_y - surface.origin[1]
             h[~domain_rows(surface.domain, x, y)] = np.nan
         block = np.where(np.isfinite(h), h, NODATA).astype(np.float32)
         yield row0, block
+
+
+def _strips(surface: Surface, grid: Grid, rows: int):
+    """(row0, row1, TIN) strips of the grid from the top, each within one band (its TIN made
+    once, when its first strip comes)."""
+    if surface.bands is None:
+        for row0 in range(0, grid.height, rows):
+            yield row0, min(grid.height, row0 + rows), surface.tin
+        return
+    y = grid.top - (np.arange(grid.height) + 0.5) * grid.res_y - surface.origin[1]
+    band = surface.bands.owner(y)
+    row0 = 0
+    while row0 < grid.height:
+        k = int(band[row0])
+        end = row0 + int(np.searchsorted(band[row0:], k, side="right"))
+        tin = surface.band_tin(k)
+        for r0 in range(row0, end, rows):
+            yield r0, min(end, r0 + rows), tin
+        del tin
+        row0 = end
 
 
 def flat_cells(tin: Tin, grid: Grid, origin) -> tuple:

@@ -507,6 +507,13 @@ def test_crossing_counts_against_brute_force():
     expected = hit.sum(axis=1)
     assert expected.max() >= 2
     assert np.array_equal(dem.crossing_counts(a, b, sa, sb), expected)
+    # with a few long segments (walls prolonged to the hull), which the count cuts into pieces
+    sb2 = sb.copy()
+    sb2[:5] = sa[:5] + rng.uniform(-300, 300, (5, 2))
+    hit = ((cross(p2 - p1, p3 - p1) * cross(p2 - p1, sb2[None] - p1) < 0)
+           & (cross(sb2[None] - p3, p1 - p3) * cross(sb2[None] - p3, p2 - p3) < 0))
+    assert hit[:, :5].sum() >= 20
+    assert np.array_equal(dem.crossing_counts(a, b, sa, sb2), hit.sum(axis=1))
     # through a vertex of a polyline: once where it crosses, not where it touches
     zig = np.array([[0, -1], [0, 0], [1, 1], [2, 0], [3, 1]], dtype=float)
     q_a, q_b = np.array([[-1, 0], [-1, 1]], dtype=float), np.array([[1, 0], [2.5, 1]], dtype=float)
@@ -719,3 +726,35 @@ def test_a_level_whose_vertices_all_belong_to_other_levels_is_named():
     assert lost == [30.0]
     assert any(line.startswith("warning: level 30:") for line in surf.report.lines())
     assert np.nanmax(surf.heights(np.array([[50.0, 50.0], [99.0, 99.0]]))) <= 20.0
+
+
+def test_bands_give_the_whole_surface_of_a_large_input():
+    """An input worked in bands (memory: a band at a time) gives the surface of the whole
+    input: three analytic hills in a row, cut into 4 bands across them, agree with the
+    unbanded run at 99 % of random points to a millimetre and everywhere to Δ/10, and each hill
+    is still exact inside its flat triangles."""
+    parts = []
+    for k, dy in enumerate((0.0, 900.0, 1800.0)):
+        for xy, closed, z, cid in analytic_contours(300.0 if k != 1 else 0.0, 1):
+            parts.append((xy + [0.0, dy], closed, z, cid + 10 * k))
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    whole = dem.build_surface(layers, None, origin)
+    n = sum(len(lay.xy) for lay in layers)
+    banded = dem.build_surface(layers, None, origin, band_vertices=n // 4 + 1)
+    assert whole.bands is None and banded.bands is not None and len(banded.bands) == 4
+    assert "worked in 4 bands" in banded.report.lines()[1]
+    g = np.random.default_rng(3).uniform([-450, -450], [450, 2250], (20000, 2))
+    a, b = whole.heights(g), banded.heights(g)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    ok = ~np.isnan(a)
+    d = np.abs(a[ok] - b[ok])
+    assert (d < 1e-3).mean() > 0.99 and d.max() < 0.1 * DELTA
+    for k, dy in enumerate((0.0, 900.0, 1800.0)):
+        top = crest_distance(g - [0.0, dy], 300.0 if k != 1 else 0.0) < INNER - 5
+        np.testing.assert_allclose(b[top], true_height(g[top] - [0.0, dy], 300.0 if k != 1 else 0.0, 1), atol=0.05)
+    # the grid band by band: the same cells as the heights
+    grid = dem.Grid.covering(-450 + origin[0], -450 + origin[1], 450 + origin[0], 2250 + origin[1], 20.0)
+    blocks = np.concatenate([blk for _, blk in dem.rasterize(banded, grid, rows=7)])
+    h = banded.heights(grid.centres(0, grid.height)).reshape(grid.height, grid.width)
+    np.testing.assert_array_equal(blocks, np.where(np.isnan(h), dem.NODATA, h).astype(np.float32))
