@@ -141,11 +141,22 @@ def _run(args, log) -> int:
         log(line)
     stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
     from .cli import Progress
-    sizes = [len(lay.xy) for lay in layers]
-    show = Progress(len(layers), sum(sizes), quiet=args.quiet, log=log, sizes=sizes)
+    from .dem import BAND_VERTICES
+    # a large input is worked in bands, each level in each band a step (the vertices: a share)
+    n_bands = max(1, math.ceil(len(contours.xy) / BAND_VERTICES))
+    sizes = [len(lay.xy) / n_bands for lay in layers] * n_bands
+    steps = len(sizes)
+    show = Progress(steps, int(sum(sizes)), quiet=args.quiet, log=log, sizes=sizes)
+    done = [0]
+
+    def tick(fraction, _message):
+        step = min(steps, max(1, round(fraction * steps)))
+        while done[0] < step:                 # each step once, in order
+            done[0] += 1
+            show.update(done[0], steps, None)
+
     try:
-        surface = build_surface(layers, None, origin, cap=args.cap, cancelled=stopped, domain=domain,
-                                progress=lambda f, _m: show.update(round(f * len(layers)), len(layers), None))
+        surface = build_surface(layers, None, origin, cap=args.cap, cancelled=stopped, domain=domain, progress=tick)
     finally:
         show.close()
     for line in surface.report.lines():

@@ -262,13 +262,18 @@ def main(argv=None):
         res = bench_set(name.strip(), args.cache, not args.no_grass, args.cap, not args.no_side_variants)
         if res is None:
             continue
-        base = dict((label, (s, dt)) for label, s, dt in res["rows"])["plain TIN (scipy = QGIS TIN)"]
+        rows = dict((label, (s, dt)) for label, s, dt in res["rows"])
+        # the time against the fastest run of the same plain TIN (three programs make it: on a
+        # shared machine one of them can be slowed by another job)
+        tin_s = rows["plain TIN (scipy = QGIS TIN)"][0]
+        tin_dt = min(dt for label, (_, dt) in rows.items() if label.startswith("plain TIN") or label == "gdal_grid linear")
+        base = (tin_s, tin_dt)
         print(f"\n{res['name']}: {res['vertices']} contour vertices, {res['levels']} levels every "
               f"{res['interval']:g} m, {res['cells']} cells compared; cells in flat triangles "
               f"{100 * res['flat_before']:.1f} % (plain TIN) -> {100 * res['flat_after']:.1f} % "
               f"(ours, {res['points']} skeleton points)")
         print(f"  {'method':32s} {'RMSE':>7s} {'MAE':>7s} {'p99':>7s} {'max':>7s} {'time s':>7s}"
-              f" | {'RMSE/TIN':>8s} {'p99/TIN':>8s} {'max/TIN':>8s} {'time/TIN':>8s}")
+              f" | {'RMSE/TIN':>8s} {'p99/TIN':>8s} {'max/TIN':>8s} {'time/TIN':>8s} (the fastest plain TIN)")
         for label, s, dt in res["rows"]:
             b, bt = base
             print(f"  {label:32s} {s['rmse']:7.3f} {s['mae']:7.3f} {s['p99']:7.2f} {s['max']:7.2f} {dt:7.2f}"
