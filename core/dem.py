@@ -1254,12 +1254,11 @@ def _strips(surface: Surface, grid: Grid, rows: int):
         row0 = end
 
 
-def flat_cells(tin: Tin, grid: Grid, origin) -> tuple:
-    """(cells inside the TIN, of those in a flat triangle) on a grid."""
+def flat_cells(surface: Surface, grid: Grid) -> tuple:
+    """(cells inside the TIN, of those in a flat triangle) on a grid, band by band."""
     inside = flat = 0
-    rows = max(1, CHUNK // grid.width)
-    for row0 in range(0, grid.height, rows):
-        s, _ = tin.locate(grid.centres(row0, min(grid.height, row0 + rows)) - np.asarray(origin))
+    for row0, row1, tin in _strips(surface, grid, max(1, CHUNK // grid.width)):
+        s, _ = tin.locate(grid.centres(row0, row1) - surface.origin)
         ok = s >= 0
         inside += int(ok.sum())
         flat += int(tin.flat[s[ok]].sum())

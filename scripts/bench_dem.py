@@ -198,8 +198,8 @@ def bench_set(name, cache, use_grass, cap, side_variants=True):
     rows = []
     for label, (a, ok, dt) in results.items():
         rows.append((label, stats(a[common] - truth[common]), dt))
-    inside_b, flat_b = dem.flat_cells(plain_surf.tin, grid, origin)
-    inside_a, flat_a = dem.flat_cells(surf.tin, grid, origin)
+    inside_b, flat_b = dem.flat_cells(plain_surf, grid)
+    inside_a, flat_a = dem.flat_cells(surf, grid)
     return dict(name=name, rows=rows, cells=int(common.sum()), vertices=len(c.xy), levels=len(layers),
                 interval=interval, flat_before=flat_b / max(1, inside_b), flat_after=flat_a / max(1, inside_a),
                 points=surf.report.points, sides=sides)

@@ -758,3 +758,5 @@ def test_bands_give_the_whole_surface_of_a_large_input():
     blocks = np.concatenate([blk for _, blk in dem.rasterize(banded, grid, rows=7)])
     h = banded.heights(grid.centres(0, grid.height)).reshape(grid.height, grid.width)
     np.testing.assert_array_equal(blocks, np.where(np.isnan(h), dem.NODATA, h).astype(np.float32))
+    inside, flat = dem.flat_cells(banded, grid)
+    assert inside == int((~np.isnan(h)).sum()) and inside == dem.flat_cells(whole, grid)[0] and flat >= 0
