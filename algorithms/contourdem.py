@@ -119,6 +119,10 @@ class ContourDem(TerrainSkeletonAlgorithm):
             like = self.parameterAsRasterLayer(parameters, self.LIKE, context)
             if like is not None:
                 if crs.isValid() and like.crs().isValid() and like.crs() != crs:
+                    if contours.reprojected_to:
+                        raise InputError(f"{like.name()}: its CRS ({like.crs().authid()}) differs from the DEM's: the "
+                                         f"contours are geographic and go to {crs.authid()}; warp it to "
+                                         f"{crs.authid()} or give a cell size and an extent")
                     raise InputError(f"{like.name()}: its CRS ({like.crs().authid()}) differs from the contours' "
                                      f"({crs.authid()}); warp it or give a cell size and an extent")
                 e = like.extent()

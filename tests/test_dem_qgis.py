@@ -106,6 +106,17 @@ def test_bad_input_writes_nothing(qgis_app, tmp_path):
         dst.write(np.zeros((1, 4, 4), dtype=np.uint8))
     with pytest.raises(QgsProcessingException, match="CRS"):
         run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(wrong), "OUTPUT": out})
+    # geographic contours go to their UTM zone: a grid in degrees is refused, naming the zone
+    t = np.linspace(0, 2 * np.pi, 40)
+    rings = [{"type": "Feature", "properties": {"elev": 100.0 + 10 * k},
+              "geometry": {"type": "LineString", "coordinates": np.column_stack(
+                  [18.5 + (0.02 - 0.005 * k) * np.cos(t), 45.5 + (0.015 - 0.004 * k) * np.sin(t)]).tolist()}}
+             for k in range(3)]
+    geo = tmp_path / "geo.geojson"
+    geo.write_text(__import__("json").dumps({"type": "FeatureCollection", "features": rings}))
+    with pytest.raises(QgsProcessingException, match="geographic and go to EPSG:32634"):
+        run_alg({"INPUT": str(geo), "ELEVATION_FIELD": "elev", "LIKE": str(wrong), "OUTPUT": out})
+    geo.unlink()
     with pytest.raises(QgsProcessingException, match="lies outside the contours"):
         run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 25.0,
                  "EXTENT": "0,1000,0,1000 [EPSG:32634]", "OUTPUT": out})
