@@ -19,8 +19,9 @@ from .common import domain_problem, push_lines, read_domain, read_source
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
 TIN interpolation), without its flat terraces: where a triangle has all three corners on one
-level (ridge crests, hilltops, valley bottoms), the kept skeleton of that level gives points with
-a height, the slope outside the contour continued inward and capped below the next level. Cells
+level (ridge crests, hilltops, valley bottoms), the skeleton of that level (the Voronoi vertices
+of its contours) gives points with a height, the slope outside the contour continued inward and
+capped below the next level. Cells
 outside the data domain (the contours' convex hull, or the polygons given) are nodata.
 
 Grid: copy the grid of an existing raster, or give a cell size and an extent (default: the

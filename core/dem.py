@@ -242,21 +242,6 @@ class Tin:
         return star
 
 
-def _morton(xy: np.ndarray) -> np.ndarray:
-    """Z-order key of points (16 bits per axis over their bounding box)."""
-    lo = xy.min(axis=0)
-    span = max(float((xy.max(axis=0) - lo).max()), 1e-300)
-    q = ((xy - lo) / span * 65535.0).astype(np.uint64)
-
-    def spread(v):
-        v = (v | (v << np.uint64(8))) & np.uint64(0x00FF00FF)
-        v = (v | (v << np.uint64(4))) & np.uint64(0x0F0F0F0F)
-        v = (v | (v << np.uint64(2))) & np.uint64(0x33333333)
-        return (v | (v << np.uint64(1))) & np.uint64(0x55555555)
-
-    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1))
-
-
 def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
              segments: np.ndarray | None = None, hull: np.ndarray | None = None) -> Tin:
     """Linear TIN of points with heights; ``level`` (n,) marks vertices of one level (-1: none),
@@ -502,6 +487,14 @@ _POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "
                  "radial")
 
 
+def _reached(z_below: float, z_above: float):
+    """The heights at which a ray has reached the level above and below (a relative 1e-9
+    short of them; ±inf where there is no such level)."""
+    hi = z_above - 1e-9 * max(1.0, abs(z_above)) if math.isfinite(z_above) else math.inf
+    lo = z_below + 1e-9 * max(1.0, abs(z_below)) if math.isfinite(z_below) else -math.inf
+    return hi, lo
+
+
 def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.ndarray,
                   z: float, z_below: float, z_above: float):
     """Distance along rays to where the TIN's height first reaches the next level.
@@ -531,10 +524,7 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
     if k == 0:
         return reach, up
     P, S, NB, Z = tin.xy, tin.delaunay.simplices, tin.delaunay.neighbors, tin.z
-    tol_up = 1e-9 * max(1.0, abs(z_above)) if math.isfinite(z_above) else 0.0
-    tol_dn = 1e-9 * max(1.0, abs(z_below)) if math.isfinite(z_below) else 0.0
-    hi_t = z_above - tol_up if math.isfinite(z_above) else np.inf
-    lo_t = z_below + tol_dn if math.isfinite(z_below) else -np.inf
+    hi_t, lo_t = _reached(z_below, z_above)
     limit = RAY_END * scale
     eps = 1e-7 * scale
     cur = tin.locate(start + eps[:, None] * direction)[0]
@@ -633,8 +623,7 @@ def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.nda
         return reach, up
     n_steps = int(math.ceil(math.log(RAY_END / RAY_START) / math.log(RAY_RATIO))) + 1
     frac = RAY_START * RAY_RATIO ** np.arange(n_steps)
-    tol_up = 1e-9 * max(1.0, abs(z_above)) if math.isfinite(z_above) else 0.0
-    tol_dn = 1e-9 * max(1.0, abs(z_below)) if math.isfinite(z_below) else 0.0
+    hi_t, lo_t = _reached(z_below, z_above)
 
     # march outward; each step's walk starts in the triangle of the step before
     cur = tin.locate(start)[0]
@@ -646,8 +635,8 @@ def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.nda
         t = scale[alive] * f
         s, h = tin.walk_from(start[alive] + t[:, None] * direction[alive], cur[alive])
         inside = s >= 0
-        hi = inside & (h >= z_above - tol_up)
-        lo = inside & (h <= z_below + tol_dn)
+        hi = inside & (h >= hi_t)
+        lo = inside & (h <= lo_t)
         done = hi | lo | ~inside
         rows_hit.append(alive[done])
         t_hit.append(t[done])
@@ -666,8 +655,8 @@ def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.nda
         m = 0.5 * (a + b)
         s, h = tin.walk_from(s0 + m[:, None] * d0, tri0)
         inside = s >= 0
-        reached = ~inside | np.where(going_up, h >= z_above - tol_up, h <= z_below + tol_dn)
-        reached |= exit_ & inside & ((h >= z_above - tol_up) | (h <= z_below + tol_dn))
+        reached = ~inside | np.where(going_up, h >= hi_t, h <= lo_t)
+        reached |= exit_ & inside & ((h >= hi_t) | (h <= lo_t))
         b = np.where(reached, m, b)
         a = np.where(reached, a, m)
         tri0 = np.where(inside & ~reached, s, tri0)
@@ -734,14 +723,12 @@ def face_sides(tin: Tin) -> np.ndarray:
     return side
 
 
-def medial_step(tin: Tin) -> float:
+def medial_step(xy: np.ndarray, segments: np.ndarray | None) -> float:
     """The spacing to which :func:`level_vertices` samples the contours: the median length of
     the contour segments (the vertices a contour tracer or a digitizer put down)."""
-    if tin.segments is None or len(tin.segments) == 0:
+    if segments is None or len(segments) == 0:
         return math.inf
-    seg = tin.segments
-    length = np.hypot(*(tin.xy[seg[:, 1]] - tin.xy[seg[:, 0]]).T)
-    return float(np.median(length)) if len(length) else math.inf
+    return float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
 
 
 def level_vertices(tin: Tin, i: int, step: float):
@@ -816,7 +803,8 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     """
     empty = SkeletonPoints.concat([])
     z = float(levels[i])
-    centres, radii, corners, samples, host = level_vertices(tin, i, medial_step(tin) if step is None else step)
+    centres, radii, corners, samples, host = level_vertices(
+        tin, i, medial_step(tin.xy, tin.segments) if step is None else step)
     if len(centres) == 0:
         return empty, 0, 0
     z_below = float(levels[i - 1]) if i > 0 else -math.inf
@@ -1105,8 +1093,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
         raise InputError("the contour vertices are all collinear: no surface") from None
     hull = xy[hull_idx]
     bands = split_bands(xy, band_vertices, hull_idx)
-    if step is None and len(segments):
-        step = float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
+    if step is None:
+        step = medial_step(xy, segments)
 
     def check():
         if cancelled is not None and cancelled():
