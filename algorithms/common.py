@@ -17,7 +17,7 @@ from qgis.PyQt.QtCore import QVariant
 
 from ..core.contours import PartCollector, as_elevation, guess_elevation_field
 from ..core.model import Cancelled, InputError
-from ..core import wkb
+from ..core.io import wkb
 
 FIELD_TYPES = {
     "elevation": QVariant.Double, "class": QVariant.String, "residual_min": QVariant.Double,
@@ -201,7 +201,7 @@ def push_lines(feedback, lines) -> None:
 
 
 def write_table(table, sink, feedback, progress_from, progress_to, batch=5000) -> int:
-    """Write one output table of :func:`terrain_skeleton.core.io.output_tables` to a sink."""
+    """Write one output table of :func:`terrain_skeleton.core.io.vector.output_tables` to a sink."""
     gtype, coords, ids, fields = table
     names = list(fields)
     values = []
@@ -366,7 +366,7 @@ class SinkWriter:
 
 
 def write_tables_bulk(table, sink, feedback, progress_from=None, progress_to=None, batch=20000) -> int:
-    """Write one :class:`terrain_skeleton.core.output.Table` to a sink.
+    """Write one :class:`terrain_skeleton.core.io.output.Table` to a sink.
 
     The geometries are encoded to WKB for the whole table at once with numpy and the attribute
     rows are built column-wise; what remains per feature is the QgsFeature itself (the sink's
@@ -422,11 +422,11 @@ def domain_problem(alg, parameters, context, key="DOMAIN"):
 
 
 def read_domain(source, crs, context, feedback=None):
-    """The polygons of a Processing source as a :class:`~..core.graph.Domain` in ``crs`` (the
+    """The polygons of a Processing source as a :class:`~..core.skeleton.graph.Domain` in ``crs`` (the
     contours' CRS), or raise when it holds none. A geographic source whose coordinates are not
     degrees is taken in ``crs`` (as the command line does)."""
     from ..core.crs import degrees_fit
-    from ..core.graph import Domain
+    from ..core.skeleton.graph import Domain
     request = QgsFeatureRequest().setNoAttributes()
     src_crs = source.sourceCrs()
     if crs.isValid() and src_crs.isValid() and src_crs != crs:

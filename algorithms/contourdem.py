@@ -101,10 +101,10 @@ class ContourDem(TerrainSkeletonAlgorithm):
         return ok, message
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.dem import NODATA, Grid, build_surface, default_resolution, rasterize
-        from ..core.dem_cli import refuse_outside
+        from ..core.dem.surface import NODATA, Grid, build_surface, default_resolution, rasterize
+        from ..core.cli.dem import refuse_outside
         from ..core.model import Cancelled, InputError
-        from ..core.pipeline import build_layers
+        from ..core.skeleton.pipeline import build_layers
         from ..core.report import ReadReport
 
         source = self.parameterAsSource(parameters, self.INPUT, context)

@@ -106,9 +106,9 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
             self.OUTPUT, self.tr("Generalized contours"), QgsProcessing.TypeVectorLine))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.generalize import GeneralizeParams, GeneralizeReport, generalize_levels, svo_line
+        from ..core.generalize.level import GeneralizeParams, GeneralizeReport, generalize_levels, svo_line
         from ..core.model import Cancelled, InputError
-        from ..core.pipeline import build_layers, extent_of
+        from ..core.skeleton.pipeline import build_layers, extent_of
         from ..core.report import ReadReport
 
         source = self.parameterAsSource(parameters, self.INPUT, context)
@@ -172,7 +172,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
 
 def _write_level(sink, level, origin, attributes, multi, z) -> int:
     """One generalized level as features: one per input feature, its parts in input order."""
-    from ..core import wkb
+    from ..core.io import wkb
 
     counts = np.diff(level.offsets)
     feats = []

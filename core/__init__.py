@@ -4,12 +4,12 @@ Contour lines -> per-layer medial axis (Delaunay + one-step crust/skeleton) -> p
 residual -> pruning to a map scale -> branches, arcs between layers, spheres.
 File input/output (fiona, pyproj) lives in :mod:`.io`, the command line in :mod:`.cli`.
 """
-from .graph import Domain, LayerContext
+from .skeleton.graph import Domain, LayerContext
 from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, LANDFORM_NAMES, NODE_KINDS, RIDGE,
                     UNKNOWN, VALLEY, Arcs, Branches, Cancelled, ContourLayer, InputError, LayerResult,
                     Nodes, OutputError, Params, Result, Spheres)
-from .pipeline import build_layers, run
-from .skeleton import process_layer
+from .skeleton.pipeline import build_layers, run
+from .skeleton.skeleton import process_layer
 
 __all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult", "OutputError",
            "Params", "Result", "Spheres", "build_layers", "run", "process_layer",

@@ -1,6 +1,6 @@
 """``python -m terrain_skeleton.core``: the command line."""
 import sys
 
-from .cli import main
+from .cli.skeleton import main
 
 sys.exit(main())

@@ -348,7 +348,7 @@ class PartCollector:
     def skip_tolerance(lo, hi) -> float:
         """The distance under which :meth:`_long_enough` drops a vertex, for data from ``lo``
         to ``hi``: twice the engine's merge tolerance."""
-        from .pipeline import REL_TOL
+        from .skeleton.pipeline import REL_TOL
         return 2.0 * REL_TOL * float(np.hypot(*(np.asarray(hi) - np.asarray(lo))))
 
     @staticmethod

@@ -14,7 +14,7 @@ whole file and keeps the parts in memory, grouped by level. Both give the same l
 """
 from __future__ import annotations
 
-from .engine import ContoursSource
+from .skeleton.run import ContoursSource
 
 
 class LevelSource(ContoursSource):
@@ -30,5 +30,5 @@ class LevelSource(ContoursSource):
                   mode: str = "lines", crs: str | None = None) -> "LevelSource":
         """A vector or ``x y z`` file (the rules of :func:`~.io.read_contours`), read by
         elevation ranges where the format allows it (:func:`~.stream.open_source`)."""
-        from .stream import open_source
+        from .io.stream import open_source
         return open_source(path, layer=layer, elevation_field=elevation_field, mode=mode, crs=crs)

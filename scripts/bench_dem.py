@@ -88,7 +88,7 @@ def read_raster(path, shape):
 
 
 def method_ours(layers, origin, grid, params, cap, skeleton=True, side=None):
-    from terrain_skeleton.core import dem
+    from terrain_skeleton.core.dem import surface as dem
     t0 = time.perf_counter()
     surf = dem.build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side or dem.SIDE_SIGHT)
     out = np.concatenate([b for _, b in dem.rasterize(surf, grid)]).astype(float)
@@ -150,7 +150,9 @@ def stats(err):
 
 
 def bench_set(name, cache, use_grass, cap, side_variants=True):
-    from terrain_skeleton.core import build_layers, dem, io
+    from terrain_skeleton.core import build_layers
+    from terrain_skeleton.core.dem import surface as dem
+    from terrain_skeleton.core.io import vector as io
     prep = prepare(name, cache)
     if prep is None:
         print(f"{name}: shared DEM missing, skipped")

@@ -1,5 +1,5 @@
 """Reading contours: fiona feature by feature (what ``read_contours`` does) against pyogrio's
-bulk WKB read parsed with ``core/wkb.py``, both through the same ``PartCollector``.
+bulk WKB read parsed with ``core/io/wkb.py``, both through the same ``PartCollector``.
 
     .venv/bin/python scripts/bench_read.py [--repeat 3]
 
@@ -16,7 +16,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 
-from terrain_skeleton.core import io, wkb  # noqa: E402
+from terrain_skeleton.core.io import vector as io, wkb  # noqa: E402
 from terrain_skeleton.core.contours import PartCollector  # noqa: E402
 
 DATA = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "data"))

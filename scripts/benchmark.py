@@ -122,8 +122,9 @@ def floor_of(path, field):
 
 
 def compute_only(path, field, workers):
-    from terrain_skeleton.core import Params, io
-    from terrain_skeleton.core.engine import ContoursSource, run_skeleton
+    from terrain_skeleton.core import Params
+    from terrain_skeleton.core.io import vector as io
+    from terrain_skeleton.core.skeleton.run import ContoursSource, run_skeleton
 
     class Drop:
         def write(self, table):
@@ -170,7 +171,7 @@ def peers(path, field, tmp):
     """Seconds of each peer on the closed contours, and ours on the same polygons."""
     import shapely
     from terrain_skeleton.core import Params
-    from terrain_skeleton.core.engine import run_skeleton
+    from terrain_skeleton.core.skeleton.run import run_skeleton
     from terrain_skeleton.core.model import Contours
     polys = closed_polygons(path, field, max_levels=PEER_LEVELS)
     rings = [(z, p) for z, ps in polys.items() for p in ps]

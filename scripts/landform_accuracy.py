@@ -103,7 +103,8 @@ def d8_lines(dem: str, min_cells: int = 20, negate: bool = False):
 
 def accuracy(dem: str, interval: float, resolution: float | None = None):
     """Counts of kept vertices: (considered, agreeing, unknown) and the level count."""
-    from terrain_skeleton.core import RIDGE, VALLEY, UNKNOWN, Params, build_layers, io, run
+    from terrain_skeleton.core import RIDGE, VALLEY, UNKNOWN, Params, build_layers, run
+    from terrain_skeleton.core.io import vector as io
     with tempfile.TemporaryDirectory() as folder:
         src, gpkg = contour(dem, interval, resolution, folder)
         c = io.read_contours(gpkg, elevation_field="elev", log=lambda m: None)

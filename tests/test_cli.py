@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, shared_file
-from terrain_skeleton.core.cli import main
+from terrain_skeleton.core.cli.skeleton import main
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 BIN = os.path.dirname(sys.executable)
@@ -102,7 +102,7 @@ def test_console_scripts_import_pyogrio_without_pandas(tmp_path):
     """A console script's process imports pyogrio without geopandas and pandas (about 110 MB)
     and can still import them afterwards, and pyogrio's raw reader and arrow writer work."""
     pytest.importorskip("pandas")
-    code = ("import sys; from terrain_skeleton.core.cli import lean_pyogrio; lean_pyogrio(); "
+    code = ("import sys; from terrain_skeleton.core.cli.skeleton import lean_pyogrio; lean_pyogrio(); "
             "import pyogrio, pyogrio.raw; "
             "print('pyogrio' in sys.modules, 'pandas' in sys.modules, 'geopandas' in sys.modules); "
             "import pandas; print(pandas.__name__)")

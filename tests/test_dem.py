@@ -7,8 +7,8 @@ import pytest
 
 from shapes import ring_parts
 from terrain_skeleton.core import Params, build_layers
-from terrain_skeleton.core import dem
-from terrain_skeleton.core.dem_cli import main
+from terrain_skeleton.core.dem import surface as dem
+from terrain_skeleton.core.cli.dem import main
 
 rasterio = pytest.importorskip("rasterio")
 
@@ -343,7 +343,7 @@ def test_like_with_another_crs_is_refused(tmp_path, capsys):
 def test_side_from_the_landform_when_the_faces_have_one():
     """A ridge whose faces say "below" turns its crest down; "checked" leaves it flat, and so
     does the default (the sight sees a ridge: the two disagree)."""
-    from terrain_skeleton.core import dem as D
+    from terrain_skeleton.core.dem import surface as D
     parts = analytic_contours(300.0, 1)
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
@@ -372,7 +372,7 @@ def test_faces_take_the_side_of_their_neighbours_third_corners():
     """Hand-checked: the two flat triangles of a square of four level-10 vertices, with a
     level-20 vertex north and one south of it: both neighbours across the square's chords
     reach level 20, so the square's face lies above its level."""
-    from terrain_skeleton.core import dem as D
+    from terrain_skeleton.core.dem import surface as D
     xy = np.array([[0, 0], [10, 0], [10, 10], [0, 10], [5, 30], [5, -20]], dtype=float)
     z = np.array([10, 10, 10, 10, 20, 20], dtype=float)
     lev = np.array([0, 0, 0, 0, 1, 1])
@@ -428,7 +428,7 @@ def test_locate_stays_between_corners_in_hull_slivers():
     """Vertices a hair inside a straight hull edge (reprojected contours along a DEM's border)
     make sliver triangles there; a walk stuck in one extrapolated to 1e12 m (terrain-dem on
     gdal_contour output warped to EPSG:4326). Heights stay within the triangle's corners."""
-    from terrain_skeleton.core.dem import make_tin
+    from terrain_skeleton.core.dem.surface import make_tin
     rng = np.random.default_rng(0)
     x = np.linspace(0, 1000, 200)
     bottom = np.column_stack([x, rng.uniform(0, 1e-9, len(x))])
@@ -536,7 +536,7 @@ def test_open_lines_are_prolonged_to_the_hull():
 def test_domain_rows_and_points_agree_with_a_hand_checked_polygon():
     """A 100 m square with a 40 m square hole (even-odd): cells in the ring are in, the hole and
     the outside are out, by the scan-line test and the point test alike."""
-    from terrain_skeleton.core.graph import Domain
+    from terrain_skeleton.core.skeleton.graph import Domain
     outer = [(0, 0), (100, 0), (100, 100), (0, 100)]
     hole = [(30, 30), (70, 30), (70, 70), (30, 70)]
     d = Domain.from_rings([outer, hole])

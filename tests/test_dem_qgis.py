@@ -14,7 +14,7 @@ pytestmark = pytest.mark.qgis
 from qgis.core import (QgsApplication, QgsProcessingContext, QgsProcessingException,  # noqa: E402
                        QgsProcessingFeedback, QgsProject, QgsRasterLayer)
 
-from terrain_skeleton.core.dem_cli import main as dem_main  # noqa: E402
+from terrain_skeleton.core.cli.dem import main as dem_main  # noqa: E402
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 ALG = "terrainskeleton:contourdem"

@@ -18,7 +18,7 @@ qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python
 pytestmark = pytest.mark.qgis
 
 from test_qgis import qgis_app, run_alg, table  # noqa: E402,F401  (the fixture starts QGIS)
-from terrain_skeleton.core.cli import main as cli_main  # noqa: E402
+from terrain_skeleton.core.cli.skeleton import main as cli_main  # noqa: E402
 from terrain_skeleton.core.crs import is_undefined  # noqa: E402
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")

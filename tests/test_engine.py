@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 import shapely
 
-from terrain_skeleton.core import Params, io
-from terrain_skeleton.core.engine import ContoursSource, run_skeleton
-from terrain_skeleton.core.output import (Column, GeoPackageWriter, Table, concat_tables,
+from terrain_skeleton.core import Params
+from terrain_skeleton.core.io import vector as io
+from terrain_skeleton.core.skeleton.run import ContoursSource, run_skeleton
+from terrain_skeleton.core.io.output import (Column, GeoPackageWriter, Table, concat_tables,
                                           linestrings_z_wkb, points_z_wkb, wkb_objects)
-from terrain_skeleton.core.pipeline import build_layers, run
+from terrain_skeleton.core.skeleton.pipeline import build_layers, run
 
 HERE = os.path.dirname(__file__)
 DEMO = os.path.join(HERE, "..", "data", "baranja_contours_10m.gpkg")
@@ -112,7 +113,7 @@ def test_dask_local_cluster_gives_identical_output(demo, serial):
 
 def test_unreachable_scheduler_is_one_line(demo, monkeypatch):
     pytest.importorskip("distributed")
-    from terrain_skeleton.core import engine
+    from terrain_skeleton.core.skeleton import run as engine
     from terrain_skeleton.core.model import InputError
     monkeypatch.setattr(engine, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(InputError, match="Dask scheduler"):
@@ -121,7 +122,7 @@ def test_unreachable_scheduler_is_one_line(demo, monkeypatch):
 
 def test_malformed_scheduler_address_is_bad_input(tmp_path, capsys):
     pytest.importorskip("distributed")
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     code = main([DEMO, "-o", str(tmp_path / "o.gpkg"), "--scheduler", "nonsense://"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) >= 1
@@ -133,7 +134,7 @@ def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
     """A scheduler with no worker: the run says it waits, then stops with one line (it used to
     wait for ever without a word)."""
     distributed = pytest.importorskip("distributed")
-    from terrain_skeleton.core import engine
+    from terrain_skeleton.core.skeleton import run as engine
     from terrain_skeleton.core.model import ClusterError
     monkeypatch.setattr(engine, "WORKER_TIMEOUT", 2.0)
     said = []
@@ -147,8 +148,8 @@ def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
 
 def test_cli_cluster_without_workers_exit_1_one_line(tmp_path, capsys, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from terrain_skeleton.core import engine
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.skeleton import run as engine
+    from terrain_skeleton.core.cli.skeleton import main
     monkeypatch.setattr(engine, "WORKER_TIMEOUT", 1.0)
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
                                   silence_logs=50) as cluster:
@@ -166,7 +167,7 @@ def test_lost_scheduler_is_one_line():
     is a CancelledError) or whose connection closed is a ClusterError, not an internal error."""
     import asyncio
     pytest.importorskip("distributed")
-    from terrain_skeleton.core.engine import _Dask
+    from terrain_skeleton.core.skeleton.run import _Dask
     from terrain_skeleton.core.model import ClusterError
 
     class Gone:
@@ -306,7 +307,7 @@ def test_arrow_and_raw_writers_write_the_same_file(demo, serial, tmp_path):
 def test_arrow_columns_from_buffers_equal_pyarrow(values, null):
     """The writer's columns, built from numpy buffers, are what ``pyarrow.array`` makes."""
     pa = pytest.importorskip("pyarrow")
-    from terrain_skeleton.core.output import arrow_array
+    from terrain_skeleton.core.io.output import arrow_array
     got = arrow_array(pa, values, null)
     want = pa.array(values.tolist() if values.dtype == object else values, mask=null,
                     type=pa.string() if values.dtype == object else None)
@@ -319,7 +320,7 @@ def test_console_write_imports_no_pandas(tmp_path):
     pytest.importorskip("pandas")
     pytest.importorskip("pyarrow")
     out = tmp_path / "o.gpkg"
-    code = ("import sys; from terrain_skeleton.core.cli import lean_pyogrio, main; lean_pyogrio(); "
+    code = ("import sys; from terrain_skeleton.core.cli.skeleton import lean_pyogrio, main; lean_pyogrio(); "
             f"code = main([{DEMO!r}, '--elevation-field', 'elev', '-o', {str(out)!r}, '--quiet']); "
             "print(code, 'pandas' in sys.modules)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -361,7 +362,7 @@ def test_wkb_objects_are_the_table_features():
 # the command line: identical files with workers, progress
 
 def test_cli_workers_write_identical_files(tmp_path):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     a, b = str(tmp_path / "a.gpkg"), str(tmp_path / "b.gpkg")
     assert main([DEMO, "-o", a, "--quiet", "--spheres"]) == 0
     assert main([DEMO, "-o", b, "--quiet", "--spheres", "--workers", "2"]) == 0
@@ -370,7 +371,7 @@ def test_cli_workers_write_identical_files(tmp_path):
 
 def test_cli_spheres_are_optional(tmp_path):
     import pyogrio
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     a = str(tmp_path / "a.gpkg")
     assert main([DEMO, "-o", a, "--quiet"]) == 0
     assert sorted(n for n, _ in pyogrio.list_layers(a)) == ["arcs", "crust", "nodes", "pruned", "skeleton"]
@@ -387,7 +388,7 @@ def _fake_result(n):
 
 
 def test_progress_bar_on_a_terminal():
-    from terrain_skeleton.core.cli import Progress
+    from terrain_skeleton.core.cli.skeleton import Progress
     stream = _Tty()
     p = Progress(4, 400, quiet=False, log=lambda m: None, stream=stream)
     for k in range(1, 5):
@@ -398,7 +399,7 @@ def test_progress_bar_on_a_terminal():
 
 
 def test_progress_lines_when_not_a_terminal():
-    from terrain_skeleton.core.cli import Progress
+    from terrain_skeleton.core.cli.skeleton import Progress
     lines = []
     p = Progress(100, 10_000, quiet=False, log=lines.append, stream=stdio.StringIO())
     for k in range(1, 101):
@@ -463,7 +464,7 @@ def test_progress_bar_on_a_pty_ends_at_100_percent(tmp_path, columns, rows):
 
 
 def test_progress_quiet_says_nothing():
-    from terrain_skeleton.core.cli import Progress
+    from terrain_skeleton.core.cli.skeleton import Progress
     lines, stream = [], _Tty()
     p = Progress(3, 30, quiet=True, log=lines.append, stream=stream)
     for k in range(1, 4):

@@ -17,7 +17,7 @@ import pyogrio
 import shapely
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from terrain_skeleton.core.cli import main
+from terrain_skeleton.core.cli.skeleton import main
 
 EXAMPLES = int(os.environ.get("TS_FUZZ_EXAMPLES", 60))
 #: SPEC §13 layers every run writes (graph's `nodes` and the optional `spheres` may join them)

@@ -9,7 +9,7 @@ import pytest
 import shapely
 
 from conftest import ROOT, shared_file
-from terrain_skeleton.core.generalize_cli import main
+from terrain_skeleton.core.cli.generalize import main
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 BIN = os.path.dirname(sys.executable)

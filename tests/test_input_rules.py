@@ -40,7 +40,7 @@ def _ring(cx, cy, r, n=24):
 
 
 def test_cli_chooses_the_elevation_field_by_its_name(tmp_path, capsys):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     rows = [({"type": "LineString", "coordinates": _ring(500000, 5000000, r)}, {"fid_": i, "ELEV": z})
             for i, (r, z) in enumerate([(300, 100.0), (200, 110.0), (100, 120.0)])]
     src = _write(tmp_path / "c.gpkg", rows, {"fid_": "int", "ELEV": "float"})
@@ -142,7 +142,7 @@ def _cone_points(cx, cy, scale):
 
 
 def test_cli_refuses_crs_less_degrees_and_takes_crs(tmp_path, capsys):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     src = _xyz(tmp_path / "deg.xyz", _cone_points(16.65, 45.77, 0.003))
     assert main([src, "-o", str(tmp_path / "o.gpkg")]) == 2
     err = capsys.readouterr().err
@@ -159,7 +159,7 @@ def test_cli_refuses_crs_less_degrees_and_takes_crs(tmp_path, capsys):
 
 
 def test_cli_antimeridian_points_go_to_zone_60_or_1(tmp_path, capsys):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     rows = [((float(x) + 180.0) % 360.0 - 180.0, y, z) for x, y, z in
             (r for r in _cone_points(180.0, -17.0, 0.003))]
     src = _xyz(tmp_path / "fiji.xyz", [(f"{x:.10f}", y, z) for x, y, z in rows])
@@ -174,7 +174,7 @@ def test_cli_antimeridian_points_go_to_zone_60_or_1(tmp_path, capsys):
 # x y z text files
 
 def test_xyz_decimal_commas_are_refused_with_the_line_number(tmp_path, capsys):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     rows = [r for r in _cone_points(502000.0, 5000000.0, 30.0)]
     text = ["# x y z"] + [" ".join(r) for r in rows]
     text[5] = "502000,00 5000000,00 100,0"
@@ -188,7 +188,7 @@ def test_xyz_decimal_commas_are_refused_with_the_line_number(tmp_path, capsys):
 
 @pytest.mark.parametrize("sep", [",", ", ", ";", "\t", "  "])
 def test_xyz_separators_read_the_same_points(tmp_path, sep):
-    from terrain_skeleton.core.io import read_xyz
+    from terrain_skeleton.core.io.vector import read_xyz
     rows = _cone_points(502000.0, 5000000.0, 30.0)
     c = read_xyz(_xyz(tmp_path / "p.xyz", rows, sep))
     expected = np.array(rows, dtype=float)
@@ -206,7 +206,7 @@ def _rings_rows(n=8, cx=500000.0, cy=5000000.0, size=400.0):
 
 def test_truncated_dbf_is_an_error_not_a_silent_loss(tmp_path, capsys):
     import os
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     src = _write(tmp_path / "c.shp", _rings_rows(8), {"elev": "float"}, driver="ESRI Shapefile")
     dbf = tmp_path / "c.dbf"
     os.truncate(dbf, os.path.getsize(dbf) - 2 * 12 - 3)     # the last two records and a bit
@@ -218,7 +218,7 @@ def test_truncated_dbf_is_an_error_not_a_silent_loss(tmp_path, capsys):
 
 def test_input_name_with_non_utf8_bytes(tmp_path, capsys):
     import os
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     folder = os.fsencode(str(tmp_path))
     src = _write(tmp_path / "plain.shp", _rings_rows(4), {"elev": "float"}, driver="ESRI Shapefile")
     for ext in (b".shp", b".shx", b".dbf", b".prj", b".cpg"):
@@ -234,7 +234,7 @@ def test_input_name_with_non_utf8_bytes(tmp_path, capsys):
 
 
 def test_lines_shorter_than_the_merge_tolerance_are_skipped_and_counted(tmp_path, capsys):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     rows = _rings_rows(3, size=4000.0)          # a data diagonal of 9 km: tolerance 9e-6 m
     x0, y0 = 500000.0, 5000000.0
     # a 2-vertex line 1e-8 m long and a closed ring 1.7e-5 m long (gdal_contour makes those)
@@ -256,7 +256,7 @@ def test_lines_shorter_than_the_merge_tolerance_are_skipped_and_counted(tmp_path
 
 
 def test_one_z_per_feature(tmp_path, capsys):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     a, b = _ring(500000, 5000000, 300), _ring(500000, 5000000, 200)
     src = _write(tmp_path / "m.gpkg", [({"type": "MultiLineString", "coordinates": [
         [(x, y, 10.0) for x, y in a], [(x, y, 20.0) for x, y in b]]}, {})], {}, geometry="3D MultiLineString")
@@ -266,7 +266,7 @@ def test_one_z_per_feature(tmp_path, capsys):
 
 
 def test_coordinates_beyond_any_map_are_refused(tmp_path, capsys):
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     rows = [({"type": "LineString", "coordinates": [(x * 1e300, y * 1e300) for x, y in _ring(1, 1, r)]},
              {"elev": z}) for r, z in ((0.5, 1.0), (0.3, 2.0))]
     src = _write(tmp_path / "huge.gpkg", rows, {"elev": "float"})
@@ -303,7 +303,7 @@ def test_geojson_property_of_mixed_types_does_not_stop_the_read(tmp_path, capsys
     """A property holding numbers in some features and text in others (GDAL types it JSON)
     is not the elevation: the file reads as the same file without it."""
     import json
-    from terrain_skeleton.core.io import read_contours
+    from terrain_skeleton.core.io.vector import read_contours
 
     def doc(names):
         feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": _ring(5e5, 5e6, r)},
@@ -323,7 +323,7 @@ def test_shapefile_whose_cpg_lies_is_one_line(tmp_path, capsys):
     """A .cpg saying UTF-8 over field names written in Latin-1 (a German 'Höhe'): one line
     naming the file and the .cpg, exit 2, not an internal error."""
     import fiona
-    from terrain_skeleton.core.cli import main
+    from terrain_skeleton.core.cli.skeleton import main
     path = tmp_path / "hoehe.shp"
     t = np.linspace(0, 2 * np.pi, 30, endpoint=False)
     schema = {"geometry": "LineString", "properties": {"Höhe": "float"}}

@@ -14,17 +14,17 @@ def test_wheel_contents(tmp_path):
     wheel = next(f for f in os.listdir(tmp_path) if f.endswith(".whl"))
     names = zipfile.ZipFile(tmp_path / wheel).namelist()
     for must in ("terrain_skeleton/__init__.py", "terrain_skeleton/core/__init__.py",
-                 "terrain_skeleton/core/cli.py", "terrain_skeleton/core/__main__.py",
-                 "terrain_skeleton/core/skeleton.py", "terrain_skeleton/metadata.txt"):
+                 "terrain_skeleton/core/cli/skeleton.py", "terrain_skeleton/core/__main__.py",
+                 "terrain_skeleton/core/skeleton/skeleton.py", "terrain_skeleton/metadata.txt"):
         assert must in names
     assert not any("/tests/" in n or n.startswith("tests/") for n in names)
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(tmp_path / wheel).read(entry).decode()
-    assert "terrain-skeleton = terrain_skeleton.core.cli:main" in text
+    assert "terrain-skeleton = terrain_skeleton.core.cli.skeleton:main" in text
 
 
 def test_core_imports_no_qgis():
-    code = ("import sys, terrain_skeleton.core, terrain_skeleton.core.cli, terrain_skeleton.core.io; "
+    code = ("import sys, terrain_skeleton.core, terrain_skeleton.core.cli.skeleton, terrain_skeleton.core.io.vector; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('qgis', 'PyQt5', 'processing')]; "
             "print(bad); sys.exit(1 if bad else 0)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -21,7 +21,7 @@ from qgis.core import (QgsApplication, QgsFeature, QgsGeometry,  # noqa: E402
 
 from qgis.PyQt.QtCore import QVariant  # noqa: E402
 
-from terrain_skeleton.core.cli import main as cli_main  # noqa: E402
+from terrain_skeleton.core.cli.skeleton import main as cli_main  # noqa: E402
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 MODEL = os.path.join(ROOT, "tests", "skeleton_background.model3")
@@ -635,7 +635,7 @@ def test_plugin_zip_installs_and_runs(tmp_path):
     from build_zip import build
     path = build(str(tmp_path / "dist"))
     names = zipfile.ZipFile(path).namelist()
-    assert "terrain_skeleton/metadata.txt" in names and "terrain_skeleton/core/skeleton.py" in names
+    assert "terrain_skeleton/metadata.txt" in names and "terrain_skeleton/core/skeleton/skeleton.py" in names
     assert {"terrain_skeleton/help/skeleton3d.html", "terrain_skeleton/help/crustfrompoints.html"} <= set(names)
     assert not any("/tests/" in n or "__pycache__" in n or n.endswith(".gpkg") for n in names)
     plugins = tmp_path / "plugins"

@@ -9,8 +9,9 @@ import shapely
 from scipy.spatial import cKDTree
 
 from conftest import shared_file
-from terrain_skeleton.core import Params, build_layers, io, run
-from terrain_skeleton.core.cli import main
+from terrain_skeleton.core import Params, build_layers, run
+from terrain_skeleton.core.io import vector as io
+from terrain_skeleton.core.cli.skeleton import main
 
 SETS = {
     "jacksboro": (("contours", "jacksboro_utm17_20m.gpkg"), ["--elevation-field", "ELEV"]),

@@ -2,7 +2,7 @@
 import numpy as np
 
 from terrain_skeleton.core.model import ContourLayer, Params
-from terrain_skeleton.core.pipeline import build_layers, run
+from terrain_skeleton.core.skeleton.pipeline import build_layers, run
 from terrain_skeleton.core.report import LevelReport, ReadReport, RunReport, is_warning, run_report
 
 

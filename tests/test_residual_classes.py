@@ -6,8 +6,8 @@ import pytest
 
 from shapes import skeleton
 from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL, ContourLayer, Params
-from terrain_skeleton.core.densify import densify
-from terrain_skeleton.core.skeleton import (classify, edge_keys, potential_residual,
+from terrain_skeleton.core.skeleton.sampling import densify
+from terrain_skeleton.core.skeleton.skeleton import (classify, edge_keys, potential_residual,
                                             skeleton_graph, triangulation)
 
 

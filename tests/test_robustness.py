@@ -11,7 +11,7 @@ import pytest
 from conftest import ROOT
 from shapes import circle, skeleton
 from terrain_skeleton.core import InputError
-from terrain_skeleton.core.cli import main
+from terrain_skeleton.core.cli.skeleton import main
 from terrain_skeleton.core.contours import PartCollector
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
@@ -393,7 +393,7 @@ def test_feet_crs_converts_the_smallest_visible_object(tmp_path, capsys):
 
 
 def test_levels_equal_up_to_float_rounding_are_one_level():
-    from terrain_skeleton.core.pipeline import group_levels
+    from terrain_skeleton.core.skeleton.pipeline import group_levels
     z = np.array([400.5, np.float32(400.5) + 1e-6, 400.50000001, 420.5, 10.0])
     levels, of = group_levels(z)
     assert levels.tolist() == [10.0, 400.5, 420.5] and of.tolist() == [1, 1, 1, 2, 0]
@@ -458,7 +458,7 @@ def test_output_path_is_a_folder(tmp_path, capsys):
 
 
 def test_unexpected_failure_is_one_line(tmp_path, capsys, monkeypatch):
-    import terrain_skeleton.core.engine as engine
+    import terrain_skeleton.core.skeleton.run as engine
 
     def broken(*a, **k):
         raise RuntimeError("boom\nsecond line")

@@ -14,7 +14,7 @@ import pytest
 
 from conftest import ROOT
 from terrain_skeleton.core import InputError, Params
-from terrain_skeleton.core.cli import main
+from terrain_skeleton.core.cli.skeleton import main
 
 BIN = os.path.dirname(sys.executable)
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
@@ -128,7 +128,7 @@ def test_output_is_a_folder_or_a_device(tmp_path, capsys):
 
 
 def test_vanishing_output_folder_is_an_output_error(tmp_path, capsys, monkeypatch):
-    import terrain_skeleton.core.engine as engine
+    import terrain_skeleton.core.skeleton.run as engine
     folder = tmp_path / "gone"
     folder.mkdir()
     real = engine.crust_table
@@ -283,7 +283,7 @@ def test_swallowed_interrupt_still_stops_the_run(sig, capsys):
     """A signal's exception raised inside a compiled module's finalizer is only reported as
     "Exception ignored" and the code goes on; the stop must still happen, through the run's
     polling, with the signal's exit status and no traceback printed."""
-    from terrain_skeleton.core.cli import parser, run_door
+    from terrain_skeleton.core.cli.skeleton import parser, run_door
     from terrain_skeleton.core.model import Cancelled
     from terrain_skeleton.core.runsafety import stop_signal
 

@@ -1,4 +1,4 @@
-"""The command line's source reads a file by elevation ranges (core/stream.py): the same levels
+"""The command line's source reads a file by elevation ranges (core/io/stream.py): the same levels
 as the whole read, to the bit, with memory that follows the largest level."""
 import os
 import tracemalloc
@@ -6,8 +6,10 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from terrain_skeleton.core import Params, io, stream
-from terrain_skeleton.core.engine import ContoursSource, run_skeleton
+from terrain_skeleton.core import Params
+from terrain_skeleton.core.io import stream
+from terrain_skeleton.core.io import vector as io
+from terrain_skeleton.core.skeleton.run import ContoursSource, run_skeleton
 from terrain_skeleton.core.model import InputError
 
 from conftest import shared_file
@@ -175,7 +177,7 @@ def test_run_from_the_streaming_source_equals_the_in_memory_run(small_loads):
 
 
 def test_cli_file_is_the_whole_read_file(tmp_path, monkeypatch):
-    from terrain_skeleton.core import cli
+    from terrain_skeleton.core.cli import skeleton as cli
     monkeypatch.setattr(stream, "LOAD_VERTICES", 2000)
     a, b = str(tmp_path / "a.gpkg"), str(tmp_path / "b.gpkg")
     assert cli.main([DEMO, "-o", a, "--quiet", "--spheres"]) == 0

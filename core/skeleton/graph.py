@@ -12,8 +12,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .geometry import cross2
-from .model import (END, INTERNAL, JUNCTION, PIT, RIDGE, SUMMIT, UNKNOWN, VALLEY, ContourLayer)
+from ..geometry import cross2
+from ..model import (END, INTERNAL, JUNCTION, PIT, RIDGE, SUMMIT, UNKNOWN, VALLEY, ContourLayer)
 
 #: an empty disc may stick out of the domain by this fraction of its radius and still count
 #: as inside: a disc through three samples of a ring on the domain's border bulges beyond the

@@ -24,12 +24,12 @@ from typing import Callable
 import numpy as np
 
 from .graph import disc_inside, Domain, LayerContext
-from .model import Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params
-from .output import arc_table, branch_table, crust_table, node_table, sphere_table
+from ..model import Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params
+from ..io.output import arc_table, branch_table, crust_table, node_table, sphere_table
 from .pipeline import (REL_MIN_LENGTH, REL_TOL, build_layers, layer_arcs_counted,
                        layer_spheres_counted)
-from .runsafety import worker_init
-from .report import LevelReport, ReadReport, RunReport, threshold_line
+from ..runsafety import worker_init
+from ..report import LevelReport, ReadReport, RunReport, threshold_line
 from .skeleton import process_layer
 
 

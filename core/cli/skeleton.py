@@ -9,9 +9,9 @@ import sys
 import time
 
 
-from .contours import as_number
-from .model import Cancelled, ClusterError, InputError, OutputError, Params
-from .runsafety import Interrupted, check_output, signals_as_interrupt, stop_signal
+from ..contours import as_number
+from ..model import Cancelled, ClusterError, InputError, OutputError, Params
+from ..runsafety import Interrupted, check_output, signals_as_interrupt, stop_signal
 
 PROG = "terrain-skeleton"
 
@@ -265,11 +265,11 @@ def _quiet_distributed() -> None:
 
 
 def _run(args, log) -> int:
-    from . import io
-    from .engine import run_skeleton
-    from .stream import open_source
-    from .output import LAYER_NAMES, GeoPackageWriter
-    from .report import threshold_line
+    from ..io import vector as io
+    from ..skeleton.run import run_skeleton
+    from ..io.stream import open_source
+    from ..io.output import LAYER_NAMES, GeoPackageWriter
+    from ..report import threshold_line
 
     inp = args.input
     xyz = io.is_xyz(inp)

@@ -40,11 +40,11 @@ import os
 
 import numpy as np
 
-from .contours import PartCollector
-from .crs import plan_crs
-from .engine import ContoursSource, _hull
-from .model import ContourLayer, InputError
-from .pipeline import _ranges, check_ranges, group_levels
+from ..contours import PartCollector
+from ..crs import plan_crs
+from ..skeleton.run import ContoursSource, _hull
+from ..model import ContourLayer, InputError
+from ..skeleton.pipeline import _ranges, check_ranges, group_levels
 
 #: the rules pass keeps the coordinates of at most about this many vertices at a time
 BATCH_VERTICES = 200_000
@@ -65,7 +65,7 @@ def open_source(path: str, *, layer: str | None = None, elevation_field: str | N
                 mode: str = "lines", crs: str | None = None, stream: bool = True):
     """The level source of a file: read by elevation ranges where it can be (see the module),
     else read whole into a :class:`~.engine.ContoursSource`. Both give the same levels."""
-    from . import io
+    from . import vector as io
     if stream and mode == "lines" and not io.is_xyz(path):
         try:
             source = StreamSource.open(path, layer=layer, elevation_field=elevation_field, crs=crs)
@@ -91,7 +91,7 @@ class _Parts:
         xy, counts, closed, z, cid, pidx, ring = drained
         m = len(counts)
         if (cid < 0).any() or (cid >= _MAX_FID).any() or (pidx >= (1 << _PIDX_BITS)).any():
-            from .io import NotStreamable
+            from .vector import NotStreamable
             raise NotStreamable("feature ids")
         off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         starts = off[:-1]
@@ -144,7 +144,7 @@ class _Degrees:
     def add(self, drained) -> None:
         xy, counts, closed, z, cid, pidx, ring = drained
         if (cid < 0).any() or (cid >= _MAX_FID).any() or (pidx >= (1 << _PIDX_BITS)).any():
-            from .io import NotStreamable
+            from .vector import NotStreamable
             raise NotStreamable("feature ids")
         self.cid.append(cid)
         self.pidx.append(pidx)
@@ -245,7 +245,7 @@ class StreamSource:
 
     @classmethod
     def open(cls, path, *, layer=None, elevation_field=None, crs=None) -> "StreamSource":
-        from . import io
+        from . import vector as io
         try:
             path.encode("utf-8")
         except UnicodeEncodeError:
@@ -308,7 +308,7 @@ class StreamSource:
         pass (fiona) saw? Compared by the features' bounding boxes, which pyogrio reads in
         one fast pass; ids repeated, missing or on other features (a view's ids differ
         between GDAL versions) make the file be read whole (:class:`NotStreamable`)."""
-        from . import io
+        from . import vector as io
         a = parts.arrays()
         keys = _keys(a["cid"], a["pidx"])
         if len(np.unique(keys)) != len(keys):
@@ -341,7 +341,7 @@ class StreamSource:
     # -- after the rules pass: the rules that need the whole data, the plan of the loads
 
     def _finish(self, collect, parts, crs_info, crs):
-        from . import io
+        from . import vector as io
         path = self._path
         a = parts.arrays()
         counts, closed = a["counts"], a["closed"]
@@ -359,7 +359,7 @@ class StreamSource:
         elif not crs and not io.is_undefined(self._info.crs_wkt) and crs_info is None:
             collect.notes.append("warning: the input's CRS could not be read; it is taken as having none")
         big = float(np.abs(np.array([lo_all, hi_all])).max())
-        from .contours import MAX_COORDINATE
+        from ..contours import MAX_COORDINATE
         if big > MAX_COORDINATE:
             raise InputError(f"{path}: coordinates up to {big:.3g} are beyond any map "
                              f"(more than {MAX_COORDINATE:g} units from the origin)")
@@ -470,7 +470,7 @@ class StreamSource:
     def _read_drained(self, fids: np.ndarray):
         """The parts of features ``fids`` through the input rules, as
         :meth:`PartCollector.drain` gives them, reprojected by the CRS plan; None if none."""
-        from . import io
+        from . import vector as io
         from . import wkb
         info = self._info
         import warnings

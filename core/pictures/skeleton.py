@@ -1,6 +1,6 @@
 """A picture of a result GeoPackage: one layer in plan, and the 3D skeleton with its arcs.
 
-``python -m terrain_skeleton.core.picture RESULT.gpkg -o RESULT.png [--level Z]``
+``python -m terrain_skeleton.core.pictures.skeleton RESULT.gpkg -o RESULT.png [--level Z]``
 """
 from __future__ import annotations
 

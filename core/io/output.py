@@ -16,8 +16,8 @@ from typing import Callable
 
 import numpy as np
 
-from .model import CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, InputError, LayerResult, OutputError, Spheres
-from .runsafety import partial_file
+from ..model import CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, InputError, LayerResult, OutputError, Spheres
+from ..runsafety import partial_file
 
 SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
                    "branch_id", "from_node", "to_node", "landform", "bounded")

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import cluster, cross2, edge_keys, order_chains, point_segment_distance, union_labels
-from .model import ContourLayer
+from ..geometry import cluster, cross2, edge_keys, order_chains, point_segment_distance, union_labels
+from ..model import ContourLayer
 
 #: a sample on (not just inside) the diametral circle counts as encroaching
 _ON_CIRCLE = 1.0 + 1e-9

@@ -1,6 +1,6 @@
 """A picture of a DEM from contours: its hillshade beside the plain TIN's, and their difference.
 
-``python -m terrain_skeleton.core.dem_picture OURS.tif PLAIN.tif -o PICTURE.png [--contours FILE]``
+``python -m terrain_skeleton.core.pictures.dem OURS.tif PLAIN.tif -o PICTURE.png [--contours FILE]``
 """
 from __future__ import annotations
 

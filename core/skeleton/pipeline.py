@@ -15,9 +15,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .graph import Domain, LayerContext
-from .geometry import SegmentGrid, crosses_segments, cross2  # noqa: F401 (re-exported)
-from .model import Arcs, Cancelled, ContourLayer, InputError, LayerResult, Params, Result, Spheres
-from .runsafety import worker_init
+from ..geometry import SegmentGrid, crosses_segments, cross2  # noqa: F401 (re-exported)
+from ..model import Arcs, Cancelled, ContourLayer, InputError, LayerResult, Params, Result, Spheres
+from ..runsafety import worker_init
 from .skeleton import process_layer
 
 _NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))

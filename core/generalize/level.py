@@ -52,7 +52,7 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .model import Cancelled, ContourLayer, InputError, _is_real
+from ..model import Cancelled, ContourLayer, InputError, _is_real
 
 METHODS = ("vector", "raster")
 

@@ -41,11 +41,11 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
-from .geometry import circumcentres, cluster, in_convex_polygon, walk_triangles
-from .model import Cancelled, ContourLayer, InputError, Params
+from ..geometry import circumcentres, cluster, in_convex_polygon, walk_triangles
+from ..model import Cancelled, ContourLayer, InputError, Params
 
 try:                                     # landform codes of SPEC §15 (the terrain graph)
-    from .model import RIDGE, VALLEY
+    from ..model import RIDGE, VALLEY
 except ImportError:                      # pragma: no cover - before the terrain graph
     RIDGE, VALLEY = 1, 2
 
@@ -413,7 +413,7 @@ def inside_rings(v: np.ndarray, tin: Tin, z: float) -> np.ndarray:
     ring = seg[~open_comp[comp[seg[:, 0]]]]
     if len(ring) == 0:
         return out
-    from .graph import Domain
+    from ..skeleton.graph import Domain
     return in_domain(v, Domain(tin.xy[ring[:, 0]], tin.xy[ring[:, 1]]))
 
 
@@ -1072,7 +1072,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     TINs of one band: those of its contour vertices, then of them and the points (about 2.5
     times the vertices; qhull takes about 600 bytes a point).
     """
-    from .engine import ContoursSource, plan_of
+    from ..skeleton.run import ContoursSource, plan_of
 
     if not (isinstance(cap, (int, float)) and math.isfinite(cap) and cap >= 0):
         raise InputError(f"--cap must be a non-negative number, not {cap!r}")

@@ -12,15 +12,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .densify import (MEDIAL_ROUNDS, Samples, densify, insert_samples, join_pieces, medial_splits,
+from .sampling import (MEDIAL_ROUNDS, Samples, densify, insert_samples, join_pieces, medial_splits,
                       ring_links, ring_orientation)
-from .geometry import (SegmentGrid, circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
+from ..geometry import (SegmentGrid, circumcentres, clip_segments, cluster, cross2, delaunay_edges, edge_keys,
                        first_index, group_reduce, in_convex_polygon, order_chains, triangulate,
                        union_labels, walk_triangles)
 from .graph import LayerContext, disc_inside, faces, innermost_rings, node_table, sampling_bulge
-from .model import (BACKGROUND, END, EXTERNAL, INTERNAL, PIT, SUMMIT, Branches, ContourLayer,
+from ..model import (BACKGROUND, END, EXTERNAL, INTERNAL, PIT, SUMMIT, Branches, ContourLayer,
                     LayerResult, Nodes, Params)
-from .report import LevelReport
+from ..report import LevelReport
 
 
 #: Voronoi edges shorter than this fraction of their circumradius are collapsed (SPEC §3)

@@ -7,9 +7,9 @@ import os
 import sys
 import time
 
-from .cli import _non_negative, _Parser, _positive, run_door
-from .model import InputError
-from .runsafety import check_output, stop_signal
+from .skeleton import _non_negative, _Parser, _positive, run_door
+from ..model import InputError
+from ..runsafety import check_output, stop_signal
 
 PROG = "terrain-dem"
 
@@ -70,8 +70,8 @@ def main(argv=None) -> int:
 def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: None):
     """The output grid and CRS for contours (world coordinates): ``--like``, or ``--resolution``
     over ``--extent`` (defaults: a round cell size, the contours' bounding box)."""
-    from . import raster
-    from .dem import Grid, default_resolution
+    from ..io import raster
+    from ..dem.surface import Grid, default_resolution
 
     crs = contours.crs_wkt
     if like is not None:
@@ -118,10 +118,11 @@ def refuse_outside(bounds, contours, what: str) -> None:
 def _run(args, log) -> int:
     import dataclasses
 
-    from . import io, raster
-    from .dem import build_surface, rasterize
-    from .pipeline import build_layers
-    from .report import ReadReport
+    from ..io import vector as io
+    from ..io import raster
+    from ..dem.surface import build_surface, rasterize
+    from ..skeleton.pipeline import build_layers
+    from ..report import ReadReport
 
     inp, out = args.input, args.output
     if not out.lower().endswith((".tif", ".tiff")):
@@ -140,8 +141,8 @@ def _run(args, log) -> int:
     for line in read.lines():
         log(line)
     stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
-    from .cli import Progress
-    from .dem import BAND_VERTICES
+    from .skeleton import Progress
+    from ..dem.surface import BAND_VERTICES
     # a large input is worked in bands, each level in each band a step (the vertices: a share)
     n_bands = max(1, math.ceil(len(contours.xy) / BAND_VERTICES))
     sizes = [len(lay.xy) / n_bands for lay in layers] * n_bands

@@ -17,9 +17,9 @@ from typing import Callable
 
 import numpy as np
 
-from .contours import PartCollector, as_elevation, guess_elevation_field
-from .crs import CrsInfo, is_undefined, utm_epsg  # noqa: F401 (utm_epsg: for callers)
-from .model import Contours, InputError, Result
+from ..contours import PartCollector, as_elevation, guess_elevation_field
+from ..crs import CrsInfo, is_undefined, utm_epsg  # noqa: F401 (utm_epsg: for callers)
+from ..model import Contours, InputError, Result
 from . import wkb
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
@@ -496,8 +496,8 @@ def read_domain(path: str, crs_wkt: str | None, log: Callable[[str], None] = pri
     ------
     InputError when the file cannot be read or holds no polygon.
     """
-    from .crs import degrees_fit
-    from .graph import Domain
+    from ..crs import degrees_fit
+    from ..skeleton.graph import Domain
     fiona = _fiona()
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file (--domain)")

@@ -14,8 +14,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .dem import NODATA, Grid
-from .model import InputError, OutputError
+from ..dem.surface import NODATA, Grid
+from ..model import InputError, OutputError
 
 
 def _rasterio():
@@ -80,7 +80,7 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
         raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
         raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
-    from .runsafety import partial_file
+    from ..runsafety import partial_file
     tmp = partial_file(folder, "terrain-dem", ".tif")
     tiled = grid.width >= 256 and grid.height >= 256
     profile = dict(driver="GTiff", width=grid.width, height=grid.height, count=1, dtype="float32",

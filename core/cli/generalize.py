@@ -16,10 +16,10 @@ import warnings
 
 import numpy as np
 
-from .cli import _Parser, _positive, run_door
-from .generalize import METHODS, GeneralizeParams, GeneralizeReport, generalize_levels, svo_line
-from .model import InputError, OutputError
-from .runsafety import partial_file
+from .skeleton import _Parser, _positive, run_door
+from ..generalize.level import METHODS, GeneralizeParams, GeneralizeReport, generalize_levels, svo_line
+from ..model import InputError, OutputError
+from ..runsafety import partial_file
 
 PROG = "terrain-generalize"
 LAYER = "contours"
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
 
 def tolerance(source) -> float:
     """The merge tolerance of the skeleton's levels (a 1e-9 fraction of the data's extent)."""
-    from .pipeline import REL_TOL
+    from ..skeleton.pipeline import REL_TOL
     lo, hi = source.extent
     diag = float(np.hypot(*(np.asarray(hi) - np.asarray(lo))))
     if not diag > 0:
@@ -82,9 +82,9 @@ def tolerance(source) -> float:
 
 
 def _run(args, log) -> int:
-    from . import io
-    from .engine import ContoursSource
-    from .runsafety import check_output
+    from ..io import vector as io
+    from ..skeleton.run import ContoursSource
+    from ..runsafety import check_output
 
     inp, out = args.input, args.output
     if io.is_xyz(inp):
@@ -150,7 +150,7 @@ class AttributeTable:
 def read_attributes(path: str, layer: str | None) -> AttributeTable:
     """Every field of the input layer, without geometries (pyogrio), keyed by feature id."""
     import pyogrio.raw
-    from . import io
+    from ..io import vector as io
 
     if layer is None:
         layer = io.list_layers(path)[0]
@@ -212,7 +212,7 @@ class ContoursWriter:
                 pass
 
     def _output_error(self, exc):
-        from .output import write_reason
+        from ..io.output import write_reason
         return OutputError(f"cannot write {self.path}: {write_reason(exc, self._folder)}")
 
     @property

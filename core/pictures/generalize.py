@@ -1,6 +1,6 @@
 """A picture of Li–Openshaw generalization with topology safety, at two target scales.
 
-``python -m terrain_skeleton.core.generalize_picture CONTOURS -o PICTURE.png
+``python -m terrain_skeleton.core.pictures.generalize CONTOURS -o PICTURE.png
 [--elevation-field FIELD] [--targets 50000 100000]``
 
 Each panel: the original contours (grey), the generalized ones (black), the places where
@@ -17,9 +17,9 @@ import numpy as np
 
 
 def _run(path, field, target):
-    from . import io
-    from .generalize import GeneralizeParams, generalize_levels
-    from .pipeline import build_layers, extent_of
+    from ..io import vector as io
+    from ..generalize.level import GeneralizeParams, generalize_levels
+    from ..skeleton.pipeline import build_layers, extent_of
 
     c = io.read_contours(path, elevation_field=field, log=lambda s: None)
     layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
@@ -118,7 +118,7 @@ def render(path: str, png: str, field: str | None = None, targets=(50_000, 100_0
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="terrain_skeleton.core.generalize_picture", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="terrain_skeleton.core.pictures.generalize", description=__doc__.splitlines()[0])
     p.add_argument("input")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--elevation-field")

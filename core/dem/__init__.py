@@ -1,0 +1,1 @@
+"""Contours to a DEM through the skeleton (SPEC §16)."""

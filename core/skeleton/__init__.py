@@ -1,0 +1,2 @@
+"""The 3D terrain skeleton (SPEC §1–§11, §14, §15): sampling, crust, skeleton, residual,
+branches, terrain graph, arcs and spheres, and the run over all levels."""
