@@ -422,11 +422,11 @@ def domain_problem(alg, parameters, context, key="DOMAIN"):
 
 
 def read_domain(source, crs, context, feedback=None):
-    """The polygons of a Processing source as a :class:`~..core.skeleton.graph.Domain` in ``crs`` (the
+    """The polygons of a Processing source as a :class:`~..core.domain.Domain` in ``crs`` (the
     contours' CRS), or raise when it holds none. A geographic source whose coordinates are not
     degrees is taken in ``crs`` (as the command line does)."""
     from ..core.crs import degrees_fit
-    from ..core.skeleton.graph import Domain
+    from ..core.domain import Domain
     request = QgsFeatureRequest().setNoAttributes()
     src_crs = source.sourceCrs()
     if crs.isValid() and src_crs.isValid() and src_crs != crs:

@@ -101,10 +101,11 @@ class ContourDem(TerrainSkeletonAlgorithm):
         return ok, message
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.dem.surface import NODATA, Grid, build_surface, default_resolution, rasterize
-        from ..core.cli.dem import refuse_outside
+        from ..core.dem.grid import default_resolution, rasterize, refuse_outside
+        from ..core.dem.surface import build_surface
+        from ..core.model import NODATA, Grid
         from ..core.model import Cancelled, InputError
-        from ..core.skeleton.pipeline import build_layers
+        from ..core.levels import build_layers
         from ..core.report import ReadReport
 
         source = self.parameterAsSource(parameters, self.INPUT, context)

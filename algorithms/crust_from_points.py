@@ -75,7 +75,8 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.model import Cancelled, InputError, Params
-        from ..core.skeleton.pipeline import build_layers, run_crust
+        from ..core.levels import build_layers
+        from ..core.skeleton.crust import run_crust
 
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:

@@ -106,9 +106,10 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
             self.OUTPUT, self.tr("Generalized contours"), QgsProcessing.TypeVectorLine))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.generalize.level import GeneralizeParams, GeneralizeReport, generalize_levels, svo_line
+        from ..core.generalize.level import generalize_levels
+        from ..core.generalize.params import GeneralizeParams, GeneralizeReport, svo_line
         from ..core.model import Cancelled, InputError
-        from ..core.skeleton.pipeline import build_layers, extent_of
+        from ..core.levels import build_layers, extent_of
         from ..core.report import ReadReport
 
         source = self.parameterAsSource(parameters, self.INPUT, context)

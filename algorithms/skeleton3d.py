@@ -185,7 +185,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.contours import as_number
-        from ..core.skeleton.run import ContoursSource, run_skeleton
+        from ..core.skeleton.run import run_skeleton
+        from ..core.source import ContoursSource
         from ..core.model import Cancelled, InputError, Params
         from ..core.io.output import ARC_FIELDS, CRUST_FIELDS, NODE_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
         from ..core.report import threshold_line

@@ -4,11 +4,13 @@ Contour lines -> per-layer medial axis (Delaunay + one-step crust/skeleton) -> p
 residual -> pruning to a map scale -> branches, arcs between layers, spheres.
 File input/output (fiona, pyproj) lives in :mod:`.io`, the command line in :mod:`.cli`.
 """
-from .skeleton.graph import Domain, LayerContext
+from .domain import Domain
+from .levels import build_layers
+from .skeleton.graph import LayerContext
 from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, LANDFORM_NAMES, NODE_KINDS, RIDGE,
                     UNKNOWN, VALLEY, Arcs, Branches, Cancelled, ContourLayer, InputError, LayerResult,
                     Nodes, OutputError, Params, Result, Spheres)
-from .skeleton.pipeline import build_layers, run
+from .skeleton.run import compute_skeleton, run_skeleton
 from .skeleton.skeleton import process_layer
 
 __all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult", "OutputError",

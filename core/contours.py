@@ -275,7 +275,7 @@ class PartCollector:
         a part here that the engine then collapses.
         """
         if not self._xy:
-            self._refuse_empty()
+            self.refuse_empty()
         xy = self.coordinates()
         plan = plan_crs(crs, xy, self.source, crs_hint)
         output_wkt = crs.wkt if plan.output == "source" else None
@@ -296,14 +296,14 @@ class PartCollector:
         cid, pidx = np.concatenate(self._cid), np.concatenate(self._pidx)
         offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         if self.mode == "lines":
-            keep = self._long_enough(xy, offsets, closed)
+            keep = self.long_enough(xy, offsets, closed)
             if not keep.all():
                 self.skip_short(keep, closed)
                 take = np.repeat(keep, counts)
                 xy, counts = xy[take], counts[keep]
                 closed, z, cid, pidx = closed[keep], z[keep], cid[keep], pidx[keep]
                 offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-            self._refuse_bands(xy, counts, z, np.asarray(self._ring, dtype=bool)[keep] if self._ring else None)
+            self.refuse_bands(xy, counts, z, np.asarray(self._ring, dtype=bool)[keep] if self._ring else None)
         notes = (f"warning: {plan.warning}",) if plan.warning else ()
         report = dataclasses.replace(self.report(len(counts), int(counts.sum())), crs=plan.message,
                                      notes=notes + tuple(self.notes))
@@ -311,7 +311,7 @@ class PartCollector:
                         reprojected_to=f"EPSG:{plan.target_epsg}" if plan.reproject else None,
                         metres_per_unit=plan.metres_per_unit, report=report)
 
-    def _refuse_bands(self, xy, counts, z, ring) -> None:
+    def refuse_bands(self, xy, counts, z, ring) -> None:
         """Refuse polygons that are elevation bands (``gdal_contour -p``): a band's outline runs
         along its lower and its upper contour, so most of its vertices are also vertices of the
         bands of other elevations. Contours of two levels never share a point."""
@@ -332,7 +332,7 @@ class PartCollector:
                              "(gdal_contour without -p)")
 
     def skip_short(self, keep, closed) -> None:
-        """Count the parts left out by :meth:`_long_enough` (``keep`` False), lines and rings;
+        """Count the parts left out by :meth:`long_enough` (``keep`` False), lines and rings;
         refuse the input when none is left."""
         n_open = int((~keep & ~closed).sum())
         n_ring = int((~keep & closed).sum())
@@ -342,17 +342,17 @@ class PartCollector:
             self.skip("rings shorter than the merge tolerance", n_ring)
         if not keep.any():
             self._xy = []
-            self._refuse_empty()
+            self.refuse_empty()
 
     @staticmethod
     def skip_tolerance(lo, hi) -> float:
-        """The distance under which :meth:`_long_enough` drops a vertex, for data from ``lo``
+        """The distance under which :meth:`long_enough` drops a vertex, for data from ``lo``
         to ``hi``: twice the engine's merge tolerance."""
-        from .skeleton.pipeline import REL_TOL
+        from .levels import REL_TOL
         return 2.0 * REL_TOL * float(np.hypot(*(np.asarray(hi) - np.asarray(lo))))
 
     @staticmethod
-    def _long_enough(xy, offsets, closed, tol: float | None = None) -> np.ndarray:
+    def long_enough(xy, offsets, closed, tol: float | None = None) -> np.ndarray:
         """(m,) bool: does each part keep 2 vertices (a ring 3) once the vertices within twice
         the merge tolerance of the previous one are dropped, as the engine's cleaning does?
         ``tol``: that distance (default from the extent of ``xy``)."""
@@ -377,7 +377,7 @@ class PartCollector:
         n_kept = n_kept - back
         return np.where(closed, n_kept >= 3, n_kept >= 2)
 
-    def _refuse_empty(self):
+    def refuse_empty(self):
         what = "points" if self.mode == "points" else "contour lines"
         raise InputError(f"{self.source}: no usable {what} ({self.features} features read"
                          + (f"; skipped: {', '.join(f'{c} {w}' for w, c in self.skipped.items())}" if self.skipped else "")

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import Delaunay, QhullError, cKDTree
+from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
 
 def in_convex_polygon(xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
@@ -540,3 +540,50 @@ def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarra
     allxy = np.concatenate([a, b, sa, sb])
     h = max(float(np.median(np.hypot(*(b - a).T))), float(np.median(np.hypot(*(sb - sa).T))))
     return SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0))).crosses(a, b)
+
+
+def ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Concatenation of ``arange(s, s + c)`` for each pair (s, c), vectorized (int64)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    rel = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    return np.repeat(np.asarray(starts, dtype=np.int64), counts) + rel
+
+
+#: sine of the turn below which a convex-hull vertex counts as on the line of its neighbours
+HULL_TURN = 1e-7
+
+
+def convex_hull(xy: np.ndarray) -> np.ndarray:
+    """The convex hull's vertices, counter-clockwise from the lowest (x, then y): the same
+    array whichever superset of the hull's vertices ``xy`` is (a streaming source has only
+    candidates).
+
+    Parameters
+    ----------
+    xy : (n, 2) float array
+
+    Returns
+    -------
+    (h, 2) float array; the distinct points when they span no area (fewer than three, or
+    collinear)
+    """
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):
+        return np.unique(xy, axis=0)
+    # qhull keeps or drops vertices all but on a line through their neighbours depending on
+    # the other points: such vertices (turning by less than HULL_TURN) are dropped, so that
+    # the hull of all samples and that of a superset of its vertices agree
+    while len(hull) > 3:
+        a, c = np.roll(hull, 1, axis=0), np.roll(hull, -1, axis=0)
+        u, v = hull - a, c - hull
+        turn = (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]) / np.maximum(np.hypot(*u.T) * np.hypot(*v.T), 1e-300)
+        k = int(np.argmin(turn))
+        if turn[k] > HULL_TURN:
+            break
+        hull = np.delete(hull, k, axis=0)
+    first = int(np.lexsort((hull[:, 1], hull[:, 0]))[0])
+    return np.roll(hull, -first, axis=0)

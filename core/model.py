@@ -46,7 +46,7 @@ class Cancelled(RuntimeError):
     """The caller asked the run to stop (Ctrl-C, QGIS cancel button)."""
 
 
-def _is_real(value) -> bool:
+def is_real(value) -> bool:
     """A real number (Python or numpy int/float), not a bool."""
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
@@ -100,22 +100,22 @@ class Params:
             raise InputError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         for name in ("outlier_sigma", "source_scale", "target_scale", "svo_mm", "sphere_factor"):
             value = getattr(self, name)
-            if not (_is_real(value) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name.replace('_', '-')} must be a positive number, not {value!r}")
             object.__setattr__(self, name, float(value))
         if self.target_scale < self.source_scale:
             raise InputError(
                 f"target scale 1:{self.target_scale:g} is larger than source scale "
                 f"1:{self.source_scale:g}; generalization goes to a smaller scale (larger denominator)")
-        if not (_is_real(self.metres_per_unit) and math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
+        if not (is_real(self.metres_per_unit) and math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
             raise InputError(f"the CRS unit's length in metres must be positive, not {self.metres_per_unit!r}")
         object.__setattr__(self, "metres_per_unit", float(self.metres_per_unit))
         if self.medial_length is not None:
-            if not (_is_real(self.medial_length) and math.isfinite(self.medial_length) and self.medial_length >= 0):
+            if not (is_real(self.medial_length) and math.isfinite(self.medial_length) and self.medial_length >= 0):
                 raise InputError(f"the medial sampling length must be a non-negative number, not {self.medial_length!r}")
             object.__setattr__(self, "medial_length", float(self.medial_length))
         if self.threshold is not None:
-            if not (_is_real(self.threshold) and math.isfinite(self.threshold) and self.threshold >= 0):
+            if not (is_real(self.threshold) and math.isfinite(self.threshold) and self.threshold >= 0):
                 raise InputError(f"threshold must be a non-negative number of ground units, not {self.threshold!r}")
             object.__setattr__(self, "threshold", float(self.threshold))
 
@@ -349,3 +349,60 @@ class Result:
     dropped_arcs: int = 0
     #: spheres dropped as degenerate (radius above ``params.sphere_factor`` × circumradius)
     degenerate_spheres: int = 0
+
+
+#: the GeoTIFF's nodata value (outside the data domain and the TIN)
+NODATA = -9999.0
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A north-up raster grid in world coordinates of the contours' CRS.
+
+    ``left``/``top`` are the outer edges of the upper-left cell; cell (row, col) has its centre
+    at ``(left + (col + 0.5)·res_x, top - (row + 0.5)·res_y)``.
+    """
+
+    left: float
+    top: float
+    res_x: float
+    res_y: float
+    width: int
+    height: int
+
+    def __post_init__(self):
+        for name in ("res_x", "res_y"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"the grid's cell size must be a positive number, not {v!r}")
+        if self.width < 1 or self.height < 1:
+            raise InputError(f"the grid has no cells ({self.width} x {self.height})")
+
+    @property
+    def bounds(self):
+        """(xmin, ymin, xmax, ymax) of the grid's outer edges."""
+        return (self.left, self.top - self.height * self.res_y,
+                self.left + self.width * self.res_x, self.top)
+
+    def centres(self, row0: int, row1: int) -> np.ndarray:
+        """(k, 2) world coordinates of the cell centres of rows ``row0:row1``, row-major."""
+        x = self.left + (np.arange(self.width) + 0.5) * self.res_x
+        y = self.top - (np.arange(row0, row1) + 0.5) * self.res_y
+        xx, yy = np.meshgrid(x, y)
+        return np.column_stack([xx.ravel(), yy.ravel()])
+
+    @staticmethod
+    def covering(xmin: float, ymin: float, xmax: float, ymax: float, resolution: float) -> "Grid":
+        """The grid of square ``resolution`` cells aligned on multiples of it that covers a box."""
+        if not (math.isfinite(resolution) and resolution > 0):
+            raise InputError(f"--resolution must be a positive number, not {resolution!r}")
+        if not (xmax > xmin and ymax > ymin):
+            raise InputError(f"the extent {xmin:g} {ymin:g} {xmax:g} {ymax:g} is empty "
+                             "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
+        left = math.floor(xmin / resolution) * resolution
+        top = math.ceil(ymax / resolution) * resolution
+        width = max(1, math.ceil((xmax - left) / resolution - 1e-9))
+        height = max(1, math.ceil((top - ymin) / resolution - 1e-9))
+        if width * height > 4_000_000_000:
+            raise InputError(f"a {resolution:g} cell size gives {width} x {height} cells; choose a larger --resolution")
+        return Grid(left, top, resolution, resolution, width, height)

@@ -88,12 +88,15 @@ def read_raster(path, shape):
 
 
 def method_ours(layers, origin, grid, params, cap, skeleton=True, side=None):
-    from terrain_skeleton.core.dem import surface as dem
+    from terrain_skeleton.core.dem.grid import flat_cells, rasterize
+    from terrain_skeleton.core.dem.points import SIDE_SIGHT
+    from terrain_skeleton.core.dem.surface import build_surface
+    from terrain_skeleton.core.model import NODATA, Grid
     t0 = time.perf_counter()
-    surf = dem.build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side or dem.SIDE_SIGHT)
-    out = np.concatenate([b for _, b in dem.rasterize(surf, grid)]).astype(float)
+    surf = build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side or SIDE_SIGHT)
+    out = np.concatenate([b for _, b in rasterize(surf, grid)]).astype(float)
     dt = time.perf_counter() - t0
-    return out, out != dem.NODATA, dt, surf
+    return out, out != NODATA, dt, surf
 
 
 def method_scipy_tin(contours, grid):
@@ -151,15 +154,16 @@ def stats(err):
 
 def bench_set(name, cache, use_grass, cap, side_variants=True):
     from terrain_skeleton.core import build_layers
-    from terrain_skeleton.core.dem import surface as dem
-    from terrain_skeleton.core.io import vector as io
+    from terrain_skeleton.core.dem.grid import flat_cells
+    from terrain_skeleton.core.model import Grid
+    from terrain_skeleton.core import io
     prep = prepare(name, cache)
     if prep is None:
         print(f"{name}: shared DEM missing, skipped")
         return None
     truth_path, contours_path, interval = prep
     truth, tvalid, T, crs_wkt = read_truth(truth_path)
-    grid = dem.Grid(T.c, T.f, T.a, -T.e, truth.shape[1], truth.shape[0])
+    grid = Grid(T.c, T.f, T.a, -T.e, truth.shape[1], truth.shape[0])
     c = io.read_contours(contours_path, elevation_field="ELEV", log=lambda m: None)
     layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
     params = None
@@ -200,8 +204,8 @@ def bench_set(name, cache, use_grass, cap, side_variants=True):
     rows = []
     for label, (a, ok, dt) in results.items():
         rows.append((label, stats(a[common] - truth[common]), dt))
-    inside_b, flat_b = dem.flat_cells(plain_surf, grid)
-    inside_a, flat_a = dem.flat_cells(surf, grid)
+    inside_b, flat_b = flat_cells(plain_surf, grid)
+    inside_a, flat_a = flat_cells(surf, grid)
     return dict(name=name, rows=rows, cells=int(common.sum()), vertices=len(c.xy), levels=len(layers),
                 interval=interval, flat_before=flat_b / max(1, inside_b), flat_after=flat_a / max(1, inside_a),
                 points=surf.report.points, sides=sides)

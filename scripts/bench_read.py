@@ -16,7 +16,9 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 
-from terrain_skeleton.core.io import vector as io, wkb  # noqa: E402
+from terrain_skeleton.core import io  # noqa: E402
+from terrain_skeleton.core.io import wkb  # noqa: E402
+from terrain_skeleton.core.io.crs import crs_info, reprojection  # noqa: E402
 from terrain_skeleton.core.contours import PartCollector  # noqa: E402
 
 DATA = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "data"))
@@ -36,8 +38,8 @@ def with_pyogrio(path, field):
     zs = values[0].tolist() if field else [None] * len(geoms)
     for fid, g, z in zip(fids.tolist(), geoms, zs):
         collect.add(fid, wkb.parse(g), z)
-    info = io.crs_info(pyogrio.read_info(path)["crs"], path)
-    return collect.finish(info, io._reproject(info) if info else None)
+    info = crs_info(pyogrio.read_info(path)["crs"], path)
+    return collect.finish(info, reprojection(info) if info else None)
 
 
 def best(fn, repeat):

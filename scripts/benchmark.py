@@ -123,8 +123,9 @@ def floor_of(path, field):
 
 def compute_only(path, field, workers):
     from terrain_skeleton.core import Params
-    from terrain_skeleton.core.io import vector as io
-    from terrain_skeleton.core.skeleton.run import ContoursSource, run_skeleton
+    from terrain_skeleton.core import io
+    from terrain_skeleton.core.skeleton.run import run_skeleton
+    from terrain_skeleton.core.source import ContoursSource
 
     class Drop:
         def write(self, table):

@@ -103,13 +103,14 @@ def d8_lines(dem: str, min_cells: int = 20, negate: bool = False):
 
 def accuracy(dem: str, interval: float, resolution: float | None = None):
     """Counts of kept vertices: (considered, agreeing, unknown) and the level count."""
-    from terrain_skeleton.core import RIDGE, VALLEY, UNKNOWN, Params, build_layers, run
-    from terrain_skeleton.core.io import vector as io
+    from terrain_skeleton.core import RIDGE, VALLEY, UNKNOWN, Params, build_layers, compute_skeleton
+    from terrain_skeleton.core.source import ContoursSource
+    from terrain_skeleton.core import io
     with tempfile.TemporaryDirectory() as folder:
         src, gpkg = contour(dem, interval, resolution, folder)
         c = io.read_contours(gpkg, elevation_field="elev", log=lambda m: None)
         layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
-        res = run(layers, Params(metres_per_unit=c.metres_per_unit), origin=origin)
+        res = compute_skeleton(ContoursSource.from_layers(layers, origin), Params(metres_per_unit=c.metres_per_unit))
         xy, z, lf = [], [], []
         for lay in res.layers:
             k = lay.kept

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from terrain_skeleton.core import Params, build_layers, run
+from terrain_skeleton.core import Params, build_layers, compute_skeleton
+from terrain_skeleton.core.source import ContoursSource
 
 
 def ring_parts(parts):
@@ -19,7 +20,7 @@ def ring_parts(parts):
 def skeleton(parts, domain=None, **params):
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    return run(layers, Params(**params), origin=origin, domain=domain)
+    return compute_skeleton(ContoursSource.from_layers(layers, origin), Params(**params), domain=domain)
 
 
 def circle(n, r=100.0, centre=(0.0, 0.0), rng=None, noise=0.0):

@@ -102,7 +102,7 @@ def test_console_scripts_import_pyogrio_without_pandas(tmp_path):
     """A console script's process imports pyogrio without geopandas and pandas (about 110 MB)
     and can still import them afterwards, and pyogrio's raw reader and arrow writer work."""
     pytest.importorskip("pandas")
-    code = ("import sys; from terrain_skeleton.core.cli.skeleton import lean_pyogrio; lean_pyogrio(); "
+    code = ("import sys; from terrain_skeleton.core.cli.args import lean_pyogrio; lean_pyogrio(); "
             "import pyogrio, pyogrio.raw; "
             "print('pyogrio' in sys.modules, 'pandas' in sys.modules, 'geopandas' in sys.modules); "
             "import pandas; print(pandas.__name__)")
@@ -152,7 +152,7 @@ def test_domain_polygon_bounds_the_kept_skeleton(tmp_path, capsys):
     """--domain (SPEC §15): with the western half of the demo as the domain, every kept vertex
     lies inside it, at least as far from its border as from the nearest contour of its level
     (its empty disc, whose radius is at least that, lies inside, up to the slack of
-    graph.DOMAIN_SLACK); more edges are unbounded
+    domain.DOMAIN_SLACK); more edges are unbounded
     than with the default domain (the convex hull)."""
     import pyogrio.raw
     import shapely

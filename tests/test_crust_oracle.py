@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from terrain_skeleton.core.skeleton.skeleton import one_step_crust, triangulation
+from terrain_skeleton.core.skeleton.crust import one_step_crust, triangulation
 
 
 def abe_crust(samples, chunk=256):

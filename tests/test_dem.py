@@ -7,7 +7,13 @@ import pytest
 
 from shapes import ring_parts
 from terrain_skeleton.core import Params, build_layers
-from terrain_skeleton.core.dem import surface as dem
+from terrain_skeleton.core.dem.grid import flat_cells, rasterize
+from terrain_skeleton.core.dem.points import CAP, SIDE_CHECKED, SIDE_LANDFORM, SIDE_SIGHT, SIDE_SLOPE, face_sides, level_points
+from terrain_skeleton.core.dem.rays import crossing_counts, open_end_walls
+from terrain_skeleton.core.dem.surface import build_surface
+from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
+from terrain_skeleton.core.geometry import in_convex_polygon
+from terrain_skeleton.core.model import NODATA, Grid
 from terrain_skeleton.core.cli.dem import main
 
 rasterio = pytest.importorskip("rasterio")
@@ -51,10 +57,10 @@ def analytic_contours(half_length, sign, step=5.0, base=500.0):
     return parts
 
 
-def surface_of(parts, cap=dem.CAP, skeleton=True):
+def surface_of(parts, cap=CAP, skeleton=True):
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    return dem.build_surface(layers, Params(), origin, cap=cap, skeleton=skeleton)
+    return build_surface(layers, Params(), origin, cap=cap, skeleton=skeleton)
 
 
 @pytest.mark.parametrize("half_length", [0.0, 300.0], ids=["cone", "ridge"])
@@ -125,16 +131,16 @@ def test_contours_only_at_the_border_give_the_plane():
 def test_grid_strips_and_nodata_outside_the_hull():
     parts = analytic_contours(0.0, 1)
     ours = surface_of(parts)
-    grid = dem.Grid.covering(-500, -500, 500, 500, 10.0)
-    whole = np.concatenate([b for _, b in dem.rasterize(ours, grid)])
-    strips = np.concatenate([b for _, b in dem.rasterize(ours, grid, rows=7)])
+    grid = Grid.covering(-500, -500, 500, 500, 10.0)
+    whole = np.concatenate([b for _, b in rasterize(ours, grid)])
+    strips = np.concatenate([b for _, b in rasterize(ours, grid, rows=7)])
     np.testing.assert_array_equal(whole, strips)
     assert whole.dtype == np.float32 and whole.shape == (grid.height, grid.width)
     centres = grid.centres(0, grid.height)
     outside = crest_distance(centres, 0.0) > INNER + (RINGS - 1) * SPACING + 1e-6
-    assert (whole.ravel()[outside] == dem.NODATA).all()
+    assert (whole.ravel()[outside] == NODATA).all()
     inside = crest_distance(centres, 0.0) < INNER + (RINGS - 1) * SPACING - 5.0
-    assert (whole.ravel()[inside] != dem.NODATA).all()
+    assert (whole.ravel()[inside] != NODATA).all()
 
 
 def test_in_convex_polygon_against_brute_force():
@@ -146,13 +152,13 @@ def test_in_convex_polygon_against_brute_force():
     a, b = hull, np.roll(hull, -1, axis=0)
     cross = (b[None, :, 0] - a[None, :, 0]) * (q[:, None, 1] - a[None, :, 1]) - \
             (b[None, :, 1] - a[None, :, 1]) * (q[:, None, 0] - a[None, :, 0])
-    np.testing.assert_array_equal(dem.in_convex_polygon(q, hull), (cross >= 0).all(axis=1))
+    np.testing.assert_array_equal(in_convex_polygon(q, hull), (cross >= 0).all(axis=1))
 
 
 def test_locate_matches_scipy():
     rng = np.random.default_rng(4)
     xy = rng.uniform(0, 100, (2000, 2))
-    tin = dem.make_tin(xy, rng.uniform(0, 10, 2000))
+    tin = make_tin(xy, rng.uniform(0, 10, 2000))
     q = rng.uniform(-10, 110, (20000, 2))
     s, h = tin.locate(q)
     ref = tin.delaunay.find_simplex(q)
@@ -167,7 +173,7 @@ def test_walk_from_a_nearby_triangle_matches_scipy():
     the hull come out as outside (-1, NaN)."""
     rng = np.random.default_rng(5)
     xy = rng.uniform(0, 100, (2000, 2))
-    tin = dem.make_tin(xy, rng.uniform(0, 10, 2000))
+    tin = make_tin(xy, rng.uniform(0, 10, 2000))
     q = rng.uniform(-10, 110, (20000, 2))
     start = tin.delaunay.find_simplex(np.clip(q + rng.normal(0, 3, q.shape), 10, 90))
     assert (start >= 0).all()
@@ -212,15 +218,15 @@ def test_cli_writes_a_float32_geotiff_in_the_contours_crs(tmp_path, capsys):
     assert code == 0, err
     assert "skeleton points heighted" in err
     with rasterio.open(out) as r:
-        assert r.dtypes[0] == "float32" and r.nodata == dem.NODATA
+        assert r.dtypes[0] == "float32" and r.nodata == NODATA
         assert r.crs.to_epsg() == 32633
         assert r.profile["compress"].lower() == "deflate"
         assert r.res == (10.0, 10.0)
         a = r.read(1)
-        rows, cols = np.nonzero(a != dem.NODATA)
+        rows, cols = np.nonzero(a != NODATA)
         xy = cell_centres(r.transform, rows, cols) - [500_000.0, 5_000_000.0]
     np.testing.assert_allclose(a[rows, cols], true_height(xy, 300.0, 1), atol=0.1 * DELTA)
-    assert (a == dem.NODATA).any()
+    assert (a == NODATA).any()
     assert sorted(os.listdir(tmp_path)) == ["dem.tif", "hill.geojson"]
     assert oct(os.stat(out).st_mode & 0o077) != "0o0"
 
@@ -238,7 +244,7 @@ def test_cli_like_copies_the_grid(tmp_path, capsys):
     with rasterio.open(out) as r:
         assert r.transform == transform and (r.width, r.height) == (90, 60) and r.crs.to_epsg() == 32633
         a = r.read(1)
-    rows, cols = np.nonzero(a != dem.NODATA)
+    rows, cols = np.nonzero(a != NODATA)
     xy = cell_centres(transform, rows, cols) - [500_000.0, 5_000_000.0]
     np.testing.assert_allclose(a[rows, cols], true_height(xy, 0.0, -1), atol=0.1 * DELTA)
 
@@ -290,7 +296,7 @@ def test_cli_cap_zero_is_the_plain_tin(tmp_path, capsys):
     assert "0 skeleton points heighted" in err
     with rasterio.open(out) as r:
         a, t = r.read(1), r.transform
-    rows, cols = np.nonzero(a != dem.NODATA)
+    rows, cols = np.nonzero(a != NODATA)
     xy = cell_centres(t, rows, cols) - [500_000.0, 5_000_000.0]
     top = crest_distance(xy, 300.0) < INNER - 10
     assert top.sum() > 50 and np.all(a[rows, cols][top] == 500.0)
@@ -343,22 +349,21 @@ def test_like_with_another_crs_is_refused(tmp_path, capsys):
 def test_side_from_the_landform_when_the_faces_have_one():
     """A ridge whose faces say "below" turns its crest down; "checked" leaves it flat, and so
     does the default (the sight sees a ridge: the two disagree)."""
-    from terrain_skeleton.core.dem import surface as D
     parts = analytic_contours(300.0, 1)
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    base = D.make_tin(*D.contour_vertices(layers, 1e-9))
+    base = make_tin(*contour_vertices(layers, 1e-9))
     levels = np.array([lay.elevation for lay in layers])
     top = len(layers) - 1
-    faces = D.face_sides(base)
+    faces = face_sides(base)
     inner = base.level == top
     assert inner.sum() > 10 and (faces[inner] == 1).all()          # the top ring's inside is above
     wrong = np.where(inner, -1, faces).astype(np.int8)
-    slope, _, _ = D.level_points(base, top, levels, faces, side_from=D.SIDE_SLOPE)
-    forced, _, _ = D.level_points(base, top, levels, wrong, side_from=D.SIDE_LANDFORM)
-    checked, _, _ = D.level_points(base, top, levels, wrong, side_from=D.SIDE_CHECKED)
-    sight, _, _ = D.level_points(base, top, levels, faces, side_from=D.SIDE_SIGHT)
-    doubted, _, _ = D.level_points(base, top, levels, wrong, side_from=D.SIDE_SIGHT)
+    slope, _, _ = level_points(base, top, levels, faces, side_from=SIDE_SLOPE)
+    forced, _, _ = level_points(base, top, levels, wrong, side_from=SIDE_LANDFORM)
+    checked, _, _ = level_points(base, top, levels, wrong, side_from=SIDE_CHECKED)
+    sight, _, _ = level_points(base, top, levels, faces, side_from=SIDE_SIGHT)
+    doubted, _, _ = level_points(base, top, levels, wrong, side_from=SIDE_SIGHT)
     assert len(slope) > 10 and (slope.side == 1).all() and (slope.z > levels[top]).all()
     on_faces = forced.side == -1
     assert on_faces.sum() > 10 and (forced.z[on_faces] < levels[top]).all()
@@ -372,18 +377,17 @@ def test_faces_take_the_side_of_their_neighbours_third_corners():
     """Hand-checked: the two flat triangles of a square of four level-10 vertices, with a
     level-20 vertex north and one south of it: both neighbours across the square's chords
     reach level 20, so the square's face lies above its level."""
-    from terrain_skeleton.core.dem import surface as D
     xy = np.array([[0, 0], [10, 0], [10, 10], [0, 10], [5, 30], [5, -20]], dtype=float)
     z = np.array([10, 10, 10, 10, 20, 20], dtype=float)
     lev = np.array([0, 0, 0, 0, 1, 1])
-    tin = D.make_tin(xy, z, lev, np.zeros((0, 2), dtype=np.int64))
-    faces = D.face_sides(tin)
+    tin = make_tin(xy, z, lev, np.zeros((0, 2), dtype=np.int64))
+    faces = face_sides(tin)
     flat = tin.level >= 0
     assert flat.sum() == 2 and (faces[flat] == 1).all() and (faces[~flat] == 0).all()
     # the same with the square's south edge a contour segment of level 10: across it lies the
     # other side, so the vote from the south corner flips and the two votes cancel
-    tin = D.make_tin(xy, z, lev, np.array([[0, 1]]))
-    assert (D.face_sides(tin)[tin.level >= 0] == 0).all()
+    tin = make_tin(xy, z, lev, np.array([[0, 1]]))
+    assert (face_sides(tin)[tin.level >= 0] == 0).all()
 
 
 def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monkeypatch):
@@ -395,7 +399,8 @@ def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monke
         yield 0, np.zeros((1, grid.width), dtype=np.float32)
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(dem, "rasterize", broken)
+    from terrain_skeleton.core.dem import grid as dem_grid
+    monkeypatch.setattr(dem_grid, "rasterize", broken)
     code, err = cli([src, "--elevation-field", "elev", "--resolution", "5", "--quiet", "-o", str(out)], capsys)
     assert code == 2 and "No space left on device" in err and len(err.strip().splitlines()) == 1, err
     assert out.read_bytes() == b"earlier"
@@ -408,10 +413,10 @@ def test_cancel_stops_between_levels_and_strips():
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
     from terrain_skeleton.core.model import Cancelled
     with pytest.raises(Cancelled):
-        dem.build_surface(layers, Params(), origin, cancelled=lambda: True)
-    surf = dem.build_surface(layers, Params(), origin)
+        build_surface(layers, Params(), origin, cancelled=lambda: True)
+    surf = build_surface(layers, Params(), origin)
     with pytest.raises(Cancelled):
-        list(dem.rasterize(surf, dem.Grid.covering(-400, -400, 400, 400, 10.0), cancelled=lambda: True))
+        list(rasterize(surf, Grid.covering(-400, -400, 400, 400, 10.0), cancelled=lambda: True))
 
 
 def test_cli_crs_names_the_crs_of_a_file_without_one(tmp_path, capsys):
@@ -428,7 +433,6 @@ def test_locate_stays_between_corners_in_hull_slivers():
     """Vertices a hair inside a straight hull edge (reprojected contours along a DEM's border)
     make sliver triangles there; a walk stuck in one extrapolated to 1e12 m (terrain-dem on
     gdal_contour output warped to EPSG:4326). Heights stay within the triangle's corners."""
-    from terrain_skeleton.core.dem.surface import make_tin
     rng = np.random.default_rng(0)
     x = np.linspace(0, 1000, 200)
     bottom = np.column_stack([x, rng.uniform(0, 1e-9, len(x))])
@@ -472,7 +476,7 @@ def test_sight_side_agrees_with_the_analytic_terrain():
     parts, f = _l_shaped_ridges()
     xy, offsets, closed, z, cid, pidx = ring_parts([(p, c, e, i) for i, (p, c, e) in enumerate(parts)])
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    surf = dem.build_surface(layers, Params(), origin, side=dem.SIDE_SIGHT)
+    surf = build_surface(layers, Params(), origin, side=SIDE_SIGHT)
     pts = surf.points
     w = pts.xy + origin
     levels = np.array([lay.elevation for lay in layers])
@@ -481,7 +485,7 @@ def test_sight_side_agrees_with_the_analytic_terrain():
     assert clear.sum() > 100
     assert (pts.side[clear] == np.sign(off[clear])).mean() >= 0.99
     # and the DEM beats the plain TIN against f on the cells of the data area
-    plain = dem.build_surface(layers, Params(), origin, skeleton=False)
+    plain = build_surface(layers, Params(), origin, skeleton=False)
     g = np.random.default_rng(3).uniform([0, -400], [1200, 400], (20000, 2))
     g = g[~((g[:, 0] > 600) & (g[:, 1] > 0))]
     a, b = surf.heights(g), plain.heights(g)
@@ -506,18 +510,18 @@ def test_crossing_counts_against_brute_force():
            & (cross(p4 - p3, p1 - p3) * cross(p4 - p3, p2 - p3) < 0))
     expected = hit.sum(axis=1)
     assert expected.max() >= 2
-    assert np.array_equal(dem.crossing_counts(a, b, sa, sb), expected)
+    assert np.array_equal(crossing_counts(a, b, sa, sb), expected)
     # with a few long segments (walls prolonged to the hull), which the count cuts into pieces
     sb2 = sb.copy()
     sb2[:5] = sa[:5] + rng.uniform(-300, 300, (5, 2))
     hit = ((cross(p2 - p1, p3 - p1) * cross(p2 - p1, sb2[None] - p1) < 0)
            & (cross(sb2[None] - p3, p1 - p3) * cross(sb2[None] - p3, p2 - p3) < 0))
     assert hit[:, :5].sum() >= 20
-    assert np.array_equal(dem.crossing_counts(a, b, sa, sb2), hit.sum(axis=1))
+    assert np.array_equal(crossing_counts(a, b, sa, sb2), hit.sum(axis=1))
     # through a vertex of a polyline: once where it crosses, not where it touches
     zig = np.array([[0, -1], [0, 0], [1, 1], [2, 0], [3, 1]], dtype=float)
     q_a, q_b = np.array([[-1, 0], [-1, 1]], dtype=float), np.array([[1, 0], [2.5, 1]], dtype=float)
-    counts = dem.crossing_counts(q_a, q_b, zig[:-1], zig[1:])
+    counts = crossing_counts(q_a, q_b, zig[:-1], zig[1:])
     assert counts[0] == 1                      # y = 0 crosses at the vertex (0, 0)
     assert counts[1] % 2 == 0                  # y = 1 touches the apex (1, 1): no side change
 
@@ -527,7 +531,7 @@ def test_open_lines_are_prolonged_to_the_hull():
     xy = np.array([[0, 0], [2, 0], [4, 0], [-10, -10], [10, -10], [10, 10], [-10, 10]], dtype=float)
     seg = np.array([[0, 1], [1, 2]])
     hull = xy[3:]
-    sa, sb = dem.open_end_walls(xy, seg, hull)
+    sa, sb = open_end_walls(xy, seg, hull)
     walls = np.column_stack([sa[2:], sb[2:]])
     ends = sorted(map(tuple, np.round(walls[:, 2:], 1)))
     assert ends[0][0] <= -10 and ends[1][0] >= 10 and all(abs(e[1]) < 1e-9 for e in ends)
@@ -536,18 +540,18 @@ def test_open_lines_are_prolonged_to_the_hull():
 def test_domain_rows_and_points_agree_with_a_hand_checked_polygon():
     """A 100 m square with a 40 m square hole (even-odd): cells in the ring are in, the hole and
     the outside are out, by the scan-line test and the point test alike."""
-    from terrain_skeleton.core.skeleton.graph import Domain
+    from terrain_skeleton.core.domain import Domain, domain_rows, in_domain
     outer = [(0, 0), (100, 0), (100, 100), (0, 100)]
     hole = [(30, 30), (70, 30), (70, 70), (30, 70)]
     d = Domain.from_rings([outer, hole])
     x = np.arange(-5.0, 110.0, 10.0)
     y = np.arange(105.0, -10.0, -10.0)
-    rows = dem.domain_rows(d, x, y)
+    rows = domain_rows(d, x, y)
     X, Y = np.meshgrid(x, y)
     truth = ((X > 0) & (X < 100) & (Y > 0) & (Y < 100)) & ~((X > 30) & (X < 70) & (Y > 30) & (Y < 70))
     assert truth.sum() > 50 and (~truth).sum() > 50
     assert np.array_equal(rows, truth)
-    assert np.array_equal(dem.in_domain(np.column_stack([X.ravel(), Y.ravel()]), d), truth.ravel())
+    assert np.array_equal(in_domain(np.column_stack([X.ravel(), Y.ravel()]), d), truth.ravel())
 
 
 def test_cli_domain_makes_cells_outside_nodata(tmp_path, capsys):
@@ -569,10 +573,10 @@ def test_cli_domain_makes_cells_outside_nodata(tmp_path, capsys):
         xy = cell_centres(r.transform, rows.ravel(), cols.ravel()) - [x0, y0]
     a = a.ravel()
     east = xy[:, 0] > 0
-    assert (a[east] == dem.NODATA).all()
-    assert (a[~east] != dem.NODATA).sum() > 1000
+    assert (a[east] == NODATA).all()
+    assert (a[~east] != NODATA).sum() > 1000
     # away from the border (where the crest's empty discs, radius INNER, stay inside)
-    west = (xy[:, 0] < -2 * INNER) & (a != dem.NODATA)
+    west = (xy[:, 0] < -2 * INNER) & (a != NODATA)
     np.testing.assert_allclose(a[west], true_height(xy[west], 300.0, 1), atol=0.1 * DELTA)
     code, err = cli([src, "--elevation-field", "elev", "--domain", str(tmp_path / "none.geojson"),
                      "-o", str(tmp_path / "d2.tif")], capsys)
@@ -599,7 +603,7 @@ def test_no_heights_beyond_the_lowest_level_outside_its_rings():
     the lowest level would go below every contour, between its line and the data edge, where
     the data say nothing: they get no height (the DEM stays at that level there)."""
     layers, origin = _v_valley_layers()
-    surf = dem.build_surface(layers, Params(threshold=0.0), origin)
+    surf = build_surface(layers, Params(threshold=0.0), origin)
     pts = surf.points
     assert ((pts.level > 0) & (pts.side < 0)).sum() > 20
     assert not ((pts.level == 0) & (pts.side < 0)).any()
@@ -625,10 +629,10 @@ def test_a_crest_that_runs_out_of_the_data_keeps_its_height():
         (z, line) for z in np.arange(-49.5, 55.0, 10.0) for line in gen.lines(z))]
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    surf = dem.build_surface(layers, Params(threshold=0.0), origin)
+    surf = build_surface(layers, Params(threshold=0.0), origin)
     crest = np.column_stack([[30.0, 40.0, 60.0, 500.0], np.zeros(4)])
     np.testing.assert_allclose(surf.heights(crest), 5.0, atol=0.3)
-    plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
+    plain = build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     assert np.all(plain.heights(crest) == 0.5)
 
 
@@ -641,8 +645,8 @@ def test_two_corner_triangles_leave_a_planar_valley_near_exact():
     apex and vertices of both arms, whose rays run along the valley and across the facets
     (the mean of their slopes: 0.19 m on a 10 m interval); the bottom is within Δ/25."""
     layers, origin = _v_valley_layers()
-    surf = dem.build_surface(layers, Params(threshold=0.0), origin)
-    plain = dem.build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
+    surf = build_surface(layers, Params(threshold=0.0), origin)
+    plain = build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     bottom = np.column_stack([np.zeros(200), np.linspace(420, 980, 200)])
     truth = 0.1 * bottom[:, 1]
     assert np.abs(plain.heights(bottom) - truth).max() > 3.0         # the plain TIN's terraces
@@ -652,7 +656,7 @@ def test_two_corner_triangles_leave_a_planar_valley_near_exact():
     assert off.max() < 0.25 and np.median(off) < 1e-3
     assert surf.points.radial.sum() > 100
     # candidates there were (the TIN edges across the valley), and all were left out
-    base = dem.make_tin(*dem.contour_vertices(layers, 1e-9))
+    base = make_tin(*contour_vertices(layers, 1e-9))
     v = np.column_stack([np.zeros(50), np.linspace(420, 980, 50)]) - origin
     s, _ = base.locate(v)
     corners = base.vertex_level[base.delaunay.simplices[s]]
@@ -721,7 +725,7 @@ def test_a_level_whose_vertices_all_belong_to_other_levels_is_named():
              (sq[[3, 0]], False, 20.0, 3)]
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    surf = dem.build_surface(layers, None, origin)
+    surf = build_surface(layers, None, origin)
     lost = [z for z, why in surf.report.skipped_levels if "touching contours" in why]
     assert lost == [30.0]
     assert any(line.startswith("warning: level 30:") for line in surf.report.lines())
@@ -739,9 +743,9 @@ def test_bands_give_the_whole_surface_of_a_large_input():
             parts.append((xy + [0.0, dy], closed, z, cid + 10 * k))
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
-    whole = dem.build_surface(layers, None, origin)
+    whole = build_surface(layers, None, origin)
     n = sum(len(lay.xy) for lay in layers)
-    banded = dem.build_surface(layers, None, origin, band_vertices=n // 4 + 1)
+    banded = build_surface(layers, None, origin, band_vertices=n // 4 + 1)
     assert whole.bands is None and banded.bands is not None and len(banded.bands) == 4
     assert "worked in 4 bands" in banded.report.lines()[1]
     g = np.random.default_rng(3).uniform([-450, -450], [450, 2250], (20000, 2))
@@ -754,9 +758,9 @@ def test_bands_give_the_whole_surface_of_a_large_input():
         top = crest_distance(g - [0.0, dy], 300.0 if k != 1 else 0.0) < INNER - 5
         np.testing.assert_allclose(b[top], true_height(g[top] - [0.0, dy], 300.0 if k != 1 else 0.0, 1), atol=0.05)
     # the grid band by band: the same cells as the heights
-    grid = dem.Grid.covering(-450 + origin[0], -450 + origin[1], 450 + origin[0], 2250 + origin[1], 20.0)
-    blocks = np.concatenate([blk for _, blk in dem.rasterize(banded, grid, rows=7)])
+    grid = Grid.covering(-450 + origin[0], -450 + origin[1], 450 + origin[0], 2250 + origin[1], 20.0)
+    blocks = np.concatenate([blk for _, blk in rasterize(banded, grid, rows=7)])
     h = banded.heights(grid.centres(0, grid.height)).reshape(grid.height, grid.width)
-    np.testing.assert_array_equal(blocks, np.where(np.isnan(h), dem.NODATA, h).astype(np.float32))
-    inside, flat = dem.flat_cells(banded, grid)
-    assert inside == int((~np.isnan(h)).sum()) and inside == dem.flat_cells(whole, grid)[0] and flat >= 0
+    np.testing.assert_array_equal(blocks, np.where(np.isnan(h), NODATA, h).astype(np.float32))
+    inside, flat = flat_cells(banded, grid)
+    assert inside == int((~np.isnan(h)).sum()) and inside == flat_cells(whole, grid)[0] and flat >= 0

@@ -10,11 +10,13 @@ import pytest
 import shapely
 
 from terrain_skeleton.core import Params
-from terrain_skeleton.core.io import vector as io
-from terrain_skeleton.core.skeleton.run import ContoursSource, run_skeleton
+from terrain_skeleton.core import io
+from terrain_skeleton.core.skeleton.run import run_skeleton
+from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.io.output import (Column, GeoPackageWriter, Table, concat_tables,
                                           linestrings_z_wkb, points_z_wkb, wkb_objects)
-from terrain_skeleton.core.skeleton.pipeline import build_layers, run
+from terrain_skeleton.core.levels import build_layers
+from terrain_skeleton.core.skeleton.run import compute_skeleton
 
 HERE = os.path.dirname(__file__)
 DEMO = os.path.join(HERE, "..", "data", "baranja_contours_10m.gpkg")
@@ -70,7 +72,7 @@ def test_stream_equals_whole_run(demo, serial):
     w, report = serial
     layers, origin = build_layers(demo.xy, demo.offsets, demo.closed, demo.elevation,
                                   demo.contour_id, demo.part_index)
-    whole = io.result_tables(run(layers, Params(), origin=origin))
+    whole = io.result_tables(compute_skeleton(ContoursSource.from_layers(layers, origin), Params()))
     for t in whole:
         streamed = concat_tables(w.layer(t.name))
         _same(_signature([streamed]), _signature([t]))
@@ -320,7 +322,7 @@ def test_console_write_imports_no_pandas(tmp_path):
     pytest.importorskip("pandas")
     pytest.importorskip("pyarrow")
     out = tmp_path / "o.gpkg"
-    code = ("import sys; from terrain_skeleton.core.cli.skeleton import lean_pyogrio, main; lean_pyogrio(); "
+    code = ("import sys; from terrain_skeleton.core.cli.args import lean_pyogrio; from terrain_skeleton.core.cli.skeleton import main; lean_pyogrio(); "
             f"code = main([{DEMO!r}, '--elevation-field', 'elev', '-o', {str(out)!r}, '--quiet']); "
             "print(code, 'pandas' in sys.modules)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -388,7 +390,7 @@ def _fake_result(n):
 
 
 def test_progress_bar_on_a_terminal():
-    from terrain_skeleton.core.cli.skeleton import Progress
+    from terrain_skeleton.core.cli.args import Progress
     stream = _Tty()
     p = Progress(4, 400, quiet=False, log=lambda m: None, stream=stream)
     for k in range(1, 5):
@@ -399,7 +401,7 @@ def test_progress_bar_on_a_terminal():
 
 
 def test_progress_lines_when_not_a_terminal():
-    from terrain_skeleton.core.cli.skeleton import Progress
+    from terrain_skeleton.core.cli.args import Progress
     lines = []
     p = Progress(100, 10_000, quiet=False, log=lines.append, stream=stdio.StringIO())
     for k in range(1, 101):
@@ -464,7 +466,7 @@ def test_progress_bar_on_a_pty_ends_at_100_percent(tmp_path, columns, rows):
 
 
 def test_progress_quiet_says_nothing():
-    from terrain_skeleton.core.cli.skeleton import Progress
+    from terrain_skeleton.core.cli.args import Progress
     lines, stream = [], _Tty()
     p = Progress(3, 30, quiet=True, log=lines.append, stream=stream)
     for k in range(1, 4):

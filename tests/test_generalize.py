@@ -12,10 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import shared_file
-from terrain_skeleton.core.io import vector as io
-from terrain_skeleton.core.generalize.level import (GeneralizeParams, generalize_layer, generalize_levels)
+from terrain_skeleton.core import io
+from terrain_skeleton.core.generalize.level import generalize_layer, generalize_levels
+from terrain_skeleton.core.generalize.params import GeneralizeParams
 from terrain_skeleton.core.model import ContourLayer, InputError
-from terrain_skeleton.core.skeleton.pipeline import build_layers, extent_of
+from terrain_skeleton.core.levels import build_layers, extent_of
 
 
 def layer(parts, closed, z=0.0, index=0):
@@ -371,7 +372,7 @@ def test_params_refused():
 
 def test_parameters_take_numpy_numbers_but_not_bools():
     """Like the skeleton's Params: numpy numbers are numbers, True is not a scale."""
-    from terrain_skeleton.core.generalize.level import GeneralizeParams
+    from terrain_skeleton.core.generalize.params import GeneralizeParams
     assert GeneralizeParams(target_scale=np.int64(100_000)).target_scale == 100_000
     with pytest.raises(InputError):
         GeneralizeParams(svo_mm=True)

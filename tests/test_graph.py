@@ -288,7 +288,7 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
 
 def test_crosses_segments_against_all_pairs():
     from terrain_skeleton.core.geometry import cross2
-    from terrain_skeleton.core.skeleton.pipeline import crosses_segments
+    from terrain_skeleton.core.geometry import crosses_segments
     rng = np.random.default_rng(2)
     for trial in range(120):
         k, s = rng.integers(1, 150), rng.integers(1, 200)
@@ -320,7 +320,7 @@ def test_crosses_segments_against_all_pairs():
 
 
 def test_point_location_walk_agrees_with_qhull():
-    from terrain_skeleton.core.skeleton.skeleton import triangulation
+    from terrain_skeleton.core.skeleton.crust import triangulation
     rng = np.random.default_rng(0)
     for trial in range(20):
         # random samples plus a straight run of equally spaced ones (cocircular, flat slivers)
@@ -398,7 +398,7 @@ def test_nearest_segment_and_clearance_equal_the_brute_force(seed):
     """The k-d tree of segment pieces gives the brute force's distances and indices to the bit
     (ties at shared vertices: the lowest index) and the same clearance answers, also for the
     centre of a round domain, where every segment is about as near."""
-    from terrain_skeleton.core.skeleton.graph import clear_of_segments, nearest_segment
+    from terrain_skeleton.core.domain import clear_of_segments, nearest_segment
     rng = np.random.default_rng(seed)
     h = int(rng.integers(65, 2500))
     t = np.sort(rng.uniform(0, 2 * np.pi, h))

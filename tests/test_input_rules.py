@@ -280,9 +280,9 @@ def test_level_source_from_a_file_gives_the_levels_in_local_coordinates():
     import pyogrio.raw
     import shapely
     from conftest import ROOT
-    from terrain_skeleton.core.source import LevelSource
+    from terrain_skeleton.core.io.stream import open_source
     demo = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
-    src = LevelSource.from_file(demo, elevation_field="elev")
+    src = open_source(demo, elevation_field="elev")
     _, _, wkb, (elev,) = pyogrio.raw.read(demo, columns=["elev"])
     levels = np.unique(elev)
     assert np.array_equal(src.elevations, levels) and len(src) == len(levels)

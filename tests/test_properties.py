@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from shapes import skeleton
 from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL
-from terrain_skeleton.core.io.vector import output_tables
-from terrain_skeleton.core.skeleton.skeleton import one_step_crust, triangulation
+from terrain_skeleton.core.io.output import output_tables
+from terrain_skeleton.core.skeleton.crust import one_step_crust, triangulation
 from test_crust_oracle import abe_crust, random_curves
 
 SETTINGS = settings(max_examples=int(os.environ.get("TS_HYPOTHESIS_EXAMPLES", 60)), deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -9,8 +9,10 @@ import shapely
 from scipy.spatial import cKDTree
 
 from conftest import shared_file
-from terrain_skeleton.core import Params, build_layers, run
-from terrain_skeleton.core.io import vector as io
+from terrain_skeleton.core import Params, build_layers
+from terrain_skeleton.core.skeleton.run import compute_skeleton
+from terrain_skeleton.core.source import ContoursSource
+from terrain_skeleton.core import io
 from terrain_skeleton.core.cli.skeleton import main
 
 SETS = {
@@ -158,7 +160,7 @@ def test_points_mode_recovers_the_contours(points, lines, kw, floor, capsys):
                           truth_c.closed)
     c = io.read_contours(shared_file(*points), mode="points", log=lambda m: None, **kw)
     layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
-    res = run(layers, Params(mode="points"), origin=origin)
+    res = compute_skeleton(ContoursSource.from_layers(layers, origin), Params(mode="points"))
     xy_list, closed_list = [], []
     for lay in res.layers:
         cc = lay.crust_coords + origin

@@ -11,7 +11,8 @@ from shapes import ellipse, skeleton
 from terrain_skeleton.core import ContourLayer, InputError
 from terrain_skeleton.core.cli.skeleton import main
 from terrain_skeleton.core.skeleton.sampling import densify
-from terrain_skeleton.core.skeleton.skeleton import potential_residual, triangulation
+from terrain_skeleton.core.skeleton.crust import triangulation
+from terrain_skeleton.core.skeleton.residual import potential_residual
 
 
 def sphere_through(points):
@@ -174,7 +175,7 @@ def test_contours_finer_than_their_coordinates_resolve_are_refused():
 def test_close_levels_stay_apart_rounding_does_not():
     # 1 cm apart at 1000 m (1e-5 relative) are two levels; 400.51 and its float32 rounding
     # (2.4e-8 relative) are one
-    from terrain_skeleton.core.skeleton.pipeline import group_levels
+    from terrain_skeleton.core.levels import group_levels
     f32 = float(np.float32(400.51))
     levels, of = group_levels(np.array([1000.0, 1000.01, 1000.0, 400.51, f32]))
     assert levels.tolist() == [min(400.51, f32), 1000.0, 1000.01] and of.tolist() == [1, 2, 1, 0, 0]

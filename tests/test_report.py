@@ -2,7 +2,9 @@
 import numpy as np
 
 from terrain_skeleton.core.model import ContourLayer, Params
-from terrain_skeleton.core.skeleton.pipeline import build_layers, run
+from terrain_skeleton.core.levels import build_layers
+from terrain_skeleton.core.skeleton.run import compute_skeleton
+from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.report import LevelReport, ReadReport, RunReport, is_warning, run_report
 
 
@@ -22,7 +24,7 @@ def test_level_reports_are_typed_and_sum_up():
     offsets = np.array([0, 20, 40])
     layers, origin = build_layers(xy, offsets, np.array([True, True]), np.array([10.0, 20.0]),
                                   np.array([1, 2]), np.array([0, 0]))
-    result = run(layers, Params(threshold=0.0), origin=origin)
+    result = compute_skeleton(ContoursSource.from_layers(layers, origin), Params(threshold=0.0))
     reports = [lay.report for lay in result.layers]
     assert all(isinstance(r, LevelReport) for r in reports)
     assert [r.elevation for r in reports] == [10.0, 20.0] and [r.index for r in reports] == [0, 1]

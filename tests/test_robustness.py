@@ -393,7 +393,7 @@ def test_feet_crs_converts_the_smallest_visible_object(tmp_path, capsys):
 
 
 def test_levels_equal_up_to_float_rounding_are_one_level():
-    from terrain_skeleton.core.skeleton.pipeline import group_levels
+    from terrain_skeleton.core.levels import group_levels
     z = np.array([400.5, np.float32(400.5) + 1e-6, 400.50000001, 420.5, 10.0])
     levels, of = group_levels(z)
     assert levels.tolist() == [10.0, 400.5, 420.5] and of.tolist() == [1, 1, 1, 2, 0]

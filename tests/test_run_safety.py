@@ -283,7 +283,8 @@ def test_swallowed_interrupt_still_stops_the_run(sig, capsys):
     """A signal's exception raised inside a compiled module's finalizer is only reported as
     "Exception ignored" and the code goes on; the stop must still happen, through the run's
     polling, with the signal's exit status and no traceback printed."""
-    from terrain_skeleton.core.cli.skeleton import parser, run_door
+    from terrain_skeleton.core.cli.args import run_door
+    from terrain_skeleton.core.cli.skeleton import parser
     from terrain_skeleton.core.model import Cancelled
     from terrain_skeleton.core.runsafety import stop_signal
 

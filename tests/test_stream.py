@@ -8,9 +8,10 @@ import pytest
 
 from terrain_skeleton.core import Params
 from terrain_skeleton.core.io import stream
-from terrain_skeleton.core.io import vector as io
-from terrain_skeleton.core.skeleton.run import ContoursSource, run_skeleton
+from terrain_skeleton.core import io
 from terrain_skeleton.core.model import InputError
+from terrain_skeleton.core.skeleton.run import run_skeleton
+from terrain_skeleton.core.source import ContoursSource
 
 from conftest import shared_file
 from test_engine import Collect, _assert_same_files, _same, _signature

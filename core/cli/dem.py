@@ -7,7 +7,7 @@ import os
 import sys
 import time
 
-from .skeleton import _non_negative, _Parser, _positive, run_door
+from .args import Parser, non_negative, positive, run_door
 from ..model import InputError
 from ..runsafety import check_output, stop_signal
 
@@ -40,7 +40,7 @@ def _finite(text: str) -> float:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="DEM from contour lines through the terrain skeleton (skeleton-enhanced TIN).",
+    p = Parser(prog=PROG, description="DEM from contour lines through the terrain skeleton (skeleton-enhanced TIN).",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT", help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...)")
     p.add_argument("-o", "--output", required=True, metavar="DEM.tif", help="GeoTIFF to write (replaced if present)")
@@ -50,14 +50,14 @@ def parser() -> argparse.ArgumentParser:
                         "(replaces the file's own)")
     p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
     grid = p.add_mutually_exclusive_group()
-    grid.add_argument("--resolution", type=_positive, metavar="R", help="cell size in the CRS's unit")
+    grid.add_argument("--resolution", type=positive, metavar="R", help="cell size in the CRS's unit")
     grid.add_argument("--like", metavar="RASTER", help="copy the grid (extent, cells) of this raster")
     p.add_argument("--extent", nargs=4, type=_finite, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="area of the grid in the output CRS (default: the contours' bounding box)")
     p.add_argument("--domain", metavar="FILE",
                    help="polygon file: the data domain (default: the convex hull of the contours); cells "
                         "outside it are nodata and skeleton branches stay inside it")
-    p.add_argument("--cap", type=_non_negative, default=0.6, metavar="C",
+    p.add_argument("--cap", type=non_negative, default=0.6, metavar="C",
                    help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
     return p
@@ -67,61 +67,14 @@ def main(argv=None) -> int:
     return run_door(PROG, parser(), _run, argv)
 
 
-def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: None):
-    """The output grid and CRS for contours (world coordinates): ``--like``, or ``--resolution``
-    over ``--extent`` (defaults: a round cell size, the contours' bounding box)."""
-    from ..io import raster
-    from ..dem.surface import Grid, default_resolution
-
-    crs = contours.crs_wkt
-    if like is not None:
-        if extent is not None:
-            raise InputError("--extent and --like cannot be combined: --like gives the whole grid")
-        grid, like_crs = raster.read_grid(like)
-        if crs is None:
-            if like_crs is not None:
-                log(f"note: the contours have no CRS; the DEM takes the CRS of {like}")
-            crs = like_crs
-        elif like_crs is not None and not raster.same_crs(crs, like_crs):
-            moved = getattr(contours, "reprojected_to", None)
-            if moved:
-                raise InputError(f"{like}: its CRS differs from the DEM's: the contours are geographic and go to "
-                                 f"{moved}; warp {like} to {moved} or give --resolution and --extent in {moved}")
-            raise InputError(f"{like}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
-                             "or give --resolution and --extent")
-        refuse_outside(grid.bounds, contours, f"{like}'s grid")
-        return grid, crs
-    lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
-    box = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
-    if not (box[2] > box[0] and box[3] > box[1]):
-        raise InputError(f"the extent {' '.join(f'{v:g}' for v in box)} is empty "
-                         "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
-    moved = getattr(contours, "reprojected_to", None)
-    refuse_outside(box, contours, f"the extent (in {moved}, where the geographic contours go)" if moved and extent
-                   else "the extent")
-    if resolution is None:
-        resolution = default_resolution(*box)
-        log(f"cell size {resolution:g} (give --resolution to choose)")
-    return Grid.covering(*box, resolution), crs
-
-
-def refuse_outside(bounds, contours, what: str) -> None:
-    """Refuse a grid (its ``bounds``, xmin ymin xmax ymax) wholly beside the contours: every
-    cell would be nodata."""
-    lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
-    xmin, ymin, xmax, ymax = bounds
-    if xmax <= lo[0] or xmin >= hi[0] or ymax <= lo[1] or ymin >= hi[1]:
-        raise InputError(f"{what} ({xmin:g} {ymin:g} {xmax:g} {ymax:g}) lies outside the contours "
-                         f"({lo[0]:g} {lo[1]:g} {hi[0]:g} {hi[1]:g}): every cell would be nodata")
-
-
 def _run(args, log) -> int:
     import dataclasses
 
-    from ..io import vector as io
+    from .. import io
     from ..io import raster
-    from ..dem.surface import build_surface, rasterize
-    from ..skeleton.pipeline import build_layers
+    from ..dem.grid import plan_grid, rasterize
+    from ..dem.surface import build_surface
+    from ..levels import build_layers
     from ..report import ReadReport
 
     inp, out = args.input, args.output
@@ -141,13 +94,13 @@ def _run(args, log) -> int:
     for line in read.lines():
         log(line)
     stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
-    from .skeleton import Progress
+    from .args import Progress
     from ..dem.surface import BAND_VERTICES
     # a large input is worked in bands, each level in each band a step (the vertices: a share)
     n_bands = max(1, math.ceil(len(contours.xy) / BAND_VERTICES))
     sizes = [len(lay.xy) / n_bands for lay in layers] * n_bands
     steps = len(sizes)
-    show = Progress(steps, int(sum(sizes)), quiet=args.quiet, log=log, sizes=sizes)
+    show = Progress(steps, int(sum(sizes)), quiet=args.quiet, log=log, sizes=sizes, prog=PROG)
     done = [0]
 
     def tick(fraction, _message):

@@ -16,8 +16,9 @@ import warnings
 
 import numpy as np
 
-from .skeleton import _Parser, _positive, run_door
-from ..generalize.level import METHODS, GeneralizeParams, GeneralizeReport, generalize_levels, svo_line
+from .args import Parser, positive, run_door
+from ..generalize.level import generalize_levels
+from ..generalize.params import METHODS, GeneralizeParams, GeneralizeReport, svo_line
 from ..model import InputError, OutputError
 from ..runsafety import partial_file
 
@@ -45,7 +46,7 @@ in the input's CRS (or the UTM zone geographic input was reprojected to). Exit s
 
 
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Generalize contour lines (Li-Openshaw) so that they never cross.",
+    p = Parser(prog=PROG, description="Generalize contour lines (Li-Openshaw) so that they never cross.",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT", help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...)")
     p.add_argument("-o", "--output", required=True, metavar="OUTPUT.gpkg", help="GeoPackage to write (replaced if present)")
@@ -55,10 +56,10 @@ def parser() -> argparse.ArgumentParser:
                    help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one (replaces the file's own)")
     p.add_argument("--method", choices=METHODS, default="vector",
                    help="vector: circle of radius SVO (default); raster: one point per SVO grid cell")
-    p.add_argument("--source-scale", type=_positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
-    p.add_argument("--target-scale", type=_positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
-    p.add_argument("--svo-mm", type=_positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
-    p.add_argument("--svo", type=_positive, metavar="DISTANCE",
+    p.add_argument("--source-scale", type=positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
+    p.add_argument("--target-scale", type=positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
+    p.add_argument("--svo-mm", type=positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
+    p.add_argument("--svo", type=positive, metavar="DISTANCE",
                    help="smallest visible object in ground units, the CRS's unit (replaces the scales)")
     p.add_argument("--no-topology", action="store_true", help="plain Li-Openshaw: contours may cross")
     p.add_argument("--drop-small-rings", action="store_true",
@@ -73,7 +74,7 @@ def main(argv=None) -> int:
 
 def tolerance(source) -> float:
     """The merge tolerance of the skeleton's levels (a 1e-9 fraction of the data's extent)."""
-    from ..skeleton.pipeline import REL_TOL
+    from ..levels import REL_TOL
     lo, hi = source.extent
     diag = float(np.hypot(*(np.asarray(hi) - np.asarray(lo))))
     if not diag > 0:
@@ -82,8 +83,8 @@ def tolerance(source) -> float:
 
 
 def _run(args, log) -> int:
-    from ..io import vector as io
-    from ..skeleton.run import ContoursSource
+    from .. import io
+    from ..source import ContoursSource
     from ..runsafety import check_output
 
     inp, out = args.input, args.output
@@ -150,14 +151,15 @@ class AttributeTable:
 def read_attributes(path: str, layer: str | None) -> AttributeTable:
     """Every field of the input layer, without geometries (pyogrio), keyed by feature id."""
     import pyogrio.raw
-    from ..io import vector as io
+    from .. import io
+    from ..io.gdal import short_error
 
     if layer is None:
         layer = io.list_layers(path)[0]
     try:
         meta, fids, _, columns = pyogrio.raw.read(path, layer=layer, read_geometry=False, return_fids=True)
     except Exception as exc:
-        raise InputError(f"{path}: cannot read the fields of layer {layer!r} ({io._short(exc)})") from None
+        raise InputError(f"{path}: cannot read the fields of layer {layer!r} ({short_error(exc)})") from None
     fids = np.asarray(fids, dtype=np.int64)
     order = np.argsort(fids, kind="stable")
     return AttributeTable(tuple(meta["fields"]), tuple(columns), fids[order], order)

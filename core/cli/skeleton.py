@@ -8,10 +8,9 @@ import os
 import sys
 import time
 
-
-from ..contours import as_number
-from ..model import Cancelled, ClusterError, InputError, OutputError, Params
-from ..runsafety import Interrupted, check_output, signals_as_interrupt, stop_signal
+from ..model import InputError, Params
+from ..runsafety import Interrupted, check_output, stop_signal
+from .args import Parser, Progress, non_negative, positive, run_door, worker_count
 
 PROG = "terrain-skeleton"
 
@@ -30,41 +29,8 @@ target and source scale denominators; 1:10 000 -> 1:50 000 with 0.6 mm gives 24 
 """
 
 
-def _number(strict: bool):
-    """argparse type: a finite number > 0 (strict) or >= 0."""
-    def parse(text: str) -> float:
-        try:
-            value = as_number(text, "the value", strict)
-        except InputError as exc:
-            raise argparse.ArgumentTypeError(str(exc).replace("the value ", "")) from None
-        if value is None:
-            raise argparse.ArgumentTypeError("a number is needed")
-        return value
-    return parse
-
-
-_positive, _non_negative = _number(True), _number(False)
-
-
-def _workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError("must be 0 (all cores) or more")
-    return value
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with the one-line error of SPEC §13 (no usage block)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = Parser(
         prog=PROG, description="3D terrain skeleton from contour lines (or elevation points).",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT",
@@ -78,21 +44,21 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("lines", "points"),
                    help="lines: contour lines are the crust (default); points: reconstruct the crust from samples "
                         "(default for .xyz; on a line file its vertices are the samples)")
-    p.add_argument("--outlier-sigma", type=_positive, default=6.0, metavar="N",
+    p.add_argument("--outlier-sigma", type=positive, default=6.0, metavar="N",
                    help="points mode: crust edges longer than mean + N*sigma are dropped (default 6)")
-    p.add_argument("--source-scale", type=_positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
-    p.add_argument("--target-scale", type=_positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
-    p.add_argument("--svo-mm", type=_positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
-    p.add_argument("--threshold", type=_non_negative, metavar="METRES",
+    p.add_argument("--source-scale", type=positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
+    p.add_argument("--target-scale", type=positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
+    p.add_argument("--svo-mm", type=positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
+    p.add_argument("--threshold", type=non_negative, metavar="METRES",
                    help="residual threshold in ground units, the CRS's unit (replaces SVO*pi/2)")
     p.add_argument("--domain", metavar="FILE",
                    help="polygon file: the data domain (default: the convex hull of all contours); skeleton "
                         "edges whose empty disc leaves it are never kept")
     p.add_argument("--no-medial-sampling", action="store_true",
                    help="do not refine sparse contour segments for the medial axis (SPEC 14)")
-    p.add_argument("--sphere-factor", type=_positive, default=3.0, metavar="F",
+    p.add_argument("--sphere-factor", type=positive, default=3.0, metavar="F",
                    help="drop spheres whose radius exceeds F times their triangle's circumradius (default 3)")
-    p.add_argument("--workers", type=_workers, default=1, metavar="N", help="layers processed in parallel (0: all cores; default 1)")
+    p.add_argument("--workers", type=worker_count, default=1, metavar="N", help="layers processed in parallel (0: all cores; default 1)")
     p.add_argument("--spheres", action="store_true",
                    help="also compute the spheres layer (SPEC §11; millions of points on large sets)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -104,153 +70,8 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _terminal_size(stream) -> tuple:
-    """(columns, lines) of the terminal ``stream`` is; 0 where it tells none."""
-    try:
-        size = os.get_terminal_size(stream.fileno())
-        return size.columns, size.lines
-    except (AttributeError, ValueError, OSError):
-        return 0, 0
-
-
-class Progress:
-    """Levels done on the command line: a tqdm bar on a terminal (levels, vertices per second,
-    time left), an occasional plain line otherwise (about every 10 % or 30 s), nothing when quiet."""
-
-    def __init__(self, levels: int, vertices: int, quiet: bool, log, stream=None, every: float = 30.0,
-                 sizes=None):
-        self.levels, self.vertices, self.log, self.every = levels, vertices, log, every
-        self.sizes = list(sizes) if sizes is not None else None
-        self.stream = stream or sys.stderr
-        self.quiet = quiet
-        self.bar = None
-        self.seen = 0
-        self.t0 = self.last = time.perf_counter()
-        self.last_done = 0
-        if not quiet and getattr(self.stream, "isatty", lambda: False)():
-            try:
-                from tqdm import tqdm
-            except ImportError:
-                tqdm = None
-            if tqdm is not None:
-                # a terminal that tells no size (0 x 0: a pseudo-terminal nobody sized, as under
-                # `script`) gets 100 x 24; tqdm drew nothing on 0 lines
-                cols, rows = _terminal_size(self.stream)
-                sized = cols > 0 and rows > 0
-                self.bar = tqdm(total=vertices, unit=" vertices", unit_scale=True, desc=PROG,
-                                file=self.stream, dynamic_ncols=sized, ncols=None if sized else 100,
-                                nrows=None if sized else 24, postfix=f"level 0/{levels}")
-
-    def update(self, done: int, total: int, result) -> None:
-        if self.sizes is not None and 0 < done <= len(self.sizes):
-            n = int(self.sizes[done - 1])
-        else:
-            n = int(getattr(getattr(result, "report", None), "input_samples", 0) or 0)
-        self.seen += n
-        if self.quiet:
-            return
-        if self.bar is not None:
-            self.bar.set_postfix_str(f"level {done}/{total}", refresh=False)
-            self.bar.update(n)
-            return
-        now = time.perf_counter()
-        tenth = 10 * done // total > 10 * self.last_done // total
-        if done == total or tenth or now - self.last >= self.every:
-            rate = self.seen / max(now - self.t0, 1e-9)
-            left = (self.vertices - self.seen) / rate if rate > 0 and done < total else 0.0
-            self.log(f"levels {done}/{total}, {self.seen:,} vertices, {rate:,.0f} vertices/s"
-                     + (f", about {left:.0f} s left" if done < total else ""))
-            self.last, self.last_done = now, done
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
-
-
-def _say(line: str) -> None:
-    """One line on stderr; a file name with bytes that are not UTF-8 is shown with U+FFFD."""
-    try:
-        print(line, file=sys.stderr)
-    except UnicodeEncodeError:
-        print(line.encode("utf-8", "surrogateescape").decode("utf-8", "replace"), file=sys.stderr)
-
-
 def main(argv=None) -> int:
     return run_door(PROG, parser(), _run, argv)
-
-
-def lean_pyogrio() -> None:
-    """Import pyogrio without pandas and geopandas, for a console script's own process.
-
-    pyogrio (0.10 and later) imports geopandas and pandas, when they are installed, to detect
-    them; the project uses only ``pyogrio.raw`` and arrow, so in a console script they would
-    cost about 110 MB of memory and half a second of start-up in every run. They are hidden
-    while pyogrio is imported and importable again afterwards (only pyogrio's data-frame
-    functions then think they are missing). Not used when the project is imported as a library.
-    """
-    if "pyogrio" in sys.modules:
-        return
-    hidden = [m for m in ("geopandas", "pandas") if m not in sys.modules]
-    for m in hidden:
-        sys.modules[m] = None          # makes ``import m`` raise ImportError
-    try:
-        import pyogrio  # noqa: F401
-    except ImportError:
-        pass                           # said where it is needed (reading or writing)
-    finally:
-        for m in hidden:
-            if sys.modules.get(m, 0) is None:
-                del sys.modules[m]
-
-
-def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> int:
-    """Parse ``argv`` and call ``run(args, log)`` with the exit statuses and one-line errors of
-    SPEC §13 (shared by every console script of the project)."""
-    if argv is None:                   # the console script's own process
-        lean_pyogrio()
-    try:
-        args = argparser.parse_args(argv)
-    except SystemExit as exc:          # --help (0) or a usage error (2, already said)
-        return int(exc.code or 0)
-    quiet = args.quiet
-
-    def log(msg: str) -> None:
-        if not quiet:
-            _say(f"{prog}: {msg}")
-
-    def fail(msg: str, code: int = 2) -> int:
-        _say(f"{prog}: error: {msg}")
-        return code
-
-    try:
-        with signals_as_interrupt():
-            return run(args, log)
-    except OutputError as exc:
-        return fail(f"{str(exc).splitlines()[0]}; no output written")
-    except InputError as exc:
-        return fail(str(exc).splitlines()[0] if str(exc) else "bad input")
-    except Interrupted as exc:
-        return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
-    except (KeyboardInterrupt, Cancelled):
-        signum = stop_signal()
-        if signum is not None:          # a swallowed Interrupted, noticed by the run's polling
-            exc = Interrupted(signum)
-            return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
-        return fail("interrupted; no output written", 130)
-    except ClusterError as exc:
-        return fail(f"{str(exc).splitlines()[0]}; no output written", 1)
-    except MemoryError:
-        return fail("out of memory; no output written", 1)
-    except OSError as exc:
-        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        return fail(f"{where}{exc.strerror or exc}; no output written", 2)
-    except Exception as exc:  # a bug: still one line, unless asked for the traceback
-        if os.environ.get("TERRAIN_SKELETON_DEBUG"):
-            raise
-        first = str(exc).splitlines()[0] if str(exc) else ""
-        return fail(f"internal error ({type(exc).__name__}: {first}); no output written. "
-                    "Set TERRAIN_SKELETON_DEBUG=1 for the traceback and please report it", 1)
 
 
 def _quiet_distributed() -> None:
@@ -265,7 +86,7 @@ def _quiet_distributed() -> None:
 
 
 def _run(args, log) -> int:
-    from ..io import vector as io
+    from .. import io
     from ..skeleton.run import run_skeleton
     from ..io.stream import open_source
     from ..io.output import LAYER_NAMES, GeoPackageWriter
@@ -302,7 +123,7 @@ def _run(args, log) -> int:
             _quiet_distributed()
     # the bar counts each level's vertices as the engine gets them, so that it ends at its total
     sizes = list(source.sizes)
-    show = Progress(len(source), sum(sizes), quiet=args.quiet, log=log, sizes=sizes)
+    show = Progress(len(source), sum(sizes), quiet=args.quiet, log=log, sizes=sizes, prog=PROG)
     try:
         with writer:
             report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,

@@ -16,7 +16,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..model import CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, InputError, LayerResult, OutputError, Spheres
+from ..model import (CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, InputError, LayerResult, OutputError, Result,
+                     Spheres)
 from ..runsafety import partial_file
 
 SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
@@ -481,3 +482,42 @@ def write_tables(tables, path: str, crs_wkt: str | None, layers=LAYER_NAMES, **o
     with GeoPackageWriter(path, crs_wkt, layers, **options) as writer:
         for table in tables:
             writer.write(table)
+
+
+def result_tables(result: Result, spheres: bool = True) -> list:
+    """The output layers of a whole :class:`Result` as :class:`~.output.Table` s, one per layer."""
+    origin = np.asarray(result.origin, dtype=float)
+    bb = id_bases(len(lay.kept) + len(lay.pruned) for lay in result.layers)
+    nb = id_bases(len(lay.nodes) for lay in result.layers)
+    out = [concat_tables([branch_table(name, lay, origin, bb[i], nb[i]) for i, lay in enumerate(result.layers)])
+           for name in ("skeleton", "pruned")]
+    up = np.asarray(result.arcs.upper_layer, dtype=np.int64)
+    lo = np.maximum(up - 1, 0)
+    out.append(arc_table(result.arcs, origin, (bb[up], nb[up]), (bb[lo], nb[lo])))
+    out.append(concat_tables([crust_table(lay, origin) for lay in result.layers]))
+    if spheres:
+        out.append(sphere_table(result.spheres, origin))
+    out.append(concat_tables([node_table(lay, origin, nb[i]) for i, lay in enumerate(result.layers)]))
+    return out
+
+
+def output_tables(result: Result):
+    """The five output layers of SPEC §13 as columns: {name: (geometry type, coords, ids, fields)}.
+
+    ``coords`` are 3D world coordinates and ``ids`` the feature of each vertex (points: one
+    vertex each); ``fields`` maps a field name to ``(values, null_mask or None)``.
+    """
+    return {t.name: (t.geometry_type, t.coords, t.ids, {c.name: (c.values, c.null) for c in t.columns})
+            for t in result_tables(result)}
+
+
+def write_geopackage(result: Result, path: str, crs_wkt: str | None, spheres: bool = True,
+                     **options) -> None:
+    """Write the output layers of SPEC §13 of a whole :class:`Result` to a GeoPackage, atomically.
+
+    Everything goes to a temporary file beside ``path`` first; only a complete file replaces
+    ``path`` (an existing file there is overwritten). On any failure or interruption the
+    temporary file is removed and an earlier ``path`` is left as it was.
+    """
+    layers = LAYER_NAMES if spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
+    write_tables(result_tables(result, spheres), path, crs_wkt, layers, **options)

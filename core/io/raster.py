@@ -14,8 +14,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..dem.surface import NODATA, Grid
-from ..model import InputError, OutputError
+from ..model import NODATA, Grid, InputError, OutputError
 
 
 def _rasterio():

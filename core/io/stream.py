@@ -10,11 +10,11 @@ The command line's source (SPEC §13). Two passes over the file:
    the elevation-band refusal). The coordinates are dropped.
 2. **Level pass.** The levels, in ascending order, are read again in loads of consecutive levels
    (:data:`LOAD_VERTICES` vertices, at least one level) by feature id through pyogrio, and built
-   into :class:`~.model.ContourLayer` s exactly as :func:`~.pipeline.build_layers` builds them.
+   into :class:`~.model.ContourLayer` s exactly as :func:`~..levels.build_layers` builds them.
    The engine asks for each level with its neighbours; two loads are held at a time.
 
 The outcome is the in-memory source's (:class:`~.engine.ContoursSource` over
-:func:`~.io.read_contours`) to the bit: the same levels, origin, extent, hull, report and layers
+:func:`~.read_contours`) to the bit: the same levels, origin, extent, hull, report and layers
 (tested). Inputs that cannot be re-read by feature id the same way are read whole
 (:func:`open_source` decides): ``x y z`` text, points mode, a CRS-less name GDAL cannot be given
 (non-UTF-8 bytes), formats without fast reads by id (GeoJSON, CSV, FlatGeobuf, ...), JSON-typed
@@ -40,11 +40,17 @@ import os
 
 import numpy as np
 
-from ..contours import PartCollector
-from ..crs import plan_crs
-from ..skeleton.run import ContoursSource, _hull
+from ..contours import MAX_COORDINATE, PartCollector, as_elevation
+from ..crs import is_undefined, plan_crs
+from ..geometry import convex_hull, ranges
+from ..levels import check_ranges, group_levels
 from ..model import ContourLayer, InputError
-from ..skeleton.pipeline import _ranges, check_ranges, group_levels
+from ..source import ContoursSource
+from . import wkb
+from .crs import crs_info as read_crs
+from .crs import epsg_wkt, reprojection
+from .gdal import short_error
+from .vector import NotStreamable, collect_features, field_hint, is_xyz, open_fiona, open_layer, read_contours
 
 #: the rules pass keeps the coordinates of at most about this many vertices at a time
 BATCH_VERTICES = 200_000
@@ -65,15 +71,14 @@ def open_source(path: str, *, layer: str | None = None, elevation_field: str | N
                 mode: str = "lines", crs: str | None = None, stream: bool = True):
     """The level source of a file: read by elevation ranges where it can be (see the module),
     else read whole into a :class:`~.engine.ContoursSource`. Both give the same levels."""
-    from . import vector as io
-    if stream and mode == "lines" and not io.is_xyz(path):
+    if stream and mode == "lines" and not is_xyz(path):
         try:
             source = StreamSource.open(path, layer=layer, elevation_field=elevation_field, crs=crs)
-        except io.NotStreamable:
+        except NotStreamable:
             source = None
         if source is not None:
             return source
-    return ContoursSource(io.read_contours(path, layer=layer, elevation_field=elevation_field, mode=mode,
+    return ContoursSource(read_contours(path, layer=layer, elevation_field=elevation_field, mode=mode,
                                            crs=crs), mode=mode)
 
 
@@ -91,7 +96,6 @@ class _Parts:
         xy, counts, closed, z, cid, pidx, ring = drained
         m = len(counts)
         if (cid < 0).any() or (cid >= _MAX_FID).any() or (pidx >= (1 << _PIDX_BITS)).any():
-            from .vector import NotStreamable
             raise NotStreamable("feature ids")
         off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         starts = off[:-1]
@@ -144,7 +148,6 @@ class _Degrees:
     def add(self, drained) -> None:
         xy, counts, closed, z, cid, pidx, ring = drained
         if (cid < 0).any() or (cid >= _MAX_FID).any() or (pidx >= (1 << _PIDX_BITS)).any():
-            from .vector import NotStreamable
             raise NotStreamable("feature ids")
         self.cid.append(cid)
         self.pidx.append(pidx)
@@ -187,7 +190,7 @@ class _Degrees:
 
 def _critical_steps(xy, counts, off, closed) -> np.ndarray:
     """(m,) per part a length s such that the part certainly outlasts the merge tolerance
-    (:meth:`PartCollector._long_enough`) when s > tol: the K-th longest step (K = 2 for a line,
+    (:meth:`PartCollector.long_enough`) when s > tol: the K-th longest step (K = 2 for a line,
     3 for a ring), or the (K-1)-th when the last step and the closing distance are also longer.
     0 when the part has too few steps: its fate is then decided on its coordinates."""
     m = len(counts)
@@ -245,28 +248,27 @@ class StreamSource:
 
     @classmethod
     def open(cls, path, *, layer=None, elevation_field=None, crs=None) -> "StreamSource":
-        from . import vector as io
         try:
             path.encode("utf-8")
         except UnicodeEncodeError:
-            raise io.NotStreamable("file name") from None
+            raise NotStreamable("file name") from None
         if not os.path.exists(path) or (os.path.isdir(path) and not path.rstrip("/\\").lower().endswith(".gdb")):
-            raise io.NotStreamable("not a file")      # read_contours says why
+            raise NotStreamable("not a file")      # read_contours says why
         if not os.access(path, os.R_OK):
-            raise io.NotStreamable("permission")
-        info = io.open_layer(path, path, layer, elevation_field)
+            raise NotStreamable("permission")
+        info = open_layer(path, path, layer, elevation_field)
         geometry = info.geometry.replace("3D ", "")
         if (info.driver not in RANDOM_READ_DRIVERS or geometry not in STREAM_GEOMETRIES
                 or any(str(t).startswith("json") for t in info.fields.values())):
-            raise io.NotStreamable(info.driver)
+            raise NotStreamable(info.driver)
         if info.driver in ("GPKG", "SQLite") and _is_view(path, info.layer):
-            raise io.NotStreamable("a view")             # (its ids differ between GDAL versions)
-        crs_info = io.crs_info(crs, path, given=True) if crs else io.crs_info(info.crs_wkt, path)
+            raise NotStreamable("a view")             # (its ids differ between GDAL versions)
+        crs_info = read_crs(crs, path, given=True) if crs else read_crs(info.crs_wkt, path)
         geographic = crs_info is not None and crs_info.geographic
         self = cls.__new__(cls)
         self._path, self._info, self._mode = path, info, "lines"
         self._transform = None
-        collect = PartCollector(path, "lines", info.field, io.field_hint(info.fields), field_chosen=info.chosen)
+        collect = PartCollector(path, "lines", info.field, field_hint(info.fields), field_chosen=info.chosen)
         # geographic input: the rules pass keeps only ids, counts and the longitudes the CRS
         # plan needs; the parts are then read again, reprojected, for the rest
         parts = _Degrees() if geographic else _Parts()
@@ -276,16 +278,16 @@ class StreamSource:
             if drained is not None:
                 parts.add(drained)
 
-        with io.open_fiona(path, info) as src:
-            io.collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep,
+        with open_fiona(path, info) as src:
+            collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep,
                                 collections=False)
         self._geo_plan = None
         if geographic:
             if not parts.n:
-                collect._refuse_empty()
+                collect.refuse_empty()
             plan = self._geo_plan = plan_crs(crs_info, parts.summary(), path, "give it with --crs")
             if plan.reproject:
-                self._transform = (io._reproject(crs_info), plan.target_epsg, crs_info.name)
+                self._transform = (reprojection(crs_info), plan.target_epsg, crs_info.name)
             projected = _Parts()
             for fids in parts.batches():             # one iteration per batch of features
                 drained = self._read_drained(fids)
@@ -296,7 +298,7 @@ class StreamSource:
             # differ between GDAL versions): else the file is read whole
             if not np.array_equal(np.sort(_keys(np.concatenate(projected.cid), np.concatenate(projected.pidx))),
                                   np.sort(parts.keys())):
-                raise io.NotStreamable("feature ids")
+                raise NotStreamable("feature ids")
             parts = projected
         else:
             self._same_ids(parts)
@@ -308,11 +310,10 @@ class StreamSource:
         pass (fiona) saw? Compared by the features' bounding boxes, which pyogrio reads in
         one fast pass; ids repeated, missing or on other features (a view's ids differ
         between GDAL versions) make the file be read whole (:class:`NotStreamable`)."""
-        from . import vector as io
         a = parts.arrays()
         keys = _keys(a["cid"], a["pidx"])
         if len(np.unique(keys)) != len(keys):
-            raise io.NotStreamable("repeated feature ids")
+            raise NotStreamable("repeated feature ids")
         fid, at = np.unique(a["cid"], return_inverse=True)
         at = at.reshape(-1)
         lo = np.full((len(fid), 2), np.inf)
@@ -326,27 +327,26 @@ class StreamSource:
                 warnings.simplefilter("ignore")
                 got_fid, bounds = pyogrio.read_bounds(self._info.name, layer=self._info.layer)
         except Exception:
-            raise io.NotStreamable("bounds") from None
+            raise NotStreamable("bounds") from None
         got_fid = np.asarray(got_fid, dtype=np.int64)
         order = np.argsort(got_fid, kind="stable")
         got_fid, bounds = got_fid[order], np.asarray(bounds, dtype=float)[:, order]
         if len(np.unique(got_fid)) != len(got_fid):
-            raise io.NotStreamable("repeated feature ids")
+            raise NotStreamable("repeated feature ids")
         pos = np.minimum(np.searchsorted(got_fid, fid), max(len(got_fid) - 1, 0))
         if len(got_fid) == 0 or not (got_fid[pos] == fid).all() or \
                 not (np.array_equal(bounds[0, pos], lo[:, 0]) and np.array_equal(bounds[1, pos], lo[:, 1])
                      and np.array_equal(bounds[2, pos], hi[:, 0]) and np.array_equal(bounds[3, pos], hi[:, 1])):
-            raise io.NotStreamable("feature ids")
+            raise NotStreamable("feature ids")
 
     # -- after the rules pass: the rules that need the whole data, the plan of the loads
 
     def _finish(self, collect, parts, crs_info, crs):
-        from . import vector as io
         path = self._path
         a = parts.arrays()
         counts, closed = a["counts"], a["closed"]
         if not len(counts):
-            collect._refuse_empty()
+            collect.refuse_empty()
         lo_all, hi_all = a["lo"].min(axis=0), a["hi"].max(axis=0)
         # the CRS plan: for a projected input or none it needs only the extent; a geographic
         # input's was made from its longitudes (the extent here is the reprojected one)
@@ -354,12 +354,11 @@ class StreamSource:
             plan = self._geo_plan
         else:
             plan = plan_crs(crs_info, np.array([lo_all, hi_all]), path, "give it with --crs")
-        if crs and not io.is_undefined(self._info.crs_wkt):
+        if crs and not is_undefined(self._info.crs_wkt):
             collect.notes.append(f"note: --crs {crs} replaces the input's own CRS")
-        elif not crs and not io.is_undefined(self._info.crs_wkt) and crs_info is None:
+        elif not crs and not is_undefined(self._info.crs_wkt) and crs_info is None:
             collect.notes.append("warning: the input's CRS could not be read; it is taken as having none")
         big = float(np.abs(np.array([lo_all, hi_all])).max())
-        from ..contours import MAX_COORDINATE
         if big > MAX_COORDINATE:
             raise InputError(f"{path}: coordinates up to {big:.3g} are beyond any map "
                              f"(more than {MAX_COORDINATE:g} units from the origin)")
@@ -379,9 +378,9 @@ class StreamSource:
             if not (sub_counts == counts[doubt]).all():
                 raise InputError(f"{path}: changed while it was read")
             starts = got["off"][at]
-            take = _ranges(starts, sub_counts)
+            take = ranges(starts, sub_counts)
             sub_off = np.concatenate([[0], np.cumsum(sub_counts)]).astype(np.int64)
-            keep[doubt] = PartCollector._long_enough(got["xy"][take], sub_off, closed[doubt], tol)
+            keep[doubt] = PartCollector.long_enough(got["xy"][take], sub_off, closed[doubt], tol)
         collect.skip_short(keep, closed)
         # elevation bands: the rings of polygons, kept parts only
         if parts.ring_part:
@@ -390,7 +389,7 @@ class StreamSource:
             ring_xy = np.concatenate(parts.ring_xy)
             rk = keep[ring_part]
             take = np.repeat(rk, ring_counts)
-            collect._refuse_bands(ring_xy[take], ring_counts[rk], a["z"][ring_part][rk], np.ones(int(rk.sum()), bool))
+            collect.refuse_bands(ring_xy[take], ring_counts[rk], a["z"][ring_part][rk], np.ones(int(rk.sum()), bool))
             del ring_xy
         kept = np.flatnonzero(keep)
         lo, hi = a["lo"][kept].min(axis=0), a["hi"][kept].max(axis=0)
@@ -407,7 +406,7 @@ class StreamSource:
         self.crs_wkt = crs_info.wkt if (crs_info is not None and plan.output == "source") else None
         self.reprojected_to = None
         if plan.reproject:
-            self.crs_wkt = io._epsg_wkt(plan.target_epsg)
+            self.crs_wkt = epsg_wkt(plan.target_epsg)
             self.reprojected_to = f"EPSG:{plan.target_epsg}"
         self.metres_per_unit = plan.metres_per_unit
         # the loads: consecutive levels, about LOAD_VERTICES vertices each
@@ -431,13 +430,13 @@ class StreamSource:
         # kept parts are then read once more for it (rare: a tiny part on the data's outline)
         hull_part = np.concatenate(parts.hull_part)
         if keep[hull_part].all():
-            self.hull = _hull(np.concatenate(parts.hull_xy) - lo)
+            self.hull = convex_hull(np.concatenate(parts.hull_xy) - lo)
         else:
             cands = []
             for load in self._loads:                 # one iteration per load
                 xy = np.concatenate([lay.xy for lay in self._layers_of(load).values()])
                 cands.append(xy[_hull_candidates(xy)])
-            self.hull = _hull(np.concatenate(cands))
+            self.hull = convex_hull(np.concatenate(cands))
 
     def _add_load(self, levels, layer_of, keys, cid, counts, check, sums):
         sel = (layer_of >= levels.start) & (layer_of < levels.stop)
@@ -470,8 +469,6 @@ class StreamSource:
     def _read_drained(self, fids: np.ndarray):
         """The parts of features ``fids`` through the input rules, as
         :meth:`PartCollector.drain` gives them, reprojected by the CRS plan; None if none."""
-        from . import vector as io
-        from . import wkb
         info = self._info
         import warnings
         try:
@@ -482,15 +479,15 @@ class StreamSource:
                     info.name, layer=info.layer, fids=np.asarray(fids, dtype=np.int64),
                     columns=[info.field] if info.field else [], return_fids=True)
         except Exception as exc:
-            raise InputError(f"{self._path}: cannot read layer {info.layer!r} ({io._short(exc)})") from None
+            raise InputError(f"{self._path}: cannot read layer {info.layer!r} ({short_error(exc)})") from None
         if info.field and (len(values) != 1 or list(meta["fields"]) != [info.field]):
             raise InputError(f"{self._path}: changed while it was read")
-        collect = PartCollector(self._path, "lines", info.field, io.field_hint(info.fields))
+        collect = PartCollector(self._path, "lines", info.field, field_hint(info.fields))
         zs = values[0].tolist() if info.field else [None] * len(geoms)
         for fid, g, zv in zip(got_fids.tolist(), geoms, zs):      # one iteration per feature
             if g is None:
                 continue
-            z_attr = io.as_elevation(self._path, info.field, fid, zv) if info.field else None
+            z_attr = as_elevation(self._path, info.field, fid, zv) if info.field else None
             # empty members are parts too, as fiona gives them: the part numbers must agree
             collect.add(fid, wkb.parse(g, keep_empty=True), z_attr)
         drained = collect.drain()
@@ -518,7 +515,7 @@ class StreamSource:
         for j, li in enumerate(load.levels):            # one iteration per level
             sel = at[bounds[j]:bounds[j + 1]]
             c = got["counts"][sel]
-            take = _ranges(got["off"][sel], c)
+            take = ranges(got["off"][sel], c)
             lay_off = np.concatenate([[0], np.cumsum(c)])
             out[li] = ContourLayer(float(self.elevations[li]), li, got["xy"][take] - self.origin, lay_off,
                                    got["closed"][sel], got["cid"][sel], got["pidx"][sel])

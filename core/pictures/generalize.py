@@ -17,9 +17,10 @@ import numpy as np
 
 
 def _run(path, field, target):
-    from ..io import vector as io
-    from ..generalize.level import GeneralizeParams, generalize_levels
-    from ..skeleton.pipeline import build_layers, extent_of
+    from .. import io
+    from ..generalize.level import generalize_levels
+    from ..generalize.params import GeneralizeParams
+    from ..levels import build_layers, extent_of
 
     c = io.read_contours(path, elevation_field=field, log=lambda s: None)
     layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)

@@ -16,133 +16,29 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import os
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
-from .graph import disc_inside, Domain, LayerContext
-from ..model import Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params
+from ..domain import Domain
 from ..io.output import arc_table, branch_table, crust_table, node_table, sphere_table
-from .pipeline import (REL_MIN_LENGTH, REL_TOL, build_layers, layer_arcs_counted,
-                       layer_spheres_counted)
+from ..levels import Plan, plan_of
+from ..model import Arcs, Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params, Result, Spheres
+from ..report import LevelReport, RunReport, threshold_line
 from ..runsafety import worker_init
-from ..report import LevelReport, ReadReport, RunReport, threshold_line
+from ..source import source_of
+from .arcs import NO_ARCS, layer_arcs_counted
+from .graph import LayerContext
 from .skeleton import process_layer
-
-
-# --------------------------------------------------------------------------------------------
-# the source of levels
-
-class ContoursSource:
-    """A :class:`LevelSource` over contours held in memory (:class:`~.model.Contours`).
-
-    Attributes
-    ----------
-    elevations : (L,) ascending distinct levels
-    origin : (2,) world = local + origin
-    extent : ((2,), (2,)) local lower and upper corners of all samples
-    hull : (h, 2) local convex-hull vertices of all samples of all levels
-    crs_wkt, metres_per_unit, report : from the contours
-    """
-
-    def __init__(self, contours, mode: str | None = None):
-        layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
-                                      contours.elevation, contours.contour_id, contours.part_index)
-        self._layers = layers
-        self.origin = origin
-        self.elevations = np.array([lay.elevation for lay in layers])
-        xy = np.asarray(contours.xy, dtype=float) - origin
-        self.extent = (xy.min(axis=0), xy.max(axis=0))
-        self.hull = _hull(xy)
-        self.crs_wkt = contours.crs_wkt
-        self.metres_per_unit = contours.metres_per_unit
-        self.reprojected_to = getattr(contours, "reprojected_to", None)
-        report = getattr(contours, "report", None) or ReadReport(source=contours.source, mode=mode or "lines")
-        self.report = dataclasses.replace(report, levels=len(layers))
-
-    @classmethod
-    def from_layers(cls, layers, origin=(0.0, 0.0), crs_wkt=None, metres_per_unit=1.0):
-        """A source over ready :class:`ContourLayer` s (local coordinates)."""
-        self = cls.__new__(cls)
-        self._layers = list(layers)
-        if not self._layers:
-            raise InputError("no contour layers in the input")
-        self.origin = np.asarray(origin, dtype=float)
-        self.elevations = np.array([lay.elevation for lay in self._layers])
-        xy = np.concatenate([lay.xy for lay in self._layers])
-        self.extent = (xy.min(axis=0), xy.max(axis=0))
-        self.hull = _hull(xy)
-        self.crs_wkt = crs_wkt
-        self.metres_per_unit = metres_per_unit
-        self.reprojected_to = None
-        self.report = ReadReport(levels=len(self._layers))
-        return self
-
-    def __len__(self) -> int:
-        return len(self._layers)
-
-    @property
-    def sizes(self) -> list:
-        """Vertices of each level."""
-        return [len(lay.xy) for lay in self._layers]
-
-    def level(self, i: int) -> ContourLayer:
-        return self._layers[i]
-
-
-def _hull(xy: np.ndarray) -> np.ndarray:
-    """The convex hull's vertices, counter-clockwise from the lowest (x, then y): the same
-    array whichever superset of the hull's vertices ``xy`` is (a streaming source has only
-    candidates)."""
-    from scipy.spatial import ConvexHull, QhullError
-    try:
-        hull = xy[ConvexHull(xy).vertices]
-    except (QhullError, ValueError):
-        return np.unique(xy, axis=0)
-    # qhull keeps or drops vertices all but on a line through their neighbours depending on
-    # the other points: such vertices (turning by less than HULL_TURN) are dropped, so that
-    # the hull of all samples and that of a superset of its vertices agree
-    while len(hull) > 3:
-        a, c = np.roll(hull, 1, axis=0), np.roll(hull, -1, axis=0)
-        u, v = hull - a, c - hull
-        turn = (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]) / np.maximum(np.hypot(*u.T) * np.hypot(*v.T), 1e-300)
-        k = int(np.argmin(turn))
-        if turn[k] > HULL_TURN:
-            break
-        hull = np.delete(hull, k, axis=0)
-    first = int(np.lexsort((hull[:, 1], hull[:, 0]))[0])
-    return np.roll(hull, -first, axis=0)
-
-
-#: sine of the turn below which a convex-hull vertex counts as on the line of its neighbours
-HULL_TURN = 1e-7
-
-
-def source_of(source):
-    """A level source from a LevelSource, :class:`~.model.Contours` or a list of layers."""
-    if hasattr(source, "level") and hasattr(source, "elevations"):
-        return source
-    if hasattr(source, "offsets") and hasattr(source, "xy"):
-        return ContoursSource(source)
-    return ContoursSource.from_layers(source)
+from .spheres import NO_SPHERES, layer_spheres_counted
 
 
 # --------------------------------------------------------------------------------------------
 # one level's task
-
-@dataclass(frozen=True)
-class Plan:
-    """What every level shares: the data extent, the working tolerances and the domain."""
-
-    extent: tuple
-    tol: float
-    min_length: float
-    hull: np.ndarray
-    #: the data domain of SPEC §15 in local coordinates (None: no domain test)
-    domain: Domain | None = None
 
 
 @dataclass(frozen=True)
@@ -164,28 +60,6 @@ def context_of(task: LevelTask) -> LayerContext:
 def compute_level(task: LevelTask, check=None) -> LayerResult:
     """The per-level stage on one task (runs in this process, a worker process or on Dask)."""
     return process_layer(task.layer, task.params, context_of(task), check=check)
-
-
-def plan_of(source, domain: Domain | None = None) -> Plan:
-    """The shared plan; ``domain`` (world coordinates) replaces the convex hull of the samples
-    as the data domain."""
-    lo, hi = (np.asarray(c, dtype=float) for c in source.extent)
-    diag = float(np.hypot(*(hi - lo)))
-    if not diag > 0:
-        raise InputError("the contours have no extent (all vertices coincide)")
-    hull = np.asarray(source.hull, dtype=float)
-    if domain is not None:
-        local = domain.shifted(np.asarray(source.origin, dtype=float))
-        # a domain that holds none of the data (another CRS, another place) would prune
-        # everything: refuse it (the hull's vertices and a 128 x 128 grid over the data's
-        # bounding box stand for the data)
-        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 128), np.linspace(lo[1], hi[1], 128))
-        probe = np.vstack([hull.reshape(-1, 2), np.column_stack([gx.ravel(), gy.ravel()])])
-        if not disc_inside(probe, np.zeros(len(probe)), local).any():
-            raise InputError("the domain holds none of the contours (another place, or another CRS?)")
-    else:
-        local = Domain.from_rings([hull]) if len(hull) >= 3 else None
-    return Plan((lo, hi), diag * REL_TOL, diag * REL_MIN_LENGTH, hull, local)
 
 
 # --------------------------------------------------------------------------------------------
@@ -305,6 +179,109 @@ class _Dask:
 # --------------------------------------------------------------------------------------------
 # the run
 
+@dataclass(frozen=True)
+class LevelProducts:
+    """What the run gives for one level, in level order (local coordinates).
+
+    Attributes
+    ----------
+    result : the level's :class:`~..model.LayerResult`
+    bases : (branch, node) id bases of this level (ids are unique over the run, SPEC §15)
+    below_bases : the same of the level below ((0, 0) for the first level)
+    arcs : arcs to the level below (None for the first level), ``lost_arcs`` the kept vertices
+        left without one
+    spheres : the spheres of the level below (None for the first level or when not asked
+        for), ``degenerate`` those left out as flat
+    """
+
+    result: LayerResult
+    bases: tuple
+    below_bases: tuple
+    arcs: Arcs | None = None
+    lost_arcs: int = 0
+    spheres: Spheres | None = None
+    degenerate: int = 0
+
+
+def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None, spheres: bool = False,
+                    cancelled: Callable[[], bool] | None = None, domain: Domain | None = None,
+                    log: Callable[[str], None] | None = None) -> Iterator[LevelProducts]:
+    """The levels of the 3D terrain skeleton, one :class:`LevelProducts` after the other, in
+    ascending order: the one runner that :func:`run_skeleton` (tables to a writer) and
+    :func:`compute_skeleton` (a whole :class:`~..model.Result`) consume.
+
+    Level *i* is computed with the raw layers of *i − 1* and *i + 1* at hand, in this process,
+    in ``workers`` worker processes or on the Dask cluster ``scheduler``; only the window of raw
+    layers, the levels in flight and the previous level's result are held. The parameters are
+    those of :func:`run_skeleton`. Close the generator (or exhaust it) to end the workers.
+    """
+    src = source_of(source)
+    total = len(src.elevations)
+    if total == 0:
+        raise InputError("no contour layers in the input")
+    plan = plan_of(src, domain)
+
+    def check():
+        if cancelled is not None and cancelled():
+            raise Cancelled("cancelled")
+
+    ex: _Serial | _Processes | _Dask
+    if scheduler is not None:
+        ex = _Dask(scheduler, log)
+        depth = 2 * max(1, sum(ex.client.nthreads().values()))
+    elif workers > 1 and total > 1:
+        ex = _Processes(workers)
+        depth = 2 * workers
+    else:
+        ex = _Serial(check)
+        depth = 1
+    branch_base = node_base = 0          # ids are unique over the run (SPEC §15)
+    prev_bases = (0, 0)
+    pending: collections.deque = collections.deque()   # futures of levels in flight, in level order
+    window: dict = {}                    # raw layers read and still needed
+    prev = None
+    ok = False
+    try:
+        def layer(i):
+            if i not in window:
+                window[i] = src.level(i)
+            return window[i]
+
+        nxt = 0
+
+        def feed():
+            nonlocal nxt
+            while nxt < total and len(pending) < depth:
+                i = nxt
+                task = LevelTask(layer(i), layer(i - 1) if i > 0 else None,
+                                 layer(i + 1) if i + 1 < total else None, params, plan)
+                pending.append(ex.submit(task))
+                window.pop(i - 1, None)
+                nxt += 1
+
+        feed()
+        while pending:
+            check()
+            res = ex.result(pending.popleft())
+            feed()
+            bases = (branch_base, node_base)
+            arcs = sph = None
+            lost = flat = 0
+            if prev is not None:
+                arcs, lost = layer_arcs_counted(res, prev)
+                if spheres:
+                    sph, flat = layer_spheres_counted(prev, res, params.sphere_factor)
+            yield LevelProducts(res, bases, prev_bases, arcs, lost, sph, flat)
+            prev_bases = bases
+            branch_base += len(res.kept) + len(res.pruned)
+            node_base += len(res.nodes)
+            prev = _for_neighbours(res)
+        check()
+        ok = True
+    finally:
+        ex.close(abort=not ok)
+
+
 def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=None,
                  spheres: bool = False, progress: Callable[[int, int, LayerResult], None] | None = None,
                  cancelled: Callable[[], bool] | None = None, domain: Domain | None = None,
@@ -334,86 +311,72 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
     """
     src = source_of(source)
     total = len(src.elevations)
-    if total == 0:
-        raise InputError("no contour layers in the input")
-    plan = plan_of(src, domain)
     origin = np.asarray(src.origin, dtype=float)
-
-    def check():
-        if cancelled is not None and cancelled():
-            raise Cancelled("cancelled")
-
-    if scheduler is not None:
-        ex = _Dask(scheduler, log)
-        depth = 2 * max(1, sum(ex.client.nthreads().values()))
-    elif workers > 1 and total > 1:
-        ex = _Processes(workers)
-        depth = 2 * workers
-    else:
-        ex = _Serial(check)
-        depth = 1
     levels = []
     n_arcs = n_spheres = dropped = degenerate = 0
-    branch_base = node_base = 0          # ids are unique over the run (SPEC §15)
-    prev_bases = (0, 0)
-    pending = collections.deque()        # futures of levels in flight, in level order
-    window = {}                          # raw layers read and still needed
-    prev = None
-    done = 0
-    ok = False
-    try:
-        def layer(i):
-            if i not in window:
-                window[i] = src.level(i)
-            return window[i]
-
-        nxt = 0
-
-        def feed():
-            nonlocal nxt
-            while nxt < total and len(pending) < depth:
-                i = nxt
-                task = LevelTask(layer(i), layer(i - 1) if i > 0 else None,
-                                 layer(i + 1) if i + 1 < total else None, params, plan)
-                pending.append(ex.submit(task))
-                window.pop(i - 1, None)
-                nxt += 1
-
-        feed()
-        while pending:
-            check()
-            res = ex.result(pending.popleft())
-            feed()
-            bases = (branch_base, node_base)
+    with contextlib.closing(skeleton_levels(src, params, workers=workers, scheduler=scheduler, spheres=spheres,
+                                            cancelled=cancelled, domain=domain, log=log)) as stream:
+        for done, out in enumerate(stream, start=1):
+            res, bases = out.result, out.bases
             for name in ("skeleton", "pruned"):
                 writer.write(branch_table(name, res, origin, *bases))
             writer.write(crust_table(res, origin))
-            if prev is not None:
-                arcs, lost = layer_arcs_counted(res, prev)
-                n_arcs += len(arcs.upper)
-                dropped += lost
-                writer.write(arc_table(arcs, origin, bases, prev_bases))
-                if spheres:
-                    sph, flat = layer_spheres_counted(prev, res, params.sphere_factor)
-                    n_spheres += len(sph.radius)
-                    degenerate += flat
-                    writer.write(sphere_table(sph, origin))
-            writer.write(node_table(res, origin, node_base))
-            prev_bases = bases
-            branch_base += len(res.kept) + len(res.pruned)
-            node_base += len(res.nodes)
+            if out.arcs is not None:
+                n_arcs += len(out.arcs.upper)
+                dropped += out.lost_arcs
+                writer.write(arc_table(out.arcs, origin, bases, out.below_bases))
+            if out.spheres is not None:
+                n_spheres += len(out.spheres.radius)
+                degenerate += out.degenerate
+                writer.write(sphere_table(out.spheres, origin))
+            writer.write(node_table(res, origin, bases[1]))
             levels.append(_report_of(res))
-            prev = _for_neighbours(res)
-            done += 1
             if progress:
                 progress(done, total, res)
-        check()
-        ok = True
-    finally:
-        ex.close(abort=not ok)
     return RunReport(src.report, tuple(levels), arcs=n_arcs, spheres=n_spheres,
                      dropped_arcs=dropped, degenerate_spheres=degenerate,
                      pruning=threshold_line(params), output_crs=getattr(src, "reprojected_to", None))
+
+
+def compute_skeleton(source, params: Params, *, workers: int = 1, spheres: bool = True,
+                     progress: Callable[[int, int, LayerResult], None] | None = None,
+                     cancelled: Callable[[], bool] | None = None, domain: Domain | None = None) -> Result:
+    """The whole 3D terrain skeleton in memory: every level's result, the arcs and the spheres.
+
+    For scripts and tests on data that fits in memory; the parameters are those of
+    :func:`run_skeleton` (the same levels, from the same runner). Coordinates stay local: add
+    ``result.origin``.
+
+    Returns
+    -------
+    Result
+    """
+    src = source_of(source)
+    total = len(src.elevations)
+    results, arcs, found = [], [], []
+    dropped = degenerate = 0
+    with contextlib.closing(skeleton_levels(src, params, workers=workers, spheres=spheres,
+                                            cancelled=cancelled, domain=domain)) as stream:
+        for done, out in enumerate(stream, start=1):
+            results.append(out.result)
+            if out.arcs is not None:
+                arcs.append(out.arcs)
+                dropped += out.lost_arcs
+            if out.spheres is not None:
+                found.append(out.spheres)
+                degenerate += out.degenerate
+            if progress:
+                progress(done, total, out.result)
+    return Result(results, _concat(arcs, Arcs, NO_ARCS), _concat(found, Spheres, NO_SPHERES),
+                  np.asarray(src.origin, dtype=float), params, dropped, degenerate)
+
+
+def _concat(items, cls, empty):
+    """One Arcs or Spheres from per-level pieces (``empty`` when there are none)."""
+    items = list(items)
+    if not items:
+        return empty
+    return cls(*(np.concatenate([getattr(x, f.name) for x in items]) for f in dataclasses.fields(cls)))
 
 
 def _report_of(res: LayerResult) -> LevelReport:

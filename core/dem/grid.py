@@ -1,0 +1,118 @@
+"""The DEM's grid (SPEC §16): its cell size and extent, and the surface evaluated on it in
+strips of rows."""
+from __future__ import annotations
+
+import math
+from typing import Callable, Iterator
+
+import numpy as np
+
+from ..domain import domain_rows
+from ..model import NODATA, Cancelled, Grid, InputError
+from .surface import Surface
+from .tin import CHUNK
+
+def default_resolution(xmin, ymin, xmax, ymax, cells: int = 1000) -> float:
+    """A round cell size (1, 2 or 5 times a power of ten) giving about ``cells`` along the longer side."""
+    raw = max(xmax - xmin, ymax - ymin) / cells
+    if not raw > 0:
+        raise InputError("the contours have no extent; give --resolution and --extent")
+    power = 10.0 ** math.floor(math.log10(raw))
+    return next(m * power for m in (1, 2, 5, 10) if m * power >= raw * 0.999)
+
+
+def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
+              cancelled: Callable[[], bool] | None = None) -> Iterator[tuple]:
+    """The surface on a grid, strip by strip: yields ``(row0, block)`` with ``block`` a
+    (rows, width) float32 array, NODATA outside the TIN (the convex hull of the contours) and
+    outside the surface's domain."""
+    if rows is None:
+        rows = max(1, CHUNK // grid.width)
+    for row0, row1, tin in _strips(surface, grid, rows):
+        if cancelled is not None and cancelled():
+            raise Cancelled("cancelled")
+        h = tin.locate(grid.centres(row0, row1) - surface.origin)[1].reshape(row1 - row0, grid.width)
+        if surface.domain is not None:
+            x = grid.left + (np.arange(grid.width) + 0.5) * grid.res_x - surface.origin[0]
+            y = grid.top - (np.arange(row0, row1) + 0.5) * grid.res_y - surface.origin[1]
+            h[~domain_rows(surface.domain, x, y)] = np.nan
+        block = np.where(np.isfinite(h), h, NODATA).astype(np.float32)
+        yield row0, block
+
+
+def _strips(surface: Surface, grid: Grid, rows: int):
+    """(row0, row1, TIN) strips of the grid from the top, each within one band (its TIN made
+    once, when its first strip comes)."""
+    if surface.bands is None:
+        for row0 in range(0, grid.height, rows):
+            yield row0, min(grid.height, row0 + rows), surface.tin
+        return
+    y = grid.top - (np.arange(grid.height) + 0.5) * grid.res_y - surface.origin[1]
+    band = surface.bands.owner(y)
+    row0 = 0
+    while row0 < grid.height:
+        k = int(band[row0])
+        end = row0 + int(np.searchsorted(band[row0:], k, side="right"))
+        tin = surface.band_tin(k)
+        for r0 in range(row0, end, rows):
+            yield r0, min(end, r0 + rows), tin
+        del tin
+        row0 = end
+
+
+def flat_cells(surface: Surface, grid: Grid) -> tuple:
+    """(cells inside the TIN, of those in a flat triangle) on a grid, band by band."""
+    inside = flat = 0
+    for row0, row1, tin in _strips(surface, grid, max(1, CHUNK // grid.width)):
+        s, _ = tin.locate(grid.centres(row0, row1) - surface.origin)
+        ok = s >= 0
+        inside += int(ok.sum())
+        flat += int(tin.flat[s[ok]].sum())
+    return inside, flat
+
+
+def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: None):
+    """The output grid and CRS for contours (world coordinates): ``--like``, or ``--resolution``
+    over ``--extent`` (defaults: a round cell size, the contours' bounding box)."""
+    from ..io import raster
+
+    crs = contours.crs_wkt
+    if like is not None:
+        if extent is not None:
+            raise InputError("--extent and --like cannot be combined: --like gives the whole grid")
+        grid, like_crs = raster.read_grid(like)
+        if crs is None:
+            if like_crs is not None:
+                log(f"note: the contours have no CRS; the DEM takes the CRS of {like}")
+            crs = like_crs
+        elif like_crs is not None and not raster.same_crs(crs, like_crs):
+            moved = getattr(contours, "reprojected_to", None)
+            if moved:
+                raise InputError(f"{like}: its CRS differs from the DEM's: the contours are geographic and go to "
+                                 f"{moved}; warp {like} to {moved} or give --resolution and --extent in {moved}")
+            raise InputError(f"{like}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
+                             "or give --resolution and --extent")
+        refuse_outside(grid.bounds, contours, f"{like}'s grid")
+        return grid, crs
+    lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
+    box = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
+    if not (box[2] > box[0] and box[3] > box[1]):
+        raise InputError(f"the extent {' '.join(f'{v:g}' for v in box)} is empty "
+                         "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
+    moved = getattr(contours, "reprojected_to", None)
+    refuse_outside(box, contours, f"the extent (in {moved}, where the geographic contours go)" if moved and extent
+                   else "the extent")
+    if resolution is None:
+        resolution = default_resolution(*box)
+        log(f"cell size {resolution:g} (give --resolution to choose)")
+    return Grid.covering(*box, resolution), crs
+
+
+def refuse_outside(bounds, contours, what: str) -> None:
+    """Refuse a grid (its ``bounds``, xmin ymin xmax ymax) wholly beside the contours: every
+    cell would be nodata."""
+    lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
+    xmin, ymin, xmax, ymax = bounds
+    if xmax <= lo[0] or xmin >= hi[0] or ymax <= lo[1] or ymin >= hi[1]:
+        raise InputError(f"{what} ({xmin:g} {ymin:g} {xmax:g} {ymax:g}) lies outside the contours "
+                         f"({lo[0]:g} {lo[1]:g} {hi[0]:g} {hi[1]:g}): every cell would be nodata")

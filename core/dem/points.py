@@ -1,0 +1,396 @@
+"""The heighted skeleton points of a level (SPEC §16).
+
+A linear TIN of contour vertices (what QGIS's TIN interpolation and ``gdal_grid linear`` make)
+has *flat triangles*, all three corners on one level, along ridge crests, hilltops and valley
+bottoms. The skeleton of a level runs through exactly those places. Its vertices here are the
+Voronoi vertices of the level's contours alone: the circumcentres of a Delaunay triangulation of
+the level's vertices, with points added along its segments up to the median segment length
+(:func:`level_vertices`). Every such vertex *v* of level *z* that lies in a flat triangle of
+level *z* gets a height
+
+    h(v) = z + s · Δ · min(c, r / d)
+
+with *r* its clearance (the radius of its empty circle), *d* the distance from a sample *p* on
+that circle onward, away from *v*, to the next contour of another level, Δ the interval to that
+level, and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour continued inward
+and capped below the next level. Every sample on the circle gives an r/d (the crest's sides);
+the point takes the mean of the largest and the smallest, and every radius of that circle gets
+a point too, ``RADIUS_POINT`` of the way from the sample, at the height of the sample's own
+slope continued to it (capped alike). A vertex in a triangle with two corners on its level and
+the third on its side (a TIN edge across the crest) gets the same height where that lifts the
+TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The side s comes from
+the contour vertices of the neighbour levels in sight (:func:`sight_sides`) and from SPEC §15's
+faces, made on the TIN of the contour vertices (:func:`face_sides`); where they disagree the
+point gets no height. The DEM is the linear interpolation of the TIN of the contour vertices
+plus these points (:mod:`.surface`).
+
+The map-scale skeleton of SPEC §§2–9 is not run: a DEM wants every crest (no pruning), and the
+level's Voronoi vertices in flat triangles are that skeleton's vertices there, found at a
+fraction of its cost.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+from ..domain import Domain, in_domain
+from ..geometry import circumcentres
+from .rays import crossing_counts, open_end_walls, ray_crossings, slope_side
+from .tin import Tin
+
+#: default cap c of r/d: a skeleton point rises at most c·Δ above its level (SPEC §16)
+CAP = 0.6
+
+#: where the side s (ridge +1 / valley -1) of a skeleton point comes from
+SIDE_SLOPE = "slope"            # the direction in which the terrain leaves the contour at p
+SIDE_LANDFORM = "landform"      # the landform of its branch (SPEC §15); where unknown, the slope
+SIDE_CHECKED = "checked"        # the slope, kept only where the landform does not contradict it
+SIDE_SIGHT = "sight"            # default: the nearest vertices of the neighbour levels, each across
+                                # an even or odd number of the level's contours (:func:`sight_sides`);
+                                # where they tie, the landform, then the slope; no point where the
+                                # sight and the landform disagree. Measured best on every shared set
+                                # (scripts/bench_dem.py)
+#: a skeleton point in a triangle with two corners on its level (a TIN edge across the crest,
+#: the third corner on the next level) is added only where h(v) lies more than this many
+#: intervals beyond the TIN's height there, toward that corner
+BRIDGE_LIFT = 0.1
+#: nearest vertices of the neighbour levels that vote for the side (SIDE_SIGHT)
+SIGHT_K = 8
+#: samples within (1 + CIRCLE_TOL)·r of a skeleton point lie on its empty circle (of the
+#: CIRCLE_K nearest): each gives the point a ray to the next level
+CIRCLE_K, CIRCLE_TOL = 6, 1e-3
+#: each radius of a heighted point's empty circle (from a sample p on the circle to the point)
+#: also gets a point this fraction of the way from p, at the height of p's slope continued to
+#: it (SPEC §16's rule at that distance from the contour)
+RADIUS_POINT = 1.0 / 3.0
+SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
+
+
+def inside_rings(v: np.ndarray, tin: Tin, z: float) -> np.ndarray:
+    """(k,) bool: points inside an odd number of the closed contours of level ``z`` (rings:
+    connected sets of its contour segments in which every vertex has two segments); all True
+    for a TIN made without its contour segments (nothing to tell)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if tin.segments is None:
+        return np.ones(len(v), dtype=bool)
+    out = np.zeros(len(v), dtype=bool)
+    hz = tin.z
+    if len(v) == 0:
+        return out
+    seg = tin.segments[(hz[tin.segments[:, 0]] == z) & (hz[tin.segments[:, 1]] == z)]
+    if len(seg) == 0:
+        return out
+    n = len(hz)
+    deg = np.bincount(seg.ravel(), minlength=n)
+    _, comp = connected_components(coo_matrix((np.ones(len(seg)), (seg[:, 0], seg[:, 1])), shape=(n, n)),
+                                   directed=False)
+    open_comp = np.zeros(comp.max() + 1, dtype=bool)
+    open_comp[comp[deg == 1]] = True
+    ring = seg[~open_comp[comp[seg[:, 0]]]]
+    if len(ring) == 0:
+        return out
+    return in_domain(v, Domain(tin.xy[ring[:, 0]], tin.xy[ring[:, 1]]))
+
+
+def sight_sides(v: np.ndarray, tin: Tin, z: float, z_below: float, z_above: float, k: int = SIGHT_K) -> np.ndarray:
+    """The side of level ``z`` at points ``v`` (+1 above, -1 below, 0 unknown) from the ``k``
+    nearest contour vertices of the neighbour levels (the faces of SPEC §15, made local).
+
+    The terrain crosses ``z`` only at its contours. A vertex *w* joined to *v* by a straight
+    line that crosses the contours of ``z`` an even number of times lies on the side of *v*,
+    an odd number on the other side: each of the ``k`` nearest votes the sign of its height
+    minus ``z``, flipped by the parity of its crossings, and the majority decides (a tie is
+    unknown). Open lines are prolonged to the hull (:func:`open_end_walls`).
+    """
+    side = np.zeros(len(v), dtype=np.int8)
+    xy, hz = tin.xy, tin.z
+    near = np.flatnonzero((hz == z_below) | (hz == z_above))
+    if len(v) == 0 or len(near) == 0 or tin.segments is None:
+        return side
+    k = min(k, len(near))
+    _, j = cKDTree(xy[near]).query(v, k=k)
+    w = near[np.asarray(j).reshape(len(v), k)]
+    seg = tin.segments[(hz[tin.segments[:, 0]] == z) & (hz[tin.segments[:, 1]] == z)]
+    sa, sb = open_end_walls(xy, seg, tin.hull)
+    count = crossing_counts(np.repeat(v, k, axis=0), xy[w.ravel()], sa, sb).reshape(len(v), k)
+    vote = np.sign(hz[w] - z) * np.where(count % 2 == 1, -1, 1)
+    return np.sign(vote.sum(axis=1)).astype(np.int8)
+
+
+@dataclass(frozen=True)
+class SkeletonPoints:
+    """Heighted skeleton points of SPEC §16 (local coordinates)."""
+
+    xy: np.ndarray                # (k, 2)
+    z: np.ndarray                 # (k,) h(v)
+    level: np.ndarray             # (k,) level index of v
+    side: np.ndarray              # (k,) int8: +1 ridge, -1 valley
+    clearance: np.ndarray         # (k,) r
+    reach: np.ndarray             # (k,) d
+    interval: np.ndarray          # (k,) Δ
+    landform: np.ndarray = None   # (k,) int8: the branch's landform as a side (+1, -1, 0 unknown)
+    slope: np.ndarray = None      # (k,) int8: the side from the slope at the contour
+    sight: np.ndarray = None      # (k,) int8: the side from the vertices in sight (0 unknown)
+    bridge: np.ndarray = None     # (k,) bool: in a triangle with two corners on its level, not flat
+    radial: np.ndarray = None     # (k,) bool: on a radius of a skeleton point's empty circle, not on the skeleton
+
+    def __post_init__(self):
+        for name in ("landform", "slope", "sight"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(len(self.z), dtype=np.int8))
+        for name in ("bridge", "radial"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(len(self.z), dtype=bool))
+
+    def take(self, which: np.ndarray) -> "SkeletonPoints":
+        """The points selected by a boolean mask or index array."""
+        return SkeletonPoints(*(getattr(self, f)[which] for f in _POINT_FIELDS))
+
+    def __len__(self) -> int:
+        return len(self.z)
+
+    @staticmethod
+    def concat(items: Sequence["SkeletonPoints"]) -> "SkeletonPoints":
+        items = [x for x in items if len(x)]
+        if not items:
+            return SkeletonPoints(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64),
+                                  np.zeros(0, dtype=np.int8), np.zeros(0), np.zeros(0), np.zeros(0))
+        return SkeletonPoints(*(np.concatenate([getattr(x, f) for x in items]) for f in _POINT_FIELDS))
+
+
+_POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight", "bridge",
+                 "radial")
+
+
+def face_sides(tin: Tin) -> np.ndarray:
+    """(t,) int8: the side of each flat triangle's level there (+1 above, -1 below, 0 unknown):
+    SPEC §15's faces, on the TIN of the contour vertices.
+
+    The flat triangles of a level that meet across a TIN edge which is not one of its contour
+    segments form a face. A neighbouring triangle across such an edge with its third corner on
+    another level votes that level's side; one across a contour segment votes the opposite
+    side (the terrain crosses the level there); the majority decides.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    nt, n = len(s), len(tin.xy)
+    side = np.zeros(nt, dtype=np.int8)
+    flat = np.flatnonzero(tin.level >= 0)
+    if len(flat) == 0:
+        return side
+    t = np.repeat(flat, 3)
+    j = np.tile(np.arange(3), len(flat))
+    a, b = s[t, (j + 1) % 3], s[t, (j + 2) % 3]                       # the edge opposite corner j
+    on_contour = np.zeros(len(t), dtype=bool)
+    if tin.segments is not None and len(tin.segments):
+        seg = tin.segments.astype(np.int64)
+        keys = np.unique(np.minimum(seg[:, 0], seg[:, 1]) * n + np.maximum(seg[:, 0], seg[:, 1]))
+        on_contour = np.isin(np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b), keys)
+    other = nb[t, j]
+    o = np.maximum(other, 0)
+    same = (other >= 0) & ~on_contour & (tin.level[o] == tin.level[t])
+    _, face = connected_components(coo_matrix((np.ones(int(same.sum())), (t[same], other[same])), shape=(nt, nt)),
+                                   directed=False)
+    votes = (other >= 0) & (tin.level[o] < 0)
+    z_t = tin.z[s[t[votes], 0]]
+    third = tin.z[s[other[votes]]].sum(axis=1) - 2.0 * z_t             # its corners: two on the shared edge
+    vote = np.sign(third - z_t) * np.where(on_contour[votes], -1.0, 1.0)
+    total = np.bincount(face[t[votes]], weights=vote, minlength=nt)
+    side[flat] = np.sign(total[face[flat]]).astype(np.int8)
+    return side
+
+
+def medial_step(xy: np.ndarray, segments: np.ndarray | None) -> float:
+    """The spacing to which :func:`level_vertices` samples the contours: the median length of
+    the contour segments (the vertices a contour tracer or a digitizer put down)."""
+    if segments is None or len(segments) == 0:
+        return math.inf
+    return float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
+
+
+def level_vertices(tin: Tin, i: int, step: float):
+    """The Voronoi vertices of level ``i``'s contours alone: the circumcentres of the Delaunay
+    triangles of its vertices, with points added along its segments every ``step`` or less.
+
+    Returns
+    -------
+    centres (k, 2), radii (k,), corners (k, 3) indices into samples, samples (m, 2), and for
+    each sample a TIN vertex beside it (m,), where a walk to the centre can start
+    """
+    own = np.flatnonzero(tin.vertex_level == i)
+    empty = (np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3), dtype=np.int64), np.zeros((0, 2)),
+             np.zeros(0, dtype=np.int64))
+    if len(own) < 3:
+        return empty
+    seg = np.zeros((0, 2), dtype=np.int64)
+    if tin.segments is not None:
+        lv = tin.vertex_level
+        seg = tin.segments[(lv[tin.segments[:, 0]] == i) & (lv[tin.segments[:, 1]] == i)]
+    a, b = tin.xy[seg[:, 0]], tin.xy[seg[:, 1]]
+    pieces = np.ones(len(seg), dtype=np.int64)
+    if math.isfinite(step) and step > 0:
+        pieces = np.maximum(1, np.ceil(np.hypot(*(b - a).T) / step - 1e-9).astype(np.int64))
+    owner = np.repeat(np.arange(len(seg)), pieces - 1)
+    k = np.arange(len(owner)) - np.repeat(np.cumsum(pieces - 1) - (pieces - 1), pieces - 1) + 1
+    extra = a[owner] + (k / pieces[owner])[:, None] * (b - a)[owner]
+    samples = np.concatenate([tin.xy[own], extra])
+    host = np.concatenate([own, seg[owner, 0]])
+    try:
+        d = Delaunay(samples)
+    except QhullError:                      # the level's vertices are collinear: no Voronoi vertex
+        return empty
+    centres, radii = circumcentres(samples, d.simplices)
+    return centres, radii, d.simplices.astype(np.int64), samples, host
+
+
+def two_corner(tin: Tin, t: np.ndarray, i: int) -> np.ndarray:
+    """(k,) bool: triangles ``t`` with two corners on level ``i`` and the third on the level
+    next to it (a TIN edge across a crest or valley bottom). A third corner further away is a
+    sliver along the data edge that spans levels with no contour between: its heights say
+    nothing of the crest (a point there stood 2 m from a contour three levels down)."""
+    lv = tin.vertex_level[tin.delaunay.simplices[t]]
+    on = (lv == i).sum(axis=1)
+    third = lv.sum(axis=1) - 2 * i
+    return (on == 2) & (np.abs(third - i) == 1)
+
+
+def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: float = CAP,
+                 side_from: str = SIDE_SIGHT, step: float | None = None, counted=None):
+    """The heighted skeleton points of one level (SPEC §16).
+
+    The skeleton vertices of level *z* = ``levels[i]`` are the Voronoi vertices of its contours
+    (:func:`level_vertices`); those in a flat triangle of the level, or in one with two corners
+    on it (a TIN edge across the crest), get h(v) = z + s·Δ·min(c, r/d), and the radii of their
+    empty circles a point each (see the module's notes).
+
+    Parameters
+    ----------
+    tin : the all-levels TIN of the contour vertices, made with level indices and segments
+    i : the level's index in ``levels`` (ascending elevations of all levels)
+    faces : :func:`face_sides` of ``tin`` (the landform of a flat triangle's face)
+    cap : c, the largest r/d used
+    side_from : one of :data:`SIDES`
+    step : the sampling of :func:`level_vertices` (default :func:`medial_step`)
+    counted : which centres (k, 2) -> (k,) bool the two counts count (default: all)
+
+    Returns
+    -------
+    (SkeletonPoints, candidates: Voronoi vertices in flat or two-corner triangles,
+    vertices: Voronoi vertices inside the TIN)
+    """
+    empty = SkeletonPoints.concat([])
+    z = float(levels[i])
+    centres, radii, corners, samples, host = level_vertices(
+        tin, i, medial_step(tin.xy, tin.segments) if step is None else step)
+    if len(centres) == 0:
+        return empty, 0, 0
+    z_below = float(levels[i - 1]) if i > 0 else -math.inf
+    z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
+    simplex, _ = tin.locate(centres, tin._star[host[corners[:, 0]]])
+    inside = (simplex >= 0) & (radii > 0)
+    n_vertices = int(inside.sum()) if counted is None else int(counted(centres[inside]).sum())
+    t = np.where(inside, simplex, 0)
+    tri = tin.delaunay.simplices[t]
+    flat = inside & (tin.level[t] == i)
+    two = inside & ~flat & two_corner(tin, t, i)
+    take = np.flatnonzero(flat | two)
+    if len(take) == 0:
+        return empty, 0, n_vertices
+    v, r, corners, t, bridge = centres[take], radii[take], corners[take], t[take], two[take]
+    n_candidates = len(take) if counted is None else int(counted(v).sum())
+    # the landform: the face's side in a flat triangle, the third corner's in a two-corner one
+    third = tin.z[tin.delaunay.simplices[t]].sum(axis=1) - 2.0 * z
+    landform = np.where(bridge, np.sign(third - z), faces[t]).astype(np.int8)
+    sight = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)
+    if side_from == SIDE_SIGHT:
+        # two independent sides that disagree: no height (a wrong side costs up to 1.6 Δ where
+        # the flat TIN is off by less than Δ, so the worst cell does not get worse)
+        agree = (sight == 0) | (landform == 0) | (sight == landform)
+        v, r, corners, t, bridge, landform, sight = (x[agree] for x in (v, r, corners, t, bridge, landform, sight))
+    # the slope outside the contour, continued inward from each corner of v's empty circle
+    # (the samples on it): q = r/d of each, the point takes the mean of the largest and the
+    # smallest (both sides of a crest count once)
+    p = samples[corners.ravel()]
+    rr = np.repeat(r, 3)
+    reach, up_i = ray_crossings(tin, p, (p - np.repeat(v, 3, axis=0)) / rr[:, None], rr, z, z_below, z_above)
+    got = (np.isfinite(reach) & (reach > 0)).reshape(-1, 3)
+    q = np.where(got.ravel(), rr / np.where(got.ravel(), reach, 1.0), 0.0).reshape(-1, 3)
+    hit = got.any(axis=1)
+    q_mid = np.where(hit, 0.5 * (np.where(got, q, 0.0).max(axis=1) + np.where(got, q, np.inf).min(axis=1)), 1.0)
+    d = np.where(hit, r / q_mid, np.inf)
+    up = (np.where(got, np.where(up_i.reshape(-1, 3), 1, -1), 0).sum(axis=1)) > 0
+    keep = hit
+    slope = slope_side(up)
+    if side_from == SIDE_SLOPE:
+        side = slope
+    elif side_from == SIDE_LANDFORM:
+        side = np.where(landform != 0, landform, slope).astype(np.int8)
+    elif side_from == SIDE_CHECKED:
+        keep = keep & ((landform == 0) | (landform == slope))
+        side = slope
+    else:
+        side = np.where(sight != 0, sight, np.where(landform != 0, landform, slope)).astype(np.int8)
+    # beyond the highest or lowest level the data say how far the terrain goes only inside a
+    # ring of the level (a hilltop, a pit bottom: the terrain turns there); elsewhere (between
+    # a line and the data edge) it may go on rising or falling beyond the data: no point
+    beyond = keep & (((side > 0) & (not math.isfinite(z_above))) | ((side < 0) & (not math.isfinite(z_below))))
+    if beyond.any():
+        keep[beyond] = inside_rings(v[beyond], tin, z)
+    above, below = z_above - z, z - z_below
+    interval = np.where(side > 0, above if math.isfinite(above) else below,
+                        below if math.isfinite(below) else above)
+    keep &= np.isfinite(interval)                         # a single level: no interval
+    h = z + side * np.where(keep, interval, 0.0) * np.minimum(cap, np.where(np.isfinite(d), r / np.where(np.isfinite(d), d, 1.0), 0.0))
+    # in a triangle with two corners on the level the TIN already leans toward the third; the
+    # point is added where that corner lies on its side and h(v) lifts the surface by more than
+    # BRIDGE_LIFT·Δ beyond the TIN there (a smaller lift mostly re-triangulates the slope)
+    if bridge.any():
+        b = np.flatnonzero(bridge & keep)
+        th = tin.locate(v[b], t[b])[1]
+        tol = 1e-9 * max(1.0, abs(z))
+        keep[b] = ((th - z) * side[b] > tol) & ((h[b] - th) * side[b] > BRIDGE_LIFT * interval[b])
+    cols = (v, h, side, r, d, interval, landform, slope, sight, bridge)
+    out = SkeletonPoints(*(x[keep] for x in cols[:2]), np.full(int(keep.sum()), i, dtype=np.int64),
+                         *(x[keep] for x in cols[2:]))
+    # the points on the radii: the TIN from v to the contour is linear, but the slope continued
+    # inward from each corner (its own r/d, capped) bends where the cap takes over, and gives
+    # each side of a crest its own slope; only where the TIN is flat (or has two corners) on
+    # this level there too
+    ray = np.flatnonzero((keep[:, None] & got).ravel())
+    j = ray // 3
+    m = p[ray] + RADIUS_POINT * (v[j] - p[ray])
+    h_m = z + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q.ravel()[ray])
+    s_m = tin.locate(m, t[j])[0]
+    good = s_m >= 0
+    s_ok = s_m[good]
+    good[good] = (tin.level[s_ok] == i) | two_corner(tin, s_ok, i)
+    j, ray = j[good], ray[good]
+    radial = SkeletonPoints(m[good], h_m[good], np.full(len(j), i, dtype=np.int64), side[j], RADIUS_POINT * r[j],
+                            r[j] / q.ravel()[ray], interval[j], landform[j], slope[j], sight[j], bridge[j],
+                            np.ones(len(j), dtype=bool))
+    return SkeletonPoints.concat([out, radial]), n_candidates, n_vertices
+
+
+def keep_bridges(points: "SkeletonPoints", tin: "Tin", levels: np.ndarray) -> np.ndarray:
+    """(k,) bool: the points to add to ``tin`` (the TIN of the contour vertices and the points
+    of flat triangles): every point of a flat triangle, and a point of a two-corner triangle
+    (``points.bridge``) where its height still lies more than BRIDGE_LIFT·Δ beyond that TIN's,
+    on its side (elsewhere the flat triangles' points already shaped the slope)."""
+    keep = ~points.bridge
+    idx = np.flatnonzero(points.bridge)
+    if len(idx) == 0:
+        return keep
+    th = tin.locate(points.xy[idx])[1]
+    z = levels[points.level[idx]]
+    side = points.side[idx]
+    tol = 1e-9 * np.maximum(1.0, np.abs(z))
+    keep[idx] = (((th - z) * side >= -tol) & ((points.z[idx] - th) * side > BRIDGE_LIFT * points.interval[idx]))
+    return keep

@@ -1,0 +1,167 @@
+"""The linear TIN of contour vertices (and of them with the skeleton points), with point location
+by a vectorized walk (SPEC §16)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
+
+from ..geometry import cluster, in_convex_polygon, walk_triangles
+from ..model import ContourLayer, InputError
+
+
+#: most grid cells (or ray samples) evaluated at once
+CHUNK = 1 << 20
+
+
+@dataclass(frozen=True)
+class Tin:
+    """A linear TIN: Delaunay triangulation of points with heights (local coordinates)."""
+
+    delaunay: Delaunay
+    z: np.ndarray                 # (n,) height of each vertex
+    flat: np.ndarray              # (t,) bool: all three vertices at one height
+    level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
+    hull: np.ndarray              # (h, 2) convex-hull vertices, counter-clockwise
+    segments: np.ndarray = None   # (m, 2) vertex pairs that are contour segments (None: unknown)
+    vertex_level: np.ndarray = None  # (n,) level index of each vertex (-1: none; None: unknown)
+
+    @property
+    def xy(self) -> np.ndarray:
+        return self.delaunay.points
+
+    def locate(self, xy: np.ndarray, start: np.ndarray | None = None):
+        """Triangle of each point (-1 outside) and the TIN's height there (NaN outside).
+
+        Points outside the convex hull are found by a wedge search; the others by a visibility
+        walk, all points stepping at once, from ``start`` (a triangle near each point, -1 for
+        none) or else from a triangle of the point's nearest TIN vertex.
+        """
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        simplex = np.full(len(xy), -1, dtype=np.int64)
+        height = np.full(len(xy), np.nan)
+        for a in range(0, len(xy), CHUNK):
+            pts = xy[a:a + CHUNK]
+            idx = np.flatnonzero(in_convex_polygon(pts, self.hull))
+            if len(idx) == 0:
+                continue
+            s, h = self._walk(pts[idx], None if start is None else start[a + idx])
+            simplex[a + idx] = s
+            height[a + idx] = h
+        return simplex, height
+
+    def walk_from(self, xy: np.ndarray, start: np.ndarray):
+        """:meth:`locate` for points near known triangles ``start`` (k,) (all valid), without
+        the convex-hull test: a walk that the hull stops with a barycentric coordinate below
+        -1e-9 is outside (-1, NaN). For the many short steps of :func:`ray_crossings`."""
+        d = self.delaunay
+        cur, lam = walk_triangles(d.points, d.simplices, d.neighbors, np.asarray(xy, dtype=float), start)
+        outside = lam.min(axis=1) < -1e-9
+        lam = np.clip(lam, 0.0, 1.0)
+        total = lam.sum(axis=1)
+        lam /= np.where(total > 0, total, 1.0)[:, None]
+        lam[total == 0] = 1.0 / 3.0
+        height = (lam * self.z[d.simplices[cur]]).sum(axis=1)
+        return np.where(outside, -1, cur), np.where(outside, np.nan, height)
+
+    def _walk(self, pts: np.ndarray, start: np.ndarray | None):
+        d = self.delaunay
+        P = d.points
+        tri = d.simplices
+        nb = d.neighbors
+        if start is None:
+            cur = self._star[self._tree.query(pts)[1]]
+        else:
+            cur = np.asarray(start, dtype=np.int64).copy()
+            none = np.flatnonzero(cur < 0)
+            if len(none):
+                cur[none] = self._star[self._tree.query(pts[none])[1]]
+        cur, lam = walk_triangles(P, tri, nb, pts, cur)
+        # a walk stuck at the hull in a sliver triangle has huge barycentrics (a 1e12 m
+        # extrapolation): clamp to the triangle, so the height stays between its corners
+        lam = np.clip(lam, 0.0, 1.0)
+        lam /= np.where(lam.sum(axis=1) > 0, lam.sum(axis=1), 1.0)[:, None]
+        lam[lam.sum(axis=1) == 0] = 1.0 / 3.0
+        t = tri[cur]
+        height = (lam * self.z[t]).sum(axis=1)
+        return cur, height
+
+    @property
+    def _tree(self) -> cKDTree:
+        tree = self.__dict__.get("_tree_cache")
+        if tree is None:
+            tree = cKDTree(self.delaunay.points)
+            object.__setattr__(self, "_tree_cache", tree)
+        return tree
+
+    @property
+    def _star(self) -> np.ndarray:
+        """A triangle of each vertex."""
+        star = self.__dict__.get("_star_cache")
+        if star is None:
+            s = self.delaunay.simplices
+            star = np.zeros(len(self.delaunay.points), dtype=np.int64)
+            star[s.ravel()] = np.repeat(np.arange(len(s)), 3)
+            object.__setattr__(self, "_star_cache", star)
+        return star
+
+
+def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
+             segments: np.ndarray | None = None, hull: np.ndarray | None = None) -> Tin:
+    """Linear TIN of points with heights; ``level`` (n,) marks vertices of one level (-1: none),
+    ``segments`` (m, 2) the vertex pairs that are contour segments, ``hull`` (h, 2) the convex
+    hull counter-clockwise where it is known (points added inside a TIN keep its hull).
+
+    Raises
+    ------
+    InputError when the points span no triangle (fewer than three or all collinear).
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    z = np.asarray(z, dtype=float)
+    if level is None:
+        level = np.full(len(xy), -1, dtype=np.int64)
+    if len(xy) < 3:
+        raise InputError("the contours have fewer than three distinct vertices: no surface")
+    try:
+        d = Delaunay(xy)
+        hull = xy[ConvexHull(xy).vertices] if hull is None else np.asarray(hull, dtype=float)
+    except QhullError:
+        raise InputError("the contour vertices are all collinear: no surface") from None
+    s = d.simplices
+    lv = level[s]
+    flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
+    on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
+    return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), hull, segments, level)
+
+
+def contour_vertices(layers: Sequence[ContourLayer], tol: float):
+    """Every contour vertex of every level, once: (n, 2) local xy, (n,) height, (n,) level index,
+    and the contour segments between them, (m, 2) vertex indices.
+
+    Vertices closer than ``tol`` are one (a vertex shared by touching contours keeps the lower
+    level's height).
+    """
+    xy = np.concatenate([lay.xy for lay in layers])
+    lev = np.concatenate([np.full(len(lay.xy), i, dtype=np.int64) for i, lay in enumerate(layers)])
+    z = np.array([lay.elevation for lay in layers], dtype=float)[lev]
+    rep = cluster(xy, tol)
+    keep = np.unique(rep)
+    new = np.searchsorted(keep, rep)
+    # segments: consecutive vertices of each part, and the closing one of a closed part
+    starts = np.concatenate([[0], np.cumsum([len(lay.xy) for lay in layers])[:-1]])
+    offs = np.concatenate([lay.offsets[:-1] + s0 for lay, s0 in zip(layers, starts)]).astype(np.int64)
+    ends = np.concatenate([lay.offsets[1:] + s0 for lay, s0 in zip(layers, starts)]).astype(np.int64)
+    closed = np.concatenate([np.asarray(lay.closed, dtype=bool) for lay in layers])
+    a = np.arange(len(xy))
+    last = np.zeros(len(xy), dtype=bool)
+    last[ends[ends > offs] - 1] = True
+    b = a + 1
+    first_of = np.repeat(offs, ends - offs)
+    closed_of = np.repeat(closed, ends - offs)
+    b = np.where(last, np.where(closed_of, first_of, -1), b)
+    ok = b >= 0
+    seg = np.column_stack([new[a[ok]], new[b[ok]]])
+    seg = seg[seg[:, 0] != seg[:, 1]]
+    return xy[keep], z[keep], lev[keep], seg

@@ -1,0 +1,79 @@
+"""GDAL through fiona and pyogrio: the library, names it can open, and its errors as one line."""
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import re
+import tempfile
+
+from ..model import InputError
+
+def fiona_module():
+    try:
+        import fiona
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise InputError("reading vector files needs the Python package fiona (pip install fiona)") from exc
+    return fiona
+
+
+def short_error(exc: Exception) -> str:
+    """The first line of a reading error, without GDAL's open flags and the repeated path."""
+    text = str(exc).strip().splitlines()
+    if not text:
+        return type(exc).__name__
+    line = re.sub(r" \(flags=\d+\)", "", text[0])
+    # "Failed to open dataset: /path/file.gpkg": the path is already at the start of the message
+    return re.sub(r":\s*/\S*$|:\s*[A-Za-z]:\\\S*$", "", line) or line
+
+
+class ReaderErrors(logging.Handler):
+    """Collects the errors GDAL reports through fiona's logger while a file is read: GDAL goes
+    on after a read error (a truncated ``.dbf`` ends the layer early), the reader must not."""
+
+    def __init__(self):
+        super().__init__(logging.ERROR)
+        self.messages = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+    def __enter__(self):
+        logging.getLogger("fiona").addHandler(self)
+        return self
+
+    def __exit__(self, *exc):
+        logging.getLogger("fiona").removeHandler(self)
+
+
+@contextlib.contextmanager
+def gdal_path(path: str):
+    """A name of ``path`` that GDAL can open.
+
+    fiona and pyogrio pass file names to GDAL as UTF-8; a name holding other bytes (decoded
+    by Python with ``surrogateescape``) cannot be encoded. Such a file and its sidecar files
+    (same stem: ``.shp``, ``.dbf``, ``.shx``, ``.prj``, ``.cpg``, ...) are reached through
+    symbolic links with an ASCII name in a temporary folder.
+    """
+    try:
+        path.encode("utf-8")
+    except UnicodeEncodeError:
+        pass
+    else:
+        yield path
+        return
+    raw = os.fsencode(path)
+    folder, name = os.path.split(raw)
+    stem, ext = os.path.splitext(name)
+    with tempfile.TemporaryDirectory(prefix="terrain-skeleton-") as tmp:
+        if os.path.isdir(raw):
+            link = os.path.join(tmp, "input" + ext.decode("ascii", "replace"))
+            os.symlink(os.path.abspath(raw), link)
+            yield link
+            return
+        for entry in os.listdir(folder or b"."):
+            s, e = os.path.splitext(entry)
+            if s == stem:
+                os.symlink(os.path.abspath(os.path.join(folder, entry)),
+                           os.path.join(tmp, "input" + e.decode("ascii", "replace")))
+        yield os.path.join(tmp, "input" + ext.decode("ascii", "replace"))

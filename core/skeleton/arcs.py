@@ -1,0 +1,74 @@
+"""Arcs between consecutive levels (SPEC §10, §15): each kept-skeleton vertex joined to the
+nearest kept vertex of the level below whose arc crosses no contour of either level."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..geometry import SegmentGrid
+from ..model import Arcs, LayerResult
+
+NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+
+
+#: arcs try this many nearest kept vertices of the layer below (SPEC §15)
+ARC_CANDIDATES = 8
+
+
+def contour_segments(lay: LayerResult):
+    """(s, 2) start and end points of the contour segments of a layer result's crust."""
+    c, off = lay.crust_coords, lay.crust_offsets
+    if len(c) < 2:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    inner = np.ones(len(c) - 1, dtype=bool)
+    inner[off[1:-1] - 1] = False                    # no segment from one part to the next
+    idx = np.flatnonzero(inner)
+    return c[idx], c[idx + 1]
+
+
+def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
+    """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` whose arc
+    crosses no contour segment of either level (SPEC §10, §15), among the
+    :data:`ARC_CANDIDATES` nearest; a vertex with none gets no arc (counted by
+    :func:`layer_arcs_counted`)."""
+    arcs, _ = layer_arcs_counted(upper, lower)
+    return arcs
+
+
+def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
+    """:func:`layer_arcs` and the number of kept vertices of ``upper`` left without an arc."""
+    if len(upper.kept_vertices) == 0 or len(lower.kept_vertices) == 0:
+        return NO_ARCS, 0
+    kc = min(ARC_CANDIDATES, len(lower.kept_vertices))
+    _, cand = cKDTree(lower.kept_vertices).query(upper.kept_vertices, k=kc)
+    cand = cand.reshape(len(upper.kept_vertices), kc)
+    ua, ub = contour_segments(upper)
+    la, lb = contour_segments(lower)
+    sa, sb = np.concatenate([ua, la]), np.concatenate([ub, lb])
+    choice = np.full(len(cand), -1, dtype=np.int64)
+    todo = np.arange(len(cand))
+    uv, lv = upper.kept_vertices, lower.kept_vertices
+    allxy = np.concatenate([uv, lv, sa, sb])
+    # the grid's cell: the geometric mean of the typical arc and contour segment (the larger
+    # of the two made cells that held hundreds of segments where levels lie far apart: 2.3
+    # times slower on 8 levels of closed contours, the same on Jacksboro; same answers)
+    arc_h = float(np.median(np.hypot(*(lv[cand[:, 0]] - uv).T)))
+    seg_h = float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0
+    h = max(float(np.sqrt(arc_h * seg_h)), seg_h, arc_h if seg_h == 0 else 0.0)
+    grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
+    for j in range(kc):                    # candidate rank (at most 8), each round vectorized
+        if len(todo) == 0:
+            break
+        c = cand[todo, j]
+        bad = grid.crosses(uv[todo], lv[c])
+        choice[todo[~bad]] = c[~bad]
+        todo = todo[bad]
+    ok = np.flatnonzero(choice >= 0)
+    nearest = choice[ok]
+    k = len(nearest)
+    arcs = Arcs(upper.kept_vertices[ok], lower.kept_vertices[nearest],
+                np.full(k, upper.elevation), np.full(k, lower.elevation),
+                np.full(k, upper.index, dtype=np.int64),
+                upper.kept_vertex_branch[ok], lower.kept_vertex_branch[nearest],
+                upper.kept_vertex_node[ok], lower.kept_vertex_node[nearest])
+    return arcs, int(len(cand) - k)
