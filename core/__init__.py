@@ -14,6 +14,6 @@ from .skeleton.run import compute_skeleton, run_skeleton
 from .skeleton.skeleton import process_layer
 
 __all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult", "OutputError",
-           "Params", "Result", "Spheres", "build_layers", "run", "process_layer",
+           "Params", "Result", "Spheres", "build_layers", "compute_skeleton", "run_skeleton", "process_layer",
            "INTERNAL", "EXTERNAL", "BACKGROUND", "CLASS_NAMES", "UNKNOWN", "RIDGE", "VALLEY",
            "LANDFORM_NAMES", "NODE_KINDS", "Nodes", "Domain", "LayerContext"]
