@@ -1,0 +1,792 @@
+"""Benchmark of structure lines (SPEC §18): valleys and ridges against a real DEM's flow network.
+
+Scoring a file while developing (the truth of the set is cached; a few seconds)::
+
+    python scripts/bench_structure.py --score OUT.gpkg --set bigtujunga [--cache DIR] [--json]
+
+scores the ``valleys`` and ``ridges`` layers of OUT.gpkg against the cached truth of the set
+(made on first use; GRASS needed then) and prints P/R/F1, components and length, the reference
+workflows' F1 of the last full run, and the contours and ``--min-area`` to make OUT.gpkg from::
+
+    terrain-skeleton CACHE/bigtujunga_20m.gpkg --elevation-field ELEV --min-area A -o OUT.gpkg
+
+The full benchmark (``make bench`` runs it with the defaults)::
+
+    python scripts/bench_structure.py [DEM[:INTERVAL[:CELL]] ...] [--sets jacksboro,olinda,...|none]
+        [--interval M] [--res M] [--bin DIR] [--cache DIR] [--out FILE.md] [--picture SET|none]
+        [--workflows tin,dem,lines]
+
+For every shared DEM (``scripts/bench_dem.py``'s SETS) and every DEM given on the command line:
+
+1. The truth grid and its contours as ``bench_dem.py`` makes them: a geographic DEM warped to
+   the UTM zone of its centre (bilinear; cells of CELL metres, by default its latitude spacing
+   rounded to one significant digit), a projected one used as it is (resampled in its CRS when
+   CELL is given), contoured with ``gdal_contour -off 0.5`` every INTERVAL (default the one of
+   1, 2, 2.5, 5 × 10^k nearest the cell size).
+2. The contour spacing s (``structure_scores.contour_spacing``: the median, over the vertices
+   of every level but the highest, of the distance to the nearest line of the next higher
+   level), the threshold area A = (8 s)² and the buffer B = max(2 cells, s).
+3. The truth: GRASS ``r.watershed -s -b`` (single flow direction, flats beautified) and
+   ``r.stream.extract`` at a threshold of A in cells on the DEM (valleys) and on max − z
+   (ridges), streams vectorized and clipped to the contours' convex hull.
+4. The reference workflows: the same flow routing on ``terrain-dem --cap 0 --like TRUTH`` (the
+   plain TIN) and on ``terrain-dem --like TRUTH`` (our DEM), clipped alike; and our structure
+   lines, ``terrain-skeleton CONTOURS --min-area A``, layers ``valleys`` and ``ridges``
+   ("not available" where the command has no ``--min-area`` or writes no such layer).
+5. For each network: precision (share of its length within B of the truth), recall (share of
+   the truth's length within B of it), F1; connected components (lines within a hundredth of a
+   cell of each other joined) and the largest one's share of the length; total length; time
+   (seconds and against the TIN workflow of the same run; the truth's is the routing alone).
+6. Where the truth's lines run down plain slopes: at every crossing of a truth line with a
+   contour, the contour's V-ness (``structure_scores.v_ness``: how far it bends into a V
+   pointing uphill, for ridges downhill, over arms of B, 2 B and 4 B along the contour, the
+   largest of the three); a crossing with V-ness below 0.2 at every arm (a contour turning by
+   less than about 23 degrees) shows no valley. Truth length whose neighbouring crossings all
+   show none is "on plain slopes"; its share of the truth, and of the truth each method misses.
+
+Writes the table to bench/results/structure.md and, for one set, the picture
+bench/results/structure_<set>.png (truth, the two workflows, and where the truth runs on plain
+slopes, over a hillshade). The cache folder keeps the truth grids, contours, truth lines and
+the last run's scores, keyed by the source DEM and the settings.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, HERE)
+
+import structure_scores as ss  # noqa: E402
+from bench_dem import NODATA, SETS, SHARED  # noqa: E402
+
+#: bump when the truth's recipe changes: cached truths of another version are remade
+TRUTH_VERSION = 1
+#: the threshold area is a square of this many contour spacings a side (SPEC §18)
+AREA_SPACINGS = 8
+#: V-ness below which a contour shows no valley at a crossing, and the arms (in buffers) tried
+V_MIN = 0.2
+V_ARMS = (1.0, 2.0, 4.0)
+#: lines closer than this share of a cell belong to one component
+JOIN_CELLS = 0.01
+KINDS = ("valleys", "ridges")
+WORKFLOWS = {"tin": "TIN → flow routing", "dem": "our DEM → flow routing", "lines": "our structure lines"}
+
+
+class BenchError(Exception):
+    """A bad input or a failed step, said in one line."""
+
+
+@dataclass(frozen=True)
+class DemSet:
+    """A DEM to benchmark: its name, source file, the UTM EPSG to warp it to (None: used in
+    its own CRS), the cell size to warp to (None: its own) and the contour interval."""
+
+    name: str
+    path: str
+    epsg: int | None
+    res: float | None
+    interval: float
+
+
+def shared_sets(names: str) -> list[DemSet]:
+    """The shared DEMs of ``bench_dem.SETS`` named in a comma list ('none' for none)."""
+    if names.strip().lower() == "none":
+        return []
+    out = []
+    for name in (n.strip() for n in names.split(",") if n.strip()):
+        if name not in SETS:
+            raise BenchError(f"--sets: unknown set {name!r} (known: {', '.join(SETS)})")
+        dem_file, epsg, res, interval = SETS[name]
+        path = os.path.join(SHARED, "dem", dem_file)
+        if not os.path.exists(path):
+            print(f"{name}: shared DEM missing ({dem_file}), skipped")
+            continue
+        out.append(DemSet(name, path, epsg, res, interval))
+    return out
+
+
+def nice(x: float, steps=(1.0, 2.0, 2.5, 5.0)) -> float:
+    """The value of ``steps`` × 10^k nearest to ``x`` (in log scale)."""
+    cands = [s * 10.0 ** k for k in range(math.floor(math.log10(x)) - 1, math.floor(math.log10(x)) + 2)
+             for s in steps]
+    return min(cands, key=lambda c: abs(math.log(c / x)))
+
+
+def one_digit(x: float) -> float:
+    """``x`` rounded to one significant digit."""
+    p = 10.0 ** math.floor(math.log10(x))
+    return round(x / p) * p
+
+
+def utm_epsg(lon: float, lat: float) -> int:
+    """The WGS 84 UTM zone's EPSG code at a point."""
+    zone = min(60, int((lon + 180.0) // 6.0) + 1)
+    return (32600 if lat >= 0 else 32700) + zone
+
+
+def given_set(spec: str, interval: float | None, res: float | None, taken: set) -> DemSet:
+    """A DEM from the command line: ``PATH[:INTERVAL[:CELL]]``."""
+    import rasterio
+    parts = spec.split(":")
+    nums = []
+    while len(parts) > 1 and len(nums) < 2 and re.fullmatch(r"[0-9.]+", parts[-1]):
+        nums.insert(0, float(parts.pop()))
+    path = ":".join(parts)
+    if nums:
+        interval = nums[0]
+        res = nums[1] if len(nums) > 1 else res
+    if not os.path.exists(path):
+        raise BenchError(f"{path}: no such file")
+    try:
+        with rasterio.open(path) as r:
+            crs, bounds, cell = r.crs, r.bounds, abs(r.transform.e)
+    except rasterio.errors.RasterioIOError as exc:
+        raise BenchError(f"{path}: not a raster GDAL reads ({exc})") from None
+    if crs is None:
+        raise BenchError(f"{path}: the DEM has no CRS")
+    epsg = None
+    if crs.is_geographic:
+        lon, lat = (bounds.left + bounds.right) / 2, (bounds.bottom + bounds.top) / 2
+        epsg = utm_epsg(lon, lat)
+        res = res or one_digit(cell * 111320.0)
+        cell_m = res
+    else:
+        cell_m = res or cell
+        if res and abs(res - cell) < 1e-9 * cell:
+            res = None
+    interval = interval or nice(cell_m)
+    base = re.sub(r"[^A-Za-z0-9_-]+", "_", os.path.splitext(os.path.basename(path))[0]) or "dem"
+    name, k = base, 2
+    while name in taken:
+        name, k = f"{base}_{k}", k + 1
+    return DemSet(name, os.path.abspath(path), epsg, res, interval)
+
+
+def run(cmd, what, **kw):
+    """Run a command; a failure raises BenchError with the last line it wrote."""
+    try:
+        return subprocess.run(cmd, check=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    except FileNotFoundError:
+        raise BenchError(f"{what}: {cmd[0]} not found") from None
+    except subprocess.CalledProcessError as exc:
+        lines = [ln for ln in (exc.stderr or exc.stdout or "").strip().splitlines() if ln.strip()]
+        raise BenchError(f"{what} failed: {lines[-1] if lines else f'exit {exc.returncode}'}") from None
+
+
+def source_key(ds: DemSet) -> dict:
+    st = os.stat(ds.path)
+    return dict(asdict(ds), size=st.st_size, mtime=int(st.st_mtime), version=TRUTH_VERSION)
+
+
+def prepare(ds: DemSet, cache: str):
+    """The truth raster and its contours, made with ``bench_dem.prepare``'s commands (cached)."""
+    truth = os.path.join(cache, f"{ds.name}_truth.tif")
+    contours = os.path.join(cache, f"{ds.name}_{ds.interval:g}m.gpkg")
+    stamp = os.path.join(cache, f"{ds.name}_source.json")
+    key = source_key(ds)
+    fresh = os.path.exists(stamp) and _read_json(stamp) == key
+    if not fresh or not os.path.exists(truth):
+        if os.path.exists(truth):
+            os.chmod(truth, 0o644)
+            os.remove(truth)
+        if ds.epsg:
+            run(["gdalwarp", "-q", "-overwrite", "-t_srs", f"EPSG:{ds.epsg}", "-tr", str(ds.res), str(ds.res),
+                 "-r", "bilinear", "-dstnodata", str(NODATA), ds.path, truth], f"{ds.name}: gdalwarp")
+        elif ds.res:
+            run(["gdalwarp", "-q", "-overwrite", "-tr", str(ds.res), str(ds.res), "-r", "bilinear",
+                 ds.path, truth], f"{ds.name}: gdalwarp")
+        else:
+            shutil.copy(ds.path, truth)
+            os.chmod(truth, 0o644)
+    if not fresh or not os.path.exists(contours):
+        if os.path.exists(contours):
+            os.remove(contours)
+        run(["gdal_contour", "-q", "-a", "ELEV", "-i", str(ds.interval), "-off", "0.5", "-f", "GPKG",
+             "-nln", "contours", truth, contours], f"{ds.name}: gdal_contour")
+    if not fresh:
+        _write_json(stamp, key)
+    return truth, contours
+
+
+def _read_json(path):
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
+def _write_json(path, data):
+    with open(path + ".part", "w") as fh:
+        json.dump(data, fh, indent=1)
+    os.replace(path + ".part", path)
+
+
+def read_lines(path, layer):
+    """The geometries of a layer (shapely array) and its CRS (WKT or None)."""
+    import pyogrio
+    import shapely
+    meta, _, geom, _ = pyogrio.raw.read(path, layer=layer, read_geometry=True, columns=[])
+    if geom is None:
+        return np.empty(0, dtype=object), meta.get("crs")
+    # GRASS can write a one-vertex line, which is no geometry
+    g = shapely.from_wkb(geom, on_invalid="ignore")
+    return g[~shapely.is_missing(g)], meta.get("crs")
+
+
+def write_lines(path, layer, lines, crs):
+    import pyogrio
+    import shapely
+    pyogrio.raw.write(path, geometry=shapely.to_wkb(np.asarray(lines, dtype=object)), field_data=[], fields=[],
+                      layer=layer, driver="GPKG", geometry_type="LineString", crs=crs, append=os.path.exists(path))
+
+
+@dataclass
+class Grid:
+    """The truth raster: heights (NaN at nodata), transform, cell size and CRS."""
+
+    z: np.ndarray
+    transform: object
+    cell: float
+    crs: str
+
+    def height(self, xy, sign=1.0):
+        """Bilinear height at world points (NaN where a corner is nodata); ``sign`` −1 for the
+        terrain upside down."""
+        from scipy.ndimage import map_coordinates
+        t = self.transform
+        col = (xy[:, 0] - t.c) / t.a - 0.5
+        row = (xy[:, 1] - t.f) / t.e - 0.5
+        return sign * map_coordinates(self.z, [row, col], order=1, mode="constant", cval=np.nan)
+
+
+def read_grid(path) -> Grid:
+    import rasterio
+    with rasterio.open(path) as r:
+        z = r.read(1, masked=True).astype(float).filled(np.nan)
+        return Grid(z, r.transform, float((abs(r.transform.a) + abs(r.transform.e)) / 2), r.crs.to_wkt())
+
+
+@dataclass
+class Truth:
+    """A set's truth: the settings it was made with, its contours and grid, and its lines."""
+
+    ds: DemSet
+    truth_path: str
+    contours_path: str
+    meta: dict
+    contours: np.ndarray
+    elevation: np.ndarray
+    hull: object
+    lines: dict
+
+
+def route(dem_path: str, threshold_cells: float, tmp: str, label: str):
+    """GRASS flow routing on a DEM: valleys of r.watershed -s -b + r.stream.extract, and ridges
+    of the same on max − z. Returns ({kind: shapely lines}, seconds)."""
+    grass = shutil.which("grass")
+    if not grass:
+        raise BenchError("GRASS (grass) not found: the structure benchmark needs it")
+    work = tempfile.mkdtemp(prefix=f"{label}-", dir=tmp)
+    script = os.path.join(work, "route.sh")
+    lines = ["set -e", f"r.in.gdal input={dem_path} output=dem -o --quiet", "g.region raster=dem",
+             "eval $(r.univar -g map=dem | grep '^max=')",
+             'r.mapcalc expression="inv = double($max) - dem" --quiet']
+    for kind, elev in (("valleys", "dem"), ("ridges", "inv")):
+        lines += [f"r.watershed -s -b elevation={elev} accumulation=acc_{kind} memory=2000 --quiet",
+                  f"r.stream.extract elevation={elev} accumulation=acc_{kind} threshold={threshold_cells!r} "
+                  f"stream_vector={kind} memory=2000 --quiet",
+                  # an empty network has nothing to write: no file stands for no line
+                  f"v.out.ogr input={kind} type=line output={work}/{kind}.gpkg format=GPKG --quiet || true"]
+    with open(script, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    env = dict(os.environ, GRASS_MESSAGE_FORMAT="silent")
+    t0 = time.perf_counter()
+    run([grass, "--tmp-location", dem_path, "--exec", "bash", script], f"{label}: GRASS flow routing",
+        env=env, cwd=work)
+    dt = time.perf_counter() - t0
+    out = {}
+    for kind in KINDS:
+        f = os.path.join(work, f"{kind}.gpkg")
+        out[kind] = read_lines(f, None)[0] if os.path.exists(f) else np.empty(0, dtype=object)
+    shutil.rmtree(work, ignore_errors=True)
+    return out, dt
+
+
+def clip(lines, hull):
+    import shapely
+    lines = ss.explode_lines(lines)
+    return ss.explode_lines(shapely.intersection(lines, hull)) if len(lines) else lines
+
+
+def read_contours(path):
+    """The contour lines (LineStrings, multi-parts taken apart) and the ELEV of each."""
+    import pyogrio
+    import shapely
+    _, _, geom, fields = pyogrio.raw.read(path, layer="contours", columns=["ELEV"])
+    parts, idx = shapely.get_parts(shapely.from_wkb(geom), return_index=True)
+    keep = (shapely.get_type_id(parts) == 1) & (shapely.length(parts) > 0)
+    return parts[keep], np.asarray(fields[0], dtype=float)[idx[keep]]
+
+
+def load_truth(ds: DemSet, cache: str, tmp: str, refresh: bool = False, log=print) -> Truth:
+    """The truth of a set, from the cache where it was made with the same source and settings."""
+    import shapely
+    truth_path, contours_path = prepare(ds, cache)
+    contours, elevation = read_contours(contours_path)
+    meta_path = os.path.join(cache, f"{ds.name}_truth.json")
+    lines_path = os.path.join(cache, f"{ds.name}_truth_lines.gpkg")
+    meta = _read_json(meta_path)
+    key = source_key(ds)
+    if not refresh and meta and meta.get("key") == key and os.path.exists(lines_path):
+        hull = shapely.from_wkt(meta["hull"])
+        lines = {k: read_lines(lines_path, k)[0] for k in KINDS}
+        return Truth(ds, truth_path, contours_path, meta, contours, elevation, hull, lines)
+    log(f"{ds.name}: making the truth (GRASS flow routing)")
+    grid = read_grid(truth_path)
+    spacing = ss.contour_spacing(contours, elevation)
+    area = (AREA_SPACINGS * spacing) ** 2
+    hull = shapely.convex_hull(shapely.multipoints(shapely.get_coordinates(contours)))
+    threshold = area / grid.cell ** 2
+    raw, dt = route(truth_path, threshold, tmp, f"{ds.name}-truth")
+    lines = {k: clip(v, hull) for k, v in raw.items()}
+    if os.path.exists(lines_path):
+        os.remove(lines_path)
+    for k in KINDS:
+        write_lines(lines_path, k, lines[k], grid.crs)
+    meta = dict(key=key, cell=grid.cell, interval=ds.interval, spacing=spacing, area=area,
+                threshold_cells=threshold, buffer=max(2 * grid.cell, spacing), levels=int(len(np.unique(elevation))),
+                vertices=int(shapely.get_num_coordinates(contours).sum()), hull=hull.wkt, routing_time=dt)
+    _write_json(meta_path, meta)
+    return Truth(ds, truth_path, contours_path, meta, contours, elevation, hull, lines)
+
+
+def network_stats(lines, cell):
+    comp = ss.components(lines, JOIN_CELLS * cell)
+    import shapely
+    return dict(length=float(shapely.length(lines).sum()) if len(lines) else 0.0,
+                components=comp.count, largest=comp.largest_share)
+
+
+def plain_slopes(truth: Truth, grid: Grid):
+    """Per kind: the truth's samples (of :func:`structure_scores.line_samples`, step B / 8) and
+    which of them lie on plain slopes (SPEC-free definition in the module docstring, step 6)."""
+    b = truth.meta["buffer"]
+    out = {}
+    for kind, sign in (("valleys", 1.0), ("ridges", -1.0)):
+        lines = truth.lines[kind]
+        samples = ss.line_samples(lines, b / 8)
+        cross = ss.crossings(lines, truth.contours)
+        v = np.full(len(cross.xy), np.nan)
+        for arm in V_ARMS:
+            va = ss.v_ness(truth.contours, cross, arm * b, lambda xy: grid.height(xy, sign))
+            v = np.fmax(v, va)
+        flat = np.isfinite(v) & (v < V_MIN)
+        plain = ss.plain_slope(samples, cross, flat)
+        crossed = np.zeros(len(lines), dtype=bool)
+        crossed[cross.line] = True
+        out[kind] = dict(samples=samples, plain=plain, no_crossing=~crossed[samples.line], v=v)
+    return out
+
+
+def score_network(lines, truth: Truth, plain):
+    """P/R/F1 of one kind's network against the truth, its stats, and the share of the truth
+    it misses that lies on plain slopes."""
+    b = truth.meta["buffer"]
+    out = {}
+    for kind in KINDS:
+        net = lines.get(kind)
+        if net is None:
+            continue
+        net = clip(net, truth.hull)
+        sc = ss.score(net, truth.lines[kind], b)
+        s = plain[kind]["samples"]
+        missed = ~ss.near(s.xy, net, b)
+        w_missed = s.length[missed].sum()
+        out[kind] = dict(precision=sc.precision, recall=sc.recall, f1=sc.f1,
+                         missed_plain=float(s.length[missed & plain[kind]["plain"]].sum() / w_missed)
+                         if w_missed > 0 else float("nan"),
+                         **network_stats(net, truth.meta["cell"]))
+    return out
+
+
+def our_lines(bin_dir, contours, area, tmp, label):
+    """``terrain-skeleton --min-area A``'s valleys and ridges, or the reason they are not
+    available; and the run's seconds."""
+    import pyogrio
+    exe = os.path.join(bin_dir, "terrain-skeleton")
+    help_text = run([exe, "--help"], f"{label}: terrain-skeleton --help").stdout
+    if "--min-area" not in help_text:
+        return "not available (terrain-skeleton has no --min-area)", None
+    out = os.path.join(tmp, f"{label}-skeleton.gpkg")
+    t0 = time.perf_counter()
+    run([exe, contours, "--elevation-field", "ELEV", "--min-area", repr(area), "--quiet", "-o", out],
+        f"{label}: terrain-skeleton")
+    dt = time.perf_counter() - t0
+    layers = {name for name, _ in pyogrio.list_layers(out)}
+    missing = [k for k in KINDS if k not in layers]
+    if len(missing) == len(KINDS):
+        return "not available (no valleys or ridges layer in the output)", dt
+    return {k: read_lines(out, k)[0] for k in KINDS if k in layers}, dt
+
+
+def workflow(kind, bin_dir, truth: Truth, tmp):
+    """A reference workflow: terrain-dem on the truth's grid, then the truth's flow routing."""
+    exe = os.path.join(bin_dir, "terrain-dem")
+    out = os.path.join(tmp, f"{truth.ds.name}-{kind}.tif")
+    cmd = [exe, truth.contours_path, "--elevation-field", "ELEV", "--like", truth.truth_path, "--quiet", "-o", out]
+    if kind == "tin":
+        cmd += ["--cap", "0"]
+    t0 = time.perf_counter()
+    run(cmd, f"{truth.ds.name}: terrain-dem{' --cap 0' if kind == 'tin' else ''}")
+    t_dem = time.perf_counter() - t0
+    lines, t_route = route(out, truth.meta["threshold_cells"], tmp, f"{truth.ds.name}-{kind}")
+    return lines, t_dem, t_route
+
+
+def bench_set(ds: DemSet, args, tmp):
+    """Everything for one set: truth, plain slopes, each workflow's scores."""
+    t0 = time.perf_counter()
+    truth = load_truth(ds, args.cache, tmp, refresh=args.refresh)
+    grid = read_grid(truth.truth_path)
+    plain = plain_slopes(truth, grid)
+    m = truth.meta
+    res = dict(name=ds.name, cell=m["cell"], interval=ds.interval, spacing=m["spacing"], area=m["area"],
+               threshold_cells=m["threshold_cells"], buffer=m["buffer"], levels=m["levels"],
+               vertices=m["vertices"], truth=dict(time=m["routing_time"]), networks={}, lines={})
+    for kind in KINDS:
+        p = plain[kind]
+        w = p["samples"].length
+        res["truth"][kind] = dict(network_stats(truth.lines[kind], m["cell"]),
+                                  plain=float(w[p["plain"]].sum() / w.sum()) if w.sum() else float("nan"),
+                                  no_crossing=float(w[p["no_crossing"]].sum() / w.sum()) if w.sum() else float("nan"))
+    for wf in args.workflows:
+        label = WORKFLOWS[wf]
+        try:
+            if wf == "lines":
+                got, dt = our_lines(args.bin, truth.contours_path, m["area"], tmp, ds.name)
+                if isinstance(got, str):
+                    res["networks"][label] = dict(note=got, time=dt)
+                    continue
+                entry = dict(time=dt, **score_network(got, truth, plain))
+            else:
+                got, t_dem, t_route = workflow(wf, args.bin, truth, tmp)
+                entry = dict(time=t_dem + t_route, time_dem=t_dem, time_route=t_route,
+                             **score_network(got, truth, plain))
+        except BenchError as exc:
+            print(f"  {exc}")
+            res["networks"][label] = dict(note=f"failed: {exc}", time=None)
+            continue
+        res["networks"][label] = entry
+        res["lines"][label] = {k: clip(v, truth.hull) for k, v in got.items()}
+    _write_json(os.path.join(args.cache, f"{ds.name}_results.json"),
+                {k: v for k, v in res.items() if k != "lines"})
+    res["truth_obj"], res["grid"], res["plain"] = truth, grid, plain
+    print(f"{ds.name}: done in {time.perf_counter() - t0:.0f} s")
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# reporting
+
+
+def _f(x, fmt="{:.3f}"):
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
+
+
+def _prf(d):
+    return f"{_f(d['precision'])} / {_f(d['recall'])} / **{_f(d['f1'])}**" if d else "–"
+
+
+def table(results, bin_label) -> str:
+    """The Markdown table of a run."""
+    out = ["# Structure lines against a real DEM's flow network (SPEC §18)", "",
+           "Made by `scripts/bench_structure.py` (its docstring defines every figure). Truth: GRASS",
+           "`r.watershed -s -b` + `r.stream.extract` on the real DEM (valleys) and on max − z (ridges) at a",
+           "threshold area A = (8 s)², s the contour spacing, clipped to the contours' convex hull. Each",
+           "network: precision / recall / F1 within B = max(2 cells, s) of the truth; components (lines",
+           "within 1 % of a cell joined; the largest one's share of the length); length; time (the",
+           "workflows: terrain-dem plus the routing; the truth: the routing alone; × = against the TIN",
+           f"workflow of the same run). Commands from `{bin_label}`.", ""]
+    out += ["| set | network | valleys P / R / F1 | ridges P / R / F1 | components valleys / ridges "
+            "(largest share) | length km valleys / ridges | time s (×TIN) |",
+            "|---|---|---|---|---|---|---|"]
+    for r in results:
+        head = (f"**{r['name']}**: {r['cell']:g} m cells, {r['interval']:g} m contours; s = {r['spacing']:.1f} m, "
+                f"A = {r['area'] / 1e6:.3g} km² ({r['threshold_cells']:.0f} cells), B = {r['buffer']:.1f} m")
+        t = r["truth"]
+        tin = r["networks"].get(WORKFLOWS["tin"], {}).get("time")
+        out.append(f"| {head} | truth | – | – | {t['valleys']['components']} / {t['ridges']['components']} "
+                   f"({_f(t['valleys']['largest'], '{:.2f}')} / {_f(t['ridges']['largest'], '{:.2f}')}) | "
+                   f"{t['valleys']['length'] / 1e3:.1f} / {t['ridges']['length'] / 1e3:.1f} | "
+                   f"{_f(t['time'], '{:.1f}')} |")
+        for label, n in r["networks"].items():
+            if "note" in n:
+                out.append(f"| | {label} | {n['note']} | | | | |")
+                continue
+            v, g = n.get("valleys"), n.get("ridges")
+            ratio = f" ({n['time'] / tin:.2f}×)" if tin else ""
+            comps = " / ".join(f"{d['components']} ({_f(d['largest'], '{:.2f}')})" if d else "–" for d in (v, g))
+            lens = " / ".join(f"{d['length'] / 1e3:.1f}" if d else "–" for d in (v, g))
+            out.append(f"| | {label} | {_prf(v)} | {_prf(g)} | {comps} | {lens} | {n['time']:.1f}{ratio} |")
+    out += ["", "## The truth on plain slopes", "",
+            f"Share of the truth's length whose neighbouring contour crossings all show no V (V-ness below "
+            f"{V_MIN:g} over arms of {', '.join(f'{a:g}' for a in V_ARMS)} B; see the docstring), and of the truth"
+            " each network misses (not within B of it); in brackets, the truth's share that crosses no contour.",
+            "", "| set | truth valleys / ridges | " + " | ".join(f"missed by {w}" for w in WORKFLOWS.values()) + " |",
+            "|---|---|" + "---|" * len(WORKFLOWS)]
+    for r in results:
+        t = r["truth"]
+        cells = []
+        for label in WORKFLOWS.values():
+            n = r["networks"].get(label)
+            if not n or "note" in n:
+                cells.append("–")
+                continue
+            cells.append(" / ".join(f"{100 * n[k]['missed_plain']:.0f} % of {100 * (1 - n[k]['recall']):.1f} %"
+                                    for k in KINDS))
+        out.append(f"| {r['name']} | {100 * t['valleys']['plain']:.1f} % / {100 * t['ridges']['plain']:.1f} % "
+                   f"({100 * t['valleys']['no_crossing']:.1f} % / {100 * t['ridges']['no_crossing']:.1f} %) | "
+                   + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def picture(r, path):
+    """Truth, the two workflows and the truth's plain-slope stretches over a hillshade."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import shapely
+    from matplotlib.collections import LineCollection
+    grid, truth, plain = r["grid"], r["truth_obj"], r["plain"]
+    z = grid.z
+    gy, gx = np.gradient(np.where(np.isfinite(z), z, np.nanmean(z)), grid.cell)
+    az, alt = math.radians(315), math.radians(45)
+    slope, aspect = np.arctan(np.hypot(gx, gy)), np.arctan2(-gx, gy)
+    shade = np.sin(alt) * np.cos(slope) + np.cos(alt) * np.sin(slope) * np.cos(az - aspect)
+    t = grid.transform
+    extent = (t.c, t.c + t.a * z.shape[1], t.f + t.e * z.shape[0], t.f)
+
+    def segs(lines):
+        return [shapely.get_coordinates(g) for g in lines]
+
+    panels = [("truth (GRASS on the real DEM)", truth.lines)]
+    for label in (WORKFLOWS["tin"], WORKFLOWS["dem"], WORKFLOWS["lines"]):
+        if label in r["lines"]:
+            n = r["networks"][label]
+            f1 = " / ".join(_f(n[k]["f1"]) for k in KINDS if k in n)
+            panels.append((f"{label} (F1 {f1})", r["lines"][label]))
+    panels.append(("truth on plain slopes (red) / in a contour V (blue)", None))
+    ncol = 2
+    nrow = math.ceil(len(panels) / ncol)
+    aspect_ratio = (extent[3] - extent[2]) / (extent[1] - extent[0])
+    fig, axes = plt.subplots(nrow, ncol, figsize=(10, 10 * aspect_ratio * nrow / ncol + 0.6 * nrow), squeeze=False)
+    for ax, (title, lines) in zip(axes.flat, panels):
+        ax.imshow(shade, extent=extent, cmap="gray", vmin=-0.2, vmax=1.1, interpolation="bilinear")
+        if lines is not None:
+            ax.add_collection(LineCollection(segs(lines["ridges"]), colors="#8c510a", linewidths=0.5))
+            ax.add_collection(LineCollection(segs(lines["valleys"]), colors="#08519c", linewidths=0.6))
+        else:
+            s, p = plain["valleys"]["samples"], plain["valleys"]["plain"]
+            ax.scatter(*s.xy[~p].T, s=0.05, c="#2171b5", linewidths=0)
+            ax.scatter(*s.xy[p].T, s=0.3, c="#e31a1c", linewidths=0)
+        ax.set_title(title, fontsize=8)
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle(f"{r['name']}: valleys (blue) and ridges (brown) at A = {r['area'] / 1e6:.3g} km², "
+                 f"B = {r['buffer']:.0f} m", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def print_set(r):
+    t = r["truth"]
+    print(f"{r['name']}: {r['vertices']} contour vertices on {r['levels']} levels, s = {r['spacing']:.1f} m, "
+          f"A = {r['area']:.0f} m² ({r['threshold_cells']:.1f} cells), B = {r['buffer']:.1f} m")
+    print(f"  {'truth':26s} components {t['valleys']['components']:5d} / {t['ridges']['components']:5d}  "
+          f"length {t['valleys']['length'] / 1e3:8.1f} / {t['ridges']['length'] / 1e3:8.1f} km  "
+          f"plain slopes {100 * t['valleys']['plain']:.1f} % / {100 * t['ridges']['plain']:.1f} %")
+    for label, n in r["networks"].items():
+        if "note" in n:
+            print(f"  {label:26s} {n['note']}")
+            continue
+        print(f"  {label:26s} F1 {' / '.join(_f(n[k]['f1']) for k in KINDS if k in n)}  components "
+              f"{' / '.join(str(n[k]['components']) for k in KINDS if k in n)}  time {n['time']:.1f} s")
+
+
+# ---------------------------------------------------------------------------------------------
+# --score
+
+
+def score_file(args) -> int:
+    """``--score FILE --set NAME``: one file's valleys and ridges against a set's cached truth."""
+    import pyogrio
+    if not os.path.exists(args.score):
+        raise BenchError(f"{args.score}: no such file")
+    try:
+        layers = {name for name, _ in pyogrio.list_layers(args.score)}
+    except Exception as exc:  # pyogrio raises its own DataSourceError and friends
+        raise BenchError(f"{args.score}: not a vector file GDAL reads ({exc})") from None
+    ds = _set_by_name(args.set, args)
+    tmp = tempfile.mkdtemp(prefix="bench-structure-")
+    try:
+        truth = load_truth(ds, args.cache, tmp, log=lambda msg: print(msg, file=sys.stderr))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    found = {k: read_lines(args.score, k) for k in KINDS if k in layers}
+    if not found:
+        raise BenchError(f"{args.score}: no layer 'valleys' or 'ridges'")
+    m = truth.meta
+    t0 = time.perf_counter()
+    scores = {}
+    for kind, (lines, crs) in found.items():
+        if crs and not _same_crs(crs, read_grid(truth.truth_path).crs):
+            print(f"warning: {args.score} layer {kind} is in another CRS than the truth ({ds.name})", file=sys.stderr)
+        net = clip(lines, truth.hull)
+        sc = ss.score(net, truth.lines[kind], m["buffer"])
+        scores[kind] = dict(precision=sc.precision, recall=sc.recall, f1=sc.f1, **network_stats(net, m["cell"]),
+                            truth=network_stats(truth.lines[kind], m["cell"]))
+    last = _read_json(os.path.join(args.cache, f"{ds.name}_results.json")) or {}
+    if args.json:
+        print(json.dumps(dict(set=ds.name, file=args.score, area=m["area"], buffer=m["buffer"], scores=scores,
+                              reference={k: {kk: n[kk]["f1"] for kk in KINDS if kk in n}
+                                         for k, n in last.get("networks", {}).items() if "note" not in n})))
+        return 0
+    print(f"{ds.name}: {m['cell']:g} m cells, {ds.interval:g} m contours; s = {m['spacing']:.1f} m, "
+          f"A = {m['area']:.0f} m² (--min-area), B = {m['buffer']:.1f} m; contours {truth.contours_path} (field ELEV)")
+    for kind in KINDS:
+        if kind not in scores:
+            print(f"  {kind:8s} no layer in {args.score}")
+            continue
+        s = scores[kind]
+        print(f"  {kind:8s} P {_f(s['precision'])}  R {_f(s['recall'])}  F1 {_f(s['f1'])}  |  components "
+              f"{s['components']} (truth {s['truth']['components']}), largest {_f(s['largest'], '{:.2f}')}  |  "
+              f"length {s['length'] / 1e3:.1f} km (truth {s['truth']['length'] / 1e3:.1f})")
+    for label, n in last.get("networks", {}).items():
+        if "note" not in n:
+            print(f"  reference {label}: F1 {' / '.join(_f(n[k]['f1']) for k in KINDS if k in n)}, "
+                  f"components {' / '.join(str(n[k]['components']) for k in KINDS if k in n)}")
+    print(f"  scored in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _same_crs(a, b):
+    from pyproj import CRS
+    try:
+        return CRS.from_user_input(a) == CRS.from_user_input(b)
+    except Exception:  # an unreadable CRS is not a reason to stop scoring
+        return True
+
+
+def _set_by_name(name, args) -> DemSet:
+    if name in SETS:
+        return shared_sets(name)[0] if shared_sets(name) else _missing(name)
+    stamp = _read_json(os.path.join(args.cache, f"{name}_source.json"))
+    if stamp:
+        return DemSet(**{k: stamp[k] for k in ("name", "path", "epsg", "res", "interval")})
+    if os.path.exists(name):
+        return given_set(name, args.interval, args.res, set(SETS))
+    raise BenchError(f"--set {name}: not a shared set ({', '.join(SETS)}), not in the cache {args.cache} "
+                     "and not a DEM file; run the benchmark on its DEM first")
+
+
+def _missing(name):
+    raise BenchError(f"--set {name}: the shared DEM is missing")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("dems", nargs="*", metavar="DEM[:INTERVAL[:CELL]]", help="more DEMs to benchmark")
+    p.add_argument("--sets", default=",".join(SETS), help="shared sets, comma-separated, or 'none' "
+                                                          f"(default: {','.join(SETS)})")
+    p.add_argument("--interval", type=float, help="contour interval for the DEMs given (default: nice to the cell)")
+    p.add_argument("--res", type=float, help="cell size in metres to warp a geographic DEM given to")
+    p.add_argument("--bin", default=os.path.join(ROOT, ".venv", "bin"),
+                   help="folder of terrain-dem and terrain-skeleton (default: the repo's .venv/bin)")
+    p.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain-structure-bench"),
+                   help="folder for truth grids, contours and lines (kept between runs)")
+    p.add_argument("--out", default=os.path.join(ROOT, "bench", "results", "structure.md"))
+    p.add_argument("--picture", default="bigtujunga", help="set to draw (default bigtujunga, else the first); 'none'")
+    p.add_argument("--workflows", default="tin,dem,lines", help="of: " + ", ".join(WORKFLOWS))
+    p.add_argument("--refresh", action="store_true", help="remake the cached truth")
+    p.add_argument("--score", metavar="FILE.gpkg", help="score this file's valleys and ridges layers and stop")
+    p.add_argument("--set", help="with --score: the set (name, or a DEM file) to score against")
+    p.add_argument("--json", action="store_true", help="with --score: one line of JSON")
+    args = p.parse_args(argv)
+    try:
+        os.makedirs(args.cache, exist_ok=True)
+        if args.score:
+            if not args.set:
+                raise BenchError("--score needs --set NAME")
+            return score_file(args)
+        if not shutil.which("grass"):
+            print("bench_structure: GRASS (grass) not found; the structure benchmark needs it: skipped")
+            return 0
+        args.workflows = [w.strip() for w in args.workflows.split(",") if w.strip()]
+        bad = [w for w in args.workflows if w not in WORKFLOWS]
+        if bad:
+            raise BenchError(f"--workflows: unknown {', '.join(bad)} (known: {', '.join(WORKFLOWS)})")
+        sets = shared_sets(args.sets)
+        taken = {s.name for s in sets} | set(SETS)
+        for spec in args.dems:
+            sets.append(given_set(spec, args.interval, args.res, taken))
+            taken.add(sets[-1].name)
+        if not sets:
+            raise BenchError("no DEM to benchmark")
+        results = []
+        tmp = tempfile.mkdtemp(prefix="bench-structure-")
+        try:
+            for ds in sets:
+                try:
+                    results.append(bench_set(ds, args, tmp))
+                except BenchError as exc:
+                    print(f"{ds.name}: {exc}")
+                    continue
+                print_set(results[-1])
+                sys.stdout.flush()
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        if not results:
+            raise BenchError("no set could be benchmarked")
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as fh:
+            fh.write(table(results, _bin_label(args.bin)))
+        print(f"table: {args.out}")
+        if args.picture != "none":
+            pick = next((r for r in results if r["name"] == args.picture), results[0])
+            png = os.path.join(os.path.dirname(os.path.abspath(args.out)), f"structure_{pick['name']}.png")
+            picture(pick, png)
+            print(f"picture: {png}")
+        return 0
+    except BenchError as exc:
+        print(f"bench_structure: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _bin_label(bin_dir):
+    """The commands' folder as the table names it: relative to the repo where it is inside."""
+    rel = os.path.relpath(os.path.abspath(bin_dir), ROOT)
+    return rel if not rel.startswith("..") else "a given folder"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

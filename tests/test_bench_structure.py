@@ -1,0 +1,231 @@
+"""The structure benchmark's measures (scripts/structure_scores.py, scripts/bench_structure.py)
+on small cases whose answers are worked out by hand; no GRASS."""
+import importlib.util
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+import shapely
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "scripts", f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module       # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+ss = _load("structure_scores")
+
+
+def line(*xy):
+    return shapely.linestrings(np.asarray(xy, dtype=float))
+
+
+# --- precision, recall, F1 -------------------------------------------------------------------
+
+@pytest.mark.parametrize("buffer, expected", [(0.9, 0.0), (1.1, 1.0)])
+def test_parallel_lines_at_distance_d_are_all_out_or_all_in(buffer, expected):
+    # two parallel lines 10 long, 1 apart: every point of one is exactly 1 from the other
+    method, truth = [line((0, 0), (10, 0))], [line((0, 1), (10, 1))]
+    s = ss.score(method, truth, buffer)
+    assert s.precision == pytest.approx(expected)
+    assert s.recall == pytest.approx(expected)
+    assert s.f1 == pytest.approx(expected)
+    assert s.method_length == pytest.approx(10) and s.truth_length == pytest.approx(10)
+
+
+def test_a_line_half_inside():
+    # truth (0,0)-(10,0); method (5,0.2)-(15,0.2), buffer 0.5: the method is within the buffer
+    # over x in [5, 10] and past the truth's end up to x = 10 + sqrt(0.5² - 0.2²)
+    cap = math.sqrt(0.5 ** 2 - 0.2 ** 2)
+    s = ss.score([line((5, 0.2), (15, 0.2))], [line((0, 0), (10, 0))], 0.5, step=0.001)
+    assert s.precision == pytest.approx((5 + cap) / 10, abs=1e-3)
+    assert s.recall == pytest.approx((5 + cap) / 10, abs=1e-3)
+    p = r = (5 + cap) / 10
+    assert s.f1 == pytest.approx(2 * p * r / (p + r), abs=1e-3)
+
+
+def test_the_default_step_is_exact_to_half_a_piece_per_boundary():
+    cap = math.sqrt(0.5 ** 2 - 0.2 ** 2)
+    s = ss.score([line((5, 0.2), (15, 0.2))], [line((0, 0), (10, 0))], 0.5)
+    assert abs(s.precision - (5 + cap) / 10) <= (0.5 / 8) / 10
+
+
+def test_an_empty_method_has_no_precision_and_no_f1():
+    s = ss.score([], [line((0, 0), (1, 0))], 1.0)
+    assert math.isnan(s.precision) and s.recall == 0 and s.f1 == 0
+
+
+def test_length_weights_not_line_counts():
+    # one long line on the truth, one short one far away: precision by length, 10 / 11
+    truth = [line((0, 0), (10, 0))]
+    method = [line((0, 0.1), (10, 0.1)), line((50, 50), (51, 50))]
+    assert ss.score(method, truth, 0.5).precision == pytest.approx(10 / 11, abs=1e-9)
+
+
+# --- components --------------------------------------------------------------------------------
+
+def test_components_join_at_ends_and_at_a_touch():
+    lines = [line((0, 0), (1, 0)), line((1, 0), (1, 1)),      # meet at an end
+             line((0.5, 0), (0.5, -1)),                        # its end touches the first's middle
+             line((5, 5), (6, 5))]                             # on its own
+    c = ss.components(lines, 1e-6)
+    assert c.count == 2
+    assert c.largest_share == pytest.approx(3 / 4)
+    assert len(set(c.label[:3])) == 1 and c.label[3] != c.label[0]
+
+
+def test_components_tolerance():
+    lines = [line((0, 0), (1, 0)), line((1.05, 0), (2, 0))]
+    assert ss.components(lines, 0.01).count == 2
+    assert ss.components(lines, 0.1).count == 1
+
+
+def test_components_of_multi_parts_count_each_part():
+    assert ss.components([shapely.multilinestrings([line((0, 0), (1, 0)), line((3, 0), (4, 0))])], 1e-6).count == 2
+    assert ss.components([], 1.0).count == 0
+
+
+# --- contour spacing ---------------------------------------------------------------------------
+
+def test_spacing_is_the_median_distance_to_the_next_level_up():
+    # level 1: 3 vertices 5 below level 2; level 2: 5 vertices 10 below level 3; level 3 (the
+    # highest) not counted: pooled distances 5, 5, 5, 10, 10, 10, 10, 10 -> median 10
+    lines = [line((0, 0), (5, 0), (10, 0)), line(*[(x, 5) for x in (0, 2.5, 5, 7.5, 10)]),
+             line((-100, 15), (100, 15))]
+    assert ss.contour_spacing(lines, [1, 2, 3]) == pytest.approx(10)
+    # the other way round (3 vertices at 10, 5 at 5): median 5
+    lines = [line(*[(x, 0) for x in (0, 2.5, 5, 7.5, 10)]), line((0, 5), (5, 5), (10, 5)),
+             line((-100, 15), (100, 15))]
+    assert ss.contour_spacing(lines, [1, 2, 3]) == pytest.approx(5)
+
+
+def test_spacing_skips_a_ring_closing_vertex_and_goes_to_the_next_value():
+    # a square ring (level 0) inside a rectangle x in [-3, 7], y in [-1, 7] (level 20, the next
+    # distinct value): its corners (0,0), (4,0), (4,4), (0,4) lie 1, 1, 3, 3 from the rectangle,
+    # median 2; counting the closing repeat of (0,0) would make it 1
+    inner = shapely.linestrings([(0, 0), (4, 0), (4, 4), (0, 4), (0, 0)])
+    outer = shapely.linestrings([(-3, -1), (7, -1), (7, 7), (-3, 7), (-3, -1)])
+    assert ss.contour_spacing([inner, outer], [0, 20]) == pytest.approx(2)
+    with pytest.raises(ValueError):
+        ss.contour_spacing([inner], [0])
+
+
+def test_spacing_counts_the_closing_vertex_of_an_open_line_once():
+    # open line level 0 with 2 vertices at distance 1 and 2 from level 1's line; a ring would
+    # drop its last vertex, an open line must not: median of (1, 3) = 2
+    lines = [line((0, 1), (0, 3)), line((-10, 0), (10, 0))]
+    assert ss.contour_spacing(lines, [0, 1]) == pytest.approx(2)
+
+
+# --- crossings, V-ness, plain slopes --------------------------------------------------------
+
+def test_crossings_on_long_lines_found_once():
+    # a line of 100 segments (cut into pieces of 32) crossed at a vertex the pieces share
+    xs = np.arange(101.0)
+    long_line = shapely.linestrings(np.c_[xs, np.zeros_like(xs)])
+    contours = [line((32, -1), (32, 1)), line((50.5, -1), (50.5, 1))]
+    c = ss.crossings([long_line], contours)
+    assert sorted(c.along.tolist()) == pytest.approx([32, 50.5])
+    assert sorted(c.at.tolist()) == pytest.approx([1, 1])
+    assert sorted(c.contour.tolist()) == [0, 1]
+
+
+def test_v_ness_of_a_right_angled_v_pointing_uphill():
+    # contour V with apex (0, 0) and arms toward (±10, 10); the terrain rises toward -y, so the
+    # V points uphill: V-ness cos 45° at arm 5·sqrt(2)
+    contour = line((-10, 10), (0, 0), (10, 10))
+    cross = ss.crossings([line((0, -5), (0, 5))], [contour])
+    arm = 5 * math.sqrt(2)
+    v = ss.v_ness([contour], cross, arm, lambda xy: -xy[:, 1])
+    assert v == pytest.approx([math.cos(math.pi / 4)])
+    # the same contour where the terrain rises toward +y: a spur, negative
+    assert ss.v_ness([contour], cross, arm, lambda xy: xy[:, 1]) == pytest.approx([-math.cos(math.pi / 4)])
+
+
+def test_v_ness_of_a_straight_contour_is_zero_and_nan_near_its_end():
+    contour = line((-10, 0), (10, 0))
+    cross = ss.crossings([line((0, -1), (0, 1)), line((9, -1), (9, 1))], [contour])
+    v = ss.v_ness([contour], cross, 4.0, lambda xy: -xy[:, 1])
+    by_x = dict(zip(np.round(cross.xy[:, 0]).tolist(), v.tolist()))
+    assert by_x[0] == pytest.approx(0)
+    assert math.isnan(by_x[9])    # 1 to the contour's end, under half an arm
+
+
+def test_v_ness_wraps_around_a_closed_ring():
+    # a square ring crossed near its start vertex (0, 0) on the bottom side, at (1, 0): the arm
+    # of 2 back along the ring goes round the corner to (0, 1), the other to (3, 0); chord
+    # midpoint (1.5, 0.5), distance sqrt(0.5) from (1, 0); terrain rising toward -y
+    ring = shapely.linestrings([(0, 0), (4, 0), (4, 4), (0, 4), (0, 0)])
+    cross = ss.crossings([line((1, -1), (1, 0.5))], [ring])
+    v = ss.v_ness([ring], cross, 2.0, lambda xy: -xy[:, 1] - xy[:, 0])
+    assert v == pytest.approx([math.sqrt(0.5) / 2])
+
+
+def test_plain_slope_needs_every_neighbouring_crossing_flat():
+    # a line along x, crossings at x = 2 (flat), 5 (a V), 8 (flat); a second line with none
+    lines = [line((0, 0), (10, 0)), line((0, 20), (10, 20))]
+    contours = [line((2, -1), (2, 1)), line((5, -1), (5, 1)), line((8, -1), (8, 1))]
+    cross = ss.crossings(lines, contours)
+    flat = cross.xy[:, 0] != 5
+    samples = ss.line_samples(lines, 0.5)
+    plain = ss.plain_slope(samples, cross, flat)
+    x, on_first = samples.xy[:, 0], samples.line == 0
+    assert plain[on_first & (x < 2)].all() and plain[on_first & (x > 8)].all()
+    assert not plain[on_first & (x > 2) & (x < 8)].any()
+    assert not plain[~on_first].any()
+
+
+# --- pieces of lines ---------------------------------------------------------------------------
+
+def test_explode_lines_takes_apart_multi_parts_rings_and_collections():
+    ring = shapely.linearrings([(0, 0), (1, 0), (1, 1), (0, 0)])
+    coll = shapely.geometrycollections([shapely.points(5, 5), line((2, 0), (3, 0))])
+    multi = shapely.multilinestrings([line((0, 5), (1, 5)), line((0, 6), (1, 6))])
+    out = ss.explode_lines([ring, coll, multi, None, line((7, 7), (7, 7))])
+    assert len(out) == 4
+    assert set(shapely.get_type_id(out)) == {1}
+    assert shapely.length(out).sum() == pytest.approx((2 + math.sqrt(2)) + 1 + 2)
+
+
+def test_line_samples_lengths_and_positions():
+    s = ss.line_samples([line((0, 0), (3, 0), (3, 1)), line((10, 0), (10, 2))], 1.0)
+    assert s.length.sum() == pytest.approx(6)
+    assert s.length.max() <= 1.0 + 1e-12
+    first = s.line == 0
+    assert s.along[first].tolist() == pytest.approx([0.5, 1.5, 2.5, 3.5])
+    assert s.along[~first].tolist() == pytest.approx([0.5, 1.5])
+
+
+# --- the benchmark's settings ------------------------------------------------------------------
+
+def test_nice_interval_one_digit_cell_and_utm_zone():
+    bs = _load("bench_structure")
+    assert bs.nice(25) == 25 and bs.nice(2) == 2 and bs.nice(30) == 25 and bs.nice(10) == 10
+    assert bs.one_digit(0.000833333 * 111320) == 90 and bs.one_digit(0.0001 * 111320) == 10
+    assert bs.utm_epsg(-84.25, 36.6) == 32616      # zone 16 ends at 84° W
+    assert bs.utm_epsg(-83.9, 36.6) == 32617
+    assert bs.utm_epsg(18.7, 45.8) == 32634        # Baranja
+    assert bs.utm_epsg(-35.0, -8.0) == 32725       # Olinda
+
+
+def test_a_given_dem_spec(tmp_path):
+    import rasterio
+    from rasterio.transform import from_origin
+    bs = _load("bench_structure")
+    geo = tmp_path / "hill dem.tif"
+    with rasterio.open(geo, "w", driver="GTiff", width=4, height=4, count=1, dtype="float32",
+                       crs="EPSG:4326", transform=from_origin(7.0, 46.5, 0.00025, 0.00025)) as r:
+        r.write(np.zeros((1, 4, 4), dtype="float32"))
+    ds = bs.given_set(f"{geo}:25", None, None, set())
+    assert (ds.name, ds.epsg, ds.res, ds.interval) == ("hill_dem", 32632, 30, 25)
+    ds = bs.given_set(f"{geo}:2:25", None, None, {"hill_dem"})
+    assert (ds.name, ds.res, ds.interval) == ("hill_dem_2", 25, 2)
+    with pytest.raises(bs.BenchError, match="no such file"):
+        bs.given_set(str(tmp_path / "absent.tif"), None, None, set())
