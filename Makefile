@@ -35,6 +35,7 @@ bench: setup
 	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
 	$(VENV)/python scripts/benchmark.py --peers $(BENCH_ARGS)
 	$(VENV)/python scripts/bench_dem.py
+	$(VENV)/python scripts/bench_structure.py
 	$(VENV)/python scripts/bench_generalize.py
 
 # Mutation testing (not in make test / CI): the targeted mutants of scripts/mutate.py, a few

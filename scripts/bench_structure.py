@@ -69,6 +69,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)
 
+import structure_report as sr  # noqa: E402
 import structure_scores as ss  # noqa: E402
 from bench_dem import NODATA, SETS, SHARED  # noqa: E402
 
@@ -79,6 +80,8 @@ AREA_SPACINGS = 8
 #: V-ness below which a contour shows no valley at a crossing, and the arms (in buffers) tried
 V_MIN = 0.2
 V_ARMS = (1.0, 2.0, 4.0)
+#: a truth point farther than this many buffers from every contour crossing has no contour near
+FAR_BUFFERS = 4.0
 #: lines closer than this share of a cell belong to one component
 JOIN_CELLS = 0.01
 KINDS = ("valleys", "ridges")
@@ -375,15 +378,25 @@ def load_truth(ds: DemSet, cache: str, tmp: str, refresh: bool = False, log=prin
 
 
 def network_stats(lines, cell):
-    comp = ss.components(lines, JOIN_CELLS * cell)
+    """Length, components and the largest component's share of the length of a network."""
     import shapely
+    comp = ss.components(lines, JOIN_CELLS * cell)
     return dict(length=float(shapely.length(lines).sum()) if len(lines) else 0.0,
                 components=comp.count, largest=comp.largest_share)
 
 
-def plain_slopes(truth: Truth, grid: Grid):
-    """Per kind: the truth's samples (of :func:`structure_scores.line_samples`, step B / 8) and
-    which of them lie on plain slopes (SPEC-free definition in the module docstring, step 6)."""
+def truth_samples(truth: Truth, cache: str):
+    """Per kind: the truth's samples (``structure_scores.line_samples``, step B / 8) with, for
+    each, whether the contours show no valley there (step 6 of the module docstring) and
+    whether that is because no contour crossing is near. Cached next to the truth."""
+    path = os.path.join(cache, f"{truth.ds.name}_truth_samples.npz")
+    key = json.dumps([truth.meta["key"], V_MIN, V_ARMS, FAR_BUFFERS])
+    if os.path.exists(path):
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) == key:
+                return {k: dict(xy=f[f"{k}_xy"], length=f[f"{k}_length"], no_valley=f[f"{k}_no_valley"],
+                                far=f[f"{k}_far"]) for k in KINDS}
+    grid = read_grid(truth.truth_path)
     b = truth.meta["buffer"]
     out = {}
     for kind, sign in (("valleys", 1.0), ("ridges", -1.0)):
@@ -392,35 +405,39 @@ def plain_slopes(truth: Truth, grid: Grid):
         cross = ss.crossings(lines, truth.contours)
         v = np.full(len(cross.xy), np.nan)
         for arm in V_ARMS:
-            va = ss.v_ness(truth.contours, cross, arm * b, lambda xy: grid.height(xy, sign))
-            v = np.fmax(v, va)
-        flat = np.isfinite(v) & (v < V_MIN)
-        plain = ss.plain_slope(samples, cross, flat)
-        crossed = np.zeros(len(lines), dtype=bool)
-        crossed[cross.line] = True
-        out[kind] = dict(samples=samples, plain=plain, no_crossing=~crossed[samples.line], v=v)
+            v = np.fmax(v, ss.v_ness(truth.contours, cross, arm * b, lambda xy, s=sign: grid.height(xy, s)))
+        flat = np.isfinite(v) & (v < V_MIN)     # unknown (the contour ends close by): not flat
+        far = ss.no_valley(samples.xy, cross, np.zeros(len(cross.xy), dtype=bool), FAR_BUFFERS * b)
+        out[kind] = dict(xy=samples.xy, length=samples.length,
+                         no_valley=ss.no_valley(samples.xy, cross, flat, FAR_BUFFERS * b), far=far)
+    np.savez(path[:-4] + ".part.npz", key=key, **{f"{k}_{f}": v for k, d in out.items() for f, v in d.items()})
+    os.replace(path[:-4] + ".part.npz", path)
     return out
 
 
-def score_network(lines, truth: Truth, plain):
-    """P/R/F1 of one kind's network against the truth, its stats, and the share of the truth
-    it misses that lies on plain slopes."""
+def _share(weight, mask):
+    total = weight.sum()
+    return float(weight[mask].sum() / total) if total > 0 else float("nan")
+
+
+def score_network(lines, truth: Truth, samples):
+    """Per kind found in ``lines``: P/R/F1 against the truth, the network's stats, the share
+    of the truth's length it misses (not within B) and the share of that where the contours
+    show no valley; and the missed truth samples (for the picture)."""
     b = truth.meta["buffer"]
-    out = {}
+    out, missed = {}, {}
     for kind in KINDS:
-        net = lines.get(kind)
-        if net is None:
+        if kind not in lines:
             continue
-        net = clip(net, truth.hull)
+        net = clip(lines[kind], truth.hull)
         sc = ss.score(net, truth.lines[kind], b)
-        s = plain[kind]["samples"]
-        missed = ~ss.near(s.xy, net, b)
-        w_missed = s.length[missed].sum()
+        s = samples[kind]
+        missed[kind] = ~ss.near(s["xy"], net, b)
         out[kind] = dict(precision=sc.precision, recall=sc.recall, f1=sc.f1,
-                         missed_plain=float(s.length[missed & plain[kind]["plain"]].sum() / w_missed)
-                         if w_missed > 0 else float("nan"),
+                         missed=_share(s["length"], missed[kind]),
+                         missed_no_valley=_share(s["length"][missed[kind]], s["no_valley"][missed[kind]]),
                          **network_stats(net, truth.meta["cell"]))
-    return out
+    return out, missed
 
 
 def our_lines(bin_dir, contours, area, tmp, label):
@@ -437,14 +454,14 @@ def our_lines(bin_dir, contours, area, tmp, label):
         f"{label}: terrain-skeleton")
     dt = time.perf_counter() - t0
     layers = {name for name, _ in pyogrio.list_layers(out)}
-    missing = [k for k in KINDS if k not in layers]
-    if len(missing) == len(KINDS):
+    if not any(k in layers for k in KINDS):
         return "not available (no valleys or ridges layer in the output)", dt
     return {k: read_lines(out, k)[0] for k in KINDS if k in layers}, dt
 
 
 def workflow(kind, bin_dir, truth: Truth, tmp):
-    """A reference workflow: terrain-dem on the truth's grid, then the truth's flow routing."""
+    """A reference workflow: terrain-dem on the truth's grid, then the truth's flow routing.
+    Returns the lines and the seconds of each step."""
     exe = os.path.join(bin_dir, "terrain-dem")
     out = os.path.join(tmp, f"{truth.ds.name}-{kind}.tif")
     cmd = [exe, truth.contours_path, "--elevation-field", "ELEV", "--like", truth.truth_path, "--quiet", "-o", out]
@@ -454,182 +471,48 @@ def workflow(kind, bin_dir, truth: Truth, tmp):
     run(cmd, f"{truth.ds.name}: terrain-dem{' --cap 0' if kind == 'tin' else ''}")
     t_dem = time.perf_counter() - t0
     lines, t_route = route(out, truth.meta["threshold_cells"], tmp, f"{truth.ds.name}-{kind}")
+    os.remove(out)
     return lines, t_dem, t_route
 
 
 def bench_set(ds: DemSet, args, tmp):
-    """Everything for one set: truth, plain slopes, each workflow's scores."""
+    """Everything for one set: the truth, where its contours show no valley, and each
+    workflow's scores. Returns the figures (JSON-able, also cached) and what the picture needs."""
     t0 = time.perf_counter()
     truth = load_truth(ds, args.cache, tmp, refresh=args.refresh)
-    grid = read_grid(truth.truth_path)
-    plain = plain_slopes(truth, grid)
+    samples = truth_samples(truth, args.cache)
     m = truth.meta
-    res = dict(name=ds.name, cell=m["cell"], interval=ds.interval, spacing=m["spacing"], area=m["area"],
+    fig = dict(name=ds.name, cell=m["cell"], interval=ds.interval, spacing=m["spacing"], area=m["area"],
                threshold_cells=m["threshold_cells"], buffer=m["buffer"], levels=m["levels"],
-               vertices=m["vertices"], truth=dict(time=m["routing_time"]), networks={}, lines={})
+               vertices=m["vertices"], truth=dict(time=m["routing_time"]), networks={})
     for kind in KINDS:
-        p = plain[kind]
-        w = p["samples"].length
-        res["truth"][kind] = dict(network_stats(truth.lines[kind], m["cell"]),
-                                  plain=float(w[p["plain"]].sum() / w.sum()) if w.sum() else float("nan"),
-                                  no_crossing=float(w[p["no_crossing"]].sum() / w.sum()) if w.sum() else float("nan"))
+        s = samples[kind]
+        fig["truth"][kind] = dict(network_stats(truth.lines[kind], m["cell"]),
+                                  no_valley=_share(s["length"], s["no_valley"]), far=_share(s["length"], s["far"]))
+    drawn = dict(lines={}, missed={})
     for wf in args.workflows:
         label = WORKFLOWS[wf]
         try:
             if wf == "lines":
                 got, dt = our_lines(args.bin, truth.contours_path, m["area"], tmp, ds.name)
                 if isinstance(got, str):
-                    res["networks"][label] = dict(note=got, time=dt)
+                    fig["networks"][label] = dict(note=got, time=dt)
                     continue
-                entry = dict(time=dt, **score_network(got, truth, plain))
+                times = dict(time=dt)
             else:
                 got, t_dem, t_route = workflow(wf, args.bin, truth, tmp)
-                entry = dict(time=t_dem + t_route, time_dem=t_dem, time_route=t_route,
-                             **score_network(got, truth, plain))
+                times = dict(time=t_dem + t_route, time_dem=t_dem, time_route=t_route)
         except BenchError as exc:
             print(f"  {exc}")
-            res["networks"][label] = dict(note=f"failed: {exc}", time=None)
+            fig["networks"][label] = dict(note=f"failed: {exc}", time=None)
             continue
-        res["networks"][label] = entry
-        res["lines"][label] = {k: clip(v, truth.hull) for k, v in got.items()}
-    _write_json(os.path.join(args.cache, f"{ds.name}_results.json"),
-                {k: v for k, v in res.items() if k != "lines"})
-    res["truth_obj"], res["grid"], res["plain"] = truth, grid, plain
+        scores, missed = score_network(got, truth, samples)
+        fig["networks"][label] = dict(times, **scores)
+        drawn["lines"][label] = {k: clip(v, truth.hull) for k, v in got.items()}
+        drawn["missed"][label] = missed
+    _write_json(os.path.join(args.cache, f"{ds.name}_results.json"), fig)
     print(f"{ds.name}: done in {time.perf_counter() - t0:.0f} s")
-    return res
-
-
-# ---------------------------------------------------------------------------------------------
-# reporting
-
-
-def _f(x, fmt="{:.3f}"):
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
-
-
-def _prf(d):
-    return f"{_f(d['precision'])} / {_f(d['recall'])} / **{_f(d['f1'])}**" if d else "–"
-
-
-def table(results, bin_label) -> str:
-    """The Markdown table of a run."""
-    out = ["# Structure lines against a real DEM's flow network (SPEC §18)", "",
-           "Made by `scripts/bench_structure.py` (its docstring defines every figure). Truth: GRASS",
-           "`r.watershed -s -b` + `r.stream.extract` on the real DEM (valleys) and on max − z (ridges) at a",
-           "threshold area A = (8 s)², s the contour spacing, clipped to the contours' convex hull. Each",
-           "network: precision / recall / F1 within B = max(2 cells, s) of the truth; components (lines",
-           "within 1 % of a cell joined; the largest one's share of the length); length; time (the",
-           "workflows: terrain-dem plus the routing; the truth: the routing alone; × = against the TIN",
-           f"workflow of the same run). Commands from `{bin_label}`.", ""]
-    out += ["| set | network | valleys P / R / F1 | ridges P / R / F1 | components valleys / ridges "
-            "(largest share) | length km valleys / ridges | time s (×TIN) |",
-            "|---|---|---|---|---|---|---|"]
-    for r in results:
-        head = (f"**{r['name']}**: {r['cell']:g} m cells, {r['interval']:g} m contours; s = {r['spacing']:.1f} m, "
-                f"A = {r['area'] / 1e6:.3g} km² ({r['threshold_cells']:.0f} cells), B = {r['buffer']:.1f} m")
-        t = r["truth"]
-        tin = r["networks"].get(WORKFLOWS["tin"], {}).get("time")
-        out.append(f"| {head} | truth | – | – | {t['valleys']['components']} / {t['ridges']['components']} "
-                   f"({_f(t['valleys']['largest'], '{:.2f}')} / {_f(t['ridges']['largest'], '{:.2f}')}) | "
-                   f"{t['valleys']['length'] / 1e3:.1f} / {t['ridges']['length'] / 1e3:.1f} | "
-                   f"{_f(t['time'], '{:.1f}')} |")
-        for label, n in r["networks"].items():
-            if "note" in n:
-                out.append(f"| | {label} | {n['note']} | | | | |")
-                continue
-            v, g = n.get("valleys"), n.get("ridges")
-            ratio = f" ({n['time'] / tin:.2f}×)" if tin else ""
-            comps = " / ".join(f"{d['components']} ({_f(d['largest'], '{:.2f}')})" if d else "–" for d in (v, g))
-            lens = " / ".join(f"{d['length'] / 1e3:.1f}" if d else "–" for d in (v, g))
-            out.append(f"| | {label} | {_prf(v)} | {_prf(g)} | {comps} | {lens} | {n['time']:.1f}{ratio} |")
-    out += ["", "## The truth on plain slopes", "",
-            f"Share of the truth's length whose neighbouring contour crossings all show no V (V-ness below "
-            f"{V_MIN:g} over arms of {', '.join(f'{a:g}' for a in V_ARMS)} B; see the docstring), and of the truth"
-            " each network misses (not within B of it); in brackets, the truth's share that crosses no contour.",
-            "", "| set | truth valleys / ridges | " + " | ".join(f"missed by {w}" for w in WORKFLOWS.values()) + " |",
-            "|---|---|" + "---|" * len(WORKFLOWS)]
-    for r in results:
-        t = r["truth"]
-        cells = []
-        for label in WORKFLOWS.values():
-            n = r["networks"].get(label)
-            if not n or "note" in n:
-                cells.append("–")
-                continue
-            cells.append(" / ".join(f"{100 * n[k]['missed_plain']:.0f} % of {100 * (1 - n[k]['recall']):.1f} %"
-                                    for k in KINDS))
-        out.append(f"| {r['name']} | {100 * t['valleys']['plain']:.1f} % / {100 * t['ridges']['plain']:.1f} % "
-                   f"({100 * t['valleys']['no_crossing']:.1f} % / {100 * t['ridges']['no_crossing']:.1f} %) | "
-                   + " | ".join(cells) + " |")
-    return "\n".join(out) + "\n"
-
-
-def picture(r, path):
-    """Truth, the two workflows and the truth's plain-slope stretches over a hillshade."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import shapely
-    from matplotlib.collections import LineCollection
-    grid, truth, plain = r["grid"], r["truth_obj"], r["plain"]
-    z = grid.z
-    gy, gx = np.gradient(np.where(np.isfinite(z), z, np.nanmean(z)), grid.cell)
-    az, alt = math.radians(315), math.radians(45)
-    slope, aspect = np.arctan(np.hypot(gx, gy)), np.arctan2(-gx, gy)
-    shade = np.sin(alt) * np.cos(slope) + np.cos(alt) * np.sin(slope) * np.cos(az - aspect)
-    t = grid.transform
-    extent = (t.c, t.c + t.a * z.shape[1], t.f + t.e * z.shape[0], t.f)
-
-    def segs(lines):
-        return [shapely.get_coordinates(g) for g in lines]
-
-    panels = [("truth (GRASS on the real DEM)", truth.lines)]
-    for label in (WORKFLOWS["tin"], WORKFLOWS["dem"], WORKFLOWS["lines"]):
-        if label in r["lines"]:
-            n = r["networks"][label]
-            f1 = " / ".join(_f(n[k]["f1"]) for k in KINDS if k in n)
-            panels.append((f"{label} (F1 {f1})", r["lines"][label]))
-    panels.append(("truth on plain slopes (red) / in a contour V (blue)", None))
-    ncol = 2
-    nrow = math.ceil(len(panels) / ncol)
-    aspect_ratio = (extent[3] - extent[2]) / (extent[1] - extent[0])
-    fig, axes = plt.subplots(nrow, ncol, figsize=(10, 10 * aspect_ratio * nrow / ncol + 0.6 * nrow), squeeze=False)
-    for ax, (title, lines) in zip(axes.flat, panels):
-        ax.imshow(shade, extent=extent, cmap="gray", vmin=-0.2, vmax=1.1, interpolation="bilinear")
-        if lines is not None:
-            ax.add_collection(LineCollection(segs(lines["ridges"]), colors="#8c510a", linewidths=0.5))
-            ax.add_collection(LineCollection(segs(lines["valleys"]), colors="#08519c", linewidths=0.6))
-        else:
-            s, p = plain["valleys"]["samples"], plain["valleys"]["plain"]
-            ax.scatter(*s.xy[~p].T, s=0.05, c="#2171b5", linewidths=0)
-            ax.scatter(*s.xy[p].T, s=0.3, c="#e31a1c", linewidths=0)
-        ax.set_title(title, fontsize=8)
-        ax.set_xlim(extent[0], extent[1])
-        ax.set_ylim(extent[2], extent[3])
-        ax.set_xticks([])
-        ax.set_yticks([])
-    for ax in list(axes.flat)[len(panels):]:
-        ax.axis("off")
-    fig.suptitle(f"{r['name']}: valleys (blue) and ridges (brown) at A = {r['area'] / 1e6:.3g} km², "
-                 f"B = {r['buffer']:.0f} m", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def print_set(r):
-    t = r["truth"]
-    print(f"{r['name']}: {r['vertices']} contour vertices on {r['levels']} levels, s = {r['spacing']:.1f} m, "
-          f"A = {r['area']:.0f} m² ({r['threshold_cells']:.1f} cells), B = {r['buffer']:.1f} m")
-    print(f"  {'truth':26s} components {t['valleys']['components']:5d} / {t['ridges']['components']:5d}  "
-          f"length {t['valleys']['length'] / 1e3:8.1f} / {t['ridges']['length'] / 1e3:8.1f} km  "
-          f"plain slopes {100 * t['valleys']['plain']:.1f} % / {100 * t['ridges']['plain']:.1f} %")
-    for label, n in r["networks"].items():
-        if "note" in n:
-            print(f"  {label:26s} {n['note']}")
-            continue
-        print(f"  {label:26s} F1 {' / '.join(_f(n[k]['f1']) for k in KINDS if k in n)}  components "
-              f"{' / '.join(str(n[k]['components']) for k in KINDS if k in n)}  time {n['time']:.1f} s")
+    return fig, dict(drawn, truth=truth, samples=samples)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -645,45 +528,49 @@ def score_file(args) -> int:
         layers = {name for name, _ in pyogrio.list_layers(args.score)}
     except Exception as exc:  # pyogrio raises its own DataSourceError and friends
         raise BenchError(f"{args.score}: not a vector file GDAL reads ({exc})") from None
-    ds = _set_by_name(args.set, args)
+    if not any(k in layers for k in KINDS):
+        raise BenchError(f"{args.score}: no layer 'valleys' or 'ridges'")
+    ds = set_by_name(args.set, args)
     tmp = tempfile.mkdtemp(prefix="bench-structure-")
     try:
         truth = load_truth(ds, args.cache, tmp, log=lambda msg: print(msg, file=sys.stderr))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    found = {k: read_lines(args.score, k) for k in KINDS if k in layers}
-    if not found:
-        raise BenchError(f"{args.score}: no layer 'valleys' or 'ridges'")
-    m = truth.meta
     t0 = time.perf_counter()
-    scores = {}
-    for kind, (lines, crs) in found.items():
-        if crs and not _same_crs(crs, read_grid(truth.truth_path).crs):
-            print(f"warning: {args.score} layer {kind} is in another CRS than the truth ({ds.name})", file=sys.stderr)
-        net = clip(lines, truth.hull)
-        sc = ss.score(net, truth.lines[kind], m["buffer"])
-        scores[kind] = dict(precision=sc.precision, recall=sc.recall, f1=sc.f1, **network_stats(net, m["cell"]),
-                            truth=network_stats(truth.lines[kind], m["cell"]))
+    samples = truth_samples(truth, args.cache)
+    found = {}
+    truth_crs = read_grid(truth.truth_path).crs
+    for kind in KINDS:
+        if kind in layers:
+            found[kind], crs = read_lines(args.score, kind)
+            if crs and not _same_crs(crs, truth_crs):
+                print(f"warning: {args.score} layer {kind}: another CRS than the truth of {ds.name}", file=sys.stderr)
+    m = truth.meta
+    scores, _ = score_network(found, truth, samples)
+    for kind in scores:
+        scores[kind]["truth"] = network_stats(truth.lines[kind], m["cell"])
     last = _read_json(os.path.join(args.cache, f"{ds.name}_results.json")) or {}
+    reference = {label: {k: n[k] for k in KINDS if k in n}
+                 for label, n in last.get("networks", {}).items() if "note" not in n}
     if args.json:
-        print(json.dumps(dict(set=ds.name, file=args.score, area=m["area"], buffer=m["buffer"], scores=scores,
-                              reference={k: {kk: n[kk]["f1"] for kk in KINDS if kk in n}
-                                         for k, n in last.get("networks", {}).items() if "note" not in n})))
+        print(json.dumps(dict(set=ds.name, file=args.score, contours=truth.contours_path, min_area=m["area"],
+                              buffer=m["buffer"], scores=scores, reference=reference)))
         return 0
     print(f"{ds.name}: {m['cell']:g} m cells, {ds.interval:g} m contours; s = {m['spacing']:.1f} m, "
-          f"A = {m['area']:.0f} m² (--min-area), B = {m['buffer']:.1f} m; contours {truth.contours_path} (field ELEV)")
+          f"--min-area {m['area']:.0f}, B = {m['buffer']:.1f} m; contours: {truth.contours_path} (field ELEV)")
     for kind in KINDS:
         if kind not in scores:
             print(f"  {kind:8s} no layer in {args.score}")
             continue
-        s = scores[kind]
-        print(f"  {kind:8s} P {_f(s['precision'])}  R {_f(s['recall'])}  F1 {_f(s['f1'])}  |  components "
-              f"{s['components']} (truth {s['truth']['components']}), largest {_f(s['largest'], '{:.2f}')}  |  "
-              f"length {s['length'] / 1e3:.1f} km (truth {s['truth']['length'] / 1e3:.1f})")
-    for label, n in last.get("networks", {}).items():
-        if "note" not in n:
-            print(f"  reference {label}: F1 {' / '.join(_f(n[k]['f1']) for k in KINDS if k in n)}, "
-                  f"components {' / '.join(str(n[k]['components']) for k in KINDS if k in n)}")
+        s, t = scores[kind], scores[kind]["truth"]
+        print(f"  {kind:8s} P {sr.fmt(s['precision'])}  R {sr.fmt(s['recall'])}  F1 {sr.fmt(s['f1'])}  | "
+              f"components {s['components']} (truth {t['components']}), largest {sr.fmt(s['largest'], '{:.2f}')}  | "
+              f"length {s['length'] / 1e3:.1f} km (truth {t['length'] / 1e3:.1f})  | misses "
+              f"{sr.fmt(100 * s['missed'], '{:.1f}')} % of the truth, "
+              f"{sr.fmt(100 * s['missed_no_valley'], '{:.0f}')} % of that where the contours show no valley")
+    for label, n in reference.items():
+        print(f"  {label} (last full run): F1 {' / '.join(sr.fmt(n[k]['f1']) for k in n)}, "
+              f"components {' / '.join(str(n[k]['components']) for k in n)}")
     print(f"  scored in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -696,9 +583,13 @@ def _same_crs(a, b):
         return True
 
 
-def _set_by_name(name, args) -> DemSet:
+def set_by_name(name, args) -> DemSet:
+    """The set ``--set`` names: a shared one, one the cache holds, or a DEM file."""
     if name in SETS:
-        return shared_sets(name)[0] if shared_sets(name) else _missing(name)
+        found = shared_sets(name)
+        if not found:
+            raise BenchError(f"--set {name}: the shared DEM is missing")
+        return found[0]
     stamp = _read_json(os.path.join(args.cache, f"{name}_source.json"))
     if stamp:
         return DemSet(**{k: stamp[k] for k in ("name", "path", "epsg", "res", "interval")})
@@ -706,10 +597,6 @@ def _set_by_name(name, args) -> DemSet:
         return given_set(name, args.interval, args.res, set(SETS))
     raise BenchError(f"--set {name}: not a shared set ({', '.join(SETS)}), not in the cache {args.cache} "
                      "and not a DEM file; run the benchmark on its DEM first")
-
-
-def _missing(name):
-    raise BenchError(f"--set {name}: the shared DEM is missing")
 
 
 def main(argv=None):
@@ -752,29 +639,35 @@ def main(argv=None):
             taken.add(sets[-1].name)
         if not sets:
             raise BenchError("no DEM to benchmark")
-        results = []
+        draw = args.picture if args.picture in {ds.name for ds in sets} or args.picture == "none" else sets[0].name
+        results, drawn = [], None
         tmp = tempfile.mkdtemp(prefix="bench-structure-")
         try:
             for ds in sets:
                 try:
-                    results.append(bench_set(ds, args, tmp))
+                    fig, lines = bench_set(ds, args, tmp)
                 except BenchError as exc:
                     print(f"{ds.name}: {exc}")
                     continue
-                print_set(results[-1])
+                results.append(fig)
+                if ds.name == draw:
+                    drawn = (fig, lines)
+                print(sr.console(fig))
                 sys.stdout.flush()
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         if not results:
             raise BenchError("no set could be benchmarked")
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        settings = dict(V_MIN=V_MIN, V_ARMS=V_ARMS, FAR_BUFFERS=FAR_BUFFERS, JOIN_CELLS=JOIN_CELLS,
+                        bin=_bin_label(args.bin))
         with open(args.out, "w") as fh:
-            fh.write(table(results, _bin_label(args.bin)))
+            fh.write(sr.table(results, WORKFLOWS, settings))
         print(f"table: {args.out}")
-        if args.picture != "none":
-            pick = next((r for r in results if r["name"] == args.picture), results[0])
-            png = os.path.join(os.path.dirname(os.path.abspath(args.out)), f"structure_{pick['name']}.png")
-            picture(pick, png)
+        if drawn:
+            fig, lines = drawn
+            png = os.path.join(os.path.dirname(os.path.abspath(args.out)), f"structure_{fig['name']}.png")
+            sr.picture(fig, lines, read_grid(lines["truth"].truth_path), png, WORKFLOWS)
             print(f"picture: {png}")
         return 0
     except BenchError as exc:
@@ -785,7 +678,9 @@ def main(argv=None):
 def _bin_label(bin_dir):
     """The commands' folder as the table names it: relative to the repo where it is inside."""
     rel = os.path.relpath(os.path.abspath(bin_dir), ROOT)
-    return rel if not rel.startswith("..") else "a given folder"
+    if not rel.startswith(".."):
+        return rel
+    return os.path.join(*os.path.abspath(bin_dir).split(os.sep)[-2:]) + " (outside the repository)"
 
 
 if __name__ == "__main__":

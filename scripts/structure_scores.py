@@ -284,22 +284,15 @@ def v_ness(contours, cross: Crossings, arm: float, height) -> np.ndarray:
     return v
 
 
-def plain_slope(samples: Samples, cross: Crossings, flat: np.ndarray) -> np.ndarray:
-    """Which samples of a network lie on a plain slope: every contour crossing next to it
-    along its line (the one before and the one after; the one at a line's end) is ``flat``
-    (shows no V, one flag per crossing). Samples of a line that crosses no contour are not
-    counted."""
-    plain = np.zeros(len(samples.xy), dtype=bool)
-    if not len(cross.xy) or not len(samples.xy):
-        return plain
-    scale = float(max(samples.along.max(), cross.along.max())) + 1.0
-    key_c = cross.line * scale + cross.along
-    order = np.argsort(key_c)
-    key_c, line_c = key_c[order], cross.line[order]
-    known_flat = np.asarray(flat, dtype=bool)[order]
-    i = np.searchsorted(key_c, samples.line * scale + samples.along)
-    prev_ok = (i > 0) & (line_c[np.maximum(i - 1, 0)] == samples.line)
-    next_ok = (i < len(key_c)) & (line_c[np.minimum(i, len(key_c) - 1)] == samples.line)
-    prev_flat = np.where(prev_ok, known_flat[np.maximum(i - 1, 0)], True)
-    next_flat = np.where(next_ok, known_flat[np.minimum(i, len(key_c) - 1)], True)
-    return (prev_ok | next_ok) & prev_flat & next_flat
+def no_valley(xy, cross: Crossings, flat: np.ndarray, far: float) -> np.ndarray:
+    """Which points of a network lie where the contours show no valley: the two contour
+    crossings of the network nearest to the point (in plan) are both ``flat`` (one flag per
+    crossing: no V there), or the nearest crossing is farther than ``far`` (no contour near)."""
+    from scipy.spatial import cKDTree
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if not len(cross.xy):
+        return np.ones(len(xy), dtype=bool)
+    k = min(2, len(cross.xy))
+    dist, idx = cKDTree(cross.xy).query(xy, k=k)
+    dist, idx = dist.reshape(len(xy), k), idx.reshape(len(xy), k)
+    return np.asarray(flat, dtype=bool)[idx].all(axis=1) | (dist[:, 0] > far)

@@ -168,18 +168,22 @@ def test_v_ness_wraps_around_a_closed_ring():
     assert v == pytest.approx([math.sqrt(0.5) / 2])
 
 
-def test_plain_slope_needs_every_neighbouring_crossing_flat():
-    # a line along x, crossings at x = 2 (flat), 5 (a V), 8 (flat); a second line with none
-    lines = [line((0, 0), (10, 0)), line((0, 20), (10, 20))]
-    contours = [line((2, -1), (2, 1)), line((5, -1), (5, 1)), line((8, -1), (8, 1))]
+def test_no_valley_needs_both_nearest_crossings_flat_or_none_near():
+    # a line along x crossed at x = 2 (flat), 5 (a V), 8 (flat), 11 (flat): past x = 8 the two
+    # nearest crossings are 8 and 11, both flat; before it one of the two is the V at 5. A
+    # second line 30 away crosses nothing: its nearest crossing is farther than 10
+    lines = [line((0, 0), (14, 0)), line((0, 30), (14, 30))]
+    contours = [line((x, -1), (x, 1)) for x in (2, 5, 8, 11)]
     cross = ss.crossings(lines, contours)
     flat = cross.xy[:, 0] != 5
     samples = ss.line_samples(lines, 0.5)
-    plain = ss.plain_slope(samples, cross, flat)
-    x, on_first = samples.xy[:, 0], samples.line == 0
-    assert plain[on_first & (x < 2)].all() and plain[on_first & (x > 8)].all()
-    assert not plain[on_first & (x > 2) & (x < 8)].any()
-    assert not plain[~on_first].any()
+    got = ss.no_valley(samples.xy, cross, flat, far=10.0)
+    x, first = samples.xy[:, 0], samples.line == 0
+    assert got[first & (x > 8)].all() and not got[first & (x < 8)].any()
+    assert got[~first].all()
+    # with every crossing near, the second line is judged by the first line's crossings
+    near_all = ss.no_valley(samples.xy, cross, flat, far=100.0)
+    assert near_all[~first & (x > 8)].all() and not near_all[~first & (x < 8)].any()
 
 
 # --- pieces of lines ---------------------------------------------------------------------------

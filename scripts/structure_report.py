@@ -1,0 +1,189 @@
+"""The structure benchmark's report: the Markdown table, the console lines and the picture.
+
+Takes the figures ``scripts/bench_structure.py`` measures (one dict per set, as cached in its
+``<set>_results.json``) and, for the picture, the lines themselves.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+KINDS = ("valleys", "ridges")
+
+
+def fmt(x, spec="{:.3f}"):
+    """A figure, or a dash where there is none."""
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else spec.format(x)
+
+
+def _prf(d):
+    return f"{fmt(d['precision'])} / {fmt(d['recall'])} / **{fmt(d['f1'])}**" if d else "–"
+
+
+def _per_kind(n, key, spec):
+    return " / ".join(fmt(n[k][key], spec) if k in n else "–" for k in KINDS)
+
+
+def table(results, workflows, settings) -> str:
+    """The Markdown table of a run: per set, the truth and every workflow; then where the
+    truth's contours show no valley. ``settings``: V_MIN, V_ARMS, FAR_BUFFERS, JOIN_CELLS and
+    the commands' folder."""
+    out = ["# Structure lines against a real DEM's flow network (SPEC §18)", "",
+           "Made by `scripts/bench_structure.py`, whose docstring defines every figure. Truth: GRASS",
+           "`r.watershed -s -b` + `r.stream.extract` on the real DEM (valleys) and on max − z (ridges) at",
+           "the threshold area A = (8 s)², s the contour spacing, clipped to the contours' convex hull; the",
+           "workflows: the same routing on `terrain-dem --cap 0` (plain TIN) and on `terrain-dem` (our DEM)",
+           "on the truth's grid; our structure lines: `terrain-skeleton --min-area A`. Per network:",
+           "precision / recall / F1 within B = max(2 cells, s) of the truth; components (lines within",
+           f"{100 * settings['JOIN_CELLS']:g} % of a cell joined) with the largest one's share of the length;",
+           "length; time in seconds (the workflows: DEM plus routing; the truth: the routing alone) and",
+           f"against the TIN workflow of the same run. Commands from `{settings['bin']}`.", ""]
+    out += ["| set | network | valleys P / R / F1 | ridges P / R / F1 | components valleys / ridges "
+            "(largest's share) | length km valleys / ridges | time s (× TIN) |",
+            "|---|---|---|---|---|---|---|"]
+    for r in results:
+        head = (f"**{r['name']}**: {r['cell']:g} m cells, {r['interval']:g} m contours; s = {r['spacing']:.1f} m, "
+                f"A = {r['area'] / 1e6:.3g} km² ({r['threshold_cells']:.0f} cells), B = {r['buffer']:.1f} m")
+        t = r["truth"]
+        tin = r["networks"].get(workflows["tin"], {}).get("time")
+        out.append(f"| {head} | truth | – | – | {_components(t)} | {_lengths(t)} | {fmt(t['time'], '{:.1f}')} |")
+        for label, n in r["networks"].items():
+            if "note" in n:
+                out.append(f"| | {label} | {n['note']} | | | | |")
+                continue
+            ratio = f" ({n['time'] / tin:.2f}×)" if tin else ""
+            out.append(f"| | {label} | {_prf(n.get('valleys'))} | {_prf(n.get('ridges'))} | {_components(n)} | "
+                       f"{_lengths(n)} | {n['time']:.1f}{ratio} |")
+    arms = ", ".join(f"{a:g}" for a in settings["V_ARMS"])
+    out += ["", "## Where the contours show no valley", "",
+            "Share of the truth's length where the contours show no valley (for ridges, no spur): its two",
+            f"nearest crossings with a contour both have a V-ness below {settings['V_MIN']:g} over arms of {arms} B",
+            f"along the contour, or no crossing lies within {settings['FAR_BUFFERS']:g} B (that part in brackets);",
+            "and for each network, the share of the truth it misses (not within B) and how much of that",
+            "lies where the contours show no valley.", "",
+            "| set | truth valleys / ridges | " + " | ".join(f"missed by {w}" for w in workflows.values()) + " |",
+            "|---|---|" + "---|" * len(workflows)]
+    for r in results:
+        t = r["truth"]
+        cells = []
+        for label in workflows.values():
+            n = r["networks"].get(label)
+            cells.append("–" if not n or "note" in n else " / ".join(
+                f"{fmt(100 * n[k]['missed'], '{:.1f}')} % ({fmt(100 * n[k]['missed_no_valley'], '{:.0f}')} % of it)"
+                if k in n else "–" for k in KINDS))
+        out.append(f"| {r['name']} | " + " / ".join(
+            f"{fmt(100 * t[k]['no_valley'], '{:.1f}')} % ({fmt(100 * t[k]['far'], '{:.1f}')} %)" for k in KINDS)
+            + " | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def _components(n):
+    return " / ".join(f"{n[k]['components']} ({fmt(n[k]['largest'], '{:.2f}')})" if k in n else "–" for k in KINDS)
+
+
+def _lengths(n):
+    return " / ".join(f"{n[k]['length'] / 1e3:.1f}" if k in n else "–" for k in KINDS)
+
+
+def console(r) -> str:
+    """A few lines on one set for the terminal."""
+    t = r["truth"]
+    lines = [f"{r['name']}: {r['vertices']} contour vertices on {r['levels']} levels, s = {r['spacing']:.1f} m, "
+             f"A = {r['area']:.0f} m² ({r['threshold_cells']:.1f} cells), B = {r['buffer']:.1f} m",
+             f"  {'truth':26s} components {_per_kind(t, 'components', '{}')}, length {_lengths(t)} km, "
+             f"no valley in the contours {_per_kind(t, 'no_valley', '{:.3f}')}"]
+    for label, n in r["networks"].items():
+        if "note" in n:
+            lines.append(f"  {label:26s} {n['note']}")
+        else:
+            lines.append(f"  {label:26s} F1 {_per_kind(n, 'f1', '{:.3f}')}, components "
+                         f"{_per_kind(n, 'components', '{}')}, {n['time']:.1f} s")
+    return "\n".join(lines)
+
+
+def _hillshade(z, cell):
+    gy, gx = np.gradient(np.where(np.isfinite(z), z, np.nanmean(z)), cell)
+    az, alt = math.radians(315), math.radians(45)
+    slope, aspect = np.arctan(np.hypot(gx, gy)), np.arctan2(-gx, gy)
+    shade = np.sin(alt) * np.cos(slope) + np.cos(alt) * np.sin(slope) * np.cos(az - aspect)
+    return np.ma.masked_invalid(np.where(np.isfinite(z), shade, np.nan))
+
+
+def _window(extent, xy, weight, aspect):
+    """A window a third of the extent wide where ``weight`` at points ``xy`` is largest."""
+    x0, x1, y0, y1 = extent
+    w = (x1 - x0) / 3
+    h = min(w * aspect, y1 - y0)
+    if not len(xy) or weight.sum() <= 0:
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    else:
+        # the densest of windows on a grid of a quarter window
+        gx = np.arange(x0, x1 - w + 1e-9, w / 4) if x1 - x0 > w else np.array([x0])
+        gy = np.arange(y0, y1 - h + 1e-9, h / 4) if y1 - y0 > h else np.array([y0])
+        best, cx, cy = -1.0, 0.0, 0.0
+        for wx in gx:         # a few dozen windows
+            inx = (xy[:, 0] >= wx) & (xy[:, 0] < wx + w)
+            for wy in gy:
+                got = weight[inx & (xy[:, 1] >= wy) & (xy[:, 1] < wy + h)].sum()
+                if got > best:
+                    best, cx, cy = got, wx + w / 2, wy + h / 2
+    return cx - w / 2, cx + w / 2, cy - h / 2, cy + h / 2
+
+
+def picture(r, drawn, grid, path, workflows):
+    """For one set, over a hillshade of the real DEM, in the window where the TIN workflow
+    misses most of the truth's valleys: the truth, each workflow's network, and the truth's
+    valleys coloured by whether the contours (drawn) show a valley there."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import shapely
+    from matplotlib.collections import LineCollection
+    truth, samples = drawn["truth"], drawn["samples"]
+    t = grid.transform
+    z = grid.z
+    extent = (t.c, t.c + t.a * z.shape[1], t.f + t.e * z.shape[0], t.f)
+    s = samples["valleys"]
+    tin_missed = drawn["missed"].get(workflows["tin"], {}).get("valleys")
+    weight = s["length"] * (tin_missed if tin_missed is not None else 1.0)
+    win = _window(extent, s["xy"], weight, 0.75)
+    shade = _hillshade(z, grid.cell)
+
+    def segs(lines):
+        box = shapely.box(win[0], win[2], win[1], win[3])
+        return [shapely.get_coordinates(g) for g in shapely.intersection(lines, box) if not g.is_empty]
+
+    panels = [("truth: GRASS on the real DEM", truth.lines)]
+    for label, n in r["networks"].items():
+        if label in drawn["lines"]:
+            panels.append((f"{label}: F1 {_per_kind(n, 'f1', '{:.3f}')}", drawn["lines"][label]))
+    panels.append(("truth valleys where the contours show no valley (red) or a V (blue)", None))
+    ncol = 2
+    nrow = math.ceil(len(panels) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(9, 3.6 * nrow), squeeze=False)
+    for ax, (title, lines) in zip(axes.flat, panels):
+        ax.imshow(shade, extent=extent, cmap="gray", vmin=-0.3, vmax=1.1, interpolation="bilinear")
+        if lines is not None:
+            ax.add_collection(LineCollection(segs(lines["ridges"]), colors="#a6611a", linewidths=0.8))
+            ax.add_collection(LineCollection(segs(lines["valleys"]), colors="#0571b0", linewidths=0.9))
+        else:
+            ax.add_collection(LineCollection(segs(truth.contours), colors="#555555", linewidths=0.3))
+            inside = ((s["xy"][:, 0] >= win[0]) & (s["xy"][:, 0] <= win[1])
+                      & (s["xy"][:, 1] >= win[2]) & (s["xy"][:, 1] <= win[3]))
+            nv = s["no_valley"]
+            ax.scatter(*s["xy"][inside & ~nv].T, s=0.4, c="#0571b0", linewidths=0)
+            ax.scatter(*s["xy"][inside & nv].T, s=1.2, c="#ca0020", linewidths=0)
+        ax.set_title(title, fontsize=8)
+        ax.set_xlim(win[0], win[1])
+        ax.set_ylim(win[2], win[3])
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle(f"{r['name']}: valleys (blue) and ridges (brown) at A = {r['area'] / 1e6:.3g} km², "
+                 f"B = {r['buffer']:.0f} m; a {(win[1] - win[0]) / 1e3:.1f} × {(win[3] - win[2]) / 1e3:.1f} km window",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
