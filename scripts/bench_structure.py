@@ -74,7 +74,7 @@ import structure_scores as ss  # noqa: E402
 from bench_dem import NODATA, SETS, SHARED  # noqa: E402
 
 #: bump when the truth's recipe changes: cached truths of another version are remade
-TRUTH_VERSION = 1
+TRUTH_VERSION = 2
 #: the threshold area is a square of this many contour spacings a side (SPEC §18)
 AREA_SPACINGS = 8
 #: V-ness below which a contour shows no valley at a crossing, and the arms (in buffers) tried
@@ -300,6 +300,7 @@ class Truth:
 def route(dem_path: str, threshold_cells: float, tmp: str, label: str):
     """GRASS flow routing on a DEM: valleys of r.watershed -s -b + r.stream.extract, and ridges
     of the same on max − z. Returns ({kind: shapely lines}, seconds)."""
+    import shapely
     grass = shutil.which("grass")
     if not grass:
         raise BenchError("GRASS (grass) not found: the structure benchmark needs it")
@@ -312,8 +313,8 @@ def route(dem_path: str, threshold_cells: float, tmp: str, label: str):
         lines += [f"r.watershed -s -b elevation={elev} accumulation=acc_{kind} memory=2000 --quiet",
                   f"r.stream.extract elevation={elev} accumulation=acc_{kind} threshold={threshold_cells!r} "
                   f"stream_vector={kind} memory=2000 --quiet",
-                  # an empty network has nothing to write: no file stands for no line
-                  f"v.out.ogr input={kind} type=line output={work}/{kind}.gpkg format=GPKG --quiet || true"]
+                  # as WKT: v.out.ogr refuses a CRS that OGR cannot rebuild from GRASS's (Olinda's)
+                  f"v.out.ascii input={kind} type=line format=wkt output={work}/{kind}.wkt --quiet"]
     with open(script, "w") as fh:
         fh.write("\n".join(lines) + "\n")
     env = dict(os.environ, GRASS_MESSAGE_FORMAT="silent")
@@ -323,8 +324,9 @@ def route(dem_path: str, threshold_cells: float, tmp: str, label: str):
     dt = time.perf_counter() - t0
     out = {}
     for kind in KINDS:
-        f = os.path.join(work, f"{kind}.gpkg")
-        out[kind] = read_lines(f, None)[0] if os.path.exists(f) else np.empty(0, dtype=object)
+        with open(os.path.join(work, f"{kind}.wkt")) as fh:
+            g = shapely.from_wkt([ln for ln in fh.read().splitlines() if ln.strip()], on_invalid="ignore")
+        out[kind] = g[~shapely.is_missing(g)] if len(g) else np.empty(0, dtype=object)
     shutil.rmtree(work, ignore_errors=True)
     return out, dt
 

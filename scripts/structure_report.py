@@ -43,7 +43,7 @@ def table(results, workflows, settings) -> str:
             "(largest's share) | length km valleys / ridges | time s (× TIN) |",
             "|---|---|---|---|---|---|---|"]
     for r in results:
-        head = (f"**{r['name']}**: {r['cell']:g} m cells, {r['interval']:g} m contours; s = {r['spacing']:.1f} m, "
+        head = (f"**{r['name']}**: {r['cell']:.4g} m cells, {r['interval']:g} m contours; s = {r['spacing']:.1f} m, "
                 f"A = {r['area'] / 1e6:.3g} km² ({r['threshold_cells']:.0f} cells), B = {r['buffer']:.1f} m")
         t = r["truth"]
         tin = r["networks"].get(workflows["tin"], {}).get("time")
@@ -185,5 +185,16 @@ def picture(r, drawn, grid, path, workflows):
                  f"B = {r['buffer']:.0f} m; a {(win[1] - win[0]) / 1e3:.1f} × {(win[3] - win[2]) / 1e3:.1f} km window",
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    _save_small(fig, path)
     plt.close(fig)
+
+
+def _save_small(fig, path, colors=128):
+    """Save a figure as a palette PNG (a hillshade in full colour makes a large file)."""
+    import io
+
+    from PIL import Image
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=100, format="png")
+    buf.seek(0)
+    Image.open(buf).convert("RGB").quantize(colors=colors, method=Image.Quantize.FASTOCTREE).save(path, optimize=True)
