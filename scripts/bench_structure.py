@@ -512,7 +512,11 @@ def bench_set(ds: DemSet, args, tmp):
         fig["networks"][label] = dict(times, **scores)
         drawn["lines"][label] = {k: clip(v, truth.hull) for k, v in got.items()}
         drawn["missed"][label] = missed
-    _write_json(os.path.join(args.cache, f"{ds.name}_results.json"), fig)
+    # the cache keeps the last figures of every network of this truth (--score shows them)
+    path = os.path.join(args.cache, f"{ds.name}_results.json")
+    last = _read_json(path) or {}
+    kept = last.get("networks", {}) if last.get("key") == m["key"] else {}
+    _write_json(path, dict(fig, key=m["key"], networks=dict(kept, **fig["networks"])))
     print(f"{ds.name}: done in {time.perf_counter() - t0:.0f} s")
     return fig, dict(drawn, truth=truth, samples=samples)
 
@@ -678,11 +682,17 @@ def main(argv=None):
 
 
 def _bin_label(bin_dir):
-    """The commands' folder as the table names it: relative to the repo where it is inside."""
-    rel = os.path.relpath(os.path.abspath(bin_dir), ROOT)
-    if not rel.startswith(".."):
-        return rel
-    return os.path.join(*os.path.abspath(bin_dir).split(os.sep)[-2:]) + " (outside the repository)"
+    """Which code the commands run, as the table names it: the commit of the checkout their
+    package is installed from (with '+' where it has uncommitted changes)."""
+    try:
+        where = run([os.path.join(bin_dir, "python"), "-c",
+                     "import os, terrain_skeleton; print(os.path.dirname(terrain_skeleton.__file__))"],
+                    "locating terrain_skeleton").stdout.strip()
+        head = run(["git", "-C", where, "rev-parse", "--short", "HEAD"], "git").stdout.strip()
+        dirty = run(["git", "-C", where, "status", "--porcelain", "--untracked-files=no"], "git").stdout.strip()
+        return f"commit {head}{'+' if dirty else ''}"
+    except BenchError:
+        return "an unknown build"
 
 
 if __name__ == "__main__":

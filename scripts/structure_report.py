@@ -38,7 +38,7 @@ def table(results, workflows, settings) -> str:
            "precision / recall / F1 within B = max(2 cells, s) of the truth; components (lines within",
            f"{100 * settings['JOIN_CELLS']:g} % of a cell joined) with the largest one's share of the length;",
            "length; time in seconds (the workflows: DEM plus routing; the truth: the routing alone) and",
-           f"against the TIN workflow of the same run. Commands from `{settings['bin']}`.", ""]
+           f"against the TIN workflow of the same run. The commands: the code of {settings['bin']}.", ""]
     out += ["| set | network | valleys P / R / F1 | ridges P / R / F1 | components valleys / ridges "
             "(largest's share) | length km valleys / ridges | time s (× TIN) |",
             "|---|---|---|---|---|---|---|"]
