@@ -37,17 +37,20 @@ For every shared DEM (``scripts/bench_dem.py``'s SETS) and every DEM given on th
    the truth's length within B of it), F1; connected components (lines within a hundredth of a
    cell of each other joined) and the largest one's share of the length; total length; time
    (seconds and against the TIN workflow of the same run; the truth's is the routing alone).
-6. Where the truth's lines run down plain slopes: at every crossing of a truth line with a
-   contour, the contour's V-ness (``structure_scores.v_ness``: how far it bends into a V
-   pointing uphill, for ridges downhill, over arms of B, 2 B and 4 B along the contour, the
-   largest of the three); a crossing with V-ness below 0.2 at every arm (a contour turning by
-   less than about 23 degrees) shows no valley. Truth length whose neighbouring crossings all
-   show none is "on plain slopes"; its share of the truth, and of the truth each method misses.
+6. Where the truth runs down plain slopes, where the contours show no valley: at every
+   crossing of a truth line with a contour, the contour's V-ness (``structure_scores.v_ness``:
+   how far it bends into a V pointing uphill, for ridges downhill, over arms of B, 2 B and 4 B
+   along the contour; the largest of the three); a crossing whose V-ness stays below 0.2 (a
+   contour turning by less than about 23 degrees) shows no valley. A point of the truth lies
+   where the contours show no valley when its two nearest crossings (in plan, on the truth of
+   its kind) both show none, or when no crossing lies within 4 B. Reported: that share of the
+   truth's length, and of the truth each network misses.
 
 Writes the table to bench/results/structure.md and, for one set, the picture
-bench/results/structure_<set>.png (truth, the two workflows, and where the truth runs on plain
-slopes, over a hillshade). The cache folder keeps the truth grids, contours, truth lines and
-the last run's scores, keyed by the source DEM and the settings.
+bench/results/structure_<set>.png (truth, each workflow, and where the contours show no valley,
+over a hillshade, in the window where the TIN workflow misses most). The cache folder keeps the
+truth grids, contours, truth lines and samples, and each network's last figures, keyed by the
+source DEM and the settings.
 """
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ that it can be tested on hand-checked cases and called quickly on a candidate ne
 - :func:`contour_spacing`: the contour spacing that sets the benchmark's threshold area and buffer;
 - :func:`score`: precision, recall and F1 of a network against the truth within a buffer;
 - :func:`components`: the connected components of a network;
-- :func:`crossings`, :func:`v_ness` and :func:`plain_slope`: where a truth line runs down a plain
+- :func:`crossings`, :func:`v_ness` and :func:`no_valley`: where a truth line runs down a plain
   slope, with no valley (or, for ridges, no spur) in the contours it crosses.
 
 All lengths and distances are planar, in the ground units of the data. Networks are arrays of
