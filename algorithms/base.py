@@ -1,11 +1,18 @@
-"""What every terrainskeleton algorithm shares: group, icon, translation, the dependency check."""
+"""What every terrainskeleton algorithm shares: group, icon, translation, the dependency check,
+and the parameter blocks (input, elevation field, map scales) with their one rule each."""
+from __future__ import annotations
+
 import os
 
-from qgis.core import QgsProcessingAlgorithm, QgsProcessingParameterDefinition, QgsWkbTypes
+from qgis.core import (QgsProcessing, QgsProcessingAlgorithm, QgsProcessingException,
+                       QgsProcessingParameterDefinition, QgsProcessingParameterFeatureSource,
+                       QgsProcessingParameterField, QgsProcessingParameterNumber, QgsProcessingParameterScale,
+                       QgsWkbTypes)
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
 ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
+HELP_DIR = os.path.join(os.path.dirname(os.path.dirname(__file__)), "help")
 
 #: groups inside the provider (id, display name): an algorithm sets ``GROUP`` to one of the ids
 GROUP_SKELETON = "skeleton"
@@ -13,57 +20,61 @@ GROUP_GENERALIZATION = "generalization"
 GROUP_DEM = "dem"
 GROUPS = {GROUP_SKELETON: "Skeleton", GROUP_GENERALIZATION: "Generalization", GROUP_DEM: "DEM"}
 
+#: the input layer types of a contour input
+CONTOUR_TYPES = (QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon)
+CONTOURS_HELP = "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D."
+ELEVATION_HELP = ("Numeric field holding each contour's elevation. Leave empty to use the geometry's Z, or, "
+                  "without Z, a field named like an elevation (elev, elevation, height, z, contour, level).")
 
-def help_url(page):
+
+def help_url(page: str) -> str:
     """file:// URL of a help page shipped with the plugin (help/PAGE.html)."""
     from qgis.PyQt.QtCore import QUrl
     return QUrl.fromLocalFile(os.path.join(HELP_DIR, f"{page}.html")).toString()
 
 
-HELP_DIR = os.path.join(os.path.dirname(os.path.dirname(__file__)), "help")
+def elevation_field(source, given: str | None, what: str = "contour lines") -> tuple:
+    """The elevation field of a Processing source: ``(field, chosen, problem)``, by the core's
+    rule (:func:`~..core.contours.resolve_elevation_field`, the command line's).
 
-
-def elevation_field(source, given, what="contour lines"):
-    """The elevation field of a Processing source: ``(field, chosen, problem)``.
-
-    ``given`` is the field the user chose ('' or None: none). With none and no Z in the
-    geometry, a numeric field named like an elevation is chosen (``chosen`` True). ``problem``
-    is a one-line message when the input cannot give elevations, else None; ``what`` names
-    the input's features in it ("contour lines", "points"), as the command line does.
+    ``given`` is the field the user chose ('' or None: none). ``problem`` is the one-line
+    message when the input cannot give elevations, else None; ``what`` names the input's
+    features in it ("contour lines", "points"), as the command line does.
     """
-    from ..core.contours import guess_elevation_field
+    from ..core.contours import no_elevation, resolve_elevation_field
+    from ..core.model import InputError
     name = source.sourceName() or "input"
     fields = source.fields()
     numeric = [f.name() for f in fields if f.isNumeric() and f.name().casefold() != "fid"]
-    listed = f" (numeric fields: {', '.join(numeric)})" if numeric else " (it has no numeric field)"
     if source.featureCount() == 0:
         # as the command line says it (core.contours), before any question about fields
         return None, False, f"{name}: no usable {what} (0 features read)"
-    if given:
-        idx = fields.lookupField(given)
-        if idx < 0:
-            return None, False, f"{name}: no field {given!r}{listed}"
-        # a text field holding numbers is read as the command line reads it: value by value
-        # (core.contours.as_elevation), a value that is not a number refused naming the feature
-        return fields.at(idx).name(), False, None
-    if QgsWkbTypes.hasZ(source.wkbType()):
-        return None, False, None
-    guess = guess_elevation_field(numeric)
-    if guess is None:
-        return None, False, f"{name}: the layer has no Z values and no elevation field was chosen{listed}"
-    return guess, True, None
+    has_z = QgsWkbTypes.hasZ(source.wkbType())
+    try:
+        field, chosen = resolve_elevation_field(name, [f.name() for f in fields], numeric, given or None, has_z)
+    except InputError as exc:
+        return None, False, str(exc)
+    if field is None and not has_z:
+        return None, False, no_elevation(name, "the layer", numeric)
+    return field, chosen, None
 
 
 class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
     """Base of the provider's algorithms; subclasses give name, displayName, help and the work."""
 
     HELP = ""
+    HELP_PAGE: str | None = None
     GROUP = GROUP_SKELETON
+    INPUT = "INPUT"
+    ELEVATION_FIELD = "ELEVATION_FIELD"
+    SOURCE_SCALE = "SOURCE_SCALE"
+    TARGET_SCALE = "TARGET_SCALE"
+    SVO_DIAMETER = "SVO_DIAMETER"
 
-    def tr(self, text):
+    def tr(self, text: str) -> str:
         return QCoreApplication.translate(type(self).__name__, text)
 
-    def add_parameter(self, param, help_text, advanced=False, decimals=None):
+    def add_parameter(self, param, help_text: str, advanced: bool = False, decimals: int | None = None) -> None:
         """Add ``param`` with its help text (translated); ``advanced`` puts it under Advanced
         parameters, ``decimals`` sets the number widget's decimals."""
         param.setHelp(self.tr(help_text))
@@ -73,30 +84,88 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
             param.setFlags(param.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
         self.addParameter(param)
 
+    # -- the shared parameter blocks
+
+    def add_input(self, label: str = "Contour lines", types=CONTOUR_TYPES, help_text: str = CONTOURS_HELP) -> None:
+        """INPUT: the contours (or points) layer."""
+        self.add_parameter(QgsProcessingParameterFeatureSource(self.INPUT, self.tr(label), list(types)), help_text)
+
+    def add_elevation_field(self, help_text: str = ELEVATION_HELP) -> None:
+        """ELEVATION_FIELD: an optional numeric field of INPUT."""
+        self.add_parameter(QgsProcessingParameterField(
+            self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
+            QgsProcessingParameterField.Numeric, optional=True), help_text)
+
+    def add_scales(self) -> None:
+        """SOURCE_SCALE, TARGET_SCALE and SVO_DIAMETER: the smallest visible object (SPEC §8)."""
+        self.add_parameter(QgsProcessingParameterScale(self.SOURCE_SCALE, self.tr("Source map scale"), 10000.0),
+                           "Scale of the map the contours come from (10000 for 1:10 000).")
+        self.add_parameter(QgsProcessingParameterScale(self.TARGET_SCALE, self.tr("Target map scale"), 50000.0),
+                           "Scale of the map to generalize to: at least the source scale (a larger "
+                           "denominator). Features smaller than the smallest visible object at this scale go.")
+        self.add_parameter(QgsProcessingParameterNumber(
+            self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
+            QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
+            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
+            decimals=2)
+
+    def scales_problem(self, parameters, context) -> str:
+        """Why SOURCE_SCALE and TARGET_SCALE do not go together ("" when they do): the core's
+        rule and message (:func:`~..core.model.check_scales`)."""
+        from ..core.model import InputError, check_scales
+        try:
+            check_scales(self.parameterAsDouble(parameters, self.SOURCE_SCALE, context),
+                         self.parameterAsDouble(parameters, self.TARGET_SCALE, context))
+        except InputError as exc:
+            return str(exc)
+        return ""
+
+    def elevation_field_of(self, parameters, context, what: str = "contour lines") -> tuple:
+        """``(source, field, chosen)`` of INPUT and ELEVATION_FIELD; a one-line refusal when
+        the input is missing or cannot give elevations."""
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        if source is None:
+            raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
+        field, chosen, problem = elevation_field(
+            source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context), what)
+        if problem:
+            raise QgsProcessingException(problem)
+        return source, field, chosen
+
+    def input_problem(self, parameters, context, what: str = "contour lines") -> str:
+        """Why INPUT and ELEVATION_FIELD cannot give elevations ("" when they can), for
+        ``checkParameterValues``."""
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        if source is None:
+            return ""
+        _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context),
+                                        what)
+        return problem or ""
+
+    # -- QgsProcessingAlgorithm
+
     def createInstance(self):  # noqa: N802
         return type(self)()
 
-    def group(self):
+    def group(self) -> str:
         return QCoreApplication.translate("TerrainSkeletonAlgorithm", GROUPS[self.GROUP])
 
-    def groupId(self):  # noqa: N802
+    def groupId(self) -> str:  # noqa: N802
         return self.GROUP
 
-    def icon(self):
+    def icon(self) -> QIcon:
         return QIcon(ICON)
 
-    HELP_PAGE = None
-
-    def shortHelpString(self):  # noqa: N802
+    def shortHelpString(self) -> str:  # noqa: N802
         # plain text, for the dialog and for `qgis_process help` alike: QGIS makes each line a
         # paragraph, so the help's paragraphs (blank-line separated) flow into one line each
         paragraphs = [" ".join(p.split()) for p in self.HELP.split("\n\n")]
         return self.tr("\n".join(p for p in paragraphs if p))
 
-    def helpUrl(self):  # noqa: N802
+    def helpUrl(self) -> str:  # noqa: N802
         return help_url(self.HELP_PAGE) if self.HELP_PAGE else ""
 
-    def canExecute(self):  # noqa: N802
+    def canExecute(self) -> tuple:  # noqa: N802
         try:
             import numpy  # noqa: F401
             import scipy.sparse.csgraph  # noqa: F401

@@ -1,8 +1,8 @@
 """QGIS <-> numpy for the algorithms: features to contour arrays, result tables to sinks.
 
 Reading goes through the core's :class:`PartCollector` (the same input rules as the command
-line) and writing through the core's :func:`output_tables` (the same features and attributes),
-so both doors give identical results on the same input.
+line) and writing through the core's output tables (:mod:`~..core.io.tables`: the same features
+and attributes), so both doors give identical results on the same input.
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, Qgs
                        QgsProcessingException, QgsUnitTypes, QgsWkbTypes)
 from qgis.PyQt.QtCore import QVariant
 
-from ..core.contours import PartCollector, as_elevation, guess_elevation_field
+from ..core.contours import PartCollector, as_elevation
 from ..core.model import Cancelled, InputError
 from ..core.io import wkb
 
@@ -125,8 +125,9 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
 
     Honours "selected features only" and feature filters (the source does). A geographic
     layer is reprojected, when the plan says so, by QGIS's own transform. Each geometry becomes
-    arrays through its WKB (no Python object per vertex). ``field_chosen`` says that the
-    algorithm chose ``field_name`` by its name (the report says so).
+    arrays through its WKB (no Python object per vertex). ``field_name`` is the elevation field
+    the algorithm resolved (:func:`~.base.elevation_field`; None: the geometry's Z) and
+    ``field_chosen`` says that it chose it by its name (the report says so).
 
     Returns
     -------
@@ -137,10 +138,7 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
     fields = source.fields()
     request = QgsFeatureRequest()
     idx = -1
-    chosen = field_chosen
-    if not field_name and not QgsWkbTypes.hasZ(source.wkbType()):
-        field_name = guess_elevation_field([f.name() for f in fields if f.isNumeric()])
-        chosen = field_name is not None
+    numeric = [f.name() for f in fields if f.isNumeric() and f.name().casefold() != "fid"]
     if field_name:
         idx = fields.lookupField(field_name)
         if idx < 0:
@@ -155,13 +153,8 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
         request.setSubsetOfAttributes([idx])
     else:
         request.setNoAttributes()
-        if not QgsWkbTypes.hasZ(source.wkbType()):
-            numeric = [f.name() for f in fields if f.isNumeric()]
-            raise QgsProcessingException(
-                f"{name}: the layer has no Z values and no elevation field was chosen"
-                + (f" (numeric fields: {', '.join(numeric)})" if numeric else ""))
     src_crs = source.sourceCrs()
-    collect = PartCollector(name, mode, field_name or None, field_chosen=chosen)
+    collect = PartCollector(name, mode, field_name or None, numeric, field_chosen=field_chosen)
     with _gdal_errors() as errors:
         _read_features(source, request, collect, name, field_name, idx, mode, feedback, progress_to)
     try:
@@ -198,47 +191,6 @@ def push_lines(feedback, lines) -> None:
             feedback.pushWarning(line[:1].upper() + line[1:])     # not capitalize(): "CRS" stays
         else:
             feedback.pushInfo(line[:1].upper() + line[1:])
-
-
-def write_table(table, sink, feedback, progress_from, progress_to, batch=5000) -> int:
-    """Write one output table of :func:`terrain_skeleton.core.io.vector.output_tables` to a sink."""
-    gtype, coords, ids, fields = table
-    names = list(fields)
-    values = []
-    for f in names:
-        vals, mask = fields[f]
-        col = vals.tolist() if hasattr(vals, "tolist") else list(vals)
-        if mask is not None:
-            col = [None if m else v for v, m in zip(col, mask.tolist())]
-        values.append(col)
-    rows = list(zip(*values)) if values else []
-    n = len(rows)
-    if gtype == "Point Z":
-        starts = np.arange(n + 1)
-    else:
-        starts = np.searchsorted(ids, np.arange(n + 1))
-    out = []
-    for k in range(n):
-        if k % 1000 == 0:
-            if feedback.isCanceled():
-                raise Cancelled("cancelled")
-            feedback.setProgress(progress_from + (progress_to - progress_from) * k / max(n, 1))
-        geom = QgsGeometry()
-        if gtype == "Point Z":
-            geom.fromWkb(wkb.point_z(coords[k]))
-        else:
-            geom.fromWkb(wkb.linestring_z(coords[starts[k]:starts[k + 1]]))
-        feat = QgsFeature()
-        feat.setGeometry(geom)
-        feat.setAttributes(list(rows[k]))
-        out.append(feat)
-        if len(out) >= batch:
-            if not sink.addFeatures(out, QgsFeatureSink.FastInsert):
-                raise QgsProcessingException(f"could not write features: {sink.lastError()}")
-            out = []
-    if out and not sink.addFeatures(out, QgsFeatureSink.FastInsert):
-        raise QgsProcessingException(f"could not write features: {sink.lastError()}")
-    return n
 
 
 class RunOutputs:
@@ -366,7 +318,7 @@ class SinkWriter:
 
 
 def write_tables_bulk(table, sink, feedback, progress_from=None, progress_to=None, batch=20000) -> int:
-    """Write one :class:`terrain_skeleton.core.io.output.Table` to a sink.
+    """Write one :class:`terrain_skeleton.core.io.tables.Table` to a sink.
 
     The geometries are encoded to WKB for the whole table at once with numpy and the attribute
     rows are built column-wise; what remains per feature is the QgsFeature itself (the sink's

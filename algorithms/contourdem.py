@@ -1,20 +1,21 @@
 """terrainskeleton:contourdem — Contours to DEM (skeleton-enhanced TIN), SPEC §16."""
 from __future__ import annotations
 
-import dataclasses
 import os
 import tempfile
 
-from qgis.core import (Qgis, QgsHillshadeRenderer, QgsProcessing, QgsProcessingException,
+from qgis.core import (Qgis, QgsCoordinateReferenceSystem, QgsHillshadeRenderer, QgsProcessing,
+                       QgsProcessingException,
                        QgsProcessingLayerPostProcessorInterface,
                        QgsProcessingParameterExtent, QgsProcessingParameterFeatureSource,
-                       QgsProcessingParameterField, QgsProcessingParameterNumber,
+                       QgsProcessingParameterNumber,
                        QgsProcessingParameterRasterDestination, QgsProcessingParameterRasterLayer,
                        QgsRasterBlock, QgsRasterFileWriter, QgsRectangle)
 from qgis.PyQt import sip
 from qgis.PyQt.QtCore import QByteArray
 
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
+from ..core.crs import is_undefined
 from .common import domain_problem, push_lines, read_domain, read_source
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
@@ -46,8 +47,6 @@ class ContourDem(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
     HELP_PAGE = "contourdem"
     GROUP = GROUP_DEM
-    INPUT = "INPUT"
-    ELEVATION_FIELD = "ELEVATION_FIELD"
     RESOLUTION = "RESOLUTION"
     LIKE = "LIKE"
     EXTENT = "EXTENT"
@@ -64,13 +63,8 @@ class ContourDem(TerrainSkeletonAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         add = self.add_parameter
 
-        add(QgsProcessingParameterFeatureSource(
-            self.INPUT, self.tr("Contour lines"), [QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon]),
-            "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D.")
-        add(QgsProcessingParameterField(
-            self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
-            QgsProcessingParameterField.Numeric, optional=True),
-            "Numeric field holding each contour's elevation. Leave empty to use the geometry's Z.")
+        self.add_input()
+        self.add_elevation_field()
         add(QgsProcessingParameterNumber(
             self.RESOLUTION, self.tr("Cell size (ground units)"), QgsProcessingParameterNumber.Double,
             None, optional=True, minValue=0.0),
@@ -95,74 +89,45 @@ class ContourDem(TerrainSkeletonAlgorithm):
 
     def checkParameterValues(self, parameters, context):  # noqa: N802
         ok, message = super().checkParameterValues(parameters, context)
-        if ok:
-            message = domain_problem(self, parameters, context)
-            ok = not message
-        return ok, message
+        if not ok:
+            return ok, message
+        problem = self.input_problem(parameters, context) or domain_problem(self, parameters, context)
+        return not problem, problem
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.dem.grid import default_resolution, rasterize, refuse_outside
-        from ..core.dem.surface import build_surface
-        from ..core.model import NODATA, Grid
-        from ..core.model import Cancelled, InputError
-        from ..core.levels import build_layers
-        from ..core.report import ReadReport
+        from ..core.dem.grid import CopiedGrid
+        from ..core.dem.run import DemParams, run_dem
+        from ..core.model import Cancelled, Grid, InputError
 
-        source = self.parameterAsSource(parameters, self.INPUT, context)
-        if source is None:
-            raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field = self.parameterAsString(parameters, self.ELEVATION_FIELD, context) or None
+        source, field, chosen = self.elevation_field_of(parameters, context)
         out = self.parameterAsOutputLayer(parameters, self.OUTPUT, context)
         if not out.lower().endswith((".tif", ".tiff")):
             raise QgsProcessingException(f"{out}: the DEM is written as a GeoTIFF (.tif)")
-        cap = self.parameterAsDouble(parameters, self.CAP, context)
         try:
-            contours, crs = read_source(self, source, field, "lines", context, feedback)
-            like = self.parameterAsRasterLayer(parameters, self.LIKE, context)
-            if like is not None:
-                if crs.isValid() and like.crs().isValid() and like.crs() != crs:
-                    if contours.reprojected_to:
-                        raise InputError(f"{like.name()}: its CRS ({like.crs().authid()}) differs from the DEM's: the "
-                                         f"contours are geographic and go to {crs.authid()}; warp it to "
-                                         f"{crs.authid()} or give a cell size and an extent")
-                    raise InputError(f"{like.name()}: its CRS ({like.crs().authid()}) differs from the contours' "
-                                     f"({crs.authid()}); warp it or give a cell size and an extent")
-                e = like.extent()
-                grid = Grid(e.xMinimum(), e.yMaximum(), e.width() / like.width(), e.height() / like.height(),
-                            like.width(), like.height())
-                refuse_outside(grid.bounds, contours, f"{like.name()}'s grid")
+            contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen)
+            like_layer = self.parameterAsRasterLayer(parameters, self.LIKE, context)
+            like = extent = resolution = None
+            if like_layer is not None:
+                e = like_layer.extent()
+                like = CopiedGrid(Grid(e.xMinimum(), e.yMaximum(), e.width() / like_layer.width(),
+                                       e.height() / like_layer.height(), like_layer.width(), like_layer.height()),
+                                  like_layer.crs().toWkt() if like_layer.crs().isValid() else None, like_layer.name())
             else:
-                lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
-                box = (lo[0], lo[1], hi[0], hi[1])
                 if self.parameterAsString(parameters, self.EXTENT, context):
                     r = self.parameterAsExtent(parameters, self.EXTENT, context, crs)
-                    box = (r.xMinimum(), r.yMinimum(), r.xMaximum(), r.yMaximum())
-                refuse_outside(box, contours, "the extent")
-                text = self.parameterAsString(parameters, self.RESOLUTION, context)
-                res = self.parameterAsDouble(parameters, self.RESOLUTION, context) if text not in ("", None) else None
-                if res is not None and not res > 0:
-                    raise InputError("the cell size must be a positive number")
-                if res is None:
-                    res = default_resolution(*box)
-                    feedback.pushInfo(f"cell size {res:g}")
-                grid = Grid.covering(*box, res)
-            layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
-                                          contours.contour_id, contours.part_index)
-            read = dataclasses.replace(contours.report or ReadReport(source=source.sourceName()), levels=len(layers))
-            push_lines(feedback, read.lines())
-
-            def progress(fraction, message):
-                feedback.setProgress(10.0 + 70.0 * fraction)
-
+                    extent = (r.xMinimum(), r.yMinimum(), r.xMaximum(), r.yMaximum())
+                if self.parameterAsString(parameters, self.RESOLUTION, context) not in ("", None):
+                    resolution = self.parameterAsDouble(parameters, self.RESOLUTION, context)
+            params = DemParams(cap=self.parameterAsDouble(parameters, self.CAP, context), resolution=resolution,
+                               extent=extent, like=like)
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
             domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
-            surface = build_surface(layers, None, origin, cap=cap,
-                                    progress=progress, cancelled=feedback.isCanceled, domain=domain)
-            push_lines(feedback, surface.report.lines())
-            rows = max(256, (1 << 20) // grid.width // 256 * 256)
-            write_dem(out, grid, rasterize(surface, grid, rows, cancelled=feedback.isCanceled), crs, NODATA,
-                      lambda done: feedback.setProgress(80.0 + 20.0 * done / grid.height))
-            feedback.pushInfo(f"{out}: {grid.width} x {grid.height} cells of {grid.res_x:g} x {grid.res_y:g}")
+            writer = DemWriter(out, crs, lambda done, rows: feedback.setProgress(80.0 + 20.0 * done / rows))
+            report = run_dem(contours, params, writer, domain=domain,
+                             same_crs=lambda a, b: like_layer is None or like_layer.crs() == crs,
+                             progress=lambda done, total, _n: feedback.setProgress(10.0 + 70.0 * done / total),
+                             cancelled=feedback.isCanceled, log=lambda line: push_lines(feedback, [line]))
+            feedback.pushInfo(f"{out}: {report.cells}")
         except Cancelled:
             feedback.pushInfo("Cancelled")
             return {}
@@ -175,6 +140,22 @@ class ContourDem(TerrainSkeletonAlgorithm):
             details.setPostProcessor(styler)
             sip.transferto(styler, styler)     # lives as long as the C++ side the context owns
         return {self.OUTPUT: out}
+
+
+class DemWriter:
+    """The DEM run's writer for QGIS: the strips to a GeoTIFF with QGIS's own GDAL, in ``crs``
+    (a copied grid's CRS, by its WKT, when the contours have none)."""
+
+    def __init__(self, path: str, crs, progress=None):
+        self.path, self.crs, self.progress = path, crs, progress
+
+    def write(self, grid, blocks, crs_wkt=None) -> None:
+        from ..core.model import NODATA
+        crs = self.crs
+        if crs_wkt is not None and not (crs.isValid() and not is_undefined(crs.toWkt())):
+            crs = QgsCoordinateReferenceSystem.fromWkt(crs_wkt)
+        progress = None if self.progress is None else (lambda done: self.progress(done, grid.height))
+        write_dem(self.path, grid, blocks, crs, NODATA, progress)
 
 
 def write_dem(path, grid, blocks, crs, nodata, progress=None):

@@ -5,12 +5,11 @@ import dataclasses
 
 import numpy as np
 from qgis.core import (QgsProcessing, QgsProcessingException,
-                       QgsProcessingParameterDefinition, QgsProcessingParameterFeatureSink,
-                       QgsProcessingParameterFeatureSource, QgsProcessingParameterField,
+                       QgsProcessingParameterFeatureSink,
                        QgsProcessingParameterNumber, QgsWkbTypes)
 
-from .base import TerrainSkeletonAlgorithm, elevation_field
-from .common import RunOutputs, fields_of, push_lines, read_source, write_table
+from .base import TerrainSkeletonAlgorithm
+from .common import RunOutputs, fields_of, push_lines, read_source, write_tables_bulk
 
 HELP_TEXT = """Reconstructs contour lines from elevation points that carry no line information (for
 example the vertices of digitized contours exported as x y z): the points of each elevation are
@@ -24,8 +23,6 @@ Output: one line per reconstructed contour, closed rings marked."""
 class CrustFromPoints(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
     HELP_PAGE = "crustfrompoints"
-    INPUT = "INPUT"
-    ELEVATION_FIELD = "ELEVATION_FIELD"
     OUTLIER_SIGMA = "OUTLIER_SIGMA"
     OUTPUT = "OUTPUT"
 
@@ -43,48 +40,31 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
                                       "reconstruction", "lines")]
 
     def initAlgorithm(self, config=None):  # noqa: N802
-        p = QgsProcessingParameterFeatureSource(self.INPUT, self.tr("Elevation points"),
-                                                [QgsProcessing.TypeVectorPoint, QgsProcessing.TypeVectorLine])
-        p.setHelp(self.tr("Points with Z or an elevation field; the vertices of a line layer also work."))
-        self.addParameter(p)
-        p = QgsProcessingParameterField(self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
-                                        QgsProcessingParameterField.Numeric, optional=True)
-        p.setHelp(self.tr("Numeric field with the elevation; leave empty to use Z or, without Z, "
-                          "a field named like an elevation."))
-        self.addParameter(p)
-        p = QgsProcessingParameterNumber(self.OUTLIER_SIGMA, self.tr("Outlier factor n (mean + n·σ)"),
-                                         QgsProcessingParameterNumber.Double, 6.0, minValue=0.01)
-        p.setMetadata({"widget_wrapper": {"decimals": 2}})
-        p.setHelp(self.tr("Edges longer than the mean plus n standard deviations of their level are dropped."))
-        p.setFlags(p.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
-        self.addParameter(p)
-        p = QgsProcessingParameterFeatureSink(self.OUTPUT, self.tr("Contour lines"), QgsProcessing.TypeVectorLine)
-        p.setHelp(self.tr("One 3D line per reconstructed contour: elevation, closed."))
-        self.addParameter(p)
+        self.add_input("Elevation points", (QgsProcessing.TypeVectorPoint, QgsProcessing.TypeVectorLine),
+                       "Points with Z or an elevation field; the vertices of a line layer also work.")
+        self.add_elevation_field("Numeric field with the elevation; leave empty to use Z or, without Z, "
+                                 "a field named like an elevation.")
+        self.add_parameter(QgsProcessingParameterNumber(
+            self.OUTLIER_SIGMA, self.tr("Outlier factor n (mean + n·σ)"), QgsProcessingParameterNumber.Double, 6.0,
+            minValue=0.01), "Edges longer than the mean plus n standard deviations of their level are dropped.",
+            advanced=True, decimals=2)
+        self.add_parameter(QgsProcessingParameterFeatureSink(self.OUTPUT, self.tr("Contour lines"),
+                                                             QgsProcessing.TypeVectorLine),
+                           "One 3D line per reconstructed contour: elevation, closed.")
 
     def checkParameterValues(self, parameters, context):  # noqa: N802
         ok, message = super().checkParameterValues(parameters, context)
         if not ok:
             return ok, message
-        source = self.parameterAsSource(parameters, self.INPUT, context)
-        if source is not None:
-            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context), "points")
-            if problem:
-                return False, problem
-        return True, ""
+        problem = self.input_problem(parameters, context, "points")
+        return not problem, problem
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.model import Cancelled, InputError, Params
         from ..core.levels import build_layers
         from ..core.skeleton.crust import run_crust
 
-        source = self.parameterAsSource(parameters, self.INPUT, context)
-        if source is None:
-            raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field, field_chosen, problem = elevation_field(
-            source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context), "points")
-        if problem:
-            raise QgsProcessingException(problem)
+        source, field, field_chosen = self.elevation_field_of(parameters, context, "points")
         try:
             params = Params(mode="points", outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context))
             contours, crs = read_source(self, source, field, "points", context, feedback, field_chosen=field_chosen)
@@ -98,23 +78,13 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             return {}
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
-        coords, ids, elev, closed = [], [], [], []
-        base = 0
-        for z, xy, offs, cl in chains:
-            counts = np.diff(offs)
-            coords.append(np.column_stack([xy + origin, np.full(len(xy), z)]))
-            ids.append(np.repeat(np.arange(len(cl)), counts) + base)
-            base += len(cl)
-            elev.append(np.full(len(cl), z))
-            closed.append(cl)
-        table = ("LineString Z", np.concatenate(coords), np.concatenate(ids),
-                 {"elevation": (np.concatenate(elev), None), "closed": (np.concatenate(closed), None)})
+        table = _chains_table(chains, origin)
         made = RunOutputs(self, parameters, context)
         sink, dest = made.sink(self.OUTPUT, fields_of(["elevation", "closed"]), QgsWkbTypes.LineStringZ, crs)
         if sink is None:
             raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT))
         try:
-            n = write_table(table, sink, feedback, 90.0, 100.0)
+            n = write_tables_bulk(table, sink, feedback, 90.0, 100.0)
         except Cancelled:
             return {}
         except Exception as exc:                     # no half output: remove what was written
@@ -123,3 +93,17 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             raise
         feedback.pushInfo(f"{n} contour lines")
         return {self.OUTPUT: dest}
+
+
+def _chains_table(chains, origin):
+    """The reconstructed chains of every level as one table of 3D lines (elevation, closed)."""
+    from ..core.io.tables import Column, Table
+    coords, counts, elev, closed = [], [], [], []
+    for z, xy, offs, cl in chains:
+        coords.append(np.column_stack([xy + origin, np.full(len(xy), z)]))
+        counts.append(np.diff(offs))
+        elev.append(np.full(len(cl), z))
+        closed.append(np.asarray(cl, dtype=bool))
+    offsets = np.concatenate([[0], np.cumsum(np.concatenate(counts))]).astype(np.int64)
+    return Table("crust", np.concatenate(coords).reshape(-1, 3), offsets,
+                 (Column("elevation", np.concatenate(elev)), Column("closed", np.concatenate(closed))))

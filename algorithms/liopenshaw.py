@@ -1,18 +1,14 @@
 """terrainskeleton:liopenshaw — Generalize contours (Li–Openshaw), never making them cross."""
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
-from qgis.core import (QgsFeature, QgsFeatureRequest, QgsFeatureSink, QgsGeometry, QgsProcessing,
+from qgis.core import (QgsFeatureRequest, QgsProcessing,
                        QgsProcessingException, QgsProcessingParameterBoolean,
                        QgsProcessingParameterEnum,
-                       QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
-                       QgsProcessingParameterDistance, QgsProcessingParameterField,
-                       QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
+                       QgsProcessingParameterFeatureSink, QgsProcessingParameterDistance, QgsWkbTypes)
 
-from .base import GROUP_GENERALIZATION, TerrainSkeletonAlgorithm, elevation_field
-from .common import push_lines, read_source
+from .base import GROUP_GENERALIZATION, TerrainSkeletonAlgorithm
+from .common import SinkWriter, push_lines, read_source
 
 HELP_TEXT = """Generalizes contour lines for a smaller map scale with Li and Openshaw's natural
 principle, so that no two contours of one level, or of adjacent levels, cross.
@@ -38,12 +34,7 @@ level."""
 class LiOpenshaw(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
     GROUP = GROUP_GENERALIZATION
-    INPUT = "INPUT"
-    ELEVATION_FIELD = "ELEVATION_FIELD"
     METHOD = "METHOD"
-    SOURCE_SCALE = "SOURCE_SCALE"
-    TARGET_SCALE = "TARGET_SCALE"
-    SVO_DIAMETER = "SVO_DIAMETER"
     SVO = "SVO"
     TOPOLOGY = "TOPOLOGY"
     DROP_SMALL_RINGS = "DROP_SMALL_RINGS"
@@ -69,27 +60,14 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         add = self.add_parameter
 
-        add(QgsProcessingParameterFeatureSource(
-            self.INPUT, self.tr("Contour lines"), [QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon]),
-            "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D.")
-        add(QgsProcessingParameterField(
-            self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
-            QgsProcessingParameterField.Numeric, optional=True),
-            "Numeric field holding each contour's elevation. Leave empty to use the geometry's Z.")
+        self.add_input()
+        self.add_elevation_field()
         add(QgsProcessingParameterEnum(
             self.METHOD, self.tr("Method"), [self.tr("Vector (circle of radius SVO)"),
                                              self.tr("Raster (grid of SVO cells)")], defaultValue=0),
             "Vector: the midpoint of each chord of a circle of radius SVO walking the line. "
             "Raster: one point per passage through a cell of an SVO grid.")
-        add(QgsProcessingParameterScale(self.SOURCE_SCALE, self.tr("Source map scale"), 10000.0),
-            "Scale of the map the contours come from (10000 for 1:10 000).")
-        add(QgsProcessingParameterScale(self.TARGET_SCALE, self.tr("Target map scale"), 50000.0),
-            "Scale of the map to generalize to; smaller than the source scale (a larger denominator).")
-        add(QgsProcessingParameterNumber(
-            self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
-            QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
-            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
-            decimals=2)
+        self.add_scales()
         add(QgsProcessingParameterDistance(
             self.SVO, self.tr("Smallest visible object (replaces the scales)"), None, self.INPUT,
             optional=True, minValue=0.0),
@@ -106,18 +84,11 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
             self.OUTPUT, self.tr("Generalized contours"), QgsProcessing.TypeVectorLine))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.generalize.level import generalize_levels
-        from ..core.generalize.params import GeneralizeParams, GeneralizeReport, svo_line
+        from ..core.generalize.params import GeneralizeParams
+        from ..core.generalize.run import LAYER, contour_geometry, run_generalize
         from ..core.model import Cancelled, InputError
-        from ..core.levels import build_layers, extent_of
-        from ..core.report import ReadReport
 
-        source = self.parameterAsSource(parameters, self.INPUT, context)
-        if source is None:
-            raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field, chosen, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
-        if problem:
-            raise QgsProcessingException(problem)
+        source, field, chosen = self.elevation_field_of(parameters, context)
         svo_text = self.parameterAsString(parameters, self.SVO, context)
         svo = self.parameterAsDouble(parameters, self.SVO, context) if svo_text not in ("", None, "None") else None
         try:
@@ -133,36 +104,18 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
             raise QgsProcessingException(str(exc)) from None
         try:
             contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen)
-            params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
-            layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
-                                          contours.contour_id, contours.part_index)
-            read = dataclasses.replace(contours.report or ReadReport(source=source.sourceName()),
-                                       levels=len(layers))
-            push_lines(feedback, read.lines() + [svo_line(params)])
-            _, tol, _ = extent_of(layers)
-            z = not field
-            multi = len(np.unique(contours.contour_id)) < len(contours.contour_id)
-            wkb_type = QgsWkbTypes.MultiLineString if multi else QgsWkbTypes.LineString
-            if z:
+            geometry = contour_geometry(contours)
+            wkb_type = QgsWkbTypes.MultiLineString if geometry.startswith("Multi") else QgsWkbTypes.LineString
+            if geometry.endswith(" Z"):
                 wkb_type = QgsWkbTypes.addZ(wkb_type)
             sink, dest = self.parameterAsSink(parameters, self.OUTPUT, context, source.fields(), wkb_type, crs)
             if sink is None:
                 raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT))
-            attributes = {f.id(): f.attributes() for f in source.getFeatures(
-                QgsFeatureRequest().setFlags(QgsFeatureRequest.NoGeometry))}
-
-            def progress(done, total, res):
-                feedback.setProgress(10.0 + 90.0 * done / total)
-
-            done, written = [], 0
-            for res in generalize_levels(layers, params, tol, origin=(0.0, 0.0), progress=progress,
-                                         cancelled=feedback.isCanceled):
-                written += _write_level(sink, res, origin, attributes, multi, z)
-                done.append(res.report)
-            push_lines(feedback, GeneralizeReport(tuple(done), params.radius, params).lines())
-            if contours.reprojected_to:
-                push_lines(feedback, [f"output CRS: {contours.reprojected_to}"])
-            feedback.pushInfo(f"contours: {written} features")
+            writer = SinkWriter({LAYER: sink}, feedback)
+            report = run_generalize(contours, params, writer, attributes=_attributes(source),
+                                    progress=lambda done, total, _res: feedback.setProgress(10.0 + 90.0 * done / total),
+                                    cancelled=feedback.isCanceled, log=lambda line: push_lines(feedback, [line]))
+            feedback.pushInfo(f"contours: {report.features} features")
         except Cancelled:
             feedback.pushInfo("Cancelled")
             return {}
@@ -171,31 +124,19 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         return {self.OUTPUT: dest}
 
 
-def _write_level(sink, level, origin, attributes, multi, z) -> int:
-    """One generalized level as features: one per input feature, its parts in input order."""
-    from ..core.io import wkb
-
-    counts = np.diff(level.offsets)
-    feats = []
-    order = np.lexsort((np.asarray(level.part_index), np.asarray(level.contour_id)))
-    fids = np.asarray(level.contour_id)[order]
-    starts = np.flatnonzero(np.concatenate([[True], fids[1:] != fids[:-1]])) if len(fids) else []
-    bounds = list(starts) + [len(fids)]
-    groups = [order[bounds[g]:bounds[g + 1]] for g in range(len(starts))] if multi else [[k] for k in order]
-    for group in groups:
-        lines = []
-        for k in group:
-            xy = level.xy[level.offsets[k]:level.offsets[k] + counts[k]] + origin
-            if level.closed[k]:
-                xy = np.vstack([xy, xy[:1]])
-            coords = np.column_stack([xy, np.full(len(xy), level.elevation)]) if z else xy
-            lines.append(coords)
-        geom = QgsGeometry()
-        geom.fromWkb(wkb.multilinestring(lines, z) if multi else wkb.linestring(lines[0], z))
-        feat = QgsFeature()
-        feat.setGeometry(geom)
-        feat.setAttributes(attributes.get(int(level.contour_id[group[0]]), []))
-        feats.append(feat)
-    if feats and not sink.addFeatures(feats, QgsFeatureSink.FastInsert):
-        raise QgsProcessingException(f"could not write features: {sink.lastError()}")
-    return len(feats)
+def _attributes(source):
+    """The fields of every feature of a Processing source, by feature id, for the output."""
+    from ..core.io.vector import AttributeTable
+    fids, rows = [], []
+    for f in source.getFeatures(QgsFeatureRequest().setFlags(QgsFeatureRequest.NoGeometry)):
+        fids.append(f.id())
+        rows.append(f.attributes())
+    names = tuple(f.name() for f in source.fields())
+    columns = []
+    for k in range(len(names)):
+        col = np.empty(len(rows), dtype=object)
+        col[:] = [r[k] if k < len(r) else None for r in rows]
+        columns.append(col)
+    fids = np.asarray(fids, dtype=np.int64)
+    order = np.argsort(fids, kind="stable")
+    return AttributeTable(names, tuple(columns), fids[order], order)

@@ -1,15 +1,13 @@
 """terrainskeleton:skeleton3d — 3D terrain skeleton from contours."""
 from __future__ import annotations
 
-import dataclasses
 
 from qgis.core import (QgsProcessing, QgsProcessingException,
                        QgsProcessingParameterBoolean, QgsProcessingParameterEnum,
                        QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
-                       QgsProcessingParameterDistance, QgsProcessingParameterField,
-                       QgsProcessingParameterNumber, QgsProcessingParameterScale, QgsWkbTypes)
+                       QgsProcessingParameterDistance, QgsProcessingParameterNumber, QgsWkbTypes)
 
-from .base import TerrainSkeletonAlgorithm, elevation_field
+from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
 from .common import (RunOutputs, SinkWriter, domain_problem, fields_of, push_lines, read_domain,
                      read_source)
 from .styles import style_output
@@ -38,13 +36,8 @@ Crust (the contours as labelled) and Spheres (terrain collision proxy)."""
 class Skeleton3D(TerrainSkeletonAlgorithm):
     HELP = HELP_TEXT
     HELP_PAGE = "skeleton3d"
-    INPUT = "INPUT"
-    ELEVATION_FIELD = "ELEVATION_FIELD"
     MODE = "MODE"
     OUTLIER_SIGMA = "OUTLIER_SIGMA"
-    SOURCE_SCALE = "SOURCE_SCALE"
-    TARGET_SCALE = "TARGET_SCALE"
-    SVO_DIAMETER = "SVO_DIAMETER"
     THRESHOLD = "THRESHOLD"
     SKELETON = "SKELETON"
     PRUNED = "PRUNED"
@@ -75,16 +68,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         add = self.add_parameter
 
-        add(QgsProcessingParameterFeatureSource(
-            self.INPUT, self.tr("Contour lines"),
-            [QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon, QgsProcessing.TypeVectorPoint]),
-            "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D; "
-            "in points mode, elevation points.")
-        add(QgsProcessingParameterField(
-            self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
-            QgsProcessingParameterField.Numeric, optional=True),
-            "Numeric field holding each contour's elevation. Leave empty to use the geometry's Z, or, "
-            "without Z, a field named like an elevation (elev, elevation, height, z, contour, level).")
+        self.add_input(types=CONTOUR_TYPES + (QgsProcessing.TypeVectorPoint,),
+                       help_text=CONTOURS_HELP + " In points mode, elevation points.")
+        self.add_elevation_field()
         add(QgsProcessingParameterEnum(
             self.MODE, self.tr("Input is"), [self.tr("Contour lines"), self.tr("Elevation points (reconstruct the contours)")],
             defaultValue=0),
@@ -96,16 +82,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             QgsProcessingParameterNumber.Double, 6.0, minValue=0.01),
             "Reconstructed contour edges longer than the mean plus n standard deviations of their "
             "level are dropped.", advanced=True, decimals=2)
-        add(QgsProcessingParameterScale(self.SOURCE_SCALE, self.tr("Source map scale"), 10000.0),
-            "Scale of the map the contours come from (10000 for 1:10 000).")
-        add(QgsProcessingParameterScale(self.TARGET_SCALE, self.tr("Target map scale"), 50000.0),
-            "Scale of the map to generalize to; at least the source scale. Features smaller than "
-            "the smallest visible object at this scale are pruned.")
-        add(QgsProcessingParameterNumber(
-            self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
-            QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
-            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
-            decimals=2)
+        self.add_scales()
         add(QgsProcessingParameterDistance(
             self.THRESHOLD, self.tr("Residual threshold (replaces the scale rule)"), None, self.INPUT,
             optional=True, minValue=0.0),
@@ -164,40 +141,23 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 as_number(raw, "the residual threshold", strict=False)
             except InputError as exc:
                 return False, str(exc)
-        if self.parameterAsDouble(parameters, self.TARGET_SCALE, context) < \
-                self.parameterAsDouble(parameters, self.SOURCE_SCALE, context):
-            return False, self.tr("The target map scale must be at least the source scale "
-                                  "(1:{:.0f} is larger than 1:{:.0f})").format(
-                self.parameterAsDouble(parameters, self.TARGET_SCALE, context),
-                self.parameterAsDouble(parameters, self.SOURCE_SCALE, context))
         source = self.parameterAsSource(parameters, self.INPUT, context)
-        if source is not None:
-            points = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)] == "points" or \
-                QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry
-            _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context),
-                                            "points" if points else "contour lines")
-            if problem:
-                return False, problem
-        problem = domain_problem(self, parameters, context)
-        if problem:
-            return False, problem
-        return True, ""
+        points = source is not None and (
+            self.MODES[self.parameterAsEnum(parameters, self.MODE, context)] == "points"
+            or QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry)
+        problem = (self.scales_problem(parameters, context)
+                   or self.input_problem(parameters, context, "points" if points else "contour lines")
+                   or domain_problem(self, parameters, context))
+        return not problem, problem
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.contours import as_number
         from ..core.skeleton.run import run_skeleton
         from ..core.source import ContoursSource
         from ..core.model import Cancelled, InputError, Params
-        from ..core.io.output import ARC_FIELDS, CRUST_FIELDS, NODE_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
-        from ..core.report import threshold_line
+        from ..core.io.tables import ARC_FIELDS, CRUST_FIELDS, NODE_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
 
-        source = self.parameterAsSource(parameters, self.INPUT, context)
-        if source is None:
-            raise QgsProcessingException(self.invalidSourceError(parameters, self.INPUT))
-        field, field_chosen, problem = elevation_field(
-            source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context))
-        if problem:
-            raise QgsProcessingException(problem)
+        source, field, field_chosen = self.elevation_field_of(parameters, context)
         mode = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)]
         if mode == "lines" and QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry:
             mode = "points"
@@ -221,10 +181,6 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         sinks, dests = {}, {}
         try:
             contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen)
-            params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
-            source_levels = ContoursSource(contours, mode=mode)
-            read = source_levels.report
-            push_lines(feedback, read.lines() + [threshold_line(params)])
             plan = ((self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
                     (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, False),
@@ -240,15 +196,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 sinks[table], dests[key] = sink, dest
             writer = SinkWriter(sinks, feedback)
 
-            def progress(done, total, res):
-                feedback.setProgress(5.0 + 95.0 * done / total)
-
             # levels stream into the sinks as they are computed; spheres only when asked for
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
             domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
-            report = run_skeleton(source_levels, params, writer, spheres="spheres" in sinks,
-                                  progress=progress, cancelled=feedback.isCanceled, domain=domain)
-            push_lines(feedback, report.lines(include_read=False))
+            run_skeleton(ContoursSource(contours, mode=mode), params, writer, spheres="spheres" in sinks,
+                         progress=lambda done, total, _n: feedback.setProgress(5.0 + 95.0 * done / total),
+                         cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]))
             outputs = {}
             for key, table, _, _, _ in plan:
                 if key not in dests:

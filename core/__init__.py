@@ -1,19 +1,34 @@
 """terrain_skeleton.core: the standalone engine (numpy and scipy only on the compute path).
 
-Contour lines -> per-layer medial axis (Delaunay + one-step crust/skeleton) -> potential
-residual -> pruning to a map scale -> branches, arcs between layers, spheres.
-File input/output (fiona, pyproj) lives in :mod:`.io`, the command line in :mod:`.cli`.
-"""
-from .domain import Domain
-from .levels import build_layers
-from .skeleton.graph import LayerContext
-from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, LANDFORM_NAMES, NODE_KINDS, RIDGE,
-                    UNKNOWN, VALLEY, Arcs, Branches, Cancelled, ContourLayer, InputError, LayerResult,
-                    Nodes, OutputError, Params, Result, Spheres)
-from .skeleton.run import compute_skeleton, run_skeleton
-from .skeleton.skeleton import process_layer
+One run per product, each the one both doors (the command lines, QGIS) call:
 
-__all__ = ["Arcs", "Branches", "Cancelled", "ContourLayer", "InputError", "LayerResult", "OutputError",
-           "Params", "Result", "Spheres", "build_layers", "compute_skeleton", "run_skeleton", "process_layer",
+- :func:`run_skeleton` (:class:`SkeletonParams` -> :class:`RunReport`): contour lines -> per-level
+  medial axis (Delaunay + one-step crust/skeleton) -> potential residual -> pruning to a map
+  scale -> branches, nodes, arcs between levels, spheres; :func:`compute_skeleton` gives the
+  whole result in memory.
+- :func:`run_dem` (:class:`DemParams` -> :class:`DemRunReport`): a DEM through the skeleton.
+- :func:`run_generalize` (:class:`GeneralizeParams` -> :class:`GeneralizeReport`): Li–Openshaw
+  generalization that never makes contours cross.
+
+Each takes a file path or contours already read, and a path to write or a writer. Reading and
+writing files lives in :mod:`.io`, the command lines in :mod:`.cli`.
+"""
+from .dem import DemParams, DemRunReport, run_dem
+from .domain import Domain
+from .generalize import GeneralizeParams, GeneralizeReport, run_generalize
+from .levels import build_layers
+from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, LANDFORM_NAMES, NODE_KINDS, RIDGE, UNKNOWN,
+                    VALLEY, Arcs, Branches, Cancelled, ContourLayer, Contours, InputError, LayerResult, Nodes,
+                    OutputError, Params, Result, SkeletonParams, Spheres)
+from .report import ReadReport, RunReport
+from .skeleton import compute_skeleton, run_skeleton
+from .source import ContoursSource
+
+__all__ = ["run_skeleton", "run_dem", "run_generalize", "compute_skeleton",
+           "SkeletonParams", "Params", "DemParams", "GeneralizeParams",
+           "RunReport", "DemRunReport", "GeneralizeReport", "ReadReport",
+           "InputError", "OutputError", "Cancelled",
+           "Contours", "ContourLayer", "ContoursSource", "Domain", "build_layers",
+           "Result", "LayerResult", "Branches", "Nodes", "Arcs", "Spheres",
            "INTERNAL", "EXTERNAL", "BACKGROUND", "CLASS_NAMES", "UNKNOWN", "RIDGE", "VALLEY",
-           "LANDFORM_NAMES", "NODE_KINDS", "Nodes", "Domain", "LayerContext"]
+           "LANDFORM_NAMES", "NODE_KINDS"]

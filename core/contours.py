@@ -55,6 +55,51 @@ def guess_elevation_field(field_names_numeric: list[str]) -> str | None:
     return None
 
 
+def resolve_elevation_field(source: str, fields, numeric, given: str | None, has_z: bool) -> tuple:
+    """The field each feature's elevation comes from, by the one rule of both doors.
+
+    Parameters
+    ----------
+    source : the input, named in messages
+    fields : names of all its fields; numeric : those of its numeric fields
+    given : the field the user gave ('' or None: none)
+    has_z : the layer's geometries have Z
+
+    Returns
+    -------
+    (field, chosen) : the field given (matched exactly, else case-insensitively where one
+    field matches); with none given, None for the geometry's Z, else a numeric field named like
+    an elevation (:func:`guess_elevation_field`, ``chosen`` True) or None when there is none
+    (then the first feature without Z is refused with :func:`no_elevation`)
+
+    Raises
+    ------
+    InputError when the field given is not there, naming the numeric fields
+    """
+    if given:
+        if given in fields:
+            return given, False
+        folded = [f for f in fields if str(f).casefold() == given.casefold()]
+        if len(folded) == 1:
+            return folded[0], False
+        raise InputError(f"{source}: no field {given!r}{numeric_fields_hint(numeric)}")
+    if has_z:
+        return None, False
+    guess = guess_elevation_field(list(numeric))
+    return guess, guess is not None
+
+
+def numeric_fields_hint(numeric) -> str:
+    """`` (numeric fields: a, b)``, or that there is none, for a message about fields."""
+    numeric = [str(f) for f in numeric]
+    return f" (numeric fields: {', '.join(numeric)})" if numeric else " (it has no numeric field)"
+
+
+def no_elevation(source: str, what: str, numeric) -> str:
+    """The refusal of features without Z when no elevation field was given or found."""
+    return f"{source}: {what} has no Z values and no elevation field was chosen{numeric_fields_hint(numeric)}"
+
+
 def as_number(value, what: str, strict: bool = True) -> float | None:
     """A parameter given as a number or text (``"37.5"``) as a float; None when empty.
 
@@ -108,17 +153,17 @@ class PartCollector:
     source : str, named in messages
     mode : {"lines", "points"}
     field : str or None, the elevation field (None: the geometry's Z)
-    field_hint : str, appended to the "no Z" message (for example the numeric fields)
+    numeric : names of the layer's numeric fields, named when a feature has no Z
     field_chosen : bool, the door chose ``field`` by its name (:func:`guess_elevation_field`)
     """
 
-    def __init__(self, source: str, mode: str = "lines", field: str | None = None, field_hint: str = "",
+    def __init__(self, source: str, mode: str = "lines", field: str | None = None, numeric=(),
                  field_chosen: bool = False):
         self.source = source
         self.field_chosen = field_chosen
         self.mode = mode
         self.field = field
-        self.field_hint = field_hint
+        self.numeric = tuple(numeric)
         self.skipped = Counter()
         self.features = 0
         #: further lines for the report (reader warnings), added by the door
@@ -171,8 +216,7 @@ class PartCollector:
                 raise InputError(f"{src}: feature {fid} has non-finite coordinates")
             if self.field is None:
                 if arr.shape[1] < 3:
-                    raise InputError(f"{src}: feature {fid} has no Z and no elevation field was given"
-                                     + self.field_hint)
+                    raise InputError(no_elevation(src, f"feature {fid}", self.numeric))
                 z = arr[:, 2]
                 if not np.isfinite(z).all():
                     raise InputError(f"{src}: feature {fid} has non-finite Z")

@@ -51,8 +51,33 @@ def is_real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
+def positive_number(value, name: str) -> float:
+    """``value`` as a float when it is a finite number above 0.
+
+    Raises
+    ------
+    InputError naming ``name`` (the command line's option name: ``source-scale``, ...)
+    """
+    if not (is_real(value) and math.isfinite(value) and value > 0):
+        raise InputError(f"{name} must be a positive number, not {value!r}")
+    return float(value)
+
+
+def check_scales(source_scale: float, target_scale: float) -> None:
+    """The rule of the map scales, for every product and both doors (SPEC §8): generalization
+    goes to a smaller scale, so the target's denominator is at least the source's.
+
+    Raises
+    ------
+    InputError
+    """
+    if target_scale < source_scale:
+        raise InputError(f"the target scale 1:{target_scale:g} is larger than the source scale 1:{source_scale:g}: "
+                         "generalization goes to a smaller scale (a larger denominator)")
+
+
 @dataclass(frozen=True)
-class Params:
+class SkeletonParams:
     """Run parameters (SPEC §5, §8, §13).
 
     Parameters
@@ -99,14 +124,8 @@ class Params:
         if self.mode not in MODES:
             raise InputError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         for name in ("outlier_sigma", "source_scale", "target_scale", "svo_mm", "sphere_factor"):
-            value = getattr(self, name)
-            if not (is_real(value) and math.isfinite(value) and value > 0):
-                raise InputError(f"{name.replace('_', '-')} must be a positive number, not {value!r}")
-            object.__setattr__(self, name, float(value))
-        if self.target_scale < self.source_scale:
-            raise InputError(
-                f"target scale 1:{self.target_scale:g} is larger than source scale "
-                f"1:{self.source_scale:g}; generalization goes to a smaller scale (larger denominator)")
+            object.__setattr__(self, name, positive_number(getattr(self, name), name.replace("_", "-")))
+        check_scales(self.source_scale, self.target_scale)
         if not (is_real(self.metres_per_unit) and math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
             raise InputError(f"the CRS unit's length in metres must be positive, not {self.metres_per_unit!r}")
         object.__setattr__(self, "metres_per_unit", float(self.metres_per_unit))
@@ -141,6 +160,11 @@ class Params:
         if self.threshold is not None:
             return float(self.threshold)
         return self.svo / self.metres_per_unit * math.pi / 2.0
+
+
+
+#: the skeleton's parameters by their short name
+Params = SkeletonParams
 
 
 @dataclass(frozen=True)

@@ -399,8 +399,8 @@ def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monke
         yield 0, np.zeros((1, grid.width), dtype=np.float32)
         raise OSError(28, "No space left on device")
 
-    from terrain_skeleton.core.dem import grid as dem_grid
-    monkeypatch.setattr(dem_grid, "rasterize", broken)
+    from terrain_skeleton.core.dem import run as dem_run
+    monkeypatch.setattr(dem_run, "rasterize", broken)
     code, err = cli([src, "--elevation-field", "elev", "--resolution", "5", "--quiet", "-o", str(out)], capsys)
     assert code == 2 and "No space left on device" in err and len(err.strip().splitlines()) == 1, err
     assert out.read_bytes() == b"earlier"

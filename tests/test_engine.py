@@ -13,8 +13,9 @@ from terrain_skeleton.core import Params
 from terrain_skeleton.core import io
 from terrain_skeleton.core.skeleton.run import run_skeleton
 from terrain_skeleton.core.source import ContoursSource
-from terrain_skeleton.core.io.output import (Column, GeoPackageWriter, Table, concat_tables,
-                                          linestrings_z_wkb, points_z_wkb, wkb_objects)
+from terrain_skeleton.core.io.output import GeoPackageWriter
+from terrain_skeleton.core.io.tables import (Column, Table, concat_tables, linestrings_z_wkb, points_z_wkb,
+                                             wkb_objects)
 from terrain_skeleton.core.levels import build_layers
 from terrain_skeleton.core.skeleton.run import compute_skeleton
 
@@ -145,7 +146,8 @@ def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
         with pytest.raises(ClusterError, match="no worker joined the Dask cluster at .* within 2 s"):
             run_skeleton(ContoursSource(demo), Params(), Collect(), scheduler=cluster.scheduler_address,
                          log=said.append)
-    assert len(said) == 1 and "has no worker yet" in said[0]
+    # after what was read and the pruning rule, once
+    assert sum("has no worker yet" in line for line in said) == 1 and "has no worker yet" in said[-1]
 
 
 def test_cli_cluster_without_workers_exit_1_one_line(tmp_path, capsys, monkeypatch):

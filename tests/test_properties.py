@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from shapes import skeleton
 from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL
-from terrain_skeleton.core.io.output import output_tables
+from terrain_skeleton.core.io.output import result_tables
 from terrain_skeleton.core.skeleton.crust import one_step_crust, triangulation
 from test_crust_oracle import abe_crust, random_curves
 
@@ -136,10 +136,11 @@ def test_topology_classes_heights_arcs(parts):
         assert (lay.kept.residual_min >= 5.0).all() and lay.kept.bounded.all()
         assert (lay.pruned.residual_max[lay.pruned.bounded] < 5.0).all()
     # every branch carries its level's Z
-    tables = output_tables(res)
+    tables = {t.name: t for t in result_tables(res)}
     for name in ("skeleton", "pruned", "crust"):
-        _, coords, ids, fields = tables[name]
-        assert np.array_equal(coords[:, 2], fields["elevation"][0][ids])
+        t = tables[name]
+        elevation = next(c.values for c in t.columns if c.name == "elevation")
+        assert np.array_equal(t.coords[:, 2], elevation[t.ids])
     # arcs join consecutive levels only
     below = dict(zip(levels[1:], levels[:-1]))
     assert all(below[u] == l for u, l in zip(res.arcs.z_upper, res.arcs.z_lower))

@@ -165,7 +165,7 @@ def test_check_parameter_values_before_any_output(qgis_app, tmp_path):
     outs = {k: str(tmp_path / f"{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS")}
     for extra, needle in (({"ELEVATION_FIELD": "height"}, "no field 'height' (numeric fields: ID, elev)"),
                           ({"ELEVATION_FIELD": "elev", "THRESHOLD": "ten"}, "must be a number, not 'ten'"),
-                          ({"ELEVATION_FIELD": "elev", "TARGET_SCALE": 5000}, "at least the source scale")):
+                          ({"ELEVATION_FIELD": "elev", "TARGET_SCALE": 5000}, "larger than the source scale")):
         ok, msg = alg.checkParameterValues({"INPUT": DEMO, **extra, **outs}, context)
         assert not ok and needle in msg, (extra, msg)
     lyr = memory_layer("LineString?crs=EPSG:32634&field=name:string&field=fid:integer",

@@ -34,13 +34,13 @@ def run(params, alg_class=None):
 def failing_after(monkeypatch, n_tables, module="skeleton3d"):
     """The n-th table written to a sink fails half-way, like a full disk would (the skeleton
     streams its tables level by level through ``common.write_tables_bulk``; crust from points
-    writes its one table with ``write_table``)."""
+    writes its one table with it too)."""
     import importlib
     from qgis.core import QgsFeature, QgsFeatureSink
     if module == "skeleton3d":
         alg_module, name = importlib.import_module("terrain_skeleton.algorithms.common"), "write_tables_bulk"
     else:
-        alg_module, name = importlib.import_module(f"terrain_skeleton.algorithms.{module}"), "write_table"
+        alg_module, name = importlib.import_module(f"terrain_skeleton.algorithms.{module}"), "write_tables_bulk"
     real = getattr(alg_module, name)
     calls = []
 

@@ -81,8 +81,12 @@ class Progress:
                                 file=self.stream, dynamic_ncols=sized, ncols=None if sized else 100,
                                 nrows=None if sized else 24, postfix=f"level 0/{levels}")
 
-    def update(self, done: int, total: int, result) -> None:
-        if self.sizes is not None and 0 < done <= len(self.sizes):
+    def update(self, done: int, total: int, result, vertices: float | None = None) -> None:
+        """Level ``done`` of ``total`` is done: it had ``vertices`` (else its entry in ``sizes``,
+        else the samples of ``result``'s report)."""
+        if vertices is not None:
+            n = int(vertices)
+        elif self.sizes is not None and 0 < done <= len(self.sizes):
             n = int(self.sizes[done - 1])
         else:
             n = int(getattr(getattr(result, "report", None), "input_samples", 0) or 0)

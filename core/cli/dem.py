@@ -3,13 +3,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 
-from .args import Parser, non_negative, positive, run_door
-from ..model import InputError
-from ..runsafety import check_output, stop_signal
+from ..runsafety import stop_signal
+from .args import Parser, Progress, non_negative, positive, run_door
 
 PROG = "terrain-dem"
 
@@ -68,59 +66,27 @@ def main(argv=None) -> int:
 
 
 def _run(args, log) -> int:
-    import dataclasses
+    from ..dem.run import DemParams, run_dem
 
-    from .. import io
-    from ..io import raster
-    from ..dem.grid import plan_grid, rasterize
-    from ..dem.surface import build_surface
-    from ..levels import build_layers
-    from ..report import ReadReport
-
-    inp, out = args.input, args.output
-    if not out.lower().endswith((".tif", ".tiff")):
-        raise InputError(f"{out}: the output must be a GeoTIFF (.tif)")
-    check_output(out, [inp] + ([args.like] if args.like else []) + ([args.domain] if args.domain else []))
-    if io.is_xyz(inp):
-        raise InputError(f"{inp}: terrain-dem needs contour lines, not an x y z points file")
+    params = DemParams(cap=args.cap, resolution=args.resolution,
+                       extent=tuple(args.extent) if args.extent else None, like=args.like)
     t0 = time.perf_counter()
-    contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field, mode="lines",
-                                crs=args.crs, log=log)
-    domain = io.read_domain(args.domain, contours.crs_wkt, log=log) if args.domain else None
-    grid, crs = plan_grid(contours, args.resolution, args.like, args.extent, log)
-    layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
-                                  contours.elevation, contours.contour_id, contours.part_index)
-    read = dataclasses.replace(contours.report or ReadReport(source=inp), levels=len(layers))
-    for line in read.lines():
-        log(line)
-    stopped = lambda: stop_signal() is not None  # noqa: E731 (a signal always stops the run)
-    from .args import Progress
-    from ..dem.surface import BAND_VERTICES
-    # a large input is worked in bands, each level in each band a step (the vertices: a share)
-    n_bands = max(1, math.ceil(len(contours.xy) / BAND_VERTICES))
-    sizes = [len(lay.xy) / n_bands for lay in layers] * n_bands
-    steps = len(sizes)
-    show = Progress(steps, int(sum(sizes)), quiet=args.quiet, log=log, sizes=sizes, prog=PROG)
-    done = [0]
+    shown = []
 
-    def tick(fraction, _message):
-        step = min(steps, max(1, round(fraction * steps)))
-        while done[0] < step:                 # each step once, in order
-            done[0] += 1
-            show.update(done[0], steps, None)
+    def progress(done, total, vertices):
+        if done == 0:                         # the run's size, before its first level
+            shown.append(Progress(total, int(vertices), quiet=args.quiet, log=log, prog=PROG))
+        else:
+            shown[0].update(done, total, None, vertices=vertices)
 
     try:
-        surface = build_surface(layers, None, origin, cap=args.cap, cancelled=stopped, domain=domain, progress=tick)
+        report = run_dem(args.input, params, args.output, layer=args.layer, elevation_field=args.elevation_field,
+                         crs=args.crs, domain=args.domain, progress=progress,
+                         cancelled=lambda: stop_signal() is not None, log=log)
     finally:
-        show.close()
-    for line in surface.report.lines():
-        log(line)
-    if contours.reprojected_to:
-        log(f"output CRS: {contours.reprojected_to}")
-    rows = max(256, (1 << 20) // grid.width // 256 * 256)
-    raster.write_geotiff(out, grid, rasterize(surface, grid, rows, cancelled=stopped), crs)
-    log(f"wrote {out} ({grid.width} x {grid.height} cells of {grid.res_x:g} x {grid.res_y:g}) "
-        f"in {time.perf_counter() - t0:.1f} s")
+        for show in shown:
+            show.close()
+    log(f"wrote {args.output} ({report.cells}) in {time.perf_counter() - t0:.1f} s")
     return 0
 
 

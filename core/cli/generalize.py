@@ -8,22 +8,15 @@ complete.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import os
 import sys
 import time
-import warnings
 
-import numpy as np
-
+from ..generalize.params import METHODS, GeneralizeParams
+from ..generalize.run import LAYER, run_generalize
+from ..runsafety import stop_signal
 from .args import Parser, positive, run_door
-from ..generalize.level import generalize_levels
-from ..generalize.params import METHODS, GeneralizeParams, GeneralizeReport, svo_line
-from ..model import InputError, OutputError
-from ..runsafety import partial_file
 
 PROG = "terrain-generalize"
-LAYER = "contours"
 
 EPILOG = """\
 Li-Openshaw generalization: the vector method walks each contour with a circle of radius SVO
@@ -72,216 +65,21 @@ def main(argv=None) -> int:
     return run_door(PROG, parser(), _run, argv)
 
 
-def tolerance(source) -> float:
-    """The merge tolerance of the skeleton's levels (a 1e-9 fraction of the data's extent)."""
-    from ..levels import REL_TOL
-    lo, hi = source.extent
-    diag = float(np.hypot(*(np.asarray(hi) - np.asarray(lo))))
-    if not diag > 0:
-        raise InputError("the contours have no extent (all vertices coincide)")
-    return diag * REL_TOL
-
-
 def _run(args, log) -> int:
-    from .. import io
-    from ..source import ContoursSource
-    from ..runsafety import check_output
-
-    inp, out = args.input, args.output
-    if io.is_xyz(inp):
-        raise InputError(f"{inp}: an x y z text file holds points, not contour lines")
-    if not out.lower().endswith(".gpkg"):
-        raise InputError(f"{out}: the output must be a GeoPackage (.gpkg)")
-    check_output(out, [inp])
     params = GeneralizeParams(method=args.method, source_scale=args.source_scale,
                               target_scale=args.target_scale, svo_mm=args.svo_mm, svo=args.svo,
                               topology=not args.no_topology, drop_small_rings=args.drop_small_rings)
     t0 = time.perf_counter()
-    contours = io.read_contours(inp, layer=args.layer, elevation_field=args.elevation_field,
-                                mode="lines", log=log, crs=args.crs)
-    params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
-    source = ContoursSource(contours, mode="lines")
-    read = source.report
-    for line in read.lines() + [svo_line(params)]:
-        log(line)
-    tol = tolerance(source)
-    origin = source.origin
-    layers = source
-    z_field = read.field
-    table = read_attributes(inp, args.layer)
-    multi = bool(len(contours.contour_id)) and len(np.unique(contours.contour_id)) < len(contours.contour_id)
-    n = len(layers)
 
     def progress(done, total, res):
         if done == total or done % max(1, total // 10) == 0:
             log(f"levels {done}/{total}")
 
-    done = []
-    with ContoursWriter(out, contours.crs_wkt, table, multi=multi, z=z_field is None) as writer:
-        for res in generalize_levels(layers, params, tol, origin=(0.0, 0.0), progress=progress):
-            writer.write(res, origin)
-            done.append(res.report)
-    report = GeneralizeReport(tuple(done), params.radius, params)
-    for line in report.lines():
-        log(line)
-    if contours.reprojected_to:
-        log(f"output CRS: {contours.reprojected_to}")
-    log(f"wrote {writer.features} features to {out} (layer {LAYER}) in {time.perf_counter() - t0:.1f} s"
-        f" ({n} levels)")
+    report = run_generalize(args.input, params, args.output, layer=args.layer, elevation_field=args.elevation_field,
+                            crs=args.crs, progress=progress, cancelled=lambda: stop_signal() is not None, log=log)
+    log(f"wrote {report.features} features to {args.output} (layer {LAYER}) in "
+        f"{time.perf_counter() - t0:.1f} s ({len(report.levels)} levels)")
     return 0
-
-
-@dataclasses.dataclass(frozen=True)
-class AttributeTable:
-    """The input layer's fields by feature id (the ids the reader gives as ``contour_id``)."""
-
-    names: tuple
-    columns: tuple
-    fids: np.ndarray          # sorted
-    order: np.ndarray         # row of each sorted fid
-
-    def rows(self, fids: np.ndarray) -> np.ndarray:
-        """Rows of ``fids`` in the columns; -1 where a feature id is unknown."""
-        if len(self.fids) == 0:
-            return np.full(len(fids), -1, dtype=np.int64)
-        k = np.clip(np.searchsorted(self.fids, fids), 0, len(self.fids) - 1)
-        return np.where(self.fids[k] == fids, self.order[k], -1)
-
-
-def read_attributes(path: str, layer: str | None) -> AttributeTable:
-    """Every field of the input layer, without geometries (pyogrio), keyed by feature id."""
-    import pyogrio.raw
-    from .. import io
-    from ..io.gdal import short_error
-
-    if layer is None:
-        layer = io.list_layers(path)[0]
-    try:
-        meta, fids, _, columns = pyogrio.raw.read(path, layer=layer, read_geometry=False, return_fids=True)
-    except Exception as exc:
-        raise InputError(f"{path}: cannot read the fields of layer {layer!r} ({short_error(exc)})") from None
-    fids = np.asarray(fids, dtype=np.int64)
-    order = np.argsort(fids, kind="stable")
-    return AttributeTable(tuple(meta["fields"]), tuple(columns), fids[order], order)
-
-
-class ContoursWriter:
-    """Writes generalized levels as they come to layer ``contours`` of a temporary GeoPackage
-    beside ``path``, which replaces ``path`` on a clean exit only (an error or interruption
-    removes it and leaves an earlier ``path`` as it was).
-
-    One feature per input feature and level: its generalized parts (rings closed), the input's
-    fields; geometry MultiLineString when some input feature has several parts, 3D (Z = the
-    level) when the elevation came from the geometry's Z.
-    """
-
-    def __init__(self, path: str, crs_wkt: str | None, table: AttributeTable, multi: bool, z: bool):
-        self.path = path
-        self.crs_wkt = crs_wkt
-        self.table = table
-        self.multi = multi
-        self.z = z
-        self.features = 0
-        self._tmp = None
-        self._folder = os.path.dirname(os.path.abspath(path))
-
-    def __enter__(self):
-        if not os.path.isdir(self._folder):
-            raise OutputError(f"cannot write {self.path}: the folder {self._folder} does not exist")
-        self._tmp = partial_file(self._folder, "terrain-generalize", ".gpkg")
-        return self
-
-    def __exit__(self, kind, exc, tb):
-        try:
-            if kind is None:
-                if self.features == 0:
-                    self._write_empty()
-                os.replace(self._tmp, self.path)
-                return False
-        except Exception as err:
-            self._remove()
-            raise self._output_error(err) from err
-        self._remove()
-        return False
-
-    def _remove(self):
-        if self._tmp is None:
-            return
-        for leftover in (self._tmp, self._tmp + "-journal", self._tmp + "-wal", self._tmp + "-shm"):
-            try:
-                os.unlink(leftover)
-            except FileNotFoundError:
-                pass
-
-    def _output_error(self, exc):
-        from ..io.output import write_reason
-        return OutputError(f"cannot write {self.path}: {write_reason(exc, self._folder)}")
-
-    @property
-    def geometry_type(self) -> str:
-        return ("MultiLineString" if self.multi else "LineString") + (" Z" if self.z else "")
-
-    def write(self, level, origin) -> None:
-        """Append one :class:`~.generalize.GeneralizedLevel` (local coordinates + origin)."""
-        import shapely
-        m = len(level.closed)
-        if m == 0:
-            return
-        counts = np.diff(level.offsets)
-        closed = level.closed
-        # rings repeat their first vertex
-        idx = np.arange(len(level.xy))
-        part = np.repeat(np.arange(m), counts)
-        firsts = level.offsets[:-1]
-        xy = np.concatenate([level.xy, level.xy[firsts[closed]]]) + np.asarray(origin, dtype=float)
-        part = np.concatenate([part, np.flatnonzero(closed)])
-        pos = np.concatenate([idx, level.offsets[1:][closed] - 0.5])
-        order = np.lexsort((pos, part))
-        xy, part = xy[order], part[order]
-        coords = np.column_stack([xy, np.full(len(xy), level.elevation)]) if self.z else xy
-        lines = shapely.linestrings(coords, indices=part)
-        # one feature per input feature (parts in the order of the input)
-        fid = np.asarray(level.contour_id, dtype=np.int64)
-        by = np.lexsort((np.asarray(level.part_index), fid))
-        ufid, feature = np.unique(fid[by], return_inverse=True)
-        if self.multi:
-            geoms = shapely.multilinestrings(lines[by], indices=feature)
-        else:
-            geoms = lines[by]
-            ufid = fid[by]
-        rows = self.table.rows(ufid)
-        values = []
-        for col in self.table.columns:
-            col = np.asarray(col)
-            take = col[np.maximum(rows, 0)] if len(col) else np.zeros(len(rows), dtype=col.dtype)
-            if (rows < 0).any():
-                take = take.astype(object)
-                take[rows < 0] = None
-            values.append(take)
-        wkb = shapely.to_wkb(geoms, output_dimension=3 if self.z else 2)
-        self._raw_write(wkb, values, append=self.features > 0)
-        self.features += len(geoms)
-
-    def _write_empty(self):
-        self._raw_write(np.zeros(0, dtype=object),
-                        [np.zeros(0, dtype=np.asarray(c).dtype) for c in self.table.columns], append=False)
-
-    def _raw_write(self, wkb, values, append):
-        import pyogrio.raw
-        try:
-            self._raw_write_unguarded(pyogrio.raw, wkb, values, append)
-        except (InputError, MemoryError):
-            raise
-        except Exception as exc:
-            # disk full, file-size limit, a vanished folder: the file system said no
-            raise self._output_error(exc) from exc
-
-    def _raw_write_unguarded(self, raw, wkb, values, append):
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=".*crs.*was not provided")
-            raw.write(self._tmp, wkb, values, list(self.table.names), layer=LAYER, driver="GPKG",
-                              geometry_type=self.geometry_type, crs=self.crs_wkt, promote_to_multi=self.multi,
-                              append=append, dataset_options=None if append else {"VERSION": "1.2"})
 
 
 if __name__ == "__main__":  # pragma: no cover

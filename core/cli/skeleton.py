@@ -2,14 +2,13 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import os
 import sys
 import time
 
-from ..model import InputError, Params
-from ..runsafety import Interrupted, check_output, stop_signal
+from ..model import Params
+from ..runsafety import stop_signal
 from .args import Parser, Progress, non_negative, positive, run_door, worker_count
 
 PROG = "terrain-skeleton"
@@ -88,55 +87,38 @@ def _quiet_distributed() -> None:
 def _run(args, log) -> int:
     from .. import io
     from ..skeleton.run import run_skeleton
-    from ..io.stream import open_source
-    from ..io.output import LAYER_NAMES, GeoPackageWriter
-    from ..report import threshold_line
 
-    inp = args.input
-    xyz = io.is_xyz(inp)
-    mode = args.mode or ("points" if xyz else "lines")
-    if xyz and mode == "lines":
-        raise InputError(f"{inp}: an x y z text file holds points, not lines; use --mode points")
-    out = args.output
-    if not out.lower().endswith(".gpkg"):
-        raise InputError(f"{out}: the output must be a GeoPackage (.gpkg)")
-    check_output(out, [inp])
+    mode = args.mode or ("points" if io.is_xyz(args.input) else "lines")
     params = Params(mode=mode, outlier_sigma=args.outlier_sigma, source_scale=args.source_scale,
                     target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold,
                     medial_sampling=not args.no_medial_sampling, sphere_factor=args.sphere_factor)
     t0 = time.perf_counter()
-    # read by elevation ranges where the format allows (memory follows the largest level)
-    source = open_source(inp, layer=args.layer, elevation_field=args.elevation_field, mode=mode, crs=args.crs)
-    params = dataclasses.replace(params, metres_per_unit=source.metres_per_unit)
-    domain = io.read_domain(args.domain, source.crs_wkt, log=log) if args.domain else None
-    layers = LAYER_NAMES if args.spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
-    # made (and its libraries imported) before the run is announced, so that a stop signal
-    # from then on meets the run, not an import
-    writer = GeoPackageWriter(out, source.crs_wkt, layers, spatial_index=args.spatial_index)
-    for line in source.report.lines() + [threshold_line(params)]:
-        log(line)
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
     if args.scheduler:
         if args.workers != 1:
             log(f"--workers {args.workers} is not used with --scheduler: the cluster's workers compute the levels")
         if not os.environ.get("TERRAIN_SKELETON_DEBUG"):
             _quiet_distributed()
-    # the bar counts each level's vertices as the engine gets them, so that it ends at its total
-    sizes = list(source.sizes)
-    show = Progress(len(source), sum(sizes), quiet=args.quiet, log=log, sizes=sizes, prog=PROG)
+    shown = []
+
+    def progress(done, total, vertices):
+        # the bar counts each level's vertices as the engine gets them, so that it ends at its total
+        if done == 0:
+            shown.append(Progress(total, int(vertices), quiet=args.quiet, log=log, prog=PROG))
+        else:
+            shown[0].update(done, total, None, vertices=vertices)
+            if done == total:
+                shown[0].close()             # before the run's last lines
+
     try:
-        with writer:
-            report = run_skeleton(source, params, writer, workers=workers, scheduler=args.scheduler,
-                                  spheres=args.spheres, progress=show.update,
-                                  cancelled=lambda: stop_signal() is not None, domain=domain, log=log)
-            if stop_signal() is not None:   # stopped after the last poll: no output
-                raise Interrupted(stop_signal())
-            show.close()
-            for line in report.lines(include_read=False):
-                log(line)
+        run_skeleton(args.input, params, args.output, layer=args.layer, elevation_field=args.elevation_field,
+                     crs=args.crs, domain=args.domain, workers=workers, scheduler=args.scheduler,
+                     spheres=args.spheres, spatial_index=args.spatial_index, progress=progress,
+                     cancelled=lambda: stop_signal() is not None, log=log)
     finally:
-        show.close()
-    log(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
+        for show in shown:
+            show.close()
+    log(f"wrote {args.output} in {time.perf_counter() - t0:.1f} s")
     return 0
 
 

@@ -3,6 +3,7 @@ strips of rows."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Callable, Iterator
 
 import numpy as np
@@ -71,40 +72,64 @@ def flat_cells(surface: Surface, grid: Grid) -> tuple:
     return inside, flat
 
 
-def plan_grid(contours, resolution=None, like=None, extent=None, log=lambda m: None):
-    """The output grid and CRS for contours (world coordinates): ``--like``, or ``--resolution``
-    over ``--extent`` (defaults: a round cell size, the contours' bounding box)."""
-    from ..io import raster
+@dataclass(frozen=True)
+class CopiedGrid:
+    """Another raster's grid for the DEM to copy (the command line's ``--like``, QGIS's LIKE).
 
+    Attributes
+    ----------
+    grid : its Grid
+    crs_wkt : its CRS as WKT, or None
+    name : the raster, in messages
+    path : its file (which the output may not replace), or None
+    """
+
+    grid: Grid
+    crs_wkt: str | None = None
+    name: str = "the raster"
+    path: str | None = None
+
+
+def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = None,
+              same_crs: Callable[[str, str], bool] | None = None,
+              log: Callable[[str], None] = lambda m: None) -> tuple:
+    """The output grid and CRS for contours (world coordinates): ``like``'s grid, or cells of
+    ``resolution`` over ``extent`` (defaults: a round cell size, the contours' bounding box).
+
+    ``same_crs(a, b)`` compares two CRSs (WKT) the door's way; without it a copied grid's CRS
+    is not compared.
+
+    Returns
+    -------
+    (Grid, crs_wkt or None)
+    """
     crs = contours.crs_wkt
+    moved = getattr(contours, "reprojected_to", None)
     if like is not None:
         if extent is not None:
             raise InputError("--extent and --like cannot be combined: --like gives the whole grid")
-        grid, like_crs = raster.read_grid(like)
         if crs is None:
-            if like_crs is not None:
-                log(f"note: the contours have no CRS; the DEM takes the CRS of {like}")
-            crs = like_crs
-        elif like_crs is not None and not raster.same_crs(crs, like_crs):
-            moved = getattr(contours, "reprojected_to", None)
+            if like.crs_wkt is not None:
+                log(f"note: the contours have no CRS; the DEM takes the CRS of {like.name}")
+            crs = like.crs_wkt
+        elif like.crs_wkt is not None and same_crs is not None and not same_crs(crs, like.crs_wkt):
             if moved:
-                raise InputError(f"{like}: its CRS differs from the DEM's: the contours are geographic and go to "
-                                 f"{moved}; warp {like} to {moved} or give --resolution and --extent in {moved}")
-            raise InputError(f"{like}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
-                             "or give --resolution and --extent")
-        refuse_outside(grid.bounds, contours, f"{like}'s grid")
-        return grid, crs
+                raise InputError(f"{like.name}: its CRS differs from the DEM's: the contours are geographic and go to "
+                                 f"{moved}; warp it to {moved} or give a cell size and an extent in {moved}")
+            raise InputError(f"{like.name}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
+                             "or give a cell size and an extent")
+        refuse_outside(like.grid.bounds, contours, f"{like.name}'s grid")
+        return like.grid, crs
     lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
     box = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
     if not (box[2] > box[0] and box[3] > box[1]):
         raise InputError(f"the extent {' '.join(f'{v:g}' for v in box)} is empty "
                          "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
-    moved = getattr(contours, "reprojected_to", None)
     refuse_outside(box, contours, f"the extent (in {moved}, where the geographic contours go)" if moved and extent
                    else "the extent")
     if resolution is None:
         resolution = default_resolution(*box)
-        log(f"cell size {resolution:g} (give --resolution to choose)")
+        log(f"cell size {resolution:g} (none given)")
     return Grid.covering(*box, resolution), crs
 
 

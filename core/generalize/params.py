@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import InputError, is_real
+from ..model import InputError, check_scales, is_real, positive_number
 
 METHODS = ("vector", "raster")
 
@@ -45,14 +45,13 @@ class GeneralizeParams:
         if self.method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         for name in ("source_scale", "target_scale", "svo_mm", "metres_per_unit"):
-            value = getattr(self, name)
-            if not (is_real(value) and math.isfinite(value) and value > 0):
-                raise InputError(f"{name.replace('_', '-')} must be a positive number, not {value!r}")
-        if self.svo is None and self.target_scale <= self.source_scale:
-            raise InputError(
-                f"target scale 1:{self.target_scale:g} is not smaller than source scale "
-                f"1:{self.source_scale:g}; generalization goes to a smaller scale (larger denominator)")
-        if self.svo is not None and not (math.isfinite(self.svo) and self.svo > 0):
+            positive_number(getattr(self, name), name.replace("_", "-"))
+        if self.svo is None:
+            check_scales(self.source_scale, self.target_scale)
+            if self.target_scale == self.source_scale:
+                raise InputError(f"the smallest visible object is 0 at equal scales (1:{self.target_scale:g}): "
+                                 "give a smaller target scale, or an SVO")
+        elif not (is_real(self.svo) and math.isfinite(self.svo) and self.svo > 0):
             raise InputError(f"svo must be a positive distance in ground units, not {self.svo!r}")
 
     @property
@@ -122,6 +121,8 @@ class GeneralizeReport:
     levels: tuple
     radius: float
     params: GeneralizeParams
+    #: features written (one per input feature and level, or per part)
+    features: int = 0
 
     def total(self, name: str) -> int:
         return int(sum(getattr(lev, name) for lev in self.levels))

@@ -1,255 +1,16 @@
-"""Output tables and their bulk writers (SPEC §13).
-
-A level's result becomes small column tables (:class:`Table`): 3D world coordinates with
-feature offsets and one column per field. The GeoPackage writer here and the QGIS sinks consume
-the same tables, so both doors write the same features in the same order. Geometries are
-encoded to WKB with numpy in one pass per table (no Python object per vertex or per feature on
-the file path).
-"""
+"""The GeoPackage writer of the output tables (:mod:`.tables`, SPEC §13), for every product's
+vector output: bulk appends to a file that replaces its target only when complete."""
 from __future__ import annotations
 
-import dataclasses
 import os
 import warnings
-from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
-from ..model import (CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, InputError, LayerResult, OutputError, Result,
-                     Spheres)
+from ..model import InputError, OutputError, Result
 from ..runsafety import partial_file
-
-SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
-                   "branch_id", "from_node", "to_node", "landform", "bounded")
-ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d", "upper_branch", "lower_branch",
-              "upper_node", "lower_node")
-CRUST_FIELDS = ("elevation", "closed", "contour_id")
-SPHERE_FIELDS = ("radius", "layer")
-NODE_FIELDS = ("node_id", "kind", "elevation", "layer", "degree")
-LAYER_NAMES = ("skeleton", "pruned", "arcs", "crust", "spheres", "nodes")
-LAYER_FIELDS = {"skeleton": SKELETON_FIELDS, "pruned": SKELETON_FIELDS, "arcs": ARC_FIELDS,
-                "crust": CRUST_FIELDS, "spheres": SPHERE_FIELDS, "nodes": NODE_FIELDS}
-LAYER_GEOMETRY = {"skeleton": "LineString Z", "pruned": "LineString Z", "arcs": "LineString Z",
-                  "crust": "LineString Z", "spheres": "Point Z", "nodes": "Point Z"}
-_INT_FIELDS = ("contour_id", "layer", "branch_id", "from_node", "to_node", "bounded", "upper_branch",
-               "lower_branch", "upper_node", "lower_node", "node_id", "degree")
-
-
-@dataclass(frozen=True)
-class Column:
-    """One field of a table: values and the mask of NULLs (None: no NULL)."""
-
-    name: str
-    values: np.ndarray
-    null: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class Table:
-    """Features of one output layer (all of it or one level's share).
-
-    Attributes
-    ----------
-    name : output layer name (:data:`LAYER_NAMES`)
-    coords : (v, 3) float array, world coordinates
-    offsets : (f + 1,) int array, feature k has vertices ``offsets[k]:offsets[k+1]``
-    columns : tuple of Column, in the layer's field order
-    """
-
-    name: str
-    coords: np.ndarray
-    offsets: np.ndarray
-    columns: tuple
-
-    @property
-    def geometry_type(self) -> str:
-        return LAYER_GEOMETRY[self.name]
-
-    def __len__(self) -> int:
-        return len(self.offsets) - 1
-
-    @property
-    def ids(self) -> np.ndarray:
-        """(v,) the feature of each vertex."""
-        return np.repeat(np.arange(len(self)), np.diff(self.offsets))
-
-    def wkb(self):
-        """ISO WKB of every feature: ``(data, starts)``, feature k is ``data[starts[k]:starts[k+1]]``."""
-        if self.geometry_type == "Point Z":
-            return points_z_wkb(self.coords)
-        return linestrings_z_wkb(self.coords, self.offsets)
-
-
-def empty_table(name: str) -> Table:
-    dtypes = {"class": object, "closed": bool, "landform": object, "kind": object,
-              **dict.fromkeys(_INT_FIELDS, np.int64)}
-    cols = tuple(Column(f, np.zeros(0, dtype=dtypes.get(f, float))) for f in LAYER_FIELDS[name])
-    return Table(name, np.zeros((0, 3)), np.zeros(1, dtype=np.int64), cols)
-
-
-def concat_tables(tables) -> Table:
-    """One table from several of the same layer, features in order."""
-    tables = list(tables)
-    if len(tables) == 1:
-        return tables[0]
-    name = tables[0].name
-    counts = np.concatenate([np.diff(t.offsets) for t in tables])
-    cols = []
-    for k, col in enumerate(tables[0].columns):
-        values = np.concatenate([t.columns[k].values for t in tables])
-        masks = [t.columns[k].null for t in tables]
-        null = None
-        if any(m is not None for m in masks):
-            null = np.concatenate([m if m is not None else np.zeros(len(t), dtype=bool)
-                                   for m, t in zip(masks, tables)])
-        cols.append(Column(col.name, values, null))
-    return Table(name, np.concatenate([t.coords for t in tables]),
-                 np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), tuple(cols))
-
-
-def _lines3d(coords2d, offsets, z, origin):
-    coords2d = np.asarray(coords2d, dtype=float).reshape(-1, 2)
-    return np.column_stack([coords2d + origin, np.full(len(coords2d), float(z))])
-
-
-def id_bases(counts):
-    """First id of each level from the per-level counts (ids are unique over the whole run)."""
-    counts = np.asarray(list(counts), dtype=np.int64)
-    return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-
-
-def _ids(local, base):
-    """Column of global ids from local ids (-1: NULL) plus a base (scalar or per row)."""
-    local = np.asarray(local, dtype=np.int64)
-    return np.where(local >= 0, local + base, 0).astype(np.int64), local < 0
-
-
-def branch_table(name: str, level: LayerResult, origin, branch_base: int = 0, node_base: int = 0) -> Table:
-    """The ``skeleton`` (kept) or ``pruned`` branches of one level.
-
-    Branch ids: a level's kept branches from ``branch_base`` on, then its pruned ones; node ids
-    (``from_node``, ``to_node``) from ``node_base`` on (SPEC §15).
-    """
-    br = level.kept if name == "skeleton" else level.pruned
-    b = len(br)
-    first = branch_base + (len(level.kept) if name == "pruned" else 0)
-    cid = np.asarray(br.contour_id, dtype=np.int64)
-    cols = (Column("elevation", np.full(b, level.elevation)),
-            Column("class", np.asarray(CLASS_NAMES, dtype=object)[br.cls.astype(np.int64)]),
-            Column("residual_min", np.where(np.isfinite(br.residual_min), br.residual_min, 0.0),
-                   ~np.isfinite(br.residual_min)),
-            Column("residual_max", np.where(np.isfinite(br.residual_max), br.residual_max, 0.0),
-                   ~np.isfinite(br.residual_max)),
-            Column("length", np.asarray(br.length, dtype=float)),
-            Column("contour_id", np.maximum(cid, 0), cid < 0),
-            Column("layer", np.full(b, level.index, dtype=np.int64)),
-            Column("branch_id", first + np.arange(b, dtype=np.int64)),
-            Column("from_node", *_ids(br.from_node, node_base)),
-            Column("to_node", *_ids(br.to_node, node_base)),
-            Column("landform", np.asarray(LANDFORM_NAMES, dtype=object)[br.landform.astype(np.int64)]),
-            Column("bounded", br.bounded.astype(np.int64)))
-    return Table(name, _lines3d(br.coords, br.offsets, level.elevation, origin),
-                 np.asarray(br.offsets, dtype=np.int64), cols)
-
-
-def crust_table(level: LayerResult, origin) -> Table:
-    m = len(level.crust_closed)
-    cid = np.asarray(level.crust_contour_id, dtype=np.int64)
-    cols = (Column("elevation", np.full(m, level.elevation)),
-            Column("closed", np.asarray(level.crust_closed, dtype=bool)),
-            Column("contour_id", np.maximum(cid, 0), cid < 0))
-    return Table("crust", _lines3d(level.crust_coords, level.crust_offsets, level.elevation, origin),
-                 np.asarray(level.crust_offsets, dtype=np.int64), cols)
-
-
-def node_table(level: LayerResult, origin, node_base: int = 0) -> Table:
-    """The nodes of one level (SPEC §15), ids from ``node_base`` on."""
-    nd = level.nodes
-    k = len(nd)
-    if k == 0:
-        return empty_table("nodes")
-    xyz = np.column_stack([np.asarray(nd.xy, dtype=float) + origin, np.full(k, level.elevation)])
-    cols = (Column("node_id", node_base + np.arange(k, dtype=np.int64)),
-            Column("kind", np.asarray(NODE_KINDS, dtype=object)[nd.kind.astype(np.int64)]),
-            Column("elevation", np.full(k, level.elevation)),
-            Column("layer", np.full(k, level.index, dtype=np.int64)),
-            Column("degree", np.asarray(nd.degree, dtype=np.int64)))
-    return Table("nodes", xyz, np.arange(k + 1, dtype=np.int64), cols)
-
-
-def arc_table(arcs: Arcs, origin, upper_bases=(0, 0), lower_bases=(0, 0)) -> Table:
-    """Arcs; ``upper_bases`` and ``lower_bases`` are the (branch, node) id bases of the upper
-    and lower level (scalars, or arrays per arc)."""
-    k = len(arcs.upper)
-    if k == 0:
-        return empty_table("arcs")
-    up = np.column_stack([arcs.upper + origin, arcs.z_upper])
-    lo = np.column_stack([arcs.lower + origin, arcs.z_lower])
-    cols = (Column("z_upper", np.asarray(arcs.z_upper, dtype=float)),
-            Column("z_lower", np.asarray(arcs.z_lower, dtype=float)),
-            Column("length_2d", arcs.length_2d), Column("length_3d", arcs.length_3d),
-            Column("upper_branch", *_ids(arcs.upper_branch, upper_bases[0])),
-            Column("lower_branch", *_ids(arcs.lower_branch, lower_bases[0])),
-            Column("upper_node", *_ids(arcs.upper_node, upper_bases[1])),
-            Column("lower_node", *_ids(arcs.lower_node, lower_bases[1])))
-    return Table("arcs", np.stack([up, lo], axis=1).reshape(-1, 3),
-                 np.arange(0, 2 * k + 1, 2, dtype=np.int64), cols)
-
-
-def sphere_table(spheres: Spheres, origin) -> Table:
-    s = len(spheres.radius)
-    if s == 0:
-        return empty_table("spheres")
-    centre = np.asarray(spheres.centre, dtype=float) + np.append(origin, 0.0)
-    cols = (Column("radius", np.asarray(spheres.radius, dtype=float)),
-            Column("layer", np.asarray(spheres.layer, dtype=np.int64)))
-    return Table("spheres", centre, np.arange(s + 1, dtype=np.int64), cols)
-
-
-# --------------------------------------------------------------------------------------------
-# WKB with numpy
-
-_POINT_Z = np.dtype([("order", "u1"), ("code", "<u4"), ("x", "<f8"), ("y", "<f8"), ("z", "<f8")])
-
-
-def points_z_wkb(coords: np.ndarray):
-    """ISO WKB of Point Z features: ``(data uint8 array, starts (s + 1,))``."""
-    coords = np.asarray(coords, dtype=float).reshape(-1, 3)
-    rec = np.empty(len(coords), dtype=_POINT_Z)
-    rec["order"], rec["code"] = 1, 1001
-    rec["x"], rec["y"], rec["z"] = coords.T
-    return rec.view(np.uint8), np.arange(len(coords) + 1, dtype=np.int64) * _POINT_Z.itemsize
-
-
-def linestrings_z_wkb(coords: np.ndarray, offsets: np.ndarray):
-    """ISO WKB of LineString Z features: ``(data uint8 array, starts (f + 1,))``.
-
-    Each feature is a 9-byte header (byte order, type 1002, vertex count) followed by its
-    vertices; the headers are inserted into the vertex bytes in one ``np.insert``.
-    """
-    coords = np.ascontiguousarray(coords, dtype="<f8").reshape(-1, 3)
-    offsets = np.asarray(offsets, dtype=np.int64)
-    counts = np.diff(offsets)
-    f = len(counts)
-    head = np.empty(f, dtype=np.dtype([("order", "u1"), ("code", "<u4"), ("n", "<u4")]))
-    head["order"], head["code"], head["n"] = 1, 1002, counts
-    body = coords.view(np.uint8).ravel()
-    at = np.repeat(24 * offsets[:-1], 9)
-    data = np.insert(body, at, head.view(np.uint8).ravel())
-    starts = 24 * offsets + 9 * np.arange(f + 1, dtype=np.int64)
-    return data, starts
-
-
-def wkb_objects(table: Table) -> np.ndarray:
-    """The features' WKB as an object array of bytes (for writers that want Python bytes)."""
-    data, starts = table.wkb()
-    raw = data.tobytes()
-    return np.array([raw[a:b] for a, b in zip(starts[:-1].tolist(), starts[1:].tolist())], dtype=object)
-
-
-# --------------------------------------------------------------------------------------------
-# GeoPackage writer
+from .tables import (LAYER_NAMES, Table, arc_table, branch_table, concat_tables, crust_table, empty_table, id_bases,
+                     node_table, sphere_table, wkb_objects)
 
 def _pyogrio():
     try:
@@ -316,10 +77,16 @@ class GeoPackageWriter:
         has its own: 250 000 made a run of many levels peak 50 MB above one of its largest level)
     spatial_index : build the GeoPackage R-tree of each layer (costs about as much as the
         write itself on millions of features; off by default)
+    use_arrow : write through pyarrow (None: when it imports); False for fields of any type
+        (text with NULLs, dates: a layer with the input's fields)
+    templates : {layer: Table} the fields and geometry type of layers that are not SPEC §13's
+        (created from them when they stay empty)
+    prog : the command writing, in the temporary file's name
     """
 
     def __init__(self, path: str, crs_wkt: str | None, layers=None, batch: int = 50_000,
-                 spatial_index: bool = False, use_arrow: bool | None = None):
+                 spatial_index: bool = False, use_arrow: bool | None = None,
+                 templates: dict | None = None, prog: str = "terrain-skeleton"):
         self._pyogrio = _pyogrio()
         folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder):
@@ -338,12 +105,13 @@ class GeoPackageWriter:
             raise InputError("use_arrow needs the Python package pyarrow")
         self._tmp = None
         try:
-            self._tmp = partial_file(folder, "terrain-skeleton", ".gpkg")
+            self._tmp = partial_file(folder, prog, ".gpkg")
         except OSError as exc:
             raise OutputError(f"cannot write {path}: {write_reason(exc, folder)}") from exc
-        self._pending = {name: [] for name in self.layers}
+        self._templates = dict(templates or {})
+        self._pending: dict[str, list] = {name: [] for name in self.layers}
         self._pending_n = dict.fromkeys(self.layers, 0)
-        self._created = set()
+        self._created: set[str] = set()
         self.features = dict.fromkeys(self.layers, 0)
 
     def __enter__(self):
@@ -389,7 +157,10 @@ class GeoPackageWriter:
         tables = self._pending[name]
         if not tables and name in self._created:
             return
-        table = concat_tables(tables) if tables else empty_table(name)
+        if tables:
+            table = concat_tables(tables)
+        else:
+            table = self._templates[name].empty() if name in self._templates else empty_table(name)
         self._pending[name] = []
         self._pending_n[name] = 0
         append = name in self._created
@@ -499,16 +270,6 @@ def result_tables(result: Result, spheres: bool = True) -> list:
         out.append(sphere_table(result.spheres, origin))
     out.append(concat_tables([node_table(lay, origin, nb[i]) for i, lay in enumerate(result.layers)]))
     return out
-
-
-def output_tables(result: Result):
-    """The five output layers of SPEC §13 as columns: {name: (geometry type, coords, ids, fields)}.
-
-    ``coords`` are 3D world coordinates and ``ids`` the feature of each vertex (points: one
-    vertex each); ``fields`` maps a field name to ``(values, null_mask or None)``.
-    """
-    return {t.name: (t.geometry_type, t.coords, t.ids, {c.name: (c.values, c.null) for c in t.columns})
-            for t in result_tables(result)}
 
 
 def write_geopackage(result: Result, path: str, crs_wkt: str | None, spheres: bool = True,

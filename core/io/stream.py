@@ -50,7 +50,8 @@ from . import wkb
 from .crs import crs_info as read_crs
 from .crs import epsg_wkt, reprojection
 from .gdal import short_error
-from .vector import NotStreamable, collect_features, field_hint, is_xyz, open_fiona, open_layer, read_contours
+from .vector import (NotStreamable, collect_features, is_xyz, numeric_fields, open_fiona, open_layer,
+                     read_contours)
 
 #: the rules pass keeps the coordinates of at most about this many vertices at a time
 BATCH_VERTICES = 200_000
@@ -268,7 +269,7 @@ class StreamSource:
         self = cls.__new__(cls)
         self._path, self._info, self._mode = path, info, "lines"
         self._transform = None
-        collect = PartCollector(path, "lines", info.field, field_hint(info.fields), field_chosen=info.chosen)
+        collect = PartCollector(path, "lines", info.field, numeric_fields(info.fields), field_chosen=info.chosen)
         # geographic input: the rules pass keeps only ids, counts and the longitudes the CRS
         # plan needs; the parts are then read again, reprojected, for the rest
         parts = _Degrees() if geographic else _Parts()
@@ -482,7 +483,7 @@ class StreamSource:
             raise InputError(f"{self._path}: cannot read layer {info.layer!r} ({short_error(exc)})") from None
         if info.field and (len(values) != 1 or list(meta["fields"]) != [info.field]):
             raise InputError(f"{self._path}: changed while it was read")
-        collect = PartCollector(self._path, "lines", info.field, field_hint(info.fields))
+        collect = PartCollector(self._path, "lines", info.field, numeric_fields(info.fields))
         zs = values[0].tolist() if info.field else [None] * len(geoms)
         for fid, g, zv in zip(got_fids.tolist(), geoms, zs):      # one iteration per feature
             if g is None:

@@ -11,7 +11,9 @@ import dataclasses
 import os
 from typing import Callable
 
-from ..contours import PartCollector, as_elevation, guess_elevation_field
+import numpy as np
+
+from ..contours import PartCollector, as_elevation, resolve_elevation_field
 from ..model import InputError
 from . import wkb
 from .crs import finish_read
@@ -70,17 +72,11 @@ def geometry_dict(g):
     return {"type": gtype, "coordinates": coords}
 
 
-def _numeric_fields(fields: dict):
+def numeric_fields(fields: dict) -> list:
+    """The numeric fields of a fiona schema's properties."""
     return [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
 
 
-def _resolve_field(path, fields: dict, name: str) -> str:
-    if name in fields:
-        return name
-    folded = [f for f in fields if f.lower() == name.lower()]
-    if len(folded) == 1:
-        return folded[0]
-    raise InputError(f"{path}: no field {name!r}; numeric fields are: {', '.join(_numeric_fields(fields)) or 'none'}")
 
 
 def read_contours(path: str, layer: str | None = None, elevation_field: str | None = None,
@@ -170,11 +166,8 @@ def open_layer(path, name, layer, elevation_field) -> LayerInfo:
             raise InputError(f"{path}: its field names are not in the encoding it declares ({exc.encoding}); "
                              "fix or remove its .cpg (a shapefile's code page file)") from None
         geometry = str(src.schema.get("geometry", ""))
-        field = _resolve_field(path, fields, elevation_field) if elevation_field else None
-        chosen = False
-        if field is None and not geometry.startswith("3D"):
-            field = guess_elevation_field(_numeric_fields(fields))
-            chosen = field is not None
+        field, chosen = resolve_elevation_field(path, list(fields), numeric_fields(fields), elevation_field,
+                                                geometry.startswith("3D"))
         crs_wkt = src.crs_wkt if src.crs_wkt else None
         driver = str(src.driver)
     return LayerInfo(name, layer, fields, field, chosen, crs_wkt, geometry, driver)
@@ -188,8 +181,6 @@ def open_fiona(path, info: LayerInfo):
         raise InputError(f"{path}: cannot open layer {info.layer!r} ({short_error(exc)})") from None
 
 
-def field_hint(fields: dict) -> str:
-    return _field_hint(fields)
 
 
 def _read_vector_named(path, name, layer, elevation_field, mode, crs):
@@ -199,11 +190,11 @@ def _read_vector_named(path, name, layer, elevation_field, mode, crs):
     if any(str(t).startswith("json") for t in fields.values()):
         # a GeoJSON property holding numbers in some features and text in others is typed JSON,
         # and fiona stops on its text values: pyogrio reads only the elevation field, as text
-        collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
+        collect = PartCollector(path, mode, field, numeric_fields(fields), field_chosen=chosen)
         _read_with_pyogrio(path, name, layer, field, mode, collect)
         return finish_read(collect, crs_wkt, crs)
     with open_fiona(path, info) as src:
-        collect = PartCollector(f"{path}", mode, field, _field_hint(fields), field_chosen=chosen)
+        collect = PartCollector(path, mode, field, numeric_fields(fields), field_chosen=chosen)
         collect_features(path, src, field, mode, collect)
     return finish_read(collect, crs_wkt, crs)
 
@@ -291,6 +282,49 @@ def _read_with_pyogrio(path, name, layer, field, mode, collect: PartCollector) -
         collect.add(fid, wkb.parse(g), z_attr)
 
 
-def _field_hint(fields: dict) -> str:
-    numeric = _numeric_fields(fields)
-    return f"; give --elevation-field ({', '.join(numeric)})" if numeric else "; give --elevation-field"
+
+
+@dataclasses.dataclass(frozen=True)
+class AttributeTable:
+    """The input layer's fields by feature id (the ids the reader gives as ``contour_id``)."""
+
+    names: tuple
+    columns: tuple
+    fids: np.ndarray          # sorted
+    order: np.ndarray         # row of each sorted fid
+
+    def rows(self, fids: np.ndarray) -> np.ndarray:
+        """Rows of ``fids`` in the columns; -1 where a feature id is unknown."""
+        if len(self.fids) == 0:
+            return np.full(len(fids), -1, dtype=np.int64)
+        k = np.clip(np.searchsorted(self.fids, fids), 0, len(self.fids) - 1)
+        return np.where(self.fids[k] == fids, self.order[k], -1)
+
+    def columns_for(self, fids: np.ndarray) -> list:
+        """The field values of features ``fids``, one array per field (NULL, as None, where a
+        feature id is unknown)."""
+        rows = self.rows(np.asarray(fids, dtype=np.int64))
+        values = []
+        for col in self.columns:
+            col = np.asarray(col)
+            take = col[np.maximum(rows, 0)] if len(col) else np.zeros(len(rows), dtype=col.dtype)
+            if (rows < 0).any():
+                take = take.astype(object)
+                take[rows < 0] = None
+            values.append(take)
+        return values
+
+
+def read_attributes(path: str, layer: str | None) -> AttributeTable:
+    """Every field of the input layer, without geometries (pyogrio), keyed by feature id."""
+    import pyogrio.raw
+
+    if layer is None:
+        layer = list_layers(path)[0]
+    try:
+        meta, fids, _, columns = pyogrio.raw.read(path, layer=layer, read_geometry=False, return_fids=True)
+    except Exception as exc:
+        raise InputError(f"{path}: cannot read the fields of layer {layer!r} ({short_error(exc)})") from None
+    fids = np.asarray(fids, dtype=np.int64)
+    order = np.argsort(fids, kind="stable")
+    return AttributeTable(tuple(meta["fields"]), tuple(columns), fids[order], order)

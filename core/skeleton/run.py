@@ -25,7 +25,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..domain import Domain
-from ..io.output import arc_table, branch_table, crust_table, node_table, sphere_table
+from ..io.tables import arc_table, branch_table, crust_table, node_table, sphere_table
 from ..levels import Plan, plan_of
 from ..model import Arcs, Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params, Result, Spheres
 from ..report import LevelReport, RunReport, threshold_line
@@ -282,38 +282,100 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
         ex.close(abort=not ok)
 
 
-def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=None,
-                 spheres: bool = False, progress: Callable[[int, int, LayerResult], None] | None = None,
-                 cancelled: Callable[[], bool] | None = None, domain: Domain | None = None,
+def run_skeleton(source, params: Params, output, *, layer: str | None = None, elevation_field: str | None = None,
+                 crs: str | None = None, domain: Domain | str | None = None, workers: int = 1, scheduler=None,
+                 spheres: bool = False, spatial_index: bool = False,
+                 progress: Callable[[int, int, float], None] | None = None,
+                 cancelled: Callable[[], bool] | None = None,
                  log: Callable[[str], None] | None = None) -> RunReport:
-    """Compute the 3D terrain skeleton level by level and hand every table to ``writer``.
+    """Compute the 3D terrain skeleton level by level and write every level's tables as they come.
 
     Parameters
     ----------
-    source : LevelSource (or Contours, or a list of ContourLayer)
-    params : Params
-    writer : object with ``write(table)``; receives, per level in ascending order, its
-        ``skeleton``, ``pruned`` and ``crust`` tables, then the ``arcs`` to the level below and
-        (``spheres``) the spheres of the level below
+    source : path of a contour (or ``x y z``) file, read by elevation ranges where the format
+        allows it; or a LevelSource, Contours or a list of ContourLayer
+    params : Params (its ``metres_per_unit`` is taken from the source's CRS)
+    output : path of the GeoPackage to write (replaced only once complete), or a writer with
+        ``write(table)``, which receives per level in ascending order its ``skeleton``,
+        ``pruned`` and ``crust`` tables, then the ``arcs`` to the level below and (``spheres``)
+        the spheres of the level below, then its ``nodes``
+    layer, elevation_field, crs : how to read a file ``source`` (see :func:`~..io.open_source`)
+    domain : Domain in world coordinates, or the path of a polygon file: the data domain (SPEC
+        §15); default the convex hull of all samples of all levels
     workers : levels computed at once in worker processes (1: in this process)
     scheduler : address of a Dask ``distributed`` scheduler, or a ``distributed.Client``;
         the levels then run on its workers (``workers`` is ignored)
     spheres : also compute and write the spheres (SPEC §11)
-    progress : called as ``progress(done, total, level_result)`` after each level, in order
+    spatial_index : give a GeoPackage ``output`` a spatial index per layer
+    progress : called as ``progress(done, total, vertices)``: once with ``done = 0`` before the
+        first level (``vertices``: all of them), then after each level, in order (its vertices)
     cancelled : polled between levels; when it returns True, :class:`Cancelled` is raised
-    domain : Domain in world coordinates, the data domain (SPEC §15); default the convex hull
-        of all samples of all levels
-    log : called with a line to tell the user (a Dask cluster without workers yet)
+    log : called with each line a user should read (what was read, the pruning rule, what the
+        run made; a Dask cluster without workers yet), in order
 
     Returns
     -------
     RunReport
     """
-    src = source_of(source)
+    say = log or (lambda line: None)
+    source = os.fspath(source) if isinstance(source, os.PathLike) else source
+    output = os.fspath(output) if isinstance(output, os.PathLike) else output
+    domain = os.fspath(domain) if isinstance(domain, os.PathLike) else domain
+    if isinstance(source, str):
+        from .. import io
+        if io.is_xyz(source) and params.mode == "lines":
+            raise InputError(f"{source}: an x y z text file holds points, not lines; use --mode points")
+    if isinstance(output, str):
+        from ..runsafety import check_output
+        if not output.lower().endswith(".gpkg"):
+            raise InputError(f"{output}: the output must be a GeoPackage (.gpkg)")
+        check_output(output, [source] if isinstance(source, str) else [])
+    if isinstance(source, str):
+        from .. import io
+        # read by elevation ranges where the format allows (memory follows the largest level)
+        src = io.open_source(source, layer=layer, elevation_field=elevation_field, mode=params.mode, crs=crs)
+    else:
+        src = source_of(source)
+    params = dataclasses.replace(params, metres_per_unit=src.metres_per_unit)
+    if isinstance(domain, str):
+        from .. import io
+        domain = io.read_domain(domain, src.crs_wkt, log=say)
+    writer = output
+    if isinstance(output, str):
+        from ..io.output import GeoPackageWriter
+        from ..io.tables import LAYER_NAMES
+        # made (and its libraries imported) before the run is announced, so that a stop signal
+        # from then on meets the run, not an import
+        writer = GeoPackageWriter(output, src.crs_wkt, LAYER_NAMES if spheres else
+                                  tuple(n for n in LAYER_NAMES if n != "spheres"), spatial_index=spatial_index)
+    try:
+        for line in src.report.lines() + [threshold_line(params)]:
+            say(line)
+        report = _stream(src, params, writer, workers=workers, scheduler=scheduler, spheres=spheres,
+                         progress=progress, cancelled=cancelled, domain=domain, log=log)
+        if cancelled is not None and cancelled():       # stopped after the last poll: no output
+            raise Cancelled("cancelled")
+        for line in report.lines(include_read=False):
+            say(line)
+        if writer is not output:
+            writer.close()
+    except BaseException:
+        if writer is not output:
+            writer.abort()
+        raise
+    return report
+
+
+def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,
+            log) -> RunReport:
+    """The levels of :func:`skeleton_levels` as tables to ``writer``; the run's report."""
     total = len(src.elevations)
+    sizes = list(getattr(src, "sizes", [0] * total))
     origin = np.asarray(src.origin, dtype=float)
     levels = []
     n_arcs = n_spheres = dropped = degenerate = 0
+    if progress:
+        progress(0, total, float(sum(sizes)))
     with contextlib.closing(skeleton_levels(src, params, workers=workers, scheduler=scheduler, spheres=spheres,
                                             cancelled=cancelled, domain=domain, log=log)) as stream:
         for done, out in enumerate(stream, start=1):
@@ -332,14 +394,14 @@ def run_skeleton(source, params: Params, writer, *, workers: int = 1, scheduler=
             writer.write(node_table(res, origin, bases[1]))
             levels.append(_report_of(res))
             if progress:
-                progress(done, total, res)
+                progress(done, total, float(sizes[done - 1]) if done <= len(sizes) else 0.0)
     return RunReport(src.report, tuple(levels), arcs=n_arcs, spheres=n_spheres,
                      dropped_arcs=dropped, degenerate_spheres=degenerate,
                      pruning=threshold_line(params), output_crs=getattr(src, "reprojected_to", None))
 
 
 def compute_skeleton(source, params: Params, *, workers: int = 1, spheres: bool = True,
-                     progress: Callable[[int, int, LayerResult], None] | None = None,
+                     progress: Callable[[int, int, float], None] | None = None,
                      cancelled: Callable[[], bool] | None = None, domain: Domain | None = None) -> Result:
     """The whole 3D terrain skeleton in memory: every level's result, the arcs and the spheres.
 
@@ -366,7 +428,7 @@ def compute_skeleton(source, params: Params, *, workers: int = 1, spheres: bool 
                 found.append(out.spheres)
                 degenerate += out.degenerate
             if progress:
-                progress(done, total, out.result)
+                progress(done, total, float(len(out.result.samples)))
     return Result(results, _concat(arcs, Arcs, NO_ARCS), _concat(found, Spheres, NO_SPHERES),
                   np.asarray(src.origin, dtype=float), params, dropped, degenerate)
 
