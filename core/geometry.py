@@ -556,10 +556,24 @@ def ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
 HULL_TURN = 1e-7
 
 
+def hull_vertices(xy: np.ndarray) -> np.ndarray:
+    """Indices of the convex hull's vertices of (n, 2) points, counter-clockwise (qhull's: a
+    vertex all but on the line of its neighbours may be kept or not); the first index of each
+    distinct point, ascending, when the points span no area (fewer than three, or collinear)."""
+    if len(xy) >= 3:
+        try:
+            return ConvexHull(xy).vertices
+        except (QhullError, ValueError):
+            pass
+    _, first = np.unique(xy, axis=0, return_index=True)
+    return np.sort(first)
+
+
 def convex_hull(xy: np.ndarray) -> np.ndarray:
     """The convex hull's vertices, counter-clockwise from the lowest (x, then y): the same
     array whichever superset of the hull's vertices ``xy`` is (a streaming source has only
-    candidates).
+    candidates): :func:`hull_vertices` without the vertices turning by less than
+    :data:`HULL_TURN`.
 
     Parameters
     ----------

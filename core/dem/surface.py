@@ -12,10 +12,9 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from ..domain import in_domain
-from ..geometry import cluster
+from ..geometry import cluster, cross2, hull_vertices
 from ..model import Cancelled, ContourLayer, InputError, Params
 from .points import CAP, SIDE_SIGHT, SIDES, SkeletonPoints, face_sides, keep_bridges, level_points, medial_step
 from .tin import Tin, contour_vertices, make_tin
@@ -172,10 +171,9 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     if len(xy) < 3:
         raise InputError("the contours have fewer than three distinct vertices: no surface")
     left = np.bincount(lev, minlength=len(layers))
-    try:
-        hull_idx = ConvexHull(xy).vertices
-    except QhullError:
-        raise InputError("the contour vertices are all collinear: no surface") from None
+    hull_idx = hull_vertices(xy)
+    if len(hull_idx) < 3 or not cross2(xy[hull_idx] - xy[hull_idx[0]], xy[hull_idx[1]] - xy[hull_idx[0]]).any():
+        raise InputError("the contour vertices are all collinear: no surface")
     hull = xy[hull_idx]
     bands = split_bands(xy, band_vertices, hull_idx)
     if step is None:

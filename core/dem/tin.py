@@ -6,9 +6,9 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from ..geometry import cluster, in_convex_polygon, walk_triangles
+from ..geometry import cluster, hull_vertices, in_convex_polygon, walk_triangles
 from ..model import ContourLayer, InputError
 
 
@@ -126,7 +126,7 @@ def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
         raise InputError("the contours have fewer than three distinct vertices: no surface")
     try:
         d = Delaunay(xy)
-        hull = xy[ConvexHull(xy).vertices] if hull is None else np.asarray(hull, dtype=float)
+        hull = xy[hull_vertices(xy)] if hull is None else np.asarray(hull, dtype=float)
     except QhullError:
         raise InputError("the contour vertices are all collinear: no surface") from None
     s = d.simplices

@@ -42,7 +42,7 @@ import numpy as np
 
 from ..contours import MAX_COORDINATE, PartCollector, as_elevation
 from ..crs import is_undefined, plan_crs
-from ..geometry import convex_hull, ranges
+from ..geometry import convex_hull, hull_vertices, ranges
 from ..levels import check_ranges, group_levels
 from ..model import ContourLayer, InputError
 from ..source import ContoursSource
@@ -107,7 +107,7 @@ class _Parts:
         for name, value in (("counts", counts), ("closed", closed), ("z", z), ("cid", cid), ("pidx", pidx)):
             getattr(self, name).append(value)
         pid = np.repeat(np.arange(m), counts)
-        at = _hull_candidates(xy)
+        at = hull_vertices(xy)
         self.hull_xy.append(xy[at])
         self.hull_part.append(pid[at] + self.n)
         if ring.any():
@@ -218,18 +218,6 @@ def _critical_steps(xy, counts, off, closed) -> np.ndarray:
     last_step = np.where(counts > 1, step[last], -np.inf)
     close = np.hypot(*(xy[last] - xy[off[:-1]]).T)
     return np.maximum(s_k, np.minimum(np.minimum(s_k1, last_step), close)).clip(min=0.0)
-
-
-def _hull_candidates(xy) -> np.ndarray:
-    """Indices of the points of ``xy`` on its convex hull (all of them when it is flat)."""
-    from scipy.spatial import ConvexHull, QhullError
-    if len(xy) >= 3:
-        try:
-            return ConvexHull(xy).vertices
-        except (QhullError, ValueError):
-            pass
-    _, first = np.unique(xy, axis=0, return_index=True)
-    return np.sort(first)
 
 
 @dataclasses.dataclass
@@ -436,7 +424,7 @@ class StreamSource:
             cands = []
             for load in self._loads:                 # one iteration per load
                 xy = np.concatenate([lay.xy for lay in self._layers_of(load).values()])
-                cands.append(xy[_hull_candidates(xy)])
+                cands.append(xy[hull_vertices(xy)])
             self.hull = convex_hull(np.concatenate(cands))
 
     def _add_load(self, levels, layer_of, keys, cid, counts, check, sums):

@@ -11,8 +11,8 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import (circumcentres, cluster, cross2, delaunay_edges, in_convex_polygon, order_chains,
-                        triangulate, walk_triangles)
+from ..geometry import (circumcentres, cluster, cross2, delaunay_edges, hull_vertices, in_convex_polygon,
+                        order_chains, triangulate, walk_triangles)
 from ..levels import extent_of
 from ..model import Cancelled, ContourLayer, InputError, Params
 from .branches import close_rings
@@ -71,9 +71,7 @@ class Triangulation:
         centroids, made once for all :meth:`locate` calls."""
         d = self.delaunay
         xy = d.points
-        ends = np.unique(d.convex_hull)
-        ring = ends[np.argsort(np.arctan2(*(xy[ends] - xy[ends].mean(axis=0)).T[::-1]), kind="stable")]
-        return ring, cKDTree(xy[d.simplices].mean(axis=1))
+        return hull_vertices(xy), cKDTree(xy[d.simplices].mean(axis=1))
 
 
 def triangulation(xy: np.ndarray) -> Triangulation:
