@@ -16,7 +16,9 @@ from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, Qgs
 from qgis.PyQt.QtCore import QVariant
 
 from ..core.contours import PartCollector, as_elevation
+from ..core.crs import CrsInfo
 from ..core.model import Cancelled, InputError
+from ..core.runsafety import SQLITE_COMPANIONS
 from ..core.io import wkb
 
 FIELD_TYPES = {
@@ -39,10 +41,10 @@ def fields_of(names) -> QgsFields:
     return fields
 
 
-def crs_info(crs) -> "CrsInfo | None":
+def crs_info(crs) -> CrsInfo | None:
     """A layer's QgsCoordinateReferenceSystem as the core's :class:`CrsInfo` (None: no CRS or a
     GeoPackage "undefined" SRS, which QGIS reports as a valid CRS in degrees)."""
-    from ..core.crs import CrsInfo, is_undefined, wkt_linear_unit
+    from ..core.crs import is_undefined, wkt_linear_unit
     if not crs.isValid() or is_undefined(crs.toWkt()):
         return None
     units = crs.mapUnits()
@@ -203,8 +205,8 @@ class RunOutputs:
     temporary layers leave the context and nothing is loaded on completion.
     """
 
-    #: files a vector file may bring along
-    COMPANIONS = (".shx", ".dbf", ".prj", ".cpg", ".qpj", ".qix", "-wal", "-shm", "-journal")
+    #: files a vector file may bring along: a shapefile's, and SQLite's beside a GeoPackage
+    COMPANIONS = (".shx", ".dbf", ".prj", ".cpg", ".qpj", ".qix") + SQLITE_COMPANIONS
 
     def __init__(self, alg, parameters, context):
         self.alg, self.parameters, self.context = alg, parameters, context

@@ -1,9 +1,6 @@
 """terrainskeleton:contourdem — Contours to DEM (skeleton-enhanced TIN), SPEC §16."""
 from __future__ import annotations
 
-import os
-import tempfile
-
 from qgis.core import (Qgis, QgsCoordinateReferenceSystem, QgsHillshadeRenderer, QgsProcessing,
                        QgsProcessingException,
                        QgsProcessingLayerPostProcessorInterface,
@@ -161,13 +158,11 @@ class DemWriter:
 def write_dem(path, grid, blocks, crs, nodata, progress=None):
     """Write strips ``(row0, float32 block)`` as a compressed Float32 GeoTIFF with QGIS's GDAL,
     through a temporary file beside ``path`` that replaces it only when complete."""
-    folder = os.path.dirname(os.path.abspath(path)) or "."
-    fd, tmp = tempfile.mkstemp(prefix=".terrain-dem-", suffix=".tif", dir=folder)
-    os.close(fd)
-    os.unlink(tmp)
+    from ..core.io.atomic import AtomicFile
+    out = AtomicFile(path, "terrain-dem", ".tif")
     provider = None
     try:
-        writer = QgsRasterFileWriter(tmp)
+        writer = QgsRasterFileWriter(out.tmp)
         writer.setOutputFormat("GTiff")
         options = ["COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=IF_SAFER"]
         if grid.width >= 256 and grid.height >= 256:
@@ -188,12 +183,9 @@ def write_dem(path, grid, blocks, crs, nodata, progress=None):
             if progress:
                 progress(row0 + block.shape[0])
         provider.setEditable(False)
-        del provider
-        provider = None
-        os.replace(tmp, path)
+        provider = None                      # closes the file
+        out.commit()
     except BaseException:
         provider = None
-        for leftover in (tmp, tmp + ".aux.xml"):
-            if os.path.exists(leftover):
-                os.unlink(leftover)
+        out.discard()
         raise

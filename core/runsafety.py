@@ -124,50 +124,6 @@ STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
 _FIRED: list = []
 
 
-#: companions SQLite leaves beside a database being written
-_COMPANIONS = ("-journal", "-wal", "-shm")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:            # another user's process
-        return True
-    return True
-
-
-def partial_file(folder: str, prog: str, suffix: str) -> str:
-    """A new hidden temporary path in ``folder`` for ``prog``'s output being written.
-
-    The name carries the host and the process id (``.PROG-HOST-PID-XXXX.SUFFIX``). A run killed
-    by SIGKILL (or a power cut) cannot remove its file; the next run of the project in that
-    folder removes such leftovers of processes of this host that no longer exist. The path does
-    not exist when returned (the writer creates it).
-    """
-    import glob
-    import socket
-    import tempfile
-    host = socket.gethostname().replace("-", "_") or "host"
-    for old in glob.glob(os.path.join(glob.escape(folder), f".terrain-*-{glob.escape(host)}-*-*")):
-        parts = os.path.basename(old).split("-")
-        try:
-            pid = int(parts[3])
-        except (IndexError, ValueError):
-            continue
-        if pid == os.getpid() or _alive(pid):
-            continue
-        try:
-            os.unlink(old)
-        except OSError:
-            pass
-    fd, path = tempfile.mkstemp(prefix=f".{prog}-{host}-{os.getpid()}-", suffix=suffix, dir=folder)
-    os.close(fd)
-    os.unlink(path)
-    return path
-
-
 def stop_signal() -> int | None:
     """The stop signal received during the current run, or None.
 

@@ -2,13 +2,12 @@
 vector output: bulk appends to a file that replaces its target only when complete."""
 from __future__ import annotations
 
-import os
 import warnings
 
 import numpy as np
 
-from ..model import InputError, OutputError, Result
-from ..runsafety import partial_file
+from ..model import InputError, Result
+from .atomic import AtomicFile
 from .tables import (LAYER_NAMES, Table, arc_table, branch_table, concat_tables, crust_table, empty_table, id_bases,
                      node_table, sphere_table, wkb_objects)
 
@@ -88,13 +87,7 @@ class GeoPackageWriter:
                  spatial_index: bool = False, use_arrow: bool | None = None,
                  templates: dict | None = None, prog: str = "terrain-skeleton"):
         self._pyogrio = _pyogrio()
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
-        if not os.access(folder, os.W_OK):
-            raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
         self.path = path
-        self._folder = folder
         self.crs_wkt = crs_wkt
         self._grow = layers is None          # spheres join the layers when they come
         self.layers = tuple(n for n in LAYER_NAMES if n != "spheres") if layers is None else tuple(layers)
@@ -103,11 +96,8 @@ class GeoPackageWriter:
         self._arrow = _pyarrow() if use_arrow in (None, True) else None
         if use_arrow and self._arrow is None:
             raise InputError("use_arrow needs the Python package pyarrow")
-        self._tmp = None
-        try:
-            self._tmp = partial_file(folder, prog, ".gpkg")
-        except OSError as exc:
-            raise OutputError(f"cannot write {path}: {write_reason(exc, folder)}") from exc
+        self._file = AtomicFile(path, prog, ".gpkg")
+        self._tmp = self._file.tmp
         self._templates = dict(templates or {})
         self._pending: dict[str, list] = {name: [] for name in self.layers}
         self._pending_n = dict.fromkeys(self.layers, 0)
@@ -150,7 +140,7 @@ class GeoPackageWriter:
         except BaseException as exc:
             self.abort()
             if isinstance(exc, Exception) and not isinstance(exc, (InputError, MemoryError)):
-                raise OutputError(f"cannot write {self.path}: {write_reason(exc, self._folder)}") from exc
+                raise self._file.failure(exc) from exc
             raise
 
     def _flush(self, name: str) -> None:
@@ -206,46 +196,12 @@ class GeoPackageWriter:
         def finish():
             for name in self.layers:
                 self._flush(name)
-            os.replace(self._tmp, self.path)
+            self._file.commit()
         self._guarded(finish)
 
     def abort(self) -> None:
         """Remove the temporary file (an earlier ``path`` stays as it was)."""
-        if self._tmp is None:
-            return
-        for leftover in (self._tmp, self._tmp + "-journal", self._tmp + "-wal", self._tmp + "-shm"):
-            try:
-                os.unlink(leftover)
-            except FileNotFoundError:
-                pass
-
-
-def write_reason(exc: BaseException, folder: str) -> str:
-    """One line for why a write failed, naming a full disk or a file-size limit when it is one
-    (GDAL often reports only "Failed to commit transaction")."""
-    import errno
-    if isinstance(exc, OSError) and exc.strerror:
-        if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
-            return exc.strerror
-        reason = exc.strerror
-    else:
-        text = str(exc).strip().splitlines()
-        reason = text[0] if text else type(exc).__name__
-    hints = []
-    try:
-        import resource
-        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
-        if soft != resource.RLIM_INFINITY:
-            hints.append(f"file-size limit {soft} bytes")
-    except (ImportError, ValueError, OSError):  # pragma: no cover - not POSIX
-        pass
-    try:
-        st = os.statvfs(folder)
-        if st.f_bavail * st.f_frsize < 16 * 2 ** 20:
-            hints.append(f"{st.f_bavail * st.f_frsize // 1024} KiB free on the disk")
-    except (AttributeError, OSError):  # pragma: no cover
-        pass
-    return reason + (f" ({', '.join(hints)})" if hints else "")
+        self._file.discard()
 
 
 def write_tables(tables, path: str, crs_wkt: str | None, layers=LAYER_NAMES, **options) -> None:

@@ -14,7 +14,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..model import NODATA, Grid, InputError, OutputError
+from ..model import NODATA, Grid, InputError
+from .atomic import AtomicFile
 
 
 def _rasterio():
@@ -74,13 +75,7 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
     on any failure or interruption the temporary file is removed.
     """
     rasterio, Affine = _rasterio()
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise OutputError(f"cannot write {path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"cannot write {path}: the folder {folder} is not writable")
-    from ..runsafety import partial_file
-    tmp = partial_file(folder, "terrain-dem", ".tif")
+    out = AtomicFile(path, "terrain-dem", ".tif")
     tiled = grid.width >= 256 and grid.height >= 256
     profile = dict(driver="GTiff", width=grid.width, height=grid.height, count=1, dtype="float32",
                    nodata=NODATA, crs=crs_wkt, compress="deflate", predictor=3, BIGTIFF="IF_SAFER",
@@ -89,18 +84,15 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
         profile.update(tiled=True, blockxsize=256, blockysize=256)
     try:
         with rasterio.Env(GDAL_NUM_THREADS="1"):
-            with rasterio.open(tmp, "w", **profile) as dst:
+            with rasterio.open(out.tmp, "w", **profile) as dst:
                 for row0, block in blocks:
                     block = np.asarray(block, dtype=np.float32)
                     dst.write(block, 1, window=((row0, row0 + block.shape[0]), (0, grid.width)))
                     if progress:
                         progress(row0 + block.shape[0])
-        os.replace(tmp, path)
+        out.commit()
     except BaseException as exc:
-        for leftover in (tmp, tmp + ".aux.xml"):
-            if os.path.exists(leftover):
-                os.unlink(leftover)
+        out.discard()
         if isinstance(exc, (OSError, rasterio.errors.RasterioIOError)):
-            from .output import write_reason
-            raise OutputError(f"cannot write {path}: {write_reason(exc, folder)}") from exc
+            raise out.failure(exc) from exc
         raise
