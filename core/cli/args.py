@@ -27,6 +27,39 @@ def number_type(strict: bool):
 positive, non_negative = number_type(True), number_type(False)
 
 
+#: the input of every command
+CONTOUR_INPUT = "contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...)"
+
+
+def add_input_arguments(p: argparse.ArgumentParser, output: str, output_help: str,
+                        input_help: str = CONTOUR_INPUT) -> None:
+    """The arguments every command shares, in this order: INPUT, ``-o`` (metavar ``output``),
+    ``--layer``, ``--crs``, ``--elevation-field``."""
+    p.add_argument("input", metavar="INPUT", help=input_help)
+    p.add_argument("-o", "--output", required=True, metavar=output, help=output_help)
+    p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
+    p.add_argument("--crs", metavar="CRS",
+                   help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one "
+                        "(replaces the file's own)")
+    p.add_argument("--elevation-field", metavar="FIELD",
+                   help="numeric field with the elevation (default: the geometry's Z, else a field named like an "
+                        "elevation)")
+
+
+def add_scale_arguments(p: argparse.ArgumentParser) -> None:
+    """``--source-scale``, ``--target-scale``, ``--svo-mm``: the smallest visible object (SPEC §8)."""
+    p.add_argument("--source-scale", type=positive, default=10000.0, metavar="SS",
+                   help="source scale denominator (default 10000)")
+    p.add_argument("--target-scale", type=positive, default=50000.0, metavar="ST",
+                   help="target scale denominator, at least the source's (default 50000)")
+    p.add_argument("--svo-mm", type=positive, default=0.6, metavar="D",
+                   help="smallest visible diameter on the target map, mm (default 0.6)")
+
+
+def add_quiet_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress and no notes")
+
+
 def worker_count(text: str) -> int:
     try:
         value = int(text)

@@ -7,7 +7,7 @@ import sys
 import time
 
 from ..runsafety import stop_signal
-from .args import Parser, Progress, non_negative, positive, run_door
+from .args import Parser, Progress, add_input_arguments, add_quiet_argument, non_negative, positive, run_door
 
 PROG = "terrain-dem"
 
@@ -40,13 +40,7 @@ def _finite(text: str) -> float:
 def parser() -> argparse.ArgumentParser:
     p = Parser(prog=PROG, description="DEM from contour lines through the terrain skeleton (skeleton-enhanced TIN).",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", metavar="INPUT", help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...)")
-    p.add_argument("-o", "--output", required=True, metavar="DEM.tif", help="GeoTIFF to write (replaced if present)")
-    p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
-    p.add_argument("--crs", metavar="CRS",
-                   help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one "
-                        "(replaces the file's own)")
-    p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
+    add_input_arguments(p, "DEM.tif", "GeoTIFF to write (replaced if present)")
     grid = p.add_mutually_exclusive_group()
     grid.add_argument("--resolution", type=positive, metavar="R", help="cell size in the CRS's unit")
     grid.add_argument("--like", metavar="RASTER", help="copy the grid (extent, cells) of this raster")
@@ -57,7 +51,7 @@ def parser() -> argparse.ArgumentParser:
                         "outside it are nodata and skeleton branches stay inside it")
     p.add_argument("--cap", type=non_negative, default=0.6, metavar="C",
                    help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
+    add_quiet_argument(p)
     return p
 
 

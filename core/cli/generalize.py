@@ -14,7 +14,7 @@ import time
 from ..generalize.params import METHODS, GeneralizeParams
 from ..generalize.run import LAYER, run_generalize
 from ..runsafety import stop_signal
-from .args import Parser, positive, run_door
+from .args import Parser, add_input_arguments, add_quiet_argument, add_scale_arguments, positive, run_door
 
 PROG = "terrain-generalize"
 
@@ -41,23 +41,16 @@ in the input's CRS (or the UTM zone geographic input was reprojected to). Exit s
 def parser() -> argparse.ArgumentParser:
     p = Parser(prog=PROG, description="Generalize contour lines (Li-Openshaw) so that they never cross.",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", metavar="INPUT", help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...)")
-    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.gpkg", help="GeoPackage to write (replaced if present)")
-    p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
-    p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
-    p.add_argument("--crs", metavar="CRS",
-                   help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one (replaces the file's own)")
+    add_input_arguments(p, "OUTPUT.gpkg", "GeoPackage to write (replaced if present)")
     p.add_argument("--method", choices=METHODS, default="vector",
                    help="vector: circle of radius SVO (default); raster: one point per SVO grid cell")
-    p.add_argument("--source-scale", type=positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
-    p.add_argument("--target-scale", type=positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
-    p.add_argument("--svo-mm", type=positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
+    add_scale_arguments(p)
     p.add_argument("--svo", type=positive, metavar="DISTANCE",
                    help="smallest visible object in ground units, the CRS's unit (replaces the scales)")
     p.add_argument("--no-topology", action="store_true", help="plain Li-Openshaw: contours may cross")
     p.add_argument("--drop-small-rings", action="store_true",
                    help="rings too small for three points vanish (counted) instead of staying as minimal rings")
-    p.add_argument("--quiet", action="store_true", help="no progress and no notes")
+    add_quiet_argument(p)
     return p
 
 

@@ -9,7 +9,8 @@ import time
 
 from ..model import Params
 from ..runsafety import stop_signal
-from .args import Parser, Progress, non_negative, positive, run_door, worker_count
+from .args import (CONTOUR_INPUT, Parser, Progress, add_input_arguments, add_quiet_argument, add_scale_arguments,
+                   non_negative, positive, run_door, worker_count)
 
 PROG = "terrain-skeleton"
 
@@ -32,22 +33,14 @@ def parser() -> argparse.ArgumentParser:
     p = Parser(
         prog=PROG, description="3D terrain skeleton from contour lines (or elevation points).",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", metavar="INPUT",
-                   help="contour file fiona reads (GeoPackage, Shapefile, GeoJSON, ...) or an x y z text file (.xyz)")
-    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.gpkg", help="GeoPackage to write (replaced if present)")
-    p.add_argument("--layer", metavar="NAME", help="layer of a multi-layer input file")
-    p.add_argument("--crs", metavar="CRS",
-                   help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one "
-                        "(replaces the file's own)")
-    p.add_argument("--elevation-field", metavar="FIELD", help="numeric field with the elevation (default: the geometry's Z)")
+    add_input_arguments(p, "OUTPUT.gpkg", "GeoPackage to write (replaced if present)",
+                        CONTOUR_INPUT + " or an x y z text file (.xyz)")
     p.add_argument("--mode", choices=("lines", "points"),
                    help="lines: contour lines are the crust (default); points: reconstruct the crust from samples "
                         "(default for .xyz; on a line file its vertices are the samples)")
     p.add_argument("--outlier-sigma", type=positive, default=6.0, metavar="N",
                    help="points mode: crust edges longer than mean + N*sigma are dropped (default 6)")
-    p.add_argument("--source-scale", type=positive, default=10000.0, metavar="SS", help="source scale denominator (default 10000)")
-    p.add_argument("--target-scale", type=positive, default=50000.0, metavar="ST", help="target scale denominator (default 50000)")
-    p.add_argument("--svo-mm", type=positive, default=0.6, metavar="D", help="smallest visible diameter on the target map, mm (default 0.6)")
+    add_scale_arguments(p)
     p.add_argument("--threshold", type=non_negative, metavar="METRES",
                    help="residual threshold in ground units, the CRS's unit (replaces SVO*pi/2)")
     p.add_argument("--domain", metavar="FILE",
@@ -65,7 +58,7 @@ def parser() -> argparse.ArgumentParser:
                         "not used); see the README")
     p.add_argument("--spatial-index", action="store_true",
                    help="give every output layer a GeoPackage spatial index (slower to write)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
+    add_quiet_argument(p)
     return p
 
 
