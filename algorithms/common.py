@@ -10,16 +10,26 @@ import contextlib
 import os
 
 import numpy as np
-from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsFeature,
-                       QgsFeatureRequest, QgsFeatureSink, QgsField, QgsFields, QgsGeometry,
-                       QgsProcessingException, QgsUnitTypes, QgsWkbTypes)
+from qgis.core import (
+    QgsCoordinateReferenceSystem,
+    QgsCoordinateTransform,
+    QgsFeature,
+    QgsFeatureRequest,
+    QgsFeatureSink,
+    QgsField,
+    QgsFields,
+    QgsGeometry,
+    QgsProcessingException,
+    QgsUnitTypes,
+    QgsWkbTypes,
+)
 from qgis.PyQt.QtCore import QVariant
 
 from ..core.contours import PartCollector, as_elevation
 from ..core.crs import CrsInfo
+from ..core.io import wkb
 from ..core.model import Cancelled, InputError
 from ..core.runsafety import SQLITE_COMPANIONS
-from ..core.io import wkb
 
 FIELD_TYPES = {
     "elevation": QVariant.Double, "class": QVariant.String, "residual_min": QVariant.Double,

@@ -1,18 +1,27 @@
 """terrainskeleton:contourdem — Contours to DEM (skeleton-enhanced TIN), SPEC §16."""
 from __future__ import annotations
 
-from qgis.core import (Qgis, QgsCoordinateReferenceSystem, QgsHillshadeRenderer, QgsProcessing,
-                       QgsProcessingException,
-                       QgsProcessingLayerPostProcessorInterface,
-                       QgsProcessingParameterExtent, QgsProcessingParameterFeatureSource,
-                       QgsProcessingParameterNumber,
-                       QgsProcessingParameterRasterDestination, QgsProcessingParameterRasterLayer,
-                       QgsRasterBlock, QgsRasterFileWriter, QgsRectangle)
+from qgis.core import (
+    Qgis,
+    QgsCoordinateReferenceSystem,
+    QgsHillshadeRenderer,
+    QgsProcessing,
+    QgsProcessingException,
+    QgsProcessingLayerPostProcessorInterface,
+    QgsProcessingParameterExtent,
+    QgsProcessingParameterFeatureSource,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterDestination,
+    QgsProcessingParameterRasterLayer,
+    QgsRasterBlock,
+    QgsRasterFileWriter,
+    QgsRectangle,
+)
 from qgis.PyQt import sip
 from qgis.PyQt.QtCore import QByteArray
 
-from .base import GROUP_DEM, TerrainSkeletonAlgorithm
 from ..core.crs import is_undefined
+from .base import GROUP_DEM, TerrainSkeletonAlgorithm
 from .common import domain_problem, push_lines, read_domain, read_source
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's

@@ -4,9 +4,13 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from qgis.core import (QgsProcessing, QgsProcessingException,
-                       QgsProcessingParameterFeatureSink,
-                       QgsProcessingParameterNumber, QgsWkbTypes)
+from qgis.core import (
+    QgsProcessing,
+    QgsProcessingException,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterNumber,
+    QgsWkbTypes,
+)
 
 from .base import TerrainSkeletonAlgorithm
 from .common import RunOutputs, fields_of, push_lines, read_source, write_tables_bulk
@@ -60,13 +64,14 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         return not problem, problem
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.model import Cancelled, InputError, Params
         from ..core.levels import build_layers
+        from ..core.model import Cancelled, InputError, Params
         from ..core.skeleton.crust import run_crust
 
         source, field, field_chosen = self.elevation_field_of(parameters, context, "points")
         try:
-            params = Params(mode="points", outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context))
+            params = Params(mode="points",
+                            outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context))
             contours, crs = read_source(self, source, field, "points", context, feedback, field_chosen=field_chosen)
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)

@@ -2,10 +2,16 @@
 from __future__ import annotations
 
 import numpy as np
-from qgis.core import (QgsFeatureRequest, QgsProcessing,
-                       QgsProcessingException, QgsProcessingParameterBoolean,
-                       QgsProcessingParameterEnum,
-                       QgsProcessingParameterFeatureSink, QgsProcessingParameterDistance, QgsWkbTypes)
+from qgis.core import (
+    QgsFeatureRequest,
+    QgsProcessing,
+    QgsProcessingException,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterDistance,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterFeatureSink,
+    QgsWkbTypes,
+)
 
 from .base import GROUP_GENERALIZATION, TerrainSkeletonAlgorithm
 from .common import SinkWriter, push_lines, read_source

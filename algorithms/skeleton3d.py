@@ -1,15 +1,20 @@
 """terrainskeleton:skeleton3d — 3D terrain skeleton from contours."""
 from __future__ import annotations
 
-
-from qgis.core import (QgsProcessing, QgsProcessingException,
-                       QgsProcessingParameterBoolean, QgsProcessingParameterEnum,
-                       QgsProcessingParameterFeatureSink, QgsProcessingParameterFeatureSource,
-                       QgsProcessingParameterDistance, QgsProcessingParameterNumber, QgsWkbTypes)
+from qgis.core import (
+    QgsProcessing,
+    QgsProcessingException,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterDistance,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterFeatureSource,
+    QgsProcessingParameterNumber,
+    QgsWkbTypes,
+)
 
 from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
-from .common import (RunOutputs, SinkWriter, domain_problem, fields_of, push_lines, read_domain,
-                     read_source)
+from .common import RunOutputs, SinkWriter, domain_problem, fields_of, push_lines, read_domain, read_source
 from .styles import style_output
 
 HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
@@ -72,7 +77,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                        help_text=CONTOURS_HELP + " In points mode, elevation points.")
         self.add_elevation_field()
         add(QgsProcessingParameterEnum(
-            self.MODE, self.tr("Input is"), [self.tr("Contour lines"), self.tr("Elevation points (reconstruct the contours)")],
+            self.MODE, self.tr("Input is"),
+            [self.tr("Contour lines"), self.tr("Elevation points (reconstruct the contours)")],
             defaultValue=0),
             "Contour lines: the lines are the contours. Elevation points: the contours are "
             "reconstructed from the points of each level with the one-step crust. A point layer "
@@ -152,10 +158,10 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.contours import as_number
+        from ..core.io.tables import ARC_FIELDS, CRUST_FIELDS, NODE_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
+        from ..core.model import Cancelled, InputError, Params
         from ..core.skeleton.run import run_skeleton
         from ..core.source import ContoursSource
-        from ..core.model import Cancelled, InputError, Params
-        from ..core.io.tables import ARC_FIELDS, CRUST_FIELDS, NODE_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
 
         source, field, field_chosen = self.elevation_field_of(parameters, context)
         mode = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)]

@@ -7,11 +7,24 @@ hidden in the layer tree. Every output gets a 3D renderer at its absolute Z, and
 fields are shown rounded.
 """
 import numpy as np
-from qgis.core import (QgsCategorizedSymbolRenderer, QgsEditorWidgetSetup, QgsFeatureRequest, QgsGradientColorRamp,
-                       QgsGradientStop, QgsGraduatedSymbolRenderer, QgsLineSymbol, QgsMarkerSymbol,
-                       QgsProcessingLayerPostProcessorInterface, QgsProperty,
-                       QgsRendererCategory, QgsRendererRange, QgsSingleSymbolRenderer,
-                       QgsSymbolLayer, QgsUnitTypes, QgsWkbTypes)
+from qgis.core import (
+    QgsCategorizedSymbolRenderer,
+    QgsEditorWidgetSetup,
+    QgsFeatureRequest,
+    QgsGradientColorRamp,
+    QgsGradientStop,
+    QgsGraduatedSymbolRenderer,
+    QgsLineSymbol,
+    QgsMarkerSymbol,
+    QgsProcessingLayerPostProcessorInterface,
+    QgsProperty,
+    QgsRendererCategory,
+    QgsRendererRange,
+    QgsSingleSymbolRenderer,
+    QgsSymbolLayer,
+    QgsUnitTypes,
+    QgsWkbTypes,
+)
 from qgis.PyQt import sip
 from qgis.PyQt.QtCore import QVariant
 from qgis.PyQt.QtGui import QColor
@@ -113,8 +126,13 @@ def nodes_renderer():
 def renderer_3d(kind, layer):
     """A 3D renderer at the features' own Z; None when QGIS was built without 3D."""
     try:
-        from qgis._3d import (Qgs3DTypes, QgsLine3DSymbol, QgsPhongMaterialSettings, QgsPoint3DSymbol,
-                              QgsVectorLayer3DRenderer)
+        from qgis._3d import (
+            Qgs3DTypes,
+            QgsLine3DSymbol,
+            QgsPhongMaterialSettings,
+            QgsPoint3DSymbol,
+            QgsVectorLayer3DRenderer,
+        )
     except ImportError:
         return None
     material = QgsPhongMaterialSettings()

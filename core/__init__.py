@@ -17,9 +17,30 @@ from .dem import DemParams, DemRunReport, run_dem
 from .domain import Domain
 from .generalize import GeneralizeParams, GeneralizeReport, run_generalize
 from .levels import build_layers
-from .model import (BACKGROUND, CLASS_NAMES, EXTERNAL, INTERNAL, LANDFORM_NAMES, NODE_KINDS, RIDGE, UNKNOWN,
-                    VALLEY, Arcs, Branches, Cancelled, ContourLayer, Contours, InputError, LayerResult, Nodes,
-                    OutputError, Params, Result, SkeletonParams, Spheres)
+from .model import (
+                    BACKGROUND,
+                    CLASS_NAMES,
+                    EXTERNAL,
+                    INTERNAL,
+                    LANDFORM_NAMES,
+                    NODE_KINDS,
+                    RIDGE,
+                    UNKNOWN,
+                    VALLEY,
+                    Arcs,
+                    Branches,
+                    Cancelled,
+                    ContourLayer,
+                    Contours,
+                    InputError,
+                    LayerResult,
+                    Nodes,
+                    OutputError,
+                    Params,
+                    Result,
+                    SkeletonParams,
+                    Spheres,
+)
 from .report import ReadReport, RunReport
 from .skeleton import compute_skeleton, run_skeleton
 from .source import ContoursSource

@@ -424,7 +424,8 @@ class PartCollector:
     def refuse_empty(self):
         what = "points" if self.mode == "points" else "contour lines"
         raise InputError(f"{self.source}: no usable {what} ({self.features} features read"
-                         + (f"; skipped: {', '.join(f'{c} {w}' for w, c in self.skipped.items())}" if self.skipped else "")
+                         + (f"; skipped: {', '.join(f'{c} {w}' for w, c in self.skipped.items())}"
+                            if self.skipped else "")
                          + ")")
 
     def report(self, parts: int = 0, vertices: int = 0) -> ReadReport:

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-
 #: an empty disc may stick out of the domain by this fraction of its radius and still count
 #: as inside: a disc through three samples of a ring on the domain's border bulges beyond the
 #: chords between them (by r·(1 − cos(π/n)), under 2 % once §14 has sampled the ring)

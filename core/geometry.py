@@ -30,7 +30,7 @@ def in_convex_polygon(xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
     return cross >= -1e-12 * scale
 
 
-def walk_triangles(P: np.ndarray, simplices: np.ndarray, neighbors: np.ndarray, pts: np.ndarray,
+def walk_triangles(vertices: np.ndarray, simplices: np.ndarray, neighbors: np.ndarray, pts: np.ndarray,
                    start: np.ndarray):
     """Visibility walk of points to their triangles, all points stepping at once: from triangle
     ``start`` (k,) across the edge opposite the most negative barycentric coordinate until none
@@ -45,8 +45,8 @@ def walk_triangles(P: np.ndarray, simplices: np.ndarray, neighbors: np.ndarray, 
     with np.errstate(divide="ignore", invalid="ignore"):      # a zero-area sliver
         for _ in range(10_000):        # steps of the walk, each over all unfinished points
             t = simplices[cur[active]]
-            pa = P[t[:, 0]]
-            ab, ac, ap = P[t[:, 1]] - pa, P[t[:, 2]] - pa, pts[active] - pa
+            pa = vertices[t[:, 0]]
+            ab, ac, ap = vertices[t[:, 1]] - pa, vertices[t[:, 2]] - pa, pts[active] - pa
             den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
             la = np.empty((len(active), 3))
             la[:, 1] = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den

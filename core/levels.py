@@ -15,7 +15,6 @@ from .domain import Domain, disc_inside
 from .geometry import ranges
 from .model import ContourLayer, InputError
 
-
 #: relative size of the merge / touch tolerance (times the diagonal of the data extent)
 REL_TOL = 1e-9
 

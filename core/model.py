@@ -131,7 +131,8 @@ class SkeletonParams:
         object.__setattr__(self, "metres_per_unit", float(self.metres_per_unit))
         if self.medial_length is not None:
             if not (is_real(self.medial_length) and math.isfinite(self.medial_length) and self.medial_length >= 0):
-                raise InputError(f"the medial sampling length must be a non-negative number, not {self.medial_length!r}")
+                raise InputError("the medial sampling length must be a non-negative number, "
+                                 f"not {self.medial_length!r}")
             object.__setattr__(self, "medial_length", float(self.medial_length))
         if self.threshold is not None:
             if not (is_real(self.threshold) and math.isfinite(self.threshold) and self.threshold >= 0):

@@ -178,8 +178,8 @@ def _parent_death_signal(sig: int) -> bool:
     try:
         import ctypes
         libc = ctypes.CDLL(None, use_errno=True)
-        PR_SET_PDEATHSIG = 1
-        return libc.prctl(PR_SET_PDEATHSIG, sig, 0, 0, 0) == 0
+        pr_set_pdeathsig = 1
+        return libc.prctl(pr_set_pdeathsig, sig, 0, 0, 0) == 0
     except (OSError, AttributeError):  # pragma: no cover
         return False
 

@@ -88,10 +88,10 @@ def read_raster(path, shape):
 
 
 def method_ours(layers, origin, grid, params, cap, skeleton=True, side=None):
-    from terrain_skeleton.core.dem.grid import flat_cells, rasterize
+    from terrain_skeleton.core.dem.grid import rasterize
     from terrain_skeleton.core.dem.points import SIDE_SIGHT
     from terrain_skeleton.core.dem.surface import build_surface
-    from terrain_skeleton.core.model import NODATA, Grid
+    from terrain_skeleton.core.model import NODATA
     t0 = time.perf_counter()
     surf = build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side or SIDE_SIGHT)
     out = np.concatenate([b for _, b in rasterize(surf, grid)]).astype(float)
@@ -102,7 +102,8 @@ def method_ours(layers, origin, grid, params, cap, skeleton=True, side=None):
 def method_scipy_tin(contours, grid):
     from scipy.interpolate import LinearNDInterpolator
     t0 = time.perf_counter()
-    f = LinearNDInterpolator(contours.xy - contours.xy.min(axis=0), np.repeat(contours.elevation, np.diff(contours.offsets)))
+    f = LinearNDInterpolator(contours.xy - contours.xy.min(axis=0),
+                             np.repeat(contours.elevation, np.diff(contours.offsets)))
     h = f(grid.centres(0, grid.height) - contours.xy.min(axis=0)).reshape(grid.height, grid.width)
     dt = time.perf_counter() - t0
     return h, np.isfinite(h), dt
@@ -110,7 +111,8 @@ def method_scipy_tin(contours, grid):
 
 def grid_args(grid):
     xmin, ymin, xmax, ymax = grid.bounds
-    return ["-txe", repr(xmin), repr(xmax), "-tye", repr(ymax), repr(ymin), "-outsize", str(grid.width), str(grid.height)]
+    return ["-txe", repr(xmin), repr(xmax), "-tye", repr(ymax), repr(ymin),
+            "-outsize", str(grid.width), str(grid.height)]
 
 
 def method_gdal_grid(contours_path, grid, algorithm, tmp, shape):
@@ -153,24 +155,23 @@ def stats(err):
 
 
 def bench_set(name, cache, use_grass, cap, side_variants=True):
-    from terrain_skeleton.core import build_layers
+    from terrain_skeleton.core import build_layers, io
     from terrain_skeleton.core.dem.grid import flat_cells
     from terrain_skeleton.core.model import Grid
-    from terrain_skeleton.core import io
     prep = prepare(name, cache)
     if prep is None:
         print(f"{name}: shared DEM missing, skipped")
         return None
     truth_path, contours_path, interval = prep
-    truth, tvalid, T, crs_wkt = read_truth(truth_path)
-    grid = Grid(T.c, T.f, T.a, -T.e, truth.shape[1], truth.shape[0])
+    truth, tvalid, transform, crs_wkt = read_truth(truth_path)
+    grid = Grid(transform.c, transform.f, transform.a, -transform.e, truth.shape[1], truth.shape[0])
     c = io.read_contours(contours_path, elevation_field="ELEV", log=lambda m: None)
     layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
     params = None
     results = {}
     ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
     results[f"ours (default, side: {surf.report.side})"] = (ours, ok, dt)
-    sides = side_accuracy(surf, [lay.elevation for lay in layers], origin, truth, tvalid, T)
+    sides = side_accuracy(surf, [lay.elevation for lay in layers], origin, truth, tvalid, transform)
     others = (("slope", "landform") if has_landform() else ("slope",)) if side_variants else ()
     for side in (s for s in others if s != surf.report.side):
         a, ok_s, dt_s, _ = method_ours(layers, origin, grid, params, cap, side=side)
@@ -188,7 +189,7 @@ def bench_set(name, cache, use_grass, cap, side_variants=True):
             except subprocess.CalledProcessError as exc:
                 print(f"{name}: GRASS failed: {exc.stderr.decode(errors='replace').strip()[:200]}")
         results["gdal_grid linear"] = method_gdal_grid(contours_path, grid, f"linear:nodata={NODATA}", tmp, truth.shape)
-        radius = 8 * interval / max(1e-9, _mean_slope(truth, tvalid, T.a))
+        radius = 8 * interval / max(1e-9, _mean_slope(truth, tvalid, transform.a))
         # invdist over every vertex for every cell is out of reach (10^10 pairs); invdistnn is
         # GDAL's inverse distance to a power with a nearest-neighbour search
         results["gdal_grid invdist (12 nearest)"] = method_gdal_grid(
@@ -199,10 +200,10 @@ def bench_set(name, cache, use_grass, cap, side_variants=True):
     # the same cells for everyone: truth valid, every method valid, heights within the levels
     lo, hi = layers[0].elevation, layers[-1].elevation
     common = tvalid & (truth >= lo) & (truth <= hi + interval)
-    for a, ok, _ in results.values():
+    for _, ok, _ in results.values():
         common &= ok
     rows = []
-    for label, (a, ok, dt) in results.items():
+    for label, (a, _, dt) in results.items():
         rows.append((label, stats(a[common] - truth[common]), dt))
     inside_b, flat_b = flat_cells(plain_surf, grid)
     inside_a, flat_a = flat_cells(surf, grid)
@@ -211,21 +212,21 @@ def bench_set(name, cache, use_grass, cap, side_variants=True):
                 points=surf.report.points, sides=sides)
 
 
-def sample_truth(truth, valid, T, xy):
+def sample_truth(truth, valid, transform, xy):
     """The truth raster's bilinear height at world points (NaN where a corner is nodata)."""
     from scipy.ndimage import map_coordinates
-    col = (xy[:, 0] - T.c) / T.a - 0.5
-    row = (xy[:, 1] - T.f) / T.e - 0.5
+    col = (xy[:, 0] - transform.c) / transform.a - 0.5
+    row = (xy[:, 1] - transform.f) / transform.e - 0.5
     a = np.where(valid, truth, np.nan)
     return map_coordinates(a, [row, col], order=1, mode="constant", cval=np.nan)
 
 
-def side_accuracy(surf, levels, origin, truth, valid, T):
+def side_accuracy(surf, levels, origin, truth, valid, transform):
     """How often each side source has the sign of (truth - level) at the heighted skeleton
     points, counting only points where the truth is at least a quarter interval off the level."""
     pts = surf.points
     lev_z = np.asarray(levels, dtype=float)[pts.level]
-    t = sample_truth(truth, valid, T, pts.xy + origin)
+    t = sample_truth(truth, valid, transform, pts.xy + origin)
     off = t - lev_z
     clear = np.isfinite(off) & (np.abs(off) >= pts.interval / 4)
     true = np.sign(off[clear]).astype(np.int8)
@@ -242,6 +243,7 @@ def side_accuracy(surf, levels, origin, truth, valid, T):
 def has_landform() -> bool:
     """Do the skeleton's branches carry the landform of SPEC §15 (the terrain graph)?"""
     import dataclasses
+
     from terrain_skeleton.core.model import Branches
     return any(f.name == "landform" for f in dataclasses.fields(Branches))
 
@@ -272,7 +274,8 @@ def main(argv=None):
         # the time against the fastest run of the same plain TIN (three programs make it: on a
         # shared machine one of them can be slowed by another job)
         tin_s = rows["plain TIN (scipy = QGIS TIN)"][0]
-        tin_dt = min(dt for label, (_, dt) in rows.items() if label.startswith("plain TIN") or label == "gdal_grid linear")
+        tin_dt = min(dt for label, (_, dt) in rows.items()
+                     if label.startswith("plain TIN") or label == "gdal_grid linear")
         base = (tin_s, tin_dt)
         print(f"\n{res['name']}: {res['vertices']} contour vertices, {res['levels']} levels every "
               f"{res['interval']:g} m, {res['cells']} cells compared; cells in flat triangles "
@@ -283,7 +286,8 @@ def main(argv=None):
         for label, s, dt in res["rows"]:
             b, bt = base
             print(f"  {label:32s} {s['rmse']:7.3f} {s['mae']:7.3f} {s['p99']:7.2f} {s['max']:7.2f} {dt:7.2f}"
-                  f" | {s['rmse'] / b['rmse']:8.3f} {s['p99'] / b['p99']:8.3f} {s['max'] / b['max']:8.3f} {dt / bt:8.2f}")
+                  f" | {s['rmse'] / b['rmse']:8.3f} {s['p99'] / b['p99']:8.3f} {s['max'] / b['max']:8.3f}"
+                  f" {dt / bt:8.2f}")
         sd = res.get("sides")
         if sd:
             rates = "; ".join(f"{k} known at {100 * sd[k][0]:.1f} %, right at {100 * sd[k][1]:.1f} % of those"

@@ -118,13 +118,17 @@ def dp_tolerance(geoms, target_reduction):
     """Douglas–Peucker tolerance (GEOS, as QGIS's simplify) giving the target reduction."""
     n0 = shapely.get_num_coordinates(geoms).sum()
     lo, hi = 0.0, 1.0
-    while 1 - shapely.get_num_coordinates(shapely.simplify(geoms, hi, preserve_topology=False)).sum() / n0 < target_reduction:
+
+    def reduction(tolerance):
+        return 1 - shapely.get_num_coordinates(shapely.simplify(geoms, tolerance, preserve_topology=False)).sum() / n0
+
+    while reduction(hi) < target_reduction:
         hi *= 2
         if hi > 1e7:
             break
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        red = 1 - shapely.get_num_coordinates(shapely.simplify(geoms, mid, preserve_topology=False)).sum() / n0
+        red = reduction(mid)
         lo, hi = (mid, hi) if red < target_reduction else (lo, mid)
     return hi
 
@@ -148,7 +152,8 @@ def run_grass(src, out, method, threshold=None):
               f"v.out.ogr input=g output={out} format=GPKG output_layer=contours --quiet")
     crs = pyogrio.read_info(src)["crs"]
     with tempfile.TemporaryDirectory(prefix="bench-grass-") as tmp:
-        return timed(["grass", "--tmp-location", crs if crs and crs.startswith("EPSG:") else "XY", "--exec", "bash", "-c", script],
+        location = crs if crs and crs.startswith("EPSG:") else "XY"
+        return timed(["grass", "--tmp-location", location, "--exec", "bash", "-c", script],
                      env=dict(os.environ, HOME=tmp))[0]
 
 

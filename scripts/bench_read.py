@@ -17,9 +17,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 
 from terrain_skeleton.core import io  # noqa: E402
+from terrain_skeleton.core.contours import PartCollector  # noqa: E402
 from terrain_skeleton.core.io import wkb  # noqa: E402
 from terrain_skeleton.core.io.crs import crs_info, reprojection  # noqa: E402
-from terrain_skeleton.core.contours import PartCollector  # noqa: E402
 
 DATA = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "data"))
 FILES = [(("contours", "jacksboro_utm17_20m.gpkg"), "ELEV"),
@@ -60,8 +60,8 @@ def main(argv=None):
         path = os.path.join(DATA, *parts)
         if not os.path.exists(path):
             continue
-        tf, a = best(lambda: with_fiona(path, field), args.repeat)
-        tp, b = best(lambda: with_pyogrio(path, field), args.repeat)
+        tf, a = best(lambda path=path, field=field: with_fiona(path, field), args.repeat)
+        tp, b = best(lambda path=path, field=field: with_pyogrio(path, field), args.repeat)
         assert len(a.xy) == len(b.xy)
         print(f"{parts[-1]:32s} {len(a.xy):9d} {tf:8.3f} {tp:9.3f} {tf / tp:6.1f}")
 

@@ -122,8 +122,7 @@ def floor_of(path, field):
 
 
 def compute_only(path, field, workers):
-    from terrain_skeleton.core import Params
-    from terrain_skeleton.core import io
+    from terrain_skeleton.core import Params, io
     from terrain_skeleton.core.skeleton.run import run_skeleton
     from terrain_skeleton.core.source import ContoursSource
 
@@ -138,7 +137,8 @@ def compute_only(path, field, workers):
 
 def cli_cmd(path, field, out, workers):
     exe = os.path.join(os.path.dirname(sys.executable), "terrain-skeleton")
-    return [exe, path, "-o", out, "--quiet", "--workers", str(workers)] + (["--elevation-field", field] if field else [])
+    return ([exe, path, "-o", out, "--quiet", "--workers", str(workers)]
+            + (["--elevation-field", field] if field else []))
 
 
 def qgis_run(path, field, folder):
@@ -171,9 +171,10 @@ def closed_polygons(path, field, max_levels=None):
 def peers(path, field, tmp):
     """Seconds of each peer on the closed contours, and ours on the same polygons."""
     import shapely
+
     from terrain_skeleton.core import Params
-    from terrain_skeleton.core.skeleton.run import run_skeleton
     from terrain_skeleton.core.model import Contours
+    from terrain_skeleton.core.skeleton.run import run_skeleton
     polys = closed_polygons(path, field, max_levels=PEER_LEVELS)
     rings = [(z, p) for z, ps in polys.items() for p in ps]
     out = {"closed contours": len(rings),
@@ -260,6 +261,7 @@ def grass_voronoi(polys, tmp, budget=GRASS_BUDGET):
     level's v.voronoi run (a process of its own, as GRASS runs its modules), or the reason it
     failed."""
     import json
+
     import pyogrio.raw
     import shapely
     loc = os.path.join(tmp, "grassloc")
@@ -333,7 +335,8 @@ def main(argv=None):
             ("nepal", os.path.join(a.shared, "realworld", "nepal", "contour.shp"), "ELEV"),
             ("jacksboro 20 m", os.path.join(a.shared, "contours", "jacksboro_utm17_20m.gpkg"), "ELEV")]
     for step in (50, 20, 10) + ((5, 2) if a.big else ()):
-        sets.append((f"tujunga {step} m", contours_from_dem(dem, step, os.path.join(a.cache, f"tujunga_{step}m.gpkg")), "ELEV"))
+        path = contours_from_dem(dem, step, os.path.join(a.cache, f"tujunga_{step}m.gpkg"))
+        sets.append((f"tujunga {step} m", path, "ELEV"))
     if a.only:
         sets = [s for s in sets if s[0] in a.only]
     rows = []
@@ -373,7 +376,8 @@ def _save(rows, cores, peer, folder):
 
 
 def _line(r, cores):
-    return (f"{r['set']}: {r['vertices']:,} vertices, floor {r['floor']:.2f} s, compute {r['compute'] / r['floor']:.2f}x, "
+    return (f"{r['set']}: {r['vertices']:,} vertices, floor {r['floor']:.2f} s, "
+            f"compute {r['compute'] / r['floor']:.2f}x, "
             f"whole 1 worker {r['whole1'] / r['floor']:.2f}x, {cores} workers {r['wholeN'] / r['floor']:.2f}x, "
             f"RSS {r['rss1']:.0f}/{r['rssN']:.0f} MB" + (f", QGIS/CLI {r['qgis']:.2f}x" if "qgis" in r else ""))
 

@@ -75,7 +75,6 @@ def d8_lines(dem: str, min_cells: int = 20, negate: bool = False):
     pad = np.pad(z, 1, constant_values=np.inf)
     best = np.full(z.shape, np.inf)
     target = np.full(z.shape, -1, dtype=np.int64)
-    idx = np.arange(z.size).reshape(z.shape)
     for dr in (-1, 0, 1):                       # the 8 neighbours, each a whole-array step
         for dc in (-1, 0, 1):
             if dr == dc == 0:
@@ -103,9 +102,8 @@ def d8_lines(dem: str, min_cells: int = 20, negate: bool = False):
 
 def accuracy(dem: str, interval: float, resolution: float | None = None):
     """Counts of kept vertices: (considered, agreeing, unknown) and the level count."""
-    from terrain_skeleton.core import RIDGE, VALLEY, UNKNOWN, Params, build_layers, compute_skeleton
+    from terrain_skeleton.core import RIDGE, UNKNOWN, VALLEY, Params, build_layers, compute_skeleton, io
     from terrain_skeleton.core.source import ContoursSource
-    from terrain_skeleton.core import io
     with tempfile.TemporaryDirectory() as folder:
         src, gpkg = contour(dem, interval, resolution, folder)
         c = io.read_contours(gpkg, elevation_field="elev", log=lambda m: None)

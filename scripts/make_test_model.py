@@ -9,11 +9,18 @@ import sys
 from qgis.testing import start_app
 
 app = start_app()
+from qgis.core import (  # noqa: E402
+    QgsApplication,
+    QgsProcessing,
+    QgsProcessingModelAlgorithm,
+    QgsProcessingModelChildAlgorithm,
+    QgsProcessingModelChildParameterSource,
+    QgsProcessingModelOutput,
+    QgsProcessingModelParameter,
+    QgsProcessingParameterField,
+    QgsProcessingParameterVectorLayer,
+)
 from qgis.PyQt.QtCore import QPointF  # noqa: E402
-from qgis.core import (QgsApplication, QgsProcessing, QgsProcessingModelAlgorithm,  # noqa: E402
-                       QgsProcessingModelChildAlgorithm, QgsProcessingModelChildParameterSource,
-                       QgsProcessingModelOutput, QgsProcessingModelParameter,
-                       QgsProcessingParameterField, QgsProcessingParameterVectorLayer)
 
 sys.path.insert(0, "/usr/share/qgis/python/plugins")
 from processing.core.Processing import Processing  # noqa: E402

@@ -139,11 +139,11 @@ def run_mutant(m: Mutant, python: str) -> tuple[str, float, str]:
         p = subprocess.run([python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *m.tests],
                            cwd=work, env=env, capture_output=True, text=True)
         dt = time.perf_counter() - t0
-        last = [l for l in p.stdout.strip().splitlines() if l.strip()][-1:] or [""]
+        last = [line for line in p.stdout.strip().splitlines() if line.strip()][-1:] or [""]
         if p.returncode == 0:
             return "survived", dt, last[0]
         if p.returncode == 1:
-            failed = [l for l in p.stdout.splitlines() if l.startswith("FAILED")][:1]
+            failed = [line for line in p.stdout.splitlines() if line.startswith("FAILED")][:1]
             return "killed", dt, (failed or last)[0]
         return "error", dt, last[0]
 

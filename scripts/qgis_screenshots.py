@@ -20,8 +20,16 @@ from processing.core.Processing import Processing  # noqa: E402
 
 Processing.initialize()
 import processing  # noqa: E402
-from qgis.core import (QgsApplication, QgsLineSymbol, QgsMapRendererParallelJob, QgsMapSettings,  # noqa: E402
-                       QgsProject, QgsRectangle, QgsSingleSymbolRenderer, QgsVectorLayer)
+from qgis.core import (  # noqa: E402
+    QgsApplication,
+    QgsLineSymbol,
+    QgsMapRendererParallelJob,
+    QgsMapSettings,
+    QgsProject,
+    QgsRectangle,
+    QgsSingleSymbolRenderer,
+    QgsVectorLayer,
+)
 from qgis.PyQt.QtCore import QSize  # noqa: E402
 from qgis.PyQt.QtGui import QColor, QImage, QPainter  # noqa: E402
 from qgis.PyQt.QtWidgets import QApplication  # noqa: E402

@@ -85,14 +85,14 @@ def polyline_distance(pts, coords, offsets):
         segs_b.append(c[1:])
     if not segs_a:
         return np.full(len(pts), np.inf)
-    A, B = np.concatenate(segs_a), np.concatenate(segs_b)
+    seg_a, seg_b = np.concatenate(segs_a), np.concatenate(segs_b)
     pts = np.asarray(pts, float)
-    d = B - A
+    d = seg_b - seg_a
     dd = np.maximum((d * d).sum(1), 1e-300)
     best = np.full(len(pts), np.inf)
     for i in range(0, len(pts), 256):
         p = pts[i:i + 256, None, :]
-        t = np.clip(((p - A) * d).sum(-1) / dd, 0, 1)
-        proj = A + t[..., None] * d
+        t = np.clip(((p - seg_a) * d).sum(-1) / dd, 0, 1)
+        proj = seg_a + t[..., None] * d
         best[i:i + 256] = np.hypot(*(p - proj).transpose(2, 0, 1)).min(axis=1)
     return best

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from shapes import (circle, dist_to_segments, ellipse, points_on_segments, polyline_distance,
-                    rectangle, skeleton)
 from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL
+
+from shapes import circle, dist_to_segments, ellipse, points_on_segments, polyline_distance, rectangle, skeleton
 
 
 @pytest.mark.parametrize("n,r,centre", [(64, 100.0, (0.0, 0.0)), (1000, 1000.0, (-50.0, 20.0))])

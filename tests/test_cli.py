@@ -8,8 +8,9 @@ import fiona
 import numpy as np
 import pytest
 
-from conftest import ROOT, shared_file
 from terrain_skeleton.core.cli.skeleton import main
+
+from conftest import ROOT, shared_file
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 BIN = os.path.dirname(sys.executable)
@@ -56,7 +57,7 @@ def test_threshold_and_scales_change_pruning(tmp_path, capsys):
 def test_bad_input_is_one_line_exit_2(args, needle, tmp_path, capsys):
     out = tmp_path / "out.gpkg"
     code, err = run_cli(args + ["-o", str(out)], capsys)
-    lines = [l for l in err.strip().splitlines() if "error" in l]
+    lines = [line for line in err.strip().splitlines() if "error" in line]
     assert code == 2
     assert len(lines) == 1 and lines[0].startswith("terrain-skeleton: error:") and needle in lines[0]
     assert "Traceback" not in err

@@ -20,10 +20,10 @@ def abe_crust(samples, chunk=256):
     """
     tri = Delaunay(samples)
     s, nb = tri.simplices, tri.neighbors
-    A_, B_, C_ = samples[s[:, 0]], samples[s[:, 1]], samples[s[:, 2]]
-    M = np.stack([B_ - A_, C_ - A_], axis=1) * 2.0
-    rhs = np.stack([(B_ * B_).sum(1) - (A_ * A_).sum(1), (C_ * C_).sum(1) - (A_ * A_).sum(1)], axis=1)
-    centres = np.linalg.solve(M, rhs[..., None])[..., 0]
+    ta, tb, tc = samples[s[:, 0]], samples[s[:, 1]], samples[s[:, 2]]
+    m2 = np.stack([tb - ta, tc - ta], axis=1) * 2.0
+    rhs = np.stack([(tb * tb).sum(1) - (ta * ta).sum(1), (tc * tc).sum(1) - (ta * ta).sum(1)], axis=1)
+    centres = np.linalg.solve(m2, rhs[..., None])[..., 0]
     t = np.repeat(np.arange(len(s)), 3)
     k = np.tile(np.arange(3), len(s))
     other = nb.ravel()
@@ -42,18 +42,18 @@ def abe_crust(samples, chunk=256):
     edges = set()
     for i in range(0, len(p), chunk):
         sl = slice(i, i + chunk)
-        P = samples[p[sl]][:, None, :]
-        U = centres[None, :, :] - P                    # Voronoi vertices relative to p
-        V = (v[sl] - samples[p[sl]])[:, None, :]
-        A = (U * U).sum(-1) - 2.0 * (V * U).sum(-1)
-        B = -2.0 * (d[sl][:, None, :] * U).sum(-1)
-        scale = (U * U).sum(-1).max(axis=1) + 1.0
+        p_xy = samples[p[sl]][:, None, :]
+        u_rel = centres[None, :, :] - p_xy                    # Voronoi vertices relative to p
+        v_rel = (v[sl] - samples[p[sl]])[:, None, :]
+        qa = (u_rel * u_rel).sum(-1) - 2.0 * (v_rel * u_rel).sum(-1)
+        qb = -2.0 * (d[sl][:, None, :] * u_rel).sum(-1)
+        scale = (u_rel * u_rel).sum(-1).max(axis=1) + 1.0
         eps = 1e-9 * scale[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
-            r = -A / B
-        lo = np.max(np.where(B > 0, r, -np.inf), axis=1, initial=-np.inf)
-        hi = np.min(np.where(B < 0, r, np.inf), axis=1, initial=np.inf)
-        flat_ok = np.all(np.where(B == 0, A >= -eps, True), axis=1)
+            r = -qa / qb
+        lo = np.max(np.where(qb > 0, r, -np.inf), axis=1, initial=-np.inf)
+        hi = np.min(np.where(qb < 0, r, np.inf), axis=1, initial=np.inf)
+        flat_ok = np.all(np.where(qb == 0, qa >= -eps, True), axis=1)
         lo = np.maximum(lo, 0.0)
         hi = np.minimum(hi, tmax[sl])
         ok = flat_ok & (lo <= hi + 1e-9)

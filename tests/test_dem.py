@@ -5,16 +5,25 @@ import os
 import numpy as np
 import pytest
 
-from shapes import ring_parts
 from terrain_skeleton.core import Params, build_layers
+from terrain_skeleton.core.cli.dem import main
 from terrain_skeleton.core.dem.grid import flat_cells, rasterize
-from terrain_skeleton.core.dem.points import CAP, SIDE_CHECKED, SIDE_LANDFORM, SIDE_SIGHT, SIDE_SLOPE, face_sides, level_points
+from terrain_skeleton.core.dem.points import (
+    CAP,
+    SIDE_CHECKED,
+    SIDE_LANDFORM,
+    SIDE_SIGHT,
+    SIDE_SLOPE,
+    face_sides,
+    level_points,
+)
 from terrain_skeleton.core.dem.rays import crossing_counts, open_end_walls
 from terrain_skeleton.core.dem.surface import build_surface
 from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
 from terrain_skeleton.core.geometry import in_convex_polygon
 from terrain_skeleton.core.model import NODATA, Grid
-from terrain_skeleton.core.cli.dem import main
+
+from shapes import ring_parts
 
 rasterio = pytest.importorskip("rasterio")
 
@@ -459,9 +468,9 @@ def _l_shaped_ridges():
         return amp * np.cos(2 * np.pi * y / lam) + slope * x
 
     x, y = np.linspace(0, 1200, 121), np.linspace(-400, 400, 81)
-    X, Y = np.meshgrid(x, y)
-    Z = np.ma.masked_array(f(X, Y), mask=(X > 600) & (Y > 0))
-    gen = contourpy.contour_generator(x, y, Z)
+    gx, gy = np.meshgrid(x, y)
+    gz = np.ma.masked_array(f(gx, gy), mask=(gx > 600) & (gy > 0))
+    gen = contourpy.contour_generator(x, y, gz)
     parts = []
     for z in np.arange(-45.0, 105.0, 10.0):
         for line in gen.lines(z):
@@ -547,11 +556,11 @@ def test_domain_rows_and_points_agree_with_a_hand_checked_polygon():
     x = np.arange(-5.0, 110.0, 10.0)
     y = np.arange(105.0, -10.0, -10.0)
     rows = domain_rows(d, x, y)
-    X, Y = np.meshgrid(x, y)
-    truth = ((X > 0) & (X < 100) & (Y > 0) & (Y < 100)) & ~((X > 30) & (X < 70) & (Y > 30) & (Y < 70))
+    gx, gy = np.meshgrid(x, y)
+    truth = ((gx > 0) & (gx < 100) & (gy > 0) & (gy < 100)) & ~((gx > 30) & (gx < 70) & (gy > 30) & (gy < 70))
     assert truth.sum() > 50 and (~truth).sum() > 50
     assert np.array_equal(rows, truth)
-    assert np.array_equal(in_domain(np.column_stack([X.ravel(), Y.ravel()]), d), truth.ravel())
+    assert np.array_equal(in_domain(np.column_stack([gx.ravel(), gy.ravel()]), d), truth.ravel())
 
 
 def test_cli_domain_makes_cells_outside_nodata(tmp_path, capsys):
@@ -561,11 +570,13 @@ def test_cli_domain_makes_cells_outside_nodata(tmp_path, capsys):
     x0, y0 = 500_000.0, 5_000_000.0
     dom = tmp_path / "west.geojson"
     ring = [[x0 - 1000, y0 - 1000], [x0, y0 - 1000], [x0, y0 + 1000], [x0 - 1000, y0 + 1000], [x0 - 1000, y0 - 1000]]
-    dom.write_text(json.dumps({"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "EPSG:32633"}},
+    dom.write_text(json.dumps({"type": "FeatureCollection",
+                               "crs": {"type": "name", "properties": {"name": "EPSG:32633"}},
                                "features": [{"type": "Feature", "properties": {},
                                              "geometry": {"type": "Polygon", "coordinates": [ring]}}]}))
     out = tmp_path / "dem.tif"
-    code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "--domain", str(dom), "-o", str(out)], capsys)
+    code, err = cli([src, "--elevation-field", "elev", "--resolution", "10", "--domain", str(dom), "-o", str(out)],
+                    capsys)
     assert code == 0, err
     with rasterio.open(out) as r:
         a = r.read(1)
@@ -589,8 +600,8 @@ def _v_valley_layers():
     opening south, planar facets meeting in a straight valley along x = 0."""
     contourpy = pytest.importorskip("contourpy")
     x, y = np.linspace(-500, 500, 101), np.linspace(0, 1000, 101)
-    X, Y = np.meshgrid(x, y)
-    gen = contourpy.contour_generator(x, y, 0.2 * np.abs(X) + 0.1 * Y)
+    gx, gy = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(x, y, 0.2 * np.abs(gx) + 0.1 * gy)
     parts = [(line, False, z, k) for k, (z, line) in enumerate(
         (z, line) for z in np.arange(40.5, 120.0, 10.0) for line in gen.lines(z))]
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
@@ -619,12 +630,12 @@ def test_a_crest_that_runs_out_of_the_data_keeps_its_height():
     stays between the levels: its height there is the analytic 5, not the flat TIN's 0.5."""
     contourpy = pytest.importorskip("contourpy")
     x, y = np.linspace(0, 2000, 201), np.linspace(-600, 600, 121)
-    X, Y = np.meshgrid(x, y)
+    gx, gy = np.meshgrid(x, y)
 
     def f(x, y):
         return 5 - 0.1 * np.abs(y) + 0.05 * np.maximum(0, x - 1000)
 
-    gen = contourpy.contour_generator(x, y, f(X, Y))
+    gen = contourpy.contour_generator(x, y, f(gx, gy))
     parts = [(line, False, z, k) for k, (z, line) in enumerate(
         (z, line) for z in np.arange(-49.5, 55.0, 10.0) for line in gen.lines(z))]
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)

@@ -11,8 +11,14 @@ qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python
 rasterio = pytest.importorskip("rasterio")
 pytestmark = pytest.mark.qgis
 
-from qgis.core import (QgsApplication, QgsProcessingContext, QgsProcessingException,  # noqa: E402
-                       QgsProcessingFeedback, QgsProject, QgsRasterLayer)
+from qgis.core import (  # noqa: E402
+    QgsApplication,
+    QgsProcessingContext,
+    QgsProcessingException,
+    QgsProcessingFeedback,
+    QgsProject,
+    QgsRasterLayer,
+)
 
 from terrain_skeleton.core.cli.dem import main as dem_main  # noqa: E402
 
@@ -91,7 +97,8 @@ def test_grid_of_a_raster_and_an_extent(qgis_app, tmp_path):
     out2 = str(tmp_path / "qgis_extent.tif")
     run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 25.0,
              "EXTENT": f"{x0},{x0 + 1000},{y0},{y0 + 500} [EPSG:32634]", "OUTPUT": out2})
-    e = cli_dem(tmp_path, "cli_extent.tif", "--resolution", "25", "--extent", str(x0), str(y0), str(x0 + 1000), str(y0 + 500))
+    e = cli_dem(tmp_path, "cli_extent.tif", "--resolution", "25",
+                "--extent", str(x0), str(y0), str(x0 + 1000), str(y0 + 500))
     np.testing.assert_array_equal(read(out2)[0], e[0])
     assert read(out2)[1] == e[1]
 
@@ -139,6 +146,7 @@ def test_loaded_dem_is_a_hillshade(qgis_app, tmp_path):
 def test_qgis_process_headless_run(qgis_app, tmp_path):
     """`qgis_process run terrainskeleton:contourdem` writes the command line's DEM."""
     import subprocess
+
     from test_qgis import QGIS_PROCESS, headless_env
     if not os.path.exists(QGIS_PROCESS):
         pytest.skip("qgis_process.bin not installed")
@@ -160,6 +168,7 @@ def test_domain_layer_equals_the_command_line_domain(qgis_app, tmp_path):
     """A DOMAIN polygon in EPSG:4326 (reprojected to the contours' UTM 34N by both doors): the
     same DEM as terrain-dem --domain, nodata outside the polygon."""
     import json
+
     from pyproj import Transformer
     with rasterio.open(cli_dem_path(tmp_path)) as r:
         b = r.bounds

@@ -18,6 +18,7 @@ qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python
 pytestmark = pytest.mark.qgis
 
 from test_qgis import qgis_app, run_alg, table  # noqa: E402,F401  (the fixture starts QGIS)
+
 from terrain_skeleton.core.cli.skeleton import main as cli_main  # noqa: E402
 from terrain_skeleton.core.crs import is_undefined  # noqa: E402
 
@@ -141,7 +142,7 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
         assert CRS.from_user_input(c_crs).equals(CRS.from_user_input(expect_crs))
         assert CRS.from_user_input(q_crs).equals(CRS.from_user_input(expect_crs))
     # the same facts in both logs: the CLI's lines are the QGIS log's lines
-    cli_lines = [l.split(": ", 1)[1] for l in err.splitlines()]
+    cli_lines = [line.split(": ", 1)[1] for line in err.splitlines()]
     text = " | ".join(qgis_log(log)).lower()
     for line in cli_lines:
         if line.startswith(("read ", "densification", "joined", "warning: skipped", "SVO")) or "kept and" in line:
@@ -172,7 +173,7 @@ def test_both_doors_refuse_the_same(qgis_app, tmp_path, capsys, kind, needle):
         src = write_gpkg(tmp_path / "deg.gpkg", transformed(lines, "EPSG:4326"), "EPSG:4326", srs_id=0)
     elif kind == "two z in one feature":
         import fiona
-        (a, za), (b, zb) = lines[0], [l for l in lines if l[1] != lines[0][1]][0]
+        (a, za), (b, zb) = lines[0], [line for line in lines if line[1] != lines[0][1]][0]
         src = str(tmp_path / "multiz.gpkg")
         with fiona.open(src, "w", driver="GPKG", crs="EPSG:32634",
                         schema={"geometry": "3D MultiLineString", "properties": {}}) as dst:

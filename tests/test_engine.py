@@ -9,51 +9,17 @@ import numpy as np
 import pytest
 import shapely
 
-from terrain_skeleton.core import Params
-from terrain_skeleton.core import io
-from terrain_skeleton.core.skeleton.run import run_skeleton
-from terrain_skeleton.core.source import ContoursSource
+from terrain_skeleton.core import Params, io
 from terrain_skeleton.core.io.output import GeoPackageWriter
-from terrain_skeleton.core.io.tables import (Column, Table, concat_tables, linestrings_z_wkb, points_z_wkb,
-                                             wkb_objects)
+from terrain_skeleton.core.io.tables import Column, Table, concat_tables, linestrings_z_wkb, points_z_wkb, wkb_objects
 from terrain_skeleton.core.levels import build_layers
-from terrain_skeleton.core.skeleton.run import compute_skeleton
+from terrain_skeleton.core.skeleton.run import compute_skeleton, run_skeleton
+from terrain_skeleton.core.source import ContoursSource
+
+from collect import Collect, assert_same_files, read_back, same_tables, signature
 
 HERE = os.path.dirname(__file__)
 DEMO = os.path.join(HERE, "..", "data", "baranja_contours_10m.gpkg")
-
-
-class Collect:
-    """A writer that keeps every table it is given, in order."""
-
-    def __init__(self):
-        self.tables = []
-
-    def write(self, table):
-        self.tables.append(table)
-
-    def layer(self, name):
-        return [t for t in self.tables if t.name == name]
-
-
-def _signature(tables):
-    """Everything a table list says, as plain arrays, in the order written (empty tables dropped)."""
-    out = []
-    for t in tables:
-        if len(t) == 0:
-            continue
-        out.append((t.name, t.coords, t.offsets, [(c.name, c.values, c.null) for c in t.columns]))
-    return out
-
-
-def _same(a, b):
-    assert len(a) == len(b)
-    for (na, ca, oa, fa), (nb, cb, ob, fb) in zip(a, b):
-        assert na == nb
-        assert np.array_equal(ca, cb) and np.array_equal(oa, ob)
-        for (xa, va, ma), (xb, vb, mb) in zip(fa, fb):
-            assert xa == xb and np.array_equal(va, vb)
-            assert (ma is None and mb is None) or np.array_equal(ma, mb)
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +42,7 @@ def test_stream_equals_whole_run(demo, serial):
     whole = io.result_tables(compute_skeleton(ContoursSource.from_layers(layers, origin), Params()))
     for t in whole:
         streamed = concat_tables(w.layer(t.name))
-        _same(_signature([streamed]), _signature([t]))
+        same_tables(signature([streamed]), signature([t]))
     assert report.arcs == len(whole[2]) and report.spheres == len(whole[4])
     assert len(report.levels) == len(layers)
 
@@ -98,7 +64,7 @@ def test_workers_give_identical_output(demo, serial):
     w1, r1 = serial
     w2 = Collect()
     r2 = run_skeleton(ContoursSource(demo), Params(), w2, workers=2, spheres=True)
-    _same(_signature(w1.tables), _signature(w2.tables))
+    same_tables(signature(w1.tables), signature(w2.tables))
     assert r1 == r2
 
 
@@ -110,14 +76,14 @@ def test_dask_local_cluster_gives_identical_output(demo, serial):
         w3 = Collect()
         r3 = run_skeleton(ContoursSource(demo), Params(), w3, scheduler=cluster.scheduler_address,
                           spheres=True)
-    _same(_signature(w1.tables), _signature(w3.tables))
+    same_tables(signature(w1.tables), signature(w3.tables))
     assert r1 == r3
 
 
 def test_unreachable_scheduler_is_one_line(demo, monkeypatch):
     pytest.importorskip("distributed")
-    from terrain_skeleton.core.skeleton import run as engine
     from terrain_skeleton.core.model import InputError
+    from terrain_skeleton.core.skeleton import run as engine
     monkeypatch.setattr(engine, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(InputError, match="Dask scheduler"):
         run_skeleton(ContoursSource(demo), Params(), Collect(), scheduler="tcp://127.0.0.1:9")
@@ -137,8 +103,8 @@ def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
     """A scheduler with no worker: the run says it waits, then stops with one line (it used to
     wait for ever without a word)."""
     distributed = pytest.importorskip("distributed")
-    from terrain_skeleton.core.skeleton import run as engine
     from terrain_skeleton.core.model import ClusterError
+    from terrain_skeleton.core.skeleton import run as engine
     monkeypatch.setattr(engine, "WORKER_TIMEOUT", 2.0)
     said = []
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
@@ -152,8 +118,8 @@ def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
 
 def test_cli_cluster_without_workers_exit_1_one_line(tmp_path, capsys, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from terrain_skeleton.core.skeleton import run as engine
     from terrain_skeleton.core.cli.skeleton import main
+    from terrain_skeleton.core.skeleton import run as engine
     monkeypatch.setattr(engine, "WORKER_TIMEOUT", 1.0)
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
                                   silence_logs=50) as cluster:
@@ -171,8 +137,8 @@ def test_lost_scheduler_is_one_line():
     is a CancelledError) or whose connection closed is a ClusterError, not an internal error."""
     import asyncio
     pytest.importorskip("distributed")
-    from terrain_skeleton.core.skeleton.run import _Dask
     from terrain_skeleton.core.model import ClusterError
+    from terrain_skeleton.core.skeleton.run import DaskExecutor
 
     class Gone:
         def __init__(self, exc):
@@ -180,7 +146,7 @@ def test_lost_scheduler_is_one_line():
 
         def result(self):
             raise self.exc
-    dask = _Dask.__new__(_Dask)
+    dask = DaskExecutor.__new__(DaskExecutor)
     dask.address = "tcp://10.0.0.1:8786"
     from distributed.client import FutureCancelledError
     from distributed.comm.core import CommClosedError
@@ -247,35 +213,6 @@ def test_wkb_encoders_agree_with_shapely():
         assert np.array_equal(shapely.get_coordinates(g, include_z=True)[0], coords[k])
 
 
-def _read_back(path):
-    """{layer: (fids, 3D coordinates of all features, {field: values})} read with GDAL."""
-    import pyogrio
-    import pyogrio.raw
-    out = {}
-    for name, _ in pyogrio.list_layers(path):
-        meta, fids, geoms, values = pyogrio.raw.read(path, layer=name, return_fids=True)
-        g = shapely.from_wkb(geoms)
-        out[name] = (fids, shapely.get_coordinates(g, include_z=True),
-                     dict(zip(meta["fields"], values)))
-    return out
-
-
-def _assert_same_files(a, b):
-    da, db = _read_back(a), _read_back(b)
-    assert sorted(da) == sorted(db)
-    for name in da:
-        (fa, ca, va), (fb, cb, vb) = da[name], db[name]
-        assert np.array_equal(fa, fb), name           # same fids
-        assert np.array_equal(ca, cb), name
-        assert list(va) == list(vb)
-        for col in va:
-            x, y = va[col], vb[col]
-            if x.dtype == object:
-                assert list(x) == list(y), (name, col)
-            else:
-                assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (name, col)
-
-
 def test_arrow_and_raw_writers_write_the_same_file(demo, serial, tmp_path):
     pytest.importorskip("pyarrow")
     w, _ = serial
@@ -286,8 +223,8 @@ def test_arrow_and_raw_writers_write_the_same_file(demo, serial, tmp_path):
             for t in w.tables:
                 writer.write(t)
         paths.append(path)
-    _assert_same_files(*paths)
-    got = _read_back(paths[0])
+    assert_same_files(*paths)
+    got = read_back(paths[0])
     assert len(got["arcs"][0]) == sum(len(t) for t in w.layer("arcs"))
     # NULL residuals (infinite) and NULL contour ids (background) survive
     fields = got["skeleton"][2]
@@ -324,7 +261,8 @@ def test_console_write_imports_no_pandas(tmp_path):
     pytest.importorskip("pandas")
     pytest.importorskip("pyarrow")
     out = tmp_path / "o.gpkg"
-    code = ("import sys; from terrain_skeleton.core.cli.args import lean_pyogrio; from terrain_skeleton.core.cli.skeleton import main; lean_pyogrio(); "
+    code = ("import sys; from terrain_skeleton.core.cli.args import lean_pyogrio; "
+            "from terrain_skeleton.core.cli.skeleton import main; lean_pyogrio(); "
             f"code = main([{DEMO!r}, '--elevation-field', 'elev', '-o', {str(out)!r}, '--quiet']); "
             "print(code, 'pandas' in sys.modules)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -370,11 +308,12 @@ def test_cli_workers_write_identical_files(tmp_path):
     a, b = str(tmp_path / "a.gpkg"), str(tmp_path / "b.gpkg")
     assert main([DEMO, "-o", a, "--quiet", "--spheres"]) == 0
     assert main([DEMO, "-o", b, "--quiet", "--spheres", "--workers", "2"]) == 0
-    _assert_same_files(a, b)
+    assert_same_files(a, b)
 
 
 def test_cli_spheres_are_optional(tmp_path):
     import pyogrio
+
     from terrain_skeleton.core.cli.skeleton import main
     a = str(tmp_path / "a.gpkg")
     assert main([DEMO, "-o", a, "--quiet"]) == 0

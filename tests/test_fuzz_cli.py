@@ -15,7 +15,8 @@ import fiona
 import numpy as np
 import pyogrio
 import shapely
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from terrain_skeleton.core.cli.skeleton import main
 
@@ -61,7 +62,8 @@ def _geometry(kind, rng, scale, offset, features):
     if kind == "duplicate" and features:
         return features[int(rng.integers(len(features)))][:2]
     if kind == "crossing":
-        return "LineString", np.array([c - scale * 80, c + scale * 80, c + scale * np.array([80, -80]), c - scale * np.array([80, -80])])
+        return "LineString", np.array([c - scale * 80, c + scale * 80, c + scale * np.array([80, -80]),
+                                       c - scale * np.array([80, -80])])
     if kind == "touching" and features and features[-1][0] == "LineString" and len(features[-1][1]) > 3:
         v = np.asarray(features[-1][1])[0]
         return "LineString", np.vstack([v, v + scale * np.array([10, 5]), v + scale * np.array([12, -4]), v])
@@ -192,11 +194,12 @@ def write_input(folder, fmt, use_z, feats, crs, field_type="float"):
         path = os.path.join(folder, "in.gpkg")
         driver = "GPKG"
     schema = {"geometry": gtype, "properties": {"elev": field_type}}
-    convert = {"float": lambda z: z, "int": lambda z: None if z is None or not np.isfinite(z) or abs(z) > 2 ** 62 else int(z),
+    convert = {"float": lambda z: z,
+               "int": lambda z: None if z is None or not np.isfinite(z) or abs(z) > 2 ** 62 else int(z),
                "str": lambda z: None if z is None else repr(z)}[field_type]
     try:
         with fiona.open(path, "w", driver=driver, schema=schema, crs=crs) as dst:
-            for k, g, z in records:
+            for _, g, z in records:
                 dst.write({"geometry": g, "properties": {"elev": convert(z)}})
     except Exception:                                 # the format cannot hold it
         return None
@@ -261,7 +264,7 @@ def test_cli_ends_cleanly_on_anything(case):
         err = err.getvalue()
         assert "Traceback" not in err, err
         assert code in (0, 2), err
-        errors = [l for l in err.splitlines() if l.startswith("terrain-skeleton: error:")]
+        errors = [line for line in err.splitlines() if line.startswith("terrain-skeleton: error:")]
         if code == 2:
             assert len(errors) == 1, err
             assert os.listdir(out_dir) == [], os.listdir(out_dir)

@@ -11,12 +11,13 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import shared_file
 from terrain_skeleton.core import io
 from terrain_skeleton.core.generalize.level import generalize_layer, generalize_levels
 from terrain_skeleton.core.generalize.params import GeneralizeParams
-from terrain_skeleton.core.model import ContourLayer, InputError
 from terrain_skeleton.core.levels import build_layers, extent_of
+from terrain_skeleton.core.model import ContourLayer, InputError
+
+from conftest import shared_file
 
 
 def layer(parts, closed, z=0.0, index=0):

@@ -4,12 +4,12 @@ import subprocess
 import sys
 
 import fiona
-import numpy as np
 import pytest
 import shapely
 
-from conftest import ROOT, shared_file
 from terrain_skeleton.core.cli.generalize import main
+
+from conftest import ROOT, shared_file
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 BIN = os.path.dirname(sys.executable)

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from terrain_skeleton.core import ContourLayer
-from terrain_skeleton.core.skeleton.sampling import densify
 from terrain_skeleton.core.geometry import circumcentres, clip_segments, order_chains
+from terrain_skeleton.core.skeleton.sampling import densify
 
 
 def test_order_chains_walks_paths_and_cycles():
@@ -114,7 +114,10 @@ def test_densify_nearly_coincident_lines_stay_small(case):
     if case == "shared stretch":
         # the shared side is one segment of one part (the other part's twin of it is dropped)
         a, b = s.xy[s.seg[:, 0]], s.xy[s.seg[:, 1]]
-        at = lambda p, c: np.hypot(*(p - c).T) < 1e-3
+
+        def at(p, c):
+            return np.hypot(*(p - c).T) < 1e-3
+
         o, c = np.array([0.0, 0.0]), np.array([400.0, 400.0])
         shared = (at(a, o) & at(b, c)) | (at(a, c) & at(b, o))
         assert shared.sum() == 1 and s.stats["merged_samples"] == 2
@@ -139,7 +142,7 @@ def _delaunay_side_radii(xy, sa, sb):
     tri = Delaunay(xy)
     out = np.full(len(sa), np.inf)
     where = {}
-    for t, (i, j, k) in enumerate(tri.simplices):
+    for i, j, k in tri.simplices:
         a, b, c = xy[i], xy[j], xy[k]
         la, lb, lc = np.linalg.norm(b - c), np.linalg.norm(a - c), np.linalg.norm(a - b)
         area = abs((b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0]) / 2
@@ -157,6 +160,7 @@ def test_segment_radii_without_triangulating_agree_with_delaunay(seed):
     """SPEC §14's r(pq) found around each segment equals the triangulation's, for Delaunay
     edges and for segments that are not edges, wherever it is below the reach asked for."""
     from scipy.spatial import Delaunay
+
     from terrain_skeleton.core.skeleton.sampling import segment_radii
     rng = np.random.default_rng(seed)
     xy = rng.random((300, 2)) * 100.0

@@ -5,9 +5,10 @@ import os
 import numpy as np
 import pytest
 
-from shapes import circle, dist_to_segments, points_on_segments, polyline_distance, skeleton
 from terrain_skeleton.core import EXTERNAL, INTERNAL, RIDGE, UNKNOWN, VALLEY, Domain
-from terrain_skeleton.core.model import END, NODE_KINDS, PIT, SUMMIT
+from terrain_skeleton.core.model import NODE_KINDS, PIT, SUMMIT
+
+from shapes import circle, dist_to_segments, points_on_segments, polyline_distance, skeleton
 
 
 def ngon(n, r, centre=(0.0, 0.0)):
@@ -106,8 +107,8 @@ def _contoured(f, x, y, levels):
     """Contour lines of f on the grid x × y with contourpy (linear interpolation on a grid, as
     any contouring tool does), as skeleton() parts."""
     contourpy = pytest.importorskip("contourpy")
-    X, Y = np.meshgrid(x, y)
-    gen = contourpy.contour_generator(x, y, f(X, Y))
+    gx, gy = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(x, y, f(gx, gy))
     parts = []
     for z in levels:
         for line in gen.lines(z):
@@ -241,8 +242,10 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
     leads down level by level to the lowest level."""
     nx = pytest.importorskip("networkx")
     import pyogrio.raw
-    from conftest import ROOT
+
     from terrain_skeleton.core.cli.skeleton import main
+
+    from conftest import ROOT
 
     out = str(tmp_path / "g.gpkg")
     assert main([os.path.join(ROOT, "data", "baranja_contours_10m.gpkg"), "--elevation-field", "elev",
@@ -287,8 +290,7 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
 # --- the kernels of the graph stage against brute force ---------------------------------------
 
 def test_crosses_segments_against_all_pairs():
-    from terrain_skeleton.core.geometry import cross2
-    from terrain_skeleton.core.geometry import crosses_segments
+    from terrain_skeleton.core.geometry import cross2, crosses_segments
     rng = np.random.default_rng(2)
     for trial in range(120):
         k, s = rng.integers(1, 150), rng.integers(1, 200)
@@ -322,7 +324,7 @@ def test_crosses_segments_against_all_pairs():
 def test_point_location_walk_agrees_with_qhull():
     from terrain_skeleton.core.skeleton.crust import triangulation
     rng = np.random.default_rng(0)
-    for trial in range(20):
+    for _ in range(20):
         # random samples plus a straight run of equally spaced ones (cocircular, flat slivers)
         xy = np.concatenate([rng.uniform(size=(300, 2)), np.column_stack([np.linspace(0, 1, 40), np.zeros(40)])])
         tri = triangulation(xy * 1000 + 5e5)
@@ -353,7 +355,8 @@ def test_no_summit_or_pit_beyond_the_domain():
     inside = Domain.from_rings([[(0, 0), (2000, 0), (2000, 2000), (0, 2000)]])
     full = skeleton(hill + pit)
     part = skeleton(hill + pit, domain=inside)
-    kinds = lambda res: sorted(NODE_KINDS[k] for lay in res.layers for k in lay.nodes.kind if NODE_KINDS[k] in ("summit", "pit"))
+    def kinds(res):
+        return sorted(NODE_KINDS[k] for lay in res.layers for k in lay.nodes.kind if NODE_KINDS[k] in ("summit", "pit"))
     assert kinds(full) == ["pit", "summit"]
     assert kinds(part) == ["summit"]
 
@@ -371,15 +374,15 @@ def test_degenerate_spheres_on_a_cone_follow_the_analytic_rule(slope, factor):
     parts = [(np.column_stack([r * np.cos(t), r * np.sin(t)]), True, 1000.0 - slope * r) for r in radii]
     res = skeleton(parts, sphere_factor=factor, threshold=0.0)
     d = 100.0
-    R = np.array(radii[1:])                      # the top ring has no level above
-    off = slope * d / 2 + d / (2 * slope) - R / slope
-    expect_r = np.hypot(R, off)
-    keep = expect_r <= factor * R
+    ring_radii = np.array(radii[1:])                      # the top ring has no level above
+    off = slope * d / 2 + d / (2 * slope) - ring_radii / slope
+    expect_r = np.hypot(ring_radii, off)
+    keep = expect_r <= factor * ring_radii
     got = res.spheres
     assert len(got.radius) == keep.sum() and res.degenerate_spheres == (~keep).sum()
     order = np.argsort(got.radius)
     assert np.allclose(got.radius[order], np.sort(expect_r[keep]), rtol=1e-6)
-    z = 1000.0 - slope * R
+    z = 1000.0 - slope * ring_radii
     assert np.allclose(np.sort(got.centre[:, 2]), np.sort((z + off)[keep]), rtol=1e-9, atol=1e-6)
     assert np.allclose(got.centre[:, :2] + res.origin, 0.0, atol=1e-6)
 

@@ -60,8 +60,7 @@ def test_cli_chooses_the_elevation_field_by_its_name(tmp_path, capsys):
 # --------------------------------------------------------------------------------------------
 # the CRS plan (core/crs.py), with truths worked out by hand
 
-from terrain_skeleton.core.crs import (CrsInfo, is_undefined, longitude_span, plan_crs,  # noqa: E402
-                                       utm_epsg, wkt_linear_unit)
+from terrain_skeleton.core.crs import CrsInfo, is_undefined, longitude_span, plan_crs, utm_epsg, wkt_linear_unit  # noqa: E402
 from terrain_skeleton.core.model import InputError  # noqa: E402
 
 WGS84 = CrsInfo("GEOGCS[\"WGS 84\"]", "WGS 84", geographic=True, metres_per_unit=float("nan"), unit="degree")
@@ -206,6 +205,7 @@ def _rings_rows(n=8, cx=500000.0, cy=5000000.0, size=400.0):
 
 def test_truncated_dbf_is_an_error_not_a_silent_loss(tmp_path, capsys):
     import os
+
     from terrain_skeleton.core.cli.skeleton import main
     src = _write(tmp_path / "c.shp", _rings_rows(8), {"elev": "float"}, driver="ESRI Shapefile")
     dbf = tmp_path / "c.dbf"
@@ -218,9 +218,10 @@ def test_truncated_dbf_is_an_error_not_a_silent_loss(tmp_path, capsys):
 
 def test_input_name_with_non_utf8_bytes(tmp_path, capsys):
     import os
+
     from terrain_skeleton.core.cli.skeleton import main
     folder = os.fsencode(str(tmp_path))
-    src = _write(tmp_path / "plain.shp", _rings_rows(4), {"elev": "float"}, driver="ESRI Shapefile")
+    _write(tmp_path / "plain.shp", _rings_rows(4), {"elev": "float"}, driver="ESRI Shapefile")
     for ext in (b".shp", b".shx", b".dbf", b".prj", b".cpg"):
         if os.path.exists(folder + b"/plain" + ext):
             os.rename(folder + b"/plain" + ext, folder + b"/h\xf6he" + ext)   # latin-1 name
@@ -277,10 +278,13 @@ def test_coordinates_beyond_any_map_are_refused(tmp_path, capsys):
 
 def test_level_source_from_a_file_gives_the_levels_in_local_coordinates():
     import os
+
     import pyogrio.raw
     import shapely
-    from conftest import ROOT
+
     from terrain_skeleton.core.io.stream import open_source
+
+    from conftest import ROOT
     demo = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
     src = open_source(demo, elevation_field="elev")
     _, _, wkb, (elev,) = pyogrio.raw.read(demo, columns=["elev"])
@@ -303,6 +307,7 @@ def test_geojson_property_of_mixed_types_does_not_stop_the_read(tmp_path, capsys
     """A property holding numbers in some features and text in others (GDAL types it JSON)
     is not the elevation: the file reads as the same file without it."""
     import json
+
     from terrain_skeleton.core.io.vector import read_contours
 
     def doc(names):
@@ -323,6 +328,7 @@ def test_shapefile_whose_cpg_lies_is_one_line(tmp_path, capsys):
     """A .cpg saying UTF-8 over field names written in Latin-1 (a German 'Höhe'): one line
     naming the file and the .cpg, exit 2, not an internal error."""
     import fiona
+
     from terrain_skeleton.core.cli.skeleton import main
     path = tmp_path / "hoehe.shp"
     t = np.linspace(0, 2 * np.pi, 30, endpoint=False)

@@ -44,7 +44,8 @@ def test_compute_path_needs_only_numpy_and_scipy():
             "from terrain_skeleton.core.source import ContoursSource\n"
             "t = np.linspace(0, 6.28, 50, endpoint=False)\n"
             "xy = np.column_stack([np.cos(t) * 100 * (1 + 0.2 * np.sin(3 * t)), np.sin(t) * 100])\n"
-            "layers, o = build_layers(np.vstack([xy, xy * 0.5]), [0, 50, 100], [True, True], [0.0, 10.0], [1, 2], [0, 0])\n"
+            "layers, o = build_layers(np.vstack([xy, xy * 0.5]), [0, 50, 100], [True, True], [0.0, 10.0],\n"
+            "                         [1, 2], [0, 0])\n"
             "r = compute_skeleton(ContoursSource.from_layers(layers, o), Params(threshold=1.0))\n"
             "assert len(r.layers[0].kept) > 0 and len(r.arcs.upper) > 0\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

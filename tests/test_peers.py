@@ -3,8 +3,9 @@ sparse polygons of a few vertices, where the plain Voronoi skeleton would zig-za
 import numpy as np
 import pytest
 
-from shapes import skeleton
 from terrain_skeleton.core.model import INTERNAL
+
+from shapes import skeleton
 
 SPARSE = {
     "rectangle, 4 vertices": [(0, 0), (1000, 0), (1000, 200), (0, 200)],

@@ -5,15 +5,22 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from conftest import shared_file
+from terrain_skeleton.core import ContourLayer, Params
 from terrain_skeleton.core.geometry import cluster
 from terrain_skeleton.core.io.vector import read_xyz
 from terrain_skeleton.core.levels import build_layers, extent_of
-from terrain_skeleton.core import ContourLayer, Params
-from terrain_skeleton.core.skeleton.crust import (one_step_crust, points_crust, remove_length_outliers, thin_crust,
-                                                 triangulation)
+from terrain_skeleton.core.skeleton.crust import (
+    one_step_crust,
+    points_crust,
+    remove_length_outliers,
+    thin_crust,
+    triangulation,
+)
+
+from conftest import shared_file
 
 
 def thin_one_at_a_time(xy, p, q, crust):

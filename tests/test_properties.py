@@ -6,14 +6,16 @@ import numpy as np
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_crust_oracle import abe_crust, random_curves
 
-from shapes import skeleton
 from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL
 from terrain_skeleton.core.io.output import result_tables
 from terrain_skeleton.core.skeleton.crust import one_step_crust, triangulation
-from test_crust_oracle import abe_crust, random_curves
 
-SETTINGS = settings(max_examples=int(os.environ.get("TS_HYPOTHESIS_EXAMPLES", 60)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+from shapes import skeleton
+
+SETTINGS = settings(max_examples=int(os.environ.get("TS_HYPOTHESIS_EXAMPLES", 60)), deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
 
 
 @st.composite
@@ -143,7 +145,7 @@ def test_topology_classes_heights_arcs(parts):
         assert np.array_equal(t.coords[:, 2], elevation[t.ids])
     # arcs join consecutive levels only
     below = dict(zip(levels[1:], levels[:-1]))
-    assert all(below[u] == l for u, l in zip(res.arcs.z_upper, res.arcs.z_lower))
+    assert all(below[u] == lo for u, lo in zip(res.arcs.z_upper, res.arcs.z_lower))
 
 
 @SETTINGS

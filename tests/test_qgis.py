@@ -15,10 +15,18 @@ from conftest import ROOT, shared_file, start_qgis
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
-from qgis.core import (QgsApplication, QgsFeature, QgsGeometry,  # noqa: E402
-                       QgsProcessingContext, QgsProcessingException, QgsProcessingFeatureSourceDefinition,
-                       QgsProcessingFeedback, QgsProcessingModelAlgorithm, QgsProject, QgsVectorLayer)
-
+from qgis.core import (  # noqa: E402
+    QgsApplication,
+    QgsFeature,
+    QgsGeometry,
+    QgsProcessingContext,
+    QgsProcessingException,
+    QgsProcessingFeatureSourceDefinition,
+    QgsProcessingFeedback,
+    QgsProcessingModelAlgorithm,
+    QgsProject,
+    QgsVectorLayer,
+)
 from qgis.PyQt.QtCore import QVariant  # noqa: E402
 
 from terrain_skeleton.core.cli.skeleton import main as cli_main  # noqa: E402
@@ -96,18 +104,20 @@ def test_provider_and_algorithms(qgis_app):
     reg = QgsApplication.processingRegistry()
     prov = reg.providerById("terrainskeleton")
     assert prov.name() == "Terrain skeleton" and prov.svgIconPath().endswith(".svg")
-    assert sorted(a.id() for a in prov.algorithms()) == ["terrainskeleton:contourdem", "terrainskeleton:crustfrompoints",
-                                                        "terrainskeleton:liopenshaw", "terrainskeleton:skeleton3d"]
+    assert sorted(a.id() for a in prov.algorithms()) == [
+        "terrainskeleton:contourdem", "terrainskeleton:crustfrompoints", "terrainskeleton:liopenshaw",
+        "terrainskeleton:skeleton3d"]
     alg = reg.algorithmById("terrainskeleton:skeleton3d")
     names = [p.name() for p in alg.parameterDefinitions()]
     assert names == ["INPUT", "ELEVATION_FIELD", "MODE", "OUTLIER_SIGMA", "SOURCE_SCALE", "TARGET_SCALE",
-                     "SVO_DIAMETER", "THRESHOLD", "DOMAIN", "MEDIAL_SAMPLING", "SPATIAL_INDEX", "SKELETON", "PRUNED", "ARCS",
-                     "CRUST", "SPHERES", "NODES"]
+                     "SVO_DIAMETER", "THRESHOLD", "DOMAIN", "MEDIAL_SAMPLING", "SPATIAL_INDEX", "SKELETON", "PRUNED",
+                     "ARCS", "CRUST", "SPHERES", "NODES"]
     assert {o.name() for o in alg.outputDefinitions()} >= {"SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"}
     assert "smallest visible object" in alg.shortHelpString().lower()
     assert alg.canExecute()[0]
     # findable and native-looking: tags, short description, groups that are not the provider's name
-    assert {"medial axis", "skeleton", "ridge", "valley", "voronoi", "contour", "terrain", "generalize"} <= set(alg.tags())
+    assert {"medial axis", "skeleton", "ridge", "valley", "voronoi", "contour", "terrain",
+            "generalize"} <= set(alg.tags())
     assert alg.shortDescription()
     assert prov.versionInfo() == terrain_skeleton_version()
     for a in prov.algorithms():
@@ -205,8 +215,8 @@ def test_point_layer_in_default_mode_runs_in_points_mode(qgis_app, tmp_path):
         feats.append(f)
     lyr.dataProvider().addFeatures(feats)
     fb = Logging()
-    result, context = run_alg("terrainskeleton:skeleton3d", {"INPUT": lyr, "SKELETON": "TEMPORARY_OUTPUT",
-                                                             "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}, fb)
+    result, context = run_alg("terrainskeleton:skeleton3d", {
+        "INPUT": lyr, "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}, fb)
     assert any("points mode" in line for line in fb.info), fb.info
     kept = context.takeResultLayer(result["SKELETON"])
     cli_out = tmp_path / "cli.gpkg"
@@ -879,7 +889,8 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
                                  "terrainskeleton:liopenshaw", "terrainskeleton:skeleton3d"]
     assert len(out["runs"]) == 10
     assert all(r["errors"] == [] and r["outputs"] == ["ARCS", "PRUNED", "SKELETON"] for r in out["runs"]), out["runs"]
-    assert not [m for m in out["critical"] if "terrain" in m.lower() or "deleted" in m or "Traceback" in m], out["critical"]
+    bad = [m for m in out["critical"] if "terrain" in m.lower() or "deleted" in m or "Traceback" in m]
+    assert not bad, out["critical"]
     assert out["dialog"] == [True, True], out["dialog_log"]
     assert "not correctly generated" not in out["dialog_log"] and "deleted" not in out["dialog_log"]
     layers = out["layers"]
@@ -910,7 +921,8 @@ def test_crust_from_points_chooses_field_and_checks_it(qgis_app):
     result, context = run_alg("terrainskeleton:crustfrompoints", {"INPUT": lyr, "OUTPUT": "TEMPORARY_OUTPUT"}, fb)
     assert any("'Elevation'" in line and "chosen" in line for line in fb.info), fb.info
     out = context.takeResultLayer(result["OUTPUT"])
-    rings = sorted((f["elevation"], bool(f["closed"]), f.geometry().constGet().nCoordinates()) for f in out.getFeatures())
+    rings = sorted((f["elevation"], bool(f["closed"]), f.geometry().constGet().nCoordinates())
+                   for f in out.getFeatures())
     assert rings == [(100.0, True, 41), (110.0, True, 41), (120.0, True, 41)]
     alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:crustfrompoints")
     ok, msg = alg.checkParameterValues({"INPUT": lyr, "ELEVATION_FIELD": "height", "OUTPUT": "TEMPORARY_OUTPUT"},

@@ -13,9 +13,9 @@ qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python
 pytestmark = pytest.mark.qgis
 
 from qgis.core import QgsApplication, QgsProcessingException, QgsVectorLayer  # noqa: E402
+from test_qgis import QGIS_PROCESS, Logging, qgis_app, qgis_process_env, run_alg  # noqa: E402,F401
 
 from terrain_skeleton.core.cli.generalize import main as cli_main  # noqa: E402
-from test_qgis import QGIS_PROCESS, Logging, qgis_app, qgis_process_env, run_alg  # noqa: E402,F401
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 

@@ -8,8 +8,7 @@ from conftest import ROOT
 pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
-from qgis.core import (QgsProcessingContext, QgsProcessingException, QgsProcessingFeedback,  # noqa: E402
-                       QgsProject, QgsVectorLayer)
+from qgis.core import QgsProcessingContext, QgsProcessingException, QgsProcessingFeedback, QgsProject, QgsVectorLayer  # noqa: E402
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 
@@ -36,6 +35,7 @@ def failing_after(monkeypatch, n_tables, module="skeleton3d"):
     streams its tables level by level through ``common.write_tables_bulk``; crust from points
     writes its one table with it too)."""
     import importlib
+
     from qgis.core import QgsFeature, QgsFeatureSink
     if module == "skeleton3d":
         alg_module, name = importlib.import_module("terrain_skeleton.algorithms.common"), "write_tables_bulk"
@@ -97,8 +97,9 @@ def test_successful_run_keeps_its_outputs(qgis_app, tmp_path):
 
 
 def test_failed_crust_from_points_removes_its_output(qgis_app, tmp_path, monkeypatch):
-    from conftest import shared_file
     from terrain_skeleton.algorithms.crust_from_points import CrustFromPoints
+
+    from conftest import shared_file
     src = shared_file("contours", "olinda_5m_3d.gpkg")
     for out in ("crust.gpkg", "crust.shp"):
         failing_after(monkeypatch, 1, "crust_from_points")

@@ -38,6 +38,7 @@ class Recording(QgsProcessingFeedback):
 def settle(seconds=30):
     """Let QGIS finish its own tasks (the batch dialog's progress task ends when collected)."""
     import gc
+
     from qgis.PyQt.QtWidgets import QApplication
     deadline = time.time() + seconds
     while QgsApplication.taskManager().countActiveTasks() and time.time() < deadline:

@@ -8,12 +8,12 @@ import pytest
 import shapely
 from scipy.spatial import cKDTree
 
-from conftest import shared_file
-from terrain_skeleton.core import Params, build_layers
+from terrain_skeleton.core import Params, build_layers, io
+from terrain_skeleton.core.cli.skeleton import main
 from terrain_skeleton.core.skeleton.run import compute_skeleton
 from terrain_skeleton.core.source import ContoursSource
-from terrain_skeleton.core import io
-from terrain_skeleton.core.cli.skeleton import main
+
+from conftest import shared_file
 
 SETS = {
     "jacksboro": (("contours", "jacksboro_utm17_20m.gpkg"), ["--elevation-field", "ELEV"]),
@@ -226,9 +226,11 @@ def test_landform_agrees_with_the_dem(dem, interval, resolution):
     branch's landform says (goal ≥ 0.97), and ridge vertices lie nearer to the DEM's D8 ridge
     lines than to its valley lines (valleys alike)."""
     import importlib.util
+
     from conftest import ROOT
     path = shared_file("dem", dem)
-    spec = importlib.util.spec_from_file_location("landform_accuracy", os.path.join(ROOT, "scripts", "landform_accuracy.py"))
+    spec = importlib.util.spec_from_file_location("landform_accuracy",
+                                                  os.path.join(ROOT, "scripts", "landform_accuracy.py"))
     la = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(la)
     n, good, unknown, levels, dist = la.accuracy(path, interval, resolution)

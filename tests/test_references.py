@@ -7,20 +7,21 @@ import numpy as np
 import pytest
 import shapely
 
-from shapes import ellipse, skeleton
 from terrain_skeleton.core import ContourLayer, InputError
 from terrain_skeleton.core.cli.skeleton import main
-from terrain_skeleton.core.skeleton.sampling import densify
 from terrain_skeleton.core.skeleton.crust import triangulation
 from terrain_skeleton.core.skeleton.residual import potential_residual
+from terrain_skeleton.core.skeleton.sampling import densify
+
+from shapes import ellipse, skeleton
 
 
 def sphere_through(points):
     """Centre and radius of the sphere through four 3D points: x² + y² + z² + Dx + Ey + Fz + G = 0."""
     a = np.column_stack([points, np.ones(4)])
-    D, E, F, G = np.linalg.solve(a, -(points ** 2).sum(axis=1))
-    centre = -0.5 * np.array([D, E, F])
-    return centre, np.sqrt(centre @ centre - G)
+    cd, ce, cf, cg = np.linalg.solve(a, -(points ** 2).sum(axis=1))
+    centre = -0.5 * np.array([cd, ce, cf])
+    return centre, np.sqrt(centre @ centre - cg)
 
 
 def levels_of_ellipses(z_values, seed=0):
@@ -77,7 +78,7 @@ def test_elevations_whose_differences_overflow_are_refused(tmp_path, capsys):
     src.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
     code = main([str(src), "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "h"])
     err = capsys.readouterr().err
-    lines = [l for l in err.splitlines() if l.startswith("terrain-skeleton: error:")]
+    lines = [line for line in err.splitlines() if line.startswith("terrain-skeleton: error:")]
     assert code == 2 and len(lines) == 1 and "overflow" in lines[0] and "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["big.geojson"]
 
@@ -121,7 +122,8 @@ def test_residuals_equal_the_walk_along_the_ring(clockwise):
     pos = np.zeros(len(s.xy))
     length = np.zeros(3)
     for k, (ring, closed) in enumerate(parts):
-        on = shapely.distance(shapely.points(s.xy), shapely.LineString(np.vstack([ring, ring[:1]]) if closed else ring)) < 1e-9
+        line = shapely.LineString(np.vstack([ring, ring[:1]]) if closed else ring)
+        on = shapely.distance(shapely.points(s.xy), line) < 1e-9
         part[on] = k
         pos[on], length[k] = walk_position(ring, closed, s.xy[on])
     assert (part >= 0).all()
@@ -162,8 +164,9 @@ def test_arcs_join_the_nearest_kept_vertex_below():
 def test_contours_finer_than_their_coordinates_resolve_are_refused():
     # rings 2e-3 across at 1e12, where coordinates keep steps of 1.2e-4: the skeleton would
     # collapse into zero-length output lines
-    from shapes import ring_parts
     from terrain_skeleton.core import build_layers
+
+    from shapes import ring_parts
     parts = [(1e12 + 1e-3 * xy / 300.0, True, z, k) for xy, _, z, k in levels_of_ellipses([0.0, 10.0])]
     with pytest.raises(InputError, match="finer than the coordinates resolve"):
         build_layers(*ring_parts(parts))

@@ -1,11 +1,11 @@
 """The typed run report: counts from the stages, and the same lines for both doors."""
 import numpy as np
 
-from terrain_skeleton.core.model import ContourLayer, Params
 from terrain_skeleton.core.levels import build_layers
+from terrain_skeleton.core.model import Params
+from terrain_skeleton.core.report import LevelReport, ReadReport, RunReport, is_warning, run_report
 from terrain_skeleton.core.skeleton.run import compute_skeleton
 from terrain_skeleton.core.source import ContoursSource
-from terrain_skeleton.core.report import LevelReport, ReadReport, RunReport, is_warning, run_report
 
 
 def _square(x0, y0, side, n_side=5):
@@ -48,12 +48,12 @@ def test_report_lines_name_skips_and_skipped_levels():
     levels = (LevelReport(10.0, 0, parts=2, joined_pieces=1),
               LevelReport(20.0, 1, parts=1, skipped="fewer than three distinct samples"))
     lines = RunReport(read, levels).lines()
-    warnings = [l for l in lines if is_warning(l)]
+    warnings = [line for line in lines if is_warning(line)]
     assert warnings == ["warning: skipped 2 zero-length lines",
                         "warning: level 20 has no skeleton: fewer than three distinct samples"]
     assert "joined 1 line pieces to the contours they continue" in lines
     # after reading, a door prints only the rest
-    assert not any(l.startswith("read ") for l in RunReport(read, levels).lines(include_read=False))
+    assert not any(line.startswith("read ") for line in RunReport(read, levels).lines(include_read=False))
 
 
 def test_level_report_of_ignores_unknown_counts():

@@ -4,13 +4,14 @@ import math
 import numpy as np
 import pytest
 
-from shapes import skeleton
 from terrain_skeleton.core import BACKGROUND, EXTERNAL, INTERNAL, ContourLayer, Params
-from terrain_skeleton.core.skeleton.sampling import densify
 from terrain_skeleton.core.geometry import edge_keys
 from terrain_skeleton.core.skeleton.crust import triangulation
 from terrain_skeleton.core.skeleton.residual import classify, potential_residual
+from terrain_skeleton.core.skeleton.sampling import densify
 from terrain_skeleton.core.skeleton.skeleton import skeleton_graph
+
+from shapes import skeleton
 
 
 def zigzag_rectangle():

@@ -8,11 +8,12 @@ import fiona
 import numpy as np
 import pytest
 
-from conftest import ROOT
-from shapes import circle, skeleton
 from terrain_skeleton.core import InputError
 from terrain_skeleton.core.cli.skeleton import main
 from terrain_skeleton.core.contours import PartCollector
+
+from conftest import ROOT
+from shapes import circle, skeleton
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 
@@ -47,7 +48,7 @@ def cli(args, capsys):
 
 
 def one_error(err):
-    lines = [l for l in err.strip().splitlines() if l.startswith("terrain-skeleton: error:")]
+    lines = [line for line in err.strip().splitlines() if line.startswith("terrain-skeleton: error:")]
     assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
 
@@ -112,7 +113,8 @@ def test_output_replaced_only_when_complete(tmp_path, capsys):
     out = tmp_path / "o.gpkg"
     assert cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet"], capsys)[0] == 0
     first = kept_count(out)
-    assert cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet", "--target-scale", "200000"], capsys)[0] == 0
+    args = [DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet", "--target-scale", "200000"]
+    assert cli(args, capsys)[0] == 0
     assert kept_count(out) < first
     assert sorted(os.listdir(tmp_path)) == ["o.gpkg"]
 
@@ -219,8 +221,9 @@ def test_duplicate_features_and_vertices_change_nothing(tmp_path, capsys):
     doubled = pts[:10] + [pts[9], pts[9]] + pts[10:]
     dup = [(line(doubled), {"h": 1}), (line(ring(100)), {"h": 1}), (line(ring(60, phase=0.03)), {"h": 2})]
     a, b = tmp_path / "a.gpkg", tmp_path / "b.gpkg"
-    assert cli([geojson(tmp_path / "a.geojson", base), "-o", str(a), "--elevation-field", "h", "--quiet"], capsys)[0] == 0
-    assert cli([geojson(tmp_path / "b.geojson", dup), "-o", str(b), "--elevation-field", "h", "--quiet"], capsys)[0] == 0
+    for name, feats, out in (("a", base, a), ("b", dup, b)):
+        assert cli([geojson(tmp_path / f"{name}.geojson", feats), "-o", str(out), "--elevation-field", "h", "--quiet"],
+                   capsys)[0] == 0
     for layer in ("skeleton", "pruned", "arcs"):
         with fiona.open(a, layer=layer) as fa, fiona.open(b, layer=layer) as fb:
             la = sorted(round(f.properties.get("length", 0) or f.properties.get("length_2d", 0), 6) for f in fa)
@@ -294,7 +297,8 @@ def test_polygons_with_holes_and_multilines(tmp_path, capsys):
     feats = [({"type": "Polygon", "coordinates": [outer, hole]}, {"h": 10}),
              ({"type": "MultiLineString", "coordinates": [ring(20, cx=300), ring(10, cx=300)]}, {"h": 10})]
     out = tmp_path / "o.gpkg"
-    assert cli([geojson(tmp_path / "p.geojson", feats), "-o", str(out), "--elevation-field", "h", "--quiet"], capsys)[0] == 0
+    assert cli([geojson(tmp_path / "p.geojson", feats), "-o", str(out), "--elevation-field", "h", "--quiet"],
+               capsys)[0] == 0
     with fiona.open(out, layer="crust") as src:
         crust = list(src)
     assert len(crust) == 4 and all(f.properties["closed"] for f in crust)
@@ -431,7 +435,8 @@ def test_projected_coordinates_in_a_crs_less_geojson(tmp_path, capsys):
     feats = [(line([[x + 500000.0, y + 4.2e6] for x, y in ring(100)]), {"h": 1}),
              (line([[x + 500000.0, y + 4.2e6] for x, y in ring(50)]), {"h": 2})]
     out = tmp_path / "o.gpkg"
-    code, err = cli([geojson(tmp_path / "m.geojson", feats, crs=None), "-o", str(out), "--elevation-field", "h"], capsys)
+    code, err = cli([geojson(tmp_path / "m.geojson", feats, crs=None), "-o", str(out), "--elevation-field", "h"],
+                    capsys)
     assert code == 0 and "not degrees" in err
     with fiona.open(out, layer="skeleton") as src:
         assert len(src) > 0

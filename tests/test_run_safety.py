@@ -12,9 +12,10 @@ import fiona
 import numpy as np
 import pytest
 
-from conftest import ROOT
 from terrain_skeleton.core import InputError, Params
 from terrain_skeleton.core.cli.skeleton import main
+
+from conftest import ROOT
 
 BIN = os.path.dirname(sys.executable)
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
@@ -27,7 +28,7 @@ def cli(args, capsys):
 
 
 def one_error(err):
-    lines = [l for l in err.strip().splitlines() if l.startswith("terrain-skeleton: error:")]
+    lines = [line for line in err.strip().splitlines() if line.startswith("terrain-skeleton: error:")]
     assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
 

@@ -6,15 +6,14 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from terrain_skeleton.core import Params
+from terrain_skeleton.core import Params, io
 from terrain_skeleton.core.io import stream
-from terrain_skeleton.core import io
 from terrain_skeleton.core.model import InputError
 from terrain_skeleton.core.skeleton.run import run_skeleton
 from terrain_skeleton.core.source import ContoursSource
 
+from collect import Collect, assert_same_files, same_tables, signature
 from conftest import shared_file
-from test_engine import Collect, _assert_same_files, _same, _signature
 
 HERE = os.path.dirname(__file__)
 DEMO = os.path.join(HERE, "..", "data", "baranja_contours_10m.gpkg")
@@ -92,7 +91,8 @@ def test_tiny_parts_are_decided_as_by_the_whole_read(tmp_path, small_loads):
              for k in range(30)]
     tiny = 1e-9
     feats += [
-        ({"type": "LineString", "coordinates": [(20.0, 20.0), (20.0 + tiny, 20.0), (20.0, 20.0 + tiny), (20.0, 20.0)]}, 150.0),
+        ({"type": "LineString",
+          "coordinates": [(20.0, 20.0), (20.0 + tiny, 20.0), (20.0, 20.0 + tiny), (20.0, 20.0)]}, 150.0),
         ({"type": "LineString", "coordinates": [(30.0, 30.0), (30.0 + tiny, 30.0), (35.0, 30.0)]}, 151.0),
         ({"type": "LineString", "coordinates": [(40.0, 40.0), (40.0 + tiny, 40.0), (40.0 + 2 * tiny, 40.0)]}, 152.0),
         ({"type": "LineString", "coordinates": [(50.0, 50.0), (60.0, 50.0), (50.0, 50.0 + tiny), (50.0, 50.0)]}, 153.0),
@@ -173,7 +173,7 @@ def test_run_from_the_streaming_source_equals_the_in_memory_run(small_loads):
     wa, wb = Collect(), Collect()
     ra = run_skeleton(a, Params(), wa, spheres=True)
     rb = run_skeleton(b, Params(), wb, spheres=True)
-    _same(_signature(wa.tables), _signature(wb.tables))
+    same_tables(signature(wa.tables), signature(wb.tables))
     assert ra.lines() == rb.lines()
 
 
@@ -185,7 +185,7 @@ def test_cli_file_is_the_whole_read_file(tmp_path, monkeypatch):
     real = stream.open_source
     monkeypatch.setattr(stream, "open_source", lambda *x, **k: real(*x, **dict(k, stream=False)))
     assert cli.main([DEMO, "-o", b, "--quiet", "--spheres"]) == 0
-    _assert_same_files(a, b)
+    assert_same_files(a, b)
 
 
 def test_memory_follows_the_largest_level(tmp_path, monkeypatch):
@@ -250,7 +250,7 @@ def test_degrees_summary_keeps_the_largest_gap():
         if trial % 3 == 0:                           # clusters with gaps between them
             lon = np.concatenate([lon, lon[:10] + rng.uniform(0, 300)])
         xy = np.column_stack([lon, rng.uniform(-60, 60, len(lon))])
-        d = stream._Degrees()
+        d = stream.DegreeSummary()
         for part in np.array_split(np.arange(len(xy)), 3):
             if len(part):
                 d.add((xy[part], np.array([len(part)]), np.array([False]), np.zeros(1), np.array([trial]),
@@ -267,6 +267,7 @@ def _write_wkt(path, items, geometry_type="LineString", crs="EPSG:32633", driver
     """Features from WKT (shapely) through pyogrio, so that empty members and collections
     can be written; ``items`` are (wkt, elev)."""
     import warnings
+
     import pyogrio.raw
     import shapely
     geoms = np.array([shapely.to_wkb(shapely.from_wkt(w)) for w, *_ in items], dtype=object)
@@ -289,7 +290,8 @@ def _rings_wkt(n=6):
 
 
 def test_empty_members_number_parts_as_the_rules_pass(tmp_path, small_loads):
-    items = _rings_wkt() + [(f"MULTILINESTRING (({_ring_wkt(50, cx=500300)}), EMPTY, ({_ring_wkt(40, cx=499700)}))", 140.0)]
+    multi = f"MULTILINESTRING (({_ring_wkt(50, cx=500300)}), EMPTY, ({_ring_wkt(40, cx=499700)}))"
+    items = _rings_wkt() + [(multi, 140.0)]
     items = [(w if w.startswith("MULTI") else "MULTI" + w.replace("LINESTRING (", "LINESTRING ((") + ")", z)
              for w, z in items]
     a, b = _both(_write_wkt(str(tmp_path / "e.gpkg"), items, "MultiLineString"))
@@ -371,7 +373,8 @@ def test_a_file_edited_during_the_run_is_refused(tmp_path, small_loads, edit):
         import fiona
         with fiona.open(path) as inp:
             rows = [(f.geometry, f.properties["elev"]) for f in inp]
-        rows = [({"type": "LineString", "coordinates": [(x + (5.0 if edit == "move" else 0.0), y) for x, y in g.coordinates]},
+        shift = 5.0 if edit == "move" else 0.0
+        rows = [({"type": "LineString", "coordinates": [(x + shift, y) for x, y in g.coordinates]},
                  z + (1.0 if edit == "elevation" else 0.0)) for g, z in rows]
         if edit == "inner":                    # the last ring's 10th vertex, 1 cm inward
             c = list(rows[-1][0]["coordinates"])

@@ -11,6 +11,7 @@ from ..contours import as_number
 from ..model import Cancelled, ClusterError, InputError, OutputError
 from ..runsafety import Interrupted, signals_as_interrupt, stop_signal
 
+
 def number_type(strict: bool):
     """argparse type: a finite number > 0 (strict) or >= 0."""
     def parse(text: str) -> float:

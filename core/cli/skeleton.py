@@ -9,8 +9,18 @@ import time
 
 from ..model import Params
 from ..runsafety import stop_signal
-from .args import (CONTOUR_INPUT, Parser, Progress, add_input_arguments, add_quiet_argument, add_scale_arguments,
-                   non_negative, positive, run_door, worker_count)
+from .args import (
+    CONTOUR_INPUT,
+    Parser,
+    Progress,
+    add_input_arguments,
+    add_quiet_argument,
+    add_scale_arguments,
+    non_negative,
+    positive,
+    run_door,
+    worker_count,
+)
 
 PROG = "terrain-skeleton"
 
@@ -50,7 +60,8 @@ def parser() -> argparse.ArgumentParser:
                    help="do not refine sparse contour segments for the medial axis (SPEC 14)")
     p.add_argument("--sphere-factor", type=positive, default=3.0, metavar="F",
                    help="drop spheres whose radius exceeds F times their triangle's circumradius (default 3)")
-    p.add_argument("--workers", type=worker_count, default=1, metavar="N", help="layers processed in parallel (0: all cores; default 1)")
+    p.add_argument("--workers", type=worker_count, default=1, metavar="N",
+                   help="layers processed in parallel (0: all cores; default 1)")
     p.add_argument("--spheres", action="store_true",
                    help="also compute the spheres layer (SPEC §11; millions of points on large sets)")
     p.add_argument("--scheduler", metavar="ADDRESS",

@@ -13,6 +13,7 @@ from ..model import NODATA, Cancelled, Grid, InputError
 from .surface import Surface
 from .tin import CHUNK
 
+
 def default_resolution(xmin, ymin, xmax, ymax, cells: int = 1000) -> float:
     """A round cell size (1, 2 or 5 times a power of ten) giving about ``cells`` along the longer side."""
     raw = max(xmax - xmin, ymax - ymin) / cells

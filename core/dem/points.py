@@ -298,7 +298,6 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     inside = (simplex >= 0) & (radii > 0)
     n_vertices = int(inside.sum()) if counted is None else int(counted(centres[inside]).sum())
     t = np.where(inside, simplex, 0)
-    tri = tin.delaunay.simplices[t]
     flat = inside & (tin.level[t] == i)
     two = inside & ~flat & two_corner(tin, t, i)
     take = np.flatnonzero(flat | two)
@@ -348,7 +347,8 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     interval = np.where(side > 0, above if math.isfinite(above) else below,
                         below if math.isfinite(below) else above)
     keep &= np.isfinite(interval)                         # a single level: no interval
-    h = z + side * np.where(keep, interval, 0.0) * np.minimum(cap, np.where(np.isfinite(d), r / np.where(np.isfinite(d), d, 1.0), 0.0))
+    q_v = np.where(np.isfinite(d), r / np.where(np.isfinite(d), d, 1.0), 0.0)
+    h = z + side * np.where(keep, interval, 0.0) * np.minimum(cap, q_v)
     # in a triangle with two corners on the level the TIN already leans toward the third; the
     # point is added where that corner lies on its side and h(v) lifts the surface by more than
     # BRIDGE_LIFT·Δ beyond the TIN there (a smaller lift mostly re-triangulates the slope)

@@ -9,7 +9,6 @@ from scipy.spatial import cKDTree
 
 from .tin import Tin
 
-
 #: ray samples: from RAY_START·r to RAY_END·r from p, geometric with ratio RAY_RATIO
 RAY_START, RAY_END, RAY_RATIO = 0.02, 50.0, 1.3
 #: bisection steps that refine the crossing found between two ray samples
@@ -139,7 +138,7 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
     up = np.zeros(k, dtype=bool)
     if k == 0:
         return reach, up
-    P, S, NB, Z = tin.xy, tin.delaunay.simplices, tin.delaunay.neighbors, tin.z
+    vxy, simplices, neighbours, heights = tin.xy, tin.delaunay.simplices, tin.delaunay.neighbors, tin.z
     hi_t, lo_t = _reached(z_below, z_above)
     limit = RAY_END * scale
     eps = 1e-7 * scale
@@ -152,8 +151,8 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
         if len(alive) == 0:
             break
         t = cur[alive]
-        tri = S[t]
-        a, b, c = P[tri[:, 0]], P[tri[:, 1]], P[tri[:, 2]]
+        tri = simplices[t]
+        a, b, c = vxy[tri[:, 0]], vxy[tri[:, 1]], vxy[tri[:, 2]]
         o, u = start[alive], direction[alive]
         # barycentric coordinates of o and their rates along u
         ab, ac = b - a, c - a
@@ -171,7 +170,7 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
         s_edge = np.where(s_edge >= s_in[alive][:, None] - 1e-12 * limit[alive][:, None], s_edge, np.inf)
         j = s_edge.argmin(axis=1)
         s_out = s_edge[np.arange(len(alive)), j]
-        zc = Z[tri]
+        zc = heights[tri]
         h0 = (lam * zc).sum(axis=1)
         g = (dl * zc).sum(axis=1)
         s_a = s_in[alive]
@@ -190,7 +189,7 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
         up[rows] = hit_hi[hit]
         done = hit | (s_out >= limit[alive]) | ~np.isfinite(s_out)
         stuck[alive[~hit & ~np.isfinite(s_out)]] = True
-        nxt = NB[t, j]
+        nxt = neighbours[t, j]
         leave = ~done & (nxt < 0)
         if leave.any():
             # the ray leaves the TIN: the next level if it got (almost) there (the hull is the

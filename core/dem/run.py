@@ -151,7 +151,8 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
         domain = io.read_domain(domain, contours.crs_wkt, log=say)
     like = params.like
     if isinstance(like, str):
-        from ..io.raster import read_grid, same_crs as pyproj_same_crs
+        from ..io.raster import read_grid
+        from ..io.raster import same_crs as pyproj_same_crs
         grid_of, like_crs = read_grid(like)
         like = CopiedGrid(grid_of, like_crs, like, like)
         same_crs = same_crs or pyproj_same_crs

@@ -44,7 +44,8 @@ class DemReport:
     def lines(self) -> list:
         out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
                f"{self.flat_triangles_before} flat triangles in their TIN",
-               f"{self.points} skeleton points heighted ({self.points - self.radial_points} of the {self.flat_candidates} "
+               f"{self.points} skeleton points heighted ({self.points - self.radial_points} of the "
+               f"{self.flat_candidates} "
                f"skeleton vertices in flat or two-corner triangles, {self.skeleton_vertices} in all, and "
                f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g})"
                + (f"; {self.flat_triangles_after} flat triangles of contour vertices remain"

@@ -11,7 +11,6 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 from ..geometry import cluster, hull_vertices, in_convex_polygon, walk_triangles
 from ..model import ContourLayer, InputError
 
-
 #: most grid cells (or ray samples) evaluated at once
 CHUNK = 1 << 20
 
@@ -68,7 +67,7 @@ class Tin:
 
     def _walk(self, pts: np.ndarray, start: np.ndarray | None):
         d = self.delaunay
-        P = d.points
+        vertices = d.points
         tri = d.simplices
         nb = d.neighbors
         if start is None:
@@ -78,7 +77,7 @@ class Tin:
             none = np.flatnonzero(cur < 0)
             if len(none):
                 cur[none] = self._star[self._tree.query(pts[none])[1]]
-        cur, lam = walk_triangles(P, tri, nb, pts, cur)
+        cur, lam = walk_triangles(vertices, tri, nb, pts, cur)
         # a walk stuck at the hull in a sliver triangle has huge barycentrics (a 1e12 m
         # extrapolation): clamp to the triangle, so the height stays between its corners
         lam = np.clip(lam, 0.0, 1.0)

@@ -155,13 +155,13 @@ def _bound(pieces: Pieces, c: Curves, x0, x1, sp, lo, hi, nb, reach, own_cap=Non
     inspan = (w1 >= lo) & (w0 <= hi)
     # a ring's pieces (0 <= w0 < w1 <= P) also meet a span reaching past P one lap on, or
     # (at the seam) one starting at 0 one lap back: only those columns are looked at
-    P = c.length[sp]
-    wrap = np.flatnonzero(ring & (hi >= P))
+    perimeter = c.length[sp]
+    wrap = np.flatnonzero(ring & (hi >= perimeter))
     seam = np.flatnonzero(ring & (lo <= 0))
     if len(wrap):
-        inspan[:, wrap] |= (w1[:, wrap] + P[wrap] >= lo[wrap]) & (w0[:, wrap] + P[wrap] <= hi[wrap])
+        inspan[:, wrap] |= (w1[:, wrap] + perimeter[wrap] >= lo[wrap]) & (w0[:, wrap] + perimeter[wrap] <= hi[wrap])
     if len(seam):
-        inspan[:, seam] |= (w1[:, seam] - P[seam] >= lo[seam]) & (w0[:, seam] - P[seam] <= hi[seam])
+        inspan[:, seam] |= (w1[:, seam] - perimeter[seam] >= lo[seam]) & (w0[:, seam] - perimeter[seam] <= hi[seam])
     inspan &= same
     own = np.where(inspan, np.maximum(d0, d1), np.inf).min(axis=0)
     if own_cap is not None:
@@ -170,7 +170,7 @@ def _bound(pieces: Pieces, c: Curves, x0, x1, sp, lo, hi, nb, reach, own_cap=Non
     # (a straight run cut into pieces shorter than the test piece still bounds it in one)
     whole = (pw0 >= lo) & (pw1 <= hi)
     if len(wrap):
-        whole[:, wrap] |= (pw0[:, wrap] + P[wrap] >= lo[wrap]) & (pw1[:, wrap] + P[wrap] <= hi[wrap])
+        whole[:, wrap] |= (pw0[:, wrap] + perimeter[wrap] >= lo[wrap]) & (pw1[:, wrap] + perimeter[wrap] <= hi[wrap])
     whole &= same
     if whole.any():
         rows, cols = np.nonzero(whole)

@@ -19,11 +19,11 @@ from typing import Callable
 import numpy as np
 
 from ..geometry import ranges
+from ..io.tables import Column, Table
+from ..io.vector import AttributeTable
 from ..levels import REL_TOL
 from ..model import Contours, InputError
 from ..source import ContoursSource
-from ..io.tables import Column, Table
-from ..io.vector import AttributeTable
 from .level import generalize_levels
 from .params import GeneralizedLevel, GeneralizeParams, GeneralizeReport, svo_line
 
@@ -145,9 +145,9 @@ def run_generalize(source, params: GeneralizeParams, output, *, layer: str | Non
     writer = output
     if isinstance(output, str):
         from ..io.output import GeoPackageWriter
+        columns = tuple(Column(n, np.asarray(c)[:0]) for n, c in zip(names, attributes.columns if attributes else ()))
         template = Table(LAYER, np.zeros((0, 3 if geometry.endswith(" Z") else 2)), np.zeros(1, dtype=np.int64),
-                         tuple(Column(n, np.asarray(c)[:0]) for n, c in zip(names, attributes.columns if attributes else ())),
-                         geometry, np.zeros(1, dtype=np.int64) if geometry.startswith("Multi") else None)
+                         columns, geometry, np.zeros(1, dtype=np.int64) if geometry.startswith("Multi") else None)
         writer = GeoPackageWriter(output, contours.crs_wkt, layers=(LAYER,), spatial_index=True, use_arrow=False,
                                   templates={LAYER: template}, prog="terrain-generalize")
     done = []

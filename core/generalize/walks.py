@@ -8,6 +8,7 @@ import numpy as np
 
 from .curves import W_EPS, Curves, has_vertex, slices
 
+
 def walk_vector(xy, w, offsets, radius):
     """Li–Openshaw vector mode on many polylines at once.
 

@@ -9,6 +9,7 @@ from ..crs import CrsInfo, is_undefined
 from ..model import Contours, InputError
 from .gdal import short_error
 
+
 def crs_info(text: str | None, source: str, given: bool = False) -> CrsInfo | None:
     """A CRS (WKT, ``EPSG:n``, PROJ string) as the :class:`~.crs.CrsInfo` of the CRS plan,
     read with pyproj; None when there is none or it is a GeoPackage "undefined" SRS.

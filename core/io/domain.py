@@ -12,6 +12,7 @@ from ..model import InputError
 from .gdal import fiona_module, short_error
 from .vector import geometry_dict, geometry_parts, list_layers
 
+
 def read_domain(path: str, crs_wkt: str | None, log: Callable[[str], None] = print):
     """The polygons of a vector file as the data domain (SPEC §15), in the contours' CRS.
 

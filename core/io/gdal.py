@@ -9,6 +9,7 @@ import tempfile
 
 from ..model import InputError
 
+
 def fiona_module():
     try:
         import fiona

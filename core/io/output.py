@@ -8,8 +8,20 @@ import numpy as np
 
 from ..model import InputError, Result
 from .atomic import AtomicFile
-from .tables import (LAYER_NAMES, Table, arc_table, branch_table, concat_tables, crust_table, empty_table, id_bases,
-                     node_table, sphere_table, wkb_objects)
+from .tables import (
+    LAYER_NAMES,
+    Table,
+    arc_table,
+    branch_table,
+    concat_tables,
+    crust_table,
+    empty_table,
+    id_bases,
+    node_table,
+    sphere_table,
+    wkb_objects,
+)
+
 
 def _pyogrio():
     try:

@@ -22,10 +22,10 @@ def _rasterio():
     try:
         import rasterio
         import rasterio.errors
-        from rasterio.transform import Affine
+        import rasterio.transform
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise InputError("writing GeoTIFFs needs the Python package rasterio (pip install rasterio)") from exc
-    return rasterio, Affine
+    return rasterio
 
 
 def read_grid(path: str):
@@ -35,7 +35,7 @@ def read_grid(path: str):
     ------
     InputError when the file is missing, not a raster, or its grid is rotated.
     """
-    rasterio, _ = _rasterio()
+    rasterio = _rasterio()
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file")
     try:
@@ -74,12 +74,12 @@ def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
     Everything goes to a temporary file beside ``path``; only a complete file replaces it, and
     on any failure or interruption the temporary file is removed.
     """
-    rasterio, Affine = _rasterio()
+    rasterio = _rasterio()
     out = AtomicFile(path, "terrain-dem", ".tif")
     tiled = grid.width >= 256 and grid.height >= 256
     profile = dict(driver="GTiff", width=grid.width, height=grid.height, count=1, dtype="float32",
                    nodata=NODATA, crs=crs_wkt, compress="deflate", predictor=3, BIGTIFF="IF_SAFER",
-                   transform=Affine(grid.res_x, 0.0, grid.left, 0.0, -grid.res_y, grid.top))
+                   transform=rasterio.transform.Affine(grid.res_x, 0.0, grid.left, 0.0, -grid.res_y, grid.top))
     if tiled:
         profile.update(tiled=True, blockxsize=256, blockysize=256)
     try:

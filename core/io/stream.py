@@ -28,9 +28,10 @@ A file edited during the run is refused (``changed while it was read``): every p
 must have the vertex count, bounding box, elevation and coordinate checksum (an integer sum
 over its coordinates' bits and their order) the rules pass saw. File times are not looked at:
 SQLite writes its journal back into a GeoPackage without changing the data, and other
-programs' lock files come and go. GeoPackage and SQLite views are read whole. A geographic input is read three times: the rules pass keeps only ids,
-counts and what the CRS plan needs of the longitudes; the parts are then read again by id,
-reprojected, for what the rules pass keeps of a projected input; then the level pass.
+programs' lock files come and go. GeoPackage and SQLite views are read whole. A geographic
+input is read three times: the rules pass keeps only ids, counts and what the CRS plan needs of
+the longitudes; the parts are then read again by id, reprojected, for what the rules pass keeps
+of a projected input; then the level pass.
 """
 from __future__ import annotations
 
@@ -50,8 +51,7 @@ from . import wkb
 from .crs import crs_info as read_crs
 from .crs import epsg_wkt, reprojection
 from .gdal import short_error
-from .vector import (NotStreamable, collect_features, is_xyz, numeric_fields, open_fiona, open_layer,
-                     read_contours)
+from .vector import NotStreamable, collect_features, is_xyz, numeric_fields, open_fiona, open_layer, read_contours
 
 #: the rules pass keeps the coordinates of at most about this many vertices at a time
 BATCH_VERTICES = 200_000
@@ -126,7 +126,7 @@ class _Parts:
                     sums=cat(self.sums, np.zeros(0, np.uint64)))
 
 
-class _Degrees:
+class DegreeSummary:
     """What the rules pass keeps of a geographic input: each part's feature id and vertex count,
     and of the coordinates only what the CRS plan (:func:`~.crs.plan_crs`) looks at: the extent
     and, per 0.1 degree of longitude (modulo 360), the two longitudes nearest its edges."""
@@ -260,7 +260,7 @@ class StreamSource:
         collect = PartCollector(path, "lines", info.field, numeric_fields(info.fields), field_chosen=info.chosen)
         # geographic input: the rules pass keeps only ids, counts and the longitudes the CRS
         # plan needs; the parts are then read again, reprojected, for the rest
-        parts = _Degrees() if geographic else _Parts()
+        parts = DegreeSummary() if geographic else _Parts()
 
         def keep(c):
             drained = c.drain()

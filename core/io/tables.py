@@ -14,7 +14,6 @@ import numpy as np
 
 from ..model import CLASS_NAMES, LANDFORM_NAMES, NODE_KINDS, Arcs, LayerResult, Spheres
 
-
 SKELETON_FIELDS = ("elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
                    "branch_id", "from_node", "to_node", "landform", "bounded")
 ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d", "upper_branch", "lower_branch",

@@ -25,11 +25,10 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     """Draw ``gpkg`` into ``png``; returns the level shown in plan."""
     import matplotlib
     matplotlib.use("Agg")
+    import fiona
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
-
-    import fiona
     skeleton = list(_lines(gpkg, "skeleton"))
     nodes = []
     if "nodes" in fiona.listlayers(gpkg):
@@ -45,7 +44,7 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
         # a telling level: the most kept internal skeleton (inside closed contours), then the
         # most kept skeleton of any class
         score = {}
-        for g, p in skeleton:
+        for _, p in skeleton:
             s_int, s_all = score.get(p["elevation"], (0.0, 0.0))
             score[p["elevation"]] = (s_int + (p["length"] if p["class"] == "internal" else 0.0),
                                      s_all + p["length"])

@@ -28,17 +28,17 @@ def build_branches(u, v, coords, residual, cls, part, part_contour_id, landform=
     With ``return_ends`` also returns the first and last vertex of each branch (b,) and the
     branch of each vertex (n,) (-1: on no edge).
     """
-    E = len(u)
+    n_edges = len(u)
     n = len(coords)
-    if E == 0:
+    if n_edges == 0:
         empty = Branches.empty()
         if return_ends:
             return empty, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.full(n, -1, dtype=np.int64)
         return empty
-    landform = np.zeros(E, dtype=np.int8) if landform is None else np.asarray(landform, dtype=np.int8)
-    bounded = np.ones(E, dtype=bool) if bounded is None else np.asarray(bounded, dtype=bool)
+    landform = np.zeros(n_edges, dtype=np.int8) if landform is None else np.asarray(landform, dtype=np.int8)
+    bounded = np.ones(n_edges, dtype=bool) if bounded is None else np.asarray(bounded, dtype=bool)
     inc_v = np.concatenate([u, v])
-    inc_e = np.concatenate([np.arange(E), np.arange(E)])
+    inc_e = np.concatenate([np.arange(n_edges), np.arange(n_edges)])
     deg = np.bincount(inc_v, minlength=n)
     key = cls.astype(np.int64) * (np.int64(len(part_contour_id)) + 2) + (part + 1)
     key = key * 8 + landform.astype(np.int64) * 2 + bounded
@@ -50,20 +50,20 @@ def build_branches(u, v, coords, residual, cls, part, part_contour_id, landform=
         through[np.asarray(breaks, dtype=np.int64)] = False
     tv = np.flatnonzero(through)
     through[tv] = key[se[pos[tv]]] == key[se[pos[tv] + 1]]
-    eu = np.where(through[u], u, n + np.arange(E))
-    ev = np.where(through[v], v, n + E + np.arange(E))
+    eu = np.where(through[u], u, n + np.arange(n_edges))
+    ev = np.where(through[v], v, n + n_edges + np.arange(n_edges))
     orig = np.concatenate([np.arange(n), u, v])
-    N = n + 2 * E
-    vorder, offs, closed = order_chains(eu, ev, N)
+    n_nodes = n + 2 * n_edges
+    vorder, offs, closed = order_chains(eu, ev, n_nodes)
     nb = len(closed)
-    chain_of = np.full(N, -1, dtype=np.int64)
+    chain_of = np.full(n_nodes, -1, dtype=np.int64)
     chain_of[vorder] = np.repeat(np.arange(nb), np.diff(offs))
     ec = chain_of[eu]
     elen = np.hypot(*(coords[u] - coords[v]).T)
     rmin = group_reduce(np.minimum, ec, residual, nb, np.inf)
     rmax = group_reduce(np.maximum, ec, residual, nb, -np.inf)
     length = np.bincount(ec, weights=elen, minlength=nb)
-    first_edge = first_index(ec, nb, np.arange(E), E)
+    first_edge = first_index(ec, nb, np.arange(n_edges), n_edges)
     bcls = cls[first_edge]
     bpart = part[first_edge]
     cid = np.where((bcls != BACKGROUND) & (bpart >= 0),

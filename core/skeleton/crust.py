@@ -5,14 +5,22 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-
 from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import (circumcentres, cluster, cross2, delaunay_edges, hull_vertices, in_convex_polygon,
-                        order_chains, triangulate, walk_triangles)
+from ..geometry import (
+    circumcentres,
+    cluster,
+    cross2,
+    delaunay_edges,
+    hull_vertices,
+    in_convex_polygon,
+    order_chains,
+    triangulate,
+    walk_triangles,
+)
 from ..levels import extent_of
 from ..model import Cancelled, ContourLayer, InputError, Params
 from .branches import close_rings
@@ -229,14 +237,14 @@ def chain_parts(xy, p, q, crust):
     lonely = np.flatnonzero(part < 0)
     part[lonely] = nchain + np.arange(len(lonely))
     m = nchain + len(lonely)
-    W = np.zeros(n)
+    arc_w = np.zeros(n)
     step = np.zeros(len(order))
     if len(order) > 1:
         step[1:] = np.hypot(*(xy[order[1:]] - xy[order[:-1]]).T)
     step[offsets[:-1]] = 0.0
     cum = np.cumsum(step)
     cum -= np.repeat(cum[offsets[:-1]], np.diff(offsets))
-    W[order] = cum
+    arc_w[order] = cum
     # segments in walking order, closing segments of cycles included
     same = np.ones(len(order), dtype=bool)
     same[offsets[1:] - 1] = False
@@ -257,7 +265,7 @@ def chain_parts(xy, p, q, crust):
     prev, nxt = ring_links(n, sa, sb, sp, part, closed_all)
     first = xy[order[offsets[:-1]]] if nchain else np.zeros((0, 2))
     ccw = ring_orientation(xy, sa, sb, sp, first, m)
-    samples = Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
+    samples = Samples(xy, part, arc_w, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
                       closed_all, perimeter, ccw, xy[order], offsets, {})
     return samples, (order, offsets, closed)
 

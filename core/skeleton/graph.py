@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..domain import nearest_segment
 from ..geometry import cross2
-from ..model import (END, INTERNAL, JUNCTION, PIT, RIDGE, SUMMIT, UNKNOWN, VALLEY, ContourLayer)
+from ..model import END, INTERNAL, JUNCTION, RIDGE, UNKNOWN, VALLEY, ContourLayer
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,6 @@ from .graph import LayerContext
 from .skeleton import process_layer
 from .spheres import NO_SPHERES, layer_spheres_counted
 
-
 # --------------------------------------------------------------------------------------------
 # one level's task
 
@@ -65,7 +64,7 @@ def compute_level(task: LevelTask, check=None) -> LayerResult:
 # --------------------------------------------------------------------------------------------
 # executors: serial, processes, Dask
 
-class _Serial:
+class SerialExecutor:
     def __init__(self, check):
         self.check = check
 
@@ -88,7 +87,7 @@ class _Done:
         return self.value
 
 
-class _Processes:
+class ProcessExecutor:
     def __init__(self, workers):
         # workers leave Ctrl-C, SIGTERM and SIGHUP to this process and die with it
         self.pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=worker_init,
@@ -120,7 +119,7 @@ CONNECT_TIMEOUT = "20s"
 WORKER_TIMEOUT = 120.0
 
 
-class _Dask:
+class DaskExecutor:
     """Levels as tasks on a Dask ``distributed`` cluster (``address`` or a Client)."""
 
     def __init__(self, scheduler, log=None):
@@ -225,15 +224,15 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
 
-    ex: _Serial | _Processes | _Dask
+    ex: SerialExecutor | ProcessExecutor | DaskExecutor
     if scheduler is not None:
-        ex = _Dask(scheduler, log)
+        ex = DaskExecutor(scheduler, log)
         depth = 2 * max(1, sum(ex.client.nthreads().values()))
     elif workers > 1 and total > 1:
-        ex = _Processes(workers)
+        ex = ProcessExecutor(workers)
         depth = 2 * workers
     else:
-        ex = _Serial(check)
+        ex = SerialExecutor(check)
         depth = 1
     branch_base = node_base = 0          # ids are unique over the run (SPEC §15)
     prev_bases = (0, 0)

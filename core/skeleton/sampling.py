@@ -138,23 +138,23 @@ def contour_samples(layer: ContourLayer, tol: float):
     chain = np.zeros(n)
     inner = len(idx[same])
     chain[sb[:inner]] = seglen[:inner]
-    W = np.cumsum(chain)
-    W -= W[offsets[:-1][pid]] if n else 0.0
+    arc_w = np.cumsum(chain)
+    arc_w -= arc_w[offsets[:-1][pid]] if n else 0.0
     perimeter = np.bincount(sp, weights=seglen, minlength=m)
-    wa = W[sa]
-    wb = np.where(np.arange(len(sa)) >= inner, perimeter[sp], W[sb])
+    wa = arc_w[sa]
+    wb = np.where(np.arange(len(sa)) >= inner, perimeter[sp], arc_w[sb])
     first = xy[np.minimum(offsets[:-1], n - 1)] if n else np.zeros((m, 2))
     ccw = ring_orientation(xy, sa, sb, sp, first, m)
     # merge samples closer than tol (touching lines, duplicate features)
     rep = cluster(xy, tol)
     uniq, new_index = np.unique(rep, return_inverse=True)
     sa, sb = new_index[sa], new_index[sb]
-    xy, part, W = xy[uniq], pid[uniq], W[uniq]
+    xy, part, arc_w = xy[uniq], pid[uniq], arc_w[uniq]
     good = sa != sb
     _, firstseg = np.unique(edge_keys(sa, sb, len(xy)), return_index=True)
     good &= np.isin(np.arange(len(sa)), firstseg)
     merged = n - len(uniq)
-    return (xy, part, W, sa[good], sb[good], sp[good], wa[good], wb[good],
+    return (xy, part, arc_w, sa[good], sb[good], sp[good], wa[good], wb[good],
             closed, perimeter, ccw, merged, parts_xy, parts_offsets)
 
 
@@ -262,7 +262,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     and the older segments against the samples added in the previous round only, so a round
     costs O(s log n) and later rounds touch only what changed.
     """
-    (xy, part, W, sa, sb, sp, wa, wb, closed, perimeter, ccw, merged,
+    (xy, part, arc_w, sa, sb, sp, wa, wb, closed, perimeter, ccw, merged,
      parts_xy, parts_offsets) = contour_samples(layer, tol)
     n_input = len(xy)
     touch_tol = max(tol, min_length)
@@ -343,7 +343,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
         wm = wa[es] + tsp * (wb[es] - wa[es])
         xy = np.concatenate([xy, m_xy])
         part = np.concatenate([part, sp[es]])
-        W = np.concatenate([W, wm])
+        arc_w = np.concatenate([arc_w, wm])
         split = np.concatenate([et, es])
         via = np.concatenate([qt, m_idx])
         wv = np.concatenate([wt, wm])
@@ -367,7 +367,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
             # the segments at merged samples are tested again against all samples
             moved = np.bincount(rep, minlength=len(xy))[rep] > 1
             fresh = fresh | moved[sa] | moved[sb]
-            xy, part, W = xy[uniq], part[uniq], W[uniq]
+            xy, part, arc_w = xy[uniq], part[uniq], arc_w[uniq]
             sa, sb = new_index[sa], new_index[sb]
             new_pts = np.unique(new_index[new_pts])
         if len(et) or len(twin_pairs[0]):
@@ -389,7 +389,7 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     stats = dict(input_samples=n_input + merged, merged_samples=merged + twins_merged, samples=n,
                  added_samples=n - n_input + twins_merged, touch_insertions=inserted, rounds=rounds,
                  non_gabriel=non_gabriel, over_budget=over_budget)
-    return Samples(xy, part, W, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
+    return Samples(xy, part, arc_w, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
                    closed, perimeter, ccw, parts_xy, parts_offsets, stats, np.column_stack([wa, wb]))
 
 
@@ -550,12 +550,12 @@ def insert_samples(layer: ContourLayer, part: np.ndarray, w: np.ndarray, xy: np.
     if len(lxy) > 1:
         step[1:] = np.hypot(*(lxy[1:] - lxy[:-1]).T)
     step[offsets[:-1][np.diff(offsets) > 0]] = 0.0
-    W = np.cumsum(step)
-    W -= W[offsets[:-1]][pid] if len(lxy) else 0.0
+    arc_w = np.cumsum(step)
+    arc_w -= arc_w[offsets[:-1]][pid] if len(lxy) else 0.0
     all_part = np.concatenate([pid, part])
-    all_w = np.concatenate([W, w])
+    all_w = np.concatenate([arc_w, w])
     # original vertices first among equal potentials (a repeated vertex keeps its place)
-    rank = np.concatenate([np.zeros(len(W), dtype=np.int8), np.ones(len(w), dtype=np.int8)])
+    rank = np.concatenate([np.zeros(len(arc_w), dtype=np.int8), np.ones(len(w), dtype=np.int8)])
     order = np.lexsort((rank, all_w, all_part))
     new_xy = np.concatenate([lxy, xy])[order]
     counts = np.bincount(all_part, minlength=layer.n_parts)

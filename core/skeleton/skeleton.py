@@ -17,7 +17,6 @@ from .graph import LayerContext, faces, innermost_rings, node_table, sampling_bu
 from .residual import classify, potential_residual
 from .sampling import MEDIAL_ROUNDS, Samples, densify, insert_samples, join_pieces, medial_splits
 
-
 #: Voronoi edges shorter than this fraction of their circumradius are collapsed (SPEC §3)
 REL_COLLAPSE = 1e-5
 
