@@ -4,48 +4,14 @@ import sys
 import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
-SHARED = os.path.normpath(os.path.join(ROOT, "..", "shared", "data"))
 sys.path.insert(0, HERE)
 
-
-def shared_file(*parts):
-    """Path of a file in ../shared/data; skips where it is absent (a user's clone), unless CI
-    (TERRAIN_SKELETON_REQUIRE_DATA=1) demands it, where absence is an error."""
-    path = os.path.join(SHARED, *parts)
-    if not os.path.exists(path):
-        if os.environ.get("TERRAIN_SKELETON_REQUIRE_DATA"):
-            pytest.fail(f"shared data file missing: {path}")
-        pytest.skip(f"shared data not available: {path}")
-    return path
+from paths import shared_file  # noqa: E402  (tests/ is on the path from here on)
 
 
 @pytest.fixture
 def shared():
     return shared_file
-
-
-#: the provider's Python object must outlive the module that registered it: later modules use it
-_QGIS_KEEP = []
-
-
-def start_qgis():
-    """QGIS for a test module: the application, Processing initialised, and this plugin's
-    provider registered once per session; returns (app, provider)."""
-    from qgis.core import QgsApplication
-    from qgis.testing import start_app
-    app = start_app()
-    sys.path.insert(0, "/usr/share/qgis/python/plugins")
-    from processing.core.Processing import Processing
-    Processing.initialize()
-    from terrain_skeleton.provider.provider import TerrainSkeletonProvider
-    registry = QgsApplication.processingRegistry()
-    provider = registry.providerById("terrainskeleton")
-    if provider is None:
-        provider = TerrainSkeletonProvider()     # QGIS does not own the Python side: keep it
-        registry.addProvider(provider)
-        _QGIS_KEEP.append(provider)
-    return app, provider
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -10,7 +10,7 @@ import pytest
 
 from terrain_skeleton.core.cli.skeleton import main
 
-from conftest import ROOT, shared_file
+from paths import ROOT, shared_file
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 BIN = os.path.dirname(sys.executable)

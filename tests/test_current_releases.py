@@ -11,7 +11,7 @@ import tempfile
 
 import pytest
 
-from conftest import ROOT
+from paths import ROOT
 
 PY = os.path.join(ROOT, ".venv-current", "bin", "python")
 MODULES = ["test_analytic.py", "test_crust_oracle.py", "test_residual_classes.py", "test_geometry.py",

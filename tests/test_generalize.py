@@ -17,7 +17,7 @@ from terrain_skeleton.core.generalize.params import GeneralizeParams
 from terrain_skeleton.core.levels import build_layers, extent_of
 from terrain_skeleton.core.model import ContourLayer, InputError
 
-from conftest import shared_file
+from paths import shared_file
 
 
 def layer(parts, closed, z=0.0, index=0):

@@ -9,7 +9,7 @@ import shapely
 
 from terrain_skeleton.core.cli.generalize import main
 
-from conftest import ROOT, shared_file
+from paths import ROOT, shared_file
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 BIN = os.path.dirname(sys.executable)

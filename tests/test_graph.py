@@ -245,7 +245,7 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
 
     from terrain_skeleton.core.cli.skeleton import main
 
-    from conftest import ROOT
+    from paths import ROOT
 
     out = str(tmp_path / "g.gpkg")
     assert main([os.path.join(ROOT, "data", "baranja_contours_10m.gpkg"), "--elevation-field", "elev",

@@ -284,7 +284,7 @@ def test_level_source_from_a_file_gives_the_levels_in_local_coordinates():
 
     from terrain_skeleton.core.io.stream import open_source
 
-    from conftest import ROOT
+    from paths import ROOT
     demo = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
     src = open_source(demo, elevation_field="elev")
     _, _, wkb, (elev,) = pyogrio.raw.read(demo, columns=["elev"])

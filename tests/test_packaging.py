@@ -4,7 +4,7 @@ import subprocess
 import sys
 import zipfile
 
-from conftest import ROOT
+from paths import ROOT
 
 
 def test_wheel_contents(tmp_path):

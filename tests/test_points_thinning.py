@@ -20,7 +20,7 @@ from terrain_skeleton.core.skeleton.crust import (
     triangulation,
 )
 
-from conftest import shared_file
+from paths import shared_file
 
 
 def thin_one_at_a_time(xy, p, q, crust):

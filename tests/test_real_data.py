@@ -13,7 +13,7 @@ from terrain_skeleton.core.cli.skeleton import main
 from terrain_skeleton.core.skeleton.run import compute_skeleton
 from terrain_skeleton.core.source import ContoursSource
 
-from conftest import shared_file
+from paths import shared_file
 
 SETS = {
     "jacksboro": (("contours", "jacksboro_utm17_20m.gpkg"), ["--elevation-field", "ELEV"]),
@@ -227,7 +227,7 @@ def test_landform_agrees_with_the_dem(dem, interval, resolution):
     lines than to its valley lines (valleys alike)."""
     import importlib.util
 
-    from conftest import ROOT
+    from paths import ROOT
     path = shared_file("dem", dem)
     spec = importlib.util.spec_from_file_location("landform_accuracy",
                                                   os.path.join(ROOT, "scripts", "landform_accuracy.py"))

@@ -12,7 +12,7 @@ from terrain_skeleton.core import InputError
 from terrain_skeleton.core.cli.skeleton import main
 from terrain_skeleton.core.contours import PartCollector
 
-from conftest import ROOT
+from paths import ROOT
 from shapes import circle, skeleton
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")

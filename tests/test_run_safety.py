@@ -15,7 +15,7 @@ import pytest
 from terrain_skeleton.core import InputError, Params
 from terrain_skeleton.core.cli.skeleton import main
 
-from conftest import ROOT
+from paths import ROOT
 
 BIN = os.path.dirname(sys.executable)
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")

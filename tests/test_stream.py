@@ -13,7 +13,7 @@ from terrain_skeleton.core.skeleton.run import run_skeleton
 from terrain_skeleton.core.source import ContoursSource
 
 from collect import Collect, assert_same_files, same_tables, signature
-from conftest import shared_file
+from paths import shared_file
 
 HERE = os.path.dirname(__file__)
 DEMO = os.path.join(HERE, "..", "data", "baranja_contours_10m.gpkg")

@@ -1,23 +1,21 @@
 """terrainskeleton:liopenshaw in real QGIS: registered in its group, equal to terrain-generalize,
 in PyQGIS and in headless qgis_process."""
 import json
-import os
 import subprocess
 
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from paths import DEMO
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
 from qgis.core import QgsApplication, QgsProcessingException, QgsVectorLayer  # noqa: E402
-from test_qgis import QGIS_PROCESS, Logging, qgis_app, qgis_process_env, run_alg  # noqa: E402,F401
 
 from terrain_skeleton.core.cli.generalize import main as cli_main  # noqa: E402
 
-DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+from qgis_helpers import QGIS_PROCESS, Logging, run_alg  # noqa: E402
 
 
 def rows(path, layer=None):

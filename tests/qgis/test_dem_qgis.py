@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import ROOT, start_qgis
+from paths import DEMO, ROOT
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 rasterio = pytest.importorskip("rasterio")
@@ -22,25 +22,9 @@ from qgis.core import (  # noqa: E402
 
 from terrain_skeleton.core.cli.dem import main as dem_main  # noqa: E402
 
-DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+from qgis_helpers import Recording  # noqa: E402
+
 ALG = "terrainskeleton:contourdem"
-
-
-@pytest.fixture(scope="module")
-def qgis_app():
-    yield start_qgis()
-
-
-class Recording(QgsProcessingFeedback):
-    """Feedback that keeps the error messages the algorithm reports."""
-
-    def __init__(self):
-        super().__init__()
-        self.errors = []
-
-    def reportError(self, error, fatalError=False):  # noqa: N802,N803
-        self.errors.append(error)
-        super().reportError(error, fatalError)
 
 
 def run_alg(params, context=None):

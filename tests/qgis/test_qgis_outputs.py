@@ -3,20 +3,12 @@ import os
 
 import pytest
 
-from conftest import ROOT
+from paths import DEMO
 
 pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
 from qgis.core import QgsProcessingContext, QgsProcessingException, QgsProcessingFeedback, QgsProject, QgsVectorLayer  # noqa: E402
-
-DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
-
-
-@pytest.fixture(scope="module")
-def qgis_app():
-    from qgis.testing import start_app
-    yield start_app()
 
 
 def run(params, alg_class=None):
@@ -99,7 +91,7 @@ def test_successful_run_keeps_its_outputs(qgis_app, tmp_path):
 def test_failed_crust_from_points_removes_its_output(qgis_app, tmp_path, monkeypatch):
     from terrain_skeleton.algorithms.crust_from_points import CrustFromPoints
 
-    from conftest import shared_file
+    from paths import shared_file
     src = shared_file("contours", "olinda_5m_3d.gpkg")
     for out in ("crust.gpkg", "crust.shp"):
         failing_after(monkeypatch, 1, "crust_from_points")

@@ -1,38 +1,27 @@
 """Several runs in one QGIS session, as a user makes them: the algorithm dialog run again with
 another target scale, processing.runAndLoadResults again and again, and a batch of three rows
 with "load layers on completion". Every run's outputs must be loaded, named and styled."""
-import os
 import time
 
 import pytest
 
-from conftest import ROOT, start_qgis
+from paths import DEMO
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
-from qgis.core import QgsApplication, QgsProcessingFeedback, QgsProject  # noqa: E402
+from qgis.core import QgsApplication, QgsProject  # noqa: E402
 
-DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+from qgis_helpers import Recording  # noqa: E402
+
 ALG = "terrainskeleton:skeleton3d"
 
 
 @pytest.fixture(scope="module")
-def session():
-    app, provider = start_qgis()
+def session(qgis_app):
     QgsProject.instance().clear()
-    yield app, provider
+    yield qgis_app
     QgsProject.instance().clear()
-
-
-class Recording(QgsProcessingFeedback):
-    def __init__(self):
-        super().__init__()
-        self.errors = []
-
-    def reportError(self, error, fatalError=False):  # noqa: N802,N803
-        self.errors.append(error)
-        super().reportError(error, fatalError)
 
 
 def settle(seconds=30):

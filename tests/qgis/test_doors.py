@@ -12,17 +12,16 @@ import sqlite3
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from paths import DEMO
 
 qgis_core = pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
-from test_qgis import qgis_app, run_alg, table  # noqa: E402,F401  (the fixture starts QGIS)
-
 from terrain_skeleton.core.cli.skeleton import main as cli_main  # noqa: E402
 from terrain_skeleton.core.crs import is_undefined  # noqa: E402
 
-DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
+from qgis_helpers import run_alg, table  # noqa: E402
+
 #: a CRS in US survey feet (NAD83 / Florida East); the demo's shapes are placed in it by
 #: scaling metres to feet, not by reprojection (which would be far off its zone)
 FEET = "EPSG:2236"
