@@ -286,6 +286,30 @@ class Nodes:
 
 
 @dataclass(frozen=True)
+class LevelSurface:
+    """A level's triangulation as the structure lines need it (SPEC §15, §18): its samples and
+    triangles with their neighbours (for point location), and per triangle the Voronoi vertex
+    (circumcentre), its clearance (circumradius), the side of the level it lies on and whether
+    its empty disc is inside the data domain."""
+
+    points: np.ndarray            # (n, 2) samples
+    simplices: np.ndarray         # (t, 3) int32
+    neighbors: np.ndarray         # (t, 3) int32, qhull's: neighbour j opposite vertex j, -1 none
+    centres: np.ndarray           # (t, 2)
+    radii: np.ndarray             # (t,)
+    landform: np.ndarray          # (t,) int8 RIDGE / VALLEY / UNKNOWN
+    bounded: np.ndarray           # (t,) bool
+    face: np.ndarray              # (t,) int32, the face of each triangle
+
+    @staticmethod
+    def empty() -> "LevelSurface":
+        z2 = np.zeros((0, 2))
+        return LevelSurface(z2, np.zeros((0, 3), dtype=np.int32), np.zeros((0, 3), dtype=np.int32), z2,
+                            np.zeros(0), np.zeros(0, dtype=np.int8), np.zeros(0, dtype=bool),
+                            np.zeros(0, dtype=np.int32))
+
+
+@dataclass(frozen=True)
 class LayerResult:
     """What one layer yields; enough for its arcs and spheres without the triangulation."""
 
@@ -313,6 +337,8 @@ class LayerResult:
     #: (k,) local branch id and node id of each kept vertex (-1: none), for the arcs' fields
     kept_vertex_branch: np.ndarray = None
     kept_vertex_node: np.ndarray = None
+    #: the level's triangulation for the structure lines (SPEC §18); None: not kept
+    surface: LevelSurface | None = None
 
     def __post_init__(self):
         if self.nodes is None:

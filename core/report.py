@@ -134,6 +134,8 @@ class RunReport:
     pruning: str = ""
     #: output CRS when it is not the input's (geographic input reprojected)
     output_crs: str | None = None
+    #: structure lines (SPEC §18): (valley lines, ridge lines, min_area used), None: not made
+    structure: tuple | None = None
 
     def total(self, name: str) -> int:
         """Sum of one :class:`LevelReport` count over the levels."""
@@ -171,6 +173,10 @@ class RunReport:
                    f"{self.total('unbounded_edges')} skeleton edges reach beyond the data domain (pruned); "
                    f"{self.dropped_arcs} kept vertices without an arc (all candidates crossed a contour), "
                    f"{self.degenerate_spheres} degenerate spheres left out")
+        if self.structure is not None:
+            nv, nr, area = self.structure
+            out.append(f"structure lines: {nv} valley and {nr} ridge lines, beginning at a contributing "
+                       f"area of {area:.6g} square ground units")
         if self.output_crs:
             out.append(f"output CRS: {self.output_crs}")
         return out

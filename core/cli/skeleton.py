@@ -26,7 +26,8 @@ PROG = "terrain-skeleton"
 
 EPILOG = """\
 The output GeoPackage gets the layers skeleton (kept branches), pruned, arcs, crust and nodes,
-and spheres with --spheres. Levels are written as they are computed: memory follows the largest
+the structure lines valleys and ridges (not with --no-structure-lines), and spheres with
+--spheres. Levels are written as they are computed: memory follows the largest
 level, not the whole data set. An existing OUTPUT is replaced, but only once the new file is complete: a failed or
 interrupted run leaves it as it was. Exit status: 0 done, 2 bad input or unwritable output
 (one line on stderr), 1 internal error (one line), 130 interrupted (Ctrl-C), 143 SIGTERM,
@@ -67,6 +68,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the levels on a Dask distributed cluster (tcp://host:8786; --workers is then "
                         "not used); see the README")
+    p.add_argument("--no-structure-lines", action="store_true",
+                   help="leave out the layers valleys and ridges (the structure lines, SPEC 18)")
+    p.add_argument("--min-area", type=positive, metavar="M2",
+                   help="contributing area, in square ground units, at which a valley or ridge line begins "
+                        "(default: a square of 8 contour spacings a side)")
     p.add_argument("--spatial-index", action="store_true",
                    help="give every output layer a GeoPackage spatial index (slower to write)")
     add_quiet_argument(p)
@@ -118,7 +124,8 @@ def _run(args, log) -> int:
         run_skeleton(args.input, params, args.output, layer=args.layer, elevation_field=args.elevation_field,
                      crs=args.crs, domain=args.domain, workers=workers, scheduler=args.scheduler,
                      spheres=args.spheres, spatial_index=args.spatial_index, progress=progress,
-                     cancelled=lambda: stop_signal() is not None, log=log)
+                     cancelled=lambda: stop_signal() is not None, log=log,
+                     structure=not args.no_structure_lines, min_area=args.min_area)
     finally:
         for show in shown:
             show.close()

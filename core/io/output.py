@@ -10,6 +10,7 @@ from ..model import InputError, Result
 from .atomic import AtomicFile
 from .tables import (
     LAYER_NAMES,
+    STRUCTURE_LAYERS,
     Table,
     arc_table,
     branch_table,
@@ -81,8 +82,9 @@ class GeoPackageWriter:
     path : str, the .gpkg to write
     crs_wkt : str or None
     layers : names of the layers to create (each is created even when it stays empty); by
-        default those of SPEC §13 but ``spheres``, which comes when spheres are written to it
-        (``run_skeleton(..., spheres=True)``), as on the command line
+        default those of SPEC §13 but ``spheres``, ``valleys`` and ``ridges``, which come when
+        they are written to (``run_skeleton(..., spheres=True)``, the structure lines), as on
+        the command line
     batch : vertices (or features, when more) per append; one append costs a few tens of
         milliseconds beyond its data, a batch of 50 000 vertices holds about 6 MB (every layer
         has its own: 250 000 made a run of many levels peak 50 MB above one of its largest level)
@@ -102,7 +104,8 @@ class GeoPackageWriter:
         self.path = path
         self.crs_wkt = crs_wkt
         self._grow = layers is None          # spheres join the layers when they come
-        self.layers = tuple(n for n in LAYER_NAMES if n != "spheres") if layers is None else tuple(layers)
+        self.layers = tuple(n for n in LAYER_NAMES if n not in ("spheres",) + STRUCTURE_LAYERS) \
+            if layers is None else tuple(layers)
         self.batch = int(batch)
         self.spatial_index = bool(spatial_index)
         self._arrow = _pyarrow() if use_arrow in (None, True) else None
@@ -248,5 +251,5 @@ def write_geopackage(result: Result, path: str, crs_wkt: str | None, spheres: bo
     ``path`` (an existing file there is overwritten). On any failure or interruption the
     temporary file is removed and an earlier ``path`` is left as it was.
     """
-    layers = LAYER_NAMES if spheres else tuple(n for n in LAYER_NAMES if n != "spheres")
+    layers = tuple(n for n in LAYER_NAMES if n not in STRUCTURE_LAYERS and (spheres or n != "spheres"))
     write_tables(result_tables(result, spheres), path, crs_wkt, layers, **options)

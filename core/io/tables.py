@@ -21,13 +21,19 @@ ARC_FIELDS = ("z_upper", "z_lower", "length_2d", "length_3d", "upper_branch", "l
 CRUST_FIELDS = ("elevation", "closed", "contour_id")
 SPHERE_FIELDS = ("radius", "layer")
 NODE_FIELDS = ("node_id", "kind", "elevation", "layer", "degree")
-LAYER_NAMES = ("skeleton", "pruned", "arcs", "crust", "spheres", "nodes")
+#: the structure lines of SPEC §18, layers ``valleys`` and ``ridges``
+STRUCTURE_FIELDS = ("line_id", "to_line", "order", "area", "z_top", "z_bottom", "length_3d", "levels")
+STRUCTURE_LAYERS = ("valleys", "ridges")
+LAYER_NAMES = ("skeleton", "pruned", "arcs", "crust", "spheres", "nodes") + STRUCTURE_LAYERS
 LAYER_FIELDS = {"skeleton": SKELETON_FIELDS, "pruned": SKELETON_FIELDS, "arcs": ARC_FIELDS,
-                "crust": CRUST_FIELDS, "spheres": SPHERE_FIELDS, "nodes": NODE_FIELDS}
+                "crust": CRUST_FIELDS, "spheres": SPHERE_FIELDS, "nodes": NODE_FIELDS,
+                "valleys": STRUCTURE_FIELDS, "ridges": STRUCTURE_FIELDS}
 LAYER_GEOMETRY = {"skeleton": "LineString Z", "pruned": "LineString Z", "arcs": "LineString Z",
-                  "crust": "LineString Z", "spheres": "Point Z", "nodes": "Point Z"}
+                  "crust": "LineString Z", "spheres": "Point Z", "nodes": "Point Z",
+                  "valleys": "LineString Z", "ridges": "LineString Z"}
 _INT_FIELDS = ("contour_id", "layer", "branch_id", "from_node", "to_node", "bounded", "upper_branch",
-               "lower_branch", "upper_node", "lower_node", "node_id", "degree")
+               "lower_branch", "upper_node", "lower_node", "node_id", "degree", "line_id", "to_line",
+               "order", "levels")
 
 
 @dataclass(frozen=True)
@@ -220,6 +226,24 @@ def sphere_table(spheres: Spheres, origin) -> Table:
     cols = (Column("radius", np.asarray(spheres.radius, dtype=float)),
             Column("layer", np.asarray(spheres.layer, dtype=np.int64)))
     return Table("spheres", centre, np.arange(s + 1, dtype=np.int64), cols)
+def structure_table(name: str, lines, origin) -> Table:
+    """The ``valleys`` or ``ridges`` layer (SPEC §18) of :class:`~..structure.StructureLines`
+    (local coordinates): line ids from 0 in the order of the lines, ``to_line`` NULL at an
+    outlet, a pit or a summit."""
+    origin = np.asarray(origin, dtype=float)
+    coords = np.asarray(lines.coords, dtype=float).reshape(-1, 3).copy()
+    coords[:, :2] += origin
+    to_line = np.asarray(lines.to_line, dtype=np.int64)
+    cols = (Column("line_id", np.arange(len(lines), dtype=np.int64)),
+            Column("to_line", np.maximum(to_line, 0), to_line < 0),
+            Column("order", np.asarray(lines.order, dtype=np.int64)),
+            Column("area", np.asarray(lines.area, dtype=float)),
+            Column("z_top", lines.z_top), Column("z_bottom", lines.z_bottom),
+            Column("length_3d", lines.length_3d),
+            Column("levels", np.asarray(lines.levels, dtype=np.int64)))
+    return Table(name, coords, np.asarray(lines.offsets, dtype=np.int64), cols)
+
+
 _POINT_Z = np.dtype([("order", "u1"), ("code", "<u4"), ("x", "<f8"), ("y", "<f8"), ("z", "<f8")])
 #: the header of a line or multi-geometry: byte order, type code, count of vertices or parts
 _HEAD = np.dtype([("order", "u1"), ("code", "<u4"), ("n", "<u4")])

@@ -25,12 +25,13 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..domain import Domain
-from ..io.tables import arc_table, branch_table, crust_table, node_table, sphere_table
+from ..io.tables import arc_table, branch_table, crust_table, node_table, sphere_table, structure_table
 from ..levels import Plan, plan_of
 from ..model import Arcs, Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params, Result, Spheres
 from ..report import LevelReport, RunReport, threshold_line
 from ..runsafety import worker_init
 from ..source import source_of
+from ..structure import StructureBuilder
 from .arcs import NO_ARCS, layer_arcs_counted
 from .graph import LayerContext
 from .skeleton import process_layer
@@ -286,8 +287,10 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
                  spheres: bool = False, spatial_index: bool = False,
                  progress: Callable[[int, int, float], None] | None = None,
                  cancelled: Callable[[], bool] | None = None,
-                 log: Callable[[str], None] | None = None) -> RunReport:
-    """Compute the 3D terrain skeleton level by level and write every level's tables as they come.
+                 log: Callable[[str], None] | None = None, structure: bool = True,
+                 min_area: float | None = None) -> RunReport:
+    """Compute the 3D terrain skeleton level by level and write every level's tables as they come;
+    then, with ``structure``, the structure lines (SPEC §18).
 
     Parameters
     ----------
@@ -311,6 +314,10 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     cancelled : polled between levels; when it returns True, :class:`Cancelled` is raised
     log : called with each line a user should read (what was read, the pruning rule, what the
         run made; a Dask cluster without workers yet), in order
+    structure : also make the structure lines, the tables ``valleys`` and ``ridges`` written
+        after the last level (:mod:`..structure`: each level's nodes are collected as it passes)
+    min_area : contributing area (square ground units) at which a structure line begins;
+        None: a square of 8 contour spacings a side
 
     Returns
     -------
@@ -342,16 +349,18 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     writer = output
     if isinstance(output, str):
         from ..io.output import GeoPackageWriter
-        from ..io.tables import LAYER_NAMES
+        from ..io.tables import LAYER_NAMES, STRUCTURE_LAYERS
         # made (and its libraries imported) before the run is announced, so that a stop signal
         # from then on meets the run, not an import
-        writer = GeoPackageWriter(output, src.crs_wkt, LAYER_NAMES if spheres else
-                                  tuple(n for n in LAYER_NAMES if n != "spheres"), spatial_index=spatial_index)
+        left_out = (() if spheres else ("spheres",)) + (() if structure else STRUCTURE_LAYERS)
+        writer = GeoPackageWriter(output, src.crs_wkt, tuple(n for n in LAYER_NAMES if n not in left_out),
+                                  spatial_index=spatial_index)
     try:
         for line in src.report.lines() + [threshold_line(params)]:
             say(line)
         report = _stream(src, params, writer, workers=workers, scheduler=scheduler, spheres=spheres,
-                         progress=progress, cancelled=cancelled, domain=domain, log=log)
+                         progress=progress, cancelled=cancelled, domain=domain, log=log,
+                         structure=structure, min_area=min_area)
         if cancelled is not None and cancelled():       # stopped after the last poll: no output
             raise Cancelled("cancelled")
         for line in report.lines(include_read=False):
@@ -366,8 +375,10 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
 
 
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,
-            log) -> RunReport:
-    """The levels of :func:`skeleton_levels` as tables to ``writer``; the run's report."""
+            log, structure=False, min_area=None) -> RunReport:
+    """The levels of :func:`skeleton_levels` as tables to ``writer``, then (``structure``) the
+    structure lines; the run's report."""
+    builder = StructureBuilder(min_area, getattr(src, "hull", None)) if structure else None
     total = len(src.elevations)
     sizes = list(getattr(src, "sizes", [0] * total))
     origin = np.asarray(src.origin, dtype=float)
@@ -391,12 +402,21 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
                 degenerate += out.degenerate
                 writer.write(sphere_table(out.spheres, origin))
             writer.write(node_table(res, origin, bases[1]))
+            if builder is not None:
+                builder.add(res)
             levels.append(_report_of(res))
             if progress:
                 progress(done, total, float(sizes[done - 1]) if done <= len(sizes) else 0.0)
+    made = None
+    if builder is not None:
+        valleys, ridges, used = builder.finish()
+        writer.write(structure_table("valleys", valleys, origin))
+        writer.write(structure_table("ridges", ridges, origin))
+        made = (len(valleys), len(ridges), used)
     return RunReport(src.report, tuple(levels), arcs=n_arcs, spheres=n_spheres,
                      dropped_arcs=dropped, degenerate_spheres=degenerate,
-                     pruning=threshold_line(params), output_crs=getattr(src, "reprojected_to", None))
+                     pruning=threshold_line(params), output_crs=getattr(src, "reprojected_to", None),
+                     structure=made)
 
 
 def compute_skeleton(source, params: Params, *, workers: int = 1, spheres: bool = True,

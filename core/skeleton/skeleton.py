@@ -9,7 +9,7 @@ import numpy as np
 
 from ..domain import disc_inside
 from ..geometry import SegmentGrid, clip_segments, edge_keys, union_labels
-from ..model import END, PIT, SUMMIT, Branches, ContourLayer, LayerResult, Nodes, Params
+from ..model import END, PIT, SUMMIT, Branches, ContourLayer, LayerResult, LevelSurface, Nodes, Params
 from ..report import LevelReport
 from .branches import build_branches, close_rings, node_of, with_nodes
 from .crust import Triangulation, points_crust, triangulation
@@ -252,7 +252,13 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                        s.xy, coords[all_kv], coords[tv], tri.radii[vtri[tv]], coords[point_v],
                        LevelReport.of(layer.elevation, layer.index, **stats),
                        nodes=nodes, kept_vertex_branch=k_vbranch[all_kv],
-                       kept_vertex_node=node_of(node_v, all_kv))
+                       kept_vertex_node=node_of(node_v, all_kv),
+                       surface=LevelSurface(tri.points, tri.simplices.astype(np.int32),
+                                            tri.delaunay.neighbors.astype(np.int32), tri.centres,
+                                            tri.radii, tri_landform,
+                                            np.ones(len(tri.simplices), dtype=bool) if tri_bounded is None
+                                            else np.asarray(tri_bounded, dtype=bool),
+                                            fc.of_triangle[:len(tri.simplices)].astype(np.int32)))
 
 
 #: a medial round is given up when its Gabriel densification needs more than this many samples

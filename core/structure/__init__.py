@@ -1,0 +1,18 @@
+"""Structure lines: valley lines (thalwegs) and ridge lines as connected networks (SPEC §18).
+
+    builder = StructureBuilder(min_area)
+    for level in levels:            # LayerResult, ascending, with their ``surface``
+        builder.add(level)
+    valleys, ridges, min_area = builder.finish()
+
+:mod:`.band` makes the nodes of each band between two levels (contour vertices, band vertices
+with interpolated heights), :mod:`.flow` drains each node to its steepest lower neighbour,
+:mod:`.network` accumulates areas and cuts the network into lines with Strahler orders,
+:mod:`.builder` streams the levels through them (the skeleton run,
+:func:`~..skeleton.run.run_skeleton`, feeds it each level).
+"""
+from .builder import MIN_AREA_SPACINGS, StructureBuilder, StructureLines
+from .network import Lines, accumulate, network_lines, strahler
+
+__all__ = ["MIN_AREA_SPACINGS", "Lines", "StructureBuilder", "StructureLines", "accumulate",
+           "network_lines", "strahler"]

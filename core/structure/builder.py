@@ -1,0 +1,434 @@
+"""Structure lines streamed level by level (SPEC §18).
+
+:class:`StructureBuilder` takes the level results in ascending order, as the engine hands them
+out, and keeps of each level only its flow nodes: position, height, own area and the node it
+drains to (a few numbers per contour vertex and band vertex). When the last level is in,
+:meth:`StructureBuilder.finish` accumulates the areas and cuts the networks into lines.
+
+Valleys: the contour vertices of level *z* and its band vertices below it drain into the band
+vertices and the contour vertices of the level below (:mod:`.flow`). A contour vertex stands
+for the strip of terrain between its contour and the next lower one (its contour length times
+the distance to that contour): that is its own area, and the area of the band vertices is
+theirs. Ridges: the same on the terrain turned upside down, the strip up to the next higher
+contour.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..domain import nearest_segment
+from ..model import RIDGE, VALLEY, LayerResult
+from .band import LevelIndex, band_vertices
+from .depressions import spill
+from .flow import CANDIDATES, segment_grid, steepest_lower
+from .network import Lines, accumulate, network_lines
+
+#: a structure line begins where its contributing area reaches a square of this many contour
+#: spacings a side (the default ``min_area``, SPEC §18)
+MIN_AREA_SPACINGS = 8.0
+
+
+class _Graph:
+    """Flow nodes added in chunks: position, height (falling along the flow), own area,
+    target (global id, -1: none), and whether the node is a contour vertex."""
+
+    def __init__(self):
+        self.chunks = []
+        self.segments = []
+        self.n = 0
+
+    def add(self, xy, h, area, target, contour: bool, cand=None, segments=None) -> int:
+        base = self.n
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        k = CANDIDATES[0]
+        c = np.full((len(xy), k), -1, dtype=np.int64)
+        if cand is not None and cand.size:
+            c[:, :min(k, cand.shape[1])] = cand[:, :k]
+        self.chunks.append((xy, np.asarray(h, dtype=float), np.asarray(area, dtype=float),
+                            np.asarray(target, dtype=np.int64), np.full(len(xy), contour),
+                            c.astype(np.int64)))
+        if segments is not None and len(segments):
+            self.segments.append(np.asarray(segments, dtype=np.int64))
+        self.n += len(xy)
+        return base
+
+    def arrays(self):
+        if not self.chunks:
+            z = np.zeros(0)
+            return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool),
+                    np.zeros((0, CANDIDATES[0]), dtype=np.int64))
+        return tuple(np.concatenate([c[k] for c in self.chunks]) for k in range(6))
+
+    def contour_segments(self) -> np.ndarray:
+        """(s, 2) node ids of the contour segments of every level added."""
+        return np.concatenate(self.segments) if self.segments else np.zeros((0, 2), dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class StructureLines:
+    """The valley or ridge lines of a run, local coordinates (SPEC §18).
+
+    coords : (v, 3) x, y, z of the lines' vertices; ``coords[offsets[k]:offsets[k+1]]`` is line
+        k, a valley downhill, a ridge uphill toward its summit
+    to_line, order, area : per line (:class:`~.network.Lines`)
+    on_contour : (v,) bool, the vertices that are contour vertices (where the line crosses a
+        level, at its exact height)
+    """
+
+    coords: np.ndarray
+    offsets: np.ndarray
+    to_line: np.ndarray
+    order: np.ndarray
+    area: np.ndarray
+    on_contour: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.to_line)
+
+    @property
+    def levels(self) -> np.ndarray:
+        """(L,) contour levels each line crosses (its contour vertices)."""
+        line = np.repeat(np.arange(len(self)), np.diff(self.offsets))
+        return np.bincount(line[self.on_contour], minlength=len(self)).astype(np.int64)
+
+    @property
+    def z_top(self) -> np.ndarray:
+        return _reduce(np.maximum, self.coords[:, 2], self.offsets)
+
+    @property
+    def z_bottom(self) -> np.ndarray:
+        return _reduce(np.minimum, self.coords[:, 2], self.offsets)
+
+    @property
+    def length_3d(self) -> np.ndarray:
+        if len(self.coords) < 2:
+            return np.zeros(len(self))
+        step = np.linalg.norm(np.diff(self.coords, axis=0), axis=1)
+        inner = np.ones(len(step), dtype=bool)
+        inner[self.offsets[1:-1] - 1] = False
+        line = np.repeat(np.arange(len(self)), np.diff(self.offsets))[:-1]
+        return np.bincount(line[inner], weights=step[inner], minlength=len(self))
+
+
+def _reduce(ufunc, values, offsets):
+    if len(offsets) < 2:
+        return np.zeros(0)
+    return ufunc.reduceat(values, offsets[:-1]) if len(values) else np.zeros(len(offsets) - 1)
+
+
+class StructureBuilder:
+    """Collect the flow of valleys and ridges level by level; :meth:`finish` gives the lines.
+
+    Parameters
+    ----------
+    min_area : float or None, contributing area at which a line begins (square ground units);
+        None: a square of :data:`MIN_AREA_SPACINGS` contour spacings a side, the spacing the
+        median distance from a level's contour vertices to the next lower level's lines
+    hull : (h, 2) or None, the data domain's convex hull (local coordinates; None: that of
+        the contour vertices): chains ending near its border leave the data there
+
+    Notes
+    -----
+    Each band between two levels is routed as its two levels arrive (:mod:`.flow`); what a
+    band keeps is its nodes: position, height, own area, target and the candidates its step
+    was chosen from. At the end the depressions of the whole run fill and spill
+    (:mod:`.depressions`), the areas accumulate and the networks are cut into lines.
+    """
+
+    def __init__(self, min_area: float | None = None, hull: np.ndarray | None = None):
+        self.min_area = min_area
+        self.hull = None if hull is None else np.asarray(hull, dtype=float).reshape(-1, 2)
+        self.valleys = _Graph()
+        self.ridges = _Graph()
+        self._prev = None           # the previous level's LevelIndex
+        self._spacing = []          # per level: distances of its vertices to the level below
+        self._interval = 1.0
+        self._valley_base = -1      # global id of the last level's first valley contour vertex
+
+    def add(self, level: LayerResult) -> None:
+        """The next level up (results in ascending order)."""
+        index = LevelIndex(level)
+        lower = self._prev
+        self._prev = index
+        if lower is None:
+            return
+        self._interval = level.elevation - lower.level.elevation
+        if self._valley_base < 0:           # the lowest level: its valleys end in its own band
+            self._valley_base = self._band(self.valleys, lower, None, VALLEY, -1)
+        # the contour segments of the band's two levels, which no step may cross (one grid for
+        # the band's valleys and its ridges)
+        a, b = index.contour, lower.contour
+        grid = segment_grid(np.concatenate([a.seg_a, b.seg_a]), np.concatenate([a.seg_b, b.seg_b]))
+        self._valley_base = self._band(self.valleys, index, lower, VALLEY, self._valley_base, grid)
+        # ridges: the other level's contour vertices are the next band's own, the next ids
+        self._band(self.ridges, lower, index, RIDGE, None, grid)
+
+    def finish(self):
+        """(valleys, ridges) as :class:`StructureLines`, and the min_area used."""
+        if self._prev is not None:
+            top = self._prev
+            if self._valley_base < 0:
+                self._band(self.valleys, top, None, VALLEY, -1)
+            self._band(self.ridges, top, None, RIDGE, -1)
+        spacing = float(np.median(np.concatenate(self._spacing))) if self._spacing else 0.0
+        min_area = self.min_area if self.min_area is not None else (MIN_AREA_SPACINGS * spacing) ** 2
+        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing))
+        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing))
+        valleys, ridges = separate(valleys, ridges)
+        return valleys, ridges, min_area
+
+    def _border(self, spacing: float):
+        """A test of nodes near the data's border: within two contour spacings of the hull."""
+        hull = self.hull
+
+        def near(xy):
+            h = hull
+            if h is None or len(h) < 3:
+                from scipy.spatial import ConvexHull, QhullError
+                try:
+                    h = xy[ConvexHull(xy).vertices]
+                except (QhullError, ValueError):
+                    return np.ones(len(xy), dtype=bool)
+            if len(xy) == 0:
+                return np.zeros(0, dtype=bool)
+            d, _ = nearest_segment(xy, h, np.roll(h, -1, axis=0))
+            return d <= 2.0 * spacing
+        return near
+
+    def _band(self, graph: _Graph, own: LevelIndex, other: LevelIndex | None, landform: int,
+              other_base: int | None, grid=None) -> int:
+        """Route the band between level ``own`` and level ``other`` (below for valleys, above
+        for ridges; None: the lowest level's valleys or the highest level's ridges, which
+        drain among their own nodes) and add its nodes to ``graph``: own's contour vertices
+        and its band vertices drain into the band vertices and other's contour vertices, each
+        to the steepest (heights negated for ridges: the terrain turned upside down).
+        ``other_base``: the id of other's first contour vertex (None: the next ids after this
+        band's nodes). Returns the id of own's first contour vertex."""
+        sign = 1.0 if landform == VALLEY else -1.0
+        ucn = own.contour
+        z_own = own.level.elevation
+        if other is None:
+            band = band_vertices(own, landform, None, self._interval)
+            lcn_xy, lcn_h = np.zeros((0, 2)), np.zeros(0)
+            grid = segment_grid(ucn.seg_a, ucn.seg_b, band.xy)
+            gap = None
+        else:
+            lcn = other.contour
+            band = band_vertices(own, landform, other)
+            lcn_xy, lcn_h = lcn.xy, np.full(len(lcn), other.level.elevation)
+            gap = other.near(ucn.xy)[0]             # own contour to the other's: the strip width
+            if landform == VALLEY:
+                self._spacing.append(gap[np.isfinite(gap)])
+            gap = np.where(np.isfinite(gap), gap, 0.0)
+        tgt_xy = np.concatenate([band.xy, lcn_xy])
+        tgt_h = sign * np.concatenate([band.h, lcn_h])
+        src_xy = np.concatenate([ucn.xy, band.xy])
+        src_h = sign * np.concatenate([np.full(len(ucn), z_own), band.h])
+        t, cand = steepest_lower(src_xy, src_h, tgt_xy, tgt_h, grid)
+        n_own, nb = len(ucn), len(band)
+        if gap is None:     # a level with none beyond: the strip up to the band vertex drained to
+            tc = t[:n_own]
+            gap = np.where(tc >= 0, np.hypot(*(ucn.xy - band.xy[np.maximum(tc, 0)]).T), 0.0) \
+                if nb else np.zeros(n_own)
+        base = graph.n
+        if other_base is None:
+            other_base = base + n_own + nb
+
+        def global_of(i):
+            return np.where(i < 0, -1, np.where(i < nb, base + n_own + i, other_base + (i - nb)))
+
+        glob, gcand = global_of(t), global_of(cand)
+        seg = np.column_stack([base + ucn.seg_i, base + ucn.seg_j]) if len(ucn.seg_i) else np.zeros((0, 2), np.int64)
+        graph.add(ucn.xy, src_h[:n_own], ucn.strip * gap, glob[:n_own], True, gcand[:n_own], seg)
+        graph.add(band.xy, sign * band.h, np.zeros(nb), glob[n_own:], False, gcand[n_own:])
+        return base
+
+
+def _lines(graph: _Graph, min_area: float, sign: float, border) -> StructureLines:
+    """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
+    (chains ending where ``border`` says are outlets), cut into pieces of one slope."""
+    xy, h, area, target, contour, cand = graph.arrays()
+    segs = graph.contour_segments()
+    grid = segment_grid(xy[segs[:, 0]], xy[segs[:, 1]], xy) if len(segs) else None
+    outlet = np.zeros(len(target), dtype=bool)
+    sinks = np.flatnonzero(target < 0)
+    outlet[sinks] = border(xy[sinks])
+
+    def crosses(a, b):
+        return grid.crosses(xy[a], xy[b]) if grid is not None else np.zeros(len(a), dtype=bool)
+
+    target = spill(target, h, cand, outlet, crosses)
+    acc = accumulate(target, area)
+    lines = network_lines(target, acc, min_area)
+    return monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
+
+
+def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.ndarray, acc: np.ndarray,
+                    falling: bool) -> StructureLines:
+    """Lines of a flow network as features whose Z runs one way (SPEC §18).
+
+    Where a chain spills out of a closed depression it climbs from the depression's bottom to
+    its pass and falls beyond it. Each line is cut where its height turns (at the bottom and
+    at the pass), and a piece that runs against the slope (rising along a valley, falling
+    along a ridge) is turned round: it then runs down into the depression (a valley ending in
+    a pit) or up to the summit (a ridge ending at a hilltop). So every feature's Z is
+    monotone, and each crosses a level at most once. ``to_line`` of a piece is the piece its
+    lower end flows into (valleys; ridges: its upper end), -1 at an outlet, a pit or a
+    summit; pieces keep their line's Strahler order; ``area`` is the contributing area at the
+    piece's end downstream in the flow.
+    """
+    nodes, off = lines.nodes, lines.offsets
+    L = len(lines)
+    if L == 0:
+        z0 = np.zeros(0, dtype=np.int64)
+        return StructureLines(np.zeros((0, 3)), np.zeros(1, dtype=np.int64), z0, z0, np.zeros(0),
+                              np.zeros(0, dtype=bool))
+    line = np.repeat(np.arange(L), np.diff(off))
+    zz = z[nodes]
+    # the slope of each step within a line: with the flow (+1), against it (-1), flat (0)
+    dz = np.diff(zz)
+    step_ok = np.sign(-dz if falling else dz).astype(np.int64)
+    step_ok[off[1:-1] - 1] = 0                       # (no step from one line to the next)
+    inner = np.ones(len(dz), dtype=bool)
+    inner[off[1:-1] - 1] = False
+    # flat steps take the way of the sloped step before them in their line, or else of the
+    # one after them; a line flat all along runs with the flow
+    k = np.arange(len(dz))
+    sloped = (step_ok != 0) & inner
+    k_line = line[:-1]
+    before = np.maximum.accumulate(np.where(sloped, k, -1))
+    after = np.minimum.accumulate(np.where(sloped, k, len(dz))[::-1])[::-1]
+    way = np.where(before >= off[k_line], step_ok[np.maximum(before, 0)],
+                   np.where(after <= off[k_line + 1] - 2, step_ok[np.minimum(after, len(dz) - 1)], 1))
+    way[~inner] = 0
+    # pieces: runs of steps of one way within a line
+    step_line = line[:-1]
+    new_piece = np.ones(len(dz), dtype=bool)
+    new_piece[1:] = (way[1:] != way[:-1]) | (step_line[1:] != step_line[:-1])
+    new_piece &= inner
+    piece_of_step = np.cumsum(new_piece) - 1
+    steps = np.flatnonzero(inner)
+    pstep = piece_of_step[steps]
+    P = int(pstep.max()) + 1 if len(steps) else 0
+    n_steps = np.bincount(pstep, minlength=P)
+    first = np.full(P, len(dz), dtype=np.int64)
+    np.minimum.at(first, pstep, steps)
+    p_line = step_line[first]
+    p_way = way[first]
+    # vertices of each piece: its steps' first vertices and the last step's end
+    p_off = np.concatenate([[0], np.cumsum(n_steps + 1)]).astype(np.int64)
+    verts = (first[:, None] + np.arange(int(n_steps.max()) + 1)[None, :]) if P else np.zeros((0, 1), np.int64)
+    mask = np.arange(verts.shape[1])[None, :] <= n_steps[:, None]
+    vidx = verts[mask]                                # positions in ``nodes``, flow order
+    # turn the pieces that run against the slope
+    turn = p_way < 0
+    pos_in = np.arange(len(vidx)) - np.repeat(p_off[:-1], n_steps + 1)
+    flip = np.repeat(turn, n_steps + 1)
+    src = np.repeat(p_off[:-1], n_steps + 1) + np.where(flip, np.repeat(n_steps, n_steps + 1) - pos_in, pos_in)
+    vidx = vidx[src]
+    pn = nodes[vidx]
+    coords = np.column_stack([xy[pn], z[pn]])
+    # to_line: the last piece of a line, running with the flow, flows into the first piece of
+    # the line below when that one runs with the flow too
+    last_of_line = np.full(L, -1, dtype=np.int64)
+    np.maximum.at(last_of_line, p_line, np.arange(P))
+    first_of_line = np.full(L, P, dtype=np.int64)
+    np.minimum.at(first_of_line, p_line, np.arange(P))
+    to_piece = np.full(P, -1, dtype=np.int64)
+    ends = last_of_line[last_of_line >= 0]
+    down = lines.to_line[p_line[ends]]
+    ok = (p_way[ends] > 0) & (down >= 0)
+    nxt = np.where(ok, first_of_line[np.maximum(down, 0)], -1)
+    ok &= (nxt >= 0) & (nxt < P)
+    ok[ok] &= p_way[nxt[ok]] > 0
+    to_piece[ends[ok]] = nxt[ok]
+    end_in_flow = nodes[first + n_steps]              # each piece's end downstream in the flow
+    return StructureLines(coords, p_off, to_piece, lines.order[p_line], acc[end_in_flow], contour[pn])
+
+
+def proper_crossings(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray):
+    """Pairs (i, j) of segments a0-a1 and b0-b1 (2D) that cross properly: each one's ends
+    strictly on both sides of the other (segments that meet at a shared vertex do not)."""
+    from scipy.spatial import cKDTree
+    if len(a0) == 0 or len(b0) == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return z, z
+    mb = 0.5 * (b0 + b1)
+    half = 0.5 * np.hypot(*(b1 - b0).T)
+    tree = cKDTree(mb)
+    ma = 0.5 * (a0 + a1)
+    reach = 0.5 * np.hypot(*(a1 - a0).T) + float(half.max())
+    near = tree.query_ball_point(ma, reach)
+    counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(near))
+    i = np.repeat(np.arange(len(a0)), counts)
+    j = np.fromiter((k for x in near for k in x), dtype=np.int64, count=int(counts.sum()))
+    d = a1[i] - a0[i]
+    e = b1[j] - b0[j]
+    o1 = d[:, 0] * (b0[j, 1] - a0[i, 1]) - d[:, 1] * (b0[j, 0] - a0[i, 0])
+    o2 = d[:, 0] * (b1[j, 1] - a0[i, 1]) - d[:, 1] * (b1[j, 0] - a0[i, 0])
+    o3 = e[:, 0] * (a0[i, 1] - b0[j, 1]) - e[:, 1] * (a0[i, 0] - b0[j, 0])
+    o4 = e[:, 0] * (a1[i, 1] - b0[j, 1]) - e[:, 1] * (a1[i, 0] - b0[j, 0])
+    hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+    return i[hit], j[hit]
+
+
+def _segments(lines: StructureLines):
+    """Segment start and end (v, 2) of every feature and the feature of each segment."""
+    c, off = lines.coords, lines.offsets
+    if len(c) < 2:
+        z2 = np.zeros((0, 2))
+        return z2, z2, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    inner = np.ones(len(c) - 1, dtype=bool)
+    inner[off[1:-1] - 1] = False
+    k = np.flatnonzero(inner)
+    feature = np.repeat(np.arange(len(lines)), np.diff(off))[k]
+    return c[k, :2], c[k + 1, :2], feature, k
+
+
+def separate(valleys: StructureLines, ridges: StructureLines):
+    """Valleys and ridges that cross nowhere (SPEC §18): where a valley step and a ridge step
+    cross (two independent flows over flat ground, or spills, can draw such steps), the step
+    of the line with the smaller contributing area is left out; its feature ends there and
+    the rest of it is a feature of its own."""
+    va, vb, vf, vk = _segments(valleys)
+    ra, rb, rf, rk = _segments(ridges)
+    i, j = proper_crossings(va, vb, ra, rb)
+    if len(i) == 0:
+        return valleys, ridges
+    cut_valley = valleys.area[vf[i]] < ridges.area[rf[j]]
+    return (drop_steps(valleys, np.unique(vk[i[cut_valley]])),
+            drop_steps(ridges, np.unique(rk[j[~cut_valley]])))
+
+
+def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
+    """``lines`` without the steps (index of a step's first vertex in ``coords``): a feature
+    is cut there in two, the part before the gap ending nowhere (``to_line`` -1); features
+    that flowed into a cut one flow into its first part."""
+    if len(steps) == 0:
+        return lines
+    c, off = lines.coords, lines.offsets
+    n = len(c)
+    feature = np.repeat(np.arange(len(lines)), np.diff(off))
+    # a new part begins at each feature's first vertex and after each dropped step
+    begins = np.zeros(n, dtype=bool)
+    begins[off[:-1]] = True
+    begins[steps + 1] = True
+    part = np.cumsum(begins) - 1
+    P = int(part[-1]) + 1
+    counts = np.bincount(part, minlength=P)
+    keep_part = counts >= 2
+    first_part = part[off[:-1]]                     # each feature's first part
+    last_part = part[off[1:] - 1]                   # ... and its last
+    part_feature = feature[np.flatnonzero(begins)]
+    # to_line: a part that is its feature's last keeps the feature's; the others end at a gap
+    to_feature = np.where(np.arange(P) == last_part[part_feature], lines.to_line[part_feature], -1)
+    renum = np.cumsum(keep_part) - 1
+    new_first = np.where(keep_part[first_part], renum[first_part], -1)
+    to_part = np.where(to_feature >= 0, new_first[np.maximum(to_feature, 0)], -1)
+    keep_v = keep_part[part]
+    new_off = np.concatenate([[0], np.cumsum(counts[keep_part])]).astype(np.int64)
+    area = lines.area[part_feature][keep_part]
+    return StructureLines(c[keep_v], new_off, to_part[keep_part], lines.order[part_feature][keep_part],
+                          area, lines.on_contour[keep_v])

@@ -1,0 +1,120 @@
+"""Closed depressions fill and spill: the flow network continues where its chains end inside.
+
+SPEC §18. Steepest descent over the nodes ends wherever a node has no lower neighbour: a pit
+of the contours (a ring with the terrain below it and no lower level inside), a widening of a
+valley between two contours, a flat; on the terrain turned upside down, every summit. A flow
+router on a DEM fills such depressions and lets them spill over their lowest pass; the
+valleys of a system that is one on the ground then form one network. This does the same on
+the flow graph, for all depressions of a run at once:
+
+1. every chain's end is a sink; a sink near the data's border is an outlet (water leaves the
+   data there);
+2. the basin of a sink is every node draining to it; two basins touch where a node of one
+   has a node of the other among its candidates (the nearest nodes its flow step was chosen
+   from), at the height of the higher of the two, and the step between them crosses no
+   contour;
+3. the minimum spanning tree of the basins under those heights, with every outlet joined to
+   one root at no cost and every other sink joined to it at a cost above every pass (the
+   lowest such sink of a group of basins with no outlet is where their water stays), is
+   priority flooding's order of spills: each basin but the root's children spills over the
+   pass to its parent;
+4. the chain from the pass down to the basin's sink is turned round and joined to the pass's
+   other node, so the basin's water runs out over the pass.
+
+Heights then rise along the turned chains (from the sink to the pass); the lines are cut into
+pieces of one slope afterwards (:func:`~.builder.monotone_pieces`).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+
+from .flow import chain_roots
+
+
+def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarray,
+          crosses) -> np.ndarray:
+    """New targets with every depression spilled over its lowest pass (module docstring).
+
+    Parameters
+    ----------
+    target : (n,) int64, each node's target, -1 at a chain's end
+    h : (n,) heights, falling along the flow
+    cand : (n, k) int64, candidate neighbours of each node (-1: none)
+    outlet : (n,) bool, sinks where the water leaves the data
+    crosses : callable ``crosses(a_xy_ids, b_xy_ids) -> (m,) bool``: does the step between
+        nodes a and b cross a contour
+
+    Returns
+    -------
+    (n,) int64 targets; a forest again, chains ending only at outlets and at the lowest sink
+    of each group of basins that no outlet drains.
+    """
+    target = np.asarray(target, dtype=np.int64)
+    n = len(target)
+    sinks = np.flatnonzero(target < 0)
+    if len(sinks) == 0 or cand.size == 0:
+        return target
+    root = chain_roots(target)
+    basin_of_sink = np.zeros(n, dtype=np.int64)
+    basin_of_sink[sinks] = np.arange(1, len(sinks) + 1)   # basin 0 is the root
+    basin = basin_of_sink[root]
+    k = cand.shape[1]
+    a = np.repeat(np.arange(n), k)
+    b = cand.ravel()
+    ok = b >= 0
+    a, b = a[ok], b[ok]
+    ok = basin[a] != basin[b]
+    a, b = a[ok], b[ok]
+    w = np.maximum(h[a], h[b])
+    lo, hi = np.minimum(basin[a], basin[b]), np.maximum(basin[a], basin[b])
+    nbas = len(sinks) + 1
+    key = lo * nbas + hi
+    order = np.lexsort((w, key))
+    a, b, w, lo, hi, key = a[order], b[order], w[order], lo[order], hi[order], key[order]
+    # the lowest pass between each two basins whose step crosses no contour: test the lowest
+    # of each pair, drop those that cross, and again (a few rounds)
+    alive = np.ones(len(a), dtype=bool)
+    checked = np.zeros(len(a), dtype=bool)
+    while True:
+        idx = np.flatnonzero(alive)
+        first = idx[np.append(True, key[idx][1:] != key[idx][:-1])] if len(idx) else idx
+        test = first[~checked[first]]
+        if len(test) == 0:
+            break
+        bad = crosses(a[test], b[test])
+        checked[test] = True
+        alive[test[bad]] = False
+    a, b, w, lo, hi = a[first], b[first], w[first], lo[first], hi[first]
+    # the root: outlets join at the lowest cost, other sinks above every pass (their own
+    # height decides which of a closed group keeps the water)
+    span = float(max(np.ptp(h), 1.0))
+    low = float(h.min())
+    w_pass = w - low + 1.0
+    top = (span + 2.0) * 2.0
+    sink_ids = np.arange(1, nbas)
+    w_root = np.where(outlet[sinks], 0.5, top + (h[sinks] - low + 1.0))
+    rows = np.concatenate([lo, np.zeros(len(sinks), dtype=np.int64)])
+    cols = np.concatenate([hi, sink_ids])
+    weights = np.concatenate([w_pass, w_root])
+    mst = minimum_spanning_tree(coo_matrix((weights, (rows, cols)), shape=(nbas, nbas)).tocsr())
+    _, pred = breadth_first_order(mst, 0, directed=False, return_predecessors=True)
+    child = np.flatnonzero(pred > 0)                 # basins spilling into another basin
+    if len(child) == 0:
+        return target
+    parent = pred[child]
+    pair = np.minimum(child, parent) * nbas + np.maximum(child, parent)
+    at = np.searchsorted(lo * nbas + hi, pair)
+    pa, pb = a[at], b[at]
+    inside = np.where(basin[pa] == child, pa, pb)    # the pass node in the spilling basin
+    outside = np.where(basin[pa] == child, pb, pa)
+    new = target.copy()
+    cur = inside.copy()
+    while len(cur):                                   # turn each chain from its pass down
+        down = target[cur]
+        go = down >= 0
+        new[down[go]] = cur[go]
+        cur = down[go]
+    new[inside] = outside
+    return new

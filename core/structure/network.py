@@ -1,0 +1,172 @@
+"""A flow network as arrays: contributing areas, lines between meeting points, Strahler order.
+
+SPEC §18, STYLE.md ("a network is two index arrays"). Nodes drain along ``target`` (-1: an
+outlet, a pit or a flat where the chain ends); heights fall strictly along every edge, so the
+graph is a forest. Every operation here is on whole arrays: accumulation by rounds over the
+nodes whose upstream is done, lines by pointer jumping, orders by rounds over lines.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def accumulate(target: np.ndarray, area: np.ndarray, op=np.add) -> np.ndarray:
+    """(n,) contributing area: each node's own area plus everything that drains into it
+    (``op`` np.minimum: the lowest value upstream of each node, for carved heights).
+
+    Kahn's order over the forest: the nodes with no undone upstream push their total to their
+    target, round after round; rounds = the longest chain, each whole-array over its frontier.
+    """
+    target = np.asarray(target, dtype=np.int64)
+    acc = np.asarray(area, dtype=float).copy()
+    n = len(target)
+    if n == 0:
+        return acc
+    has = target >= 0
+    indeg = np.bincount(target[has], minlength=n)
+    frontier = np.flatnonzero(indeg == 0)
+    while len(frontier):
+        frontier = frontier[target[frontier] >= 0]
+        if len(frontier) == 0:
+            break
+        t = target[frontier]
+        op.at(acc, t, acc[frontier])
+        np.subtract.at(indeg, t, 1)
+        t = np.unique(t)
+        frontier = t[indeg[t] == 0]
+    return acc
+
+
+@dataclass(frozen=True)
+class Lines:
+    """Structure lines of one network (SPEC §18).
+
+    ``nodes[offsets[k]:offsets[k+1]]`` are the nodes of line k from its upstream end to its
+    downstream end (a valley: downhill; a ridge on the turned terrain: uphill to the summit).
+
+    to_line : (L,) the line it flows into (-1: an outlet or a summit)
+    order : (L,) Strahler order
+    area : (L,) contributing area at the downstream end
+    """
+
+    nodes: np.ndarray
+    offsets: np.ndarray
+    to_line: np.ndarray
+    order: np.ndarray
+    area: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.to_line)
+
+
+def downstream_steps(target: np.ndarray) -> np.ndarray:
+    """(n,) number of edges from each node down to the end of its chain (pointer doubling)."""
+    target = np.asarray(target, dtype=np.int64)
+    n = len(target)
+    jump = np.where(target >= 0, target, np.arange(n))
+    steps = (target >= 0).astype(np.int64)
+    for _ in range(64):
+        live = steps[jump] > 0
+        if not live.any():
+            break
+        steps = steps + steps[jump]
+        jump = jump[jump]
+    return steps
+
+
+def network_lines(target: np.ndarray, acc: np.ndarray, min_area: float) -> Lines:
+    """The lines of the network of nodes whose contributing area reaches ``min_area``.
+
+    A line runs from a head (no upstream node in the network) or from a confluence (two or
+    more) down to the next confluence or outlet; the confluence ends the lines above it and
+    begins the line below. Every node of the network is on exactly one line but the meeting
+    points, which end one line and begin the next.
+    """
+    target = np.asarray(target, dtype=np.int64)
+    n = len(target)
+    inn = (acc >= min_area) & (target >= 0)           # network edges: node -> target
+    src = np.flatnonzero(inn)
+    if len(src) == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return Lines(z, np.zeros(1, dtype=np.int64), z, z, np.zeros(0))
+    tgt = target[src]
+    net = np.zeros(n, dtype=bool)
+    net[src] = True
+    net[tgt] = True
+    up = np.bincount(tgt, minlength=n)               # network edges arriving at each node
+    # a line starts at a node with an edge leaving it that is a head or a confluence
+    start = inn & (up != 1)
+    # pointer jumping: each edge's source climbs to its line's start
+    parent = np.arange(n)
+    single = inn[np.arange(n)] & (up == 1)
+    # the one upstream node of each node with exactly one
+    one_up = np.full(n, -1, dtype=np.int64)
+    one_up[tgt] = src                                # (for up == 1 the only writer)
+    climb = np.flatnonzero(single)
+    parent[climb] = one_up[climb]
+    # a node whose one upstream node is itself not a line's start nor through: stop there
+    root = parent.copy()
+    for _ in range(64):                               # doubling: chains up to 2**64 long
+        nxt = root[root]
+        if np.array_equal(nxt, root):
+            break
+        root = nxt
+    line_of_edge = root[src]                          # the start node of each edge's line
+    starts, line_id = np.unique(line_of_edge, return_inverse=True)
+    L = len(starts)
+    # each line's edges downstream: the steps left to the chain's end fall along it
+    order = np.lexsort((-downstream_steps(target)[src], line_id))
+    e_src, e_line = src[order], line_id[order]
+    counts = np.bincount(e_line, minlength=L)
+    last_edge = np.cumsum(counts) - 1
+    end_node = target[e_src[last_edge]]
+    # nodes: each edge's source, then the line's end node
+    nodes = np.empty(len(src) + L, dtype=np.int64)
+    pos = np.arange(len(src)) + e_line                # room for one end node per earlier line
+    nodes[pos] = e_src
+    nodes[last_edge + np.arange(L) + 1] = end_node
+    offsets = np.concatenate([[0], np.cumsum(counts + 1)]).astype(np.int64)
+    # the line each end node begins (-1: it drains nowhere in the network)
+    line_at = np.full(n, -1, dtype=np.int64)
+    line_at[starts] = np.arange(L)
+    to_line = np.where(inn[end_node], line_at[np.where(inn[end_node], end_node, 0)], -1)
+    # the end node of a line is a confluence or an outlet; a node with one upstream edge that
+    # is in the network starts no line (it continues the line above), so to_line = the line of
+    # that node's own edge, found by its root
+    cont = (to_line < 0) & inn[end_node]
+    if cont.any():
+        to_line[cont] = np.searchsorted(starts, root[end_node[cont]])
+    area = acc[e_src[last_edge]]
+    return Lines(nodes, offsets, to_line.astype(np.int64), strahler(to_line, L), area)
+
+
+def strahler(to_line: np.ndarray, n_lines: int) -> np.ndarray:
+    """(L,) Strahler order of lines draining into ``to_line`` (-1: none): 1 at the heads;
+    below a confluence the largest order above, plus one where two or more share it. Rounds
+    over the lines whose tributaries are all done (as many as the network's depth)."""
+    to_line = np.asarray(to_line, dtype=np.int64)
+    order = np.zeros(n_lines, dtype=np.int64)
+    if n_lines == 0:
+        return order
+    has = to_line >= 0
+    waiting = np.bincount(to_line[has], minlength=n_lines)
+    best = np.zeros(n_lines, dtype=np.int64)
+    ties = np.zeros(n_lines, dtype=np.int64)
+    ready = np.flatnonzero(waiting == 0)
+    while len(ready):
+        order[ready] = np.where(best[ready] == 0, 1, best[ready] + (ties[ready] >= 2))
+        down = ready[to_line[ready] >= 0]
+        t, o = to_line[down], order[down]
+        # the largest order arriving at each line and how many bring it
+        new_best = best.copy()
+        np.maximum.at(new_best, t, o)
+        raised = new_best > best
+        ties[raised] = 0
+        best = new_best
+        np.add.at(ties, t[o == best[t]], 1)
+        np.subtract.at(waiting, t, 1)
+        t = np.unique(t)
+        ready = t[waiting[t] == 0]
+    return order
