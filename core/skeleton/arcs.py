@@ -13,6 +13,9 @@ NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
 
 #: arcs try this many nearest kept vertices of the layer below (SPEC §15)
 ARC_CANDIDATES = 8
+#: ... then, for the vertices still without one, this many nearest (a wider search: see
+#: docs/structure-lines.md)
+ARC_CANDIDATES_WIDE = 64
 
 
 def contour_segments(lay: LayerResult):
@@ -29,7 +32,8 @@ def contour_segments(lay: LayerResult):
 def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
     """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` whose arc
     crosses no contour segment of either level (SPEC §10, §15), among the
-    :data:`ARC_CANDIDATES` nearest; a vertex with none gets no arc (counted by
+    :data:`ARC_CANDIDATES` nearest, then the :data:`ARC_CANDIDATES_WIDE` nearest for the
+    vertices left; a vertex with none gets no arc (counted by
     :func:`layer_arcs_counted`)."""
     arcs, _ = layer_arcs_counted(upper, lower)
     return arcs
@@ -63,6 +67,18 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
         bad = grid.crosses(uv[todo], lv[c])
         choice[todo[~bad]] = c[~bad]
         todo = todo[bad]
+    # the vertices left: the next nearest, up to ARC_CANDIDATES_WIDE, nearest first
+    kw = min(ARC_CANDIDATES_WIDE, len(lv))
+    if len(todo) and kw > kc:
+        _, wide = cKDTree(lv).query(uv[todo], k=kw)
+        wide = wide.reshape(len(todo), kw)
+        for j in range(kc, kw):
+            if len(todo) == 0:
+                break
+            c = wide[:, j]
+            bad = grid.crosses(uv[todo], lv[c])
+            choice[todo[~bad]] = c[~bad]
+            todo, wide = todo[bad], wide[bad]
     ok = np.flatnonzero(choice >= 0)
     nearest = choice[ok]
     k = len(nearest)
