@@ -41,6 +41,9 @@ FIELD_TYPES = {
     "upper_branch": QVariant.LongLong, "lower_branch": QVariant.LongLong,
     "upper_node": QVariant.LongLong, "lower_node": QVariant.LongLong, "node_id": QVariant.LongLong,
     "kind": QVariant.String, "degree": QVariant.Int,
+    "line_id": QVariant.LongLong, "to_line": QVariant.LongLong, "order": QVariant.Int,
+    "area": QVariant.Double, "z_top": QVariant.Double, "z_bottom": QVariant.Double,
+    "levels": QVariant.Int,
 }
 
 

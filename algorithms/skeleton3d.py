@@ -33,9 +33,17 @@ reprojected to the UTM zone of their centre. With no elevation field and no Z, a
 named like an elevation (elev, elevation, height, z, contour, level, ...) is used; a point layer
 is read in points mode.
 
-Outputs: Skeleton (kept branches, class internal/external/background), Pruned branches (below
-the threshold; loaded hidden), Arcs between levels (3D segments; loaded hidden), and optionally
-Crust (the contours as labelled) and Spheres (terrain collision proxy)."""
+Structure lines. The valley lines (thalwegs) and ridge lines as connected 3D networks: each
+line runs from level to level along the skeleton between the contours, its height exact where
+it crosses a contour; a line begins where the area draining into it reaches the minimum
+contributing area (default: a square of 8 contour spacings a side), and carries its Strahler
+order, the line it flows into and that area. They are loaded styled by order (main valleys
+thick and blue, ridges brown); the per-level skeleton is then loaded unticked.
+
+Outputs: Valleys and Ridges (the structure lines), Skeleton (kept branches, class
+internal/external/background), Pruned branches (below the threshold; loaded hidden), Arcs
+between levels (3D segments; loaded hidden), and optionally Crust (the contours as labelled)
+and Spheres (terrain collision proxy)."""
 
 
 class Skeleton3D(TerrainSkeletonAlgorithm):
@@ -53,6 +61,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
     DOMAIN = "DOMAIN"
     MEDIAL_SAMPLING = "MEDIAL_SAMPLING"
     SPATIAL_INDEX = "SPATIAL_INDEX"
+    VALLEYS = "VALLEYS"
+    RIDGES = "RIDGES"
+    MIN_AREA = "MIN_AREA"
 
     MODES = ("lines", "points")
 
@@ -94,6 +105,13 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             optional=True, minValue=0.0),
             "When given, branches with a potential residual below this distance (in the layer's "
             "units) are pruned, whatever the scales.", advanced=True, decimals=2)
+        add(QgsProcessingParameterNumber(
+            self.MIN_AREA, self.tr("Structure lines: minimum contributing area (square layer units)"),
+            QgsProcessingParameterNumber.Double, None, optional=True, minValue=0.0),
+            "A valley or ridge line begins where the area draining into it reaches this many square "
+            "units of the layer's CRS (as --min-area). Empty: a square of 8 contour spacings a side, "
+            "the spacing being the median distance from a level's contour vertices to the next lower "
+            "level's lines.", advanced=True, decimals=0)
         add(QgsProcessingParameterFeatureSource(
             self.DOMAIN, self.tr("Data domain (polygons; default: convex hull of the contours)"),
             [QgsProcessing.TypeVectorPolygon], optional=True),
@@ -110,6 +128,14 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             "about as much time as writing the features; temporary layers are not affected.",
             advanced=True)
         outputs = (
+            (self.VALLEYS, "Valleys (structure lines)", QgsProcessing.TypeVectorLine, True, True,
+             "Valley lines (thalwegs), 3D, one feature between meeting points, downhill: line_id, "
+             "to_line (the line it flows into; NULL at an outlet or a pit), order (Strahler), area "
+             "(contributing area at its lower end), z_top, z_bottom, length_3d, levels (contour "
+             "levels it crosses)."),
+            (self.RIDGES, "Ridges (structure lines)", QgsProcessing.TypeVectorLine, True, True,
+             "Ridge lines (divides), 3D, uphill toward their summit, with the fields of the valleys "
+             "on the terrain turned upside down (to_line NULL at a summit)."),
             (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, False, True,
              "Kept skeleton branches, 3D lines at their level's elevation: elevation, class "
              "(internal, external, background), residual_min, residual_max (NULL: infinite), "
@@ -158,7 +184,14 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.contours import as_number
-        from ..core.io.tables import ARC_FIELDS, CRUST_FIELDS, NODE_FIELDS, SKELETON_FIELDS, SPHERE_FIELDS
+        from ..core.io.tables import (
+            ARC_FIELDS,
+            CRUST_FIELDS,
+            NODE_FIELDS,
+            SKELETON_FIELDS,
+            SPHERE_FIELDS,
+            STRUCTURE_FIELDS,
+        )
         from ..core.model import Cancelled, InputError, Params
         from ..core.skeleton.run import run_skeleton
         from ..core.source import ContoursSource
@@ -179,6 +212,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                             svo_mm=self.parameterAsDouble(parameters, self.SVO_DIAMETER, context),
                             threshold=threshold,
                             medial_sampling=self.parameterAsBool(parameters, self.MEDIAL_SAMPLING, context))
+            min_area = as_number(self.parameterAsString(parameters, self.MIN_AREA, context),
+                                 "the minimum contributing area", strict=True)
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         made = RunOutputs(self, parameters, context)
@@ -187,7 +222,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         sinks, dests = {}, {}
         try:
             contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen)
-            plan = ((self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
+            plan = ((self.VALLEYS, "valleys", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ, False),
+                    (self.RIDGES, "ridges", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ, False),
+                    (self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
                     (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.CRUST, "crust", CRUST_FIELDS, QgsWkbTypes.LineStringZ, False),
@@ -205,9 +242,11 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             # levels stream into the sinks as they are computed; spheres only when asked for
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
             domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
+            structure = "valleys" in sinks or "ridges" in sinks
             run_skeleton(ContoursSource(contours, mode=mode), params, writer, spheres="spheres" in sinks,
                          progress=lambda done, total, _n: feedback.setProgress(5.0 + 95.0 * done / total),
-                         cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]))
+                         cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
+                         structure=structure, min_area=min_area)
             outputs = {}
             for key, table, _, _, _ in plan:
                 if key not in dests:
@@ -217,7 +256,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 style_output(context, dests[key], table, {
                     "skeleton": f"Skeleton ({scale})", "pruned": f"Pruned branches ({scale})",
                     "arcs": "Arcs between levels", "crust": "Contours as labelled (crust)",
-                    "spheres": "Spheres", "nodes": "Nodes"}[table])
+                    "spheres": "Spheres", "nodes": "Nodes", "valleys": "Valleys",
+                    "ridges": "Ridges"}[table], hide_skeleton=structure)
                 outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:

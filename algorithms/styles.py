@@ -1,6 +1,7 @@
 """Styles and names for the outputs when QGIS loads them.
 
-The skeleton is coloured by level (graduated on ``elevation``) or, when the output carries the
+Valleys and ridges (the structure lines) are blue and brown, wider with their Strahler order;
+with them the per-level skeleton is loaded unticked. The skeleton is coloured by level (graduated on ``elevation``) or, when the output carries the
 ``landform`` field, ridges and valleys in two colours; its class is the line style (internal
 solid and wide, external dashed, background dotted). Pruned branches and arcs are loaded but
 hidden in the layer tree. Every output gets a 3D renderer at its absolute Z, and its decimal
@@ -53,7 +54,10 @@ NODE_MARKERS = (("summit", "triangle", "#b2182b", "2.6"), ("pit", "triangle", "#
 HIDDEN = ("pruned", "arcs")
 #: 3D colour of each output
 COLOURS_3D = {"skeleton": "#b2182b", "pruned": "#b4b4b4", "arcs": "#777777", "crust": "#6b4f2a",
-              "spheres": "#9467bd"}
+              "spheres": "#9467bd", "valleys": "#1f5fb4", "ridges": "#8c510a"}
+#: structure lines (SPEC §18): colour, and the stroke width in mm of order 1 and of each order
+#: above it, up to a cap: main valleys thick and blue, ridges brown
+STRUCTURE_STYLES = {"valleys": ("#1f5fb4", 0.3, 0.35, 2.2), "ridges": ("#8c510a", 0.25, 0.3, 1.8)}
 #: decimals of the decimal fields in the attribute table (as in the algorithm's parameters); the
 #: legend shows levels with as few decimals as they need, up to these
 DECIMALS = 2
@@ -112,6 +116,21 @@ def skeleton_renderer(layer):
     return _draw_order(renderer)
 
 
+def structure_renderer(kind):
+    """Valleys or ridges: one colour, the stroke width growing with the Strahler order, higher
+    orders drawn on top (so that at overview scales the main lines read first)."""
+    colour, base, step, cap = STRUCTURE_STYLES[kind]
+    symbol = QgsLineSymbol.createSimple({"color": colour, "width": str(base), "capstyle": "round",
+                                         "joinstyle": "round"})
+    symbol.symbolLayer(0).setDataDefinedProperty(
+        QgsSymbolLayer.PropertyStrokeWidth,
+        QgsProperty.fromExpression(f'min({cap}, {base} + {step} * (coalesce("order", 1) - 1))'))
+    renderer = QgsSingleSymbolRenderer(symbol)
+    renderer.setOrderBy(QgsFeatureRequest.OrderBy([QgsFeatureRequest.OrderByClause('"order"', True)]))
+    renderer.setOrderByEnabled(True)
+    return renderer
+
+
 def nodes_renderer():
     """Nodes by kind: summits red triangles, pits blue triangles pointing down."""
     cats = []
@@ -152,7 +171,7 @@ def renderer_3d(kind, layer):
     else:
         symbol = QgsLine3DSymbol()
         symbol.setRenderAsSimpleLines(True)
-        symbol.setWidth(3.0 if kind == "skeleton" else 1.0)
+        symbol.setWidth(3.0 if kind in ("skeleton", "valleys", "ridges") else 1.0)
     symbol.setAltitudeClamping(Qgs3DTypes.AltClampAbsolute)
     symbol.setMaterial(material)
     return QgsVectorLayer3DRenderer(symbol)
@@ -170,14 +189,17 @@ def round_decimal_fields(layer, decimals=DECIMALS):
 class OutputStyler(QgsProcessingLayerPostProcessorInterface):
     """Gives one loaded output layer of one run its style (a new styler per output per run)."""
 
-    def __init__(self, kind, project=None):
+    def __init__(self, kind, project=None, hidden=False):
         super().__init__()
         self.kind = kind
         self.project = project
+        self.hidden = hidden
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802
         if self.kind == "skeleton":
             layer.setRenderer(skeleton_renderer(layer))
+        elif self.kind in STRUCTURE_STYLES:
+            layer.setRenderer(structure_renderer(self.kind))
         elif self.kind == "nodes":
             layer.setRenderer(nodes_renderer())
         elif self.kind in SIMPLE_STYLES:
@@ -188,7 +210,7 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
         if r3d is not None:
             layer.setRenderer3D(r3d)
         round_decimal_fields(layer)
-        if self.kind in HIDDEN:
+        if self.kind in HIDDEN or self.hidden:
             project = self.project or layer.project() or context.project()
             node = project.layerTreeRoot().findLayer(layer.id()) if project is not None else None
             if node is not None:
@@ -196,13 +218,14 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
         layer.triggerRepaint()
 
 
-def style_output(context, dest, kind, name):
-    """Name and style ``dest`` if QGIS is going to load it."""
+def style_output(context, dest, kind, name, hide_skeleton=False):
+    """Name and style ``dest`` if QGIS is going to load it; with ``hide_skeleton`` (the
+    structure lines are made) the per-level skeleton and its nodes are loaded unticked."""
     if not context.willLoadLayerOnCompletion(dest):
         return
     details = context.layerToLoadOnCompletionDetails(dest)
     details.name = name
-    styler = OutputStyler(kind, details.project)
+    styler = OutputStyler(kind, details.project, hidden=hide_skeleton and kind in ("skeleton", "nodes"))
     details.setPostProcessor(styler)
     # the context owns the C++ side and deletes it when the run's context ends. The Python side
     # would be collected as soon as this function returns (``details`` is a temporary wrapper)
