@@ -26,13 +26,39 @@ def test_demo_run_writes_all_layers(tmp_path, capsys):
     out = tmp_path / "demo.gpkg"
     code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev"], capsys)
     assert code == 0, err
-    # spheres are optional (--spheres)
-    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "nodes", "pruned", "skeleton"]
+    # spheres are optional (--spheres); the structure lines come by default
+    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "nodes", "pruned", "ridges", "skeleton", "valleys"]
     assert "SVO = 24" in err
+    assert "structure lines:" in err
+    with fiona.open(out, layer="valleys") as src:
+        assert len(src) > 10 and list(src.schema["properties"]) == [
+            "line_id", "to_line", "order", "area", "z_top", "z_bottom", "length_3d", "levels"]
     with fiona.open(out, layer="skeleton") as src:
         assert src.crs.to_epsg() == 32634 and len(src) > 100
     # no temporary file left beside the output
     assert os.listdir(tmp_path) == ["demo.gpkg"]
+
+
+def test_no_structure_lines_and_min_area(tmp_path, capsys):
+    out = tmp_path / "none.gpkg"
+    code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--no-structure-lines"], capsys)
+    assert code == 0, err
+    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "nodes", "pruned", "skeleton"]
+    assert "structure lines:" not in err
+    # a larger --min-area: lines begin later, fewer and shorter (each begins at that area)
+    lengths = []
+    for area in ("20000", "200000"):
+        out = tmp_path / f"a{area}.gpkg"
+        code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--min-area", area], capsys)
+        assert code == 0, err
+        assert f"contributing area of {float(area):g} square ground units" in err
+        with fiona.open(out, layer="valleys") as src:
+            feats = list(src)
+        lengths.append(sum(f.properties["length_3d"] for f in feats))
+        assert min(f.properties["area"] for f in feats) >= float(area)
+    assert lengths[1] < lengths[0]
+    code, err = run_cli([DEMO, "-o", str(tmp_path / "bad.gpkg"), "--min-area", "-5"], capsys)
+    assert code == 2 and "min-area" in err
 
 
 def test_threshold_and_scales_change_pruning(tmp_path, capsys):

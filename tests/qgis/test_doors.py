@@ -119,12 +119,14 @@ def test_qgis_equals_command_line_on_awkward_files(qgis_app, tmp_path, capsys, k
     code = cli_main([src, "-o", str(cli_out), "--elevation-field", "elev", "--spheres"])
     err = capsys.readouterr().err
     assert code == 0, err
-    outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES")}
+    outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES",
+                                                      "VALLEYS", "RIDGES")}
     log = Log()
     result, _ = run_alg("terrainskeleton:skeleton3d", {"INPUT": src, "ELEVATION_FIELD": "elev", **outs}, log)
     assert set(result) == set(outs)
     for key, layer in (("SKELETON", "skeleton"), ("PRUNED", "pruned"), ("ARCS", "arcs"),
-                       ("CRUST", "crust"), ("SPHERES", "spheres")):
+                       ("CRUST", "crust"), ("SPHERES", "spheres"), ("VALLEYS", "valleys"),
+                       ("RIDGES", "ridges")):
         q, q_crs = table(outs[key])
         c, c_crs = table(str(cli_out), layer)
         # "no CRS" is GeoPackage's undefined cartesian SRS from QGIS, none from pyogrio; never

@@ -175,8 +175,9 @@ def test_optional_outputs_skipped_progress_reaches_100(qgis_app):
     fb = Logging()
     result, context = run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev",
                                                              "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": None,
-                                                             "ARCS": None}, fb)
+                                                             "ARCS": None, "VALLEYS": None, "RIDGES": None}, fb)
     assert set(result) == {"SKELETON"}
+    assert not any("structure lines" in line for line in fb.info), fb.info
     assert context.takeResultLayer(result["SKELETON"]).featureCount() > 100
     assert fb.progress[-1] == 100.0 and fb.progress == sorted(fb.progress)
 
@@ -226,12 +227,14 @@ def test_qgis_equals_command_line(qgis_app, tmp_path, name, parts, field):
     cli_out = tmp_path / "cli.gpkg"
     args = [src, "-o", str(cli_out), "--quiet", "--spheres"] + (["--elevation-field", field] if field else [])
     assert cli_main(args) == 0
-    outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES")}
+    outs = {k: str(tmp_path / f"q_{k}.gpkg") for k in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES",
+                                                      "VALLEYS", "RIDGES")}
     params = {"INPUT": src, "ELEVATION_FIELD": field or "", **outs}
     result, _ = run_alg("terrainskeleton:skeleton3d", params)
     assert set(result) == set(outs)
     for key, layer in (("SKELETON", "skeleton"), ("PRUNED", "pruned"), ("ARCS", "arcs"),
-                       ("CRUST", "crust"), ("SPHERES", "spheres"), ("NODES", "nodes")):
+                       ("CRUST", "crust"), ("SPHERES", "spheres"), ("NODES", "nodes"),
+                       ("VALLEYS", "valleys"), ("RIDGES", "ridges")):
         q, q_crs = table(outs[key])
         c, c_crs = table(str(cli_out), layer)
         assert q_crs == c_crs, key

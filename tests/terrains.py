@@ -1,0 +1,64 @@
+"""Analytic terrains contoured by GDAL, for the structure-line tests (SPEC §18)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def contour_parts(z: np.ndarray, x0: float, y0: float, cell: float, interval: float, offset: float = 0.5):
+    """Contours of a grid ``z`` (rows from north to south, ``x0, y0`` the north-west corner)
+    with GDAL's contour generator: [(xy, closed, elevation, contour_id)]."""
+    from osgeo import gdal, ogr
+    rows, cols = z.shape
+    ds = gdal.GetDriverByName("MEM").Create("", cols, rows, 1, gdal.GDT_Float64)
+    ds.SetGeoTransform((x0, cell, 0.0, y0, 0.0, -cell))
+    band = ds.GetRasterBand(1)
+    band.WriteArray(z)
+    vec = ogr.GetDriverByName("Memory").CreateDataSource("")
+    lay = vec.CreateLayer("c")
+    lay.CreateField(ogr.FieldDefn("id", ogr.OFTInteger))
+    lay.CreateField(ogr.FieldDefn("elev", ogr.OFTReal))
+    gdal.ContourGenerate(band, interval, offset, [], 0, 0.0, lay, 0, 1)
+    parts = []
+    for k, f in enumerate(lay):
+        g = f.GetGeometryRef()
+        xy = np.array(g.GetPoints(), dtype=float)[:, :2]
+        closed = len(xy) > 3 and np.allclose(xy[0], xy[-1])
+        if closed:
+            xy = xy[:-1]
+        if len(xy) >= 2:
+            parts.append((xy, closed, f.GetField("elev"), k))
+    return parts
+
+
+def grid(fn, half: float, cell: float):
+    """``fn(x, y)`` sampled on a square grid of side 2·half centred on the origin (cell centres)."""
+    n = int(round(2 * half / cell))
+    c = -half + cell * (np.arange(n) + 0.5)
+    x, y = np.meshgrid(c, c[::-1])
+    return fn(x, y), -half, half
+
+
+def tilted_v(x, y):
+    """A V valley along the y axis, falling toward -y: thalweg x = 0."""
+    return 0.3 * np.abs(x) + 0.1 * y + 200.0
+
+
+def two_valleys(x, y):
+    """Two V valleys meeting at the origin: one along x = y (y > 0 side), one along x = -y,
+    the main valley below along x = 0 (y < 0), falling toward -y."""
+    d1 = np.abs(x - y) / np.sqrt(2)
+    d2 = np.abs(x + y) / np.sqrt(2)
+    upper = np.minimum(d1, d2)
+    v = np.where(y > 0, upper, np.abs(x))
+    return 0.3 * v + 0.1 * y + 200.0
+
+
+def cone(x, y):
+    """A cone: summit at the origin, ridges nowhere in particular (a line to the summit)."""
+    return 300.0 - 0.2 * np.hypot(x, y)
+
+
+def saddle(x, y):
+    """Two round hills at (±400, 0) with a saddle between them at the origin."""
+    return 100.0 + 80.0 * (np.exp(-((x - 400) ** 2 + y ** 2) / (2 * 250.0 ** 2))
+                           + np.exp(-((x + 400) ** 2 + y ** 2) / (2 * 250.0 ** 2)))

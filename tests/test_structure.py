@@ -1,0 +1,283 @@
+"""Structure lines (SPEC §18): the network kernels on hand-checked cases, and the valleys and
+ridges of analytic terrains whose thalwegs and crests are known, contoured by GDAL."""
+import numpy as np
+import pytest
+
+from terrain_skeleton.core.levels import build_layers
+from terrain_skeleton.core.model import Params
+from terrain_skeleton.core.source import ContoursSource
+from terrain_skeleton.core.structure.run import run_terrain
+from terrain_skeleton.core.structure import StructureLines, accumulate, network_lines, strahler
+from terrain_skeleton.core.structure.builder import drop_steps, monotone_pieces, proper_crossings
+from terrain_skeleton.core.structure.depressions import spill
+
+from shapes import ring_parts
+
+terrains = pytest.importorskip("terrains")
+
+
+# --------------------------------------------------------------------------------------------
+# kernels on hand-made networks
+
+def test_accumulate_sums_everything_upstream():
+    #   0 -> 2 <- 1,  2 -> 3 -> (outlet)
+    target = np.array([2, 2, 3, -1])
+    acc = accumulate(target, np.array([1.0, 2.0, 3.0, 4.0]))
+    assert acc.tolist() == [1.0, 2.0, 6.0, 10.0]
+
+
+def test_accumulate_minimum_upstream():
+    target = np.array([2, 2, 3, -1])
+    low = accumulate(target, np.array([5.0, 1.0, 3.0, 4.0]), np.minimum)
+    assert low.tolist() == [5.0, 1.0, 1.0, 1.0]
+
+
+def test_strahler_orders():
+    # lines 0, 1 (heads) -> 2; 2 and 3 (a head) -> 4: 1 + 1 = 2, then 2 + 1 stays 2
+    to_line = np.array([2, 2, 4, 4, -1])
+    assert strahler(to_line, 5).tolist() == [1, 1, 2, 1, 2]
+    # two order-2 lines meeting make order 3
+    to_line = np.array([2, 2, 6, 5, 5, 6, -1])
+    assert strahler(to_line, 7).tolist() == [1, 1, 2, 1, 1, 2, 3]
+
+
+def test_network_lines_split_at_confluences_and_heads():
+    #   0 -> 2 <- 1,  2 -> 3 -> 4 (outlet); 5 -> 3 joins below; areas 1 each
+    target = np.array([2, 2, 3, 4, -1, 3])
+    acc = accumulate(target, np.ones(6))
+    lines = network_lines(target, acc, min_area=1.0)
+    pieces = [lines.nodes[lines.offsets[k]:lines.offsets[k + 1]].tolist() for k in range(len(lines))]
+    assert sorted(pieces) == [[0, 2], [1, 2], [2, 3], [3, 4], [5, 3]]
+    by_nodes = {tuple(p): k for k, p in enumerate(pieces)}
+    into = lines.to_line
+    assert into[by_nodes[(0, 2)]] == into[by_nodes[(1, 2)]] == by_nodes[(2, 3)]
+    assert into[by_nodes[(2, 3)]] == into[by_nodes[(5, 3)]] == by_nodes[(3, 4)]
+    assert into[by_nodes[(3, 4)]] == -1
+    assert lines.order[by_nodes[(3, 4)]] == 2 and lines.order[by_nodes[(5, 3)]] == 1
+    # a line begins where the area reaches the threshold: 0 and 1 (area 1) are no lines
+    lines = network_lines(target, acc, min_area=2.0)
+    pieces = sorted(lines.nodes[lines.offsets[k]:lines.offsets[k + 1]].tolist() for k in range(len(lines)))
+    assert pieces == [[2, 3, 4]]
+
+
+def test_spill_joins_a_pit_to_its_lowest_pass():
+    # basin A: 0 -> 1 (pit at h 1); basin B: 2 -> 3 (outlet at h 0); candidate steps 0-2
+    # (pass at 5) and 1-2 (pass at 4): A spills over the lower pass, from node 1 to node 2
+    target = np.array([1, -1, 3, -1])
+    h = np.array([5.0, 1.0, 4.0, 0.0])
+    cand = np.array([[2, -1], [2, -1], [-1, -1], [-1, -1]])
+    out = spill(target, h, cand, outlet=np.array([False, False, False, True]),
+                crosses=lambda a, b: np.zeros(len(a), dtype=bool))
+    assert out.tolist() == [1, 2, 3, -1]
+    # the pass from 1 crosses a contour: it spills over the other one, the chain turned round
+    out = spill(target, h, cand, outlet=np.array([False, False, False, True]),
+                crosses=lambda a, b: (a == 1) | (b == 1))
+    assert out.tolist() == [2, 0, 3, -1]
+
+
+def test_spill_keeps_a_closed_group_at_its_lowest_sink():
+    # two sinks and no outlet: the lower one (node 1) keeps the water, the other spills into it
+    target = np.array([1, -1, 3, -1])
+    h = np.array([5.0, 1.0, 4.0, 2.0])
+    cand = np.array([[2, -1], [-1, -1], [0, -1], [-1, -1]])
+    out = spill(target, h, cand, outlet=np.zeros(4, dtype=bool),
+                crosses=lambda a, b: np.zeros(len(a), dtype=bool))
+    assert out[1] == -1 and out[3] >= 0
+
+
+def _lines(nodes, offsets, to_line, order=None):
+    from terrain_skeleton.core.structure.network import Lines
+    L = len(offsets) - 1
+    return Lines(np.asarray(nodes), np.asarray(offsets), np.asarray(to_line),
+                 np.asarray(order if order is not None else np.ones(L, dtype=int)), np.ones(L))
+
+
+def test_monotone_pieces_turn_a_spill_round():
+    # one valley line through a pit (z 1) and over its pass (z 4): three pieces, each falling
+    z = np.array([5.0, 3.0, 1.0, 2.0, 4.0, 3.0, 1.0])
+    xy = np.column_stack([np.arange(7.0), np.zeros(7)])
+    lines = _lines(np.arange(7), [0, 7], [-1])
+    out = monotone_pieces(lines, xy, z, np.zeros(7, dtype=bool), np.arange(7.0), falling=True)
+    pieces = [out.coords[out.offsets[k]:out.offsets[k + 1], 2].tolist() for k in range(len(out))]
+    assert pieces == [[5.0, 3.0, 1.0], [4.0, 2.0, 1.0], [4.0, 3.0, 1.0]]
+    assert out.to_line.tolist() == [-1, -1, -1]      # two end in the pit, one at the outlet
+
+
+def test_drop_steps_cuts_a_feature():
+    coords = np.column_stack([np.arange(6.0), np.zeros(6), -np.arange(6.0)])
+    lines = StructureLines(coords, np.array([0, 4, 6]), np.array([1, -1]), np.array([1, 2]),
+                           np.array([1.0, 2.0]), np.zeros(6, dtype=bool))
+    out = drop_steps(lines, np.array([1]))            # the step 1 -> 2 of feature 0
+    parts = [out.coords[out.offsets[k]:out.offsets[k + 1], 0].tolist() for k in range(len(out))]
+    assert parts == [[0.0, 1.0], [2.0, 3.0], [4.0, 5.0]]
+    assert out.to_line.tolist() == [-1, 2, -1]
+
+
+def test_proper_crossings_ignore_shared_vertices():
+    a0, a1 = np.array([[0.0, 0.0], [0.0, 0.0]]), np.array([[2.0, 2.0], [1.0, 0.0]])
+    b0, b1 = np.array([[0.0, 2.0]]), np.array([[2.0, 0.0]])
+    i, j = proper_crossings(a0, a1, b0, b1)
+    assert i.tolist() == [0] and j.tolist() == [0]
+    i, _ = proper_crossings(np.array([[0.0, 0.0]]), np.array([[1.0, 1.0]]), np.array([[1.0, 1.0]]),
+                            np.array([[2.0, 0.0]]))
+    assert len(i) == 0
+
+
+# --------------------------------------------------------------------------------------------
+# analytic terrains
+
+class _Tables:
+    def __init__(self):
+        self.t = {}
+
+    def write(self, table):
+        self.t.setdefault(table.name, []).append(table)
+
+
+def structure_of(fn, half=600.0, cell=10.0, interval=10.0, **run):
+    z, x0, y0 = terrains.grid(fn, half, cell)
+    parts = terrains.contour_parts(z, x0, y0, cell, interval)
+    layers, origin = build_layers(*ring_parts(parts))
+    w = _Tables()
+    report = run_terrain(ContoursSource.from_layers(layers, origin), Params(), w, **run)
+    out = {}
+    for name in ("valleys", "ridges"):
+        (tab,) = w.t[name]
+        cols = {c.name: (c.values, c.null) for c in tab.columns}
+        feats = [tab.coords[tab.offsets[k]:tab.offsets[k + 1]] for k in range(len(tab))]
+        out[name] = (feats, cols)
+    return out, report
+
+
+def components(feats, tol=1e-6):
+    """Connected components of features that share a vertex."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    pts = np.concatenate([f[:, :2] for f in feats])
+    owner = np.repeat(np.arange(len(feats)), [len(f) for f in feats])
+    key = np.round(pts / tol).astype(np.int64)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    n = len(feats)
+    g = coo_matrix((np.ones(len(inv)), (owner, n + inv)), shape=(n + inv.max() + 1,) * 2)
+    _, lab = connected_components(g, directed=False)
+    return len(np.unique(lab[:n]))
+
+
+def monotone(feats, falling):
+    return all(((np.diff(f[:, 2]) <= 1e-9) if falling else (np.diff(f[:, 2]) >= -1e-9)).all() for f in feats)
+
+
+def length_share_near(feats, dist_fn, within):
+    """Share of the features' length whose segment midpoints lie within ``within`` of a truth."""
+    mids = np.concatenate([0.5 * (f[1:, :2] + f[:-1, :2]) for f in feats])
+    lens = np.concatenate([np.hypot(*(f[1:, :2] - f[:-1, :2]).T) for f in feats])
+    return float(lens[dist_fn(mids) <= within].sum() / lens.sum())
+
+
+@pytest.fixture(scope="module")
+def tilted_v():
+    return structure_of(terrains.tilted_v)
+
+
+def test_tilted_v_valley_on_its_thalweg(tilted_v):
+    out, report = tilted_v
+    valleys, cols = out["valleys"]
+    assert report.structure is not None and report.structure[0] == len(valleys)
+    # the main valley (highest order) runs down the thalweg x = 0, within a cell
+    order = cols["order"][0]
+    main = [f for f, o in zip(valleys, order) if o == order.max()]
+    inner = [f[np.abs(f[:, 1]) < 550] for f in valleys]       # (away from the bottom border)
+    inner = [f for f in inner if len(f) >= 2]
+    assert length_share_near(inner, lambda p: np.abs(p[:, 0]), 10.0) > 0.95
+    assert sum(np.hypot(*np.diff(f[:, :2], axis=0).T).sum() for f in main) > 400
+    # it reaches up the valley: a line begins where the area reaches 8 spacings squared
+    top = max(f[:, 1].max() for f in inner)
+    assert top > 300.0
+    assert monotone(valleys, falling=True)
+    assert components(valleys) == 1
+
+
+def test_tilted_v_heights_exact_at_contours(tilted_v):
+    valleys, cols = tilted_v[0]["valleys"]
+    # on the thalweg the terrain is 0.1 y + 200: the line's Z within a contour interval there,
+    # and the levels it crosses are whole contour levels (x.5)
+    for f in valleys:
+        keep = np.abs(f[:, 0]) < 5
+        assert np.all(np.abs(f[keep, 2] - (0.1 * f[keep, 1] + 200.0)) < 10.0)
+    # the line crosses every level it spans (0.1 m a metre of thalweg, 10 m contours) at a
+    # contour vertex, at the level's height (levels at 10 k + 0.5)
+    levels = cols["levels"][0]
+    main = valleys[int(np.argmax(levels))]
+    span = main[:, 2].max() - main[:, 2].min()
+    assert levels.max() >= int(span // 10.0)
+    on_level = np.isclose(np.mod(main[:, 2] - 0.5, 10.0), 0.0, atol=1e-6)
+    assert on_level.sum() >= levels.max()
+
+
+@pytest.fixture(scope="module")
+def two_valleys():
+    return structure_of(terrains.two_valleys)
+
+
+def test_two_valleys_join_and_order(two_valleys):
+    valleys, cols = two_valleys[0]["valleys"]
+    order = cols["order"][0]
+    assert monotone(valleys, falling=True)
+    assert components(valleys) == 1
+    # above the confluence: two order-1 thalwegs on x = ±y; below it the order-2 one on x = 0
+    def dist_upper(p):
+        return np.where(p[:, 1] > 0, np.minimum(np.abs(p[:, 0] - p[:, 1]), np.abs(p[:, 0] + p[:, 1])) / np.sqrt(2),
+                        np.abs(p[:, 0]))
+    inner = [f[np.max(np.abs(f[:, :2]), axis=1) < 550] for f in valleys]
+    inner = [f for f in inner if len(f) >= 2]
+    assert length_share_near(inner, dist_upper, 15.0) > 0.9
+    below = [f for f, o in zip(valleys, order) if o == 2 and np.median(f[:, 1]) < -50]
+    assert below, "an order-2 line below the confluence"
+    above = [f for f, o in zip(valleys, order) if o == 1 and np.median(f[:, 1]) > 100 and np.abs(np.median(f[:, 0])) > 50]
+    assert len(above) >= 2
+    assert {np.sign(np.median(f[:, 0])) for f in above} == {-1.0, 1.0}
+    # the confluence: where order 2 begins, near the origin
+    start = [f[0, :2] for f, o in zip(valleys, order) if o == 2]
+    assert min(np.hypot(*s) for s in start) < 40.0
+
+
+@pytest.fixture(scope="module")
+def cone():
+    return structure_of(terrains.cone)
+
+
+def test_cone_ridges_rise_to_the_summit_and_no_valley_near_it(cone):
+    ridges, _ = cone[0]["ridges"]
+    valleys, _ = cone[0]["valleys"]
+    assert monotone(ridges, falling=False)
+    top = max(ridges, key=lambda f: f[:, 2].max())
+    peak = top[np.argmax(top[:, 2])]
+    assert np.hypot(*peak[:2]) < 25.0 and 290.0 <= peak[2] <= 300.0
+    # a cone has no valley: none within 400 m of its summit
+    assert all(np.hypot(*f[:, :2].T).min() > 400.0 for f in valleys)
+
+
+@pytest.fixture(scope="module")
+def saddle():
+    return structure_of(terrains.saddle, half=900.0, min_area=2000.0)
+
+
+def test_saddle_ridge_over_the_pass_to_both_summits(saddle):
+    ridges, cols = saddle[0]["ridges"]
+    assert monotone(ridges, falling=False)
+    # the crest y = 0 between the hills is a ridge, from the pass up to each summit
+    crest = np.column_stack([np.linspace(-330, 330, 67), np.zeros(67)])
+    pts = np.concatenate([f[:, :2] for f in ridges])
+    segs_a = np.concatenate([f[:-1, :2] for f in ridges])
+    segs_b = np.concatenate([f[1:, :2] for f in ridges])
+    from shapes import dist_to_segments
+    d = dist_to_segments(crest, np.stack([segs_a, segs_b], axis=1))
+    assert np.mean(d < 15.0) > 0.9
+    # ridges end at the summits (±400, 0) (to_line NULL there)
+    ends = [f[-1] for f, null in zip(ridges, cols["to_line"][1]) if null]
+    for x in (-400.0, 400.0):
+        assert min(np.hypot(e[0] - x, e[1]) for e in ends) < 30.0
+    # the crest from summit to summit over the pass is one network
+    on_crest = [f for f in ridges if ((np.abs(f[:, 1]) < 15.0) & (np.abs(f[:, 0]) < 400.0)).any()]
+    assert len(pts) and components(on_crest) == 1
