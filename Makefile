@@ -18,6 +18,8 @@ demo: setup
 	$(VENV)/terrain-dem data/baranja_contours_10m.gpkg --elevation-field elev --resolution 10 --cap 0 --quiet -o demo_output/baranja_tin.tif
 	$(VENV)/python -m terrain_skeleton.core.pictures.dem demo_output/baranja_dem.tif demo_output/baranja_tin.tif --contours data/baranja_contours_10m.gpkg -o demo_output/baranja_dem.png
 	@echo "demo: DEM in demo_output/baranja_dem.tif (plain TIN: baranja_tin.tif), picture in demo_output/baranja_dem.png"
+	$(VENV)/python -m terrain_skeleton.core.pictures.structure demo_output/baranja_skeleton.gpkg --dem demo_output/baranja_dem.tif -o demo_output/baranja_structure.png
+	@echo "demo: structure lines (layers valleys, ridges of baranja_skeleton.gpkg) over the DEM's hillshade in demo_output/baranja_structure.png"
 	@echo "demo: generalized contours in demo_output/baranja_generalized.gpkg, picture in demo_output/baranja_generalized.png"
 
 test: setup

@@ -1,0 +1,95 @@
+"""A picture of the structure lines: valleys and ridges over a hillshade (SPEC §18).
+
+``python -m terrain_skeleton.core.pictures.structure RESULT.gpkg --dem DEM.tif -o PICTURE.png``
+
+Valleys blue and ridges brown, their width growing with the Strahler order (as the QGIS style
+draws them), over the hillshade of a DEM of the same place (``terrain-dem`` of the contours)
+with the contours in grey.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from .dem import hillshade
+
+#: layer -> (colour, width of order 1 in points, width added per order)
+STYLE = {"valleys": ("#1f5fb4", 0.5, 0.55), "ridges": ("#8c510a", 0.45, 0.45)}
+
+
+def _dem(path: str):
+    """A DEM's heights (NaN at nodata), extent (left, right, bottom, top) and cell sizes."""
+    import rasterio
+    with rasterio.open(path) as r:
+        z = r.read(1).astype(float)
+        if r.nodata is not None:
+            z[z == r.nodata] = np.nan
+        t = r.transform
+        return z, (t.c, t.c + t.a * r.width, t.f + t.e * r.height, t.f), (t.a, -t.e)
+
+
+def _layer(gpkg: str, layer: str):
+    import pyogrio.raw
+    import shapely
+    meta, _, wkb, values = pyogrio.raw.read(gpkg, layer=layer)
+    fields = dict(zip(meta["fields"], values))
+    geoms = [shapely.get_coordinates(g) for g in shapely.from_wkb(wkb)] if len(wkb) else []
+    return geoms, fields
+
+
+def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
+    """Draw the valleys and ridges of ``gpkg`` into ``png``; returns (valley, ridge) counts."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    import pyogrio
+    layers = set(pyogrio.list_layers(gpkg)[:, 0])
+    if not {"valleys", "ridges"} <= layers:
+        raise SystemExit(f"{gpkg}: no valleys and ridges layers (made without --no-structure-lines?)")
+    fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
+    if dem:
+        z, extent, (rx, ry) = _dem(dem)
+        ax.imshow(hillshade(z, rx, ry), extent=extent, cmap="gray", vmin=0, vmax=1, alpha=0.75,
+                  interpolation="bilinear")
+    crust, _ = _layer(gpkg, "crust") if "crust" in layers else ([], {})
+    ax.add_collection(LineCollection(crust, colors="#8a8a8a", linewidths=0.25, alpha=0.6))
+    counts = []
+    for name in ("ridges", "valleys"):
+        lines, fields = _layer(gpkg, name)
+        counts.append(len(lines))
+        colour, base, step = STYLE[name]
+        order = np.asarray(fields.get("order", np.ones(len(lines))), dtype=float)
+        ranks = np.argsort(order, kind="stable")            # main lines drawn last, on top
+        ax.add_collection(LineCollection([lines[k] for k in ranks], colors=colour,
+                                         linewidths=base + step * (order[ranks] - 1), capstyle="round"))
+    pts = np.concatenate(crust) if crust else np.zeros((1, 2))
+    ax.set_xlim(pts[:, 0].min(), pts[:, 0].max())
+    ax.set_ylim(pts[:, 1].min(), pts[:, 1].max())
+    ax.set_aspect("equal")
+    ax.ticklabel_format(useOffset=False, style="plain")
+    ax.tick_params(axis="x", labelrotation=30)
+    ax.set_title(f"structure lines: {counts[1]:,} valley lines (blue) and {counts[0]:,} ridge lines (brown),\n"
+                 "wider with their Strahler order, over the hillshade of the DEM from the same contours")
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    return counts[1], counts[0]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="terrain-structure-picture", description=__doc__.splitlines()[0])
+    p.add_argument("gpkg")
+    p.add_argument("--dem", help="GeoTIFF of the same place for the hillshade")
+    p.add_argument("-o", "--output", required=True)
+    a = p.parse_args(argv)
+    nv, nr = render(a.gpkg, a.output, a.dem)
+    print(f"wrote {a.output} ({nv} valley and {nr} ridge lines)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
