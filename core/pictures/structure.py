@@ -49,7 +49,7 @@ def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
     import pyogrio
     layers = set(pyogrio.list_layers(gpkg)[:, 0])
     if not {"valleys", "ridges"} <= layers:
-        raise SystemExit(f"{gpkg}: no valleys and ridges layers (made without --no-structure-lines?)")
+        raise SystemExit(f"{gpkg}: no valleys and ridges layers (made with --no-structure-lines?)")
     fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
     if dem:
         z, extent, (rx, ry) = _dem(dem)
