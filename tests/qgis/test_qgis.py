@@ -259,17 +259,37 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
     context.setProject(QgsProject.instance())
     params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev"}
     # ask QGIS to load the outputs, as the toolbox does
-    for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES"):
+    for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES", "VALLEYS", "RIDGES"):
         params[key] = qgis_core.QgsProcessingOutputLayerDefinition("TEMPORARY_OUTPUT", QgsProject.instance())
     result, ok = alg.run(params, context, Recording())
     assert ok
     details = context.layersToLoadOnCompletion()
     names = sorted(d.name for d in details.values())
     assert names == ["Arcs between levels", "Contours as labelled (crust)", "Nodes", "Pruned branches (1:50000)",
-                     "Skeleton (1:50000)", "Spheres"]
+                     "Ridges", "Skeleton (1:50000)", "Spheres", "Valleys"]
+    project = QgsProject.instance()
+    ticked, line_colours = {}, {}
     for dest, d in details.items():
         lyr = context.getMapLayer(dest)
+        # as QGIS loads a result: into the project, then the post-processor
+        context.temporaryLayerStore().takeMapLayer(lyr)
+        project.addMapLayer(lyr)
         d.postProcessor().postProcessLayer(lyr, context, Recording())
+        ticked[d.name] = project.layerTreeRoot().findLayer(lyr.id()).itemVisibilityChecked()
+        if d.name in ("Valleys", "Ridges"):
+            # one colour each, wider with the Strahler order, main lines drawn on top
+            renderer = lyr.renderer()
+            assert renderer.type() == "singleSymbol" and renderer.orderByEnabled()
+            width = renderer.symbol().symbolLayer(0).dataDefinedProperties().property(
+                qgis_core.QgsSymbolLayer.PropertyStrokeWidth)
+            by_order = {}
+            for f in lyr.getFeatures():
+                expr = qgis_core.QgsExpressionContextUtils.createFeatureBasedContext(f, lyr.fields())
+                by_order.setdefault(f["order"], width.valueAsDouble(expr)[0])
+            orders = sorted(by_order)
+            assert len(orders) >= 2 and all(by_order[a] < by_order[b] for a, b in zip(orders, orders[1:]))
+            line_colours[d.name] = renderer.symbol().color()
+            continue
         assert lyr.renderer3D() is not None and lyr.renderer3D().type() == "vector"
         from qgis._3d import Qgs3DTypes
         assert lyr.renderer3D().symbol().altitudeClamping() == Qgs3DTypes.AltClampAbsolute   # the features' own Z
@@ -317,6 +337,13 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
             assert lyr.renderer().type() == "singleSymbol"
             if d.name.startswith("Pruned"):
                 assert lyr.renderer().symbol().color().name() == "#b4b4b4"
+    # the structure lines read first: the per-level skeleton and its nodes are there, unticked
+    assert ticked["Valleys"] and ticked["Ridges"]
+    assert not ticked["Skeleton (1:50000)"] and not ticked["Nodes"] and not ticked["Pruned branches (1:50000)"]
+    valley_colour, ridge_colour = line_colours["Valleys"], line_colours["Ridges"]
+    assert valley_colour.blue() > valley_colour.red() and ridge_colour.red() > ridge_colour.blue()
+    for lyr in list(project.mapLayers().values()):
+        project.removeMapLayer(lyr.id())
 
 
 def test_skeleton_without_landform_is_graduated_by_level(qgis_app):
