@@ -11,9 +11,8 @@ from terrain_skeleton.core.structure import StructureLines, accumulate, network_
 from terrain_skeleton.core.structure.builder import drop_steps, monotone_pieces, proper_crossings
 from terrain_skeleton.core.structure.depressions import spill
 
+import terrains
 from shapes import ring_parts
-
-terrains = pytest.importorskip("terrains")
 
 
 # --------------------------------------------------------------------------------------------
@@ -135,6 +134,7 @@ class _Tables:
 
 
 def structure_of(fn, half=600.0, cell=10.0, interval=10.0, **run):
+    pytest.importorskip("osgeo", reason="the analytic terrains are contoured by GDAL's Python bindings")
     z, x0, y0 = terrains.grid(fn, half, cell)
     parts = terrains.contour_parts(z, x0, y0, cell, interval)
     layers, origin = build_layers(*ring_parts(parts))
