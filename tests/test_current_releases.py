@@ -17,7 +17,7 @@ PY = os.path.join(ROOT, ".venv-current", "bin", "python")
 MODULES = ["test_analytic.py", "test_crust_oracle.py", "test_residual_classes.py", "test_geometry.py",
            "test_properties.py", "test_robustness.py", "test_cli.py", "test_real_data.py", "test_dem.py",
            "test_engine.py", "test_chains.py",
-           "test_graph.py", "test_generalize.py", "test_stream.py"]
+           "test_graph.py", "test_generalize.py", "test_stream.py", "test_structure.py", "test_structure_real.py"]
 #: the two largest real sets (Nepal, Jacksboro: minutes each) run on Debian's releases only, and
 #: so does the landform-against-DEM test (it needs GDAL's Python bindings, which only QGIS's
 #: Python has)
