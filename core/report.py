@@ -175,8 +175,11 @@ class RunReport:
                    f"{self.degenerate_spheres} degenerate spheres left out")
         if self.structure is not None:
             nv, nr, area = self.structure
-            out.append(f"structure lines: {nv} valley and {nr} ridge lines, beginning at a contributing "
-                       f"area of {area:.6g} square ground units")
+            if area == float("inf"):
+                out.append("structure lines: none (a single level has no contour spacing; give --min-area)")
+            else:
+                out.append(f"structure lines: {nv} valley and {nr} ridge lines, beginning at a contributing "
+                           f"area of {area:.6g} square ground units")
         if self.output_crs:
             out.append(f"output CRS: {self.output_crs}")
         return out

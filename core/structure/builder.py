@@ -173,7 +173,9 @@ class StructureBuilder:
                 self._band(self.valleys, top, None, VALLEY, -1)
             self._band(self.ridges, top, None, RIDGE, -1)
         spacing = float(np.median(np.concatenate(self._spacing))) if self._spacing else 0.0
-        min_area = self.min_area if self.min_area is not None else (MIN_AREA_SPACINGS * spacing) ** 2
+        # (a single level has no spacing: by default it has no lines)
+        min_area = self.min_area if self.min_area is not None else \
+            (MIN_AREA_SPACINGS * spacing) ** 2 if self._spacing else float("inf")
         valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing))
         ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing))
         valleys, ridges = separate(valleys, ridges)
