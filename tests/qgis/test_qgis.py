@@ -177,7 +177,7 @@ def test_optional_outputs_skipped_progress_reaches_100(qgis_app):
                                                              "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": None,
                                                              "ARCS": None, "VALLEYS": None, "RIDGES": None}, fb)
     assert set(result) == {"SKELETON"}
-    assert not any("structure lines" in line for line in fb.info), fb.info
+    assert not any("structure lines" in line.lower() for line in fb.info), fb.info
     assert context.takeResultLayer(result["SKELETON"]).featureCount() > 100
     assert fb.progress[-1] == 100.0 and fb.progress == sorted(fb.progress)
 
