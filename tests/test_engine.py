@@ -317,7 +317,8 @@ def test_cli_spheres_are_optional(tmp_path):
     from terrain_skeleton.core.cli.skeleton import main
     a = str(tmp_path / "a.gpkg")
     assert main([DEMO, "-o", a, "--quiet"]) == 0
-    assert sorted(n for n, _ in pyogrio.list_layers(a)) == ["arcs", "crust", "nodes", "pruned", "skeleton"]
+    assert sorted(n for n, _ in pyogrio.list_layers(a)) == ["arcs", "crust", "nodes", "pruned", "ridges", "skeleton",
+                                                             "valleys"]
 
 
 class _Tty(stdio.StringIO):

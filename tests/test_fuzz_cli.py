@@ -24,7 +24,7 @@ EXAMPLES = int(os.environ.get("TS_FUZZ_EXAMPLES", 60))
 #: SPEC §13 layers every run writes (graph's `nodes` and the optional `spheres` may join them)
 REQUIRED = {"skeleton": "LineString Z", "pruned": "LineString Z", "arcs": "LineString Z",
             "crust": "LineString Z"}
-OPTIONAL = {"spheres": "Point Z", "nodes": "Point Z"}
+OPTIONAL = {"spheres": "Point Z", "nodes": "Point Z", "valleys": "LineString Z", "ridges": "LineString Z"}
 
 KINDS = ("ring",) * 8 + ("open",) * 3 + (
     "tiny_line", "tiny_ring", "single", "zero_length", "two_vertex_ring", "duplicate", "crossing",

@@ -49,7 +49,8 @@ def output(request, tmp_path_factory):
 
 def test_output_layers_and_fields(output):
     _, out = output
-    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "nodes", "pruned", "skeleton", "spheres"]
+    assert sorted(fiona.listlayers(out)) == ["arcs", "crust", "nodes", "pruned", "ridges", "skeleton", "spheres",
+                                             "valleys"]
     branch = {"elevation", "class", "residual_min", "residual_max", "length", "contour_id", "layer",
               "branch_id", "from_node", "to_node", "landform", "bounded"}
     expect = {
@@ -60,6 +61,10 @@ def test_output_layers_and_fields(output):
         "crust": ({"elevation", "closed", "contour_id"}, "3D LineString"),
         "spheres": ({"radius", "layer"}, "3D Point"),
         "nodes": ({"node_id", "kind", "elevation", "layer", "degree"}, "3D Point"),
+        "valleys": ({"line_id", "to_line", "order", "area", "z_top", "z_bottom", "length_3d", "levels"},
+                    "3D LineString"),
+        "ridges": ({"line_id", "to_line", "order", "area", "z_top", "z_bottom", "length_3d", "levels"},
+                   "3D LineString"),
     }
     for name, (fields, gtype) in expect.items():
         with fiona.open(out, layer=name) as src:
