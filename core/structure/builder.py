@@ -357,15 +357,13 @@ def proper_crossings(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndar
     if len(a0) == 0 or len(b0) == 0:
         z = np.zeros(0, dtype=np.int64)
         return z, z
-    mb = 0.5 * (b0 + b1)
-    half = 0.5 * np.hypot(*(b1 - b0).T)
-    tree = cKDTree(mb)
-    ma = 0.5 * (a0 + a1)
-    reach = 0.5 * np.hypot(*(a1 - a0).T) + float(half.max())
-    near = tree.query_ball_point(ma, reach)
-    counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(near))
-    i = np.repeat(np.arange(len(a0)), counts)
-    j = np.fromiter((k for x in near for k in x), dtype=np.int64, count=int(counts.sum()))
+    # candidate pairs: segments whose midpoints are nearer than their half lengths together
+    ma, mb = 0.5 * (a0 + a1), 0.5 * (b0 + b1)
+    ha, hb = 0.5 * np.hypot(*(a1 - a0).T), 0.5 * np.hypot(*(b1 - b0).T)
+    pairs = cKDTree(ma).sparse_distance_matrix(cKDTree(mb), float(ha.max() + hb.max()), output_type="ndarray")
+    i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    keep = pairs["v"] <= ha[i] + hb[j]
+    i, j = i[keep], j[keep]
     d = a1[i] - a0[i]
     e = b1[j] - b0[j]
     o1 = d[:, 0] * (b0[j, 1] - a0[i, 1]) - d[:, 1] * (b0[j, 0] - a0[i, 0])
