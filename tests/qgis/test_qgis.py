@@ -56,9 +56,10 @@ def test_provider_and_algorithms(qgis_app):
     alg = reg.algorithmById("terrainskeleton:skeleton3d")
     names = [p.name() for p in alg.parameterDefinitions()]
     assert names == ["INPUT", "ELEVATION_FIELD", "MODE", "OUTLIER_SIGMA", "SOURCE_SCALE", "TARGET_SCALE",
-                     "SVO_DIAMETER", "THRESHOLD", "DOMAIN", "MEDIAL_SAMPLING", "SPATIAL_INDEX", "SKELETON", "PRUNED",
-                     "ARCS", "CRUST", "SPHERES", "NODES"]
-    assert {o.name() for o in alg.outputDefinitions()} >= {"SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES"}
+                     "SVO_DIAMETER", "THRESHOLD", "MIN_AREA", "DOMAIN", "MEDIAL_SAMPLING", "SPATIAL_INDEX", "VALLEYS",
+                     "RIDGES", "SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "NODES"]
+    assert {o.name() for o in alg.outputDefinitions()} >= {"SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES",
+                                                           "VALLEYS", "RIDGES"}
     assert "smallest visible object" in alg.shortHelpString().lower()
     assert alg.canExecute()[0]
     # findable and native-looking: tags, short description, groups that are not the provider's name
@@ -802,16 +803,20 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     assert out["dialog"] == [True, True], out["dialog_log"]
     assert "not correctly generated" not in out["dialog_log"] and "deleted" not in out["dialog_log"]
     layers = out["layers"]
-    # the contours, skeleton, pruned and arcs of 10 scripted and 2 dialog runs, and the nodes
-    # the dialog adds by default (summits, pits, junctions, ends)
+    # the contours, skeleton, pruned and arcs of 10 scripted and 2 dialog runs, and the nodes,
+    # valleys and ridges the dialog adds by default; with the structure lines the dialog's
+    # skeleton and nodes are loaded unticked
     nodes = [row for row in layers if row[0] == "Nodes"]
-    assert len(nodes) == 2 and all(r[1] == "categorizedSymbol" and r[2] > 100 and r[3] for r in nodes), nodes
-    assert len(layers) == 1 + 3 * 12 + 2
+    assert len(nodes) == 2 and all(r[1] == "categorizedSymbol" and r[2] > 100 and not r[3] for r in nodes), nodes
+    for name in ("Valleys", "Ridges"):
+        rows = [row for row in layers if row[0] == name]
+        assert len(rows) == 2 and all(r[1] == "singleSymbol" and r[2] > 10 and r[3] and r[4] for r in rows), rows
+    assert len(layers) == 1 + 3 * 12 + 3 * 2
     for scale in [20000 + 10000 * k for k in range(10)] + [150000, 250000]:
         rows = {name: (renderer, count, shown, has_3d) for name, renderer, count, shown, has_3d in layers
                 if name in (f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})")}
         assert rows[f"Skeleton (1:{scale})"][0] == "categorizedSymbol" and rows[f"Skeleton (1:{scale})"][1] > 100
-        assert rows[f"Skeleton (1:{scale})"][2:] == (True, True)
+        assert rows[f"Skeleton (1:{scale})"][2:] == (scale < 150000, True)
         assert rows[f"Pruned branches (1:{scale})"][0] == "singleSymbol"
         assert rows[f"Pruned branches (1:{scale})"][2:] == (False, True)
     arcs = [row for row in layers if row[0] == "Arcs between levels"]

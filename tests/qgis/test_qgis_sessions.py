@@ -49,10 +49,11 @@ def loaded(scale):
             for lyr in QgsProject.instance().mapLayers().values() if lyr.name() in names}
 
 
-def assert_styled(scale):
-    """The run's skeleton is loaded graduated and shown, its pruned branches styled and hidden."""
+def assert_styled(scale, structure=False):
+    """The run's skeleton is loaded styled and shown, its pruned branches styled and hidden;
+    with the structure lines (``structure``) the skeleton is loaded unticked."""
     got = loaded(scale)
-    assert got == {f"Skeleton (1:{scale})": ("categorizedSymbol", True),
+    assert got == {f"Skeleton (1:{scale})": ("categorizedSymbol", not structure),
                    f"Pruned branches (1:{scale})": ("singleSymbol", False)}, got
 
 
@@ -99,7 +100,8 @@ def test_dialog_run_twice(session):
             assert finished[n:] == [True]
             log = dialog_log(dialog)
             assert "not correctly generated" not in log and "has been deleted" not in log, log[-2000:]
-            assert_styled(scale)
+            # the dialog makes the valleys and ridges by default: the skeleton comes unticked
+            assert_styled(scale, structure=True)
     finally:
         dialog.close()
         dialog.deleteLater()
