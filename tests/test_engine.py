@@ -279,7 +279,8 @@ def test_writer_default_layers_as_the_command_line(demo, tmp_path):
         with GeoPackageWriter(path, demo.crs_wkt) as writer:
             run_skeleton(ContoursSource(demo), Params(), writer, spheres=spheres)
         names = sorted(n for n, _ in pyogrio.list_layers(path))
-        assert names == sorted(["arcs", "crust", "nodes", "pruned", "skeleton"] + (["spheres"] if spheres else []))
+        assert names == sorted(["arcs", "crust", "nodes", "pruned", "skeleton", "valleys", "ridges"]
+                               + (["spheres"] if spheres else []))
         if spheres:
             assert pyogrio.read_info(path, layer="spheres")["features"] > 0
 

@@ -463,7 +463,7 @@ def test_output_path_is_a_folder(tmp_path, capsys):
 
 
 def test_unexpected_failure_is_one_line(tmp_path, capsys, monkeypatch):
-    import terrain_skeleton.core.structure.run as engine
+    import terrain_skeleton.core.skeleton.run as engine
 
     def broken(*a, **k):
         raise RuntimeError("boom\nsecond line")

@@ -6,7 +6,7 @@ import pytest
 from terrain_skeleton.core.levels import build_layers
 from terrain_skeleton.core.model import Params
 from terrain_skeleton.core.source import ContoursSource
-from terrain_skeleton.core.structure.run import run_terrain
+from terrain_skeleton.core.skeleton.run import run_skeleton
 from terrain_skeleton.core.structure import StructureLines, accumulate, network_lines, strahler
 from terrain_skeleton.core.structure.builder import drop_steps, monotone_pieces, proper_crossings
 from terrain_skeleton.core.structure.depressions import spill
@@ -139,7 +139,7 @@ def structure_of(fn, half=600.0, cell=10.0, interval=10.0, **run):
     parts = terrains.contour_parts(z, x0, y0, cell, interval)
     layers, origin = build_layers(*ring_parts(parts))
     w = _Tables()
-    report = run_terrain(ContoursSource.from_layers(layers, origin), Params(), w, **run)
+    report = run_skeleton(ContoursSource.from_layers(layers, origin), Params(), w, **run)
     out = {}
     for name in ("valleys", "ridges"):
         (tab,) = w.t[name]
