@@ -2,18 +2,17 @@
 ridges of analytic terrains whose thalwegs and crests are known, contoured by GDAL."""
 import numpy as np
 import pytest
+import terrains
 
 from terrain_skeleton.core.levels import build_layers
 from terrain_skeleton.core.model import Params
-from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.skeleton.run import run_skeleton
+from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.structure import StructureLines, accumulate, network_lines, strahler
 from terrain_skeleton.core.structure.builder import drop_steps, monotone_pieces, proper_crossings
 from terrain_skeleton.core.structure.depressions import spill
 
-import terrains
 from shapes import ring_parts
-
 
 # --------------------------------------------------------------------------------------------
 # kernels on hand-made networks
@@ -86,9 +85,9 @@ def test_spill_keeps_a_closed_group_at_its_lowest_sink():
 
 def _lines(nodes, offsets, to_line, order=None):
     from terrain_skeleton.core.structure.network import Lines
-    L = len(offsets) - 1
+    n_lines = len(offsets) - 1
     return Lines(np.asarray(nodes), np.asarray(offsets), np.asarray(to_line),
-                 np.asarray(order if order is not None else np.ones(L, dtype=int)), np.ones(L))
+                 np.asarray(order if order is not None else np.ones(n_lines, dtype=int)), np.ones(n_lines))
 
 
 def test_monotone_pieces_turn_a_spill_round():
@@ -234,7 +233,8 @@ def test_two_valleys_join_and_order(two_valleys):
     assert length_share_near(inner, dist_upper, 15.0) > 0.9
     below = [f for f, o in zip(valleys, order) if o == 2 and np.median(f[:, 1]) < -50]
     assert below, "an order-2 line below the confluence"
-    above = [f for f, o in zip(valleys, order) if o == 1 and np.median(f[:, 1]) > 100 and np.abs(np.median(f[:, 0])) > 50]
+    above = [f for f, o in zip(valleys, order)
+             if o == 1 and np.median(f[:, 1]) > 100 and np.abs(np.median(f[:, 0])) > 50]
     assert len(above) >= 2
     assert {np.sign(np.median(f[:, 0])) for f in above} == {-1.0, 1.0}
     # the confluence: where order 2 begins, near the origin

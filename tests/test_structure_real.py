@@ -2,8 +2,8 @@
 one way, no valley crosses a ridge, and a valley network that is one on the ground is one."""
 import numpy as np
 import pytest
-
 from conftest import shared_file
+
 from terrain_skeleton.core.cli.skeleton import main as cli_main
 from terrain_skeleton.core.geometry import crosses_segments
 from terrain_skeleton.core.structure.builder import proper_crossings
@@ -74,6 +74,6 @@ def test_network_fields_consistent(run):
         starts = np.array([lines[t][0, :2] for t in to[has]])
         assert np.allclose(ends, starts)
         assert (f["order"][to[has]] >= f["order"][has]).all()
-        assert np.allclose(f["z_top"], [l[:, 2].max() for l in lines])
-        assert np.allclose(f["z_bottom"], [l[:, 2].min() for l in lines])
+        assert np.allclose(f["z_top"], [f_[:, 2].max() for f_ in lines])
+        assert np.allclose(f["z_bottom"], [f_[:, 2].min() for f_ in lines])
         assert (f["levels"] >= 0).all() and (f["area"] > 0).all()

@@ -44,9 +44,8 @@ def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection
-
     import pyogrio
+    from matplotlib.collections import LineCollection
     layers = set(pyogrio.list_layers(gpkg)[:, 0])
     if not {"valleys", "ridges"} <= layers:
         raise SystemExit(f"{gpkg}: no valleys and ridges layers (made with --no-structure-lines?)")

@@ -89,7 +89,7 @@ class StructureLines:
 
     @property
     def levels(self) -> np.ndarray:
-        """(L,) contour levels each line crosses (its contour vertices)."""
+        """(n_lines,) contour levels each line crosses (its contour vertices)."""
         line = np.repeat(np.arange(len(self)), np.diff(self.offsets))
         return np.bincount(line[self.on_contour], minlength=len(self)).astype(np.int64)
 
@@ -282,12 +282,12 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     piece's end downstream in the flow.
     """
     nodes, off = lines.nodes, lines.offsets
-    L = len(lines)
-    if L == 0:
+    n_lines = len(lines)
+    if n_lines == 0:
         z0 = np.zeros(0, dtype=np.int64)
         return StructureLines(np.zeros((0, 3)), np.zeros(1, dtype=np.int64), z0, z0, np.zeros(0),
                               np.zeros(0, dtype=bool))
-    line = np.repeat(np.arange(L), np.diff(off))
+    line = np.repeat(np.arange(n_lines), np.diff(off))
     zz = z[nodes]
     # the slope of each step within a line: with the flow (+1), against it (-1), flat (0)
     dz = np.diff(zz)
@@ -313,15 +313,15 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     piece_of_step = np.cumsum(new_piece) - 1
     steps = np.flatnonzero(inner)
     pstep = piece_of_step[steps]
-    P = int(pstep.max()) + 1 if len(steps) else 0
-    n_steps = np.bincount(pstep, minlength=P)
-    first = np.full(P, len(dz), dtype=np.int64)
+    n_parts = int(pstep.max()) + 1 if len(steps) else 0
+    n_steps = np.bincount(pstep, minlength=n_parts)
+    first = np.full(n_parts, len(dz), dtype=np.int64)
     np.minimum.at(first, pstep, steps)
     p_line = step_line[first]
     p_way = way[first]
     # vertices of each piece: its steps' first vertices and the last step's end
     p_off = np.concatenate([[0], np.cumsum(n_steps + 1)]).astype(np.int64)
-    verts = (first[:, None] + np.arange(int(n_steps.max()) + 1)[None, :]) if P else np.zeros((0, 1), np.int64)
+    verts = (first[:, None] + np.arange(int(n_steps.max()) + 1)[None, :]) if n_parts else np.zeros((0, 1), np.int64)
     mask = np.arange(verts.shape[1])[None, :] <= n_steps[:, None]
     vidx = verts[mask]                                # positions in ``nodes``, flow order
     # turn the pieces that run against the slope
@@ -334,16 +334,16 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     coords = np.column_stack([xy[pn], z[pn]])
     # to_line: the last piece of a line, running with the flow, flows into the first piece of
     # the line below when that one runs with the flow too
-    last_of_line = np.full(L, -1, dtype=np.int64)
-    np.maximum.at(last_of_line, p_line, np.arange(P))
-    first_of_line = np.full(L, P, dtype=np.int64)
-    np.minimum.at(first_of_line, p_line, np.arange(P))
-    to_piece = np.full(P, -1, dtype=np.int64)
+    last_of_line = np.full(n_lines, -1, dtype=np.int64)
+    np.maximum.at(last_of_line, p_line, np.arange(n_parts))
+    first_of_line = np.full(n_lines, n_parts, dtype=np.int64)
+    np.minimum.at(first_of_line, p_line, np.arange(n_parts))
+    to_piece = np.full(n_parts, -1, dtype=np.int64)
     ends = last_of_line[last_of_line >= 0]
     down = lines.to_line[p_line[ends]]
     ok = (p_way[ends] > 0) & (down >= 0)
     nxt = np.where(ok, first_of_line[np.maximum(down, 0)], -1)
-    ok &= (nxt >= 0) & (nxt < P)
+    ok &= (nxt >= 0) & (nxt < n_parts)
     ok[ok] &= p_way[nxt[ok]] > 0
     to_piece[ends[ok]] = nxt[ok]
     end_in_flow = nodes[first + n_steps]              # each piece's end downstream in the flow
@@ -416,14 +416,14 @@ def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
     begins[off[:-1]] = True
     begins[steps + 1] = True
     part = np.cumsum(begins) - 1
-    P = int(part[-1]) + 1
-    counts = np.bincount(part, minlength=P)
+    n_parts = int(part[-1]) + 1
+    counts = np.bincount(part, minlength=n_parts)
     keep_part = counts >= 2
     first_part = part[off[:-1]]                     # each feature's first part
     last_part = part[off[1:] - 1]                   # ... and its last
     part_feature = feature[np.flatnonzero(begins)]
     # to_line: a part that is its feature's last keeps the feature's; the others end at a gap
-    to_feature = np.where(np.arange(P) == last_part[part_feature], lines.to_line[part_feature], -1)
+    to_feature = np.where(np.arange(n_parts) == last_part[part_feature], lines.to_line[part_feature], -1)
     renum = np.cumsum(keep_part) - 1
     new_first = np.where(keep_part[first_part], renum[first_part], -1)
     to_part = np.where(to_feature >= 0, new_first[np.maximum(to_feature, 0)], -1)

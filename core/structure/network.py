@@ -46,9 +46,9 @@ class Lines:
     ``nodes[offsets[k]:offsets[k+1]]`` are the nodes of line k from its upstream end to its
     downstream end (a valley: downhill; a ridge on the turned terrain: uphill to the summit).
 
-    to_line : (L,) the line it flows into (-1: an outlet or a summit)
-    order : (L,) Strahler order
-    area : (L,) contributing area at the downstream end
+    to_line : (n_lines,) the line it flows into (-1: an outlet or a summit)
+    order : (n_lines,) Strahler order
+    area : (n_lines,) contributing area at the downstream end
     """
 
     nodes: np.ndarray
@@ -96,8 +96,7 @@ def network_lines(target: np.ndarray, acc: np.ndarray, min_area: float) -> Lines
     net[src] = True
     net[tgt] = True
     up = np.bincount(tgt, minlength=n)               # network edges arriving at each node
-    # a line starts at a node with an edge leaving it that is a head or a confluence
-    start = inn & (up != 1)
+    # a line starts at a node with an edge leaving it that is a head or a confluence (up != 1);
     # pointer jumping: each edge's source climbs to its line's start
     parent = np.arange(n)
     single = inn[np.arange(n)] & (up == 1)
@@ -115,22 +114,22 @@ def network_lines(target: np.ndarray, acc: np.ndarray, min_area: float) -> Lines
         root = nxt
     line_of_edge = root[src]                          # the start node of each edge's line
     starts, line_id = np.unique(line_of_edge, return_inverse=True)
-    L = len(starts)
+    n_lines = len(starts)
     # each line's edges downstream: the steps left to the chain's end fall along it
     order = np.lexsort((-downstream_steps(target)[src], line_id))
     e_src, e_line = src[order], line_id[order]
-    counts = np.bincount(e_line, minlength=L)
+    counts = np.bincount(e_line, minlength=n_lines)
     last_edge = np.cumsum(counts) - 1
     end_node = target[e_src[last_edge]]
     # nodes: each edge's source, then the line's end node
-    nodes = np.empty(len(src) + L, dtype=np.int64)
+    nodes = np.empty(len(src) + n_lines, dtype=np.int64)
     pos = np.arange(len(src)) + e_line                # room for one end node per earlier line
     nodes[pos] = e_src
-    nodes[last_edge + np.arange(L) + 1] = end_node
+    nodes[last_edge + np.arange(n_lines) + 1] = end_node
     offsets = np.concatenate([[0], np.cumsum(counts + 1)]).astype(np.int64)
     # the line each end node begins (-1: it drains nowhere in the network)
     line_at = np.full(n, -1, dtype=np.int64)
-    line_at[starts] = np.arange(L)
+    line_at[starts] = np.arange(n_lines)
     to_line = np.where(inn[end_node], line_at[np.where(inn[end_node], end_node, 0)], -1)
     # the end node of a line is a confluence or an outlet; a node with one upstream edge that
     # is in the network starts no line (it continues the line above), so to_line = the line of
@@ -139,11 +138,11 @@ def network_lines(target: np.ndarray, acc: np.ndarray, min_area: float) -> Lines
     if cont.any():
         to_line[cont] = np.searchsorted(starts, root[end_node[cont]])
     area = acc[e_src[last_edge]]
-    return Lines(nodes, offsets, to_line.astype(np.int64), strahler(to_line, L), area)
+    return Lines(nodes, offsets, to_line.astype(np.int64), strahler(to_line, n_lines), area)
 
 
 def strahler(to_line: np.ndarray, n_lines: int) -> np.ndarray:
-    """(L,) Strahler order of lines draining into ``to_line`` (-1: none): 1 at the heads;
+    """(n_lines,) Strahler order of lines draining into ``to_line`` (-1: none): 1 at the heads;
     below a confluence the largest order above, plus one where two or more share it. Rounds
     over the lines whose tributaries are all done (as many as the network's depth)."""
     to_line = np.asarray(to_line, dtype=np.int64)
