@@ -4,8 +4,8 @@ Valleys and ridges (the structure lines) are blue and brown, wider with their St
 with them the per-level skeleton is loaded unticked. The skeleton is coloured by level
 (graduated on ``elevation``) or, when the output carries the ``landform`` field, ridges and
 valleys in two colours; its class is the line style (internal solid and wide, external dashed,
-background dotted). Pruned branches and arcs are loaded but hidden in the layer tree. Every output gets a 3D renderer at its absolute Z, and its decimal
-fields are shown rounded.
+background dotted). Pruned branches and arcs are loaded but hidden in the layer tree. Every
+output gets a 3D renderer at its absolute Z, and its decimal fields are shown rounded.
 """
 import numpy as np
 from qgis.core import (
