@@ -2,7 +2,7 @@
 one way, no valley crosses a ridge, and a valley network that is one on the ground is one."""
 import numpy as np
 import pytest
-from conftest import shared_file
+from paths import shared_file
 
 from terrain_skeleton.core.cli.skeleton import main as cli_main
 from terrain_skeleton.core.geometry import crosses_segments
