@@ -2,11 +2,12 @@
 one way, no valley crosses a ridge, and a valley network that is one on the ground is one."""
 import numpy as np
 import pytest
-from paths import shared_file
 
 from terrain_skeleton.core.cli.skeleton import main as cli_main
 from terrain_skeleton.core.geometry import crosses_segments
 from terrain_skeleton.core.structure.builder import proper_crossings
+
+from paths import shared_file
 
 
 def read_lines(path, layer):
