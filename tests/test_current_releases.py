@@ -19,9 +19,10 @@ MODULES = ["test_analytic.py", "test_crust_oracle.py", "test_residual_classes.py
            "test_engine.py", "test_chains.py",
            "test_graph.py", "test_generalize.py", "test_stream.py", "test_structure.py", "test_structure_real.py"]
 #: the two largest real sets (Nepal, Jacksboro: minutes each) run on Debian's releases only, and
-#: so does the landform-against-DEM test (it needs GDAL's Python bindings, which only QGIS's
-#: Python has)
+#: so do the landform-against-DEM test and the tests marked ``gdal`` (they need GDAL's Python
+#: bindings, which only QGIS's Python has)
 DESELECT = "not nepal and not jacksboro and not landform_agrees_with_the_dem"
+MARKS = "not gdal"
 
 
 _RUN = {}
@@ -37,7 +38,7 @@ def start():
     out = tempfile.TemporaryFile("w+")
     err = tempfile.TemporaryFile("w+")
     proc = subprocess.Popen([PY, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--basetemp",
-                             os.path.join(base, "t"), "-k", DESELECT] +
+                             os.path.join(base, "t"), "-k", DESELECT, "-m", MARKS] +
                             [os.path.join(ROOT, "tests", m) for m in MODULES],
                             stdout=out, stderr=err, text=True, cwd=ROOT, env=env)
     _RUN.update(proc=proc, out=out, err=err, base=base)

@@ -179,6 +179,7 @@ def tilted_v():
     return structure_of(terrains.tilted_v)
 
 
+@pytest.mark.gdal
 def test_tilted_v_valley_on_its_thalweg(tilted_v):
     out, report = tilted_v
     valleys, cols = out["valleys"]
@@ -197,6 +198,7 @@ def test_tilted_v_valley_on_its_thalweg(tilted_v):
     assert components(valleys) == 1
 
 
+@pytest.mark.gdal
 def test_tilted_v_heights_exact_at_contours(tilted_v):
     valleys, cols = tilted_v[0]["valleys"]
     # on the thalweg the terrain is 0.1 y + 200: the line's Z within a contour interval there,
@@ -219,6 +221,7 @@ def two_valleys():
     return structure_of(terrains.two_valleys)
 
 
+@pytest.mark.gdal
 def test_two_valleys_join_and_order(two_valleys):
     valleys, cols = two_valleys[0]["valleys"]
     order = cols["order"][0]
@@ -247,6 +250,7 @@ def cone():
     return structure_of(terrains.cone)
 
 
+@pytest.mark.gdal
 def test_cone_ridges_rise_to_the_summit_and_no_valley_near_it(cone):
     ridges, _ = cone[0]["ridges"]
     valleys, _ = cone[0]["valleys"]
@@ -263,6 +267,7 @@ def saddle():
     return structure_of(terrains.saddle, half=900.0, min_area=2000.0)
 
 
+@pytest.mark.gdal
 def test_saddle_ridge_over_the_pass_to_both_summits(saddle):
     ridges, cols = saddle[0]["ridges"]
     assert monotone(ridges, falling=False)

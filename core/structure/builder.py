@@ -105,7 +105,8 @@ class StructureLines:
     def length_3d(self) -> np.ndarray:
         if len(self.coords) < 2:
             return np.zeros(len(self))
-        step = np.linalg.norm(np.diff(self.coords, axis=0), axis=1)
+        d = np.diff(self.coords, axis=0)
+        step = np.hypot(np.hypot(d[:, 0], d[:, 1]), d[:, 2])       # no overflow on huge heights
         inner = np.ones(len(step), dtype=bool)
         inner[self.offsets[1:-1] - 1] = False
         line = np.repeat(np.arange(len(self)), np.diff(self.offsets))[:-1]
