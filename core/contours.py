@@ -1,7 +1,7 @@
 """Contour parts from features: the input rules shared by every door (files, QGIS layers).
 
 A door reads features its own way and hands each one's parts to :class:`PartCollector`, which
-applies the rules of the README's input table (what is skipped and counted, what is refused
+applies the rules of docs/input-rules.md (what is skipped and counted, what is refused
 with a one-line message naming the feature), so the command line and QGIS take exactly the
 same contours from the same data.
 """

@@ -1,4 +1,4 @@
-"""Bad and awkward input through the command line: each case of the README's input table."""
+"""Bad and awkward input through the command line: each case of docs/input-rules.md."""
 import json
 import math
 import os

@@ -67,7 +67,7 @@ def parser() -> argparse.ArgumentParser:
                    help="also compute the spheres layer (SPEC §11; millions of points on large sets)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the levels on a Dask distributed cluster (tcp://host:8786; --workers is then "
-                        "not used); see the README")
+                        "not used); see docs/large-data.md")
     p.add_argument("--no-structure-lines", action="store_true",
                    help="leave out the layers valleys and ridges (the structure lines, SPEC 18)")
     p.add_argument("--min-area", type=positive, metavar="M2",
