@@ -74,6 +74,10 @@ class LevelReport:
     elevation: float
     index: int
     parts: int = 0
+    #: parts dropped as repeats of other parts of the level, open parts whose overlapping ends
+    #: were cut (:func:`~.skeleton.sampling.drop_repeats`)
+    repeated_parts: int = 0
+    trimmed_parts: int = 0
     joined_pieces: int = 0
     input_samples: int = 0
     merged_samples: int = 0
@@ -152,6 +156,10 @@ class RunReport:
         for lev in self.levels:
             if lev.skipped:
                 out.append(f"{WARNING}level {lev.elevation:g} has no skeleton: {lev.skipped}")
+        repeated, trimmed = self.total("repeated_parts"), self.total("trimmed_parts")
+        if repeated or trimmed:
+            out.append(f"{WARNING}{repeated} contour parts repeat other parts of their level (left out), "
+                       f"{trimmed} overlap the parts they continue (overlap cut)")
         joined = self.total("joined_pieces")
         if joined:
             out.append(f"joined {joined} line pieces to the contours they continue")

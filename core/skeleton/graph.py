@@ -13,7 +13,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..domain import nearest_segment
-from ..geometry import cross2
+from ..geometry import cluster, cross2
 from ..model import END, INTERNAL, JUNCTION, RIDGE, UNKNOWN, VALLEY, ContourLayer
 
 
@@ -143,6 +143,8 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         if lay is None or len(lay.xy) == 0:
             continue
         pts = np.asarray(lay.xy, dtype=float)
+        # one vote per place: a stretch drawn twice on the neighbour level votes once
+        pts = pts[np.unique(cluster(pts, tol))] if tol > 0 else np.unique(pts, axis=0)
         t = locate(pts)
         out = np.flatnonzero(t < 0)
         if len(out) and len(he):

@@ -235,6 +235,95 @@ def join_pieces(layer: ContourLayer, tol: float):
     return out, int(in_chain.sum() - len(new_xy))
 
 
+def drop_repeats(layer: ContourLayer, tol: float):
+    """Draw each stretch of a level once: drop parts that repeat other parts of the level (a
+    feature written twice, reversed or from another start) and trim the ends of open parts that
+    overlap the parts they continue (a contour cut into pieces whose ends overlap), so that the
+    level's skeleton is the one of its contours drawn once (SPEC §1).
+
+    A contour segment is two consecutive vertices (merged within ``tol``), either way round. It
+    belongs to one part: the first that has it, rings before open lines, then parts with more
+    segments, then the layer's order. A part with no segment of its own is dropped; an open
+    part loses the runs of segments it does not own at its ends, keeping the vertex where the
+    overlap ends, so that :func:`join_pieces` joins it to the part it continues. A repeated
+    stretch inside a part (two contours touching along a stretch) stays, as before: its
+    samples are merged.
+
+    Returns
+    -------
+    layer : ContourLayer (the same object when nothing repeats)
+    dropped : int, parts dropped
+    trimmed : int, open parts whose overlapping ends were cut
+
+    Notes
+    -----
+    One clustering of the vertices (k-d tree pairs within ``tol``) and one sort of the
+    segments: O(n log n).
+    """
+    xy = np.asarray(layer.xy, dtype=float)
+    offsets = np.asarray(layer.offsets, dtype=np.int64)
+    closed = np.asarray(layer.closed, dtype=bool)
+    m, n = len(closed), len(xy)
+    if m < 1 or n < 2:
+        return layer, 0, 0
+    counts = np.diff(offsets)
+    pid = _part_ids(offsets)
+    label = cluster(xy, tol)
+    same = np.zeros(n, dtype=bool)
+    same[:-1] = pid[:-1] == pid[1:]
+    ring = np.flatnonzero(closed & (counts >= 2))
+    sa = np.concatenate([np.flatnonzero(same), offsets[1:][ring] - 1])
+    sb = np.concatenate([np.flatnonzero(same) + 1, offsets[:-1][ring]])
+    real = label[sa] != label[sb]
+    sa, sb = sa[real], sb[real]
+    sp = pid[sa]
+    n_seg = np.bincount(sp, minlength=m)
+    rank = np.empty(m, dtype=np.int64)
+    rank[np.lexsort((np.arange(m), -n_seg, ~closed))] = np.arange(m)
+    keys = edge_keys(label[sa], label[sb], n)
+    order = np.lexsort((sa, rank[sp]))
+    _, first = np.unique(keys[order], return_index=True)
+    owned = np.zeros(len(sa), dtype=bool)
+    owned[order[first]] = True
+    if owned.all():
+        return layer, 0, 0
+    covered = (n_seg > 0) & (np.bincount(sp[owned], minlength=m) == 0)
+    start, stop = offsets[:-1].copy(), offsets[1:].copy()
+    # open parts: the segments are in walking order (ascending sa); cut the unowned runs at
+    # both ends
+    line = ~closed[sp]
+    la, lb, lp, lo = sa[line], sb[line], sp[line], owned[line]
+    if len(la):
+        pos = np.arange(len(la))
+        first_seg = np.full(m, -1, dtype=np.int64)
+        first_seg[lp[::-1]] = pos[::-1]
+        last_seg = np.full(m, -1, dtype=np.int64)
+        last_seg[lp] = pos
+        own_start = np.full(m, -1, dtype=np.int64)
+        own_start[lp[lo][::-1]] = la[lo][::-1]
+        own_stop = np.full(m, -1, dtype=np.int64)
+        own_stop[lp[lo]] = lb[lo] + 1
+        has = (first_seg >= 0) & (own_start >= 0)
+        lead = has & ~lo[np.maximum(first_seg, 0)]
+        trail = has & ~lo[np.maximum(last_seg, 0)]
+        start[lead] = own_start[lead]
+        stop[trail] = own_stop[trail]
+        trimmed = int((lead | trail).sum())
+    else:
+        trimmed = 0
+    if trimmed == 0 and not covered.any():
+        return layer, 0, 0
+    keep = np.flatnonzero(~covered)
+    new_counts = stop[keep] - start[keep]
+    total = int(new_counts.sum())
+    take = np.repeat(start[keep], new_counts) + (np.arange(total) - np.repeat(np.cumsum(new_counts) - new_counts,
+                                                                                new_counts))
+    out = ContourLayer(layer.elevation, layer.index, xy[take],
+                       np.concatenate([[0], np.cumsum(new_counts)]).astype(np.int64), closed[keep],
+                       np.asarray(layer.contour_id)[keep], np.asarray(layer.part_index)[keep])
+    return out, int(covered.sum()), trimmed
+
+
 def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64,
             check=None, max_samples: int | None = None) -> Samples:
     """Gabriel densification of a layer's contours (SPEC §2).

@@ -15,7 +15,7 @@ from .branches import build_branches, close_rings, node_of, with_nodes
 from .crust import Triangulation, points_crust, triangulation
 from .graph import LayerContext, faces, innermost_rings, node_table, sampling_bulge
 from .residual import classify, potential_residual
-from .sampling import MEDIAL_ROUNDS, Samples, densify, insert_samples, join_pieces, medial_splits
+from .sampling import MEDIAL_ROUNDS, Samples, densify, drop_repeats, insert_samples, join_pieces, medial_splits
 
 #: Voronoi edges shorter than this fraction of their circumradius are collapsed (SPEC §3)
 REL_COLLAPSE = 1e-5
@@ -112,6 +112,8 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     check = check or (lambda: None)
     stats = dict(elevation=layer.elevation, parts=layer.n_parts)
     if params.mode == "lines":
+        layer, repeated, trimmed = drop_repeats(layer, tol)
+        stats.update(repeated_parts=repeated, trimmed_parts=trimmed)
         layer, joined = join_pieces(layer, tol)
         stats["joined_pieces"] = joined
         s = densify(layer, tol, min_length, check=check)
