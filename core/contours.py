@@ -123,12 +123,18 @@ def as_number(value, what: str, strict: bool = True) -> float | None:
     return number
 
 
+def not_a_number(source: str, field: str, fid, value) -> InputError:
+    """The refusal of an elevation ``value`` of feature ``fid`` that is not a number (one line,
+    the same from every reader)."""
+    return InputError(f"{source}: field {field!r} of feature {fid} is {value!r}, not a number")
+
+
 def as_elevation(source: str, field: str, fid, value):
     """An attribute value as a float elevation; None for NULL; InputError if not a number."""
     if value is None:
         return None
     if isinstance(value, bool):
-        raise InputError(f"{source}: field {field!r} of feature {fid} is {value!r}, not a number")
+        raise not_a_number(source, field, fid, value)
     if isinstance(value, (int, float)):
         return float(value)
     if hasattr(value, "isNull") and value.isNull():   # a QGIS NULL QVariant
@@ -136,7 +142,7 @@ def as_elevation(source: str, field: str, fid, value):
     try:
         return float(str(value).strip())
     except ValueError:
-        raise InputError(f"{source}: field {field!r} of feature {fid} is {value!r}, not a number") from None
+        raise not_a_number(source, field, fid, value) from None
 
 
 #: polygons are refused as elevation bands when this share of their vertices lie on polygons of

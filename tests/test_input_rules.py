@@ -343,3 +343,84 @@ def test_shapefile_whose_cpg_lies_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "hoehe.shp" in err[0] and ".cpg" in err[0], err
     assert not (tmp_path / "o.gpkg").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# elevations stored as text in a numeric field (core/io/fieldtext.py)
+
+def _dbf_set(path, record, field, text):
+    """Write ``text`` into ``field`` of ``record`` of a .dbf, as another program could."""
+    import struct
+    data = bytearray(open(path, "rb").read())
+    _, header, size = struct.unpack("<IHH", data[4:12])
+    at, start = 32, 1
+    while data[at] != 0x0D:
+        name, width = data[at:at + 11].split(b"\0")[0].decode(), data[at + 16]
+        if name == field:
+            cell = header + record * size + start
+            data[cell:cell + width] = text.encode().rjust(width)
+            open(path, "wb").write(bytes(data))
+            return
+        start += width
+        at += 32
+    raise KeyError(field)
+
+
+def _cli(tool):
+    from terrain_skeleton.core.cli import dem, generalize, skeleton
+    return {"skeleton": (skeleton.main, []), "dem": (dem.main, ["--resolution", "20"]),
+            "generalize": (generalize.main, ["--target-scale", "100000"])}[tool]
+
+
+@pytest.mark.parametrize("tool", ["skeleton", "dem", "generalize"])
+def test_text_in_a_dbf_numeric_field_is_refused_naming_the_feature(tmp_path, capsys, tool):
+    """'150.00abc' in a .dbf numeric field: GDAL reads 150 (and only warns)."""
+    src = _write(tmp_path / "c.shp", _rings_rows(6), {"elev": "float"}, driver="ESRI Shapefile")
+    _dbf_set(tmp_path / "c.dbf", 3, "elev", "150.00abc")
+    main, extra = _cli(tool)
+    out = str(tmp_path / ("o.tif" if tool == "dem" else "o.gpkg"))
+    assert main([src, "--elevation-field", "elev", "-o", out] + extra) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith(f"{src}: field 'elev' of feature 3 is '150.00abc', not a number")
+    # a decimal comma is no number either; a number padded with blanks is one
+    _dbf_set(tmp_path / "c.dbf", 3, "elev", "130,5")
+    assert main([src, "--elevation-field", "elev", "-o", out] + extra) == 2
+    assert "feature 3 is '130,5', not a number" in capsys.readouterr().err
+    _dbf_set(tmp_path / "c.dbf", 3, "elev", "130.0")
+    assert main([src, "--elevation-field", "elev", "-o", out] + extra) == 0, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("tool", ["skeleton", "dem", "generalize"])
+def test_text_in_a_geopackage_real_column_is_refused_naming_the_feature(tmp_path, capsys, tool):
+    """SQLite keeps 'about 150' in a REAL column; GDAL reads it as 0.0 without a word."""
+    import fiona
+    import sqlite3
+    path = tmp_path / "c.gpkg"
+    schema = {"geometry": "LineString", "properties": {"elev": "float"}}
+    with fiona.open(path, "w", driver="GPKG", schema=schema, crs="EPSG:32633", SPATIAL_INDEX="NO") as dst:
+        for geom, props in _rings_rows(6):
+            dst.write({"geometry": geom, "properties": props})
+    con = sqlite3.connect(path)
+    con.execute("UPDATE \"c\" SET elev = 'about 150' WHERE fid = 4")
+    con.execute("UPDATE \"c\" SET elev = '130.0' WHERE fid = 2")       # text that is a number
+    con.commit()
+    assert con.execute("SELECT typeof(elev) FROM c WHERE fid = 4").fetchone() == ("text",)
+    con.close()
+    main, extra = _cli(tool)
+    out = str(tmp_path / ("o.tif" if tool == "dem" else "o.gpkg"))
+    assert main([str(path), "--elevation-field", "elev", "-o", out] + extra) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith(f"{path}: field 'elev' of feature 4 is 'about 150', not a number")
+    # the field chosen by its name is checked too
+    assert main([str(path), "-o", out] + extra) == 2
+    assert "feature 4 is 'about 150', not a number" in capsys.readouterr().err
+
+
+def test_gdal_warnings_about_other_fields_are_not_ours():
+    from terrain_skeleton.core.io.fieldtext import incomplete_number
+    msg = "Value '150.00abc' of field c.elev parsed incompletely to real 150."
+    assert incomplete_number(msg, "elev") == "150.00abc"
+    assert incomplete_number(msg, "id") is None
+    assert incomplete_number("Value '7x' of field my.layer.height parsed incompletely to integer 7.",
+                             "height") == "7x"
+    assert incomplete_number("Warning: something else", "elev") is None

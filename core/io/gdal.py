@@ -30,14 +30,24 @@ def short_error(exc: Exception) -> str:
 
 class ReaderErrors(logging.Handler):
     """Collects the errors GDAL reports through fiona's logger while a file is read: GDAL goes
-    on after a read error (a truncated ``.dbf`` ends the layer early), the reader must not."""
+    on after a read error (a truncated ``.dbf`` ends the layer early), the reader must not.
+    Its warnings are kept in ``warnings`` until the reader takes them (a number read from text
+    only in part, :mod:`.fieldtext`)."""
 
     def __init__(self):
-        super().__init__(logging.ERROR)
+        super().__init__(logging.WARNING)
         self.messages = []
+        self.warnings = []
 
     def emit(self, record):
-        self.messages.append(record.getMessage())
+        if record.levelno >= logging.ERROR:
+            self.messages.append(record.getMessage())
+        else:
+            self.warnings.append(record.getMessage())
+
+    def take_warnings(self) -> list:
+        out, self.warnings = self.warnings, []
+        return out
 
     def __enter__(self):
         logging.getLogger("fiona").addHandler(self)

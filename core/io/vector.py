@@ -17,6 +17,7 @@ from ..contours import PartCollector, as_elevation, resolve_elevation_field
 from ..model import InputError
 from . import wkb
 from .crs import finish_read
+from .fieldtext import SQLITE_DRIVERS, refuse_incomplete, refuse_sqlite_text
 from .gdal import ReaderErrors, fiona_module, gdal_path, short_error
 from .xyz import read_xyz
 
@@ -170,6 +171,9 @@ def open_layer(path, name, layer, elevation_field) -> LayerInfo:
                                                 geometry.startswith("3D"))
         crs_wkt = src.crs_wkt if src.crs_wkt else None
         driver = str(src.driver)
+    if field is not None and driver in SQLITE_DRIVERS:
+        # SQLite keeps text in a REAL column, which GDAL reads as 0.0 without a word
+        refuse_sqlite_text(name, layer, field, source=path)
     return LayerInfo(name, layer, fields, field, chosen, crs_wkt, geometry, driver)
 
 
@@ -241,6 +245,9 @@ def collect_features(path, src, field, mode, collect: PartCollector, batch: int 
                     collect.skip_feature(f"{gtype} features")
                     continue
                 z_attr = as_elevation(path, field, fid, feat.properties[field]) if field else None
+                if field and errors.warnings:
+                    # (GDAL warns while it reads the feature that fiona then hands out)
+                    refuse_incomplete(path, field, fid, errors.take_warnings())
                 collect.add(fid, geometry_parts(geom), z_attr)
                 if on_batch is not None and collect.pending >= batch:
                     on_batch(collect)
