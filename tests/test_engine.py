@@ -416,3 +416,43 @@ def test_progress_quiet_says_nothing():
         p.update(k, 3, _fake_result(10))
     p.close()
     assert lines == [] and stream.getvalue() == ""
+
+
+def test_progress_inside_a_level(demo):
+    """A level of millions of vertices takes minutes: the engine says how far its stages are,
+    in order, before the level's own progress."""
+    calls = []
+    run_skeleton(ContoursSource(demo), Params(), Collect(),
+                 progress=lambda done, total, n: done and calls.append(("level", done - 1, 1.0)),
+                 stage=lambda level, fraction, n: calls.append(("stage", level, fraction)))
+    levels = [c for c in calls if c[0] == "level"]
+    assert len(levels) == len(ContoursSource(demo).elevations)
+    for i in range(len(levels)):
+        mine = [c[2] for c in calls if c[1] == i and c[0] == "stage"]
+        assert len(mine) >= 5 and mine == sorted(mine) and 0 < mine[0] and mine[-1] < 1
+        at = calls.index(("level", i, 1.0))
+        assert all(calls.index(("stage", i, f)) < at for f in mine)
+
+
+def test_progress_lines_inside_a_long_level():
+    """Without a terminal, a line comes inside a level when it runs long, and the level's end
+    counts its vertices once."""
+    from terrain_skeleton.core.cli.args import Progress
+    lines = []
+    p = Progress(1, 2_000_000, quiet=False, log=lines.append, stream=stdio.StringIO(), every=0.0,
+                 sizes=[2_000_000])
+    p.stage(0, 0.38)
+    assert lines[-1].startswith("levels 0/1 and 38% of level 1, 760,000 vertices") and "s left" in lines[-1]
+    p.update(1, 1, _fake_result(2_000_000))
+    assert lines[-1].startswith("levels 1/1, 2,000,000 vertices")
+
+
+def test_progress_bar_moves_inside_a_level():
+    from terrain_skeleton.core.cli.args import Progress
+    stream = _Tty()
+    p = Progress(1, 1000, quiet=False, log=lambda m: None, stream=stream, sizes=[1000])
+    p.stage(0, 0.5)
+    assert p.bar is not None and p.bar.n == 500
+    p.update(1, 1, _fake_result(1000))
+    assert p.bar.n == 1000
+    p.close()

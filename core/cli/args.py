@@ -99,6 +99,8 @@ class Progress:
         self.quiet = quiet
         self.bar = None
         self.seen = 0
+        #: vertices of the level under way counted by :meth:`stage` (the bar shows them)
+        self.partial = 0
         self.t0 = self.last = time.perf_counter()
         self.last_done = 0
         if not quiet and getattr(self.stream, "isatty", lambda: False)():
@@ -125,11 +127,12 @@ class Progress:
         else:
             n = int(getattr(getattr(result, "report", None), "input_samples", 0) or 0)
         self.seen += n
+        partial, self.partial = self.partial, 0
         if self.quiet:
             return
         if self.bar is not None:
             self.bar.set_postfix_str(f"level {done}/{total}", refresh=False)
-            self.bar.update(n)
+            self.bar.update(n - partial)
             return
         now = time.perf_counter()
         tenth = 10 * done // total > 10 * self.last_done // total
@@ -139,6 +142,30 @@ class Progress:
             self.log(f"levels {done}/{total}, {self.seen:,} vertices, {rate:,.0f} vertices/s"
                      + (f", about {left:.0f} s left" if done < total else ""))
             self.last, self.last_done = now, done
+
+    def stage(self, level: int, fraction: float, vertices: int | None = None) -> None:
+        """Inside level ``level`` (0-based, of ``vertices``, else its entry in ``sizes``),
+        ``fraction`` of its work is done: the bar moves on, and without a bar a line comes every
+        ``every`` seconds (one level can take minutes)."""
+        if vertices is None and self.sizes is not None and 0 <= level < len(self.sizes):
+            vertices = self.sizes[level]
+        if self.quiet or vertices is None:
+            return
+        part = int(vertices * min(max(fraction, 0.0), 1.0))
+        if self.bar is not None:
+            if part > self.partial:
+                self.bar.update(part - self.partial)
+                self.partial = part
+            return
+        self.partial = max(self.partial, part)
+        now = time.perf_counter()
+        if now - self.last >= self.every:
+            seen = self.seen + self.partial
+            rate = seen / max(now - self.t0, 1e-9)
+            left = (self.vertices - seen) / rate if rate > 0 else 0.0
+            self.log(f"levels {level}/{self.levels} and {fraction:.0%} of level {level + 1}, {seen:,} vertices, "
+                     f"{rate:,.0f} vertices/s, about {left:.0f} s left")
+            self.last = now
 
     def close(self) -> None:
         if self.bar is not None:

@@ -57,20 +57,25 @@ def context_of(task: LevelTask) -> LayerContext:
     return LayerContext(p.extent, p.tol, p.min_length, p.domain, task.below, task.above)
 
 
-def compute_level(task: LevelTask, check=None) -> LayerResult:
-    """The per-level stage on one task (runs in this process, a worker process or on Dask)."""
-    return process_layer(task.layer, task.params, context_of(task), check=check)
+def compute_level(task: LevelTask, check=None, progress=None) -> LayerResult:
+    """The per-level stage on one task (runs in this process, a worker process or on Dask);
+    ``progress(fraction)`` follows its stages (this process only)."""
+    return process_layer(task.layer, task.params, context_of(task), check=check, progress=progress)
 
 
 # --------------------------------------------------------------------------------------------
 # executors: serial, processes, Dask
 
 class SerialExecutor:
-    def __init__(self, check):
+    def __init__(self, check, stage=None):
         self.check = check
+        self.stage = stage
 
     def submit(self, task):
-        return _Done(compute_level(task, check=self.check))
+        stage = self.stage
+        progress = None if stage is None else (
+            lambda fraction: stage(task.layer.index, fraction, len(task.layer.xy)))
+        return _Done(compute_level(task, check=self.check, progress=progress))
 
     @staticmethod
     def result(future):
@@ -205,7 +210,8 @@ class LevelProducts:
 
 def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None, spheres: bool = False,
                     cancelled: Callable[[], bool] | None = None, domain: Domain | None = None,
-                    log: Callable[[str], None] | None = None) -> Iterator[LevelProducts]:
+                    log: Callable[[str], None] | None = None,
+                    stage: Callable[[int, float, int], None] | None = None) -> Iterator[LevelProducts]:
     """The levels of the 3D terrain skeleton, one :class:`LevelProducts` after the other, in
     ascending order: the one runner that :func:`run_skeleton` (tables to a writer) and
     :func:`compute_skeleton` (a whole :class:`~..model.Result`) consume.
@@ -213,7 +219,7 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
     Level *i* is computed with the raw layers of *i − 1* and *i + 1* at hand, in this process,
     in ``workers`` worker processes or on the Dask cluster ``scheduler``; only the window of raw
     layers, the levels in flight and the previous level's result are held. The parameters are
-    those of :func:`run_skeleton`. Close the generator (or exhaust it) to end the workers.
+    those of :func:`run_skeleton` (``stage`` too). Close the generator (or exhaust it) to end the workers.
     """
     src = source_of(source)
     total = len(src.elevations)
@@ -233,7 +239,7 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
         ex = ProcessExecutor(workers)
         depth = 2 * workers
     else:
-        ex = SerialExecutor(check)
+        ex = SerialExecutor(check, stage)
         depth = 1
     branch_base = node_base = 0          # ids are unique over the run (SPEC §15)
     prev_bases = (0, 0)
@@ -288,7 +294,8 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
                  progress: Callable[[int, int, float], None] | None = None,
                  cancelled: Callable[[], bool] | None = None,
                  log: Callable[[str], None] | None = None, structure: bool = True,
-                 min_area: float | None = None) -> RunReport:
+                 min_area: float | None = None,
+                 stage: Callable[[int, float, int], None] | None = None) -> RunReport:
     """Compute the 3D terrain skeleton level by level and write every level's tables as they come;
     then, with ``structure``, the structure lines (SPEC §18).
 
@@ -318,6 +325,9 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
         after the last level (:mod:`..structure`: each level's nodes are collected as it passes)
     min_area : contributing area (square ground units) at which a structure line begins;
         None: a square of 8 contour spacings a side
+    stage : called as ``stage(level, fraction, vertices)`` inside a level computed in this
+        process (``workers`` 1), with the share of that level's work done and its vertices: a
+        level of millions of vertices takes minutes, and ``progress`` comes only at its end
 
     Returns
     -------
@@ -360,7 +370,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
             say(line)
         report = _stream(src, params, writer, workers=workers, scheduler=scheduler, spheres=spheres,
                          progress=progress, cancelled=cancelled, domain=domain, log=log,
-                         structure=structure, min_area=min_area)
+                         structure=structure, min_area=min_area, stage=stage)
         if cancelled is not None and cancelled():       # stopped after the last poll: no output
             raise Cancelled("cancelled")
         for line in report.lines(include_read=False):
@@ -375,7 +385,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
 
 
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,
-            log, structure=False, min_area=None) -> RunReport:
+            log, structure=False, min_area=None, stage=None) -> RunReport:
     """The levels of :func:`skeleton_levels` as tables to ``writer``, then (``structure``) the
     structure lines; the run's report."""
     builder = StructureBuilder(min_area, getattr(src, "hull", None)) if structure else None
@@ -387,7 +397,7 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
     if progress:
         progress(0, total, float(sum(sizes)))
     with contextlib.closing(skeleton_levels(src, params, workers=workers, scheduler=scheduler, spheres=spheres,
-                                            cancelled=cancelled, domain=domain, log=log)) as stream:
+                                            cancelled=cancelled, domain=domain, log=log, stage=stage)) as stream:
         for done, out in enumerate(stream, start=1):
             res, bases = out.result, out.bases
             for name in ("skeleton", "pruned"):

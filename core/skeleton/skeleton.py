@@ -93,7 +93,14 @@ def _empty_result(layer: ContourLayer, stats) -> LayerResult:
                        LevelReport.of(layer.elevation, layer.index, **stats))
 
 
-def process_layer(layer: ContourLayer, params: Params, context: LayerContext, check=None) -> LayerResult:
+#: share of a level's time done at the end of each stage (measured on one level of 10^5-10^6
+#: vertices), for the progress inside a level
+STAGE_DONE = {"samples": 0.08, "triangulation": 0.38, "graph": 0.40, "faces": 0.62, "rings": 0.86,
+              "branches": 0.97}
+
+
+def process_layer(layer: ContourLayer, params: Params, context: LayerContext, check=None,
+                  progress=None) -> LayerResult:
     """Skeleton of one layer and its terrain graph (SPEC §2–§9, §15).
 
     Parameters
@@ -105,11 +112,15 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         samples decide which side of this level each face lies on
     check : callable or None, called between stages (and densification rounds); it raises
         to stop the work (cancellation)
+    progress : callable or None, called as ``progress(fraction)`` after each stage with the
+        share of the level's work done (:data:`STAGE_DONE`): a level of millions of vertices
+        takes minutes
     """
     extent, tol, min_length = context.extent, context.tol, context.min_length
     if min_length is None:
         min_length = 10.0 * tol
     check = check or (lambda: None)
+    done = progress or (lambda fraction: None)
     stats = dict(elevation=layer.elevation, parts=layer.n_parts)
     if params.mode == "lines":
         layer, repeated, trimmed = drop_repeats(layer, tol)
@@ -125,6 +136,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         crust_s = s
         if params.medial_sampling:
             s, medial, rounds = _medial_sampling(layer, s, params, tol, min_length, check)
+        done(STAGE_DONE["samples"])
         try:
             tri = triangulation(s.xy)
         except ValueError as exc:
@@ -168,8 +180,10 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         crust_closed = closed
         crust_cid = np.full(len(closed), -1, dtype=np.int64)
         part_cid = np.full(len(s.closed), -1, dtype=np.int64)
+    done(STAGE_DONE["triangulation"])
     check()
     coords, n_tv, vtri, u, v, p, q, (zv, zp, zq), etri, tri_vertex = skeleton_graph(s, tri, crust, extent, tol)
+    done(STAGE_DONE["graph"])
     # faces and their side (SPEC §15): the landform of each skeleton edge and collapsed point
     edge_part = np.where(s.part[tri.p] == s.part[tri.q], s.part[tri.p], -1)
     tri_bounded = None
@@ -212,6 +226,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     cls = classify(s, p, q)
     part = np.where(s.part[p] == s.part[q], s.part[p], -1)
     kept = (residual >= params.residual_threshold) & bounded
+    done(STAGE_DONE["faces"])
     # hill tops and pit bottoms: one node per innermost ring, at its largest empty circle
     rings, ring_face, ring_tri = innermost_rings(s, tri, crust, fc, classify)
     side = fc.side[ring_face]
@@ -223,6 +238,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     top_v, top_kind = top_v[inside], top_kind[inside]
     top_v, first = np.unique(top_v, return_index=True)
     top_kind = top_kind[first]
+    done(STAGE_DONE["rings"])
     check()
     kb, k_start, k_end, k_vbranch = build_branches(
         u[kept], v[kept], coords, residual[kept], cls[kept], part[kept], part_cid,
@@ -231,6 +247,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     pb, p_start, p_end, _ = build_branches(
         u[~kept], v[~kept], coords, residual[~kept], cls[~kept], part[~kept], part_cid,
         landform[~kept], bounded[~kept], return_ends=True)
+    done(STAGE_DONE["branches"])
     kv = np.unique(np.concatenate([u[kept], v[kept]]))
     # a kept vertex with no kept edge: the whole medial axis collapsed to a point (a circle),
     # or the top of a ring whose skeleton is all pruned
