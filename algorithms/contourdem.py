@@ -4,10 +4,8 @@ from __future__ import annotations
 from qgis.core import (
     Qgis,
     QgsCoordinateReferenceSystem,
-    QgsHillshadeRenderer,
     QgsProcessing,
     QgsProcessingException,
-    QgsProcessingLayerPostProcessorInterface,
     QgsProcessingParameterExtent,
     QgsProcessingParameterFeatureSource,
     QgsProcessingParameterNumber,
@@ -23,6 +21,7 @@ from qgis.PyQt.QtCore import QByteArray
 from ..core.crs import is_undefined
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
 from .common import domain_problem, push_lines, read_domain, read_source
+from .styles import DemStyler
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
 TIN interpolation), without its flat terraces: where a triangle has all three corners on one
@@ -36,17 +35,6 @@ contours' bounding box, about 1000 cells along its longer side).
 
 Output: a Float32, compressed GeoTIFF in the contours' CRS (geographic layers go to the UTM zone
 of their centre), the same as the command line terrain-dem INPUT -o DEM.tif."""
-
-
-class DemStyler(QgsProcessingLayerPostProcessorInterface):
-    """A loaded DEM is drawn as a hillshade (sun from the north-west, 45° high)."""
-
-    def postProcessLayer(self, layer, context, feedback):  # noqa: N802
-        renderer = QgsHillshadeRenderer(layer.dataProvider(), 1, 315.0, 45.0)
-        renderer.setMultiDirectional(True)
-        layer.setRenderer(renderer)
-        layer.triggerRepaint()
-
 
 
 class ContourDem(TerrainSkeletonAlgorithm):
@@ -142,7 +130,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
         if context.willLoadLayerOnCompletion(out):
             details = context.layerToLoadOnCompletionDetails(out)
             details.name = self.tr("DEM (skeleton-enhanced TIN)")
-            styler = DemStyler()
+            styler = DemStyler(self.tr("{} (hillshade)").format(details.name), details.project)
             details.setPostProcessor(styler)
             sip.transferto(styler, styler)     # lives as long as the C++ side the context owns
         return {self.OUTPUT: out}

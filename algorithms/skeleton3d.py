@@ -257,7 +257,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                     "skeleton": f"Skeleton ({scale})", "pruned": f"Pruned branches ({scale})",
                     "arcs": "Arcs between levels", "crust": "Contours as labelled (crust)",
                     "spheres": "Spheres", "nodes": "Nodes", "valleys": "Valleys",
-                    "ridges": "Ridges"}[table], hide_skeleton=structure)
+                    "ridges": "Ridges"}[table], target_scale=params.target_scale, hide_skeleton=structure)
                 outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:

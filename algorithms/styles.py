@@ -1,26 +1,43 @@
 """Styles and names for the outputs when QGIS loads them.
 
-Valleys and ridges (the structure lines) are blue and brown, wider with their Strahler order;
-with them the per-level skeleton is loaded unticked. The skeleton is coloured by level
-(graduated on ``elevation``) or, when the output carries the ``landform`` field, ridges and
-valleys in two colours; its class is the line style (internal solid and wide, external dashed,
-background dotted). Pruned branches and arcs are loaded but hidden in the layer tree. Every
-output gets a 3D renderer at its absolute Z, and its decimal fields are shown rounded.
+Valleys and ridges (the structure lines) are blue and brown, wider with their Strahler order,
+higher orders on top; with them the per-level skeleton and its nodes are loaded unticked. The
+skeleton is drawn by rules that follow the map's scale: internal branches always, the
+other branches only where they still read at the scale shown (their contour length, the
+potential residual, at least :data:`SHOWN_RESIDUAL_MM` on the map, and the branch itself at
+least :data:`SHOWN_LENGTH_MM` long), so that an overview shows the main ridges and valleys and
+the short branches of every level appear as one zooms in. Ridges and valleys are two colours
+(or, without the ``landform`` field, levels are graduated colours); the class is the line
+style (internal solid and wide, external dashed, background dotted). Junctions and ends of the
+nodes likewise appear when zoomed in; summits and pits always. Pruned branches and arcs are
+loaded but hidden in the layer tree. Every output gets a 3D renderer at its absolute Z, and
+its decimal fields are shown rounded. A DEM is coloured by elevation and shaded by a hillshade
+layer above it (:class:`DemStyler`).
 """
+import math
+
 import numpy as np
 from qgis.core import (
-    QgsCategorizedSymbolRenderer,
+    QgsColorRampShader,
     QgsEditorWidgetSetup,
     QgsFeatureRequest,
     QgsGradientColorRamp,
     QgsGradientStop,
     QgsGraduatedSymbolRenderer,
+    QgsHillshadeRenderer,
     QgsLineSymbol,
     QgsMarkerSymbol,
+    QgsPainting,
     QgsProcessingLayerPostProcessorInterface,
     QgsProperty,
-    QgsRendererCategory,
+    QgsRasterBandStats,
+    QgsRasterDataProvider,
+    QgsRasterLayer,
+    QgsRasterPipe,
+    QgsRasterShader,
     QgsRendererRange,
+    QgsRuleBasedRenderer,
+    QgsSingleBandPseudoColorRenderer,
     QgsSingleSymbolRenderer,
     QgsSymbolLayer,
     QgsUnitTypes,
@@ -61,6 +78,17 @@ STRUCTURE_STYLES = {"valleys": ("#1f5fb4", 0.3, 0.35, 2.2), "ridges": ("#8c510a"
 #: decimals of the decimal fields in the attribute table (as in the algorithm's parameters); the
 #: legend shows levels with as few decimals as they need, up to these
 DECIMALS = 2
+#: a branch other than an internal one is drawn when the contour length it stands for (its
+#: potential residual) is at least this long on the map, and the branch itself at least
+#: SHOWN_LENGTH_MM: at 1:25 000, 250 m of contour and 100 m of branch
+SHOWN_RESIDUAL_MM = 10.0
+SHOWN_LENGTH_MM = 4.0
+#: junctions and ends are drawn at scales larger than this share of the target scale
+NODES_SHOWN_BELOW = 0.2
+#: a DEM's colours by elevation, low to high (a terrain ramp)
+DEM_RAMP = ("#2b83ba", "#abdda4", "#ffffbf", "#fdae61", "#a6611a", "#f5f5f5")
+#: the hillshade over the colours: its opacity and blend mode (multiply keeps the colours' hue)
+HILLSHADE_OPACITY = 0.55
 
 
 def _class_expression(index):
@@ -89,11 +117,38 @@ def _draw_order(renderer):
     return renderer
 
 
+def shown_at_scale(metres_per_unit=1.0):
+    """The expression that tells whether a branch reads at the map's scale (``@map_scale``):
+    internal branches always; another when its residual and its length on the map reach
+    :data:`SHOWN_RESIDUAL_MM` and :data:`SHOWN_LENGTH_MM` (a NULL residual is infinite).
+    ``metres_per_unit``: the layer's ground unit in metres."""
+    k = float(metres_per_unit) if metres_per_unit and math.isfinite(metres_per_unit) else 1.0
+    # (a render without the map's scope, @map_scale NULL, draws every branch)
+    return (f"\"class\" = 'internal' OR (coalesce(\"residual_min\" * {k!r}, 1e300) >= "
+            f"{SHOWN_RESIDUAL_MM / 1000.0!r} * coalesce(@map_scale, 0) AND \"length\" * {k!r} >= "
+            f"{SHOWN_LENGTH_MM / 1000.0!r} * coalesce(@map_scale, 0))")
+
+
+def _metres_per_unit(layer) -> float:
+    crs = layer.crs()
+    if not crs.isValid() or crs.isGeographic():
+        return 1.0
+    factor = QgsUnitTypes.fromUnitToUnitFactor(crs.mapUnits(), QgsUnitTypes.DistanceMeters)
+    return factor if factor and math.isfinite(factor) else 1.0
+
+
 def skeleton_renderer(layer):
-    """Landform colours when the layer has ``landform``, else graduated by level."""
+    """Ridges and valleys in two colours when the layer has ``landform`` (else graduated by
+    level), drawn by rules that follow the map's scale (:func:`shown_at_scale`)."""
     if layer.fields().indexOf("landform") >= 0:
-        cats = [QgsRendererCategory(name, skeleton_symbol(colour), name) for name, colour in LANDFORM_COLOURS]
-        return _draw_order(QgsCategorizedSymbolRenderer("landform", cats))
+        root = QgsRuleBasedRenderer.Rule(None)
+        shown = shown_at_scale(_metres_per_unit(layer))
+        for name, colour in LANDFORM_COLOURS:
+            label = {"ridge": "Ridges", "valley": "Valleys"}.get(name, "Unknown side")
+            root.appendChild(QgsRuleBasedRenderer.Rule(
+                skeleton_symbol(colour), 0, 0, f"\"landform\" = '{name}' AND ({shown})", label,
+                "internal branches always; the others where they read at the scale shown"))
+        return _draw_order(QgsRuleBasedRenderer(root))
     ramp = QgsGradientColorRamp(QColor(LEVEL_RAMP[0]), QColor(LEVEL_RAMP[-1]), False,
                                 [QgsGradientStop(k / (len(LEVEL_RAMP) - 1), QColor(c))
                                  for k, c in enumerate(LEVEL_RAMP[1:-1], start=1)])
@@ -113,6 +168,10 @@ def skeleton_renderer(layer):
     renderer = QgsGraduatedSymbolRenderer("elevation", ranges)
     renderer.setSourceSymbol(skeleton_symbol(LEVEL_RAMP[0]))
     renderer.setSourceColorRamp(ramp)
+    if layer.fields().indexOf("residual_min") >= 0 and layer.fields().indexOf("length") >= 0:
+        shown = QgsProperty.fromExpression(shown_at_scale(_metres_per_unit(layer)))
+        for r in renderer.ranges():
+            r.symbol().symbolLayer(0).setDataDefinedProperty(QgsSymbolLayer.PropertyLayerEnabled, shown)
     return _draw_order(renderer)
 
 
@@ -131,15 +190,19 @@ def structure_renderer(kind):
     return renderer
 
 
-def nodes_renderer():
-    """Nodes by kind: summits red triangles, pits blue triangles pointing down."""
-    cats = []
+def nodes_renderer(target_scale=None):
+    """Nodes by kind: summits red triangles, pits blue triangles pointing down, always;
+    junctions and ends at scales larger than :data:`NODES_SHOWN_BELOW` of ``target_scale``
+    (all scales when it is None)."""
+    root = QgsRuleBasedRenderer.Rule(None)
     for kind, shape, colour, size in NODE_MARKERS:
         symbol = QgsMarkerSymbol.createSimple({"name": shape, "color": colour, "size": size,
                                                "outline_color": "#202020", "outline_width": "0.1",
                                                "angle": "180" if kind == "pit" else "0"})
-        cats.append(QgsRendererCategory(kind, symbol, kind))
-    return QgsCategorizedSymbolRenderer("kind", cats)
+        # (a rule's "minimum scale" is the largest denominator it is drawn at)
+        coarsest = NODES_SHOWN_BELOW * target_scale if target_scale and kind in ("junction", "end") else 0
+        root.appendChild(QgsRuleBasedRenderer.Rule(symbol, 0, int(coarsest), f"\"kind\" = '{kind}'", kind))
+    return QgsRuleBasedRenderer(root)
 
 
 def renderer_3d(kind, layer):
@@ -189,10 +252,11 @@ def round_decimal_fields(layer, decimals=DECIMALS):
 class OutputStyler(QgsProcessingLayerPostProcessorInterface):
     """Gives one loaded output layer of one run its style (a new styler per output per run)."""
 
-    def __init__(self, kind, project=None, hidden=False):
+    def __init__(self, kind, project=None, target_scale=None, hidden=False):
         super().__init__()
         self.kind = kind
         self.project = project
+        self.target_scale = target_scale
         self.hidden = hidden
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802
@@ -201,7 +265,7 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
         elif self.kind in STRUCTURE_STYLES:
             layer.setRenderer(structure_renderer(self.kind))
         elif self.kind == "nodes":
-            layer.setRenderer(nodes_renderer())
+            layer.setRenderer(nodes_renderer(self.target_scale))
         elif self.kind in SIMPLE_STYLES:
             symbol_type, spec = SIMPLE_STYLES[self.kind]
             layer.setRenderer(QgsSingleSymbolRenderer(symbol_type.createSimple(spec)))
@@ -218,17 +282,95 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
         layer.triggerRepaint()
 
 
-def style_output(context, dest, kind, name, hide_skeleton=False):
-    """Name and style ``dest`` if QGIS is going to load it; with ``hide_skeleton`` (the
-    structure lines are made) the per-level skeleton and its nodes are loaded unticked."""
+def style_output(context, dest, kind, name, target_scale=None, hide_skeleton=False):
+    """Name and style ``dest`` if QGIS is going to load it; ``target_scale``: the map scale the
+    skeleton was pruned for (the nodes' junctions and ends appear at larger scales); with
+    ``hide_skeleton`` (the structure lines are made) the per-level skeleton and its nodes are
+    loaded unticked."""
     if not context.willLoadLayerOnCompletion(dest):
         return
     details = context.layerToLoadOnCompletionDetails(dest)
     details.name = name
-    styler = OutputStyler(kind, details.project, hidden=hide_skeleton and kind in ("skeleton", "nodes"))
+    styler = OutputStyler(kind, details.project, target_scale,
+                          hidden=hide_skeleton and kind in ("skeleton", "nodes"))
     details.setPostProcessor(styler)
     # the context owns the C++ side and deletes it when the run's context ends. The Python side
     # would be collected as soon as this function returns (``details`` is a temporary wrapper)
     # and QGIS would then call a dead post-processor: tie its life to the C++ object's instead
     # (sip drops this self-reference when the context deletes the post-processor)
     sip.transferto(styler, styler)
+
+
+# --------------------------------------------------------------------------------------------
+# the DEM
+
+def dem_colours(layer) -> QgsSingleBandPseudoColorRenderer:
+    """Colours by elevation (:data:`DEM_RAMP`), stretched over the band's minimum to maximum."""
+    provider = layer.dataProvider()
+    stats = provider.bandStatistics(1, QgsRasterBandStats.Min | QgsRasterBandStats.Max)
+    lo, hi = stats.minimumValue, stats.maximumValue
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        lo, hi = (lo, lo + 1.0) if math.isfinite(lo) else (0.0, 1.0)
+    ramp = QgsColorRampShader(lo, hi)
+    ramp.setColorRampType(QgsColorRampShader.Interpolated)
+    n = len(DEM_RAMP) - 1
+    items = [QgsColorRampShader.ColorRampItem(lo + (hi - lo) * k / n, QColor(c), f"{lo + (hi - lo) * k / n:.0f}")
+             for k, c in enumerate(DEM_RAMP)]
+    ramp.setColorRampItemList(items)
+    shader = QgsRasterShader()
+    shader.setRasterShaderFunction(ramp)
+    renderer = QgsSingleBandPseudoColorRenderer(provider, 1, shader)
+    renderer.setClassificationMin(lo)
+    renderer.setClassificationMax(hi)
+    return renderer
+
+
+def resample_early(layer) -> None:
+    """Resampling by the data provider, before the renderer (cubic zoomed in, bilinear zoomed
+    out): QGIS's hillshade works on the block it is handed at the map's pixel size, and with
+    the default (nearest neighbour, applied after rendering) two or three pixels share a cell's
+    value and the next one takes the whole step, which draws stripes along every row and column
+    of cells at every zoom. Cubic keeps the slope continuous across cells (bilinear patches
+    shade each cell as a square of its own when zoomed far in)."""
+    provider = layer.dataProvider()
+    provider.setZoomedInResamplingMethod(QgsRasterDataProvider.ResamplingMethod.Cubic)
+    provider.setZoomedOutResamplingMethod(QgsRasterDataProvider.ResamplingMethod.Bilinear)
+    layer.setResamplingStage(QgsRasterPipe.ResamplingStage.Provider)
+
+
+def dem_hillshade(layer) -> QgsHillshadeRenderer:
+    """A multidirectional hillshade of band 1 (the light from the north-west, 45° high)."""
+    renderer = QgsHillshadeRenderer(layer.dataProvider(), 1, 315.0, 45.0)
+    renderer.setMultiDirectional(True)
+    renderer.setOpacity(HILLSHADE_OPACITY)
+    return renderer
+
+
+class DemStyler(QgsProcessingLayerPostProcessorInterface):
+    """A loaded DEM is coloured by elevation, and a hillshade of the same file is put above it
+    in the layer tree, multiplied onto the colours (a new styler per run)."""
+
+    def __init__(self, shade_name="Hillshade", project=None):
+        super().__init__()
+        self.shade_name = shade_name
+        self.project = project
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802
+        resample_early(layer)
+        layer.setRenderer(dem_colours(layer))
+        layer.triggerRepaint()
+        project = self.project or context.project()
+        if project is None:
+            return
+        shade = QgsRasterLayer(layer.source(), self.shade_name, layer.providerType())
+        if not shade.isValid():
+            return
+        resample_early(shade)
+        shade.setRenderer(dem_hillshade(shade))
+        shade.setBlendMode(QgsPainting.getCompositionMode(QgsPainting.BlendMultiply))
+        project.addMapLayer(shade, False)
+        root = project.layerTreeRoot()
+        node = root.findLayer(layer.id())
+        parent = node.parent() if node is not None else root
+        at = parent.children().index(node) if node is not None else 0
+        parent.insertLayer(at, shade)          # above the colours

@@ -22,6 +22,8 @@ Processing.initialize()
 import processing  # noqa: E402
 from qgis.core import (  # noqa: E402
     QgsApplication,
+    QgsExpressionContext,
+    QgsExpressionContextUtils,
     QgsLineSymbol,
     QgsMapRendererParallelJob,
     QgsMapSettings,
@@ -47,6 +49,12 @@ def render(layers, extent, crs, size):
     settings.setExtent(extent)
     settings.setOutputSize(size)
     settings.setBackgroundColor(QColor("white"))
+    # the map's scope, as a canvas gives it (the skeleton's rules follow @map_scale)
+    context = QgsExpressionContext()
+    context.appendScope(QgsExpressionContextUtils.globalScope())
+    context.appendScope(QgsExpressionContextUtils.projectScope(QgsProject.instance()))
+    context.appendScope(QgsExpressionContextUtils.mapSettingsScope(settings))
+    settings.setExpressionContext(context)
     job = QgsMapRendererParallelJob(settings)
     job.start()
     job.waitForFinished()

@@ -114,17 +114,77 @@ def test_bad_input_writes_nothing(qgis_app, tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["wrong_crs.tif"]
 
 
-def test_loaded_dem_is_a_hillshade(qgis_app, tmp_path):
+def _stripes(layer, renderer, extent, size=600):
+    """How striped a rendered raster is: the mean absolute difference between its grey values
+    and their 3 x 3 mean (stripes one or two pixels wide are all such difference; a smooth
+    shading has almost none)."""
+    from qgis.core import QgsMapRendererParallelJob, QgsMapSettings
+    from qgis.PyQt.QtCore import QSize
+    from qgis.PyQt.QtGui import QColor
+    layer.setRenderer(renderer)
+    settings = QgsMapSettings()
+    settings.setLayers([layer])
+    settings.setDestinationCrs(layer.crs())
+    settings.setExtent(extent)
+    settings.setOutputSize(QSize(size, size))
+    settings.setBackgroundColor(QColor("white"))
+    job = QgsMapRendererParallelJob(settings)
+    job.start()
+    job.waitForFinished()
+    img = job.renderedImage().convertToFormat(job.renderedImage().Format_Grayscale8)
+    ptr = img.constBits()
+    ptr.setsize(img.bytesPerLine() * img.height())
+    grey = np.frombuffer(ptr, np.uint8).reshape(img.height(), img.bytesPerLine())[:, :img.width()].astype(float)
+    mean = sum(grey[1 + dy:grey.shape[0] - 1 + dy, 1 + dx:grey.shape[1] - 1 + dx]
+               for dy in (-1, 0, 1) for dx in (-1, 0, 1)) / 9.0
+    return float(np.abs(grey[1:-1, 1:-1] - mean).mean())
+
+
+def test_loaded_dem_is_coloured_by_elevation_under_a_clean_hillshade(qgis_app, tmp_path):
+    """The loaded DEM: colours by elevation from its minimum to its maximum, and above it in the
+    layer tree a hillshade of the same file multiplied onto them. The hillshade renders without
+    the stripes QGIS's default draws (nearest-neighbour cells at the map's pixel size), at three
+    zooms, measured against that default on the same file."""
+    from qgis.core import QgsHillshadeRenderer, QgsPainting, QgsRasterBandStats, QgsRasterPipe, QgsRectangle
     out = str(tmp_path / "dem.tif")
+    project = QgsProject.instance()
     context = QgsProcessingContext()
-    context.addLayerToLoadOnCompletion(out, QgsProcessingContext.LayerDetails("DEM", QgsProject.instance(), "OUTPUT"))
-    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 50.0, "OUTPUT": out}, context)
+    context.setProject(project)
+    context.addLayerToLoadOnCompletion(out, QgsProcessingContext.LayerDetails("DEM", project, "OUTPUT"))
+    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 10.0, "OUTPUT": out}, context)
     details = context.layerToLoadOnCompletionDetails(out)
-    assert "skeleton" in details.name.lower()
-    layer = QgsRasterLayer(out, "dem")
+    layer = QgsRasterLayer(out, details.name)
     assert layer.isValid()
-    details.postProcessor().postProcessLayer(layer, context, QgsProcessingFeedback())
-    assert layer.renderer().type() == "hillshade"
+    project.addMapLayer(layer)
+    try:
+        details.postProcessor().postProcessLayer(layer, context, QgsProcessingFeedback())
+        renderer = layer.renderer()
+        assert renderer.type() == "singlebandpseudocolor"
+        stats = layer.dataProvider().bandStatistics(1, QgsRasterBandStats.Min | QgsRasterBandStats.Max)
+        items = renderer.shader().rasterShaderFunction().colorRampItemList()
+        assert items[0].value == pytest.approx(stats.minimumValue)
+        assert items[-1].value == pytest.approx(stats.maximumValue)
+        assert len({i.color.name() for i in items}) == len(items) >= 4
+        tree = [n.layer() for n in project.layerTreeRoot().findLayers()]
+        shade = tree[tree.index(layer) - 1]                   # just above the colours
+        assert shade.source() == layer.source() and shade.renderer().type() == "hillshade"
+        assert shade.blendMode() == QgsPainting.getCompositionMode(QgsPainting.BlendMultiply)
+        assert shade.resamplingStage() == QgsRasterPipe.ResamplingStage.Provider
+        e = shade.extent()
+        c = e.center()
+        for fraction in (1.0, 0.25, 0.0625):                   # about 1, 4 and 16 pixels a cell
+            half = max(e.width(), e.height()) * fraction / 2
+            box = QgsRectangle(c.x() - half, c.y() - half, c.x() + half, c.y() + half)
+            ours = _stripes(shade, shade.renderer().clone(), box)
+            plain = QgsRasterLayer(out, "plain")               # QGIS's defaults on the same file
+            default = QgsHillshadeRenderer(plain.dataProvider(), 1, 315.0, 45.0)
+            default.setMultiDirectional(True)
+            theirs = _stripes(plain, default, box)
+            assert ours < 1.0 and ours < 0.25 * theirs, (fraction, ours, theirs)
+    finally:
+        for lyr in list(project.mapLayers().values()):
+            if lyr.source() == out:
+                project.removeMapLayer(lyr.id())
 
 
 def test_qgis_process_headless_run(qgis_app, tmp_path):

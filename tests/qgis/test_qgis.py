@@ -309,13 +309,13 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
         if d.name.startswith("Skeleton"):
             # ridges and valleys in two colours (SPEC §15's landform)
             renderer = lyr.renderer()
-            assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "landform"
-            ranges = renderer.categories()      # (the symbols live as long as these copies)
-            colours = {c.value(): c.symbol().color().name() for c in ranges}
+            assert renderer.type() == "RuleRenderer"
+            rules = renderer.rootRule().children()
+            colours = {r.filterExpression().split("'")[1]: r.symbol().color().name() for r in rules}
             assert {"ridge", "valley"} <= set(colours) and colours["ridge"] != colours["valley"]
             assert {f["landform"] for f in lyr.getFeatures()} <= set(colours)
             # the class is the line style: wide solid internal, thinner dashed external
-            props = ranges[0].symbol().symbolLayer(0).dataDefinedProperties()
+            props = rules[0].symbol().symbolLayer(0).dataDefinedProperties()
             width = props.property(qgis_core.QgsSymbolLayer.PropertyStrokeWidth)
             dash = props.property(qgis_core.QgsSymbolLayer.PropertyCustomDash)
             widths, dashes = {}, {}
@@ -327,9 +327,9 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
             assert len(set(dashes.values())) == 3 and dashes["internal"].endswith(";0"), dashes   # solid
         elif d.name == "Nodes":
             renderer = lyr.renderer()
-            assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "kind"
-            cats = renderer.categories()        # (the symbols live as long as these copies)
-            shown = {c.value(): c for c in cats}
+            assert renderer.type() == "RuleRenderer"
+            rules = renderer.rootRule().children()
+            shown = {r.filterExpression().split("'")[1]: r for r in rules}
             assert {"summit", "pit", "junction", "end"} <= set(shown)
             assert {f["kind"] for f in lyr.getFeatures()} <= set(shown)
             assert shown["summit"].symbol().color().name() != shown["pit"].symbol().color().name()
@@ -364,16 +364,67 @@ def test_skeleton_without_landform_is_graduated_by_level(qgis_app):
     assert len({r.symbol().color().name() for r in ranges}) == len(ranges)
 
 
-def test_skeleton_with_landform_field_is_coloured_by_landform(qgis_app):
-    """A skeleton that carries ``landform`` shows ridges and valleys in two colours."""
+def drawn_at(lyr, renderer, scale):
+    """The values of ``name`` of the features ``renderer`` draws at map scale 1:``scale``, as a
+    map canvas evaluates it (the map's scope gives @map_scale)."""
+    from qgis.core import QgsExpressionContext, QgsExpressionContextUtils, QgsMapSettings, QgsRenderContext
+    from qgis.PyQt.QtCore import QSize
+    settings = QgsMapSettings()
+    settings.setLayers([lyr])
+    settings.setDestinationCrs(lyr.crs())
+    settings.setOutputSize(QSize(1000, 1000))
+    e = lyr.extent()
+    settings.setExtent(e)
+    # the extent of a 1000 px map at that scale, centred on the layer
+    half = scale * 1000 / settings.outputDpi() * 0.0254 / 2
+    c = e.center()
+    settings.setExtent(qgis_core.QgsRectangle(c.x() - half, c.y() - half, c.x() + half, c.y() + half))
+    context = QgsRenderContext.fromMapSettings(settings)
+    expr = QgsExpressionContext()
+    expr.appendScope(QgsExpressionContextUtils.mapSettingsScope(settings))
+    expr.appendScope(QgsExpressionContextUtils.layerScope(lyr))
+    context.setExpressionContext(expr)
+    assert context.rendererScale() == pytest.approx(scale, rel=0.02)
+    renderer.startRender(context, lyr.fields())
+    out = set()
+    for f in lyr.getFeatures():
+        context.expressionContext().setFeature(f)
+        if renderer.willRenderFeature(f, context):
+            out.add(f["name"])
+    renderer.stopRender(context)
+    return out
+
+
+def test_skeleton_with_landform_field_is_coloured_by_landform_and_follows_the_scale(qgis_app):
+    """Ridges and valleys in two colours. Internal branches are drawn at every scale; another
+    branch where its residual reaches 10 mm and its length 4 mm on the map: at 1:25 000, 250 m
+    and 100 m (worked by hand for these four branches)."""
     from terrain_skeleton.algorithms.styles import skeleton_renderer
-    lyr = memory_layer("LineStringZ?crs=EPSG:32634&field=elevation:double&field=class:string&field=landform:string",
-                       [("LINESTRINGZ(0 0 10, 5 5 10)", [10.0, "internal", "ridge"]),
-                        ("LINESTRINGZ(9 0 20, 5 1 20)", [20.0, "external", "valley"])])
+    fields = ("LineStringZ?crs=EPSG:32634&field=elevation:double&field=class:string&field=landform:string"
+              "&field=residual_min:double&field=length:double&field=name:string")
+    lyr = memory_layer(fields, [
+        ("LINESTRINGZ(0 0 10, 5 5 10)", [10.0, "internal", "ridge", 40.0, 7.0, "short internal"]),
+        ("LINESTRINGZ(9 0 20, 509 1 20)", [20.0, "external", "valley", 1000.0, 500.0, "main external"]),
+        ("LINESTRINGZ(9 5 20, 19 5 20)", [20.0, "external", "ridge", 40.0, 10.0, "short external"]),
+        ("LINESTRINGZ(0 9 30, 150 9 30)", [30.0, "background", "valley", None, 150.0, "background"])])
     renderer = skeleton_renderer(lyr)
-    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "landform"
-    colours = {c.value(): c.symbol().color().name() for c in renderer.categories()}
+    assert renderer.type() == "RuleRenderer"
+    colours = {r.filterExpression().split("'")[1]: r.symbol().color().name() for r in renderer.rootRule().children()}
     assert {"ridge", "valley"} <= set(colours) and colours["ridge"] != colours["valley"]
+    assert drawn_at(lyr, renderer, 25000) == {"short internal", "main external", "background"}
+    assert drawn_at(lyr, renderer, 100000) == {"short internal", "main external"}
+    assert drawn_at(lyr, renderer, 1000) == {"short internal", "main external", "short external", "background"}
+
+
+def test_nodes_junctions_and_ends_appear_when_zoomed_in(qgis_app):
+    from terrain_skeleton.algorithms.styles import nodes_renderer
+    lyr = memory_layer("PointZ?crs=EPSG:32634&field=kind:string&field=name:string",
+                       [(f"POINTZ({k} 0 10)", [kind, kind])
+                        for k, kind in enumerate(("summit", "pit", "junction", "end"))])
+    renderer = nodes_renderer(50000)
+    assert drawn_at(lyr, renderer, 25000) == {"summit", "pit"}
+    assert drawn_at(lyr, renderer, 5000) == {"summit", "pit", "junction", "end"}
+    assert drawn_at(lyr, nodes_renderer(None), 200000) == {"summit", "pit", "junction", "end"}
 
 
 def test_crust_from_points_matches_points_mode(qgis_app, tmp_path):
@@ -807,7 +858,7 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     # valleys and ridges the dialog adds by default; with the structure lines the dialog's
     # skeleton and nodes are loaded unticked
     nodes = [row for row in layers if row[0] == "Nodes"]
-    assert len(nodes) == 2 and all(r[1] == "categorizedSymbol" and r[2] > 100 and not r[3] for r in nodes), nodes
+    assert len(nodes) == 2 and all(r[1] == "RuleRenderer" and r[2] > 100 and not r[3] for r in nodes), nodes
     for name in ("Valleys", "Ridges"):
         rows = [row for row in layers if row[0] == name]
         assert len(rows) == 2 and all(r[1] == "singleSymbol" and r[2] > 10 and r[3] and r[4] for r in rows), rows
@@ -815,7 +866,7 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     for scale in [20000 + 10000 * k for k in range(10)] + [150000, 250000]:
         rows = {name: (renderer, count, shown, has_3d) for name, renderer, count, shown, has_3d in layers
                 if name in (f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})")}
-        assert rows[f"Skeleton (1:{scale})"][0] == "categorizedSymbol" and rows[f"Skeleton (1:{scale})"][1] > 100
+        assert rows[f"Skeleton (1:{scale})"][0] == "RuleRenderer" and rows[f"Skeleton (1:{scale})"][1] > 100
         assert rows[f"Skeleton (1:{scale})"][2:] == (scale < 150000, True)
         assert rows[f"Pruned branches (1:{scale})"][0] == "singleSymbol"
         assert rows[f"Pruned branches (1:{scale})"][2:] == (False, True)
