@@ -18,8 +18,11 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QIcon
 
-ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrain_skeleton.svg")
+ICONS = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons")
+ICON = os.path.join(ICONS, "terrain_skeleton.svg")
 HELP_DIR = os.path.join(os.path.dirname(os.path.dirname(__file__)), "help")
+#: the toolbox shows about this many characters of a name before it cuts it
+MAX_NAME = 32
 
 #: groups inside the provider (id, display name): an algorithm sets ``GROUP`` to one of the ids
 GROUP_SKELETON = "skeleton"
@@ -77,6 +80,8 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
     SOURCE_SCALE = "SOURCE_SCALE"
     TARGET_SCALE = "TARGET_SCALE"
     SVO_DIAMETER = "SVO_DIAMETER"
+    #: the algorithm's own icon, icons/NAME.svg (default: its name())
+    ICON_NAME = None
 
     def tr(self, text: str) -> str:
         return QCoreApplication.translate(type(self).__name__, text)
@@ -160,8 +165,12 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
     def groupId(self) -> str:  # noqa: N802
         return self.GROUP
 
+    def svgIconPath(self) -> str:  # noqa: N802
+        own = os.path.join(ICONS, f"{self.ICON_NAME or self.name()}.svg")
+        return own if os.path.exists(own) else ICON
+
     def icon(self) -> QIcon:
-        return QIcon(ICON)
+        return QIcon(self.svgIconPath())
 
     def shortHelpString(self) -> str:  # noqa: N802
         # plain text, for the dialog and for `qgis_process help` alike: QGIS makes each line a

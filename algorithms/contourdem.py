@@ -52,7 +52,14 @@ class ContourDem(TerrainSkeletonAlgorithm):
         return "contourdem"
 
     def displayName(self):  # noqa: N802
-        return self.tr("Contours to DEM (skeleton-enhanced TIN)")
+        return self.tr("DEM from contours")
+
+    def shortDescription(self):  # noqa: N802
+        return self.tr("A DEM from contour lines: their TIN without flat terraces at crests and valley floors.")
+
+    def tags(self):
+        return [self.tr(t) for t in ("dem", "tin", "interpolation", "raster", "elevation", "contour", "terrain",
+                                      "skeleton", "grid", "heights")]
 
     def initAlgorithm(self, config=None):  # noqa: N802
         add = self.add_parameter

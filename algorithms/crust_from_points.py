@@ -34,7 +34,7 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         return "crustfrompoints"
 
     def displayName(self):  # noqa: N802
-        return self.tr("Contour lines from elevation points (one-step crust)")
+        return self.tr("Contours from elevation points")
 
     def shortDescription(self):  # noqa: N802
         return self.tr("Contour lines rebuilt from elevation points with the one-step crust.")

@@ -61,7 +61,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
                                       "contour", "topology", "voronoi", "scale", "cartography")]
 
     def displayName(self):  # noqa: N802
-        return self.tr("Generalize contours (Li–Openshaw)")
+        return self.tr("Generalize contours")
 
     def initAlgorithm(self, config=None):  # noqa: N802
         add = self.add_parameter

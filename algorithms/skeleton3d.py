@@ -71,7 +71,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         return "skeleton3d"
 
     def displayName(self):  # noqa: N802
-        return self.tr("3D terrain skeleton from contours")
+        return self.tr("Terrain skeleton from contours")
 
     def shortDescription(self):  # noqa: N802
         return self.tr("Ridges and valleys of contour lines as a 3D skeleton, pruned to a map scale.")

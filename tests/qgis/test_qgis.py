@@ -542,6 +542,22 @@ def test_cancel_stops_within_a_second(qgis_app):
 # headless qgis_process
 
 
+def test_every_algorithm_has_its_own_icon_and_a_name_the_toolbox_shows_whole(qgis_app):
+    """The toolbox cuts names past about 32 characters; each algorithm is found by its icon."""
+    _, provider = qgis_app
+    algs = provider.algorithms()
+    assert len(algs) >= 4
+    icons = set()
+    for alg in algs:
+        assert len(alg.displayName()) <= 32, alg.displayName()
+        path = alg.svgIconPath()
+        assert os.path.exists(path) and path.endswith(f"{alg.name()}.svg"), path
+        assert not alg.icon().isNull()
+        icons.add(open(path, "rb").read())
+        assert alg.shortDescription()
+    assert len(icons) == len(algs)
+
+
 def test_qgis_process_list_and_help(qgis_process_env):
     p = subprocess.run([QGIS_PROCESS, "list"], env=qgis_process_env, capture_output=True, text=True, timeout=120)
     assert "terrainskeleton:skeleton3d" in p.stdout and "terrainskeleton:crustfrompoints" in p.stdout

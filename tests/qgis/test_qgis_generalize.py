@@ -34,7 +34,7 @@ def rows(path, layer=None):
 def test_registered_in_generalization_group(qgis_app):
     alg = QgsApplication.processingRegistry().algorithmById("terrainskeleton:liopenshaw")
     assert alg is not None
-    assert alg.displayName() == "Generalize contours (Li–Openshaw)"
+    assert alg.displayName() == "Generalize contours"
     assert alg.groupId() == "generalization"
     names = [p.name() for p in alg.parameterDefinitions()]
     for key in ("INPUT", "ELEVATION_FIELD", "METHOD", "SOURCE_SCALE", "TARGET_SCALE", "SVO_DIAMETER",
