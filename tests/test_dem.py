@@ -775,3 +775,20 @@ def test_bands_give_the_whole_surface_of_a_large_input():
     np.testing.assert_array_equal(blocks, np.where(np.isnan(h), NODATA, h).astype(np.float32))
     inside, flat = flat_cells(banded, grid)
     assert inside == int((~np.isnan(h)).sum()) and inside == flat_cells(whole, grid)[0] and flat >= 0
+
+
+def test_default_cell_is_a_quarter_of_the_contours_spacing():
+    """Rings 40 m apart, densely sampled: the spacing is 40 m (the nearest vertex of another
+    level lies across the gap), the cell 10 m; a grid too fine or too coarse for the extent is
+    held to 4000 or 250 cells along its longer side."""
+    from terrain_skeleton.core.dem.grid import contour_spacing, default_resolution
+    t = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    xy = np.concatenate([np.column_stack([r * np.cos(t), r * np.sin(t)]) for r in (100, 140, 180, 220)])
+    z = np.repeat([10.0, 20.0, 30.0, 40.0], len(t))
+    spacing = contour_spacing(xy, z)
+    assert spacing == pytest.approx(40.0, rel=0.01)
+    assert default_resolution(0, 0, 5000, 3000, spacing=spacing) == 10.0
+    assert default_resolution(0, 0, 400000, 1000, spacing=spacing) == 100.0     # 4000 cells at most
+    assert default_resolution(-220, -220, 220, 220, spacing=spacing) == 2.0     # 250 cells at least
+    assert contour_spacing(xy[:2000], z[:2000]) is None                          # one level: no spacing
+    assert default_resolution(0, 0, 1000, 500) == 1.0                            # no spacing: 1000 cells

@@ -13,14 +13,82 @@ from ..model import NODATA, Cancelled, Grid, InputError
 from .surface import Surface
 from .tin import CHUNK
 
+#: the default cell is this share of the contours' spacing (a finer grid adds no information
+#: between the lines, a coarser one merges neighbouring contours), between these many cells
+#: along the longer side of the grid
+SPACING_SHARE = 0.25
+MIN_CELLS, MAX_CELLS = 250, 4000
 
-def default_resolution(xmin, ymin, xmax, ymax, cells: int = 1000) -> float:
-    """A round cell size (1, 2 or 5 times a power of ten) giving about ``cells`` along the longer side."""
-    raw = max(xmax - xmin, ymax - ymin) / cells
-    if not raw > 0:
+
+def contour_spacing(xy: np.ndarray, z: np.ndarray, sample: int = 20000) -> float | None:
+    """The contours' horizontal spacing: the median distance from a contour vertex to the
+    nearest vertex of the level below or above, over a fixed sample of ``sample`` vertices
+    (None with fewer than two levels).
+
+    Parameters
+    ----------
+    xy : (n, 2) float array, the vertices
+    z : (n,) float array, each vertex's level
+
+    Notes
+    -----
+    One k-d tree per level, each sampled vertex queried against its two neighbour levels:
+    O(n log n), one loop over the levels.
+    """
+    from scipy.spatial import cKDTree
+    xy = np.asarray(xy, dtype=float)
+    z = np.asarray(z, dtype=float)
+    levels, level_of = np.unique(z, return_inverse=True)
+    if len(levels) < 2:
+        return None
+    pick = np.zeros(len(xy), dtype=bool)
+    pick[np.random.default_rng(0).choice(len(xy), min(sample, len(xy)), replace=False)] = True
+    order = np.argsort(level_of, kind="stable")
+    bounds = np.searchsorted(level_of[order], np.arange(len(levels) + 1))
+    members = [order[bounds[i]:bounds[i + 1]] for i in range(len(levels))]
+    trees = [cKDTree(xy[m]) for m in members]
+    nearest = []
+    for i, m in enumerate(members):              # one iteration per level
+        mine = m[pick[m]]
+        if len(mine) == 0:
+            continue
+        d = np.full(len(mine), np.inf)
+        for j in (i - 1, i + 1):
+            if 0 <= j < len(levels):
+                d = np.minimum(d, trees[j].query(xy[mine])[0])
+        nearest.append(d)
+    d = np.concatenate(nearest)
+    return float(np.median(d[np.isfinite(d)]))
+
+
+def _round_125(raw: float) -> float:
+    """``raw`` to the nearest 1, 2 or 5 times a power of ten (in ratio)."""
+    power = 10.0 ** math.floor(math.log10(raw))
+    return min((m * power for m in (1, 2, 5, 10)), key=lambda v: abs(math.log(v / raw)))
+
+
+def default_resolution(xmin, ymin, xmax, ymax, cells: int = 1000, spacing: float | None = None) -> float:
+    """The default cell size: :data:`SPACING_SHARE` of the contours' ``spacing``
+    (:func:`contour_spacing`), rounded to 1, 2 or 5 times a power of ten and kept between
+    :data:`MIN_CELLS` and :data:`MAX_CELLS` cells along the longer side; without a spacing, a
+    round size giving about ``cells`` along the longer side."""
+    longer = max(xmax - xmin, ymax - ymin)
+    if not longer > 0:
         raise InputError("the contours have no extent; give --resolution and --extent")
+    if spacing is not None and spacing > 0:
+        cell = _round_125(SPACING_SHARE * spacing)
+        return min(max(cell, _round_125(longer / MAX_CELLS)), _round_125(longer / MIN_CELLS))
+    raw = longer / cells
     power = 10.0 ** math.floor(math.log10(raw))
     return next(m * power for m in (1, 2, 5, 10) if m * power >= raw * 0.999)
+
+
+def resolution_line(cell: float, spacing: float | None, hint: str) -> str:
+    """How the default cell size was chosen, in one line (both doors say it)."""
+    if spacing is None:
+        return f"cell size {cell:g}, about 1000 cells along the longer side ({hint})"
+    return (f"cell size {cell:g}, a quarter of the contours' spacing ({spacing:.3g} between neighbouring "
+            f"levels, median; {hint})")
 
 
 def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
@@ -95,7 +163,7 @@ def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = 
               same_crs: Callable[[str, str], bool] | None = None,
               log: Callable[[str], None] = lambda m: None) -> tuple:
     """The output grid and CRS for contours (world coordinates): ``like``'s grid, or cells of
-    ``resolution`` over ``extent`` (defaults: a round cell size, the contours' bounding box).
+    ``resolution`` over ``extent`` (defaults: a quarter of the contours' spacing, their bounding box).
 
     ``same_crs(a, b)`` compares two CRSs (WKT) the door's way; without it a copied grid's CRS
     is not compared.
@@ -129,8 +197,9 @@ def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = 
     refuse_outside(box, contours, f"the extent (in {moved}, where the geographic contours go)" if moved and extent
                    else "the extent")
     if resolution is None:
-        resolution = default_resolution(*box)
-        log(f"cell size {resolution:g} (none given)")
+        spacing = contour_spacing(contours.xy, np.repeat(contours.elevation, np.diff(contours.offsets)))
+        resolution = default_resolution(*box, spacing=spacing)
+        log(resolution_line(resolution, spacing, "none given"))
     return Grid.covering(*box, resolution), crs
 
 
