@@ -33,8 +33,12 @@ GROUPS = {GROUP_SKELETON: "Skeleton", GROUP_GENERALIZATION: "Generalization", GR
 #: the input layer types of a contour input
 CONTOUR_TYPES = (QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon)
 CONTOURS_HELP = "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D."
-ELEVATION_HELP = ("Numeric field holding each contour's elevation. Leave empty to use the geometry's Z, or, "
-                  "without Z, a field named like an elevation (elev, elevation, height, z, contour, level).")
+#: the elevation field's help ({what}: the input's features)
+ELEVATION_HELP_OF = ("The numeric field with each {what}'s elevation. As soon as a layer is chosen it shows the "
+                     "field the run will use. Left empty, the geometry's Z is used, or, without Z, the numeric "
+                     "field named like an elevation (elev, elevation, height, hoehe, z, contour, level); a "
+                     "layer with neither is refused before the run, naming its numeric fields.")
+ELEVATION_HELP = ELEVATION_HELP_OF.format(what="contour")
 
 
 def help_url(page: str) -> str:
@@ -103,10 +107,17 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
         self.add_parameter(QgsProcessingParameterFeatureSource(self.INPUT, self.tr(label), list(types)), help_text)
 
     def add_elevation_field(self, help_text: str = ELEVATION_HELP) -> None:
-        """ELEVATION_FIELD: an optional numeric field of INPUT."""
-        self.add_parameter(QgsProcessingParameterField(
-            self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
-            QgsProcessingParameterField.Numeric, optional=True), help_text)
+        """ELEVATION_FIELD: an optional numeric field of INPUT, with the dialog's widget that
+        shows the field a run will use (:mod:`.widgets`)."""
+        param = QgsProcessingParameterField(self.ELEVATION_FIELD, self.tr("Elevation field"), None, self.INPUT,
+                                            QgsProcessingParameterField.Numeric, optional=True)
+        try:
+            from .widgets import elevation_field_metadata
+        except ImportError:             # no Processing GUI here: the plain field widget
+            pass
+        else:
+            param.setMetadata(elevation_field_metadata())
+        self.add_parameter(param, help_text)
 
     def add_scales(self) -> None:
         """SOURCE_SCALE, TARGET_SCALE and SVO_DIAMETER: the smallest visible object (SPEC §8)."""

@@ -83,12 +83,26 @@ def _transform(crs, context):
     return transform
 
 
+class _Messages(list):
+    """GDAL's error messages, and its warnings in ``warnings`` until the reader takes them."""
+
+    def __init__(self):
+        super().__init__()
+        self.warnings = []
+
+    def take_warnings(self) -> list:
+        out, self.warnings = self.warnings, []
+        return out
+
+
 @contextlib.contextmanager
 def _gdal_errors():
     """The errors GDAL reports while the block reads (a list of messages). QGIS leaves them to
     GDAL's default handler (stderr) and reads on; the command line refuses such a file, so the
-    QGIS door must see them too. Without GDAL's Python bindings nothing is collected."""
-    messages = []
+    QGIS door must see them too (and the warning of a number read from text only in part,
+    :mod:`..core.io.fieldtext`, in ``.warnings``). Without GDAL's Python bindings nothing is
+    collected."""
+    messages = _Messages()
     try:
         from osgeo import gdal
     except ImportError:  # pragma: no cover - QGIS ships them
@@ -98,6 +112,8 @@ def _gdal_errors():
     def handler(err_class, err_no, text):
         if err_class >= gdal.CE_Failure:
             messages.append(str(text))
+        elif err_class == gdal.CE_Warning:
+            messages.warnings.append(str(text))
 
     gdal.PushErrorHandler(handler)
     try:
@@ -106,11 +122,18 @@ def _gdal_errors():
         gdal.PopErrorHandler()
 
 
-def _read_features(source, request, collect, name, field_name, idx, mode, feedback, progress_to):
+def _read_features(source, request, collect, name, field_name, idx, mode, feedback, progress_to, messages):
     """Every feature of the request into the collector (the input rules of the core)."""
+    from ..core.io.fieldtext import refuse_incomplete
     total = max(source.featureCount(), 1)
     want_points = mode == "points"
     for i, feat in enumerate(source.getFeatures(request)):
+        if idx >= 0 and messages.warnings:
+            # (GDAL warns while it reads the feature that QGIS then hands out)
+            try:
+                refuse_incomplete(name, field_name, feat.id(), messages.take_warnings())
+            except InputError as exc:
+                raise QgsProcessingException(str(exc)) from None
         if feedback.isCanceled():
             raise Cancelled("cancelled")
         geom = feat.geometry()
@@ -133,7 +156,27 @@ def _read_features(source, request, collect, name, field_name, idx, mode, feedba
             feedback.setProgress(progress_to * i / total)
 
 
-def read_source(alg, source, field_name, mode, context, feedback, progress_to=10.0, field_chosen=False):
+def _refuse_stored_text(layer, field_name, name) -> None:
+    """A GeoPackage or SQLite layer whose elevation column holds text that is not a number
+    (QGIS, through GDAL, reads it as 0.0) is refused naming the feature, as the command line
+    does (:func:`~..core.io.fieldtext.refuse_sqlite_text`)."""
+    from qgis.core import QgsProviderRegistry
+
+    from ..core.io.fieldtext import SQLITE_DRIVERS, refuse_sqlite_text
+    if layer is None or layer.providerType() != "ogr" or layer.dataProvider().storageType() not in SQLITE_DRIVERS:
+        return
+    parts = QgsProviderRegistry.instance().decodeUri("ogr", layer.source())
+    path = parts.get("path")
+    if not path or not os.path.exists(path):
+        return
+    try:
+        refuse_sqlite_text(path, parts.get("layerName") or None, field_name, source=name)
+    except InputError as exc:
+        raise QgsProcessingException(str(exc)) from None
+
+
+def read_source(alg, source, field_name, mode, context, feedback, progress_to=10.0, field_chosen=False,
+                layer=None):
     """Features of a Processing source as :class:`Contours`, through the core's input rules
     (:class:`PartCollector`) and CRS plan (:func:`~terrain_skeleton.core.crs.plan_crs`), as the
     command line reads a file.
@@ -142,7 +185,9 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
     layer is reprojected, when the plan says so, by QGIS's own transform. Each geometry becomes
     arrays through its WKB (no Python object per vertex). ``field_name`` is the elevation field
     the algorithm resolved (:func:`~.base.elevation_field`; None: the geometry's Z) and
-    ``field_chosen`` says that it chose it by its name (the report says so).
+    ``field_chosen`` says that it chose it by its name (the report says so). ``layer``: the
+    vector layer behind ``source`` (``parameterAsVectorLayer``), whose file is checked for
+    elevations stored as text (None: not checked).
 
     Returns
     -------
@@ -170,8 +215,10 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
         request.setNoAttributes()
     src_crs = source.sourceCrs()
     collect = PartCollector(name, mode, field_name or None, numeric, field_chosen=field_chosen)
+    if idx >= 0:
+        _refuse_stored_text(layer, field_name, name)
     with _gdal_errors() as errors:
-        _read_features(source, request, collect, name, field_name, idx, mode, feedback, progress_to)
+        _read_features(source, request, collect, name, field_name, idx, mode, feedback, progress_to, errors)
     try:
         collect.refuse_read_errors(errors, source.featureCount())
     except InputError as exc:

@@ -21,6 +21,7 @@ from qgis.PyQt.QtCore import QByteArray
 from ..core.crs import is_undefined
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
 from .common import domain_problem, push_lines, read_domain, read_source
+from .naming import dem_details, output_name
 from .styles import DemStyler
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
@@ -35,6 +36,10 @@ contours' bounding box, about 1000 cells along its longer side).
 
 Output: a Float32, compressed GeoTIFF in the contours' CRS (geographic layers go to the UTM zone
 of their centre), the same as the command line terrain-dem INPUT -o DEM.tif."""
+
+
+#: the command line's --cap default
+CAP_DEFAULT = 0.6
 
 
 class ContourDem(TerrainSkeletonAlgorithm):
@@ -78,7 +83,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
             "Area of the DEM. Empty: the contours' bounding box. Not used with a grid raster.")
         add(QgsProcessingParameterNumber(
             self.CAP, self.tr("Cap c of r/d (a skeleton point rises at most c intervals)"),
-            QgsProcessingParameterNumber.Double, 0.6, minValue=0.0),
+            QgsProcessingParameterNumber.Double, CAP_DEFAULT, minValue=0.0),
             "0 gives the plain TIN of the contour vertices.", advanced=True)
         add(QgsProcessingParameterFeatureSource(
             self.DOMAIN, self.tr("Data domain (polygons; default: convex hull of the contours)"),
@@ -105,7 +110,8 @@ class ContourDem(TerrainSkeletonAlgorithm):
         if not out.lower().endswith((".tif", ".tiff")):
             raise QgsProcessingException(f"{out}: the DEM is written as a GeoTIFF (.tif)")
         try:
-            contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen)
+            contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen,
+                                       layer=self.parameterAsVectorLayer(parameters, self.INPUT, context))
             like_layer = self.parameterAsRasterLayer(parameters, self.LIKE, context)
             like = extent = resolution = None
             if like_layer is not None:
@@ -136,8 +142,10 @@ class ContourDem(TerrainSkeletonAlgorithm):
             raise QgsProcessingException(str(exc)) from None
         if context.willLoadLayerOnCompletion(out):
             details = context.layerToLoadOnCompletionDetails(out)
-            details.name = self.tr("DEM (skeleton-enhanced TIN)")
-            styler = DemStyler(self.tr("{} (hillshade)").format(details.name), details.project)
+            what = dem_details(report.grid.res_x, params.cap, CAP_DEFAULT,
+                               like_layer.name() if like_layer is not None else None)
+            details.name = output_name(source.sourceName(), "DEM", what)
+            styler = DemStyler(output_name(source.sourceName(), "hillshade", what), details.project)
             details.setPostProcessor(styler)
             sip.transferto(styler, styler)     # lives as long as the C++ side the context owns
         return {self.OUTPUT: out}

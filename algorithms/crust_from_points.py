@@ -12,8 +12,9 @@ from qgis.core import (
     QgsWkbTypes,
 )
 
-from .base import TerrainSkeletonAlgorithm
+from .base import ELEVATION_HELP_OF, TerrainSkeletonAlgorithm
 from .common import RunOutputs, fields_of, push_lines, read_source, write_tables_bulk
+from .naming import number_text, output_name, set_name
 
 HELP_TEXT = """Reconstructs contour lines from elevation points that carry no line information (for
 example the vertices of digitized contours exported as x y z): the points of each elevation are
@@ -46,8 +47,7 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         self.add_input("Elevation points", (QgsProcessing.TypeVectorPoint, QgsProcessing.TypeVectorLine),
                        "Points with Z or an elevation field; the vertices of a line layer also work.")
-        self.add_elevation_field("Numeric field with the elevation; leave empty to use Z or, without Z, "
-                                 "a field named like an elevation.")
+        self.add_elevation_field(ELEVATION_HELP_OF.format(what="point"))
         self.add_parameter(QgsProcessingParameterNumber(
             self.OUTLIER_SIGMA, self.tr("Outlier factor n (mean + n·σ)"), QgsProcessingParameterNumber.Double, 6.0,
             minValue=0.01), "Edges longer than the mean plus n standard deviations of their level are dropped.",
@@ -72,7 +72,8 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         try:
             params = Params(mode="points",
                             outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context))
-            contours, crs = read_source(self, source, field, "points", context, feedback, field_chosen=field_chosen)
+            contours, crs = read_source(self, source, field, "points", context, feedback, field_chosen=field_chosen,
+                                        layer=self.parameterAsVectorLayer(parameters, self.INPUT, context))
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)
             if contours.report is not None:
@@ -97,6 +98,9 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             made.discard(feedback, exc)
             raise
         feedback.pushInfo(f"{n} contour lines")
+        sigma = self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context)
+        set_name(context, dest, output_name(source.sourceName(), "contours from points",
+                                            [] if sigma == 6.0 else [f"n {number_text(sigma)}"]))
         return {self.OUTPUT: dest}
 
 

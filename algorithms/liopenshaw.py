@@ -15,6 +15,7 @@ from qgis.core import (
 
 from .base import GROUP_GENERALIZATION, TerrainSkeletonAlgorithm
 from .common import SinkWriter, push_lines, read_source
+from .naming import generalize_details, output_name, set_name
 
 HELP_TEXT = """Generalizes contour lines for a smaller map scale with Li and Openshaw's natural
 principle, so that no two contours of one level, or of adjacent levels, cross.
@@ -109,7 +110,8 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         try:
-            contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen)
+            contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen,
+                                       layer=self.parameterAsVectorLayer(parameters, self.INPUT, context))
             geometry = contour_geometry(contours)
             wkb_type = QgsWkbTypes.MultiLineString if geometry.startswith("Multi") else QgsWkbTypes.LineString
             if geometry.endswith(" Z"):
@@ -122,6 +124,8 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
                                     progress=lambda done, total, _res: feedback.setProgress(10.0 + 90.0 * done / total),
                                     cancelled=feedback.isCanceled, log=lambda line: push_lines(feedback, [line]))
             feedback.pushInfo(f"contours: {report.features} features")
+            set_name(context, dest, output_name(source.sourceName(), "generalized",
+                                                generalize_details(params, GeneralizeParams())))
         except Cancelled:
             feedback.pushInfo("Cancelled")
             return {}

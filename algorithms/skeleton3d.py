@@ -15,6 +15,7 @@ from qgis.core import (
 
 from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
 from .common import RunOutputs, SinkWriter, domain_problem, fields_of, push_lines, read_domain, read_source
+from .naming import output_name, skeleton_details, structure_details
 from .styles import style_output
 
 HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
@@ -221,7 +222,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         sink = writer = None
         sinks, dests = {}, {}
         try:
-            contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen)
+            contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen,
+                                        layer=self.parameterAsVectorLayer(parameters, self.INPUT, context))
             plan = ((self.VALLEYS, "valleys", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.RIDGES, "ridges", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ, False),
                     (self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
@@ -252,12 +254,13 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 if key not in dests:
                     continue
                 feedback.pushInfo(f"{table}: {writer.features[table]} features")
-                scale = f"1:{params.target_scale:g}" if threshold is None else f"residual >= {threshold:g}"
-                style_output(context, dests[key], table, {
-                    "skeleton": f"Skeleton ({scale})", "pruned": f"Pruned branches ({scale})",
-                    "arcs": "Arcs between levels", "crust": "Contours as labelled (crust)",
-                    "spheres": "Spheres", "nodes": "Nodes", "valleys": "Valleys",
-                    "ridges": "Ridges"}[table], target_scale=params.target_scale, hide_skeleton=structure)
+                what = {"skeleton": "skeleton", "pruned": "pruned branches", "arcs": "arcs between levels",
+                        "crust": "contours as labelled", "spheres": "spheres", "nodes": "nodes",
+                        "valleys": "valleys", "ridges": "ridges"}[table]
+                details = (structure_details(params, Params(), min_area) if table in ("valleys", "ridges")
+                           else skeleton_details(params, Params()))
+                style_output(context, dests[key], table, output_name(source.sourceName(), what, details),
+                             target_scale=params.target_scale, hide_skeleton=structure)
                 outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:

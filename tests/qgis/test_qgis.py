@@ -266,8 +266,10 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
     assert ok
     details = context.layersToLoadOnCompletion()
     names = sorted(d.name for d in details.values())
-    assert names == ["Arcs between levels", "Contours as labelled (crust)", "Nodes", "Pruned branches (1:50000)",
-                     "Ridges", "Skeleton (1:50000)", "Spheres", "Valleys"]
+    stem = "baranja_contours_10m — "
+    assert names == sorted([stem + n + " 1:50 000" for n in ("arcs between levels", "contours as labelled", "nodes",
+                                                              "pruned branches", "skeleton", "spheres")]
+                           + [stem + "ridges", stem + "valleys"])
     project = QgsProject.instance()
     ticked, line_colours = {}, {}
     for dest, d in details.items():
@@ -277,7 +279,7 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
         project.addMapLayer(lyr)
         d.postProcessor().postProcessLayer(lyr, context, Recording())
         ticked[d.name] = project.layerTreeRoot().findLayer(lyr.id()).itemVisibilityChecked()
-        if d.name in ("Valleys", "Ridges"):
+        if d.name in (stem + "valleys", stem + "ridges"):
             # one colour each, wider with the Strahler order, main lines drawn on top
             renderer = lyr.renderer()
             assert renderer.type() == "singleSymbol" and renderer.orderByEnabled()
@@ -306,7 +308,7 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
         shown = formatter.representValue(lyr, decimal[0], lyr.editorWidgetSetup(decimal[0]).config(), None,
                                          feat[field.name()])
         assert len(shown.replace(",", "").split(".")[-1]) == 2, shown
-        if d.name.startswith("Skeleton"):
+        if d.name.endswith("— skeleton 1:50 000"):
             # ridges and valleys in two colours (SPEC §15's landform)
             renderer = lyr.renderer()
             assert renderer.type() == "RuleRenderer"
@@ -325,7 +327,7 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
                 dashes.setdefault(f["class"], dash.valueAsString(expr)[0])
             assert widths["internal"] > widths["external"] > 0
             assert len(set(dashes.values())) == 3 and dashes["internal"].endswith(";0"), dashes   # solid
-        elif d.name == "Nodes":
+        elif d.name.endswith("— nodes 1:50 000"):
             renderer = lyr.renderer()
             assert renderer.type() == "RuleRenderer"
             rules = renderer.rootRule().children()
@@ -336,15 +338,67 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
             assert shown["summit"].symbol().size() > shown["junction"].symbol().size()
         else:
             assert lyr.renderer().type() == "singleSymbol"
-            if d.name.startswith("Pruned"):
+            if "pruned" in d.name:
                 assert lyr.renderer().symbol().color().name() == "#b4b4b4"
     # the structure lines read first: the per-level skeleton and its nodes are there, unticked
-    assert ticked["Valleys"] and ticked["Ridges"]
-    assert not ticked["Skeleton (1:50000)"] and not ticked["Nodes"] and not ticked["Pruned branches (1:50000)"]
-    valley_colour, ridge_colour = line_colours["Valleys"], line_colours["Ridges"]
+    assert ticked[stem + "valleys"] and ticked[stem + "ridges"]
+    assert not any(ticked[stem + n + " 1:50 000"] for n in ("skeleton", "nodes", "pruned branches"))
+    valley_colour, ridge_colour = line_colours[stem + "valleys"], line_colours[stem + "ridges"]
     assert valley_colour.blue() > valley_colour.red() and ridge_colour.red() > ridge_colour.blue()
     for lyr in list(project.mapLayers().values()):
         project.removeMapLayer(lyr.id())
+
+
+def loaded_names(alg_id, params, outputs):
+    """The layer-tree names QGIS would give the ``outputs`` of one run (loaded as the toolbox does)."""
+    alg = QgsApplication.processingRegistry().createAlgorithmById(alg_id)
+    context = QgsProcessingContext()
+    context.setProject(QgsProject.instance())
+    params = dict(params)
+    for key in outputs:
+        params[key] = qgis_core.QgsProcessingOutputLayerDefinition("TEMPORARY_OUTPUT", QgsProject.instance())
+    result, ok = alg.run(params, context, Recording())
+    assert ok
+    return [context.layerToLoadOnCompletionDetails(result[key]).name for key in outputs]
+
+
+def test_loaded_layers_are_named_after_the_input_and_what_differs(qgis_app, tmp_path):
+    """Three runs with other parameters load three names, not "Skeleton (1:50000)" thrice."""
+    lyr = QgsVectorLayer(f"{DEMO}|layername=contours", "baranja", "ogr")
+    QgsProject.instance().addMapLayer(lyr)
+    try:
+        lyr.selectByIds([f.id() for f in lyr.getFeatures() if f["elev"] >= 190])
+        src = QgsProcessingFeatureSourceDefinition(lyr.id(), True)
+        skel = "terrainskeleton:skeleton3d"
+        assert loaded_names(skel, {"INPUT": src}, ["SKELETON", "NODES"]) == [
+            "baranja — skeleton 1:50 000", "baranja — nodes 1:50 000"]
+        assert loaded_names(skel, {"INPUT": src, "TARGET_SCALE": 25000}, ["SKELETON"]) == [
+            "baranja — skeleton 1:25 000"]
+        assert loaded_names(skel, {"INPUT": src, "SOURCE_SCALE": 5000, "SVO_DIAMETER": 0.5}, ["SKELETON"]) == [
+            "baranja — skeleton 1:5 000 → 1:50 000 D 0.5 mm"]
+        assert loaded_names(skel, {"INPUT": src, "THRESHOLD": 40}, ["SKELETON"]) == ["baranja — skeleton residual ≥ 40"]
+        # the structure lines do not follow the pruning: named after their own parameters
+        assert loaded_names(skel, {"INPUT": src, "THRESHOLD": 40}, ["SKELETON", "VALLEYS", "RIDGES"]) == [
+            "baranja — skeleton residual ≥ 40", "baranja — valleys", "baranja — ridges"]
+        assert loaded_names(skel, {"INPUT": src, "MIN_AREA": 250000}, ["SKELETON", "VALLEYS"]) == [
+            "baranja — skeleton 1:50 000", "baranja — valleys area ≥ 250000"]
+        gen = "terrainskeleton:liopenshaw"
+        assert loaded_names(gen, {"INPUT": src, "TARGET_SCALE": 100000}, ["OUTPUT"]) == [
+            "baranja — generalized 1:100 000"]
+        assert loaded_names(gen, {"INPUT": src, "METHOD": 1, "TOPOLOGY": False}, ["OUTPUT"]) == [
+            "baranja — generalized 1:50 000 (raster) crossings allowed"]
+        dem = {"INPUT": src, "RESOLUTION": 50, "OUTPUT": str(tmp_path / "d.tif")}
+        context = QgsProcessingContext()
+        context.setProject(QgsProject.instance())
+        alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:contourdem")
+        for extra, name in (({}, "baranja — DEM 50 m"), ({"CAP": 0}, "baranja — DEM 50 m plain TIN")):
+            out = dem["OUTPUT"]
+            context.addLayerToLoadOnCompletion(
+                out, QgsProcessingContext.LayerDetails("DEM", QgsProject.instance(), "OUTPUT"))
+            _, ok = alg.run({**dem, **extra}, context, Recording())
+            assert ok and context.layerToLoadOnCompletionDetails(out).name == name
+    finally:
+        QgsProject.instance().removeMapLayer(lyr.id())
 
 
 def test_skeleton_without_landform_is_graduated_by_level(qgis_app):
@@ -540,6 +594,44 @@ def test_cancel_stops_within_a_second(qgis_app):
 
 # --------------------------------------------------------------------------------------------
 # headless qgis_process
+
+
+def _text_inputs(tmp_path):
+    """The same six rings with one elevation stored as text that is not a number: in a .dbf
+    numeric field (GDAL reads 150 and warns) and in a GeoPackage REAL column (GDAL reads 0.0)."""
+    import sqlite3
+
+    import fiona
+    from test_input_rules import _dbf_set, _rings_rows, _write
+    shp = _write(tmp_path / "c.shp", _rings_rows(6), {"elev": "float"}, driver="ESRI Shapefile")
+    _dbf_set(tmp_path / "c.dbf", 3, "elev", "150.00abc")
+    gpkg = tmp_path / "g.gpkg"
+    schema = {"geometry": "LineString", "properties": {"elev": "float"}}
+    with fiona.open(gpkg, "w", driver="GPKG", schema=schema, crs="EPSG:32633", SPATIAL_INDEX="NO") as dst:
+        for geom, props in _rings_rows(6):
+            dst.write({"geometry": geom, "properties": props})
+    con = sqlite3.connect(gpkg)
+    con.execute("UPDATE g SET elev = 'about 150' WHERE fid = 4")
+    con.commit()
+    con.close()
+    return (shp, "feature 3 is '150.00abc', not a number"), (str(gpkg), "feature 4 is 'about 150', not a number")
+
+
+@pytest.mark.parametrize("alg_id, outputs", [
+    ("terrainskeleton:skeleton3d", {"SKELETON": "TEMPORARY_OUTPUT"}),
+    ("terrainskeleton:liopenshaw", {"OUTPUT": "TEMPORARY_OUTPUT"}),
+    ("terrainskeleton:contourdem", {"RESOLUTION": 20}),
+])
+def test_text_that_is_not_a_number_is_refused_naming_the_feature(qgis_app, tmp_path, alg_id, outputs):
+    """As the command line refuses it (test_input_rules), in one line naming the feature."""
+    for path, says in _text_inputs(tmp_path):
+        params = dict(outputs, INPUT=path, ELEVATION_FIELD="elev")
+        if alg_id.endswith("contourdem"):
+            params["OUTPUT"] = str(tmp_path / "d.tif")
+        feedback = Recording()
+        with pytest.raises(QgsProcessingException):
+            run_alg(alg_id, params, feedback)
+        assert any(says in e and "field 'elev'" in e and "\n" not in e for e in feedback.errors), feedback.errors
 
 
 def test_every_algorithm_has_its_own_icon_and_a_name_the_toolbox_shows_whole(qgis_app):
@@ -790,7 +882,7 @@ def run():
                                for l in QgsProject.instance().mapLayers().values())
         # what the user sees: the main window with the last skeleton over the contours
         for l in QgsProject.instance().mapLayers().values():
-            if l.name().startswith("Skeleton") and l.name() != "Skeleton (1:50000)":
+            if "— skeleton" in l.name() and not l.name().endswith("skeleton 1:50 000"):
                 root.findLayer(l.id()).setItemVisibilityChecked(False)
         canvas = iface.mapCanvas()
         canvas.setExtent(lyr.extent())
@@ -873,20 +965,22 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     # the contours, skeleton, pruned and arcs of 10 scripted and 2 dialog runs, and the nodes,
     # valleys and ridges the dialog adds by default; with the structure lines the dialog's
     # skeleton and nodes are loaded unticked
-    nodes = [row for row in layers if row[0] == "Nodes"]
+    nodes = [row for row in layers if "— nodes" in row[0]]
     assert len(nodes) == 2 and all(r[1] == "RuleRenderer" and r[2] > 100 and not r[3] for r in nodes), nodes
-    for name in ("Valleys", "Ridges"):
-        rows = [row for row in layers if row[0] == name]
+    for name in ("valleys", "ridges"):
+        rows = [row for row in layers if row[0].endswith("— " + name)]
         assert len(rows) == 2 and all(r[1] == "singleSymbol" and r[2] > 10 and r[3] and r[4] for r in rows), rows
     assert len(layers) == 1 + 3 * 12 + 3 * 2
+    from terrain_skeleton.algorithms.naming import scale_text
     for scale in [20000 + 10000 * k for k in range(10)] + [150000, 250000]:
+        skel, pruned = (f"contours — {what} {scale_text(scale)}" for what in ("skeleton", "pruned branches"))
         rows = {name: (renderer, count, shown, has_3d) for name, renderer, count, shown, has_3d in layers
-                if name in (f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})")}
-        assert rows[f"Skeleton (1:{scale})"][0] == "RuleRenderer" and rows[f"Skeleton (1:{scale})"][1] > 100
-        assert rows[f"Skeleton (1:{scale})"][2:] == (scale < 150000, True)
-        assert rows[f"Pruned branches (1:{scale})"][0] == "singleSymbol"
-        assert rows[f"Pruned branches (1:{scale})"][2:] == (False, True)
-    arcs = [row for row in layers if row[0] == "Arcs between levels"]
+                if name in (skel, pruned)}
+        assert rows[skel][0] == "RuleRenderer" and rows[skel][1] > 100
+        assert rows[skel][2:] == (scale < 150000, True)
+        assert rows[pruned][0] == "singleSymbol"
+        assert rows[pruned][2:] == (False, True)
+    arcs = [row for row in layers if "— arcs between levels" in row[0]]
     assert len(arcs) == 12 and all(r[2] > 1000 and not r[3] for r in arcs)
 
 

@@ -41,10 +41,16 @@ def dialog_log(dialog):
     return dialog.findChild(QTextEdit, "txtLog").toPlainText()
 
 
+def name(what, scale):
+    """The layer-tree name of an output of a run on the demo at 1:scale."""
+    from terrain_skeleton.algorithms.naming import scale_text
+    return f"baranja_contours_10m — {what} {scale_text(scale)}"
+
+
 def loaded(scale):
     """{name: (renderer type, shown in the layer tree)} of the project's layers of a run at 1:scale."""
     root = QgsProject.instance().layerTreeRoot()
-    names = {f"Skeleton (1:{scale})", f"Pruned branches (1:{scale})"}
+    names = {name("skeleton", scale), name("pruned branches", scale)}
     return {lyr.name(): (lyr.renderer().type(), root.findLayer(lyr.id()).itemVisibilityChecked())
             for lyr in QgsProject.instance().mapLayers().values() if lyr.name() in names}
 
@@ -53,8 +59,8 @@ def assert_styled(scale, structure=False):
     """The run's skeleton is loaded styled and shown, its pruned branches styled and hidden;
     with the structure lines (``structure``) the skeleton is loaded unticked."""
     got = loaded(scale)
-    assert got == {f"Skeleton (1:{scale})": ("categorizedSymbol", not structure),
-                   f"Pruned branches (1:{scale})": ("singleSymbol", False)}, got
+    assert got == {name("skeleton", scale): ("RuleRenderer", not structure),
+                   name("pruned branches", scale): ("singleSymbol", False)}, got
 
 
 def test_run_and_load_results_three_times(session):
@@ -69,7 +75,7 @@ def test_run_and_load_results_three_times(session):
         assert_styled(scale)
     assert len(QgsProject.instance().mapLayers()) == 9
     root = QgsProject.instance().layerTreeRoot()
-    arcs = [lyr for lyr in QgsProject.instance().mapLayers().values() if lyr.name() == "Arcs between levels"]
+    arcs = [lyr for lyr in QgsProject.instance().mapLayers().values() if "— arcs between levels" in lyr.name()]
     assert len(arcs) == 3 and not any(root.findLayer(lyr.id()).itemVisibilityChecked() for lyr in arcs)
 
 
@@ -135,3 +141,45 @@ def test_batch_of_three_rows_loading_layers(session, tmp_path):
     finally:
         dialog.close()
         dialog.deleteLater()
+
+
+def test_dialog_shows_the_elevation_field_as_soon_as_a_layer_is_chosen(session):
+    """The field the run will use is shown when a layer is chosen, changes with the layer, is
+    empty for 3D contours, keeps a field the user chose, and never offers ``fid``."""
+    from processing.gui.AlgorithmDialog import AlgorithmDialog
+    from qgis.core import QgsProcessingContext, QgsVectorLayer
+    from qgis.PyQt.QtWidgets import QApplication
+
+    from paths import shared_file
+    project = QgsProject.instance()
+    project.clear()
+    demo = QgsVectorLayer(DEMO + "|layername=contours", "baranja", "ogr")
+    jack = QgsVectorLayer(shared_file("contours", "jacksboro_utm17_20m.gpkg") + "|layername=contours",
+                          "jacksboro", "ogr")
+    olinda = QgsVectorLayer(shared_file("contours", "olinda_5m_3d.gpkg") + "|layername=contours", "olinda", "ogr")
+    for lyr in (jack, olinda, demo):
+        project.addMapLayer(lyr)
+    context = QgsProcessingContext()
+    context.setProject(project)
+    for alg_id in ("terrainskeleton:skeleton3d", "terrainskeleton:liopenshaw", "terrainskeleton:contourdem"):
+        dialog = AlgorithmDialog(QgsApplication.processingRegistry().createAlgorithmById(alg_id))
+        try:
+            dialog.show()
+            wrappers = dialog.mainWidget().wrappers
+            field = wrappers["ELEVATION_FIELD"]
+            for lyr, shown in ((demo, "elev"), (jack, "ELEV"), (olinda, None)):
+                wrappers["INPUT"].setParameterValue(lyr, context)
+                QApplication.processEvents()
+                assert field.parameterValue() == shown, (alg_id, lyr.name())
+            wrappers["INPUT"].setParameterValue(demo, context)
+            offered = [field.widget.itemText(i) for i in range(field.widget.count())]
+            assert "elev" in offered and "ID" in offered and "fid" not in offered
+            field.setParameterValue("ID", context)                 # the user's choice stays
+            assert field.parameterValue() == "ID"
+            wrappers["INPUT"].setParameterValue(demo, context)
+            assert field.parameterValue() == "ID"
+            assert "the field the run will use" in dialog.algorithm().parameterDefinition("ELEVATION_FIELD").help()
+        finally:
+            dialog.close()
+            dialog.deleteLater()
+    project.clear()
