@@ -50,3 +50,25 @@ def test_compute_path_needs_only_numpy_and_scipy():
             "assert len(r.layers[0].kept) > 0 and len(r.arcs.upper) > 0\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
+
+
+def test_help_pages_start_with_what_a_user_gets_and_sets():
+    """Each help page starts with what the algorithm gives, with its picture (shipped in the
+    zip), and what to set for typical data; the method comes below."""
+    import re
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    from build_zip import FOLDERS
+    assert "help" in FOLDERS
+    pages = sorted(f for f in os.listdir(os.path.join(ROOT, "help")) if f.endswith(".html"))
+    assert pages == ["contourdem.html", "crustfrompoints.html", "liopenshaw.html", "skeleton3d.html"]
+    for page in pages:
+        text = open(os.path.join(ROOT, "help", page), encoding="utf-8").read()
+        heads = re.findall(r"<h2>(.*?)</h2>", text)
+        assert heads[:3] == ["What you get", "What to set for typical data", "The method"], (page, heads)
+        pictures = re.findall(r'<img src="([^"]+)"', text)
+        assert pictures == [f"img/{page[:-5]}.png"], page
+        path = os.path.join(ROOT, "help", pictures[0])
+        assert os.path.exists(path) and os.path.getsize(path) < 250_000, path
+        typical = text[text.index("What to set"):text.index("The method")]
+        assert "1:25 000" in typical or "25 000" in typical or "digitized" in typical.lower(), page
+        assert "LiDAR" in typical and "90 m" in typical or page == "crustfrompoints.html", page
