@@ -13,6 +13,7 @@ from qgis.core import (
     QgsProcessingParameterField,
     QgsProcessingParameterNumber,
     QgsProcessingParameterScale,
+    QgsProperty,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QCoreApplication
@@ -128,7 +129,7 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
                            "denominator). Features smaller than the smallest visible object at this scale go.")
         self.add_parameter(QgsProcessingParameterNumber(
             self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
-            QgsProcessingParameterNumber.Double, 0.6, minValue=0.01),
+            QgsProcessingParameterNumber.Double, 0.6),
             "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
             decimals=2)
 
@@ -164,6 +165,48 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
         _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context),
                                         what)
         return problem or ""
+
+    # -- checks before the run
+
+    def number(self, parameters, key: str, context):
+        """Number parameter ``key`` as the run reads it: None when empty (an optional one), the
+        default when not given; text that is not a number, or not finite, raises InputError
+        naming the parameter (QGIS would take it as no value). Its range is the core's rule."""
+        import math
+
+        from ..core.model import InputError
+        raw = parameters.get(key)
+        if isinstance(raw, QgsProperty):
+            if raw.propertyType() != QgsProperty.StaticProperty:
+                return self.parameterAsDouble(parameters, key, context)     # an expression in a model
+            raw = raw.staticValue()
+        if raw is None or (isinstance(raw, str) and not raw.strip()):
+            default = self.parameterDefinition(key).defaultValue()
+            return None if default is None else float(default)
+        what = self.parameterDefinition(key).description()
+        try:
+            value = float(raw.strip() if isinstance(raw, str) else raw)
+        except (TypeError, ValueError):
+            raise InputError(f"{what}: must be a number, not {raw!r}") from None
+        if isinstance(raw, bool) or not math.isfinite(value):
+            raise InputError(f"{what}: must be a number, not {raw!r}")
+        return value
+
+    def problem(self, parameters, context) -> str:
+        """Why the run cannot go as given, in one line ("" when it can): each algorithm's rules
+        (its core parameters, the input's elevations, the domain), checked before the run."""
+        return ""
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802
+        # ours first: QGIS's own check says "Incorrect parameter value for X" without a reason
+        from ..core.model import InputError
+        try:
+            problem = self.problem(parameters, context)
+        except InputError as exc:
+            problem = str(exc)
+        if problem:
+            return False, problem
+        return super().checkParameterValues(parameters, context)
 
     # -- QgsProcessingAlgorithm
 

@@ -73,7 +73,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
         self.add_elevation_field()
         add(QgsProcessingParameterNumber(
             self.RESOLUTION, self.tr("Cell size (ground units)"), QgsProcessingParameterNumber.Double,
-            None, optional=True, minValue=0.0),
+            None, optional=True),
             "Size of the square cells in the contours' CRS unit. Empty: a round size giving about "
             "1000 cells along the longer side. Not used with a grid raster.")
         add(QgsProcessingParameterRasterLayer(
@@ -83,7 +83,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
             "Area of the DEM. Empty: the contours' bounding box. Not used with a grid raster.")
         add(QgsProcessingParameterNumber(
             self.CAP, self.tr("Cap c of r/d (a skeleton point rises at most c intervals)"),
-            QgsProcessingParameterNumber.Double, CAP_DEFAULT, minValue=0.0),
+            QgsProcessingParameterNumber.Double, CAP_DEFAULT),
             "0 gives the plain TIN of the contour vertices.", advanced=True)
         add(QgsProcessingParameterFeatureSource(
             self.DOMAIN, self.tr("Data domain (polygons; default: convex hull of the contours)"),
@@ -93,12 +93,14 @@ class ContourDem(TerrainSkeletonAlgorithm):
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT, self.tr("DEM")))
 
-    def checkParameterValues(self, parameters, context):  # noqa: N802
-        ok, message = super().checkParameterValues(parameters, context)
-        if not ok:
-            return ok, message
-        problem = self.input_problem(parameters, context) or domain_problem(self, parameters, context)
-        return not problem, problem
+    def problem(self, parameters, context) -> str:
+        from ..core.contours import as_number
+        # the command line's rules for --resolution and --cap
+        as_number(self.number(parameters, self.RESOLUTION, context),
+                  self.parameterDefinition(self.RESOLUTION).description(), strict=True)
+        as_number(self.number(parameters, self.CAP, context), self.parameterDefinition(self.CAP).description(),
+                  strict=False)
+        return self.input_problem(parameters, context) or domain_problem(self, parameters, context)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.dem.grid import CopiedGrid

@@ -50,18 +50,16 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         self.add_elevation_field(ELEVATION_HELP_OF.format(what="point"))
         self.add_parameter(QgsProcessingParameterNumber(
             self.OUTLIER_SIGMA, self.tr("Outlier factor n (mean + n·σ)"), QgsProcessingParameterNumber.Double, 6.0,
-            minValue=0.01), "Edges longer than the mean plus n standard deviations of their level are dropped.",
+            ), "Edges longer than the mean plus n standard deviations of their level are dropped.",
             advanced=True, decimals=2)
         self.add_parameter(QgsProcessingParameterFeatureSink(self.OUTPUT, self.tr("Contour lines"),
                                                              QgsProcessing.TypeVectorLine),
                            "One 3D line per reconstructed contour: elevation, closed.")
 
-    def checkParameterValues(self, parameters, context):  # noqa: N802
-        ok, message = super().checkParameterValues(parameters, context)
-        if not ok:
-            return ok, message
-        problem = self.input_problem(parameters, context, "points")
-        return not problem, problem
+    def problem(self, parameters, context) -> str:
+        from ..core.model import Params
+        Params(mode="points", outlier_sigma=self.number(parameters, self.OUTLIER_SIGMA, context))
+        return self.input_problem(parameters, context, "points")
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.levels import build_layers

@@ -77,7 +77,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         self.add_scales()
         add(QgsProcessingParameterDistance(
             self.SVO, self.tr("Smallest visible object (replaces the scales)"), None, self.INPUT,
-            optional=True, minValue=0.0),
+            optional=True),
             "When given, the circle radius or cell size in the layer's units, whatever the scales.",
             advanced=True, decimals=2)
         add(QgsProcessingParameterBoolean(
@@ -89,6 +89,16 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
             "A ring too small for three points vanishes instead of staying as a minimal ring.", advanced=True)
         self.addParameter(QgsProcessingParameterFeatureSink(
             self.OUTPUT, self.tr("Generalized contours"), QgsProcessing.TypeVectorLine))
+
+    def problem(self, parameters, context) -> str:
+        from ..core.generalize.params import GeneralizeParams
+        # the core's parameters, with their rules and messages (the command line's)
+        GeneralizeParams(method=self.METHODS[self.parameterAsEnum(parameters, self.METHOD, context)],
+                         source_scale=self.number(parameters, self.SOURCE_SCALE, context),
+                         target_scale=self.number(parameters, self.TARGET_SCALE, context),
+                         svo_mm=self.number(parameters, self.SVO_DIAMETER, context),
+                         svo=self.number(parameters, self.SVO, context))
+        return self.input_problem(parameters, context)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.generalize.params import GeneralizeParams

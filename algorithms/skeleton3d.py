@@ -97,18 +97,18 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             "is always read as elevation points.")
         add(QgsProcessingParameterNumber(
             self.OUTLIER_SIGMA, self.tr("Points mode: crust outlier factor n (mean + n·σ)"),
-            QgsProcessingParameterNumber.Double, 6.0, minValue=0.01),
+            QgsProcessingParameterNumber.Double, 6.0),
             "Reconstructed contour edges longer than the mean plus n standard deviations of their "
             "level are dropped.", advanced=True, decimals=2)
         self.add_scales()
         add(QgsProcessingParameterDistance(
             self.THRESHOLD, self.tr("Residual threshold (replaces the scale rule)"), None, self.INPUT,
-            optional=True, minValue=0.0),
+            optional=True),
             "When given, branches with a potential residual below this distance (in the layer's "
             "units) are pruned, whatever the scales.", advanced=True, decimals=2)
         add(QgsProcessingParameterNumber(
             self.MIN_AREA, self.tr("Structure lines: minimum contributing area (square layer units)"),
-            QgsProcessingParameterNumber.Double, None, optional=True, minValue=0.0),
+            QgsProcessingParameterNumber.Double, None, optional=True),
             "A valley or ridge line begins where the area draining into it reaches this many square "
             "units of the layer's CRS (as --min-area). Empty: a square of 8 contour spacings a side, "
             "the spacing being the median distance from a level's contour vertices to the next lower "
@@ -160,28 +160,22 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             add(QgsProcessingParameterFeatureSink(key, self.tr(label), kind, optional=optional,
                                                   createByDefault=by_default), help_text)
 
-    def checkParameterValues(self, parameters, context):  # noqa: N802
-        ok, message = super().checkParameterValues(parameters, context)
-        if not ok:
-            return ok, message
+    def problem(self, parameters, context) -> str:
         from ..core.contours import as_number
-        from ..core.model import InputError
-        raw = parameters.get(self.THRESHOLD)
-        if isinstance(raw, str):
-            # QGIS takes text that is not a number in an optional number as no value at all:
-            # parse it as processAlgorithm (and the command line) will, and refuse it now
-            try:
-                as_number(raw, "the residual threshold", strict=False)
-            except InputError as exc:
-                return False, str(exc)
+        from ..core.model import Params
         source = self.parameterAsSource(parameters, self.INPUT, context)
-        points = source is not None and (
-            self.MODES[self.parameterAsEnum(parameters, self.MODE, context)] == "points"
-            or QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry)
-        problem = (self.scales_problem(parameters, context)
-                   or self.input_problem(parameters, context, "points" if points else "contour lines")
-                   or domain_problem(self, parameters, context))
-        return not problem, problem
+        points = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)] == "points" or (
+            source is not None and QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry)
+        # the core's parameters, with their rules and messages (the command line's)
+        Params(mode="points" if points else "lines",
+               outlier_sigma=self.number(parameters, self.OUTLIER_SIGMA, context),
+               source_scale=self.number(parameters, self.SOURCE_SCALE, context),
+               target_scale=self.number(parameters, self.TARGET_SCALE, context),
+               svo_mm=self.number(parameters, self.SVO_DIAMETER, context),
+               threshold=self.number(parameters, self.THRESHOLD, context))
+        as_number(self.number(parameters, self.MIN_AREA, context), "the minimum contributing area", strict=True)
+        return (self.input_problem(parameters, context, "points" if points else "contour lines")
+                or domain_problem(self, parameters, context))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.contours import as_number

@@ -114,6 +114,73 @@ def test_parameter_types_as_native_algorithms(qgis_app):
     assert decimals == {2}
 
 
+NO_NUMERIC = ("LineString?crs=EPSG:32634&field=name:string&field=fid:integer",
+              [("LINESTRING(0 0, 10 0, 10 10)", ["a", 1])])
+
+
+@pytest.mark.parametrize("alg_id, extra, says", [
+    ("skeleton3d", {"THRESHOLD": -5}, "threshold must be a non-negative number of ground units, not -5"),
+    ("skeleton3d", {"THRESHOLD": "abc"}, "must be a number, not 'abc'"),
+    ("skeleton3d", {"SVO_DIAMETER": 0}, "svo-mm must be a positive number, not 0"),
+    ("skeleton3d", {"OUTLIER_SIGMA": -1}, "outlier-sigma must be a positive number, not -1"),
+    ("skeleton3d", {"TARGET_SCALE": 5000}, "the target scale 1:5000 is larger than the source scale 1:10000"),
+    ("skeleton3d", {"MIN_AREA": 0}, "the minimum contributing area must be a positive number, not 0"),
+    ("liopenshaw", {"SVO": -1}, "svo must be a positive distance in ground units, not -1"),
+    ("liopenshaw", {"TARGET_SCALE": 10000}, "the smallest visible object is 0 at equal scales"),
+    ("liopenshaw", {"SVO_DIAMETER": -0.6}, "svo-mm must be a positive number, not -0.6"),
+    ("contourdem", {"RESOLUTION": -5}, "must be a positive number, not -5"),
+    ("contourdem", {"RESOLUTION": 0}, "must be a positive number, not 0"),
+    ("contourdem", {"CAP": -1}, "must be a non-negative number, not -1"),
+    ("crustfrompoints", {"OUTLIER_SIGMA": 0}, "outlier-sigma must be a positive number, not 0"),
+])
+def test_every_parameter_is_checked_before_the_run_with_its_own_message(qgis_app, tmp_path, alg_id, extra, says):
+    """processing.run refuses a value before the run with the command line's rule and words,
+    not QGIS's "Incorrect parameter value for X"."""
+    import processing
+    params = {"INPUT": DEMO, "OUTPUT": str(tmp_path / "o.tif") if alg_id == "contourdem" else "TEMPORARY_OUTPUT",
+              "SKELETON": "TEMPORARY_OUTPUT", **extra}
+    params = {k: v for k, v in params.items()
+              if QgsApplication.processingRegistry().algorithmById(f"terrainskeleton:{alg_id}").parameterDefinition(k)}
+    with pytest.raises(QgsProcessingException) as err:
+        processing.run(f"terrainskeleton:{alg_id}", params)
+    assert says in str(err.value) and "Incorrect parameter value" not in str(err.value), str(err.value)
+    assert not os.path.exists(tmp_path / "o.tif")
+
+
+@pytest.mark.parametrize("alg_id", ["skeleton3d", "liopenshaw", "contourdem", "crustfrompoints"])
+def test_a_layer_without_elevations_is_refused_before_the_run_by_every_algorithm(qgis_app, tmp_path, alg_id):
+    lyr = memory_layer(*NO_NUMERIC)
+    alg = QgsApplication.processingRegistry().createAlgorithmById(f"terrainskeleton:{alg_id}")
+    context = QgsProcessingContext()
+    ok, msg = alg.checkParameterValues({"INPUT": lyr, "OUTPUT": str(tmp_path / "o.tif"),
+                                        "SKELETON": "TEMPORARY_OUTPUT"}, context)
+    assert not ok and ("no Z values" in msg or "no Z" in msg) and "fid" not in msg, msg
+
+
+def test_the_dialog_keeps_a_negative_number_for_the_check_to_refuse(qgis_app):
+    """Typed into the dialog, -5 stays -5 (a minimum on the widget turned it into "Not set" or
+    0.01 without a word), so that the check refuses it with its message."""
+    from processing.gui.AlgorithmDialog import AlgorithmDialog
+    from qgis.PyQt.QtCore import Qt
+    from qgis.PyQt.QtTest import QTest
+    from qgis.PyQt.QtWidgets import QAbstractSpinBox, QApplication
+    for alg_id, key in (("skeleton3d", "THRESHOLD"), ("skeleton3d", "SVO_DIAMETER"), ("contourdem", "RESOLUTION"),
+                        ("liopenshaw", "SVO")):
+        dialog = AlgorithmDialog(QgsApplication.processingRegistry().createAlgorithmById(f"terrainskeleton:{alg_id}"))
+        try:
+            dialog.show()
+            wrapper = dialog.mainWidget().wrappers[key]
+            spin = (wrapper.wrappedWidget().findChildren(QAbstractSpinBox) or [wrapper.wrappedWidget()])[0]
+            spin.lineEdit().selectAll()
+            QTest.keyClicks(spin.lineEdit(), "-5")
+            QTest.keyClick(spin.lineEdit(), Qt.Key_Tab)
+            QApplication.processEvents()
+            assert wrapper.parameterValue() == -5.0, (alg_id, key, wrapper.parameterValue())
+        finally:
+            dialog.close()
+            dialog.deleteLater()
+
+
 def test_check_parameter_values_before_any_output(qgis_app, tmp_path):
     """A missing field, a text field and a non-numeric threshold stop the run in
     checkParameterValues, before any output exists."""
@@ -704,6 +771,21 @@ def test_qgis_process_bad_input_message(qgis_process_env, tmp_path):
     assert p.returncode != 0
     assert "must be a number, not 'abc'" in p.stdout + p.stderr
     assert not any(o.exists() for o in outs)
+
+
+@pytest.mark.parametrize("alg_id, out", [("liopenshaw", "OUTPUT=o.gpkg"), ("contourdem", "OUTPUT=o.tif"),
+                                        ("skeleton3d", "SKELETON=o.gpkg"), ("crustfrompoints", "OUTPUT=o.gpkg")])
+def test_qgis_process_says_a_refused_input_once(qgis_process_env, tmp_path, alg_id, out):
+    """Checked before the run, a problem is printed once (one raised during a run is printed
+    three times by QGIS itself: docs/qgis.md says why)."""
+    src = demo_without_elevation_name(tmp_path)
+    name, value = out.split("=")
+    cmd = [QGIS_PROCESS, "run", f"terrainskeleton:{alg_id}", "--", f"INPUT={src}", f"{name}={tmp_path / value}"]
+    p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=300)
+    text = p.stdout + p.stderr
+    assert p.returncode != 0 and text.count("no elevation field was chosen") == 1, text
+    assert "numeric fields: hgt" in text and "fid" not in text.split("checking parameter values")[-1]
+    assert not (tmp_path / value).exists()
 
 
 def test_plugin_zip_installs_and_runs(tmp_path):
