@@ -21,7 +21,7 @@ from qgis.PyQt.QtCore import QByteArray
 from ..core.crs import is_undefined
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
 from .common import domain_problem, push_lines, read_domain, read_source
-from .naming import dem_details, output_name
+from .naming import dem_details, name_details, output_name
 from .styles import DemStyler
 
 HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour vertices (QGIS's
@@ -146,7 +146,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
             details = context.layerToLoadOnCompletionDetails(out)
             what = dem_details(report.grid.res_x, params.cap, CAP_DEFAULT,
                                like_layer.name() if like_layer is not None else None)
-            details.name = output_name(source.sourceName(), "DEM", what)
+            name_details(details, out, output_name(source.sourceName(), "DEM", what))
             styler = DemStyler(output_name(source.sourceName(), "hillshade", what), details.project)
             details.setPostProcessor(styler)
             sip.transferto(styler, styler)     # lives as long as the C++ side the context owns

@@ -86,7 +86,28 @@ def dem_details(cell: float, cap: float, default_cap: float, grid_of: str | None
     return out
 
 
+def is_temporary(dest) -> bool:
+    """Is ``dest`` a temporary output (a memory layer, or a file in Processing's temporary
+    folder, named like OUTPUT.tif)?"""
+    import os
+
+    from qgis.core import QgsProcessingUtils
+    text = str(dest or "")
+    if text.startswith("memory:") or "|" not in text and not os.path.isabs(text.split("|")[0]):
+        return True
+    folder = os.path.realpath(QgsProcessingUtils.tempFolder())
+    return os.path.realpath(text.split("|")[0]).startswith(folder + os.sep)
+
+
+def name_details(details, dest, name) -> None:
+    """Give the loaded layer ``name``: always for a temporary output (QGIS would call it after
+    its file, OUTPUT), for a file the user named only if they did not ask QGIS to name layers
+    after their files (Processing's "prefer file name" setting)."""
+    details.name = name
+    details.forceName = is_temporary(dest)
+
+
 def set_name(context, dest, name) -> None:
     """Name ``dest`` in the layer tree if QGIS is going to load it."""
     if dest and context.willLoadLayerOnCompletion(dest):
-        context.layerToLoadOnCompletionDetails(dest).name = name
+        name_details(context.layerToLoadOnCompletionDetails(dest), dest, name)

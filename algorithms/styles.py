@@ -289,8 +289,9 @@ def style_output(context, dest, kind, name, target_scale=None, hide_skeleton=Fal
     loaded unticked."""
     if not context.willLoadLayerOnCompletion(dest):
         return
+    from .naming import name_details
     details = context.layerToLoadOnCompletionDetails(dest)
-    details.name = name
+    name_details(details, dest, name)
     styler = OutputStyler(kind, details.project, target_scale,
                           hidden=hide_skeleton and kind in ("skeleton", "nodes"))
     details.setPostProcessor(styler)

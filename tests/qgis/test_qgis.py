@@ -426,6 +426,8 @@ def loaded_names(alg_id, params, outputs):
         params[key] = qgis_core.QgsProcessingOutputLayerDefinition("TEMPORARY_OUTPUT", QgsProject.instance())
     result, ok = alg.run(params, context, Recording())
     assert ok
+    # a temporary output is always given the name (QGIS would name it after its file, OUTPUT)
+    assert all(context.layerToLoadOnCompletionDetails(result[key]).forceName for key in outputs)
     return [context.layerToLoadOnCompletionDetails(result[key]).name for key in outputs]
 
 
