@@ -239,8 +239,13 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
             domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
             structure = "valleys" in sinks or "ridges" in sinks
-            run_skeleton(ContoursSource(contours, mode=mode), params, writer, spheres="spheres" in sinks,
+            levels = ContoursSource(contours, mode=mode)
+            n_levels = max(len(levels.elevations), 1)
+            # the bar moves inside a level too (one contour of millions of vertices is one level)
+            run_skeleton(levels, params, writer, spheres="spheres" in sinks,
                          progress=lambda done, total, _n: feedback.setProgress(5.0 + 95.0 * done / total),
+                         stage=lambda level, fraction, _n: feedback.setProgress(
+                             5.0 + 95.0 * (level + fraction) / n_levels),
                          cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
                          structure=structure, min_area=min_area)
             outputs = {}

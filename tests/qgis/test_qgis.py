@@ -703,6 +703,25 @@ def test_text_that_is_not_a_number_is_refused_naming_the_feature(qgis_app, tmp_p
         assert any(says in e and "field 'elev'" in e and "\n" not in e for e in feedback.errors), feedback.errors
 
 
+def test_progress_moves_inside_a_single_level(qgis_app):
+    """One level of the demo: the bar moves between 5 % and 100 % while the level is computed
+    (a contour of millions of vertices is one level of minutes)."""
+    lyr = QgsVectorLayer(f"{DEMO}|layername=contours", "one level", "ogr")
+    QgsProject.instance().addMapLayer(lyr)
+    try:
+        z = sorted({f["elev"] for f in lyr.getFeatures()})[len({f["elev"] for f in lyr.getFeatures()}) // 2]
+        lyr.selectByIds([f.id() for f in lyr.getFeatures() if f["elev"] == z])
+        feedback = Recording()
+        seen = []
+        feedback.progressChanged.connect(seen.append)
+        run_alg("terrainskeleton:skeleton3d", {"INPUT": QgsProcessingFeatureSourceDefinition(lyr.id(), True),
+                                               "SKELETON": "TEMPORARY_OUTPUT"}, feedback)
+        inside = sorted({round(p, 3) for p in seen if 5.0 < p < 100.0})
+        assert len(inside) >= 5, seen
+    finally:
+        QgsProject.instance().removeMapLayer(lyr.id())
+
+
 def test_every_algorithm_has_its_own_icon_and_a_name_the_toolbox_shows_whole(qgis_app):
     """The toolbox cuts names past about 32 characters; each algorithm is found by its icon."""
     _, provider = qgis_app
