@@ -242,10 +242,16 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             levels = ContoursSource(contours, mode=mode)
             n_levels = max(len(levels.elevations), 1)
             # the bar moves inside a level too (one contour of millions of vertices is one level)
+            # (the next level is computed before the one before it is reported done: never back)
+            shown = [0.0]
+
+            def forward(value):
+                shown[0] = max(shown[0], value)
+                feedback.setProgress(shown[0])
+
             run_skeleton(levels, params, writer, spheres="spheres" in sinks,
-                         progress=lambda done, total, _n: feedback.setProgress(5.0 + 95.0 * done / total),
-                         stage=lambda level, fraction, _n: feedback.setProgress(
-                             5.0 + 95.0 * (level + fraction) / n_levels),
+                         progress=lambda done, total, _n: forward(5.0 + 95.0 * done / total),
+                         stage=lambda level, fraction, _n: forward(5.0 + 95.0 * (level + fraction) / n_levels),
                          cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
                          structure=structure, min_area=min_area)
             outputs = {}

@@ -456,3 +456,19 @@ def test_progress_bar_moves_inside_a_level():
     p.update(1, 1, _fake_result(1000))
     assert p.bar.n == 1000
     p.close()
+
+
+def test_progress_bar_counts_each_level_once_when_the_next_runs_first():
+    """The engine computes level k + 1 before it reports level k done: the bar counts each
+    level's vertices once and ends at its total."""
+    from terrain_skeleton.core.cli.args import Progress
+    stream = _Tty()
+    p = Progress(2, 300, quiet=False, log=lambda m: None, stream=stream)
+    p.stage(0, 0.5, 100)
+    p.stage(1, 0.5, 200)                      # level 1 runs before level 0 is reported
+    assert p.bar.n == 150
+    p.update(1, 2, None, vertices=100)
+    assert p.bar.n == 200                     # level 0 whole, half of level 1
+    p.update(2, 2, None, vertices=200)
+    assert p.bar.n == 300
+    p.close()

@@ -99,8 +99,9 @@ class Progress:
         self.quiet = quiet
         self.bar = None
         self.seen = 0
-        #: vertices of the level under way counted by :meth:`stage` (the bar shows them)
-        self.partial = 0
+        #: vertices counted by :meth:`stage` for levels not done yet, by level (the next level is
+        #: computed before the one before it is reported done)
+        self.partial: dict = {}
         self.t0 = self.last = time.perf_counter()
         self.last_done = 0
         if not quiet and getattr(self.stream, "isatty", lambda: False)():
@@ -127,7 +128,7 @@ class Progress:
         else:
             n = int(getattr(getattr(result, "report", None), "input_samples", 0) or 0)
         self.seen += n
-        partial, self.partial = self.partial, 0
+        partial = self.partial.pop(done - 1, 0)
         if self.quiet:
             return
         if self.bar is not None:
@@ -152,15 +153,16 @@ class Progress:
         if self.quiet or vertices is None:
             return
         part = int(vertices * min(max(fraction, 0.0), 1.0))
-        if self.bar is not None:
-            if part > self.partial:
-                self.bar.update(part - self.partial)
-                self.partial = part
+        counted = self.partial.get(level, 0)
+        if part <= counted:
             return
-        self.partial = max(self.partial, part)
+        self.partial[level] = part
+        if self.bar is not None:
+            self.bar.update(part - counted)
+            return
         now = time.perf_counter()
         if now - self.last >= self.every:
-            seen = self.seen + self.partial
+            seen = self.seen + sum(self.partial.values())
             rate = seen / max(now - self.t0, 1e-9)
             left = (self.vertices - seen) / rate if rate > 0 else 0.0
             self.log(f"levels {level}/{self.levels} and {fraction:.0%} of level {level + 1}, {seen:,} vertices, "
