@@ -393,8 +393,9 @@ def test_text_in_a_dbf_numeric_field_is_refused_naming_the_feature(tmp_path, cap
 @pytest.mark.parametrize("tool", ["skeleton", "dem", "generalize"])
 def test_text_in_a_geopackage_real_column_is_refused_naming_the_feature(tmp_path, capsys, tool):
     """SQLite keeps 'about 150' in a REAL column; GDAL reads it as 0.0 without a word."""
-    import fiona
     import sqlite3
+
+    import fiona
     path = tmp_path / "c.gpkg"
     schema = {"geometry": "LineString", "properties": {"elev": "float"}}
     with fiona.open(path, "w", driver="GPKG", schema=schema, crs="EPSG:32633", SPATIAL_INDEX="NO") as dst:
