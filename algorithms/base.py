@@ -85,6 +85,8 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
     SOURCE_SCALE = "SOURCE_SCALE"
     TARGET_SCALE = "TARGET_SCALE"
     SVO_DIAMETER = "SVO_DIAMETER"
+    #: the core's names of the map scales' parameters (SPEC §8) and their keys here
+    SCALE_KEYS = {"source_scale": SOURCE_SCALE, "target_scale": TARGET_SCALE, "svo_mm": SVO_DIAMETER}
     #: the algorithm's own icon, icons/NAME.svg (default: its name())
     ICON_NAME = None
 
@@ -133,17 +135,6 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
             "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
             decimals=2)
 
-    def scales_problem(self, parameters, context) -> str:
-        """Why SOURCE_SCALE and TARGET_SCALE do not go together ("" when they do): the core's
-        rule and message (:func:`~..core.model.check_scales`)."""
-        from ..core.model import InputError, check_scales
-        try:
-            check_scales(self.parameterAsDouble(parameters, self.SOURCE_SCALE, context),
-                         self.parameterAsDouble(parameters, self.TARGET_SCALE, context))
-        except InputError as exc:
-            return str(exc)
-        return ""
-
     def elevation_field_of(self, parameters, context, what: str = "contour lines") -> tuple:
         """``(source, field, chosen)`` of INPUT and ELEVATION_FIELD; a one-line refusal when
         the input is missing or cannot give elevations."""
@@ -168,13 +159,16 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
 
     # -- checks before the run
 
+    def parameter_words(self, key: str) -> str:
+        """Parameter ``key`` as this door names it in a message: the dialog's label and the key
+        that ``processing.run`` and ``qgis_process`` take (``"Residual threshold" (THRESHOLD)``)."""
+        return f'"{self.parameterDefinition(key).description()}" ({key})'
+
     def number(self, parameters, key: str, context):
         """Number parameter ``key`` as the run reads it: None when empty (an optional one), the
         default when not given; text that is not a number, or not finite, raises InputError
         naming the parameter (QGIS would take it as no value). Its range is the core's rule."""
-        import math
-
-        from ..core.model import InputError
+        from ..core.contours import as_number
         raw = parameters.get(key)
         if isinstance(raw, QgsProperty):
             if raw.propertyType() != QgsProperty.StaticProperty:
@@ -183,14 +177,35 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
         if raw is None or (isinstance(raw, str) and not raw.strip()):
             default = self.parameterDefinition(key).defaultValue()
             return None if default is None else float(default)
-        what = self.parameterDefinition(key).description()
+        return as_number(raw, self.parameter_words(key), strict=None)
+
+    def core_rule(self, rule, keys: dict, parameters, context, **fixed):
+        """``rule(**fixed, **values)``: the core's parameters (or one parameter's rule) built
+        from this door's numbers, ``keys`` mapping each of the core's names to its QGIS key;
+        a value breaking its rule is refused with the core's words, the parameter named by
+        :meth:`parameter_words`.
+
+        Raises
+        ------
+        InputError
+        """
+        from ..core.model import InputError, ParameterError
+        values = {name: self.number(parameters, key, context) for name, key in keys.items()}
         try:
-            value = float(raw.strip() if isinstance(raw, str) else raw)
-        except (TypeError, ValueError):
-            raise InputError(f"{what}: must be a number, not {raw!r}") from None
-        if isinstance(raw, bool) or not math.isfinite(value):
-            raise InputError(f"{what}: must be a number, not {raw!r}")
-        return value
+            return rule(**fixed, **values)
+        except ParameterError as exc:
+            if exc.parameter not in keys:
+                raise
+            raise InputError(self.refusal(exc, keys)) from None
+
+    def refusal(self, exc, keys: dict) -> str:
+        """The one-line message of InputError ``exc``; a :class:`~..core.model.ParameterError`
+        of one of ``keys`` (the core's names to QGIS keys) names the parameter in this door's
+        words (:meth:`parameter_words`)."""
+        from ..core.model import ParameterError
+        if isinstance(exc, ParameterError) and exc.parameter in keys:
+            return exc.worded(self.parameter_words(keys[exc.parameter]))
+        return str(exc)
 
     def problem(self, parameters, context) -> str:
         """Why the run cannot go as given, in one line ("" when it can): each algorithm's rules

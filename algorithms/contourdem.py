@@ -93,18 +93,25 @@ class ContourDem(TerrainSkeletonAlgorithm):
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT, self.tr("DEM")))
 
+    def params_of(self, parameters, context, like=None, extent=None):
+        """The core's :class:`~..core.dem.run.DemParams` of a run, by their rules (a copied
+        grid ``like`` leaves the cell size out); a value breaking one is refused naming the
+        parameter (InputError)."""
+        from ..core.dem.run import DemParams
+        keys = self.number_keys() if like is None else {"cap": self.CAP}
+        return self.core_rule(DemParams, keys, parameters, context, like=like, extent=extent)
+
+    def number_keys(self) -> dict:
+        """The core's names of this algorithm's number parameters and their keys here."""
+        return {"cap": self.CAP, "resolution": self.RESOLUTION}
+
     def problem(self, parameters, context) -> str:
-        from ..core.contours import as_number
-        # the command line's rules for --resolution and --cap
-        as_number(self.number(parameters, self.RESOLUTION, context),
-                  self.parameterDefinition(self.RESOLUTION).description(), strict=True)
-        as_number(self.number(parameters, self.CAP, context), self.parameterDefinition(self.CAP).description(),
-                  strict=False)
+        self.params_of(parameters, context)
         return self.input_problem(parameters, context) or domain_problem(self, parameters, context)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.dem.grid import CopiedGrid
-        from ..core.dem.run import DemParams, run_dem
+        from ..core.dem.run import run_dem
         from ..core.model import Cancelled, Grid, InputError
 
         source, field, chosen = self.elevation_field_of(parameters, context)
@@ -115,7 +122,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
             contours, crs = read_source(self, source, field, "lines", context, feedback, field_chosen=chosen,
                                        layer=self.parameterAsVectorLayer(parameters, self.INPUT, context))
             like_layer = self.parameterAsRasterLayer(parameters, self.LIKE, context)
-            like = extent = resolution = None
+            like = extent = None
             if like_layer is not None:
                 e = like_layer.extent()
                 like = CopiedGrid(Grid(e.xMinimum(), e.yMaximum(), e.width() / like_layer.width(),
@@ -125,10 +132,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
                 if self.parameterAsString(parameters, self.EXTENT, context):
                     r = self.parameterAsExtent(parameters, self.EXTENT, context, crs)
                     extent = (r.xMinimum(), r.yMinimum(), r.xMaximum(), r.yMaximum())
-                if self.parameterAsString(parameters, self.RESOLUTION, context) not in ("", None):
-                    resolution = self.parameterAsDouble(parameters, self.RESOLUTION, context)
-            params = DemParams(cap=self.parameterAsDouble(parameters, self.CAP, context), resolution=resolution,
-                               extent=extent, like=like)
+            params = self.params_of(parameters, context, like=like, extent=extent)
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
             domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
             writer = DemWriter(out, crs, lambda done, rows: feedback.setProgress(80.0 + 20.0 * done / rows))
@@ -141,7 +145,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
             feedback.pushInfo("Cancelled")
             return {}
         except InputError as exc:
-            raise QgsProcessingException(str(exc)) from None
+            raise QgsProcessingException(self.refusal(exc, self.number_keys())) from None
         if context.willLoadLayerOnCompletion(out):
             details = context.layerToLoadOnCompletionDetails(out)
             what = dem_details(report.grid.res_x, params.cap, CAP_DEFAULT,

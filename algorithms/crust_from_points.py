@@ -56,20 +56,23 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
                                                              QgsProcessing.TypeVectorLine),
                            "One 3D line per reconstructed contour: elevation, closed.")
 
-    def problem(self, parameters, context) -> str:
+    def params_of(self, parameters, context):
+        """The core's :class:`~..core.model.Params` of the crust (points mode), by their rules."""
         from ..core.model import Params
-        Params(mode="points", outlier_sigma=self.number(parameters, self.OUTLIER_SIGMA, context))
+        return self.core_rule(Params, {"outlier_sigma": self.OUTLIER_SIGMA}, parameters, context, mode="points")
+
+    def problem(self, parameters, context) -> str:
+        self.params_of(parameters, context)
         return self.input_problem(parameters, context, "points")
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.levels import build_layers
-        from ..core.model import Cancelled, InputError, Params
+        from ..core.model import Cancelled, InputError
         from ..core.skeleton.crust import run_crust
 
         source, field, field_chosen = self.elevation_field_of(parameters, context, "points")
         try:
-            params = Params(mode="points",
-                            outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context))
+            params = self.params_of(parameters, context)
             contours, crs = read_source(self, source, field, "points", context, feedback, field_chosen=field_chosen,
                                         layer=self.parameterAsVectorLayer(parameters, self.INPUT, context))
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,

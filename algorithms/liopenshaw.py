@@ -90,14 +90,17 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         self.addParameter(QgsProcessingParameterFeatureSink(
             self.OUTPUT, self.tr("Generalized contours"), QgsProcessing.TypeVectorLine))
 
-    def problem(self, parameters, context) -> str:
+    def params_of(self, parameters, context):
+        """The core's :class:`~..core.generalize.params.GeneralizeParams` of a run, by their
+        rules; a value breaking one is refused naming the parameter (InputError)."""
         from ..core.generalize.params import GeneralizeParams
-        # the core's parameters, with their rules and messages (the command line's)
-        GeneralizeParams(method=self.METHODS[self.parameterAsEnum(parameters, self.METHOD, context)],
-                         source_scale=self.number(parameters, self.SOURCE_SCALE, context),
-                         target_scale=self.number(parameters, self.TARGET_SCALE, context),
-                         svo_mm=self.number(parameters, self.SVO_DIAMETER, context),
-                         svo=self.number(parameters, self.SVO, context))
+        return self.core_rule(GeneralizeParams, {**self.SCALE_KEYS, "svo": self.SVO}, parameters, context,
+                              method=self.METHODS[self.parameterAsEnum(parameters, self.METHOD, context)],
+                              topology=self.parameterAsBoolean(parameters, self.TOPOLOGY, context),
+                              drop_small_rings=self.parameterAsBoolean(parameters, self.DROP_SMALL_RINGS, context))
+
+    def problem(self, parameters, context) -> str:
+        self.params_of(parameters, context)
         return self.input_problem(parameters, context)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
@@ -106,17 +109,8 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         from ..core.model import Cancelled, InputError
 
         source, field, chosen = self.elevation_field_of(parameters, context)
-        svo_text = self.parameterAsString(parameters, self.SVO, context)
-        svo = self.parameterAsDouble(parameters, self.SVO, context) if svo_text not in ("", None, "None") else None
         try:
-            params = GeneralizeParams(
-                method=self.METHODS[self.parameterAsEnum(parameters, self.METHOD, context)],
-                source_scale=self.parameterAsDouble(parameters, self.SOURCE_SCALE, context),
-                target_scale=self.parameterAsDouble(parameters, self.TARGET_SCALE, context),
-                svo_mm=self.parameterAsDouble(parameters, self.SVO_DIAMETER, context),
-                svo=svo if svo else None,
-                topology=self.parameterAsBoolean(parameters, self.TOPOLOGY, context),
-                drop_small_rings=self.parameterAsBoolean(parameters, self.DROP_SMALL_RINGS, context))
+            params = self.params_of(parameters, context)
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         try:

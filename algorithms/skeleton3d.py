@@ -160,25 +160,28 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             add(QgsProcessingParameterFeatureSink(key, self.tr(label), kind, optional=optional,
                                                   createByDefault=by_default), help_text)
 
-    def problem(self, parameters, context) -> str:
-        from ..core.contours import as_number
+    def params_of(self, parameters, context, **fixed):
+        """The core's :class:`~..core.model.Params` of a run (``fixed``: mode, medial sampling),
+        by their rules; a value breaking one is refused naming the parameter (InputError)."""
         from ..core.model import Params
+        keys = {**self.SCALE_KEYS, "outlier_sigma": self.OUTLIER_SIGMA, "threshold": self.THRESHOLD}
+        return self.core_rule(Params, keys, parameters, context, **fixed)
+
+    def min_area_of(self, parameters, context) -> float | None:
+        """MIN_AREA by the core's rule (None: the default)."""
+        from ..core.structure import check_min_area
+        return self.core_rule(check_min_area, {"min_area": self.MIN_AREA}, parameters, context)
+
+    def problem(self, parameters, context) -> str:
         source = self.parameterAsSource(parameters, self.INPUT, context)
         points = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)] == "points" or (
             source is not None and QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry)
-        # the core's parameters, with their rules and messages (the command line's)
-        Params(mode="points" if points else "lines",
-               outlier_sigma=self.number(parameters, self.OUTLIER_SIGMA, context),
-               source_scale=self.number(parameters, self.SOURCE_SCALE, context),
-               target_scale=self.number(parameters, self.TARGET_SCALE, context),
-               svo_mm=self.number(parameters, self.SVO_DIAMETER, context),
-               threshold=self.number(parameters, self.THRESHOLD, context))
-        as_number(self.number(parameters, self.MIN_AREA, context), "the minimum contributing area", strict=True)
+        self.params_of(parameters, context, mode="points" if points else "lines")
+        self.min_area_of(parameters, context)
         return (self.input_problem(parameters, context, "points" if points else "contour lines")
                 or domain_problem(self, parameters, context))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
-        from ..core.contours import as_number
         from ..core.io.tables import (
             ARC_FIELDS,
             CRUST_FIELDS,
@@ -198,17 +201,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             feedback.pushInfo(self.tr("{} is a point layer: read in points mode (the contours are "
                                       "reconstructed from the points)").format(source.sourceName() or "The input"))
         try:
-            threshold = as_number(self.parameterAsString(parameters, self.THRESHOLD, context),
-                                  "the residual threshold", strict=False)
-            params = Params(mode=mode,
-                            outlier_sigma=self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context),
-                            source_scale=self.parameterAsDouble(parameters, self.SOURCE_SCALE, context),
-                            target_scale=self.parameterAsDouble(parameters, self.TARGET_SCALE, context),
-                            svo_mm=self.parameterAsDouble(parameters, self.SVO_DIAMETER, context),
-                            threshold=threshold,
-                            medial_sampling=self.parameterAsBool(parameters, self.MEDIAL_SAMPLING, context))
-            min_area = as_number(self.parameterAsString(parameters, self.MIN_AREA, context),
-                                 "the minimum contributing area", strict=True)
+            params = self.params_of(parameters, context, mode=mode,
+                                    medial_sampling=self.parameterAsBool(parameters, self.MEDIAL_SAMPLING, context))
+            min_area = self.min_area_of(parameters, context)
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None
         made = RunOutputs(self, parameters, context)

@@ -100,15 +100,16 @@ def no_elevation(source: str, what: str, numeric) -> str:
     return f"{source}: {what} has no Z values and no elevation field was chosen{numeric_fields_hint(numeric)}"
 
 
-def as_number(value, what: str, strict: bool = True) -> float | None:
+def as_number(value, what: str, strict: bool | None = True) -> float | None:
     """A parameter given as a number or text (``"37.5"``) as a float; None when empty.
 
-    Both doors parse their numeric parameters with this (the CLI's options, QGIS's
-    ``THRESHOLD``), so ``abc``, ``nan`` or a negative value are refused the same way.
+    Both doors parse their numeric parameters with this (the CLI's options, QGIS's number
+    parameters), so ``abc`` or ``nan`` are refused the same way; ``strict`` None leaves the
+    range to the parameter's own rule (the core's parameters, :class:`~.model.ParameterError`).
 
     Raises
     ------
-    InputError : not a number, not finite, or not > 0 (``strict``) / >= 0
+    InputError : not a number, not finite, or not > 0 (``strict``) / >= 0 (``strict`` False)
     """
     if value is None or (isinstance(value, str) and not value.strip()):
         return None
@@ -118,7 +119,9 @@ def as_number(value, what: str, strict: bool = True) -> float | None:
         number = float(value.strip() if isinstance(value, str) else value)
     except (TypeError, ValueError):
         raise InputError(f"{what} must be a number, not {value!r}") from None
-    if not (math.isfinite(number) and (number > 0 if strict else number >= 0)):
+    if not math.isfinite(number):
+        raise InputError(f"{what} must be a number, not {value!r}")
+    if strict is not None and not (number > 0 if strict else number >= 0):
         raise InputError(f"{what} must be a {'positive' if strict else 'non-negative'} number, not {value!r}")
     return number
 

@@ -33,6 +33,28 @@ class InputError(ValueError):
     """Bad input: the message is one line naming the file, field or feature at fault."""
 
 
+class ParameterError(InputError):
+    """A run parameter's value breaks its rule (SPEC §13). The rule and its words live here, in
+    the core, once; ``parameter`` is the parameter's name in the core (``svo_mm``, a field of
+    :class:`SkeletonParams`), and each door names it in its own words with :meth:`worded`: the
+    command line by its flag (``--svo-mm``), QGIS by the dialog's label and the parameter's key.
+    The message itself names it as the Python API does (``svo_mm must be a positive number, not 0``).
+
+    Parameters
+    ----------
+    parameter : the parameter's name in the core.
+    text : the message, with ``{name}`` where the parameter is named.
+    """
+
+    def __init__(self, parameter: str, text: str):
+        self.parameter, self.text = parameter, text
+        super().__init__(self.worded(parameter))
+
+    def worded(self, name: str) -> str:
+        """The message with the parameter called ``name``."""
+        return self.text.replace("{name}", name)
+
+
 class OutputError(InputError):
     """OUTPUT cannot be written (folder missing or read-only, disk full, file-size limit):
     a user's problem like bad input, one line naming the file."""
@@ -51,15 +73,28 @@ def is_real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def positive_number(value, name: str) -> float:
-    """``value`` as a float when it is a finite number above 0.
+def positive_number(value, name: str, what: str = "number") -> float:
+    """``value`` as a float when it is a finite number above 0: the rule of parameter ``name``
+    (its name in the core), ``what`` saying what it is ("distance in ground units").
 
     Raises
     ------
-    InputError naming ``name`` (the command line's option name: ``source-scale``, ...)
+    ParameterError
     """
     if not (is_real(value) and math.isfinite(value) and value > 0):
-        raise InputError(f"{name} must be a positive number, not {value!r}")
+        raise ParameterError(name, f"{{name}} must be a positive {what}, not {value!r}")
+    return float(value)
+
+
+def non_negative_number(value, name: str, what: str = "number") -> float:
+    """``value`` as a float when it is a finite number of at least 0 (as :func:`positive_number`).
+
+    Raises
+    ------
+    ParameterError
+    """
+    if not (is_real(value) and math.isfinite(value) and value >= 0):
+        raise ParameterError(name, f"{{name}} must be a non-negative {what}, not {value!r}")
     return float(value)
 
 
@@ -124,20 +159,16 @@ class SkeletonParams:
         if self.mode not in MODES:
             raise InputError(f"mode must be one of {', '.join(MODES)}, not {self.mode!r}")
         for name in ("outlier_sigma", "source_scale", "target_scale", "svo_mm", "sphere_factor"):
-            object.__setattr__(self, name, positive_number(getattr(self, name), name.replace("_", "-")))
+            object.__setattr__(self, name, positive_number(getattr(self, name), name))
         check_scales(self.source_scale, self.target_scale)
         if not (is_real(self.metres_per_unit) and math.isfinite(self.metres_per_unit) and self.metres_per_unit > 0):
             raise InputError(f"the CRS unit's length in metres must be positive, not {self.metres_per_unit!r}")
         object.__setattr__(self, "metres_per_unit", float(self.metres_per_unit))
         if self.medial_length is not None:
-            if not (is_real(self.medial_length) and math.isfinite(self.medial_length) and self.medial_length >= 0):
-                raise InputError("the medial sampling length must be a non-negative number, "
-                                 f"not {self.medial_length!r}")
-            object.__setattr__(self, "medial_length", float(self.medial_length))
+            object.__setattr__(self, "medial_length", non_negative_number(self.medial_length, "medial_length"))
         if self.threshold is not None:
-            if not (is_real(self.threshold) and math.isfinite(self.threshold) and self.threshold >= 0):
-                raise InputError(f"threshold must be a non-negative number of ground units, not {self.threshold!r}")
-            object.__setattr__(self, "threshold", float(self.threshold))
+            object.__setattr__(self, "threshold",
+                               non_negative_number(self.threshold, "threshold", "number of ground units"))
 
     @property
     def svo(self) -> float:
@@ -445,8 +476,7 @@ class Grid:
     @staticmethod
     def covering(xmin: float, ymin: float, xmax: float, ymax: float, resolution: float) -> "Grid":
         """The grid of square ``resolution`` cells aligned on multiples of it that covers a box."""
-        if not (math.isfinite(resolution) and resolution > 0):
-            raise InputError(f"--resolution must be a positive number, not {resolution!r}")
+        resolution = positive_number(resolution, "resolution")
         if not (xmax > xmin and ymax > ymin):
             raise InputError(f"the extent {xmin:g} {ymin:g} {xmax:g} {ymax:g} is empty "
                              "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")
@@ -455,5 +485,6 @@ class Grid:
         width = max(1, math.ceil((xmax - left) / resolution - 1e-9))
         height = max(1, math.ceil((top - ymin) / resolution - 1e-9))
         if width * height > 4_000_000_000:
-            raise InputError(f"a {resolution:g} cell size gives {width} x {height} cells; choose a larger --resolution")
+            raise ParameterError("resolution", f"a {resolution:g} cell size gives {width} x {height} cells; "
+                                 "choose a larger {name}")
         return Grid(left, top, resolution, resolution, width, height)

@@ -8,7 +8,7 @@ import sys
 import time
 
 from ..contours import as_number
-from ..model import Cancelled, ClusterError, InputError, OutputError
+from ..model import Cancelled, ClusterError, InputError, OutputError, ParameterError
 from ..runsafety import Interrupted, signals_as_interrupt, stop_signal
 
 
@@ -231,6 +231,10 @@ def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> i
             return run(args, log)
     except OutputError as exc:
         return fail(f"{str(exc).splitlines()[0]}; no output written")
+    except ParameterError as exc:
+        # the core's rule and words, the parameter named by its flag (the core's name is the dest)
+        flag = "--" + exc.parameter.replace("_", "-") if exc.parameter in vars(args) else exc.parameter
+        return fail(exc.worded(flag).splitlines()[0])
     except InputError as exc:
         return fail(str(exc).splitlines()[0] if str(exc) else "bad input")
     except Interrupted as exc:

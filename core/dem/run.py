@@ -20,7 +20,7 @@ from typing import Callable
 
 from ..domain import Domain
 from ..levels import build_layers
-from ..model import Contours, Grid, InputError, is_real
+from ..model import Contours, Grid, InputError, is_real, non_negative_number, positive_number
 from ..report import ReadReport
 from .grid import CopiedGrid, plan_grid, rasterize
 from .points import CAP, SIDE_SIGHT, SIDES
@@ -54,13 +54,9 @@ class DemParams:
     side: str = SIDE_SIGHT
 
     def __post_init__(self):
-        if not (is_real(self.cap) and math.isfinite(self.cap) and self.cap >= 0):
-            raise InputError(f"--cap must be a non-negative number, not {self.cap!r}")
-        object.__setattr__(self, "cap", float(self.cap))
+        object.__setattr__(self, "cap", non_negative_number(self.cap, "cap"))
         if self.resolution is not None:
-            if not (is_real(self.resolution) and math.isfinite(self.resolution) and self.resolution > 0):
-                raise InputError(f"--resolution must be a positive number, not {self.resolution!r}")
-            object.__setattr__(self, "resolution", float(self.resolution))
+            object.__setattr__(self, "resolution", positive_number(self.resolution, "resolution"))
         if self.extent is not None:
             box = tuple(self.extent)
             if len(box) != 4 or not all(is_real(v) and math.isfinite(v) for v in box):

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..domain import in_domain
 from ..geometry import cluster, cross2, hull_vertices
-from ..model import Cancelled, ContourLayer, InputError, Params
+from ..model import Cancelled, ContourLayer, InputError, Params, non_negative_number
 from .points import CAP, SIDE_SIGHT, SIDES, SkeletonPoints, face_sides, keep_bridges, level_points, medial_step
 from .tin import Tin, contour_vertices, make_tin
 
@@ -159,8 +159,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     from ..levels import plan_of
     from ..source import ContoursSource
 
-    if not (isinstance(cap, (int, float)) and math.isfinite(cap) and cap >= 0):
-        raise InputError(f"--cap must be a non-negative number, not {cap!r}")
+    non_negative_number(cap, "cap")
     layers = list(layers)
     if not layers:
         raise InputError("no contour levels in the input")

@@ -1,12 +1,11 @@
 """Parameters and reports of Li–Openshaw generalization (SPEC §8, §12, §13)."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import InputError, check_scales, is_real, positive_number
+from ..model import InputError, check_scales, positive_number
 
 METHODS = ("vector", "raster")
 
@@ -45,14 +44,14 @@ class GeneralizeParams:
         if self.method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         for name in ("source_scale", "target_scale", "svo_mm", "metres_per_unit"):
-            positive_number(getattr(self, name), name.replace("_", "-"))
+            positive_number(getattr(self, name), name)
         if self.svo is None:
             check_scales(self.source_scale, self.target_scale)
             if self.target_scale == self.source_scale:
                 raise InputError(f"the smallest visible object is 0 at equal scales (1:{self.target_scale:g}): "
                                  "give a smaller target scale, or an SVO")
-        elif not (is_real(self.svo) and math.isfinite(self.svo) and self.svo > 0):
-            raise InputError(f"svo must be a positive distance in ground units, not {self.svo!r}")
+        else:
+            positive_number(self.svo, "svo", "distance in ground units")
 
     @property
     def svo_metres(self) -> float:

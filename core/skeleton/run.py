@@ -31,7 +31,7 @@ from ..model import Arcs, Cancelled, ClusterError, ContourLayer, InputError, Lay
 from ..report import LevelReport, RunReport, threshold_line
 from ..runsafety import worker_init
 from ..source import source_of
-from ..structure import StructureBuilder
+from ..structure import StructureBuilder, check_min_area
 from .arcs import NO_ARCS, layer_arcs_counted
 from .graph import LayerContext
 from .skeleton import process_layer
@@ -334,6 +334,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     RunReport
     """
     say = log or (lambda line: None)
+    min_area = check_min_area(min_area)
     source = os.fspath(source) if isinstance(source, os.PathLike) else source
     output = os.fspath(output) if isinstance(output, os.PathLike) else output
     domain = os.fspath(domain) if isinstance(domain, os.PathLike) else domain

@@ -11,8 +11,8 @@ with interpolated heights), :mod:`.flow` drains each node to its steepest lower 
 :mod:`.builder` streams the levels through them (the skeleton run,
 :func:`~..skeleton.run.run_skeleton`, feeds it each level).
 """
-from .builder import MIN_AREA_SPACINGS, StructureBuilder, StructureLines
+from .builder import MIN_AREA_SPACINGS, StructureBuilder, StructureLines, check_min_area
 from .network import Lines, accumulate, network_lines, strahler
 
 __all__ = ["MIN_AREA_SPACINGS", "Lines", "StructureBuilder", "StructureLines", "accumulate",
-           "network_lines", "strahler"]
+           "check_min_area", "network_lines", "strahler"]

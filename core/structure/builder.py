@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..domain import nearest_segment
-from ..model import RIDGE, VALLEY, LayerResult
+from ..model import RIDGE, VALLEY, LayerResult, positive_number
 from .band import LevelIndex, band_vertices
 from .depressions import spill
 from .flow import CANDIDATES, segment_grid, steepest_lower
@@ -28,6 +28,17 @@ from .network import Lines, accumulate, network_lines
 #: a structure line begins where its contributing area reaches a square of this many contour
 #: spacings a side (the default ``min_area``, SPEC §18)
 MIN_AREA_SPACINGS = 8.0
+
+
+def check_min_area(min_area: float | None) -> float | None:
+    """``min_area`` as a float, None staying None (the default): the parameter's rule, an area
+    above 0 (SPEC §18), for every door.
+
+    Raises
+    ------
+    ~..model.ParameterError
+    """
+    return None if min_area is None else positive_number(min_area, "min_area")
 
 
 class _Graph:
@@ -139,7 +150,7 @@ class StructureBuilder:
     """
 
     def __init__(self, min_area: float | None = None, hull: np.ndarray | None = None):
-        self.min_area = min_area
+        self.min_area = check_min_area(min_area)
         self.hull = None if hull is None else np.asarray(hull, dtype=float).reshape(-1, 2)
         self.valleys = _Graph()
         self.ridges = _Graph()

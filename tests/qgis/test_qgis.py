@@ -119,23 +119,35 @@ NO_NUMERIC = ("LineString?crs=EPSG:32634&field=name:string&field=fid:integer",
 
 
 @pytest.mark.parametrize("alg_id, extra, says", [
-    ("skeleton3d", {"THRESHOLD": -5}, "threshold must be a non-negative number of ground units, not -5"),
-    ("skeleton3d", {"THRESHOLD": "abc"}, "must be a number, not 'abc'"),
-    ("skeleton3d", {"SVO_DIAMETER": 0}, "svo-mm must be a positive number, not 0"),
-    ("skeleton3d", {"OUTLIER_SIGMA": -1}, "outlier-sigma must be a positive number, not -1"),
+    ("skeleton3d", {"THRESHOLD": -5},
+     '"Residual threshold (replaces the scale rule)" (THRESHOLD) must be a non-negative number of ground units, '
+     "not -5.0"),
+    ("skeleton3d", {"THRESHOLD": "abc"},
+     '"Residual threshold (replaces the scale rule)" (THRESHOLD) must be a number, not \'abc\''),
+    ("skeleton3d", {"SVO_DIAMETER": 0},
+     '"Smallest visible diameter on the map (mm)" (SVO_DIAMETER) must be a positive number, not 0.0'),
+    ("skeleton3d", {"OUTLIER_SIGMA": -1},
+     '"Points mode: crust outlier factor n (mean + n·σ)" (OUTLIER_SIGMA) must be a positive number, not -1.0'),
     ("skeleton3d", {"TARGET_SCALE": 5000}, "the target scale 1:5000 is larger than the source scale 1:10000"),
-    ("skeleton3d", {"MIN_AREA": 0}, "the minimum contributing area must be a positive number, not 0"),
-    ("liopenshaw", {"SVO": -1}, "svo must be a positive distance in ground units, not -1"),
+    ("skeleton3d", {"MIN_AREA": 0},
+     '"Structure lines: minimum contributing area (square layer units)" (MIN_AREA) must be a positive number, '
+     "not 0.0"),
+    ("liopenshaw", {"SVO": -1},
+     '"Smallest visible object (replaces the scales)" (SVO) must be a positive distance in ground units, not -1.0'),
     ("liopenshaw", {"TARGET_SCALE": 10000}, "the smallest visible object is 0 at equal scales"),
-    ("liopenshaw", {"SVO_DIAMETER": -0.6}, "svo-mm must be a positive number, not -0.6"),
-    ("contourdem", {"RESOLUTION": -5}, "must be a positive number, not -5"),
-    ("contourdem", {"RESOLUTION": 0}, "must be a positive number, not 0"),
-    ("contourdem", {"CAP": -1}, "must be a non-negative number, not -1"),
-    ("crustfrompoints", {"OUTLIER_SIGMA": 0}, "outlier-sigma must be a positive number, not 0"),
+    ("liopenshaw", {"SVO_DIAMETER": -0.6},
+     '"Smallest visible diameter on the map (mm)" (SVO_DIAMETER) must be a positive number, not -0.6'),
+    ("contourdem", {"RESOLUTION": -5}, '"Cell size (ground units)" (RESOLUTION) must be a positive number, not -5.0'),
+    ("contourdem", {"RESOLUTION": 0}, '"Cell size (ground units)" (RESOLUTION) must be a positive number, not 0.0'),
+    ("contourdem", {"CAP": -1},
+     '"Cap c of r/d (a skeleton point rises at most c intervals)" (CAP) must be a non-negative number, not -1.0'),
+    ("crustfrompoints", {"OUTLIER_SIGMA": 0},
+     '"Outlier factor n (mean + n·σ)" (OUTLIER_SIGMA) must be a positive number, not 0.0'),
 ])
 def test_every_parameter_is_checked_before_the_run_with_its_own_message(qgis_app, tmp_path, alg_id, extra, says):
-    """processing.run refuses a value before the run with the command line's rule and words,
-    not QGIS's "Incorrect parameter value for X"."""
+    """processing.run refuses a value before the run with the core's rule (the command line's),
+    the parameter named by the dialog's label and its key, not QGIS's "Incorrect parameter
+    value for X"."""
     import processing
     params = {"INPUT": DEMO, "OUTPUT": str(tmp_path / "o.tif") if alg_id == "contourdem" else "TEMPORARY_OUTPUT",
               "SKELETON": "TEMPORARY_OUTPUT", **extra}
@@ -144,6 +156,9 @@ def test_every_parameter_is_checked_before_the_run_with_its_own_message(qgis_app
     with pytest.raises(QgsProcessingException) as err:
         processing.run(f"terrainskeleton:{alg_id}", params)
     assert says in str(err.value) and "Incorrect parameter value" not in str(err.value), str(err.value)
+    # named in this door's words, not by the command line's flags or the core's names
+    others = ("--", "svo-mm", "svo_mm", "outlier-", "outlier_", "min_area")
+    assert not any(w in str(err.value) for w in others), str(err.value)
     assert not os.path.exists(tmp_path / "o.tif")
 
 
