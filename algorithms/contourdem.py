@@ -1,4 +1,4 @@
-"""terrainskeleton:contourdem — Contours to DEM (skeleton-enhanced TIN), SPEC §16."""
+"""terrainskeleton:contourdem — DEM from contours (a skeleton-enhanced TIN), SPEC §16."""
 from __future__ import annotations
 
 from qgis.core import (

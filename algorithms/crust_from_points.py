@@ -1,4 +1,4 @@
-"""terrainskeleton:crustfrompoints — contour lines from elevation points (one-step crust)."""
+"""terrainskeleton:crustfrompoints — Contours from elevation points (the one-step crust)."""
 from __future__ import annotations
 
 import dataclasses

@@ -1,4 +1,5 @@
-"""terrainskeleton:skeleton3d — 3D terrain skeleton from contours."""
+"""terrainskeleton:skeleton3d — Terrain skeleton from contours (the 3D skeleton, its nodes and arcs, the
+structure lines)."""
 from __future__ import annotations
 
 from qgis.core import (
