@@ -17,7 +17,7 @@ from qgis.core import (
 from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
 from .common import RunOutputs, SinkWriter, domain_problem, fields_of, push_lines, read_domain, read_source
 from .naming import output_name, skeleton_details, structure_details
-from .styles import style_output
+from .styles import RunLayers, style_output
 
 HELP_TEXT = """Computes the 3D terrain skeleton of contour lines: for every elevation level the medial
 axis of its contours (Delaunay triangulation and Gold and Snoeyink's one-step crust/skeleton
@@ -251,6 +251,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                          cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
                          structure=structure, min_area=min_area)
             outputs = {}
+            run = RunLayers()
             for key, table, _, _, _ in plan:
                 if key not in dests:
                     continue
@@ -261,7 +262,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 details = (structure_details(params, Params(), min_area) if table in ("valleys", "ridges")
                            else skeleton_details(params, Params()))
                 style_output(context, dests[key], table, output_name(source.sourceName(), what, details),
-                             target_scale=params.target_scale, hide_skeleton=structure)
+                             target_scale=params.target_scale, hide_skeleton=structure, run=run)
                 outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:

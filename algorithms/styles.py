@@ -1,7 +1,9 @@
 """Styles and names for the outputs when QGIS loads them.
 
 Valleys and ridges (the structure lines) are blue and brown, wider with their Strahler order,
-higher orders on top; with them the per-level skeleton and its nodes are loaded unticked. The
+higher orders on top; with them the per-level skeleton and its nodes are loaded unticked, and
+a run's layers stand in the layer tree in :data:`TREE_ORDER` (the structure lines on top),
+whatever order QGIS loads them in. The
 skeleton is drawn by rules that follow the map's scale: internal branches always, the
 other branches only where they still read at the scale shown (their contour length, the
 potential residual, at least :data:`SHOWN_RESIDUAL_MM` on the map, and the branch itself at
@@ -69,6 +71,8 @@ NODE_MARKERS = (("summit", "triangle", "#b2182b", "2.6"), ("pit", "triangle", "#
                 ("junction", "circle", "#000000", "0.9"), ("end", "circle", "#8c8c8c", "0.6"))
 #: loaded unticked in the layer tree: there, but not drawn over the skeleton
 HIDDEN = ("pruned", "arcs")
+#: a run's outputs in the layer tree, top to bottom: the structure lines read first (SPEC §18)
+TREE_ORDER = ("valleys", "ridges", "nodes", "skeleton", "pruned", "arcs", "crust", "spheres")
 #: 3D colour of each output
 COLOURS_3D = {"skeleton": "#b2182b", "pruned": "#b4b4b4", "arcs": "#777777", "crust": "#6b4f2a",
               "spheres": "#9467bd", "valleys": "#1f5fb4", "ridges": "#8c510a"}
@@ -249,15 +253,45 @@ def round_decimal_fields(layer, decimals=DECIMALS):
                 "Min": -1.0e300, "Max": 1.0e300, "Step": 1.0}))
 
 
-class OutputStyler(QgsProcessingLayerPostProcessorInterface):
-    """Gives one loaded output layer of one run its style (a new styler per output per run)."""
+class RunLayers:
+    """The loaded outputs of one run, kept together in the layer tree in :data:`TREE_ORDER`:
+    QGIS loads a run's results in an order of its own (by their temporary names), so the
+    ridges could come under the skeleton in one run and above it in the next."""
 
-    def __init__(self, kind, project=None, target_scale=None, hidden=False):
+    def __init__(self):
+        self.ids = {}
+
+    def add(self, kind: str, layer, project) -> None:
+        """``layer`` (output ``kind``) is in ``project``'s layer tree: put the run's layers
+        loaded so far, those beside it, in order from where the topmost of them is."""
+        self.ids[kind] = layer.id()
+        root = project.layerTreeRoot()
+        node = root.findLayer(layer.id())
+        if node is None or node.parent() is None:
+            return
+        parent = node.parent()
+        ours = [(TREE_ORDER.index(k), root.findLayer(i)) for k, i in self.ids.items() if k in TREE_ORDER]
+        ours = sorted((rank, n) for rank, n in ours if n is not None and n.parent() is parent)
+        children = parent.children()
+        at = min(children.index(n) for _, n in ours)
+        for _, n in ours:
+            # the copy goes in first: a layer that left the tree would leave the project
+            parent.insertChildNode(at, n.clone())
+            parent.removeChildNode(n)
+            at += 1
+
+
+class OutputStyler(QgsProcessingLayerPostProcessorInterface):
+    """Gives one loaded output layer of one run its style (a new styler per output per run);
+    ``run``: the :class:`RunLayers` of the run's outputs, to keep them in order."""
+
+    def __init__(self, kind, project=None, target_scale=None, hidden=False, run=None):
         super().__init__()
         self.kind = kind
         self.project = project
         self.target_scale = target_scale
         self.hidden = hidden
+        self.run = run
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802
         if self.kind == "skeleton":
@@ -274,26 +308,28 @@ class OutputStyler(QgsProcessingLayerPostProcessorInterface):
         if r3d is not None:
             layer.setRenderer3D(r3d)
         round_decimal_fields(layer)
-        if self.kind in HIDDEN or self.hidden:
-            project = self.project or layer.project() or context.project()
-            node = project.layerTreeRoot().findLayer(layer.id()) if project is not None else None
+        project = self.project or layer.project() or context.project()
+        if (self.kind in HIDDEN or self.hidden) and project is not None:
+            node = project.layerTreeRoot().findLayer(layer.id())
             if node is not None:
                 node.setItemVisibilityChecked(False)
+        if self.run is not None and project is not None:
+            self.run.add(self.kind, layer, project)
         layer.triggerRepaint()
 
 
-def style_output(context, dest, kind, name, target_scale=None, hide_skeleton=False):
+def style_output(context, dest, kind, name, target_scale=None, hide_skeleton=False, run=None):
     """Name and style ``dest`` if QGIS is going to load it; ``target_scale``: the map scale the
     skeleton was pruned for (the nodes' junctions and ends appear at larger scales); with
     ``hide_skeleton`` (the structure lines are made) the per-level skeleton and its nodes are
-    loaded unticked."""
+    loaded unticked; ``run``: the run's :class:`RunLayers` (its outputs kept in order)."""
     if not context.willLoadLayerOnCompletion(dest):
         return
     from .naming import name_details
     details = context.layerToLoadOnCompletionDetails(dest)
     name_details(details, dest, name)
     styler = OutputStyler(kind, details.project, target_scale,
-                          hidden=hide_skeleton and kind in ("skeleton", "nodes"))
+                          hidden=hide_skeleton and kind in ("skeleton", "nodes"), run=run)
     details.setPostProcessor(styler)
     # the context owns the C++ side and deletes it when the run's context ends. The Python side
     # would be collected as soon as this function returns (``details`` is a temporary wrapper)

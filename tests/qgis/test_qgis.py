@@ -431,6 +431,56 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
         project.removeMapLayer(lyr.id())
 
 
+@pytest.mark.parametrize("load_order", ["as given", "reversed", "structure lines first", "structure lines last"])
+def test_a_runs_layers_stand_in_one_order_in_the_layer_tree_whatever_order_qgis_loads_them(qgis_app, load_order):
+    """QGIS loads a run's results in an order of its own (by their temporary names); in the tree
+    they end up valleys, ridges, nodes, skeleton, pruned branches, arcs, top to bottom, beside a
+    layer that was there before, in a results group too."""
+    lyr = QgsVectorLayer(f"{DEMO}|layername=contours", "baranja", "ogr")
+    project = QgsProject.instance()
+    project.addMapLayer(lyr)
+    try:
+        lyr.selectByIds([f.id() for f in lyr.getFeatures() if f["elev"] >= 190])
+        alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+        context = QgsProcessingContext()
+        context.setProject(project)
+        params = {"INPUT": QgsProcessingFeatureSourceDefinition(lyr.id(), True)}
+        for key in ("SKELETON", "PRUNED", "ARCS", "NODES", "VALLEYS", "RIDGES"):
+            params[key] = qgis_core.QgsProcessingOutputLayerDefinition("TEMPORARY_OUTPUT", project)
+        result, ok = alg.run(params, context, Recording())
+        assert ok
+        details = list(context.layersToLoadOnCompletion().items())
+        kinds = {dest: d.name.split(" — ")[1].split(" 1:")[0] for dest, d in details}
+        order = {"as given": details, "reversed": details[::-1],
+                 "structure lines first": sorted(details, key=lambda t: kinds[t[0]] not in ("valleys", "ridges")),
+                 "structure lines last": sorted(details, key=lambda t: kinds[t[0]] in ("valleys", "ridges"))}
+        group = project.layerTreeRoot().insertGroup(0, "results") if load_order == "reversed" else None
+        for dest, d in order[load_order]:
+            out = context.getMapLayer(dest)
+            d.setOutputLayerName(out)          # as QGIS loads a result
+            context.temporaryLayerStore().takeMapLayer(out)
+            if group is not None:          # Processing's "results group" setting: appended to the group
+                project.addMapLayer(out, False)
+                group.addLayer(out)
+            else:
+                project.addMapLayer(out)
+            d.postProcessor().postProcessLayer(out, context, Recording())
+        parent = group or project.layerTreeRoot()
+        tree = [n.layer().name() for n in parent.children()]
+        assert tree[:6] == ["baranja — valleys", "baranja — ridges", "baranja — nodes 1:50 000",
+                            "baranja — skeleton 1:50 000", "baranja — pruned branches 1:50 000",
+                            "baranja — arcs between levels 1:50 000"], tree
+        if group is None:
+            assert tree[6:] == ["baranja"], tree          # the input stays where it was, below
+        checked = {n.layer().name(): n.itemVisibilityChecked() for n in parent.findLayers()}
+        assert [name for name, on in checked.items() if on] == ["baranja — valleys", "baranja — ridges"] + (
+            [] if group else ["baranja"])
+    finally:
+        for other in list(project.mapLayers().values()):
+            project.removeMapLayer(other.id())
+        project.layerTreeRoot().removeAllChildren()
+
+
 def loaded_names(alg_id, params, outputs):
     """The layer-tree names QGIS would give the ``outputs`` of one run (loaded as the toolbox does)."""
     alg = QgsApplication.processingRegistry().createAlgorithmById(alg_id)
