@@ -32,7 +32,7 @@ capped below the next level. Cells
 outside the data domain (the contours' convex hull, or the polygons given) are nodata.
 
 Grid: copy the grid of an existing raster, or give a cell size and an extent (default: the
-contours' bounding box, about 1000 cells along its longer side).
+contours' bounding box; the default cell a quarter of the contours' spacing).
 
 Output: a Float32, compressed GeoTIFF in the contours' CRS (geographic layers go to the UTM zone
 of their centre), the same as the command line terrain-dem INPUT -o DEM.tif."""
@@ -74,8 +74,9 @@ class ContourDem(TerrainSkeletonAlgorithm):
         add(QgsProcessingParameterNumber(
             self.RESOLUTION, self.tr("Cell size (ground units)"), QgsProcessingParameterNumber.Double,
             None, optional=True),
-            "Size of the square cells in the contours' CRS unit. Empty: a round size giving about "
-            "1000 cells along the longer side. Not used with a grid raster.")
+            "Size of the square cells in the contours' CRS unit. Empty: a quarter of the contours' "
+            "spacing (the median distance between neighbouring levels), rounded to 1, 2 or 5 times a "
+            "power of ten, between 250 and 4000 cells along the longer side. Not used with a grid raster.")
         add(QgsProcessingParameterRasterLayer(
             self.LIKE, self.tr("Copy the grid of this raster"), optional=True),
             "The DEM gets this raster's extent and cells; it must be in the contours' CRS.")

@@ -37,8 +37,8 @@ class DemParams:
         c, the largest r/d: a skeleton point rises at most c times the interval (0: the plain
         TIN of the contour vertices).
     resolution : float or None
-        Cell size in the CRS's unit; None: a round size giving about 1000 cells along the
-        longer side of the extent.
+        Cell size in the CRS's unit; None: a quarter of the contours' spacing, rounded, between
+        250 and 4000 cells along the longer side of the extent (:func:`~.grid.default_resolution`).
     extent : (xmin, ymin, xmax, ymax) or None
         Area of the grid in the output CRS; None: the contours' bounding box.
     like : CopiedGrid, the path of a raster, or None
