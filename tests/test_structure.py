@@ -286,3 +286,19 @@ def test_saddle_ridge_over_the_pass_to_both_summits(saddle):
     # the crest from summit to summit over the pass is one network
     on_crest = [f for f in ridges if ((np.abs(f[:, 1]) < 15.0) & (np.abs(f[:, 0]) < 400.0)).any()]
     assert len(pts) and components(on_crest) == 1
+
+
+@pytest.mark.gdal
+@pytest.mark.parametrize("name", ["tilted_v", "two_valleys", "cone"])
+def test_no_line_runs_along_the_data_border(name, request):
+    # water reaching the data's border leaves it there: no valley or ridge runs along the
+    # border from contour end to contour end (the tilted V's rims and the cone's foot did, by
+    # 1.8 km and 0.6 km, before nodes at the border became outlets)
+    out = request.getfixturevalue(name)[0]
+    z, x0, y0 = terrains.grid(getattr(terrains, name), 600.0, 10.0)
+    pts = np.concatenate([p[0] for p in terrains.contour_parts(z, x0, y0, 10.0, 10.0)])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    for kind in ("valleys", "ridges"):
+        for f in out[kind][0]:
+            d = np.minimum(np.min(f[:, :2] - lo, axis=1), np.min(hi - f[:, :2], axis=1))
+            assert not ((d[1:] < 10.0) & (d[:-1] < 10.0)).any(), f"a {kind} step along the border"

@@ -28,6 +28,12 @@ from .network import Lines, accumulate, network_lines
 #: a structure line begins where its contributing area reaches a square of this many contour
 #: spacings a side (the default ``min_area``, SPEC §18)
 MIN_AREA_SPACINGS = 8.0
+#: nodes this many contour spacings from the data's border or nearer are outlets: the water
+#: leaves the data there (a flow router on a DEM beyond the data would take it on), it does not
+#: run along the border from contour end to contour end
+EDGE_SPACINGS = 0.5
+#: chains ending this many contour spacings from the data's border or nearer leave the data there
+OUTLET_SPACINGS = 2.0
 
 
 def check_min_area(min_area: float | None) -> float | None:
@@ -194,10 +200,11 @@ class StructureBuilder:
         return valleys, ridges, min_area
 
     def _border(self, spacing: float):
-        """A test of nodes near the data's border: within two contour spacings of the hull."""
+        """A test of nodes near the data's border: ``near(xy, spacings)``, within that many
+        contour spacings of the hull."""
         hull = self.hull
 
-        def near(xy):
+        def near(xy, spacings):
             h = hull
             if h is None or len(h) < 3:
                 from scipy.spatial import ConvexHull, QhullError
@@ -208,7 +215,7 @@ class StructureBuilder:
             if len(xy) == 0:
                 return np.zeros(0, dtype=bool)
             d, _ = nearest_segment(xy, h, np.roll(h, -1, axis=0))
-            return d <= 2.0 * spacing
+            return d <= spacings * spacing
         return near
 
     def _band(self, graph: _Graph, own: LevelIndex, other: LevelIndex | None, landform: int,
@@ -262,13 +269,15 @@ class StructureBuilder:
 
 def _lines(graph: _Graph, min_area: float, sign: float, border) -> StructureLines:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
-    (chains ending where ``border`` says are outlets), cut into pieces of one slope."""
+    (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
+    cut into pieces of one slope."""
     xy, h, area, target, contour, cand = graph.arrays()
+    target = np.where(border(xy, EDGE_SPACINGS), -1, target)
     segs = graph.contour_segments()
     grid = segment_grid(xy[segs[:, 0]], xy[segs[:, 1]], xy) if len(segs) else None
     outlet = np.zeros(len(target), dtype=bool)
     sinks = np.flatnonzero(target < 0)
-    outlet[sinks] = border(xy[sinks])
+    outlet[sinks] = border(xy[sinks], OUTLET_SPACINGS)
 
     def crosses(a, b):
         return grid.crosses(xy[a], xy[b]) if grid is not None else np.zeros(len(a), dtype=bool)
