@@ -62,3 +62,9 @@ def saddle(x, y):
     """Two round hills at (±400, 0) with a saddle between them at the origin."""
     return 100.0 + 80.0 * (np.exp(-((x - 400) ** 2 + y ** 2) / (2 * 250.0 ** 2))
                            + np.exp(-((x + 400) ** 2 + y ** 2) / (2 * 250.0 ** 2)))
+
+
+def two_hills(x, y):
+    """Two round hills of different heights (180 and 140) on a plain at 100, 600 apart."""
+    return (100.0 + 80.0 * np.exp(-((x + 300.0) ** 2 + y ** 2) / 150.0 ** 2)
+            + 40.0 * np.exp(-((x - 300.0) ** 2 + y ** 2) / 120.0 ** 2))

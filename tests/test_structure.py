@@ -302,3 +302,25 @@ def test_no_line_runs_along_the_data_border(name, request):
         for f in out[kind][0]:
             d = np.minimum(np.min(f[:, :2] - lo, axis=1), np.min(hi - f[:, :2], axis=1))
             assert not ((d[1:] < 10.0) & (d[:-1] < 10.0)).any(), f"a {kind} step along the border"
+
+
+@pytest.mark.gdal
+def test_contributing_areas_add_up_to_the_data(monkeypatch):
+    # every contour vertex stands for a strip of terrain: over a level's contours the strips
+    # tile the band to the next level, so all of them together are the data's area. The
+    # summit ring of the lower hill has no higher contour inside; its strip reached across the
+    # plain to the other hill, and the ridges' strips summed to 1.23 times the data's area
+    from scipy.spatial import ConvexHull
+
+    from terrain_skeleton.core.structure import builder
+    made = []
+    finish = builder.StructureBuilder.finish
+
+    def keep(self):
+        made.append(self)
+        return finish(self)
+    monkeypatch.setattr(builder.StructureBuilder, "finish", keep)
+    structure_of(terrains.two_hills)
+    for graph in (made[0].valleys, made[0].ridges):
+        xy, _, area, *_ = graph.arrays()
+        assert area.sum() == pytest.approx(ConvexHull(xy).volume, rel=0.15)

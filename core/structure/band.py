@@ -139,10 +139,14 @@ def _thin(xy: np.ndarray, r: np.ndarray, cell: float, ids: np.ndarray) -> np.nda
 
 @dataclass(frozen=True)
 class BandVertices:
-    """Voronoi vertices of one level inside the band toward a neighbour level, with heights."""
+    """Voronoi vertices of one level inside the band toward a neighbour level, with heights;
+    ``medial`` the level's Voronoi vertices of that side before the band's bounds, with the
+    largest clearance of each one's face."""
 
     xy: np.ndarray                # (k, 2)
     h: np.ndarray                 # (k,)
+    medial: np.ndarray = None     # (m, 2)
+    face_clearance: np.ndarray = None   # (m,)
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -168,18 +172,20 @@ def band_vertices(own: LevelIndex, landform: int, other: LevelIndex | None,
     level = own.level
     s = level.surface
     if s is None or len(s.simplices) == 0:
-        return BandVertices(np.zeros((0, 2)), np.zeros(0))
+        return BandVertices(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
     sel = np.flatnonzero((s.landform == landform) & s.bounded)
     sel = _thin(s.centres[sel], s.radii[sel], own.step, sel)
     xy, r = s.centres[sel], s.radii[sel]
+    medial = xy
+    face = s.face[sel]
+    rmax = np.zeros(int(s.face.max()) + 1 if len(s.face) else 0)
+    np.maximum.at(rmax, face, r)
+    face_r = rmax[face]
     z = level.elevation
     sign = -1.0 if landform == VALLEY else 1.0
     if other is None or other.tree is None:
-        face = s.face[sel]
-        rmax = np.zeros(int(s.face.max()) + 1 if len(s.face) else 0)
-        np.maximum.at(rmax, face, r)
-        frac = END_BAND * r / np.maximum(rmax[face], 1e-300)
-        return BandVertices(xy, z + sign * interval * frac)
+        frac = END_BAND * r / np.maximum(face_r, 1e-300)
+        return BandVertices(xy, z + sign * interval * frac, medial, face_r)
     dz = abs(other.level.elevation - z)
     d, nearest = other.near(xy)
     # below the level below (valleys) or above the level above (ridges): not in this band. A
@@ -191,4 +197,38 @@ def band_vertices(own: LevelIndex, landform: int, other: LevelIndex | None,
     inside[walk] = other.side(xy[walk], nearest[walk]) != landform
     xy, r, d = xy[inside], r[inside], d[inside]
     frac = r / np.maximum(r + d, 1e-300)
-    return BandVertices(xy, z + sign * dz * frac)
+    return BandVertices(xy, z + sign * dz * frac, medial, face_r)
+
+
+#: a strip this many times wider than the band's median is checked for facing the other level
+WIDE_STRIP = 2.0
+
+
+def strip_width(own: LevelIndex, other: LevelIndex, band: BandVertices, landform: int,
+                gap: np.ndarray, nearest: np.ndarray) -> np.ndarray:
+    """The width of the strip of terrain each contour vertex of ``own`` stands for (SPEC §18:
+    its contributing area is its contour length times this): the distance ``gap`` to the
+    ``other`` level's nearest sample (index ``nearest``), where that sample lies on the
+    band's side of the contour (``landform``); else the largest clearance of the band-side
+    face the vertex borders, its medial axis, where the strips of facing contours meet.
+
+    A summit ring with no higher contour inside (or a pit ring) is nearest to the next level
+    on the far side of its own contour, often on another hill: its strip reached across the
+    valley between them, and the ridges' areas summed to over a fifth more than the data's.
+    Only the strips wider than :data:`WIDE_STRIP` times the median are tested (a point just
+    off the vertex toward the other level's sample, located in the level's triangulation).
+    """
+    out = np.array(gap, dtype=float)
+    if own.tree is None or other.surface is None or not len(band.medial) or not len(out):
+        return out
+    wide = np.flatnonzero(out > WIDE_STRIP * np.median(out))
+    if not len(wide):
+        return out
+    v = own.contour.xy[wide]
+    toward = other.surface.points[nearest[wide]] - v
+    step = 1e-3 * np.minimum(own.step, out[wide])
+    probe = v + toward / np.maximum(np.hypot(*toward.T), 1e-300)[:, None] * step[:, None]
+    away = own.side(probe, own.near(probe)[1]) != landform
+    medial = cKDTree(band.medial).query(v[away])[1]
+    out[wide[away]] = np.minimum(out[wide[away]], band.face_clearance[medial])
+    return out

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..domain import nearest_segment
 from ..model import RIDGE, VALLEY, LayerResult, positive_number
-from .band import LevelIndex, band_vertices
+from .band import LevelIndex, band_vertices, strip_width
 from .depressions import spill
 from .flow import CANDIDATES, segment_grid, steepest_lower
 from .network import Lines, accumulate, network_lines
@@ -239,10 +239,10 @@ class StructureBuilder:
             lcn = other.contour
             band = band_vertices(own, landform, other)
             lcn_xy, lcn_h = lcn.xy, np.full(len(lcn), other.level.elevation)
-            gap = other.near(ucn.xy)[0]             # own contour to the other's: the strip width
+            gap, nearest = other.near(ucn.xy)       # own contour to the other's
             if landform == VALLEY:
                 self._spacing.append(gap[np.isfinite(gap)])
-            gap = np.where(np.isfinite(gap), gap, 0.0)
+            gap = strip_width(own, other, band, landform, np.where(np.isfinite(gap), gap, 0.0), nearest)
         tgt_xy = np.concatenate([band.xy, lcn_xy])
         tgt_h = sign * np.concatenate([band.h, lcn_h])
         src_xy = np.concatenate([ucn.xy, band.xy])
