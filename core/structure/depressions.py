@@ -74,18 +74,27 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     order = np.lexsort((w, key))
     a, b, w, lo, hi, key = a[order], b[order], w[order], lo[order], hi[order], key[order]
     # the lowest pass between each two basins whose step crosses no contour: test the lowest
-    # of each pair, drop those that cross, and again (a few rounds)
+    # of each pair, drop those that cross, and again; a pair whose lowest crossed has its next
+    # 2, 4, 8, ... tested at once (as many rounds as the log of the most that cross)
     alive = np.ones(len(a), dtype=bool)
     checked = np.zeros(len(a), dtype=bool)
+    group = np.cumsum(np.append(True, key[1:] != key[:-1])) - 1 if len(key) else np.zeros(0, dtype=np.int64)
+    rank = np.arange(len(a)) - np.searchsorted(key, key) if len(key) else group
+    width = np.zeros(int(group[-1]) + 1 if len(group) else 0, dtype=np.int64)
     while True:
         idx = np.flatnonzero(alive)
         first = idx[np.append(True, key[idx][1:] != key[idx][:-1])] if len(idx) else idx
-        test = first[~checked[first]]
-        if len(test) == 0:
+        open_ = first[~checked[first]]
+        if len(open_) == 0:
             break
+        g = group[open_]
+        upto = np.full(len(width), -1, dtype=np.int64)
+        upto[g] = rank[open_] + width[g]
+        test = np.flatnonzero(alive & ~checked & (rank <= upto[group]))
         bad = crosses(a[test], b[test])
         checked[test] = True
         alive[test[bad]] = False
+        width[g] = 2 * width[g] + 1
     a, b, w, lo, hi = a[first], b[first], w[first], lo[first], hi[first]
     # the root: outlets join at the lowest cost, other sinks above every pass (their own
     # height decides which of a closed group keeps the water)
