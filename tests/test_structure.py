@@ -324,3 +324,15 @@ def test_contributing_areas_add_up_to_the_data(monkeypatch):
     for graph in (made[0].valleys, made[0].ridges):
         xy, _, area, *_ = graph.arrays()
         assert area.sum() == pytest.approx(ConvexHull(xy).volume, rel=0.15)
+
+
+def test_border_distance_inside_a_convex_polygon():
+    from terrain_skeleton.core.structure.builder import border_distance
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    pts = np.array([[2.0, 3.0], [5.0, 5.0], [9.5, 1.0], [12.0, 5.0]])
+    for hull in (square, square[::-1]):                     # either orientation
+        assert border_distance(pts, hull).tolist() == pytest.approx([2.0, 5.0, 0.5, -2.0])
+    # a triangle: the foot on the nearest edge's line, (0, 0)-(4, 0)-(0, 3): from (1, 1) the
+    # hypotenuse 3x + 4y = 12 is 5 / 5 = 1 away, the legs 1
+    tri = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]])
+    assert border_distance(np.array([[1.0, 1.0], [0.5, 2.0]]), tri).tolist() == pytest.approx([1.0, 0.5])

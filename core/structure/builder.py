@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..domain import nearest_segment
 from ..model import RIDGE, VALLEY, LayerResult, positive_number
 from .band import LevelIndex, band_vertices, strip_width
 from .depressions import spill
@@ -214,8 +213,7 @@ class StructureBuilder:
                     return np.ones(len(xy), dtype=bool)
             if len(xy) == 0:
                 return np.zeros(0, dtype=bool)
-            d, _ = nearest_segment(xy, h, np.roll(h, -1, axis=0))
-            return d <= spacings * spacing
+            return border_distance(xy, h) <= spacings * spacing
         return near
 
     def _band(self, graph: _Graph, own: LevelIndex, other: LevelIndex | None, landform: int,
@@ -265,6 +263,26 @@ class StructureBuilder:
         graph.add(ucn.xy, src_h[:n_own], ucn.strip * gap, glob[:n_own], True, gcand[:n_own], seg)
         graph.add(band.xy, sign * band.h, np.zeros(nb), glob[n_own:], False, gcand[n_own:])
         return base
+
+
+def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
+    """(k,) distance of each point inside the convex polygon ``hull`` (either orientation) to
+    its border: the least distance to the lines of its edges (inside a convex polygon the
+    nearest point of the border is the foot on one of them). A point outside gets the least
+    signed distance, negative. Whole-array, in chunks of ``chunk`` points."""
+    h = np.asarray(hull, dtype=float).reshape(-1, 2)
+    e = np.roll(h, -1, axis=0) - h
+    length = np.hypot(*e.T)
+    keep = length > 0
+    h, e, length = h[keep], e[keep], length[keep]
+    area2 = float(np.sum(h[:, 0] * np.roll(h[:, 1], -1) - np.roll(h[:, 0], -1) * h[:, 1]))
+    inward = np.column_stack([-e[:, 1], e[:, 0]]) / length[:, None] * (1.0 if area2 > 0 else -1.0)
+    offset = np.einsum("ij,ij->i", h, inward)
+    out = np.empty(len(xy))
+    for k in range(0, len(xy), chunk):
+        p = xy[k:k + chunk]
+        out[k:k + chunk] = (p @ inward.T - offset).min(axis=1)
+    return out
 
 
 def _lines(graph: _Graph, min_area: float, sign: float, border) -> StructureLines:
