@@ -43,7 +43,7 @@ def guess_elevation_field(field_names_numeric: list[str]) -> str | None:
     names, case-insensitively; None when there is none or the match is ambiguous (two fields
     differing only in case). ``fid`` is never chosen.
     """
-    by_name = {}
+    by_name: dict[str, list[str]] = {}
     for name in field_names_numeric:
         by_name.setdefault(str(name).casefold(), []).append(name)
     for wanted in ELEVATION_NAMES:
@@ -173,13 +173,20 @@ class PartCollector:
         self.mode = mode
         self.field = field
         self.numeric = tuple(numeric)
-        self.skipped = Counter()
+        self.skipped: Counter[str] = Counter()
         self.features = 0
         #: further lines for the report (reader warnings), added by the door
-        self.notes = []
-        self._xy, self._count, self._closed, self._z, self._cid, self._pidx = [], [], [], [], [], []
+        self.notes: list[str] = []
+        #: arrays collected since the last drain: vertices, and per part its vertex count, closed
+        #: or not, elevation, contour id and part index
+        self._xy: list[np.ndarray] = []
+        self._count: list[np.ndarray] = []
+        self._closed: list[np.ndarray] = []
+        self._z: list[np.ndarray] = []
+        self._cid: list[np.ndarray] = []
+        self._pidx: list[np.ndarray] = []
         #: per part: a polygon's ring (not a line)
-        self._ring = []
+        self._ring: list[bool] = []
         #: vertices collected since the last :meth:`drain`
         self.pending = 0
 
@@ -331,8 +338,9 @@ class PartCollector:
             self.refuse_empty()
         xy = self.coordinates()
         plan = plan_crs(crs, xy, self.source, crs_hint)
-        output_wkt = crs.wkt if plan.output == "source" else None
+        output_wkt = crs.wkt if plan.output == "source" and crs is not None else None
         if plan.reproject:
+            assert crs is not None, "a plan reprojects only from a CRS it knows"
             if transform is None:
                 raise ValueError("the plan reprojects but no transform was given")
             xy = np.asarray(transform(xy, plan.target_epsg), dtype=float).reshape(-1, 2)

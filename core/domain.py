@@ -179,7 +179,7 @@ class Domain:
 
 
 def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
-                slack: float = DOMAIN_SLACK, allowance: float = 0.0) -> np.ndarray:
+                slack: float = DOMAIN_SLACK, allowance: float | np.ndarray = 0.0) -> np.ndarray:
     """Is each disc (centre, radius) inside the domain (SPEC §15, "Data domain")?
 
     Parameters
@@ -207,8 +207,7 @@ def disc_inside(centres: np.ndarray, radii: np.ndarray, domain: Domain | None,
     k = len(centres)
     if domain is None or k == 0:
         return np.ones(k, dtype=bool)
-    allowance = np.broadcast_to(np.asarray(allowance, dtype=float), (k,))
-    need = (1.0 - slack) * np.asarray(radii, dtype=float) - allowance
+    need = (1.0 - slack) * np.asarray(radii, dtype=float) - np.broadcast_to(np.asarray(allowance, dtype=float), (k,))
     out = _crossings_odd(centres, domain.a, domain.b)
     # a disc needing no clearance passes (a distance is never negative)
     idx = np.flatnonzero(out & (need > 0))

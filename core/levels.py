@@ -146,6 +146,7 @@ def plan_of(source, domain: Domain | None = None) -> Plan:
     if not diag > 0:
         raise InputError("the contours have no extent (all vertices coincide)")
     hull = np.asarray(source.hull, dtype=float)
+    local: Domain | None
     if domain is not None:
         local = domain.shifted(np.asarray(source.origin, dtype=float))
         # a domain that holds none of the data (another CRS, another place) would prune

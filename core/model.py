@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +28,10 @@ SUMMIT, PIT, JUNCTION, END = 0, 1, 2, 3
 NODE_KINDS = ("summit", "pit", "junction", "end")
 
 MODES = ("lines", "points")
+
+#: The default of a field that ``__post_init__`` fills in (from the other fields), so that the
+#: field is never None once the object exists; typed ``Any`` so that the field keeps its type.
+FILLED_IN: Any = None
 
 
 class InputError(ValueError):
@@ -274,13 +279,13 @@ class Branches:
     length: np.ndarray            # (b,)
     contour_id: np.ndarray        # (b,) int64, -1 for background
     #: (b,) int8 RIDGE / VALLEY / UNKNOWN: the side of the level its face lies on (SPEC §15)
-    landform: np.ndarray = None
+    landform: np.ndarray = FILLED_IN
     #: (b,) bool, False where the branch's empty discs reach beyond the data domain (SPEC §15)
-    bounded: np.ndarray = None
+    bounded: np.ndarray = FILLED_IN
     #: (b,) int64 node ids (local to the level, see ``LayerResult.nodes``) of the first and
     #: last vertex; -1 where that vertex is not a node (pruned branches ending off the graph)
-    from_node: np.ndarray = None
-    to_node: np.ndarray = None
+    from_node: np.ndarray = FILLED_IN
+    to_node: np.ndarray = FILLED_IN
 
     def __post_init__(self):
         b = len(self.cls)
@@ -364,10 +369,10 @@ class LayerResult:
     point_vertices: np.ndarray
     #: counts of what the per-level stage did
     report: LevelReport
-    nodes: Nodes = None
+    nodes: Nodes = FILLED_IN
     #: (k,) local branch id and node id of each kept vertex (-1: none), for the arcs' fields
-    kept_vertex_branch: np.ndarray = None
-    kept_vertex_node: np.ndarray = None
+    kept_vertex_branch: np.ndarray = FILLED_IN
+    kept_vertex_node: np.ndarray = FILLED_IN
     #: the level's triangulation for the structure lines (SPEC §18); None: not kept
     surface: LevelSurface | None = None
 
@@ -389,12 +394,12 @@ class Arcs:
     z_upper: np.ndarray           # (a,)
     z_lower: np.ndarray           # (a,)
     #: (a,) index of the upper layer (the lower one is the layer below it)
-    upper_layer: np.ndarray = None
+    upper_layer: np.ndarray = FILLED_IN
     #: (a,) local branch / node ids of the two ends in their layers (-1: none)
-    upper_branch: np.ndarray = None
-    lower_branch: np.ndarray = None
-    upper_node: np.ndarray = None
-    lower_node: np.ndarray = None
+    upper_branch: np.ndarray = FILLED_IN
+    lower_branch: np.ndarray = FILLED_IN
+    upper_node: np.ndarray = FILLED_IN
+    lower_node: np.ndarray = FILLED_IN
 
     def __post_init__(self):
         a = len(self.upper)

@@ -196,7 +196,7 @@ def lean_pyogrio() -> None:
         return
     hidden = [m for m in ("geopandas", "pandas") if m not in sys.modules]
     for m in hidden:
-        sys.modules[m] = None          # makes ``import m`` raise ImportError
+        sys.modules[m] = None          # type: ignore[assignment]  # makes ``import m`` raise ImportError
     try:
         import pyogrio  # noqa: F401
     except ImportError:
@@ -242,8 +242,8 @@ def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> i
     except (KeyboardInterrupt, Cancelled):
         signum = stop_signal()
         if signum is not None:          # a swallowed Interrupted, noticed by the run's polling
-            exc = Interrupted(signum)
-            return fail(f"interrupted ({exc.name}); no output written", exc.exit_code)
+            stop = Interrupted(signum)
+            return fail(f"interrupted ({stop.name}); no output written", stop.exit_code)
         return fail("interrupted; no output written", 130)
     except ClusterError as exc:
         return fail(f"{str(exc).splitlines()[0]}; no output written", 1)

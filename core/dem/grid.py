@@ -190,7 +190,7 @@ def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = 
         refuse_outside(like.grid.bounds, contours, f"{like.name}'s grid")
         return like.grid, crs
     lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
-    box = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
+    box: tuple[float, float, float, float] = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
     if not (box[2] > box[0] and box[3] > box[1]):
         raise InputError(f"the extent {' '.join(f'{v:g}' for v in box)} is empty "
                          "(give XMIN YMIN XMAX YMAX with XMIN < XMAX and YMIN < YMAX)")

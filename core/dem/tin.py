@@ -24,8 +24,8 @@ class Tin:
     flat: np.ndarray              # (t,) bool: all three vertices at one height
     level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
     hull: np.ndarray              # (h, 2) convex-hull vertices, counter-clockwise
-    segments: np.ndarray = None   # (m, 2) vertex pairs that are contour segments (None: unknown)
-    vertex_level: np.ndarray = None  # (n,) level index of each vertex (-1: none; None: unknown)
+    segments: np.ndarray | None   # (m, 2) vertex pairs that are contour segments (None: unknown)
+    vertex_level: np.ndarray      # (n,) level index of each vertex (-1: none)
 
     @property
     def xy(self) -> np.ndarray:

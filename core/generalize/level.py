@@ -35,6 +35,7 @@ import numpy as np
 
 from ..geometry import ranges
 from ..model import Cancelled, ContourLayer
+from ..source import LevelSource
 from .curves import Curves, arc_eps, curves_of, point_at, slices, vertices_between
 from .params import GeneralizedLevel, GeneralizeParams, LevelGeneralization
 from .regions import MIN_TEST, PIECE, leaves_region, level_pieces, window_pieces
@@ -329,7 +330,7 @@ def _level_result(layer, c: Curves, pts, gone, refined, steps, minimal, vanished
                             c.source_part[keep_o], rep)
 
 
-def generalize_levels(layers: Sequence[ContourLayer], params: GeneralizeParams, tol: float,
+def generalize_levels(layers: Sequence[ContourLayer] | LevelSource, params: GeneralizeParams, tol: float,
                       origin=(0.0, 0.0), progress: Callable | None = None,
                       cancelled: Callable[[], bool] | None = None) -> Iterator[GeneralizedLevel]:
     """Generalize level after level, each with its two neighbours (SPEC §17).
@@ -344,7 +345,7 @@ def generalize_levels(layers: Sequence[ContourLayer], params: GeneralizeParams, 
             raise Cancelled("cancelled")
 
     n = len(layers)
-    get = layers.level if hasattr(layers, "level") else layers.__getitem__
+    get: Callable[[int], ContourLayer] = layers.__getitem__ if isinstance(layers, Sequence) else layers.level
     window = {}
     cache: dict = {}
     for i in range(n):

@@ -110,7 +110,7 @@ class GeneralizedLevel:
     source_part: np.ndarray
     report: LevelGeneralization
     #: (k, 2) where the plain generalization left its region: the stretches refined first
-    refined_xy: np.ndarray = None
+    refined_xy: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ class Pieces:
     tree: cKDTree
     #: (10, n): ax, ay, dx, dy, 1/|d|² (0 for a point), part, w0, w1, pw0, pw1 of each piece,
     #: gathered at once for the k nearest of many test points
-    table: np.ndarray = None
+    table: np.ndarray
 
 
 def level_pieces(c: Curves, max_len: float):

@@ -116,12 +116,11 @@ class AtomicFile:
     def __enter__(self) -> "AtomicFile":
         return self
 
-    def __exit__(self, kind, value, tb) -> bool:
+    def __exit__(self, kind, value, tb) -> None:
         if kind is None:
             self.commit()
         else:
             self.discard()
-        return False
 
     def commit(self) -> None:
         """Move the complete file into place."""

@@ -27,7 +27,7 @@ def read_domain(path: str, crs_wkt: str | None, log: Callable[[str], None] = pri
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file (--domain)")
     layers = list_layers(path)
-    rings = []
+    rings: list[np.ndarray] = []
     try:
         with fiona.open(path, layer=layers[0] if layers else None) as src:
             src_wkt = src.crs_wkt or None

@@ -189,6 +189,7 @@ class GeoPackageWriter:
 
     def _write_arrow(self, table: Table, append: bool, options) -> None:
         pa = self._arrow
+        assert pa is not None, "the arrow writer without pyarrow"
         data, starts = table.wkb()
         n = len(table)
         geom = pa.Array.from_buffers(pa.large_binary(), n, [None, pa.py_buffer(starts.astype(np.int64)),

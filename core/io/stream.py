@@ -42,7 +42,7 @@ import os
 import numpy as np
 
 from ..contours import MAX_COORDINATE, PartCollector, as_elevation
-from ..crs import is_undefined, plan_crs
+from ..crs import CrsPlan, is_undefined, plan_crs
 from ..geometry import convex_hull, hull_vertices, ranges
 from ..levels import check_ranges, group_levels
 from ..model import ContourLayer, InputError
@@ -51,7 +51,16 @@ from . import wkb
 from .crs import crs_info as read_crs
 from .crs import epsg_wkt, reprojection
 from .gdal import short_error
-from .vector import NotStreamable, collect_features, is_xyz, numeric_fields, open_fiona, open_layer, read_contours
+from .vector import (
+    LayerInfo,
+    NotStreamable,
+    collect_features,
+    is_xyz,
+    numeric_fields,
+    open_fiona,
+    open_layer,
+    read_contours,
+)
 
 #: the rules pass keeps the coordinates of at most about this many vertices at a time
 BATCH_VERTICES = 200_000
@@ -235,6 +244,14 @@ class StreamSource:
     """A level source over a file read by elevation ranges (see the module). Has the
     attributes of :class:`~.engine.ContoursSource` and ``sizes`` (vertices per level)."""
 
+    _path: str
+    _info: LayerInfo
+    _mode: str
+    #: (transform, EPSG, CRS name) where the CRS plan reprojects, else None
+    _transform: tuple | None
+    _geo_plan: CrsPlan | None
+    _loads: list[_Load]
+
     @classmethod
     def open(cls, path, *, layer=None, elevation_field=None, crs=None) -> "StreamSource":
         try:
@@ -260,25 +277,26 @@ class StreamSource:
         collect = PartCollector(path, "lines", info.field, numeric_fields(info.fields), field_chosen=info.chosen)
         # geographic input: the rules pass keeps only ids, counts and the longitudes the CRS
         # plan needs; the parts are then read again, reprojected, for the rest
-        parts = DegreeSummary() if geographic else _Parts()
+        degrees = DegreeSummary() if geographic else None
+        parts = _Parts()
 
         def keep(c):
             drained = c.drain()
             if drained is not None:
-                parts.add(drained)
+                (parts if degrees is None else degrees).add(drained)
 
         with open_fiona(path, info) as src:
             collect_features(path, src, info.field, "lines", collect, batch=BATCH_VERTICES, on_batch=keep,
                                 collections=False)
         self._geo_plan = None
-        if geographic:
-            if not parts.n:
+        if degrees is not None and crs_info is not None:
+            if not degrees.n:
                 collect.refuse_empty()
-            plan = self._geo_plan = plan_crs(crs_info, parts.summary(), path, "give it with --crs")
+            plan = self._geo_plan = plan_crs(crs_info, degrees.summary(), path, "give it with --crs")
             if plan.reproject:
                 self._transform = (reprojection(crs_info), plan.target_epsg, crs_info.name)
             projected = _Parts()
-            for fids in parts.batches():             # one iteration per batch of features
+            for fids in degrees.batches():             # one iteration per batch of features
                 drained = self._read_drained(fids)
                 if drained is None:
                     raise InputError(f"{path}: changed while it was read")
@@ -286,7 +304,7 @@ class StreamSource:
             # the second reader must see the parts the rules pass saw (feature ids of views
             # differ between GDAL versions): else the file is read whole
             if not np.array_equal(np.sort(_keys(np.concatenate(projected.cid), np.concatenate(projected.pidx))),
-                                  np.sort(parts.keys())):
+                                  np.sort(degrees.keys())):
                 raise NotStreamable("feature ids")
             parts = projected
         else:
@@ -394,7 +412,7 @@ class StreamSource:
         self.elevations = np.array([float(v) for v in levels])
         self.crs_wkt = crs_info.wkt if (crs_info is not None and plan.output == "source") else None
         self.reprojected_to = None
-        if plan.reproject:
+        if plan.reproject and plan.target_epsg is not None:
             self.crs_wkt = epsg_wkt(plan.target_epsg)
             self.reprojected_to = f"EPSG:{plan.target_epsg}"
         self.metres_per_unit = plan.metres_per_unit

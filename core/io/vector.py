@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -41,7 +41,7 @@ def list_layers(path: str):
 def geometry_parts(geom: dict):
     """Coordinate sequences of a GeoJSON-like geometry, each with its 'ring' flag."""
     gtype = geom.get("type")
-    coords = geom.get("coordinates")
+    coords: Any = geom.get("coordinates")
     if gtype == "Point":
         return [([coords], False)]
     if gtype == "MultiPoint":

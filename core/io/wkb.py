@@ -44,7 +44,7 @@ def parse(buf: bytes, keep_empty: bool = False):
     list of (coords, ring) : coords is an (n, 2) or (n, 3) float array (x, y[, z]; M dropped),
         ring is True for polygon rings
     """
-    parts = []
+    parts: list[tuple[np.ndarray, bool]] = []
     _parse(bytes(buf), 0, parts, keep_empty)
     return parts
 

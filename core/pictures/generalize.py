@@ -41,13 +41,13 @@ def _parts(xy, offsets, closed):
 def _crossings(levels):
     """Points where lines of one level or adjacent levels cross (shapely)."""
     import shapely
-    lines, lev = [], []
+    parts, part_level = [], []
     for r in levels:
         for p in _parts(r.xy, r.offsets, r.closed):
-            lines.append(shapely.linestrings(p))
-            lev.append(r.index)
-    lines = np.asarray(lines, dtype=object)
-    lev = np.asarray(lev)
+            parts.append(shapely.linestrings(p))
+            part_level.append(r.index)
+    lines = np.asarray(parts, dtype=object)
+    lev = np.asarray(part_level)
     a, b = shapely.STRtree(lines).query(lines, predicate="intersects")
     keep = (a < b) & (np.abs(lev[a] - lev[b]) <= 1)
     pts = shapely.intersection(lines[a[keep]], lines[b[keep]])

@@ -43,12 +43,12 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     if level is None:
         # a telling level: the most kept internal skeleton (inside closed contours), then the
         # most kept skeleton of any class
-        score = {}
+        score: dict[float, tuple[float, float]] = {}
         for _, p in skeleton:
             s_int, s_all = score.get(p["elevation"], (0.0, 0.0))
             score[p["elevation"]] = (s_int + (p["length"] if p["class"] == "internal" else 0.0),
                                      s_all + p["length"])
-        level = max(score, key=score.get) if score else levels[len(levels) // 2]
+        level = max(score, key=lambda e: score[e]) if score else levels[len(levels) // 2]
     fig = plt.figure(figsize=(16, 8), dpi=110)
     ax = fig.add_subplot(1, 2, 1)
     at = [g[:, :2] for g, p in crust if p["elevation"] == level]

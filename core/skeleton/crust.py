@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import Delaunay, cKDTree
 
 from ..geometry import (
     circumcentres,
@@ -39,7 +39,7 @@ class Triangulation:
     left: np.ndarray        # (e,) triangle on one side
     right: np.ndarray       # (e,) triangle on the other, -1 on the convex hull
     apex: np.ndarray        # (e,) vertex of `left` opposite the edge
-    delaunay: object = field(default=None, repr=False, compare=False)
+    delaunay: Delaunay = field(default=None, repr=False, compare=False)
 
     @property
     def points(self) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..domain import nearest_segment
+from ..domain import Domain, nearest_segment
 from ..geometry import cluster, cross2
 from ..model import END, INTERNAL, JUNCTION, RIDGE, UNKNOWN, VALLEY, ContourLayer
 
@@ -36,7 +36,7 @@ class LayerContext:
     extent: tuple
     tol: float
     min_length: float
-    domain: object = None
+    domain: Domain | None = None
     below: ContourLayer | None = None
     above: ContourLayer | None = None
 

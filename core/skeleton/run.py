@@ -20,7 +20,7 @@ import contextlib
 import dataclasses
 import os
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Callable, Generator
 
 import numpy as np
 
@@ -211,7 +211,7 @@ class LevelProducts:
 def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None, spheres: bool = False,
                     cancelled: Callable[[], bool] | None = None, domain: Domain | None = None,
                     log: Callable[[str], None] | None = None,
-                    stage: Callable[[int, float, int], None] | None = None) -> Iterator[LevelProducts]:
+                    stage: Callable[[int, float, int], None] | None = None) -> Generator[LevelProducts, None, None]:
     """The levels of the 3D terrain skeleton, one :class:`LevelProducts` after the other, in
     ascending order: the one runner that :func:`run_skeleton` (tables to a writer) and
     :func:`compute_skeleton` (a whole :class:`~..model.Result`) consume.

@@ -121,7 +121,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         min_length = 10.0 * tol
     check = check or (lambda: None)
     done = progress or (lambda fraction: None)
-    stats = dict(elevation=layer.elevation, parts=layer.n_parts)
+    stats: dict = dict(elevation=layer.elevation, parts=layer.n_parts)
     if params.mode == "lines":
         layer, repeated, trimmed = drop_repeats(layer, tol)
         stats.update(repeated_parts=repeated, trimmed_parts=trimmed)

@@ -43,8 +43,8 @@ class ContourNodes:
     strip: np.ndarray
     seg_a: np.ndarray
     seg_b: np.ndarray
-    seg_i: np.ndarray = None
-    seg_j: np.ndarray = None
+    seg_i: np.ndarray
+    seg_j: np.ndarray
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -118,7 +118,7 @@ class LevelIndex:
         from a triangle at the point's nearest sample."""
         out = np.full(len(pts), UNKNOWN, dtype=np.int8)
         s = self.surface
-        if self.tree is None or len(pts) == 0:
+        if s is None or self.tree is None or len(pts) == 0:
             return out
         cur, lam = walk_triangles(s.points, s.simplices, s.neighbors, pts, self.triangle_at[nearest])
         inside = lam.min(axis=1) >= -1e-9

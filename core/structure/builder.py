@@ -159,8 +159,8 @@ class StructureBuilder:
         self.hull = None if hull is None else np.asarray(hull, dtype=float).reshape(-1, 2)
         self.valleys = _Graph()
         self.ridges = _Graph()
-        self._prev = None           # the previous level's LevelIndex
-        self._spacing = []          # per level: distances of its vertices to the level below
+        self._prev: LevelIndex | None = None        # the previous level's
+        self._spacing: list[np.ndarray] = []        # per level: distances of its vertices to the level below
         self._interval = 1.0
         self._valley_base = -1      # global id of the last level's first valley contour vertex
 

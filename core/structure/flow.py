@@ -46,7 +46,7 @@ def gabriel(src: np.ndarray, tgt_xy: np.ndarray, cand: np.ndarray) -> np.ndarray
 
 
 def steepest_lower(src_xy: np.ndarray, src_h: np.ndarray, tgt_xy: np.ndarray, tgt_h: np.ndarray,
-                   grid: SegmentGrid | None, candidates=CANDIDATES) -> np.ndarray:
+                   grid: SegmentGrid | None, candidates=CANDIDATES) -> tuple[np.ndarray, np.ndarray]:
     """The target of each source: the steepest lower target among its nearest whose segment
     crosses no segment of ``grid``.
 
