@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import cKDTree
 
 from ..geometry import (
     circumcentres,
@@ -39,7 +39,7 @@ class Triangulation:
     left: np.ndarray        # (e,) triangle on one side
     right: np.ndarray       # (e,) triangle on the other, -1 on the convex hull
     apex: np.ndarray        # (e,) vertex of `left` opposite the edge
-    delaunay: Delaunay = field(default=None, repr=False, compare=False)
+    delaunay: Any = field(default=None, repr=False, compare=False)   # scipy.spatial.Delaunay
 
     @property
     def points(self) -> np.ndarray:
