@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from terrain_skeleton.core.cli.skeleton import main as cli_main
-from terrain_skeleton.core.geometry import crosses_segments
+from terrain_skeleton.core.crossings import crosses_segments
 from terrain_skeleton.core.structure.builder import proper_crossings
 
 from paths import shared_file
