@@ -1,8 +1,9 @@
 # The two commands of the README: `make demo` and `make test`. Both set up what they need.
+# For development: `make test-fast` (the edit-test loop) and `make lint` (ruff and mypy).
 SHARED ?= ../shared/data
 VENV := .venv/bin
 
-.PHONY: setup demo test zip demo-data bench mutate mutmut
+.PHONY: setup demo test test-fast lint zip demo-data bench mutate mutmut
 
 setup:
 	@bash scripts/setup.sh
@@ -24,6 +25,15 @@ demo: setup
 
 test: setup
 	QT_QPA_PLATFORM=offscreen $(VENV)/python -m pytest -q
+
+# the suite without the desktop QGIS program, the large data sets and the second run on the
+# current releases (markers desktop and slow, pyproject.toml)
+test-fast: setup
+	QT_QPA_PLATFORM=offscreen $(VENV)/python -m pytest -q -m "not desktop and not slow"
+
+lint: setup
+	$(VENV)/ruff check .
+	$(VENV)/mypy
 
 demo-data:
 	gdalwarp -q -overwrite -t_srs EPSG:32634 -tr 10 10 -r bilinear $(SHARED)/dem/baranja_dem.tif /tmp/baranja_utm34.tif

@@ -33,7 +33,7 @@ PYEOF
 stamp=.venv/.installed
 want=$(cat pyproject.toml .venv/constraints.txt | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  .venv/bin/python -m pip install -q --disable-pip-version-check --no-warn-script-location -c .venv/constraints.txt -e ".[test]"
+  .venv/bin/python -m pip install -q --disable-pip-version-check --no-warn-script-location -c .venv/constraints.txt -e ".[test,lint]"
   echo "$want" > "$stamp"
 fi
 

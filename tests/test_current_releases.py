@@ -53,6 +53,7 @@ def _stop():
     shutil.rmtree(_RUN.get("base", ""), ignore_errors=True)
 
 
+@pytest.mark.slow
 def test_core_suite_on_current_releases():
     if not os.path.exists(PY):
         if os.environ.get("TERRAIN_SKELETON_REQUIRE_CURRENT"):

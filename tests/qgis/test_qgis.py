@@ -1075,6 +1075,7 @@ QTimer.singleShot(3000, run)
 '''
 
 
+@pytest.mark.desktop
 def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     """The zip installed in desktop QGIS (real iface, under Xvfb): the toolbox has the provider,
     and a run loads the three layers, named and styled."""
