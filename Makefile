@@ -26,10 +26,11 @@ demo: setup
 test: setup
 	QT_QPA_PLATFORM=offscreen $(VENV)/python -m pytest -q
 
-# the suite without the desktop QGIS program, the large data sets and the second run on the
-# current releases (markers desktop and slow, pyproject.toml)
+# the edit-test loop: the suite without QGIS (marker qgis: PyQGIS, qgis_process and the desktop
+# program), the large data sets and the second run on the current releases (marker slow), and
+# the property tests and the fuzzer on 20 new examples each instead of 60
 test-fast: setup
-	QT_QPA_PLATFORM=offscreen $(VENV)/python -m pytest -q -m "not desktop and not slow"
+	QT_QPA_PLATFORM=offscreen TS_HYPOTHESIS_EXAMPLES=20 TS_FUZZ_EXAMPLES=20 $(VENV)/python -m pytest -q -m "not qgis and not slow"
 
 lint: setup
 	$(VENV)/ruff check .

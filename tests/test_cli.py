@@ -145,6 +145,7 @@ def test_console_scripts_import_pyogrio_without_pandas(tmp_path):
         assert len(src) > 100
 
 
+@pytest.mark.slow
 def test_ctrl_c_exits_130_without_output(tmp_path):
     src = shared_file("contours", "jacksboro_utm17_20m.gpkg")
     out = tmp_path / "big.gpkg"

@@ -17,7 +17,7 @@ from terrain_skeleton.core.generalize.params import GeneralizeParams
 from terrain_skeleton.core.levels import build_layers, extent_of
 from terrain_skeleton.core.model import ContourLayer, InputError
 
-from paths import shared_file
+from paths import large, shared_file
 
 
 def layer(parts, closed, z=0.0, index=0):
@@ -318,7 +318,9 @@ def real_levels(parts, field, window):
     return layers, extent_of(layers)[1]
 
 
-@pytest.mark.parametrize("parts,field,window,target", REAL, ids=[f"{p[0][-1]}-{p[3]}" for p in REAL])
+@pytest.mark.parametrize("parts,field,window,target",
+                         [pytest.param(*p, id=f"{p[0][-1]}-{p[3]}", marks=[pytest.mark.slow] if large(p[0]) else [])
+                          for p in REAL])
 def test_real_sets_no_new_crossings_and_deviation_below_svo(parts, field, window, target):
     layers, tol = real_levels(parts, field, window)
     params = GeneralizeParams(target_scale=target)
@@ -345,6 +347,7 @@ def test_real_sets_no_new_crossings_and_deviation_below_svo(parts, field, window
     assert all(len(p) >= (3 if closed else 2) for r in res for p, closed in zip(parts_of(r), r.closed))
 
 
+@pytest.mark.slow
 def test_real_raster_rings_keep_three_points_and_do_not_cross():
     # levels where refinement used to take all the points of small rings away
     layers, tol = real_levels(("contours", "jacksboro_utm17_20m.gpkg"), "ELEV", slice(34, 37))

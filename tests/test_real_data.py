@@ -9,11 +9,10 @@ import shapely
 from scipy.spatial import cKDTree
 
 from terrain_skeleton.core import Params, build_layers, io
-from terrain_skeleton.core.cli.skeleton import main
 from terrain_skeleton.core.skeleton.run import compute_skeleton
 from terrain_skeleton.core.source import ContoursSource
 
-from paths import shared_file
+from paths import large, shared_file
 
 SETS = {
     "jacksboro": (("contours", "jacksboro_utm17_20m.gpkg"), ["--elevation-field", "ELEV"]),
@@ -38,13 +37,11 @@ def coords_of(geoms):
     return xyz, idx
 
 
-@pytest.fixture(scope="module", params=sorted(SETS))
-def output(request, tmp_path_factory):
+@pytest.fixture(scope="module", params=[pytest.param(name, marks=pytest.mark.slow) if large(SETS[name][0]) else name
+                                        for name in sorted(SETS)])
+def output(request, skeleton_run):
     parts, args = SETS[request.param]
-    src = shared_file(*parts)
-    out = str(tmp_path_factory.mktemp(request.param) / "out.gpkg")
-    assert main([src, "-o", out, "--quiet", "--spheres"] + args) == 0
-    return request.param, out
+    return request.param, skeleton_run(parts, args)
 
 
 def test_output_layers_and_fields(output):
@@ -156,8 +153,8 @@ def _segment_keys(xy_list, closed_list, decimals=3):
 
 @pytest.mark.parametrize("points,lines,kw,floor", [
     (("contours", "olinda_5m_points.xyz"), ("contours", "olinda_5m_3d.gpkg"), {}, (0.88, 0.94)),
-    (("contours", "jacksboro_utm17_20m.gpkg"), ("contours", "jacksboro_utm17_20m.gpkg"),
-     {"elevation_field": "ELEV"}, (0.98, 0.99)),
+    pytest.param(("contours", "jacksboro_utm17_20m.gpkg"), ("contours", "jacksboro_utm17_20m.gpkg"),
+                 {"elevation_field": "ELEV"}, (0.98, 0.99), marks=pytest.mark.slow),
 ])
 def test_points_mode_recovers_the_contours(points, lines, kw, floor, capsys):
     truth_c = io.read_contours(shared_file(*lines), log=lambda m: None, **kw)

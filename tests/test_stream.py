@@ -75,7 +75,7 @@ def test_demo_streams_and_equals_the_whole_read(small_loads):
 
 
 @pytest.mark.parametrize("name", [("contours", "baranja_utm34_5m.shp"),
-                                  ("contours", "jacksboro_utm17_20m.gpkg"),
+                                  pytest.param(("contours", "jacksboro_utm17_20m.gpkg"), marks=pytest.mark.slow),
                                   ("contours", "olinda_5m_3d.gpkg")])
 def test_shared_sets_stream_and_equal_the_whole_read(small_loads, name):
     path = shared_file(*name)

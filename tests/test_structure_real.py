@@ -3,11 +3,8 @@ one way, no valley crosses a ridge, and a valley network that is one on the grou
 import numpy as np
 import pytest
 
-from terrain_skeleton.core.cli.skeleton import main as cli_main
 from terrain_skeleton.core.crossings import crosses_segments
 from terrain_skeleton.core.structure.builder import proper_crossings
-
-from paths import shared_file
 
 
 def read_lines(path, layer):
@@ -25,12 +22,10 @@ def segments(lines):
 @pytest.fixture(scope="module", params=[("contours", "olinda_5m_3d.gpkg", None),
                                         ("contours", "baranja_utm34_5m.shp", "elev")],
                 ids=["olinda", "baranja"])
-def run(request, tmp_path_factory):
+def run(request, skeleton_run):
+    """The command line's output (the run test_real_data reads too)."""
     *parts, field = request.param
-    src = shared_file(*parts)
-    out = str(tmp_path_factory.mktemp("structure") / "out.gpkg")
-    assert cli_main([src, "-o", out, "--quiet"] + (["--elevation-field", field] if field else [])) == 0
-    return out
+    return skeleton_run(parts, ["--elevation-field", field] if field else [])
 
 
 def test_no_structure_line_crosses_a_contour(run):
