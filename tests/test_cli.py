@@ -65,7 +65,9 @@ def test_threshold_and_scales_change_pruning(tmp_path, capsys):
     counts = []
     for extra in (["--target-scale", "20000"], ["--target-scale", "200000"], ["--threshold", "0"]):
         out = tmp_path / f"o{len(counts)}.gpkg"
-        assert run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet"] + extra, capsys)[0] == 0
+        # (the structure lines, made from the kept skeleton afterwards, play no part here)
+        assert run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--quiet", "--no-structure-lines"] + extra,
+                       capsys)[0] == 0
         with fiona.open(out, layer="pruned") as src:
             # unbounded branches (empty disc beyond the data domain, SPEC §15) are pruned whatever
             # the scale; the scale prunes the bounded ones
