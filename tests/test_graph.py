@@ -290,8 +290,7 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
 # --- the kernels of the graph stage against brute force ---------------------------------------
 
 def test_crosses_segments_against_all_pairs():
-    from terrain_skeleton.core.crossings import crosses_segments
-    from terrain_skeleton.core.geometry import cross2
+    from terrain_skeleton.core.geometry import cross2, crosses_segments
     rng = np.random.default_rng(2)
     for trial in range(120):
         k, s = rng.integers(1, 150), rng.integers(1, 200)

@@ -3,7 +3,7 @@ one way, no valley crosses a ridge, and a valley network that is one on the grou
 import numpy as np
 import pytest
 
-from terrain_skeleton.core.crossings import crosses_segments
+from terrain_skeleton.core.geometry import crosses_segments
 from terrain_skeleton.core.structure.builder import proper_crossings
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..crossings import SegmentGrid
+from ..geometry import SegmentGrid
 from ..model import Arcs, LayerResult
 
 NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))

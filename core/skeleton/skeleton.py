@@ -7,9 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..crossings import SegmentGrid
 from ..domain import disc_inside
-from ..geometry import clip_segments, edge_keys, union_labels
+from ..geometry import SegmentGrid, clip_segments, edge_keys, union_labels
 from ..model import END, PIT, SUMMIT, Branches, ContourLayer, LayerResult, LevelSurface, Nodes, Params
 from ..report import LevelReport
 from .branches import build_branches, close_rings, node_of, with_nodes

@@ -12,14 +12,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..crossings import SegmentGrid
+from ..geometry import SegmentGrid
 
 #: candidates tried per node: the nearest few first, then more for the nodes still without one
 CANDIDATES = (8, 32)
 
 
 def segment_grid(seg_a: np.ndarray, seg_b: np.ndarray, *extra: np.ndarray) -> SegmentGrid | None:
-    """A :class:`~..crossings.SegmentGrid` of contour segments (None when there are none), its
+    """A :class:`~..geometry.SegmentGrid` of contour segments (None when there are none), its
     cell the median segment length; ``extra`` points widen its bounds."""
     if len(seg_a) == 0:
         return None
