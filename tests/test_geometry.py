@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from terrain_skeleton.core import ContourLayer
-from terrain_skeleton.core.geometry import circumcentres, clip_segments, order_chains
+from terrain_skeleton.core.chains import order_chains
+from terrain_skeleton.core.geometry import circumcentres, clip_segments
 from terrain_skeleton.core.skeleton.sampling import densify
 
 
@@ -161,7 +162,7 @@ def test_segment_radii_without_triangulating_agree_with_delaunay(seed):
     edges and for segments that are not edges, wherever it is below the reach asked for."""
     from scipy.spatial import Delaunay
 
-    from terrain_skeleton.core.skeleton.sampling import segment_radii
+    from terrain_skeleton.core.skeleton.medial import segment_radii
     rng = np.random.default_rng(seed)
     xy = rng.random((300, 2)) * 100.0
     if seed % 2:                                  # far from the origin, on a grid with ties
@@ -194,7 +195,7 @@ def test_segment_radii_of_a_square_and_a_hull_edge():
     """Hand-checked: the unit square's side has one triangle beside it (radius √2 / 2) and
     nothing on its outer side; its diagonal is not a Gabriel edge but co-circular with the
     other corners, so a Delaunay edge or not: either way its circle (radius √2 / 2)."""
-    from terrain_skeleton.core.skeleton.sampling import segment_radii
+    from terrain_skeleton.core.skeleton.medial import segment_radii
     xy = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 3.0]])
     r = segment_radii(xy, np.array([0, 1, 3]), np.array([1, 0, 2]), 100.0)
     np.testing.assert_allclose(r[:2], np.sqrt(2) / 2)

@@ -14,8 +14,9 @@ from ..report import LevelReport
 from .branches import build_branches, close_rings, node_of, with_nodes
 from .crust import Triangulation, points_crust, triangulation
 from .graph import LayerContext, faces, innermost_rings, node_table, sampling_bulge
+from .medial import MEDIAL_ROUNDS, medial_splits
 from .residual import classify, potential_residual
-from .sampling import MEDIAL_ROUNDS, Samples, densify, drop_repeats, insert_samples, join_pieces, medial_splits
+from .sampling import Samples, densify, drop_repeats, insert_samples, join_pieces
 
 #: Voronoi edges shorter than this fraction of their circumradius are collapsed (SPEC §3)
 REL_COLLAPSE = 1e-5
