@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from terrain_skeleton.core.geometry import first_index, group_reduce, order_chains
+from terrain_skeleton.core.chains import order_chains
+from terrain_skeleton.core.geometry import first_index, group_reduce
 
 
 def walk_reference(u, v, n):

@@ -5,7 +5,8 @@ import dataclasses
 
 import numpy as np
 
-from ..geometry import first_index, group_reduce, order_chains
+from ..chains import order_chains
+from ..geometry import first_index, group_reduce
 from ..model import BACKGROUND, Branches
 
 

@@ -10,6 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..chains import order_chains
 from ..geometry import (
     circumcentres,
     cluster,
@@ -17,7 +18,6 @@ from ..geometry import (
     delaunay_edges,
     hull_vertices,
     in_convex_polygon,
-    order_chains,
     triangulate,
     walk_triangles,
 )
