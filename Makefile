@@ -3,7 +3,7 @@
 SHARED ?= ../shared/data
 VENV := .venv/bin
 
-.PHONY: setup demo test test-fast lint zip demo-data bench mutate mutmut
+.PHONY: setup demo test zip demo-data bench mutate mutmut
 
 setup:
 	@bash scripts/setup.sh
@@ -25,6 +25,8 @@ demo: setup
 
 test: setup
 	QT_QPA_PLATFORM=offscreen $(VENV)/python -m pytest -q
+
+.PHONY: test-fast lint
 
 # the edit-test loop: the suite without QGIS (marker qgis: PyQGIS, qgis_process and the desktop
 # program), the large data sets and the second run on the current releases (marker slow), and

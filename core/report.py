@@ -8,7 +8,6 @@ dicts; a stage that learns a new count adds a field with a default.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from typing import Any
 
 #: prefix of the report lines that are warnings (QGIS: pushWarning)
 WARNING = "warning: "
@@ -115,7 +114,7 @@ class LevelReport:
     def of(cls, elevation: float, index: int, /, **counts) -> "LevelReport":
         """A report from keyword counts; names that are not fields are ignored."""
         names = {f.name for f in fields(cls)} - {"elevation", "index"}
-        given: dict[str, Any] = {k: (v if k == "skipped" else int(v)) for k, v in counts.items() if k in names}
+        given: dict = {k: (v if k == "skipped" else int(v)) for k, v in counts.items() if k in names}
         return cls(float(elevation), int(index), **given)
 
 
