@@ -31,20 +31,20 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
     OUTLIER_SIGMA = "OUTLIER_SIGMA"
     OUTPUT = "OUTPUT"
 
-    def name(self):
+    def name(self) -> str:
         return "crustfrompoints"
 
-    def displayName(self):  # noqa: N802
+    def displayName(self) -> str:  # noqa: N802
         return self.tr("Contours from elevation points")
 
-    def shortDescription(self):  # noqa: N802
+    def shortDescription(self) -> str:  # noqa: N802
         return self.tr("Contour lines rebuilt from elevation points with the one-step crust.")
 
-    def tags(self):
+    def tags(self) -> list:
         return [self.tr(t) for t in ("contour", "crust", "points", "delaunay", "voronoi", "terrain",
                                       "reconstruction", "lines")]
 
-    def initAlgorithm(self, config=None):  # noqa: N802
+    def initAlgorithm(self, config=None) -> None:  # noqa: N802
         self.add_input("Elevation points", (QgsProcessing.TypeVectorPoint, QgsProcessing.TypeVectorLine),
                        "Points with Z or an elevation field; the vertices of a line layer also work.")
         self.add_elevation_field(ELEVATION_HELP_OF.format(what="point"))
@@ -65,7 +65,7 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         self.params_of(parameters, context)
         return self.input_problem(parameters, context, "points")
 
-    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+    def processAlgorithm(self, parameters, context, feedback) -> dict:  # noqa: N802
         from ..core.levels import build_layers
         from ..core.model import Cancelled, InputError
         from ..core.skeleton.crust import run_crust

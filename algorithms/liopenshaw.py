@@ -51,20 +51,20 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
 
     HELP_PAGE = "liopenshaw"
 
-    def name(self):
+    def name(self) -> str:
         return "liopenshaw"
 
-    def shortDescription(self):  # noqa: N802
+    def shortDescription(self) -> str:  # noqa: N802
         return self.tr("Contours simplified for a smaller map scale, never crossing each other.")
 
-    def tags(self):
+    def tags(self) -> list:
         return [self.tr(t) for t in ("generalize", "generalization", "simplify", "smooth", "li-openshaw",
                                       "contour", "topology", "voronoi", "scale", "cartography")]
 
-    def displayName(self):  # noqa: N802
+    def displayName(self) -> str:  # noqa: N802
         return self.tr("Generalize contours")
 
-    def initAlgorithm(self, config=None):  # noqa: N802
+    def initAlgorithm(self, config=None) -> None:  # noqa: N802
         add = self.add_parameter
 
         self.add_input()
@@ -103,7 +103,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         self.params_of(parameters, context)
         return self.input_problem(parameters, context)
 
-    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+    def processAlgorithm(self, parameters, context, feedback) -> dict:  # noqa: N802
         from ..core.generalize.params import GeneralizeParams
         from ..core.generalize.run import LAYER, contour_geometry, run_generalize
         from ..core.model import Cancelled, InputError

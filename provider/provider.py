@@ -8,26 +8,26 @@ ICON = os.path.join(os.path.dirname(os.path.dirname(__file__)), "icons", "terrai
 
 
 class TerrainSkeletonProvider(QgsProcessingProvider):
-    def id(self):
+    def id(self) -> str:
         return "terrainskeleton"
 
-    def name(self):
+    def name(self) -> str:
         return self.tr("Terrain skeleton")
 
-    def longName(self):  # noqa: N802
+    def longName(self) -> str:  # noqa: N802
         return self.tr("Terrain skeleton from contours")
 
-    def versionInfo(self):  # noqa: N802
+    def versionInfo(self) -> str:  # noqa: N802
         from .. import __version__
         return __version__
 
     def icon(self):
         return QIcon(ICON)
 
-    def svgIconPath(self):  # noqa: N802
+    def svgIconPath(self) -> str:  # noqa: N802
         return ICON
 
-    def loadAlgorithms(self):  # noqa: N802
+    def loadAlgorithms(self) -> None:  # noqa: N802
         from ..algorithms.contourdem import ContourDem
         from ..algorithms.crust_from_points import CrustFromPoints
         from ..algorithms.liopenshaw import LiOpenshaw
