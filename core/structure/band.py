@@ -145,8 +145,8 @@ class BandVertices:
 
     xy: np.ndarray                # (k, 2)
     h: np.ndarray                 # (k,)
-    medial: np.ndarray = None     # (m, 2)
-    face_clearance: np.ndarray = None   # (m,)
+    medial: np.ndarray            # (m, 2)
+    face_clearance: np.ndarray    # (m,)
 
     def __len__(self) -> int:
         return len(self.xy)
