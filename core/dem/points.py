@@ -39,7 +39,6 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from ..domain import Domain, in_domain
 from ..geometry import circumcentres
-from ..model import FILLED_IN
 from .rays import crossing_counts, open_end_walls, ray_crossings, slope_side
 from .tin import Tin
 
@@ -135,11 +134,11 @@ class SkeletonPoints:
     clearance: np.ndarray         # (k,) r
     reach: np.ndarray             # (k,) d
     interval: np.ndarray          # (k,) Δ
-    landform: np.ndarray = FILLED_IN  # (k,) int8: the branch's landform as a side (+1, -1, 0 unknown)
-    slope: np.ndarray = FILLED_IN  # (k,) int8: the side from the slope at the contour
-    sight: np.ndarray = FILLED_IN  # (k,) int8: the side from the vertices in sight (0 unknown)
-    bridge: np.ndarray = FILLED_IN  # (k,) bool: in a triangle with two corners on its level, not flat
-    radial: np.ndarray = FILLED_IN  # (k,) bool: on a radius of a skeleton point's empty circle, not on the skeleton
+    landform: np.ndarray = None   # (k,) int8: the branch's landform as a side (+1, -1, 0 unknown)
+    slope: np.ndarray = None      # (k,) int8: the side from the slope at the contour
+    sight: np.ndarray = None      # (k,) int8: the side from the vertices in sight (0 unknown)
+    bridge: np.ndarray = None     # (k,) bool: in a triangle with two corners on its level, not flat
+    radial: np.ndarray = None     # (k,) bool: on a radius of a skeleton point's empty circle, not on the skeleton
 
     def __post_init__(self):
         for name in ("landform", "slope", "sight"):
@@ -358,8 +357,9 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
         th = tin.locate(v[b], t[b])[1]
         tol = 1e-9 * max(1.0, abs(z))
         keep[b] = ((th - z) * side[b] > tol) & ((h[b] - th) * side[b] > BRIDGE_LIFT * interval[b])
-    out = SkeletonPoints(v[keep], h[keep], np.full(int(keep.sum()), i, dtype=np.int64), side[keep], r[keep],
-                         d[keep], interval[keep], landform[keep], slope[keep], sight[keep], bridge[keep])
+    cols = (v, h, side, r, d, interval, landform, slope, sight, bridge)
+    out = SkeletonPoints(*(x[keep] for x in cols[:2]), np.full(int(keep.sum()), i, dtype=np.int64),
+                         *(x[keep] for x in cols[2:]))
     # the points on the radii: the TIN from v to the contour is linear, but the slope continued
     # inward from each corner (its own r/d, capped) bends where the cap takes over, and gives
     # each side of a crest its own slope; only where the TIN is flat (or has two corners) on

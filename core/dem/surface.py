@@ -67,7 +67,7 @@ class Bands:
     margin: float
     #: contour vertices in every band's TINs: the convex hull's (a band's TIN then has the
     #: hull of all, and its triangles along the hull are those of the whole TIN)
-    always: np.ndarray | None = None
+    always: np.ndarray = None
 
     def __len__(self) -> int:
         return len(self.lo)
@@ -99,13 +99,12 @@ class Surface:
     #: the data domain given by the user (local coordinates; None: the TIN's convex hull)
     domain: object = None
     bands: Bands | None = None
-    vertices: tuple | None = None  # (xy, z, level) of the contour vertices, for the bands' TINs
-    hull: np.ndarray | None = None
+    vertices: tuple = None        # (xy, z, level) of the contour vertices, for the bands' TINs
+    hull: np.ndarray = None
 
     def band_tin(self, k: int) -> Tin:
         """The TIN of band ``k`` (the whole TIN when there are no bands)."""
-        if self.bands is None or self.vertices is None:
-            assert self.tin is not None, "a surface without bands has its TIN"
+        if self.bands is None:
             return self.tin
         xy, z, lev = self.vertices
         near, at = self.bands.near(xy[:, 1], k, vertices=True), self.bands.near(self.points.xy[:, 1], k)
@@ -115,7 +114,7 @@ class Surface:
     def local_heights(self, xy: np.ndarray) -> np.ndarray:
         """Heights at local points (NaN outside the TIN), band by band."""
         if self.bands is None:
-            return self.band_tin(0).locate(xy)[1]
+            return self.tin.locate(xy)[1]
         h = np.full(len(xy), np.nan)
         band = self.bands.owner(xy[:, 1])
         for k in np.unique(band):
@@ -272,7 +271,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
                    bands, None if bands is None else (xy, z, lev), hull)
 
 
-def split_bands(xy: np.ndarray, most: int | None, always: np.ndarray | None = None) -> "Bands | None":
+def split_bands(xy: np.ndarray, most: int, always: np.ndarray | None = None) -> "Bands | None":
     """Bands of about ``most`` contour vertices each, by height in y, with a margin of half
     the median band's height; None when all fit in one."""
     n = len(xy)
