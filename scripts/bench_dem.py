@@ -1,80 +1,171 @@
-"""Benchmark of terrain-dem (SPEC §16) against the real DEMs the contours came from.
+"""Benchmark of terrain-dem (SPEC §16) against the DEMs the contours came from, and its peers.
 
-For every shared DEM: warp it to UTM where it is geographic (that grid is the truth),
-contour it with gdal_contour (``-off 0.5``, as ../shared/data/README.md says), then
-interpolate the contours back onto the truth's grid with
+For every set: warp the DEM to UTM where it is geographic (that grid is the truth), contour it
+with ``gdal_contour -off 0.5`` (as ../shared/data/README.md says), then interpolate the contours
+back onto the truth's grid with each method, each run as its users run it (a program reading the
+contour file and writing a GeoTIFF, timed as a whole, its peak memory taken from the kernel):
 
-- ours: TIN of contour vertices plus heighted skeleton points (core.dem), the side of each point
-  from the vertices of the neighbour levels in sight (default, "sight"), and for comparison from
-  the slope at its contour ("slope") and the landform of its branch (SPEC §15, "landform");
-- the plain TIN of the contour vertices (scipy LinearNDInterpolator = QGIS's TIN interpolation);
-- GRASS r.surf.contour (on the contours rasterized to the same grid), where GRASS is installed;
-- gdal_grid linear and gdal_grid invdist (invdistnn: power 2, the 12 nearest within a radius);
+- ours: ``terrain-dem CONTOURS --like TRUTH``, the defaults;
+- the plain TIN of the contour vertices: ``gdal_grid linear`` (= QGIS's TIN interpolation);
+- SAGA Multilevel B-Spline: ``saga_cmd shapes_points 5`` (the lines' vertices to points), then
+  ``saga_cmd grid_spline 4`` with its defaults;
+- GRASS ``v.surf.rst`` (defaults, the lines as input), ``r.surf.contour`` (on the contours
+  rasterized to the grid), ``v.surf.bspline`` (the vertices as points, spline steps of 4 cells);
+- ``gdal_grid invdistnn`` (power 2, the 12 nearest within 20 cells).
 
-and compare on the cells where the truth and every method have a value: RMSE, MAE, p99 and
-max of |error|, the time of each (ours and the plain TIN from the same vertex arrays in this
-process; the tools as subprocesses, reading the contour file), and the share of cells in flat
-triangles before (plain TIN) and after (ours). Ratios are against the plain TIN of the same run.
+The errors are compared on the cells where the truth lies within the levels and the plain TIN
+and every method have a value: RMSE, MAE, p99 and max of |error|. A truth stored in whole units
+(every height a multiple of one unit u) carries its own rounding error, uniform over ±u/2: its
+RMSE is reported as the excess over that floor, sqrt(RMSE² − u²/12). Coverage is the share of the
+TIN's cells (truth within the levels) a method gives a height. Ratios: RMSE and p99 against the
+best peer (the lowest of each), max and time against the plain TIN.
 
-    python scripts/bench_dem.py [--sets jacksboro,olinda,...] [--no-grass] [--no-side-variants] [--cache DIR]
+    python scripts/bench_dem.py [--sets jacksboro,olinda,...] [--peers saga,rst,...] [--cache DIR]
+        [--reuse-peers] [--picture SET] [--markdown FILE]
+
+``--reuse-peers`` takes the peers' rasters, times and memory from an earlier run in ``--cache``
+(for trying changes to ours; a reported table runs them all afresh).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 SHARED = os.environ.get("TERRAIN_SKELETON_SHARED", os.path.join(ROOT, "..", "shared", "data"))
-
-#: name -> (DEM file in ../shared/data/dem, UTM EPSG to warp to or None, cell size, interval)
-SETS = {
-    "jacksboro": ("jacksboro_dem.tif", 32617, 90.0, 20.0),
-    "olinda": ("olinda_dem_utm25s.tif", None, None, 5.0),
-    "baranja": ("baranja_dem.tif", 32634, 10.0, 5.0),
-    "bigtujunga": ("bigtujunga_srtm30m_utm11.tif", None, None, 20.0),
-}
 NODATA = -9999.0
 
 
-def run(cmd, **kw):
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, **kw)
+@dataclass(frozen=True)
+class BenchSet:
+    """A benchmark set: a DEM of ../shared/data/dem, the grid it is warped to, the contour interval."""
+
+    dem: str
+    interval: float
+    epsg: int | None = None          # UTM zone to warp a geographic DEM to (None: as it is)
+    cell: float | None = None        # the warped grid's cell size (None: the DEM's own)
+    what: str = ""
+
+
+#: the shared DEMs as the contours' users have them, and analogues of the two kinds of input
+#: the goal names: steep map contours (25 m on a 25 m grid) and dense contours of gentle terrain
+SETS = {
+    "jacksboro": BenchSet("jacksboro_dem.tif", 20.0, 32617, 90.0, "USGS 3\" DEM, 90 m cells"),
+    "olinda": BenchSet("olinda_dem_utm25s.tif", 5.0, None, None, "SRTM, 90 m cells"),
+    "baranja": BenchSet("baranja_dem.tif", 5.0, 32634, 10.0, "10 m cells"),
+    "bigtujunga": BenchSet("bigtujunga_srtm30m_utm11.tif", 20.0, None, None, "SRTM, 30 m cells"),
+    "bigtujunga-25m": BenchSet("bigtujunga_srtm30m_utm11.tif", 25.0, 32611, 25.0,
+                               "steep map contours: 25 m contours on a 25 m grid"),
+    "baranja-2m": BenchSet("baranja_dem.tif", 2.0, 32634, 10.0, "dense contours: 2 m on 10 m cells"),
+    "olinda-2m": BenchSet("olinda_dem_utm25s.tif", 2.0, None, None,
+                          "dense contours of gentle terrain, truth in whole metres"),
+}
+
+#: the peers, each with its settings (the label names them)
+PEERS = {
+    "tin": "plain TIN (gdal_grid linear = QGIS TIN)",
+    "saga": "SAGA Multilevel B-Spline (defaults)",
+    "rst": "GRASS v.surf.rst (defaults, lines)",
+    "contour": "GRASS r.surf.contour",
+    "bspline": "GRASS v.surf.bspline (4-cell steps)",
+    "idw": "gdal_grid invdistnn (20 cells, 12 points)",
+}
+OURS = "ours: terrain-dem (defaults)"
+
+
+#: a small launcher that runs a program and reports its peak memory: a child forked from this
+#: process would start with this process's resident memory as its high-water mark
+_LAUNCH = ("import os, sys\n"
+           "pid = os.fork()\n"
+           "if pid == 0:\n"
+           "    os.execvp(sys.argv[2], sys.argv[2:])\n"
+           "_, status, usage = os.wait4(pid, 0)\n"
+           "open(sys.argv[1], 'w').write(str(usage.ru_maxrss * 1024))\n"
+           "sys.exit(os.waitstatus_to_exitcode(status))\n")
+
+
+def run_measured(cmd, **kw):
+    """Run a program to its end: (seconds, peak resident memory in bytes of it and its children)."""
+    fd, report = tempfile.mkstemp(prefix="bench-dem-rss-")
+    os.close(fd)
+    try:
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-c", _LAUNCH, report, *cmd], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, **kw)
+        dt = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise subprocess.CalledProcessError(proc.returncode, cmd, stderr=proc.stderr)
+        with open(report) as fh:
+            return dt, int(fh.read())
+    finally:
+        os.unlink(report)
 
 
 def prepare(name, cache):
-    """The truth raster and its contours (cached)."""
-    dem_file, epsg, res, interval = SETS[name]
-    src = os.path.join(SHARED, "dem", dem_file)
+    """The truth raster and its contours (cached in ``cache``); None when the DEM is missing."""
+    s = SETS[name]
+    src = os.path.join(SHARED, "dem", s.dem)
     if not os.path.exists(src):
         return None
     truth = os.path.join(cache, f"{name}_truth.tif")
-    contours = os.path.join(cache, f"{name}_{interval:g}m.gpkg")
+    contours = os.path.join(cache, f"{name}_{s.interval:g}m.gpkg")
     if not os.path.exists(truth):
-        if epsg:
-            run(["gdalwarp", "-q", "-overwrite", "-t_srs", f"EPSG:{epsg}", "-tr", str(res), str(res),
-                 "-r", "bilinear", "-dstnodata", str(NODATA), src, truth])
+        if s.epsg:
+            run_measured(["gdalwarp", "-q", "-overwrite", "-t_srs", f"EPSG:{s.epsg}", "-tr", str(s.cell), str(s.cell),
+                          "-r", "bilinear", "-dstnodata", str(NODATA), src, truth])
         else:
             shutil.copy(src, truth)
+            os.chmod(truth, 0o644)
     if not os.path.exists(contours):
-        run(["gdal_contour", "-q", "-a", "ELEV", "-i", str(interval), "-off", "0.5", "-f", "GPKG",
-             "-nln", "contours", truth, contours])
-    return truth, contours, interval
+        run_measured(["gdal_contour", "-q", "-a", "ELEV", "-i", str(s.interval), "-off", "0.5", "-f", "GPKG",
+                      "-nln", "contours", truth, contours])
+    return truth, contours
 
 
-def read_truth(path):
+@dataclass(frozen=True)
+class Truth:
+    z: np.ndarray                   # (rows, cols) heights
+    valid: np.ndarray               # (rows, cols) bool
+    transform: object               # rasterio Affine
+    crs_wkt: str
+    unit: float                     # the unit the heights are stored in (0: not whole units)
+
+    @property
+    def shape(self):
+        return self.z.shape
+
+    @property
+    def bounds(self):
+        t = self.transform
+        rows, cols = self.shape
+        return t.c, t.f + t.e * rows, t.c + t.a * cols, t.f
+
+
+def stored_unit(z: np.ndarray) -> float:
+    """The unit a raster's heights are whole multiples of (1, 0.1 or 0.01), 0 when none."""
+    for unit in (1.0, 0.1, 0.01):
+        q = z / unit
+        if len(z) and np.all(np.abs(q - np.round(q)) < 1e-3):
+            return unit
+    return 0.0
+
+
+def read_truth(path) -> Truth:
     import rasterio
     with rasterio.open(path) as r:
         a = r.read(1).astype(float)
-        t = r.transform
         valid = np.ones(a.shape, dtype=bool) if r.nodata is None else a != r.nodata
-        return a, valid, t, r.crs.to_wkt()
+        return Truth(a, valid, r.transform, r.crs.to_wkt(), stored_unit(a[valid]))
 
 
 def read_raster(path, shape):
@@ -84,218 +175,266 @@ def read_raster(path, shape):
         if a.shape != shape:
             raise RuntimeError(f"{path}: shape {a.shape}, expected {shape}")
         ok = np.isfinite(a) if r.nodata is None else (a != r.nodata) & np.isfinite(a)
-    return a, ok
+    return np.where(ok, a, np.nan)
 
 
-def method_ours(layers, origin, grid, params, cap, skeleton=True, side=None):
-    from terrain_skeleton.core.dem.grid import rasterize
-    from terrain_skeleton.core.dem.points import SIDE_SIGHT
-    from terrain_skeleton.core.dem.surface import build_surface
-    from terrain_skeleton.core.model import NODATA
-    t0 = time.perf_counter()
-    surf = build_surface(layers, params, origin, cap=cap, skeleton=skeleton, side=side or SIDE_SIGHT)
-    out = np.concatenate([b for _, b in rasterize(surf, grid)]).astype(float)
-    dt = time.perf_counter() - t0
-    return out, out != NODATA, dt, surf
+def gdal_grid_args(truth: Truth):
+    xmin, ymin, xmax, ymax = truth.bounds
+    rows, cols = truth.shape
+    return ["-txe", repr(xmin), repr(xmax), "-tye", repr(ymax), repr(ymin), "-outsize", str(cols), str(rows)]
 
 
-def method_scipy_tin(contours, grid):
-    from scipy.interpolate import LinearNDInterpolator
-    t0 = time.perf_counter()
-    f = LinearNDInterpolator(contours.xy - contours.xy.min(axis=0),
-                             np.repeat(contours.elevation, np.diff(contours.offsets)))
-    h = f(grid.centres(0, grid.height) - contours.xy.min(axis=0)).reshape(grid.height, grid.width)
-    dt = time.perf_counter() - t0
-    return h, np.isfinite(h), dt
+def peer_gdal_grid(algorithm, contours, truth, out):
+    return run_measured(["gdal_grid", "-q", "-a", algorithm, "-zfield", "ELEV", "-l", "contours", "-ot", "Float32",
+                         "-of", "GTiff", *gdal_grid_args(truth), contours, out])
 
 
-def grid_args(grid):
-    xmin, ymin, xmax, ymax = grid.bounds
-    return ["-txe", repr(xmin), repr(xmax), "-tye", repr(ymax), repr(ymin),
-            "-outsize", str(grid.width), str(grid.height)]
+def peer_tin(contours, truth, out, tmp):
+    return peer_gdal_grid(f"linear:nodata={NODATA}", contours, truth, out)
 
 
-def method_gdal_grid(contours_path, grid, algorithm, tmp, shape):
-    out = os.path.join(tmp, "gdal_grid.tif")
-    t0 = time.perf_counter()
-    run(["gdal_grid", "-q", "-a", algorithm, "-zfield", "ELEV", "-l", "contours", "-ot", "Float32",
-         "-of", "GTiff", *grid_args(grid), contours_path, out])
-    dt = time.perf_counter() - t0
-    a, ok = read_raster(out, shape)
-    return a, ok, dt
+def peer_idw(contours, truth, out, tmp):
+    radius = 20 * truth.transform.a
+    return peer_gdal_grid(f"invdistnn:power=2:smoothing=0:radius={radius!r}:max_points=12:min_points=1"
+                          f":nodata={NODATA}", contours, truth, out)
 
 
-def method_grass(contours_path, grid, georef, tmp, shape):
+def peer_saga(contours, truth, out, tmp):
+    """SAGA's Multilevel B-Spline (Lee, Wolberg & Shin 1997) of the contour vertices."""
+    points = os.path.join(tmp, "saga_points.shp")
+    t1, m1 = run_measured(["saga_cmd", "shapes_points", "5", "-LINES", contours, "-POINTS", points])
+    xmin, ymin, xmax, ymax = truth.bounds
+    res = truth.transform.a
+    rows, cols = truth.shape
+    # SAGA's user grid is given by the centres of its corner cells
+    t2, m2 = run_measured(["saga_cmd", "grid_spline", "4", "-SHAPES", points, "-FIELD", "ELEV",
+                           "-TARGET_DEFINITION", "0", "-TARGET_USER_SIZE", repr(res),
+                           "-TARGET_USER_XMIN", repr(xmin + res / 2), "-TARGET_USER_XMAX", repr(xmin + res * (cols - 0.5)),
+                           "-TARGET_USER_YMIN", repr(ymax - res * (rows - 0.5)), "-TARGET_USER_YMAX", repr(ymax - res / 2),
+                           "-TARGET_OUT_GRID", out])
+    return t1 + t2, max(m1, m2)
+
+
+def _grass(script_lines, truth_path, truth, tmp, out):
     grass = shutil.which("grass")
     if not grass:
-        return None
-    out = os.path.join(tmp, "grass.tif")
-    xmin, ymin, xmax, ymax = grid.bounds
+        raise FileNotFoundError("grass")
+    xmin, ymin, xmax, ymax = truth.bounds
+    rows, cols = truth.shape
     script = os.path.join(tmp, "grass.sh")
     with open(script, "w") as fh:
         fh.write("set -e\n"
-                 f"v.in.ogr input={contours_path} layer=contours output=c -o --quiet --overwrite\n"
-                 f"g.region n={ymax!r} s={ymin!r} e={xmax!r} w={xmin!r} rows={grid.height} cols={grid.width}\n"
-                 "v.to.rast input=c output=cr use=attr attribute_column=ELEV type=line --quiet --overwrite\n"
-                 "r.surf.contour input=cr output=surf --quiet --overwrite\n"
-                 f"r.out.gdal input=surf output={out} type=Float32 nodata={NODATA} createopt=COMPRESS=DEFLATE "
-                 "--quiet --overwrite -f\n")
+                 f"g.region n={ymax!r} s={ymin!r} e={xmax!r} w={xmin!r} rows={rows} cols={cols}\n"
+                 + "".join(line + "\n" for line in script_lines)
+                 + f"r.out.gdal input=surf output={out} type=Float32 nodata={NODATA} createopt=COMPRESS=DEFLATE "
+                   "--quiet --overwrite -f\n")
     env = dict(os.environ, GRASS_MESSAGE_FORMAT="silent")
-    t0 = time.perf_counter()
-    run([grass, "--tmp-location", georef, "--exec", "bash", script], env=env, cwd=tmp)
-    dt = time.perf_counter() - t0
-    a, ok = read_raster(out, shape)
-    return a, ok, dt
+    return run_measured([grass, "--tmp-location", truth_path, "--exec", "bash", script], env=env, cwd=tmp)
 
 
-def stats(err):
+def _import(contours):
+    return f"v.in.ogr input={contours} layer=contours output=c -o --quiet --overwrite"
+
+
+def peer_rst(contours, truth, out, tmp, truth_path):
+    return _grass([_import(contours), "v.surf.rst input=c zcolumn=ELEV elevation=surf --quiet --overwrite"],
+                  truth_path, truth, tmp, out)
+
+
+def peer_contour(contours, truth, out, tmp, truth_path):
+    return _grass([_import(contours),
+                   "v.to.rast input=c output=cr use=attr attribute_column=ELEV type=line --quiet --overwrite",
+                   "r.surf.contour input=cr output=surf --quiet --overwrite"], truth_path, truth, tmp, out)
+
+
+def peer_bspline(contours, truth, out, tmp, truth_path):
+    step = 4 * truth.transform.a
+    return _grass([_import(contours), "v.to.points input=c output=cp use=vertex --quiet --overwrite",
+                   f"v.surf.bspline input=cp layer=1 column=ELEV raster_output=surf ew_step={step!r} "
+                   f"ns_step={step!r} --quiet --overwrite"], truth_path, truth, tmp, out)
+
+
+def run_ours(contours, truth_path, out, extra=()):
+    exe = os.path.join(os.path.dirname(sys.executable), "terrain-dem")
+    return run_measured([exe, contours, "--elevation-field", "ELEV", "--like", truth_path, "-o", out, "--quiet",
+                         *extra])
+
+
+def run_peer(key, contours, truth_path, truth, cache, name, reuse):
+    """A peer's raster (NaN where it gives none), seconds and peak memory; cached in ``cache``."""
+    out = os.path.join(cache, f"{name}_{key}.tif")
+    meta = out + ".json"
+    if reuse and os.path.exists(out) and os.path.exists(meta):
+        with open(meta) as fh:
+            m = json.load(fh)
+        return read_raster(out, truth.shape), m["seconds"], m["memory"]
+    tmp = tempfile.mkdtemp(prefix=f"bench-dem-{key}-")
+    try:
+        fn = globals()[f"peer_{key}"]
+        if key in ("rst", "contour", "bspline"):
+            dt, mem = fn(contours, truth, out, tmp, truth_path)
+        else:
+            dt, mem = fn(contours, truth, out, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    with open(meta, "w") as fh:
+        json.dump(dict(seconds=dt, memory=mem), fh)
+    return read_raster(out, truth.shape), dt, mem
+
+
+def stats(err, unit):
     e = np.abs(err)
-    return dict(rmse=float(np.sqrt((err ** 2).mean())), mae=float(e.mean()),
-                p99=float(np.percentile(e, 99)), max=float(e.max()))
+    rmse = float(np.sqrt((err ** 2).mean()))
+    if unit:
+        rmse = float(np.sqrt(max(rmse ** 2 - unit ** 2 / 12.0, 0.0)))
+    return dict(rmse=rmse, mae=float(e.mean()), p99=float(np.percentile(e, 99)), max=float(e.max()))
 
 
-def bench_set(name, cache, use_grass, cap, side_variants=True):
-    from terrain_skeleton.core import build_layers, io
-    from terrain_skeleton.core.dem.grid import flat_cells
-    from terrain_skeleton.core.model import Grid
+def compare(truth: Truth, levels, interval, results: dict, tin_label: str):
+    """Per method: its statistics on the cells every method covers (and the TIN, and the truth
+    within the levels), and its coverage of the TIN's cells there."""
+    lo, hi = min(levels), max(levels)
+    inside = truth.valid & (truth.z >= lo) & (truth.z <= hi + interval)
+    base = inside & np.isfinite(results[tin_label][0])
+    common = base.copy()
+    for a, _, _ in results.values():
+        common &= np.isfinite(a)
+    rows = {}
+    for label, (a, dt, mem) in results.items():
+        s = stats(a[common] - truth.z[common], truth.unit)
+        s.update(coverage=float((np.isfinite(a) & base).sum() / max(1, base.sum())), seconds=dt, memory=mem)
+        rows[label] = s
+    return rows, common
+
+
+def bench_set(name, cache, peers, reuse, ours_extra=()):
     prep = prepare(name, cache)
     if prep is None:
         print(f"{name}: shared DEM missing, skipped")
         return None
-    truth_path, contours_path, interval = prep
-    truth, tvalid, transform, crs_wkt = read_truth(truth_path)
-    grid = Grid(transform.c, transform.f, transform.a, -transform.e, truth.shape[1], truth.shape[0])
-    c = io.read_contours(contours_path, elevation_field="ELEV", log=lambda m: None)
-    layers, origin = build_layers(c.xy, c.offsets, c.closed, c.elevation, c.contour_id, c.part_index)
-    params = None
+    truth_path, contours = prep
+    truth = read_truth(truth_path)
+    import pyogrio
+    info = pyogrio.read_info(contours, layer="contours")
+    levels = np.unique(pyogrio.read_dataframe(contours, layer="contours", columns=["ELEV"],
+                                              read_geometry=False)["ELEV"].to_numpy())
     results = {}
-    ours, ok, dt, surf = method_ours(layers, origin, grid, params, cap)
-    results[f"ours (default, side: {surf.report.side})"] = (ours, ok, dt)
-    sides = side_accuracy(surf, [lay.elevation for lay in layers], origin, truth, tvalid, transform)
-    others = (("slope", "landform") if has_landform() else ("slope",)) if side_variants else ()
-    for side in (s for s in others if s != surf.report.side):
-        a, ok_s, dt_s, _ = method_ours(layers, origin, grid, params, cap, side=side)
-        results[f"ours (side: {side})"] = (a, ok_s, dt_s)
-    plain, ok, dt, plain_surf = method_ours(layers, origin, grid, params, cap, skeleton=False)
-    results["plain TIN (core, same code)"] = (plain, ok, dt)
-    results["plain TIN (scipy = QGIS TIN)"] = method_scipy_tin(c, grid)
-    tmp = tempfile.mkdtemp(prefix="bench-dem-")
-    try:
-        if use_grass:
-            try:
-                g = method_grass(contours_path, grid, truth_path, tmp, truth.shape)
-                if g is not None:
-                    results["GRASS r.surf.contour"] = g
-            except subprocess.CalledProcessError as exc:
-                print(f"{name}: GRASS failed: {exc.stderr.decode(errors='replace').strip()[:200]}")
-        results["gdal_grid linear"] = method_gdal_grid(contours_path, grid, f"linear:nodata={NODATA}", tmp, truth.shape)
-        radius = 8 * interval / max(1e-9, _mean_slope(truth, tvalid, transform.a))
-        # invdist over every vertex for every cell is out of reach (10^10 pairs); invdistnn is
-        # GDAL's inverse distance to a power with a nearest-neighbour search
-        results["gdal_grid invdist (12 nearest)"] = method_gdal_grid(
-            contours_path, grid, f"invdistnn:power=2:smoothing=0:radius={radius:.0f}"
-                                 f":max_points=12:min_points=1:nodata={NODATA}", tmp, truth.shape)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    # the same cells for everyone: truth valid, every method valid, heights within the levels
-    lo, hi = layers[0].elevation, layers[-1].elevation
-    common = tvalid & (truth >= lo) & (truth <= hi + interval)
-    for _, ok, _ in results.values():
-        common &= ok
-    rows = []
-    for label, (a, _, dt) in results.items():
-        rows.append((label, stats(a[common] - truth[common]), dt))
-    inside_b, flat_b = flat_cells(plain_surf, grid)
-    inside_a, flat_a = flat_cells(surf, grid)
-    return dict(name=name, rows=rows, cells=int(common.sum()), vertices=len(c.xy), levels=len(layers),
-                interval=interval, flat_before=flat_b / max(1, inside_b), flat_after=flat_a / max(1, inside_a),
-                points=surf.report.points, sides=sides)
+    for key in ["tin"] + [p for p in peers if p != "tin"]:
+        try:
+            results[PEERS[key]] = run_peer(key, contours, truth_path, truth, cache, name, reuse and key != "tin")
+        except (subprocess.CalledProcessError, FileNotFoundError) as exc:
+            why = exc.stderr.decode(errors="replace").strip()[-300:] if hasattr(exc, "stderr") and exc.stderr else exc
+            print(f"{name}: {PEERS[key]} failed: {why}")
+    out = os.path.join(cache, f"{name}_ours.tif")
+    dt, mem = run_ours(contours, truth_path, out, ours_extra)
+    results[OURS] = (read_raster(out, truth.shape), dt, mem)
+    rows, common = compare(truth, levels, SETS[name].interval, results, PEERS["tin"])
+    return dict(name=name, rows=rows, cells=int(common.sum()), features=info["features"], levels=len(levels),
+                interval=SETS[name].interval, unit=truth.unit, what=SETS[name].what, truth=truth,
+                results=results, common=common)
 
 
-def sample_truth(truth, valid, transform, xy):
-    """The truth raster's bilinear height at world points (NaN where a corner is nodata)."""
-    from scipy.ndimage import map_coordinates
-    col = (xy[:, 0] - transform.c) / transform.a - 0.5
-    row = (xy[:, 1] - transform.f) / transform.e - 0.5
-    a = np.where(valid, truth, np.nan)
-    return map_coordinates(a, [row, col], order=1, mode="constant", cval=np.nan)
+def best_peer(rows, key):
+    peers = {label: s for label, s in rows.items() if label != OURS}
+    label = min(peers, key=lambda k: peers[k][key])
+    return label, peers[label][key]
 
 
-def side_accuracy(surf, levels, origin, truth, valid, transform):
-    """How often each side source has the sign of (truth - level) at the heighted skeleton
-    points, counting only points where the truth is at least a quarter interval off the level."""
-    pts = surf.points
-    lev_z = np.asarray(levels, dtype=float)[pts.level]
-    t = sample_truth(truth, valid, transform, pts.xy + origin)
-    off = t - lev_z
-    clear = np.isfinite(off) & (np.abs(off) >= pts.interval / 4)
-    true = np.sign(off[clear]).astype(np.int8)
-
-    def rate(side):
-        known = side != 0
-        return (float(known.mean()) if len(side) else 0.0,
-                float((side[known] == true[known]).mean()) if known.any() else float("nan"))
-
-    return dict(points=len(pts), clear=int(clear.sum()), used=rate(pts.side[clear]),
-                sight=rate(pts.sight[clear]), landform=rate(pts.landform[clear]), slope=rate(pts.slope[clear]))
+def ratios(res):
+    rows = res["rows"]
+    ours, tin = rows[OURS], rows[PEERS["tin"]]
+    rmse_label, rmse_best = best_peer(rows, "rmse")
+    p99_label, p99_best = best_peer(rows, "p99")
+    return dict(rmse=ours["rmse"] / rmse_best, rmse_peer=rmse_label, p99=ours["p99"] / p99_best, p99_peer=p99_label,
+                max=ours["max"] / tin["max"], coverage=ours["coverage"] / max(tin["coverage"], 1e-12),
+                time=ours["seconds"] / tin["seconds"], memory=ours["memory"])
 
 
-def has_landform() -> bool:
-    """Do the skeleton's branches carry the landform of SPEC §15 (the terrain graph)?"""
-    import dataclasses
+def table(res) -> str:
+    unit = res["unit"]
+    head = (f"### {res['name']} ({res['what']}; contours every {res['interval']:g} m, {res['levels']} levels; "
+            f"{res['cells']:,} cells compared" + (f"; truth in whole units of {unit:g} m, RMSE as the excess over "
+                                                  f"its rounding floor {unit / np.sqrt(12):.3f} m" if unit else "") + ")")
+    lines = [head, "", "| method | RMSE m | MAE m | p99 m | max m | coverage | time s | peak memory |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, s in res["rows"].items():
+        lines.append(f"| {label} | {s['rmse']:.3f} | {s['mae']:.3f} | {s['p99']:.2f} | {s['max']:.2f} | "
+                     f"{100 * s['coverage']:.1f} % | {s['seconds']:.1f} | {s['memory'] / 2**20:,.0f} MB |")
+    r = ratios(res)
+    lines += ["", f"ours: RMSE {r['rmse']:.3f}× the best peer ({r['rmse_peer']}), p99 {r['p99']:.3f}× "
+                  f"({r['p99_peer']}), max {r['max']:.3f}× the TIN's, coverage {100 * r['coverage']:.1f} % of the "
+                  f"TIN's cells, time {r['time']:.2f}× the TIN's, peak memory {r['memory'] / 2**20:,.0f} MB", ""]
+    return "\n".join(lines)
 
-    from terrain_skeleton.core.model import Branches
-    return any(f.name == "landform" for f in dataclasses.fields(Branches))
 
+def picture(res, png):
+    """The error maps of ours, the plain TIN and the best peer side by side."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
-def _mean_slope(a, valid, res):
-    gy, gx = np.gradient(np.where(valid, a, np.nan), res)
-    s = np.hypot(gx, gy)
-    return float(np.nanmedian(s)) if np.isfinite(s).any() else 1.0
+    truth, results, rows = res["truth"], res["results"], res["rows"]
+    peer, _ = best_peer({k: v for k, v in rows.items() if k != PEERS["tin"]}, "rmse")
+    show = [OURS, PEERS["tin"], peer]
+    inside = truth.valid & np.isfinite(results[PEERS["tin"]][0])
+    err = {k: np.where(inside, results[k][0] - truth.z, np.nan) for k in show}
+    lim = float(np.nanpercentile(np.abs(err[PEERS["tin"]]), 99))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 6.2), constrained_layout=True)
+    xmin, ymin, xmax, ymax = truth.bounds
+    for ax, k in zip(axes, show):
+        im = ax.imshow(err[k], cmap="RdBu_r", vmin=-lim, vmax=lim, extent=(xmin, xmax, ymin, ymax),
+                       interpolation="nearest")
+        s = rows[k]
+        ax.set_title(f"{k}\nRMSE {s['rmse']:.2f} m, p99 {s['p99']:.2f} m, max {s['max']:.1f} m", fontsize=10)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.colorbar(im, ax=axes, shrink=0.8, label="error (method − truth), m")
+    fig.suptitle(f"{res['name']}: contours every {res['interval']:g} m interpolated back onto the DEM's grid")
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sets", default=",".join(SETS), help="comma-separated: " + ", ".join(SETS))
-    p.add_argument("--no-grass", action="store_true", help="leave GRASS r.surf.contour out")
-    p.add_argument("--cap", type=float, default=0.6)
-    p.add_argument("--no-side-variants", action="store_true",
-                   help="leave out ours with the side from the slope and from the landform (each costs a full run)")
+    p.add_argument("--peers", default=",".join(PEERS), help="comma-separated: " + ", ".join(PEERS))
     p.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain-dem-bench"),
-                   help="folder for the warped DEMs and their contours (kept between runs)")
+                   help="folder for the warped DEMs, their contours and the rasters made (kept between runs)")
+    p.add_argument("--reuse-peers", action="store_true", help="take the peers' results from an earlier run in --cache")
+    p.add_argument("--picture", default="baranja", help="the set whose error maps are drawn")
+    p.add_argument("--results", default=os.path.join(ROOT, "bench", "results"),
+                   help="folder for dem.md and the error maps (dem_errors.png)")
+    p.add_argument("--ours-args", default="", help="extra arguments for terrain-dem (trials)")
     args = p.parse_args(argv)
     os.makedirs(args.cache, exist_ok=True)
+    peers = [k.strip() for k in args.peers.split(",") if k.strip()]
+    text = ["# terrain-dem against its peers (scripts/bench_dem.py)", "",
+            "Each method as its users run it (reading the contour file, writing a GeoTIFF on the truth's grid); "
+            "errors on the cells every method covers; ratios: RMSE and p99 against the best peer, max and time "
+            "against the plain TIN.", ""]
     summary = []
-    for name in args.sets.split(","):
-        res = bench_set(name.strip(), args.cache, not args.no_grass, args.cap, not args.no_side_variants)
+    for name in [s.strip() for s in args.sets.split(",") if s.strip()]:
+        res = bench_set(name, args.cache, peers, args.reuse_peers, args.ours_args.split())
         if res is None:
             continue
-        rows = dict((label, (s, dt)) for label, s, dt in res["rows"])
-        # the time against the fastest run of the same plain TIN (three programs make it: on a
-        # shared machine one of them can be slowed by another job)
-        tin_s = rows["plain TIN (scipy = QGIS TIN)"][0]
-        tin_dt = min(dt for label, (_, dt) in rows.items()
-                     if label.startswith("plain TIN") or label == "gdal_grid linear")
-        base = (tin_s, tin_dt)
-        print(f"\n{res['name']}: {res['vertices']} contour vertices, {res['levels']} levels every "
-              f"{res['interval']:g} m, {res['cells']} cells compared; cells in flat triangles "
-              f"{100 * res['flat_before']:.1f} % (plain TIN) -> {100 * res['flat_after']:.1f} % "
-              f"(ours, {res['points']} skeleton points)")
-        print(f"  {'method':32s} {'RMSE':>7s} {'MAE':>7s} {'p99':>7s} {'max':>7s} {'time s':>7s}"
-              f" | {'RMSE/TIN':>8s} {'p99/TIN':>8s} {'max/TIN':>8s} {'time/TIN':>8s} (the fastest plain TIN)")
-        for label, s, dt in res["rows"]:
-            b, bt = base
-            print(f"  {label:32s} {s['rmse']:7.3f} {s['mae']:7.3f} {s['p99']:7.2f} {s['max']:7.2f} {dt:7.2f}"
-                  f" | {s['rmse'] / b['rmse']:8.3f} {s['p99'] / b['p99']:8.3f} {s['max'] / b['max']:8.3f}"
-                  f" {dt / bt:8.2f}")
-        sd = res.get("sides")
-        if sd:
-            rates = "; ".join(f"{k} known at {100 * sd[k][0]:.1f} %, right at {100 * sd[k][1]:.1f} % of those"
-                              for k in ("used", "sight", "landform", "slope"))
-            print(f"  side s against the sign of truth - level at {sd['clear']} of the default's {sd['points']} "
-                  f"skeleton points (|truth - level| >= interval/4): {rates}")
-        summary.append(res)
+        t = table(res)
+        print(t)
         sys.stdout.flush()
+        text.append(t)
+        summary.append((name, ratios(res)))
+        if name == args.picture and args.results:
+            os.makedirs(args.results, exist_ok=True)
+            picture(res, os.path.join(args.results, "dem_errors.png"))
+    text += ["## Ours against the goal", "",
+             "| set | RMSE / best peer (≤ 0.85) | p99 / best peer (≤ 0.9) | max / TIN (≤ 1) | coverage / TIN (≥ 95 %) "
+             "| time / TIN (≤ 3) | peak memory |", "|---|---|---|---|---|---|---|"]
+    for name, r in summary:
+        text.append(f"| {name} | {r['rmse']:.3f} | {r['p99']:.3f} | {r['max']:.3f} | {100 * r['coverage']:.1f} % | "
+                    f"{r['time']:.2f} | {r['memory'] / 2**20:,.0f} MB |")
+    print("\n".join(text[-(len(summary) + 3):]))
+    if args.results and summary:
+        with open(os.path.join(args.results, "dem.md"), "w") as fh:
+            fh.write("\n".join(text) + "\n")
     return 0
 
 
