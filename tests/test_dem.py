@@ -282,17 +282,20 @@ def test_cli_geographic_input_goes_to_utm(tmp_path, capsys):
     assert "EPSG:32633" in err
     with rasterio.open(out) as r:
         assert r.crs.to_epsg() == 32633
-    # a grid in the contours' own (geographic) CRS: the message names where the DEM goes
+    # a grid in the contours' own (geographic) CRS: worked in the UTM zone, written as asked
+    # (tests/test_dem_grid.py checks its heights)
     like = tmp_path / "like.tif"
     with rasterio.open(like, "w", driver="GTiff", width=10, height=10, count=1, dtype="uint8", crs="EPSG:4326",
                        transform=rasterio.transform.from_origin(14.99, 45.01, 0.002, 0.002)) as dst:
         dst.write(np.zeros((1, 10, 10), dtype=np.uint8))
     code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(tmp_path / "b.tif")], capsys)
-    assert code == 2 and err.count("\n") == 1 and "go to EPSG:32633" in err and "warp" in err
+    assert code == 0 and "worked in EPSG:32633" in err, err
+    with rasterio.open(tmp_path / "b.tif") as r:
+        assert r.crs.to_epsg() == 4326 and (r.read(1) != NODATA).any()
     code, err = cli([src, "--elevation-field", "elev", "--resolution", "20", "--extent", "14.9", "44.9", "15.1", "45.1",
                      "-o", str(tmp_path / "c.tif")], capsys)
     assert code == 2 and "in EPSG:32633" in err and "lies outside the contours" in err
-    assert not (tmp_path / "b.tif").exists() and not (tmp_path / "c.tif").exists()
+    assert not (tmp_path / "c.tif").exists()
 
 
 def test_cli_cap_zero_is_the_plain_tin(tmp_path, capsys):
@@ -351,7 +354,7 @@ def test_like_with_another_crs_is_refused(tmp_path, capsys):
                        transform=rasterio.transform.from_origin(0, 0, 1, 1)) as dst:
         dst.write(np.zeros((1, 4, 4), dtype=np.uint8))
     code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(tmp_path / "d.tif")], capsys)
-    assert code == 2 and "CRS differs" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and "differs from the contours' CRS" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "d.tif").exists()
 
 
@@ -404,7 +407,7 @@ def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monke
     out = tmp_path / "dem.tif"
     out.write_bytes(b"earlier")
 
-    def broken(surface, grid, rows=None, cancelled=None):
+    def broken(surface, grid, rows=None, cancelled=None, to_work=None):
         yield 0, np.zeros((1, grid.width), dtype=np.float32)
         raise OSError(28, "No space left on device")
 

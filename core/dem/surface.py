@@ -103,13 +103,20 @@ class Surface:
     hull: np.ndarray = None
 
     def band_tin(self, k: int) -> Tin:
-        """The TIN of band ``k`` (the whole TIN when there are no bands)."""
+        """The TIN of band ``k`` (the whole TIN when there are no bands); the last one made is
+        kept until another band's is asked for (one band's TIN in memory at a time)."""
         if self.bands is None:
             return self.tin
+        kept = self.__dict__.get("_band_cache")
+        if kept is not None and kept[0] == k:
+            return kept[1]
+        object.__setattr__(self, "_band_cache", None)
         xy, z, lev = self.vertices
         near, at = self.bands.near(xy[:, 1], k, vertices=True), self.bands.near(self.points.xy[:, 1], k)
-        return make_tin(np.concatenate([xy[near], self.points.xy[at]]), np.concatenate([z[near], self.points.z[at]]),
-                        np.concatenate([lev[near], np.full(int(at.sum()), -1, dtype=np.int64)]), hull=self.hull)
+        tin = make_tin(np.concatenate([xy[near], self.points.xy[at]]), np.concatenate([z[near], self.points.z[at]]),
+                       np.concatenate([lev[near], np.full(int(at.sum()), -1, dtype=np.int64)]), hull=self.hull)
+        object.__setattr__(self, "_band_cache", (k, tin))
+        return tin
 
     def local_heights(self, xy: np.ndarray) -> np.ndarray:
         """Heights at local points (NaN outside the TIN), band by band."""

@@ -55,15 +55,84 @@ def read_grid(path: str):
     return Grid(t.c, t.f, t.a, -t.e, width, height), crs
 
 
-def same_crs(a: str | None, b: str | None) -> bool:
-    """Do two CRS descriptions mean the same CRS (both absent counts as the same)?"""
-    if a is None or b is None:
-        return a is None and b is None
+#: two CRSs that map sample points onto themselves within this (in the unit of the first:
+#: a millimetre, or about a millimetre of arc) are one CRS written two ways
+SAME_PLACE_METRES, SAME_PLACE_DEGREES = 1e-3, 1e-8
+
+
+def _crs(text):
     from pyproj import CRS
     try:
-        return CRS.from_user_input(a) == CRS.from_user_input(b)
+        return CRS.from_user_input(text)
+    except Exception:
+        return None
+
+
+def same_crs(a: str | None, b: str | None, at=None) -> bool:
+    """Do two CRS descriptions mean the same CRS (both absent counts as the same)?
+
+    Compared by what they do, not by how they are written: equal as pyproj sees them (axis
+    order aside), or else a transform from ``a`` to ``b`` that moves the sample points ``at``
+    ((k, 2) in ``a``'s coordinates, x/east first) by less than a millimetre. A CRS given as a
+    PROJ string and the same as EPSG code or WKT, or names that differ because another PROJ
+    database is in use, are the same CRS.
+    """
+    if a is None or b is None:
+        return a is None and b is None
+    ca, cb = _crs(a), _crs(b)
+    if ca is None or cb is None:
+        return False
+    try:
+        if ca == cb or ca.equals(cb, ignore_axis_order=True):
+            return True
+    except Exception:
+        pass
+    if at is None or len(at) == 0 or ca.is_geographic != cb.is_geographic:
+        return False
+    at = np.asarray(at, dtype=float).reshape(-1, 2)
+    try:
+        moved = transformer(a, b)(at)
     except Exception:
         return False
+    if ca.is_geographic:
+        tol = SAME_PLACE_DEGREES
+    else:
+        unit = ca.axis_info[0].unit_conversion_factor if ca.axis_info else 1.0
+        tol = SAME_PLACE_METRES / (unit or 1.0)
+    return bool(np.all(np.isfinite(moved)) and np.max(np.abs(moved - at)) <= tol)
+
+
+def is_geographic(text: str | None) -> bool:
+    """Is a CRS description a geographic CRS (coordinates in degrees)?"""
+    c = _crs(text) if text is not None else None
+    return bool(c is not None and c.is_geographic)
+
+
+def describe_crs(text: str | None) -> str:
+    """A CRS for a message: its name and authority code, or its PROJ string when it has neither."""
+    if text is None:
+        return "none"
+    c = _crs(text)
+    if c is None:
+        return str(text)[:80]
+    auth = c.to_authority(min_confidence=90)
+    if auth:
+        return f"{c.name} ({auth[0]}:{auth[1]})"
+    if c.name and c.name != "unknown":
+        return c.name
+    return c.to_proj4() or c.name
+
+
+def transformer(src: str, dst: str):
+    """(k, 2) -> (k, 2): coordinates of CRS ``src`` in CRS ``dst`` (x/east first in both)."""
+    from pyproj import Transformer
+    t = Transformer.from_crs(_crs(src), _crs(dst), always_xy=True)
+
+    def to_dst(xy):
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        x, y = t.transform(xy[:, 0], xy[:, 1])
+        return np.column_stack([x, y])
+    return to_dst
 
 
 def write_geotiff(path: str, grid: Grid, blocks: Iterable, crs_wkt: str | None,
