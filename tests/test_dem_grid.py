@@ -157,3 +157,26 @@ def test_like_in_degrees_beside_the_contours_is_refused(tmp_path, capsys):
                       10, 10)
     code, err = run([src, "--elevation-field", "elev", "--like", like, "-o", str(tmp_path / "d.tif")], capsys)
     assert code == 2 and "lies outside the contours" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_like_read_with_another_proj_database(tmp_path):
+    """GDAL reading the grid raster with another PROJ's database (PROJ_DATA pointing at it, as
+    where QGIS and pip's GDAL live side by side) names the CRS its way: still the same CRS."""
+    import os
+    import subprocess
+    import sys
+
+    other = next((d for d in ("/usr/share/proj", "/usr/local/share/proj")
+                  if os.path.exists(os.path.join(d, "proj.db"))), None)
+    if other is None:
+        pytest.skip("no second PROJ database on this machine")
+    src = write_cone(tmp_path / "cone.geojson", "EPSG:3035", 4321000.0, 3210000.0)
+    t = rasterio.transform.from_origin(4321000.0 - 300, 3210000.0 + 300, 10.0, 10.0)
+    like = write_like(tmp_path / "like.tif", "EPSG:3035", t, 60, 60)
+    out = tmp_path / "dem.tif"
+    env = dict(os.environ, PROJ_DATA=other, PROJ_LIB=other)
+    proc = subprocess.run([sys.executable, "-m", "terrain_skeleton.core.dem_cli", src, "--elevation-field", "elev",
+                           "--like", like, "-o", str(out), "--quiet"], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    with rasterio.open(out) as r:
+        assert r.transform == t
