@@ -95,6 +95,49 @@ class _Messages(list):
         return out
 
 
+def xy_transform(src, dst, context):
+    """(k, 2) -> (k, 2): coordinates of QGIS CRS ``src`` in ``dst``, by QGIS's own transform
+    (all points as one geometry's WKB); NaN where a point cannot be carried."""
+    ct = QgsCoordinateTransform(src, dst, context.transformContext())
+
+    def transform(xy):
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if len(xy) == 0:
+            return xy.copy()
+        geom = QgsGeometry()
+        geom.fromWkb(wkb.linestring_z(np.column_stack([xy, np.zeros(len(xy))])))
+        geom.transform(ct)
+        return wkb.parse(bytes(geom.asWkb()))[0][0][:, :2]
+    return transform
+
+
+def same_crs(a, b, xy, context) -> bool:
+    """Are QGIS CRSs ``a`` and ``b`` one CRS written two ways? Equal as QGIS sees them, or a
+    transform between them that moves the corners and centre of ``xy`` ((k, 2) in ``a``) by
+    less than a millimetre (SPEC §16's grid; as :func:`terrain_skeleton.core.raster.same_crs`)."""
+    from ..core.io.raster import SAME_PLACE_DEGREES, SAME_PLACE_METRES
+    if a == b:
+        return True
+    if a.isGeographic() != b.isGeographic() or len(xy) == 0:
+        return False
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    probe = np.array([lo, hi, [lo[0], hi[1]], [hi[0], lo[1]], (lo + hi) / 2])
+    try:
+        moved = xy_transform(a, b, context)(probe)
+    except Exception:
+        return False
+    tol = SAME_PLACE_DEGREES if a.isGeographic() else SAME_PLACE_METRES
+    return bool(np.all(np.isfinite(moved)) and np.max(np.abs(moved - probe)) <= tol)
+
+
+def crs_name(crs) -> str:
+    """A QGIS CRS for a message: its description and authority id, or its PROJ string."""
+    auth, desc = crs.authid(), crs.description()
+    if auth and desc:
+        return f"{desc} ({auth})"
+    return desc or auth or crs.toProj()
+
+
 @contextlib.contextmanager
 def _gdal_errors():
     """The errors GDAL reports while the block reads (a list of messages). QGIS leaves them to

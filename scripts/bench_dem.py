@@ -190,7 +190,9 @@ def peer_gdal_grid(algorithm, contours, truth, out):
 
 
 def peer_tin(contours, truth, out, tmp):
-    return peer_gdal_grid(f"linear:nodata={NODATA}", contours, truth, out)
+    # radius 0: nodata outside the triangles (by default gdal_grid fills the rest from the nearest
+    # vertex, which QGIS's TIN interpolation does not)
+    return peer_gdal_grid(f"linear:radius=0:nodata={NODATA}", contours, truth, out)
 
 
 def peer_idw(contours, truth, out, tmp):

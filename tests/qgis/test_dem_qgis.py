@@ -87,17 +87,36 @@ def test_grid_of_a_raster_and_an_extent(qgis_app, tmp_path):
     assert read(out2)[1] == e[1]
 
 
+def test_grid_in_degrees_as_the_command_line(qgis_app, tmp_path):
+    """A grid raster in EPSG:4326 over the UTM contours: worked in UTM, each cell the height at
+    its centre, written in EPSG:4326, the same as terrain-dem --like."""
+    like = tmp_path / "srtm.tif"
+    res = 1.0 / 3600.0
+    with rasterio.open(like, "w", driver="GTiff", width=60, height=40, count=1, dtype="uint8", crs="EPSG:4326",
+                       transform=rasterio.transform.from_origin(18.672, 45.806, res, res)) as dst:
+        dst.write(np.zeros((1, 40, 60), dtype=np.uint8))
+    out = str(tmp_path / "qgis.tif")
+    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(like), "OUTPUT": out})
+    q = read(out)
+    c = cli_dem(tmp_path, "cli.tif", "--like", str(like))
+    assert q[1].almost_equals(c[1], 1e-12) and c[1] == read(like)[1] and q[2] == c[2] == 4326
+    assert (q[0] == -9999.0).sum() == (c[0] == -9999.0).sum() and (q[0] != -9999.0).mean() > 0.5
+    # QGIS's PROJ and pyproj's carry the centres within a micrometre of each other
+    np.testing.assert_allclose(q[0], c[0], atol=1e-3)
+
+
 def test_bad_input_writes_nothing(qgis_app, tmp_path):
     out = str(tmp_path / "dem.tif")
     with pytest.raises(QgsProcessingException, match="no field"):
         run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "nope", "OUTPUT": out})
     wrong = tmp_path / "wrong_crs.tif"
-    with rasterio.open(wrong, "w", driver="GTiff", width=4, height=4, count=1, dtype="uint8", crs="EPSG:4326",
+    with rasterio.open(wrong, "w", driver="GTiff", width=4, height=4, count=1, dtype="uint8", crs="EPSG:32633",
                        transform=rasterio.transform.from_origin(18, 46, 0.1, 0.1)) as dst:
         dst.write(np.zeros((1, 4, 4), dtype=np.uint8))
-    with pytest.raises(QgsProcessingException, match="CRS"):
+    with pytest.raises(QgsProcessingException, match=r"its CRS .*EPSG:32633.* differs from the contours' CRS "
+                                                     r".*EPSG:32634"):
         run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(wrong), "OUTPUT": out})
-    # geographic contours go to their UTM zone: a grid in degrees is refused, naming the zone
+    # geographic contours go to their UTM zone: a grid in another projected CRS is refused, naming the zone
     t = np.linspace(0, 2 * np.pi, 40)
     rings = [{"type": "Feature", "properties": {"elev": 100.0 + 10 * k},
               "geometry": {"type": "LineString", "coordinates": np.column_stack(
