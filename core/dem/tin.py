@@ -62,7 +62,9 @@ class Tin:
         total = lam.sum(axis=1)
         lam /= np.where(total > 0, total, 1.0)[:, None]
         lam[total == 0] = 1.0 / 3.0
-        height = (lam * self.z[d.simplices[cur]]).sum(axis=1)
+        t = d.simplices[cur]
+        height = (lam * self.z[t]).sum(axis=1)
+        sliver_heights(d.points[t], self.z[t], np.asarray(xy, dtype=float), height)
         return np.where(outside, -1, cur), np.where(outside, np.nan, height)
 
     def _walk(self, pts: np.ndarray, start: np.ndarray | None):
@@ -85,6 +87,7 @@ class Tin:
         lam[lam.sum(axis=1) == 0] = 1.0 / 3.0
         t = tri[cur]
         height = (lam * self.z[t]).sum(axis=1)
+        sliver_heights(P[t], self.z[t], pts, height)
         return cur, height
 
     @property
@@ -105,6 +108,46 @@ class Tin:
             star[s.ravel()] = np.repeat(np.arange(len(s)), 3)
             object.__setattr__(self, "_star_cache", star)
         return star
+
+
+#: a triangle whose area is below this share of its longest edge squared is a sliver: its
+#: corners lie on one line (a straight data edge of many vertices), barycentric weights mean nothing
+SLIVER = 1e-9
+
+
+def sliver_heights(corners: np.ndarray, z: np.ndarray, pts: np.ndarray, height: np.ndarray) -> None:
+    """Heights in zero-area triangles, in place: along the line of their corners, linear between
+    the two corners on either side of the point's projection (so a point on a corner gets that
+    corner's height).
+
+    Parameters
+    ----------
+    corners : (k, 3, 2) the triangles' corners
+    z : (k, 3) their heights
+    pts : (k, 2) the points
+    height : (k,) the heights from barycentric weights, replaced where the triangle is a sliver
+    """
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    ab, ac = b - a, c - a
+    area = np.abs(ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0])
+    longest = np.max(np.stack([(ab ** 2).sum(axis=1), (ac ** 2).sum(axis=1), ((c - b) ** 2).sum(axis=1)]), axis=0)
+    idx = np.flatnonzero(area <= SLIVER * longest)
+    if len(idx) == 0:
+        return
+    q, zz, p = corners[idx], z[idx], pts[idx]
+    span = q.max(axis=1) - q.min(axis=1)
+    axis = (span[:, 1] > span[:, 0]).astype(np.int64)          # the line's longer extent
+    rows = np.arange(len(idx))
+    s = q[rows[:, None], np.arange(3)[None, :], axis[:, None]]    # (m, 3) corners along it
+    order = np.argsort(s, axis=1)
+    s, zz = np.take_along_axis(s, order, axis=1), np.take_along_axis(zz, order, axis=1)
+    sp = np.clip(p[rows, axis], s[:, 0], s[:, 2])
+    second = sp > s[:, 1]
+    s0, s1 = np.where(second, s[:, 1], s[:, 0]), np.where(second, s[:, 2], s[:, 1])
+    z0, z1 = np.where(second, zz[:, 1], zz[:, 0]), np.where(second, zz[:, 2], zz[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(s1 > s0, (sp - s0) / (s1 - s0), 0.0)
+    height[idx] = z0 + w * (z1 - z0)
 
 
 def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
