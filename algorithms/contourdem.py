@@ -79,7 +79,8 @@ class ContourDem(TerrainSkeletonAlgorithm):
             "power of ten, between 250 and 4000 cells along the longer side. Not used with a grid raster.")
         add(QgsProcessingParameterRasterLayer(
             self.LIKE, self.tr("Copy the grid of this raster"), optional=True),
-            "The DEM gets this raster's extent and cells; it must be in the contours' CRS.")
+            "The DEM gets this raster's extent and cells: in the contours' CRS, or a grid in degrees (worked "
+            "where the contours are, each cell the height at its centre, written in the raster's CRS).")
         add(QgsProcessingParameterExtent(self.EXTENT, self.tr("Extent"), optional=True),
             "Area of the DEM. Empty: the contours' bounding box. Not used with a grid raster.")
         add(QgsProcessingParameterNumber(

@@ -18,10 +18,12 @@ crests, hilltops, valley bottoms) gets the height z + s*D*min(cap, r/d), the slo
 contour continued inward (r its distance to the contour, d the distance from there to the next
 level, D the interval, s +1 on a ridge, -1 in a valley).
 
-The grid: --like RASTER copies an existing raster's grid; else cells of --resolution (default:
-a quarter of the contours' spacing, rounded to 1, 2 or 5 times a power of ten, between 250 and
-4000 cells along the longer side) over --extent (default: the contours' bounding box), in the
-contours' CRS (or the UTM zone geographic input goes to).
+The grid: --like RASTER copies an existing raster's grid, in the contours' CRS (however it is
+written) or in degrees (the DEM is worked where the contours are, each cell gets the height at
+its centre, and the file is in the raster's CRS); else cells of --resolution (default: a quarter
+of the contours' spacing, rounded to 1, 2 or 5 times a power of ten, between 250 and 4000 cells
+along the longer side) over --extent (default: the contours' bounding box), in the contours' CRS
+(or the UTM zone geographic input goes to).
 Cells outside the contours' convex hull (or the --domain polygons) are nodata (-9999). The GeoTIFF is Float32, deflate-
 compressed, and replaces an existing DEM.tif only once complete. Exit status: 0 done, 2 bad
 input or unwritable output (one line on stderr), 1 internal error, 130 interrupted.
