@@ -105,6 +105,21 @@ def test_grid_in_degrees_as_the_command_line(qgis_app, tmp_path):
     np.testing.assert_allclose(q[0], c[0], atol=1e-3)
 
 
+def test_grid_in_the_contours_crs_written_as_a_proj_string(qgis_app, tmp_path):
+    """The demo's UTM 34N written as a PROJ string (no EPSG code): the same CRS in both doors."""
+    like = tmp_path / "like.tif"
+    proj = "+proj=utm +zone=34 +ellps=WGS84 +towgs84=0,0,0 +units=m +no_defs +type=crs"
+    with rasterio.open(like, "w", driver="GTiff", width=50, height=40, count=1, dtype="uint8", crs=proj,
+                       transform=rasterio.transform.from_origin(319000.0, 5075000.0, 40.0, 40.0)) as dst:
+        dst.write(np.zeros((1, 40, 50), dtype=np.uint8))
+    assert QgsRasterLayer(str(like), "like").crs().authid() != "EPSG:32634"
+    out = str(tmp_path / "qgis.tif")
+    run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(like), "OUTPUT": out})
+    c = cli_dem(tmp_path, "cli.tif", "--like", str(like))
+    np.testing.assert_array_equal(read(out)[0], c[0])
+    assert (c[0] != -9999.0).mean() > 0.5
+
+
 def test_bad_input_writes_nothing(qgis_app, tmp_path):
     out = str(tmp_path / "dem.tif")
     with pytest.raises(QgsProcessingException, match="no field"):
