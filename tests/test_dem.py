@@ -21,9 +21,8 @@ from terrain_skeleton.core.dem.rays import crossing_counts, open_end_walls
 from terrain_skeleton.core.dem.surface import build_surface
 from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
 from terrain_skeleton.core.geometry import in_convex_polygon
-from terrain_skeleton.core.model import NODATA, Grid
-
-from shapes import ring_parts
+from terrain_skeleton.core.model import NODATA, Grid, InputError
+from terrain_skeleton.core.cli.dem import main
 
 rasterio = pytest.importorskip("rasterio")
 
@@ -795,3 +794,26 @@ def test_default_cell_is_a_quarter_of_the_contours_spacing():
     assert default_resolution(-220, -220, 220, 220, spacing=spacing) == 2.0     # 250 cells at least
     assert contour_spacing(xy[:2000], z[:2000]) is None                          # one level: no spacing
     assert default_resolution(0, 0, 1000, 500) == 1.0                            # no spacing: 1000 cells
+
+
+def test_breaklines_keep_their_heights():
+    """Structure lines given as breaklines (SPEC §18's valley lines, the hook of SPEC §16): a
+    flat valley bottom between two contours of level 10 follows a valley line falling from 8 to
+    6 m; every contour vertex keeps its level, every height stays within the band."""
+    x = np.linspace(-500.0, 500.0, 101)
+    parts = [(np.column_stack([x, np.full_like(x, y)]), False, z, k)
+             for k, (y, z) in enumerate([(-150.0, 20.0), (-50.0, 10.0), (50.0, 10.0), (150.0, 20.0)])]
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    line = np.column_stack([np.linspace(-450.0, 450.0, 4), np.zeros(4)]) - origin
+    heights = np.array([8.0, 7.5, 6.5, 6.0])
+    surf = build_surface(layers, None, origin, breaklines=[(line, heights)])
+    assert surf.report.structure_points >= 4 and "structure lines" in " ".join(surf.report.lines())
+    at = np.column_stack([np.linspace(-450.0, 450.0, 19), np.zeros(19)])
+    np.testing.assert_allclose(surf.heights(at), np.interp(at[:, 0], line[:, 0] + origin[0], heights), atol=1e-9)
+    np.testing.assert_allclose(surf.heights(xy), z[np.repeat(np.arange(len(parts)), np.diff(offsets))], atol=1e-9)
+    inner = np.column_stack([np.linspace(-400, 400, 41), np.full(41, 25.0)])
+    h = surf.heights(inner)
+    assert np.all((h >= 6.0 - 1e-9) & (h <= 10.0 + 1e-9))
+    with pytest.raises(InputError, match="structure line 0"):
+        build_surface(layers, None, origin, breaklines=[(line, heights[:3])])

@@ -139,12 +139,13 @@ class SkeletonPoints:
     sight: np.ndarray = None      # (k,) int8: the side from the vertices in sight (0 unknown)
     bridge: np.ndarray = None     # (k,) bool: in a triangle with two corners on its level, not flat
     radial: np.ndarray = None     # (k,) bool: on a radius of a skeleton point's empty circle, not on the skeleton
+    structure: np.ndarray = None  # (k,) bool: a vertex of a structure line given with its height (a breakline)
 
     def __post_init__(self):
         for name in ("landform", "slope", "sight"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.z), dtype=np.int8))
-        for name in ("bridge", "radial"):
+        for name in ("bridge", "radial", "structure"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.z), dtype=bool))
 
@@ -165,7 +166,7 @@ class SkeletonPoints:
 
 
 _POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight", "bridge",
-                 "radial")
+                 "radial", "structure")
 
 
 def face_sides(tin: Tin) -> np.ndarray:

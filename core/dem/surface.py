@@ -12,9 +12,10 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..domain import in_domain
-from ..geometry import cluster, cross2, hull_vertices
+from ..geometry import cluster, cross2, hull_vertices, in_convex_polygon
 from ..model import Cancelled, ContourLayer, InputError, Params, non_negative_number
 from .points import CAP, SIDE_SIGHT, SIDES, SkeletonPoints, face_sides, keep_bridges, level_points, medial_step
 from .tin import Tin, contour_vertices, make_tin
@@ -40,6 +41,7 @@ class DemReport:
     cap: float = CAP
     radial_points: int = 0          # of ``points``, those on the radii of the skeleton vertices' empty circles
     bands: int = 1                  # bands the input was worked in (:func:`split_bands`)
+    structure_points: int = 0       # of ``points``, the vertices of structure lines given as breaklines
 
     def lines(self) -> list:
         out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
@@ -50,6 +52,8 @@ class DemReport:
                f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g})"
                + (f"; {self.flat_triangles_after} flat triangles of contour vertices remain"
                   if self.flat_triangles_after >= 0 else f"; worked in {self.bands} bands")]
+        if self.structure_points:
+            out.append(f"{self.structure_points} vertices of structure lines in the TIN with their heights")
         for z, why in self.skipped_levels:
             out.append(f"warning: level {z:g}: {why}")
         return out
@@ -142,7 +146,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
                   skeleton: bool = True, side: str = SIDE_SIGHT,
                   progress: Callable[[float, str], None] | None = None,
                   cancelled: Callable[[], bool] | None = None, domain=None, step: float | None = None,
-                  band_vertices: int | None = BAND_VERTICES) -> Surface:
+                  band_vertices: int | None = BAND_VERTICES, breaklines=None) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
@@ -156,6 +160,11 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     ``step`` is the sampling of :func:`level_vertices` (default :func:`medial_step`). More than
     ``band_vertices`` contour vertices are worked in :class:`Bands` of about that many
     (:func:`split_bands`): memory then follows a band, not the input.
+
+    ``breaklines`` (a sequence of ``(xy (k, 2), z (k,))`` polylines in local coordinates, e.g.
+    the valley and ridge lines of SPEC §18 with their heights) are put in the DEM's TIN:
+    their vertices, and points added along them every ``step``, keep their heights, and a
+    skeleton point closer than ``step / 2`` to one gives way (:func:`breakline_points`).
 
     Notes
     -----
@@ -262,6 +271,15 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
             keep[own] = keep_bridges(points.take(own), first, levels)
             del first
         points = points.take(keep)
+    n_structure = 0
+    if breaklines:
+        fixed = breakline_points(breaklines, step, hull, np.concatenate([xy, points.xy]), plan.tol)
+        if len(fixed):
+            if len(points):
+                near = cKDTree(fixed.xy).query(points.xy, distance_upper_bound=0.5 * step)[0]
+                points = points.take(~np.isfinite(near))
+            points = SkeletonPoints.concat([points, fixed])
+            n_structure = len(fixed)
     report_after = -1
     tin = None
     if bands is None:
@@ -273,9 +291,47 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
         report_after = int((tin.level >= 0).sum())
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
                        report_after, tuple(skipped), side, float(cap), int(points.radial.sum()),
-                       1 if bands is None else len(bands))
+                       1 if bands is None else len(bands), n_structure)
     return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None,
                    bands, None if bands is None else (xy, z, lev), hull)
+
+
+def breakline_points(lines, step: float, hull: np.ndarray, taken: np.ndarray, tol: float) -> SkeletonPoints:
+    """The points a set of breaklines puts in the DEM's TIN: each polyline's vertices and points
+    every ``step`` or less along its segments, heights linear between its vertices; those outside
+    the convex ``hull`` or within ``tol`` of a point already ``taken`` (a contour vertex) are left out.
+
+    Raises
+    ------
+    InputError when a line's heights do not match its vertices or are not finite.
+    """
+    xs, zs = [], []
+    for k, (lxy, lz) in enumerate(lines):
+        lxy, lz = np.asarray(lxy, dtype=float).reshape(-1, 2), np.asarray(lz, dtype=float).ravel()
+        if len(lxy) != len(lz) or not (np.isfinite(lxy).all() and np.isfinite(lz).all()):
+            raise InputError(f"structure line {k}: {len(lxy)} vertices and {len(lz)} heights, all finite")
+        if len(lxy) == 0:
+            continue
+        seg = np.hypot(*np.diff(lxy, axis=0).T)
+        pieces = np.maximum(1, np.ceil(seg / step - 1e-9).astype(np.int64)) if math.isfinite(step) and step > 0 \
+            else np.ones(len(seg), dtype=np.int64)
+        own = np.repeat(np.arange(len(seg)), pieces)
+        t = (np.arange(len(own)) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[own]
+        xs.append(np.concatenate([lxy[own] + t[:, None] * (lxy[own + 1] - lxy[own]), lxy[-1:]]))
+        zs.append(np.concatenate([lz[own] + t * (lz[own + 1] - lz[own]), lz[-1:]]))
+    if not xs:
+        return SkeletonPoints.concat([])
+    pxy, pz = np.concatenate(xs), np.concatenate(zs)
+    keep = in_convex_polygon(pxy, hull)
+    if len(taken):
+        d, _ = cKDTree(taken).query(pxy, distance_upper_bound=tol)
+        keep &= ~np.isfinite(d) | (d > tol)
+    rep = cluster(pxy, tol)
+    keep &= rep == np.arange(len(pxy))
+    pxy, pz = pxy[keep], pz[keep]
+    n = len(pz)
+    return SkeletonPoints(pxy, pz, np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int8), np.zeros(n),
+                          np.zeros(n), np.zeros(n), structure=np.ones(n, dtype=bool))
 
 
 def split_bands(xy: np.ndarray, most: int, always: np.ndarray | None = None) -> "Bands | None":
