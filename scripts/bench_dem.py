@@ -211,8 +211,10 @@ def peer_saga(contours, truth, out, tmp):
     # SAGA's user grid is given by the centres of its corner cells
     t2, m2 = run_measured(["saga_cmd", "grid_spline", "4", "-SHAPES", points, "-FIELD", "ELEV",
                            "-TARGET_DEFINITION", "0", "-TARGET_USER_SIZE", repr(res),
-                           "-TARGET_USER_XMIN", repr(xmin + res / 2), "-TARGET_USER_XMAX", repr(xmin + res * (cols - 0.5)),
-                           "-TARGET_USER_YMIN", repr(ymax - res * (rows - 0.5)), "-TARGET_USER_YMAX", repr(ymax - res / 2),
+                           "-TARGET_USER_XMIN", repr(xmin + res / 2),
+                           "-TARGET_USER_XMAX", repr(xmin + res * (cols - 0.5)),
+                           "-TARGET_USER_YMIN", repr(ymax - res * (rows - 0.5)),
+                           "-TARGET_USER_YMAX", repr(ymax - res / 2),
                            "-TARGET_OUT_GRID", out])
     return t1 + t2, max(m1, m2)
 
@@ -354,9 +356,10 @@ def ratios(res):
 
 def table(res) -> str:
     unit = res["unit"]
+    floor = (f"; truth in whole units of {unit:g} m, RMSE as the excess over its rounding floor "
+             f"{unit / np.sqrt(12):.3f} m" if unit else "")
     head = (f"### {res['name']} ({res['what']}; contours every {res['interval']:g} m, {res['levels']} levels; "
-            f"{res['cells']:,} cells compared" + (f"; truth in whole units of {unit:g} m, RMSE as the excess over "
-                                                  f"its rounding floor {unit / np.sqrt(12):.3f} m" if unit else "") + ")")
+            f"{res['cells']:,} cells compared{floor})")
     lines = [head, "", "| method | RMSE m | MAE m | p99 m | max m | coverage | time s | peak memory |",
              "|---|---|---|---|---|---|---|---|"]
     for label, s in res["rows"].items():

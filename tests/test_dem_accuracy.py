@@ -8,7 +8,6 @@ of the same contour vertices made by scipy (QGIS's TIN interpolation).
 import numpy as np
 import pytest
 from scipy.interpolate import LinearNDInterpolator
-
 from shapes import ring_parts
 from terrain_skeleton.core import build_layers
 from terrain_skeleton.core.dem.grid import rasterize

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from terrain_skeleton.core.cli.dem import main
 from terrain_skeleton.core.io import raster
 from terrain_skeleton.core.model import NODATA
@@ -25,7 +24,7 @@ def write_cone(path, crs, x0=X0, y0=Y0, to_crs=None):
     """Contour rings of :func:`cone` around (x0, y0), written with ``crs`` (coordinates carried
     by ``to_crs`` when given: the same rings in another CRS)."""
     feats = []
-    for k, r in enumerate(range(50, 401, 100)):
+    for r in range(50, 401, 100):
         t = np.linspace(0, 2 * np.pi, 200)
         xy = np.column_stack([x0 + r * np.cos(t), y0 + r * np.sin(t)])
         xy[-1] = xy[0]
