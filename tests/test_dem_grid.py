@@ -174,7 +174,7 @@ def test_like_read_with_another_proj_database(tmp_path):
     like = write_like(tmp_path / "like.tif", "EPSG:3035", t, 60, 60)
     out = tmp_path / "dem.tif"
     env = dict(os.environ, PROJ_DATA=other, PROJ_LIB=other)
-    proc = subprocess.run([sys.executable, "-m", "terrain_skeleton.core.dem_cli", src, "--elevation-field", "elev",
+    proc = subprocess.run([sys.executable, "-m", "terrain_skeleton.core.cli.dem", src, "--elevation-field", "elev",
                            "--like", like, "-o", str(out), "--quiet"], env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     with rasterio.open(out) as r:
