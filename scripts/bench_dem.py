@@ -373,7 +373,8 @@ def table(res) -> str:
 
 
 def picture(res, png):
-    """The error maps of ours, the plain TIN and the best peer side by side."""
+    """The error maps of ours, the plain TIN and the best peer side by side, on the cells
+    compared (the others grey)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -381,12 +382,13 @@ def picture(res, png):
     truth, results, rows = res["truth"], res["results"], res["rows"]
     peer, _ = best_peer({k: v for k, v in rows.items() if k != PEERS["tin"]}, "rmse")
     show = [OURS, PEERS["tin"], peer]
-    inside = truth.valid & np.isfinite(results[PEERS["tin"]][0])
-    err = {k: np.where(inside, results[k][0] - truth.z, np.nan) for k in show}
+    common = res["common"]
+    err = {k: np.where(common, results[k][0] - truth.z, np.nan) for k in show}
     lim = float(np.nanpercentile(np.abs(err[PEERS["tin"]]), 99))
     fig, axes = plt.subplots(1, 3, figsize=(16, 6.2), constrained_layout=True)
     xmin, ymin, xmax, ymax = truth.bounds
     for ax, k in zip(axes, show):
+        ax.set_facecolor("0.85")
         im = ax.imshow(err[k], cmap="RdBu_r", vmin=-lim, vmax=lim, extent=(xmin, xmax, ymin, ymax),
                        interpolation="nearest")
         s = rows[k]
@@ -394,7 +396,8 @@ def picture(res, png):
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(im, ax=axes, shrink=0.8, label="error (method − truth), m")
-    fig.suptitle(f"{res['name']}: contours every {res['interval']:g} m interpolated back onto the DEM's grid")
+    fig.suptitle(f"{res['name']}: contours every {res['interval']:g} m interpolated back onto the DEM's grid "
+                 f"(grey: not compared, the truth outside the levels or a method without a value)")
     fig.savefig(png, dpi=110)
     plt.close(fig)
 
@@ -417,6 +420,10 @@ def main(argv=None):
             "Each method as its users run it (reading the contour file, writing a GeoTIFF on the truth's grid); "
             "errors on the cells every method covers; ratios: RMSE and p99 against the best peer, max and time "
             "against the plain TIN.", ""]
+    if args.reuse_peers:
+        text += ["The peers other than the plain TIN were taken from an earlier run in the same cache "
+                 "(`--reuse-peers`): their times and memory are that run's; ours and the plain TIN ran in this one.",
+                 ""]
     summary = []
     for name in [s.strip() for s in args.sets.split(",") if s.strip()]:
         res = bench_set(name, args.cache, peers, args.reuse_peers, args.ours_args.split())
