@@ -114,7 +114,7 @@ def xy_transform(src, dst, context):
 def same_crs(a, b, xy, context) -> bool:
     """Are QGIS CRSs ``a`` and ``b`` one CRS written two ways? Equal as QGIS sees them, or a
     transform between them that moves the corners and centre of ``xy`` ((k, 2) in ``a``) by
-    less than a millimetre (SPEC §16's grid; as :func:`terrain_skeleton.core.raster.same_crs`)."""
+    less than a millimetre (SPEC §16's grid; as :func:`terrain_skeleton.core.io.raster.same_crs`)."""
     from ..core.io.raster import SAME_PLACE_DEGREES, SAME_PLACE_METRES
     if a == b:
         return True

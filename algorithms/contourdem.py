@@ -20,7 +20,7 @@ from qgis.PyQt.QtCore import QByteArray
 
 from ..core.crs import is_undefined
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
-from .common import domain_problem, push_lines, read_domain, read_source
+from .common import crs_name, domain_problem, push_lines, read_domain, read_source, same_crs, xy_transform
 from .naming import dem_details, name_details, output_name
 from .styles import DemStyler
 
@@ -137,9 +137,9 @@ class ContourDem(TerrainSkeletonAlgorithm):
             params = self.params_of(parameters, context, like=like, extent=extent)
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
             domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
-            writer = DemWriter(out, crs, lambda done, rows: feedback.setProgress(80.0 + 20.0 * done / rows))
-            report = run_dem(contours, params, writer, domain=domain,
-                             same_crs=lambda a, b: like_layer is None or like_layer.crs() == crs,
+            writer = DemWriter(out, crs, lambda done, rows: feedback.setProgress(80.0 + 20.0 * done / rows),
+                               like_layer.crs() if like_layer is not None else None)
+            report = run_dem(contours, params, writer, domain=domain, crs_ops=qgis_crs_ops(context),
                              progress=lambda done, total, _n: feedback.setProgress(10.0 + 70.0 * done / total),
                              cancelled=feedback.isCanceled, log=lambda line: push_lines(feedback, [line]))
             feedback.pushInfo(f"{out}: {report.cells}")
@@ -163,16 +163,32 @@ class DemWriter:
     """The DEM run's writer for QGIS: the strips to a GeoTIFF with QGIS's own GDAL, in ``crs``
     (a copied grid's CRS, by its WKT, when the contours have none)."""
 
-    def __init__(self, path: str, crs, progress=None):
-        self.path, self.crs, self.progress = path, crs, progress
+    def __init__(self, path: str, crs, progress=None, like_crs=None):
+        self.path, self.crs, self.progress, self.like_crs = path, crs, progress, like_crs
 
     def write(self, grid, blocks, crs_wkt=None) -> None:
         from ..core.model import NODATA
         crs = self.crs
         if crs_wkt is not None and not (crs.isValid() and not is_undefined(crs.toWkt())):
             crs = QgsCoordinateReferenceSystem.fromWkt(crs_wkt)
+        elif crs_wkt is not None and self.like_crs is not None and crs_wkt == self.like_crs.toWkt() \
+                and crs_wkt != crs.toWkt():
+            crs = self.like_crs                 # a grid in degrees: written in its own CRS
         progress = None if self.progress is None else (lambda done: self.progress(done, grid.height))
         write_dem(self.path, grid, blocks, crs, NODATA, progress)
+
+
+def qgis_crs_ops(context):
+    """The DEM run's CRS operations done by QGIS (a copied grid's CRS against the contours')."""
+    from ..core.dem.grid import CrsOps
+
+    def crs_of(wkt):
+        return QgsCoordinateReferenceSystem.fromWkt(wkt)
+
+    return CrsOps(same=lambda a, b, at: same_crs(crs_of(a), crs_of(b), at, context),
+                  geographic=lambda w: crs_of(w).isGeographic(),
+                  transformer=lambda src, dst: xy_transform(crs_of(src), crs_of(dst), context),
+                  name=lambda w: crs_name(crs_of(w)))
 
 
 def write_dem(path, grid, blocks, crs, nodata, progress=None):

@@ -92,12 +92,26 @@ def resolution_line(cell: float, spacing: float | None, hint: str) -> str:
 
 
 def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
-              cancelled: Callable[[], bool] | None = None) -> Iterator[tuple]:
+              cancelled: Callable[[], bool] | None = None,
+              to_work: Callable[[np.ndarray], np.ndarray] | None = None) -> Iterator[tuple]:
     """The surface on a grid, strip by strip: yields ``(row0, block)`` with ``block`` a
     (rows, width) float32 array, NODATA outside the TIN (the convex hull of the contours) and
-    outside the surface's domain."""
+    outside the surface's domain.
+
+    ``to_work`` maps (k, 2) coordinates of the grid's CRS to the surface's world coordinates,
+    for a grid in another CRS (a grid in degrees for contours worked in metres): each cell then
+    gets the surface's height where its centre lies.
+    """
     if rows is None:
         rows = max(1, CHUNK // grid.width)
+    if to_work is not None:
+        for row0 in range(0, grid.height, rows):
+            if cancelled is not None and cancelled():
+                raise Cancelled("cancelled")
+            row1 = min(grid.height, row0 + rows)
+            h = surface.heights(to_work(grid.centres(row0, row1))).reshape(row1 - row0, grid.width)
+            yield row0, np.where(np.isfinite(h), h, NODATA).astype(np.float32)
+        return
     for row0, row1, tin in _strips(surface, grid, rows):
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
@@ -159,18 +173,42 @@ class CopiedGrid:
     path: str | None = None
 
 
-def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = None,
-              same_crs: Callable[[str, str], bool] | None = None,
-              log: Callable[[str], None] = lambda m: None) -> tuple:
-    """The output grid and CRS for contours (world coordinates): ``like``'s grid, or cells of
-    ``resolution`` over ``extent`` (defaults: a quarter of the contours' spacing, their bounding box).
+@dataclass(frozen=True)
+class CrsOps:
+    """How a door compares and carries CRSs (as WKT) for a copied grid: pyproj on the command
+    line (:func:`~..io.raster.same_crs` and its neighbours), QGIS's own in QGIS.
 
-    ``same_crs(a, b)`` compares two CRSs (WKT) the door's way; without it a copied grid's CRS
-    is not compared.
+    Attributes
+    ----------
+    same : ``same(a, b, at)``: one CRS, however written? (``at``: (k, 2) sample points in ``a``)
+    geographic : ``geographic(wkt)``: in degrees?
+    transformer : ``transformer(src, dst)`` -> a function (k, 2) -> (k, 2) from ``src`` to ``dst``
+    name : ``name(wkt)``: the CRS for a message
+    """
+
+    same: Callable
+    geographic: Callable
+    transformer: Callable
+    name: Callable
+
+
+def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = None,
+              crs_ops: CrsOps | None = None, log: Callable[[str], None] = lambda m: None) -> tuple:
+    """The output grid, its CRS and how to reach the contours' coordinates from it, for contours
+    (world coordinates): ``like``'s grid, or cells of ``resolution`` over ``extent`` (defaults:
+    a quarter of the contours' spacing, their bounding box).
+
+    A copied grid is in the contours' CRS when ``crs_ops.same`` says so for the contours'
+    corners and centre (a CRS written another way); in degrees it is worked where the contours
+    are; in another projected CRS it is refused, naming both. Without ``crs_ops`` its CRS is
+    taken as the contours'.
 
     Returns
     -------
-    (Grid, crs_wkt or None)
+    grid : Grid
+    crs : the grid's CRS (WKT or None)
+    to_work : None when the grid is in the contours' CRS; else (k, 2) -> (k, 2), the grid's
+        coordinates in the contours' (each cell takes the surface's height at its centre)
     """
     crs = contours.crs_wkt
     moved = getattr(contours, "reprojected_to", None)
@@ -180,15 +218,28 @@ def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = 
         if crs is None:
             if like.crs_wkt is not None:
                 log(f"note: the contours have no CRS; the DEM takes the CRS of {like.name}")
-            crs = like.crs_wkt
-        elif like.crs_wkt is not None and same_crs is not None and not same_crs(crs, like.crs_wkt):
-            if moved:
-                raise InputError(f"{like.name}: its CRS differs from the DEM's: the contours are geographic and go to "
-                                 f"{moved}; warp it to {moved} or give a cell size and an extent in {moved}")
-            raise InputError(f"{like.name}: its CRS differs from the contours' CRS; warp it to the contours' CRS "
-                             "or give a cell size and an extent")
-        refuse_outside(like.grid.bounds, contours, f"{like.name}'s grid")
-        return like.grid, crs
+            refuse_outside(like.grid.bounds, contours, f"{like.name}'s grid")
+            return like.grid, like.crs_wkt, None
+        lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
+        probe = np.array([lo, hi, [lo[0], hi[1]], [hi[0], lo[1]], (lo + hi) / 2])
+        if like.crs_wkt is None or crs_ops is None or crs_ops.same(crs, like.crs_wkt, probe):
+            refuse_outside(like.grid.bounds, contours, f"{like.name}'s grid")
+            return like.grid, crs, None
+        theirs = crs_ops.name(like.crs_wkt)
+        if crs_ops.geographic(like.crs_wkt):
+            to_work = crs_ops.transformer(like.crs_wkt, crs)
+            work = moved or crs_ops.name(crs)
+            refuse_outside(outline_box(like.grid, to_work), contours,
+                           f"{like.name}'s grid (in {work}, where the contours are)")
+            log(f"note: {like.name}'s grid is in degrees ({theirs}): the DEM is worked in {work} and each cell "
+                "gets the height at its centre")
+            return like.grid, like.crs_wkt, to_work
+        if moved:
+            raise InputError(f"{like.name}: its CRS ({theirs}) differs from the DEM's: the contours are geographic "
+                             f"and go to {moved}; warp it to {moved}, give a grid in degrees, or give a cell size "
+                             f"and an extent in {moved}")
+        raise InputError(f"{like.name}: its CRS ({theirs}) differs from the contours' CRS ({crs_ops.name(crs)}); "
+                         "warp it to the contours' CRS or give a cell size and an extent")
     lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
     box = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
     if not (box[2] > box[0] and box[3] > box[1]):
@@ -200,7 +251,17 @@ def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = 
         spacing = contour_spacing(contours.xy, np.repeat(contours.elevation, np.diff(contours.offsets)))
         resolution = default_resolution(*box, spacing=spacing)
         log(resolution_line(resolution, spacing, "none given"))
-    return Grid.covering(*box, resolution), crs
+    return Grid.covering(*box, resolution), crs, None
+
+
+def outline_box(grid: Grid, to_work) -> tuple:
+    """The bounding box (xmin, ymin, xmax, ymax) of a grid's outline carried by ``to_work``
+    (all inf when no point of it can be carried)."""
+    w = to_work(grid.outline())
+    w = w[np.isfinite(w).all(axis=1)]
+    if len(w) == 0:
+        return (np.inf, np.inf, np.inf, np.inf)
+    return (*w.min(axis=0), *w.max(axis=0))
 
 
 def refuse_outside(bounds, contours, what: str) -> None:

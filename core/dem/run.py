@@ -22,7 +22,7 @@ from ..domain import Domain
 from ..levels import build_layers
 from ..model import Contours, Grid, InputError, is_real, non_negative_number, positive_number
 from ..report import ReadReport
-from .grid import CopiedGrid, plan_grid, rasterize
+from .grid import CopiedGrid, CrsOps, plan_grid, rasterize
 from .points import CAP, SIDE_SIGHT, SIDES
 from .surface import BAND_VERTICES, DemReport, build_surface
 
@@ -95,7 +95,7 @@ class DemRunReport:
 
 def run_dem(source, params: DemParams, output, *, layer: str | None = None, elevation_field: str | None = None,
             crs: str | None = None, domain: Domain | str | None = None,
-            same_crs: Callable[[str, str], bool] | None = None,
+            crs_ops: CrsOps | None = None,
             progress: Callable[[int, int, float], None] | None = None,
             cancelled: Callable[[], bool] | None = None,
             log: Callable[[str], None] | None = None) -> DemRunReport:
@@ -110,8 +110,8 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
     layer, elevation_field, crs : how to read a file ``source`` (see :func:`~..io.read_contours`)
     domain : Domain (world coordinates) or the path of a polygon file: the data domain of
         SPEC §15; default the convex hull of the contours
-    same_crs : compares two CRSs (WKT) for a copied grid the door's way (default, for a grid
-        read from a file: pyproj's equality)
+    crs_ops : how the door compares and carries CRSs for a copied grid (:class:`~.grid.CrsOps`;
+        default, for a grid read from a file: pyproj's)
     progress : called as ``progress(done, total, vertices)``: once with ``done = 0`` before the
         first level (``vertices``: all of them), then after each level of each band (a large
         input is worked in bands; ``vertices``: that step's share)
@@ -148,11 +148,12 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
     like = params.like
     if isinstance(like, str):
         from ..io.raster import read_grid
-        from ..io.raster import same_crs as pyproj_same_crs
         grid_of, like_crs = read_grid(like)
         like = CopiedGrid(grid_of, like_crs, like, like)
-        same_crs = same_crs or pyproj_same_crs
-    grid, grid_crs = plan_grid(contours, params.resolution, params.extent, like, same_crs, say)
+    if like is not None and crs_ops is None:
+        from ..io import raster
+        crs_ops = CrsOps(raster.same_crs, raster.is_geographic, raster.transformer, raster.describe_crs)
+    grid, grid_crs, to_work = plan_grid(contours, params.resolution, params.extent, like, crs_ops, say)
     layers, origin = build_layers(contours.xy, contours.offsets, contours.closed,
                                   contours.elevation, contours.contour_id, contours.part_index)
     read = dataclasses.replace(contours.report or ReadReport(source=contours.source), levels=len(layers))
@@ -175,11 +176,12 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
 
     surface = build_surface(layers, None, origin, cap=params.cap, side=params.side, cancelled=cancelled,
                             domain=domain, progress=tick)
-    report = DemRunReport(read, surface.report, grid, contours.reprojected_to)
+    report = DemRunReport(read, surface.report, grid,
+                          crs_ops.name(grid_crs) if to_work is not None else contours.reprojected_to)
     for line in report.lines(include_read=False):
         say(line)
     rows = max(256, (1 << 20) // grid.width // 256 * 256)
-    blocks = rasterize(surface, grid, rows, cancelled=cancelled)
+    blocks = rasterize(surface, grid, rows, cancelled=cancelled, to_work=to_work)
     if isinstance(output, str):
         from ..io.raster import write_geotiff
         write_geotiff(output, grid, blocks, grid_crs)
