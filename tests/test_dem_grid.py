@@ -179,3 +179,34 @@ def test_like_read_with_another_proj_database(tmp_path):
     assert proc.returncode == 0, proc.stderr
     with rasterio.open(out) as r:
         assert r.transform == t
+
+
+def test_grid_in_degrees_over_bands(tmp_path):
+    """A large input is worked in bands; a grid in degrees crosses them row by row: the same
+    heights as the surface worked whole, at each cell's centre."""
+    from shapes import ring_parts
+    from terrain_skeleton.core import build_layers
+    from terrain_skeleton.core.dem.grid import rasterize
+    from terrain_skeleton.core.dem.surface import build_surface
+    from terrain_skeleton.core.model import Grid
+
+    parts = []
+    for k, r in enumerate(range(50, 401, 50)):
+        t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+        parts.append((np.column_stack([X0 + r * np.cos(t), Y0 + r * np.sin(t)]), True, 600.0 - r / 10.0, k))
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    whole = build_surface(layers, None, origin)
+    banded = build_surface(layers, None, origin, band_vertices=600)
+    assert banded.bands is not None and len(banded.bands) >= 3
+    to_geo = raster.transformer("EPSG:32633", "EPSG:4326")
+    lon, lat = to_geo(np.array([[X0, Y0]]))[0]
+    res = 1.0 / 3600.0
+    grid = Grid(lon - 20 * res, lat + 15 * res, res, res, 40, 30)
+    to_utm = raster.transformer("EPSG:4326", "EPSG:32633")
+    a = np.concatenate([b for _, b in rasterize(banded, grid, rows=4, to_work=to_utm)])
+    b = np.concatenate([b for _, b in rasterize(whole, grid, rows=30, to_work=to_utm)])
+    same = (a == b)
+    assert (a != NODATA).mean() > 0.5 and same.mean() > 0.99
+    ok = (a != NODATA) & (b != NODATA)
+    np.testing.assert_allclose(a[ok], b[ok], atol=1.0)

@@ -128,7 +128,12 @@ class Surface:
             return self.tin.locate(xy)[1]
         h = np.full(len(xy), np.nan)
         band = self.bands.owner(xy[:, 1])
-        for k in np.unique(band):
+        order = [int(k) for k in np.unique(band)]
+        kept = self.__dict__.get("_band_cache")
+        if kept is not None and kept[0] in order:          # the band whose TIN is made first
+            order.remove(kept[0])
+            order.insert(0, kept[0])
+        for k in order:
             idx = np.flatnonzero(band == k)
             h[idx] = self.band_tin(int(k)).locate(xy[idx])[1]
         return h
