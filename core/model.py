@@ -470,8 +470,9 @@ class Grid:
         """(4·samples, 2) points along the grid's outer edges (to carry the grid into another CRS)."""
         xmin, ymin, xmax, ymax = self.bounds
         t = np.linspace(0.0, 1.0, samples)
-        return np.concatenate([np.column_stack([xmin + t * (xmax - xmin), np.full(samples, y)]) for y in (ymin, ymax)]
-                              + [np.column_stack([np.full(samples, x), ymin + t * (ymax - ymin)]) for x in (xmin, xmax)])
+        rows = [np.column_stack([xmin + t * (xmax - xmin), np.full(samples, y)]) for y in (ymin, ymax)]
+        cols = [np.column_stack([np.full(samples, x), ymin + t * (ymax - ymin)]) for x in (xmin, xmax)]
+        return np.concatenate(rows + cols)
 
     def centres(self, row0: int, row1: int) -> np.ndarray:
         """(k, 2) world coordinates of the cell centres of rows ``row0:row1``, row-major."""

@@ -22,7 +22,8 @@ from terrain_skeleton.core.dem.surface import build_surface
 from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
 from terrain_skeleton.core.geometry import in_convex_polygon
 from terrain_skeleton.core.model import NODATA, Grid, InputError
-from terrain_skeleton.core.cli.dem import main
+
+from shapes import ring_parts
 
 rasterio = pytest.importorskip("rasterio")
 

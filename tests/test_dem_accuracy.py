@@ -8,11 +8,13 @@ of the same contour vertices made by scipy (QGIS's TIN interpolation).
 import numpy as np
 import pytest
 from scipy.interpolate import LinearNDInterpolator
-from shapes import ring_parts
+
 from terrain_skeleton.core import build_layers
 from terrain_skeleton.core.dem.grid import rasterize
 from terrain_skeleton.core.dem.surface import build_surface
 from terrain_skeleton.core.model import NODATA, Grid
+
+from shapes import ring_parts
 
 contourpy = pytest.importorskip("contourpy")
 
@@ -28,11 +30,11 @@ TIN_SHARE, INTERVAL_SHARE = 0.75, 0.12
 def contours_of(f, interval, size=1000.0, step=2.0):
     """Contour parts [(xy, closed, z, id)] of f every ``interval`` (levels off the grid's heights)."""
     x = np.arange(0.0, size + step / 2, step)
-    X, Y = np.meshgrid(x, x)
-    Z = f(X, Y)
-    gen = contourpy.contour_generator(X, Y, Z, line_type=contourpy.LineType.Separate)
+    gx, gy = np.meshgrid(x, x)
+    gz = f(gx, gy)
+    gen = contourpy.contour_generator(gx, gy, gz, line_type=contourpy.LineType.Separate)
     parts = []
-    for z in np.arange(np.ceil(Z.min() / interval) * interval + 0.5, Z.max(), interval):
+    for z in np.arange(np.ceil(gz.min() / interval) * interval + 0.5, gz.max(), interval):
         for line in gen.lines(z):
             closed = len(line) > 3 and np.allclose(line[0], line[-1])
             xy = line[:-1] if closed else line
@@ -49,8 +51,8 @@ def dem_of(parts):
 
 def interior_cells(size=1000.0, cell=10.0, edge=60.0):
     c = np.arange(edge + cell / 2, size - edge, cell)
-    X, Y = np.meshgrid(c, c)
-    return np.column_stack([X.ravel(), Y.ravel()])
+    gx, gy = np.meshgrid(c, c)
+    return np.column_stack([gx.ravel(), gy.ravel()])
 
 
 @pytest.fixture(scope="module", params=[(name, k) for name in SURFACES for k in (0, 1)],
@@ -126,8 +128,8 @@ def test_real_dem_crop_against_the_plain_tin(shared):
     assert np.isfinite(truth).all()
     x = t.c + (np.arange(cols.start, cols.stop) + 0.5) * t.a
     y = t.f + (np.arange(rows.start, rows.stop) + 0.5) * t.e
-    X, Y = np.meshgrid(x, y)
-    gen = contourpy.contour_generator(X, Y, truth, line_type=contourpy.LineType.Separate)
+    gx, gy = np.meshgrid(x, y)
+    gen = contourpy.contour_generator(gx, gy, truth, line_type=contourpy.LineType.Separate)
     parts = []
     for z in np.arange(np.ceil((truth.min() - 0.5) / 20.0) * 20.0 + 0.5, truth.max(), 20.0):
         for line in gen.lines(z):
@@ -139,7 +141,7 @@ def test_real_dem_crop_against_the_plain_tin(shared):
     grid = Grid(x[0] - t.a / 2, y[0] - t.e / 2, t.a, -t.e, len(x), len(y))
     ours = np.concatenate([b for _, b in rasterize(surface, grid)]).astype(float)
     ours[ours == NODATA] = np.nan
-    tin = LinearNDInterpolator(vxy, vz)(np.column_stack([X.ravel(), Y.ravel()])).reshape(truth.shape)
+    tin = LinearNDInterpolator(vxy, vz)(np.column_stack([gx.ravel(), gy.ravel()])).reshape(truth.shape)
     levels = np.unique(vz)
     ok = np.isfinite(ours) & np.isfinite(tin) & (truth >= levels[0]) & (truth <= levels[-1] + 20.0)
     assert ok.mean() > 0.9

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+
 from terrain_skeleton.core.cli.dem import main
 from terrain_skeleton.core.io import raster
 from terrain_skeleton.core.model import NODATA
@@ -184,11 +185,12 @@ def test_like_read_with_another_proj_database(tmp_path):
 def test_grid_in_degrees_over_bands(tmp_path):
     """A large input is worked in bands; a grid in degrees crosses them row by row: the same
     heights as the surface worked whole, at each cell's centre."""
-    from shapes import ring_parts
     from terrain_skeleton.core import build_layers
     from terrain_skeleton.core.dem.grid import rasterize
     from terrain_skeleton.core.dem.surface import build_surface
     from terrain_skeleton.core.model import Grid
+
+    from shapes import ring_parts
 
     parts = []
     for k, r in enumerate(range(50, 401, 50)):

@@ -87,7 +87,7 @@ class Tin:
         lam[lam.sum(axis=1) == 0] = 1.0 / 3.0
         t = tri[cur]
         height = (lam * self.z[t]).sum(axis=1)
-        sliver_heights(P[t], self.z[t], pts, height)
+        sliver_heights(vertices[t], self.z[t], pts, height)
         return cur, height
 
     @property
