@@ -54,6 +54,9 @@ def parser() -> argparse.ArgumentParser:
                         "outside it are nodata and skeleton branches stay inside it")
     p.add_argument("--cap", type=non_negative, default=0.6, metavar="C",
                    help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
+    p.add_argument("--profile", choices=("cubic", "linear"), default="cubic",
+                   help="the rise across a band between two levels: a monotone cubic whose slope at each contour "
+                        "follows the bands on both sides (default), or the TIN's straight line")
     add_quiet_argument(p)
     return p
 
@@ -65,7 +68,7 @@ def main(argv=None) -> int:
 def _run(args, log) -> int:
     from ..dem.run import DemParams, run_dem
 
-    params = DemParams(cap=args.cap, resolution=args.resolution,
+    params = DemParams(cap=args.cap, profile=args.profile, resolution=args.resolution,
                        extent=tuple(args.extent) if args.extent else None, like=args.like)
     t0 = time.perf_counter()
     shown = []

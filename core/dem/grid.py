@@ -115,7 +115,7 @@ def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
     for row0, row1, tin in _strips(surface, grid, rows):
         if cancelled is not None and cancelled():
             raise Cancelled("cancelled")
-        h = tin.locate(grid.centres(row0, row1) - surface.origin)[1].reshape(row1 - row0, grid.width)
+        h = surface.tin_heights(tin, grid.centres(row0, row1) - surface.origin).reshape(row1 - row0, grid.width)
         if surface.domain is not None:
             x = grid.left + (np.arange(grid.width) + 0.5) * grid.res_x - surface.origin[0]
             y = grid.top - (np.arange(row0, row1) + 0.5) * grid.res_y - surface.origin[1]

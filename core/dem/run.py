@@ -24,6 +24,7 @@ from ..model import Contours, Grid, InputError, is_real, non_negative_number, po
 from ..report import ReadReport
 from .grid import CopiedGrid, CrsOps, plan_grid, rasterize
 from .points import CAP, SIDE_SIGHT, SIDES
+from .profile import PROFILE_CUBIC, PROFILES
 from .surface import BAND_VERTICES, DemReport, build_surface
 
 
@@ -45,6 +46,8 @@ class DemParams:
         Another raster's grid to copy; it gives the whole grid (``resolution`` is then not
         used and ``extent`` may not be given).
     side : one of :data:`~.points.SIDES`, where a skeleton point's side comes from.
+    profile : one of :data:`~.profile.PROFILES`, the rise across a band between two levels:
+        ``"cubic"`` (the monotone cubic of :mod:`.profile`) or ``"linear"`` (the TIN's).
     """
 
     cap: float = CAP
@@ -52,6 +55,7 @@ class DemParams:
     extent: tuple | None = None
     like: CopiedGrid | str | None = None
     side: str = SIDE_SIGHT
+    profile: str = PROFILE_CUBIC
 
     def __post_init__(self):
         object.__setattr__(self, "cap", non_negative_number(self.cap, "cap"))
@@ -66,6 +70,8 @@ class DemParams:
             raise InputError("--extent and --like cannot be combined: --like gives the whole grid")
         if self.side not in SIDES:
             raise InputError(f"side must be one of {', '.join(SIDES)}, not {self.side!r}")
+        if self.profile not in PROFILES:
+            raise InputError(f"--profile must be one of {', '.join(PROFILES)}, not {self.profile!r}")
 
 
 @dataclass(frozen=True)
@@ -174,8 +180,8 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
             if progress is not None:
                 progress(done[0], steps, sizes[done[0] - 1])
 
-    surface = build_surface(layers, None, origin, cap=params.cap, side=params.side, cancelled=cancelled,
-                            domain=domain, progress=tick)
+    surface = build_surface(layers, None, origin, cap=params.cap, side=params.side, profile=params.profile,
+                            cancelled=cancelled, domain=domain, progress=tick)
     report = DemRunReport(read, surface.report, grid,
                           crs_ops.name(grid_crs) if to_work is not None else contours.reprojected_to)
     for line in report.lines(include_read=False):

@@ -18,7 +18,8 @@ from ..domain import in_domain
 from ..geometry import cluster, cross2, hull_vertices, in_convex_polygon
 from ..model import Cancelled, ContourLayer, InputError, Params, non_negative_number
 from .points import CAP, SIDE_SIGHT, SIDES, SkeletonPoints, face_sides, keep_bridges, level_points, medial_step
-from .tin import Tin, contour_vertices, make_tin
+from .profile import PROFILE_CUBIC, PROFILE_LINEAR, PROFILES, band_profile, profile_heights
+from .tin import Tin, contour_vertices, insert_points, make_tin
 
 #: most contour vertices worked at once: a larger input is worked in bands of about this
 #: many (their TINs: about 1.5 KB a contour vertex, so about 600 MB a band)
@@ -105,6 +106,20 @@ class Surface:
     bands: Bands | None = None
     vertices: tuple = None        # (xy, z, level) of the contour vertices, for the bands' TINs
     hull: np.ndarray = None
+    #: across the band triangles (two adjacent levels): PROFILE_CUBIC (:mod:`.profile`) or PROFILE_LINEAR
+    profile: str = PROFILE_LINEAR
+
+    def tin_heights(self, tin: Tin, xy: np.ndarray) -> np.ndarray:
+        """The surface's heights at local points in one of its TINs (NaN outside it): the TIN's,
+        with the cubic profile across its band triangles when the surface has it."""
+        simplex, h = tin.locate(xy)
+        if self.profile != PROFILE_CUBIC:
+            return h
+        kept = self.__dict__.get("_profile_cache")
+        if kept is None or kept[0] is not tin:
+            kept = (tin, band_profile(tin))
+            object.__setattr__(self, "_profile_cache", kept)
+        return profile_heights(tin, kept[1], xy, simplex, h)
 
     def band_tin(self, k: int) -> Tin:
         """The TIN of band ``k`` (the whole TIN when there are no bands); the last one made is
@@ -125,7 +140,7 @@ class Surface:
     def local_heights(self, xy: np.ndarray) -> np.ndarray:
         """Heights at local points (NaN outside the TIN), band by band."""
         if self.bands is None:
-            return self.tin.locate(xy)[1]
+            return self.tin_heights(self.tin, xy)
         h = np.full(len(xy), np.nan)
         band = self.bands.owner(xy[:, 1])
         order = [int(k) for k in np.unique(band)]
@@ -135,7 +150,7 @@ class Surface:
             order.insert(0, kept[0])
         for k in order:
             idx = np.flatnonzero(band == k)
-            h[idx] = self.band_tin(int(k)).locate(xy[idx])[1]
+            h[idx] = self.tin_heights(self.band_tin(int(k)), xy[idx])
         return h
 
     def heights(self, xy_world: np.ndarray) -> np.ndarray:
@@ -151,7 +166,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
                   skeleton: bool = True, side: str = SIDE_SIGHT,
                   progress: Callable[[float, str], None] | None = None,
                   cancelled: Callable[[], bool] | None = None, domain=None, step: float | None = None,
-                  band_vertices: int | None = BAND_VERTICES, breaklines=None) -> Surface:
+                  band_vertices: int | None = BAND_VERTICES, breaklines=None,
+                  profile: str = PROFILE_CUBIC) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
@@ -165,6 +181,10 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     ``step`` is the sampling of :func:`level_vertices` (default :func:`medial_step`). More than
     ``band_vertices`` contour vertices are worked in :class:`Bands` of about that many
     (:func:`split_bands`): memory then follows a band, not the input.
+
+    ``profile`` is the rise across a band triangle (corners on two adjacent levels):
+    PROFILE_CUBIC, the monotone cubic of :mod:`.profile`, or PROFILE_LINEAR, the TIN's. The
+    plain TIN (``skeleton=False`` or ``cap`` 0) is linear throughout.
 
     ``breaklines`` (a sequence of ``(xy (k, 2), z (k,))`` polylines in local coordinates, e.g.
     the valley and ridge lines of SPEC §18 with their heights) are put in the DEM's TIN:
@@ -184,6 +204,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     layers = list(layers)
     if not layers:
         raise InputError("no contour levels in the input")
+    if profile not in PROFILES:
+        raise InputError(f"profile must be one of {', '.join(PROFILES)}, not {profile!r}")
     if side not in SIDES:
         raise InputError(f"side must be one of {', '.join(SIDES)}, not {side!r}")
     plan = plan_of(ContoursSource.from_layers(layers, origin), domain)
@@ -227,9 +249,12 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     pieces, n_vertices, n_candidates, n_flat = [], 0, 0, 0
     seen = np.zeros(len(layers), dtype=bool)
     n_bands = 1 if bands is None else len(bands)
+    whole = None            # without bands: the contours' TIN, which the DEM's TIN grows from
     for k in range(n_bands):
         check()
         base, _ = band_of(k)
+        if bands is None:
+            whole = base
         flat_t = np.flatnonzero(base.level >= 0)
         n_flat += int(mine(base.xy[base.delaunay.simplices[flat_t]].mean(axis=1)[:, 1], k).sum())
         if not (skeleton and cap > 0):
@@ -268,14 +293,20 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
         keep = np.ones(len(points), dtype=bool)
         for k in range(n_bands):
             check()
-            near = np.ones(len(xy), dtype=bool) if bands is None else bands.near(xy[:, 1], k, vertices=True)
             flat = ~points.bridge & (True if bands is None else bands.near(points.xy[:, 1], k))
-            first = make_tin(np.concatenate([xy[near], points.xy[flat]]), np.concatenate([z[near], points.z[flat]]),
-                             hull=hull)
+            if bands is None:
+                first = whole = insert_points(whole, points.xy[flat], points.z[flat])
+            else:
+                near = bands.near(xy[:, 1], k, vertices=True)
+                first = make_tin(np.concatenate([xy[near], points.xy[flat]]),
+                                 np.concatenate([z[near], points.z[flat]]), hull=hull)
             own = np.flatnonzero(points.bridge & mine(points.xy[:, 1], k))
             keep[own] = keep_bridges(points.take(own), first, levels)
             del first
         points = points.take(keep)
+        added = points.bridge                   # the flat triangles' points are in ``whole``
+    else:
+        added = np.ones(len(points), dtype=bool)
     n_structure = 0
     if breaklines:
         fixed = breakline_points(breaklines, step, hull, np.concatenate([xy, points.xy]), plan.tol)
@@ -289,8 +320,12 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     tin = None
     if bands is None:
         # the points lie inside the TIN of the contour vertices: its hull is the hull
-        tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
-                       np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]), hull=hull)
+        if whole is not None and not n_structure:
+            tin = insert_points(whole, points.xy[added], points.z[added])
+        else:
+            tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
+                           np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]), hull=hull)
+        del whole
         # flat triangles of contour vertices of one level (a plateau of heighted points at the
         # cap is not a terrace left in the TIN)
         report_after = int((tin.level >= 0).sum())
@@ -298,7 +333,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
                        report_after, tuple(skipped), side, float(cap), int(points.radial.sum()),
                        1 if bands is None else len(bands), n_structure)
     return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None,
-                   bands, None if bands is None else (xy, z, lev), hull)
+                   bands, None if bands is None else (xy, z, lev), hull,
+                   profile if skeleton and cap > 0 else PROFILE_LINEAR)
 
 
 def breakline_points(lines, step: float, hull: np.ndarray, taken: np.ndarray, tol: float) -> SkeletonPoints:

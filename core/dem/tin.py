@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from ..geometry import cluster, hull_vertices, in_convex_polygon, walk_triangles
+from ..geometry import circumcentres, cluster, cross2, edge_keys, hull_vertices, in_convex_polygon, walk_triangles
 from ..model import ContourLayer, InputError
 
 #: most grid cells (or ray samples) evaluated at once
@@ -19,7 +19,7 @@ CHUNK = 1 << 20
 class Tin:
     """A linear TIN: Delaunay triangulation of points with heights (local coordinates)."""
 
-    delaunay: Delaunay
+    delaunay: Delaunay            # or a Triangulation (points, simplices, neighbors)
     z: np.ndarray                 # (n,) height of each vertex
     flat: np.ndarray              # (t,) bool: all three vertices at one height
     level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
@@ -171,11 +171,152 @@ def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
         hull = xy[hull_vertices(xy)] if hull is None else np.asarray(hull, dtype=float)
     except QhullError:
         raise InputError("the contour vertices are all collinear: no surface") from None
+    return _tin_of(d, z, level, segments, hull)
+
+
+def _tin_of(d, z: np.ndarray, level: np.ndarray, segments, hull) -> Tin:
+    """The :class:`Tin` of a triangulation ``d`` (a qhull Delaunay or a :class:`Triangulation`)."""
     s = d.simplices
     lv = level[s]
     flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
     on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
     return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), hull, segments, level)
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """A triangulation as :class:`Tin` walks it: ``points`` (n, 2), ``simplices`` (t, 3) and
+    ``neighbors`` (t, 3), the triangle opposite each corner (-1 at the hull), as qhull gives them."""
+
+    points: np.ndarray
+    simplices: np.ndarray
+    neighbors: np.ndarray
+
+
+#: a triangle is in conflict with a new point closer to its circumcentre than this share above
+#: its circumradius (squared): cocircular points count as inside, so the edges the cavity keeps
+#: are Delaunay with room to spare
+INCIRCLE_SLACK = 1e-7
+
+
+def insert_points(tin: Tin, xy: np.ndarray, z: np.ndarray) -> Tin:
+    """``tin`` with points added inside it, as the Delaunay triangulation of all its vertices
+    and them, remade only where they change it (SPEC §16's DEM TIN).
+
+    The triangles whose circumcircle holds a new point (the cavity, found by a walk outward
+    from each point's triangle) are the only ones a Delaunay triangulation of all points
+    replaces; every edge on the cavity's border stays Delaunay. The cavity's corners and the new
+    points are triangulated alone, and the triangles whose centroid lies in the cavity fill it.
+    The result is checked (the cavity's area filled, every edge between two triangles or on
+    the hull); where the check fails (degenerate input), every point is triangulated anew.
+
+    ``xy`` must lie inside ``tin``'s convex hull; the new vertices get no level (-1).
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    z = np.asarray(z, dtype=float)
+    old = tin.xy
+    n_old = len(old)
+    level = np.concatenate([tin.vertex_level if tin.vertex_level is not None else np.full(n_old, -1, dtype=np.int64),
+                            np.full(len(xy), -1, dtype=np.int64)])
+    all_xy, all_z = np.concatenate([old, xy]), np.concatenate([tin.z, z])
+    if len(xy) == 0:
+        return tin
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    host, _ = tin.locate(xy)
+    cavity = _cavity(tin, xy, host) if (host >= 0).all() else None
+    merged = None if cavity is None else _fill(tin, xy, cavity, host)
+    if merged is None:
+        return make_tin(all_xy, all_z, level, tin.segments, hull=tin.hull)
+    keep = np.ones(len(s), dtype=bool)
+    keep[cavity] = False
+    simplices = np.concatenate([s[keep], merged])
+    neighbors = _neighbors(simplices, len(all_xy))
+    if neighbors is None or (neighbors < 0).sum() != (nb < 0).sum():
+        return make_tin(all_xy, all_z, level, tin.segments, hull=tin.hull)
+    return _tin_of(Triangulation(all_xy, simplices, neighbors), all_z, level, tin.segments, tin.hull)
+
+
+def _cavity(tin: Tin, xy: np.ndarray, host: np.ndarray) -> np.ndarray:
+    """The triangles of ``tin`` whose circumcircle holds one of ``xy`` (each in ``host``):
+    their indices, each once."""
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    centre, radius = circumcentres(tin.xy, s)
+    r2 = radius ** 2 * (1.0 + INCIRCLE_SLACK)
+    nt = np.int64(len(s))
+    point = np.arange(len(xy), dtype=np.int64)
+    tri = host.astype(np.int64)
+    seen = np.unique(point * nt + tri)
+    found = [tri]
+    while len(point):
+        # the neighbours of triangles in conflict, not yet tested with that point
+        p = np.repeat(point, 3)
+        t = nb[tri].ravel()
+        ok = t >= 0
+        p, t = p[ok], t[ok]
+        key = np.unique(p * nt + t)
+        key = key[~np.isin(key, seen, assume_unique=True)]
+        if len(key) == 0:
+            break
+        seen = np.union1d(seen, key)
+        point, tri = key // nt, key % nt
+        # a zero-area triangle (collinear corners along the hull) holds no point inside the hull
+        hit = (radius[tri] > 0) & (((xy[point] - centre[tri]) ** 2).sum(axis=1) < r2[tri])
+        point, tri = point[hit], tri[hit]
+        found.append(tri)
+    return np.unique(np.concatenate(found))
+
+
+def _fill(tin: Tin, xy: np.ndarray, cavity: np.ndarray, host: np.ndarray):
+    """The triangles (k, 3), in the numbering of ``tin``'s vertices followed by ``xy``, that
+    fill the cavity with the new points; None when they do not fill it exactly."""
+    s = tin.delaunay.simplices
+    corners = np.unique(s[cavity].ravel())
+    local = np.concatenate([tin.xy[corners], xy])
+    try:
+        d = Delaunay(local)
+    except QhullError:
+        return None
+    number = np.concatenate([corners, len(tin.xy) + np.arange(len(xy))])
+    tri = number[d.simplices]
+    # where each local triangle's centroid lies in the old TIN: start from a triangle of one corner
+    first = tri[:, 0]
+    start = np.where(first < len(tin.xy), tin._star[np.minimum(first, len(tin.xy) - 1)],
+                     host[np.maximum(first - len(tin.xy), 0)])
+    all_xy = np.concatenate([tin.xy, xy])
+    centroid = all_xy[tri].mean(axis=1)
+    inside, lam = walk_triangles(tin.xy, s, tin.delaunay.neighbors, centroid, start)
+    in_cavity = np.zeros(len(s), dtype=bool)
+    in_cavity[cavity] = True
+    fill = tri[in_cavity[inside] & (lam.min(axis=1) > -1e-9)]
+    area = np.abs(_areas(all_xy, fill)).sum()
+    want = np.abs(_areas(tin.xy, s[cavity])).sum()
+    if not abs(area - want) <= 1e-9 * max(want, 1e-300) + 1e-12:
+        return None
+    return fill
+
+
+def _areas(xy: np.ndarray, t: np.ndarray) -> np.ndarray:
+    a, b, c = xy[t[:, 0]], xy[t[:, 1]], xy[t[:, 2]]
+    return 0.5 * cross2(b - a, c - a)
+
+
+def _neighbors(simplices: np.ndarray, n: int):
+    """The triangle opposite each corner (-1: none) from shared edges; None when an edge has
+    more than two triangles (not a triangulation)."""
+    t = len(simplices)
+    a = simplices[:, [1, 2, 0]].ravel()
+    b = simplices[:, [2, 0, 1]].ravel()
+    key = edge_keys(a, b, n)
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    same = k[1:] == k[:-1]
+    if (same[1:] & same[:-1]).any():
+        return None
+    out = np.full(3 * t, -1, dtype=np.int64)
+    i = np.flatnonzero(same)
+    out[order[i]] = order[i + 1] // 3
+    out[order[i + 1]] = order[i] // 3
+    return out.reshape(t, 3)
 
 
 def contour_vertices(layers: Sequence[ContourLayer], tol: float):
