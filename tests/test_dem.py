@@ -657,18 +657,22 @@ def test_two_corner_triangles_leave_a_planar_valley_near_exact():
     interval, and none is added. The points lie on the facets to a millimetre (the rays'
     bisection), except at each V's apex, where the empty circle of a Voronoi vertex holds the
     apex and vertices of both arms, whose rays run along the valley and across the facets
-    (the mean of their slopes: 0.19 m on a 10 m interval); the bottom is within Δ/25."""
+    (the mean of their slopes: 0.19 m on a 10 m interval); the bottom is within Δ/20 there
+    (0.49 m just below an apex: the points on the radii that lie on a facet add nothing elsewhere
+    and are left out, so the TIN's edges from the apex's vertex reach further)."""
     layers, origin = _v_valley_layers()
     surf = build_surface(layers, Params(threshold=0.0), origin)
     plain = build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     bottom = np.column_stack([np.zeros(200), np.linspace(420, 980, 200)])
     truth = 0.1 * bottom[:, 1]
     assert np.abs(plain.heights(bottom) - truth).max() > 3.0         # the plain TIN's terraces
-    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.4)
+    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.5)
     xy = surf.points.xy + origin
     off = np.abs(surf.points.z - (0.2 * np.abs(xy[:, 0]) + 0.1 * xy[:, 1]))
     assert off.max() < 0.25 and np.median(off) < 1e-3
-    assert surf.points.radial.sum() > 100
+    # every point on a radius would lie on a facet, on the straight line from its contour to its
+    # skeleton vertex: none is added (RADIAL_BEND)
+    assert len(surf.points) > 20 and surf.points.radial.sum() == 0
     # candidates there were (the TIN edges across the valley), and all were left out
     base = make_tin(*contour_vertices(layers, 1e-9))
     v = np.column_stack([np.zeros(50), np.linspace(420, 980, 50)]) - origin

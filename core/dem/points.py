@@ -16,7 +16,8 @@ level, and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour 
 and capped below the next level. Every sample on the circle gives an r/d (the crest's sides);
 the point takes the mean of the largest and the smallest, and every radius of that circle gets
 a point too, ``RADIUS_POINT`` of the way from the sample, at the height of the sample's own
-slope continued to it (capped alike). A vertex in a triangle with two corners on its level and
+slope continued to it (capped alike), where that lies more than ``RADIAL_BEND``·Δ off the
+straight line from the sample to the vertex. A vertex in a triangle with two corners on its level and
 the third on its side (a TIN edge across the crest) gets the same height where that lifts the
 TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The side s comes from
 the contour vertices of the neighbour levels in sight (:func:`sight_sides`) and from SPEC §15's
@@ -67,6 +68,10 @@ CIRCLE_K, CIRCLE_TOL = 6, 1e-3
 #: also gets a point this fraction of the way from p, at the height of p's slope continued to
 #: it (SPEC §16's rule at that distance from the contour)
 RADIUS_POINT = 1.0 / 3.0
+#: a point on a radius is added only where its height lies more than this many intervals off
+#: the straight line from p to the skeleton vertex (where the cap bends the slope, or the
+#: crest's sides differ): elsewhere the TIN's edge from p to the vertex gives the same heights
+RADIAL_BEND = 0.05
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
 
 
@@ -369,6 +374,9 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     j = ray // 3
     m = p[ray] + RADIUS_POINT * (v[j] - p[ray])
     h_m = z + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q.ravel()[ray])
+    # a point on the straight line from p to v adds nothing but triangles
+    bends = np.abs(h_m - (z + RADIUS_POINT * (h[j] - z))) > RADIAL_BEND * interval[j]
+    j, ray, m, h_m = j[bends], ray[bends], m[bends], h_m[bends]
     s_m = tin.locate(m, t[j])[0]
     good = s_m >= 0
     s_ok = s_m[good]
