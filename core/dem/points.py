@@ -300,7 +300,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
         return empty, 0, 0
     z_below = float(levels[i - 1]) if i > 0 else -math.inf
     z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
-    simplex, _ = tin.locate(centres, tin._star[host[corners[:, 0]]])
+    simplex, _ = tin.locate(centres)        # from the nearest TIN vertex: shorter walks than from a sample
     inside = (simplex >= 0) & (radii > 0)
     n_vertices = int(inside.sum()) if counted is None else int(counted(centres[inside]).sum())
     t = np.where(inside, simplex, 0)

@@ -14,10 +14,13 @@ cubic Hermite profile
     H(u) = u + (a0 − 1)·u(1 − u)² − (a1 − 1)·u²(1 − u)
 
 whose slope at *z0* is a0 times the band's own slope and at *z1* a1 times it. At each contour
-vertex the slope of the profile is the mean of the slopes of the bands below and above it (the
-mean gradient of its band triangles on each side), so a0 is that mean over the band's own slope
-at the vertex (the triangle's corners on *z0*, weighted as the TIN weights them), and likewise
-a1. With a0 and a1 within [0, 3] the cubic is monotone (Fritsch & Carlson 1980): the height
+vertex the slope of the profile is that of the parabola through the contours on both sides of
+it, (w_up·s_dn + w_dn·s_up) / (w_up + w_dn), with s the slopes of the bands below and above
+(the mean gradient of the vertex's band triangles on each side) and w their widths (interval
+over slope): exact on a parabolic slope whatever its spacing, and the same on both sides of the
+contour, so the profile's slope along the fall line is continuous there. a0 is that slope over
+the band's own at the vertex (the triangle's corners on *z0*, weighted as the TIN weights
+them), and likewise a1. With a0 and a1 within [0, 3] the cubic is monotone (Fritsch & Carlson 1980): the height
 stays between the two levels, equals them on the contours (H(0) = 0, H(1) = 1) and so at every
 contour vertex, and is continuous across the TIN's edges (on an edge only its two ends weigh).
 A vertex without a band on both sides (the highest or lowest level, a crest's contour next to
@@ -83,13 +86,18 @@ def band_profile(tin: Tin) -> BandProfile:
     corner = s[t].ravel()
     below = (lv[t] == lo[t, None]).ravel()            # the corner is on the band's lower level
     slope = np.repeat(g[t], 3)
+    rise = np.repeat(tin.z[s[t]].max(axis=1) - tin.z[s[t]].min(axis=1), 3)
     up_n = np.bincount(corner[below], minlength=n)
     dn_n = np.bincount(corner[~below], minlength=n)
     with np.errstate(divide="ignore", invalid="ignore"):
         up = np.bincount(corner[below], weights=slope[below], minlength=n) / up_n
         dn = np.bincount(corner[~below], weights=slope[~below], minlength=n) / dn_n
+        # the bands' widths (interval over slope), and the slope at the contour of the parabola
+        # through the two bands' ends (each band's slope weighted by the other's width)
+        w_up = np.bincount(corner[below], weights=rise[below], minlength=n) / up_n / up
+        w_dn = np.bincount(corner[~below], weights=rise[~below], minlength=n) / dn_n / dn
         both = (up_n > 0) & (dn_n > 0)
-        mean = 0.5 * (up + dn)
+        mean = (w_up * dn + w_dn * up) / (w_up + w_dn)
         start = np.where(both, mean / up, 1.0)
         end = np.where(both, mean / dn, 1.0)
     return BandProfile(band, np.clip(start, 0.0, MOST_RATIO), np.clip(end, 0.0, MOST_RATIO))
