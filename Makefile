@@ -2,7 +2,7 @@
 SHARED ?= ../shared/data
 VENV := .venv/bin
 
-.PHONY: setup demo test zip demo-data bench mutate mutmut
+.PHONY: setup demo test zip demo-data bench bench-quick mutate mutmut
 
 setup:
 	@bash scripts/setup.sh
@@ -33,10 +33,15 @@ demo-data:
 zip:
 	/usr/bin/python3 scripts/build_zip.py
 
+# `make bench-quick`: the DEM benchmark takes its slow peers (v.surf.rst, v.surf.bspline,
+# invdistnn) from its cache's last full run and marks those rows
+bench-quick:
+	$(MAKE) bench DEM_BENCH_ARGS=--quick
+
 bench: setup
 	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
 	$(VENV)/python scripts/benchmark.py --peers $(BENCH_ARGS)
-	$(VENV)/python scripts/bench_dem.py
+	$(VENV)/python scripts/bench_dem.py $(DEM_BENCH_ARGS)
 	$(VENV)/python scripts/bench_structure.py
 	$(VENV)/python scripts/bench_generalize.py
 

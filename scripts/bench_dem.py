@@ -21,10 +21,14 @@ TIN's cells (truth within the levels) a method gives a height. Ratios: RMSE and 
 best peer (the lowest of each), max and time against the plain TIN.
 
     python scripts/bench_dem.py [--sets jacksboro,olinda,...] [--peers saga,rst,...] [--cache DIR]
-        [--reuse-peers] [--picture SET] [--markdown FILE]
+        [--quick | --reuse-peers] [--picture SET] [--results DIR]
 
-``--reuse-peers`` takes the peers' rasters, times and memory from an earlier run in ``--cache``
-(for trying changes to ours; a reported table runs them all afresh).
+``--quick`` takes the slow peers' results (GRASS ``v.surf.rst`` and ``v.surf.bspline``,
+``gdal_grid invdistnn``: about three quarters of a full run) from an earlier run in ``--cache``
+where it has them, and runs the others; ``--reuse-peers`` takes every peer's but the plain TIN's
+(for trying changes to ours). The table marks each row so taken: its time and memory are that
+earlier run's, and its errors those of its raster then (the truth and contours are made the same
+way each run).
 """
 from __future__ import annotations
 
@@ -81,6 +85,10 @@ PEERS = {
     "idw": "gdal_grid invdistnn (20 cells, 12 points)",
 }
 OURS = "ours: terrain-dem (defaults)"
+#: the peers ``--quick`` takes from the cache: minutes each on the larger sets
+SLOW_PEERS = ("rst", "bspline", "idw")
+#: the mark of a row taken from an earlier run
+REUSED = " †"
 
 
 #: a small launcher that runs a program and reports its peak memory: a child forked from this
@@ -271,7 +279,7 @@ def run_peer(key, contours, truth_path, truth, cache, name, reuse):
     if reuse and os.path.exists(out) and os.path.exists(meta):
         with open(meta) as fh:
             m = json.load(fh)
-        return read_raster(out, truth.shape), m["seconds"], m["memory"]
+        return read_raster(out, truth.shape), m["seconds"], m["memory"], True
     tmp = tempfile.mkdtemp(prefix=f"bench-dem-{key}-")
     try:
         fn = globals()[f"peer_{key}"]
@@ -283,7 +291,7 @@ def run_peer(key, contours, truth_path, truth, cache, name, reuse):
         shutil.rmtree(tmp, ignore_errors=True)
     with open(meta, "w") as fh:
         json.dump(dict(seconds=dt, memory=mem), fh)
-    return read_raster(out, truth.shape), dt, mem
+    return read_raster(out, truth.shape), dt, mem, False
 
 
 def stats(err, unit):
@@ -312,6 +320,7 @@ def compare(truth: Truth, levels, interval, results: dict, tin_label: str):
 
 
 def bench_set(name, cache, peers, reuse, ours_extra=()):
+    """One set's rows; ``reuse`` the peers taken from the cache where it has them."""
     prep = prepare(name, cache)
     if prep is None:
         print(f"{name}: shared DEM missing, skipped")
@@ -322,10 +331,13 @@ def bench_set(name, cache, peers, reuse, ours_extra=()):
     info = pyogrio.read_info(contours, layer="contours")
     levels = np.unique(pyogrio.read_dataframe(contours, layer="contours", columns=["ELEV"],
                                               read_geometry=False)["ELEV"].to_numpy())
-    results = {}
+    results, reused = {}, set()
     for key in ["tin"] + [p for p in peers if p != "tin"]:
         try:
-            results[PEERS[key]] = run_peer(key, contours, truth_path, truth, cache, name, reuse and key != "tin")
+            *got, was = run_peer(key, contours, truth_path, truth, cache, name, key in reuse and key != "tin")
+            results[PEERS[key]] = tuple(got)
+            if was:
+                reused.add(PEERS[key])
         except (subprocess.CalledProcessError, FileNotFoundError) as exc:
             why = exc.stderr.decode(errors="replace").strip()[-300:] if hasattr(exc, "stderr") and exc.stderr else exc
             print(f"{name}: {PEERS[key]} failed: {why}")
@@ -335,7 +347,7 @@ def bench_set(name, cache, peers, reuse, ours_extra=()):
     rows, common = compare(truth, levels, SETS[name].interval, results, PEERS["tin"])
     return dict(name=name, rows=rows, cells=int(common.sum()), features=info["features"], levels=len(levels),
                 interval=SETS[name].interval, unit=truth.unit, what=SETS[name].what, truth=truth,
-                results=results, common=common)
+                results=results, common=common, reused=reused)
 
 
 def best_peer(rows, key):
@@ -363,7 +375,8 @@ def table(res) -> str:
     lines = [head, "", "| method | RMSE m | MAE m | p99 m | max m | coverage | time s | peak memory |",
              "|---|---|---|---|---|---|---|---|"]
     for label, s in res["rows"].items():
-        lines.append(f"| {label} | {s['rmse']:.3f} | {s['mae']:.3f} | {s['p99']:.2f} | {s['max']:.2f} | "
+        mark = REUSED if label in res.get("reused", ()) else ""
+        lines.append(f"| {label}{mark} | {s['rmse']:.3f} | {s['mae']:.3f} | {s['p99']:.2f} | {s['max']:.2f} | "
                      f"{100 * s['coverage']:.1f} % | {s['seconds']:.1f} | {s['memory'] / 2**20:,.0f} MB |")
     r = ratios(res)
     lines += ["", f"ours: RMSE {r['rmse']:.3f}× the best peer ({r['rmse_peer']}), p99 {r['p99']:.3f}× "
@@ -408,7 +421,12 @@ def main(argv=None):
     p.add_argument("--peers", default=",".join(PEERS), help="comma-separated: " + ", ".join(PEERS))
     p.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain-dem-bench"),
                    help="folder for the warped DEMs, their contours and the rasters made (kept between runs)")
-    p.add_argument("--reuse-peers", action="store_true", help="take the peers' results from an earlier run in --cache")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--reuse-peers", action="store_true",
+                     help="take every peer's results but the plain TIN's from an earlier run in --cache")
+    how.add_argument("--quick", action="store_true",
+                     help="take the slow peers' results (" + ", ".join(SLOW_PEERS) + ") from an earlier run in "
+                          "--cache where it has them")
     p.add_argument("--picture", default="baranja", help="the set whose error maps are drawn")
     p.add_argument("--results", default=os.path.join(ROOT, "bench", "results"),
                    help="folder for dem.md and the error maps (dem_errors.png)")
@@ -420,13 +438,15 @@ def main(argv=None):
             "Each method as its users run it (reading the contour file, writing a GeoTIFF on the truth's grid); "
             "errors on the cells every method covers; ratios: RMSE and p99 against the best peer, max and time "
             "against the plain TIN.", ""]
-    if args.reuse_peers:
-        text += ["The peers other than the plain TIN were taken from an earlier run in the same cache "
-                 "(`--reuse-peers`): their times and memory are that run's; ours and the plain TIN ran in this one.",
-                 ""]
+    reuse = set(PEERS) - {"tin"} if args.reuse_peers else set(SLOW_PEERS) if args.quick else set()
+    if reuse:
+        text += [f"Rows marked{REUSED} were taken from an earlier run in the same cache "
+                 f"(`{'--reuse-peers' if args.reuse_peers else '--quick'}`): their time and memory are that run's "
+                 "(the machine's load then may differ); every other row, ours and the plain TIN among them, ran in "
+                 "this one.", ""]
     summary = []
     for name in [s.strip() for s in args.sets.split(",") if s.strip()]:
-        res = bench_set(name, args.cache, peers, args.reuse_peers, args.ours_args.split())
+        res = bench_set(name, args.cache, peers, reuse, args.ours_args.split())
         if res is None:
             continue
         t = table(res)
@@ -445,6 +465,7 @@ def main(argv=None):
                     f"{r['time']:.2f} | {r['memory'] / 2**20:,.0f} MB |")
     print("\n".join(text[-(len(summary) + 3):]))
     if args.results and summary:
+        os.makedirs(args.results, exist_ok=True)
         with open(os.path.join(args.results, "dem.md"), "w") as fh:
             fh.write("\n".join(text) + "\n")
     return 0
