@@ -28,8 +28,9 @@ HELP_TEXT = """Interpolates a DEM from contour lines like a TIN of the contour v
 TIN interpolation), without its flat terraces: where a triangle has all three corners on one
 level (ridge crests, hilltops, valley bottoms), the skeleton of that level (the Voronoi vertices
 of its contours) gives points with a height, the slope outside the contour continued inward and
-capped below the next level. Cells
-outside the data domain (the contours' convex hull, or the polygons given) are nodata.
+capped below the next level. Across each band between two adjacent levels the rise is a
+monotone cubic whose slope at each contour follows the bands on both sides (it stays between the
+two levels). Cells outside the data domain (the contours' convex hull, or the polygons given) are nodata.
 
 Grid: copy the grid of an existing raster, or give a cell size and an extent (default: the
 contours' bounding box; the default cell a quarter of the contours' spacing).

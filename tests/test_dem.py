@@ -822,3 +822,38 @@ def test_breaklines_keep_their_heights():
     assert np.all((h >= 6.0 - 1e-9) & (h <= 10.0 + 1e-9))
     with pytest.raises(InputError, match="structure line 0"):
         build_surface(layers, None, origin, breaklines=[(line, heights[:3])])
+
+
+def test_points_inserted_into_a_tin_give_the_delaunay_triangulation_of_all():
+    """insert_points remakes only the triangles whose circumcircle holds a new point: on random
+    points (one Delaunay triangulation) the triangles are qhull's of all the points; on a grid
+    (every quad co-circular, points added on its lines and inside) a valid triangulation with the
+    heights of qhull's wherever the two agree on the triangle."""
+    from scipy.interpolate import LinearNDInterpolator
+    from scipy.spatial import Delaunay
+
+    from terrain_skeleton.core.dem.tin import Triangulation, insert_points
+    from terrain_skeleton.core.geometry import cross2
+
+    rng = np.random.default_rng(7)
+    xy, z = rng.random((3000, 2)) * 100, rng.random(3000)
+    new, nz = rng.random((2000, 2)) * 80 + 10, rng.random(2000)
+    tin = insert_points(make_tin(xy, z), new, nz)
+    assert isinstance(tin.delaunay, Triangulation)            # grown, not made anew
+    want = Delaunay(np.concatenate([xy, new])).simplices
+    assert {tuple(sorted(t)) for t in tin.delaunay.simplices.tolist()} == {tuple(sorted(t)) for t in want.tolist()}
+    q = rng.random((5000, 2)) * 100
+    np.testing.assert_allclose(tin.locate(q)[1], LinearNDInterpolator(np.concatenate([xy, new]),
+                                                                       np.concatenate([z, nz]))(q), atol=1e-9)
+    # a grid: 60 x 60 vertices, points inside and on its lines
+    g = np.stack(np.meshgrid(np.arange(60.0), np.arange(60.0)), -1).reshape(-1, 2)
+    base = make_tin(g, 0.5 * g[:, 0], np.zeros(len(g), dtype=np.int64))
+    new = np.concatenate([rng.random((300, 2)) * 50 + 5, np.column_stack([np.arange(5, 50) + 0.5, np.full(45, 20.0)])])
+    grown = insert_points(base, new, 0.5 * new[:, 0])
+    s = grown.delaunay.simplices
+    area = 0.5 * np.abs(cross2(grown.xy[s[:, 1]] - grown.xy[s[:, 0]], grown.xy[s[:, 2]] - grown.xy[s[:, 0]]))
+    assert abs(area.sum() - 59.0 ** 2) < 1e-6 and (area > 1e-9).all()
+    assert len(s) == 2 * len(grown.xy) - 2 - (grown.delaunay.neighbors < 0).sum()   # Euler: of all the points
+    assert (grown.vertex_level[len(g):] == -1).all()
+    q = rng.random((5000, 2)) * 59
+    np.testing.assert_allclose(grown.locate(q)[1], 0.5 * q[:, 0], atol=1e-9)   # a plane stays the plane
