@@ -842,6 +842,14 @@ def test_points_inserted_into_a_tin_give_the_delaunay_triangulation_of_all():
     assert isinstance(tin.delaunay, Triangulation)            # grown, not made anew
     want = Delaunay(np.concatenate([xy, new])).simplices
     assert {tuple(sorted(t)) for t in tin.delaunay.simplices.tolist()} == {tuple(sorted(t)) for t in want.tolist()}
+    # each neighbour holds the edge opposite its corner, and has the triangle as its neighbour there
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    t, j = np.nonzero(nb >= 0)
+    o = nb[t, j]
+    a, b = s[t, (j + 1) % 3], s[t, (j + 2) % 3]
+    holds = (s[o] == a[:, None]).any(axis=1) & (s[o] == b[:, None]).any(axis=1)
+    assert (holds & (nb[o] == t[:, None]).any(axis=1)).all()
+    assert (nb < 0).sum() == (Delaunay(np.concatenate([xy, new])).neighbors < 0).sum()
     q = rng.random((5000, 2)) * 100
     np.testing.assert_allclose(tin.locate(q)[1], LinearNDInterpolator(np.concatenate([xy, new]),
                                                                        np.concatenate([z, nz]))(q), atol=1e-9)

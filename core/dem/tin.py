@@ -230,7 +230,7 @@ def insert_points(tin: Tin, xy: np.ndarray, z: np.ndarray) -> Tin:
     keep = np.ones(len(s), dtype=bool)
     keep[cavity] = False
     simplices = np.concatenate([s[keep], merged])
-    neighbors = _neighbors(simplices, len(all_xy))
+    neighbors = _neighbors(s, nb, keep, merged, len(all_xy))
     if neighbors is None or (neighbors < 0).sum() != (nb < 0).sum():
         return make_tin(all_xy, all_z, level, tin.segments, hull=tin.hull)
     return _tin_of(Triangulation(all_xy, simplices, neighbors), all_z, level, tin.segments, tin.hull)
@@ -238,31 +238,29 @@ def insert_points(tin: Tin, xy: np.ndarray, z: np.ndarray) -> Tin:
 
 def _cavity(tin: Tin, xy: np.ndarray, host: np.ndarray) -> np.ndarray:
     """The triangles of ``tin`` whose circumcircle holds one of ``xy`` (each in ``host``):
-    their indices, each once."""
+    their indices, each once.
+
+    Each point's such triangles are connected and hold its host, so a walk outward from the
+    hosts through triangles that hold a point (the nearest new point to its circumcentre
+    within its circumradius) finds them all."""
     s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
-    centre, radius = circumcentres(tin.xy, s)
-    r2 = radius ** 2 * (1.0 + INCIRCLE_SLACK)
-    nt = np.int64(len(s))
-    point = np.arange(len(xy), dtype=np.int64)
-    tri = host.astype(np.int64)
-    seen = np.unique(point * nt + tri)
-    found = [tri]
-    while len(point):
-        # the neighbours of triangles in conflict, not yet tested with that point
-        p = np.repeat(point, 3)
-        t = nb[tri].ravel()
-        ok = t >= 0
-        p, t = p[ok], t[ok]
-        key = np.unique(p * nt + t)
-        key = key[~np.isin(key, seen, assume_unique=True)]
-        if len(key) == 0:
+    tree = cKDTree(xy)
+    seen = np.zeros(len(s), dtype=bool)
+    front = np.unique(host)
+    seen[front] = True
+    found = [front]
+    while len(front):
+        t = nb[front].ravel()
+        t = np.unique(t[t >= 0])
+        t = t[~seen[t]]
+        seen[t] = True
+        if len(t) == 0:
             break
-        seen = np.union1d(seen, key)
-        point, tri = key // nt, key % nt
+        centre, radius = circumcentres(tin.xy, s[t])
+        d, _ = tree.query(centre)
         # a zero-area triangle (collinear corners along the hull) holds no point inside the hull
-        hit = (radius[tri] > 0) & (((xy[point] - centre[tri]) ** 2).sum(axis=1) < r2[tri])
-        point, tri = point[hit], tri[hit]
-        found.append(tri)
+        front = t[(radius > 0) & (d * d < radius * radius * (1.0 + INCIRCLE_SLACK))]
+        found.append(front)
     return np.unique(np.concatenate(found))
 
 
@@ -300,23 +298,39 @@ def _areas(xy: np.ndarray, t: np.ndarray) -> np.ndarray:
     return 0.5 * cross2(b - a, c - a)
 
 
-def _neighbors(simplices: np.ndarray, n: int):
-    """The triangle opposite each corner (-1: none) from shared edges; None when an edge has
-    more than two triangles (not a triangulation)."""
-    t = len(simplices)
-    a = simplices[:, [1, 2, 0]].ravel()
-    b = simplices[:, [2, 0, 1]].ravel()
+def _neighbors(s: np.ndarray, nb: np.ndarray, keep: np.ndarray, fill: np.ndarray, n: int):
+    """The neighbours (the triangle opposite each corner, -1: none) of the triangles ``s[keep]``
+    followed by ``fill``: the kept ones keep theirs among themselves, and the edges of the new
+    triangles and of the cavity's border are matched by their ends. None when an edge has more
+    than two triangles or a border edge none (not a triangulation)."""
+    index = np.cumsum(keep) - 1                     # old triangle -> its place among the kept
+    out_old = nb[keep].copy()
+    inside = out_old >= 0
+    gone = np.zeros_like(inside)
+    gone[inside] = ~keep[out_old[inside]]           # across the cavity's border
+    out_old[inside] = index[out_old[inside]]
+    kept_s = s[keep]
+    k_old = len(kept_s)
+    bt, bj = np.nonzero(gone)
+    ends = np.column_stack([kept_s[bt, (bj + 1) % 3], kept_s[bt, (bj + 2) % 3]])
+    m = len(fill)
+    a = np.concatenate([fill[:, [1, 2, 0]].ravel(), ends[:, 0]])
+    b = np.concatenate([fill[:, [2, 0, 1]].ravel(), ends[:, 1]])
+    owner = np.concatenate([k_old + np.arange(3 * m) // 3, bt])             # the triangle of each edge
     key = edge_keys(a, b, n)
     order = np.argsort(key, kind="stable")
     k = key[order]
     same = k[1:] == k[:-1]
     if (same[1:] & same[:-1]).any():
         return None
-    out = np.full(3 * t, -1, dtype=np.int64)
+    other = np.full(len(key), -1, dtype=np.int64)
     i = np.flatnonzero(same)
-    out[order[i]] = order[i + 1] // 3
-    out[order[i + 1]] = order[i] // 3
-    return out.reshape(t, 3)
+    other[order[i]] = owner[order[i + 1]]
+    other[order[i + 1]] = owner[order[i]]
+    if (other[3 * m:] < 0).any():                   # a border edge the new triangles do not meet
+        return None
+    out_old[bt, bj] = other[3 * m:]
+    return np.concatenate([out_old, other[:3 * m].reshape(m, 3)])
 
 
 def contour_vertices(layers: Sequence[ContourLayer], tol: float):
