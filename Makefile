@@ -34,9 +34,9 @@ zip:
 	/usr/bin/python3 scripts/build_zip.py
 
 # `make bench-quick`: the DEM benchmark takes its slow peers (v.surf.rst, v.surf.bspline,
-# invdistnn) from its cache's last full run and marks those rows
+# invdistnn) from its cache's last full run and marks those rows; ours and the plain TIN run twice
 bench-quick:
-	$(MAKE) bench DEM_BENCH_ARGS=--quick
+	$(MAKE) bench DEM_BENCH_ARGS="--quick --repeat 2"
 
 bench: setup
 	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"

@@ -21,8 +21,9 @@ TIN's cells (truth within the levels) a method gives a height. Ratios: RMSE and 
 best peer (the lowest of each), max and time against the plain TIN.
 
     python scripts/bench_dem.py [--sets jacksboro,olinda,...] [--peers saga,rst,...] [--cache DIR]
-        [--quick | --reuse-peers] [--picture SET] [--results DIR]
+        [--quick | --reuse-peers] [--repeat N] [--picture SET] [--results DIR]
 
+``--repeat N`` runs the plain TIN and ours N times in turn and keeps each one's fastest time.
 ``--quick`` takes the slow peers' results (GRASS ``v.surf.rst`` and ``v.surf.bspline``,
 ``gdal_grid invdistnn``: about three quarters of a full run) from an earlier run in ``--cache``
 where it has them, and runs the others; ``--reuse-peers`` takes every peer's but the plain TIN's
@@ -319,8 +320,10 @@ def compare(truth: Truth, levels, interval, results: dict, tin_label: str):
     return rows, common
 
 
-def bench_set(name, cache, peers, reuse, ours_extra=()):
-    """One set's rows; ``reuse`` the peers taken from the cache where it has them."""
+def bench_set(name, cache, peers, reuse, ours_extra=(), repeat=1):
+    """One set's rows; ``reuse`` the peers taken from the cache where it has them; the plain TIN
+    and ours run ``repeat`` times in turn, each timed by its fastest run (the machine's load
+    only slows a run down)."""
     prep = prepare(name, cache)
     if prep is None:
         print(f"{name}: shared DEM missing, skipped")
@@ -343,6 +346,14 @@ def bench_set(name, cache, peers, reuse, ours_extra=()):
             print(f"{name}: {PEERS[key]} failed: {why}")
     out = os.path.join(cache, f"{name}_ours.tif")
     dt, mem = run_ours(contours, truth_path, out, ours_extra)
+    tin = PEERS["tin"]
+    if tin in results:
+        times = [results[tin][1]], [dt]
+        for _ in range(repeat - 1):
+            times[0].append(run_peer("tin", contours, truth_path, truth, cache, name, False)[1])
+            times[1].append(run_ours(contours, truth_path, out, ours_extra)[0])
+        results[tin] = (results[tin][0], min(times[0]), results[tin][2])
+        dt = min(times[1])
     results[OURS] = (read_raster(out, truth.shape), dt, mem)
     rows, common = compare(truth, levels, SETS[name].interval, results, PEERS["tin"])
     return dict(name=name, rows=rows, cells=int(common.sum()), features=info["features"], levels=len(levels),
@@ -427,6 +438,8 @@ def main(argv=None):
     how.add_argument("--quick", action="store_true",
                      help="take the slow peers' results (" + ", ".join(SLOW_PEERS) + ") from an earlier run in "
                           "--cache where it has them")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="run the plain TIN and ours this many times in turn, each timed by its fastest run")
     p.add_argument("--picture", default="baranja", help="the set whose error maps are drawn")
     p.add_argument("--results", default=os.path.join(ROOT, "bench", "results"),
                    help="folder for dem.md and the error maps (dem_errors.png)")
@@ -439,6 +452,9 @@ def main(argv=None):
             "errors on the cells every method covers; ratios: RMSE and p99 against the best peer, max and time "
             "against the plain TIN.", ""]
     reuse = set(PEERS) - {"tin"} if args.reuse_peers else set(SLOW_PEERS) if args.quick else set()
+    if args.repeat > 1:
+        text += [f"The plain TIN and ours ran {args.repeat} times in turn on each set; their times are the "
+                 "fastest of those runs.", ""]
     if reuse:
         text += [f"Rows marked{REUSED} were taken from an earlier run in the same cache "
                  f"(`{'--reuse-peers' if args.reuse_peers else '--quick'}`): their time and memory are that run's "
@@ -446,7 +462,7 @@ def main(argv=None):
                  "this one.", ""]
     summary = []
     for name in [s.strip() for s in args.sets.split(",") if s.strip()]:
-        res = bench_set(name, args.cache, peers, reuse, args.ours_args.split())
+        res = bench_set(name, args.cache, peers, reuse, args.ours_args.split(), max(1, args.repeat))
         if res is None:
             continue
         t = table(res)
