@@ -38,6 +38,16 @@ zip:
 bench-quick:
 	$(MAKE) bench DEM_BENCH_ARGS="--quick --repeat 2"
 
+# `make bench-dem`: the DEM benchmark alone, every peer afresh (GRASS v.surf.rst takes most of
+# it); `make bench-dem-quick`: the slow peers taken from the cache's last full run, the rest run
+.PHONY: bench-dem bench-dem-quick
+bench-dem: setup
+	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
+	$(VENV)/python scripts/bench_dem.py $(DEM_BENCH_ARGS)
+
+bench-dem-quick:
+	$(MAKE) bench-dem DEM_BENCH_ARGS="--quick --repeat 2"
+
 bench: setup
 	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
 	$(VENV)/python scripts/benchmark.py --peers $(BENCH_ARGS)

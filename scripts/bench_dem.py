@@ -3,7 +3,8 @@
 For every set: warp the DEM to UTM where it is geographic (that grid is the truth), contour it
 with ``gdal_contour -off 0.5`` (as ../shared/data/README.md says), then interpolate the contours
 back onto the truth's grid with each method, each run as its users run it (a program reading the
-contour file and writing a GeoTIFF, timed as a whole, its peak memory taken from the kernel):
+contour file and writing a GeoTIFF, timed as a whole, its processor time and peak memory taken
+from the kernel):
 
 - ours: ``terrain-dem CONTOURS --like TRUTH``, the defaults;
 - the plain TIN of the contour vertices: ``gdal_grid linear`` (= QGIS's TIN interpolation);
@@ -18,7 +19,9 @@ and every method have a value: RMSE, MAE, p99 and max of |error|. A truth stored
 (every height a multiple of one unit u) carries its own rounding error, uniform over ±u/2: its
 RMSE is reported as the excess over that floor, sqrt(RMSE² − u²/12). Coverage is the share of the
 TIN's cells (truth within the levels) a method gives a height. Ratios: RMSE and p99 against the
-best peer (the lowest of each), max and time against the plain TIN.
+best peer (the lowest of each), max and time against the plain TIN. The time is the clock's and
+the processor's (user and system): on a machine shared with other work the load stretches the
+clock's, hardly the processor's, so the processor time's ratio is the one to compare across runs.
 
     python scripts/bench_dem.py [--sets jacksboro,olinda,...] [--peers saga,rst,...] [--cache DIR]
         [--quick | --reuse-peers] [--repeat N] [--picture SET] [--results DIR]
@@ -92,19 +95,43 @@ SLOW_PEERS = ("rst", "bspline", "idw")
 REUSED = " †"
 
 
-#: a small launcher that runs a program and reports its peak memory: a child forked from this
-#: process would start with this process's resident memory as its high-water mark
+#: a small launcher that runs a program and reports its peak memory and its processor time: a
+#: child forked from this process would start with this process's resident memory as its
+#: high-water mark
 _LAUNCH = ("import os, sys\n"
            "pid = os.fork()\n"
            "if pid == 0:\n"
            "    os.execvp(sys.argv[2], sys.argv[2:])\n"
            "_, status, usage = os.wait4(pid, 0)\n"
-           "open(sys.argv[1], 'w').write(str(usage.ru_maxrss * 1024))\n"
+           "open(sys.argv[1], 'w').write(f'{usage.ru_maxrss * 1024} {usage.ru_utime + usage.ru_stime!r}')\n"
            "sys.exit(os.waitstatus_to_exitcode(status))\n")
 
 
-def run_measured(cmd, **kw):
-    """Run a program to its end: (seconds, peak resident memory in bytes of it and its children)."""
+@dataclass(frozen=True)
+class Measured:
+    """A program's run: its time on the clock, its processor time (user and system, of it and
+    the children it waited for: on a shared machine the load stretches the first, hardly the
+    second) and its peak resident memory in bytes. ``cpu`` is None for a row cached before the
+    benchmark took it."""
+
+    seconds: float
+    memory: int
+    cpu: float | None = None
+
+    def __add__(self, other: "Measured") -> "Measured":
+        """Two programs run one after the other."""
+        cpu = None if self.cpu is None or other.cpu is None else self.cpu + other.cpu
+        return Measured(self.seconds + other.seconds, max(self.memory, other.memory), cpu)
+
+
+def fastest(runs) -> Measured:
+    """The fastest of several runs of one program: the least clock and the least processor time."""
+    cpus = [r.cpu for r in runs if r.cpu is not None]
+    return Measured(min(r.seconds for r in runs), max(r.memory for r in runs), min(cpus) if cpus else None)
+
+
+def run_measured(cmd, **kw) -> Measured:
+    """Run a program to its end and measure it (:class:`Measured`)."""
     fd, report = tempfile.mkstemp(prefix="bench-dem-rss-")
     os.close(fd)
     try:
@@ -115,7 +142,8 @@ def run_measured(cmd, **kw):
         if proc.returncode != 0:
             raise subprocess.CalledProcessError(proc.returncode, cmd, stderr=proc.stderr)
         with open(report) as fh:
-            return dt, int(fh.read())
+            memory, cpu = fh.read().split()
+        return Measured(dt, int(memory), float(cpu))
     finally:
         os.unlink(report)
 
@@ -213,19 +241,19 @@ def peer_idw(contours, truth, out, tmp):
 def peer_saga(contours, truth, out, tmp):
     """SAGA's Multilevel B-Spline (Lee, Wolberg & Shin 1997) of the contour vertices."""
     points = os.path.join(tmp, "saga_points.shp")
-    t1, m1 = run_measured(["saga_cmd", "shapes_points", "5", "-LINES", contours, "-POINTS", points])
+    first = run_measured(["saga_cmd", "shapes_points", "5", "-LINES", contours, "-POINTS", points])
     xmin, ymin, xmax, ymax = truth.bounds
     res = truth.transform.a
     rows, cols = truth.shape
     # SAGA's user grid is given by the centres of its corner cells
-    t2, m2 = run_measured(["saga_cmd", "grid_spline", "4", "-SHAPES", points, "-FIELD", "ELEV",
+    second = run_measured(["saga_cmd", "grid_spline", "4", "-SHAPES", points, "-FIELD", "ELEV",
                            "-TARGET_DEFINITION", "0", "-TARGET_USER_SIZE", repr(res),
                            "-TARGET_USER_XMIN", repr(xmin + res / 2),
                            "-TARGET_USER_XMAX", repr(xmin + res * (cols - 0.5)),
                            "-TARGET_USER_YMIN", repr(ymax - res * (rows - 0.5)),
                            "-TARGET_USER_YMAX", repr(ymax - res / 2),
                            "-TARGET_OUT_GRID", out])
-    return t1 + t2, max(m1, m2)
+    return first + second
 
 
 def _grass(script_lines, truth_path, truth, tmp, out):
@@ -274,25 +302,26 @@ def run_ours(contours, truth_path, out, extra=()):
 
 
 def run_peer(key, contours, truth_path, truth, cache, name, reuse):
-    """A peer's raster (NaN where it gives none), seconds and peak memory; cached in ``cache``."""
+    """A peer's raster (NaN where it gives none), its :class:`Measured` and whether it was taken
+    from ``cache`` (where each run is kept)."""
     out = os.path.join(cache, f"{name}_{key}.tif")
     meta = out + ".json"
     if reuse and os.path.exists(out) and os.path.exists(meta):
         with open(meta) as fh:
             m = json.load(fh)
-        return read_raster(out, truth.shape), m["seconds"], m["memory"], True
+        return read_raster(out, truth.shape), Measured(m["seconds"], m["memory"], m.get("cpu")), True
     tmp = tempfile.mkdtemp(prefix=f"bench-dem-{key}-")
     try:
         fn = globals()[f"peer_{key}"]
         if key in ("rst", "contour", "bspline"):
-            dt, mem = fn(contours, truth, out, tmp, truth_path)
+            run = fn(contours, truth, out, tmp, truth_path)
         else:
-            dt, mem = fn(contours, truth, out, tmp)
+            run = fn(contours, truth, out, tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     with open(meta, "w") as fh:
-        json.dump(dict(seconds=dt, memory=mem), fh)
-    return read_raster(out, truth.shape), dt, mem, False
+        json.dump(dict(seconds=run.seconds, memory=run.memory, cpu=run.cpu), fh)
+    return read_raster(out, truth.shape), run, False
 
 
 def stats(err, unit):
@@ -310,12 +339,13 @@ def compare(truth: Truth, levels, interval, results: dict, tin_label: str):
     inside = truth.valid & (truth.z >= lo) & (truth.z <= hi + interval)
     base = inside & np.isfinite(results[tin_label][0])
     common = base.copy()
-    for a, _, _ in results.values():
+    for a, _ in results.values():
         common &= np.isfinite(a)
     rows = {}
-    for label, (a, dt, mem) in results.items():
+    for label, (a, run) in results.items():
         s = stats(a[common] - truth.z[common], truth.unit)
-        s.update(coverage=float((np.isfinite(a) & base).sum() / max(1, base.sum())), seconds=dt, memory=mem)
+        s.update(coverage=float((np.isfinite(a) & base).sum() / max(1, base.sum())), seconds=run.seconds,
+                 cpu=run.cpu, memory=run.memory)
         rows[label] = s
     return rows, common
 
@@ -345,16 +375,16 @@ def bench_set(name, cache, peers, reuse, ours_extra=(), repeat=1):
             why = exc.stderr.decode(errors="replace").strip()[-300:] if hasattr(exc, "stderr") and exc.stderr else exc
             print(f"{name}: {PEERS[key]} failed: {why}")
     out = os.path.join(cache, f"{name}_ours.tif")
-    dt, mem = run_ours(contours, truth_path, out, ours_extra)
+    run = run_ours(contours, truth_path, out, ours_extra)
     tin = PEERS["tin"]
     if tin in results:
-        times = [results[tin][1]], [dt]
+        runs = [results[tin][1]], [run]
         for _ in range(repeat - 1):
-            times[0].append(run_peer("tin", contours, truth_path, truth, cache, name, False)[1])
-            times[1].append(run_ours(contours, truth_path, out, ours_extra)[0])
-        results[tin] = (results[tin][0], min(times[0]), results[tin][2])
-        dt = min(times[1])
-    results[OURS] = (read_raster(out, truth.shape), dt, mem)
+            runs[0].append(run_peer("tin", contours, truth_path, truth, cache, name, False)[1])
+            runs[1].append(run_ours(contours, truth_path, out, ours_extra))
+        results[tin] = (results[tin][0], fastest(runs[0]))
+        run = fastest(runs[1])
+    results[OURS] = (read_raster(out, truth.shape), run)
     rows, common = compare(truth, levels, SETS[name].interval, results, PEERS["tin"])
     return dict(name=name, rows=rows, cells=int(common.sum()), features=info["features"], levels=len(levels),
                 interval=SETS[name].interval, unit=truth.unit, what=SETS[name].what, truth=truth,
@@ -374,7 +404,16 @@ def ratios(res):
     p99_label, p99_best = best_peer(rows, "p99")
     return dict(rmse=ours["rmse"] / rmse_best, rmse_peer=rmse_label, p99=ours["p99"] / p99_best, p99_peer=p99_label,
                 max=ours["max"] / tin["max"], coverage=ours["coverage"] / max(tin["coverage"], 1e-12),
-                time=ours["seconds"] / tin["seconds"], memory=ours["memory"])
+                time=ours["seconds"] / tin["seconds"], memory=ours["memory"],
+                cpu=ours["cpu"] / tin["cpu"] if ours["cpu"] and tin["cpu"] else None)
+
+
+def _cpu(seconds) -> str:
+    return "—" if seconds is None else f"{seconds:.1f}"
+
+
+def _ratio(x) -> str:
+    return "—" if x is None else f"{x:.2f}"
 
 
 def table(res) -> str:
@@ -383,16 +422,18 @@ def table(res) -> str:
              f"{unit / np.sqrt(12):.3f} m" if unit else "")
     head = (f"### {res['name']} ({res['what']}; contours every {res['interval']:g} m, {res['levels']} levels; "
             f"{res['cells']:,} cells compared{floor})")
-    lines = [head, "", "| method | RMSE m | MAE m | p99 m | max m | coverage | time s | peak memory |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [head, "", "| method | RMSE m | MAE m | p99 m | max m | coverage | time s | CPU s | peak memory |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for label, s in res["rows"].items():
         mark = REUSED if label in res.get("reused", ()) else ""
         lines.append(f"| {label}{mark} | {s['rmse']:.3f} | {s['mae']:.3f} | {s['p99']:.2f} | {s['max']:.2f} | "
-                     f"{100 * s['coverage']:.1f} % | {s['seconds']:.1f} | {s['memory'] / 2**20:,.0f} MB |")
+                     f"{100 * s['coverage']:.1f} % | {s['seconds']:.1f} | {_cpu(s['cpu'])} | "
+                     f"{s['memory'] / 2**20:,.0f} MB |")
     r = ratios(res)
     lines += ["", f"ours: RMSE {r['rmse']:.3f}× the best peer ({r['rmse_peer']}), p99 {r['p99']:.3f}× "
                   f"({r['p99_peer']}), max {r['max']:.3f}× the TIN's, coverage {100 * r['coverage']:.1f} % of the "
-                  f"TIN's cells, time {r['time']:.2f}× the TIN's, peak memory {r['memory'] / 2**20:,.0f} MB", ""]
+                  f"TIN's cells, time {r['time']:.2f}× the TIN's (CPU {_ratio(r['cpu'])}), "
+                  f"peak memory {r['memory'] / 2**20:,.0f} MB", ""]
     return "\n".join(lines)
 
 
@@ -450,7 +491,8 @@ def main(argv=None):
     text = ["# terrain-dem against its peers (scripts/bench_dem.py)", "",
             "Each method as its users run it (reading the contour file, writing a GeoTIFF on the truth's grid); "
             "errors on the cells every method covers; ratios: RMSE and p99 against the best peer, max and time "
-            "against the plain TIN.", ""]
+            "against the plain TIN. Time s is the clock's, CPU s the processor's (user and system, the program's "
+            "and its children's): the load of a shared machine stretches the first, hardly the second.", ""]
     reuse = set(PEERS) - {"tin"} if args.reuse_peers else set(SLOW_PEERS) if args.quick else set()
     if args.repeat > 1:
         text += [f"The plain TIN and ours ran {args.repeat} times in turn on each set; their times are the "
@@ -475,10 +517,10 @@ def main(argv=None):
             picture(res, os.path.join(args.results, "dem_errors.png"))
     text += ["## Ours against the goal", "",
              "| set | RMSE / best peer (≤ 0.85) | p99 / best peer (≤ 0.9) | max / TIN (≤ 1) | coverage / TIN (≥ 95 %) "
-             "| time / TIN (≤ 3) | peak memory |", "|---|---|---|---|---|---|---|"]
+             "| time / TIN (≤ 3) | CPU time / TIN | peak memory |", "|---|---|---|---|---|---|---|---|"]
     for name, r in summary:
         text.append(f"| {name} | {r['rmse']:.3f} | {r['p99']:.3f} | {r['max']:.3f} | {100 * r['coverage']:.1f} % | "
-                    f"{r['time']:.2f} | {r['memory'] / 2**20:,.0f} MB |")
+                    f"{r['time']:.2f} | {_ratio(r['cpu'])} | {r['memory'] / 2**20:,.0f} MB |")
     print("\n".join(text[-(len(summary) + 3):]))
     if args.results and summary:
         os.makedirs(args.results, exist_ok=True)
