@@ -18,7 +18,7 @@ from terrain_skeleton.core.dem.points import (
     level_points,
 )
 from terrain_skeleton.core.dem.rays import crossing_counts, open_end_walls
-from terrain_skeleton.core.dem.surface import build_surface
+from terrain_skeleton.core.dem.surface import BAND_VERTICES, WHOLE_VERTICES, band_count, build_surface
 from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
 from terrain_skeleton.core.geometry import in_convex_polygon
 from terrain_skeleton.core.model import NODATA, Grid, InputError
@@ -750,6 +750,16 @@ def test_a_level_whose_vertices_all_belong_to_other_levels_is_named():
     assert np.nanmax(surf.heights(np.array([[50.0, 50.0], [99.0, 99.0]]))) <= 20.0
 
 
+def test_band_count_works_whole_up_to_its_limit_then_in_bands():
+    # hand-counted: 10 vertices in bands of 4 are 3 bands; worked whole up to 20, then bands of 4
+    assert band_count(10, 4, None) == 3 and band_count(4, 4, None) == 1
+    assert band_count(10, 4, 20) == 1 and band_count(20, 4, 20) == 1 and band_count(21, 4, 20) == 6
+    assert band_count(10, None, 20) == 1
+    # the defaults: an input as large as Big Tujunga's (620,029 contour vertices) is worked whole
+    assert BAND_VERTICES < 620_029 <= WHOLE_VERTICES and band_count(620_029) == 1
+    assert band_count(WHOLE_VERTICES + 1) == -(-(WHOLE_VERTICES + 1) // BAND_VERTICES) > 1
+
+
 def test_bands_give_the_whole_surface_of_a_large_input():
     """An input worked in bands (memory: a band at a time) gives the surface of the whole
     input: three analytic hills in a row, cut into 4 bands across them, agree with the
@@ -763,7 +773,7 @@ def test_bands_give_the_whole_surface_of_a_large_input():
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
     whole = build_surface(layers, None, origin)
     n = sum(len(lay.xy) for lay in layers)
-    banded = build_surface(layers, None, origin, band_vertices=n // 4 + 1)
+    banded = build_surface(layers, None, origin, band_vertices=n // 4 + 1, whole_vertices=None)
     assert whole.bands is None and banded.bands is not None and len(banded.bands) == 4
     assert "worked in 4 bands" in banded.report.lines()[1]
     g = np.random.default_rng(3).uniform([-450, -450], [450, 2250], (20000, 2))

@@ -199,7 +199,7 @@ def test_grid_in_degrees_over_bands(tmp_path):
     xy, offsets, closed, z, cid, pidx = ring_parts(parts)
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
     whole = build_surface(layers, None, origin)
-    banded = build_surface(layers, None, origin, band_vertices=600)
+    banded = build_surface(layers, None, origin, band_vertices=600, whole_vertices=None)
     assert banded.bands is not None and len(banded.bands) >= 3
     to_geo = raster.transformer("EPSG:32633", "EPSG:4326")
     lon, lat = to_geo(np.array([[X0, Y0]]))[0]

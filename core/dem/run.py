@@ -25,7 +25,7 @@ from ..report import ReadReport
 from .grid import CopiedGrid, CrsOps, plan_grid, rasterize
 from .points import CAP, SIDE_SIGHT, SIDES
 from .profile import PROFILE_CUBIC, PROFILES
-from .surface import BAND_VERTICES, DemReport, build_surface
+from .surface import DemReport, band_count, build_surface
 
 
 @dataclass(frozen=True)
@@ -166,7 +166,7 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
     for line in read.lines():
         say(line)
     # a large input is worked in bands, each level in each band a step (its vertices: a share)
-    n_bands = max(1, math.ceil(len(contours.xy) / BAND_VERTICES))
+    n_bands = band_count(len(contours.xy))
     sizes = [len(lay.xy) / n_bands for lay in layers] * n_bands
     steps = len(sizes)
     done = [0]

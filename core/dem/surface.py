@@ -21,8 +21,11 @@ from .points import CAP, SIDE_SIGHT, SIDES, SkeletonPoints, face_sides, keep_bri
 from .profile import PROFILE_CUBIC, PROFILE_LINEAR, PROFILES, band_profile, profile_heights
 from .tin import Tin, contour_vertices, insert_points, make_tin
 
-#: most contour vertices worked at once: a larger input is worked in bands of about this
-#: many (their TINs: about 1.5 KB a contour vertex, so about 600 MB a band)
+#: most contour vertices worked whole: the DEM's TIN grown from the contours' (1.2-1.8 KB a
+#: contour vertex in all, so at most about 1.3 GB)
+WHOLE_VERTICES = 700_000
+#: a larger input is worked in bands of about this many contour vertices, each band's TINs made
+#: anew within its margin (about 2.2 KB a band's contour vertex)
 BAND_VERTICES = 400_000
 
 
@@ -167,7 +170,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
                   progress: Callable[[float, str], None] | None = None,
                   cancelled: Callable[[], bool] | None = None, domain=None, step: float | None = None,
                   band_vertices: int | None = BAND_VERTICES, breaklines=None,
-                  profile: str = PROFILE_CUBIC) -> Surface:
+                  profile: str = PROFILE_CUBIC, whole_vertices: int | None = WHOLE_VERTICES) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
@@ -179,8 +182,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     nodata; by default it is the convex hull of the contours (the TIN's). ``params`` is not
     used (the points come from the levels' Voronoi vertices, not from the map-scale skeleton);
     ``step`` is the sampling of :func:`level_vertices` (default :func:`medial_step`). More than
-    ``band_vertices`` contour vertices are worked in :class:`Bands` of about that many
-    (:func:`split_bands`): memory then follows a band, not the input.
+    ``whole_vertices`` contour vertices (None: ``band_vertices``) are worked in :class:`Bands` of
+    about ``band_vertices`` (:func:`split_bands`): memory then follows a band, not the input.
 
     ``profile`` is the rise across a band triangle (corners on two adjacent levels):
     PROFILE_CUBIC, the monotone cubic of :mod:`.profile`, or PROFILE_LINEAR, the TIN's. The
@@ -218,7 +221,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     if len(hull_idx) < 3 or not cross2(xy[hull_idx] - xy[hull_idx[0]], xy[hull_idx[1]] - xy[hull_idx[0]]).any():
         raise InputError("the contour vertices are all collinear: no surface")
     hull = xy[hull_idx]
-    bands = split_bands(xy, band_vertices, hull_idx)
+    bands = split_bands(xy, band_vertices, hull_idx, whole_vertices)
     if step is None:
         step = medial_step(xy, segments)
 
@@ -375,13 +378,21 @@ def breakline_points(lines, step: float, hull: np.ndarray, taken: np.ndarray, to
                           np.zeros(n), np.zeros(n), structure=np.ones(n, dtype=bool))
 
 
-def split_bands(xy: np.ndarray, most: int, always: np.ndarray | None = None) -> "Bands | None":
+def band_count(n: int, most: int | None = BAND_VERTICES, whole: int | None = WHOLE_VERTICES) -> int:
+    """How many bands ``n`` contour vertices are worked in: one up to ``whole`` (None: ``most``),
+    else bands of about ``most`` each."""
+    if most is None or n <= (most if whole is None else max(whole, most)):
+        return 1
+    return int(math.ceil(n / most))
+
+
+def split_bands(xy: np.ndarray, most: int, always: np.ndarray | None = None,
+                whole: int | None = None) -> "Bands | None":
     """Bands of about ``most`` contour vertices each, by height in y, with a margin of half
-    the median band's height; None when all fit in one."""
-    n = len(xy)
-    if most is None or n <= most:
+    the median band's height; None when all fit in one (:func:`band_count`, up to ``whole``)."""
+    count = band_count(len(xy), most, whole)
+    if count == 1:
         return None
-    count = int(math.ceil(n / most))
     edges = np.quantile(xy[:, 1], np.linspace(1.0, 0.0, count + 1)[1:-1])     # from the top down
     lo = np.concatenate([edges, [-np.inf]])
     hi = np.concatenate([[np.inf], edges])
