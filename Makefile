@@ -3,7 +3,7 @@
 SHARED ?= ../shared/data
 VENV := .venv/bin
 
-.PHONY: setup demo test zip demo-data bench mutate mutmut
+.PHONY: setup demo test zip demo-data bench bench-quick mutate mutmut
 
 setup:
 	@bash scripts/setup.sh
@@ -46,10 +46,25 @@ demo-data:
 zip:
 	/usr/bin/python3 scripts/build_zip.py
 
+# `make bench-quick`: the DEM benchmark takes its slow peers (v.surf.rst, v.surf.bspline,
+# invdistnn) from its cache's last full run and marks those rows; ours and the plain TIN run twice
+bench-quick:
+	$(MAKE) bench DEM_BENCH_ARGS="--quick --repeat 2"
+
+# `make bench-dem`: the DEM benchmark alone, every peer afresh (GRASS v.surf.rst takes most of
+# it); `make bench-dem-quick`: the slow peers taken from the cache's last full run, the rest run
+.PHONY: bench-dem bench-dem-quick
+bench-dem: setup
+	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
+	$(VENV)/python scripts/bench_dem.py $(DEM_BENCH_ARGS)
+
+bench-dem-quick:
+	$(MAKE) bench-dem DEM_BENCH_ARGS="--quick --repeat 2"
+
 bench: setup
 	$(VENV)/python -m pip install -q --disable-pip-version-check -c .venv/constraints.txt -e ".[bench]"
 	$(VENV)/python scripts/benchmark.py --peers $(BENCH_ARGS)
-	$(VENV)/python scripts/bench_dem.py
+	$(VENV)/python scripts/bench_dem.py $(DEM_BENCH_ARGS)
 	$(VENV)/python scripts/bench_structure.py
 	$(VENV)/python scripts/bench_generalize.py
 

@@ -18,10 +18,10 @@ from terrain_skeleton.core.dem.points import (
     level_points,
 )
 from terrain_skeleton.core.dem.rays import crossing_counts, open_end_walls
-from terrain_skeleton.core.dem.surface import build_surface
+from terrain_skeleton.core.dem.surface import BAND_VERTICES, WHOLE_VERTICES, band_count, build_surface
 from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
 from terrain_skeleton.core.geometry import in_convex_polygon
-from terrain_skeleton.core.model import NODATA, Grid
+from terrain_skeleton.core.model import NODATA, Grid, InputError
 
 from shapes import ring_parts
 
@@ -282,17 +282,20 @@ def test_cli_geographic_input_goes_to_utm(tmp_path, capsys):
     assert "EPSG:32633" in err
     with rasterio.open(out) as r:
         assert r.crs.to_epsg() == 32633
-    # a grid in the contours' own (geographic) CRS: the message names where the DEM goes
+    # a grid in the contours' own (geographic) CRS: worked in the UTM zone, written as asked
+    # (tests/test_dem_grid.py checks its heights)
     like = tmp_path / "like.tif"
     with rasterio.open(like, "w", driver="GTiff", width=10, height=10, count=1, dtype="uint8", crs="EPSG:4326",
                        transform=rasterio.transform.from_origin(14.99, 45.01, 0.002, 0.002)) as dst:
         dst.write(np.zeros((1, 10, 10), dtype=np.uint8))
     code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(tmp_path / "b.tif")], capsys)
-    assert code == 2 and err.count("\n") == 1 and "go to EPSG:32633" in err and "warp" in err
+    assert code == 0 and "worked in EPSG:32633" in err, err
+    with rasterio.open(tmp_path / "b.tif") as r:
+        assert r.crs.to_epsg() == 4326 and (r.read(1) != NODATA).any()
     code, err = cli([src, "--elevation-field", "elev", "--resolution", "20", "--extent", "14.9", "44.9", "15.1", "45.1",
                      "-o", str(tmp_path / "c.tif")], capsys)
     assert code == 2 and "in EPSG:32633" in err and "lies outside the contours" in err
-    assert not (tmp_path / "b.tif").exists() and not (tmp_path / "c.tif").exists()
+    assert not (tmp_path / "c.tif").exists()
 
 
 def test_cli_cap_zero_is_the_plain_tin(tmp_path, capsys):
@@ -351,7 +354,7 @@ def test_like_with_another_crs_is_refused(tmp_path, capsys):
                        transform=rasterio.transform.from_origin(0, 0, 1, 1)) as dst:
         dst.write(np.zeros((1, 4, 4), dtype=np.uint8))
     code, err = cli([src, "--elevation-field", "elev", "--like", str(like), "-o", str(tmp_path / "d.tif")], capsys)
-    assert code == 2 and "CRS differs" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and "differs from the contours' CRS" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "d.tif").exists()
 
 
@@ -404,7 +407,7 @@ def test_a_failure_while_writing_leaves_the_earlier_file(tmp_path, capsys, monke
     out = tmp_path / "dem.tif"
     out.write_bytes(b"earlier")
 
-    def broken(surface, grid, rows=None, cancelled=None):
+    def broken(surface, grid, rows=None, cancelled=None, to_work=None):
         yield 0, np.zeros((1, grid.width), dtype=np.float32)
         raise OSError(28, "No space left on device")
 
@@ -654,18 +657,22 @@ def test_two_corner_triangles_leave_a_planar_valley_near_exact():
     interval, and none is added. The points lie on the facets to a millimetre (the rays'
     bisection), except at each V's apex, where the empty circle of a Voronoi vertex holds the
     apex and vertices of both arms, whose rays run along the valley and across the facets
-    (the mean of their slopes: 0.19 m on a 10 m interval); the bottom is within Δ/25."""
+    (the mean of their slopes: 0.19 m on a 10 m interval); the bottom is within Δ/20 there
+    (0.49 m just below an apex: the points on the radii that lie on a facet add nothing elsewhere
+    and are left out, so the TIN's edges from the apex's vertex reach further)."""
     layers, origin = _v_valley_layers()
     surf = build_surface(layers, Params(threshold=0.0), origin)
     plain = build_surface(layers, Params(threshold=0.0), origin, skeleton=False)
     bottom = np.column_stack([np.zeros(200), np.linspace(420, 980, 200)])
     truth = 0.1 * bottom[:, 1]
     assert np.abs(plain.heights(bottom) - truth).max() > 3.0         # the plain TIN's terraces
-    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.4)
+    np.testing.assert_allclose(surf.heights(bottom), truth, atol=0.5)
     xy = surf.points.xy + origin
     off = np.abs(surf.points.z - (0.2 * np.abs(xy[:, 0]) + 0.1 * xy[:, 1]))
     assert off.max() < 0.25 and np.median(off) < 1e-3
-    assert surf.points.radial.sum() > 100
+    # every point on a radius would lie on a facet, on the straight line from its contour to its
+    # skeleton vertex: none is added (RADIAL_BEND)
+    assert len(surf.points) > 20 and surf.points.radial.sum() == 0
     # candidates there were (the TIN edges across the valley), and all were left out
     base = make_tin(*contour_vertices(layers, 1e-9))
     v = np.column_stack([np.zeros(50), np.linspace(420, 980, 50)]) - origin
@@ -743,6 +750,16 @@ def test_a_level_whose_vertices_all_belong_to_other_levels_is_named():
     assert np.nanmax(surf.heights(np.array([[50.0, 50.0], [99.0, 99.0]]))) <= 20.0
 
 
+def test_band_count_works_whole_up_to_its_limit_then_in_bands():
+    # hand-counted: 10 vertices in bands of 4 are 3 bands; worked whole up to 20, then bands of 4
+    assert band_count(10, 4, None) == 3 and band_count(4, 4, None) == 1
+    assert band_count(10, 4, 20) == 1 and band_count(20, 4, 20) == 1 and band_count(21, 4, 20) == 6
+    assert band_count(10, None, 20) == 1
+    # the defaults: an input as large as Big Tujunga's (620,029 contour vertices) is worked whole
+    assert BAND_VERTICES < 620_029 <= WHOLE_VERTICES and band_count(620_029) == 1
+    assert band_count(WHOLE_VERTICES + 1) == -(-(WHOLE_VERTICES + 1) // BAND_VERTICES) > 1
+
+
 def test_bands_give_the_whole_surface_of_a_large_input():
     """An input worked in bands (memory: a band at a time) gives the surface of the whole
     input: three analytic hills in a row, cut into 4 bands across them, agree with the
@@ -756,7 +773,7 @@ def test_bands_give_the_whole_surface_of_a_large_input():
     layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
     whole = build_surface(layers, None, origin)
     n = sum(len(lay.xy) for lay in layers)
-    banded = build_surface(layers, None, origin, band_vertices=n // 4 + 1)
+    banded = build_surface(layers, None, origin, band_vertices=n // 4 + 1, whole_vertices=None)
     assert whole.bands is None and banded.bands is not None and len(banded.bands) == 4
     assert "worked in 4 bands" in banded.report.lines()[1]
     g = np.random.default_rng(3).uniform([-450, -450], [450, 2250], (20000, 2))
@@ -792,3 +809,69 @@ def test_default_cell_is_a_quarter_of_the_contours_spacing():
     assert default_resolution(-220, -220, 220, 220, spacing=spacing) == 2.0     # 250 cells at least
     assert contour_spacing(xy[:2000], z[:2000]) is None                          # one level: no spacing
     assert default_resolution(0, 0, 1000, 500) == 1.0                            # no spacing: 1000 cells
+
+
+def test_breaklines_keep_their_heights():
+    """Structure lines given as breaklines (SPEC §18's valley lines, the hook of SPEC §16): a
+    flat valley bottom between two contours of level 10 follows a valley line falling from 8 to
+    6 m; every contour vertex keeps its level, every height stays within the band."""
+    x = np.linspace(-500.0, 500.0, 101)
+    parts = [(np.column_stack([x, np.full_like(x, y)]), False, z, k)
+             for k, (y, z) in enumerate([(-150.0, 20.0), (-50.0, 10.0), (50.0, 10.0), (150.0, 20.0)])]
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    line = np.column_stack([np.linspace(-450.0, 450.0, 4), np.zeros(4)]) - origin
+    heights = np.array([8.0, 7.5, 6.5, 6.0])
+    surf = build_surface(layers, None, origin, breaklines=[(line, heights)])
+    assert surf.report.structure_points >= 4 and "structure lines" in " ".join(surf.report.lines())
+    at = np.column_stack([np.linspace(-450.0, 450.0, 19), np.zeros(19)])
+    np.testing.assert_allclose(surf.heights(at), np.interp(at[:, 0], line[:, 0] + origin[0], heights), atol=1e-9)
+    np.testing.assert_allclose(surf.heights(xy), z[np.repeat(np.arange(len(parts)), np.diff(offsets))], atol=1e-9)
+    inner = np.column_stack([np.linspace(-400, 400, 41), np.full(41, 25.0)])
+    h = surf.heights(inner)
+    assert np.all((h >= 6.0 - 1e-9) & (h <= 10.0 + 1e-9))
+    with pytest.raises(InputError, match="structure line 0"):
+        build_surface(layers, None, origin, breaklines=[(line, heights[:3])])
+
+
+def test_points_inserted_into_a_tin_give_the_delaunay_triangulation_of_all():
+    """insert_points remakes only the triangles whose circumcircle holds a new point: on random
+    points (one Delaunay triangulation) the triangles are qhull's of all the points; on a grid
+    (every quad co-circular, points added on its lines and inside) a valid triangulation with the
+    heights of qhull's wherever the two agree on the triangle."""
+    from scipy.interpolate import LinearNDInterpolator
+    from scipy.spatial import Delaunay
+
+    from terrain_skeleton.core.dem.tin import Triangulation, insert_points
+    from terrain_skeleton.core.geometry import cross2
+
+    rng = np.random.default_rng(7)
+    xy, z = rng.random((3000, 2)) * 100, rng.random(3000)
+    new, nz = rng.random((2000, 2)) * 80 + 10, rng.random(2000)
+    tin = insert_points(make_tin(xy, z), new, nz)
+    assert isinstance(tin.delaunay, Triangulation)            # grown, not made anew
+    want = Delaunay(np.concatenate([xy, new])).simplices
+    assert {tuple(sorted(t)) for t in tin.delaunay.simplices.tolist()} == {tuple(sorted(t)) for t in want.tolist()}
+    # each neighbour holds the edge opposite its corner, and has the triangle as its neighbour there
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    t, j = np.nonzero(nb >= 0)
+    o = nb[t, j]
+    a, b = s[t, (j + 1) % 3], s[t, (j + 2) % 3]
+    holds = (s[o] == a[:, None]).any(axis=1) & (s[o] == b[:, None]).any(axis=1)
+    assert (holds & (nb[o] == t[:, None]).any(axis=1)).all()
+    assert (nb < 0).sum() == (Delaunay(np.concatenate([xy, new])).neighbors < 0).sum()
+    q = rng.random((5000, 2)) * 100
+    np.testing.assert_allclose(tin.locate(q)[1], LinearNDInterpolator(np.concatenate([xy, new]),
+                                                                       np.concatenate([z, nz]))(q), atol=1e-9)
+    # a grid: 60 x 60 vertices, points inside and on its lines
+    g = np.stack(np.meshgrid(np.arange(60.0), np.arange(60.0)), -1).reshape(-1, 2)
+    base = make_tin(g, 0.5 * g[:, 0], np.zeros(len(g), dtype=np.int64))
+    new = np.concatenate([rng.random((300, 2)) * 50 + 5, np.column_stack([np.arange(5, 50) + 0.5, np.full(45, 20.0)])])
+    grown = insert_points(base, new, 0.5 * new[:, 0])
+    s = grown.delaunay.simplices
+    area = 0.5 * np.abs(cross2(grown.xy[s[:, 1]] - grown.xy[s[:, 0]], grown.xy[s[:, 2]] - grown.xy[s[:, 0]]))
+    assert abs(area.sum() - 59.0 ** 2) < 1e-6 and (area > 1e-9).all()
+    assert len(s) == 2 * len(grown.xy) - 2 - (grown.delaunay.neighbors < 0).sum()   # Euler: of all the points
+    assert (grown.vertex_level[len(g):] == -1).all()
+    q = rng.random((5000, 2)) * 59
+    np.testing.assert_allclose(grown.locate(q)[1], 0.5 * q[:, 0], atol=1e-9)   # a plane stays the plane

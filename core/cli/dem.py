@@ -12,16 +12,20 @@ from .args import Parser, Progress, add_input_arguments, add_quiet_argument, non
 PROG = "terrain-dem"
 
 EPILOG = """\
-The DEM is the linear interpolation of a TIN of the contour vertices plus skeleton points: every
+The DEM interpolates a TIN of the contour vertices plus skeleton points: every
 skeleton vertex of a level (kept or unbounded branches) that lies in a flat triangle (three corners on that level: ridge
 crests, hilltops, valley bottoms) gets the height z + s*D*min(cap, r/d), the slope outside the
 contour continued inward (r its distance to the contour, d the distance from there to the next
-level, D the interval, s +1 on a ridge, -1 in a valley).
+level, D the interval, s +1 on a ridge, -1 in a valley). Across each band between two adjacent
+levels the rise is a monotone cubic whose slope at each contour follows the bands on both sides
+(--profile linear: the TIN's straight line); it stays between the two levels.
 
-The grid: --like RASTER copies an existing raster's grid; else cells of --resolution (default:
-a quarter of the contours' spacing, rounded to 1, 2 or 5 times a power of ten, between 250 and
-4000 cells along the longer side) over --extent (default: the contours' bounding box), in the
-contours' CRS (or the UTM zone geographic input goes to).
+The grid: --like RASTER copies an existing raster's grid, in the contours' CRS (however it is
+written) or in degrees (the DEM is worked where the contours are, each cell gets the height at
+its centre, and the file is in the raster's CRS); else cells of --resolution (default: a quarter
+of the contours' spacing, rounded to 1, 2 or 5 times a power of ten, between 250 and 4000 cells
+along the longer side) over --extent (default: the contours' bounding box), in the contours' CRS
+(or the UTM zone geographic input goes to).
 Cells outside the contours' convex hull (or the --domain polygons) are nodata (-9999). The GeoTIFF is Float32, deflate-
 compressed, and replaces an existing DEM.tif only once complete. Exit status: 0 done, 2 bad
 input or unwritable output (one line on stderr), 1 internal error, 130 interrupted.
@@ -52,6 +56,9 @@ def parser() -> argparse.ArgumentParser:
                         "outside it are nodata and skeleton branches stay inside it")
     p.add_argument("--cap", type=non_negative, default=0.6, metavar="C",
                    help="largest r/d: a skeleton point rises at most C times the interval (default 0.6; 0: plain TIN)")
+    p.add_argument("--profile", choices=("cubic", "linear"), default="cubic",
+                   help="the rise across a band between two levels: a monotone cubic whose slope at each contour "
+                        "follows the bands on both sides (default), or the TIN's straight line")
     add_quiet_argument(p)
     return p
 
@@ -63,7 +70,7 @@ def main(argv=None) -> int:
 def _run(args, log) -> int:
     from ..dem.run import DemParams, run_dem
 
-    params = DemParams(cap=args.cap, resolution=args.resolution,
+    params = DemParams(cap=args.cap, profile=args.profile, resolution=args.resolution,
                        extent=tuple(args.extent) if args.extent else None, like=args.like)
     t0 = time.perf_counter()
     shown = []

@@ -16,7 +16,8 @@ level, and *s* = +1 on a ridge, −1 in a valley: the slope outside the contour 
 and capped below the next level. Every sample on the circle gives an r/d (the crest's sides);
 the point takes the mean of the largest and the smallest, and every radius of that circle gets
 a point too, ``RADIUS_POINT`` of the way from the sample, at the height of the sample's own
-slope continued to it (capped alike). A vertex in a triangle with two corners on its level and
+slope continued to it (capped alike), where that lies more than ``RADIAL_BEND``·Δ off the
+straight line from the sample to the vertex. A vertex in a triangle with two corners on its level and
 the third on its side (a TIN edge across the crest) gets the same height where that lifts the
 TIN holding the flat triangles' points by more than ``BRIDGE_LIFT``·Δ. The side s comes from
 the contour vertices of the neighbour levels in sight (:func:`sight_sides`) and from SPEC §15's
@@ -67,6 +68,10 @@ CIRCLE_K, CIRCLE_TOL = 6, 1e-3
 #: also gets a point this fraction of the way from p, at the height of p's slope continued to
 #: it (SPEC §16's rule at that distance from the contour)
 RADIUS_POINT = 1.0 / 3.0
+#: a point on a radius is added only where its height lies more than this many intervals off
+#: the straight line from p to the skeleton vertex (where the cap bends the slope, or the
+#: crest's sides differ): elsewhere the TIN's edge from p to the vertex gives the same heights
+RADIAL_BEND = 0.05
 SIDES = (SIDE_SLOPE, SIDE_LANDFORM, SIDE_CHECKED, SIDE_SIGHT)
 
 
@@ -139,12 +144,13 @@ class SkeletonPoints:
     sight: np.ndarray = None      # (k,) int8: the side from the vertices in sight (0 unknown)
     bridge: np.ndarray = None     # (k,) bool: in a triangle with two corners on its level, not flat
     radial: np.ndarray = None     # (k,) bool: on a radius of a skeleton point's empty circle, not on the skeleton
+    structure: np.ndarray = None  # (k,) bool: a vertex of a structure line given with its height (a breakline)
 
     def __post_init__(self):
         for name in ("landform", "slope", "sight"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.z), dtype=np.int8))
-        for name in ("bridge", "radial"):
+        for name in ("bridge", "radial", "structure"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.z), dtype=bool))
 
@@ -165,7 +171,7 @@ class SkeletonPoints:
 
 
 _POINT_FIELDS = ("xy", "z", "level", "side", "clearance", "reach", "interval", "landform", "slope", "sight", "bridge",
-                 "radial")
+                 "radial", "structure")
 
 
 def face_sides(tin: Tin) -> np.ndarray:
@@ -294,7 +300,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
         return empty, 0, 0
     z_below = float(levels[i - 1]) if i > 0 else -math.inf
     z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
-    simplex, _ = tin.locate(centres, tin._star[host[corners[:, 0]]])
+    simplex, _ = tin.locate(centres)        # from the nearest TIN vertex: shorter walks than from a sample
     inside = (simplex >= 0) & (radii > 0)
     n_vertices = int(inside.sum()) if counted is None else int(counted(centres[inside]).sum())
     t = np.where(inside, simplex, 0)
@@ -368,6 +374,9 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     j = ray // 3
     m = p[ray] + RADIUS_POINT * (v[j] - p[ray])
     h_m = z + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q.ravel()[ray])
+    # a point on the straight line from p to v adds nothing but triangles
+    bends = np.abs(h_m - (z + RADIUS_POINT * (h[j] - z))) > RADIAL_BEND * interval[j]
+    j, ray, m, h_m = j[bends], ray[bends], m[bends], h_m[bends]
     s_m = tin.locate(m, t[j])[0]
     good = s_m >= 0
     s_ok = s_m[good]

@@ -12,15 +12,20 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..domain import in_domain
-from ..geometry import cluster, cross2, hull_vertices
+from ..geometry import cluster, cross2, hull_vertices, in_convex_polygon
 from ..model import Cancelled, ContourLayer, InputError, Params, non_negative_number
 from .points import CAP, SIDE_SIGHT, SIDES, SkeletonPoints, face_sides, keep_bridges, level_points, medial_step
-from .tin import Tin, contour_vertices, make_tin
+from .profile import PROFILE_CUBIC, PROFILE_LINEAR, PROFILES, band_profile, profile_heights
+from .tin import Tin, contour_vertices, insert_points, make_tin
 
-#: most contour vertices worked at once: a larger input is worked in bands of about this
-#: many (their TINs: about 1.5 KB a contour vertex, so about 600 MB a band)
+#: most contour vertices worked whole: the DEM's TIN grown from the contours' (1.2-1.8 KB a
+#: contour vertex in all, so at most about 1.3 GB)
+WHOLE_VERTICES = 700_000
+#: a larger input is worked in bands of about this many contour vertices, each band's TINs made
+#: anew within its margin (about 2.2 KB a band's contour vertex)
 BAND_VERTICES = 400_000
 
 
@@ -40,6 +45,7 @@ class DemReport:
     cap: float = CAP
     radial_points: int = 0          # of ``points``, those on the radii of the skeleton vertices' empty circles
     bands: int = 1                  # bands the input was worked in (:func:`split_bands`)
+    structure_points: int = 0       # of ``points``, the vertices of structure lines given as breaklines
 
     def lines(self) -> list:
         out = [f"{self.contour_vertices} contour vertices on {self.levels} levels; "
@@ -50,6 +56,8 @@ class DemReport:
                f"{self.radial_points} on their empty circles' radii; side from the {self.side}, cap {self.cap:g})"
                + (f"; {self.flat_triangles_after} flat triangles of contour vertices remain"
                   if self.flat_triangles_after >= 0 else f"; worked in {self.bands} bands")]
+        if self.structure_points:
+            out.append(f"{self.structure_points} vertices of structure lines in the TIN with their heights")
         for z, why in self.skipped_levels:
             out.append(f"warning: level {z:g}: {why}")
         return out
@@ -101,25 +109,51 @@ class Surface:
     bands: Bands | None = None
     vertices: tuple = None        # (xy, z, level) of the contour vertices, for the bands' TINs
     hull: np.ndarray = None
+    #: across the band triangles (two adjacent levels): PROFILE_CUBIC (:mod:`.profile`) or PROFILE_LINEAR
+    profile: str = PROFILE_LINEAR
+
+    def tin_heights(self, tin: Tin, xy: np.ndarray) -> np.ndarray:
+        """The surface's heights at local points in one of its TINs (NaN outside it): the TIN's,
+        with the cubic profile across its band triangles when the surface has it."""
+        simplex, h = tin.locate(xy)
+        if self.profile != PROFILE_CUBIC:
+            return h
+        kept = self.__dict__.get("_profile_cache")
+        if kept is None or kept[0] is not tin:
+            kept = (tin, band_profile(tin))
+            object.__setattr__(self, "_profile_cache", kept)
+        return profile_heights(tin, kept[1], xy, simplex, h)
 
     def band_tin(self, k: int) -> Tin:
-        """The TIN of band ``k`` (the whole TIN when there are no bands)."""
+        """The TIN of band ``k`` (the whole TIN when there are no bands); the last one made is
+        kept until another band's is asked for (one band's TIN in memory at a time)."""
         if self.bands is None:
             return self.tin
+        kept = self.__dict__.get("_band_cache")
+        if kept is not None and kept[0] == k:
+            return kept[1]
+        object.__setattr__(self, "_band_cache", None)
         xy, z, lev = self.vertices
         near, at = self.bands.near(xy[:, 1], k, vertices=True), self.bands.near(self.points.xy[:, 1], k)
-        return make_tin(np.concatenate([xy[near], self.points.xy[at]]), np.concatenate([z[near], self.points.z[at]]),
-                        np.concatenate([lev[near], np.full(int(at.sum()), -1, dtype=np.int64)]), hull=self.hull)
+        tin = make_tin(np.concatenate([xy[near], self.points.xy[at]]), np.concatenate([z[near], self.points.z[at]]),
+                       np.concatenate([lev[near], np.full(int(at.sum()), -1, dtype=np.int64)]), hull=self.hull)
+        object.__setattr__(self, "_band_cache", (k, tin))
+        return tin
 
     def local_heights(self, xy: np.ndarray) -> np.ndarray:
         """Heights at local points (NaN outside the TIN), band by band."""
         if self.bands is None:
-            return self.tin.locate(xy)[1]
+            return self.tin_heights(self.tin, xy)
         h = np.full(len(xy), np.nan)
         band = self.bands.owner(xy[:, 1])
-        for k in np.unique(band):
+        order = [int(k) for k in np.unique(band)]
+        kept = self.__dict__.get("_band_cache")
+        if kept is not None and kept[0] in order:          # the band whose TIN is made first
+            order.remove(kept[0])
+            order.insert(0, kept[0])
+        for k in order:
             idx = np.flatnonzero(band == k)
-            h[idx] = self.band_tin(int(k)).locate(xy[idx])[1]
+            h[idx] = self.tin_heights(self.band_tin(int(k)), xy[idx])
         return h
 
     def heights(self, xy_world: np.ndarray) -> np.ndarray:
@@ -135,7 +169,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
                   skeleton: bool = True, side: str = SIDE_SIGHT,
                   progress: Callable[[float, str], None] | None = None,
                   cancelled: Callable[[], bool] | None = None, domain=None, step: float | None = None,
-                  band_vertices: int | None = BAND_VERTICES) -> Surface:
+                  band_vertices: int | None = BAND_VERTICES, breaklines=None,
+                  profile: str = PROFILE_CUBIC, whole_vertices: int | None = WHOLE_VERTICES) -> Surface:
     """The TIN of SPEC §16 for contour layers (ascending, local coordinates).
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
@@ -147,8 +182,17 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     nodata; by default it is the convex hull of the contours (the TIN's). ``params`` is not
     used (the points come from the levels' Voronoi vertices, not from the map-scale skeleton);
     ``step`` is the sampling of :func:`level_vertices` (default :func:`medial_step`). More than
-    ``band_vertices`` contour vertices are worked in :class:`Bands` of about that many
-    (:func:`split_bands`): memory then follows a band, not the input.
+    ``whole_vertices`` contour vertices (None: ``band_vertices``) are worked in :class:`Bands` of
+    about ``band_vertices`` (:func:`split_bands`): memory then follows a band, not the input.
+
+    ``profile`` is the rise across a band triangle (corners on two adjacent levels):
+    PROFILE_CUBIC, the monotone cubic of :mod:`.profile`, or PROFILE_LINEAR, the TIN's. The
+    plain TIN (``skeleton=False`` or ``cap`` 0) is linear throughout.
+
+    ``breaklines`` (a sequence of ``(xy (k, 2), z (k,))`` polylines in local coordinates, e.g.
+    the valley and ridge lines of SPEC §18 with their heights) are put in the DEM's TIN:
+    their vertices, and points added along them every ``step``, keep their heights, and a
+    skeleton point closer than ``step / 2`` to one gives way (:func:`breakline_points`).
 
     Notes
     -----
@@ -163,6 +207,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     layers = list(layers)
     if not layers:
         raise InputError("no contour levels in the input")
+    if profile not in PROFILES:
+        raise InputError(f"profile must be one of {', '.join(PROFILES)}, not {profile!r}")
     if side not in SIDES:
         raise InputError(f"side must be one of {', '.join(SIDES)}, not {side!r}")
     plan = plan_of(ContoursSource.from_layers(layers, origin), domain)
@@ -175,7 +221,7 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     if len(hull_idx) < 3 or not cross2(xy[hull_idx] - xy[hull_idx[0]], xy[hull_idx[1]] - xy[hull_idx[0]]).any():
         raise InputError("the contour vertices are all collinear: no surface")
     hull = xy[hull_idx]
-    bands = split_bands(xy, band_vertices, hull_idx)
+    bands = split_bands(xy, band_vertices, hull_idx, whole_vertices)
     if step is None:
         step = medial_step(xy, segments)
 
@@ -206,9 +252,12 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     pieces, n_vertices, n_candidates, n_flat = [], 0, 0, 0
     seen = np.zeros(len(layers), dtype=bool)
     n_bands = 1 if bands is None else len(bands)
+    whole = None            # without bands: the contours' TIN, which the DEM's TIN grows from
     for k in range(n_bands):
         check()
         base, _ = band_of(k)
+        if bands is None:
+            whole = base
         flat_t = np.flatnonzero(base.level >= 0)
         n_flat += int(mine(base.xy[base.delaunay.simplices[flat_t]].mean(axis=1)[:, 1], k).sum())
         if not (skeleton and cap > 0):
@@ -247,37 +296,103 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
         keep = np.ones(len(points), dtype=bool)
         for k in range(n_bands):
             check()
-            near = np.ones(len(xy), dtype=bool) if bands is None else bands.near(xy[:, 1], k, vertices=True)
             flat = ~points.bridge & (True if bands is None else bands.near(points.xy[:, 1], k))
-            first = make_tin(np.concatenate([xy[near], points.xy[flat]]), np.concatenate([z[near], points.z[flat]]),
-                             hull=hull)
+            if bands is None:
+                first = whole = insert_points(whole, points.xy[flat], points.z[flat])
+            else:
+                near = bands.near(xy[:, 1], k, vertices=True)
+                first = make_tin(np.concatenate([xy[near], points.xy[flat]]),
+                                 np.concatenate([z[near], points.z[flat]]), hull=hull)
             own = np.flatnonzero(points.bridge & mine(points.xy[:, 1], k))
             keep[own] = keep_bridges(points.take(own), first, levels)
             del first
         points = points.take(keep)
+        added = points.bridge                   # the flat triangles' points are in ``whole``
+    else:
+        added = np.ones(len(points), dtype=bool)
+    n_structure = 0
+    if breaklines:
+        fixed = breakline_points(breaklines, step, hull, np.concatenate([xy, points.xy]), plan.tol)
+        if len(fixed):
+            if len(points):
+                near = cKDTree(fixed.xy).query(points.xy, distance_upper_bound=0.5 * step)[0]
+                points = points.take(~np.isfinite(near))
+            points = SkeletonPoints.concat([points, fixed])
+            n_structure = len(fixed)
     report_after = -1
     tin = None
     if bands is None:
         # the points lie inside the TIN of the contour vertices: its hull is the hull
-        tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
-                       np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]), hull=hull)
+        if whole is not None and not n_structure:
+            tin = insert_points(whole, points.xy[added], points.z[added])
+        else:
+            tin = make_tin(np.concatenate([xy, points.xy]), np.concatenate([z, points.z]),
+                           np.concatenate([lev, np.full(len(points), -1, dtype=np.int64)]), hull=hull)
+        del whole
         # flat triangles of contour vertices of one level (a plateau of heighted points at the
         # cap is not a terrace left in the TIN)
         report_after = int((tin.level >= 0).sum())
     report = DemReport(len(layers), len(xy), n_vertices, n_candidates, len(points), n_flat,
                        report_after, tuple(skipped), side, float(cap), int(points.radial.sum()),
-                       1 if bands is None else len(bands))
+                       1 if bands is None else len(bands), n_structure)
     return Surface(tin, np.asarray(origin, dtype=float), points, report, plan.domain if domain is not None else None,
-                   bands, None if bands is None else (xy, z, lev), hull)
+                   bands, None if bands is None else (xy, z, lev), hull,
+                   profile if skeleton and cap > 0 else PROFILE_LINEAR)
 
 
-def split_bands(xy: np.ndarray, most: int, always: np.ndarray | None = None) -> "Bands | None":
+def breakline_points(lines, step: float, hull: np.ndarray, taken: np.ndarray, tol: float) -> SkeletonPoints:
+    """The points a set of breaklines puts in the DEM's TIN: each polyline's vertices and points
+    every ``step`` or less along its segments, heights linear between its vertices; those outside
+    the convex ``hull`` or within ``tol`` of a point already ``taken`` (a contour vertex) are left out.
+
+    Raises
+    ------
+    InputError when a line's heights do not match its vertices or are not finite.
+    """
+    xs, zs = [], []
+    for k, (lxy, lz) in enumerate(lines):
+        lxy, lz = np.asarray(lxy, dtype=float).reshape(-1, 2), np.asarray(lz, dtype=float).ravel()
+        if len(lxy) != len(lz) or not (np.isfinite(lxy).all() and np.isfinite(lz).all()):
+            raise InputError(f"structure line {k}: {len(lxy)} vertices and {len(lz)} heights, all finite")
+        if len(lxy) == 0:
+            continue
+        seg = np.hypot(*np.diff(lxy, axis=0).T)
+        pieces = np.maximum(1, np.ceil(seg / step - 1e-9).astype(np.int64)) if math.isfinite(step) and step > 0 \
+            else np.ones(len(seg), dtype=np.int64)
+        own = np.repeat(np.arange(len(seg)), pieces)
+        t = (np.arange(len(own)) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[own]
+        xs.append(np.concatenate([lxy[own] + t[:, None] * (lxy[own + 1] - lxy[own]), lxy[-1:]]))
+        zs.append(np.concatenate([lz[own] + t * (lz[own + 1] - lz[own]), lz[-1:]]))
+    if not xs:
+        return SkeletonPoints.concat([])
+    pxy, pz = np.concatenate(xs), np.concatenate(zs)
+    keep = in_convex_polygon(pxy, hull)
+    if len(taken):
+        d, _ = cKDTree(taken).query(pxy, distance_upper_bound=tol)
+        keep &= ~np.isfinite(d) | (d > tol)
+    rep = cluster(pxy, tol)
+    keep &= rep == np.arange(len(pxy))
+    pxy, pz = pxy[keep], pz[keep]
+    n = len(pz)
+    return SkeletonPoints(pxy, pz, np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int8), np.zeros(n),
+                          np.zeros(n), np.zeros(n), structure=np.ones(n, dtype=bool))
+
+
+def band_count(n: int, most: int | None = BAND_VERTICES, whole: int | None = WHOLE_VERTICES) -> int:
+    """How many bands ``n`` contour vertices are worked in: one up to ``whole`` (None: ``most``),
+    else bands of about ``most`` each."""
+    if most is None or n <= (most if whole is None else max(whole, most)):
+        return 1
+    return int(math.ceil(n / most))
+
+
+def split_bands(xy: np.ndarray, most: int, always: np.ndarray | None = None,
+                whole: int | None = None) -> "Bands | None":
     """Bands of about ``most`` contour vertices each, by height in y, with a margin of half
-    the median band's height; None when all fit in one."""
-    n = len(xy)
-    if most is None or n <= most:
+    the median band's height; None when all fit in one (:func:`band_count`, up to ``whole``)."""
+    count = band_count(len(xy), most, whole)
+    if count == 1:
         return None
-    count = int(math.ceil(n / most))
     edges = np.quantile(xy[:, 1], np.linspace(1.0, 0.0, count + 1)[1:-1])     # from the top down
     lo = np.concatenate([edges, [-np.inf]])
     hi = np.concatenate([[np.inf], edges])

@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from ..geometry import cluster, hull_vertices, in_convex_polygon, walk_triangles
+from ..geometry import circumcentres, cluster, cross2, edge_keys, hull_vertices, in_convex_polygon, walk_triangles
 from ..model import ContourLayer, InputError
 
 #: most grid cells (or ray samples) evaluated at once
@@ -19,7 +19,7 @@ CHUNK = 1 << 20
 class Tin:
     """A linear TIN: Delaunay triangulation of points with heights (local coordinates)."""
 
-    delaunay: Delaunay
+    delaunay: Delaunay            # or a Triangulation (points, simplices, neighbors)
     z: np.ndarray                 # (n,) height of each vertex
     flat: np.ndarray              # (t,) bool: all three vertices at one height
     level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
@@ -62,7 +62,9 @@ class Tin:
         total = lam.sum(axis=1)
         lam /= np.where(total > 0, total, 1.0)[:, None]
         lam[total == 0] = 1.0 / 3.0
-        height = (lam * self.z[d.simplices[cur]]).sum(axis=1)
+        t = d.simplices[cur]
+        height = (lam * self.z[t]).sum(axis=1)
+        sliver_heights(d.points[t], self.z[t], np.asarray(xy, dtype=float), height)
         return np.where(outside, -1, cur), np.where(outside, np.nan, height)
 
     def _walk(self, pts: np.ndarray, start: np.ndarray | None):
@@ -85,6 +87,7 @@ class Tin:
         lam[lam.sum(axis=1) == 0] = 1.0 / 3.0
         t = tri[cur]
         height = (lam * self.z[t]).sum(axis=1)
+        sliver_heights(vertices[t], self.z[t], pts, height)
         return cur, height
 
     @property
@@ -105,6 +108,46 @@ class Tin:
             star[s.ravel()] = np.repeat(np.arange(len(s)), 3)
             object.__setattr__(self, "_star_cache", star)
         return star
+
+
+#: a triangle whose area is below this share of its longest edge squared is a sliver: its
+#: corners lie on one line (a straight data edge of many vertices), barycentric weights mean nothing
+SLIVER = 1e-9
+
+
+def sliver_heights(corners: np.ndarray, z: np.ndarray, pts: np.ndarray, height: np.ndarray) -> None:
+    """Heights in zero-area triangles, in place: along the line of their corners, linear between
+    the two corners on either side of the point's projection (so a point on a corner gets that
+    corner's height).
+
+    Parameters
+    ----------
+    corners : (k, 3, 2) the triangles' corners
+    z : (k, 3) their heights
+    pts : (k, 2) the points
+    height : (k,) the heights from barycentric weights, replaced where the triangle is a sliver
+    """
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    ab, ac = b - a, c - a
+    area = np.abs(ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0])
+    longest = np.max(np.stack([(ab ** 2).sum(axis=1), (ac ** 2).sum(axis=1), ((c - b) ** 2).sum(axis=1)]), axis=0)
+    idx = np.flatnonzero(area <= SLIVER * longest)
+    if len(idx) == 0:
+        return
+    q, zz, p = corners[idx], z[idx], pts[idx]
+    span = q.max(axis=1) - q.min(axis=1)
+    axis = (span[:, 1] > span[:, 0]).astype(np.int64)          # the line's longer extent
+    rows = np.arange(len(idx))
+    s = q[rows[:, None], np.arange(3)[None, :], axis[:, None]]    # (m, 3) corners along it
+    order = np.argsort(s, axis=1)
+    s, zz = np.take_along_axis(s, order, axis=1), np.take_along_axis(zz, order, axis=1)
+    sp = np.clip(p[rows, axis], s[:, 0], s[:, 2])
+    second = sp > s[:, 1]
+    s0, s1 = np.where(second, s[:, 1], s[:, 0]), np.where(second, s[:, 2], s[:, 1])
+    z0, z1 = np.where(second, zz[:, 1], zz[:, 0]), np.where(second, zz[:, 2], zz[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(s1 > s0, (sp - s0) / (s1 - s0), 0.0)
+    height[idx] = z0 + w * (z1 - z0)
 
 
 def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
@@ -128,11 +171,166 @@ def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
         hull = xy[hull_vertices(xy)] if hull is None else np.asarray(hull, dtype=float)
     except QhullError:
         raise InputError("the contour vertices are all collinear: no surface") from None
+    return _tin_of(d, z, level, segments, hull)
+
+
+def _tin_of(d, z: np.ndarray, level: np.ndarray, segments, hull) -> Tin:
+    """The :class:`Tin` of a triangulation ``d`` (a qhull Delaunay or a :class:`Triangulation`)."""
     s = d.simplices
     lv = level[s]
     flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
     on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
     return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), hull, segments, level)
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """A triangulation as :class:`Tin` walks it: ``points`` (n, 2), ``simplices`` (t, 3) and
+    ``neighbors`` (t, 3), the triangle opposite each corner (-1 at the hull), as qhull gives them."""
+
+    points: np.ndarray
+    simplices: np.ndarray
+    neighbors: np.ndarray
+
+
+#: a triangle is in conflict with a new point closer to its circumcentre than this share above
+#: its circumradius (squared): cocircular points count as inside, so the edges the cavity keeps
+#: are Delaunay with room to spare
+INCIRCLE_SLACK = 1e-7
+
+
+def insert_points(tin: Tin, xy: np.ndarray, z: np.ndarray) -> Tin:
+    """``tin`` with points added inside it, as the Delaunay triangulation of all its vertices
+    and them, remade only where they change it (SPEC §16's DEM TIN).
+
+    The triangles whose circumcircle holds a new point (the cavity, found by a walk outward
+    from each point's triangle) are the only ones a Delaunay triangulation of all points
+    replaces; every edge on the cavity's border stays Delaunay. The cavity's corners and the new
+    points are triangulated alone, and the triangles whose centroid lies in the cavity fill it.
+    The result is checked (the cavity's area filled, every edge between two triangles or on
+    the hull); where the check fails (degenerate input), every point is triangulated anew.
+
+    ``xy`` must lie inside ``tin``'s convex hull; the new vertices get no level (-1).
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    z = np.asarray(z, dtype=float)
+    old = tin.xy
+    n_old = len(old)
+    level = np.concatenate([tin.vertex_level if tin.vertex_level is not None else np.full(n_old, -1, dtype=np.int64),
+                            np.full(len(xy), -1, dtype=np.int64)])
+    all_xy, all_z = np.concatenate([old, xy]), np.concatenate([tin.z, z])
+    if len(xy) == 0:
+        return tin
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    host, _ = tin.locate(xy)
+    cavity = _cavity(tin, xy, host) if (host >= 0).all() else None
+    merged = None if cavity is None else _fill(tin, xy, cavity, host)
+    if merged is None:
+        return make_tin(all_xy, all_z, level, tin.segments, hull=tin.hull)
+    keep = np.ones(len(s), dtype=bool)
+    keep[cavity] = False
+    simplices = np.concatenate([s[keep], merged])
+    neighbors = _neighbors(s, nb, keep, merged, len(all_xy))
+    if neighbors is None or (neighbors < 0).sum() != (nb < 0).sum():
+        return make_tin(all_xy, all_z, level, tin.segments, hull=tin.hull)
+    return _tin_of(Triangulation(all_xy, simplices, neighbors), all_z, level, tin.segments, tin.hull)
+
+
+def _cavity(tin: Tin, xy: np.ndarray, host: np.ndarray) -> np.ndarray:
+    """The triangles of ``tin`` whose circumcircle holds one of ``xy`` (each in ``host``):
+    their indices, each once.
+
+    Each point's such triangles are connected and hold its host, so a walk outward from the
+    hosts through triangles that hold a point (the nearest new point to its circumcentre
+    within its circumradius) finds them all."""
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    tree = cKDTree(xy)
+    seen = np.zeros(len(s), dtype=bool)
+    front = np.unique(host)
+    seen[front] = True
+    found = [front]
+    while len(front):
+        t = nb[front].ravel()
+        t = np.unique(t[t >= 0])
+        t = t[~seen[t]]
+        seen[t] = True
+        if len(t) == 0:
+            break
+        centre, radius = circumcentres(tin.xy, s[t])
+        d, _ = tree.query(centre)
+        # a zero-area triangle (collinear corners along the hull) holds no point inside the hull
+        front = t[(radius > 0) & (d * d < radius * radius * (1.0 + INCIRCLE_SLACK))]
+        found.append(front)
+    return np.unique(np.concatenate(found))
+
+
+def _fill(tin: Tin, xy: np.ndarray, cavity: np.ndarray, host: np.ndarray):
+    """The triangles (k, 3), in the numbering of ``tin``'s vertices followed by ``xy``, that
+    fill the cavity with the new points; None when they do not fill it exactly."""
+    s = tin.delaunay.simplices
+    corners = np.unique(s[cavity].ravel())
+    local = np.concatenate([tin.xy[corners], xy])
+    try:
+        d = Delaunay(local)
+    except QhullError:
+        return None
+    number = np.concatenate([corners, len(tin.xy) + np.arange(len(xy))])
+    tri = number[d.simplices]
+    # where each local triangle's centroid lies in the old TIN: start from a triangle of one corner
+    first = tri[:, 0]
+    start = np.where(first < len(tin.xy), tin._star[np.minimum(first, len(tin.xy) - 1)],
+                     host[np.maximum(first - len(tin.xy), 0)])
+    all_xy = np.concatenate([tin.xy, xy])
+    centroid = all_xy[tri].mean(axis=1)
+    inside, lam = walk_triangles(tin.xy, s, tin.delaunay.neighbors, centroid, start)
+    in_cavity = np.zeros(len(s), dtype=bool)
+    in_cavity[cavity] = True
+    fill = tri[in_cavity[inside] & (lam.min(axis=1) > -1e-9)]
+    area = np.abs(_areas(all_xy, fill)).sum()
+    want = np.abs(_areas(tin.xy, s[cavity])).sum()
+    if not abs(area - want) <= 1e-9 * max(want, 1e-300) + 1e-12:
+        return None
+    return fill
+
+
+def _areas(xy: np.ndarray, t: np.ndarray) -> np.ndarray:
+    a, b, c = xy[t[:, 0]], xy[t[:, 1]], xy[t[:, 2]]
+    return 0.5 * cross2(b - a, c - a)
+
+
+def _neighbors(s: np.ndarray, nb: np.ndarray, keep: np.ndarray, fill: np.ndarray, n: int):
+    """The neighbours (the triangle opposite each corner, -1: none) of the triangles ``s[keep]``
+    followed by ``fill``: the kept ones keep theirs among themselves, and the edges of the new
+    triangles and of the cavity's border are matched by their ends. None when an edge has more
+    than two triangles or a border edge none (not a triangulation)."""
+    index = np.cumsum(keep) - 1                     # old triangle -> its place among the kept
+    out_old = nb[keep].copy()
+    inside = out_old >= 0
+    gone = np.zeros_like(inside)
+    gone[inside] = ~keep[out_old[inside]]           # across the cavity's border
+    out_old[inside] = index[out_old[inside]]
+    kept_s = s[keep]
+    k_old = len(kept_s)
+    bt, bj = np.nonzero(gone)
+    ends = np.column_stack([kept_s[bt, (bj + 1) % 3], kept_s[bt, (bj + 2) % 3]])
+    m = len(fill)
+    a = np.concatenate([fill[:, [1, 2, 0]].ravel(), ends[:, 0]])
+    b = np.concatenate([fill[:, [2, 0, 1]].ravel(), ends[:, 1]])
+    owner = np.concatenate([k_old + np.arange(3 * m) // 3, bt])             # the triangle of each edge
+    key = edge_keys(a, b, n)
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    same = k[1:] == k[:-1]
+    if (same[1:] & same[:-1]).any():
+        return None
+    other = np.full(len(key), -1, dtype=np.int64)
+    i = np.flatnonzero(same)
+    other[order[i]] = owner[order[i + 1]]
+    other[order[i + 1]] = owner[order[i]]
+    if (other[3 * m:] < 0).any():                   # a border edge the new triangles do not meet
+        return None
+    out_old[bt, bj] = other[3 * m:]
+    return np.concatenate([out_old, other[:3 * m].reshape(m, 3)])
 
 
 def contour_vertices(layers: Sequence[ContourLayer], tol: float):
