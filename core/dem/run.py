@@ -182,8 +182,8 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
 
     surface = build_surface(layers, None, origin, cap=params.cap, side=params.side, profile=params.profile,
                             cancelled=cancelled, domain=domain, progress=tick)
-    report = DemRunReport(read, surface.report, grid,
-                          crs_ops.name(grid_crs) if to_work is not None else contours.reprojected_to)
+    grid_crs_name = crs_ops.name(grid_crs) if to_work is not None and crs_ops is not None else None
+    report = DemRunReport(read, surface.report, grid, grid_crs_name or contours.reprojected_to)
     for line in report.lines(include_read=False):
         say(line)
     rows = max(256, (1 << 20) // grid.width // 256 * 256)
