@@ -425,3 +425,14 @@ def test_gdal_warnings_about_other_fields_are_not_ours():
     assert incomplete_number("Value '7x' of field my.layer.height parsed incompletely to integer 7.",
                              "height") == "7x"
     assert incomplete_number("Warning: something else", "elev") is None
+
+
+def test_a_crs_given_as_a_proj_string_is_named_by_its_projection():
+    """pyproj names such a CRS "unknown"; the log and the messages say what it is."""
+    pytest.importorskip("pyproj")
+    from terrain_skeleton.core.io.crs import crs_info
+    laea = "+proj=laea +lat_0=52 +lon_0=10 +x_0=4321000 +y_0=3210000 +ellps=GRS80 +units=m +no_defs"
+    info = crs_info(laea, "laea.tif")
+    assert info.name.startswith("+proj=laea +lat_0=52 +lon_0=10"), info.name
+    assert "+type=crs" not in info.name
+    assert crs_info("EPSG:32634", "utm.gpkg").name == "WGS 84 / UTM zone 34N"

@@ -26,11 +26,24 @@ def crs_info(text: str | None, source: str, given: bool = False) -> CrsInfo | No
         if given:
             raise InputError(f"--crs {text!r}: not a CRS pyproj knows ({short_error(exc)})") from None
         return None
+    name = _name(crs)
     if crs.is_geographic:
-        return CrsInfo(crs.to_wkt(), crs.name, True, float("nan"), "degree")
+        return CrsInfo(crs.to_wkt(), name, True, float("nan"), "degree")
     axis = next((a for a in crs.axis_info if a.unit_conversion_factor), None)
     factor = float(axis.unit_conversion_factor) if axis else 1.0
-    return CrsInfo(crs.to_wkt(), crs.name, False, factor, axis.unit_name if axis else "metre")
+    return CrsInfo(crs.to_wkt(), name, False, factor, axis.unit_name if axis else "metre")
+
+
+def _name(crs) -> str:
+    """A CRS's name for messages; a CRS given as a PROJ string has none ("unknown"), so its
+    projection and parameters stand for it."""
+    if crs.name and crs.name != "unknown":
+        return crs.name
+    import warnings
+    with warnings.catch_warnings():       # pyproj warns that a PROJ string loses detail: it is only said
+        warnings.simplefilter("ignore", UserWarning)
+        text = crs.to_proj4() or ""
+    return text.replace(" +type=crs", "") or "unknown"
 
 
 def reprojection(info: CrsInfo):

@@ -120,7 +120,10 @@ def describe_crs(text: str | None) -> str:
         return f"{c.name} ({auth[0]}:{auth[1]})"
     if c.name and c.name != "unknown":
         return c.name
-    return c.to_proj4() or c.name
+    import warnings
+    with warnings.catch_warnings():       # pyproj warns that a PROJ string loses detail: it is only said
+        warnings.simplefilter("ignore", UserWarning)
+        return c.to_proj4() or c.name
 
 
 def transformer(src: str, dst: str):
