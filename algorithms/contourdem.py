@@ -1,6 +1,7 @@
 """terrainskeleton:contourdem — DEM from contours (a skeleton-enhanced TIN), SPEC §16."""
 from __future__ import annotations
 
+import numpy as np
 from qgis.core import (
     Qgis,
     QgsCoordinateReferenceSystem,
@@ -110,7 +111,25 @@ class ContourDem(TerrainSkeletonAlgorithm):
 
     def problem(self, parameters, context) -> str:
         self.params_of(parameters, context)
-        return self.input_problem(parameters, context) or domain_problem(self, parameters, context)
+        return (self.input_problem(parameters, context) or domain_problem(self, parameters, context)
+                or self.like_problem(parameters, context))
+
+    def like_problem(self, parameters, context) -> str:
+        """The copied grid's CRS checked before the run, by the run's own rule (a projected CRS
+        other than the contours' is refused; one written another way, or degrees, are taken)."""
+        from ..core.dem.grid import like_crs_refusal
+        like_layer = self.parameterAsRasterLayer(parameters, self.LIKE, context)
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        if like_layer is None or source is None:
+            return ""
+        ours, theirs = source.sourceCrs(), like_layer.crs()
+        if not (ours.isValid() and theirs.isValid()) or ours.isGeographic() or theirs.isGeographic():
+            return ""           # no CRS to compare, or degrees: the run decides and says how
+        e = source.sourceExtent()
+        xy = np.array([[e.xMinimum(), e.yMinimum()], [e.xMaximum(), e.yMaximum()]])
+        if same_crs(ours, theirs, xy, context):
+            return ""
+        return like_crs_refusal(like_layer.name(), crs_name(theirs), crs_name(ours))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.dem.grid import CopiedGrid

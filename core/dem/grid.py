@@ -192,6 +192,13 @@ class CrsOps:
     name: Callable
 
 
+def like_crs_refusal(like_name: str, theirs: str, ours: str) -> str:
+    """The refusal of a copied grid in another projected CRS than the contours' (SPEC §16's
+    grid), naming both; every door says it in these words."""
+    return (f"{like_name}: its CRS ({theirs}) differs from the contours' CRS ({ours}); "
+            "warp it to the contours' CRS or give a cell size and an extent")
+
+
 def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = None,
               crs_ops: CrsOps | None = None, log: Callable[[str], None] = lambda m: None) -> tuple:
     """The output grid, its CRS and how to reach the contours' coordinates from it, for contours
@@ -238,8 +245,7 @@ def plan_grid(contours, resolution=None, extent=None, like: CopiedGrid | None = 
             raise InputError(f"{like.name}: its CRS ({theirs}) differs from the DEM's: the contours are geographic "
                              f"and go to {moved}; warp it to {moved}, give a grid in degrees, or give a cell size "
                              f"and an extent in {moved}")
-        raise InputError(f"{like.name}: its CRS ({theirs}) differs from the contours' CRS ({crs_ops.name(crs)}); "
-                         "warp it to the contours' CRS or give a cell size and an extent")
+        raise InputError(like_crs_refusal(like.name, theirs, crs_ops.name(crs)))
     lo, hi = contours.xy.min(axis=0), contours.xy.max(axis=0)
     box: tuple[float, float, float, float] = tuple(extent) if extent is not None else (lo[0], lo[1], hi[0], hi[1])
     if not (box[2] > box[0] and box[3] > box[1]):

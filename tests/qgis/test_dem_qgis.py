@@ -131,6 +131,13 @@ def test_bad_input_writes_nothing(qgis_app, tmp_path):
     with pytest.raises(QgsProcessingException, match=r"its CRS .*EPSG:32633.* differs from the contours' CRS "
                                                      r".*EPSG:32634"):
         run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(wrong), "OUTPUT": out})
+    # ... before the run (qgis_process then prints it once), in the command line's words
+    alg = QgsApplication.processingRegistry().createAlgorithmById(ALG)
+    context = QgsProcessingContext()
+    context.setProject(QgsProject.instance())
+    ok, msg = alg.checkParameterValues({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "LIKE": str(wrong),
+                                        "OUTPUT": out}, context)
+    assert not ok and "wrong_crs: its CRS" in msg and "warp it to the contours' CRS" in msg, msg
     # geographic contours go to their UTM zone: a grid in another projected CRS is refused, naming the zone
     t = np.linspace(0, 2 * np.pi, 40)
     rings = [{"type": "Feature", "properties": {"elev": 100.0 + 10 * k},
@@ -145,7 +152,8 @@ def test_bad_input_writes_nothing(qgis_app, tmp_path):
     with pytest.raises(QgsProcessingException, match="lies outside the contours"):
         run_alg({"INPUT": DEMO, "ELEVATION_FIELD": "elev", "RESOLUTION": 25.0,
                  "EXTENT": "0,1000,0,1000 [EPSG:32634]", "OUTPUT": out})
-    assert sorted(os.listdir(tmp_path)) == ["wrong_crs.tif"]
+    # (QGIS itself leaves an .aux.xml beside a raster it opens; no output of ours is there)
+    assert sorted(f for f in os.listdir(tmp_path) if not f.endswith(".aux.xml")) == ["wrong_crs.tif"]
 
 
 def _stripes(layer, renderer, extent, size=600):
