@@ -141,13 +141,15 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, False, True,
              "Kept skeleton branches, 3D lines at their level's elevation: elevation, class "
              "(internal, external, background), residual_min, residual_max (NULL: infinite), "
-             "length, contour_id, layer."),
+             "length, contour_id, layer, branch_id, from_node and to_node (the nodes it joins), "
+             "landform (ridge, valley, unknown), bounded (0: its empty disc reaches beyond the data)."),
             (self.PRUNED, "Pruned branches", QgsProcessing.TypeVectorLine, True, True,
              "Branches whose residual is below the threshold, with the skeleton's fields "
              "(loaded hidden)."),
             (self.ARCS, "Arcs between levels", QgsProcessing.TypeVectorLine, True, True,
              "3D segments joining the skeletons of consecutive levels: z_upper, z_lower, "
-             "length_2d, length_3d (loaded hidden)."),
+             "length_2d, length_3d, upper_branch and lower_branch (the branch_id at each end), "
+             "upper_node and lower_node (a node_id where an end is a node; loaded hidden)."),
             (self.CRUST, "Crust (contours as labelled)", QgsProcessing.TypeVectorLine, True, False,
              "The contour parts as the triangulation labelled them: elevation, closed, contour_id."),
             (self.SPHERES, "Spheres", QgsProcessing.TypeVectorPoint, True, False,

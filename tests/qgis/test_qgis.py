@@ -109,6 +109,12 @@ def test_parameter_types_as_native_algorithms(qgis_app):
     assert not d("CRUST").createByDefault() and not d("SPHERES").createByDefault()
     for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "ELEVATION_FIELD", "THRESHOLD"):
         assert d(key).help(), key
+    # each output's help names every field the layer has (SPEC §13-§18)
+    from terrain_skeleton.core.io.tables import LAYER_FIELDS
+    for key, layer in (("SKELETON", "skeleton"), ("ARCS", "arcs"), ("CRUST", "crust"), ("SPHERES", "spheres"),
+                       ("NODES", "nodes"), ("VALLEYS", "valleys")):
+        missing = [f for f in LAYER_FIELDS[layer] if f not in d(key).help()]
+        assert not missing, (key, missing)
     # the same number of decimals wherever a decimal parameter is edited
     decimals = {d(k).metadata()["widget_wrapper"]["decimals"] for k in ("OUTLIER_SIGMA", "SVO_DIAMETER", "THRESHOLD")}
     assert decimals == {2}
