@@ -12,11 +12,12 @@ from .args import Parser, Progress, add_input_arguments, add_quiet_argument, non
 PROG = "terrain-dem"
 
 EPILOG = """\
-The DEM interpolates a TIN of the contour vertices plus skeleton points: every
-skeleton vertex of a level (kept or unbounded branches) that lies in a flat triangle (three corners on that level: ridge
-crests, hilltops, valley bottoms) gets the height z + s*D*min(cap, r/d), the slope outside the
-contour continued inward (r its distance to the contour, d the distance from there to the next
-level, D the interval, s +1 on a ridge, -1 in a valley). Across each band between two adjacent
+The DEM interpolates a TIN of the contour vertices plus skeleton points: every skeleton
+vertex of a level that lies in a flat triangle (three corners on that level: ridge crests,
+hilltops, valley bottoms), or in a two-corner triangle where it lifts the TIN, gets the
+height z + s*D*min(cap, r/d), the slope outside the contour continued inward (r its distance
+to the contour, d the distance from there to the next level, D the interval, s +1 on a ridge,
+-1 in a valley). Across each band between two adjacent
 levels the rise is a monotone cubic whose slope at each contour follows the bands on both sides
 (--profile linear: the TIN's straight line); it stays between the two levels.
 
