@@ -7,7 +7,8 @@ dicts; a stage that learns a new count adds a field with a default.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+import time
+from dataclasses import dataclass, field, fields, replace
 
 #: prefix of the report lines that are warnings (QGIS: pushWarning)
 WARNING = "warning: "
@@ -109,13 +110,47 @@ class LevelReport:
     summits: int = 0
     pits: int = 0
     unknown_side_faces: int = 0
+    #: ((stage, seconds), ...): wall time of each stage of the level (:class:`StageClock`);
+    #: not a fact of the result (reports of the same run compare equal whatever the timings)
+    seconds: tuple = field(default=(), compare=False)
 
     @classmethod
     def of(cls, elevation: float, index: int, /, **counts) -> "LevelReport":
         """A report from keyword counts; names that are not fields are ignored."""
         names = {f.name for f in fields(cls)} - {"elevation", "index"}
-        given: dict = {k: (v if k == "skipped" else int(v)) for k, v in counts.items() if k in names}
+        given: dict = {k: (v if k in ("skipped", "seconds") else int(v)) for k, v in counts.items() if k in names}
         return cls(float(elevation), int(index), **given)
+
+
+class StageClock:
+    """Wall seconds per stage of a piece of work, in the order the stages first ran.
+
+    ``lap(stage)`` charges the time since the previous lap (or the clock's start) to
+    ``stage``; :meth:`items` gives ``((stage, seconds), ...)`` for the reports.
+    """
+
+    def __init__(self):
+        self.seconds: dict = {}
+        self._last = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + now - self._last
+        self._last = now
+
+    def skip(self) -> None:
+        """Charge the time since the previous lap to no stage."""
+        self._last = time.perf_counter()
+
+    def items(self) -> tuple:
+        return tuple(self.seconds.items())
+
+
+def add_seconds(total: dict, items) -> dict:
+    """Add ``((stage, seconds), ...)`` into ``total`` (stage -> seconds) and return it."""
+    for stage, sec in items:
+        total[stage] = total.get(stage, 0.0) + float(sec)
+    return total
 
 
 def _total(levels, name: str) -> int:
@@ -140,6 +175,18 @@ class RunReport:
     output_crs: str | None = None
     #: structure lines (SPEC §18): (valley lines, ridge lines, min_area used), None: not made
     structure: tuple | None = None
+    #: ((stage, seconds), ...) of the run's own process: reading the levels, waiting for
+    #: workers, arcs, spheres, output (the levels' own stages are in their reports); not
+    #: compared
+    seconds: tuple = field(default=(), compare=False)
+
+    def stage_seconds(self) -> dict:
+        """Seconds per stage: the levels' stages (summed over levels, in whatever process
+        computed them) and the run's own, stage -> seconds."""
+        total: dict = {}
+        for lev in self.levels:
+            add_seconds(total, lev.seconds)
+        return add_seconds(total, self.seconds)
 
     def total(self, name: str) -> int:
         """Sum of one :class:`LevelReport` count over the levels."""

@@ -28,7 +28,7 @@ from ..domain import Domain
 from ..io.tables import arc_table, branch_table, crust_table, node_table, sphere_table, structure_table
 from ..levels import Plan, plan_of
 from ..model import Arcs, Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params, Result, Spheres
-from ..report import LevelReport, RunReport, threshold_line
+from ..report import LevelReport, RunReport, StageClock, add_seconds, threshold_line
 from ..runsafety import worker_init
 from ..source import source_of
 from ..structure import StructureBuilder, check_min_area
@@ -197,6 +197,8 @@ class LevelProducts:
         left without one
     spheres : the spheres of the level below (None for the first level or when not asked
         for), ``degenerate`` those left out as flat
+    seconds : ((stage, seconds), ...) the runner's own process spent on this level: reading
+        levels, computing levels here or waiting for the workers, arcs, spheres
     """
 
     result: LayerResult
@@ -206,6 +208,7 @@ class LevelProducts:
     lost_arcs: int = 0
     spheres: Spheres | None = None
     degenerate: int = 0
+    seconds: tuple = ()
 
 
 def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None, spheres: bool = False,
@@ -247,10 +250,20 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
     window: dict = {}                    # raw layers read and still needed
     prev = None
     ok = False
+    clock = StageClock()
+    # with workers the time between the runner's stages is spent waiting for them; serially it
+    # is the levels' own stages, which their reports hold
+    serial = isinstance(ex, SerialExecutor)
+
+    def idle():
+        clock.skip() if serial else clock.lap("waiting for workers")
+
     try:
         def layer(i):
             if i not in window:
+                idle()
                 window[i] = src.level(i)
+                clock.lap("read")
             return window[i]
 
         nxt = 0
@@ -270,14 +283,19 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
             check()
             res = ex.result(pending.popleft())
             feed()
+            idle()
             bases = (branch_base, node_base)
             arcs = sph = None
             lost = flat = 0
             if prev is not None:
                 arcs, lost = layer_arcs_counted(res, prev)
+                clock.lap("arcs")
                 if spheres:
                     sph, flat = layer_spheres_counted(prev, res, params.sphere_factor)
-            yield LevelProducts(res, bases, prev_bases, arcs, lost, sph, flat)
+                    clock.lap("spheres")
+            seconds, clock.seconds = clock.items(), {}
+            yield LevelProducts(res, bases, prev_bases, arcs, lost, sph, flat, seconds)
+            clock.skip()
             prev_bases = bases
             branch_base += len(res.kept) + len(res.pruned)
             node_base += len(res.nodes)
@@ -377,7 +395,11 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
         for line in report.lines(include_read=False):
             say(line)
         if writer is not output:
+            clock = StageClock()
             writer.close()
+            clock.lap("output")
+            seconds = add_seconds(dict(report.seconds), clock.items())
+            report = dataclasses.replace(report, seconds=tuple(seconds.items()))
     except BaseException:
         if writer is not output:
             writer.abort()
@@ -395,11 +417,14 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
     origin = np.asarray(src.origin, dtype=float)
     levels = []
     n_arcs = n_spheres = dropped = degenerate = 0
+    seconds: dict = {}
     if progress:
         progress(0, total, float(sum(sizes)))
     with contextlib.closing(skeleton_levels(src, params, workers=workers, scheduler=scheduler, spheres=spheres,
                                             cancelled=cancelled, domain=domain, log=log, stage=stage)) as stream:
         for done, out in enumerate(stream, start=1):
+            clock = StageClock()
+            add_seconds(seconds, out.seconds)
             res, bases = out.result, out.bases
             for name in ("skeleton", "pruned"):
                 writer.write(branch_table(name, res, origin, *bases))
@@ -413,21 +438,28 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
                 degenerate += out.degenerate
                 writer.write(sphere_table(out.spheres, origin))
             writer.write(node_table(res, origin, bases[1]))
+            clock.lap("output")
             if builder is not None:
                 builder.add(res)
+                clock.lap("structure")
+            add_seconds(seconds, clock.items())
             levels.append(_report_of(res))
             if progress:
                 progress(done, total, float(sizes[done - 1]) if done <= len(sizes) else 0.0)
     made = None
     if builder is not None:
+        clock = StageClock()
         valleys, ridges, used = builder.finish()
+        clock.lap("structure")
         writer.write(structure_table("valleys", valleys, origin))
         writer.write(structure_table("ridges", ridges, origin))
+        clock.lap("output")
+        add_seconds(seconds, clock.items())
         made = (len(valleys), len(ridges), used)
     return RunReport(src.report, tuple(levels), arcs=n_arcs, spheres=n_spheres,
                      dropped_arcs=dropped, degenerate_spheres=degenerate,
                      pruning=threshold_line(params), output_crs=getattr(src, "reprojected_to", None),
-                     structure=made)
+                     structure=made, seconds=tuple(seconds.items()))
 
 
 def compute_skeleton(source, params: Params, *, workers: int = 1, spheres: bool = True,

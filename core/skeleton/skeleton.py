@@ -10,7 +10,7 @@ import numpy as np
 from ..domain import disc_inside
 from ..geometry import SegmentGrid, clip_segments, edge_keys, union_labels
 from ..model import END, PIT, SUMMIT, Branches, ContourLayer, LayerResult, LevelSurface, Nodes, Params
-from ..report import LevelReport
+from ..report import LevelReport, StageClock
 from .branches import build_branches, close_rings, node_of, with_nodes
 from .crust import Triangulation, points_crust, triangulation
 from .graph import LayerContext, faces, innermost_rings, node_table, sampling_bulge
@@ -121,6 +121,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     if min_length is None:
         min_length = 10.0 * tol
     check = check or (lambda: None)
+    clock = StageClock()
     done = progress or (lambda fraction: None)
     stats: dict = dict(elevation=layer.elevation, parts=layer.n_parts)
     if params.mode == "lines":
@@ -130,6 +131,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         stats["joined_pieces"] = joined
         s = densify(layer, tol, min_length, check=check)
         check()
+        clock.lap("contours")
         stats.update(s.stats)
         if len(s.xy) < 3:
             stats["skipped"] = "fewer than three distinct samples"
@@ -137,6 +139,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         crust_s = s
         if params.medial_sampling:
             s, medial, rounds = _medial_sampling(layer, s, params, tol, min_length, check)
+            clock.lap("medial sampling")
         done(STAGE_DONE["samples"])
         try:
             tri = triangulation(s.xy)
@@ -152,6 +155,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
             except ValueError as exc:
                 stats["skipped"] = str(exc)
                 return _empty_result(layer, stats)
+        clock.lap("triangulation")
         if params.medial_sampling:
             first = crust_s.stats
             stats.update(s.stats)        # the Gabriel densification of the refined contours
@@ -177,6 +181,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
             stats["skipped"] = str(exc)
             return _empty_result(layer, stats)
         stats.update(pstats)
+        clock.lap("crust")
         crust_coords, crust_offsets = close_rings(xy[order], offs, closed)
         crust_closed = closed
         crust_cid = np.full(len(closed), -1, dtype=np.int64)
@@ -184,6 +189,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     done(STAGE_DONE["triangulation"])
     check()
     coords, n_tv, vtri, u, v, p, q, (zv, zp, zq), etri, tri_vertex = skeleton_graph(s, tri, crust, extent, tol)
+    clock.lap("skeleton")
     done(STAGE_DONE["graph"])
     # faces and their side (SPEC §15): the landform of each skeleton edge and collapsed point
     edge_part = np.where(s.part[tri.p] == s.part[tri.q], s.part[tri.p], -1)
@@ -205,6 +211,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                bounded=tri_bounded, edge_forward=forward)
     tri_landform = fc.landform
     landform = tri_landform[etri]
+    clock.lap("faces")
     # data domain: a vertex's empty disc must lie inside it; clip points lie outside the extent
     vertex_bounded = np.full(len(coords), context.domain is None)
     if tri_bounded is not None:
@@ -222,11 +229,13 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         grid = SegmentGrid(sa, sb, float(np.median(np.hypot(*(sb - sa).T))),
                            bounds=(every.min(axis=0), every.max(axis=0)))
         bounded[b_idx[grid.crosses(qa, qb)]] = False
+    clock.lap("bounded edges")
     residual = potential_residual(s, p, q)
     zkept = zv[(potential_residual(s, zp, zq) >= params.residual_threshold) & vertex_bounded[zv]]
     cls = classify(s, p, q)
     part = np.where(s.part[p] == s.part[q], s.part[p], -1)
     kept = (residual >= params.residual_threshold) & bounded
+    clock.lap("skeleton")
     done(STAGE_DONE["faces"])
     # hill tops and pit bottoms: one node per innermost ring, at its largest empty circle
     rings, ring_face, ring_tri = innermost_rings(s, tri, crust, fc, classify)
@@ -239,6 +248,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     top_v, top_kind = top_v[inside], top_kind[inside]
     top_v, first = np.unique(top_v, return_index=True)
     top_kind = top_kind[first]
+    clock.lap("faces")
     done(STAGE_DONE["rings"])
     check()
     kb, k_start, k_end, k_vbranch = build_branches(
@@ -267,6 +277,8 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                  unbounded_edges=int((~bounded).sum()),
                  summits=int((node_kind == SUMMIT).sum()), pits=int((node_kind == PIT).sum()),
                  unknown_side_faces=int((fc.side == 0).sum()))
+    clock.lap("branches")
+    stats["seconds"] = clock.items()
     return LayerResult(layer.elevation, layer.index, kb, pb, np.asarray(crust_coords, dtype=float),
                        np.asarray(crust_offsets, dtype=np.int64), crust_closed, crust_cid,
                        s.xy, coords[all_kv], coords[tv], tri.radii[vtri[tv]], coords[point_v],
