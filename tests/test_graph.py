@@ -321,6 +321,51 @@ def test_crosses_segments_against_all_pairs():
         np.testing.assert_array_equal(crosses_segments(a, b, sa, sb), want)
 
 
+def test_skeleton_edges_cross_gabriel_contours_only_at_suspect_vertices():
+    """SPEC §2: with every contour segment Gabriel, no Voronoi edge crosses one; the skeleton
+    edges a brute-force crossing test flags all start at a vertex crossing_suspects names (a
+    flat triangle's centroid, a collapsed vertex, a clip point), so only those are tested.
+    A straight, evenly sampled contour on the level's hull makes qhull emit flat triangles of
+    collinear samples, whose edges run along the contour."""
+    from terrain_skeleton.core.geometry import cross2, edge_keys
+    from terrain_skeleton.core.model import ContourLayer
+    from terrain_skeleton.core.skeleton.crust import triangulation
+    from terrain_skeleton.core.skeleton.sampling import densify
+    from terrain_skeleton.core.skeleton.skeleton import crossing_suspects, skeleton_graph
+    rng = np.random.default_rng(1)
+    crossings = 0
+    for trial in range(12):
+        start = np.array([31007.42123637, 29621.25])
+        step = np.array([0.52550882, -11.25]) * rng.uniform(0.5, 2.0)
+        line = start + np.arange(40)[:, None] * step
+        centre = line.mean(axis=0) - [250.0, 0.0]
+        parts = [circle(int(rng.integers(6, 40)), r=float(rng.uniform(20, 60)), centre=tuple(centre + [dx, dy]),
+                        rng=rng, noise=0.05) for dx in (-75.0, 75.0) for dy in (-70.0, 70.0)]
+        parts.append(line)
+        xy = np.concatenate(parts)
+        offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])])
+        m = len(parts)
+        layer = ContourLayer(0.0, 0, xy, offsets, np.arange(m) < m - 1, np.arange(m), np.zeros(m, dtype=np.int64))
+        s = densify(layer, 1e-9, 1e-6)
+        assert s.stats["non_gabriel"] == 0
+        tri = triangulation(s.xy)
+        n = len(s.xy)
+        crust = np.isin(edge_keys(tri.p, tri.q, n), edge_keys(s.seg[:, 0], s.seg[:, 1], n))
+        assert crust.sum() == len(s.seg)                   # every segment is a Delaunay edge
+        extent = (s.xy.min(axis=0) + 20.0, s.xy.max(axis=0) - [0.0, 20.0])   # some edges clipped
+        coords, n_tv, vtri, u, v, *_, tri_vertex = skeleton_graph(s, tri, crust, extent, 1e-9)
+        a, b = coords[u][:, None], coords[v][:, None]
+        c, d = s.xy[s.seg[:, 0]][None], s.xy[s.seg[:, 1]][None]
+        o1, o2 = cross2(b - a, c - a), cross2(b - a, d - a)
+        o3, o4 = cross2(d - c, a - c), cross2(d - c, b - c)
+        touch = 1e-9 * np.hypot(*(b - a).transpose(2, 0, 1)) * np.hypot(*(d - c).transpose(2, 0, 1))
+        crossing = ((o1 * o2 <= touch * touch) & (o3 * o4 <= touch * touch)).any(axis=1)
+        suspect = crossing_suspects(tri.radii, vtri, tri_vertex, len(coords))
+        assert not (crossing & ~(suspect[u] | suspect[v])).any()
+        crossings += int(crossing.sum())
+    assert crossings > 0                                   # the flat triangles were there
+
+
 def test_point_location_walk_agrees_with_qhull():
     from terrain_skeleton.core.skeleton.crust import triangulation
     rng = np.random.default_rng(0)

@@ -219,8 +219,11 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     bounded = vertex_bounded[u] & vertex_bounded[v]
     # an edge across a contour segment of its level lies in no face (a sliver's circumcentre
     # beyond it, at the data's border): it depends on what the data does not show
-    if bounded.any() and len(s.seg):
-        b_idx = np.flatnonzero(bounded)
+    b_idx = np.flatnonzero(bounded) if len(s.seg) else np.zeros(0, dtype=np.int64)
+    if params.mode == "lines" and stats.get("non_gabriel", 1) == 0 and stats.get("missing_segments", 1) == 0:
+        risky = crossing_suspects(tri.radii, vtri, tri_vertex, len(coords))
+        b_idx = b_idx[risky[u[b_idx]] | risky[v[b_idx]]]
+    if len(b_idx):
         sa, sb = s.xy[s.seg[:, 0]], s.xy[s.seg[:, 1]]
         qa, qb = coords[u[b_idx]], coords[v[b_idx]]
         # (bounded edges lie inside the domain: their extent is the data's, not the far
@@ -291,6 +294,31 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                                             np.ones(len(tri.simplices), dtype=bool) if tri_bounded is None
                                             else np.asarray(tri_bounded, dtype=bool),
                                             fc.of_triangle[:len(tri.simplices)].astype(np.int32)))
+
+
+def crossing_suspects(radii: np.ndarray, vertex_triangle: np.ndarray, triangle_vertex: np.ndarray,
+               n_vertices: int) -> np.ndarray:
+    """(k,) bool: skeleton vertices whose edges may cross a contour segment even though every
+    contour segment is Gabriel and a Delaunay edge.
+
+    A Voronoi edge dual to pq that crossed segment ab at x would make the circle around x
+    through p and q empty, so within min(|xa|, |xb|) of x: inside ab's diametral circle, which
+    holds no sample but a and b when ab is Gabriel (SPEC §2). That holds for exact
+    circumcentres; a flat triangle's vertex is its centroid, a vertex collapsed from several
+    triangles (§3) stands for them all, and a clip point is on the extent's border: their
+    edges are still tested.
+
+    Parameters
+    ----------
+    radii : (t,) circumradii (0: a flat triangle)
+    vertex_triangle : (c,) a triangle of each circumcentre vertex
+    triangle_vertex : (t,) the vertex of each triangle's circumcentre
+    n_vertices : skeleton vertices, circumcentres first, then clip points
+    """
+    risky = np.ones(n_vertices, dtype=bool)
+    c = len(vertex_triangle)
+    risky[:c] = (np.bincount(triangle_vertex, minlength=c) > 1) | (radii[vertex_triangle] == 0)
+    return risky
 
 
 #: a medial round is given up when its Gabriel densification needs more than this many samples
