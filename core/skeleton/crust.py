@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..chains import order_chains
 from ..geometry import (
@@ -19,7 +18,6 @@ from ..geometry import (
     hull_vertices,
     in_convex_polygon,
     triangulate,
-    walk_triangles,
 )
 from ..levels import extent_of
 from ..model import Cancelled, ContourLayer, InputError, Params
@@ -51,35 +49,68 @@ class Triangulation:
         if len(points) == 0:
             return np.zeros(0, dtype=np.int64)
         points = np.asarray(points, dtype=float)
-        # points outside the convex hull first: qhull's point location walks or searches every
-        # simplex for those (seconds on thin triangulations)
         d = self.delaunay
         xy = d.points
-        ring, centroids = self._search
         t = np.full(len(points), -1, dtype=np.int64)
-        cand = np.flatnonzero(in_convex_polygon(points, xy[ring]))
+        cand = np.flatnonzero(in_convex_polygon(points, xy[self._hull_ring]))
         if len(cand) == 0:
             return t
-        # a walk from the triangle with the nearest centroid (qhull's find_simplex needs its
-        # barycentric transforms, about a second per level of refined samples; a walk from a
-        # triangle at the nearest sample turns around that sample's whole fan first)
-        cur, lam = walk_triangles(xy, d.simplices, d.neighbors, points[cand],
-                                  centroids.query(points[cand])[1])
-        # on an edge (within rel_eps), stopped outside at the hull, or in a flat triangle
+        # qhull's walk from the previous point's triangle (points come in runs along their
+        # contours); a point inside the hull it finds in no triangle lies on the hull's border
+        self._barycentric_transforms()
+        cur = d.find_simplex(points[cand]).astype(np.int64)
+        found = cur >= 0
+        cur = np.maximum(cur, 0)
+        # on an edge (within rel_eps), or in a flat triangle, by the barycentric coordinates
         pa, pb, pc = (xy[d.simplices[cur, i]] for i in range(3))
-        area2 = np.abs(cross2(pb - pa, pc - pa))
-        size2 = np.maximum((pb - pa) ** 2, (pc - pa) ** 2).sum(axis=1)
-        clear = (lam.min(axis=1) > rel_eps) & (area2 > rel_eps * size2)
+        ab, ac, ap = pb - pa, pc - pa, points[cand] - pa
+        den = cross2(ab, ac)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            l1 = cross2(ap, ac) / den
+            l2 = cross2(ab, ap) / den
+        lam_min = np.minimum(np.minimum(l1, l2), 1.0 - l1 - l2)
+        size2 = np.maximum(ab ** 2, ac ** 2).sum(axis=1)
+        clear = found & (lam_min > rel_eps) & (np.abs(den) > rel_eps * size2)
         t[cand] = np.where(clear, cur, -2)
         return t
 
     @functools.cached_property
-    def _search(self):
-        """The convex hull's vertices counter-clockwise and a k-d tree of the triangles'
-        centroids, made once for all :meth:`locate` calls."""
+    def _hull_ring(self) -> np.ndarray:
+        """The convex hull's vertices counter-clockwise (for :func:`in_convex_polygon`)."""
         d = self.delaunay
         xy = d.points
-        return hull_vertices(xy), cKDTree(xy[d.simplices].mean(axis=1))
+        return hull_vertices(xy)
+
+    def _barycentric_transforms(self) -> None:
+        """Give qhull's point location its barycentric transforms, computed here with numpy
+        (scipy computes them one triangle at a time, about a second per level of refined
+        samples); a scipy without the slot computes its own."""
+        d = self.delaunay
+        if getattr(d, "_transform", 0) is not None:
+            return
+        d._transform = barycentric_transforms(d.points, d.simplices)
+
+
+def barycentric_transforms(xy: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    """(t, 3, 2) the affine maps of scipy's ``Delaunay.transform``: ``T[:2]`` the inverse of
+    the matrix of columns a − c and b − c, ``T[2]`` the vertex c; NaN for a triangle whose
+    matrix is singular to machine precision (reciprocal condition number below eps), as scipy
+    marks them."""
+    a, b, c = (xy[simplices[:, i]] for i in range(3))
+    m00, m01 = a[:, 0] - c[:, 0], b[:, 0] - c[:, 0]
+    m10, m11 = a[:, 1] - c[:, 1], b[:, 1] - c[:, 1]
+    det = m00 * m11 - m01 * m10
+    out = np.empty((len(simplices), 3, 2))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        out[:, 0, 0], out[:, 0, 1] = m11 / det, -m01 / det
+        out[:, 1, 0], out[:, 1, 1] = -m10 / det, m00 / det
+        # reciprocal condition number in the 1-norm
+        norm = np.maximum(np.abs(m00) + np.abs(m10), np.abs(m01) + np.abs(m11))
+        inv_norm = np.maximum(np.abs(out[:, 0, 0]) + np.abs(out[:, 1, 0]), np.abs(out[:, 0, 1]) + np.abs(out[:, 1, 1]))
+        bad = ~(1.0 / (norm * inv_norm) >= np.finfo(float).eps)
+    out[:, 2] = c
+    out[bad, :2] = np.nan
+    return out
 
 
 def triangulation(xy: np.ndarray) -> Triangulation:
