@@ -10,21 +10,27 @@ shared, loaded machine (absolute seconds drift; ratios much less).
 - **whole**: the command line with its default outputs (skeleton, pruned, arcs, crust), in a
   child process, with 1 worker and with all cores; peak RSS of that child (``wait4``: with
   workers, the largest of the parent and its worker processes, not their sum).
-- **compute**: ``run_skeleton`` into a writer that drops the tables (no file).
+- **compute**: ``run_skeleton`` in this process, one worker, to a GeoPackage, less its reading
+  and output stages; the **stages** table breaks that run down by the stages the engine times
+  (``RunReport.stage_seconds``: each level's stages and the runner's own), as multiples of the
+  floor.
 - **QGIS** (``--qgis``): ``qgis_process.bin run terrainskeleton:skeleton3d`` to the same
   GeoPackages, against the command line.
-- **peers** (``--peers``): ``pygeoops.centerline`` and ``centerline.Centerline`` (PyPI, the
-  ``bench`` extra) on the closed contours as polygons, against our whole skeleton of the same
-  levels; GRASS ``v.voronoi -s`` (default smoothness) level by level when ``grass`` is on the PATH,
+- **peers** (``--peers``): ``pygeoops.centerline`` (PyPI, the ``bench`` extra) on every set's
+  closed contours as polygons, against our whole skeleton of the same rings (every level, every
+  output but the file); on :data:`PEER_LEVELS` levels of Jacksboro also ``centerline.Centerline``
+  and GRASS ``v.voronoi -s`` (default smoothness) level by level when ``grass`` is on the PATH,
   within :data:`GRASS_BUDGET` seconds (then against ours on the levels it did).
 
-Writes ``bench/results/benchmark.md`` (the table) and ``bench/results/benchmark.png`` (time and
-peak memory against vertices). ``--big`` adds the 5 m and 2 m contours of Big Tujunga (about 2.5
+Writes ``bench/results/benchmark.md`` (the tables) and ``bench/results/benchmark.png`` (time of
+ours, the floor and the peers, and peak memory, against vertices). ``--big`` adds the 5 m and
+2 m contours of Big Tujunga (about 2.5
 and 6 million vertices; several minutes each).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import subprocess
@@ -121,18 +127,17 @@ def floor_of(path, field):
     return t, n
 
 
-def compute_only(path, field, workers):
-    from terrain_skeleton.core import Params, io
+def staged(path, field, out):
+    """The whole run in this process, one worker, to a GeoPackage: (seconds, stage -> seconds,
+    levels)."""
+    from terrain_skeleton.core import Params
     from terrain_skeleton.core.skeleton.run import run_skeleton
-    from terrain_skeleton.core.source import ContoursSource
+    report, t = timed(lambda: run_skeleton(path, Params(), out, elevation_field=field))
+    return t, report.stage_seconds(), len(report.levels)
 
-    class Drop:
-        def write(self, table):
-            pass
-    c = io.read_contours(path, elevation_field=field, log=lambda m: None)
-    src = ContoursSource(c)
-    _, t = timed(lambda: run_skeleton(src, Params(metres_per_unit=c.metres_per_unit), Drop(), workers=workers))
-    return t, len(src)
+
+#: stages of the run that are not its computing
+IO_STAGES = ("read", "output")
 
 
 def cli_cmd(path, field, out, workers):
@@ -168,31 +173,54 @@ def closed_polygons(path, field, max_levels=None):
     return {k: by_level[k] for k in levels}
 
 
-def peers(path, field, tmp):
-    """Seconds of each peer on the closed contours, and ours on the same polygons."""
+def ours_on_rings(rings):
+    """Seconds of our whole skeleton of (elevation, polygon) rings as one input (every output
+    but the file)."""
     import shapely
 
     from terrain_skeleton.core import Params
     from terrain_skeleton.core.model import Contours
     from terrain_skeleton.core.skeleton.run import run_skeleton
-    polys = closed_polygons(path, field, max_levels=PEER_LEVELS)
-    rings = [(z, p) for z, ps in polys.items() for p in ps]
-    out = {"closed contours": len(rings),
-           "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in rings))}
 
     class Drop:
         def write(self, table):
             pass
+    xy = np.concatenate([shapely.get_coordinates(p.exterior)[:-1] for _, p in rings])
+    counts = np.array([len(shapely.get_coordinates(p.exterior)) - 1 for _, p in rings])
+    m = len(rings)
+    c = Contours(xy, np.concatenate([[0], np.cumsum(counts)]), np.ones(m, dtype=bool),
+                 np.array([z for z, _ in rings]), np.arange(m), np.zeros(m, dtype=np.int64))
+    return timed(lambda: run_skeleton(c, Params(), Drop()))[1]
 
-    def ours(rings):
-        """Seconds of our whole skeleton of these rings as one input (every output but the file)."""
-        xy = np.concatenate([shapely.get_coordinates(p.exterior)[:-1] for _, p in rings])
-        counts = np.array([len(shapely.get_coordinates(p.exterior)) - 1 for _, p in rings])
-        m = len(rings)
-        c = Contours(xy, np.concatenate([[0], np.cumsum(counts)]), np.ones(m, dtype=bool),
-                     np.array([z for z, _ in rings]), np.arange(m), np.zeros(m, dtype=np.int64))
-        return timed(lambda: run_skeleton(c, Params(), Drop()))[1]
-    out["ours"] = ours(rings)
+
+def closed_peers(path, field):
+    """pygeoops.centerline against our whole skeleton on every closed contour of a set:
+    {closed contours, vertices, ours, pygeoops} (seconds; pygeoops None when not installed)."""
+    import shapely
+    polys = closed_polygons(path, field)
+    rings = [(z, p) for z, ps in polys.items() for p in ps]
+    out = {"closed contours": len(rings),
+           "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in rings)), "pygeoops": None}
+    if not rings:
+        return None
+    out["ours"] = ours_on_rings(rings)
+    try:
+        import pygeoops
+    except ImportError:
+        return out
+    _, out["pygeoops"] = timed(lambda: pygeoops.centerline(np.array([p for _, p in rings], dtype=object)))
+    return out
+
+
+def peers(path, field, tmp):
+    """Seconds of each peer on the closed contours of :data:`PEER_LEVELS` levels, and ours on
+    the same polygons."""
+    import shapely
+    polys = closed_polygons(path, field, max_levels=PEER_LEVELS)
+    rings = [(z, p) for z, ps in polys.items() for p in ps]
+    out = {"closed contours": len(rings),
+           "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in rings))}
+    out["ours"] = ours_on_rings(rings)
     try:
         import pygeoops
         _, out["pygeoops"] = timed(lambda: pygeoops.centerline(np.array([p for _, p in rings], dtype=object)))
@@ -217,7 +245,7 @@ def peers(path, field, tmp):
         sub = [(z, p) for z, p in rings if z in done]
         out["grass"] = {"seconds": float(sum(out["grass"])), "levels": len(done),
                         "vertices": int(sum(shapely.get_num_coordinates(p) for _, p in sub)),
-                        "ours": out["ours"] if len(done) == len(polys) else ours(sub)}
+                        "ours": out["ours"] if len(done) == len(polys) else ours_on_rings(sub)}
     return out
 
 
@@ -290,30 +318,66 @@ def grass_voronoi(polys, tmp, budget=GRASS_BUDGET):
     return out
 
 
-def plot(rows, path):
+def plot(rows, path, peer=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    rows = [r for r in rows if r["set"].startswith("tujunga")] or rows
+    rows = sorted(rows, key=lambda r: r["vertices"])
     v = np.array([r["vertices"] for r in rows]) / 1e6
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    for key, label in (("floor", "floor (read + Delaunay)"), ("compute", "compute, 1 worker"),
-                       ("whole1", "whole run, 1 worker"), ("wholeN", "whole run, all cores")):
-        a.plot(v, [r[key] for r in rows], "o-", label=label)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for key, label, style in (("floor", "floor (read + Delaunay)", "o-"), ("compute", "ours: compute, 1 worker", "o-"),
+                              ("whole1", "ours: whole run, 1 worker", "o-"),
+                              ("wholeN", "ours: whole run, all cores", "o-"),
+                              ("dask", "ours: Dask, 2 local workers", "o--")):
+        pts = [(x, r[key]) for x, r in zip(v, rows) if r.get(key)]
+        if pts:
+            a.plot(*zip(*pts), style, label=label)
+    closed = [r["closed"] for r in rows if r.get("closed")]
+    if closed:
+        cv = np.array([c["vertices"] for c in closed]) / 1e6
+        a.plot(cv, [c["ours"] for c in closed], "s:", label="ours on the closed contours alone")
+        if all(c.get("pygeoops") for c in closed):
+            a.plot(cv, [c["pygeoops"] for c in closed], "s:", label="pygeoops.centerline, closed contours")
+    if peer and isinstance(peer.get("grass"), dict):
+        g = peer["grass"]
+        a.plot([g["vertices"] / 1e6], [g["seconds"]], "k^", label=f"GRASS v.voronoi -s ({g['levels']} levels)")
+    a.set_xscale("log")
+    a.set_yscale("log")
     a.set_xlabel("million vertices")
     a.set_ylabel("seconds")
-    a.set_title("time (Big Tujunga contours)")
-    a.legend()
+    a.set_title("time")
+    a.legend(fontsize=7)
     b.plot(v, [r["rss1"] for r in rows], "o-", label="whole run, 1 worker")
     b.plot(v, [r["rssN"] for r in rows], "o-", label="whole run, all cores (largest process)")
-    b.axhline(350, color="grey", ls=":", label="goal on 10 m: 350 MB")
+    b.axhline(350, color="grey", ls=":", label="goal: 350 MB")
+    b.set_xscale("log")
     b.set_xlabel("million vertices")
     b.set_ylabel("peak RSS, MB")
     b.set_title("memory")
     b.set_ylim(bottom=0)
-    b.legend()
+    b.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+class LocalDask:
+    """A Dask scheduler with two local worker processes of one thread each, for the CLI's
+    ``--scheduler`` (None when ``distributed`` is not installed)."""
+
+    def __enter__(self):
+        try:
+            import distributed
+        except ImportError:
+            self.cluster = None
+            return None
+        self.cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                                dashboard_address=None, silence_logs=40)
+        return self.cluster.scheduler_address
+
+    def __exit__(self, *exc):
+        if self.cluster is not None:
+            self.cluster.close()
+        return False
 
 
 def main(argv=None):
@@ -321,7 +385,9 @@ def main(argv=None):
     ap.add_argument("--shared", default=os.path.join(ROOT, "..", "shared", "data"))
     ap.add_argument("--big", action="store_true", help="add Big Tujunga at 5 m and 2 m")
     ap.add_argument("--qgis", action="store_true", help="time the QGIS door too")
-    ap.add_argument("--peers", action="store_true", help="time pygeoops, centerline and GRASS on Jacksboro")
+    ap.add_argument("--peers", action="store_true",
+                    help="time pygeoops on every set's closed contours, centerline and GRASS on Jacksboro")
+    ap.add_argument("--no-dask", action="store_true", help="leave out the run on a local Dask cluster")
     ap.add_argument("--only", nargs="*", help="names of the sets to run")
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain_skeleton_bench"))
     ap.add_argument("--results", default=os.path.join(ROOT, "bench", "results"))
@@ -340,23 +406,30 @@ def main(argv=None):
     if a.only:
         sets = [s for s in sets if s[0] in a.only]
     rows = []
-    for name, path, field in sets:
-        out = os.path.join(a.cache, "out.gpkg")
-        t_floor, n = floor_of(path, field)
-        t_compute, levels = compute_only(path, field, 1)
-        t1, rss1 = child(cli_cmd(path, field, out, 1))
-        tn, rssn = child(cli_cmd(path, field, out, cores))
-        row = dict(set=name, vertices=n, levels=levels, floor=t_floor, compute=t_compute,
-                   whole1=t1, wholeN=tn, rss1=rss1, rssN=rssn)
-        if a.qgis:
-            with tempfile.TemporaryDirectory(dir=a.cache) as d:
-                tq, _ = qgis_run(path, field, d)
-                tc, _ = child(cli_cmd(path, field, os.path.join(d, "cli.gpkg"), 1))
-            row["qgis"] = tq / tc
-        rows.append(row)
-        print(_line(row, cores), flush=True)
-        _save(rows, cores, None, a.results)      # what is measured so far survives an interrupted run
     peer = None
+    with contextlib.ExitStack() as stack:
+        dask = None if a.no_dask else stack.enter_context(LocalDask())
+        for name, path, field in sets:
+            out = os.path.join(a.cache, "out.gpkg")
+            t_floor, n = floor_of(path, field)
+            t_staged, stages, levels = staged(path, field, out)
+            t_compute = t_staged - sum(stages.get(k, 0.0) for k in IO_STAGES)
+            t1, rss1 = child(cli_cmd(path, field, out, 1))
+            tn, rssn = child(cli_cmd(path, field, out, cores))
+            row = dict(set=name, vertices=n, levels=levels, floor=t_floor, compute=t_compute, staged=t_staged,
+                       stages=stages, whole1=t1, wholeN=tn, rss1=rss1, rssN=rssn)
+            if dask:
+                row["dask"], _ = child(cli_cmd(path, field, out, 1) + ["--scheduler", dask])
+            if a.qgis:
+                with tempfile.TemporaryDirectory(dir=a.cache) as d:
+                    tq, _ = qgis_run(path, field, d)
+                    tc, _ = child(cli_cmd(path, field, os.path.join(d, "cli.gpkg"), 1))
+                row["qgis"] = tq / tc
+            if a.peers:
+                row["closed"] = closed_peers(path, field)
+            rows.append(row)
+            print(_line(row, cores), flush=True)
+            _save(rows, cores, None, a.results)      # what is measured so far survives an interrupted run
     if a.peers:
         jb = [s for s in sets if s[0].startswith("jacksboro")]
         if jb:
@@ -371,7 +444,7 @@ def _save(rows, cores, peer, folder):
     table = _markdown(rows, cores, peer)
     with open(os.path.join(folder, "benchmark.md"), "w") as fh:
         fh.write(table)
-    plot(rows, os.path.join(folder, "benchmark.png"))
+    plot(rows, os.path.join(folder, "benchmark.png"), peer)
     return table
 
 
@@ -379,13 +452,23 @@ def _line(r, cores):
     return (f"{r['set']}: {r['vertices']:,} vertices, floor {r['floor']:.2f} s, "
             f"compute {r['compute'] / r['floor']:.2f}x, "
             f"whole 1 worker {r['whole1'] / r['floor']:.2f}x, {cores} workers {r['wholeN'] / r['floor']:.2f}x, "
-            f"RSS {r['rss1']:.0f}/{r['rssN']:.0f} MB" + (f", QGIS/CLI {r['qgis']:.2f}x" if "qgis" in r else ""))
+            f"RSS {r['rss1']:.0f}/{r['rssN']:.0f} MB" + (f", QGIS/CLI {r['qgis']:.2f}x" if "qgis" in r else "")
+            + (f", Dask {r['dask'] / r['floor']:.2f}x" if r.get("dask") else ""))
+
+
+#: the stages of the stage table, in the run's order; a stage the engine reports that is not
+#: here (a new one) comes after them
+STAGE_ORDER = ("read", "contours", "medial sampling", "crust", "triangulation", "skeleton", "faces",
+               "bounded edges", "branches", "arcs", "spheres", "output")
 
 
 def _markdown(rows, cores, peer):
     head = ["set", "vertices", "levels", "floor s", "compute", "whole, 1 worker", f"whole, {cores} workers",
             "peak RSS 1 worker", f"peak RSS {cores} workers (largest process)"]
     qgis = any("qgis" in r for r in rows)
+    dask = any(r.get("dask") for r in rows)
+    if dask:
+        head.insert(7, "whole, Dask (2 local workers)")
     if qgis:
         head.append("QGIS / CLI")
     out = ["Times as multiples of the floor (pyogrio read + scipy Delaunay of every level), "
@@ -395,9 +478,31 @@ def _markdown(rows, cores, peer):
         cells = [r["set"], f"{r['vertices']:,}", str(r["levels"]), f"{r['floor']:.2f}",
                  f"{r['compute'] / r['floor']:.2f}×", f"{r['whole1'] / r['floor']:.2f}×",
                  f"{r['wholeN'] / r['floor']:.2f}×", f"{r['rss1']:.0f} MB", f"{r['rssN']:.0f} MB"]
+        if dask:
+            cells.insert(7, f"{r['dask'] / r['floor']:.2f}×" if r.get("dask") else "")
         if qgis:
             cells.append(f"{r['qgis']:.2f}×" if "qgis" in r else "")
         out.append("| " + " | ".join(cells) + " |")
+    staged = [r for r in rows if r.get("stages")]
+    if staged:
+        names = [k for k in STAGE_ORDER if any(k in r["stages"] for r in staged)]
+        names += sorted({k for r in staged for k in r["stages"]} - set(names))
+        out += ["", "Stages of the whole run in this process (one worker, to a GeoPackage), as multiples of "
+                "the floor; the last column is that run's wall time.", "",
+                "| set | " + " | ".join(names) + " | run |", "|" + "---|" * (len(names) + 2)]
+        for r in staged:
+            cells = [f"{r['stages'].get(k, 0.0) / r['floor']:.2f}" for k in names]
+            out.append(f"| {r['set']} | " + " | ".join(cells) + f" | {r['staged'] / r['floor']:.2f}× |")
+    closed = [r for r in rows if r.get("closed")]
+    if closed:
+        out += ["", "On every closed contour of a set alone (as polygons): our whole skeleton (every level, "
+                "every output but the file) against `pygeoops.centerline`, seconds.", "",
+                "| set | closed contours | vertices | ours | pygeoops | ours faster by |", "|---|---|---|---|---|---|"]
+        for r in closed:
+            c = r["closed"]
+            py = c.get("pygeoops")
+            out.append(f"| {r['set']} | {c['closed contours']:,} | {c['vertices']:,} | {c['ours']:.2f} | "
+                       + (f"{py:.2f} | {py / c['ours']:.2f}× |" if py else "not installed | |"))
     if peer:
         out += ["", f"Peers on {peer['closed contours']:,} closed contours of {PEER_LEVELS} Jacksboro levels "
                 f"({peer['vertices']:,} vertices), seconds and our speed-up:", "",
