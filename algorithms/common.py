@@ -287,6 +287,38 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
     return contours, crs
 
 
+class LevelFeedback:
+    """A run's ``progress(done, total, vertices)`` for QGIS: the bar from ``start`` to
+    ``start + span`` percent (through ``set_progress``, default the feedback's own), the levels
+    done and the time left as its text after each level, and the same line in the log about
+    every tenth of the levels or ``every`` seconds, as the command line prints it
+    (:class:`~..core.progress.TimeLeft`)."""
+
+    def __init__(self, feedback, set_progress=None, start: float = 5.0, span: float = 95.0, every: float = 30.0):
+        import time
+        self.feedback, self.start, self.span, self.every = feedback, start, span, every
+        self.set_progress = set_progress or feedback.setProgress
+        self.clock = time.perf_counter
+        self.left = None
+        self.last = self.clock()
+        self.last_done = 0
+
+    def __call__(self, done: int, total: int, vertices: float) -> None:
+        from ..core.progress import TimeLeft
+        if self.left is None or done == 0:
+            self.left = TimeLeft(total, vertices if done == 0 else 0.0)
+            if done == 0:
+                return
+        self.left.update(done, vertices)
+        self.set_progress(self.start + self.span * done / max(total, 1))
+        line = self.left.line()
+        self.feedback.setProgressText(line[:1].upper() + line[1:])
+        now = self.clock()
+        if done == total or 10 * done // total > 10 * self.last_done // total or now - self.last >= self.every:
+            self.feedback.pushInfo(line[:1].upper() + line[1:])
+            self.last, self.last_done = now, done
+
+
 def push_lines(feedback, lines) -> None:
     """Report lines to the Processing log: warnings as warnings, the rest as information."""
     from ..core.report import WARNING

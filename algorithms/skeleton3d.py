@@ -15,7 +15,16 @@ from qgis.core import (
 )
 
 from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
-from .common import RunOutputs, SinkWriter, domain_problem, fields_of, push_lines, read_domain, read_source
+from .common import (
+    LevelFeedback,
+    RunOutputs,
+    SinkWriter,
+    domain_problem,
+    fields_of,
+    push_lines,
+    read_domain,
+    read_source,
+)
 from .naming import output_name, skeleton_details, structure_details
 from .styles import RunLayers, style_output
 
@@ -246,7 +255,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 feedback.setProgress(shown[0])
 
             run_skeleton(levels, params, writer, spheres="spheres" in sinks,
-                         progress=lambda done, total, _n: forward(5.0 + 95.0 * done / total),
+                         progress=LevelFeedback(feedback, forward),
                          stage=lambda level, fraction, _n: forward(5.0 + 95.0 * (level + fraction) / n_levels),
                          cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
                          structure=structure, min_area=min_area)

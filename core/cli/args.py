@@ -9,6 +9,7 @@ import time
 
 from ..contours import as_number
 from ..model import Cancelled, ClusterError, InputError, OutputError, ParameterError
+from ..progress import TimeLeft
 from ..runsafety import Interrupted, signals_as_interrupt, stop_signal
 
 
@@ -104,6 +105,7 @@ class Progress:
         self.partial: dict = {}
         self.t0 = self.last = time.perf_counter()
         self.last_done = 0
+        self.left = TimeLeft(levels, vertices)
         if not quiet and getattr(self.stream, "isatty", lambda: False)():
             try:
                 from tqdm import tqdm
@@ -129,6 +131,7 @@ class Progress:
             n = int(getattr(getattr(result, "report", None), "input_samples", 0) or 0)
         self.seen += n
         partial = self.partial.pop(done - 1, 0)
+        self.left.update(done, n)
         if self.quiet:
             return
         if self.bar is not None:
@@ -138,10 +141,7 @@ class Progress:
         now = time.perf_counter()
         tenth = 10 * done // total > 10 * self.last_done // total
         if done == total or tenth or now - self.last >= self.every:
-            rate = self.seen / max(now - self.t0, 1e-9)
-            left = (self.vertices - self.seen) / rate if rate > 0 and done < total else 0.0
-            self.log(f"levels {done}/{total}, {self.seen:,} vertices, {rate:,.0f} vertices/s"
-                     + (f", about {left:.0f} s left" if done < total else ""))
+            self.log(self.left.line())
             self.last, self.last_done = now, done
 
     def stage(self, level: int, fraction: float, vertices: int | None = None) -> None:
