@@ -436,3 +436,33 @@ def test_a_geopackage_view_is_read_whole(tmp_path):
     _view(path, "SELECT 10 - fid AS fid, geom, elev FROM c")
     assert isinstance(stream.open_source(path, layer="v"), ContoursSource)
     assert isinstance(stream.open_source(path, layer="c"), stream.StreamSource)
+
+
+def test_geopackage_appends_do_not_wait_for_the_disk_and_the_option_is_restored(tmp_path, monkeypatch):
+    """The writer's appends run with OGR_SQLITE_SYNCHRONOUS=OFF (a sync per transaction was
+    half of the write), the option is as it was after each, and the file is whole."""
+    import pyogrio
+    from terrain_skeleton.core.io.output import GeoPackageWriter
+    from terrain_skeleton.core.io.tables import Column, Table
+    seen = []
+    real = pyogrio.write_arrow
+
+    def spy(*args, **kwargs):
+        seen.append(pyogrio.get_gdal_config_option("OGR_SQLITE_SYNCHRONOUS"))
+        return real(*args, **kwargs)
+    monkeypatch.setattr(pyogrio, "write_arrow", spy)
+    pyogrio.set_gdal_config_options({"OGR_SQLITE_SYNCHRONOUS": "NORMAL"})
+    try:
+        path = tmp_path / "out.gpkg"
+        k = 30
+        coords = np.column_stack([np.arange(k, dtype=float), np.zeros(k), np.ones(k)])
+        with GeoPackageWriter(str(path), None, ("spheres",), batch=10) as w:
+            for part in range(3):
+                w.write(Table("spheres", coords + part, np.arange(k + 1),
+                              (Column("radius", np.full(k, 1.0)), Column("layer", np.full(k, part)))))
+            assert pyogrio.get_gdal_config_option("OGR_SQLITE_SYNCHRONOUS") == "NORMAL"
+        assert seen and set(seen) == {False}            # (pyogrio reads OFF as False)
+        assert pyogrio.get_gdal_config_option("OGR_SQLITE_SYNCHRONOUS") == "NORMAL"
+        assert pyogrio.read_info(str(path), layer="spheres")["features"] == 3 * k
+    finally:
+        pyogrio.set_gdal_config_options({"OGR_SQLITE_SYNCHRONOUS": None})

@@ -2,6 +2,8 @@
 vector output: bulk appends to a file that replaces its target only when complete."""
 from __future__ import annotations
 
+import contextlib
+import os
 import warnings
 
 import numpy as np
@@ -170,7 +172,7 @@ class GeoPackageWriter:
         self._pending_n[name] = 0
         append = name in self._created
         options = {"SPATIAL_INDEX": "YES" if self.spatial_index else "NO"}
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _unsynced(self._pyogrio):
             warnings.filterwarnings("ignore", message=".*crs.*was not provided")
             if self._arrow is not None:
                 self._write_arrow(table, append, options)
@@ -212,12 +214,37 @@ class GeoPackageWriter:
         def finish():
             for name in self.layers:
                 self._flush(name)
+            # the appends did not wait for the disk (_unsynced): the file is on it once, here
+            fd = os.open(self._tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
             self._file.commit()
         self._guarded(finish)
 
     def abort(self) -> None:
         """Remove the temporary file (an earlier ``path`` stays as it was)."""
         self._file.discard()
+
+
+@contextlib.contextmanager
+def _unsynced(pyogrio):
+    """SQLite's appends without waiting for the disk (``OGR_SQLITE_SYNCHRONOUS=OFF``) for one
+    write call, the option as it was afterwards: each append is a transaction, and its sync cost
+    about 30 ms, half of the whole write of a million arcs. The file is a temporary one that a
+    failure removes; :meth:`GeoPackageWriter.close` syncs it once before moving it into place."""
+    name = "OGR_SQLITE_SYNCHRONOUS"
+    try:
+        before = pyogrio.get_gdal_config_option(name)
+        pyogrio.set_gdal_config_options({name: "OFF"})
+    except AttributeError:                  # a pyogrio without config options: synced appends
+        yield
+        return
+    try:
+        yield
+    finally:
+        pyogrio.set_gdal_config_options({name: before})
 
 
 def write_tables(tables, path: str, crs_wkt: str | None, layers=LAYER_NAMES, **options) -> None:
