@@ -28,6 +28,13 @@ def signature(tables):
     return out
 
 
+def by_layer(writer):
+    """Each layer's features as one table, in the order written: what a file holds (with
+    workers a level's arcs may come after a later level's skeleton; each layer is in level order)."""
+    from terrain_skeleton.core.io.tables import concat_tables
+    return signature([concat_tables(writer.layer(n)) for n in sorted({t.name for t in writer.tables})])
+
+
 def same_tables(a, b):
     assert len(a) == len(b)
     for (na, ca, oa, fa), (nb, cb, ob, fb) in zip(a, b):

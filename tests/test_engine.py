@@ -16,7 +16,7 @@ from terrain_skeleton.core.levels import build_layers
 from terrain_skeleton.core.skeleton.run import compute_skeleton, run_skeleton
 from terrain_skeleton.core.source import ContoursSource
 
-from collect import Collect, assert_same_files, read_back, same_tables, signature
+from collect import Collect, assert_same_files, by_layer, read_back, same_tables, signature
 
 HERE = os.path.dirname(__file__)
 DEMO = os.path.join(HERE, "..", "data", "baranja_contours_10m.gpkg")
@@ -64,8 +64,10 @@ def test_workers_give_identical_output(demo, serial):
     w1, r1 = serial
     w2 = Collect()
     r2 = run_skeleton(ContoursSource(demo), Params(), w2, workers=2, spheres=True)
-    same_tables(signature(w1.tables), signature(w2.tables))
+    same_tables(by_layer(w1), by_layer(w2))
     assert r1 == r2
+    z_upper = np.concatenate([t.columns[0].values for t in w2.layer("arcs")])
+    assert (np.diff(z_upper) >= 0).all()                 # the arcs in level order
 
 
 def test_dask_local_cluster_gives_identical_output(demo, serial):
@@ -76,7 +78,7 @@ def test_dask_local_cluster_gives_identical_output(demo, serial):
         w3 = Collect()
         r3 = run_skeleton(ContoursSource(demo), Params(), w3, scheduler=cluster.scheduler_address,
                           spheres=True)
-    same_tables(signature(w1.tables), signature(w3.tables))
+    same_tables(by_layer(w1), by_layer(w3))
     assert r1 == r3
 
 

@@ -1,11 +1,13 @@
 """The engine: stream levels through the per-level stage and write results as they come.
 
 SPEC §1, §10, §11, §13. Level *i* is processed with the raw contour layers of *i − 1* and *i + 1*
-at hand (a window of three); arcs (*i*, *i − 1*) and spheres (*i − 1*, *i*) are emitted as soon as
-both level results exist, and every result is handed to the writer in level order, so the
-output is the same (features, order, fids) whether the levels run in this process, in worker
-processes or on a Dask cluster. Only the window of raw layers, the levels in flight and the
-previous level's result are held: memory follows the largest level, not the dataset.
+at hand (a window of three); arcs (*i*, *i − 1*) and spheres (*i − 1*, *i*) are made as soon as
+both level results exist, where the levels are made (in this process, by the worker processes
+or on the Dask cluster: the runner's own process only writes), and every layer gets its
+features in level order, so the output is the same (features, order, fids) whether the levels
+run in this process, in worker processes or on a Dask cluster. Only the window of raw layers,
+the levels in flight and the previous level's result are held: memory follows the largest
+level, not the dataset.
 
     report = run_skeleton(source, params, writer, workers=2)
 
@@ -63,6 +65,26 @@ def compute_level(task: LevelTask, check=None, progress=None) -> LayerResult:
     return process_layer(task.layer, task.params, context_of(task), check=check, progress=progress)
 
 
+def link_levels(upper: LayerResult, lower: LayerResult, spheres: bool, sphere_factor: float):
+    """The arcs from level ``upper`` to the level below it and (``spheres``) the spheres of the
+    level below (SPEC §10, §11, §15), where the levels were computed: in this process, a
+    worker process or on Dask.
+
+    Returns
+    -------
+    (arcs, kept vertices without an arc, spheres or None, degenerate spheres left out,
+    ((stage, seconds), ...))
+    """
+    clock = StageClock()
+    arcs, lost = layer_arcs_counted(upper, lower)
+    clock.lap("arcs")
+    sph, flat = None, 0
+    if spheres:
+        sph, flat = layer_spheres_counted(lower, upper, sphere_factor)
+        clock.lap("spheres")
+    return arcs, lost, sph, flat, clock.items()
+
+
 # --------------------------------------------------------------------------------------------
 # executors: serial, processes, Dask
 
@@ -76,6 +98,10 @@ class SerialExecutor:
         progress = None if stage is None else (
             lambda fraction: stage(task.layer.index, fraction, len(task.layer.xy)))
         return _Done(compute_level(task, check=self.check, progress=progress))
+
+    @staticmethod
+    def submit_links(upper, upper_future, lower, lower_future, *args):
+        return _Done(link_levels(upper, lower, *args))
 
     @staticmethod
     def result(future):
@@ -92,6 +118,10 @@ class _Done:
     def result(self):
         return self.value
 
+    @staticmethod
+    def done():
+        return True
+
 
 class ProcessExecutor:
     def __init__(self, workers):
@@ -101,6 +131,10 @@ class ProcessExecutor:
 
     def submit(self, task):
         return self.pool.submit(compute_level, task)
+
+    def submit_links(self, upper, upper_future, lower, lower_future, *args):
+        # (what the arcs and spheres need of the upper level; the lower one is such already)
+        return self.pool.submit(link_levels, _for_neighbours(upper), lower, *args)
 
     @staticmethod
     def result(future):
@@ -163,6 +197,10 @@ class DaskExecutor:
     def submit(self, task):
         return self.client.submit(compute_level, task, pure=False)
 
+    def submit_links(self, upper, upper_future, lower, lower_future, *args):
+        # the levels' results stay on the cluster: the task takes their futures
+        return self.client.submit(link_levels, upper_future, lower_future, *args, pure=False)
+
     def result(self, future):
         """The level's result; a scheduler or connection lost on the way is a ClusterError."""
         import asyncio
@@ -185,6 +223,29 @@ class DaskExecutor:
 # the run
 
 @dataclass(frozen=True)
+class LevelLinks:
+    """The arcs from one level to the level below and the spheres of the level below.
+
+    Attributes
+    ----------
+    bases : (branch, node) id bases of the upper level (ids are unique over the run, SPEC §15)
+    below_bases : the same of the level below
+    arcs : the arcs, ``lost_arcs`` the kept vertices of the upper level left without one
+    spheres : the spheres of the level below (None when not asked for), ``degenerate`` those
+        left out as flat
+    seconds : ((stage, seconds), ...) of the arcs and spheres, wherever they were made
+    """
+
+    bases: tuple
+    below_bases: tuple
+    arcs: Arcs
+    lost_arcs: int = 0
+    spheres: Spheres | None = None
+    degenerate: int = 0
+    seconds: tuple = ()
+
+
+@dataclass(frozen=True)
 class LevelProducts:
     """What the run gives for one level, in level order (local coordinates).
 
@@ -192,23 +253,23 @@ class LevelProducts:
     ----------
     result : the level's :class:`~..model.LayerResult`
     bases : (branch, node) id bases of this level (ids are unique over the run, SPEC §15)
-    below_bases : the same of the level below ((0, 0) for the first level)
-    arcs : arcs to the level below (None for the first level), ``lost_arcs`` the kept vertices
-        left without one
-    spheres : the spheres of the level below (None for the first level or when not asked
-        for), ``degenerate`` those left out as flat
-    seconds : ((stage, seconds), ...) the runner's own process spent on this level: reading
-        levels, computing levels here or waiting for the workers, arcs, spheres
+    links : the :class:`LevelLinks` made since the previous level's products, in level order:
+        with workers the arcs between a level and the one below are made by the workers too,
+        and come with a later level's products (each pair once, in order; all by the last)
+    seconds : ((stage, seconds), ...) the runner's own process spent since the previous level:
+        reading levels, waiting for the workers; serially also the arcs and spheres (in the
+        links' seconds)
     """
 
     result: LayerResult
     bases: tuple
-    below_bases: tuple
-    arcs: Arcs | None = None
-    lost_arcs: int = 0
-    spheres: Spheres | None = None
-    degenerate: int = 0
+    links: tuple = ()
     seconds: tuple = ()
+
+
+#: with workers, a level's links wait for at most this many later levels' results before the
+#: runner waits for them (their futures hold no result in this process)
+LINKS_AHEAD = 4
 
 
 def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None, spheres: bool = False,
@@ -247,8 +308,9 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
     branch_base = node_base = 0          # ids are unique over the run (SPEC §15)
     prev_bases = (0, 0)
     pending: collections.deque = collections.deque()   # futures of levels in flight, in level order
+    links: collections.deque = collections.deque()     # (future, bases, below bases), level order
     window: dict = {}                    # raw layers read and still needed
-    prev = None
+    prev = prev_future = None
     ok = False
     clock = StageClock()
     # with workers the time between the runner's stages is spent waiting for them; serially it
@@ -281,25 +343,27 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
         feed()
         while pending:
             check()
-            res = ex.result(pending.popleft())
+            future = pending.popleft()
+            res = ex.result(future)
             feed()
             idle()
             bases = (branch_base, node_base)
-            arcs = sph = None
-            lost = flat = 0
             if prev is not None:
-                arcs, lost = layer_arcs_counted(res, prev)
-                clock.lap("arcs")
-                if spheres:
-                    sph, flat = layer_spheres_counted(prev, res, params.sphere_factor)
-                    clock.lap("spheres")
+                links.append((ex.submit_links(res, future, prev, prev_future, spheres, params.sphere_factor),
+                              bases, prev_bases))
+                clock.skip()            # (serially: the links' own seconds)
+            done = []
+            while links and (links[0][0].done() or len(links) > LINKS_AHEAD or not pending):
+                link, b, bb = links.popleft()
+                done.append(LevelLinks(b, bb, *ex.result(link)))
+                idle()
             seconds, clock.seconds = clock.items(), {}
-            yield LevelProducts(res, bases, prev_bases, arcs, lost, sph, flat, seconds)
+            yield LevelProducts(res, bases, tuple(done), seconds)
             clock.skip()
             prev_bases = bases
             branch_base += len(res.kept) + len(res.pruned)
             node_base += len(res.nodes)
-            prev = _for_neighbours(res)
+            prev, prev_future = _for_neighbours(res), future
         check()
         ok = True
     finally:
@@ -429,14 +493,15 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
             for name in ("skeleton", "pruned"):
                 writer.write(branch_table(name, res, origin, *bases))
             writer.write(crust_table(res, origin))
-            if out.arcs is not None:
-                n_arcs += len(out.arcs.upper)
-                dropped += out.lost_arcs
-                writer.write(arc_table(out.arcs, origin, bases, out.below_bases))
-            if out.spheres is not None:
-                n_spheres += len(out.spheres.radius)
-                degenerate += out.degenerate
-                writer.write(sphere_table(out.spheres, origin))
+            for link in out.links:      # (each layer gets its features in level order)
+                add_seconds(seconds, link.seconds)
+                n_arcs += len(link.arcs.upper)
+                dropped += link.lost_arcs
+                writer.write(arc_table(link.arcs, origin, link.bases, link.below_bases))
+                if link.spheres is not None:
+                    n_spheres += len(link.spheres.radius)
+                    degenerate += link.degenerate
+                    writer.write(sphere_table(link.spheres, origin))
             writer.write(node_table(res, origin, bases[1]))
             clock.lap("output")
             if builder is not None:
@@ -483,12 +548,12 @@ def compute_skeleton(source, params: Params, *, workers: int = 1, spheres: bool 
                                             cancelled=cancelled, domain=domain)) as stream:
         for done, out in enumerate(stream, start=1):
             results.append(out.result)
-            if out.arcs is not None:
-                arcs.append(out.arcs)
-                dropped += out.lost_arcs
-            if out.spheres is not None:
-                found.append(out.spheres)
-                degenerate += out.degenerate
+            for link in out.links:
+                arcs.append(link.arcs)
+                dropped += link.lost_arcs
+                if link.spheres is not None:
+                    found.append(link.spheres)
+                    degenerate += link.degenerate
             if progress:
                 progress(done, total, float(len(out.result.samples)))
     return Result(results, _concat(arcs, Arcs, NO_ARCS), _concat(found, Spheres, NO_SPHERES),
