@@ -100,6 +100,19 @@ def clear_of_segments(pts: np.ndarray, need: np.ndarray, a: np.ndarray, b: np.nd
     clear at once; else the candidates' exact distances decide, k doubling as needed."""
     pts = np.asarray(pts, dtype=float).reshape(-1, 2)
     need = np.broadcast_to(np.asarray(need, dtype=float), (len(pts),))
+    if len(pts) > CLEAR_CELLS ** 2:
+        # most discs lie far inside: a cell's clearance bounds that of every point in it
+        sure = _clear_by_cells(pts, need, a, b)
+        ok = np.ones(len(pts), dtype=bool)
+        rest = np.flatnonzero(~sure)
+        if len(rest):
+            ok[rest] = _clear_exact(pts[rest], need[rest], a, b)
+        return ok
+    return _clear_exact(pts, need, a, b)
+
+
+def _clear_exact(pts: np.ndarray, need: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`clear_of_segments` by the distances themselves."""
     if len(a) <= BRUTE_SEGMENTS or len(pts) == 0:
         return _nearest_brute(pts, a, b)[0] >= need
     tree, owner, half = _pieces(a, b)
@@ -122,6 +135,26 @@ def clear_of_segments(pts: np.ndarray, need: np.ndarray, a: np.ndarray, b: np.nd
         todo = todo[~bad & ~seen_all]
         kk = min(2 * kk, n)
     return ok
+
+
+#: clear_of_segments first bounds the clearance on a grid of this many cells a side
+CLEAR_CELLS = 64
+
+
+def _clear_by_cells(pts: np.ndarray, need: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) bool: points surely at least ``need`` from every segment, by the cell they lie in:
+    a point is no nearer to a segment than its cell's centre less half the cell's diagonal
+    (less a margin far above the rounding of the distances), so each one passed here passes
+    the exact test too; the others are left to it."""
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    size = np.maximum((hi - lo) / CLEAR_CELLS, 1e-300)
+    cell = np.minimum(((pts - lo) / size).astype(np.int64), CLEAR_CELLS - 1)
+    gx, gy = np.meshgrid(np.arange(CLEAR_CELLS), np.arange(CLEAR_CELLS), indexing="ij")
+    centres = lo + (np.column_stack([gx.ravel(), gy.ravel()]) + 0.5) * size
+    span = float(np.hypot(*(np.maximum(hi, a.max(axis=0)) - np.minimum(lo, a.min(axis=0)))))
+    margin = 0.5 * float(np.hypot(*size)) * (1.0 + 1e-9) + 1e-9 * span
+    bound = nearest_segment(centres, a, b)[0] - margin
+    return bound[cell[:, 0] * CLEAR_CELLS + cell[:, 1]] >= need
 
 
 def _lowest_argmin(r, seg):

@@ -462,3 +462,21 @@ def test_nearest_segment_and_clearance_equal_the_brute_force(seed):
     assert np.array_equal(got_d, d) and np.array_equal(got_i, i)
     need = d * rng.choice([0.5, 1 - 1e-9, 1.0, 1 + 1e-9, 2.0], len(d))
     assert np.array_equal(clear_of_segments(pts, need, a, b), d >= need)
+
+
+@pytest.mark.parametrize("segments", [24, 900])
+def test_clearance_of_many_points_equals_the_brute_force(segments):
+    """Past 64 x 64 points the clearance is first bounded cell by cell (a point is no nearer
+    than its cell's centre less half a diagonal); the answers stay the brute force's, also
+    for clearances asked within 1e-9 of the exact distance."""
+    from terrain_skeleton.core.domain import clear_of_segments
+    rng = np.random.default_rng(segments)
+    t = np.sort(rng.uniform(0, 2 * np.pi, segments))
+    ring = np.column_stack([3e4 * np.cos(t), 2e4 * np.sin(t)]) + 5e5
+    a, b = ring, np.roll(ring, -1, axis=0)
+    pts = 5e5 + rng.uniform(-1, 1, (20_000, 2)) * [2.2e4, 1.5e4]
+    d, _ = _brute_nearest(pts, a, b)
+    for need in (d * rng.choice([0.5, 1 - 1e-9, 1.0, 1 + 1e-9, 2.0], len(d)), rng.uniform(0, 50.0, len(d))):
+        got = clear_of_segments(pts, need, a, b)
+        assert np.array_equal(got, d >= need)
+    assert got.mean() > 0.9                         # most of them far inside
