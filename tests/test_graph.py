@@ -334,7 +334,7 @@ def test_skeleton_edges_cross_gabriel_contours_only_at_suspect_vertices():
     from terrain_skeleton.core.skeleton.skeleton import crossing_suspects, skeleton_graph
     rng = np.random.default_rng(1)
     crossings = 0
-    for trial in range(12):
+    for _ in range(12):
         start = np.array([31007.42123637, 29621.25])
         step = np.array([0.52550882, -11.25]) * rng.uniform(0.5, 2.0)
         line = start + np.arange(40)[:, None] * step

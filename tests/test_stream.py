@@ -442,6 +442,7 @@ def test_geopackage_appends_do_not_wait_for_the_disk_and_the_option_is_restored(
     """The writer's appends run with OGR_SQLITE_SYNCHRONOUS=OFF (a sync per transaction was
     half of the write), the option is as it was after each, and the file is whole."""
     import pyogrio
+
     from terrain_skeleton.core.io.output import GeoPackageWriter
     from terrain_skeleton.core.io.tables import Column, Table
     seen = []
