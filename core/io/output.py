@@ -231,9 +231,10 @@ class GeoPackageWriter:
 @contextlib.contextmanager
 def _unsynced(pyogrio):
     """SQLite's appends without waiting for the disk (``OGR_SQLITE_SYNCHRONOUS=OFF``) for one
-    write call, the option as it was afterwards: each append is a transaction, and its sync cost
-    about 30 ms, half of the whole write of a million arcs. The file is a temporary one that a
-    failure removes; :meth:`GeoPackageWriter.close` syncs it once before moving it into place."""
+    write call, the option as it was afterwards: each append is a transaction, and a sync per
+    transaction is a large share of the write (docs/performance.md). The file is a temporary
+    one that a failure removes; :meth:`GeoPackageWriter.close` syncs it once before moving it
+    into place."""
     name = "OGR_SQLITE_SYNCHRONOUS"
     try:
         before = pyogrio.get_gdal_config_option(name)

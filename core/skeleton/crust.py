@@ -83,8 +83,8 @@ class Triangulation:
 
     def _barycentric_transforms(self) -> None:
         """Give qhull's point location its barycentric transforms, computed here with numpy
-        (scipy computes them one triangle at a time, about a second per level of refined
-        samples); a scipy without the slot computes its own."""
+        (scipy computes them one triangle at a time through LAPACK, far slower on a level of
+        refined samples: docs/performance.md); a scipy without the slot computes its own."""
         d = self.delaunay
         if getattr(d, "_transform", 0) is not None:
             return
