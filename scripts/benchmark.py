@@ -127,13 +127,19 @@ def floor_of(path, field):
     return t, n
 
 
-def staged(path, field, out):
-    """The whole run in this process, one worker, to a GeoPackage: (seconds, stage -> seconds,
-    levels)."""
+def staged(path, field, out, workers=1):
+    """The whole run in this process, ``workers`` workers, to a GeoPackage: (seconds, stage ->
+    seconds, levels). With workers the levels' stages are summed over the worker processes and
+    the runner's own (reading, waiting for workers, structure lines, output) are its wall
+    time."""
     from terrain_skeleton.core import Params
     from terrain_skeleton.core.skeleton.run import run_skeleton
-    report, t = timed(lambda: run_skeleton(path, Params(), out, elevation_field=field))
+    report, t = timed(lambda: run_skeleton(path, Params(), out, elevation_field=field, workers=workers))
     return t, report.stage_seconds(), len(report.levels)
+
+
+#: the stages the runner's own process spends with workers (the rest is in the workers)
+RUNNER_STAGES = ("read", "waiting for workers", "structure", "output")
 
 
 #: stages of the run that are not its computing
@@ -212,9 +218,10 @@ def closed_peers(path, field):
     return out
 
 
-def peers(path, field, tmp):
+def peers(path, field, tmp, centerline=True, grass_budget=None):
     """Seconds of each peer on the closed contours of :data:`PEER_LEVELS` levels, and ours on
-    the same polygons."""
+    the same polygons (``centerline``: also centerline.Centerline; GRASS within
+    ``grass_budget`` seconds, default :data:`GRASS_BUDGET`)."""
     import shapely
     polys = closed_polygons(path, field, max_levels=PEER_LEVELS)
     rings = [(z, p) for z, ps in polys.items() for p in ps]
@@ -227,6 +234,8 @@ def peers(path, field, tmp):
     except ImportError:
         out["pygeoops"] = None
     try:
+        if not centerline:
+            raise ImportError
         from centerline.geometry import Centerline
 
         def cl():
@@ -238,7 +247,8 @@ def peers(path, field, tmp):
         _, out["centerline"] = timed(cl)
     except ImportError:
         out["centerline"] = None
-    out["grass"] = grass_voronoi(polys, tmp) if shutil.which("grass") else None
+    out["grass"] = grass_voronoi(polys, tmp, GRASS_BUDGET if grass_budget is None else grass_budget) \
+        if shutil.which("grass") else None
     if isinstance(out["grass"], list):
         # the levels GRASS did within its budget, and ours on those levels alone
         done = list(polys)[:len(out["grass"])]
@@ -388,6 +398,10 @@ def main(argv=None):
     ap.add_argument("--peers", action="store_true",
                     help="time pygeoops on every set's closed contours, centerline and GRASS on Jacksboro")
     ap.add_argument("--no-dask", action="store_true", help="leave out the run on a local Dask cluster")
+    ap.add_argument("--no-centerline", action="store_true",
+                    help="leave out centerline.Centerline among the peers (about 20 minutes on its levels)")
+    ap.add_argument("--grass-budget", type=float, default=GRASS_BUDGET,
+                    help="seconds of GRASS v.voronoi after which it starts no further level")
     ap.add_argument("--only", nargs="*", help="names of the sets to run")
     ap.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "terrain_skeleton_bench"))
     ap.add_argument("--results", default=os.path.join(ROOT, "bench", "results"))
@@ -414,10 +428,11 @@ def main(argv=None):
             t_floor, n = floor_of(path, field)
             t_staged, stages, levels = staged(path, field, out)
             t_compute = t_staged - sum(stages.get(k, 0.0) for k in IO_STAGES)
+            t_staged_n, stages_n, _ = staged(path, field, out, cores) if cores > 1 else (None, None, None)
             t1, rss1 = child(cli_cmd(path, field, out, 1))
             tn, rssn = child(cli_cmd(path, field, out, cores))
             row = dict(set=name, vertices=n, levels=levels, floor=t_floor, compute=t_compute, staged=t_staged,
-                       stages=stages, whole1=t1, wholeN=tn, rss1=rss1, rssN=rssn)
+                       stages=stages, stagedN=t_staged_n, stagesN=stages_n, whole1=t1, wholeN=tn, rss1=rss1, rssN=rssn)
             if dask:
                 row["dask"], _ = child(cli_cmd(path, field, out, 1) + ["--scheduler", dask])
             if a.qgis:
@@ -434,7 +449,8 @@ def main(argv=None):
         jb = [s for s in sets if s[0].startswith("jacksboro")]
         if jb:
             with tempfile.TemporaryDirectory(dir=a.cache) as d:
-                peer = peers(jb[0][1], jb[0][2], d)
+                peer = peers(jb[0][1], jb[0][2], d, centerline=not a.no_centerline,
+                             grass_budget=a.grass_budget)
             print(peer)
     print(_save(rows, cores, peer, a.results))
     return 0
@@ -459,7 +475,7 @@ def _line(r, cores):
 #: the stages of the stage table, in the run's order; a stage the engine reports that is not
 #: here (a new one) comes after them
 STAGE_ORDER = ("read", "contours", "medial sampling", "crust", "triangulation", "skeleton", "faces",
-               "bounded edges", "branches", "arcs", "spheres", "output")
+               "bounded edges", "branches", "arcs", "spheres", "structure", "output")
 
 
 def _markdown(rows, cores, peer):
@@ -493,6 +509,20 @@ def _markdown(rows, cores, peer):
         for r in staged:
             cells = [f"{r['stages'].get(k, 0.0) / r['floor']:.2f}" for k in names]
             out.append(f"| {r['set']} | " + " | ".join(cells) + f" | {r['staged'] / r['floor']:.2f}× |")
+    staged_n = [r for r in rows if r.get("stagesN")]
+    if staged_n:
+        out += ["", f"The same run with {cores} workers: the runner's own process (wall time, as multiples of "
+                "the floor; it reads the levels, writes, and makes the structure lines) and the levels' "
+                "stages summed over the workers; the runner is the bottleneck when it seldom waits.", "",
+                "| set | " + " | ".join(RUNNER_STAGES) + " | runner busy | levels' stages in the workers | run |",
+                "|" + "---|" * (len(RUNNER_STAGES) + 4)]
+        for r in staged_n:
+            st, fl = r["stagesN"], r["floor"]
+            own = [st.get(k, 0.0) for k in RUNNER_STAGES]
+            busy = sum(own) - st.get("waiting for workers", 0.0)
+            work = sum(v for k, v in st.items() if k not in RUNNER_STAGES)
+            out.append(f"| {r['set']} | " + " | ".join(f"{v / fl:.2f}" for v in own)
+                       + f" | {busy / r['stagedN']:.0%} of the run | {work / fl:.2f} | {r['stagedN'] / fl:.2f}× |")
     closed = [r for r in rows if r.get("closed")]
     if closed:
         out += ["", "On every closed contour of a set alone (as polygons): our whole skeleton (every level, "
