@@ -346,12 +346,37 @@ class SegmentGrid:
         return out
 
     def _crosses(self, a, b, qlen, live, out):
-        """:meth:`crosses` of the queries ``live`` (of non-zero length) into ``out``."""
+        """:meth:`crosses` of the queries ``live`` (of non-zero length) into ``out``.
+
+        The pieces (those :func:`_cut` makes) are made and tested in waves by their place
+        from the nearer end of their query: its first and last pieces, then the next two from
+        each end, the next four, ...; a query found crossing has no further wave. The exact
+        test is on whole segments, so the answers are those of all pieces at once, and a query
+        that crosses near an end (an arc leaving its ring) costs a few pieces, not all."""
+        pieces = np.maximum(1, np.ceil(qlen[live] / self.h).astype(np.int64))
+        ranks = (pieces + 1) // 2                # places 0 .. ranks - 1 from the nearer end
+        todo = np.arange(len(live))
+        first, width = 0, 1
+        while len(todo):
+            k = np.minimum(first + width, ranks[todo]) - first
+            at = np.repeat(todo, k)
+            front = first + np.arange(len(at)) - np.repeat(np.cumsum(k) - k, k)
+            back = pieces[at] - 1 - front
+            two = back != front
+            rel = np.concatenate([front, back[two]])
+            at = np.concatenate([at, at[two]])
+            n, owner = pieces[at], live[at]
+            d = b[owner] - a[owner]
+            pa = a[owner] + (rel / n)[:, None] * d
+            pb = a[owner] + ((rel + 1) / n)[:, None] * d
+            self._pieces_cross(a, b, qlen, owner, np.minimum(pa, pb), np.maximum(pa, pb), out)
+            first, width = first + width, 2 * width
+            todo = todo[(ranks[todo] > first) & ~out[live[todo]]]
+
+    def _pieces_cross(self, a, b, qlen, q_owner, qlo, qhi, out):
+        """Set ``out`` for the queries ``q_owner`` whose pieces (boxes ``qlo``-``qhi``) meet a
+        segment."""
         h = self.h
-        q_owner, qa, qb = _cut(a[live], b[live], qlen[live], h)
-        q_owner = live[q_owner]
-        qlo, qhi = np.minimum(qa, qb), np.maximum(qa, qb)
-        del qa, qb
         # pieces whose boxes, widened by more than the on-line tolerance and the rounding of
         # the cuts, do not overlap cannot meet
         margin = (ON_LINE * qlen[q_owner] + 1e-9 * h)[:, None]
@@ -374,9 +399,9 @@ class SegmentGrid:
         del around
         bounds = np.searchsorted(np.cumsum(per_piece), np.arange(1, total // PAIRS_PER_CHUNK + 1) * PAIRS_PER_CHUNK)
         for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(q_owner)]])):
-            if hi > lo:
-                self._hits(a, b, q_owner[lo:hi], qlo[lo:hi], qhi[lo:hi],
-                           self._around(cell_lo[lo:hi], cell_hi[lo:hi]), out)
+            at = np.arange(lo, hi)[~out[q_owner[lo:hi]]]       # (queries found crossing are done)
+            if len(at):
+                self._hits(a, b, q_owner[at], qlo[at], qhi[at], self._around(cell_lo[at], cell_hi[at]), out)
 
     def _around(self, cell_lo, cell_hi):
         """For each of the 3 × 3 cell offsets: the pieces whose widened box touches that cell

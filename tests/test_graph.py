@@ -289,8 +289,50 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
 
 # --- the kernels of the graph stage against brute force ---------------------------------------
 
+def _crossing_truth(a, b, sa, sb):
+    """Brute force over all pairs: does each query a-b cross a segment sa-sb, properly or
+    through a vertex of one (within 1e-7 of the query's length)?"""
+    from terrain_skeleton.core.geometry import cross2
+    p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
+    proper = (cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0) \
+        & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)
+    through = np.zeros_like(proper)
+    for v in (p3, p4):                             # a contour vertex inside the query segment
+        t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
+        foot = p1 + t[..., None] * (p2 - p1)
+        through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-7 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
+            & (t > 0) & (t < 1)
+    return (proper | through).any(axis=1)
+
+
+def test_segment_grid_long_queries_against_all_pairs():
+    """Queries of hundreds of grid pieces, crossing anywhere along them (near an end, in the
+    middle, through a vertex) or nowhere: the same answers as all pairs."""
+    from terrain_skeleton.core.geometry import SegmentGrid
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        k, s = rng.integers(1, 120), rng.integers(1, 300)
+        sc = rng.uniform(1.0, 1e4)
+        sa = rng.uniform(size=(s, 2)) * sc + 1e5
+        sb = sa + rng.normal(size=(s, 2)) * sc * 0.02
+        a = rng.uniform(size=(k, 2)) * sc + 1e5
+        b = rng.uniform(size=(k, 2)) * sc + 1e5
+        m = min(4, k)
+        if trial % 3 == 1:
+            # through a segment's vertex, somewhere inside the query
+            t = rng.uniform(0.05, 0.95, size=m)[:, None]
+            v = sa[np.arange(m) % s]
+            a[:m] = v - t * (b[:m] - a[:m])
+            b[:m] = a[:m] + (v - a[:m]) / t
+        grid = SegmentGrid(sa, sb, sc * rng.uniform(0.002, 0.05))
+        want = _crossing_truth(a, b, sa, sb)
+        if trial % 3 == 1:
+            assert want[:m].all()
+        np.testing.assert_array_equal(grid.crosses(a, b), want)
+
+
 def test_crosses_segments_against_all_pairs():
-    from terrain_skeleton.core.geometry import cross2, crosses_segments
+    from terrain_skeleton.core.geometry import crosses_segments
     rng = np.random.default_rng(2)
     for trial in range(120):
         k, s = rng.integers(1, 150), rng.integers(1, 200)
@@ -306,16 +348,7 @@ def test_crosses_segments_against_all_pairs():
             # queries through contour vertices (arcs along a grid line of grid-derived contours)
             a[:m, 0] = b[:m, 0] = sa[np.arange(m) % s, 0]
             a[:m, 1], b[:m, 1] = sa[np.arange(m) % s, 1] - 1.0, sa[np.arange(m) % s, 1] + 2.0
-        p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
-        proper = (cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0) \
-            & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)
-        through = np.zeros_like(proper)
-        for v in (p3, p4):                             # a contour vertex inside the query segment
-            t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
-            foot = p1 + t[..., None] * (p2 - p1)
-            through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-7 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
-                & (t > 0) & (t < 1)
-        want = (proper | through).any(axis=1)
+        want = _crossing_truth(a, b, sa, sb)
         if trial % 4 == 1:
             assert want[:m].all()
         np.testing.assert_array_equal(crosses_segments(a, b, sa, sb), want)
