@@ -235,7 +235,7 @@ def peers(path, field, tmp, centerline=True, grass_budget=None):
         out["pygeoops"] = None
     try:
         if not centerline:
-            raise ImportError
+            raise ModuleNotFoundError("not run (--no-centerline)")
         from centerline.geometry import Centerline
 
         def cl():
@@ -245,10 +245,10 @@ def peers(path, field, tmp, centerline=True, grass_budget=None):
                 except Exception:
                     pass
         _, out["centerline"] = timed(cl)
-    except ImportError:
-        out["centerline"] = None
-    out["grass"] = grass_voronoi(polys, tmp, GRASS_BUDGET if grass_budget is None else grass_budget) \
-        if shutil.which("grass") else None
+    except ImportError as exc:
+        out["centerline"] = str(exc) if not centerline else None
+    out["grass_budget"] = GRASS_BUDGET if grass_budget is None else grass_budget
+    out["grass"] = grass_voronoi(polys, tmp, out["grass_budget"]) if shutil.which("grass") else None
     if isinstance(out["grass"], list):
         # the levels GRASS did within its budget, and ours on those levels alone
         done = list(polys)[:len(out["grass"])]
@@ -544,7 +544,7 @@ def _markdown(rows, cores, peer):
             if isinstance(t, dict):            # GRASS: the levels done within its budget
                 part = "" if t["levels"] == PEER_LEVELS else \
                     (f": the first {t['levels']} of {PEER_LEVELS} levels ({t['vertices']:,} vertices) within its "
-                     f"{GRASS_BUDGET:.0f} s budget; ours on them {t['ours']:.2f} s")
+                     f"{peer.get('grass_budget', GRASS_BUDGET):.0f} s budget; ours on them {t['ours']:.2f} s")
                 out.append(f"| {label}{part} | {t['seconds']:.2f} | {t['seconds'] / t['ours']:.1f}× |")
             else:
                 out.append(f"| {label} | {t} | |" if isinstance(t, str)
