@@ -289,8 +289,50 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
 
 # --- the kernels of the graph stage against brute force ---------------------------------------
 
+def _crossing_truth(a, b, sa, sb):
+    """Brute force over all pairs: does each query a-b cross a segment sa-sb, properly or
+    through a vertex of one (within 1e-7 of the query's length)?"""
+    from terrain_skeleton.core.geometry import cross2
+    p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
+    proper = (cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0) \
+        & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)
+    through = np.zeros_like(proper)
+    for v in (p3, p4):                             # a contour vertex inside the query segment
+        t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
+        foot = p1 + t[..., None] * (p2 - p1)
+        through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-7 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
+            & (t > 0) & (t < 1)
+    return (proper | through).any(axis=1)
+
+
+def test_segment_grid_long_queries_against_all_pairs():
+    """Queries of hundreds of grid pieces, crossing anywhere along them (near an end, in the
+    middle, through a vertex) or nowhere: the same answers as all pairs."""
+    from terrain_skeleton.core.geometry import SegmentGrid
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        k, s = rng.integers(1, 120), rng.integers(1, 300)
+        sc = rng.uniform(1.0, 1e4)
+        sa = rng.uniform(size=(s, 2)) * sc + 1e5
+        sb = sa + rng.normal(size=(s, 2)) * sc * 0.02
+        a = rng.uniform(size=(k, 2)) * sc + 1e5
+        b = rng.uniform(size=(k, 2)) * sc + 1e5
+        m = min(4, k)
+        if trial % 3 == 1:
+            # through a segment's vertex, somewhere inside the query
+            t = rng.uniform(0.05, 0.95, size=m)[:, None]
+            v = sa[np.arange(m) % s]
+            a[:m] = v - t * (b[:m] - a[:m])
+            b[:m] = a[:m] + (v - a[:m]) / t
+        grid = SegmentGrid(sa, sb, sc * rng.uniform(0.002, 0.05))
+        want = _crossing_truth(a, b, sa, sb)
+        if trial % 3 == 1:
+            assert want[:m].all()
+        np.testing.assert_array_equal(grid.crosses(a, b), want)
+
+
 def test_crosses_segments_against_all_pairs():
-    from terrain_skeleton.core.geometry import cross2, crosses_segments
+    from terrain_skeleton.core.geometry import crosses_segments
     rng = np.random.default_rng(2)
     for trial in range(120):
         k, s = rng.integers(1, 150), rng.integers(1, 200)
@@ -306,19 +348,55 @@ def test_crosses_segments_against_all_pairs():
             # queries through contour vertices (arcs along a grid line of grid-derived contours)
             a[:m, 0] = b[:m, 0] = sa[np.arange(m) % s, 0]
             a[:m, 1], b[:m, 1] = sa[np.arange(m) % s, 1] - 1.0, sa[np.arange(m) % s, 1] + 2.0
-        p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
-        proper = (cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0) \
-            & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)
-        through = np.zeros_like(proper)
-        for v in (p3, p4):                             # a contour vertex inside the query segment
-            t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
-            foot = p1 + t[..., None] * (p2 - p1)
-            through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-7 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
-                & (t > 0) & (t < 1)
-        want = (proper | through).any(axis=1)
+        want = _crossing_truth(a, b, sa, sb)
         if trial % 4 == 1:
             assert want[:m].all()
         np.testing.assert_array_equal(crosses_segments(a, b, sa, sb), want)
+
+
+def test_skeleton_edges_cross_gabriel_contours_only_at_suspect_vertices():
+    """SPEC §2: with every contour segment Gabriel, no Voronoi edge crosses one; the skeleton
+    edges a brute-force crossing test flags all start at a vertex crossing_suspects names (a
+    flat triangle's centroid, a collapsed vertex, a clip point), so only those are tested.
+    A straight, evenly sampled contour on the level's hull makes qhull emit flat triangles of
+    collinear samples, whose edges run along the contour."""
+    from terrain_skeleton.core.geometry import cross2, edge_keys
+    from terrain_skeleton.core.model import ContourLayer
+    from terrain_skeleton.core.skeleton.crust import triangulation
+    from terrain_skeleton.core.skeleton.sampling import densify
+    from terrain_skeleton.core.skeleton.skeleton import crossing_suspects, skeleton_graph
+    rng = np.random.default_rng(1)
+    crossings = 0
+    for _ in range(12):
+        start = np.array([31007.42123637, 29621.25])
+        step = np.array([0.52550882, -11.25]) * rng.uniform(0.5, 2.0)
+        line = start + np.arange(40)[:, None] * step
+        centre = line.mean(axis=0) - [250.0, 0.0]
+        parts = [circle(int(rng.integers(6, 40)), r=float(rng.uniform(20, 60)), centre=tuple(centre + [dx, dy]),
+                        rng=rng, noise=0.05) for dx in (-75.0, 75.0) for dy in (-70.0, 70.0)]
+        parts.append(line)
+        xy = np.concatenate(parts)
+        offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])])
+        m = len(parts)
+        layer = ContourLayer(0.0, 0, xy, offsets, np.arange(m) < m - 1, np.arange(m), np.zeros(m, dtype=np.int64))
+        s = densify(layer, 1e-9, 1e-6)
+        assert s.stats["non_gabriel"] == 0
+        tri = triangulation(s.xy)
+        n = len(s.xy)
+        crust = np.isin(edge_keys(tri.p, tri.q, n), edge_keys(s.seg[:, 0], s.seg[:, 1], n))
+        assert crust.sum() == len(s.seg)                   # every segment is a Delaunay edge
+        extent = (s.xy.min(axis=0) + 20.0, s.xy.max(axis=0) - [0.0, 20.0])   # some edges clipped
+        coords, n_tv, vtri, u, v, *_, tri_vertex = skeleton_graph(s, tri, crust, extent, 1e-9)
+        a, b = coords[u][:, None], coords[v][:, None]
+        c, d = s.xy[s.seg[:, 0]][None], s.xy[s.seg[:, 1]][None]
+        o1, o2 = cross2(b - a, c - a), cross2(b - a, d - a)
+        o3, o4 = cross2(d - c, a - c), cross2(d - c, b - c)
+        touch = 1e-9 * np.hypot(*(b - a).transpose(2, 0, 1)) * np.hypot(*(d - c).transpose(2, 0, 1))
+        crossing = ((o1 * o2 <= touch * touch) & (o3 * o4 <= touch * touch)).any(axis=1)
+        suspect = crossing_suspects(tri.radii, vtri, tri_vertex, len(coords))
+        assert not (crossing & ~(suspect[u] | suspect[v])).any()
+        crossings += int(crossing.sum())
+    assert crossings > 0                                   # the flat triangles were there
 
 
 def test_point_location_walk_agrees_with_qhull():
@@ -417,3 +495,21 @@ def test_nearest_segment_and_clearance_equal_the_brute_force(seed):
     assert np.array_equal(got_d, d) and np.array_equal(got_i, i)
     need = d * rng.choice([0.5, 1 - 1e-9, 1.0, 1 + 1e-9, 2.0], len(d))
     assert np.array_equal(clear_of_segments(pts, need, a, b), d >= need)
+
+
+@pytest.mark.parametrize("segments", [24, 900])
+def test_clearance_of_many_points_equals_the_brute_force(segments):
+    """Past 64 x 64 points the clearance is first bounded cell by cell (a point is no nearer
+    than its cell's centre less half a diagonal); the answers stay the brute force's, also
+    for clearances asked within 1e-9 of the exact distance."""
+    from terrain_skeleton.core.domain import clear_of_segments
+    rng = np.random.default_rng(segments)
+    t = np.sort(rng.uniform(0, 2 * np.pi, segments))
+    ring = np.column_stack([3e4 * np.cos(t), 2e4 * np.sin(t)]) + 5e5
+    a, b = ring, np.roll(ring, -1, axis=0)
+    pts = 5e5 + rng.uniform(-1, 1, (20_000, 2)) * [2.2e4, 1.5e4]
+    d, _ = _brute_nearest(pts, a, b)
+    for need in (d * rng.choice([0.5, 1 - 1e-9, 1.0, 1 + 1e-9, 2.0], len(d)), rng.uniform(0, 50.0, len(d))):
+        got = clear_of_segments(pts, need, a, b)
+        assert np.array_equal(got, d >= need)
+    assert got.mean() > 0.9                         # most of them far inside
