@@ -115,12 +115,12 @@ def shared_sets(names: str) -> list[DemSet]:
     for name in (n.strip() for n in names.split(",") if n.strip()):
         if name not in SETS:
             raise BenchError(f"--sets: unknown set {name!r} (known: {', '.join(SETS)})")
-        dem_file, epsg, res, interval = SETS[name]
-        path = os.path.join(SHARED, "dem", dem_file)
+        bench_set = SETS[name]
+        path = os.path.join(SHARED, "dem", bench_set.dem)
         if not os.path.exists(path):
-            print(f"{name}: shared DEM missing ({dem_file}), skipped")
+            print(f"{name}: shared DEM missing ({bench_set.dem}), skipped")
             continue
-        out.append(DemSet(name, path, epsg, res, interval))
+        out.append(DemSet(name, path, bench_set.epsg, bench_set.cell, bench_set.interval))
     return out
 
 

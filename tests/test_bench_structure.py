@@ -233,3 +233,17 @@ def test_a_given_dem_spec(tmp_path):
     assert (ds.name, ds.res, ds.interval) == ("hill_dem_2", 25, 2)
     with pytest.raises(bs.BenchError, match="no such file"):
         bs.given_set(str(tmp_path / "absent.tif"), None, None, set())
+
+
+def test_the_shared_sets_come_from_the_dem_benchmark():
+    """bench_structure takes bench_dem's sets (DEM, UTM zone, cell, interval) by name."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    bench = _load("bench_structure")
+    sets = bench.SETS
+    found = bench.shared_sets("baranja,jacksboro")
+    if not found:
+        pytest.skip("no shared DEMs")
+    by_name = {s.name: s for s in found}
+    b = by_name["baranja"]
+    assert (b.epsg, b.res, b.interval) == (sets["baranja"].epsg, sets["baranja"].cell, sets["baranja"].interval)
+    assert b.path.endswith(sets["baranja"].dem)
