@@ -48,14 +48,15 @@ def check_min_area(min_area: float | None) -> float | None:
 
 class _Graph:
     """Flow nodes added in chunks: position, height (falling along the flow), own area,
-    target (global id, -1: none), and whether the node is a contour vertex."""
+    target (global id, -1: none), whether the node is a contour vertex, its candidates, and
+    the two levels of its band (ordinals in the run, ascending; -1: none)."""
 
     def __init__(self):
         self.chunks = []
         self.segments = []
         self.n = 0
 
-    def add(self, xy, h, area, target, contour: bool, cand=None, segments=None) -> int:
+    def add(self, xy, h, area, target, contour: bool, cand=None, segments=None, levels=(-1, -1)) -> int:
         base = self.n
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         k = CANDIDATES[0]
@@ -64,18 +65,19 @@ class _Graph:
             c[:, :min(k, cand.shape[1])] = cand[:, :k]
         self.chunks.append((xy, np.asarray(h, dtype=float), np.asarray(area, dtype=float),
                             np.asarray(target, dtype=np.int64), np.full(len(xy), contour),
-                            c.astype(np.int64)))
+                            c.astype(np.int64), np.tile(np.asarray(levels, dtype=np.int64), (len(xy), 1))))
         if segments is not None and len(segments):
             self.segments.append(np.asarray(segments, dtype=np.int64))
         self.n += len(xy)
         return base
 
     def arrays(self):
+        """xy, h, area, target, contour, candidates and band levels (n, 2) of every node."""
         if not self.chunks:
             z = np.zeros(0)
             return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool),
-                    np.zeros((0, CANDIDATES[0]), dtype=np.int64))
-        return tuple(np.concatenate([c[k] for c in self.chunks]) for k in range(6))
+                    np.zeros((0, CANDIDATES[0]), dtype=np.int64), np.zeros((0, 2), dtype=np.int64))
+        return tuple(np.concatenate([c[k] for c in self.chunks]) for k in range(7))
 
     def contour_segments(self) -> np.ndarray:
         """(s, 2) node ids of the contour segments of every level added."""
@@ -160,6 +162,7 @@ class StructureBuilder:
         self.valleys = _Graph()
         self.ridges = _Graph()
         self._prev: LevelIndex | None = None        # the previous level's
+        self._count = 0                             # levels added (a level's ordinal: the count before it)
         self._spacing: list[np.ndarray] = []        # per level: distances of its vertices to the level below
         self._interval = 1.0
         self._valley_base = -1      # global id of the last level's first valley contour vertex
@@ -169,26 +172,28 @@ class StructureBuilder:
         index = LevelIndex(level)
         lower = self._prev
         self._prev = index
+        k = self._count                     # this level's ordinal, the lower's k - 1
+        self._count += 1
         if lower is None:
             return
         self._interval = level.elevation - lower.level.elevation
         if self._valley_base < 0:           # the lowest level: its valleys end in its own band
-            self._valley_base = self._band(self.valleys, lower, None, VALLEY, -1)
+            self._valley_base = self._band(self.valleys, lower, None, VALLEY, -1, levels=(k - 1, -1))
         # the contour segments of the band's two levels, which no step may cross (one grid for
         # the band's valleys and its ridges)
         a, b = index.contour, lower.contour
         grid = segment_grid(np.concatenate([a.seg_a, b.seg_a]), np.concatenate([a.seg_b, b.seg_b]))
-        self._valley_base = self._band(self.valleys, index, lower, VALLEY, self._valley_base, grid)
+        self._valley_base = self._band(self.valleys, index, lower, VALLEY, self._valley_base, grid, (k, k - 1))
         # ridges: the other level's contour vertices are the next band's own, the next ids
-        self._band(self.ridges, lower, index, RIDGE, None, grid)
+        self._band(self.ridges, lower, index, RIDGE, None, grid, (k - 1, k))
 
     def finish(self):
         """(valleys, ridges) as :class:`StructureLines`, and the min_area used."""
         if self._prev is not None:
-            top = self._prev
+            top, k = self._prev, self._count - 1
             if self._valley_base < 0:
-                self._band(self.valleys, top, None, VALLEY, -1)
-            self._band(self.ridges, top, None, RIDGE, -1)
+                self._band(self.valleys, top, None, VALLEY, -1, levels=(k, -1))
+            self._band(self.ridges, top, None, RIDGE, -1, levels=(k, -1))
         spacing = float(np.median(np.concatenate(self._spacing))) if self._spacing else 0.0
         # (a single level has no spacing: by default it has no lines)
         min_area = self.min_area if self.min_area is not None else \
@@ -217,14 +222,15 @@ class StructureBuilder:
         return near
 
     def _band(self, graph: _Graph, own: LevelIndex, other: LevelIndex | None, landform: int,
-              other_base: int | None, grid=None) -> int:
+              other_base: int | None, grid=None, levels=(-1, -1)) -> int:
         """Route the band between level ``own`` and level ``other`` (below for valleys, above
         for ridges; None: the lowest level's valleys or the highest level's ridges, which
         drain among their own nodes) and add its nodes to ``graph``: own's contour vertices
         and its band vertices drain into the band vertices and other's contour vertices, each
         to the steepest (heights negated for ridges: the terrain turned upside down).
         ``other_base``: the id of other's first contour vertex (None: the next ids after this
-        band's nodes). Returns the id of own's first contour vertex."""
+        band's nodes); ``levels``: the ordinals of own and other (-1: none). Returns the id of
+        own's first contour vertex."""
         sign = 1.0 if landform == VALLEY else -1.0
         ucn = own.contour
         z_own = own.level.elevation
@@ -260,8 +266,8 @@ class StructureBuilder:
 
         glob, gcand = global_of(t), global_of(cand)
         seg = np.column_stack([base + ucn.seg_i, base + ucn.seg_j]) if len(ucn.seg_i) else np.zeros((0, 2), np.int64)
-        graph.add(ucn.xy, src_h[:n_own], ucn.strip * gap, glob[:n_own], True, gcand[:n_own], seg)
-        graph.add(band.xy, sign * band.h, np.zeros(nb), glob[n_own:], False, gcand[n_own:])
+        graph.add(ucn.xy, src_h[:n_own], ucn.strip * gap, glob[:n_own], True, gcand[:n_own], seg, levels)
+        graph.add(band.xy, sign * band.h, np.zeros(nb), glob[n_own:], False, gcand[n_own:], levels=levels)
         return base
 
 
@@ -289,21 +295,69 @@ def _lines(graph: _Graph, min_area: float, sign: float, border) -> StructureLine
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
     cut into pieces of one slope."""
-    xy, h, area, target, contour, cand = graph.arrays()
+    xy, h, area, target, contour, cand, levels = graph.arrays()
     target = np.where(border(xy, EDGE_SPACINGS), -1, target)
-    segs = graph.contour_segments()
-    grid = segment_grid(xy[segs[:, 0]], xy[segs[:, 1]], xy) if len(segs) else None
     outlet = np.zeros(len(target), dtype=bool)
     sinks = np.flatnonzero(target < 0)
     outlet[sinks] = border(xy[sinks], OUTLET_SPACINGS)
-
-    def crosses(a, b):
-        return grid.crosses(xy[a], xy[b]) if grid is not None else np.zeros(len(a), dtype=bool)
-
-    target = spill(target, h, cand, outlet, crosses)
+    target = spill(target, h, cand, outlet, band_crossings(xy, levels, graph.contour_segments()))
     acc = accumulate(target, area)
     lines = network_lines(target, acc, min_area)
     return monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
+
+
+def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
+    """The crossing test of the spills (:func:`~.depressions.spill`): ``crosses(a, b)``, does
+    the step from node a to its candidate b cross a contour segment of a's band's two levels
+    (the rule of the flow's own steps, :mod:`.flow`)? A step between two nodes of a band that
+    crossed another level's contour would cross one of the band's two first, so this is the
+    test against every contour, at a cost that grows with the band's segments only, not with
+    the number of levels. The band beyond the lowest level's valleys or the highest level's
+    ridges has one level (its band vertices lie on its medial axis, also on the far side of
+    its contour): its steps are tested against every contour.
+
+    Each level's segments lie in a tile of their own, the tiles side by side, apart by more
+    than the data's extent; a query is asked in the tiles of its band's levels. One
+    :class:`~..geometry.SegmentGrid` holds them all, and a cell holds the pieces of one level.
+
+    Parameters
+    ----------
+    xy : (n, 2) nodes; levels : (n, 2) the ordinals of each node's band's two levels (-1:
+        none); segments : (s, 2) node ids of the contour segments, both ends on one level
+    """
+    if len(segments) == 0:
+        return lambda a, b: np.zeros(len(a), dtype=bool)
+    lo = xy.min(axis=0)
+    local = xy - lo
+    width = 1.25 * float(np.max(local.max(axis=0))) + 1.0
+    n_levels = int(levels.max()) + 1
+    cols = int(np.ceil(np.sqrt(n_levels)))
+    tile = np.column_stack([np.arange(n_levels) % cols, np.arange(n_levels) // cols]) * width
+
+    def shifted(nodes, level):
+        return local[nodes] + tile[level]
+
+    seg_level = levels[segments[:, 0], 0]              # a contour vertex's own level
+    grid = segment_grid(shifted(segments[:, 0], seg_level), shifted(segments[:, 1], seg_level),
+                        np.array([[0.0, 0.0], [cols * width, cols * width]]))
+
+    every = []                                         # the grid of every contour, when needed
+
+    def crosses(a, b):
+        out = np.zeros(len(a), dtype=bool)
+        two = levels[a, 1] >= 0
+        for side in range(2):
+            q = np.flatnonzero(two)
+            lev = levels[a[q], side]
+            if len(q):
+                out[q] |= grid.crosses(shifted(a[q], lev), shifted(b[q], lev))
+        q = np.flatnonzero(~two)
+        if len(q):
+            if not every:
+                every.append(segment_grid(xy[segments[:, 0]], xy[segments[:, 1]], xy))
+            out[q] = every[0].crosses(xy[a[q]], xy[b[q]])
+        return out
+    return crosses
 
 
 def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.ndarray, acc: np.ndarray,
