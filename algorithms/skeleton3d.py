@@ -256,9 +256,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 shown[0] = max(shown[0], value)
                 feedback.setProgress(shown[0])
 
+            # the structure lines after the last level: the bar's last tenth
+            span = 85.0 if structure else 95.0
             run_skeleton(levels, params, writer, spheres="spheres" in sinks,
-                         progress=LevelFeedback(feedback, forward),
-                         stage=lambda level, fraction, _n: forward(5.0 + 95.0 * (level + fraction) / n_levels),
+                         progress=LevelFeedback(feedback, forward, span=span),
+                         stage=lambda level, fraction, _n: forward(5.0 + span * (level + fraction) / n_levels),
+                         structure_stage=lambda fraction: forward(90.0 + 10.0 * fraction),
                          cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
                          structure=structure, min_area=min_area)
             outputs = {}

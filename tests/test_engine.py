@@ -410,6 +410,28 @@ def test_progress_bar_on_a_pty_ends_at_100_percent(tmp_path, columns, rows):
     assert "100%" in frames[-1] and f"level {levels}/{levels}" in frames[-1], frames[-1]
 
 
+def test_progress_after_the_last_level():
+    """The structure lines after the last level: a line with the time left every ``every``
+    seconds (the levels' last line said), a bar of their own on a terminal."""
+    from terrain_skeleton.core.cli.args import Progress
+    lines = []
+    p = Progress(1, 100, quiet=False, log=lines.append, stream=stdio.StringIO(), every=0.0)
+    p.update(1, 1, _fake_result(100))
+    p.after("structure lines", 0.0)
+    p.after("structure lines", 0.25)
+    assert lines[-1].startswith("structure lines: 25%, about ") and lines[-1].endswith(" s left")
+    p.after("structure lines", 1.0)
+    assert len(lines) == 2
+    stream = _Tty()
+    p = Progress(1, 100, quiet=False, log=lambda m: None, stream=stream)
+    p.update(1, 1, _fake_result(100))
+    p.close()
+    for f in (0.0, 0.5, 1.0):
+        p.after("structure lines", f)
+    p.close()
+    assert "structure lines" in stream.getvalue() and "100/100" in stream.getvalue()
+
+
 def test_progress_quiet_says_nothing():
     from terrain_skeleton.core.cli.args import Progress
     lines, stream = [], _Tty()

@@ -316,9 +316,9 @@ def test_contributing_areas_add_up_to_the_data(monkeypatch):
     made = []
     finish = builder.StructureBuilder.finish
 
-    def keep(self):
+    def keep(self, **kw):
         made.append(self)
-        return finish(self)
+        return finish(self, **kw)
     monkeypatch.setattr(builder.StructureBuilder, "finish", keep)
     structure_of(terrains.two_hills)
     for graph in (made[0].valleys, made[0].ridges):
@@ -336,3 +336,86 @@ def test_border_distance_inside_a_convex_polygon():
     # hypotenuse 3x + 4y = 12 is 5 / 5 = 1 away, the legs 1
     tri = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]])
     assert border_distance(np.array([[1.0, 1.0], [0.5, 2.0]]), tri).tolist() == pytest.approx([1.0, 0.5])
+
+
+def _square(r, n=4):
+    """A closed square ring of half side r, ``n`` vertices a side (counter-clockwise)."""
+    t = np.linspace(-r, r, n + 1)[:-1]
+    return np.concatenate([np.column_stack([t, np.full(n, -r)]), np.column_stack([np.full(n, r), t]),
+                           np.column_stack([-t, np.full(n, r)]), np.column_stack([np.full(n, -r), -t])])
+
+
+def test_band_crossings_against_the_band_levels_and_beyond_the_last_level_every_contour():
+    """Three nested squares, levels 0, 1, 2 (half sides 30, 20, 10): a step of the band
+    between levels 1 and 2 is tested against those two only; a step of the band beyond the
+    lowest level (one level) against every contour."""
+    from terrain_skeleton.core.structure.builder import band_crossings
+    rings = [_square(r) for r in (30.0, 20.0, 10.0)]
+    xy = [r for r in rings]
+    segments, base = [], 0
+    for r in rings:
+        i = np.arange(len(r))
+        segments.append(np.column_stack([base + i, base + (i + 1) % len(r)]))
+        base += len(r)
+    # four free nodes: (15, 0) and (-15, 0) in the band of levels 1-2 (between the squares of
+    # 20 and 10); (25, 0) between 30 and 20 (band 0-1); (35, 0) beyond the lowest level
+    free = np.array([[15.0, 0.0], [-15.0, 0.0], [25.0, 0.0], [35.0, 0.0]])
+    xy = np.concatenate(xy + [free])
+    levels = np.concatenate([np.column_stack([np.full(len(r), k), np.full(len(r), k + 1 if k < 2 else -1)])
+                             for k, r in enumerate(rings)] + [np.array([[1, 2], [1, 2], [0, 1], [0, -1]])])
+    crosses = band_crossings(xy, levels, np.concatenate(segments))
+    n = base
+    a = np.array([n, n, n + 2, n + 3, n + 3])
+    b = np.array([n + 1, n + 2, n + 0, n + 0, n + 2])
+    # (15,0)-(-15,0) crosses the square of 10 (level 2); (15,0)-(25,0) crosses the square of 20
+    # (level 1); (25,0)-(15,0), of band 0-1, crosses the square of 20 (level 1) too; (35,0)-(15,0)
+    # crosses the squares of 30 and 20; (35,0)-(25,0) the square of 30 (level 0)
+    np.testing.assert_array_equal(crosses(a, b), [True, True, True, True, True])
+    # steps inside their band cross nothing: (15,0)-(15,5) and (35,0)-(35,-40)
+    xy2 = np.concatenate([xy, [[15.0, 5.0], [35.0, -40.0]]])
+    lv2 = np.concatenate([levels, [[1, 2], [0, -1]]])
+    crosses = band_crossings(xy2, lv2, np.concatenate(segments))
+    np.testing.assert_array_equal(crosses(np.array([n, n + 3]), np.array([n + 4, n + 5])), [False, False])
+
+
+def test_band_crossings_ignore_levels_a_band_does_not_touch():
+    """A step of the band between levels 0 and 1 that crosses only the square of level 2 (a
+    contour its band does not hold: such a step cannot lie in its band) is not counted; the
+    same step in the band of levels 1 and 2 is."""
+    from terrain_skeleton.core.structure.builder import band_crossings
+    rings = [_square(r) for r in (30.0, 20.0, 10.0)]
+    segments, base = [], 0
+    for r in rings:
+        i = np.arange(len(r))
+        segments.append(np.column_stack([base + i, base + (i + 1) % len(r)]))
+        base += len(r)
+    free = np.array([[5.0, 0.0], [15.0, 0.0]])
+    xy = np.concatenate(rings + [free])
+    levels = np.concatenate([np.column_stack([np.full(len(r), k), np.full(len(r), k + 1 if k < 2 else -1)])
+                             for k, r in enumerate(rings)] + [np.array([[0, 1], [1, 2]])])
+    crosses = band_crossings(xy, levels, np.concatenate(segments))
+    np.testing.assert_array_equal(crosses(np.array([base, base + 1]), np.array([base + 1, base])), [False, True])
+
+
+def test_structure_lines_report_their_progress_and_can_be_cancelled():
+    """After the last level the structure lines say how far they are (from 0 to 1, never
+    back) and stop on ``cancelled`` with no output."""
+    from terrain_skeleton.core.model import Cancelled
+    pytest.importorskip("osgeo", reason="the analytic terrains are contoured by GDAL's Python bindings")
+    z, x0, y0 = terrains.grid(terrains.saddle, 600.0, 10.0)
+    layers, origin = build_layers(*ring_parts(terrains.contour_parts(z, x0, y0, 10.0, 10.0)))
+    fractions, levels_done = [], []
+    run_skeleton(ContoursSource.from_layers(layers, origin), Params(), _Tables(),
+                 progress=lambda done, total, n: levels_done.append(done),
+                 structure_stage=lambda f: fractions.append((levels_done[-1], f)))
+    assert fractions and fractions[0][1] == 0.0 and fractions[-1][1] == 1.0
+    assert {done for done, _ in fractions} == {levels_done[-1]}        # all after the last level
+    f = [v for _, v in fractions]
+    assert f == sorted(f) and len(f) >= 4
+    fractions.clear()
+    w = _Tables()
+    with pytest.raises(Cancelled):
+        run_skeleton(ContoursSource.from_layers(layers, origin), Params(), w,
+                     structure_stage=lambda f: fractions.append((0, f)),
+                     cancelled=lambda: bool(fractions) and fractions[-1][1] > 0.0)
+    assert "valleys" not in w.t and 0.0 < fractions[-1][1] < 1.0

@@ -99,6 +99,8 @@ class Progress:
         self.stream = stream or sys.stderr
         self.quiet = quiet
         self.bar = None
+        self.after_bar = None       # the bar of the work after the last level (:meth:`after`)
+        self.t_after = None         # when that work began
         self.seen = 0
         #: vertices counted by :meth:`stage` for levels not done yet, by level (the next level is
         #: computed before the one before it is reported done)
@@ -169,10 +171,43 @@ class Progress:
                      f"{rate:,.0f} vertices/s, about {left:.0f} s left")
             self.last = now
 
+    def after(self, what: str, fraction: float) -> None:
+        """The work after the last level (``what``: "structure lines"), ``fraction`` of it
+        done: a bar of its own on a terminal (the levels' bar closed), else a line every
+        ``every`` seconds with the time left at the rate so far."""
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if fraction <= 0.0 or self.t_after is None:
+            self.t_after = now
+        if getattr(self.stream, "isatty", lambda: False)():
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                tqdm = None
+            if tqdm is not None:
+                if self.after_bar is None:
+                    cols, rows = _terminal_size(self.stream)
+                    sized = cols > 0 and rows > 0
+                    self.after_bar = tqdm(total=100, unit="%", desc=what, file=self.stream,
+                                          dynamic_ncols=sized, ncols=None if sized else 100,
+                                          nrows=None if sized else 24)
+                self.after_bar.update(max(0, int(100 * min(fraction, 1.0)) - self.after_bar.n))
+                if fraction >= 1.0:
+                    self.after_bar.close()
+                return
+        if now - self.last >= self.every and 0.0 < fraction < 1.0:
+            spent = now - self.t_after
+            self.log(f"{what}: {fraction:.0%}, about {spent / fraction - spent:.0f} s left")
+            self.last = now
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
+        if self.after_bar is not None:
+            self.after_bar.close()
+            self.after_bar = None
 
 
 def say(line: str) -> None:

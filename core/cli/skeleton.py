@@ -125,6 +125,7 @@ def _run(args, log) -> int:
                      crs=args.crs, domain=args.domain, workers=workers, scheduler=args.scheduler,
                      spheres=args.spheres, spatial_index=args.spatial_index, progress=progress,
                      stage=lambda level, fraction, n: shown[0].stage(level, fraction, n) if shown else None,
+                     structure_stage=lambda fraction: shown[0].after("structure lines", fraction) if shown else None,
                      cancelled=lambda: stop_signal() is not None, log=log,
                      structure=not args.no_structure_lines, min_area=args.min_area)
     finally:

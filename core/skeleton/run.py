@@ -377,7 +377,8 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
                  cancelled: Callable[[], bool] | None = None,
                  log: Callable[[str], None] | None = None, structure: bool = True,
                  min_area: float | None = None,
-                 stage: Callable[[int, float, int], None] | None = None) -> RunReport:
+                 stage: Callable[[int, float, int], None] | None = None,
+                 structure_stage: Callable[[float], None] | None = None) -> RunReport:
     """Compute the 3D terrain skeleton level by level and write every level's tables as they come;
     then, with ``structure``, the structure lines (SPEC §18).
 
@@ -410,6 +411,9 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     stage : called as ``stage(level, fraction, vertices)`` inside a level computed in this
         process (``workers`` 1), with the share of that level's work done and its vertices: a
         level of millions of vertices takes minutes, and ``progress`` comes only at its end
+    structure_stage : called as ``structure_stage(fraction)`` while the structure lines are
+        made after the last level (0 at their start, 1 at their end); ``cancelled`` is polled
+        as often there
 
     Returns
     -------
@@ -453,7 +457,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
             say(line)
         report = _stream(src, params, writer, workers=workers, scheduler=scheduler, spheres=spheres,
                          progress=progress, cancelled=cancelled, domain=domain, log=log,
-                         structure=structure, min_area=min_area, stage=stage)
+                         structure=structure, min_area=min_area, stage=stage, structure_stage=structure_stage)
         if cancelled is not None and cancelled():       # stopped after the last poll: no output
             raise Cancelled("cancelled")
         for line in report.lines(include_read=False):
@@ -472,7 +476,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
 
 
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,
-            log, structure=False, min_area=None, stage=None) -> RunReport:
+            log, structure=False, min_area=None, stage=None, structure_stage=None) -> RunReport:
     """The levels of :func:`skeleton_levels` as tables to ``writer``, then (``structure``) the
     structure lines; the run's report."""
     builder = StructureBuilder(min_area, getattr(src, "hull", None)) if structure else None
@@ -514,7 +518,7 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
     made = None
     if builder is not None:
         clock = StageClock()
-        valleys, ridges, used = builder.finish()
+        valleys, ridges, used = builder.finish(step=structure_stage, cancelled=cancelled)
         clock.lap("structure")
         writer.write(structure_table("valleys", valleys, origin))
         writer.write(structure_table("ridges", ridges, origin))

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import RIDGE, VALLEY, LayerResult, positive_number
+from ..model import RIDGE, VALLEY, Cancelled, LayerResult, positive_number
 from .band import LevelIndex, band_vertices, strip_width
 from .depressions import spill
 from .flow import CANDIDATES, segment_grid, steepest_lower
@@ -187,8 +187,21 @@ class StructureBuilder:
         # ridges: the other level's contour vertices are the next band's own, the next ids
         self._band(self.ridges, lower, index, RIDGE, None, grid, (k - 1, k))
 
-    def finish(self):
-        """(valleys, ridges) as :class:`StructureLines`, and the min_area used."""
+    def finish(self, step=None, cancelled=None):
+        """(valleys, ridges) as :class:`StructureLines`, and the min_area used.
+
+        Parameters
+        ----------
+        step : called as ``step(fraction)`` with the share of this work done (0 first, 1
+            last; each round of the spills' crossing tests, each network's lines)
+        cancelled : polled as often; when it returns True, :class:`~..model.Cancelled` is raised
+        """
+        def report(fraction):
+            if cancelled is not None and cancelled():
+                raise Cancelled("cancelled")
+            if step is not None:
+                step(fraction)
+        report(0.0)
         if self._prev is not None:
             top, k = self._prev, self._count - 1
             if self._valley_base < 0:
@@ -198,9 +211,14 @@ class StructureBuilder:
         # (a single level has no spacing: by default it has no lines)
         min_area = self.min_area if self.min_area is not None else \
             (MIN_AREA_SPACINGS * spacing) ** 2 if self._spacing else float("inf")
-        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing))
-        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing))
+        # the valleys and the ridges a share each in proportion to their nodes, their parting a tenth
+        share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
+        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing),
+                         lambda f: report(share * f))
+        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing),
+                        lambda f: report(share + (0.9 - share) * f))
         valleys, ridges = separate(valleys, ridges)
+        report(1.0)
         return valleys, ridges, min_area
 
     def _border(self, spacing: float):
@@ -291,19 +309,32 @@ def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> n
     return out
 
 
-def _lines(graph: _Graph, min_area: float, sign: float, border) -> StructureLines:
+def _lines(graph: _Graph, min_area: float, sign: float, border, report=None) -> StructureLines:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
-    cut into pieces of one slope."""
+    cut into pieces of one slope. ``report(fraction)`` is called at each round of the spills'
+    crossing tests (the rounds halve the share left: their number is not known before) and
+    at the end."""
+    report = report or (lambda fraction: None)
     xy, h, area, target, contour, cand, levels = graph.arrays()
     target = np.where(border(xy, EDGE_SPACINGS), -1, target)
     outlet = np.zeros(len(target), dtype=bool)
     sinks = np.flatnonzero(target < 0)
     outlet[sinks] = border(xy[sinks], OUTLET_SPACINGS)
-    target = spill(target, h, cand, outlet, band_crossings(xy, levels, graph.contour_segments()))
+    test = band_crossings(xy, levels, graph.contour_segments())
+    rounds = [0]
+
+    def crosses(a, b):
+        report(0.8 * (1.0 - 0.5 ** rounds[0]))
+        rounds[0] += 1
+        return test(a, b)
+    target = spill(target, h, cand, outlet, crosses)
+    report(0.8)
     acc = accumulate(target, area)
     lines = network_lines(target, acc, min_area)
-    return monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
+    out = monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
+    report(1.0)
+    return out
 
 
 def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
