@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 import time
+from typing import Any
 
 from ..contours import as_number
 from ..model import Cancelled, ClusterError, InputError, OutputError, ParameterError
@@ -99,8 +100,8 @@ class Progress:
         self.stream = stream or sys.stderr
         self.quiet = quiet
         self.bar = None
-        self.after_bar = None       # the bar of the work after the last level (:meth:`after`)
-        self.t_after = None         # when that work began
+        self.after_bar: Any = None              # the bar of the work after the last level (:meth:`after`)
+        self.t_after: float | None = None       # when that work began
         self.seen = 0
         #: vertices counted by :meth:`stage` for levels not done yet, by level (the next level is
         #: computed before the one before it is reported done)
@@ -180,6 +181,7 @@ class Progress:
         now = time.perf_counter()
         if fraction <= 0.0 or self.t_after is None:
             self.t_after = now
+        began = self.t_after
         if getattr(self.stream, "isatty", lambda: False)():
             try:
                 from tqdm import tqdm
@@ -197,7 +199,7 @@ class Progress:
                     self.after_bar.close()
                 return
         if now - self.last >= self.every and 0.0 < fraction < 1.0:
-            spent = now - self.t_after
+            spent = now - began
             self.log(f"{what}: {fraction:.0%}, about {spent / fraction - spent:.0f} s left")
             self.last = now
 

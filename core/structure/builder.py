@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import SegmentGrid
 from ..model import RIDGE, VALLEY, Cancelled, LayerResult, positive_number
 from .band import LevelIndex, band_vertices, strip_width
 from .depressions import spill
@@ -369,10 +370,11 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
         return local[nodes] + tile[level]
 
     seg_level = levels[segments[:, 0], 0]              # a contour vertex's own level
-    grid = segment_grid(shifted(segments[:, 0], seg_level), shifted(segments[:, 1], seg_level),
-                        np.array([[0.0, 0.0], [cols * width, cols * width]]))
+    grid = SegmentGrid(shifted(segments[:, 0], seg_level), shifted(segments[:, 1], seg_level),
+                       float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T))),
+                       bounds=(np.zeros(2), np.full(2, cols * width)))
 
-    every = []                                         # the grid of every contour, when needed
+    every: list[SegmentGrid] = []                      # the grid of every contour, when needed
 
     def crosses(a, b):
         out = np.zeros(len(a), dtype=bool)
@@ -385,7 +387,9 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
         q = np.flatnonzero(~two)
         if len(q):
             if not every:
-                every.append(segment_grid(xy[segments[:, 0]], xy[segments[:, 1]], xy))
+                h = float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
+                every.append(SegmentGrid(xy[segments[:, 0]], xy[segments[:, 1]], h,
+                                         bounds=(xy.min(axis=0), xy.max(axis=0))))
             out[q] = every[0].crosses(xy[a[q]], xy[b[q]])
         return out
     return crosses
