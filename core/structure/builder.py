@@ -348,9 +348,10 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
     ridges has one level (its band vertices lie on its medial axis, also on the far side of
     its contour): its steps are tested against every contour.
 
-    Each level's segments lie in a tile of their own, the tiles side by side, apart by more
-    than the data's extent; a query is asked in the tiles of its band's levels. One
-    :class:`~..geometry.SegmentGrid` holds them all, and a cell holds the pieces of one level.
+    Each band's segments (its two levels') lie in a tile of their own, the tiles side by
+    side, apart by more than the data's extent: one :class:`~..geometry.SegmentGrid` holds
+    them all, a cell holds the pieces of one band only, and a query is asked once, in the
+    tile of its band.
 
     Parameters
     ----------
@@ -359,35 +360,36 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
     """
     if len(segments) == 0:
         return lambda a, b: np.zeros(len(a), dtype=bool)
-    lo = xy.min(axis=0)
-    local = xy - lo
-    width = 1.25 * float(np.max(local.max(axis=0))) + 1.0
-    n_levels = int(levels.max()) + 1
-    cols = int(np.ceil(np.sqrt(n_levels)))
-    tile = np.column_stack([np.arange(n_levels) % cols, np.arange(n_levels) // cols]) * width
-
-    def shifted(nodes, level):
-        return local[nodes] + tile[level]
-
+    h = float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
+    local = xy - xy.min(axis=0)
+    width = float(np.max(local.max(axis=0))) + 4.0 * h + 1.0
+    # band k lies between levels k - 1 and k (k = 1 .. n_levels - 1): tile k - 1
+    n_bands = max(int(levels.max()), 1)
+    cols = int(np.ceil(np.sqrt(n_bands)))
+    tile = np.column_stack([np.arange(n_bands) % cols, np.arange(n_bands) // cols]) * width
     seg_level = levels[segments[:, 0], 0]              # a contour vertex's own level
-    grid = SegmentGrid(shifted(segments[:, 0], seg_level), shifted(segments[:, 1], seg_level),
-                       float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T))),
+    sa, sb, band = [], [], []
+    for above in (0, 1):                               # level j in band j and in band j + 1
+        k = seg_level + above
+        keep = (k >= 1) & (k <= n_bands)
+        sa.append(segments[keep, 0])
+        sb.append(segments[keep, 1])
+        band.append(k[keep])
+    sa_, sb_, band_ = np.concatenate(sa), np.concatenate(sb), np.concatenate(band) - 1
+    grid = SegmentGrid(local[sa_] + tile[band_], local[sb_] + tile[band_], h,
                        bounds=(np.zeros(2), np.full(2, cols * width)))
-
     every: list[SegmentGrid] = []                      # the grid of every contour, when needed
 
     def crosses(a, b):
         out = np.zeros(len(a), dtype=bool)
         two = levels[a, 1] >= 0
-        for side in range(2):
-            q = np.flatnonzero(two)
-            lev = levels[a[q], side]
-            if len(q):
-                out[q] |= grid.crosses(shifted(a[q], lev), shifted(b[q], lev))
+        q = np.flatnonzero(two)
+        if len(q):
+            t = tile[levels[a[q]].max(axis=1) - 1]
+            out[q] = grid.crosses(local[a[q]] + t, local[b[q]] + t)
         q = np.flatnonzero(~two)
         if len(q):
             if not every:
-                h = float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
                 every.append(SegmentGrid(xy[segments[:, 0]], xy[segments[:, 1]], h,
                                          bounds=(xy.min(axis=0), xy.max(axis=0))))
             out[q] = every[0].crosses(xy[a[q]], xy[b[q]])
