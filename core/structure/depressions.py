@@ -12,7 +12,8 @@ the flow graph, for all depressions of a run at once:
 2. the basin of a sink is every node draining to it; two basins touch where a node of one
    has a node of the other among its candidates (the nearest nodes its flow step was chosen
    from), at the height of the higher of the two, and the step between them crosses no
-   contour;
+   contour (``crosses``: the builder tests the contours of the step's band, as the flow's
+   own steps, :func:`~.builder.band_crossings`);
 3. the minimum spanning tree of the basins under those heights, with every outlet joined to
    one root at no cost and every other sink joined to it at a cost above every pass (the
    lowest such sink of a group of basins with no outlet is where their water stays), is
