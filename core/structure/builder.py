@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import RIDGE, VALLEY, LayerResult, positive_number
+from ..geometry import SegmentGrid
+from ..model import RIDGE, VALLEY, Cancelled, LayerResult, positive_number
 from .band import LevelIndex, band_vertices, strip_width
 from .depressions import spill
 from .flow import CANDIDATES, segment_grid, steepest_lower
@@ -48,14 +49,15 @@ def check_min_area(min_area: float | None) -> float | None:
 
 class _Graph:
     """Flow nodes added in chunks: position, height (falling along the flow), own area,
-    target (global id, -1: none), and whether the node is a contour vertex."""
+    target (global id, -1: none), whether the node is a contour vertex, its candidates, and
+    the two levels of its band (ordinals in the run, ascending; -1: none)."""
 
     def __init__(self):
         self.chunks = []
         self.segments = []
         self.n = 0
 
-    def add(self, xy, h, area, target, contour: bool, cand=None, segments=None) -> int:
+    def add(self, xy, h, area, target, contour: bool, cand=None, segments=None, levels=(-1, -1)) -> int:
         base = self.n
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         k = CANDIDATES[0]
@@ -64,18 +66,19 @@ class _Graph:
             c[:, :min(k, cand.shape[1])] = cand[:, :k]
         self.chunks.append((xy, np.asarray(h, dtype=float), np.asarray(area, dtype=float),
                             np.asarray(target, dtype=np.int64), np.full(len(xy), contour),
-                            c.astype(np.int64)))
+                            c.astype(np.int64), np.tile(np.asarray(levels, dtype=np.int64), (len(xy), 1))))
         if segments is not None and len(segments):
             self.segments.append(np.asarray(segments, dtype=np.int64))
         self.n += len(xy)
         return base
 
     def arrays(self):
+        """xy, h, area, target, contour, candidates and band levels (n, 2) of every node."""
         if not self.chunks:
             z = np.zeros(0)
             return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool),
-                    np.zeros((0, CANDIDATES[0]), dtype=np.int64))
-        return tuple(np.concatenate([c[k] for c in self.chunks]) for k in range(6))
+                    np.zeros((0, CANDIDATES[0]), dtype=np.int64), np.zeros((0, 2), dtype=np.int64))
+        return tuple(np.concatenate([c[k] for c in self.chunks]) for k in range(7))
 
     def contour_segments(self) -> np.ndarray:
         """(s, 2) node ids of the contour segments of every level added."""
@@ -160,6 +163,7 @@ class StructureBuilder:
         self.valleys = _Graph()
         self.ridges = _Graph()
         self._prev: LevelIndex | None = None        # the previous level's
+        self._count = 0                             # levels added (a level's ordinal: the count before it)
         self._spacing: list[np.ndarray] = []        # per level: distances of its vertices to the level below
         self._interval = 1.0
         self._valley_base = -1      # global id of the last level's first valley contour vertex
@@ -169,33 +173,53 @@ class StructureBuilder:
         index = LevelIndex(level)
         lower = self._prev
         self._prev = index
+        k = self._count                     # this level's ordinal, the lower's k - 1
+        self._count += 1
         if lower is None:
             return
         self._interval = level.elevation - lower.level.elevation
         if self._valley_base < 0:           # the lowest level: its valleys end in its own band
-            self._valley_base = self._band(self.valleys, lower, None, VALLEY, -1)
+            self._valley_base = self._band(self.valleys, lower, None, VALLEY, -1, levels=(k - 1, -1))
         # the contour segments of the band's two levels, which no step may cross (one grid for
         # the band's valleys and its ridges)
         a, b = index.contour, lower.contour
         grid = segment_grid(np.concatenate([a.seg_a, b.seg_a]), np.concatenate([a.seg_b, b.seg_b]))
-        self._valley_base = self._band(self.valleys, index, lower, VALLEY, self._valley_base, grid)
+        self._valley_base = self._band(self.valleys, index, lower, VALLEY, self._valley_base, grid, (k, k - 1))
         # ridges: the other level's contour vertices are the next band's own, the next ids
-        self._band(self.ridges, lower, index, RIDGE, None, grid)
+        self._band(self.ridges, lower, index, RIDGE, None, grid, (k - 1, k))
 
-    def finish(self):
-        """(valleys, ridges) as :class:`StructureLines`, and the min_area used."""
+    def finish(self, step=None, cancelled=None):
+        """(valleys, ridges) as :class:`StructureLines`, and the min_area used.
+
+        Parameters
+        ----------
+        step : called as ``step(fraction)`` with the share of this work done (0 first, 1
+            last; each round of the spills' crossing tests, each network's lines)
+        cancelled : polled as often; when it returns True, :class:`~..model.Cancelled` is raised
+        """
+        def report(fraction):
+            if cancelled is not None and cancelled():
+                raise Cancelled("cancelled")
+            if step is not None:
+                step(fraction)
+        report(0.0)
         if self._prev is not None:
-            top = self._prev
+            top, k = self._prev, self._count - 1
             if self._valley_base < 0:
-                self._band(self.valleys, top, None, VALLEY, -1)
-            self._band(self.ridges, top, None, RIDGE, -1)
+                self._band(self.valleys, top, None, VALLEY, -1, levels=(k, -1))
+            self._band(self.ridges, top, None, RIDGE, -1, levels=(k, -1))
         spacing = float(np.median(np.concatenate(self._spacing))) if self._spacing else 0.0
         # (a single level has no spacing: by default it has no lines)
         min_area = self.min_area if self.min_area is not None else \
             (MIN_AREA_SPACINGS * spacing) ** 2 if self._spacing else float("inf")
-        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing))
-        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing))
+        # the valleys and the ridges a share each in proportion to their nodes, their parting a tenth
+        share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
+        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing),
+                         lambda f: report(share * f))
+        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing),
+                        lambda f: report(share + (0.9 - share) * f))
         valleys, ridges = separate(valleys, ridges)
+        report(1.0)
         return valleys, ridges, min_area
 
     def _border(self, spacing: float):
@@ -217,14 +241,15 @@ class StructureBuilder:
         return near
 
     def _band(self, graph: _Graph, own: LevelIndex, other: LevelIndex | None, landform: int,
-              other_base: int | None, grid=None) -> int:
+              other_base: int | None, grid=None, levels=(-1, -1)) -> int:
         """Route the band between level ``own`` and level ``other`` (below for valleys, above
         for ridges; None: the lowest level's valleys or the highest level's ridges, which
         drain among their own nodes) and add its nodes to ``graph``: own's contour vertices
         and its band vertices drain into the band vertices and other's contour vertices, each
         to the steepest (heights negated for ridges: the terrain turned upside down).
         ``other_base``: the id of other's first contour vertex (None: the next ids after this
-        band's nodes). Returns the id of own's first contour vertex."""
+        band's nodes); ``levels``: the ordinals of own and other (-1: none). Returns the id of
+        own's first contour vertex."""
         sign = 1.0 if landform == VALLEY else -1.0
         ucn = own.contour
         z_own = own.level.elevation
@@ -260,8 +285,8 @@ class StructureBuilder:
 
         glob, gcand = global_of(t), global_of(cand)
         seg = np.column_stack([base + ucn.seg_i, base + ucn.seg_j]) if len(ucn.seg_i) else np.zeros((0, 2), np.int64)
-        graph.add(ucn.xy, src_h[:n_own], ucn.strip * gap, glob[:n_own], True, gcand[:n_own], seg)
-        graph.add(band.xy, sign * band.h, np.zeros(nb), glob[n_own:], False, gcand[n_own:])
+        graph.add(ucn.xy, src_h[:n_own], ucn.strip * gap, glob[:n_own], True, gcand[:n_own], seg, levels)
+        graph.add(band.xy, sign * band.h, np.zeros(nb), glob[n_own:], False, gcand[n_own:], levels=levels)
         return base
 
 
@@ -285,25 +310,91 @@ def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> n
     return out
 
 
-def _lines(graph: _Graph, min_area: float, sign: float, border) -> StructureLines:
+def _lines(graph: _Graph, min_area: float, sign: float, border, report=None) -> StructureLines:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
-    cut into pieces of one slope."""
-    xy, h, area, target, contour, cand = graph.arrays()
+    cut into pieces of one slope. ``report(fraction)`` is called at each round of the spills'
+    crossing tests (the rounds halve the share left: their number is not known before) and
+    at the end."""
+    report = report or (lambda fraction: None)
+    xy, h, area, target, contour, cand, levels = graph.arrays()
     target = np.where(border(xy, EDGE_SPACINGS), -1, target)
-    segs = graph.contour_segments()
-    grid = segment_grid(xy[segs[:, 0]], xy[segs[:, 1]], xy) if len(segs) else None
     outlet = np.zeros(len(target), dtype=bool)
     sinks = np.flatnonzero(target < 0)
     outlet[sinks] = border(xy[sinks], OUTLET_SPACINGS)
+    test = band_crossings(xy, levels, graph.contour_segments())
+    rounds = [0]
 
     def crosses(a, b):
-        return grid.crosses(xy[a], xy[b]) if grid is not None else np.zeros(len(a), dtype=bool)
-
+        report(0.8 * (1.0 - 0.5 ** rounds[0]))
+        rounds[0] += 1
+        return test(a, b)
     target = spill(target, h, cand, outlet, crosses)
+    report(0.8)
     acc = accumulate(target, area)
     lines = network_lines(target, acc, min_area)
-    return monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
+    out = monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
+    report(1.0)
+    return out
+
+
+def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
+    """The crossing test of the spills (:func:`~.depressions.spill`): ``crosses(a, b)``, does
+    the step from node a to its candidate b cross a contour segment of a's band's two levels
+    (the rule of the flow's own steps, :mod:`.flow`)? A step between two nodes of a band that
+    crossed another level's contour would cross one of the band's two first, so this is the
+    test against every contour, at a cost that grows with the band's segments only, not with
+    the number of levels. The band beyond the lowest level's valleys or the highest level's
+    ridges has one level (its band vertices lie on its medial axis, also on the far side of
+    its contour): its steps are tested against every contour.
+
+    Each band's segments (its two levels') lie in a tile of their own, the tiles side by
+    side, apart by more than the data's extent: one :class:`~..geometry.SegmentGrid` holds
+    them all, a cell holds the pieces of one band only, and a query is asked once, in the
+    tile of its band.
+
+    Parameters
+    ----------
+    xy : (n, 2) nodes; levels : (n, 2) the ordinals of each node's band's two levels (-1:
+        none); segments : (s, 2) node ids of the contour segments, both ends on one level
+    """
+    if len(segments) == 0:
+        return lambda a, b: np.zeros(len(a), dtype=bool)
+    h = float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
+    local = xy - xy.min(axis=0)
+    width = float(np.max(local.max(axis=0))) + 4.0 * h + 1.0
+    # band k lies between levels k - 1 and k (k = 1 .. n_levels - 1): tile k - 1
+    n_bands = max(int(levels.max()), 1)
+    cols = int(np.ceil(np.sqrt(n_bands)))
+    tile = np.column_stack([np.arange(n_bands) % cols, np.arange(n_bands) // cols]) * width
+    seg_level = levels[segments[:, 0], 0]              # a contour vertex's own level
+    sa, sb, band = [], [], []
+    for above in (0, 1):                               # level j in band j and in band j + 1
+        k = seg_level + above
+        keep = (k >= 1) & (k <= n_bands)
+        sa.append(segments[keep, 0])
+        sb.append(segments[keep, 1])
+        band.append(k[keep])
+    sa_, sb_, band_ = np.concatenate(sa), np.concatenate(sb), np.concatenate(band) - 1
+    grid = SegmentGrid(local[sa_] + tile[band_], local[sb_] + tile[band_], h,
+                       bounds=(np.zeros(2), np.full(2, cols * width)))
+    every: list[SegmentGrid] = []                      # the grid of every contour, when needed
+
+    def crosses(a, b):
+        out = np.zeros(len(a), dtype=bool)
+        two = levels[a, 1] >= 0
+        q = np.flatnonzero(two)
+        if len(q):
+            t = tile[levels[a[q]].max(axis=1) - 1]
+            out[q] = grid.crosses(local[a[q]] + t, local[b[q]] + t)
+        q = np.flatnonzero(~two)
+        if len(q):
+            if not every:
+                every.append(SegmentGrid(xy[segments[:, 0]], xy[segments[:, 1]], h,
+                                         bounds=(xy.min(axis=0), xy.max(axis=0))))
+            out[q] = every[0].crosses(xy[a[q]], xy[b[q]])
+        return out
+    return crosses
 
 
 def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.ndarray, acc: np.ndarray,
