@@ -397,6 +397,7 @@ def test_band_crossings_ignore_levels_a_band_does_not_touch():
     np.testing.assert_array_equal(crosses(np.array([base, base + 1]), np.array([base + 1, base])), [False, True])
 
 
+@pytest.mark.gdal
 def test_structure_lines_report_their_progress_and_can_be_cancelled():
     """After the last level the structure lines say how far they are (from 0 to 1, never
     back) and stop on ``cancelled`` with no output."""
