@@ -37,7 +37,7 @@ def start():
     base = tempfile.mkdtemp(prefix="terrain-skeleton-current-")
     out = tempfile.TemporaryFile("w+")
     err = tempfile.TemporaryFile("w+")
-    proc = subprocess.Popen([PY, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--basetemp",
+    proc = subprocess.Popen([PY, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider", "--basetemp",
                              os.path.join(base, "t"), "-k", DESELECT, "-m", MARKS] +
                             [os.path.join(ROOT, "tests", m) for m in MODULES],
                             stdout=out, stderr=err, text=True, cwd=ROOT, env=env)
@@ -76,4 +76,8 @@ def test_core_suite_on_current_releases():
     last = tail.splitlines()[-1]
     assert " passed" in last
     if os.environ.get("TERRAIN_SKELETON_REQUIRE_DATA"):
-        assert "skipped" not in last, last
+        # a skip here is missing data or a missing package, except a test that needs GDAL's
+        # Python bindings and is not marked gdal: its reason says so
+        skips = [line for line in stdout.splitlines() if line.startswith("SKIPPED")]
+        missing = [line for line in skips if "GDAL's Python bindings" not in line]
+        assert not missing, "\n".join(missing)
