@@ -50,39 +50,78 @@ def check_min_area(min_area: float | None) -> float | None:
 class _Graph:
     """Flow nodes added in chunks: position, height (falling along the flow), own area,
     target (global id, -1: none), whether the node is a contour vertex, its candidates, and
-    the two levels of its band (ordinals in the run, ascending; -1: none)."""
+    the two levels of its band (ordinals in the run, ascending; -1: none).
+
+    A chunk keeps per node only what differs per node, node ids as int32 while they fit; its
+    kind, its band's two levels and a band's zero areas are kept once per chunk.
+    :meth:`arrays` joins the chunks field by field, each field's chunks freed once joined."""
+
+    _FIELDS = ("xy", "h", "area", "target", "cand")
 
     def __init__(self):
-        self.chunks = []
-        self.segments = []
+        self.xy: list[np.ndarray] = []
+        self.h: list[np.ndarray] = []
+        self.area: list[np.ndarray | None] = []       # None: zeros (band vertices)
+        self.target: list[np.ndarray] = []
+        self.cand: list[np.ndarray] = []
+        self.sizes: list[int] = []                    # nodes of each entry of the lists above
+        self.runs: list[tuple[int, bool, int, int]] = []    # per chunk: size, contour, levels
+        self.segments: list[np.ndarray] = []
         self.n = 0
 
     def add(self, xy, h, area, target, contour: bool, cand=None, segments=None, levels=(-1, -1)) -> int:
+        """Append a chunk of nodes (``area`` None: zeros); returns the id of its first node."""
         base = self.n
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         k = CANDIDATES[0]
-        c = np.full((len(xy), k), -1, dtype=np.int64)
+        c = np.full((len(xy), k), -1, dtype=np.int32)
         if cand is not None and cand.size:
+            c = c.astype(_ids(cand), copy=False)
             c[:, :min(k, cand.shape[1])] = cand[:, :k]
-        self.chunks.append((xy, np.asarray(h, dtype=float), np.asarray(area, dtype=float),
-                            np.asarray(target, dtype=np.int64), np.full(len(xy), contour),
-                            c.astype(np.int64), np.tile(np.asarray(levels, dtype=np.int64), (len(xy), 1))))
+        self.xy.append(xy)
+        self.h.append(np.asarray(h, dtype=float))
+        self.area.append(None if area is None else np.asarray(area, dtype=float))
+        self.target.append(np.asarray(target).astype(_ids(target), copy=False))
+        self.cand.append(c)
+        self.sizes.append(len(xy))
+        self.runs.append((len(xy), bool(contour), int(levels[0]), int(levels[1])))
         if segments is not None and len(segments):
-            self.segments.append(np.asarray(segments, dtype=np.int64))
+            self.segments.append(np.asarray(segments).astype(_ids(segments), copy=False))
         self.n += len(xy)
         return base
 
     def arrays(self):
         """xy, h, area, target, contour, candidates and band levels (n, 2) of every node."""
-        if not self.chunks:
+        if not self.runs:
             z = np.zeros(0)
-            return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool),
-                    np.zeros((0, CANDIDATES[0]), dtype=np.int64), np.zeros((0, 2), dtype=np.int64))
-        return tuple(np.concatenate([c[k] for c in self.chunks]) for k in range(7))
+            return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool),
+                    np.zeros((0, CANDIDATES[0]), dtype=np.int32), np.zeros((0, 2), dtype=np.int32))
+        self.area = [np.zeros(s) if a is None else a for a, s in zip(self.area, self.sizes)]
+        out = []
+        for name in self._FIELDS:
+            parts = getattr(self, name)
+            joined = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            parts.clear()                             # the chunks freed as each field is joined
+            parts.append(joined)
+            out.append(joined)
+        self.sizes = [self.n]
+        run = np.array(self.runs, dtype=np.int64)
+        contour = np.repeat(run[:, 1].astype(bool), run[:, 0])
+        levels = np.repeat(run[:, 2:].astype(np.int32), run[:, 0], axis=0)
+        xy, h, area, target, cand = out
+        return xy, h, area, target, contour, cand, levels
 
     def contour_segments(self) -> np.ndarray:
         """(s, 2) node ids of the contour segments of every level added."""
-        return np.concatenate(self.segments) if self.segments else np.zeros((0, 2), dtype=np.int64)
+        if len(self.segments) > 1:
+            self.segments = [np.concatenate(self.segments)]
+        return self.segments[0] if self.segments else np.zeros((0, 2), dtype=np.int32)
+
+
+def _ids(a) -> type:
+    """The dtype node ids are kept in: int32 while every id of ``a`` fits, else int64."""
+    a = np.asarray(a) if a is not None else np.zeros(0, dtype=np.int32)
+    return np.int32 if a.size == 0 or int(a.max()) < np.iinfo(np.int32).max else np.int64
 
 
 @dataclass(frozen=True)
@@ -286,7 +325,7 @@ class StructureBuilder:
         glob, gcand = global_of(t), global_of(cand)
         seg = np.column_stack([base + ucn.seg_i, base + ucn.seg_j]) if len(ucn.seg_i) else np.zeros((0, 2), np.int64)
         graph.add(ucn.xy, src_h[:n_own], ucn.strip * gap, glob[:n_own], True, gcand[:n_own], seg, levels)
-        graph.add(band.xy, sign * band.h, np.zeros(nb), glob[n_own:], False, gcand[n_own:], levels=levels)
+        graph.add(band.xy, sign * band.h, None, glob[n_own:], False, gcand[n_own:], levels=levels)
         return base
 
 
