@@ -61,13 +61,7 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     basin_of_sink = np.zeros(n, dtype=np.int64)
     basin_of_sink[sinks] = np.arange(1, len(sinks) + 1)   # basin 0 is the root
     basin = basin_of_sink[root]
-    k = cand.shape[1]
-    a = np.repeat(np.arange(n), k)
-    b = cand.ravel()
-    ok = b >= 0
-    a, b = a[ok], b[ok]
-    ok = basin[a] != basin[b]
-    a, b = a[ok], b[ok]
+    a, b = basin_pairs(basin, cand)
     w = np.maximum(h[a], h[b])
     lo, hi = np.minimum(basin[a], basin[b]), np.maximum(basin[a], basin[b])
     nbas = len(sinks) + 1
@@ -128,3 +122,20 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
         cur = down[go]
     new[inside] = outside
     return new
+
+
+def basin_pairs(basin: np.ndarray, cand: np.ndarray, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+    """Node pairs (a, b), b a candidate of a, in two different basins: (m,) int64 each, in the
+    order of a and then of a's candidates. Whole-array over chunks of ``chunk`` nodes, so the
+    pairs of every node and candidate are never held at once (most lie in one basin)."""
+    k = cand.shape[1]
+    pa, pb = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for start in range(0, len(cand), chunk):
+        b = cand[start:start + chunk].ravel()
+        a = np.repeat(np.arange(start, start + len(b) // k, dtype=np.int64), k)
+        ok = b >= 0
+        a, b = a[ok], b[ok]
+        ok = basin[a] != basin[b]
+        pa.append(a[ok])
+        pb.append(b[ok].astype(np.int64))
+    return np.concatenate(pa), np.concatenate(pb)
