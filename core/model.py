@@ -336,6 +336,9 @@ class LevelSurface:
     landform: np.ndarray          # (t,) int8 RIDGE / VALLEY / UNKNOWN
     bounded: np.ndarray           # (t,) bool
     face: np.ndarray              # (t,) int32, the face of each triangle
+    #: (t,) int32, the face of each triangle across every edge but the contour segments (the
+    #: arcs' crossing filter, SPEC §10); None: not known (points mode)
+    contour_face: np.ndarray | None = None
 
     @staticmethod
     def empty() -> "LevelSurface":

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import SegmentGrid
-from ..model import Arcs, LayerResult
+from ..geometry import SegmentGrid, cross2, walk_triangles
+from ..model import Arcs, LayerResult, LevelSurface
 
 NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
 
@@ -27,6 +27,38 @@ def contour_segments(lay: LayerResult):
     inner[off[1:-1] - 1] = False                    # no segment from one part to the next
     idx = np.flatnonzero(inner)
     return c[idx], c[idx + 1]
+
+
+#: a point is strictly inside its triangle when its barycentric coordinates there all exceed this
+#: (and the triangle's area this share of its longest edge squared)
+STRICT_INSIDE = 1e-9
+
+
+def contour_face_of(surface: LevelSurface | None, pts: np.ndarray) -> np.ndarray:
+    """(k,) int64: the contour face (:attr:`LevelSurface.contour_face`) of the triangle of
+    ``surface`` strictly containing each point; -1 outside the convex hull, on or near an
+    edge, in a flat triangle, or when the level has no contour faces."""
+    k = len(pts)
+    out = np.full(k, -1, dtype=np.int64)
+    if surface is None or surface.contour_face is None or k == 0 or len(surface.simplices) == 0:
+        return out
+    xy, simp = surface.points, surface.simplices
+    # each walk starts in a triangle of the sample nearest to its point
+    tri_at = np.zeros(len(xy), dtype=np.int64)
+    tri_at[simp.ravel()] = np.repeat(np.arange(len(simp)), 3)
+    _, nearest = cKDTree(xy).query(pts)
+    cur, lam = walk_triangles(xy, simp, surface.neighbors, pts, tri_at[nearest])
+    t = simp[cur]
+    ab, ac = xy[t[:, 1]] - xy[t[:, 0]], xy[t[:, 2]] - xy[t[:, 0]]
+    size2 = np.maximum(ab ** 2, ac ** 2).sum(axis=1)
+    clear = (lam.min(axis=1) > STRICT_INSIDE) & (np.abs(cross2(ab, ac)) > STRICT_INSIDE * size2)
+    out[clear] = surface.contour_face[cur[clear]]
+    return out
+
+
+def apart(fu: np.ndarray, fv: np.ndarray) -> np.ndarray:
+    """(k,) bool: both ends strictly inside a face of the level, and not the same face."""
+    return (fu >= 0) & (fv >= 0) & (fu != fv)
 
 
 def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
@@ -60,11 +92,22 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     seg_h = float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0
     h = max(float(np.sqrt(arc_h * seg_h)), seg_h, arc_h if seg_h == 0 else 0.0)
     grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
+    # an arc whose ends lie strictly inside different contour faces of one of its levels
+    # crosses a contour segment of that level: such candidates skip the crossing test
+    uf_up, lf_up = contour_face_of(upper.surface, uv), contour_face_of(upper.surface, lv)
+    uf_lo, lf_lo = contour_face_of(lower.surface, uv), contour_face_of(lower.surface, lv)
+
+    def crossing(u: np.ndarray, c: np.ndarray) -> np.ndarray:
+        bad = apart(uf_up[u], lf_up[c]) | apart(uf_lo[u], lf_lo[c])
+        test = np.flatnonzero(~bad)
+        bad[test] = grid.crosses(uv[u[test]], lv[c[test]])
+        return bad
+
     for j in range(kc):                    # candidate rank (at most 8), each round vectorized
         if len(todo) == 0:
             break
         c = cand[todo, j]
-        bad = grid.crosses(uv[todo], lv[c])
+        bad = crossing(todo, c)
         choice[todo[~bad]] = c[~bad]
         todo = todo[bad]
     # the vertices left: the next nearest, up to ARC_CANDIDATES_WIDE, nearest first
@@ -76,7 +119,7 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
             if len(todo) == 0:
                 break
             c = wide[:, j]
-            bad = grid.crosses(uv[todo], lv[c])
+            bad = crossing(todo, c)
             choice[todo[~bad]] = c[~bad]
             todo, wide = todo[bad], wide[bad]
     ok = np.flatnonzero(choice >= 0)

@@ -187,6 +187,23 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
     return Faces(face, side, count, nt, behind)
 
 
+def contour_faces(tri, crust: np.ndarray) -> np.ndarray:
+    """(t,) int32: the face of each triangle when triangles join across every Delaunay edge
+    that is not a contour segment, flat and unbounded triangles included (SPEC §10, §15).
+
+    Unlike :func:`faces` (whose faces stop at unbounded and flat triangles too), these faces
+    are split by contour segments only: a straight segment between points strictly inside two
+    different faces crosses a contour segment of the level (the arcs' crossing filter,
+    :func:`~.arcs.layer_arcs_counted`). A contour segment that is no Delaunay edge only merges
+    faces, which keeps that true.
+    """
+    nt = len(tri.simplices)
+    join = (tri.right >= 0) & ~np.asarray(crust, dtype=bool)
+    graph = coo_matrix((np.ones(int(join.sum()), dtype=np.int8), (tri.left[join], tri.right[join])),
+                       shape=(nt, nt))
+    return connected_components(graph, directed=False)[1].astype(np.int32)
+
+
 def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) -> np.ndarray:
     """(t,) bool: triangles whose area is below ``rel`` times their longest edge squared."""
     a, b, c = xy[simplices[:, 0]], xy[simplices[:, 1]], xy[simplices[:, 2]]

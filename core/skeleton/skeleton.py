@@ -13,7 +13,7 @@ from ..model import END, PIT, SUMMIT, Branches, ContourLayer, LayerResult, Level
 from ..report import LevelReport, StageClock
 from .branches import build_branches, close_rings, node_of, with_nodes
 from .crust import Triangulation, points_crust, triangulation
-from .graph import LayerContext, faces, innermost_rings, node_table, sampling_bulge
+from .graph import LayerContext, contour_faces, faces, innermost_rings, node_table, sampling_bulge
 from .medial import MEDIAL_ROUNDS, medial_splits
 from .residual import classify, potential_residual
 from .sampling import Samples, densify, drop_repeats, insert_samples, join_pieces
@@ -293,7 +293,8 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                                             tri.radii, tri_landform,
                                             np.ones(len(tri.simplices), dtype=bool) if tri_bounded is None
                                             else np.asarray(tri_bounded, dtype=bool),
-                                            fc.of_triangle[:len(tri.simplices)].astype(np.int32)))
+                                            fc.of_triangle[:len(tri.simplices)].astype(np.int32),
+                                            contour_faces(tri, crust) if params.mode == "lines" else None))
 
 
 def crossing_suspects(radii: np.ndarray, vertex_triangle: np.ndarray, triangle_vertex: np.ndarray,
