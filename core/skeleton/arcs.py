@@ -94,8 +94,10 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
     # an arc whose ends lie strictly inside different contour faces of one of its levels
     # crosses a contour segment of that level: such candidates skip the crossing test
-    uf_up, lf_up = contour_face_of(upper.surface, uv), contour_face_of(upper.surface, lv)
-    uf_lo, lf_lo = contour_face_of(lower.surface, uv), contour_face_of(lower.surface, lv)
+    both = np.concatenate([uv, lv])
+    f_up, f_lo = contour_face_of(upper.surface, both), contour_face_of(lower.surface, both)
+    uf_up, lf_up = f_up[:len(uv)], f_up[len(uv):]
+    uf_lo, lf_lo = f_lo[:len(uv)], f_lo[len(uv):]
 
     def crossing(u: np.ndarray, c: np.ndarray) -> np.ndarray:
         bad = apart(uf_up[u], lf_up[c]) | apart(uf_lo[u], lf_lo[c])
