@@ -516,21 +516,21 @@ def test_clearance_of_many_points_equals_the_brute_force(segments):
 
 
 def test_arcs_contour_face_filter_drops_only_crossing_candidates(monkeypatch):
-    # level 0: two nested rings (r 100 and 40) of 48 sides; level 10: a ring of r 70 between them
+    # level 10: two nested rings (r 100 and 40) of 48 sides; level 0: a ring of r 70 between them
     from terrain_skeleton.core.skeleton import arcs as arcs_module
     from terrain_skeleton.core.skeleton.arcs import apart, contour_face_of, contour_segments, layer_arcs
 
     rng = np.random.default_rng(3)
-    res = skeleton([(ngon(48, 100.0), True, 0.0), (ngon(48, 40.0), True, 0.0),
-                    (circle(40, r=70.0, rng=rng, noise=0.02), True, 10.0)])
+    res = skeleton([(ngon(48, 100.0), True, 10.0), (ngon(48, 40.0), True, 10.0),
+                    (circle(40, r=70.0, rng=rng, noise=0.02), True, 0.0)])
     low, high = res.layers
     o = np.asarray(res.origin, dtype=float)
-    # near the centre (inside the inner ring) and a point of the annulus: different faces of level 0,
-    # and the segment between them crosses the inner ring (|x| = 40 on the way)
-    f = contour_face_of(low.surface, np.array([[3.0, 2.0], [70.0, 3.0]]) - o)
+    # near the centre (inside the inner ring) and a point of the annulus: different faces of
+    # level 10, and the segment between them crosses the inner ring (|x| = 40 on the way)
+    f = contour_face_of(high.surface, np.array([[3.0, 2.0], [70.0, 3.0]]) - o)
     assert f.min() >= 0 and f[0] != f[1]
     # beyond the outer ring (outside the level's convex hull): no face, never filtered
-    assert contour_face_of(low.surface, np.array([[130.0, 0.0]]) - o)[0] == -1
+    assert contour_face_of(high.surface, np.array([[130.0, 0.0]]) - o)[0] == -1
     # random candidates in and around the rings: every pair the faces call apart crosses a
     # contour segment of its level (brute force over all segments)
     pts = rng.uniform(-120.0, 120.0, (4000, 2)) - o
@@ -541,12 +541,16 @@ def test_arcs_contour_face_filter_drops_only_crossing_candidates(monkeypatch):
         sa, sb = contour_segments(lay)
         truth = _crossing_truth(u, v, sa, sb)
         assert truth[cut].all()
-        if lay is low:             # the test can fail: many pairs apart, and crossings it misses
+        if lay is high:            # the test can fail: many pairs apart, and crossings it misses
             assert cut.sum() > 100 and (truth & ~cut).sum() > 100 and (~truth).sum() > 100
-    # and the arcs are those of the plain crossing test
-    with_filter = layer_arcs(high, low)
+    # and the arcs are those of the plain crossing test: the annulus's kept vertices find the
+    # ring's below it across the inner ring only, the wide search's candidates the faces drop
+    dropped = []
+    monkeypatch.setattr(arcs_module, "apart", lambda fu, fv: dropped.append(apart(fu, fv).sum()) or apart(fu, fv))
+    with_filter, lost = arcs_module.layer_arcs_counted(high, low)
+    assert sum(dropped) > 0 and lost > 0
     monkeypatch.setattr(arcs_module, "contour_face_of", lambda surface, p: np.full(len(p), -1))
     plain = layer_arcs(high, low)
-    assert len(plain.upper) == len(high.kept_vertices) > 0
+    assert len(plain.upper) > 0
     for name in ("upper", "lower", "upper_branch", "lower_branch", "upper_node", "lower_node"):
         assert np.array_equal(getattr(with_filter, name), getattr(plain, name))

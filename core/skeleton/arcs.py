@@ -92,24 +92,11 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     seg_h = float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0
     h = max(float(np.sqrt(arc_h * seg_h)), seg_h, arc_h if seg_h == 0 else 0.0)
     grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
-    # an arc whose ends lie strictly inside different contour faces of one of its levels
-    # crosses a contour segment of that level: such candidates skip the crossing test
-    both = np.concatenate([uv, lv])
-    f_up, f_lo = contour_face_of(upper.surface, both), contour_face_of(lower.surface, both)
-    uf_up, lf_up = f_up[:len(uv)], f_up[len(uv):]
-    uf_lo, lf_lo = f_lo[:len(uv)], f_lo[len(uv):]
-
-    def crossing(u: np.ndarray, c: np.ndarray) -> np.ndarray:
-        bad = apart(uf_up[u], lf_up[c]) | apart(uf_lo[u], lf_lo[c])
-        test = np.flatnonzero(~bad)
-        bad[test] = grid.crosses(uv[u[test]], lv[c[test]])
-        return bad
-
     for j in range(kc):                    # candidate rank (at most 8), each round vectorized
         if len(todo) == 0:
             break
         c = cand[todo, j]
-        bad = crossing(todo, c)
+        bad = grid.crosses(uv[todo], lv[c])
         choice[todo[~bad]] = c[~bad]
         todo = todo[bad]
     # the vertices left: the next nearest, up to ARC_CANDIDATES_WIDE, nearest first
@@ -117,13 +104,30 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     if len(todo) and kw > kc:
         _, wide = cKDTree(lv).query(uv[todo], k=kw)
         wide = wide.reshape(len(todo), kw)
+        # the wide search's candidates mostly cross: an arc whose ends lie strictly inside
+        # different contour faces of one of its levels crosses a contour segment of that level
+        # and skips the crossing test (its ends located once, in each level's triangulation)
+        near = np.unique(wide[:, kc:])
+        both = np.concatenate([uv[todo], lv[near]])
+        f_up, f_lo = contour_face_of(upper.surface, both), contour_face_of(lower.surface, both)
+        at = np.full(len(lv), -1, dtype=np.int64)
+        at[near] = np.arange(len(near)) + len(todo)
+
+        def crossing(u: np.ndarray, c: np.ndarray) -> np.ndarray:
+            """the vertices of ``todo`` at places u against lower vertices c: crossing?"""
+            bad = apart(f_up[u], f_up[at[c]]) | apart(f_lo[u], f_lo[at[c]])
+            test = np.flatnonzero(~bad)
+            bad[test] = grid.crosses(uv[todo[u[test]]], lv[c[test]])
+            return bad
+
+        row = np.arange(len(todo))
         for j in range(kc, kw):
-            if len(todo) == 0:
+            if len(row) == 0:
                 break
             c = wide[:, j]
-            bad = crossing(todo, c)
-            choice[todo[~bad]] = c[~bad]
-            todo, wide = todo[bad], wide[bad]
+            bad = crossing(row, c)
+            choice[todo[row[~bad]]] = c[~bad]
+            row, wide = row[bad], wide[bad]
     ok = np.flatnonzero(choice >= 0)
     nearest = choice[ok]
     k = len(nearest)
