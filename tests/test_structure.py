@@ -9,7 +9,8 @@ from terrain_skeleton.core.model import Params
 from terrain_skeleton.core.skeleton.run import run_skeleton
 from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.structure import StructureLines, accumulate, network_lines, strahler
-from terrain_skeleton.core.structure.builder import drop_steps, monotone_pieces, proper_crossings
+from terrain_skeleton.core.structure.builder import drop_steps, monotone_pieces
+from terrain_skeleton.core.structure.crossings import proper_crossings
 from terrain_skeleton.core.structure.depressions import spill
 
 from shapes import ring_parts
@@ -327,7 +328,7 @@ def test_contributing_areas_add_up_to_the_data(monkeypatch):
 
 
 def test_border_distance_inside_a_convex_polygon():
-    from terrain_skeleton.core.structure.builder import border_distance
+    from terrain_skeleton.core.structure.crossings import border_distance
     square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
     pts = np.array([[2.0, 3.0], [5.0, 5.0], [9.5, 1.0], [12.0, 5.0]])
     for hull in (square, square[::-1]):                     # either orientation
@@ -349,7 +350,7 @@ def test_band_crossings_against_the_band_levels_and_beyond_the_last_level_every_
     """Three nested squares, levels 0, 1, 2 (half sides 30, 20, 10): a step of the band
     between levels 1 and 2 is tested against those two only; a step of the band beyond the
     lowest level (one level) against every contour."""
-    from terrain_skeleton.core.structure.builder import band_crossings
+    from terrain_skeleton.core.structure.crossings import band_crossings
     rings = [_square(r) for r in (30.0, 20.0, 10.0)]
     xy = [r for r in rings]
     segments, base = [], 0
@@ -382,7 +383,7 @@ def test_band_crossings_ignore_levels_a_band_does_not_touch():
     """A step of the band between levels 0 and 1 that crosses only the square of level 2 (a
     contour its band does not hold: such a step cannot lie in its band) is not counted; the
     same step in the band of levels 1 and 2 is."""
-    from terrain_skeleton.core.structure.builder import band_crossings
+    from terrain_skeleton.core.structure.crossings import band_crossings
     rings = [_square(r) for r in (30.0, 20.0, 10.0)]
     segments, base = [], 0
     for r in rings:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from terrain_skeleton.core.geometry import crosses_segments
-from terrain_skeleton.core.structure.builder import proper_crossings
+from terrain_skeleton.core.structure.crossings import proper_crossings
 
 
 def read_lines(path, layer):
