@@ -46,14 +46,12 @@ def skeleton_details(params, defaults) -> list[str]:
 
 
 def structure_details(params, defaults, min_area=None) -> list[str]:
-    """What sets the structure lines of a run apart (they do not follow the pruning): the
-    minimum contributing area when given, and the parameters of the levels' triangulation
-    that differ from ``defaults``."""
-    out = [] if min_area is None else [f"area ≥ {number_text(min_area)}"]
-    if params.mode == "points":
-        out.append("from points")
-    if not params.medial_sampling:
-        out.append("no medial sampling")
+    """What sets the structure lines of a run apart: they are drawn from the kept skeleton, so
+    the skeleton's details (:func:`skeleton_details`), then the minimum contributing area when
+    given."""
+    out = skeleton_details(params, defaults)
+    if min_area is not None:
+        out.insert(1, f"area ≥ {number_text(min_area)}")
     return out
 
 

@@ -2,6 +2,7 @@
 a graphical model, batch runs, bad input, cancellation, and headless qgis_process."""
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -373,7 +374,7 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
     stem = "baranja_contours_10m — "
     assert names == sorted([stem + n + " 1:50 000" for n in ("arcs between levels", "contours as labelled", "nodes",
                                                               "pruned branches", "skeleton", "spheres")]
-                           + [stem + "ridges", stem + "valleys"])
+                           + [stem + "ridges 1:50 000", stem + "valleys 1:50 000"])
     project = QgsProject.instance()
     ticked, line_colours = {}, {}
     for dest, d in details.items():
@@ -383,7 +384,7 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
         project.addMapLayer(lyr)
         d.postProcessor().postProcessLayer(lyr, context, Recording())
         ticked[d.name] = project.layerTreeRoot().findLayer(lyr.id()).itemVisibilityChecked()
-        if d.name in (stem + "valleys", stem + "ridges"):
+        if d.name in (stem + "valleys 1:50 000", stem + "ridges 1:50 000"):
             # one colour each, wider with the Strahler order, main lines drawn on top
             renderer = lyr.renderer()
             assert renderer.type() == "singleSymbol" and renderer.orderByEnabled()
@@ -445,9 +446,9 @@ def test_loaded_outputs_get_names_and_styles(qgis_app):
             if "pruned" in d.name:
                 assert lyr.renderer().symbol().color().name() == "#b4b4b4"
     # the structure lines read first: the per-level skeleton and its nodes are there, unticked
-    assert ticked[stem + "valleys"] and ticked[stem + "ridges"]
+    assert ticked[stem + "valleys 1:50 000"] and ticked[stem + "ridges 1:50 000"]
     assert not any(ticked[stem + n + " 1:50 000"] for n in ("skeleton", "nodes", "pruned branches"))
-    valley_colour, ridge_colour = line_colours[stem + "valleys"], line_colours[stem + "ridges"]
+    valley_colour, ridge_colour = line_colours[stem + "valleys 1:50 000"], line_colours[stem + "ridges 1:50 000"]
     assert valley_colour.blue() > valley_colour.red() and ridge_colour.red() > ridge_colour.blue()
     for lyr in list(project.mapLayers().values()):
         project.removeMapLayer(lyr.id())
@@ -489,13 +490,14 @@ def test_a_runs_layers_stand_in_one_order_in_the_layer_tree_whatever_order_qgis_
             d.postProcessor().postProcessLayer(out, context, Recording())
         parent = group or project.layerTreeRoot()
         tree = [n.layer().name() for n in parent.children()]
-        assert tree[:6] == ["baranja — valleys", "baranja — ridges", "baranja — nodes 1:50 000",
+        assert tree[:6] == ["baranja — valleys 1:50 000", "baranja — ridges 1:50 000", "baranja — nodes 1:50 000",
                             "baranja — skeleton 1:50 000", "baranja — pruned branches 1:50 000",
                             "baranja — arcs between levels 1:50 000"], tree
         if group is None:
             assert tree[6:] == ["baranja"], tree          # the input stays where it was, below
         checked = {n.layer().name(): n.itemVisibilityChecked() for n in parent.findLayers()}
-        assert [name for name, on in checked.items() if on] == ["baranja — valleys", "baranja — ridges"] + (
+        assert [name for name, on in checked.items() if on] == ["baranja — valleys 1:50 000",
+                                                                 "baranja — ridges 1:50 000"] + (
             [] if group else ["baranja"])
     finally:
         for other in list(project.mapLayers().values()):
@@ -533,11 +535,14 @@ def test_loaded_layers_are_named_after_the_input_and_what_differs(qgis_app, tmp_
         assert loaded_names(skel, {"INPUT": src, "SOURCE_SCALE": 5000, "SVO_DIAMETER": 0.5}, ["SKELETON"]) == [
             "baranja — skeleton 1:5 000 → 1:50 000 D 0.5 mm"]
         assert loaded_names(skel, {"INPUT": src, "THRESHOLD": 40}, ["SKELETON"]) == ["baranja — skeleton residual ≥ 40"]
-        # the structure lines do not follow the pruning: named after their own parameters
+        # the structure lines follow the kept skeleton (the demo at 1:25 000 has 70 valley lines,
+        # at 1:50 000 65): named after its pruning, and their own minimum area when given
         assert loaded_names(skel, {"INPUT": src, "THRESHOLD": 40}, ["SKELETON", "VALLEYS", "RIDGES"]) == [
-            "baranja — skeleton residual ≥ 40", "baranja — valleys", "baranja — ridges"]
+            "baranja — skeleton residual ≥ 40", "baranja — valleys residual ≥ 40", "baranja — ridges residual ≥ 40"]
+        assert loaded_names(skel, {"INPUT": src, "TARGET_SCALE": 25000}, ["SKELETON", "VALLEYS"]) == [
+            "baranja — skeleton 1:25 000", "baranja — valleys 1:25 000"]
         assert loaded_names(skel, {"INPUT": src, "MIN_AREA": 250000}, ["SKELETON", "VALLEYS"]) == [
-            "baranja — skeleton 1:50 000", "baranja — valleys area ≥ 250000"]
+            "baranja — skeleton 1:50 000", "baranja — valleys 1:50 000 area ≥ 250000"]
         gen = "terrainskeleton:liopenshaw"
         assert loaded_names(gen, {"INPUT": src, "TARGET_SCALE": 100000}, ["OUTPUT"]) == [
             "baranja — generalized 1:100 000"]
@@ -1159,7 +1164,7 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     nodes = [row for row in layers if "— nodes" in row[0]]
     assert len(nodes) == 2 and all(r[1] == "RuleRenderer" and r[2] > 100 and not r[3] for r in nodes), nodes
     for name in ("valleys", "ridges"):
-        rows = [row for row in layers if row[0].endswith("— " + name)]
+        rows = [row for row in layers if re.search("— " + name + " 1:[0-9 ]+$", row[0])]
         assert len(rows) == 2 and all(r[1] == "singleSymbol" and r[2] > 10 and r[3] and r[4] for r in rows), rows
     assert len(layers) == 1 + 3 * 12 + 3 * 2
     from terrain_skeleton.algorithms.naming import scale_text
