@@ -72,7 +72,7 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     ax.set_aspect("equal")
     ax.ticklabel_format(useOffset=False, style="plain")
     ax.tick_params(axis="x", labelrotation=30)
-    ax.legend(loc="lower left", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)
     ax.set_title(f"level {level:g}: contours, ridges and valleys (kept skeleton),\npruned branches")
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
     for lf, colour in LANDFORM_COLOURS.items():
