@@ -4,9 +4,8 @@ crust edges, branches): whole-array list ranking, no Python loop per vertex.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from .components import components
 from .geometry import first_index
 
 
@@ -39,8 +38,7 @@ def order_chains(u: np.ndarray, v: np.ndarray, n: int):
     deg = np.bincount(u, minlength=n) + np.bincount(v, minlength=n)
     if deg.max() > 2:
         raise ValueError("order_chains needs vertices of degree <= 2")
-    graph = coo_matrix((np.ones(len(u), dtype=np.int8), (u, v)), shape=(n, n))
-    ncomp, labels = connected_components(graph, directed=False)
+    ncomp, labels = components(u, v, n)
     used = deg > 0
     # start of each component: its smallest degree-1 vertex, else (a cycle) its smallest vertex
     big = np.int64(n)

@@ -6,9 +6,9 @@ Every function works on whole arrays; none loops in Python over vertices, edges 
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
+
+from .components import components
 
 
 def in_convex_polygon(xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
@@ -174,8 +174,7 @@ def cluster(points: np.ndarray, tol: float) -> np.ndarray:
 
 def union_labels(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
     """Smallest vertex index of each vertex's connected component in the graph (a, b)."""
-    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
+    _, labels = components(a, b, n)
     return first_index(labels, labels.max() + 1, np.arange(n), n)[labels]
 
 

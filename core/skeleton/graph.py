@@ -9,9 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from ..components import components
 from ..domain import Domain, nearest_segment
 from ..geometry import cluster, cross2
 from ..model import END, INTERNAL, JUNCTION, RIDGE, UNKNOWN, VALLEY, ContourLayer
@@ -133,9 +132,7 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
     if bounded is not None:
         ok = np.append(np.asarray(bounded, dtype=bool), np.ones(2 * n_parts, dtype=bool))
         join &= ok[left] & ok[right]
-    graph = coo_matrix((np.ones(int(join.sum()), dtype=np.int8), (left[join], right[join])),
-                       shape=(nt + 2 * n_parts, nt + 2 * n_parts))
-    nf, face = connected_components(graph, directed=False)
+    nf, face = components(left[join], right[join], nt + 2 * n_parts)
     score = np.zeros(nf, dtype=np.int64)
     count = np.zeros(nf, dtype=np.int64)
     he = np.flatnonzero(hull)
@@ -199,9 +196,7 @@ def contour_faces(tri, crust: np.ndarray) -> np.ndarray:
     """
     nt = len(tri.simplices)
     join = (tri.right >= 0) & ~np.asarray(crust, dtype=bool)
-    graph = coo_matrix((np.ones(int(join.sum()), dtype=np.int8), (tri.left[join], tri.right[join])),
-                       shape=(nt, nt))
-    return connected_components(graph, directed=False)[1].astype(np.int32)
+    return components(tri.left[join], tri.right[join], nt)[1].astype(np.int32)
 
 
 def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) -> np.ndarray:
