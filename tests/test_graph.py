@@ -554,3 +554,43 @@ def test_arcs_contour_face_filter_drops_only_crossing_candidates(monkeypatch):
     assert len(plain.upper) > 0
     for name in ("upper", "lower", "upper_branch", "lower_branch", "upper_node", "lower_node"):
         assert np.array_equal(getattr(with_filter, name), getattr(plain, name))
+
+
+def _widest_home_brute(tri, of_triangle, tri_in, part_in, ring_face):
+    """Every candidate located; the widest home one per ring, of equal radii the last."""
+    best = np.full(len(ring_face), -1, dtype=np.int64)
+    at = tri.locate(tri.centres[tri_in])
+    for k in range(len(tri_in)):
+        face = of_triangle[at[k]] if at[k] >= 0 else -1
+        if not (at[k] == -2 or face == ring_face[part_in[k]]):
+            continue
+        b = best[part_in[k]]
+        if b < 0 or tri.radii[tri_in[k]] >= tri.radii[b]:
+            best[part_in[k]] = tri_in[k]
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_widest_home_as_locating_every_candidate(seed):
+    # random faces and candidates: the widest candidate is often not home, so every round of
+    # widest_home runs; ties of radius from a regular ring's cocircular samples
+    from terrain_skeleton.core.skeleton.crust import triangulation
+    from terrain_skeleton.core.skeleton.graph import widest_home
+    rng = np.random.default_rng(seed)
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    xy = np.vstack([rng.random((400, 2)) * 10.0, 5.0 + 2.0 * np.column_stack([np.cos(ang), np.sin(ang)])])
+    tri = triangulation(xy)
+    nt = len(tri.simplices)
+    of_triangle = rng.integers(0, 4, nt)
+    m = 30
+    tri_in = rng.integers(0, nt, 600)
+    part_in = rng.integers(0, m, 600)
+    ring_face = rng.integers(0, 4, m)
+    got = widest_home(tri, of_triangle, tri_in, part_in, ring_face)
+    want = _widest_home_brute(tri, of_triangle, tri_in, part_in, ring_face)
+    np.testing.assert_array_equal(got, want)
+    # some rings' widest candidate was not home: the later rounds were asked
+    widest = np.full(m, -1)
+    for k in np.argsort(tri.radii[tri_in], kind="stable"):
+        widest[part_in[k]] = tri_in[k]
+    assert ((got >= 0) & (got != widest)).any()

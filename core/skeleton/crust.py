@@ -51,28 +51,37 @@ class Triangulation:
         points = np.asarray(points, dtype=float)
         d = self.delaunay
         xy = d.points
-        t = np.full(len(points), -1, dtype=np.int64)
-        cand = np.flatnonzero(in_convex_polygon(points, xy[self._hull_ring]))
-        if len(cand) == 0:
-            return t
         # qhull's walk from the previous point's triangle (points come in runs along their
-        # contours); a point inside the hull it finds in no triangle lies on the hull's border
+        # contours)
         self._barycentric_transforms()
-        cur = d.find_simplex(points[cand]).astype(np.int64)
+        cur = d.find_simplex(points).astype(np.int64)
         found = cur >= 0
-        cur = np.maximum(cur, 0)
         # on an edge (within rel_eps), or in a flat triangle, by the barycentric coordinates
-        pa, pb, pc = (xy[d.simplices[cur, i]] for i in range(3))
-        ab, ac, ap = pb - pa, pc - pa, points[cand] - pa
+        clear = found & self.inside(points, np.maximum(cur, 0), rel_eps)
+        t = np.where(clear, cur, -2)
+        # a point strictly inside a triangle is inside the hull; of the others, those outside
+        # the hull are -1, those inside it (qhull found them in no triangle, or on an edge) on
+        # the hull's border or an edge: -2
+        rest = np.flatnonzero(~clear)
+        if len(rest):
+            t[rest[~in_convex_polygon(points[rest], xy[self._hull_ring])]] = -1
+        return t
+
+    def inside(self, points: np.ndarray, triangles: np.ndarray, rel_eps: float = 1e-9) -> np.ndarray:
+        """(k,) bool: does each point lie strictly inside its triangle (beyond ``rel_eps`` of
+        every edge in barycentric terms, the triangle not flat)? :meth:`locate`'s test of the
+        triangle qhull's walk found."""
+        xy = self.delaunay.points
+        simplices = self.delaunay.simplices
+        pa, pb, pc = (xy[simplices[triangles, i]] for i in range(3))
+        ab, ac, ap = pb - pa, pc - pa, np.asarray(points, dtype=float) - pa
         den = cross2(ab, ac)
         with np.errstate(divide="ignore", invalid="ignore"):
             l1 = cross2(ap, ac) / den
             l2 = cross2(ab, ap) / den
         lam_min = np.minimum(np.minimum(l1, l2), 1.0 - l1 - l2)
         size2 = np.maximum(ab ** 2, ac ** 2).sum(axis=1)
-        clear = found & (lam_min > rel_eps) & (np.abs(den) > rel_eps * size2)
-        t[cand] = np.where(clear, cur, -2)
-        return t
+        return (lam_min > rel_eps) & (np.abs(den) > rel_eps * size2)
 
     @functools.cached_property
     def _hull_ring(self) -> np.ndarray:

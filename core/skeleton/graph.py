@@ -136,12 +136,18 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
     score = np.zeros(nf, dtype=np.int64)
     count = np.zeros(nf, dtype=np.int64)
     he = np.flatnonzero(hull)
+    voters, signs = [], []
     for lay, sign in ((below, -1), (above, 1)):
         if lay is None or len(lay.xy) == 0:
             continue
         pts = np.asarray(lay.xy, dtype=float)
         # one vote per place: a stretch drawn twice on the neighbour level votes once
         pts = pts[np.unique(cluster(pts, tol))] if tol > 0 else np.unique(pts, axis=0)
+        voters.append(pts)
+        signs.append(np.full(len(pts), sign, dtype=np.int64))
+    if voters:
+        # both neighbours located in one pass
+        pts, sign_of_pt = np.concatenate(voters), np.concatenate(signs)
         t = locate(pts)
         out = np.flatnonzero(t < 0)
         if len(out) and len(he):
@@ -150,9 +156,9 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
             # only the outside of a contour on the hull is a face out there; a sample on the
             # hull's border (contour ends on the data frame) tells nothing
             t[out] = np.where((dist > tol) & crust[he[nearest]], right[he[nearest]], -1)
-        t = t[t >= 0]
-        np.add.at(score, face[t], sign)
-        np.add.at(count, face[t], 1)
+        votes = t >= 0
+        np.add.at(score, face[t[votes]], sign_of_pt[votes])
+        np.add.at(count, face[t[votes]], 1)
     side = np.sign(score).astype(np.int8)
     # propagate over contour segments (terrain crosses the level there: the opposite side) and
     # over the edges of unbounded triangles that did not join (no contour between: the same
@@ -248,17 +254,53 @@ def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, classify):
     # inside face (a sliver of nearly collinear samples has its centre far outside)
     tri_in = np.concatenate([left[inner], tri.right[sk][inner]])
     part_in = np.tile(s.part[p[inner]], 2)
-    at = tri.locate(tri.centres[tri_in]) if len(tri_in) else np.zeros(0, dtype=np.int64)
-    # (-2: on an edge, as the common centre of cocircular samples is: taken as inside)
-    home = (at == -2) | (np.where(at >= 0, fc.of_triangle[np.maximum(at, 0)], -1) == ring_face[part_in])
-    tri_in, part_in = tri_in[home], part_in[home]
-    order = np.lexsort((tri.radii[tri_in], part_in))
-    last = np.flatnonzero(np.append(part_in[order][1:] != part_in[order][:-1], True)) if len(order) else order
-    best = np.full(m, -1, dtype=np.int64)
-    best[part_in[order][last]] = tri_in[order][last]
+    best = widest_home(tri, fc.of_triangle, tri_in, part_in, ring_face)
     ok &= best[ring] >= 0
     ring, rf = ring[ok], rf[ok]
     return ring, rf, best[ring]
+
+
+#: candidates of each ring located per round by :func:`widest_home` (the last round takes the rest)
+HOME_ROUNDS = (1, 4, 16)
+
+
+def widest_home(tri, of_triangle: np.ndarray, tri_in: np.ndarray, part_in: np.ndarray,
+                ring_face: np.ndarray) -> np.ndarray:
+    """(m,) int: for each ring, the triangle of largest circumradius among its candidates
+    ``tri_in`` (ring ``part_in``) whose circumcentre lies in the ring's inside face
+    (``ring_face``); of equal radii the last candidate; -1 where none does.
+
+    A circumcentre on an edge (-2 from :meth:`~.crust.Triangulation.locate`, as the common
+    centre of cocircular samples is) counts as inside. Candidates are located from the widest
+    down, the first of each ring, then the next 4, the next 16, then all left, only for rings
+    still without one: nearly always the widest triangle's centre is in the ring, and a level
+    of refined rings has tens of thousands of candidates.
+    """
+    m = len(ring_face)
+    best = np.full(m, -1, dtype=np.int64)
+    if len(tri_in) == 0:
+        return best
+    # widest first within each ring; of equal radii the later candidate first
+    order = np.lexsort((-np.arange(len(tri_in)), -tri.radii[tri_in], part_in))
+    cand, part = tri_in[order], part_in[order]
+    start = np.flatnonzero(np.append(True, part[1:] != part[:-1]))
+    rank = np.arange(len(cand)) - np.repeat(start, np.diff(np.append(start, len(cand))))
+    lo = 0
+    for hi in HOME_ROUNDS + (len(cand),):          # a few rounds, not one per candidate
+        open_ = best[part] < 0
+        if not open_.any():
+            break
+        take = np.flatnonzero(open_ & (rank >= lo) & (rank < hi))
+        lo = hi
+        if len(take) == 0:
+            continue
+        at = tri.locate(tri.centres[cand[take]])
+        home = (at == -2) | (np.where(at >= 0, of_triangle[np.maximum(at, 0)], -1) == ring_face[part[take]])
+        hit = take[home]
+        # the first home candidate of each ring in this round (the earlier rounds had none)
+        first = hit[np.append(True, part[hit][1:] != part[hit][:-1])] if len(hit) else hit
+        best[part[first]] = cand[first]
+    return best
 
 
 def sampling_bulge(radii: np.ndarray, spacing: float) -> np.ndarray:
