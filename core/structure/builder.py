@@ -23,6 +23,7 @@ from .band import LevelIndex, band_vertices, strip_width
 from .crossings import band_crossings, border_distance, proper_crossings
 from .depressions import spill
 from .flow import CANDIDATES, segment_grid, steepest_lower
+from .heads import head_area
 from .network import Lines, accumulate, network_lines
 
 #: a structure line begins where its contributing area reaches a square of this many contour
@@ -337,7 +338,8 @@ def _lines(graph: _Graph, min_area: float, sign: float, border, report=None) -> 
     at the end."""
     report = report or (lambda fraction: None)
     xy, h, area, target, contour, cand, levels = graph.arrays()
-    target = np.where(border(xy, EDGE_SPACINGS), -1, target)
+    edge = border(xy, EDGE_SPACINGS)
+    target = np.where(edge, -1, target)
     outlet = np.zeros(len(target), dtype=bool)
     sinks = np.flatnonzero(target < 0)
     outlet[sinks] = border(xy[sinks], OUTLET_SPACINGS)
@@ -348,10 +350,13 @@ def _lines(graph: _Graph, min_area: float, sign: float, border, report=None) -> 
         report(0.8 * (1.0 - 0.5 ** rounds[0]))
         rounds[0] += 1
         return test(a, b)
+    steepest = target
     target = spill(target, h, cand, outlet, crosses)
     report(0.8)
     acc = accumulate(target, area)
-    lines = network_lines(target, acc, min_area)
+    # where lines begin: the area with the band vertices' flow split (:mod:`.heads`)
+    head = head_area(xy, h, area, np.where(edge[:, None], -1, cand), steepest, contour, target, min_area)
+    lines = network_lines(target, head, min_area)
     out = monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
     report(1.0)
     return out

@@ -1,0 +1,56 @@
+"""Where structure lines begin (SPEC §18, core/structure/heads.py): the band vertices' area split
+among their lower neighbours by slope, on hand-checked cases."""
+import numpy as np
+import pytest
+
+from terrain_skeleton.core.structure.heads import head_area, split_area, split_steps
+
+
+def test_split_area_of_a_diamond_by_hand():
+    # 0 splits a quarter to 1 and three quarters to 2; both drain to 3; 4 stands apart
+    h = np.array([3.0, 2.0, 2.0, 1.0, 5.0])
+    src = np.array([0, 0, 1, 2])
+    dst = np.array([1, 2, 3, 3])
+    w = np.array([0.25, 0.75, 1.0, 1.0])
+    a = split_area(h, np.array([4.0, 1.0, 2.0, 0.5, 7.0]), src, dst, w)
+    assert a == pytest.approx([4.0, 1.0 + 1.0, 2.0 + 3.0, 0.5 + 2.0 + 5.0, 7.0])
+
+
+def test_split_area_in_any_node_order():
+    # the same chain 2 -> 0 -> 1 with its nodes numbered against the flow: the order by height
+    # makes the system triangular, not the ids
+    h = np.array([2.0, 1.0, 3.0])
+    a = split_area(h, np.ones(3), np.array([2, 0]), np.array([0, 1]), np.ones(2))
+    assert a == pytest.approx([2.0, 3.0, 1.0])
+
+
+def test_split_area_leaves_out_a_step_that_does_not_fall():
+    h = np.array([1.0, 1.0])
+    assert split_area(h, np.ones(2), np.array([0]), np.array([1]), np.ones(1)) == pytest.approx([1.0, 1.0])
+
+
+def test_split_steps_by_slope_among_lower_gabriel_candidates():
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 0.0], [-1.0, 0.0], [0.0, -1.0]])
+    h = np.array([2.0, 1.0, -2.0, -10.0, 5.0, 0.0])
+    # node 0's candidates: 1 (slope 1), 2 (slope 4), 3 (behind 1: not Gabriel), 4 (higher)
+    cand = np.full((6, 4), -1)
+    cand[0] = [1, 2, 3, 4]
+    cand[5] = [1, 2, 3, -1]
+    target = np.array([2, -1, -1, -1, -1, 3])
+    split = np.array([True, False, False, False, False, False])
+    src, dst, w = split_steps(xy, h, cand, target, split)
+    got = {(int(s), int(d)): float(x) for s, d, x in zip(src, dst, w)}
+    # node 5 is a contour vertex: its strip goes along its own step alone
+    assert got == pytest.approx({(0, 1): 0.2, (0, 2): 0.8, (5, 3): 1.0})
+
+
+def test_head_area_grows_down_the_forest_only():
+    # a split node (band vertex) 0 over two branches 1 -> 3 and 2 -> 3; after the spills the
+    # forest runs 0 -> 2 -> 3 -> 4: the head area at 2 is its split share, at 3 and 4 the whole
+    xy = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [2.0, 0.0], [3.0, 0.0]])
+    h = np.array([3.0, 2.0, 2.0, 1.0, 0.0])
+    cand = np.array([[1, 2], [3, -1], [3, -1], [4, -1], [-1, -1]])
+    contour = np.array([False, True, True, True, True])
+    steepest = np.array([2, 3, 3, 4, -1])
+    a = head_area(xy, h, np.array([2.0, 1.0, 1.0, 1.0, 1.0]), cand, steepest, contour, steepest, min_area=100.0)
+    assert a == pytest.approx([2.0, 2.0, 2.0, 5.0, 6.0])
