@@ -140,5 +140,6 @@ def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray,
         grown = (a >= min_area) & ~channel
         if not grown.any():
             break
-        channel |= grown
+        # the steepest chain below a node on a line takes all of its area: on a line too
+        channel |= accumulate(steepest, grown.astype(float), op=np.maximum) > 0
     return accumulate(target, a, op=np.maximum)
