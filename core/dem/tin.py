@@ -8,8 +8,18 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from ..geometry import circumcentres, cluster, cross2, edge_keys, hull_vertices, in_convex_polygon, walk_triangles
+from ..geometry import (
+    circumcentres,
+    cluster,
+    cross2,
+    edge_keys,
+    hull_vertices,
+    in_convex_polygon,
+    union_labels,
+    walk_triangles,
+)
 from ..model import ContourLayer, InputError
+from .triangulation import Triangulation, delaunay
 
 #: most grid cells (or ray samples) evaluated at once
 CHUNK = 1 << 20
@@ -19,7 +29,7 @@ CHUNK = 1 << 20
 class Tin:
     """A linear TIN: Delaunay triangulation of points with heights (local coordinates)."""
 
-    delaunay: Delaunay            # or a Triangulation (points, simplices, neighbors)
+    delaunay: Delaunay | Triangulation      # points, simplices, neighbors
     z: np.ndarray                 # (n,) height of each vertex
     flat: np.ndarray              # (t,) bool: all three vertices at one height
     level: np.ndarray             # (t,) index of the flat triangle's level, -1 when not flat
@@ -167,7 +177,7 @@ def make_tin(xy: np.ndarray, z: np.ndarray, level: np.ndarray | None = None,
     if len(xy) < 3:
         raise InputError("the contours have fewer than three distinct vertices: no surface")
     try:
-        d = Delaunay(xy)
+        d = delaunay(xy)
         hull = xy[hull_vertices(xy)] if hull is None else np.asarray(hull, dtype=float)
     except QhullError:
         raise InputError("the contour vertices are all collinear: no surface") from None
@@ -181,16 +191,6 @@ def _tin_of(d, z: np.ndarray, level: np.ndarray, segments, hull) -> Tin:
     flat = (z[s[:, 0]] == z[s[:, 1]]) & (z[s[:, 1]] == z[s[:, 2]])
     on_level = flat & (lv[:, 0] >= 0) & (lv[:, 0] == lv[:, 1]) & (lv[:, 1] == lv[:, 2])
     return Tin(d, z, flat, np.where(on_level, lv[:, 0], -1), hull, segments, level)
-
-
-@dataclass(frozen=True)
-class Triangulation:
-    """A triangulation as :class:`Tin` walks it: ``points`` (n, 2), ``simplices`` (t, 3) and
-    ``neighbors`` (t, 3), the triangle opposite each corner (-1 at the hull), as qhull gives them."""
-
-    points: np.ndarray
-    simplices: np.ndarray
-    neighbors: np.ndarray
 
 
 #: a triangle is in conflict with a new point closer to its circumcentre than this share above
@@ -231,7 +231,9 @@ def insert_points(tin: Tin, xy: np.ndarray, z: np.ndarray) -> Tin:
     keep[cavity] = False
     simplices = np.concatenate([s[keep], merged])
     neighbors = _neighbors(s, nb, keep, merged, len(all_xy))
-    if neighbors is None or (neighbors < 0).sum() != (nb < 0).sum():
+    # Euler: each new vertex adds two triangles, less one for each hull edge it splits (a
+    # point on the hull); a triangulation that lost or gained a triangle otherwise is refused
+    if neighbors is None or (len(simplices) - len(s) != 2 * len(xy) - ((neighbors < 0).sum() - (nb < 0).sum())):
         return make_tin(all_xy, all_z, level, tin.segments, hull=tin.hull)
     return _tin_of(Triangulation(all_xy, simplices, neighbors), all_z, level, tin.segments, tin.hull)
 
@@ -264,33 +266,74 @@ def _cavity(tin: Tin, xy: np.ndarray, host: np.ndarray) -> np.ndarray:
     return np.unique(np.concatenate(found))
 
 
+#: the cavity's pieces (its triangles joined across edges) are filled in groups of about this
+#: many corners and new points, one qhull run each: qhull's time a point grows with the points
+#: it triangulates at once (on contour vertices about 2 µs at 10,000, 8 µs at 160,000)
+FILL_GROUP = 10_000
+
+
 def _fill(tin: Tin, xy: np.ndarray, cavity: np.ndarray, host: np.ndarray):
     """The triangles (k, 3), in the numbering of ``tin``'s vertices followed by ``xy``, that
-    fill the cavity with the new points; None when they do not fill it exactly."""
-    s = tin.delaunay.simplices
-    corners = np.unique(s[cavity].ravel())
-    local = np.concatenate([tin.xy[corners], xy])
-    try:
-        d = Delaunay(local)
-    except QhullError:
-        return None
-    number = np.concatenate([corners, len(tin.xy) + np.arange(len(xy))])
-    tri = number[d.simplices]
+    fill the cavity with the new points; None when they do not fill it exactly.
+
+    Each piece of the cavity is filled by the Delaunay triangles of its own corners and new
+    points (a Delaunay triangle of all points is one of any subset holding its corners, and
+    those of a piece tile it), pieces near each other triangulated together in groups of
+    about :data:`FILL_GROUP` points."""
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    n_old = len(tin.xy)
+    group_of = np.full(len(s), -1, dtype=np.int64)
+    group_of[cavity] = _groups(tin, cavity, host)
+    point_group = group_of[host]
+    order = np.argsort(point_group, kind="stable")
+    point_starts = np.searchsorted(point_group[order], np.arange(group_of.max() + 2))
+    cav = cavity[np.argsort(group_of[cavity], kind="stable")]
+    cav_starts = np.searchsorted(group_of[cav], np.arange(group_of.max() + 2))
+    tris, owner = [], []
+    for g in range(len(cav_starts) - 1):
+        corners = np.unique(s[cav[cav_starts[g]:cav_starts[g + 1]]].ravel())
+        new = order[point_starts[g]:point_starts[g + 1]]
+        try:
+            d = Delaunay(np.concatenate([tin.xy[corners], xy[new]]))
+        except QhullError:
+            return None
+        tris.append(np.concatenate([corners, n_old + new])[d.simplices])
+        owner.append(np.full(len(d.simplices), g, dtype=np.int64))
+    tri, own = np.concatenate(tris), np.concatenate(owner)
     # where each local triangle's centroid lies in the old TIN: start from a triangle of one corner
     first = tri[:, 0]
-    start = np.where(first < len(tin.xy), tin._star[np.minimum(first, len(tin.xy) - 1)],
-                     host[np.maximum(first - len(tin.xy), 0)])
+    start = np.where(first < n_old, tin._star[np.minimum(first, n_old - 1)], host[np.maximum(first - n_old, 0)])
     all_xy = np.concatenate([tin.xy, xy])
     centroid = all_xy[tri].mean(axis=1)
-    inside, lam = walk_triangles(tin.xy, s, tin.delaunay.neighbors, centroid, start)
-    in_cavity = np.zeros(len(s), dtype=bool)
-    in_cavity[cavity] = True
-    fill = tri[in_cavity[inside] & (lam.min(axis=1) > -1e-9)]
+    inside, lam = walk_triangles(tin.xy, s, nb, centroid, start)
+    fill = tri[(group_of[inside] == own) & (lam.min(axis=1) > -1e-9)]
     area = np.abs(_areas(all_xy, fill)).sum()
     want = np.abs(_areas(tin.xy, s[cavity])).sum()
     if not abs(area - want) <= 1e-9 * max(want, 1e-300) + 1e-12:
         return None
     return fill
+
+
+def _groups(tin: Tin, cavity: np.ndarray, host: np.ndarray) -> np.ndarray:
+    """The fill group of each of the ``cavity``'s triangles: its pieces (triangles joined across
+    edges), ordered by x and gathered into groups of about :data:`FILL_GROUP` corners and new
+    points (a piece is never split)."""
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    index = np.full(len(s), -1, dtype=np.int64)
+    index[cavity] = np.arange(len(cavity))
+    across = index[nb[cavity]]
+    t, j = np.nonzero(across >= 0)
+    piece = np.unique(union_labels(t, across[t, j], len(cavity)), return_inverse=True)[1].ravel()
+    n_pieces = int(piece.max()) + 1
+    # a piece's size: its triangles (about its corners) and its new points
+    size = np.bincount(piece, minlength=n_pieces) + np.bincount(piece[index[host]], minlength=n_pieces)
+    x = np.full(n_pieces, np.inf)
+    np.minimum.at(x, piece, tin.xy[s[cavity, 0], 0])
+    by_x = np.argsort(x, kind="stable")
+    group = np.empty(n_pieces, dtype=np.int64)
+    group[by_x] = np.cumsum(size[by_x]) // FILL_GROUP
+    _, group = np.unique(group, return_inverse=True)
+    return group[piece]
 
 
 def _areas(xy: np.ndarray, t: np.ndarray) -> np.ndarray:
