@@ -27,6 +27,10 @@ from .points import CAP, SIDE_SIGHT, SIDES
 from .profile import PROFILE_CUBIC, PROFILES
 from .surface import DemReport, band_count, build_surface
 
+#: the grid is evaluated and written in strips of about this many cells (whole 256-row blocks
+#: of the GeoTIFF): the grid's share of the memory follows a strip, not the grid
+STRIP_CELLS = 1 << 18
+
 
 @dataclass(frozen=True)
 class DemParams:
@@ -186,7 +190,7 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
     report = DemRunReport(read, surface.report, grid, grid_crs_name or contours.reprojected_to)
     for line in report.lines(include_read=False):
         say(line)
-    rows = max(256, (1 << 20) // grid.width // 256 * 256)
+    rows = max(256, STRIP_CELLS // grid.width // 256 * 256)
     blocks = rasterize(surface, grid, rows, cancelled=cancelled, to_work=to_work)
     if isinstance(output, str):
         from ..io.raster import write_geotiff
