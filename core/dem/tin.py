@@ -268,7 +268,7 @@ def _cavity(tin: Tin, xy: np.ndarray, host: np.ndarray) -> np.ndarray:
 
 #: the cavity's pieces (its triangles joined across edges) are filled in groups of about this
 #: many corners and new points, one qhull run each: qhull's time a point grows with the points
-#: it triangulates at once (on contour vertices about 2 µs at 10,000, 8 µs at 160,000)
+#: it triangulates at once (:mod:`.triangulation`)
 FILL_GROUP = 10_000
 
 

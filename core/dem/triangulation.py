@@ -1,8 +1,7 @@
 """The Delaunay triangulation of many points, made in strips (SPEC §16's TINs).
 
-qhull's time a point grows with the points it triangulates at once: on contour vertices about
-2 µs at 10,000 points and 8 µs at 160,000 (the timings are in docs/performance.md), and its
-working memory with them. :func:`delaunay` triangulates vertical strips of points apart, keeps
+qhull's time a point grows with the points it triangulates at once (docs/performance.md has
+the timings), and its working memory with them. :func:`delaunay` triangulates vertical strips of points apart, keeps
 each strip's triangles whose circumcircle holds no point of another strip (they are triangles
 of the Delaunay triangulation of all the points), and triangulates the rest again: the corners
 of the other triangles and the strips' hull vertices, whose Delaunay triangles fill the seams
