@@ -147,64 +147,63 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
     s_in = np.zeros(k)
     near = 1.0 - 2.0 ** -(RAY_REFINE - 3)
     stuck = np.zeros(k, dtype=bool)
-    for _ in range(100_000):          # steps of the walk, each over all unfinished rays
-        if len(alive) == 0:
-            break
-        t = cur[alive]
-        tri = simplices[t]
-        a, b, c = vxy[tri[:, 0]], vxy[tri[:, 1]], vxy[tri[:, 2]]
-        o, u = start[alive], direction[alive]
-        # barycentric coordinates of o and their rates along u
-        ab, ac = b - a, c - a
-        den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
+    # a ray along an edge (a zero rate) or in a zero-area sliver divides by zero: its step is inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for _ in range(100_000):          # steps of the walk, each over all unfinished rays
+            if len(alive) == 0:
+                break
+            t = cur[alive]
+            tri = simplices[t]
+            a, b, c = vxy[tri[:, 0]], vxy[tri[:, 1]], vxy[tri[:, 2]]
+            o, u = start[alive], direction[alive]
+            # barycentric coordinates of o and their rates along u
+            ab, ac = b - a, c - a
+            den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
             ao = o - a
             l1 = (ao[:, 0] * ac[:, 1] - ao[:, 1] * ac[:, 0]) / den
             l2 = (ab[:, 0] * ao[:, 1] - ab[:, 1] * ao[:, 0]) / den
             d1 = (u[:, 0] * ac[:, 1] - u[:, 1] * ac[:, 0]) / den
             d2 = (ab[:, 0] * u[:, 1] - ab[:, 1] * u[:, 0]) / den
-        lam = np.column_stack([1.0 - l1 - l2, l1, l2])
-        dl = np.column_stack([-d1 - d2, d1, d2])
-        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = np.column_stack([1.0 - l1 - l2, l1, l2])
+            dl = np.column_stack([-d1 - d2, d1, d2])
             s_edge = np.where(dl < 0, -lam / dl, np.inf)
-        s_edge = np.where(s_edge >= s_in[alive][:, None] - 1e-12 * limit[alive][:, None], s_edge, np.inf)
-        j = s_edge.argmin(axis=1)
-        s_out = s_edge[np.arange(len(alive)), j]
-        zc = heights[tri]
-        h0 = (lam * zc).sum(axis=1)
-        g = (dl * zc).sum(axis=1)
-        s_a = s_in[alive]
-        s_end = np.minimum(s_out, limit[alive])
-        with np.errstate(divide="ignore", invalid="ignore"):
+            s_edge = np.where(s_edge >= s_in[alive][:, None] - 1e-12 * limit[alive][:, None], s_edge, np.inf)
+            j = s_edge.argmin(axis=1)
+            s_out = s_edge[np.arange(len(alive)), j]
+            zc = heights[tri]
+            h0 = (lam * zc).sum(axis=1)
+            g = (dl * zc).sum(axis=1)
+            s_a = s_in[alive]
+            s_end = np.minimum(s_out, limit[alive])
             s_hi = np.where(g > 0, (hi_t - h0) / g, np.inf)
             s_lo = np.where(g < 0, (lo_t - h0) / g, np.inf)
-        s_hi = np.maximum(s_hi, s_a)
-        s_lo = np.maximum(s_lo, s_a)
-        hit_hi = s_hi <= s_end
-        hit_lo = s_lo <= s_end
-        hit = hit_hi | hit_lo
-        s_hit = np.where(hit_hi, s_hi, s_lo)
-        rows = alive[hit]
-        reach[rows] = np.maximum(s_hit[hit], 0.0)
-        up[rows] = hit_hi[hit]
-        done = hit | (s_out >= limit[alive]) | ~np.isfinite(s_out)
-        stuck[alive[~hit & ~np.isfinite(s_out)]] = True
-        nxt = neighbours[t, j]
-        leave = ~done & (nxt < 0)
-        if leave.any():
-            # the ray leaves the TIN: the next level if it got (almost) there (the hull is the
-            # last contour of a slope)
-            he = h0[leave] + g[leave] * s_out[leave]
-            f_up = (he - z) / (z_above - z) if math.isfinite(z_above) else np.zeros(len(he))
-            f_dn = (z - he) / (z - z_below) if math.isfinite(z_below) else np.zeros(len(he))
-            got = (f_up >= near) | (f_dn >= near)
-            r_l = alive[leave]
-            reach[r_l[got]] = s_out[leave][got]
-            up[r_l[got]] = f_up[got] >= near
-        go = ~done & (nxt >= 0)
-        cur[alive[go]] = nxt[go]
-        s_in[alive[go]] = s_out[go]
-        alive = alive[go]
+            s_hi = np.maximum(s_hi, s_a)
+            s_lo = np.maximum(s_lo, s_a)
+            hit_hi = s_hi <= s_end
+            hit_lo = s_lo <= s_end
+            hit = hit_hi | hit_lo
+            s_hit = np.where(hit_hi, s_hi, s_lo)
+            rows = alive[hit]
+            reach[rows] = np.maximum(s_hit[hit], 0.0)
+            up[rows] = hit_hi[hit]
+            done = hit | (s_out >= limit[alive]) | ~np.isfinite(s_out)
+            stuck[alive[~hit & ~np.isfinite(s_out)]] = True
+            nxt = neighbours[t, j]
+            leave = ~done & (nxt < 0)
+            if leave.any():
+                # the ray leaves the TIN: the next level if it got (almost) there (the hull is the
+                # last contour of a slope)
+                he = h0[leave] + g[leave] * s_out[leave]
+                f_up = (he - z) / (z_above - z) if math.isfinite(z_above) else np.zeros(len(he))
+                f_dn = (z - he) / (z - z_below) if math.isfinite(z_below) else np.zeros(len(he))
+                got = (f_up >= near) | (f_dn >= near)
+                r_l = alive[leave]
+                reach[r_l[got]] = s_out[leave][got]
+                up[r_l[got]] = f_up[got] >= near
+            go = ~done & (nxt >= 0)
+            cur[alive[go]] = nxt[go]
+            s_in[alive[go]] = s_out[go]
+            alive = alive[go]
     if stuck.any():                  # through a vertex into a sliver: march those
         idx = np.flatnonzero(stuck)
         reach[idx], up[idx] = _ray_march(tin, start[idx], direction[idx], scale[idx], z, z_below, z_above)
