@@ -3,12 +3,16 @@
 SHARED ?= ../shared/data
 VENV := .venv/bin
 
-.PHONY: setup demo test zip demo-data bench bench-quick mutate mutmut
+.PHONY: setup setup-core demo test zip demo-data bench bench-quick mutate mutmut
 
 setup:
 	@bash scripts/setup.sh
 
-demo: setup
+# the demo needs only .venv; the second environment (current releases) is for the tests
+setup-core:
+	@bash scripts/setup.sh --core
+
+demo: setup-core
 	@mkdir -p demo_output
 	$(VENV)/terrain-skeleton data/baranja_contours_10m.gpkg --elevation-field elev -o demo_output/baranja_skeleton.gpkg
 	$(VENV)/python -m terrain_skeleton.core.pictures.skeleton demo_output/baranja_skeleton.gpkg -o demo_output/baranja_skeleton.png

@@ -39,6 +39,10 @@ fi
 
 # A second environment, isolated from Debian's packages, with the current PyPI releases
 # (numpy 2, newest scipy), to prove the core on them too (tests/test_current_releases.py).
+# `scripts/setup.sh --core` (what `make demo` runs) stops before it: the demo does not use it.
+if [ "${1:-}" = "--core" ]; then
+  exit 0
+fi
 if [ ! -x .venv-current/bin/python ]; then
   "$PY" -m venv .venv-current
 fi
