@@ -9,6 +9,7 @@ with the contours in grey.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -49,12 +50,17 @@ def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
     layers = set(pyogrio.list_layers(gpkg)[:, 0])
     if not {"valleys", "ridges"} <= layers:
         raise SystemExit(f"{gpkg}: no valleys and ridges layers (made with --no-structure-lines?)")
-    fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
+    crust, _ = _layer(gpkg, "crust") if "crust" in layers else ([], {})
+    pts = np.concatenate(crust) if crust else np.zeros((1, 2))
+    (x0, y0), (x1, y1) = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
+    # the canvas shaped like the data (9 inches on its longer side, title room above)
+    tall = (y1 - y0) / max(x1 - x0, 1e-9)
+    fig, ax = plt.subplots(figsize=(9.0, min(max(9.0 * tall, 3.5), 9.0) + 1.0)
+                           if tall <= 1 else (min(max(9.0 / tall, 3.5), 9.0), 10.0), dpi=110)
     if dem:
         z, extent, (rx, ry) = _dem(dem)
         ax.imshow(hillshade(z, rx, ry), extent=extent, cmap="gray", vmin=0, vmax=1, alpha=0.75,
                   interpolation="bilinear")
-    crust, _ = _layer(gpkg, "crust") if "crust" in layers else ([], {})
     ax.add_collection(LineCollection(crust, colors="#8a8a8a", linewidths=0.25, alpha=0.6))
     counts = []
     for name in ("ridges", "valleys"):
@@ -65,14 +71,14 @@ def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
         ranks = np.argsort(order, kind="stable")            # main lines drawn last, on top
         ax.add_collection(LineCollection([lines[k] for k in ranks], colors=colour,
                                          linewidths=base + step * (order[ranks] - 1), capstyle="round"))
-    pts = np.concatenate(crust) if crust else np.zeros((1, 2))
-    ax.set_xlim(pts[:, 0].min(), pts[:, 0].max())
-    ax.set_ylim(pts[:, 1].min(), pts[:, 1].max())
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
     ax.ticklabel_format(useOffset=False, style="plain")
     ax.tick_params(axis="x", labelrotation=30)
     ax.set_title(f"structure lines: {counts[1]:,} valley lines (blue) and {counts[0]:,} ridge lines (brown),\n"
-                 "wider with their Strahler order, over the hillshade of the DEM from the same contours")
+                 "wider with their Strahler order, over "
+                 + (f"the hillshade of {os.path.basename(dem)}" if dem else "the contours"))
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)
