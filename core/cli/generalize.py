@@ -65,7 +65,8 @@ def _run(args, log) -> int:
     t0 = time.perf_counter()
 
     def progress(done, total, res):
-        if done == total or done % max(1, total // 10) == 0:
+        # about every tenth of the levels, as terrain-skeleton's plain progress lines
+        if done == total or (10 * done) // total > (10 * (done - 1)) // total:
             log(f"levels {done}/{total}")
 
     report = run_generalize(args.input, params, args.output, layer=args.layer, elevation_field=args.elevation_field,
