@@ -18,6 +18,22 @@ ARC_CANDIDATES = 8
 ARC_CANDIDATES_WIDE = 64
 
 
+#: the wide search tests its candidates in blocks of ranks, the first this wide, each next one
+#: twice the last (one call of the crossing test per block, not per rank)
+WIDE_FIRST_BLOCK = 4
+
+
+def wide_blocks(n: int) -> list[int]:
+    """Widths of the blocks of ranks the wide search tests at once, ``n`` ranks in all: 4, 8,
+    16, ... (:data:`WIDE_FIRST_BLOCK`, doubling), the last one what is left."""
+    out, width = [], WIDE_FIRST_BLOCK
+    while n > 0:
+        out.append(min(width, n))
+        n -= out[-1]
+        width *= 2
+    return out
+
+
 def contour_segments(lay: LayerResult):
     """(s, 2) start and end points of the contour segments of a layer result's crust."""
     c, off = lay.crust_coords, lay.crust_offsets
@@ -121,13 +137,17 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
             return bad
 
         row = np.arange(len(todo))
-        for j in range(kc, kw):
+        j = kc
+        for width in wide_blocks(kw - kc):
             if len(row) == 0:
                 break
-            c = wide[:, j]
-            bad = crossing(row, c)
-            choice[todo[row[~bad]]] = c[~bad]
-            row, wide = row[bad], wide[bad]
+            c = wide[:, j:j + width]
+            bad = crossing(np.repeat(row, width), c.ravel()).reshape(c.shape)
+            hit = ~bad.all(axis=1)
+            first = np.argmin(bad[hit], axis=1)          # the nearest that does not cross
+            choice[todo[row[hit]]] = c[hit, first]
+            row, wide = row[~hit], wide[~hit]
+            j += width
     ok = np.flatnonzero(choice >= 0)
     nearest = choice[ok]
     k = len(nearest)
