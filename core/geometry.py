@@ -312,7 +312,7 @@ class SegmentGrid:
         at = np.minimum(np.searchsorted(self.ukey, ck), len(self.ukey) - 1)
         return self.ustart[at], np.where(self.ukey[at] == ck, self.ucount[at], 0)
 
-    def crosses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def crosses(self, a: np.ndarray, b: np.ndarray, blocker: np.ndarray | None = None) -> np.ndarray:
         """Does each segment a-b (k, 2) cross one of the segments, properly or through an end
         point of one (within :data:`ON_LINE` of its length)? Query segments are
         cut like the indexed ones; a query piece can meet only pieces binned in the (at most
@@ -324,7 +324,10 @@ class SegmentGrid:
         The queries go in groups of about :data:`PIECES_PER_CHUNK` pieces and their pieces
         in chunks of about :data:`PAIRS_PER_CHUNK` candidate pairs, so memory is bounded
         whatever the lengths of the queries (kilometre-long arcs or Voronoi edges across dense
-        contours are hundreds of pieces and meet thousands of pieces each)."""
+        contours are hundreds of pieces and meet thousands of pieces each).
+
+        ``blocker`` (k,) int, if given: set, for each query that crosses, to the index of a
+        segment it crosses (one of those found; the others left as they are)."""
         k = len(a)
         out = np.zeros(k, dtype=bool)
         if k == 0 or len(self.sa) == 0:
@@ -341,10 +344,10 @@ class SegmentGrid:
                                side="right")
         for lo, hi in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(live)]])):
             if hi > lo:
-                self._crosses(a, b, qlen, live[lo:hi], out)
+                self._crosses(a, b, qlen, live[lo:hi], out, blocker)
         return out
 
-    def _crosses(self, a, b, qlen, live, out):
+    def _crosses(self, a, b, qlen, live, out, blocker=None):
         """:meth:`crosses` of the queries ``live`` (of non-zero length) into ``out``.
 
         The pieces (those :func:`_cut` makes) are made and tested in waves by their place
@@ -368,11 +371,11 @@ class SegmentGrid:
             d = b[owner] - a[owner]
             pa = a[owner] + (rel / n)[:, None] * d
             pb = a[owner] + ((rel + 1) / n)[:, None] * d
-            self._pieces_cross(a, b, qlen, owner, np.minimum(pa, pb), np.maximum(pa, pb), out)
+            self._pieces_cross(a, b, qlen, owner, np.minimum(pa, pb), np.maximum(pa, pb), out, blocker)
             first, width = first + width, 2 * width
             todo = todo[(ranks[todo] > first) & ~out[live[todo]]]
 
-    def _pieces_cross(self, a, b, qlen, q_owner, qlo, qhi, out):
+    def _pieces_cross(self, a, b, qlen, q_owner, qlo, qhi, out, blocker=None):
         """Set ``out`` for the queries ``q_owner`` whose pieces (boxes ``qlo``-``qhi``) meet a
         segment."""
         h = self.h
@@ -393,14 +396,15 @@ class SegmentGrid:
             per_piece[ok] += count
         total = int(per_piece.sum())
         if total <= PAIRS_PER_CHUNK:
-            self._hits(a, b, q_owner, qlo, qhi, around, out)
+            self._hits(a, b, q_owner, qlo, qhi, around, out, blocker)
             return
         del around
         bounds = np.searchsorted(np.cumsum(per_piece), np.arange(1, total // PAIRS_PER_CHUNK + 1) * PAIRS_PER_CHUNK)
         for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(q_owner)]])):
             at = np.arange(lo, hi)[~out[q_owner[lo:hi]]]       # (queries found crossing are done)
             if len(at):
-                self._hits(a, b, q_owner[at], qlo[at], qhi[at], self._around(cell_lo[at], cell_hi[at]), out)
+                self._hits(a, b, q_owner[at], qlo[at], qhi[at], self._around(cell_lo[at], cell_hi[at]), out,
+                           blocker)
 
     def _around(self, cell_lo, cell_hi):
         """For each of the 3 × 3 cell offsets: the pieces whose widened box touches that cell
@@ -413,7 +417,7 @@ class SegmentGrid:
                 start, count = self._cells(cx[ok], cy[ok])
                 yield ok, start, count
 
-    def _hits(self, a, b, q_owner, qlo, qhi, around, out):
+    def _hits(self, a, b, q_owner, qlo, qhi, around, out, blocker=None):
         """Set ``out`` for the queries that one of these query pieces makes cross, given the
         cells ``around`` them (:meth:`_around`)."""
         pairs_q, pairs_s = [], []
@@ -430,25 +434,40 @@ class SegmentGrid:
         if not pairs_q:
             return
         qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
-        p1, p2, p3, p4 = a[qi], b[qi], self.sa[sj], self.sb[sj]
-        d = p2 - p1
-        o1 = cross2(d, p3 - p1)
-        o2 = cross2(d, p4 - p1)
-        o3 = cross2(p4 - p3, p1 - p3)
-        o4 = cross2(p4 - p3, p2 - p3)
-        hit = (o1 * o2 < 0) & (o3 * o4 < 0)
-        # a query through a contour vertex (on grid-derived contours, arcs along a grid line
-        # pass exactly through vertices) crosses the contour there too
-        dd = (d * d).sum(axis=1)
-        on = []
-        for o, v in ((o1, p3), (o2, p4)):
-            t = ((v - p1) * d).sum(axis=1)
-            on.append((np.abs(o) <= ON_LINE * dd, t))
-            hit |= on[-1][0] & (t > 0) & (t < dd)
-        # a query lying along a segment (collinear, overlapping) runs on the contour
-        (c3, t3), (c4, t4) = on
-        hit |= c3 & c4 & (np.maximum(t3, t4) > 0) & (np.minimum(t3, t4) < dd)
+        hit = segments_meet(a[qi], b[qi], self.sa[sj], self.sb[sj])
         out[qi[hit]] = True
+        if blocker is not None:
+            blocker[qi[hit]] = sj[hit]
+
+    def crosses_segment(self, a: np.ndarray, b: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """Does each segment a-b (k, 2) cross segment ``seg`` (k,) of the grid, by the test
+        of :meth:`crosses` (so a pair crossing here is one :meth:`crosses` finds)?"""
+        seg = np.asarray(seg, dtype=np.int64)
+        return segments_meet(np.asarray(a, dtype=float), np.asarray(b, dtype=float), self.sa[seg], self.sb[seg])
+
+
+def segments_meet(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, p4: np.ndarray) -> np.ndarray:
+    """(k,) bool: does segment p1-p2 cross segment p3-p4, properly, through an end point of
+    p3-p4 (within :data:`ON_LINE` of the length of p1-p2) or running along it (collinear and
+    overlapping)? The exact test of :meth:`SegmentGrid.crosses`."""
+    d = p2 - p1
+    o1 = cross2(d, p3 - p1)
+    o2 = cross2(d, p4 - p1)
+    o3 = cross2(p4 - p3, p1 - p3)
+    o4 = cross2(p4 - p3, p2 - p3)
+    hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+    # a query through a contour vertex (on grid-derived contours, arcs along a grid line
+    # pass exactly through vertices) crosses the contour there too
+    dd = (d * d).sum(axis=1)
+    on = []
+    for o, v in ((o1, p3), (o2, p4)):
+        t = ((v - p1) * d).sum(axis=1)
+        on.append((np.abs(o) <= ON_LINE * dd, t))
+        hit |= on[-1][0] & (t > 0) & (t < dd)
+    # a query lying along a segment (collinear, overlapping) runs on the contour
+    (c3, t3), (c4, t4) = on
+    hit |= c3 & c4 & (np.maximum(t3, t4) > 0) & (np.minimum(t3, t4) < dd)
+    return hit
 
 
 def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray) -> np.ndarray:

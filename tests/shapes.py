@@ -96,3 +96,19 @@ def polyline_distance(pts, coords, offsets):
         proj = seg_a + t[..., None] * d
         best[i:i + 256] = np.hypot(*(p - proj).transpose(2, 0, 1)).min(axis=1)
     return best
+
+
+def crossing_truth(a, b, sa, sb):
+    """Brute force over all pairs: does each query a-b cross a segment sa-sb, properly or
+    through a vertex of one (within 1e-7 of the query's length)?"""
+    from terrain_skeleton.core.geometry import cross2
+    p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
+    proper = (cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0) \
+        & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)
+    through = np.zeros_like(proper)
+    for v in (p3, p4):                             # a contour vertex inside the query segment
+        t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
+        foot = p1 + t[..., None] * (p2 - p1)
+        through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-7 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
+            & (t > 0) & (t < 1)
+    return (proper | through).any(axis=1)

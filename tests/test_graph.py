@@ -8,7 +8,7 @@ import pytest
 from terrain_skeleton.core import EXTERNAL, INTERNAL, RIDGE, UNKNOWN, VALLEY, Domain
 from terrain_skeleton.core.model import NODE_KINDS, PIT, SUMMIT
 
-from shapes import circle, dist_to_segments, points_on_segments, polyline_distance, skeleton
+from shapes import circle, crossing_truth, dist_to_segments, points_on_segments, polyline_distance, skeleton
 
 
 def ngon(n, r, centre=(0.0, 0.0)):
@@ -289,22 +289,6 @@ def test_walk_the_3d_graph_with_networkx_from_the_geopackage(tmp_path):
 
 # --- the kernels of the graph stage against brute force ---------------------------------------
 
-def _crossing_truth(a, b, sa, sb):
-    """Brute force over all pairs: does each query a-b cross a segment sa-sb, properly or
-    through a vertex of one (within 1e-7 of the query's length)?"""
-    from terrain_skeleton.core.geometry import cross2
-    p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
-    proper = (cross2(p2 - p1, p3 - p1) * cross2(p2 - p1, p4 - p1) < 0) \
-        & (cross2(p4 - p3, p1 - p3) * cross2(p4 - p3, p2 - p3) < 0)
-    through = np.zeros_like(proper)
-    for v in (p3, p4):                             # a contour vertex inside the query segment
-        t = ((v - p1) * (p2 - p1)).sum(axis=-1) / np.maximum(((p2 - p1) ** 2).sum(axis=-1), 1e-300)
-        foot = p1 + t[..., None] * (p2 - p1)
-        through |= (np.hypot(*(v - foot).transpose(2, 0, 1)) <= 1e-7 * np.hypot(*(p2 - p1).transpose(2, 0, 1))) \
-            & (t > 0) & (t < 1)
-    return (proper | through).any(axis=1)
-
-
 def test_segment_grid_long_queries_against_all_pairs():
     """Queries of hundreds of grid pieces, crossing anywhere along them (near an end, in the
     middle, through a vertex) or nowhere: the same answers as all pairs."""
@@ -325,7 +309,7 @@ def test_segment_grid_long_queries_against_all_pairs():
             a[:m] = v - t * (b[:m] - a[:m])
             b[:m] = a[:m] + (v - a[:m]) / t
         grid = SegmentGrid(sa, sb, sc * rng.uniform(0.002, 0.05))
-        want = _crossing_truth(a, b, sa, sb)
+        want = crossing_truth(a, b, sa, sb)
         if trial % 3 == 1:
             assert want[:m].all()
         np.testing.assert_array_equal(grid.crosses(a, b), want)
@@ -348,7 +332,7 @@ def test_crosses_segments_against_all_pairs():
             # queries through contour vertices (arcs along a grid line of grid-derived contours)
             a[:m, 0] = b[:m, 0] = sa[np.arange(m) % s, 0]
             a[:m, 1], b[:m, 1] = sa[np.arange(m) % s, 1] - 1.0, sa[np.arange(m) % s, 1] + 2.0
-        want = _crossing_truth(a, b, sa, sb)
+        want = crossing_truth(a, b, sa, sb)
         if trial % 4 == 1:
             assert want[:m].all()
         np.testing.assert_array_equal(crosses_segments(a, b, sa, sb), want)
@@ -539,7 +523,7 @@ def test_arcs_contour_face_filter_drops_only_crossing_candidates(monkeypatch):
         fu, fv = contour_face_of(lay.surface, u), contour_face_of(lay.surface, v)
         cut = apart(fu, fv)
         sa, sb = contour_segments(lay)
-        truth = _crossing_truth(u, v, sa, sb)
+        truth = crossing_truth(u, v, sa, sb)
         assert truth[cut].all()
         if lay is high:            # the test can fail: many pairs apart, and crossings it misses
             assert cut.sum() > 100 and (truth & ~cut).sum() > 100 and (~truth).sum() > 100

@@ -20,12 +20,13 @@ ARC_CANDIDATES_WIDE = 64
 
 #: the wide search tests its candidates in blocks of ranks, the first this wide, each next one
 #: twice the last (one call of the crossing test per block, not per rank)
-WIDE_FIRST_BLOCK = 4
+WIDE_FIRST_BLOCK = 1
 
 
 def wide_blocks(n: int) -> list[int]:
-    """Widths of the blocks of ranks the wide search tests at once, ``n`` ranks in all: 4, 8,
-    16, ... (:data:`WIDE_FIRST_BLOCK`, doubling), the last one what is left."""
+    """Widths of the blocks of ranks the wide search tests at once, ``n`` ranks in all: 1, 2,
+    4, ... (:data:`WIDE_FIRST_BLOCK`, doubling), the last one what is left (blocks grow as the
+    vertices left fall, and the :class:`Shadows` of one block serve the next)."""
     out, width = [], WIDE_FIRST_BLOCK
     while n > 0:
         out.append(min(width, n))
@@ -77,6 +78,51 @@ def apart(fu: np.ndarray, fv: np.ndarray) -> np.ndarray:
     return (fu >= 0) & (fv >= 0) & (fu != fv)
 
 
+#: each kept vertex remembers the last this many contour segments that its candidates' arcs
+#: were found to cross (:class:`Shadows`)
+REMEMBERED = 4
+
+
+class Shadows:
+    """The crossing test of candidate arcs, remembering for each kept vertex of the upper level
+    (a row) the contour segments its earlier candidates' arcs crossed.
+
+    A candidate behind one of them (its arc crosses that segment, by the exact test of
+    :meth:`SegmentGrid.crosses`) crosses, and the grid is not asked: the candidates of a vertex
+    mostly lie beyond the same few contour segments (on Nepal nine in ten of the arcs the grid
+    would find crossing). The answers are those of :meth:`SegmentGrid.crosses` alone.
+    """
+
+    def __init__(self, rows: int, grid: SegmentGrid, remembered: int = REMEMBERED):
+        self.grid = grid
+        self.seg = np.full((rows, remembered), -1, dtype=np.int64)
+        self.count = np.zeros(rows, dtype=np.int64)
+
+    def crossing(self, row: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(k,) bool: does arc a-b (k, 2) of row ``row`` (k,) cross a contour segment?"""
+        bad = np.zeros(len(row), dtype=bool)
+        known = self.seg[row]
+        for m in range(known.shape[1]):
+            at = np.flatnonzero((known[:, m] >= 0) & ~bad)
+            bad[at] = self.grid.crosses_segment(a[at], b[at], known[at, m])
+        test = np.flatnonzero(~bad)
+        seg = np.full(len(test), -1, dtype=np.int64)
+        cut = self.grid.crosses(a[test], b[test], blocker=seg)
+        bad[test] = cut
+        self.remember(row[test[cut]], seg[cut])
+        return bad
+
+    def remember(self, row: np.ndarray, seg: np.ndarray) -> None:
+        """Keep segment ``seg`` (k,) for row ``row`` (k,; rows may repeat), over its oldest."""
+        if len(row) == 0:
+            return
+        order = np.argsort(row, kind="stable")
+        row, seg = row[order], seg[order]
+        nth = np.arange(len(row)) - np.searchsorted(row, row)       # place among the row's
+        self.seg[row, (self.count[row] + nth) % self.seg.shape[1]] = seg
+        self.count += np.bincount(row, minlength=len(self.count))
+
+
 def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
     """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` whose arc
     crosses no contour segment of either level (SPEC §10, §15), among the
@@ -108,11 +154,12 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     seg_h = float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0
     h = max(float(np.sqrt(arc_h * seg_h)), seg_h, arc_h if seg_h == 0 else 0.0)
     grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
+    shadows = Shadows(len(cand), grid)
     for j in range(kc):                    # candidate rank (at most 8), each round vectorized
         if len(todo) == 0:
             break
         c = cand[todo, j]
-        bad = grid.crosses(uv[todo], lv[c])
+        bad = shadows.crossing(todo, uv[todo], lv[c])
         choice[todo[~bad]] = c[~bad]
         todo = todo[bad]
     # the vertices left: the next nearest, up to ARC_CANDIDATES_WIDE, nearest first
@@ -133,7 +180,7 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
             """the vertices of ``todo`` at places u against lower vertices c: crossing?"""
             bad = apart(f_up[u], f_up[at[c]]) | apart(f_lo[u], f_lo[at[c]])
             test = np.flatnonzero(~bad)
-            bad[test] = grid.crosses(uv[todo[u[test]]], lv[c[test]])
+            bad[test] = shadows.crossing(todo[u[test]], uv[todo[u[test]]], lv[c[test]])
             return bad
 
         row = np.arange(len(todo))
