@@ -376,6 +376,9 @@ class LayerResult:
     #: (k,) local branch id and node id of each kept vertex (-1: none), for the arcs' fields
     kept_vertex_branch: np.ndarray = FILLED_IN
     kept_vertex_node: np.ndarray = FILLED_IN
+    #: (k,) int32 the contour face (:attr:`LevelSurface.contour_face`) of the level's own
+    #: triangle strictly containing each kept vertex, -1: none or not known (the arcs' filter)
+    kept_vertex_face: np.ndarray = FILLED_IN
     #: the level's triangulation for the structure lines (SPEC §18); None: not kept
     surface: LevelSurface | None = None
 
@@ -386,6 +389,8 @@ class LayerResult:
         for name in ("kept_vertex_branch", "kept_vertex_node"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.full(k, -1, dtype=np.int64))
+        if self.kept_vertex_face is None:
+            object.__setattr__(self, "kept_vertex_face", np.full(k, -1, dtype=np.int32))
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import SegmentGrid, cross2, walk_triangles
-from ..model import Arcs, LayerResult, LevelSurface
+from ..geometry import SegmentGrid
+from ..model import Arcs, LayerResult
+from .graph import contour_face_of
 
 NO_ARCS = Arcs(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
 
@@ -44,33 +45,6 @@ def contour_segments(lay: LayerResult):
     inner[off[1:-1] - 1] = False                    # no segment from one part to the next
     idx = np.flatnonzero(inner)
     return c[idx], c[idx + 1]
-
-
-#: a point is strictly inside its triangle when its barycentric coordinates there all exceed this
-#: (and the triangle's area this share of its longest edge squared)
-STRICT_INSIDE = 1e-9
-
-
-def contour_face_of(surface: LevelSurface | None, pts: np.ndarray) -> np.ndarray:
-    """(k,) int64: the contour face (:attr:`LevelSurface.contour_face`) of the triangle of
-    ``surface`` strictly containing each point; -1 outside the convex hull, on or near an
-    edge, in a flat triangle, or when the level has no contour faces."""
-    k = len(pts)
-    out = np.full(k, -1, dtype=np.int64)
-    if surface is None or surface.contour_face is None or k == 0 or len(surface.simplices) == 0:
-        return out
-    xy, simp = surface.points, surface.simplices
-    # each walk starts in a triangle of the sample nearest to its point
-    tri_at = np.zeros(len(xy), dtype=np.int64)
-    tri_at[simp.ravel()] = np.repeat(np.arange(len(simp)), 3)
-    _, nearest = cKDTree(xy).query(pts)
-    cur, lam = walk_triangles(xy, simp, surface.neighbors, pts, tri_at[nearest])
-    t = simp[cur]
-    ab, ac = xy[t[:, 1]] - xy[t[:, 0]], xy[t[:, 2]] - xy[t[:, 0]]
-    size2 = np.maximum(ab ** 2, ac ** 2).sum(axis=1)
-    clear = (lam.min(axis=1) > STRICT_INSIDE) & (np.abs(cross2(ab, ac)) > STRICT_INSIDE * size2)
-    out[clear] = surface.contour_face[cur[clear]]
-    return out
 
 
 def apart(fu: np.ndarray, fv: np.ndarray) -> np.ndarray:
@@ -169,10 +143,11 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
         wide = wide.reshape(len(todo), kw)
         # the wide search's candidates mostly cross: an arc whose ends lie strictly inside
         # different contour faces of one of its levels crosses a contour segment of that level
-        # and skips the crossing test (its ends located once, in each level's triangulation)
+        # and skips the crossing test (its ends located once, in each level's triangulation;
+        # (each level's own faces of its kept vertices came with it: located in its own stage)
         near = np.unique(wide[:, kc:])
-        both = np.concatenate([uv[todo], lv[near]])
-        f_up, f_lo = contour_face_of(upper.surface, both), contour_face_of(lower.surface, both)
+        f_up = np.concatenate([upper.kept_vertex_face[todo], contour_face_of(upper.surface, lv[near])])
+        f_lo = np.concatenate([contour_face_of(lower.surface, uv[todo]), lower.kept_vertex_face[near]])
         at = np.full(len(lv), -1, dtype=np.int64)
         at[near] = np.arange(len(near)) + len(todo)
 

@@ -9,11 +9,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..components import components
 from ..domain import Domain, nearest_segment
-from ..geometry import cluster, cross2
-from ..model import END, INTERNAL, JUNCTION, RIDGE, UNKNOWN, VALLEY, ContourLayer
+from ..geometry import cluster, cross2, walk_triangles
+from ..model import END, INTERNAL, JUNCTION, RIDGE, UNKNOWN, VALLEY, ContourLayer, LevelSurface
 
 
 @dataclass(frozen=True)
@@ -203,6 +204,36 @@ def contour_faces(tri, crust: np.ndarray) -> np.ndarray:
     nt = len(tri.simplices)
     join = (tri.right >= 0) & ~np.asarray(crust, dtype=bool)
     return components(tri.left[join], tri.right[join], nt)[1].astype(np.int32)
+
+
+#: a point is strictly inside its triangle when its barycentric coordinates there all exceed this
+#: (and the triangle's area this share of its longest edge squared)
+STRICT_INSIDE = 1e-9
+
+
+def contour_face_of(surface: LevelSurface | None, pts: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
+    """(k,) int64: the contour face (:attr:`LevelSurface.contour_face`) of the triangle of
+    ``surface`` strictly containing each point; -1 outside the convex hull, on or near an
+    edge, in a flat triangle, or when the level has no contour faces. The walk to each point
+    starts in triangle ``start`` (k,) if given (a triangle near the point: the level's own
+    skeleton vertices start in the triangle whose circumcentre they are), else in a triangle
+    of the sample nearest to it."""
+    k = len(pts)
+    out = np.full(k, -1, dtype=np.int64)
+    if surface is None or surface.contour_face is None or k == 0 or len(surface.simplices) == 0:
+        return out
+    xy, simp = surface.points, surface.simplices
+    if start is None:
+        tri_at = np.zeros(len(xy), dtype=np.int64)
+        tri_at[simp.ravel()] = np.repeat(np.arange(len(simp)), 3)
+        start = tri_at[cKDTree(xy).query(pts)[1]]
+    cur, lam = walk_triangles(xy, simp, surface.neighbors, pts, start)
+    t = simp[cur]
+    ab, ac = xy[t[:, 1]] - xy[t[:, 0]], xy[t[:, 2]] - xy[t[:, 0]]
+    size2 = np.maximum(ab ** 2, ac ** 2).sum(axis=1)
+    clear = (lam.min(axis=1) > STRICT_INSIDE) & (np.abs(cross2(ab, ac)) > STRICT_INSIDE * size2)
+    out[clear] = surface.contour_face[cur[clear]]
+    return out
 
 
 def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) -> np.ndarray:

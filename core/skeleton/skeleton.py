@@ -13,7 +13,7 @@ from ..model import END, PIT, SUMMIT, Branches, ContourLayer, LayerResult, Level
 from ..report import LevelReport, StageClock
 from .branches import build_branches, close_rings, node_of, with_nodes
 from .crust import Triangulation, points_crust, triangulation
-from .graph import LayerContext, contour_faces, faces, innermost_rings, node_table, sampling_bulge
+from .graph import LayerContext, contour_face_of, contour_faces, faces, innermost_rings, node_table, sampling_bulge
 from .medial import MEDIAL_ROUNDS, medial_splits
 from .residual import classify, potential_residual
 from .sampling import Samples, densify, drop_repeats, insert_samples, join_pieces
@@ -280,6 +280,17 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                  unbounded_edges=int((~bounded).sum()),
                  summits=int((node_kind == SUMMIT).sum()), pits=int((node_kind == PIT).sum()),
                  unknown_side_faces=int((fc.side == 0).sum()))
+    surface = LevelSurface(tri.points, tri.simplices.astype(np.int32), tri.delaunay.neighbors.astype(np.int32),
+                           tri.centres, tri.radii, tri_landform,
+                           np.ones(len(tri.simplices), dtype=bool) if tri_bounded is None
+                           else np.asarray(tri_bounded, dtype=bool),
+                           fc.of_triangle[:len(tri.simplices)].astype(np.int32),
+                           contour_faces(tri, crust) if params.mode == "lines" else None)
+    # the contour face of each kept vertex that is a circumcentre, by a walk from its triangle
+    # (for the arcs' filter, SPEC §10; clip points and others: -1)
+    kv_face = np.full(len(all_kv), -1, dtype=np.int32)
+    own = np.flatnonzero(all_kv < n_tv)
+    kv_face[own] = contour_face_of(surface, coords[all_kv[own]], start=vtri[all_kv[own]])
     clock.lap("branches")
     stats["seconds"] = clock.items()
     return LayerResult(layer.elevation, layer.index, kb, pb, np.asarray(crust_coords, dtype=float),
@@ -287,14 +298,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                        s.xy, coords[all_kv], coords[tv], tri.radii[vtri[tv]], coords[point_v],
                        LevelReport.of(layer.elevation, layer.index, **stats),
                        nodes=nodes, kept_vertex_branch=k_vbranch[all_kv],
-                       kept_vertex_node=node_of(node_v, all_kv),
-                       surface=LevelSurface(tri.points, tri.simplices.astype(np.int32),
-                                            tri.delaunay.neighbors.astype(np.int32), tri.centres,
-                                            tri.radii, tri_landform,
-                                            np.ones(len(tri.simplices), dtype=bool) if tri_bounded is None
-                                            else np.asarray(tri_bounded, dtype=bool),
-                                            fc.of_triangle[:len(tri.simplices)].astype(np.int32),
-                                            contour_faces(tri, crust) if params.mode == "lines" else None))
+                       kept_vertex_node=node_of(node_v, all_kv), kept_vertex_face=kv_face, surface=surface)
 
 
 def crossing_suspects(radii: np.ndarray, vertex_triangle: np.ndarray, triangle_vertex: np.ndarray,
