@@ -146,10 +146,15 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
         # and skips the crossing test (its ends located once, in each level's triangulation;
         # (each level's own faces of its kept vertices came with it: located in its own stage)
         near = np.unique(wide[:, kc:])
-        f_up = np.concatenate([upper.kept_vertex_face[todo], contour_face_of(upper.surface, lv[near])])
-        f_lo = np.concatenate([contour_face_of(lower.surface, uv[todo]), lower.kept_vertex_face[near]])
         at = np.full(len(lv), -1, dtype=np.int64)
         at[near] = np.arange(len(near)) + len(todo)
+        f_lo = np.concatenate([contour_face_of(lower.surface, uv[todo]), lower.kept_vertex_face[near]])
+        # in the upper level only the candidates the lower level's faces leave, of vertices
+        # inside a face of the upper level (the others it cannot drop)
+        f_up = np.concatenate([upper.kept_vertex_face[todo], np.full(len(near), -1, dtype=np.int64)])
+        left = ~apart(f_lo[:len(todo), None], f_lo[at[wide[:, kc:]]]) & (f_up[:len(todo), None] >= 0)
+        ask = np.unique(wide[:, kc:][left])
+        f_up[at[ask]] = contour_face_of(upper.surface, lv[ask])
 
         def crossing(u: np.ndarray, c: np.ndarray) -> np.ndarray:
             """the vertices of ``todo`` at places u against lower vertices c: crossing?"""
