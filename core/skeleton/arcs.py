@@ -47,6 +47,14 @@ def contour_segments(lay: LayerResult):
     return c[idx], c[idx + 1]
 
 
+def distinct(ids: np.ndarray, n: int) -> np.ndarray:
+    """The distinct values of ``ids`` (in 0 .. n - 1), ascending: ``np.unique`` without the
+    sort (millions of candidates of a few hundred thousand vertices)."""
+    seen = np.zeros(n, dtype=bool)
+    seen[np.ravel(ids)] = True
+    return np.flatnonzero(seen)
+
+
 def apart(fu: np.ndarray, fv: np.ndarray) -> np.ndarray:
     """(k,) bool: both ends strictly inside a face of the level, and not the same face."""
     return (fu >= 0) & (fv >= 0) & (fu != fv)
@@ -112,7 +120,8 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     if len(upper.kept_vertices) == 0 or len(lower.kept_vertices) == 0:
         return NO_ARCS, 0
     kc = min(ARC_CANDIDATES, len(lower.kept_vertices))
-    _, cand = cKDTree(lower.kept_vertices).query(upper.kept_vertices, k=kc)
+    tree = cKDTree(lower.kept_vertices)
+    _, cand = tree.query(upper.kept_vertices, k=kc)
     cand = cand.reshape(len(upper.kept_vertices), kc)
     ua, ub = contour_segments(upper)
     la, lb = contour_segments(lower)
@@ -139,13 +148,13 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
     # the vertices left: the next nearest, up to ARC_CANDIDATES_WIDE, nearest first
     kw = min(ARC_CANDIDATES_WIDE, len(lv))
     if len(todo) and kw > kc:
-        _, wide = cKDTree(lv).query(uv[todo], k=kw)
+        _, wide = tree.query(uv[todo], k=kw)
         wide = wide.reshape(len(todo), kw)
         # the wide search's candidates mostly cross: an arc whose ends lie strictly inside
         # different contour faces of one of its levels crosses a contour segment of that level
         # and skips the crossing test (its ends located once, in each level's triangulation;
         # (each level's own faces of its kept vertices came with it: located in its own stage)
-        near = np.unique(wide[:, kc:])
+        near = distinct(wide[:, kc:], len(lv))
         at = np.full(len(lv), -1, dtype=np.int64)
         at[near] = np.arange(len(near)) + len(todo)
         f_lo = np.concatenate([contour_face_of(lower.surface, uv[todo]), lower.kept_vertex_face[near]])
@@ -153,7 +162,7 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
         # inside a face of the upper level (the others it cannot drop)
         f_up = np.concatenate([upper.kept_vertex_face[todo], np.full(len(near), -1, dtype=np.int64)])
         left = ~apart(f_lo[:len(todo), None], f_lo[at[wide[:, kc:]]]) & (f_up[:len(todo), None] >= 0)
-        ask = np.unique(wide[:, kc:][left])
+        ask = distinct(wide[:, kc:][left], len(lv))
         f_up[at[ask]] = contour_face_of(upper.surface, lv[ask])
 
         def crossing(u: np.ndarray, c: np.ndarray) -> np.ndarray:
