@@ -22,6 +22,8 @@ ARC_CANDIDATES_WIDE = 64
 #: the wide search tests its candidates in blocks of ranks, the first this wide, each next one
 #: twice the last (one call of the crossing test per block, not per rank)
 WIDE_FIRST_BLOCK = 1
+#: ... and at most about this many candidate pairs at a time (its memory)
+WIDE_PAIRS = 1 << 20
 
 
 def wide_blocks(n: int) -> list[int]:
@@ -47,11 +49,13 @@ def contour_segments(lay: LayerResult):
     return c[idx], c[idx + 1]
 
 
-def distinct(ids: np.ndarray, n: int) -> np.ndarray:
-    """The distinct values of ``ids`` (in 0 .. n - 1), ascending: ``np.unique`` without the
-    sort (millions of candidates of a few hundred thousand vertices)."""
+def marked(n: int, parts) -> np.ndarray:
+    """The distinct values (in 0 .. n - 1, ascending) of the arrays ``parts`` yields:
+    ``np.unique`` of their union without the sort, part by part (millions of candidates of a
+    few hundred thousand vertices)."""
     seen = np.zeros(n, dtype=bool)
-    seen[np.ravel(ids)] = True
+    for ids in parts:
+        seen[np.ravel(ids)] = True
     return np.flatnonzero(seen)
 
 
@@ -154,15 +158,23 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
         # different contour faces of one of its levels crosses a contour segment of that level
         # and skips the crossing test (its ends located once, in each level's triangulation;
         # (each level's own faces of its kept vertices came with it: located in its own stage)
-        near = distinct(wide[:, kc:], len(lv))
+        step = max(1, WIDE_PAIRS // (kw - kc))          # rows at a time (memory)
+        chunks = [slice(lo, lo + step) for lo in range(0, len(todo), step)]
+        near = marked(len(lv), (wide[s, kc:] for s in chunks))
         at = np.full(len(lv), -1, dtype=np.int64)
         at[near] = np.arange(len(near)) + len(todo)
         f_lo = np.concatenate([contour_face_of(lower.surface, uv[todo]), lower.kept_vertex_face[near]])
         # in the upper level only the candidates the lower level's faces leave, of vertices
         # inside a face of the upper level (the others it cannot drop)
         f_up = np.concatenate([upper.kept_vertex_face[todo], np.full(len(near), -1, dtype=np.int64)])
-        left = ~apart(f_lo[:len(todo), None], f_lo[at[wide[:, kc:]]]) & (f_up[:len(todo), None] >= 0)
-        ask = distinct(wide[:, kc:][left], len(lv))
+        rows = np.arange(len(todo))
+
+        def left(s: slice) -> np.ndarray:
+            w = wide[s, kc:]
+            keep = ~apart(f_lo[rows[s], None], f_lo[at[w]]) & (f_up[rows[s], None] >= 0)
+            return w[keep]
+
+        ask = marked(len(lv), (left(s) for s in chunks))
         f_up[at[ask]] = contour_face_of(upper.surface, lv[ask])
 
         def crossing(u: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -177,11 +189,15 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
         for width in wide_blocks(kw - kc):
             if len(row) == 0:
                 break
-            c = wide[:, j:j + width]
-            bad = crossing(np.repeat(row, width), c.ravel()).reshape(c.shape)
-            hit = ~bad.all(axis=1)
-            first = np.argmin(bad[hit], axis=1)          # the nearest that does not cross
-            choice[todo[row[hit]]] = c[hit, first]
+            hit = np.zeros(len(row), dtype=bool)
+            step = max(1, WIDE_PAIRS // width)
+            for lo in range(0, len(row), step):
+                c = wide[lo:lo + step, j:j + width]
+                bad = crossing(np.repeat(row[lo:lo + step], width), c.ravel()).reshape(c.shape)
+                h = ~bad.all(axis=1)
+                first = np.argmin(bad[h], axis=1)        # the nearest that does not cross
+                choice[todo[row[lo:lo + step][h]]] = c[h, first]
+                hit[lo:lo + step] = h
             row, wide = row[~hit], wide[~hit]
             j += width
     ok = np.flatnonzero(choice >= 0)
