@@ -122,3 +122,29 @@ def test_segment_grid_names_a_segment_each_crossing_query_crosses():
                         for i, j in zip(np.flatnonzero(cut), seg[cut])], dtype=bool)
         assert one.all()
         assert grid.crosses_segment(a[cut], b[cut], seg[cut]).all()
+
+
+def test_kept_vertices_own_faces_are_those_of_the_triangles_holding_them():
+    """Each level's own contour face of its kept vertices (found by a walk from the triangle
+    whose circumcentre each is) is the face of the triangle strictly containing it, by a
+    barycentric test against every triangle; -1 only for few (near an edge, or outside)."""
+    res = skeleton([(_wavy(240, 100.0, 6, 0.25, 0.0), True, 20.0), (_wavy(200, 45.0, 5, 0.3, 1.0), True, 20.0),
+                    (_wavy(220, 72.0, 7, 0.2, 0.5), True, 10.0), (circle(160, r=130.0), True, 0.0)],
+                   threshold=0.0)
+    n_known = n_holds = 0
+    for lay in res.layers:
+        s = lay.surface
+        p = lay.kept_vertices
+        a, b, c = (s.points[s.simplices[:, i]] for i in range(3))
+        ab, ac, ap = b - a, c - a, p[:, None, :] - a[None]
+        den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+        l1 = (ap[..., 0] * ac[:, 1] - ap[..., 1] * ac[:, 0]) / den
+        l2 = (ab[:, 0] * ap[..., 1] - ab[:, 1] * ap[..., 0]) / den
+        inside = np.minimum(np.minimum(l1, l2), 1 - l1 - l2) > 1e-6
+        holds = inside.any(axis=1)
+        truth = np.where(holds, s.contour_face[np.argmax(inside, axis=1)], -1)
+        got = lay.kept_vertex_face
+        known = got >= 0
+        assert np.array_equal(got[known], truth[known])
+        n_known, n_holds = n_known + known.sum(), n_holds + holds.sum()
+    assert n_known >= 0.9 * n_holds and n_holds > 50
