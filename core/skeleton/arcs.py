@@ -23,7 +23,7 @@ ARC_CANDIDATES_WIDE = 64
 #: twice the last (one call of the crossing test per block, not per rank)
 WIDE_FIRST_BLOCK = 1
 #: ... and at most about this many candidate pairs at a time (its memory)
-WIDE_PAIRS = 1 << 20
+WIDE_PAIRS = 1 << 18
 
 
 def wide_blocks(n: int) -> list[int]:
@@ -81,7 +81,7 @@ class Shadows:
 
     def __init__(self, rows: int, grid: SegmentGrid, remembered: int = REMEMBERED):
         self.grid = grid
-        self.seg = np.full((rows, remembered), -1, dtype=np.int64)
+        self.seg = np.full((rows, remembered), -1, dtype=np.int32)
         self.count = np.zeros(rows, dtype=np.int64)
 
     def crossing(self, row: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
