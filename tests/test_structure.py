@@ -84,6 +84,44 @@ def test_spill_keeps_a_closed_group_at_its_lowest_sink():
     assert out[1] == -1 and out[3] >= 0
 
 
+def _tied_passes():
+    # basins A (sink 0, h 1), B (sink 1, h 0, an outlet), C (sink 2, h 1); nodes 3, 4, 5 at
+    # h 10 drain into A, C and B and are each other's candidates: the passes A-B, A-C and B-C
+    # are all at 10, so three spanning trees are the lowest
+    target = np.array([-1, -1, -1, 0, 2, 1])
+    h = np.array([1.0, 0.0, 1.0, 10.0, 10.0, 10.0])
+    cand = np.array([[-1, -1], [-1, -1], [-1, -1], [5, 4], [-1, -1], [4, -1]])
+    outlet = np.array([False, True, False, False, False, False])
+    return target, h, cand, outlet
+
+
+def test_spill_breaks_tied_passes_by_the_basins_order():
+    # among equal passes the pair of the lowest basins (their sinks' order) spills first: A
+    # into B over 3-5, then C into A over 4-3 (not C into B over 4-5), each chain turned round
+    target, h, cand, outlet = _tied_passes()
+    out = spill(target, h, cand, outlet, crosses=lambda a, b: np.zeros(len(a), dtype=bool))
+    assert out.tolist() == [3, -1, 4, 5, 3, 1]
+
+
+def test_spill_does_not_depend_on_how_the_spanning_tree_breaks_ties(monkeypatch):
+    # scipy's spanning tree sorts the edges with numpy's unstable sort, whose order of equal
+    # weights changed between numpy releases (Baranja's ridges changed with them): a tree
+    # that takes tied edges in the opposite order must give the same spills
+    from scipy.sparse.csgraph import minimum_spanning_tree
+
+    import terrain_skeleton.core.structure.depressions as depressions
+
+    def reversed_ties(graph):
+        g = graph.tocsr(copy=True)
+        g.data = g.data + 1e-3 * np.arange(g.nnz, 0, -1) / g.nnz    # later edges first among equals
+        return minimum_spanning_tree(g)
+    target, h, cand, outlet = _tied_passes()
+    free = lambda a, b: np.zeros(len(a), dtype=bool)        # noqa: E731
+    plain = spill(target, h, cand, outlet, crosses=free)
+    monkeypatch.setattr(depressions, "minimum_spanning_tree", reversed_ties)
+    assert spill(target, h, cand, outlet, crosses=free).tolist() == plain.tolist()
+
+
 def _lines(nodes, offsets, to_line, order=None):
     from terrain_skeleton.core.structure.network import Lines
     n_lines = len(offsets) - 1

@@ -101,7 +101,7 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     w_root = np.where(outlet[sinks], 0.5, top + (h[sinks] - low + 1.0))
     rows = np.concatenate([lo, np.zeros(len(sinks), dtype=np.int64)])
     cols = np.concatenate([hi, sink_ids])
-    weights = np.concatenate([w_pass, w_root])
+    weights = tie_free(np.concatenate([w_pass, w_root]), rows, cols)
     mst = minimum_spanning_tree(coo_matrix((weights, (rows, cols)), shape=(nbas, nbas)).tocsr())
     _, pred = breadth_first_order(mst, 0, directed=False, return_predecessors=True)
     child = np.flatnonzero(pred > 0)                 # basins spilling into another basin
@@ -122,6 +122,21 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
         cur = down[go]
     new[inside] = outside
     return new
+
+
+def tie_free(weights: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """(m,) float: each edge's rank (1 ... m) in the order of its weight, then its row, then
+    its column: a minimum spanning tree under these is one under ``weights``, and the only one.
+
+    Passes tie often (a pass at a contour vertex is at the level's height; every outlet joins
+    the root at one cost). Which of the tied trees a library's Kruskal or Prim returns depends
+    on its sort, which is not stable and changed between numpy releases: the spills, and the
+    ridges, changed with them. Ranked, the tree is the lowest under the rule above, whatever
+    library sorts them."""
+    order = np.lexsort((cols, rows, weights))
+    rank = np.empty(len(order))
+    rank[order] = np.arange(1, len(order) + 1, dtype=float)
+    return rank
 
 
 def basin_pairs(basin: np.ndarray, cand: np.ndarray, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
