@@ -353,15 +353,15 @@ def test_contributing_areas_add_up_to_the_data(monkeypatch):
 
     from terrain_skeleton.core.structure import builder
     made = []
-    finish = builder.StructureBuilder.finish
+    arrays = builder._Graph.arrays
 
-    def keep(self, **kw):
-        made.append(self)
-        return finish(self, **kw)
-    monkeypatch.setattr(builder.StructureBuilder, "finish", keep)
+    def keep(self):
+        made.append(arrays(self))          # (the graph hands its nodes over to the lines)
+        return made[-1]
+    monkeypatch.setattr(builder._Graph, "arrays", keep)
     structure_of(terrains.two_hills)
-    for graph in (made[0].valleys, made[0].ridges):
-        xy, _, area, *_ = graph.arrays()
+    assert len(made) == 2                   # valleys, ridges
+    for xy, _, area, *_ in made:
         assert area.sum() == pytest.approx(ConvexHull(xy).volume, rel=0.15)
 
 

@@ -92,7 +92,9 @@ class _Graph:
         return base
 
     def arrays(self):
-        """xy, h, area, target, contour, candidates and band levels (n, 2) of every node."""
+        """xy, h, area, target, contour, candidates and band levels (n, 2) of every node; the
+        graph hands them over (its chunks are freed as each field is joined, and it keeps
+        none of them)."""
         if not self.runs:
             z = np.zeros(0)
             return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool),
@@ -103,10 +105,9 @@ class _Graph:
             parts = getattr(self, name)
             joined = parts[0] if len(parts) == 1 else np.concatenate(parts)
             parts.clear()                             # the chunks freed as each field is joined
-            parts.append(joined)
             out.append(joined)
-        self.sizes = [self.n]
-        run = np.array(self.runs, dtype=np.int64)
+        self.sizes = []
+        run, self.runs = np.array(self.runs, dtype=np.int64), []
         contour = np.repeat(run[:, 1].astype(bool), run[:, 0])
         levels = np.repeat(run[:, 2:].astype(np.int32), run[:, 0], axis=0)
         xy, h, area, target, cand = out
@@ -256,6 +257,7 @@ class StructureBuilder:
         share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
         valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing),
                          lambda f: report(share * f))
+        self.valleys = _Graph()                 # (its nodes freed before the ridges' are joined)
         ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing),
                         lambda f: report(share + (0.9 - share) * f))
         valleys, ridges = separate(valleys, ridges)
@@ -352,10 +354,12 @@ def _lines(graph: _Graph, min_area: float, sign: float, border, report=None) -> 
         return test(a, b)
     steepest = target
     target = spill(target, h, cand, outlet, crosses)
+    del levels, outlet
     report(0.8)
     acc = accumulate(target, area)
     # where lines begin: the area with the band vertices' flow split (:mod:`.heads`)
     head = head_area(xy, h, area, np.where(edge[:, None], -1, cand), steepest, contour, target, min_area)
+    del cand, area, steepest
     lines = network_lines(target, head, min_area)
     out = monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
     report(1.0)
