@@ -351,14 +351,14 @@ def test_contributing_areas_add_up_to_the_data(monkeypatch):
     # plain to the other hill, and the ridges' strips summed to 1.23 times the data's area
     from scipy.spatial import ConvexHull
 
-    from terrain_skeleton.core.structure import builder
+    from terrain_skeleton.core.structure import nodes
     made = []
-    arrays = builder._Graph.arrays
+    arrays = nodes.FlowNodes.arrays
 
     def keep(self):
         made.append(arrays(self))          # (the graph hands its nodes over to the lines)
         return made[-1]
-    monkeypatch.setattr(builder._Graph, "arrays", keep)
+    monkeypatch.setattr(nodes.FlowNodes, "arrays", keep)
     structure_of(terrains.two_hills)
     assert len(made) == 2                   # valleys, ridges
     for xy, _, area, *_ in made:

@@ -22,9 +22,10 @@ from ..model import RIDGE, VALLEY, Cancelled, LayerResult, positive_number
 from .band import LevelIndex, band_vertices, strip_width
 from .crossings import band_crossings, border_distance, proper_crossings
 from .depressions import spill
-from .flow import CANDIDATES, segment_grid, steepest_lower
+from .flow import segment_grid, steepest_lower
 from .heads import head_area
 from .network import Lines, accumulate, network_lines
+from .nodes import FlowNodes
 
 #: a structure line begins where its contributing area reaches a square of this many contour
 #: spacings a side (the default ``min_area``, SPEC §18)
@@ -46,84 +47,6 @@ def check_min_area(min_area: float | None) -> float | None:
     ~..model.ParameterError
     """
     return None if min_area is None else positive_number(min_area, "min_area")
-
-
-class _Graph:
-    """Flow nodes added in chunks: position, height (falling along the flow), own area,
-    target (global id, -1: none), whether the node is a contour vertex, its candidates, and
-    the two levels of its band (ordinals in the run, ascending; -1: none).
-
-    A chunk keeps per node only what differs per node, node ids as int32 while they fit; its
-    kind, its band's two levels and a band's zero areas are kept once per chunk.
-    :meth:`arrays` joins the chunks field by field, each field's chunks freed once joined."""
-
-    _FIELDS = ("xy", "h", "area", "target", "cand")
-
-    def __init__(self):
-        self.xy: list[np.ndarray] = []
-        self.h: list[np.ndarray] = []
-        self.area: list[np.ndarray | None] = []       # None: zeros (band vertices)
-        self.target: list[np.ndarray] = []
-        self.cand: list[np.ndarray] = []
-        self.sizes: list[int] = []                    # nodes of each entry of the lists above
-        self.runs: list[tuple[int, bool, int, int]] = []    # per chunk: size, contour, levels
-        self.segments: list[np.ndarray] = []
-        self.n = 0
-
-    def add(self, xy, h, area, target, contour: bool, cand=None, segments=None, levels=(-1, -1)) -> int:
-        """Append a chunk of nodes (``area`` None: zeros); returns the id of its first node."""
-        base = self.n
-        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        k = CANDIDATES[0]
-        c = np.full((len(xy), k), -1, dtype=np.int32)
-        if cand is not None and cand.size:
-            c = c.astype(_ids(cand), copy=False)
-            c[:, :min(k, cand.shape[1])] = cand[:, :k]
-        self.xy.append(xy)
-        self.h.append(np.asarray(h, dtype=float))
-        self.area.append(None if area is None else np.asarray(area, dtype=float))
-        self.target.append(np.asarray(target).astype(_ids(target), copy=False))
-        self.cand.append(c)
-        self.sizes.append(len(xy))
-        self.runs.append((len(xy), bool(contour), int(levels[0]), int(levels[1])))
-        if segments is not None and len(segments):
-            self.segments.append(np.asarray(segments).astype(_ids(segments), copy=False))
-        self.n += len(xy)
-        return base
-
-    def arrays(self):
-        """xy, h, area, target, contour, candidates and band levels (n, 2) of every node; the
-        graph hands them over (its chunks are freed as each field is joined, and it keeps
-        none of them)."""
-        if not self.runs:
-            z = np.zeros(0)
-            return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool),
-                    np.zeros((0, CANDIDATES[0]), dtype=np.int32), np.zeros((0, 2), dtype=np.int32))
-        self.area = [np.zeros(s) if a is None else a for a, s in zip(self.area, self.sizes)]
-        out = []
-        for name in self._FIELDS:
-            parts = getattr(self, name)
-            joined = parts[0] if len(parts) == 1 else np.concatenate(parts)
-            parts.clear()                             # the chunks freed as each field is joined
-            out.append(joined)
-        self.sizes = []
-        run, self.runs = np.array(self.runs, dtype=np.int64), []
-        contour = np.repeat(run[:, 1].astype(bool), run[:, 0])
-        levels = np.repeat(run[:, 2:].astype(np.int32), run[:, 0], axis=0)
-        xy, h, area, target, cand = out
-        return xy, h, area, target, contour, cand, levels
-
-    def contour_segments(self) -> np.ndarray:
-        """(s, 2) node ids of the contour segments of every level added."""
-        if len(self.segments) > 1:
-            self.segments = [np.concatenate(self.segments)]
-        return self.segments[0] if self.segments else np.zeros((0, 2), dtype=np.int32)
-
-
-def _ids(a) -> type:
-    """The dtype node ids are kept in: int32 while every id of ``a`` fits, else int64."""
-    a = np.asarray(a) if a is not None else np.zeros(0, dtype=np.int32)
-    return np.int32 if a.size == 0 or int(a.max()) < np.iinfo(np.int32).max else np.int64
 
 
 @dataclass(frozen=True)
@@ -201,8 +124,8 @@ class StructureBuilder:
     def __init__(self, min_area: float | None = None, hull: np.ndarray | None = None):
         self.min_area = check_min_area(min_area)
         self.hull = None if hull is None else np.asarray(hull, dtype=float).reshape(-1, 2)
-        self.valleys = _Graph()
-        self.ridges = _Graph()
+        self.valleys = FlowNodes()
+        self.ridges = FlowNodes()
         self._prev: LevelIndex | None = None        # the previous level's
         self._count = 0                             # levels added (a level's ordinal: the count before it)
         self._spacing: list[np.ndarray] = []        # per level: distances of its vertices to the level below
@@ -257,7 +180,7 @@ class StructureBuilder:
         share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
         valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing),
                          lambda f: report(share * f))
-        self.valleys = _Graph()                 # (its nodes freed before the ridges' are joined)
+        self.valleys = FlowNodes()                 # (its nodes freed before the ridges' are joined)
         ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing),
                         lambda f: report(share + (0.9 - share) * f))
         valleys, ridges = separate(valleys, ridges)
@@ -282,7 +205,7 @@ class StructureBuilder:
             return border_distance(xy, h) <= spacings * spacing
         return near
 
-    def _band(self, graph: _Graph, own: LevelIndex, other: LevelIndex | None, landform: int,
+    def _band(self, graph: FlowNodes, own: LevelIndex, other: LevelIndex | None, landform: int,
               other_base: int | None, grid=None, levels=(-1, -1)) -> int:
         """Route the band between level ``own`` and level ``other`` (below for valleys, above
         for ridges; None: the lowest level's valleys or the highest level's ridges, which
@@ -332,7 +255,7 @@ class StructureBuilder:
         return base
 
 
-def _lines(graph: _Graph, min_area: float, sign: float, border, report=None) -> StructureLines:
+def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) -> StructureLines:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
     cut into pieces of one slope. ``report(fraction)`` is called at each round of the spills'
