@@ -28,7 +28,11 @@ def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> n
     return out
 
 
-def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray, chunk: int = 1 << 18):
+#: the cells of the spills' segment index are this many median contour segments a side
+INDEX_CELL = 8.0
+
+
+def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
     """The crossing test of the spills (:func:`~.depressions.spill`): ``crosses(a, b)``, does
     the step from node a to its candidate b cross a contour segment of a's band's two levels
     (the rule of the flow's own steps, :mod:`.flow`)? A step between two nodes of a band that
@@ -36,14 +40,14 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray, chu
     test against every contour, at a cost that grows with the band's segments only, not with
     the number of levels. The band beyond the lowest level's valleys or the highest level's
     ridges has one level (its band vertices lie on its medial axis, also on the far side of
-    its contour): its steps are tested against every contour whose segments' boxes meet
-    theirs.
+    its contour): its steps are tested against every contour.
 
-    The segments stay node ids, grouped by level; a call groups its queries by band and
-    builds a :class:`~..geometry.SegmentGrid` of each band's two levels only while their
-    queries are asked (of every contour: grids of ``chunk`` segments at a time), so no more
-    than one band's grid is held at once (all bands' grids held together cost several times
-    the flow graph itself).
+    The segments stay node ids, indexed by level and by the cells (:data:`INDEX_CELL`
+    median segments a side) their boxes touch: a few ids per segment. A call groups its
+    queries by band and builds a :class:`~..geometry.SegmentGrid` of the band's segments in
+    the cells the queries' boxes touch only, while its queries are asked: no grid of every
+    segment is held (the bands' grids together cost several times the flow graph), and a
+    round of a few queries costs a few cells, not a band.
 
     Parameters
     ----------
@@ -52,13 +56,46 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray, chu
     """
     if len(segments) == 0:
         return lambda a, b: np.zeros(len(a), dtype=bool)
-    h = float(np.median(np.hypot(*(xy[segments[:, 1]] - xy[segments[:, 0]]).T)))
-    seg_level = levels[segments[:, 0], 0]              # a contour vertex's own level
-    by_level = segments[np.argsort(seg_level, kind="stable")]
-    first = np.searchsorted(np.sort(seg_level), np.arange(int(seg_level.max()) + 2))
+    sa, sb = xy[segments[:, 0]], xy[segments[:, 1]]
+    h = float(np.median(np.hypot(*(sb - sa).T)))
+    cell = max(INDEX_CELL * h, 1e-9 * float(np.ptp(xy, axis=0).max()), 1e-300)
+    origin = xy.min(axis=0)
+    lo = np.floor((np.minimum(sa, sb) - origin) / cell).astype(np.int64)
+    hi = np.floor((np.maximum(sa, sb) - origin) / cell).astype(np.int64)
+    del sa, sb
+    nx, ny = (np.floor((xy.max(axis=0) - origin) / cell).astype(np.int64) + 3).tolist()
+    n_levels = int(levels[:, 0].max()) + 1
+    # (level, cell) entries of every segment: one per cell its box touches
+    span = (hi - lo + 1)
+    count = span[:, 0] * span[:, 1]
+    seg = np.repeat(np.arange(len(segments), dtype=np.int64), count)
+    k = np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count)
+    cx = lo[seg, 0] + k // span[seg, 1]
+    cy = lo[seg, 1] + k % span[seg, 1]
+    del lo, hi, span, count, k
+    ncell = nx * ny                   # (a query's cells, within a cell of the nodes, stay inside)
+    key = levels[segments[seg, 0], 0].astype(np.int64) * ncell + cx * ny + cy
+    del cx, cy
+    order = np.argsort(key, kind="stable")
+    key, entry = key[order], seg[order].astype(np.int32 if len(segments) < 2 ** 31 else np.int64)
+    del order, seg
 
-    def level_segments(k):
-        return by_level[first[k]:first[k + 1]] if 0 <= k < len(first) - 1 else by_level[:0]
+    def near(levels_of_band, qa, qb):
+        """Ids of the segments of these levels in the cells the queries' boxes touch."""
+        margin = 0.5 * h + 1e-6 * np.hypot(*(qb - qa).T)[:, None]
+        c0 = np.floor((np.minimum(qa, qb) - margin - origin) / cell).astype(np.int64)
+        c1 = np.floor((np.maximum(qa, qb) + margin - origin) / cell).astype(np.int64)
+        c0, c1 = np.maximum(c0, 0), np.maximum(c1, 0)
+        n = (c1[:, 0] - c0[:, 0] + 1) * (c1[:, 1] - c0[:, 1] + 1)
+        q = np.repeat(np.arange(len(qa)), n)
+        k = np.arange(len(q)) - np.repeat(np.cumsum(n) - n, n)
+        w = c1[q, 1] - c0[q, 1] + 1
+        cells = np.unique((c0[q, 0] + k // w) * ny + c0[q, 1] + k % w)
+        keys = (np.asarray(levels_of_band, dtype=np.int64)[:, None] * ncell + cells[None, :]).ravel()
+        first, last = np.searchsorted(key, keys), np.searchsorted(key, keys, side="right")
+        m = last - first
+        at = np.repeat(first - (np.cumsum(m) - m), m) + np.arange(int(m.sum()))
+        return np.unique(entry[at])
 
     def crosses(a, b):
         out = np.zeros(len(a), dtype=bool)
@@ -66,29 +103,16 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray, chu
             return out
         # a band by its two levels' ordinals (a band of one level: that level, and -1)
         lv = levels[a].astype(np.int64)
-        key = lv.max(axis=1) * (len(first) + 1) + lv.min(axis=1) + 1
-        order = np.argsort(key, kind="stable")
-        cuts = np.flatnonzero(np.diff(key[order])) + 1
-        for q in np.split(order, cuts):
+        band = lv.max(axis=1) * (n_levels + 1) + lv.min(axis=1) + 1
+        order = np.argsort(band, kind="stable")
+        for q in np.split(order, np.flatnonzero(np.diff(band[order])) + 1):
             pair = lv[q[0]]
             qa, qb = xy[a[q]], xy[b[q]]
-            lo, hi = np.minimum(qa, qb).min(axis=0), np.maximum(qa, qb).max(axis=0)
-            if pair.min() >= 0:
-                parts = [np.concatenate([level_segments(int(k)) for k in pair])]
-            else:
-                # every contour, but only its segments whose boxes meet the queries' box, a
-                # grid of at most ``chunk`` segments at a time
-                sa, sb = xy[by_level[:, 0]], xy[by_level[:, 1]]
-                near = np.flatnonzero(np.all((np.minimum(sa, sb) <= hi) & (np.maximum(sa, sb) >= lo), axis=1))
-                del sa, sb
-                parts = [by_level[near[k:k + chunk]] for k in range(0, len(near), chunk)]
-            hit = np.zeros(len(q), dtype=bool)
-            for seg in parts:
-                if len(seg) and not hit.all():
-                    open_ = np.flatnonzero(~hit)
-                    grid = SegmentGrid(xy[seg[:, 0]], xy[seg[:, 1]], h, bounds=(lo, hi))
-                    hit[open_] = grid.crosses(qa[open_], qb[open_])
-            out[q] = hit
+            ids = near(pair if pair.min() >= 0 else np.arange(n_levels), qa, qb)
+            if len(ids):
+                grid = SegmentGrid(xy[segments[ids, 0]], xy[segments[ids, 1]], h,
+                                   bounds=(np.minimum(qa, qb).min(axis=0), np.maximum(qa, qb).max(axis=0)))
+                out[q] = grid.crosses(qa, qb)
         return out
     return crosses
 
