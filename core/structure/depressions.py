@@ -57,17 +57,20 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     sinks = np.flatnonzero(target < 0)
     if len(sinks) == 0 or cand.size == 0:
         return target
-    root = chain_roots(target)
-    basin_of_sink = np.zeros(n, dtype=np.int64)
-    basin_of_sink[sinks] = np.arange(1, len(sinks) + 1)   # basin 0 is the root
-    basin = basin_of_sink[root]
-    a, b = basin_pairs(basin, cand)
-    w = np.maximum(h[a], h[b])
-    lo, hi = np.minimum(basin[a], basin[b]), np.maximum(basin[a], basin[b])
     nbas = len(sinks) + 1
-    key = lo * nbas + hi
+    ids = np.int32 if max(n, nbas) < np.iinfo(np.int32).max else np.int64
+    basin = np.zeros(n, dtype=ids)
+    basin[sinks] = np.arange(1, nbas)                   # basin 0 is the root
+    basin = basin[chain_roots(target)]
+    a, b = basin_pairs(basin, cand)
+    a, b = a.astype(ids), b.astype(ids)
+    ba, bb = basin[a].astype(np.int64), basin[b].astype(np.int64)
+    key = np.minimum(ba, bb) * nbas + np.maximum(ba, bb)    # the pair of basins
+    del ba, bb
+    w = np.maximum(h[a], h[b])
     order = np.lexsort((w, key))
-    a, b, w, lo, hi, key = a[order], b[order], w[order], lo[order], hi[order], key[order]
+    a, b, w, key = a[order], b[order], w[order], key[order]
+    del order
     # the lowest pass between each two basins whose step crosses no contour: test the lowest
     # of each pair, drop those that cross, and again; a pair whose lowest crossed has its next
     # 2, 4, 8, ... tested at once (as many rounds as the log of the most that cross)
@@ -90,7 +93,9 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
         checked[test] = True
         alive[test[bad]] = False
         width[g] = 2 * width[g] + 1
-    a, b, w, lo, hi = a[first], b[first], w[first], lo[first], hi[first]
+    del alive, checked, group, rank, width
+    a, b, w, key = a[first], b[first], w[first], key[first]
+    lo, hi = key // nbas, key % nbas
     # the root: outlets join at the lowest cost, other sinks above every pass (their own
     # height decides which of a closed group keeps the water)
     span = float(max(np.ptp(h), 1.0))
