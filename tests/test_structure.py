@@ -355,8 +355,8 @@ def test_contributing_areas_add_up_to_the_data(monkeypatch):
     made = []
     arrays = nodes.FlowNodes.arrays
 
-    def keep(self):
-        made.append(arrays(self))          # (the graph hands its nodes over to the lines)
+    def keep(self, *args, **kw):
+        made.append(arrays(self, *args, **kw))      # (the graph hands its nodes over to the lines)
         return made[-1]
     monkeypatch.setattr(nodes.FlowNodes, "arrays", keep)
     structure_of(terrains.two_hills)

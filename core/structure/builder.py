@@ -14,7 +14,7 @@ contour.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -134,7 +134,8 @@ class StructureBuilder:
 
     def add(self, level: LayerResult) -> None:
         """The next level up (results in ascending order)."""
-        index = LevelIndex(level)
+        # (kept until the next level: its contours and triangulation, not its branches)
+        index = LevelIndex(replace(level, kept=level.kept.__class__.empty(), pruned=level.pruned.__class__.empty()))
         lower = self._prev
         self._prev = index
         k = self._count                     # this level's ordinal, the lower's k - 1
@@ -277,6 +278,7 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) 
         return test(a, b)
     steepest = target
     target = spill(target, h, cand, outlet, crosses)
+    graph.close()
     del levels, outlet
     report(0.8)
     acc = accumulate(target, area)
