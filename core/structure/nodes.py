@@ -35,7 +35,7 @@ class FlowNodes:
 
     def __init__(self):
         self._files: dict = {}
-        self._chunks: dict[str, list[tuple[type, tuple[int, ...]]]] = {f: [] for f in self.FIELDS}
+        self._chunks: dict[str, list[tuple[type | None, tuple[int, ...]]]] = {f: [] for f in self.FIELDS}
         self.runs: list[tuple[int, bool, int, int]] = []    # per chunk: size, contour, levels
         self.segments: list[np.ndarray] = []
         self.n = 0
@@ -49,7 +49,7 @@ class FlowNodes:
         f = self._files.get(field)
         if f is None:
             f = self._files[field] = tempfile.TemporaryFile(prefix="terrain-skeleton-nodes-")
-        f.write(memoryview(a).cast("B"))
+        f.write(a.data.cast("B"))
 
     def add(self, xy, h, area, target, contour: bool, cand=None, segments=None, levels=(-1, -1)) -> int:
         """Append a chunk of nodes (``area`` None: zeros); returns the id of its first node."""
@@ -89,8 +89,8 @@ class FlowNodes:
         for t, s in chunks:
             rows = s[0]
             if t is not None and rows and np.prod(s):
-                part = np.empty(s, dtype=t)
-                f.readinto(memoryview(part).cast("B"))
+                part: np.ndarray = np.empty(s, dtype=t)
+                f.readinto(part.data.cast("B"))
                 out[at:at + rows] = part
             at += rows
         if f is not None:
@@ -122,9 +122,9 @@ class FlowNodes:
             f.seek(0)
         at = 0
         for t, shape in self._chunks["cand"]:
-            rows = np.empty(shape, dtype=t)
+            rows: np.ndarray = np.empty(shape, dtype=t)
             if rows.size:
-                f.readinto(memoryview(rows).cast("B"))
+                f.readinto(rows.data.cast("B"))
             yield at, rows
             at += shape[0]
         self._chunks["cand"].clear()
