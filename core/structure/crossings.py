@@ -120,30 +120,41 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
 def proper_crossings(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray, chunk: int = 1 << 15):
     """Pairs (i, j) of segments a0-a1 and b0-b1 (2D) that cross properly: each one's ends
     strictly on both sides of the other (segments that meet at a shared vertex do not).
-    Candidate pairs (midpoints nearer than their half lengths together) are gathered over
-    chunks of ``chunk`` segments of a, so the pairs near one another are never all held."""
+    Candidate pairs: segments whose midpoints are nearer than their half lengths together,
+    gathered per class of lengths (a factor 2 apart) of both sides and over chunks of
+    ``chunk`` segments of a, so that a few long segments do not widen every search and the
+    pairs near one another are never all held."""
     from scipy.spatial import cKDTree
+    z = np.zeros(0, dtype=np.int64)
     if len(a0) == 0 or len(b0) == 0:
-        z = np.zeros(0, dtype=np.int64)
         return z, z
     ma, mb = 0.5 * (a0 + a1), 0.5 * (b0 + b1)
     ha, hb = 0.5 * np.hypot(*(a1 - a0).T), 0.5 * np.hypot(*(b1 - b0).T)
-    tree_b = cKDTree(mb)
-    radius = float(ha.max() + hb.max())
-    found_i, found_j = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
-    for start in range(0, len(a0), chunk):
-        pairs = cKDTree(ma[start:start + chunk]).sparse_distance_matrix(tree_b, radius, output_type="ndarray")
-        i, j = pairs["i"].astype(np.int64) + start, pairs["j"].astype(np.int64)
-        keep = pairs["v"] <= ha[i] + hb[j]
-        del pairs
-        i, j = i[keep], j[keep]
-        d = a1[i] - a0[i]
-        e = b1[j] - b0[j]
-        o1 = d[:, 0] * (b0[j, 1] - a0[i, 1]) - d[:, 1] * (b0[j, 0] - a0[i, 0])
-        o2 = d[:, 0] * (b1[j, 1] - a0[i, 1]) - d[:, 1] * (b1[j, 0] - a0[i, 0])
-        o3 = e[:, 0] * (a0[i, 1] - b0[j, 1]) - e[:, 1] * (a0[i, 0] - b0[j, 0])
-        o4 = e[:, 0] * (a1[i, 1] - b0[j, 1]) - e[:, 1] * (a1[i, 0] - b0[j, 0])
-        hit = (o1 * o2 < 0) & (o3 * o4 < 0)
-        found_i.append(i[hit])
-        found_j.append(j[hit])
+
+    def classes(half):
+        c = np.floor(np.log2(np.maximum(half, 1e-300) / max(float(half.max()), 1e-300))).astype(np.int64)
+        c = np.maximum(c, -40)                      # (the shortest together in one class)
+        order = np.argsort(c, kind="stable")
+        return np.split(order, np.flatnonzero(np.diff(c[order])) + 1)
+    found_i, found_j = [z], [z]
+    for jb in classes(hb):
+        tree_b = cKDTree(mb[jb])
+        for ia in classes(ha):
+            radius = float(ha[ia].max() + hb[jb].max())
+            for start in range(0, len(ia), chunk):
+                sub = ia[start:start + chunk]
+                pairs = cKDTree(ma[sub]).sparse_distance_matrix(tree_b, radius, output_type="ndarray")
+                i, j = sub[pairs["i"]], jb[pairs["j"]]
+                keep = pairs["v"] <= ha[i] + hb[j]
+                del pairs
+                i, j = i[keep], j[keep]
+                d = a1[i] - a0[i]
+                e = b1[j] - b0[j]
+                o1 = d[:, 0] * (b0[j, 1] - a0[i, 1]) - d[:, 1] * (b0[j, 0] - a0[i, 0])
+                o2 = d[:, 0] * (b1[j, 1] - a0[i, 1]) - d[:, 1] * (b1[j, 0] - a0[i, 0])
+                o3 = e[:, 0] * (a0[i, 1] - b0[j, 1]) - e[:, 1] * (a0[i, 0] - b0[j, 0])
+                o4 = e[:, 0] * (a1[i, 1] - b0[j, 1]) - e[:, 1] * (a1[i, 0] - b0[j, 0])
+                hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+                found_i.append(i[hit].astype(np.int64))
+                found_j.append(j[hit].astype(np.int64))
     return np.concatenate(found_i), np.concatenate(found_j)
