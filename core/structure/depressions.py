@@ -42,8 +42,7 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     ----------
     target : (n,) int64, each node's target, -1 at a chain's end
     h : (n,) heights, falling along the flow
-    cand : (n, k) int, candidate neighbours of each node (-1: none); or an iterable of
-        (first node, (m, k) rows) over the nodes in order, read once
+    cand : (n, k) int, candidate neighbours of each node (-1: none)
     outlet : (n,) bool, sinks where the water leaves the data
     crosses : callable ``crosses(a_xy_ids, b_xy_ids) -> (m,) bool``: does the step between
         nodes a and b cross a contour
@@ -56,7 +55,7 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     target = np.asarray(target, dtype=np.int64)
     n = len(target)
     sinks = np.flatnonzero(target < 0)
-    if len(sinks) == 0 or (isinstance(cand, np.ndarray) and cand.size == 0):
+    if len(sinks) == 0 or cand.size == 0:
         return target
     nbas = len(sinks) + 1
     ids = np.int32 if max(n, nbas) < np.iinfo(np.int32).max else np.int64
@@ -147,24 +146,18 @@ def tie_free(weights: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndar
     return rank
 
 
-def basin_pairs(basin: np.ndarray, cand, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+def basin_pairs(basin: np.ndarray, cand: np.ndarray, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
     """Node pairs (a, b), b a candidate of a, in two different basins: (m,) int64 each, in the
-    order of a and then of a's candidates. ``cand``: (n, k) rows, or an iterable of (first
-    node, rows) over the nodes in order. Whole-array over chunks of at most ``chunk`` nodes,
-    so the pairs of every node and candidate are never held at once (most lie in one basin)."""
-    chunks = [(0, cand)] if isinstance(cand, np.ndarray) else cand
+    order of a and then of a's candidates. Whole-array over chunks of ``chunk`` nodes, so the
+    pairs of every node and candidate are never held at once (most lie in one basin)."""
+    k = cand.shape[1]
     pa, pb = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
-    for first, rows in chunks:
-        for start in range(0, len(rows), chunk):
-            part = rows[start:start + chunk]
-            k = part.shape[1] if part.ndim == 2 else 0
-            if k == 0 or len(part) == 0:
-                continue
-            b = part.ravel()
-            a = np.repeat(np.arange(first + start, first + start + len(part), dtype=np.int64), k)
-            ok = b >= 0
-            a, b = a[ok], b[ok]
-            ok = basin[a] != basin[b]
-            pa.append(a[ok])
-            pb.append(b[ok].astype(np.int64))
+    for start in range(0, len(cand), chunk):
+        b = cand[start:start + chunk].ravel()
+        a = np.repeat(np.arange(start, start + len(b) // k, dtype=np.int64), k)
+        ok = b >= 0
+        a, b = a[ok], b[ok]
+        ok = basin[a] != basin[b]
+        pa.append(a[ok])
+        pb.append(b[ok].astype(np.int64))
     return np.concatenate(pa), np.concatenate(pb)

@@ -98,38 +98,18 @@ class FlowNodes:
         chunks.clear()
         return out
 
-    def arrays(self, candidates: bool = True):
+    def arrays(self):
         """xy, h, area, target, contour, candidates and band levels (n, 2) of every node, read
-        back field by field; the store hands them over (it keeps none of them). Without
-        ``candidates`` they stay on disk (None in their place) for :meth:`candidate_chunks`."""
+        back field by field; the store hands them over (it keeps none of them)."""
         if not self.runs:
             z = np.zeros(0)
             return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool),
                     np.zeros((0, CANDIDATES[0]), dtype=np.int32), np.zeros((0, 2), dtype=np.int32))
-        xy, h, area, target = (self._joined(f) for f in self.FIELDS[:4])
-        cand = self._joined("cand") if candidates else None
+        xy, h, area, target, cand = (self._joined(f) for f in self.FIELDS)
         run, self.runs = np.array(self.runs, dtype=np.int64), []
         contour = np.repeat(run[:, 1].astype(bool), run[:, 0])
         levels = np.repeat(run[:, 2:].astype(np.int32), run[:, 0], axis=0)
         return xy, h, area, target, contour, cand, levels
-
-    def candidate_chunks(self):
-        """The candidates as (first node, (m, k) rows), chunk by chunk as they were added, read
-        back from disk once (after :meth:`arrays` without candidates); the file is closed at
-        the end."""
-        f = self._files.pop("cand", None)
-        if f is not None:
-            f.seek(0)
-        at = 0
-        for t, shape in self._chunks["cand"]:
-            rows: np.ndarray = np.empty(shape, dtype=t)
-            if rows.size:
-                f.readinto(rows.data.cast("B"))
-            yield at, rows
-            at += shape[0]
-        self._chunks["cand"].clear()
-        if f is not None:
-            f.close()
 
     def contour_segments(self) -> np.ndarray:
         """(s, 2) node ids of the contour segments of every level added."""
