@@ -42,7 +42,7 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     ----------
     target : (n,) int64, each node's target, -1 at a chain's end
     h : (n,) heights, falling along the flow
-    cand : (n, k) int64, candidate neighbours of each node (-1: none)
+    cand : (n, k) int, candidate neighbours of each node (-1: none)
     outlet : (n,) bool, sinks where the water leaves the data
     crosses : callable ``crosses(a_xy_ids, b_xy_ids) -> (m,) bool``: does the step between
         nodes a and b cross a contour
@@ -57,17 +57,22 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     sinks = np.flatnonzero(target < 0)
     if len(sinks) == 0 or cand.size == 0:
         return target
-    root = chain_roots(target)
-    basin_of_sink = np.zeros(n, dtype=np.int64)
-    basin_of_sink[sinks] = np.arange(1, len(sinks) + 1)   # basin 0 is the root
-    basin = basin_of_sink[root]
-    a, b = basin_pairs(basin, cand)
-    w = np.maximum(h[a], h[b])
-    lo, hi = np.minimum(basin[a], basin[b]), np.maximum(basin[a], basin[b])
     nbas = len(sinks) + 1
-    key = lo * nbas + hi
+    ids = np.int32 if max(n, nbas) < np.iinfo(np.int32).max else np.int64
+    basin = np.zeros(n, dtype=ids)
+    basin[sinks] = np.arange(1, nbas)                   # basin 0 is the root
+    basin = basin[chain_roots(target)]
+    a, b = basin_pairs(basin, cand)
+    if len(a) == 0:
+        return target
+    a, b = a.astype(ids), b.astype(ids)
+    ba, bb = basin[a].astype(np.int64), basin[b].astype(np.int64)
+    key = np.minimum(ba, bb) * nbas + np.maximum(ba, bb)    # the pair of basins
+    del ba, bb
+    w = np.maximum(h[a], h[b])
     order = np.lexsort((w, key))
-    a, b, w, lo, hi, key = a[order], b[order], w[order], lo[order], hi[order], key[order]
+    a, b, w, key = a[order], b[order], w[order], key[order]
+    del order
     # the lowest pass between each two basins whose step crosses no contour: test the lowest
     # of each pair, drop those that cross, and again; a pair whose lowest crossed has its next
     # 2, 4, 8, ... tested at once (as many rounds as the log of the most that cross)
@@ -90,7 +95,9 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
         checked[test] = True
         alive[test[bad]] = False
         width[g] = 2 * width[g] + 1
-    a, b, w, lo, hi = a[first], b[first], w[first], lo[first], hi[first]
+    del alive, checked, group, rank, width
+    a, b, w, key = a[first], b[first], w[first], key[first]
+    lo, hi = key // nbas, key % nbas
     # the root: outlets join at the lowest cost, other sinks above every pass (their own
     # height decides which of a closed group keeps the water)
     span = float(max(np.ptp(h), 1.0))
@@ -101,7 +108,7 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     w_root = np.where(outlet[sinks], 0.5, top + (h[sinks] - low + 1.0))
     rows = np.concatenate([lo, np.zeros(len(sinks), dtype=np.int64)])
     cols = np.concatenate([hi, sink_ids])
-    weights = np.concatenate([w_pass, w_root])
+    weights = tie_free(np.concatenate([w_pass, w_root]), rows, cols)
     mst = minimum_spanning_tree(coo_matrix((weights, (rows, cols)), shape=(nbas, nbas)).tocsr())
     _, pred = breadth_first_order(mst, 0, directed=False, return_predecessors=True)
     child = np.flatnonzero(pred > 0)                 # basins spilling into another basin
@@ -122,6 +129,21 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
         cur = down[go]
     new[inside] = outside
     return new
+
+
+def tie_free(weights: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """(m,) float: each edge's rank (1 ... m) in the order of its weight, then its row, then
+    its column: a minimum spanning tree under these is one under ``weights``, and the only one.
+
+    Passes tie often (a pass at a contour vertex is at the level's height; every outlet joins
+    the root at one cost). Which of the tied trees a library's Kruskal or Prim returns depends
+    on its sort, which is not stable and changed between numpy releases: the spills, and the
+    ridges, changed with them. Ranked, the tree is the lowest under the rule above, whatever
+    library sorts them."""
+    order = np.lexsort((cols, rows, weights))
+    rank = np.empty(len(order))
+    rank[order] = np.arange(1, len(order) + 1, dtype=float)
+    return rank
 
 
 def basin_pairs(basin: np.ndarray, cand: np.ndarray, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
