@@ -68,3 +68,9 @@ def two_hills(x, y):
     """Two round hills of different heights (180 and 140) on a plain at 100, 600 apart."""
     return (100.0 + 80.0 * np.exp(-((x + 300.0) ** 2 + y ** 2) / 150.0 ** 2)
             + 40.0 * np.exp(-((x - 300.0) ** 2 + y ** 2) / 120.0 ** 2))
+
+
+def tilted_v_hollow(x, y):
+    """The tilted V with a closed hollow on its floor, 30 m deep at (0, 150): a pit whose
+    water spills down the valley over the hollow's lower rim."""
+    return tilted_v(x, y) - 30.0 * np.exp(-(x ** 2 + (y - 150.0) ** 2) / (2 * 60.0 ** 2))

@@ -9,9 +9,10 @@ from terrain_skeleton.core.model import Params
 from terrain_skeleton.core.skeleton.run import run_skeleton
 from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.structure import StructureLines, accumulate, network_lines, strahler
-from terrain_skeleton.core.structure.builder import drop_steps, monotone_pieces
+from terrain_skeleton.core.structure.builder import drop_steps
 from terrain_skeleton.core.structure.crossings import proper_crossings
 from terrain_skeleton.core.structure.depressions import spill
+from terrain_skeleton.core.structure.network import filled_heights
 
 from shapes import ring_parts
 
@@ -129,15 +130,13 @@ def _lines(nodes, offsets, to_line, order=None):
                  np.asarray(order if order is not None else np.ones(n_lines, dtype=int)), np.ones(n_lines))
 
 
-def test_monotone_pieces_turn_a_spill_round():
-    # one valley line through a pit (z 1) and over its pass (z 4): three pieces, each falling
-    z = np.array([5.0, 3.0, 1.0, 2.0, 4.0, 3.0, 1.0])
-    xy = np.column_stack([np.arange(7.0), np.zeros(7)])
-    lines = _lines(np.arange(7), [0, 7], [-1])
-    out = monotone_pieces(lines, xy, z, np.zeros(7, dtype=bool), np.arange(7.0), falling=True)
-    pieces = [out.coords[out.offsets[k]:out.offsets[k + 1], 2].tolist() for k in range(len(out))]
-    assert pieces == [[5.0, 3.0, 1.0], [4.0, 2.0, 1.0], [4.0, 3.0, 1.0]]
-    assert out.to_line.tolist() == [-1, -1, -1]      # two end in the pit, one at the outlet
+def test_filled_heights_raise_a_spill_to_its_pass():
+    # one chain through a pit (z 1) and over its pass (z 4): the pit and the climb to the pass
+    # fill to the pass's height, the rest keeps its own; a side chain into the pit fills too
+    z = np.array([5.0, 3.0, 1.0, 2.0, 4.0, 3.0, 1.0, 6.0, 2.5])
+    target = np.array([1, 2, 3, 4, 5, 6, -1, 8, 2])
+    assert filled_heights(target, z).tolist() == [5.0, 4.0, 4.0, 4.0, 4.0, 3.0, 1.0, 6.0, 4.0]
+    assert filled_heights(np.array([-1, 0]), np.array([2.0, 1.0])).tolist() == [2.0, 2.0]
 
 
 def test_drop_steps_cuts_a_feature():
@@ -211,6 +210,92 @@ def length_share_near(feats, dist_fn, within):
     mids = np.concatenate([0.5 * (f[1:, :2] + f[:-1, :2]) for f in feats])
     lens = np.concatenate([np.hypot(*(f[1:, :2] - f[:-1, :2]).T) for f in feats])
     return float(lens[dist_fn(mids) <= within].sum() / lens.sum())
+
+
+def tree_pieces(feats, cols):
+    """(pieces by ``to_line``, pieces by shared end points) of a network's features, checking
+    on the way that it is a tree (SPEC §18): each ``to_line`` starts where its line ends, the
+    area never falls downstream and the order follows Strahler's rule. Lines ending at one
+    point with ``to_line`` NULL (two ridges up to one summit, two valleys out at one outlet)
+    meet there: that point joins them in both counts."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    n = len(feats)
+    to = np.where(cols["to_line"][1], -1, cols["to_line"][0]).astype(np.int64)
+    order, area = cols["order"][0], cols["area"][0]
+    has = np.flatnonzero(to >= 0)
+    for k in has:
+        assert np.allclose(feats[k][-1], feats[to[k]][0]), ("to_line starts elsewhere", k)
+    assert (area[to[has]] >= area[has]).all()
+    best, ties = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    np.maximum.at(best, to[has], order[has])
+    np.add.at(ties, to[has], (order[has] == best[to[has]]).astype(np.int64))
+    assert (order == np.where(best == 0, 1, best + (ties >= 2))).all()
+
+    def count(rows, cols_):
+        g = coo_matrix((np.ones(len(rows)), (rows, cols_)), shape=(3 * n,) * 2)
+        return len(np.unique(connected_components(g, directed=False)[1][:n]))
+    ends = np.concatenate([[f[0, :2], f[-1, :2]] for f in feats])
+    _, point = np.unique(np.round(ends * 1e3).astype(np.int64), axis=0, return_inverse=True)
+    point = point.ravel().reshape(n, 2) + n
+    null = np.flatnonzero(to < 0)
+    by_to = count(np.concatenate([has, null]), np.concatenate([to[has], point[null, 1]]))
+    by_ends = count(np.repeat(np.arange(n), 2), point.ravel())
+    return by_to, by_ends
+
+
+@pytest.fixture(scope="module")
+def hollow():
+    return structure_of(terrains.tilted_v_hollow)
+
+
+@pytest.mark.gdal
+def test_a_pit_on_the_valley_floor_spills_down_the_valley(hollow):
+    # the hollow's water leaves over its lower rim: one line down the valley from above the
+    # hollow to the border, through the pit, its Z filled to the rim there (never rising)
+    valleys, cols = hollow[0]["valleys"]
+    assert monotone(valleys, falling=True)
+    assert tree_pieces(valleys, cols) == (1, 1)
+    through = [f for f in valleys if f[:, 1].max() > 300.0 and f[:, 1].min() < 0.0]
+    assert through and length_share_near(through, lambda p: np.abs(p[:, 0]), 10.0) > 0.95
+    pit = np.argmin(np.abs(through[0][:, 1] - 150.0))
+    assert through[0][pit, 2] > terrains.tilted_v_hollow(0.0, 150.0) + 5.0      # (the lake's level)
+
+
+@pytest.mark.gdal
+@pytest.mark.parametrize("name", ["tilted_v", "two_valleys", "saddle"])
+def test_analytic_networks_are_trees(name, request):
+    # valleys: one tree per outlet; ridges: trees toward their summits (a divide over a pass
+    # between two summits is two trees that begin at the pass)
+    out = request.getfixturevalue(name)[0]
+    for layer in ("valleys", "ridges"):
+        feats, cols = out[layer]
+        if feats:
+            by_to, by_ends = tree_pieces(feats, cols)
+            assert layer == "ridges" or by_to == by_ends, (layer, by_to, by_ends)
+
+
+def test_demo_networks_are_trees(tmp_path):
+    # the demo's valleys: the pieces by to_line are those by shared end points; both networks
+    # trees (each to_line starts where its line ends, areas grow downstream, Strahler orders)
+    import pyogrio.raw
+    import shapely
+
+    from terrain_skeleton.core.cli.skeleton import main
+
+    from paths import DEMO
+    out = str(tmp_path / "demo.gpkg")
+    assert main([DEMO, "--elevation-field", "elev", "-o", out, "--quiet"]) == 0
+    for layer in ("valleys", "ridges"):
+        meta, _, wkb, values = pyogrio.raw.read(out, layer=layer)
+        f = dict(zip(meta["fields"], values))
+        feats = [shapely.get_coordinates(g, include_z=True) for g in shapely.from_wkb(wkb)]
+        raw = np.asarray(f["to_line"], dtype=float)
+        cols = {"to_line": (np.nan_to_num(raw, nan=-1).astype(np.int64), np.isnan(raw)),
+                "order": (f["order"], None), "area": (f["area"], None)}
+        by_to, by_ends = tree_pieces(feats, cols)
+        assert layer == "ridges" or by_to == by_ends, (layer, by_to, by_ends)
+        assert monotone(feats, falling=layer == "valleys")
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from .crossings import band_crossings, border_distance, proper_crossings
 from .depressions import spill
 from .flow import segment_grid, steepest_lower
 from .heads import head_area
-from .network import Lines, accumulate, network_lines
+from .network import Lines, accumulate, filled_heights, network_lines, strahler
 from .nodes import FlowNodes
 
 #: a structure line begins where its contributing area reaches a square of this many contour
@@ -185,6 +185,10 @@ class StructureBuilder:
         ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing),
                         lambda f: report(share + (0.9 - share) * f))
         valleys, ridges = separate(valleys, ridges)
+        # orders over the lines as written (:func:`monotone_pieces`, :func:`separate`): a line
+        # that begins at a pass or after a gap is a head there
+        valleys = replace(valleys, order=strahler(valleys.to_line, len(valleys)))
+        ridges = replace(ridges, order=strahler(ridges.to_line, len(ridges)))
         report(1.0)
         return valleys, ridges, min_area
 
@@ -259,9 +263,10 @@ class StructureBuilder:
 def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) -> StructureLines:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
-    cut into pieces of one slope. ``report(fraction)`` is called at each round of the spills'
-    crossing tests (the rounds halve the share left: their number is not known before) and
-    at the end."""
+    their heights filled (valleys: every depression, to the pass it spills over; ridges: the
+    dips that hold no contour vertex) and cut into pieces of one slope. ``report(fraction)``
+    is called at each round of the spills' crossing tests (the rounds halve the share left:
+    their number is not known before) and at the end."""
     report = report or (lambda fraction: None)
     xy, h, area, target, contour, cand, levels = graph.arrays()
     edge = border(xy, EDGE_SPACINGS)
@@ -286,7 +291,8 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) 
     head = head_area(xy, h, area, np.where(edge[:, None], -1, cand), steepest, contour, target, min_area)
     del cand, area, steepest
     lines = network_lines(target, head, min_area)
-    out = monotone_pieces(lines, xy, sign * h, contour, acc, falling=sign > 0)
+    z = sign * filled_heights(target, h, keep=None if sign > 0 else contour)
+    out = monotone_pieces(lines, xy, z, contour, acc, falling=sign > 0)
     report(1.0)
     return out
 
@@ -303,7 +309,9 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     monotone, and each crosses a level at most once. ``to_line`` of a piece is the piece its
     lower end flows into (valleys; ridges: its upper end), -1 at an outlet, a pit or a
     summit; pieces keep their line's Strahler order; ``area`` is the contributing area at the
-    piece's end downstream in the flow.
+    piece's last step downstream in the flow (that of the node above its end: the tributaries
+    meeting there are not its own). Heights filled to the passes (:func:`~.network.filled_heights`)
+    leave nothing to turn: the line is one piece.
     """
     nodes, off = lines.nodes, lines.offsets
     n_lines = len(lines)
@@ -370,8 +378,8 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     ok &= (nxt >= 0) & (nxt < n_parts)
     ok[ok] &= p_way[nxt[ok]] > 0
     to_piece[ends[ok]] = nxt[ok]
-    end_in_flow = nodes[first + n_steps]              # each piece's end downstream in the flow
-    return StructureLines(coords, p_off, to_piece, lines.order[p_line], acc[end_in_flow], contour[pn])
+    above_end = nodes[first + n_steps - 1]            # each piece's last node but its end, in the flow
+    return StructureLines(coords, p_off, to_piece, lines.order[p_line], acc[above_end], contour[pn])
 
 
 def _segments(lines: StructureLines):

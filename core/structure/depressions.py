@@ -22,8 +22,8 @@ the flow graph, for all depressions of a run at once:
 4. the chain from the pass down to the basin's sink is turned round and joined to the pass's
    other node, so the basin's water runs out over the pass.
 
-Heights then rise along the turned chains (from the sink to the pass); the lines are cut into
-pieces of one slope afterwards (:func:`~.builder.monotone_pieces`).
+Heights then rise along the turned chains (from the sink to the pass); the lines take the
+filled heights, the pass's along them (:func:`~.network.filled_heights`).
 """
 from __future__ import annotations
 

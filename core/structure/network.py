@@ -76,6 +76,42 @@ def downstream_steps(target: np.ndarray) -> np.ndarray:
     return steps
 
 
+def filled_heights(target: np.ndarray, h: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """(n,) each node's height raised to the highest on its way down its chain: the level its
+    depression fills to (SPEC §18), so heights never rise along the flow.
+
+    The spills' chains are priority flooding's routes (:mod:`.depressions`: each basin spills
+    over its lowest pass), so the highest node below a node is the pass its water leaves by:
+    a flow router's filled DEM. Nodes on no depression keep their height. ``keep``: (n,)
+    nodes whose height must not change (ridges: the contour vertices, so that a summit above
+    a contour is not cut down to its saddle); a depression whose fill would change one of
+    them keeps the heights of all the nodes that fill to its pass. Pointer doubling, rounds
+    = log2 of the longest chain.
+    """
+    target = np.asarray(target, dtype=np.int64)
+    h = np.asarray(h, dtype=float)
+    top = h.copy()
+    n = len(target)
+    if n == 0:
+        return top
+    at = np.arange(n)                                 # the node the highest height is at
+    jump = np.where(target >= 0, target, at)
+    for _ in range(64):
+        higher = top[jump] > top
+        top = np.where(higher, top[jump], top)
+        at = np.where(higher, at[jump], at)
+        if np.array_equal(jump[jump], jump):
+            break
+        jump = jump[jump]
+    if keep is not None:
+        raised = top > h
+        held = np.zeros(n, dtype=bool)
+        held[at[raised & np.asarray(keep, dtype=bool)]] = True     # passes that would move one
+        back = raised & held[at]
+        top[back] = h[back]
+    return top
+
+
 def network_lines(target: np.ndarray, acc: np.ndarray, min_area: float) -> Lines:
     """The lines of the network of nodes whose contributing area reaches ``min_area``.
 
