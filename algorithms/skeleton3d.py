@@ -141,7 +141,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         outputs = (
             (self.VALLEYS, "Valleys (structure lines)", QgsProcessing.TypeVectorLine, True, True,
              "Valley lines (thalwegs), 3D, one feature between meeting points, downhill: line_id, "
-             "to_line (the line it flows into; NULL at an outlet or a pit), order (Strahler), area "
+             "to_line (the line it flows into, which starts where it ends; NULL at an outlet), order (Strahler), area "
              "(contributing area at its lower end), z_top, z_bottom, length_3d, levels (contour "
              "levels it crosses)."),
             (self.RIDGES, "Ridges (structure lines)", QgsProcessing.TypeVectorLine, True, True,
