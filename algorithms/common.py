@@ -289,19 +289,18 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
 
 class LevelFeedback:
     """A run's ``progress(done, total, vertices)`` for QGIS: the bar from ``start`` to
-    ``start + span`` percent (through ``set_progress``, default the feedback's own), the levels
-    done and the time left as its text after each level, and the same line in the log about
-    every tenth of the levels or ``every`` seconds, as the command line prints it
-    (:class:`~..core.progress.TimeLeft`)."""
+    ``start + span`` percent (through ``set_progress``, default the feedback's own), and the
+    levels done and the time left as the progress text after each level
+    (:class:`~..core.progress.TimeLeft`, the command line's line).
 
-    def __init__(self, feedback, set_progress=None, start: float = 5.0, span: float = 95.0, every: float = 30.0):
-        import time
-        self.feedback, self.start, self.span, self.every = feedback, start, span, every
+    The dialog and ``qgis_process`` both write every progress text to the log, so the line is
+    not pushed to the log as well (it would appear twice).
+    """
+
+    def __init__(self, feedback, set_progress=None, start: float = 5.0, span: float = 95.0):
+        self.feedback, self.start, self.span = feedback, start, span
         self.set_progress = set_progress or feedback.setProgress
-        self.clock = time.perf_counter
         self.left = None
-        self.last = self.clock()
-        self.last_done = 0
 
     def __call__(self, done: int, total: int, vertices: float) -> None:
         from ..core.progress import TimeLeft
@@ -313,10 +312,6 @@ class LevelFeedback:
         self.set_progress(self.start + self.span * done / max(total, 1))
         line = self.left.line()
         self.feedback.setProgressText(line[:1].upper() + line[1:])
-        now = self.clock()
-        if done == total or 10 * done // total > 10 * self.last_done // total or now - self.last >= self.every:
-            self.feedback.pushInfo(line[:1].upper() + line[1:])
-            self.last, self.last_done = now, done
 
 
 def push_lines(feedback, lines) -> None:
@@ -376,6 +371,17 @@ class RunOutputs:
             self._made.append([sink, dest, path, before, table])
         return sink, dest
 
+    def layer_file(self, key, table, crs_wkt, spatial_index=False):
+        """A GeoPackage file destination of output ``key`` written by the core's writer
+        (:mod:`.filesinks`): ``(writer, dest)``, or ``(None, None)`` for a QGIS sink."""
+        from .filesinks import layer_file
+        writer, dest = layer_file(self.alg, self.parameters, key, self.context, table, crs_wkt, spatial_index)
+        if writer is not None:
+            given = os.path.abspath(dest)
+            before = {f for f in self._candidates(given) if os.path.exists(f)}
+            self._made.append([writer, dest, given, before, None])
+        return writer, dest
+
     @staticmethod
     def _path(dest):
         """The file of a destination string (``ogr:`` URIs and ``|layername=`` removed), or None."""
@@ -406,6 +412,8 @@ class RunOutputs:
             traceback.clear_frames(exc.__traceback__)   # frames of the failure hold sinks too
         dests = {entry[1] for entry in made}
         for entry in made:
+            if hasattr(entry[0], "abort"):               # a file the core writes: its temporary file
+                entry[0].abort()
             entry[0] = None                              # close the sink
         gc.collect()
         loads = self.context.layersToLoadOnCompletion()
@@ -439,7 +447,8 @@ class RunOutputs:
 class SinkWriter:
     """The engine's writer for QGIS: each level's tables go to their sinks as they come.
 
-    ``sinks`` maps an output layer name (``skeleton``, ``arcs``, ...) to a QgsFeatureSink;
+    ``sinks`` maps an output layer name (``skeleton``, ``arcs``, ...) to a QgsFeatureSink or
+    to a file the core writes (:class:`~.filesinks.LayerFile`, closed by :meth:`close`);
     tables of layers without a sink are dropped. ``features`` counts what each sink got.
     """
 
@@ -450,8 +459,22 @@ class SinkWriter:
 
     def write(self, table) -> None:
         sink = self.sinks.get(table.name)
-        if sink is not None and len(table):
+        if sink is None or not len(table):
+            return
+        if hasattr(sink, "abort"):
+            if self.feedback.isCanceled():
+                raise Cancelled("cancelled")
+            sink.write(table)
+            self.features[table.name] += len(table)
+        else:
             self.features[table.name] += write_tables_bulk(table, sink, self.feedback)
+
+    def close(self) -> None:
+        """Write out and move into place the files the core writes (the QGIS sinks close when
+        the run lets them go)."""
+        for sink in self.sinks.values():
+            if hasattr(sink, "abort"):
+                sink.close()
 
 
 def write_tables_bulk(table, sink, feedback, progress_from=None, progress_to=None, batch=20000) -> int:

@@ -234,7 +234,9 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                     (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False),
                     (self.NODES, "nodes", NODE_FIELDS, QgsWkbTypes.PointZ, False))
             for key, table, names, wkb_type, required in plan:
-                sink, dest = made.sink(key, fields_of(names), wkb_type, crs, spatial_index=spatial_index)
+                sink, dest = made.layer_file(key, table, contours.crs_wkt, spatial_index=spatial_index)
+                if sink is None:
+                    sink, dest = made.sink(key, fields_of(names), wkb_type, crs, spatial_index=spatial_index)
                 if sink is None:
                     if required:
                         raise QgsProcessingException(self.invalidSinkError(parameters, key))
@@ -264,6 +266,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                          structure_stage=lambda fraction: forward(90.0 + 10.0 * fraction),
                          cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
                          structure=structure, min_area=min_area)
+            writer.close()
             outputs = {}
             run = RunLayers()
             for key, table, _, _, _ in plan:

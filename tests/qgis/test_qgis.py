@@ -274,18 +274,17 @@ def test_optional_outputs_skipped_progress_reaches_100(qgis_app):
 
 def test_feedback_shows_levels_done_and_time_left(qgis_app):
     """As the command line: the progress text after each level names the levels done and the
-    time left, and the log gets that line about every tenth of the levels."""
+    time left. QGIS writes the progress text to the log itself: the line is not pushed again."""
     fb = Logging()
     texts = []
     fb.setProgressText = texts.append
     run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "SKELETON": "TEMPORARY_OUTPUT",
                                            "PRUNED": None, "ARCS": None}, fb)
-    levels = [line for line in fb.info if line.startswith("Levels ")]
-    total = int(levels[-1].split()[1].split("/")[1].rstrip(","))
+    assert not [line for line in fb.info if line.startswith("Levels ")]
+    total = int(texts[-1].split()[1].split("/")[1].rstrip(","))
     assert len(texts) == total > 2
     assert all(t.startswith(f"Levels {k}/{total}, ") for k, t in enumerate(texts, start=1))
     assert all(" s left" in t for t in texts[:-1]) and "left" not in texts[-1]
-    assert 2 <= len(levels) <= 12 and set(levels) <= set(texts) and levels[-1] == texts[-1]
 
 
 def _rtree_tables(path):
