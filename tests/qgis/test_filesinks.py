@@ -84,3 +84,30 @@ def test_which_destinations_are_written_in_bulk(qgis_app, value, path):
     assert gpkg_destination(value) == path
     if value:
         assert gpkg_destination(QgsProcessingOutputLayerDefinition(value)) == path
+
+
+def test_file_outputs_asked_to_load_are_named_styled_and_loadable(qgis_app, tmp_path):
+    from qgis.core import QgsApplication, QgsProcessingContext, QgsProject
+
+    from qgis_helpers import Recording
+    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+    context = QgsProcessingContext()
+    context.setProject(QgsProject.instance())
+    paths = {key: str(tmp_path / f"{key.lower()}.gpkg") for key in ("SKELETON", "VALLEYS")}
+    params = {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "PRUNED": None, "ARCS": None, "RIDGES": None,
+              "NODES": None}
+    params.update({k: QgsProcessingOutputLayerDefinition(p, QgsProject.instance()) for k, p in paths.items()})
+    result, ok = alg.run(params, context, Recording())
+    assert ok and {result[k] for k in paths} == set(paths.values())
+    details = context.layersToLoadOnCompletion()
+    assert set(details) == set(paths.values())
+    stem = "baranja_contours_10m — "
+    assert sorted(d.name for d in details.values()) == [stem + "skeleton 1:50 000", stem + "valleys 1:50 000"]
+    for path, d in details.items():
+        assert d.outputName in paths and d.postProcessor() is not None
+        lyr = QgsVectorLayer(path, "x", "ogr")
+        assert lyr.isValid() and lyr.featureCount() > 50
+        d.postProcessor().postProcessLayer(lyr, context, Recording())
+        # the skeleton by rules (landform, class, scale), the valleys one colour wider with the order
+        kind = lyr.renderer().type()
+        assert kind == ("RuleRenderer" if d.outputName == "SKELETON" else "singleSymbol"), (d.outputName, kind)
