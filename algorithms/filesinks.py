@@ -63,6 +63,7 @@ class LayerFile:
         self.layer = os.path.splitext(os.path.basename(path))[0]
         self.geometry = LAYER_GEOMETRY[table]
         self.db = None
+        self.count_triggers: list = []
         self.insert = ""
         self.header = b""
         self.lo = np.full(2, np.inf)
@@ -89,6 +90,13 @@ class LayerFile:
             lyr.CreateField(field)
         lyr = ds = None
         self.db = sqlite3.connect(self.path)
+        # GDAL's trigger that counts each inserted row (a third of an insert's cost) is set
+        # aside while the rows go in; close() puts it back and writes the count once
+        self.count_triggers = self.db.execute(
+            "SELECT name, sql FROM sqlite_master WHERE type = 'trigger' AND tbl_name = ? "
+            "AND name LIKE 'trigger_insert_feature_count_%'", (self.layer,)).fetchall()
+        for name, _ in self.count_triggers:
+            self.db.execute(f'DROP TRIGGER "{name}"')
         srs_id = self.db.execute("SELECT srs_id FROM gpkg_geometry_columns WHERE table_name = ?",
                                  (self.layer,)).fetchone()[0]
         self.header = b"GP\x00\x01" + struct.pack("<i", srs_id)    # little endian, no envelope
@@ -135,6 +143,8 @@ class LayerFile:
             from ..core.io.tables import empty_table
             self._create(empty_table(self.table))
         db, self.db = self.db, None
+        for _, sql in self.count_triggers:
+            db.execute(sql)
         count = db.execute(f'SELECT COUNT(*) FROM "{self.layer}"').fetchone()[0]
         if count:
             db.execute("UPDATE gpkg_contents SET min_x = ?, min_y = ?, max_x = ?, max_y = ? WHERE table_name = ?",

@@ -42,6 +42,15 @@ def _extent(path, name):
                           (name,)).fetchone()
 
 
+def _bookkeeping(path, name):
+    """The layer's triggers and the feature count GDAL keeps for it."""
+    with sqlite3.connect(path) as db:
+        triggers = sorted(r[0] for r in db.execute("SELECT sql FROM sqlite_master WHERE type = 'trigger' "
+                                                   "AND tbl_name = ?", (name,)))
+        count = db.execute("SELECT feature_count FROM gpkg_ogr_contents WHERE table_name = ?", (name,)).fetchone()
+    return triggers, count
+
+
 def test_gpkg_file_outputs_are_the_command_lines_layers(qgis_app, tmp_path):
     cli_out = str(tmp_path / "cli.gpkg")
     assert cli_main([DEMO, "--elevation-field", "elev", "-o", cli_out, "--quiet", "--spheres"]) == 0
@@ -55,6 +64,9 @@ def test_gpkg_file_outputs_are_the_command_lines_layers(qgis_app, tmp_path):
         assert len(rows) == len(c_rows) > 0, key
         assert rows == c_rows, key
         assert np.allclose(_extent(outs[key], name), _extent(cli_out, name)), key
+        triggers, count = _bookkeeping(outs[key], name)
+        assert count == (len(rows),) and (triggers, count) == _bookkeeping(cli_out, name), key
+        assert any("feature_count" in t for t in triggers), key
         lyr = QgsVectorLayer(outs[key], "x", "ogr")
         assert lyr.isValid() and lyr.featureCount() == len(c_rows), key
         assert lyr.extent().xMinimum() == pytest.approx(_extent(cli_out, name)[0]), key
