@@ -372,7 +372,7 @@ class RunOutputs:
         return sink, dest
 
     def layer_file(self, key, table, crs_wkt, spatial_index=False):
-        """A GeoPackage file destination of output ``key`` written by the core's writer
+        """A GeoPackage file destination of output ``key`` written in bulk
         (:mod:`.filesinks`): ``(writer, dest)``, or ``(None, None)`` for a QGIS sink."""
         from .filesinks import layer_file
         writer, dest = layer_file(self.alg, self.parameters, key, self.context, table, crs_wkt, spatial_index)

@@ -1,4 +1,4 @@
-"""GeoPackage file destinations written by the core's writer, as the command line writes them.
+"""GeoPackage file destinations written in bulk: the command line's layers, without a QgsFeature each.
 
 A Processing sink turns every feature into a ``QgsFeature`` and hands it to QGIS's vector file
 writer: on a run of a million arcs that costs about a third of the command line's whole run
