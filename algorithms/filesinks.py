@@ -104,8 +104,27 @@ class LayerFile:
         marks = ", ".join("?" * (len(table.columns) + 1))
         self.insert = f'INSERT INTO "{self.layer}" (geom{", " if names else ""}{names}) VALUES ({marks})'
 
+    def _guarded(self, step, *args) -> None:
+        """Run a write step; a failure of the file system or of SQLite (a full disk) closes the
+        file and becomes one line naming it (the run then removes the file)."""
+        try:
+            step(*args)
+        except (sqlite3.Error, OSError, RuntimeError) as exc:
+            from ..core.io.atomic import write_reason
+            self.abort()
+            folder = os.path.dirname(os.path.abspath(self.path))
+            raise QgsProcessingException(f"cannot write {self.path}: {write_reason(exc, folder)}") from None
+
     def write(self, table) -> None:
         """Append the features of ``table`` (one level's share of the layer)."""
+        self._guarded(self._write, table)
+
+    def close(self) -> None:
+        """Extent and feature count into the GeoPackage's tables, the file complete; then the
+        spatial index when asked."""
+        self._guarded(self._close)
+
+    def _write(self, table) -> None:
         if self.db is None:
             self._create(table)
         n = len(table)
@@ -136,9 +155,7 @@ class LayerFile:
             self.lo = np.minimum(self.lo, xy.min(axis=0))
             self.hi = np.maximum(self.hi, xy.max(axis=0))
 
-    def close(self) -> None:
-        """Extent and feature count into the GeoPackage's tables, the file complete; then the
-        spatial index when asked."""
+    def _close(self) -> None:
         if self.db is None:
             from ..core.io.tables import empty_table
             self._create(empty_table(self.table))
@@ -156,6 +173,8 @@ class LayerFile:
         if self.spatial_index:
             from osgeo import gdal
             ds = gdal.OpenEx(self.path, gdal.OF_VECTOR | gdal.OF_UPDATE)
+            if ds is None:
+                raise RuntimeError(gdal.GetLastErrorMsg() or "GDAL cannot open it to add the spatial index")
             ds.ExecuteSQL(f"SELECT CreateSpatialIndex('{self.layer}', 'geom')")
             ds = None
 

@@ -123,3 +123,36 @@ def test_file_outputs_asked_to_load_are_named_styled_and_loadable(qgis_app, tmp_
         # the skeleton by rules (landform, class, scale), the valleys one colour wider with the order
         kind = lyr.renderer().type()
         assert kind == ("RuleRenderer" if d.outputName == "SKELETON" else "singleSymbol"), (d.outputName, kind)
+
+
+def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_file(qgis_app, tmp_path, monkeypatch):
+    from qgis.core import QgsProcessingException
+
+    from terrain_skeleton.algorithms import filesinks
+
+    class FullDisk:
+        """The layer's SQLite connection, but every insert meets a full disk."""
+
+        def __init__(self, db):
+            self.db = db
+
+        def __getattr__(self, name):
+            return getattr(self.db, name)
+
+        def executemany(self, *args):
+            raise sqlite3.OperationalError("database or disk is full")
+
+    create = filesinks.LayerFile._create
+
+    def create_full(self, table):
+        create(self, table)
+        self.db = FullDisk(self.db)
+
+    monkeypatch.setattr(filesinks.LayerFile, "_create", create_full)
+    out = tmp_path / "skeleton.gpkg"
+    with pytest.raises(QgsProcessingException) as err:
+        run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "SKELETON": str(out),
+                                               "PRUNED": None, "ARCS": None, "VALLEYS": None, "RIDGES": None,
+                                               "NODES": None})
+    assert str(err.value) == f"cannot write {out}: database or disk is full"
+    assert not out.exists() and not list(tmp_path.iterdir())
