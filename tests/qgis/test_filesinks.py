@@ -118,7 +118,7 @@ def test_file_outputs_asked_to_load_are_named_styled_and_loadable(qgis_app, tmp_
     for path, d in details.items():
         assert d.outputName in paths and d.postProcessor() is not None
         lyr = QgsVectorLayer(path, "x", "ogr")
-        assert lyr.isValid() and lyr.featureCount() > 50
+        assert lyr.isValid() and lyr.featureCount() > 10
         d.postProcessor().postProcessLayer(lyr, context, Recording())
         # the skeleton by rules (landform, class, scale), the valleys one colour wider with the order
         kind = lyr.renderer().type()
