@@ -292,7 +292,10 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) 
     del cand, area, steepest
     lines = network_lines(target, head, min_area)
     z = sign * filled_heights(target, h, keep=None if sign > 0 else contour)
-    out = monotone_pieces(lines, xy, z, contour, acc, falling=sign > 0)
+    # the area a line carries: the single-direction accumulation, or where it is smaller (near
+    # a head) the split area by which the line began, so that no line reports less than
+    # ``min_area``; both grow downstream, so their larger does too
+    out = monotone_pieces(lines, xy, z, contour, np.maximum(acc, head), falling=sign > 0)
     report(1.0)
     return out
 
