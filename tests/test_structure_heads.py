@@ -54,3 +54,24 @@ def test_head_area_grows_down_the_forest_only():
     steepest = np.array([2, 3, 3, 4, -1])
     a = head_area(xy, h, np.array([2.0, 1.0, 1.0, 1.0, 1.0]), cand, steepest, contour, steepest, min_area=100.0)
     assert a == pytest.approx([2.0, 2.0, 2.0, 5.0, 6.0])
+
+
+def test_split_area_matches_a_dense_solve_on_a_random_graph():
+    # steps from each node to a few lower ones at random, ids shuffled against the heights:
+    # the areas must be those of numpy's dense solve of (I - W) a = area
+    rng = np.random.default_rng(7)
+    n = 60
+    h = rng.permutation(n).astype(float)
+    src, dst = [], []
+    for i in range(n):
+        lower = np.flatnonzero(h < h[i])
+        for j in rng.choice(lower, size=min(3, len(lower)), replace=False):
+            src.append(i)
+            dst.append(j)
+    src, dst = np.array(src), np.array(dst)
+    w = rng.uniform(0.1, 1.0, len(src))
+    w /= np.bincount(src, weights=w, minlength=n)[src]
+    area = rng.uniform(1.0, 5.0, n)
+    m = np.eye(n)
+    np.subtract.at(m, (dst, src), w)
+    assert split_area(h, area, src, dst, w) == pytest.approx(np.linalg.solve(m, area), rel=1e-12)

@@ -13,7 +13,7 @@ Here each band vertex passes its area on to all its lower neighbours among its c
 directions (Quinn et al. 1991, Freeman 1991, with exponent 1). A contour vertex passes its strip
 on along its one steepest step, the direction across its contour. The areas are the solution of
 one sparse unit triangular system (heights fall along every step: ordered by height, the
-system is triangular and its LU factors are the matrix itself). A node is in the network when
+system is triangular), solved by forward substitution over the steps. A node is in the network when
 this area reaches ``min_area`` at it or anywhere upstream of it along the forest; the lines
 themselves, their geometry and the areas they carry stay the forest's (:mod:`.network`).
 
@@ -34,7 +34,12 @@ from .network import accumulate
 #: at most this many solves, each with the nodes found on a line by the one before made single
 ROUNDS = 8
 #: nodes per chunk of the Gabriel test of the candidates (its (chunk, k, k) arrays)
-CHUNK = 1 << 15
+CHUNK = 1 << 13
+
+
+def _ids(n: int) -> np.dtype:
+    """The smallest integer type holding node ids 0 .. n − 1 and -1."""
+    return np.dtype(np.int32 if n < 2 ** 31 else np.int64)
 
 
 def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndarray,
@@ -50,21 +55,27 @@ def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndar
         proportion to the slope; the others (and those with no such candidate) pass it all to
         ``target``
 
+    Returns
+    -------
+    src, dst : (s,) node ids (int32 while they fit), ordered by ``src``
+    weight : (s,) float64
+
     Notes
     -----
     Whole-array over chunks of :data:`CHUNK` nodes: O(n k²) for the Gabriel test.
     """
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     h = np.asarray(h, dtype=float)
-    target = np.asarray(target, dtype=np.int64)
     n, k = cand.shape if cand.ndim == 2 else (len(xy), 0)
+    ids = _ids(n)
+    target = np.asarray(target).astype(ids, copy=False)
     srcs, dsts, ws = [], [], []
-    rows = np.flatnonzero(np.asarray(split, dtype=bool)) if k else np.zeros(0, dtype=np.int64)
+    rows = np.flatnonzero(np.asarray(split, dtype=bool)).astype(ids) if k else np.zeros(0, dtype=ids)
     for start in range(0, len(rows), CHUNK):
         r = rows[start:start + CHUNK]
-        c = cand[r].astype(np.int64)
+        c = cand[r]
         has = c >= 0
-        cc = np.where(has, c, r[:, None])         # (a missing candidate: the node itself, no step)
+        cc = np.where(has, c, r[:, None]).astype(ids, copy=False)  # (a missing one: the node itself)
         drop = h[r, None] - h[cc]
         dist = np.hypot(xy[cc, 0] - xy[r, 0, None], xy[cc, 1] - xy[r, 1, None])
         ok = has & (drop > 0) & (dist > 0) & gabriel(xy[r], xy, cc)
@@ -72,43 +83,114 @@ def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndar
         srcs.append(r[i])
         dsts.append(cc[i, j])
         ws.append(drop[i, j] / dist[i, j])
-    src = np.concatenate(srcs) if srcs else np.zeros(0, dtype=np.int64)
-    dst = np.concatenate(dsts) if dsts else np.zeros(0, dtype=np.int64)
-    w = np.concatenate(ws) if ws else np.zeros(0)
+    del rows
     # every other node with a step passes its area along it
-    single = np.flatnonzero((np.bincount(src, minlength=n) == 0) & (target >= 0))
-    src = np.concatenate([src, single])
-    dst = np.concatenate([dst, target[single]])
-    w = np.concatenate([w, np.ones(len(single))])
+    steps = np.zeros(n, dtype=ids)
+    for s in srcs:
+        steps[s] = 1
+    single = np.flatnonzero((steps == 0) & (target >= 0)).astype(ids)
+    srcs.append(single)
+    dsts.append(target[single])
+    ws.append(np.ones(len(single)))
+    del steps, single
+    # the steps ordered by their source: the split ones are, chunk after chunk, the single
+    # ones come after them
+    src = np.concatenate(srcs)
+    del srcs
+    order = np.argsort(src, kind="stable")
+    src = src[order]
+    dst = np.concatenate(dsts)[order]
+    del dsts
+    w = np.concatenate(ws)[order]
+    del ws, order
     total = np.bincount(src, weights=w, minlength=n)
-    return src, dst, w / total[src] if len(src) else w
+    w /= total[src]
+    return src, dst, w
+
+
+class _Steps:
+    """Steps ordered by their source as a compressed sparse row: node ``i``'s steps are
+    ``dst[start[i]:start[i + 1]]`` with weights ``w`` (the falling ones only)."""
+
+    def __init__(self, h: np.ndarray, src: np.ndarray, dst: np.ndarray, w: np.ndarray):
+        n = len(h)
+        falls = h[dst] < h[src]                       # (a step that does not fall is dropped)
+        src, self.dst, self.w = src[falls], dst[falls], w[falls]
+        if len(src) > 1 and (np.diff(src) < 0).any():
+            order = np.argsort(src, kind="stable")
+            src, self.dst, self.w = src[order], self.dst[order], self.w[order]
+        self.start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n), out=self.start[1:])
+
+    def out_of(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The positions of the steps leaving ``nodes``, node after node, and the source of each."""
+        first, count = self.start[nodes], self.start[nodes + 1] - self.start[nodes]
+        ends = np.cumsum(count)
+        total = int(ends[-1]) if len(ends) else 0
+        return np.arange(total) + np.repeat(first - (ends - count), count), np.repeat(nodes, count)
+
+
+def _solve(h: np.ndarray, area: np.ndarray, steps: _Steps, single: np.ndarray | None = None,
+           to: np.ndarray | None = None) -> np.ndarray:
+    """(n,) the areas of (I − W) a = area down ``steps`` by forward substitution, the nodes
+    marked ``single`` passing all of theirs to ``to`` (-1: nowhere) instead of along their
+    steps.
+
+    Kahn's order over the steps (a graph without cycles: heights fall along every step): the
+    nodes with no undone upstream node push their shares, round after round; rounds = the
+    longest chain of steps, each whole-array over its frontier (as :func:`.network.accumulate`).
+    """
+    n = len(area)
+    a = np.array(area, dtype=float)
+    split = np.ones(n, dtype=bool) if single is None else ~single
+    # the single nodes' one step, where it falls
+    lone = np.flatnonzero(~split)
+    if to is not None and len(lone):
+        t = to[lone]
+        ok = t >= 0
+        ok[ok] = h[t[ok]] < h[lone[ok]]
+        lone_to = np.full(n, -1, dtype=steps.dst.dtype)
+        lone_to[lone[ok]] = t[ok]
+    else:
+        lone_to = np.full(n, -1, dtype=steps.dst.dtype)
+    del lone
+    indeg = np.bincount(lone_to[lone_to >= 0], minlength=n)
+    nodes = np.flatnonzero(split)
+    indeg += np.bincount(steps.dst[steps.out_of(nodes)[0]], minlength=n)
+    del nodes
+    frontier = np.flatnonzero(indeg == 0)
+    while len(frontier):
+        fs = frontier[split[frontier]]
+        at, by = steps.out_of(fs)
+        fl = frontier[lone_to[frontier] >= 0]
+        d = np.concatenate([steps.dst[at], lone_to[fl]])
+        if len(d) == 0:
+            break
+        share = np.concatenate([a[by] * steps.w[at], a[fl]])
+        u, inv = np.unique(d, return_inverse=True)
+        a[u] += np.bincount(inv, weights=share, minlength=len(u))
+        indeg[u] -= np.bincount(inv, minlength=len(u))
+        frontier = u[indeg[u] == 0]
+    return a
 
 
 def split_area(h: np.ndarray, area: np.ndarray, src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> np.ndarray:
     """(n,) the area at each node: its own plus the shares ``w`` of its upstream nodes' that
     reach it along the steps ``src`` → ``dst`` (every step downhill in ``h``).
 
-    Solves (I − W) a = area with W[dst, src] = w; ordered by falling height the matrix is unit
-    lower triangular, so SuperLU in that order without pivoting factors it with no fill-in
-    (L is the matrix, U the identity): O(n + steps). A step that does not fall (none of
+    Solves (I − W) a = area with W[dst, src] = w. Ordered by falling height the matrix is unit
+    lower triangular; it is solved by forward substitution in Kahn's order over the steps,
+    O(n + steps), holding the steps once (no factors). A step that does not fall (none of
     :func:`split_steps`'s) is left out.
     """
-    from scipy.sparse import csc_matrix, identity
-    from scipy.sparse.linalg import splu
+    h = np.asarray(h, dtype=float)
     area = np.asarray(area, dtype=float)
-    n = len(area)
-    if n == 0 or len(src) == 0:
+    if len(area) == 0 or len(src) == 0:
         return area.copy()
-    falls = h[dst] < h[src]                           # (a step that does not fall is dropped)
-    src, dst, w = src[falls], dst[falls], w[falls]
-    order = np.argsort(-np.asarray(h, dtype=float), kind="stable")
-    pos = np.empty(n, dtype=np.int64)
-    pos[order] = np.arange(n)
-    m = identity(n, format="csc") - csc_matrix((w, (pos[dst], pos[src])), shape=(n, n))
-    lu = splu(m.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    out = np.empty(n)
-    out[order] = lu.solve(area[order])
-    return out
+    ids = _ids(len(area))
+    steps = _Steps(h, np.asarray(src).astype(ids, copy=False), np.asarray(dst).astype(ids, copy=False),
+                   np.asarray(w, dtype=float))
+    return _solve(h, area, steps)
 
 
 def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray, steepest: np.ndarray,
@@ -123,23 +205,25 @@ def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray,
     back). A node whose area reaches ``min_area`` is on a line: its flow is a channel's and
     no longer splits (else a line's neighbours would take shares of its area and begin short
     lines beside it); the areas are solved again with those nodes single until no node joins
-    them (at most ``rounds`` times).
+    them (at most ``rounds`` times). The steps are found and ordered once for every solve.
     """
-    steepest = np.asarray(steepest, dtype=np.int64)
-    n = len(steepest)
+    h = np.asarray(h, dtype=float)
+    n = len(h)
+    ids = _ids(n)
+    steepest = np.asarray(steepest).astype(ids, copy=False)
+    area = np.asarray(area, dtype=float)
     src, dst, w = split_steps(xy, h, cand, steepest, ~np.asarray(contour, dtype=bool))
-    # each node's own steepest step, taken instead of its split steps once it is a channel's
-    has = np.flatnonzero(steepest >= 0)
+    steps = _Steps(h, src, dst, w)
+    del src, dst, w
     channel = np.zeros(n, dtype=bool)
-    a = np.asarray(area, dtype=float)
+    a = area
     for _ in range(max(int(rounds), 1)):
-        keep = ~channel[src]
-        single = has[channel[has]]
-        a = split_area(h, area, np.concatenate([src[keep], single]), np.concatenate([dst[keep], steepest[single]]),
-                       np.concatenate([w[keep], np.ones(len(single))]))
+        # a node on a line takes its own steepest step instead of its split steps
+        a = _solve(h, area, steps, channel, steepest)
         grown = (a >= min_area) & ~channel
         if not grown.any():
             break
         # the steepest chain below a node on a line takes all of its area: on a line too
         channel |= accumulate(steepest, grown.astype(float), op=np.maximum) > 0
+    del steps
     return accumulate(target, a, op=np.maximum)
