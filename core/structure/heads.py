@@ -109,25 +109,25 @@ def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndar
 
 
 class _Steps:
-    """Steps ordered by their source as a compressed sparse row: node ``i``'s steps are
-    ``dst[start[i]:start[i + 1]]`` with weights ``w`` (the falling ones only)."""
+    """Steps ordered by their source ``src`` as a compressed sparse row: node ``i``'s steps
+    are ``dst[start[i]:start[i + 1]]`` with weights ``w`` (the falling ones only)."""
 
     def __init__(self, h: np.ndarray, src: np.ndarray, dst: np.ndarray, w: np.ndarray):
         n = len(h)
         falls = h[dst] < h[src]                       # (a step that does not fall is dropped)
-        src, self.dst, self.w = src[falls], dst[falls], w[falls]
-        if len(src) > 1 and (np.diff(src) < 0).any():
-            order = np.argsort(src, kind="stable")
-            src, self.dst, self.w = src[order], self.dst[order], self.w[order]
+        self.src, self.dst, self.w = src[falls], dst[falls], w[falls]
+        if len(self.src) > 1 and (np.diff(self.src) < 0).any():
+            order = np.argsort(self.src, kind="stable")
+            self.src, self.dst, self.w = self.src[order], self.dst[order], self.w[order]
         self.start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(src, minlength=n), out=self.start[1:])
+        np.cumsum(np.bincount(self.src, minlength=n), out=self.start[1:])
 
-    def out_of(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The positions of the steps leaving ``nodes``, node after node, and the source of each."""
+    def out_of(self, nodes: np.ndarray) -> np.ndarray:
+        """The positions of the steps leaving ``nodes``, node after node."""
         first, count = self.start[nodes], self.start[nodes + 1] - self.start[nodes]
         ends = np.cumsum(count)
         total = int(ends[-1]) if len(ends) else 0
-        return np.arange(total) + np.repeat(first - (ends - count), count), np.repeat(nodes, count)
+        return np.arange(total) + np.repeat(first - (ends - count), count)
 
 
 def _solve(h: np.ndarray, area: np.ndarray, steps: _Steps, single: np.ndarray | None = None,
@@ -155,18 +155,16 @@ def _solve(h: np.ndarray, area: np.ndarray, steps: _Steps, single: np.ndarray | 
         lone_to = np.full(n, -1, dtype=steps.dst.dtype)
     del lone
     indeg = np.bincount(lone_to[lone_to >= 0], minlength=n)
-    nodes = np.flatnonzero(split)
-    indeg += np.bincount(steps.dst[steps.out_of(nodes)[0]], minlength=n)
-    del nodes
+    indeg += np.bincount(steps.dst[split[steps.src]], minlength=n)
     frontier = np.flatnonzero(indeg == 0)
     while len(frontier):
         fs = frontier[split[frontier]]
-        at, by = steps.out_of(fs)
+        at = steps.out_of(fs)
         fl = frontier[lone_to[frontier] >= 0]
         d = np.concatenate([steps.dst[at], lone_to[fl]])
         if len(d) == 0:
             break
-        share = np.concatenate([a[by] * steps.w[at], a[fl]])
+        share = np.concatenate([a[steps.src[at]] * steps.w[at], a[fl]])
         u, inv = np.unique(d, return_inverse=True)
         a[u] += np.bincount(inv, weights=share, minlength=len(u))
         indeg[u] -= np.bincount(inv, minlength=len(u))
