@@ -6,6 +6,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 import fiona
@@ -156,8 +157,10 @@ def test_file_size_limit_while_writing(tmp_path, limit):
                        preexec_fn=limited, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"terrain-skeleton: error: cannot write {out}: "), p.stderr
-    assert "file-size limit" in lines[0]
+    # the output, or the structure lines' temporary files before it, whichever the limit stops
+    where = (f"cannot write {out}: ", f"cannot write temporary files in {tempfile.gettempdir()}: ")
+    assert len(lines) == 1 and lines[0].startswith(tuple(f"terrain-skeleton: error: {w}" for w in where)), p.stderr
+    assert "file-size limit" in lines[0] or "File too large" in lines[0]
     assert out.read_bytes() == b"earlier" and leftovers(tmp_path, ["o.gpkg"]) == []
 
 

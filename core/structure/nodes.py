@@ -12,6 +12,8 @@ import tempfile
 
 import numpy as np
 
+from ..io.atomic import write_reason
+from ..model import OutputError
 from .flow import CANDIDATES
 
 
@@ -46,10 +48,14 @@ class FlowNodes:
         self._chunks[field].append((a.dtype.type, a.shape))
         if a.size == 0:
             return
-        f = self._files.get(field)
-        if f is None:
-            f = self._files[field] = tempfile.TemporaryFile(prefix="terrain-skeleton-nodes-")
-        f.write(a.data.cast("B"))
+        try:
+            f = self._files.get(field)
+            if f is None:
+                f = self._files[field] = tempfile.TemporaryFile(prefix="terrain-skeleton-nodes-")
+            f.write(a.data.cast("B"))
+        except OSError as exc:      # a full disk or a file-size limit: one line naming where
+            folder = tempfile.gettempdir()
+            raise OutputError(f"cannot write temporary files in {folder}: {write_reason(exc, folder)}") from exc
 
     def add(self, xy, h, area, target, contour: bool, cand=None, segments=None, levels=(-1, -1)) -> int:
         """Append a chunk of nodes (``area`` None: zeros); returns the id of its first node."""
