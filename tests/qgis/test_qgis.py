@@ -534,8 +534,8 @@ def test_loaded_layers_are_named_after_the_input_and_what_differs(qgis_app, tmp_
         assert loaded_names(skel, {"INPUT": src, "SOURCE_SCALE": 5000, "SVO_DIAMETER": 0.5}, ["SKELETON"]) == [
             "baranja — skeleton 1:5 000 → 1:50 000 D 0.5 mm"]
         assert loaded_names(skel, {"INPUT": src, "THRESHOLD": 40}, ["SKELETON"]) == ["baranja — skeleton residual ≥ 40"]
-        # the structure lines follow the kept skeleton (the demo at 1:25 000 has 66 valley lines,
-        # at 1:50 000 63): named after its pruning, and their own minimum area when given
+        # the structure lines follow the kept skeleton (the demo's valley lines differ between
+        # 1:25 000 and 1:50 000): named after its pruning, and their own minimum area when given
         assert loaded_names(skel, {"INPUT": src, "THRESHOLD": 40}, ["SKELETON", "VALLEYS", "RIDGES"]) == [
             "baranja — skeleton residual ≥ 40", "baranja — valleys residual ≥ 40", "baranja — ridges residual ≥ 40"]
         assert loaded_names(skel, {"INPUT": src, "TARGET_SCALE": 25000}, ["SKELETON", "VALLEYS"]) == [
