@@ -502,6 +502,41 @@ def test_band_crossings_against_the_band_levels_and_beyond_the_last_level_every_
     np.testing.assert_array_equal(crosses(np.array([n, n + 3]), np.array([n + 4, n + 5])), [False, False])
 
 
+def test_band_crossings_with_steps_and_segments_far_longer_than_the_rest():
+    """Dense squares of levels 0 and 1 (half sides 30 and 20, 1 m segments) and, on level 0,
+    one segment 2e7 long at y = 100: steps thousands of kilometres long (a spill towards a
+    far node) and the long segment are tested like any other, in bounded memory, with the
+    answers of a plain test against every segment of the band's levels (a fuzzed input once
+    asked for 410 PiB here)."""
+    from terrain_skeleton.core.structure.crossings import band_crossings
+    rings = [_square(r, n=int(2 * r)) for r in (30.0, 20.0)]
+    far = np.array([[-1e7, 100.0], [1e7, 100.0]])
+    free = np.array([[25.5, 0.0], [25.5, 200.0], [4e8, 4e8], [25.5, 5.0], [0.5, 50.0], [0.5, 150.0],
+                     [0.5, 90.0]])
+    xy = np.concatenate(rings + [far, free])
+    segments, base = [], 0
+    for r in rings:
+        i = np.arange(len(r))
+        segments.append(np.column_stack([base + i, base + (i + 1) % len(r)]))
+        base += len(r)
+    segments.append(np.array([[base, base + 1]]))
+    segments = np.concatenate(segments)
+    levels = np.concatenate([np.tile([0, 1], (len(rings[0]), 1)), np.tile([1, -1], (len(rings[1]), 1)),
+                             np.tile([0, 1], (2, 1)), np.tile([0, 1], (len(free), 1))])
+    f = base + 2
+    a = np.array([f, f + 2, f, f + 4, f + 4])
+    b = np.array([f + 1, f, f + 3, f + 5, f + 6])
+    got = band_crossings(xy, levels, segments)(a, b)
+    i, _ = proper_crossings(xy[a], xy[b], xy[segments[:, 0]], xy[segments[:, 1]])
+    truth = np.zeros(len(a), dtype=bool)
+    truth[i] = True
+    # (25.5,0)-(25.5,200): the square of 30 and the long segment; (4e8,4e8)-(25.5,0): the
+    # square of 30; (25.5,0)-(25.5,5): nothing; (0.5,50)-(0.5,150): the long segment alone;
+    # (0.5,50)-(0.5,90): nothing
+    np.testing.assert_array_equal(got, [True, True, False, True, False])
+    np.testing.assert_array_equal(got, truth)
+
+
 def test_band_crossings_ignore_levels_a_band_does_not_touch():
     """A step of the band between levels 0 and 1 that crosses only the square of level 2 (a
     contour its band does not hold: such a step cannot lie in its band) is not counted; the

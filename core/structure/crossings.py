@@ -30,6 +30,8 @@ def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> n
 
 #: the cells of the spills' segment index are this many median contour segments a side
 INDEX_CELL = 8.0
+#: a segment whose box touches more index cells than this is given to every query of its level
+LONG_CELLS = 64
 
 
 def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
@@ -58,23 +60,30 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
         return lambda a, b: np.zeros(len(a), dtype=bool)
     sa, sb = xy[segments[:, 0]], xy[segments[:, 1]]
     h = float(np.median(np.hypot(*(sb - sa).T)))
-    cell = max(INDEX_CELL * h, 1e-9 * float(np.ptp(xy, axis=0).max()), 1e-300)
+    # at most 2e6 cells a side, so that (level, cell) keys stay within int64
+    cell = max(INDEX_CELL * h, float(np.ptp(xy, axis=0).max()) / 2e6, 1e-300)
     origin = xy.min(axis=0)
     lo = np.floor((np.minimum(sa, sb) - origin) / cell).astype(np.int64)
     hi = np.floor((np.maximum(sa, sb) - origin) / cell).astype(np.int64)
     del sa, sb
     nx, ny = (np.floor((xy.max(axis=0) - origin) / cell).astype(np.int64) + 3).tolist()
     n_levels = int(levels[:, 0].max()) + 1
-    # (level, cell) entries of every segment: one per cell its box touches
+    seg_level = levels[segments[:, 0], 0].astype(np.int64)
+    # (level, cell) entries of every segment: one per cell its box touches; a segment over more
+    # than LONG_CELLS cells (far longer than the median) is kept apart and given to every query
+    # of its level instead
     span = (hi - lo + 1)
-    count = span[:, 0] * span[:, 1]
+    count = span[:, 0].astype(float) * span[:, 1]
+    long = count > LONG_CELLS
+    long_ids, long_level = np.flatnonzero(long), seg_level[long]
+    count = np.where(long, 0, count).astype(np.int64)
     seg = np.repeat(np.arange(len(segments), dtype=np.int64), count)
     k = np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count)
     cx = lo[seg, 0] + k // span[seg, 1]
     cy = lo[seg, 1] + k % span[seg, 1]
     del lo, hi, span, count, k
     ncell = nx * ny                   # (a query's cells, within a cell of the nodes, stay inside)
-    key = levels[segments[seg, 0], 0].astype(np.int64) * ncell + cx * ny + cy
+    key = seg_level[seg] * ncell + cx * ny + cy
     del cx, cy
     order = np.argsort(key, kind="stable")
     key, entry = key[order], seg[order].astype(np.int32 if len(segments) < 2 ** 31 else np.int64)
@@ -86,16 +95,23 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
         c0 = np.floor((np.minimum(qa, qb) - margin - origin) / cell).astype(np.int64)
         c1 = np.floor((np.maximum(qa, qb) + margin - origin) / cell).astype(np.int64)
         c0, c1 = np.maximum(c0, 0), np.maximum(c1, 0)
-        n = (c1[:, 0] - c0[:, 0] + 1) * (c1[:, 1] - c0[:, 1] + 1)
+        levels_of_band = np.asarray(levels_of_band, dtype=np.int64)
+        extra = long_ids[np.isin(long_level, levels_of_band)]
+        n = (c1[:, 0] - c0[:, 0] + 1).astype(float) * (c1[:, 1] - c0[:, 1] + 1)
+        if n.sum() > 4 * len(entry) + 65536:
+            # boxes over more cells than the index holds entries (steps far longer than the
+            # segments): every segment of these levels
+            return np.union1d(entry[np.isin(key // ncell, levels_of_band)], extra)
+        n = n.astype(np.int64)
         q = np.repeat(np.arange(len(qa)), n)
         k = np.arange(len(q)) - np.repeat(np.cumsum(n) - n, n)
         w = c1[q, 1] - c0[q, 1] + 1
         cells = np.unique((c0[q, 0] + k // w) * ny + c0[q, 1] + k % w)
-        keys = (np.asarray(levels_of_band, dtype=np.int64)[:, None] * ncell + cells[None, :]).ravel()
+        keys = (levels_of_band[:, None] * ncell + cells[None, :]).ravel()
         first, last = np.searchsorted(key, keys), np.searchsorted(key, keys, side="right")
         m = last - first
         at = np.repeat(first - (np.cumsum(m) - m), m) + np.arange(int(m.sum()))
-        return np.unique(entry[at])
+        return np.union1d(entry[at], extra)
 
     def crosses(a, b):
         out = np.zeros(len(a), dtype=bool)
