@@ -12,14 +12,13 @@ from ..geometry import (
     circumcentres,
     cluster,
     cross2,
-    edge_keys,
     hull_vertices,
     in_convex_polygon,
     union_labels,
     walk_triangles,
 )
 from ..model import ContourLayer, InputError
-from .triangulation import Triangulation, delaunay
+from .triangulation import Triangulation, delaunay, edge_twins
 
 #: most grid cells (or ray samples) evaluated at once
 CHUNK = 1 << 20
@@ -360,16 +359,10 @@ def _neighbors(s: np.ndarray, nb: np.ndarray, keep: np.ndarray, fill: np.ndarray
     a = np.concatenate([fill[:, [1, 2, 0]].ravel(), ends[:, 0]])
     b = np.concatenate([fill[:, [2, 0, 1]].ravel(), ends[:, 1]])
     owner = np.concatenate([k_old + np.arange(3 * m) // 3, bt])             # the triangle of each edge
-    key = edge_keys(a, b, n)
-    order = np.argsort(key, kind="stable")
-    k = key[order]
-    same = k[1:] == k[:-1]
-    if (same[1:] & same[:-1]).any():
+    twin = edge_twins(a, b, n)
+    if twin is None:
         return None
-    other = np.full(len(key), -1, dtype=np.int64)
-    i = np.flatnonzero(same)
-    other[order[i]] = owner[order[i + 1]]
-    other[order[i + 1]] = owner[order[i]]
+    other = np.where(twin >= 0, owner[twin], -1)
     if (other[3 * m:] < 0).any():                   # a border edge the new triangles do not meet
         return None
     out_old[bt, bj] = other[3 * m:]

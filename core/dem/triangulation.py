@@ -114,17 +114,23 @@ def _area(xy: np.ndarray, t: np.ndarray) -> np.ndarray:
 def _neighbors(simplices: np.ndarray, n: int) -> np.ndarray | None:
     """The triangle opposite each corner (-1 at the hull), from the edges' ends; None when an
     edge has more than two triangles."""
-    m = len(simplices)
-    a = simplices[:, [1, 2, 0]].ravel()
-    b = simplices[:, [2, 0, 1]].ravel()
+    twin = edge_twins(simplices[:, [1, 2, 0]].ravel(), simplices[:, [2, 0, 1]].ravel(), n)
+    if twin is None:
+        return None
+    return np.where(twin >= 0, twin // 3, -1).reshape(len(simplices), 3)
+
+
+def edge_twins(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray | None:
+    """For each edge ``a[i]``-``b[i]`` (vertex ids below ``n``), the index of the other edge with
+    the same two ends (-1 if none); None when three or more edges share their ends."""
     key = edge_keys(a, b, n)
     order = np.argsort(key, kind="stable")
     k = key[order]
     same = k[1:] == k[:-1]
     if (same[1:] & same[:-1]).any():
         return None
-    other = np.full(3 * m, -1, dtype=np.int64)
+    twin = np.full(len(key), -1, dtype=np.int64)
     i = np.flatnonzero(same)
-    other[order[i]] = order[i + 1] // 3
-    other[order[i + 1]] = order[i] // 3
-    return other.reshape(m, 3)
+    twin[order[i]] = order[i + 1]
+    twin[order[i + 1]] = order[i]
+    return twin
