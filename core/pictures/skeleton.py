@@ -1,4 +1,5 @@
-"""A picture of a result GeoPackage: one layer in plan, and the 3D skeleton with its arcs.
+"""A picture of a result GeoPackage: one level in plan, and in 3D the structure lines (or the kept
+skeleton) over the contours at their heights.
 
 ``python -m terrain_skeleton.core.pictures.skeleton RESULT.gpkg -o RESULT.png [--level Z]``
 """
@@ -21,14 +22,63 @@ def _lines(path, layer):
             yield np.asarray(feat.geometry.coordinates, dtype=float), dict(feat.properties)
 
 
-def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 20000) -> float:
+def _terrain_3d(ax3, gpkg, crust, skeleton, nodes) -> str:
+    """The 3D panel: the contours stacked at their heights in light grey and, when the file has
+    them, the structure lines (SPEC §18) in 3D, wider with their order; without structure lines
+    the kept skeleton by landform. Heights are exaggerated so the levels stand apart. Returns
+    the panel's title."""
+    import pyogrio
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    from .structure import STYLE, read_lines
+    ax3.add_collection3d(Line3DCollection([g for g, _ in crust], colors="#7a7a7a", linewidths=0.35,
+                                          alpha=0.6))
+    layers = set(pyogrio.list_layers(gpkg)[:, 0])
+    if {"valleys", "ridges"} <= layers:
+        counts = {}
+        for name in ("ridges", "valleys"):
+            lines, fields = read_lines(gpkg, name, include_z=True)
+            counts[name] = len(lines)
+            colour, base, step = STYLE[name]
+            order = np.asarray(fields.get("order", np.ones(len(lines))), dtype=float)
+            if lines:
+                ax3.add_collection3d(Line3DCollection(lines, colors=colour,
+                                                      linewidths=base + step * (order - 1)))
+        title = (f"3D: {counts['valleys']:,} valley lines (blue), {counts['ridges']:,} ridge lines "
+                 "(brown) over the contours")
+    else:
+        for lf, colour in LANDFORM_COLOURS.items():
+            segs = [g for g, p in skeleton if p.get("landform", "unknown") == lf]
+            if segs:
+                ax3.add_collection3d(Line3DCollection(segs, colors=colour, linewidths=0.6,
+                                                      alpha=0.9 if lf != "unknown" else 0.4))
+        title = "3D: kept branches (ridges red, valleys blue) over the contours"
+    for kind, marker, colour in (("summit", "^", "#c0392b"), ("pit", "v", "#1f5fbf")):
+        pts = np.array([g for g, p in nodes if p["kind"] == kind]).reshape(-1, 3)
+        if len(pts):
+            ax3.scatter(pts[:, 0], pts[:, 1], pts[:, 2], marker=marker, s=24, c=colour,
+                        edgecolors="black", linewidths=0.4, depthshade=False)
+    pts = np.concatenate([g for g, _ in crust])
+    lo, hi = pts.min(axis=0), np.maximum(pts.max(axis=0), pts.min(axis=0) + 1e-9)
+    ax3.set_xlim(lo[0], hi[0])
+    ax3.set_ylim(lo[1], hi[1])
+    ax3.set_zlim(lo[2], hi[2])
+    span = hi - lo
+    # the height axis 0.6 of the longer side, whatever the relief, so the levels stand apart
+    ax3.set_box_aspect((span[0], span[1], 0.6 * max(span[0], span[1])))
+    n_s = sum(p["kind"] == "summit" for _, p in nodes)
+    n_p = sum(p["kind"] == "pit" for _, p in nodes)
+    return title + f",\n{n_s:,} summits, {n_p:,} pits"
+
+
+def render(gpkg: str, png: str, level: float | None = None) -> float:
     """Draw ``gpkg`` into ``png``; returns the level shown in plan."""
     import matplotlib
     matplotlib.use("Agg")
     import fiona
     import matplotlib.pyplot as plt
+    import pyogrio
     from matplotlib.collections import LineCollection
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
     skeleton = list(_lines(gpkg, "skeleton"))
     nodes = []
     if "nodes" in fiona.listlayers(gpkg):
@@ -36,7 +86,7 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
             nodes = [(np.asarray(f.geometry.coordinates, dtype=float), dict(f.properties)) for f in src]
     pruned = list(_lines(gpkg, "pruned"))
     crust = list(_lines(gpkg, "crust"))
-    arcs = list(_lines(gpkg, "arcs"))
+    n_arcs = int(pyogrio.read_info(gpkg, layer="arcs")["features"]) if "arcs" in fiona.listlayers(gpkg) else 0
     levels = sorted({p["elevation"] for _, p in crust})
     if not levels:
         raise SystemExit(f"{gpkg}: no contours in the crust layer")
@@ -75,28 +125,8 @@ def render(gpkg: str, png: str, level: float | None = None, max_arcs: int = 2000
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)
     ax.set_title(f"level {level:g}: contours, ridges and valleys (kept skeleton),\npruned branches")
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-    for lf, colour in LANDFORM_COLOURS.items():
-        segs = [g for g, p in skeleton if p.get("landform", "unknown") == lf]
-        if segs:
-            ax3.add_collection3d(Line3DCollection(segs, colors=colour, linewidths=0.6,
-                                                  alpha=0.9 if lf != "unknown" else 0.4))
-    for kind, marker, colour in (("summit", "^", "#c0392b"), ("pit", "v", "#1f5fbf")):
-        pts = np.array([g for g, p in nodes if p["kind"] == kind]).reshape(-1, 3)
-        if len(pts):
-            ax3.scatter(pts[:, 0], pts[:, 1], pts[:, 2], marker=marker, s=24, c=colour,
-                        edgecolors="black", linewidths=0.4, depthshade=False)
-    if arcs:
-        step = max(1, len(arcs) // max_arcs)
-        ax3.add_collection3d(Line3DCollection([g for g, _ in arcs[::step]], colors="#555555",
-                                              linewidths=0.15, alpha=0.25))
-    pts = np.concatenate([g for g, _ in crust])
-    ax3.set_xlim(pts[:, 0].min(), pts[:, 0].max())
-    ax3.set_ylim(pts[:, 1].min(), pts[:, 1].max())
-    ax3.set_zlim(pts[:, 2].min(), pts[:, 2].max())
-    n_s = sum(p["kind"] == "summit" for _, p in nodes)
-    n_p = sum(p["kind"] == "pit" for _, p in nodes)
-    ax3.set_title(f"3D skeleton: {len(skeleton):,} kept branches (ridges red, valleys blue),\n"
-                  f"{n_s:,} summits, {n_p:,} pits, {len(arcs):,} arcs")
+    title = _terrain_3d(ax3, gpkg, crust, skeleton, nodes)
+    ax3.set_title(title + f" (the file: {len(skeleton):,} kept branches, {n_arcs:,} arcs)")
     ax3.view_init(elev=28, azim=-55)
     fig.tight_layout()
     fig.savefig(png)

@@ -31,12 +31,14 @@ def _dem(path: str):
         return z, (t.c, t.c + t.a * r.width, t.f + t.e * r.height, t.f), (t.a, -t.e)
 
 
-def _layer(gpkg: str, layer: str):
+def read_lines(gpkg: str, layer: str, include_z: bool = False):
+    """A line layer's coordinates (one array per feature, with Z when ``include_z``) and its
+    fields by name."""
     import pyogrio.raw
     import shapely
     meta, _, wkb, values = pyogrio.raw.read(gpkg, layer=layer)
     fields = dict(zip(meta["fields"], values))
-    geoms = [shapely.get_coordinates(g) for g in shapely.from_wkb(wkb)] if len(wkb) else []
+    geoms = [shapely.get_coordinates(g, include_z=include_z) for g in shapely.from_wkb(wkb)] if len(wkb) else []
     return geoms, fields
 
 
@@ -50,7 +52,7 @@ def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
     layers = set(pyogrio.list_layers(gpkg)[:, 0])
     if not {"valleys", "ridges"} <= layers:
         raise SystemExit(f"{gpkg}: no valleys and ridges layers (made with --no-structure-lines?)")
-    crust, _ = _layer(gpkg, "crust") if "crust" in layers else ([], {})
+    crust, _ = read_lines(gpkg, "crust") if "crust" in layers else ([], {})
     pts = np.concatenate(crust) if crust else np.zeros((1, 2))
     (x0, y0), (x1, y1) = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
     # the canvas shaped like the data (9 inches on its longer side, title room above)
@@ -64,7 +66,7 @@ def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
     ax.add_collection(LineCollection(crust, colors="#8a8a8a", linewidths=0.25, alpha=0.6))
     counts = []
     for name in ("ridges", "valleys"):
-        lines, fields = _layer(gpkg, name)
+        lines, fields = read_lines(gpkg, name)
         counts.append(len(lines))
         colour, base, step = STYLE[name]
         order = np.asarray(fields.get("order", np.ones(len(lines))), dtype=float)
