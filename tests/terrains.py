@@ -74,3 +74,10 @@ def tilted_v_hollow(x, y):
     """The tilted V with a closed hollow on its floor, 30 m deep at (0, 150): a pit whose
     water spills down the valley over the hollow's lower rim."""
     return tilted_v(x, y) - 30.0 * np.exp(-(x ** 2 + (y - 150.0) ** 2) / (2 * 60.0 ** 2))
+
+
+def three_hills(x, y):
+    """Three round hills in a row on a plain at 100, summits 150, 170 and 190 at x = -500, 0
+    and 500: two saddles, the lowest hill's divide over the middle one to the highest."""
+    return 100.0 + sum(dz * np.exp(-((x - x0) ** 2 + y ** 2) / (2 * 150.0 ** 2))
+                       for x0, dz in ((-500.0, 50.0), (0.0, 70.0), (500.0, 90.0)))

@@ -212,12 +212,15 @@ def length_share_near(feats, dist_fn, within):
     return float(lens[dist_fn(mids) <= within].sum() / lens.sum())
 
 
-def tree_pieces(feats, cols):
+def tree_pieces(feats, cols, ridges=False):
     """(pieces by ``to_line``, pieces by shared end points) of a network's features, checking
-    on the way that it is a tree (SPEC §18): each ``to_line`` starts where its line ends, the
-    area never falls downstream and the order follows Strahler's rule. Lines ending at one
-    point with ``to_line`` NULL (two ridges up to one summit, two valleys out at one outlet)
-    meet there: that point joins them in both counts."""
+    on the way that it is a tree (SPEC §18): each valley's ``to_line`` starts where its line
+    ends (``ridges``: a ridge and its ``to_line`` share an end point, the one where the flow on
+    the turned terrain leaves the ridge and enters its ``to_line``: a piece written up from a
+    saddle toward its summit is run down by that flow), the area never falls downstream and
+    the order follows Strahler's rule. Lines ending at one point with ``to_line`` NULL (two
+    ridges up to one summit, two valleys out at one outlet) meet there: that point joins them
+    in both counts."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     n = len(feats)
@@ -225,7 +228,11 @@ def tree_pieces(feats, cols):
     order, area = cols["order"][0], cols["area"][0]
     has = np.flatnonzero(to >= 0)
     for k in has:
-        assert np.allclose(feats[k][-1], feats[to[k]][0]), ("to_line starts elsewhere", k)
+        if ridges:
+            assert any(np.allclose(a, b) for a in (feats[k][0], feats[k][-1])
+                       for b in (feats[to[k]][0], feats[to[k]][-1])), ("to_line elsewhere", k)
+        else:
+            assert np.allclose(feats[k][-1], feats[to[k]][0]), ("to_line starts elsewhere", k)
     assert (area[to[has]] >= area[has]).all()
     best, ties = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     np.maximum.at(best, to[has], order[has])
@@ -263,21 +270,21 @@ def test_a_pit_on_the_valley_floor_spills_down_the_valley(hollow):
 
 
 @pytest.mark.gdal
-@pytest.mark.parametrize("name", ["tilted_v", "two_valleys", "saddle"])
+@pytest.mark.parametrize("name", ["tilted_v", "two_valleys", "saddle", "cone"])
 def test_analytic_networks_are_trees(name, request):
-    # valleys: one tree per outlet; ridges: trees toward their summits (a divide over a pass
-    # between two summits is two trees that begin at the pass)
+    # valleys: one tree per outlet; ridges: one tree per divide system (a divide over a pass
+    # between two summits is one tree: the spill of one summit over the pass links them)
     out = request.getfixturevalue(name)[0]
     for layer in ("valleys", "ridges"):
         feats, cols = out[layer]
         if feats:
-            by_to, by_ends = tree_pieces(feats, cols)
-            assert layer == "ridges" or by_to == by_ends, (layer, by_to, by_ends)
+            by_to, by_ends = tree_pieces(feats, cols, ridges=layer == "ridges")
+            assert by_to == by_ends, (layer, by_to, by_ends)
 
 
 def test_demo_networks_are_trees(tmp_path):
-    # the demo's valleys: the pieces by to_line are those by shared end points; both networks
-    # trees (each to_line starts where its line ends, areas grow downstream, Strahler orders)
+    # the demo's valleys and ridges: the pieces by to_line are those by shared end points; both
+    # networks trees (each to_line at its line's end, areas grow downstream, Strahler orders)
     import pyogrio.raw
     import shapely
 
@@ -293,8 +300,8 @@ def test_demo_networks_are_trees(tmp_path):
         raw = np.asarray(f["to_line"], dtype=float)
         cols = {"to_line": (np.nan_to_num(raw, nan=-1).astype(np.int64), np.isnan(raw)),
                 "order": (f["order"], None), "area": (f["area"], None)}
-        by_to, by_ends = tree_pieces(feats, cols)
-        assert layer == "ridges" or by_to == by_ends, (layer, by_to, by_ends)
+        by_to, by_ends = tree_pieces(feats, cols, ridges=layer == "ridges")
+        assert by_to == by_ends, (layer, by_to, by_ends)
         assert monotone(feats, falling=layer == "valleys")
 
 
@@ -403,10 +410,14 @@ def test_saddle_ridge_over_the_pass_to_both_summits(saddle):
     from shapes import dist_to_segments
     d = dist_to_segments(crest, np.stack([segs_a, segs_b], axis=1))
     assert np.mean(d < 15.0) > 0.9
-    # ridges end at the summits (±400, 0) (to_line NULL there)
-    ends = [f[-1] for f, null in zip(ridges, cols["to_line"][1]) if null]
+    # ridges rise to both summits (±400, 0); the network's roots (to_line NULL) are where the
+    # flow on the turned terrain ends: at a summit, or down a spur at the data's border
+    ends = [f[-1] for f in ridges]
     for x in (-400.0, 400.0):
         assert min(np.hypot(e[0] - x, e[1]) for e in ends) < 30.0
+    roots = [f[[0, -1]] for f, null in zip(ridges, cols["to_line"][1]) if null]
+    assert roots and all(any(min(np.hypot(e[0] - x, e[1]) for x in (-400.0, 400.0)) < 30.0
+                             or np.abs(e[:2]).max() > 850.0 for e in r) for r in roots)
     # the crest from summit to summit over the pass is one network
     on_crest = [f for f in ridges if ((np.abs(f[:, 1]) < 15.0) & (np.abs(f[:, 0]) < 400.0)).any()]
     assert len(pts) and components(on_crest) == 1

@@ -64,11 +64,15 @@ def test_network_fields_consistent(run):
         raw = np.asarray(f["to_line"], dtype=float)           # (NULL reads as NaN)
         to = np.where(np.isnan(raw), -1, raw).astype(np.int64)
         assert ((to == -1) | ((to >= 0) & (to < n))).all()
-        # a line flows into one that starts where it ends, of an order at least its own
+        # a valley flows into one that starts where it ends, a ridge into one it shares an
+        # end with (SPEC §18, network.next_piece), of an order at least its own
         has = np.flatnonzero(to >= 0)
-        ends = np.array([lines[k][-1, :2] for k in has])
-        starts = np.array([lines[t][0, :2] for t in to[has]])
-        assert np.allclose(ends, starts)
+        if layer == "valleys":
+            assert np.allclose([lines[k][-1, :2] for k in has], [lines[t][0, :2] for t in to[has]])
+        else:
+            for k, t in zip(has, to[has]):
+                own, its = lines[k][[0, -1], :2], lines[t][[0, -1], :2]
+                assert np.isclose(own[:, None], its[None]).all(axis=2).any(), k
         assert (f["order"][to[has]] >= f["order"][has]).all()
         assert np.allclose(f["z_top"], [f_[:, 2].max() for f_ in lines])
         assert np.allclose(f["z_bottom"], [f_[:, 2].min() for f_ in lines])

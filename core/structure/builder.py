@@ -24,7 +24,7 @@ from .crossings import band_crossings, border_distance, proper_crossings
 from .depressions import spill
 from .flow import segment_grid, steepest_lower
 from .heads import head_area
-from .network import Lines, accumulate, filled_heights, network_lines, strahler
+from .network import Lines, accumulate, filled_heights, network_lines, next_piece, strahler
 from .nodes import FlowNodes
 
 #: a structure line begins where its contributing area reaches a square of this many contour
@@ -368,20 +368,7 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     vidx = vidx[src]
     pn = nodes[vidx]
     coords = np.column_stack([xy[pn], z[pn]])
-    # to_line: the last piece of a line, running with the flow, flows into the first piece of
-    # the line below when that one runs with the flow too
-    last_of_line = np.full(n_lines, -1, dtype=np.int64)
-    np.maximum.at(last_of_line, p_line, np.arange(n_parts))
-    first_of_line = np.full(n_lines, n_parts, dtype=np.int64)
-    np.minimum.at(first_of_line, p_line, np.arange(n_parts))
-    to_piece = np.full(n_parts, -1, dtype=np.int64)
-    ends = last_of_line[last_of_line >= 0]
-    down = lines.to_line[p_line[ends]]
-    ok = (p_way[ends] > 0) & (down >= 0)
-    nxt = np.where(ok, first_of_line[np.maximum(down, 0)], -1)
-    ok &= (nxt >= 0) & (nxt < n_parts)
-    ok[ok] &= p_way[nxt[ok]] > 0
-    to_piece[ends[ok]] = nxt[ok]
+    to_piece = next_piece(p_line, lines.to_line)
     above_end = nodes[first + n_steps - 1]            # each piece's last node but its end, in the flow
     return StructureLines(coords, p_off, to_piece, lines.order[p_line], acc[above_end], contour[pn])
 
@@ -416,8 +403,11 @@ def separate(valleys: StructureLines, ridges: StructureLines):
 
 def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
     """``lines`` without the steps (index of a step's first vertex in ``coords``): a feature
-    is cut there in two, the part before the gap ending nowhere (``to_line`` -1); features
-    that flowed into a cut one flow into its first part."""
+    is cut there in two, the part before the gap in the flow ending nowhere (``to_line`` -1);
+    features that flowed into a cut one flow into the part the flow enters it by. Which end
+    that is, is the end a feature shares with its ``to_line`` (:func:`~.network.next_piece`:
+    a valley's end is its ``to_line``'s start; a ridge piece written up from a saddle, which
+    the flow on the turned terrain runs down, links by its lower end)."""
     if len(steps) == 0:
         return lines
     c, off = lines.coords, lines.offsets
@@ -434,11 +424,24 @@ def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
     first_part = part[off[:-1]]                     # each feature's first part
     last_part = part[off[1:] - 1]                   # ... and its last
     part_feature = feature[np.flatnonzero(begins)]
-    # to_line: a part that is its feature's last keeps the feature's; the others end at a gap
-    to_feature = np.where(np.arange(n_parts) == last_part[part_feature], lines.to_line[part_feature], -1)
+    # which ends link: the feature's own (its end, or its start) and its to_line's (start or end)
+    to = lines.to_line
+    t = np.maximum(to, 0)
+    start, end = c[off[:-1]], c[off[1:] - 1]
+
+    def same(a, b):
+        return (a == b).all(axis=1)
+    own_end = (to < 0) | same(end, start[t]) | same(end, end[t]) | \
+        ~(same(start, start[t]) | same(start, end[t]))
+    their_start = np.where(own_end, ~same(end, end[t]) | same(end, start[t]),
+                           same(start, start[t]))
+    # to_line: the part at the feature's linking end keeps the feature's; the others end at a gap
+    linking = np.where(own_end, last_part, first_part)
+    to_feature = np.where(np.arange(n_parts) == linking[part_feature], to[part_feature], -1)
     renum = np.cumsum(keep_part) - 1
-    new_first = np.where(keep_part[first_part], renum[first_part], -1)
-    to_part = np.where(to_feature >= 0, new_first[np.maximum(to_feature, 0)], -1)
+    entered = np.where(their_start, first_part[t], last_part[t])      # the part of the to_line entered
+    new_entered = np.where(keep_part[entered], renum[entered], -1)
+    to_part = np.where(to_feature >= 0, new_entered[part_feature], -1)
     keep_v = keep_part[part]
     new_off = np.concatenate([[0], np.cumsum(counts[keep_part])]).astype(np.int64)
     area = lines.area[part_feature][keep_part]

@@ -177,6 +177,40 @@ def network_lines(target: np.ndarray, acc: np.ndarray, min_area: float) -> Lines
     return Lines(nodes, offsets, to_line.astype(np.int64), strahler(to_line, n_lines), area)
 
 
+def next_piece(piece_line: np.ndarray, to_line: np.ndarray) -> np.ndarray:
+    """(n_pieces,) the piece each piece of a line flows into (-1: none), SPEC §18.
+
+    ``piece_line``: (n_pieces,) the line of each piece, the pieces of a line consecutive and
+    in the order of its flow (a line cut where its height turns, :func:`~.builder.monotone_pieces`);
+    ``to_line``: (n_lines,) the line each line flows into. A piece flows into the next piece of
+    its line, the last piece of a line into the first piece of its ``to_line``: the flow's own
+    tree, whichever way each piece is written. On the ridges, the flow on the turned terrain
+    climbs to a summit and spills over its saddle: a ridge that rises to the summit, or to a
+    point of its spill, flows into the spill's piece there, written up from the saddle (it
+    shares that piece's upper end), and the spill's piece at the saddle flows into the ridge
+    that rises from the saddle to the next summit (they share their lower end); so the pieces
+    of a divide system are one tree, as the valleys' are. A valley is one piece a line
+    (heights filled to the passes): its last step is the first of its ``to_line``.
+    """
+    piece_line = np.asarray(piece_line, dtype=np.int64)
+    to_line = np.asarray(to_line, dtype=np.int64)
+    n = len(piece_line)
+    out = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return out
+    same = np.zeros(n, dtype=bool)                   # the next piece is of the same line
+    same[:-1] = piece_line[1:] == piece_line[:-1]
+    first = np.flatnonzero(np.concatenate([[True], ~same[:-1]]))
+    first_of_line = np.full(len(to_line), -1, dtype=np.int64)
+    first_of_line[piece_line[first]] = first
+    out[same] = np.flatnonzero(same) + 1
+    last = np.flatnonzero(~same)
+    down = to_line[piece_line[last]]
+    ok = down >= 0
+    out[last[ok]] = first_of_line[down[ok]]
+    return out
+
+
 def strahler(to_line: np.ndarray, n_lines: int) -> np.ndarray:
     """(n_lines,) Strahler order of lines draining into ``to_line`` (-1: none): 1 at the heads;
     below a confluence the largest order above, plus one where two or more share it. Rounds
