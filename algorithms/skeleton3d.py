@@ -146,7 +146,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
              "levels it crosses)."),
             (self.RIDGES, "Ridges (structure lines)", QgsProcessing.TypeVectorLine, True, True,
              "Ridge lines (divides), 3D, uphill toward their summit, with the fields of the valleys "
-             "on the terrain turned upside down (to_line NULL at a summit)."),
+             "on the terrain turned upside down (to_line along the divides over the saddles from "
+             "summit to summit: a ridge shares with it the end where that flow leaves it)."),
             (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, False, True,
              "Kept skeleton branches, 3D lines at their level's elevation: elevation, class "
              "(internal, external, background), residual_min, residual_max (NULL: infinite), "

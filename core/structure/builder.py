@@ -310,12 +310,14 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     at the pass), and a piece that runs against the slope (rising along a valley, falling
     along a ridge) is turned round: it then runs down into the depression (a valley ending in
     a pit) or up to the summit (a ridge ending at a hilltop). So every feature's Z is
-    monotone, and each crosses a level at most once. ``to_line`` of a piece is the piece its
-    lower end flows into (valleys; ridges: its upper end), -1 at an outlet, a pit or a
-    summit; pieces keep their line's Strahler order; ``area`` is the contributing area at the
-    piece's last step downstream in the flow (that of the node above its end: the tributaries
-    meeting there are not its own). Heights filled to the passes (:func:`~.network.filled_heights`)
-    leave nothing to turn: the line is one piece.
+    monotone, and each crosses a level at most once. ``to_line`` of a piece is the piece the
+    flow enters next (:func:`~.network.next_piece`: a valley's from its lower end; a ridge's
+    from its upper end, or from its lower end where it is turned round), -1 where the flow
+    ends (an outlet, a pit or a summit that does not spill); pieces keep their line's
+    Strahler order; ``area`` is the contributing area at the piece's last step downstream in
+    the flow (that of the node above its end there: the tributaries meeting there are not its
+    own; a turned piece's is at its lower end, where the flow leaves it). Heights filled to
+    the passes (:func:`~.network.filled_heights`) leave nothing to turn: the line is one piece.
     """
     nodes, off = lines.nodes, lines.offsets
     n_lines = len(lines)

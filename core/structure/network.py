@@ -46,7 +46,7 @@ class Lines:
     ``nodes[offsets[k]:offsets[k+1]]`` are the nodes of line k from its upstream end to its
     downstream end (a valley: downhill; a ridge on the turned terrain: uphill to the summit).
 
-    to_line : (n_lines,) the line it flows into (-1: an outlet or a summit)
+    to_line : (n_lines,) the line it flows into (-1: an outlet, a pit or a summit that does not spill)
     order : (n_lines,) Strahler order
     area : (n_lines,) contributing area at the downstream end
     """
