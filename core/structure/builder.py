@@ -426,17 +426,18 @@ def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
     first_part = part[off[:-1]]                     # each feature's first part
     last_part = part[off[1:] - 1]                   # ... and its last
     part_feature = feature[np.flatnonzero(begins)]
-    # which ends link: the feature's own (its end, or its start) and its to_line's (start or end)
+    # the ends that link each feature and its to_line: its end (else its start), and the
+    # to_line's start (else its end), the ones that are the same point
     to = lines.to_line
     t = np.maximum(to, 0)
     start, end = c[off[:-1]], c[off[1:] - 1]
 
     def same(a, b):
         return (a == b).all(axis=1)
-    own_end = (to < 0) | same(end, start[t]) | same(end, end[t]) | \
-        ~(same(start, start[t]) | same(start, end[t]))
-    their_start = np.where(own_end, ~same(end, end[t]) | same(end, start[t]),
-                           same(start, start[t]))
+    end_start, end_end = same(end, start[t]), same(end, end[t])
+    start_start, start_end = same(start, start[t]), same(start, end[t])
+    own_end = end_start | end_end | ~(start_start | start_end)
+    their_start = np.where(own_end, end_start | ~end_end, start_start)
     # to_line: the part at the feature's linking end keeps the feature's; the others end at a gap
     linking = np.where(own_end, last_part, first_part)
     to_feature = np.where(np.arange(n_parts) == linking[part_feature], to[part_feature], -1)
