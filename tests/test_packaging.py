@@ -7,20 +7,63 @@ import zipfile
 from paths import ROOT
 
 
-def test_wheel_contents(tmp_path):
+def _wheel(tmp_path):
+    """The wheel built from a copy of the source without a build/ folder (setuptools would put
+    a stale build/lib's modules in the wheel too)."""
+    import shutil
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv*", "build", "dist", "demo_output", "bench", "*.egg-info", "__pycache__", "tests", "docs"))
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                        "-q", "-w", str(tmp_path), ROOT], capture_output=True, text=True)
+                        "-q", "-w", str(tmp_path), str(src)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    wheel = next(f for f in os.listdir(tmp_path) if f.endswith(".whl"))
-    names = zipfile.ZipFile(tmp_path / wheel).namelist()
+    return tmp_path / next(f for f in os.listdir(tmp_path) if f.endswith(".whl"))
+
+
+def test_wheel_contents(tmp_path):
+    wheel = _wheel(tmp_path)
+    names = zipfile.ZipFile(wheel).namelist()
     for must in ("terrain_skeleton/__init__.py", "terrain_skeleton/core/__init__.py",
                  "terrain_skeleton/core/cli/skeleton.py", "terrain_skeleton/core/__main__.py",
                  "terrain_skeleton/core/skeleton/skeleton.py", "terrain_skeleton/metadata.txt"):
         assert must in names
     assert not any("/tests/" in n or n.startswith("tests/") for n in names)
     entry = next(n for n in names if n.endswith("entry_points.txt"))
-    text = zipfile.ZipFile(tmp_path / wheel).read(entry).decode()
+    text = zipfile.ZipFile(wheel).read(entry).decode()
     assert "terrain-skeleton = terrain_skeleton.core.cli.skeleton:main" in text
+
+
+def test_wheel_holds_every_module_of_the_plugin(tmp_path):
+    """Every Python file of core/, provider/ and algorithms/ (sub-packages too) is in the wheel
+    under terrain_skeleton/: a package left out of pyproject's list fails here."""
+    names = set(zipfile.ZipFile(_wheel(tmp_path)).namelist())
+    missing = []
+    for top in ("core", "provider", "algorithms"):
+        for folder, dirs, files in os.walk(os.path.join(ROOT, top)):
+            dirs[:] = [d for d in dirs if d != "__pycache__"]
+            rel = os.path.relpath(folder, ROOT).replace(os.sep, "/")
+            missing += [f"terrain_skeleton/{rel}/{f}" for f in files
+                        if f.endswith(".py") and f"terrain_skeleton/{rel}/{f}" not in names]
+    assert not missing, missing
+
+
+def test_installed_wheel_runs_the_engine(tmp_path):
+    """The wheel installed (not editable) into a folder of its own: the engine imports from there
+    and the command line answers, outside the source tree."""
+    target = tmp_path / "site"
+    p = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target),
+                        str(_wheel(tmp_path))], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    code = ("import sys, terrain_skeleton; assert terrain_skeleton.__file__.startswith(sys.argv[1]), "
+            "terrain_skeleton.__file__\n"
+            "import terrain_skeleton.core.structure, terrain_skeleton.core.dem.run\n"
+            "from terrain_skeleton.core.cli.skeleton import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit as e:\n    sys.exit(e.code)\n")
+    env = dict(os.environ, PYTHONPATH=str(target))
+    p = subprocess.run([sys.executable, "-c", code, str(target)], capture_output=True, text=True,
+                       cwd=str(tmp_path), env=env)
+    assert p.returncode == 0, p.stderr
+    assert "--min-area" in p.stdout
 
 
 def test_core_imports_no_qgis():
