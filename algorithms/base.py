@@ -153,6 +153,11 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
             return ""
+        takes = self.parameterDefinition(self.INPUT).dataTypes()
+        if (QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry
+                and QgsProcessing.TypeVectorPoint not in takes):
+            # refused here, once, by the core's words, not after the read began
+            return f"{source.sourceName() or 'the input'}: holds only points, not contour lines"
         _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context),
                                         what)
         return problem or ""

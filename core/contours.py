@@ -440,6 +440,9 @@ class PartCollector:
 
     def refuse_empty(self):
         what = "points" if self.mode == "points" else "contour lines"
+        points = self.skipped.get("point features in a line layer", 0)
+        if self.mode == "lines" and points and points == self.features:
+            raise InputError(f"{self.source}: holds only points ({points} point features), not contour lines")
         raise InputError(f"{self.source}: no usable {what} ({self.features} features read"
                          + (f"; skipped: {', '.join(f'{c} {w}' for w, c in self.skipped.items())}"
                             if self.skipped else "")

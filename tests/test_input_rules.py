@@ -436,3 +436,20 @@ def test_a_crs_given_as_a_proj_string_is_named_by_its_projection():
     assert info.name.startswith("+proj=laea +lat_0=52 +lon_0=10"), info.name
     assert "+type=crs" not in info.name
     assert crs_info("EPSG:32634", "utm.gpkg").name == "WGS 84 / UTM zone 34N"
+
+
+def test_points_mode_refuses_spot_heights_in_one_line(tmp_path, capsys):
+    """Points each at its own height (spot heights) give no level a crust: refused with one line
+    naming the file, nothing written; the cone's circles (40 samples a level) run."""
+    from terrain_skeleton.core.cli.skeleton import main
+    rng = np.random.default_rng(3)
+    rows = [(f"{502000 + x:.3f}", f"{5000000 + y:.3f}", f"{z:.2f}")
+            for x, y, z in zip(rng.uniform(0, 900, 40), rng.uniform(0, 900, 40), 10.0 + 0.37 * np.arange(40))]
+    src = _xyz(tmp_path / "spots.xyz", rows)
+    out = tmp_path / "o.gpkg"
+    assert main([src, "-o", str(out), "--crs", "EPSG:32634"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "spots.xyz" in err and "none of the 40 elevations has three samples" in err
+    assert not out.exists()
+    cone = _xyz(tmp_path / "cone.xyz", _cone_points(502000.0, 5000000.0, 30.0))
+    assert main([cone, "-o", str(out), "--crs", "EPSG:32634", "--quiet"]) == 0

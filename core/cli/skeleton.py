@@ -48,7 +48,7 @@ def parser() -> argparse.ArgumentParser:
                         CONTOUR_INPUT + " or an x y z text file (.xyz)")
     p.add_argument("--mode", choices=("lines", "points"),
                    help="lines: contour lines are the crust (default); points: reconstruct the crust from samples "
-                        "(default for .xyz; on a line file its vertices are the samples)")
+                        "(default for .xyz and point layers; on a line file its vertices are the samples)")
     p.add_argument("--outlier-sigma", type=positive, default=6.0, metavar="N",
                    help="points mode: crust edges longer than mean + N*sigma are dropped (default 6)")
     add_scale_arguments(p)
@@ -98,7 +98,13 @@ def _run(args, log) -> int:
     from .. import io
     from ..skeleton.run import run_skeleton
 
-    mode = args.mode or ("points" if io.is_xyz(args.input) else "lines")
+    mode = args.mode
+    if mode is None:
+        # a point layer is read in points mode, as the QGIS algorithm reads it
+        mode = "points" if io.is_xyz(args.input) or io.holds_points(args.input, args.layer) else "lines"
+        if mode == "points" and not io.is_xyz(args.input):
+            log(f"{args.input} is a point layer: read in points mode (the contours are reconstructed "
+                "from the points; --mode lines to refuse it)")
     params = Params(mode=mode, outlier_sigma=args.outlier_sigma, source_scale=args.source_scale,
                     target_scale=args.target_scale, svo_mm=args.svo_mm, threshold=args.threshold,
                     medial_sampling=not args.no_medial_sampling, sphere_factor=args.sphere_factor)

@@ -12,9 +12,9 @@ from .domain import read_domain
 from .output import LAYER_NAMES, GeoPackageWriter, result_tables, write_geopackage, write_tables
 from .raster import read_grid, write_geotiff
 from .stream import open_source
-from .vector import is_xyz, list_layers, read_contours
+from .vector import holds_points, is_xyz, list_layers, read_contours
 from .xyz import read_xyz
 
-__all__ = ["LAYER_NAMES", "GeoPackageWriter", "is_xyz", "list_layers", "open_source", "read_contours",
+__all__ = ["LAYER_NAMES", "GeoPackageWriter", "holds_points", "is_xyz", "list_layers", "open_source", "read_contours",
            "read_domain", "read_grid", "read_xyz", "result_tables", "write_geopackage", "write_geotiff",
            "write_tables"]

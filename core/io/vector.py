@@ -30,6 +30,23 @@ def is_xyz(path: str) -> bool:
     return path.lower().endswith((".xyz", ".txt"))
 
 
+def holds_points(path: str, layer: str | None = None) -> bool:
+    """Does the vector layer of ``path`` (``layer``, or its only layer) hold points by its
+    schema (Point or MultiPoint, with or without Z)? False where that cannot be told (several
+    layers and none chosen, a file that cannot be read: the read then says why)."""
+    fiona = fiona_module()
+    try:
+        with gdal_path(path) as name:
+            layers = list(fiona.listlayers(name))
+            if layer is None and len(layers) != 1:
+                return False
+            with fiona.open(name, layer=layer or layers[0]) as src:
+                geometry = str(src.schema.get("geometry", ""))
+    except Exception:
+        return False
+    return geometry.removeprefix("3D ") in POINT_TYPES
+
+
 def list_layers(path: str):
     fiona = fiona_module()
     try:

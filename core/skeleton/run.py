@@ -440,6 +440,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     else:
         src = source_of(source)
     params = dataclasses.replace(params, metres_per_unit=src.metres_per_unit)
+    check_points_levels(src, params)
     if isinstance(domain, str):
         from .. import io
         domain = io.read_domain(domain, src.crs_wkt, log=say)
@@ -473,6 +474,20 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
             writer.abort()
         raise
     return report
+
+
+def check_points_levels(src, params: Params) -> None:
+    """Points mode (SPEC §4) makes each level's contours from the samples at one elevation: a
+    source where no elevation has three samples (spot heights, each at its own height) can give
+    no crust and is refused with one line, before anything is written."""
+    if params.mode != "points" or not len(src):
+        return
+    sizes = src.sizes
+    if max(sizes) < 3:
+        raise InputError(f"{src.report.source}: points mode makes each level's contours from the samples "
+                         f"at one elevation, and none of the {len(sizes)} elevations has three samples "
+                         f"({sum(sizes)} samples in all): these look like spot heights, not samples "
+                         "of contour lines")
 
 
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,

@@ -173,10 +173,12 @@ class StructureBuilder:
             if self._valley_base < 0:
                 self._band(self.valleys, top, None, VALLEY, -1, levels=(k, -1))
             self._band(self.ridges, top, None, RIDGE, -1, levels=(k, -1))
-        spacing = float(np.median(np.concatenate(self._spacing))) if self._spacing else 0.0
-        # (a single level has no spacing: by default it has no lines)
+        spacings = np.concatenate(self._spacing) if self._spacing else np.zeros(0)
+        spacing = float(np.median(spacings)) if len(spacings) else 0.0
+        # (a single level, or levels without vertices facing another, has no spacing: by default
+        # it has no lines)
         min_area = self.min_area if self.min_area is not None else \
-            (MIN_AREA_SPACINGS * spacing) ** 2 if self._spacing else float("inf")
+            (MIN_AREA_SPACINGS * spacing) ** 2 if len(spacings) else float("inf")
         # the valleys and the ridges a share each in proportion to their nodes, their parting a tenth
         share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
         valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing),

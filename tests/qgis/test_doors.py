@@ -243,3 +243,41 @@ def test_mixed_type_geojson_field(qgis_app, tmp_path, capsys):
                                                "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT",
                                                "ARCS": "TEMPORARY_OUTPUT"}, Log())
     assert "types it JSON" in str(exc.value) and "mixed" in str(exc.value)
+
+
+def _demo_points(path):
+    """The vertices of the demo's lowest levels as a point layer with their elevations."""
+    import fiona
+    with fiona.open(path, "w", driver="GPKG", crs="EPSG:32634", layer="points",
+                    schema={"geometry": "Point", "properties": {"elev": "float"}}) as dst:
+        for xy, z in demo_lines(3):
+            for x, y in xy[::3]:
+                dst.write({"geometry": {"type": "Point", "coordinates": (float(x), float(y))},
+                           "properties": {"elev": z}})
+    return str(path)
+
+
+def test_a_point_layer_through_both_doors(qgis_app, qgis_process_env, tmp_path, capsys):
+    """A point layer is read in points mode by the skeleton on both doors (the same skeleton), and
+    refused by the DEM on both with one line: once by qgis_process, before the run."""
+    import subprocess
+
+    from terrain_skeleton.core.cli.dem import main as dem_main
+
+    from qgis_helpers import QGIS_PROCESS
+    src = _demo_points(tmp_path / "pts.gpkg")
+    cli_out = tmp_path / "cli.gpkg"
+    assert cli_main([src, "-o", str(cli_out), "--elevation-field", "elev", "--no-structure-lines"]) == 0
+    assert "is a point layer: read in points mode" in capsys.readouterr().err
+    out = tmp_path / "q.gpkg"
+    run_alg("terrainskeleton:skeleton3d", {"INPUT": src, "ELEVATION_FIELD": "elev", "SKELETON": str(out)})
+    np.testing.assert_array_equal(table(str(cli_out), "skeleton")[0], table(str(out))[0])
+    assert dem_main([src, "-o", str(tmp_path / "d.tif"), "--elevation-field", "elev"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "holds only points" in err and "pts.gpkg" in err
+    p = subprocess.run([QGIS_PROCESS, "run", "terrainskeleton:contourdem", "--", f"INPUT={src}",
+                        "ELEVATION_FIELD=elev", f"OUTPUT={tmp_path / 'q.tif'}"],
+                       env=qgis_process_env, capture_output=True, text=True, timeout=300)
+    text = p.stdout + p.stderr
+    assert p.returncode != 0 and text.count("holds only points") == 1, text
+    assert not (tmp_path / "q.tif").exists() and not (tmp_path / "d.tif").exists()
