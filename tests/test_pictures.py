@@ -47,3 +47,36 @@ def test_3d_panel_draws_structure_lines_when_the_file_has_them(results):
     # the valleys are blue in both
     for name in made:
         assert _share_near(png[name], skeleton.LANDFORM_COLOURS["valley"], tol=0.06) > 3e-4
+
+
+def test_structure_picture_warps_a_dem_in_another_crs(results, tmp_path):
+    """The hillshade is drawn under the lines when the DEM is in degrees and the lines in UTM
+    (the DEM warped to the lines' CRS): far more shaded pixels than without a DEM."""
+    import pyogrio
+    import rasterio
+    from rasterio.transform import from_bounds
+    from rasterio.warp import calculate_default_transform, reproject
+    _, made = results
+    info = pyogrio.read_info(made["lines"], layer="crust")
+    x0, y0, x1, y1 = info["total_bounds"]
+    n = 200
+    xs = np.linspace(x0, x1, n)
+    ys = np.linspace(y1, y0, n)
+    z = (40 * np.sin(xs[None, :] / 150.0) + 30 * np.cos(ys[:, None] / 110.0)).astype("float32")
+    utm = str(tmp_path / "utm.tif")
+    profile = dict(driver="GTiff", width=n, height=n, count=1, dtype="float32", crs=info["crs"],
+                   transform=from_bounds(x0, y0, x1, y1, n, n), nodata=-9999.0)
+    with rasterio.open(utm, "w", **profile) as dst:
+        dst.write(z, 1)
+    deg = str(tmp_path / "deg.tif")
+    with rasterio.open(utm) as src:
+        t, w, h = calculate_default_transform(src.crs, "EPSG:4326", n, n, *src.bounds)
+        with rasterio.open(deg, "w", **dict(profile, crs="EPSG:4326", transform=t, width=w, height=h)) as dst:
+            reproject(rasterio.band(src, 1), rasterio.band(dst, 1), dst_nodata=-9999.0)
+    shaded = {}
+    for name, dem in (("none", None), ("deg", deg)):
+        png = str(tmp_path / f"{name}.png")
+        structure.render(made["lines"], png, dem)
+        img = mpimg.imread(png)[..., :3]
+        shaded[name] = float((img.max(axis=-1) < 0.9).mean())
+    assert shaded["deg"] > shaded["none"] + 0.2, shaded

@@ -20,15 +20,21 @@ from .dem import hillshade
 STYLE = {"valleys": ("#1f5fb4", 0.5, 0.55), "ridges": ("#8c510a", 0.45, 0.45)}
 
 
-def _dem(path: str):
-    """A DEM's heights (NaN at nodata), extent (left, right, bottom, top) and cell sizes."""
+def _dem(path: str, crs: str | None = None):
+    """A DEM's heights (NaN at nodata), extent (left, right, bottom, top) and cell sizes; in
+    ``crs`` (the lines' CRS) when the DEM is in another one (a DEM in degrees, say), warped
+    bilinearly."""
     import rasterio
-    with rasterio.open(path) as r:
-        z = r.read(1).astype(float)
-        if r.nodata is not None:
-            z[z == r.nodata] = np.nan
-        t = r.transform
-        return z, (t.c, t.c + t.a * r.width, t.f + t.e * r.height, t.f), (t.a, -t.e)
+    from rasterio.vrt import WarpedVRT
+    from rasterio.warp import Resampling
+    with rasterio.open(path) as src:
+        r = src
+        if crs and src.crs and src.crs != rasterio.crs.CRS.from_user_input(crs):
+            r = WarpedVRT(src, crs=crs, resampling=Resampling.bilinear)
+        with r:
+            z = r.read(1, masked=True).astype(float).filled(np.nan)
+            t = r.transform
+            return z, (t.c, t.c + t.a * r.width, t.f + t.e * r.height, t.f), (t.a, -t.e)
 
 
 def read_lines(gpkg: str, layer: str, include_z: bool = False):
@@ -60,7 +66,10 @@ def render(gpkg: str, png: str, dem: str | None = None) -> tuple:
     fig, ax = plt.subplots(figsize=(9.0, min(max(9.0 * tall, 3.5), 9.0) + 1.0)
                            if tall <= 1 else (min(max(9.0 / tall, 3.5), 9.0), 10.0), dpi=110)
     if dem:
-        z, extent, (rx, ry) = _dem(dem)
+        crs = pyogrio.read_info(gpkg, layer="crust" if "crust" in layers else "valleys")["crs"]
+        z, extent, (rx, ry) = _dem(dem, crs)
+        if extent[1] < x0 or extent[0] > x1 or extent[3] < y0 or extent[2] > y1:
+            raise SystemExit(f"{dem}: does not overlap the lines of {gpkg}")
         ax.imshow(hillshade(z, rx, ry), extent=extent, cmap="gray", vmin=0, vmax=1, alpha=0.75,
                   interpolation="bilinear")
     ax.add_collection(LineCollection(crust, colors="#8a8a8a", linewidths=0.25, alpha=0.6))
