@@ -16,7 +16,7 @@ MEDIAL_ROUNDS = 8
 _TIE = 1e-9
 
 
-def medial_splits(s: Samples, min_length: float, rho: float = MEDIAL_RHO, depth: int = 1):
+def medial_splits(s: Samples, min_length: float, rho: float = MEDIAL_RHO, depth: int = 1, tree=None):
     """Contour segments too long for the medial axis (SPEC §14): ``|pq| > ρ·r(pq)`` and
     ``|pq| > L_min``, r(pq) the smaller circumradius of the Delaunay triangles beside pq.
 
@@ -27,7 +27,7 @@ def medial_splits(s: Samples, min_length: float, rho: float = MEDIAL_RHO, depth:
     ties, which rounding would otherwise decide).
 
     r(pq) comes from :func:`segment_radii`, which finds the triangles beside each segment
-    without triangulating the samples.
+    without triangulating the samples (``tree``: a cKDTree of ``s.xy`` or None).
 
     Returns
     -------
@@ -44,7 +44,7 @@ def medial_splits(s: Samples, min_length: float, rho: float = MEDIAL_RHO, depth:
     # only radii that can split a segment are sought (r < |pq| / ρ, |pq| > L_min)
     cand = np.flatnonzero(own & (length > min_length))
     r = np.full(len(sa), np.inf)
-    r[cand] = segment_radii(s.xy, sa[cand], sb[cand], length[cand] / rho)
+    r[cand] = segment_radii(s.xy, sa[cand], sb[cand], length[cand] / rho, tree=tree)
     split = cand[length[cand] > rho * r[cand]]
     if len(split) == 0:
         return (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 2)), 0)

@@ -94,6 +94,10 @@ def contour_samples(layer: ContourLayer, tol: float):
     sa, sb, sp, wa, wb : per segment, its end samples, its part and the potential at both ends
         (a closing segment of a ring has ``wb`` = perimeter)
     closed, perimeter, ccw : per part
+    merged : int, samples merged
+    parts_xy, parts_offsets : the parts as cleaned, before merging
+    tree : cKDTree of the samples before merging (of ``xy`` when nothing was merged), None
+        when there are none
     """
     xy = np.asarray(layer.xy, dtype=float)
     offsets = np.asarray(layer.offsets, dtype=np.int64)
@@ -146,8 +150,11 @@ def contour_samples(layer: ContourLayer, tol: float):
     wb = np.where(np.arange(len(sa)) >= inner, perimeter[sp], arc_w[sb])
     first = xy[np.minimum(offsets[:-1], n - 1)] if n else np.zeros((m, 2))
     ccw = ring_orientation(xy, sa, sb, sp, first, m)
-    # merge samples closer than tol (touching lines, duplicate features)
-    rep = cluster(xy, tol)
+    # merge samples closer than tol (touching lines, duplicate features), as
+    # geometry.cluster does, keeping the k-d tree for the densification
+    tree = cKDTree(xy) if n else None
+    pairs = tree.query_pairs(tol, output_type="ndarray") if tree is not None else np.zeros((0, 2), dtype=np.int64)
+    rep = union_labels(pairs[:, 0], pairs[:, 1], n) if len(pairs) else np.arange(n, dtype=np.int64)
     uniq, new_index = np.unique(rep, return_inverse=True)
     sa, sb = new_index[sa], new_index[sb]
     xy, part, arc_w = xy[uniq], pid[uniq], arc_w[uniq]
@@ -156,7 +163,7 @@ def contour_samples(layer: ContourLayer, tol: float):
     good &= np.isin(np.arange(len(sa)), firstseg)
     merged = n - len(uniq)
     return (xy, part, arc_w, sa[good], sb[good], sp[good], wa[good], wb[good],
-            closed, perimeter, ccw, merged, parts_xy, parts_offsets)
+            closed, perimeter, ccw, merged, parts_xy, parts_offsets, tree)
 
 
 def join_pieces(layer: ContourLayer, tol: float):
@@ -326,7 +333,7 @@ def drop_repeats(layer: ContourLayer, tol: float):
 
 
 def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int = 64,
-            check=None, max_samples: int | None = None) -> Samples:
+            check=None, max_samples: int | None = None, return_tree: bool = False):
     """Gabriel densification of a layer's contours (SPEC §2).
 
     Parameters
@@ -344,6 +351,13 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
         Stop splitting once there are more samples than this (``stats["over_budget"]`` is then
         True): a caller that only refines (SPEC §14) uses it to give up a round that would
         ping-pong at lines that cross or touch.
+    return_tree : bool
+        Return ``(samples, tree)``: also the k-d tree of the samples the last round built, or
+        None (SPEC §14's r(pq) asks the same tree).
+
+    Returns
+    -------
+    Samples, or (Samples, cKDTree of its ``xy`` or None) with ``return_tree``
 
     Notes
     -----
@@ -353,7 +367,9 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     costs O(s log n) and later rounds touch only what changed.
     """
     (xy, part, arc_w, sa, sb, sp, wa, wb, closed, perimeter, ccw, merged,
-     parts_xy, parts_offsets) = contour_samples(layer, tol)
+     parts_xy, parts_offsets, tree) = contour_samples(layer, tol)
+    if merged:
+        tree = None                      # the tree of xy, built when a round first needs it
     n_input = len(xy)
     touch_tol = max(tol, min_length)
     inserted = twins_merged = 0
@@ -377,7 +393,8 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
         enc_q = np.full(len(sa), -1, dtype=np.int64)
         f = np.flatnonzero(fresh)
         if len(f) and n >= 3:
-            d, nb = cKDTree(xy).query(mid[f], k=3)
+            tree = cKDTree(xy) if tree is None else tree
+            d, nb = tree.query(mid[f], k=3)
             ok = (nb != sa[f, None]) & (nb != sb[f, None]) & (nb < n)
             j = np.argmax(ok, axis=1)
             r = np.arange(len(f))
@@ -450,6 +467,8 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
             np.concatenate([wb[keep], wv, wb[split]]),
         )
         new_pts = m_idx
+        if len(es) or len(twin_pairs[0]):
+            tree = None
         if len(twin_pairs[0]):
             rep = union_labels(*twin_pairs, len(xy))
             uniq, new_index = np.unique(rep, return_inverse=True)
@@ -479,8 +498,9 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
     stats = dict(input_samples=n_input + merged, merged_samples=merged + twins_merged, samples=n,
                  added_samples=n - n_input + twins_merged, touch_insertions=inserted, rounds=rounds,
                  non_gabriel=non_gabriel, over_budget=over_budget)
-    return Samples(xy, part, arc_w, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
-                   closed, perimeter, ccw, parts_xy, parts_offsets, stats, np.column_stack([wa, wb]))
+    s = Samples(xy, part, arc_w, np.column_stack([sa, sb]).astype(np.int64), sp, prev, nxt,
+                closed, perimeter, ccw, parts_xy, parts_offsets, stats, np.column_stack([wa, wb]))
+    return (s, tree) if return_tree else s
 
 
 def insert_samples(layer: ContourLayer, part: np.ndarray, w: np.ndarray, xy: np.ndarray) -> ContourLayer:

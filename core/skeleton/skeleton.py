@@ -343,8 +343,9 @@ def _medial_sampling(layer, s, params, tol, min_length, check):
     added = rounds = 0
     l_min = max(params.medial_min_length, min_length)
     depth = 0                            # halvings used so far (SPEC §14: at most 8)
+    tree = None                          # the k-d tree of s.xy, when densify built it
     while depth < MEDIAL_ROUNDS:
-        part, w, mid, m = medial_splits(s, l_min, depth=MEDIAL_ROUNDS - depth)
+        part, w, mid, m = medial_splits(s, l_min, depth=MEDIAL_ROUNDS - depth, tree=tree)
         if len(part) == 0:
             break
         check()
@@ -353,13 +354,13 @@ def _medial_sampling(layer, s, params, tol, min_length, check):
         # touch there (r -> 0, SPEC §14 would refine without end): keep the previous round
         budget = len(s.xy) + len(part) + MEDIAL_DENSIFY_BUDGET * len(part) + 64
         layer_new = insert_samples(layer, part, w, mid)
-        s_new = densify(layer_new, tol, min_length, check=check, max_samples=budget)
+        s_new, tree_new = densify(layer_new, tol, min_length, check=check, max_samples=budget, return_tree=True)
         if s_new.stats.get("over_budget") or s_new.stats.get("non_gabriel", 0) > s.stats.get("non_gabriel", 0):
             break
         rounds += 1
         depth += m
         added += len(part)
-        layer, s = layer_new, s_new
+        layer, s, tree = layer_new, s_new, tree_new
     return s, added, rounds
 
 
