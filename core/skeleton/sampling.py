@@ -160,7 +160,9 @@ def contour_samples(layer: ContourLayer, tol: float):
     xy, part, arc_w = xy[uniq], pid[uniq], arc_w[uniq]
     good = sa != sb
     _, firstseg = np.unique(edge_keys(sa, sb, len(xy)), return_index=True)
-    good &= np.isin(np.arange(len(sa)), firstseg)
+    once = np.zeros(len(sa), dtype=bool)
+    once[firstseg] = True
+    good &= once
     merged = n - len(uniq)
     return (xy, part, arc_w, sa[good], sb[good], sp[good], wa[good], wb[good],
             closed, perimeter, ccw, merged, parts_xy, parts_offsets, tree)

@@ -129,7 +129,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         stats.update(repeated_parts=repeated, trimmed_parts=trimmed)
         layer, joined = join_pieces(layer, tol)
         stats["joined_pieces"] = joined
-        s = densify(layer, tol, min_length, check=check)
+        s, tree = densify(layer, tol, min_length, check=check, return_tree=True)
         check()
         clock.lap("contours")
         stats.update(s.stats)
@@ -138,8 +138,9 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
             return _empty_result(layer, stats)
         crust_s = s
         if params.medial_sampling:
-            s, medial, rounds = _medial_sampling(layer, s, params, tol, min_length, check)
+            s, medial, rounds = _medial_sampling(layer, s, params, tol, min_length, check, tree)
             clock.lap("medial sampling")
+        del tree                         # (only the medial rounds ask it)
         done(STAGE_DONE["samples"])
         try:
             tri = triangulation(s.xy)
@@ -331,11 +332,11 @@ def crossing_suspects(radii: np.ndarray, vertex_triangle: np.ndarray, triangle_v
 MEDIAL_DENSIFY_BUDGET = 4
 
 
-def _medial_sampling(layer, s, params, tol, min_length, check):
+def _medial_sampling(layer, s, params, tol, min_length, check, tree=None):
     """SPEC §14: split contour segments at their midpoints while ``|pq| > ρ·r(pq)`` and
     ``|pq| > L_min``, then make them Gabriel again, at most 8 rounds. r(pq) is found around
     each segment (:func:`densify.segment_radii`): the rounds triangulate nothing, the caller
-    triangulates the final samples once.
+    triangulates the final samples once. ``tree``: the k-d tree of ``s.xy`` or None.
 
     Returns the final samples, the samples the rounds added (the medial samples, before
     Gabriel densification of the new segments) and the rounds run.
@@ -343,7 +344,6 @@ def _medial_sampling(layer, s, params, tol, min_length, check):
     added = rounds = 0
     l_min = max(params.medial_min_length, min_length)
     depth = 0                            # halvings used so far (SPEC §14: at most 8)
-    tree = None                          # the k-d tree of s.xy, when densify built it
     while depth < MEDIAL_ROUNDS:
         part, w, mid, m = medial_splits(s, l_min, depth=MEDIAL_ROUNDS - depth, tree=tree)
         if len(part) == 0:
