@@ -354,8 +354,8 @@ def densify(layer: ContourLayer, tol: float, min_length: float, max_rounds: int 
         True): a caller that only refines (SPEC §14) uses it to give up a round that would
         ping-pong at lines that cross or touch.
     return_tree : bool
-        Return ``(samples, tree)``: also the k-d tree of the samples the last round built, or
-        None (SPEC §14's r(pq) asks the same tree).
+        Return ``(samples, tree)``: also the k-d tree built for the samples' ``xy`` (the last
+        one a round built), or None when none was (SPEC §14's r(pq) asks the same tree).
 
     Returns
     -------
