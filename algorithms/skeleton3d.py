@@ -148,7 +148,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
              "Ridge lines (divides), 3D, uphill toward their summit, with the fields of the valleys "
              "on the terrain turned upside down (to_line along the divides over the saddles from "
              "summit to summit: a ridge shares with it the end where that flow leaves it)."),
-            (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, False, True,
+            (self.SKELETON, "Skeleton", QgsProcessing.TypeVectorLine, True, True,
              "Kept skeleton branches, 3D lines at their level's elevation: elevation, class "
              "(internal, external, background), residual_min, residual_max (NULL: infinite), "
              "length, contour_id, layer, branch_id, from_node and to_node (the nodes it joins), "
@@ -192,7 +192,19 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         self.params_of(parameters, context, mode="points" if points else "lines")
         self.min_area_of(parameters, context)
         return (self.input_problem(parameters, context, "points" if points else "contour lines")
-                or domain_problem(self, parameters, context))
+                or domain_problem(self, parameters, context) or self.output_problem(parameters, context))
+
+    def output_problem(self, parameters, context) -> str:
+        """Every output is optional (valleys and ridges alone are a run), but a run needs one."""
+        keys = (self.VALLEYS, self.RIDGES, self.SKELETON, self.PRUNED, self.ARCS, self.CRUST, self.SPHERES,
+                self.NODES)
+        def given(key):
+            # the value as given (parameterAsOutputLayer would register a layer to load)
+            raw = parameters.get(key)
+            return str(raw.sink.staticValue() if hasattr(raw, "sink") else raw or "")
+        if any(given(k) for k in keys):
+            return ""
+        return "no output chosen: choose at least one of " + ", ".join(keys)
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.io.tables import (
@@ -226,21 +238,19 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         try:
             contours, crs = read_source(self, source, field, mode, context, feedback, field_chosen=field_chosen,
                                         layer=self.parameterAsVectorLayer(parameters, self.INPUT, context))
-            plan = ((self.VALLEYS, "valleys", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ, False),
-                    (self.RIDGES, "ridges", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ, False),
-                    (self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, True),
-                    (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ, False),
-                    (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ, False),
-                    (self.CRUST, "crust", CRUST_FIELDS, QgsWkbTypes.LineStringZ, False),
-                    (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ, False),
-                    (self.NODES, "nodes", NODE_FIELDS, QgsWkbTypes.PointZ, False))
-            for key, table, names, wkb_type, required in plan:
+            plan = ((self.VALLEYS, "valleys", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ),
+                    (self.RIDGES, "ridges", STRUCTURE_FIELDS, QgsWkbTypes.LineStringZ),
+                    (self.SKELETON, "skeleton", SKELETON_FIELDS, QgsWkbTypes.LineStringZ),
+                    (self.PRUNED, "pruned", SKELETON_FIELDS, QgsWkbTypes.LineStringZ),
+                    (self.ARCS, "arcs", ARC_FIELDS, QgsWkbTypes.LineStringZ),
+                    (self.CRUST, "crust", CRUST_FIELDS, QgsWkbTypes.LineStringZ),
+                    (self.SPHERES, "spheres", SPHERE_FIELDS, QgsWkbTypes.PointZ),
+                    (self.NODES, "nodes", NODE_FIELDS, QgsWkbTypes.PointZ))
+            for key, table, names, wkb_type in plan:
                 sink, dest = made.layer_file(key, table, contours.crs_wkt, spatial_index=spatial_index)
                 if sink is None:
                     sink, dest = made.sink(key, fields_of(names), wkb_type, crs, spatial_index=spatial_index)
                 if sink is None:
-                    if required:
-                        raise QgsProcessingException(self.invalidSinkError(parameters, key))
                     continue
                 sinks[table], dests[key] = sink, dest
             writer = SinkWriter(sinks, feedback)
@@ -270,7 +280,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             writer.close()
             outputs = {}
             run = RunLayers()
-            for key, table, _, _, _ in plan:
+            for key, table, _, _ in plan:
                 if key not in dests:
                     continue
                 feedback.pushInfo(f"{table}: {writer.features[table]} features")

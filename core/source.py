@@ -108,3 +108,17 @@ def source_of(source) -> LevelSource:
     if hasattr(source, "offsets") and hasattr(source, "xy"):
         return ContoursSource(source)
     return ContoursSource.from_layers(source)
+
+
+def check_points_levels(src: LevelSource, mode: str) -> None:
+    """Points mode (SPEC §4) makes each level's contours from the samples at one elevation: a
+    source where no elevation has three samples (spot heights, each at its own height) can give
+    no crust and is refused with one line, before anything is written."""
+    if mode != "points" or not len(src):
+        return
+    sizes = src.sizes
+    if max(sizes) < 3:
+        raise InputError(f"{src.report.source}: points mode makes each level's contours from the samples "
+                         f"at one elevation, and none of the {len(sizes)} elevations has three samples "
+                         f"({sum(sizes)} samples in all): these look like spot heights, not samples "
+                         "of contour lines")

@@ -32,7 +32,7 @@ from ..levels import Plan, plan_of
 from ..model import Arcs, Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params, Result, Spheres
 from ..report import LevelReport, RunReport, StageClock, add_seconds, threshold_line
 from ..runsafety import worker_init
-from ..source import source_of
+from ..source import check_points_levels, source_of
 from ..structure import StructureBuilder, check_min_area
 from .arcs import NO_ARCS, layer_arcs_counted
 from .graph import LayerContext
@@ -440,7 +440,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     else:
         src = source_of(source)
     params = dataclasses.replace(params, metres_per_unit=src.metres_per_unit)
-    check_points_levels(src, params)
+    check_points_levels(src, params.mode)
     if isinstance(domain, str):
         from .. import io
         domain = io.read_domain(domain, src.crs_wkt, log=say)
@@ -474,20 +474,6 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
             writer.abort()
         raise
     return report
-
-
-def check_points_levels(src, params: Params) -> None:
-    """Points mode (SPEC §4) makes each level's contours from the samples at one elevation: a
-    source where no elevation has three samples (spot heights, each at its own height) can give
-    no crust and is refused with one line, before anything is written."""
-    if params.mode != "points" or not len(src):
-        return
-    sizes = src.sizes
-    if max(sizes) < 3:
-        raise InputError(f"{src.report.source}: points mode makes each level's contours from the samples "
-                         f"at one elevation, and none of the {len(sizes)} elevations has three samples "
-                         f"({sum(sizes)} samples in all): these look like spot heights, not samples "
-                         "of contour lines")
 
 
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,

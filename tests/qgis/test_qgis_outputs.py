@@ -97,3 +97,29 @@ def test_failed_crust_from_points_removes_its_output(qgis_app, tmp_path, monkeyp
         failing_after(monkeypatch, 1, "crust_from_points")
         ok, _, _ = run({"INPUT": src, "OUTPUT": str(tmp_path / out)}, CrustFromPoints)
         assert not ok and os.listdir(tmp_path) == []
+
+
+def test_valleys_and_ridges_alone_are_a_run_and_no_output_is_refused_once(qgis_process_env, tmp_path):
+    """A hydrologist asks qgis_process for VALLEYS and RIDGES only: they are written (the command
+    line's lines, field for field) and nothing else; a run with no output at all is refused in
+    the parameter check, once."""
+    import subprocess
+
+    import numpy as np
+
+    from terrain_skeleton.core.cli.skeleton import main as cli_main
+
+    from qgis_helpers import QGIS_PROCESS, table
+    cmd = [QGIS_PROCESS, "run", "terrainskeleton:skeleton3d", "--", f"INPUT={DEMO}", "ELEVATION_FIELD=elev"]
+    p = subprocess.run(cmd + [f"VALLEYS={tmp_path / 'v.gpkg'}", f"RIDGES={tmp_path / 'r.gpkg'}"],
+                       env=qgis_process_env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert sorted(os.listdir(tmp_path)) == ["r.gpkg", "v.gpkg"]
+    cli = str(tmp_path / "cli" / "all.gpkg")
+    os.makedirs(os.path.dirname(cli))
+    assert cli_main([DEMO, "--elevation-field", "elev", "-o", cli, "--quiet"]) == 0
+    for name in ("valleys", "ridges"):
+        np.testing.assert_array_equal(table(str(tmp_path / f"{name[0]}.gpkg"))[0], table(cli, name)[0])
+    p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=600)
+    text = p.stdout + p.stderr
+    assert p.returncode != 0 and text.count("no output chosen") == 1, text
