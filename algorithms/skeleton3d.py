@@ -141,7 +141,8 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         outputs = (
             (self.VALLEYS, "Valleys (structure lines)", QgsProcessing.TypeVectorLine, True, True,
              "Valley lines (thalwegs), 3D, one feature between meeting points, downhill: line_id, "
-             "to_line (the line it flows into, which starts where it ends; NULL at an outlet), order (Strahler), area "
+             "to_line (the line it flows into, which starts where it ends; NULL at an outlet: the "
+             "data's border, or a closed depression no pass was found out of), order (Strahler), area "
              "(contributing area at its lower end), z_top, z_bottom, length_3d, levels (contour "
              "levels it crosses)."),
             (self.RIDGES, "Ridges (structure lines)", QgsProcessing.TypeVectorLine, True, True,
