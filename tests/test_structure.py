@@ -567,6 +567,52 @@ def test_band_crossings_ignore_levels_a_band_does_not_touch():
     np.testing.assert_array_equal(crosses(np.array([base, base + 1]), np.array([base + 1, base])), [False, True])
 
 
+def test_band_crossings_equal_a_plain_test_against_the_band_levels():
+    """Wavy nested rings of six levels (uneven segments) and steps of every band, some from
+    or to contour vertices, some through them, some along a segment, some a cell long or
+    longer: each answer is that of the exact test against every segment of its band's two
+    levels, one by one (a band of one level: every level)."""
+    from terrain_skeleton.core.geometry import segments_meet
+    from terrain_skeleton.core.structure.crossings import band_crossings
+    rng = np.random.default_rng(5)
+    rings, segments, base = [], [], 0
+    for k in range(6):
+        t = np.sort(rng.uniform(0, 2 * np.pi, 60 + 20 * k))
+        r = 100.0 - 14.0 * k + 4.0 * np.sin(5 * t + k)
+        ring = np.column_stack([r * np.cos(t), r * np.sin(t)])
+        rings.append(ring)
+        i = np.arange(len(ring))
+        segments.append(np.column_stack([base + i, base + (i + 1) % len(ring)]))
+        base += len(ring)
+    segments = np.concatenate(segments)
+    free = rng.uniform(-110, 110, (400, 2))
+    xy = np.concatenate(rings + [free])
+    ring_level = np.repeat(np.arange(6), [len(r) for r in rings])
+    band = rng.integers(0, 6, len(free))                       # free node k: band (k-1, k); 0: (0, -1)
+    levels = np.concatenate([np.column_stack([ring_level, np.where(ring_level > 0, ring_level - 1, -1)]),
+                             np.column_stack([band, np.where(band > 0, band - 1, -1)])])
+    n = len(xy) - len(free)
+    a = np.concatenate([n + np.arange(400), rng.integers(0, n, 200), segments[:50, 0]])
+    b = np.concatenate([n + rng.permutation(400), n + rng.integers(0, 400, 200), segments[:50, 1]])
+    # through a contour vertex exactly: from a free node to the far side of a vertex
+    v = rng.integers(0, n, 50)
+    xy = np.concatenate([xy, 2 * xy[v] - xy[n:n + 50]])
+    levels = np.concatenate([levels, levels[n:n + 50]])
+    a = np.concatenate([a, n + np.arange(50)])
+    b = np.concatenate([b, len(xy) - 50 + np.arange(50)])
+    got = band_crossings(xy, levels, segments)(a, b)
+    seg_level = ring_level[segments[:, 0]]
+    truth = np.zeros(len(a), dtype=bool)
+    for q in range(len(a)):
+        lv = levels[a[q]]
+        s = segments[np.isin(seg_level, lv) if lv.min() >= 0 else slice(None)]
+        k = len(s)
+        truth[q] = segments_meet(np.repeat(xy[a[q]][None], k, 0), np.repeat(xy[b[q]][None], k, 0),
+                                 xy[s[:, 0]], xy[s[:, 1]]).any()
+    assert 0.2 < truth.mean() < 0.9             # (both answers are many)
+    np.testing.assert_array_equal(got, truth)
+
+
 @pytest.mark.gdal
 def test_structure_lines_report_their_progress_and_can_be_cancelled():
     """After the last level the structure lines say how far they are (from 0 to 1, never

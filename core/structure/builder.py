@@ -279,14 +279,14 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) 
     test = band_crossings(xy, levels, graph.contour_segments())
     rounds = [0]
 
-    def crosses(a, b):
+    def crosses(a, b, test=test):
         report(0.8 * (1.0 - 0.5 ** rounds[0]))
         rounds[0] += 1
         return test(a, b)
     steepest = target
     target = spill(target, h, cand, outlet, crosses)
     graph.close()
-    del levels, outlet
+    del levels, outlet, test, crosses           # (the crossing test's index with them)
     report(0.8)
     acc = accumulate(target, area)
     # where lines begin: the area with the band vertices' flow split (:mod:`.heads`)

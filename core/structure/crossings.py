@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import SegmentGrid
+from ..geometry import ON_LINE, SegmentGrid, ranges, segments_meet
 
 
 def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
@@ -30,8 +30,13 @@ def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> n
 
 #: the cells of the spills' segment index are this many median contour segments a side
 INDEX_CELL = 8.0
-#: a segment whose box touches more index cells than this is given to every query of its level
+#: a segment whose box touches more index cells than this is given to every query of its
+#: level; a step longer than this many cells is tested on a grid of its band's segments
 LONG_CELLS = 64
+#: the spills' crossing test takes this many steps at a time ...
+QUERIES = 1 << 15
+#: ... and tests about this many candidate pairs of a step and a segment at a time
+PAIRS = 1 << 18
 
 
 def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
@@ -44,12 +49,16 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
     ridges has one level (its band vertices lie on its medial axis, also on the far side of
     its contour): its steps are tested against every contour.
 
-    The segments stay node ids, indexed by level and by the cells (:data:`INDEX_CELL`
-    median segments a side) their boxes touch: a few ids per segment. A call groups its
-    queries by band and builds a :class:`~..geometry.SegmentGrid` of the band's segments in
-    the cells the queries' boxes touch only, while its queries are asked: no grid of every
-    segment is held (the bands' grids together cost several times the flow graph), and a
-    round of a few queries costs a few cells, not a band.
+    The segments stay node ids, indexed by the cells (:data:`INDEX_CELL` median segments a
+    side) their boxes touch and by level within a cell: a few ids per segment. A call cuts
+    its steps into pieces no longer than a cell and looks up, for every piece, the entries
+    of its band's levels in the cells its box touches (one range of the index per cell and
+    level; every level of a cell is one range too); the segments whose box meets the
+    piece's are given the exact test (:func:`~..geometry.segments_meet`, that of
+    :meth:`~..geometry.SegmentGrid.crosses`) with the whole step, all steps of a call at
+    once. No grid of the segments is held, and a round of a few steps costs a few look-ups.
+    A step longer than :data:`LONG_CELLS` cells is tested on a
+    :class:`~..geometry.SegmentGrid` of its band's segments in the cells its box touches.
 
     Parameters
     ----------
@@ -60,34 +69,39 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
         return lambda a, b: np.zeros(len(a), dtype=bool)
     sa, sb = xy[segments[:, 0]], xy[segments[:, 1]]
     h = float(np.median(np.hypot(*(sb - sa).T)))
-    # at most 2e6 cells a side, so that (level, cell) keys stay within int64
-    cell = max(INDEX_CELL * h, float(np.ptp(xy, axis=0).max()) / 2e6, 1e-300)
+    n_levels = int(levels.max()) + 1
+    # cells at most 2e6 a side, and fewer when the levels are many, so that (cell, level)
+    # keys stay within int64
+    side = min(2e6, float(np.sqrt(4e18 / n_levels)))
+    cell = max(INDEX_CELL * h, float(np.ptp(xy, axis=0).max()) / side, 1e-300)
     origin = xy.min(axis=0)
     lo = np.floor((np.minimum(sa, sb) - origin) / cell).astype(np.int64)
     hi = np.floor((np.maximum(sa, sb) - origin) / cell).astype(np.int64)
     del sa, sb
     nx, ny = (np.floor((xy.max(axis=0) - origin) / cell).astype(np.int64) + 3).tolist()
-    n_levels = int(levels[:, 0].max()) + 1
     seg_level = levels[segments[:, 0], 0].astype(np.int64)
-    # (level, cell) entries of every segment: one per cell its box touches; a segment over more
+    # (cell, level) entries of every segment: one per cell its box touches; a segment over more
     # than LONG_CELLS cells (far longer than the median) is kept apart and given to every query
     # of its level instead
     span = (hi - lo + 1)
     count = span[:, 0].astype(float) * span[:, 1]
     long = count > LONG_CELLS
     long_ids, long_level = np.flatnonzero(long), seg_level[long]
+    by_level = np.argsort(long_level, kind="stable")
+    long_ids, long_level = long_ids[by_level], long_level[by_level]
     count = np.where(long, 0, count).astype(np.int64)
     seg = np.repeat(np.arange(len(segments), dtype=np.int64), count)
     k = np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count)
     cx = lo[seg, 0] + k // span[seg, 1]
     cy = lo[seg, 1] + k % span[seg, 1]
     del lo, hi, span, count, k
-    ncell = nx * ny                   # (a query's cells, within a cell of the nodes, stay inside)
-    key = seg_level[seg] * ncell + cx * ny + cy
-    del cx, cy
+    key = (cx * ny + cy) * n_levels + seg_level[seg]
+    del cx, cy, seg_level
     order = np.argsort(key, kind="stable")
     key, entry = key[order], seg[order].astype(np.int32 if len(segments) < 2 ** 31 else np.int64)
     del order, seg
+    # (boxes widened by more than the exact test's on-line tolerance and the pieces' rounding)
+    tiny = 1e-9 * cell + 1e-12 * float(np.abs(xy).max())
 
     def near(levels_of_band, qa, qb):
         """Ids of the segments of these levels in the cells the queries' boxes touch."""
@@ -101,27 +115,106 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
         if n.sum() > 4 * len(entry) + 65536:
             # boxes over more cells than the index holds entries (steps far longer than the
             # segments): every segment of these levels
-            return np.union1d(entry[np.isin(key // ncell, levels_of_band)], extra)
+            return np.union1d(entry[np.isin(key % n_levels, levels_of_band)], extra)
         n = n.astype(np.int64)
         q = np.repeat(np.arange(len(qa)), n)
         k = np.arange(len(q)) - np.repeat(np.cumsum(n) - n, n)
         w = c1[q, 1] - c0[q, 1] + 1
         cells = np.unique((c0[q, 0] + k // w) * ny + c0[q, 1] + k % w)
-        keys = (levels_of_band[:, None] * ncell + cells[None, :]).ravel()
+        keys = (cells[:, None] * n_levels + levels_of_band[None, :]).ravel()
         first, last = np.searchsorted(key, keys), np.searchsorted(key, keys, side="right")
-        m = last - first
-        at = np.repeat(first - (np.cumsum(m) - m), m) + np.arange(int(m.sum()))
-        return np.union1d(entry[at], extra)
+        return np.union1d(entry[ranges(first, last - first)], extra)
+
+    def pieces_cross(wave, owner, plo, phi, lv, qa, qb, out):
+        """The pieces ``wave`` (boxes plo-phi) of the steps qa-qb of ``owner``, of bands of
+        levels ``lv``: the index entries of either level in each cell a piece's box touches;
+        the segments there whose box meets the piece's, by the exact test with the whole
+        step, into ``out``."""
+        c0 = np.maximum(np.floor((plo[wave] - origin) / cell).astype(np.int64), 0)
+        c1 = np.minimum(np.floor((phi[wave] - origin) / cell).astype(np.int64), [nx - 1, ny - 1])
+        w = c1[:, 1] - c0[:, 1] + 1
+        count = (c1[:, 0] - c0[:, 0] + 1) * w
+        at = np.repeat(np.arange(len(wave)), count)
+        k = np.arange(len(at)) - np.repeat(np.cumsum(count) - count, count)
+        cells = (c0[at, 0] + k // w[at]) * ny + c0[at, 1] + k % w[at]
+        piece = np.repeat(wave[at], 2)
+        del k, c0, c1, w, count, at
+        keys = (cells[:, None] * n_levels + lv[owner[piece[::2]]]).ravel()
+        del cells
+        first = np.searchsorted(key, keys)
+        m = np.searchsorted(key, keys, side="right") - first
+        del keys
+        keep = m > 0
+        piece, first, m = piece[keep], first[keep], m[keep]
+        cum = np.cumsum(m)
+        cuts = np.searchsorted(cum, np.arange(1, int(cum[-1]) // PAIRS + 1) * PAIRS) if len(cum) \
+            else np.zeros(0, dtype=np.int64)
+        for lo, hi in zip(np.append(0, cuts), np.append(cuts, len(m))):
+            p = np.repeat(piece[lo:hi], m[lo:hi])
+            s = entry[ranges(first[lo:hi], m[lo:hi])]
+            sa, sb = xy[segments[s, 0]], xy[segments[s, 1]]
+            meet = ((np.minimum(sa[:, 0], sb[:, 0]) <= phi[p, 0]) & (np.maximum(sa[:, 0], sb[:, 0]) >= plo[p, 0])
+                    & (np.minimum(sa[:, 1], sb[:, 1]) <= phi[p, 1]) & (np.maximum(sa[:, 1], sb[:, 1]) >= plo[p, 1]))
+            q = owner[p[meet]]
+            hit = segments_meet(qa[q], qb[q], sa[meet], sb[meet])
+            out[q[hit]] = True
+
+    def indexed(a, b, lv):
+        """:func:`crosses` of steps a-b no longer than :data:`LONG_CELLS` cells of bands of
+        two levels ``lv`` (m, 2)."""
+        out = np.zeros(len(a), dtype=bool)
+        qa, qb = xy[a], xy[b]
+        qlen = np.hypot(*(qb - qa).T)
+        # the steps' pieces, no longer than a cell, their boxes and their place from the
+        # nearer end of their step
+        pieces = np.maximum(1, np.ceil(qlen / cell)).astype(np.int64)
+        owner = np.repeat(np.arange(len(a)), pieces)
+        rel = np.arange(len(owner)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        n = pieces[owner]
+        place = np.minimum(rel, n - 1 - rel)
+        d = qb[owner] - qa[owner]
+        pa, pb = qa[owner] + (rel / n)[:, None] * d, qa[owner] + ((rel + 1) / n)[:, None] * d
+        margin = (2 * ON_LINE * qlen[owner] + tiny)[:, None]
+        plo, phi = np.minimum(pa, pb) - margin, np.maximum(pa, pb) + margin
+        del pa, pb, d, n, rel
+        # in waves by that place: the first and last pieces, the next two from each end, the
+        # next four, ...; a step found crossing has no further wave
+        first_place, width = 0, 1
+        while True:
+            wave = np.flatnonzero((place >= first_place) & (place < first_place + width) & ~out[owner])
+            if len(wave) == 0:
+                break
+            pieces_cross(wave, owner, plo, phi, lv, qa, qb, out)
+            first_place, width = first_place + width, 2 * width
+        if len(long_ids):                            # the long segments of the bands' levels
+            for j in (0, 1):
+                at = np.searchsorted(long_level, lv[:, j])
+                nl = np.searchsorted(long_level, lv[:, j], side="right") - at
+                q = np.repeat(np.arange(len(a)), nl)
+                s = long_ids[ranges(at, nl)]
+                hit = segments_meet(qa[q], qb[q], xy[segments[s, 0]], xy[segments[s, 1]])
+                out[q[hit]] = True
+        return out
 
     def crosses(a, b):
         out = np.zeros(len(a), dtype=bool)
         if len(a) == 0:
             return out
-        # a band by its two levels' ordinals (a band of one level: that level, and -1)
-        lv = levels[a].astype(np.int64)
-        band = lv.max(axis=1) * (n_levels + 1) + lv.min(axis=1) + 1
+        # a band by its two levels' ordinals, ascending (a band of one level: -1 and that level)
+        lv = np.sort(levels[a].astype(np.int64), axis=1)
+        short = (np.hypot(*(xy[b] - xy[a]).T) <= LONG_CELLS * cell) & (lv[:, 0] >= 0)
+        fast = np.flatnonzero(short)
+        for lo in range(0, len(fast), QUERIES):
+            part = fast[lo:lo + QUERIES]
+            out[part] = indexed(a[part], b[part], lv[part])
+        # the long steps and those of a band of one level (tested against every level: many
+        # levels may share a cell) band by band, on a grid of its segments near them
+        rest = np.flatnonzero(~short)
+        band = lv[rest, 1] * (n_levels + 1) + lv[rest, 0] + 1
         order = np.argsort(band, kind="stable")
-        for q in np.split(order, np.flatnonzero(np.diff(band[order])) + 1):
+        for q in np.split(rest[order], np.flatnonzero(np.diff(band[order])) + 1):
+            if len(q) == 0:
+                continue
             pair = lv[q[0]]
             qa, qb = xy[a[q]], xy[b[q]]
             ids = near(pair if pair.min() >= 0 else np.arange(n_levels), qa, qb)
