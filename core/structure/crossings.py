@@ -160,8 +160,8 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
             out[q[hit]] = True
 
     def indexed(a, b, lv):
-        """:func:`crosses` of steps a-b no longer than :data:`LONG_CELLS` cells of bands of
-        two levels ``lv`` (m, 2)."""
+        """Do steps a-b, no longer than :data:`LONG_CELLS` cells, cross a segment of either
+        of their levels ``lv`` (m, 2)?"""
         out = np.zeros(len(a), dtype=bool)
         qa, qb = xy[a], xy[b]
         qlen = np.hypot(*(qb - qa).T)
@@ -202,22 +202,28 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
             return out
         # a band by its two levels' ordinals, ascending (a band of one level: -1 and that level)
         lv = np.sort(levels[a].astype(np.int64), axis=1)
-        short = (np.hypot(*(xy[b] - xy[a]).T) <= LONG_CELLS * cell) & (lv[:, 0] >= 0)
-        fast = np.flatnonzero(short)
-        for lo in range(0, len(fast), QUERIES):
-            part = fast[lo:lo + QUERIES]
-            out[part] = indexed(a[part], b[part], lv[part])
-        # the long steps and those of a band of one level (tested against every level: many
-        # levels may share a cell) band by band, on a grid of its segments near them
-        rest = np.flatnonzero(~short)
+        one = lv[:, 0] < 0
+        # steps no longer than LONG_CELLS cells by the index, all at once: against their
+        # band's two levels, a band of one level first against its own
+        short = np.flatnonzero(np.hypot(*(xy[b] - xy[a]).T) <= LONG_CELLS * cell)
+        pair = np.where(one[:, None], lv[:, 1:], lv)
+        for lo in range(0, len(short), QUERIES):
+            part = short[lo:lo + QUERIES]
+            out[part] = indexed(a[part], b[part], pair[part])
+        # the long steps, and those of a band of one level that do not cross its own (tested
+        # against every level: many levels may share a cell), band by band on a grid of the
+        # band's segments near them
+        rest = np.ones(len(a), dtype=bool)
+        rest[short] = one[short] & ~out[short]
+        rest = np.flatnonzero(rest)
         band = lv[rest, 1] * (n_levels + 1) + lv[rest, 0] + 1
         order = np.argsort(band, kind="stable")
         for q in np.split(rest[order], np.flatnonzero(np.diff(band[order])) + 1):
             if len(q) == 0:
                 continue
-            pair = lv[q[0]]
+            of_band = lv[q[0]]
             qa, qb = xy[a[q]], xy[b[q]]
-            ids = near(pair if pair.min() >= 0 else np.arange(n_levels), qa, qb)
+            ids = near(of_band if of_band.min() >= 0 else np.arange(n_levels), qa, qb)
             if len(ids):
                 grid = SegmentGrid(xy[segments[ids, 0]], xy[segments[ids, 1]], h,
                                    bounds=(np.minimum(qa, qb).min(axis=0), np.maximum(qa, qb).max(axis=0)))
