@@ -32,6 +32,35 @@ def test_accumulate_minimum_upstream():
     assert low.tolist() == [5.0, 1.0, 1.0, 1.0]
 
 
+def test_accumulate_adds_in_kahns_order_to_the_last_bit():
+    """A random forest of 3 000 nodes, one node with 40 children that finish in one round,
+    areas of mixed magnitudes (float sums depend on their order): the totals equal, bit for
+    bit, a plain loop that adds each round's nodes to their targets one by one in the
+    round's order; the minimum upstream likewise."""
+    rng = np.random.default_rng(3)
+    n = 3000
+    target = np.where(rng.random(n) < 0.02, -1, rng.integers(0, n, n))
+    target = np.where(target <= np.arange(n), -1, target)          # (upward only: a forest)
+    target[:40] = 2999
+    area = rng.random(n) * 10.0 ** rng.integers(-8, 8, n)
+    for op in (np.add, np.minimum):
+        want = area.copy()
+        indeg = np.bincount(target[target >= 0], minlength=n)
+        frontier = [i for i in range(n) if indeg[i] == 0]
+        while frontier:
+            done = []
+            for i in frontier:
+                t = target[i]
+                if t >= 0:
+                    want[t] = op(want[t], want[i])
+                    indeg[t] -= 1
+                    if indeg[t] == 0:
+                        done.append(t)
+            frontier = sorted(set(done))
+        got = accumulate(target, area, op)
+        assert got.tobytes() == want.tobytes()
+
+
 def test_strahler_orders():
     # lines 0, 1 (heads) -> 2; 2 and 3 (a head) -> 4: 1 + 1 = 2, then 2 + 1 stays 2
     to_line = np.array([2, 2, 4, 4, -1])

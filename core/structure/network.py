@@ -11,6 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: :func:`accumulate` pushes a round's first this many values into each target one rank at
+#: a time, the rest (a target many nodes of one round drain into) by ``ufunc.at``
+ROUND_PUSHES = 16
+
 
 def accumulate(target: np.ndarray, area: np.ndarray, op=np.add) -> np.ndarray:
     """(n,) contributing area: each node's own area plus everything that drains into it
@@ -18,6 +22,9 @@ def accumulate(target: np.ndarray, area: np.ndarray, op=np.add) -> np.ndarray:
 
     Kahn's order over the forest: the nodes with no undone upstream push their total to their
     target, round after round; rounds = the longest chain, each whole-array over its frontier.
+    A round pushes in the order of its nodes, as ``op.at`` would (so the sums are the same to
+    the last bit whatever the round's size), the targets met once at a time: one sort a round,
+    no ``ufunc.at``.
     """
     target = np.asarray(target, dtype=np.int64)
     acc = np.asarray(area, dtype=float).copy()
@@ -32,10 +39,25 @@ def accumulate(target: np.ndarray, area: np.ndarray, op=np.add) -> np.ndarray:
         if len(frontier) == 0:
             break
         t = target[frontier]
-        op.at(acc, t, acc[frontier])
-        np.subtract.at(indeg, t, 1)
-        t = np.unique(t)
-        frontier = t[indeg[t] == 0]
+        order = np.argsort(t, kind="stable")          # each target's pushes in the round's order
+        t, pushed = t[order], acc[frontier[order]]
+        first = np.ones(len(t), dtype=bool)
+        first[1:] = t[1:] != t[:-1]
+        start = np.flatnonzero(first)
+        count = np.diff(np.append(start, len(t)))
+        groups, left = start, count
+        for r in range(min(int(count.max()), ROUND_PUSHES)):   # the r-th push to each target
+            if r:
+                keep = left > r
+                groups, left = groups[keep], left[keep]
+            at = groups + r
+            acc[t[at]] = op(acc[t[at]], pushed[at])
+        if int(count.max()) > ROUND_PUSHES:             # (a target many nodes of the round drain into)
+            late = np.arange(len(t)) - np.repeat(start, count) >= ROUND_PUSHES
+            op.at(acc, t[late], pushed[late])
+        u = t[start]
+        indeg[u] -= count
+        frontier = u[indeg[u] == 0]
     return acc
 
 
