@@ -61,6 +61,20 @@ def test_accumulate_adds_in_kahns_order_to_the_last_bit():
         assert got.tobytes() == want.tobytes()
 
 
+def test_gabriel_steps_by_hand():
+    """A source at the origin, candidates (2, 0), (1, 0.5), (0, 3), and a second source at
+    (10, 0) with the same three shifted: (1, 0.5) lies inside the circles on the steps to
+    (2, 0) and to (0, 3), so only the step to (1, 0.5) is a Gabriel edge; a point on a
+    circle (not strictly inside) does not count."""
+    from terrain_skeleton.core.structure.flow import gabriel
+    tgt = np.array([[2.0, 0.0], [1.0, 0.5], [0.0, 3.0], [12.0, 0.0], [11.0, 0.5], [10.0, 3.0]])
+    src = np.array([[0.0, 0.0], [10.0, 0.0]])
+    cand = np.array([[0, 1, 2], [3, 4, 5]])
+    assert gabriel(src, tgt, cand).tolist() == [[False, True, False]] * 2
+    # (1, 1) on the circle of the step to (2, 0) (centre (1, 0), radius 1)
+    assert gabriel(np.zeros((1, 2)), np.array([[2.0, 0.0], [1.0, 1.0]]), np.array([[0, 1]])).tolist() == [[True, True]]
+
+
 def test_strahler_orders():
     # lines 0, 1 (heads) -> 2; 2 and 3 (a head) -> 4: 1 + 1 = 2, then 2 + 1 stays 2
     to_line = np.array([2, 2, 4, 4, -1])

@@ -36,14 +36,15 @@ def gabriel(src: np.ndarray, tgt_xy: np.ndarray, cand: np.ndarray) -> np.ndarray
     never onto the crest."""
     px, py = tgt_xy[cand, 0], tgt_xy[cand, 1]           # (n, k)
     mx, my = 0.5 * (src[:, 0, None] + px), 0.5 * (src[:, 1, None] + py)
-    r2 = 0.25 * ((px - src[:, 0, None]) ** 2 + (py - src[:, 1, None]) ** 2)
-    # (n, k, k): candidate m strictly inside the circle of candidate j
-    inside = (px[:, None, :] - mx[:, :, None]) ** 2 + (py[:, None, :] - my[:, :, None]) ** 2 \
-        < r2[:, :, None] * (1.0 - 1e-9)
-    k = cand.shape[1]
-    inside[:, np.arange(k), np.arange(k)] = False
-    return ~inside.any(axis=2)
-
+    r2 = 0.25 * ((px - src[:, 0, None]) ** 2 + (py - src[:, 1, None]) ** 2) * (1.0 - 1e-9)
+    # candidate m strictly inside the circle of candidate j, a column j at a time ((n, k)
+    # arrays, not (n, k, k): the same arithmetic in a fraction of the memory traffic)
+    out = np.ones(cand.shape, dtype=bool)
+    for j in range(cand.shape[1]):
+        inside = (px - mx[:, j, None]) ** 2 + (py - my[:, j, None]) ** 2 < r2[:, j, None]
+        inside[:, j] = False
+        out[:, j] = ~inside.any(axis=1)
+    return out
 
 def steepest_lower(src_xy: np.ndarray, src_h: np.ndarray, tgt_xy: np.ndarray, tgt_h: np.ndarray,
                    grid: SegmentGrid | None, candidates=CANDIDATES) -> tuple[np.ndarray, np.ndarray]:
