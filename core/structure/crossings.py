@@ -36,7 +36,7 @@ LONG_CELLS = 64
 #: the spills' crossing test takes this many steps at a time ...
 QUERIES = 1 << 15
 #: ... and tests about this many candidate pairs of a step and a segment at a time
-PAIRS = 1 << 18
+PAIRS = 1 << 16
 
 
 def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
