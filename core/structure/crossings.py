@@ -52,13 +52,15 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
     The segments stay node ids, indexed by the cells (:data:`INDEX_CELL` median segments a
     side) their boxes touch and by level within a cell: a few ids per segment. A call cuts
     its steps into pieces no longer than a cell and looks up, for every piece, the entries
-    of its band's levels in the cells its box touches (one range of the index per cell and
-    level; every level of a cell is one range too); the segments whose box meets the
-    piece's are given the exact test (:func:`~..geometry.segments_meet`, that of
-    :meth:`~..geometry.SegmentGrid.crosses`) with the whole step, all steps of a call at
-    once. No grid of the segments is held, and a round of a few steps costs a few look-ups.
-    A step longer than :data:`LONG_CELLS` cells is tested on a
-    :class:`~..geometry.SegmentGrid` of its band's segments in the cells its box touches.
+    of its band's two levels in the cells its box touches (one range of the index per cell
+    and level); the segments whose box meets the piece's are given the exact test
+    (:func:`~..geometry.segments_meet`, that of :meth:`~..geometry.SegmentGrid.crosses`)
+    with the whole step, in waves from the step's ends, all steps of a call at once. No
+    grid of the segments is held, and a round of a few steps costs a few look-ups. A step
+    of the band of one level is tested so against its own level; those that cross nothing
+    there, and the steps longer than :data:`LONG_CELLS` cells, on a
+    :class:`~..geometry.SegmentGrid` of their band's segments (of the one-level band: of
+    every level) in the cells their boxes touch.
 
     Parameters
     ----------
