@@ -81,3 +81,9 @@ def three_hills(x, y):
     and 500: two saddles, the lowest hill's divide over the middle one to the highest."""
     return 100.0 + sum(dz * np.exp(-((x - x0) ** 2 + y ** 2) / (2 * 150.0 ** 2))
                        for x0, dz in ((-500.0, 50.0), (0.0, 70.0), (500.0, 90.0)))
+
+
+def roof(x, y):
+    """Two planes falling from a crest along the x axis, 0.1 to either side: straight contours
+    every 100 m (|y| = 95, 195, ... at 10 m contours), no valley anywhere."""
+    return 300.0 - 0.1 * np.abs(y) + 0.0 * x

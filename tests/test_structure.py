@@ -419,6 +419,24 @@ def test_two_valleys_join_and_order(two_valleys):
     assert min(np.hypot(*s) for s in start) < 40.0
 
 
+@pytest.mark.gdal
+def test_a_line_begins_where_the_ground_upslope_reaches_min_area():
+    # on the roof every contour vertex stands for 10 m of contour times the 100 m of ground
+    # below it, which drains straight down to the next contour: the ground between the
+    # contours upslope of a point at |y| is 10 (|y| - 95) per vertex (the crest above the
+    # highest contour, |y| < 95, lies between no two contours). At min_area 2 500 it reaches
+    # min_area at |y| = 345: each line begins at the first contour vertex at or below that,
+    # |y| = 395 (counting each vertex's strip at the vertex itself began them at 295, where
+    # 2 000 m² lie upslope)
+    out, _ = structure_of(terrains.roof, min_area=2500.0)
+    valleys, _ = out["valleys"]
+    starts = np.array([f[0, :2] for f in valleys]).reshape(-1, 2)
+    starts = starts[np.abs(starts[:, 0]) < 500.0]          # (away from the side borders)
+    assert len(starts) > 50
+    assert (np.abs(starts[:, 1]) >= 345.0).all()
+    assert (np.abs(starts[:, 1]) < 445.0).all()
+
+
 @pytest.fixture(scope="module")
 def cone():
     return structure_of(terrains.cone)

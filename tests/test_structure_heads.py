@@ -3,7 +3,8 @@ among their lower neighbours by slope, on hand-checked cases."""
 import numpy as np
 import pytest
 
-from terrain_skeleton.core.structure.heads import head_area, split_area, split_steps
+from terrain_skeleton.core.structure.heads import head_area, split_area, split_steps, upslope_area
+from terrain_skeleton.core.structure.network import network_lines
 
 
 def test_split_area_of_a_diamond_by_hand():
@@ -40,20 +41,42 @@ def test_split_steps_by_slope_among_lower_gabriel_candidates():
     split = np.array([True, False, False, False, False, False])
     src, dst, w = split_steps(xy, h, cand, target, split)
     got = {(int(s), int(d)): float(x) for s, d, x in zip(src, dst, w)}
-    # node 5 is a contour vertex: its strip goes along its own step alone
-    assert got == pytest.approx({(0, 1): 0.2, (0, 2): 0.8, (5, 3): 1.0})
+    # shares as the slopes squared (1 and 16); node 5 is a contour vertex: its strip goes
+    # along its own step alone
+    assert got == pytest.approx({(0, 1): 1 / 17, (0, 2): 16 / 17, (5, 3): 1.0})
 
 
 def test_head_area_grows_down_the_forest_only():
-    # a split node (band vertex) 0 over two branches 1 -> 3 and 2 -> 3; after the spills the
-    # forest runs 0 -> 2 -> 3 -> 4: the head area at 2 is its split share, at 3 and 4 the whole
-    xy = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [2.0, 0.0], [3.0, 0.0]])
-    h = np.array([3.0, 2.0, 2.0, 1.0, 0.0])
-    cand = np.array([[1, 2], [3, -1], [3, -1], [4, -1], [-1, -1]])
-    contour = np.array([False, True, True, True, True])
-    steepest = np.array([2, 3, 3, 4, -1])
-    a = head_area(xy, h, np.array([2.0, 1.0, 1.0, 1.0, 1.0]), cand, steepest, contour, steepest, min_area=100.0)
-    assert a == pytest.approx([2.0, 2.0, 2.0, 5.0, 6.0])
+    # contour vertex 5 drains to band vertex 0, which splits over two branches 1 -> 3 and
+    # 2 -> 3 (equal slopes); after the spills the forest runs 5 -> 0 -> 2 -> 3 -> 4. Each
+    # contour vertex's strip enters at the node below it: 5's (2) at 0, 1's and 2's at 3, 3's
+    # at 4; 4 (a sink) keeps its own. The head area at 1 is its split share, at 2 the larger
+    # of its share and 0's, at 3 and 4 the whole
+    xy = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [2.0, 0.0], [3.0, 0.0], [-1.0, 0.0]])
+    h = np.array([3.0, 2.0, 2.0, 1.0, 0.0, 4.0])
+    cand = np.array([[1, 2], [3, -1], [3, -1], [4, -1], [-1, -1], [0, -1]])
+    contour = np.array([False, True, True, True, True, True])
+    steepest = np.array([2, 3, 3, 4, -1, 0])
+    a = head_area(xy, h, np.array([0.0, 1.0, 1.0, 1.0, 1.0, 2.0]), cand, steepest, contour, steepest,
+                  min_area=100.0)
+    assert a == pytest.approx([2.0, 1.0, 2.0, 4.0, 6.0, 0.0])
+
+
+def test_head_area_is_the_ground_upslope_of_each_node():
+    # a chain straight down a plane across four contours 10 apart, a contour vertex every
+    # 1 m along each: a vertex stands for the 10 m² of ground below it, which drain on to the
+    # next contour. Upslope of the k-th vertex lie the strips of the k above it (its own lies
+    # below it), so a line begins at the first vertex with at least min_area of ground above
+    xy = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
+    h = np.array([3.0, 2.0, 1.0, 0.0])
+    steepest = np.array([1, 2, 3, -1])
+    cand = np.array([[1], [2], [3], [-1]])
+    strip = np.full(4, 10.0)
+    a = head_area(xy, h, strip, cand, steepest, np.ones(4, dtype=bool), steepest, min_area=20.0)
+    assert a == pytest.approx([0.0, 10.0, 20.0, 40.0])     # (the last, a sink, keeps its own)
+    assert upslope_area(strip, steepest) == pytest.approx([0.0, 10.0, 10.0, 20.0])
+    lines = network_lines(steepest, a, 20.0)
+    assert list(lines.nodes) == [2, 3]
 
 
 def test_split_area_matches_a_dense_solve_on_a_random_graph():

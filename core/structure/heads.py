@@ -9,13 +9,18 @@ chance on a plain slope, and its lines begin too late in the one and where the c
 no valley in the other.
 
 Here each band vertex passes its area on to all its lower neighbours among its candidates
-(Gabriel steps, the flow's own rule) in proportion to the slope toward each: multiple flow
-directions (Quinn et al. 1991, Freeman 1991, with exponent 1). A contour vertex passes its strip
-on along its one steepest step, the direction across its contour. The areas are the solution of
-one sparse unit triangular system (heights fall along every step: ordered by height, the
-system is triangular), solved by forward substitution over the steps. A node is in the network when
-this area reaches ``min_area`` at it or anywhere upstream of it along the forest; the lines
-themselves, their geometry and the areas they carry stay the forest's (:mod:`.network`).
+(Gabriel steps, the flow's own rule) in proportion to the square of the slope toward each:
+multiple flow directions (Quinn et al. 1991, Freeman 1991; the exponent as Holmgren 1994 lets
+it vary, :data:`EXPONENT`). A contour vertex passes its area on along its one steepest step,
+the direction across its contour. A contour vertex's own area is its strip, the ground below
+it down to the next contour: that ground lies downstream of the vertex, so the strip enters
+the flow at the node the vertex drains to, and the area at every node is the ground upslope
+of it (a line begins where that ground reaches ``min_area``, not one band higher). The areas
+are the solution of one sparse unit triangular system (heights fall along every step: ordered
+by height, the system is triangular), solved by forward substitution over the steps. A node
+is in the network when this area reaches ``min_area`` at it or anywhere upstream of it along
+the forest; the lines themselves, their geometry and the areas they carry stay the forest's
+(:mod:`.network`).
 
 References
 ----------
@@ -23,6 +28,8 @@ Quinn P., Beven K., Chevallier P., Planchon O. (1991), The prediction of hillslo
 distributed hydrological modelling using digital terrain models, Hydrological Processes 5.
 Freeman T. G. (1991), Calculating catchment area with divergent flow based on a regular grid,
 Computers & Geosciences 17.
+Holmgren P. (1994), Multiple flow direction algorithms for runoff modelling in grid based
+elevation models: an empirical evaluation, Hydrological Processes 8.
 """
 from __future__ import annotations
 
@@ -31,6 +38,9 @@ import numpy as np
 from .flow import gabriel
 from .network import accumulate
 
+#: a band vertex's shares go as the slope toward each lower neighbour to this power (1: Quinn's
+#: and Freeman's spread; higher: nearer the single steepest step)
+EXPONENT = 2.0
 #: at most this many solves, each with the nodes found on a line by the one before made single
 ROUNDS = 8
 #: nodes per chunk of the Gabriel test of the candidates (its (chunk, k, k) arrays)
@@ -52,8 +62,8 @@ def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndar
     cand : (n, k) int, candidate neighbours of each node (-1: none)
     target : (n,) int, each node's steepest step (-1: a sink or an outlet)
     split : (n,) bool, the nodes whose area is split among their lower Gabriel candidates in
-        proportion to the slope; the others (and those with no such candidate) pass it all to
-        ``target``
+        proportion to the slope to the power :data:`EXPONENT`; the others (and those with no
+        such candidate) pass it all to ``target``
 
     Returns
     -------
@@ -82,7 +92,7 @@ def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndar
         i, j = np.nonzero(ok)
         srcs.append(r[i])
         dsts.append(cc[i, j])
-        ws.append(drop[i, j] / dist[i, j])
+        ws.append((drop[i, j] / dist[i, j]) ** EXPONENT)
     del rows
     # every other node with a step passes its area along it
     steps = np.zeros(n, dtype=ids)
@@ -191,25 +201,43 @@ def split_area(h: np.ndarray, area: np.ndarray, src: np.ndarray, dst: np.ndarray
     return _solve(h, area, steps)
 
 
+def upslope_area(area: np.ndarray, steepest: np.ndarray) -> np.ndarray:
+    """(n,) each node's own area moved to the node its steepest step reaches (-1: kept).
+
+    A contour vertex's own area is the ground below it down to the next contour (its strip,
+    :mod:`.builder`): the vertex's water runs across that ground, so it is upslope of the node
+    the vertex drains to, not of the vertex. Summed down the flow, the area at a node is then
+    the ground upslope of it, as a flow router's area at a cell is the cells above it.
+    """
+    area = np.asarray(area, dtype=float)
+    steepest = np.asarray(steepest)
+    moves = steepest >= 0
+    out = np.where(moves, 0.0, area)
+    out += np.bincount(steepest[moves], weights=area[moves], minlength=len(area))
+    return out
+
+
 def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray, steepest: np.ndarray,
               contour: np.ndarray, target: np.ndarray, min_area: float, rounds: int = ROUNDS) -> np.ndarray:
     """(n,) the largest split area (module docstring) at each node or upstream of it along
     ``target`` (the forest after the spills): a node is in the network when this reaches
     ``min_area``.
 
-    ``steepest`` is each node's own steepest step before the spills (-1 at sinks and outlets),
-    ``contour`` marks the contour vertices (their strips go along ``steepest`` alone), band
-    vertices split theirs; ``cand`` of outlets should be -1 (no area leaves the data and comes
-    back). A node whose area reaches ``min_area`` is on a line: its flow is a channel's and
-    no longer splits (else a line's neighbours would take shares of its area and begin short
-    lines beside it); the areas are solved again with those nodes single until no node joins
-    them (at most ``rounds`` times). The steps are found and ordered once for every solve.
+    ``area`` is each node's own (a contour vertex's strip, which enters the flow at the node
+    below it: :func:`upslope_area`), ``steepest`` each node's own steepest step before the
+    spills (-1 at sinks and outlets), ``contour`` marks the contour vertices (their areas go
+    along ``steepest`` alone), band vertices split theirs; ``cand`` of outlets should be -1
+    (no area leaves the data and comes back). A node whose area reaches ``min_area`` is on a
+    line: its flow is a channel's and no longer splits (else a line's neighbours would take
+    shares of its area and begin short lines beside it); the areas are solved again with
+    those nodes single until no node joins them (at most ``rounds`` times). The steps are
+    found and ordered once for every solve.
     """
     h = np.asarray(h, dtype=float)
     n = len(h)
     ids = _ids(n)
     steepest = np.asarray(steepest).astype(ids, copy=False)
-    area = np.asarray(area, dtype=float)
+    area = upslope_area(area, steepest)
     src, dst, w = split_steps(xy, h, cand, steepest, ~np.asarray(contour, dtype=bool))
     steps = _Steps(h, src, dst, w)
     del src, dst, w
