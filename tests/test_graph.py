@@ -578,3 +578,23 @@ def test_widest_home_as_locating_every_candidate(seed):
     for k in np.argsort(tri.radii[tri_in], kind="stable"):
         widest[part_in[k]] = tri_in[k]
     assert ((got >= 0) & (got != widest)).any()
+
+
+def test_spatial_order_is_the_morton_order_and_locating_in_it_keeps_each_answer():
+    from terrain_skeleton.core.skeleton.crust import triangulation
+    from terrain_skeleton.core.skeleton.graph import in_spatial_order, spatial_order
+
+    # a 4 x 4 grid given row by row: Z order (x the lower bit) by hand
+    g = np.array([(x, y) for y in range(4) for x in range(4)], dtype=float) * 10.0 + 3.0
+    want = [(0, 0), (1, 0), (0, 1), (1, 1), (2, 0), (3, 0), (2, 1), (3, 1),
+            (0, 2), (1, 2), (0, 3), (1, 3), (2, 2), (3, 2), (2, 3), (3, 3)]
+    assert [tuple(int(c) for c in (g[i] - 3.0) / 10.0) for i in spatial_order(g)] == want
+    # each point's answer comes back to its own place, the same as locating in the given order
+    rng = np.random.default_rng(5)
+    tri = triangulation(rng.uniform(size=(400, 2)) * 1000 + 5e5)
+    q = rng.uniform(-0.1, 1.1, size=(3000, 2)) * 1000 + 5e5
+    got = in_spatial_order(tri.locate, q)
+    assert np.array_equal(got, tri.locate(q)) and (got >= 0).sum() > 1500
+    ids = np.arange(3000, dtype=float)
+    assert np.array_equal(in_spatial_order(lambda p: p[:, 0].astype(np.int64), np.column_stack([ids, q[:, 1]])),
+                          ids.astype(np.int64))

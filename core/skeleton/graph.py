@@ -149,7 +149,7 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
     if voters:
         # both neighbours located in one pass
         pts, sign_of_pt = np.concatenate(voters), np.concatenate(signs)
-        t = locate(pts)
+        t = in_spatial_order(locate, pts)
         out = np.flatnonzero(t < 0)
         if len(out) and len(he):
             xy = tri.points
@@ -204,6 +204,47 @@ def contour_faces(tri, crust: np.ndarray) -> np.ndarray:
     nt = len(tri.simplices)
     join = (tri.right >= 0) & ~np.asarray(crust, dtype=bool)
     return components(tri.left[join], tri.right[join], nt)[1].astype(np.int32)
+
+
+#: :func:`spatial_order` puts points on a grid of this many cells a side (a power of two)
+ORDER_CELLS = 1 << 16
+
+
+def spatial_order(pts: np.ndarray) -> np.ndarray:
+    """(k,) int: the indices that put points (k, 2) in Morton (Z) order of the cells of an
+    :data:`ORDER_CELLS` grid over their bounding square (points of one cell in their given
+    order)."""
+    pts = np.asarray(pts, dtype=float)
+    if len(pts) < 2:
+        return np.arange(len(pts))
+    lo = pts.min(axis=0)
+    span = float((pts.max(axis=0) - lo).max())
+    if not span > 0:
+        return np.arange(len(pts))
+    cell = np.minimum((pts - lo) * ((ORDER_CELLS - 1) / span), ORDER_CELLS - 1).astype(np.int64)
+    key = np.zeros(len(pts), dtype=np.int64)
+    for axis in (0, 1):
+        x = cell[:, axis]
+        # spread the 16 bits of x to every other bit
+        x = (x | (x << 8)) & 0x00FF00FF
+        x = (x | (x << 4)) & 0x0F0F0F0F
+        x = (x | (x << 2)) & 0x33333333
+        x = (x | (x << 1)) & 0x55555555
+        key |= x << axis
+    return np.argsort(key, kind="stable")
+
+
+def in_spatial_order(locate, pts: np.ndarray) -> np.ndarray:
+    """``locate(pts)`` (a point location whose walk starts from the previous point's
+    triangle, as qhull's does) with the points given to it in :func:`spatial_order`: each walk
+    then starts next to its point. The answers are the points' own (a point strictly inside a
+    triangle has one)."""
+    if len(pts) < 64:
+        return locate(pts)
+    order = spatial_order(pts)
+    out = np.empty(len(pts), dtype=np.int64)
+    out[order] = locate(np.asarray(pts, dtype=float)[order])
+    return out
 
 
 #: a point is strictly inside its triangle when its barycentric coordinates there all exceed this
@@ -325,7 +366,7 @@ def widest_home(tri, of_triangle: np.ndarray, tri_in: np.ndarray, part_in: np.nd
         lo = hi
         if len(take) == 0:
             continue
-        at = tri.locate(tri.centres[cand[take]])
+        at = in_spatial_order(tri.locate, tri.centres[cand[take]])
         home = (at == -2) | (np.where(at >= 0, of_triangle[np.maximum(at, 0)], -1) == ring_face[part[take]])
         hit = take[home]
         # the first home candidate of each ring in this round (the earlier rounds had none)

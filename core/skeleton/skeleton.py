@@ -13,7 +13,16 @@ from ..model import END, PIT, SUMMIT, Branches, ContourLayer, LayerResult, Level
 from ..report import LevelReport, StageClock
 from .branches import build_branches, close_rings, node_of, with_nodes
 from .crust import Triangulation, points_crust, triangulation
-from .graph import LayerContext, contour_face_of, contour_faces, faces, innermost_rings, node_table, sampling_bulge
+from .graph import (
+    STRICT_INSIDE,
+    LayerContext,
+    contour_faces,
+    faces,
+    in_spatial_order,
+    innermost_rings,
+    node_table,
+    sampling_bulge,
+)
 from .medial import MEDIAL_ROUNDS, medial_splits
 from .residual import classify, potential_residual
 from .sampling import Samples, densify, drop_repeats, insert_samples, join_pieces
@@ -287,11 +296,14 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                            else np.asarray(tri_bounded, dtype=bool),
                            fc.of_triangle[:len(tri.simplices)].astype(np.int32),
                            contour_faces(tri, crust) if params.mode == "lines" else None)
-    # the contour face of each kept vertex that is a circumcentre, by a walk from its triangle
-    # (for the arcs' filter, SPEC §10; clip points and others: -1)
+    # the contour face of each kept vertex that is a circumcentre (for the arcs' filter, SPEC
+    # §10; clip points and others: -1), by qhull's walk from the previous vertex's triangle in
+    # spatial order: the circumcentres of a band's slivers lie many triangles away from their own
     kv_face = np.full(len(all_kv), -1, dtype=np.int32)
     own = np.flatnonzero(all_kv < n_tv)
-    kv_face[own] = contour_face_of(surface, coords[all_kv[own]], start=vtri[all_kv[own]])
+    if surface.contour_face is not None:
+        at = in_spatial_order(lambda pts: tri.locate(pts, rel_eps=STRICT_INSIDE), coords[all_kv[own]])
+        kv_face[own] = np.where(at >= 0, surface.contour_face[np.maximum(at, 0)], -1)
     clock.lap("branches")
     stats["seconds"] = clock.items()
     return LayerResult(layer.elevation, layer.index, kb, pb, np.asarray(crust_coords, dtype=float),
