@@ -247,6 +247,9 @@ def in_spatial_order(locate, pts: np.ndarray) -> np.ndarray:
     return out
 
 
+#: :func:`contour_face_of` starts its walks from the nearest centroid of every this many triangles
+START_STRIDE = 2
+
 #: a point is strictly inside its triangle when its barycentric coordinates there all exceed this
 #: (and the triangle's area this share of its longest edge squared)
 STRICT_INSIDE = 1e-9
@@ -256,18 +259,20 @@ def contour_face_of(surface: LevelSurface | None, pts: np.ndarray, start: np.nda
     """(k,) int64: the contour face (:attr:`LevelSurface.contour_face`) of the triangle of
     ``surface`` strictly containing each point; -1 outside the convex hull, on or near an
     edge, in a flat triangle, or when the level has no contour faces. The walk to each point
-    starts in triangle ``start`` (k,) if given (a triangle near the point: the level's own
-    skeleton vertices start in the triangle whose circumcentre they are), else in a triangle
-    of the sample nearest to it."""
+    starts in triangle ``start`` (k,) if given (a triangle near the point), else in the
+    triangle whose centroid is nearest to it of every :data:`START_STRIDE`-th (a coarser
+    index builds faster and the walk from it is a step or two longer)."""
     k = len(pts)
     out = np.full(k, -1, dtype=np.int64)
     if surface is None or surface.contour_face is None or k == 0 or len(surface.simplices) == 0:
         return out
     xy, simp = surface.points, surface.simplices
     if start is None:
-        tri_at = np.zeros(len(xy), dtype=np.int64)
-        tri_at[simp.ravel()] = np.repeat(np.arange(len(simp)), 3)
-        start = tri_at[cKDTree(xy).query(pts)[1]]
+        # the nearest centroid's triangle, of every START_STRIDE-th: a sample's own triangles
+        # lie many slivers away from a point in the middle of a band
+        some = np.arange(0, len(simp), START_STRIDE)
+        tree = cKDTree(xy[simp[some]].mean(axis=1), balanced_tree=False, compact_nodes=False)
+        start = some[tree.query(pts)[1]]
     cur, lam = walk_triangles(xy, simp, surface.neighbors, pts, start)
     t = simp[cur]
     ab, ac = xy[t[:, 1]] - xy[t[:, 0]], xy[t[:, 2]] - xy[t[:, 0]]
