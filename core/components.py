@@ -10,7 +10,7 @@ pointer jumping in numpy; larger graphs go to scipy (docs/performance.md).
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 #: graphs of at most this many vertices are labelled in numpy, larger ones by scipy
@@ -38,7 +38,13 @@ def components(a: np.ndarray, b: np.ndarray, n: int) -> tuple[int, np.ndarray]:
     a = np.asarray(a, dtype=np.int64).ravel()
     b = np.asarray(b, dtype=np.int64).ravel()
     if n > SMALL_GRAPH:
-        graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
+        # the sparse matrix in scipy's own form (CSR, float data): from a COO matrix of int8
+        # scipy's conversion and copy cost as much as the search
+        order = np.argsort(a, kind="stable")
+        index = np.int32 if n <= np.iinfo(np.int32).max else np.int64
+        indptr = np.zeros(n + 1, dtype=index)
+        np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
+        graph = csr_matrix((np.ones(len(a)), b[order].astype(index), indptr), shape=(n, n))
         count, labels = connected_components(graph, directed=False)
         return int(count), labels
     root = np.arange(n, dtype=np.int64)
