@@ -54,12 +54,20 @@ def build_branches(u, v, coords, residual, cls, part, part_contour_id, landform=
     eu = np.where(through[u], u, n + np.arange(n_edges))
     ev = np.where(through[v], v, n + n_edges + np.arange(n_edges))
     orig = np.concatenate([np.arange(n), u, v])
-    n_nodes = n + 2 * n_edges
-    vorder, offs, closed = order_chains(eu, ev, n_nodes)
+    # the chains' vertices numbered in their order among all (the chains and their order are
+    # the same, the graph a fraction of the n + 2e ids)
+    used = np.zeros(n + 2 * n_edges, dtype=bool)
+    used[eu] = True
+    used[ev] = True
+    ids = np.flatnonzero(used)
+    compact = np.cumsum(used) - 1
+    eu, ev = compact[eu], compact[ev]
+    vorder, offs, closed = order_chains(eu, ev, len(ids))
     nb = len(closed)
-    chain_of = np.full(n_nodes, -1, dtype=np.int64)
+    chain_of = np.full(len(ids), -1, dtype=np.int64)
     chain_of[vorder] = np.repeat(np.arange(nb), np.diff(offs))
     ec = chain_of[eu]
+    vorder = ids[vorder]
     elen = np.hypot(*(coords[u] - coords[v]).T)
     rmin = group_reduce(np.minimum, ec, residual, nb, np.inf)
     rmax = group_reduce(np.maximum, ec, residual, nb, -np.inf)
