@@ -147,9 +147,10 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         voters.append(pts)
         signs.append(np.full(len(pts), sign, dtype=np.int64))
     if voters:
-        # both neighbours located in one pass
+        # both neighbours located in one pass (in their order along the contours: qhull's walk
+        # from the previous point is short)
         pts, sign_of_pt = np.concatenate(voters), np.concatenate(signs)
-        t = in_spatial_order(locate, pts)
+        t = locate(pts)
         out = np.flatnonzero(t < 0)
         if len(out) and len(he):
             xy = tri.points
@@ -290,13 +291,14 @@ def flat_triangles(xy: np.ndarray, simplices: np.ndarray, rel: float = 1e-10) ->
     return area2 <= rel * longest
 
 
-def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, classify):
+def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, cls: np.ndarray):
     """Closed parts with no contour of another level inside them: hill tops and pit bottoms.
 
     A ring's inside is the face of the triangles on its internal chords (the Delaunay edges of
     the ring's own samples that run inside it). It is innermost when that face has no votes of
-    another level and no contour segment of another part on its border. ``classify`` is the
-    class rule of SPEC §7 (:func:`~.skeleton.classify`).
+    another level and no contour segment of another part on its border. ``cls`` is the class
+    (SPEC §7, :func:`~.residual.classify`) of each non-crust interior Delaunay edge
+    (``~crust & (tri.right >= 0)``, in their order).
 
     Returns
     -------
@@ -306,8 +308,7 @@ def innermost_rings(s, tri, crust: np.ndarray, fc: Faces, classify):
         the centre of the largest empty circle in the ring, where its summit or pit node goes
     """
     sk = ~crust & (tri.right >= 0)
-    p, q, left = tri.p[sk], tri.q[sk], tri.left[sk]
-    cls = classify(s, p, q)
+    p, left = tri.p[sk], tri.left[sk]
     inner = cls == INTERNAL
     m = len(s.closed)
     ring_face = np.full(m, -1, dtype=np.int64)

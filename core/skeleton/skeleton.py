@@ -48,6 +48,8 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
     collapsed : (vertex, p, q) of the zero-length skeleton edges: the vertex they collapsed into
         and their dual Delaunay edges (the medial axis of a circle is such a single vertex)
     edge_triangle : (s,) a triangle at each skeleton edge (its face is the edge's face)
+    dual : (s,) the place of each skeleton edge's dual among the non-crust interior Delaunay
+        edges (``~crust & (tri.right >= 0)``, in their order)
     triangle_vertex : (t,) the skeleton vertex of each triangle's circumcentre
     """
     sk = ~crust & (tri.right >= 0)
@@ -65,10 +67,10 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
     used, vid = np.unique(rep, return_inverse=True)
     collapsed = (vid[left[zero]], p[zero], q[zero])
     u, v = vid[left[~zero]], vid[right[~zero]]
-    p, q, et = p[~zero], q[~zero], left[~zero]
+    p, q, et, dual = p[~zero], q[~zero], left[~zero], np.flatnonzero(~zero)
     _, first = np.unique(edge_keys(u, v, len(used)), return_index=True)
     first.sort()
-    u, v, p, q, et = u[first], v[first], p[first], q[first], et[first]
+    u, v, p, q, et, dual = u[first], v[first], p[first], q[first], et[first], dual[first]
     coords = c[used]
     lo, hi = extent
     outside = np.any((coords < lo) | (coords > hi), axis=1)
@@ -89,10 +91,10 @@ def skeleton_graph(s: Samples, tri: Triangulation, crust: np.ndarray, extent, to
         coords = np.concatenate([coords] + extra)
         alive = np.ones(len(u), dtype=bool)
         alive[ci[~keep]] = False
-        u, v, p, q, et = uu[alive], vv[alive], p[alive], q[alive], et[alive]
-        degenerate = np.hypot(*(coords[u] - coords[v]).T) <= tol
-        u, v, p, q, et = u[~degenerate], v[~degenerate], p[~degenerate], q[~degenerate], et[~degenerate]
-    return coords, len(used), used, u, v, p, q, collapsed, et, vid
+        u, v, p, q, et, dual = uu[alive], vv[alive], p[alive], q[alive], et[alive], dual[alive]
+        keep = ~(np.hypot(*(coords[u] - coords[v]).T) <= tol)         # (not degenerate)
+        u, v, p, q, et, dual = u[keep], v[keep], p[keep], q[keep], et[keep], dual[keep]
+    return coords, len(used), used, u, v, p, q, collapsed, et, dual, vid
 
 
 def _empty_result(layer: ContourLayer, stats) -> LayerResult:
@@ -198,7 +200,7 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         part_cid = np.full(len(s.closed), -1, dtype=np.int64)
     done(STAGE_DONE["triangulation"])
     check()
-    coords, n_tv, vtri, u, v, p, q, (zv, zp, zq), etri, tri_vertex = skeleton_graph(s, tri, crust, extent, tol)
+    coords, n_tv, vtri, u, v, p, q, (zv, zp, zq), etri, dual, tri_vertex = skeleton_graph(s, tri, crust, extent, tol)
     clock.lap("skeleton")
     done(STAGE_DONE["graph"])
     # faces and their side (SPEC §15): the landform of each skeleton edge and collapsed point
@@ -245,13 +247,17 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
     clock.lap("bounded edges")
     residual = potential_residual(s, p, q)
     zkept = zv[(potential_residual(s, zp, zq) >= params.residual_threshold) & vertex_bounded[zv]]
-    cls = classify(s, p, q)
+    # the classes of every non-crust interior Delaunay edge: the skeleton edges' and the
+    # internal chords of the rings (innermost_rings)
+    sk = ~crust & (tri.right >= 0)
+    sk_cls = classify(s, tri.p[sk], tri.q[sk])
+    cls = sk_cls[dual]
     part = np.where(s.part[p] == s.part[q], s.part[p], -1)
     kept = (residual >= params.residual_threshold) & bounded
     clock.lap("skeleton")
     done(STAGE_DONE["faces"])
     # hill tops and pit bottoms: one node per innermost ring, at its largest empty circle
-    rings, ring_face, ring_tri = innermost_rings(s, tri, crust, fc, classify)
+    rings, ring_face, ring_tri = innermost_rings(s, tri, crust, fc, sk_cls)
     side = fc.side[ring_face]
     decided = side != 0
     top_v = tri_vertex[ring_tri[decided]]
