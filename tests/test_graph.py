@@ -598,3 +598,14 @@ def test_spatial_order_is_the_morton_order_and_locating_in_it_keeps_each_answer(
     ids = np.arange(3000, dtype=float)
     assert np.array_equal(in_spatial_order(lambda p: p[:, 0].astype(np.int64), np.column_stack([ids, q[:, 1]])),
                           ids.astype(np.int64))
+
+
+def test_bounded_edges_cell_grows_for_few_queries_only():
+    from terrain_skeleton.core.skeleton.skeleton import bounded_edges_cell
+
+    seg = np.ones(4)
+    # one query against 4 segments over 60 x 10: 3·√4 = 6 cells of 100 m² each
+    assert bounded_edges_cell(seg, 1, np.array([60.0, 10.0])) == pytest.approx(10.0)
+    # a million queries: the median segment (1), not the 0.32 the rule gives
+    assert bounded_edges_cell(seg, 10 ** 6, np.array([60.0, 10.0])) == 1.0
+    assert bounded_edges_cell(seg, 5, np.array([0.0, 10.0])) == 1.0

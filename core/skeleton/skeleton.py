@@ -241,8 +241,9 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
         # (bounded edges lie inside the domain: their extent is the data's, not the far
         # circumcentres' of the unbounded ones)
         every = np.concatenate([qa, qb, s.xy])
-        grid = SegmentGrid(sa, sb, float(np.median(np.hypot(*(sb - sa).T))),
-                           bounds=(every.min(axis=0), every.max(axis=0)))
+        lo, hi = every.min(axis=0), every.max(axis=0)
+        grid = SegmentGrid(sa, sb, bounded_edges_cell(np.hypot(*(sb - sa).T), len(b_idx), hi - lo),
+                           bounds=(lo, hi))
         bounded[b_idx[grid.crosses(qa, qb)]] = False
     clock.lap("bounded edges")
     residual = potential_residual(s, p, q)
@@ -318,6 +319,24 @@ def process_layer(layer: ContourLayer, params: Params, context: LayerContext, ch
                        LevelReport.of(layer.elevation, layer.index, **stats),
                        nodes=nodes, kept_vertex_branch=k_vbranch[all_kv],
                        kept_vertex_node=node_of(node_v, all_kv), kept_vertex_face=kv_face, surface=surface)
+
+
+def bounded_edges_cell(seg_length: np.ndarray, n_queries: int, span: np.ndarray) -> float:
+    """The cell of the bounded edges' :class:`SegmentGrid`: the median contour segment, or
+    wider when there are few edges to test, so that the grid has about 3·√(queries ·
+    segments) cells (its table costs one step per cell, its queries about 9 steps per piece
+    of a cell each; the answers do not depend on the cell).
+
+    Parameters
+    ----------
+    seg_length : (s,) lengths of the contour segments
+    n_queries : number of skeleton edges to test
+    span : (2,) width and height of the grid's extent
+    """
+    h = float(np.median(seg_length))
+    cells = 3.0 * np.sqrt(float(n_queries) * len(seg_length))
+    area = float(span[0]) * float(span[1])
+    return max(h, float(np.sqrt(area / cells))) if cells > 0 and area > 0 else h
 
 
 def crossing_suspects(radii: np.ndarray, vertex_triangle: np.ndarray, triangle_vertex: np.ndarray,
