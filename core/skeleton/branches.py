@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 
 from ..chains import order_chains
-from ..geometry import first_index, group_reduce
+from ..geometry import first_index
 from ..model import BACKGROUND, Branches
 
 
@@ -69,8 +69,11 @@ def build_branches(u, v, coords, residual, cls, part, part_contour_id, landform=
     ec = chain_of[eu]
     vorder = ids[vorder]
     elen = np.hypot(*(coords[u] - coords[v]).T)
-    rmin = group_reduce(np.minimum, ec, residual, nb, np.inf)
-    rmax = group_reduce(np.maximum, ec, residual, nb, -np.inf)
+    # the residuals' range per chain, from one sort of the edges by chain (each chain has one)
+    by_chain = np.argsort(ec, kind="stable")
+    starts_at = np.searchsorted(ec[by_chain], np.arange(nb))
+    res_sorted = np.asarray(residual, dtype=float)[by_chain]
+    rmin, rmax = np.minimum.reduceat(res_sorted, starts_at), np.maximum.reduceat(res_sorted, starts_at)
     length = np.bincount(ec, weights=elen, minlength=nb)
     first_edge = first_index(ec, nb, np.arange(n_edges), n_edges)
     bcls = cls[first_edge]

@@ -159,8 +159,9 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
             # hull's border (contour ends on the data frame) tells nothing
             t[out] = np.where((dist > tol) & crust[he[nearest]], right[he[nearest]], -1)
         votes = t >= 0
-        np.add.at(score, face[t[votes]], sign_of_pt[votes])
-        np.add.at(count, face[t[votes]], 1)
+        # (bincount, not np.add.at: a sum of small integers, exact in float64)
+        score = np.bincount(face[t[votes]], weights=sign_of_pt[votes], minlength=nf).astype(np.int64)
+        count = np.bincount(face[t[votes]], minlength=nf).astype(np.int64)
     side = np.sign(score).astype(np.int8)
     # propagate over contour segments (terrain crosses the level there: the opposite side) and
     # over the edges of unbounded triangles that did not join (no contour between: the same
@@ -183,8 +184,7 @@ def faces(tri, crust: np.ndarray, edge_part: np.ndarray, n_parts: int, locate,
         want = open_[fa] & (side[fa] == 0) & (side[fb] != 0)
         if not want.any():
             break
-        pull = np.zeros(nf, dtype=np.int64)
-        np.add.at(pull, fa[want], sign_of[want] * side[fb[want]].astype(np.int64))
+        pull = np.bincount(fa[want], weights=sign_of[want] * side[fb[want]], minlength=nf).astype(np.int64)
         new = (side == 0) & open_ & (pull != 0)
         if not new.any():
             break
