@@ -43,14 +43,16 @@ def build_branches(u, v, coords, residual, cls, part, part_contour_id, landform=
     deg = np.bincount(inc_v, minlength=n)
     key = cls.astype(np.int64) * (np.int64(len(part_contour_id)) + 2) + (part + 1)
     key = key * 8 + landform.astype(np.int64) * 2 + bounded
-    order = np.argsort(inc_v, kind="stable")
-    se = inc_e[order]
-    pos = np.concatenate([[0], np.cumsum(deg)])[:-1]
     through = deg == 2
     if breaks is not None and len(breaks):
         through[np.asarray(breaks, dtype=np.int64)] = False
     tv = np.flatnonzero(through)
-    through[tv] = key[se[pos[tv]]] == key[se[pos[tv] + 1]]
+    # the two edges at a vertex of degree 2, without sorting the incidences: one of them by a
+    # fancy assignment, the other their sum less it (exact in float64)
+    one = np.zeros(n, dtype=np.int64)
+    one[inc_v] = inc_e
+    other = np.bincount(inc_v, weights=inc_e, minlength=n)[tv].astype(np.int64) - one[tv]
+    through[tv] = key[one[tv]] == key[other]
     eu = np.where(through[u], u, n + np.arange(n_edges))
     ev = np.where(through[v], v, n + n_edges + np.arange(n_edges))
     orig = np.concatenate([np.arange(n), u, v])
