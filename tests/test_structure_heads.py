@@ -46,6 +46,22 @@ def test_split_steps_by_slope_among_lower_gabriel_candidates():
     assert got == pytest.approx({(0, 1): 1 / 17, (0, 2): 16 / 17, (5, 3): 1.0})
 
 
+@pytest.mark.parametrize("scale", [1e160, 1e300])
+def test_split_steps_shares_do_not_overflow(scale):
+    """Heights far beyond the distances (hostile input): the slopes squared overflow, the
+    shares must not (the same 1/17 and 16/17 as at a plain scale, no NaN)."""
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 0.0], [-1.0, 0.0], [0.0, -1.0]])
+    h = np.array([2.0, 1.0, -2.0, -10.0, 5.0, 0.0]) * scale
+    cand = np.full((6, 4), -1)
+    cand[0] = [1, 2, 3, 4]
+    target = np.array([2, -1, -1, -1, -1, 3])
+    split = np.array([True, False, False, False, False, False])
+    with np.errstate(all="raise"):
+        src, dst, w = split_steps(xy, h, cand, target, split)
+    got = {(int(s), int(d)): float(x) for s, d, x in zip(src, dst, w)}
+    assert got == pytest.approx({(0, 1): 1 / 17, (0, 2): 16 / 17, (5, 3): 1.0})
+
+
 def test_head_area_grows_down_the_forest_only():
     # contour vertex 5 drains to band vertex 0, which splits over two branches 1 -> 3 and
     # 2 -> 3 (equal slopes); after the spills the forest runs 5 -> 0 -> 2 -> 3 -> 4. Each

@@ -92,7 +92,7 @@ def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndar
         i, j = np.nonzero(ok)
         srcs.append(r[i])
         dsts.append(cc[i, j])
-        ws.append((drop[i, j] / dist[i, j]) ** EXPONENT)
+        ws.append(drop[i, j] / dist[i, j])                    # the slopes; weights below
     del rows
     # every other node with a step passes its area along it
     steps = np.zeros(n, dtype=ids)
@@ -111,11 +111,29 @@ def split_steps(xy: np.ndarray, h: np.ndarray, cand: np.ndarray, target: np.ndar
     src = src[order]
     dst = np.concatenate(dsts)[order]
     del dsts
-    w = np.concatenate(ws)[order]
+    slope = np.concatenate(ws)[order]
     del ws, order
+    return src, dst, _shares(src, slope, n)
+
+
+def _shares(src: np.ndarray, slope: np.ndarray, n: int) -> np.ndarray:
+    """Each step's share of its source's area: slope ** EXPONENT over the sum of its source's
+    steps. Where that overflows (heights far beyond the distances, as in hostile input), the
+    source's slopes are first divided by its steepest, which leaves the shares as they are."""
+    with np.errstate(over="ignore"):
+        w = slope ** EXPONENT
     total = np.bincount(src, weights=w, minlength=n)
+    bad = ~np.isfinite(total[src])
+    if bad.any():
+        steepest = np.zeros(n)
+        np.maximum.at(steepest, src[bad], slope[bad])
+        top = steepest[src[bad]]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scaled = np.where(np.isinf(top), (slope[bad] == top).astype(float), slope[bad] / top)
+        w[bad] = scaled ** EXPONENT
+        total = np.bincount(src, weights=w, minlength=n)
     w /= total[src]
-    return src, dst, w
+    return w
 
 
 class _Steps:

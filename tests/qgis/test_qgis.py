@@ -103,8 +103,9 @@ def test_parameter_types_as_native_algorithms(qgis_app):
     assert d("THRESHOLD").type() == "distance" and d("THRESHOLD").parentParameterName() == "INPUT"
     assert d("THRESHOLD").flags() & QgsProcessingParameterDefinition.FlagOptional
     assert not d("MODE").flags() & QgsProcessingParameterDefinition.FlagAdvanced
-    assert not d("SKELETON").flags() & QgsProcessingParameterDefinition.FlagOptional
-    for key in ("PRUNED", "ARCS", "CRUST", "SPHERES"):
+    # every output optional (valleys and ridges alone are a run), the skeleton made by default
+    assert d("SKELETON").createByDefault()
+    for key in ("SKELETON", "PRUNED", "ARCS", "CRUST", "SPHERES", "VALLEYS", "RIDGES"):
         assert d(key).flags() & QgsProcessingParameterDefinition.FlagOptional, key
     assert d("PRUNED").createByDefault() and d("ARCS").createByDefault()
     assert not d("CRUST").createByDefault() and not d("SPHERES").createByDefault()
