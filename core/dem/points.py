@@ -257,22 +257,41 @@ def level_vertices(tin: Tin, i: int, step: float):
     return centres, radii, d.simplices.astype(np.int64), samples, host
 
 
-def two_corner(tin: Tin, t: np.ndarray, i: int) -> np.ndarray:
-    """(k,) bool: triangles ``t`` with two corners on level ``i`` and the third on the level
-    next to it (a TIN edge across a crest or valley bottom). A third corner further away is a
-    sliver along the data edge that spans levels with no contour between: its heights say
-    nothing of the crest (a point there stood 2 m from a contour three levels down)."""
+def two_corner(tin: Tin, t: np.ndarray, i) -> np.ndarray:
+    """(k,) bool: triangles ``t`` with two corners on level ``i`` (one for all, or (k,) each
+    its own) and the third on the level next to it (a TIN edge across a crest or valley
+    bottom). A third corner further away is a sliver along the data edge that spans levels with
+    no contour between: its heights say nothing of the crest (a point there stood 2 m from a
+    contour three levels down)."""
+    i = np.asarray(i)
     lv = tin.vertex_level[tin.delaunay.simplices[t]]
-    on = (lv == i).sum(axis=1)
+    on = (lv == i[..., None]).sum(axis=1)
     third = lv.sum(axis=1) - 2 * i
     return (on == 2) & (np.abs(third - i) == 1)
 
 
 def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: float = CAP,
                  side_from: str = SIDE_SIGHT, step: float | None = None, counted=None):
-    """The heighted skeleton points of one level (SPEC §16).
+    """The heighted skeleton points of one level (SPEC §16): :func:`skeleton_points` of level
+    ``i``'s Voronoi vertices (:func:`level_vertices`, sampled every ``step``, default
+    :func:`medial_step`).
 
-    The skeleton vertices of level *z* = ``levels[i]`` are the Voronoi vertices of its contours
+    Returns
+    -------
+    (SkeletonPoints, candidates: Voronoi vertices in flat or two-corner triangles,
+    vertices: Voronoi vertices inside the TIN)
+    """
+    found = level_vertices(tin, i, medial_step(tin.xy, tin.segments) if step is None else step)
+    pts, n_candidates, n_vertices = skeleton_points(tin, [(i, found)], levels, faces, cap, side_from, counted)
+    return pts, n_candidates, int(n_vertices[0])
+
+
+def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces: np.ndarray, cap: float = CAP,
+                    side_from: str = SIDE_SIGHT, counted=None):
+    """The heighted skeleton points of several levels at once (SPEC §16), every step over all
+    of their Voronoi vertices together (one walk of all their rays, not one a level).
+
+    The skeleton vertices of level *z* are the Voronoi vertices of its contours
     (:func:`level_vertices`); those in a flat triangle of the level, or in one with two corners
     on it (a TIN edge across the crest), get h(v) = z + s·Δ·min(c, r/d), and the radii of their
     empty circles a point each (see the module's notes).
@@ -280,52 +299,73 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     Parameters
     ----------
     tin : the all-levels TIN of the contour vertices, made with level indices and segments
-    i : the level's index in ``levels`` (ascending elevations of all levels)
+    found : ``(i, level_vertices(tin, i, step))`` for each level worked: ``i`` its index in
+        ``levels`` (ascending elevations of all levels)
     faces : :func:`face_sides` of ``tin`` (the landform of a flat triangle's face)
     cap : c, the largest r/d used
     side_from : one of :data:`SIDES`
-    step : the sampling of :func:`level_vertices` (default :func:`medial_step`)
     counted : which centres (k, 2) -> (k,) bool the two counts count (default: all)
 
     Returns
     -------
-    (SkeletonPoints, candidates: Voronoi vertices in flat or two-corner triangles,
-    vertices: Voronoi vertices inside the TIN)
+    points : SkeletonPoints, level by level in the order of ``found``, each level's skeleton
+        vertices before the points on their radii
+    candidates : int, Voronoi vertices in flat or two-corner triangles
+    vertices : (len(found),) int, each level's Voronoi vertices inside the TIN
     """
     empty = SkeletonPoints.concat([])
-    z = float(levels[i])
-    centres, radii, corners, samples, host = level_vertices(
-        tin, i, medial_step(tin.xy, tin.segments) if step is None else step)
-    if len(centres) == 0:
-        return empty, 0, 0
-    z_below = float(levels[i - 1]) if i > 0 else -math.inf
-    z_above = float(levels[i + 1]) if i + 1 < len(levels) else math.inf
+    n_found = len(found)
+    sizes = np.array([len(f[1][0]) for f in found], dtype=np.int64)
+    n_vertices = np.zeros(n_found, dtype=np.int64)
+    if sizes.sum() == 0:
+        return empty, 0, n_vertices
+    # every level's centres in one array; corners index the samples of all levels
+    offsets = np.concatenate([[0], np.cumsum([len(f[1][3]) for f in found])])
+    centres = np.concatenate([f[1][0] for f in found])
+    radii = np.concatenate([f[1][1] for f in found])
+    corners = np.concatenate([f[1][2] + offsets[j] for j, f in enumerate(found)])
+    samples = np.concatenate([f[1][3] for f in found])
+    host = np.concatenate([f[1][4] for f in found])
+    which = np.repeat(np.arange(n_found), sizes)              # the centre's place in ``found``
+    index = np.array([f[0] for f in found], dtype=np.int64)
+    below = np.array([levels[i - 1] if i > 0 else -math.inf for i in index], dtype=float)
+    above = np.array([levels[i + 1] if i + 1 < len(levels) else math.inf for i in index], dtype=float)
     simplex, _ = tin.locate(centres)        # from the nearest TIN vertex: shorter walks than from a sample
     inside = (simplex >= 0) & (radii > 0)
-    n_vertices = int(inside.sum()) if counted is None else int(counted(centres[inside]).sum())
+    counts = inside if counted is None else inside & _counted(counted, centres, inside)
+    n_vertices = np.bincount(which[counts], minlength=n_found)
+    lev = index[which]
     t = np.where(inside, simplex, 0)
-    flat = inside & (tin.level[t] == i)
-    two = inside & ~flat & two_corner(tin, t, i)
+    flat = inside & (tin.level[t] == lev)
+    two = inside & ~flat & two_corner(tin, t, lev)
     take = np.flatnonzero(flat | two)
     if len(take) == 0:
         return empty, 0, n_vertices
-    v, r, corners, t, bridge = centres[take], radii[take], corners[take], t[take], two[take]
+    v, r, corners, t, bridge, which = centres[take], radii[take], corners[take], t[take], two[take], which[take]
     n_candidates = len(take) if counted is None else int(counted(v).sum())
+    lev, z, z_below, z_above = index[which], levels[index[which]].astype(float), below[which], above[which]
     # the landform: the face's side in a flat triangle, the third corner's in a two-corner one
     third = tin.z[tin.delaunay.simplices[t]].sum(axis=1) - 2.0 * z
     landform = np.where(bridge, np.sign(third - z), faces[t]).astype(np.int8)
-    sight = sight_sides(v, tin, z, z_below, z_above) if side_from == SIDE_SIGHT else np.zeros(len(v), dtype=np.int8)
+    sight = np.zeros(len(v), dtype=np.int8)
     if side_from == SIDE_SIGHT:
+        starts = np.searchsorted(which, np.arange(n_found + 1))
+        for j in range(n_found):            # the contours of each level (a k-d tree query and crossings a level)
+            a, b = starts[j], starts[j + 1]
+            if b > a:
+                sight[a:b] = sight_sides(v[a:b], tin, float(levels[index[j]]), below[j], above[j])
         # two independent sides that disagree: no height (a wrong side costs up to 1.6 Δ where
         # the flat TIN is off by less than Δ, so the worst cell does not get worse)
         agree = (sight == 0) | (landform == 0) | (sight == landform)
-        v, r, corners, t, bridge, landform, sight = (x[agree] for x in (v, r, corners, t, bridge, landform, sight))
+        v, r, corners, t, bridge, landform, sight, which, lev, z, z_below, z_above = (
+            x[agree] for x in (v, r, corners, t, bridge, landform, sight, which, lev, z, z_below, z_above))
     # the slope outside the contour, continued inward from each corner of v's empty circle
     # (the samples on it): q = r/d of each, the point takes the mean of the largest and the
-    # smallest (both sides of a crest count once)
+    # smallest (both sides of a crest count once); the rays of all levels walk at once
     p = samples[corners.ravel()]
     rr = np.repeat(r, 3)
-    reach, up_i = ray_crossings(tin, p, (p - np.repeat(v, 3, axis=0)) / rr[:, None], rr, z, z_below, z_above)
+    reach, up_i = ray_crossings(tin, p, (p - np.repeat(v, 3, axis=0)) / rr[:, None], rr, np.repeat(z, 3),
+                                np.repeat(z_below, 3), np.repeat(z_above, 3), tin.star[host[corners.ravel()]])
     got = (np.isfinite(reach) & (reach > 0)).reshape(-1, 3)
     q = np.where(got.ravel(), rr / np.where(got.ravel(), reach, 1.0), 0.0).reshape(-1, 3)
     hit = got.any(axis=1)
@@ -346,12 +386,14 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     # beyond the highest or lowest level the data say how far the terrain goes only inside a
     # ring of the level (a hilltop, a pit bottom: the terrain turns there); elsewhere (between
     # a line and the data edge) it may go on rising or falling beyond the data: no point
-    beyond = keep & (((side > 0) & (not math.isfinite(z_above))) | ((side < 0) & (not math.isfinite(z_below))))
-    if beyond.any():
-        keep[beyond] = inside_rings(v[beyond], tin, z)
-    above, below = z_above - z, z - z_below
-    interval = np.where(side > 0, above if math.isfinite(above) else below,
-                        below if math.isfinite(below) else above)
+    beyond = keep & (((side > 0) & ~np.isfinite(z_above)) | ((side < 0) & ~np.isfinite(z_below)))
+    for j in np.unique(which[beyond]):      # the highest and the lowest level
+        b = np.flatnonzero(beyond & (which == j))
+        keep[b] = inside_rings(v[b], tin, float(levels[index[j]]))
+    with np.errstate(invalid="ignore"):
+        above_z, below_z = z_above - z, z - z_below
+    interval = np.where(side > 0, np.where(np.isfinite(above_z), above_z, below_z),
+                        np.where(np.isfinite(below_z), below_z, above_z))
     keep &= np.isfinite(interval)                         # a single level: no interval
     q_v = np.where(np.isfinite(d), r / np.where(np.isfinite(d), d, 1.0), 0.0)
     h = z + side * np.where(keep, interval, 0.0) * np.minimum(cap, q_v)
@@ -361,11 +403,10 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     if bridge.any():
         b = np.flatnonzero(bridge & keep)
         th = tin.locate(v[b], t[b])[1]
-        tol = 1e-9 * max(1.0, abs(z))
-        keep[b] = ((th - z) * side[b] > tol) & ((h[b] - th) * side[b] > BRIDGE_LIFT * interval[b])
-    cols = (v, h, side, r, d, interval, landform, slope, sight, bridge)
-    out = SkeletonPoints(*(x[keep] for x in cols[:2]), np.full(int(keep.sum()), i, dtype=np.int64),
-                         *(x[keep] for x in cols[2:]))
+        tol = 1e-9 * np.maximum(1.0, np.abs(z[b]))
+        keep[b] = ((th - z[b]) * side[b] > tol) & ((h[b] - th) * side[b] > BRIDGE_LIFT * interval[b])
+    cols = (v, h, lev, side, r, d, interval, landform, slope, sight, bridge)
+    out = SkeletonPoints(*(x[keep] for x in cols))
     # the points on the radii: the TIN from v to the contour is linear, but the slope continued
     # inward from each corner (its own r/d, capped) bends where the cap takes over, and gives
     # each side of a crest its own slope; only where the TIN is flat (or has two corners) on
@@ -373,19 +414,30 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
     ray = np.flatnonzero((keep[:, None] & got).ravel())
     j = ray // 3
     m = p[ray] + RADIUS_POINT * (v[j] - p[ray])
-    h_m = z + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q.ravel()[ray])
+    h_m = z[j] + side[j] * interval[j] * np.minimum(cap, RADIUS_POINT * q.ravel()[ray])
     # a point on the straight line from p to v adds nothing but triangles
-    bends = np.abs(h_m - (z + RADIUS_POINT * (h[j] - z))) > RADIAL_BEND * interval[j]
+    bends = np.abs(h_m - (z[j] + RADIUS_POINT * (h[j] - z[j]))) > RADIAL_BEND * interval[j]
     j, ray, m, h_m = j[bends], ray[bends], m[bends], h_m[bends]
     s_m = tin.locate(m, t[j])[0]
     good = s_m >= 0
     s_ok = s_m[good]
-    good[good] = (tin.level[s_ok] == i) | two_corner(tin, s_ok, i)
+    good[good] = (tin.level[s_ok] == lev[j][good]) | two_corner(tin, s_ok, lev[j][good])
     j, ray = j[good], ray[good]
-    radial = SkeletonPoints(m[good], h_m[good], np.full(len(j), i, dtype=np.int64), side[j], RADIUS_POINT * r[j],
+    radial = SkeletonPoints(m[good], h_m[good], lev[j], side[j], RADIUS_POINT * r[j],
                             r[j] / q.ravel()[ray], interval[j], landform[j], slope[j], sight[j], bridge[j],
                             np.ones(len(j), dtype=bool))
-    return SkeletonPoints.concat([out, radial]), n_candidates, n_vertices
+    both = SkeletonPoints.concat([out, radial])
+    # level by level, each level's skeleton vertices before its radii's points (the order in
+    # which one level at a time gives them: the first of coincident points is the one kept)
+    order = np.lexsort((both.radial, np.concatenate([which[keep], which[j]])))
+    return both.take(order), n_candidates, n_vertices
+
+
+def _counted(counted, centres: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """``counted`` of the centres inside (False elsewhere)."""
+    out = np.zeros(len(centres), dtype=bool)
+    out[inside] = counted(centres[inside])
+    return out
 
 
 def keep_bridges(points: "SkeletonPoints", tin: "Tin", levels: np.ndarray) -> np.ndarray:

@@ -102,21 +102,34 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
     return np.bincount(key // n_seg, minlength=k)
 
 
-def _reached(z_below: float, z_above: float):
-    """The heights at which a ray has reached the level above and below (a relative 1e-9
+def _reached(z_below: np.ndarray, z_above: np.ndarray):
+    """The heights (k,) at which a ray has reached the level above and below (a relative 1e-9
     short of them; ±inf where there is no such level)."""
-    hi = z_above - 1e-9 * max(1.0, abs(z_above)) if math.isfinite(z_above) else math.inf
-    lo = z_below + 1e-9 * max(1.0, abs(z_below)) if math.isfinite(z_below) else -math.inf
+    with np.errstate(invalid="ignore"):
+        hi = np.where(np.isfinite(z_above), z_above - 1e-9 * np.maximum(1.0, np.abs(z_above)), np.inf)
+        lo = np.where(np.isfinite(z_below), z_below + 1e-9 * np.maximum(1.0, np.abs(z_below)), -np.inf)
     return hi, lo
 
 
+def _near_fraction(h: np.ndarray, z: np.ndarray, z_next: np.ndarray) -> np.ndarray:
+    """How far (k,) heights ``h`` have gone from level ``z`` toward ``z_next`` (a share of the
+    interval; 0 where there is no such level)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(np.isfinite(z_next), (h - z) / (z_next - z), 0.0)
+
+
+def _levels(k: int, z, z_below, z_above):
+    """The level and its neighbours as (k,) float arrays (a scalar: the same for every ray)."""
+    return tuple(np.broadcast_to(np.asarray(v, dtype=float), (k,)) for v in (z, z_below, z_above))
+
+
 def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.ndarray,
-                  z: float, z_below: float, z_above: float):
+                  z, z_below, z_above, near: np.ndarray | None = None):
     """Distance along rays to where the TIN's height first reaches the next level.
 
-    Each ray walks across the TIN's triangles, edge to edge (all rays a step at once); in each
-    triangle the height is linear along the ray, so where it reaches the level above or below
-    is solved exactly.
+    Each ray walks across the TIN's triangles, edge to edge (all rays a step at once, the rays
+    of every level in one walk); in each triangle the height is linear along the ray, so where
+    it reaches the level above or below is solved exactly.
 
     Parameters
     ----------
@@ -124,7 +137,10 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
     start : (k, 2) ray origins (points on the contour of level z)
     direction : (k, 2) unit directions
     scale : (k,) lengths; a ray ends at RAY_END·scale
-    z, z_below, z_above : the level and its neighbours (±inf where there is none)
+    z, z_below, z_above : each ray's level and its neighbours (±inf where there is none):
+        (k,) arrays, or one level for all
+    near : (k,) a TIN triangle near each start (of its contour vertex), where locating it
+        begins (-1 or None: from the nearest TIN vertex)
 
     Returns
     -------
@@ -139,13 +155,14 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
     if k == 0:
         return reach, up
     vxy, simplices, neighbours, heights = tin.xy, tin.delaunay.simplices, tin.delaunay.neighbors, tin.z
+    z, z_below, z_above = _levels(k, z, z_below, z_above)
     hi_t, lo_t = _reached(z_below, z_above)
     limit = RAY_END * scale
     eps = 1e-7 * scale
-    cur = tin.locate(start + eps[:, None] * direction)[0]
+    cur = tin.locate(start + eps[:, None] * direction, near)[0]
     alive = np.flatnonzero(cur >= 0)
     s_in = np.zeros(k)
-    near = 1.0 - 2.0 ** -(RAY_REFINE - 3)
+    got_there = 1.0 - 2.0 ** -(RAY_REFINE - 3)
     stuck = np.zeros(k, dtype=bool)
     # a ray along an edge (a zero rate) or in a zero-area sliver divides by zero: its step is inf
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -175,8 +192,8 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
             g = (dl * zc).sum(axis=1)
             s_a = s_in[alive]
             s_end = np.minimum(s_out, limit[alive])
-            s_hi = np.where(g > 0, (hi_t - h0) / g, np.inf)
-            s_lo = np.where(g < 0, (lo_t - h0) / g, np.inf)
+            s_hi = np.where(g > 0, (hi_t[alive] - h0) / g, np.inf)
+            s_lo = np.where(g < 0, (lo_t[alive] - h0) / g, np.inf)
             s_hi = np.maximum(s_hi, s_a)
             s_lo = np.maximum(s_lo, s_a)
             hit_hi = s_hi <= s_end
@@ -194,24 +211,25 @@ def ray_crossings(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.
                 # the ray leaves the TIN: the next level if it got (almost) there (the hull is the
                 # last contour of a slope)
                 he = h0[leave] + g[leave] * s_out[leave]
-                f_up = (he - z) / (z_above - z) if math.isfinite(z_above) else np.zeros(len(he))
-                f_dn = (z - he) / (z - z_below) if math.isfinite(z_below) else np.zeros(len(he))
-                got = (f_up >= near) | (f_dn >= near)
                 r_l = alive[leave]
+                f_up = _near_fraction(he, z[r_l], z_above[r_l])
+                f_dn = _near_fraction(he, z[r_l], z_below[r_l])
+                got = (f_up >= got_there) | (f_dn >= got_there)
                 reach[r_l[got]] = s_out[leave][got]
-                up[r_l[got]] = f_up[got] >= near
+                up[r_l[got]] = f_up[got] >= got_there
             go = ~done & (nxt >= 0)
             cur[alive[go]] = nxt[go]
             s_in[alive[go]] = s_out[go]
             alive = alive[go]
     if stuck.any():                  # through a vertex into a sliver: march those
         idx = np.flatnonzero(stuck)
-        reach[idx], up[idx] = _ray_march(tin, start[idx], direction[idx], scale[idx], z, z_below, z_above)
+        reach[idx], up[idx] = _ray_march(tin, start[idx], direction[idx], scale[idx], z[idx], z_below[idx],
+                                         z_above[idx])
     return reach, up
 
 
 def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.ndarray,
-                  z: float, z_below: float, z_above: float):
+               z: np.ndarray, z_below: np.ndarray, z_above: np.ndarray):
     """:func:`ray_crossings` by marching: samples along each ray, geometric from RAY_START·scale
     to RAY_END·scale, and a bisection between the last two (for the few rays the edge-to-edge
     walk cannot follow: through a vertex into a sliver).
@@ -222,7 +240,7 @@ def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.nda
     start : (k, 2) ray origins (points on the contour of level z)
     direction : (k, 2) unit directions
     scale : (k,) lengths; the ray is sampled from RAY_START·scale to RAY_END·scale
-    z, z_below, z_above : the level and its neighbours (±inf where there is none)
+    z, z_below, z_above : (k,) each ray's level and its neighbours (±inf where there is none)
 
     Returns
     -------
@@ -249,8 +267,8 @@ def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.nda
         t = scale[alive] * f
         s, h = tin.walk_from(start[alive] + t[:, None] * direction[alive], cur[alive])
         inside = s >= 0
-        hi = inside & (h >= hi_t)
-        lo = inside & (h <= lo_t)
+        hi = inside & (h >= hi_t[alive])
+        lo = inside & (h <= lo_t[alive])
         done = hi | lo | ~inside
         rows_hit.append(alive[done])
         t_hit.append(t[done])
@@ -264,13 +282,14 @@ def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.nda
     exit_ = np.concatenate(exits) if exits else np.zeros(0, dtype=bool)
     a = np.where(b > scale[rows] * frac[0] * (1 + 1e-9), b / RAY_RATIO, 0.0)
     s0, d0, tri0 = start[rows], direction[rows], cur[rows]
+    hi_r, lo_r = hi_t[rows], lo_t[rows]
     # bisection between the last sample before the event and the first after it
     for _ in range(RAY_REFINE):
         m = 0.5 * (a + b)
         s, h = tin.walk_from(s0 + m[:, None] * d0, tri0)
         inside = s >= 0
-        reached = ~inside | np.where(going_up, h >= hi_t, h <= lo_t)
-        reached |= exit_ & inside & ((h >= hi_t) | (h <= lo_t))
+        reached = ~inside | np.where(going_up, h >= hi_r, h <= lo_r)
+        reached |= exit_ & inside & ((h >= hi_r) | (h <= lo_r))
         b = np.where(reached, m, b)
         a = np.where(reached, a, m)
         tri0 = np.where(inside & ~reached, s, tri0)
@@ -278,9 +297,9 @@ def _ray_march(tin: Tin, start: np.ndarray, direction: np.ndarray, scale: np.nda
     # contour of a slope is the hull
     if exit_.any():
         _, h = tin.walk_from(s0 + a[:, None] * d0, tri0)
-        h = np.where(np.isfinite(h), h, z)
-        frac_up = (h - z) / (z_above - z) if math.isfinite(z_above) else np.zeros(len(h))
-        frac_dn = (z - h) / (z - z_below) if math.isfinite(z_below) else np.zeros(len(h))
+        h = np.where(np.isfinite(h), h, z[rows])
+        frac_up = _near_fraction(h, z[rows], z_above[rows])
+        frac_dn = _near_fraction(h, z[rows], z_below[rows])
         near = 1.0 - 2.0 ** -(RAY_REFINE - 3)
         going_up = np.where(exit_, frac_up >= near, going_up)
         keep = ~exit_ | (frac_up >= near) | (frac_dn >= near)

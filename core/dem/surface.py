@@ -17,7 +17,17 @@ from scipy.spatial import cKDTree
 from ..domain import in_domain
 from ..geometry import cluster, cross2, hull_vertices, in_convex_polygon
 from ..model import Cancelled, ContourLayer, InputError, Params, non_negative_number
-from .points import CAP, SIDE_SIGHT, SIDES, SkeletonPoints, face_sides, keep_bridges, level_points, medial_step
+from .points import (
+    CAP,
+    SIDE_SIGHT,
+    SIDES,
+    SkeletonPoints,
+    face_sides,
+    keep_bridges,
+    level_vertices,
+    medial_step,
+    skeleton_points,
+)
 from .profile import PROFILE_CUBIC, PROFILE_LINEAR, PROFILES, band_profile, profile_heights
 from .tin import Tin, contour_vertices, insert_points, make_tin
 
@@ -27,6 +37,10 @@ WHOLE_VERTICES = 700_000
 #: a larger input is worked in bands of about this many contour vertices, each band's TINs made
 #: anew within its margin (about 2.2 KB a band's contour vertex)
 BAND_VERTICES = 400_000
+#: the levels' skeleton points are worked in groups of levels of about this many Voronoi
+#: vertices, each group's walks (locating them, their rays) at once: fewer, longer numpy steps
+#: than one walk a level, in memory that follows the group
+GROUP_VERTICES = 1 << 18
 
 
 @dataclass(frozen=True)
@@ -264,18 +278,25 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
             continue
         faces = face_sides(base)
         here = np.unique(base.vertex_level[base.vertex_level >= 0])
+        found, size = [], 0
         for j, i in enumerate(here):
             check()
-            pts, n_cand, n_vert = level_points(base, int(i), levels, faces, cap, side, step,
-                                               None if bands is None else (lambda c, k=k: mine(c[:, 1], k)))
-            seen[i] |= n_vert > 0
+            found.append((int(i), level_vertices(base, int(i), step)))
+            size += len(found[-1][1][0])
+            if size < GROUP_VERTICES and j + 1 < len(here):
+                continue
+            # the levels gathered so far, their points at once
+            pts, n_cand, n_vert = skeleton_points(base, found, levels, faces, cap, side,
+                                                  None if bands is None else (lambda c, k=k: mine(c[:, 1], k)))
+            seen[[i for i, _ in found]] |= n_vert > 0
             if len(pts):
                 pts = pts.take(mine(pts.xy[:, 1], k))
             if domain is not None and len(pts):
                 pts = pts.take(in_domain(pts.xy, plan.domain))
             n_candidates += n_cand
-            n_vertices += n_vert
+            n_vertices += int(n_vert.sum())
             pieces.append(pts)
+            found, size = [], 0
             if progress:
                 progress((k + (j + 1) / len(here)) / n_bands,
                          f"level {levels[i]:g}" + (f", band {k + 1}/{n_bands}" if bands is not None else ""))

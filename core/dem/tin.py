@@ -82,12 +82,12 @@ class Tin:
         tri = d.simplices
         nb = d.neighbors
         if start is None:
-            cur = self._star[self._tree.query(pts)[1]]
+            cur = self.star[self._tree.query(pts)[1]]
         else:
             cur = np.asarray(start, dtype=np.int64).copy()
             none = np.flatnonzero(cur < 0)
             if len(none):
-                cur[none] = self._star[self._tree.query(pts[none])[1]]
+                cur[none] = self.star[self._tree.query(pts[none])[1]]
         cur, lam = walk_triangles(vertices, tri, nb, pts, cur)
         # a walk stuck at the hull in a sliver triangle has huge barycentrics (a 1e12 m
         # extrapolation): clamp to the triangle, so the height stays between its corners
@@ -108,7 +108,7 @@ class Tin:
         return tree
 
     @property
-    def _star(self) -> np.ndarray:
+    def star(self) -> np.ndarray:
         """A triangle of each vertex."""
         star = self.__dict__.get("_star_cache")
         if star is None:
@@ -301,7 +301,7 @@ def _fill(tin: Tin, xy: np.ndarray, cavity: np.ndarray, host: np.ndarray):
     tri, own = np.concatenate(tris), np.concatenate(owner)
     # where each local triangle's centroid lies in the old TIN: start from a triangle of one corner
     first = tri[:, 0]
-    start = np.where(first < n_old, tin._star[np.minimum(first, n_old - 1)], host[np.maximum(first - n_old, 0)])
+    start = np.where(first < n_old, tin.star[np.minimum(first, n_old - 1)], host[np.maximum(first - n_old, 0)])
     all_xy = np.concatenate([tin.xy, xy])
     centroid = all_xy[tri].mean(axis=1)
     inside, lam = walk_triangles(tin.xy, s, nb, centroid, start)
