@@ -3,6 +3,7 @@ distances on a plane, and two hills whose crests lie on different levels."""
 import math
 
 import numpy as np
+import pytest
 from test_dem import DELTA, INNER, SPACING, stadium
 
 from terrain_skeleton.core import build_layers
@@ -113,3 +114,26 @@ def test_the_surface_is_the_same_level_by_level_and_in_one_group(monkeypatch):
         heights.append(surf.heights(g))
     assert np.isfinite(heights[0]).sum() > 1000
     np.testing.assert_array_equal(heights[0], heights[1])
+
+
+@pytest.mark.parametrize("shape", ["square", "long strip"])
+def test_walks_from_the_start_table_find_scipys_triangles(shape):
+    """Points located from the start table's triangles (a cell's nearest vertex) land in the
+    triangle qhull finds, inside the hull and beyond it, on a square and on a strip 1000 times
+    longer than wide (whose cells the strip's length bounds)."""
+    rng = np.random.default_rng(6)
+    stretch = np.array([1.0, 1.0]) if shape == "square" else np.array([1000.0, 1.0])
+    xy = rng.uniform(0, 100, (3000, 2)) * stretch
+    tin = make_tin(xy, rng.uniform(0, 10, 3000))
+    q = rng.uniform(-10, 110, (20000, 2)) * stretch
+    start = tin.starts(q)
+    assert start.shape == (len(q),) and (start >= 0).all() and (start < len(tin.delaunay.simplices)).all()
+    # a cell's triangle has a corner near the point: within a few cells (the strip: its width)
+    corner = tin.xy[tin.delaunay.simplices[start]]
+    gap = np.hypot(*(corner - q[:, None, :]).transpose(2, 0, 1)).min(axis=1)
+    inside = tin.delaunay.find_simplex(q) >= 0
+    assert np.median(gap[inside]) < 5.0 * np.sqrt(100.0 * 100.0 * stretch.prod() / 3000)
+    s, h = tin.locate(q, start)
+    np.testing.assert_array_equal(s, tin.delaunay.find_simplex(q))
+    from scipy.interpolate import LinearNDInterpolator
+    np.testing.assert_allclose(h, LinearNDInterpolator(tin.delaunay, tin.z)(q), atol=1e-9, equal_nan=True)

@@ -330,7 +330,8 @@ def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces:
     index = np.array([f[0] for f in found], dtype=np.int64)
     below = np.array([levels[i - 1] if i > 0 else -math.inf for i in index], dtype=float)
     above = np.array([levels[i + 1] if i + 1 < len(levels) else math.inf for i in index], dtype=float)
-    simplex, _ = tin.locate(centres)        # from the nearest TIN vertex: shorter walks than from a sample
+    # from the start table: walks as short as from the nearest TIN vertex, shorter than from a sample
+    simplex, _ = tin.locate(centres, tin.starts(centres))
     inside = (simplex >= 0) & (radii > 0)
     counts = inside if counted is None else inside & _counted(counted, centres, inside)
     n_vertices = np.bincount(which[counts], minlength=n_found)

@@ -146,7 +146,9 @@ class Surface:
         kept = self.__dict__.get("_band_cache")
         if kept is not None and kept[0] == k:
             return kept[1]
+        # the band before (and the profile made on its TIN) gives way before the next is made
         object.__setattr__(self, "_band_cache", None)
+        object.__setattr__(self, "_profile_cache", None)
         xy, z, lev = self.vertices
         near, at = self.bands.near(xy[:, 1], k, vertices=True), self.bands.near(self.points.xy[:, 1], k)
         tin = make_tin(np.concatenate([xy[near], self.points.xy[at]]), np.concatenate([z[near], self.points.z[at]]),

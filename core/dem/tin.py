@@ -22,6 +22,9 @@ from .triangulation import Triangulation, delaunay, edge_twins
 
 #: most grid cells (or ray samples) evaluated at once
 CHUNK = 1 << 20
+#: :meth:`Tin.locate`'s walks start from a table of cells over the TIN, about this many TIN
+#: vertices a cell, each cell holding a triangle of the vertex nearest its centre
+START_CELL_VERTICES = 4
 
 
 @dataclass(frozen=True)
@@ -45,7 +48,8 @@ class Tin:
 
         Points outside the convex hull are found by a wedge search; the others by a visibility
         walk, all points stepping at once, from ``start`` (a triangle near each point, -1 for
-        none) or else from a triangle of the point's nearest TIN vertex.
+        none) or else from a triangle of the point's nearest TIN vertex. A point on an edge
+        (or a vertex) is in either triangle: which one depends on where its walk starts.
         """
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         simplex = np.full(len(xy), -1, dtype=np.int64)
@@ -106,6 +110,32 @@ class Tin:
             tree = cKDTree(self.delaunay.points)
             object.__setattr__(self, "_tree_cache", tree)
         return tree
+
+    def starts(self, pts: np.ndarray) -> np.ndarray:
+        """(k,) a triangle near each of ``pts`` (k, 2) where a walk to it can start: the start
+        table's for the point's cell (points beyond the TIN's box: for the nearest cell).
+
+        The table (made once, kept with the TIN) covers the box of the TIN's vertices with
+        square cells of about :data:`START_CELL_VERTICES` vertices each and holds, for each
+        cell, a triangle of the vertex nearest its centre: a walk from it (``locate(pts,
+        tin.starts(pts))``) is as short as one from the point's own nearest vertex, without a
+        k-d tree query a point."""
+        kept = self.__dict__.get("_start_cache")
+        if kept is None:
+            xy = self.delaunay.points
+            lo, span = xy.min(axis=0), np.ptp(xy, axis=0)
+            cell = max(float(np.sqrt(span[0] * span[1] * START_CELL_VERTICES / len(xy))),
+                       float(span.max()) / len(xy), 1e-300)
+            nx, ny = (np.floor(span / cell).astype(np.int64) + 1).tolist()
+            cx, cy = np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * cell, lo[1] + (np.arange(ny) + 0.5) * cell)
+            table = self.star[self._tree.query(np.column_stack([cx.ravel(), cy.ravel()]))[1]]
+            kept = (lo, cell, nx, ny, table)
+            object.__setattr__(self, "_start_cache", kept)
+        lo, cell, nx, ny, table = kept
+        ij = np.nan_to_num(np.floor((np.asarray(pts, dtype=float).reshape(-1, 2) - lo) / cell))
+        ix = np.clip(ij[:, 0], 0, nx - 1).astype(np.int64)
+        iy = np.clip(ij[:, 1], 0, ny - 1).astype(np.int64)
+        return table[iy * nx + ix]
 
     @property
     def star(self) -> np.ndarray:
