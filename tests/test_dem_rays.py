@@ -137,3 +137,26 @@ def test_walks_from_the_start_table_find_scipys_triangles(shape):
     np.testing.assert_array_equal(s, tin.delaunay.find_simplex(q))
     from scipy.interpolate import LinearNDInterpolator
     np.testing.assert_allclose(h, LinearNDInterpolator(tin.delaunay, tin.z)(q), atol=1e-9, equal_nan=True)
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 1 << 16])
+def test_crossing_counts_in_chunks_against_brute_force(chunk, monkeypatch):
+    """The crossings counted a chunk of query pieces at a time (one piece, a few, all at once)
+    against every query tested with every segment, long walls (cut into pieces) among them."""
+    from terrain_skeleton.core.dem import rays
+    monkeypatch.setattr(rays, "CROSSING_PIECES", chunk)
+    rng = np.random.default_rng(8)
+    sa = rng.uniform(0, 100, (300, 2))
+    sb = sa + rng.uniform(-8, 8, (300, 2))
+    sb[:5] = sa[:5] + rng.uniform(-300, 300, (5, 2))
+    a = rng.uniform(0, 100, (400, 2))
+    b = a + rng.uniform(-60, 60, (400, 2))
+
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
+    hit = ((cross(p2 - p1, p3 - p1) * cross(p2 - p1, p4 - p1) < 0)
+           & (cross(p4 - p3, p1 - p3) * cross(p4 - p3, p2 - p3) < 0))
+    assert hit.sum(axis=1).max() >= 3 and hit[:, :5].sum() >= 20
+    assert np.array_equal(rays.crossing_counts(a, b, sa, sb), hit.sum(axis=1))

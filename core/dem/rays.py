@@ -13,6 +13,10 @@ from .tin import Tin
 RAY_START, RAY_END, RAY_RATIO = 0.02, 50.0, 1.3
 #: bisection steps that refine the crossing found between two ray samples
 RAY_REFINE = 10
+#: :func:`crossing_counts` pairs the queries' pieces with the segments about this many pieces at
+#: a time: the pairs' memory follows a chunk, not the call (long lines of sight across dense
+#: contours took 1.4 GB at once on Big Tujunga contoured every 5 m)
+CROSSING_PIECES = 1 << 16
 
 
 def open_end_walls(xy: np.ndarray, seg: np.ndarray, hull: np.ndarray):
@@ -54,7 +58,8 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
 
     Queries are cut into pieces no longer than the longest indexed segment L; a piece can
     cross only segments whose midpoint is within L of its own (k-d tree pairs), which get the
-    exact orientation test; a segment crossed by several pieces of one query counts once.
+    exact orientation test; a segment crossed by several pieces of one query counts once. The
+    queries are paired in chunks of about :data:`CROSSING_PIECES` pieces.
     """
     k = len(a)
     if k == 0 or len(sa) == 0:
@@ -80,10 +85,25 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
     h = max(float(slen.max()), 1e-12)
     qlen = np.hypot(*(b - a).T)
     pieces = np.maximum(1, np.ceil(qlen / h).astype(np.int64))
+    n_seg = int(seg_of[-1]) + 1 if seg_of is not None else len(sa)
+    segments = cKDTree(0.5 * (sa + sb))
+    ends = np.searchsorted(np.cumsum(pieces), np.arange(CROSSING_PIECES, int(pieces.sum()), CROSSING_PIECES))
+    bounds = np.unique(np.concatenate([[0], ends, [k]]))
+    counts = np.zeros(k, dtype=np.int64)
+    for q0, q1 in zip(bounds[:-1], bounds[1:]):
+        counts[q0:q1] = _crossings(a[q0:q1], b[q0:q1], pieces[q0:q1], sa, sb, segments, h, seg_of, n_seg)
+    return counts
+
+
+def _crossings(a, b, pieces, sa, sb, segments: cKDTree, h: float, seg_of, n_seg: int) -> np.ndarray:
+    """:func:`crossing_counts` of queries a-b cut into ``pieces`` each, against the segments
+    sa-sb (their midpoints in ``segments``, no longer than ``h``; ``seg_of``: the segment each
+    piece of a cut one is, None: none cut)."""
+    k = len(a)
     owner = np.repeat(np.arange(k), pieces)
     rel = np.arange(len(owner)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
     mid = a[owner] + ((rel + 0.5) / pieces[owner])[:, None] * (b - a)[owner]
-    dm = cKDTree(mid).sparse_distance_matrix(cKDTree(0.5 * (sa + sb)), h, output_type="ndarray")
+    dm = cKDTree(mid).sparse_distance_matrix(segments, h, output_type="ndarray")
     qi, sj = owner[dm["i"]], dm["j"]
     p1, p2, p3, p4 = a[qi], b[qi], sa[sj], sb[sj]
     d12, d34 = p2 - p1, p4 - p3
@@ -97,7 +117,6 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
            & (cross(d34, p1 - p3) * cross(d34, p2 - p3) < 0))
     if seg_of is not None:
         sj = seg_of[sj]
-    n_seg = int(seg_of[-1]) + 1 if seg_of is not None else len(sa)
     key = np.unique(qi[hit] * n_seg + sj[hit])
     return np.bincount(key // n_seg, minlength=k)
 
