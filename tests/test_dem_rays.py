@@ -160,3 +160,39 @@ def test_crossing_counts_in_chunks_against_brute_force(chunk, monkeypatch):
            & (cross(p4 - p3, p1 - p3) * cross(p4 - p3, p2 - p3) < 0))
     assert hit.sum(axis=1).max() >= 3 and hit[:, :5].sum() >= 20
     assert np.array_equal(rays.crossing_counts(a, b, sa, sb), hit.sum(axis=1))
+
+
+def test_a_level_of_many_long_walls_does_not_pair_every_query_with_every_segment(monkeypatch):
+    """A tenth of the segments are walls 10 km long (open lines prolonged to the hull): they
+    are cut into pieces, so a short query meets only the pieces near it, and the counts stay
+    exact."""
+    from scipy.spatial import cKDTree
+
+    from terrain_skeleton.core.dem import rays
+    pairs = []
+
+    class Counting(cKDTree):
+        def sparse_distance_matrix(self, other, r, **kw):
+            out = super().sparse_distance_matrix(other, r, **kw)
+            pairs.append(len(out))
+            return out
+
+    monkeypatch.setattr(rays, "cKDTree", Counting)
+    rng = np.random.default_rng(9)
+    sa = rng.uniform(0, 1000, (400, 2))
+    sb = sa + rng.uniform(-8, 8, (400, 2))
+    angle = rng.uniform(0, 2 * np.pi, 40)
+    sb[:40] = sa[:40] + 10_000.0 * np.column_stack([np.cos(angle), np.sin(angle)])
+    a = rng.uniform(0, 1000, (300, 2))
+    b = a + rng.uniform(-20, 20, (300, 2))
+    counts = rays.crossing_counts(a, b, sa, sb)
+
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    p1, p2, p3, p4 = a[:, None], b[:, None], sa[None], sb[None]
+    hit = ((cross(p2 - p1, p3 - p1) * cross(p2 - p1, p4 - p1) < 0)
+           & (cross(p4 - p3, p1 - p3) * cross(p4 - p3, p2 - p3) < 0))
+    assert hit[:, :40].sum() >= 10
+    assert np.array_equal(counts, hit.sum(axis=1))
+    assert sum(pairs) < 0.05 * len(a) * len(sa)        # all against all: 120,000 pairs

@@ -13,9 +13,13 @@ from .tin import Tin
 RAY_START, RAY_END, RAY_RATIO = 0.02, 50.0, 1.3
 #: bisection steps that refine the crossing found between two ray samples
 RAY_REFINE = 10
+#: :func:`crossing_counts` cuts segments longer than this many times their median (or twice
+#: their 99th percentile, if less) into pieces: a level of 4,000 segments whose walls to the hull
+#: made the 99th percentile 6.9 km paired every query with every segment (1.4 GB at once, Big
+#: Tujunga contoured every 5 m)
+LONG_SEGMENT = 8.0
 #: :func:`crossing_counts` pairs the queries' pieces with the segments about this many pieces at
-#: a time: the pairs' memory follows a chunk, not the call (long lines of sight across dense
-#: contours took 1.4 GB at once on Big Tujunga contoured every 5 m)
+#: a time: the pairs' memory follows a chunk, not the call
 CROSSING_PIECES = 1 << 16
 
 
@@ -66,10 +70,11 @@ def crossing_counts(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarray
         return np.zeros(k, dtype=np.int64)
     slen = np.hypot(*(sb - sa).T)
     # a few long segments (open lines prolonged to the hull) would make every query piece
-    # long and pair it with everything: those beyond twice the 99th percentile are cut into
-    # pieces of that length (a query crosses one piece where it crosses the segment; the
-    # ends are half-open)
-    h = max(2.0 * float(np.percentile(slen, 99)), 1e-12)
+    # long and pair it with everything: those beyond twice the 99th percentile, or 8 times the
+    # median where more than 1 % are long (a level of few contours, many of them open), are
+    # cut into pieces of that length (a query crosses one piece where it crosses the segment;
+    # the ends are half-open)
+    h = max(min(2.0 * float(np.percentile(slen, 99)), LONG_SEGMENT * float(np.median(slen))), 1e-12)
     if slen.max() > h:
         cut = np.maximum(1, np.ceil(slen / h).astype(np.int64))
         seg_of = np.repeat(np.arange(len(sa)), cut)
