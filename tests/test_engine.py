@@ -85,8 +85,8 @@ def test_dask_local_cluster_gives_identical_output(demo, serial):
 def test_unreachable_scheduler_is_one_line(demo, monkeypatch):
     pytest.importorskip("distributed")
     from terrain_skeleton.core.model import InputError
-    from terrain_skeleton.core.skeleton import run as engine
-    monkeypatch.setattr(engine, "CONNECT_TIMEOUT", "1s")
+    from terrain_skeleton.core.skeleton import executors
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(InputError, match="Dask scheduler"):
         run_skeleton(ContoursSource(demo), Params(), Collect(), scheduler="tcp://127.0.0.1:9")
 
@@ -106,8 +106,8 @@ def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
     wait for ever without a word)."""
     distributed = pytest.importorskip("distributed")
     from terrain_skeleton.core.model import ClusterError
-    from terrain_skeleton.core.skeleton import run as engine
-    monkeypatch.setattr(engine, "WORKER_TIMEOUT", 2.0)
+    from terrain_skeleton.core.skeleton import executors
+    monkeypatch.setattr(executors, "WORKER_TIMEOUT", 2.0)
     said = []
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
                                   silence_logs=50) as cluster:
@@ -121,8 +121,8 @@ def test_cluster_without_workers_says_so_and_gives_up(demo, monkeypatch):
 def test_cli_cluster_without_workers_exit_1_one_line(tmp_path, capsys, monkeypatch):
     distributed = pytest.importorskip("distributed")
     from terrain_skeleton.core.cli.skeleton import main
-    from terrain_skeleton.core.skeleton import run as engine
-    monkeypatch.setattr(engine, "WORKER_TIMEOUT", 1.0)
+    from terrain_skeleton.core.skeleton import executors
+    monkeypatch.setattr(executors, "WORKER_TIMEOUT", 1.0)
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None,
                                   silence_logs=50) as cluster:
         address = cluster.scheduler_address
@@ -140,7 +140,7 @@ def test_lost_scheduler_is_one_line():
     import asyncio
     pytest.importorskip("distributed")
     from terrain_skeleton.core.model import ClusterError
-    from terrain_skeleton.core.skeleton.run import DaskExecutor
+    from terrain_skeleton.core.skeleton.executors import DaskExecutor
 
     class Gone:
         def __init__(self, exc):

@@ -12,12 +12,13 @@ level, not the dataset.
     report = run_skeleton(source, params, writer, workers=2)
 
 ``source`` is a :class:`LevelSource` (or anything with its attributes); ``writer`` has a
-``write(table)`` method (:class:`~.output.GeoPackageWriter`, the QGIS sinks).
+``write(table)`` method (:class:`~.output.GeoPackageWriter`, the QGIS sinks). Where a level is
+computed is :mod:`.executors`' business; with workers the structure lines are made in a
+process of their own (:class:`~..structure.StructureProcess`).
 """
 from __future__ import annotations
 
 import collections
-import concurrent.futures as cf
 import contextlib
 import dataclasses
 import os
@@ -28,196 +29,20 @@ import numpy as np
 
 from ..domain import Domain
 from ..io.tables import arc_table, branch_table, crust_table, node_table, sphere_table, structure_table
-from ..levels import Plan, plan_of
-from ..model import Arcs, Cancelled, ClusterError, ContourLayer, InputError, LayerResult, Params, Result, Spheres
+from ..levels import plan_of
+from ..model import Arcs, Cancelled, InputError, LayerResult, Params, Result, Spheres
 from ..report import LevelReport, RunReport, StageClock, add_seconds, threshold_line
-from ..runsafety import worker_init
 from ..source import check_points_levels, source_of
-from ..structure import StructureBuilder, check_min_area
-from .arcs import NO_ARCS, layer_arcs_counted
-from .graph import LayerContext
-from .skeleton import process_layer
-from .spheres import NO_SPHERES, layer_spheres_counted
-
-# --------------------------------------------------------------------------------------------
-# one level's task
-
-
-@dataclass(frozen=True)
-class LevelTask:
-    """One level with its neighbours below and above (None at the ends)."""
-
-    layer: ContourLayer
-    below: ContourLayer | None
-    above: ContourLayer | None
-    params: Params
-    plan: Plan
-
-
-def context_of(task: LevelTask) -> LayerContext:
-    p = task.plan
-    return LayerContext(p.extent, p.tol, p.min_length, p.domain, task.below, task.above)
-
-
-def compute_level(task: LevelTask, check=None, progress=None) -> LayerResult:
-    """The per-level stage on one task (runs in this process, a worker process or on Dask);
-    ``progress(fraction)`` follows its stages (this process only)."""
-    return process_layer(task.layer, task.params, context_of(task), check=check, progress=progress)
-
-
-def link_levels(upper: LayerResult, lower: LayerResult, spheres: bool, sphere_factor: float):
-    """The arcs from level ``upper`` to the level below it and (``spheres``) the spheres of the
-    level below (SPEC §10, §11, §15), where the levels were computed: in this process, a
-    worker process or on Dask.
-
-    Returns
-    -------
-    (arcs, kept vertices without an arc, spheres or None, degenerate spheres left out,
-    ((stage, seconds), ...))
-    """
-    clock = StageClock()
-    arcs, lost = layer_arcs_counted(upper, lower)
-    clock.lap("arcs")
-    sph, flat = None, 0
-    if spheres:
-        sph, flat = layer_spheres_counted(lower, upper, sphere_factor)
-        clock.lap("spheres")
-    return arcs, lost, sph, flat, clock.items()
-
-
-# --------------------------------------------------------------------------------------------
-# executors: serial, processes, Dask
-
-class SerialExecutor:
-    def __init__(self, check, stage=None):
-        self.check = check
-        self.stage = stage
-
-    def submit(self, task):
-        stage = self.stage
-        progress = None if stage is None else (
-            lambda fraction: stage(task.layer.index, fraction, len(task.layer.xy)))
-        return _Done(compute_level(task, check=self.check, progress=progress))
-
-    @staticmethod
-    def submit_links(upper, upper_future, lower, lower_future, *args):
-        return _Done(link_levels(upper, lower, *args))
-
-    @staticmethod
-    def result(future):
-        return future.result()
-
-    def close(self, abort=False):
-        pass
-
-
-class _Done:
-    def __init__(self, value):
-        self.value = value
-
-    def result(self):
-        return self.value
-
-    @staticmethod
-    def done():
-        return True
-
-
-class ProcessExecutor:
-    def __init__(self, workers):
-        # workers leave Ctrl-C, SIGTERM and SIGHUP to this process and die with it
-        self.pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=worker_init,
-                                           initargs=(os.getpid(),))
-
-    def submit(self, task):
-        return self.pool.submit(compute_level, task)
-
-    def submit_links(self, upper, upper_future, lower, lower_future, *args):
-        # (what the arcs and spheres need of the upper level; the lower one is such already)
-        return self.pool.submit(link_levels, _for_neighbours(upper), lower, *args)
-
-    @staticmethod
-    def result(future):
-        return future.result()
-
-    def close(self, abort=False):
-        if abort:
-            self.pool.shutdown(wait=False, cancel_futures=True)
-            for proc in list((getattr(self.pool, "_processes", None) or {}).values()):
-                proc.kill()
-        self.pool.shutdown(wait=True)
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
-
-
-#: how long to wait for a Dask scheduler to answer
-CONNECT_TIMEOUT = "20s"
-#: how long to wait for the first worker to join a cluster that has none
-WORKER_TIMEOUT = 120.0
-
-
-class DaskExecutor:
-    """Levels as tasks on a Dask ``distributed`` cluster (``address`` or a Client)."""
-
-    def __init__(self, scheduler, log=None):
-        try:
-            from distributed import Client
-        except ImportError:
-            raise InputError("--scheduler needs the Python package distributed (pip install distributed)") from None
-        self.address = scheduler if isinstance(scheduler, str) else getattr(scheduler, "scheduler", None)
-        self.address = getattr(self.address, "address", self.address)
-        if isinstance(scheduler, str):
-            try:
-                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-            except ValueError as exc:         # unknown scheme, malformed host:port
-                raise InputError(f"--scheduler {scheduler}: not a Dask scheduler address ({exc}); "
-                                 "give tcp://host:port") from None
-            except (OSError, TimeoutError) as exc:
-                raise InputError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
-            self.own = True
-        else:
-            self.client, self.own = scheduler, False
-        if not self.client.nthreads():
-            if log is not None:
-                log(f"the Dask scheduler at {self.address} has no worker yet; waiting up to "
-                    f"{WORKER_TIMEOUT:.0f} s for one")
-            try:
-                self.client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
-            except TimeoutError:
-                self.close()
-                raise ClusterError(f"no worker joined the Dask cluster at {self.address} within "
-                                   f"{WORKER_TIMEOUT:.0f} s") from None
-            except OSError as exc:
-                self.close()
-                raise ClusterError(f"lost the Dask scheduler at {self.address} ({_first_line(exc)})") from None
-
-    def submit(self, task):
-        return self.client.submit(compute_level, task, pure=False)
-
-    def submit_links(self, upper, upper_future, lower, lower_future, *args):
-        # the levels' results stay on the cluster: the task takes their futures
-        return self.client.submit(link_levels, upper_future, lower_future, *args, pure=False)
-
-    def result(self, future):
-        """The level's result; a scheduler or connection lost on the way is a ClusterError."""
-        import asyncio
-        try:
-            return future.result()
-        except (cf.CancelledError, asyncio.CancelledError, OSError, TimeoutError) as exc:
-            # distributed's FutureCancelledError (scheduler connection lost) derives from
-            # concurrent.futures' CancelledError, CommClosedError from OSError
-            raise ClusterError(f"lost the Dask cluster at {self.address} ({_first_line(exc)})") from None
-
-    def close(self, abort=False):
-        if self.own:
-            try:
-                self.client.close(timeout=5)
-            except Exception:                 # a lost scheduler: nothing left to close
-                pass
-
+from ..structure import StructureBuilder, StructureProcess, check_min_area
+from .arcs import NO_ARCS
+from .executors import (
+    DaskExecutor,
+    LevelTask,
+    ProcessExecutor,
+    SerialExecutor,
+    for_neighbours,
+)
+from .spheres import NO_SPHERES
 
 # --------------------------------------------------------------------------------------------
 # the run
@@ -363,7 +188,7 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
             prev_bases = bases
             branch_base += len(res.kept) + len(res.pruned)
             node_base += len(res.nodes)
-            prev, prev_future = _for_neighbours(res), future
+            prev, prev_future = for_neighbours(res), future
         check()
         ok = True
     finally:
@@ -479,8 +304,27 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,
             log, structure=False, min_area=None, stage=None, structure_stage=None) -> RunReport:
     """The levels of :func:`skeleton_levels` as tables to ``writer``, then (``structure``) the
-    structure lines; the run's report."""
-    builder = StructureBuilder(min_area, getattr(src, "hull", None)) if structure else None
+    structure lines; the run's report. With workers (or a Dask cluster) the structure lines
+    are made in a process of their own (:class:`~..structure.StructureProcess`), fed each level
+    as it passes, so that this process only routes the levels and writes."""
+    builder: StructureBuilder | StructureProcess | None = None
+    if structure:
+        own = scheduler is not None or (workers > 1 and len(src.elevations) > 1)
+        builder = (StructureProcess if own else StructureBuilder)(min_area, getattr(src, "hull", None))
+    ok = False
+    try:
+        report = _levels_and_lines(src, params, writer, builder, workers=workers, scheduler=scheduler,
+                                   spheres=spheres, progress=progress, cancelled=cancelled, domain=domain,
+                                   log=log, stage=stage, structure_stage=structure_stage)
+        ok = True
+        return report
+    finally:
+        if isinstance(builder, StructureProcess):
+            builder.close(abort=not ok)
+
+
+def _levels_and_lines(src, params: Params, writer, builder, *, workers, scheduler, spheres, progress, cancelled,
+                      domain, log, stage, structure_stage) -> RunReport:
     total = len(src.elevations)
     sizes = list(getattr(src, "sizes", [0] * total))
     origin = np.asarray(src.origin, dtype=float)
@@ -495,6 +339,9 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
             clock = StageClock()
             add_seconds(seconds, out.seconds)
             res, bases = out.result, out.bases
+            if isinstance(builder, StructureProcess):     # sent first: it works while this one writes
+                builder.add(res)
+                clock.lap("structure")
             for name in ("skeleton", "pruned"):
                 writer.write(branch_table(name, res, origin, *bases))
             writer.write(crust_table(res, origin))
@@ -509,18 +356,24 @@ def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progres
                     writer.write(sphere_table(link.spheres, origin))
             writer.write(node_table(res, origin, bases[1]))
             clock.lap("output")
-            if builder is not None:
+            if isinstance(builder, StructureBuilder):
                 builder.add(res)
                 clock.lap("structure")
             add_seconds(seconds, clock.items())
             levels.append(_report_of(res))
+            del res, out
             if progress:
                 progress(done, total, float(sizes[done - 1]) if done <= len(sizes) else 0.0)
     made = None
     if builder is not None:
+        # (the levels' workers have ended and their results are freed: the lines have the memory)
         clock = StageClock()
         valleys, ridges, used = builder.finish(step=structure_stage, cancelled=cancelled)
-        clock.lap("structure")
+        if isinstance(builder, StructureProcess):
+            clock.skip()
+            add_seconds(seconds, builder.seconds)
+        else:
+            clock.lap("structure")
         writer.write(structure_table("valleys", valleys, origin))
         writer.write(structure_table("ridges", ridges, origin))
         clock.lap("output")
@@ -578,10 +431,3 @@ def _report_of(res: LayerResult) -> LevelReport:
     if isinstance(rep, LevelReport):
         return rep
     return LevelReport.of(res.elevation, res.index, **(getattr(res, "stats", None) or {}))
-
-
-def _for_neighbours(res: LayerResult) -> LayerResult:
-    """What arcs and spheres of the next level need of this one (kept vertices with their
-    branch and node ids, samples, sphere triangles, the contours that arcs may not cross); the
-    branches are released."""
-    return dataclasses.replace(res, kept=res.kept.__class__.empty(), pruned=res.pruned.__class__.empty())

@@ -9,10 +9,12 @@
 with interpolated heights), :mod:`.flow` drains each node to its steepest lower neighbour,
 :mod:`.network` accumulates areas and cuts the network into lines with Strahler orders,
 :mod:`.builder` streams the levels through them (the skeleton run,
-:func:`~..skeleton.run.run_skeleton`, feeds it each level).
+:func:`~..skeleton.run.run_skeleton`, feeds it each level), :mod:`.process` runs it in a
+process of its own.
 """
 from .builder import MIN_AREA_SPACINGS, StructureBuilder, StructureLines, check_min_area
 from .network import Lines, accumulate, network_lines, strahler
+from .process import StructureProcess, StructureProcessError
 
-__all__ = ["MIN_AREA_SPACINGS", "Lines", "StructureBuilder", "StructureLines", "accumulate",
-           "check_min_area", "network_lines", "strahler"]
+__all__ = ["MIN_AREA_SPACINGS", "Lines", "StructureBuilder", "StructureLines", "StructureProcess",
+           "StructureProcessError", "accumulate", "check_min_area", "network_lines", "strahler"]
