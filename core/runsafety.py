@@ -10,6 +10,8 @@
 - :func:`worker_init`: worker processes leave signals to the parent and die with it, even when
   the parent is killed outright (SIGKILL): Linux's parent-death signal, and a watchdog thread on
   the parent's pid elsewhere.
+- :func:`end_pool`: a process pool ended with the run; on an abort its processes are killed at
+  once, not left to finish their task.
 """
 from __future__ import annotations
 
@@ -205,3 +207,28 @@ def worker_init(parent: int | None = None) -> None:
     if os.getppid() != parent:      # the parent died before the kernel was told
         os._exit(1)
     _watch_parent(parent)
+
+
+def end_pool(pool, abort: bool = False) -> None:
+    """Shut a ``concurrent.futures.ProcessPoolExecutor`` down; ``abort``: its queued work
+    dropped and its processes killed and reaped before this returns.
+
+    The pool forgets its processes as it shuts down, so they are taken first. A task that its
+    queue's feeder thread was sending to a killed process when it died would block that thread
+    for ever (this process holds the pipe's other end too): that end is closed, the send fails,
+    and the pool's own thread, which waits for the feeder, ends."""
+    if abort:
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        calls = getattr(pool, "_call_queue", None)
+        manager = getattr(pool, "_executor_manager_thread", None)
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.kill()
+        for proc in processes:
+            proc.join()
+        reader = getattr(calls, "_reader", None)
+        if reader is not None:
+            reader.close()
+        if manager is not None:
+            manager.join()
+    pool.shutdown(wait=True)

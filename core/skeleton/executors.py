@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from ..levels import Plan
 from ..model import ClusterError, ContourLayer, InputError, LayerResult, Params
 from ..report import StageClock
-from ..runsafety import worker_init
+from ..runsafety import end_pool, worker_init
 from .arcs import layer_arcs_counted
 from .graph import LayerContext
 from .skeleton import process_layer
@@ -124,11 +124,7 @@ class ProcessExecutor:
         return future.result()
 
     def close(self, abort=False):
-        if abort:
-            self.pool.shutdown(wait=False, cancel_futures=True)
-            for proc in list((getattr(self.pool, "_processes", None) or {}).values()):
-                proc.kill()
-        self.pool.shutdown(wait=True)
+        end_pool(self.pool, abort)
 
 
 def _first_line(exc: BaseException) -> str:

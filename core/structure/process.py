@@ -32,8 +32,8 @@ import os
 import time
 from typing import Any
 
-from ..model import Cancelled, LayerResult
-from ..runsafety import worker_init
+from ..model import Cancelled, ClusterError, LayerResult
+from ..runsafety import end_pool, worker_init
 from .builder import StructureBuilder
 
 #: levels sent to the process and not yet added, at most: each is held in the runner until
@@ -43,8 +43,9 @@ AHEAD = 4
 POLL = 0.1
 
 
-class StructureProcessError(RuntimeError):
-    """The structure lines' process ended without finishing (killed, out of memory): one line."""
+class StructureProcessError(ClusterError):
+    """The structure lines' process ended without finishing (killed, out of memory): one line,
+    as for a lost Dask cluster (a part of the run computed elsewhere was lost)."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -149,20 +150,23 @@ class StructureProcess:
                 out = self._result(pending.popleft())
             if not pending:
                 break
-            if cancelled is not None and cancelled():
-                self.close(abort=True)
-                raise Cancelled("cancelled")
-            self._steps_to(step)
+            self._steps_to(step, cancelled)
             cf.wait([pending[0]], timeout=POLL)
         valleys, ridges, used, own = out
-        self._steps_to(step)
+        self._steps_to(step, cancelled)
         self.seconds = (("structure", own), ("waiting for structure lines", self._waited + time.perf_counter() - t))
         return valleys, ridges, used
 
-    def _steps_to(self, step) -> None:
-        """Hand the fractions the process sent on to ``step``."""
+    def _steps_to(self, step, cancelled) -> None:
+        """Hand the fractions the process sent on to ``step``, polling ``cancelled`` before
+        each (and once when none came), as the builder does in this process."""
         q = self._steps
-        while q is not None and not q.empty():
+        while True:
+            if cancelled is not None and cancelled():
+                self.close(abort=True)
+                raise Cancelled("cancelled")
+            if q is None or q.empty():
+                return
             fraction = q.get()
             if step is not None:
                 step(fraction)
@@ -189,11 +193,7 @@ class StructureProcess:
         pool, self._pool = self._pool, None
         if pool is None:
             return
-        if abort:
-            pool.shutdown(wait=False, cancel_futures=True)
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                proc.kill()
-        pool.shutdown(wait=True)
+        end_pool(pool, abort)
         if self._steps is not None:
             self._steps.close()
             self._steps = None
