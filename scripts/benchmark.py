@@ -138,8 +138,11 @@ def staged(path, field, out, workers=1):
     return t, report.stage_seconds(), len(report.levels)
 
 
-#: the stages the runner's own process spends with workers (the rest is in the workers)
-RUNNER_STAGES = ("read", "waiting for workers", "structure", "output")
+#: the stages the runner's own process spends with workers (the rest is in the workers and, with
+#: workers, the structure lines' own process: its stage ``structure process``)
+RUNNER_STAGES = ("read", "waiting for workers", "structure", "waiting for structure lines", "output")
+#: the runner's stages spent waiting
+WAITING = ("waiting for workers", "waiting for structure lines")
 
 
 #: stages of the run that are not its computing
@@ -512,17 +515,21 @@ def _markdown(rows, cores, peer):
     staged_n = [r for r in rows if r.get("stagesN")]
     if staged_n:
         out += ["", f"The same run with {cores} workers: the runner's own process (wall time, as multiples of "
-                "the floor; it reads the levels, writes, and makes the structure lines) and the levels' "
-                "stages summed over the workers; the runner is the bottleneck when it seldom waits.", "",
-                "| set | " + " | ".join(RUNNER_STAGES) + " | runner busy | levels' stages in the workers | run |",
-                "|" + "---|" * (len(RUNNER_STAGES) + 4)]
+                "the floor; it reads the levels, writes, and hands each level to the structure lines' process), "
+                "the levels' stages summed over the workers and the structure lines' process's own time; "
+                "the runner is the bottleneck when it seldom waits.", "",
+                "| set | " + " | ".join(RUNNER_STAGES) + " | runner busy | levels' stages in the workers "
+                "| structure lines' process | run |",
+                "|" + "---|" * (len(RUNNER_STAGES) + 5)]
         for r in staged_n:
             st, fl = r["stagesN"], r["floor"]
             own = [st.get(k, 0.0) for k in RUNNER_STAGES]
-            busy = sum(own) - st.get("waiting for workers", 0.0)
-            work = sum(v for k, v in st.items() if k not in RUNNER_STAGES)
+            busy = sum(own) - sum(st.get(k, 0.0) for k in WAITING)
+            lines = st.get("structure process", 0.0)
+            work = sum(v for k, v in st.items() if k not in RUNNER_STAGES and k != "structure process")
             out.append(f"| {r['set']} | " + " | ".join(f"{v / fl:.2f}" for v in own)
-                       + f" | {busy / r['stagedN']:.0%} of the run | {work / fl:.2f} | {r['stagedN'] / fl:.2f}× |")
+                       + f" | {busy / r['stagedN']:.0%} of the run | {work / fl:.2f} | {lines / fl:.2f} "
+                       f"| {r['stagedN'] / fl:.2f}× |")
     closed = [r for r in rows if r.get("closed")]
     if closed:
         out += ["", "On every closed contour of a set alone (as polygons): our whole skeleton (every level, "

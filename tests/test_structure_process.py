@@ -72,7 +72,7 @@ def test_the_process_gives_the_builders_lines(levels):
     for x, y in zip(a[:2], b[:2]):
         for name in ("coords", "offsets", "to_line", "order", "area", "on_contour"):
             np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
-    assert dict(there.seconds)["structure"] > 0.0
+    assert dict(there.seconds)["structure process"] > 0.0
     assert not children_alive()
 
 

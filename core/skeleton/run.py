@@ -366,7 +366,9 @@ def _levels_and_lines(src, params: Params, writer, builder, *, workers, schedule
                 progress(done, total, float(sizes[done - 1]) if done <= len(sizes) else 0.0)
     made = None
     if builder is not None:
-        # (the levels' workers have ended and their results are freed: the lines have the memory)
+        # the levels' workers have ended and their results are freed: the lines have the memory
+        if isinstance(builder, StructureProcess):
+            _give_back_heap()
         clock = StageClock()
         valleys, ridges, used = builder.finish(step=structure_stage, cancelled=cancelled)
         if isinstance(builder, StructureProcess):
@@ -431,3 +433,14 @@ def _report_of(res: LayerResult) -> LevelReport:
     if isinstance(rep, LevelReport):
         return rep
     return LevelReport.of(res.elevation, res.index, **(getattr(res, "stats", None) or {}))
+
+
+def _give_back_heap() -> None:
+    """Return this process's freed heap to the system (glibc's ``malloc_trim``; elsewhere
+    nothing): while the structure lines' own process makes its lines, what the levels left
+    here free would still count against the run."""
+    import ctypes
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass

@@ -95,9 +95,10 @@ class StructureProcess:
 
     Attributes
     ----------
-    seconds : ((stage, seconds), ...) once :meth:`finish` returned: ``structure`` the builder's
-        own time in its process (its levels and its lines), ``waiting for structure lines``
-        the runner's time waiting for it (a level held back beyond :data:`AHEAD`, the lines)
+    seconds : ((stage, seconds), ...) once :meth:`finish` returned: ``structure process`` the
+        builder's own time in its process (its levels and its lines), ``waiting for structure
+        lines`` the runner's time waiting for it (a level held back beyond :data:`AHEAD`, the
+        lines)
 
     Notes
     -----
@@ -154,7 +155,8 @@ class StructureProcess:
             cf.wait([pending[0]], timeout=POLL)
         valleys, ridges, used, own = out
         self._steps_to(step, cancelled)
-        self.seconds = (("structure", own), ("waiting for structure lines", self._waited + time.perf_counter() - t))
+        waited = self._waited + time.perf_counter() - t
+        self.seconds = (("structure process", own), ("waiting for structure lines", waited))
         return valleys, ridges, used
 
     def _steps_to(self, step, cancelled) -> None:
