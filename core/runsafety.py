@@ -213,22 +213,24 @@ def end_pool(pool, abort: bool = False) -> None:
     """Shut a ``concurrent.futures.ProcessPoolExecutor`` down; ``abort``: its queued work
     dropped and its processes killed and reaped before this returns.
 
-    The pool forgets its processes as it shuts down, so they are taken first. A task that its
-    queue's feeder thread was sending to a killed process when it died would block that thread
-    for ever (this process holds the pipe's other end too): that end is closed, the send fails,
-    and the pool's own thread, which waits for the feeder, ends."""
+    The pool forgets its processes as it shuts down, so they are taken first. A process killed
+    while a task was being sent to it, or while it sent its result, would leave the pool's
+    threads waiting for ever on a pipe whose other end this process holds too (the queue's
+    feeder blocked in its send, the pool's own thread in reading a partial result): those ends
+    are closed, the send and the read fail, and the pool's thread ends."""
     if abort:
         processes = list((getattr(pool, "_processes", None) or {}).values())
-        calls = getattr(pool, "_call_queue", None)
+        ends = [getattr(getattr(pool, "_call_queue", None), "_reader", None),
+                getattr(getattr(pool, "_result_queue", None), "_writer", None)]
         manager = getattr(pool, "_executor_manager_thread", None)
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in processes:
             proc.kill()
         for proc in processes:
             proc.join()
-        reader = getattr(calls, "_reader", None)
-        if reader is not None:
-            reader.close()
+        for end in ends:
+            if end is not None:
+                end.close()
         if manager is not None:
             manager.join()
     pool.shutdown(wait=True)

@@ -167,3 +167,25 @@ def test_cancel_among_the_levels_ends_the_process(demo):
                      progress=lambda d, total, n: (done.append(d), seen.append(len(children_alive()))),
                      cancelled=lambda: len(done) > 4)
     assert max(seen) >= 3 and not children_alive()
+
+
+def test_forked_inside_an_application_embedding_python(levels, monkeypatch):
+    """Where the executable is not a Python interpreter (QGIS) the process is forked, with the
+    same lines."""
+    import sys
+
+    from terrain_skeleton.core.structure import process
+    monkeypatch.setattr(sys, "executable", "/usr/bin/qgis")
+    assert process._context().get_start_method() == "fork"
+    here, there = StructureBuilder(), StructureProcess()
+    try:
+        for level in levels[:8]:
+            here.add(level)
+            there.add(level)
+        a, b = here.finish(), there.finish()
+    finally:
+        there.close()
+    for x, y in zip(a[:2], b[:2]):
+        np.testing.assert_array_equal(x.coords, y.coords)
+        np.testing.assert_array_equal(x.area, y.area)
+    assert not children_alive()

@@ -15,12 +15,12 @@ and make it the run's bottleneck. :class:`StructureProcess` runs a
     finally:
         lines.close()
 
-The process is spawned (a fresh interpreter, none of the runner's memory), leaves stop signals
-to the runner and dies with it (:func:`~..runsafety.worker_init`). Its errors come back as
-they were raised (an :class:`~..model.OutputError` stays one), with the first level that
-raised one; a process that ends without a word (killed) is a :class:`StructureProcessError`.
-Its flow nodes are in temporary files it alone holds (:mod:`.nodes`): they go with it,
-whatever ends it.
+The process is spawned (a fresh interpreter, none of the runner's memory; forked inside an
+application that embeds Python), leaves stop signals to the runner and dies with it
+(:func:`~..runsafety.worker_init`). Its errors come back as they were raised (an
+:class:`~..model.OutputError` stays one), with the first level that raised one; a process
+that ends without a word (killed) is a :class:`StructureProcessError`. Its flow nodes are in
+anonymous temporary files it alone holds (:mod:`.nodes`): they go with it, whatever ends it.
 """
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ import concurrent.futures as cf
 import dataclasses
 import multiprocessing
 import os
+import sys
 import time
 from typing import Any
 
@@ -86,6 +87,14 @@ def _finish():
 # in the runner
 
 
+def _context():
+    """How the process starts: spawned (a fresh interpreter, none of the runner's memory) where
+    this process runs a Python interpreter; forked inside an application that embeds Python
+    (QGIS), whose executable would start the application."""
+    python = os.path.basename(sys.executable or "").lower().startswith("python")
+    return multiprocessing.get_context("spawn" if python else "fork")
+
+
 class StructureProcess:
     """A :class:`~.builder.StructureBuilder` in a process of its own (SPEC §18).
 
@@ -117,7 +126,7 @@ class StructureProcess:
 
     def _started(self) -> cf.ProcessPoolExecutor:
         if self._pool is None:
-            ctx = multiprocessing.get_context("spawn")
+            ctx = _context()
             self._steps = ctx.SimpleQueue()
             self._pool = cf.ProcessPoolExecutor(1, mp_context=ctx, initializer=_start,
                                                 initargs=(os.getpid(), self.min_area, self.hull, self._steps))
