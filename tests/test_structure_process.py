@@ -11,7 +11,8 @@ import pytest
 
 from terrain_skeleton.core import Params, io
 from terrain_skeleton.core.model import Cancelled, OutputError
-from terrain_skeleton.core.skeleton.run import compute_skeleton, run_skeleton
+from terrain_skeleton.core.skeleton import run as run_module
+from terrain_skeleton.core.skeleton.run import compute_skeleton, run_skeleton, structure_process_pays
 from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.structure import StructureBuilder, StructureProcess, StructureProcessError
 
@@ -20,6 +21,23 @@ from paths import ROOT
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
 FULL_DISK = "cannot write temporary files in /nowhere: No space left on device"
+
+
+@pytest.fixture(autouse=True)
+def spare_cores(monkeypatch):
+    """The runs here go through the structure lines' process: a core to spare beside the two
+    workers, whatever this machine has."""
+    monkeypatch.setattr(run_module.os, "cpu_count", lambda: 8)
+
+
+def test_the_process_only_where_a_core_is_spare_or_on_dask(monkeypatch):
+    monkeypatch.setattr(run_module.os, "cpu_count", lambda: 2)
+    assert not structure_process_pays(2, None, 10)        # two workers on two cores: in-process
+    assert not structure_process_pays(1, None, 10)
+    assert structure_process_pays(1, "tcp://scheduler:8786", 10)
+    monkeypatch.setattr(run_module.os, "cpu_count", lambda: 4)
+    assert structure_process_pays(2, None, 10) and structure_process_pays(3, None, 10)
+    assert not structure_process_pays(4, None, 10) and not structure_process_pays(3, None, 1)
 
 
 @pytest.fixture(scope="module")

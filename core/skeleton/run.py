@@ -301,15 +301,24 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     return report
 
 
+def structure_process_pays(workers: int, scheduler, levels: int) -> bool:
+    """Do the structure lines get a process of their own? On a Dask cluster, and with worker
+    processes when a core is left beside them: on two cores with two workers the split gained
+    no time and cost memory (docs/performance.md), as the run's CPU, not the runner, bounds it."""
+    if levels < 2:
+        return False
+    return scheduler is not None or 1 < workers < (os.cpu_count() or 1)
+
+
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,
             log, structure=False, min_area=None, stage=None, structure_stage=None) -> RunReport:
     """The levels of :func:`skeleton_levels` as tables to ``writer``, then (``structure``) the
-    structure lines; the run's report. With workers (or a Dask cluster) the structure lines
-    are made in a process of their own (:class:`~..structure.StructureProcess`), fed each level
+    structure lines; the run's report. With workers and a core to spare (or a Dask cluster)
+    the structure lines are made in a process of their own (:class:`~..structure.StructureProcess`), fed each level
     as it passes, so that this process only routes the levels and writes."""
     builder: StructureBuilder | StructureProcess | None = None
     if structure:
-        own = scheduler is not None or (workers > 1 and len(src.elevations) > 1)
+        own = structure_process_pays(workers, scheduler, len(src.elevations))
         builder = (StructureProcess if own else StructureBuilder)(min_area, getattr(src, "hull", None))
     ok = False
     try:
