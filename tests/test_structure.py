@@ -294,6 +294,27 @@ def tree_pieces(feats, cols, ridges=False):
     return by_to, by_ends
 
 
+def assert_file_networks_are_trees(path):
+    """The ``valleys`` and ``ridges`` of a result GeoPackage: each a tree by :func:`tree_pieces`
+    (as many pieces by ``to_line`` as by shared end points) and Z monotone along every line;
+    returns each layer's (features, ``to_line`` with -1 for NULL)."""
+    import pyogrio.raw
+    import shapely
+    out = {}
+    for layer in ("valleys", "ridges"):
+        meta, _, wkb, values = pyogrio.raw.read(path, layer=layer)
+        f = dict(zip(meta["fields"], values))
+        feats = [shapely.get_coordinates(g, include_z=True) for g in shapely.from_wkb(wkb)]
+        raw = np.asarray(f["to_line"], dtype=float)
+        cols = {"to_line": (np.nan_to_num(raw, nan=-1).astype(np.int64), np.isnan(raw)),
+                "order": (f["order"], None), "area": (f["area"], None)}
+        by_to, by_ends = tree_pieces(feats, cols, ridges=layer == "ridges")
+        assert by_to == by_ends, (layer, by_to, by_ends)
+        assert monotone(feats, falling=layer == "valleys")
+        out[layer] = feats, cols["to_line"][0]
+    return out
+
+
 @pytest.fixture(scope="module")
 def hollow():
     return structure_of(terrains.tilted_v_hollow)
@@ -328,24 +349,13 @@ def test_analytic_networks_are_trees(name, request):
 def test_demo_networks_are_trees(tmp_path):
     # the demo's valleys and ridges: the pieces by to_line are those by shared end points; both
     # networks trees (each to_line at its line's end, areas grow downstream, Strahler orders)
-    import pyogrio.raw
-    import shapely
 
     from terrain_skeleton.core.cli.skeleton import main
 
     from paths import DEMO
     out = str(tmp_path / "demo.gpkg")
     assert main([DEMO, "--elevation-field", "elev", "-o", out, "--quiet"]) == 0
-    for layer in ("valleys", "ridges"):
-        meta, _, wkb, values = pyogrio.raw.read(out, layer=layer)
-        f = dict(zip(meta["fields"], values))
-        feats = [shapely.get_coordinates(g, include_z=True) for g in shapely.from_wkb(wkb)]
-        raw = np.asarray(f["to_line"], dtype=float)
-        cols = {"to_line": (np.nan_to_num(raw, nan=-1).astype(np.int64), np.isnan(raw)),
-                "order": (f["order"], None), "area": (f["area"], None)}
-        by_to, by_ends = tree_pieces(feats, cols, ridges=layer == "ridges")
-        assert by_to == by_ends, (layer, by_to, by_ends)
-        assert monotone(feats, falling=layer == "valleys")
+    assert_file_networks_are_trees(out)
 
 
 @pytest.fixture(scope="module")

@@ -94,18 +94,6 @@ def test_the_process_gives_the_builders_lines(levels):
     assert not children_alive()
 
 
-def test_an_error_in_the_process_comes_back_as_raised(levels):
-    there = StructureProcess()
-    try:
-        with pytest.raises(OutputError, match=f"^{FULL_DISK}$"):
-            for k, level in enumerate(levels):
-                there.add(poisoned(level, FullDisk) if k == 2 else level)
-            there.finish()
-    finally:
-        there.close()
-    assert not children_alive()
-
-
 def _poison_level(monkeypatch, what, k=3):
     """The run's k-th level reaches the structure lines' process poisoned with ``what``."""
     real = StructureProcess.add
@@ -143,12 +131,16 @@ def test_a_killed_process_is_one_line(tmp_path, capsys, monkeypatch):
     assert os.listdir(tmp_path) == [] and not children_alive()
 
 
-def test_killed_process_is_a_structure_process_error(levels):
+@pytest.mark.parametrize("poison, at, error, match", [
+    (FullDisk, 2, OutputError, f"^{FULL_DISK}$"),       # an error there comes back as raised
+    (Killed, 1, StructureProcessError, None),           # a killed process is named so
+])
+def test_the_process_ending_badly_reaches_the_run(levels, poison, at, error, match):
     there = StructureProcess()
     try:
-        with pytest.raises(StructureProcessError):
+        with pytest.raises(error, match=match):
             for k, level in enumerate(levels):
-                there.add(poisoned(level, Killed) if k == 1 else level)
+                there.add(poisoned(level, poison) if k == at else level)
             there.finish()
     finally:
         there.close()

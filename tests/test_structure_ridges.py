@@ -4,7 +4,7 @@ on analytic hills whose divides are known and on real contours."""
 import numpy as np
 import pytest
 import terrains
-from test_structure import monotone, structure_of, tree_pieces
+from test_structure import assert_file_networks_are_trees, monotone, structure_of, tree_pieces
 
 from terrain_skeleton.core.structure import StructureLines
 from terrain_skeleton.core.structure.builder import drop_steps
@@ -143,28 +143,14 @@ def jacksboro_crop(tmp_path_factory):
 
 
 def test_jacksboro_crop_networks_are_trees(jacksboro_crop):
-    import pyogrio.raw
-    import shapely
     from test_structure_real import read_lines, segments
 
     from terrain_skeleton.core.geometry import crosses_segments
     from terrain_skeleton.core.structure.crossings import proper_crossings
-    out = {}
-    for layer in ("valleys", "ridges"):
-        meta, _, wkb, values = pyogrio.raw.read(jacksboro_crop, layer=layer)
-        f = dict(zip(meta["fields"], values))
-        feats = [shapely.get_coordinates(g, include_z=True) for g in shapely.from_wkb(wkb)]
-        raw = np.asarray(f["to_line"], dtype=float)
-        cols = {"to_line": (np.nan_to_num(raw, nan=-1).astype(np.int64), np.isnan(raw)),
-                "order": (f["order"], None), "area": (f["area"], None)}
-        by_to, by_ends = tree_pieces(feats, cols, ridges=layer == "ridges")
-        assert by_to == by_ends, (layer, by_to, by_ends)
-        assert monotone(feats, falling=layer == "valleys")
-        out[layer] = feats
+    out = assert_file_networks_are_trees(jacksboro_crop)
     # the ridges reach summits' spills: pieces linked by their lower ends exist (a ridge from
     # a saddle up to a summit that the turned terrain's flow runs down)
-    to = cols["to_line"][0]
-    ridges = out["ridges"]
+    ridges, to = out["ridges"]
     lower = [k for k in np.flatnonzero(to >= 0) if np.allclose(ridges[k][0], ridges[to[k]][0])
              or np.allclose(ridges[k][0], ridges[to[k]][-1])]
     assert len(lower) >= 5
@@ -177,5 +163,5 @@ def test_jacksboro_crop_networks_are_trees(jacksboro_crop):
     for z in np.unique(cz):
         off = np.flatnonzero((hi < z - 1e-6) | (lo > z + 1e-6))
         assert not crosses_segments(a[off, :2], b[off, :2], ca[cz == z, :2], cb[cz == z, :2]).any(), z
-    va, vb = segments(out["valleys"])
+    va, vb = segments(out["valleys"][0])
     assert len(proper_crossings(va[:, :2], vb[:, :2], a[:, :2], b[:, :2])[0]) == 0
