@@ -512,7 +512,7 @@ def bench_set(ds: DemSet, args, tmp):
             fig["networks"][label] = dict(note=f"failed: {exc}", time=None)
             continue
         scores, missed = score_network(got, truth, samples)
-        fig["networks"][label] = dict(times, **scores)
+        fig["networks"][label] = dict(times, code=args.code, **scores)
         drawn["lines"][label] = {k: clip(v, truth.hull) for k, v in got.items()}
         drawn["missed"][label] = missed
     # the cache keeps the last figures of every network of this truth (--score shows them)
@@ -521,7 +521,20 @@ def bench_set(ds: DemSet, args, tmp):
     kept = last.get("networks", {}) if last.get("key") == m["key"] else {}
     _write_json(path, dict(fig, key=m["key"], networks=dict(kept, **fig["networks"])))
     print(f"{ds.name}: done in {time.perf_counter() - t0:.0f} s")
-    return fig, dict(drawn, truth=truth, samples=samples)
+    return with_earlier_rows(fig, kept), dict(drawn, truth=truth, samples=samples)
+
+
+def with_earlier_rows(fig, kept):
+    """The figures of this run with the workflows it did not run taken from the cache's last
+    run of the same truth, marked ``earlier`` (a run of ``--workflows lines`` still writes the
+    whole table), in the order of WORKFLOWS."""
+    networks = {}
+    for label in WORKFLOWS.values():
+        if label in fig["networks"]:
+            networks[label] = fig["networks"][label]
+        elif label in kept and "note" not in kept[label]:
+            networks[label] = dict(kept[label], earlier=True)
+    return dict(fig, networks=networks)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -648,6 +661,7 @@ def main(argv=None):
             taken.add(sets[-1].name)
         if not sets:
             raise BenchError("no DEM to benchmark")
+        args.code = _bin_label(args.bin)
         draw = args.picture if args.picture in {ds.name for ds in sets} or args.picture == "none" else sets[0].name
         results, drawn = [], None
         tmp = tempfile.mkdtemp(prefix="bench-structure-")
@@ -669,7 +683,7 @@ def main(argv=None):
             raise BenchError("no set could be benchmarked")
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         settings = dict(V_MIN=V_MIN, V_ARMS=V_ARMS, FAR_BUFFERS=FAR_BUFFERS, JOIN_CELLS=JOIN_CELLS,
-                        bin=_bin_label(args.bin))
+                        bin=args.code)
         with open(args.out, "w") as fh:
             fh.write(sr.table(results, WORKFLOWS, settings))
         print(f"table: {args.out}")

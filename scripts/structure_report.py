@@ -38,7 +38,9 @@ def table(results, workflows, settings) -> str:
            "precision / recall / F1 within B = max(2 cells, s) of the truth; components (lines within",
            f"{100 * settings['JOIN_CELLS']:g} % of a cell joined) with the largest one's share of the length;",
            "length; time in seconds (the workflows: DEM plus routing; the truth: the routing alone) and",
-           f"against the TIN workflow of the same run. The commands: the code of {settings['bin']}.", ""]
+           f"against the TIN workflow of the same run. The commands: the code of {settings['bin']}; a row",
+           "marked † comes from an earlier run of the same truth (the code it ran named), its time from",
+           "that run (against the TIN row only where both come from one run).", ""]
     out += ["| set | network | valleys P / R / F1 | ridges P / R / F1 | components valleys / ridges "
             "(largest's share) | length km valleys / ridges | time s (× TIN) |",
             "|---|---|---|---|---|---|---|"]
@@ -46,13 +48,17 @@ def table(results, workflows, settings) -> str:
         head = (f"**{r['name']}**: {r['cell']:.4g} m cells, {r['interval']:g} m contours; s = {r['spacing']:.1f} m, "
                 f"A = {r['area'] / 1e6:.3g} km² ({r['threshold_cells']:.0f} cells), B = {r['buffer']:.1f} m")
         t = r["truth"]
-        tin = r["networks"].get(workflows["tin"], {}).get("time")
+        tin_row = r["networks"].get(workflows["tin"], {})
+        tin = tin_row.get("time")
         out.append(f"| {head} | truth | – | – | {_components(t)} | {_lengths(t)} | {fmt(t['time'], '{:.1f}')} |")
         for label, n in r["networks"].items():
             if "note" in n:
                 out.append(f"| | {label} | {n['note']} | | | | |")
                 continue
-            ratio = f" ({n['time'] / tin:.2f}×)" if tin else ""
+            same_run = n.get("earlier", False) == tin_row.get("earlier", False)
+            ratio = f" ({n['time'] / tin:.2f}×)" if tin and same_run else ""
+            if n.get("earlier"):
+                label = f"{label} † ({n.get('code', 'code not recorded')})"
             out.append(f"| | {label} | {_prf(n.get('valleys'))} | {_prf(n.get('ridges'))} | {_components(n)} | "
                        f"{_lengths(n)} | {n['time']:.1f}{ratio} |")
     arms = ", ".join(f"{a:g}" for a in settings["V_ARMS"])

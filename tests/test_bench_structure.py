@@ -247,3 +247,28 @@ def test_the_shared_sets_come_from_the_dem_benchmark():
     b = by_name["baranja"]
     assert (b.epsg, b.res, b.interval) == (sets["baranja"].epsg, sets["baranja"].cell, sets["baranja"].interval)
     assert b.path.endswith(sets["baranja"].dem)
+
+
+def test_a_partial_run_keeps_the_earlier_rows_marked_in_workflow_order():
+    """--workflows lines still writes the whole table: the TIN and DEM rows come from the
+    cache's last run, marked with a dagger; a fresh row gets no time ratio against an earlier TIN row."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    bench = _load("bench_structure")
+    report = _load("structure_report")
+    tin, dem, lines = (bench.WORKFLOWS[k] for k in ("tin", "dem", "lines"))
+    scores = {k: dict(precision=0.5, recall=0.5, f1=0.5, missed=0.5, missed_no_valley=0.5,
+                      components=1, largest=1.0, length=1000.0) for k in ("valleys", "ridges")}
+    kept = {tin: dict(time=10.0, **scores), dem: dict(note="failed: x", time=None), lines: dict(time=99.0, **scores)}
+    fig = dict(name="s", cell=10.0, interval=5.0, spacing=20.0, area=1e4, threshold_cells=100.0, buffer=20.0,
+               truth=dict(time=1.0, valleys=dict(scores["valleys"], no_valley=0.1, far=0.0),
+                          ridges=dict(scores["ridges"], no_valley=0.1, far=0.0)),
+               networks={lines: dict(time=20.0, code="commit new", **scores)})
+    merged = bench.with_earlier_rows(fig, kept)
+    assert list(merged["networks"]) == [tin, lines]          # the failed earlier DEM row left out
+    assert merged["networks"][tin]["earlier"] and "earlier" not in merged["networks"][lines]
+    assert merged["networks"][lines]["time"] == 20.0          # this run's row, not the cache's
+    text = report.table([merged], bench.WORKFLOWS, dict(V_MIN=0.2, V_ARMS=[1], FAR_BUFFERS=4, JOIN_CELLS=0.01,
+                                                         bin="commit new"))
+    rows = [r for r in text.splitlines() if r.startswith("| |")]
+    assert f"{tin} † (code not recorded)" in rows[0]
+    assert rows[1].startswith(f"| | {lines} |") and rows[1].endswith("| 20.0 |")
