@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import shapely
 
-from terrain_skeleton.core import Params, io
+from terrain_skeleton.core import InputError, Params, io
 from terrain_skeleton.core.io.output import GeoPackageWriter
 from terrain_skeleton.core.io.tables import Column, Table, concat_tables, linestrings_z_wkb, points_z_wkb, wkb_objects
 from terrain_skeleton.core.levels import build_layers
@@ -45,6 +45,17 @@ def test_stream_equals_whole_run(demo, serial):
         same_tables(signature([streamed]), signature([t]))
     assert report.arcs == len(whole[2]) and report.spheres == len(whole[4])
     assert len(report.levels) == len(layers)
+
+
+def test_compute_skeleton_reads_a_path_as_run_skeleton_does(serial):
+    """docs/python.md: compute_skeleton takes the sources the runs take, a file path too,
+    read with the same options; a field the file lacks is the runs' one-line InputError."""
+    w, _ = serial
+    whole = io.result_tables(compute_skeleton(DEMO, Params(), elevation_field="elev"))
+    for t in whole:
+        same_tables(signature([concat_tables(w.layer(t.name))]), signature([t]))
+    with pytest.raises(InputError, match="no field 'hoehe'"):
+        compute_skeleton(DEMO, Params(), elevation_field="hoehe")
 
 
 def test_tables_come_in_level_order(serial):

@@ -250,22 +250,13 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
     output = os.fspath(output) if isinstance(output, os.PathLike) else output
     domain = os.fspath(domain) if isinstance(domain, os.PathLike) else domain
     if isinstance(source, str):
-        from .. import io
-        if io.is_xyz(source) and params.mode == "lines":
-            raise InputError(f"{source}: an x y z text file holds points, not lines; use --mode points")
+        _check_xyz(source, params)
     if isinstance(output, str):
         from ..runsafety import check_output
         if not output.lower().endswith(".gpkg"):
             raise InputError(f"{output}: the output must be a GeoPackage (.gpkg)")
         check_output(output, [source] if isinstance(source, str) else [])
-    if isinstance(source, str):
-        from .. import io
-        # read by elevation ranges where the format allows (memory follows the largest level)
-        src = io.open_source(source, layer=layer, elevation_field=elevation_field, mode=params.mode, crs=crs)
-    else:
-        src = source_of(source)
-    params = dataclasses.replace(params, metres_per_unit=src.metres_per_unit)
-    check_points_levels(src, params.mode)
+    src, params = open_levels(source, params, layer=layer, elevation_field=elevation_field, crs=crs)
     if isinstance(domain, str):
         from .. import io
         domain = io.read_domain(domain, src.crs_wkt, log=say)
@@ -396,20 +387,54 @@ def _levels_and_lines(src, params: Params, writer, builder, *, workers, schedule
                      structure=made, seconds=tuple(seconds.items()))
 
 
-def compute_skeleton(source, params: Params, *, workers: int = 1, spheres: bool = True,
+def _check_xyz(source: str, params: Params) -> None:
+    from .. import io
+    if io.is_xyz(source) and params.mode == "lines":
+        raise InputError(f"{source}: an x y z text file holds points, not lines; use --mode points")
+
+
+def open_levels(source, params: Params, *, layer: str | None = None, elevation_field: str | None = None,
+                crs: str | None = None):
+    """The level source of ``source`` (a path is read by elevation ranges where the format
+    allows it, so memory follows the largest level) and ``params`` with the source's
+    ``metres_per_unit``; points mode's spot-height check done (SPEC §4).
+
+    Returns
+    -------
+    (LevelSource, Params)
+    """
+    source = os.fspath(source) if isinstance(source, os.PathLike) else source
+    if isinstance(source, str):
+        from .. import io
+        _check_xyz(source, params)
+        src = io.open_source(source, layer=layer, elevation_field=elevation_field, mode=params.mode, crs=crs)
+    else:
+        src = source_of(source)
+    params = dataclasses.replace(params, metres_per_unit=src.metres_per_unit)
+    check_points_levels(src, params.mode)
+    return src, params
+
+
+def compute_skeleton(source, params: Params, *, layer: str | None = None, elevation_field: str | None = None,
+                     crs: str | None = None, workers: int = 1, spheres: bool = True,
                      progress: Callable[[int, int, float], None] | None = None,
                      cancelled: Callable[[], bool] | None = None, domain: Domain | None = None) -> Result:
     """The whole 3D terrain skeleton in memory: every level's result, the arcs and the spheres.
 
     For scripts and tests on data that fits in memory; the parameters are those of
-    :func:`run_skeleton` (the same levels, from the same runner). Coordinates stay local: add
+    :func:`run_skeleton` (the same levels, from the same runner; ``source`` a path, read as it
+    reads one with ``layer``, ``elevation_field`` and ``crs`` and its CRS's unit taken, or the
+    sources it takes, ``params`` then used as given). Coordinates stay local: add
     ``result.origin``.
 
     Returns
     -------
     Result
     """
-    src = source_of(source)
+    if isinstance(source, (str, os.PathLike)):
+        src, params = open_levels(source, params, layer=layer, elevation_field=elevation_field, crs=crs)
+    else:
+        src = source_of(source)
     total = len(src.elevations)
     results, arcs, found = [], [], []
     dropped = degenerate = 0
