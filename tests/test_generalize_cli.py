@@ -49,6 +49,35 @@ def test_demo_generalized_with_fields_and_crs(tmp_path, capsys):
     assert os.listdir(tmp_path) == ["g.gpkg"]
 
 
+def test_integer_fields_with_nulls_stay_integer(tmp_path, capsys):
+    """An Integer64 field holding NULLs (and features without geometry, skipped) is written
+    back as an integer field with the same values and NULLs, not as Real."""
+    import numpy as np
+    import pyogrio
+    gdf = pyogrio.read_dataframe(DEMO)
+    n = len(gdf)
+    counts = np.arange(n, dtype="int64") * 7
+    gdf["count"] = counts
+    gdf["count"] = gdf["count"].astype("Int64")
+    gdf.loc[::3, "count"] = None                          # NULL on every third feature
+    gdf.loc[1, "geometry"] = None                         # a feature without geometry
+    src = tmp_path / "c.gpkg"
+    pyogrio.write_dataframe(gdf, src)
+    assert pyogrio.read_info(src)["dtypes"].tolist()[-1] == "int64"
+    out = tmp_path / "g.gpkg"
+    code, err = run_cli([str(src), "-o", str(out), "--elevation-field", "elev", "--quiet"], capsys)
+    assert code == 0, err
+    info = pyogrio.read_info(out)
+    dtypes = dict(zip(info["fields"], info["dtypes"]))
+    assert dtypes["count"] == "int64" and dtypes["ID"] == pyogrio.read_info(DEMO)["dtypes"][0] == "int32"
+    back = pyogrio.read_dataframe(out)
+    assert gdf["ID"].is_unique
+    want = dict(zip(gdf["ID"], counts))
+    for fid, value in zip(back["ID"], back["count"]):
+        assert (value is None or value != value) if want[fid] % 21 == 0 else value == want[fid]
+    assert len(back) == n - 1
+
+
 def test_no_topology_and_raster_and_svo(tmp_path, capsys):
     out = tmp_path / "g.gpkg"
     code, err = run_cli([DEMO, "-o", str(out), "--no-topology", "--method", "raster", "--svo", "30"], capsys)

@@ -44,7 +44,7 @@ def contour_table(level: GeneralizedLevel, origin, geometry: str, names, columns
     """One generalized level as features of the ``contours`` layer: one per input feature
     (``MultiLineString``: all its parts, in the input's order) or per part, rings closed, Z the
     level's elevation for a ``... Z`` geometry; ``columns_for(fids)`` gives the fields of the
-    features (one array per name)."""
+    features (per name a pair: values, NULL mask or None)."""
     z = geometry.endswith(" Z")
     m = len(level.closed)
     counts = np.diff(level.offsets)
@@ -70,7 +70,7 @@ def contour_table(level: GeneralizedLevel, origin, geometry: str, names, columns
     if geometry.startswith("Multi"):
         fids, per_feature = np.unique(fids, return_counts=True)
         parts = np.concatenate([[0], np.cumsum(per_feature)]).astype(np.int64)
-    cols = tuple(Column(name, values) for name, values in zip(names, columns_for(fids)))
+    cols = tuple(Column(name, values, null) for name, (values, null) in zip(names, columns_for(fids)))
     return Table(LAYER, coords, offsets, cols, geometry, parts)
 
 

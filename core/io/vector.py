@@ -310,12 +310,16 @@ def _read_with_pyogrio(path, name, layer, field, mode, collect: PartCollector) -
 
 @dataclasses.dataclass(frozen=True)
 class AttributeTable:
-    """The input layer's fields by feature id (the ids the reader gives as ``contour_id``)."""
+    """The input layer's fields by feature id (the ids the reader gives as ``contour_id``).
+
+    ``nulls``: per column the mask of its NULLs, or None (a column of Python objects holds its
+    NULLs as None); empty: no masks at all."""
 
     names: tuple
     columns: tuple
     fids: np.ndarray          # sorted
     order: np.ndarray         # row of each sorted fid
+    nulls: tuple = ()
 
     def rows(self, fids: np.ndarray) -> np.ndarray:
         """Rows of ``fids`` in the columns; -1 where a feature id is unknown."""
@@ -325,17 +329,21 @@ class AttributeTable:
         return np.where(self.fids[k] == fids, self.order[k], -1)
 
     def columns_for(self, fids: np.ndarray) -> list:
-        """The field values of features ``fids``, one array per field (NULL, as None, where a
-        feature id is unknown)."""
+        """The field values of features ``fids``: per field ``(values, null)``, ``null`` the
+        mask of NULLs (a feature id that is unknown is NULL too) or None where there is none;
+        a column of objects holds its NULLs as None."""
         rows = self.rows(np.asarray(fids, dtype=np.int64))
+        unknown = rows < 0
         values = []
-        for col in self.columns:
+        for k, col in enumerate(self.columns):
             col = np.asarray(col)
             take = col[np.maximum(rows, 0)] if len(col) else np.zeros(len(rows), dtype=col.dtype)
-            if (rows < 0).any():
-                take = take.astype(object)
-                take[rows < 0] = None
-            values.append(take)
+            mask = self.nulls[k] if k < len(self.nulls) else None
+            null = mask[np.maximum(rows, 0)] | unknown if mask is not None and len(col) else unknown.copy()
+            if take.dtype == object:
+                take = take.copy()
+                take[null] = None
+            values.append((take, null if null.any() else None))
         return values
 
 
@@ -351,4 +359,26 @@ def read_attributes(path: str, layer: str | None) -> AttributeTable:
         raise InputError(f"{path}: cannot read the fields of layer {layer!r} ({short_error(exc)})") from None
     fids = np.asarray(fids, dtype=np.int64)
     order = np.argsort(fids, kind="stable")
-    return AttributeTable(tuple(meta["fields"]), tuple(columns), fids[order], order)
+    typed, nulls = [], []
+    for col, declared in zip(columns, meta["dtypes"]):
+        col, null = _as_declared(col, declared)
+        typed.append(col)
+        nulls.append(null)
+    return AttributeTable(tuple(meta["fields"]), tuple(typed), fids[order], order, tuple(nulls))
+
+
+def _as_declared(col: np.ndarray, declared) -> tuple:
+    """A column in its field's declared type and the mask of its NULLs: pyogrio reads an
+    integer or boolean field holding NULLs as floats with NaN, which would be written back as
+    Real; a float field's NaN are its NULLs."""
+    col = np.asarray(col)
+    try:
+        want = np.dtype(declared)
+    except TypeError:               # a type numpy does not name (datetime with a zone, ...)
+        return col, None
+    if col.dtype.kind != "f":
+        return col, None
+    null = np.isnan(col)
+    if want.kind in "iub" and col.dtype != want:
+        col = np.where(null, 0, col).astype(want)
+    return col, null if null.any() else None
