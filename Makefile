@@ -16,9 +16,9 @@ demo: setup-core
 	@mkdir -p demo_output
 	$(VENV)/terrain-skeleton data/baranja_contours_10m.gpkg --elevation-field elev -o demo_output/baranja_skeleton.gpkg
 	$(VENV)/python -m terrain_skeleton.core.pictures.skeleton demo_output/baranja_skeleton.gpkg -o demo_output/baranja_skeleton.png
+	@echo "demo: result in demo_output/baranja_skeleton.gpkg, picture in demo_output/baranja_skeleton.png"
 	$(VENV)/terrain-generalize data/baranja_contours_10m.gpkg --elevation-field elev --target-scale 50000 -o demo_output/baranja_generalized.gpkg
 	$(VENV)/python -m terrain_skeleton.core.pictures.generalize data/baranja_contours_10m.gpkg --elevation-field elev --targets 50000 250000 -o demo_output/baranja_generalized.png
-	@echo "demo: result in demo_output/baranja_skeleton.gpkg, picture in demo_output/baranja_skeleton.png"
 	$(VENV)/terrain-dem data/baranja_contours_10m.gpkg --elevation-field elev --resolution 10 -o demo_output/baranja_dem.tif
 	$(VENV)/terrain-dem data/baranja_contours_10m.gpkg --elevation-field elev --resolution 10 --cap 0 --quiet -o demo_output/baranja_tin.tif
 	$(VENV)/python -m terrain_skeleton.core.pictures.dem demo_output/baranja_dem.tif demo_output/baranja_tin.tif --contours data/baranja_contours_10m.gpkg -o demo_output/baranja_dem.png
