@@ -699,7 +699,7 @@ def test_structure_lines_report_their_progress_and_can_be_cancelled():
     assert fractions and fractions[0][1] == 0.0 and fractions[-1][1] == 1.0
     assert {done for done, _ in fractions} == {levels_done[-1]}        # all after the last level
     f = [v for _, v in fractions]
-    assert f == sorted(f) and len(f) >= 4
+    assert f == sorted(f) and len(set(f)) == len(f) >= 4          # each share once
     fractions.clear()
     w = _Tables()
     with pytest.raises(Cancelled):

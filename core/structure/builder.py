@@ -158,14 +158,19 @@ class StructureBuilder:
 
         Parameters
         ----------
-        step : called as ``step(fraction)`` with the share of this work done (0 first, 1
-            last; each round of the spills' crossing tests, each network's lines)
-        cancelled : polled as often; when it returns True, :class:`~..model.Cancelled` is raised
+        step : called as ``step(fraction)`` with the share of this work done, each share
+            once and rising (0 first, 1 last; each round of the spills' crossing tests, each
+            network's lines)
+        cancelled : polled at each of those points, and where the share has not moved; when
+            it returns True, :class:`~..model.Cancelled` is raised
         """
+        said = [-1.0]
+
         def report(fraction):
             if cancelled is not None and cancelled():
                 raise Cancelled("cancelled")
-            if step is not None:
+            if step is not None and fraction > said[0]:
+                said[0] = fraction
                 step(fraction)
         report(0.0)
         if self._prev is not None:
