@@ -11,7 +11,16 @@ import shapely
 
 from terrain_skeleton.core import InputError, Params, io
 from terrain_skeleton.core.io.output import GeoPackageWriter
-from terrain_skeleton.core.io.tables import Column, Table, concat_tables, linestrings_z_wkb, points_z_wkb, wkb_objects
+from terrain_skeleton.core.io.tables import (
+    Column,
+    Table,
+    concat_tables,
+    lines_wkb,
+    linestrings_z_wkb,
+    multilines_wkb,
+    points_z_wkb,
+    wkb_objects,
+)
 from terrain_skeleton.core.levels import build_layers
 from terrain_skeleton.core.skeleton.run import compute_skeleton, run_skeleton
 from terrain_skeleton.core.source import ContoursSource
@@ -224,6 +233,32 @@ def test_wkb_encoders_agree_with_shapely():
     for k in (0, 16):
         g = shapely.from_wkb(data[starts[k]:starts[k + 1]].tobytes())
         assert np.array_equal(shapely.get_coordinates(g, include_z=True)[0], coords[k])
+
+
+@pytest.mark.parametrize("counts", [[2, 2, 2, 2], [3, 0, 5, 2, 4], [6], [0, 0], []])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_wkb_bytes_are_shapelys_iso_wkb(counts, dim):
+    """Every feature's bytes as shapely (GEOS) writes that line (an empty line: its 9-byte
+    header), for lines of one vertex count (the arcs' records), of mixed counts with empty
+    lines, and as MultiLineStrings."""
+    rng = np.random.default_rng(5)
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    coords = rng.normal(size=(int(offsets[-1]), dim)) * 1e5
+
+    def head(code, n):
+        return bytes([1]) + (code + (1000 if dim == 3 else 0)).to_bytes(4, "little") + n.to_bytes(4, "little")
+
+    want = [shapely.to_wkb(shapely.LineString(coords[a:b]), flavor="iso", byte_order=1, output_dimension=dim)
+            if b > a else head(2, 0) for a, b in zip(offsets[:-1], offsets[1:])]
+    data, starts = lines_wkb(coords, offsets)
+    assert len(starts) == len(counts) + 1 and starts[-1] == len(data)
+    assert [data[starts[k]:starts[k + 1]].tobytes() for k in range(len(counts))] == want
+    parts = np.array([0, min(1, len(counts)), len(counts)])
+    data, starts = multilines_wkb(coords, offsets, parts)
+    assert starts[-1] == len(data)
+    for k in range(2):
+        assert data[starts[k]:starts[k + 1]].tobytes() == \
+            head(5, int(parts[k + 1] - parts[k])) + b"".join(want[parts[k]:parts[k + 1]])
 
 
 def test_arrow_and_raw_writers_write_the_same_file(demo, serial, tmp_path):

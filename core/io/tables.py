@@ -263,7 +263,8 @@ def lines_wkb(coords: np.ndarray, offsets: np.ndarray):
     array, starts (f + 1,))``.
 
     Each feature is a 9-byte header (byte order, type 2 or 1002, vertex count) followed by its
-    vertices; the headers are inserted into the vertex bytes in one ``np.insert``.
+    vertices. Features of one vertex count (the arcs: two each) are records of one numpy
+    structured type; others get their headers and vertices placed by :func:`_interleave`.
     """
     coords = np.asarray(coords)
     dim = 2 if coords.ndim == 2 and coords.shape[1] == 2 else 3
@@ -271,13 +272,32 @@ def lines_wkb(coords: np.ndarray, offsets: np.ndarray):
     offsets = np.asarray(offsets, dtype=np.int64)
     counts = np.diff(offsets)
     f = len(counts)
+    code = 2 if dim == 2 else 1002
+    if f and counts[0] > 0 and (counts == counts[0]).all():
+        c = int(counts[0])
+        rec = np.empty(f, dtype=np.dtype([("order", "u1"), ("code", "<u4"), ("n", "<u4"),
+                                          ("xyz", "<f8", (c * dim,))]))
+        rec["order"], rec["code"], rec["n"] = 1, code, c
+        rec["xyz"] = coords[offsets[0]:offsets[-1]].reshape(f, c * dim)
+        return rec.view(np.uint8), np.arange(f + 1, dtype=np.int64) * rec.dtype.itemsize
     head = np.empty(f, dtype=_HEAD)
-    head["order"], head["code"], head["n"] = 1, 2 if dim == 2 else 1002, counts
-    body = coords.view(np.uint8).ravel()
-    at = np.repeat(8 * dim * offsets[:-1], 9)
-    data = np.insert(body, at, head.view(np.uint8).ravel())
+    head["order"], head["code"], head["n"] = 1, code, counts
     starts = 8 * dim * offsets + 9 * np.arange(f + 1, dtype=np.int64)
-    return data, starts
+    body = coords[offsets[0]:offsets[-1]].view(np.uint8).ravel()
+    return _interleave(head, starts, body), starts - starts[0]
+
+
+def _interleave(head: np.ndarray, starts: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """``body``'s bytes with the 9-byte record ``head[k]`` before the bytes of feature k, which
+    then starts at ``starts[k] - starts[0]``: one boolean mask of the header bytes, no sort."""
+    size = int(starts[-1] - starts[0])
+    data = np.empty(size, dtype=np.uint8)
+    where = ((starts[:-1] - starts[0])[:, None] + np.arange(9)).ravel()
+    in_body = np.ones(size, dtype=bool)
+    in_body[where] = False
+    data[where] = head.view(np.uint8).ravel()
+    data[in_body] = body
+    return data
 
 
 def linestrings_z_wkb(coords: np.ndarray, offsets: np.ndarray):
@@ -295,8 +315,8 @@ def multilines_wkb(coords: np.ndarray, offsets: np.ndarray, parts: np.ndarray):
     head = np.empty(f, dtype=_HEAD)
     dim = 2 if np.asarray(coords).ndim == 2 and np.asarray(coords).shape[1] == 2 else 3
     head["order"], head["code"], head["n"] = 1, 5 if dim == 2 else 1005, counts
-    data = np.insert(lines, np.repeat(at[parts[:-1]], 9), head.view(np.uint8).ravel())
-    return data, at[parts] + 9 * np.arange(f + 1, dtype=np.int64)
+    starts = at[parts] + 9 * np.arange(f + 1, dtype=np.int64)
+    return _interleave(head, starts, lines[at[parts[0]]:at[parts[-1]]]), starts - starts[0]
 
 
 def wkb_objects(table: Table) -> np.ndarray:
