@@ -284,6 +284,59 @@ def test_arrow_and_raw_writers_write_the_same_file(demo, serial, tmp_path):
     assert inf_res.any() and np.isnan(fields["residual_max"][inf_res].astype(float)).all()
 
 
+def test_spatial_index_is_built_once_per_layer_and_the_file_is_the_same(demo, serial, tmp_path):
+    """With a spatial index the layers are spooled and written whole at the end: the same
+    layers in the same order, features and fields as the unindexed file; every layer's R-tree
+    holds each feature once, with the box of its own coordinates; no spool is left behind."""
+    pytest.importorskip("pyarrow")
+    import sqlite3
+
+    import pyogrio
+    w, _ = serial
+    paths = {}
+    for index in (False, True):
+        paths[index] = str(tmp_path / f"out_{index}.gpkg")
+        with GeoPackageWriter(paths[index], demo.crs_wkt, batch=3_000, spatial_index=index) as writer:
+            for t in w.tables:
+                writer.write(t)
+    assert sorted(os.listdir(tmp_path)) == ["out_False.gpkg", "out_True.gpkg"]
+    order = [[n for n, _ in pyogrio.list_layers(paths[index])] for index in (False, True)]
+    assert order[0] == order[1] and order[0][:3] != ["skeleton", "pruned", "arcs"]   # (batches decide it)
+    assert_same_files(paths[False], paths[True])
+    got = read_back(paths[True])
+    con = sqlite3.connect(paths[True])
+    try:
+        assert con.execute("SELECT COUNT(*) FROM gpkg_extensions WHERE extension_name = 'gpkg_rtree_index'"
+                           ).fetchone()[0] == len(got)
+        for name, (fids, _, _) in got.items():
+            _, _, geoms, _ = pyogrio.raw.read(paths[True], layer=name)
+            box = shapely.bounds(shapely.from_wkb(geoms))
+            rows = np.array(con.execute(f'SELECT id, minx, maxx, miny, maxy FROM "rtree_{name}_geom" ORDER BY id'
+                                        ).fetchall(), dtype=float).reshape(-1, 5)
+            at = np.argsort(fids)
+            assert len(rows) == len(fids) and np.array_equal(rows[:, 0], fids[at]), name
+            # the R-tree keeps 32-bit floats rounded outwards
+            assert (rows[:, 1] <= box[at, 0]).all() and (rows[:, 2] >= box[at, 2]).all(), name
+            assert (rows[:, 3] <= box[at, 1]).all() and (rows[:, 4] >= box[at, 3]).all(), name
+            assert np.allclose(rows[:, 1:], box[at][:, [0, 2, 1, 3]], rtol=1e-6, atol=1.0), name
+    finally:
+        con.close()
+    assert not sqlite3.connect(paths[False]).execute(
+        "SELECT name FROM sqlite_master WHERE name LIKE 'rtree_%'").fetchall()
+
+
+def test_spatial_index_spools_go_with_a_failed_write(demo, serial, tmp_path):
+    pytest.importorskip("pyarrow")
+    w, _ = serial
+    with pytest.raises(RuntimeError, match="stop"):
+        with GeoPackageWriter(str(tmp_path / "o.gpkg"), demo.crs_wkt, batch=3_000, spatial_index=True) as writer:
+            for t in w.tables:
+                writer.write(t)
+            assert any(f.endswith(".arrows") for f in os.listdir(tmp_path))
+            raise RuntimeError("stop")
+    assert os.listdir(tmp_path) == []
+
+
 @pytest.mark.parametrize("values,null", [
     (np.array(["internal", "background", "external", "ridge", ""], dtype=object), None),
     (np.array(["ä", "valley", "x"], dtype=object), np.array([False, True, False])),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +80,12 @@ class GeoPackageWriter:
     moves it into place, :meth:`abort` (or leaving a ``with`` block by an exception) removes
     it, so an earlier ``path`` stays as it was until the new file is complete.
 
+    With a spatial index (and pyarrow) the batches of each layer go to a :class:`_Spool`
+    instead, and :meth:`close` writes every layer in one call, in the order the appends would
+    have created them: GDAL then builds the R-tree once from the whole layer, where each
+    append to an indexed layer would update it feature by feature through SQLite's triggers
+    (3.1 times the unindexed write on Jacksboro 20 m, against 1.5 times; docs/performance.md).
+
     Parameters
     ----------
     path : str, the .gpkg to write
@@ -90,8 +97,8 @@ class GeoPackageWriter:
     batch : vertices (or features, when more) per append; one append costs a few tens of
         milliseconds beyond its data, a batch of 50 000 vertices holds about 6 MB (every layer
         has its own: 250 000 made a run of many levels peak 50 MB above one of its largest level)
-    spatial_index : build the GeoPackage R-tree of each layer (costs about as much as the
-        write itself on millions of features; off by default)
+    spatial_index : build the GeoPackage R-tree of each layer (off by default); with pyarrow
+        the layers are spooled beside the file and written at :meth:`close`
     use_arrow : write through pyarrow (None: when it imports); False for fields of any type
         (text with NULLs, dates: a layer with the input's fields)
     templates : {layer: Table} the fields and geometry type of layers that are not SPEC §13's
@@ -114,11 +121,13 @@ class GeoPackageWriter:
         if use_arrow and self._arrow is None:
             raise InputError("use_arrow needs the Python package pyarrow")
         self._file = AtomicFile(path, prog, ".gpkg")
+        self._prog = prog
         self._tmp = self._file.tmp
         self._templates = dict(templates or {})
         self._pending: dict[str, list] = {name: [] for name in self.layers}
         self._pending_n = dict.fromkeys(self.layers, 0)
-        self._created: set[str] = set()
+        self._created: list[str] = []           # the layers in the order they were created
+        self._spools: dict[str, _Spool] = {}
         self.features = dict.fromkeys(self.layers, 0)
 
     def __enter__(self):
@@ -171,25 +180,40 @@ class GeoPackageWriter:
         self._pending[name] = []
         self._pending_n[name] = 0
         append = name in self._created
-        options = {"SPATIAL_INDEX": "YES" if self.spatial_index else "NO"}
+        if self._arrow is not None and self.spatial_index:
+            if name not in self._spools:
+                self._spools[name] = _Spool(self._arrow, self._tmp, self._prog, name, table.geometry_type)
+            self._spools[name].add(self._record_batch(table))
+        else:
+            self._write(table, table.name, append, new_file=not self._created)
+        if not append:
+            self._created.append(name)
+
+    def _write(self, data, name: str, append: bool, geometry_type: str | None = None,
+               new_file: bool = False) -> None:
+        """Append ``data`` (a :class:`Table`, or an arrow record batch reader of one layer) to
+        layer ``name``, creating it when ``append`` is False (and the file: ``new_file``)."""
+        options = None if append else {"SPATIAL_INDEX": "YES" if self.spatial_index else "NO"}
+        dataset = {"VERSION": "1.2"} if new_file else None
         with warnings.catch_warnings(), _unsynced(self._pyogrio):
             warnings.filterwarnings("ignore", message=".*crs.*was not provided")
-            if self._arrow is not None:
-                self._write_arrow(table, append, options)
-            else:
-                self._write_raw(table, append, options)
-        self._created.add(name)
+            if isinstance(data, Table) and self._arrow is None:
+                cols = data.columns
+                self._pyogrio.raw.write(
+                    self._tmp, wkb_objects(data), [c.values for c in cols], [c.name for c in cols],
+                    field_mask=[c.null for c in cols], layer=name, driver="GPKG",
+                    geometry_type=data.geometry_type, crs=self.crs_wkt, promote_to_multi=False,
+                    append=append, layer_options=options, dataset_options=dataset)
+                return
+            if isinstance(data, Table):
+                data, geometry_type = self._record_batch(data), data.geometry_type
+            self._pyogrio.write_arrow(
+                data, self._tmp, layer=name, driver="GPKG", geometry_name="geometry",
+                geometry_type=geometry_type, crs=self.crs_wkt, append=append,
+                layer_options=options, dataset_options=dataset)
 
-    def _write_raw(self, table: Table, append: bool, options) -> None:
-        cols = table.columns
-        self._pyogrio.raw.write(
-            self._tmp, wkb_objects(table), [c.values for c in cols], [c.name for c in cols],
-            field_mask=[c.null for c in cols], layer=table.name, driver="GPKG",
-            geometry_type=table.geometry_type, crs=self.crs_wkt, promote_to_multi=False,
-            append=append, layer_options=None if append else options,
-            dataset_options=None if (append or self._created) else {"VERSION": "1.2"})
-
-    def _write_arrow(self, table: Table, append: bool, options) -> None:
+    def _record_batch(self, table: Table):
+        """The table as one arrow record batch: its WKB (as ``geoarrow.wkb``), then its fields."""
         pa = self._arrow
         assert pa is not None, "the arrow writer without pyarrow"
         data, starts = table.wkb()
@@ -202,18 +226,19 @@ class GeoPackageWriter:
             arr = arrow_array(pa, c.values, c.null)
             arrays.append(arr)
             fields.append(pa.field(c.name, arr.type))
-        batch = pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
-        self._pyogrio.write_arrow(
-            batch, self._tmp, layer=table.name, driver="GPKG", geometry_name="geometry",
-            geometry_type=table.geometry_type, crs=self.crs_wkt, append=append,
-            layer_options=None if append else options,
-            dataset_options=None if (append or self._created) else {"VERSION": "1.2"})
+        return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
 
     def close(self) -> None:
-        """Write what is buffered, create the empty layers, and move the file into place."""
+        """Write what is buffered (the spooled layers whole), create the empty layers, and move
+        the file into place."""
         def finish():
             for name in self.layers:
                 self._flush(name)
+            for k, name in enumerate(self._created):   # spooled layers, in their order of creation
+                spool = self._spools.pop(name, None)
+                if spool is not None:
+                    self._write(spool.reader(), name, False, spool.geometry_type, new_file=k == 0)
+                    spool.remove()
             # the appends did not wait for the disk (_unsynced): the file is on it once, here
             fd = os.open(self._tmp, os.O_RDONLY)
             try:
@@ -224,8 +249,49 @@ class GeoPackageWriter:
         self._guarded(finish)
 
     def abort(self) -> None:
-        """Remove the temporary file (an earlier ``path`` stays as it was)."""
+        """Remove the temporary file and the spools (an earlier ``path`` stays as it was)."""
+        for spool in self._spools.values():
+            spool.remove()
+        self._spools.clear()
         self._file.discard()
+
+
+class _Spool:
+    """One layer's record batches in an arrow IPC stream file beside the GeoPackage being
+    written (a hidden file of :func:`~.atomic.partial_file`'s kind), read back as one stream."""
+
+    def __init__(self, pa, beside: str, prog: str, name: str, geometry_type: str):
+        from .atomic import partial_file
+        self._pa, self.geometry_type = pa, geometry_type
+        self.path = partial_file(os.path.dirname(os.path.abspath(beside)), prog, f".{name}.arrows")
+        self._sink: Any = pa.OSFile(self.path, "wb")
+        self._stream: Any = None
+        self._schema: Any = None
+        self._source: Any = None
+
+    def add(self, batch) -> None:
+        if self._stream is None:
+            self._schema = batch.schema
+            self._stream = self._pa.ipc.new_stream(self._sink, batch.schema)
+        elif not batch.schema.equals(self._schema):      # the layer's fields have the first batch's types
+            self._stream.write_table(self._pa.Table.from_batches([batch]).cast(self._schema))
+            return
+        self._stream.write_batch(batch)
+
+    def reader(self):
+        """The batches written, as an arrow record batch reader (memory-mapped)."""
+        self._stream.close()
+        self._sink.close()
+        self._source = self._pa.memory_map(self.path)
+        return self._pa.ipc.open_stream(self._source)
+
+    def remove(self) -> None:
+        for handle in (self._stream, self._sink, self._source):
+            if handle is not None:
+                with contextlib.suppress(Exception):
+                    handle.close()
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
 
 
 @contextlib.contextmanager
