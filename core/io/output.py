@@ -279,10 +279,11 @@ class _Spool:
         self._stream.write_batch(batch)
 
     def reader(self):
-        """The batches written, as an arrow record batch reader (memory-mapped)."""
+        """The batches written, as an arrow record batch reader (read one batch at a time: a
+        memory map would count the whole spool in the process's resident memory)."""
         self._stream.close()
         self._sink.close()
-        self._source = self._pa.memory_map(self.path)
+        self._source = self._pa.OSFile(self.path, "rb")
         return self._pa.ipc.open_stream(self._source)
 
     def remove(self) -> None:
