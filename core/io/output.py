@@ -71,6 +71,21 @@ def arrow_array(pa, values: np.ndarray, null: np.ndarray | None = None):
     return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), n, [validity, pa.py_buffer(values)])
 
 
+def arrow_batch(pa, table: Table):
+    """A table as one arrow record batch: its WKB (as ``geoarrow.wkb``), then its fields."""
+    data, starts = table.wkb()
+    n = len(table)
+    geom = pa.Array.from_buffers(pa.large_binary(), n, [None, pa.py_buffer(starts.astype(np.int64)),
+                                                       pa.py_buffer(data)])
+    arrays, fields = [geom], [pa.field("geometry", pa.large_binary(),
+                                       metadata={"ARROW:extension:name": "geoarrow.wkb"})]
+    for c in table.columns:
+        arr = arrow_array(pa, c.values, c.null)
+        arrays.append(arr)
+        fields.append(pa.field(c.name, arr.type))
+    return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
+
+
 class GeoPackageWriter:
     """Streams tables into a GeoPackage, atomically, in bulk appends.
 
@@ -183,7 +198,7 @@ class GeoPackageWriter:
         if self._arrow is not None and self.spatial_index:
             if name not in self._spools:
                 self._spools[name] = _Spool(self._arrow, self._tmp, self._prog, name, table.geometry_type)
-            self._spools[name].add(self._record_batch(table))
+            self._spools[name].add(arrow_batch(self._arrow, table))
         else:
             self._write(table, table.name, append, new_file=not self._created)
         if not append:
@@ -206,27 +221,11 @@ class GeoPackageWriter:
                     append=append, layer_options=options, dataset_options=dataset)
                 return
             if isinstance(data, Table):
-                data, geometry_type = self._record_batch(data), data.geometry_type
+                data, geometry_type = arrow_batch(self._arrow, data), data.geometry_type
             self._pyogrio.write_arrow(
                 data, self._tmp, layer=name, driver="GPKG", geometry_name="geometry",
                 geometry_type=geometry_type, crs=self.crs_wkt, append=append,
                 layer_options=options, dataset_options=dataset)
-
-    def _record_batch(self, table: Table):
-        """The table as one arrow record batch: its WKB (as ``geoarrow.wkb``), then its fields."""
-        pa = self._arrow
-        assert pa is not None, "the arrow writer without pyarrow"
-        data, starts = table.wkb()
-        n = len(table)
-        geom = pa.Array.from_buffers(pa.large_binary(), n, [None, pa.py_buffer(starts.astype(np.int64)),
-                                                           pa.py_buffer(data)])
-        arrays, fields = [geom], [pa.field("geometry", pa.large_binary(),
-                                           metadata={"ARROW:extension:name": "geoarrow.wkb"})]
-        for c in table.columns:
-            arr = arrow_array(pa, c.values, c.null)
-            arrays.append(arr)
-            fields.append(pa.field(c.name, arr.type))
-        return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
 
     def close(self) -> None:
         """Write what is buffered (the spooled layers whole), create the empty layers, and move
