@@ -99,7 +99,7 @@ class GeoPackageWriter:
     instead, and :meth:`close` writes every layer in one call, in the order the appends would
     have created them: GDAL then builds the R-tree once from the whole layer, where each
     append to an indexed layer would update it feature by feature through SQLite's triggers
-    (3.1 times the unindexed write on Jacksboro 20 m, against 1.5 times; docs/performance.md).
+    (3.1–3.8 times the unindexed write on Jacksboro 20 m, now 1.4–1.6 times; docs/performance.md).
 
     Parameters
     ----------
