@@ -87,3 +87,17 @@ def roof(x, y):
     """Two planes falling from a crest along the x axis, 0.1 to either side: straight contours
     every 100 m (|y| = 95, 195, ... at 10 m contours), no valley anywhere."""
     return 300.0 - 0.1 * np.abs(y) + 0.0 * x
+
+
+def hills_on_a_plain(x, y):
+    """Two cones (summits 255 and 225 at (∓450, 350), their feet 300 m round) on a plain at
+    about 105 that falls 0.002 toward -y, a scarp down to 80 from y = -350 to -500, and a
+    trench 10 m deep and 120 m wide across the plain along x = -150 (y < 300) down to the
+    scarp: a valley the contours show (the 100.5 contour runs up it), carrying the plain's
+    water across it. Elsewhere on the plain, more than about 100 m from the cones' feet, the
+    trench and the scarp, the ground is a plane: no valley, no ridge."""
+    cones = np.maximum(np.maximum(0.0, 150.0 - 0.5 * np.hypot(x + 450.0, y - 350.0)),
+                       np.maximum(0.0, 120.0 - 0.5 * np.hypot(x - 450.0, y - 350.0)))
+    plain = 105.0 + 0.002 * y - 25.0 * np.clip((-350.0 - y) / 150.0, 0.0, 1.0)
+    trench = 10.0 * np.maximum(0.0, 1.0 - np.abs(x + 150.0) / 60.0) * (y < 300.0)
+    return plain + cones - trench

@@ -26,6 +26,7 @@ from .flow import segment_grid, steepest_lower
 from .heads import head_area
 from .network import Lines, accumulate, filled_heights, network_lines, next_piece, strahler
 from .nodes import FlowNodes
+from .plains import across_flats, off_flats
 
 #: a structure line begins where its contributing area reaches a square of this many contour
 #: spacings a side (the default ``min_area``, SPEC §18)
@@ -186,10 +187,10 @@ class StructureBuilder:
             (MIN_AREA_SPACINGS * spacing) ** 2 if len(spacings) else float("inf")
         # the valleys and the ridges a share each in proportion to their nodes, their parting a tenth
         share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
-        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing),
+        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing), spacing,
                          lambda f: report(share * f))
         self.valleys = FlowNodes()                 # (its nodes freed before the ridges' are joined)
-        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing),
+        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing), spacing,
                         lambda f: report(share + (0.9 - share) * f))
         valleys, ridges = separate(valleys, ridges)
         # orders over the lines as written (:func:`monotone_pieces`, :func:`separate`): a line
@@ -267,11 +268,15 @@ class StructureBuilder:
         return base
 
 
-def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) -> StructureLines:
+def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: float,
+           report=None) -> StructureLines:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
-    their heights filled (valleys: every depression, to the pass it spills over; ridges: the
-    dips that hold no contour vertex) and cut into pieces of one slope. ``report(fraction)``
+    without their parts on flats (:mod:`.plains`: farther than its reach in contour spacings
+    ``spacing`` from every contour; valleys: those with nothing supported above them, ridges:
+    long runs), their heights filled
+    (valleys: every depression, to the pass it spills over; ridges: the dips that hold no
+    contour vertex) and cut into pieces of one slope. ``report(fraction)``
     is called at each round of the spills' crossing tests (the rounds halve the share left:
     their number is not known before) and at the end."""
     report = report or (lambda fraction: None)
@@ -298,7 +303,16 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, report=None) 
     cand[edge] = -1                          # (no area leaves the data and comes back)
     head = head_area(xy, h, area, cand, steepest, contour, target, min_area)
     del cand, area, steepest
+    # on flats, where the contours show nothing, no valley begins and no ridge runs far
+    # (SPEC §18, :mod:`.plains`)
+    if sign > 0:
+        head = off_flats(target, head, min_area, xy, contour, spacing)
     lines = network_lines(target, head, min_area)
+    if sign < 0:
+        cut = across_flats(lines, target, xy, contour, spacing)
+        if cut is not target:
+            lines = network_lines(cut, head, min_area)
+        del cut
     z = sign * filled_heights(target, h, keep=None if sign > 0 else contour)
     # the area a line carries: the single-direction accumulation, or where it is smaller (near
     # a head) the split area by which the line began, so that no line reports less than
