@@ -8,6 +8,7 @@
 :mod:`.band` makes the nodes of each band between two levels (contour vertices, band vertices
 with interpolated heights), :mod:`.flow` drains each node to its steepest lower neighbour,
 :mod:`.network` accumulates areas and cuts the network into lines with Strahler orders,
+:mod:`.plains` keeps lines off the flats where the contours show nothing,
 :mod:`.builder` streams the levels through them (the skeleton run,
 :func:`~..skeleton.run.run_skeleton`, feeds it each level), :mod:`.process` runs it in a
 process of its own.

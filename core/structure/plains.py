@@ -126,9 +126,10 @@ def across_flats(lines: Lines, target: np.ndarray, xy: np.ndarray, contour: np.n
     -------
     (n,) int: ``target``, or a copy with -1 at the source of each step that joins two
     unsupported nodes (:func:`supported`) in a run of such steps along one line at least
-    ``crossing`` · ``spacing`` long. :func:`~.network.network_lines` on it ends the line above
-    the run at the run's first node and begins the line below at its last; the run's inner
-    nodes (a line's, with no other way in) leave the network.
+    ``crossing`` · ``spacing`` long (but a line's first step where other lines flow into it).
+    :func:`~.network.network_lines` on it ends the line above the run at the run's first node
+    and begins the line below at its last; the run's inner nodes (a line's, with no other way
+    in) leave the network.
 
     Notes
     -----
@@ -152,6 +153,12 @@ def across_flats(lines: Lines, target: np.ndarray, xy: np.ndarray, contour: np.n
     length = np.bincount(run[flat], weights=step[flat])
     cut = np.zeros(len(flat), dtype=bool)
     cut[flat] = length[run[flat]] >= float(crossing) * float(spacing)
+    # a line that begins at a confluence keeps its first step: cut there, the lines meeting
+    # at the confluence would all end at one point with nowhere to flow, a point that joins
+    # them though no ``to_line`` does
+    to = np.asarray(lines.to_line)
+    joined = np.bincount(to[to >= 0], minlength=len(to)) > 0
+    cut[off[:-1][joined & (off[1:] - off[:-1] >= 2)]] = False
     if not cut.any():
         return target
     out = target.copy()
