@@ -109,3 +109,21 @@ def test_across_flats_cuts_long_runs_over_a_flat_only():
     assert across_flats(lines, target, xy, contour, 10.0, 1.0, 6.5) is target
     assert across_flats(lines, target, xy, contour, 10.0, 3.0, 2.5) is target
     assert across_flats(lines, target, xy, contour, 10.0, 3.0, 2.0).tolist()[3:7] == [4, -1, -1, 7]
+
+
+def test_across_flats_keeps_the_first_step_below_a_confluence():
+    # two lines from contour vertices a, b meet at c; c, d, e lie on a flat (reach 1), f is a
+    # contour vertex: the run c-d-e is cut but for its first step, so that the lines meeting
+    # at c still flow into a line, which ends at d; e begins the line down to f
+    xy = np.array([[0.0, 2.0], [0.0, -2.0], [5.0, 0.0], [10.0, 0.0], [15.0, 0.0], [20.0, 0.0]])
+    target = np.array([2, 2, 3, 4, 5, -1])
+    contour = np.array([True, True, False, False, False, True])
+    head = np.full(6, 2.0)
+    lines = network_lines(target, head, 1.0)
+    out = across_flats(lines, target, xy, contour, spacing=1.0, spacings=1.0, crossing=5.0)
+    assert out.tolist() == [2, 2, 3, -1, 5, -1]
+    cut = network_lines(out, head, 1.0)
+    starts = [int(cut.nodes[cut.offsets[k]]) for k in range(len(cut))]
+    below_c = starts.index(2)
+    assert sorted(starts) == [0, 1, 2, 4]
+    assert [int(cut.to_line[starts.index(k)]) for k in (0, 1)] == [below_c, below_c]
