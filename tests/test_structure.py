@@ -9,10 +9,10 @@ from terrain_skeleton.core.model import Params
 from terrain_skeleton.core.skeleton.run import run_skeleton
 from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.structure import StructureLines, accumulate, network_lines, strahler
-from terrain_skeleton.core.structure.builder import drop_steps
 from terrain_skeleton.core.structure.crossings import proper_crossings
 from terrain_skeleton.core.structure.depressions import spill
 from terrain_skeleton.core.structure.network import filled_heights
+from terrain_skeleton.core.structure.separate import drop_steps
 
 from shapes import ring_parts
 

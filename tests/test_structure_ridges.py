@@ -7,8 +7,8 @@ import terrains
 from test_structure import assert_file_networks_are_trees, monotone, structure_of, tree_pieces
 
 from terrain_skeleton.core.structure import StructureLines
-from terrain_skeleton.core.structure.builder import drop_steps
 from terrain_skeleton.core.structure.network import next_piece
+from terrain_skeleton.core.structure.separate import drop_steps
 
 
 def linked(to):

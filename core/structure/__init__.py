@@ -8,11 +8,13 @@
 :mod:`.band` makes the nodes of each band between two levels (contour vertices, band vertices
 with interpolated heights), :mod:`.flow` drains each node to its steepest lower neighbour,
 :mod:`.network` accumulates areas and cuts the network into lines with Strahler orders,
-:mod:`.builder` streams the levels through them (the skeleton run,
+:mod:`.separate` cuts the lines where two of them meet inside both, :mod:`.builder`
+streams the levels through them (the skeleton run,
 :func:`~..skeleton.run.run_skeleton`, feeds it each level), :mod:`.process` runs it in a
 process of its own.
 """
-from .builder import MIN_AREA_SPACINGS, StructureBuilder, StructureLines, check_min_area
+from .builder import MIN_AREA_SPACINGS, StructureBuilder, check_min_area
+from .lines import StructureLines
 from .network import Lines, accumulate, network_lines, strahler
 from .process import StructureProcess, StructureProcessError
 

@@ -14,18 +14,20 @@ contour.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from ..model import RIDGE, VALLEY, Cancelled, LayerResult, positive_number
 from .band import LevelIndex, band_vertices, strip_width
-from .crossings import band_crossings, border_distance, proper_crossings
+from .crossings import band_crossings, border_distance
 from .depressions import spill
 from .flow import segment_grid, steepest_lower
 from .heads import head_area
+from .lines import StructureLines
 from .network import Lines, accumulate, filled_heights, network_lines, next_piece, strahler
 from .nodes import FlowNodes
+from .separate import separate
 
 #: a structure line begins where its contributing area reaches a square of this many contour
 #: spacings a side (the default ``min_area``, SPEC §18)
@@ -47,59 +49,6 @@ def check_min_area(min_area: float | None) -> float | None:
     ~..model.ParameterError
     """
     return None if min_area is None else positive_number(min_area, "min_area")
-
-
-@dataclass(frozen=True)
-class StructureLines:
-    """The valley or ridge lines of a run, local coordinates (SPEC §18).
-
-    coords : (v, 3) x, y, z of the lines' vertices; ``coords[offsets[k]:offsets[k+1]]`` is line
-        k, a valley downhill, a ridge uphill toward its summit
-    to_line, order, area : per line (:class:`~.network.Lines`)
-    on_contour : (v,) bool, the vertices that are contour vertices (where the line crosses a
-        level, at its exact height)
-    """
-
-    coords: np.ndarray
-    offsets: np.ndarray
-    to_line: np.ndarray
-    order: np.ndarray
-    area: np.ndarray
-    on_contour: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.to_line)
-
-    @property
-    def levels(self) -> np.ndarray:
-        """(n_lines,) contour levels each line crosses (its contour vertices)."""
-        line = np.repeat(np.arange(len(self)), np.diff(self.offsets))
-        return np.bincount(line[self.on_contour], minlength=len(self)).astype(np.int64)
-
-    @property
-    def z_top(self) -> np.ndarray:
-        return _reduce(np.maximum, self.coords[:, 2], self.offsets)
-
-    @property
-    def z_bottom(self) -> np.ndarray:
-        return _reduce(np.minimum, self.coords[:, 2], self.offsets)
-
-    @property
-    def length_3d(self) -> np.ndarray:
-        if len(self.coords) < 2:
-            return np.zeros(len(self))
-        d = np.diff(self.coords, axis=0)
-        step = np.hypot(np.hypot(d[:, 0], d[:, 1]), d[:, 2])       # no overflow on huge heights
-        inner = np.ones(len(step), dtype=bool)
-        inner[self.offsets[1:-1] - 1] = False
-        line = np.repeat(np.arange(len(self)), np.diff(self.offsets))[:-1]
-        return np.bincount(line[inner], weights=step[inner], minlength=len(self))
-
-
-def _reduce(ufunc, values, offsets):
-    if len(offsets) < 2:
-        return np.zeros(0)
-    return ufunc.reduceat(values, offsets[:-1]) if len(values) else np.zeros(len(offsets) - 1)
 
 
 class StructureBuilder:
@@ -380,80 +329,3 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     to_piece = next_piece(p_line, lines.to_line)
     above_end = nodes[first + n_steps - 1]            # each piece's last node but its end, in the flow
     return StructureLines(coords, p_off, to_piece, lines.order[p_line], acc[above_end], contour[pn])
-
-
-def _segments(lines: StructureLines):
-    """Segment start and end (v, 2) of every feature and the feature of each segment."""
-    c, off = lines.coords, lines.offsets
-    if len(c) < 2:
-        z2 = np.zeros((0, 2))
-        return z2, z2, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    inner = np.ones(len(c) - 1, dtype=bool)
-    inner[off[1:-1] - 1] = False
-    k = np.flatnonzero(inner)
-    feature = np.repeat(np.arange(len(lines)), np.diff(off))[k]
-    return c[k, :2], c[k + 1, :2], feature, k
-
-
-def separate(valleys: StructureLines, ridges: StructureLines):
-    """Valleys and ridges that cross nowhere (SPEC §18): where a valley step and a ridge step
-    cross (two independent flows over flat ground, or spills, can draw such steps), the step
-    of the line with the smaller contributing area is left out; its feature ends there and
-    the rest of it is a feature of its own."""
-    va, vb, vf, vk = _segments(valleys)
-    ra, rb, rf, rk = _segments(ridges)
-    i, j = proper_crossings(va, vb, ra, rb)
-    if len(i) == 0:
-        return valleys, ridges
-    cut_valley = valleys.area[vf[i]] < ridges.area[rf[j]]
-    return (drop_steps(valleys, np.unique(vk[i[cut_valley]])),
-            drop_steps(ridges, np.unique(rk[j[~cut_valley]])))
-
-
-def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
-    """``lines`` without the steps (index of a step's first vertex in ``coords``): a feature
-    is cut there in two, the part before the gap in the flow ending nowhere (``to_line`` -1);
-    features that flowed into a cut one flow into the part the flow enters it by. Which end
-    that is, is the end a feature shares with its ``to_line`` (:func:`~.network.next_piece`:
-    a valley's end is its ``to_line``'s start; a ridge piece written up from a saddle, which
-    the flow on the turned terrain runs down, links by its lower end)."""
-    if len(steps) == 0:
-        return lines
-    c, off = lines.coords, lines.offsets
-    n = len(c)
-    feature = np.repeat(np.arange(len(lines)), np.diff(off))
-    # a new part begins at each feature's first vertex and after each dropped step
-    begins = np.zeros(n, dtype=bool)
-    begins[off[:-1]] = True
-    begins[steps + 1] = True
-    part = np.cumsum(begins) - 1
-    n_parts = int(part[-1]) + 1
-    counts = np.bincount(part, minlength=n_parts)
-    keep_part = counts >= 2
-    first_part = part[off[:-1]]                     # each feature's first part
-    last_part = part[off[1:] - 1]                   # ... and its last
-    part_feature = feature[np.flatnonzero(begins)]
-    # the ends that link each feature and its to_line: its end (else its start), and the
-    # to_line's start (else its end), the ones that are the same point
-    to = lines.to_line
-    t = np.maximum(to, 0)
-    start, end = c[off[:-1]], c[off[1:] - 1]
-
-    def same(a, b):
-        return (a == b).all(axis=1)
-    end_start, end_end = same(end, start[t]), same(end, end[t])
-    start_start, start_end = same(start, start[t]), same(start, end[t])
-    own_end = end_start | end_end | ~(start_start | start_end)
-    their_start = np.where(own_end, end_start | ~end_end, start_start)
-    # to_line: the part at the feature's linking end keeps the feature's; the others end at a gap
-    linking = np.where(own_end, last_part, first_part)
-    to_feature = np.where(np.arange(n_parts) == linking[part_feature], to[part_feature], -1)
-    renum = np.cumsum(keep_part) - 1
-    entered = np.where(their_start, first_part[t], last_part[t])      # the part of the to_line entered
-    new_entered = np.where(keep_part[entered], renum[entered], -1)
-    to_part = np.where(to_feature >= 0, new_entered[part_feature], -1)
-    keep_v = keep_part[part]
-    new_off = np.concatenate([[0], np.cumsum(counts[keep_part])]).astype(np.int64)
-    area = lines.area[part_feature][keep_part]
-    return StructureLines(c[keep_v], new_off, to_part[keep_part], lines.order[part_feature][keep_part],
-                          area, lines.on_contour[keep_v])

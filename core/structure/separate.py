@@ -1,0 +1,216 @@
+"""Structure lines that meet only at their ends (SPEC §18).
+
+The valleys and the ridges are two flow networks routed apart, and within one network two
+lines can be drawn over the same ground (two flows over a flat, a spill, a tributary whose
+steps pass its receiver's before they join). :func:`separate` finds every place where two
+features meet at a point inside both, of either network or of one: steps that cross properly,
+a vertex of one on the other (a contour vertex both lines pass through, met exactly) and steps
+that run along one another; there the feature with the smaller contributing area loses a step
+(:func:`drop_steps`), so that the two touch at most where one of them ends. Every pair of
+structure lines then meets only at shared ends, where one flows into the other, or where one
+ends on the other; ``to_line`` stays a tree per network, Z stays monotone along every feature
+and no step is added (so none crosses a contour that did not before).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import ON_LINE, cross2
+from .lines import StructureLines
+
+#: the candidate pairs of steps are gathered for this many steps of one length class at a time
+CHUNK = 1 << 15
+
+
+def separate(valleys: StructureLines, ridges: StructureLines):
+    """Valleys and ridges of which no two features meet at a point inside both (SPEC §18):
+    where they do (:func:`meeting_steps`), the feature with the smaller contributing area
+    (on a tie: a ridge before a valley, then the later feature) leaves out its step there and
+    is cut in two (:func:`drop_steps`). Returns (valleys, ridges)."""
+    nv = len(valleys.coords)
+    coords = np.concatenate([valleys.coords[:, :2], ridges.coords[:, :2]])
+    offsets = np.concatenate([valleys.offsets, nv + ridges.offsets[1:]])
+    area = np.concatenate([valleys.area, ridges.area])
+    network = np.repeat([1, 0], [len(valleys), len(ridges)])         # ridges first on a tie
+    rank = np.empty(len(area), dtype=np.int64)
+    rank[np.lexsort((np.arange(len(area)), network, area))] = np.arange(len(area))
+    drop = meeting_steps(coords, offsets, rank)
+    return (drop_steps(valleys, drop[drop < nv]), drop_steps(ridges, drop[drop >= nv] - nv))
+
+
+def steps_of(coords: np.ndarray, offsets: np.ndarray):
+    """The steps of features ``coords[offsets[k]:offsets[k+1]]``: (first vertex index in
+    ``coords``, feature) of each, in order."""
+    n = len(coords)
+    if n < 2:
+        z = np.zeros(0, dtype=np.int64)
+        return z, z
+    inner = np.ones(n - 1, dtype=bool)
+    inner[offsets[1:-1] - 1] = False
+    k = np.flatnonzero(inner)
+    feature = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))[k]
+    return k, feature
+
+
+def meeting_steps(coords: np.ndarray, offsets: np.ndarray, rank: np.ndarray) -> np.ndarray:
+    """Steps to leave out (index of a step's first vertex in ``coords``, unique) so that no two
+    features meet at a point inside both.
+
+    Two steps of different features meet inside both where they cross properly, where a
+    vertex of one lies on the other within :data:`~..geometry.ON_LINE` of its length (a vertex
+    of both met exactly, or a vertex on the other's step) and is not the first or last vertex
+    of its feature, or where they run along one another (collinear, overlapping by a length).
+    Of the two features, the one of lower ``rank`` loses: its crossing or overlapping step, the
+    step the point lies inside, or, where the point is one of its vertices, the shorter of its
+    two steps there (so the point becomes an end of the part that keeps the other). Touching
+    where one of them ends is meeting at an end, and allowed.
+
+    Parameters
+    ----------
+    coords : (v, 2) vertices; offsets : (n + 1,) feature k is ``coords[offsets[k]:offsets[k+1]]``
+    rank : (n,) distinct ranks of the features; the lower one's step is left out
+    """
+    k, feature = steps_of(coords, offsets)
+    z = np.zeros(0, dtype=np.int64)
+    if len(k) < 2:
+        return z
+    p0, p1 = coords[k], coords[k + 1]
+    # is each step's first (last) vertex inside its feature, not its first (last) vertex?
+    inner0 = k != offsets[feature]
+    inner1 = k + 1 != offsets[feature + 1] - 1
+    length = np.hypot(*(p1 - p0).T)
+    # the shorter of the two steps at each inside vertex (by index in coords; the step ending
+    # at vertex v is v - 1, the one beginning there v)
+    step_len = np.full(len(coords), np.inf)
+    step_len[k] = length
+    drops = [z]
+    for s, t in near_pairs(p0, p1):
+        keep = feature[s] != feature[t]
+        s, t = s[keep], t[keep]
+        # s the step of the lower-ranked feature (the one that loses), t the other's
+        swap = rank[feature[s]] > rank[feature[t]]
+        s, t = np.where(swap, t, s), np.where(swap, s, t)
+        a0, a1, b0, b1 = p0[s], p1[s], p0[t], p1[t]
+        d, e = a1 - a0, b1 - b0
+        o1, o2 = cross2(d, b0 - a0), cross2(d, b1 - a0)
+        o3, o4 = cross2(e, a0 - b0), cross2(e, a1 - b0)
+        # where each end of one lies along the other: on its line, and its place along it
+        (on_b0, tb0), (on_b1, tb1) = _place(o1, b0, a0, d), _place(o2, b1, a0, d)
+        (on_a0, ta0), (on_a1, ta1) = _place(o3, a0, b0, e), _place(o4, a1, b0, e)
+        lose = np.full(len(s), -1, dtype=np.int64)            # the step s's feature leaves out
+        # the loser's vertex (0, 1: its step's first, last) at a point both meet; or -1
+        at_vertex = np.full(len(s), -1, dtype=np.int64)
+        # an end of t on s: inside t's feature if that vertex is; inside s's if it lies
+        # within s or on one of s's inside vertices
+        for on, tt, inner_t in ((on_b0, tb0, inner0[t]), (on_b1, tb1, inner1[t])):
+            on = on & inner_t & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)
+            first, last = tt <= ON_LINE, tt >= 1 - ON_LINE
+            inside = ~first & ~last
+            hit = on & (inside | (first & inner0[s]) | (last & inner1[s]))
+            new = hit & (lose < 0)
+            lose[new] = k[s[new]]
+            at_vertex[new & first] = 0
+            at_vertex[new & last] = 1
+        # an end of s on t, inside s's feature, lying within t or on one of t's inside vertices
+        for end, on, tt, inner_s in ((0, on_a0, ta0, inner0[s]), (1, on_a1, ta1, inner1[s])):
+            on = on & inner_s & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)
+            first, last = tt <= ON_LINE, tt >= 1 - ON_LINE
+            hit = on & ((~first & ~last) | (first & inner0[t]) | (last & inner1[t]))
+            new = hit & (lose < 0)
+            lose[new] = k[s[new]]
+            at_vertex[new] = end
+        # proper crossings, and steps running along one another by a length
+        proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+        along = on_b0 & on_b1 & (np.maximum(np.minimum(tb0, tb1), 0) < np.minimum(np.maximum(tb0, tb1), 1) - ON_LINE)
+        new = (proper | along) & (lose < 0)
+        lose[new] = k[s[new]]
+        # a point at one of the loser's vertices: its shorter step there
+        vert = np.flatnonzero(at_vertex >= 0)
+        at = lose[vert] + at_vertex[vert]
+        lose[vert] = np.where(step_len[at - 1] <= step_len[at], at - 1, at)
+        drops.append(lose[lose >= 0])
+    return np.unique(np.concatenate(drops))
+
+
+def _place(o, v, a, d):
+    """Is point v on the line of the segment from a along d (its orientation ``o`` against it
+    within :data:`~..geometry.ON_LINE` of the segment's length, which is not 0), and its place along it
+    (0 at a, 1 at a + d)?"""
+    dd = (d * d).sum(axis=1)
+    return (np.abs(o) <= ON_LINE * dd) & (dd > 0), ((v - a) * d).sum(axis=1) / np.maximum(dd, 1e-300)
+
+
+def near_pairs(a0: np.ndarray, a1: np.ndarray, chunk: int = CHUNK):
+    """Candidate pairs (i, j), i < j, of segments a0-a1 that may meet: their midpoints no
+    farther apart than their half lengths together (and a rounding's worth), gathered per
+    class of lengths (a factor 2 apart) and over chunks of ``chunk`` segments, so that a few
+    long segments do not widen every search. Yields the pairs in parts."""
+    from scipy.spatial import cKDTree
+    mid = 0.5 * (a0 + a1)
+    half = 0.5 * np.hypot(*(a1 - a0).T)
+    top = max(float(half.max()), 1e-300)
+    c = np.maximum(np.floor(np.log2(np.maximum(half, 1e-300) / top)).astype(np.int64), -40)
+    order = np.argsort(c, kind="stable")
+    classes = np.split(order, np.flatnonzero(np.diff(c[order])) + 1)
+    slack = 1e-9 * float(np.abs(mid).max() + top) + 1e-300
+    trees = [cKDTree(mid[ib]) for ib in classes]
+    for nb, ib in enumerate(classes):
+        for ia in classes[:nb + 1]:
+            radius = float(half[ia].max() + half[ib].max()) * (1 + 1e-9) + slack
+            for start in range(0, len(ia), chunk):
+                sub = ia[start:start + chunk]
+                pairs = cKDTree(mid[sub]).sparse_distance_matrix(trees[nb], radius, output_type="ndarray")
+                i, j = sub[pairs["i"]], ib[pairs["j"]]
+                keep = (pairs["v"] <= (half[i] + half[j]) * (1 + 1e-9) + slack) & (i != j)
+                if ia is ib:
+                    keep &= i < j
+                yield i[keep], j[keep]
+
+
+def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
+    """``lines`` without the steps (index of a step's first vertex in ``coords``): a feature
+    is cut there in two, the part before the gap in the flow ending nowhere (``to_line`` -1);
+    features that flowed into a cut one flow into the part the flow enters it by. Which end
+    that is, is the end a feature shares with its ``to_line`` (:func:`~.network.next_piece`:
+    a valley's end is its ``to_line``'s start; a ridge piece written up from a saddle, which
+    the flow on the turned terrain runs down, links by its lower end)."""
+    if len(steps) == 0:
+        return lines
+    c, off = lines.coords, lines.offsets
+    n = len(c)
+    feature = np.repeat(np.arange(len(lines)), np.diff(off))
+    # a new part begins at each feature's first vertex and after each dropped step
+    begins = np.zeros(n, dtype=bool)
+    begins[off[:-1]] = True
+    begins[steps + 1] = True
+    part = np.cumsum(begins) - 1
+    n_parts = int(part[-1]) + 1
+    counts = np.bincount(part, minlength=n_parts)
+    keep_part = counts >= 2
+    first_part = part[off[:-1]]                     # each feature's first part
+    last_part = part[off[1:] - 1]                   # ... and its last
+    part_feature = feature[np.flatnonzero(begins)]
+    # the ends that link each feature and its to_line: its end (else its start), and the
+    # to_line's start (else its end), the ones that are the same point
+    to = lines.to_line
+    t = np.maximum(to, 0)
+    start, end = c[off[:-1]], c[off[1:] - 1]
+
+    def same(a, b):
+        return (a == b).all(axis=1)
+    end_start, end_end = same(end, start[t]), same(end, end[t])
+    start_start, start_end = same(start, start[t]), same(start, end[t])
+    own_end = end_start | end_end | ~(start_start | start_end)
+    their_start = np.where(own_end, end_start | ~end_end, start_start)
+    # to_line: the part at the feature's linking end keeps the feature's; the others end at a gap
+    linking = np.where(own_end, last_part, first_part)
+    to_feature = np.where(np.arange(n_parts) == linking[part_feature], to[part_feature], -1)
+    renum = np.cumsum(keep_part) - 1
+    entered = np.where(their_start, first_part[t], last_part[t])      # the part of the to_line entered
+    new_entered = np.where(keep_part[entered], renum[entered], -1)
+    to_part = np.where(to_feature >= 0, new_entered[part_feature], -1)
+    keep_v = keep_part[part]
+    new_off = np.concatenate([[0], np.cumsum(counts[keep_part])]).astype(np.int64)
+    area = lines.area[part_feature][keep_part]
+    return StructureLines(c[keep_v], new_off, to_part[keep_part], lines.order[part_feature][keep_part],
+                          area, lines.on_contour[keep_v])

@@ -1,0 +1,135 @@
+"""Structure lines meet only at their ends (SPEC §18, :mod:`~terrain_skeleton.core.structure.separate`):
+hand-built valleys and ridges that cross at a shared vertex, step across one another or touch
+inside both; the truth is shapely's ``crosses`` on every pair and the cuts worked out by hand."""
+import numpy as np
+import shapely
+
+from terrain_skeleton.core.structure import StructureLines
+from terrain_skeleton.core.structure.separate import drop_steps, meeting_steps, separate
+
+
+def lines_of(features, to_line=None, area=None, falling=True):
+    """StructureLines of 2D polylines, Z falling along each (valleys) or rising (ridges)."""
+    n = len(features)
+    coords = [np.zeros((0, 3))]
+    for f in features:
+        f = np.asarray(f, dtype=float)
+        z = 100.0 - np.arange(len(f)) if falling else 100.0 + np.arange(len(f))
+        coords.append(np.column_stack([f, z]))
+    sizes = [len(f) for f in features]
+    offsets = np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)]).astype(np.int64)
+    return StructureLines(np.concatenate(coords), offsets,
+                          np.asarray(to_line if to_line is not None else [-1] * n, dtype=np.int64),
+                          np.ones(n, dtype=np.int64), np.asarray(area if area is not None else np.ones(n), float),
+                          np.zeros(sum(sizes), dtype=bool))
+
+
+def features(lines):
+    return [lines.coords[lines.offsets[k]:lines.offsets[k + 1], :2].tolist() for k in range(len(lines))]
+
+
+def crossing_pairs(*networks):
+    """Pairs of features (of any of the networks) that shapely says cross."""
+    geoms = [shapely.linestrings(f) for lines in networks for f in features(lines)]
+    tree = shapely.STRtree(geoms)
+    i, j = tree.query(geoms, predicate="crosses")
+    return sorted({(int(a), int(b)) for a, b in zip(i, j) if a < b})
+
+
+def test_a_valley_and_a_ridge_through_one_contour_vertex():
+    # an X through the vertex (0, 0) that both lines pass: no proper crossing of two steps
+    valleys = lines_of([[(0, 2), (0, 0), (0, -1)]], area=[5.0])
+    ridges = lines_of([[(-1, 0), (0, 0), (3, 0)]], area=[2.0], falling=False)
+    assert crossing_pairs(valleys, ridges) == [(0, 1)]
+    v, r = separate(valleys, ridges)
+    assert crossing_pairs(v, r) == []
+    # the valley (the larger area) is whole; the ridge loses its shorter step at the vertex
+    assert features(v) == features(valleys)
+    assert features(r) == [[[0, 0], [3, 0]]]
+
+
+def test_lines_touching_inside_both_at_a_vertex_are_cut_too():
+    # a valley and a ridge that both bend at (0, 0) without passing through one another:
+    # their interiors meet there (shapely: they cross); the smaller, the valley, is cut
+    valleys = lines_of([[(-1, 1), (0, 0), (1, 1)]], area=[1.0])
+    ridges = lines_of([[(-2, -1), (0, 0), (1, -1)]], area=[4.0], falling=False)
+    assert crossing_pairs(valleys, ridges) == [(0, 1)]
+    v, r = separate(valleys, ridges)
+    assert crossing_pairs(v, r) == [] and features(r) == features(ridges)
+    assert features(v) == [[[-1, 1], [0, 0]]] or features(v) == [[[0, 0], [1, 1]]]
+
+
+def test_a_vertex_on_the_other_lines_step():
+    # the ridge passes (0, 0) inside the valley's step (0, 1)-(0, -1), the valley the smaller
+    valleys = lines_of([[(0, 1), (0, -1), (0, -3)]], area=[1.0])
+    ridges = lines_of([[(-1, -1), (0, 0), (2, 1)]], area=[4.0], falling=False)
+    assert crossing_pairs(valleys, ridges) == [(0, 1)]
+    v, r = separate(valleys, ridges)
+    assert crossing_pairs(v, r) == [] and features(v) == [[[0, -1], [0, -3]]]
+    # the ridge the smaller: it loses its shorter step at (0, 0)
+    v, r = separate(valleys, lines_of([[(-1, -1), (0, 0), (2, 1)]], area=[0.5], falling=False))
+    assert crossing_pairs(v, r) == [] and features(v) == features(valleys)
+    assert features(r) == [[[0, 0], [2, 1]]]
+
+
+def test_a_tributary_stepping_across_its_receiver():
+    # receiver 0 down x = 0 to the confluence (0, 0), line 2 below it; tributary 1 steps
+    # from (-2, 3) across x = 0 to (1, 2), then back to the confluence
+    valleys = lines_of([[(0, 5), (0, 3), (0, 0)], [(-3, 3), (-2, 3), (1, 2), (0, 0)], [(0, 0), (0, -4)]],
+                       to_line=[2, 2, -1], area=[3.0, 1.0, 5.0])
+    ridges = lines_of([], falling=False)
+    assert crossing_pairs(valleys) == [(0, 1)]
+    v, r = separate(valleys, ridges)
+    assert crossing_pairs(v) == [] and len(r) == 0
+    # the tributary loses the crossing step: its part above the gap ends there, the part
+    # below still flows into the line below the confluence; the network stays a tree
+    assert features(v) == [[[0, 5], [0, 3], [0, 0]], [[-3, 3], [-2, 3]], [[1, 2], [0, 0]], [[0, 0], [0, -4]]]
+    assert v.to_line.tolist() == [3, -1, 3, -1]
+
+
+def test_ridges_crossing_within_their_network():
+    ridges = lines_of([[(0, 0), (4, 0), (4, 4)], [(2, -2), (2, 2), (0, 3)]], area=[2.0, 1.0], falling=False)
+    assert crossing_pairs(ridges) == [(0, 1)]
+    v, r = separate(lines_of([]), ridges)
+    assert crossing_pairs(r) == [] and len(v) == 0
+    assert features(r) == [[[0, 0], [4, 0], [4, 4]], [[2, 2], [0, 3]]]
+
+
+def test_lines_meeting_at_their_ends_are_left_alone():
+    # two tributaries and the line below meet at the confluence; a ridge ends on a valley's
+    # step and another starts at a valley's inner vertex: all touch where one ends
+    valleys = lines_of([[(-1, 2), (0, 1), (0, 0)], [(1, 2), (0, 0)], [(0, 0), (0, -2), (0, -4)]],
+                       to_line=[2, 2, -1], area=[1.0, 1.0, 3.0])
+    ridges = lines_of([[(3, -1), (0, -1)], [(0, -2), (-2, -3)]], area=[0.1, 0.1], falling=False)
+    assert crossing_pairs(valleys, ridges) == []
+    v, r = separate(valleys, ridges)
+    assert features(v) == features(valleys) and features(r) == features(ridges)
+    assert v.to_line.tolist() == [2, 2, -1]
+
+
+def test_steps_running_along_one_another():
+    # a ridge whose only step lies along the valley's: neither end inside the other's
+    # interior, but the two run together; the smaller (the ridge) goes
+    valleys = lines_of([[(0, 0), (4, 0), (4, -2)]], area=[2.0])
+    ridges = lines_of([[(1, 0), (3, 0)]], area=[1.0], falling=False)
+    v, r = separate(valleys, ridges)
+    assert features(v) == features(valleys) and len(r) == 0
+
+
+def test_meeting_steps_of_many_random_lines_leave_no_crossing():
+    # walks on a grid, each one step east at a time (so none meets itself), many of them
+    # through shared grid vertices and across one another: after the cuts shapely finds no
+    # pair that crosses, and only the steps named were left out
+    rng = np.random.default_rng(7)
+    feats = []
+    for _ in range(80):
+        x0, y0 = rng.integers(0, 12, 2)
+        n = int(rng.integers(2, 9))
+        feats.append(np.column_stack([x0 + np.arange(n), y0 + np.cumsum(rng.integers(-1, 2, n))]).astype(float))
+    lines = lines_of(feats, area=rng.permutation(len(feats)).astype(float) + 1)
+    assert len(crossing_pairs(lines)) > 30
+    drop = meeting_steps(lines.coords[:, :2], lines.offsets, np.argsort(np.argsort(lines.area)))
+    out = drop_steps(lines, drop)
+    assert crossing_pairs(out) == []
+    steps = len(lines.coords) - len(lines)
+    assert len(out.coords) - len(out) == steps - len(drop)
