@@ -1,5 +1,6 @@
 """Structure lines on real contours (SPEC §18): no line crosses a contour, every line's Z runs
-one way, no valley crosses a ridge, and a valley network that is one on the ground is one."""
+one way, no two lines cross (a valley and a ridge, or two of one network), and a valley network
+that is one on the ground is one."""
 import numpy as np
 import pytest
 
@@ -19,11 +20,50 @@ def segments(lines):
     return (np.concatenate([f[:-1] for f in lines]), np.concatenate([f[1:] for f in lines]))
 
 
+#: dense contours where lines drawn over the same ground meet (contour vertices both pass,
+#: tributaries stepping across their receiver): the Baranja DEM in UTM 34N at 10 m, contoured
+#: every 2 m, a 1.5 km x 1.6 km window (EPSG:32634)
+BARANJA_2M_WINDOW = (319500.0, 5074000.0, 321000.0, 5075600.0)
+
+
+@pytest.fixture(scope="module")
+def baranja_2m(tmp_path_factory):
+    """The command line's output on a window of the Baranja DEM warped to UTM 34N at 10 m
+    (bilinear) and contoured every 2 m (offset 0.5) by GDAL, as a user would with gdalwarp
+    and gdal_contour."""
+    from paths import shared_file
+    dem = shared_file("dem", "baranja_dem.tif")
+    gdal = pytest.importorskip("osgeo.gdal", reason="the DEM is contoured by GDAL's Python bindings")
+    from osgeo import ogr, osr
+
+    from terrain_skeleton.core.cli.skeleton import main
+    gdal.UseExceptions()
+    grid = gdal.Warp("", dem, format="MEM", dstSRS="EPSG:32634", xRes=10, yRes=10, resampleAlg="bilinear",
+                     outputBounds=BARANJA_2M_WINDOW)
+    folder = tmp_path_factory.mktemp("baranja_2m")
+    src, out = str(folder / "contours.gpkg"), str(folder / "out.gpkg")
+    vec = ogr.GetDriverByName("GPKG").CreateDataSource(src)
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(32634)
+    lay = vec.CreateLayer("contours", srs, ogr.wkbLineString)
+    lay.CreateField(ogr.FieldDefn("id", ogr.OFTInteger))
+    lay.CreateField(ogr.FieldDefn("ELEV", ogr.OFTReal))
+    band = grid.GetRasterBand(1)
+    nodata = band.GetNoDataValue()
+    gdal.ContourGenerate(band, 2.0, 0.5, [], int(nodata is not None), nodata or 0.0, lay, 0, 1)
+    del lay, vec
+    assert main([src, "-o", out, "--quiet", "--elevation-field", "ELEV"]) == 0
+    return out
+
+
 @pytest.fixture(scope="module", params=[("contours", "olinda_5m_3d.gpkg", None),
-                                        ("contours", "baranja_utm34_5m.shp", "elev")],
-                ids=["olinda", "baranja"])
+                                        ("contours", "baranja_utm34_5m.shp", "elev"), "baranja-2m"],
+                ids=["olinda", "baranja", "baranja-2m"])
 def run(request, skeleton_run):
-    """The command line's output (the run test_real_data reads too)."""
+    """The command line's output (the run test_real_data reads too; the 2 m Baranja window
+    made here)."""
+    if request.param == "baranja-2m":
+        return request.getfixturevalue("baranja_2m")
     *parts, field = request.param
     return skeleton_run(parts, ["--elevation-field", field] if field else [])
 
@@ -54,6 +94,21 @@ def test_no_valley_crosses_a_ridge(run):
     ra, rb = segments(read_lines(run, "ridges")[0])
     i, _ = proper_crossings(va[:, :2], vb[:, :2], ra[:, :2], rb[:, :2])
     assert len(i) == 0
+
+
+def test_no_two_structure_lines_cross(run):
+    """No valley crosses a ridge, nor two lines of one network one another: every pair meets
+    at most where one of them ends (shapely: their interiors never meet in a point)."""
+    import pyogrio.raw
+    import shapely
+
+    def geoms(layer):
+        return shapely.force_2d(shapely.from_wkb(pyogrio.raw.read(run, layer=layer)[2]))
+    valleys, ridges = geoms("valleys"), geoms("ridges")
+    for name, a, b in (("valley x ridge", valleys, ridges), ("valley x valley", valleys, valleys),
+                       ("ridge x ridge", ridges, ridges)):
+        i, j = shapely.STRtree(b).query(a, predicate="crosses")
+        assert len(i) == 0, (name, list(zip(i, j))[:5])
 
 
 def test_network_fields_consistent(run):
