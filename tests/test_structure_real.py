@@ -98,7 +98,8 @@ def test_no_valley_crosses_a_ridge(run):
 
 def test_no_two_structure_lines_cross(run):
     """No valley crosses a ridge, nor two lines of one network one another: every pair meets
-    at most where one of them ends (shapely: their interiors never meet in a point)."""
+    at most where one of them ends (shapely: their interiors never meet, at a point or along
+    a length)."""
     import pyogrio.raw
     import shapely
 
@@ -107,8 +108,9 @@ def test_no_two_structure_lines_cross(run):
     valleys, ridges = geoms("valleys"), geoms("ridges")
     for name, a, b in (("valley x ridge", valleys, ridges), ("valley x valley", valleys, valleys),
                        ("ridge x ridge", ridges, ridges)):
-        i, j = shapely.STRtree(b).query(a, predicate="crosses")
-        assert len(i) == 0, (name, list(zip(i, j))[:5])
+        i, j = shapely.STRtree(b).query(a, predicate="intersects")
+        meet = shapely.relate_pattern(a[i], b[j], "T********") & ((a is not b) | (i != j))
+        assert not meet.any(), (name, list(zip(i[meet], j[meet]))[:5])
 
 
 def test_network_fields_consistent(run):

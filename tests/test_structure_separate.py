@@ -28,11 +28,14 @@ def features(lines):
     return [lines.coords[lines.offsets[k]:lines.offsets[k + 1], :2].tolist() for k in range(len(lines))]
 
 
-def crossing_pairs(*networks):
-    """Pairs of features (of any of the networks) that shapely says cross."""
-    geoms = [shapely.linestrings(f) for lines in networks for f in features(lines)]
-    tree = shapely.STRtree(geoms)
-    i, j = tree.query(geoms, predicate="crosses")
+def crossing_pairs(*networks, inside=False):
+    """Pairs of features (of any of the networks) that shapely says cross (``inside``: whose
+    interiors meet at all, also along a length)."""
+    geoms = np.array([shapely.linestrings(f) for lines in networks for f in features(lines)])
+    i, j = shapely.STRtree(geoms).query(geoms, predicate="intersects" if inside else "crosses")
+    if inside:
+        meet = shapely.relate_pattern(geoms[i], geoms[j], "T********")
+        i, j = i[meet], j[meet]
     return sorted({(int(a), int(b)) for a, b in zip(i, j) if a < b})
 
 
@@ -112,14 +115,15 @@ def test_steps_running_along_one_another():
     # interior, but the two run together; the smaller (the ridge) goes
     valleys = lines_of([[(0, 0), (4, 0), (4, -2)]], area=[2.0])
     ridges = lines_of([[(1, 0), (3, 0)]], area=[1.0], falling=False)
+    assert crossing_pairs(valleys, ridges) == [] and crossing_pairs(valleys, ridges, inside=True) == [(0, 1)]
     v, r = separate(valleys, ridges)
     assert features(v) == features(valleys) and len(r) == 0
 
 
 def test_meeting_steps_of_many_random_lines_leave_no_crossing():
     # walks on a grid, each one step east at a time (so none meets itself), many of them
-    # through shared grid vertices and across one another: after the cuts shapely finds no
-    # pair that crosses, and only the steps named were left out
+    # through shared grid vertices, across and along one another: after the cuts shapely
+    # finds no pair whose interiors meet, and only the steps named were left out
     rng = np.random.default_rng(7)
     feats = []
     for _ in range(80):
@@ -127,9 +131,9 @@ def test_meeting_steps_of_many_random_lines_leave_no_crossing():
         n = int(rng.integers(2, 9))
         feats.append(np.column_stack([x0 + np.arange(n), y0 + np.cumsum(rng.integers(-1, 2, n))]).astype(float))
     lines = lines_of(feats, area=rng.permutation(len(feats)).astype(float) + 1)
-    assert len(crossing_pairs(lines)) > 30
+    assert len(crossing_pairs(lines)) > 30 and len(crossing_pairs(lines, inside=True)) > len(crossing_pairs(lines))
     drop = meeting_steps(lines.coords[:, :2], lines.offsets, np.argsort(np.argsort(lines.area)))
     out = drop_steps(lines, drop)
-    assert crossing_pairs(out) == []
+    assert crossing_pairs(out, inside=True) == []
     steps = len(lines.coords) - len(lines)
     assert len(out.coords) - len(out) == steps - len(drop)

@@ -62,8 +62,10 @@ def meeting_steps(coords: np.ndarray, offsets: np.ndarray, rank: np.ndarray) -> 
     of its feature, or where they run along one another (collinear, overlapping by a length).
     Of the two features, the one of lower ``rank`` loses: its crossing or overlapping step, the
     step the point lies inside, or, where the point is one of its vertices, the shorter of its
-    two steps there (so the point becomes an end of the part that keeps the other). Touching
-    where one of them ends is meeting at an end, and allowed.
+    two steps there (so the point becomes an end of the part that keeps the other); one pair
+    of steps may cost the loser both (a step along the other's that begins at a vertex of
+    both). Touching where one of them ends is meeting at an end, and allowed. The steps left
+    out are all there is to leave out: the features without them meet nowhere inside both.
 
     Parameters
     ----------
@@ -97,38 +99,29 @@ def meeting_steps(coords: np.ndarray, offsets: np.ndarray, rank: np.ndarray) -> 
         # where each end of one lies along the other: on its line, and its place along it
         (on_b0, tb0), (on_b1, tb1) = _place(o1, b0, a0, d), _place(o2, b1, a0, d)
         (on_a0, ta0), (on_a1, ta1) = _place(o3, a0, b0, e), _place(o4, a1, b0, e)
-        lose = np.full(len(s), -1, dtype=np.int64)            # the step s's feature leaves out
-        # the loser's vertex (0, 1: its step's first, last) at a point both meet; or -1
-        at_vertex = np.full(len(s), -1, dtype=np.int64)
-        # an end of t on s: inside t's feature if that vertex is; inside s's if it lies
-        # within s or on one of s's inside vertices
+        # the loser's step itself goes where the two cross properly, run along one another
+        # by a length, or where an end of t inside t's feature lies within s
+        proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+        cut = proper | (on_b0 & on_b1 & (np.maximum(np.minimum(tb0, tb1), 0)
+                                         < np.minimum(np.maximum(tb0, tb1), 1) - ON_LINE))
+        # the loser's vertices (its step's first, last) at a point inside both
+        at = [np.zeros(len(s), dtype=bool), np.zeros(len(s), dtype=bool)]
         for on, tt, inner_t in ((on_b0, tb0, inner0[t]), (on_b1, tb1, inner1[t])):
             on = on & inner_t & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)
             first, last = tt <= ON_LINE, tt >= 1 - ON_LINE
-            inside = ~first & ~last
-            hit = on & (inside | (first & inner0[s]) | (last & inner1[s]))
-            new = hit & (lose < 0)
-            lose[new] = k[s[new]]
-            at_vertex[new & first] = 0
-            at_vertex[new & last] = 1
-        # an end of s on t, inside s's feature, lying within t or on one of t's inside vertices
+            cut |= on & ~first & ~last
+            at[0] |= on & first & inner0[s]
+            at[1] |= on & last & inner1[s]
+        # an end of s inside s's feature, lying within t or on one of t's inside vertices
         for end, on, tt, inner_s in ((0, on_a0, ta0, inner0[s]), (1, on_a1, ta1, inner1[s])):
             on = on & inner_s & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)
             first, last = tt <= ON_LINE, tt >= 1 - ON_LINE
-            hit = on & ((~first & ~last) | (first & inner0[t]) | (last & inner1[t]))
-            new = hit & (lose < 0)
-            lose[new] = k[s[new]]
-            at_vertex[new] = end
-        # proper crossings, and steps running along one another by a length
-        proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-        along = on_b0 & on_b1 & (np.maximum(np.minimum(tb0, tb1), 0) < np.minimum(np.maximum(tb0, tb1), 1) - ON_LINE)
-        new = (proper | along) & (lose < 0)
-        lose[new] = k[s[new]]
+            at[end] |= on & ((~first & ~last) | (first & inner0[t]) | (last & inner1[t]))
+        drops.append(k[s[cut]])
         # a point at one of the loser's vertices: its shorter step there
-        vert = np.flatnonzero(at_vertex >= 0)
-        at = lose[vert] + at_vertex[vert]
-        lose[vert] = np.where(step_len[at - 1] <= step_len[at], at - 1, at)
-        drops.append(lose[lose >= 0])
+        for end in (0, 1):
+            v = k[s[at[end]]] + end
+            drops.append(np.where(step_len[v - 1] <= step_len[v], v - 1, v))
     return np.unique(np.concatenate(drops))
 
 
