@@ -482,13 +482,18 @@ def test_saddle_ridge_over_the_pass_to_both_summits(saddle):
     d = dist_to_segments(crest, np.stack([segs_a, segs_b], axis=1))
     assert np.mean(d < 15.0) > 0.9
     # ridges rise to both summits (±400, 0); the network's roots (to_line NULL) are where the
-    # flow on the turned terrain ends: at a summit, or down a spur at the data's border
+    # flow on the turned terrain ends: at a summit, or down a spur at the data's border, or
+    # where a valley drawn over the same flank met it and it was cut there (SPEC §18: lines
+    # meet only at their ends), an end on that valley
     ends = [f[-1] for f in ridges]
     for x in (-400.0, 400.0):
         assert min(np.hypot(e[0] - x, e[1]) for e in ends) < 30.0
+    import shapely
+    valleys = shapely.MultiLineString([f[:, :2] for f in saddle[0]["valleys"][0]])
     roots = [f[[0, -1]] for f, null in zip(ridges, cols["to_line"][1]) if null]
     assert roots and all(any(min(np.hypot(e[0] - x, e[1]) for x in (-400.0, 400.0)) < 30.0
-                             or np.abs(e[:2]).max() > 850.0 for e in r) for r in roots)
+                             or np.abs(e[:2]).max() > 850.0 for e in r)
+                         or all(shapely.distance(shapely.Point(e[:2]), valleys) < 1e-6 for e in r) for r in roots)
     # the crest from summit to summit over the pass is one network
     on_crest = [f for f in ridges if ((np.abs(f[:, 1]) < 15.0) & (np.abs(f[:, 0]) < 400.0)).any()]
     assert len(pts) and components(on_crest) == 1

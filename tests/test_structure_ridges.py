@@ -101,7 +101,14 @@ def test_saddle_ridge_links_both_summits(saddle):
     assert any(f[:, 0].min() < -300.0 for f in (ridges[k] for k in on_crest))
     assert any(f[:, 0].max() > 300.0 for f in (ridges[k] for k in on_crest))
     assert len(np.unique(linked(to)[on_crest])) == 1
-    assert len(np.unique(linked(to))) == 1
+    # one tree but for the parts cut where a valley drawn over the same flank met them (SPEC
+    # §18: lines meet only at their ends): the root of each other tree ends on a valley
+    import shapely
+    valleys = shapely.MultiLineString([f[:, :2] for f in saddle[0]["valleys"][0]])
+    label = linked(to)
+    crest = label[on_crest[0]]
+    for r in np.flatnonzero((to < 0) & (label != crest)):
+        assert min(shapely.distance(shapely.Point(e[:2]), valleys) for e in ridges[r][[0, -1]]) < 1e-6, r
 
 
 @pytest.mark.gdal
