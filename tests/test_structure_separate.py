@@ -51,15 +51,17 @@ def test_a_valley_and_a_ridge_through_one_contour_vertex():
     assert features(r) == [[[0, 0], [3, 0]]]
 
 
-def test_lines_touching_inside_both_at_a_vertex_are_cut_too():
+def test_lines_touching_inside_both_at_a_vertex_are_split_there():
     # a valley and a ridge that both bend at (0, 0) without passing through one another:
-    # their interiors meet there (shapely: they cross); the smaller, the valley, is cut
-    valleys = lines_of([[(-1, 1), (0, 0), (1, 1)]], area=[1.0])
+    # their interiors meet there (shapely: they cross); the smaller, the valley, is split at
+    # the vertex, nothing left out, its upper part flowing into its lower
+    valleys = lines_of([[(-1, 1), (0, 0), (1, 1), (2, 3)]], area=[1.0])
     ridges = lines_of([[(-2, -1), (0, 0), (1, -1)]], area=[4.0], falling=False)
     assert crossing_pairs(valleys, ridges) == [(0, 1)]
     v, r = separate(valleys, ridges)
     assert crossing_pairs(v, r) == [] and features(r) == features(ridges)
-    assert features(v) == [[[-1, 1], [0, 0]]] or features(v) == [[[0, 0], [1, 1]]]
+    assert features(v) == [[[-1, 1], [0, 0]], [[0, 0], [1, 1], [2, 3]]]
+    assert v.to_line.tolist() == [1, -1] and v.coords[:, 2].tolist() == [100.0, 99.0, 99.0, 98.0, 97.0]
 
 
 def test_a_vertex_on_the_other_lines_step():
@@ -123,7 +125,8 @@ def test_steps_running_along_one_another():
 def test_meeting_steps_of_many_random_lines_leave_no_crossing():
     # walks on a grid, each one step east at a time (so none meets itself), many of them
     # through shared grid vertices, across and along one another: after the cuts shapely
-    # finds no pair whose interiors meet, and only the steps named were left out
+    # finds no pair whose interiors meet, and only the steps named were left out (a split
+    # keeps every step)
     rng = np.random.default_rng(7)
     feats = []
     for _ in range(80):
@@ -132,8 +135,28 @@ def test_meeting_steps_of_many_random_lines_leave_no_crossing():
         feats.append(np.column_stack([x0 + np.arange(n), y0 + np.cumsum(rng.integers(-1, 2, n))]).astype(float))
     lines = lines_of(feats, area=rng.permutation(len(feats)).astype(float) + 1)
     assert len(crossing_pairs(lines)) > 30 and len(crossing_pairs(lines, inside=True)) > len(crossing_pairs(lines))
-    drop = meeting_steps(lines.coords[:, :2], lines.offsets, np.argsort(np.argsort(lines.area)))
-    out = drop_steps(lines, drop)
+    drop, split = meeting_steps(lines.coords[:, :2], lines.offsets, np.argsort(np.argsort(lines.area)))
+    assert len(drop) > 10 and len(split) > 10
+    out = drop_steps(lines, drop, split)
     assert crossing_pairs(out, inside=True) == []
     steps = len(lines.coords) - len(lines)
     assert len(out.coords) - len(out) == steps - len(drop)
+
+
+def test_a_split_ridge_links_its_parts_along_the_flow():
+    # ridge 0 rises to P (2, 0), the upper end of ridge 1, written up from its saddle S (0, 0):
+    # the flow on the turned terrain runs 0 to P, down 1 to S, then up ridge 2 from S. Split
+    # at (1, 0), ridge 1's upper part flows into its lower, which keeps ridge 1's to_line
+    coords = np.array([[2.0, 2.0, 5.0], [2.0, 0.0, 9.0],
+                       [0.0, 0.0, 1.0], [1.0, 0.0, 4.0], [1.5, 0.0, 6.0], [2.0, 0.0, 9.0],
+                       [0.0, 0.0, 1.0], [-2.0, 0.0, 7.0]])
+    lines = StructureLines(coords, np.array([0, 2, 6, 8]), np.array([1, 2, -1]), np.ones(3, np.int64),
+                           np.array([1.0, 2.0, 3.0]), np.zeros(8, dtype=bool))
+    cut = drop_steps(lines, np.zeros(0, dtype=np.int64), np.array([3]))
+    assert features(cut) == [[[2, 2], [2, 0]], [[0, 0], [1, 0]], [[1, 0], [1.5, 0], [2, 0]], [[0, 0], [-2, 0]]]
+    assert cut.to_line.tolist() == [2, 3, 1, -1]
+    # a valley split flows from its upper part into its lower, which keeps the to_line
+    valleys = lines_of([[(0, 3), (0, 2), (0, 1), (0, 0)], [(0, 0), (0, -1)]], to_line=[1, -1])
+    cut = drop_steps(valleys, np.zeros(0, dtype=np.int64), np.array([1, 2]))
+    assert features(cut) == [[[0, 3], [0, 2]], [[0, 2], [0, 1]], [[0, 1], [0, 0]], [[0, 0], [0, -1]]]
+    assert cut.to_line.tolist() == [1, 2, 3, -1]

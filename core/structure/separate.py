@@ -24,9 +24,10 @@ CHUNK = 1 << 15
 
 def separate(valleys: StructureLines, ridges: StructureLines):
     """Valleys and ridges of which no two features meet at a point inside both (SPEC §18):
-    where they do (:func:`meeting_steps`), the feature with the smaller contributing area
+    where they cross (:func:`meeting_steps`), the feature with the smaller contributing area
     (on a tie: a ridge before a valley, then the later feature) leaves out its step there and
-    is cut in two (:func:`drop_steps`). Returns (valleys, ridges)."""
+    is cut in two (:func:`drop_steps`); where they only touch, one is split there, its two
+    parts one flowing into the other. Returns (valleys, ridges)."""
     nv = len(valleys.coords)
     coords = np.concatenate([valleys.coords[:, :2], ridges.coords[:, :2]])
     offsets = np.concatenate([valleys.offsets, nv + ridges.offsets[1:]])
@@ -34,8 +35,9 @@ def separate(valleys: StructureLines, ridges: StructureLines):
     network = np.repeat([1, 0], [len(valleys), len(ridges)])         # ridges first on a tie
     rank = np.empty(len(area), dtype=np.int64)
     rank[np.lexsort((np.arange(len(area)), network, area))] = np.arange(len(area))
-    drop = meeting_steps(coords, offsets, rank)
-    return (drop_steps(valleys, drop[drop < nv]), drop_steps(ridges, drop[drop >= nv] - nv))
+    drop, split = meeting_steps(coords, offsets, rank)
+    return (drop_steps(valleys, drop[drop < nv], split[split < nv]),
+            drop_steps(ridges, drop[drop >= nv] - nv, split[split >= nv] - nv))
 
 
 def steps_of(coords: np.ndarray, offsets: np.ndarray):
@@ -52,40 +54,43 @@ def steps_of(coords: np.ndarray, offsets: np.ndarray):
     return k, feature
 
 
-def meeting_steps(coords: np.ndarray, offsets: np.ndarray, rank: np.ndarray) -> np.ndarray:
-    """Steps to leave out (index of a step's first vertex in ``coords``, unique) so that no two
-    features meet at a point inside both.
+def meeting_steps(coords: np.ndarray, offsets: np.ndarray, rank: np.ndarray):
+    """Where to cut features so that no two of them meet at a point inside both: (steps to
+    leave out, vertices to split at), each an index into ``coords`` (a step by its first
+    vertex), unique.
 
-    Two steps of different features meet inside both where they cross properly, where a
-    vertex of one lies on the other within :data:`~..geometry.ON_LINE` of its length (a vertex
-    of both met exactly, or a vertex on the other's step) and is not the first or last vertex
-    of its feature, or where they run along one another (collinear, overlapping by a length).
-    Of the two features, the one of lower ``rank`` loses: its crossing or overlapping step, the
-    step the point lies inside, or, where the point is one of its vertices, the shorter of its
-    two steps there (so the point becomes an end of the part that keeps the other); one pair
-    of steps may cost the loser both (a step along the other's that begins at a vertex of
-    both). Touching where one of them ends is meeting at an end, and allowed. The steps left
-    out are all there is to leave out: the features without them meet nowhere inside both.
+    Two steps of different features meet inside both where they cross properly, where they
+    run along one another (collinear, overlapping by a length), or where a vertex of one lies
+    on the other within :data:`~..geometry.ON_LINE` of its length (a vertex of both met
+    exactly, or a vertex on the other's step) and is not the first or last vertex of its
+    feature. Of the two features, the one of lower ``rank`` loses its crossing or overlapping
+    step. At a point both pass (a vertex of one at least), the two lines cross there when the
+    other's two ways out of the point lie strictly on the two sides of the one's: then the
+    loser leaves out the step the point lies inside, or, where the point is one of its
+    vertices, the shorter of its two steps there. Where they only touch there, the feature
+    that has the point as a vertex (of both: the loser) is split at it, no step left out: its
+    two parts end there, one flowing into the other. So every meeting point becomes an end of
+    one of the two (touching where one of them ends is allowed), the steps left out are all
+    there is to leave out, and a line is cut with a gap only where it crosses another.
 
     Parameters
     ----------
     coords : (v, 2) vertices; offsets : (n + 1,) feature k is ``coords[offsets[k]:offsets[k+1]]``
-    rank : (n,) distinct ranks of the features; the lower one's step is left out
+    rank : (n,) distinct ranks of the features; the lower one loses
     """
     k, feature = steps_of(coords, offsets)
     z = np.zeros(0, dtype=np.int64)
     if len(k) < 2:
-        return z
+        return z, z
     p0, p1 = coords[k], coords[k + 1]
     # is each step's first (last) vertex inside its feature, not its first (last) vertex?
     inner0 = k != offsets[feature]
     inner1 = k + 1 != offsets[feature + 1] - 1
-    length = np.hypot(*(p1 - p0).T)
-    # the shorter of the two steps at each inside vertex (by index in coords; the step ending
+    # the length of the step beginning at each vertex (by index in coords; the step ending
     # at vertex v is v - 1, the one beginning there v)
     step_len = np.full(len(coords), np.inf)
-    step_len[k] = length
-    drops = [z]
+    step_len[k] = np.hypot(*(p1 - p0).T)
+    drops, splits = [z], [z]
     for s, t in near_pairs(p0, p1):
         keep = feature[s] != feature[t]
         s, t = s[keep], t[keep]
@@ -99,30 +104,50 @@ def meeting_steps(coords: np.ndarray, offsets: np.ndarray, rank: np.ndarray) -> 
         # where each end of one lies along the other: on its line, and its place along it
         (on_b0, tb0), (on_b1, tb1) = _place(o1, b0, a0, d), _place(o2, b1, a0, d)
         (on_a0, ta0), (on_a1, ta1) = _place(o3, a0, b0, e), _place(o4, a1, b0, e)
-        # the loser's step itself goes where the two cross properly, run along one another
-        # by a length, or where an end of t inside t's feature lies within s
+        # the loser's step goes where the two cross properly or run along one another
         proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-        cut = proper | (on_b0 & on_b1 & (np.maximum(np.minimum(tb0, tb1), 0)
-                                         < np.minimum(np.maximum(tb0, tb1), 1) - ON_LINE))
-        # the loser's vertices (its step's first, last) at a point inside both
-        at = [np.zeros(len(s), dtype=bool), np.zeros(len(s), dtype=bool)]
-        for on, tt, inner_t in ((on_b0, tb0, inner0[t]), (on_b1, tb1, inner1[t])):
-            on = on & inner_t & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)
+        along = on_b0 & on_b1 & (np.maximum(np.minimum(tb0, tb1), 0) < np.minimum(np.maximum(tb0, tb1), 1) - ON_LINE)
+        drops.append(k[s[proper | along]])
+        # points both pass, inside both: (pair, the loser's vertex there or -1 where the point
+        # lies inside its step, the other's likewise)
+        pair, lose_v, other_v = [z], [z], [z]
+        for end, on, tt, inner_t in ((0, on_b0, tb0, inner0[t]), (1, on_b1, tb1, inner1[t])):
+            on = on & inner_t & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)   # an inside vertex of t on s
             first, last = tt <= ON_LINE, tt >= 1 - ON_LINE
-            cut |= on & ~first & ~last
-            at[0] |= on & first & inner0[s]
-            at[1] |= on & last & inner1[s]
-        # an end of s inside s's feature, lying within t or on one of t's inside vertices
+            for hit, v in ((on & ~first & ~last, -1), (on & first & inner0[s], 0), (on & last & inner1[s], 1)):
+                i = np.flatnonzero(hit)
+                pair.append(i)
+                lose_v.append(np.full(len(i), -1) if v < 0 else k[s[i]] + v)
+                other_v.append(k[t[i]] + end)
         for end, on, tt, inner_s in ((0, on_a0, ta0, inner0[s]), (1, on_a1, ta1, inner1[s])):
-            on = on & inner_s & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)
-            first, last = tt <= ON_LINE, tt >= 1 - ON_LINE
-            at[end] |= on & ((~first & ~last) | (first & inner0[t]) | (last & inner1[t]))
-        drops.append(k[s[cut]])
-        # a point at one of the loser's vertices: its shorter step there
-        for end in (0, 1):
-            v = k[s[at[end]]] + end
-            drops.append(np.where(step_len[v - 1] <= step_len[v], v - 1, v))
-    return np.unique(np.concatenate(drops))
+            on = on & inner_s & (tt >= -ON_LINE) & (tt <= 1 + ON_LINE)   # an inside vertex of s on t
+            i = np.flatnonzero(on & (tt > ON_LINE) & (tt < 1 - ON_LINE))
+            pair.append(i)
+            lose_v.append(k[s[i]] + end)
+            other_v.append(np.full(len(i), -1))
+        i, lv, ov = np.concatenate(pair), np.concatenate(lose_v), np.concatenate(other_v)
+        # each one's two ways out of the point: its neighbours, or its step's ends
+        lose_at, other_at = (lv >= 0)[:, None], (ov >= 0)[:, None]
+        cross = _sides(coords[np.where(lv >= 0, lv, ov)],
+                       np.where(lose_at, coords[lv - 1], p0[s[i]]), np.where(lose_at, coords[lv + 1], p1[s[i]]),
+                       np.where(other_at, coords[ov - 1], p0[t[i]]), np.where(other_at, coords[ov + 1], p1[t[i]]))
+        v = lv[cross & (lv >= 0)]
+        drops += [k[s[i[cross & (lv < 0)]]], np.where(step_len[v - 1] <= step_len[v], v - 1, v)]
+        splits.append(np.where(lv >= 0, lv, ov)[~cross])
+    return np.unique(np.concatenate(drops)), np.unique(np.concatenate(splits))
+
+
+def _sides(p, a, b, c, d):
+    """(k,) bool: do the ways p→c and p→d leave the point p strictly on the two sides of
+    the path a→p→b (by their angles about p; a way along one of the path's is on neither)?"""
+    def angle(q):
+        return np.arctan2(q[:, 1] - p[:, 1], q[:, 0] - p[:, 0])
+    base = angle(a)
+    turn = [np.mod(angle(q) - base, 2 * np.pi) for q in (b, c, d)]
+    rb, rc, rd = turn
+    inside_c, inside_d = (rc > 0) & (rc < rb), (rd > 0) & (rd < rb)
+    outside_c, outside_d = rc > rb, rd > rb
+    return (inside_c & outside_d) | (inside_d & outside_c)
 
 
 def _place(o, v, a, d):
@@ -160,22 +185,39 @@ def near_pairs(a0: np.ndarray, a1: np.ndarray, chunk: int = CHUNK):
                 yield i[keep], j[keep]
 
 
-def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
-    """``lines`` without the steps (index of a step's first vertex in ``coords``): a feature
-    is cut there in two, the part before the gap in the flow ending nowhere (``to_line`` -1);
-    features that flowed into a cut one flow into the part the flow enters it by. Which end
-    that is, is the end a feature shares with its ``to_line`` (:func:`~.network.next_piece`:
-    a valley's end is its ``to_line``'s start; a ridge piece written up from a saddle, which
-    the flow on the turned terrain runs down, links by its lower end)."""
-    if len(steps) == 0:
+def drop_steps(lines: StructureLines, steps: np.ndarray, splits: np.ndarray | None = None) -> StructureLines:
+    """``lines`` without the steps (index of a step's first vertex in ``coords``) and split
+    at the vertices ``splits`` (inside vertices of their features): a feature is cut in parts
+    there. Across a step left out the part before the gap in the flow ends nowhere
+    (``to_line`` -1); at a split the two parts share the vertex and the one before it in the
+    flow flows into the other (a split next to a step left out is not made). Features that
+    flowed into a cut one flow into the part the flow enters it by. Which end that is, is the
+    end a feature shares with its ``to_line`` (:func:`~.network.next_piece`: a valley's end is
+    its ``to_line``'s start; a ridge piece written up from a saddle, which the flow on the
+    turned terrain runs down, links by its lower end); a feature with no ``to_line`` flows
+    the way it is written."""
+    steps = np.asarray(steps, dtype=np.int64)
+    splits = np.zeros(0, dtype=np.int64) if splits is None else np.asarray(splits, dtype=np.int64)
+    splits = splits[~np.isin(splits, steps) & ~np.isin(splits - 1, steps)]
+    if len(steps) == 0 and len(splits) == 0:
         return lines
-    c, off = lines.coords, lines.offsets
+    c, off, on_contour = lines.coords, lines.offsets, lines.on_contour
+    if len(splits):
+        # each split vertex twice, the step of length 0 between its copies a gap to link over
+        copies = np.ones(len(c), dtype=np.int64)
+        copies[splits] = 2
+        first_copy = np.cumsum(copies) - copies
+        c, on_contour = np.repeat(c, copies, axis=0), np.repeat(on_contour, copies)
+        off = np.append(first_copy[off[:-1]], len(c))
+        steps = first_copy[steps] + copies[steps] - 1
+        splits = first_copy[splits]
     n = len(c)
     feature = np.repeat(np.arange(len(lines)), np.diff(off))
-    # a new part begins at each feature's first vertex and after each dropped step
+    # a new part begins at each feature's first vertex and after each gap
     begins = np.zeros(n, dtype=bool)
     begins[off[:-1]] = True
     begins[steps + 1] = True
+    begins[splits + 1] = True
     part = np.cumsum(begins) - 1
     n_parts = int(part[-1]) + 1
     counts = np.bincount(part, minlength=n_parts)
@@ -202,8 +244,19 @@ def drop_steps(lines: StructureLines, steps: np.ndarray) -> StructureLines:
     entered = np.where(their_start, first_part[t], last_part[t])      # the part of the to_line entered
     new_entered = np.where(keep_part[entered], renum[entered], -1)
     to_part = np.where(to_feature >= 0, new_entered[part_feature], -1)
+    # across a split, the part before it in the flow into the one after: the flow runs the
+    # way the feature is written where it leaves by its end, or (no to_line) where nothing
+    # enters it by its end
+    has = np.flatnonzero(to >= 0)
+    entered_end = np.zeros(len(lines), dtype=bool)
+    entered_end[to[has][~their_start[has]]] = True
+    written = np.where(to >= 0, own_end, ~entered_end)
+    after = part[splits + 1]
+    along = written[part_feature[after]]
+    up, down = np.where(along, after - 1, after), np.where(along, after, after - 1)
+    to_part[up] = renum[down]
     keep_v = keep_part[part]
     new_off = np.concatenate([[0], np.cumsum(counts[keep_part])]).astype(np.int64)
     area = lines.area[part_feature][keep_part]
     return StructureLines(c[keep_v], new_off, to_part[keep_part], lines.order[part_feature][keep_part],
-                          area, lines.on_contour[keep_v])
+                          area, on_contour[keep_v])
