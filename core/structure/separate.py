@@ -5,11 +5,13 @@ lines can be drawn over the same ground (two flows over a flat, a spill, a tribu
 steps pass its receiver's before they join). :func:`separate` finds every place where two
 features meet at a point inside both, of either network or of one: steps that cross properly,
 a vertex of one on the other (a contour vertex both lines pass through, met exactly) and steps
-that run along one another; there the feature with the smaller contributing area loses a step
-(:func:`drop_steps`), so that the two touch at most where one of them ends. Every pair of
-structure lines then meets only at shared ends, where one flows into the other, or where one
-ends on the other; ``to_line`` stays a tree per network, Z stays monotone along every feature
-and no step is added (so none crosses a contour that did not before).
+that run along one another. Where they cross there (or run along one another), the feature
+with the smaller contributing area loses a step and is cut with a gap; where they only touch,
+the one with the point as a vertex is split there, its two parts one flowing into the other
+(:func:`drop_steps`). Every pair of structure lines then meets only at shared ends, where one
+flows into the other, or where one ends on the other; ``to_line`` stays a tree per network,
+Z stays monotone along every feature and no step is added (so none crosses a contour that
+did not before).
 """
 from __future__ import annotations
 
