@@ -109,6 +109,21 @@ class Shadows:
         self.count += np.bincount(row, minlength=len(self.count))
 
 
+def nearest_first(tree: cKDTree, pts: np.ndarray, k: int) -> np.ndarray:
+    """(n,) int: the first of the ``k`` nearest points of ``tree`` to each of ``pts``, as the
+    query of ``k`` gives it (its order among equal distances): a query of the 2 nearest, and
+    that of ``k`` where the two are equally near (most arcs go to the nearest candidate, so its
+    other candidates are asked only for the vertices whose nearest arc crosses)."""
+    if k <= 2:
+        return tree.query(pts, k=k)[1].reshape(len(pts), k)[:, 0]
+    d, near = tree.query(pts, k=2)
+    out = near[:, 0].copy()
+    tie = np.flatnonzero(d[:, 0] == d[:, 1])
+    if len(tie):
+        out[tie] = tree.query(pts[tie], k=k)[1][:, 0]
+    return out
+
+
 def layer_arcs(upper: LayerResult, lower: LayerResult) -> Arcs:
     """Join each kept-skeleton vertex of ``upper`` to the nearest one of ``lower`` whose arc
     crosses no contour segment of either level (SPEC §10, §15), among the
@@ -125,30 +140,35 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
         return NO_ARCS, 0
     kc = min(ARC_CANDIDATES, len(lower.kept_vertices))
     tree = cKDTree(lower.kept_vertices)
-    _, cand = tree.query(upper.kept_vertices, k=kc)
-    cand = cand.reshape(len(upper.kept_vertices), kc)
+    closest = nearest_first(tree, upper.kept_vertices, kc)
     ua, ub = contour_segments(upper)
     la, lb = contour_segments(lower)
     sa, sb = np.concatenate([ua, la]), np.concatenate([ub, lb])
-    choice = np.full(len(cand), -1, dtype=np.int64)
-    todo = np.arange(len(cand))
+    choice = np.full(len(closest), -1, dtype=np.int64)
     uv, lv = upper.kept_vertices, lower.kept_vertices
     allxy = np.concatenate([uv, lv, sa, sb])
     # the grid's cell: the geometric mean of the typical arc and contour segment (the larger
     # of the two made cells that held hundreds of segments where levels lie far apart: 2.3
     # times slower on 8 levels of closed contours, the same on Jacksboro; same answers)
-    arc_h = float(np.median(np.hypot(*(lv[cand[:, 0]] - uv).T)))
+    arc_h = float(np.median(np.hypot(*(lv[closest] - uv).T)))
     seg_h = float(np.median(np.hypot(*(sb - sa).T))) if len(sa) else 0.0
     h = max(float(np.sqrt(arc_h * seg_h)), seg_h, arc_h if seg_h == 0 else 0.0)
     grid = SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0)))
-    shadows = Shadows(len(cand), grid)
-    for j in range(kc):                    # candidate rank (at most 8), each round vectorized
-        if len(todo) == 0:
-            break
-        c = cand[todo, j]
-        bad = shadows.crossing(todo, uv[todo], lv[c])
-        choice[todo[~bad]] = c[~bad]
-        todo = todo[bad]
+    shadows = Shadows(len(closest), grid)
+    bad = shadows.crossing(np.arange(len(closest)), uv, lv[closest])
+    choice[~bad] = closest[~bad]
+    todo = np.flatnonzero(bad)
+    if len(todo) and kc > 1:
+        # the vertices whose nearest arc crosses: their kc nearest (the same query's rows)
+        _, cand = tree.query(uv[todo], k=kc)
+        cand = cand.reshape(len(todo), kc)
+        for j in range(1, kc):             # candidate rank (at most 8), each round vectorized
+            c = cand[:, j]
+            bad = shadows.crossing(todo, uv[todo], lv[c])
+            choice[todo[~bad]] = c[~bad]
+            todo, cand = todo[bad], cand[bad]
+            if len(todo) == 0:
+                break
     # the vertices left: the next nearest, up to ARC_CANDIDATES_WIDE, nearest first
     kw = min(ARC_CANDIDATES_WIDE, len(lv))
     if len(todo) and kw > kc:
@@ -208,4 +228,4 @@ def layer_arcs_counted(upper: LayerResult, lower: LayerResult):
                 np.full(k, upper.index, dtype=np.int64),
                 upper.kept_vertex_branch[ok], lower.kept_vertex_branch[nearest],
                 upper.kept_vertex_node[ok], lower.kept_vertex_node[nearest])
-    return arcs, int(len(cand) - k)
+    return arcs, int(len(closest) - k)
