@@ -266,8 +266,8 @@ PIECES_PER_CHUNK = 1 << 17
 
 
 class SegmentGrid:
-    """Segments sa-sb (s, 2) cut into pieces no longer than ``h`` and binned by their midpoints
-    on a grid of cell ``h``, for :meth:`crosses` queries.
+    """Segments sa-sb (s, 2) cut into pieces no longer than ``h`` and binned in every cell of a
+    grid of cell ``h`` that their bounding boxes touch, for :meth:`crosses` queries.
 
     The cells are a dense table (start of each cell's pieces) when the grid has at most
     :data:`DENSE_CELLS` cells or four per piece, else the occupied cells' sorted keys."""
@@ -283,15 +283,17 @@ class SegmentGrid:
         self.h = h = max(float(h), 1e-6 * float(np.max(hi - lo)), 1e-300)
         self.origin = np.asarray(lo, dtype=float)
         owner, pa, pb = _cut(self.sa, self.sb, slen, h)
-        cell = np.floor((0.5 * (pa + pb) - self.origin) / h).astype(np.int64)
         span = np.floor((np.asarray(hi, dtype=float) - self.origin) / h).astype(np.int64) + 4
         self.nx, self.ny = int(span[0]), int(span[1])
-        key = cell[:, 0] * self.ny + cell[:, 1]
+        # each piece in every cell its bounding box touches (at most 2 x 2: a piece is no longer
+        # than a cell), with its box, to drop the pairs of pieces that cannot meet
+        plo, phi = np.minimum(pa, pb), np.maximum(pa, pb)
+        piece, cx, cy = self._touched(plo, phi)
+        key = cx * self.ny + cy
         order = np.argsort(key, kind="stable")
-        key, self.owner = key[order], owner[order]
-        # each piece's bounding box, to drop the pairs of pieces that cannot meet
-        plo, phi = np.minimum(pa, pb)[order], np.maximum(pa, pb)[order]
-        self.lox, self.loy, self.hix, self.hiy = (np.ascontiguousarray(c) for c in
+        key, piece = key[order], piece[order]
+        self.owner = owner[piece]
+        self.lox, self.loy, self.hix, self.hiy = (np.ascontiguousarray(c[piece]) for c in
                                                   (plo[:, 0], plo[:, 1], phi[:, 0], phi[:, 1]))
         ncell = self.nx * self.ny
         self.dense = ncell <= max(DENSE_CELLS, 4 * len(key))
@@ -300,6 +302,19 @@ class SegmentGrid:
         else:
             self.ukey, ustart, ucount = np.unique(key, return_index=True, return_counts=True)
             self.ustart, self.ucount = ustart.astype(np.int64), ucount.astype(np.int64)
+
+    def _touched(self, lo: np.ndarray, hi: np.ndarray):
+        """The cells (inside the grid) that boxes lo-hi (k, 2) touch: (box, cx, cy), each
+        box's cells together, in the order of the boxes."""
+        top = np.array([self.nx - 1, self.ny - 1])
+        c0 = np.maximum(np.floor((lo - self.origin) / self.h), 0).astype(np.int64)
+        c1 = np.minimum(np.floor((hi - self.origin) / self.h).astype(np.int64), top)
+        wide = np.maximum(c1 - c0 + 1, 0)
+        per = wide[:, 0] * wide[:, 1]
+        box = np.repeat(np.arange(len(lo)), per)
+        rel = np.arange(len(box)) - np.repeat(np.cumsum(per) - per, per)
+        tall = wide[box, 1]
+        return box, c0[box, 0] + rel // tall, c0[box, 1] + rel % tall
 
     def _cells(self, cx: np.ndarray, cy: np.ndarray):
         """First piece and number of pieces of each cell (cx, cy), inside the grid."""
@@ -315,8 +330,8 @@ class SegmentGrid:
     def crosses(self, a: np.ndarray, b: np.ndarray, blocker: np.ndarray | None = None) -> np.ndarray:
         """Does each segment a-b (k, 2) cross one of the segments, properly or through an end
         point of one (within :data:`ON_LINE` of its length)? Query segments are
-        cut like the indexed ones; a query piece can meet only pieces binned in the (at most
-        3 × 3) cells its bounding box, widened by half a piece, touches, and whose bounding box
+        cut like the indexed ones; a query piece can meet only pieces binned in the cells its
+        bounding box touches (at most 2 × 2 but for the on-line tolerance) whose bounding box
         overlaps its own; then the exact orientation test on the segments of those pairs.
 
         Notes
@@ -378,62 +393,34 @@ class SegmentGrid:
     def _pieces_cross(self, a, b, qlen, q_owner, qlo, qhi, out, blocker=None):
         """Set ``out`` for the queries ``q_owner`` whose pieces (boxes ``qlo``-``qhi``) meet a
         segment."""
-        h = self.h
         # pieces whose boxes, widened by more than the on-line tolerance and the rounding of
-        # the cuts, do not overlap cannot meet
-        margin = (ON_LINE * qlen[q_owner] + 1e-9 * h)[:, None]
-        cell_lo = np.floor((qlo - 0.5 * h - self.origin) / h).astype(np.int64)
-        cell_hi = np.floor((qhi + 0.5 * h - self.origin) / h).astype(np.int64)
-        qlo -= margin
-        qhi += margin
-        # pieces in cell order: the cell look-ups then search ascending keys
-        order = np.argsort(cell_lo[:, 0] * self.ny + cell_lo[:, 1], kind="stable")
-        q_owner, qlo, qhi, cell_lo, cell_hi = q_owner[order], qlo[order], qhi[order], cell_lo[order], cell_hi[order]
-        # candidate pairs per query piece, to cut the pieces into chunks
-        around = list(self._around(cell_lo, cell_hi))
-        per_piece = np.zeros(len(q_owner), dtype=np.int64)
-        for ok, _, count in around:
-            per_piece[ok] += count
-        total = int(per_piece.sum())
+        # the cuts, do not overlap cannot meet; two boxes that overlap share a cell
+        margin = (ON_LINE * qlen[q_owner] + 1e-9 * self.h)[:, None]
+        qlo, qhi = qlo - margin, qhi + margin
+        box, cx, cy = self._touched(qlo, qhi)
+        start, count = self._cells(cx, cy)
+        total = int(count.sum())
         if total <= PAIRS_PER_CHUNK:
-            self._hits(a, b, q_owner, qlo, qhi, around, out, blocker)
+            self._hits(a, b, q_owner, qlo, qhi, box, start, count, out, blocker)
             return
-        del around
-        bounds = np.searchsorted(np.cumsum(per_piece), np.arange(1, total // PAIRS_PER_CHUNK + 1) * PAIRS_PER_CHUNK)
-        for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(q_owner)]])):
-            at = np.arange(lo, hi)[~out[q_owner[lo:hi]]]       # (queries found crossing are done)
+        # about PAIRS_PER_CHUNK candidate pairs at a time
+        bounds = np.searchsorted(np.cumsum(count), np.arange(1, total // PAIRS_PER_CHUNK + 1) * PAIRS_PER_CHUNK)
+        for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(box)]])):
+            at = np.arange(lo, hi)[~out[q_owner[box[lo:hi]]]]       # (queries found crossing are done)
             if len(at):
-                self._hits(a, b, q_owner[at], qlo[at], qhi[at], self._around(cell_lo[at], cell_hi[at]), out,
-                           blocker)
+                self._hits(a, b, q_owner, qlo, qhi, box[at], start[at], count[at], out, blocker)
 
-    def _around(self, cell_lo, cell_hi):
-        """For each of the 3 × 3 cell offsets: the pieces whose widened box touches that cell
-        and the first index and count of the cell's pieces."""
-        for dx in range(3):
-            for dy in range(3):
-                cx, cy = cell_lo[:, 0] + dx, cell_lo[:, 1] + dy
-                ok = np.flatnonzero((cx <= cell_hi[:, 0]) & (cy <= cell_hi[:, 1]) & (cx >= 0) & (cx < self.nx)
-                                    & (cy >= 0) & (cy < self.ny))
-                start, count = self._cells(cx[ok], cy[ok])
-                yield ok, start, count
-
-    def _hits(self, a, b, q_owner, qlo, qhi, around, out, blocker=None):
-        """Set ``out`` for the queries that one of these query pieces makes cross, given the
-        cells ``around`` them (:meth:`_around`)."""
-        pairs_q, pairs_s = [], []
-        for ok, start, count in around:
-            total = int(count.sum())
-            if total == 0:
-                continue
-            qi = np.repeat(ok, count)
-            pj = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)
-            near = ((self.lox[pj] <= qhi[qi, 0]) & (self.hix[pj] >= qlo[qi, 0])
-                    & (self.loy[pj] <= qhi[qi, 1]) & (self.hiy[pj] >= qlo[qi, 1]))
-            pairs_q.append(q_owner[qi[near]])
-            pairs_s.append(self.owner[pj[near]])
-        if not pairs_q:
+    def _hits(self, a, b, q_owner, qlo, qhi, box, start, count, out, blocker=None):
+        """Set ``out`` for the queries that one of these query pieces makes cross: query piece
+        ``box`` against the ``count`` pieces from ``start`` of one of the cells it touches."""
+        total = int(count.sum())
+        if total == 0:
             return
-        qi, sj = np.concatenate(pairs_q), np.concatenate(pairs_s)
+        qi = np.repeat(box, count)
+        pj = np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)
+        near = np.flatnonzero((self.lox[pj] <= qhi[qi, 0]) & (self.hix[pj] >= qlo[qi, 0])
+                              & (self.loy[pj] <= qhi[qi, 1]) & (self.hiy[pj] >= qlo[qi, 1]))
+        qi, sj = q_owner[qi[near]], self.owner[pj[near]]
         hit = segments_meet(a[qi], b[qi], self.sa[sj], self.sb[sj])
         out[qi[hit]] = True
         if blocker is not None:
