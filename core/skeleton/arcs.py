@@ -87,10 +87,12 @@ class Shadows:
     def crossing(self, row: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(k,) bool: does arc a-b (k, 2) of row ``row`` (k,) cross a contour segment?"""
         bad = np.zeros(len(row), dtype=bool)
-        known = self.seg[row]
-        for m in range(known.shape[1]):
-            at = np.flatnonzero((known[:, m] >= 0) & ~bad)
-            bad[at] = self.grid.crosses_segment(a[at], b[at], known[at, m])
+        slots = self.seg.shape[1]
+        for m in range(slots):                      # the row's latest segment first
+            at = np.flatnonzero(~bad)
+            at = at[self.count[row[at]] > m]
+            seg = self.seg[row[at], (self.count[row[at]] - 1 - m) % slots]
+            bad[at] = self.grid.crosses_segment(a[at], b[at], seg)
         test = np.flatnonzero(~bad)
         seg = np.full(len(test), -1, dtype=np.int64)
         cut = self.grid.crosses(a[test], b[test], blocker=seg)
