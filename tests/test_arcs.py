@@ -148,3 +148,38 @@ def test_kept_vertices_own_faces_are_those_of_the_triangles_holding_them():
         assert np.array_equal(got[known], truth[known])
         n_known, n_holds = n_known + known.sum(), n_holds + holds.sum()
     assert n_known >= 0.9 * n_holds and n_holds > 50
+
+
+def test_nearest_first_is_the_first_of_the_k_nearest_among_equal_distances():
+    """The nearest candidate of each vertex is column 0 of the k-d tree's query of k, whose
+    order among equally near points a query of 2 does not keep (on a lattice, queried at the
+    centres of its cells and edges, more than a third differ)."""
+    from terrain_skeleton.core.skeleton.arcs import nearest_first
+    lattice = np.stack(np.meshgrid(np.arange(40.0), np.arange(30.0)), axis=-1).reshape(-1, 2)
+    pts = np.concatenate([lattice[:500] + 0.5, lattice[:300] + [0.5, 0.0],
+                          np.random.default_rng(1).uniform(0, 30, (300, 2))])
+    tree = cKDTree(lattice)
+    want = tree.query(pts, k=8)[1][:, 0]
+    assert (tree.query(pts, k=2)[1][:, 0] != want).sum() > 300       # ties the rule must keep
+    np.testing.assert_array_equal(nearest_first(tree, pts, 8), want)
+    np.testing.assert_array_equal(nearest_first(tree, pts, 2), tree.query(pts, k=2)[1][:, 0])
+
+
+def test_segment_grid_on_cell_lines_and_beyond_its_extent_against_all_pairs():
+    """Segments lying on the grid's cell lines (their boxes flat on a cell border) and queries
+    reaching beyond the segments' extent (no bounds given): the same answers as all pairs."""
+    from terrain_skeleton.core.geometry import SegmentGrid
+    rng = np.random.default_rng(7)
+    for trial in range(30):
+        s = int(rng.integers(1, 200))
+        sa = rng.integers(0, 20, (s, 2)).astype(float)
+        step = rng.integers(-3, 4, s).astype(float)
+        along_x = rng.random(s) < 0.5
+        sb = sa + np.column_stack([np.where(along_x, step, 0.0), np.where(along_x, 0.0, step)])
+        keep = np.any(sa != sb, axis=1)
+        sa, sb = sa[keep], sb[keep]
+        k = int(rng.integers(1, 300))
+        a = rng.uniform(-6, 26, (k, 2))
+        b = a + rng.normal(0, 1 + 4 * (trial % 3), (k, 2))
+        grid = SegmentGrid(sa, sb, 1.0)              # cells of 1: the segments on their borders
+        np.testing.assert_array_equal(grid.crosses(a, b), crossing_truth(a, b, sa, sb))
