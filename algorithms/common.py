@@ -287,44 +287,6 @@ def read_source(alg, source, field_name, mode, context, feedback, progress_to=10
     return contours, crs
 
 
-class LevelFeedback:
-    """A run's ``progress(done, total, vertices)`` for QGIS: the bar from ``start`` to
-    ``start + span`` percent (through ``set_progress``, default the feedback's own), and the
-    levels done and the time left as the progress text after each level
-    (:class:`~..core.progress.TimeLeft`, the command line's line).
-
-    The dialog and ``qgis_process`` both write every progress text to the log, so the line is
-    not pushed to the log as well (it would appear twice).
-    """
-
-    def __init__(self, feedback, set_progress=None, start: float = 5.0, span: float = 95.0):
-        self.feedback, self.start, self.span = feedback, start, span
-        self.set_progress = set_progress or feedback.setProgress
-        self.left = None
-
-    def __call__(self, done: int, total: int, vertices: float) -> None:
-        from ..core.progress import TimeLeft
-        if self.left is None or done == 0:
-            self.left = TimeLeft(total, vertices if done == 0 else 0.0)
-            if done == 0:
-                return
-        self.left.update(done, vertices)
-        self.set_progress(self.start + self.span * done / max(total, 1))
-        line = self.left.line()
-        self.feedback.setProgressText(line[:1].upper() + line[1:])
-
-
-def push_lines(feedback, lines) -> None:
-    """Report lines to the Processing log: warnings as warnings, the rest as information."""
-    from ..core.report import WARNING
-    for line in lines:
-        if line.startswith(WARNING):
-            line = line[len(WARNING):]
-            feedback.pushWarning(line[:1].upper() + line[1:])     # not capitalize(): "CRS" stays
-        else:
-            feedback.pushInfo(line[:1].upper() + line[1:])
-
-
 class RunOutputs:
     """The sinks of one run, so that a run failing for a reason other than cancel removes the
     outputs it already wrote: no half output (the command line writes atomically instead).
@@ -403,8 +365,9 @@ class RunOutputs:
         return [path] + [stem + ext for ext in cls.COMPANIONS if ext.startswith(".")] + \
             [path + ext for ext in cls.COMPANIONS if ext.startswith("-")]
 
-    def discard(self, feedback=None, exc=None):
-        """Remove every output made so far; the run is failing with ``exc``."""
+    def discard(self, log=None, exc=None):
+        """Remove every output made so far; the run is failing with ``exc``; ``log``: the run's
+        :class:`~.console.RunLog`, told what could not be removed."""
         import gc
         import traceback
         made, self._made = self._made, []
@@ -440,8 +403,8 @@ class RunOutputs:
                     if os.path.exists(f) and (f == path or f not in before):
                         os.remove(f)
             except OSError as err:
-                if feedback is not None:
-                    feedback.pushWarning(f"could not remove the incomplete output {path}: {err.strerror}")
+                if log is not None:
+                    log.warning(f"could not remove the incomplete output {path}: {err.strerror}")
 
 
 class SinkWriter:
@@ -533,10 +496,11 @@ def domain_problem(alg, parameters, context, key="DOMAIN"):
     return ""
 
 
-def read_domain(source, crs, context, feedback=None):
+def read_domain(source, crs, context, log=None):
     """The polygons of a Processing source as a :class:`~..core.domain.Domain` in ``crs`` (the
     contours' CRS), or raise when it holds none. A geographic source whose coordinates are not
-    degrees is taken in ``crs`` (as the command line does)."""
+    degrees is taken in ``crs`` (as the command line does), with a warning to ``log`` (the
+    run's :class:`~.console.RunLog`)."""
     from ..core.crs import degrees_fit
     from ..core.domain import Domain
     request = QgsFeatureRequest().setNoAttributes()
@@ -545,10 +509,10 @@ def read_domain(source, crs, context, feedback=None):
         e = source.sourceExtent()
         if src_crs.isGeographic() and not e.isEmpty() and \
                 not degrees_fit((e.xMinimum(), e.yMinimum()), (e.xMaximum(), e.yMaximum())):
-            if feedback is not None:
-                feedback.pushWarning(f"Domain {source.sourceName()}: its CRS ({src_crs.description()}) is "
-                                     "geographic but its coordinates are not degrees; they are taken in "
-                                     "the contours' CRS")
+            if log is not None:
+                log.warning(f"Domain {source.sourceName()}: its CRS ({src_crs.description()}) is "
+                            "geographic but its coordinates are not degrees; they are taken in the "
+                            "contours' CRS")
         else:
             request.setDestinationCrs(crs, context.transformContext())
     rings = []

@@ -21,7 +21,8 @@ from qgis.PyQt.QtCore import QByteArray
 
 from ..core.crs import is_undefined
 from .base import GROUP_DEM, TerrainSkeletonAlgorithm
-from .common import crs_name, domain_problem, push_lines, read_domain, read_source, same_crs, xy_transform
+from .common import crs_name, domain_problem, read_domain, read_source, same_crs, xy_transform
+from .console import RunLog
 from .naming import dem_details, name_details, output_name
 from .styles import DemStyler
 
@@ -137,6 +138,7 @@ class ContourDem(TerrainSkeletonAlgorithm):
         from ..core.model import Cancelled, Grid, InputError
 
         source, field, chosen = self.elevation_field_of(parameters, context)
+        log = RunLog(feedback)
         out = self.parameterAsOutputLayer(parameters, self.OUTPUT, context)
         if not out.lower().endswith((".tif", ".tiff")):
             raise QgsProcessingException(f"{out}: the DEM is written as a GeoTIFF (.tif)")
@@ -156,15 +158,15 @@ class ContourDem(TerrainSkeletonAlgorithm):
                     extent = (r.xMinimum(), r.yMinimum(), r.xMaximum(), r.yMaximum())
             params = self.params_of(parameters, context, like=like, extent=extent)
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
-            domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
+            domain = read_domain(domain_source, crs, context, log) if domain_source is not None else None
             writer = DemWriter(out, crs, lambda done, rows: feedback.setProgress(80.0 + 20.0 * done / rows),
                                like_layer.crs() if like_layer is not None else None)
             report = run_dem(contours, params, writer, domain=domain, crs_ops=qgis_crs_ops(context),
                              progress=lambda done, total, _n: feedback.setProgress(10.0 + 70.0 * done / total),
-                             cancelled=feedback.isCanceled, log=lambda line: push_lines(feedback, [line]))
-            feedback.pushInfo(f"{out}: {report.cells}")
+                             cancelled=feedback.isCanceled, log=lambda line: log.lines([line]))
+            log.info(f"{out}: {report.cells}")
         except Cancelled:
-            feedback.pushInfo("Cancelled")
+            log.info("Cancelled")
             return {}
         except InputError as exc:
             raise QgsProcessingException(self.refusal(exc, self.number_keys())) from None

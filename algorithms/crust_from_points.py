@@ -13,7 +13,8 @@ from qgis.core import (
 )
 
 from .base import ELEVATION_HELP_OF, TerrainSkeletonAlgorithm
-from .common import RunOutputs, fields_of, push_lines, read_source, write_tables_bulk
+from .common import RunOutputs, fields_of, read_source, write_tables_bulk
+from .console import RunLog
 from .naming import number_text, output_name, set_name
 
 HELP_TEXT = """Reconstructs contour lines from elevation points that carry no line information (for
@@ -71,6 +72,7 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
         from ..core.skeleton.crust import run_crust
 
         source, field, field_chosen = self.elevation_field_of(parameters, context, "points")
+        log = RunLog(feedback)
         try:
             params = self.params_of(parameters, context)
             contours, crs = read_source(self, source, field, "points", context, feedback, field_chosen=field_chosen,
@@ -78,7 +80,7 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             layers, origin = build_layers(contours.xy, contours.offsets, contours.closed, contours.elevation,
                                           contours.contour_id, contours.part_index)
             if contours.report is not None:
-                push_lines(feedback, dataclasses.replace(contours.report, levels=len(layers)).lines())
+                log.lines(dataclasses.replace(contours.report, levels=len(layers)).lines())
             chains = run_crust(layers, params, progress=lambda d, t, z: feedback.setProgress(10 + 80 * d / t),
                                cancelled=feedback.isCanceled)
         except Cancelled:
@@ -96,9 +98,9 @@ class CrustFromPoints(TerrainSkeletonAlgorithm):
             return {}
         except Exception as exc:                     # no half output: remove what was written
             sink = None
-            made.discard(feedback, exc)
+            made.discard(log, exc)
             raise
-        feedback.pushInfo(f"{n} contour lines")
+        log.info(f"{n} contour lines")
         sigma = self.parameterAsDouble(parameters, self.OUTLIER_SIGMA, context)
         set_name(context, dest, output_name(source.sourceName(), "contours from points",
                                             [] if sigma == 6.0 else [f"n {number_text(sigma)}"]))

@@ -14,7 +14,8 @@ from qgis.core import (
 )
 
 from .base import GROUP_GENERALIZATION, TerrainSkeletonAlgorithm
-from .common import SinkWriter, push_lines, read_source
+from .common import SinkWriter, read_source
+from .console import RunLog
 from .naming import generalize_details, output_name, set_name
 
 HELP_TEXT = """Generalizes contour lines for a smaller map scale with Li and Openshaw's natural
@@ -109,6 +110,7 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
         from ..core.model import Cancelled, InputError
 
         source, field, chosen = self.elevation_field_of(parameters, context)
+        log = RunLog(feedback)
         try:
             params = self.params_of(parameters, context)
         except InputError as exc:
@@ -126,12 +128,12 @@ class LiOpenshaw(TerrainSkeletonAlgorithm):
             writer = SinkWriter({LAYER: sink}, feedback)
             report = run_generalize(contours, params, writer, attributes=_attributes(source),
                                     progress=lambda done, total, _res: feedback.setProgress(10.0 + 90.0 * done / total),
-                                    cancelled=feedback.isCanceled, log=lambda line: push_lines(feedback, [line]))
-            feedback.pushInfo(f"contours: {report.features} features")
+                                    cancelled=feedback.isCanceled, log=lambda line: log.lines([line]))
+            log.info(f"contours: {report.features} features")
             set_name(context, dest, output_name(source.sourceName(), "generalized",
                                                 generalize_details(params, GeneralizeParams())))
         except Cancelled:
-            feedback.pushInfo("Cancelled")
+            log.info("Cancelled")
             return {}
         except InputError as exc:
             raise QgsProcessingException(str(exc)) from None

@@ -15,16 +15,8 @@ from qgis.core import (
 )
 
 from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
-from .common import (
-    LevelFeedback,
-    RunOutputs,
-    SinkWriter,
-    domain_problem,
-    fields_of,
-    push_lines,
-    read_domain,
-    read_source,
-)
+from .common import RunOutputs, SinkWriter, domain_problem, fields_of, read_domain, read_source
+from .console import LevelFeedback, RunLog
 from .naming import output_name, skeleton_details, structure_details
 from .styles import RunLayers, style_output
 
@@ -221,11 +213,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         from ..core.source import ContoursSource
 
         source, field, field_chosen = self.elevation_field_of(parameters, context)
+        log = RunLog(feedback)
         mode = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)]
         if mode == "lines" and QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry:
             mode = "points"
-            feedback.pushInfo(self.tr("{} is a point layer: read in points mode (the contours are "
-                                      "reconstructed from the points)").format(source.sourceName() or "The input"))
+            log.info(self.tr("{} is a point layer: read in points mode (the contours are "
+                             "reconstructed from the points)").format(source.sourceName() or "The input"))
         try:
             params = self.params_of(parameters, context, mode=mode,
                                     medial_sampling=self.parameterAsBool(parameters, self.MEDIAL_SAMPLING, context))
@@ -258,7 +251,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
 
             # levels stream into the sinks as they are computed; spheres only when asked for
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
-            domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
+            domain = read_domain(domain_source, crs, context, log) if domain_source is not None else None
             structure = "valleys" in sinks or "ridges" in sinks
             levels = ContoursSource(contours, mode=mode)
             n_levels = max(len(levels.elevations), 1)
@@ -273,10 +266,10 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             # the structure lines after the last level: the bar's last tenth
             span = 85.0 if structure else 95.0
             run_skeleton(levels, params, writer, spheres="spheres" in sinks,
-                         progress=LevelFeedback(feedback, forward, span=span),
+                         progress=LevelFeedback(log, forward, span=span),
                          stage=lambda level, fraction, _n: forward(5.0 + span * (level + fraction) / n_levels),
                          structure_stage=lambda fraction: forward(90.0 + 10.0 * fraction),
-                         cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
+                         cancelled=feedback.isCanceled, domain=domain, log=lambda line: log.lines([line]),
                          structure=structure, min_area=min_area)
             writer.close()
             outputs = {}
@@ -284,7 +277,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             for key, table, _, _ in plan:
                 if key not in dests:
                     continue
-                feedback.pushInfo(f"{table}: {writer.features[table]} features")
+                log.info(f"{table}: {writer.features[table]} features")
                 what = {"skeleton": "skeleton", "pruned": "pruned branches", "arcs": "arcs between levels",
                         "crust": "contours as labelled", "spheres": "spheres", "nodes": "nodes",
                         "valleys": "valleys", "ridges": "ridges"}[table]
@@ -295,12 +288,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:
-            feedback.pushInfo("Cancelled")
+            log.info("Cancelled")
             return {}
         except Exception as exc:                     # no half output: remove what was written
             sink = writer = None
             sinks.clear()
-            made.discard(feedback, exc)
+            made.discard(log, exc)
             if isinstance(exc, InputError):
                 raise QgsProcessingException(str(exc)) from None
             raise
