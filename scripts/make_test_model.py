@@ -1,7 +1,7 @@
 """Writes tests/skeleton_background.model3: skeleton3d chained with native:extractbyattribute.
 
 Run with QGIS's Python (QT_QPA_PLATFORM=offscreen .venv/bin/python scripts/make_test_model.py);
-the model file is checked in and run by tests/test_qgis.py.
+the model file is checked in and run by tests/qgis/test_qgis_runs.py.
 """
 import os
 import sys

@@ -1,6 +1,6 @@
 """One rule per run parameter, in the core, and each door's words for the parameter (SPEC §13):
 the Python API names it by its keyword, the command line by its flag (QGIS by its label and
-key: tests/qgis/test_qgis.py)."""
+key: tests/qgis/test_qgis_parameters.py)."""
 import pytest
 
 from terrain_skeleton.core.cli.args import Parser, add_quiet_argument, run_door

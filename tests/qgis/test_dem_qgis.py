@@ -233,7 +233,7 @@ def test_qgis_process_headless_run(qgis_app, tmp_path):
     """`qgis_process run terrainskeleton:contourdem` writes the command line's DEM."""
     import subprocess
 
-    from test_qgis import QGIS_PROCESS, headless_env
+    from qgis_helpers import QGIS_PROCESS, headless_env
     if not os.path.exists(QGIS_PROCESS):
         pytest.skip("qgis_process.bin not installed")
     plugins = tmp_path / "plugins"
