@@ -103,3 +103,30 @@ def test_qgis_process_domain_without_polygons_is_refused_once(qgis_process_env, 
         assert "Traceback" not in text
         assert not any(o.exists() for o in outs.values())
 
+
+def test_qgis_process_keeps_its_progress_dots_apart_from_the_log(qgis_process_env, tmp_path):
+    """qgis_process draws its bar as dots and tens on one line ("0...10...20") and prints each
+    progress text and log line as a line: the levels done and the time left stand on lines of
+    their own between the bar's stretches, once per tenth of the bar and at the last level, and
+    no line runs into the dots."""
+    import re
+
+    import numpy as np
+    import pyogrio.raw
+    levels = len(np.unique(pyogrio.raw.read(DEMO, columns=["elev"], read_geometry=False)[3][0]))
+    cmd = [QGIS_PROCESS, "run", "terrainskeleton:skeleton3d", "--", f"INPUT={DEMO}", "ELEVATION_FIELD=elev",
+           f"SKELETON={tmp_path / 's.gpkg'}", f"VALLEYS={tmp_path / 'v.gpkg'}"]
+    p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    lines = p.stdout.split("Inputs")[1].split("Results")[0].splitlines()
+    bar = [line for line in lines if re.fullmatch(r"[0-9.]+( - done\.)?", line)]
+    assert "".join(bar) == "0...10...20...30...40...50...60...70...80...90...100 - done.", bar
+    said = [line for line in lines if line not in bar and line.strip()]
+    glued = [line for line in said if re.match(r"[0-9.]*\.[0-9.]*\S|[0-9]*0[A-Za-z]", line)]
+    assert not glued, p.stdout
+    assert all(line.startswith("Levels ") for line in said if "Levels " in line), p.stdout
+    shown = [line for line in said if line.startswith("Levels ")]
+    done = [int(re.match(r"Levels (\d+)/(\d+), ", line).group(1)) for line in shown]
+    assert 2 <= len(shown) <= 11 and done == sorted(set(done)), shown
+    assert shown[-1].startswith(f"Levels {levels}/{levels}, ") and all(" left" in s for s in shown[:-1]), shown
+    assert any(line.startswith("Structure lines: ") for line in said) and "valleys: " in p.stdout
