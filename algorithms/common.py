@@ -130,6 +130,20 @@ def same_crs(a, b, xy, context) -> bool:
     return bool(np.all(np.isfinite(moved)) and np.max(np.abs(moved - probe)) <= tol)
 
 
+def coordinates_unit(source) -> str | None:
+    """The unit a run on Processing source ``source`` works in, for messages (``m``, ``ft``, ...;
+    :attr:`~..core.crs.CrsPlan.unit`), by the core's CRS plan on the layer's CRS and extent: a
+    geographic layer in degrees is reprojected to UTM, in metres. None when it is not known (no
+    CRS, a unit without a length, a source without features)."""
+    from ..core.crs import plan_crs
+    e = source.sourceExtent()
+    xy = np.zeros((0, 2)) if e.isNull() else np.array([[e.xMinimum(), e.yMinimum()], [e.xMaximum(), e.yMaximum()]])
+    try:
+        return plan_crs(crs_info(source.sourceCrs()), xy, source.sourceName() or "input").unit
+    except (InputError, ValueError):       # the run refuses such an input, in its own words
+        return None
+
+
 def crs_name(crs) -> str:
     """A QGIS CRS for a message: its description and authority id, or its PROJ string."""
     auth, desc = crs.authid(), crs.description()

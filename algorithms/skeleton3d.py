@@ -15,7 +15,15 @@ from qgis.core import (
 )
 
 from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
-from .common import RunOutputs, SinkWriter, domain_problem, fields_of, read_domain, read_source
+from .common import (
+    RunOutputs,
+    SinkWriter,
+    coordinates_unit,
+    domain_problem,
+    fields_of,
+    read_domain,
+    read_source,
+)
 from .console import LevelFeedback, RunLog
 from .naming import output_name, skeleton_details, structure_details
 from .styles import RunLayers, style_output
@@ -108,13 +116,15 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             optional=True),
             "When given, branches with a potential residual below this distance (in the layer's "
             "units) are pruned, whatever the scales.", advanced=True, decimals=2)
-        add(QgsProcessingParameterNumber(
-            self.MIN_AREA, self.tr("Structure lines: minimum contributing area (square layer units)"),
-            QgsProcessingParameterNumber.Double, None, optional=True),
-            "A valley or ridge line begins where the area draining into it reaches this many square "
-            "units of the layer's CRS (as --min-area). Empty: a square of 8 contour spacings a side, "
-            "the spacing being the median distance from a level's contour vertices to the next lower "
-            "level's lines.", advanced=True, decimals=0)
+        add(self.area_parameter(QgsProcessingParameterNumber(
+            self.MIN_AREA, self.tr("Structure lines: minimum contributing area"),
+            QgsProcessingParameterNumber.Double, None, optional=True)),
+            "A valley or ridge line begins where the area draining into it reaches this area, in the "
+            "unit of the layer's CRS squared (as --min-area): m² for a metric CRS and for a geographic "
+            "one (reprojected to UTM), ft² for feet; the dialog shows the unit beside the value once a "
+            "layer is chosen. Empty: a square of 8 contour spacings a side, the spacing being the "
+            "median distance from a level's contour vertices to the next lower level's lines.",
+            advanced=True)
         add(QgsProcessingParameterFeatureSource(
             self.DOMAIN, self.tr("Data domain (polygons; default: convex hull of the contours)"),
             [QgsProcessing.TypeVectorPolygon], optional=True),
@@ -166,6 +176,17 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             add(QgsProcessingParameterFeatureSink(key, self.tr(label), kind, optional=optional,
                                                   createByDefault=by_default), help_text)
 
+    def area_parameter(self, param):
+        """``param``, an area in the unit of INPUT's CRS squared, with the dialog's widget that
+        shows that unit beside it (:mod:`.widgets`)."""
+        try:
+            from .widgets import area_metadata
+        except ImportError:             # no Processing GUI here (qgis_process): the plain number
+            param.setMetadata({"widget_wrapper": {"decimals": 0}})
+        else:
+            param.setMetadata(area_metadata(self.INPUT))
+        return param
+
     def params_of(self, parameters, context, **fixed):
         """The core's :class:`~..core.model.Params` of a run (``fixed``: mode, medial sampling),
         by their rules; a value breaking one is refused naming the parameter (InputError)."""
@@ -174,9 +195,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         return self.core_rule(Params, keys, parameters, context, **fixed)
 
     def min_area_of(self, parameters, context) -> float | None:
-        """MIN_AREA by the core's rule (None: the default)."""
+        """MIN_AREA by the core's rule (None: the default), a refusal naming the area's unit
+        when INPUT's CRS gives it (:func:`.common.coordinates_unit`)."""
         from ..core.structure import check_min_area
-        return self.core_rule(check_min_area, {"min_area": self.MIN_AREA}, parameters, context)
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        unit = coordinates_unit(source) if source is not None else None
+        return self.core_rule(check_min_area, {"min_area": self.MIN_AREA}, parameters, context, unit=unit)
 
     def problem(self, parameters, context) -> str:
         source = self.parameterAsSource(parameters, self.INPUT, context)

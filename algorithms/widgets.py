@@ -4,8 +4,12 @@
 run will use: the field chosen before, else the numeric field named like an elevation (the
 rule of :func:`~..core.contours.guess_elevation_field`, the same as at run time), or none when
 the geometry's Z gives the elevations. ``fid`` is never offered.
+
+:class:`AreaWrapper` shows beside an area the unit it is in, the unit of the layer's CRS squared
+(m², ft²; :func:`~.common.coordinates_unit`), as QGIS shows a distance's unit.
 """
-from processing.gui.wrappers import DIALOG_STANDARD, WidgetWrapper
+from processing.gui.NumberInputPanel import ModelerNumberInputPanel, NumberInputPanel
+from processing.gui.wrappers import DIALOG_MODELER, DIALOG_STANDARD, WidgetWrapper
 from processing.tools import dataobjects
 from qgis.core import (
     QgsFields,
@@ -16,7 +20,7 @@ from qgis.core import (
     QgsWkbTypes,
 )
 from qgis.gui import QgsFieldComboBox
-from qgis.PyQt.QtWidgets import QLineEdit
+from qgis.PyQt.QtWidgets import QHBoxLayout, QLabel, QLineEdit, QWidget
 
 
 def numeric_fields(layer) -> QgsFields:
@@ -26,6 +30,27 @@ def numeric_fields(layer) -> QgsFields:
         if field.isNumeric() and field.name().casefold() != "fid":
             out.append(field)
     return out
+
+
+def layer_of(value):
+    """The vector layer a layer parameter's widget value names (a layer, its id or source, a
+    feature source definition), or None."""
+    layer = value
+    if isinstance(layer, QgsProcessingFeatureSourceDefinition):
+        layer = layer.source.staticValue()
+    if isinstance(layer, str) and layer:
+        context = dataobjects.createContext()
+        context.setProject(QgsProject.instance())
+        layer = QgsProcessingUtils.mapLayerFromString(layer, context)
+    return layer if isinstance(layer, QgsVectorLayer) else None
+
+
+def parent_wrapper(wrappers, name):
+    """The wrapper of parameter ``name`` among ``wrappers`` (its dialog's), or None."""
+    for other in wrappers:
+        if other.parameterDefinition().name() == name:
+            return other
+    return None
 
 
 def field_to_use(layer) -> str:
@@ -55,23 +80,14 @@ class ElevationFieldWrapper(WidgetWrapper):
         return widget
 
     def postInitialize(self, wrappers):  # noqa: N802
-        parent = self.parameterDefinition().parentLayerParameterName()
-        for wrapper in wrappers:
-            if wrapper.parameterDefinition().name() == parent:
-                if self.dialogType == DIALOG_STANDARD:
-                    self.setLayer(wrapper.parameterValue())
-                    wrapper.widgetValueHasChanged.connect(lambda w: self.setLayer(w.parameterValue()))
-                break
+        parent = parent_wrapper(wrappers, self.parameterDefinition().parentLayerParameterName())
+        if parent is not None and self.dialogType == DIALOG_STANDARD:
+            self.setLayer(parent.parameterValue())
+            parent.widgetValueHasChanged.connect(lambda w: self.setLayer(w.parameterValue()))
 
     def setLayer(self, value):  # noqa: N802
-        layer = value
-        if isinstance(layer, QgsProcessingFeatureSourceDefinition):
-            layer = layer.source.staticValue()
-        if isinstance(layer, str) and layer:
-            context = dataobjects.createContext()
-            context.setProject(QgsProject.instance())
-            layer = QgsProcessingUtils.mapLayerFromString(layer, context)
-        if not isinstance(layer, QgsVectorLayer):
+        layer = layer_of(value)
+        if layer is None:
             self.widget.setFields(QgsFields())
             self._layer_id = None
             return
@@ -102,3 +118,57 @@ def elevation_field_metadata() -> dict:
     """The metadata that gives an elevation field parameter :class:`ElevationFieldWrapper` (by
     its dotted name: a class object in the parameter's metadata crashes QGIS 3.22's dialog)."""
     return {"widget_wrapper": {"class": f"{__name__}.{ElevationFieldWrapper.__name__}"}}
+
+
+class AreaWrapper(WidgetWrapper):
+    """An area parameter's number, and in the dialog the unit it is in beside it, updated
+    whenever another layer is chosen for the parent parameter (the metadata's ``parent``): the
+    unit of the layer's CRS squared, as the run will take it. In a batch or the modeler, where
+    a row's layer is not known to the widget, the number alone."""
+
+    def createWidget(self, parent=None):  # noqa: N802
+        # (the metadata's other keys come as arguments: ``parent``, the layer parameter's name)
+        self.parent_name = parent
+        param = self.parameterDefinition()
+        if self.dialogType == DIALOG_MODELER:
+            return ModelerNumberInputPanel(param, self.dialog)
+        self.number = NumberInputPanel(param)
+        self.number.spnValue.setDecimals(0)
+        self.number.hasChanged.connect(lambda: self.widgetValueHasChanged.emit(self))
+        if self.dialogType != DIALOG_STANDARD:
+            return self.number
+        widget = QWidget()
+        layout = QHBoxLayout(widget)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addWidget(self.number, 1)
+        self.unit = QLabel()
+        layout.addWidget(self.unit)
+        return widget
+
+    def postInitialize(self, wrappers):  # noqa: N802
+        if self.dialogType != DIALOG_STANDARD:
+            return
+        parent = parent_wrapper(wrappers, self.parent_name)
+        if parent is not None:
+            self.setLayer(parent.parameterValue())
+            parent.widgetValueHasChanged.connect(lambda w: self.setLayer(w.parameterValue()))
+
+    def setLayer(self, value):  # noqa: N802
+        """Show the unit of ``value``'s layer's CRS squared (nothing without a layer)."""
+        from ..core.units import area_unit
+        from .common import coordinates_unit
+        layer = layer_of(value)
+        self.unit.setText("" if layer is None else area_unit(coordinates_unit(layer)))
+
+    def setValue(self, value):  # noqa: N802
+        if value is not None and value != "":
+            (self.number if self.dialogType != DIALOG_MODELER else self.widget).setValue(value)
+
+    def value(self):
+        return (self.number if self.dialogType != DIALOG_MODELER else self.widget).getValue()
+
+
+def area_metadata(parent: str) -> dict:
+    """The metadata that gives an area parameter :class:`AreaWrapper`, the unit shown after the
+    CRS of parameter ``parent``'s layer."""
+    return {"widget_wrapper": {"class": f"{__name__}.{AreaWrapper.__name__}", "parent": parent}}

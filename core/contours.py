@@ -367,7 +367,7 @@ class PartCollector:
             self.refuse_bands(xy, counts, z, np.asarray(self._ring, dtype=bool)[keep] if self._ring else None)
         notes = (f"warning: {plan.warning}",) if plan.warning else ()
         report = dataclasses.replace(self.report(len(counts), int(counts.sum())), crs=plan.message,
-                                     notes=notes + tuple(self.notes))
+                                     unit=plan.unit, notes=notes + tuple(self.notes))
         return Contours(xy, offsets, closed, z, cid, pidx, output_wkt, self.source,
                         reprojected_to=f"EPSG:{plan.target_epsg}" if plan.reproject else None,
                         metres_per_unit=plan.metres_per_unit, report=report)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import InputError
+from .units import unit_symbol
 
 #: names GeoPackage (and GDAL) give to "no CRS": such a layer is taken as having none
 UNDEFINED_NAMES = ("undefined geographic srs", "undefined cartesian srs", "undefined srs")
@@ -65,6 +66,8 @@ class CrsPlan:
     metres_per_unit : length of the working unit in metres (the SVO is converted to it)
     message : the decision in words, for the report
     warning : a warning line for the report, or None
+    unit : the working unit for messages (:func:`unit_symbol`: ``m``, ``ft``, ...), or None
+        when it is not known (no CRS, or a unit without a length: taken as metres)
     """
 
     output: str
@@ -72,6 +75,7 @@ class CrsPlan:
     metres_per_unit: float = 1.0
     message: str = ""
     warning: str | None = None
+    unit: str | None = None
 
     @property
     def reproject(self) -> bool:
@@ -190,8 +194,9 @@ def plan_crs(info: CrsInfo | None, xy: np.ndarray, source: str,
         if abs(factor - 1.0) > 1e-12:
             return CrsPlan("source", metres_per_unit=float(factor),
                            message=f"CRS {info.name}: its unit is {info.unit} ({factor:g} m); the smallest "
-                                   f"visible object is converted to it and a given threshold is in it")
-        return CrsPlan("source", message=f"CRS {info.name}")
+                                   f"visible object is converted to it and a given threshold is in it",
+                           unit=unit_symbol(info.unit, factor))
+        return CrsPlan("source", message=f"CRS {info.name}", unit="m")
     if len(xy) == 0:
         return CrsPlan("source", message=f"CRS {info.name}")
     lo, hi = xy.min(axis=0), xy.max(axis=0)
@@ -209,4 +214,4 @@ def plan_crs(info: CrsInfo | None, xy: np.ndarray, source: str,
         warning = f"the input spans {width:.1f} degrees of longitude: one UTM zone distorts it"
     return CrsPlan("utm", target_epsg=epsg,
                    message=f"geographic input ({info.name}) reprojected to {utm_name(epsg)} (EPSG:{epsg})",
-                   warning=warning)
+                   warning=warning, unit="m")

@@ -10,6 +10,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, fields, replace
 
+from .units import area_words
+
 #: prefix of the report lines that are warnings (QGIS: pushWarning)
 WARNING = "warning: "
 
@@ -29,6 +31,8 @@ class ReadReport:
     field : elevation field used, or None for the geometry's Z
     field_chosen : True when the door chose ``field`` itself (no field given, no Z)
     crs : the CRS decision in words (kept, reprojected to ..., no CRS, ...)
+    unit : the coordinates' unit for messages (``m``, ``ft``, ...; None: not known),
+        :attr:`~.crs.CrsPlan.unit`
     notes : further facts a user should know (reader warnings, assumptions), one line each;
         those starting with :data:`WARNING` are warnings
     """
@@ -44,6 +48,7 @@ class ReadReport:
     crs: str = ""
     notes: tuple = ()
     mode: str = "lines"
+    unit: str | None = None
 
     @property
     def skipped_total(self) -> int:
@@ -234,7 +239,7 @@ class RunReport:
                 out.append("structure lines: none (a single level has no contour spacing; give --min-area)")
             else:
                 out.append(f"structure lines: {nv} valley and {nr} ridge lines, beginning at a contributing "
-                           f"area of {area:.6g} square ground units")
+                           f"area of {area_words(area, r.unit)}")
         if self.output_crs:
             out.append(f"output CRS: {self.output_crs}")
         return out

@@ -51,7 +51,7 @@ def test_no_structure_lines_and_min_area(tmp_path, capsys):
         out = tmp_path / f"a{area}.gpkg"
         code, err = run_cli([DEMO, "-o", str(out), "--elevation-field", "elev", "--min-area", area], capsys)
         assert code == 0, err
-        assert f"contributing area of {float(area):g} square ground units" in err
+        assert f"contributing area of {float(area):g} m²" in err       # the demo's CRS: UTM, in metres
         with fiona.open(out, layer="valleys") as src:
             feats = list(src)
         lengths.append(sum(f.properties["length_3d"] for f in feats))

@@ -71,8 +71,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-structure-lines", action="store_true",
                    help="leave out the layers valleys and ridges (the structure lines, SPEC 18)")
     p.add_argument("--min-area", type=positive, metavar="M2",
-                   help="contributing area, in square ground units, at which a valley or ridge line begins "
-                        "(default: a square of 8 contour spacings a side)")
+                   help="contributing area, in the CRS's unit squared (m2 for a metric CRS), at which a valley "
+                        "or ridge line begins (default: a square of 8 contour spacings a side)")
     p.add_argument("--spatial-index", action="store_true",
                    help="give every output layer a GeoPackage spatial index (slower to write)")
     add_quiet_argument(p)

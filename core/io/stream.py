@@ -405,7 +405,7 @@ class StreamSource:
         notes = (f"warning: {plan.warning}",) if plan.warning else ()
         levels, layer_of = group_levels(z)
         report = dataclasses.replace(collect.report(len(kept), int(counts[kept].sum())), crs=plan.message,
-                                     notes=notes + tuple(collect.notes))
+                                     unit=plan.unit, notes=notes + tuple(collect.notes))
         self.report = dataclasses.replace(report, levels=len(levels))
         self.origin = lo
         self.extent = (lo - lo, hi - lo)

@@ -19,6 +19,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..model import RIDGE, VALLEY, Cancelled, LayerResult, positive_number
+from ..units import area_unit
 from .band import LevelIndex, band_vertices, strip_width
 from .crossings import band_crossings, border_distance
 from .depressions import spill
@@ -41,15 +42,18 @@ EDGE_SPACINGS = 0.5
 OUTLET_SPACINGS = 2.0
 
 
-def check_min_area(min_area: float | None) -> float | None:
+def check_min_area(min_area: float | None, unit: str | None = None) -> float | None:
     """``min_area`` as a float, None staying None (the default): the parameter's rule, an area
-    above 0 (SPEC §18), for every door.
+    above 0 (SPEC §18), for every door; ``unit``, the coordinates' unit when the door knows it
+    (:attr:`~..crs.CrsPlan.unit`), names the area's unit in the refusal (m²).
 
     Raises
     ------
     ~..model.ParameterError
     """
-    return None if min_area is None else positive_number(min_area, "min_area")
+    if min_area is None:
+        return None
+    return positive_number(min_area, "min_area", "number" if unit is None else f"number of {area_unit(unit)}")
 
 
 class StructureBuilder:

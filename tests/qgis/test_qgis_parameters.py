@@ -11,7 +11,13 @@ from paths import DEMO, ROOT
 pytest.importorskip("qgis.core", reason="needs PyQGIS (QGIS's Python)")
 pytestmark = pytest.mark.qgis
 
-from qgis.core import QgsApplication, QgsProcessingContext, QgsProcessingException  # noqa: E402
+from qgis.core import (  # noqa: E402
+    QgsApplication,
+    QgsProcessingContext,
+    QgsProcessingException,
+    QgsProject,
+    QgsVectorLayer,
+)
 
 from qgis_helpers import Logging, Recording, memory_layer, run_alg  # noqa: E402
 
@@ -107,8 +113,7 @@ NO_NUMERIC = ("LineString?crs=EPSG:32634&field=name:string&field=fid:integer",
      '"Points mode: crust outlier factor n (mean + n·σ)" (OUTLIER_SIGMA) must be a positive number, not -1.0'),
     ("skeleton3d", {"TARGET_SCALE": 5000}, "the target scale 1:5000 is larger than the source scale 1:10000"),
     ("skeleton3d", {"MIN_AREA": 0},
-     '"Structure lines: minimum contributing area (square layer units)" (MIN_AREA) must be a positive number, '
-     "not 0.0"),
+     '"Structure lines: minimum contributing area" (MIN_AREA) must be a positive number of m², not 0.0'),
     ("liopenshaw", {"SVO": -1},
      '"Smallest visible object (replaces the scales)" (SVO) must be a positive distance in ground units, not -1.0'),
     ("liopenshaw", {"TARGET_SCALE": 10000}, "the smallest visible object is 0 at equal scales"),
@@ -156,13 +161,14 @@ def test_the_dialog_keeps_a_negative_number_for_the_check_to_refuse(qgis_app):
     from qgis.PyQt.QtCore import Qt
     from qgis.PyQt.QtTest import QTest
     from qgis.PyQt.QtWidgets import QAbstractSpinBox, QApplication
-    for alg_id, key in (("skeleton3d", "THRESHOLD"), ("skeleton3d", "SVO_DIAMETER"), ("contourdem", "RESOLUTION"),
-                        ("liopenshaw", "SVO")):
+    for alg_id, key in (("skeleton3d", "THRESHOLD"), ("skeleton3d", "SVO_DIAMETER"), ("skeleton3d", "MIN_AREA"),
+                        ("contourdem", "RESOLUTION"), ("liopenshaw", "SVO")):
         dialog = AlgorithmDialog(QgsApplication.processingRegistry().createAlgorithmById(f"terrainskeleton:{alg_id}"))
         try:
             dialog.show()
             wrapper = dialog.mainWidget().wrappers[key]
-            spin = (wrapper.wrappedWidget().findChildren(QAbstractSpinBox) or [wrapper.wrappedWidget()])[0]
+            widget = getattr(wrapper, "widget", None) or wrapper.wrappedWidget()      # a Python wrapper's, or QGIS's
+            spin = (widget.findChildren(QAbstractSpinBox) or [widget])[0]
             spin.lineEdit().selectAll()
             QTest.keyClicks(spin.lineEdit(), "-5")
             QTest.keyClick(spin.lineEdit(), Qt.Key_Tab)
@@ -171,6 +177,56 @@ def test_the_dialog_keeps_a_negative_number_for_the_check_to_refuse(qgis_app):
         finally:
             dialog.close()
             dialog.deleteLater()
+
+
+def test_the_dialog_shows_the_area_unit_of_the_layer_crs(qgis_app):
+    """MIN_AREA is an area in the unit of the layer's CRS squared: the dialog shows it beside
+    the value as soon as a layer is chosen (m² for the demo's UTM, US ft² for a layer in
+    EPSG:2263, New York Long Island in US survey feet), and the number typed is the parameter's
+    value."""
+    from processing.gui.AlgorithmDialog import AlgorithmDialog
+    from qgis.PyQt.QtWidgets import QApplication
+    demo = QgsVectorLayer(f"{DEMO}|layername=contours", "demo", "ogr")
+    feet = memory_layer("LineString?crs=EPSG:2263&field=h:double", [("LINESTRING(0 0, 10 0, 10 10)", [1.0])])
+    project = QgsProject.instance()
+    for lyr in (demo, feet):            # chosen in the dialog from the project's layers
+        project.addMapLayer(lyr)
+    dialog = AlgorithmDialog(QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d"))
+    context = QgsProcessingContext()
+    try:
+        dialog.show()
+        wrappers = dialog.mainWidget().wrappers
+        area = wrappers["MIN_AREA"]
+        shown = []
+        for lyr in (demo, feet, demo):
+            wrappers["INPUT"].setParameterValue(lyr, context)
+            QApplication.processEvents()
+            shown.append(area.unit.text())
+        assert shown == ["m²", "US ft²", "m²"], shown
+        assert area.parameterValue() is None                      # "Not set": the default area
+        area.setParameterValue(250000, context)
+        assert area.parameterValue() == 250000.0
+    finally:
+        dialog.close()
+        dialog.deleteLater()
+        for lyr in (demo, feet):
+            project.removeMapLayer(lyr.id())
+
+
+def test_the_minimum_area_is_said_in_the_unit_of_the_layer_crs_squared(qgis_app):
+    """A refusal before the run names the area's unit (US ft² in EPSG:2263, m² in the demo's UTM),
+    and so does the run's log."""
+    feet = memory_layer("LineString?crs=EPSG:2263&field=h:double", [("LINESTRING(0 0, 10 0, 10 10)", [1.0])])
+    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+    for lyr, unit in ((feet, "US ft²"), (DEMO, "m²")):
+        ok, msg = alg.checkParameterValues({"INPUT": lyr, "MIN_AREA": 0, "VALLEYS": "TEMPORARY_OUTPUT"},
+                                           QgsProcessingContext())
+        assert not ok and msg.endswith(f"(MIN_AREA) must be a positive number of {unit}, not 0.0"), msg
+    fb = Logging()
+    run_alg("terrainskeleton:skeleton3d", {"INPUT": DEMO, "ELEVATION_FIELD": "elev", "MIN_AREA": 250000,
+                                           "SKELETON": None, "VALLEYS": "TEMPORARY_OUTPUT"}, fb)
+    said = [line for line in fb.info if line.startswith("Structure lines: ")]
+    assert len(said) == 1 and said[0].endswith("contributing area of 250000 m²"), fb.info
 
 
 def test_check_parameter_values_before_any_output(qgis_app, tmp_path):
