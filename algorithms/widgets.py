@@ -32,15 +32,22 @@ def numeric_fields(layer) -> QgsFields:
     return out
 
 
-def layer_of(value):
+def layer_context():
+    """A Processing context on the project, to hold a layer :func:`layer_of` loads from a file
+    (the layer lives as long as it)."""
+    context = dataobjects.createContext()
+    context.setProject(QgsProject.instance())
+    return context
+
+
+def layer_of(value, context):
     """The vector layer a layer parameter's widget value names (a layer, its id or source, a
-    feature source definition), or None."""
+    feature source definition), or None; one read from a file belongs to ``context``
+    (:func:`layer_context`), to be kept while the layer is used."""
     layer = value
     if isinstance(layer, QgsProcessingFeatureSourceDefinition):
         layer = layer.source.staticValue()
     if isinstance(layer, str) and layer:
-        context = dataobjects.createContext()
-        context.setProject(QgsProject.instance())
         layer = QgsProcessingUtils.mapLayerFromString(layer, context)
     return layer if isinstance(layer, QgsVectorLayer) else None
 
@@ -86,7 +93,8 @@ class ElevationFieldWrapper(WidgetWrapper):
             parent.widgetValueHasChanged.connect(lambda w: self.setLayer(w.parameterValue()))
 
     def setLayer(self, value):  # noqa: N802
-        layer = layer_of(value)
+        context = layer_context()
+        layer = layer_of(value, context)
         if layer is None:
             self.widget.setFields(QgsFields())
             self._layer_id = None
@@ -157,7 +165,8 @@ class AreaWrapper(WidgetWrapper):
         """Show the unit of ``value``'s layer's CRS squared (nothing without a layer)."""
         from ..core.units import area_unit
         from .common import coordinates_unit
-        layer = layer_of(value)
+        context = layer_context()
+        layer = layer_of(value, context)
         self.unit.setText("" if layer is None else area_unit(coordinates_unit(layer)))
 
     def setValue(self, value):  # noqa: N802

@@ -181,9 +181,9 @@ def test_the_dialog_keeps_a_negative_number_for_the_check_to_refuse(qgis_app):
 
 def test_the_dialog_shows_the_area_unit_of_the_layer_crs(qgis_app):
     """MIN_AREA is an area in the unit of the layer's CRS squared: the dialog shows it beside
-    the value as soon as a layer is chosen (m² for the demo's UTM, US ft² for a layer in
-    EPSG:2263, New York Long Island in US survey feet), and the number typed is the parameter's
-    value."""
+    the value as soon as a layer or a file is chosen (m² for the demo's UTM, US ft² for a layer
+    in EPSG:2263, New York Long Island in US survey feet), and the number typed is the
+    parameter's value."""
     from processing.gui.AlgorithmDialog import AlgorithmDialog
     from qgis.PyQt.QtWidgets import QApplication
     demo = QgsVectorLayer(f"{DEMO}|layername=contours", "demo", "ogr")
@@ -198,7 +198,7 @@ def test_the_dialog_shows_the_area_unit_of_the_layer_crs(qgis_app):
         wrappers = dialog.mainWidget().wrappers
         area = wrappers["MIN_AREA"]
         shown = []
-        for lyr in (demo, feet, demo):
+        for lyr in (demo, feet, DEMO):         # a layer of the project, or a file
             wrappers["INPUT"].setParameterValue(lyr, context)
             QApplication.processEvents()
             shown.append(area.unit.text())

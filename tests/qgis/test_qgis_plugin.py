@@ -213,6 +213,12 @@ def test_desktop_qgis_installs_zip_and_loads_outputs(tmp_path):
     assert not bad, out["critical"]
     assert out["dialog"] == [True, True], out["dialog_log"]
     assert "not correctly generated" not in out["dialog_log"] and "deleted" not in out["dialog_log"]
+    # the dialog's log (its end) has the levels done after every level of the last run, up to its last
+    levels = re.findall(r"Levels (\d+)/(\d+), ", out["dialog_log"])
+    assert levels and levels[-1][0] == levels[-1][1], out["dialog_log"]
+    done = [int(d) for d, _ in levels]
+    last_run = done[len(done) - 1 - done[::-1].index(1):] if 1 in done else done
+    assert last_run == list(range(last_run[0], done[-1] + 1)), levels
     layers = out["layers"]
     # the contours, skeleton, pruned and arcs of 10 scripted and 2 dialog runs, and the nodes,
     # valleys and ridges the dialog adds by default; with the structure lines the dialog's
