@@ -16,15 +16,15 @@ from qgis.core import (
 
 from .base import CONTOUR_TYPES, CONTOURS_HELP, TerrainSkeletonAlgorithm
 from .common import (
-    LevelFeedback,
     RunOutputs,
     SinkWriter,
+    coordinates_unit,
     domain_problem,
     fields_of,
-    push_lines,
     read_domain,
     read_source,
 )
+from .console import LevelFeedback, RunLog
 from .naming import output_name, skeleton_details, structure_details
 from .styles import RunLayers, style_output
 
@@ -116,13 +116,15 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             optional=True),
             "When given, branches with a potential residual below this distance (in the layer's "
             "units) are pruned, whatever the scales.", advanced=True, decimals=2)
-        add(QgsProcessingParameterNumber(
-            self.MIN_AREA, self.tr("Structure lines: minimum contributing area (square layer units)"),
-            QgsProcessingParameterNumber.Double, None, optional=True),
-            "A valley or ridge line begins where the area draining into it reaches this many square "
-            "units of the layer's CRS (as --min-area). Empty: a square of 8 contour spacings a side, "
-            "the spacing being the median distance from a level's contour vertices to the next lower "
-            "level's lines.", advanced=True, decimals=0)
+        add(self.area_parameter(QgsProcessingParameterNumber(
+            self.MIN_AREA, self.tr("Structure lines: minimum contributing area"),
+            QgsProcessingParameterNumber.Double, None, optional=True)),
+            "A valley or ridge line begins where the area draining into it reaches this area, in the "
+            "unit of the layer's CRS squared (as --min-area): m² for a metric CRS and for a geographic "
+            "one (reprojected to UTM), ft² for feet; the dialog shows the unit beside the value once a "
+            "layer is chosen. Empty: a square of 8 contour spacings a side, the spacing being the "
+            "median distance from a level's contour vertices to the next lower level's lines.",
+            advanced=True)
         add(QgsProcessingParameterFeatureSource(
             self.DOMAIN, self.tr("Data domain (polygons; default: convex hull of the contours)"),
             [QgsProcessing.TypeVectorPolygon], optional=True),
@@ -174,6 +176,17 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             add(QgsProcessingParameterFeatureSink(key, self.tr(label), kind, optional=optional,
                                                   createByDefault=by_default), help_text)
 
+    def area_parameter(self, param):
+        """``param``, an area in the unit of INPUT's CRS squared, with the dialog's widget that
+        shows that unit beside it (:mod:`.widgets`)."""
+        try:
+            from .widgets import area_metadata
+        except ImportError:             # no Processing GUI here (qgis_process): the plain number
+            param.setMetadata({"widget_wrapper": {"decimals": 0}})
+        else:
+            param.setMetadata(area_metadata(self.INPUT))
+        return param
+
     def params_of(self, parameters, context, **fixed):
         """The core's :class:`~..core.model.Params` of a run (``fixed``: mode, medial sampling),
         by their rules; a value breaking one is refused naming the parameter (InputError)."""
@@ -182,9 +195,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         return self.core_rule(Params, keys, parameters, context, **fixed)
 
     def min_area_of(self, parameters, context) -> float | None:
-        """MIN_AREA by the core's rule (None: the default)."""
+        """MIN_AREA by the core's rule (None: the default), a refusal naming the area's unit
+        when INPUT's CRS gives it (:func:`.common.coordinates_unit`)."""
         from ..core.structure import check_min_area
-        return self.core_rule(check_min_area, {"min_area": self.MIN_AREA}, parameters, context)
+        source = self.parameterAsSource(parameters, self.INPUT, context)
+        unit = coordinates_unit(source) if source is not None else None
+        return self.core_rule(check_min_area, {"min_area": self.MIN_AREA}, parameters, context, unit=unit)
 
     def problem(self, parameters, context) -> str:
         source = self.parameterAsSource(parameters, self.INPUT, context)
@@ -221,11 +237,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
         from ..core.source import ContoursSource
 
         source, field, field_chosen = self.elevation_field_of(parameters, context)
+        log = RunLog(feedback)
         mode = self.MODES[self.parameterAsEnum(parameters, self.MODE, context)]
         if mode == "lines" and QgsWkbTypes.geometryType(source.wkbType()) == QgsWkbTypes.PointGeometry:
             mode = "points"
-            feedback.pushInfo(self.tr("{} is a point layer: read in points mode (the contours are "
-                                      "reconstructed from the points)").format(source.sourceName() or "The input"))
+            log.info(self.tr("{} is a point layer: read in points mode (the contours are "
+                             "reconstructed from the points)").format(source.sourceName() or "The input"))
         try:
             params = self.params_of(parameters, context, mode=mode,
                                     medial_sampling=self.parameterAsBool(parameters, self.MEDIAL_SAMPLING, context))
@@ -258,7 +275,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
 
             # levels stream into the sinks as they are computed; spheres only when asked for
             domain_source = self.parameterAsSource(parameters, self.DOMAIN, context)
-            domain = read_domain(domain_source, crs, context, feedback) if domain_source is not None else None
+            domain = read_domain(domain_source, crs, context, log) if domain_source is not None else None
             structure = "valleys" in sinks or "ridges" in sinks
             levels = ContoursSource(contours, mode=mode)
             n_levels = max(len(levels.elevations), 1)
@@ -273,10 +290,10 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             # the structure lines after the last level: the bar's last tenth
             span = 85.0 if structure else 95.0
             run_skeleton(levels, params, writer, spheres="spheres" in sinks,
-                         progress=LevelFeedback(feedback, forward, span=span),
+                         progress=LevelFeedback(log, forward, span=span),
                          stage=lambda level, fraction, _n: forward(5.0 + span * (level + fraction) / n_levels),
                          structure_stage=lambda fraction: forward(90.0 + 10.0 * fraction),
-                         cancelled=feedback.isCanceled, domain=domain, log=lambda line: push_lines(feedback, [line]),
+                         cancelled=feedback.isCanceled, domain=domain, log=lambda line: log.lines([line]),
                          structure=structure, min_area=min_area)
             writer.close()
             outputs = {}
@@ -284,7 +301,7 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
             for key, table, _, _ in plan:
                 if key not in dests:
                     continue
-                feedback.pushInfo(f"{table}: {writer.features[table]} features")
+                log.info(f"{table}: {writer.features[table]} features")
                 what = {"skeleton": "skeleton", "pruned": "pruned branches", "arcs": "arcs between levels",
                         "crust": "contours as labelled", "spheres": "spheres", "nodes": "nodes",
                         "valleys": "valleys", "ridges": "ridges"}[table]
@@ -295,12 +312,12 @@ class Skeleton3D(TerrainSkeletonAlgorithm):
                 outputs[key] = dests[key]
             feedback.setProgress(100.0)
         except Cancelled:
-            feedback.pushInfo("Cancelled")
+            log.info("Cancelled")
             return {}
         except Exception as exc:                     # no half output: remove what was written
             sink = writer = None
             sinks.clear()
-            made.discard(feedback, exc)
+            made.discard(log, exc)
             if isinstance(exc, InputError):
                 raise QgsProcessingException(str(exc)) from None
             raise
