@@ -96,6 +96,71 @@ def test_the_cubic_profile_is_exact_at_contour_vertices_and_continuous_across_ed
         np.testing.assert_allclose(one, two, atol=1e-9)
 
 
+def _layers_2d(f, interval, size=1000.0, step=4.0):
+    """Contours of z = f(x, y) every ``interval``, traced by contourpy on a ``step`` grid, as layers."""
+    x = np.arange(0.0, size + step / 2, step)
+    gx, gy = np.meshgrid(x, x)
+    gz = f(gx, gy)
+    gen = contourpy.contour_generator(gx, gy, gz, line_type=contourpy.LineType.Separate)
+    parts = []
+    for z in np.arange(np.ceil(gz.min() / interval) * interval + 0.5, gz.max(), interval):
+        for line in gen.lines(z):
+            if len(line) >= 3:
+                parts.append((line, False, float(z), len(parts)))
+    xy, offsets, closed, z, cid, pidx = ring_parts(parts)
+    return build_layers(xy, offsets, closed, z, cid, pidx)
+
+
+def test_the_surface_is_continuous_across_every_edge_between_two_levels():
+    """Sine ridges and valleys (skeleton points in the TIN beside its band triangles): across
+    every TIN edge from a contour vertex of one level to one of the next, whichever triangle
+    holds the point, band triangle or not, the height is the same; the triangles beside a band
+    triangle are no longer linear there."""
+    layers, origin = _layers_2d(lambda x, y: 50.0 * np.sin(x / 150.0) + 0.05 * y, 10.0)
+    surf = build_surface(layers, None, origin)
+    tin = surf.tin
+    assert len(surf.points) > 1000
+    prof = band_profile(tin)
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    t, j = np.nonzero(nb >= 0)
+    a, b = s[t, (j + 1) % 3], s[t, (j + 2) % 3]
+    lv = tin.vertex_level
+    across = (lv[a] >= 0) & (lv[b] >= 0) & (np.abs(lv[a] - lv[b]) == 1)
+    t, other, a, b = t[across], nb[t, j][across], a[across], b[across]
+    mixed = prof.band[t] != prof.band[other]          # a band triangle beside another
+    assert mixed.sum() >= 8 and 2 * prof.beside.sum() == mixed.sum()      # each edge seen from both sides
+    bent = 0
+    for w in (0.25, 0.5, 0.75):
+        p = (1 - w) * tin.xy[a] + w * tin.xy[b]
+        lin = (1 - w) * tin.z[a] + w * tin.z[b]
+        one = profile_heights(tin, prof, p, t, lin)
+        two = profile_heights(tin, prof, p, other, lin)
+        np.testing.assert_allclose(one, two, atol=1e-9)
+        bent += int((np.abs(one - lin)[mixed] > 1e-6).sum())
+    assert bent > 0
+
+
+def test_a_triangle_beside_a_band_triangle_by_hand():
+    """Band triangle p (0, 0) z 0, q (10, 0) z 10, c (5, -20) z 0 (levels 0, 1, 0) and beside it
+    p, q and a skeleton point r (5, 20) z 3, with a0 = 2 at p and a1 = 0.5 at q: on pq's middle
+    H(1/2) = 1/2 + (a0 - 1)/8 - (a1 - 1)/8 = 0.6875, so 6.875 m in both triangles; halfway from
+    there to r, (6.875 + 3) / 2 = 4.9375 m (the TIN: 4 m); on the edges pr and qr and at r, the TIN's."""
+    from terrain_skeleton.core.dem.profile import BandProfile
+    from terrain_skeleton.core.dem.tin import make_tin
+
+    xy = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, -20.0], [5.0, 20.0]])
+    tin = make_tin(xy, np.array([0.0, 10.0, 0.0, 3.0]), np.array([0, 1, 0, -1]))
+    prof = band_profile(tin)
+    assert prof.band.sum() == 1 and prof.beside.sum() == 1
+    prof = BandProfile(prof.band, np.array([2.0, 1.0, 1.0, 1.0]), np.array([1.0, 0.5, 1.0, 1.0]), prof.beside)
+    pts = np.array([[5.0, 0.0], [5.0, 0.0], [5.0, 10.0], [2.5, 10.0], [7.5, 10.0], [5.0, 20.0]])
+    simplex, lin = tin.locate(pts)
+    band, other = np.flatnonzero(prof.band)[0], np.flatnonzero(~prof.band)[0]
+    simplex[:2] = band, other
+    h = profile_heights(tin, prof, pts, simplex, lin)
+    np.testing.assert_allclose(h, [6.875, 6.875, 4.9375, 1.5, 6.5, 3.0], atol=1e-12)
+
+
 def test_the_hermite_cubic_is_monotone_for_every_slope_ratio_it_uses():
     """Fritsch & Carlson: with both end-slope ratios in [0, MOST_RATIO] = [0, 3] the Hermite
     cubic on [0, 1] from 0 to 1 never falls; measured on a grid of ratios (the profile of a

@@ -24,8 +24,10 @@ them), and likewise a1. With a0 and a1 within [0, 3] the cubic is monotone (Frit
 stays between the two levels, equals them on the contours (H(0) = 0, H(1) = 1) and so at every
 contour vertex, and is continuous across the TIN's edges (on an edge only its two ends weigh).
 A vertex without a band on both sides (the highest or lowest level, a crest's contour next to
-flat triangles) keeps the straight line there (a = 1). Triangles holding a skeleton point or
-with corners on one level or three are left linear.
+flat triangles) keeps the straight line there (a = 1). A triangle holding a skeleton point or
+with corners on one level or three is linear, but where it shares an edge across the band with
+a band triangle it takes that edge's cubic there, faded to the TIN's toward its third corner
+(:func:`beside_heights`): the surface is continuous across every edge.
 """
 from __future__ import annotations
 
@@ -58,6 +60,9 @@ class BandProfile:
     band: np.ndarray
     start: np.ndarray
     end: np.ndarray
+    #: (t, 3) bool: the edge opposite each corner of a triangle that is no band triangle is one
+    #: of a band triangle beside it, from a vertex of one level to one of the next (None: none)
+    beside: np.ndarray | None = None
 
 
 def triangle_gradients(tin: Tin) -> np.ndarray:
@@ -100,27 +105,34 @@ def band_profile(tin: Tin) -> BandProfile:
         mean = (w_up * dn + w_dn * up) / (w_up + w_dn)
         start = np.where(both, mean / up, 1.0)
         end = np.where(both, mean / dn, 1.0)
-    return BandProfile(band, np.clip(start, 0.0, MOST_RATIO), np.clip(end, 0.0, MOST_RATIO))
+    # the edges that other triangles share with band triangles, across the band
+    nb = tin.delaunay.neighbors
+    ends_a, ends_b = lv[:, [1, 2, 0]], lv[:, [2, 0, 1]]          # the edge opposite each corner
+    beside = ((nb >= 0) & band[np.maximum(nb, 0)] & ~band[:, None]
+              & (ends_a >= 0) & (ends_b >= 0) & (np.abs(ends_a - ends_b) == 1))
+    return BandProfile(band, np.clip(start, 0.0, MOST_RATIO), np.clip(end, 0.0, MOST_RATIO), beside)
 
 
 def profile_heights(tin: Tin, profile: BandProfile, xy: np.ndarray, simplex: np.ndarray,
                     height: np.ndarray) -> np.ndarray:
     """The heights of the TIN (``height`` at points ``xy`` in triangles ``simplex``, -1
-    outside) with the cubic profile across its band triangles (a new array)."""
+    outside) with the cubic profile across its band triangles, and along the edges other
+    triangles share with them (:func:`beside_heights`): a new array."""
     out = np.array(height, dtype=float)
     ok = simplex >= 0
+    if profile.beside is not None:
+        near = ok.copy()
+        near[near] = profile.beside[simplex[near]].any(axis=1)
+        idx = np.flatnonzero(near)
+        if len(idx):
+            out[idx] = beside_heights(tin, profile, xy[idx], simplex[idx], out[idx])
     ok[ok] = profile.band[simplex[ok]]
     idx = np.flatnonzero(ok)
     if len(idx) == 0:
         return out
     s = tin.delaunay.simplices[simplex[idx]]
-    vxy, z = tin.xy, tin.z[s]
-    a = vxy[s[:, 0]]
-    ab, ac, ap = vxy[s[:, 1]] - a, vxy[s[:, 2]] - a, xy[idx] - a
-    den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
-    l1 = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
-    l2 = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
-    lam = np.clip(np.column_stack([1.0 - l1 - l2, l1, l2]), 0.0, 1.0)
+    z = tin.z[s]
+    lam = _barycentric(tin, s, xy[idx])
     z0, z1 = z.min(axis=1), z.max(axis=1)
     low = z == z0[:, None]
     a0 = _weighted(np.where(low, lam, 0.0), profile.start[s], low)
@@ -129,6 +141,60 @@ def profile_heights(tin: Tin, profile: BandProfile, xy: np.ndarray, simplex: np.
     w = 1.0 - u
     out[idx] = z0 + (z1 - z0) * (u + (a0 - 1.0) * u * w * w - (a1 - 1.0) * u * u * w)
     return out
+
+
+def beside_heights(tin: Tin, profile: BandProfile, xy: np.ndarray, simplex: np.ndarray,
+                   height: np.ndarray) -> np.ndarray:
+    """The heights (k,) at points ``xy`` in triangles ``simplex`` that are no band triangles but
+    share an edge across the band with one (``profile.beside``), ``height`` the TIN's there.
+
+    On such an edge, from *p* on *z0* to *q* on *z1*, the band triangle's profile is the cubic
+    of its two ends alone: z0 + Δ·H(u), u the share of the way to *q*, with a0 of *p* and a1 of
+    *q*. The triangle beside it, with third corner *r*, takes z0 + Δ·H(u) on the line from *r*
+    through the point to the edge, mixed with *r*'s height as the TIN mixes them:
+
+        h = (1 − λr)·(z0 + Δ·H(u)) + λr·z(r),    u = λq / (λp + λq)
+
+    which is the TIN's height plus (1 − λr)·Δ·(H(u) − u). It is the band triangle's on the edge
+    (continuous across it), the TIN's on the triangle's two other edges (H(0) = 0, H(1) = 1)
+    and at *r*, and lies between *r*'s height and the band's two levels. A triangle with
+    several such edges takes the sum of their terms (each vanishes on the others)."""
+    out = np.array(height, dtype=float)
+    if profile.beside is None:
+        return out
+    s = tin.delaunay.simplices[simplex]
+    lam = _barycentric(tin, s, xy)
+    lam /= np.where(lam.sum(axis=1) > 0, lam.sum(axis=1), 1.0)[:, None]
+    z = tin.z[s]
+    rows = np.arange(len(s))
+    for j in range(3):                              # the edge opposite corner j
+        on = profile.beside[simplex, j]
+        if not on.any():
+            continue
+        p, q = (j + 1) % 3, (j + 2) % 3
+        lower = z[:, p] <= z[:, q]
+        lo, hi = np.where(lower, p, q), np.where(lower, q, p)
+        l_lo, l_hi = lam[rows, lo], lam[rows, hi]
+        w = l_lo + l_hi
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(w > 1e-12, l_hi / w, 0.0)
+        a0, a1 = profile.start[s[rows, lo]], profile.end[s[rows, hi]]
+        rise = z[rows, hi] - z[rows, lo]
+        bend = (a0 - 1.0) * u * (1.0 - u) ** 2 - (a1 - 1.0) * u * u * (1.0 - u)
+        out += np.where(on, w * rise * bend, 0.0)
+    return out
+
+
+def _barycentric(tin: Tin, s: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(k, 3) barycentric coordinates of points ``xy`` in triangles ``s`` (k, 3), clipped to [0, 1]."""
+    vxy = tin.xy
+    a = vxy[s[:, 0]]
+    ab, ac, ap = vxy[s[:, 1]] - a, vxy[s[:, 2]] - a, xy - a
+    den = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = (ap[:, 0] * ac[:, 1] - ap[:, 1] * ac[:, 0]) / den
+        l2 = (ab[:, 0] * ap[:, 1] - ab[:, 1] * ap[:, 0]) / den
+    return np.clip(np.nan_to_num(np.column_stack([1.0 - l1 - l2, l1, l2]), nan=1.0 / 3.0), 0.0, 1.0)
 
 
 def _weighted(weight: np.ndarray, value: np.ndarray, which: np.ndarray) -> np.ndarray:

@@ -129,7 +129,9 @@ class Surface:
     def tin_heights(self, tin: Tin, xy: np.ndarray) -> np.ndarray:
         """The surface's heights at local points in one of its TINs (NaN outside it): the TIN's,
         with the cubic profile across its band triangles when the surface has it."""
-        simplex, h = tin.locate(xy)
+        # the start table's walks: a point on an edge may end in either triangle, and the
+        # surface is continuous across every edge
+        simplex, h = tin.locate(xy, tin.starts(xy))
         if self.profile != PROFILE_CUBIC:
             return h
         kept = self.__dict__.get("_profile_cache")

@@ -292,7 +292,32 @@ def _cavity(tin: Tin, xy: np.ndarray, host: np.ndarray) -> np.ndarray:
         # a zero-area triangle (collinear corners along the hull) holds no point inside the hull
         front = t[(radius > 0) & (d * d < radius * radius * (1.0 + INCIRCLE_SLACK))]
         found.append(front)
-    return np.unique(np.concatenate(found))
+    return _with_ties(tin, np.unique(np.concatenate(found)))
+
+
+def _with_ties(tin: Tin, cavity: np.ndarray) -> np.ndarray:
+    """``cavity`` and the triangles beside it co-circular with it: each triangle across its
+    border whose circumcircle passes (within :data:`INCIRCLE_SLACK`) through the far corner of
+    the cavity's triangle there, until there are none.
+
+    Four co-circular points across the cavity's border have two Delaunay diagonals, and a fill
+    may take the one that crosses the border (then no triangulation is made of it). Without
+    such a quad every edge of the border is the only Delaunay edge of its ends, so the fill's
+    triangles meet the kept ones edge to edge, whatever points it triangulates at once."""
+    s, nb = tin.delaunay.simplices, tin.delaunay.neighbors
+    inside = np.zeros(len(s), dtype=bool)
+    inside[cavity] = True
+    front = cavity
+    while len(front):
+        across = nb[front]
+        t, j = np.nonzero((across >= 0) & ~inside[np.maximum(across, 0)])
+        kept = across[t, j]
+        far = tin.xy[s[front[t], j]]                   # the corner opposite the shared edge
+        centre, radius = circumcentres(tin.xy, s[kept])
+        d2 = ((far - centre) ** 2).sum(axis=1)
+        front = np.unique(kept[(radius > 0) & (d2 < radius * radius * (1.0 + INCIRCLE_SLACK))])
+        inside[front] = True
+    return np.flatnonzero(inside)
 
 
 #: the cavity's pieces (its triangles joined across edges) are filled in groups of about this
@@ -336,11 +361,32 @@ def _fill(tin: Tin, xy: np.ndarray, cavity: np.ndarray, host: np.ndarray):
     centroid = all_xy[tri].mean(axis=1)
     inside, lam = walk_triangles(tin.xy, s, nb, centroid, start)
     fill = tri[(group_of[inside] == own) & (lam.min(axis=1) > -1e-9)]
-    area = np.abs(_areas(all_xy, fill)).sum()
+    # qhull closes a group's own hull with zero-area triangles where its points there are
+    # collinear; one such whose centroid falls in the cavity is none of the cavity's (a
+    # triangulation has zero-area triangles only along its hull: the TIN's)
+    areas = _areas(all_xy, fill)
+    corner = all_xy[fill]
+    longest = ((corner - np.roll(corner, 1, axis=1)) ** 2).sum(axis=2).max(axis=1)
+    zero = np.flatnonzero(np.abs(areas) <= SLIVER * longest)
+    if len(zero):
+        off = _off_hull(tin.hull, all_xy[fill[zero]].mean(axis=1))
+        fill, areas = np.delete(fill, zero[off], axis=0), np.delete(areas, zero[off])
+    area = np.abs(areas).sum()
     want = np.abs(_areas(tin.xy, s[cavity])).sum()
     if not abs(area - want) <= 1e-9 * max(want, 1e-300) + 1e-12:
         return None
     return fill
+
+
+def _off_hull(hull: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(k,) bool: which of ``pts`` (inside the convex ``hull``, counter-clockwise) lie farther
+    than a relative 1e-9 of its extent from its boundary (the nearest of its edges' lines)."""
+    a = hull
+    ab = np.roll(hull, -1, axis=0) - a
+    length = np.maximum(np.hypot(*ab.T), 1e-300)
+    gap = np.abs(ab[None, :, 0] * (pts[:, None, 1] - a[None, :, 1])
+                 - ab[None, :, 1] * (pts[:, None, 0] - a[None, :, 0])) / length
+    return gap.min(axis=1) > 1e-9 * float(np.ptp(hull, axis=0).max())
 
 
 def _groups(tin: Tin, cavity: np.ndarray, host: np.ndarray) -> np.ndarray:

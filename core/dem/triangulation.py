@@ -74,7 +74,9 @@ def _in_strips(xy: np.ndarray, strip: int) -> Triangulation | None:
         good = ~near_end
         ask = np.flatnonzero(near_end & (radius > 0))
         if len(ask):
-            good[ask] = tree.query_ball_point(centre[ask], reach[ask], return_length=True) <= 3
+            # no fourth point within reach (the corners are three): the k-d tree's four nearest,
+            # whose cost does not grow with the circle as a count of the points in it does
+            good[ask] = tree.query(centre[ask], k=4)[0][:, 3] > reach[ask]
         tris.append(s)
         nbs.append(np.where(d.neighbors >= 0, d.neighbors + count, -1))
         goods.append(good)
