@@ -126,8 +126,15 @@ def test_the_surface_is_continuous_across_every_edge_between_two_levels():
     a, b = s[t, (j + 1) % 3], s[t, (j + 2) % 3]
     lv = tin.vertex_level
     across = (lv[a] >= 0) & (lv[b] >= 0) & (np.abs(lv[a] - lv[b]) == 1)
-    t, other, a, b = t[across], nb[t, j][across], a[across], b[across]
-    mixed = prof.band[t] != prof.band[other]          # a band triangle beside another
+    t, other, a, b, j = t[across], nb[t, j][across], a[across], b[across], j[across]
+    # the third corner of the triangle that is no band triangle: a sliver along the data edge
+    # (more than one level beyond the band) stays linear
+    lone = np.where(prof.band[t], other, t)
+    third = np.array([np.setdiff1d(s[k], [u, v])[0] for k, u, v in zip(lone, a, b)], dtype=np.int64)
+    c, lo, hi = lv[third], np.minimum(lv[a], lv[b]), np.maximum(lv[a], lv[b])
+    sliver = (c >= 0) & ((c < lo - 1) | (c > hi + 1))
+    mixed = (prof.band[t] != prof.band[other]) & ~sliver          # a band triangle beside another
+    t, other, a, b, mixed = t[~sliver], other[~sliver], a[~sliver], b[~sliver], mixed[~sliver]
     assert mixed.sum() >= 8 and 2 * prof.beside.sum() == mixed.sum()      # each edge seen from both sides
     bent = 0
     for w in (0.25, 0.5, 0.75):

@@ -27,7 +27,9 @@ A vertex without a band on both sides (the highest or lowest level, a crest's co
 flat triangles) keeps the straight line there (a = 1). A triangle holding a skeleton point or
 with corners on one level or three is linear, but where it shares an edge across the band with
 a band triangle it takes that edge's cubic there, faded to the TIN's toward its third corner
-(:func:`beside_heights`): the surface is continuous across every edge.
+(:func:`beside_heights`): the surface is continuous across every edge but those of slivers
+along the data edge (a third corner more than one level beyond the band: no contour between
+says how the terrain bends there, and the TIN's straight line is kept).
 """
 from __future__ import annotations
 
@@ -107,9 +109,15 @@ def band_profile(tin: Tin) -> BandProfile:
         end = np.where(both, mean / dn, 1.0)
     # the edges that other triangles share with band triangles, across the band
     nb = tin.delaunay.neighbors
-    ends_a, ends_b = lv[:, [1, 2, 0]], lv[:, [2, 0, 1]]          # the edge opposite each corner
-    beside = ((nb >= 0) & band[np.maximum(nb, 0)] & ~band[:, None]
-              & (ends_a >= 0) & (ends_b >= 0) & (np.abs(ends_a - ends_b) == 1))
+    beside = np.zeros(s.shape, dtype=bool)
+    other = np.flatnonzero(~band)
+    for j in range(3):                                             # the edge opposite corner j
+        o, a, b, c = nb[other, j], lv[other, (j + 1) % 3], lv[other, (j + 2) % 3], lv[other, j]
+        # the third corner a skeleton point or a contour vertex next to the band (one further
+        # off is a sliver along the data edge across levels with no contour between: linear)
+        near = (c < 0) | ((c >= np.minimum(a, b) - 1) & (c <= np.maximum(a, b) + 1))
+        beside[other, j] = ((o >= 0) & band[np.maximum(o, 0)] & (a >= 0) & (b >= 0) & (np.abs(a - b) == 1)
+                            & near)
     return BandProfile(band, np.clip(start, 0.0, MOST_RATIO), np.clip(end, 0.0, MOST_RATIO), beside)
 
 
