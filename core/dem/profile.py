@@ -110,7 +110,7 @@ def band_profile(tin: Tin) -> BandProfile:
     # the edges that other triangles share with band triangles, across the band
     nb = tin.delaunay.neighbors
     beside = np.zeros(s.shape, dtype=bool)
-    other = np.flatnonzero(~band)
+    other = np.flatnonzero(~band & np.isfinite(g))                 # not a zero-area one
     for j in range(3):                                             # the edge opposite corner j
         o, a, b, c = nb[other, j], lv[other, (j + 1) % 3], lv[other, (j + 2) % 3], lv[other, j]
         # the third corner a skeleton point or a contour vertex next to the band (one further
