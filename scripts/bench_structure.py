@@ -55,6 +55,7 @@ source DEM and the settings.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -193,8 +194,15 @@ def run(cmd, what, **kw):
 
 
 def source_key(ds: DemSet) -> dict:
-    st = os.stat(ds.path)
-    return dict(asdict(ds), size=st.st_size, mtime=int(st.st_mtime), version=TRUTH_VERSION)
+    """What a cached truth was made from: the set's settings and the DEM's bytes (their
+    SHA-256), not where the file lies or when it was copied there, so a fresh checkout or a
+    fresh copy of the same data finds the cache."""
+    digest = hashlib.sha256()
+    with open(ds.path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    settings = {k: v for k, v in asdict(ds).items() if k != "path"}
+    return dict(settings, size=os.path.getsize(ds.path), sha256=digest.hexdigest(), version=TRUTH_VERSION)
 
 
 def prepare(ds: DemSet, cache: str):

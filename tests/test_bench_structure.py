@@ -272,3 +272,20 @@ def test_a_partial_run_keeps_the_earlier_rows_marked_in_workflow_order():
     rows = [r for r in text.splitlines() if r.startswith("| |")]
     assert f"{tin} † (code not recorded)" in rows[0]
     assert rows[1].startswith(f"| | {lines} |") and rows[1].endswith("| 20.0 |")
+
+
+def test_the_cache_key_is_the_dems_bytes_not_its_path_or_time(tmp_path):
+    """A fresh copy of the same DEM elsewhere finds the cached truth; other bytes do not."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    bench = _load("bench_structure")
+    a, b = tmp_path / "a.tif", tmp_path / "sub" / "b.tif"
+    b.parent.mkdir()
+    a.write_bytes(b"DEM bytes" * 100)
+    b.write_bytes(b"DEM bytes" * 100)
+    os.utime(b, (1, 1))
+    key = bench.source_key(bench.DemSet("s", str(a), 32634, 10.0, 5.0))
+    assert key == bench.source_key(bench.DemSet("s", str(b), 32634, 10.0, 5.0))
+    assert "path" not in key and "mtime" not in key
+    b.write_bytes(b"DEM bytez" * 100)
+    assert key != bench.source_key(bench.DemSet("s", str(b), 32634, 10.0, 5.0))
+    assert key != bench.source_key(bench.DemSet("s", str(a), 32634, 10.0, 2.0))
