@@ -433,7 +433,7 @@ class Spheres:
 
 @dataclass(frozen=True)
 class Result:
-    """The whole 3D skeleton, coordinates back in the input's (projected) CRS."""
+    """The whole 3D skeleton; coordinates local to ``origin`` (add it for the input's projected CRS)."""
 
     layers: list                  # [LayerResult], ascending elevation, coordinates local
     arcs: Arcs

@@ -252,15 +252,18 @@ def run_report(read: ReadReport, result, levels: int | None = None, output_crs: 
     return RunReport(read, reports, arcs=len(result.arcs.upper), spheres=len(result.spheres.radius),
                      dropped_arcs=getattr(result, "dropped_arcs", 0),
                      degenerate_spheres=getattr(result, "degenerate_spheres", 0),
-                     pruning=threshold_line(result.params), output_crs=output_crs)
+                     pruning=threshold_line(result.params, read.unit), output_crs=output_crs)
 
 
-def threshold_line(params) -> str:
-    """The pruning rule of ``params`` (a :class:`~.model.Params`) in words."""
+def threshold_line(params, unit: str | None = None) -> str:
+    """The pruning rule of ``params`` (a :class:`~.model.Params`) in words, the residual
+    threshold in the coordinates' ``unit`` (its symbol, :attr:`ReadReport.unit`; ground units
+    where it is not known)."""
+    where = unit or "ground units"
     if params.threshold is None:
         return (f"SVO = {params.svo:g} m (1:{params.source_scale:g} -> 1:{params.target_scale:g}, "
-                f"{params.svo_mm:g} mm); residual threshold SVO*pi/2 = {params.residual_threshold:g} ground units")
-    return f"residual threshold {params.residual_threshold:g} ground units (given)"
+                f"{params.svo_mm:g} mm); residual threshold SVO*pi/2 = {params.residual_threshold:g} {where}")
+    return f"residual threshold {params.residual_threshold:g} {where} (given)"
 
 
 def is_warning(line: str) -> bool:

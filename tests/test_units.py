@@ -57,14 +57,17 @@ def _rings(path, crs, scale):
     return str(path)
 
 
-@pytest.mark.parametrize("crs, scale, says", [
-    ("EPSG:32634", 1.0, "contributing area of 5000 m²"),
-    ("EPSG:2263", 1.0 / US_FOOT, "contributing area of 5000 US ft²"),     # NAD83 / New York LI, US feet
-    (None, 1.0, "contributing area of 5000 square ground units"),
+@pytest.mark.parametrize("crs, scale, says, unit", [
+    ("EPSG:32634", 1.0, "contributing area of 5000 m²", "m"),
+    ("EPSG:2263", 1.0 / US_FOOT, "contributing area of 5000 US ft²", "US ft"),     # NAD83 / New York LI, US feet
+    (None, 1.0, "contributing area of 5000 square ground units", "ground units"),
 ])
-def test_the_run_says_the_minimum_area_in_the_crs_unit_squared(tmp_path, capsys, crs, scale, says):
+def test_the_run_says_the_minimum_area_in_the_crs_unit_squared(tmp_path, capsys, crs, scale, says, unit):
+    """... and the residual threshold, a distance, in the unit itself."""
     src = _rings(tmp_path / "rings.gpkg", crs, scale)
     assert main([src, "-o", str(tmp_path / "out.gpkg"), "--elevation-field", "h", "--min-area", "5000"]) == 0
     err = capsys.readouterr().err
     line = [s for s in err.splitlines() if "structure lines:" in s]
     assert len(line) == 1 and says in line[0], err
+    rule = [s for s in err.splitlines() if "residual threshold SVO*pi/2" in s]
+    assert len(rule) == 1 and rule[0].endswith(f" {unit}"), err

@@ -270,7 +270,7 @@ def run_skeleton(source, params: Params, output, *, layer: str | None = None, el
         writer = GeoPackageWriter(output, src.crs_wkt, tuple(n for n in LAYER_NAMES if n not in left_out),
                                   spatial_index=spatial_index)
     try:
-        for line in src.report.lines() + [threshold_line(params)]:
+        for line in src.report.lines() + [threshold_line(params, src.report.unit)]:
             say(line)
         report = _stream(src, params, writer, workers=workers, scheduler=scheduler, spheres=spheres,
                          progress=progress, cancelled=cancelled, domain=domain, log=log,
@@ -383,7 +383,7 @@ def _levels_and_lines(src, params: Params, writer, builder, *, workers, schedule
         made = (len(valleys), len(ridges), used)
     return RunReport(src.report, tuple(levels), arcs=n_arcs, spheres=n_spheres,
                      dropped_arcs=dropped, degenerate_spheres=degenerate,
-                     pruning=threshold_line(params), output_crs=getattr(src, "reprojected_to", None),
+                     pruning=threshold_line(params, src.report.unit), output_crs=getattr(src, "reprojected_to", None),
                      structure=made, seconds=tuple(seconds.items()))
 
 
