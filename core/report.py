@@ -61,6 +61,8 @@ class ReadReport:
                f"from {self.features} features of {self.source}"]
         if self.field is not None:
             out.append(f"elevation field {self.field!r}" + (" (chosen by its name)" if self.field_chosen else ""))
+        elif self.features:
+            out.append("elevations from the geometries' Z")
         if self.crs:
             out.append(self.crs)
         for reason, n in self.skipped:

@@ -59,3 +59,10 @@ def test_report_lines_name_skips_and_skipped_levels():
 def test_level_report_of_ignores_unknown_counts():
     r = LevelReport.of(5.0, 3, parts=4, something_else=7, skipped="why")
     assert (r.elevation, r.index, r.parts, r.skipped) == (5.0, 3, 4, "why")
+
+
+def test_the_read_says_where_the_elevations_come_from():
+    from_z = ReadReport(source="c.gpkg", features=3, parts=3, vertices=30, levels=2).lines()
+    assert "elevations from the geometries' Z" in from_z
+    by_field = ReadReport(source="c.gpkg", features=3, field="elev").lines()
+    assert "elevation field 'elev'" in by_field and not any("geometries' Z" in s for s in by_field)
