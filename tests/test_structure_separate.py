@@ -1,6 +1,8 @@
 """Structure lines meet only at their ends (SPEC §18, :mod:`~terrain_skeleton.core.structure.separate`):
 hand-built valleys and ridges that cross at a shared vertex, step across one another or touch
 inside both; the truth is shapely's ``crosses`` on every pair and the cuts worked out by hand."""
+from dataclasses import replace
+
 import numpy as np
 import shapely
 
@@ -86,10 +88,18 @@ def test_a_tributary_stepping_across_its_receiver():
     assert crossing_pairs(valleys) == [(0, 1)]
     v, r = separate(valleys, ridges)
     assert crossing_pairs(v) == [] and len(r) == 0
-    # the tributary loses the crossing step: its part above the gap ends there, the part
-    # below still flows into the line below the confluence; the network stays a tree
-    assert features(v) == [[[0, 5], [0, 3], [0, 0]], [[-3, 3], [-2, 3]], [[1, 2], [0, 0]], [[0, 0], [0, -4]]]
-    assert v.to_line.tolist() == [3, -1, 3, -1]
+    # the tributary (smaller area) joins its receiver where its step crosses it, at (0, 7/3)
+    # (worked by hand): its part above ends there and flows into the receiver's part below
+    # the point; the receiver is split there, its upper part flowing into its lower; the
+    # tributary's part below the crossing (a gap: it would cross back) still flows into the
+    # line below the confluence; the network stays a tree
+    assert np.allclose(sum(features(v), []), sum([[[0, 5], [0, 3], [0, 7 / 3]], [[0, 7 / 3], [0, 0]],
+                                                  [[-3, 3], [-2, 3], [0, 7 / 3]], [[1, 2], [0, 0]],
+                                                  [[0, 0], [0, -4]]], []))
+    assert [len(f) for f in features(v)] == [3, 2, 3, 2, 2]
+    assert v.to_line.tolist() == [1, 4, 1, 4, -1]
+    # the meeting point's height is the receiver's there (99 at (0, 3), 98 at (0, 0))
+    assert v.coords[2, 2] == v.coords[3, 2] == v.coords[7, 2] == 99 - 2 / 9
 
 
 def test_ridges_crossing_within_their_network():
@@ -97,7 +107,49 @@ def test_ridges_crossing_within_their_network():
     assert crossing_pairs(ridges) == [(0, 1)]
     v, r = separate(lines_of([]), ridges)
     assert crossing_pairs(r) == [] and len(v) == 0
-    assert features(r) == [[[0, 0], [4, 0], [4, 4]], [[2, 2], [0, 3]]]
+    # the smaller ridge joins the larger at (2, 0), at its height there (100.5, rising from 100
+    # at (0, 0) to 101 at (4, 0)), above its own 100 at (2, -2): the flow on the turned terrain
+    # climbs into the larger ridge's part beyond the point; its part beyond the crossing stays
+    assert features(r) == [[[0, 0], [2, 0]], [[2, 0], [4, 0], [4, 4]], [[2, -2], [2, 0]], [[2, 2], [0, 3]]]
+    assert r.to_line.tolist() == [1, -1, 1, -1]
+    assert r.coords[:, 2].tolist() == [100, 100.5, 100.5, 101, 102, 100, 100.5, 101, 102]
+
+
+def test_a_tributary_through_its_receivers_vertex_joins_there():
+    # valleys met exactly at a vertex both pass, (0, 0), as on grid-derived contours: the
+    # tributary's upper part ends there, at the receiver's height (98), and flows into the
+    # receiver's part below the vertex; its step on from the vertex is left out (its part
+    # below would otherwise begin on the receiver, linked elsewhere), here all it had below
+    valleys = lines_of([[(0, 3), (0, 1), (0, 0), (0, -3)], [(-2, 1), (-1, 0.5), (0, 0), (2, -1)]],
+                       area=[5.0, 1.0])
+    v, _ = separate(valleys, lines_of([], falling=False))
+    assert crossing_pairs(v) == []
+    assert features(v) == [[[0, 3], [0, 1], [0, 0]], [[0, 0], [0, -3]], [[-2, 1], [-1, 0.5], [0, 0]]]
+    assert v.to_line.tolist() == [1, -1, 1]
+    assert v.coords[:, 2].tolist() == [100, 99, 98, 98, 97, 100, 99, 98]
+
+
+def test_a_tributary_that_would_rise_to_its_receiver_keeps_the_gap():
+    # the receiver runs from 100 down to 98 across x = 0; at the crossing it is at 99.5, above
+    # the tributary's 99 at (-1, 1): joining there would make the tributary rise, so it is
+    # cut with a gap, its part above ending before the receiver with to_line NULL
+    receiver = [[0, 3], [0, -1], [0, -5]]
+    valleys = lines_of([receiver, [(-2, 1), (-1, 1), (1, 1)]], area=[5.0, 1.0])
+    valleys = replace(valleys, coords=valleys.coords * [1, 1, 0] + np.array([[0, 0, 1]]) *
+                      np.array([100, 99, 98, 100, 99, 98.5])[:, None])
+    v, _ = separate(valleys, lines_of([], falling=False))
+    assert crossing_pairs(v) == []
+    assert features(v) == [receiver, [[-2, 1], [-1, 1]]]
+    assert v.to_line.tolist() == [-1, -1]
+
+
+def test_a_valley_crossing_a_ridge_is_not_joined_to_it():
+    valleys = lines_of([[(-2, 1), (-1, 1), (1, 1), (2, 0)]], area=[1.0])
+    ridges = lines_of([[(0, -3), (0, 0), (0, 3)]], area=[5.0], falling=False)
+    v, r = separate(valleys, ridges)
+    assert crossing_pairs(v, r) == []
+    assert features(r) == features(ridges) and features(v) == [[[-2, 1], [-1, 1]], [[1, 1], [2, 0]]]
+    assert v.to_line.tolist() == [-1, -1]
 
 
 def test_lines_meeting_at_their_ends_are_left_alone():
