@@ -212,3 +212,15 @@ def test_a_split_ridge_links_its_parts_along_the_flow():
     cut = drop_steps(valleys, np.zeros(0, dtype=np.int64), np.array([1, 2]))
     assert features(cut) == [[[0, 3], [0, 2]], [[0, 2], [0, 1]], [[0, 1], [0, 0]], [[0, 0], [0, -1]]]
     assert cut.to_line.tolist() == [1, 2, 3, -1]
+
+
+def test_a_flat_tributary_below_its_receiver_keeps_the_gap():
+    # a tributary flat at 98 (a filled flat) crossing its receiver where that is at 99: a valley
+    # must not rise, so it is cut with a gap, not joined
+    valleys = lines_of([[[0, 3], [0, -1]], [(-2, 1), (-1, 1), (1, 1)]], area=[5.0, 1.0])
+    valleys = replace(valleys, coords=valleys.coords * [1, 1, 0] + np.array([[0, 0, 1]]) *
+                      np.array([100, 98, 98, 98, 98])[:, None])
+    v, _ = separate(valleys, lines_of([], falling=False))
+    assert crossing_pairs(v) == []
+    assert features(v) == [[[0, 3], [0, -1]], [[-2, 1], [-1, 1]]]
+    assert v.to_line.tolist() == [-1, -1]

@@ -44,9 +44,9 @@ def separate(valleys: StructureLines, ridges: StructureLines):
     rank[np.lexsort((np.arange(len(area)), network, area))] = np.arange(len(area))
     split, cuts = meeting_cuts(coords, offsets, rank, network)
     out = []
-    for lines, lo, hi in ((valleys, 0, nv), (ridges, nv, nv + len(ridges.coords))):
+    for lines, lo, hi, rising in ((valleys, 0, nv, -1.0), (ridges, nv, nv + len(ridges.coords), 1.0)):
         mine = cuts.select((cuts.gap_step >= lo) & (cuts.gap_step < hi), lo)
-        out.append(join_lines(lines, split[(split >= lo) & (split < hi)] - lo, mine))
+        out.append(join_lines(lines, split[(split >= lo) & (split < hi)] - lo, mine, rising))
     return out[0], out[1]
 
 
@@ -72,7 +72,7 @@ class Cuts(NamedTuple):
                     self.along[keep])
 
 
-def join_lines(lines: StructureLines, splits: np.ndarray, cuts: Cuts) -> StructureLines:
+def join_lines(lines: StructureLines, splits: np.ndarray, cuts: Cuts, rising: float) -> StructureLines:
     """``lines`` cut at its crossings ``cuts`` (:func:`meeting_cuts`) and split at ``splits``,
     each loser of a crossing within the network joined into its receiver where it can be
     (SPEC §18): its part above ends at the meeting point and flows into the receiver's part
@@ -80,14 +80,14 @@ def join_lines(lines: StructureLines, splits: np.ndarray, cuts: Cuts) -> Structu
     both features flow the way they are written, the loser's part above does not rise (a
     valley) or fall (a ridge) to the point, the meeting is the first cut along the loser's
     step and neither the loser's step before the point nor the receiver's step there is left
-    out; else the loser is cut with a gap (:func:`drop_steps`)."""
+    out; else the loser is cut with a gap (:func:`drop_steps`). ``rising``: the way Z runs
+    along the features as written, -1 (valleys, down) or +1 (ridges, up)."""
     c = lines.coords
     if len(cuts.gap_step) == 0:
         return drop_steps(lines, np.zeros(0, dtype=np.int64), splits)
     n = len(c)
     feature = np.repeat(np.arange(len(lines)), np.diff(lines.offsets))
     written = flow_ends(c, lines.offsets, lines.to_line)[2]
-    rising = np.sign(c[lines.offsets[1:] - 1, 2] - c[lines.offsets[:-1], 2])
     r = np.maximum(cuts.receiver, 0)
     at = cuts.place == 0                                # at the loser's own vertex
     point = c[r] + cuts.along[:, None] * (c[np.minimum(r + 1, n - 1)] - c[r])
@@ -95,7 +95,7 @@ def join_lines(lines: StructureLines, splits: np.ndarray, cuts: Cuts) -> Structu
     before = np.where(at, cuts.step - 1, cuts.step)     # the loser's last vertex above the point
     lf = feature[cuts.step]
     join = (cuts.receiver >= 0) & written[lf] & written[feature[r]] & (at | (cuts.place > ON_LINE))
-    join &= rising[lf] * (point[:, 2] - c[before, 2]) >= 0
+    join &= rising * (point[:, 2] - c[before, 2]) >= 0
     while True:
         out_lines, join, looped = _joined(lines, splits, cuts, join, at, point, r)
         if not looped.any():
