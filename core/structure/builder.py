@@ -27,7 +27,7 @@ from .flow import segment_grid, steepest_lower
 from .heads import head_area
 from .lines import StructureLines
 from .network import Lines, accumulate, filled_heights, network_lines, next_piece, strahler
-from .nodes import FlowNodes
+from .nodes import DiskColumn, FlowNodes
 from .plains import across_flats, off_flats
 from .separate import separate
 
@@ -82,7 +82,7 @@ class StructureBuilder:
         self.ridges = FlowNodes()
         self._prev: LevelIndex | None = None        # the previous level's
         self._count = 0                             # levels added (a level's ordinal: the count before it)
-        self._spacing: list[np.ndarray] = []        # per level: distances of its vertices to the level below
+        self._spacing = DiskColumn()                # per level: distances of its vertices to the level below
         self._interval = 1.0
         self._valley_base = -1      # global id of the last level's first valley contour vertex
 
@@ -132,12 +132,16 @@ class StructureBuilder:
             if self._valley_base < 0:
                 self._band(self.valleys, top, None, VALLEY, -1, levels=(k, -1))
             self._band(self.ridges, top, None, RIDGE, -1, levels=(k, -1))
-        spacings = np.concatenate(self._spacing) if self._spacing else np.zeros(0)
-        spacing = float(np.median(spacings)) if len(spacings) else 0.0
+            self._prev = None                       # (the last level freed before the lines)
+            del top
+        spacings = self._spacing.read(np.float64)
+        spaced = len(spacings) > 0
+        spacing = float(np.median(spacings)) if spaced else 0.0
+        del spacings
         # (a single level, or levels without vertices facing another, has no spacing: by default
         # it has no lines)
         min_area = self.min_area if self.min_area is not None else \
-            (MIN_AREA_SPACINGS * spacing) ** 2 if len(spacings) else float("inf")
+            (MIN_AREA_SPACINGS * spacing) ** 2 if spaced else float("inf")
         # the valleys and the ridges a share each in proportion to their nodes, their parting a tenth
         share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
         valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing), spacing,
@@ -195,7 +199,7 @@ class StructureBuilder:
             lcn_xy, lcn_h = lcn.xy, np.full(len(lcn), other.level.elevation)
             gap, nearest = other.near(ucn.xy)       # own contour to the other's
             if landform == VALLEY:
-                self._spacing.append(gap[np.isfinite(gap)])
+                self._spacing.append(gap[np.isfinite(gap)].astype(float, copy=False))
             gap = strip_width(own, other, band, landform, np.where(np.isfinite(gap), gap, 0.0), nearest)
         tgt_xy = np.concatenate([band.xy, lcn_xy])
         tgt_h = sign * np.concatenate([band.h, lcn_h])

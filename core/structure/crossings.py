@@ -37,6 +37,8 @@ LONG_CELLS = 64
 QUERIES = 1 << 15
 #: ... and tests about this many candidate pairs of a step and a segment at a time
 PAIRS = 1 << 16
+#: the index of the segments is made for this many segments at a time
+SEGMENTS = 1 << 16
 
 
 def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
@@ -69,39 +71,50 @@ def band_crossings(xy: np.ndarray, levels: np.ndarray, segments: np.ndarray):
     """
     if len(segments) == 0:
         return lambda a, b: np.zeros(len(a), dtype=bool)
-    sa, sb = xy[segments[:, 0]], xy[segments[:, 1]]
-    h = float(np.median(np.hypot(*(sb - sa).T)))
+    parts = range(0, len(segments), SEGMENTS)
+    h = float(np.median(np.concatenate([np.hypot(*(xy[segments[s:s + SEGMENTS, 1]] - xy[segments[s:s + SEGMENTS, 0]]).T)
+                                        for s in parts])))
     n_levels = int(levels.max()) + 1
     # cells at most 2e6 a side, and fewer when the levels are many, so that (cell, level)
     # keys stay within int64
     side = min(2e6, float(np.sqrt(4e18 / n_levels)))
     cell = max(INDEX_CELL * h, float(np.ptp(xy, axis=0).max()) / side, 1e-300)
     origin = xy.min(axis=0)
-    lo = np.floor((np.minimum(sa, sb) - origin) / cell).astype(np.int64)
-    hi = np.floor((np.maximum(sa, sb) - origin) / cell).astype(np.int64)
-    del sa, sb
     nx, ny = (np.floor((xy.max(axis=0) - origin) / cell).astype(np.int64) + 3).tolist()
     seg_level = levels[segments[:, 0], 0].astype(np.int64)
     # (cell, level) entries of every segment: one per cell its box touches; a segment over more
     # than LONG_CELLS cells (far longer than the median) is kept apart and given to every query
-    # of its level instead
-    span = (hi - lo + 1)
-    count = span[:, 0].astype(float) * span[:, 1]
-    long = count > LONG_CELLS
+    # of its level instead. Made for SEGMENTS segments at a time: only the entries are held
+    long = np.zeros(len(segments), dtype=bool)
+    keys, entries = [], []
+    ids = np.int32 if len(segments) < 2 ** 31 else np.int64
+    for s in parts:
+        sa, sb = xy[segments[s:s + SEGMENTS, 0]], xy[segments[s:s + SEGMENTS, 1]]
+        lo = np.floor((np.minimum(sa, sb) - origin) / cell).astype(np.int64)
+        hi = np.floor((np.maximum(sa, sb) - origin) / cell).astype(np.int64)
+        del sa, sb
+        span = (hi - lo + 1)
+        count = span[:, 0].astype(float) * span[:, 1]
+        long[s:s + len(count)] = count > LONG_CELLS
+        count = np.where(long[s:s + len(count)], 0, count).astype(np.int64)
+        seg = np.repeat(np.arange(len(count), dtype=np.int64), count)
+        k = np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count)
+        cx = lo[seg, 0] + k // span[seg, 1]
+        cy = lo[seg, 1] + k % span[seg, 1]
+        del lo, hi, span, count, k
+        seg += s
+        keys.append((cx * ny + cy) * n_levels + seg_level[seg])
+        entries.append(seg.astype(ids))
+        del cx, cy, seg
     long_ids, long_level = np.flatnonzero(long), seg_level[long]
+    del long, seg_level
     by_level = np.argsort(long_level, kind="stable")
     long_ids, long_level = long_ids[by_level], long_level[by_level]
-    count = np.where(long, 0, count).astype(np.int64)
-    seg = np.repeat(np.arange(len(segments), dtype=np.int64), count)
-    k = np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count)
-    cx = lo[seg, 0] + k // span[seg, 1]
-    cy = lo[seg, 1] + k % span[seg, 1]
-    del lo, hi, span, count, k
-    key = (cx * ny + cy) * n_levels + seg_level[seg]
-    del cx, cy, seg_level
+    key, entry = np.concatenate(keys), np.concatenate(entries)
+    del keys, entries
     order = np.argsort(key, kind="stable")
-    key, entry = key[order], seg[order].astype(np.int32 if len(segments) < 2 ** 31 else np.int64)
-    del order, seg
+    key, entry = key[order], entry[order]
+    del order
     # (boxes widened by more than the exact test's on-line tolerance and the pieces' rounding)
     tiny = 1e-9 * cell + 1e-12 * float(np.abs(xy).max())
 

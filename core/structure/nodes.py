@@ -23,39 +23,87 @@ def ids_dtype(a) -> type:
     return np.int32 if a.size == 0 or int(a.max()) < np.iinfo(np.int32).max else np.int64
 
 
+class DiskColumn:
+    """One array appended to chunk by chunk in an anonymous temporary file and read back
+    once, whole: what a run gathers of every level and needs only after the last."""
+
+    def __init__(self):
+        self._file = None
+        self._chunks: list[tuple[type | None, tuple[int, ...]]] = []
+        self.n = 0
+
+    def append(self, a: np.ndarray | None, shape: tuple[int, ...] = ()) -> None:
+        """Append a chunk (None: ``shape`` zeros, stored as nothing)."""
+        if a is None:
+            self._chunks.append((None, shape))
+            self.n += shape[0]
+            return
+        a = np.ascontiguousarray(a)
+        self._chunks.append((a.dtype.type, a.shape))
+        self.n += len(a)
+        if a.size == 0:
+            return
+        try:
+            if self._file is None:
+                self._file = tempfile.TemporaryFile(prefix="terrain-skeleton-nodes-")
+            self._file.write(a.data.cast("B"))
+        except OSError as exc:      # a full disk or a file-size limit: one line naming where
+            folder = tempfile.gettempdir()
+            raise OutputError(f"cannot write temporary files in {folder}: {write_reason(exc, folder)}") from exc
+
+    def read(self, dtype=None, shape: tuple[int, ...] = ()) -> np.ndarray:
+        """Every chunk as one array of ``dtype`` (None: the widest the chunks had) and, with
+        no chunk, of ``shape`` beyond its first axis; the file is closed."""
+        chunks = self._chunks
+        types = [t for t, _ in chunks if t is not None]
+        if dtype is None:
+            dtype = np.result_type(*types) if types else np.float64
+        shape = chunks[0][1][1:] if chunks else shape
+        out = np.zeros((self.n,) + shape, dtype=dtype)
+        f, self._file = self._file, None
+        if f is not None:
+            f.seek(0)
+        at = 0
+        for t, s in chunks:
+            rows = s[0]
+            if t is not None and rows and np.prod(s):
+                assert f is not None, "a chunk with data and no file"
+                part: np.ndarray = np.empty(s, dtype=t)
+                f.readinto(part.data.cast("B"))
+                out[at:at + rows] = part
+            at += rows
+        if f is not None:
+            f.close()
+        chunks.clear()
+        self.n = 0
+        return out
+
+    def close(self) -> None:
+        """Remove the file (the chunks not read back are lost)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        self._chunks.clear()
+        self.n = 0
+
+
 class FlowNodes:
     """Flow nodes added in chunks: position, height (falling along the flow), own area,
     target (global id, -1: none), whether the node is a contour vertex, its candidates, and
     the two levels of its band (ordinals in the run, ascending; -1: none).
 
-    A chunk stores per node only what differs per node (in one temporary file per field),
-    node ids as int32 while they fit; its kind, its band's two levels and a band's zero
-    areas are kept once per chunk, in memory, as are the contour segments (two ids each).
+    A chunk stores per node only what differs per node (in one temporary file per field,
+    :class:`DiskColumn`), node ids as int32 while they fit, and so the contour segments (two
+    ids each); its kind, its band's two levels and a band's zero areas are kept once per
+    chunk, in memory.
     """
 
     FIELDS = ("xy", "h", "area", "target", "cand")
 
     def __init__(self):
-        self._files: dict = {}
-        self._chunks: dict[str, list[tuple[type | None, tuple[int, ...]]]] = {f: [] for f in self.FIELDS}
+        self._columns = {f: DiskColumn() for f in self.FIELDS + ("segments",)}
         self.runs: list[tuple[int, bool, int, int]] = []    # per chunk: size, contour, levels
-        self.segments: list[np.ndarray] = []
         self.n = 0
-
-    def _store(self, field: str, a: np.ndarray) -> None:
-        """Append a chunk of ``field`` to its file."""
-        a = np.ascontiguousarray(a)
-        self._chunks[field].append((a.dtype.type, a.shape))
-        if a.size == 0:
-            return
-        try:
-            f = self._files.get(field)
-            if f is None:
-                f = self._files[field] = tempfile.TemporaryFile(prefix="terrain-skeleton-nodes-")
-            f.write(a.data.cast("B"))
-        except OSError as exc:      # a full disk or a file-size limit: one line naming where
-            folder = tempfile.gettempdir()
-            raise OutputError(f"cannot write temporary files in {folder}: {write_reason(exc, folder)}") from exc
 
     def add(self, xy, h, area, target, contour: bool, cand=None, segments=None, levels=(-1, -1)) -> int:
         """Append a chunk of nodes (``area`` None: zeros); returns the id of its first node."""
@@ -66,43 +114,21 @@ class FlowNodes:
         if cand is not None and cand.size:
             c = c.astype(ids_dtype(cand), copy=False)
             c[:, :min(k, cand.shape[1])] = cand[:, :k]
-        self._store("xy", xy)
-        self._store("h", np.asarray(h, dtype=float))
-        if area is None:
-            self._chunks["area"].append((None, (len(xy),)))     # zeros (band vertices)
-        else:
-            self._store("area", np.asarray(area, dtype=float))
-        self._store("target", np.asarray(target).astype(ids_dtype(target), copy=False))
-        self._store("cand", c)
+        col = self._columns
+        col["xy"].append(xy)
+        col["h"].append(np.asarray(h, dtype=float))
+        col["area"].append(None if area is None else np.asarray(area, dtype=float), (len(xy),))  # None: zeros
+        col["target"].append(np.asarray(target).astype(ids_dtype(target), copy=False))
+        col["cand"].append(c)
         self.runs.append((len(xy), bool(contour), int(levels[0]), int(levels[1])))
         if segments is not None and len(segments):
-            self.segments.append(np.asarray(segments).astype(ids_dtype(segments), copy=False))
+            col["segments"].append(np.asarray(segments).astype(ids_dtype(segments), copy=False))
         self.n += len(xy)
         return base
 
     def _joined(self, field: str) -> np.ndarray:
         """Every chunk of ``field`` read back into one array; its file closed."""
-        chunks = self._chunks[field]
-        types = {t for t, _ in chunks if t is not None}
-        dtype = np.float64 if field in ("xy", "h", "area") else \
-            (np.int64 if np.int64 in types else np.int32)
-        shape = (self.n,) + (chunks[0][1][1:] if chunks else ())
-        out = np.zeros(shape, dtype=dtype)
-        f = self._files.pop(field, None)
-        if f is not None:
-            f.seek(0)
-        at = 0
-        for t, s in chunks:
-            rows = s[0]
-            if t is not None and rows and np.prod(s):
-                part: np.ndarray = np.empty(s, dtype=t)
-                f.readinto(part.data.cast("B"))
-                out[at:at + rows] = part
-            at += rows
-        if f is not None:
-            f.close()
-        chunks.clear()
-        return out
+        return self._columns[field].read(np.float64 if field in ("xy", "h", "area") else None)
 
     def arrays(self):
         """xy, h, area, target, contour, candidates and band levels (n, 2) of every node, read
@@ -118,13 +144,11 @@ class FlowNodes:
         return xy, h, area, target, contour, cand, levels
 
     def contour_segments(self) -> np.ndarray:
-        """(s, 2) node ids of the contour segments of every level added."""
-        if len(self.segments) > 1:
-            self.segments = [np.concatenate(self.segments)]
-        return self.segments[0] if self.segments else np.zeros((0, 2), dtype=np.int32)
+        """(s, 2) node ids of the contour segments of every level added, read back (once)."""
+        segments = self._columns["segments"]
+        return segments.read(None, (2,)) if segments.n else np.zeros((0, 2), dtype=np.int32)
 
     def close(self) -> None:
         """Remove the temporary files (the nodes not read back are lost)."""
-        for f in self._files.values():
-            f.close()
-        self._files.clear()
+        for column in self._columns.values():
+            column.close()
