@@ -143,7 +143,11 @@ class _Steps:
     def __init__(self, h: np.ndarray, src: np.ndarray, dst: np.ndarray, w: np.ndarray):
         n = len(h)
         falls = h[dst] < h[src]                       # (a step that does not fall is dropped)
-        self.src, self.dst, self.w = src[falls], dst[falls], w[falls]
+        if falls.all():                               # (as they come: no copy)
+            self.src, self.dst, self.w = src, dst, w
+        else:
+            self.src, self.dst, self.w = src[falls], dst[falls], w[falls]
+        del falls
         if len(self.src) > 1 and (np.diff(self.src) < 0).any():
             order = np.argsort(self.src, kind="stable")
             self.src, self.dst, self.w = self.src[order], self.dst[order], self.w[order]
