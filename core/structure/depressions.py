@@ -62,24 +62,25 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     basin = np.zeros(n, dtype=ids)
     basin[sinks] = np.arange(1, nbas)                   # basin 0 is the root
     basin = basin[chain_roots(target)]
-    a, b = basin_pairs(basin, cand)
+    a, b = basin_pairs(basin, cand, ids)
     if len(a) == 0:
         return target
-    a, b = a.astype(ids), b.astype(ids)
-    ba, bb = basin[a].astype(np.int64), basin[b].astype(np.int64)
-    key = np.minimum(ba, bb) * nbas + np.maximum(ba, bb)    # the pair of basins
-    del ba, bb
+    key = np.minimum(basin[a], basin[b]).astype(np.int64) * nbas + np.maximum(basin[a], basin[b])  # the pair of basins
     w = np.maximum(h[a], h[b])
     order = np.lexsort((w, key))
-    a, b, w, key = a[order], b[order], w[order], key[order]
+    a = a[order]                                        # (one at a time: a pair's arrays are many)
+    b = b[order]
+    w = w[order]
+    key = key[order]
     del order
     # the lowest pass between each two basins whose step crosses no contour: test the lowest
     # of each pair, drop those that cross, and again; a pair whose lowest crossed has its next
     # 2, 4, 8, ... tested at once (as many rounds as the log of the most that cross)
     alive = np.ones(len(a), dtype=bool)
     checked = np.zeros(len(a), dtype=bool)
-    group = np.cumsum(np.append(True, key[1:] != key[:-1])) - 1 if len(key) else np.zeros(0, dtype=np.int64)
-    rank = np.arange(len(a)) - np.searchsorted(key, key) if len(key) else group
+    group = (np.cumsum(np.append(True, key[1:] != key[:-1])) - 1).astype(ids) if len(key) else \
+        np.zeros(0, dtype=ids)
+    rank = (np.arange(len(a)) - np.searchsorted(key, key)).astype(ids) if len(key) else group
     width = np.zeros(int(group[-1]) + 1 if len(group) else 0, dtype=np.int64)
     while True:
         idx = np.flatnonzero(alive)
@@ -146,18 +147,20 @@ def tie_free(weights: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndar
     return rank
 
 
-def basin_pairs(basin: np.ndarray, cand: np.ndarray, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
-    """Node pairs (a, b), b a candidate of a, in two different basins: (m,) int64 each, in the
-    order of a and then of a's candidates. Whole-array over chunks of ``chunk`` nodes, so the
-    pairs of every node and candidate are never held at once (most lie in one basin)."""
+def basin_pairs(basin: np.ndarray, cand: np.ndarray, ids=np.int64,
+                chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+    """Node pairs (a, b), b a candidate of a, in two different basins: (m,) of dtype ``ids``
+    each, in the order of a and then of a's candidates. Whole-array over chunks of ``chunk``
+    nodes, so the pairs of every node and candidate are never held at once (most lie in one
+    basin)."""
     k = cand.shape[1]
-    pa, pb = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    pa, pb = [np.zeros(0, dtype=ids)], [np.zeros(0, dtype=ids)]
     for start in range(0, len(cand), chunk):
         b = cand[start:start + chunk].ravel()
-        a = np.repeat(np.arange(start, start + len(b) // k, dtype=np.int64), k)
+        a = np.repeat(np.arange(start, start + len(b) // k, dtype=ids), k)
         ok = b >= 0
         a, b = a[ok], b[ok]
         ok = basin[a] != basin[b]
         pa.append(a[ok])
-        pb.append(b[ok].astype(np.int64))
+        pb.append(b[ok].astype(ids))
     return np.concatenate(pa), np.concatenate(pb)
