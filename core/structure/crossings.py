@@ -7,12 +7,16 @@ import numpy as np
 
 from ..geometry import ON_LINE, SegmentGrid, ranges, segments_meet
 
+#: :func:`border_distance` takes points in chunks of about this many (point, edge) pairs
+BORDER_PAIRS = 1 << 18
 
-def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
+
+def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int | None = None) -> np.ndarray:
     """(k,) distance of each point inside the convex polygon ``hull`` (either orientation) to
     its border: the least distance to the lines of its edges (inside a convex polygon the
     nearest point of the border is the foot on one of them). A point outside gets the least
-    signed distance, negative. Whole-array, in chunks of ``chunk`` points."""
+    signed distance, negative. Whole-array, in chunks of ``chunk`` points (None: about
+    :data:`BORDER_PAIRS` point-edge pairs a chunk)."""
     h = np.asarray(hull, dtype=float).reshape(-1, 2)
     e = np.roll(h, -1, axis=0) - h
     length = np.hypot(*e.T)
@@ -21,6 +25,8 @@ def border_distance(xy: np.ndarray, hull: np.ndarray, chunk: int = 1 << 16) -> n
     area2 = float(np.sum(h[:, 0] * np.roll(h[:, 1], -1) - np.roll(h[:, 0], -1) * h[:, 1]))
     inward = np.column_stack([-e[:, 1], e[:, 0]]) / length[:, None] * (1.0 if area2 > 0 else -1.0)
     offset = np.einsum("ij,ij->i", h, inward)
+    if chunk is None:
+        chunk = max(256, BORDER_PAIRS // max(len(h), 1))
     out = np.empty(len(xy))
     for k in range(0, len(xy), chunk):
         p = xy[k:k + chunk]

@@ -78,9 +78,9 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     # 2, 4, 8, ... tested at once (as many rounds as the log of the most that cross)
     alive = np.ones(len(a), dtype=bool)
     checked = np.zeros(len(a), dtype=bool)
-    group = (np.cumsum(np.append(True, key[1:] != key[:-1])) - 1).astype(ids) if len(key) else \
+    group: np.ndarray = (np.cumsum(np.append(True, key[1:] != key[:-1])) - 1).astype(ids) if len(key) else \
         np.zeros(0, dtype=ids)
-    rank = (np.arange(len(a)) - np.searchsorted(key, key)).astype(ids) if len(key) else group
+    rank: np.ndarray = (np.arange(len(a)) - np.searchsorted(key, key)).astype(ids) if len(key) else group
     width = np.zeros(int(group[-1]) + 1 if len(group) else 0, dtype=np.int64)
     while True:
         idx = np.flatnonzero(alive)
