@@ -237,7 +237,7 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     is called at each round of the spills' crossing tests (the rounds halve the share left:
     their number is not known before) and at the end."""
     report = report or (lambda fraction: None)
-    xy, h, area, target, contour, cand, levels = graph.arrays()
+    xy, h, area, target, contour, levels = graph.arrays()
     edge = border(xy, EDGE_SPACINGS)
     target = np.where(edge, -1, target)
     outlet = np.zeros(len(target), dtype=bool)
@@ -251,12 +251,15 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
         rounds[0] += 1
         return test(a, b)
     steepest = target
-    target = spill(target, h, cand, outlet, crosses)
-    graph.close()
+    # (the candidates read for the basins' pairs and freed for the spills' rounds, the lines'
+    # peak, then read again for the heads)
+    target = spill(target, h, lambda: graph.candidates(again=True), outlet, crosses)
     del levels, outlet, test, crosses           # (the crossing test's index with them)
     report(0.8)
     acc = accumulate(target, area)
     # where lines begin: the area with the band vertices' flow split (:mod:`.heads`)
+    cand = graph.candidates()
+    graph.close()
     cand[edge] = -1                          # (no area leaves the data and comes back)
     head = head_area(xy, h, area, cand, steepest, contour, target, min_area)
     del cand, area, steepest

@@ -27,6 +27,8 @@ filled heights, the pass's along them (:func:`~.network.filled_heights`).
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
@@ -34,7 +36,7 @@ from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 from .flow import chain_roots
 
 
-def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarray,
+def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray | Callable[[], np.ndarray], outlet: np.ndarray,
           crosses) -> np.ndarray:
     """New targets with every depression spilled over its lowest pass (module docstring).
 
@@ -42,7 +44,9 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     ----------
     target : (n,) int64, each node's target, -1 at a chain's end
     h : (n,) heights, falling along the flow
-    cand : (n, k) int, candidate neighbours of each node (-1: none)
+    cand : (n, k) int, candidate neighbours of each node (-1: none); or a callable that gives
+        them, called once and the array dropped once the basins' pairs are found (the
+        spills' rounds need the pairs only)
     outlet : (n,) bool, sinks where the water leaves the data
     crosses : callable ``crosses(a_xy_ids, b_xy_ids) -> (m,) bool``: does the step between
         nodes a and b cross a contour
@@ -55,7 +59,11 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     target = np.asarray(target, dtype=np.int64)
     n = len(target)
     sinks = np.flatnonzero(target < 0)
-    if len(sinks) == 0 or cand.size == 0:
+    if len(sinks) == 0:
+        return target
+    if callable(cand):
+        cand = cand()
+    if cand.size == 0:
         return target
     nbas = len(sinks) + 1
     ids = np.int32 if max(n, nbas) < np.iinfo(np.int32).max else np.int64
@@ -63,6 +71,7 @@ def spill(target: np.ndarray, h: np.ndarray, cand: np.ndarray, outlet: np.ndarra
     basin[sinks] = np.arange(1, nbas)                   # basin 0 is the root
     basin = basin[chain_roots(target)]
     a, b = basin_pairs(basin, cand, ids)
+    del cand
     if len(a) == 0:
         return target
     key = np.minimum(basin[a], basin[b]).astype(np.int64) * nbas + np.maximum(basin[a], basin[b])  # the pair of basins

@@ -51,16 +51,17 @@ class DiskColumn:
             folder = tempfile.gettempdir()
             raise OutputError(f"cannot write temporary files in {folder}: {write_reason(exc, folder)}") from exc
 
-    def read(self, dtype=None, shape: tuple[int, ...] = ()) -> np.ndarray:
+    def read(self, dtype=None, shape: tuple[int, ...] = (), keep: bool = False) -> np.ndarray:
         """Every chunk as one array of ``dtype`` (None: the widest the chunks had) and, with
-        no chunk, of ``shape`` beyond its first axis; the file is closed."""
+        no chunk, of ``shape`` beyond its first axis; the file is closed (``keep``: kept for
+        another read)."""
         chunks = self._chunks
         types = [t for t, _ in chunks if t is not None]
         if dtype is None:
             dtype = np.result_type(*types) if types else np.float64
         shape = chunks[0][1][1:] if chunks else shape
         out = np.zeros((self.n,) + shape, dtype=dtype)
-        f, self._file = self._file, None
+        f = self._file
         if f is not None:
             f.seek(0)
         at = 0
@@ -72,10 +73,8 @@ class DiskColumn:
                 f.readinto(part.data.cast("B"))
                 out[at:at + rows] = part
             at += rows
-        if f is not None:
-            f.close()
-        chunks.clear()
-        self.n = 0
+        if not keep:
+            self.close()
         return out
 
     def close(self) -> None:
@@ -131,17 +130,23 @@ class FlowNodes:
         return self._columns[field].read(np.float64 if field in ("xy", "h", "area") else None)
 
     def arrays(self):
-        """xy, h, area, target, contour, candidates and band levels (n, 2) of every node, read
-        back field by field; the store hands them over (it keeps none of them)."""
+        """xy, h, area, target, contour and band levels (n, 2) of every node, read back field
+        by field; the store hands them over (it keeps none of them). The candidates, needed
+        twice and between those not at all, are :meth:`candidates`."""
         if not self.runs:
             z = np.zeros(0)
             return (np.zeros((0, 2)), z, z, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool),
-                    np.zeros((0, CANDIDATES[0]), dtype=np.int32), np.zeros((0, 2), dtype=np.int32))
-        xy, h, area, target, cand = (self._joined(f) for f in self.FIELDS)
+                    np.zeros((0, 2), dtype=np.int32))
+        xy, h, area, target = (self._joined(f) for f in self.FIELDS[:4])
         run, self.runs = np.array(self.runs, dtype=np.int64), []
         contour = np.repeat(run[:, 1].astype(bool), run[:, 0])
         levels = np.repeat(run[:, 2:].astype(np.int32), run[:, 0], axis=0)
-        return xy, h, area, target, contour, cand, levels
+        return xy, h, area, target, contour, levels
+
+    def candidates(self, again: bool = False) -> np.ndarray:
+        """(n, k) int the candidates of every node, read back (``again``: the file kept for
+        another read)."""
+        return self._columns["cand"].read(None, (CANDIDATES[0],), keep=again)
 
     def contour_segments(self) -> np.ndarray:
         """(s, 2) node ids of the contour segments of every level added, read back (once)."""
