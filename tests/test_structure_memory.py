@@ -69,5 +69,6 @@ def test_a_disk_column_gives_back_its_chunks_in_order():
     column.append(np.array([1.5, 2.5]))
     column.append(None, (3,))                       # three zeros, stored as nothing
     column.append(np.array([4.0]))
+    assert column.read(np.float64, keep=True).tolist() == [1.5, 2.5, 0.0, 0.0, 0.0, 4.0]    # kept: again
     assert column.read(np.float64).tolist() == [1.5, 2.5, 0.0, 0.0, 0.0, 4.0]
     assert column.read(np.float64, (2,)).shape == (0, 2)      # read once: empty after
