@@ -256,13 +256,17 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     target = spill(target, h, lambda: graph.candidates(again=True), outlet, crosses)
     del levels, outlet, test, crosses           # (the crossing test's index with them)
     report(0.8)
-    acc = accumulate(target, area)
-    # where lines begin: the area with the band vertices' flow split (:mod:`.heads`)
-    cand = graph.candidates()
+
+    def candidates():
+        cand = graph.candidates()
+        cand[edge] = -1                      # (no area leaves the data and comes back)
+        return cand
+    # where lines begin: the area with the band vertices' flow split (:mod:`.heads`; the
+    # candidates held only until its steps are found)
+    head = head_area(xy, h, area, candidates, steepest, contour, target, min_area)
     graph.close()
-    cand[edge] = -1                          # (no area leaves the data and comes back)
-    head = head_area(xy, h, area, cand, steepest, contour, target, min_area)
-    del cand, area, steepest
+    acc = accumulate(target, area)
+    del area, steepest
     # on flats, where the contours show nothing, no valley begins and no ridge runs far
     # (SPEC §18, :mod:`.plains`)
     if sign > 0:

@@ -33,6 +33,8 @@ elevation models: an empirical evaluation, Hydrological Processes 8.
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from .flow import gabriel
@@ -239,8 +241,9 @@ def upslope_area(area: np.ndarray, steepest: np.ndarray) -> np.ndarray:
     return out
 
 
-def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray, steepest: np.ndarray,
-              contour: np.ndarray, target: np.ndarray, min_area: float, rounds: int = ROUNDS) -> np.ndarray:
+def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray | Callable[[], np.ndarray],
+              steepest: np.ndarray, contour: np.ndarray, target: np.ndarray, min_area: float,
+              rounds: int = ROUNDS) -> np.ndarray:
     """(n,) the largest split area (module docstring) at each node or upstream of it along
     ``target`` (the forest after the spills): a node is in the network when this reaches
     ``min_area``.
@@ -249,7 +252,8 @@ def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray,
     below it: :func:`upslope_area`), ``steepest`` each node's own steepest step before the
     spills (-1 at sinks and outlets), ``contour`` marks the contour vertices (their areas go
     along ``steepest`` alone), band vertices split theirs; ``cand`` of outlets should be -1
-    (no area leaves the data and comes back). A node whose area reaches ``min_area`` is on a
+    (no area leaves the data and comes back; a callable giving them: dropped once the steps
+    are found). A node whose area reaches ``min_area`` is on a
     line: its flow is a channel's and no longer splits (else a line's neighbours would take
     shares of its area and begin short lines beside it); the areas are solved again with
     those nodes single until no node joins them (at most ``rounds`` times). The steps are
@@ -260,7 +264,8 @@ def head_area(xy: np.ndarray, h: np.ndarray, area: np.ndarray, cand: np.ndarray,
     ids = _ids(n)
     steepest = np.asarray(steepest).astype(ids, copy=False)
     area = upslope_area(area, steepest)
-    src, dst, w = split_steps(xy, h, cand, steepest, ~np.asarray(contour, dtype=bool))
+    src, dst, w = split_steps(xy, h, cand() if callable(cand) else cand, steepest, ~np.asarray(contour, dtype=bool))
+    del cand
     steps = _Steps(h, src, dst, w)
     del src, dst, w
     channel = np.zeros(n, dtype=bool)
