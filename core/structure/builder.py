@@ -24,6 +24,7 @@ from .band import LevelIndex, band_vertices, strip_width
 from .crossings import band_crossings, border_distance
 from .depressions import spill
 from .flow import segment_grid, steepest_lower
+from .flowon import flow_on
 from .heads import head_area
 from .lines import StructureLines
 from .network import Lines, accumulate, filled_heights, network_lines, next_piece, strahler
@@ -40,6 +41,9 @@ MIN_AREA_SPACINGS = 8.0
 EDGE_SPACINGS = 0.5
 #: chains ending this many contour spacings from the data's border or nearer leave the data there
 OUTLET_SPACINGS = 2.0
+#: a valley's part above a gap flows on to a valley below no farther than this many contour
+#: spacings (:func:`~.flowon.flow_on`; the side of the default ``min_area``'s square)
+FLOW_ON_SPACINGS = MIN_AREA_SPACINGS
 
 
 def check_min_area(min_area: float | None, unit: str | None = None) -> float | None:
@@ -144,12 +148,16 @@ class StructureBuilder:
             (MIN_AREA_SPACINGS * spacing) ** 2 if spaced else float("inf")
         # the valleys and the ridges a share each in proportion to their nodes, their parting a tenth
         share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
-        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing), spacing,
-                         lambda f: report(share * f))
+        valleys, contour_a, contour_b = _lines(self.valleys, min_area, 1.0, self._border(spacing), spacing,
+                                               lambda f: report(share * f))
         self.valleys = FlowNodes()                 # (its nodes freed before the ridges' are joined)
         ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing), spacing,
-                        lambda f: report(share + (0.9 - share) * f))
+                        lambda f: report(share + (0.9 - share) * f))[0]
+        outlets = valleys.coords[valleys.offsets[1:][valleys.to_line < 0] - 1, :2]
         valleys, ridges = separate(valleys, ridges)
+        # the parts above a valley's gap flow on to the nearest valley below they reach
+        valleys = flow_on(valleys, ridges, outlets, contour_a, contour_b, FLOW_ON_SPACINGS * spacing)
+        del contour_a, contour_b
         # orders over the lines as written (:func:`monotone_pieces`, :func:`separate`): a line
         # that begins at a pass or after a gap is a head there
         valleys = replace(valleys, order=strahler(valleys.to_line, len(valleys)))
@@ -226,7 +234,7 @@ class StructureBuilder:
 
 
 def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: float,
-           report=None) -> StructureLines:
+           report=None) -> tuple[StructureLines, np.ndarray, np.ndarray]:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
     without their parts on flats (:mod:`.plains`: farther than its reach in contour spacings
@@ -235,7 +243,8 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     (valleys: every depression, to the pass it spills over; ridges: the dips that hold no
     contour vertex) and cut into pieces of one slope. ``report(fraction)``
     is called at each round of the spills' crossing tests (the rounds halve the share left:
-    their number is not known before) and at the end."""
+    their number is not known before) and at the end. Returns the lines and the contour
+    segments' two ends (s, 2) each."""
     report = report or (lambda fraction: None)
     xy, h, area, target, contour, levels = graph.arrays()
     edge = border(xy, EDGE_SPACINGS)
@@ -243,7 +252,10 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     outlet = np.zeros(len(target), dtype=bool)
     sinks = np.flatnonzero(target < 0)
     outlet[sinks] = border(xy[sinks], OUTLET_SPACINGS)
-    test = band_crossings(xy, levels, graph.contour_segments())
+    segments = graph.contour_segments()
+    test = band_crossings(xy, levels, segments)
+    contour_a, contour_b = xy[segments[:, 0]], xy[segments[:, 1]]
+    del segments
     rounds = [0]
 
     def crosses(a, b, test=test):
@@ -283,7 +295,7 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     # ``min_area``; both grow downstream, so their larger does too
     out = monotone_pieces(lines, xy, z, contour, np.maximum(acc, head), falling=sign > 0)
     report(1.0)
-    return out
+    return out, contour_a, contour_b
 
 
 def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.ndarray, acc: np.ndarray,

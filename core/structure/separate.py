@@ -342,7 +342,8 @@ def near_pairs(a0: np.ndarray, a1: np.ndarray, chunk: int = CHUNK):
                 yield i[keep], j[keep]
 
 
-def drop_steps(lines: StructureLines, steps: np.ndarray, splits: np.ndarray | None = None) -> StructureLines:
+def drop_steps(lines: StructureLines, steps: np.ndarray, splits: np.ndarray | None = None,
+               links: tuple[np.ndarray, np.ndarray] | None = None) -> StructureLines:
     """``lines`` without the steps (index of a step's first vertex in ``coords``) and split
     at the vertices ``splits`` (inside vertices of their features): a feature is cut in parts
     there. Across a step left out the part before the gap in the flow ends nowhere
@@ -352,8 +353,10 @@ def drop_steps(lines: StructureLines, steps: np.ndarray, splits: np.ndarray | No
     end a feature shares with its ``to_line`` (:func:`~.network.next_piece`: a valley's end is
     its ``to_line``'s start; a ridge piece written up from a saddle, which the flow on the
     turned terrain runs down, links by its lower end); a feature with no ``to_line`` flows
-    the way it is written."""
-    return _linked_parts(lines, steps, splits)[0]
+    the way it is written. ``links`` (u, w): the part ending at vertex u (a step left out
+    after it, or u its feature's last vertex) flows into the part that begins at the split
+    vertex w (one of ``splits``), unless that closes a loop."""
+    return _linked_parts(lines, steps, splits, links)[0]
 
 
 def _linked_parts(lines: StructureLines, steps: np.ndarray, splits: np.ndarray | None = None,

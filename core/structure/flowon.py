@@ -1,0 +1,119 @@
+"""Valleys that flow on across a gap (SPEC §18).
+
+Where :func:`~.separate.separate` cuts a valley where a ridge crosses it, the valley's part
+above the gap ends nowhere: its flow stops in the middle of the terrain, and the valley
+network falls apart into more pieces than the terrain has. :func:`flow_on` lets each such
+part flow on by one straight step to the nearest vertex of another valley below its end
+that it reaches without crossing or touching a contour or another structure line: it joins
+that valley there, a confluence, and the valley is split at the point, its part above
+flowing into its part below as before. Ridges are left as they are.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import crosses_segments, segments_meet
+from .lines import StructureLines
+from .separate import drop_steps, near_pairs, steps_of
+
+#: the nearest vertices of other valleys tried for each gap end, per round
+CANDIDATES = 16
+#: rounds: the steps made in one round are obstacles to the next round's
+ROUNDS = 3
+
+
+def gap_ends(valleys: StructureLines, outlets: np.ndarray) -> np.ndarray:
+    """The valleys that end at a gap: ``to_line`` -1 and an end (their last vertex, the
+    flow's way as written) that is none of ``outlets`` (m, 2), the ends of the valleys
+    that ended nowhere before the cuts (an outlet at the data's border, a pit)."""
+    if len(valleys) == 0:
+        return np.zeros(0, dtype=np.int64)
+    roots = np.flatnonzero(valleys.to_line < 0)
+    end = valleys.coords[valleys.offsets[roots + 1] - 1, :2]
+    if len(outlets) == 0:
+        return roots
+    outlets = np.asarray(outlets, dtype=float)
+    known = outlets[:, 0] + 1j * outlets[:, 1]
+    return roots[~np.isin(end[:, 0] + 1j * end[:, 1], known)]
+
+
+def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray,
+            contour_a: np.ndarray, contour_b: np.ndarray, reach: float) -> StructureLines:
+    """``valleys`` with each part that ends at a gap (:func:`gap_ends`) flowing on by a
+    straight step to the nearest inside vertex of another valley lower than its end, no
+    farther than ``reach``, that the step reaches crossing no contour segment
+    ``contour_a``-``contour_b`` and no step of a valley, a ridge or another such step, and
+    touching none of them but at its two ends (:func:`~..geometry.segments_meet`). The step
+    is appended to the part (its end now that vertex), the other valley is split there and
+    the part flows into its piece below the vertex (:func:`~.separate.drop_steps`). Z stays
+    monotone (the vertex is lower than the end) and ``to_line`` a tree (nothing lower than
+    a valley's end is upstream of it). Steps are chosen nearest first, in :data:`ROUNDS`
+    rounds of the :data:`CANDIDATES` nearest vertices each; of two chosen steps that meet,
+    the longer waits for the next round (where the shorter is an obstacle)."""
+    from scipy.spatial import cKDTree
+    roots = gap_ends(valleys, outlets)
+    c, off = valleys.coords, valleys.offsets
+    if len(roots) == 0 or len(c) == 0:
+        return valleys
+    inside = np.ones(len(c), dtype=bool)
+    inside[off[:-1]] = False
+    inside[off[1:] - 1] = False
+    cand = np.flatnonzero(inside)
+    if len(cand) == 0:
+        return valleys
+    tree = cKDTree(c[cand, :2])
+    # the obstacles: every step of the valleys and the ridges, and the contour segments
+    sv, _ = steps_of(c[:, :2], off)
+    sr, _ = steps_of(ridges.coords[:, :2], ridges.offsets)
+    ob_a = np.concatenate([contour_a, c[sv, :2], ridges.coords[sr, :2]])
+    ob_b = np.concatenate([contour_b, c[sv + 1, :2], ridges.coords[sr + 1, :2]])
+    end_v = off[roots + 1] - 1
+    ends = c[end_v]
+    target = np.full(len(roots), -1, dtype=np.int64)
+    for _ in range(ROUNDS):
+        todo = np.flatnonzero(target < 0)
+        if len(todo) == 0:
+            break
+        k = min(CANDIDATES, len(cand))
+        dist, idx = tree.query(ends[todo, :2], k=k, distance_upper_bound=reach)
+        dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k)
+        valid = np.isfinite(dist) & (dist > 0)
+        v = cand[np.minimum(idx, len(cand) - 1)]
+        valid &= c[v, 2] < ends[todo, 2][:, None]
+        row, col = np.nonzero(valid)
+        a, b = ends[todo[row], :2], c[v[row, col], :2]
+        free = ~crosses_segments(a, b, ob_a, ob_b)
+        # the nearest free candidate of each part (the rows are in order of distance)
+        row, col, free_v = row[free], col[free], v[row[free], col[free]]
+        first = np.ones(len(row), dtype=bool)
+        first[1:] = row[1:] != row[:-1]
+        pick, pick_v = todo[row[first]], free_v[first]
+        if len(pick) == 0:
+            break
+        # chosen steps that meet one another: the shorter is made, the longer waits
+        a, b = ends[pick, :2], c[pick_v, :2]
+        length = np.hypot(*(b - a).T)
+        made = np.ones(len(pick), dtype=bool)
+        for i, j in near_pairs(a, b):
+            meet = segments_meet(a[i], b[i], a[j], b[j]) | segments_meet(a[j], b[j], a[i], b[i])
+            longer = np.where(length[i] > length[j], i, j)
+            made[longer[meet]] = False
+        target[pick[made]] = pick_v[made]
+        ob_a, ob_b = np.concatenate([ob_a, a[made]]), np.concatenate([ob_b, b[made]])
+    joined = np.flatnonzero(target >= 0)
+    if len(joined) == 0:
+        return valleys
+    # each joined part gains the target as its new last vertex, inserted after its end
+    after = end_v[joined]
+    t = target[joined]
+    order = np.argsort(after, kind="stable")
+    after, t = after[order], t[order]
+    moved = np.arange(len(c)) + np.searchsorted(after, np.arange(len(c)), side="left")
+    added = after + 1 + np.arange(len(after))
+    new = np.empty((len(c) + len(after), 3))
+    new[moved], new[added] = c, c[t]
+    on = np.zeros(len(new), dtype=bool)
+    on[moved], on[added] = valleys.on_contour, valleys.on_contour[t]
+    offsets = np.append(moved[off[:-1]], len(new)).astype(np.int64)
+    grown = StructureLines(new, offsets, valleys.to_line, valleys.order, valleys.area, on)
+    return drop_steps(grown, np.zeros(0, dtype=np.int64), np.unique(moved[t]), (added, moved[t]))

@@ -1,0 +1,94 @@
+"""A valley cut by a ridge flows on across the gap (SPEC §18,
+:mod:`~terrain_skeleton.core.structure.flowon`): hand-built valleys, a ridge and contour
+segments, the step and the joins worked out by hand; the truth of no crossing is shapely's."""
+import numpy as np
+import shapely
+
+from terrain_skeleton.core.structure import StructureLines
+from terrain_skeleton.core.structure.flowon import flow_on, gap_ends
+from terrain_skeleton.core.structure.separate import separate
+
+
+def lines_of(features):
+    """StructureLines of 3D polylines, each its own feature, ending nowhere."""
+    coords = np.concatenate([np.asarray(f, dtype=float) for f in features]) if features else np.zeros((0, 3))
+    sizes = [len(f) for f in features]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    n = len(features)
+    return StructureLines(coords, offsets, np.full(n, -1, dtype=np.int64), np.ones(n, dtype=np.int64),
+                          np.ones(n), np.zeros(len(coords), dtype=bool))
+
+
+def features(lines):
+    return [lines.coords[lines.offsets[k]:lines.offsets[k + 1]].tolist() for k in range(len(lines))]
+
+
+# V0 runs down x = 0 and is crossed by the ridge along y = 0 (the ridge carries more area);
+# V1 runs down x = 3, V2 a short valley west of V0 whose inside vertex (-1, 2.5) is nearer
+V0 = [[0, 4, 100.0], [0, 2, 99.0], [0, -2, 98.0], [0, -4, 97.0]]
+V1 = [[3, 3, 98.6], [3, 1, 98.5], [3, -1, 98.0], [3, -3, 97.5]]
+V2 = [(-2, 3.5, 99.5), (-1, 2.5, 98.8), (-1, 1.5, 98.7)]
+RIDGE = [(-2, 0, 101.0), (1, 0, 102.0)]
+
+
+def cut(valleys):
+    ridges = lines_of([RIDGE])
+    ridges = StructureLines(ridges.coords, ridges.offsets, ridges.to_line, ridges.order, np.array([10.0]),
+                            ridges.on_contour)
+    outlets = valleys.coords[valleys.offsets[1:] - 1, :2]
+    v, r = separate(valleys, ridges)
+    return v, r, outlets
+
+
+def no_crossings(v, r):
+    geoms = [shapely.linestrings(np.asarray(f)[:, :2]) for f in features(v) + features(r)]
+    for i in range(len(geoms)):
+        for j in range(i + 1, len(geoms)):
+            assert not geoms[i].crosses(geoms[j])
+            inter = geoms[i].intersection(geoms[j])
+            ends = shapely.multipoints([geoms[i].coords[0], geoms[i].coords[-1], geoms[j].coords[0],
+                                        geoms[j].coords[-1]])
+            assert inter.is_empty or inter.difference(ends).is_empty, (i, j, inter)
+
+
+def test_the_part_above_the_gap_joins_the_nearest_lower_valley_it_reaches():
+    v, r, outlets = cut(lines_of([V0, V1]))
+    # the cut: V0's part above the gap ends at (0, 2), nowhere; its part below is an outlet's
+    above = [k for k, f in enumerate(features(v)) if f[-1][:2] == [0, 2]]
+    assert gap_ends(v, outlets).tolist() == above
+    out = flow_on(v, r, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)
+    f = features(out)
+    k = next(i for i, g in enumerate(f) if g[0][:2] == [0, 4])
+    # one step on to V1's vertex (3, 1), at its height; V1 split there, V0's part into its lower piece
+    assert f[k] == [[0, 4, 100.0], [0, 2, 99.0], [3, 1, 98.5]]
+    lower = next(i for i, g in enumerate(f) if g[0][:2] == [3, 1])
+    upper = next(i for i, g in enumerate(f) if g[0][:2] == [3, 3])
+    assert f[lower] == [V1[1], V1[2], V1[3]] and f[upper] == [V1[0], V1[1]]
+    assert out.to_line[k] == lower and out.to_line[upper] == lower and out.to_line[lower] == -1
+    assert len(out) == len(v) + 1                      # (V1 in two)
+    no_crossings(out, r)
+    for g in f:                                        # Z falls along every valley
+        assert np.all(np.diff(np.asarray(g)[:, 2]) <= 0)
+
+
+def test_a_contour_between_keeps_the_step_from_the_nearer_valley():
+    v, r, outlets = cut(lines_of([V0, V1, V2]))
+    no_contour = features(flow_on(v, r, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0))
+    assert [[0, 4, 100.0], [0, 2, 99.0], [-1, 2.5, 98.8]] in no_contour
+    # a contour segment at x = -0.5 lies between V0's end and V2: the step goes to V1
+    wall = flow_on(v, r, outlets, np.array([[-0.5, 1.0]]), np.array([[-0.5, 4.0]]), reach=10.0)
+    assert [[0, 4, 100.0], [0, 2, 99.0], [3, 1, 98.5]] in features(wall)
+    no_crossings(wall, r)
+
+
+def test_no_step_through_a_ridge_nor_beyond_the_reach_nor_up():
+    # nothing below in reach: V1 raised above V0's end, or only beyond the reach
+    high = [(x, y, z + 2.0) for x, y, z in V1]
+    v, r, outlets = cut(lines_of([V0, high]))
+    assert features(flow_on(v, r, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)) == features(v)
+    v, r, outlets = cut(lines_of([V0, V1]))
+    assert features(flow_on(v, r, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=3.0)) == features(v)
+    # a ridge from (1, 2.5) to (1, -3) walls V1 off (it crosses no valley)
+    ridges = lines_of([RIDGE, [(1.5, 2.5, 101.0), (1.5, -3.5, 102.0)]])
+    out = flow_on(v, ridges, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)
+    assert features(out) == features(v)
