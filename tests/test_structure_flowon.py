@@ -92,3 +92,20 @@ def test_no_step_through_a_ridge_nor_beyond_the_reach_nor_up():
     ridges = lines_of([RIDGE, [(1.5, 2.5, 101.0), (1.5, -3.5, 102.0)]])
     out = flow_on(v, ridges, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)
     assert features(out) == features(v)
+
+
+def test_a_part_ending_on_the_ridge_flows_on_from_its_vertex_before():
+    # the ridge crosses V0 at its vertex (0, 0); V0's shorter step there, the one after, is
+    # left out: its part above ends on the ridge, where a step on would cross it
+    v0 = [[0, 4, 100.0], [0, 2.5, 99.0], [0, 0, 98.9], [0, -1, 98.0], [0, -4, 97.0]]
+    valleys = lines_of([v0, V1])
+    ridges = lines_of([[(-2, 0, 101.0), (0, 0, 101.5), (1, 0, 102.0)]])
+    ridges = StructureLines(ridges.coords, ridges.offsets, ridges.to_line, ridges.order, np.array([10.0]),
+                            ridges.on_contour)
+    outlets = valleys.coords[valleys.offsets[1:] - 1, :2]
+    v, r = separate(valleys, ridges)
+    assert [[0, 4, 100.0], [0, 2.5, 99.0], [0, 0, 98.9]] in features(v)
+    out = flow_on(v, r, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)
+    # its last step, to the ridge, is replaced by the step on from (0, 2.5) to V1's (3, 1)
+    assert [[0, 4, 100.0], [0, 2.5, 99.0], [3, 1, 98.5]] in features(out)
+    no_crossings(out, r)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import crosses_segments, segments_meet
+from ..geometry import ON_LINE, crosses_segments, segments_meet
 from .lines import StructureLines
 from .separate import drop_steps, near_pairs, steps_of
 
@@ -69,6 +69,20 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     ob_b = np.concatenate([contour_b, c[sv + 1, :2], ridges.coords[sr + 1, :2]])
     end_v = off[roots + 1] - 1
     ends = c[end_v]
+    # a part that ends on another line (where a line crossed it at a vertex of both) would
+    # cross that line there by a step on: it flows on from its vertex before instead, its
+    # last step replaced by the step on (where it has one to spare and that vertex is free)
+    lines_a, lines_b = ob_a[len(contour_a):], ob_b[len(contour_a):]
+    own = np.concatenate([sv, np.full(len(sr), -1, dtype=np.int64)])
+    on_line = _touching(ends, roots, lines_a, lines_b, own, off)
+    back = on_line & (end_v - off[roots] >= 2)
+    start_v = np.where(back, end_v - 1, end_v)
+    free = ~on_line
+    free[back] = ~_touching(c[start_v[back]], roots[back], lines_a, lines_b, own, off)
+    roots, end_v, start_v, back = roots[free], end_v[free], start_v[free], back[free]
+    if len(roots) == 0:
+        return valleys
+    ends = c[start_v]
     target = np.full(len(roots), -1, dtype=np.int64)
     for _ in range(ROUNDS):
         todo = np.flatnonzero(target < 0)
@@ -103,17 +117,47 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     joined = np.flatnonzero(target >= 0)
     if len(joined) == 0:
         return valleys
-    # each joined part gains the target as its new last vertex, inserted after its end
-    after = end_v[joined]
-    t = target[joined]
+    # each joined part gains the target as its new last vertex, after its end (or in place
+    # of its end, where it flows on from its vertex before)
+    c, on = c.copy(), valleys.on_contour.copy()
+    rep = joined[back[joined]]
+    c[end_v[rep]], on[end_v[rep]] = c[target[rep]], on[target[rep]]
+    grow = joined[~back[joined]]
+    after, t = end_v[grow], target[grow]
     order = np.argsort(after, kind="stable")
     after, t = after[order], t[order]
     moved = np.arange(len(c)) + np.searchsorted(after, np.arange(len(c)), side="left")
     added = after + 1 + np.arange(len(after))
     new = np.empty((len(c) + len(after), 3))
     new[moved], new[added] = c, c[t]
-    on = np.zeros(len(new), dtype=bool)
-    on[moved], on[added] = valleys.on_contour, valleys.on_contour[t]
+    new_on = np.zeros(len(new), dtype=bool)
+    new_on[moved], new_on[added] = on, on[t]
     offsets = np.append(moved[off[:-1]], len(new)).astype(np.int64)
-    grown = StructureLines(new, offsets, valleys.to_line, valleys.order, valleys.area, on)
-    return drop_steps(grown, np.zeros(0, dtype=np.int64), np.unique(moved[t]), (added, moved[t]))
+    grown = StructureLines(new, offsets, valleys.to_line, valleys.order, valleys.area, new_on)
+    ends_at = np.concatenate([added, moved[end_v[rep]]])
+    into = moved[np.concatenate([t, target[rep]])]
+    return drop_steps(grown, np.zeros(0, dtype=np.int64), np.unique(into), (ends_at, into))
+
+
+def _touching(points, roots, sa, sb, step_first, offsets) -> np.ndarray:
+    """(len(points),) bool: does each point, of the part ``roots``, lie on one of the
+    segments sa-sb (within :data:`~..geometry.ON_LINE` of its length) that is not a step of
+    that part (``step_first``: each segment's first vertex among the valleys' vertices, -1
+    for a ridge's)?"""
+    from scipy.spatial import cKDTree
+    out = np.zeros(len(points), dtype=bool)
+    if len(sa) == 0 or len(points) == 0:
+        return out
+    mid, half = 0.5 * (sa + sb), 0.5 * np.hypot(*(sb - sa).T)
+    pairs = cKDTree(points[:, :2]).sparse_distance_matrix(cKDTree(mid), float(half.max()) * (1 + 1e-9) + 1e-9,
+                                                          output_type="ndarray")
+    i, j = pairs["i"], pairs["j"]
+    own = (step_first[j] >= offsets[roots[i]]) & (step_first[j] < offsets[roots[i] + 1])
+    i, j = i[~own], j[~own]
+    d = sb[j] - sa[j]
+    dd = (d * d).sum(axis=1)
+    p = points[i, :2] - sa[j]
+    t = np.clip((p * d).sum(axis=1) / np.maximum(dd, 1e-300), 0.0, 1.0)
+    gap = p - t[:, None] * d
+    out[i[(gap * gap).sum(axis=1) <= (ON_LINE ** 2) * np.maximum(dd, 1e-300)]] = True
+    return out
