@@ -26,7 +26,7 @@ def features(lines):
 # V0 runs down x = 0 and is crossed by the ridge along y = 0 (the ridge carries more area);
 # V1 runs down x = 3, V2 a short valley west of V0 whose inside vertex (-1, 2.5) is nearer
 V0 = [[0, 4, 100.0], [0, 2, 99.0], [0, -2, 98.0], [0, -4, 97.0]]
-V1 = [[3, 3, 98.6], [3, 1, 98.5], [3, -1, 98.0], [3, -3, 97.5]]
+V1 = [[3, 3, 99.2], [3, 1, 98.5], [3, -1, 98.0], [3, -3, 97.5]]
 V2 = [(-2, 3.5, 99.5), (-1, 2.5, 98.8), (-1, 1.5, 98.7)]
 RIDGE = [(-2, 0, 101.0), (1, 0, 102.0)]
 
@@ -108,4 +108,16 @@ def test_a_part_ending_on_the_ridge_flows_on_from_its_vertex_before():
     out = flow_on(v, r, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)
     # its last step, to the ridge, is replaced by the step on from (0, 2.5) to V1's (3, 1)
     assert [[0, 4, 100.0], [0, 2.5, 99.0], [3, 1, 98.5]] in features(out)
+    no_crossings(out, r)
+
+
+def test_the_part_flows_into_a_valley_that_begins_nearest():
+    # V3 begins at (1, 2.5), below V0's end: V0's part flows into V3 there, nothing split
+    v3 = [[1, 2.5, 98.9], [2, 2.2, 98.8], [2.5, 1, 98.55]]
+    v, r, outlets = cut(lines_of([V0, V1, v3]))
+    out = flow_on(v, r, outlets, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)
+    f = features(out)
+    k = next(i for i, g in enumerate(f) if g[0][:2] == [0, 4])
+    assert f[k] == [[0, 4, 100.0], [0, 2, 99.0], [1, 2.5, 98.9]]
+    assert f[out.to_line[k]] == v3 and len(out) == len(v)
     no_crossings(out, r)

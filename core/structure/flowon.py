@@ -44,8 +44,8 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     farther than ``reach``, that the step reaches crossing no contour segment
     ``contour_a``-``contour_b`` and no step of a valley, a ridge or another such step, and
     touching none of them but at its two ends (:func:`~..geometry.segments_meet`). The step
-    is appended to the part (its end now that vertex), the other valley is split there and
-    the part flows into its piece below the vertex (:func:`~.separate.drop_steps`). Z stays
+    is appended to the part (its end now that vertex), the other valley is split there (at
+    an inside vertex) and the part flows into its piece below the vertex (:func:`~.separate.drop_steps`). Z stays
     monotone (the vertex is lower than the end) and ``to_line`` a tree (nothing lower than
     a valley's end is upstream of it). Steps are chosen nearest first, in :data:`ROUNDS`
     rounds of the :data:`CANDIDATES` nearest vertices each; of two chosen steps that meet,
@@ -55,18 +55,23 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     c, off = valleys.coords, valleys.offsets
     if len(roots) == 0 or len(c) == 0:
         return valleys
-    inside = np.ones(len(c), dtype=bool)
-    inside[off[:-1]] = False
-    inside[off[1:] - 1] = False
-    cand = np.flatnonzero(inside)
-    if len(cand) == 0:
-        return valleys
-    tree = cKDTree(c[cand, :2])
     # the obstacles: every step of the valleys and the ridges, and the contour segments
     sv, _ = steps_of(c[:, :2], off)
     sr, _ = steps_of(ridges.coords[:, :2], ridges.offsets)
     ob_a = np.concatenate([contour_a, c[sv, :2], ridges.coords[sr, :2]])
     ob_b = np.concatenate([contour_b, c[sv + 1, :2], ridges.coords[sr + 1, :2]])
+    # the vertices flowed into: every vertex but a feature's last (a first one where no ridge
+    # passes, there the part flows into the feature itself)
+    last = np.zeros(len(c), dtype=bool)
+    last[off[1:] - 1] = True
+    first = np.flatnonzero(~last & np.isin(np.arange(len(c)), off[:-1]))
+    on_ridge = _touching(c[first], np.searchsorted(off, first, side="right") - 1, ridges.coords[sr, :2],
+                         ridges.coords[sr + 1, :2], np.full(len(sr), -1, dtype=np.int64), off)
+    last[first[on_ridge]] = True
+    cand = np.flatnonzero(~last)
+    if len(cand) == 0:
+        return valleys
+    tree = cKDTree(c[cand, :2])
     end_v = off[roots + 1] - 1
     ends = c[end_v]
     # a part that ends on another line (where a line crossed it at a vertex of both) would
@@ -136,7 +141,8 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     grown = StructureLines(new, offsets, valleys.to_line, valleys.order, valleys.area, new_on)
     ends_at = np.concatenate([added, moved[end_v[rep]]])
     into = moved[np.concatenate([t, target[rep]])]
-    return drop_steps(grown, np.zeros(0, dtype=np.int64), np.unique(into), (ends_at, into))
+    inner = ~np.isin(into, offsets[:-1])
+    return drop_steps(grown, np.zeros(0, dtype=np.int64), np.unique(into[inner]), (ends_at, into))
 
 
 def _touching(points, roots, sa, sb, step_first, offsets) -> np.ndarray:

@@ -354,8 +354,8 @@ def drop_steps(lines: StructureLines, steps: np.ndarray, splits: np.ndarray | No
     its ``to_line``'s start; a ridge piece written up from a saddle, which the flow on the
     turned terrain runs down, links by its lower end); a feature with no ``to_line`` flows
     the way it is written. ``links`` (u, w): the part ending at vertex u (a step left out
-    after it, or u its feature's last vertex) flows into the part that begins at the split
-    vertex w (one of ``splits``), unless that closes a loop."""
+    after it, or u its feature's last vertex) flows into the part that begins at vertex w
+    (one of ``splits``, or a feature's first vertex), unless that closes a loop."""
     return _linked_parts(lines, steps, splits, links)[0]
 
 
@@ -371,12 +371,13 @@ def _linked_parts(lines: StructureLines, steps: np.ndarray, splits: np.ndarray |
     if len(steps) == 0 and len(splits) == 0:
         return lines, looped
     c, off, on_contour = lines.coords, lines.offsets, lines.on_contour
-    first_copy = np.arange(len(c))
+    first_copy = last_copy = np.arange(len(c))
     if len(splits):
         # each split vertex twice, the step of length 0 between its copies a gap to link over
         copies = np.ones(len(c), dtype=np.int64)
         copies[splits] = 2
         first_copy = np.cumsum(copies) - copies
+        last_copy = first_copy + copies - 1
         c, on_contour = np.repeat(c, copies, axis=0), np.repeat(on_contour, copies)
         off = np.append(first_copy[off[:-1]], len(c))
         steps = first_copy[steps] + copies[steps] - 1
@@ -414,8 +415,9 @@ def _linked_parts(lines: StructureLines, steps: np.ndarray, splits: np.ndarray |
     to_part[up] = renum[down]
     if links is not None and len(links[0]):
         # a joined part ends at its vertex u and flows into the part its receiver begins at w
-        # (a split vertex: its second copy); a join that would close a loop is not made
-        u, w = first_copy[links[0]], first_copy[links[1]] + 1
+        # (a split vertex: its second copy; else a feature's first vertex); a join that would
+        # close a loop is not made
+        u, w = first_copy[links[0]], last_copy[links[1]]
         src, dst = part[u], part[w]
         ok = keep_part[src] & keep_part[dst]
         to_part[src[ok]] = renum[dst[ok]]
