@@ -119,5 +119,5 @@ def test_the_part_flows_into_a_valley_that_begins_nearest():
     f = features(out)
     k = next(i for i, g in enumerate(f) if g[0][:2] == [0, 4])
     assert f[k] == [[0, 4, 100.0], [0, 2, 99.0], [1, 2.5, 98.9]]
-    assert f[out.to_line[k]] == v3 and len(out) == len(v)
+    assert out.to_line[k] == f.index(v3) and len(out) == len(v)
     no_crossings(out, r)

@@ -368,7 +368,7 @@ def _linked_parts(lines: StructureLines, steps: np.ndarray, splits: np.ndarray |
     splits = np.zeros(0, dtype=np.int64) if splits is None else np.asarray(splits, dtype=np.int64)
     splits = splits[~np.isin(splits, steps) & ~np.isin(splits - 1, steps)]
     looped = np.zeros(0 if links is None else len(links[0]), dtype=bool)
-    if len(steps) == 0 and len(splits) == 0:
+    if len(steps) == 0 and len(splits) == 0 and len(looped) == 0:
         return lines, looped
     c, off, on_contour = lines.coords, lines.offsets, lines.on_contour
     first_copy = last_copy = np.arange(len(c))
