@@ -211,7 +211,9 @@ def prepare(ds: DemSet, cache: str):
     contours = os.path.join(cache, f"{ds.name}_{ds.interval:g}m.gpkg")
     stamp = os.path.join(cache, f"{ds.name}_source.json")
     key = source_key(ds)
-    fresh = os.path.exists(stamp) and _read_json(stamp) == key
+    # the stamp names where the DEM was (``--score --set`` finds a cached set's DEM by it); the
+    # key it was made with is the rest
+    fresh = os.path.exists(stamp) and {k: v for k, v in (_read_json(stamp) or {}).items() if k != "path"} == key
     if not fresh or not os.path.exists(truth):
         if os.path.exists(truth):
             os.chmod(truth, 0o644)
@@ -231,7 +233,7 @@ def prepare(ds: DemSet, cache: str):
         run(["gdal_contour", "-q", "-a", "ELEV", "-i", str(ds.interval), "-off", "0.5", "-f", "GPKG",
              "-nln", "contours", truth, contours], f"{ds.name}: gdal_contour")
     if not fresh:
-        _write_json(stamp, key)
+        _write_json(stamp, dict(key, path=ds.path))
     return truth, contours
 
 

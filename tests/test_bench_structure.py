@@ -289,3 +289,20 @@ def test_the_cache_key_is_the_dems_bytes_not_its_path_or_time(tmp_path):
     b.write_bytes(b"DEM bytez" * 100)
     assert key != bench.source_key(bench.DemSet("s", str(b), 32634, 10.0, 5.0))
     assert key != bench.source_key(bench.DemSet("s", str(a), 32634, 10.0, 2.0))
+
+
+def test_a_cached_set_is_found_again_by_name(tmp_path):
+    """prepare's stamp keeps where the DEM lies (``--score --set NAME`` of a set not shared),
+    without it being part of the key."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    bench = _load("bench_structure")
+    dem = tmp_path / "x.tif"
+    dem.write_bytes(b"DEM bytes")
+    ds = bench.DemSet("x", str(dem), None, None, 2.0)
+    stamp = tmp_path / "x_source.json"
+    import json
+    stamp.write_text(json.dumps(dict(bench.source_key(ds), path=str(dem))))
+
+    class Args:
+        cache = str(tmp_path)
+    assert bench.set_by_name("x", Args) == ds
