@@ -31,18 +31,23 @@ from qgis_helpers import Logging, Recording, features, memory_layer, run_alg, ta
 MODEL = os.path.join(os.path.dirname(os.path.abspath(__file__)), "skeleton_background.model3")
 
 
-def test_point_layer_in_default_mode_runs_in_points_mode(qgis_app, tmp_path):
-    """A point layer with MODE left at lines is read in points mode, said in the log, and gives
-    the command line's points-mode skeleton."""
+def olinda_point_layer():
+    """The shared Olinda samples (.xyz) and the same points with Z in a QGIS memory layer."""
     xyz = shared_file("contours", "olinda_5m_points.xyz")
-    pts = np.loadtxt(xyz)
     lyr = QgsVectorLayer("PointZ?crs=EPSG:31985", "pts", "memory")
     feats = []
-    for x, y, z in pts:
+    for x, y, z in np.loadtxt(xyz):
         f = QgsFeature()
         f.setGeometry(QgsGeometry(qgis_core.QgsPoint(x, y, z)))
         feats.append(f)
     lyr.dataProvider().addFeatures(feats)
+    return xyz, lyr
+
+
+def test_point_layer_in_default_mode_runs_in_points_mode(qgis_app, tmp_path):
+    """A point layer with MODE left at lines is read in points mode, said in the log, and gives
+    the command line's points-mode skeleton."""
+    xyz, lyr = olinda_point_layer()
     fb = Logging()
     result, context = run_alg("terrainskeleton:skeleton3d", {
         "INPUT": lyr, "SKELETON": "TEMPORARY_OUTPUT", "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}, fb)
@@ -175,15 +180,7 @@ def test_crust_from_points_matches_points_mode(qgis_app, tmp_path):
 def test_crust_from_point_z_layer_matches_xyz(qgis_app, tmp_path):
     """Points with Z in a QGIS memory layer give the crust the command line gets from the same
     points as an .xyz file."""
-    xyz = shared_file("contours", "olinda_5m_points.xyz")
-    pts = np.loadtxt(xyz)
-    lyr = QgsVectorLayer("PointZ?crs=EPSG:31985", "pts", "memory")
-    feats = []
-    for x, y, z in pts:
-        f = QgsFeature()
-        f.setGeometry(QgsGeometry(qgis_core.QgsPoint(x, y, z)))
-        feats.append(f)
-    lyr.dataProvider().addFeatures(feats)
+    xyz, lyr = olinda_point_layer()
     result, context = run_alg("terrainskeleton:crustfrompoints", {"INPUT": lyr, "OUTPUT": "TEMPORARY_OUTPUT"})
     crust = context.takeResultLayer(result["OUTPUT"])
     cli_out = tmp_path / "cli.gpkg"
