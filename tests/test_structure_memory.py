@@ -72,3 +72,14 @@ def test_a_disk_column_gives_back_its_chunks_in_order():
     assert column.read(np.float64, keep=True).tolist() == [1.5, 2.5, 0.0, 0.0, 0.0, 4.0]    # kept: again
     assert column.read(np.float64).tolist() == [1.5, 2.5, 0.0, 0.0, 0.0, 4.0]
     assert column.read(np.float64, (2,)).shape == (0, 2)      # read once: empty after
+
+
+def test_a_disk_column_goes_only_to_a_process_being_started():
+    # pickled for anything else it would arrive without its file: refused, not emptied
+    import pickle
+    column = DiskColumn()
+    assert pickle.loads(pickle.dumps(column)).read().size == 0      # (no file: nothing to lose)
+    column.append(np.arange(3.0))
+    with pytest.raises(TypeError, match="process being started"):
+        pickle.dumps(column)
+    assert column.read().tolist() == [0.0, 1.0, 2.0]

@@ -16,7 +16,7 @@ from terrain_skeleton.core.skeleton.run import compute_skeleton, run_skeleton, s
 from terrain_skeleton.core.source import ContoursSource
 from terrain_skeleton.core.structure import StructureBuilder, StructureProcess, StructureProcessError
 
-from collect import Collect
+from collect import Collect, by_layer, same_tables
 from paths import ROOT
 
 DEMO = os.path.join(ROOT, "data", "baranja_contours_10m.gpkg")
@@ -198,4 +198,57 @@ def test_forked_inside_an_application_embedding_python(levels, monkeypatch):
     for x, y in zip(a[:2], b[:2]):
         np.testing.assert_array_equal(x.coords, y.coords)
         np.testing.assert_array_equal(x.area, y.area)
+    assert not children_alive()
+
+
+def test_a_builder_handed_over_gives_its_lines_in_a_fresh_process(levels):
+    """A builder whose levels were routed here gives, handed to a fresh process with its nodes'
+    files, the lines it gives here, every array; its files are closed here once handed over."""
+    from terrain_skeleton.core.structure import fresh_processes
+    assert fresh_processes()                # (a Python interpreter on POSIX: spawned)
+    here, handed = StructureBuilder(), StructureBuilder()
+    for level in levels:
+        here.add(level)
+        handed.add(level)
+    a = here.finish()
+    there = StructureProcess.taking(handed)
+    try:
+        b = there.finish()
+    finally:
+        there.close()
+    assert handed.valleys.candidates().size == 0            # closed here: nothing to read
+    assert a[2] == b[2] and len(a[0]) > 10 and len(a[1]) > 10
+    for x, y in zip(a[:2], b[:2]):
+        for name in ("coords", "offsets", "to_line", "order", "area", "on_contour"):
+            np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
+    assert not children_alive()
+
+
+def test_a_large_runs_lines_are_made_apart_with_the_same_features(demo, monkeypatch):
+    """With one worker a run of many nodes makes its lines in a fresh process after the last
+    level (the lines' arrays then do not come on top of the heap the levels left): every
+    layer as the run that makes them here, and the process gone after."""
+    def run():
+        seen, w = [], Collect()
+        run_skeleton(ContoursSource(demo), Params(), w, workers=1,
+                     structure_stage=lambda f: seen.append(len(children_alive())))
+        return by_layer(w), max(seen)
+    here, beside_here = run()
+    monkeypatch.setattr(run_module, "LINES_APART_NODES", 0)
+    apart, beside_apart = run()
+    assert beside_here == 0 and beside_apart == 1
+    assert {t[0] for t in apart} >= {"valleys", "ridges"}
+    same_tables(here, apart)
+    assert not children_alive()
+
+
+def test_a_cancel_among_the_lines_made_apart_ends_their_process(demo, monkeypatch):
+    monkeypatch.setattr(run_module, "LINES_APART_NODES", 0)
+    fractions = []
+    w = Collect()
+    with pytest.raises(Cancelled):
+        run_skeleton(ContoursSource(demo), Params(), w, workers=1,
+                     structure_stage=lambda f: fractions.append(f),
+                     cancelled=lambda: bool(fractions) and fractions[-1] > 0.0)
+    assert not w.layer("valleys") and 0.0 < fractions[-1] < 1.0
     assert not children_alive()

@@ -88,18 +88,24 @@ class SerialExecutor:
 
     @staticmethod
     def result(future):
-        return future.result()
+        return future.take()
 
     def close(self, abort=False):
         pass
 
 
 class _Done:
+    """A result made at once; taken once (the runner then holds it alone, not its future)."""
+
     def __init__(self, value):
         self.value = value
 
     def result(self):
         return self.value
+
+    def take(self):
+        value, self.value = self.value, None
+        return value
 
     @staticmethod
     def done():

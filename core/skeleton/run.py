@@ -13,14 +13,16 @@ level, not the dataset.
 
 ``source`` is a :class:`LevelSource` (or anything with its attributes); ``writer`` has a
 ``write(table)`` method (:class:`~.output.GeoPackageWriter`, the QGIS sinks). Where a level is
-computed is :mod:`.executors`' business; with workers the structure lines are made in a
-process of their own (:class:`~..structure.StructureProcess`).
+computed is :mod:`.executors`' business; with workers (and a core to spare) the structure lines
+are made in a process of their own (:class:`~..structure.StructureProcess`), and a large run's
+lines routed here are handed to a fresh one after the last level (:func:`lines_apart`).
 """
 from __future__ import annotations
 
 import collections
 import contextlib
 import dataclasses
+import functools
 import os
 from dataclasses import dataclass
 from typing import Callable, Generator
@@ -33,7 +35,7 @@ from ..levels import plan_of
 from ..model import Arcs, Cancelled, InputError, LayerResult, Params, Result, Spheres
 from ..report import LevelReport, RunReport, StageClock, add_seconds, threshold_line
 from ..source import check_points_levels, source_of
-from ..structure import StructureBuilder, StructureProcess, check_min_area
+from ..structure import StructureBuilder, StructureProcess, check_min_area, fresh_processes
 from .arcs import NO_ARCS
 from .executors import (
     DaskExecutor,
@@ -91,6 +93,11 @@ class LevelProducts:
     links: tuple = ()
     seconds: tuple = ()
 
+
+#: the heap a level freed is given back to the system once the level went out (glibc's
+#: ``malloc_trim``): the levels differ in size, and the pieces a large one left would otherwise
+#: stay resident through every level after it (docs/performance.md)
+TRIM_EACH_LEVEL = True
 
 #: with workers, a level's links wait for at most this many later levels' results before the
 #: runner waits for them (their futures hold no result in this process)
@@ -170,7 +177,8 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
             check()
             future = pending.popleft()
             res = ex.result(future)
-            feed()
+            if not serial:      # (the workers go on while this level is linked and handed out)
+                feed()
             idle()
             bases = (branch_base, node_base)
             if prev is not None:
@@ -189,6 +197,12 @@ def skeleton_levels(source, params: Params, *, workers: int = 1, scheduler=None,
             branch_base += len(res.kept) + len(res.pruned)
             node_base += len(res.nodes)
             prev, prev_future = for_neighbours(res), future
+            if serial:          # the next level is made once this one went out: one level held
+                del res, future
+            if TRIM_EACH_LEVEL:
+                _give_back_heap()
+            if serial:
+                feed()
         check()
         ok = True
     finally:
@@ -301,6 +315,20 @@ def structure_process_pays(workers: int, scheduler, levels: int) -> bool:
     return scheduler is not None or 1 < workers < (os.cpu_count() or 1)
 
 
+#: a run whose levels' bands were routed in the runner has its structure lines made in a fresh
+#: process after the last level from this many flow nodes (valleys and ridges) on: the fresh
+#: interpreter costs about 60 MB and half a second, the lines' arrays about 100 bytes a node,
+#: which in the runner come on top of the heap the levels left (docs/performance.md)
+LINES_APART_NODES = 1_000_000
+
+
+def lines_apart(builder: StructureBuilder) -> bool:
+    """Are the lines of ``builder`` (levels routed in this process) made in a fresh process
+    (:meth:`~..structure.StructureProcess.taking`)? From :data:`LINES_APART_NODES` nodes on,
+    where the process is spawned (a forked one would count this one's pages again)."""
+    return builder.nodes >= LINES_APART_NODES and fresh_processes()
+
+
 def _stream(src, params: Params, writer, *, workers, scheduler, spheres, progress, cancelled, domain,
             log, structure=False, min_area=None, stage=None, structure_stage=None) -> RunReport:
     """The levels of :func:`skeleton_levels` as tables to ``writer``, then (``structure``) the
@@ -366,16 +394,13 @@ def _levels_and_lines(src, params: Params, writer, builder, *, workers, schedule
                 progress(done, total, float(sizes[done - 1]) if done <= len(sizes) else 0.0)
     made = None
     if builder is not None:
-        # the levels' workers have ended and their results are freed: the lines have the memory
-        if isinstance(builder, StructureProcess):
-            _give_back_heap()
         clock = StageClock()
-        valleys, ridges, used = builder.finish(step=structure_stage, cancelled=cancelled)
+        valleys, ridges, used = _lines_of(builder, structure_stage, cancelled)
         if isinstance(builder, StructureProcess):
             clock.skip()
             add_seconds(seconds, builder.seconds)
         else:
-            clock.lap("structure")
+            clock.lap("structure")      # (made here or handed to a process of their own)
         writer.write(structure_table("valleys", valleys, origin))
         writer.write(structure_table("ridges", ridges, origin))
         clock.lap("output")
@@ -385,6 +410,25 @@ def _levels_and_lines(src, params: Params, writer, builder, *, workers, schedule
                      dropped_arcs=dropped, degenerate_spheres=degenerate,
                      pruning=threshold_line(params, src.report.unit), output_crs=getattr(src, "reprojected_to", None),
                      structure=made, seconds=tuple(seconds.items()))
+
+
+def _lines_of(builder, step, cancelled):
+    """The structure lines of ``builder`` after the last level: in its own process, in a fresh
+    process it is handed to (:func:`lines_apart`), or here."""
+    if isinstance(builder, StructureBuilder) and lines_apart(builder):
+        apart = StructureProcess.taking(builder)
+        ok = False
+        try:
+            _give_back_heap()
+            out = apart.finish(step=step, cancelled=cancelled)
+            ok = True
+            return out
+        finally:
+            apart.close(abort=not ok)
+    if isinstance(builder, StructureProcess):
+        # the levels' workers have ended and their results are freed: the lines have the memory
+        _give_back_heap()
+    return builder.finish(step=step, cancelled=cancelled)
 
 
 def _check_xyz(source: str, params: Params) -> None:
@@ -471,10 +515,19 @@ def _report_of(res: LayerResult) -> LevelReport:
 
 def _give_back_heap() -> None:
     """Return this process's freed heap to the system (glibc's ``malloc_trim``; elsewhere
-    nothing): while the structure lines' own process makes its lines, what the levels left
-    here free would still count against the run."""
+    nothing): what a level left free would stay resident through the levels after it, and
+    while the structure lines' own process makes its lines it would still count against the
+    run."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+@functools.lru_cache(maxsize=1)
+def _malloc_trim():
+    """glibc's ``malloc_trim``, or None where there is none."""
     import ctypes
     try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
+        return ctypes.CDLL("libc.so.6").malloc_trim
     except (OSError, AttributeError):
-        pass
+        return None

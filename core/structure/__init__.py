@@ -18,7 +18,8 @@ process of its own.
 from .builder import MIN_AREA_SPACINGS, StructureBuilder, check_min_area
 from .lines import StructureLines
 from .network import Lines, accumulate, network_lines, strahler
-from .process import StructureProcess, StructureProcessError
+from .process import StructureProcess, StructureProcessError, fresh_processes
 
 __all__ = ["MIN_AREA_SPACINGS", "Lines", "StructureBuilder", "StructureLines", "StructureProcess",
-           "StructureProcessError", "accumulate", "check_min_area", "network_lines", "strahler"]
+           "StructureProcessError", "accumulate", "check_min_area", "fresh_processes", "network_lines",
+           "strahler"]

@@ -111,6 +111,32 @@ class StructureBuilder:
         # ridges: the other level's contour vertices are the next band's own, the next ids
         self._band(self.ridges, lower, index, RIDGE, None, grid, (k - 1, k))
 
+    @property
+    def nodes(self) -> int:
+        """The flow nodes gathered so far (valleys and ridges)."""
+        return self.valleys.n + self.ridges.n
+
+    def end_levels(self) -> None:
+        """The last level is in: route the bands beyond it (its ridges; its valleys too when
+        it is the only level) and free it. Then only the nodes on disk are left for the
+        lines, and the builder can go to another process (:meth:`StructureProcess.taking
+        <.process.StructureProcess.taking>`); :meth:`finish` calls it first. No level is
+        added after it."""
+        if self._prev is None:
+            return
+        top, k = self._prev, self._count - 1
+        if self._valley_base < 0:
+            self._band(self.valleys, top, None, VALLEY, -1, levels=(k, -1))
+        self._band(self.ridges, top, None, RIDGE, -1, levels=(k, -1))
+        self._prev = None                       # (the last level freed before the lines)
+        for column in (self.valleys, self.ridges, self._spacing):
+            column.flush()
+
+    def close(self) -> None:
+        """Remove the nodes' temporary files (a process the builder went to keeps its own)."""
+        for column in (self.valleys, self.ridges, self._spacing):
+            column.close()
+
     def finish(self, step=None, cancelled=None):
         """(valleys, ridges) as :class:`StructureLines`, and the min_area used.
 
@@ -131,13 +157,7 @@ class StructureBuilder:
                 said[0] = fraction
                 step(fraction)
         report(0.0)
-        if self._prev is not None:
-            top, k = self._prev, self._count - 1
-            if self._valley_base < 0:
-                self._band(self.valleys, top, None, VALLEY, -1, levels=(k, -1))
-            self._band(self.ridges, top, None, RIDGE, -1, levels=(k, -1))
-            self._prev = None                       # (the last level freed before the lines)
-            del top
+        self.end_levels()
         spacings = self._spacing.read(np.float64)
         spaced = len(spacings) > 0
         spacing = float(np.median(spacings)) if spaced else 0.0

@@ -4,10 +4,12 @@
 field, to temporary files: a run's nodes are about as many as its contour vertices, and a
 network's arrays held in memory until the last level added a fifth of the largest runs' peak
 to every level after them. :meth:`FlowNodes.arrays` reads them back, once, when the network
-is made.
+is made. A store pickled for a process being started hands that process its files (their
+descriptors, not their contents): the lines can be made in a fresh process.
 """
 from __future__ import annotations
 
+import os
 import tempfile
 
 import numpy as np
@@ -25,7 +27,12 @@ def ids_dtype(a) -> type:
 
 class DiskColumn:
     """One array appended to chunk by chunk in an anonymous temporary file and read back
-    once, whole: what a run gathers of every level and needs only after the last."""
+    once, whole: what a run gathers of every level and needs only after the last.
+
+    Pickled for a process being started (``multiprocessing``'s spawn), the column goes there
+    with its file's descriptor: the chunks are not copied, and the file lives until both
+    processes closed it. Pickled otherwise it would lose its chunks: that is refused.
+    """
 
     def __init__(self):
         self._file = None
@@ -77,13 +84,36 @@ class DiskColumn:
             self.close()
         return out
 
+    def flush(self) -> None:
+        """Write what the file's buffer holds (before another process reads the file)."""
+        if self._file is not None:
+            self._file.flush()
+
     def close(self) -> None:
-        """Remove the file (the chunks not read back are lost)."""
+        """Remove the file (the chunks not read back are lost); a process the column was
+        handed to keeps its own descriptor of it."""
         if self._file is not None:
             self._file.close()
             self._file = None
-        self._chunks.clear()
+        self._chunks = []
         self.n = 0
+
+    def __getstate__(self):
+        from multiprocessing import context, reduction
+        state = self.__dict__.copy()
+        f = state.pop("_file")
+        state["_fd"] = None
+        if f is not None:
+            if context.get_spawning_popen() is None:     # type: ignore[attr-defined]
+                raise TypeError("a DiskColumn goes only to a process being started (its file with it)")
+            f.flush()
+            state["_fd"] = reduction.DupFd(f.fileno())
+        return state
+
+    def __setstate__(self, state):
+        fd = state.pop("_fd")
+        self.__dict__.update(state)
+        self._file = None if fd is None else os.fdopen(fd.detach(), "r+b")
 
 
 class FlowNodes:
@@ -152,6 +182,11 @@ class FlowNodes:
         """(s, 2) node ids of the contour segments of every level added, read back (once)."""
         segments = self._columns["segments"]
         return segments.read(None, (2,)) if segments.n else np.zeros((0, 2), dtype=np.int32)
+
+    def flush(self) -> None:
+        """Write what the files' buffers hold (before another process reads them)."""
+        for column in self._columns.values():
+            column.flush()
 
     def close(self) -> None:
         """Remove the temporary files (the nodes not read back are lost)."""

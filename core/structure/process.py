@@ -15,6 +15,11 @@ and make it the run's bottleneck. :class:`StructureProcess` runs a
     finally:
         lines.close()
 
+A run that routed its levels' bands in the runner can still have the lines made apart, after
+the last level: ``StructureProcess.taking(builder).finish(step, cancelled)`` hands the builder
+over (its nodes wait on disk, :mod:`.nodes`), so the lines' arrays do not come on top of the heap
+the levels left in the runner.
+
 The process is spawned (a fresh interpreter, none of the runner's memory; forked inside an
 application that embeds Python), leaves stop signals to the runner and dies with it
 (:func:`~..runsafety.worker_init`). Its errors come back as they were raised (an
@@ -57,11 +62,13 @@ _steps = None                   # the queue the finish's progress goes back by
 _seconds = 0.0                  # the builder's own seconds, in this process
 
 
-def _start(parent: int, min_area, hull, steps) -> None:
-    """Initializer of the process: signals to the runner, die with it, a builder."""
+def _start(parent: int, min_area, hull, steps, builder: StructureBuilder | None = None) -> None:
+    """Initializer of the process: signals to the runner, die with it, a builder (``builder``:
+    the one the runner handed over, its levels all in)."""
     global _builder, _steps, _seconds
     worker_init(parent)
-    _builder, _steps, _seconds = StructureBuilder(min_area, hull), steps, 0.0
+    _builder = builder if builder is not None else StructureBuilder(min_area, hull)
+    _steps, _seconds = steps, 0.0
 
 
 def _add(level: LayerResult) -> None:
@@ -95,8 +102,16 @@ def _context():
     return multiprocessing.get_context("spawn" if python else "fork")
 
 
+def fresh_processes() -> bool:
+    """Is the process started fresh (spawned: a new interpreter, none of this process's pages)
+    with the descriptors of the nodes' files handed to it (POSIX)? A forked process would count
+    this one's pages again."""
+    return os.name == "posix" and _context().get_start_method() == "spawn"
+
+
 class StructureProcess:
-    """A :class:`~.builder.StructureBuilder` in a process of its own (SPEC §18).
+    """A :class:`~.builder.StructureBuilder` in a process of its own (SPEC §18): fed the levels
+    as they come, or (:meth:`taking`) handed a builder whose levels are all in, for its lines.
 
     Parameters
     ----------
@@ -122,22 +137,48 @@ class StructureProcess:
         self._steps: Any = None
         self._added: collections.deque = collections.deque()    # futures of the levels sent, in order
         self._waited = 0.0
+        self._handed: StructureBuilder | None = None     # a builder for the process to take
         self.seconds: tuple = ()
+
+    @classmethod
+    def taking(cls, builder: StructureBuilder) -> StructureProcess:
+        """The process that makes the lines of ``builder``, whose levels are all in
+        (:meth:`~.builder.StructureBuilder.end_levels` is called here). The builder goes to
+        the process as it starts, its nodes' files by their descriptors (:mod:`.nodes`), and is
+        closed here: the lines are made in a fresh interpreter (where :func:`fresh_processes`),
+        beside the heap the levels left in this one rather than on top of it. Only
+        :meth:`finish` is called then."""
+        builder.end_levels()
+        lines = cls(builder.min_area, builder.hull)
+        lines._handed = builder
+        return lines
 
     def _started(self) -> cf.ProcessPoolExecutor:
         if self._pool is None:
             ctx = _context()
             self._steps = ctx.SimpleQueue()
             self._pool = cf.ProcessPoolExecutor(1, mp_context=ctx, initializer=_start,
-                                                initargs=(os.getpid(), self.min_area, self.hull, self._steps))
+                                                initargs=(os.getpid(), self.min_area, self.hull, self._steps,
+                                                          self._handed))
         return self._pool
+
+    def _submit(self, fn, *args):
+        """``fn(*args)`` sent to the process (started with the first); a builder handed over
+        went with its start and is closed here."""
+        future = self._call(lambda: self._started().submit(fn, *args))
+        handed, self._handed = self._handed, None
+        if handed is not None:
+            handed.close()
+        return future
 
     def add(self, level: LayerResult) -> None:
         """Send the next level up (results in ascending order); an error the process met with
         an earlier level is raised here."""
         # (the process keeps of a level its contours and triangulation, not its branches)
         level = dataclasses.replace(level, kept=level.kept.__class__.empty(), pruned=level.pruned.__class__.empty())
-        self._added.append(self._call(lambda: self._started().submit(_add, level)))
+        if self._handed is not None:
+            raise RuntimeError("a level added to the process of a builder whose levels are all in")
+        self._added.append(self._submit(_add, level))
         t = time.perf_counter()
         while self._added and (self._added[0].done() or len(self._added) > AHEAD):
             self._result(self._added.popleft())
@@ -150,8 +191,7 @@ class StructureProcess:
         ``cancelled`` every :data:`POLL` seconds (True: the process is ended and
         :class:`~..model.Cancelled` raised)."""
         t = time.perf_counter()
-        pool = self._started()
-        future = self._call(lambda: pool.submit(_finish))
+        future = self._submit(_finish)
         pending = collections.deque([*self._added, future])
         self._added.clear()
         out: Any = None
@@ -201,6 +241,9 @@ class StructureProcess:
 
     def close(self, abort: bool = False) -> None:
         """End the process (``abort``: at once, its work dropped); its temporary files go with it."""
+        handed, self._handed = self._handed, None
+        if handed is not None:          # (never sent)
+            handed.close()
         pool, self._pool = self._pool, None
         if pool is None:
             return
