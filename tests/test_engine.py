@@ -204,6 +204,28 @@ def test_window_reads_each_level_once_in_order(demo):
     assert asked == list(range(len(src)))
 
 
+def test_a_serial_run_holds_no_earlier_level_while_it_makes_the_next(demo, monkeypatch):
+    """In this process a level is made once the one before it went out: while level k is
+    made, no earlier level's whole result is held (only what arcs and the structure lines
+    take of level k − 1, copies without its branches)."""
+    import weakref
+
+    from terrain_skeleton.core.skeleton import run as run_module
+    made, checked = [], []
+    real = run_module.for_neighbours
+
+    def for_neighbours(res):        # (called with each level's whole result once it went out)
+        made.append(weakref.ref(res))
+        return real(res)
+    monkeypatch.setattr(run_module, "for_neighbours", for_neighbours)
+
+    def stage(level, fraction, n):
+        checked.append(level)
+        assert len(made) == level and all(r() is None for r in made), level
+    run_skeleton(ContoursSource(demo), Params(), Collect(), stage=stage)
+    assert len(made) == len(ContoursSource(demo).elevations) and checked[-1] == len(made) - 1
+
+
 def test_cancel_stops_between_levels(demo):
     from terrain_skeleton.core.model import Cancelled
     w = Collect()

@@ -363,7 +363,9 @@ def _levels_and_lines(src, params: Params, writer, builder, *, workers, schedule
         progress(0, total, float(sum(sizes)))
     with contextlib.closing(skeleton_levels(src, params, workers=workers, scheduler=scheduler, spheres=spheres,
                                             cancelled=cancelled, domain=domain, log=log, stage=stage)) as stream:
-        for done, out in enumerate(stream, start=1):
+        done = 0
+        for out in stream:      # (not enumerate: its reused tuple would hold the level through the next)
+            done += 1
             clock = StageClock()
             add_seconds(seconds, out.seconds)
             res, bases = out.result, out.bases
@@ -484,7 +486,9 @@ def compute_skeleton(source, params: Params, *, layer: str | None = None, elevat
     dropped = degenerate = 0
     with contextlib.closing(skeleton_levels(src, params, workers=workers, spheres=spheres,
                                             cancelled=cancelled, domain=domain)) as stream:
-        for done, out in enumerate(stream, start=1):
+        done = 0
+        for out in stream:      # (not enumerate: its reused tuple would hold the level through the next)
+            done += 1
             results.append(out.result)
             for link in out.links:
                 arcs.append(link.arcs)

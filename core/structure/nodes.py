@@ -104,7 +104,7 @@ class DiskColumn:
         f = state.pop("_file")
         state["_fd"] = None
         if f is not None:
-            if context.get_spawning_popen() is None:     # type: ignore[attr-defined]
+            if context.get_spawning_popen() is None:
                 raise TypeError("a DiskColumn goes only to a process being started (its file with it)")
             f.flush()
             state["_fd"] = reduction.DupFd(f.fileno())
