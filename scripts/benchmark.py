@@ -101,8 +101,9 @@ def child(cmd, env=None):
     return seconds, maxrss_kb / 1024.0
 
 
-def floor_of(path, field):
-    """pyogrio read + Delaunay of every level's raw vertices, and the vertex count."""
+def floor_of(path, field, repeat=3):
+    """pyogrio read + Delaunay of every level's raw vertices (the fastest of ``repeat`` runs, so
+    that one slow run on a shared machine does not shrink every ratio), and the vertex count."""
     import pyogrio.raw
     import shapely
     from scipy.spatial import Delaunay
@@ -123,8 +124,8 @@ def floor_of(path, field):
                 except Exception:
                     pass
         return len(xy)
-    n, t = timed(work)
-    return t, n
+    runs = [timed(work) for _ in range(max(1, repeat))]
+    return min(t for _, t in runs), runs[0][0]
 
 
 def staged(path, field, out, workers=1):
