@@ -35,10 +35,11 @@ GROUPS = {GROUP_SKELETON: "Skeleton", GROUP_GENERALIZATION: "Generalization", GR
 CONTOUR_TYPES = (QgsProcessing.TypeVectorLine, QgsProcessing.TypeVectorPolygon)
 CONTOURS_HELP = "Contour lines or polygons (every ring is a contour), 2D with an elevation field or 3D."
 #: the elevation field's help ({what}: the input's features)
-ELEVATION_HELP_OF = ("The numeric field with each {what}'s elevation. As soon as a layer is chosen it shows the "
-                     "field the run will use. Left empty, the geometry's Z is used, or, without Z, the numeric "
-                     "field named like an elevation (elev, elevation, height, hoehe, z, contour, level); a "
-                     "layer with neither is refused before the run, naming its numeric fields.")
+ELEVATION_HELP_OF = ("The numeric field (or a text field holding numbers) with each {what}'s elevation. As soon "
+                     "as a layer is chosen it shows the field the run will use. Left empty, the geometry's Z is "
+                     "used, or, without Z, the numeric field named like an elevation (elev, elevation, height, "
+                     "hoehe, z, contour, level); a layer with neither is refused before the run, naming its "
+                     "numeric fields and its text fields holding numbers.")
 ELEVATION_HELP = ELEVATION_HELP_OF.format(what="contour")
 
 
@@ -46,6 +47,33 @@ def help_url(page: str) -> str:
     """file:// URL of a help page shipped with the plugin (help/PAGE.html)."""
     from qgis.PyQt.QtCore import QUrl
     return QUrl.fromLocalFile(os.path.join(HELP_DIR, f"{page}.html")).toString()
+
+
+#: how a refusal's hint names the elevation field in QGIS (``{}``: a field), for the dialog
+#: and for ``processing.run`` / ``qgis_process``
+NAME_FIELD = "choose one as the elevation field (ELEVATION_FIELD={})"
+
+
+def number_text_fields(source) -> list:
+    """The names of the text fields of a Processing source (or vector layer) whose values in
+    its first features all read as numbers (:func:`~..core.contours.holds_numbers`, as many
+    features as the command line looks at): fields that can be chosen as the elevation field."""
+    from qgis.core import QgsFeatureRequest
+    from qgis.PyQt.QtCore import QVariant
+
+    from ..core.contours import NUMBER_TEXT_FEATURES, holds_numbers
+    fields = source.fields()
+    text = [i for i in range(fields.count()) if fields.at(i).type() == QVariant.String]
+    if not text:
+        return []
+    request = QgsFeatureRequest().setFlags(QgsFeatureRequest.NoGeometry).setSubsetOfAttributes(text)
+    request.setLimit(NUMBER_TEXT_FEATURES)
+    values: dict[int, list] = {i: [] for i in text}
+    for feature in source.getFeatures(request):         # (a sample, for a refusal's hint)
+        attributes = feature.attributes()
+        for i in text:
+            values[i].append(attributes[i])
+    return [fields.at(i).name() for i in text if holds_numbers(values[i])]
 
 
 def elevation_field(source, given: str | None, what: str = "contour lines") -> tuple:
@@ -66,12 +94,33 @@ def elevation_field(source, given: str | None, what: str = "contour lines") -> t
         return None, False, f"{name}: no usable {what} (0 features read)"
     has_z = QgsWkbTypes.hasZ(source.wkbType())
     try:
-        field, chosen = resolve_elevation_field(name, [f.name() for f in fields], numeric, given or None, has_z)
+        field, chosen = resolve_elevation_field(name, [f.name() for f in fields], numeric, given or None, has_z,
+                                                lambda: number_text_fields(source), NAME_FIELD)
     except InputError as exc:
         return None, False, str(exc)
     if field is None and not has_z:
-        return None, False, no_elevation(name, "the layer", numeric)
+        return None, False, no_elevation(name, "the layer", numeric, number_text_fields(source), NAME_FIELD)
     return field, chosen, None
+
+
+def crs_problem(source) -> str:
+    """The run's refusal of a layer without a CRS whose coordinates look like degrees (the
+    core's CRS plan, :func:`~..core.crs.plan_crs`, on the layer's extent), "" when there is
+    none: said before the run, once, instead of three times by ``qgis_process`` from the run."""
+    from ..core.crs import plan_crs
+    from ..core.model import InputError
+    from .common import crs_info
+    if crs_info(source.sourceCrs()) is not None:
+        return ""
+    extent = source.sourceExtent()
+    if extent.isNull():
+        return ""
+    corners = [[extent.xMinimum(), extent.yMinimum()], [extent.xMaximum(), extent.yMaximum()]]
+    try:
+        plan_crs(None, corners, source.sourceName() or "input", crs_hint="set the layer's CRS")
+    except InputError as exc:
+        return str(exc)
+    return ""
 
 
 class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
@@ -148,8 +197,8 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
         return source, field, chosen
 
     def input_problem(self, parameters, context, what: str = "contour lines") -> str:
-        """Why INPUT and ELEVATION_FIELD cannot give elevations ("" when they can), for
-        ``checkParameterValues``."""
+        """Why INPUT and ELEVATION_FIELD cannot give elevations, or INPUT's coordinates cannot
+        be placed (no CRS, degrees), "" when they can: for ``checkParameterValues``."""
         source = self.parameterAsSource(parameters, self.INPUT, context)
         if source is None:
             return ""
@@ -160,7 +209,7 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
             return f"{source.sourceName() or 'the input'}: holds only points, not contour lines"
         _, _, problem = elevation_field(source, self.parameterAsString(parameters, self.ELEVATION_FIELD, context),
                                         what)
-        return problem or ""
+        return problem or crs_problem(source)
 
     # -- checks before the run
 

@@ -3,7 +3,7 @@
 :class:`ElevationFieldWrapper` shows, as soon as a layer is chosen, the elevation field the
 run will use: the field chosen before, else the numeric field named like an elevation (the
 rule of :func:`~..core.contours.guess_elevation_field`, the same as at run time), or none when
-the geometry's Z gives the elevations. ``fid`` is never offered.
+the geometry's Z gives the elevations. ``fid`` is never offered; text fields holding numbers are.
 
 :class:`AreaWrapper` shows beside an area the unit it is in, the unit of the layer's CRS squared
 (m², ft²; :func:`~.common.coordinates_unit`), as QGIS shows a distance's unit.
@@ -29,6 +29,18 @@ def numeric_fields(layer) -> QgsFields:
     for field in layer.fields():
         if field.isNumeric() and field.name().casefold() != "fid":
             out.append(field)
+    return out
+
+
+def elevation_fields(layer) -> QgsFields:
+    """The fields offered as the elevation field: the numeric ones (:func:`numeric_fields`),
+    then the text fields holding numbers (:func:`~.base.number_text_fields`), which a run
+    reads as numbers too."""
+    from .base import number_text_fields
+    out = numeric_fields(layer)
+    fields = layer.fields()
+    for name in number_text_fields(layer):
+        out.append(fields.at(fields.lookupField(name)))
     return out
 
 
@@ -102,7 +114,7 @@ class ElevationFieldWrapper(WidgetWrapper):
         if layer.id() == self._layer_id:
             return
         chosen = self.widget.currentField()
-        self.widget.setFields(numeric_fields(layer))
+        self.widget.setFields(elevation_fields(layer))
         # a field the user chose that the new layer has stays; else the one the run would take
         if not chosen or layer.fields().lookupField(chosen) < 0:
             chosen = field_to_use(layer)

@@ -29,6 +29,14 @@ Z_TOL = 1e-6
 #: ``gdal_contour`` writes ``ELEV``
 ELEVATION_NAMES = ("elev", "elevation", "height", "hoehe", "höhe", "z", "contour", "level")
 
+#: how the command line (and the Python API, which reads files as it does) names the elevation
+#: field in a refusal's hint; ``{}`` is a field's name
+NAME_FIELD = "name one: --elevation-field {}"
+
+#: a text field holds numbers (the hint of a refusal) when its values in this many features
+#: all read as numbers (:func:`holds_numbers`)
+NUMBER_TEXT_FEATURES = 1000
+
 
 def guess_elevation_field(field_names_numeric: list[str]) -> str | None:
     """The numeric field to take the elevation from when none is given and there is no Z.
@@ -55,7 +63,8 @@ def guess_elevation_field(field_names_numeric: list[str]) -> str | None:
     return None
 
 
-def resolve_elevation_field(source: str, fields, numeric, given: str | None, has_z: bool) -> tuple:
+def resolve_elevation_field(source: str, fields, numeric, given: str | None, has_z: bool,
+                            number_text=(), name_field: str = NAME_FIELD) -> tuple:
     """The field each feature's elevation comes from, by the one rule of both doors.
 
     Parameters
@@ -64,6 +73,8 @@ def resolve_elevation_field(source: str, fields, numeric, given: str | None, has
     fields : names of all its fields; numeric : those of its numeric fields
     given : the field the user gave ('' or None: none)
     has_z : the layer's geometries have Z
+    number_text, name_field : the text fields holding numbers and how this door names a field,
+        for a refusal (:func:`numeric_fields_hint`)
 
     Returns
     -------
@@ -82,22 +93,51 @@ def resolve_elevation_field(source: str, fields, numeric, given: str | None, has
         folded = [f for f in fields if str(f).casefold() == given.casefold()]
         if len(folded) == 1:
             return folded[0], False
-        raise InputError(f"{source}: no field {given!r}{numeric_fields_hint(numeric)}")
+        raise InputError(f"{source}: no field {given!r}{numeric_fields_hint(numeric, number_text, name_field)}")
     if has_z:
         return None, False
     guess = guess_elevation_field(list(numeric))
     return guess, guess is not None
 
 
-def numeric_fields_hint(numeric) -> str:
-    """`` (numeric fields: a, b)``, or that there is none, for a message about fields."""
+def holds_numbers(values) -> bool:
+    """Do these values of a text field (NULLs as None) all read as finite numbers, and is there
+    at least one? The values :func:`as_elevation` would take from the field."""
+    seen = False
+    for value in values:                # (a sample of one field's values, for a refusal's hint)
+        if value is None or (hasattr(value, "isNull") and value.isNull()):
+            continue
+        try:
+            number = float(str(value).strip())
+        except ValueError:
+            return False
+        if not math.isfinite(number):
+            return False
+        seen = True
+    return seen
+
+
+def numeric_fields_hint(numeric, number_text=(), name_field: str = NAME_FIELD) -> str:
+    """`` (numeric fields: a, b)``, or that there is none, for a message about fields; then the
+    text fields holding numbers, which can be named as the elevation field, and how this door
+    names one (``name_field``, ``{}`` the field).
+
+    ``number_text`` : the names of the text fields whose values all read as numbers, or a
+    callable giving them (called here only: reading values costs a pass over the features).
+    """
     numeric = [str(f) for f in numeric]
-    return f" (numeric fields: {', '.join(numeric)})" if numeric else " (it has no numeric field)"
+    words = f"numeric fields: {', '.join(numeric)}" if numeric else "it has no numeric field"
+    text = [str(f) for f in (number_text() if callable(number_text) else number_text)]
+    if text:
+        first = guess_elevation_field(text) or text[0]
+        words += f"; text fields holding numbers: {', '.join(text)}; {name_field.format(first)}"
+    return f" ({words})"
 
 
-def no_elevation(source: str, what: str, numeric) -> str:
+def no_elevation(source: str, what: str, numeric, number_text=(), name_field: str = NAME_FIELD) -> str:
     """The refusal of features without Z when no elevation field was given or found."""
-    return f"{source}: {what} has no Z values and no elevation field was chosen{numeric_fields_hint(numeric)}"
+    return (f"{source}: {what} has no Z values and no elevation field was chosen"
+            f"{numeric_fields_hint(numeric, number_text, name_field)}")
 
 
 def as_number(value, what: str, strict: bool | None = True) -> float | None:
@@ -164,15 +204,19 @@ class PartCollector:
     field : str or None, the elevation field (None: the geometry's Z)
     numeric : names of the layer's numeric fields, named when a feature has no Z
     field_chosen : bool, the door chose ``field`` by its name (:func:`guess_elevation_field`)
+    number_text : the text fields holding numbers, or a callable giving them, named with
+        ``numeric`` (:func:`numeric_fields_hint`); name_field : how the door names a field there
     """
 
     def __init__(self, source: str, mode: str = "lines", field: str | None = None, numeric=(),
-                 field_chosen: bool = False):
+                 field_chosen: bool = False, number_text=(), name_field: str = NAME_FIELD):
         self.source = source
         self.field_chosen = field_chosen
         self.mode = mode
         self.field = field
         self.numeric = tuple(numeric)
+        self.number_text = number_text
+        self.name_field = name_field
         self.skipped: Counter[str] = Counter()
         self.features = 0
         #: further lines for the report (reader warnings), added by the door
@@ -232,7 +276,8 @@ class PartCollector:
                 raise InputError(f"{src}: feature {fid} has non-finite coordinates")
             if self.field is None:
                 if arr.shape[1] < 3:
-                    raise InputError(no_elevation(src, f"feature {fid}", self.numeric))
+                    raise InputError(no_elevation(src, f"feature {fid}", self.numeric, self.number_text,
+                                                  self.name_field))
                 z = arr[:, 2]
                 if not np.isfinite(z).all():
                     raise InputError(f"{src}: feature {fid} has non-finite Z")

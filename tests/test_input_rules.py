@@ -1,8 +1,13 @@
 """Input rules shared by both doors (core/contours.py): what is taken, skipped or refused."""
+import os
+
 import numpy as np
 import pytest
+import pyogrio.raw
 
 from terrain_skeleton.core.contours import guess_elevation_field
+
+from collect import assert_same_files
 
 
 @pytest.mark.parametrize("fields, expected", [
@@ -55,6 +60,38 @@ def test_cli_chooses_the_elevation_field_by_its_name(tmp_path, capsys):
     code = main([src, "-o", str(tmp_path / "p.gpkg")])
     err = capsys.readouterr().err
     assert code == 2 and "height_m" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("driver, name", [("GPKG", "t.gpkg"), ("ESRI Shapefile", "t.shp"),
+                                          ("GeoJSON", "t.geojson")])
+def test_a_text_field_holding_numbers_is_named_and_reads_when_given(tmp_path, capsys, driver, name):
+    """The only elevations are text ("120"): the refusal names that text field and how to give
+    it (not only "no numeric field"); given, it reads as the same numbers as a real field."""
+    from terrain_skeleton.core.cli.skeleton import main
+    shapes = [({"type": "LineString", "coordinates": _ring(500000, 5000000, r)}, z)
+              for r, z in [(300, 100.0), (200, 110.0), (100, 120.5)]]
+    rows = [(g, {"name": f"ring {i}", "elev": f"{z:g}"}) for i, (g, z) in enumerate(shapes)]
+    src = _write(tmp_path / name, rows, {"name": "str", "elev": "str"}, driver=driver)
+    code = main([src, "-o", str(tmp_path / "o.gpkg")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.strip().endswith("has no Z values and no elevation field was chosen (it has no numeric field; "
+                                "text fields holding numbers: elev; name one: --elevation-field elev)"), err
+    code = main([src, "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "hoehe"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.strip().endswith("no field 'hoehe' (it has no numeric field; text fields holding "
+                                              "numbers: elev; name one: --elevation-field elev)"), err
+    code = main([src, "-o", str(tmp_path / "o.gpkg"), "--elevation-field", "elev", "--no-structure-lines"])
+    err = capsys.readouterr().err
+    assert code == 0 and "on 3 levels" in err, err
+    real = _write(tmp_path / ("real" + os.path.splitext(name)[1]),
+                  [(g, {"name": "", "elev": z}) for g, z in shapes], {"name": "str", "elev": "float"}, driver=driver)
+    assert main([real, "-o", str(tmp_path / "r.gpkg"), "--elevation-field", "elev", "--no-structure-lines"]) == 0
+    capsys.readouterr()
+    assert_same_files(str(tmp_path / "o.gpkg"), str(tmp_path / "r.gpkg"))
+    _, _, _, (elevation,) = pyogrio.raw.read(str(tmp_path / "o.gpkg"), layer="crust", columns=["elevation"],
+                                             read_geometry=False)
+    assert sorted(elevation) == [100.0, 110.0, 120.5]
 
 
 # --------------------------------------------------------------------------------------------

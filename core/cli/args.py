@@ -45,8 +45,8 @@ def add_input_arguments(p: argparse.ArgumentParser, output: str, output_help: st
                    help="CRS of the input's coordinates (EPSG:32633, WKT, PROJ), for a file without one "
                         "(replaces the file's own)")
     p.add_argument("--elevation-field", metavar="FIELD",
-                   help="numeric field with the elevation (default: the geometry's Z, else a field named like an "
-                        "elevation)")
+                   help="field with the elevation, numeric or text holding numbers (default: the geometry's Z, "
+                        "else a numeric field named like an elevation)")
 
 
 def add_scale_arguments(p: argparse.ArgumentParser) -> None:

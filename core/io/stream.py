@@ -56,6 +56,7 @@ from .vector import (
     NotStreamable,
     collect_features,
     is_xyz,
+    number_text_of,
     numeric_fields,
     open_fiona,
     open_layer,
@@ -274,7 +275,8 @@ class StreamSource:
         self = cls.__new__(cls)
         self._path, self._info, self._mode = path, info, "lines"
         self._transform = None
-        collect = PartCollector(path, "lines", info.field, numeric_fields(info.fields), field_chosen=info.chosen)
+        collect = PartCollector(path, "lines", info.field, numeric_fields(info.fields), field_chosen=info.chosen,
+                                number_text=number_text_of(info))
         # geographic input: the rules pass keeps only ids, counts and the longitudes the CRS
         # plan needs; the parts are then read again, reprojected, for the rest
         degrees = DegreeSummary() if geographic else None

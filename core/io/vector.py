@@ -8,12 +8,13 @@ feature.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from typing import Any, Callable
 
 import numpy as np
 
-from ..contours import PartCollector, as_elevation, resolve_elevation_field
+from ..contours import NUMBER_TEXT_FEATURES, PartCollector, as_elevation, holds_numbers, resolve_elevation_field
 from ..model import InputError
 from . import wkb
 from .crs import finish_read
@@ -93,6 +94,32 @@ def geometry_dict(g):
 def numeric_fields(fields: dict) -> list:
     """The numeric fields of a fiona schema's properties."""
     return [f for f, t in fields.items() if str(t).split(":")[0] in ("int", "float", "int32", "int64")]
+
+
+def number_text_fields(name: str, layer: str, fields: dict) -> list:
+    """The text fields of ``layer`` (opened by the GDAL name ``name``; ``fields`` its fiona
+    schema's properties) whose values in its first :data:`NUMBER_TEXT_FEATURES` features all
+    read as numbers (:func:`~..contours.holds_numbers`): fields a user can name as the
+    elevation field. Empty when they cannot be read (the hint is then left out)."""
+    text = [f for f, t in fields.items() if str(t).split(":")[0] == "str"]
+    if not text:
+        return []
+    import warnings
+    try:
+        import pyogrio.raw
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            meta, _, _, values = pyogrio.raw.read(name, layer=layer, columns=text, read_geometry=False,
+                                                  max_features=NUMBER_TEXT_FEATURES)
+    except Exception:
+        return []
+    held = {str(f) for f, col in zip(meta["fields"], values) if holds_numbers(col.tolist())}
+    return [f for f in text if f in held]
+
+
+def number_text_of(info: LayerInfo):
+    """:func:`number_text_fields` of the layer of ``info``, as the callable a refusal calls."""
+    return functools.partial(number_text_fields, info.name, info.layer, info.fields)
 
 
 
@@ -185,7 +212,8 @@ def open_layer(path, name, layer, elevation_field) -> LayerInfo:
                              "fix or remove its .cpg (a shapefile's code page file)") from None
         geometry = str(src.schema.get("geometry", ""))
         field, chosen = resolve_elevation_field(path, list(fields), numeric_fields(fields), elevation_field,
-                                                geometry.startswith("3D"))
+                                                geometry.startswith("3D"),
+                                                functools.partial(number_text_fields, name, layer, fields))
         crs_wkt = src.crs_wkt if src.crs_wkt else None
         driver = str(src.driver)
     if field is not None and driver in SQLITE_DRIVERS:
@@ -211,11 +239,13 @@ def _read_vector_named(path, name, layer, elevation_field, mode, crs):
     if any(str(t).startswith("json") for t in fields.values()):
         # a GeoJSON property holding numbers in some features and text in others is typed JSON,
         # and fiona stops on its text values: pyogrio reads only the elevation field, as text
-        collect = PartCollector(path, mode, field, numeric_fields(fields), field_chosen=chosen)
+        collect = PartCollector(path, mode, field, numeric_fields(fields), field_chosen=chosen,
+                                number_text=number_text_of(info))
         _read_with_pyogrio(path, name, layer, field, mode, collect)
         return finish_read(collect, crs_wkt, crs)
     with open_fiona(path, info) as src:
-        collect = PartCollector(path, mode, field, numeric_fields(fields), field_chosen=chosen)
+        collect = PartCollector(path, mode, field, numeric_fields(fields), field_chosen=chosen,
+                                number_text=number_text_of(info))
         collect_features(path, src, field, mode, collect)
     return finish_read(collect, crs_wkt, crs)
 

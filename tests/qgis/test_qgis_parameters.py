@@ -249,6 +249,32 @@ def test_check_parameter_values_before_any_output(qgis_app, tmp_path):
     assert ok, msg
 
 
+def test_a_text_field_holding_numbers_is_named_before_the_run(qgis_app, tmp_path):
+    """The only elevations are text ("120"): the refusal before the run names that field and
+    how to choose it; chosen, the run reads it as numbers (the levels of the text)."""
+    alg = QgsApplication.processingRegistry().createAlgorithmById("terrainskeleton:skeleton3d")
+    context = QgsProcessingContext()
+    x, y = 500000, 5000000
+
+    def diamond(r):
+        return f"LINESTRING({x - r} {y}, {x} {y + r}, {x + r} {y}, {x} {y - r}, {x - r} {y})"
+    rings = [(diamond(r), [f"ring {i}", z]) for i, (r, z) in enumerate([(300, "100"), (200, "110"), (100, "120.5")])]
+    lyr = memory_layer("LineString?crs=EPSG:32634&field=name:string&field=elev:string", rings)
+    outs = {"SKELETON": str(tmp_path / "s.gpkg"), "PRUNED": "TEMPORARY_OUTPUT", "ARCS": "TEMPORARY_OUTPUT"}
+    ok, msg = alg.checkParameterValues({"INPUT": lyr, **outs}, context)
+    assert not ok and msg.endswith("the layer has no Z values and no elevation field was chosen (it has no numeric "
+                                   "field; text fields holding numbers: elev; choose one as the elevation field "
+                                   "(ELEVATION_FIELD=elev))"), msg
+    assert not os.path.exists(outs["SKELETON"])
+    ok, msg = alg.checkParameterValues({"INPUT": lyr, "ELEVATION_FIELD": "elev", **outs}, context)
+    assert ok, msg
+    fb = Logging()
+    run_alg("terrainskeleton:skeleton3d", {"INPUT": lyr, "ELEVATION_FIELD": "elev", "VALLEYS": None,
+                                           "RIDGES": None, **outs}, fb)
+    skeleton = QgsVectorLayer(outs["SKELETON"], "s", "ogr")
+    assert sorted({f["elevation"] for f in skeleton.getFeatures()}) == [100.0, 110.0, 120.5]
+
+
 def test_elevation_field_chosen_by_name_and_said(qgis_app):
     """With no field and no Z the demo's numeric field named elev is used, the log says so, and
     the result equals the run with the field given."""

@@ -86,6 +86,47 @@ def test_qgis_process_says_a_refused_input_once(qgis_process_env, tmp_path, alg_
     assert not (tmp_path / value).exists()
 
 
+def demo_in_degrees_without_crs(tmp_path):
+    """The demo contours in longitude/latitude, in a shapefile without a .prj (no CRS)."""
+    import fiona
+    import numpy as np
+    import pyogrio.raw
+    import shapely
+    from pyproj import Transformer
+    _, _, geoms, (elev,) = pyogrio.raw.read(DEMO, columns=["elev"])
+    to_degrees = Transformer.from_crs("EPSG:32634", "EPSG:4326", always_xy=True)
+    path = str(tmp_path / "degrees.shp")
+    schema = {"geometry": "LineString", "properties": {"elev": "float"}}
+    with fiona.open(path, "w", driver="ESRI Shapefile", schema=schema) as dst:
+        for g, z in zip(shapely.from_wkb(geoms), elev):
+            for part in shapely.get_parts(g):
+                xy = shapely.get_coordinates(part)
+                lon, lat = to_degrees.transform(xy[:, 0], xy[:, 1])
+                dst.write({"geometry": {"type": "LineString", "coordinates": list(zip(lon, lat))},
+                           "properties": {"elev": float(z)}})
+    assert not (tmp_path / "degrees.prj").exists() and np.all(np.abs(lon) < 180)
+    return path
+
+
+@pytest.mark.parametrize("alg_id, out", [("skeleton3d", "SKELETON=o.gpkg"), ("liopenshaw", "OUTPUT=o.gpkg"),
+                                        ("contourdem", "OUTPUT=o.tif")])
+def test_qgis_process_refuses_crs_less_degrees_once(qgis_process_env, tmp_path, alg_id, out):
+    """A layer without a CRS whose coordinates are degrees: refused before the run, in one line
+    printed once (the run's own refusal was printed three times), nothing written."""
+    src = demo_in_degrees_without_crs(tmp_path)
+    name, value = out.split("=")
+    cmd = [QGIS_PROCESS, "run", f"terrainskeleton:{alg_id}", "--", f"INPUT={src}", "ELEVATION_FIELD=elev",
+           f"{name}={tmp_path / value}"]
+    p = subprocess.run(cmd, env=qgis_process_env, capture_output=True, text=True, timeout=300)
+    text = p.stdout + p.stderr
+    assert p.returncode != 0 and "Traceback" not in text, text
+    said = [line for line in text.splitlines() if "look like degrees" in line]
+    assert len(said) == 1, text
+    assert said[0].rstrip().endswith("set the layer's CRS (EPSG:4326 for longitude/latitude)"), said
+    assert "checking parameter values" in text
+    assert not (tmp_path / value).exists()
+
+
 def test_qgis_process_domain_without_polygons_is_refused_once(qgis_process_env, tmp_path):
     """A DOMAIN layer of lines: refused while the parameters are checked, named once, nothing
     written (for the skeleton and the DEM alike)."""
