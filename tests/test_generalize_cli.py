@@ -34,7 +34,7 @@ def test_demo_generalized_with_fields_and_crs(tmp_path, capsys):
     out = tmp_path / "g.gpkg"
     code, err = run_cli([DEMO, "-o", str(out), "--target-scale", "100000"], capsys)
     assert code == 0, err
-    assert "SVO = 54 m" in err and "topology safety:" in err
+    assert "SVO = 54 m" in err and "circle radius 54 m" in err and "topology safety:" in err
     crs, fields, gtype, feats = read(out)
     with fiona.open(DEMO) as src:
         src_feats = list(src)
@@ -82,7 +82,26 @@ def test_no_topology_and_raster_and_svo(tmp_path, capsys):
     out = tmp_path / "g.gpkg"
     code, err = run_cli([DEMO, "-o", str(out), "--no-topology", "--method", "raster", "--svo", "30"], capsys)
     assert code == 0, err
-    assert "topology safety off" in err and "SVO 30 ground units (given)" in err
+    # the SVO given is said in the CRS's unit, as the skeleton's threshold is
+    assert "topology safety off" in err and "SVO 30 m (given)" in err and "ground units" not in err
+
+
+def test_the_svo_is_said_in_the_crs_unit(tmp_path, capsys):
+    """In a CRS in US survey feet the SVO is said in US ft: given, or from the scales
+    (54 m = 54 * 3937 / 1200 = 177.165 US ft)."""
+    import numpy as np
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    src = str(tmp_path / "feet.gpkg")
+    schema = {"geometry": "LineString", "properties": {"elev": "float"}}
+    with fiona.open(src, "w", driver="GPKG", schema=schema, crs="EPSG:2236") as dst:
+        for r, z in ((3000.0, 100.0), (2000.0, 110.0), (1000.0, 120.0)):
+            ring = np.column_stack([656166.0 + r * np.cos(t), 2.5e6 + 0.6 * r * np.sin(t)])
+            coords = [tuple(p) for p in np.vstack([ring, ring[:1]])]
+            dst.write({"geometry": {"type": "LineString", "coordinates": coords}, "properties": {"elev": z}})
+    code, err = run_cli([src, "-o", str(tmp_path / "a.gpkg"), "--svo", "30"], capsys)
+    assert code == 0 and "SVO 30 US ft (given)" in err and "circle radius 30 US ft" in err, err
+    code, err = run_cli([src, "-o", str(tmp_path / "b.gpkg"), "--target-scale", "100000"], capsys)
+    assert code == 0 and "SVO = 54 m" in err and "circle radius 177.165 US ft" in err, err
 
 
 def test_elevation_from_z_gives_3d_lines(tmp_path, capsys):

@@ -66,13 +66,17 @@ class GeneralizeParams:
         return self.svo_metres / self.metres_per_unit
 
 
-def svo_line(params: GeneralizeParams) -> str:
-    """The SVO of ``params`` in words, for the report."""
+def svo_line(params: GeneralizeParams, unit: str | None = None) -> str:
+    """The SVO of ``params`` in words, for the report: the radius (or cell) in the coordinates'
+    ``unit`` (its symbol, :attr:`~..report.ReadReport.unit`; ground units where it is not
+    known), as the skeleton's threshold is said (:func:`~..report.threshold_line`)."""
     what = "circle radius" if params.method == "vector" else "grid cell"
+    where = unit or "ground units"
     if params.svo is not None:
-        return f"SVO {params.radius:g} ground units (given): Li-Openshaw {params.method} mode, {what} {params.radius:g}"
+        return (f"SVO {params.radius:g} {where} (given): Li-Openshaw {params.method} mode, "
+                f"{what} {params.radius:g} {where}")
     return (f"SVO = {params.svo_metres:g} m (1:{params.source_scale:g} -> 1:{params.target_scale:g}, "
-            f"{params.svo_mm:g} mm): Li-Openshaw {params.method} mode, {what} {params.radius:g} ground units")
+            f"{params.svo_mm:g} mm): Li-Openshaw {params.method} mode, {what} {params.radius:g} {where}")
 
 
 @dataclass(frozen=True)

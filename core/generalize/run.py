@@ -130,7 +130,7 @@ def run_generalize(source, params: GeneralizeParams, output, *, layer: str | Non
         raise TypeError(f"run_generalize reads a file or Contours, not {type(source).__name__}")
     params = dataclasses.replace(params, metres_per_unit=contours.metres_per_unit)
     levels = ContoursSource(contours, mode="lines")
-    for line in levels.report.lines() + [svo_line(params)]:
+    for line in levels.report.lines() + [svo_line(params, levels.report.unit)]:
         say(line)
     tol = tolerance(levels)
     geometry = contour_geometry(contours)
