@@ -5,7 +5,7 @@ import numpy as np
 import shapely
 
 from terrain_skeleton.core.structure import StructureLines
-from terrain_skeleton.core.structure.flowon import flow_on, gap_ends
+from terrain_skeleton.core.structure.flowon import flow_on, gap_ends, ridges_flow_on, root_ends
 from terrain_skeleton.core.structure.separate import separate
 
 
@@ -121,3 +121,56 @@ def test_the_part_flows_into_a_valley_that_begins_nearest():
     assert f[k] == [[0, 4, 100.0], [0, 2, 99.0], [1, 2.5, 98.9]]
     assert out.to_line[k] == f.index(v3) and len(out) == len(v)
     no_crossings(out, r)
+
+
+# the same on the terrain turned upside down: ridges written up, heights 200 - z; R0 is cut by
+# a valley along y = 0 that carries more area, its part below the gap ends at (0, 2)
+R0 = [[0, 4, 100.0], [0, 2, 101.0], [0, -2, 102.0], [0, -4, 103.0]]
+R1 = [[3, 3, 100.8], [3, 1, 101.5], [3, -1, 102.0], [3, -3, 102.5]]
+VALLEY = [(-2, 0, 99.0), (1, 0, 98.0)]
+
+
+def ridge_cut(ridges):
+    valleys = lines_of([VALLEY])
+    valleys = StructureLines(valleys.coords, valleys.offsets, valleys.to_line, valleys.order, np.array([10.0]),
+                             valleys.on_contour)
+    ends = root_ends(ridges)
+    v, r = separate(valleys, ridges)
+    return v, r, ends
+
+
+def test_the_ridge_part_below_the_gap_climbs_to_the_nearest_higher_ridge_it_reaches():
+    v, r, ends = ridge_cut(lines_of([R0, R1]))
+    assert [[0, 4, 100.0], [0, 2, 101.0]] in features(r)
+    out = ridges_flow_on(r, v, ends, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)
+    f = features(out)
+    k = next(i for i, g in enumerate(f) if g[0][:2] == [0, 4])
+    # one step on to R1's (3, 1), higher than (0, 2): R1 split there, R0's part into its piece above
+    assert f[k] == [[0, 4, 100.0], [0, 2, 101.0], [3, 1, 101.5]]
+    above = next(i for i, g in enumerate(f) if g[0][:2] == [3, 1])
+    below = next(i for i, g in enumerate(f) if g[0][:2] == [3, 3])
+    assert f[above] == [R1[1], R1[2], R1[3]] and f[below] == [R1[0], R1[1]]
+    assert out.to_line[k] == above and out.to_line[below] == above and out.to_line[above] == -1
+    assert len(out) == len(r) + 1
+    no_crossings(v, out)
+    for g in f:                                        # Z rises along every ridge
+        assert np.all(np.diff(np.asarray(g)[:, 2]) >= 0)
+    # nothing higher in reach: R1 lowered below the end, or only beyond the reach
+    low = [(x, y, z - 2.0) for x, y, z in R1]
+    v, r, ends = ridge_cut(lines_of([R0, low]))
+    assert features(ridges_flow_on(r, v, ends, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)) == features(r)
+    v, r, ends = ridge_cut(lines_of([R0, R1]))
+    assert features(ridges_flow_on(r, v, ends, np.zeros((0, 2)), np.zeros((0, 2)), reach=3.0)) == features(r)
+
+
+def test_a_spill_flowing_down_is_left_as_it_is():
+    # R2 rises to R0's top (0, -4) and flows into R0 there: R0 is then a summit's spill, its
+    # flow running down from (0, -4) to (0, 4), where it leaves; cut, its part holding (0, 4)
+    # still ends there and the part above the gap (its end at its first vertex) is not flowed on
+    r2 = [[-1, -5, 102.5], [0, -4, 103.0]]
+    ridges = lines_of([R0, R1, r2])
+    ridges = StructureLines(ridges.coords, ridges.offsets, np.array([-1, -1, 0]), ridges.order, ridges.area,
+                            ridges.on_contour)
+    assert root_ends(ridges)[:2].tolist() == [[0, 4], [3, -3]]
+    v, r, ends = ridge_cut(ridges)
+    assert features(ridges_flow_on(r, v, ends, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)) == features(r)

@@ -10,7 +10,8 @@ with interpolated heights), :mod:`.flow` drains each node to its steepest lower 
 :mod:`.network` accumulates areas and cuts the network into lines with Strahler orders,
 :mod:`.plains` keeps lines off the flats where the contours show nothing, :mod:`.separate`
 cuts the lines where two of them meet inside both, :mod:`.flowon` lets a valley's part above
-such a cut flow on to the nearest valley below it reaches, :mod:`.builder` streams the levels through
+such a cut flow on to the nearest valley below it reaches (a ridge's part below one, to the
+nearest ridge above), :mod:`.builder` streams the levels through
 them (the skeleton run,
 :func:`~..skeleton.run.run_skeleton`, feeds it each level), :mod:`.process` runs it in a
 process of its own.

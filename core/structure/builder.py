@@ -24,7 +24,7 @@ from .band import LevelIndex, band_vertices, strip_width
 from .crossings import band_crossings, border_distance
 from .depressions import spill
 from .flow import segment_grid, steepest_lower
-from .flowon import flow_on
+from .flowon import flow_on, ridges_flow_on, root_ends
 from .heads import head_area
 from .lines import StructureLines
 from .network import Lines, accumulate, filled_heights, network_lines, next_piece, strahler
@@ -41,8 +41,9 @@ MIN_AREA_SPACINGS = 8.0
 EDGE_SPACINGS = 0.5
 #: chains ending this many contour spacings from the data's border or nearer leave the data there
 OUTLET_SPACINGS = 2.0
-#: a valley's part above a gap flows on to a valley below no farther than this many contour
-#: spacings (:func:`~.flowon.flow_on`; the side of the default ``min_area``'s square)
+#: a valley's part above a gap flows on to a valley below (a ridge's part below a gap to a
+#: ridge above) no farther than this many contour spacings (:func:`~.flowon.flow_on`; the
+#: side of the default ``min_area``'s square)
 FLOW_ON_SPACINGS = MIN_AREA_SPACINGS
 
 
@@ -154,9 +155,13 @@ class StructureBuilder:
         ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing), spacing,
                         lambda f: report(share + (0.9 - share) * f))[0]
         outlets = valleys.coords[valleys.offsets[1:][valleys.to_line < 0] - 1, :2]
+        tops = root_ends(ridges)
         valleys, ridges = separate(valleys, ridges)
-        # the parts above a valley's gap flow on to the nearest valley below they reach
+        # the parts above a valley's gap flow on to the nearest valley below they reach, then
+        # the parts below a ridge's gap to the nearest ridge above (the valleys' steps on
+        # obstacles to them)
         valleys = flow_on(valleys, ridges, outlets, contour_a, contour_b, FLOW_ON_SPACINGS * spacing)
+        ridges = ridges_flow_on(ridges, valleys, tops, contour_a, contour_b, FLOW_ON_SPACINGS * spacing)
         del contour_a, contour_b
         # orders over the lines as written (:func:`monotone_pieces`, :func:`separate`): a line
         # that begins at a pass or after a gap is a head there

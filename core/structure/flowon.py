@@ -6,7 +6,9 @@ network falls apart into more pieces than the terrain has. :func:`flow_on` lets 
 part flow on by one straight step to the nearest vertex of another valley below its end
 that it reaches without crossing or touching a contour or another structure line: it joins
 that valley there, a confluence, and the valley is split at the point, its part above
-flowing into its part below as before. Ridges are left as they are.
+flowing into its part below as before. :func:`ridges_flow_on` does the same for the ridges on
+the terrain turned upside down: a ridge's part below a gap climbs on by one straight step to
+the nearest higher vertex of another ridge it reaches.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import numpy as np
 
 from ..geometry import ON_LINE, crosses_segments, segments_meet
 from .lines import StructureLines
-from .separate import drop_steps, near_pairs, steps_of
+from .separate import drop_steps, flow_ends, near_pairs, steps_of
 
 #: the nearest vertices of other valleys tried for each gap end, per round
 CANDIDATES = 16
@@ -37,8 +39,51 @@ def gap_ends(valleys: StructureLines, outlets: np.ndarray) -> np.ndarray:
     return roots[~np.isin(end[:, 0] + 1j * end[:, 1], known)]
 
 
+def root_ends(lines: StructureLines) -> np.ndarray:
+    """(m, 2) the points where the flow leaves the features that flow into nothing
+    (``to_line`` -1): the last vertex of one that flows the way it is written, else its first
+    (:func:`~.separate.flow_ends`; a ridge rising to a summit, a summit's spill down to the
+    border, written up from it)."""
+    roots = np.flatnonzero(lines.to_line < 0)
+    if len(roots) == 0:
+        return np.zeros((0, 2))
+    written = flow_ends(lines.coords, lines.offsets, lines.to_line)[2][roots]
+    at = np.where(written, lines.offsets[roots + 1] - 1, lines.offsets[roots])
+    return lines.coords[at, :2]
+
+
+def ridges_flow_on(ridges: StructureLines, valleys: StructureLines, ends: np.ndarray,
+                   contour_a: np.ndarray, contour_b: np.ndarray, reach: float) -> StructureLines:
+    """``ridges`` with each part that the flow on the turned terrain leaves at a gap flowing
+    on: :func:`flow_on` with heights negated and the valleys as the other network. A part
+    below a gap (a ridge is written up toward its summit) climbs by a straight step to the
+    nearest inside vertex of another ridge higher than its end, no farther than ``reach``,
+    crossing and touching no contour segment, valley, ridge or other such step; it flows into
+    that ridge's part above the vertex, and Z stays monotone (rising along every ridge).
+    ``ends``: :func:`root_ends` of the ridges before the cuts. Only parts that flow the way
+    they are written, up to their last vertex, and do not begin at one of ``ends`` flow on
+    (:func:`~.separate.flow_ends`: a summit's spill, written up from its saddle, flows down,
+    and its part above a gap ends at its first vertex; a part holding the end a spill ran down
+    to flows there still), and only into ridges that flow the way they are written."""
+    def turned(lines):
+        c = lines.coords.copy()
+        c[:, 2] = -c[:, 2]
+        return StructureLines(c, lines.offsets, lines.to_line, lines.order, lines.area, lines.on_contour)
+    if len(ridges) == 0:
+        return ridges
+    flowing = flow_ends(ridges.coords, ridges.offsets, ridges.to_line)[2]
+    if len(ends):
+        start = ridges.coords[ridges.offsets[:-1], :2]
+        known = np.asarray(ends, dtype=float)
+        begins_at_end = np.isin(start[:, 0] + 1j * start[:, 1], known[:, 0] + 1j * known[:, 1])
+        roots = ridges.to_line < 0
+        flowing = flowing & ~(roots & begins_at_end)
+    return turned(flow_on(turned(ridges), valleys, ends, contour_a, contour_b, reach, flowing))
+
+
 def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray,
-            contour_a: np.ndarray, contour_b: np.ndarray, reach: float) -> StructureLines:
+            contour_a: np.ndarray, contour_b: np.ndarray, reach: float,
+            flowing: np.ndarray | None = None) -> StructureLines:
     """``valleys`` with each part that ends at a gap (:func:`gap_ends`) flowing on by a
     straight step to the nearest inside vertex of another valley lower than its end, no
     farther than ``reach``, that the step reaches crossing no contour segment
@@ -49,10 +94,14 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     monotone (the vertex is lower than the end) and ``to_line`` a tree (nothing lower than
     a valley's end is upstream of it). Steps are chosen nearest first, in :data:`ROUNDS`
     rounds of the :data:`CANDIDATES` nearest vertices each; of two chosen steps that meet,
-    the longer waits for the next round (where the shorter is an obstacle)."""
+    the longer waits for the next round (where the shorter is an obstacle). ``flowing``
+    (n,) bool: the features that flow the way they are written (None: all), the only ones
+    that flow on or are flowed into."""
     from scipy.spatial import cKDTree
     roots = gap_ends(valleys, outlets)
     c, off = valleys.coords, valleys.offsets
+    if flowing is not None:
+        roots = roots[flowing[roots]]
     if len(roots) == 0 or len(c) == 0:
         return valleys
     # the obstacles: every step of the valleys and the ridges, and the contour segments
@@ -68,6 +117,8 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     on_ridge = _touching(c[first], np.searchsorted(off, first, side="right") - 1, ridges.coords[sr, :2],
                          ridges.coords[sr + 1, :2], np.full(len(sr), -1, dtype=np.int64), off)
     last[first[on_ridge]] = True
+    if flowing is not None:
+        last |= ~np.repeat(flowing, np.diff(off))
     cand = np.flatnonzero(~last)
     if len(cand) == 0:
         return valleys
