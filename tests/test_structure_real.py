@@ -134,3 +134,30 @@ def test_network_fields_consistent(run):
         assert np.allclose(f["z_top"], [f_[:, 2].max() for f_ in lines])
         assert np.allclose(f["z_bottom"], [f_[:, 2].min() for f_ in lines])
         assert (f["levels"] >= 0).all() and (f["area"] > 0).all()
+
+
+def test_ridges_below_a_gap_climb_on(baranja_2m, tmp_path, monkeypatch):
+    """On the dense contours, where valleys cut ridges, parts below a ridge's gap climb on to
+    a higher ridge (:func:`~terrain_skeleton.core.structure.flowon.ridges_flow_on`): fewer
+    ridges flow into nothing than in the same run without that step, and the valleys are the
+    same."""
+    import os
+
+    from terrain_skeleton.core.cli.skeleton import main
+    from terrain_skeleton.core.structure import builder
+    monkeypatch.setattr(builder, "ridges_flow_on", lambda ridges, *args: ridges)
+    out = str(tmp_path / "without.gpkg")
+    src = os.path.join(os.path.dirname(baranja_2m), "contours.gpkg")
+    assert main([src, "-o", out, "--quiet", "--elevation-field", "ELEV"]) == 0
+
+    def roots(path, layer):
+        lines, f = read_lines(path, layer)
+        return int(np.isnan(np.asarray(f["to_line"], dtype=float)).sum()), lines
+    (with_, lines), (without, lines_without) = roots(baranja_2m, "ridges"), roots(out, "ridges")
+    assert with_ < without
+    # each part that climbed on gained a step, the ridges' vertices one more each (and the
+    # receivers split at the joins one more each)
+    assert sum(map(len, lines)) > sum(map(len, lines_without))
+    valleys, valleys_without = read_lines(baranja_2m, "valleys")[0], read_lines(out, "valleys")[0]
+    assert len(valleys) == len(valleys_without)
+    assert all(np.array_equal(a, b) for a, b in zip(valleys, valleys_without))
