@@ -381,12 +381,12 @@ def monotone_pieces(lines: Lines, xy: np.ndarray, z: np.ndarray, contour: np.nda
     p_way = way[first]
     # vertices of each piece: its steps' first vertices and the last step's end
     p_off = np.concatenate([[0], np.cumsum(n_steps + 1)]).astype(np.int64)
-    verts = (first[:, None] + np.arange(int(n_steps.max()) + 1)[None, :]) if n_parts else np.zeros((0, 1), np.int64)
-    mask = np.arange(verts.shape[1])[None, :] <= n_steps[:, None]
-    vidx = verts[mask]                                # positions in ``nodes``, flow order
+    # (made piece by piece in one run: a matrix of every piece by the longest one's length
+    # took hundreds of MB where a long valley met many short pieces)
+    pos_in = np.arange(int(p_off[-1])) - np.repeat(p_off[:-1], n_steps + 1)
+    vidx = np.repeat(first, n_steps + 1) + pos_in     # positions in ``nodes``, flow order
     # turn the pieces that run against the slope
     turn = p_way < 0
-    pos_in = np.arange(len(vidx)) - np.repeat(p_off[:-1], n_steps + 1)
     flip = np.repeat(turn, n_steps + 1)
     src = np.repeat(p_off[:-1], n_steps + 1) + np.where(flip, np.repeat(n_steps, n_steps + 1) - pos_in, pos_in)
     vidx = vidx[src]
