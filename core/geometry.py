@@ -463,9 +463,49 @@ def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarra
     query or contour segment)?"""
     if len(a) == 0 or len(sa) == 0:
         return np.zeros(len(a), dtype=bool)
-    allxy = np.concatenate([a, b, sa, sb])
+    a, b, sa, sb = (np.asarray(v, dtype=float) for v in (a, b, sa, sb))
+    lo = np.minimum(np.minimum(a.min(axis=0), b.min(axis=0)), np.minimum(sa.min(axis=0), sb.min(axis=0)))
+    hi = np.maximum(np.maximum(a.max(axis=0), b.max(axis=0)), np.maximum(sa.max(axis=0), sb.max(axis=0)))
     h = max(float(np.median(np.hypot(*(b - a).T))), float(np.median(np.hypot(*(sb - sa).T))))
-    return SegmentGrid(sa, sb, h, bounds=(allxy.min(axis=0), allxy.max(axis=0))).crosses(a, b)
+    # the grid holds only the segments whose boxes come near a query's (the others meet no
+    # query); its cells and pieces are those of the grid of them all, so are the answers
+    near = _near_boxes(a, b, sa, sb, lo, hi, h)
+    if not near.any():
+        return np.zeros(len(a), dtype=bool)
+    return SegmentGrid(sa[near], sb[near], h, bounds=(lo, hi)).crosses(a, b)
+
+
+#: :func:`_near_boxes` takes this many segments at a time
+NEAR_CHUNK = 1 << 18
+
+
+def _near_boxes(a, b, sa, sb, lo, hi, h) -> np.ndarray:
+    """(s,) bool: may segment sa-sb meet one of the queries a-b? False only where its box
+    shares no cell of a coarse grid with any query's box widened by a hundredth of ``h`` and
+    the on-line tolerance (cells as large as the largest widened box: each box touches at
+    most 2 x 2 of them, its corners' cells); a segment larger than a cell is kept."""
+    extent = float(np.max(hi - lo))
+    widen = 0.01 * max(h, 1e-6 * extent, 1e-300) + 2 * ON_LINE * float(np.max(np.hypot(*(b - a).T)))
+    qlo, qhi = np.minimum(a, b) - widen, np.maximum(a, b) + widen
+    g = max(float(np.max(qhi - qlo)), 1e-6 * extent, 1e-300)
+    ny = int(np.floor((hi[1] - lo[1]) / g)) + 4
+
+    def keys(x, y):
+        return (np.floor((x - lo[0]) / g).astype(np.int64) + 1) * ny + np.floor((y - lo[1]) / g).astype(np.int64) + 1
+    wanted = np.unique(np.concatenate([keys(qlo[:, 0], qlo[:, 1]), keys(qlo[:, 0], qhi[:, 1]),
+                                       keys(qhi[:, 0], qlo[:, 1]), keys(qhi[:, 0], qhi[:, 1])]))
+    out = np.ones(len(sa), dtype=bool)
+    for i in range(0, len(sa), NEAR_CHUNK):
+        pa, pb = sa[i:i + NEAR_CHUNK], sb[i:i + NEAR_CHUNK]
+        slo, shi = np.minimum(pa, pb), np.maximum(pa, pb)
+        small = np.max(shi - slo, axis=1) <= g
+        hit = np.zeros(len(pa), dtype=bool)
+        for x, y in ((slo[:, 0], slo[:, 1]), (slo[:, 0], shi[:, 1]), (shi[:, 0], slo[:, 1]), (shi[:, 0], shi[:, 1])):
+            k = keys(x, y)
+            at = np.minimum(np.searchsorted(wanted, k), len(wanted) - 1)
+            hit |= wanted[at] == k
+        out[i:i + NEAR_CHUNK] = hit | ~small
+    return out
 
 
 def ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
