@@ -169,11 +169,14 @@ class StructureBuilder:
             (MIN_AREA_SPACINGS * spacing) ** 2 if spaced else float("inf")
         # the valleys and the ridges a share each in proportion to their nodes, their parting a tenth
         share = 0.9 * self.valleys.n / max(self.valleys.n + self.ridges.n, 1)
-        valleys, contour_a, contour_b = _lines(self.valleys, min_area, 1.0, self._border(spacing), spacing,
-                                               lambda f: report(share * f))
+        valleys = _lines(self.valleys, min_area, 1.0, self._border(spacing), spacing,
+                         lambda f: report(share * f))[0]
         self.valleys = FlowNodes()                 # (its nodes freed before the ridges' are joined)
-        ridges = _lines(self.ridges, min_area, -1.0, self._border(spacing), spacing,
-                        lambda f: report(share + (0.9 - share) * f))[0]
+        # (the contour segments' ends taken from the ridges' nodes, the last read: both networks
+        # hold every level's contour segments, in level order, so they are not held meanwhile)
+        ridges, contour_a, contour_b = _lines(self.ridges, min_area, -1.0, self._border(spacing), spacing,
+                                              lambda f: report(share + (0.9 - share) * f), ends=True)
+        assert contour_a is not None and contour_b is not None
         outlets = valleys.coords[valleys.offsets[1:][valleys.to_line < 0] - 1, :2]
         tops = root_ends(ridges)
         valleys, ridges = separate(valleys, ridges)
@@ -259,7 +262,7 @@ class StructureBuilder:
 
 
 def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: float,
-           report=None) -> tuple[StructureLines, np.ndarray, np.ndarray]:
+           report=None, ends: bool = False) -> tuple[StructureLines, np.ndarray | None, np.ndarray | None]:
     """The lines of a graph's network (heights ``sign`` · h) once its depressions spilled
     (nodes at the data's border and chains ending near it are outlets, as ``border`` says),
     without their parts on flats (:mod:`.plains`: farther than its reach in contour spacings
@@ -268,8 +271,8 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     (valleys: every depression, to the pass it spills over; ridges: the dips that hold no
     contour vertex) and cut into pieces of one slope. ``report(fraction)``
     is called at each round of the spills' crossing tests (the rounds halve the share left:
-    their number is not known before) and at the end. Returns the lines and the contour
-    segments' two ends (s, 2) each."""
+    their number is not known before) and at the end. Returns the lines and (``ends``) the
+    contour segments' two ends (s, 2) each, made last (else None, None)."""
     report = report or (lambda fraction: None)
     xy, h, area, target, contour, levels = graph.arrays()
     edge = border(xy, EDGE_SPACINGS)
@@ -279,8 +282,8 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     outlet[sinks] = border(xy[sinks], OUTLET_SPACINGS)
     segments = graph.contour_segments()
     test = band_crossings(xy, levels, segments)
-    contour_a, contour_b = xy[segments[:, 0]], xy[segments[:, 1]]
-    del segments
+    if not ends:
+        del segments                # (else held as node ids, the ends made from them last)
     rounds = [0]
 
     def crosses(a, b, test=test):
@@ -319,6 +322,8 @@ def _lines(graph: FlowNodes, min_area: float, sign: float, border, spacing: floa
     # a head) the split area by which the line began, so that no line reports less than
     # ``min_area``; both grow downstream, so their larger does too
     out = monotone_pieces(lines, xy, z, contour, np.maximum(acc, head), falling=sign > 0)
+    del lines, z, acc, head, target
+    contour_a, contour_b = (xy[segments[:, 0]], xy[segments[:, 1]]) if ends else (None, None)
     report(1.0)
     return out, contour_a, contour_b
 
