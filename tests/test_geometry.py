@@ -204,3 +204,27 @@ def test_segment_radii_of_a_square_and_a_hull_edge():
     np.testing.assert_allclose(r[2], min(np.sqrt(2) / 2, 3 - 1.9375))
     # nothing within reach: inf
     assert np.isinf(segment_radii(xy, np.array([0]), np.array([1]), 0.6)).all()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_crosses_segments_near_grid_answers_as_the_whole_grid(seed, monkeypatch):
+    """crosses_segments grids only the segments near a query: its answers are those of the
+    grid of every segment (same cells and pieces), on random and lattice segments, whatever
+    the chunk of its filter."""
+    from terrain_skeleton.core import geometry
+    rng = np.random.default_rng(seed)
+    monkeypatch.setattr(geometry, "NEAR_CHUNK", int(rng.integers(1, 700)))
+    n, s = int(rng.integers(1, 300)), int(rng.integers(1, 2000))
+    sa = rng.uniform(0, 1000, (s, 2))
+    sb = sa + rng.normal(0, 20, (s, 2))
+    if seed % 2:            # (on a lattice: queries through segments' end points)
+        sa, sb = np.round(sa / 50) * 50, np.round(sb / 50) * 50
+    a = rng.uniform(0, 600, (n, 2))
+    b = a + rng.normal(0, 40, (n, 2))
+    if seed % 3 == 0:
+        a, b = sa[rng.integers(0, s, n)], sb[rng.integers(0, s, n)]
+    every = np.concatenate([a, b, sa, sb])
+    h = max(float(np.median(np.hypot(*(b - a).T))), float(np.median(np.hypot(*(sb - sa).T))))
+    whole = geometry.SegmentGrid(sa, sb, h, bounds=(every.min(axis=0), every.max(axis=0))).crosses(a, b)
+    assert np.array_equal(geometry.crosses_segments(a, b, sa, sb), whole)
+    assert whole.any() and not whole.all() or seed % 3 == 0
