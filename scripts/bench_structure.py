@@ -45,6 +45,12 @@ For every shared DEM (``scripts/bench_dem.py``'s SETS) and every DEM given on th
    where the contours show no valley when its two nearest crossings (in plan, on the truth of
    its kind) both show none, or when no crossing lies within 4 B. Reported: that share of the
    truth's length, and of the truth each network misses.
+7. Where the truth runs straight: a point of the truth whose nearest step (two consecutive
+   vertices) lies in a run of steps of one direction at least 8 cells long
+   (``structure_scores.straight_runs``). The router steps from cell to cell in one of eight
+   directions; down a valley of the ground its line turns, down a plane it keeps one direction
+   (the straight, parallel lines of a flow router on a plain slope). Reported: that share of the
+   truth's length, and each network's recall on it and on the rest of the truth.
 
 Writes the table to bench/results/structure.md and, for one set, the picture
 bench/results/structure_<set>.png (truth, each workflow, and where the contours show no valley,
@@ -86,6 +92,9 @@ V_MIN = 0.2
 V_ARMS = (1.0, 2.0, 4.0)
 #: a truth point farther than this many buffers from every contour crossing has no contour near
 FAR_BUFFERS = 4.0
+#: a truth line straight along one direction for this many cells or more runs as a grid router's
+#: line runs down a plane (step 7 of the module docstring)
+STRAIGHT_CELLS = 8
 #: lines closer than this share of a cell belong to one component
 JOIN_CELLS = 0.01
 KINDS = ("valleys", "ridges")
@@ -405,12 +414,12 @@ def truth_samples(truth: Truth, cache: str):
     each, whether the contours show no valley there (step 6 of the module docstring) and
     whether that is because no contour crossing is near. Cached next to the truth."""
     path = os.path.join(cache, f"{truth.ds.name}_truth_samples.npz")
-    key = json.dumps([truth.meta["key"], V_MIN, V_ARMS, FAR_BUFFERS])
+    key = json.dumps([truth.meta["key"], V_MIN, V_ARMS, FAR_BUFFERS, STRAIGHT_CELLS])
     if os.path.exists(path):
         with np.load(path, allow_pickle=False) as f:
             if str(f["key"]) == key:
                 return {k: dict(xy=f[f"{k}_xy"], length=f[f"{k}_length"], no_valley=f[f"{k}_no_valley"],
-                                far=f[f"{k}_far"]) for k in KINDS}
+                                far=f[f"{k}_far"], straight=f[f"{k}_straight"]) for k in KINDS}
     grid = read_grid(truth.truth_path)
     b = truth.meta["buffer"]
     out = {}
@@ -424,7 +433,8 @@ def truth_samples(truth: Truth, cache: str):
         flat = np.isfinite(v) & (v < V_MIN)     # unknown (the contour ends close by): not flat
         far = ss.no_valley(samples.xy, cross, np.zeros(len(cross.xy), dtype=bool), FAR_BUFFERS * b)
         out[kind] = dict(xy=samples.xy, length=samples.length,
-                         no_valley=ss.no_valley(samples.xy, cross, flat, FAR_BUFFERS * b), far=far)
+                         no_valley=ss.no_valley(samples.xy, cross, flat, FAR_BUFFERS * b), far=far,
+                         straight=ss.straight_runs(lines, samples.xy, STRAIGHT_CELLS * grid.cell))
     np.savez(path[:-4] + ".part.npz", key=key, **{f"{k}_{f}": v for k, d in out.items() for f, v in d.items()})
     os.replace(path[:-4] + ".part.npz", path)
     return out
@@ -451,6 +461,8 @@ def score_network(lines, truth: Truth, samples):
         out[kind] = dict(precision=sc.precision, recall=sc.recall, f1=sc.f1,
                          missed=_share(s["length"], missed[kind]),
                          missed_no_valley=_share(s["length"][missed[kind]], s["no_valley"][missed[kind]]),
+                         recall_straight=_share(s["length"][s["straight"]], ~missed[kind][s["straight"]]),
+                         recall_turning=_share(s["length"][~s["straight"]], ~missed[kind][~s["straight"]]),
                          **network_stats(net, truth.meta["cell"]))
     return out, missed
 
@@ -503,7 +515,8 @@ def bench_set(ds: DemSet, args, tmp):
     for kind in KINDS:
         s = samples[kind]
         fig["truth"][kind] = dict(network_stats(truth.lines[kind], m["cell"]),
-                                  no_valley=_share(s["length"], s["no_valley"]), far=_share(s["length"], s["far"]))
+                                  no_valley=_share(s["length"], s["no_valley"]), far=_share(s["length"], s["far"]),
+                                  straight=_share(s["length"], s["straight"]))
     drawn = dict(lines={}, missed={})
     for wf in args.workflows:
         label = WORKFLOWS[wf]
@@ -693,6 +706,7 @@ def main(argv=None):
             raise BenchError("no set could be benchmarked")
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         settings = dict(V_MIN=V_MIN, V_ARMS=V_ARMS, FAR_BUFFERS=FAR_BUFFERS, JOIN_CELLS=JOIN_CELLS,
+                        STRAIGHT_CELLS=STRAIGHT_CELLS,
                         bin=args.code)
         with open(args.out, "w") as fh:
             fh.write(sr.table(results, WORKFLOWS, settings))

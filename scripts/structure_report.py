@@ -81,6 +81,25 @@ def table(results, workflows, settings) -> str:
         out.append(f"| {r['name']} | " + " / ".join(
             f"{fmt(100 * t[k]['no_valley'], '{:.1f}')} % ({fmt(100 * t[k]['far'], '{:.1f}')} %)" for k in KINDS)
             + " | " + " | ".join(cells) + " |")
+    out += ["", "## Where the truth runs straight", "",
+            "Share of the truth's length on straight runs of the grid router (a step of a run of steps",
+            f"of one direction at least {settings.get('STRAIGHT_CELLS', 8):g} cells long: the router's line down a",
+            "plane); and each network's recall there / on the rest of the truth (valleys; ridges). A row",
+            "without figures comes from a run before this measure.", "",
+            "| set | truth on straight runs, valleys / ridges | "
+            + " | ".join(f"recall of {w}" for w in workflows.values()) + " |",
+            "|---|---|" + "---|" * len(workflows)]
+    for r in results:
+        t = r["truth"]
+        cells = []
+        for label in workflows.values():
+            n = r["networks"].get(label)
+            cells.append("–" if not n or "note" in n else "; ".join(
+                f"{fmt(n[k].get('recall_straight'))} / {fmt(n[k].get('recall_turning'))}"
+                if k in n else "–" for k in KINDS))
+        out.append(f"| {r['name']} | " + " / ".join(
+            f"{fmt(100 * t[k]['straight'], '{:.1f}')} %" if 'straight' in t.get(k, {}) else "–" for k in KINDS)
+            + " | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 
 

@@ -7,7 +7,9 @@ that it can be tested on hand-checked cases and called quickly on a candidate ne
 - :func:`score`: precision, recall and F1 of a network against the truth within a buffer;
 - :func:`components`: the connected components of a network;
 - :func:`crossings`, :func:`v_ness` and :func:`no_valley`: where a truth line runs down a plain
-  slope, with no valley (or, for ridges, no spur) in the contours it crosses.
+  slope, with no valley (or, for ridges, no spur) in the contours it crosses;
+- :func:`straight_runs`: where a truth line runs straight along one direction, as a grid
+  router's line runs down a plane.
 
 All lengths and distances are planar, in the ground units of the data. Networks are arrays of
 shapely geometries (LineString, MultiLineString or collections of them); points and empty parts
@@ -282,6 +284,30 @@ def v_ness(contours, cross: Crossings, arm: float, height) -> np.ndarray:
     v = np.sign(rise) * dist / arm
     v[short | ~np.isfinite(rise)] = np.nan
     return v
+
+
+def straight_runs(lines, xy, min_length: float) -> np.ndarray:
+    """Which points ``xy`` lie on a straight run of ``lines``: the nearest step of the lines
+    to each point (a step: two consecutive vertices) belongs to a run of consecutive steps of
+    one direction (to 1/1000 of the unit vector) at least ``min_length`` long. A grid router's
+    line runs straight that way down a plane, along one of its eight directions, where a
+    valley of the ground would make it turn from cell to cell."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    a, b, line = segments(explode_lines(lines))
+    if len(a) == 0 or len(xy) == 0:
+        return np.zeros(len(xy), dtype=bool)
+    d = b - a
+    length = np.hypot(*d.T)
+    unit = np.round(1000 * d / np.where(length > 0, length, 1.0)[:, None]).astype(np.int64)
+    # a run goes on while the next step is of the same line and keeps the direction
+    goes_on = (line[1:] == line[:-1]) & np.all(unit[1:] == unit[:-1], axis=1)
+    run = np.cumsum(np.concatenate([[True], ~goes_on])) - 1
+    straight = np.bincount(run, weights=length)[run] >= min_length
+    tree = shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1)))
+    nearest = tree.query_nearest(shapely.points(xy), all_matches=False)
+    out = np.zeros(len(xy), dtype=bool)
+    out[nearest[0]] = straight[nearest[1]]
+    return out
 
 
 def no_valley(xy, cross: Crossings, flat: np.ndarray, far: float) -> np.ndarray:

@@ -186,6 +186,23 @@ def test_no_valley_needs_both_nearest_crossings_flat_or_none_near():
     assert near_all[~first & (x > 8)].all() and not near_all[~first & (x < 8)].any()
 
 
+def test_straight_runs_are_steps_of_one_direction_long_enough():
+    # a D8 line turning at every cell (a valley's), a diagonal of 10 cells then a turn east
+    # for 1 cell (a plane's), and an east run of 7 cells: with runs from 8 cells of 10 only the
+    # diagonal's points are straight; the turn east and the 7-cell run are too short
+    zig = line(*[(10.0 * i, 10.0 * (i % 2)) for i in range(12)])
+    diag = line(*[(200.0 + 10 * i, 10.0 * i) for i in range(11)], (310.0, 100.0))
+    east = line(*[(10.0 * i, 300.0) for i in range(8)])
+    pts = np.array([[55.0, 5.0], [250.0, 50.0], [201.0, 1.0], [305.0, 100.0], [35.0, 300.0]])
+    got = ss.straight_runs([zig, diag, east], pts, 80.0)
+    assert got.tolist() == [False, True, True, False, False]
+    # a run does not go on from one line into the next, though they meet in one direction
+    a, b = line((0.0, 0.0), (50.0, 0.0)), line((50.0, 0.0), (100.0, 0.0))
+    assert not ss.straight_runs([a, b], np.array([[25.0, 0.0], [75.0, 0.0]]), 80.0).any()
+    assert ss.straight_runs([a, b], np.array([[25.0, 0.0]]), 50.0).all()
+    assert ss.straight_runs([], np.array([[0.0, 0.0]]), 1.0).tolist() == [False]
+
+
 # --- pieces of lines ---------------------------------------------------------------------------
 
 def test_explode_lines_takes_apart_multi_parts_rings_and_collections():
