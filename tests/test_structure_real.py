@@ -161,3 +161,33 @@ def test_ridges_below_a_gap_climb_on(baranja_2m, tmp_path, monkeypatch):
     valleys, valleys_without = read_lines(baranja_2m, "valleys")[0], read_lines(out, "valleys")[0]
     assert len(valleys) == len(valleys_without)
     assert all(np.array_equal(a, b) for a, b in zip(valleys, valleys_without))
+
+
+def test_broad_crests_of_dense_contours_stay_whole(baranja_2m, tmp_path, monkeypatch):
+    """On the dense contours a broad crest leaves the contours' reach for a few times the side
+    of the square at which a line begins; the ridges are cut over a flat only from twice that
+    side (:data:`~terrain_skeleton.core.structure.plains.CROSSING_SPACINGS`), so fewer ridges
+    end in nothing and the ridges' pieces joined by shared ends are fewer than with the cut at
+    the side itself, and the valleys are the same."""
+    import functools
+    import os
+
+    from test_structure import components
+
+    from terrain_skeleton.core.cli.skeleton import main
+    from terrain_skeleton.core.structure import builder, plains
+    assert plains.CROSSING_SPACINGS == 2 * builder.MIN_AREA_SPACINGS
+    monkeypatch.setattr(builder, "across_flats",
+                        functools.partial(plains.across_flats, crossing=builder.MIN_AREA_SPACINGS))
+    out = str(tmp_path / "side.gpkg")
+    src = os.path.join(os.path.dirname(baranja_2m), "contours.gpkg")
+    assert main([src, "-o", out, "--quiet", "--elevation-field", "ELEV"]) == 0
+
+    def roots(path):
+        lines, f = read_lines(path, "ridges")
+        return int(np.isnan(np.asarray(f["to_line"], dtype=float)).sum()), components(lines)
+    (roots_now, pieces_now), (roots_side, pieces_side) = roots(baranja_2m), roots(out)
+    assert roots_now < roots_side and pieces_now < pieces_side
+    valleys, valleys_side = read_lines(baranja_2m, "valleys")[0], read_lines(out, "valleys")[0]
+    assert len(valleys) == len(valleys_side)
+    assert all(np.array_equal(a, b) for a, b in zip(valleys, valleys_side))

@@ -16,10 +16,10 @@ it lies within :data:`FLAT_SPACINGS` contour spacings of a contour vertex.
   broken in two and no outlet is lost.
 - **Ridges** carry nothing: a divide exists where the ground falls away to both sides, and on
   a flat the contours show no fall. A ridge stops where it leaves the contours' support for
-  longer than :data:`CROSSING_SPACINGS` spacings, the side of the square whose area begins a
-  line (:func:`across_flats`): a ridge from a hill's foot over a plain to the next hill or to
-  a spur beyond it is cut there, a ridge that keeps near the contours, or leaves them only
-  for a short way along a broad crest, stays whole.
+  longer than :data:`CROSSING_SPACINGS` spacings, twice the side of the square whose area
+  begins a line (:func:`across_flats`): a ridge from a hill's foot over a plain to the next
+  hill or to a spur beyond it is cut there, a ridge that keeps near the contours, or leaves
+  them only for a short way along a broad crest, stays whole.
 
 The lines, their ``to_line``, Strahler orders and ``area`` are then made from the network
 that stays (:func:`~.network.network_lines`), as before. The reach and the lengths are
@@ -35,9 +35,11 @@ from .network import Lines, accumulate
 #: a node farther than this many contour spacings from every contour vertex is on a flat: a
 #: line there is a guess (docs/structure-lines.md, "Lines on flats")
 FLAT_SPACINGS = 3.0
-#: a ridge is cut where it runs on a flat for at least this many contour spacings (the side of
-#: the square of the default ``min_area``, :data:`~.builder.MIN_AREA_SPACINGS`)
-CROSSING_SPACINGS = 8.0
+#: a ridge is cut where it runs on a flat for at least this many contour spacings (twice the
+#: side of the square of the default ``min_area``, :data:`~.builder.MIN_AREA_SPACINGS`: at
+#: once the side, dense contours' broad crests were cut though the ground's ridge runs along
+#: them; docs/structure-lines.md, "Lines on flats")
+CROSSING_SPACINGS = 16.0
 
 
 def supported(xy: np.ndarray, contour_xy: np.ndarray, spacing: float,
