@@ -82,10 +82,11 @@ def table(results, workflows, settings) -> str:
             f"{fmt(100 * t[k]['no_valley'], '{:.1f}')} % ({fmt(100 * t[k]['far'], '{:.1f}')} %)" for k in KINDS)
             + " | " + " | ".join(cells) + " |")
     out += ["", "## Where the truth runs straight", "",
-            "Share of the truth's length on straight runs of the grid router (a step of a run of steps",
-            f"of one direction at least {settings.get('STRAIGHT_CELLS', 8):g} cells long: the router's line down a",
-            "plane); and each network's recall there / on the rest of the truth (valleys; ridges). A row",
-            "without figures comes from a run before this measure.", "",
+            "Share of the truth's length on straight runs of the grid router (a step of a run of",
+            f"steps of one direction at least {settings.get('STRAIGHT_CELLS', 8):g} cells long: the router's line "
+            "down a",
+            "plane); and each network's recall there / on the rest of the truth (valleys; ridges). A",
+            "dash: no figure (a workflow not run, or run before this measure; no truth on straight runs).", "",
             "| set | truth on straight runs, valleys / ridges | "
             + " | ".join(f"recall of {w}" for w in workflows.values()) + " |",
             "|---|---|" + "---|" * len(workflows)]
