@@ -163,12 +163,12 @@ def test_ridges_below_a_gap_climb_on(baranja_2m, tmp_path, monkeypatch):
     assert all(np.array_equal(a, b) for a, b in zip(valleys, valleys_without))
 
 
-def test_broad_crests_of_dense_contours_stay_whole(baranja_2m, tmp_path, monkeypatch):
-    """On the dense contours a broad crest leaves the contours' reach for a few times the side
-    of the square at which a line begins; the ridges are cut over a flat only from twice that
-    side (:data:`~terrain_skeleton.core.structure.plains.CROSSING_SPACINGS`), so fewer ridges
-    end in nothing and the ridges' pieces joined by shared ends are fewer than with the cut at
-    the side itself, and the valleys are the same."""
+def test_ridges_over_short_flats_of_dense_contours_stay_whole(baranja_2m, tmp_path, monkeypatch):
+    """On the dense contours a ridge leaves the contours' reach (a few spacings) over terraces
+    for a few times the side of the square at which a line begins; the ridges are cut over a
+    flat only from twice that side (:data:`~terrain_skeleton.core.structure.plains.CROSSING_SPACINGS`),
+    so fewer ridges end in nothing and the ridges' pieces joined by shared ends are fewer than
+    with the cut at the side itself, and the valleys are the same."""
     import functools
     import os
 

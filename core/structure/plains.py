@@ -19,7 +19,7 @@ it lies within :data:`FLAT_SPACINGS` contour spacings of a contour vertex.
   longer than :data:`CROSSING_SPACINGS` spacings, twice the side of the square whose area
   begins a line (:func:`across_flats`): a ridge from a hill's foot over a plain to the next
   hill or to a spur beyond it is cut there, a ridge that keeps near the contours, or leaves
-  them only for a short way along a broad crest, stays whole.
+  them only for a short way (along a broad crest, over a terrace), stays whole.
 
 The lines, their ``to_line``, Strahler orders and ``area`` are then made from the network
 that stays (:func:`~.network.network_lines`), as before. The reach and the lengths are
@@ -37,8 +37,8 @@ from .network import Lines, accumulate
 FLAT_SPACINGS = 3.0
 #: a ridge is cut where it runs on a flat for at least this many contour spacings (twice the
 #: side of the square of the default ``min_area``, :data:`~.builder.MIN_AREA_SPACINGS`: at
-#: once the side, dense contours' broad crests were cut though the ground's ridge runs along
-#: them; docs/structure-lines.md, "Lines on flats")
+#: once the side, dense contours' ridges were cut into pieces over flats a few cells of a
+#: DEM long; docs/structure-lines.md, "Ridges over short flats stay whole")
 CROSSING_SPACINGS = 16.0
 
 
