@@ -310,6 +310,13 @@ class SegmentGrid:
         c0 = np.maximum(np.floor((lo - self.origin) / self.h), 0).astype(np.int64)
         c1 = np.minimum(np.floor((hi - self.origin) / self.h).astype(np.int64), top)
         wide = np.maximum(c1 - c0 + 1, 0)
+        if len(wide) and int(wide.max()) <= 2:
+            # (the usual box, a piece no longer than a cell: its at most 2 x 2 cells as the
+            # four corners' cells that it touches, in the same order)
+            wx, wy = wide[:, 0], wide[:, 1]
+            box, corner = np.nonzero(np.column_stack([(wx >= 1) & (wy >= 1), (wx >= 1) & (wy >= 2),
+                                                      (wx >= 2) & (wy >= 1), (wx >= 2) & (wy >= 2)]))
+            return box, c0[box, 0] + (corner >> 1), c0[box, 1] + (corner & 1)
         per = wide[:, 0] * wide[:, 1]
         box = np.repeat(np.arange(len(lo)), per)
         rel = np.arange(len(box)) - np.repeat(np.cumsum(per) - per, per)
@@ -438,22 +445,28 @@ def segments_meet(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, p4: np.ndarray
     p3-p4 (within :data:`ON_LINE` of the length of p1-p2) or running along it (collinear and
     overlapping)? The exact test of :meth:`SegmentGrid.crosses`."""
     d = p2 - p1
+    e = p4 - p3
     o1 = cross2(d, p3 - p1)
     o2 = cross2(d, p4 - p1)
-    o3 = cross2(p4 - p3, p1 - p3)
-    o4 = cross2(p4 - p3, p2 - p3)
+    o3 = cross2(e, p1 - p3)
+    o4 = cross2(e, p2 - p3)
     hit = (o1 * o2 < 0) & (o3 * o4 < 0)
     # a query through a contour vertex (on grid-derived contours, arcs along a grid line
-    # pass exactly through vertices) crosses the contour there too
-    dd = (d * d).sum(axis=1)
-    on = []
-    for o, v in ((o1, p3), (o2, p4)):
-        t = ((v - p1) * d).sum(axis=1)
-        on.append((np.abs(o) <= ON_LINE * dd, t))
-        hit |= on[-1][0] & (t > 0) & (t < dd)
+    # pass exactly through vertices) crosses the contour there too: the few pairs with an end
+    # of p3-p4 on the query's line are tested further
+    dd = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    tol = ON_LINE * dd
+    c3, c4 = np.abs(o1) <= tol, np.abs(o2) <= tol
+    k = np.flatnonzero(c3 | c4)
+    if len(k) == 0:
+        return hit
+    dk, ddk, c3, c4 = d[k], dd[k], c3[k], c4[k]
+    t3 = ((p3[k] - p1[k]) * dk).sum(axis=1)
+    t4 = ((p4[k] - p1[k]) * dk).sum(axis=1)
+    on = (c3 & (t3 > 0) & (t3 < ddk)) | (c4 & (t4 > 0) & (t4 < ddk))
     # a query lying along a segment (collinear, overlapping) runs on the contour
-    (c3, t3), (c4, t4) = on
-    hit |= c3 & c4 & (np.maximum(t3, t4) > 0) & (np.minimum(t3, t4) < dd)
+    on |= c3 & c4 & (np.maximum(t3, t4) > 0) & (np.minimum(t3, t4) < ddk)
+    hit[k] |= on
     return hit
 
 

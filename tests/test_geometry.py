@@ -204,3 +204,46 @@ def test_segment_radii_of_a_square_and_a_hull_edge():
     np.testing.assert_allclose(r[2], min(np.sqrt(2) / 2, 3 - 1.9375))
     # nothing within reach: inf
     assert np.isinf(segment_radii(xy, np.array([0]), np.array([1]), 0.6)).all()
+
+
+def _meets_exactly(p1, p2, p3, p4) -> bool:
+    """The rule of :func:`segments_meet` on integer points in exact arithmetic: p1-p2 crosses
+    p3-p4 properly, passes through an end of it, or runs along it (collinear, overlapping)."""
+    def orient(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    o1, o2, o3, o4 = orient(p1, p2, p3), orient(p1, p2, p4), orient(p3, p4, p1), orient(p3, p4, p2)
+    if o1 * o2 < 0 and o3 * o4 < 0:
+        return True
+    dd = (p2[0] - p1[0]) ** 2 + (p2[1] - p1[1]) ** 2
+    t3 = (p3[0] - p1[0]) * (p2[0] - p1[0]) + (p3[1] - p1[1]) * (p2[1] - p1[1])
+    t4 = (p4[0] - p1[0]) * (p2[0] - p1[0]) + (p4[1] - p1[1]) * (p2[1] - p1[1])
+    if (o1 == 0 and 0 < t3 < dd) or (o2 == 0 and 0 < t4 < dd):
+        return True
+    return o1 == 0 and o2 == 0 and max(t3, t4) > 0 and min(t3, t4) < dd
+
+
+def test_segment_grid_on_a_lattice_meets_through_vertices_and_along_segments():
+    """On integer points (queries through contour vertices, along contour segments, crossing
+    at their ends: the cases of grid-derived contours) :class:`SegmentGrid` answers as the rule
+    in exact arithmetic, pair by pair; for short and long segments and queries (pieces over
+    one cell or many) and cells of several sizes."""
+    from terrain_skeleton.core.geometry import SegmentGrid, segments_meet
+    rng = np.random.default_rng(5)
+    for trial in range(12):
+        s, k = int(rng.integers(5, 60)), int(rng.integers(5, 80))
+        reach = (2, 6, 15)[trial % 3]
+        sa = rng.integers(0, 20, (s, 2))
+        sb = sa + rng.integers(-reach, reach + 1, (s, 2))
+        a = rng.integers(0, 20, (k, 2))
+        b = a + rng.integers(-reach, reach + 1, (k, 2))
+        truth = np.array([any(_meets_exactly(tuple(a[i]), tuple(b[i]), tuple(sa[j]), tuple(sb[j]))
+                              for j in range(s)) for i in range(k)])
+        pair = np.array([_meets_exactly(tuple(a[i]), tuple(b[i]), tuple(sa[i % s]), tuple(sb[i % s]))
+                         for i in range(k)])
+        assert np.array_equal(segments_meet(a.astype(float), b.astype(float), sa[np.arange(k) % s].astype(float),
+                                            sb[np.arange(k) % s].astype(float)), pair)
+        lo = np.minimum(np.minimum(sa, sb).min(0), np.minimum(a, b).min(0)).astype(float)
+        hi = np.maximum(np.maximum(sa, sb).max(0), np.maximum(a, b).max(0)).astype(float)
+        for h in (0.7, 1.0, 3.0, 8.0):
+            grid = SegmentGrid(sa.astype(float), sb.astype(float), h, bounds=(lo, hi))
+            assert np.array_equal(grid.crosses(a.astype(float), b.astype(float)), truth), (trial, h)
