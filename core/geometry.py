@@ -390,9 +390,12 @@ class SegmentGrid:
             rel = np.concatenate([front, back[two]])
             at = np.concatenate([at, at[two]])
             n, owner = pieces[at], live[at]
-            d = b[owner] - a[owner]
-            pa = a[owner] + (rel / n)[:, None] * d
-            pb = a[owner] + ((rel + 1) / n)[:, None] * d
+            pa = a[owner]
+            d = b[owner] - pa
+            if int(n.max()) == 1:            # (queries of one piece: a + 0 d and a + 1 d, exactly)
+                pb = pa + d
+            else:
+                pa, pb = pa + (rel / n)[:, None] * d, pa + ((rel + 1) / n)[:, None] * d
             self._pieces_cross(a, b, qlen, owner, np.minimum(pa, pb), np.maximum(pa, pb), out, blocker)
             first, width = first + width, 2 * width
             todo = todo[(ranks[todo] > first) & ~out[live[todo]]]
