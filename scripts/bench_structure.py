@@ -14,7 +14,7 @@ The full benchmark (``make bench`` runs it with the defaults)::
 
     python scripts/bench_structure.py [DEM[:INTERVAL[:CELL]] ...] [--sets jacksboro,olinda,...|none]
         [--interval M] [--res M] [--bin DIR] [--cache DIR] [--out FILE.md] [--picture SET|none]
-        [--workflows tin,dem,lines]
+        [--workflows tin,dem,lines] [--straight-picture FILE.png [--straight-width M]]
 
 For every shared DEM (``scripts/bench_dem.py``'s SETS) and every DEM given on the command line:
 
@@ -54,7 +54,9 @@ For every shared DEM (``scripts/bench_dem.py``'s SETS) and every DEM given on th
 
 Writes the table to bench/results/structure.md and, for one set, the picture
 bench/results/structure_<set>.png (truth, each workflow, and where the contours show no valley,
-over a hillshade, in the window where the TIN workflow misses most). The cache folder keeps the
+over a hillshade, in the window where the TIN workflow misses most); with ``--straight-picture``,
+for that set, the truth's straight runs (step 7) against the TIN workflow's lines and ours over
+the contours, in the window where ours miss most of them. The cache folder keeps the
 truth grids, contours, truth lines and samples, and each network's last figures, keyed by the
 source DEM and the settings.
 """
@@ -658,6 +660,11 @@ def main(argv=None):
                    help="folder for truth grids, contours and lines (kept between runs)")
     p.add_argument("--out", default=os.path.join(ROOT, "bench", "results", "structure.md"))
     p.add_argument("--picture", default="bigtujunga", help="set to draw (default bigtujunga, else the first); 'none'")
+    p.add_argument("--straight-picture", metavar="FILE.png",
+                   help="also draw, for the --picture set, the truth's straight runs against the TIN "
+                        "workflow's lines and ours (needs the workflows tin and lines)")
+    p.add_argument("--straight-width", type=float, default=800.0, metavar="M",
+                   help="with --straight-picture: the window's side in metres (default 800)")
     p.add_argument("--workflows", default="tin,dem,lines", help="of: " + ", ".join(WORKFLOWS))
     p.add_argument("--refresh", action="store_true", help="remake the cached truth")
     p.add_argument("--score", metavar="FILE.gpkg", help="score this file's valleys and ridges layers and stop")
@@ -716,6 +723,10 @@ def main(argv=None):
             png = os.path.join(os.path.dirname(os.path.abspath(args.out)), f"structure_{fig['name']}.png")
             sr.picture(fig, lines, read_grid(lines["truth"].truth_path), png, WORKFLOWS)
             print(f"picture: {png}")
+            if args.straight_picture:
+                sr.straight_picture(fig, lines, read_grid(lines["truth"].truth_path), args.straight_picture,
+                                    WORKFLOWS, STRAIGHT_CELLS * fig["cell"], args.straight_width)
+                print(f"picture: {args.straight_picture}")
         return 0
     except BenchError as exc:
         print(f"bench_structure: error: {exc}", file=sys.stderr)

@@ -136,10 +136,11 @@ def _hillshade(z, cell):
     return np.ma.masked_invalid(np.where(np.isfinite(z), shade, np.nan))
 
 
-def _window(extent, xy, weight, aspect):
-    """A window a third of the extent wide where ``weight`` at points ``xy`` is largest."""
+def _window(extent, xy, weight, aspect, width=None):
+    """A window ``width`` wide (default: a third of the extent) where ``weight`` at points
+    ``xy`` is largest."""
     x0, x1, y0, y1 = extent
-    w = (x1 - x0) / 3
+    w = min(width, x1 - x0) if width else (x1 - x0) / 3
     h = min(w * aspect, y1 - y0)
     if not len(xy) or weight.sum() <= 0:
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
@@ -210,6 +211,78 @@ def picture(r, drawn, grid, path, workflows):
     fig.suptitle(f"{r['name']}: valleys (blue) and ridges (brown) at A = {r['area'] / 1e6:.3g} km², "
                  f"B = {r['buffer']:.0f} m; a {(win[1] - win[0]) / 1e3:.1f} × {(win[3] - win[2]) / 1e3:.1f} km window",
                  fontsize=9)
+    fig.tight_layout()
+    _save_small(fig, path)
+    plt.close(fig)
+
+
+def straight_picture(r, drawn, grid, path, workflows, straight_length, width):
+    """For one set, the truth's straight runs (steps of one direction ``straight_length`` long
+    or more: a grid router's line down a plane) against the TIN workflow's lines and ours, in
+    two windows ``width`` metres wide: where our lines miss most of those runs near a contour
+    (a plain slope), and where they miss most of them with no contour near (a flat). Each
+    row: the truth, the TIN workflow's network and ours over the contours and a faint
+    hillshade, the truth's straight runs a pink band in each panel."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import shapely
+    from matplotlib.collections import LineCollection
+    from structure_scores import straight_steps
+    truth, samples = drawn["truth"], drawn["samples"]
+    ours, tin = workflows["lines"], workflows["tin"]
+    t = grid.transform
+    z = grid.z
+    extent = (t.c, t.c + t.a * z.shape[1], t.f + t.e * z.shape[0], t.f)
+    shade = _hillshade(z, grid.cell)
+    xy = np.concatenate([samples[k]["xy"] for k in KINDS])
+    missed = drawn["missed"].get(ours, {})
+    steps = [straight_steps(truth.lines[k], straight_length) for k in KINDS]
+    t_truth = r["truth"]
+    share = " / ".join(f"{100 * t_truth[k]['straight']:.0f} %" for k in KINDS)
+    panels = [(f"truth (GRASS on the real DEM); straight runs:\n{share} of its valleys' / ridges' length",
+               truth.lines)]
+    for label in (tin, ours):
+        n = r["networks"].get(label)
+        if n is None or label not in drawn["lines"]:
+            continue
+        rec = "; ".join(f"{fmt(n[k].get('recall_straight'), '{:.2f}')} / {fmt(n[k].get('recall_turning'), '{:.2f}')}"
+                        for k in KINDS if k in n)
+        panels.append((f"{label}; recall on straight runs / elsewhere\n(valleys; ridges, whole set): {rec}",
+                       drawn["lines"][label]))
+    rows = [("on a plain slope", False), ("on a flat, no contour within 4 B", True)]
+    fig, axes = plt.subplots(len(rows), len(panels), figsize=(4.2 * len(panels), 4.5 * len(rows)), squeeze=False)
+    for row, (where, flat) in zip(axes, rows):
+        weight = np.concatenate([samples[k]["length"] * samples[k]["straight"]
+                                 * (samples[k]["far"] if flat else ~samples[k]["far"])
+                                 * (missed[k] if k in missed else 1.0) for k in KINDS])
+        win = _window(extent, xy, weight, 1.0, width)
+        box = shapely.box(win[0], win[2], win[1], win[3])
+
+        def segs(lines, box=box):
+            return [shapely.get_coordinates(g) for g in shapely.intersection(lines, box) if not g.is_empty]
+
+        runs = []
+        for a, b, straight in steps:
+            if len(a):
+                keep = straight & shapely.intersects(shapely.linestrings(np.stack([a, b], axis=1)), box)
+                runs += [np.stack([p, q]) for p, q in zip(a[keep], b[keep])]
+        for col, (ax, (title, lines)) in enumerate(zip(row, panels)):
+            ax.imshow(shade, extent=extent, cmap="gray", vmin=-2.5, vmax=1.1, interpolation="bilinear")
+            ax.add_collection(LineCollection(segs(truth.contours), colors="#555555", linewidths=0.35))
+            ax.add_collection(LineCollection(runs, colors="#e7298a", linewidths=5.0, alpha=0.35, capstyle="butt"))
+            ax.add_collection(LineCollection(segs(lines["ridges"]), colors="#a6611a", linewidths=1.3))
+            ax.add_collection(LineCollection(segs(lines["valleys"]), colors="#0571b0", linewidths=1.3))
+            ax.set_title(title, fontsize=8.5)
+            if col == 0:
+                ax.set_ylabel(f"{where}\n({win[1] - win[0]:.0f} m square)", fontsize=9)
+            ax.set_xlim(win[0], win[1])
+            ax.set_ylim(win[2], win[3])
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.suptitle(f"{r['name']}: {r['interval']:g} m contours (grey), valleys (blue), ridges (brown); the truth's "
+                 f"straight runs, steps of one direction {straight_length:.0f} m or longer (pink band)", fontsize=9.5)
     fig.tight_layout()
     _save_small(fig, path)
     plt.close(fig)

@@ -286,6 +286,22 @@ def v_ness(contours, cross: Crossings, arm: float, height) -> np.ndarray:
     return v
 
 
+def straight_steps(lines, min_length: float):
+    """The steps of ``lines`` (start points, end points) and which of them belong to a run of
+    consecutive steps of one direction (to 1/1000 of the unit vector) at least ``min_length``
+    long (``straight_runs``)."""
+    a, b, line = segments(explode_lines(lines))
+    if len(a) == 0:
+        return a, b, np.zeros(0, dtype=bool)
+    d = b - a
+    length = np.hypot(*d.T)
+    unit = np.round(1000 * d / np.where(length > 0, length, 1.0)[:, None]).astype(np.int64)
+    # a run goes on while the next step is of the same line and keeps the direction
+    goes_on = (line[1:] == line[:-1]) & np.all(unit[1:] == unit[:-1], axis=1)
+    run = np.cumsum(np.concatenate([[True], ~goes_on])) - 1
+    return a, b, np.bincount(run, weights=length)[run] >= min_length
+
+
 def straight_runs(lines, xy, min_length: float) -> np.ndarray:
     """Which points ``xy`` lie on a straight run of ``lines``: the nearest step of the lines
     to each point (a step: two consecutive vertices) belongs to a run of consecutive steps of
@@ -293,16 +309,9 @@ def straight_runs(lines, xy, min_length: float) -> np.ndarray:
     line runs straight that way down a plane, along one of its eight directions, where a
     valley of the ground would make it turn from cell to cell."""
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    a, b, line = segments(explode_lines(lines))
+    a, b, straight = straight_steps(lines, min_length)
     if len(a) == 0 or len(xy) == 0:
         return np.zeros(len(xy), dtype=bool)
-    d = b - a
-    length = np.hypot(*d.T)
-    unit = np.round(1000 * d / np.where(length > 0, length, 1.0)[:, None]).astype(np.int64)
-    # a run goes on while the next step is of the same line and keeps the direction
-    goes_on = (line[1:] == line[:-1]) & np.all(unit[1:] == unit[:-1], axis=1)
-    run = np.cumsum(np.concatenate([[True], ~goes_on])) - 1
-    straight = np.bincount(run, weights=length)[run] >= min_length
     tree = shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1)))
     nearest = tree.query_nearest(shapely.points(xy), all_matches=False)
     out = np.zeros(len(xy), dtype=bool)
