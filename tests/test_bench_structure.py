@@ -201,6 +201,37 @@ def test_straight_runs_are_steps_of_one_direction_long_enough():
     assert not ss.straight_runs([a, b], np.array([[25.0, 0.0], [75.0, 0.0]]), 80.0).any()
     assert ss.straight_runs([a, b], np.array([[25.0, 0.0]]), 50.0).all()
     assert ss.straight_runs([], np.array([[0.0, 0.0]]), 1.0).tolist() == [False]
+    # the steps themselves, for the picture: the diagonal's 10 steps straight, its turn east not
+    a, b, straight = ss.straight_steps([diag], 80.0)
+    assert len(a) == 11 and straight.tolist() == [True] * 10 + [False]
+    assert len(ss.straight_steps([], 1.0)[2]) == 0
+
+
+def test_the_straight_runs_picture_is_drawn(tmp_path):
+    # a plane tilted to the south-east, its D8 truth a diagonal down it, our line across it
+    pytest.importorskip("matplotlib")
+    pytest.importorskip("PIL")
+    from affine import Affine
+    bs = _load("bench_structure")
+    sr = _load("structure_report")
+    yy, xx = np.mgrid[0:40, 0:40]
+    grid = bs.Grid(z=(xx - yy).astype(float), transform=Affine(10.0, 0, 0, 0, -10.0, 400.0), cell=10.0, crs="")
+    diag = line(*[(300.0 - 10 * i, 300.0 - 10 * i) for i in range(20)])
+    truth_lines = dict(valleys=np.array([diag]), ridges=np.array([line((50.0, 350.0), (50.0, 250.0))]))
+    contours = np.array([line((0.0, 400.0 - 40 * k), (40 * k, 0.0)) for k in range(1, 10)])
+    truth = bs.Truth(None, "", "", {}, contours, np.arange(9.0), None, truth_lines)
+    xy = shapely.get_coordinates(diag)
+    samples = {k: dict(xy=xy, length=np.ones(len(xy)), straight=np.ones(len(xy), bool),
+                       far=np.zeros(len(xy), bool)) for k in ("valleys", "ridges")}
+    ours = dict(valleys=np.array([line((100.0, 200.0), (200.0, 100.0))]), ridges=np.array([], dtype=object))
+    nets = {label: {k: dict(recall_straight=0.5, recall_turning=0.9) for k in ("valleys", "ridges")}
+            for label in bs.WORKFLOWS.values()}
+    r = dict(name="plane", interval=1.0, truth={k: dict(straight=0.4) for k in ("valleys", "ridges")}, networks=nets)
+    drawn = dict(truth=truth, samples=samples, lines={bs.WORKFLOWS["tin"]: truth_lines, bs.WORKFLOWS["lines"]: ours},
+                 missed={bs.WORKFLOWS["lines"]: {k: np.ones(len(xy), bool) for k in ("valleys", "ridges")}})
+    png = tmp_path / "straight.png"
+    sr.straight_picture(r, drawn, grid, str(png), bs.WORKFLOWS, 80.0, 200.0)
+    assert png.stat().st_size > 1000
 
 
 # --- pieces of lines ---------------------------------------------------------------------------
