@@ -2,8 +2,8 @@
 import os
 
 import numpy as np
-import pytest
 import pyogrio.raw
+import pytest
 
 from terrain_skeleton.core.contours import guess_elevation_field
 
