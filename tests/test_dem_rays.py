@@ -7,7 +7,12 @@ import pytest
 from test_dem import DELTA, INNER, SPACING, stadium
 
 from terrain_skeleton.core import build_layers
-from terrain_skeleton.core.dem.points import face_sides, level_points, level_vertices, skeleton_points
+from terrain_skeleton.core.dem.points import (
+    face_sides,
+    level_points,
+    level_vertices,
+    skeleton_points,
+)
 from terrain_skeleton.core.dem.rays import RAY_END, ray_crossings
 from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
 
@@ -114,6 +119,48 @@ def test_the_surface_is_the_same_level_by_level_and_in_one_group(monkeypatch):
         heights.append(surf.heights(g))
     assert np.isfinite(heights[0]).sum() > 1000
     np.testing.assert_array_equal(heights[0], heights[1])
+
+
+def test_the_levels_of_one_group_tick_one_by_one_as_its_work_passes_them(monkeypatch):
+    """The two hills' six levels make one group (their Voronoi vertices are few), yet the
+    progress ticks once for each level, in order, each right after that level's own work (its
+    sight sides) and before the next level's, the first (0) once the contours' TIN is made: not
+    every level at the group's end, in one instant (the time left a line printed amid such a
+    burst gave was six times too long)."""
+    from terrain_skeleton.core.dem import points as points_module
+    from terrain_skeleton.core.dem import surface as surface_module
+    events = []
+    real_sight, real_tin, real_points = (points_module.sight_sides, surface_module.make_tin,
+                                         surface_module.skeleton_points)
+
+    def sight(v, tin, z, *a, **k):
+        events.append(("sight", z))
+        return real_sight(v, tin, z, *a, **k)
+
+    def tin(*a, **k):
+        events.append(("tin", None))
+        return real_tin(*a, **k)
+
+    def group(*a, **k):
+        events.append(("group", None))
+        return real_points(*a, **k)
+
+    monkeypatch.setattr(points_module, "sight_sides", sight)
+    monkeypatch.setattr(surface_module, "make_tin", tin)
+    monkeypatch.setattr(surface_module, "skeleton_points", group)
+    xy, offsets, closed, z, cid, pidx = ring_parts(two_hills())
+    layers, origin = build_layers(xy, offsets, closed, z, cid, pidx)
+    levels = [lay.elevation for lay in layers]
+    surface_module.build_surface(layers, None, origin, progress=lambda f, m: events.append(("tick", f)))
+    assert len(levels) == 6 and [e[0] for e in events].count("group") == 1
+    ticks = [i for i, e in enumerate(events) if e[0] == "tick"]
+    assert events[0] == ("tin", None) and events[ticks[0]] == ("tick", 0.0)
+    assert [events[i][1] for i in ticks[1:]] == pytest.approx([(j + 1) / 6 for j in range(6)])
+    # each level's sight sides between the tick before it and its own
+    sighted = [(i, levels.index(e[1])) for i, e in enumerate(events) if e[0] == "sight"]
+    assert len(sighted) >= 4
+    for i, j in sighted:
+        assert ticks[j] < i < ticks[j + 1], (i, j, ticks)
 
 
 @pytest.mark.parametrize("shape", ["square", "long strip"])

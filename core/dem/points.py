@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
@@ -287,7 +287,7 @@ def level_points(tin: Tin, i: int, levels: np.ndarray, faces: np.ndarray, cap: f
 
 
 def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces: np.ndarray, cap: float = CAP,
-                    side_from: str = SIDE_SIGHT, counted=None):
+                    side_from: str = SIDE_SIGHT, counted=None, done: Callable[[int], None] | None = None):
     """The heighted skeleton points of several levels at once (SPEC §16), every step over all
     of their Voronoi vertices together (one walk of all their rays, not one a level).
 
@@ -305,6 +305,8 @@ def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces:
     cap : c, the largest r/d used
     side_from : one of :data:`SIDES`
     counted : which centres (k, 2) -> (k,) bool the two counts count (default: all)
+    done : called with each level's place in ``found`` as the work passes it (after its sight
+        sides, the one stage worked a level at a time), for a progress that follows the levels
 
     Returns
     -------
@@ -355,6 +357,8 @@ def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces:
             a, b = starts[j], starts[j + 1]
             if b > a:
                 sight[a:b] = sight_sides(v[a:b], tin, float(levels[index[j]]), below[j], above[j])
+            if done is not None:
+                done(j)
         # two independent sides that disagree: no height (a wrong side costs up to 1.6 Δ where
         # the flat TIN is off by less than Δ, so the worst cell does not get worse)
         agree = (sight == 0) | (landform == 0) | (sight == landform)

@@ -122,9 +122,10 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
         SPEC §15; default the convex hull of the contours
     crs_ops : how the door compares and carries CRSs for a copied grid (:class:`~.grid.CrsOps`;
         default, for a grid read from a file: pyproj's)
-    progress : called as ``progress(done, total, vertices)``: once with ``done = 0`` before the
-        first level (``vertices``: all of them), then after each level of each band (a large
-        input is worked in bands; ``vertices``: that step's share)
+    progress : called as ``progress(done, total, vertices)``: once with ``done = 0`` when the
+        levels' work begins, the contours' TIN made (``vertices``: all of them), then as each
+        level of each band is through (a large input is worked in bands; ``vertices``: that
+        step's share): the levels' work is paced level by level (:func:`~.surface.build_surface`)
     cancelled : polled between levels and strips; True raises :class:`~..model.Cancelled`
     log : called with each line a user should read (what was read, the cell size chosen, what
         the surface holds), in order
@@ -173,16 +174,20 @@ def run_dem(source, params: DemParams, output, *, layer: str | None = None, elev
     n_bands = band_count(len(contours.xy))
     sizes = [len(lay.xy) / n_bands for lay in layers] * n_bands
     steps = len(sizes)
-    done = [0]
-    if progress is not None:
-        progress(0, steps, float(sum(sizes)))
+    done = [-1]
 
     def tick(fraction, _message):
-        step = min(steps, max(1, round(fraction * steps)))
+        if progress is None:
+            return
+        if done[0] < 0:
+            # the levels begin (the contours' TIN is made): the run's size, and where the time
+            # left starts counting, so that it follows the levels' pace alone
+            done[0] = 0
+            progress(0, steps, float(sum(sizes)))
+        step = min(steps, max(1, round(fraction * steps))) if fraction > 0 else 0
         while done[0] < step:                 # each step once, in order
             done[0] += 1
-            if progress is not None:
-                progress(done[0], steps, sizes[done[0] - 1])
+            progress(done[0], steps, sizes[done[0] - 1])
 
     surface = build_surface(layers, None, origin, cap=params.cap, side=params.side, profile=params.profile,
                             cancelled=cancelled, domain=domain, progress=tick)

@@ -193,7 +193,9 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
 
     ``side`` says where the side s of a skeleton point comes from (:data:`SIDES`).
     ``skeleton=False`` gives the plain TIN of the contour vertices (what QGIS's TIN
-    interpolation makes), for comparison. ``progress(fraction, message)`` is called per level;
+    interpolation makes), for comparison. ``progress(fraction, message)`` is called once with
+    0 when the levels begin (the contours' TIN made), then as each level is through (a group's
+    levels one by one as its work passes them: :func:`~.points.skeleton_points`);
     ``cancelled()`` is polled between levels and raises :class:`Cancelled` when it returns True.
     ``domain`` (a :class:`~..domain.Domain` in world coordinates, e.g. from :func:`~..io.vector.read_domain`)
     is the data domain of SPEC §15: points outside it get no height, and cells outside it are
@@ -271,27 +273,42 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
     seen = np.zeros(len(layers), dtype=bool)
     n_bands = 1 if bands is None else len(bands)
     whole = None            # without bands: the contours' TIN, which the DEM's TIN grows from
+
+    ticked = [(-1, -1)]
+
+    def level_done(k, here, j):
+        """Level ``here[j]`` of band ``k`` is through (each level's tick once, in order)."""
+        if progress and (k, j) > ticked[0]:
+            ticked[0] = (k, j)
+            progress((k + (j + 1) / len(here)) / n_bands,
+                     f"level {levels[here[j]]:g}" + (f", band {k + 1}/{n_bands}" if bands is not None else ""))
+
     for k in range(n_bands):
         check()
         base, _ = band_of(k)
         if bands is None:
             whole = base
+        if progress and k == 0:
+            progress(0.0, "levels")         # the contours' TIN is made: the levels begin
         flat_t = np.flatnonzero(base.level >= 0)
         n_flat += int(mine(base.xy[base.delaunay.simplices[flat_t]].mean(axis=1)[:, 1], k).sum())
         if not (skeleton and cap > 0):
             continue
         faces = face_sides(base)
         here = np.unique(base.vertex_level[base.vertex_level >= 0])
-        found, size = [], 0
+        found, size, first = [], 0, 0
         for j, i in enumerate(here):
             check()
             found.append((int(i), level_vertices(base, int(i), step)))
             size += len(found[-1][1][0])
             if size < GROUP_VERTICES and j + 1 < len(here):
                 continue
-            # the levels gathered so far, their points at once
+            # the levels gathered so far, their points at once; each level's tick as its share
+            # of the group's work is through (the time left follows the levels' pace)
             pts, n_cand, n_vert = skeleton_points(base, found, levels, faces, cap, side,
-                                                  None if bands is None else (lambda c, k=k: mine(c[:, 1], k)))
+                                                  None if bands is None else (lambda c, k=k: mine(c[:, 1], k)),
+                                                  done=lambda g, k=k, here=here, first=first:
+                                                  level_done(k, here, first + g))
             seen[[i for i, _ in found]] |= n_vert > 0
             if len(pts):
                 pts = pts.take(mine(pts.xy[:, 1], k))
@@ -300,10 +317,8 @@ def build_surface(layers: Sequence[ContourLayer], params: Params | None = None, 
             n_candidates += n_cand
             n_vertices += int(n_vert.sum())
             pieces.append(pts)
-            found, size = [], 0
-            if progress:
-                progress((k + (j + 1) / len(here)) / n_bands,
-                         f"level {levels[i]:g}" + (f", band {k + 1}/{n_bands}" if bands is not None else ""))
+            found, size, first = [], 0, j + 1
+            level_done(k, here, j)
         del base, faces
     if skeleton and cap > 0:
         skipped += [(float(levels[i]), "no skeleton: no Voronoi vertex of its contours inside the data")
