@@ -150,3 +150,30 @@ def test_real_dem_crop_against_the_plain_tin(shared):
     assert rmse(e_ours) <= 0.6 * rmse(e_tin), (rmse(e_ours), rmse(e_tin))
     assert np.percentile(np.abs(e_ours), 99) <= 0.6 * np.percentile(np.abs(e_tin), 99)
     assert np.abs(e_ours).max() <= np.abs(e_tin).max() + 1e-6
+
+
+def test_the_two_corner_candidates_left_out_early_are_none_the_rules_would_keep(monkeypatch):
+    """The tilted sine ridge every 4 m: its skeleton vertices in two-corner triangles where the
+    TIN already rises (cap - BRIDGE_LIFT)·Δ toward the third corner are left out before their
+    sides and rays are worked (:func:`~terrain_skeleton.core.dem.points.bridge_may_lift`). With
+    every candidate worked through instead, the surface has the same points, in the same order,
+    and the same report; the early test did leave some out, and others were kept."""
+    from terrain_skeleton.core.dem import points as points_module
+    f, (interval, _) = SURFACES["tilted sine ridge"]
+    parts = contours_of(f, interval)
+    tested = []
+    real = points_module.bridge_may_lift
+
+    def counting(th, z, third, cap):
+        out = real(th, z, third, cap)
+        tested.append((len(out), int(out.sum())))
+        return out
+
+    monkeypatch.setattr(points_module, "bridge_may_lift", counting)
+    early = dem_of(parts)[0]
+    monkeypatch.setattr(points_module, "bridge_may_lift", lambda th, z, third, cap: np.ones(len(th), dtype=bool))
+    every = dem_of(parts)[0]
+    assert sum(n - k for n, k in tested) > 100 and early.points.bridge.any()
+    for name in ("xy", "z", "level", "side", "bridge", "radial"):
+        np.testing.assert_array_equal(getattr(early.points, name), getattr(every.points, name))
+    assert early.report == every.report

@@ -157,8 +157,10 @@ def test_the_levels_of_one_group_tick_one_by_one_as_its_work_passes_them(monkeyp
     assert events[0] == ("tin", None) and events[ticks[0]] == ("tick", 0.0)
     assert [events[i][1] for i in ticks[1:]] == pytest.approx([(j + 1) / 6 for j in range(6)])
     # each level's sight sides between the tick before it and its own
+    # (a level whose candidates all lie in two-corner triangles none of the rules could keep
+    # has no sight work: bridge_may_lift; two of the six have some)
     sighted = [(i, levels.index(e[1])) for i, e in enumerate(events) if e[0] == "sight"]
-    assert len(sighted) >= 4
+    assert len(sighted) >= 2 and sighted[0][1] < 5
     for i, j in sighted:
         assert ticks[j] < i < ticks[j + 1], (i, j, ticks)
 

@@ -350,6 +350,13 @@ def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces:
     # the landform: the face's side in a flat triangle, the third corner's in a two-corner one
     third = tin.z[tin.delaunay.simplices[t]].sum(axis=1) - 2.0 * z
     landform = np.where(bridge, np.sign(third - z), faces[t]).astype(np.int8)
+    if bridge.any():
+        # the two-corner candidates that no side and no ray could keep get none of their work
+        b = np.flatnonzero(bridge)
+        stay = np.ones(len(v), dtype=bool)
+        stay[b] = bridge_may_lift(tin.locate(v[b], t[b])[1], z[b], third[b], cap)
+        v, r, corners, t, bridge, landform, which, lev, z, z_below, z_above = (
+            x[stay] for x in (v, r, corners, t, bridge, landform, which, lev, z, z_below, z_above))
     sight = np.zeros(len(v), dtype=np.int8)
     if side_from == SIDE_SIGHT:
         starts = np.searchsorted(which, np.arange(n_found + 1))
@@ -436,6 +443,18 @@ def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces:
     # which one level at a time gives them: the first of coincident points is the one kept)
     order = np.lexsort((both.radial, np.concatenate([which[keep], which[j]])))
     return both.take(order), n_candidates, n_vertices
+
+
+def bridge_may_lift(th: np.ndarray, z: np.ndarray, third: np.ndarray, cap: float) -> np.ndarray:
+    """(k,) bool: which skeleton vertices of two-corner triangles may still be kept, from the
+    TIN's heights ``th`` at them, their level ``z`` and the third corners' heights ``third``.
+
+    Such a point is kept only where h(v) lies more than BRIDGE_LIFT·Δ beyond the TIN there,
+    toward the third corner (Δ = |third - z|, :func:`skeleton_points`), and h(v) lies at most
+    cap·Δ beyond its level: where the TIN already lies (cap - BRIDGE_LIFT)·Δ toward that corner
+    (the far part of a band triangle), no side and no ray can keep it. A relative 1e-6 of Δ
+    more is let through (the rounding of the test itself)."""
+    return np.abs(th - z) <= (cap - BRIDGE_LIFT + 1e-6) * np.abs(third - z)
 
 
 def _counted(counted, centres: np.ndarray, inside: np.ndarray) -> np.ndarray:
