@@ -354,13 +354,18 @@ def _fill(tin: Tin, xy: np.ndarray, cavity: np.ndarray, host: np.ndarray):
         tris.append(np.concatenate([corners, n_old + new])[d.simplices])
         owner.append(np.full(len(d.simplices), g, dtype=np.int64))
     tri, own = np.concatenate(tris), np.concatenate(owner)
-    # where each local triangle's centroid lies in the old TIN: start from a triangle of one corner
-    first = tri[:, 0]
-    start = np.where(first < n_old, tin.star[np.minimum(first, n_old - 1)], host[np.maximum(first - n_old, 0)])
+    # a local triangle with a new point for a corner fills that point's piece: the piece's
+    # Delaunay triangles are the group's (above) and the new point lies inside its piece, so every
+    # triangle at it is one of them. The others (only old corners, within a piece or bridging the
+    # gaps between a group's pieces) are kept where their centroid lies in a cavity triangle of
+    # their group: walked to in the old TIN from a triangle of their first corner
     all_xy = np.concatenate([tin.xy, xy])
-    centroid = all_xy[tri].mean(axis=1)
-    inside, lam = walk_triangles(tin.xy, s, nb, centroid, start)
-    fill = tri[(group_of[inside] == own) & (lam.min(axis=1) > -1e-9)]
+    keep = (tri >= n_old).any(axis=1)
+    old_only = np.flatnonzero(~keep)
+    first = tri[old_only, 0]
+    inside, lam = walk_triangles(tin.xy, s, nb, all_xy[tri[old_only]].mean(axis=1), tin.star[first])
+    keep[old_only] = (group_of[inside] == own[old_only]) & (lam.min(axis=1) > -1e-9)
+    fill = tri[keep]
     # qhull closes a group's own hull with zero-area triangles where its points there are
     # collinear; one such whose centroid falls in the cavity is none of the cavity's (a
     # triangulation has zero-area triangles only along its hull: the TIN's)
