@@ -177,3 +177,45 @@ def test_the_two_corner_candidates_left_out_early_are_none_the_rules_would_keep(
     for name in ("xy", "z", "level", "side", "bridge", "radial"):
         np.testing.assert_array_equal(getattr(early.points, name), getattr(every.points, name))
     assert early.report == every.report
+
+
+def test_the_centres_left_unwalked_lie_in_no_triangle_with_two_corners_on_their_level(monkeypatch):
+    """Only the Voronoi vertices that may lie in a triangle with two corners on their level are
+    walked to their triangles (:func:`~terrain_skeleton.core.dem.points.may_lie_on_level`): on
+    the tilted sine ridge with every centre walked instead, the surface has the same points, in
+    the same order, and the same report; and on random points every point that does lie in such
+    a triangle is marked, while most of the others are not."""
+    from terrain_skeleton.core.dem import points as points_module
+    from terrain_skeleton.core.dem.tin import make_tin
+    f, (interval, _) = SURFACES["tilted sine ridge"]
+    parts = contours_of(f, interval)
+    asked = []
+    real = points_module.may_lie_on_level
+
+    def counting(tin, pts, lev):
+        out = real(tin, pts, lev)
+        asked.append((len(out), int(out.sum())))
+        return out
+
+    monkeypatch.setattr(points_module, "may_lie_on_level", counting)
+    filtered = dem_of(parts)[0]
+    monkeypatch.setattr(points_module, "may_lie_on_level", lambda tin, pts, lev: np.ones(len(pts), dtype=bool))
+    every = dem_of(parts)[0]
+    assert sum(n - k for n, k in asked) > 1000
+    for name in ("xy", "z", "level", "side", "bridge", "radial"):
+        np.testing.assert_array_equal(getattr(filtered.points, name), getattr(every.points, name))
+    assert filtered.report == every.report
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(0, 1000, (3000, 2))
+    level = rng.integers(0, 6, len(xy))
+    tin = make_tin(xy, level.astype(float), level)
+    pts = np.concatenate([rng.uniform(0, 1000, (20000, 2)), xy[:500]])     # and some on vertices
+    lev = rng.integers(0, 6, len(pts))
+    t, _ = tin.locate(pts)
+    ok = t >= 0
+    on = np.zeros(len(pts), dtype=bool)
+    on[ok] = (tin.vertex_level[tin.delaunay.simplices[t[ok]]] == lev[ok, None]).sum(axis=1) >= 2
+    marked = real(tin, pts, lev)
+    assert marked[on].all() and on.any()
+    assert marked[~on].mean() < 0.7

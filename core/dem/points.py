@@ -39,7 +39,7 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from ..domain import Domain, in_domain
-from ..geometry import circumcentres
+from ..geometry import circumcentres, in_convex_polygon
 from .rays import crossing_counts, open_end_walls, ray_crossings, slope_side
 from .tin import Tin
 
@@ -332,15 +332,20 @@ def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces:
     index = np.array([f[0] for f in found], dtype=np.int64)
     below = np.array([levels[i - 1] if i > 0 else -math.inf for i in index], dtype=float)
     above = np.array([levels[i + 1] if i + 1 < len(levels) else math.inf for i in index], dtype=float)
-    # from the start table: walks as short as from the nearest TIN vertex, shorter than from a sample
-    simplex, _ = tin.locate(centres, tin.starts(centres))
-    inside = (simplex >= 0) & (radii > 0)
+    # inside the TIN: within its hull (where a walk finds a triangle)
+    inside = in_convex_polygon(centres, tin.hull) & (radii > 0)
     counts = inside if counted is None else inside & _counted(counted, centres, inside)
     n_vertices = np.bincount(which[counts], minlength=n_found)
     lev = index[which]
-    t = np.where(inside, simplex, 0)
-    flat = inside & (tin.level[t] == lev)
-    two = inside & ~flat & two_corner(tin, t, lev)
+    # only the centres that may lie in a triangle with two corners on their level are walked
+    # to theirs, from the start table: walks as short as from the nearest TIN vertex
+    walked = np.flatnonzero(inside & may_lie_on_level(tin, centres, lev))
+    t = np.zeros(len(centres), dtype=np.int64)
+    t[walked] = tin.locate(centres[walked], tin.starts(centres[walked]))[0]
+    on = np.zeros(len(centres), dtype=bool)
+    on[walked] = True
+    flat = on & (tin.level[t] == lev)
+    two = on & ~flat & two_corner(tin, t, lev)
     take = np.flatnonzero(flat | two)
     if len(take) == 0:
         return empty, 0, n_vertices
@@ -443,6 +448,55 @@ def skeleton_points(tin: Tin, found: Sequence[tuple], levels: np.ndarray, faces:
     # which one level at a time gives them: the first of coincident points is the one kept)
     order = np.lexsort((both.radial, np.concatenate([which[keep], which[j]])))
     return both.take(order), n_candidates, n_vertices
+
+
+#: :func:`may_lie_on_level` marks cells of about this many TIN vertices
+LEVEL_CELL_VERTICES = 4
+
+
+def may_lie_on_level(tin: Tin, pts: np.ndarray, lev: np.ndarray) -> np.ndarray:
+    """(k,) bool: which of ``pts`` (k, 2) may lie in a triangle of ``tin`` with two or more
+    corners on their level ``lev`` (k,): True for every point that does (and some that do not).
+
+    The box of each such triangle (grown by a relative 1e-9 of the TIN's extent) marks the
+    square cells it meets, of about :data:`LEVEL_CELL_VERTICES` TIN vertices each, for its
+    level; a point is asked in its cell for its own level. Where the boxes would mark more than
+    about eight cells a point, or the table (levels by cells) would pass 2**27, every point is
+    True."""
+    out = np.ones(len(pts), dtype=bool)
+    s = tin.delaunay.simplices
+    if len(pts) == 0 or len(s) == 0 or tin.vertex_level is None:
+        return out
+    l0, l1, l2 = (tin.vertex_level[s[:, j]] for j in range(3))
+    pair = np.where((l0 == l1) | (l0 == l2), l0, np.where(l1 == l2, l1, -1))
+    wanted = np.unique(lev)
+    asked = np.zeros(max(int(wanted[-1]), int(pair.max())) + 2, dtype=bool)
+    asked[wanted] = True
+    tri = np.flatnonzero(asked[pair])          # pair -1: the last entry, False
+    if len(tri) == 0:
+        return np.zeros(len(pts), dtype=bool)
+    xy = tin.xy
+    lo, span = xy.min(axis=0), np.ptp(xy, axis=0)
+    cell = max(float(np.sqrt(span[0] * span[1] * LEVEL_CELL_VERTICES / len(xy))), float(span.max()) / len(xy), 1e-300)
+    nx, ny = (np.floor(span / cell).astype(np.int64) + 1).tolist()
+    pad = 1e-9 * float(span.max())
+    a, b, c = xy[s[tri, 0]], xy[s[tri, 1]], xy[s[tri, 2]]
+    first = np.floor((np.minimum(np.minimum(a, b), c) - pad - lo) / cell)
+    last = np.floor((np.maximum(np.maximum(a, b), c) + pad - lo) / cell)
+    top = np.array([nx - 1, ny - 1], dtype=float)
+    first, last = np.clip(first, 0, top).astype(np.int64), np.clip(last, 0, top).astype(np.int64)
+    w, h = last[:, 0] - first[:, 0] + 1, last[:, 1] - first[:, 1] + 1
+    n_cells = w * h
+    if int(n_cells.sum()) > 8 * (len(pts) + len(tri)) or len(wanted) * nx * ny > 1 << 27:
+        return out
+    own = np.repeat(np.arange(len(tri)), n_cells)
+    rel = np.arange(len(own)) - np.repeat(np.cumsum(n_cells) - n_cells, n_cells)
+    ix, iy = first[own, 0] + rel % w[own], first[own, 1] + rel // w[own]
+    rank = np.searchsorted(wanted, pair[tri])
+    marked = np.zeros(len(wanted) * ny * nx, dtype=bool)
+    marked[(rank[own] * ny + iy) * nx + ix] = True
+    p = np.clip(np.floor((np.asarray(pts, dtype=float) - lo) / cell), 0, top).astype(np.int64)
+    return marked[(np.searchsorted(wanted, lev) * ny + p[:, 1]) * nx + p[:, 0]]
 
 
 def bridge_may_lift(th: np.ndarray, z: np.ndarray, third: np.ndarray, cap: float) -> np.ndarray:
