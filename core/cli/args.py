@@ -9,6 +9,7 @@ import time
 from typing import Any
 
 from ..contours import as_number
+from ..io.gdal import LEAN_PYOGRIO, lean_pyogrio  # noqa: F401  (lean_pyogrio: the scripts' and tests' name)
 from ..model import Cancelled, ClusterError, InputError, OutputError, ParameterError
 from ..progress import TimeLeft
 from ..runsafety import Interrupted, signals_as_interrupt, stop_signal
@@ -220,35 +221,11 @@ def say(line: str) -> None:
         print(line.encode("utf-8", "surrogateescape").decode("utf-8", "replace"), file=sys.stderr)
 
 
-def lean_pyogrio() -> None:
-    """Import pyogrio without pandas and geopandas, for a console script's own process.
-
-    pyogrio (0.10 and later) imports geopandas and pandas, when they are installed, to detect
-    them; the project uses only ``pyogrio.raw`` and arrow, so in a console script they would
-    cost about 110 MB of memory and half a second of start-up in every run. They are hidden
-    while pyogrio is imported and importable again afterwards (only pyogrio's data-frame
-    functions then think they are missing). Not used when the project is imported as a library.
-    """
-    if "pyogrio" in sys.modules:
-        return
-    hidden = [m for m in ("geopandas", "pandas") if m not in sys.modules]
-    for m in hidden:
-        sys.modules[m] = None          # type: ignore[assignment]  # makes ``import m`` raise ImportError
-    try:
-        import pyogrio  # noqa: F401
-    except ImportError:
-        pass                           # said where it is needed (reading or writing)
-    finally:
-        for m in hidden:
-            if sys.modules.get(m, 0) is None:
-                del sys.modules[m]
-
-
 def run_door(prog: str, argparser: argparse.ArgumentParser, run, argv=None) -> int:
     """Parse ``argv`` and call ``run(args, log)`` with the exit statuses and one-line errors of
     SPEC §13 (shared by every console script of the project)."""
-    if argv is None:                   # the console script's own process
-        lean_pyogrio()
+    if argv is None:                   # the console script's own process: pyogrio lean, when needed
+        LEAN_PYOGRIO[0] = True
     try:
         args = argparser.parse_args(argv)
     except SystemExit as exc:          # --help (0) or a usage error (2, already said)

@@ -5,9 +5,49 @@ import contextlib
 import logging
 import os
 import re
+import sys
 import tempfile
 
 from ..model import InputError
+
+#: True in a console script's own process (:func:`~..cli.args.run_door` sets it): pyogrio is
+#: then imported without pandas and geopandas (:func:`lean_pyogrio`) where a run first needs it
+LEAN_PYOGRIO = [False]
+
+
+def lean_pyogrio() -> None:
+    """Import pyogrio without pandas and geopandas, for a console script's own process.
+
+    pyogrio (0.10 and later) imports geopandas and pandas, when they are installed, to detect
+    them; the project uses only ``pyogrio.raw`` and arrow, so in a console script they would
+    cost about 110 MB of memory and half a second of start-up in every run. They are hidden
+    while pyogrio is imported and importable again afterwards (only pyogrio's data-frame
+    functions then think they are missing). Not used when the project is imported as a library.
+    """
+    if "pyogrio" in sys.modules:
+        return
+    hidden = [m for m in ("geopandas", "pandas") if m not in sys.modules]
+    for m in hidden:
+        sys.modules[m] = None          # type: ignore[assignment]  # makes ``import m`` raise ImportError
+    try:
+        import pyogrio  # noqa: F401
+    except ImportError:
+        pass                           # said where it is needed (reading or writing)
+    finally:
+        for m in hidden:
+            if sys.modules.get(m, 0) is None:
+                del sys.modules[m]
+
+
+def pyogrio_module():
+    """pyogrio with its raw reader and writer (ImportError when it is missing), imported lean
+    (:func:`lean_pyogrio`) in a console script's process: a run that reads with fiona alone
+    (``terrain-dem`` on a GeoPackage) never imports it."""
+    if LEAN_PYOGRIO[0]:
+        lean_pyogrio()
+    import pyogrio
+    import pyogrio.raw  # noqa: F401
+    return pyogrio
 
 
 def fiona_module():

@@ -28,12 +28,11 @@ from .tables import (
 
 
 def _pyogrio():
+    from .gdal import pyogrio_module
     try:
-        import pyogrio
-        import pyogrio.raw
+        return pyogrio_module()
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise InputError("writing GeoPackages needs the Python package pyogrio") from exc
-    return pyogrio
 
 
 def _pyarrow():

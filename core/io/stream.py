@@ -329,7 +329,8 @@ class StreamSource:
         np.maximum.at(hi, at, a["hi"])
         import warnings
         try:
-            import pyogrio
+            from .gdal import pyogrio_module
+            pyogrio = pyogrio_module()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 got_fid, bounds = pyogrio.read_bounds(self._info.name, layer=self._info.layer)
@@ -479,7 +480,8 @@ class StreamSource:
         info = self._info
         import warnings
         try:
-            import pyogrio.raw
+            from .gdal import pyogrio_module
+            pyogrio = pyogrio_module()
             with warnings.catch_warnings():              # (said once by the rules pass)
                 warnings.simplefilter("ignore")
                 meta, got_fids, geoms, values = pyogrio.raw.read(

@@ -18,7 +18,7 @@ from ..model import InputError
 from . import wkb
 from .crs import finish_read
 from .fieldtext import SQLITE_DRIVERS, refuse_incomplete, refuse_sqlite_text
-from .gdal import ReaderErrors, fiona_module, gdal_path, short_error
+from .gdal import ReaderErrors, fiona_module, gdal_path, pyogrio_module, short_error
 from .xyz import read_xyz
 
 LINE_TYPES = {"LineString", "MultiLineString", "Polygon", "MultiPolygon", "LinearRing"}
@@ -285,7 +285,7 @@ _WKB_NAMES = {1: "Point", 2: "LineString", 3: "Polygon", 4: "MultiPoint", 5: "Mu
 def _read_with_pyogrio(path, name, layer, field, mode, collect: PartCollector) -> None:
     """Every feature of ``layer`` into ``collect``, read by pyogrio as WKB (only ``field``)."""
     try:
-        import pyogrio.raw
+        pyogrio = pyogrio_module()
         _, fids, geoms, values = pyogrio.raw.read(name, layer=layer, columns=[field] if field else [],
                                                   return_fids=True)
     except Exception as exc:
@@ -349,7 +349,7 @@ class AttributeTable:
 
 def read_attributes(path: str, layer: str | None) -> AttributeTable:
     """Every field of the input layer, without geometries (pyogrio), keyed by feature id."""
-    import pyogrio.raw
+    pyogrio = pyogrio_module()
 
     if layer is None:
         layer = list_layers(path)[0]
