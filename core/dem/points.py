@@ -461,7 +461,7 @@ def may_lie_on_level(tin: Tin, pts: np.ndarray, lev: np.ndarray) -> np.ndarray:
     The box of each such triangle (grown by a relative 1e-9 of the TIN's extent) marks the
     square cells it meets, of about :data:`LEVEL_CELL_VERTICES` TIN vertices each, for its
     level; a point is asked in its cell for its own level. Where the boxes would mark more than
-    about eight cells a point, or the table (levels by cells) would pass 2**27, every point is
+    about eight cells a point, or the table (levels by cells) would pass 2**25 (32 MB), every point is
     True."""
     out = np.ones(len(pts), dtype=bool)
     s = tin.delaunay.simplices
@@ -487,7 +487,7 @@ def may_lie_on_level(tin: Tin, pts: np.ndarray, lev: np.ndarray) -> np.ndarray:
     first, last = np.clip(first, 0, top).astype(np.int64), np.clip(last, 0, top).astype(np.int64)
     w, h = last[:, 0] - first[:, 0] + 1, last[:, 1] - first[:, 1] + 1
     n_cells = w * h
-    if int(n_cells.sum()) > 8 * (len(pts) + len(tri)) or len(wanted) * nx * ny > 1 << 27:
+    if int(n_cells.sum()) > 8 * (len(pts) + len(tri)) or len(wanted) * nx * ny > 1 << 25:
         return out
     own = np.repeat(np.arange(len(tri)), n_cells)
     rel = np.arange(len(own)) - np.repeat(np.cumsum(n_cells) - n_cells, n_cells)
