@@ -174,14 +174,14 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
     def add_scales(self) -> None:
         """SOURCE_SCALE, TARGET_SCALE and SVO_DIAMETER: the smallest visible object (SPEC §8)."""
         self.add_parameter(QgsProcessingParameterScale(self.SOURCE_SCALE, self.tr("Source map scale"), 10000.0),
-                           "Scale of the map the contours come from (10000 for 1:10 000).")
+                           "Scale of the map the contours come from (10000 for 1:10 000; default 10000).")
         self.add_parameter(QgsProcessingParameterScale(self.TARGET_SCALE, self.tr("Target map scale"), 50000.0),
                            "Scale of the map to generalize to: at least the source scale (a larger "
-                           "denominator). Features smaller than the smallest visible object at this scale go.")
+                           "denominator; default 50000). Features smaller than the smallest visible object at this scale go.")
         self.add_parameter(QgsProcessingParameterNumber(
             self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
             QgsProcessingParameterNumber.Double, 0.6),
-            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm.", advanced=True,
+            "Smallest diameter that can be drawn and seen on the target map, 0.5–0.7 mm (default 0.6).", advanced=True,
             decimals=2)
 
     def elevation_field_of(self, parameters, context, what: str = "contour lines") -> tuple:

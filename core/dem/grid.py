@@ -88,7 +88,7 @@ def resolution_line(cell: float, spacing: float | None, hint: str) -> str:
     if spacing is None:
         return f"cell size {cell:g}, about 1000 cells along the longer side ({hint})"
     return (f"cell size {cell:g}, a quarter of the contours' spacing ({spacing:.3g} between neighbouring "
-            f"levels, median; {hint})")
+            f"levels, median) to the nearest 1, 2 or 5 x 10^k ({hint})")
 
 
 def rasterize(surface: Surface, grid: Grid, rows: int | None = None,
