@@ -177,7 +177,8 @@ class TerrainSkeletonAlgorithm(QgsProcessingAlgorithm):
                            "Scale of the map the contours come from (10000 for 1:10 000; default 10000).")
         self.add_parameter(QgsProcessingParameterScale(self.TARGET_SCALE, self.tr("Target map scale"), 50000.0),
                            "Scale of the map to generalize to: at least the source scale (a larger "
-                           "denominator; default 50000). Features smaller than the smallest visible object at this scale go.")
+                           "denominator; default 50000). Features smaller than the smallest visible object "
+                           "at this scale go.")
         self.add_parameter(QgsProcessingParameterNumber(
             self.SVO_DIAMETER, self.tr("Smallest visible diameter on the map (mm)"),
             QgsProcessingParameterNumber.Double, 0.6),
