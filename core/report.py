@@ -233,7 +233,8 @@ class RunReport:
                    f"{self.arcs} arcs, {self.spheres} spheres")
         out.append(f"terrain graph: {self.total('summits')} summits, {self.total('pits')} pits; "
                    f"{self.total('unbounded_edges')} skeleton edges reach beyond the data domain (pruned); "
-                   f"{self.dropped_arcs} kept vertices without an arc (all candidates crossed a contour), "
+                   f"{self.dropped_arcs} kept vertices without an arc (every candidate would cross a contour, "
+                   "which §15 forbids; not an error), "
                    f"{self.degenerate_spheres} degenerate spheres left out")
         if self.structure is not None:
             nv, nr, area = self.structure
