@@ -22,6 +22,8 @@ from .separate import drop_steps, flow_ends, near_pairs, steps_of
 CANDIDATES = 16
 #: rounds: the steps made in one round are obstacles to the next round's
 ROUNDS = 3
+#: :func:`_touching` searches the segments near this many points at a time
+TOUCH_CHUNK = 1 << 14
 
 
 def gap_ends(valleys: StructureLines, outlets: np.ndarray) -> np.ndarray:
@@ -107,8 +109,11 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     # the obstacles: every step of the valleys and the ridges, and the contour segments
     sv, _ = steps_of(c[:, :2], off)
     sr, _ = steps_of(ridges.coords[:, :2], ridges.offsets)
-    ob_a = np.concatenate([contour_a, c[sv, :2], ridges.coords[sr, :2]])
-    ob_b = np.concatenate([contour_b, c[sv + 1, :2], ridges.coords[sr + 1, :2]])
+    # (the lines' steps apart too: views into the obstacles would hold them through every
+    # round, when each round's steps make them anew)
+    lines_a = np.concatenate([c[sv, :2], ridges.coords[sr, :2]])
+    lines_b = np.concatenate([c[sv + 1, :2], ridges.coords[sr + 1, :2]])
+    ob_a, ob_b = np.concatenate([contour_a, lines_a]), np.concatenate([contour_b, lines_b])
     # the vertices flowed into: every vertex but a feature's last (a first one where no ridge
     # passes, there the part flows into the feature itself)
     last = np.zeros(len(c), dtype=bool)
@@ -128,13 +133,13 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     # a part that ends on another line (where a line crossed it at a vertex of both) would
     # cross that line there by a step on: it flows on from its vertex before instead, its
     # last step replaced by the step on (where it has one to spare and that vertex is free)
-    lines_a, lines_b = ob_a[len(contour_a):], ob_b[len(contour_a):]
     own = np.concatenate([sv, np.full(len(sr), -1, dtype=np.int64)])
     on_line = _touching(ends, roots, lines_a, lines_b, own, off)
     back = on_line & (end_v - off[roots] >= 2)
     start_v = np.where(back, end_v - 1, end_v)
     free = ~on_line
     free[back] = ~_touching(c[start_v[back]], roots[back], lines_a, lines_b, own, off)
+    del lines_a, lines_b, own
     roots, end_v, start_v, back = roots[free], end_v[free], start_v[free], back[free]
     if len(roots) == 0:
         return valleys
@@ -196,25 +201,45 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     return drop_steps(grown, np.zeros(0, dtype=np.int64), np.unique(into[inner]), (ends_at, into))
 
 
-def _touching(points, roots, sa, sb, step_first, offsets) -> np.ndarray:
+def _touching(points, roots, sa, sb, step_first, offsets, chunk: int = TOUCH_CHUNK) -> np.ndarray:
     """(len(points),) bool: does each point, of the part ``roots``, lie on one of the
     segments sa-sb (within :data:`~..geometry.ON_LINE` of its length) that is not a step of
     that part (``step_first``: each segment's first vertex among the valleys' vertices, -1
-    for a ridge's)?"""
+    for a ridge's)?
+
+    Candidate pairs: the segments whose midpoint is within the longest one's half length of
+    the point, found per class of lengths (a factor 2 apart) with the class's own reach, and
+    over chunks of ``chunk`` points, so that a few long segments do not widen every search
+    (the pairs of every point and every segment that near were as many as the points times
+    the segments' density, and grew as its square with finer contours). A point on a
+    segment is within its half length and the tolerance of its midpoint, so the points found
+    on a segment are those of one search with the longest half length."""
     from scipy.spatial import cKDTree
     out = np.zeros(len(points), dtype=bool)
     if len(sa) == 0 or len(points) == 0:
         return out
     mid, half = 0.5 * (sa + sb), 0.5 * np.hypot(*(sb - sa).T)
-    pairs = cKDTree(points[:, :2]).sparse_distance_matrix(cKDTree(mid), float(half.max()) * (1 + 1e-9) + 1e-9,
-                                                          output_type="ndarray")
-    i, j = pairs["i"], pairs["j"]
-    own = (step_first[j] >= offsets[roots[i]]) & (step_first[j] < offsets[roots[i] + 1])
-    i, j = i[~own], j[~own]
-    d = sb[j] - sa[j]
-    dd = (d * d).sum(axis=1)
-    p = points[i, :2] - sa[j]
-    t = np.clip((p * d).sum(axis=1) / np.maximum(dd, 1e-300), 0.0, 1.0)
-    gap = p - t[:, None] * d
-    out[i[(gap * gap).sum(axis=1) <= (ON_LINE ** 2) * np.maximum(dd, 1e-300)]] = True
+    top = float(half.max())
+    reach = top * (1 + 1e-9) + 1e-9                  # (the one search's)
+    c = np.maximum(np.floor(np.log2(np.maximum(half, 1e-300) / max(top, 1e-300))).astype(np.int64), -40)
+    order = np.argsort(c, kind="stable")
+    classes = np.split(order, np.flatnonzero(np.diff(c[order])) + 1)
+    del c, order
+    slack = 1e-9 * float(np.abs(mid).max() + top) + 1e-9
+    xy = points[:, :2]
+    for ib in classes:
+        radius = min(reach, float(half[ib].max()) * (1 + 8 * ON_LINE) + slack)
+        tree = cKDTree(mid[ib])
+        for start in range(0, len(points), chunk):
+            pairs = cKDTree(xy[start:start + chunk]).sparse_distance_matrix(tree, radius, output_type="ndarray")
+            i, j = pairs["i"] + start, ib[pairs["j"]]
+            del pairs
+            own = (step_first[j] >= offsets[roots[i]]) & (step_first[j] < offsets[roots[i] + 1])
+            i, j = i[~own], j[~own]
+            d = sb[j] - sa[j]
+            dd = (d * d).sum(axis=1)
+            p = xy[i] - sa[j]
+            t = np.clip((p * d).sum(axis=1) / np.maximum(dd, 1e-300), 0.0, 1.0)
+            gap = p - t[:, None] * d
+            out[i[(gap * gap).sum(axis=1) <= (ON_LINE ** 2) * np.maximum(dd, 1e-300)]] = True
     return out
