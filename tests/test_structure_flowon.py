@@ -2,6 +2,7 @@
 :mod:`~terrain_skeleton.core.structure.flowon`): hand-built valleys, a ridge and contour
 segments, the step and the joins worked out by hand; the truth of no crossing is shapely's."""
 import numpy as np
+import pytest
 import shapely
 
 from terrain_skeleton.core.structure import StructureLines
@@ -174,3 +175,70 @@ def test_a_spill_flowing_down_is_left_as_it_is():
     assert root_ends(ridges)[:2].tolist() == [[0, 4], [3, -3]]
     v, r, ends = ridge_cut(ridges)
     assert features(ridges_flow_on(r, v, ends, np.zeros((0, 2)), np.zeros((0, 2)), reach=10.0)) == features(r)
+
+
+def _touching_one_search(points, roots, sa, sb, step_first, offsets):
+    """The points on a segment by one search with the longest half length (the former test)."""
+    from scipy.spatial import cKDTree
+
+    from terrain_skeleton.core.geometry import ON_LINE
+    out = np.zeros(len(points), dtype=bool)
+    mid, half = 0.5 * (sa + sb), 0.5 * np.hypot(*(sb - sa).T)
+    pairs = cKDTree(points[:, :2]).sparse_distance_matrix(cKDTree(mid), float(half.max()) * (1 + 1e-9) + 1e-9,
+                                                          output_type="ndarray")
+    i, j = pairs["i"], pairs["j"]
+    own = (step_first[j] >= offsets[roots[i]]) & (step_first[j] < offsets[roots[i] + 1])
+    i, j = i[~own], j[~own]
+    d = sb[j] - sa[j]
+    dd = (d * d).sum(axis=1)
+    p = points[i, :2] - sa[j]
+    t = np.clip((p * d).sum(axis=1) / np.maximum(dd, 1e-300), 0.0, 1.0)
+    gap = p - t[:, None] * d
+    out[i[(gap * gap).sum(axis=1) <= (ON_LINE ** 2) * np.maximum(dd, 1e-300)]] = True
+    return out
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_touching_by_length_classes_and_chunks_answers_as_one_search(seed):
+    """The points found on a segment per class of lengths, a few points at a time, are those
+    of one search with the longest segment's half length: on random segments of lengths
+    over four factors of 2 and more, with points on them (inside, at their ends, a little off
+    within and beyond the tolerance), on a lattice (points on grid lines through vertices),
+    with steps of the points' own parts left out."""
+    from terrain_skeleton.core.geometry import ON_LINE
+    from terrain_skeleton.core.structure.flowon import _touching
+    rng = np.random.default_rng(seed)
+    if seed % 2:
+        s = 300
+        sa = rng.uniform(0, 100, (s, 2))
+        length = 10.0 ** rng.uniform(-2, 1.5, s)
+        ang = rng.uniform(0, 2 * np.pi, s)
+        sb = sa + length[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    else:                                           # a lattice: segments along grid lines
+        g = np.arange(0, 20, dtype=float)
+        x, y = np.meshgrid(g, g)
+        a = np.column_stack([x.ravel(), y.ravel()])
+        k = rng.integers(1, 6, len(a))
+        horizontal = rng.random(len(a)) < 0.5
+        sb = a + np.where(horizontal[:, None], np.column_stack([k, 0 * k]), np.column_stack([0 * k, k]))
+        sa, sb = a.astype(float), sb.astype(float)
+        s = len(sa)
+    s = len(sa)
+    j = rng.integers(0, s, 400)
+    t = rng.choice([0.0, 1.0, 0.5, rng.uniform()], 400)
+    d = sb[j] - sa[j]
+    normal = np.column_stack([-d[:, 1], d[:, 0]])
+    off = rng.choice([0.0, 0.5 * ON_LINE, 2 * ON_LINE, 1e-3], 400)[:, None]
+    pts = sa[j] + t[:, None] * d + off * normal
+    pts = np.concatenate([pts, rng.uniform(-5, 105, (200, 2)), sa[:50], sb[:50]])
+    points = np.column_stack([pts, rng.uniform(0, 1, len(pts))])
+    n_parts = 30
+    offsets = np.sort(rng.choice(np.arange(1, 5 * s), n_parts - 1, replace=False))
+    offsets = np.concatenate([[0], offsets, [5 * s]]).astype(np.int64)
+    roots = rng.integers(0, n_parts, len(points))
+    step_first = np.where(rng.random(s) < 0.3, -1, rng.integers(0, 5 * s, s)).astype(np.int64)
+    want = _touching_one_search(points, roots, sa, sb, step_first, offsets)
+    assert want.any() and not want.all()
+    for chunk in (1, 7, 1 << 14):
+        got = _touching(points, roots, sa, sb, step_first, offsets, chunk=chunk)
+        np.testing.assert_array_equal(got, want)
