@@ -113,7 +113,12 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
     # round, when each round's steps make them anew)
     lines_a = np.concatenate([c[sv, :2], ridges.coords[sr, :2]])
     lines_b = np.concatenate([c[sv + 1, :2], ridges.coords[sr + 1, :2]])
-    ob_a, ob_b = np.concatenate([contour_a, lines_a]), np.concatenate([contour_b, lines_b])
+    # (with room for a step on of every part: the rounds' steps are written after them, not
+    # concatenated, which held the obstacles twice)
+    n_contour, filled = len(contour_a), len(contour_a) + len(lines_a)
+    ob_a, ob_b = np.empty((filled + len(roots), 2)), np.empty((filled + len(roots), 2))
+    ob_a[:n_contour], ob_a[n_contour:filled] = contour_a, lines_a
+    ob_b[:n_contour], ob_b[n_contour:filled] = contour_b, lines_b
     # the vertices flowed into: every vertex but a feature's last (a first one where no ridge
     # passes, there the part flows into the feature itself)
     last = np.zeros(len(c), dtype=bool)
@@ -157,7 +162,7 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
         valid &= c[v, 2] < ends[todo, 2][:, None]
         row, col = np.nonzero(valid)
         a, b = ends[todo[row], :2], c[v[row, col], :2]
-        free = ~crosses_segments(a, b, ob_a, ob_b)
+        free = ~crosses_segments(a, b, ob_a[:filled], ob_b[:filled])
         # the nearest free candidate of each part (the rows are in order of distance)
         row, col, free_v = row[free], col[free], v[row[free], col[free]]
         first = np.ones(len(row), dtype=bool)
@@ -174,7 +179,9 @@ def flow_on(valleys: StructureLines, ridges: StructureLines, outlets: np.ndarray
             longer = np.where(length[i] > length[j], i, j)
             made[longer[meet]] = False
         target[pick[made]] = pick_v[made]
-        ob_a, ob_b = np.concatenate([ob_a, a[made]]), np.concatenate([ob_b, b[made]])
+        m = int(made.sum())
+        ob_a[filled:filled + m], ob_b[filled:filled + m] = a[made], b[made]
+        filled += m
     joined = np.flatnonzero(target >= 0)
     if len(joined) == 0:
         return valleys
