@@ -485,10 +485,27 @@ def crosses_segments(a: np.ndarray, b: np.ndarray, sa: np.ndarray, sb: np.ndarra
     h = max(float(np.median(np.hypot(*(b - a).T))), float(np.median(np.hypot(*(sb - sa).T))))
     # the grid holds only the segments whose boxes come near a query's (the others meet no
     # query); its cells and pieces are those of the grid of them all, so are the answers
-    near = _near_boxes(a, b, sa, sb, lo, hi, h)
-    if not near.any():
-        return np.zeros(len(a), dtype=bool)
-    return SegmentGrid(sa[near], sb[near], h, bounds=(lo, hi)).crosses(a, b)
+    if len(a) <= QUERY_PART:
+        near = _near_boxes(a, b, sa, sb, lo, hi, h)
+        if not near.any():
+            return np.zeros(len(a), dtype=bool)
+        return SegmentGrid(sa[near], sb[near], h, bounds=(lo, hi)).crosses(a, b)
+    # many queries: in strips of QUERY_PART of them by height, each with the grid of the
+    # segments near its own (the cells and pieces still those of the whole grid, the answers too)
+    out = np.zeros(len(a), dtype=bool)
+    order = np.argsort(a[:, 1] + b[:, 1], kind="stable")
+    for i in range(0, len(a), QUERY_PART):
+        q = order[i:i + QUERY_PART]
+        qa, qb = a[q], b[q]
+        near = _near_boxes(qa, qb, sa, sb, lo, hi, h)
+        if near.any():
+            out[q] = SegmentGrid(sa[near], sb[near], h, bounds=(lo, hi)).crosses(qa, qb)
+        del near
+    return out
+
+
+#: :func:`crosses_segments` answers this many queries on one grid (more: in strips of them)
+QUERY_PART = 1 << 15
 
 
 #: :func:`_near_boxes` takes this many segments at a time

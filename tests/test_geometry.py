@@ -206,14 +206,16 @@ def test_segment_radii_of_a_square_and_a_hull_edge():
     assert np.isinf(segment_radii(xy, np.array([0]), np.array([1]), 0.6)).all()
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(18))
 def test_crosses_segments_near_grid_answers_as_the_whole_grid(seed, monkeypatch):
     """crosses_segments grids only the segments near a query: its answers are those of the
     grid of every segment (same cells and pieces), on random and lattice segments, whatever
-    the chunk of its filter."""
+    the chunk of its filter and the strips of queries each with a grid of its own."""
     from terrain_skeleton.core import geometry
     rng = np.random.default_rng(seed)
     monkeypatch.setattr(geometry, "NEAR_CHUNK", int(rng.integers(1, 700)))
+    if seed >= 6:           # (the queries in strips of a few)
+        monkeypatch.setattr(geometry, "QUERY_PART", int(rng.integers(1, 40)))
     n, s = int(rng.integers(1, 300)), int(rng.integers(1, 2000))
     sa = rng.uniform(0, 1000, (s, 2))
     sb = sa + rng.normal(0, 20, (s, 2))
