@@ -17,7 +17,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from .geometry import convex_hull
+from .hull import convex_hull
 from .levels import build_layers
 from .model import ContourLayer, Contours, InputError
 from .report import ReadReport

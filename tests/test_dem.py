@@ -20,7 +20,7 @@ from terrain_skeleton.core.dem.points import (
 from terrain_skeleton.core.dem.rays import crossing_counts, open_end_walls
 from terrain_skeleton.core.dem.surface import BAND_VERTICES, WHOLE_VERTICES, band_count, build_surface
 from terrain_skeleton.core.dem.tin import contour_vertices, make_tin
-from terrain_skeleton.core.geometry import in_convex_polygon
+from terrain_skeleton.core.hull import in_convex_polygon
 from terrain_skeleton.core.model import NODATA, Grid, InputError
 
 from shapes import ring_parts

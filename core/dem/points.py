@@ -39,7 +39,8 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from ..domain import Domain, in_domain
-from ..geometry import circumcentres, in_convex_polygon
+from ..geometry import circumcentres
+from ..hull import in_convex_polygon
 from .rays import crossing_counts, open_end_walls, ray_crossings, slope_side
 from .tin import Tin
 

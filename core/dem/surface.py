@@ -15,7 +15,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..domain import in_domain
-from ..geometry import cluster, cross2, hull_vertices, in_convex_polygon
+from ..geometry import cluster, cross2
+from ..hull import hull_vertices, in_convex_polygon
 from ..model import Cancelled, ContourLayer, InputError, Params, non_negative_number
 from .points import (
     CAP,

@@ -8,15 +8,8 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from ..geometry import (
-    circumcentres,
-    cluster,
-    cross2,
-    hull_vertices,
-    in_convex_polygon,
-    union_labels,
-    walk_triangles,
-)
+from ..geometry import circumcentres, cluster, cross2, union_labels, walk_triangles
+from ..hull import hull_vertices, in_convex_polygon
 from ..model import ContourLayer, InputError
 from .triangulation import Triangulation, delaunay, edge_twins
 

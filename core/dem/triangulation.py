@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from ..geometry import circumcentres, cross2, edge_keys, hull_vertices, walk_triangles
+from ..geometry import circumcentres, cross2, edge_keys, walk_triangles
+from ..hull import hull_vertices
 
 #: a strip holds about this many points; fewer than two strips' worth are triangulated at once
 STRIP_POINTS = 20_000

@@ -43,7 +43,8 @@ import numpy as np
 
 from ..contours import MAX_COORDINATE, PartCollector, as_elevation
 from ..crs import CrsPlan, is_undefined, plan_crs
-from ..geometry import convex_hull, hull_vertices, ranges
+from ..geometry import ranges
+from ..hull import convex_hull, hull_vertices
 from ..levels import check_ranges, group_levels
 from ..model import ContourLayer, InputError
 from ..source import ContoursSource

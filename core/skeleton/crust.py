@@ -10,15 +10,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..chains import order_chains
-from ..geometry import (
-    circumcentres,
-    cluster,
-    cross2,
-    delaunay_edges,
-    hull_vertices,
-    in_convex_polygon,
-    triangulate,
-)
+from ..geometry import circumcentres, cluster, cross2, delaunay_edges, triangulate
+from ..hull import hull_vertices, in_convex_polygon
 from ..levels import extent_of
 from ..model import Cancelled, ContourLayer, InputError, Params
 from .branches import close_rings
