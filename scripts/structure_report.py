@@ -70,17 +70,10 @@ def table(results, workflows, settings) -> str:
             "lies where the contours show no valley.", "",
             "| set | truth valleys / ridges | " + " | ".join(f"missed by {w}" for w in workflows.values()) + " |",
             "|---|---|" + "---|" * len(workflows)]
-    for r in results:
-        t = r["truth"]
-        cells = []
-        for label in workflows.values():
-            n = r["networks"].get(label)
-            cells.append("–" if not n or "note" in n else " / ".join(
-                f"{fmt(100 * n[k]['missed'], '{:.1f}')} % ({fmt(100 * n[k]['missed_no_valley'], '{:.0f}')} % of it)"
-                if k in n else "–" for k in KINDS))
-        out.append(f"| {r['name']} | " + " / ".join(
-            f"{fmt(100 * t[k]['no_valley'], '{:.1f}')} % ({fmt(100 * t[k]['far'], '{:.1f}')} %)" for k in KINDS)
-            + " | " + " | ".join(cells) + " |")
+    out += _kind_rows(results, workflows, " / ",
+                      lambda n: f"{fmt(100 * n['missed'], '{:.1f}')} % "
+                                f"({fmt(100 * n['missed_no_valley'], '{:.0f}')} % of it)",
+                      lambda t: f"{fmt(100 * t['no_valley'], '{:.1f}')} % ({fmt(100 * t['far'], '{:.1f}')} %)")
     out += ["", "## Where the truth runs straight", "",
             "Share of the truth's length on straight runs of the grid router (a step of a run of",
             f"steps of one direction at least {settings.get('STRAIGHT_CELLS', 8):g} cells long: the router's line "
@@ -90,17 +83,9 @@ def table(results, workflows, settings) -> str:
             "| set | truth on straight runs, valleys / ridges | "
             + " | ".join(f"recall of {w}" for w in workflows.values()) + " |",
             "|---|---|" + "---|" * len(workflows)]
-    for r in results:
-        t = r["truth"]
-        cells = []
-        for label in workflows.values():
-            n = r["networks"].get(label)
-            cells.append("–" if not n or "note" in n else "; ".join(
-                f"{fmt(n[k].get('recall_straight'))} / {fmt(n[k].get('recall_turning'))}"
-                if k in n else "–" for k in KINDS))
-        out.append(f"| {r['name']} | " + " / ".join(
-            f"{fmt(100 * t[k]['straight'], '{:.1f}')} %" if 'straight' in t.get(k, {}) else "–" for k in KINDS)
-            + " | " + " | ".join(cells) + " |")
+    out += _kind_rows(results, workflows, "; ",
+                      lambda n: f"{fmt(n.get('recall_straight'))} / {fmt(n.get('recall_turning'))}",
+                      lambda t: f"{fmt(100 * t['straight'], '{:.1f}')} %" if "straight" in t else "–")
     return "\n".join(out) + "\n"
 
 
@@ -297,3 +282,17 @@ def _save_small(fig, path, colors=128):
     fig.savefig(buf, dpi=100, format="png")
     buf.seek(0)
     Image.open(buf).convert("RGB").quantize(colors=colors, method=Image.Quantize.FASTOCTREE).save(path, optimize=True)
+
+
+def _kind_rows(results, workflows, sep, network_cell, truth_cell) -> list:
+    """One table row per set: the truth's figure per kind (valleys / ridges) by ``truth_cell``,
+    then each workflow's per kind by ``network_cell`` joined by ``sep`` (a dash where the
+    workflow or the kind has no figure)."""
+    rows = []
+    for r in results:
+        t = r["truth"]
+        cells = ["–" if not (n := r["networks"].get(label)) or "note" in n else sep.join(
+            network_cell(n[k]) if k in n else "–" for k in KINDS) for label in workflows.values()]
+        rows.append(f"| {r['name']} | " + " / ".join(truth_cell(t.get(k, {})) for k in KINDS)
+                    + " | " + " | ".join(cells) + " |")
+    return rows
